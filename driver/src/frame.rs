@@ -1,0 +1,225 @@
+//! CAN frames as plain values: [`Frame`] (id, flags, up to 64 data bytes) and
+//! [`TimedFrame`] (a frame with the time it was seen on the bus).
+//!
+//! A `Frame` is `Copy` and holds its data inline, so the hot loop can pass
+//! frames around without allocating.
+
+use std::fmt;
+
+/// Largest payload of a classic CAN frame.
+pub const CAN_MAX_LEN: usize = 8;
+/// Largest payload of a CAN FD frame.
+pub const CANFD_MAX_LEN: usize = 64;
+/// Largest 11-bit (standard) identifier.
+pub const SFF_MAX_ID: u32 = 0x7FF;
+/// Largest 29-bit (extended) identifier.
+pub const EFF_MAX_ID: u32 = 0x1FFF_FFFF;
+
+/// What kind of frame this is on the wire.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum FrameKind {
+    /// Classic CAN data frame (0..=8 bytes).
+    Data,
+    /// Classic CAN remote frame: no data, `len` is the requested DLC.
+    Remote,
+    /// Error frame as SocketCAN reports it (`CAN_ERR_FLAG`); `id` holds the
+    /// error class bits, `data` the details (see `linux/can/error.h`).
+    Error,
+    /// CAN FD data frame (0..=64 bytes); `fd_flags` holds BRS/ESI.
+    Fd,
+}
+
+/// One CAN frame. `id` is the bare identifier (no flag bits).
+#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Frame {
+    /// Identifier, 11 bits unless `extended`.
+    pub id: u32,
+    /// 29-bit identifier.
+    pub extended: bool,
+    /// Data, remote, error or FD frame.
+    pub kind: FrameKind,
+    /// CAN FD flags (bit 0: BRS, bit 1: ESI); zero for classic frames.
+    pub fd_flags: u8,
+    len: u8,
+    data: [u8; CANFD_MAX_LEN],
+}
+
+/// A frame that does not fit its kind.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FrameError {
+    /// The identifier has more bits than the frame format allows.
+    #[error("CAN id 0x{id:X} does not fit a {} frame (max 0x{max:X})", if *.extended { "29-bit" } else { "11-bit" })]
+    IdTooLarge { id: u32, extended: bool, max: u32 },
+    /// Too many data bytes for the kind of frame.
+    #[error("{len} data bytes do not fit a {kind:?} frame (max {max})")]
+    TooLong { len: usize, kind: FrameKind, max: usize },
+    /// A CAN FD length that no DLC encodes (valid: 0..=8, 12, 16, 20, 24, 32, 48, 64).
+    #[error("{len} is not a valid CAN FD length (0-8, 12, 16, 20, 24, 32, 48, 64)")]
+    BadFdLength { len: usize },
+}
+
+impl Frame {
+    /// A classic data frame with a standard (11-bit) id.
+    pub fn new(id: u32, data: &[u8]) -> Result<Self, FrameError> {
+        Self::with_kind(id, false, FrameKind::Data, data)
+    }
+
+    /// A classic data frame with an extended (29-bit) id.
+    pub fn new_extended(id: u32, data: &[u8]) -> Result<Self, FrameError> {
+        Self::with_kind(id, true, FrameKind::Data, data)
+    }
+
+    /// A remote frame requesting `dlc` bytes.
+    pub fn new_remote(id: u32, extended: bool, dlc: usize) -> Result<Self, FrameError> {
+        check_id(id, extended)?;
+        if dlc > CAN_MAX_LEN {
+            return Err(FrameError::TooLong {
+                len: dlc,
+                kind: FrameKind::Remote,
+                max: CAN_MAX_LEN,
+            });
+        }
+        Ok(Frame {
+            id,
+            extended,
+            kind: FrameKind::Remote,
+            fd_flags: 0,
+            len: dlc as u8,
+            data: [0; CANFD_MAX_LEN],
+        })
+    }
+
+    /// An error frame: `class` holds the `CAN_ERR_*` class bits, `data` the 8 detail bytes.
+    pub fn new_error(class: u32, data: &[u8]) -> Result<Self, FrameError> {
+        let mut f = Self::with_kind(class & EFF_MAX_ID, true, FrameKind::Error, data)?;
+        f.extended = false;
+        Ok(f)
+    }
+
+    /// A CAN FD frame.
+    pub fn new_fd(id: u32, extended: bool, fd_flags: u8, data: &[u8]) -> Result<Self, FrameError> {
+        let mut f = Self::with_kind(id, extended, FrameKind::Fd, data)?;
+        f.fd_flags = fd_flags;
+        Ok(f)
+    }
+
+    fn with_kind(id: u32, extended: bool, kind: FrameKind, data: &[u8]) -> Result<Self, FrameError> {
+        if kind != FrameKind::Error {
+            check_id(id, extended)?;
+        }
+        let max = if kind == FrameKind::Fd {
+            CANFD_MAX_LEN
+        } else {
+            CAN_MAX_LEN
+        };
+        if data.len() > max {
+            return Err(FrameError::TooLong {
+                len: data.len(),
+                kind,
+                max,
+            });
+        }
+        if kind == FrameKind::Fd && !is_valid_fd_len(data.len()) {
+            return Err(FrameError::BadFdLength { len: data.len() });
+        }
+        let mut buf = [0u8; CANFD_MAX_LEN];
+        buf[..data.len()].copy_from_slice(data);
+        Ok(Frame {
+            id,
+            extended,
+            kind,
+            fd_flags: 0,
+            len: data.len() as u8,
+            data: buf,
+        })
+    }
+
+    /// The payload (empty for remote frames).
+    pub fn data(&self) -> &[u8] {
+        if self.kind == FrameKind::Remote {
+            &[]
+        } else {
+            &self.data[..self.len as usize]
+        }
+    }
+
+    /// Payload length, or the requested DLC of a remote frame.
+    pub fn len(&self) -> usize {
+        self.len as usize
+    }
+
+    /// True when the frame carries no data bytes.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// True for classic and FD data frames.
+    pub fn is_data(&self) -> bool {
+        matches!(self.kind, FrameKind::Data | FrameKind::Fd)
+    }
+}
+
+impl fmt::Debug for Frame {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Frame({:?} ", self.kind)?;
+        if self.extended {
+            write!(f, "{:08X}", self.id)?
+        } else {
+            write!(f, "{:03X}", self.id)?
+        }
+        write!(f, " [")?;
+        for (i, b) in self.data().iter().enumerate() {
+            if i > 0 {
+                write!(f, " ")?
+            }
+            write!(f, "{b:02X}")?;
+        }
+        write!(f, "])")
+    }
+}
+
+fn check_id(id: u32, extended: bool) -> Result<(), FrameError> {
+    let max = if extended { EFF_MAX_ID } else { SFF_MAX_ID };
+    if id > max {
+        Err(FrameError::IdTooLarge { id, extended, max })
+    } else {
+        Ok(())
+    }
+}
+
+/// Whether `len` is a payload length that a CAN FD DLC can encode.
+pub fn is_valid_fd_len(len: usize) -> bool {
+    matches!(len, 0..=8 | 12 | 16 | 20 | 24 | 32 | 48 | 64)
+}
+
+/// A point in time in nanoseconds. On SocketCAN and in logs this is time since
+/// the Unix epoch; on the memory bus it is whatever the injected clock says
+/// (simulated time in lockstep runs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Timestamp(pub u64);
+
+impl Timestamp {
+    /// From seconds (rounded to the nearest nanosecond; negative becomes zero).
+    pub fn from_secs_f64(s: f64) -> Self {
+        Timestamp((s * 1e9).round().max(0.0) as u64)
+    }
+    /// As seconds.
+    pub fn as_secs_f64(self) -> f64 {
+        self.0 as f64 * 1e-9
+    }
+    /// Nanoseconds.
+    pub fn as_nanos(self) -> u64 {
+        self.0
+    }
+    /// Microseconds (the resolution of candump logs).
+    pub fn as_micros(self) -> u64 {
+        self.0 / 1000
+    }
+}
+
+/// A frame with the time it was received (or, for our own frames, sent).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TimedFrame {
+    pub t: Timestamp,
+    pub frame: Frame,
+}

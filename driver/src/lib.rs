@@ -1,0 +1,34 @@
+//! # srx-driver: the SRX-4CH arm over CAN
+//!
+//! Everything that speaks the arm's protocol, and the robot description that
+//! the controller and the simulated ECU share. Start here:
+//!
+//! - [`frame`]: [`Frame`](frame::Frame) and [`TimedFrame`](frame::TimedFrame),
+//!   plain `Copy` values, no allocation.
+//! - [`messages`]: one typed struct per message of `dbc/srx4ch.dbc`, generated
+//!   by `build.rs`, and the [`messages::decode`] dispatcher.
+//! - [`codec`]: the bit-level signal codec shared by the generated types and by
+//!   [`dbc`], the run-time decoder that takes any DBC file.
+//! - [`e2e`]: alive counter and CRC-8 (SAE J1850) protection and the
+//!   receiver-side checker.
+//! - [`bus`]: the [`Bus`](bus::Bus) trait and its transports (SocketCAN,
+//!   memory, fault injection) and the [`Clock`](bus::Clock) they stamp with.
+//! - [`log`]: candump (`candump -L`) and MCAP logs, read and written as streams.
+//! - [`model`]: kinematics, Jacobians and the two-link dynamics regressor.
+//! - [`busload`]: worst-case bus load as can-utils' canbusload computes it.
+//!
+//! The `srxcan` binary (decode, busload, ...) is a thin shell over these.
+
+pub mod bus;
+pub mod busload;
+pub mod codec;
+pub mod dbc;
+pub mod e2e;
+pub mod frame;
+pub mod log;
+pub mod messages;
+pub mod model;
+
+/// The protocol definition this crate was generated from, for tools that need
+/// it at run time (the same bytes as `dbc/srx4ch.dbc`).
+pub const SRX4CH_DBC: &str = include_str!("../../dbc/srx4ch.dbc");
