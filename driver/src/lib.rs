@@ -15,6 +15,7 @@
 //!   memory, fault injection) and the [`Clock`](bus::Clock) they stamp with.
 //! - [`log`]: candump (`candump -L`) and MCAP logs, read and written as streams.
 //! - [`model`]: kinematics, Jacobians and the two-link dynamics regressor.
+//! - [`experiment`]: loading the shared experiment file, errors naming file and key.
 //! - [`busload`]: worst-case bus load as can-utils' canbusload computes it.
 //!
 //! The `srxcan` binary (decode, busload, ...) is a thin shell over these.
@@ -24,6 +25,7 @@ pub mod busload;
 pub mod codec;
 pub mod dbc;
 pub mod e2e;
+pub mod experiment;
 pub mod frame;
 pub mod log;
 pub mod messages;
