@@ -4,5 +4,19 @@
 //!   (region functions (4), potentials (5)-(9), region errors (8), (10),
 //!   reference and sliding vectors (11), control law (13), update law,
 //!   Lyapunov function (15)). No I/O.
+//! - [`wire`]: the frames the period loop sends and receives, as `Copy` values.
+//! - [`safety`]: the safety state machine (Disabled, Arming, Enabled, Faulted)
+//!   and its typed faults; pure.
+//! - [`cycle`]: the period loop (Sync, collect, law, TorqueCmd) over any bus,
+//!   with a realtime or a lockstep clock, handing records to a [`cycle::RecordSink`].
+//! - [`stats`]: per-run timing and E2E statistics in fixed-size histograms.
+//! - [`rt`]: the monotonic clock, absolute-deadline sleeps, SCHED_FIFO and mlockall.
+//! - [`config`]: the controller's view of the experiment file.
 
+pub mod config;
+pub mod cycle;
 pub mod law;
+pub mod rt;
+pub mod safety;
+pub mod stats;
+pub mod wire;

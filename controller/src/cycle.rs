@@ -1,0 +1,620 @@
+//! The period loop: read -> update -> write, once a period, over any
+//! [`Bus`](srx_driver::bus::Bus).
+//!
+//! Cycle k (experiment time t = k T, counted from the first Sync):
+//! 1. drain what arrived since the last command (late frames of cycle k-1,
+//!    EcuStatus), then send `Sync(k)`;
+//! 2. collect cycle k's JointState, JointVelocity, ForceSensor and PsdCamera
+//!    (E2E-checked: AliveCounter = k mod 16, CRC) and any EcuStatus, until all
+//!    four arrived or the collect deadline passed;
+//! 3. hand the observation to the [`Safety`] machine, run the [`ControlLaw`]
+//!    on the latest values (held from earlier cycles where a frame is missing:
+//!    [`CycleInputs::fresh`] says which), check its torque;
+//! 4. send `TorqueCmd(k)` sealed with k (zero and Enable=Off unless Enabled;
+//!    never in dry run), and a `ControllerCmd` when the state machine asks;
+//! 5. hand the cycle's record to the [`RecordSink`].
+//!
+//! Clocks ([`ClockMode`]): **Realtime** sleeps to absolute period boundaries
+//! on CLOCK_MONOTONIC (see [`crate::rt`]); the collect deadline is a fraction
+//! of the period after the boundary; overruns of whole periods skip cycle
+//! numbers so that t = k T stays true. **Lockstep** sends the next Sync as
+//! soon as the command is out; the collect deadline is a wall-clock timeout
+//! per cycle, so a simulated run is deterministic and as fast as the bus allows.
+//!
+//! The loop allocates nothing, takes no lock and does no I/O but the bus;
+//! tracing happens only on state changes and at the end.
+
+use crate::rt;
+use crate::safety::{BusFault, Fault, Observation, Safety, SafetyLimits, State};
+use crate::stats::RunStats;
+use crate::wire::{self, Command, EcuStatus, ForceStatus, Rx, SensorId, SensorValue};
+use srx_driver::bus::Bus;
+use srx_driver::frame::{Frame, Timestamp};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+/// What the law sees in one cycle (SI units).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CycleInputs {
+    /// Cycle number k.
+    pub cycle: u64,
+    /// Experiment time t = k T [s].
+    pub t: f64,
+    /// The period T [s].
+    pub dt: f64,
+    /// Joint angles [rad] (latest received).
+    pub q: [f64; 2],
+    /// Joint velocities [rad/s] (latest received).
+    pub qd: [f64; 2],
+    /// Force the person applies at the end effector, base frame [N] (latest received).
+    pub force: [f64; 2],
+    /// Force sensor status of the latest ForceSensor frame.
+    pub force_status: ForceStatus,
+    /// Image position of the spot [V]; `None` when the camera does not see it
+    /// (or no PsdCamera frame has arrived yet).
+    pub psd: Option<[f64; 2]>,
+    /// Spot intensity [%].
+    pub psd_intensity: f64,
+    /// Whether each sensor id's value is from this cycle (index [`SensorId::index`]).
+    pub fresh: [bool; 4],
+    /// The safety state this cycle (torque is applied only when Enabled).
+    pub state: State,
+}
+
+impl Default for CycleInputs {
+    fn default() -> Self {
+        CycleInputs {
+            cycle: 0,
+            t: 0.0,
+            dt: 0.0,
+            q: [0.0; 2],
+            qd: [0.0; 2],
+            force: [0.0; 2],
+            force_status: ForceStatus::NotAvailable,
+            psd: None,
+            psd_intensity: 0.0,
+            fresh: [false; 4],
+            state: State::Disabled,
+        }
+    }
+}
+
+/// What the law reports besides the torque, for the record (zero where a law
+/// has no such quantity).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LawDiag {
+    /// Task-space position x used this cycle (image [V] or plane [m]).
+    pub x: [f64; 2],
+    /// Desired position x_d.
+    pub x_d: [f64; 2],
+    /// Region error d_eps (8), (10).
+    pub d_eps: [f64; 2],
+    /// Sliding vector s = qdot - qdot_r (11).
+    pub s: [f64; 2],
+    /// Parameter estimate theta_hat.
+    pub theta_hat: [f64; 3],
+    /// Lyapunov function V (15).
+    pub lyapunov: f64,
+    /// Region function value f(x) (4).
+    pub region: f64,
+    /// Whether x is image-space (the PSD sees the spot).
+    pub image_space: bool,
+}
+
+/// The law's answer for one cycle.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LawOutput {
+    /// Joint torques [N m].
+    pub tau: [f64; 2],
+    /// Quantities for the record.
+    pub diag: LawDiag,
+}
+
+/// The control law as the loop sees it. Implementations must not allocate,
+/// lock or do I/O in `update`.
+pub trait ControlLaw: Send {
+    /// Compute this cycle's torque.
+    fn update(&mut self, inp: &CycleInputs) -> LawOutput;
+}
+
+/// A law that commands zero torque (passive arm); for tests and bring-up.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ZeroLaw;
+
+impl ControlLaw for ZeroLaw {
+    fn update(&mut self, _inp: &CycleInputs) -> LawOutput {
+        LawOutput::default()
+    }
+}
+
+/// Which way a frame crossed the bus.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Direction {
+    /// Received by the controller.
+    Rx,
+    /// Sent by the controller.
+    Tx,
+}
+
+/// One cycle, as recorded.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CycleRecord {
+    /// Cycle number k.
+    pub cycle: u64,
+    /// Experiment time t = k T [s].
+    pub t: f64,
+    /// The bus's clock when the cycle's Sync went out.
+    pub bus_t: Timestamp,
+    /// Safety state at the end of the cycle.
+    pub state: State,
+    /// What the law saw.
+    pub inputs: CycleInputs,
+    /// What the law computed (also in dry run and when torque is not allowed).
+    pub output: LawOutput,
+    /// The torque actually sent with Enable=On; `None` when zero/Off or not sent.
+    pub tau_applied: Option<[f64; 2]>,
+    /// Whether a TorqueCmd went out this cycle.
+    pub torque_cmd_sent: bool,
+    /// The ControllerCmd sent this cycle.
+    pub command: Option<Command>,
+    /// The last EcuStatus seen (any cycle).
+    pub ecu: Option<EcuStatus>,
+    /// The fault that happened in this cycle.
+    pub fault: Option<Fault>,
+    /// Sync-to-TorqueCmd time [ns].
+    pub compute_ns: u64,
+}
+
+/// Where the loop hands its records. Implementations must never block, lock
+/// for long or allocate (a bounded queue that drops and counts when full).
+pub trait RecordSink: Send {
+    /// A frame that crossed the bus, with the bus's timestamp.
+    fn frame(&mut self, dir: Direction, t: Timestamp, frame: &Frame);
+    /// One cycle's record.
+    fn state(&mut self, rec: &CycleRecord);
+    /// The end of the run (off the hot path): statistics and how it ended.
+    fn finish(&mut self, _stats: &RunStats, _outcome: &Outcome) {}
+    /// Records dropped so far because the sink was full.
+    fn dropped(&self) -> u64 {
+        0
+    }
+}
+
+/// A sink that keeps nothing.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NullSink;
+
+impl RecordSink for NullSink {
+    fn frame(&mut self, _dir: Direction, _t: Timestamp, _frame: &Frame) {}
+    fn state(&mut self, _rec: &CycleRecord) {}
+}
+
+/// How the loop paces its cycles.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClockMode {
+    /// Absolute period boundaries on CLOCK_MONOTONIC.
+    Realtime,
+    /// Next Sync as soon as the command is out.
+    Lockstep,
+}
+
+/// The loop's settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LoopConfig {
+    /// The period T.
+    pub period: Duration,
+    /// Cycles to run (the experiment's duration / T).
+    pub cycles: u64,
+    /// Realtime or lockstep.
+    pub clock: ClockMode,
+    /// Realtime: stop collecting this fraction of T after the boundary (0 < f < 1).
+    pub deadline_fraction: f64,
+    /// Lockstep: stop collecting after this much wall time per cycle.
+    pub lockstep_timeout: Duration,
+    /// Compute and record, never send TorqueCmd nor ControllerCmd.
+    pub dry_run: bool,
+    /// Arm as soon as the ECU is ready (else the loop only observes).
+    pub arm: bool,
+    /// End the run at the first fault (else keep cycling with zero torque).
+    pub stop_on_fault: bool,
+}
+
+impl LoopConfig {
+    /// A config for `duration_s` at `rate_hz`, lockstep, arming, stopping on fault.
+    pub fn new(rate_hz: f64, duration_s: f64) -> Self {
+        let period = Duration::from_secs_f64(1.0 / rate_hz);
+        LoopConfig {
+            period,
+            cycles: (duration_s * rate_hz).round() as u64,
+            clock: ClockMode::Lockstep,
+            deadline_fraction: 0.6,
+            lockstep_timeout: Duration::from_millis(200),
+            dry_run: false,
+            arm: true,
+            stop_on_fault: true,
+        }
+    }
+}
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Outcome {
+    /// All cycles ran; the arm was disabled at the end.
+    Completed,
+    /// Stopped by request (SIGINT/SIGTERM); the arm was disabled.
+    Stopped,
+    /// A fault: torque zeroed, Disable sent.
+    Faulted(Fault),
+}
+
+/// The result of a run.
+#[derive(Clone, Debug)]
+pub struct RunResult {
+    /// How it ended.
+    pub outcome: Outcome,
+    /// The cycle the run ended in.
+    pub last_cycle: u64,
+    /// The fault's cycle, if any.
+    pub fault_cycle: Option<u64>,
+    /// Statistics.
+    pub stats: RunStats,
+    /// Whether the machine ever reached Enabled.
+    pub reached_enabled: bool,
+}
+
+/// Run the loop until `cfg.cycles` cycles ran, `stop` is set, or a fault
+/// (with `stop_on_fault`). Run it on a dedicated thread for the realtime
+/// clock (see [`rt::setup_thread`]).
+pub fn run(
+    bus: &mut dyn Bus,
+    law: &mut dyn ControlLaw,
+    sink: &mut dyn RecordSink,
+    limits: SafetyLimits,
+    cfg: &LoopConfig,
+    stop: &AtomicBool,
+) -> RunResult {
+    let mut lp = Loop {
+        bus,
+        sink,
+        safety: Safety::new(limits, cfg.dry_run),
+        cfg: *cfg,
+        stats: RunStats::default(),
+        inputs: CycleInputs {
+            dt: cfg.period.as_secs_f64(),
+            ..CycleInputs::default()
+        },
+        obs: Observation::default(),
+        seq: 0,
+        fault_cycle: None,
+        reached_enabled: false,
+    };
+    let outcome = lp.run(law, stop);
+    lp.stats.records_dropped = lp.sink.dropped();
+    lp.sink.finish(&lp.stats, &outcome);
+    RunResult {
+        outcome,
+        last_cycle: lp.inputs.cycle,
+        fault_cycle: lp.fault_cycle,
+        stats: lp.stats,
+        reached_enabled: lp.reached_enabled,
+    }
+}
+
+struct Loop<'a> {
+    bus: &'a mut dyn Bus,
+    sink: &'a mut dyn RecordSink,
+    safety: Safety,
+    cfg: LoopConfig,
+    stats: RunStats,
+    inputs: CycleInputs,
+    obs: Observation,
+    seq: u8,
+    fault_cycle: Option<u64>,
+    reached_enabled: bool,
+}
+
+impl Loop<'_> {
+    fn run(&mut self, law: &mut dyn ControlLaw, stop: &AtomicBool) -> Outcome {
+        if self.cfg.arm {
+            self.safety.request_arm();
+        }
+        let period_ns = self.cfg.period.as_nanos() as u64;
+        let t0 = rt::mono_now_ns();
+        let mut k: u64 = 0;
+        let mut fault: Option<Fault> = None;
+        while k < self.cfg.cycles {
+            if stop.load(Ordering::Relaxed) {
+                self.finish_disabled();
+                return Outcome::Stopped;
+            }
+            // Pace.
+            let boundary = t0 + k * period_ns;
+            if self.cfg.clock == ClockMode::Realtime && k > 0 {
+                let now = rt::mono_now_ns();
+                if now < boundary {
+                    rt::sleep_until_ns(boundary);
+                    self.stats.jitter.record(rt::mono_now_ns().saturating_sub(boundary));
+                } else {
+                    let behind = (now - boundary) / period_ns;
+                    if behind > 0 {
+                        // Overran whole periods: skip their numbers so t = k T stays true.
+                        self.stats.skipped_periods += behind;
+                        k += behind;
+                        if k >= self.cfg.cycles {
+                            break;
+                        }
+                    }
+                    self.stats.jitter.record(now.saturating_sub(t0 + k * period_ns));
+                }
+            }
+            let cycle_start = rt::mono_now_ns();
+            let deadline = match self.cfg.clock {
+                ClockMode::Realtime => {
+                    t0 + k * period_ns + (period_ns as f64 * self.cfg.deadline_fraction.clamp(0.05, 0.95)) as u64
+                }
+                ClockMode::Lockstep => cycle_start + self.cfg.lockstep_timeout.as_nanos() as u64,
+            };
+            let period_end = t0 + (k + 1) * period_ns;
+
+            match self.cycle(k, law, cycle_start, deadline, period_end) {
+                Ok(()) => {}
+                Err(f) => {
+                    if fault.is_none() {
+                        fault = Some(f);
+                        self.fault_cycle = Some(k);
+                        tracing::error!(cycle = k, "fault: {f}");
+                    }
+                    if self.cfg.stop_on_fault {
+                        self.stats.cycles = k + 1;
+                        return Outcome::Faulted(f);
+                    }
+                }
+            }
+            self.stats.cycles = k + 1;
+            k += 1;
+        }
+        match fault {
+            Some(f) => Outcome::Faulted(f),
+            None => {
+                self.finish_disabled();
+                Outcome::Completed
+            }
+        }
+    }
+
+    /// End of run: disable the arm if it was driven.
+    fn finish_disabled(&mut self) {
+        if let Some(cmd) = self.safety.disable() {
+            // A failed send at the very end is only logged: the ECU's watchdog
+            // zeroes the torque anyway once TorqueCmds stop.
+            if let Err(e) = self.send(&wire::controller_cmd(cmd, self.seq)) {
+                tracing::warn!("could not send Disable at the end of the run: {e}");
+            }
+            self.seq = self.seq.wrapping_add(1);
+            tracing::info!("arm disabled");
+        }
+    }
+
+    fn send(&mut self, f: &Frame) -> Result<(), srx_driver::bus::BusError> {
+        self.bus.send(f)?;
+        self.stats.frames_tx += 1;
+        let t = self.bus.now();
+        self.sink.frame(Direction::Tx, t, f);
+        Ok(())
+    }
+
+    /// One cycle. `Err` is a fault that happened in it (already acted on:
+    /// zero torque and Disable sent).
+    fn cycle(
+        &mut self,
+        k: u64,
+        law: &mut dyn ControlLaw,
+        cycle_start: u64,
+        deadline: u64,
+        period_end: u64,
+    ) -> Result<(), Fault> {
+        self.obs = Observation {
+            cycle: k,
+            ..Observation::default()
+        };
+        // 1. Drain what arrived since the last command (late frames of cycle k-1).
+        self.drain(k);
+        let bus_t = self.bus.now();
+        if let Err(e) = self.send(&wire::sync(k)) {
+            tracing::error!("sending Sync({k}) on {}: {e}", self.bus.name());
+            self.obs.bus_error = Some(BusFault::from_error(&e));
+        }
+        // 2. Collect.
+        if self.obs.bus_error.is_none() {
+            self.collect(k, deadline);
+        }
+        for s in SensorId::ALL {
+            if !self.obs.fresh[s.index()] {
+                self.stats.missing_frames[s.index()] += 1;
+            }
+        }
+        if !self.obs.fresh.iter().all(|&b| b) {
+            self.stats.missed += 1;
+        }
+        // 3. Safety, law, torque check.
+        let before = self.safety.state();
+        let mut verdict = self.safety.observe(&self.obs);
+        self.inputs.cycle = k;
+        self.inputs.t = k as f64 * self.inputs.dt;
+        self.inputs.fresh = self.obs.fresh;
+        self.inputs.state = verdict.state;
+        let law_start = rt::mono_now_ns();
+        let output = law.update(&self.inputs);
+        self.stats.law.record(rt::mono_now_ns().saturating_sub(law_start));
+        if verdict.new_fault.is_none() {
+            if let Some(v) = self.safety.check_torque(output.tau) {
+                verdict = v;
+            }
+        }
+        // 4. Write: the torque (zero unless allowed), then any ControllerCmd.
+        let (mut tau_applied, mut sent) = (None, false);
+        match self.write(k, verdict.torque_allowed, output.tau) {
+            Ok((a, s)) => (tau_applied, sent) = (a, s),
+            Err(b) => {
+                if verdict.new_fault.is_none() {
+                    verdict = self.safety.bus_error(b);
+                }
+            }
+        }
+        let mut command = None;
+        if let Some(cmd) = verdict.command {
+            match self.send(&wire::controller_cmd(cmd, self.seq)) {
+                Ok(()) => command = Some(cmd),
+                Err(e) => {
+                    tracing::error!("sending ControllerCmd {cmd:?} on {}: {e}", self.bus.name());
+                    if verdict.new_fault.is_none() {
+                        // Enable failed to go out: fault, zero torque and try Disable.
+                        verdict = self.safety.bus_error(BusFault::from_error(&e));
+                        let _ = self.write(k, false, [0.0; 2]);
+                        if self.send(&wire::controller_cmd(Command::Disable, self.seq)).is_ok() {
+                            command = Some(Command::Disable);
+                        }
+                    }
+                }
+            }
+            self.seq = self.seq.wrapping_add(1);
+        }
+        let now = rt::mono_now_ns();
+        let compute_ns = now.saturating_sub(cycle_start);
+        self.stats.compute.record(compute_ns);
+        if self.cfg.clock == ClockMode::Realtime && now > period_end {
+            self.stats.late += 1;
+        }
+        if verdict.state == State::Enabled {
+            self.reached_enabled = true;
+        }
+        if verdict.state != before {
+            tracing::info!(cycle = k, "safety: {} -> {}", before.name(), verdict.state.name());
+        }
+        // 5. Record.
+        let rec = CycleRecord {
+            cycle: k,
+            t: self.inputs.t,
+            bus_t,
+            state: verdict.state,
+            inputs: self.inputs,
+            output,
+            tau_applied,
+            torque_cmd_sent: sent,
+            command,
+            ecu: self.safety.last_status(),
+            fault: verdict.new_fault,
+            compute_ns,
+        };
+        self.sink.state(&rec);
+        match verdict.new_fault {
+            Some(f) => Err(f),
+            None => Ok(()),
+        }
+    }
+
+    /// Send TorqueCmd(k): `tau` with Enable=On when allowed, else zero with
+    /// Enable=Off. Nothing in dry run. Returns (torque applied, whether a frame went out).
+    fn write(&mut self, k: u64, allowed: bool, tau: [f64; 2]) -> Result<(Option<[f64; 2]>, bool), BusFault> {
+        if self.cfg.dry_run {
+            return Ok((None, false));
+        }
+        let (enable, tau) = if allowed { (true, tau) } else { (false, [0.0; 2]) };
+        // The safety check keeps |tau| under limits inside the DBC range, so
+        // encoding fails only on a misconfiguration: treat it as a fault.
+        let frame = wire::torque_cmd(k, enable, tau).map_err(|e| {
+            tracing::error!("TorqueCmd({k}) not encodable: {e}");
+            BusFault::Encode
+        })?;
+        match self.send(&frame) {
+            Ok(()) => Ok((enable.then_some(tau), true)),
+            Err(e) => {
+                tracing::error!("sending TorqueCmd({k}) on {}: {e}", self.bus.name());
+                Err(BusFault::from_error(&e))
+            }
+        }
+    }
+
+    fn drain(&mut self, k: u64) {
+        let prev = k.wrapping_sub(1);
+        loop {
+            match self.bus.recv(Duration::ZERO) {
+                Ok(Some(tf)) => self.handle(tf.t, &tf.frame, prev, true),
+                Ok(None) => return,
+                Err(e) => {
+                    self.obs.bus_error = Some(BusFault::from_error(&e));
+                    return;
+                }
+            }
+        }
+    }
+
+    fn collect(&mut self, k: u64, deadline: u64) {
+        while !self.obs.fresh.iter().all(|&b| b) {
+            let now = rt::mono_now_ns();
+            if now >= deadline {
+                return;
+            }
+            match self.bus.recv(Duration::from_nanos(deadline - now)) {
+                Ok(Some(tf)) => self.handle(tf.t, &tf.frame, k, false),
+                Ok(None) => return,
+                Err(e) => {
+                    tracing::error!("receiving on {}: {e}", self.bus.name());
+                    self.obs.bus_error = Some(BusFault::from_error(&e));
+                    return;
+                }
+            }
+        }
+    }
+
+    /// Handle one received frame, E2E-checked for `cycle`. `late`: the frame
+    /// was drained before Sync(cycle + 1), so a valid sensor frame is late
+    /// (counted, not used) rather than fresh.
+    fn handle(&mut self, t: Timestamp, frame: &Frame, cycle: u64, late: bool) {
+        self.stats.frames_rx += 1;
+        self.sink.frame(Direction::Rx, t, frame);
+        match wire::classify(frame, cycle) {
+            Rx::Sensor { id, value } => {
+                if late {
+                    self.stats.late_frames[id.index()] += 1;
+                    return;
+                }
+                if self.obs.fresh[id.index()] {
+                    // A second valid frame for the same cycle: a repeat.
+                    self.obs.e2e_errors[id.index()] = self.obs.e2e_errors[id.index()].saturating_add(1);
+                    self.stats.e2e_error(id, wire::E2eError::Repeated);
+                    return;
+                }
+                self.obs.fresh[id.index()] = true;
+                match value {
+                    SensorValue::JointState { q } => {
+                        self.inputs.q = q;
+                        self.obs.q = Some(q);
+                    }
+                    SensorValue::JointVelocity { qd } => {
+                        self.inputs.qd = qd;
+                        self.obs.qd = Some(qd);
+                    }
+                    SensorValue::ForceSensor { status, f } => {
+                        self.inputs.force = f;
+                        self.inputs.force_status = status;
+                        self.obs.force = Some((status, f));
+                    }
+                    SensorValue::PsdCamera { seen, x, intensity } => {
+                        self.inputs.psd = seen.then_some(x);
+                        self.inputs.psd_intensity = intensity;
+                        self.obs.psd = seen.then_some(x);
+                    }
+                }
+            }
+            Rx::BadSensor { id, error } => {
+                self.obs.e2e_errors[id.index()] = self.obs.e2e_errors[id.index()].saturating_add(1);
+                self.stats.e2e_error(id, error);
+            }
+            Rx::Status(s) => self.obs.status = Some(s),
+            Rx::BadStatus { .. } | Rx::Other { .. } => {}
+            Rx::ForeignMaster { id } => self.obs.foreign_master = Some(id),
+            Rx::ErrorFrame { class } => self.obs.bus_error = Some(BusFault::ErrorFrame { class }),
+        }
+    }
+}
