@@ -365,12 +365,12 @@ impl Loop<'_> {
                         tracing::error!(cycle = k, "fault: {f}");
                     }
                     if self.cfg.stop_on_fault {
-                        self.stats.cycles = k + 1;
+                        self.stats.cycles += 1;
                         return Outcome::Faulted(f);
                     }
                 }
             }
-            self.stats.cycles = k + 1;
+            self.stats.cycles += 1;
             k += 1;
         }
         match fault {

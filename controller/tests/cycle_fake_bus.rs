@@ -1,0 +1,507 @@
+//! The period loop against a scripted fake ECU on a fake bus: what crosses
+//! the bus each cycle, and how each fault is answered (zero torque, Disable,
+//! a message naming the id).
+
+use srx_controller::cycle::{
+    self, ControlLaw, CycleInputs, CycleRecord, Direction, LawOutput, LoopConfig, Outcome, RecordSink, RunResult,
+};
+use srx_controller::safety::{Fault, SafetyLimits, State};
+use srx_controller::wire::{self, Command, EcuState, ForceStatus, SensorId};
+use srx_driver::bus::{Bus, BusError};
+use srx_driver::frame::{Frame, TimedFrame, Timestamp};
+use std::collections::VecDeque;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+/// Which cycles a script step applies to.
+type CyclePredicate = fn(u64) -> bool;
+
+/// What the fake ECU does, cycle by cycle.
+#[derive(Default, Clone)]
+struct Script {
+    /// Stop answering Sync from this cycle on.
+    silent_from: Option<u64>,
+    /// Flip a payload bit of this id's frame in the cycles where `pred(k)` holds.
+    corrupt: Option<(SensorId, CyclePredicate)>,
+    /// Put a TorqueCmd of somebody else on the bus in this cycle.
+    spoof_at: Option<u64>,
+    /// Report Fault (code 1, command timeout) from this cycle on.
+    ecu_fault_at: Option<u64>,
+    /// recv fails with bus-off in this cycle.
+    bus_off_at: Option<u64>,
+    /// Never report Ready.
+    never_ready: bool,
+}
+
+/// A fake bus whose other side is a scripted ECU: it answers every Sync(k)
+/// with cycle k's four sensor frames (built from contract A's layout) and an
+/// EcuStatus, and follows ControllerCmd Enable/Disable.
+struct FakeBus {
+    script: Script,
+    ecu: EcuState,
+    rx: VecDeque<Frame>,
+    sent: Vec<Frame>,
+    cycle: u64,
+    status_counter: u8,
+}
+
+impl FakeBus {
+    fn new(script: Script) -> Self {
+        FakeBus {
+            script,
+            ecu: EcuState::Ready,
+            rx: VecDeque::new(),
+            sent: Vec::new(),
+            cycle: 0,
+            status_counter: 0,
+        }
+    }
+
+    fn answer(&mut self, k: u64) {
+        self.cycle = k;
+        if self.script.silent_from.is_some_and(|s| k >= s) {
+            return;
+        }
+        if self.script.ecu_fault_at.is_some_and(|s| k >= s) {
+            self.ecu = EcuState::Fault;
+        }
+        let q = [0.1 + 1e-4 * k as f64, -0.2];
+        let mut frames = [
+            wire::joint_state(k, q).unwrap(),
+            wire::joint_velocity(k, [0.05, 0.0]).unwrap(),
+            wire::force_sensor(k, ForceStatus::Ok, [1.0, -2.0]).unwrap(),
+            wire::psd_camera(k, true, [0.5, -0.25], 60.0).unwrap(),
+        ];
+        if let Some((id, pred)) = self.script.corrupt {
+            if pred(k) {
+                let f = &mut frames[id.index()];
+                let mut d = f.data().to_vec();
+                d[3] ^= 0x04;
+                *f = Frame::new(f.id, &d).unwrap();
+            }
+        }
+        self.rx.extend(frames);
+        let state = if self.script.never_ready {
+            EcuState::Init
+        } else {
+            self.ecu
+        };
+        let code = if state == EcuState::Fault { 1 } else { 0 };
+        self.rx.push_back(wire::ecu_status(state, code, self.status_counter));
+        self.status_counter = self.status_counter.wrapping_add(1);
+        if self.script.spoof_at == Some(k) {
+            self.rx.push_back(wire::torque_cmd(k, true, [5.0, 5.0]).unwrap());
+        }
+    }
+}
+
+impl Bus for FakeBus {
+    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        self.sent.push(*frame);
+        if let Some(k) = wire::decode_sync(frame) {
+            self.answer(k as u64);
+        } else if let Some((cmd, _)) = wire::decode_controller_cmd(frame) {
+            if self.ecu != EcuState::Fault {
+                match cmd {
+                    1 => self.ecu = EcuState::Enabled,
+                    2 => self.ecu = EcuState::Ready,
+                    _ => {}
+                }
+            }
+        }
+        Ok(())
+    }
+    fn recv(&mut self, _timeout: Duration) -> Result<Option<TimedFrame>, BusError> {
+        if self.script.bus_off_at == Some(self.cycle) {
+            return Err(BusError::BusOff { iface: "fake".into() });
+        }
+        Ok(self.rx.pop_front().map(|frame| TimedFrame {
+            t: Timestamp(self.cycle * 2_000_000),
+            frame,
+        }))
+    }
+    fn name(&self) -> &str {
+        "fake"
+    }
+    fn now(&self) -> Timestamp {
+        Timestamp(self.cycle * 2_000_000)
+    }
+}
+
+/// What the controller put on the bus, decoded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Tx {
+    Sync(u32),
+    Torque { counter: u8, enable: bool, tau: [f64; 2] },
+    Cmd(u8),
+}
+
+fn transcript(sent: &[Frame]) -> Vec<Tx> {
+    sent.iter()
+        .map(|f| {
+            if let Some(k) = wire::decode_sync(f) {
+                Tx::Sync(k)
+            } else if let Some((counter, enable, tau, crc_ok)) = wire::decode_torque_cmd(f) {
+                assert!(crc_ok, "TorqueCmd with a bad CRC: {f:?}");
+                Tx::Torque { counter, enable, tau }
+            } else if let Some((cmd, _)) = wire::decode_controller_cmd(f) {
+                Tx::Cmd(cmd)
+            } else {
+                panic!("unexpected frame from the controller: {f:?}")
+            }
+        })
+        .collect()
+}
+
+/// A law with a constant torque that counts its calls and can raise the stop flag.
+struct ConstLaw {
+    tau: [f64; 2],
+    calls: u64,
+    stop_after: Option<(u64, Arc<AtomicBool>)>,
+    seen: Vec<CycleInputs>,
+}
+
+impl ConstLaw {
+    fn new(tau: [f64; 2]) -> Self {
+        ConstLaw {
+            tau,
+            calls: 0,
+            stop_after: None,
+            seen: Vec::new(),
+        }
+    }
+}
+
+impl ControlLaw for ConstLaw {
+    fn update(&mut self, inp: &CycleInputs) -> LawOutput {
+        self.calls += 1;
+        self.seen.push(*inp);
+        if let Some((n, flag)) = &self.stop_after {
+            if self.calls >= *n {
+                flag.store(true, Ordering::Relaxed);
+            }
+        }
+        LawOutput {
+            tau: self.tau,
+            ..LawOutput::default()
+        }
+    }
+}
+
+#[derive(Default)]
+struct VecSink {
+    rx: usize,
+    tx: usize,
+    states: Vec<CycleRecord>,
+    finished: bool,
+}
+
+impl RecordSink for VecSink {
+    fn frame(&mut self, dir: Direction, _t: Timestamp, _frame: &Frame) {
+        match dir {
+            Direction::Rx => self.rx += 1,
+            Direction::Tx => self.tx += 1,
+        }
+    }
+    fn state(&mut self, rec: &CycleRecord) {
+        self.states.push(*rec);
+    }
+    fn finish(&mut self, _stats: &srx_controller::stats::RunStats, _outcome: &Outcome) {
+        self.finished = true;
+    }
+}
+
+fn limits() -> SafetyLimits {
+    SafetyLimits {
+        ready_timeout_periods: 20,
+        ..SafetyLimits::default()
+    }
+}
+
+fn run_with(script: Script, law: &mut ConstLaw, cfg: LoopConfig) -> (RunResult, Vec<Tx>, VecSink) {
+    let mut bus = FakeBus::new(script);
+    let mut sink = VecSink::default();
+    let stop = AtomicBool::new(false);
+    let r = cycle::run(&mut bus, law, &mut sink, limits(), &cfg, &stop);
+    (r, transcript(&bus.sent), sink)
+}
+
+fn cfg(cycles: u64) -> LoopConfig {
+    LoopConfig {
+        cycles,
+        ..LoopConfig::new(500.0, 1.0)
+    }
+}
+
+/// The TorqueCmd frames of the transcript, with the cycle of the Sync before each.
+fn torques(tx: &[Tx]) -> Vec<(u32, u8, bool, [f64; 2])> {
+    let mut k = None;
+    let mut out = Vec::new();
+    for t in tx {
+        match *t {
+            Tx::Sync(c) => k = Some(c),
+            Tx::Torque { counter, enable, tau } => {
+                out.push((k.expect("TorqueCmd before any Sync"), counter, enable, tau))
+            }
+            Tx::Cmd(_) => {}
+        }
+    }
+    out
+}
+
+/// After a fault: the fault cycle's TorqueCmd is zero with Enable=Off, and
+/// Disable follows it; nothing but that after the fault cycle's Sync.
+fn assert_safe_stop(tx: &[Tx], fault_cycle: u64) {
+    let last_sync = tx.iter().rposition(|t| matches!(t, Tx::Sync(_))).unwrap();
+    assert_eq!(tx[last_sync], Tx::Sync(fault_cycle as u32));
+    let tail = &tx[last_sync + 1..];
+    assert_eq!(
+        tail,
+        &[
+            Tx::Torque {
+                counter: (fault_cycle % 16) as u8,
+                enable: false,
+                tau: [0.0, 0.0]
+            },
+            Tx::Cmd(Command::Disable as u8)
+        ],
+        "after the fault"
+    );
+}
+
+#[test]
+fn each_sync_is_answered_by_a_torque_cmd_with_its_counter_and_the_run_ends_disabled() {
+    let mut law = ConstLaw::new([1.5, -0.75]);
+    let (r, tx, sink) = run_with(Script::default(), &mut law, cfg(60));
+    assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
+    assert!(r.reached_enabled);
+    // Sync(k), TorqueCmd(k) for every k, in order.
+    let t = torques(&tx);
+    assert_eq!(t.len(), 60);
+    for (i, &(k, counter, _, _)) in t.iter().enumerate() {
+        assert_eq!(k as usize, i);
+        assert_eq!(counter as u32, k % 16);
+    }
+    // Enable is sent once, after which (once the ECU reports Enabled) torque flows.
+    let enables: Vec<_> = tx.iter().filter(|t| **t == Tx::Cmd(Command::Enable as u8)).collect();
+    assert_eq!(enables.len(), 1);
+    let first_on = t.iter().position(|x| x.2).expect("torque was applied");
+    assert!(first_on <= 3, "enabled at cycle {first_on}");
+    for &(_, _, en, tau) in &t[..first_on] {
+        assert!(!en && tau == [0.0, 0.0]);
+    }
+    for &(_, _, en, tau) in &t[first_on..] {
+        assert!(en);
+        assert!((tau[0] - 1.5).abs() < 1e-9 && (tau[1] + 0.75).abs() < 1e-9);
+    }
+    assert_eq!(tx.last(), Some(&Tx::Cmd(Command::Disable as u8)));
+    // The law ran every cycle on this cycle's values; the record has every cycle.
+    assert_eq!(law.calls, 60);
+    assert!(law.seen.iter().all(|i| i.fresh == [true; 4]));
+    assert!((law.seen[10].q[0] - (0.1 + 1e-3)).abs() < 1e-5);
+    assert!((law.seen[10].t - 10.0 / 500.0).abs() < 1e-12);
+    assert_eq!(law.seen[10].psd, Some([0.5, -0.25]));
+    assert_eq!(sink.states.len(), 60);
+    assert!(sink.finished);
+    assert_eq!(sink.tx, tx.len());
+    // Every frame received is recorded (the last cycle's status is left unread).
+    assert_eq!(sink.rx as u64, r.stats.frames_rx);
+    assert!(sink.rx >= 60 * 4 + 59, "{}", sink.rx);
+    assert_eq!(r.stats.missed, 0);
+    assert_eq!(r.stats.cycles, 60);
+}
+
+#[test]
+fn ecu_that_stops_answering_faults_within_five_periods_with_zero_torque() {
+    let mut law = ConstLaw::new([1.0, 1.0]);
+    let script = Script {
+        silent_from: Some(30),
+        ..Script::default()
+    };
+    let (r, tx, _) = run_with(script, &mut law, cfg(100));
+    let Outcome::Faulted(f) = r.outcome else {
+        panic!("expected a fault, got {:?}", r.outcome)
+    };
+    assert!(matches!(f, Fault::MissingFrames { .. }), "{f:?}");
+    let fc = r.fault_cycle.unwrap();
+    assert!((30..30 + 5).contains(&fc), "fault at cycle {fc}");
+    assert_safe_stop(&tx, fc);
+    assert!(f.to_string().contains("JointState (0x080)"), "{f}");
+}
+
+#[test]
+fn corrupted_stream_of_one_id_faults_and_names_the_id() {
+    let mut law = ConstLaw::new([0.5, 0.5]);
+    let script = Script {
+        corrupt: Some((SensorId::PsdCamera, |k| k >= 25)),
+        ..Script::default()
+    };
+    let (r, tx, _) = run_with(script, &mut law, cfg(100));
+    let Outcome::Faulted(f) = r.outcome else {
+        panic!("expected a fault, got {:?}", r.outcome)
+    };
+    let fc = r.fault_cycle.unwrap();
+    assert!((25..30).contains(&fc), "fault at cycle {fc}");
+    assert!(f.to_string().contains("PsdCamera (0x0A0)"), "{f}");
+    assert_safe_stop(&tx, fc);
+    assert!(r.stats.e2e[SensorId::PsdCamera.index()].crc >= 1);
+}
+
+#[test]
+fn sporadic_e2e_errors_over_the_threshold_fault_as_e2e_errors() {
+    let mut law = ConstLaw::new([0.5, 0.5]);
+    let script = Script {
+        corrupt: Some((SensorId::ForceSensor, |k| k >= 10 && k % 2 == 0)),
+        ..Script::default()
+    };
+    let (r, tx, _) = run_with(script, &mut law, cfg(200));
+    let Outcome::Faulted(f) = r.outcome else {
+        panic!("expected a fault, got {:?}", r.outcome)
+    };
+    assert!(
+        matches!(
+            f,
+            Fault::E2eErrors {
+                id: SensorId::ForceSensor,
+                ..
+            }
+        ),
+        "{f:?}"
+    );
+    assert!(f.to_string().contains("ForceSensor (0x090)"), "{f}");
+    assert_safe_stop(&tx, r.fault_cycle.unwrap());
+}
+
+#[test]
+fn spoofed_torque_cmd_on_the_bus_faults() {
+    let mut law = ConstLaw::new([0.5, 0.5]);
+    let script = Script {
+        spoof_at: Some(40),
+        ..Script::default()
+    };
+    let (r, tx, _) = run_with(script, &mut law, cfg(100));
+    let Outcome::Faulted(f) = r.outcome else {
+        panic!("expected a fault, got {:?}", r.outcome)
+    };
+    assert_eq!(
+        f,
+        Fault::ForeignMaster {
+            id: wire::TORQUE_CMD_ID
+        }
+    );
+    // The foreign frame arrives after cycle 40's frames: seen in cycle 40 or at the start of 41.
+    let fc = r.fault_cycle.unwrap();
+    assert!(fc == 40 || fc == 41, "fault at {fc}");
+    assert_safe_stop(&tx, fc);
+    assert!(f.to_string().contains("another master"), "{f}");
+}
+
+#[test]
+fn ecu_fault_status_faults_and_names_the_code() {
+    let mut law = ConstLaw::new([0.5, 0.5]);
+    let script = Script {
+        ecu_fault_at: Some(20),
+        ..Script::default()
+    };
+    let (r, tx, _) = run_with(script, &mut law, cfg(100));
+    let Outcome::Faulted(f) = r.outcome else {
+        panic!("expected a fault, got {:?}", r.outcome)
+    };
+    // The status follows cycle 20's sensor frames, so it is read in cycle 20
+    // or drained at the start of cycle 21.
+    let fc = r.fault_cycle.unwrap();
+    assert!(fc == 20 || fc == 21, "fault at {fc}");
+    assert!(f.to_string().contains("CommandTimeout"), "{f}");
+    assert_safe_stop(&tx, fc);
+}
+
+#[test]
+fn bus_error_faults() {
+    let mut law = ConstLaw::new([0.5, 0.5]);
+    let script = Script {
+        bus_off_at: Some(15),
+        ..Script::default()
+    };
+    let (r, tx, _) = run_with(script, &mut law, cfg(100));
+    assert!(matches!(r.outcome, Outcome::Faulted(Fault::Bus(_))), "{:?}", r.outcome);
+    assert_safe_stop(&tx, r.fault_cycle.unwrap());
+}
+
+#[test]
+fn torque_over_limit_faults_and_is_never_sent() {
+    let mut law = ConstLaw::new([0.0, 50.0]);
+    let (r, tx, _) = run_with(Script::default(), &mut law, cfg(100));
+    let Outcome::Faulted(f) = r.outcome else {
+        panic!("expected a fault, got {:?}", r.outcome)
+    };
+    assert!(matches!(f, Fault::TorqueOverLimit { joint: 2, .. }), "{f:?}");
+    assert!(torques(&tx).iter().all(|t| !t.2), "no enabled TorqueCmd went out");
+    assert_safe_stop(&tx, r.fault_cycle.unwrap());
+}
+
+#[test]
+fn ecu_that_never_gets_ready_faults_after_the_timeout() {
+    let mut law = ConstLaw::new([0.5, 0.5]);
+    let script = Script {
+        never_ready: true,
+        ..Script::default()
+    };
+    let (r, tx, _) = run_with(script, &mut law, cfg(100));
+    assert!(
+        matches!(r.outcome, Outcome::Faulted(Fault::EcuNotReady { .. })),
+        "{:?}",
+        r.outcome
+    );
+    assert!(!tx.contains(&Tx::Cmd(Command::Enable as u8)));
+}
+
+#[test]
+fn dry_run_sends_no_torque_cmd_but_runs_and_records_the_law() {
+    let mut law = ConstLaw::new([1.0, 1.0]);
+    let c = LoopConfig {
+        dry_run: true,
+        ..cfg(50)
+    };
+    let (r, tx, sink) = run_with(Script::default(), &mut law, c);
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert!(tx.iter().all(|t| matches!(t, Tx::Sync(_))), "{tx:?}");
+    assert_eq!(tx.len(), 50);
+    assert_eq!(law.calls, 50);
+    assert_eq!(sink.states.len(), 50);
+    assert!(sink.states[10].state == State::Enabled);
+    assert_eq!(sink.states[10].output.tau, [1.0, 1.0]);
+    assert_eq!(sink.states[10].tau_applied, None);
+}
+
+#[test]
+fn stop_request_ends_the_run_and_disables() {
+    let flag = Arc::new(AtomicBool::new(false));
+    let mut law = ConstLaw::new([0.5, 0.5]);
+    law.stop_after = Some((20, flag.clone()));
+    let mut bus = FakeBus::new(Script::default());
+    let mut sink = VecSink::default();
+    let r = cycle::run(&mut bus, &mut law, &mut sink, limits(), &cfg(1000), &flag);
+    assert_eq!(r.outcome, Outcome::Stopped);
+    assert_eq!(r.stats.cycles, 20);
+    let tx = transcript(&bus.sent);
+    assert_eq!(tx.last(), Some(&Tx::Cmd(Command::Disable as u8)));
+}
+
+#[test]
+fn realtime_clock_runs_the_same_protocol() {
+    let mut law = ConstLaw::new([0.5, 0.5]);
+    let c = LoopConfig {
+        clock: cycle::ClockMode::Realtime,
+        ..cfg(25)
+    };
+    let (r, tx, _) = run_with(Script::default(), &mut law, c);
+    assert_eq!(r.outcome, Outcome::Completed);
+    // On a loaded machine whole periods may be skipped; every cycle run still
+    // has its Sync and its TorqueCmd with the matching counter.
+    let t = torques(&tx);
+    assert_eq!(t.len() as u64, r.stats.cycles);
+    assert_eq!(r.stats.cycles + r.stats.skipped_periods, 25);
+    assert!(t.iter().all(|&(k, c, _, _)| c as u32 == k % 16));
+    assert_eq!(r.stats.jitter.count(), r.stats.cycles - 1);
+}
