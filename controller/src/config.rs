@@ -1,1 +1,438 @@
+//! The controller's view of the experiment file.
+//!
+//! ```toml
+//! [experiment]          # shared: name, duration_s, rate_hz
+//! [controller.law]      # the control law's parameters (gains, regions, target)
+//! [controller.safety]   # limits the safety state machine enforces
+//! [controller.camera]   # the controller's estimate of the camera (k, phi, offset)
+//! [controller.arm]      # the controller's estimate of the arm (ArmParams)
+//! [controller.cycle]    # collect deadline, lockstep timeout, realtime priority
+//! [plant] [camera] [sensors] [person]   # the simulated ECU's: accepted, not read
+//! ```
+//!
+//! Unknown keys and sections are refused (`deny_unknown_fields`); every error
+//! names the file and the dotted key. Everything under `[controller]` has a
+//! default, so a file with only `[experiment]` runs with default limits.
 
+use crate::cycle::{ClockMode, LoopConfig};
+use crate::safety::SafetyLimits;
+use serde::{Deserialize, Serialize};
+use srx_driver::experiment::{self, ConfigError, ExperimentSection, OtherSection};
+use srx_driver::model::{ArmParams, Camera};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// The law's parameters.
+///
+/// TODO(law): placeholder until branch `law` lands its parameter struct; then
+/// this becomes `crate::law::<Params>` (with `deny_unknown_fields`), so that
+/// typos under `[controller.law]` are refused like everywhere else. Until then
+/// the table is accepted as it is.
+pub type LawParams = toml::Table;
+
+/// The whole experiment file as the controller reads it.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentFile {
+    /// Shared with the simulated ECU.
+    pub experiment: ExperimentSection,
+    /// The controller's own section.
+    #[serde(default)]
+    pub controller: ControllerSection,
+    /// The simulated ECU's (not read here).
+    #[serde(default)]
+    pub plant: OtherSection,
+    /// The simulated ECU's true camera (not read here).
+    #[serde(default)]
+    pub camera: OtherSection,
+    /// The simulated ECU's sensors (not read here).
+    #[serde(default)]
+    pub sensors: OtherSection,
+    /// The simulated person (not read here).
+    #[serde(default)]
+    pub person: OtherSection,
+}
+
+/// `[controller]`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerSection {
+    /// `[controller.law]`.
+    pub law: LawParams,
+    /// `[controller.safety]`.
+    pub safety: SafetySection,
+    /// `[controller.camera]`: the controller's estimate of the camera mapping.
+    pub camera: Camera,
+    /// `[controller.arm]`: the controller's estimate of the arm.
+    pub arm: ArmParams,
+    /// `[controller.cycle]`.
+    pub cycle: CycleSection,
+}
+
+/// `[controller.safety]`: what the safety state machine enforces.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetySection {
+    /// Largest |tau| per joint [N m]; a larger command is a fault (never clamped).
+    pub torque_max_nm: [f64; 2],
+    /// Joint lower limits [rad].
+    pub q_min_rad: [f64; 2],
+    /// Joint upper limits [rad].
+    pub q_max_rad: [f64; 2],
+    /// Largest |qdot| per joint [rad/s].
+    pub qd_max_rad_s: [f64; 2],
+    /// Largest force component from the force sensor [N].
+    pub force_max_n: f64,
+    /// A sensor id missing this many consecutive periods is a fault.
+    pub missing_frame_periods: u32,
+    /// Window for counting E2E errors per id [periods], 1..=128.
+    pub e2e_window_periods: u32,
+    /// More E2E errors than this of one id within the window is a fault.
+    pub e2e_max_errors: u32,
+    /// No EcuStatus (sent at 10 Hz) for this long while armed is a fault [s].
+    pub status_timeout_s: f64,
+    /// Longest wait for the ECU to report Ready [s].
+    pub ready_timeout_s: f64,
+    /// Longest wait for the ECU to report Enabled after Enable [s].
+    pub enable_timeout_s: f64,
+}
+
+impl Default for SafetySection {
+    fn default() -> Self {
+        let l = SafetyLimits::default();
+        SafetySection {
+            torque_max_nm: l.torque_max,
+            q_min_rad: l.q_min,
+            q_max_rad: l.q_max,
+            qd_max_rad_s: l.qd_max,
+            force_max_n: l.force_max,
+            missing_frame_periods: l.missing_frame_periods,
+            e2e_window_periods: l.e2e_window_periods,
+            e2e_max_errors: l.e2e_max_errors,
+            status_timeout_s: 0.5,
+            ready_timeout_s: 5.0,
+            enable_timeout_s: 1.0,
+        }
+    }
+}
+
+/// `[controller.cycle]`: how the period loop runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CycleSection {
+    /// Realtime clock: stop collecting sensor frames this fraction of the
+    /// period after its start (0.05..=0.95).
+    pub deadline_fraction: f64,
+    /// Lockstep clock: stop collecting after this much wall time [ms].
+    pub lockstep_timeout_ms: f64,
+    /// Realtime clock: SCHED_FIFO priority of the loop thread (1..=99); none: normal scheduling.
+    pub realtime_priority: Option<i32>,
+    /// Realtime clock: lock all memory (mlockall).
+    pub lock_memory: bool,
+    /// End the run at the first fault (else keep cycling with zero torque).
+    pub stop_on_fault: bool,
+}
+
+impl Default for CycleSection {
+    fn default() -> Self {
+        CycleSection {
+            deadline_fraction: 0.6,
+            lockstep_timeout_ms: 200.0,
+            realtime_priority: None,
+            lock_memory: false,
+            stop_on_fault: true,
+        }
+    }
+}
+
+/// A loaded, checked controller configuration.
+#[derive(Clone, Debug)]
+pub struct ControllerConfig {
+    /// The file it came from.
+    pub file: PathBuf,
+    /// `[experiment]`.
+    pub experiment: ExperimentSection,
+    /// `[controller]`.
+    pub controller: ControllerSection,
+    /// One line per thing that is allowed but unwise (Theorem 1 not met, ...).
+    pub warnings: Vec<String>,
+}
+
+impl ControllerConfig {
+    /// Read, parse and check an experiment file.
+    pub fn load(file: &Path) -> Result<Self, ConfigError> {
+        let f: ExperimentFile = experiment::load(file)?;
+        Self::from_file(f, file)
+    }
+
+    /// Parse and check experiment text; `file` names the source in errors.
+    pub fn parse(text: &str, file: &Path) -> Result<Self, ConfigError> {
+        let f: ExperimentFile = experiment::parse(text, file)?;
+        Self::from_file(f, file)
+    }
+
+    fn from_file(f: ExperimentFile, file: &Path) -> Result<Self, ConfigError> {
+        f.experiment.validate(file)?;
+        validate(&f.controller, file)?;
+        let warnings = warnings(&f.controller);
+        Ok(ControllerConfig {
+            file: file.to_path_buf(),
+            experiment: f.experiment,
+            controller: f.controller,
+            warnings,
+        })
+    }
+
+    /// The period T [s].
+    pub fn period_s(&self) -> f64 {
+        self.experiment.period_s()
+    }
+
+    /// The safety limits, with times converted to periods at the experiment's rate.
+    pub fn safety_limits(&self) -> SafetyLimits {
+        let s = &self.controller.safety;
+        let rate = self.experiment.rate_hz;
+        let periods = |t: f64| ((t * rate).ceil() as u64).clamp(1, u32::MAX as u64) as u32;
+        SafetyLimits {
+            torque_max: s.torque_max_nm,
+            q_min: s.q_min_rad,
+            q_max: s.q_max_rad,
+            qd_max: s.qd_max_rad_s,
+            force_max: s.force_max_n,
+            missing_frame_periods: s.missing_frame_periods,
+            e2e_window_periods: s.e2e_window_periods,
+            e2e_max_errors: s.e2e_max_errors,
+            status_timeout_periods: periods(s.status_timeout_s),
+            ready_timeout_periods: periods(s.ready_timeout_s),
+            enable_timeout_periods: periods(s.enable_timeout_s),
+        }
+    }
+
+    /// The loop settings for a run of the experiment's duration.
+    pub fn loop_config(&self, clock: ClockMode, dry_run: bool) -> LoopConfig {
+        let c = &self.controller.cycle;
+        LoopConfig {
+            clock,
+            deadline_fraction: c.deadline_fraction,
+            lockstep_timeout: Duration::from_secs_f64(c.lockstep_timeout_ms / 1000.0),
+            dry_run,
+            stop_on_fault: c.stop_on_fault,
+            ..LoopConfig::new(self.experiment.rate_hz, self.experiment.duration_s)
+        }
+    }
+}
+
+fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
+    let bad = |key: &str, why: &str| Err(ConfigError::invalid(file, key, why));
+    let s = &c.safety;
+    for (j, &t) in s.torque_max_nm.iter().enumerate() {
+        if !(t.is_finite() && t > 0.0 && t <= crate::wire::TORQUE_CMD_MAX) {
+            return bad(
+                "controller.safety.torque_max_nm",
+                &format!(
+                    "joint {}: must be > 0 and at most {} N m (the TorqueCmd range)",
+                    j + 1,
+                    crate::wire::TORQUE_CMD_MAX
+                ),
+            );
+        }
+    }
+    for j in 0..2 {
+        let (lo, hi) = (s.q_min_rad[j], s.q_max_rad[j]);
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return bad(
+                "controller.safety.q_min_rad",
+                &format!("joint {}: must be finite and below controller.safety.q_max_rad", j + 1),
+            );
+        }
+        if !(s.qd_max_rad_s[j].is_finite() && s.qd_max_rad_s[j] > 0.0) {
+            return bad("controller.safety.qd_max_rad_s", "must be positive");
+        }
+    }
+    if !(s.force_max_n.is_finite() && s.force_max_n > 0.0) {
+        return bad("controller.safety.force_max_n", "must be positive");
+    }
+    if s.missing_frame_periods == 0 {
+        return bad("controller.safety.missing_frame_periods", "must be at least 1");
+    }
+    if !(1..=128).contains(&s.e2e_window_periods) {
+        return bad("controller.safety.e2e_window_periods", "must be between 1 and 128");
+    }
+    if s.e2e_max_errors >= s.e2e_window_periods {
+        return bad(
+            "controller.safety.e2e_max_errors",
+            "must be below controller.safety.e2e_window_periods (else it never trips)",
+        );
+    }
+    for (key, v) in [
+        ("controller.safety.status_timeout_s", s.status_timeout_s),
+        ("controller.safety.ready_timeout_s", s.ready_timeout_s),
+        ("controller.safety.enable_timeout_s", s.enable_timeout_s),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return bad(key, "must be a positive number of seconds");
+        }
+    }
+    let cy = &c.cycle;
+    if !(0.05..=0.95).contains(&cy.deadline_fraction) {
+        return bad("controller.cycle.deadline_fraction", "must be between 0.05 and 0.95");
+    }
+    if !(cy.lockstep_timeout_ms.is_finite() && cy.lockstep_timeout_ms > 0.0) {
+        return bad(
+            "controller.cycle.lockstep_timeout_ms",
+            "must be a positive number of milliseconds",
+        );
+    }
+    if let Some(p) = cy.realtime_priority {
+        if !(1..=99).contains(&p) {
+            return bad("controller.cycle.realtime_priority", "must be between 1 and 99");
+        }
+    }
+    if !(c.camera.k.is_finite() && c.camera.k > 0.0) {
+        return bad("controller.camera.k", "must be positive (V/m)");
+    }
+    let a = &c.arm;
+    for (key, v) in [("controller.arm.l1", a.l1), ("controller.arm.l2", a.l2)] {
+        if !(v.is_finite() && v > 0.0) {
+            return bad(key, "must be a positive length in metres");
+        }
+    }
+    Ok(())
+}
+
+/// Theorem 1 (19): s stays bounded when 1/gamma^2 = 2 lambda_min(K_s) - 1 > 0,
+/// i.e. lambda_min(K_s) > 1/2. For a diagonal K_s, lambda_min is its smallest
+/// entry. Returns one line naming the gain when the condition is not met.
+pub fn theorem1_warning(key: &str, ks_diag: &[f64]) -> Option<String> {
+    let min = ks_diag.iter().copied().fold(f64::INFINITY, f64::min);
+    let margin = 2.0 * min - 1.0;
+    (margin.is_nan() || margin <= 0.0).then(|| {
+        format!(
+            "warning: {key} = {ks_diag:?} does not satisfy Theorem 1 (19): 2 lambda_min(K_s) - 1 = {:.3} <= 0, so the sliding vector s is not guaranteed bounded under human force and disturbance; raise the smallest gain above 0.5",
+            margin
+        )
+    })
+}
+
+fn warnings(c: &ControllerSection) -> Vec<String> {
+    let mut out = Vec::new();
+    // TODO(law): read K_s from the law's parameter struct once it lands.
+    for name in ["k_s", "ks"] {
+        if let Some(v) = c.law.get(name).and_then(|v| v.as_array()) {
+            let ks: Vec<f64> = v
+                .iter()
+                .filter_map(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)))
+                .collect();
+            if ks.len() == v.len() && !ks.is_empty() {
+                out.extend(theorem1_warning(&format!("controller.law.{name}"), &ks));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MIN: &str = "[experiment]\nname = \"t\"\nduration_s = 2.0\nrate_hz = 500.0\n";
+
+    fn parse(extra: &str) -> Result<ControllerConfig, String> {
+        ControllerConfig::parse(&format!("{MIN}{extra}"), Path::new("exp.toml")).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn minimal_file_gets_defaults_and_other_sections_are_accepted() {
+        let c = parse("[plant]\nmass = 3\n[camera]\nk = 1\n[sensors]\n[person]\nx = 1\n").unwrap();
+        assert_eq!(c.controller, ControllerSection::default());
+        let l = c.loop_config(ClockMode::Lockstep, false);
+        assert_eq!(l.cycles, 1000);
+        assert_eq!(l.period, Duration::from_millis(2));
+        assert_eq!(c.safety_limits().status_timeout_periods, 250);
+        assert!(c.warnings.is_empty());
+    }
+
+    #[test]
+    fn sections_parse_into_limits() {
+        let c = parse(
+            "[controller.safety]\ntorque_max_nm = [5.0, 2.5]\nmissing_frame_periods = 4\nready_timeout_s = 1.0\n\
+             [controller.arm]\nl1 = 0.4\n[controller.camera]\nk = 10.0\n[controller.cycle]\ndeadline_fraction = 0.5\n",
+        )
+        .unwrap();
+        let l = c.safety_limits();
+        assert_eq!(l.torque_max, [5.0, 2.5]);
+        assert_eq!(l.missing_frame_periods, 4);
+        assert_eq!(l.ready_timeout_periods, 500);
+        assert_eq!(c.controller.arm.l1, 0.4);
+        assert_eq!(c.controller.camera.k, 10.0);
+        assert_eq!(c.loop_config(ClockMode::Realtime, true).deadline_fraction, 0.5);
+    }
+
+    #[test]
+    fn unknown_keys_are_refused_with_file_and_key() {
+        for (extra, key) in [
+            ("[controller.safety]\ntorque_max = 3.0\n", "torque_max"),
+            ("[controller.cycle]\nrate = 3\n", "rate"),
+            ("[controller]\ngains = 3\n", "gains"),
+            ("[controler]\n", "controler"),
+        ] {
+            let e = parse(extra).unwrap_err();
+            assert!(e.starts_with("exp.toml:"), "{e}");
+            assert!(e.contains(key), "{e}");
+        }
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        for (extra, key) in [
+            (
+                "[controller.safety]\ntorque_max_nm = [500.0, 1.0]\n",
+                "controller.safety.torque_max_nm",
+            ),
+            (
+                "[controller.safety]\nq_min_rad = [1.0, 0.0]\nq_max_rad = [0.0, 1.0]\n",
+                "controller.safety.q_min_rad",
+            ),
+            (
+                "[controller.safety]\ne2e_window_periods = 500\n",
+                "controller.safety.e2e_window_periods",
+            ),
+            (
+                "[controller.cycle]\ndeadline_fraction = 1.5\n",
+                "controller.cycle.deadline_fraction",
+            ),
+            (
+                "[controller.cycle]\nrealtime_priority = 0\n",
+                "controller.cycle.realtime_priority",
+            ),
+            ("[controller.camera]\nk = 0.0\n", "controller.camera.k"),
+        ] {
+            let e = parse(extra).unwrap_err();
+            assert!(e.contains("exp.toml") && e.contains(key), "{e}");
+        }
+        let e = ControllerConfig::parse("[experiment]\nname = \"x\"\nduration_s = -1.0\n", Path::new("e.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("experiment.duration_s"), "{e}");
+    }
+
+    #[test]
+    fn missing_file_names_the_file() {
+        let e = ControllerConfig::load(Path::new("/nonexistent/exp.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/nonexistent/exp.toml"), "{e}");
+    }
+
+    #[test]
+    fn theorem1_warning_names_the_gain() {
+        // The paper's own experiment uses K_s = diag(0.05, 0.05).
+        let c = parse("[controller.law]\nk_s = [0.05, 0.05]\n").unwrap();
+        assert_eq!(c.warnings.len(), 1);
+        let w = &c.warnings[0];
+        assert!(w.contains("controller.law.k_s") && w.contains("Theorem 1"), "{w}");
+        assert!(!w.contains('\n'));
+        assert!(theorem1_warning("k", &[0.6, 2.0]).is_none());
+        assert!(theorem1_warning("k", &[0.5, 2.0]).is_some());
+    }
+}

@@ -11,12 +11,14 @@
 //!   with a realtime or a lockstep clock, handing records to a [`cycle::RecordSink`].
 //! - [`stats`]: per-run timing and E2E statistics in fixed-size histograms.
 //! - [`rt`]: the monotonic clock, absolute-deadline sleeps, SCHED_FIFO and mlockall.
+//! - [`runner`]: a run of one experiment on a dedicated loop thread (what the binary and the demo call).
 //! - [`config`]: the controller's view of the experiment file.
 
 pub mod config;
 pub mod cycle;
 pub mod law;
 pub mod rt;
+pub mod runner;
 pub mod safety;
 pub mod stats;
 pub mod wire;

@@ -1,11 +1,185 @@
 //! `srx-controller`: the controller process.
-use clap::Parser;
+//!
+//! `srx-controller run --bus socketcan:vcan0 --experiment FILE [--clock lockstep|realtime]
+//! [--record DIR] [--dry-run]`: the ECU (`srx-sim-ecu` or a real arm) is on the
+//! bus already; the controller sends Sync from the first cycle, waits for
+//! EcuStatus Ready and fresh sensor frames, sends ControllerCmd Enable, arms,
+//! runs the experiment's duration, disables the arm and exits 0. A fault exits
+//! 3 with the reason; bad input (experiment file, bus) exits 1 with one line.
+//! SIGINT/SIGTERM stop the run cleanly (the arm is disabled), exit 0.
+//! Logs go to stderr, filtered by RUST_LOG (default `info`).
+
+use clap::{Parser, Subcommand, ValueEnum};
+use srx_controller::config::ControllerConfig;
+use srx_controller::cycle::{ClockMode, ControlLaw, NullSink, Outcome, RecordSink, ZeroLaw};
+use srx_controller::runner::{self, RunSpec};
+use srx_driver::bus::Bus;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+/// Exit code of a run that ended in a fault.
+const EXIT_FAULT: u8 = 3;
 
 /// The human-guided manipulation controller for the SRX-4CH arm over CAN.
 #[derive(Parser)]
 #[command(version, about)]
-struct Cli {}
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
 
-fn main() {
-    let _ = Cli::parse();
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run one experiment against the ECU on the bus.
+    Run(RunArgs),
+    /// Run the embedded demo (controller and simulated ECU on a memory bus). Not yet available.
+    Demo {
+        /// Output folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Re-run the controller offline over a recorded bus log. Not yet available.
+    Replay {
+        /// Arguments (not yet defined).
+        #[arg(trailing_var_arg = true)]
+        args: Vec<String>,
+    },
+}
+
+#[derive(clap::Args)]
+struct RunArgs {
+    /// The bus: socketcan:IFACE (vcan0, can0).
+    #[arg(long)]
+    bus: String,
+    /// The experiment file (TOML): [experiment] and [controller] are read.
+    #[arg(long)]
+    experiment: PathBuf,
+    /// How cycles are paced.
+    #[arg(long, value_enum, default_value_t = Clock::Realtime)]
+    clock: Clock,
+    /// Record every frame and every cycle into this folder (MCAP and candump).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Compute and record everything, but never send TorqueCmd or ControllerCmd.
+    #[arg(long)]
+    dry_run: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Clock {
+    /// Send the next Sync as soon as the command is out (simulated ECU).
+    Lockstep,
+    /// Absolute period boundaries on the monotonic clock (real arm, realtime sim).
+    Realtime,
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Cmd::Run(a) => run(a),
+        Cmd::Demo { .. } => Err("`demo` is not available yet (TODO: the integrator wires it); use `run`".to_string()),
+        Cmd::Replay { .. } => Err("`replay` is not available yet (TODO: the integrator wires it)".to_string()),
+    };
+    match result {
+        Ok(code) => code,
+        Err(msg) => {
+            eprintln!("srx-controller: error: {msg}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn open_bus(addr: &str) -> Result<Box<dyn Bus>, String> {
+    match addr.split_once(':') {
+        Some(("socketcan", iface)) if !iface.is_empty() => {
+            // TODO(bus): srx_driver::bus::socketcan::SocketCanBus::open(iface), once branch bus lands.
+            Err(format!(
+                "--bus {addr}: the SocketCAN transport is not in this build yet (TODO: branch bus)"
+            ))
+        }
+        Some(("mem", _)) => Err(format!(
+            "--bus {addr}: a memory bus exists only inside one process; use socketcan:IFACE here"
+        )),
+        _ => Err(format!(
+            "--bus {addr}: not a bus address (expected socketcan:IFACE, e.g. socketcan:vcan0)"
+        )),
+    }
+}
+
+fn open_sink(record: Option<&PathBuf>) -> Result<Box<dyn RecordSink>, String> {
+    match record {
+        None => Ok(Box::new(NullSink)),
+        // TODO(rec): the bounded-queue MCAP/candump recorder, once branch rec lands.
+        Some(dir) => Err(format!(
+            "--record {}: recording is not in this build yet (TODO: branch rec); run without --record",
+            dir.display()
+        )),
+    }
+}
+
+fn make_law(_cfg: &ControllerConfig) -> Box<dyn ControlLaw> {
+    // TODO(law): the region-based adaptive law from controller/src/law, once branch law lands.
+    tracing::warn!("the control law is not wired in this build yet: commanding zero torque (passive arm)");
+    Box::new(ZeroLaw)
+}
+
+fn run(a: RunArgs) -> Result<ExitCode, String> {
+    let cfg = ControllerConfig::load(&a.experiment).map_err(|e| e.to_string())?;
+    for w in &cfg.warnings {
+        eprintln!("srx-controller: {w}");
+    }
+    let sink = open_sink(a.record.as_ref())?;
+    let bus = open_bus(&a.bus)?;
+    let law = make_law(&cfg);
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone())
+            .map_err(|e| format!("cannot install the signal handler: {e}"))?;
+    }
+    let clock = match a.clock {
+        Clock::Lockstep => ClockMode::Lockstep,
+        Clock::Realtime => ClockMode::Realtime,
+    };
+    let spec = RunSpec::new(&cfg, clock, a.dry_run);
+    tracing::info!(
+        experiment = %cfg.experiment.name,
+        bus = %a.bus,
+        cycles = spec.loop_cfg.cycles,
+        rate_hz = cfg.experiment.rate_hz,
+        dry_run = a.dry_run,
+        "starting"
+    );
+    let result = runner::spawn(spec, bus, law, sink, stop)
+        .and_then(|h| h.join())
+        .map_err(|e| e.to_string())?;
+    println!("{}", result.stats);
+    match result.outcome {
+        Outcome::Completed => {
+            println!("run completed: {} cycles", result.stats.cycles);
+            Ok(ExitCode::SUCCESS)
+        }
+        Outcome::Stopped => {
+            println!(
+                "run stopped by signal after {} cycles; arm disabled",
+                result.stats.cycles
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Outcome::Faulted(f) => {
+            eprintln!(
+                "srx-controller: fault at cycle {}: {f}; torque zeroed and arm disabled",
+                result.fault_cycle.unwrap_or(result.last_cycle)
+            );
+            Ok(ExitCode::from(EXIT_FAULT))
+        }
+    }
 }
