@@ -1,1 +1,662 @@
-//! (being written)
+//! The run-time DBC database: load any DBC file (parsed with can-dbc 10),
+//! look messages up by id and decode frames into named signal values and
+//! value-table labels, with the same [`codec`](crate::codec) the generated
+//! types use. `build.rs` loads `dbc/srx4ch.dbc` through this same module, so the
+//! generated code and the run-time decoder cannot disagree on a layout.
+//!
+//! - [`Database::parse`] / [`Database::from_file`]: load and validate (every
+//!   signal inside its payload, no overlapping bits, lengths 1..=64, float
+//!   signals 32/64 bits, no duplicate ids or names). Errors name line and column.
+//! - [`Database::message`]: the [`MessageDef`] of an id (`None` if unknown).
+//! - [`Database::decode`]: a frame to a [`Decoded`] view that yields
+//!   [`SignalValue`]s lazily: no allocation per frame.
+
+use crate::codec::{ByteOrder, SignalSpec, ValueType};
+use crate::frame::Frame;
+use std::collections::HashMap;
+use std::fmt;
+use std::path::Path;
+
+/// How a signal takes part in multiplexing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Multiplex {
+    /// Always present.
+    Plain,
+    /// The multiplexer switch (`M`).
+    Multiplexor,
+    /// Present when the switch has this value (`mN`).
+    Multiplexed(u64),
+}
+
+/// One signal of a message.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SignalDef {
+    /// Name as in the DBC.
+    pub name: String,
+    /// Bit layout, scaling and range, for [`crate::codec`].
+    pub spec: SignalSpec,
+    /// Unit string (may be empty).
+    pub unit: String,
+    /// Value table (`VAL_`), sorted by raw value.
+    pub values: Vec<(i64, String)>,
+    /// Multiplexing role.
+    pub multiplex: Multiplex,
+    /// Receiving nodes.
+    pub receivers: Vec<String>,
+    /// `CM_ SG_` comment.
+    pub comment: Option<String>,
+    /// 1-based line of the `SG_` definition in the DBC text.
+    pub line: usize,
+}
+
+impl SignalDef {
+    /// The value-table label of a raw value (`raw` as the signal's signedness reads it).
+    pub fn label(&self, raw: i64) -> Option<&str> {
+        self.values
+            .binary_search_by_key(&raw, |(v, _)| *v)
+            .ok()
+            .map(|i| self.values[i].1.as_str())
+    }
+}
+
+/// One message (frame layout) of the database.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MessageDef {
+    /// Bare identifier (no flag bits).
+    pub id: u32,
+    /// 29-bit identifier.
+    pub extended: bool,
+    /// Name as in the DBC.
+    pub name: String,
+    /// Payload length in bytes (the DBC's DLC).
+    pub size: usize,
+    /// Transmitting node.
+    pub transmitter: Option<String>,
+    /// `GenMsgCycleTime` (message attribute or its default); `None` if 0 or absent.
+    pub cycle_time_ms: Option<u32>,
+    /// Signals in DBC order.
+    pub signals: Vec<SignalDef>,
+    /// `CM_ BO_` comment.
+    pub comment: Option<String>,
+    /// 1-based line of the `BO_` definition.
+    pub line: usize,
+}
+
+impl MessageDef {
+    /// A signal by name.
+    pub fn signal(&self, name: &str) -> Option<&SignalDef> {
+        self.signals.iter().find(|s| s.name == name)
+    }
+}
+
+/// A DBC file that does not load.
+#[derive(Debug, thiserror::Error)]
+pub enum DbcError {
+    /// The file could not be read.
+    #[error("{path}: cannot read the DBC file: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Syntax error, or a definition the database refuses, at a place in the text.
+    #[error("{}{line}:{column}: {message}", .path.as_deref().map(|p| format!("{p}:")).unwrap_or_default())]
+    At {
+        /// The file, when loaded from one.
+        path: Option<String>,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// What is wrong and what to do.
+        message: String,
+    },
+}
+
+impl DbcError {
+    /// Line and column (1-based) of the problem, if it has a place.
+    pub fn line_col(&self) -> Option<(usize, usize)> {
+        match self {
+            DbcError::At { line, column, .. } => Some((*line, *column)),
+            DbcError::Io { .. } => None,
+        }
+    }
+}
+
+/// A frame the database cannot decode.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum FrameDecodeError {
+    /// The frame's length differs from the DBC's DLC for its id.
+    #[error("frame 0x{id:X} ({name}) has {got} data bytes, the DBC says {expected}")]
+    WrongLength {
+        id: u32,
+        name: String,
+        expected: usize,
+        got: usize,
+    },
+    /// A remote or error frame carries no signals.
+    #[error("frame 0x{id:X} is not a data frame")]
+    NotData { id: u32 },
+}
+
+/// A loaded, validated DBC.
+#[derive(Clone, Debug)]
+pub struct Database {
+    messages: Vec<MessageDef>,
+    /// Index+1 into `messages` for standard ids (0: unknown).
+    standard: Vec<u16>,
+    extended: HashMap<u32, usize>,
+    /// `BA_ "Baudrate"` of the database, if given.
+    pub baudrate: Option<u64>,
+}
+
+/// Result of looking a frame up: a decoded view, or an id the DBC does not define.
+#[derive(Clone, Copy, Debug)]
+pub enum Lookup<'db, 'd> {
+    /// The id is defined; signals decode lazily from the view.
+    Known(Decoded<'db, 'd>),
+    /// The DBC has no message with this id (not an error: logs carry foreign frames).
+    Unknown,
+}
+
+/// A frame matched to its message; iterate [`signals`](Decoded::signals) to decode.
+#[derive(Clone, Copy, Debug)]
+pub struct Decoded<'db, 'd> {
+    /// The message definition.
+    pub message: &'db MessageDef,
+    /// The payload (length already checked).
+    pub data: &'d [u8],
+}
+
+/// One decoded signal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SignalValue<'db> {
+    /// The definition (name, unit, spec).
+    pub def: &'db SignalDef,
+    /// Raw bits.
+    pub raw: u64,
+    /// Physical value.
+    pub value: f64,
+    /// Value-table label of the raw value, if any.
+    pub label: Option<&'db str>,
+}
+
+impl<'db> SignalValue<'db> {
+    /// Signal name.
+    pub fn name(&self) -> &'db str {
+        &self.def.name
+    }
+}
+
+impl<'db, 'd> Decoded<'db, 'd> {
+    /// Message name.
+    pub fn name(&self) -> &'db str {
+        &self.message.name
+    }
+
+    /// Decodes the signals present in this frame (multiplexed signals only
+    /// when the switch selects them), in DBC order, without allocating.
+    pub fn signals(&self) -> impl Iterator<Item = SignalValue<'db>> + 'd
+    where
+        'db: 'd,
+    {
+        let data = self.data;
+        let switch = self
+            .message
+            .signals
+            .iter()
+            .find(|s| s.multiplex == Multiplex::Multiplexor)
+            .map(|s| s.spec.extract(data));
+        self.message.signals.iter().filter_map(move |def| {
+            if let Multiplex::Multiplexed(v) = def.multiplex
+                && switch != Some(v)
+            {
+                return None;
+            }
+            let raw = def.spec.extract(data);
+            let label = if def.values.is_empty() {
+                None
+            } else {
+                def.label(def.spec.raw_to_i64(raw))
+            };
+            Some(SignalValue {
+                def,
+                raw,
+                value: def.spec.raw_to_physical(raw),
+                label,
+            })
+        })
+    }
+}
+
+impl Database {
+    /// Loads a DBC file (UTF-8, or Windows-1252 as Vector tools write it).
+    pub fn from_file(path: impl AsRef<Path>) -> Result<Self, DbcError> {
+        let path = path.as_ref();
+        let shown = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|source| DbcError::Io {
+            path: shown.clone(),
+            source,
+        })?;
+        let text = match String::from_utf8(bytes) {
+            Ok(t) => t,
+            Err(e) => cp1252(e.as_bytes()),
+        };
+        Self::parse(&text).map_err(|e| match e {
+            DbcError::At {
+                line, column, message, ..
+            } => DbcError::At {
+                path: Some(shown),
+                line,
+                column,
+                message,
+            },
+            other => other,
+        })
+    }
+
+    /// Parses and validates DBC text.
+    pub fn parse(text: &str) -> Result<Self, DbcError> {
+        let dbc = can_dbc::Dbc::try_from(text).map_err(|e| parse_error(text, &e))?;
+        let mut messages = Vec::with_capacity(dbc.messages.len());
+        for m in &dbc.messages {
+            messages.push(message_def(text, &dbc, m)?);
+        }
+        let mut standard = vec![0u16; 0x800];
+        let mut extended = HashMap::new();
+        for (i, m) in messages.iter().enumerate() {
+            let dup = if m.extended {
+                extended.insert(m.id, i).is_some()
+            } else {
+                let slot = &mut standard[m.id as usize];
+                let dup = *slot != 0;
+                *slot = (i + 1) as u16;
+                dup
+            };
+            if dup {
+                return Err(at(
+                    m.line,
+                    1,
+                    format!("message id {} ({}) is defined twice", m.id, m.name),
+                ));
+            }
+        }
+        let baudrate = dbc
+            .attribute_values_database
+            .iter()
+            .find(|a| a.name == "Baudrate")
+            .and_then(|a| attr_u64(&a.value));
+        Ok(Database {
+            messages,
+            standard,
+            extended,
+            baudrate,
+        })
+    }
+
+    /// All messages in DBC order.
+    pub fn messages(&self) -> &[MessageDef] {
+        &self.messages
+    }
+
+    /// The message with this id, if the DBC defines it.
+    #[inline]
+    pub fn message(&self, id: u32, extended: bool) -> Option<&MessageDef> {
+        if extended {
+            self.extended.get(&id).map(|&i| &self.messages[i])
+        } else {
+            match self.standard.get(id as usize) {
+                Some(&i) if i != 0 => self.messages.get(i as usize - 1),
+                _ => None,
+            }
+        }
+    }
+
+    /// A message by name.
+    pub fn message_by_name(&self, name: &str) -> Option<&MessageDef> {
+        self.messages.iter().find(|m| m.name == name)
+    }
+
+    /// Matches a frame to its message and checks its length. An unknown id is
+    /// [`Lookup::Unknown`], a wrong length a [`FrameDecodeError::WrongLength`].
+    #[inline]
+    pub fn decode<'db, 'd>(&'db self, frame: &'d Frame) -> Result<Lookup<'db, 'd>, FrameDecodeError> {
+        if !frame.is_data() {
+            return Err(FrameDecodeError::NotData { id: frame.id });
+        }
+        self.decode_data(frame.id, frame.extended, frame.data())
+    }
+
+    /// Like [`decode`](Self::decode), from id and payload.
+    #[inline]
+    pub fn decode_data<'db, 'd>(
+        &'db self,
+        id: u32,
+        extended: bool,
+        data: &'d [u8],
+    ) -> Result<Lookup<'db, 'd>, FrameDecodeError> {
+        let Some(message) = self.message(id, extended) else {
+            return Ok(Lookup::Unknown);
+        };
+        if data.len() != message.size {
+            return Err(FrameDecodeError::WrongLength {
+                id,
+                name: message.name.clone(),
+                expected: message.size,
+                got: data.len(),
+            });
+        }
+        Ok(Lookup::Known(Decoded { message, data }))
+    }
+}
+
+fn at(line: usize, column: usize, message: String) -> DbcError {
+    DbcError::At {
+        path: None,
+        line,
+        column,
+        message,
+    }
+}
+
+/// Windows-1252 to UTF-8 (each byte maps to one char).
+fn cp1252(bytes: &[u8]) -> String {
+    can_dbc::decode_cp1252(bytes)
+        .map(|c| c.into_owned())
+        .unwrap_or_else(|| bytes.iter().map(|&b| b as char).collect())
+}
+
+/// Line and column (1-based) of byte offset `pos` in `text`.
+pub fn line_col_of_offset(text: &str, pos: usize) -> (usize, usize) {
+    let pos = pos.min(text.len());
+    let before = &text.as_bytes()[..pos];
+    let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+    let line_start = before.iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
+    let column = String::from_utf8_lossy(&before[line_start..]).chars().count() + 1;
+    (line, column)
+}
+
+/// Line and column of the part of `text` that a parser left unconsumed
+/// (`remaining` must be a suffix of `text`).
+pub fn line_col_of_remaining(text: &str, remaining: &str) -> (usize, usize) {
+    line_col_of_offset(text, text.len().saturating_sub(remaining.len()))
+}
+
+fn parse_error(text: &str, e: &can_dbc::DbcError) -> DbcError {
+    match e {
+        can_dbc::DbcError::Pest(pe) => {
+            let pos = match pe.location {
+                pest::error::InputLocation::Pos(p) => p,
+                pest::error::InputLocation::Span((p, _)) => p,
+            };
+            let (line, column) = line_col_of_offset(text, pos);
+            let got = text[pos.min(text.len())..].lines().next().unwrap_or("").trim();
+            let expected = match &pe.variant {
+                pest::error::ErrorVariant::ParsingError { positives, .. } if !positives.is_empty() => {
+                    let names: Vec<String> = positives.iter().take(6).map(|r| format!("{r:?}")).collect();
+                    format!(" (expected {})", names.join(", "))
+                }
+                pest::error::ErrorVariant::CustomError { message } => format!(" ({message})"),
+                _ => String::new(),
+            };
+            at(
+                line,
+                column,
+                format!("DBC syntax error at '{}'{expected}", truncate(got, 40)),
+            )
+        }
+        other => {
+            // can-dbc's conversion errors carry the offending text: find it.
+            let needle = match other {
+                can_dbc::DbcError::InvalidFloat(s)
+                | can_dbc::DbcError::InvalidInt(s)
+                | can_dbc::DbcError::InvalidUint(s)
+                | can_dbc::DbcError::InvalidNumericValue(s)
+                | can_dbc::DbcError::UnknownMultiplexIndicator(s) => Some(s.clone()),
+                can_dbc::DbcError::MessageIdOutOfRange(v) => Some(v.to_string()),
+                _ => None,
+            };
+            let (line, column) = needle
+                .and_then(|n| text.find(&n))
+                .map_or((1, 1), |p| line_col_of_offset(text, p));
+            at(line, column, format!("DBC not accepted: {other}"))
+        }
+    }
+}
+
+fn truncate(s: &str, n: usize) -> String {
+    if s.chars().count() > n {
+        let t: String = s.chars().take(n).collect();
+        format!("{t}...")
+    } else {
+        s.to_string()
+    }
+}
+
+/// Line/column of the `BO_ <id> ` definition.
+fn find_message(text: &str, raw_id: u32) -> (usize, usize) {
+    let key = format!("BO_ {raw_id} ");
+    let mut off = 0;
+    for line in text.split_inclusive('\n') {
+        if line.trim_start().starts_with(&key) {
+            let indent = line.len() - line.trim_start().len();
+            return line_col_of_offset(text, off + indent);
+        }
+        off += line.len();
+    }
+    (1, 1)
+}
+
+/// Line/column of `SG_ <name>` after the `BO_` at `msg_line`.
+fn find_signal(text: &str, msg_line: usize, name: &str) -> (usize, usize) {
+    let mut off = 0;
+    for (i, line) in text.split_inclusive('\n').enumerate() {
+        if i + 1 > msg_line {
+            let t = line.trim_start();
+            if let Some(rest) = t.strip_prefix("SG_")
+                && rest.trim_start().split([' ', ':', '\t']).next() == Some(name)
+            {
+                let name_at = line.len() - rest.trim_start().len();
+                return line_col_of_offset(text, off + name_at);
+            }
+            if t.starts_with("BO_ ") {
+                break;
+            }
+        }
+        off += line.len();
+    }
+    (msg_line, 1)
+}
+
+fn numeric(v: &can_dbc::NumericValue) -> f64 {
+    match *v {
+        can_dbc::NumericValue::Uint(u) => u as f64,
+        can_dbc::NumericValue::Int(i) => i as f64,
+        can_dbc::NumericValue::Double(d) => d,
+    }
+}
+
+fn attr_u64(v: &can_dbc::AttributeValue) -> Option<u64> {
+    match *v {
+        can_dbc::AttributeValue::Uint(u) => Some(u),
+        can_dbc::AttributeValue::Int(i) => u64::try_from(i).ok(),
+        can_dbc::AttributeValue::Double(d) if d >= 0.0 && d.fract() == 0.0 => Some(d as u64),
+        _ => None,
+    }
+}
+
+fn message_def(text: &str, dbc: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<MessageDef, DbcError> {
+    let (id, extended) = match m.id {
+        can_dbc::MessageId::Standard(i) => (i as u32, false),
+        can_dbc::MessageId::Extended(i) => (i, true),
+    };
+    let raw_id = if extended { id | 0x8000_0000 } else { id };
+    let (line, _) = find_message(text, raw_id);
+    if !extended && id > 0x7FF {
+        return Err(at(
+            line,
+            1,
+            format!(
+                "message {} has id {id}, more than 11 bits; extended ids are written with bit 31 set",
+                m.name
+            ),
+        ));
+    }
+    if m.size > 64 {
+        return Err(at(
+            line,
+            1,
+            format!("message {} has DLC {}, more than 64 bytes", m.name, m.size),
+        ));
+    }
+    let size = m.size as usize;
+    let cycle_time_ms = dbc
+        .resolved_message_attribute(m.id, "GenMsgCycleTime")
+        .and_then(attr_u64)
+        .filter(|&c| c > 0)
+        .and_then(|c| u32::try_from(c).ok());
+    let mut signals: Vec<SignalDef> = Vec::with_capacity(m.signals.len());
+    let mut bits: Vec<[u64; 8]> = Vec::with_capacity(m.signals.len());
+    for s in &m.signals {
+        let (sline, scol) = find_signal(text, line, &s.name);
+        let err = |msg: String| at(sline, scol, format!("signal {}.{}: {msg}", m.name, s.name));
+        if signals.iter().any(|o| o.name == s.name) {
+            return Err(err("defined twice in the message".into()));
+        }
+        if s.size == 0 || s.size > 64 {
+            return Err(err(format!("length {} is not in 1..=64", s.size)));
+        }
+        if s.start_bit >= 512 {
+            return Err(err(format!("start bit {} is past any CAN payload", s.start_bit)));
+        }
+        if s.factor == 0.0 || !s.factor.is_finite() || !s.offset.is_finite() {
+            return Err(err(format!("factor {} / offset {} is not usable", s.factor, s.offset)));
+        }
+        let value_type = match dbc.extended_value_type_for_signal(m.id, &s.name) {
+            Some(can_dbc::SignalExtendedValueType::IEEEfloat32Bit) => ValueType::Float32,
+            Some(can_dbc::SignalExtendedValueType::IEEEdouble64bit) => ValueType::Float64,
+            _ => match s.value_type {
+                can_dbc::ValueType::Signed => ValueType::Signed,
+                can_dbc::ValueType::Unsigned => ValueType::Unsigned,
+            },
+        };
+        let spec = SignalSpec {
+            start_bit: s.start_bit as u16,
+            len: s.size as u8,
+            order: match s.byte_order {
+                can_dbc::ByteOrder::LittleEndian => ByteOrder::LittleEndian,
+                can_dbc::ByteOrder::BigEndian => ByteOrder::BigEndian,
+            },
+            value_type,
+            factor: s.factor,
+            offset: s.offset,
+            min: numeric(&s.min),
+            max: numeric(&s.max),
+        };
+        spec.check_layout(size).map_err(|e| err(e.to_string()))?;
+        if spec.min > spec.max {
+            return Err(err(format!("minimum {} is above maximum {}", spec.min, spec.max)));
+        }
+        let multiplex = match s.multiplexer_indicator {
+            can_dbc::MultiplexIndicator::Multiplexor => Multiplex::Multiplexor,
+            can_dbc::MultiplexIndicator::MultiplexedSignal(v) => Multiplex::Multiplexed(v),
+            can_dbc::MultiplexIndicator::MultiplexorAndMultiplexedSignal(v) => Multiplex::Multiplexed(v),
+            can_dbc::MultiplexIndicator::Plain => Multiplex::Plain,
+        };
+        // Overlap: two signals may share bits only if both are multiplexed
+        // and selected by different switch values.
+        let mut mine = [0u64; 8];
+        {
+            let mut probe = [0u8; 64];
+            spec.insert(&mut probe, u64::MAX);
+            for (i, b) in probe.iter().enumerate() {
+                mine[i / 8] |= (*b as u64) << (8 * (i % 8));
+            }
+        }
+        for (o, ob) in signals.iter().zip(&bits) {
+            let exclusive = matches!((o.multiplex, multiplex),
+                (Multiplex::Multiplexed(a), Multiplex::Multiplexed(b)) if a != b);
+            if !exclusive && mine.iter().zip(ob).any(|(a, b)| a & b != 0) {
+                return Err(err(format!("shares bits with signal {}", o.name)));
+            }
+        }
+        let mut values: Vec<(i64, String)> = dbc
+            .value_descriptions_for_signal(m.id, &s.name)
+            .unwrap_or(&[])
+            .iter()
+            .map(|v| (v.id, v.description.clone()))
+            .collect();
+        values.sort_by_key(|(v, _)| *v);
+        values.dedup_by_key(|(v, _)| *v);
+        bits.push(mine);
+        signals.push(SignalDef {
+            name: s.name.clone(),
+            spec,
+            unit: s.unit.clone(),
+            values,
+            multiplex,
+            receivers: s.receivers.clone(),
+            comment: dbc.signal_comment(m.id, &s.name).map(str::to_string),
+            line: sline,
+        });
+    }
+    Ok(MessageDef {
+        id,
+        extended,
+        name: m.name.clone(),
+        size,
+        transmitter: m.transmitter.clone(),
+        cycle_time_ms,
+        signals,
+        comment: dbc.message_comment(m.id).map(str::to_string),
+        line,
+    })
+}
+
+impl fmt::Display for MessageDef {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} (0x{:X}, {} bytes)", self.name, self.id, self.size)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn loads_the_protocol() {
+        let db = Database::parse(crate::SRX4CH_DBC).unwrap();
+        let m = db.message(68, false).unwrap();
+        assert_eq!(m.name, "TorqueCmd");
+        assert_eq!(m.cycle_time_ms, Some(2));
+        assert_eq!(db.message(16, false).unwrap().cycle_time_ms, None);
+        assert!(db.message(68, true).is_none());
+        assert!(db.message(5000, false).is_none());
+        assert_eq!(db.baudrate, Some(1_000_000));
+    }
+
+    #[test]
+    fn syntax_error_has_line_and_column() {
+        let bad = crate::SRX4CH_DBC.replacen(" SG_ Sequence : 8|8@1+", " SG_ Sequence : 8|8@1x", 1);
+        let e = Database::parse(&bad).unwrap_err();
+        let (line, _col) = e.line_col().unwrap();
+        let want = bad.lines().position(|l| l.contains("SG_ Sequence")).unwrap() + 1;
+        assert_eq!(line, want, "{e}");
+    }
+
+    #[test]
+    fn layout_error_names_signal_line() {
+        let bad = crate::SRX4CH_DBC.replacen(" SG_ Sequence : 8|8@1+", " SG_ Sequence : 12|8@1+", 1);
+        let e = Database::parse(&bad).unwrap_err();
+        let want = bad.lines().position(|l| l.contains("SG_ Sequence")).unwrap() + 1;
+        assert_eq!(e.line_col().unwrap(), (want, 6), "{e}");
+        assert!(e.to_string().contains("ControllerCmd.Sequence"), "{e}");
+    }
+
+    #[test]
+    fn line_col_counts_from_one() {
+        assert_eq!(line_col_of_offset("ab\ncd", 0), (1, 1));
+        assert_eq!(line_col_of_offset("ab\ncd", 4), (2, 2));
+        assert_eq!(line_col_of_remaining("ab\ncd", "d"), (2, 2));
+    }
+}
