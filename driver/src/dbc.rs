@@ -45,6 +45,11 @@ pub struct SignalDef {
     pub receivers: Vec<String>,
     /// `CM_ SG_` comment.
     pub comment: Option<String>,
+    /// Decimal places that write every value of this signal exactly (from the
+    /// decimal digits of factor and offset); `None` for float signals or
+    /// scalings that are not short decimals. Lets tools print `0.001`-scaled
+    /// values as `1.5`, not `1.5000000000000002`.
+    pub decimals: Option<u8>,
     /// 1-based line of the `SG_` definition in the DBC text.
     pub line: usize,
 }
@@ -80,6 +85,8 @@ pub struct MessageDef {
     pub comment: Option<String>,
     /// 1-based line of the `BO_` definition.
     pub line: usize,
+    /// Position in [`Database::messages`].
+    pub index: usize,
 }
 
 impl MessageDef {
@@ -173,6 +180,8 @@ pub struct Decoded<'db, 'd> {
 pub struct SignalValue<'db> {
     /// The definition (name, unit, spec).
     pub def: &'db SignalDef,
+    /// Position of the signal in its message's `signals`.
+    pub index: usize,
     /// Raw bits.
     pub raw: u64,
     /// Physical value.
@@ -207,7 +216,7 @@ impl<'db, 'd> Decoded<'db, 'd> {
             .iter()
             .find(|s| s.multiplex == Multiplex::Multiplexor)
             .map(|s| s.spec.extract(data));
-        self.message.signals.iter().filter_map(move |def| {
+        self.message.signals.iter().enumerate().filter_map(move |(index, def)| {
             if let Multiplex::Multiplexed(v) = def.multiplex
                 && switch != Some(v)
             {
@@ -221,6 +230,7 @@ impl<'db, 'd> Decoded<'db, 'd> {
             };
             Some(SignalValue {
                 def,
+                index,
                 raw,
                 value: def.spec.raw_to_physical(raw),
                 label,
@@ -260,7 +270,9 @@ impl Database {
         let dbc = can_dbc::Dbc::try_from(text).map_err(|e| parse_error(text, &e))?;
         let mut messages = Vec::with_capacity(dbc.messages.len());
         for m in &dbc.messages {
-            messages.push(message_def(text, &dbc, m)?);
+            let mut def = message_def(text, &dbc, m)?;
+            def.index = messages.len();
+            messages.push(def);
         }
         let mut standard = vec![0u16; 0x800];
         let mut extended = HashMap::new();
@@ -597,6 +609,10 @@ fn message_def(text: &str, dbc: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<M
             multiplex,
             receivers: s.receivers.clone(),
             comment: dbc.signal_comment(m.id, &s.name).map(str::to_string),
+            decimals: match value_type {
+                ValueType::Float32 | ValueType::Float64 => None,
+                _ => decimals(s.factor).zip(decimals(s.offset)).map(|(a, b)| a.max(b)),
+            },
             line: sline,
         });
     }
@@ -610,7 +626,18 @@ fn message_def(text: &str, dbc: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<M
         signals,
         comment: dbc.message_comment(m.id).map(str::to_string),
         line,
+        index: 0,
     })
+}
+
+/// Number of decimal places of `x` in its shortest round-trip form, if at most 9.
+fn decimals(x: f64) -> Option<u8> {
+    let s = format!("{x}");
+    match s.split_once('.') {
+        None => Some(0),
+        Some((_, frac)) if frac.len() <= 9 => Some(frac.len() as u8),
+        _ => None,
+    }
 }
 
 impl fmt::Display for MessageDef {

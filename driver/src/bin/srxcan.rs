@@ -1,11 +1,906 @@
-//! `srxcan`: tools for the SRX-4CH bus (decode, busload, ...).
-use clap::Parser;
+//! `srxcan`: tools for the SRX-4CH bus.
+//!
+//! - `srxcan decode [--dbc FILE] [LOG|-] [--format jsonl|csv|text]`: decode a
+//!   `candump -L` log with any DBC (default: the built-in protocol), streaming,
+//!   in constant memory.
+//! - `srxcan busload [--dbc FILE] --bitrate 1000000 [--rate-hz N]`: worst-case
+//!   bus load as can-utils' canbusload computes it; last line `total: NN.N %`.
+//!
+//! A hidden `peer-encode` subcommand prints frames encoded by our codec with
+//! the values put in, for the cantools cross-check (`scripts/peers.sh`).
+
+use clap::{Parser, Subcommand, ValueEnum};
+use rand::{Rng, SeedableRng};
+use srx_driver::busload::{RateSource, Stuffing, bus_load};
+use srx_driver::dbc::{Database, FrameDecodeError, Lookup, MessageDef};
+use srx_driver::frame::{Frame, FrameKind, Timestamp};
+use std::io::{self, BufRead, BufReader, BufWriter, Read, Write};
+use std::process::ExitCode;
 
 /// Tools for the SRX-4CH CAN protocol.
 #[derive(Parser)]
 #[command(version, about)]
-struct Cli {}
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
 
-fn main() {
-    let _ = Cli::parse();
+#[derive(Subcommand)]
+enum Cmd {
+    /// Decode a candump log (`candump -L` format) to JSON lines, CSV or text.
+    Decode {
+        /// DBC file; default: the built-in SRX-4CH protocol.
+        #[arg(long)]
+        dbc: Option<String>,
+        /// The log file, or `-` (default) for standard input.
+        #[arg(default_value = "-")]
+        log: String,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = Format::Jsonl)]
+        format: Format,
+        /// Skip lines that are not candump records (counted on stderr) instead of stopping.
+        #[arg(long)]
+        lenient: bool,
+    },
+    /// Worst-case bus load of the DBC's cyclic messages (canbusload's default estimate).
+    Busload {
+        /// DBC file; default: the built-in SRX-4CH protocol.
+        #[arg(long)]
+        dbc: Option<String>,
+        /// Bus bit rate in bit/s.
+        #[arg(long)]
+        bitrate: u32,
+        /// Control-cycle rate in Hz for the fastest cyclic messages (default: GenMsgCycleTime).
+        #[arg(long)]
+        rate_hz: Option<f64>,
+        /// Stuff-bit estimate: worst-case (canbusload default), none (canbusload -i), tindell (older can-utils).
+        #[arg(long, value_enum, default_value_t = StuffArg::WorstCase)]
+        stuffing: StuffArg,
+    },
+    /// Print random frames encoded by our codec with their values (peer cross-check).
+    #[command(hide = true)]
+    PeerEncode {
+        #[arg(long)]
+        dbc: Option<String>,
+        #[arg(long, default_value_t = 1000)]
+        count: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Format {
+    Jsonl,
+    Csv,
+    Text,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum StuffArg {
+    WorstCase,
+    None,
+    Tindell,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Decode {
+            dbc,
+            log,
+            format,
+            lenient,
+        } => decode_cmd(dbc.as_deref(), &log, format, lenient),
+        Cmd::Busload {
+            dbc,
+            bitrate,
+            rate_hz,
+            stuffing,
+        } => busload_cmd(dbc.as_deref(), bitrate, rate_hz, stuffing),
+        Cmd::PeerEncode { dbc, count, seed } => peer_encode_cmd(dbc.as_deref(), count, seed),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("srxcan: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn load_db(path: Option<&str>) -> Result<Database, String> {
+    match path {
+        Some(p) => Database::from_file(p).map_err(|e| format!("{e} (fix the DBC file or leave out --dbc)")),
+        None => Database::parse(srx_driver::SRX4CH_DBC).map_err(|e| format!("built-in DBC: {e}")),
+    }
+}
+
+/// Maps an output error: a closed pipe (`| head`) ends the run quietly.
+fn out_err(e: io::Error) -> String {
+    if e.kind() == io::ErrorKind::BrokenPipe {
+        String::new()
+    } else {
+        format!("writing the output: {e}")
+    }
+}
+
+// ---------------------------------------------------------------- decode
+
+fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool) -> Result<(), String> {
+    let db = load_db(dbc)?;
+    let input: Box<dyn Read> = if log == "-" {
+        Box::new(io::stdin().lock())
+    } else {
+        Box::new(std::fs::File::open(log).map_err(|e| format!("{log}: cannot open the log: {e}"))?)
+    };
+    let reader = BufReader::with_capacity(1 << 20, input);
+    let stdout = io::stdout().lock();
+    let mut out = BufWriter::with_capacity(1 << 20, stdout);
+    let mut enc = Encoder::new(&db, format);
+    let shown = if log == "-" { "<stdin>" } else { log };
+    let r = (|| {
+        if format == Format::Csv {
+            out.write_all(b"t,iface,id,name,signal,value,unit,label,data\n")
+                .map_err(|e| ReadError::Output(out_err(e)))?;
+        }
+        let skipped = for_each_candump_record(reader, shown, lenient, |t, iface, frame| {
+            enc.record(&mut out, t, iface, frame)
+        })?;
+        out.flush().map_err(|e| ReadError::Output(out_err(e)))?;
+        if skipped > 0 {
+            eprintln!("srxcan: {shown}: skipped {skipped} lines that are not candump records");
+        }
+        Ok::<(), ReadError>(())
+    })();
+    match r {
+        Ok(()) => Ok(()),
+        Err(ReadError::Output(e)) if e.is_empty() => Ok(()),
+        Err(ReadError::Output(e)) | Err(ReadError::Input(e)) => Err(e),
+    }
+}
+
+enum ReadError {
+    Input(String),
+    Output(String),
+}
+
+/// Reads `candump -L` records from `r` and hands each to `f`.
+///
+/// This is the one place where the log is parsed: when the shared
+/// `srx_driver::log::candump::CandumpReader` (contract D) lands, its loop
+/// replaces the body of this function and nothing else changes. Until then a
+/// small private parser ([`parse_candump_line`]) does the work. Returns the
+/// number of lines skipped in lenient mode.
+fn for_each_candump_record<R: BufRead>(
+    mut r: R,
+    name: &str,
+    lenient: bool,
+    mut f: impl FnMut(Timestamp, &str, &Frame) -> io::Result<()>,
+) -> Result<u64, ReadError> {
+    let mut buf = Vec::with_capacity(256);
+    let mut line_no = 0u64;
+    let mut skipped = 0u64;
+    loop {
+        buf.clear();
+        let n = r
+            .read_until(b'\n', &mut buf)
+            .map_err(|e| ReadError::Input(format!("{name}: reading line {}: {e}", line_no + 1)))?;
+        if n == 0 {
+            return Ok(skipped);
+        }
+        line_no += 1;
+        match parse_candump_line(&buf) {
+            Ok(Some((t, iface, frame))) => f(t, iface, &frame).map_err(|e| ReadError::Output(out_err(e)))?,
+            Ok(None) => {}
+            Err(why) if lenient => {
+                let _ = why;
+                skipped += 1;
+            }
+            Err(why) => {
+                return Err(ReadError::Input(format!(
+                    "{name}:{line_no}: not a candump -L record ({why}); expected '(SECONDS.MICROS) IFACE ID#DATA', or use --lenient to skip such lines"
+                )));
+            }
+        }
+    }
+}
+
+#[inline]
+fn hex_val(c: u8) -> Option<u8> {
+    match c {
+        b'0'..=b'9' => Some(c - b'0'),
+        b'a'..=b'f' => Some(c - b'a' + 10),
+        b'A'..=b'F' => Some(c - b'A' + 10),
+        _ => None,
+    }
+}
+
+/// Parses one `candump -L` line: `(1436509052.249713) vcan0 044#0102`,
+/// `123#R`, `123##1AABB` (CAN FD, flags nibble), error frames (id with
+/// `CAN_ERR_FLAG` 0x20000000). Blank lines are `Ok(None)`.
+fn parse_candump_line(line: &[u8]) -> Result<Option<(Timestamp, &str, Frame)>, &'static str> {
+    let line = line.trim_ascii();
+    if line.is_empty() {
+        return Ok(None);
+    }
+    let rest = line.strip_prefix(b"(").ok_or("no '(' timestamp")?;
+    let close = rest
+        .iter()
+        .position(|&b| b == b')')
+        .ok_or("no ')' after the timestamp")?;
+    let (ts, rest) = (&rest[..close], &rest[close + 1..]);
+    let (secs, frac) = match ts.iter().position(|&b| b == b'.') {
+        Some(p) => (&ts[..p], &ts[p + 1..]),
+        None => (ts, &b""[..]),
+    };
+    if secs.is_empty() || frac.len() > 9 {
+        return Err("bad timestamp");
+    }
+    let mut s: u64 = 0;
+    for &c in secs {
+        if !c.is_ascii_digit() {
+            return Err("bad timestamp");
+        }
+        s = s
+            .checked_mul(10)
+            .and_then(|s| s.checked_add((c - b'0') as u64))
+            .ok_or("bad timestamp")?;
+    }
+    let mut ns: u64 = 0;
+    for &c in frac {
+        if !c.is_ascii_digit() {
+            return Err("bad timestamp");
+        }
+        ns = ns * 10 + (c - b'0') as u64;
+    }
+    for _ in frac.len()..9 {
+        ns *= 10;
+    }
+    let t = s
+        .checked_mul(1_000_000_000)
+        .and_then(|x| x.checked_add(ns))
+        .ok_or("bad timestamp")?;
+    let rest = rest.trim_ascii_start();
+    let sp = rest
+        .iter()
+        .position(|b| b.is_ascii_whitespace())
+        .ok_or("no frame after the interface")?;
+    let iface = std::str::from_utf8(&rest[..sp]).map_err(|_| "interface name is not UTF-8")?;
+    let tok = rest[sp..].trim_ascii();
+    let hash = tok.iter().position(|&b| b == b'#').ok_or("no '#' in the frame")?;
+    let (idh, body) = (&tok[..hash], &tok[hash + 1..]);
+    if idh.is_empty() || idh.len() > 8 {
+        return Err("bad CAN id");
+    }
+    let mut id: u32 = 0;
+    for &c in idh {
+        id = (id << 4) | hex_val(c).ok_or("bad CAN id")? as u32;
+    }
+    let extended = idh.len() > 3;
+    let mut data = [0u8; 64];
+    let frame = if let Some(fd) = body.strip_prefix(b"#") {
+        let (&flags, hexd) = fd.split_first().ok_or("CAN FD frame without flags")?;
+        let flags = hex_val(flags).ok_or("bad CAN FD flags")?;
+        let n = parse_hex_data(hexd, &mut data)?;
+        Frame::new_fd(id & 0x1FFF_FFFF, extended, flags, &data[..n]).map_err(|_| "bad CAN FD frame")?
+    } else if let Some(r) = body.strip_prefix(b"R").or_else(|| body.strip_prefix(b"r")) {
+        let dlc = match r.first() {
+            Some(&c) => hex_val(c).ok_or("bad remote DLC")? as usize,
+            None => 0,
+        };
+        Frame::new_remote(id & 0x1FFF_FFFF, extended, dlc).map_err(|_| "bad remote frame")?
+    } else {
+        // Classic data; an optional `_X` suffix carries a len8_dlc > 8, ignored.
+        let hexd = match body.iter().position(|&b| b == b'_') {
+            Some(p) => &body[..p],
+            None => body,
+        };
+        let n = parse_hex_data(hexd, &mut data)?;
+        if extended && id & 0x2000_0000 != 0 {
+            Frame::new_error(id & 0x1FFF_FFFF, &data[..n]).map_err(|_| "bad error frame")?
+        } else if extended {
+            Frame::new_extended(id, &data[..n]).map_err(|_| "bad CAN id or too much data")?
+        } else {
+            Frame::new(id, &data[..n]).map_err(|_| "bad CAN id or too much data")?
+        }
+    };
+    Ok(Some((Timestamp(t), iface, frame)))
+}
+
+#[inline]
+fn parse_hex_data(h: &[u8], out: &mut [u8; 64]) -> Result<usize, &'static str> {
+    let mut n = 0;
+    let mut i = 0;
+    while i < h.len() {
+        if h[i] == b'.' {
+            i += 1;
+            continue;
+        }
+        if i + 1 >= h.len() || n >= out.len() {
+            return Err("bad data bytes");
+        }
+        let hi = hex_val(h[i]).ok_or("bad data bytes")?;
+        let lo = hex_val(h[i + 1]).ok_or("bad data bytes")?;
+        out[n] = (hi << 4) | lo;
+        n += 1;
+        i += 2;
+    }
+    Ok(n)
+}
+
+/// Per-message output pieces, built once.
+struct MsgKeys {
+    /// `, "id": 68, "name": "TorqueCmd", "signals": {`
+    json_head: Vec<u8>,
+    /// `"Tau1": ` per signal.
+    json_keys: Vec<Vec<u8>>,
+    /// Whether any signal has a value table.
+    has_labels: bool,
+}
+
+/// Formats decoded frames; reuses one line buffer.
+struct Encoder<'db> {
+    db: &'db Database,
+    format: Format,
+    keys: Vec<MsgKeys>,
+    line: Vec<u8>,
+}
+
+impl<'db> Encoder<'db> {
+    fn new(db: &'db Database, format: Format) -> Self {
+        let keys = db
+            .messages()
+            .iter()
+            .map(|m| {
+                let mut json_head = Vec::new();
+                json_head.extend_from_slice(b", \"id\": ");
+                push_u64(&mut json_head, m.id as u64);
+                if m.extended {
+                    json_head.extend_from_slice(b", \"extended\": true");
+                }
+                json_head.extend_from_slice(b", \"name\": ");
+                push_json_str(&mut json_head, &m.name);
+                json_head.extend_from_slice(b", \"signals\": {");
+                let json_keys = m
+                    .signals
+                    .iter()
+                    .map(|s| {
+                        let mut k = Vec::new();
+                        push_json_str(&mut k, &s.name);
+                        k.extend_from_slice(b": ");
+                        k
+                    })
+                    .collect();
+                MsgKeys {
+                    json_head,
+                    json_keys,
+                    has_labels: m.signals.iter().any(|s| !s.values.is_empty()),
+                }
+            })
+            .collect();
+        Encoder {
+            db,
+            format,
+            keys,
+            line: Vec::with_capacity(1024),
+        }
+    }
+
+    fn record<W: Write>(&mut self, out: &mut W, t: Timestamp, iface: &str, frame: &Frame) -> io::Result<()> {
+        self.line.clear();
+        let r = self.db.decode(frame);
+        match self.format {
+            Format::Jsonl => self.jsonl(t, iface, frame, r),
+            Format::Csv => self.csv(t, iface, frame, r),
+            Format::Text => self.text(t, iface, frame, r),
+        }
+        out.write_all(&self.line)
+    }
+
+    fn jsonl(&mut self, t: Timestamp, iface: &str, frame: &Frame, r: Result<Lookup, FrameDecodeError>) {
+        let b = &mut self.line;
+        b.extend_from_slice(b"{\"t\": ");
+        push_time(b, t);
+        b.extend_from_slice(b", \"iface\": ");
+        push_json_str(b, iface);
+        match r {
+            Ok(Lookup::Known(d)) => {
+                let k = &self.keys[d.message.index];
+                b.extend_from_slice(&k.json_head);
+                let mut first = true;
+                for s in d.signals() {
+                    if !first {
+                        b.extend_from_slice(b", ");
+                    }
+                    first = false;
+                    b.extend_from_slice(&k.json_keys[s.index]);
+                    push_number(b, s.value, s.def.decimals);
+                }
+                b.push(b'}');
+                if k.has_labels {
+                    b.extend_from_slice(b", \"labels\": {");
+                    let mut first = true;
+                    for s in d.signals() {
+                        if let Some(l) = s.label {
+                            if !first {
+                                b.extend_from_slice(b", ");
+                            }
+                            first = false;
+                            b.extend_from_slice(&k.json_keys[s.index]);
+                            push_json_str(b, l);
+                        }
+                    }
+                    b.push(b'}');
+                }
+                b.extend_from_slice(b"}\n");
+            }
+            other => {
+                b.extend_from_slice(b", \"id\": ");
+                push_u64(b, frame.id as u64);
+                if frame.extended {
+                    b.extend_from_slice(b", \"extended\": true");
+                }
+                match &other {
+                    Err(FrameDecodeError::WrongLength { name, .. }) => {
+                        b.extend_from_slice(b", \"name\": ");
+                        push_json_str(b, name);
+                    }
+                    _ => b.extend_from_slice(b", \"name\": null"),
+                }
+                if frame.kind != FrameKind::Data {
+                    b.extend_from_slice(b", \"kind\": ");
+                    push_json_str(
+                        b,
+                        match frame.kind {
+                            FrameKind::Remote => "remote",
+                            FrameKind::Error => "error",
+                            FrameKind::Fd => "fd",
+                            FrameKind::Data => "data",
+                        },
+                    );
+                }
+                b.extend_from_slice(b", \"data\": \"");
+                push_hex(b, frame.data());
+                b.push(b'"');
+                if let Err(e @ FrameDecodeError::WrongLength { .. }) = &other {
+                    b.extend_from_slice(b", \"error\": ");
+                    push_json_str(b, &e.to_string());
+                }
+                b.extend_from_slice(b"}\n");
+            }
+        }
+    }
+
+    fn csv(&mut self, t: Timestamp, iface: &str, frame: &Frame, r: Result<Lookup, FrameDecodeError>) {
+        let b = &mut self.line;
+        let head = |b: &mut Vec<u8>, name: &str| {
+            push_time(b, t);
+            b.push(b',');
+            push_csv(b, iface);
+            b.push(b',');
+            push_u64(b, frame.id as u64);
+            b.push(b',');
+            push_csv(b, name);
+            b.push(b',');
+        };
+        match r {
+            Ok(Lookup::Known(d)) => {
+                for s in d.signals() {
+                    head(b, &d.message.name);
+                    push_csv(b, &s.def.name);
+                    b.push(b',');
+                    push_number(b, s.value, s.def.decimals);
+                    b.push(b',');
+                    push_csv(b, &s.def.unit);
+                    b.push(b',');
+                    if let Some(l) = s.label {
+                        push_csv(b, l);
+                    }
+                    b.extend_from_slice(b",\n");
+                }
+            }
+            other => {
+                let name = match &other {
+                    Err(FrameDecodeError::WrongLength { name, .. }) => name.as_str(),
+                    _ => "",
+                };
+                head(b, name);
+                b.extend_from_slice(b",,,,");
+                push_hex(b, frame.data());
+                b.push(b'\n');
+            }
+        }
+    }
+
+    fn text(&mut self, t: Timestamp, iface: &str, frame: &Frame, r: Result<Lookup, FrameDecodeError>) {
+        let b = &mut self.line;
+        b.push(b'(');
+        push_time(b, t);
+        b.extend_from_slice(b") ");
+        b.extend_from_slice(iface.as_bytes());
+        b.push(b' ');
+        let w = if frame.extended { 8 } else { 3 };
+        let _ = write!(b, "{:0w$X}", frame.id);
+        match r {
+            Ok(Lookup::Known(d)) => {
+                b.push(b' ');
+                b.extend_from_slice(d.message.name.as_bytes());
+                b.push(b'(');
+                for (i, s) in d.signals().enumerate() {
+                    if i > 0 {
+                        b.extend_from_slice(b", ");
+                    }
+                    b.extend_from_slice(s.def.name.as_bytes());
+                    b.extend_from_slice(b": ");
+                    match s.label {
+                        Some(l) => b.extend_from_slice(l.as_bytes()),
+                        None => {
+                            push_number(b, s.value, s.def.decimals);
+                            if !s.def.unit.is_empty() {
+                                b.push(b' ');
+                                b.extend_from_slice(s.def.unit.as_bytes());
+                            }
+                        }
+                    }
+                }
+                b.extend_from_slice(b")\n");
+            }
+            Ok(Lookup::Unknown) => {
+                b.extend_from_slice(b" ? [");
+                push_hex(b, frame.data());
+                b.extend_from_slice(b"]\n");
+            }
+            Err(e) => {
+                let _ = write!(b, " ! {e} [");
+                push_hex(b, frame.data());
+                b.extend_from_slice(b"]\n");
+            }
+        }
+    }
+}
+
+const POW10: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
+const POW10U: [u64; 10] = [
+    1,
+    10,
+    100,
+    1000,
+    10_000,
+    100_000,
+    1_000_000,
+    10_000_000,
+    100_000_000,
+    1_000_000_000,
+];
+
+#[inline]
+fn push_u64(b: &mut Vec<u8>, mut v: u64) {
+    let mut tmp = [0u8; 20];
+    let mut i = tmp.len();
+    loop {
+        i -= 1;
+        tmp[i] = b'0' + (v % 10) as u8;
+        v /= 10;
+        if v == 0 {
+            break;
+        }
+    }
+    b.extend_from_slice(&tmp[i..]);
+}
+
+/// A JSON number: exact short decimal when the signal's scaling allows it,
+/// else the shortest round-trip form; `null` for NaN and infinities.
+#[inline]
+fn push_number(b: &mut Vec<u8>, v: f64, decimals: Option<u8>) {
+    if !v.is_finite() {
+        b.extend_from_slice(b"null");
+        return;
+    }
+    if let Some(d) = decimals {
+        let d = d as usize;
+        let scaled = (v * POW10[d]).round();
+        if scaled.abs() < 9.0e15 {
+            let r = scaled as i64;
+            if r < 0 {
+                b.push(b'-');
+            }
+            let a = r.unsigned_abs();
+            let p = POW10U[d];
+            push_u64(b, a / p);
+            let mut frac = a % p;
+            if frac != 0 {
+                let mut digits = d;
+                while frac % 10 == 0 {
+                    frac /= 10;
+                    digits -= 1;
+                }
+                b.push(b'.');
+                let mut tmp = [b'0'; 10];
+                let mut i = digits;
+                while i > 0 {
+                    i -= 1;
+                    tmp[i] = b'0' + (frac % 10) as u8;
+                    frac /= 10;
+                }
+                b.extend_from_slice(&tmp[..digits]);
+            }
+            return;
+        }
+    }
+    let _ = write!(b, "{v}");
+}
+
+/// `secs.micros` (candump's resolution).
+#[inline]
+fn push_time(b: &mut Vec<u8>, t: Timestamp) {
+    let us = t.as_micros();
+    push_u64(b, us / 1_000_000);
+    b.push(b'.');
+    let f = us % 1_000_000;
+    let mut tmp = [b'0'; 6];
+    let mut x = f;
+    for i in (0..6).rev() {
+        tmp[i] = b'0' + (x % 10) as u8;
+        x /= 10;
+    }
+    b.extend_from_slice(&tmp);
+}
+
+#[inline]
+fn push_hex(b: &mut Vec<u8>, data: &[u8]) {
+    const H: &[u8; 16] = b"0123456789ABCDEF";
+    for &x in data {
+        b.push(H[(x >> 4) as usize]);
+        b.push(H[(x & 15) as usize]);
+    }
+}
+
+fn push_json_str(b: &mut Vec<u8>, s: &str) {
+    b.push(b'"');
+    for c in s.chars() {
+        match c {
+            '"' => b.extend_from_slice(b"\\\""),
+            '\\' => b.extend_from_slice(b"\\\\"),
+            '\n' => b.extend_from_slice(b"\\n"),
+            '\r' => b.extend_from_slice(b"\\r"),
+            '\t' => b.extend_from_slice(b"\\t"),
+            c if (c as u32) < 0x20 => {
+                let _ = write!(b, "\\u{:04x}", c as u32);
+            }
+            c => {
+                let mut tmp = [0u8; 4];
+                b.extend_from_slice(c.encode_utf8(&mut tmp).as_bytes());
+            }
+        }
+    }
+    b.push(b'"');
+}
+
+fn push_csv(b: &mut Vec<u8>, s: &str) {
+    if s.contains([',', '"', '\n', '\r']) {
+        b.push(b'"');
+        b.extend_from_slice(s.replace('"', "\"\"").as_bytes());
+        b.push(b'"');
+    } else {
+        b.extend_from_slice(s.as_bytes());
+    }
+}
+
+// ---------------------------------------------------------------- busload
+
+fn busload_cmd(dbc: Option<&str>, bitrate: u32, rate_hz: Option<f64>, stuffing: StuffArg) -> Result<(), String> {
+    let db = load_db(dbc)?;
+    let stuffing = match stuffing {
+        StuffArg::WorstCase => Stuffing::WorstCase,
+        StuffArg::None => Stuffing::None,
+        StuffArg::Tindell => Stuffing::Tindell,
+    };
+    let l = bus_load(&db, bitrate, rate_hz, stuffing).map_err(|e| format!("busload: {e}"))?;
+    let mut out = BufWriter::new(io::stdout().lock());
+    let r = (|| -> io::Result<()> {
+        writeln!(out, "bitrate: {} bit/s, stuffing: {stuffing:?}", l.bitrate)?;
+        writeln!(
+            out,
+            "{:>5}  {:<16} {:>3} {:>9} {:>10}  {:>7}",
+            "id", "name", "dlc", "bits/frm", "frames/s", "load"
+        )?;
+        for m in &l.messages {
+            let src = match m.rate_from {
+                RateSource::CycleTime => "",
+                RateSource::Given => " (given rate)",
+                RateSource::Event => " (event, not counted)",
+            };
+            writeln!(
+                out,
+                "{:>5}  {:<16} {:>3} {:>9} {:>10.1}  {:>5.2} %{src}",
+                m.id, m.name, m.dlc, m.bits_per_frame, m.frames_per_s, m.load_percent
+            )?;
+        }
+        writeln!(out, "total: {:.1} %", l.total_percent)?;
+        out.flush()
+    })();
+    r.map_err(out_err)
+        .or_else(|e| if e.is_empty() { Ok(()) } else { Err(e) })
+}
+
+// ---------------------------------------------------------------- peer-encode
+
+/// Random frames for every non-multiplexed message, values rounded through our
+/// codec: `{"id": .., "extended": .., "data": "HEX", "signals": {..}}` per line.
+/// E2E messages (Crc at 0|8, AliveCounter at 8|4) are sealed with the CRC.
+fn peer_encode_cmd(dbc: Option<&str>, count: usize, seed: u64) -> Result<(), String> {
+    let db = load_db(dbc)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let msgs: Vec<&MessageDef> = db
+        .messages()
+        .iter()
+        .filter(|m| {
+            m.signals
+                .iter()
+                .all(|s| s.multiplex == srx_driver::dbc::Multiplex::Plain)
+        })
+        .collect();
+    if msgs.is_empty() {
+        return Err("peer-encode: the DBC has no non-multiplexed message".into());
+    }
+    let mut out = BufWriter::new(io::stdout().lock());
+    let mut line = Vec::new();
+    for i in 0..count {
+        let m = msgs[i % msgs.len()];
+        let mut data = vec![0u8; m.size];
+        for s in &m.signals {
+            let v = random_value(&mut rng, &s.spec);
+            s.spec
+                .encode(&mut data, v)
+                .map_err(|e| format!("peer-encode: {}.{} = {v}: {e}", m.name, s.name))?;
+        }
+        let e2e = matches!(m.signal("Crc"), Some(c) if c.spec.start_bit == 0 && c.spec.len == 8)
+            && matches!(m.signal("AliveCounter"), Some(a) if a.spec.start_bit == 8 && a.spec.len == 4);
+        if e2e && let Some(c) = m.signal("Crc") {
+            let crc = srx_driver::e2e::e2e_crc(m.id, &data);
+            c.spec.insert(&mut data, crc as u64);
+        }
+        line.clear();
+        line.extend_from_slice(b"{\"id\": ");
+        push_u64(&mut line, m.id as u64);
+        let _ = write!(line, ", \"extended\": {}, \"name\": ", m.extended);
+        push_json_str(&mut line, &m.name);
+        line.extend_from_slice(b", \"data\": \"");
+        push_hex(&mut line, &data);
+        line.extend_from_slice(b"\", \"signals\": {");
+        for (k, s) in m.signals.iter().enumerate() {
+            if k > 0 {
+                line.extend_from_slice(b", ");
+            }
+            push_json_str(&mut line, &s.name);
+            line.extend_from_slice(b": ");
+            // Full precision here: the checker compares with tolerance.
+            let v = s.spec.decode(&data);
+            let _ = write!(line, "{v:?}");
+        }
+        line.extend_from_slice(b"}}\n");
+        out.write_all(&line).map_err(out_err)?;
+    }
+    out.flush().map_err(out_err)
+}
+
+/// A random physical value inside the signal's range (and its bits), with a
+/// sub-step jitter so that encoding has to round.
+fn random_value(rng: &mut impl Rng, spec: &srx_driver::codec::SignalSpec) -> f64 {
+    use srx_driver::codec::ValueType;
+    let (lo, hi) = if spec.has_range() {
+        (spec.min, spec.max)
+    } else {
+        match spec.value_type {
+            ValueType::Float32 | ValueType::Float64 => (-1.0e6, 1.0e6),
+            _ => {
+                let (a, b) = spec.raw_limits();
+                let p = |r: i128| r as f64 * spec.factor + spec.offset;
+                (p(a).min(p(b)), p(a).max(p(b)))
+            }
+        }
+    };
+    match spec.value_type {
+        ValueType::Float32 | ValueType::Float64 => rng.random_range(lo..=hi),
+        _ => {
+            // A raw value whose physical value lies in [lo, hi].
+            let (rmin, rmax) = spec.raw_limits();
+            let a = ((lo - spec.offset) / spec.factor).ceil();
+            let b = ((hi - spec.offset) / spec.factor).floor();
+            let (a, b) = (a.min(b), a.max(b));
+            let a = (a as i128).max(rmin);
+            let b = (b as i128).min(rmax);
+            if a > b {
+                return lo;
+            }
+            let raw = if b - a < 1 << 60 {
+                a + rng.random_range(0..=(b - a) as u64) as i128
+            } else {
+                rng.random_range(a as i64..=b as i64) as i128
+            };
+            let v = raw as f64 * spec.factor + spec.offset;
+            let j = v + rng.random_range(-0.4..0.4) * spec.factor.abs();
+            if j >= lo && j <= hi { j } else { v }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_candump_lines() {
+        let (t, i, f) = parse_candump_line(b"(1436509052.249713) vcan0 044#0102030405060708\n")
+            .unwrap()
+            .unwrap();
+        assert_eq!(t, Timestamp(1_436_509_052_249_713_000));
+        assert_eq!(i, "vcan0");
+        assert_eq!(
+            (f.id, f.extended, f.data()),
+            (0x44, false, &[1u8, 2, 3, 4, 5, 6, 7, 8][..])
+        );
+        let (_, _, f) = parse_candump_line(b"(1.5) can0 12345678#").unwrap().unwrap();
+        assert!(f.extended && f.is_empty());
+        let (_, _, f) = parse_candump_line(b"(1.5) can0 123#R").unwrap().unwrap();
+        assert_eq!(f.kind, FrameKind::Remote);
+        let (_, _, f) = parse_candump_line(b"(1.5) can0 123##1AABB").unwrap().unwrap();
+        assert_eq!((f.kind, f.fd_flags, f.data()), (FrameKind::Fd, 1, &[0xAA, 0xBB][..]));
+        let (_, _, f) = parse_candump_line(b"(1.5) can0 20000004#0000000000000000")
+            .unwrap()
+            .unwrap();
+        assert_eq!(f.kind, FrameKind::Error);
+        assert_eq!(parse_candump_line(b"  \n").unwrap(), None);
+        assert!(parse_candump_line(b"garbage").is_err());
+        assert!(parse_candump_line(b"(1.5) can0 123#ABC").is_err());
+        assert!(parse_candump_line(b"(1.5) can0 123#001122334455667788").is_err());
+    }
+
+    #[test]
+    fn numbers_are_short_and_exact() {
+        let mut b = Vec::new();
+        for (v, d, s) in [
+            (1.5, Some(3), "1.5"),
+            (-0.0005, Some(4), "-0.0005"),
+            (0.1 + 0.2, Some(1), "0.3"),
+            (0.0, Some(5), "0"),
+            (262.143, Some(3), "262.143"),
+            (4294967295.0, Some(0), "4294967295"),
+            (f64::NAN, None, "null"),
+            (1.25, None, "1.25"),
+        ] {
+            b.clear();
+            push_number(&mut b, v, d);
+            assert_eq!(std::str::from_utf8(&b).unwrap(), s);
+        }
+    }
+
+    #[test]
+    fn jsonl_for_known_unknown_and_wrong_length() {
+        let db = Database::parse(srx_driver::SRX4CH_DBC).unwrap();
+        let mut e = Encoder::new(&db, Format::Jsonl);
+        let mut out = Vec::new();
+        let cmd = srx_driver::messages::TorqueCmd::new(srx_driver::messages::TorqueCmdEnable::On, 1.5, -0.25)
+            .unwrap()
+            .sealed(3);
+        let t = Timestamp(1_436_509_052_249_713_000);
+        e.record(&mut out, t, "vcan0", &cmd.to_frame()).unwrap();
+        e.record(&mut out, t, "vcan0", &Frame::new(0x7FF, &[0xAB]).unwrap())
+            .unwrap();
+        e.record(&mut out, t, "vcan0", &Frame::new(68, &[1, 2]).unwrap())
+            .unwrap();
+        let text = String::from_utf8(out).unwrap();
+        let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert_eq!(lines[0]["t"].as_f64().unwrap(), 1436509052.249713);
+        assert_eq!(lines[0]["name"], "TorqueCmd");
+        assert_eq!(lines[0]["signals"]["Tau1"], 1.5);
+        assert_eq!(lines[0]["signals"]["Tau2"], -0.25);
+        assert_eq!(lines[0]["signals"]["AliveCounter"], 3);
+        assert_eq!(lines[0]["labels"]["Enable"], "On");
+        assert!(lines[1]["name"].is_null());
+        assert_eq!(lines[1]["data"], "AB");
+        assert_eq!(lines[2]["name"], "TorqueCmd");
+        assert!(lines[2]["error"].as_str().unwrap().contains("2 data bytes"));
+    }
 }
