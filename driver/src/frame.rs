@@ -41,6 +41,8 @@ pub struct Frame {
     /// CAN FD flags (bit 0: BRS, bit 1: ESI); zero for classic frames.
     pub fd_flags: u8,
     len: u8,
+    /// Raw DLC 9..=15 of a classic 8-byte frame (`len8_dlc`), 0 when none.
+    len8_dlc: u8,
     data: [u8; CANFD_MAX_LEN],
 }
 
@@ -56,6 +58,10 @@ pub enum FrameError {
     /// A CAN FD length that no DLC encodes (valid: 0..=8, 12, 16, 20, 24, 32, 48, 64).
     #[error("{len} is not a valid CAN FD length (0-8, 12, 16, 20, 24, 32, 48, 64)")]
     BadFdLength { len: usize },
+    /// A raw DLC (`len8_dlc`) that does not apply: it must be 9..=15 and the
+    /// frame a classic data or remote frame of length 8.
+    #[error("raw DLC {dlc} does not apply: it must be 9-15, on a classic data or remote frame of length 8")]
+    BadLen8Dlc { dlc: u8 },
 }
 
 impl Frame {
@@ -85,6 +91,7 @@ impl Frame {
             kind: FrameKind::Remote,
             fd_flags: 0,
             len: dlc as u8,
+            len8_dlc: 0,
             data: [0; CANFD_MAX_LEN],
         })
     }
@@ -130,6 +137,7 @@ impl Frame {
             kind,
             fd_flags: 0,
             len: data.len() as u8,
+            len8_dlc: 0,
             data: buf,
         })
     }
@@ -141,6 +149,32 @@ impl Frame {
         } else {
             &self.data[..self.len as usize]
         }
+    }
+
+    /// The payload, writable (empty for remote frames). The length stays as it is.
+    pub fn data_mut(&mut self) -> &mut [u8] {
+        if self.kind == FrameKind::Remote {
+            &mut []
+        } else {
+            &mut self.data[..self.len as usize]
+        }
+    }
+
+    /// The raw DLC 9..=15 of a classic 8-byte frame, when the sender used one
+    /// (Linux `len8_dlc`, candump's `_X` suffix); `None` for the plain DLC 8.
+    pub fn len8_dlc(&self) -> Option<u8> {
+        (self.len8_dlc != 0).then_some(self.len8_dlc)
+    }
+
+    /// This frame with raw DLC `dlc` (9..=15); only for classic data and
+    /// remote frames of length 8.
+    pub fn with_len8_dlc(mut self, dlc: u8) -> Result<Self, FrameError> {
+        let applies = matches!(self.kind, FrameKind::Data | FrameKind::Remote) && self.len as usize == CAN_MAX_LEN;
+        if !applies || !(9..=15).contains(&dlc) {
+            return Err(FrameError::BadLen8Dlc { dlc });
+        }
+        self.len8_dlc = dlc;
+        Ok(self)
     }
 
     /// Payload length, or the requested DLC of a remote frame.
@@ -174,7 +208,11 @@ impl fmt::Debug for Frame {
             }
             write!(f, "{b:02X}")?;
         }
-        write!(f, "])")
+        write!(f, "]")?;
+        if let Some(dlc) = self.len8_dlc() {
+            write!(f, " dlc {dlc}")?;
+        }
+        write!(f, ")")
     }
 }
 
