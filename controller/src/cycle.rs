@@ -285,6 +285,7 @@ pub fn run(
         },
         obs: Observation::default(),
         seq: 0,
+        decoder: wire::Decoder::new(),
         fault_cycle: None,
         reached_enabled: false,
     };
@@ -309,6 +310,7 @@ struct Loop<'a> {
     inputs: CycleInputs,
     obs: Observation,
     seq: u8,
+    decoder: wire::Decoder,
     fault_cycle: Option<u64>,
     reached_enabled: bool,
 }
@@ -536,7 +538,8 @@ impl Loop<'_> {
     }
 
     fn drain(&mut self, k: u64) {
-        let prev = k.wrapping_sub(1);
+        // Before the first Sync there is no cycle for sensor frames to belong to.
+        let prev = k.checked_sub(1);
         loop {
             match self.bus.recv(Duration::ZERO) {
                 Ok(Some(tf)) => self.handle(tf.t, &tf.frame, prev, true),
@@ -556,7 +559,7 @@ impl Loop<'_> {
                 return;
             }
             match self.bus.recv(Duration::from_nanos(deadline - now)) {
-                Ok(Some(tf)) => self.handle(tf.t, &tf.frame, k, false),
+                Ok(Some(tf)) => self.handle(tf.t, &tf.frame, Some(k), false),
                 Ok(None) => return,
                 Err(e) => {
                     tracing::error!("receiving on {}: {e}", self.bus.name());
@@ -570,10 +573,10 @@ impl Loop<'_> {
     /// Handle one received frame, E2E-checked for `cycle`. `late`: the frame
     /// was drained before Sync(cycle + 1), so a valid sensor frame is late
     /// (counted, not used) rather than fresh.
-    fn handle(&mut self, t: Timestamp, frame: &Frame, cycle: u64, late: bool) {
+    fn handle(&mut self, t: Timestamp, frame: &Frame, cycle: Option<u64>, late: bool) {
         self.stats.frames_rx += 1;
         self.sink.frame(Direction::Rx, t, frame);
-        match wire::classify(frame, cycle) {
+        match self.decoder.classify(frame, cycle) {
             Rx::Sensor { id, value } => {
                 if late {
                     self.stats.late_frames[id.index()] += 1;

@@ -6,31 +6,35 @@
 //! [`controller_cmd`]) for what it sends. Sensor builders
 //! ([`joint_state`], ...) exist for test doubles of the ECU.
 //!
-//! This module is the one place that knows the layouts of `dbc/srx4ch.dbc`.
-//! It carries a small codec of its own (little-endian signals, CRC-8 SAE
-//! J1850 E2E as the DBC comment specifies) so the loop could be written and
-//! tested before the generated `srx_driver::messages` landed; when it does,
-//! the bodies here become thin calls into it and nothing else changes.
-//! Nothing here allocates.
+//! Layouts, ranges and E2E come from the generated `srx_driver::messages`
+//! (contract A) and `srx_driver::e2e` (contract B): this module only turns
+//! them into the few `Copy` values the loop and the safety machine use.
+//! Nothing here allocates per frame.
 
+use srx_driver::e2e::{E2eChecker, E2eStatus};
 use srx_driver::frame::{Frame, FrameKind};
+use srx_driver::messages::{
+    self as msg, ControllerCmdCommand, EcuStatusState, ForceSensorStatus, Message, PsdCameraSpotValid, TorqueCmdEnable,
+};
+
+pub use srx_driver::messages::EncodeError;
 
 /// `ControllerCmd` id.
-pub const CONTROLLER_CMD_ID: u32 = 0x10;
+pub const CONTROLLER_CMD_ID: u32 = msg::ControllerCmd::ID;
 /// `Sync` id.
-pub const SYNC_ID: u32 = 0x20;
+pub const SYNC_ID: u32 = msg::Sync::ID;
 /// `TorqueCmd` id.
-pub const TORQUE_CMD_ID: u32 = 0x44;
+pub const TORQUE_CMD_ID: u32 = msg::TorqueCmd::ID;
 /// `JointState` id.
-pub const JOINT_STATE_ID: u32 = 0x80;
+pub const JOINT_STATE_ID: u32 = msg::JointState::ID;
 /// `JointVelocity` id.
-pub const JOINT_VELOCITY_ID: u32 = 0x81;
+pub const JOINT_VELOCITY_ID: u32 = msg::JointVelocity::ID;
 /// `ForceSensor` id.
-pub const FORCE_SENSOR_ID: u32 = 0x90;
+pub const FORCE_SENSOR_ID: u32 = msg::ForceSensor::ID;
 /// `PsdCamera` id.
-pub const PSD_CAMERA_ID: u32 = 0xA0;
+pub const PSD_CAMERA_ID: u32 = msg::PsdCamera::ID;
 /// `EcuStatus` id.
-pub const ECU_STATUS_ID: u32 = 0x300;
+pub const ECU_STATUS_ID: u32 = msg::EcuStatus::ID;
 
 /// The four per-cycle sensor messages the controller waits for each period.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -81,8 +85,10 @@ impl SensorId {
     /// The DLC the DBC gives the message.
     pub fn dlc(self) -> usize {
         match self {
-            SensorId::ForceSensor => 6,
-            _ => 7,
+            SensorId::JointState => msg::JointState::DLC,
+            SensorId::JointVelocity => msg::JointVelocity::DLC,
+            SensorId::ForceSensor => msg::ForceSensor::DLC,
+            SensorId::PsdCamera => msg::PsdCamera::DLC,
         }
     }
     fn from_can_id(id: u32) -> Option<Self> {
@@ -226,132 +232,159 @@ pub enum Rx {
     Other { id: u32 },
 }
 
-/// A value that does not fit its signal.
-#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
-#[error("{signal} = {value} does not fit the DBC range [{min}, {max}]")]
-pub struct EncodeError {
-    /// DBC signal name.
-    pub signal: &'static str,
-    /// The value asked for.
-    pub value: f64,
-    /// DBC minimum.
-    pub min: f64,
-    /// DBC maximum.
-    pub max: f64,
+/// Classifies received frames; holds the receiver-side E2E state (the last
+/// accepted cycle of every sensor id), allocated once at construction.
+#[derive(Clone, Debug, Default)]
+pub struct Decoder {
+    e2e: E2eChecker,
 }
 
-/// Classify a received frame for cycle `cycle` (sensor frames are E2E-checked
-/// against `cycle % 16`).
-pub fn classify(frame: &Frame, cycle: u64) -> Rx {
-    if frame.kind == FrameKind::Error {
-        return Rx::ErrorFrame { class: frame.id };
+impl Decoder {
+    /// A decoder that has seen nothing.
+    pub fn new() -> Self {
+        Decoder { e2e: E2eChecker::new() }
     }
-    if !frame.is_data() || frame.extended {
-        return Rx::Other { id: frame.id };
-    }
-    let d = frame.data();
-    match frame.id {
-        SYNC_ID | CONTROLLER_CMD_ID | TORQUE_CMD_ID => Rx::ForeignMaster { id: frame.id },
-        ECU_STATUS_ID => {
-            if d.len() != 8 {
-                return Rx::BadStatus { len: d.len() as u8 };
-            }
-            let state = match get_u(d, 0, 4) {
-                0 => EcuState::Init,
-                1 => EcuState::Ready,
-                2 => EcuState::Enabled,
-                3 => EcuState::Fault,
-                4 => EcuState::Estop,
-                v => EcuState::Other(v as u8),
-            };
-            Rx::Status(EcuStatus {
-                state,
-                fault_code: get_u(d, 4, 4) as u8,
-                rejected_crc: d[1],
-                rejected_counter: d[2],
-                rejected_limit: d[3],
-                rejected_state: d[4],
-                command_timeouts: d[5],
-                torque_active: d[6] & 1 == 1,
-                status_counter: d[7],
-            })
+
+    /// Classify a received frame; sensor frames are E2E-checked for `cycle`
+    /// (CRC, AliveCounter = cycle % 16, one per cycle). With `cycle = None`
+    /// (before the first Sync) sensor frames belong to nobody and are `Other`.
+    pub fn classify(&mut self, frame: &Frame, cycle: Option<u64>) -> Rx {
+        if frame.kind == FrameKind::Error {
+            return Rx::ErrorFrame { class: frame.id };
         }
-        id => match SensorId::from_can_id(id) {
-            None => Rx::Other { id },
-            Some(s) => match check(s, d, cycle) {
-                Err(error) => Rx::BadSensor { id: s, error },
-                Ok(()) => Rx::Sensor {
-                    id: s,
-                    value: decode_sensor(s, d),
+        if !frame.is_data() || frame.extended {
+            return Rx::Other { id: frame.id };
+        }
+        let d = frame.data();
+        match frame.id {
+            SYNC_ID | CONTROLLER_CMD_ID | TORQUE_CMD_ID => return Rx::ForeignMaster { id: frame.id },
+            ECU_STATUS_ID => {
+                return match msg::EcuStatus::from_payload(d) {
+                    Ok(m) => Rx::Status(ecu_status_of(&m)),
+                    Err(_) => Rx::BadStatus { len: d.len() as u8 },
+                };
+            }
+            _ => {}
+        }
+        let Some(id) = SensorId::from_can_id(frame.id) else {
+            return Rx::Other { id: frame.id };
+        };
+        let Some(cycle) = cycle else {
+            return Rx::Other { id: frame.id };
+        };
+        if d.len() != id.dlc() {
+            return Rx::BadSensor {
+                id,
+                error: E2eError::Length {
+                    got: d.len() as u8,
+                    expected: id.dlc() as u8,
+                },
+            };
+        }
+        let expected = (cycle % 16) as u8;
+        let error = match self.e2e.check_for_cycle(frame.id, d, cycle) {
+            E2eStatus::Ok => None,
+            E2eStatus::CrcError => Some(E2eError::Crc),
+            E2eStatus::Repeated => Some(E2eError::Repeated),
+            E2eStatus::CounterJump { .. } | E2eStatus::Stale => Some(E2eError::Counter {
+                got: d[1] & 0x0F,
+                expected,
+            }),
+        };
+        if let Some(error) = error {
+            return Rx::BadSensor { id, error };
+        }
+        match msg::decode(frame.id, d) {
+            Ok(m) => match sensor_value(&m) {
+                Some(value) => Rx::Sensor { id, value },
+                None => Rx::Other { id: frame.id },
+            },
+            Err(_) => Rx::BadSensor {
+                id,
+                error: E2eError::Length {
+                    got: d.len() as u8,
+                    expected: id.dlc() as u8,
                 },
             },
-        },
+        }
     }
 }
 
-fn check(s: SensorId, d: &[u8], cycle: u64) -> Result<(), E2eError> {
-    if d.len() != s.dlc() {
-        return Err(E2eError::Length {
-            got: d.len() as u8,
-            expected: s.dlc() as u8,
-        });
-    }
-    if d[0] != e2e_crc(s.can_id(), d) {
-        return Err(E2eError::Crc);
-    }
-    let got = d[1] & 0x0F;
-    let expected = (cycle % 16) as u8;
-    if got != expected {
-        return Err(E2eError::Counter { got, expected });
-    }
-    Ok(())
-}
-
-fn decode_sensor(s: SensorId, d: &[u8]) -> SensorValue {
-    match s {
-        SensorId::JointState => SensorValue::JointState {
-            q: [get_i(d, 16, 20) as f64 * 1e-5, get_i(d, 36, 20) as f64 * 1e-5],
-        },
-        SensorId::JointVelocity => SensorValue::JointVelocity {
-            qd: [get_i(d, 16, 19) as f64 * 1e-4, get_i(d, 35, 19) as f64 * 1e-4],
-        },
-        SensorId::ForceSensor => SensorValue::ForceSensor {
-            status: match get_u(d, 12, 2) {
-                0 => ForceStatus::Ok,
-                1 => ForceStatus::Saturated,
-                2 => ForceStatus::Fault,
-                _ => ForceStatus::NotAvailable,
+fn sensor_value(m: &Message) -> Option<SensorValue> {
+    Some(match m {
+        Message::JointState(m) => SensorValue::JointState { q: [m.q1(), m.q2()] },
+        Message::JointVelocity(m) => SensorValue::JointVelocity { qd: [m.qd1(), m.qd2()] },
+        Message::ForceSensor(m) => SensorValue::ForceSensor {
+            status: match m.status() {
+                ForceSensorStatus::Ok => ForceStatus::Ok,
+                ForceSensorStatus::Saturated => ForceStatus::Saturated,
+                ForceSensorStatus::Fault => ForceStatus::Fault,
+                ForceSensorStatus::NotAvailable | ForceSensorStatus::Other(_) => ForceStatus::NotAvailable,
             },
-            f: [get_i(d, 16, 16) as f64 * 0.01, get_i(d, 32, 16) as f64 * 0.01],
+            f: [m.fx(), m.fy()],
         },
-        SensorId::PsdCamera => SensorValue::PsdCamera {
-            seen: get_u(d, 12, 1) == 1,
-            x: [get_i(d, 16, 16) as f64 * 0.0005, get_i(d, 32, 16) as f64 * 0.0005],
-            intensity: get_u(d, 48, 8) as f64 * 0.4,
+        Message::PsdCamera(m) => SensorValue::PsdCamera {
+            seen: m.spot_valid() == PsdCameraSpotValid::Seen,
+            x: [m.x1(), m.x2()],
+            intensity: m.intensity(),
         },
+        _ => return None,
+    })
+}
+
+fn ecu_status_of(m: &msg::EcuStatus) -> EcuStatus {
+    EcuStatus {
+        state: match m.state() {
+            EcuStatusState::Init => EcuState::Init,
+            EcuStatusState::Ready => EcuState::Ready,
+            EcuStatusState::Enabled => EcuState::Enabled,
+            EcuStatusState::Fault => EcuState::Fault,
+            EcuStatusState::Estop => EcuState::Estop,
+            EcuStatusState::Other(v) => EcuState::Other(v as u8),
+        },
+        fault_code: m.fault_code().to_raw() as u8,
+        rejected_crc: m.rejected_crc_raw() as u8,
+        rejected_counter: m.rejected_counter_raw() as u8,
+        rejected_limit: m.rejected_limit_raw() as u8,
+        rejected_state: m.rejected_state_raw() as u8,
+        command_timeouts: m.command_timeouts_raw() as u8,
+        torque_active: m.torque_active_raw() == 1,
+        status_counter: m.status_counter_raw() as u8,
     }
 }
 
 /// `Sync(k)`: the cycle number is sent modulo 2^32 (the signal's width).
 pub fn sync(cycle: u64) -> Frame {
-    let mut d = [0u8; 4];
-    put(&mut d, 0, 32, cycle & 0xFFFF_FFFF);
-    frame(SYNC_ID, &d)
+    let mut m = msg::Sync::from_payload(&[0; msg::Sync::DLC]).expect("DLC-sized payload");
+    // Any 32-bit value is in range.
+    let _ = m.set_cycle_raw(cycle & 0xFFFF_FFFF);
+    m.to_frame()
 }
 
 /// `ControllerCmd` with a sequence number.
 pub fn controller_cmd(cmd: Command, sequence: u8) -> Frame {
-    frame(CONTROLLER_CMD_ID, &[cmd as u8, sequence])
+    let c = match cmd {
+        Command::None => ControllerCmdCommand::None,
+        Command::Enable => ControllerCmdCommand::Enable,
+        Command::Disable => ControllerCmdCommand::Disable,
+        Command::ResetFaults => ControllerCmdCommand::ResetFaults,
+        Command::EmergencyStop => ControllerCmdCommand::EmergencyStop,
+    };
+    // Value-table entries and a u8 sequence are always in range.
+    msg::ControllerCmd::new(c, sequence as f64)
+        .expect("value-table command and 8-bit sequence are in range")
+        .to_frame()
 }
 
 /// `TorqueCmd(k)`, sealed for cycle `k`. Torques outside the DBC range are an
 /// error, never clamped.
 pub fn torque_cmd(cycle: u64, enable: bool, tau: [f64; 2]) -> Result<Frame, EncodeError> {
-    let mut d = [0u8; 7];
-    put(&mut d, 12, 1, enable as u64);
-    put_phys(&mut d, 16, 19, 0.001, tau[0], "TorqueCmd.Tau1")?;
-    put_phys(&mut d, 35, 19, 0.001, tau[1], "TorqueCmd.Tau2")?;
-    Ok(seal(TORQUE_CMD_ID, d, cycle))
+    let en = if enable {
+        TorqueCmdEnable::On
+    } else {
+        TorqueCmdEnable::Off
+    };
+    Ok(msg::TorqueCmd::new(en, tau[0], tau[1])?.sealed(cycle).to_frame())
 }
 
 /// Largest torque magnitude a `TorqueCmd` can carry [N m].
@@ -359,170 +392,74 @@ pub const TORQUE_CMD_MAX: f64 = 262.143;
 
 /// `JointState` for cycle `k` (for test doubles of the ECU).
 pub fn joint_state(cycle: u64, q: [f64; 2]) -> Result<Frame, EncodeError> {
-    let mut d = [0u8; 7];
-    put_phys(&mut d, 16, 20, 1e-5, q[0], "JointState.Q1")?;
-    put_phys(&mut d, 36, 20, 1e-5, q[1], "JointState.Q2")?;
-    Ok(seal(JOINT_STATE_ID, d, cycle))
+    Ok(msg::JointState::new(q[0], q[1])?.sealed(cycle).to_frame())
 }
 
 /// `JointVelocity` for cycle `k` (for test doubles of the ECU).
 pub fn joint_velocity(cycle: u64, qd: [f64; 2]) -> Result<Frame, EncodeError> {
-    let mut d = [0u8; 7];
-    put_phys(&mut d, 16, 19, 1e-4, qd[0], "JointVelocity.Qd1")?;
-    put_phys(&mut d, 35, 19, 1e-4, qd[1], "JointVelocity.Qd2")?;
-    Ok(seal(JOINT_VELOCITY_ID, d, cycle))
+    Ok(msg::JointVelocity::new(qd[0], qd[1])?.sealed(cycle).to_frame())
 }
 
 /// `ForceSensor` for cycle `k` (for test doubles of the ECU).
 pub fn force_sensor(cycle: u64, status: ForceStatus, f: [f64; 2]) -> Result<Frame, EncodeError> {
-    let mut d = [0u8; 6];
-    put(&mut d, 12, 2, status as u64);
-    put_phys(&mut d, 16, 16, 0.01, f[0], "ForceSensor.Fx")?;
-    put_phys(&mut d, 32, 16, 0.01, f[1], "ForceSensor.Fy")?;
-    Ok(seal(FORCE_SENSOR_ID, d, cycle))
+    let st = match status {
+        ForceStatus::Ok => ForceSensorStatus::Ok,
+        ForceStatus::Saturated => ForceSensorStatus::Saturated,
+        ForceStatus::Fault => ForceSensorStatus::Fault,
+        ForceStatus::NotAvailable => ForceSensorStatus::NotAvailable,
+    };
+    Ok(msg::ForceSensor::new(st, f[0], f[1])?.sealed(cycle).to_frame())
 }
 
 /// `PsdCamera` for cycle `k` (for test doubles of the ECU).
 pub fn psd_camera(cycle: u64, seen: bool, x: [f64; 2], intensity: f64) -> Result<Frame, EncodeError> {
-    let mut d = [0u8; 7];
-    put(&mut d, 12, 1, seen as u64);
-    put_phys(&mut d, 16, 16, 0.0005, x[0], "PsdCamera.X1")?;
-    put_phys(&mut d, 32, 16, 0.0005, x[1], "PsdCamera.X2")?;
-    let raw = (intensity / 0.4).round();
-    if !(0.0..=255.0).contains(&raw) {
-        return Err(EncodeError {
-            signal: "PsdCamera.Intensity",
-            value: intensity,
-            min: 0.0,
-            max: 102.0,
-        });
-    }
-    put(&mut d, 48, 8, raw as u64);
-    Ok(seal(PSD_CAMERA_ID, d, cycle))
+    let sv = if seen {
+        PsdCameraSpotValid::Seen
+    } else {
+        PsdCameraSpotValid::NotSeen
+    };
+    Ok(msg::PsdCamera::new(sv, x[0], x[1], intensity)?.sealed(cycle).to_frame())
 }
 
-/// `EcuStatus` (for test doubles of the ECU); counters zero.
+/// `EcuStatus` (for test doubles of the ECU); rejection counters zero.
 pub fn ecu_status(state: EcuState, fault_code: u8, counter: u8) -> Frame {
-    let s = match state {
-        EcuState::Init => 0,
-        EcuState::Ready => 1,
-        EcuState::Enabled => 2,
-        EcuState::Fault => 3,
-        EcuState::Estop => 4,
-        EcuState::Other(v) => v & 0x0F,
+    let st = match state {
+        EcuState::Init => EcuStatusState::Init,
+        EcuState::Ready => EcuStatusState::Ready,
+        EcuState::Enabled => EcuStatusState::Enabled,
+        EcuState::Fault => EcuStatusState::Fault,
+        EcuState::Estop => EcuStatusState::Estop,
+        EcuState::Other(v) => EcuStatusState::Other((v & 0x0F) as u64),
     };
-    frame(
-        ECU_STATUS_ID,
-        &[s | (fault_code & 0x0F) << 4, 0, 0, 0, 0, 0, 0, counter],
-    )
+    let mut m = msg::EcuStatus::from_payload(&[0; msg::EcuStatus::DLC]).expect("DLC-sized payload");
+    // 4-bit and 8-bit raw values are always in range.
+    let _ = m.set_state_raw(st.to_raw());
+    let _ = m.set_fault_code_raw((fault_code & 0x0F) as u64);
+    let _ = m.set_status_counter_raw(counter as u64);
+    m.to_frame()
 }
 
 /// Decoded content of a `TorqueCmd` (what test doubles check): (counter, enable, tau, crc ok).
 pub fn decode_torque_cmd(f: &Frame) -> Option<(u8, bool, [f64; 2], bool)> {
-    let d = f.data();
-    if f.id != TORQUE_CMD_ID || d.len() != 7 {
-        return None;
-    }
+    let m = msg::TorqueCmd::from_frame(f).ok()?;
     Some((
-        d[1] & 0x0F,
-        get_u(d, 12, 1) == 1,
-        [get_i(d, 16, 19) as f64 * 0.001, get_i(d, 35, 19) as f64 * 0.001],
-        d[0] == e2e_crc(TORQUE_CMD_ID, d),
+        m.alive_counter_raw() as u8,
+        m.enable() == TorqueCmdEnable::On,
+        [m.tau1(), m.tau2()],
+        m.crc_ok(),
     ))
 }
 
 /// Decoded `Sync.Cycle`.
 pub fn decode_sync(f: &Frame) -> Option<u32> {
-    let d = f.data();
-    (f.id == SYNC_ID && d.len() == 4).then(|| get_u(d, 0, 32) as u32)
+    msg::Sync::from_frame(f).ok().map(|m| m.cycle_raw() as u32)
 }
 
 /// Decoded `ControllerCmd` (command raw value, sequence).
 pub fn decode_controller_cmd(f: &Frame) -> Option<(u8, u8)> {
-    let d = f.data();
-    (f.id == CONTROLLER_CMD_ID && d.len() == 2).then(|| (d[0] & 0x0F, d[1]))
-}
-
-fn frame(id: u32, d: &[u8]) -> Frame {
-    // Only called with the constant 11-bit ids above and payloads of at most
-    // 8 bytes, so this cannot fail on any input.
-    Frame::new(id, d).expect("constant 11-bit id and at most 8 bytes")
-}
-
-fn seal<const N: usize>(id: u32, mut d: [u8; N], cycle: u64) -> Frame {
-    d[1] = (d[1] & 0xF0) | (cycle % 16) as u8;
-    d[0] = e2e_crc(id, &d);
-    frame(id, &d)
-}
-
-/// CRC-8 SAE J1850 (poly 0x1D, init 0xFF, xorout 0xFF).
-pub fn crc8_j1850(data: impl IntoIterator<Item = u8>) -> u8 {
-    let mut crc = 0xFFu8;
-    for b in data {
-        crc ^= b;
-        for _ in 0..8 {
-            crc = if crc & 0x80 != 0 { (crc << 1) ^ 0x1D } else { crc << 1 };
-        }
-    }
-    crc ^ 0xFF
-}
-
-/// The E2E CRC of a protected frame: over the id as two bytes little-endian,
-/// then payload bytes 1.. (byte 0 is the CRC itself).
-pub fn e2e_crc(id: u32, payload: &[u8]) -> u8 {
-    let head = [(id & 0xFF) as u8, (id >> 8) as u8];
-    crc8_j1850(head.into_iter().chain(payload.iter().skip(1).copied()))
-}
-
-fn get_u(d: &[u8], start: usize, len: usize) -> u64 {
-    let mut v = 0u64;
-    for i in 0..len {
-        let bit = start + i;
-        if d[bit / 8] >> (bit % 8) & 1 == 1 {
-            v |= 1 << i;
-        }
-    }
-    v
-}
-
-fn get_i(d: &[u8], start: usize, len: usize) -> i64 {
-    let v = get_u(d, start, len) as i64;
-    let shift = 64 - len;
-    (v << shift) >> shift
-}
-
-fn put(d: &mut [u8], start: usize, len: usize, v: u64) {
-    for i in 0..len {
-        let bit = start + i;
-        let mask = 1u8 << (bit % 8);
-        if v >> i & 1 == 1 {
-            d[bit / 8] |= mask;
-        } else {
-            d[bit / 8] &= !mask;
-        }
-    }
-}
-
-fn put_phys(
-    d: &mut [u8],
-    start: usize,
-    len: usize,
-    scale: f64,
-    v: f64,
-    signal: &'static str,
-) -> Result<(), EncodeError> {
-    let half = 1i64 << (len - 1);
-    let raw = (v / scale).round();
-    if !(raw >= -(half as f64) && raw <= (half - 1) as f64) {
-        return Err(EncodeError {
-            signal,
-            value: v,
-            min: -(half as f64) * scale,
-            max: (half - 1) as f64 * scale,
-        });
-    }
-    put(d, start, len, (raw as i64) as u64 & ((1u64 << len) - 1));
-    Ok(())
+    msg::ControllerCmd::from_frame(f)
+        .ok()
+        .map(|m| (m.command_raw() as u8, m.sequence_raw() as u8))
 }
 
 #[cfg(test)]
@@ -530,14 +467,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn crc_check_value() {
-        assert_eq!(crc8_j1850(*b"123456789"), 0x4B);
-    }
-
-    #[test]
     fn sensor_frames_round_trip_and_check_the_cycle() {
         let f = joint_state(21, [0.5, -1.25]).unwrap();
-        match classify(&f, 21) {
+        let mut dec = Decoder::new();
+        match dec.classify(&f, Some(21)) {
             Rx::Sensor {
                 id: SensorId::JointState,
                 value: SensorValue::JointState { q },
@@ -547,7 +480,7 @@ mod tests {
             other => panic!("{other:?}"),
         }
         assert_eq!(
-            classify(&f, 22),
+            dec.classify(&f, Some(22)),
             Rx::BadSensor {
                 id: SensorId::JointState,
                 error: E2eError::Counter { got: 5, expected: 6 }
@@ -558,7 +491,7 @@ mod tests {
         d[3] ^= 0x10;
         let bad = Frame::new(JOINT_STATE_ID, &d).unwrap();
         assert_eq!(
-            classify(&bad, 21),
+            Decoder::new().classify(&bad, Some(21)),
             Rx::BadSensor {
                 id: SensorId::JointState,
                 error: E2eError::Crc
@@ -574,13 +507,16 @@ mod tests {
         assert!((tau[0] + 1.5).abs() < 1e-9 && (tau[1] - 2.25).abs() < 1e-9);
         assert!(torque_cmd(0, true, [300.0, 0.0]).is_err());
         assert!(torque_cmd(0, true, [f64::NAN, 0.0]).is_err());
-        assert_eq!(classify(&f, 33), Rx::ForeignMaster { id: TORQUE_CMD_ID });
+        assert_eq!(
+            Decoder::new().classify(&f, Some(33)),
+            Rx::ForeignMaster { id: TORQUE_CMD_ID }
+        );
     }
 
     #[test]
     fn status_and_psd_decode() {
         let s = ecu_status(EcuState::Fault, 1, 9);
-        match classify(&s, 0) {
+        match Decoder::new().classify(&s, Some(0)) {
             Rx::Status(st) => {
                 assert_eq!(st.state, EcuState::Fault);
                 assert_eq!(st.fault_code, 1);
@@ -589,7 +525,7 @@ mod tests {
             o => panic!("{o:?}"),
         }
         let p = psd_camera(3, true, [-2.5, 1.0], 80.0).unwrap();
-        match classify(&p, 3) {
+        match Decoder::new().classify(&p, Some(3)) {
             Rx::Sensor {
                 value: SensorValue::PsdCamera { seen, x, intensity },
                 ..
