@@ -1,0 +1,163 @@
+//! The period loop over the real in-process memory bus, with a minimal ECU
+//! on its own thread (the real simulated ECU gets its own test once it lands)
+//! and a third endpoint listening like `candump` would.
+
+use srx_controller::cycle::{self, ControlLaw, CycleInputs, LawOutput, LoopConfig, NullSink, Outcome};
+use srx_controller::safety::{Fault, SafetyLimits};
+use srx_controller::wire::{self, EcuState, ForceStatus};
+use srx_driver::bus::mem::MemBus;
+use srx_driver::bus::{Bus, SystemClock};
+use srx_driver::frame::Frame;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// A minimal ECU: answers Sync(k) with cycle k's frames and a status, follows
+/// Enable/Disable, and stops answering after `answer_until` Syncs.
+fn spawn_ecu(bus: &MemBus, answer_until: u64, quit: Arc<AtomicBool>) -> JoinHandle<u64> {
+    let mut ep = bus.endpoint();
+    std::thread::spawn(move || {
+        let mut state = EcuState::Ready;
+        let mut answered = 0u64;
+        let mut counter = 0u8;
+        while !quit.load(Ordering::Relaxed) {
+            let Ok(Some(tf)) = ep.recv(Duration::from_millis(20)) else {
+                continue;
+            };
+            if let Some(k) = wire::decode_sync(&tf.frame) {
+                if answered >= answer_until {
+                    continue;
+                }
+                let k = k as u64;
+                let frames = [
+                    wire::joint_state(k, [0.3, 0.4]).unwrap(),
+                    wire::joint_velocity(k, [0.0, 0.0]).unwrap(),
+                    wire::force_sensor(k, ForceStatus::Ok, [0.0, 0.0]).unwrap(),
+                    wire::psd_camera(k, false, [0.0, 0.0], 0.0).unwrap(),
+                    wire::ecu_status(state, 0, counter),
+                ];
+                for f in &frames {
+                    ep.send(f).unwrap();
+                }
+                counter = counter.wrapping_add(1);
+                answered += 1;
+            } else if let Some((cmd, _)) = wire::decode_controller_cmd(&tf.frame) {
+                match cmd {
+                    1 => state = EcuState::Enabled,
+                    2 => state = EcuState::Ready,
+                    _ => {}
+                }
+            }
+        }
+        answered
+    })
+}
+
+struct Const;
+impl ControlLaw for Const {
+    fn update(&mut self, _inp: &CycleInputs) -> LawOutput {
+        LawOutput {
+            tau: [0.25, -0.25],
+            ..LawOutput::default()
+        }
+    }
+}
+
+fn sniff(ep: &mut impl Bus) -> Vec<Frame> {
+    let mut out = Vec::new();
+    while let Ok(Some(tf)) = ep.recv(Duration::ZERO) {
+        out.push(tf.frame);
+    }
+    out
+}
+
+#[test]
+fn lockstep_run_over_the_memory_bus_pairs_every_sync_with_its_torque_cmd() {
+    let bus = MemBus::with_queue_len("ctl-test-ok", Arc::new(SystemClock), 8192);
+    let mut sniffer = bus.endpoint();
+    let mut ctl = bus.endpoint();
+    let quit = Arc::new(AtomicBool::new(false));
+    let ecu = spawn_ecu(&bus, u64::MAX, quit.clone());
+    let cfg = LoopConfig {
+        cycles: 300,
+        ..LoopConfig::new(500.0, 1.0)
+    };
+    let stop = AtomicBool::new(false);
+    let r = cycle::run(
+        &mut ctl,
+        &mut Const,
+        &mut NullSink,
+        SafetyLimits::default(),
+        &cfg,
+        &stop,
+    );
+    quit.store(true, Ordering::Relaxed);
+    let answered = ecu.join().unwrap();
+    assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
+    assert!(r.reached_enabled);
+    assert_eq!(answered, 300);
+    assert_eq!(r.stats.missed, 0, "{}", r.stats);
+
+    // What crossed the bus, as a third node saw it.
+    let frames = sniff(&mut sniffer);
+    let mut expect_cycle = 0u64;
+    let mut last_sync = None;
+    for f in &frames {
+        if let Some(k) = wire::decode_sync(f) {
+            assert_eq!(k as u64, expect_cycle);
+            last_sync = Some(k as u64);
+            expect_cycle += 1;
+        } else if let Some((counter, enable, tau, crc_ok)) = wire::decode_torque_cmd(f) {
+            let k = last_sync.expect("TorqueCmd before Sync");
+            assert!(crc_ok);
+            assert_eq!(counter as u64, k % 16);
+            if enable {
+                assert_eq!(tau, [0.25, -0.25]);
+            }
+        }
+    }
+    assert_eq!(expect_cycle, 300);
+    let torques = frames.iter().filter(|f| f.id == wire::TORQUE_CMD_ID).count();
+    assert_eq!(torques, 300);
+}
+
+#[test]
+fn ecu_that_dies_on_the_memory_bus_faults_within_five_periods() {
+    let bus = MemBus::with_queue_len("ctl-test-dies", Arc::new(SystemClock), 8192);
+    let mut sniffer = bus.endpoint();
+    let mut ctl = bus.endpoint();
+    let quit = Arc::new(AtomicBool::new(false));
+    let ecu = spawn_ecu(&bus, 50, quit.clone());
+    let cfg = LoopConfig {
+        cycles: 300,
+        lockstep_timeout: Duration::from_millis(50),
+        ..LoopConfig::new(500.0, 1.0)
+    };
+    let stop = AtomicBool::new(false);
+    let r = cycle::run(
+        &mut ctl,
+        &mut Const,
+        &mut NullSink,
+        SafetyLimits::default(),
+        &cfg,
+        &stop,
+    );
+    quit.store(true, Ordering::Relaxed);
+    ecu.join().unwrap();
+    let Outcome::Faulted(f) = r.outcome else {
+        panic!("{:?}", r.outcome)
+    };
+    assert!(matches!(f, Fault::MissingFrames { .. }), "{f:?}");
+    let fc = r.fault_cycle.unwrap();
+    assert!((50..55).contains(&fc), "fault at {fc}");
+    // The last two frames from the controller: zero torque with Enable=Off, then Disable.
+    let from_ctl: Vec<Frame> = sniff(&mut sniffer)
+        .into_iter()
+        .filter(|f| [wire::TORQUE_CMD_ID, wire::CONTROLLER_CMD_ID, wire::SYNC_ID].contains(&f.id))
+        .collect();
+    let n = from_ctl.len();
+    let (_, enable, tau, _) = wire::decode_torque_cmd(&from_ctl[n - 2]).unwrap();
+    assert!(!enable && tau == [0.0, 0.0]);
+    assert_eq!(wire::decode_controller_cmd(&from_ctl[n - 1]).unwrap().0, 2);
+}
