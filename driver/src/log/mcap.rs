@@ -1,1 +1,768 @@
-//! (being written)
+//! MCAP recordings that Foxglove opens and plots, written and read as streams.
+//!
+//! - [`McapWriter`]: zstd-compressed chunks, JSON channels (schema encoding
+//!   `jsonschema`, message encoding `json`), and the raw CAN channel
+//!   [`CAN_RAW_TOPIC`] with schema [`CAN_FRAME_SCHEMA_NAME`]. A chunk is closed
+//!   when it reaches [`McapWriterOptions::chunk_size`] bytes, when its messages
+//!   span [`McapWriterOptions::max_chunk_span`] of recording time, and whenever
+//!   the owner calls [`McapWriter::flush`] (the recorder does, at least once a
+//!   second of wall time), so a crash loses at most the chunk being filled.
+//! - [`McapReader`]: every message of a file, one chunk in memory at a time. On
+//!   a file that ends early (a run that crashed) it yields every complete chunk
+//!   and then reports where it stopped ([`ReadEnd::Truncated`]) instead of failing.
+//! - [`McapFrameReader`]: the CAN frames of [`CAN_RAW_TOPIC`] as
+//!   `(Timestamp, Frame)`, so our recordings are a log source for replay.
+//!
+//! Every read error names the file offset of the record it happened in.
+//!
+//! The JSON of one raw frame (`srx.CanFrame`):
+//! `{"t":1.5,"id":291,"extended":false,"kind":"data","dlc":2,"fd_flags":0,"dir":"rx","data":[1,2],"hex":"0102"}`.
+//! `t` is the bus time in seconds (for plots; the exact nanoseconds are the
+//! message's log time), `dlc` the number of data bytes (the requested length
+//! for a remote frame), `dir` is `"rx"`, `"tx"` or absent.
+
+use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::fs::File;
+use std::io::{self, BufReader, BufWriter, Read, Seek, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use ::mcap::records::{MessageHeader, Record};
+use ::mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use serde::Deserialize;
+
+use crate::frame::{Frame, FrameKind, Timestamp};
+
+/// Topic of the raw CAN frame channel.
+pub const CAN_RAW_TOPIC: &str = "/can/raw";
+/// Schema name of a raw CAN frame.
+pub const CAN_FRAME_SCHEMA_NAME: &str = "srx.CanFrame";
+/// Schema encoding of every channel we write.
+pub const SCHEMA_ENCODING: &str = "jsonschema";
+/// Message encoding of every channel we write.
+pub const MESSAGE_ENCODING: &str = "json";
+
+/// JSON Schema of [`CAN_FRAME_SCHEMA_NAME`].
+pub const CAN_FRAME_SCHEMA: &str = r#"{
+  "title": "srx.CanFrame",
+  "description": "One CAN frame as seen on the bus",
+  "type": "object",
+  "properties": {
+    "t": { "type": "number", "description": "bus time [s]" },
+    "id": { "type": "integer", "description": "identifier without flag bits" },
+    "extended": { "type": "boolean", "description": "29-bit identifier" },
+    "kind": { "type": "string", "enum": ["data", "remote", "error", "fd"] },
+    "dlc": { "type": "integer", "description": "number of data bytes (requested length of a remote frame)" },
+    "fd_flags": { "type": "integer", "description": "CAN FD flags: bit 0 BRS, bit 1 ESI" },
+    "dir": { "type": "string", "enum": ["rx", "tx"], "description": "received or sent by the recording process" },
+    "data": { "type": "array", "items": { "type": "integer", "minimum": 0, "maximum": 255 } },
+    "hex": { "type": "string", "description": "data as hex digits" }
+  },
+  "required": ["t", "id", "extended", "kind", "dlc", "data", "hex"]
+}"#;
+
+/// Largest record the reader loads (a chunk is one record).
+const RECORD_LENGTH_LIMIT: usize = 256 * 1024 * 1024;
+/// Bytes of the MCAP magic at the start and the end of a file.
+const MAGIC_LEN: u64 = 8;
+/// Opcode (1 byte) and length (8 bytes) in front of every record.
+const RECORD_PREFIX: u64 = 9;
+
+/// Errors of MCAP writing and reading. Read errors name the file offset.
+#[derive(Debug, thiserror::Error)]
+pub enum McapError {
+    /// The output file could not be created.
+    #[error("{}: cannot create the MCAP file: {source}", path.display())]
+    Create { path: PathBuf, source: io::Error },
+    /// The input file could not be opened.
+    #[error("{}: cannot open the MCAP file: {source}", path.display())]
+    Open { path: PathBuf, source: io::Error },
+    /// Writing failed (disk full, closed pipe, ...).
+    #[error("writing MCAP failed: {0}")]
+    Write(#[source] ::mcap::McapError),
+    /// The bytes handed to a JSON channel are not one JSON value.
+    #[error("message for {topic} is not valid JSON: {source}")]
+    NotJson { topic: String, source: serde_json::Error },
+    /// A channel id that this writer did not hand out.
+    #[error("channel {0} was not added to this MCAP writer")]
+    UnknownChannel(u16),
+    /// Reading the underlying file failed.
+    #[error("reading MCAP at offset {offset}: {source}")]
+    Io { offset: u64, source: io::Error },
+    /// The file or a record in it is malformed (or a chunk's CRC is wrong).
+    #[error("malformed MCAP record at offset {offset}: {source}")]
+    Malformed { offset: u64, source: ::mcap::McapError },
+    /// A message refers to a channel that was never defined.
+    #[error("message in the record at offset {offset} refers to unknown channel {channel}")]
+    MissingChannel { offset: u64, channel: u16 },
+    /// A `/can/raw` message that is not a valid `srx.CanFrame`.
+    #[error(
+        "{CAN_RAW_TOPIC} message {sequence} in the record at offset {offset} is not a valid {CAN_FRAME_SCHEMA_NAME}: {reason}"
+    )]
+    BadFrame { offset: u64, sequence: u32, reason: String },
+}
+
+/// Whether a frame was received or sent by the process that recorded it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum FrameDir {
+    /// Received from the bus.
+    Rx,
+    /// Sent to the bus.
+    Tx,
+}
+
+impl FrameDir {
+    /// `"rx"` or `"tx"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FrameDir::Rx => "rx",
+            FrameDir::Tx => "tx",
+        }
+    }
+}
+
+/// A channel of an [`McapWriter`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct ChannelId(pub u16);
+
+/// Settings of an [`McapWriter`].
+#[derive(Clone, Debug)]
+pub struct McapWriterOptions {
+    /// Close a chunk once its uncompressed size passes this many bytes.
+    pub chunk_size: u64,
+    /// Close a chunk once its messages span this much recording (log) time [ns];
+    /// `None`: by size and [`McapWriter::flush`] only.
+    pub max_chunk_span: Option<u64>,
+    /// zstd level (0: the library's default, 1 fastest .. 19).
+    pub compression_level: u32,
+    /// The MCAP header's profile field (empty for none).
+    pub profile: String,
+}
+
+impl Default for McapWriterOptions {
+    fn default() -> Self {
+        McapWriterOptions {
+            chunk_size: 1024 * 1024,
+            max_chunk_span: Some(1_000_000_000),
+            compression_level: 3,
+            profile: String::new(),
+        }
+    }
+}
+
+/// What a finished writer wrote.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct McapStats {
+    /// Messages on all channels.
+    pub messages: u64,
+    /// Messages on [`CAN_RAW_TOPIC`].
+    pub frames: u64,
+    /// Chunks.
+    pub chunks: u32,
+    /// Channels.
+    pub channels: u32,
+}
+
+/// A streaming MCAP writer (see the [module docs](self)).
+///
+/// Call [`finish`](Self::finish) at the end: it writes the summary and reports
+/// errors. Dropping an unfinished writer still finishes the file, ignoring errors.
+pub struct McapWriter<W: Write + Seek> {
+    inner: ::mcap::Writer<W>,
+    options: McapWriterOptions,
+    /// Topic and next sequence number per channel, indexed by channel id.
+    channels: HashMap<u16, (String, u32)>,
+    can_channel: Option<u16>,
+    /// Log time of the first message of the open chunk.
+    chunk_start: Option<u64>,
+    /// Reused buffer for the JSON of one frame.
+    scratch: Vec<u8>,
+    frames: u64,
+}
+
+impl McapWriter<BufWriter<File>> {
+    /// Creates (or truncates) `path` and starts an MCAP file in it.
+    pub fn create(path: impl AsRef<Path>, options: McapWriterOptions) -> Result<Self, McapError> {
+        let path = path.as_ref();
+        let file = File::create(path).map_err(|source| McapError::Create {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::new(BufWriter::with_capacity(64 * 1024, file), options)
+    }
+}
+
+impl<W: Write + Seek> McapWriter<W> {
+    /// Starts an MCAP file in `w`.
+    pub fn new(w: W, options: McapWriterOptions) -> Result<Self, McapError> {
+        let inner = ::mcap::WriteOptions::new()
+            .compression(Some(::mcap::Compression::Zstd))
+            .compression_level(options.compression_level)
+            // One thread: the machine's cores belong to the control loop.
+            .compression_threads(0)
+            .chunk_size(Some(options.chunk_size))
+            // Assemble each chunk in memory and write it whole: a crash then
+            // leaves complete chunks and at most one torn record at the end.
+            .disable_seeking(true)
+            .profile(options.profile.clone())
+            .library(concat!("srx-driver/", env!("CARGO_PKG_VERSION")))
+            .create(w)
+            .map_err(McapError::Write)?;
+        Ok(McapWriter {
+            inner,
+            options,
+            channels: HashMap::new(),
+            can_channel: None,
+            chunk_start: None,
+            scratch: Vec::with_capacity(256),
+            frames: 0,
+        })
+    }
+
+    /// Adds a JSON channel on `topic` whose messages follow the JSON Schema
+    /// `schema` named `schema_name`. Adding the same channel twice returns the same id.
+    pub fn add_json_channel(&mut self, topic: &str, schema_name: &str, schema: &str) -> Result<ChannelId, McapError> {
+        let schema_id = self
+            .inner
+            .add_schema(schema_name, SCHEMA_ENCODING, schema.as_bytes())
+            .map_err(McapError::Write)?;
+        let id = self
+            .inner
+            .add_channel(schema_id, topic, MESSAGE_ENCODING, &BTreeMap::new())
+            .map_err(McapError::Write)?;
+        self.channels.entry(id).or_insert_with(|| (topic.to_owned(), 0));
+        Ok(ChannelId(id))
+    }
+
+    /// The raw CAN channel, added on first use.
+    pub fn can_channel(&mut self) -> Result<ChannelId, McapError> {
+        match self.can_channel {
+            Some(id) => Ok(ChannelId(id)),
+            None => {
+                let id = self.add_json_channel(CAN_RAW_TOPIC, CAN_FRAME_SCHEMA_NAME, CAN_FRAME_SCHEMA)?;
+                self.can_channel = Some(id.0);
+                Ok(id)
+            }
+        }
+    }
+
+    /// Writes one message (already JSON, not checked: see
+    /// [`write_json_checked`](Self::write_json_checked)) at log time `t`.
+    pub fn write_json(&mut self, channel: ChannelId, t: Timestamp, json: &[u8]) -> Result<(), McapError> {
+        let sequence = match self.channels.get_mut(&channel.0) {
+            Some((_, seq)) => {
+                let s = *seq;
+                *seq = seq.wrapping_add(1);
+                s
+            }
+            None => return Err(McapError::UnknownChannel(channel.0)),
+        };
+        let log_time = t.as_nanos();
+        if let (Some(start), Some(span)) = (self.chunk_start, self.options.max_chunk_span)
+            && log_time.saturating_sub(start) >= span
+        {
+            self.flush()?;
+        }
+        if self.chunk_start.is_none() {
+            self.chunk_start = Some(log_time);
+        }
+        let header = MessageHeader {
+            channel_id: channel.0,
+            sequence,
+            log_time,
+            publish_time: log_time,
+        };
+        self.inner
+            .write_to_known_channel(&header, json)
+            .map_err(McapError::Write)
+    }
+
+    /// Like [`write_json`](Self::write_json), but refuses bytes that are not JSON.
+    pub fn write_json_checked(&mut self, channel: ChannelId, t: Timestamp, json: &[u8]) -> Result<(), McapError> {
+        if let Err(source) = serde_json::from_slice::<serde::de::IgnoredAny>(json) {
+            let topic = self
+                .channels
+                .get(&channel.0)
+                .map(|(t, _)| t.clone())
+                .unwrap_or_default();
+            return Err(McapError::NotJson { topic, source });
+        }
+        self.write_json(channel, t, json)
+    }
+
+    /// Serialises `value` as JSON and writes it.
+    pub fn write_serialize<T: serde::Serialize>(
+        &mut self,
+        channel: ChannelId,
+        t: Timestamp,
+        value: &T,
+    ) -> Result<(), McapError> {
+        let mut buf = std::mem::take(&mut self.scratch);
+        buf.clear();
+        let r = match serde_json::to_writer(&mut buf, value) {
+            Ok(()) => self.write_json(channel, t, &buf),
+            Err(source) => Err(McapError::NotJson {
+                topic: self
+                    .channels
+                    .get(&channel.0)
+                    .map(|(t, _)| t.clone())
+                    .unwrap_or_default(),
+                source,
+            }),
+        };
+        self.scratch = buf;
+        r
+    }
+
+    /// Writes a frame seen (or sent) at `t` to [`CAN_RAW_TOPIC`].
+    pub fn write_frame(&mut self, t: Timestamp, frame: &Frame, dir: Option<FrameDir>) -> Result<(), McapError> {
+        let channel = self.can_channel()?;
+        let mut buf = std::mem::take(&mut self.scratch);
+        buf.clear();
+        frame_json(&mut buf, t, frame, dir);
+        let r = self.write_json(channel, t, &buf);
+        self.scratch = buf;
+        if r.is_ok() {
+            self.frames += 1;
+        }
+        r
+    }
+
+    /// Closes the open chunk (if any) and flushes the output, so that
+    /// everything written so far survives a crash.
+    pub fn flush(&mut self) -> Result<(), McapError> {
+        self.chunk_start = None;
+        self.inner.flush().map_err(McapError::Write)
+    }
+
+    /// Writes the last chunk, the summary and the footer, flushes the output
+    /// and returns what was written.
+    pub fn finish(mut self) -> Result<McapStats, McapError> {
+        let summary = self.inner.finish().map_err(McapError::Write)?;
+        let stats = summary.stats.unwrap_or_default();
+        let out = McapStats {
+            messages: stats.message_count,
+            frames: self.frames,
+            chunks: stats.chunk_count,
+            channels: stats.channel_count,
+        };
+        let mut w = self.inner.into_inner();
+        w.flush().map_err(|e| McapError::Write(e.into()))?;
+        Ok(out)
+    }
+}
+
+/// The `srx.CanFrame` JSON of a frame, appended to `out` (no allocation once
+/// `out` has grown to the size of a frame).
+pub fn frame_json(out: &mut Vec<u8>, t: Timestamp, frame: &Frame, dir: Option<FrameDir>) {
+    const HEX: &[u8; 16] = b"0123456789abcdef";
+    let kind = match frame.kind {
+        FrameKind::Data => "data",
+        FrameKind::Remote => "remote",
+        FrameKind::Error => "error",
+        FrameKind::Fd => "fd",
+    };
+    let secs = t.as_nanos() / 1_000_000_000;
+    let nanos = t.as_nanos() % 1_000_000_000;
+    // Writing into a Vec cannot fail.
+    let _ = write!(
+        out,
+        "{{\"t\":{secs}.{nanos:09},\"id\":{},\"extended\":{},\"kind\":\"{kind}\",\"dlc\":{},\"fd_flags\":{}",
+        frame.id,
+        frame.extended,
+        frame.len(),
+        frame.fd_flags
+    );
+    if let Some(d) = dir {
+        let _ = write!(out, ",\"dir\":\"{}\"", d.as_str());
+    }
+    out.extend_from_slice(b",\"data\":[");
+    for (i, b) in frame.data().iter().enumerate() {
+        if i > 0 {
+            out.push(b',');
+        }
+        let _ = write!(out, "{b}");
+    }
+    out.extend_from_slice(b"],\"hex\":\"");
+    for b in frame.data() {
+        out.push(HEX[(b >> 4) as usize]);
+        out.push(HEX[(b & 15) as usize]);
+    }
+    out.extend_from_slice(b"\"}");
+}
+
+/// A schema as read from a file.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SchemaInfo {
+    pub id: u16,
+    pub name: String,
+    pub encoding: String,
+    pub data: Vec<u8>,
+}
+
+/// A channel as read from a file.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ChannelInfo {
+    pub id: u16,
+    pub topic: String,
+    pub message_encoding: String,
+    pub schema: Option<Arc<SchemaInfo>>,
+}
+
+/// One message as read from a file.
+#[derive(Clone, Debug)]
+pub struct McapMessage {
+    pub channel: Arc<ChannelInfo>,
+    pub sequence: u32,
+    pub log_time: Timestamp,
+    pub publish_time: Timestamp,
+    pub data: Vec<u8>,
+    /// File offset of the record (the chunk, for chunked messages) it came from.
+    pub offset: u64,
+}
+
+/// How a read ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReadEnd {
+    /// The whole file was read, up to the closing magic.
+    Complete,
+    /// The file ends inside the record that starts at `offset`, or right
+    /// before it: every record before `offset` was read. `data_end_seen`:
+    /// the data section was complete (only the summary is missing).
+    Truncated {
+        offset: u64,
+        file_len: u64,
+        data_end_seen: bool,
+    },
+}
+
+/// Streams the messages of an MCAP file, one chunk in memory at a time (see
+/// the [module docs](self)). Iterate; after the iterator returns `None`,
+/// [`end`](Self::end) tells whether the file was complete.
+pub struct McapReader<R: Read> {
+    src: R,
+    reader: LinearReader,
+    /// Offset of the next top-level record (bytes consumed by whole records).
+    offset: u64,
+    /// Bytes handed to the sans-io reader so far.
+    fed: u64,
+    pending: VecDeque<McapMessage>,
+    schemas: HashMap<u16, Arc<SchemaInfo>>,
+    channels: HashMap<u16, Arc<ChannelInfo>>,
+    end: Option<ReadEnd>,
+    data_end_seen: bool,
+    failed: bool,
+}
+
+impl McapReader<BufReader<File>> {
+    /// Opens `path` for reading.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, McapError> {
+        let path = path.as_ref();
+        let file = File::open(path).map_err(|source| McapError::Open {
+            path: path.to_owned(),
+            source,
+        })?;
+        Ok(Self::new(BufReader::with_capacity(64 * 1024, file)))
+    }
+}
+
+impl<R: Read> McapReader<R> {
+    /// Reads MCAP from `src`.
+    pub fn new(src: R) -> Self {
+        let options = LinearReaderOptions::default()
+            .with_emit_chunks(true)
+            .with_record_length_limit(RECORD_LENGTH_LIMIT);
+        McapReader {
+            src,
+            reader: LinearReader::new_with_options(options),
+            offset: MAGIC_LEN,
+            fed: 0,
+            pending: VecDeque::new(),
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            end: None,
+            data_end_seen: false,
+            failed: false,
+        }
+    }
+
+    /// How the read ended; `None` while messages remain or after an error.
+    pub fn end(&self) -> Option<ReadEnd> {
+        self.end
+    }
+
+    /// The channels seen so far, by id.
+    pub fn channels(&self) -> &HashMap<u16, Arc<ChannelInfo>> {
+        &self.channels
+    }
+
+    /// Reads top-level records until messages are pending or the file ends.
+    fn fill(&mut self) -> Result<(), McapError> {
+        while self.pending.is_empty() && self.end.is_none() {
+            let event = match self.reader.next_event() {
+                None => {
+                    self.end = Some(ReadEnd::Complete);
+                    return Ok(());
+                }
+                Some(e) => e,
+            };
+            match event {
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    let buf = self.reader.insert(need);
+                    let n = loop {
+                        match self.src.read(buf) {
+                            Ok(n) => break n,
+                            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                            Err(source) => {
+                                return Err(McapError::Io {
+                                    offset: self.fed,
+                                    source,
+                                });
+                            }
+                        }
+                    };
+                    self.reader.notify_read(n);
+                    self.fed += n as u64;
+                }
+                Ok(LinearReadEvent::Record { data, opcode }) => {
+                    let at = self.offset;
+                    let record = ::mcap::parse_record(opcode, data)
+                        .map_err(|source| McapError::Malformed { offset: at, source })?
+                        .into_owned();
+                    let len = data.len() as u64;
+                    self.offset = at + RECORD_PREFIX + len;
+                    self.handle(record, at)?;
+                }
+                Err(::mcap::McapError::UnexpectedEof) => {
+                    let offset = if self.fed < MAGIC_LEN { 0 } else { self.offset };
+                    self.end = Some(ReadEnd::Truncated {
+                        offset,
+                        file_len: self.fed,
+                        data_end_seen: self.data_end_seen,
+                    });
+                }
+                Err(source) => {
+                    let offset = match source {
+                        ::mcap::McapError::BadMagic if self.fed <= MAGIC_LEN => 0,
+                        _ => self.offset,
+                    };
+                    return Err(McapError::Malformed { offset, source });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn handle(&mut self, record: Record<'static>, at: u64) -> Result<(), McapError> {
+        match record {
+            Record::Chunk { header, data } => {
+                // Decode the whole chunk first, so that a chunk with a bad CRC
+                // yields nothing rather than part of itself.
+                let mut out = Vec::new();
+                let chunk = ::mcap::read::ChunkReader::new(header, &data)
+                    .map_err(|source| McapError::Malformed { offset: at, source })?;
+                for r in chunk {
+                    let r = r.map_err(|source| McapError::Malformed { offset: at, source })?;
+                    self.handle_inner(r, at, &mut out)?;
+                }
+                self.pending.extend(out);
+            }
+            Record::DataEnd(_) => self.data_end_seen = true,
+            other => {
+                let mut out = Vec::new();
+                self.handle_inner(other, at, &mut out)?;
+                self.pending.extend(out);
+            }
+        }
+        Ok(())
+    }
+
+    fn handle_inner(&mut self, record: Record<'_>, at: u64, out: &mut Vec<McapMessage>) -> Result<(), McapError> {
+        match record {
+            Record::Schema { header, data } => {
+                self.schemas.insert(
+                    header.id,
+                    Arc::new(SchemaInfo {
+                        id: header.id,
+                        name: header.name,
+                        encoding: header.encoding,
+                        data: data.into_owned(),
+                    }),
+                );
+            }
+            Record::Channel(c) => {
+                let schema = if c.schema_id == 0 {
+                    None
+                } else {
+                    match self.schemas.get(&c.schema_id) {
+                        Some(s) => Some(s.clone()),
+                        None => {
+                            return Err(McapError::Malformed {
+                                offset: at,
+                                source: ::mcap::McapError::UnknownSchema(c.topic, c.schema_id),
+                            });
+                        }
+                    }
+                };
+                self.channels.insert(
+                    c.id,
+                    Arc::new(ChannelInfo {
+                        id: c.id,
+                        topic: c.topic,
+                        message_encoding: c.message_encoding,
+                        schema,
+                    }),
+                );
+            }
+            Record::Message { header, data } => {
+                let channel = self
+                    .channels
+                    .get(&header.channel_id)
+                    .cloned()
+                    .ok_or(McapError::MissingChannel {
+                        offset: at,
+                        channel: header.channel_id,
+                    })?;
+                out.push(McapMessage {
+                    channel,
+                    sequence: header.sequence,
+                    log_time: Timestamp(header.log_time),
+                    publish_time: Timestamp(header.publish_time),
+                    data: data.into_owned(),
+                    offset: at,
+                });
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+impl<R: Read> Iterator for McapReader<R> {
+    type Item = Result<McapMessage, McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.failed {
+            return None;
+        }
+        if let Err(e) = self.fill() {
+            self.failed = true;
+            return Some(Err(e));
+        }
+        self.pending.pop_front().map(Ok)
+    }
+}
+
+/// The JSON of an `srx.CanFrame` as read back.
+#[derive(Deserialize)]
+struct CanFrameJson {
+    id: u32,
+    #[serde(default)]
+    extended: bool,
+    #[serde(default)]
+    kind: Option<String>,
+    #[serde(default)]
+    dlc: Option<usize>,
+    #[serde(default)]
+    fd_flags: u8,
+    #[serde(default)]
+    data: Option<Vec<u8>>,
+    #[serde(default)]
+    hex: Option<String>,
+}
+
+fn parse_hex(s: &str) -> Result<Vec<u8>, String> {
+    if s.len() % 2 != 0 {
+        return Err(format!("hex {s:?} has an odd number of digits"));
+    }
+    (0..s.len())
+        .step_by(2)
+        .map(|i| {
+            s.get(i..i + 2)
+                .and_then(|d| u8::from_str_radix(d, 16).ok())
+                .ok_or_else(|| format!("hex {s:?} is not hex digits"))
+        })
+        .collect()
+}
+
+/// Decodes one `srx.CanFrame` JSON message.
+pub fn parse_frame_json(json: &[u8]) -> Result<Frame, String> {
+    let j: CanFrameJson = serde_json::from_slice(json).map_err(|e| e.to_string())?;
+    let data = match (j.data, j.hex) {
+        (Some(d), _) => d,
+        (None, Some(h)) => parse_hex(&h)?,
+        (None, None) => Vec::new(),
+    };
+    let kind = j.kind.as_deref().unwrap_or("data");
+    let frame = match kind {
+        "data" if j.extended => Frame::new_extended(j.id, &data),
+        "data" => Frame::new(j.id, &data),
+        "remote" => Frame::new_remote(j.id, j.extended, j.dlc.unwrap_or(0)),
+        "error" => Frame::new_error(j.id, &data),
+        "fd" => Frame::new_fd(j.id, j.extended, j.fd_flags, &data),
+        other => return Err(format!("unknown kind {other:?} (data, remote, error, fd)")),
+    }
+    .map_err(|e| e.to_string())?;
+    if kind != "remote"
+        && let Some(dlc) = j.dlc
+        && dlc != frame.len()
+    {
+        return Err(format!("dlc {dlc} but {} data bytes", frame.len()));
+    }
+    Ok(frame)
+}
+
+/// The CAN frames of an MCAP file's [`CAN_RAW_TOPIC`] channel, in file order,
+/// as `(Timestamp, Frame)` (the timestamp is the message's log time). A log
+/// source for replay. Other channels are skipped.
+pub struct McapFrameReader<R: Read> {
+    inner: McapReader<R>,
+}
+
+impl McapFrameReader<BufReader<File>> {
+    /// Opens `path` for reading.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, McapError> {
+        Ok(McapFrameReader {
+            inner: McapReader::open(path)?,
+        })
+    }
+}
+
+impl<R: Read> McapFrameReader<R> {
+    /// Reads frames from MCAP in `src`.
+    pub fn new(src: R) -> Self {
+        McapFrameReader {
+            inner: McapReader::new(src),
+        }
+    }
+
+    /// How the read ended (see [`McapReader::end`]).
+    pub fn end(&self) -> Option<ReadEnd> {
+        self.inner.end()
+    }
+}
+
+impl<R: Read> Iterator for McapFrameReader<R> {
+    type Item = Result<(Timestamp, Frame), McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            let m = match self.inner.next()? {
+                Ok(m) => m,
+                Err(e) => return Some(Err(e)),
+            };
+            if m.channel.topic != CAN_RAW_TOPIC {
+                continue;
+            }
+            return Some(
+                parse_frame_json(&m.data)
+                    .map(|f| (m.log_time, f))
+                    .map_err(|reason| McapError::BadFrame {
+                        offset: m.offset,
+                        sequence: m.sequence,
+                        reason,
+                    }),
+            );
+        }
+    }
+}

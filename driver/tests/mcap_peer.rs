@@ -1,0 +1,70 @@
+//! Peer check: the reference `mcap` Python library reads our recordings
+//! (`tests/peers/mcap_check.py`, run with the project's `.venv`).
+//!
+//! Needs `.venv` with `pip install mcap` at the workspace root (or the
+//! interpreter in `SRX_PYTHON`). Without one the test says so and passes,
+//! unless `SRX_REQUIRE_PEERS` is set (the test script sets it), then it fails.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use srx_driver::frame::{Frame, Timestamp};
+use srx_driver::log::mcap::{FrameDir, McapWriter, McapWriterOptions};
+
+fn python() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("SRX_PYTHON") {
+        return Some(PathBuf::from(p));
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let venv = root.join(".venv/bin/python");
+    venv.exists().then_some(venv)
+}
+
+#[test]
+fn python_mcap_reads_our_file() {
+    let Some(py) = python() else {
+        assert!(
+            std::env::var_os("SRX_REQUIRE_PEERS").is_none(),
+            "no .venv at the workspace root: python3 -m venv .venv && .venv/bin/pip install mcap"
+        );
+        eprintln!("skipped: no .venv with the mcap library at the workspace root");
+        return;
+    };
+    let path = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("peer.mcap");
+    let mut w = McapWriter::create(&path, McapWriterOptions::default()).expect("create");
+    let state = w
+        .add_json_channel(
+            "/controller/state",
+            "srx.ControllerState",
+            r#"{"type":"object","properties":{"v":{"type":"number"}}}"#,
+        )
+        .expect("channel");
+    for i in 0..3000u64 {
+        let t = Timestamp(i * 1_000_000);
+        let f = Frame::new((i % 0x800) as u32, &i.to_le_bytes()).expect("frame");
+        w.write_frame(t, &f, Some(if i % 2 == 0 { FrameDir::Rx } else { FrameDir::Tx }))
+            .expect("frame");
+        if i % 3 == 0 {
+            w.write_json(state, t, format!("{{\"v\":{i}}}").as_bytes())
+                .expect("state");
+        }
+        if i % 700 == 0 {
+            w.flush().expect("flush");
+        }
+    }
+    let stats = w.finish().expect("finish");
+    assert!(stats.chunks > 3);
+
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/peers/mcap_check.py");
+    let out = Command::new(&py)
+        .arg(&script)
+        .arg(&path)
+        .args(["--expect", "/can/raw=3000", "--expect", "/controller/state=1000"])
+        .args(["--schema", "/can/raw=srx.CanFrame"])
+        .output()
+        .expect("run the python peer");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "mcap_check.py failed:\n{stdout}\n{stderr}");
+    assert!(stdout.contains("\"/can/raw\": 3000"), "{stdout}");
+}
