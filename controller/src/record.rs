@@ -1,0 +1,886 @@
+//! The recorder: everything the loop sees and decides, written off the hot path.
+//!
+//! The loop holds a [`RecordHandle`] and hands it fixed-size `Copy` records
+//! ([`Record`]: raw frames with time and direction, [`StateRecord`]s, loop
+//! [`StatsRecord`]s). The handle puts them on a bounded queue
+//! (`std::sync::mpsc::sync_channel`, `try_send`): no allocation, no lock, and a
+//! full queue drops the record and counts it ([`RecordHandle::dropped`]); it
+//! never blocks the loop (unless [`RecorderConfig::lossless`] asks for that,
+//! for lockstep simulation runs where completeness matters more than time).
+//!
+//! A writer thread drains the queue. It polls (sleeping
+//! [`RecorderConfig::poll_interval`] when the queue is empty) instead of
+//! blocking in `recv`, so that a sender never has to wake it (waking takes a
+//! lock). It writes:
+//! - `run.mcap` ([`MCAP_FILE`]): `/can/raw` (every frame, `srx.CanFrame`),
+//!   `/can/decoded/<Message>` (every frame the [`FrameDecoder`] knows, one JSON
+//!   object of physical signal values), `/controller/state` (`srx.ControllerState`)
+//!   and `/controller/stats` (`srx.ControllerStats`: the recorder's counts once a
+//!   second, and every [`StatsRecord`] the loop sends);
+//! - `bus.log` ([`CANDUMP_FILE`]): every frame in `candump -L` format;
+//! - optionally a [`RunTrace`] for the plots.
+//!
+//! Both files are flushed at least every [`RecorderConfig::flush_interval`]
+//! (one second): the MCAP writer closes its chunk then, so a crash loses at
+//! most the last second. [`Recorder::finish`] (or drop) drains the queue and
+//! closes both files; it returns the counts, and write errors as a typed error
+//! (the thread never panics on them; after a write error that file is left
+//! alone and the rest goes on).
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+use srx_driver::frame::{Frame, FrameKind, Timestamp};
+use srx_driver::log::mcap::{ChannelId, McapError, McapStats, McapWriter, McapWriterOptions};
+
+pub use srx_driver::log::mcap::FrameDir;
+
+use crate::trace::{RunTrace, TraceSetup};
+
+/// Name of the MCAP file in the run directory.
+pub const MCAP_FILE: &str = "run.mcap";
+/// Name of the candump log in the run directory.
+pub const CANDUMP_FILE: &str = "bus.log";
+/// Topic of the controller state snapshots.
+pub const STATE_TOPIC: &str = "/controller/state";
+/// Topic of the loop's and the recorder's statistics.
+pub const STATS_TOPIC: &str = "/controller/stats";
+/// Prefix of the decoded-message topics (`/can/decoded/JointState`, ...).
+pub const DECODED_TOPIC_PREFIX: &str = "/can/decoded/";
+
+/// Which region of the paper's law the end effector is in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Region {
+    /// Human region: the law's region error is zero, the robot is passive.
+    #[default]
+    Human,
+    /// Robot region: the region error drives the arm.
+    Robot,
+}
+
+/// The controller's safety state as recorded (mirrors the loop's safety
+/// state machine: disabled, arming, enabled, faulted).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SafetyState {
+    /// Not driving the arm.
+    #[default]
+    Disabled,
+    /// Enable sent, waiting for the ECU.
+    Arming,
+    /// Torque commands are applied.
+    Enabled,
+    /// A fault: torque zero until reset.
+    Faulted,
+}
+
+/// One snapshot of the controller per cycle. Plain values, `Copy`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StateRecord {
+    /// Time of the cycle (the bus clock: simulated time in lockstep runs).
+    pub t: Timestamp,
+    /// Cycle number (the Sync counter).
+    pub cycle: u64,
+    /// Joint angles [rad].
+    pub q: [f64; 2],
+    /// Joint velocities [rad/s].
+    pub qd: [f64; 2],
+    /// Task-space position x (image [V] or Cartesian [m]); meaningless when `!x_valid`.
+    pub x: [f64; 2],
+    /// Whether x was measured this cycle (the PSD saw the spot).
+    pub x_valid: bool,
+    /// Desired position x_d.
+    pub x_d: [f64; 2],
+    /// Region function f(x) (4).
+    pub f: f64,
+    /// Region error d_eps (8)/(10).
+    pub region_error: [f64; 2],
+    /// Sliding vector s = qdot - qdot_r (11).
+    pub s: [f64; 2],
+    /// Commanded torque tau (13) [N m].
+    pub tau: [f64; 2],
+    /// Parameter estimate theta_hat.
+    pub theta_hat: [f64; 3],
+    /// Lyapunov function V (15).
+    pub v: f64,
+    /// Measured force on the end effector [N].
+    pub force: [f64; 2],
+    /// Region the law was in.
+    pub region: Region,
+    /// Safety state.
+    pub safety: SafetyState,
+}
+
+/// Counters the loop sends now and then (written to `/controller/stats`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct StatsRecord {
+    /// Time of the snapshot.
+    #[serde(skip)]
+    pub t: Timestamp,
+    /// Cycles run.
+    pub cycles: u64,
+    /// Frames received.
+    pub frames_rx: u64,
+    /// Frames sent.
+    pub frames_tx: u64,
+    /// Cycles whose command left late.
+    pub late: u64,
+    /// Cycles with missing sensor frames.
+    pub missed: u64,
+    /// E2E errors of all sensors.
+    pub e2e_errors: u64,
+    /// Largest compute time so far [ns].
+    pub compute_max_ns: u64,
+    /// Largest period jitter so far [ns].
+    pub jitter_max_ns: u64,
+}
+
+/// One record for the queue.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Record {
+    /// A frame received or sent at `t`.
+    Frame { t: Timestamp, frame: Frame, dir: FrameDir },
+    /// A controller state snapshot.
+    State(StateRecord),
+    /// Loop statistics.
+    Stats(StatsRecord),
+}
+
+enum Msg {
+    Rec(Record),
+    Finish,
+}
+
+/// Decodes raw frames into JSON on the writer thread, for the
+/// `/can/decoded/<Message>` channels.
+pub trait FrameDecoder: Send {
+    /// Writes the JSON object of `frame`'s signals into `out` (cleared by the
+    /// caller) and returns the message name, or `None` for a frame it does
+    /// not know (or cannot decode).
+    fn decode(&mut self, t: Timestamp, frame: &Frame, out: &mut Vec<u8>) -> Option<&'static str>;
+    /// The JSON Schema of message `name` (asked once, when its channel is added).
+    fn schema(&self, name: &str) -> String;
+}
+
+/// Settings of a [`Recorder`].
+pub struct RecorderConfig {
+    /// Directory the files go to (created if missing).
+    pub dir: PathBuf,
+    /// Records the queue holds (at least 1).
+    pub queue_capacity: usize,
+    /// Write [`MCAP_FILE`].
+    pub mcap: bool,
+    /// Write [`CANDUMP_FILE`].
+    pub candump: bool,
+    /// Interface name in the candump lines.
+    pub iface: String,
+    /// Flush both files at least this often (wall time).
+    pub flush_interval: Duration,
+    /// How long the writer sleeps when the queue is empty.
+    pub poll_interval: Duration,
+    /// Collect a [`RunTrace`] with this setup (and decimation).
+    pub trace: Option<(TraceSetup, u32)>,
+    /// Decoder for `/can/decoded/*`; `None`: raw frames only.
+    pub decoder: Option<Box<dyn FrameDecoder>>,
+    /// Block the loop on a full queue instead of dropping (lockstep runs only).
+    pub lossless: bool,
+}
+
+impl RecorderConfig {
+    /// Both files in `dir`, a queue of 16384 records, flushed every second.
+    pub fn new(dir: impl Into<PathBuf>) -> Self {
+        RecorderConfig {
+            dir: dir.into(),
+            queue_capacity: 16384,
+            mcap: true,
+            candump: true,
+            iface: "can0".to_owned(),
+            flush_interval: Duration::from_secs(1),
+            poll_interval: Duration::from_millis(2),
+            trace: None,
+            decoder: None,
+            lossless: false,
+        }
+    }
+}
+
+/// Errors of the recorder: each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The run directory could not be created.
+    #[error("{}: cannot create the recording directory: {source}", path.display())]
+    Dir { path: PathBuf, source: io::Error },
+    /// The candump log could not be created or written.
+    #[error("{}: {source}", path.display())]
+    Candump { path: PathBuf, source: io::Error },
+    /// The MCAP file could not be created or written.
+    #[error("{}: {source}", path.display())]
+    Mcap { path: PathBuf, source: McapError },
+    /// The writer thread could not be started or died.
+    #[error("recorder writer thread: {0}")]
+    Thread(String),
+    /// The run was recorded, but a file is incomplete: the first error, and
+    /// the counts of what was written.
+    #[error("recording incomplete ({} frames, {} states, {} dropped): {first}", summary.frames, summary.states, summary.dropped)]
+    Incomplete {
+        first: Box<RecordError>,
+        summary: Box<RecordSummary>,
+    },
+}
+
+/// What a finished recorder wrote.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RecordSummary {
+    /// Frames taken off the queue.
+    pub frames: u64,
+    /// State records taken off the queue.
+    pub states: u64,
+    /// Stats records taken off the queue.
+    pub stats: u64,
+    /// Frames decoded to `/can/decoded/*`.
+    pub decoded: u64,
+    /// Records dropped because the queue was full (or the writer was gone).
+    pub dropped: u64,
+    /// Most records seen waiting in the queue at once.
+    pub queue_high_water: usize,
+    /// What the MCAP writer wrote (`None` without MCAP or after an error).
+    pub mcap: Option<McapStats>,
+    /// Lines in the candump log.
+    pub candump_lines: u64,
+    /// The files written.
+    pub files: Vec<PathBuf>,
+    /// The trace, if one was asked for.
+    pub trace: Option<RunTrace>,
+}
+
+/// The loop's end of the queue. Cheap to clone; every method is wait-free
+/// (unless the recorder is lossless), allocates nothing and takes no lock.
+#[derive(Clone)]
+pub struct RecordHandle {
+    tx: SyncSender<Msg>,
+    dropped: Arc<AtomicU64>,
+    lossless: bool,
+}
+
+impl RecordHandle {
+    /// Queues a record; `false` (and counted) if the queue was full.
+    #[inline]
+    pub fn record(&self, rec: Record) -> bool {
+        let r = if self.lossless {
+            self.tx.send(Msg::Rec(rec)).map_err(|_| ())
+        } else {
+            self.tx.try_send(Msg::Rec(rec)).map_err(|e| match e {
+                TrySendError::Full(_) | TrySendError::Disconnected(_) => (),
+            })
+        };
+        if r.is_err() {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+            false
+        } else {
+            true
+        }
+    }
+
+    /// Queues a frame received (`Rx`) or sent (`Tx`) at `t`.
+    #[inline]
+    pub fn frame(&self, t: Timestamp, frame: &Frame, dir: FrameDir) -> bool {
+        self.record(Record::Frame { t, frame: *frame, dir })
+    }
+
+    /// Queues a state snapshot.
+    #[inline]
+    pub fn state(&self, s: &StateRecord) -> bool {
+        self.record(Record::State(*s))
+    }
+
+    /// Queues a statistics snapshot.
+    #[inline]
+    pub fn stats(&self, s: &StatsRecord) -> bool {
+        self.record(Record::Stats(*s))
+    }
+
+    /// Records dropped so far.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+}
+
+/// The recorder: owns the writer thread. See the [module docs](self).
+pub struct Recorder {
+    handle: RecordHandle,
+    thread: Option<JoinHandle<Result<RecordSummary, RecordError>>>,
+}
+
+impl Recorder {
+    /// Creates the run directory and files and starts the writer thread.
+    pub fn start(config: RecorderConfig) -> Result<Self, RecordError> {
+        std::fs::create_dir_all(&config.dir).map_err(|source| RecordError::Dir {
+            path: config.dir.clone(),
+            source,
+        })?;
+        let mcap = if config.mcap {
+            let path = config.dir.join(MCAP_FILE);
+            let w = McapWriter::create(&path, McapWriterOptions::default()).map_err(|source| RecordError::Mcap {
+                path: path.clone(),
+                source,
+            })?;
+            Some(McapOut::new(w, path).map_err(|e| *e)?)
+        } else {
+            None
+        };
+        let candump = if config.candump {
+            let path = config.dir.join(CANDUMP_FILE);
+            let file = File::create(&path).map_err(|source| RecordError::Candump {
+                path: path.clone(),
+                source,
+            })?;
+            Some((CandumpOut::new(BufWriter::with_capacity(64 * 1024, file)), path))
+        } else {
+            None
+        };
+        let (tx, rx) = sync_channel(config.queue_capacity.max(1));
+        let dropped = Arc::new(AtomicU64::new(0));
+        let handle = RecordHandle {
+            tx,
+            dropped: dropped.clone(),
+            lossless: config.lossless,
+        };
+        let writer = Writer {
+            rx,
+            dropped,
+            mcap,
+            candump,
+            iface: config.iface,
+            flush_interval: config.flush_interval,
+            poll_interval: config.poll_interval,
+            trace: config.trace.map(|(s, d)| RunTrace::with_decimation(s, d)),
+            decoder: config.decoder,
+            decoded_channels: Vec::new(),
+            summary: RecordSummary::default(),
+            first_error: None,
+            scratch: Vec::with_capacity(512),
+        };
+        let thread = std::thread::Builder::new()
+            .name("srx-recorder".into())
+            .spawn(move || writer.run())
+            .map_err(|e| RecordError::Thread(e.to_string()))?;
+        Ok(Recorder {
+            handle,
+            thread: Some(thread),
+        })
+    }
+
+    /// A handle for the loop (clone it freely).
+    pub fn handle(&self) -> RecordHandle {
+        self.handle.clone()
+    }
+
+    /// Drains the queue, closes the files and returns what was written.
+    /// Records queued after this call are dropped (and counted by the handles).
+    pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
+        self.stop()
+    }
+
+    fn stop(&mut self) -> Result<RecordSummary, RecordError> {
+        let Some(thread) = self.thread.take() else {
+            return Err(RecordError::Thread("already finished".into()));
+        };
+        // Blocking is fine here: this is the end of the run, not the loop.
+        let _ = self.handle.tx.send(Msg::Finish);
+        match thread.join() {
+            Ok(r) => r,
+            Err(_) => Err(RecordError::Thread("the writer thread panicked".into())),
+        }
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if self.thread.is_some() {
+            if let Err(e) = self.stop() {
+                tracing::error!("recorder: {e}");
+            }
+        }
+    }
+}
+
+/// The MCAP side of the writer: the writer and its channels.
+struct McapOut {
+    w: McapWriter<BufWriter<File>>,
+    path: PathBuf,
+    state: ChannelId,
+    stats: ChannelId,
+}
+
+impl McapOut {
+    fn new(mut w: McapWriter<BufWriter<File>>, path: PathBuf) -> Result<Self, Box<RecordError>> {
+        let err = |source| {
+            Box::new(RecordError::Mcap {
+                path: path.clone(),
+                source,
+            })
+        };
+        w.can_channel().map_err(err)?;
+        let state = w
+            .add_json_channel(STATE_TOPIC, "srx.ControllerState", STATE_SCHEMA)
+            .map_err(err)?;
+        let stats = w
+            .add_json_channel(STATS_TOPIC, "srx.ControllerStats", STATS_SCHEMA)
+            .map_err(err)?;
+        Ok(McapOut { w, path, state, stats })
+    }
+}
+
+struct Writer {
+    rx: Receiver<Msg>,
+    dropped: Arc<AtomicU64>,
+    mcap: Option<McapOut>,
+    candump: Option<(CandumpOut<BufWriter<File>>, PathBuf)>,
+    iface: String,
+    flush_interval: Duration,
+    poll_interval: Duration,
+    trace: Option<RunTrace>,
+    decoder: Option<Box<dyn FrameDecoder>>,
+    decoded_channels: Vec<(&'static str, ChannelId)>,
+    summary: RecordSummary,
+    first_error: Option<RecordError>,
+    scratch: Vec<u8>,
+}
+
+impl Writer {
+    fn run(mut self) -> Result<RecordSummary, RecordError> {
+        let mut last_flush = Instant::now();
+        let mut last_t = Timestamp(0);
+        'outer: loop {
+            // Drain what is there, then flush if due, then sleep.
+            let mut waiting = 0usize;
+            loop {
+                match self.rx.try_recv() {
+                    Ok(Msg::Rec(rec)) => {
+                        waiting += 1;
+                        last_t = self.write(rec).max(last_t);
+                    }
+                    Ok(Msg::Finish) | Err(TryRecvError::Disconnected) => break 'outer,
+                    Err(TryRecvError::Empty) => break,
+                }
+                if last_flush.elapsed() >= self.flush_interval {
+                    break;
+                }
+            }
+            self.summary.queue_high_water = self.summary.queue_high_water.max(waiting);
+            if last_flush.elapsed() >= self.flush_interval {
+                self.write_own_stats(last_t);
+                self.flush();
+                last_flush = Instant::now();
+            }
+            if waiting == 0 {
+                std::thread::sleep(self.poll_interval);
+            }
+        }
+        // Records that raced with Finish (sent before it) are already written;
+        // anything later is dropped by the closed channel and counted.
+        self.write_own_stats(last_t);
+        self.close()
+    }
+
+    fn fail(&mut self, e: RecordError) {
+        tracing::error!("recorder: {e}");
+        if self.first_error.is_none() {
+            self.first_error = Some(e);
+        }
+    }
+
+    /// Writes one record; returns its time.
+    fn write(&mut self, rec: Record) -> Timestamp {
+        match rec {
+            Record::Frame { t, frame, dir } => {
+                self.summary.frames += 1;
+                self.write_frame(t, &frame, dir);
+                t
+            }
+            Record::State(s) => {
+                self.summary.states += 1;
+                if let Some(tr) = self.trace.as_mut() {
+                    tr.push(&s);
+                }
+                if let Some(m) = self.mcap.as_mut() {
+                    let r = m.w.write_serialize(m.state, s.t, &StateJson::from(&s));
+                    self.mcap_result(r);
+                }
+                s.t
+            }
+            Record::Stats(s) => {
+                self.summary.stats += 1;
+                if let Some(m) = self.mcap.as_mut() {
+                    let r = m.w.write_serialize(
+                        m.stats,
+                        s.t,
+                        &StatsJson {
+                            source: "loop",
+                            loop_stats: Some(s),
+                            recorder: None,
+                        },
+                    );
+                    self.mcap_result(r);
+                }
+                s.t
+            }
+        }
+    }
+
+    fn write_frame(&mut self, t: Timestamp, frame: &Frame, dir: FrameDir) {
+        if let Some(m) = self.mcap.as_mut() {
+            let r = m.w.write_frame(t, frame, Some(dir));
+            self.mcap_result(r);
+        }
+        if let Some((c, path)) = self.candump.as_mut()
+            && let Err(source) = c.write(t, &self.iface, frame)
+        {
+            let path = path.clone();
+            self.candump = None;
+            self.fail(RecordError::Candump { path, source });
+        }
+        if let (Some(dec), Some(m)) = (self.decoder.as_mut(), self.mcap.as_mut()) {
+            self.scratch.clear();
+            if let Some(name) = dec.decode(t, frame, &mut self.scratch) {
+                let ch = match self.decoded_channels.iter().find(|(n, _)| *n == name) {
+                    Some((_, ch)) => Ok(*ch),
+                    None => {
+                        let topic = format!("{DECODED_TOPIC_PREFIX}{name}");
+                        let schema = dec.schema(name);
+                        m.w.add_json_channel(&topic, &format!("srx.{name}"), &schema)
+                            .inspect(|ch| self.decoded_channels.push((name, *ch)))
+                    }
+                };
+                let r = ch.and_then(|ch| m.w.write_json(ch, t, &self.scratch));
+                if r.is_ok() {
+                    self.summary.decoded += 1;
+                }
+                self.mcap_result(r);
+            }
+        }
+    }
+
+    fn write_own_stats(&mut self, t: Timestamp) {
+        let dropped = self.dropped.load(Ordering::Relaxed);
+        if let Some(m) = self.mcap.as_mut() {
+            let r = m.w.write_serialize(
+                m.stats,
+                t,
+                &StatsJson {
+                    source: "recorder",
+                    loop_stats: None,
+                    recorder: Some(RecorderStatsJson {
+                        frames: self.summary.frames,
+                        states: self.summary.states,
+                        decoded: self.summary.decoded,
+                        dropped,
+                        queue_high_water: self.summary.queue_high_water as u64,
+                    }),
+                },
+            );
+            self.mcap_result(r);
+        }
+    }
+
+    /// After an MCAP error the MCAP file is closed as far as it goes and left alone.
+    fn mcap_result(&mut self, r: Result<(), McapError>) {
+        if let Err(source) = r
+            && let Some(m) = self.mcap.take()
+        {
+            let path = m.path.clone();
+            drop(m);
+            self.fail(RecordError::Mcap { path, source });
+        }
+    }
+
+    fn flush(&mut self) {
+        if let Some(m) = self.mcap.as_mut() {
+            let r = m.w.flush();
+            self.mcap_result(r);
+        }
+        if let Some((c, path)) = self.candump.as_mut()
+            && let Err(source) = c.flush()
+        {
+            let path = path.clone();
+            self.candump = None;
+            self.fail(RecordError::Candump { path, source });
+        }
+    }
+
+    fn close(mut self) -> Result<RecordSummary, RecordError> {
+        if let Some(m) = self.mcap.take() {
+            let path = m.path.clone();
+            match m.w.finish() {
+                Ok(stats) => {
+                    self.summary.mcap = Some(stats);
+                    self.summary.files.push(path);
+                }
+                Err(source) => self.fail(RecordError::Mcap { path, source }),
+            }
+        }
+        if let Some((c, path)) = self.candump.take() {
+            self.summary.candump_lines = c.lines;
+            match c.into_inner() {
+                Ok(_) => self.summary.files.push(path),
+                Err(source) => self.fail(RecordError::Candump { path, source }),
+            }
+        }
+        // Drop the receiver first so late senders see a closed queue.
+        drop(self.rx);
+        self.summary.dropped = self.dropped.load(Ordering::Relaxed);
+        self.summary.trace = self.trace.take();
+        match self.first_error.take() {
+            None => Ok(self.summary),
+            Some(first) => Err(RecordError::Incomplete {
+                first: Box::new(first),
+                summary: Box::new(self.summary),
+            }),
+        }
+    }
+}
+
+/// Opens a finished run directory's files for checking: the MCAP path and the candump path.
+pub fn run_files(dir: &Path) -> (PathBuf, PathBuf) {
+    (dir.join(MCAP_FILE), dir.join(CANDUMP_FILE))
+}
+
+/// `candump -L` lines: `(1436509052.249713) can0 123#DEADBEEF`.
+///
+/// A small private stand-in until `srx_driver::log::candump::CandumpWriter`
+/// (branch bus) lands; it has the same shape (`write`, `flush`, `into_inner`).
+struct CandumpOut<W: Write> {
+    w: W,
+    lines: u64,
+    line: Vec<u8>,
+}
+
+impl<W: Write> CandumpOut<W> {
+    fn new(w: W) -> Self {
+        CandumpOut {
+            w,
+            lines: 0,
+            line: Vec::with_capacity(192),
+        }
+    }
+
+    fn write(&mut self, t: Timestamp, iface: &str, frame: &Frame) -> io::Result<()> {
+        self.line.clear();
+        candump_line(&mut self.line, t, iface, frame);
+        self.w.write_all(&self.line)?;
+        self.lines += 1;
+        Ok(())
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        self.w.flush()
+    }
+
+    fn into_inner(mut self) -> io::Result<W> {
+        self.w.flush()?;
+        Ok(self.w)
+    }
+}
+
+/// One `candump -L` line (with the newline) for `frame`, as can-utils'
+/// `candump -L` and `log2asc` write it: 3 hex digits of id for standard
+/// frames, 8 for extended ones and for error frames (with `CAN_ERR_FLAG`),
+/// `R`/`R<len>` for remote frames, `##<flags>` for CAN FD.
+fn candump_line(out: &mut Vec<u8>, t: Timestamp, iface: &str, frame: &Frame) {
+    const HEX: &[u8; 16] = b"0123456789ABCDEF";
+    const CAN_ERR_FLAG: u32 = 0x2000_0000;
+    let us = t.as_micros();
+    let _ = write!(out, "({}.{:06}) {iface} ", us / 1_000_000, us % 1_000_000);
+    let _ = match frame.kind {
+        FrameKind::Error => write!(out, "{:08X}", frame.id | CAN_ERR_FLAG),
+        _ if frame.extended => write!(out, "{:08X}", frame.id),
+        _ => write!(out, "{:03X}", frame.id),
+    };
+    match frame.kind {
+        FrameKind::Remote => {
+            out.extend_from_slice(b"#R");
+            if !frame.is_empty() {
+                out.push(HEX[frame.len() & 15]);
+            }
+        }
+        FrameKind::Fd => {
+            out.extend_from_slice(b"##");
+            out.push(HEX[(frame.fd_flags & 15) as usize]);
+        }
+        _ => out.push(b'#'),
+    }
+    for b in frame.data() {
+        out.push(HEX[(b >> 4) as usize]);
+        out.push(HEX[(b & 15) as usize]);
+    }
+    out.push(b'\n');
+}
+
+/// JSON Schema of `/controller/state`.
+pub const STATE_SCHEMA: &str = r#"{
+  "title": "srx.ControllerState",
+  "type": "object",
+  "properties": {
+    "t": { "type": "number", "description": "cycle time [s]" },
+    "cycle": { "type": "integer" },
+    "q": { "type": "array", "items": { "type": "number" }, "description": "joint angles [rad]" },
+    "qd": { "type": "array", "items": { "type": "number" }, "description": "joint velocities [rad/s]" },
+    "x": { "type": "array", "items": { "type": "number" }, "description": "task-space position (image [V] or Cartesian [m])" },
+    "x_valid": { "type": "boolean", "description": "x measured this cycle" },
+    "x_d": { "type": "array", "items": { "type": "number" }, "description": "desired position" },
+    "e": { "type": "array", "items": { "type": "number" }, "description": "tracking error x - x_d" },
+    "f": { "type": "number", "description": "region function f(x) (4)" },
+    "region_error": { "type": "array", "items": { "type": "number" }, "description": "region error (8)/(10)" },
+    "s": { "type": "array", "items": { "type": "number" }, "description": "sliding vector (11)" },
+    "tau": { "type": "array", "items": { "type": "number" }, "description": "torque [N m]" },
+    "theta_hat": { "type": "array", "items": { "type": "number" }, "description": "parameter estimate" },
+    "v": { "type": "number", "description": "Lyapunov function V (15)" },
+    "force": { "type": "array", "items": { "type": "number" }, "description": "measured force [N]" },
+    "region": { "type": "string", "enum": ["human", "robot"] },
+    "safety": { "type": "string", "enum": ["disabled", "arming", "enabled", "faulted"] }
+  }
+}"#;
+
+/// JSON Schema of `/controller/stats`.
+pub const STATS_SCHEMA: &str = r#"{
+  "title": "srx.ControllerStats",
+  "type": "object",
+  "properties": {
+    "source": { "type": "string", "enum": ["loop", "recorder"] },
+    "loop": {
+      "type": "object",
+      "properties": {
+        "cycles": { "type": "integer" }, "frames_rx": { "type": "integer" }, "frames_tx": { "type": "integer" },
+        "late": { "type": "integer" }, "missed": { "type": "integer" }, "e2e_errors": { "type": "integer" },
+        "compute_max_ns": { "type": "integer" }, "jitter_max_ns": { "type": "integer" }
+      }
+    },
+    "recorder": {
+      "type": "object",
+      "properties": {
+        "frames": { "type": "integer" }, "states": { "type": "integer" }, "decoded": { "type": "integer" },
+        "dropped": { "type": "integer" }, "queue_high_water": { "type": "integer" }
+      }
+    }
+  }
+}"#;
+
+/// JSON has no NaN or infinity: those become null.
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+fn finite_n<const N: usize>(v: [f64; N]) -> [Option<f64>; N] {
+    v.map(finite)
+}
+
+#[derive(Serialize)]
+struct StateJson {
+    t: f64,
+    cycle: u64,
+    q: [Option<f64>; 2],
+    qd: [Option<f64>; 2],
+    x: [Option<f64>; 2],
+    x_valid: bool,
+    x_d: [Option<f64>; 2],
+    e: [Option<f64>; 2],
+    f: Option<f64>,
+    region_error: [Option<f64>; 2],
+    s: [Option<f64>; 2],
+    tau: [Option<f64>; 2],
+    theta_hat: [Option<f64>; 3],
+    v: Option<f64>,
+    force: [Option<f64>; 2],
+    region: Region,
+    safety: SafetyState,
+}
+
+impl From<&StateRecord> for StateJson {
+    fn from(s: &StateRecord) -> Self {
+        StateJson {
+            t: s.t.as_secs_f64(),
+            cycle: s.cycle,
+            q: finite_n(s.q),
+            qd: finite_n(s.qd),
+            x: finite_n(s.x),
+            x_valid: s.x_valid,
+            x_d: finite_n(s.x_d),
+            e: finite_n([s.x[0] - s.x_d[0], s.x[1] - s.x_d[1]]),
+            f: finite(s.f),
+            region_error: finite_n(s.region_error),
+            s: finite_n(s.s),
+            tau: finite_n(s.tau),
+            theta_hat: finite_n(s.theta_hat),
+            v: finite(s.v),
+            force: finite_n(s.force),
+            region: s.region,
+            safety: s.safety,
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct RecorderStatsJson {
+    frames: u64,
+    states: u64,
+    decoded: u64,
+    dropped: u64,
+    queue_high_water: u64,
+}
+
+#[derive(Serialize)]
+struct StatsJson {
+    source: &'static str,
+    #[serde(rename = "loop", skip_serializing_if = "Option::is_none")]
+    loop_stats: Option<StatsRecord>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    recorder: Option<RecorderStatsJson>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(t: u64, f: Frame) -> String {
+        let mut v = Vec::new();
+        candump_line(&mut v, Timestamp(t), "vcan0", &f);
+        String::from_utf8(v).expect("ascii")
+    }
+
+    #[test]
+    fn candump_lines_look_like_candump_l() {
+        let t = 1_436_509_052_249_713_000;
+        assert_eq!(
+            line(t, Frame::new(0x44, &[0x2A, 0x36, 0x6C]).expect("f")),
+            "(1436509052.249713) vcan0 044#2A366C\n"
+        );
+        assert_eq!(
+            line(t, Frame::new_extended(0x1ABCDEF, &[]).expect("f")),
+            "(1436509052.249713) vcan0 01ABCDEF#\n"
+        );
+        assert_eq!(
+            line(t, Frame::new_remote(0x123, false, 0).expect("f")),
+            "(1436509052.249713) vcan0 123#R\n"
+        );
+        assert_eq!(
+            line(t, Frame::new_remote(0x123, false, 3).expect("f")),
+            "(1436509052.249713) vcan0 123#R3\n"
+        );
+        assert_eq!(
+            line(t, Frame::new_fd(0x123, false, 1, &[0xAB; 12]).expect("f")),
+            "(1436509052.249713) vcan0 123##1ABABABABABABABABABABABAB\n"
+        );
+        assert_eq!(
+            line(0, Frame::new_error(0x4, &[0; 8]).expect("f")),
+            "(0.000000) vcan0 20000004#0000000000000000\n"
+        );
+    }
+}
