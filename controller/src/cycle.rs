@@ -96,7 +96,9 @@ pub struct LawDiag {
     /// Lyapunov function V (15).
     pub lyapunov: f64,
     /// Region function value f(x) (4).
-    pub region: f64,
+    pub f: f64,
+    /// Whether the end effector is in the robot region (else the human region).
+    pub robot_region: bool,
     /// Whether x is image-space (the PSD sees the spot).
     pub image_space: bool,
 }
@@ -127,14 +129,8 @@ impl ControlLaw for ZeroLaw {
     }
 }
 
-/// Which way a frame crossed the bus.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Direction {
-    /// Received by the controller.
-    Rx,
-    /// Sent by the controller.
-    Tx,
-}
+/// Which way a frame crossed the bus (the recorder's type).
+pub use srx_driver::log::mcap::FrameDir;
 
 /// One cycle, as recorded.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -169,9 +165,12 @@ pub struct CycleRecord {
 /// for long or allocate (a bounded queue that drops and counts when full).
 pub trait RecordSink: Send {
     /// A frame that crossed the bus, with the bus's timestamp.
-    fn frame(&mut self, dir: Direction, t: Timestamp, frame: &Frame);
+    fn frame(&mut self, dir: FrameDir, t: Timestamp, frame: &Frame);
     /// One cycle's record.
     fn state(&mut self, rec: &CycleRecord);
+    /// The run's statistics so far, about once a second of experiment time
+    /// (and once at the end, before `finish`).
+    fn stats(&mut self, _t: Timestamp, _stats: &RunStats) {}
     /// The end of the run (off the hot path): statistics and how it ended.
     fn finish(&mut self, _stats: &RunStats, _outcome: &Outcome) {}
     /// Records dropped so far because the sink was full.
@@ -185,7 +184,7 @@ pub trait RecordSink: Send {
 pub struct NullSink;
 
 impl RecordSink for NullSink {
-    fn frame(&mut self, _dir: Direction, _t: Timestamp, _frame: &Frame) {}
+    fn frame(&mut self, _dir: FrameDir, _t: Timestamp, _frame: &Frame) {}
     fn state(&mut self, _rec: &CycleRecord) {}
 }
 
@@ -286,11 +285,14 @@ pub fn run(
         obs: Observation::default(),
         seq: 0,
         decoder: wire::Decoder::new(),
+        stats_every: (1.0 / cfg.period.as_secs_f64()).round().max(1.0) as u64,
         fault_cycle: None,
         reached_enabled: false,
     };
     let outcome = lp.run(law, stop);
     lp.stats.records_dropped = lp.sink.dropped();
+    let t_end = lp.bus.now();
+    lp.sink.stats(t_end, &lp.stats);
     lp.sink.finish(&lp.stats, &outcome);
     RunResult {
         outcome,
@@ -311,6 +313,8 @@ struct Loop<'a> {
     obs: Observation,
     seq: u8,
     decoder: wire::Decoder,
+    /// Hand the statistics to the sink every this many cycles (about 1 s).
+    stats_every: u64,
     fault_cycle: Option<u64>,
     reached_enabled: bool,
 }
@@ -401,7 +405,7 @@ impl Loop<'_> {
         self.bus.send(f)?;
         self.stats.frames_tx += 1;
         let t = self.bus.now();
-        self.sink.frame(Direction::Tx, t, f);
+        self.sink.frame(FrameDir::Tx, t, f);
         Ok(())
     }
 
@@ -509,6 +513,10 @@ impl Loop<'_> {
             compute_ns,
         };
         self.sink.state(&rec);
+        if self.stats_every > 0 && (k + 1) % self.stats_every == 0 {
+            self.stats.records_dropped = self.sink.dropped();
+            self.sink.stats(bus_t, &self.stats);
+        }
         match verdict.new_fault {
             Some(f) => Err(f),
             None => Ok(()),
@@ -575,7 +583,7 @@ impl Loop<'_> {
     /// (counted, not used) rather than fresh.
     fn handle(&mut self, t: Timestamp, frame: &Frame, cycle: Option<u64>, late: bool) {
         self.stats.frames_rx += 1;
-        self.sink.frame(Direction::Rx, t, frame);
+        self.sink.frame(FrameDir::Rx, t, frame);
         match self.decoder.classify(frame, cycle) {
             Rx::Sensor { id, value } => {
                 if late {

@@ -3,7 +3,7 @@
 //! a message naming the id).
 
 use srx_controller::cycle::{
-    self, ControlLaw, CycleInputs, CycleRecord, Direction, LawOutput, LoopConfig, Outcome, RecordSink, RunResult,
+    self, ControlLaw, CycleInputs, CycleRecord, FrameDir, LawOutput, LoopConfig, Outcome, RecordSink, RunResult,
 };
 use srx_controller::safety::{Fault, SafetyLimits, State};
 use srx_controller::wire::{self, Command, EcuState, ForceStatus, SensorId};
@@ -198,10 +198,10 @@ struct VecSink {
 }
 
 impl RecordSink for VecSink {
-    fn frame(&mut self, dir: Direction, _t: Timestamp, _frame: &Frame) {
+    fn frame(&mut self, dir: FrameDir, _t: Timestamp, _frame: &Frame) {
         match dir {
-            Direction::Rx => self.rx += 1,
-            Direction::Tx => self.tx += 1,
+            FrameDir::Rx => self.rx += 1,
+            FrameDir::Tx => self.tx += 1,
         }
     }
     fn state(&mut self, rec: &CycleRecord) {
@@ -504,4 +504,30 @@ fn realtime_clock_runs_the_same_protocol() {
     assert_eq!(r.stats.cycles + r.stats.skipped_periods, 25);
     assert!(t.iter().all(|&(k, c, _, _)| c as u32 == k % 16));
     assert_eq!(r.stats.jitter.count(), r.stats.cycles - 1);
+}
+
+#[test]
+fn recorder_sink_gets_every_frame_and_every_cycle() {
+    use srx_controller::record::{Recorder, RecorderConfig};
+    use srx_controller::sink::RecorderSink;
+    let dir = std::env::temp_dir().join(format!("srx-ctl-rec-test-{}", std::process::id()));
+    let mut rc = RecorderConfig::new(&dir);
+    rc.lossless = true;
+    let rec = Recorder::start(rc).unwrap();
+    let mut sink = RecorderSink::new(rec.handle());
+    let mut bus = FakeBus::new(Script::default());
+    let mut law = ConstLaw::new([0.5, 0.5]);
+    let stop = AtomicBool::new(false);
+    let r = cycle::run(&mut bus, &mut law, &mut sink, limits(), &cfg(1200), &stop);
+    drop(sink);
+    let summary = rec.finish().unwrap();
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert_eq!(summary.states, 1200);
+    assert_eq!(summary.frames, r.stats.frames_rx + r.stats.frames_tx);
+    assert_eq!(summary.frames, bus.sent.len() as u64 + r.stats.frames_rx);
+    assert_eq!(summary.candump_lines, summary.frames);
+    assert_eq!(summary.dropped, 0);
+    // Once a second of experiment time (2 at 500 Hz over 1200 cycles) and at the end.
+    assert_eq!(summary.stats, 3);
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -12,9 +12,11 @@
 use clap::{Parser, Subcommand, ValueEnum};
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{ClockMode, ControlLaw, NullSink, Outcome, RecordSink, ZeroLaw};
+use srx_controller::record::{Recorder, RecorderConfig};
 use srx_controller::runner::{self, RunSpec};
+use srx_controller::sink::RecorderSink;
 use srx_driver::bus::Bus;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -115,15 +117,15 @@ fn open_bus(addr: &str) -> Result<Box<dyn Bus>, String> {
     }
 }
 
-fn open_sink(record: Option<&PathBuf>) -> Result<Box<dyn RecordSink>, String> {
-    match record {
-        None => Ok(Box::new(NullSink)),
-        // TODO(rec): the bounded-queue MCAP/candump recorder, once branch rec lands.
-        Some(dir) => Err(format!(
-            "--record {}: recording is not in this build yet (TODO: branch rec); run without --record",
-            dir.display()
-        )),
-    }
+/// The recorder writing `run.mcap` and `bus.log` into `dir`, and the loop's sink over it.
+fn open_recorder(dir: &Path, iface: &str, clock: ClockMode) -> Result<(Recorder, Box<dyn RecordSink>), String> {
+    let mut rc = RecorderConfig::new(dir);
+    rc.iface = iface.to_string();
+    // Lockstep runs are simulations: completeness matters more than time.
+    rc.lossless = clock == ClockMode::Lockstep;
+    let rec = Recorder::start(rc).map_err(|e| format!("--record {}: {e}", dir.display()))?;
+    let sink = Box::new(RecorderSink::new(rec.handle()));
+    Ok((rec, sink))
 }
 
 fn make_law(_cfg: &ControllerConfig) -> Box<dyn ControlLaw> {
@@ -137,18 +139,24 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
     for w in &cfg.warnings {
         eprintln!("srx-controller: {w}");
     }
-    let sink = open_sink(a.record.as_ref())?;
+    let clock = match a.clock {
+        Clock::Lockstep => ClockMode::Lockstep,
+        Clock::Realtime => ClockMode::Realtime,
+    };
     let bus = open_bus(&a.bus)?;
+    let (recorder, sink): (Option<Recorder>, Box<dyn RecordSink>) = match &a.record {
+        None => (None, Box::new(NullSink)),
+        Some(dir) => {
+            let (r, s) = open_recorder(dir, bus.name(), clock)?;
+            (Some(r), s)
+        }
+    };
     let law = make_law(&cfg);
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, stop.clone())
             .map_err(|e| format!("cannot install the signal handler: {e}"))?;
     }
-    let clock = match a.clock {
-        Clock::Lockstep => ClockMode::Lockstep,
-        Clock::Realtime => ClockMode::Realtime,
-    };
     let spec = RunSpec::new(&cfg, clock, a.dry_run);
     tracing::info!(
         experiment = %cfg.experiment.name,
@@ -162,6 +170,23 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
         .and_then(|h| h.join())
         .map_err(|e| e.to_string())?;
     println!("{}", result.stats);
+    if let Some(r) = recorder {
+        match r.finish() {
+            Ok(summary) => println!(
+                "recorded {} frames and {} states ({} dropped) into {}",
+                summary.frames,
+                summary.states,
+                summary.dropped,
+                summary
+                    .files
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            Err(e) => eprintln!("srx-controller: recording: {e}"),
+        }
+    }
     match result.outcome {
         Outcome::Completed => {
             println!("run completed: {} cycles", result.stats.cycles);
