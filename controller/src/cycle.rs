@@ -344,8 +344,9 @@ impl Loop<'_> {
                     let behind = (now - boundary) / period_ns;
                     if behind > 0 {
                         // Overran whole periods: skip their numbers so t = k T stays true.
-                        self.stats.skipped_periods += behind;
-                        k += behind;
+                        let skip = behind.min(self.cfg.cycles - k);
+                        self.stats.skipped_periods += skip;
+                        k += skip;
                         if k >= self.cfg.cycles {
                             break;
                         }
