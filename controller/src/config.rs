@@ -217,6 +217,7 @@ impl ControllerConfig {
             lockstep_timeout: Duration::from_secs_f64(c.lockstep_timeout_ms / 1000.0),
             dry_run,
             stop_on_fault: c.stop_on_fault,
+            ready_timeout: Duration::from_secs_f64(self.controller.safety.ready_timeout_s),
             ..LoopConfig::new(self.experiment.rate_hz, self.experiment.duration_s)
         }
     }

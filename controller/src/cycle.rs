@@ -216,6 +216,11 @@ pub struct LoopConfig {
     pub arm: bool,
     /// End the run at the first fault (else keep cycling with zero torque).
     pub stop_on_fault: bool,
+    /// Wall-clock limit for the ECU to get ready (Ready and all sensor frames)
+    /// from the start of the run. In lockstep a silent ECU costs a whole
+    /// `lockstep_timeout` per cycle, so the safety machine's limit in periods
+    /// alone could take minutes; this bounds it in real time.
+    pub ready_timeout: Duration,
 }
 
 impl LoopConfig {
@@ -231,6 +236,7 @@ impl LoopConfig {
             dry_run: false,
             arm: true,
             stop_on_fault: true,
+            ready_timeout: Duration::from_secs(5),
         }
     }
 }
@@ -285,6 +291,7 @@ pub fn run(
         obs: Observation::default(),
         seq: 0,
         decoder: wire::Decoder::new(),
+        t0: 0,
         stats_every: (1.0 / cfg.period.as_secs_f64()).round().max(1.0) as u64,
         fault_cycle: None,
         reached_enabled: false,
@@ -313,6 +320,8 @@ struct Loop<'a> {
     obs: Observation,
     seq: u8,
     decoder: wire::Decoder,
+    /// CLOCK_MONOTONIC at the start of the run [ns].
+    t0: u64,
     /// Hand the statistics to the sink every this many cycles (about 1 s).
     stats_every: u64,
     fault_cycle: Option<u64>,
@@ -326,6 +335,7 @@ impl Loop<'_> {
         }
         let period_ns = self.cfg.period.as_nanos() as u64;
         let t0 = rt::mono_now_ns();
+        self.t0 = t0;
         let mut k: u64 = 0;
         let mut fault: Option<Fault> = None;
         while k < self.cfg.cycles {
@@ -446,6 +456,16 @@ impl Loop<'_> {
         // 3. Safety, law, torque check.
         let before = self.safety.state();
         let mut verdict = self.safety.observe(&self.obs);
+        if verdict.state == State::Disabled
+            && self.cfg.arm
+            && !self.reached_enabled
+            && cycle_start.saturating_sub(self.t0) > self.cfg.ready_timeout.as_nanos() as u64
+        {
+            verdict = self.safety.fault_now(Fault::EcuNotReady {
+                periods: k.min(u32::MAX as u64) as u32,
+                last: self.safety.last_status().map(|s| s.state),
+            });
+        }
         self.inputs.cycle = k;
         self.inputs.t = k as f64 * self.inputs.dt;
         self.inputs.fresh = self.obs.fresh;

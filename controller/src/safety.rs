@@ -621,10 +621,16 @@ impl Safety {
 
     /// Record a bus error outside `observe` (e.g. on send) and trip.
     pub fn bus_error(&mut self, b: BusFault) -> Verdict {
+        self.fault_now(Fault::Bus(b))
+    }
+
+    /// Trip on a fault found outside `observe` (e.g. a wall-clock timeout the
+    /// loop measures). No effect when already faulted.
+    pub fn fault_now(&mut self, f: Fault) -> Verdict {
         if self.state == State::Faulted {
             return self.quiet();
         }
-        self.trip(Fault::Bus(b))
+        self.trip(f)
     }
 }
 

@@ -161,3 +161,33 @@ fn ecu_that_dies_on_the_memory_bus_faults_within_five_periods() {
     assert!(!enable && tau == [0.0, 0.0]);
     assert_eq!(wire::decode_controller_cmd(&from_ctl[n - 1]).unwrap().0, 2);
 }
+
+#[test]
+fn no_ecu_on_the_bus_faults_after_the_wall_clock_ready_timeout() {
+    let bus = MemBus::new("ctl-test-empty", Arc::new(SystemClock));
+    let mut ctl = bus.endpoint();
+    let cfg = LoopConfig {
+        cycles: 100_000,
+        lockstep_timeout: Duration::from_millis(10),
+        ready_timeout: Duration::from_millis(100),
+        ..LoopConfig::new(500.0, 1.0)
+    };
+    let stop = AtomicBool::new(false);
+    let r = cycle::run(
+        &mut ctl,
+        &mut Const,
+        &mut NullSink,
+        SafetyLimits::default(),
+        &cfg,
+        &stop,
+    );
+    let Outcome::Faulted(f) = r.outcome else {
+        panic!("{:?}", r.outcome)
+    };
+    assert!(matches!(f, Fault::EcuNotReady { last: None, .. }), "{f:?}");
+    // Each silent cycle waits the lockstep timeout, so the wall-clock limit
+    // trips long before the safety machine's limit in periods (2500).
+    assert!(r.fault_cycle.unwrap() < 2500);
+    assert!(f.to_string().contains("none received"), "{f}");
+    drop(bus);
+}
