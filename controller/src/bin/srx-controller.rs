@@ -154,7 +154,10 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
     let law = make_law(&cfg);
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone())
+        // The first signal asks the loop to stop (it disables the arm); a
+        // second one, if the loop is stuck, ends the process at once (exit 1).
+        signal_hook::flag::register_conditional_shutdown(sig, 1, stop.clone())
+            .and_then(|_| signal_hook::flag::register(sig, stop.clone()))
             .map_err(|e| format!("cannot install the signal handler: {e}"))?;
     }
     let spec = RunSpec::new(&cfg, clock, a.dry_run);
