@@ -57,8 +57,12 @@ pub struct CycleInputs {
     pub psd_intensity: f64,
     /// Whether each sensor id's value is from this cycle (index [`SensorId::index`]).
     pub fresh: [bool; 4],
-    /// The safety state this cycle (torque is applied only when Enabled).
+    /// The safety state this cycle.
     pub state: State,
+    /// Whether this cycle's torque will be applied (Enabled and not dry run).
+    /// A law should adapt its estimates only then: otherwise the arm does not
+    /// answer its torque and the adaptation would drift.
+    pub torque_applied: bool,
 }
 
 impl Default for CycleInputs {
@@ -75,6 +79,7 @@ impl Default for CycleInputs {
             psd_intensity: 0.0,
             fresh: [false; 4],
             state: State::Disabled,
+            torque_applied: false,
         }
     }
 }
@@ -298,6 +303,7 @@ pub fn run(
     };
     let outcome = lp.run(law, stop);
     lp.stats.records_dropped = lp.sink.dropped();
+    lp.stats.last_ecu_status = lp.safety.last_status();
     let t_end = lp.bus.now();
     lp.sink.stats(t_end, &lp.stats);
     lp.sink.finish(&lp.stats, &outcome);
@@ -470,6 +476,7 @@ impl Loop<'_> {
         self.inputs.t = k as f64 * self.inputs.dt;
         self.inputs.fresh = self.obs.fresh;
         self.inputs.state = verdict.state;
+        self.inputs.torque_applied = verdict.torque_allowed;
         let law_start = rt::mono_now_ns();
         let output = law.update(&self.inputs);
         self.stats.law.record(rt::mono_now_ns().saturating_sub(law_start));

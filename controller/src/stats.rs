@@ -133,6 +133,8 @@ pub struct RunStats {
     pub frames_tx: u64,
     /// Records the sink dropped (its queue was full).
     pub records_dropped: u64,
+    /// The last EcuStatus of the run: the ECU's own counts of rejected commands.
+    pub last_ecu_status: Option<crate::wire::EcuStatus>,
 }
 
 impl RunStats {
@@ -181,6 +183,13 @@ impl fmt::Display for RunStats {
                     h.count()
                 )?;
             }
+        }
+        if let Some(e) = self.last_ecu_status {
+            writeln!(
+                f,
+                "ECU last reported {:?}; it rejected TorqueCmd: crc {}, counter {}, limit {}, state {}; command timeouts {}",
+                e.state, e.rejected_crc, e.rejected_counter, e.rejected_limit, e.rejected_state, e.command_timeouts
+            )?;
         }
         for s in SensorId::ALL {
             let e = self.e2e[s.index()];
