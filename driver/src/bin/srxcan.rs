@@ -267,7 +267,10 @@ fn parse_candump_line(line: &[u8]) -> Result<Option<(Timestamp, &str, Frame)>, &
         .position(|b| b.is_ascii_whitespace())
         .ok_or("no frame after the interface")?;
     let iface = std::str::from_utf8(&rest[..sp]).map_err(|_| "interface name is not UTF-8")?;
-    let tok = rest[sp..].trim_ascii();
+    // The frame is the third field; anything after it (python-can writes an
+    // ` R` / ` T` direction flag) is ignored.
+    let tok = rest[sp..].trim_ascii_start();
+    let tok = &tok[..tok.iter().position(|b| b.is_ascii_whitespace()).unwrap_or(tok.len())];
     let hash = tok.iter().position(|&b| b == b'#').ok_or("no '#' in the frame")?;
     let (idh, body) = (&tok[..hash], &tok[hash + 1..]);
     if idh.is_empty() || idh.len() > 8 {
@@ -750,10 +753,15 @@ fn peer_encode_cmd(dbc: Option<&str>, count: usize, seed: u64) -> Result<(), Str
         let m = msgs[i % msgs.len()];
         let mut data = vec![0u8; m.size];
         for s in &m.signals {
-            let v = random_value(&mut rng, &s.spec);
-            s.spec
-                .encode(&mut data, v)
-                .map_err(|e| format!("peer-encode: {}.{} = {v}: {e}", m.name, s.name))?;
+            let r = match random_value(&mut rng, &s.spec) {
+                PeerValue::Physical(v) => s.spec.encode(&mut data, v).map_err(|e| (v.to_string(), e)),
+                PeerValue::Raw(raw) => s
+                    .spec
+                    .int_to_raw(raw)
+                    .map(|r| s.spec.insert(&mut data, r))
+                    .map_err(|e| (raw.to_string(), e)),
+            };
+            r.map_err(|(v, e)| format!("peer-encode: {}.{} = {v}: {e}", m.name, s.name))?;
         }
         let e2e = matches!(m.signal("Crc"), Some(c) if c.spec.start_bit == 0 && c.spec.len == 8)
             && matches!(m.signal("AliveCounter"), Some(a) if a.spec.start_bit == 8 && a.spec.len == 4);
@@ -785,9 +793,17 @@ fn peer_encode_cmd(dbc: Option<&str>, count: usize, seed: u64) -> Result<(), Str
     out.flush().map_err(out_err)
 }
 
-/// A random physical value inside the signal's range (and its bits), with a
-/// sub-step jitter so that encoding has to round.
-fn random_value(rng: &mut impl Rng, spec: &srx_driver::codec::SignalSpec) -> f64 {
+/// A value for one signal in peer-encode.
+enum PeerValue {
+    /// A physical value, encoded through the rounding path.
+    Physical(f64),
+    /// A raw integer too large for an f64 to carry exactly (beyond 2^53).
+    Raw(i128),
+}
+
+/// A random value inside the signal's range (and its bits). Integer signals
+/// get a sub-step jitter so that encoding has to round.
+fn random_value(rng: &mut impl Rng, spec: &srx_driver::codec::SignalSpec) -> PeerValue {
     use srx_driver::codec::ValueType;
     let (lo, hi) = if spec.has_range() {
         (spec.min, spec.max)
@@ -802,7 +818,7 @@ fn random_value(rng: &mut impl Rng, spec: &srx_driver::codec::SignalSpec) -> f64
         }
     };
     match spec.value_type {
-        ValueType::Float32 | ValueType::Float64 => rng.random_range(lo..=hi),
+        ValueType::Float32 | ValueType::Float64 => PeerValue::Physical(rng.random_range(lo..=hi)),
         _ => {
             // A raw value whose physical value lies in [lo, hi].
             let (rmin, rmax) = spec.raw_limits();
@@ -812,16 +828,15 @@ fn random_value(rng: &mut impl Rng, spec: &srx_driver::codec::SignalSpec) -> f64
             let a = (a as i128).max(rmin);
             let b = (b as i128).min(rmax);
             if a > b {
-                return lo;
+                return PeerValue::Physical(lo);
             }
-            let raw = if b - a < 1 << 60 {
-                a + rng.random_range(0..=(b - a) as u64) as i128
-            } else {
-                rng.random_range(a as i64..=b as i64) as i128
-            };
+            let raw = a + (rng.random::<u64>() as i128).rem_euclid(b - a + 1);
+            if raw.abs() >= 1 << 53 {
+                return PeerValue::Raw(raw);
+            }
             let v = raw as f64 * spec.factor + spec.offset;
             let j = v + rng.random_range(-0.4..0.4) * spec.factor.abs();
-            if j >= lo && j <= hi { j } else { v }
+            PeerValue::Physical(if j >= lo && j <= hi { j } else { v })
         }
     }
 }
@@ -852,6 +867,9 @@ mod tests {
             .unwrap();
         assert_eq!(f.kind, FrameKind::Error);
         assert_eq!(parse_candump_line(b"  \n").unwrap(), None);
+        // python-can's writer appends a direction flag.
+        let (_, _, f) = parse_candump_line(b"(1.500000) vcan0 044#0102 R\n").unwrap().unwrap();
+        assert_eq!(f.data(), &[1, 2]);
         assert!(parse_candump_line(b"garbage").is_err());
         assert!(parse_candump_line(b"(1.5) can0 123#ABC").is_err());
         assert!(parse_candump_line(b"(1.5) can0 123#001122334455667788").is_err());

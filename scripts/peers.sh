@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Peer cross-check: our DBC codec against cantools, our candump reader against
+# python-can's writer (tests/peers/cantools_crosscheck.py). Creates a virtual
+# environment at .venv with cantools and python-can on first use. Works on a
+# fresh Debian machine as root (installs python3 and python3-venv with apt-get
+# if they are missing).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if ! python3 -c 'import venv, ensurepip' >/dev/null 2>&1; then
+    if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+        echo "== installing python3 and python3-venv (apt-get)"
+        apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq python3 python3-venv >/dev/null
+    else
+        echo "peers.sh: python3 with the venv module is needed (Debian: apt-get install python3-venv)" >&2
+        exit 1
+    fi
+fi
+
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import cantools, can' >/dev/null 2>&1; then
+    echo "== creating .venv with cantools and python-can"
+    rm -rf .venv
+    python3 -m venv .venv
+    .venv/bin/python -m pip install -q --upgrade pip
+    .venv/bin/python -m pip install -q cantools python-can
+fi
+
+echo "== building srxcan"
+cargo build -q -p srx-driver --bin srxcan
+srxcan="${CARGO_TARGET_DIR:-target}/debug/srxcan"
+
+echo "== cantools cross-check"
+.venv/bin/python tests/peers/cantools_crosscheck.py --srxcan "$srxcan" --count "${PEER_FRAMES:-2000}" \
+    dbc/srx4ch.dbc driver/tests/data/motorola_float.dbc

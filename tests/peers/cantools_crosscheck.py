@@ -1,0 +1,184 @@
+#!/usr/bin/env python3
+"""Cross-check our DBC codec against cantools (and our candump reader against python-can).
+
+For each DBC given:
+  1. cantools loads it with strict=True (overlaps, signals past the payload end
+     are errors there); srxcan loads it with can-dbc 10 in the same run.
+  2. ours -> cantools: `srxcan peer-encode` prints random frames encoded by our
+     codec with the values it put in; cantools decodes every frame and each
+     signal must match within half a resolution step (floats: relative 1e-6).
+  3. cantools -> ours: cantools encodes random values, python-can writes them as
+     a candump -L log, `srxcan decode --format jsonl` decodes the log; each
+     signal must equal cantools' own decoding and lie within half a step of the
+     value given to cantools; value-table labels must match cantools' choices.
+
+Exit status 0 when everything agrees; otherwise every mismatch is printed
+(message, signal, values) and the status is 1.
+
+usage: cantools_crosscheck.py --srxcan PATH [--count N] [--seed S] DBC...
+"""
+
+import argparse
+import json
+import os
+import random
+import subprocess
+import sys
+import tempfile
+
+import can
+import cantools
+
+
+def tolerance(sig, value):
+    """Half a resolution step for integer signals; relative 1e-6 for floats."""
+    if sig.is_float:
+        return abs(value) * 1e-6 + 1e-9
+    # Plus the spacing of doubles at this magnitude (64-bit raw values do not fit 53 bits).
+    return max(abs(sig.scale) / 2.0, abs(value) * 2.0**-52) + 1e-9 * max(1.0, abs(value))
+
+
+def random_value(rng, sig):
+    """A random physical value in the signal's range, off the raw grid by < 0.4 step."""
+    lo = sig.minimum
+    hi = sig.maximum
+    if sig.is_float:
+        if lo is None or hi is None or (lo == 0 and hi == 0):
+            lo, hi = -1.0e6, 1.0e6
+        return rng.uniform(lo, hi)
+    if sig.is_signed:
+        rmin, rmax = -(1 << (sig.length - 1)), (1 << (sig.length - 1)) - 1
+    else:
+        rmin, rmax = 0, (1 << sig.length) - 1
+    phys = sorted([rmin * sig.scale + sig.offset, rmax * sig.scale + sig.offset])
+    if lo is None or (lo == 0 and hi == 0):
+        lo, hi = phys
+    lo, hi = max(lo, phys[0]), min(hi, phys[1])
+    a = max(rmin, int(-(-(lo - sig.offset) // sig.scale)))
+    b = min(rmax, int((hi - sig.offset) // sig.scale))
+    if a > b:
+        return lo
+    raw = rng.randint(a, b)
+    v = raw * sig.scale + sig.offset
+    j = v + rng.uniform(-0.4, 0.4) * abs(sig.scale)
+    return j if lo <= j <= hi else v
+
+
+def check_ours_to_cantools(db, srxcan, dbc, count, seed, errors):
+    run = subprocess.run(
+        [srxcan, "peer-encode", "--dbc", dbc, "--count", str(count), "--seed", str(seed)],
+        capture_output=True, text=True,
+    )
+    if run.returncode != 0:
+        errors.append(f"ours->cantools: srxcan peer-encode failed: {run.stderr.strip()}")
+        return 0
+    out = run.stdout
+    by_id = {(m.frame_id, bool(m.is_extended_frame)): m for m in db.messages}
+    n = 0
+    for line in out.splitlines():
+        rec = json.loads(line)
+        msg = by_id.get((rec["id"], rec["extended"]))
+        if msg is None:
+            errors.append(f"ours->cantools: id {rec['id']} extended={rec['extended']} ({rec['name']}) unknown to cantools")
+            continue
+        data = bytes.fromhex(rec["data"])
+        decoded = msg.decode(data, decode_choices=False, scaling=True)
+        if set(decoded) != set(rec["signals"]):
+            errors.append(f"{msg.name}: signals differ: cantools {sorted(decoded)} ours {sorted(rec['signals'])}")
+            continue
+        for sig in msg.signals:
+            ours = rec["signals"][sig.name]
+            theirs = float(decoded[sig.name])
+            if abs(ours - theirs) > tolerance(sig, theirs):
+                errors.append(f"ours->cantools {msg.name}.{sig.name}: data {rec['data']}: ours {ours!r} cantools {theirs!r}")
+        n += 1
+    return n
+
+
+def check_cantools_to_ours(db, srxcan, dbc, count, seed, errors, tmpdir):
+    rng = random.Random(seed)
+    msgs = [m for m in db.messages if not m.is_multiplexed()]
+    log = os.path.join(tmpdir, "cantools.log")
+    expected = []
+    writer = can.CanutilsLogWriter(log, channel="vcan0")
+    try:
+        for i in range(count):
+            msg = msgs[i % len(msgs)]
+            given = {s.name: random_value(rng, s) for s in msg.signals}
+            data = msg.encode(given, scaling=True, padding=False, strict=True)
+            writer.on_message_received(can.Message(
+                timestamp=1_700_000_000 + i * 0.001,
+                arbitration_id=msg.frame_id,
+                is_extended_id=msg.is_extended_frame,
+                is_fd=len(data) > 8,
+                data=data,
+                channel="vcan0",
+            ))
+            expected.append((msg, given, data))
+    finally:
+        writer.stop()
+    run = subprocess.run(
+        [srxcan, "decode", "--dbc", dbc, "--format", "jsonl", log],
+        capture_output=True, text=True,
+    )
+    if run.returncode != 0:
+        errors.append(f"cantools->ours: srxcan decode failed: {run.stderr.strip()}")
+        return 0
+    out = run.stdout.splitlines()
+    if len(out) != len(expected):
+        errors.append(f"cantools->ours: {len(expected)} frames written, srxcan decoded {len(out)}")
+        return 0
+    for line, (msg, given, data) in zip(out, expected):
+        rec = json.loads(line)
+        if rec.get("name") != msg.name:
+            errors.append(f"cantools->ours: frame {msg.frame_id:#x} {data.hex()}: srxcan says {rec.get('name')!r}")
+            continue
+        theirs = msg.decode(data, decode_choices=False, scaling=True)
+        choices = msg.decode(data, decode_choices=True, scaling=True)
+        labels = rec.get("labels", {})
+        for sig in msg.signals:
+            ours = rec["signals"].get(sig.name)
+            if ours is None:
+                errors.append(f"cantools->ours {msg.name}.{sig.name}: missing in srxcan output")
+                continue
+            t = float(theirs[sig.name])
+            if abs(ours - t) > tolerance(sig, t) / 1e3 + 1e-9 * max(1.0, abs(t)) and not (
+                sig.is_float and abs(ours - t) <= tolerance(sig, t)
+            ):
+                errors.append(f"cantools->ours {msg.name}.{sig.name}: data {data.hex()}: ours {ours!r} cantools decodes {t!r}")
+            if abs(ours - given[sig.name]) > tolerance(sig, given[sig.name]):
+                errors.append(f"cantools->ours {msg.name}.{sig.name}: given {given[sig.name]!r}, ours decodes {ours!r}")
+            c = choices[sig.name]
+            want = None if isinstance(c, (int, float)) else str(c)
+            if labels.get(sig.name) != want:
+                errors.append(f"cantools->ours {msg.name}.{sig.name}: label ours {labels.get(sig.name)!r} cantools {want!r}")
+    return len(expected)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--srxcan", required=True, help="path of the srxcan binary")
+    ap.add_argument("--count", type=int, default=2000)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("dbc", nargs="+")
+    args = ap.parse_args()
+    failed = False
+    with tempfile.TemporaryDirectory() as tmp:
+        for dbc in args.dbc:
+            errors = []
+            db = cantools.database.load_file(dbc, strict=True)
+            a = check_ours_to_cantools(db, args.srxcan, dbc, args.count, args.seed, errors)
+            b = check_cantools_to_ours(db, args.srxcan, dbc, args.count, args.seed + 1, errors, tmp)
+            if errors:
+                failed = True
+                print(f"FAIL {dbc}: {len(errors)} mismatches")
+                for e in errors[:50]:
+                    print("  " + e)
+            else:
+                print(f"ok   {dbc}: cantools strict load; {a} frames ours->cantools, "
+                      f"{b} frames cantools->python-can log->ours agree")
+    sys.exit(1 if failed else 0)
+
+
+if __name__ == "__main__":
+    main()
