@@ -9,7 +9,12 @@
 //! - every copy of a frame carries the same timestamp: the injected
 //!   [`Clock`]'s time at the moment of sending (simulated time in lockstep
 //!   runs, wall time otherwise);
-//! - endpoints join and leave at any time (dropping an endpoint detaches it).
+//! - endpoints join and leave at any time (dropping an endpoint detaches it);
+//! - an error frame ([`FrameKind::Error`]) sent by one endpoint (a simulated
+//!   controller reporting bus-off, say) reaches the others as the typed
+//!   [`BusError`] a SocketCAN socket would report (see
+//!   [`BusError::from_error_frame`]), unless
+//!   [`MemEndpoint::set_raw_error_frames`] asks for the frame itself.
 //!
 //! # Design: no lock and no allocation per frame
 //!
@@ -54,7 +59,7 @@
 //! bus no one uses any more is gone, and the next `named` call makes a new one.
 
 use super::{Bus, BusError, Clock};
-use crate::frame::{Frame, TimedFrame, Timestamp};
+use crate::frame::{Frame, FrameKind, TimedFrame, Timestamp};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TryRecvError, TrySendError, sync_channel};
@@ -179,6 +184,7 @@ impl MemBus {
             dropped,
             generation: inner.generation.load(Ordering::Acquire),
             snapshot,
+            raw_error_frames: false,
         }
     }
 
@@ -225,9 +231,25 @@ pub struct MemEndpoint {
     /// The membership generation `snapshot` was taken at.
     generation: u64,
     snapshot: Arc<[Peer]>,
+    raw_error_frames: bool,
 }
 
 impl MemEndpoint {
+    /// Deliver error frames ([`FrameKind::Error`]) as frames instead of as
+    /// typed errors (the default, as on SocketCAN; see [`Bus::recv`]). A
+    /// recorder that logs every frame wants this.
+    pub fn set_raw_error_frames(&mut self, raw: bool) {
+        self.raw_error_frames = raw;
+    }
+
+    fn deliver(&self, tf: TimedFrame) -> Result<Option<TimedFrame>, BusError> {
+        if tf.frame.kind == FrameKind::Error && !self.raw_error_frames {
+            Err(BusError::from_error_frame(&self.inner.name, &tf.frame))
+        } else {
+            Ok(Some(tf))
+        }
+    }
+
     /// Frames that were meant for this endpoint but dropped because its
     /// receive queue was full (never reset; like `SO_RXQ_OVFL`).
     pub fn dropped(&self) -> u64 {
@@ -298,7 +320,7 @@ impl Bus for MemEndpoint {
             name: self.inner.name.clone(),
         };
         match self.rx.try_recv() {
-            Ok(tf) => return Ok(Some(tf)),
+            Ok(tf) => return self.deliver(tf),
             // Our own sender lives in the peer list while we are attached.
             Err(TryRecvError::Disconnected) => return Err(closed()),
             Err(TryRecvError::Empty) => {}
@@ -310,7 +332,7 @@ impl Bus for MemEndpoint {
             return Ok(None);
         }
         match self.rx.recv_timeout(timeout) {
-            Ok(tf) => Ok(Some(tf)),
+            Ok(tf) => self.deliver(tf),
             Err(RecvTimeoutError::Timeout) => {
                 if self.orphaned() {
                     Err(closed())
@@ -489,6 +511,28 @@ mod tests {
         assert_eq!(b.recv(Duration::ZERO).unwrap().unwrap().frame, f(5, 5));
         let other = MemBus::named("another-name-test", clk);
         assert_eq!(other.endpoint_count(), 0);
+    }
+
+    #[test]
+    fn error_frames_arrive_as_typed_errors_unless_raw_is_asked_for() {
+        let (_c, clk) = clock();
+        let bus = MemBus::new("t8", clk);
+        let mut ecu = bus.endpoint();
+        let mut ctl = bus.endpoint();
+        let mut rec = bus.endpoint();
+        rec.set_raw_error_frames(true);
+        let busoff = Frame::new_error(crate::bus::can_err::BUSOFF, &[0; 8]).unwrap();
+        ecu.send(&busoff).unwrap();
+        ecu.send(&f(1, 1)).unwrap();
+        let e = ctl.recv(Duration::ZERO).unwrap_err();
+        assert!(matches!(e, BusError::BusOff { ref iface } if iface == "mem:t8"), "{e}");
+        assert!(e.is_error_frame());
+        assert_eq!(
+            ctl.recv(Duration::ZERO).unwrap().unwrap().frame,
+            f(1, 1),
+            "bus still usable"
+        );
+        assert_eq!(rec.recv(Duration::ZERO).unwrap().unwrap().frame, busoff);
     }
 
     #[test]

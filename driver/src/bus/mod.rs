@@ -71,6 +71,74 @@ pub enum BusError {
     },
 }
 
+/// Error-frame class bits and details (`linux/can/error.h`), as carried in
+/// the `id` and `data` of a [`FrameKind::Error`](crate::frame::FrameKind::Error) frame.
+pub mod can_err {
+    /// TX timeout (by netdevice driver).
+    pub const TX_TIMEOUT: u32 = 0x0001;
+    /// Lost arbitration; `data[0]` is the bit.
+    pub const LOSTARB: u32 = 0x0002;
+    /// Controller problems; details in `data[1]`.
+    pub const CRTL: u32 = 0x0004;
+    /// Protocol violations; details in `data[2]`, `data[3]`.
+    pub const PROT: u32 = 0x0008;
+    /// Transceiver status; details in `data[4]`.
+    pub const TRX: u32 = 0x0010;
+    /// No acknowledgement on transmission.
+    pub const ACK: u32 = 0x0020;
+    /// Bus off.
+    pub const BUSOFF: u32 = 0x0040;
+    /// Bus error (may flood).
+    pub const BUSERROR: u32 = 0x0080;
+    /// Controller restarted.
+    pub const RESTARTED: u32 = 0x0100;
+    /// TX/RX error counters in `data[6]`, `data[7]`.
+    pub const CNT: u32 = 0x0200;
+    /// `data[1]` bit: reached error-passive level on receive.
+    pub const CRTL_RX_PASSIVE: u8 = 0x10;
+    /// `data[1]` bit: reached error-passive level on transmit.
+    pub const CRTL_TX_PASSIVE: u8 = 0x20;
+    /// Every class (the mask that enables all error frames on a socket).
+    pub const MASK_ALL: u32 = 0x1FFF_FFFF;
+}
+
+impl BusError {
+    /// The typed error for an error frame received on `iface`: bus-off,
+    /// restarted and error-passive get their own variants (in that order of
+    /// precedence), anything else is [`BusError::ErrorFrame`] with its class
+    /// bits and data.
+    pub fn from_error_frame(iface: &str, frame: &Frame) -> BusError {
+        let class = frame.id;
+        let mut data = [0u8; 8];
+        let d = frame.data();
+        let n = d.len().min(8);
+        data[..n].copy_from_slice(&d[..n]);
+        let iface = iface.to_owned();
+        if class & can_err::BUSOFF != 0 {
+            BusError::BusOff { iface }
+        } else if class & can_err::RESTARTED != 0 {
+            BusError::Restarted { iface }
+        } else if class & can_err::CRTL != 0 && data[1] & (can_err::CRTL_RX_PASSIVE | can_err::CRTL_TX_PASSIVE) != 0 {
+            BusError::ErrorPassive { iface }
+        } else {
+            BusError::ErrorFrame { iface, class, data }
+        }
+    }
+
+    /// True for errors that report a bus condition from an error frame
+    /// (bus-off, error-passive, restarted, other error frames): the bus is
+    /// still open and `recv` can be called again.
+    pub fn is_error_frame(&self) -> bool {
+        matches!(
+            self,
+            BusError::BusOff { .. }
+                | BusError::ErrorPassive { .. }
+                | BusError::Restarted { .. }
+                | BusError::ErrorFrame { .. }
+        )
+    }
+}
+
 /// A CAN bus endpoint.
 ///
 /// Semantics follow SocketCAN's raw sockets: a sent frame reaches every other
@@ -81,7 +149,9 @@ pub trait Bus: Send {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError>;
 
     /// Wait at most `timeout` for the next frame; `Ok(None)` on timeout.
-    /// A zero timeout polls.
+    /// A zero timeout polls. An error frame from the bus comes back as an
+    /// `Err` for which [`BusError::is_error_frame`] holds; the bus stays
+    /// usable after it.
     fn recv(&mut self, timeout: Duration) -> Result<Option<TimedFrame>, BusError>;
 
     /// A short name for logs and errors (`vcan0`, `mem:demo`).
