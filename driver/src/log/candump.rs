@@ -891,6 +891,60 @@ mod tests {
     }
 
     #[test]
+    fn reads_the_frame_examples_of_can_utils_lib_h() {
+        // The examples documented for parse_canframe, each as a log line.
+        let t = |frame: &str| format!("(1700000000.000001) can0 {frame}");
+        let f = |s: &str| one(&t(s)).frame;
+        assert_eq!(f("123#DEADBEEF"), Frame::new(0x123, &[0xDE, 0xAD, 0xBE, 0xEF]).unwrap());
+        assert_eq!(f("5AA#"), Frame::new(0x5AA, &[]).unwrap());
+        assert_eq!(
+            f("1F334455#1122334455667788"),
+            Frame::new_extended(0x1F33_4455, &[0x11, 0x22, 0x33, 0x44, 0x55, 0x66, 0x77, 0x88]).unwrap()
+        );
+        assert_eq!(f("123#R"), Frame::new_remote(0x123, false, 0).unwrap());
+        assert_eq!(f("00000123#R3"), Frame::new_remote(0x123, true, 3).unwrap());
+        assert_eq!(f("333#R8_E").len8_dlc(), Some(0xE));
+        assert_eq!(
+            f("123#11.22.33.44.55.66.77.88"),
+            Frame::new(0x123, &[0x11, 0x22, 0x33, 0x44, 0x55, 0x66, 0x77, 0x88]).unwrap()
+        );
+        let e = f("32345678#112233");
+        assert_eq!(
+            (e.kind, e.id, e.data()),
+            (FrameKind::Error, 0x1234_5678, &[0x11u8, 0x22, 0x33][..])
+        );
+        assert_eq!(
+            f("123##0112233"),
+            Frame::new_fd(0x123, false, 0, &[0x11, 0x22, 0x33]).unwrap()
+        );
+        assert_eq!(f("123##2112233").fd_flags, 2);
+        assert_eq!(f("123#1122334455667788_E").len8_dlc(), Some(0xE));
+    }
+
+    #[test]
+    fn lines_split_across_small_read_buffers_read_the_same() {
+        let log = "(1.000001) can0 001#0102\r\n(2.000002) vcan10 12345678#R\n\n(3.0) can0 123##1AABBCCDDEEFF0011\n(4.5) x 7FF#";
+        let expected: Vec<(Timestamp, String, Frame)> = {
+            let mut r = CandumpReader::new(log.as_bytes());
+            std::iter::from_fn(|| {
+                r.next_record()
+                    .map(|x| x.map(|r| (r.t, r.iface.to_owned(), r.frame)).unwrap())
+            })
+            .collect()
+        };
+        assert_eq!(expected.len(), 4);
+        for cap in 1..=16 {
+            let mut r = CandumpReader::new(std::io::BufReader::with_capacity(cap, log.as_bytes()));
+            let got: Vec<_> = std::iter::from_fn(|| {
+                r.next_record()
+                    .map(|x| x.map(|r| (r.t, r.iface.to_owned(), r.frame)).unwrap())
+            })
+            .collect();
+            assert_eq!(got, expected, "buffer of {cap} bytes");
+        }
+    }
+
+    #[test]
     fn accepts_cansend_separators_lowercase_padding_direction_and_crlf() {
         let r = one("(1436509052.249713)   vcan0  044#2a.36.6c  T\r");
         assert_eq!(r.frame, Frame::new(0x044, &[0x2A, 0x36, 0x6C]).unwrap());
