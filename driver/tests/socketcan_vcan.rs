@@ -56,7 +56,8 @@ fn frames_cross_between_two_sockets_in_order_with_kernel_timestamps() {
     let mut b = open();
     quiet(&mut a);
     quiet(&mut b);
-    let frames: Vec<Frame> = (0..200u32)
+    // 100 frames stay well inside a default socket receive buffer.
+    let frames: Vec<Frame> = (0..100u32)
         .map(|i| match i % 4 {
             0 => Frame::new(0x100 + (i % 0x600), &[i as u8, (i >> 8) as u8]).unwrap(),
             1 => Frame::new_extended(0x1800_0000 | i, &[0xA5; 8]).unwrap(),

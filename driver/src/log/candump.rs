@@ -274,7 +274,7 @@ impl<R: BufRead> CandumpReader<R> {
                 Ok(Some(too_long)) => too_long,
                 Err(source) => {
                     return Some(Err(CandumpError::Read {
-                        line: self.line_no,
+                        line: self.line_no + 1,
                         source,
                     }));
                 }
@@ -1033,6 +1033,27 @@ mod tests {
             "{e}"
         );
         assert_eq!(r.next_record().unwrap().unwrap().frame.id, 2);
+    }
+
+    #[test]
+    fn a_read_error_names_the_line_being_read() {
+        struct Failing(usize);
+        impl std::io::Read for Failing {
+            fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+                let log = b"(1.0) can0 001#01\n(2.0) can0 00";
+                if self.0 >= log.len() {
+                    return Err(std::io::Error::other("disk on fire"));
+                }
+                let n = buf.len().min(log.len() - self.0);
+                buf[..n].copy_from_slice(&log[self.0..self.0 + n]);
+                self.0 += n;
+                Ok(n)
+            }
+        }
+        let mut r = CandumpReader::new(std::io::BufReader::new(Failing(0)));
+        assert_eq!(r.next_record().unwrap().unwrap().frame.id, 1);
+        let e = r.next_record().unwrap().unwrap_err();
+        assert_eq!(e.to_string(), "reading candump log at line 2: disk on fire");
     }
 
     #[test]
