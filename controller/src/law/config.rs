@@ -1,0 +1,431 @@
+//! The `[controller.law]` section of an experiment file, its validation and
+//! theorem 1's condition (19).
+//!
+//! ```toml
+//! [controller.law]
+//! scenario = "human-robot"      # or "robot-human"
+//! task_space = "image"          # or "cartesian"
+//! n = 4                         # N of (5), (6), (9): even, >= 4
+//! k_t = 3.5                     # (5)      human-robot only
+//! k_h = 3.5                     # (6)      human-robot only
+//! kappa_h = 0.7                 # (6)      human-robot only, 0 < kappa_h < 1
+//! n_h = 20                      # order of f_h under (6), human-robot only
+//! # k_x = 2.0                   # (9)      robot-human only
+//! alpha = 50.0                  # (11)
+//! k_s = [2.0, 2.0]              # diag K_s of (13)
+//! l_d = [0.5, 0.5, 0.5]         # diag L_d of the update law
+//! theta_hat0 = [1.2, 0.2, 0.1]  # initial theta_hat (default: the arm estimate)
+//! pinv_threshold = 0.05         # reference.rs: damping starts below this sigma ratio
+//! pinv_damping = 0.05           # reference.rs: damping at a singularity / sigma_max
+//!
+//! [controller.law.region]       # f of (4); f_h shares the bounds
+//! n_x = 2
+//! lower = [-3.0, -3.0]          # x_b where x <= x_d   } fixed bounds, or
+//! upper = [3.0, 3.0]            # x_b where x > x_d    }
+//! # radius = [0.1, 0.1]         # x_b - x_d, moving with x_d
+//!
+//! [controller.law.trajectory]
+//! kind = "circle"               # or kind = "setpoint", position = [x1, x2]
+//! center = [-1.0, 1.0]
+//! amplitude = 1.0
+//! omega = 0.4
+//! ```
+
+use super::adaptive::theorem1_margin;
+use super::potential::PotentialGains;
+use super::reference::PinvDamping;
+use super::region::{Bounds, RegionFn};
+use super::trajectory::Trajectory;
+use super::{Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+
+/// Which co-manipulation scenario (section III-A).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scenario {
+    /// Human first, robot in the end: P_H-R (7), Delta eps_H-R (8).
+    HumanRobot,
+    /// Robot first, human in the end: P_R-H (9), Delta eps_R-H (10).
+    RobotHuman,
+}
+
+impl Scenario {
+    /// The TOML spelling.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Scenario::HumanRobot => "human-robot",
+            Scenario::RobotHuman => "robot-human",
+        }
+    }
+}
+
+/// The task space x lives in (section II).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TaskSpace {
+    /// x = x_I from the PSD camera [V]; J = J_I J_r (2) with the controller's
+    /// camera estimate. No spot: no x.
+    Image,
+    /// x = r(q) [m]; J = J_r (1).
+    Cartesian,
+}
+
+/// `[controller.law.region]`: the region function (4).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegionConfig {
+    /// n_x, the order of f (4): even, >= 2.
+    pub n_x: u32,
+    /// Fixed bound x_b on the side x_i <= x_di (with `upper`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lower: Option<[f64; 2]>,
+    /// Fixed bound x_b on the side x_i > x_di (with `lower`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub upper: Option<[f64; 2]>,
+    /// Bound moving with x_d: x_b - x_d = radius (instead of lower/upper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius: Option<[f64; 2]>,
+}
+
+fn default_n() -> u32 {
+    4
+}
+fn default_pinv_threshold() -> f64 {
+    0.05
+}
+fn default_pinv_damping() -> f64 {
+    0.05
+}
+
+/// `[controller.law]`: everything the law needs besides the arm and camera
+/// estimates.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LawConfig {
+    /// `scenario`: "human-robot" or "robot-human".
+    pub scenario: Scenario,
+    /// `task_space`: "image" or "cartesian".
+    pub task_space: TaskSpace,
+    /// `n`: N of (5), (6), (9); even, >= 4. Default 4.
+    #[serde(default = "default_n")]
+    pub n: u32,
+    /// `k_t` of (5) (human-robot).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_t: Option<f64>,
+    /// `k_h` of (6) (human-robot).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_h: Option<f64>,
+    /// `kappa_h` of (6) (human-robot), 0 < kappa_h < 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kappa_h: Option<f64>,
+    /// `n_h`: the order of f_h (human-robot), even, >= n_x.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub n_h: Option<u32>,
+    /// `k_x` of (9) (robot-human).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_x: Option<f64>,
+    /// `alpha` of (11), > 0.
+    pub alpha: f64,
+    /// `k_s`: the diagonal of K_s (13), > 0.
+    pub k_s: [f64; 2],
+    /// `l_d`: the diagonal of L_d (update law), > 0.
+    pub l_d: [f64; 3],
+    /// `theta_hat0`: the initial estimate of theta_d; default: theta of the
+    /// controller's arm estimate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta_hat0: Option<[f64; 3]>,
+    /// `pinv_threshold`: the sigma_min/sigma_max ratio below which J^+ is damped
+    /// (0 < t < 1; default 0.05).
+    #[serde(default = "default_pinv_threshold")]
+    pub pinv_threshold: f64,
+    /// `pinv_damping`: the damping at a singularity relative to sigma_max
+    /// (> 0; default 0.05).
+    #[serde(default = "default_pinv_damping")]
+    pub pinv_damping: f64,
+    /// `region`: f of (4).
+    pub region: RegionConfig,
+    /// `trajectory`: x_d(t).
+    pub trajectory: Trajectory,
+}
+
+/// A `[controller.law]` that cannot be used; `key` is the full TOML key.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum LawConfigError {
+    /// A key the scenario needs is absent.
+    #[error("{key} is required for scenario {scenario}: add it to the experiment file")]
+    Missing {
+        /// The TOML key.
+        key: &'static str,
+        /// The scenario's name.
+        scenario: &'static str,
+    },
+    /// A key the scenario does not use is present (likely a mix-up).
+    #[error("{key} is not used by scenario {scenario}: remove it or change the scenario")]
+    NotUsed {
+        /// The TOML key.
+        key: &'static str,
+        /// The scenario's name.
+        scenario: &'static str,
+    },
+    /// A value out of range.
+    #[error("{key}: {reason}")]
+    Invalid {
+        /// The TOML key.
+        key: &'static str,
+        /// What is wrong and what is expected.
+        reason: String,
+    },
+}
+
+fn invalid(key: &'static str, reason: impl Into<String>) -> LawConfigError {
+    LawConfigError::Invalid {
+        key,
+        reason: reason.into(),
+    }
+}
+
+/// A configuration that works but that the theory does not cover; the caller
+/// logs it.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum LawWarning {
+    /// Theorem 1's condition (19), 2 lambda_min(K_s) - 1 > 0, does not hold.
+    #[error(
+        "{key}: 2 lambda_min(K_s) - 1 = {margin} <= 0, so theorem 1 (19) does not hold: \
+         the sliding vector is not guaranteed bounded under a bounded human torque; \
+         raise both entries above 0.5"
+    )]
+    Theorem1 {
+        /// The TOML key (`controller.law.k_s`).
+        key: &'static str,
+        /// 2 lambda_min(K_s) - 1.
+        margin: f64,
+    },
+}
+
+/// The law's parameters, checked and in the types the arithmetic uses.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LawParams {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The task space.
+    pub task_space: TaskSpace,
+    /// The potential (7) or (9) with its gains.
+    pub gains: PotentialGains,
+    /// f of (4).
+    pub region: RegionFn,
+    /// f_h (under (6)); equal to `region` for robot-human, where it is unused.
+    pub region_h: RegionFn,
+    /// alpha of (11).
+    pub alpha: f64,
+    /// diag K_s.
+    pub k_s: Vec2,
+    /// diag L_d.
+    pub l_d: Vec3,
+    /// theta_hat(0), if given.
+    pub theta_hat0: Option<Vec3>,
+    /// The pseudo-inverse's damping.
+    pub pinv: PinvDamping,
+    /// x_d(t).
+    pub trajectory: Trajectory,
+}
+
+fn positive(key: &'static str, v: f64) -> Result<f64, LawConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(key, format!("must be a finite number > 0, got {v}")))
+    }
+}
+
+fn finite2(key: &'static str, v: [f64; 2]) -> Result<Vec2, LawConfigError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(Vec2::new(v[0], v[1]))
+    } else {
+        Err(invalid(key, "must be finite numbers"))
+    }
+}
+
+fn even_order(key: &'static str, v: u32, min: u32) -> Result<i32, LawConfigError> {
+    if v % 2 == 0 && v >= min && v <= 64 {
+        Ok(v as i32)
+    } else {
+        Err(invalid(
+            key,
+            format!("must be an even integer from {min} to 64, got {v}"),
+        ))
+    }
+}
+
+impl LawConfig {
+    /// Check every value and return the parameters the law uses.
+    pub fn validate(&self) -> Result<LawParams, LawConfigError> {
+        let n = even_order("controller.law.n", self.n, 4)?;
+        let scen = self.scenario.name();
+        let need = |key: &'static str, v: Option<f64>| v.ok_or(LawConfigError::Missing { key, scenario: scen });
+        let unused = |key: &'static str, present: bool| {
+            if present {
+                Err(LawConfigError::NotUsed { key, scenario: scen })
+            } else {
+                Ok(())
+            }
+        };
+        let n_x = even_order("controller.law.region.n_x", self.region.n_x, 2)?;
+        let bounds = self.bounds()?;
+        let region = RegionFn { order: n_x, bounds };
+        let (gains, region_h) = match self.scenario {
+            Scenario::HumanRobot => {
+                unused("controller.law.k_x", self.k_x.is_some())?;
+                let k_t = positive("controller.law.k_t", need("controller.law.k_t", self.k_t)?)?;
+                let k_h = positive("controller.law.k_h", need("controller.law.k_h", self.k_h)?)?;
+                let kappa_h = need("controller.law.kappa_h", self.kappa_h)?;
+                if !(kappa_h > 0.0 && kappa_h < 1.0) {
+                    return Err(invalid(
+                        "controller.law.kappa_h",
+                        format!("must be strictly between 0 and 1, got {kappa_h}"),
+                    ));
+                }
+                let n_h = self.n_h.ok_or(LawConfigError::Missing {
+                    key: "controller.law.n_h",
+                    scenario: scen,
+                })?;
+                let n_h = even_order("controller.law.n_h", n_h, 2)?;
+                if n_h < n_x {
+                    return Err(invalid(
+                        "controller.law.n_h",
+                        format!("must be >= region.n_x = {n_x} (f_h is the high-order region), got {n_h}"),
+                    ));
+                }
+                (
+                    PotentialGains::HumanRobot {
+                        k_t,
+                        k_h,
+                        kappa_h,
+                        n_h,
+                        n,
+                    },
+                    RegionFn { order: n_h, bounds },
+                )
+            }
+            Scenario::RobotHuman => {
+                unused("controller.law.k_t", self.k_t.is_some())?;
+                unused("controller.law.k_h", self.k_h.is_some())?;
+                unused("controller.law.kappa_h", self.kappa_h.is_some())?;
+                unused("controller.law.n_h", self.n_h.is_some())?;
+                let k_x = positive("controller.law.k_x", need("controller.law.k_x", self.k_x)?)?;
+                (PotentialGains::RobotHuman { k_x, n }, region)
+            }
+        };
+        let alpha = positive("controller.law.alpha", self.alpha)?;
+        let k_s = Vec2::new(
+            positive("controller.law.k_s", self.k_s[0])?,
+            positive("controller.law.k_s", self.k_s[1])?,
+        );
+        let mut l_d = Vec3::zeros();
+        for i in 0..3 {
+            l_d[i] = positive("controller.law.l_d", self.l_d[i])?;
+        }
+        let theta_hat0 = match self.theta_hat0 {
+            Some(t) if t.iter().all(|v| v.is_finite()) => Some(Vec3::new(t[0], t[1], t[2])),
+            Some(_) => return Err(invalid("controller.law.theta_hat0", "must be finite numbers")),
+            None => None,
+        };
+        if !(self.pinv_threshold > 0.0 && self.pinv_threshold < 1.0) {
+            return Err(invalid(
+                "controller.law.pinv_threshold",
+                format!("must be strictly between 0 and 1, got {}", self.pinv_threshold),
+            ));
+        }
+        let pinv_damping = positive("controller.law.pinv_damping", self.pinv_damping)?;
+        self.check_trajectory(&bounds)?;
+        Ok(LawParams {
+            scenario: self.scenario,
+            task_space: self.task_space,
+            gains,
+            region,
+            region_h,
+            alpha,
+            k_s,
+            l_d,
+            theta_hat0,
+            pinv: PinvDamping {
+                threshold: self.pinv_threshold,
+                damping: pinv_damping,
+            },
+            trajectory: self.trajectory,
+        })
+    }
+
+    /// Configurations that work but that the theory does not cover (today:
+    /// theorem 1's condition (19)). Call after a successful [`validate`](Self::validate).
+    pub fn warnings(&self) -> Vec<LawWarning> {
+        let margin = theorem1_margin(&Vec2::new(self.k_s[0], self.k_s[1]));
+        if margin <= 0.0 {
+            vec![LawWarning::Theorem1 {
+                key: "controller.law.k_s",
+                margin,
+            }]
+        } else {
+            Vec::new()
+        }
+    }
+
+    fn bounds(&self) -> Result<Bounds, LawConfigError> {
+        match (self.region.lower, self.region.upper, self.region.radius) {
+            (Some(lo), Some(up), None) => {
+                let lower = finite2("controller.law.region.lower", lo)?;
+                let upper = finite2("controller.law.region.upper", up)?;
+                if lower[0] >= upper[0] || lower[1] >= upper[1] {
+                    return Err(invalid(
+                        "controller.law.region.lower",
+                        "must be below controller.law.region.upper on both axes",
+                    ));
+                }
+                Ok(Bounds::Absolute { lower, upper })
+            }
+            (None, None, Some(r)) => {
+                let radius = finite2("controller.law.region.radius", r)?;
+                if radius.iter().any(|v| *v <= 0.0) {
+                    return Err(invalid("controller.law.region.radius", "must be > 0 on both axes"));
+                }
+                Ok(Bounds::Relative { radius })
+            }
+            (None, None, None) => Err(invalid(
+                "controller.law.region",
+                "needs either lower and upper (fixed bounds) or radius (bounds moving with x_d)",
+            )),
+            _ => Err(invalid(
+                "controller.law.region",
+                "give either both lower and upper, or radius alone",
+            )),
+        }
+    }
+
+    fn check_trajectory(&self, bounds: &Bounds) -> Result<(), LawConfigError> {
+        let ok = match self.trajectory {
+            Trajectory::Setpoint { position } => position.iter().all(|v| v.is_finite()),
+            Trajectory::Circle {
+                center,
+                amplitude,
+                omega,
+            } => center.iter().all(|v| v.is_finite()) && amplitude.is_finite() && omega.is_finite(),
+        };
+        if !ok {
+            return Err(invalid("controller.law.trajectory", "must hold finite numbers"));
+        }
+        if let Bounds::Absolute { lower, upper } = bounds {
+            let (lo, hi) = self.trajectory.extent();
+            if (0..2).any(|i| lo[i] <= lower[i] || hi[i] >= upper[i]) {
+                return Err(invalid(
+                    "controller.law.trajectory",
+                    format!(
+                        "x_d must stay strictly inside region.lower..region.upper (x_b - x_d divides \
+                         in (4) and (11)); it spans {lo:?}..{hi:?}",
+                        lo = [lo[0], lo[1]],
+                        hi = [hi[0], hi[1]]
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,305 @@
+//! The stateful controller: holds theta_hat and does one step of (11), (13)
+//! and the update law per control period.
+//!
+//! Per step: x_d from the trajectory; x from the PSD (image space) or r(q)
+//! (Cartesian); J = J_I J_r (2) or J_r (1); x_dot = J qdot; the region
+//! functions and the region error (8)/(10); x_dot_a; qdot_r (11) and its
+//! analytic derivative; s; Y_d; tau (13); theta_hat_dot; then theta_hat is
+//! advanced by forward Euler over dt.
+//!
+//! ## No spot: no x
+//!
+//! In image space with no valid PSD spot there is no x. Then the region
+//! error is zero, and x_dot_a is taken as zero too (there is no x to form
+//! (x_b - x)/(x_b - x_d), and a feed-forward velocity without position
+//! feedback would drive the arm blind). So qdot_r = 0, qddot_r = 0, s = qdot,
+//! Y_d = Y_d(q, qdot, 0, 0) = 0 and tau = -K_s qdot: pure damping, passive
+//! (s^T tau <= 0), and theta_hat does not move. When the spot reappears,
+//! qdot_r jumps to its value at that x (the paper's law has the same jump at
+//! the edge of the field of view in its x_dot_a term).
+
+use super::adaptive::{kinetic_term, lyapunov, parameter_term, sliding, theta_hat_dot, torque};
+use super::config::{LawConfig, LawConfigError, LawParams, LawWarning, Scenario, TaskSpace};
+use super::reference::{qddot_r, qdot_r};
+use super::region::RegionGeometry;
+use super::trajectory::Desired;
+use super::{Mat2, Vec2, Vec3};
+use srx_driver::model::{ArmParams, Camera, Kinematics, regressor};
+
+/// Which region the end effector is in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ActiveRegion {
+    /// The human region: region error zero by construction
+    /// (H-R: f_h > 0; R-H: f <= 0).
+    Human,
+    /// The robot region (H-R: f_h <= 0; R-H: f > 0).
+    Robot,
+    /// Image space and the PSD sees no spot: no x, robot passive.
+    NoView,
+}
+
+/// One period's measurements.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LawInput {
+    /// Experiment time t [s] (the trajectory's clock).
+    pub t: f64,
+    /// Joint angles q [rad].
+    pub q: Vec2,
+    /// Joint velocities qdot [rad/s].
+    pub qdot: Vec2,
+    /// The PSD spot x_I [V], `None` when not seen. Ignored in Cartesian space.
+    pub psd: Option<Vec2>,
+}
+
+/// Everything one step computed (what a recorder wants).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LawOutput {
+    /// Task-space position x (`None`: no spot in image space).
+    pub x: Option<Vec2>,
+    /// x_dot = J qdot (2) (zero with no x).
+    pub xdot: Vec2,
+    /// Desired x_d, xdot_d, xddot_d.
+    pub desired: Desired,
+    /// f(x) of (4) (`None` with no x).
+    pub f: Option<f64>,
+    /// f_h(x) under (6) (`None` with no x or in scenario robot-human).
+    pub f_h: Option<f64>,
+    /// The region the end effector is in.
+    pub region: ActiveRegion,
+    /// P(x): (7) or (9) (zero with no x).
+    pub potential: f64,
+    /// The region error Delta eps, (8) or (10).
+    pub eps: Vec2,
+    /// Its time derivative.
+    pub eps_dot: Vec2,
+    /// The reference vector x_dot_a (under (11)).
+    pub xdot_a: Vec2,
+    /// The reference velocity qdot_r (11).
+    pub qdot_r: Vec2,
+    /// Its time derivative qddot_r.
+    pub qddot_r: Vec2,
+    /// The sliding vector s = qdot - qdot_r.
+    pub s: Vec2,
+    /// The torque tau of (13) [N m].
+    pub tau: Vec2,
+    /// theta_hat used for tau (before this step's update).
+    pub theta_hat: Vec3,
+    /// theta_hat_dot = -L_d Y_d^T s.
+    pub theta_hat_dot: Vec3,
+    /// lambda^2 of the damped pseudo-inverse (0 away from singularity).
+    pub pinv_lambda2: f64,
+    /// sigma_min / sigma_max of J.
+    pub sigma_ratio: f64,
+    /// 1/2 s^T M(q; theta_hat) s: the kinetic term of (15) with the estimate.
+    pub kinetic_hat: f64,
+}
+
+impl LawOutput {
+    /// The part of V (15) computable without the true parameters:
+    /// 1/2 s^T M(theta_hat) s + P(x).
+    pub fn v_known(&self) -> f64 {
+        self.kinetic_hat + self.potential
+    }
+}
+
+/// The law with its state theta_hat.
+#[derive(Clone, Debug)]
+pub struct Controller {
+    params: LawParams,
+    kin: Kinematics,
+    camera: Camera,
+    theta_hat: Vec3,
+    warnings: Vec<LawWarning>,
+}
+
+impl Controller {
+    /// A controller from the `[controller.law]` section and the controller's
+    /// estimates of the arm (kinematics; theta_hat(0) unless the config gives
+    /// `theta_hat0`) and of the camera (J_I in image space).
+    pub fn new(cfg: &LawConfig, arm: &ArmParams, camera: &Camera) -> Result<Self, LawConfigError> {
+        let params = cfg.validate()?;
+        for (key, v) in [("arm.l1", arm.l1), ("arm.l2", arm.l2)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(LawConfigError::Invalid {
+                    key,
+                    reason: format!("link length must be > 0, got {v}"),
+                });
+            }
+        }
+        if params.task_space == TaskSpace::Image && !(camera.k.is_finite() && camera.k > 0.0) {
+            return Err(LawConfigError::Invalid {
+                key: "camera.k",
+                reason: format!("the camera scale must be > 0 in image space, got {}", camera.k),
+            });
+        }
+        Ok(Controller {
+            theta_hat: params.theta_hat0.unwrap_or_else(|| arm.theta()),
+            params,
+            kin: arm.kinematics(),
+            camera: *camera,
+            warnings: cfg.warnings(),
+        })
+    }
+
+    /// Warnings found at configuration time (theorem 1's (19)); log them.
+    pub fn warnings(&self) -> &[LawWarning] {
+        &self.warnings
+    }
+
+    /// The validated parameters.
+    pub fn params(&self) -> &LawParams {
+        &self.params
+    }
+
+    /// The current estimate theta_hat.
+    pub fn theta_hat(&self) -> Vec3 {
+        self.theta_hat
+    }
+
+    /// Replace theta_hat (e.g. to restart adaptation).
+    pub fn set_theta_hat(&mut self, theta_hat: Vec3) {
+        self.theta_hat = theta_hat;
+    }
+
+    /// The task-space Jacobian J(q): J_I J_r (2) or J_r (1).
+    pub fn jacobian(&self, q: &Vec2) -> Mat2 {
+        match self.params.task_space {
+            TaskSpace::Image => self.camera.jacobian() * self.kin.jacobian(q),
+            TaskSpace::Cartesian => self.kin.jacobian(q),
+        }
+    }
+
+    /// One control period: evaluate the law with the held theta_hat, then
+    /// theta_hat += dt theta_hat_dot (forward Euler). A non-positive or
+    /// non-finite dt, or a non-finite theta_hat_dot (bad input), leaves
+    /// theta_hat unchanged. Allocates nothing.
+    pub fn step(&mut self, input: &LawInput, dt: f64) -> LawOutput {
+        let out = self.evaluate(&self.theta_hat, input);
+        if dt.is_finite() && dt > 0.0 && out.theta_hat_dot.iter().all(|v| v.is_finite()) {
+            self.theta_hat += out.theta_hat_dot * dt;
+        }
+        out
+    }
+
+    /// The continuous-time law for a given theta_hat: tau and theta_hat_dot
+    /// (no state change). For simulations that integrate theta_hat themselves.
+    pub fn evaluate(&self, theta_hat: &Vec3, input: &LawInput) -> LawOutput {
+        let p = &self.params;
+        let q = &input.q;
+        let qdot = &input.qdot;
+        let desired = p.trajectory.at(input.t);
+        let j = self.jacobian(q);
+        let pinv = p.pinv.pinv(&j);
+        let x = match p.task_space {
+            TaskSpace::Image => input.psd,
+            TaskSpace::Cartesian => Some(self.kin.position(q)),
+        };
+        let zero = Vec2::zeros();
+        let (xdot, f, f_h, region, potential, eps, eps_dot, xdot_a, qdot_r_v, qddot_r_v) = match x {
+            None => (
+                zero,
+                None,
+                None,
+                ActiveRegion::NoView,
+                0.0,
+                zero,
+                zero,
+                zero,
+                zero,
+                zero,
+            ),
+            Some(x) => {
+                let xdot = j * qdot;
+                let geom = RegionGeometry::new(&p.region.bounds, &x, &xdot, &desired);
+                let fe = p.region.eval(&geom);
+                let fhe = match p.scenario {
+                    Scenario::HumanRobot => p.region_h.eval(&geom),
+                    Scenario::RobotHuman => fe,
+                };
+                let err = p.gains.region_error(&fe, &fhe);
+                let (f_h, region) = match p.scenario {
+                    Scenario::HumanRobot => (
+                        Some(fhe.f),
+                        if fhe.f > 0.0 {
+                            ActiveRegion::Human
+                        } else {
+                            ActiveRegion::Robot
+                        },
+                    ),
+                    Scenario::RobotHuman => (
+                        None,
+                        if fe.f > 0.0 {
+                            ActiveRegion::Robot
+                        } else {
+                            ActiveRegion::Human
+                        },
+                    ),
+                };
+                let xdot_a = geom.xdot_a(&desired);
+                let xddot_a = geom.xddot_a(&desired);
+                let j_dot = match p.task_space {
+                    TaskSpace::Image => self.camera.jacobian() * self.kin.jacobian_dot(q, qdot),
+                    TaskSpace::Cartesian => self.kin.jacobian_dot(q, qdot),
+                };
+                let pinv_dot = p.pinv.pinv_dot(&j, &j_dot, &pinv);
+                let qr = qdot_r(&pinv.pinv, &xdot_a, p.alpha, &err.eps);
+                let qrr = qddot_r(
+                    &pinv.pinv,
+                    &pinv_dot,
+                    &xdot_a,
+                    &xddot_a,
+                    p.alpha,
+                    &err.eps,
+                    &err.eps_dot,
+                );
+                (
+                    xdot,
+                    Some(fe.f),
+                    f_h,
+                    region,
+                    err.potential,
+                    err.eps,
+                    err.eps_dot,
+                    xdot_a,
+                    qr,
+                    qrr,
+                )
+            }
+        };
+        let s = sliding(qdot, &qdot_r_v);
+        let y = regressor(q, qdot, &qdot_r_v, &qddot_r_v);
+        let tau = torque(&j, &eps, &p.k_s, &s, &y, theta_hat);
+        LawOutput {
+            x,
+            xdot,
+            desired,
+            f,
+            f_h,
+            region,
+            potential,
+            eps,
+            eps_dot,
+            xdot_a,
+            qdot_r: qdot_r_v,
+            qddot_r: qddot_r_v,
+            s,
+            tau,
+            theta_hat: *theta_hat,
+            theta_hat_dot: theta_hat_dot(&p.l_d, &y, &s),
+            pinv_lambda2: pinv.lambda2,
+            sigma_ratio: pinv.ratio,
+            kinetic_hat: kinetic_term(theta_hat, q, &s),
+        }
+    }
+
+    /// V of (15) for the true parameters `theta` at the state of `out`
+    /// (q is needed for M(q)).
+    pub fn lyapunov(&self, out: &LawOutput, q: &Vec2, theta: &Vec3) -> f64 {
+        lyapunov(theta, &out.theta_hat, &self.params.l_d, q, &out.s, out.potential)
+    }
+
+    /// The parameter term 1/2 Delta theta^T L_d^-1 Delta theta of (15).
+    pub fn parameter_term(&self, theta_hat: &Vec3, theta: &Vec3) -> f64 {
+        parameter_term(theta, theta_hat, &self.params.l_d)
+    }
+}
