@@ -7,7 +7,9 @@
 //! - [`record`]: the recorder: the loop hands `Copy` records to a bounded
 //!   queue; a writer thread writes `run.mcap` and `bus.log`.
 //! - [`trace`]: the time series of a run, collected on the recorder's thread.
+//! - [`plot`]: the paper's Fig. 3 and Fig. 4 from a trace, as PNG and SVG.
 
 pub mod law;
+pub mod plot;
 pub mod record;
 pub mod trace;
