@@ -17,7 +17,8 @@
 //!   object of physical signal values), `/controller/state` (`srx.ControllerState`)
 //!   and `/controller/stats` (`srx.ControllerStats`: the recorder's counts once a
 //!   second, and every [`StatsRecord`] the loop sends);
-//! - `bus.log` ([`CANDUMP_FILE`]): every frame in `candump -L` format;
+//! - `bus.log` ([`CANDUMP_FILE`]): every frame in `candump -L` format
+//!   ([`CandumpWriter`]);
 //! - optionally a [`RunTrace`] for the plots.
 //!
 //! Both files are flushed at least every [`RecorderConfig::flush_interval`]
@@ -28,7 +29,7 @@
 //! alone and the rest goes on).
 
 use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, BufWriter};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -37,10 +38,14 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
-use srx_driver::frame::{Frame, FrameKind, Timestamp};
+use srx_driver::frame::{Frame, Timestamp};
+use srx_driver::log::candump::{CandumpError, CandumpWriter};
 use srx_driver::log::mcap::{ChannelId, McapError, McapStats, McapWriter, McapWriterOptions};
 
 pub use srx_driver::log::mcap::FrameDir;
+
+mod decode;
+pub use decode::DbcDecoder;
 
 use crate::trace::{RunTrace, TraceSetup};
 
@@ -160,14 +165,15 @@ enum Msg {
 }
 
 /// Decodes raw frames into JSON on the writer thread, for the
-/// `/can/decoded/<Message>` channels.
+/// `/can/decoded/<Message>` channels ([`DbcDecoder`] decodes with the DBC).
 pub trait FrameDecoder: Send {
     /// Writes the JSON object of `frame`'s signals into `out` (cleared by the
-    /// caller) and returns the message name, or `None` for a frame it does
-    /// not know (or cannot decode).
-    fn decode(&mut self, t: Timestamp, frame: &Frame, out: &mut Vec<u8>) -> Option<&'static str>;
-    /// The JSON Schema of message `name` (asked once, when its channel is added).
-    fn schema(&self, name: &str) -> String;
+    /// caller) and returns a key for its message (the same key for every
+    /// frame of one message), or `None` for a frame it does not decode.
+    fn decode(&mut self, t: Timestamp, frame: &Frame, out: &mut Vec<u8>) -> Option<usize>;
+    /// The message name (the topic is `/can/decoded/<name>`) and the JSON
+    /// Schema of message `key` (asked once, when its channel is added).
+    fn describe(&self, key: usize) -> (String, String);
 }
 
 /// Settings of a [`Recorder`].
@@ -195,8 +201,16 @@ pub struct RecorderConfig {
 }
 
 impl RecorderConfig {
-    /// Both files in `dir`, a queue of 16384 records, flushed every second.
+    /// Both files in `dir`, a queue of 16384 records, flushed every second,
+    /// frames decoded with the built-in DBC ([`DbcDecoder::srx4ch`]).
     pub fn new(dir: impl Into<PathBuf>) -> Self {
+        let decoder: Option<Box<dyn FrameDecoder>> = match DbcDecoder::srx4ch() {
+            Ok(d) => Some(Box::new(d)),
+            Err(e) => {
+                tracing::warn!("recorder: the built-in DBC does not load ({e}); recording raw frames only");
+                None
+            }
+        };
         RecorderConfig {
             dir: dir.into(),
             queue_capacity: 16384,
@@ -206,7 +220,7 @@ impl RecorderConfig {
             flush_interval: Duration::from_secs(1),
             poll_interval: Duration::from_millis(2),
             trace: None,
-            decoder: None,
+            decoder,
             lossless: false,
         }
     }
@@ -218,9 +232,12 @@ pub enum RecordError {
     /// The run directory could not be created.
     #[error("{}: cannot create the recording directory: {source}", path.display())]
     Dir { path: PathBuf, source: io::Error },
-    /// The candump log could not be created or written.
+    /// The candump log could not be created.
+    #[error("{}: cannot create the candump log: {source}", path.display())]
+    CandumpCreate { path: PathBuf, source: io::Error },
+    /// The candump log could not be written (or the interface name cannot be in it).
     #[error("{}: {source}", path.display())]
-    Candump { path: PathBuf, source: io::Error },
+    Candump { path: PathBuf, source: CandumpError },
     /// The MCAP file could not be created or written.
     #[error("{}: {source}", path.display())]
     Mcap { path: PathBuf, source: McapError },
@@ -338,11 +355,18 @@ impl Recorder {
         };
         let candump = if config.candump {
             let path = config.dir.join(CANDUMP_FILE);
-            let file = File::create(&path).map_err(|source| RecordError::Candump {
+            // Refuse an interface name the format cannot carry now, not per line.
+            let mut probe = [0u8; 256];
+            let empty = Frame::new(0, &[]).map_err(|e| RecordError::Thread(e.to_string()))?;
+            if let Err(source) = srx_driver::log::candump::format_line(&mut probe, Timestamp(0), &config.iface, &empty)
+            {
+                return Err(RecordError::Candump { path, source });
+            }
+            let file = File::create(&path).map_err(|source| RecordError::CandumpCreate {
                 path: path.clone(),
                 source,
             })?;
-            Some((CandumpOut::new(BufWriter::with_capacity(64 * 1024, file)), path))
+            Some((CandumpWriter::new(file), path))
         } else {
             None
         };
@@ -443,13 +467,13 @@ struct Writer {
     rx: Receiver<Msg>,
     dropped: Arc<AtomicU64>,
     mcap: Option<McapOut>,
-    candump: Option<(CandumpOut<BufWriter<File>>, PathBuf)>,
+    candump: Option<(CandumpWriter<File>, PathBuf)>,
     iface: String,
     flush_interval: Duration,
     poll_interval: Duration,
     trace: Option<RunTrace>,
     decoder: Option<Box<dyn FrameDecoder>>,
-    decoded_channels: Vec<(&'static str, ChannelId)>,
+    decoded_channels: Vec<(usize, ChannelId)>,
     summary: RecordSummary,
     first_error: Option<RecordError>,
     scratch: Vec<u8>,
@@ -550,14 +574,14 @@ impl Writer {
         }
         if let (Some(dec), Some(m)) = (self.decoder.as_mut(), self.mcap.as_mut()) {
             self.scratch.clear();
-            if let Some(name) = dec.decode(t, frame, &mut self.scratch) {
-                let ch = match self.decoded_channels.iter().find(|(n, _)| *n == name) {
+            if let Some(key) = dec.decode(t, frame, &mut self.scratch) {
+                let ch = match self.decoded_channels.iter().find(|(k, _)| *k == key) {
                     Some((_, ch)) => Ok(*ch),
                     None => {
+                        let (name, schema) = dec.describe(key);
                         let topic = format!("{DECODED_TOPIC_PREFIX}{name}");
-                        let schema = dec.schema(name);
                         m.w.add_json_channel(&topic, &format!("srx.{name}"), &schema)
-                            .inspect(|ch| self.decoded_channels.push((name, *ch)))
+                            .inspect(|ch| self.decoded_channels.push((key, *ch)))
                     }
                 };
                 let r = ch.and_then(|ch| m.w.write_json(ch, t, &self.scratch));
@@ -628,7 +652,7 @@ impl Writer {
             }
         }
         if let Some((c, path)) = self.candump.take() {
-            self.summary.candump_lines = c.lines;
+            self.summary.candump_lines = c.lines_written();
             match c.into_inner() {
                 Ok(_) => self.summary.files.push(path),
                 Err(source) => self.fail(RecordError::Candump { path, source }),
@@ -651,77 +675,6 @@ impl Writer {
 /// Opens a finished run directory's files for checking: the MCAP path and the candump path.
 pub fn run_files(dir: &Path) -> (PathBuf, PathBuf) {
     (dir.join(MCAP_FILE), dir.join(CANDUMP_FILE))
-}
-
-/// `candump -L` lines: `(1436509052.249713) can0 123#DEADBEEF`.
-///
-/// A small private stand-in until `srx_driver::log::candump::CandumpWriter`
-/// (branch bus) lands; it has the same shape (`write`, `flush`, `into_inner`).
-struct CandumpOut<W: Write> {
-    w: W,
-    lines: u64,
-    line: Vec<u8>,
-}
-
-impl<W: Write> CandumpOut<W> {
-    fn new(w: W) -> Self {
-        CandumpOut {
-            w,
-            lines: 0,
-            line: Vec::with_capacity(192),
-        }
-    }
-
-    fn write(&mut self, t: Timestamp, iface: &str, frame: &Frame) -> io::Result<()> {
-        self.line.clear();
-        candump_line(&mut self.line, t, iface, frame);
-        self.w.write_all(&self.line)?;
-        self.lines += 1;
-        Ok(())
-    }
-
-    fn flush(&mut self) -> io::Result<()> {
-        self.w.flush()
-    }
-
-    fn into_inner(mut self) -> io::Result<W> {
-        self.w.flush()?;
-        Ok(self.w)
-    }
-}
-
-/// One `candump -L` line (with the newline) for `frame`, as can-utils'
-/// `candump -L` and `log2asc` write it: 3 hex digits of id for standard
-/// frames, 8 for extended ones and for error frames (with `CAN_ERR_FLAG`),
-/// `R`/`R<len>` for remote frames, `##<flags>` for CAN FD.
-fn candump_line(out: &mut Vec<u8>, t: Timestamp, iface: &str, frame: &Frame) {
-    const HEX: &[u8; 16] = b"0123456789ABCDEF";
-    const CAN_ERR_FLAG: u32 = 0x2000_0000;
-    let us = t.as_micros();
-    let _ = write!(out, "({}.{:06}) {iface} ", us / 1_000_000, us % 1_000_000);
-    let _ = match frame.kind {
-        FrameKind::Error => write!(out, "{:08X}", frame.id | CAN_ERR_FLAG),
-        _ if frame.extended => write!(out, "{:08X}", frame.id),
-        _ => write!(out, "{:03X}", frame.id),
-    };
-    match frame.kind {
-        FrameKind::Remote => {
-            out.extend_from_slice(b"#R");
-            if !frame.is_empty() {
-                out.push(HEX[frame.len() & 15]);
-            }
-        }
-        FrameKind::Fd => {
-            out.extend_from_slice(b"##");
-            out.push(HEX[(frame.fd_flags & 15) as usize]);
-        }
-        _ => out.push(b'#'),
-    }
-    for b in frame.data() {
-        out.push(HEX[(b >> 4) as usize]);
-        out.push(HEX[(b & 15) as usize]);
-    }
-    out.push(b'\n');
 }
 
 /// JSON Schema of `/controller/state`.
@@ -843,44 +796,4 @@ struct StatsJson {
     loop_stats: Option<StatsRecord>,
     #[serde(skip_serializing_if = "Option::is_none")]
     recorder: Option<RecorderStatsJson>,
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn line(t: u64, f: Frame) -> String {
-        let mut v = Vec::new();
-        candump_line(&mut v, Timestamp(t), "vcan0", &f);
-        String::from_utf8(v).expect("ascii")
-    }
-
-    #[test]
-    fn candump_lines_look_like_candump_l() {
-        let t = 1_436_509_052_249_713_000;
-        assert_eq!(
-            line(t, Frame::new(0x44, &[0x2A, 0x36, 0x6C]).expect("f")),
-            "(1436509052.249713) vcan0 044#2A366C\n"
-        );
-        assert_eq!(
-            line(t, Frame::new_extended(0x1ABCDEF, &[]).expect("f")),
-            "(1436509052.249713) vcan0 01ABCDEF#\n"
-        );
-        assert_eq!(
-            line(t, Frame::new_remote(0x123, false, 0).expect("f")),
-            "(1436509052.249713) vcan0 123#R\n"
-        );
-        assert_eq!(
-            line(t, Frame::new_remote(0x123, false, 3).expect("f")),
-            "(1436509052.249713) vcan0 123#R3\n"
-        );
-        assert_eq!(
-            line(t, Frame::new_fd(0x123, false, 1, &[0xAB; 12]).expect("f")),
-            "(1436509052.249713) vcan0 123##1ABABABABABABABABABABABAB\n"
-        );
-        assert_eq!(
-            line(0, Frame::new_error(0x4, &[0; 8]).expect("f")),
-            "(0.000000) vcan0 20000004#0000000000000000\n"
-        );
-    }
 }

@@ -108,8 +108,8 @@ fn records_in_are_messages_out() {
     let log = std::fs::read_to_string(dir.join(CANDUMP_FILE)).expect("bus.log");
     let lines: Vec<&str> = log.lines().collect();
     assert_eq!(lines.len(), 2000);
-    assert_eq!(lines[0], "(0.000000) vcan0 100#");
-    assert_eq!(lines[3], "(0.001000) vcan0 102#0200");
+    assert_eq!(lines[0], "(0000000000.000000) vcan0 100#");
+    assert_eq!(lines[3], "(0000000000.001000) vcan0 102#0200");
 }
 
 #[test]
@@ -219,4 +219,65 @@ fn an_unwritable_directory_is_an_error_naming_it() {
         .expect("error");
     assert!(matches!(err, RecordError::Dir { .. }), "{err}");
     assert!(err.to_string().contains("rec-not-a-dir"), "{err}");
+}
+
+#[test]
+fn frames_the_dbc_knows_get_decoded_channels() {
+    use srx_driver::messages::{EcuStatus, EcuStatusFaultCode, EcuStatusState, EcuStatusTorqueActive, JointState};
+    let dir = run_dir("rec-decoded");
+    let rec = Recorder::start(RecorderConfig::new(&dir)).expect("start");
+    let h = rec.handle();
+    for i in 0..20u64 {
+        let mut js = JointState::new(0.5, -0.25).expect("joint state");
+        js.seal(i);
+        h.frame(Timestamp(i * 1_000_000), &js.to_frame(), FrameDir::Rx);
+    }
+    let status = EcuStatus::new(
+        EcuStatusState::Ready,
+        EcuStatusFaultCode::None,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        EcuStatusTorqueActive::Off,
+        1.0,
+    )
+    .expect("status");
+    h.frame(Timestamp(5), &status.to_frame(), FrameDir::Rx);
+    // An id the DBC does not define stays raw only.
+    h.frame(Timestamp(0), &frame(3), FrameDir::Rx);
+    let summary = rec.finish().expect("finish");
+    assert_eq!(summary.decoded, 21);
+    let msgs: Vec<_> = McapReader::open(dir.join(MCAP_FILE))
+        .expect("open")
+        .map(|m| m.expect("message"))
+        .filter(|m| m.channel.topic == "/can/decoded/JointState")
+        .collect();
+    assert_eq!(msgs.len(), 20);
+    let v: serde_json::Value = serde_json::from_slice(&msgs[0].data).expect("json");
+    assert_eq!(v["Q1"], 0.5);
+    assert_eq!(v["Q2"], -0.25);
+    assert_eq!(v["AliveCounter"], 0);
+    let st: Vec<_> = McapReader::open(dir.join(MCAP_FILE))
+        .expect("open")
+        .map(|m| m.expect("message"))
+        .filter(|m| m.channel.topic == "/can/decoded/EcuStatus")
+        .collect();
+    assert_eq!(st.len(), 1);
+    let v: serde_json::Value = serde_json::from_slice(&st[0].data).expect("json");
+    assert!(v["State"].is_number());
+    assert!(
+        v["State_label"].is_string(),
+        "value-table signals carry their label: {v}"
+    );
+    let schema = msgs[0].channel.schema.as_ref().expect("schema");
+    assert_eq!(schema.name, "srx.JointState");
+    let s: serde_json::Value = serde_json::from_slice(&schema.data).expect("schema json");
+    assert!(
+        s["properties"]["Q1"]["description"]
+            .as_str()
+            .unwrap_or("")
+            .contains("rad")
+    );
 }
