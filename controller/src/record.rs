@@ -94,11 +94,11 @@ pub struct StateRecord {
     pub t: Timestamp,
     /// Cycle number (the Sync counter).
     pub cycle: u64,
-    /// Joint angles [rad].
+    /// Joint angles \[rad\].
     pub q: [f64; 2],
-    /// Joint velocities [rad/s].
+    /// Joint velocities \[rad/s\].
     pub qd: [f64; 2],
-    /// Task-space position x (image [V] or Cartesian [m]); meaningless when `!x_valid`.
+    /// Task-space position x (image \[V\] or Cartesian \[m\]); meaningless when `!x_valid`.
     pub x: [f64; 2],
     /// Whether x was measured this cycle (the PSD saw the spot).
     pub x_valid: bool,
@@ -110,13 +110,13 @@ pub struct StateRecord {
     pub region_error: [f64; 2],
     /// Sliding vector s = qdot - qdot_r (11).
     pub s: [f64; 2],
-    /// Commanded torque tau (13) [N m].
+    /// Commanded torque tau (13) \[N m\].
     pub tau: [f64; 2],
     /// Parameter estimate theta_hat.
     pub theta_hat: [f64; 3],
     /// Lyapunov function V (15).
     pub v: f64,
-    /// Measured force on the end effector [N].
+    /// Measured force on the end effector \[N\].
     pub force: [f64; 2],
     /// Region the law was in.
     pub region: Region,
@@ -142,9 +142,9 @@ pub struct StatsRecord {
     pub missed: u64,
     /// E2E errors of all sensors.
     pub e2e_errors: u64,
-    /// Largest compute time so far [ns].
+    /// Largest compute time so far \[ns\].
     pub compute_max_ns: u64,
-    /// Largest period jitter so far [ns].
+    /// Largest period jitter so far \[ns\].
     pub jitter_max_ns: u64,
 }
 
@@ -266,7 +266,8 @@ pub struct RecordSummary {
     pub decoded: u64,
     /// Records dropped because the queue was full (or the writer was gone).
     pub dropped: u64,
-    /// Most records seen waiting in the queue at once.
+    /// Most records the writer took off the queue in one poll (how full the
+    /// queue got, roughly; near `queue_capacity` means it was about to drop).
     pub queue_high_water: usize,
     /// What the MCAP writer wrote (`None` without MCAP or after an error).
     pub mcap: Option<McapStats>,
@@ -408,7 +409,8 @@ impl Recorder {
     }
 
     /// Drains the queue, closes the files and returns what was written.
-    /// Records queued after this call are dropped (and counted by the handles).
+    /// Stop the loop first: records queued after this call are dropped and
+    /// counted by the handles (one racing with the very end may be lost uncounted).
     pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
         self.stop()
     }
@@ -509,8 +511,14 @@ impl Writer {
                 std::thread::sleep(self.poll_interval);
             }
         }
-        // Records that raced with Finish (sent before it) are already written;
-        // anything later is dropped by the closed channel and counted.
+        // Other handles may have queued records after Finish: they were
+        // accepted, so write them. Anything sent after `close` drops the
+        // receiver fails and is counted as dropped.
+        while let Ok(msg) = self.rx.try_recv() {
+            if let Msg::Rec(rec) = msg {
+                last_t = self.write(rec).max(last_t);
+            }
+        }
         self.write_own_stats(last_t);
         self.close()
     }

@@ -19,16 +19,16 @@ pub struct TraceSetup {
     pub kinematics: Kinematics,
     /// The camera: maps the image-space regions to the plane (experiment 1).
     pub camera: Camera,
-    /// Region bounds x_b of (25) per image axis: (lower, upper) [V]; the
+    /// Region bounds x_b of (25) per image axis: (lower, upper) \[V\]; the
     /// camera's field of view (experiment 1).
     pub bounds: [[f64; 2]; 2],
     /// Order of the region function f (2 in both experiments).
     pub order_f: u32,
     /// Order of the high-order reference region f_h (20 in experiment 1).
     pub order_h: u32,
-    /// Centre of the Cartesian region r_d [m] (experiment 2).
+    /// Centre of the Cartesian region r_d \[m\] (experiment 2).
     pub target: [f64; 2],
-    /// Radius of the Cartesian region [m] (0.1 in experiment 2).
+    /// Radius of the Cartesian region \[m\] (0.1 in experiment 2).
     pub radius: f64,
 }
 
@@ -76,15 +76,15 @@ impl TraceSetup {
 pub struct RunTrace {
     /// Geometry for the figures.
     pub setup: TraceSetup,
-    /// Time since the first record [s].
+    /// Time since the first record \[s\].
     pub t: Vec<f64>,
-    /// Task-space position x (image [V] in experiment 1, Cartesian [m] in 2).
+    /// Task-space position x (image \[V\] in experiment 1, Cartesian \[m\] in 2).
     pub x: Vec<[f64; 2]>,
     /// Whether x was measured (the PSD saw the spot).
     pub x_valid: Vec<bool>,
     /// Desired position x_d.
     pub x_d: Vec<[f64; 2]>,
-    /// End-effector position r(q) in the plane [m].
+    /// End-effector position r(q) in the plane \[m\].
     pub r: Vec<[f64; 2]>,
     /// Region function f(x).
     pub f: Vec<f64>,
@@ -92,9 +92,9 @@ pub struct RunTrace {
     pub region: Vec<Region>,
     /// Lyapunov function V (15).
     pub v: Vec<f64>,
-    /// Torques [N m].
+    /// Torques \[N m\].
     pub tau: Vec<[f64; 2]>,
-    /// Time of the first record [s of the record clock].
+    /// Time of the first record \[s of the record clock\].
     pub t0: Option<f64>,
     /// Keep one record in `decimate` (1: all).
     pub decimate: u32,
@@ -165,7 +165,7 @@ impl RunTrace {
         self.region.iter().position(|&r| r != first)
     }
 
-    /// Time of [`region_entry`](Self::region_entry) [s].
+    /// Time of [`region_entry`](Self::region_entry) \[s\].
     pub fn region_entry_time(&self) -> Option<f64> {
         self.region_entry().map(|i| self.t[i])
     }

@@ -130,7 +130,7 @@ pub struct ChannelId(pub u16);
 pub struct McapWriterOptions {
     /// Close a chunk once its uncompressed size passes this many bytes.
     pub chunk_size: u64,
-    /// Close a chunk once its messages span this much recording (log) time [ns];
+    /// Close a chunk once its messages span this much recording (log) time \[ns\];
     /// `None`: by size and [`McapWriter::flush`] only.
     pub max_chunk_span: Option<u64>,
     /// zstd level (0: the library's default, 1 fastest .. 19).
