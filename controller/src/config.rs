@@ -2,7 +2,7 @@
 //!
 //! ```toml
 //! [experiment]          # shared: name, duration_s, rate_hz
-//! [controller.law]      # the control law's parameters (gains, regions, target)
+//! [controller.law]      # the control law's parameters (crate::law::LawConfig)
 //! [controller.safety]   # limits the safety state machine enforces
 //! [controller.camera]   # the controller's estimate of the camera (k, phi, offset)
 //! [controller.arm]      # the controller's estimate of the arm (ArmParams)
@@ -15,20 +15,13 @@
 //! default, so a file with only `[experiment]` runs with default limits.
 
 use crate::cycle::{ClockMode, LoopConfig};
+use crate::law::{Controller, LawConfig};
 use crate::safety::SafetyLimits;
 use serde::{Deserialize, Serialize};
 use srx_driver::experiment::{self, ConfigError, ExperimentSection, OtherSection};
 use srx_driver::model::{ArmParams, Camera};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-
-/// The law's parameters.
-///
-/// TODO(law): placeholder until branch `law` lands its parameter struct; then
-/// this becomes `crate::law::<Params>` (with `deny_unknown_fields`), so that
-/// typos under `[controller.law]` are refused like everywhere else. Until then
-/// the table is accepted as it is.
-pub type LawParams = toml::Table;
 
 /// The whole experiment file as the controller reads it.
 #[derive(Clone, Debug, Deserialize)]
@@ -57,8 +50,9 @@ pub struct ExperimentFile {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerSection {
-    /// `[controller.law]`.
-    pub law: LawParams,
+    /// `[controller.law]`: required to run the law (a run without it is refused).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub law: Option<LawConfig>,
     /// `[controller.safety]`.
     pub safety: SafetySection,
     /// `[controller.camera]`: the controller's estimate of the camera mapping.
@@ -154,7 +148,7 @@ pub struct ControllerConfig {
     pub experiment: ExperimentSection,
     /// `[controller]`.
     pub controller: ControllerSection,
-    /// One line per thing that is allowed but unwise (Theorem 1 not met, ...).
+    /// One line per thing that is allowed but unwise (Theorem 1 (19) not met, ...).
     pub warnings: Vec<String>,
 }
 
@@ -174,13 +168,31 @@ impl ControllerConfig {
     fn from_file(f: ExperimentFile, file: &Path) -> Result<Self, ConfigError> {
         f.experiment.validate(file)?;
         validate(&f.controller, file)?;
-        let warnings = warnings(&f.controller);
+        let mut warnings = Vec::new();
+        if let Some(law) = &f.controller.law {
+            // The law checks its own section; its errors name the key, we add the file.
+            law.validate().map_err(|e| law_error(file, e))?;
+            warnings.extend(law.warnings().iter().map(|w| format!("warning: {w}")));
+        }
         Ok(ControllerConfig {
             file: file.to_path_buf(),
             experiment: f.experiment,
             controller: f.controller,
             warnings,
         })
+    }
+
+    /// The configured law with the controller's arm and camera estimates;
+    /// an error naming the file when `[controller.law]` is missing.
+    pub fn law(&self) -> Result<Controller, ConfigError> {
+        let Some(law) = &self.controller.law else {
+            return Err(ConfigError::invalid(
+                &self.file,
+                "controller.law",
+                "is missing: add a [controller.law] section (scenario, task_space, gains, region, trajectory)",
+            ));
+        };
+        Controller::new(law, &self.controller.arm, &self.controller.camera).map_err(|e| law_error(&self.file, e))
     }
 
     /// The period T [s].
@@ -301,35 +313,11 @@ fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
     Ok(())
 }
 
-/// Theorem 1 (19): s stays bounded when 1/gamma^2 = 2 lambda_min(K_s) - 1 > 0,
-/// i.e. lambda_min(K_s) > 1/2. For a diagonal K_s, lambda_min is its smallest
-/// entry. Returns one line naming the gain when the condition is not met.
-pub fn theorem1_warning(key: &str, ks_diag: &[f64]) -> Option<String> {
-    let min = ks_diag.iter().copied().fold(f64::INFINITY, f64::min);
-    let margin = 2.0 * min - 1.0;
-    (margin.is_nan() || margin <= 0.0).then(|| {
-        format!(
-            "warning: {key} = {ks_diag:?} does not satisfy Theorem 1 (19): 2 lambda_min(K_s) - 1 = {:.3} <= 0, so the sliding vector s is not guaranteed bounded under human force and disturbance; raise the smallest gain above 0.5",
-            margin
-        )
-    })
-}
-
-fn warnings(c: &ControllerSection) -> Vec<String> {
-    let mut out = Vec::new();
-    // TODO(law): read K_s from the law's parameter struct once it lands.
-    for name in ["k_s", "ks"] {
-        if let Some(v) = c.law.get(name).and_then(|v| v.as_array()) {
-            let ks: Vec<f64> = v
-                .iter()
-                .filter_map(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)))
-                .collect();
-            if ks.len() == v.len() && !ks.is_empty() {
-                out.extend(theorem1_warning(&format!("controller.law.{name}"), &ks));
-            }
-        }
+fn law_error(file: &Path, e: crate::law::LawConfigError) -> ConfigError {
+    ConfigError::Parse {
+        file: file.display().to_string(),
+        message: e.to_string(),
     }
-    out
 }
 
 #[cfg(test)]
@@ -425,15 +413,29 @@ mod tests {
         assert!(e.contains("/nonexistent/exp.toml"), "{e}");
     }
 
+    const LAW: &str = "[controller.law]\nscenario = \"robot-human\"\ntask_space = \"cartesian\"\nn = 4\nk_x = 2.0\n\
+        alpha = 10.0\nk_s = [0.05, 0.05]\nl_d = [0.5, 0.5, 0.5]\n\
+        trajectory = { kind = \"setpoint\", position = [-0.4, 0.2] }\nregion = { n_x = 2, radius = [0.1, 0.1] }\n";
+
     #[test]
-    fn theorem1_warning_names_the_gain() {
-        // The paper's own experiment uses K_s = diag(0.05, 0.05).
-        let c = parse("[controller.law]\nk_s = [0.05, 0.05]\n").unwrap();
-        assert_eq!(c.warnings.len(), 1);
+    fn theorem1_warning_names_the_gain_in_one_line() {
+        // The paper's own experiment 2 uses K_s = diag(0.05, 0.05).
+        let c = parse(LAW).unwrap();
+        assert_eq!(c.warnings.len(), 1, "{:?}", c.warnings);
         let w = &c.warnings[0];
-        assert!(w.contains("controller.law.k_s") && w.contains("Theorem 1"), "{w}");
+        assert!(w.contains("controller.law.k_s") && w.contains("theorem 1"), "{w}");
         assert!(!w.contains('\n'));
-        assert!(theorem1_warning("k", &[0.6, 2.0]).is_none());
-        assert!(theorem1_warning("k", &[0.5, 2.0]).is_some());
+        assert!(c.law().is_ok());
+    }
+
+    #[test]
+    fn law_errors_name_file_and_key_and_a_missing_law_is_refused_at_use() {
+        let e = parse(&LAW.replace("alpha = 10.0", "alpha = -1.0")).unwrap_err();
+        assert!(e.contains("exp.toml") && e.contains("controller.law.alpha"), "{e}");
+        let e = parse(&LAW.replace("alpha = 10.0", "alpha = 10.0\nbogus = 1")).unwrap_err();
+        assert!(e.contains("exp.toml") && e.contains("bogus"), "{e}");
+        let c = parse("").unwrap();
+        let e = c.law().unwrap_err().to_string();
+        assert!(e.contains("exp.toml") && e.contains("controller.law"), "{e}");
     }
 }

@@ -4,6 +4,7 @@
 //!   (region functions (4), potentials (5)-(9), region errors (8), (10),
 //!   reference and sliding vectors (11), control law (13), update law,
 //!   Lyapunov function (15)). No I/O.
+//! - [`paper_law`]: the law behind the loop's `ControlLaw` trait.
 //! - [`wire`]: the frames the period loop sends and receives, as `Copy` values.
 //! - [`safety`]: the safety state machine (Disabled, Arming, Enabled, Faulted)
 //!   and its typed faults; pure.
@@ -22,6 +23,7 @@
 pub mod config;
 pub mod cycle;
 pub mod law;
+pub mod paper_law;
 pub mod plot;
 pub mod record;
 pub mod rt;

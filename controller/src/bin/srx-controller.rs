@@ -11,11 +11,13 @@
 
 use clap::{Parser, Subcommand, ValueEnum};
 use srx_controller::config::ControllerConfig;
-use srx_controller::cycle::{ClockMode, ControlLaw, NullSink, Outcome, RecordSink, ZeroLaw};
+use srx_controller::cycle::{ClockMode, ControlLaw, NullSink, Outcome, RecordSink};
+use srx_controller::paper_law::PaperLaw;
 use srx_controller::record::{Recorder, RecorderConfig};
 use srx_controller::runner::{self, RunSpec};
 use srx_controller::sink::RecorderSink;
-use srx_driver::bus::Bus;
+use srx_driver::bus::addr::BusAddr;
+use srx_driver::bus::{Bus, SystemClock};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -101,20 +103,15 @@ fn main() -> ExitCode {
 }
 
 fn open_bus(addr: &str) -> Result<Box<dyn Bus>, String> {
-    match addr.split_once(':') {
-        Some(("socketcan", iface)) if !iface.is_empty() => {
-            // TODO(bus): srx_driver::bus::socketcan::SocketCanBus::open(iface), once branch bus lands.
-            Err(format!(
-                "--bus {addr}: the SocketCAN transport is not in this build yet (TODO: branch bus)"
-            ))
-        }
-        Some(("mem", _)) => Err(format!(
-            "--bus {addr}: a memory bus exists only inside one process; use socketcan:IFACE here"
-        )),
-        _ => Err(format!(
-            "--bus {addr}: not a bus address (expected socketcan:IFACE, e.g. socketcan:vcan0)"
-        )),
+    let parsed = BusAddr::parse(addr).map_err(|e| format!("--bus: {e}"))?;
+    if let BusAddr::Mem(_) = parsed {
+        return Err(format!(
+            "--bus {addr}: a memory bus exists only inside one process, so no ECU can be on it; use socketcan:IFACE"
+        ));
     }
+    parsed
+        .open(Arc::new(SystemClock))
+        .map_err(|e| format!("--bus {addr}: {e}"))
 }
 
 /// The recorder writing `run.mcap` and `bus.log` into `dir`, and the loop's sink over it.
@@ -128,12 +125,6 @@ fn open_recorder(dir: &Path, iface: &str, clock: ClockMode) -> Result<(Recorder,
     Ok((rec, sink))
 }
 
-fn make_law(_cfg: &ControllerConfig) -> Box<dyn ControlLaw> {
-    // TODO(law): the region-based adaptive law from controller/src/law, once branch law lands.
-    tracing::warn!("the control law is not wired in this build yet: commanding zero torque (passive arm)");
-    Box::new(ZeroLaw)
-}
-
 fn run(a: RunArgs) -> Result<ExitCode, String> {
     let cfg = ControllerConfig::load(&a.experiment).map_err(|e| e.to_string())?;
     for w in &cfg.warnings {
@@ -143,6 +134,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
         Clock::Lockstep => ClockMode::Lockstep,
         Clock::Realtime => ClockMode::Realtime,
     };
+    let law: Box<dyn ControlLaw> = Box::new(PaperLaw::new(cfg.law().map_err(|e| e.to_string())?));
     let bus = open_bus(&a.bus)?;
     let (recorder, sink): (Option<Recorder>, Box<dyn RecordSink>) = match &a.record {
         None => (None, Box::new(NullSink)),
@@ -151,7 +143,6 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
             (Some(r), s)
         }
     };
-    let law = make_law(&cfg);
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         // The first signal asks the loop to stop (it disables the arm); a
