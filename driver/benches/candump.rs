@@ -48,15 +48,25 @@ fn read_all(log: &[u8]) -> u64 {
     sum
 }
 
-fn best_of<F: FnMut()>(runs: usize, mut f: F) -> Duration {
-    (0..runs)
-        .map(|_| {
-            let t0 = Instant::now();
-            f();
-            t0.elapsed()
-        })
-        .min()
-        .unwrap_or_default()
+/// CPU time this thread has used: on a shared machine this is what "lines/s
+/// on one core" means, whatever else competes for the cores.
+fn thread_cpu_time() -> Duration {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: valid clock id and a valid timespec to write.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
+/// Best of `runs`: (wall time, thread CPU time).
+fn best_of<F: FnMut()>(runs: usize, mut f: F) -> (Duration, Duration) {
+    let mut best = (Duration::MAX, Duration::MAX);
+    for _ in 0..runs {
+        let (w0, c0) = (Instant::now(), thread_cpu_time());
+        f();
+        let (w, c) = (w0.elapsed(), thread_cpu_time().saturating_sub(c0));
+        best = (best.0.min(w), best.1.min(c));
+    }
+    best
 }
 
 fn main() {
@@ -77,14 +87,19 @@ fn main() {
     let write = best_of(5, || {
         black_box(write_log(black_box(&frames)));
     });
-    let rate = |d: Duration| LINES as f64 / d.as_secs_f64();
-    println!("candump log: {LINES} lines, {mb:.1} MB");
-    println!("candump read  (&[u8]):     {:>6.2} M lines/s", rate(read) / 1e6);
-    println!(
-        "candump read  (BufReader): {:>6.2} M lines/s",
-        rate(read_buffered) / 1e6
-    );
-    println!("candump write (Vec):       {:>6.2} M lines/s", rate(write) / 1e6);
+    let rate = |d: Duration| LINES as f64 / d.as_secs_f64() / 1e6;
+    println!("candump log: {LINES} lines, {mb:.1} MB; best of 5, wall clock and CPU time of this thread");
+    for (what, (wall, cpu)) in [
+        ("read  (&[u8])    ", read),
+        ("read  (BufReader)", read_buffered),
+        ("write (Vec)      ", write),
+    ] {
+        println!(
+            "candump {what}: {:>6.2} M lines/s wall, {:>6.2} M lines/s per CPU-second",
+            rate(wall),
+            rate(cpu)
+        );
+    }
 
     let mut c = Criterion::default()
         .sample_size(10)
