@@ -656,7 +656,7 @@ fn parse_data<'a>(s: &'a [u8], out: &mut [u8; CANFD_MAX_LEN], max: usize) -> Res
     let mut n = 0;
     while i < s.len() {
         let b = s[i];
-        if b == b'.' && n > 0 {
+        if b == b'.' {
             i += 1;
             continue;
         }
@@ -918,6 +918,11 @@ mod tests {
             Frame::new_fd(0x123, false, 0, &[0x11, 0x22, 0x33]).unwrap()
         );
         assert_eq!(f("123##2112233").fd_flags, 2);
+        // cansend's separators, also after the FD flags.
+        assert_eq!(
+            f("123##1.11.22.33"),
+            Frame::new_fd(0x123, false, 1, &[0x11, 0x22, 0x33]).unwrap()
+        );
         assert_eq!(f("123#1122334455667788_E").len8_dlc(), Some(0xE));
     }
 
