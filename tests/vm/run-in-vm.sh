@@ -213,7 +213,9 @@ fi
 
 # ------------------------------------------------------------- VM mode
 kernel="$cache/kernel/vmlinuz"
-initrd="$cache/initramfs.cpio.gz"
+# the uncompressed kernel boots faster (PVH entry: no decompression under emulation)
+[ -s "$cache/kernel/vmlinux" ] && kernel="$cache/kernel/vmlinux"
+initrd="$cache/initramfs.cpio"
 for f in "$kernel" "$initrd"; do
   [ -s "$f" ] || die "the VM harness is not set up ($f missing): run bash tests/vm/setup.sh"
 done
@@ -230,7 +232,7 @@ qemu=(qemu-system-x86_64
   -accel tcg -cpu max -smp "$cpus" -m "$mem"
   -nodefaults -no-user-config -display none -no-reboot
   -kernel "$kernel" -initrd "$initrd"
-  -append "console=ttyS0 panic=-1 quiet loglevel=4 8250.nr_uarts=1 mitigations=off"
+  -append "console=ttyS0 panic=-1 ${SRX_VM_APPEND:-quiet loglevel=4} 8250.nr_uarts=1 mitigations=off"
   -serial "file:$rdir/console.log"
   -virtfs "local,path=/,mount_tag=hostroot,security_model=none,readonly=on,multidevs=remap"
   -virtfs "local,path=$rdir,mount_tag=results,security_model=none")

@@ -102,7 +102,8 @@ fi
 # ---------------------------------------------------------------- 2. kernel
 kdir="$cache/kernel"
 kernel_ok() {
-  [ -s "$kdir/vmlinuz" ] && [ -s "$kdir/modules.9p" ] && [ -s "$kdir/modules.can" ] && [ -s "$kdir/VERSION" ]
+  [ -s "$kdir/vmlinuz" ] && [ -s "$kdir/config" ] && [ -s "$kdir/modules.9p" ] && [ -s "$kdir/modules.can" ] &&
+    [ -s "$kdir/VERSION" ]
 }
 if kernel_ok && [ "$refresh" = 0 ]; then
   say "kernel cached: $(cat "$kdir/VERSION")"
@@ -199,6 +200,7 @@ else
   rm -rf "$kdir.new"
   mkdir -p "$kdir.new"
   cp "$vmlinuz" "$kdir.new/vmlinuz"
+  cp "$work/x/boot/config-$kver" "$kdir.new/config" 2>/dev/null || die "$pkg has no /boot/config-$kver"
   cp -r "$staged" "$kdir.new/modules"
   cp "$work/modules.9p" "$work/modules.can" "$kdir.new/"
   echo "$pkg $(dpkg-deb -f "$deb" Version) ($kver)" >"$kdir.new/VERSION"
@@ -209,8 +211,44 @@ else
   say "kernel ready: $(cat "$kdir/VERSION"); modules: $(tr '\n' ' ' <"$kdir/modules.9p")$(tr '\n' ' ' <"$kdir/modules.can")"
 fi
 
+# An uncompressed vmlinux boots through its PVH entry (qemu -kernel with an ELF):
+# no decompression under software emulation, which halves the boot's wall time.
+# Where the kernel has no PVH entry, or extraction fails, the VM boots vmlinuz.
+if [ ! -s "$kdir/vmlinux" ] && [ ! -e "$kdir/vmlinux.unusable" ]; then
+  [ "$check_only" = 1 ] && die "vmlinux not extracted yet (run: bash tests/vm/setup.sh)"
+  if grep -q '^CONFIG_PVH=y' "$kdir/config"; then
+    extracted=0
+    # the payload's compression: xz, zstd or gzip (magic bytes)
+    for magic in $'\xfd7zXZ' $'\x28\xb5\x2f\xfd' $'\x1f\x8b\x08'; do
+      for off in $(LC_ALL=C grep -abo "$magic" "$kdir/vmlinuz" 2>/dev/null | head -n 3 | cut -d: -f1); do
+        case "$magic" in
+          $'\xfd7zXZ') un=(xz -dc --single-stream) ;;
+          $'\x28\xb5\x2f\xfd') un=(zstd -qdc) ;;
+          *) un=(gzip -dc) ;;
+        esac
+        tail -c +"$((off + 1))" "$kdir/vmlinuz" | "${un[@]}" >"$kdir/vmlinux.tmp" 2>/dev/null || true
+        if [ "$(head -c 4 "$kdir/vmlinux.tmp" 2>/dev/null | od -An -tx1 | tr -d ' ')" = 7f454c46 ]; then
+          mv "$kdir/vmlinux.tmp" "$kdir/vmlinux"
+          extracted=1
+          break 2
+        fi
+      done
+    done
+    rm -f "$kdir/vmlinux.tmp"
+    if [ "$extracted" = 1 ]; then
+      say "extracted vmlinux (PVH boot, no decompression in the guest)"
+    else
+      say "cannot extract vmlinux from vmlinuz: the VM boots vmlinuz (slower)"
+      : >"$kdir/vmlinux.unusable"
+    fi
+  else
+    say "the kernel has no PVH entry: the VM boots vmlinuz"
+    : >"$kdir/vmlinux.unusable"
+  fi
+fi
+
 # ---------------------------------------------------------------- 3. initramfs
-initrd="$cache/initramfs.cpio.gz"
+initrd="$cache/initramfs.cpio"
 stamp_now="$(cat "$here/init.sh" "$kdir/VERSION" "$kdir/modules.9p" "$kdir/modules.can" /bin/busybox | sha256sum | cut -c1-16)"
 if [ -s "$initrd" ] && [ "$(cat "$cache/initramfs.stamp" 2>/dev/null || true)" = "$stamp_now" ]; then
   say "initramfs up to date: $initrd"
@@ -224,7 +262,7 @@ else
   chmod 755 "$root/init" "$root/bin/busybox"
   cp "$kdir"/modules/*.ko "$root/lib/modules/"
   cp "$kdir/modules.9p" "$kdir/modules.can" "$root/etc/srx-vm/"
-  (cd "$root" && find . -print0 | cpio --null -o -H newc --quiet | gzip -1) >"$initrd.new"
+  (cd "$root" && find . -print0 | cpio --null -o -H newc --quiet) >"$initrd.new"
   mv "$initrd.new" "$initrd"
   echo "$stamp_now" >"$cache/initramfs.stamp"
   rm -rf "$root"
