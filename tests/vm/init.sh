@@ -32,9 +32,10 @@ finish() {
 }
 die() {
   log "FATAL: $*"
-  if mountpoint -q "$R" 2>/dev/null; then echo "$*" >"$R/harness_error"; fi
+  if [ "$results_mounted" = 1 ]; then echo "$*" >"$R/harness_error"; fi
   finish
 }
+results_mounted=0
 p9opts="trans=virtio,version=9p2000.L,msize=512000"
 
 log "loading 9p modules"
@@ -43,6 +44,7 @@ for ko in $(cat /etc/srx-vm/modules.9p); do
 done
 
 mount -t 9p -o "$p9opts,cache=none" results "$R" || die "cannot mount the results export (9p tag 'results')"
+results_mounted=1
 [ -f "$R/vm.conf" ] || die "no vm.conf in the results export"
 # vm.conf sets RESULTS_PATH, OUT_PATHS, TMP_SHARES (space-separated absolute paths
 # without spaces: run-in-vm.sh checks them)
@@ -86,7 +88,9 @@ for ko in $(cat /etc/srx-vm/modules.can); do
 done
 ip link set lo up || die "cannot bring up lo"
 # busybox ip may not know the vcan kind: fall back to the host's iproute2 in the chroot
+made_by="busybox ip"
 if ! ip link add dev vcan0 type vcan 2>/dev/null; then
+  made_by="the host's iproute2"
   hip=""
   for c in /sbin/ip /usr/sbin/ip /bin/ip /usr/bin/ip; do
     if [ -x "$H$c" ]; then
@@ -99,6 +103,7 @@ if ! ip link add dev vcan0 type vcan 2>/dev/null; then
 fi
 ip link set up vcan0 || die "ip link set up vcan0 failed"
 [ -d /sys/class/net/vcan0 ] || die "vcan0 does not exist after creating it"
+log "vcan0 up (created with $made_by)"
 
 read -r t0 _ </proc/uptime
 log "running the job (boot took ${t0}s)"

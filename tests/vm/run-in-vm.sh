@@ -26,7 +26,9 @@
 # Exit status: CMD's status; 124 if the VM did not finish within --timeout; 125 if
 # the harness failed (not set up: run tests/vm/setup.sh; a module, mount or vcan0
 # failed in the guest; qemu failed) -- with a message and the guest console's tail.
-# Environment: SRX_VM_CACHE (default tests/vm/cache beside this script).
+# Environment: SRX_VM_CACHE (default tests/vm/cache beside this script);
+# SRX_VM_APPEND replaces "quiet loglevel=4" on the kernel command line (e.g.
+# SRX_VM_APPEND=loglevel=7 to see every kernel message in console.log).
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -49,7 +51,7 @@ die() { # message; harness failure
   exit 125
 }
 usage() {
-  sed -n '2,30p' "$0" | sed 's/^# \{0,1\}//'
+  awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"
 }
 need_arg() { [ "$#" -ge 2 ] || die "$1 needs a value (see --help)"; }
 while [ "$#" -gt 0 ]; do

@@ -85,9 +85,9 @@ resolve() { # file targets...
     fi
     read -r pkg flag name <<<"$spec"
     case "$flag" in
-      --test) kind=test ;;
-      --bin) kind=bin ;;
-      --lib) kind=lib ;;
+      --test) kind="test" ;;
+      --bin) kind="bin" ;;
+      --lib) kind="lib" ;;
       *) die "bad target '$spec' in run-tests.sh (want: package --test|--bin name, or package --lib)" ;;
     esac
     label="$pkg $flag${name:+ $name}"

@@ -22,7 +22,7 @@ for arg in "$@"; do
     --refresh) refresh=1 ;;
     --check) check_only=1 ;;
     -h | --help)
-      sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'
+      awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"
       exit 0
       ;;
     *)
@@ -186,7 +186,7 @@ else
       *) cp "$f" "$ko" ;;
     esac
     deps="$(tr '\0' '\n' <"$ko" | grep -a '^depends=' | head -n1 | cut -d= -f2 | tr , ' ')"
-    done_mod[$n]=file
+    done_mod[$n]="file"
     for d in $deps; do add_module "$d" "$list"; done
     echo "$n.ko" >>"$list"
   }
