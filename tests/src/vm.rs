@@ -152,15 +152,15 @@ pub struct VmOptions {
 }
 
 impl VmOptions {
-    /// Defaults: 1024 MiB, 2 CPUs, no out dirs, the workspace root shared and as the
-    /// working dir, direct mode where the host has vcan.
+    /// Defaults: 1024 MiB, 2 CPUs, no out dirs, the workspace root (the working dir)
+    /// and the target dir shared, direct mode where the host has vcan.
     pub fn new(timeout: Duration) -> Self {
         VmOptions {
             timeout,
             mem_mib: 1024,
             cpus: 2,
             out_dirs: Vec::new(),
-            share_dirs: vec![workspace_root()],
+            share_dirs: default_shares(),
             env: Vec::new(),
             cwd: None,
             direct_if_possible: true,
@@ -190,6 +190,21 @@ impl VmOptions {
         self.direct_if_possible = false;
         self
     }
+}
+
+/// The workspace root and the cargo target dir of the running test (from its
+/// executable, `<target>/<profile>/deps/<test>`): kept visible if they are under /tmp.
+fn default_shares() -> Vec<PathBuf> {
+    let mut dirs = vec![workspace_root()];
+    if let Some(target) = std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.ancestors().nth(3).map(Path::to_path_buf))
+    {
+        if target.is_dir() && !dirs.contains(&target) {
+            dirs.push(target);
+        }
+    }
+    dirs
 }
 
 /// The workspace root (the parent of the `srx-tests` crate).

@@ -124,7 +124,8 @@ if [ -s "$work/guest.list" ]; then
   tmpdir="$(dirname "$work")/tmp" # CARGO_TARGET_TMPDIR of integration tests: writable inside
   mkdir -p "$tmpdir" "$work/out"
   bash "$here/run-in-vm.sh" --timeout "${SRX_VM_TIMEOUT:-300}" \
-    --out "$tmpdir" --out "$work/out" --share "$root" --env "SRX_VM_OUT=$work/out" -- \
+    --out "$tmpdir" --out "$work/out" --share "$root" --share "$(dirname "$work")" \
+    --env "SRX_VM_OUT=$work/out" -- \
     bash "$here/run-test-binaries.sh" "$work/guest.list" -- --ignored "${extra[@]+"${extra[@]}"}" ||
     failed+=("tests inside the VM")
 else
