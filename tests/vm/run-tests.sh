@@ -21,7 +21,7 @@ HOST_TARGETS=(
   "srx-tests --test vcan_smoke"
 )
 GUEST_TARGETS=(
-  "srx-driver --test socketcan_vcan?"
+  "srx-driver --test socketcan_vcan"
 )
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
