@@ -63,10 +63,10 @@ impl Scenario {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TaskSpace {
-    /// x = x_I from the PSD camera [V]; J = J_I J_r (2) with the controller's
+    /// x = x_I from the PSD camera \[V\]; J = J_I J_r (2) with the controller's
     /// camera estimate. No spot: no x.
     Image,
-    /// x = r(q) [m]; J = J_r (1).
+    /// x = r(q) \[m\]; J = J_r (1).
     Cartesian,
 }
 

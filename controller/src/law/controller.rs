@@ -41,13 +41,13 @@ pub enum ActiveRegion {
 /// One period's measurements.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LawInput {
-    /// Experiment time t [s] (the trajectory's clock).
+    /// Experiment time t \[s\] (the trajectory's clock).
     pub t: f64,
-    /// Joint angles q [rad].
+    /// Joint angles q \[rad\].
     pub q: Vec2,
     /// Joint velocities qdot [rad/s].
     pub qdot: Vec2,
-    /// The PSD spot x_I [V], `None` when not seen. Ignored in Cartesian space.
+    /// The PSD spot x_I \[V\], `None` when not seen. Ignored in Cartesian space.
     pub psd: Option<Vec2>,
 }
 

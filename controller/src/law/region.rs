@@ -15,7 +15,14 @@
 //! D, which is the partial derivative with respect to x at fixed x_d: the
 //! paper's d/d(x - x_d) of (8) and (10). The side switch of an absolute bound
 //! happens at e_i = 0, where the term, its gradient (n >= 2) and x_dot_a are
-//! continuous.
+//! continuous, but (for n = 2) the gradient's slope 2 / D_i^2 is not: D_i
+//! jumps from x_bi^lower - x_di to x_bi^upper - x_di. So d(Delta eps)/dt,
+//! qddot_r and the feed-forward Y_d theta_hat of (13) jump when x_i crosses
+//! x_di (experiment 1: by a few N m at alpha = 50 when x_d2 is near a bound,
+//! since 1/D^2 changes by up to 25x). V stays monotone (Vdot is continuous);
+//! a simulation must locate these events, and a discrete loop sees one
+//! period of a torque step. The paper's "continuous without hard switching"
+//! holds for tau's position terms, not for this feed-forward.
 //!
 //! The time derivatives ([`RegionGeometry`], [`RegionFn::eval`]) account for
 //! the motion of both x and x_d (through D): u_dot_i = (e_dot_i D_i - e_i
