@@ -18,8 +18,10 @@
 //! continuous, but (for n = 2) the gradient's slope 2 / D_i^2 is not: D_i
 //! jumps from x_bi^lower - x_di to x_bi^upper - x_di. So d(Delta eps)/dt,
 //! qddot_r and the feed-forward Y_d theta_hat of (13) jump when x_i crosses
-//! x_di (experiment 1: by a few N m at alpha = 50 when x_d2 is near a bound,
-//! since 1/D^2 changes by up to 25x). V stays monotone (Vdot is continuous);
+//! x_di: near x_d the step of qddot_r is about J^-1 alpha k_t 2 |e_dot_i|
+//! |1/D_upper^2 - 1/D_lower^2| (experiment 1: 1/D^2 changes by up to 25x
+//! when x_d2 is near a bound; at alpha = 50 and 1 V/s that is tens of
+//! rad/s^2, times M in N m). V stays monotone (Vdot is continuous);
 //! a simulation must locate these events, and a discrete loop sees one
 //! period of a torque step. The paper's "continuous without hard switching"
 //! holds for tau's position terms, not for this feed-forward.
