@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Peer cross-check: our DBC codec against cantools, our candump reader against
-# python-can's writer (tests/peers/cantools_crosscheck.py). Creates a virtual
+# python-can's writer. The venv also holds the mcap library, which the MCAP
+# peer tests (SRX_REQUIRE_PEERS=1 cargo test) use (tests/peers/cantools_crosscheck.py). Creates a virtual
 # environment at .venv with cantools and python-can on first use. Works on a
 # fresh Debian machine as root (installs python3 and python3-venv with apt-get
 # if they are missing).
@@ -18,12 +19,12 @@ if ! python3 -c 'import venv, ensurepip' >/dev/null 2>&1; then
     fi
 fi
 
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import cantools, can' >/dev/null 2>&1; then
-    echo "== creating .venv with cantools and python-can"
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import cantools, can, mcap' >/dev/null 2>&1; then
+    echo "== creating .venv with cantools, python-can and mcap"
     rm -rf .venv
     python3 -m venv .venv
     .venv/bin/python -m pip install -q --upgrade pip
-    .venv/bin/python -m pip install -q cantools python-can
+    .venv/bin/python -m pip install -q cantools python-can mcap
 fi
 
 echo "== building srxcan"

@@ -1,8 +1,32 @@
 #!/usr/bin/env bash
-# Runs every test of the project on a fresh Debian machine (root): installs what
-# the tests need, then formatting, lints, the workspace tests and the peer checks.
+# Runs every test of the project on a fresh Debian machine (as root) and installs
+# what the tests need on the way:
+#   1. formatting and lints (cargo fmt --check, clippy -D warnings);
+#   2. the Python peers (.venv with cantools, python-can, mcap) and the cantools
+#      / python-can cross-check (scripts/peers.sh);
+#   3. every workspace test, with the peer tests required (SRX_REQUIRE_PEERS=1);
+#   4. the tests that need a real vcan0, inside a qemu VM with a stock Debian
+#      kernel (tests/vm/run-tests.sh installs qemu, busybox, can-utils and the
+#      kernel on first use).
+# Usage: bash scripts/test-all.sh        (from anywhere; about 10 minutes cold)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-echo "== cargo fmt --check"; cargo fmt --all --check
-echo "== cargo clippy"; cargo clippy --workspace --all-targets -- -D warnings
-echo "== cargo test"; cargo test --workspace
+t0=$(date +%s)
+step() { printf '\n== %s (%ss)\n' "$*" "$(($(date +%s) - t0))"; }
+
+step "cargo fmt --check"
+cargo fmt --all --check
+
+step "cargo clippy -D warnings"
+cargo clippy --workspace --all-targets -- -D warnings
+
+step "Python peers: cantools and python-can cross-check"
+bash scripts/peers.sh
+
+step "cargo test --workspace (peer tests required)"
+SRX_REQUIRE_PEERS=1 cargo test --workspace
+
+step "tests on a real vcan0 (qemu VM)"
+bash tests/vm/run-tests.sh
+
+step "all tests passed"
