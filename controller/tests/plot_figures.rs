@@ -175,3 +175,34 @@ fn a_run_that_never_changes_region_still_plots() {
     plot::fig4(&tr, &dir).expect("fig4");
     check_files(&dir, &["fig4_cartesian", "fig4_errors"]);
 }
+
+#[test]
+fn a_recorded_run_plots_from_the_recorders_trace() {
+    use srx_controller::record::{Recorder, RecorderConfig};
+    let source = experiment2();
+    let dir = out_dir("fig4-recorded");
+    let mut cfg = RecorderConfig::new(dir.join("run"));
+    cfg.trace = Some((source.setup, 1));
+    let rec = Recorder::start(cfg).expect("recorder");
+    let h = rec.handle();
+    for k in 0..source.len() {
+        let r = Vec2::new(source.r[k][0], source.r[k][1]);
+        let mut s = record(
+            source.t[k],
+            r,
+            source.x[k],
+            true,
+            source.x_d[k],
+            source.f[k],
+            source.region[k],
+        );
+        s.cycle = k as u64;
+        assert!(h.state(&s));
+    }
+    let summary = rec.finish().expect("finish");
+    let trace = summary.trace.expect("trace");
+    assert_eq!(trace.len(), source.len());
+    assert_eq!(trace.region_entry(), source.region_entry());
+    plot::fig4(&trace, &dir).expect("fig4");
+    check_files(&dir, &["fig4_cartesian", "fig4_errors"]);
+}
