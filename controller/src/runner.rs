@@ -3,12 +3,14 @@
 //! run` and the embedded demo call.
 //!
 //! ```no_run
-//! use srx_controller::{config::ControllerConfig, cycle::{ClockMode, NullSink, ZeroLaw}, runner};
+//! use srx_controller::{config::ControllerConfig, cycle::{ClockMode, NullSink}, paper_law::PaperLaw, runner};
 //! # fn bus() -> Box<dyn srx_driver::bus::Bus> { unimplemented!() }
 //! let cfg = ControllerConfig::load("experiments/setpoint.toml".as_ref())?;
+//! for w in &cfg.warnings { eprintln!("{w}"); }
+//! let law = PaperLaw::new(cfg.law()?);
 //! let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
 //! let spec = runner::RunSpec::new(&cfg, ClockMode::Lockstep, false);
-//! let handle = runner::spawn(spec, bus(), Box::new(ZeroLaw), Box::new(NullSink), stop)?;
+//! let handle = runner::spawn(spec, bus(), Box::new(law), Box::new(NullSink), stop)?;
 //! let result = handle.join()?;
 //! println!("{}", result.stats);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
