@@ -1,0 +1,518 @@
+//! The simulated ECU's view of the experiment file.
+//!
+//! The file is shared with the controller (see [`srx_driver::experiment`]):
+//! `[experiment]` is common, `[controller]` belongs to the controller and is
+//! accepted here without being read ([`OtherSection`]), and the four sections
+//! below are the simulator's own:
+//!
+//! - `[plant]` ([`PlantConfig`]): the "true" arm (`[plant.arm]`), the friction
+//!   and steady disturbance the controller does not model, joint end stops,
+//!   amplifier saturation, the ECU's command limit and watchdog, the start pose;
+//! - `[camera]` ([`CameraConfig`]): the true PSD camera mapping, field of view, noise;
+//! - `[sensors]` ([`SensorConfig`]): encoder resolution, the velocity filter,
+//!   force-sensor noise, bias and range;
+//! - `[person]` ([`PersonConfig`]): the person who guides the arm.
+//!
+//! Every section and key is optional except `[experiment]` (defaults are the
+//! contract's geometry and plausible values); unknown keys are refused, and
+//! every error names the file and the dotted key.
+
+use serde::{Deserialize, Serialize};
+use srx_driver::experiment::{self, ConfigError, ExperimentSection, OtherSection};
+use srx_driver::model::{ArmParams, Camera, Vec2};
+use std::path::Path;
+
+/// The whole experiment file as the simulator reads it.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// `[experiment]`: shared with the controller.
+    pub experiment: ExperimentSection,
+    /// `[controller]`: the controller's; not interpreted here.
+    #[serde(default)]
+    pub controller: OtherSection,
+    /// `[plant]`.
+    #[serde(default)]
+    pub plant: PlantConfig,
+    /// `[camera]`.
+    #[serde(default)]
+    pub camera: CameraConfig,
+    /// `[sensors]`.
+    #[serde(default)]
+    pub sensors: SensorConfig,
+    /// `[person]`.
+    #[serde(default)]
+    pub person: PersonConfig,
+}
+
+/// `[plant]`: the true arm and what the ECU does with commands.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantConfig {
+    /// `[plant.arm]`: the true link parameters (the controller only has estimates).
+    pub arm: ArmParams,
+    /// Viscous friction per joint [N m s/rad] (part of the unmodelled torque d).
+    pub viscous_nms_per_rad: [f64; 2],
+    /// Coulomb friction level per joint [N m], smoothed as c tanh(qd / v_s).
+    pub coulomb_nm: [f64; 2],
+    /// Velocity scale v_s of the tanh smoothing of Coulomb friction [rad/s].
+    pub coulomb_smoothing_rad_s: f64,
+    /// Constant disturbance torque per joint [N m] (cable carrier, a slight
+    /// tilt): the steady part of d that the person learns to cancel.
+    pub bias_torque_nm: [f64; 2],
+    /// Lower joint limits (where the end stops begin) [rad].
+    pub q_min_rad: [f64; 2],
+    /// Upper joint limits [rad].
+    pub q_max_rad: [f64; 2],
+    /// End-stop stiffness [N m/rad].
+    pub stop_stiffness_nm_per_rad: f64,
+    /// End-stop damping while in contact [N m s/rad].
+    pub stop_damping_nms_per_rad: f64,
+    /// Amplifier saturation per joint [N m]: the most torque the motors give.
+    pub torque_max_nm: [f64; 2],
+    /// The ECU rejects a TorqueCmd with |tau_i| above this [N m] (counted as RejectedLimit).
+    pub command_limit_nm: [f64; 2],
+    /// Periods without a valid command, while enabled, before the watchdog
+    /// drops to zero torque with Fault CommandTimeout.
+    pub watchdog_periods: u32,
+    /// Largest internal integration step [s]; the step used is the control
+    /// period divided into equal steps no longer than this. At most 1e-4.
+    pub max_step_s: f64,
+    /// Joint angles at the start [rad].
+    pub q0_rad: [f64; 2],
+    /// Joint velocities at the start [rad/s].
+    pub qd0_rad_s: [f64; 2],
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        PlantConfig {
+            arm: ArmParams::default(),
+            viscous_nms_per_rad: [0.8, 0.4],
+            coulomb_nm: [0.6, 0.3],
+            coulomb_smoothing_rad_s: 0.001,
+            bias_torque_nm: [0.0, 0.0],
+            q_min_rad: [-2.6, -2.5],
+            q_max_rad: [2.6, 2.5],
+            stop_stiffness_nm_per_rad: 5000.0,
+            stop_damping_nms_per_rad: 20.0,
+            torque_max_nm: [60.0, 30.0],
+            command_limit_nm: [100.0, 50.0],
+            watchdog_periods: 3,
+            max_step_s: 1e-4,
+            q0_rad: [0.0, 1.0],
+            qd0_rad_s: [0.0, 0.0],
+        }
+    }
+}
+
+/// `[camera]`: the true PSD camera.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraConfig {
+    /// Scale k [V/m].
+    pub k_v_per_m: f64,
+    /// Rotation phi of the image axes against the base axes [rad].
+    pub phi_rad: f64,
+    /// Image coordinates o of the base origin [V].
+    pub offset_v: [f64; 2],
+    /// Image centre [V]: the field of view is centre +/- fov_half_v per axis.
+    pub centre_v: [f64; 2],
+    /// Half-width of the field of view on each image axis [V].
+    pub fov_half_v: [f64; 2],
+    /// Measurement noise, rms per axis [V].
+    pub noise_v: f64,
+    /// Reported spot intensity while seen [%].
+    pub intensity_pct: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        CameraConfig {
+            k_v_per_m: 20.0,
+            phi_rad: 0.0,
+            offset_v: [-7.0, -5.0],
+            centre_v: [0.0, 0.0],
+            fov_half_v: [3.0, 3.0],
+            noise_v: 0.002,
+            intensity_pct: 80.0,
+        }
+    }
+}
+
+impl CameraConfig {
+    /// The camera mapping x_I = k R(phi) r + o.
+    pub fn camera(&self) -> Camera {
+        Camera {
+            k: self.k_v_per_m,
+            phi: self.phi_rad,
+            offset: self.offset_v,
+        }
+    }
+}
+
+/// `[sensors]`: encoders, velocity and force sensor.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    /// Encoder resolution [rad] (positions are reported quantised to this).
+    pub encoder_resolution_rad: f64,
+    /// Time constant of the first-order filter on the difference of quantised
+    /// positions that the ECU reports as joint velocity [s].
+    pub velocity_filter_s: f64,
+    /// Force sensor noise, rms per axis [N].
+    pub force_noise_n: f64,
+    /// Force sensor bias per axis [N].
+    pub force_bias_n: [f64; 2],
+    /// Force sensor range per axis [N]: beyond it the reading clips and the
+    /// status is Saturated.
+    pub force_range_n: f64,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        SensorConfig {
+            encoder_resolution_rad: 1e-5,
+            velocity_filter_s: 0.002,
+            force_noise_n: 0.05,
+            force_bias_n: [0.0, 0.0],
+            force_range_n: 100.0,
+        }
+    }
+}
+
+/// What the simulated person does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PersonTask {
+    /// Hands off the whole run.
+    None,
+    /// Experiment 1 (human first, robot last): pull the end effector into the
+    /// camera's view, let go once it has been in view for `release_after_s`.
+    PullIntoView,
+    /// Experiment 2 (robot first, human last): wait while the robot drives;
+    /// once within `engage_radius_m` of `robot_goal_m`, guide it to `target_m`.
+    GuideToTarget,
+}
+
+/// `[person]`: the person who guides the arm.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PersonConfig {
+    /// What the person does.
+    pub task: PersonTask,
+    /// Stiffness of the pull toward the intended point [N/m].
+    pub stiffness_n_per_m: f64,
+    /// Damping on the perceived velocity [N s/m].
+    pub damping_ns_per_m: f64,
+    /// Damping of the arm's own tissue, not delayed, while the hand is on [N s/m].
+    pub intrinsic_damping_ns_per_m: f64,
+    /// Largest force the person applies [N].
+    pub force_max_n: f64,
+    /// Speed at which the point the person pulls toward travels to the intended point [m/s].
+    pub approach_speed_m_s: f64,
+    /// Reaction delay: the person acts on what the arm did this long ago [s].
+    pub reaction_delay_s: f64,
+    /// Time constant of the muscle low-pass [s].
+    pub muscle_time_s: f64,
+    /// Gain of the integral (adaptive feed-forward) term [N/(m s)]; 0 disables it.
+    pub integral_gain_n_per_m_s: f64,
+    /// PullIntoView: where the person pulls to [m] (base frame).
+    pub intended_point_m: [f64; 2],
+    /// PullIntoView: how long the spot must have been in view before letting go [s].
+    pub release_after_s: f64,
+    /// GuideToTarget: the robot's approximate goal r_d that the person watches [m].
+    pub robot_goal_m: [f64; 2],
+    /// GuideToTarget: the person takes over within this distance of `robot_goal_m` [m].
+    pub engage_radius_m: f64,
+    /// GuideToTarget: the true target the person guides to (the robot does not know it) [m].
+    pub target_m: [f64; 2],
+}
+
+impl Default for PersonConfig {
+    fn default() -> Self {
+        PersonConfig {
+            task: PersonTask::None,
+            stiffness_n_per_m: 150.0,
+            damping_ns_per_m: 20.0,
+            intrinsic_damping_ns_per_m: 20.0,
+            force_max_n: 25.0,
+            approach_speed_m_s: 0.15,
+            reaction_delay_s: 0.15,
+            muscle_time_s: 0.04,
+            integral_gain_n_per_m_s: 0.0,
+            intended_point_m: [0.35, 0.25],
+            release_after_s: 0.5,
+            robot_goal_m: [-0.4, 0.2],
+            engage_radius_m: 0.1,
+            target_m: [-0.43, 0.18],
+        }
+    }
+}
+
+impl SimConfig {
+    /// Read, parse and check an experiment file.
+    pub fn load(file: &Path) -> Result<SimConfig, ConfigError> {
+        let cfg: SimConfig = experiment::load(file)?;
+        cfg.validate(file)?;
+        Ok(cfg)
+    }
+
+    /// Parse and check experiment text; `file` names the source in errors.
+    pub fn parse(text: &str, file: &Path) -> Result<SimConfig, ConfigError> {
+        let cfg: SimConfig = experiment::parse(text, file)?;
+        cfg.validate(file)?;
+        Ok(cfg)
+    }
+
+    /// A configuration with the given `[experiment]` and every other section
+    /// at its default (for tests and the demo).
+    pub fn with_experiment(experiment: ExperimentSection) -> SimConfig {
+        SimConfig {
+            experiment,
+            controller: None,
+            plant: PlantConfig::default(),
+            camera: CameraConfig::default(),
+            sensors: SensorConfig::default(),
+            person: PersonConfig::default(),
+        }
+    }
+
+    /// Check the values the types cannot; errors name the file and the key.
+    pub fn validate(&self, file: &Path) -> Result<(), ConfigError> {
+        self.experiment.validate(file)?;
+        let bad = |key: &str, why: &str| Err(ConfigError::invalid(file, key, why));
+        let p = &self.plant;
+        let a = &p.arm;
+        for (key, v) in [
+            ("plant.arm.l1", a.l1),
+            ("plant.arm.l2", a.l2),
+            ("plant.arm.m1", a.m1),
+            ("plant.arm.m2", a.m2),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, "must be a positive number");
+            }
+        }
+        for (key, v) in [
+            ("plant.arm.lc1", a.lc1),
+            ("plant.arm.lc2", a.lc2),
+            ("plant.arm.i1", a.i1),
+            ("plant.arm.i2", a.i2),
+            ("plant.arm.rotor1", a.rotor1),
+            ("plant.arm.rotor2", a.rotor2),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(key, "must be zero or positive");
+            }
+        }
+        // M(q) is positive definite for every q2 iff th3 > 0 and its determinant
+        // th1 th3 - th3^2 - th2^2 cos^2 q2 is positive at its smallest (cos^2 q2 = 1).
+        let th = a.theta();
+        if !(th[2] > 0.0 && th[0] * th[2] - th[2] * th[2] - th[1] * th[1] > 0.0) {
+            return bad(
+                "plant.arm",
+                "gives an inertia matrix that is not positive definite (link 2 needs mass or inertia)",
+            );
+        }
+        non_negative_pair(file, "plant.viscous_nms_per_rad", p.viscous_nms_per_rad)?;
+        non_negative_pair(file, "plant.coulomb_nm", p.coulomb_nm)?;
+        positive(file, "plant.coulomb_smoothing_rad_s", p.coulomb_smoothing_rad_s)?;
+        finite_pair(file, "plant.bias_torque_nm", p.bias_torque_nm)?;
+        finite_pair(file, "plant.q_min_rad", p.q_min_rad)?;
+        finite_pair(file, "plant.q_max_rad", p.q_max_rad)?;
+        for i in 0..2 {
+            if p.q_min_rad[i] >= p.q_max_rad[i] {
+                return bad("plant.q_min_rad", "must be below plant.q_max_rad on each joint");
+            }
+            // The encoder frame carries +/-5.24 rad.
+            if p.q_min_rad[i] < -5.0 || p.q_max_rad[i] > 5.0 {
+                return bad(
+                    "plant.q_min_rad",
+                    "joint limits must lie within +/-5 rad (the JointState range)",
+                );
+            }
+            if p.q0_rad[i] < p.q_min_rad[i] || p.q0_rad[i] > p.q_max_rad[i] {
+                return bad(
+                    "plant.q0_rad",
+                    "must lie within the joint limits plant.q_min_rad .. plant.q_max_rad",
+                );
+            }
+        }
+        positive(file, "plant.stop_stiffness_nm_per_rad", p.stop_stiffness_nm_per_rad)?;
+        non_negative(file, "plant.stop_damping_nms_per_rad", p.stop_damping_nms_per_rad)?;
+        positive_pair(file, "plant.torque_max_nm", p.torque_max_nm)?;
+        positive_pair(file, "plant.command_limit_nm", p.command_limit_nm)?;
+        if p.command_limit_nm.iter().any(|&v| v > 262.0) {
+            return bad(
+                "plant.command_limit_nm",
+                "must be at most 262 N m (the TorqueCmd range)",
+            );
+        }
+        if p.watchdog_periods == 0 {
+            return bad("plant.watchdog_periods", "must be at least 1");
+        }
+        if !(p.max_step_s.is_finite() && p.max_step_s > 0.0 && p.max_step_s <= 1e-4) {
+            return bad("plant.max_step_s", "must be positive and at most 1e-4 s (0.1 ms)");
+        }
+        finite_pair(file, "plant.q0_rad", p.q0_rad)?;
+        finite_pair(file, "plant.qd0_rad_s", p.qd0_rad_s)?;
+
+        let c = &self.camera;
+        positive(file, "camera.k_v_per_m", c.k_v_per_m)?;
+        if !c.phi_rad.is_finite() {
+            return bad("camera.phi_rad", "must be a finite angle");
+        }
+        finite_pair(file, "camera.offset_v", c.offset_v)?;
+        finite_pair(file, "camera.centre_v", c.centre_v)?;
+        positive_pair(file, "camera.fov_half_v", c.fov_half_v)?;
+        for i in 0..2 {
+            if (c.centre_v[i].abs() + c.fov_half_v[i]) > 16.0 {
+                return bad(
+                    "camera.fov_half_v",
+                    "the field of view must lie within +/-16 V (the PsdCamera range)",
+                );
+            }
+        }
+        non_negative(file, "camera.noise_v", c.noise_v)?;
+        if !(0.0..=102.0).contains(&c.intensity_pct) {
+            return bad("camera.intensity_pct", "must be between 0 and 102 %");
+        }
+
+        let s = &self.sensors;
+        positive(file, "sensors.encoder_resolution_rad", s.encoder_resolution_rad)?;
+        positive(file, "sensors.velocity_filter_s", s.velocity_filter_s)?;
+        non_negative(file, "sensors.force_noise_n", s.force_noise_n)?;
+        finite_pair(file, "sensors.force_bias_n", s.force_bias_n)?;
+        positive(file, "sensors.force_range_n", s.force_range_n)?;
+        if s.force_range_n > 327.0 {
+            return bad("sensors.force_range_n", "must be at most 327 N (the ForceSensor range)");
+        }
+
+        let h = &self.person;
+        non_negative(file, "person.stiffness_n_per_m", h.stiffness_n_per_m)?;
+        non_negative(file, "person.damping_ns_per_m", h.damping_ns_per_m)?;
+        non_negative(file, "person.intrinsic_damping_ns_per_m", h.intrinsic_damping_ns_per_m)?;
+        positive(file, "person.force_max_n", h.force_max_n)?;
+        positive(file, "person.approach_speed_m_s", h.approach_speed_m_s)?;
+        if !(h.reaction_delay_s.is_finite() && (0.0..=2.0).contains(&h.reaction_delay_s)) {
+            return bad("person.reaction_delay_s", "must be between 0 and 2 s");
+        }
+        positive(file, "person.muscle_time_s", h.muscle_time_s)?;
+        non_negative(file, "person.integral_gain_n_per_m_s", h.integral_gain_n_per_m_s)?;
+        finite_pair(file, "person.intended_point_m", h.intended_point_m)?;
+        non_negative(file, "person.release_after_s", h.release_after_s)?;
+        finite_pair(file, "person.robot_goal_m", h.robot_goal_m)?;
+        positive(file, "person.engage_radius_m", h.engage_radius_m)?;
+        finite_pair(file, "person.target_m", h.target_m)?;
+        let reach = a.l1 + a.l2;
+        for (key, pt) in [
+            ("person.intended_point_m", h.intended_point_m),
+            ("person.target_m", h.target_m),
+        ] {
+            let n = Vec2::new(pt[0], pt[1]).norm();
+            if n > reach || n < (a.l1 - a.l2).abs() {
+                return bad(key, "is out of the arm's reach");
+            }
+        }
+        Ok(())
+    }
+
+    /// The control period T [s].
+    pub fn period_s(&self) -> f64 {
+        self.experiment.period_s()
+    }
+
+    /// The internal integration step: T divided into the fewest equal steps
+    /// no longer than `plant.max_step_s`.
+    pub fn internal_step_s(&self) -> f64 {
+        let t = self.period_s();
+        let n = (t / self.plant.max_step_s).ceil().max(1.0);
+        t / n
+    }
+}
+
+fn positive(file: &Path, key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(file, key, "must be a positive number"))
+    }
+}
+
+fn non_negative(file: &Path, key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(file, key, "must be zero or a positive number"))
+    }
+}
+
+fn finite_pair(file: &Path, key: &str, v: [f64; 2]) -> Result<(), ConfigError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(file, key, "must be two finite numbers"))
+    }
+}
+
+fn positive_pair(file: &Path, key: &str, v: [f64; 2]) -> Result<(), ConfigError> {
+    if v.iter().all(|x| x.is_finite() && *x > 0.0) {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(file, key, "must be two positive numbers"))
+    }
+}
+
+fn non_negative_pair(file: &Path, key: &str, v: [f64; 2]) -> Result<(), ConfigError> {
+    if v.iter().all(|x| x.is_finite() && *x >= 0.0) {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(file, key, "must be two numbers, zero or positive"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MIN: &str = "[experiment]\nname = \"t\"\nduration_s = 1.0\n";
+
+    #[test]
+    fn defaults_are_valid() {
+        let c = SimConfig::parse(MIN, Path::new("e.toml")).unwrap();
+        assert_eq!(c.camera.offset_v, [-7.0, -5.0]);
+        assert!((c.internal_step_s() - 1e-4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn unknown_key_in_a_sim_section_is_named() {
+        let text = format!("{MIN}[person]\nstifness_n_per_m = 3.0\n");
+        let e = SimConfig::parse(&text, Path::new("e.toml")).unwrap_err().to_string();
+        assert!(e.starts_with("e.toml:") && e.contains("stifness_n_per_m"), "{e}");
+    }
+
+    #[test]
+    fn controller_section_is_accepted() {
+        let text = format!("{MIN}[controller]\nalpha = 50.0\n");
+        assert!(SimConfig::parse(&text, Path::new("e.toml")).is_ok());
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        let text = format!("{MIN}[plant]\nmax_step_s = 0.001\n");
+        let e = SimConfig::parse(&text, Path::new("e.toml")).unwrap_err().to_string();
+        assert!(e.contains("plant.max_step_s"), "{e}");
+        let text = format!("{MIN}[plant]\nq0_rad = [3.0, 0.0]\n");
+        let e = SimConfig::parse(&text, Path::new("e.toml")).unwrap_err().to_string();
+        assert!(e.contains("plant.q0_rad"), "{e}");
+    }
+
+    #[test]
+    fn internal_step_divides_the_period() {
+        let text = "[experiment]\nname = \"t\"\nduration_s = 1.0\nrate_hz = 300.0\n";
+        let c = SimConfig::parse(text, Path::new("e.toml")).unwrap();
+        let n = c.period_s() / c.internal_step_s();
+        assert!((n - n.round()).abs() < 1e-9 && c.internal_step_s() <= 1e-4);
+    }
+}
