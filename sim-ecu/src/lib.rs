@@ -13,12 +13,32 @@
 //! - [`person`]: the person who pulls the arm into the camera's view
 //!   (experiment 1) or guides it to the true target (experiment 2).
 //! - [`world`]: plant, person and sensors stepped together.
+//! - [`ecu`]: the ECU on the bus as a pure state machine: [`SimEcu::handle`]
+//!   one frame, emit the answers; [`SimEcu::truth`] for tests and plots.
+//! - [`run`](mod@run): the I/O shell, [`run()`] on any [`Bus`](srx_driver::bus::Bus).
+//!
+//! ```no_run
+//! use srx_sim_ecu::{ClockMode, RunOptions, SimConfig, SimEcu};
+//! use srx_driver::bus::{addr::BusAddr, SystemClock};
+//! use std::sync::{Arc, atomic::AtomicBool};
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let cfg = SimConfig::load("experiments/visual-tracking.toml".as_ref())?;
+//! let mut ecu = SimEcu::new(&cfg, 42, ClockMode::Lockstep);
+//! let mut bus = BusAddr::parse("socketcan:vcan0")?.open(Arc::new(SystemClock))?;
+//! let stop = AtomicBool::new(false);
+//! let summary = srx_sim_ecu::run(&mut *bus, &mut ecu, &RunOptions::default(), &stop)?;
+//! # Ok(()) }
+//! ```
 
 pub mod config;
+pub mod ecu;
 pub mod person;
 pub mod plant;
+pub mod run;
 pub mod sensors;
 pub mod world;
 
 pub use config::SimConfig;
+pub use ecu::{ClockMode, Counters, SimEcu, Truth};
+pub use run::{RunOptions, RunSummary, run};
 pub use world::{World, WorldTruth};

@@ -1,11 +1,119 @@
 //! `srx-sim-ecu`: the simulated arm ECU process.
-use clap::Parser;
+//!
+//! ```text
+//! srx-sim-ecu --bus socketcan:vcan0 --experiment experiments/visual-tracking.toml [--clock lockstep|realtime] [--seed N]
+//! ```
+//!
+//! Runs until SIGINT/SIGTERM or until the experiment's duration has passed
+//! since the first Sync (plus a short grace). Logs with tracing (`RUST_LOG`).
+//! Bad input (a missing file, a bad key, a bus that does not exist) gives one
+//! line on stderr and exit status 2; a bus that fails while running, 1.
 
-/// A simulated SRX-4CH arm ECU on a CAN bus.
+use clap::{Parser, ValueEnum};
+use srx_driver::bus::SystemClock;
+use srx_driver::bus::addr::BusAddr;
+use srx_sim_ecu::{ClockMode, RunOptions, SimConfig, SimEcu};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+/// A simulated SRX-4CH arm ECU (joints, force sensor, PSD camera and a guiding person) on a CAN bus.
 #[derive(Parser)]
 #[command(version, about)]
-struct Cli {}
+struct Cli {
+    /// The bus: socketcan:IFACE (e.g. socketcan:vcan0) or mem:NAME.
+    #[arg(long)]
+    bus: String,
+    /// The experiment file (its [experiment], [plant], [camera], [sensors], [person] sections).
+    #[arg(long)]
+    experiment: PathBuf,
+    /// lockstep: physics advances to k*T on Sync(k), deterministic; realtime: physics follows wall time.
+    #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
+    clock: Clock,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Seconds to keep answering after the experiment is over.
+    #[arg(long, default_value_t = 0.5)]
+    grace_s: f64,
+}
 
-fn main() {
-    let _ = Cli::parse();
+#[derive(Clone, Copy, ValueEnum)]
+enum Clock {
+    Lockstep,
+    Realtime,
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    match serve(&cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err((code, msg)) => {
+            eprintln!("srx-sim-ecu: {msg}");
+            ExitCode::from(code)
+        }
+    }
+}
+
+fn serve(cli: &Cli) -> Result<(), (u8, String)> {
+    let input = |e: &dyn std::fmt::Display| (2, e.to_string());
+    if !(cli.grace_s.is_finite() && cli.grace_s >= 0.0) {
+        return Err((
+            2,
+            format!(
+                "--grace-s {}: must be zero or a positive number of seconds",
+                cli.grace_s
+            ),
+        ));
+    }
+    let cfg = SimConfig::load(&cli.experiment).map_err(|e| input(&e))?;
+    let addr = BusAddr::parse(&cli.bus).map_err(|e| input(&e))?;
+    let mut bus = addr.open(Arc::new(SystemClock)).map_err(|e| input(&e))?;
+
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .map_err(|e| (1, format!("cannot install the signal handler: {e}")))?;
+    }
+
+    let mode = match cli.clock {
+        Clock::Lockstep => ClockMode::Lockstep,
+        Clock::Realtime => ClockMode::Realtime,
+    };
+    let mut ecu = SimEcu::new(&cfg, cli.seed, mode);
+    tracing::info!(
+        "{} on {addr} ({:?} clock, seed {}, T = {} ms, {} s), waiting for Sync",
+        cfg.experiment.name,
+        mode,
+        cli.seed,
+        cfg.period_s() * 1e3,
+        cfg.experiment.duration_s
+    );
+    let opts = RunOptions {
+        grace: Duration::from_secs_f64(cli.grace_s),
+        exit_at_end: true,
+    };
+    let summary = srx_sim_ecu::run(&mut *bus, &mut ecu, &opts, &stop).map_err(|e| (1, format!("{addr}: {e}")))?;
+    let t = ecu.truth();
+    tracing::info!(
+        "{}: t = {:.3} s, {} frames in, {} out, {} dropped; state {:?}, r = ({:.4}, {:.4}) m",
+        if summary.completed { "done" } else { "stopped" },
+        summary.sim_time_s,
+        summary.frames_in,
+        summary.frames_out,
+        summary.send_drops,
+        t.state,
+        t.r[0],
+        t.r[1]
+    );
+    Ok(())
 }

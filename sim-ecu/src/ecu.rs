@@ -1,0 +1,497 @@
+//! The arm ECU's behaviour on the bus, as a pure state machine.
+//!
+//! [`SimEcu::handle`] takes one received frame and emits the frames the ECU
+//! sends in answer through a callback; [`SimEcu::poll`] lets time pass
+//! without a frame (realtime clock only). No I/O, no allocation, no locks:
+//! the I/O shell is [`crate::run`].
+//!
+//! # The cycle
+//!
+//! On `Sync(k)` the ECU
+//! 1. (lockstep) advances the physics to t = (k - k0) T with the torque it
+//!    holds, k0 being the first cycle it saw (experiment time starts at the
+//!    first Sync); (realtime) advances it to the frame's receive time;
+//! 2. sends `JointState`, `JointVelocity`, `ForceSensor`, `PsdCamera`, in
+//!    that order, each sealed with cycle k (AliveCounter = k mod 16, CRC);
+//! 3. sends `EcuStatus` when one is due (every 100 ms of ECU time).
+//!
+//! Before the first Sync the physics stands still.
+//!
+//! # Torque commands
+//!
+//! A `TorqueCmd` is applied only if its CRC is right, its AliveCounter is the
+//! current cycle mod 16 and no command was accepted for this cycle yet, the
+//! ECU is Enabled, Enable = On and |tau_i| is within `plant.command_limit_nm`.
+//! Rejections are counted per reason (EcuStatus RejectedCrc, RejectedCounter,
+//! RejectedState, RejectedLimit; saturating at 255 on the wire). A rejected
+//! command changes nothing: the torque held so far stays until the watchdog.
+//! A valid command with Enable = Off sets zero torque and feeds the watchdog.
+//!
+//! # Watchdog
+//!
+//! While Enabled, `plant.watchdog_periods` (3) periods without a valid
+//! command (counted from the last one, or from enabling) drop the torque to
+//! zero and enter Fault with CommandTimeout. The deadline is checked inside
+//! the physics, so a late or missing Sync cannot stretch it.
+//!
+//! # States
+//!
+//! Init (until the ECU first runs) -> Ready. `ControllerCmd` Enable: Ready ->
+//! Enabled; Disable: Enabled -> Ready; ResetFaults: Fault or Estop -> Ready;
+//! EmergencyStop: any -> Estop (torque off; needs ResetFaults). A
+//! ControllerCmd with the same Sequence as the previous one is a repeat and
+//! is ignored. Every state change sends an EcuStatus at once, besides the
+//! 10 Hz ones.
+
+use crate::config::SimConfig;
+use crate::person::PersonPhase;
+use crate::plant::v2;
+use crate::world::World;
+use srx_driver::codec::SignalSpec;
+use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
+use srx_driver::messages::{
+    self, ControllerCmd, ControllerCmdCommand, EcuStatus, EcuStatusFaultCode, EcuStatusState, EcuStatusTorqueActive,
+    ForceSensor, ForceSensorStatus, JointState, JointVelocity, Message, PsdCamera, PsdCameraSpotValid, TorqueCmd,
+    TorqueCmdEnable,
+};
+use srx_driver::model::Vec2;
+
+/// Period of the cyclic EcuStatus frame [s].
+pub const STATUS_PERIOD_S: f64 = 0.1;
+
+/// How the ECU's physics keeps time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClockMode {
+    /// Physics advances to t = k T on Sync(k), with the torque held:
+    /// deterministic and as fast as the bus allows.
+    Lockstep,
+    /// Physics follows the bus clock (wall time) on its own schedule; a Sync
+    /// samples the state at its receive time.
+    Realtime,
+}
+
+/// Rejected commands and watchdog events, as EcuStatus reports them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// TorqueCmd with a wrong CRC (or a wrong length).
+    pub rejected_crc: u32,
+    /// TorqueCmd with an alive counter that is not the current cycle's, or a repeat.
+    pub rejected_counter: u32,
+    /// TorqueCmd with a torque beyond the command limit.
+    pub rejected_limit: u32,
+    /// TorqueCmd with Enable = On while the ECU was not Enabled.
+    pub rejected_state: u32,
+    /// Times the command watchdog fired.
+    pub command_timeouts: u32,
+    /// Frames this ECU could not encode (a non-finite value: the physics failed).
+    pub encode_errors: u32,
+}
+
+/// The true state of the simulation and the ECU, for tests, plots and the demo.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Truth {
+    /// Experiment time, since the first Sync [s].
+    pub t: f64,
+    /// Joint angles [rad].
+    pub q: Vec2,
+    /// Joint velocities [rad/s].
+    pub qd: Vec2,
+    /// End-effector position [m].
+    pub r: Vec2,
+    /// End-effector velocity [m/s].
+    pub rd: Vec2,
+    /// True image position of the end effector [V] (also outside the view).
+    pub x_i: Vec2,
+    /// Whether the end effector is inside the camera's field of view.
+    pub in_view: bool,
+    /// Motor torque applied (after saturation) [N m].
+    pub tau_applied: Vec2,
+    /// The person's force on the end effector [N].
+    pub f_person: Vec2,
+    /// The person's joint torque J_r^T f_e [N m].
+    pub tau_person: Vec2,
+    /// The unmodelled torque d at the current velocity [N m].
+    pub disturbance: Vec2,
+    /// What the person is doing.
+    pub phase: PersonPhase,
+    /// ECU state.
+    pub state: EcuStatusState,
+    /// ECU fault code.
+    pub fault: EcuStatusFaultCode,
+    /// The last cycle number seen in a Sync.
+    pub cycle: Option<u64>,
+    /// Rejection and watchdog counters.
+    pub counters: Counters,
+}
+
+/// The simulated arm ECU: the world plus the ECU's state machine.
+#[derive(Clone, Debug)]
+pub struct SimEcu {
+    world: World,
+    mode: ClockMode,
+    period_s: f64,
+    steps_per_period: u64,
+    duration_s: f64,
+    limit: Vec2,
+    watchdog_steps: u64,
+    state: EcuStatusState,
+    fault: EcuStatusFaultCode,
+    /// Bus time of the first call (realtime status schedule).
+    boot: Option<Timestamp>,
+    /// First cycle seen, and its receive time.
+    epoch: Option<(u64, Timestamp)>,
+    cycle: Option<u64>,
+    accepted_this_cycle: bool,
+    last_valid_step: u64,
+    tau_cmd: Vec2,
+    counters: Counters,
+    status_counter: u8,
+    next_status_s: f64,
+    last_sequence: Option<u64>,
+}
+
+impl SimEcu {
+    /// An ECU for a validated configuration ([`SimConfig::load`] validates),
+    /// with noise seeded by `seed`, keeping time by `mode`.
+    pub fn new(cfg: &SimConfig, seed: u64, mode: ClockMode) -> SimEcu {
+        let period_s = cfg.period_s();
+        let dt = cfg.internal_step_s();
+        let steps_per_period = ((period_s / dt).round() as u64).max(1);
+        SimEcu {
+            world: World::new(cfg, seed),
+            mode,
+            period_s,
+            steps_per_period,
+            duration_s: cfg.experiment.duration_s,
+            limit: v2(cfg.plant.command_limit_nm),
+            watchdog_steps: u64::from(cfg.plant.watchdog_periods) * steps_per_period,
+            state: EcuStatusState::Init,
+            fault: EcuStatusFaultCode::None,
+            boot: None,
+            epoch: None,
+            cycle: None,
+            accepted_this_cycle: false,
+            last_valid_step: 0,
+            tau_cmd: Vec2::zeros(),
+            counters: Counters::default(),
+            status_counter: 0,
+            next_status_s: 0.0,
+            last_sequence: None,
+        }
+    }
+
+    /// The world (plant, person, sensors).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The world, mutably (tests that set up a state).
+    pub fn world_mut(&mut self) -> &mut World {
+        &mut self.world
+    }
+
+    /// How the ECU keeps time.
+    pub fn mode(&self) -> ClockMode {
+        self.mode
+    }
+
+    /// The control period T [s].
+    pub fn period_s(&self) -> f64 {
+        self.period_s
+    }
+
+    /// The ECU state.
+    pub fn state(&self) -> EcuStatusState {
+        self.state
+    }
+
+    /// Whether the experiment's duration has passed since the first Sync.
+    pub fn finished(&self) -> bool {
+        self.epoch.is_some() && self.world.time() >= self.duration_s
+    }
+
+    /// The true state.
+    pub fn truth(&self) -> Truth {
+        let w = self.world.truth();
+        Truth {
+            t: w.t,
+            q: w.q,
+            qd: w.qd,
+            r: w.r,
+            rd: w.rd,
+            x_i: w.x_i,
+            in_view: w.in_view,
+            tau_applied: w.tau_applied,
+            f_person: w.f_person,
+            tau_person: w.tau_person,
+            disturbance: w.disturbance,
+            phase: w.phase,
+            state: self.state,
+            fault: self.fault,
+            cycle: self.cycle,
+            counters: self.counters,
+        }
+    }
+
+    /// Handle one received frame; frames to send go to `out`, in order.
+    /// Frames the ECU does not listen to (its own, other nodes', unknown ids,
+    /// remote and error frames) are ignored.
+    pub fn handle(&mut self, frame: &TimedFrame, out: &mut impl FnMut(Frame)) {
+        self.boot(frame.t, out);
+        if self.mode == ClockMode::Realtime {
+            self.advance_realtime(frame.t, out);
+        }
+        let f = &frame.frame;
+        if f.kind != FrameKind::Data || f.extended {
+            return;
+        }
+        match messages::decode(f.id, f.data()) {
+            Ok(Message::Sync(s)) => self.on_sync(s.cycle_raw(), frame.t, out),
+            Ok(Message::TorqueCmd(c)) => self.on_torque(&c),
+            Ok(Message::ControllerCmd(c)) => self.on_command(&c, out),
+            // A TorqueCmd of the wrong length is a broken command: an E2E failure.
+            Err(_) if f.id == TorqueCmd::ID => self.counters.rejected_crc += 1,
+            _ => {}
+        }
+        self.status_if_due(frame.t, out);
+    }
+
+    /// Let time pass to `now` (bus time) without a frame. In realtime mode the
+    /// physics, the watchdog and the status schedule follow; in lockstep mode
+    /// time moves only with Sync and this does nothing.
+    pub fn poll(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {
+        if self.mode == ClockMode::Lockstep {
+            return;
+        }
+        self.boot(now, out);
+        self.advance_realtime(now, out);
+        self.status_if_due(now, out);
+    }
+
+    fn boot(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {
+        if self.boot.is_none() {
+            self.boot = Some(now);
+            self.state = EcuStatusState::Ready;
+            self.send_status(out);
+            self.next_status_s = STATUS_PERIOD_S;
+        }
+    }
+
+    /// Seconds on the status schedule: physics time in lockstep, bus time
+    /// since boot in realtime.
+    fn status_clock(&self, now: Timestamp) -> f64 {
+        match self.mode {
+            ClockMode::Lockstep => self.world.time(),
+            ClockMode::Realtime => {
+                let b = self.boot.unwrap_or(now);
+                now.0.saturating_sub(b.0) as f64 * 1e-9
+            }
+        }
+    }
+
+    fn status_if_due(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {
+        let t = self.status_clock(now);
+        if t + 1e-9 >= self.next_status_s {
+            self.send_status(out);
+            // Catch up without a burst after a long gap.
+            while self.next_status_s <= t + 1e-9 {
+                self.next_status_s += STATUS_PERIOD_S;
+            }
+        }
+    }
+
+    fn advance_realtime(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {
+        if let Some((_, t0)) = self.epoch {
+            let secs = now.0.saturating_sub(t0.0) as f64 * 1e-9;
+            let target = (secs / self.world.dt()).floor() as u64;
+            self.advance_to_step(target, out);
+        }
+    }
+
+    /// Step the physics to `target`, holding the torque, with the watchdog
+    /// firing exactly at its deadline.
+    fn advance_to_step(&mut self, target: u64, out: &mut impl FnMut(Frame)) {
+        loop {
+            let now = self.world.steps();
+            if self.state == EcuStatusState::Enabled {
+                let deadline = self.last_valid_step + self.watchdog_steps;
+                if now >= deadline {
+                    self.enter_fault(EcuStatusFaultCode::CommandTimeout, out);
+                    self.counters.command_timeouts += 1;
+                    continue;
+                }
+                if now >= target {
+                    break;
+                }
+                let tau = self.tau_cmd;
+                self.world.advance_to_step(target.min(deadline), &tau);
+            } else {
+                if now < target {
+                    self.world.advance_to_step(target, &Vec2::zeros());
+                }
+                break;
+            }
+        }
+    }
+
+    fn on_sync(&mut self, k: u64, t: Timestamp, out: &mut impl FnMut(Frame)) {
+        let (k0, _) = *self.epoch.get_or_insert((k, t));
+        if k < k0 || self.cycle.is_some_and(|c| k <= c) {
+            // A Sync from the past or a repeat: there is no going back.
+            return;
+        }
+        if self.mode == ClockMode::Lockstep {
+            self.advance_to_step((k - k0) * self.steps_per_period, out);
+        }
+        self.cycle = Some(k);
+        self.accepted_this_cycle = false;
+        self.send_samples(k, out);
+    }
+
+    fn send_samples(&mut self, k: u64, out: &mut impl FnMut(Frame)) {
+        let q = self.world.encoder_position();
+        let qd = self.world.encoder_velocity();
+        let force = self.world.sample_force();
+        let psd = self.world.sample_psd();
+        let frames = [
+            JointState::new(fit(q[0], &JointState::Q1), fit(q[1], &JointState::Q2)).map(|m| m.sealed(k).to_frame()),
+            JointVelocity::new(fit(qd[0], &JointVelocity::QD1), fit(qd[1], &JointVelocity::QD2))
+                .map(|m| m.sealed(k).to_frame()),
+            ForceSensor::new(
+                if force.saturated {
+                    ForceSensorStatus::Saturated
+                } else {
+                    ForceSensorStatus::Ok
+                },
+                fit(force.f[0], &ForceSensor::FX),
+                fit(force.f[1], &ForceSensor::FY),
+            )
+            .map(|m| m.sealed(k).to_frame()),
+            PsdCamera::new(
+                if psd.seen {
+                    PsdCameraSpotValid::Seen
+                } else {
+                    PsdCameraSpotValid::NotSeen
+                },
+                fit(psd.x[0], &PsdCamera::X1),
+                fit(psd.x[1], &PsdCamera::X2),
+                fit(psd.intensity, &PsdCamera::INTENSITY),
+            )
+            .map(|m| m.sealed(k).to_frame()),
+        ];
+        for f in frames {
+            match f {
+                Ok(f) => out(f),
+                Err(_) => {
+                    self.counters.encode_errors += 1;
+                    self.enter_fault(EcuStatusFaultCode::Internal, out);
+                }
+            }
+        }
+    }
+
+    fn on_torque(&mut self, c: &TorqueCmd) {
+        if !c.crc_ok() {
+            self.counters.rejected_crc += 1;
+            return;
+        }
+        let Some(k) = self.cycle else {
+            // No cycle yet: nothing this command can answer.
+            self.counters.rejected_counter += 1;
+            return;
+        };
+        if c.alive_counter_raw() != k % 16 || self.accepted_this_cycle {
+            self.counters.rejected_counter += 1;
+            return;
+        }
+        let on = c.enable() == TorqueCmdEnable::On;
+        let enabled = self.state == EcuStatusState::Enabled;
+        if on && !enabled {
+            self.counters.rejected_state += 1;
+            return;
+        }
+        let tau = Vec2::new(c.tau1(), c.tau2());
+        if on && (tau[0].abs() > self.limit[0] || tau[1].abs() > self.limit[1]) {
+            self.counters.rejected_limit += 1;
+            return;
+        }
+        self.accepted_this_cycle = true;
+        if enabled {
+            self.tau_cmd = if on { tau } else { Vec2::zeros() };
+            self.last_valid_step = self.world.steps();
+        }
+    }
+
+    fn on_command(&mut self, c: &ControllerCmd, out: &mut impl FnMut(Frame)) {
+        let seq = c.sequence_raw();
+        if self.last_sequence == Some(seq) {
+            return;
+        }
+        self.last_sequence = Some(seq);
+        let before = (self.state, self.fault);
+        match (c.command(), self.state) {
+            (ControllerCmdCommand::Enable, EcuStatusState::Ready) => {
+                self.state = EcuStatusState::Enabled;
+                self.tau_cmd = Vec2::zeros();
+                self.last_valid_step = self.world.steps();
+            }
+            (ControllerCmdCommand::Disable, EcuStatusState::Enabled) => {
+                self.state = EcuStatusState::Ready;
+                self.tau_cmd = Vec2::zeros();
+            }
+            (ControllerCmdCommand::ResetFaults, EcuStatusState::Fault | EcuStatusState::Estop) => {
+                self.state = EcuStatusState::Ready;
+                self.fault = EcuStatusFaultCode::None;
+            }
+            (ControllerCmdCommand::EmergencyStop, _) => {
+                self.state = EcuStatusState::Estop;
+                self.fault = EcuStatusFaultCode::EmergencyStop;
+                self.tau_cmd = Vec2::zeros();
+            }
+            _ => {}
+        }
+        if (self.state, self.fault) != before {
+            self.send_status(out);
+        }
+    }
+
+    fn enter_fault(&mut self, code: EcuStatusFaultCode, out: &mut impl FnMut(Frame)) {
+        self.tau_cmd = Vec2::zeros();
+        if self.state != EcuStatusState::Estop {
+            self.state = EcuStatusState::Fault;
+            self.fault = code;
+        }
+        self.send_status(out);
+    }
+
+    fn send_status(&mut self, out: &mut impl FnMut(Frame)) {
+        let sat = |n: u32| f64::from(n.min(255));
+        let c = &self.counters;
+        let active = if self.state == EcuStatusState::Enabled && self.tau_cmd != Vec2::zeros() {
+            EcuStatusTorqueActive::On
+        } else {
+            EcuStatusTorqueActive::Off
+        };
+        match EcuStatus::new(
+            self.state,
+            self.fault,
+            sat(c.rejected_crc),
+            sat(c.rejected_counter),
+            sat(c.rejected_limit),
+            sat(c.rejected_state),
+            sat(c.command_timeouts),
+            active,
+            f64::from(self.status_counter),
+        ) {
+            Ok(m) => out(m.to_frame()),
+            Err(_) => self.counters.encode_errors += 1,
+        }
+        self.status_counter = self.status_counter.wrapping_add(1);
+    }
+}
+
+/// Clamp a physical value into a signal's DBC range, so that a reading at
+/// the edge of a sensor's range still encodes (NaN stays NaN and fails).
+fn fit(v: f64, spec: &SignalSpec) -> f64 {
+    v.clamp(spec.min, spec.max)
+}

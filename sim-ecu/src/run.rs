@@ -1,0 +1,132 @@
+//! The thin I/O shell around [`SimEcu`]: receive, handle, send, until stopped
+//! or the experiment is over.
+//!
+//! Lockstep: the loop blocks on the bus (waking every few milliseconds to
+//! look at the stop flag) and the physics moves only with Sync frames.
+//! Realtime: the loop wakes at least every millisecond and lets the physics
+//! follow the bus clock between frames ([`SimEcu::poll`]).
+//!
+//! Once the experiment's duration has passed since the first Sync, the loop
+//! keeps answering for a grace period of wall time (so the controller's last
+//! cycles are answered) and then returns.
+
+use crate::ecu::{ClockMode, SimEcu};
+use srx_driver::bus::{Bus, BusError};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// How [`run`] ends.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunOptions {
+    /// Return this long (wall time) after the experiment's duration has passed.
+    pub grace: Duration,
+    /// Return at the end of the experiment at all (false: only when stopped).
+    pub exit_at_end: bool,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            grace: Duration::from_millis(500),
+            exit_at_end: true,
+        }
+    }
+}
+
+/// What a run did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RunSummary {
+    /// Frames received.
+    pub frames_in: u64,
+    /// Frames sent.
+    pub frames_out: u64,
+    /// Sends that failed with a passing condition (transmit buffer full) and were dropped.
+    pub send_drops: u64,
+    /// Receive errors that were reported and survived (error frames, error-passive).
+    pub bus_warnings: u64,
+    /// Experiment time reached [s].
+    pub sim_time_s: f64,
+    /// Whether the run ended because the experiment was over (not stopped).
+    pub completed: bool,
+}
+
+/// Errors that a running ECU lives through (it logs them and goes on).
+fn passing(e: &BusError) -> bool {
+    matches!(
+        e,
+        BusError::TxBufferFull { .. }
+            | BusError::ErrorPassive { .. }
+            | BusError::Restarted { .. }
+            | BusError::ErrorFrame { .. }
+    )
+}
+
+/// Serve `ecu` on `bus` until `stop` is set or the experiment is over.
+/// Returns the first bus error that is not passing (the bus is gone).
+pub fn run(bus: &mut dyn Bus, ecu: &mut SimEcu, opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, BusError> {
+    let mut summary = RunSummary::default();
+    let wait = match ecu.mode() {
+        ClockMode::Lockstep => Duration::from_millis(20),
+        ClockMode::Realtime => Duration::from_millis(1),
+    };
+    let mut end_at: Option<Instant> = None;
+    let mut fatal: Option<BusError> = None;
+    let mut warned_drop = false;
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        if end_at.is_some_and(|d| Instant::now() >= d) {
+            summary.completed = true;
+            break;
+        }
+        let received = match bus.recv(wait) {
+            Ok(r) => r,
+            Err(e) if passing(&e) => {
+                summary.bus_warnings += 1;
+                tracing::warn!("{}: {e}", bus.name());
+                None
+            }
+            Err(e) => return Err(e),
+        };
+        let now = bus.now();
+        {
+            let mut send = |f: srx_driver::frame::Frame| {
+                if fatal.is_some() {
+                    return;
+                }
+                match bus.send(&f) {
+                    Ok(()) => summary.frames_out += 1,
+                    Err(e) if passing(&e) => {
+                        summary.send_drops += 1;
+                        if !warned_drop {
+                            tracing::warn!("dropping frames: {e}");
+                            warned_drop = true;
+                        }
+                    }
+                    Err(e) => fatal = Some(e),
+                }
+            };
+            if let Some(tf) = received {
+                summary.frames_in += 1;
+                ecu.handle(&tf, &mut send);
+            }
+            if ecu.mode() == ClockMode::Realtime {
+                ecu.poll(now, &mut send);
+            }
+        }
+        if let Some(e) = fatal.take() {
+            return Err(e);
+        }
+        if opts.exit_at_end && end_at.is_none() && ecu.finished() {
+            tracing::info!(
+                "experiment over at t = {:.3} s; answering for {:?} more",
+                ecu.world().time(),
+                opts.grace
+            );
+            end_at = Some(Instant::now() + opts.grace);
+        }
+    }
+    summary.sim_time_s = ecu.world().time();
+    Ok(summary)
+}
