@@ -104,7 +104,7 @@ pub struct Truth {
     pub x_i: Vec2,
     /// Whether the end effector is inside the camera's field of view.
     pub in_view: bool,
-    /// Motor torque applied (after saturation) [N m].
+    /// Motor torque the amplifiers apply from now on (after saturation) [N m].
     pub tau_applied: Vec2,
     /// The person's force on the end effector [N].
     pub f_person: Vec2,
@@ -221,7 +221,7 @@ impl SimEcu {
             rd: w.rd,
             x_i: w.x_i,
             in_view: w.in_view,
-            tau_applied: w.tau_applied,
+            tau_applied: self.world.plant().saturate(&self.output()),
             f_person: w.f_person,
             tau_person: w.tau_person,
             disturbance: w.disturbance,
@@ -230,6 +230,15 @@ impl SimEcu {
             fault: self.fault,
             cycle: self.cycle,
             counters: self.counters,
+        }
+    }
+
+    /// The torque the ECU commands the amplifiers now (before their saturation).
+    fn output(&self) -> Vec2 {
+        if self.state == EcuStatusState::Enabled {
+            self.tau_cmd
+        } else {
+            Vec2::zeros()
         }
     }
 
@@ -316,8 +325,8 @@ impl SimEcu {
             if self.state == EcuStatusState::Enabled {
                 let deadline = self.last_valid_step + self.watchdog_steps;
                 if now >= deadline {
-                    self.enter_fault(EcuStatusFaultCode::CommandTimeout, out);
                     self.counters.command_timeouts += 1;
+                    self.enter_fault(EcuStatusFaultCode::CommandTimeout, out);
                     continue;
                 }
                 if now >= target {
@@ -467,7 +476,7 @@ impl SimEcu {
     fn send_status(&mut self, out: &mut impl FnMut(Frame)) {
         let sat = |n: u32| f64::from(n.min(255));
         let c = &self.counters;
-        let active = if self.state == EcuStatusState::Enabled && self.tau_cmd != Vec2::zeros() {
+        let active = if self.output() != Vec2::zeros() {
             EcuStatusTorqueActive::On
         } else {
             EcuStatusTorqueActive::Off
