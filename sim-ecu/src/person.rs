@@ -35,7 +35,7 @@
 //! Decisions (in view? close to the goal?) are taken on the delayed perception too.
 
 use crate::config::{CameraConfig, PersonConfig, PersonTask};
-use crate::plant::v2;
+use crate::plant::{flush_tiny, v2};
 use crate::sensors::View;
 use srx_driver::model::Vec2;
 
@@ -195,7 +195,7 @@ impl Person {
         } else {
             Vec2::zeros()
         };
-        self.muscle += (command - self.muscle) * self.alpha;
+        self.muscle = (self.muscle + (command - self.muscle) * self.alpha).map(flush_tiny);
         self.force = if hand_on {
             limit(self.muscle - v * self.d_tissue, self.f_max)
         } else {

@@ -40,6 +40,7 @@ pub struct Plant {
     q: Vec2,
     qd: Vec2,
     steps: u64,
+    trig: TrigCache,
 }
 
 impl Plant {
@@ -62,6 +63,7 @@ impl Plant {
             q: v2(cfg.q0_rad),
             qd: v2(cfg.qd0_rad_s),
             steps: 0,
+            trig: TrigCache::default(),
         }
     }
 
@@ -128,8 +130,8 @@ impl Plant {
     #[inline]
     pub fn disturbance(&self, qd: &Vec2) -> Vec2 {
         Vec2::new(
-            self.viscous[0] * qd[0] + self.coulomb[0] * (qd[0] * self.inv_vs).tanh() + self.bias[0],
-            self.viscous[1] * qd[1] + self.coulomb[1] * (qd[1] * self.inv_vs).tanh() + self.bias[1],
+            self.viscous[0] * qd[0] + self.coulomb[0] * smooth_sign(qd[0] * self.inv_vs) + self.bias[0],
+            self.viscous[1] * qd[1] + self.coulomb[1] * smooth_sign(qd[1] * self.inv_vs) + self.bias[1],
         )
     }
 
@@ -158,8 +160,14 @@ impl Plant {
     /// in closed form. [`Plant::acceleration_reference`] computes the same
     /// through [`model::forward_dynamics`]; a test holds them equal.
     pub fn acceleration(&self, q: &Vec2, qd: &Vec2, tau_in: &Vec2) -> Vec2 {
-        let th = &self.theta;
         let (s2, c2) = q[1].sin_cos();
+        self.acceleration_sc(q, qd, tau_in, s2, c2)
+    }
+
+    /// [`Plant::acceleration`] with sin q2 and cos q2 given.
+    #[inline]
+    fn acceleration_sc(&self, q: &Vec2, qd: &Vec2, tau_in: &Vec2, s2: f64, c2: f64) -> Vec2 {
+        let th = &self.theta;
         let m11 = th[0] + 2.0 * th[1] * c2;
         let m12 = th[2] + th[1] * c2;
         let m22 = th[2];
@@ -190,7 +198,16 @@ impl Plant {
     /// One RK4 step with the commanded torque `tau_cmd` (saturated here) and the
     /// person's force `f_e` [N] held over the step.
     pub fn step(&mut self, tau_cmd: &Vec2, f_e: &Vec2) {
-        let tau_in = self.saturate(tau_cmd) + self.person_torque(f_e);
+        let mut tau_in = self.saturate(tau_cmd);
+        if *f_e != Vec2::zeros() {
+            // J_r(q)^T f_e with the cached sines (same values as kin.jacobian to rounding).
+            let (s1, c1) = self.trig.get(0, self.q[0]);
+            let (s12, c12) = self.trig.get(2, self.q[0] + self.q[1]);
+            let (l1, l2) = (self.kin.l1, self.kin.l2);
+            let (j11, j12) = (-l1 * s1 - l2 * s12, -l2 * s12);
+            let (j21, j22) = (l1 * c1 + l2 * c12, l2 * c12);
+            tau_in += Vec2::new(j11 * f_e[0] + j21 * f_e[1], j12 * f_e[0] + j22 * f_e[1]);
+        }
         self.step_joint_torque(&tau_in);
     }
 
@@ -198,15 +215,24 @@ impl Plant {
     pub fn step_joint_torque(&mut self, tau_in: &Vec2) {
         let h = self.dt;
         let (q, qd) = (self.q, self.qd);
-        let a1 = self.acceleration(&q, &qd, tau_in);
+        // sin and cos of q2 once per step; the stages are a small angle away
+        // and get theirs by rotation (exact to rounding, see `rotate`).
+        let (s, c) = self.trig.get(1, q[1]);
+        let a1 = self.acceleration_sc(&q, &qd, tau_in, s, c);
         let (q2, qd2) = (q + qd * (0.5 * h), qd + a1 * (0.5 * h));
-        let a2 = self.acceleration(&q2, &qd2, tau_in);
+        let (s2, c2) = rotate(s, c, q2[1] - q[1]);
+        let a2 = self.acceleration_sc(&q2, &qd2, tau_in, s2, c2);
         let (q3, qd3) = (q + qd2 * (0.5 * h), qd + a2 * (0.5 * h));
-        let a3 = self.acceleration(&q3, &qd3, tau_in);
+        let (s3, c3) = rotate(s, c, q3[1] - q[1]);
+        let a3 = self.acceleration_sc(&q3, &qd3, tau_in, s3, c3);
         let (q4, qd4) = (q + qd3 * h, qd + a3 * h);
-        let a4 = self.acceleration(&q4, &qd4, tau_in);
+        let (s4, c4) = rotate(s, c, q4[1] - q[1]);
+        let a4 = self.acceleration_sc(&q4, &qd4, tau_in, s4, c4);
         self.q = q + (qd + (qd2 + qd3) * 2.0 + qd4) * (h / 6.0);
-        self.qd = qd + (a1 + (a2 + a3) * 2.0 + a4) * (h / 6.0);
+        let qd_new = qd + (a1 + (a2 + a3) * 2.0 + a4) * (h / 6.0);
+        // A velocity decaying at rest would reach subnormal numbers, which cost
+        // a hundred times more per operation; below 1e-100 rad/s it is zero.
+        self.qd = qd_new.map(flush_tiny);
         self.steps += 1;
     }
 
@@ -232,6 +258,114 @@ impl Plant {
     }
 }
 
+/// Values below this magnitude are flushed to zero (see [`flush_tiny`]).
+pub const TINY: f64 = 1e-100;
+
+/// `x`, or zero if |x| < [`TINY`]: keeps decaying states (velocities at rest,
+/// filters after their input stopped) out of the slow subnormal range.
+#[inline]
+pub fn flush_tiny(x: f64) -> f64 {
+    if x.abs() < TINY { 0.0 } else { x }
+}
+
+/// sin and cos of three angles (q1, q2, q1 + q2), each kept from the last
+/// exact `sin_cos` and carried to nearby angles by [`rotate`]: the per-step
+/// trigonometry of the plant without a libm call per step.
+#[derive(Clone, Debug, Default)]
+struct TrigCache {
+    at: [f64; 3],
+    sc: [(f64, f64); 3],
+    valid: [bool; 3],
+}
+
+impl TrigCache {
+    #[inline]
+    fn get(&mut self, i: usize, x: f64) -> (f64, f64) {
+        let d = x - self.at[i];
+        if self.valid[i] && d.abs() < ROTATE_MAX {
+            let (s, c) = self.sc[i];
+            return rotate(s, c, d);
+        }
+        let sc = x.sin_cos();
+        self.at[i] = x;
+        self.sc[i] = sc;
+        self.valid[i] = true;
+        sc
+    }
+}
+
+/// Largest angle step [`rotate`] takes by its series.
+const ROTATE_MAX: f64 = 1e-2;
+
+/// tanh(x), the smoothed sign of the Coulomb term, as e / (e + 2) with
+/// e = expm1(2x): within a few ulp of libm's tanh at a seventh of its cost
+/// (this is the hot path at rest). For |x| > 19.1 tanh is exactly +/-1 in f64
+/// (1 - tanh x < 2e-17 is below half an ulp of 1).
+#[inline]
+pub fn smooth_sign(x: f64) -> f64 {
+    if x > 19.1 {
+        1.0
+    } else if x < -19.1 {
+        -1.0
+    } else {
+        let e = (2.0 * x).exp_m1();
+        e / (e + 2.0)
+    }
+}
+
+/// (sin, cos) of a + d from (sin a, cos a) = (s, c). For |d| < 1e-2 the
+/// Taylor series of sin d and cos d, to as many terms as |d| needs, are exact
+/// in f64 (the first term left out is below 1e-18); otherwise sin_cos is called.
+#[inline]
+fn rotate(s: f64, c: f64, d: f64) -> (f64, f64) {
+    let a = d.abs();
+    let (sd, cd) = if a < 1e-3 {
+        // The usual case (a stage is a fraction of a step away): next terms below 1e-20.
+        let d2 = d * d;
+        (d * (1.0 - d2 * (1.0 / 6.0)), 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0)))
+    } else if a < ROTATE_MAX {
+        let d2 = d * d;
+        (
+            d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0))),
+            1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0))),
+        )
+    } else {
+        d.sin_cos()
+    };
+    (s * cd + c * sd, c * cd - s * sd)
+}
+
 pub(crate) fn v2(a: [f64; 2]) -> Vec2 {
     Vec2::new(a[0], a[1])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotation_matches_sin_cos() {
+        for i in 0..1000 {
+            let a = i as f64 * 0.0137 - 7.0;
+            let (s, c) = a.sin_cos();
+            for d in [0.0, 1e-6, -3e-4, 9.9e-3, -9.9e-3, 0.02, -0.5] {
+                let (s2, c2) = rotate(s, c, d);
+                let (se, ce) = (a + d).sin_cos();
+                // a + d itself rounds by up to an ulp of 7 (9e-16).
+                assert!((s2 - se).abs() < 2e-15 && (c2 - ce).abs() < 2e-15, "{a} {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn smooth_sign_is_tanh() {
+        for i in -4000..4000 {
+            let x = i as f64 * 0.01 + 1e-7;
+            let (a, b) = (smooth_sign(x), x.tanh());
+            assert!((a - b).abs() <= 4.0 * f64::EPSILON * b.abs(), "{x}: {a} vs {b}");
+        }
+        assert_eq!(smooth_sign(0.0), 0.0);
+        assert_eq!(smooth_sign(25.0), 1.0);
+        assert_eq!(smooth_sign(-25.0), -1.0);
+    }
 }

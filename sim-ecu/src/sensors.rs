@@ -14,7 +14,7 @@
 //! not change another's.
 
 use crate::config::{CameraConfig, SensorConfig};
-use crate::plant::v2;
+use crate::plant::{flush_tiny, v2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use srx_driver::model::{Camera, Vec2};
@@ -82,7 +82,7 @@ impl Encoders {
     pub fn update(&mut self, q: &Vec2) {
         let now = self.quantised(q);
         let raw = (now - self.last) * self.inv_dt;
-        self.vel += (raw - self.vel) * self.alpha;
+        self.vel = (self.vel + (raw - self.vel) * self.alpha).map(flush_tiny);
         self.last = now;
     }
 
