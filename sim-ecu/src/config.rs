@@ -227,6 +227,11 @@ pub struct PersonConfig {
     pub engage_radius_m: f64,
     /// GuideToTarget: the true target the person guides to (the robot does not know it) [m].
     pub target_m: [f64; 2],
+    /// GuideToTarget: the person also takes over when the arm has come to rest
+    /// (below 1 cm/s for 0.3 s) within this distance of `robot_goal_m` [m]:
+    /// a robot whose region error vanishes at the circle may stop just short
+    /// of it. 0 turns this off.
+    pub engage_at_rest_within_m: f64,
 }
 
 impl Default for PersonConfig {
@@ -246,6 +251,7 @@ impl Default for PersonConfig {
             robot_goal_m: [-0.4, 0.2],
             engage_radius_m: 0.1,
             target_m: [-0.43, 0.18],
+            engage_at_rest_within_m: 0.15,
         }
     }
 }
@@ -405,6 +411,7 @@ impl SimConfig {
         finite_pair(file, "person.robot_goal_m", h.robot_goal_m)?;
         positive(file, "person.engage_radius_m", h.engage_radius_m)?;
         finite_pair(file, "person.target_m", h.target_m)?;
+        non_negative(file, "person.engage_at_rest_within_m", h.engage_at_rest_within_m)?;
         let reach = a.l1 + a.l2;
         for (key, pt) in [
             ("person.intended_point_m", h.intended_point_m),

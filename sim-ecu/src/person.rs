@@ -29,7 +29,8 @@
 //!   for good.
 //! - `GuideToTarget` (experiment 2, robot first): hands off while the robot
 //!   drives; once the end effector is within `engage_radius_m` of the robot's
-//!   goal `robot_goal_m`, guide it to `target_m` and hold it there.
+//!   goal `robot_goal_m` (or has come to rest within
+//!   `engage_at_rest_within_m` of it), guide it to `target_m` and hold it there.
 //! - `None`: hands off.
 //!
 //! Decisions (in view? close to the goal?) are taken on the delayed perception too.
@@ -38,6 +39,11 @@ use crate::config::{CameraConfig, PersonConfig, PersonTask};
 use crate::plant::{flush_tiny, v2};
 use crate::sensors::View;
 use srx_driver::model::Vec2;
+
+/// Below this speed the person sees the arm as at rest [m/s].
+const REST_SPEED: f64 = 0.01;
+/// How long the arm must rest near the goal before the person takes over [s].
+const REST_TIME: f64 = 0.3;
 
 /// What the person is doing.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -69,6 +75,8 @@ pub struct Person {
     engage_radius: f64,
     target: Vec2,
     release_after: f64,
+    rest_radius: f64,
+    at_rest_for: f64,
     speed: f64,
     virtual_point: Vec2,
     /// Delay line of (position, velocity), oldest at `head`.
@@ -106,6 +114,8 @@ impl Person {
             engage_radius: cfg.engage_radius_m,
             target: v2(cfg.target_m),
             release_after: cfg.release_after_s,
+            rest_radius: cfg.engage_at_rest_within_m,
+            at_rest_for: 0.0,
             speed: cfg.approach_speed_m_s,
             virtual_point: *r0,
             delay: vec![(*r0, Vec2::zeros()); n],
@@ -165,9 +175,17 @@ impl Person {
                     self.muscle = self.force;
                 }
             }
-            (PersonTask::GuideToTarget, PersonPhase::Waiting) if (r_seen - self.goal).norm() <= self.engage_radius => {
-                self.phase = PersonPhase::Guiding;
-                self.virtual_point = r_seen;
+            (PersonTask::GuideToTarget, PersonPhase::Waiting) => {
+                let dist = (r_seen - self.goal).norm();
+                if dist <= self.rest_radius && v_seen.norm() < REST_SPEED {
+                    self.at_rest_for += self.dt;
+                } else {
+                    self.at_rest_for = 0.0;
+                }
+                if dist <= self.engage_radius || self.at_rest_for >= REST_TIME {
+                    self.phase = PersonPhase::Guiding;
+                    self.virtual_point = r_seen;
+                }
             }
             _ => {}
         }

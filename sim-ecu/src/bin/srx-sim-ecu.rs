@@ -12,6 +12,7 @@
 use clap::{Parser, ValueEnum};
 use srx_driver::bus::SystemClock;
 use srx_driver::bus::addr::BusAddr;
+use srx_driver::bus::mem::MemBus;
 use srx_sim_ecu::{ClockMode, RunOptions, SimConfig, SimEcu};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -77,7 +78,15 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
     }
     let cfg = SimConfig::load(&cli.experiment).map_err(|e| input(&e))?;
     let addr = BusAddr::parse(&cli.bus).map_err(|e| input(&e))?;
-    let mut bus = addr.open(Arc::new(SystemClock)).map_err(|e| input(&e))?;
+    let clock: Arc<dyn srx_driver::bus::Clock> = Arc::new(SystemClock);
+    // A mem: bus lives only inside this process; hold it open so the ECU waits
+    // for peers (none can come, but the process behaves as on an idle bus:
+    // useful to try the command line and the signal handling).
+    let _hold = match &addr {
+        BusAddr::Mem(name) => Some(MemBus::named(name, Arc::clone(&clock))),
+        BusAddr::SocketCan(_) => None,
+    };
+    let mut bus = addr.open(clock).map_err(|e| input(&e))?;
 
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
