@@ -55,14 +55,14 @@ pub struct PlantConfig {
     pub viscous_nms_per_rad: [f64; 2],
     /// Coulomb friction level per joint [N m], smoothed as c tanh(qd / v_s).
     pub coulomb_nm: [f64; 2],
-    /// Velocity scale v_s of the tanh smoothing of Coulomb friction [rad/s].
+    /// Velocity scale v_s of the tanh smoothing of Coulomb friction \[rad/s\].
     pub coulomb_smoothing_rad_s: f64,
     /// Constant disturbance torque per joint [N m] (cable carrier, a slight
     /// tilt): the steady part of d that the person learns to cancel.
     pub bias_torque_nm: [f64; 2],
-    /// Lower joint limits (where the end stops begin) [rad].
+    /// Lower joint limits (where the end stops begin) \[rad\].
     pub q_min_rad: [f64; 2],
-    /// Upper joint limits [rad].
+    /// Upper joint limits \[rad\].
     pub q_max_rad: [f64; 2],
     /// End-stop stiffness [N m/rad].
     pub stop_stiffness_nm_per_rad: f64,
@@ -75,12 +75,12 @@ pub struct PlantConfig {
     /// Periods without a valid command, while enabled, before the watchdog
     /// drops to zero torque with Fault CommandTimeout.
     pub watchdog_periods: u32,
-    /// Largest internal integration step [s]; the step used is the control
+    /// Largest internal integration step \[s\]; the step used is the control
     /// period divided into equal steps no longer than this. At most 1e-4.
     pub max_step_s: f64,
-    /// Joint angles at the start [rad].
+    /// Joint angles at the start \[rad\].
     pub q0_rad: [f64; 2],
-    /// Joint velocities at the start [rad/s].
+    /// Joint velocities at the start \[rad/s\].
     pub qd0_rad_s: [f64; 2],
 }
 
@@ -110,19 +110,19 @@ impl Default for PlantConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraConfig {
-    /// Scale k [V/m].
+    /// Scale k \[V/m\].
     pub k_v_per_m: f64,
-    /// Rotation phi of the image axes against the base axes [rad].
+    /// Rotation phi of the image axes against the base axes \[rad\].
     pub phi_rad: f64,
-    /// Image coordinates o of the base origin [V].
+    /// Image coordinates o of the base origin \[V\].
     pub offset_v: [f64; 2],
-    /// Image centre [V]: the field of view is centre +/- fov_half_v per axis.
+    /// Image centre \[V\]: the field of view is centre +/- fov_half_v per axis.
     pub centre_v: [f64; 2],
-    /// Half-width of the field of view on each image axis [V].
+    /// Half-width of the field of view on each image axis \[V\].
     pub fov_half_v: [f64; 2],
-    /// Measurement noise, rms per axis [V].
+    /// Measurement noise, rms per axis \[V\].
     pub noise_v: f64,
-    /// Reported spot intensity while seen [%].
+    /// Reported spot intensity while seen \[%\].
     pub intensity_pct: f64,
 }
 
@@ -155,16 +155,16 @@ impl CameraConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorConfig {
-    /// Encoder resolution [rad] (positions are reported quantised to this).
+    /// Encoder resolution \[rad\] (positions are reported quantised to this).
     pub encoder_resolution_rad: f64,
     /// Time constant of the first-order filter on the difference of quantised
-    /// positions that the ECU reports as joint velocity [s].
+    /// positions that the ECU reports as joint velocity \[s\].
     pub velocity_filter_s: f64,
-    /// Force sensor noise, rms per axis [N].
+    /// Force sensor noise, rms per axis \[N\].
     pub force_noise_n: f64,
-    /// Force sensor bias per axis [N].
+    /// Force sensor bias per axis \[N\].
     pub force_bias_n: [f64; 2],
-    /// Force sensor range per axis [N]: beyond it the reading clips and the
+    /// Force sensor range per axis \[N\]: beyond it the reading clips and the
     /// status is Saturated.
     pub force_range_n: f64,
 }
@@ -201,34 +201,34 @@ pub enum PersonTask {
 pub struct PersonConfig {
     /// What the person does.
     pub task: PersonTask,
-    /// Stiffness of the pull toward the intended point [N/m].
+    /// Stiffness of the pull toward the intended point \[N/m\].
     pub stiffness_n_per_m: f64,
     /// Damping on the perceived velocity [N s/m].
     pub damping_ns_per_m: f64,
     /// Damping of the arm's own tissue, not delayed, while the hand is on [N s/m].
     pub intrinsic_damping_ns_per_m: f64,
-    /// Largest force the person applies [N].
+    /// Largest force the person applies \[N\].
     pub force_max_n: f64,
-    /// Speed at which the point the person pulls toward travels to the intended point [m/s].
+    /// Speed at which the point the person pulls toward travels to the intended point \[m/s\].
     pub approach_speed_m_s: f64,
-    /// Reaction delay: the person acts on what the arm did this long ago [s].
+    /// Reaction delay: the person acts on what the arm did this long ago \[s\].
     pub reaction_delay_s: f64,
-    /// Time constant of the muscle low-pass [s].
+    /// Time constant of the muscle low-pass \[s\].
     pub muscle_time_s: f64,
     /// Gain of the integral (adaptive feed-forward) term [N/(m s)]; 0 disables it.
     pub integral_gain_n_per_m_s: f64,
-    /// PullIntoView: where the person pulls to [m] (base frame).
+    /// PullIntoView: where the person pulls to \[m\] (base frame).
     pub intended_point_m: [f64; 2],
-    /// PullIntoView: how long the spot must have been in view before letting go [s].
+    /// PullIntoView: how long the spot must have been in view before letting go \[s\].
     pub release_after_s: f64,
-    /// GuideToTarget: the robot's approximate goal r_d that the person watches [m].
+    /// GuideToTarget: the robot's approximate goal r_d that the person watches \[m\].
     pub robot_goal_m: [f64; 2],
-    /// GuideToTarget: the person takes over within this distance of `robot_goal_m` [m].
+    /// GuideToTarget: the person takes over within this distance of `robot_goal_m` \[m\].
     pub engage_radius_m: f64,
-    /// GuideToTarget: the true target the person guides to (the robot does not know it) [m].
+    /// GuideToTarget: the true target the person guides to (the robot does not know it) \[m\].
     pub target_m: [f64; 2],
     /// GuideToTarget: the person also takes over when the arm has come to rest
-    /// (below 1 cm/s for 0.3 s) within this distance of `robot_goal_m` [m]:
+    /// (below 1 cm/s for 0.3 s) within this distance of `robot_goal_m` \[m\]:
     /// a robot whose region error vanishes at the circle may stop just short
     /// of it. 0 turns this off.
     pub engage_at_rest_within_m: f64,
@@ -425,7 +425,7 @@ impl SimConfig {
         Ok(())
     }
 
-    /// The control period T [s].
+    /// The control period T \[s\].
     pub fn period_s(&self) -> f64 {
         self.experiment.period_s()
     }

@@ -3,7 +3,7 @@
 //! [`SimEcu::handle`] takes one received frame and emits the frames the ECU
 //! sends in answer through a callback; [`SimEcu::poll`] lets time pass
 //! without a frame (realtime clock only). No I/O, no allocation, no locks:
-//! the I/O shell is [`crate::run`].
+//! the I/O shell is [`crate::run()`].
 //!
 //! # The cycle
 //!
@@ -56,7 +56,7 @@ use srx_driver::messages::{
 };
 use srx_driver::model::Vec2;
 
-/// Period of the cyclic EcuStatus frame [s].
+/// Period of the cyclic EcuStatus frame \[s\].
 pub const STATUS_PERIOD_S: f64 = 0.1;
 
 /// How the ECU's physics keeps time.
@@ -90,23 +90,23 @@ pub struct Counters {
 /// The true state of the simulation and the ECU, for tests, plots and the demo.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Truth {
-    /// Experiment time, since the first Sync [s].
+    /// Experiment time, since the first Sync \[s\].
     pub t: f64,
-    /// Joint angles [rad].
+    /// Joint angles \[rad\].
     pub q: Vec2,
-    /// Joint velocities [rad/s].
+    /// Joint velocities \[rad/s\].
     pub qd: Vec2,
-    /// End-effector position [m].
+    /// End-effector position \[m\].
     pub r: Vec2,
-    /// End-effector velocity [m/s].
+    /// End-effector velocity \[m/s\].
     pub rd: Vec2,
-    /// True image position of the end effector [V] (also outside the view).
+    /// True image position of the end effector \[V\] (also outside the view).
     pub x_i: Vec2,
     /// Whether the end effector is inside the camera's field of view.
     pub in_view: bool,
     /// Motor torque the amplifiers apply from now on (after saturation) [N m].
     pub tau_applied: Vec2,
-    /// The person's force on the end effector [N].
+    /// The person's force on the end effector \[N\].
     pub f_person: Vec2,
     /// The person's joint torque J_r^T f_e [N m].
     pub tau_person: Vec2,
@@ -195,7 +195,7 @@ impl SimEcu {
         self.mode
     }
 
-    /// The control period T [s].
+    /// The control period T \[s\].
     pub fn period_s(&self) -> f64 {
         self.period_s
     }

@@ -40,9 +40,9 @@ use crate::plant::{flush_tiny, v2};
 use crate::sensors::View;
 use srx_driver::model::Vec2;
 
-/// Below this speed the person sees the arm as at rest [m/s].
+/// Below this speed the person sees the arm as at rest \[m/s\].
 const REST_SPEED: f64 = 0.01;
-/// How long the arm must rest near the goal before the person takes over [s].
+/// How long the arm must rest near the goal before the person takes over \[s\].
 const REST_TIME: f64 = 0.3;
 
 /// What the person is doing.
@@ -90,7 +90,7 @@ pub struct Person {
 }
 
 impl Person {
-    /// A person stepped every `dt` [s], the arm starting at rest at `r0` [m].
+    /// A person stepped every `dt` \[s\], the arm starting at rest at `r0` \[m\].
     /// Allocates the delay line once, here.
     pub fn new(cfg: &PersonConfig, camera: &CameraConfig, dt: f64, r0: &Vec2) -> Person {
         let n = (cfg.reaction_delay_s / dt).round().max(0.0) as usize + 1;
@@ -128,7 +128,7 @@ impl Person {
         }
     }
 
-    /// The person's step [s].
+    /// The person's step \[s\].
     pub fn dt(&self) -> f64 {
         self.dt
     }
@@ -138,22 +138,22 @@ impl Person {
         self.phase
     }
 
-    /// The force the person applies to the end effector now [N] (base frame).
+    /// The force the person applies to the end effector now \[N\] (base frame).
     pub fn force(&self) -> Vec2 {
         self.force
     }
 
-    /// The point the person pulls toward now [m] (moves toward the intended point).
+    /// The point the person pulls toward now \[m\] (moves toward the intended point).
     pub fn virtual_point(&self) -> Vec2 {
         self.virtual_point
     }
 
-    /// The integral (feed-forward) part of the person's intent [N].
+    /// The integral (feed-forward) part of the person's intent \[N\].
     pub fn feed_forward(&self) -> Vec2 {
         self.f_ff
     }
 
-    /// One step: the arm's end effector is at `r` [m] moving at `v` [m/s] now.
+    /// One step: the arm's end effector is at `r` \[m\] moving at `v` \[m/s\] now.
     /// Returns the force to apply until the next step.
     pub fn update(&mut self, r: &Vec2, v: &Vec2) -> Vec2 {
         // The delay line: read the oldest sample, overwrite it with the newest.

@@ -44,7 +44,7 @@ pub struct Plant {
 }
 
 impl Plant {
-    /// A plant from the `[plant]` section, integrating at step `dt` [s].
+    /// A plant from the `[plant]` section, integrating at step `dt` \[s\].
     /// The configuration is expected to be validated ([`crate::config::SimConfig::validate`]).
     pub fn new(cfg: &PlantConfig, dt: f64) -> Plant {
         Plant {
@@ -77,7 +77,7 @@ impl Plant {
         &self.kin
     }
 
-    /// The integration step [s].
+    /// The integration step \[s\].
     pub fn dt(&self) -> f64 {
         self.dt
     }
@@ -87,27 +87,27 @@ impl Plant {
         self.steps
     }
 
-    /// Time since the start [s] (steps times the step).
+    /// Time since the start \[s\] (steps times the step).
     pub fn time(&self) -> f64 {
         self.steps as f64 * self.dt
     }
 
-    /// Joint angles [rad].
+    /// Joint angles \[rad\].
     pub fn q(&self) -> Vec2 {
         self.q
     }
 
-    /// Joint velocities [rad/s].
+    /// Joint velocities \[rad/s\].
     pub fn qd(&self) -> Vec2 {
         self.qd
     }
 
-    /// End-effector position r(q) [m].
+    /// End-effector position r(q) \[m\].
     pub fn position(&self) -> Vec2 {
         self.kin.position(&self.q)
     }
 
-    /// End-effector velocity J_r(q) qd [m/s].
+    /// End-effector velocity J_r(q) qd \[m/s\].
     pub fn velocity(&self) -> Vec2 {
         self.kin.jacobian(&self.q) * self.qd
     }
@@ -196,7 +196,7 @@ impl Plant {
     }
 
     /// One RK4 step with the commanded torque `tau_cmd` (saturated here) and the
-    /// person's force `f_e` [N] held over the step.
+    /// person's force `f_e` \[N\] held over the step.
     pub fn step(&mut self, tau_cmd: &Vec2, f_e: &Vec2) {
         let mut tau_in = self.saturate(tau_cmd);
         if *f_e != Vec2::zeros() {
@@ -236,7 +236,7 @@ impl Plant {
         self.steps += 1;
     }
 
-    /// Kinetic energy 1/2 qd^T M qd plus the energy stored in the end-stop springs [J].
+    /// Kinetic energy 1/2 qd^T M qd plus the energy stored in the end-stop springs \[J\].
     pub fn energy(&self) -> f64 {
         let mut e = model::kinetic_energy(&self.theta, &self.q, &self.qd);
         for i in 0..2 {

@@ -44,7 +44,7 @@ pub struct RunSummary {
     pub send_drops: u64,
     /// Receive errors that were reported and survived (error frames, error-passive).
     pub bus_warnings: u64,
-    /// Experiment time reached [s].
+    /// Experiment time reached \[s\].
     pub sim_time_s: f64,
     /// Whether the run ended because the experiment was over (not stopped).
     pub completed: bool,

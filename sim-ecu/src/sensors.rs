@@ -65,7 +65,7 @@ pub struct Encoders {
 }
 
 impl Encoders {
-    /// Encoders read every internal step `dt` [s], starting at joint angles `q0`.
+    /// Encoders read every internal step `dt` \[s\], starting at joint angles `q0`.
     pub fn new(cfg: &SensorConfig, dt: f64, q0: &Vec2) -> Encoders {
         let res = cfg.encoder_resolution_rad;
         Encoders {
@@ -96,7 +96,7 @@ impl Encoders {
         self.last
     }
 
-    /// The velocity the ECU reports [rad/s].
+    /// The velocity the ECU reports \[rad/s\].
     pub fn velocity(&self) -> Vec2 {
         self.vel
     }
@@ -105,7 +105,7 @@ impl Encoders {
 /// One force-sensor reading.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ForceReading {
-    /// Force in the base frame [N], clipped to the range.
+    /// Force in the base frame \[N\], clipped to the range.
     pub f: Vec2,
     /// True when an axis clipped.
     pub saturated: bool,
@@ -131,7 +131,7 @@ impl ForceSensor {
         }
     }
 
-    /// Measure the true force `f` [N].
+    /// Measure the true force `f` \[N\].
     pub fn measure(&mut self, f: &Vec2) -> ForceReading {
         let mut out = Vec2::zeros();
         let mut saturated = false;
@@ -151,9 +151,9 @@ impl ForceSensor {
 pub struct PsdReading {
     /// True when the spot is inside the field of view.
     pub seen: bool,
-    /// Measured image position [V] (zero when not seen).
+    /// Measured image position \[V\] (zero when not seen).
     pub x: Vec2,
-    /// Spot intensity [%] (zero when not seen).
+    /// Spot intensity \[%\] (zero when not seen).
     pub intensity: f64,
 }
 
@@ -180,7 +180,7 @@ impl View {
         &self.camera
     }
 
-    /// The true (noise-free) image position of plane point `r` [V].
+    /// The true (noise-free) image position of plane point `r` \[V\].
     pub fn image(&self, r: &Vec2) -> Vec2 {
         self.camera.image(r)
     }
@@ -221,7 +221,7 @@ impl PsdCamera {
         &self.view
     }
 
-    /// Measure the spot of the end effector at plane point `r` [m]. Whether it is
+    /// Measure the spot of the end effector at plane point `r` \[m\]. Whether it is
     /// seen is decided on the true position; noise is added to what is reported.
     pub fn measure(&mut self, r: &Vec2) -> PsdReading {
         let x = self.view.image(r);

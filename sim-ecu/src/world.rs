@@ -12,7 +12,7 @@ use crate::plant::{Plant, v2};
 use crate::sensors::{Encoders, ForceReading, ForceSensor, Gaussian, PsdCamera, PsdReading};
 use srx_driver::model::Vec2;
 
-/// The person's step [s] (rounded to a whole number of internal steps).
+/// The person's step \[s\] (rounded to a whole number of internal steps).
 pub const PERSON_STEP_S: f64 = 1e-3;
 
 /// Noise stream numbers of the seeded RNG, one per sensor.
@@ -22,23 +22,23 @@ const STREAM_PSD: u64 = 2;
 /// The true state of the simulation, for tests, plots and the demo.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WorldTruth {
-    /// Time since the start of the experiment [s].
+    /// Time since the start of the experiment \[s\].
     pub t: f64,
-    /// Joint angles [rad].
+    /// Joint angles \[rad\].
     pub q: Vec2,
-    /// Joint velocities [rad/s].
+    /// Joint velocities \[rad/s\].
     pub qd: Vec2,
-    /// End-effector position [m].
+    /// End-effector position \[m\].
     pub r: Vec2,
-    /// End-effector velocity [m/s].
+    /// End-effector velocity \[m/s\].
     pub rd: Vec2,
-    /// True image position of the end effector [V] (also outside the field of view).
+    /// True image position of the end effector \[V\] (also outside the field of view).
     pub x_i: Vec2,
     /// Whether the end effector is inside the camera's field of view.
     pub in_view: bool,
     /// Motor torque applied (after saturation) [N m].
     pub tau_applied: Vec2,
-    /// The person's force on the end effector [N].
+    /// The person's force on the end effector \[N\].
     pub f_person: Vec2,
     /// The person's joint torque J_r^T f_e [N m].
     pub tau_person: Vec2,
@@ -95,7 +95,7 @@ impl World {
         &self.person
     }
 
-    /// The internal step [s].
+    /// The internal step \[s\].
     pub fn dt(&self) -> f64 {
         self.plant.dt()
     }
@@ -105,7 +105,7 @@ impl World {
         self.plant.steps()
     }
 
-    /// Time since the start [s].
+    /// Time since the start \[s\].
     pub fn time(&self) -> f64 {
         self.plant.time()
     }
@@ -128,12 +128,12 @@ impl World {
         }
     }
 
-    /// Joint angles as the encoders report them [rad].
+    /// Joint angles as the encoders report them \[rad\].
     pub fn encoder_position(&self) -> Vec2 {
         self.encoders.position()
     }
 
-    /// Joint velocities as the ECU reports them [rad/s].
+    /// Joint velocities as the ECU reports them \[rad/s\].
     pub fn encoder_velocity(&self) -> Vec2 {
         self.encoders.velocity()
     }
