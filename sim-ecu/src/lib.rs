@@ -1,3 +1,44 @@
 //! # srx-sim-ecu: the simulated SRX-4CH arm
 //!
-//! (being written: plant, sensors, person, ECU behaviour.)
+//! Stands in for the real arm on the bus: the controller cannot tell it from
+//! the SRX-4CH's ECU with its force sensor and PSD camera nodes.
+//!
+//! - [`config`]: the simulator's sections of the experiment file
+//!   (`[plant]`, `[camera]`, `[sensors]`, `[person]`), checked with key names.
+//! - [`plant`]: the two-joint dynamics with the "true" parameters, friction
+//!   and a steady disturbance the controller does not model, end stops,
+//!   torque saturation; RK4 at a fixed step.
+//! - [`sensors`]: quantised encoders and the ECU's velocity estimate, the
+//!   force sensor, the PSD camera with its field of view; seeded noise.
+//! - [`person`]: the person who pulls the arm into the camera's view
+//!   (experiment 1) or guides it to the true target (experiment 2).
+//! - [`world`]: plant, person and sensors stepped together.
+//! - [`ecu`]: the ECU on the bus as a pure state machine: [`SimEcu::handle`]
+//!   one frame, emit the answers; [`SimEcu::truth`] for tests and plots.
+//! - [`run`](mod@run): the I/O shell, [`run()`] on any [`Bus`](srx_driver::bus::Bus).
+//!
+//! ```no_run
+//! use srx_sim_ecu::{ClockMode, RunOptions, SimConfig, SimEcu};
+//! use srx_driver::bus::{addr::BusAddr, SystemClock};
+//! use std::sync::{Arc, atomic::AtomicBool};
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let cfg = SimConfig::load("experiments/visual-tracking.toml".as_ref())?;
+//! let mut ecu = SimEcu::new(&cfg, 42, ClockMode::Lockstep);
+//! let mut bus = BusAddr::parse("socketcan:vcan0")?.open(Arc::new(SystemClock))?;
+//! let stop = AtomicBool::new(false);
+//! let summary = srx_sim_ecu::run(&mut *bus, &mut ecu, &RunOptions::default(), &stop)?;
+//! # Ok(()) }
+//! ```
+
+pub mod config;
+pub mod ecu;
+pub mod person;
+pub mod plant;
+pub mod run;
+pub mod sensors;
+pub mod world;
+
+pub use config::SimConfig;
+pub use ecu::{ClockMode, Counters, SimEcu, Truth};
+pub use run::{RunOptions, RunSummary, run};
+pub use world::{World, WorldTruth};
