@@ -87,6 +87,8 @@ pub struct MessageDef {
     pub line: usize,
     /// Position in [`Database::messages`].
     pub index: usize,
+    /// Index of the multiplexer switch signal, if the message is multiplexed.
+    pub multiplexor: Option<usize>,
 }
 
 impl MessageDef {
@@ -212,9 +214,8 @@ impl<'db, 'd> Decoded<'db, 'd> {
         let data = self.data;
         let switch = self
             .message
-            .signals
-            .iter()
-            .find(|s| s.multiplex == Multiplex::Multiplexor)
+            .multiplexor
+            .and_then(|i| self.message.signals.get(i))
             .map(|s| s.spec.extract(data));
         self.message.signals.iter().enumerate().filter_map(move |(index, def)| {
             if let Multiplex::Multiplexed(v) = def.multiplex
@@ -623,6 +624,7 @@ fn message_def(text: &str, dbc: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<M
         size,
         transmitter: m.transmitter.clone(),
         cycle_time_ms,
+        multiplexor: signals.iter().position(|s| s.multiplex == Multiplex::Multiplexor),
         signals,
         comment: dbc.message_comment(m.id).map(str::to_string),
         line,

@@ -12,7 +12,7 @@
 use clap::{Parser, Subcommand, ValueEnum};
 use rand::{Rng, SeedableRng};
 use srx_driver::busload::{RateSource, Stuffing, bus_load};
-use srx_driver::dbc::{Database, FrameDecodeError, Lookup, MessageDef};
+use srx_driver::dbc::{Database, FrameDecodeError, Lookup, MessageDef, SignalDef, SignalValue};
 use srx_driver::frame::{Frame, FrameKind, Timestamp};
 use std::io::{self, BufRead, BufReader, BufWriter, Read, Write};
 use std::process::ExitCode;
@@ -135,18 +135,22 @@ fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool) -> Re
         Box::new(std::fs::File::open(log).map_err(|e| format!("{log}: cannot open the log: {e}"))?)
     };
     let reader = BufReader::with_capacity(1 << 20, input);
-    let stdout = io::stdout().lock();
-    let mut out = BufWriter::with_capacity(1 << 20, stdout);
+    let mut out = BufWriter::with_capacity(1 << 20, io::stdout().lock());
     let mut enc = Encoder::new(&db, format);
     let shown = if log == "-" { "<stdin>" } else { log };
     let r = (|| {
         if format == Format::Csv {
-            out.write_all(b"t,iface,id,name,signal,value,unit,label,data\n")
-                .map_err(|e| ReadError::Output(out_err(e)))?;
+            enc.out.extend_from_slice(b"t,iface,id,name,signal,value,unit,label,data\n");
         }
         let skipped = for_each_candump_record(reader, shown, lenient, |t, iface, frame| {
-            enc.record(&mut out, t, iface, frame)
+            enc.record(t, iface, frame);
+            if enc.out.len() >= CHUNK {
+                out.write_all(&enc.out)?;
+                enc.out.clear();
+            }
+            Ok(())
         })?;
+        out.write_all(&enc.out).map_err(|e| ReadError::Output(out_err(e)))?;
         out.flush().map_err(|e| ReadError::Output(out_err(e)))?;
         if skipped > 0 {
             eprintln!("srxcan: {shown}: skipped {skipped} lines that are not candump records");
@@ -160,12 +164,17 @@ fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool) -> Re
     }
 }
 
+/// Formatted records are collected up to this size, then handed to the
+/// `BufWriter` in one write.
+const CHUNK: usize = 64 * 1024;
+
 enum ReadError {
     Input(String),
     Output(String),
 }
 
-/// Reads `candump -L` records from `r` and hands each to `f`.
+/// Reads `candump -L` records from `r` and hands each to `f`, in constant
+/// memory (lines are parsed in place in the reader's buffer).
 ///
 /// This is the one place where the log is parsed: when the shared
 /// `srx_driver::log::candump::CandumpReader` (contract D) lands, its loop
@@ -178,42 +187,86 @@ fn for_each_candump_record<R: BufRead>(
     lenient: bool,
     mut f: impl FnMut(Timestamp, &str, &Frame) -> io::Result<()>,
 ) -> Result<u64, ReadError> {
-    let mut buf = Vec::with_capacity(256);
     let mut line_no = 0u64;
     let mut skipped = 0u64;
+    // A line that straddles two fills of the reader's buffer.
+    let mut carry: Vec<u8> = Vec::new();
+    let mut one = |line: &[u8], line_no: u64, skipped: &mut u64| -> Result<(), ReadError> {
+        match parse_candump_line(line) {
+            Ok(Some((t, iface, frame))) => f(t, iface, &frame).map_err(|e| ReadError::Output(out_err(e))),
+            Ok(None) => Ok(()),
+            Err(_) if lenient => {
+                *skipped += 1;
+                Ok(())
+            }
+            Err(why) => Err(ReadError::Input(format!(
+                "{name}:{line_no}: not a candump -L record ({why}); expected '(SECONDS.MICROS) IFACE ID#DATA', or use --lenient to skip such lines"
+            ))),
+        }
+    };
     loop {
-        buf.clear();
-        let n = r
-            .read_until(b'\n', &mut buf)
-            .map_err(|e| ReadError::Input(format!("{name}: reading line {}: {e}", line_no + 1)))?;
-        if n == 0 {
+        let buf = match r.fill_buf() {
+            Ok(b) => b,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(ReadError::Input(format!("{name}: reading line {}: {e}", line_no + 1))),
+        };
+        if buf.is_empty() {
+            if !carry.is_empty() {
+                line_no += 1;
+                one(&carry, line_no, &mut skipped)?;
+            }
             return Ok(skipped);
         }
-        line_no += 1;
-        match parse_candump_line(&buf) {
-            Ok(Some((t, iface, frame))) => f(t, iface, &frame).map_err(|e| ReadError::Output(out_err(e)))?,
-            Ok(None) => {}
-            Err(why) if lenient => {
-                let _ = why;
-                skipped += 1;
-            }
-            Err(why) => {
-                return Err(ReadError::Input(format!(
-                    "{name}:{line_no}: not a candump -L record ({why}); expected '(SECONDS.MICROS) IFACE ID#DATA', or use --lenient to skip such lines"
-                )));
+        let mut pos = 0;
+        if !carry.is_empty() {
+            match memchr::memchr(b'\n', buf) {
+                Some(p) => {
+                    carry.extend_from_slice(&buf[..=p]);
+                    line_no += 1;
+                    one(&carry, line_no, &mut skipped)?;
+                    carry.clear();
+                    pos = p + 1;
+                }
+                None => {
+                    carry.extend_from_slice(buf);
+                    let n = buf.len();
+                    r.consume(n);
+                    continue;
+                }
             }
         }
+        while let Some(p) = memchr::memchr(b'\n', &buf[pos..]) {
+            line_no += 1;
+            one(&buf[pos..pos + p + 1], line_no, &mut skipped)?;
+            pos += p + 1;
+        }
+        carry.extend_from_slice(&buf[pos..]);
+        let n = buf.len();
+        r.consume(n);
     }
 }
 
+/// Hex digit values; 0xFF for anything else.
+const HEX: [u8; 256] = {
+    let mut t = [0xFFu8; 256];
+    let mut i = 0;
+    while i < 10 {
+        t[b'0' as usize + i] = i as u8;
+        i += 1;
+    }
+    let mut i = 0;
+    while i < 6 {
+        t[b'a' as usize + i] = 10 + i as u8;
+        t[b'A' as usize + i] = 10 + i as u8;
+        i += 1;
+    }
+    t
+};
+
 #[inline]
 fn hex_val(c: u8) -> Option<u8> {
-    match c {
-        b'0'..=b'9' => Some(c - b'0'),
-        b'a'..=b'f' => Some(c - b'a' + 10),
-        b'A'..=b'F' => Some(c - b'A' + 10),
-        _ => None,
-    }
+    let v = HEX[c as usize];
+    (v != 0xFF).then_some(v)
 }
 
 /// Parses one `candump -L` line: `(1436509052.249713) vcan0 044#0102`,
@@ -225,16 +278,13 @@ fn parse_candump_line(line: &[u8]) -> Result<Option<(Timestamp, &str, Frame)>, &
         return Ok(None);
     }
     let rest = line.strip_prefix(b"(").ok_or("no '(' timestamp")?;
-    let close = rest
-        .iter()
-        .position(|&b| b == b')')
-        .ok_or("no ')' after the timestamp")?;
+    let close = rest.iter().position(|&b| b == b')').ok_or("no ')' after the timestamp")?;
     let (ts, rest) = (&rest[..close], &rest[close + 1..]);
     let (secs, frac) = match ts.iter().position(|&b| b == b'.') {
         Some(p) => (&ts[..p], &ts[p + 1..]),
         None => (ts, &b""[..]),
     };
-    if secs.is_empty() || frac.len() > 9 {
+    if secs.is_empty() || secs.len() > 19 || frac.len() > 9 {
         return Err("bad timestamp");
     }
     let mut s: u64 = 0;
@@ -242,10 +292,7 @@ fn parse_candump_line(line: &[u8]) -> Result<Option<(Timestamp, &str, Frame)>, &
         if !c.is_ascii_digit() {
             return Err("bad timestamp");
         }
-        s = s
-            .checked_mul(10)
-            .and_then(|s| s.checked_add((c - b'0') as u64))
-            .ok_or("bad timestamp")?;
+        s = s * 10 + (c - b'0') as u64;
     }
     let mut ns: u64 = 0;
     for &c in frac {
@@ -254,18 +301,10 @@ fn parse_candump_line(line: &[u8]) -> Result<Option<(Timestamp, &str, Frame)>, &
         }
         ns = ns * 10 + (c - b'0') as u64;
     }
-    for _ in frac.len()..9 {
-        ns *= 10;
-    }
-    let t = s
-        .checked_mul(1_000_000_000)
-        .and_then(|x| x.checked_add(ns))
-        .ok_or("bad timestamp")?;
+    ns *= POW10U[9 - frac.len()];
+    let t = s.checked_mul(1_000_000_000).and_then(|x| x.checked_add(ns)).ok_or("bad timestamp")?;
     let rest = rest.trim_ascii_start();
-    let sp = rest
-        .iter()
-        .position(|b| b.is_ascii_whitespace())
-        .ok_or("no frame after the interface")?;
+    let sp = rest.iter().position(|b| b.is_ascii_whitespace()).ok_or("no frame after the interface")?;
     let iface = std::str::from_utf8(&rest[..sp]).map_err(|_| "interface name is not UTF-8")?;
     // The frame is the third field; anything after it (python-can writes an
     // ` R` / ` T` direction flag) is ignored.
@@ -323,8 +362,11 @@ fn parse_hex_data(h: &[u8], out: &mut [u8; 64]) -> Result<usize, &'static str> {
         if i + 1 >= h.len() || n >= out.len() {
             return Err("bad data bytes");
         }
-        let hi = hex_val(h[i]).ok_or("bad data bytes")?;
-        let lo = hex_val(h[i + 1]).ok_or("bad data bytes")?;
+        let hi = HEX[h[i] as usize];
+        let lo = HEX[h[i + 1] as usize];
+        if (hi | lo) & 0xF0 != 0 {
+            return Err("bad data bytes");
+        }
         out[n] = (hi << 4) | lo;
         n += 1;
         i += 2;
@@ -332,27 +374,65 @@ fn parse_hex_data(h: &[u8], out: &mut [u8; 64]) -> Result<usize, &'static str> {
     Ok(n)
 }
 
+/// A signal's value printed from its raw integer with integer arithmetic:
+/// `raw * factor + offset` scaled by `10^decimals` is an exact integer.
+#[derive(Clone, Copy)]
+struct Exact {
+    factor: i64,
+    offset: i64,
+    decimals: u8,
+}
+
+impl Exact {
+    fn of(s: &SignalDef) -> Option<Exact> {
+        use srx_driver::codec::ValueType;
+        let d = s.decimals?;
+        if matches!(s.spec.value_type, ValueType::Float32 | ValueType::Float64)
+            || (s.spec.value_type == ValueType::Unsigned && s.spec.len >= 63)
+        {
+            return None;
+        }
+        let int = |x: f64| {
+            let y = x * POW10[d as usize];
+            let r = y.round();
+            ((y - r).abs() <= 1e-9 * r.abs().max(1.0) && r.abs() < 9.0e15).then_some(r as i64)
+        };
+        Some(Exact {
+            factor: int(s.spec.factor)?,
+            offset: int(s.spec.offset)?,
+            decimals: d,
+        })
+    }
+}
+
+/// Per-signal output pieces, built once.
+struct SigFmt {
+    /// `"Tau1": `
+    json_key: Vec<u8>,
+    exact: Option<Exact>,
+}
+
 /// Per-message output pieces, built once.
-struct MsgKeys {
+struct MsgFmt {
     /// `, "id": 68, "name": "TorqueCmd", "signals": {`
     json_head: Vec<u8>,
-    /// `"Tau1": ` per signal.
-    json_keys: Vec<Vec<u8>>,
+    signals: Vec<SigFmt>,
     /// Whether any signal has a value table.
     has_labels: bool,
 }
 
-/// Formats decoded frames; reuses one line buffer.
+/// Formats decoded frames into `out` (the caller drains it).
 struct Encoder<'db> {
     db: &'db Database,
     format: Format,
-    keys: Vec<MsgKeys>,
-    line: Vec<u8>,
+    msgs: Vec<MsgFmt>,
+    out: Vec<u8>,
+    labels: Vec<u8>,
 }
 
 impl<'db> Encoder<'db> {
     fn new(db: &'db Database, format: Format) -> Self {
-        let keys = db
+        let msgs = db
             .messages()
             .iter()
             .map(|m| {
@@ -365,19 +445,22 @@ impl<'db> Encoder<'db> {
                 json_head.extend_from_slice(b", \"name\": ");
                 push_json_str(&mut json_head, &m.name);
                 json_head.extend_from_slice(b", \"signals\": {");
-                let json_keys = m
+                let signals = m
                     .signals
                     .iter()
                     .map(|s| {
                         let mut k = Vec::new();
                         push_json_str(&mut k, &s.name);
                         k.extend_from_slice(b": ");
-                        k
+                        SigFmt {
+                            json_key: k,
+                            exact: Exact::of(s),
+                        }
                     })
                     .collect();
-                MsgKeys {
+                MsgFmt {
                     json_head,
-                    json_keys,
+                    signals,
                     has_labels: m.signals.iter().any(|s| !s.values.is_empty()),
                 }
             })
@@ -385,55 +468,55 @@ impl<'db> Encoder<'db> {
         Encoder {
             db,
             format,
-            keys,
-            line: Vec::with_capacity(1024),
+            msgs,
+            out: Vec::with_capacity(CHUNK + 4096),
+            labels: Vec::with_capacity(256),
         }
     }
 
-    fn record<W: Write>(&mut self, out: &mut W, t: Timestamp, iface: &str, frame: &Frame) -> io::Result<()> {
-        self.line.clear();
+    /// Appends one record to `out`.
+    #[inline]
+    fn record(&mut self, t: Timestamp, iface: &str, frame: &Frame) {
         let r = self.db.decode(frame);
         match self.format {
             Format::Jsonl => self.jsonl(t, iface, frame, r),
             Format::Csv => self.csv(t, iface, frame, r),
             Format::Text => self.text(t, iface, frame, r),
         }
-        out.write_all(&self.line)
     }
 
+    #[inline]
     fn jsonl(&mut self, t: Timestamp, iface: &str, frame: &Frame, r: Result<Lookup, FrameDecodeError>) {
-        let b = &mut self.line;
+        let b = &mut self.out;
         b.extend_from_slice(b"{\"t\": ");
         push_time(b, t);
         b.extend_from_slice(b", \"iface\": ");
         push_json_str(b, iface);
         match r {
             Ok(Lookup::Known(d)) => {
-                let k = &self.keys[d.message.index];
+                let k = &self.msgs[d.message.index];
                 b.extend_from_slice(&k.json_head);
-                let mut first = true;
+                let labels = &mut self.labels;
+                labels.clear();
                 for s in d.signals() {
-                    if !first {
+                    let f = &k.signals[s.index];
+                    if s.index > 0 {
                         b.extend_from_slice(b", ");
                     }
-                    first = false;
-                    b.extend_from_slice(&k.json_keys[s.index]);
-                    push_number(b, s.value, s.def.decimals);
+                    b.extend_from_slice(&f.json_key);
+                    push_value(b, &s, f.exact);
+                    if let Some(l) = s.label {
+                        if !labels.is_empty() {
+                            labels.extend_from_slice(b", ");
+                        }
+                        labels.extend_from_slice(&f.json_key);
+                        push_json_str(labels, l);
+                    }
                 }
                 b.push(b'}');
                 if k.has_labels {
                     b.extend_from_slice(b", \"labels\": {");
-                    let mut first = true;
-                    for s in d.signals() {
-                        if let Some(l) = s.label {
-                            if !first {
-                                b.extend_from_slice(b", ");
-                            }
-                            first = false;
-                            b.extend_from_slice(&k.json_keys[s.index]);
-                            push_json_str(b, l);
-                        }
-                    }
+                    b.extend_from_slice(labels);
                     b.push(b'}');
                 }
                 b.extend_from_slice(b"}\n");
@@ -453,15 +536,7 @@ impl<'db> Encoder<'db> {
                 }
                 if frame.kind != FrameKind::Data {
                     b.extend_from_slice(b", \"kind\": ");
-                    push_json_str(
-                        b,
-                        match frame.kind {
-                            FrameKind::Remote => "remote",
-                            FrameKind::Error => "error",
-                            FrameKind::Fd => "fd",
-                            FrameKind::Data => "data",
-                        },
-                    );
+                    push_json_str(b, kind_name(frame.kind));
                 }
                 b.extend_from_slice(b", \"data\": \"");
                 push_hex(b, frame.data());
@@ -476,7 +551,7 @@ impl<'db> Encoder<'db> {
     }
 
     fn csv(&mut self, t: Timestamp, iface: &str, frame: &Frame, r: Result<Lookup, FrameDecodeError>) {
-        let b = &mut self.line;
+        let b = &mut self.out;
         let head = |b: &mut Vec<u8>, name: &str| {
             push_time(b, t);
             b.push(b',');
@@ -489,11 +564,12 @@ impl<'db> Encoder<'db> {
         };
         match r {
             Ok(Lookup::Known(d)) => {
+                let k = &self.msgs[d.message.index];
                 for s in d.signals() {
                     head(b, &d.message.name);
                     push_csv(b, &s.def.name);
                     b.push(b',');
-                    push_number(b, s.value, s.def.decimals);
+                    push_value(b, &s, k.signals[s.index].exact);
                     b.push(b',');
                     push_csv(b, &s.def.unit);
                     b.push(b',');
@@ -517,7 +593,7 @@ impl<'db> Encoder<'db> {
     }
 
     fn text(&mut self, t: Timestamp, iface: &str, frame: &Frame, r: Result<Lookup, FrameDecodeError>) {
-        let b = &mut self.line;
+        let b = &mut self.out;
         b.push(b'(');
         push_time(b, t);
         b.extend_from_slice(b") ");
@@ -527,6 +603,7 @@ impl<'db> Encoder<'db> {
         let _ = write!(b, "{:0w$X}", frame.id);
         match r {
             Ok(Lookup::Known(d)) => {
+                let k = &self.msgs[d.message.index];
                 b.push(b' ');
                 b.extend_from_slice(d.message.name.as_bytes());
                 b.push(b'(');
@@ -539,7 +616,7 @@ impl<'db> Encoder<'db> {
                     match s.label {
                         Some(l) => b.extend_from_slice(l.as_bytes()),
                         None => {
-                            push_number(b, s.value, s.def.decimals);
+                            push_value(b, &s, k.signals[s.index].exact);
                             if !s.def.unit.is_empty() {
                                 b.push(b' ');
                                 b.extend_from_slice(s.def.unit.as_bytes());
@@ -550,6 +627,10 @@ impl<'db> Encoder<'db> {
                 b.extend_from_slice(b")\n");
             }
             Ok(Lookup::Unknown) => {
+                if frame.kind != FrameKind::Data {
+                    b.push(b' ');
+                    b.extend_from_slice(kind_name(frame.kind).as_bytes());
+                }
                 b.extend_from_slice(b" ? [");
                 push_hex(b, frame.data());
                 b.extend_from_slice(b"]\n");
@@ -561,6 +642,29 @@ impl<'db> Encoder<'db> {
             }
         }
     }
+}
+
+fn kind_name(k: FrameKind) -> &'static str {
+    match k {
+        FrameKind::Remote => "remote",
+        FrameKind::Error => "error",
+        FrameKind::Fd => "fd",
+        FrameKind::Data => "data",
+    }
+}
+
+/// A signal's physical value: exact integer arithmetic from the raw value when
+/// the scaling allows it, else [`push_number`].
+#[inline]
+fn push_value(b: &mut Vec<u8>, s: &SignalValue, exact: Option<Exact>) {
+    if let Some(e) = exact {
+        let raw = s.def.spec.raw_to_i64(s.raw);
+        if let Some(v) = raw.checked_mul(e.factor).and_then(|v| v.checked_add(e.offset)) {
+            push_fixed(b, v, e.decimals as usize);
+            return;
+        }
+    }
+    push_number(b, s.value, s.def.decimals);
 }
 
 const POW10: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
@@ -577,19 +681,66 @@ const POW10U: [u64; 10] = [
     1_000_000_000,
 ];
 
+/// "00" "01" .. "99".
+const DIGITS2: [u8; 200] = {
+    let mut t = [0u8; 200];
+    let mut i = 0;
+    while i < 100 {
+        t[2 * i] = b'0' + (i / 10) as u8;
+        t[2 * i + 1] = b'0' + (i % 10) as u8;
+        i += 1;
+    }
+    t
+};
+
 #[inline]
 fn push_u64(b: &mut Vec<u8>, mut v: u64) {
     let mut tmp = [0u8; 20];
     let mut i = tmp.len();
-    loop {
+    while v >= 100 {
+        let r = (v % 100) as usize;
+        v /= 100;
+        i -= 2;
+        tmp[i] = DIGITS2[2 * r];
+        tmp[i + 1] = DIGITS2[2 * r + 1];
+    }
+    if v >= 10 {
+        i -= 2;
+        tmp[i] = DIGITS2[2 * v as usize];
+        tmp[i + 1] = DIGITS2[2 * v as usize + 1];
+    } else {
         i -= 1;
-        tmp[i] = b'0' + (v % 10) as u8;
-        v /= 10;
-        if v == 0 {
-            break;
-        }
+        tmp[i] = b'0' + v as u8;
     }
     b.extend_from_slice(&tmp[i..]);
+}
+
+/// `v / 10^d` as a short decimal (`-1.5`, `0.0005`, `3`).
+#[inline]
+fn push_fixed(b: &mut Vec<u8>, v: i64, d: usize) {
+    if v < 0 {
+        b.push(b'-');
+    }
+    let a = v.unsigned_abs();
+    let p = POW10U[d];
+    push_u64(b, a / p);
+    let mut frac = a % p;
+    if frac != 0 {
+        let mut digits = d;
+        while frac % 10 == 0 {
+            frac /= 10;
+            digits -= 1;
+        }
+        b.push(b'.');
+        let mut tmp = [b'0'; 10];
+        let mut i = digits;
+        while i > 0 {
+            i -= 1;
+            tmp[i] = b'0' + (frac % 10) as u8;
+            frac /= 10;
+        }
+        b.extend_from_slice(&tmp[..digits]);
+    }
 }
 
 /// A JSON number: exact short decimal when the signal's scaling allows it,
@@ -601,33 +752,9 @@ fn push_number(b: &mut Vec<u8>, v: f64, decimals: Option<u8>) {
         return;
     }
     if let Some(d) = decimals {
-        let d = d as usize;
-        let scaled = (v * POW10[d]).round();
+        let scaled = (v * POW10[d as usize]).round();
         if scaled.abs() < 9.0e15 {
-            let r = scaled as i64;
-            if r < 0 {
-                b.push(b'-');
-            }
-            let a = r.unsigned_abs();
-            let p = POW10U[d];
-            push_u64(b, a / p);
-            let mut frac = a % p;
-            if frac != 0 {
-                let mut digits = d;
-                while frac % 10 == 0 {
-                    frac /= 10;
-                    digits -= 1;
-                }
-                b.push(b'.');
-                let mut tmp = [b'0'; 10];
-                let mut i = digits;
-                while i > 0 {
-                    i -= 1;
-                    tmp[i] = b'0' + (frac % 10) as u8;
-                    frac /= 10;
-                }
-                b.extend_from_slice(&tmp[..digits]);
-            }
+            push_fixed(b, scaled as i64, d as usize);
             return;
         }
     }
@@ -639,41 +766,47 @@ fn push_number(b: &mut Vec<u8>, v: f64, decimals: Option<u8>) {
 fn push_time(b: &mut Vec<u8>, t: Timestamp) {
     let us = t.as_micros();
     push_u64(b, us / 1_000_000);
-    b.push(b'.');
-    let f = us % 1_000_000;
-    let mut tmp = [b'0'; 6];
-    let mut x = f;
-    for i in (0..6).rev() {
-        tmp[i] = b'0' + (x % 10) as u8;
-        x /= 10;
-    }
-    b.extend_from_slice(&tmp);
+    let f = (us % 1_000_000) as usize;
+    let (hi, mid, lo) = (f / 10_000, f / 100 % 100, f % 100);
+    b.extend_from_slice(&[
+        b'.',
+        DIGITS2[2 * hi],
+        DIGITS2[2 * hi + 1],
+        DIGITS2[2 * mid],
+        DIGITS2[2 * mid + 1],
+        DIGITS2[2 * lo],
+        DIGITS2[2 * lo + 1],
+    ]);
 }
 
 #[inline]
 fn push_hex(b: &mut Vec<u8>, data: &[u8]) {
     const H: &[u8; 16] = b"0123456789ABCDEF";
     for &x in data {
-        b.push(H[(x >> 4) as usize]);
-        b.push(H[(x & 15) as usize]);
+        b.extend_from_slice(&[H[(x >> 4) as usize], H[(x & 15) as usize]]);
     }
 }
 
+#[inline]
 fn push_json_str(b: &mut Vec<u8>, s: &str) {
     b.push(b'"');
-    for c in s.chars() {
-        match c {
-            '"' => b.extend_from_slice(b"\\\""),
-            '\\' => b.extend_from_slice(b"\\\\"),
-            '\n' => b.extend_from_slice(b"\\n"),
-            '\r' => b.extend_from_slice(b"\\r"),
-            '\t' => b.extend_from_slice(b"\\t"),
-            c if (c as u32) < 0x20 => {
-                let _ = write!(b, "\\u{:04x}", c as u32);
-            }
-            c => {
-                let mut tmp = [0u8; 4];
-                b.extend_from_slice(c.encode_utf8(&mut tmp).as_bytes());
+    if s.bytes().all(|c| c >= 0x20 && c != b'"' && c != b'\\') {
+        b.extend_from_slice(s.as_bytes());
+    } else {
+        for c in s.chars() {
+            match c {
+                '"' => b.extend_from_slice(b"\\\""),
+                '\\' => b.extend_from_slice(b"\\\\"),
+                '\n' => b.extend_from_slice(b"\\n"),
+                '\r' => b.extend_from_slice(b"\\r"),
+                '\t' => b.extend_from_slice(b"\\t"),
+                c if (c as u32) < 0x20 => {
+                    let _ = write!(b, "\\u{:04x}", c as u32);
+                }
+                c => {
+                    let mut tmp = [0u8; 4];
+                    b.extend_from_slice(c.encode_utf8(&mut tmp).as_bytes());
+                }
             }
         }
     }
@@ -898,17 +1031,14 @@ mod tests {
     fn jsonl_for_known_unknown_and_wrong_length() {
         let db = Database::parse(srx_driver::SRX4CH_DBC).unwrap();
         let mut e = Encoder::new(&db, Format::Jsonl);
-        let mut out = Vec::new();
         let cmd = srx_driver::messages::TorqueCmd::new(srx_driver::messages::TorqueCmdEnable::On, 1.5, -0.25)
             .unwrap()
             .sealed(3);
         let t = Timestamp(1_436_509_052_249_713_000);
-        e.record(&mut out, t, "vcan0", &cmd.to_frame()).unwrap();
-        e.record(&mut out, t, "vcan0", &Frame::new(0x7FF, &[0xAB]).unwrap())
-            .unwrap();
-        e.record(&mut out, t, "vcan0", &Frame::new(68, &[1, 2]).unwrap())
-            .unwrap();
-        let text = String::from_utf8(out).unwrap();
+        e.record(t, "vcan0", &cmd.to_frame());
+        e.record(t, "vcan0", &Frame::new(0x7FF, &[0xAB]).unwrap());
+        e.record(t, "vcan0", &Frame::new(68, &[1, 2]).unwrap());
+        let text = String::from_utf8(e.out.clone()).unwrap();
         let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
         assert_eq!(lines[0]["t"].as_f64().unwrap(), 1436509052.249713);
         assert_eq!(lines[0]["name"], "TorqueCmd");
@@ -920,5 +1050,49 @@ mod tests {
         assert_eq!(lines[1]["data"], "AB");
         assert_eq!(lines[2]["name"], "TorqueCmd");
         assert!(lines[2]["error"].as_str().unwrap().contains("2 data bytes"));
+    }
+
+    #[test]
+    fn exact_printing_matches_float_printing() {
+        // On every signal of both DBCs and random payloads, the integer path and
+        // the float path print the same number.
+        let test_dbc = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/motorola_float.dbc");
+        for db in [Database::parse(srx_driver::SRX4CH_DBC).unwrap(), Database::from_file(test_dbc).unwrap()] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+            for m in db.messages() {
+                for _ in 0..2000 {
+                    let data: Vec<u8> = (0..m.size).map(|_| rng.random()).collect();
+                    let Ok(Lookup::Known(d)) = db.decode_data(m.id, m.extended, &data) else { panic!() };
+                    for s in d.signals() {
+                        let (mut a, mut b) = (Vec::new(), Vec::new());
+                        push_value(&mut a, &s, Exact::of(s.def));
+                        push_number(&mut b, s.value, s.def.decimals);
+                        assert_eq!(a, b, "{}.{} raw {}", m.name, s.def.name, s.raw);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lines_across_buffer_refills_and_last_line_without_newline() {
+        let log = b"(1.000001) vcan0 044#00\n\n(2.5) vcan0 7FF#AABB\n(3.25) can1 12345678#01";
+        for cap in [1, 3, 7, 64] {
+            let r = BufReader::with_capacity(cap, &log[..]);
+            let mut got = Vec::new();
+            let skipped = for_each_candump_record(r, "x", false, |t, i, f| {
+                got.push((t, i.to_string(), f.id, f.data().to_vec()));
+                Ok(())
+            });
+            assert!(matches!(skipped, Ok(0)));
+            assert_eq!(got.len(), 3, "capacity {cap}");
+            assert_eq!(got[0], (Timestamp(1_000_001_000), "vcan0".into(), 0x44, vec![0]));
+            assert_eq!(got[2].2, 0x1234_5678);
+        }
+        let bad = b"(1.0) vcan0 044#00\nnot a record\n";
+        let r = for_each_candump_record(&bad[..], "log", false, |_, _, _| Ok(()));
+        assert!(matches!(r, Err(ReadError::Input(e)) if e.starts_with("log:2:")));
+        let r = for_each_candump_record(&bad[..], "log", true, |_, _, _| Ok(()));
+        assert!(matches!(r, Ok(1)));
     }
 }

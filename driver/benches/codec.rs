@@ -1,0 +1,159 @@
+//! Codec speed: typed decode and encode per frame (generated types), and the
+//! run-time DBC decoder on frames and on a candump log file from disk.
+//!
+//! `cargo bench -p srx-driver --bench codec`. Criterion prints time per
+//! iteration; the `per frame` groups run one frame per iteration, the log
+//! groups report frames/s as `thrpt` (elements = frames).
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use srx_driver::dbc::{Database, Lookup};
+use srx_driver::frame::Frame;
+use srx_driver::messages::*;
+use std::hint::black_box;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+
+/// One control cycle's frames, as the bus carries them.
+fn cycle_frames(k: u64) -> Vec<Frame> {
+    let a = (k as f64 * 0.01).sin();
+    vec![
+        Sync::new(k as f64).unwrap().to_frame(),
+        JointState::new(a, -a).unwrap().sealed(k).to_frame(),
+        JointVelocity::new(2.0 * a, a).unwrap().sealed(k).to_frame(),
+        ForceSensor::new(ForceSensorStatus::Ok, 10.0 * a, -5.0 * a).unwrap().sealed(k).to_frame(),
+        PsdCamera::new(PsdCameraSpotValid::Seen, a, -a, 80.0).unwrap().sealed(k).to_frame(),
+        TorqueCmd::new(TorqueCmdEnable::On, 3.0 * a, -a).unwrap().sealed(k).to_frame(),
+    ]
+}
+
+fn typed(c: &mut Criterion) {
+    let frames: Vec<Frame> = (0..64).flat_map(cycle_frames).filter(|f| f.id != Sync::ID).collect();
+    let n = frames.len();
+    let mut g = c.benchmark_group("typed per frame");
+    let mut i = 0;
+    g.bench_function("decode (from_frame + crc_ok + every signal)", |b| {
+        b.iter(|| {
+            let f = &frames[i % n];
+            i += 1;
+            let s = match decode_frame(black_box(f)) {
+                Ok(Message::TorqueCmd(m)) => m.crc_ok() as u64 as f64 + m.tau1() + m.tau2() + m.enable().to_raw() as f64,
+                Ok(Message::JointState(m)) => m.crc_ok() as u64 as f64 + m.q1() + m.q2(),
+                Ok(Message::JointVelocity(m)) => m.crc_ok() as u64 as f64 + m.qd1() + m.qd2(),
+                Ok(Message::ForceSensor(m)) => m.crc_ok() as u64 as f64 + m.fx() + m.fy() + m.status().to_raw() as f64,
+                Ok(Message::PsdCamera(m)) => m.crc_ok() as u64 as f64 + m.x1() + m.x2() + m.intensity(),
+                _ => 0.0,
+            };
+            black_box(s)
+        })
+    });
+    let mut k = 0u64;
+    g.bench_function("encode TorqueCmd (new + seal + to_frame)", |b| {
+        b.iter(|| {
+            k += 1;
+            let m = TorqueCmd::new(TorqueCmdEnable::On, black_box(1.234), black_box(-0.5)).map(|m| m.sealed(k));
+            black_box(m.map(|m| m.to_frame()))
+        })
+    });
+    g.bench_function("decode + encode (JointState in, TorqueCmd out)", |b| {
+        let js = JointState::new(0.3, -0.2).unwrap().sealed(5).to_frame();
+        b.iter(|| {
+            k += 1;
+            let m = JointState::from_frame(black_box(&js)).unwrap();
+            let ok = m.crc_ok();
+            let out = TorqueCmd::new(TorqueCmdEnable::from_raw(ok as u64), m.q1() * 2.0, m.q2() * 2.0)
+                .map(|t| t.sealed(k).to_frame());
+            black_box(out)
+        })
+    });
+    g.finish();
+}
+
+fn runtime(c: &mut Criterion) {
+    let db = Database::parse(srx_driver::SRX4CH_DBC).unwrap();
+    let frames: Vec<Frame> = (0..64).flat_map(cycle_frames).collect();
+    let n = frames.len();
+    let mut g = c.benchmark_group("run-time DBC per frame");
+    let mut i = 0;
+    g.bench_function("decode + every signal value", |b| {
+        b.iter(|| {
+            let f = &frames[i % n];
+            i += 1;
+            let mut s = 0.0;
+            if let Ok(Lookup::Known(d)) = db.decode(black_box(f)) {
+                for v in d.signals() {
+                    s += v.value;
+                }
+            }
+            black_box(s)
+        })
+    });
+    g.finish();
+}
+
+/// A candump -L log of `cycles` control cycles (6 frames each, EcuStatus every 50).
+fn write_log(path: &PathBuf, cycles: u64) -> u64 {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut frames = 0;
+    let t0 = 1_765_000_000_000_000u64; // microseconds
+    for k in 0..cycles {
+        let mut fs = cycle_frames(k);
+        if k % 50 == 0 {
+            fs.push(
+                EcuStatus::new(
+                    EcuStatusState::Enabled,
+                    EcuStatusFaultCode::None,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    EcuStatusTorqueActive::On,
+                    (k / 50 % 256) as f64,
+                )
+                .unwrap()
+                .to_frame(),
+            );
+        }
+        for (j, f) in fs.iter().enumerate() {
+            let t = t0 + k * 2000 + j as u64 * 100;
+            write!(w, "({}.{:06}) vcan0 {:03X}#", t / 1_000_000, t % 1_000_000, f.id).unwrap();
+            for b in f.data() {
+                write!(w, "{b:02X}").unwrap();
+            }
+            writeln!(w).unwrap();
+            frames += 1;
+        }
+    }
+    w.flush().unwrap();
+    frames
+}
+
+fn log_file(c: &mut Criterion) {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
+    let path = dir.join("bench-candump.log");
+    let frames = write_log(&path, 200_000);
+    let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+    println!("log file: {} frames, {} bytes, {}", frames, size, path.display());
+    let srxcan = env!("CARGO_BIN_EXE_srxcan");
+    let mut g = c.benchmark_group("srxcan decode log file");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(frames));
+    for format in ["jsonl", "csv", "text"] {
+        g.bench_with_input(BenchmarkId::from_parameter(format), &format, |b, format| {
+            b.iter(|| {
+                let st = Command::new(srxcan)
+                    .args(["decode", "--format", format])
+                    .arg(&path)
+                    .stdout(Stdio::null())
+                    .status()
+                    .unwrap();
+                assert!(st.success());
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, typed, runtime, log_file);
+criterion_main!(benches);
