@@ -21,9 +21,18 @@ fn cycle_frames(k: u64) -> Vec<Frame> {
         Sync::new(k as f64).unwrap().to_frame(),
         JointState::new(a, -a).unwrap().sealed(k).to_frame(),
         JointVelocity::new(2.0 * a, a).unwrap().sealed(k).to_frame(),
-        ForceSensor::new(ForceSensorStatus::Ok, 10.0 * a, -5.0 * a).unwrap().sealed(k).to_frame(),
-        PsdCamera::new(PsdCameraSpotValid::Seen, a, -a, 80.0).unwrap().sealed(k).to_frame(),
-        TorqueCmd::new(TorqueCmdEnable::On, 3.0 * a, -a).unwrap().sealed(k).to_frame(),
+        ForceSensor::new(ForceSensorStatus::Ok, 10.0 * a, -5.0 * a)
+            .unwrap()
+            .sealed(k)
+            .to_frame(),
+        PsdCamera::new(PsdCameraSpotValid::Seen, a, -a, 80.0)
+            .unwrap()
+            .sealed(k)
+            .to_frame(),
+        TorqueCmd::new(TorqueCmdEnable::On, 3.0 * a, -a)
+            .unwrap()
+            .sealed(k)
+            .to_frame(),
     ]
 }
 
@@ -37,7 +46,9 @@ fn typed(c: &mut Criterion) {
             let f = &frames[i % n];
             i += 1;
             let s = match decode_frame(black_box(f)) {
-                Ok(Message::TorqueCmd(m)) => m.crc_ok() as u64 as f64 + m.tau1() + m.tau2() + m.enable().to_raw() as f64,
+                Ok(Message::TorqueCmd(m)) => {
+                    m.crc_ok() as u64 as f64 + m.tau1() + m.tau2() + m.enable().to_raw() as f64
+                }
                 Ok(Message::JointState(m)) => m.crc_ok() as u64 as f64 + m.q1() + m.q2(),
                 Ok(Message::JointVelocity(m)) => m.crc_ok() as u64 as f64 + m.qd1() + m.qd2(),
                 Ok(Message::ForceSensor(m)) => m.crc_ok() as u64 as f64 + m.fx() + m.fy() + m.status().to_raw() as f64,

@@ -140,7 +140,8 @@ fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool) -> Re
     let shown = if log == "-" { "<stdin>" } else { log };
     let r = (|| {
         if format == Format::Csv {
-            enc.out.extend_from_slice(b"t,iface,id,name,signal,value,unit,label,data\n");
+            enc.out
+                .extend_from_slice(b"t,iface,id,name,signal,value,unit,label,data\n");
         }
         let skipped = for_each_candump_record(reader, shown, lenient, |t, iface, frame| {
             enc.record(t, iface, frame);
@@ -278,7 +279,10 @@ fn parse_candump_line(line: &[u8]) -> Result<Option<(Timestamp, &str, Frame)>, &
         return Ok(None);
     }
     let rest = line.strip_prefix(b"(").ok_or("no '(' timestamp")?;
-    let close = rest.iter().position(|&b| b == b')').ok_or("no ')' after the timestamp")?;
+    let close = rest
+        .iter()
+        .position(|&b| b == b')')
+        .ok_or("no ')' after the timestamp")?;
     let (ts, rest) = (&rest[..close], &rest[close + 1..]);
     let (secs, frac) = match ts.iter().position(|&b| b == b'.') {
         Some(p) => (&ts[..p], &ts[p + 1..]),
@@ -302,9 +306,15 @@ fn parse_candump_line(line: &[u8]) -> Result<Option<(Timestamp, &str, Frame)>, &
         ns = ns * 10 + (c - b'0') as u64;
     }
     ns *= POW10U[9 - frac.len()];
-    let t = s.checked_mul(1_000_000_000).and_then(|x| x.checked_add(ns)).ok_or("bad timestamp")?;
+    let t = s
+        .checked_mul(1_000_000_000)
+        .and_then(|x| x.checked_add(ns))
+        .ok_or("bad timestamp")?;
     let rest = rest.trim_ascii_start();
-    let sp = rest.iter().position(|b| b.is_ascii_whitespace()).ok_or("no frame after the interface")?;
+    let sp = rest
+        .iter()
+        .position(|b| b.is_ascii_whitespace())
+        .ok_or("no frame after the interface")?;
     let iface = std::str::from_utf8(&rest[..sp]).map_err(|_| "interface name is not UTF-8")?;
     // The frame is the third field; anything after it (python-can writes an
     // ` R` / ` T` direction flag) is ignored.
@@ -333,12 +343,9 @@ fn parse_candump_line(line: &[u8]) -> Result<Option<(Timestamp, &str, Frame)>, &
         };
         Frame::new_remote(id & 0x1FFF_FFFF, extended, dlc).map_err(|_| "bad remote frame")?
     } else {
-        // Classic data; an optional `_X` suffix carries a len8_dlc > 8, ignored.
-        let hexd = match body.iter().position(|&b| b == b'_') {
-            Some(p) => &body[..p],
-            None => body,
-        };
-        let n = parse_hex_data(hexd, &mut data)?;
+        // Classic data; an optional `_X` suffix carries a len8_dlc > 8, ignored
+        // (parse_hex_data stops at '_').
+        let n = parse_hex_data(body, &mut data)?;
         if extended && id & 0x2000_0000 != 0 {
             Frame::new_error(id & 0x1FFF_FFFF, &data[..n]).map_err(|_| "bad error frame")?
         } else if extended {
@@ -352,12 +359,32 @@ fn parse_candump_line(line: &[u8]) -> Result<Option<(Timestamp, &str, Frame)>, &
 
 #[inline]
 fn parse_hex_data(h: &[u8], out: &mut [u8; 64]) -> Result<usize, &'static str> {
+    // Fast path: up to 8 bytes of plain hex, gathered in a register and stored
+    // once (byte-wise stores followed by the frame's wide copy stall).
+    let plain = h.iter().position(|&c| c == b'_').map_or(h, |p| &h[..p]);
+    if plain.len() <= 16 && plain.len() % 2 == 0 {
+        let mut acc = 0u64;
+        let mut bad = 0u8;
+        for (k, pair) in plain.chunks_exact(2).enumerate() {
+            let hi = HEX[pair[0] as usize];
+            let lo = HEX[pair[1] as usize];
+            bad |= (hi | lo) & 0xF0;
+            acc |= (((hi << 4) | (lo & 0x0F)) as u64) << (8 * k);
+        }
+        if bad == 0 {
+            out[..8].copy_from_slice(&acc.to_le_bytes());
+            return Ok(plain.len() / 2);
+        }
+    }
     let mut n = 0;
     let mut i = 0;
     while i < h.len() {
         if h[i] == b'.' {
             i += 1;
             continue;
+        }
+        if h[i] == b'_' {
+            break;
         }
         if i + 1 >= h.len() || n >= out.len() {
             return Err("bad data bytes");
@@ -405,17 +432,47 @@ impl Exact {
     }
 }
 
+/// A short byte string stored padded, appended with one fixed-size copy.
+struct Piece {
+    bytes: Vec<u8>,
+    len: usize,
+}
+
+impl Piece {
+    const PAD: usize = 64;
+
+    fn new(s: &[u8]) -> Self {
+        let mut bytes = s.to_vec();
+        bytes.resize(s.len().max(Self::PAD), 0);
+        Piece { bytes, len: s.len() }
+    }
+
+    #[inline(always)]
+    fn put(&self, b: &mut Vec<u8>) {
+        match <&[u8; Self::PAD]>::try_from(&self.bytes[..]) {
+            Ok(fixed) => {
+                let start = b.len();
+                b.extend_from_slice(fixed);
+                b.truncate(start + self.len);
+            }
+            Err(_) => b.extend_from_slice(&self.bytes[..self.len]),
+        }
+    }
+}
+
 /// Per-signal output pieces, built once.
 struct SigFmt {
     /// `"Tau1": `
     json_key: Vec<u8>,
+    /// `, "Tau1": ` (or the key alone for the first signal).
+    json_gap: Piece,
     exact: Option<Exact>,
 }
 
 /// Per-message output pieces, built once.
 struct MsgFmt {
     /// `, "id": 68, "name": "TorqueCmd", "signals": {`
-    json_head: Vec<u8>,
+    json_head: Piece,
     signals: Vec<SigFmt>,
     /// Whether any signal has a value table.
     has_labels: bool,
@@ -428,6 +485,10 @@ struct Encoder<'db> {
     msgs: Vec<MsgFmt>,
     out: Vec<u8>,
     labels: Vec<u8>,
+    /// `{"t": SECS.` of the last record's second, and that second.
+    t_prefix: (u64, Piece),
+    /// `, "iface": "vcan0"` of the last record's interface.
+    iface_piece: (String, Piece),
 }
 
 impl<'db> Encoder<'db> {
@@ -448,18 +509,21 @@ impl<'db> Encoder<'db> {
                 let signals = m
                     .signals
                     .iter()
-                    .map(|s| {
+                    .enumerate()
+                    .map(|(i, s)| {
                         let mut k = Vec::new();
                         push_json_str(&mut k, &s.name);
                         k.extend_from_slice(b": ");
+                        let gap = if i == 0 { k.clone() } else { [&b", "[..], &k].concat() };
                         SigFmt {
                             json_key: k,
+                            json_gap: Piece::new(&gap),
                             exact: Exact::of(s),
                         }
                     })
                     .collect();
                 MsgFmt {
-                    json_head,
+                    json_head: Piece::new(&json_head),
                     signals,
                     has_labels: m.signals.iter().any(|s| !s.values.is_empty()),
                 }
@@ -471,6 +535,8 @@ impl<'db> Encoder<'db> {
             msgs,
             out: Vec::with_capacity(CHUNK + 4096),
             labels: Vec::with_capacity(256),
+            t_prefix: (u64::MAX, Piece::new(b"")),
+            iface_piece: (String::new(), Piece::new(b", \"iface\": \"\"")),
         }
     }
 
@@ -488,22 +554,39 @@ impl<'db> Encoder<'db> {
     #[inline]
     fn jsonl(&mut self, t: Timestamp, iface: &str, frame: &Frame, r: Result<Lookup, FrameDecodeError>) {
         let b = &mut self.out;
-        b.extend_from_slice(b"{\"t\": ");
-        push_time(b, t);
-        b.extend_from_slice(b", \"iface\": ");
-        push_json_str(b, iface);
+        // Seconds and interface change rarely between records: reuse their text.
+        let us = t.as_micros();
+        let secs = us / 1_000_000;
+        if self.t_prefix.0 != secs {
+            let mut p = b"{\"t\": ".to_vec();
+            push_u64(&mut p, secs);
+            p.push(b'.');
+            self.t_prefix = (secs, Piece::new(&p));
+        }
+        self.t_prefix.1.put(b);
+        push_micros6(b, us % 1_000_000);
+        if self.iface_piece.0 != iface {
+            let mut p = b", \"iface\": ".to_vec();
+            push_json_str(&mut p, iface);
+            self.iface_piece = (iface.to_string(), Piece::new(&p));
+        }
+        self.iface_piece.1.put(b);
         match r {
             Ok(Lookup::Known(d)) => {
                 let k = &self.msgs[d.message.index];
-                b.extend_from_slice(&k.json_head);
+                k.json_head.put(b);
                 let labels = &mut self.labels;
                 labels.clear();
+                let mut first = true;
                 for s in d.signals() {
                     let f = &k.signals[s.index];
-                    if s.index > 0 {
-                        b.extend_from_slice(b", ");
+                    if first && s.index > 0 {
+                        // A multiplexed first signal that is not selected: no separator.
+                        b.extend_from_slice(&f.json_key);
+                    } else {
+                        f.json_gap.put(b);
                     }
-                    b.extend_from_slice(&f.json_key);
+                    first = false;
                     push_value(b, &s, f.exact);
                     if let Some(l) = s.label {
                         if !labels.is_empty() {
@@ -693,10 +776,31 @@ const DIGITS2: [u8; 200] = {
     t
 };
 
-#[inline]
-fn push_u64(b: &mut Vec<u8>, mut v: u64) {
-    let mut tmp = [0u8; 20];
-    let mut i = tmp.len();
+/// Reserves `N` bytes at the end of `b`, lets `f` write into them directly and
+/// keeps the first `n` it reports. Writing digits in place (rather than into a
+/// stack buffer that is then copied) avoids store-to-load forwarding stalls,
+/// which dominated the profile.
+#[inline(always)]
+fn put_with<const N: usize>(b: &mut Vec<u8>, f: impl FnOnce(&mut [u8; N]) -> usize) {
+    let start = b.len();
+    b.extend_from_slice(&[0u8; N]);
+    let n = match <&mut [u8; N]>::try_from(&mut b[start..]) {
+        Ok(dst) => f(dst),
+        Err(_) => 0,
+    };
+    b.truncate(start + n.min(N));
+}
+
+/// Writes the decimal digits of `v` at `tmp[at..]`; returns their count.
+#[inline(always)]
+fn digits_into(tmp: &mut [u8], at: usize, mut v: u64) -> usize {
+    let mut n = 1;
+    let mut x = v;
+    while x >= 10 {
+        x /= 10;
+        n += 1;
+    }
+    let mut i = at + n;
     while v >= 100 {
         let r = (v % 100) as usize;
         v /= 100;
@@ -712,35 +816,57 @@ fn push_u64(b: &mut Vec<u8>, mut v: u64) {
         i -= 1;
         tmp[i] = b'0' + v as u8;
     }
-    b.extend_from_slice(&tmp[i..]);
+    n
+}
+
+#[inline]
+fn push_u64(b: &mut Vec<u8>, v: u64) {
+    put_with::<20>(b, |dst| digits_into(dst, 0, v));
 }
 
 /// `v / 10^d` as a short decimal (`-1.5`, `0.0005`, `3`).
 #[inline]
 fn push_fixed(b: &mut Vec<u8>, v: i64, d: usize) {
-    if v < 0 {
-        b.push(b'-');
-    }
-    let a = v.unsigned_abs();
-    let p = POW10U[d];
-    push_u64(b, a / p);
-    let mut frac = a % p;
-    if frac != 0 {
-        let mut digits = d;
-        while frac % 10 == 0 {
-            frac /= 10;
-            digits -= 1;
+    put_with::<32>(b, |tmp| {
+        let mut n = 0;
+        if v < 0 {
+            tmp[0] = b'-';
+            n = 1;
         }
-        b.push(b'.');
-        let mut tmp = [b'0'; 10];
-        let mut i = digits;
-        while i > 0 {
-            i -= 1;
-            tmp[i] = b'0' + (frac % 10) as u8;
-            frac /= 10;
+        let a = v.unsigned_abs();
+        // Division by a constant compiles to a multiplication; by a run-time
+        // power of ten it is a ~40-cycle divide, twice per value.
+        let (int, mut frac) = match d {
+            0 => (a, 0),
+            1 => (a / 10, a % 10),
+            2 => (a / 100, a % 100),
+            3 => (a / 1000, a % 1000),
+            4 => (a / 10_000, a % 10_000),
+            5 => (a / 100_000, a % 100_000),
+            6 => (a / 1_000_000, a % 1_000_000),
+            7 => (a / 10_000_000, a % 10_000_000),
+            8 => (a / 100_000_000, a % 100_000_000),
+            _ => (a / 1_000_000_000, a % 1_000_000_000),
+        };
+        let d = d.min(9);
+        n += digits_into(tmp, n, int);
+        if frac != 0 {
+            let mut digits = d;
+            while frac % 10 == 0 {
+                frac /= 10;
+                digits -= 1;
+            }
+            tmp[n] = b'.';
+            let mut i = n + 1 + digits;
+            while i > n + 1 {
+                i -= 1;
+                tmp[i] = b'0' + (frac % 10) as u8;
+                frac /= 10;
+            }
+            n += 1 + digits;
         }
-        b.extend_from_slice(&tmp[..digits]);
-    }
+        n
+    });
 }
 
 /// A JSON number: exact short decimal when the signal's scaling allows it,
@@ -761,22 +887,29 @@ fn push_number(b: &mut Vec<u8>, v: f64, decimals: Option<u8>) {
     let _ = write!(b, "{v}");
 }
 
+/// Six digits of microseconds.
+#[inline]
+fn push_micros6(b: &mut Vec<u8>, f: u64) {
+    let f = f as usize % 1_000_000;
+    put_with::<6>(b, |d| {
+        let (hi, mid, lo) = (f / 10_000, f / 100 % 100, f % 100);
+        d[0] = DIGITS2[2 * hi];
+        d[1] = DIGITS2[2 * hi + 1];
+        d[2] = DIGITS2[2 * mid];
+        d[3] = DIGITS2[2 * mid + 1];
+        d[4] = DIGITS2[2 * lo];
+        d[5] = DIGITS2[2 * lo + 1];
+        6
+    });
+}
+
 /// `secs.micros` (candump's resolution).
 #[inline]
 fn push_time(b: &mut Vec<u8>, t: Timestamp) {
     let us = t.as_micros();
     push_u64(b, us / 1_000_000);
-    let f = (us % 1_000_000) as usize;
-    let (hi, mid, lo) = (f / 10_000, f / 100 % 100, f % 100);
-    b.extend_from_slice(&[
-        b'.',
-        DIGITS2[2 * hi],
-        DIGITS2[2 * hi + 1],
-        DIGITS2[2 * mid],
-        DIGITS2[2 * mid + 1],
-        DIGITS2[2 * lo],
-        DIGITS2[2 * lo + 1],
-    ]);
+    b.push(b'.');
+    push_micros6(b, us % 1_000_000);
 }
 
 #[inline]
@@ -1057,12 +1190,17 @@ mod tests {
         // On every signal of both DBCs and random payloads, the integer path and
         // the float path print the same number.
         let test_dbc = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/motorola_float.dbc");
-        for db in [Database::parse(srx_driver::SRX4CH_DBC).unwrap(), Database::from_file(test_dbc).unwrap()] {
+        for db in [
+            Database::parse(srx_driver::SRX4CH_DBC).unwrap(),
+            Database::from_file(test_dbc).unwrap(),
+        ] {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
             for m in db.messages() {
                 for _ in 0..2000 {
                     let data: Vec<u8> = (0..m.size).map(|_| rng.random()).collect();
-                    let Ok(Lookup::Known(d)) = db.decode_data(m.id, m.extended, &data) else { panic!() };
+                    let Ok(Lookup::Known(d)) = db.decode_data(m.id, m.extended, &data) else {
+                        panic!()
+                    };
                     for s in d.signals() {
                         let (mut a, mut b) = (Vec::new(), Vec::new());
                         push_value(&mut a, &s, Exact::of(s.def));
