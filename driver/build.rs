@@ -401,7 +401,10 @@ fn gen_struct(o: &mut String, m: &MessageDef, sigs: &[Sig], e2e: bool) {
     }
     doc(o, "", &header);
     o.push_str("#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]\n");
-    let _ = writeln!(o, "pub struct {name} {{\n    data: [u8; {}],\n}}\n", m.size);
+    let _ = writeln!(
+        o,
+        "pub struct {name} {{\n    /// The payload in the first DLC bytes; the rest stay zero. Eight bytes, so\n    /// that signals are read and written as one 64-bit word.\n    data: [u8; 8],\n}}\n"
+    );
     let _ = writeln!(o, "impl {name} {{");
     let _ = writeln!(o, "    /// CAN id (11-bit).\n    pub const ID: u32 = {};", m.id);
     let _ = writeln!(
@@ -472,9 +475,8 @@ fn gen_struct(o: &mut String, m: &MessageDef, sigs: &[Sig], e2e: bool) {
     );
     let _ = writeln!(
         o,
-        "        let {}m = Self {{ data: [0; {}] }};",
-        if args.is_empty() { "" } else { "mut " },
-        m.size
+        "        let {}m = Self {{ data: [0; 8] }};",
+        if args.is_empty() { "" } else { "mut " }
     );
     for s in &args {
         let _ = writeln!(o, "        m.set_{0}({0})?;", s.fname);
@@ -483,25 +485,25 @@ fn gen_struct(o: &mut String, m: &MessageDef, sigs: &[Sig], e2e: bool) {
 
     let _ = writeln!(
         o,
-        "    /// From payload bytes; the length must be {0}.\n    #[inline]\n    pub fn from_payload(data: &[u8]) -> Result<Self, DecodeError> {{\n        match <[u8; {0}]>::try_from(data) {{\n            Ok(data) => Ok(Self {{ data }}),\n            Err(_) => Err(DecodeError::WrongLength {{ id: Self::ID, expected: Self::DLC, got: data.len() }}),\n        }}\n    }}\n",
+        "    /// From payload bytes; the length must be {0}.\n    #[inline]\n    pub fn from_payload(data: &[u8]) -> Result<Self, DecodeError> {{\n        if data.len() != {0} {{\n            return Err(DecodeError::WrongLength {{ id: Self::ID, expected: Self::DLC, got: data.len() }});\n        }}\n        let mut d = [0u8; 8];\n        d[..{0}].copy_from_slice(data);\n        Ok(Self {{ data: d }})\n    }}\n",
         m.size
     );
     o.push_str(
         "    /// From a received frame: checks that it is a data frame with this 11-bit id and length.\n    #[inline]\n    pub fn from_frame(f: &Frame) -> Result<Self, DecodeError> {\n        if !f.is_data() {\n            return Err(DecodeError::NotData { id: f.id });\n        }\n        if f.id != Self::ID || f.extended {\n            return Err(DecodeError::WrongId { expected: Self::ID, got: f.id, extended: f.extended });\n        }\n        Self::from_payload(f.data())\n    }\n\n",
     );
-    o.push_str("    /// The payload bytes.\n    #[inline]\n    pub fn payload(&self) -> &[u8] {\n        &self.data\n    }\n\n");
+    o.push_str("    /// The payload bytes.\n    #[inline]\n    pub fn payload(&self) -> &[u8] {\n        &self.data[..Self::DLC]\n    }\n\n");
     o.push_str(
-        "    /// The frame to send (classic CAN, 11-bit id).\n    #[inline]\n    pub fn to_frame(&self) -> Frame {\n        // build.rs checked that the id has 11 bits and the DLC is at most 8.\n        Frame::new(Self::ID, &self.data).unwrap_or_else(|_| unreachable!(\"id and DLC checked by build.rs\"))\n    }\n\n",
+        "    /// The frame to send (classic CAN, 11-bit id).\n    #[inline]\n    pub fn to_frame(&self) -> Frame {\n        // build.rs checked that the id has 11 bits and the DLC is at most 8.\n        Frame::new(Self::ID, self.payload()).unwrap_or_else(|_| unreachable!(\"id and DLC checked by build.rs\"))\n    }\n\n",
     );
     if e2e {
         o.push_str(
-            "    /// Sets `AliveCounter = cycle % 16`, then `Crc` over id and payload bytes 1.. (contract B).\n    #[inline]\n    pub fn seal(&mut self, cycle: u64) {\n        Self::ALIVE_COUNTER.insert(&mut self.data, cycle % 16);\n        let crc = crate::e2e::e2e_crc(Self::ID, &self.data);\n        Self::CRC.insert(&mut self.data, crc as u64);\n    }\n\n",
+            "    /// Sets `AliveCounter = cycle % 16`, then `Crc` over id and payload bytes 1.. (contract B).\n    #[inline]\n    pub fn seal(&mut self, cycle: u64) {\n        Self::ALIVE_COUNTER.insert8(&mut self.data, cycle % 16);\n        let crc = crate::e2e::e2e_crc(Self::ID, self.payload());\n        Self::CRC.insert8(&mut self.data, crc as u64);\n    }\n\n",
         );
         o.push_str(
             "    /// [`seal`](Self::seal) by value.\n    #[inline]\n    #[must_use]\n    pub fn sealed(mut self, cycle: u64) -> Self {\n        self.seal(cycle);\n        self\n    }\n\n",
         );
         o.push_str(
-            "    /// Whether `Crc` matches id and payload.\n    #[inline]\n    pub fn crc_ok(&self) -> bool {\n        crate::e2e::e2e_crc(Self::ID, &self.data) as u64 == Self::CRC.extract(&self.data)\n    }\n\n",
+            "    /// Whether `Crc` matches id and payload.\n    #[inline]\n    pub fn crc_ok(&self) -> bool {\n        crate::e2e::e2e_crc(Self::ID, self.payload()) as u64 == Self::CRC.extract8(&self.data)\n    }\n\n",
         );
     }
     for s in sigs {
@@ -541,11 +543,11 @@ fn gen_signal(o: &mut String, m: &MessageDef, s: &Sig) {
     let (raw_ty, raw_get, raw_conv) = if s.signed_raw {
         (
             "i64",
-            format!("Self::{c}.raw_to_i64(Self::{c}.extract(&self.data))"),
+            format!("Self::{c}.raw_to_i64(Self::{c}.extract8(&self.data))"),
             "raw as i128",
         )
     } else {
-        ("u64", format!("Self::{c}.extract(&self.data)"), "raw as i128")
+        ("u64", format!("Self::{c}.extract8(&self.data)"), "raw as i128")
     };
     if let Some(en) = &s.enum_name {
         doc(o, "    ", &text);
@@ -562,11 +564,11 @@ fn gen_signal(o: &mut String, m: &MessageDef, s: &Sig) {
         doc(o, "    ", &format!("{text}\n\nPhysical value{unit}."));
         let _ = writeln!(
             o,
-            "    #[inline]\n    pub fn {f}(&self) -> f64 {{\n        Self::{c}.decode(&self.data)\n    }}\n"
+            "    #[inline]\n    pub fn {f}(&self) -> f64 {{\n        Self::{c}.decode8(&self.data)\n    }}\n"
         );
         let _ = writeln!(
             o,
-            "    /// Sets `{}` (physical{unit}), rounded to the nearest raw value; outside the DBC range is an error, the payload is then unchanged.\n    #[inline]\n    pub fn set_{f}(&mut self, v: f64) -> Result<(), EncodeError> {{\n        Self::{c}.encode(&mut self.data, v).map_err({err})\n    }}\n",
+            "    /// Sets `{}` (physical{unit}), rounded to the nearest raw value; outside the DBC range is an error, the payload is then unchanged.\n    #[inline]\n    pub fn set_{f}(&mut self, v: f64) -> Result<(), EncodeError> {{\n        Self::{c}.encode8(&mut self.data, v).map_err({err})\n    }}\n",
             d.name
         );
     }
@@ -577,7 +579,7 @@ fn gen_signal(o: &mut String, m: &MessageDef, s: &Sig) {
     );
     let _ = writeln!(
         o,
-        "    /// Sets the raw value of `{}`; it must fit the signal's bits (the DBC range is not checked).\n    #[inline]\n    pub fn set_{f}_raw(&mut self, raw: {raw_ty}) -> Result<(), EncodeError> {{\n        let r = Self::{c}.int_to_raw({raw_conv}).map_err({err})?;\n        Self::{c}.insert(&mut self.data, r);\n        Ok(())\n    }}\n",
+        "    /// Sets the raw value of `{}`; it must fit the signal's bits (the DBC range is not checked).\n    #[inline]\n    pub fn set_{f}_raw(&mut self, raw: {raw_ty}) -> Result<(), EncodeError> {{\n        let r = Self::{c}.int_to_raw({raw_conv}).map_err({err})?;\n        Self::{c}.insert8(&mut self.data, r);\n        Ok(())\n    }}\n",
         d.name
     );
     let _ = m;

@@ -126,6 +126,27 @@ const fn mask(len: u8) -> u64 {
     if len >= 64 { u64::MAX } else { (1u64 << len) - 1 }
 }
 
+/// `x.round() as i128` without a libm call (baseline x86-64 has no SSE4.1
+/// `roundsd`): exact for |x| < 2^53, where `x - trunc(x)` is exact.
+#[inline(always)]
+fn round_half_away(x: f64) -> i128 {
+    if x.abs() < 9.0e15 {
+        let i = x as i64;
+        let frac = x - i as f64;
+        let r = if frac >= 0.5 {
+            i + 1
+        } else if frac <= -0.5 {
+            i - 1
+        } else {
+            i
+        };
+        r as i128
+    } else {
+        // Saturating conversion; the caller's range check refuses what does not fit.
+        x.round() as i128
+    }
+}
+
 impl SignalSpec {
     /// Bit positions (0 = LSB of byte 0 for Intel; for Motorola `msb` and `lsb`
     /// are positions in big-endian linear numbering, 0 = MSB of byte 0).
@@ -174,6 +195,26 @@ impl SignalSpec {
     #[inline(always)]
     pub fn extract(&self, data: &[u8]) -> u64 {
         let (first, last) = self.byte_span();
+        if last - first < 8 {
+            // At most 8 bytes: a u64 window is enough (with `const` specs this
+            // branch and the loop below are resolved at compile time).
+            return match self.order {
+                ByteOrder::LittleEndian => {
+                    let mut w: u64 = 0;
+                    for (k, i) in (first..=last).enumerate() {
+                        w |= (*data.get(i).unwrap_or(&0) as u64) << (8 * k);
+                    }
+                    (w >> (self.start_bit % 8)) & mask(self.len)
+                }
+                ByteOrder::BigEndian => {
+                    let mut w: u64 = 0;
+                    for i in first..=last {
+                        w = (w << 8) | *data.get(i).unwrap_or(&0) as u64;
+                    }
+                    (w >> self.be_shift()) & mask(self.len)
+                }
+            };
+        }
         match self.order {
             ByteOrder::LittleEndian => {
                 let mut w: u128 = 0;
@@ -211,6 +252,26 @@ impl SignalSpec {
     #[inline(always)]
     pub fn insert(&self, data: &mut [u8], raw: u64) {
         let (first, last) = self.byte_span();
+        if last - first < 8 {
+            let m = mask(self.len);
+            let v = raw & m;
+            let shift = match self.order {
+                ByteOrder::LittleEndian => (self.start_bit % 8) as u32,
+                ByteOrder::BigEndian => self.be_shift(),
+            };
+            let (m, v) = (m << shift, v << shift);
+            for i in first..=last {
+                let k = match self.order {
+                    ByteOrder::LittleEndian => i - first,
+                    ByteOrder::BigEndian => last - i,
+                };
+                if let Some(b) = data.get_mut(i) {
+                    let bm = (m >> (8 * k)) as u8;
+                    *b = (*b & !bm) | ((v >> (8 * k)) as u8 & bm);
+                }
+            }
+            return;
+        }
         let m = mask(self.len) as u128;
         let v = (raw as u128) & m;
         match self.order {
@@ -236,6 +297,64 @@ impl SignalSpec {
                 }
             }
         }
+    }
+
+    /// Word shift for the 8-byte fast path: the signal's LSB position in the
+    /// payload read as a little-endian (Intel) or big-endian (Motorola) `u64`.
+    #[inline(always)]
+    const fn word_shift(&self) -> u32 {
+        let start = self.start_bit as u32;
+        match self.order {
+            ByteOrder::LittleEndian => start,
+            ByteOrder::BigEndian => {
+                let msb = (start / 8) * 8 + (7 - start % 8);
+                63 - (msb + self.len as u32 - 1)
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn load_word(&self, data: &[u8; 8]) -> u64 {
+        match self.order {
+            ByteOrder::LittleEndian => u64::from_le_bytes(*data),
+            ByteOrder::BigEndian => u64::from_be_bytes(*data),
+        }
+    }
+
+    /// [`extract`](Self::extract) for a payload held in an 8-byte array (bytes
+    /// past the DLC zero): one word load and a shift. The spec must lie in the
+    /// first 8 bytes ([`check_layout`](Self::check_layout) with 8 or less).
+    /// The generated message types use this form: whole-word loads and stores
+    /// avoid the store-forwarding stalls that byte-wise updates cause.
+    #[inline(always)]
+    pub fn extract8(&self, data: &[u8; 8]) -> u64 {
+        (self.load_word(data) >> self.word_shift()) & mask(self.len)
+    }
+
+    /// [`insert`](Self::insert) for an 8-byte payload array.
+    #[inline(always)]
+    pub fn insert8(&self, data: &mut [u8; 8], raw: u64) {
+        let sh = self.word_shift();
+        let m = mask(self.len) << sh;
+        let w = (self.load_word(data) & !m) | ((raw << sh) & m);
+        *data = match self.order {
+            ByteOrder::LittleEndian => w.to_le_bytes(),
+            ByteOrder::BigEndian => w.to_be_bytes(),
+        };
+    }
+
+    /// [`decode`](Self::decode) for an 8-byte payload array.
+    #[inline(always)]
+    pub fn decode8(&self, data: &[u8; 8]) -> f64 {
+        self.raw_to_physical(self.extract8(data))
+    }
+
+    /// [`encode`](Self::encode) for an 8-byte payload array.
+    #[inline(always)]
+    pub fn encode8(&self, data: &mut [u8; 8], value: f64) -> Result<(), RangeError> {
+        let raw = self.physical_to_raw(value)?;
+        self.insert8(data, raw);
+        Ok(())
     }
 
     /// Raw bits as a signed integer (sign-extended for signed signals; the
@@ -307,7 +426,9 @@ impl SignalSpec {
                 });
             }
         }
-        let x = (value - self.offset) / self.factor;
+        // `1.0 / factor` folds to a constant for the generated `const` specs:
+        // a multiply instead of a divide on the hot path.
+        let x = (value - self.offset) * (1.0 / self.factor);
         match self.value_type {
             ValueType::Float32 => {
                 let f = x as f32;
@@ -323,11 +444,9 @@ impl SignalSpec {
                 Ok(x.to_bits())
             }
             ValueType::Unsigned | ValueType::Signed => {
-                let r = x.round();
+                let ri = round_half_away(x);
                 let (lo, hi) = self.raw_limits();
-                // f64 -> i128 saturates; r is finite here.
-                let ri = r as i128;
-                if !r.is_finite() || ri < lo || ri > hi {
+                if ri < lo || ri > hi {
                     return Err(RangeError::RawOutOfRange {
                         raw: ri,
                         min: lo,
@@ -429,6 +548,53 @@ mod tests {
         s.max = 0.0; // no range: the raw bits limit
         assert!(s.encode(&mut d, 256.0).is_err());
         assert!(s.encode(&mut d, 255.0).is_ok());
+    }
+
+    #[test]
+    fn rounding_is_half_away_from_zero_like_f64_round() {
+        for x in [
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.4999999,
+            -2.5000001,
+            0.49999999999999994,
+            1e15 + 0.5,
+            3.0,
+            -0.0,
+        ] {
+            assert_eq!(round_half_away(x), x.round() as i128, "{x}");
+        }
+        assert_eq!(round_half_away(1e300), i128::MAX);
+    }
+
+    #[test]
+    fn word_path_equals_byte_path() {
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for start in 0u16..64 {
+            for len in 1u8..=64 {
+                for order in [ByteOrder::LittleEndian, ByteOrder::BigEndian] {
+                    let s = spec(start, len, order, ValueType::Unsigned);
+                    if s.check_layout(8).is_err() {
+                        continue;
+                    }
+                    let d = next().to_le_bytes();
+                    assert_eq!(s.extract8(&d), s.extract(&d), "{start}|{len} {order:?}");
+                    let raw = next();
+                    let (mut a, mut b) = (d, d);
+                    s.insert8(&mut a, raw);
+                    s.insert(&mut b, raw);
+                    assert_eq!(a, b, "{start}|{len} {order:?}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -29,9 +29,38 @@ const TABLE: [u8; 256] = {
     t
 };
 
+/// Slicing-by-8 tables: `SLICE[k][x]` is the CRC register after feeding byte
+/// `x` and then `k` zero bytes into a zero register. Eight bytes are then eight
+/// independent lookups instead of a chain of eight dependent ones.
+const SLICE: [[u8; 256]; 8] = {
+    let mut t = [[0u8; 256]; 8];
+    t[0] = TABLE;
+    let mut k = 1;
+    while k < 8 {
+        let mut x = 0;
+        while x < 256 {
+            t[k][x] = TABLE[t[k - 1][x] as usize];
+            x += 1;
+        }
+        k += 1;
+    }
+    t
+};
+
 #[inline(always)]
 fn update(mut crc: u8, data: &[u8]) -> u8 {
-    for &b in data {
+    let mut chunks = data.chunks_exact(8);
+    for c in &mut chunks {
+        crc = SLICE[7][(crc ^ c[0]) as usize]
+            ^ SLICE[6][c[1] as usize]
+            ^ SLICE[5][c[2] as usize]
+            ^ SLICE[4][c[3] as usize]
+            ^ SLICE[3][c[4] as usize]
+            ^ SLICE[2][c[5] as usize]
+            ^ SLICE[1][c[6] as usize]
+            ^ SLICE[0][c[7] as usize];
+    }
+    for &b in chunks.remainder() {
         crc = TABLE[(crc ^ b) as usize];
     }
     crc
@@ -48,8 +77,17 @@ pub fn crc8_j1850(data: &[u8]) -> u8 {
 /// `payload[1..]` (byte 0 is where the CRC goes and is not covered).
 #[inline]
 pub fn e2e_crc(id: u32, payload: &[u8]) -> u8 {
+    let rest = payload.get(1..).unwrap_or(&[]);
+    if rest.len() <= 6 {
+        // Classic frames: id and payload fit one 8-byte slice.
+        let mut buf = [0u8; 8];
+        buf[0] = (id & 0xFF) as u8;
+        buf[1] = ((id >> 8) & 0xFF) as u8;
+        buf[2..2 + rest.len()].copy_from_slice(rest);
+        return update(0xFF, &buf[..2 + rest.len()]) ^ 0xFF;
+    }
     let crc = update(0xFF, &[(id & 0xFF) as u8, ((id >> 8) & 0xFF) as u8]);
-    update(crc, payload.get(1..).unwrap_or(&[])) ^ 0xFF
+    update(crc, rest) ^ 0xFF
 }
 
 /// The alive counter of a protected payload (low nibble of byte 1).
@@ -238,6 +276,26 @@ mod tests {
         );
         assert_eq!(crc8_j1850(&[0x92, 0x6B, 0x55]), 0x8C);
         assert_eq!(crc8_j1850(&[0xFF, 0xFF, 0xFF, 0xFF]), 0x74);
+    }
+
+    #[test]
+    fn sliced_crc_equals_bytewise_crc() {
+        let mut x = 0x1234_5678u32;
+        for len in 0..40 {
+            let data: Vec<u8> = (0..len)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 17;
+                    x ^= x << 5;
+                    x as u8
+                })
+                .collect();
+            let bytewise = data.iter().fold(0xFFu8, |c, &b| TABLE[(c ^ b) as usize]) ^ 0xFF;
+            assert_eq!(crc8_j1850(&data), bytewise, "len {len}");
+            let mut with_id = vec![0x44, 0x00];
+            with_id.extend(data.iter().skip(1));
+            assert_eq!(e2e_crc(0x44, &data), crc8_j1850(&with_id), "len {len}");
+        }
     }
 
     #[test]
