@@ -143,15 +143,18 @@ fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool) -> Re
             enc.out
                 .extend_from_slice(b"t,iface,id,name,signal,value,unit,label,data\n");
         }
-        let skipped = for_each_candump_record(reader, shown, lenient, |t, iface, frame| {
+        let read = for_each_candump_record(reader, shown, lenient, |t, iface, frame| {
             enc.record(t, iface, frame);
             if enc.out.len() >= CHUNK {
                 out.write_all(&enc.out)?;
                 enc.out.clear();
             }
             Ok(())
-        })?;
+        });
+        // What was decoded before a bad line is still written out.
         out.write_all(&enc.out).map_err(|e| ReadError::Output(out_err(e)))?;
+        out.flush().map_err(|e| ReadError::Output(out_err(e)))?;
+        let skipped = read?;
         out.flush().map_err(|e| ReadError::Output(out_err(e)))?;
         if skipped > 0 {
             eprintln!("srxcan: {shown}: skipped {skipped} lines that are not candump records");
