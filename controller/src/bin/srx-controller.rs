@@ -1,11 +1,204 @@
 //! `srx-controller`: the controller process.
-use clap::Parser;
+//!
+//! `srx-controller run --bus socketcan:vcan0 --experiment FILE [--clock lockstep|realtime]
+//! [--record DIR] [--dry-run]`: the ECU (`srx-sim-ecu` or a real arm) is on the
+//! bus already; the controller sends Sync from the first cycle, waits for
+//! EcuStatus Ready and fresh sensor frames, sends ControllerCmd Enable, arms,
+//! runs the experiment's duration, disables the arm and exits 0. A fault exits
+//! 3 with the reason; bad input (experiment file, bus) exits 1 with one line.
+//! SIGINT/SIGTERM stop the run cleanly (the arm is disabled), exit 0.
+//! Logs go to stderr, filtered by RUST_LOG (default `info`).
+
+use clap::{Parser, Subcommand, ValueEnum};
+use srx_controller::config::ControllerConfig;
+use srx_controller::cycle::{ClockMode, ControlLaw, NullSink, Outcome, RecordSink};
+use srx_controller::paper_law::PaperLaw;
+use srx_controller::record::{Recorder, RecorderConfig};
+use srx_controller::runner::{self, RunSpec};
+use srx_controller::sink::RecorderSink;
+use srx_driver::bus::addr::BusAddr;
+use srx_driver::bus::{Bus, SystemClock};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+/// Exit code of a run that ended in a fault.
+const EXIT_FAULT: u8 = 3;
 
 /// The human-guided manipulation controller for the SRX-4CH arm over CAN.
 #[derive(Parser)]
 #[command(version, about)]
-struct Cli {}
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
 
-fn main() {
-    let _ = Cli::parse();
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run one experiment against the ECU on the bus.
+    Run(RunArgs),
+    /// Run the embedded demo (controller and simulated ECU on a memory bus). Not yet available.
+    Demo {
+        /// Output folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Re-run the controller offline over a recorded bus log. Not yet available.
+    Replay {
+        /// Arguments (not yet defined).
+        #[arg(trailing_var_arg = true)]
+        args: Vec<String>,
+    },
+}
+
+#[derive(clap::Args)]
+struct RunArgs {
+    /// The bus: socketcan:IFACE (vcan0, can0).
+    #[arg(long)]
+    bus: String,
+    /// The experiment file (TOML): [experiment] and [controller] are read.
+    #[arg(long)]
+    experiment: PathBuf,
+    /// How cycles are paced.
+    #[arg(long, value_enum, default_value_t = Clock::Realtime)]
+    clock: Clock,
+    /// Record every frame and every cycle into this folder (MCAP and candump).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Compute and record everything, but never send TorqueCmd or ControllerCmd.
+    #[arg(long)]
+    dry_run: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Clock {
+    /// Send the next Sync as soon as the command is out (simulated ECU).
+    Lockstep,
+    /// Absolute period boundaries on the monotonic clock (real arm, realtime sim).
+    Realtime,
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Cmd::Run(a) => run(a),
+        Cmd::Demo { .. } => Err("`demo` is not available yet (TODO: the integrator wires it); use `run`".to_string()),
+        Cmd::Replay { .. } => Err("`replay` is not available yet (TODO: the integrator wires it)".to_string()),
+    };
+    match result {
+        Ok(code) => code,
+        Err(msg) => {
+            eprintln!("srx-controller: error: {msg}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn open_bus(addr: &str) -> Result<Box<dyn Bus>, String> {
+    let parsed = BusAddr::parse(addr).map_err(|e| format!("--bus: {e}"))?;
+    if let BusAddr::Mem(_) = parsed {
+        return Err(format!(
+            "--bus {addr}: a memory bus exists only inside one process, so no ECU can be on it; use socketcan:IFACE"
+        ));
+    }
+    parsed
+        .open(Arc::new(SystemClock))
+        .map_err(|e| format!("--bus {addr}: {e}"))
+}
+
+/// The recorder writing `run.mcap` and `bus.log` into `dir`, and the loop's sink over it.
+fn open_recorder(dir: &Path, iface: &str, clock: ClockMode) -> Result<(Recorder, Box<dyn RecordSink>), String> {
+    let mut rc = RecorderConfig::new(dir);
+    rc.iface = iface.to_string();
+    // Lockstep runs are simulations: completeness matters more than time.
+    rc.lossless = clock == ClockMode::Lockstep;
+    let rec = Recorder::start(rc).map_err(|e| format!("--record {}: {e}", dir.display()))?;
+    let sink = Box::new(RecorderSink::new(rec.handle()));
+    Ok((rec, sink))
+}
+
+fn run(a: RunArgs) -> Result<ExitCode, String> {
+    let cfg = ControllerConfig::load(&a.experiment).map_err(|e| e.to_string())?;
+    for w in &cfg.warnings {
+        eprintln!("srx-controller: {w}");
+    }
+    let clock = match a.clock {
+        Clock::Lockstep => ClockMode::Lockstep,
+        Clock::Realtime => ClockMode::Realtime,
+    };
+    let law: Box<dyn ControlLaw> = Box::new(PaperLaw::new(cfg.law().map_err(|e| e.to_string())?));
+    let bus = open_bus(&a.bus)?;
+    let (recorder, sink): (Option<Recorder>, Box<dyn RecordSink>) = match &a.record {
+        None => (None, Box::new(NullSink)),
+        Some(dir) => {
+            let (r, s) = open_recorder(dir, bus.name(), clock)?;
+            (Some(r), s)
+        }
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        // The first signal asks the loop to stop (it disables the arm); a
+        // second one, if the loop is stuck, ends the process at once (exit 1).
+        signal_hook::flag::register_conditional_shutdown(sig, 1, stop.clone())
+            .and_then(|_| signal_hook::flag::register(sig, stop.clone()))
+            .map_err(|e| format!("cannot install the signal handler: {e}"))?;
+    }
+    let spec = RunSpec::new(&cfg, clock, a.dry_run);
+    tracing::info!(
+        experiment = %cfg.experiment.name,
+        bus = %a.bus,
+        cycles = spec.loop_cfg.cycles,
+        rate_hz = cfg.experiment.rate_hz,
+        dry_run = a.dry_run,
+        "starting"
+    );
+    let result = runner::spawn(spec, bus, law, sink, stop)
+        .and_then(|h| h.join())
+        .map_err(|e| e.to_string())?;
+    println!("{}", result.stats);
+    if let Some(r) = recorder {
+        match r.finish() {
+            Ok(summary) => println!(
+                "recorded {} frames and {} states ({} dropped) into {}",
+                summary.frames,
+                summary.states,
+                summary.dropped,
+                summary
+                    .files
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            Err(e) => eprintln!("srx-controller: recording: {e}"),
+        }
+    }
+    match result.outcome {
+        Outcome::Completed => {
+            println!("run completed: {} cycles", result.stats.cycles);
+            Ok(ExitCode::SUCCESS)
+        }
+        Outcome::Stopped => {
+            println!(
+                "run stopped by signal after {} cycles; arm disabled",
+                result.stats.cycles
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Outcome::Faulted(f) => {
+            eprintln!(
+                "srx-controller: fault at cycle {}: {f}; torque zeroed and arm disabled",
+                result.fault_cycle.unwrap_or(result.last_cycle)
+            );
+            Ok(ExitCode::from(EXIT_FAULT))
+        }
+    }
 }
