@@ -1,5 +1,6 @@
 //! One control step of the law (region functions, region error, qdot_r and
-//! qddot_r, tau (13), the update law): `cargo bench -p srx-controller --bench law_step`.
+//! qddot_r, tau (13), the update law), also with the reference-speed limit:
+//! `cargo bench -p srx-controller --bench law_step`.
 //! Target: 1 microsecond or less.
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -40,9 +41,12 @@ fn bench(c: &mut Criterion) {
         offset: [-7.0, -5.0],
     };
     let arm = ArmParams::default();
+    // the reference-speed limit active: q is far outside the 0.1 m circle
+    let exp2_limited = EXP2.replace("alpha = 10.0", "alpha = 10.0\nreference_speed_limit = 0.15");
     for (name, text, psd) in [
         ("law_step/exp1_image_hr", EXP1, Some(Vector2::new(-0.5, 1.2))),
         ("law_step/exp2_cartesian_rh", EXP2, None),
+        ("law_step/exp2_cartesian_rh_speed_limit", exp2_limited.as_str(), None),
     ] {
         let cfg: LawConfig = match toml::from_str(text) {
             Ok(c) => c,

@@ -1,6 +1,7 @@
 //! One control step (law + update law) allocates nothing: a counting global
-//! allocator around `Controller::step` for both experiments' configurations,
-//! in the robot region, the human region and with no spot.
+//! allocator around `Controller::step` for both experiments' configurations
+//! (and experiment 2 with the reference-speed limit), in the robot region, the
+//! human region and with no spot.
 
 use nalgebra::Vector2;
 use srx_controller::law::{Controller, LawConfig, LawInput};
@@ -67,7 +68,9 @@ fn one_step_allocates_nothing() {
     };
     let arm = ArmParams::default();
     let mut ctls = Vec::new();
-    for text in [EXP1, EXP2] {
+    // experiment 2 with the reference-speed limit (active at these inputs)
+    let exp2_limited = EXP2.replace("alpha = 10.0", "alpha = 10.0\nreference_speed_limit = 0.15");
+    for text in [EXP1, EXP2, exp2_limited.as_str()] {
         let cfg: LawConfig = toml::from_str(text).expect("parses");
         ctls.push(Controller::new(&cfg, &arm, &cam).expect("valid"));
     }

@@ -5,6 +5,8 @@
 //! M sdot + (1/2 Mdot + S) s + Y_d(q, qdot, qdot_r, qddot_r) theta_d = tau + tau_e - d,
 //! and the law (13) with the update law gives the closed loop (14) along which
 //! Vdot = -s^T K_s s - alpha |Delta eps|^2 + s^T (tau_e - d)   (16).
+//! With the optional reference-speed limit (reference module) the middle term
+//! is -alpha |Delta eps|^2 / rho(Delta eps) <= 0 and nothing here changes.
 
 use super::{Mat2, Vec2, Vec3};
 use srx_driver::model::{Regressor, inertia};

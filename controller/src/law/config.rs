@@ -17,6 +17,8 @@
 //! theta_hat0 = [1.2, 0.2, 0.1]  # initial theta_hat (default: the arm estimate)
 //! pinv_threshold = 0.05         # reference.rs: damping starts below this sigma ratio
 //! pinv_damping = 0.05           # reference.rs: damping at a singularity / sigma_max
+//! # reference_speed_limit = 2.0 # optional v_max > 0 of alpha g(Delta eps) in (11), task-space
+//!                               # units per second (V/s here, m/s in Cartesian); reference.rs
 //!
 //! [controller.law.region]       # f of (4); f_h shares the bounds
 //! n_x = 2
@@ -33,7 +35,7 @@
 
 use super::adaptive::theorem1_margin;
 use super::potential::PotentialGains;
-use super::reference::PinvDamping;
+use super::reference::{PinvDamping, SpeedLimit};
 use super::region::{Bounds, RegionFn};
 use super::trajectory::Trajectory;
 use super::{Vec2, Vec3};
@@ -142,6 +144,11 @@ pub struct LawConfig {
     /// (> 0; default 0.05).
     #[serde(default = "default_pinv_damping")]
     pub pinv_damping: f64,
+    /// `reference_speed_limit`: v_max of the smooth limit on alpha g(Delta eps)
+    /// in (11) (see the reference module), in task-space units per second
+    /// (m/s Cartesian, V/s image); > 0. Absent: the paper's law exactly.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_speed_limit: Option<f64>,
     /// `region`: f of (4).
     pub region: RegionConfig,
     /// `trajectory`: x_d(t).
@@ -225,6 +232,8 @@ pub struct LawParams {
     pub theta_hat0: Option<Vec3>,
     /// The pseudo-inverse's damping.
     pub pinv: PinvDamping,
+    /// The optional reference-speed limit (`None`: the paper's (11)).
+    pub speed_limit: Option<SpeedLimit>,
     /// x_d(t).
     pub trajectory: Trajectory,
 }
@@ -336,6 +345,12 @@ impl LawConfig {
             ));
         }
         let pinv_damping = positive("controller.law.pinv_damping", self.pinv_damping)?;
+        let speed_limit = match self.reference_speed_limit {
+            Some(v) => Some(SpeedLimit {
+                v_max: positive("controller.law.reference_speed_limit", v)?,
+            }),
+            None => None,
+        };
         self.check_trajectory(&bounds)?;
         Ok(LawParams {
             scenario: self.scenario,
@@ -351,6 +366,7 @@ impl LawConfig {
                 threshold: self.pinv_threshold,
                 damping: pinv_damping,
             },
+            speed_limit,
             trajectory: self.trajectory,
         })
     }

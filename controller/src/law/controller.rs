@@ -4,8 +4,10 @@
 //! Per step: x_d from the trajectory; x from the PSD (image space) or r(q)
 //! (Cartesian); J = J_I J_r (2) or J_r (1); x_dot = J qdot; the region
 //! functions and the region error (8)/(10); x_dot_a; qdot_r (11) and its
-//! analytic derivative; s; Y_d; tau (13); theta_hat_dot; then theta_hat is
-//! advanced by forward Euler over dt.
+//! analytic derivative (with the optional reference-speed limit, alpha
+//! Delta eps in (11) becomes alpha g(Delta eps), see the reference module;
+//! tau (13) keeps -J^T Delta eps); s; Y_d; tau (13); theta_hat_dot; then
+//! theta_hat is advanced by forward Euler over dt.
 //!
 //! ## No spot: no x
 //!
@@ -20,7 +22,7 @@
 
 use super::adaptive::{kinetic_term, lyapunov, parameter_term, sliding, theta_hat_dot, torque};
 use super::config::{LawConfig, LawConfigError, LawParams, LawWarning, Scenario, TaskSpace};
-use super::reference::{qddot_r, qdot_r};
+use super::reference::{feedback, qddot_r, qdot_r};
 use super::region::RegionGeometry;
 use super::trajectory::Desired;
 use super::{Mat2, Vec2, Vec3};
@@ -78,6 +80,9 @@ pub struct LawOutput {
     pub qdot_r: Vec2,
     /// Its time derivative qddot_r.
     pub qddot_r: Vec2,
+    /// 1 / rho(Delta eps) of the reference-speed limit, in (0, 1]: the factor
+    /// on alpha Delta eps in qdot_r (1 without a limit or where it is inactive).
+    pub speed_scale: f64,
     /// The sliding vector s = qdot - qdot_r.
     pub s: Vec2,
     /// The torque tau of (13) [N m].
@@ -195,7 +200,7 @@ impl Controller {
             TaskSpace::Cartesian => Some(self.kin.position(q)),
         };
         let zero = Vec2::zeros();
-        let (xdot, f, f_h, region, potential, eps, eps_dot, xdot_a, qdot_r_v, qddot_r_v) = match x {
+        let (xdot, f, f_h, region, potential, eps, eps_dot, xdot_a, qdot_r_v, qddot_r_v, speed_scale) = match x {
             None => (
                 zero,
                 None,
@@ -207,6 +212,7 @@ impl Controller {
                 zero,
                 zero,
                 zero,
+                1.0,
             ),
             Some(x) => {
                 let xdot = j * qdot;
@@ -242,16 +248,9 @@ impl Controller {
                     TaskSpace::Cartesian => self.kin.jacobian_dot(q, qdot),
                 };
                 let pinv_dot = p.pinv.pinv_dot(&j, &j_dot, &pinv);
-                let qr = qdot_r(&pinv.pinv, &xdot_a, p.alpha, &err.eps);
-                let qrr = qddot_r(
-                    &pinv.pinv,
-                    &pinv_dot,
-                    &xdot_a,
-                    &xddot_a,
-                    p.alpha,
-                    &err.eps,
-                    &err.eps_dot,
-                );
+                let fb = feedback(p.speed_limit.as_ref(), p.alpha, &err.eps, &err.eps_dot);
+                let qr = qdot_r(&pinv.pinv, &xdot_a, p.alpha, &fb.g);
+                let qrr = qddot_r(&pinv.pinv, &pinv_dot, &xdot_a, &xddot_a, p.alpha, &fb.g, &fb.g_dot);
                 (
                     xdot,
                     Some(fe.f),
@@ -263,6 +262,7 @@ impl Controller {
                     xdot_a,
                     qr,
                     qrr,
+                    fb.scale,
                 )
             }
         };
@@ -282,6 +282,7 @@ impl Controller {
             xdot_a,
             qdot_r: qdot_r_v,
             qddot_r: qddot_r_v,
+            speed_scale,
             s,
             tau,
             theta_hat: *theta_hat,

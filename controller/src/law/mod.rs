@@ -14,7 +14,9 @@
 //! - [`potential`]: the potentials P_t (5), P_h (6), P_H-R (7), P_R-H (9) and the
 //!   region errors Delta eps_H-R (8) and Delta eps_R-H (10);
 //! - [`reference`](mod@reference): the damped pseudo-inverse J^+, the reference velocity
-//!   qdot_r (11) and its analytic time derivative qddot_r;
+//!   qdot_r (11) and its analytic time derivative qddot_r, with the optional
+//!   smooth reference-speed limit (`reference_speed_limit`) and why (15)-(16)
+//!   still hold with it;
 //! - [`adaptive`]: the sliding vector s, the control law (13), the update law
 //!   and the Lyapunov function (15);
 //! - [`trajectory`]: the desired trajectory (setpoint or circle);
