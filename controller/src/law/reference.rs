@@ -93,7 +93,10 @@
 //! from 0.25 m (P = 381 J) with v_max = 0.15 m/s keeps V non-increasing but
 //! the end effector still reaches 14..16 m/s, |tau| 3e3..9e3 N m, and
 //! overshoots deep into f < 0 (the paper's law there asks for ~1e5 m/s and
-//! ~1e6 N m and the simulation diverges). Bounding the actual speed needs a
+//! ~1e6 N m and the simulation diverges). With adaptation on (L_d = 0.1) the
+//! transient also throws theta_hat far off (the parameter term of (15) grows
+//! from 0.8 J to ~58 J and stays), after which the flat near field needs ~10 s
+//! to hold the end effector within 1 mm of f = 0. Bounding the actual speed needs a
 //! potential with a bounded gradient far from the region (a change to (9)),
 //! or torque limits outside the Lyapunov argument.
 
