@@ -17,12 +17,17 @@
 //! - [`model`]: kinematics, Jacobians and the two-link dynamics regressor.
 //! - [`experiment`]: loading the shared experiment file, errors naming file and key.
 //! - [`busload`]: worst-case bus load as can-utils' canbusload computes it.
+//! - [`replay`]: either log format (candump, MCAP) as one stream of frames.
+//! - [`play`]: playing a log onto buses on absolute deadlines (canplayer).
+//! - [`stats`]: per-id count, rate, jitter, gaps, E2E errors and bus load of a log.
+//! - [`convert`]: a log to MCAP with raw and DBC-decoded channels.
 //!
-//! The `srxcan` binary (decode, busload, ...) is a thin shell over these.
+//! The `srxcan` binary (decode, convert, play, stats, busload) is a thin shell over these.
 
 pub mod bus;
 pub mod busload;
 pub mod codec;
+pub mod convert;
 pub mod dbc;
 pub mod e2e;
 pub mod experiment;
@@ -30,6 +35,9 @@ pub mod frame;
 pub mod log;
 pub mod messages;
 pub mod model;
+pub mod play;
+pub mod replay;
+pub mod stats;
 
 /// The protocol definition this crate was generated from, for tools that need
 /// it at run time (the same bytes as `dbc/srx4ch.dbc`).

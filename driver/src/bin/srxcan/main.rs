@@ -1,0 +1,314 @@
+//! `srxcan`: tools for the SRX-4CH bus. Every LOG is a `candump -L` log or
+//! one of our MCAP recordings (detected from the magic bytes; `-` is
+//! standard input), read as a stream in constant memory.
+//!
+//! - `srxcan decode [--dbc FILE] [LOG|-] [--format jsonl|csv|text]`: decode a
+//!   log with any DBC (default: the built-in protocol).
+//! - `srxcan convert LOG OUT.mcap [--dbc FILE]`: MCAP with `/can/raw` and
+//!   `/can/decoded/<Message>` channels that Foxglove plots.
+//! - `srxcan stats LOG [--dbc FILE] [--bitrate N] [--json]`: per id count,
+//!   rate, period jitter, gaps, E2E errors; the bus load of the log.
+//! - `srxcan play LOG --bus ADDR [--speed X | --max] [--loop N] [--ids LIST]
+//!   [--map FROM=TO] [--report]`: canplayer on absolute deadlines.
+//! - `srxcan busload [--dbc FILE] --bitrate 1000000 [--rate-hz N]`: worst-case
+//!   bus load as can-utils' canbusload computes it; last line `total: NN.N %`.
+//!
+//! Every command that reads a LOG takes `--lenient`: bad lines (or bad MCAP
+//! frame messages) are skipped and counted, and a truncated MCAP file is
+//! accepted; without it the first problem stops the run with its line or
+//! offset. A progress bar goes to stderr when it is a terminal and the log
+//! is large.
+//!
+//! Hidden subcommands: `peer-encode` prints frames encoded by our codec with
+//! the values put in, for the cantools cross-check (`scripts/peers.sh`);
+//! `gen-log --frames N OUT` writes a synthetic candump log of our protocol
+//! (for `scripts/bench-decode.sh`).
+
+mod convert;
+mod decode;
+mod genlog;
+mod misc;
+mod play;
+mod progress;
+mod stats;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use srx_driver::busload::Stuffing;
+use srx_driver::dbc::Database;
+use srx_driver::replay::{LogError, LogReader};
+use std::io;
+use std::process::ExitCode;
+
+/// Tools for the SRX-4CH CAN protocol.
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Decode a log (candump -L or our MCAP) to JSON lines, CSV or text.
+    Decode {
+        /// DBC file; default: the built-in SRX-4CH protocol.
+        #[arg(long)]
+        dbc: Option<String>,
+        /// The log file, or `-` (default) for standard input.
+        #[arg(default_value = "-")]
+        log: String,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = Format::Jsonl)]
+        format: Format,
+        /// Skip bad lines (counted on stderr) instead of stopping; accept a truncated MCAP.
+        #[arg(long)]
+        lenient: bool,
+    },
+    /// Convert a log to MCAP: raw frames on /can/raw, decoded messages on /can/decoded/<Message>.
+    Convert {
+        /// The log file (candump -L or MCAP), or `-` for standard input.
+        log: String,
+        /// The MCAP file to write.
+        out: String,
+        /// DBC file; default: the built-in SRX-4CH protocol.
+        #[arg(long)]
+        dbc: Option<String>,
+        /// Skip bad lines (counted on stderr) instead of stopping; accept a truncated MCAP.
+        #[arg(long)]
+        lenient: bool,
+    },
+    /// Per-id statistics of a log: count, rate, period jitter, gaps, E2E errors, bus load.
+    Stats {
+        /// The log file (candump -L or MCAP), or `-` for standard input.
+        log: String,
+        /// DBC file for names and E2E ids; default: the built-in SRX-4CH protocol.
+        #[arg(long)]
+        dbc: Option<String>,
+        /// Bus bit rate in bit/s (default: the DBC's Baudrate, else 1000000).
+        #[arg(long)]
+        bitrate: Option<u32>,
+        /// Stuff-bit estimate per frame: worst-case (canbusload default), none, tindell.
+        #[arg(long, value_enum, default_value_t = StuffArg::WorstCase)]
+        stuffing: StuffArg,
+        /// Print the report as JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Skip bad lines (counted on stderr) instead of stopping; accept a truncated MCAP.
+        #[arg(long)]
+        lenient: bool,
+    },
+    /// Play a log onto a bus like canplayer, on absolute deadlines.
+    Play {
+        /// The log file (candump -L or MCAP), or `-` for standard input.
+        log: String,
+        /// The bus for frames of interfaces not named in --map: socketcan:IFACE or mem:NAME.
+        #[arg(long)]
+        bus: Option<String>,
+        /// Speed factor: 2 plays twice as fast, 0.5 half as fast.
+        #[arg(long, default_value_t = 1.0, conflicts_with = "max")]
+        speed: f64,
+        /// As fast as the bus takes frames (full transmit queues are retried and counted).
+        #[arg(long)]
+        max: bool,
+        /// Play the log N times; 0 plays forever.
+        #[arg(long = "loop", default_value_t = 1, value_name = "N")]
+        loops: u32,
+        /// Only these ids: 0xHEX, decimal, ranges A-B, or DBC message names, comma separated.
+        #[arg(long)]
+        ids: Option<String>,
+        /// Send frames logged on FROM to bus TO (socketcan:IFACE, mem:NAME, or a bare interface name); repeatable.
+        #[arg(long = "map", value_name = "FROM=TO")]
+        map: Vec<String>,
+        /// DBC file for message names in --ids; default: the built-in SRX-4CH protocol.
+        #[arg(long)]
+        dbc: Option<String>,
+        /// Print the measured timing: scheduled and actual duration, drift, lateness.
+        #[arg(long)]
+        report: bool,
+        /// Skip bad lines (counted on stderr) instead of stopping; accept a truncated MCAP.
+        #[arg(long)]
+        lenient: bool,
+    },
+    /// Worst-case bus load of the DBC's cyclic messages (canbusload's default estimate).
+    Busload {
+        /// DBC file; default: the built-in SRX-4CH protocol.
+        #[arg(long)]
+        dbc: Option<String>,
+        /// Bus bit rate in bit/s.
+        #[arg(long)]
+        bitrate: u32,
+        /// Control-cycle rate in Hz for the fastest cyclic messages (default: GenMsgCycleTime).
+        #[arg(long)]
+        rate_hz: Option<f64>,
+        /// Stuff-bit estimate: worst-case (canbusload default), none (canbusload -i), tindell (older can-utils).
+        #[arg(long, value_enum, default_value_t = StuffArg::WorstCase)]
+        stuffing: StuffArg,
+    },
+    /// Print random frames encoded by our codec with their values (peer cross-check).
+    #[command(hide = true)]
+    PeerEncode {
+        #[arg(long)]
+        dbc: Option<String>,
+        #[arg(long, default_value_t = 1000)]
+        count: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Write a synthetic candump log of the protocol at 1 kHz (benchmarks).
+    #[command(hide = true)]
+    GenLog {
+        /// Frames to write.
+        #[arg(long)]
+        frames: u64,
+        /// Output file, `-` for standard output.
+        out: String,
+        /// Seed of the timing jitter and signal noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Log time of the first frame, seconds since the epoch.
+        #[arg(long, default_value_t = 1_700_000_000.0)]
+        start: f64,
+    },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Format {
+    Jsonl,
+    Csv,
+    Text,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum StuffArg {
+    WorstCase,
+    None,
+    Tindell,
+}
+
+impl StuffArg {
+    fn stuffing(self) -> Stuffing {
+        match self {
+            StuffArg::WorstCase => Stuffing::WorstCase,
+            StuffArg::None => Stuffing::None,
+            StuffArg::Tindell => Stuffing::Tindell,
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Decode {
+            dbc,
+            log,
+            format,
+            lenient,
+        } => decode::decode_cmd(dbc.as_deref(), &log, format, lenient),
+        Cmd::Convert { log, out, dbc, lenient } => convert::convert_cmd(dbc.as_deref(), &log, &out, lenient),
+        Cmd::Stats {
+            log,
+            dbc,
+            bitrate,
+            stuffing,
+            json,
+            lenient,
+        } => stats::stats_cmd(dbc.as_deref(), &log, bitrate, stuffing.stuffing(), json, lenient),
+        Cmd::Play {
+            log,
+            bus,
+            speed,
+            max,
+            loops,
+            ids,
+            map,
+            dbc,
+            report,
+            lenient,
+        } => play::play_cmd(play::PlayArgs {
+            log,
+            bus,
+            speed,
+            max,
+            loops,
+            ids,
+            map,
+            dbc,
+            report,
+            lenient,
+        }),
+        Cmd::Busload {
+            dbc,
+            bitrate,
+            rate_hz,
+            stuffing,
+        } => misc::busload_cmd(dbc.as_deref(), bitrate, rate_hz, stuffing),
+        Cmd::PeerEncode { dbc, count, seed } => misc::peer_encode_cmd(dbc.as_deref(), count, seed),
+        Cmd::GenLog {
+            frames,
+            out,
+            seed,
+            start,
+        } => genlog::gen_log_cmd(frames, &out, seed, start),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("srxcan: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn load_db(path: Option<&str>) -> Result<Database, String> {
+    match path {
+        Some(p) => Database::from_file(p).map_err(|e| format!("{e} (fix the DBC file or leave out --dbc)")),
+        None => Database::parse(srx_driver::SRX4CH_DBC).map_err(|e| format!("built-in DBC: {e}")),
+    }
+}
+
+/// Maps an output error: a closed pipe (`| head`) becomes the empty string,
+/// which the commands treat as a quiet end.
+fn out_err(e: io::Error) -> String {
+    if e.kind() == io::ErrorKind::BrokenPipe {
+        String::new()
+    } else {
+        format!("writing the output: {e}")
+    }
+}
+
+/// Opens a log of either format.
+fn open_log(log: &str, lenient: bool) -> Result<LogReader, String> {
+    LogReader::open(log, lenient).map_err(log_err)
+}
+
+/// One line for a log error, with the remedy.
+fn log_err(e: LogError) -> String {
+    match e {
+        LogError::Candump { .. } => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
+        LogError::Mcap { .. } => format!("{e}; pass --lenient to skip bad frame messages"),
+        other => other.to_string(),
+    }
+}
+
+/// Reports what a lenient read skipped or where a truncated MCAP ended.
+fn finish_log(reader: &LogReader) {
+    let skipped = reader.skipped();
+    if skipped > 0 {
+        let last = reader.last_skipped().unwrap_or_default();
+        eprintln!(
+            "srxcan: {}: skipped {skipped} bad {} (last: {last})",
+            reader.name(),
+            if reader.format() == srx_driver::replay::LogFormat::Mcap {
+                "frame messages"
+            } else {
+                "lines"
+            }
+        );
+    }
+    if let Some((offset, len)) = reader.truncation() {
+        eprintln!(
+            "srxcan: {}: the MCAP file ends early (torn record at offset {offset} of {len} bytes); every complete chunk was read",
+            reader.name()
+        );
+    }
+}

@@ -1,0 +1,147 @@
+//! `srxcan busload` and the hidden `peer-encode`.
+
+use crate::{StuffArg, load_db, out_err};
+use rand::{Rng, SeedableRng};
+use srx_driver::busload::{RateSource, Stuffing, bus_load};
+use srx_driver::convert::{push_json_str, push_u64};
+use srx_driver::dbc::MessageDef;
+use std::io::{self, BufWriter, Write};
+
+pub fn busload_cmd(dbc: Option<&str>, bitrate: u32, rate_hz: Option<f64>, stuffing: StuffArg) -> Result<(), String> {
+    let db = load_db(dbc)?;
+    let stuffing = match stuffing {
+        StuffArg::WorstCase => Stuffing::WorstCase,
+        StuffArg::None => Stuffing::None,
+        StuffArg::Tindell => Stuffing::Tindell,
+    };
+    let l = bus_load(&db, bitrate, rate_hz, stuffing).map_err(|e| format!("busload: {e}"))?;
+    let mut out = BufWriter::new(io::stdout().lock());
+    let r = (|| -> io::Result<()> {
+        writeln!(out, "bitrate: {} bit/s, stuffing: {stuffing:?}", l.bitrate)?;
+        writeln!(
+            out,
+            "{:>5}  {:<16} {:>3} {:>9} {:>10}  {:>7}",
+            "id", "name", "dlc", "bits/frm", "frames/s", "load"
+        )?;
+        for m in &l.messages {
+            let src = match m.rate_from {
+                RateSource::CycleTime => "",
+                RateSource::Given => " (given rate)",
+                RateSource::Event => " (event, not counted)",
+            };
+            writeln!(
+                out,
+                "{:>5}  {:<16} {:>3} {:>9} {:>10.1}  {:>5.2} %{src}",
+                m.id, m.name, m.dlc, m.bits_per_frame, m.frames_per_s, m.load_percent
+            )?;
+        }
+        writeln!(out, "total: {:.1} %", l.total_percent)?;
+        out.flush()
+    })();
+    r.map_err(out_err)
+        .or_else(|e| if e.is_empty() { Ok(()) } else { Err(e) })
+}
+
+// ---------------------------------------------------------------- peer-encode
+
+/// Random frames for every non-multiplexed message, values rounded through our
+/// codec: `{"id": .., "extended": .., "data": "HEX", "signals": {..}}` per line.
+/// E2E messages (Crc at 0|8, AliveCounter at 8|4) are sealed with the CRC.
+pub fn peer_encode_cmd(dbc: Option<&str>, count: usize, seed: u64) -> Result<(), String> {
+    let db = load_db(dbc)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let msgs: Vec<&MessageDef> = db
+        .messages()
+        .iter()
+        .filter(|m| {
+            m.signals
+                .iter()
+                .all(|s| s.multiplex == srx_driver::dbc::Multiplex::Plain)
+        })
+        .collect();
+    if msgs.is_empty() {
+        return Err("peer-encode: the DBC has no non-multiplexed message".into());
+    }
+    let mut out = BufWriter::new(io::stdout().lock());
+    let mut line = Vec::new();
+    for i in 0..count {
+        let m = msgs[i % msgs.len()];
+        let mut data = vec![0u8; m.size];
+        for s in &m.signals {
+            let v = random_value(&mut rng, &s.spec);
+            s.spec
+                .encode(&mut data, v)
+                .map_err(|e| format!("peer-encode: {}.{} = {v}: {e}", m.name, s.name))?;
+        }
+        let e2e = matches!(m.signal("Crc"), Some(c) if c.spec.start_bit == 0 && c.spec.len == 8)
+            && matches!(m.signal("AliveCounter"), Some(a) if a.spec.start_bit == 8 && a.spec.len == 4);
+        if e2e && let Some(c) = m.signal("Crc") {
+            let crc = srx_driver::e2e::e2e_crc(m.id, &data);
+            c.spec.insert(&mut data, crc as u64);
+        }
+        line.clear();
+        line.extend_from_slice(b"{\"id\": ");
+        push_u64(&mut line, m.id as u64);
+        let _ = write!(line, ", \"extended\": {}, \"name\": ", m.extended);
+        push_json_str(&mut line, &m.name);
+        line.extend_from_slice(b", \"data\": \"");
+        for b in &data {
+            let _ = write!(line, "{b:02X}");
+        }
+        line.extend_from_slice(b"\", \"signals\": {");
+        for (k, s) in m.signals.iter().enumerate() {
+            if k > 0 {
+                line.extend_from_slice(b", ");
+            }
+            push_json_str(&mut line, &s.name);
+            line.extend_from_slice(b": ");
+            // Full precision here: the checker compares with tolerance.
+            let v = s.spec.decode(&data);
+            let _ = write!(line, "{v:?}");
+        }
+        line.extend_from_slice(b"}}\n");
+        out.write_all(&line).map_err(out_err)?;
+    }
+    out.flush().map_err(out_err)
+}
+
+/// A random physical value inside the signal's range (and its bits), with a
+/// sub-step jitter so that encoding has to round.
+fn random_value(rng: &mut impl Rng, spec: &srx_driver::codec::SignalSpec) -> f64 {
+    use srx_driver::codec::ValueType;
+    let (lo, hi) = if spec.has_range() {
+        (spec.min, spec.max)
+    } else {
+        match spec.value_type {
+            ValueType::Float32 | ValueType::Float64 => (-1.0e6, 1.0e6),
+            _ => {
+                let (a, b) = spec.raw_limits();
+                let p = |r: i128| r as f64 * spec.factor + spec.offset;
+                (p(a).min(p(b)), p(a).max(p(b)))
+            }
+        }
+    };
+    match spec.value_type {
+        ValueType::Float32 | ValueType::Float64 => rng.random_range(lo..=hi),
+        _ => {
+            // A raw value whose physical value lies in [lo, hi].
+            let (rmin, rmax) = spec.raw_limits();
+            let a = ((lo - spec.offset) / spec.factor).ceil();
+            let b = ((hi - spec.offset) / spec.factor).floor();
+            let (a, b) = (a.min(b), a.max(b));
+            let a = (a as i128).max(rmin);
+            let b = (b as i128).min(rmax);
+            if a > b {
+                return lo;
+            }
+            let raw = if b - a < 1 << 60 {
+                a + rng.random_range(0..=(b - a) as u64) as i128
+            } else {
+                rng.random_range(a as i64..=b as i64) as i128
+            };
+            let v = raw as f64 * spec.factor + spec.offset;
+            let j = v + rng.random_range(-0.4..0.4) * spec.factor.abs();
+            if j >= lo && j <= hi { j } else { v }
+        }
+    }
+}

@@ -1,0 +1,158 @@
+//! `srxcan play LOG --bus ADDR`: canplayer on absolute deadlines.
+
+use crate::{load_db, log_err, open_log, progress::Progress};
+use srx_driver::bus::mem::MemBus;
+use srx_driver::bus::{Bus, BusError, Clock, SystemClock};
+use srx_driver::play::{IdFilter, MonotonicSleeper, Pace, PlayError, PlayOptions, Routes, parse_map, play};
+use std::sync::Arc;
+
+pub struct PlayArgs {
+    pub log: String,
+    pub bus: Option<String>,
+    pub speed: f64,
+    pub max: bool,
+    pub loops: u32,
+    pub ids: Option<String>,
+    pub map: Vec<String>,
+    pub dbc: Option<String>,
+    pub report: bool,
+    pub lenient: bool,
+}
+
+/// Opens `socketcan:IFACE` or `mem:NAME`; a bare name is a SocketCAN interface.
+///
+/// This is `srx_driver::bus::addr::BusAddr::parse(..).open(clock)` (contract
+/// C) once that lands on main; until then memory buses open here and
+/// SocketCAN reports that the transport is not in this build.
+fn open_bus(addr: &str, clock: Arc<dyn Clock>) -> Result<Box<dyn Bus>, BusError> {
+    let addr = if addr.contains(':') {
+        addr.to_owned()
+    } else {
+        format!("socketcan:{addr}")
+    };
+    match addr.split_once(':') {
+        Some(("mem", name)) if !name.is_empty() => Ok(Box::new(MemBus::named(name, clock).endpoint())),
+        Some(("socketcan", iface)) if !iface.is_empty() => Err(BusError::NoKernelSupport {
+            detail: format!("the SocketCAN transport for {iface} is not in this build yet"),
+        }),
+        _ => Err(BusError::BadAddress {
+            addr: addr.clone(),
+            why: "unknown scheme or empty name".into(),
+        }),
+    }
+}
+
+pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
+    if a.bus.is_none() && a.map.is_empty() {
+        return Err("play: say where to send: --bus socketcan:IFACE (or mem:NAME), and/or --map LOG_IFACE=BUS".into());
+    }
+    if a.log == "-" && a.loops != 1 {
+        return Err("play: standard input cannot be played more than once; give a file to use --loop".into());
+    }
+    let pace = if a.max {
+        Pace::Max
+    } else if a.speed.is_finite() && a.speed > 0.0 {
+        Pace::Speed(a.speed)
+    } else {
+        return Err(format!("play: --speed {} must be a positive number", a.speed));
+    };
+    let ids = match &a.ids {
+        None => None,
+        Some(list) => {
+            let db = load_db(a.dbc.as_deref())?;
+            Some(
+                IdFilter::parse(list, |name| db.message_by_name(name).map(|m| m.id))
+                    .map_err(|e| format!("play: --ids: {e}"))?,
+            )
+        }
+    };
+    let clock: Arc<dyn Clock> = Arc::new(SystemClock);
+    let mut buses: Vec<Box<dyn Bus>> = Vec::new();
+    let mut names: Vec<String> = Vec::new();
+    let mut bus_index = |addr: &str, buses: &mut Vec<Box<dyn Bus>>| -> Result<usize, String> {
+        if let Some(i) = names.iter().position(|n| n == addr) {
+            return Ok(i);
+        }
+        let b = open_bus(addr, clock.clone()).map_err(|e| format!("play: opening {addr}: {e}"))?;
+        buses.push(b);
+        names.push(addr.to_owned());
+        Ok(buses.len() - 1)
+    };
+    let default = match &a.bus {
+        Some(b) => Some(bus_index(b, &mut buses)?),
+        None => None,
+    };
+    let mut routes = Routes::default().with_default(default);
+    for m in &a.map {
+        let (from, to) = parse_map(m).map_err(|e| format!("play: --map: {e}"))?;
+        let ix = bus_index(to, &mut buses)?;
+        routes = routes.map(from, ix);
+    }
+    let opts = PlayOptions {
+        pace,
+        loops: a.loops,
+        ids,
+        routes,
+        ..PlayOptions::default()
+    };
+    let mut open = || srx_driver::replay::LogReader::open(&a.log, a.lenient);
+    // Open once up front so that a bad path fails before any bus traffic.
+    let first = open_log(&a.log, a.lenient)?;
+    let mut pb = Progress::new(&first, "play");
+    drop(first);
+    let mut on_progress = |r: &srx_driver::replay::LogReader| pb.update(r);
+    MonotonicSleeper::set_precise_timer_slack();
+    let result = play(&mut open, &mut buses, &opts, &mut MonotonicSleeper, &mut on_progress);
+    pb.finish();
+    let rep = match result {
+        Ok(r) => r,
+        Err(PlayError::Log(e)) => return Err(log_err(e)),
+        Err(e) => return Err(format!("play: {e}")),
+    };
+    if rep.skipped > 0 {
+        eprintln!(
+            "srxcan: {}: skipped {} bad records over {} loop(s)",
+            a.log, rep.skipped, rep.loops
+        );
+    }
+    if let Some((offset, len)) = rep.truncation {
+        eprintln!(
+            "srxcan: {}: the MCAP file ends early (torn record at offset {offset} of {len} bytes); every complete chunk was played",
+            a.log
+        );
+    }
+    eprintln!(
+        "srxcan: played {} frames in {:.3} s ({} loop(s); {} filtered by --ids, {} of unmapped interfaces, {} retries on a full transmit queue)",
+        rep.sent,
+        rep.actual_secs(),
+        rep.loops,
+        rep.filtered,
+        rep.unrouted,
+        rep.retries
+    );
+    if a.report {
+        println!("frames: {}", rep.sent);
+        println!("actual: {:.6} s", rep.actual_secs());
+        if a.max {
+            let fps = rep.sent as f64 / rep.actual_secs().max(1e-9);
+            println!("rate: {fps:.0} frames/s");
+        } else {
+            println!("scheduled: {:.6} s", rep.scheduled_secs());
+            println!(
+                "drift: {:+.4} % ({:+.3} ms at the last frame)",
+                rep.drift_percent(),
+                (rep.finished as f64 - rep.last_deadline as f64) * 1e-6
+            );
+            let l = &rep.lateness;
+            println!(
+                "lateness after send: mean {:.1} us, p50 <= {:.1} us, p99 <= {:.1} us, max {:.1} us",
+                l.mean() * 1e-3,
+                l.quantile_upper(0.5) as f64 * 1e-3,
+                l.quantile_upper(0.99) as f64 * 1e-3,
+                l.max() as f64 * 1e-3
+            );
+        }
+        println!("retries: {}", rep.retries);
+    }
+    Ok(())
+}
