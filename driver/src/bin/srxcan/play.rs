@@ -1,7 +1,7 @@
 //! `srxcan play LOG --bus ADDR`: canplayer on absolute deadlines.
 
 use crate::{load_db, log_err, open_log, progress::Progress};
-use srx_driver::bus::mem::MemBus;
+use srx_driver::bus::addr::BusAddr;
 use srx_driver::bus::{Bus, BusError, Clock, SystemClock};
 use srx_driver::play::{IdFilter, MonotonicSleeper, Pace, PlayError, PlayOptions, Routes, parse_map, play};
 use std::sync::Arc;
@@ -19,27 +19,15 @@ pub struct PlayArgs {
     pub lenient: bool,
 }
 
-/// Opens `socketcan:IFACE` or `mem:NAME`; a bare name is a SocketCAN interface.
-///
-/// This is `srx_driver::bus::addr::BusAddr::parse(..).open(clock)` (contract
-/// C) once that lands on main; until then memory buses open here and
-/// SocketCAN reports that the transport is not in this build.
+/// Opens `socketcan:IFACE` or `mem:NAME` (contract C); a bare name is a
+/// SocketCAN interface, as in canplayer's mappings.
 fn open_bus(addr: &str, clock: Arc<dyn Clock>) -> Result<Box<dyn Bus>, BusError> {
     let addr = if addr.contains(':') {
         addr.to_owned()
     } else {
         format!("socketcan:{addr}")
     };
-    match addr.split_once(':') {
-        Some(("mem", name)) if !name.is_empty() => Ok(Box::new(MemBus::named(name, clock).endpoint())),
-        Some(("socketcan", iface)) if !iface.is_empty() => Err(BusError::NoKernelSupport {
-            detail: format!("the SocketCAN transport for {iface} is not in this build yet"),
-        }),
-        _ => Err(BusError::BadAddress {
-            addr: addr.clone(),
-            why: "unknown scheme or empty name".into(),
-        }),
-    }
+    BusAddr::parse(&addr)?.open(clock)
 }
 
 pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
