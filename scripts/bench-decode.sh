@@ -1,0 +1,83 @@
+#!/usr/bin/env bash
+# Throughput of `srxcan decode` (JSON lines to /dev/null) and `srxcan convert`
+# (MCAP) on a synthetic candump log of our protocol, against cantools on a
+# slice of the same log. Prints frames/s and the ratio; asserts nothing.
+#
+#   scripts/bench-decode.sh            # 10 M frames, 200 k for cantools
+#   FRAMES=1000000 SLICE=50000 BENCH_DIR=/tmp/b scripts/bench-decode.sh
+#
+# The log is kept in BENCH_DIR (default: a new temporary directory) and reused
+# when it already has the right number of lines.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+FRAMES=${FRAMES:-10000000}
+SLICE=${SLICE:-200000}
+DIR=${BENCH_DIR:-$(mktemp -d)}
+mkdir -p "$DIR"
+BIN=target/release/srxcan
+LOG=$DIR/bench-$FRAMES.log
+
+now() { date +%s.%N; }
+rate() { awk -v n="$1" -v a="$2" -v b="$3" 'BEGIN { printf "%.0f", n / (b - a) }'; }
+
+echo "== building srxcan (release)"
+cargo build --release -q -p srx-driver --bin srxcan
+
+if [ ! -f "$LOG" ] || [ "$(wc -l < "$LOG")" -ne "$FRAMES" ]; then
+    echo "== generating $FRAMES frames into $LOG"
+    "$BIN" gen-log --frames "$FRAMES" "$LOG"
+fi
+echo "log: $LOG, $(du -h "$LOG" | cut -f1), $FRAMES frames"
+# Warm the page cache so that the first run is not a disk benchmark.
+cat "$LOG" > /dev/null
+
+echo "== srxcan decode (jsonl to /dev/null)"
+a=$(now); "$BIN" decode "$LOG" > /dev/null; b=$(now)
+DEC=$(rate "$FRAMES" "$a" "$b")
+echo "decode: $DEC frames/s ($(awk -v a="$a" -v b="$b" 'BEGIN { printf "%.2f", b - a }') s; target >= 5000000)"
+
+echo "== srxcan convert (MCAP, raw + decoded channels)"
+a=$(now); "$BIN" convert "$LOG" "$DIR/bench.mcap" 2> /dev/null; b=$(now)
+CONV=$(rate "$FRAMES" "$a" "$b")
+echo "convert: $CONV frames/s ($(awk -v a="$a" -v b="$b" 'BEGIN { printf "%.2f", b - a }') s, $(du -h "$DIR/bench.mcap" | cut -f1))"
+
+echo "== cantools on the first $SLICE frames"
+if [ ! -x .venv/bin/python ]; then
+    python3 -m venv .venv
+    .venv/bin/pip install -q cantools python-can mcap
+fi
+head -n "$SLICE" "$LOG" > "$DIR/slice.log"
+a=$(now); "$BIN" decode "$DIR/slice.log" > /dev/null; b=$(now)
+echo "srxcan decode on the slice: $(rate "$SLICE" "$a" "$b") frames/s"
+CT=$(.venv/bin/python - "$DIR/slice.log" dbc/srx4ch.dbc <<'PY'
+# The same work as `srxcan decode`: parse each candump -L line, decode it with
+# cantools' decoder (choices as labels) and write one JSON line.
+import json, sys, time, cantools
+log, dbc = sys.argv[1], sys.argv[2]
+db = cantools.database.load_file(dbc)
+by_id = {m.frame_id: m for m in db.messages}
+n = 0
+with open(log) as f, open("/dev/null", "w") as out:
+    t0 = time.perf_counter()
+    for line in f:
+        ts, iface, frame = line.split()
+        ident, data = frame.split("#", 1)
+        fid = int(ident, 16)
+        payload = bytes.fromhex(data)
+        m = by_id.get(fid)
+        rec = {"t": float(ts[1:-1]), "iface": iface, "id": fid}
+        if m is not None:
+            rec["name"] = m.name
+            rec["signals"] = {k: (str(v) if not isinstance(v, (int, float)) else v)
+                              for k, v in m.decode(payload, decode_choices=True).items()}
+        else:
+            rec["data"] = data
+        out.write(json.dumps(rec))
+        out.write("\n")
+        n += 1
+    t1 = time.perf_counter()
+print(f"{n / (t1 - t0):.0f}")
+PY
+)
+echo "cantools: $CT frames/s"
+echo "ratio srxcan decode / cantools: $(awk -v a="$DEC" -v b="$CT" 'BEGIN { printf "%.0f", a / b }')x"
