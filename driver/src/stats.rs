@@ -18,6 +18,9 @@
 //! is the distribution of `|dt - median|` over the buckets: p50 and p99 are
 //! exact to one bucket width, the maximum is exact (the extreme inter-arrivals
 //! are kept). An id with at most [`WARMUP`] inter-arrivals is computed exactly.
+//! If an id's period changes by more than 2x after its first [`WARMUP`]
+//! frames, its median falls in the power-of-two buckets and is only good to
+//! that bucket (a factor of about 1.5).
 //!
 //! A gap is an inter-arrival over 1.5 times the median period; the longest
 //! gap and the log time it ended at are kept exactly.

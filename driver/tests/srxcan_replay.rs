@@ -265,7 +265,22 @@ fn play_on_a_memory_bus_sends_every_frame_and_reports() {
     assert!(o.status.success(), "{}", text(&o.stderr));
     let t = text(&o.stdout);
     assert!(t.contains("frames: 665") && t.contains("drift: "), "{t}");
-    // Map: only vcan0 frames go to the mapped bus; nothing unmapped without --bus.
+    // From standard input (read once).
+    let mut c = Command::new(BIN)
+        .args(["play", "-", "--bus", "mem:t", "--max", "--report"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    c.stdin
+        .take()
+        .unwrap()
+        .write_all(&std::fs::read(&log).unwrap())
+        .unwrap();
+    let o = c.wait_with_output().unwrap();
+    assert!(text(&o.stdout).contains("frames: 2000"), "{}", text(&o.stderr));
+    // Map: only frames of the mapped interface are sent when there is no --bus.
     let o = run(&["play", &log, "--map", "vcan9=mem:u", "--max"]);
     assert!(o.status.success());
     assert!(text(&o.stderr).contains("played 0 frames") && text(&o.stderr).contains("2000 of unmapped"));

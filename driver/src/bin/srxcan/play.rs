@@ -83,11 +83,15 @@ pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
         routes,
         ..PlayOptions::default()
     };
-    let mut open = || srx_driver::replay::LogReader::open(&a.log, a.lenient);
-    // Open once up front so that a bad path fails before any bus traffic.
+    // Open once up front so that a bad path fails before any bus traffic;
+    // that reader plays the first loop (standard input can be read only once).
     let first = open_log(&a.log, a.lenient)?;
     let mut pb = Progress::new(&first, "play");
-    drop(first);
+    let mut first = Some(first);
+    let mut open = || match first.take() {
+        Some(r) => Ok(r),
+        None => srx_driver::replay::LogReader::open(&a.log, a.lenient),
+    };
     let mut on_progress = |r: &srx_driver::replay::LogReader| pb.update(r);
     MonotonicSleeper::set_precise_timer_slack();
     let result = play(&mut open, &mut buses, &opts, &mut MonotonicSleeper, &mut on_progress);
