@@ -17,8 +17,14 @@ mkdir -p "$DIR"
 BIN=target/release/srxcan
 LOG=$DIR/bench-$FRAMES.log
 
-now() { date +%s.%N; }
-rate() { awk -v n="$1" -v a="$2" -v b="$3" 'BEGIN { printf "%.0f", n / (b - a) }'; }
+# Runs a command, sets WALL and CPU (user + sys seconds, all threads).
+timed() {
+    local TIMEFORMAT='%R %U %S' t
+    t=$( { time "$@" > /dev/null 2>&1; } 2>&1 )
+    WALL=$(echo "$t" | awk '{ print $1 }')
+    CPU=$(echo "$t" | awk '{ print $2 + $3 }')
+}
+per() { awk -v n="$1" -v s="$2" 'BEGIN { printf "%.0f", n / s }'; }
 
 echo "== building srxcan (release)"
 cargo build --release -q -p srx-driver --bin srxcan
@@ -31,15 +37,15 @@ echo "log: $LOG, $(du -h "$LOG" | cut -f1), $FRAMES frames"
 # Warm the page cache so that the first run is not a disk benchmark.
 cat "$LOG" > /dev/null
 
+echo "load average: $(cut -d' ' -f1-3 /proc/loadavg) on $(nproc) cores (wall rates suffer on a shared machine; CPU rates less)"
 echo "== srxcan decode (jsonl to /dev/null)"
-a=$(now); "$BIN" decode "$LOG" > /dev/null; b=$(now)
-DEC=$(rate "$FRAMES" "$a" "$b")
-echo "decode: $DEC frames/s ($(awk -v a="$a" -v b="$b" 'BEGIN { printf "%.2f", b - a }') s; target >= 5000000)"
+timed "$BIN" decode "$LOG"
+DEC=$(per "$FRAMES" "$WALL")
+echo "decode: $DEC frames/s wall ($WALL s), $(per "$FRAMES" "$CPU") frames per CPU second ($CPU s user+sys); target >= 5000000"
 
 echo "== srxcan convert (MCAP, raw + decoded channels)"
-a=$(now); "$BIN" convert "$LOG" "$DIR/bench.mcap" 2> /dev/null; b=$(now)
-CONV=$(rate "$FRAMES" "$a" "$b")
-echo "convert: $CONV frames/s ($(awk -v a="$a" -v b="$b" 'BEGIN { printf "%.2f", b - a }') s, $(du -h "$DIR/bench.mcap" | cut -f1))"
+timed "$BIN" convert "$LOG" "$DIR/bench.mcap"
+echo "convert: $(per "$FRAMES" "$WALL") frames/s wall ($WALL s), $(per "$FRAMES" "$CPU") per CPU second; $(du -h "$DIR/bench.mcap" | cut -f1)"
 
 echo "== cantools on the first $SLICE frames"
 if [ ! -x .venv/bin/python ]; then
@@ -47,8 +53,8 @@ if [ ! -x .venv/bin/python ]; then
     .venv/bin/pip install -q cantools python-can mcap
 fi
 head -n "$SLICE" "$LOG" > "$DIR/slice.log"
-a=$(now); "$BIN" decode "$DIR/slice.log" > /dev/null; b=$(now)
-echo "srxcan decode on the slice: $(rate "$SLICE" "$a" "$b") frames/s"
+timed "$BIN" decode "$DIR/slice.log"
+echo "srxcan decode on the slice: $(per "$SLICE" "$WALL") frames/s wall"
 CT=$(.venv/bin/python - "$DIR/slice.log" dbc/srx4ch.dbc <<'PY'
 # The same work as `srxcan decode`: parse each candump -L line, decode it with
 # cantools' decoder (choices as labels) and write one JSON line.

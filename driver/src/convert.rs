@@ -233,6 +233,10 @@ const POW10U: [u64; 10] = [
 /// Appends the decimal digits of `v`.
 #[inline]
 pub fn push_u64(b: &mut Vec<u8>, mut v: u64) {
+    if v < 10 {
+        b.push(b'0' + v as u8);
+        return;
+    }
     let mut tmp = [0u8; 20];
     let mut i = tmp.len();
     loop {
@@ -316,6 +320,11 @@ pub fn push_secs(b: &mut Vec<u8>, t: Timestamp) {
 /// A JSON string literal.
 pub fn push_json_str(b: &mut Vec<u8>, s: &str) {
     b.push(b'"');
+    if s.bytes().all(|c| c >= 0x20 && c != b'"' && c != b'\\') {
+        b.extend_from_slice(s.as_bytes());
+        b.push(b'"');
+        return;
+    }
     for c in s.chars() {
         match c {
             '"' => b.extend_from_slice(b"\\\""),

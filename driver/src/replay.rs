@@ -50,6 +50,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 pub const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 /// The interface name reported for frames read from an MCAP recording.
 pub const MCAP_IFACE: &str = "mcap";
+/// Frames per batch of [`LogReader::for_each_threaded`].
+pub const BATCH: usize = 4096;
 /// Read buffer size.
 const BUF_LEN: usize = 1 << 20;
 
@@ -113,6 +115,27 @@ impl LogError {
     /// True for an error that only says the file ended early.
     pub fn is_truncation(&self) -> bool {
         matches!(self, LogError::Truncated { .. })
+    }
+}
+
+/// Why [`LogReader::for_each`] stopped early.
+#[derive(Debug)]
+pub enum Stop<E> {
+    /// The log could not be read further.
+    Log(LogError),
+    /// The callback returned an error.
+    Callback(E),
+}
+
+/// A handle on the number of bytes a [`LogReader`] has read, usable while
+/// the reader is borrowed (for progress bars).
+#[derive(Clone, Debug)]
+pub struct ByteCounter(Arc<AtomicU64>);
+
+impl ByteCounter {
+    /// Bytes read so far.
+    pub fn get(&self) -> u64 {
+        self.0.load(Ordering::Relaxed)
     }
 }
 
@@ -238,6 +261,138 @@ impl LogReader {
     /// Bytes read from the source so far (read-ahead included).
     pub fn bytes_read(&self) -> u64 {
         self.read.load(Ordering::Relaxed)
+    }
+
+    /// A handle on [`bytes_read`](Self::bytes_read) that outlives borrows of the reader.
+    pub fn byte_counter(&self) -> ByteCounter {
+        ByteCounter(self.read.clone())
+    }
+
+    /// Calls `f` with every frame, in order; the fast path for whole-log
+    /// tools (no record is moved through an `Option<Result<..>>`).
+    pub fn for_each<E>(&mut self, mut f: impl FnMut(Timestamp, &str, &Frame) -> Result<(), E>) -> Result<(), Stop<E>> {
+        if let Source::Candump(r) = &mut self.src {
+            if self.done {
+                return Ok(());
+            }
+            loop {
+                match r.next_record() {
+                    Some(Ok(rec)) => f(rec.t, rec.iface, &rec.frame).map_err(Stop::Callback)?,
+                    Some(Err(source)) => {
+                        self.done = true;
+                        return Err(Stop::Log(LogError::Candump {
+                            name: self.name.clone(),
+                            source,
+                        }));
+                    }
+                    None => {
+                        self.done = true;
+                        return Ok(());
+                    }
+                }
+            }
+        }
+        while let Some(rec) = self.next_record() {
+            let rec = rec.map_err(Stop::Log)?;
+            f(rec.t, rec.iface, &rec.frame).map_err(Stop::Callback)?;
+        }
+        Ok(())
+    }
+
+    /// Like [`for_each`](Self::for_each), with the log parsed on a second
+    /// thread: batches of [`BATCH`] frames go over a bounded queue (at most
+    /// four in flight, so memory stays constant) while `f` runs on the
+    /// calling thread. Worth it when `f` costs about as much as parsing
+    /// (decoding to JSON does). Returns the reader (for its counts) and how
+    /// the read ended.
+    pub fn for_each_threaded<E>(
+        self,
+        mut f: impl FnMut(Timestamp, &str, &Frame) -> Result<(), E>,
+    ) -> (LogReader, Result<(), Stop<E>>) {
+        use std::sync::mpsc::{TryRecvError, channel, sync_channel};
+        type Item = (Timestamp, u16, Frame);
+        struct Batch {
+            items: Vec<Item>,
+            new_ifaces: Vec<String>,
+            end: Option<Result<(), LogError>>,
+        }
+        let (tx, rx) = sync_channel::<Batch>(4);
+        let (back_tx, back_rx) = channel::<Vec<Item>>();
+        for _ in 0..5 {
+            let _ = back_tx.send(Vec::with_capacity(BATCH));
+        }
+        let mut reader = self;
+        let worker = std::thread::spawn(move || {
+            let mut names: Vec<String> = Vec::new();
+            let mut items = back_rx.recv().unwrap_or_default();
+            let mut new_ifaces = Vec::new();
+            let r = reader.for_each(|t, iface, frame| {
+                let ix = match names.iter().position(|n| n == iface) {
+                    Some(i) => i,
+                    None => {
+                        names.push(iface.to_owned());
+                        new_ifaces.push(iface.to_owned());
+                        names.len() - 1
+                    }
+                };
+                items.push((t, ix.min(u16::MAX as usize) as u16, *frame));
+                if items.len() == BATCH {
+                    let next = match back_rx.try_recv() {
+                        Ok(v) => v,
+                        Err(TryRecvError::Empty) => back_rx.recv().map_err(|_| ())?,
+                        Err(TryRecvError::Disconnected) => return Err(()),
+                    };
+                    let full = std::mem::replace(&mut items, next);
+                    tx.send(Batch {
+                        items: full,
+                        new_ifaces: std::mem::take(&mut new_ifaces),
+                        end: None,
+                    })
+                    .map_err(|_| ())?;
+                }
+                Ok(())
+            });
+            let end = match r {
+                Ok(()) => Some(Ok(())),
+                Err(Stop::Log(e)) => Some(Err(e)),
+                // The consumer stopped: nobody is listening any more.
+                Err(Stop::Callback(())) => None,
+            };
+            if end.is_some() {
+                let _ = tx.send(Batch { items, new_ifaces, end });
+            }
+            reader
+        });
+        let mut names: Vec<String> = Vec::new();
+        let mut result = Ok(());
+        'outer: while let Ok(b) = rx.recv() {
+            names.extend(b.new_ifaces);
+            for (t, ix, frame) in &b.items {
+                let iface = names.get(*ix as usize).map(String::as_str).unwrap_or("");
+                if let Err(e) = f(*t, iface, frame) {
+                    result = Err(Stop::Callback(e));
+                    break 'outer;
+                }
+            }
+            match b.end {
+                Some(Ok(())) => break,
+                Some(Err(e)) => {
+                    result = Err(Stop::Log(e));
+                    break;
+                }
+                None => {
+                    let mut v = b.items;
+                    v.clear();
+                    let _ = back_tx.send(v);
+                }
+            }
+        }
+        drop(rx);
+        drop(back_tx);
+        match worker.join() {
+            Ok(reader) => (reader, result),
+            Err(p) => std::panic::resume_unwind(p),
+        }
     }
 
     /// The size of the source in bytes, when known.

@@ -5,41 +5,55 @@ use crate::{Format, finish_log, load_db, log_err, open_log, out_err, progress::P
 use srx_driver::convert::{push_json_str, push_number, push_u64};
 use srx_driver::dbc::{Database, FrameDecodeError, Lookup};
 use srx_driver::frame::{Frame, FrameKind, Timestamp};
-use std::io::{self, BufWriter, Write};
+use srx_driver::replay::Stop;
+use std::io::{self, Write};
 
 pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool) -> Result<(), String> {
     let db = load_db(dbc)?;
-    let mut reader = open_log(log, lenient)?;
-    let stdout = io::stdout().lock();
-    let mut out = BufWriter::with_capacity(1 << 20, stdout);
+    let reader = open_log(log, lenient)?;
+    let mut out = io::stdout().lock();
     let mut enc = Encoder::new(&db, format);
     let mut progress = Progress::new(&reader, "decode");
+    let mut reader_back = None;
     let r = (|| -> Result<(), String> {
         if format == Format::Csv {
             out.write_all(b"t,iface,id,name,signal,value,unit,label,data\n")
                 .map_err(out_err)?;
         }
         let mut n = 0u32;
-        while let Some(rec) = reader.next_record() {
-            match rec {
-                Ok(rec) => enc.record(&mut out, rec.t, rec.iface, &rec.frame).map_err(out_err)?,
-                Err(e) => {
-                    out.flush().map_err(out_err)?;
-                    return Err(log_err(e));
-                }
+        let bytes = reader.byte_counter();
+        // Parsing on a second thread, decoding and formatting on this one.
+        let (reader, r) = reader.for_each_threaded(|t, iface, frame| {
+            enc.append(t, iface, frame);
+            if enc.pending() >= 1 << 18 {
+                enc.drain_to(&mut out).map_err(out_err)?;
             }
             n += 1;
             if n == 1 << 16 {
                 n = 0;
-                progress.update(&reader);
+                progress.update_bytes(bytes.get());
+            }
+            Ok::<(), String>(())
+        });
+        reader_back = Some(reader);
+        match r {
+            Ok(()) => {}
+            Err(Stop::Callback(e)) => return Err(e),
+            Err(Stop::Log(e)) => {
+                enc.drain_to(&mut out).map_err(out_err)?;
+                out.flush().map_err(out_err)?;
+                return Err(log_err(e));
             }
         }
+        enc.drain_to(&mut out).map_err(out_err)?;
         out.flush().map_err(out_err)
     })();
     progress.finish();
     match r {
         Ok(()) => {
-            finish_log(&reader);
+            if let Some(reader) = &reader_back {
+                finish_log(reader);
+            }
             Ok(())
         }
         // A closed pipe (`| head`) ends the run quietly.
@@ -51,11 +65,168 @@ pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool) -
 /// Per-message output pieces, built once.
 struct MsgKeys {
     /// `, "id": 68, "name": "TorqueCmd", "signals": {`
-    json_head: Vec<u8>,
+    json_head: Snip<64>,
     /// `"Tau1": ` per signal.
     json_keys: Vec<Vec<u8>>,
+    /// `"Tau1": ` and `, "Tau1": ` as blocks.
+    key_first: Vec<Snip<32>>,
+    key_next: Vec<Snip<32>>,
     /// Whether any signal has a value table.
     has_labels: bool,
+    /// Per signal: the value as the integer `raw * k + o` with `d` decimals,
+    /// when the scaling allows it (no floating point on the hot path).
+    fixed: Vec<Option<Fixed>>,
+}
+
+/// A short byte string appended as one fixed-size block and cut back to its
+/// length: the compiler copies a constant size inline, where a slice of
+/// run-time length costs a `memcpy` call (a fifth of the decode time).
+#[derive(Clone)]
+struct Snip<const N: usize> {
+    buf: [u8; N],
+    len: usize,
+    long: Vec<u8>,
+}
+
+impl<const N: usize> Snip<N> {
+    fn new(s: &[u8]) -> Self {
+        let mut buf = [0u8; N];
+        if s.len() <= N {
+            buf[..s.len()].copy_from_slice(s);
+            Snip {
+                buf,
+                len: s.len(),
+                long: Vec::new(),
+            }
+        } else {
+            Snip {
+                buf,
+                len: 0,
+                long: s.to_vec(),
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn put(&self, b: &mut Vec<u8>) {
+        if self.long.is_empty() {
+            let at = b.len();
+            b.extend_from_slice(&self.buf);
+            b.truncate(at + self.len);
+        } else {
+            b.extend_from_slice(&self.long);
+        }
+    }
+}
+
+/// `physical * 10^d = raw * k + o`, all integers.
+#[derive(Clone, Copy)]
+struct Fixed {
+    k: i64,
+    o: i64,
+    d: u8,
+}
+
+impl Fixed {
+    fn of(s: &srx_driver::dbc::SignalDef) -> Option<Fixed> {
+        use srx_driver::codec::ValueType;
+        let d = s.decimals?;
+        if d > 9 || s.spec.len > 62 || matches!(s.spec.value_type, ValueType::Float32 | ValueType::Float64) {
+            return None;
+        }
+        let p = 10f64.powi(d as i32);
+        let (k, o) = ((s.spec.factor * p).round(), (s.spec.offset * p).round());
+        let exact = (s.spec.factor * p - k).abs() < 1e-6 && (s.spec.offset * p - o).abs() < 1e-6;
+        (exact && k.abs() < 1e9 && o.abs() < 1e15).then_some(Fixed {
+            k: k as i64,
+            o: o as i64,
+            d,
+        })
+    }
+}
+
+/// Appends `v / 10^d` as the shortest exact decimal.
+#[inline]
+fn push_fixed(b: &mut Vec<u8>, v: i64, d: u8) {
+    const P: [u64; 10] = [
+        1,
+        10,
+        100,
+        1000,
+        10_000,
+        100_000,
+        1_000_000,
+        10_000_000,
+        100_000_000,
+        1_000_000_000,
+    ];
+    if v < 0 {
+        b.push(b'-');
+    }
+    let a = v.unsigned_abs();
+    let p = P[d as usize];
+    push_u64(b, a / p);
+    let mut frac = a % p;
+    if frac != 0 {
+        let mut digits = d as usize;
+        while frac % 10 == 0 {
+            frac /= 10;
+            digits -= 1;
+        }
+        b.push(b'.');
+        let mut tmp = [b'0'; 10];
+        let mut i = digits;
+        while i > 0 {
+            i -= 1;
+            tmp[i] = b'0' + (frac % 10) as u8;
+            frac /= 10;
+        }
+        b.extend_from_slice(&tmp[..digits]);
+    }
+}
+
+/// The formatted `seconds.` of the last timestamp and the JSON of the last
+/// interface name: both change rarely, so they are formatted once.
+struct Cache {
+    sec: u64,
+    sec_text: Snip<32>,
+    iface: String,
+    iface_json: Snip<32>,
+}
+
+impl Cache {
+    #[inline]
+    fn time(&mut self, b: &mut Vec<u8>, t: Timestamp) {
+        let us = t.as_micros();
+        let sec = us / 1_000_000;
+        if sec != self.sec || self.sec_text.len == 0 {
+            self.sec = sec;
+            let mut t = Vec::with_capacity(24);
+            push_u64(&mut t, sec);
+            t.push(b'.');
+            self.sec_text = Snip::new(&t);
+        }
+        self.sec_text.put(b);
+        let mut x = us % 1_000_000;
+        let mut tmp = [b'0'; 6];
+        for i in (0..6).rev() {
+            tmp[i] = b'0' + (x % 10) as u8;
+            x /= 10;
+        }
+        b.extend_from_slice(&tmp);
+    }
+
+    #[inline]
+    fn iface(&mut self, b: &mut Vec<u8>, iface: &str) {
+        if iface != self.iface || (self.iface_json.len == 0 && self.iface_json.long.is_empty()) {
+            self.iface.clear();
+            self.iface.push_str(iface);
+            let mut j = Vec::new();
+            push_json_str(&mut j, iface);
+            self.iface_json = Snip::new(&j);
+        }
+        self.iface_json.put(b);
+    }
 }
 
 /// Formats decoded frames; reuses one line buffer.
@@ -64,6 +235,7 @@ pub struct Encoder<'db> {
     format: Format,
     keys: Vec<MsgKeys>,
     line: Vec<u8>,
+    cache: Cache,
 }
 
 impl<'db> Encoder<'db> {
@@ -81,20 +253,23 @@ impl<'db> Encoder<'db> {
                 json_head.extend_from_slice(b", \"name\": ");
                 push_json_str(&mut json_head, &m.name);
                 json_head.extend_from_slice(b", \"signals\": {");
-                let json_keys = m
+                let json_keys: Vec<Vec<u8>> = m
                     .signals
                     .iter()
                     .map(|s| {
-                        let mut k = Vec::new();
+                        let mut k = b", ".to_vec();
                         push_json_str(&mut k, &s.name);
                         k.extend_from_slice(b": ");
                         k
                     })
                     .collect();
                 MsgKeys {
-                    json_head,
+                    json_head: Snip::new(&json_head),
+                    key_first: json_keys.iter().map(|k: &Vec<u8>| Snip::new(&k[2..])).collect(),
+                    key_next: json_keys.iter().map(|k: &Vec<u8>| Snip::new(k)).collect(),
                     json_keys,
                     has_labels: m.signals.iter().any(|s| !s.values.is_empty()),
+                    fixed: m.signals.iter().map(Fixed::of).collect(),
                 }
             })
             .collect();
@@ -103,50 +278,107 @@ impl<'db> Encoder<'db> {
             format,
             keys,
             line: Vec::with_capacity(1024),
+            cache: Cache {
+                sec: 0,
+                sec_text: Snip::new(b""),
+                iface: String::new(),
+                iface_json: Snip::new(b""),
+            },
         }
     }
 
-    pub fn record<W: Write>(&mut self, out: &mut W, t: Timestamp, iface: &str, frame: &Frame) -> io::Result<()> {
-        self.line.clear();
+    /// Appends the output of one frame to the internal buffer; see [`Self::drain_to`].
+    #[inline]
+    pub fn append(&mut self, t: Timestamp, iface: &str, frame: &Frame) {
         let r = self.db.decode(frame);
         match self.format {
             Format::Jsonl => self.jsonl(t, iface, frame, r),
             Format::Csv => self.csv(t, iface, frame, r),
             Format::Text => self.text(t, iface, frame, r),
         }
+    }
+
+    /// Bytes waiting in the internal buffer.
+    pub fn pending(&self) -> usize {
+        self.line.len()
+    }
+
+    /// Writes the internal buffer to `out` and empties it.
+    pub fn drain_to<W: Write>(&mut self, out: &mut W) -> io::Result<()> {
+        let r = out.write_all(&self.line);
+        self.line.clear();
+        r
+    }
+
+    #[cfg(test)]
+    pub fn record<W: Write>(&mut self, out: &mut W, t: Timestamp, iface: &str, frame: &Frame) -> io::Result<()> {
+        self.line.clear();
+        self.append(t, iface, frame);
         out.write_all(&self.line)
     }
 
     fn jsonl(&mut self, t: Timestamp, iface: &str, frame: &Frame, r: Result<Lookup, FrameDecodeError>) {
         let b = &mut self.line;
         b.extend_from_slice(b"{\"t\": ");
-        push_time(b, t);
+        self.cache.time(b, t);
         b.extend_from_slice(b", \"iface\": ");
-        push_json_str(b, iface);
+        self.cache.iface(b, iface);
         match r {
             Ok(Lookup::Known(d)) => {
                 let k = &self.keys[d.message.index];
-                b.extend_from_slice(&k.json_head);
+                k.json_head.put(b);
+                // Labels are collected on the way, so the payload is decoded once.
+                let mut labels: [(usize, &str); 16] = [(0, ""); 16];
+                let mut nl = 0;
+                let mut overflow = false;
                 let mut first = true;
                 for s in d.signals() {
-                    if !first {
-                        b.extend_from_slice(b", ");
+                    // `"Tau1": ` for the first signal, `, "Tau2": ` after it.
+                    if first {
+                        k.key_first[s.index].put(b);
+                    } else {
+                        k.key_next[s.index].put(b);
                     }
                     first = false;
-                    b.extend_from_slice(&k.json_keys[s.index]);
-                    push_number(b, s.value, s.def.decimals);
+                    match k.fixed[s.index] {
+                        Some(f) => match s
+                            .def
+                            .spec
+                            .raw_to_i64(s.raw)
+                            .checked_mul(f.k)
+                            .and_then(|x| x.checked_add(f.o))
+                        {
+                            Some(v) => push_fixed(b, v, f.d),
+                            None => push_number(b, s.value, s.def.decimals),
+                        },
+                        None => push_number(b, s.value, s.def.decimals),
+                    }
+                    if let Some(l) = s.label {
+                        if nl < labels.len() {
+                            labels[nl] = (s.index, l);
+                            nl += 1;
+                        } else {
+                            overflow = true;
+                        }
+                    }
                 }
                 b.push(b'}');
                 if k.has_labels {
                     b.extend_from_slice(b", \"labels\": {");
-                    let mut first = true;
-                    for s in d.signals() {
-                        if let Some(l) = s.label {
-                            if !first {
-                                b.extend_from_slice(b", ");
+                    if overflow {
+                        nl = 0;
+                        for s in d.signals() {
+                            if let Some(l) = s.label {
+                                let key = &k.json_keys[s.index];
+                                b.extend_from_slice(if nl == 0 { &key[2..] } else { key });
+                                push_json_str(b, l);
+                                nl += 1;
                             }
-                            first = false;
-                            b.extend_from_slice(&k.json_keys[s.index]);
+                        }
+                    } else {
+                        for (i, &(ix, l)) in labels[..nl].iter().enumerate() {
+                            let key = &k.json_keys[ix];
+                            b.extend_from_slice(if i == 0 { &key[2..] } else { key });
                             push_json_str(b, l);
                         }
                     }

@@ -35,6 +35,11 @@ impl Progress {
 
     /// Redraws if enough time has passed. Cheap when disabled.
     pub fn update(&mut self, reader: &LogReader) {
+        self.update_bytes(reader.bytes_read());
+    }
+
+    /// Redraws for `done` bytes read if enough time has passed.
+    pub fn update_bytes(&mut self, done: u64) {
         if !self.enabled {
             return;
         }
@@ -43,7 +48,7 @@ impl Progress {
             return;
         }
         self.last = now;
-        let done = reader.bytes_read().min(self.total);
+        let done = done.min(self.total);
         let frac = done as f64 / self.total as f64;
         let width = 30;
         let fill = (frac * width as f64) as usize;
