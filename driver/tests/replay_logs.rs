@@ -36,7 +36,7 @@ fn sample_frames(n: u64) -> Vec<(u64, Frame)> {
             let f = if k % 2 == 0 {
                 Sync::new((k / 2) as f64).unwrap().to_frame()
             } else {
-                JointState::new(0.001 * k as f64, -0.5)
+                JointState::new(0.001 * (k % 1000) as f64, -0.5)
                     .unwrap()
                     .sealed(k / 2)
                     .to_frame()
@@ -274,4 +274,40 @@ fn convert_writes_raw_and_decoded_channels_with_schemas() {
     assert_eq!(js[0]["Q1"], 0.001);
     assert_eq!(js[0]["Q2"], -0.5);
     assert_eq!(js[0]["iface"], "vcan0");
+}
+
+#[test]
+fn threaded_reading_gives_the_same_frames_errors_and_early_stops() {
+    use srx_driver::replay::Stop;
+    let frames = sample_frames(10_000);
+    let mut bytes = candump(&frames);
+    bytes.extend_from_slice(b"garbage\n");
+    bytes.extend_from_slice(&candump(&frames[..5]));
+    let mut got = Vec::new();
+    let (_, res) = reader(bytes.clone(), false).for_each_threaded(|t, i, f| {
+        got.push((t.as_nanos(), i.to_owned(), *f));
+        Ok::<(), ()>(())
+    });
+    assert_eq!(got.len(), 10_000);
+    for (g, (t, f)) in got.iter().zip(&frames) {
+        assert_eq!((g.0, &g.1[..], g.2), (*t, "vcan0", *f));
+    }
+    match res {
+        Err(Stop::Log(e)) => assert!(e.to_string().contains("line 10001"), "{e}"),
+        other => panic!("{other:?}"),
+    }
+    let mut n = 0;
+    let (r, res) = reader(bytes.clone(), true).for_each_threaded(|_, _, _| {
+        n += 1;
+        Ok::<(), ()>(())
+    });
+    assert!(res.is_ok());
+    assert_eq!((n, r.skipped()), (10_005, 1));
+    // A consumer that stops early does not hang the parsing thread.
+    let mut n = 0;
+    let (_, res) = reader(bytes, false).for_each_threaded(|_, _, _| {
+        n += 1;
+        if n == 5000 { Err("enough") } else { Ok(()) }
+    });
+    assert!(matches!(res, Err(Stop::Callback("enough"))));
 }
