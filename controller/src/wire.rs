@@ -1,0 +1,541 @@
+//! The controller's view of the wire: the handful of frames the period loop
+//! sends and receives, as plain `Copy` values.
+//!
+//! The loop never touches bit layouts itself: it calls [`classify`] on every
+//! received frame and the builders ([`sync`], [`torque_cmd`],
+//! [`controller_cmd`]) for what it sends. Sensor builders
+//! ([`joint_state`], ...) exist for test doubles of the ECU.
+//!
+//! Layouts, ranges and E2E come from the generated `srx_driver::messages`
+//! (contract A) and `srx_driver::e2e` (contract B): this module only turns
+//! them into the few `Copy` values the loop and the safety machine use.
+//! Nothing here allocates per frame.
+
+use srx_driver::e2e::{E2eChecker, E2eStatus};
+use srx_driver::frame::{Frame, FrameKind};
+use srx_driver::messages::{
+    self as msg, ControllerCmdCommand, EcuStatusState, ForceSensorStatus, Message, PsdCameraSpotValid, TorqueCmdEnable,
+};
+
+pub use srx_driver::messages::EncodeError;
+
+/// `ControllerCmd` id.
+pub const CONTROLLER_CMD_ID: u32 = msg::ControllerCmd::ID;
+/// `Sync` id.
+pub const SYNC_ID: u32 = msg::Sync::ID;
+/// `TorqueCmd` id.
+pub const TORQUE_CMD_ID: u32 = msg::TorqueCmd::ID;
+/// `JointState` id.
+pub const JOINT_STATE_ID: u32 = msg::JointState::ID;
+/// `JointVelocity` id.
+pub const JOINT_VELOCITY_ID: u32 = msg::JointVelocity::ID;
+/// `ForceSensor` id.
+pub const FORCE_SENSOR_ID: u32 = msg::ForceSensor::ID;
+/// `PsdCamera` id.
+pub const PSD_CAMERA_ID: u32 = msg::PsdCamera::ID;
+/// `EcuStatus` id.
+pub const ECU_STATUS_ID: u32 = msg::EcuStatus::ID;
+
+/// The four per-cycle sensor messages the controller waits for each period.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum SensorId {
+    /// Joint positions (0x080).
+    JointState = 0,
+    /// Joint velocities (0x081).
+    JointVelocity = 1,
+    /// End-effector force (0x090).
+    ForceSensor = 2,
+    /// PSD camera spot (0x0A0).
+    PsdCamera = 3,
+}
+
+impl SensorId {
+    /// All sensor ids, in index order.
+    pub const ALL: [SensorId; 4] = [
+        SensorId::JointState,
+        SensorId::JointVelocity,
+        SensorId::ForceSensor,
+        SensorId::PsdCamera,
+    ];
+    /// Number of sensor ids.
+    pub const COUNT: usize = 4;
+
+    /// Index 0..4 for per-id arrays.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+    /// The CAN id.
+    pub fn can_id(self) -> u32 {
+        match self {
+            SensorId::JointState => JOINT_STATE_ID,
+            SensorId::JointVelocity => JOINT_VELOCITY_ID,
+            SensorId::ForceSensor => FORCE_SENSOR_ID,
+            SensorId::PsdCamera => PSD_CAMERA_ID,
+        }
+    }
+    /// The DBC message name.
+    pub fn name(self) -> &'static str {
+        match self {
+            SensorId::JointState => "JointState",
+            SensorId::JointVelocity => "JointVelocity",
+            SensorId::ForceSensor => "ForceSensor",
+            SensorId::PsdCamera => "PsdCamera",
+        }
+    }
+    /// The DLC the DBC gives the message.
+    pub fn dlc(self) -> usize {
+        match self {
+            SensorId::JointState => msg::JointState::DLC,
+            SensorId::JointVelocity => msg::JointVelocity::DLC,
+            SensorId::ForceSensor => msg::ForceSensor::DLC,
+            SensorId::PsdCamera => msg::PsdCamera::DLC,
+        }
+    }
+    fn from_can_id(id: u32) -> Option<Self> {
+        SensorId::ALL.into_iter().find(|s| s.can_id() == id)
+    }
+}
+
+impl std::fmt::Display for SensorId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} (0x{:03X})", self.name(), self.can_id())
+    }
+}
+
+/// `ForceSensor.Status`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ForceStatus {
+    /// Measuring.
+    Ok,
+    /// Over range: the value is the range limit.
+    Saturated,
+    /// The sensor reports a fault.
+    Fault,
+    /// No sensor fitted.
+    NotAvailable,
+}
+
+/// `EcuStatus.State`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EcuState {
+    /// Starting up.
+    Init,
+    /// Ready to be enabled.
+    Ready,
+    /// Amplifiers enabled, torque commands applied.
+    Enabled,
+    /// Faulted (see the fault code).
+    Fault,
+    /// Emergency stop.
+    Estop,
+    /// A value the DBC does not define.
+    Other(u8),
+}
+
+/// `ControllerCmd.Command`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Command {
+    /// Nothing.
+    None = 0,
+    /// Enable the amplifiers.
+    Enable = 1,
+    /// Disable the amplifiers.
+    Disable = 2,
+    /// Clear the ECU's faults.
+    ResetFaults = 3,
+    /// Emergency stop.
+    EmergencyStop = 4,
+}
+
+/// One decoded `EcuStatus`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EcuStatus {
+    /// The ECU's state.
+    pub state: EcuState,
+    /// Raw `FaultCode` (0 none, 1 command timeout, 2 E2E error, 3 torque limit,
+    /// 4 joint limit, 5 sensor fault, 6 emergency stop, 7 internal).
+    pub fault_code: u8,
+    /// TorqueCmd frames the ECU rejected for a wrong CRC.
+    pub rejected_crc: u8,
+    /// ... for a repeated or out-of-cycle alive counter.
+    pub rejected_counter: u8,
+    /// ... for a torque over the ECU's limit.
+    pub rejected_limit: u8,
+    /// ... with Enable=1 while not enabled.
+    pub rejected_state: u8,
+    /// Times the ECU's command watchdog fired.
+    pub command_timeouts: u8,
+    /// Amplifiers apply a nonzero torque.
+    pub torque_active: bool,
+    /// Increments with every status frame.
+    pub status_counter: u8,
+}
+
+/// The name of an `EcuStatus.FaultCode` value.
+pub fn fault_code_name(code: u8) -> &'static str {
+    match code {
+        0 => "None",
+        1 => "CommandTimeout",
+        2 => "E2eError",
+        3 => "TorqueLimit",
+        4 => "JointLimit",
+        5 => "SensorFault",
+        6 => "EmergencyStop",
+        7 => "Internal",
+        _ => "undefined",
+    }
+}
+
+/// The physical content of one sensor frame (SI units).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SensorValue {
+    /// q [rad].
+    JointState { q: [f64; 2] },
+    /// qdot [rad/s].
+    JointVelocity { qd: [f64; 2] },
+    /// Force at the end effector in the base frame [N].
+    ForceSensor { status: ForceStatus, f: [f64; 2] },
+    /// Image coordinates [V], valid when `seen`; intensity [%].
+    PsdCamera { seen: bool, x: [f64; 2], intensity: f64 },
+}
+
+/// Why a protected frame is not usable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum E2eError {
+    /// The CRC does not match.
+    Crc,
+    /// The alive counter is not the one of the cycle expected (late, repeated or lost frames).
+    Counter { got: u8, expected: u8 },
+    /// A second valid frame of the same id in one cycle.
+    Repeated,
+    /// The frame length is not the DBC's DLC.
+    Length { got: u8, expected: u8 },
+}
+
+/// What one received frame means to the controller.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Rx {
+    /// A sensor frame that passed E2E for the expected cycle.
+    Sensor { id: SensorId, value: SensorValue },
+    /// A sensor frame that failed E2E.
+    BadSensor { id: SensorId, error: E2eError },
+    /// An ECU status frame.
+    Status(EcuStatus),
+    /// An `EcuStatus` of the wrong length.
+    BadStatus { len: u8 },
+    /// A frame only a bus master sends (Sync, ControllerCmd, TorqueCmd):
+    /// since SocketCAN does not loop our own frames back, another node sent it.
+    ForeignMaster { id: u32 },
+    /// A SocketCAN error frame (class bits).
+    ErrorFrame { class: u32 },
+    /// Some other id: ignored (recorded).
+    Other { id: u32 },
+}
+
+/// Classifies received frames; holds the receiver-side E2E state (the last
+/// accepted cycle of every sensor id), allocated once at construction.
+#[derive(Clone, Debug, Default)]
+pub struct Decoder {
+    e2e: E2eChecker,
+}
+
+impl Decoder {
+    /// A decoder that has seen nothing.
+    pub fn new() -> Self {
+        Decoder { e2e: E2eChecker::new() }
+    }
+
+    /// Classify a received frame; sensor frames are E2E-checked for `cycle`
+    /// (CRC, AliveCounter = cycle % 16, one per cycle). With `cycle = None`
+    /// (before the first Sync) sensor frames belong to nobody and are `Other`.
+    pub fn classify(&mut self, frame: &Frame, cycle: Option<u64>) -> Rx {
+        if frame.kind == FrameKind::Error {
+            return Rx::ErrorFrame { class: frame.id };
+        }
+        if !frame.is_data() || frame.extended {
+            return Rx::Other { id: frame.id };
+        }
+        let d = frame.data();
+        match frame.id {
+            SYNC_ID | CONTROLLER_CMD_ID | TORQUE_CMD_ID => return Rx::ForeignMaster { id: frame.id },
+            ECU_STATUS_ID => {
+                return match msg::EcuStatus::from_payload(d) {
+                    Ok(m) => Rx::Status(ecu_status_of(&m)),
+                    Err(_) => Rx::BadStatus { len: d.len() as u8 },
+                };
+            }
+            _ => {}
+        }
+        let Some(id) = SensorId::from_can_id(frame.id) else {
+            return Rx::Other { id: frame.id };
+        };
+        let Some(cycle) = cycle else {
+            return Rx::Other { id: frame.id };
+        };
+        if d.len() != id.dlc() {
+            return Rx::BadSensor {
+                id,
+                error: E2eError::Length {
+                    got: d.len() as u8,
+                    expected: id.dlc() as u8,
+                },
+            };
+        }
+        let expected = (cycle % 16) as u8;
+        let error = match self.e2e.check_for_cycle(frame.id, d, cycle) {
+            E2eStatus::Ok => None,
+            E2eStatus::CrcError => Some(E2eError::Crc),
+            E2eStatus::Repeated => Some(E2eError::Repeated),
+            E2eStatus::CounterJump { .. } | E2eStatus::Stale => Some(E2eError::Counter {
+                got: d[1] & 0x0F,
+                expected,
+            }),
+        };
+        if let Some(error) = error {
+            return Rx::BadSensor { id, error };
+        }
+        match msg::decode(frame.id, d) {
+            Ok(m) => match sensor_value(&m) {
+                Some(value) => Rx::Sensor { id, value },
+                None => Rx::Other { id: frame.id },
+            },
+            Err(_) => Rx::BadSensor {
+                id,
+                error: E2eError::Length {
+                    got: d.len() as u8,
+                    expected: id.dlc() as u8,
+                },
+            },
+        }
+    }
+}
+
+fn sensor_value(m: &Message) -> Option<SensorValue> {
+    Some(match m {
+        Message::JointState(m) => SensorValue::JointState { q: [m.q1(), m.q2()] },
+        Message::JointVelocity(m) => SensorValue::JointVelocity { qd: [m.qd1(), m.qd2()] },
+        Message::ForceSensor(m) => SensorValue::ForceSensor {
+            status: match m.status() {
+                ForceSensorStatus::Ok => ForceStatus::Ok,
+                ForceSensorStatus::Saturated => ForceStatus::Saturated,
+                ForceSensorStatus::Fault => ForceStatus::Fault,
+                ForceSensorStatus::NotAvailable | ForceSensorStatus::Other(_) => ForceStatus::NotAvailable,
+            },
+            f: [m.fx(), m.fy()],
+        },
+        Message::PsdCamera(m) => SensorValue::PsdCamera {
+            seen: m.spot_valid() == PsdCameraSpotValid::Seen,
+            x: [m.x1(), m.x2()],
+            intensity: m.intensity(),
+        },
+        _ => return None,
+    })
+}
+
+fn ecu_status_of(m: &msg::EcuStatus) -> EcuStatus {
+    EcuStatus {
+        state: match m.state() {
+            EcuStatusState::Init => EcuState::Init,
+            EcuStatusState::Ready => EcuState::Ready,
+            EcuStatusState::Enabled => EcuState::Enabled,
+            EcuStatusState::Fault => EcuState::Fault,
+            EcuStatusState::Estop => EcuState::Estop,
+            EcuStatusState::Other(v) => EcuState::Other(v as u8),
+        },
+        fault_code: m.fault_code().to_raw() as u8,
+        rejected_crc: m.rejected_crc_raw() as u8,
+        rejected_counter: m.rejected_counter_raw() as u8,
+        rejected_limit: m.rejected_limit_raw() as u8,
+        rejected_state: m.rejected_state_raw() as u8,
+        command_timeouts: m.command_timeouts_raw() as u8,
+        torque_active: m.torque_active_raw() == 1,
+        status_counter: m.status_counter_raw() as u8,
+    }
+}
+
+/// `Sync(k)`: the cycle number is sent modulo 2^32 (the signal's width).
+pub fn sync(cycle: u64) -> Frame {
+    let mut m = msg::Sync::from_payload(&[0; msg::Sync::DLC]).expect("DLC-sized payload");
+    // Any 32-bit value is in range.
+    let _ = m.set_cycle_raw(cycle & 0xFFFF_FFFF);
+    m.to_frame()
+}
+
+/// `ControllerCmd` with a sequence number.
+pub fn controller_cmd(cmd: Command, sequence: u8) -> Frame {
+    let c = match cmd {
+        Command::None => ControllerCmdCommand::None,
+        Command::Enable => ControllerCmdCommand::Enable,
+        Command::Disable => ControllerCmdCommand::Disable,
+        Command::ResetFaults => ControllerCmdCommand::ResetFaults,
+        Command::EmergencyStop => ControllerCmdCommand::EmergencyStop,
+    };
+    // Value-table entries and a u8 sequence are always in range.
+    msg::ControllerCmd::new(c, sequence as f64)
+        .expect("value-table command and 8-bit sequence are in range")
+        .to_frame()
+}
+
+/// `TorqueCmd(k)`, sealed for cycle `k`. Torques outside the DBC range are an
+/// error, never clamped.
+pub fn torque_cmd(cycle: u64, enable: bool, tau: [f64; 2]) -> Result<Frame, EncodeError> {
+    let en = if enable {
+        TorqueCmdEnable::On
+    } else {
+        TorqueCmdEnable::Off
+    };
+    Ok(msg::TorqueCmd::new(en, tau[0], tau[1])?.sealed(cycle).to_frame())
+}
+
+/// Largest torque magnitude a `TorqueCmd` can carry [N m].
+pub const TORQUE_CMD_MAX: f64 = 262.143;
+
+/// `JointState` for cycle `k` (for test doubles of the ECU).
+pub fn joint_state(cycle: u64, q: [f64; 2]) -> Result<Frame, EncodeError> {
+    Ok(msg::JointState::new(q[0], q[1])?.sealed(cycle).to_frame())
+}
+
+/// `JointVelocity` for cycle `k` (for test doubles of the ECU).
+pub fn joint_velocity(cycle: u64, qd: [f64; 2]) -> Result<Frame, EncodeError> {
+    Ok(msg::JointVelocity::new(qd[0], qd[1])?.sealed(cycle).to_frame())
+}
+
+/// `ForceSensor` for cycle `k` (for test doubles of the ECU).
+pub fn force_sensor(cycle: u64, status: ForceStatus, f: [f64; 2]) -> Result<Frame, EncodeError> {
+    let st = match status {
+        ForceStatus::Ok => ForceSensorStatus::Ok,
+        ForceStatus::Saturated => ForceSensorStatus::Saturated,
+        ForceStatus::Fault => ForceSensorStatus::Fault,
+        ForceStatus::NotAvailable => ForceSensorStatus::NotAvailable,
+    };
+    Ok(msg::ForceSensor::new(st, f[0], f[1])?.sealed(cycle).to_frame())
+}
+
+/// `PsdCamera` for cycle `k` (for test doubles of the ECU).
+pub fn psd_camera(cycle: u64, seen: bool, x: [f64; 2], intensity: f64) -> Result<Frame, EncodeError> {
+    let sv = if seen {
+        PsdCameraSpotValid::Seen
+    } else {
+        PsdCameraSpotValid::NotSeen
+    };
+    Ok(msg::PsdCamera::new(sv, x[0], x[1], intensity)?.sealed(cycle).to_frame())
+}
+
+/// `EcuStatus` (for test doubles of the ECU); rejection counters zero.
+pub fn ecu_status(state: EcuState, fault_code: u8, counter: u8) -> Frame {
+    let st = match state {
+        EcuState::Init => EcuStatusState::Init,
+        EcuState::Ready => EcuStatusState::Ready,
+        EcuState::Enabled => EcuStatusState::Enabled,
+        EcuState::Fault => EcuStatusState::Fault,
+        EcuState::Estop => EcuStatusState::Estop,
+        EcuState::Other(v) => EcuStatusState::Other((v & 0x0F) as u64),
+    };
+    let mut m = msg::EcuStatus::from_payload(&[0; msg::EcuStatus::DLC]).expect("DLC-sized payload");
+    // 4-bit and 8-bit raw values are always in range.
+    let _ = m.set_state_raw(st.to_raw());
+    let _ = m.set_fault_code_raw((fault_code & 0x0F) as u64);
+    let _ = m.set_status_counter_raw(counter as u64);
+    m.to_frame()
+}
+
+/// Decoded content of a `TorqueCmd` (what test doubles check): (counter, enable, tau, crc ok).
+pub fn decode_torque_cmd(f: &Frame) -> Option<(u8, bool, [f64; 2], bool)> {
+    let m = msg::TorqueCmd::from_frame(f).ok()?;
+    Some((
+        m.alive_counter_raw() as u8,
+        m.enable() == TorqueCmdEnable::On,
+        [m.tau1(), m.tau2()],
+        m.crc_ok(),
+    ))
+}
+
+/// Decoded `Sync.Cycle`.
+pub fn decode_sync(f: &Frame) -> Option<u32> {
+    msg::Sync::from_frame(f).ok().map(|m| m.cycle_raw() as u32)
+}
+
+/// Decoded `ControllerCmd` (command raw value, sequence).
+pub fn decode_controller_cmd(f: &Frame) -> Option<(u8, u8)> {
+    msg::ControllerCmd::from_frame(f)
+        .ok()
+        .map(|m| (m.command_raw() as u8, m.sequence_raw() as u8))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sensor_frames_round_trip_and_check_the_cycle() {
+        let f = joint_state(21, [0.5, -1.25]).unwrap();
+        let mut dec = Decoder::new();
+        match dec.classify(&f, Some(21)) {
+            Rx::Sensor {
+                id: SensorId::JointState,
+                value: SensorValue::JointState { q },
+            } => {
+                assert!((q[0] - 0.5).abs() < 1e-9 && (q[1] + 1.25).abs() < 1e-9);
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(
+            dec.classify(&f, Some(22)),
+            Rx::BadSensor {
+                id: SensorId::JointState,
+                error: E2eError::Counter { got: 5, expected: 6 }
+            }
+        );
+        let mut d = [0u8; 7];
+        d.copy_from_slice(f.data());
+        d[3] ^= 0x10;
+        let bad = Frame::new(JOINT_STATE_ID, &d).unwrap();
+        assert_eq!(
+            Decoder::new().classify(&bad, Some(21)),
+            Rx::BadSensor {
+                id: SensorId::JointState,
+                error: E2eError::Crc
+            }
+        );
+    }
+
+    #[test]
+    fn torque_cmd_encodes_signed_values_and_refuses_out_of_range() {
+        let f = torque_cmd(33, true, [-1.5, 2.25]).unwrap();
+        let (c, en, tau, ok) = decode_torque_cmd(&f).unwrap();
+        assert_eq!((c, en, ok), (1, true, true));
+        assert!((tau[0] + 1.5).abs() < 1e-9 && (tau[1] - 2.25).abs() < 1e-9);
+        assert!(torque_cmd(0, true, [300.0, 0.0]).is_err());
+        assert!(torque_cmd(0, true, [f64::NAN, 0.0]).is_err());
+        assert_eq!(
+            Decoder::new().classify(&f, Some(33)),
+            Rx::ForeignMaster { id: TORQUE_CMD_ID }
+        );
+    }
+
+    #[test]
+    fn status_and_psd_decode() {
+        let s = ecu_status(EcuState::Fault, 1, 9);
+        match Decoder::new().classify(&s, Some(0)) {
+            Rx::Status(st) => {
+                assert_eq!(st.state, EcuState::Fault);
+                assert_eq!(st.fault_code, 1);
+                assert_eq!(st.status_counter, 9);
+            }
+            o => panic!("{o:?}"),
+        }
+        let p = psd_camera(3, true, [-2.5, 1.0], 80.0).unwrap();
+        match Decoder::new().classify(&p, Some(3)) {
+            Rx::Sensor {
+                value: SensorValue::PsdCamera { seen, x, intensity },
+                ..
+            } => {
+                assert!(seen);
+                assert!((x[0] + 2.5).abs() < 1e-9 && (x[1] - 1.0).abs() < 1e-9);
+                assert!((intensity - 80.0).abs() < 1e-9);
+            }
+            o => panic!("{o:?}"),
+        }
+        assert_eq!(decode_sync(&sync(1 << 33 | 7)), Some(7));
+    }
+}
