@@ -117,6 +117,7 @@ enum Cmd {
         #[arg(long)]
         ids: Option<String>,
         /// Send frames logged on FROM to bus TO (socketcan:IFACE, mem:NAME, or a bare interface name); repeatable.
+        /// Frames of MCAP recordings are on interface `mcap`. Without --bus, unmapped interfaces are not sent.
         #[arg(long = "map", value_name = "FROM=TO")]
         map: Vec<String>,
         /// DBC file for message names in --ids; default: the built-in SRX-4CH protocol.
