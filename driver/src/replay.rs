@@ -1,0 +1,505 @@
+//! Bus logs of either format as one stream of frames: the source every
+//! `srxcan` command that takes a LOG reads (`decode`, `convert`, `stats`,
+//! `play`).
+//!
+//! [`LogReader::open`] takes a path (or `-` for standard input) and detects
+//! the format from the first bytes: the MCAP magic `\x89MCAP0\r\n` means
+//! [MCAP](crate::log::mcap) (the `/can/raw` channel is read), anything else
+//! is a [`candump -L`](crate::log::candump) log. A file named `*.mcap` that
+//! lacks the magic is refused rather than misread as text.
+//!
+//! Reading streams in constant memory: one line buffer for candump, one
+//! chunk at a time for MCAP. [`LogReader::next_record`] yields
+//! [`LogRecord`]s that borrow the interface name from the reader; no record
+//! allocates for candump input.
+//!
+//! Errors name the place: `run.log: candump log line 17: expected a hex
+//! digit`, `run.mcap: malformed MCAP record at offset 5012: ...`. In lenient
+//! mode bad candump lines and bad `/can/raw` messages are skipped and counted
+//! ([`LogReader::skipped`]), and an MCAP file that ends early (a crashed
+//! recording) is not an error: every complete chunk is read and
+//! [`LogReader::truncation`] says where it stopped. In strict mode (the
+//! default) the truncation is reported as a [`LogError::Truncated`] after the
+//! last complete chunk's frames.
+//!
+//! MCAP recordings carry no interface name; their frames report
+//! [`MCAP_IFACE`].
+//!
+//! ```
+//! use srx_driver::replay::LogReader;
+//! let log = "(1.000000) vcan0 020#01000000\n(1.001000) vcan0 020#02000000\n";
+//! let mut r = LogReader::from_reader("example", Box::new(std::io::Cursor::new(log)), false, None).unwrap();
+//! let mut n = 0;
+//! while let Some(rec) = r.next_record() {
+//!     let rec = rec?;
+//!     assert_eq!(rec.iface, "vcan0");
+//!     n += 1;
+//! }
+//! assert_eq!(n, 2);
+//! # Ok::<(), srx_driver::replay::LogError>(())
+//! ```
+
+use crate::frame::{Frame, Timestamp};
+use crate::log::candump::{CandumpError, CandumpReader, LineErrorKind};
+use crate::log::mcap::{McapError, McapFrameReader, ReadEnd};
+use std::io::{self, BufRead, BufReader, Read};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// The 8 bytes every MCAP file starts (and ends) with.
+pub const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+/// The interface name reported for frames read from an MCAP recording.
+pub const MCAP_IFACE: &str = "mcap";
+/// Frames per batch of [`LogReader::for_each_threaded`].
+pub const BATCH: usize = 4096;
+/// Read buffer size.
+const BUF_LEN: usize = 1 << 20;
+
+/// The two log formats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LogFormat {
+    /// `candump -L` text.
+    Candump,
+    /// MCAP with a `/can/raw` channel.
+    Mcap,
+}
+
+/// One frame of a log.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LogRecord<'a> {
+    /// When it was seen (time since the Unix epoch in recordings of a real bus).
+    pub t: Timestamp,
+    /// The interface it was seen on ([`MCAP_IFACE`] for MCAP).
+    pub iface: &'a str,
+    /// The frame.
+    pub frame: Frame,
+}
+
+/// Errors reading a log. Each names the log and the place in it.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The file cannot be opened.
+    #[error("{name}: cannot open the log: {source}")]
+    Open {
+        name: String,
+        #[source]
+        source: io::Error,
+    },
+    /// A file named `.mcap` without the MCAP magic.
+    #[error(
+        "{name}: named .mcap but does not start with the MCAP magic (\\x89MCAP0\\r\\n): not an MCAP file, or damaged at the start"
+    )]
+    NotMcap { name: String },
+    /// A bad candump line or a read error.
+    #[error("{name}: {source}")]
+    Candump {
+        name: String,
+        #[source]
+        source: CandumpError,
+    },
+    /// A malformed MCAP record or `/can/raw` message.
+    #[error("{name}: {source}")]
+    Mcap {
+        name: String,
+        #[source]
+        source: McapError,
+    },
+    /// The MCAP file ends inside a record (strict mode).
+    #[error(
+        "{name}: the MCAP file ends early, inside the record at offset {offset} (file length {file_len}): every complete chunk before it was read; use --lenient to accept a truncated recording"
+    )]
+    Truncated { name: String, offset: u64, file_len: u64 },
+}
+
+impl LogError {
+    /// True for an error that only says the file ended early.
+    pub fn is_truncation(&self) -> bool {
+        matches!(self, LogError::Truncated { .. })
+    }
+}
+
+/// Why [`LogReader::for_each`] stopped early.
+#[derive(Debug)]
+pub enum Stop<E> {
+    /// The log could not be read further.
+    Log(LogError),
+    /// The callback returned an error.
+    Callback(E),
+}
+
+/// A handle on the number of bytes a [`LogReader`] has read, usable while
+/// the reader is borrowed (for progress bars).
+#[derive(Clone, Debug)]
+pub struct ByteCounter(Arc<AtomicU64>);
+
+impl ByteCounter {
+    /// Bytes read so far.
+    pub fn get(&self) -> u64 {
+        self.0.load(Ordering::Relaxed)
+    }
+}
+
+/// Counts bytes read, for progress reporting.
+struct Counting {
+    inner: Box<dyn Read + Send>,
+    n: Arc<AtomicU64>,
+}
+
+impl Read for Counting {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        let k = self.inner.read(buf)?;
+        self.n.fetch_add(k as u64, Ordering::Relaxed);
+        Ok(k)
+    }
+}
+
+enum Source {
+    Candump(CandumpReader<BufReader<Counting>>),
+    Mcap(Box<McapFrameReader<BufReader<Counting>>>),
+}
+
+/// A streaming reader of either log format (see the [module docs](self)).
+pub struct LogReader {
+    name: String,
+    src: Source,
+    lenient: bool,
+    read: Arc<AtomicU64>,
+    total: Option<u64>,
+    mcap_skipped: u64,
+    mcap_last_skip: Option<String>,
+    truncation: Option<(u64, u64)>,
+    done: bool,
+}
+
+impl LogReader {
+    /// Opens `path` (`-` is standard input) and detects its format.
+    pub fn open(path: &str, lenient: bool) -> Result<Self, LogError> {
+        if path == "-" {
+            return Self::from_reader("<stdin>", Box::new(io::stdin()), lenient, None);
+        }
+        let file = std::fs::File::open(path).map_err(|source| LogError::Open {
+            name: path.to_owned(),
+            source,
+        })?;
+        let total = file.metadata().ok().map(|m| m.len());
+        let named_mcap = std::path::Path::new(path)
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
+        let r = Self::from_reader(path, Box::new(file), lenient, total)?;
+        if named_mcap && r.format() != LogFormat::Mcap {
+            return Err(LogError::NotMcap { name: path.to_owned() });
+        }
+        Ok(r)
+    }
+
+    /// Reads a log from `src`, called `name` in errors; `total` is its size
+    /// in bytes when known (for progress).
+    pub fn from_reader(
+        name: &str,
+        src: Box<dyn Read + Send>,
+        lenient: bool,
+        total: Option<u64>,
+    ) -> Result<Self, LogError> {
+        let read = Arc::new(AtomicU64::new(0));
+        let mut buf = BufReader::with_capacity(
+            BUF_LEN,
+            Counting {
+                inner: src,
+                n: read.clone(),
+            },
+        );
+        let head = loop {
+            match buf.fill_buf() {
+                Ok(h) => break h,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(source) => {
+                    return Err(LogError::Open {
+                        name: name.to_owned(),
+                        source,
+                    });
+                }
+            }
+        };
+        let is_mcap = if head.len() >= MCAP_MAGIC.len() {
+            head.starts_with(MCAP_MAGIC)
+        } else {
+            !head.is_empty() && MCAP_MAGIC.starts_with(head)
+        };
+        let src = if is_mcap {
+            Source::Mcap(Box::new(McapFrameReader::new(buf)))
+        } else {
+            let mut r = CandumpReader::new(buf);
+            r.set_lenient(lenient);
+            Source::Candump(r)
+        };
+        Ok(LogReader {
+            name: name.to_owned(),
+            src,
+            lenient,
+            read,
+            total,
+            mcap_skipped: 0,
+            mcap_last_skip: None,
+            truncation: None,
+            done: false,
+        })
+    }
+
+    /// The log's name as used in errors.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The detected format.
+    pub fn format(&self) -> LogFormat {
+        match self.src {
+            Source::Candump(_) => LogFormat::Candump,
+            Source::Mcap(_) => LogFormat::Mcap,
+        }
+    }
+
+    /// Bytes read from the source so far (read-ahead included).
+    pub fn bytes_read(&self) -> u64 {
+        self.read.load(Ordering::Relaxed)
+    }
+
+    /// A handle on [`bytes_read`](Self::bytes_read) that outlives borrows of the reader.
+    pub fn byte_counter(&self) -> ByteCounter {
+        ByteCounter(self.read.clone())
+    }
+
+    /// Calls `f` with every frame, in order; the fast path for whole-log
+    /// tools (no record is moved through an `Option<Result<..>>`).
+    pub fn for_each<E>(&mut self, mut f: impl FnMut(Timestamp, &str, &Frame) -> Result<(), E>) -> Result<(), Stop<E>> {
+        if let Source::Candump(r) = &mut self.src {
+            if self.done {
+                return Ok(());
+            }
+            loop {
+                match r.next_record() {
+                    Some(Ok(rec)) => f(rec.t, rec.iface, &rec.frame).map_err(Stop::Callback)?,
+                    Some(Err(source)) => {
+                        self.done = true;
+                        return Err(Stop::Log(LogError::Candump {
+                            name: self.name.clone(),
+                            source,
+                        }));
+                    }
+                    None => {
+                        self.done = true;
+                        return Ok(());
+                    }
+                }
+            }
+        }
+        while let Some(rec) = self.next_record() {
+            let rec = rec.map_err(Stop::Log)?;
+            f(rec.t, rec.iface, &rec.frame).map_err(Stop::Callback)?;
+        }
+        Ok(())
+    }
+
+    /// Like [`for_each`](Self::for_each), with the log parsed on a second
+    /// thread: batches of [`BATCH`] frames go over a bounded queue (at most
+    /// four in flight, so memory stays constant) while `f` runs on the
+    /// calling thread. Worth it when `f` costs about as much as parsing
+    /// (decoding to JSON does). Returns the reader (for its counts) and how
+    /// the read ended.
+    pub fn for_each_threaded<E>(
+        self,
+        mut f: impl FnMut(Timestamp, &str, &Frame) -> Result<(), E>,
+    ) -> (LogReader, Result<(), Stop<E>>) {
+        use std::sync::mpsc::{TryRecvError, channel, sync_channel};
+        type Item = (Timestamp, u16, Frame);
+        struct Batch {
+            items: Vec<Item>,
+            new_ifaces: Vec<String>,
+            end: Option<Result<(), LogError>>,
+        }
+        let (tx, rx) = sync_channel::<Batch>(4);
+        let (back_tx, back_rx) = channel::<Vec<Item>>();
+        for _ in 0..5 {
+            let _ = back_tx.send(Vec::with_capacity(BATCH));
+        }
+        let mut reader = self;
+        let worker = std::thread::spawn(move || {
+            let mut names: Vec<String> = Vec::new();
+            let mut items = back_rx.recv().unwrap_or_default();
+            let mut new_ifaces = Vec::new();
+            let r = reader.for_each(|t, iface, frame| {
+                let ix = match names.iter().position(|n| n == iface) {
+                    Some(i) => i,
+                    None => {
+                        names.push(iface.to_owned());
+                        new_ifaces.push(iface.to_owned());
+                        names.len() - 1
+                    }
+                };
+                items.push((t, ix.min(u16::MAX as usize) as u16, *frame));
+                if items.len() == BATCH {
+                    let next = match back_rx.try_recv() {
+                        Ok(v) => v,
+                        Err(TryRecvError::Empty) => back_rx.recv().map_err(|_| ())?,
+                        Err(TryRecvError::Disconnected) => return Err(()),
+                    };
+                    let full = std::mem::replace(&mut items, next);
+                    tx.send(Batch {
+                        items: full,
+                        new_ifaces: std::mem::take(&mut new_ifaces),
+                        end: None,
+                    })
+                    .map_err(|_| ())?;
+                }
+                Ok(())
+            });
+            let end = match r {
+                Ok(()) => Some(Ok(())),
+                Err(Stop::Log(e)) => Some(Err(e)),
+                // The consumer stopped: nobody is listening any more.
+                Err(Stop::Callback(())) => None,
+            };
+            if end.is_some() {
+                let _ = tx.send(Batch { items, new_ifaces, end });
+            }
+            reader
+        });
+        let mut names: Vec<String> = Vec::new();
+        let mut result = Ok(());
+        'outer: while let Ok(b) = rx.recv() {
+            names.extend(b.new_ifaces);
+            for (t, ix, frame) in &b.items {
+                let iface = names.get(*ix as usize).map(String::as_str).unwrap_or("");
+                if let Err(e) = f(*t, iface, frame) {
+                    result = Err(Stop::Callback(e));
+                    break 'outer;
+                }
+            }
+            match b.end {
+                Some(Ok(())) => break,
+                Some(Err(e)) => {
+                    result = Err(Stop::Log(e));
+                    break;
+                }
+                None => {
+                    let mut v = b.items;
+                    v.clear();
+                    let _ = back_tx.send(v);
+                }
+            }
+        }
+        drop(rx);
+        drop(back_tx);
+        match worker.join() {
+            Ok(reader) => (reader, result),
+            Err(p) => std::panic::resume_unwind(p),
+        }
+    }
+
+    /// The size of the source in bytes, when known.
+    pub fn total_bytes(&self) -> Option<u64> {
+        self.total
+    }
+
+    /// Bad candump lines or bad `/can/raw` messages skipped so far (lenient mode).
+    pub fn skipped(&self) -> u64 {
+        match &self.src {
+            Source::Candump(r) => r.skipped(),
+            Source::Mcap(_) => self.mcap_skipped,
+        }
+    }
+
+    /// Where and why the last skip happened (lenient mode).
+    pub fn last_skipped(&self) -> Option<String> {
+        match &self.src {
+            Source::Candump(r) => r
+                .last_skipped()
+                .map(|(line, kind): (u64, LineErrorKind)| format!("line {line}: {kind}")),
+            Source::Mcap(_) => self.mcap_last_skip.clone(),
+        }
+    }
+
+    /// For an MCAP file that ended early: `(offset of the torn record, file length)`.
+    pub fn truncation(&self) -> Option<(u64, u64)> {
+        self.truncation
+    }
+
+    /// The next frame, `None` at the end. After an error (strict mode) the
+    /// reader yields `None`.
+    pub fn next_record(&mut self) -> Option<Result<LogRecord<'_>, LogError>> {
+        if self.done {
+            return None;
+        }
+        let LogReader {
+            name,
+            src,
+            lenient,
+            mcap_skipped,
+            mcap_last_skip,
+            truncation,
+            done,
+            ..
+        } = self;
+        match src {
+            Source::Candump(r) => match r.next_record() {
+                Some(Ok(rec)) => Some(Ok(LogRecord {
+                    t: rec.t,
+                    iface: rec.iface,
+                    frame: rec.frame,
+                })),
+                Some(Err(source)) => {
+                    *done = true;
+                    Some(Err(LogError::Candump {
+                        name: name.clone(),
+                        source,
+                    }))
+                }
+                None => {
+                    *done = true;
+                    None
+                }
+            },
+            Source::Mcap(r) => loop {
+                match r.next() {
+                    Some(Ok((t, frame))) => {
+                        return Some(Ok(LogRecord {
+                            t,
+                            iface: MCAP_IFACE,
+                            frame,
+                        }));
+                    }
+                    Some(Err(e @ McapError::BadFrame { .. })) if *lenient => {
+                        *mcap_skipped += 1;
+                        *mcap_last_skip = Some(e.to_string());
+                    }
+                    Some(Err(source)) => {
+                        *done = true;
+                        return Some(Err(LogError::Mcap {
+                            name: name.clone(),
+                            source,
+                        }));
+                    }
+                    None => {
+                        *done = true;
+                        if let Some(ReadEnd::Truncated {
+                            offset,
+                            file_len,
+                            data_end_seen,
+                        }) = r.end()
+                        {
+                            *truncation = Some((offset, file_len));
+                            // Only the summary missing: every message was read.
+                            if !*lenient && !data_end_seen {
+                                return Some(Err(LogError::Truncated {
+                                    name: name.clone(),
+                                    offset,
+                                    file_len,
+                                }));
+                            }
+                        }
+                        return None;
+                    }
+                }
+            },
+        }
+    }
+}
