@@ -22,6 +22,7 @@
 
 pub mod config;
 pub mod cycle;
+pub mod demo;
 pub mod law;
 pub mod paper_law;
 pub mod plot;

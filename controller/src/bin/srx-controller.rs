@@ -38,11 +38,21 @@ struct Cli {
 enum Cmd {
     /// Run one experiment against the ECU on the bus.
     Run(RunArgs),
-    /// Run the embedded demo (controller and simulated ECU on a memory bus). Not yet available.
+    /// Run the paper's two experiments with the simulated ECU in this process
+    /// (memory bus, lockstep clock; no CAN hardware or setup needed).
+    ///
+    /// Writes OUT/visual-tracking/ and OUT/setpoint/, each with run.mcap
+    /// (Foxglove), bus.log (candump -L), summary.json and the figures (PNG, SVG).
     Demo {
         /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Seed of the simulated sensors' noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Run only this experiment (visual-tracking or setpoint).
         #[arg(long)]
-        out: Option<PathBuf>,
+        only: Option<String>,
     },
     /// Re-run the controller offline over a recorded bus log. Not yet available.
     Replay {
@@ -90,7 +100,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Cmd::Run(a) => run(a),
-        Cmd::Demo { .. } => Err("`demo` is not available yet (TODO: the integrator wires it); use `run`".to_string()),
+        Cmd::Demo { out, seed, only } => demo(&out, seed, only.as_deref()),
         Cmd::Replay { .. } => Err("`replay` is not available yet (TODO: the integrator wires it)".to_string()),
     };
     match result {
@@ -201,4 +211,56 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
             Ok(ExitCode::from(EXIT_FAULT))
         }
     }
+}
+
+/// `srx-controller demo`: both experiments, a progress bar on a terminal, a table at the end.
+fn demo(out: &Path, seed: u64, only: Option<&str>) -> Result<ExitCode, String> {
+    use srx_controller::demo::{self, Progress};
+    use std::io::IsTerminal;
+    let chosen: Vec<_> = demo::EXPERIMENTS
+        .iter()
+        .filter(|e| only.is_none_or(|o| o == e.name))
+        .collect();
+    if chosen.is_empty() {
+        let names: Vec<_> = demo::EXPERIMENTS.iter().map(|e| e.name).collect();
+        return Err(format!(
+            "--only {}: no such experiment (choose one of: {})",
+            only.unwrap_or(""),
+            names.join(", ")
+        ));
+    }
+    let tty = std::io::stderr().is_terminal();
+    let mut summaries = Vec::new();
+    for exp in chosen {
+        let dir = out.join(exp.name);
+        let progress = Arc::new(Progress::default());
+        let cycles = demo::total_cycles(exp).map_err(|e| e.to_string())?;
+        let done = Arc::new(AtomicBool::new(false));
+        let bar = tty.then(|| {
+            let (p, d, name) = (progress.clone(), done.clone(), exp.name);
+            std::thread::spawn(move || demo::progress_bar(name, &p, cycles, &d))
+        });
+        let result = demo::run_experiment(exp, &dir, seed, progress);
+        done.store(true, std::sync::atomic::Ordering::Release);
+        if let Some(b) = bar {
+            let _ = b.join();
+        }
+        let summary = result.map_err(|e| format!("demo {}: {e}", exp.name))?;
+        if !tty {
+            eprintln!(
+                "demo {}: done in {:.1} s, {}",
+                exp.name,
+                summary.wall_time_s,
+                dir.display()
+            );
+        }
+        summaries.push(summary);
+    }
+    println!("{}", demo::table(&summaries));
+    let failed = summaries.iter().any(|s| s.outcome != "completed");
+    Ok(if failed {
+        ExitCode::from(EXIT_FAULT)
+    } else {
+        ExitCode::SUCCESS
+    })
 }

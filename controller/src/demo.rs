@@ -1,0 +1,575 @@
+//! The embedded demo: the paper's two experiments, each with the controller
+//! and the simulated ECU in one process on a memory bus (lockstep clock), so
+//! it needs no CAN hardware and no setup.
+//!
+//! This is the same code path as `srx-controller run`: the same period loop
+//! ([`crate::cycle`]), the same law, the same recorder; only the bus is
+//! `mem:` and the arm is [`srx_sim_ecu::SimEcu`] on a thread of its own.
+//!
+//! For each experiment, `OUT/<name>/` receives `run.mcap`, `bus.log`
+//! (candump -L), `summary.json` and the figures (`fig3_*` or `fig4_*`, PNG
+//! and SVG). [`run_experiment`] is the entry point; [`Summary`] is what
+//! `summary.json` holds.
+
+use crate::config::ControllerConfig;
+use crate::cycle::{ClockMode as LoopClock, CycleRecord, FrameDir, Outcome, RecordSink};
+use crate::law::{ActiveRegion, Bounds, Scenario};
+use crate::paper_law::PaperLaw;
+use crate::plot;
+use crate::record::{Recorder, RecorderConfig};
+use crate::runner::{self, RunSpec};
+use crate::sink::RecorderSink;
+use crate::stats::RunStats;
+use crate::trace::{RunTrace, TraceSetup};
+use serde::Serialize;
+use srx_driver::bus::mem::{MemBus, MemEndpoint};
+use srx_driver::bus::{Bus, BusError, ManualClock};
+use srx_driver::frame::{Frame, TimedFrame, Timestamp};
+use srx_driver::messages::Sync;
+use srx_driver::model::{self, Theta, Vec2};
+use srx_sim_ecu::{ClockMode as SimClock, RunOptions, SimConfig, SimEcu};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// An experiment file built into the binary, so the demo runs from anywhere.
+#[derive(Clone, Copy, Debug)]
+pub struct BuiltinExperiment {
+    /// Output folder name.
+    pub name: &'static str,
+    /// Where the text came from (for error messages).
+    pub file: &'static str,
+    /// The TOML text.
+    pub text: &'static str,
+}
+
+/// The paper's two experiments, as shipped in `experiments/`.
+pub const EXPERIMENTS: [BuiltinExperiment; 2] = [
+    BuiltinExperiment {
+        name: "visual-tracking",
+        file: "experiments/visual-tracking.toml",
+        text: include_str!("../../experiments/visual-tracking.toml"),
+    },
+    BuiltinExperiment {
+        name: "setpoint",
+        file: "experiments/setpoint.toml",
+        text: include_str!("../../experiments/setpoint.toml"),
+    },
+];
+
+/// Why a demo run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum DemoError {
+    /// The experiment file is not usable.
+    #[error(transparent)]
+    Config(#[from] srx_driver::experiment::ConfigError),
+    /// The recorder could not start or finish.
+    #[error(transparent)]
+    Record(#[from] crate::record::RecordError),
+    /// The loop thread could not run.
+    #[error(transparent)]
+    Run(#[from] crate::runner::RunError),
+    /// A figure could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+    /// The simulated ECU failed.
+    #[error("simulated ECU: {0}")]
+    Sim(String),
+    /// A file could not be written.
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+}
+
+/// What `summary.json` holds for one experiment.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    /// Experiment name.
+    pub experiment: String,
+    /// How the run ended ("completed", "stopped" or the fault's message).
+    pub outcome: String,
+    /// Experiment time of the switch the scenario is about [s]: entering the
+    /// robot region (human-robot) or the human region (robot-human).
+    pub region_entry_time_s: Option<f64>,
+    /// The error at the end of the run: |x - x_d| in image space [V]
+    /// (visual tracking) or |r - target| to the person's true target [m] (setpoint).
+    pub final_error: Option<f64>,
+    /// The unit of `final_error` and `rms_error_last_10s`.
+    pub error_unit: &'static str,
+    /// RMS of that error over the last 10 s of the run.
+    pub rms_error_last_10s: Option<f64>,
+    /// Visual tracking: seconds from region entry until |x - x_d| < 0.05 V.
+    pub settle_time_s: Option<f64>,
+    /// Largest |tau| commanded, over both joints [N m].
+    pub max_torque_nm: f64,
+    /// V (15), computed with the simulated plant's true theta, did not rise
+    /// by more than `lyapunov_tolerance` in any cycle in which the arm was in
+    /// the robot region, enabled, and the person applied no force.
+    pub lyapunov_nonincreasing_in_robot_region: bool,
+    /// The largest rise of V in one such cycle.
+    pub lyapunov_max_rise: f64,
+    /// Cycles checked for the Lyapunov property.
+    pub lyapunov_cycles_checked: u64,
+    /// Of those, cycles in which V rose by more than the tolerance.
+    pub lyapunov_cycles_rising: u64,
+    /// The tolerance per cycle (the plant's unmodelled friction and the sensor
+    /// noise make V's discrete-time derivative noisy; see the README).
+    pub lyapunov_tolerance: f64,
+    /// Cycles run.
+    pub cycles: u64,
+    /// Cycles whose sensor frames were not all there by the deadline.
+    pub late_cycles: u64,
+    /// Cycles with a missing sensor frame.
+    pub missed_cycles: u64,
+    /// E2E errors over all sensor ids.
+    pub e2e_errors: u64,
+    /// Records the recorder dropped (0 in lockstep: it is lossless there).
+    pub records_dropped: u64,
+    /// Wall time of the run [s].
+    pub wall_time_s: f64,
+    /// Files written.
+    pub files: Vec<String>,
+}
+
+/// Progress of a running experiment, for a progress bar.
+#[derive(Debug, Default)]
+pub struct Progress {
+    /// Cycles done so far.
+    pub cycles: AtomicU64,
+}
+
+/// Run one experiment: controller and simulated ECU on a memory bus in
+/// lockstep, recording into `out` (created). `progress` is updated every cycle.
+pub fn run_experiment(
+    exp: &BuiltinExperiment,
+    out: &Path,
+    seed: u64,
+    progress: Arc<Progress>,
+) -> Result<Summary, DemoError> {
+    let file = Path::new(exp.file);
+    let cfg = ControllerConfig::parse(exp.text, file)?;
+    for w in &cfg.warnings {
+        tracing::warn!("{w}");
+    }
+    let sim_cfg = SimConfig::parse(exp.text, file)?;
+    let law = cfg.law()?;
+    let params = law.params().clone();
+    let started = Instant::now();
+
+    std::fs::create_dir_all(out).map_err(|source| DemoError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+
+    // The bus: frames are stamped with experiment time k T, set when Sync(k) goes out.
+    let clock = ManualClock::new(Timestamp(0));
+    let bus = MemBus::new(&format!("demo-{}", exp.name), Arc::new(clock.clone()));
+    let period_ns = (cfg.period_s() * 1e9).round() as u64;
+    let ctl_bus = SyncClockedBus {
+        inner: bus.endpoint(),
+        clock,
+        period_ns,
+    };
+    let mut sim_bus = bus.endpoint();
+    drop(bus);
+
+    // The simulated arm, on its own thread.
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut ecu = SimEcu::new(&sim_cfg, seed, SimClock::Lockstep);
+    let sim_stop = stop.clone();
+    let sim = std::thread::Builder::new()
+        .name("srx-sim-ecu".into())
+        .spawn(move || {
+            let opts = RunOptions {
+                grace: Duration::from_millis(200),
+                exit_at_end: true,
+            };
+            match srx_sim_ecu::run(&mut sim_bus, &mut ecu, &opts, &sim_stop) {
+                // The controller's endpoint goes when its run ends: that ends ours too.
+                Ok(_) | Err(BusError::Closed { .. }) => Ok(()),
+                Err(e) => Err(e.to_string()),
+            }
+        })
+        .map_err(|source| DemoError::Io {
+            path: PathBuf::from("<thread>"),
+            source,
+        })?;
+
+    // The recorder, lossless: a lockstep run may go faster than the writer.
+    let kin = cfg.controller.arm.kinematics();
+    let setup = match params.scenario {
+        Scenario::HumanRobot => TraceSetup::visual_tracking(kin, cfg.controller.camera),
+        Scenario::RobotHuman => {
+            let r_d = params.trajectory.at(0.0).x;
+            let radius = match params.region.bounds {
+                Bounds::Relative { radius } => radius[0],
+                Bounds::Absolute { .. } => 0.1,
+            };
+            TraceSetup::setpoint(kin, [r_d[0], r_d[1]], radius)
+        }
+    };
+    let mut rcfg = RecorderConfig::new(out);
+    rcfg.iface = "mem0".into();
+    rcfg.lossless = true;
+    rcfg.trace = Some((setup, 1));
+    let recorder = Recorder::start(rcfg)?;
+
+    let analysis = Arc::new(Mutex::new(None));
+    let person_target = sim_cfg.person.target_m;
+    let sink = DemoSink {
+        inner: RecorderSink::new(recorder.handle()),
+        progress,
+        lyapunov: LyapunovCheck::new(
+            sim_cfg.plant.arm.theta(),
+            [1.0 / params.l_d[0], 1.0 / params.l_d[1], 1.0 / params.l_d[2]],
+        ),
+        max_torque: 0.0,
+        result: analysis.clone(),
+    };
+    let spec = RunSpec::new(&cfg, LoopClock::Lockstep, false);
+    let handle = runner::spawn(
+        spec,
+        Box::new(ctl_bus),
+        Box::new(PaperLaw::new(law)),
+        Box::new(sink),
+        stop.clone(),
+    )?;
+    let result = handle.join()?;
+    stop.store(true, Ordering::Release);
+    let sim_result = sim
+        .join()
+        .map_err(|_| DemoError::Sim("the simulated ECU thread panicked".into()))?;
+    let recorded = recorder.finish()?;
+    sim_result.map_err(DemoError::Sim)?;
+
+    let (lyap, max_torque) = analysis
+        .lock()
+        .ok()
+        .and_then(|g| *g)
+        .unwrap_or((LyapunovCheck::new(Theta::zeros(), [0.0; 3]), 0.0));
+    let trace = recorded.trace.unwrap_or_else(|| RunTrace::new(setup));
+    let metrics = match params.scenario {
+        Scenario::HumanRobot => tracking_metrics(&trace),
+        Scenario::RobotHuman => setpoint_metrics(&trace, person_target),
+    };
+    match params.scenario {
+        Scenario::HumanRobot => plot::fig3(&trace, out)?,
+        Scenario::RobotHuman => plot::fig4(&trace, out)?,
+    }
+
+    let mut files: Vec<String> = recorded.files.iter().map(|p| p.display().to_string()).collect();
+    let summary_path = out.join("summary.json");
+    files.push(summary_path.display().to_string());
+    let prefix = if params.scenario == Scenario::HumanRobot {
+        "fig3"
+    } else {
+        "fig4"
+    };
+    if let Ok(dir) = std::fs::read_dir(out) {
+        let mut figs: Vec<String> = dir
+            .filter_map(|e| e.ok())
+            .map(|e| e.path())
+            .filter(|p| {
+                p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.starts_with(prefix))
+            })
+            .map(|p| p.display().to_string())
+            .collect();
+        figs.sort();
+        files.extend(figs);
+    }
+    let summary = Summary {
+        experiment: exp.name.to_string(),
+        outcome: match &result.outcome {
+            Outcome::Completed => "completed".into(),
+            Outcome::Stopped => "stopped".into(),
+            Outcome::Faulted(f) => format!("fault: {f}"),
+        },
+        region_entry_time_s: metrics.entry_time,
+        final_error: metrics.final_error,
+        error_unit: metrics.unit,
+        rms_error_last_10s: metrics.rms_last_10s,
+        settle_time_s: metrics.settle_time,
+        max_torque_nm: max_torque,
+        lyapunov_nonincreasing_in_robot_region: lyap.checked > 0 && lyap.rising == 0,
+        lyapunov_max_rise: lyap.max_rise,
+        lyapunov_cycles_checked: lyap.checked,
+        lyapunov_cycles_rising: lyap.rising,
+        lyapunov_tolerance: lyap.tolerance,
+        cycles: result.stats.cycles,
+        late_cycles: result.stats.late,
+        missed_cycles: result.stats.missed,
+        e2e_errors: e2e_total(&result.stats),
+        records_dropped: recorded.dropped,
+        wall_time_s: started.elapsed().as_secs_f64(),
+        files,
+    };
+    let json = serde_json::to_string_pretty(&summary).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+    std::fs::write(&summary_path, json + "\n").map_err(|source| DemoError::Io {
+        path: summary_path,
+        source,
+    })?;
+    Ok(summary)
+}
+
+fn e2e_total(s: &RunStats) -> u64 {
+    s.e2e.iter().map(|e| e.total()).sum()
+}
+
+/// A bus endpoint that sets the memory bus's clock to k T when it sends
+/// `Sync(k)`, so that every frame of cycle k is stamped with experiment time
+/// and `bus.log` has the timing of a real run.
+struct SyncClockedBus {
+    inner: MemEndpoint,
+    clock: ManualClock,
+    period_ns: u64,
+}
+
+impl Bus for SyncClockedBus {
+    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        if frame.id == Sync::ID
+            && !frame.extended
+            && let Ok(sync) = Sync::from_frame(frame)
+        {
+            self.clock
+                .set(Timestamp(sync.cycle_raw().saturating_mul(self.period_ns)));
+        }
+        self.inner.send(frame)
+    }
+    fn recv(&mut self, timeout: Duration) -> Result<Option<TimedFrame>, BusError> {
+        self.inner.recv(timeout)
+    }
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+    fn now(&self) -> Timestamp {
+        self.inner.now()
+    }
+}
+
+/// Checks (16) on the running system: V (15) with the true theta must not
+/// rise while the arm is in the robot region, enabled, and nobody pushes.
+#[derive(Clone, Copy, Debug)]
+struct LyapunovCheck {
+    theta: Theta,
+    l_d_inv: [f64; 3],
+    prev: Option<f64>,
+    max_rise: f64,
+    checked: u64,
+    rising: u64,
+    tolerance: f64,
+}
+
+/// Force below which the person counts as absent [N] (sensor noise is about
+/// 0.05 N rms plus a 0.1 N bias).
+const PERSON_ABSENT_N: f64 = 1.0;
+
+impl LyapunovCheck {
+    fn new(theta: Theta, l_d_inv: [f64; 3]) -> Self {
+        LyapunovCheck {
+            theta,
+            l_d_inv,
+            prev: None,
+            max_rise: 0.0,
+            checked: 0,
+            rising: 0,
+            tolerance: 1e-3,
+        }
+    }
+
+    fn observe(&mut self, rec: &CycleRecord) {
+        let d = &rec.output.diag;
+        let i = &rec.inputs;
+        let person = (i.force[0].powi(2) + i.force[1].powi(2)).sqrt();
+        let active = d.robot_region
+            && rec.tau_applied.is_some()
+            && person < PERSON_ABSENT_N
+            && d.lyapunov.is_finite()
+            && !matches!(rec.inputs.psd, None if d.image_space);
+        if !active {
+            self.prev = None;
+            return;
+        }
+        // d.lyapunov = 1/2 s^T M(theta_hat) s + P; swap in the true M and add
+        // the parameter term of (15).
+        let q = Vec2::new(i.q[0], i.q[1]);
+        let s = Vec2::new(d.s[0], d.s[1]);
+        let th_hat = Theta::new(d.theta_hat[0], d.theta_hat[1], d.theta_hat[2]);
+        let kin = |th: &Theta| 0.5 * s.dot(&(model::inertia(th, &q) * s));
+        let dth = self.theta - th_hat;
+        let param: f64 = (0..3).map(|j| 0.5 * dth[j] * dth[j] * self.l_d_inv[j]).sum();
+        let v = d.lyapunov - kin(&th_hat) + kin(&self.theta) + param;
+        if let Some(prev) = self.prev {
+            let rise = v - prev;
+            self.checked += 1;
+            self.max_rise = self.max_rise.max(rise);
+            if rise > self.tolerance {
+                self.rising += 1;
+            }
+        }
+        self.prev = Some(v);
+    }
+}
+
+/// The demo's sink: the recorder, plus the checks that need every cycle.
+struct DemoSink {
+    inner: RecorderSink,
+    progress: Arc<Progress>,
+    lyapunov: LyapunovCheck,
+    max_torque: f64,
+    result: Arc<Mutex<Option<(LyapunovCheck, f64)>>>,
+}
+
+impl RecordSink for DemoSink {
+    fn frame(&mut self, dir: FrameDir, t: Timestamp, frame: &Frame) {
+        self.inner.frame(dir, t, frame);
+    }
+    fn state(&mut self, rec: &CycleRecord) {
+        self.inner.state(rec);
+        self.lyapunov.observe(rec);
+        if let Some(tau) = rec.tau_applied {
+            self.max_torque = self.max_torque.max(tau[0].abs()).max(tau[1].abs());
+        }
+        self.progress.cycles.store(rec.cycle, Ordering::Relaxed);
+    }
+    fn stats(&mut self, t: Timestamp, stats: &RunStats) {
+        self.inner.stats(t, stats);
+    }
+    fn finish(&mut self, stats: &RunStats, outcome: &Outcome) {
+        self.inner.finish(stats, outcome);
+        if let Ok(mut g) = self.result.lock() {
+            *g = Some((self.lyapunov, self.max_torque));
+        }
+    }
+    fn dropped(&self) -> u64 {
+        self.inner.dropped()
+    }
+}
+
+struct Metrics {
+    entry_time: Option<f64>,
+    final_error: Option<f64>,
+    rms_last_10s: Option<f64>,
+    settle_time: Option<f64>,
+    unit: &'static str,
+}
+
+fn norm(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// Experiment 1: image-space tracking error |x - x_d| where the camera sees the spot.
+fn tracking_metrics(tr: &RunTrace) -> Metrics {
+    let entry = tr.region_entry();
+    let entry_time = entry.map(|i| tr.t[i]);
+    let err = |i: usize| tr.x_valid[i].then(|| norm(tr.x[i], tr.x_d[i]));
+    let last = (0..tr.len()).rev().find_map(err);
+    let settle_time = entry.and_then(|e| {
+        (e..tr.len())
+            .find(|&i| err(i).is_some_and(|v| v < 0.05))
+            .map(|i| tr.t[i] - tr.t[e])
+    });
+    Metrics {
+        entry_time,
+        final_error: last,
+        rms_last_10s: rms_last(tr, 10.0, err),
+        settle_time,
+        unit: "V",
+    }
+}
+
+/// Experiment 2: Cartesian error to the person's true target.
+fn setpoint_metrics(tr: &RunTrace, target: [f64; 2]) -> Metrics {
+    let entry = (1..tr.len()).find(|&i| tr.region[i] == crate::record::Region::Human);
+    let err = |i: usize| Some(norm(tr.r[i], target));
+    Metrics {
+        entry_time: entry.map(|i| tr.t[i]),
+        final_error: tr.len().checked_sub(1).and_then(err),
+        rms_last_10s: rms_last(tr, 10.0, err),
+        settle_time: None,
+        unit: "m",
+    }
+}
+
+fn rms_last(tr: &RunTrace, window: f64, err: impl Fn(usize) -> Option<f64>) -> Option<f64> {
+    let t_end = *tr.t.last()?;
+    let (sum, n) = (0..tr.len())
+        .filter(|&i| tr.t[i] >= t_end - window)
+        .filter_map(&err)
+        .fold((0.0, 0u64), |(s, n), e| (s + e * e, n + 1));
+    (n > 0).then(|| (sum / n as f64).sqrt())
+}
+
+/// Which region a law output is in, as the summary names it.
+pub fn region_name(r: ActiveRegion) -> &'static str {
+    match r {
+        ActiveRegion::Human => "human",
+        ActiveRegion::Robot => "robot",
+        ActiveRegion::NoView => "no view",
+    }
+}
+
+/// The number of cycles an experiment runs (for the progress bar).
+pub fn total_cycles(exp: &BuiltinExperiment) -> Result<u64, DemoError> {
+    let cfg = ControllerConfig::parse(exp.text, Path::new(exp.file))?;
+    Ok((cfg.experiment.duration_s * cfg.experiment.rate_hz).round() as u64)
+}
+
+/// Draw a progress bar on stderr until `done` (about 10 times a second).
+pub fn progress_bar(name: &str, p: &Progress, total: u64, done: &AtomicBool) {
+    use std::io::Write;
+    let width = 40usize;
+    loop {
+        let finished = done.load(Ordering::Acquire);
+        let k = p.cycles.load(Ordering::Relaxed).min(total);
+        let frac = if total > 0 { k as f64 / total as f64 } else { 1.0 };
+        let filled = (frac * width as f64).round() as usize;
+        let mut err = std::io::stderr().lock();
+        let _ = write!(
+            err,
+            "\r{name:<16} [{}{}] {:>5.1} %  cycle {k}/{total}",
+            "#".repeat(filled),
+            "-".repeat(width - filled),
+            frac * 100.0
+        );
+        if finished {
+            let _ = writeln!(err);
+            return;
+        }
+        let _ = err.flush();
+        drop(err);
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// The short table the demo prints at the end.
+pub fn table(summaries: &[Summary]) -> String {
+    let opt = |v: Option<f64>, digits: usize| v.map_or("-".to_string(), |x| format!("{x:.digits$}"));
+    let mut s = String::from(
+        "experiment        outcome     entry [s]  final error      rms last 10 s    max |tau| [N m]  V non-increasing  cycles  late  e2e\n",
+    );
+    for m in summaries {
+        let outcome: String = m.outcome.chars().take(10).collect();
+        s.push_str(&format!(
+            "{:<17} {:<11} {:>9}  {:>10} {:<5} {:>10} {:<5} {:>15.2}  {:>16}  {:>6}  {:>4}  {:>3}\n",
+            m.experiment,
+            outcome,
+            opt(m.region_entry_time_s, 2),
+            opt(m.final_error, 4),
+            m.error_unit,
+            opt(m.rms_error_last_10s, 4),
+            m.error_unit,
+            m.max_torque_nm,
+            if m.lyapunov_nonincreasing_in_robot_region {
+                "yes"
+            } else {
+                "no"
+            },
+            m.cycles,
+            m.late_cycles,
+            m.e2e_errors
+        ));
+    }
+    s
+}
