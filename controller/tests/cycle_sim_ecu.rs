@@ -1,0 +1,158 @@
+//! The period loop against the real simulated ECU (`srx_sim_ecu`) on the
+//! in-process memory bus, lockstep: the two sides of the protocol agree (the
+//! ECU rejects none of our commands, we see no E2E error), the arm moves
+//! under the paper's law, and a lockstep run is reproducible.
+
+use srx_controller::config::ControllerConfig;
+use srx_controller::cycle::{self, ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
+use srx_controller::law::Trajectory;
+use srx_controller::paper_law::PaperLaw;
+use srx_driver::bus::SystemClock;
+use srx_driver::bus::mem::MemBus;
+use srx_driver::frame::{Frame, Timestamp};
+use srx_sim_ecu::{RunOptions, SimConfig, SimEcu};
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// The experiment files the demo and the processes use, run for `duration_s`.
+fn configs(file: &str, duration_s: f64) -> (ControllerConfig, SimConfig) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments").join(file);
+    let mut ctl = ControllerConfig::load(&path).unwrap();
+    let mut sim = SimConfig::load(&path).unwrap();
+    ctl.experiment.duration_s = duration_s;
+    sim.experiment.duration_s = duration_s;
+    (ctl, sim)
+}
+
+#[derive(Default)]
+struct Keep {
+    states: Vec<CycleRecord>,
+}
+impl RecordSink for Keep {
+    fn frame(&mut self, _dir: FrameDir, _t: Timestamp, _frame: &Frame) {}
+    fn state(&mut self, rec: &CycleRecord) {
+        self.states.push(*rec);
+    }
+}
+
+/// The setpoint experiment with r_d moved to 0.102 m from the start pose,
+/// just outside the 0.1 m circle: the shipped r_d is 0.71 m away, where the
+/// R-H potential's f^N growth asks for ~1e8 N m (see the ignored test below).
+fn near_setpoint(duration_s: f64) -> (ControllerConfig, SimConfig) {
+    let (mut ctl, sim) = configs("setpoint.toml", duration_s);
+    let law = ctl.controller.law.as_mut().unwrap();
+    // Start: r = (0.30, 0.35) m (plant.q0_rad).
+    law.trajectory = Trajectory::Setpoint {
+        position: [0.402, 0.35],
+    };
+    (ctl, sim)
+}
+
+fn run_once(name: &str, file: &str, duration_s: f64, sink: &mut dyn RecordSink) -> RunResult {
+    let (ctl_cfg, sim_cfg) = match file {
+        "near-setpoint" => near_setpoint(duration_s),
+        f => configs(f, duration_s),
+    };
+    let bus = MemBus::new(name, Arc::new(SystemClock));
+    let mut ctl = bus.endpoint();
+    let mut ecu_ep = bus.endpoint();
+    let quit = Arc::new(AtomicBool::new(false));
+    let quit2 = quit.clone();
+    let ecu = std::thread::spawn(move || {
+        let mut ecu = SimEcu::new(&sim_cfg, 7, srx_sim_ecu::ClockMode::Lockstep);
+        let opts = RunOptions {
+            exit_at_end: false,
+            ..RunOptions::default()
+        };
+        srx_sim_ecu::run(&mut ecu_ep, &mut ecu, &opts, &quit2).unwrap();
+    });
+    let mut law = PaperLaw::new(ctl_cfg.law().unwrap());
+    let stop = AtomicBool::new(false);
+    let r = cycle::run(
+        &mut ctl,
+        &mut law,
+        sink,
+        ctl_cfg.safety_limits(),
+        &ctl_cfg.loop_config(ClockMode::Lockstep, false),
+        &stop,
+    );
+    quit.store(true, Ordering::Relaxed);
+    ecu.join().unwrap();
+    r
+}
+
+#[test]
+fn lockstep_runs_of_both_experiments_against_the_sim_ecu_complete_and_both_sides_agree() {
+    // Visual tracking: its first second (arming, then the person pulls the
+    // passive arm towards the camera's view; the spot appears at about 1.04 s).
+    for (file, duration_s) in [("near-setpoint", 2.0), ("visual-tracking.toml", 1.0)] {
+        both_sides_agree(file, duration_s);
+    }
+}
+
+fn both_sides_agree(file: &str, duration_s: f64) {
+    let mut keep = Keep::default();
+    let r = run_once(&format!("ctl-sim-{file}"), file, duration_s, &mut keep);
+    assert_eq!(r.outcome, Outcome::Completed, "{file}: {:?}\n{}", r.outcome, r.stats);
+    assert!(r.reached_enabled);
+    assert_eq!(r.stats.cycles, (duration_s * 500.0) as u64);
+    assert_eq!(r.stats.missed, 0, "{}", r.stats);
+    assert!(r.stats.e2e.iter().all(|e| e.total() == 0), "{}", r.stats);
+    let ecu = r.stats.last_ecu_status.expect("the ECU reported its status");
+    assert_eq!(
+        (
+            ecu.rejected_crc,
+            ecu.rejected_counter,
+            ecu.rejected_limit,
+            ecu.rejected_state,
+            ecu.command_timeouts
+        ),
+        (0, 0, 0, 0, 0),
+        "the ECU rejected some of our commands: {ecu:?}"
+    );
+    // The arm moved under the law's torque.
+    let first = keep
+        .states
+        .iter()
+        .find(|s| s.tau_applied.is_some())
+        .expect("torque applied");
+    let last = keep.states.last().unwrap();
+    let dq = (last.inputs.q[0] - first.inputs.q[0]).abs() + (last.inputs.q[1] - first.inputs.q[1]).abs();
+    assert!(dq > 1e-3, "{file}: the arm did not move: {dq}");
+}
+
+#[test]
+fn lockstep_runs_against_the_sim_ecu_are_reproducible() {
+    let (mut a, mut b) = (Keep::default(), Keep::default());
+    let ra = run_once("ctl-sim-b1", "near-setpoint", 1.0, &mut a);
+    let rb = run_once("ctl-sim-b2", "near-setpoint", 1.0, &mut b);
+    assert_eq!(ra.outcome, Outcome::Completed);
+    assert_eq!(rb.outcome, Outcome::Completed);
+    assert_eq!(a.states.len(), b.states.len());
+    for (x, y) in a.states.iter().zip(&b.states) {
+        assert_eq!(
+            (x.cycle, x.state, x.inputs.q, x.output.tau),
+            (y.cycle, y.state, y.inputs.q, y.output.tau)
+        );
+    }
+}
+
+#[test]
+#[ignore = "experiments/setpoint.toml as shipped: the first enabled cycle asks for tau1 = -1.4e8 N m \
+            (start 0.71 m from r_d, radius 0.1 m, N = 4: f = 49, f^3 growth), so safety faults TorqueOverLimit"]
+fn shipped_setpoint_experiment_runs_against_the_sim_ecu() {
+    let mut keep = Keep::default();
+    let r = run_once("ctl-sim-shipped", "setpoint.toml", 2.0, &mut keep);
+    assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
+}
+
+#[test]
+#[ignore = "experiments/visual-tracking.toml as shipped: when the spot enters the view (1.04 s, x2 = -2.99 V \
+            next to the -3 V edge) tau1 grows 2 -> 68 N m in 7 cycles while the region error stays < 0.1, \
+            so safety faults TorqueOverLimit (20 N m; 60 N m is passed too)"]
+fn shipped_visual_tracking_experiment_runs_against_the_sim_ecu() {
+    let mut keep = Keep::default();
+    let r = run_once("ctl-sim-shipped-vt", "visual-tracking.toml", 2.0, &mut keep);
+    assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
+}
