@@ -153,7 +153,7 @@ pub fn run_experiment(
     }
     let sim_cfg = SimConfig::parse(exp.text, file)?;
     let law = cfg.law()?;
-    let params = law.params().clone();
+    let params = *law.params();
     let started = Instant::now();
 
     std::fs::create_dir_all(out).map_err(|source| DemoError::Io {
@@ -385,8 +385,7 @@ impl LyapunovCheck {
         let active = d.robot_region
             && rec.tau_applied.is_some()
             && person < PERSON_ABSENT_N
-            && d.lyapunov.is_finite()
-            && !matches!(rec.inputs.psd, None if d.image_space);
+            && d.lyapunov.is_finite();
         if !active {
             self.prev = None;
             return;
