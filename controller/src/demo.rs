@@ -382,10 +382,7 @@ impl LyapunovCheck {
         let d = &rec.output.diag;
         let i = &rec.inputs;
         let person = (i.force[0].powi(2) + i.force[1].powi(2)).sqrt();
-        let active = d.robot_region
-            && rec.tau_applied.is_some()
-            && person < PERSON_ABSENT_N
-            && d.lyapunov.is_finite();
+        let active = d.robot_region && rec.tau_applied.is_some() && person < PERSON_ABSENT_N && d.lyapunov.is_finite();
         if !active {
             self.prev = None;
             return;
