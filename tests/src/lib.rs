@@ -2,5 +2,11 @@
 //!
 //! - [`vm`]: run a command on a real `vcan0` inside a small VM (the host kernel has
 //!   no CAN), for the tests that need SocketCAN; see `tests/vm/README.md`.
+//! - [`capture`]: check a `candump -L` capture of the protocol (the cycle's frame
+//!   order, alive counters, CRCs) and compare it with a recording of the same run.
+//! - [`recording`]: read what `srx-controller run --record DIR` wrote (`run.mcap`,
+//!   `bus.log`).
 
+pub mod capture;
+pub mod recording;
 pub mod vm;

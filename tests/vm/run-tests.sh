@@ -2,7 +2,10 @@
 # Runs the tests that need a real vcan0 (the ones marked
 # #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]):
 #   1. sets the VM harness up (setup.sh: packages, kernel, initramfs);
-#   2. builds the workspace's test binaries (cargo test --workspace --no-run);
+#   2. builds the workspace's test binaries (cargo test --workspace --no-run) and
+#      release binaries of srx-controller and srx-sim-ecu for the end-to-end runs
+#      (vcan_e2e: the VM is software-emulated, where a debug lockstep run is about
+#      10 times slower); their dir goes to the tests as SRX_BIN_DIR;
 #   3. runs the HOST_TARGETS below on this host with --ignored: tests that boot the
 #      VM themselves through srx_tests::vm (one VM per run_on_vcan call);
 #   4. runs the GUEST_TARGETS below with --ignored inside ONE VM boot, on its vcan0.
@@ -19,6 +22,7 @@ set -euo pipefail
 # "package --test name" | "package --lib" | "package --bin name", '?' = may be missing
 HOST_TARGETS=(
   "srx-tests --test vcan_smoke"
+  "srx-tests --test vcan_e2e"
 )
 GUEST_TARGETS=(
   "srx-driver --test socketcan_vcan"
@@ -59,6 +63,11 @@ t=$(now_ms)
 say "building the workspace's test binaries"
 $cargo test --workspace --no-run --message-format=json >"$work/build.json" ||
   die "cargo test --workspace --no-run failed (see above)"
+say "building release srx-controller and srx-sim-ecu (the end-to-end runs use them)"
+$cargo build --release -p srx-controller -p srx-sim-ecu ||
+  die "cargo build --release -p srx-controller -p srx-sim-ecu failed (see above)"
+export SRX_BIN_DIR
+SRX_BIN_DIR="${SRX_BIN_DIR:-$(dirname "$work")/release}"
 t_build=$(($(now_ms) - t))
 # package dir -> package name, from cargo metadata (package ids don't always carry the name)
 $cargo metadata --no-deps --format-version 1 |

@@ -1,0 +1,531 @@
+//! End to end on a real vcan0: `srx-sim-ecu` and `srx-controller` as separate
+//! processes, with can-utils' `candump -L` capturing the bus as an independent
+//! witness (started before the ECU, stopped after both). Each test boots one VM
+//! running one scenario script of `tests/vm/scenarios/` and judges, on the host:
+//!
+//! - from the capture alone ([`srx_tests::capture`]): every cycle is Sync(k), the
+//!   four sensor frames in order with AliveCounter = k mod 16, then TorqueCmd(k);
+//!   every CRC right (by the driver and by the specification);
+//! - against the controller's own recording (`--record`: `bus.log`, `run.mcap`,
+//!   read back with the driver's readers): the same frames, id by id;
+//! - the run's outcome: exit statuses, the controller's statistics, the ECU's
+//!   EcuStatus counters as seen on the bus;
+//! - faults on the real interface: a controller killed mid-run (the ECU's
+//!   watchdog zeroes the torque and says CommandTimeout) and the interface taken
+//!   down under the controller (a fault with a clear message, a readable recording).
+//!
+//! The processes come from `SRX_BIN_DIR` (run-tests.sh builds release binaries and
+//! sets it: the VM is software-emulated and a debug lockstep run is about 10 times
+//! slower), else from this test binary's own profile dir (`target/debug`).
+//!
+//! Run with `bash tests/vm/run-tests.sh` (or, after `tests/vm/setup.sh` and
+//! `cargo build --release -p srx-controller -p srx-sim-ecu`:
+//! `SRX_BIN_DIR=target/release cargo test -p srx-tests --test vcan_e2e -- --ignored --nocapture`).
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Duration;
+
+use srx_driver::messages::{ControllerCmdCommand, EcuStatusFaultCode, EcuStatusState};
+use srx_sim_ecu::SimConfig;
+use srx_tests::capture::{
+    Anomaly, Capture, CaptureReport, ECU_STATUS_ID, SYNC_ID, TORQUE_CMD_ID, analyse, compare_frames, id_name,
+};
+use srx_tests::recording::Recording;
+use srx_tests::vm::{VmOptions, run_on_vcan_with, workspace_root};
+
+/// One VM at a time: the machine has 2 cores, and realtime runs are judged on
+/// their statistics.
+static VM: Mutex<()> = Mutex::new(());
+
+/// The whole VM run of one scenario, boot included.
+const TIMEOUT: Duration = Duration::from_secs(280);
+
+/// The lockstep test experiment (setpoint with the goal near the start, 2 s).
+const LOCKSTEP_TEST_EXPERIMENT: &str = "tests/data/e2e-setpoint.toml";
+/// The realtime test experiment (100 Hz, 3 s, tolerances for the emulated machine).
+const REALTIME_TEST_EXPERIMENT: &str = "tests/data/e2e-realtime.toml";
+
+/// A status frame reports a state change at once, and the ECU sends one every
+/// 100 ms anyway: the fault's EcuStatus must follow the watchdog's deadline within
+/// this much on top of the ECU's wake-up latency.
+const STATUS_PERIOD_S: f64 = 0.1;
+
+fn bin_dir() -> PathBuf {
+    let dir = match std::env::var_os("SRX_BIN_DIR") {
+        Some(d) => {
+            let d = PathBuf::from(d);
+            if d.is_absolute() { d } else { workspace_root().join(d) }
+        }
+        None => std::env::current_exe()
+            .ok()
+            .and_then(|exe| exe.ancestors().nth(2).map(Path::to_path_buf))
+            .unwrap_or_else(|| workspace_root().join("target/debug")),
+    };
+    for b in ["srx-controller", "srx-sim-ecu"] {
+        assert!(
+            dir.join(b).is_file(),
+            "{} is missing: build it (cargo build --release -p srx-controller -p srx-sim-ecu, then \
+             SRX_BIN_DIR=target/release), or run bash tests/vm/run-tests.sh",
+            dir.join(b).display()
+        );
+    }
+    dir
+}
+
+/// What one scenario left behind.
+struct Run {
+    name: String,
+    out: PathBuf,
+    experiment: PathBuf,
+    ctl_rc: i32,
+    ecu_rc: i32,
+    ctl_stdout: String,
+    ctl_stderr: String,
+    capture: Capture,
+    report: CaptureReport,
+}
+
+impl Run {
+    /// Everything a failure message needs.
+    fn context(&self) -> String {
+        format!(
+            "scenario {} (files in {}): controller exit {}, ECU exit {}\ncontroller stdout:\n{}\ncontroller stderr (tail):\n{}\ncapture: {}\n{}",
+            self.name,
+            self.out.display(),
+            self.ctl_rc,
+            self.ecu_rc,
+            self.ctl_stdout,
+            tail(&self.ctl_stderr, 12),
+            self.report.summary(),
+            self.report.describe(20)
+        )
+    }
+
+    fn recording(&self) -> Recording {
+        Recording::read(&self.out.join("rec"))
+            .unwrap_or_else(|e| panic!("the controller's recording does not read: {e}\n{}", self.context()))
+    }
+
+    fn sim_config(&self) -> SimConfig {
+        SimConfig::load(&self.experiment).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// The number N of "run completed: N cycles", if the controller said it.
+    fn completed_cycles(&self) -> Option<u64> {
+        self.ctl_stdout
+            .lines()
+            .find_map(|l| l.strip_prefix("run completed: ")?.strip_suffix(" cycles")?.parse().ok())
+    }
+
+    /// A field of the controller's statistics line ("cycles N  frames rx N tx N  late N  missed N
+    /// skipped periods N  records dropped N"): `stat("late")`, `stat("skipped periods")`.
+    fn stat(&self, name: &str) -> u64 {
+        let line = self
+            .ctl_stdout
+            .lines()
+            .find(|l| l.starts_with("cycles "))
+            .unwrap_or_else(|| panic!("no statistics line in the controller's stdout\n{}", self.context()));
+        line.split("  ")
+            .find_map(|field| {
+                field
+                    .strip_prefix(name)?
+                    .strip_prefix(' ')?
+                    .split(' ')
+                    .next()?
+                    .parse()
+                    .ok()
+            })
+            .unwrap_or_else(|| panic!("no '{name} N' in {line:?}"))
+    }
+}
+
+fn tail(text: &str, n: usize) -> String {
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(n)..].join("\n")
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_default()
+}
+
+fn rc(path: &Path) -> i32 {
+    read(path).trim().parse().unwrap_or(-1)
+}
+
+/// Boots the VM and runs `tests/vm/scenarios/<script>` OUT EXPERIMENT ARGS...
+fn scenario(name: &str, script: &str, experiment: &str, args: &[&str]) -> Run {
+    let bin = bin_dir();
+    let root = workspace_root();
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("vcan_e2e").join(name);
+    let script = root.join("tests/vm/scenarios").join(script);
+    let experiment = root.join(experiment);
+    let (out_s, script_s, exp_s) = (
+        out.display().to_string(),
+        script.display().to_string(),
+        experiment.display().to_string(),
+    );
+    let mut cmd = vec!["bash", &script_s, &out_s, &exp_s];
+    cmd.extend_from_slice(args);
+    let opts = VmOptions::new(TIMEOUT)
+        .out_dir(&out)
+        .env("SRX_BIN_DIR", &bin.display().to_string())
+        .env("NO_COLOR", "1")
+        .env("RUST_LOG", "info");
+    let guard = VM.lock().unwrap_or_else(|p| p.into_inner());
+    let vm = run_on_vcan_with(&cmd, &opts).unwrap_or_else(|e| panic!("scenario {name}: {e}"));
+    drop(guard);
+    let steps = read(&out.join("steps.log"));
+    eprintln!(
+        "scenario {name}: VM wall time {:.1} s ({:?}, binaries from {})\n{steps}",
+        vm.wall.as_secs_f64(),
+        vm.mode,
+        bin.display()
+    );
+    assert!(
+        vm.success(),
+        "scenario {name} could not carry out its steps (status {}): {}\nsteps:\n{steps}\nconsole tail:\n{}",
+        vm.status,
+        vm.stderr,
+        tail(&vm.console, 15)
+    );
+    let capture = Capture::read(out.join("capture.log")).unwrap_or_else(|e| panic!("scenario {name}: {e}"));
+    let report = analyse(&capture);
+    Run {
+        name: name.to_string(),
+        ctl_rc: rc(&out.join("ctl.rc")),
+        ecu_rc: rc(&out.join("ecu.rc")),
+        ctl_stdout: read(&out.join("ctl.stdout")),
+        ctl_stderr: read(&out.join("ctl.stderr")),
+        out,
+        experiment,
+        capture,
+        report,
+    }
+}
+
+/// The capture and the recording hold the same frames, id by id; the capture may
+/// have EcuStatus frames the ECU sent before the controller started (realtime: it
+/// reports at 10 Hz from its start) and after it had gone, and the scenario's end
+/// marker.
+fn assert_capture_matches_recording(run: &Run, rec: &Recording) -> String {
+    let captured: Vec<_> = run.capture.frames.iter().map(|c| &c.frame).collect();
+    let cmp = compare_frames(captured.iter().copied(), rec.frames());
+    let mut lines = Vec::new();
+    for c in &cmp {
+        lines.push(c.to_string());
+        if c.id == ECU_STATUS_ID {
+            assert!(c.recorded_within_captured(), "EcuStatus: {c}\n{}", run.context());
+        } else if srx_tests::capture::protocol_len(c.id).is_some() {
+            assert!(c.same(), "{c}\n{}", run.context());
+        } else {
+            assert_eq!(c.recorded, 0, "the controller recorded a foreign id: {c}");
+        }
+    }
+    lines.join("; ")
+}
+
+/// The recording reads, both of its files hold the same frames, one state per cycle.
+fn assert_recording_consistent(run: &Run, rec: &Recording, cycles: u64) {
+    assert!(
+        rec.mcap_complete(),
+        "run.mcap ended {:?}\n{}",
+        rec.mcap_end,
+        run.context()
+    );
+    assert_eq!(rec.mcap_frames.len(), rec.bus_log.len(), "run.mcap /can/raw vs bus.log");
+    for (i, ((ta, a), (tb, b))) in rec.mcap_frames.iter().zip(&rec.bus_log).enumerate() {
+        assert_eq!((a.id, a.data()), (b.id, b.data()), "frame {i} of run.mcap vs bus.log");
+        assert_eq!(ta.0 / 1000, tb.0 / 1000, "time of frame {i}: run.mcap vs bus.log (us)");
+    }
+    assert_eq!(rec.states, cycles, "one /controller/state per cycle");
+}
+
+/// The acceptance of a lockstep run, as on the memory bus: it completes, every
+/// cycle is whole, nothing is rejected or lost, the arm moves, and the witness and
+/// the recording agree.
+fn check_lockstep(run: &Run) {
+    let cfg = run.sim_config();
+    let n = (cfg.experiment.duration_s * cfg.experiment.rate_hz).round() as u64;
+    let ctx = run.context();
+    assert_eq!(run.ctl_rc, 0, "controller exit status\n{ctx}");
+    assert_eq!(run.completed_cycles(), Some(n), "\n{ctx}");
+    assert_eq!(
+        run.ecu_rc, 0,
+        "ECU exit status (it gets SIGTERM after the controller)\n{ctx}"
+    );
+    for (field, want) in [("missed", 0), ("late", 0), ("skipped periods", 0)] {
+        assert_eq!(run.stat(field), want, "controller statistics: {field}\n{ctx}");
+    }
+
+    // The witness, alone.
+    let r = &run.report;
+    assert_eq!(
+        r.capture_dropped, 0,
+        "candump lost frames: the witness is incomplete\n{ctx}"
+    );
+    assert!(r.anomalies.is_empty(), "the capture breaks the protocol:\n{ctx}");
+    assert_eq!((r.first_cycle, r.last_cycle), (Some(0), Some(n - 1)), "\n{ctx}");
+    assert_eq!((r.cycles, r.complete_cycles, r.skipped_cycles), (n, n, 0), "\n{ctx}");
+    assert_eq!(r.count(TORQUE_CMD_ID), n);
+    assert_eq!(r.foreign, 1, "only the scenario's end marker is foreign");
+    let commands: Vec<_> = r.commands.iter().map(|c| c.1).collect();
+    assert_eq!(
+        commands,
+        [ControllerCmdCommand::Enable, ControllerCmdCommand::Disable],
+        "ControllerCmd on the bus"
+    );
+    let last = r
+        .statuses
+        .last()
+        .unwrap_or_else(|| panic!("no EcuStatus on the bus\n{ctx}"));
+    assert_eq!(
+        (last.rejected, last.command_timeouts),
+        ([0; 4], 0),
+        "the ECU rejected commands (crc, counter, limit, state) or timed out\n{ctx}"
+    );
+    assert!(
+        r.statuses.iter().all(|s| s.state != EcuStatusState::Fault),
+        "the ECU faulted\n{ctx}"
+    );
+    let enabled = r.torque_cmds.iter().filter(|t| t.enable).count() as u64;
+    assert!(
+        enabled + 5 >= n,
+        "only {enabled} of {n} TorqueCmds had Enable=On\n{ctx}"
+    );
+    let (q0, q1) = (r.joints[0].q, r.joints[r.joints.len() - 1].q);
+    let moved = (q1[0] - q0[0]).abs() + (q1[1] - q0[1]).abs();
+    assert!(moved > 1e-3, "the arm did not move: {q0:?} -> {q1:?}");
+
+    // The controller's own recording.
+    let rec = run.recording();
+    assert_recording_consistent(run, &rec, n);
+    let stats = rec
+        .loop_stats
+        .unwrap_or_else(|| panic!("no loop statistics in run.mcap\n{ctx}"));
+    assert_eq!(
+        (stats.cycles, stats.missed, stats.late, stats.e2e_errors),
+        (n, 0, 0, 0),
+        "run.mcap statistics"
+    );
+    let cmp = assert_capture_matches_recording(run, &rec);
+    eprintln!(
+        "{}: {n} cycles checked; capture: {}; recording: {} frames; per id: {cmp}",
+        run.name,
+        r.summary(),
+        rec.bus_log.len()
+    );
+}
+
+#[test]
+#[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
+fn lockstep_setpoint_test_experiment_on_vcan0() {
+    let run = scenario("lockstep-setpoint", "run.sh", LOCKSTEP_TEST_EXPERIMENT, &["lockstep"]);
+    check_lockstep(&run);
+}
+
+/// A short realtime run: it completes; late and missed cycles are allowed (the VM
+/// is emulated) but must be the ones the witness shows, and nothing else may be
+/// wrong on the bus.
+#[test]
+#[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
+fn realtime_run_on_vcan0_completes() {
+    let run = scenario("realtime", "run.sh", REALTIME_TEST_EXPERIMENT, &["realtime"]);
+    let cfg = run.sim_config();
+    let n = (cfg.experiment.duration_s * cfg.experiment.rate_hz).round() as u64;
+    let ctx = run.context();
+    eprintln!("realtime statistics:\n{}", run.ctl_stdout);
+    assert_eq!(run.ctl_rc, 0, "controller exit status\n{ctx}");
+    let ran = run
+        .completed_cycles()
+        .unwrap_or_else(|| panic!("the run did not complete\n{ctx}"));
+    let skipped = run.stat("skipped periods");
+    assert_eq!(
+        ran + skipped,
+        n,
+        "cycles run + skipped periods = the experiment's cycles\n{ctx}"
+    );
+    assert_eq!(run.ecu_rc, 0, "ECU exit status (it ends by itself in realtime)\n{ctx}");
+
+    let r = &run.report;
+    assert_eq!(r.capture_dropped, 0, "candump lost frames\n{ctx}");
+    assert_eq!((r.cycles, r.skipped_cycles), (ran, skipped), "Syncs on the bus\n{ctx}");
+    // Timing may put a cycle's sensor frames after its TorqueCmd (or after the next
+    // Sync); nothing else may go wrong.
+    let timing = |a: &Anomaly| matches!(a, Anomaly::MissingSensor { .. } | Anomaly::SensorAfterTorqueCmd { .. });
+    let other: Vec<_> = r.anomalies.iter().filter(|a| !timing(a)).collect();
+    assert!(other.is_empty(), "not timing: {other:?}\n{ctx}");
+    let mut missed_cycles: Vec<u64> = r
+        .anomalies
+        .iter()
+        .filter_map(|a| match a {
+            Anomaly::MissingSensor { cycle, .. } => Some(*cycle),
+            _ => None,
+        })
+        .collect();
+    missed_cycles.dedup();
+    assert_eq!(
+        missed_cycles.len() as u64,
+        run.stat("missed"),
+        "cycles whose sensor frames came after the TorqueCmd on the bus vs the controller's missed count\n{ctx}"
+    );
+    assert_eq!(r.complete_cycles + missed_cycles.len() as u64, ran, "\n{ctx}");
+    let last = r.statuses.last().unwrap_or_else(|| panic!("no EcuStatus\n{ctx}"));
+    assert_eq!(
+        (last.rejected[0], last.command_timeouts),
+        (0, 0),
+        "ECU: CRC rejections, timeouts\n{ctx}"
+    );
+
+    let rec = run.recording();
+    assert_recording_consistent(&run, &rec, ran);
+    let cmp = assert_capture_matches_recording(&run, &rec);
+    eprintln!(
+        "realtime: {ran} cycles run, {skipped} skipped, {} missed, {} late; capture: {}; per id: {cmp}",
+        run.stat("missed"),
+        run.stat("late"),
+        r.summary()
+    );
+}
+
+/// SIGKILL to the controller mid-run: after the last TorqueCmd on the bus the ECU
+/// reports Fault / CommandTimeout with TorqueActive Off within its watchdog (plus
+/// one status period), and stays there.
+#[test]
+#[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
+fn killed_controller_makes_the_ecu_zero_torque_and_report_command_timeout() {
+    let run = scenario(
+        "kill-controller",
+        "kill-controller.sh",
+        REALTIME_TEST_EXPERIMENT,
+        &["1"],
+    );
+    let cfg = run.sim_config();
+    let ctx = run.context();
+    assert_eq!(run.ctl_rc, 137, "the controller dies of SIGKILL\n{ctx}");
+    assert_eq!(run.ecu_rc, 0, "the ECU runs on to the end of the experiment\n{ctx}");
+    let r = &run.report;
+    assert_eq!(r.capture_dropped, 0, "candump lost frames\n{ctx}");
+    assert!(
+        !r.anomalies
+            .iter()
+            .any(|a| matches!(a, Anomaly::BadCrc { .. } | Anomaly::WrongLength { .. })),
+        "\n{ctx}"
+    );
+    let last_cmd = r.torque_cmds.last().unwrap_or_else(|| panic!("no TorqueCmd\n{ctx}"));
+    assert!(last_cmd.enable, "the controller was driving the arm when killed\n{ctx}");
+    let before: Vec<_> = r.statuses.iter().filter(|s| s.t <= last_cmd.t).collect();
+    assert!(
+        before
+            .iter()
+            .any(|s| s.state == EcuStatusState::Enabled && s.torque_active),
+        "the ECU applied torque before the kill\n{ctx}"
+    );
+    assert!(
+        before.iter().all(|s| s.state != EcuStatusState::Fault),
+        "the ECU faulted before the kill\n{ctx}"
+    );
+    let after: Vec<_> = r.statuses.iter().filter(|s| s.t > last_cmd.t).collect();
+    let fault = after
+        .iter()
+        .find(|s| s.fault == EcuStatusFaultCode::CommandTimeout)
+        .unwrap_or_else(|| panic!("no EcuStatus with CommandTimeout after the last TorqueCmd\n{ctx}"));
+    assert_eq!(
+        (fault.state, fault.torque_active, fault.command_timeouts),
+        (EcuStatusState::Fault, false, 1)
+    );
+    let latency = (fault.t.0 - last_cmd.t.0) as f64 * 1e-9;
+    let watchdog = f64::from(cfg.plant.watchdog_periods) * cfg.period_s();
+    eprintln!(
+        "kill: last TorqueCmd (cycle {}, line {}) -> EcuStatus CommandTimeout (line {}) after {:.1} ms; \
+         watchdog {} periods = {:.0} ms; {} statuses after it",
+        last_cmd.cycle,
+        last_cmd.line,
+        fault.line,
+        latency * 1e3,
+        cfg.plant.watchdog_periods,
+        watchdog * 1e3,
+        after.len()
+    );
+    assert!(
+        latency >= watchdog * 0.99,
+        "the ECU gave up before its watchdog: {latency} s < {watchdog} s"
+    );
+    assert!(
+        latency <= watchdog + STATUS_PERIOD_S,
+        "the CommandTimeout EcuStatus came {:.1} ms after the last TorqueCmd (watchdog {:.0} ms + one status period)\n{ctx}",
+        latency * 1e3,
+        watchdog * 1e3
+    );
+    assert!(
+        after
+            .iter()
+            .filter(|s| s.t >= fault.t)
+            .all(|s| !s.torque_active && s.state == EcuStatusState::Fault),
+        "after the timeout every EcuStatus says Fault, TorqueActive Off\n{ctx}"
+    );
+    assert!(
+        after.len() >= 5,
+        "the ECU kept reporting at 10 Hz: {} statuses",
+        after.len()
+    );
+    assert!(r.count(SYNC_ID) > 0);
+}
+
+/// `ip link set vcan0 down` under a running controller: it faults with a message
+/// naming the interface, its recording is complete and readable, and what it
+/// recorded is what the bus carried up to then.
+#[test]
+#[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
+fn interface_down_faults_the_controller_and_keeps_its_recording() {
+    let run = scenario(
+        "iface-down",
+        "iface-down.sh",
+        REALTIME_TEST_EXPERIMENT,
+        &["realtime", "1"],
+    );
+    let ctx = run.context();
+    assert_eq!(run.ctl_rc, 3, "the controller's fault exit status\n{ctx}");
+    let fault_line = run
+        .ctl_stderr
+        .lines()
+        .find(|l| l.starts_with("srx-controller: fault at cycle"))
+        .unwrap_or_else(|| panic!("no fault line\n{ctx}"));
+    assert!(
+        run.ctl_stderr
+            .contains("interface vcan0 is down: bring it up with 'ip link set up vcan0'"),
+        "the log names the interface and the remedy\n{ctx}"
+    );
+    eprintln!(
+        "iface-down: controller says: {fault_line}\n  ECU exit status {}",
+        run.ecu_rc
+    );
+    let cycles = run.stat("cycles");
+    let rec = run.recording();
+    assert_recording_consistent(&run, &rec, cycles);
+    // The bus carried what the controller recorded, except at the very end: frames
+    // the socket took just before the interface went down (recorded as sent, never
+    // on the bus) and frames the ECU sent that the controller no longer read.
+    let captured: Vec<_> = run.capture.frames.iter().map(|c| &c.frame).collect();
+    for c in compare_frames(captured.iter().copied(), rec.frames()) {
+        if srx_tests::capture::protocol_len(c.id).is_none() {
+            continue;
+        }
+        let captured_after = c.captured - c.captured_before;
+        assert_eq!(
+            c.common_prefix,
+            captured_after.min(c.recorded),
+            "{}: {c}\n{ctx}",
+            id_name(c.id)
+        );
+        if c.id != ECU_STATUS_ID {
+            assert_eq!(c.captured_before, 0, "{c}");
+        }
+        assert!(captured_after.abs_diff(c.recorded) <= 2, "{c}\n{ctx}");
+        eprintln!("  {c}");
+    }
+    assert!(
+        cycles > 10,
+        "the run was under way when the interface went down: {cycles} cycles"
+    );
+}
