@@ -67,27 +67,27 @@ pub struct ControllerSection {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SafetySection {
-    /// Largest |tau| per joint [N m]; a larger command is a fault (never clamped).
+    /// Largest |tau| per joint \[N m\]; a larger command is a fault (never clamped).
     pub torque_max_nm: [f64; 2],
-    /// Joint lower limits [rad].
+    /// Joint lower limits \[rad\].
     pub q_min_rad: [f64; 2],
-    /// Joint upper limits [rad].
+    /// Joint upper limits \[rad\].
     pub q_max_rad: [f64; 2],
-    /// Largest |qdot| per joint [rad/s].
+    /// Largest |qdot| per joint \[rad/s\].
     pub qd_max_rad_s: [f64; 2],
-    /// Largest force component from the force sensor [N].
+    /// Largest force component from the force sensor \[N\].
     pub force_max_n: f64,
     /// A sensor id missing this many consecutive periods is a fault.
     pub missing_frame_periods: u32,
-    /// Window for counting E2E errors per id [periods], 1..=128.
+    /// Window for counting E2E errors per id \[periods\], 1..=128.
     pub e2e_window_periods: u32,
     /// More E2E errors than this of one id within the window is a fault.
     pub e2e_max_errors: u32,
-    /// No EcuStatus (sent at 10 Hz) for this long while armed is a fault [s].
+    /// No EcuStatus (sent at 10 Hz) for this long while armed is a fault \[s\].
     pub status_timeout_s: f64,
-    /// Longest wait for the ECU to report Ready [s].
+    /// Longest wait for the ECU to report Ready \[s\].
     pub ready_timeout_s: f64,
-    /// Longest wait for the ECU to report Enabled after Enable [s].
+    /// Longest wait for the ECU to report Enabled after Enable \[s\].
     pub enable_timeout_s: f64,
 }
 
@@ -117,7 +117,7 @@ pub struct CycleSection {
     /// Realtime clock: stop collecting sensor frames this fraction of the
     /// period after its start (0.05..=0.95).
     pub deadline_fraction: f64,
-    /// Lockstep clock: stop collecting after this much wall time [ms].
+    /// Lockstep clock: stop collecting after this much wall time \[ms\].
     pub lockstep_timeout_ms: f64,
     /// Realtime clock: SCHED_FIFO priority of the loop thread (1..=99); none: normal scheduling.
     pub realtime_priority: Option<i32>,
@@ -195,7 +195,7 @@ impl ControllerConfig {
         Controller::new(law, &self.controller.arm, &self.controller.camera).map_err(|e| law_error(&self.file, e))
     }
 
-    /// The period T [s].
+    /// The period T \[s\].
     pub fn period_s(&self) -> f64 {
         self.experiment.period_s()
     }

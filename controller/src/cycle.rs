@@ -38,19 +38,19 @@ use std::time::Duration;
 pub struct CycleInputs {
     /// Cycle number k.
     pub cycle: u64,
-    /// Experiment time t = k T [s].
+    /// Experiment time t = k T \[s\].
     pub t: f64,
-    /// The period T [s].
+    /// The period T \[s\].
     pub dt: f64,
-    /// Joint angles [rad] (latest received).
+    /// Joint angles \[rad\] (latest received).
     pub q: [f64; 2],
-    /// Joint velocities [rad/s] (latest received).
+    /// Joint velocities \[rad/s\] (latest received).
     pub qd: [f64; 2],
-    /// Force the person applies at the end effector, base frame [N] (latest received).
+    /// Force the person applies at the end effector, base frame \[N\] (latest received).
     pub force: [f64; 2],
     /// Force sensor status of the latest ForceSensor frame.
     pub force_status: ForceStatus,
-    /// Image position of the spot [V]; `None` when the camera does not see it
+    /// Image position of the spot \[V\]; `None` when the camera does not see it
     /// (or no PsdCamera frame has arrived yet).
     pub psd: Option<[f64; 2]>,
     /// Spot intensity [%].
@@ -88,7 +88,7 @@ impl Default for CycleInputs {
 /// has no such quantity).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct LawDiag {
-    /// Task-space position x used this cycle (image [V] or plane [m]).
+    /// Task-space position x used this cycle (image \[V\] or plane \[m\]).
     pub x: [f64; 2],
     /// Desired position x_d.
     pub x_d: [f64; 2],
@@ -111,7 +111,7 @@ pub struct LawDiag {
 /// The law's answer for one cycle.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct LawOutput {
-    /// Joint torques [N m].
+    /// Joint torques \[N m\].
     pub tau: [f64; 2],
     /// Quantities for the record.
     pub diag: LawDiag,
@@ -142,7 +142,7 @@ pub use srx_driver::log::mcap::FrameDir;
 pub struct CycleRecord {
     /// Cycle number k.
     pub cycle: u64,
-    /// Experiment time t = k T [s].
+    /// Experiment time t = k T \[s\].
     pub t: f64,
     /// The bus's clock when the cycle's Sync went out.
     pub bus_t: Timestamp,
@@ -162,7 +162,7 @@ pub struct CycleRecord {
     pub ecu: Option<EcuStatus>,
     /// The fault that happened in this cycle.
     pub fault: Option<Fault>,
-    /// Sync-to-TorqueCmd time [ns].
+    /// Sync-to-TorqueCmd time \[ns\].
     pub compute_ns: u64,
 }
 
@@ -326,7 +326,7 @@ struct Loop<'a> {
     obs: Observation,
     seq: u8,
     decoder: wire::Decoder,
-    /// CLOCK_MONOTONIC at the start of the run [ns].
+    /// CLOCK_MONOTONIC at the start of the run \[ns\].
     t0: u64,
     /// Hand the statistics to the sink every this many cycles (about 1 s).
     stats_every: u64,

@@ -3,7 +3,7 @@
 //! TIMER_ABSTIME)`, not a tokio timer with its 1 ms granularity), and the
 //! optional SCHED_FIFO priority and `mlockall`.
 
-/// CLOCK_MONOTONIC now [ns].
+/// CLOCK_MONOTONIC now \[ns\].
 pub fn mono_now_ns() -> u64 {
     let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
     // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.

@@ -22,19 +22,19 @@ use std::fmt;
 /// The limits the state machine enforces, in periods where time matters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SafetyLimits {
-    /// Largest |tau_i| the controller will command [N m]; more is a fault.
+    /// Largest |tau_i| the controller will command \[N m\]; more is a fault.
     pub torque_max: [f64; 2],
-    /// Joint lower limits [rad].
+    /// Joint lower limits \[rad\].
     pub q_min: [f64; 2],
-    /// Joint upper limits [rad].
+    /// Joint upper limits \[rad\].
     pub q_max: [f64; 2],
-    /// Largest |qdot_i| [rad/s].
+    /// Largest |qdot_i| \[rad/s\].
     pub qd_max: [f64; 2],
-    /// Largest |F| component from the force sensor [N].
+    /// Largest |F| component from the force sensor \[N\].
     pub force_max: f64,
     /// A sensor id with no valid frame for this many consecutive periods is a fault.
     pub missing_frame_periods: u32,
-    /// Window for counting E2E errors per id [periods], 1..=128.
+    /// Window for counting E2E errors per id \[periods\], 1..=128.
     pub e2e_window_periods: u32,
     /// More than this many E2E errors of one id inside the window is a fault.
     pub e2e_max_errors: u32,

@@ -34,7 +34,7 @@ impl Default for Histogram {
 }
 
 impl Histogram {
-    /// Add one sample [ns].
+    /// Add one sample \[ns\].
     pub fn record(&mut self, ns: u64) {
         let us = (ns / 1000) as usize;
         match self.buckets.get_mut(us) {
@@ -51,15 +51,15 @@ impl Histogram {
     pub fn count(&self) -> u64 {
         self.count
     }
-    /// Largest sample [ns] (0 when empty).
+    /// Largest sample \[ns\] (0 when empty).
     pub fn max_ns(&self) -> u64 {
         self.max_ns
     }
-    /// Smallest sample [ns] (0 when empty).
+    /// Smallest sample \[ns\] (0 when empty).
     pub fn min_ns(&self) -> u64 {
         if self.count == 0 { 0 } else { self.min_ns }
     }
-    /// Mean [ns] (0 when empty).
+    /// Mean \[ns\] (0 when empty).
     pub fn mean_ns(&self) -> u64 {
         if self.count == 0 {
             0
@@ -68,7 +68,7 @@ impl Histogram {
         }
     }
 
-    /// The `p`-quantile (0..=1) [ns], as the upper edge of its 1 us bucket
+    /// The `p`-quantile (0..=1) \[ns\], as the upper edge of its 1 us bucket
     /// (capped at the exact max); samples in the overflow bucket count as max.
     pub fn quantile_ns(&self, p: f64) -> u64 {
         if self.count == 0 {

@@ -189,13 +189,13 @@ pub fn fault_code_name(code: u8) -> &'static str {
 /// The physical content of one sensor frame (SI units).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SensorValue {
-    /// q [rad].
+    /// q \[rad\].
     JointState { q: [f64; 2] },
-    /// qdot [rad/s].
+    /// qdot \[rad/s\].
     JointVelocity { qd: [f64; 2] },
-    /// Force at the end effector in the base frame [N].
+    /// Force at the end effector in the base frame \[N\].
     ForceSensor { status: ForceStatus, f: [f64; 2] },
-    /// Image coordinates [V], valid when `seen`; intensity [%].
+    /// Image coordinates \[V\], valid when `seen`; intensity [%].
     PsdCamera { seen: bool, x: [f64; 2], intensity: f64 },
 }
 
@@ -387,7 +387,7 @@ pub fn torque_cmd(cycle: u64, enable: bool, tau: [f64; 2]) -> Result<Frame, Enco
     Ok(msg::TorqueCmd::new(en, tau[0], tau[1])?.sealed(cycle).to_frame())
 }
 
-/// Largest torque magnitude a `TorqueCmd` can carry [N m].
+/// Largest torque magnitude a `TorqueCmd` can carry \[N m\].
 pub const TORQUE_CMD_MAX: f64 = 262.143;
 
 /// `JointState` for cycle `k` (for test doubles of the ECU).

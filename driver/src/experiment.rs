@@ -34,9 +34,9 @@ pub struct ExperimentSection {
     /// One line on what the experiment shows.
     #[serde(default)]
     pub description: String,
-    /// How long a run lasts [s]; experiment time starts at the first Sync.
+    /// How long a run lasts \[s\]; experiment time starts at the first Sync.
     pub duration_s: f64,
-    /// Control rate [Hz] (100 to 1000; the default cycle is 500 Hz).
+    /// Control rate \[Hz\] (100 to 1000; the default cycle is 500 Hz).
     #[serde(default = "default_rate_hz")]
     pub rate_hz: f64,
 }
@@ -46,7 +46,7 @@ fn default_rate_hz() -> f64 {
 }
 
 impl ExperimentSection {
-    /// The control period T [s].
+    /// The control period T \[s\].
     pub fn period_s(&self) -> f64 {
         1.0 / self.rate_hz
     }

@@ -6,7 +6,7 @@
 //! - [`frame`]: [`Frame`](frame::Frame) and [`TimedFrame`](frame::TimedFrame),
 //!   plain `Copy` values, no allocation.
 //! - [`messages`]: one typed struct per message of `dbc/srx4ch.dbc`, generated
-//!   by `build.rs`, and the [`messages::decode`] dispatcher.
+//!   by `build.rs`, and the `messages::decode` dispatcher.
 //! - [`codec`]: the bit-level signal codec shared by the generated types and by
 //!   [`dbc`], the run-time decoder that takes any DBC file.
 //! - [`e2e`]: alive counter and CRC-8 (SAE J1850) protection and the

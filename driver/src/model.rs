@@ -31,26 +31,26 @@ pub type Regressor = Matrix2x3<f64>;
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ArmParams {
-    /// Length of link 1, joint 1 to joint 2 [m].
+    /// Length of link 1, joint 1 to joint 2 \[m\].
     pub l1: f64,
-    /// Length of link 2, joint 2 to the end effector [m].
+    /// Length of link 2, joint 2 to the end effector \[m\].
     pub l2: f64,
-    /// Mass of link 1 [kg] (estimate).
+    /// Mass of link 1 \[kg\] (estimate).
     pub m1: f64,
-    /// Distance from joint 1 to the centre of mass of link 1 [m] (estimate).
+    /// Distance from joint 1 to the centre of mass of link 1 \[m\] (estimate).
     pub lc1: f64,
-    /// Inertia of link 1 about its centre of mass [kg m^2] (estimate).
+    /// Inertia of link 1 about its centre of mass \[kg m^2\] (estimate).
     pub i1: f64,
-    /// Mass of link 2 [kg] (estimate).
+    /// Mass of link 2 \[kg\] (estimate).
     pub m2: f64,
-    /// Distance from joint 2 to the centre of mass of link 2 [m] (estimate).
+    /// Distance from joint 2 to the centre of mass of link 2 \[m\] (estimate).
     pub lc2: f64,
-    /// Inertia of link 2 about its centre of mass [kg m^2] (estimate).
+    /// Inertia of link 2 about its centre of mass \[kg m^2\] (estimate).
     pub i2: f64,
-    /// Reflected rotor inertia of motor 1 at joint 1 [kg m^2] (estimate):
+    /// Reflected rotor inertia of motor 1 at joint 1 \[kg m^2\] (estimate):
     /// adds to M11 only, so it enters th1.
     pub rotor1: f64,
-    /// Reflected rotor inertia of motor 2 [kg m^2] (estimate). Modelled as
+    /// Reflected rotor inertia of motor 2 \[kg m^2\] (estimate). Modelled as
     /// extra inertia turning with link 2, so it enters th1 and th3; this keeps
     /// the three-parameter form of (3). (A rotor mounted on link 1 would add
     /// to M22 alone, which this form cannot express; the difference is below
@@ -103,14 +103,14 @@ impl ArmParams {
 /// Forward kinematics and Cartesian Jacobian of the planar two-link arm.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Kinematics {
-    /// Length of link 1 [m].
+    /// Length of link 1 \[m\].
     pub l1: f64,
-    /// Length of link 2 [m].
+    /// Length of link 2 \[m\].
     pub l2: f64,
 }
 
 impl Kinematics {
-    /// End-effector position r(q) = [l1 c1 + l2 c12, l1 s1 + l2 s12] [m].
+    /// End-effector position r(q) = [l1 c1 + l2 c12, l1 s1 + l2 s12] \[m\].
     pub fn position(&self, q: &Vec2) -> Vec2 {
         let (s1, c1) = q[0].sin_cos();
         let (s12, c12) = (q[0] + q[1]).sin_cos();
@@ -164,11 +164,11 @@ impl Kinematics {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Camera {
-    /// Scale [V/m].
+    /// Scale \[V/m\].
     pub k: f64,
-    /// Rotation of the image axes against the base axes [rad].
+    /// Rotation of the image axes against the base axes \[rad\].
     pub phi: f64,
-    /// Image coordinates of the base origin [V].
+    /// Image coordinates of the base origin \[V\].
     pub offset: [f64; 2],
 }
 

@@ -51,26 +51,26 @@ pub struct SimConfig {
 pub struct PlantConfig {
     /// `[plant.arm]`: the true link parameters (the controller only has estimates).
     pub arm: ArmParams,
-    /// Viscous friction per joint [N m s/rad] (part of the unmodelled torque d).
+    /// Viscous friction per joint \[N m s/rad\] (part of the unmodelled torque d).
     pub viscous_nms_per_rad: [f64; 2],
-    /// Coulomb friction level per joint [N m], smoothed as c tanh(qd / v_s).
+    /// Coulomb friction level per joint \[N m\], smoothed as c tanh(qd / v_s).
     pub coulomb_nm: [f64; 2],
     /// Velocity scale v_s of the tanh smoothing of Coulomb friction \[rad/s\].
     pub coulomb_smoothing_rad_s: f64,
-    /// Constant disturbance torque per joint [N m] (cable carrier, a slight
+    /// Constant disturbance torque per joint \[N m\] (cable carrier, a slight
     /// tilt): the steady part of d that the person learns to cancel.
     pub bias_torque_nm: [f64; 2],
     /// Lower joint limits (where the end stops begin) \[rad\].
     pub q_min_rad: [f64; 2],
     /// Upper joint limits \[rad\].
     pub q_max_rad: [f64; 2],
-    /// End-stop stiffness [N m/rad].
+    /// End-stop stiffness \[N m/rad\].
     pub stop_stiffness_nm_per_rad: f64,
-    /// End-stop damping while in contact [N m s/rad].
+    /// End-stop damping while in contact \[N m s/rad\].
     pub stop_damping_nms_per_rad: f64,
-    /// Amplifier saturation per joint [N m]: the most torque the motors give.
+    /// Amplifier saturation per joint \[N m\]: the most torque the motors give.
     pub torque_max_nm: [f64; 2],
-    /// The ECU rejects a TorqueCmd with |tau_i| above this [N m] (counted as RejectedLimit).
+    /// The ECU rejects a TorqueCmd with |tau_i| above this \[N m\] (counted as RejectedLimit).
     pub command_limit_nm: [f64; 2],
     /// Periods without a valid command, while enabled, before the watchdog
     /// drops to zero torque with Fault CommandTimeout.
@@ -203,9 +203,9 @@ pub struct PersonConfig {
     pub task: PersonTask,
     /// Stiffness of the pull toward the intended point \[N/m\].
     pub stiffness_n_per_m: f64,
-    /// Damping on the perceived velocity [N s/m].
+    /// Damping on the perceived velocity \[N s/m\].
     pub damping_ns_per_m: f64,
-    /// Damping of the arm's own tissue, not delayed, while the hand is on [N s/m].
+    /// Damping of the arm's own tissue, not delayed, while the hand is on \[N s/m\].
     pub intrinsic_damping_ns_per_m: f64,
     /// Largest force the person applies \[N\].
     pub force_max_n: f64,

@@ -104,13 +104,13 @@ pub struct Truth {
     pub x_i: Vec2,
     /// Whether the end effector is inside the camera's field of view.
     pub in_view: bool,
-    /// Motor torque the amplifiers apply from now on (after saturation) [N m].
+    /// Motor torque the amplifiers apply from now on (after saturation) \[N m\].
     pub tau_applied: Vec2,
     /// The person's force on the end effector \[N\].
     pub f_person: Vec2,
-    /// The person's joint torque J_r^T f_e [N m].
+    /// The person's joint torque J_r^T f_e \[N m\].
     pub tau_person: Vec2,
-    /// The unmodelled torque d at the current velocity [N m].
+    /// The unmodelled torque d at the current velocity \[N m\].
     pub disturbance: Vec2,
     /// What the person is doing.
     pub phase: PersonPhase,

@@ -36,13 +36,13 @@ pub struct WorldTruth {
     pub x_i: Vec2,
     /// Whether the end effector is inside the camera's field of view.
     pub in_view: bool,
-    /// Motor torque applied (after saturation) [N m].
+    /// Motor torque applied (after saturation) \[N m\].
     pub tau_applied: Vec2,
     /// The person's force on the end effector \[N\].
     pub f_person: Vec2,
-    /// The person's joint torque J_r^T f_e [N m].
+    /// The person's joint torque J_r^T f_e \[N m\].
     pub tau_person: Vec2,
-    /// The unmodelled torque d at the current velocity [N m].
+    /// The unmodelled torque d at the current velocity \[N m\].
     pub disturbance: Vec2,
     /// What the person is doing.
     pub phase: PersonPhase,
@@ -110,7 +110,7 @@ impl World {
         self.plant.time()
     }
 
-    /// One internal step with the motor torque `tau_cmd` [N m] (saturated by the plant).
+    /// One internal step with the motor torque `tau_cmd` \[N m\] (saturated by the plant).
     pub fn step(&mut self, tau_cmd: &Vec2) {
         if self.plant.steps() % self.person_every == 0 {
             let (r, v) = (self.plant.position(), self.plant.velocity());
