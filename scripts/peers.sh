@@ -34,3 +34,6 @@ srxcan="${CARGO_TARGET_DIR:-target}/debug/srxcan"
 echo "== cantools cross-check"
 .venv/bin/python tests/peers/cantools_crosscheck.py --srxcan "$srxcan" --count "${PEER_FRAMES:-2000}" \
     dbc/srx4ch.dbc driver/tests/data/motorola_float.dbc
+
+echo "== python-can reads our candump logs"
+.venv/bin/python tests/peers/pycan_reads_ours.py --srxcan "$srxcan" --frames "${PEER_FRAMES:-2000}"
