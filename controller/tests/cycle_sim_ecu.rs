@@ -5,7 +5,6 @@
 
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{self, ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
-use srx_controller::law::Trajectory;
 use srx_controller::paper_law::PaperLaw;
 use srx_driver::bus::SystemClock;
 use srx_driver::bus::mem::MemBus;
@@ -36,24 +35,8 @@ impl RecordSink for Keep {
     }
 }
 
-/// The setpoint experiment with r_d moved to 0.102 m from the start pose,
-/// just outside the 0.1 m circle: the shipped r_d is 0.71 m away, where the
-/// R-H potential's f^N growth asks for ~1e8 N m (see the ignored test below).
-fn near_setpoint(duration_s: f64) -> (ControllerConfig, SimConfig) {
-    let (mut ctl, sim) = configs("setpoint.toml", duration_s);
-    let law = ctl.controller.law.as_mut().unwrap();
-    // Start: r = (0.30, 0.35) m (plant.q0_rad).
-    law.trajectory = Trajectory::Setpoint {
-        position: [0.402, 0.35],
-    };
-    (ctl, sim)
-}
-
 fn run_once(name: &str, file: &str, duration_s: f64, sink: &mut dyn RecordSink) -> RunResult {
-    let (ctl_cfg, sim_cfg) = match file {
-        "near-setpoint" => near_setpoint(duration_s),
-        f => configs(f, duration_s),
-    };
+    let (ctl_cfg, sim_cfg) = configs(file, duration_s);
     let bus = MemBus::new(name, Arc::new(SystemClock));
     let mut ctl = bus.endpoint();
     let mut ecu_ep = bus.endpoint();
@@ -84,9 +67,9 @@ fn run_once(name: &str, file: &str, duration_s: f64, sink: &mut dyn RecordSink) 
 
 #[test]
 fn lockstep_runs_of_both_experiments_against_the_sim_ecu_complete_and_both_sides_agree() {
-    // Visual tracking: its first second (arming, then the person pulls the
-    // passive arm towards the camera's view; the spot appears at about 1.04 s).
-    for (file, duration_s) in [("near-setpoint", 2.0), ("visual-tracking.toml", 1.0)] {
+    // Visual tracking: its first two seconds (arming, the person pulls the
+    // passive arm into the camera's view at about 1.45 s, the robot takes over).
+    for (file, duration_s) in [("setpoint.toml", 2.0), ("visual-tracking.toml", 2.0)] {
         both_sides_agree(file, duration_s);
     }
 }
@@ -125,8 +108,8 @@ fn both_sides_agree(file: &str, duration_s: f64) {
 #[test]
 fn lockstep_runs_against_the_sim_ecu_are_reproducible() {
     let (mut a, mut b) = (Keep::default(), Keep::default());
-    let ra = run_once("ctl-sim-b1", "near-setpoint", 1.0, &mut a);
-    let rb = run_once("ctl-sim-b2", "near-setpoint", 1.0, &mut b);
+    let ra = run_once("ctl-sim-b1", "setpoint.toml", 1.0, &mut a);
+    let rb = run_once("ctl-sim-b2", "setpoint.toml", 1.0, &mut b);
     assert_eq!(ra.outcome, Outcome::Completed);
     assert_eq!(rb.outcome, Outcome::Completed);
     assert_eq!(a.states.len(), b.states.len());
@@ -136,23 +119,4 @@ fn lockstep_runs_against_the_sim_ecu_are_reproducible() {
             (y.cycle, y.state, y.inputs.q, y.output.tau)
         );
     }
-}
-
-#[test]
-#[ignore = "experiments/setpoint.toml as shipped: the first enabled cycle asks for tau1 = -1.4e8 N m \
-            (start 0.71 m from r_d, radius 0.1 m, N = 4: f = 49, f^3 growth), so safety faults TorqueOverLimit"]
-fn shipped_setpoint_experiment_runs_against_the_sim_ecu() {
-    let mut keep = Keep::default();
-    let r = run_once("ctl-sim-shipped", "setpoint.toml", 2.0, &mut keep);
-    assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
-}
-
-#[test]
-#[ignore = "experiments/visual-tracking.toml as shipped: when the spot enters the view (1.04 s, x2 = -2.99 V \
-            next to the -3 V edge) tau1 grows 2 -> 68 N m in 7 cycles while the region error stays < 0.1, \
-            so safety faults TorqueOverLimit (20 N m; 60 N m is passed too)"]
-fn shipped_visual_tracking_experiment_runs_against_the_sim_ecu() {
-    let mut keep = Keep::default();
-    let r = run_once("ctl-sim-shipped-vt", "visual-tracking.toml", 2.0, &mut keep);
-    assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
 }

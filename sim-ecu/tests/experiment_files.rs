@@ -19,12 +19,15 @@ fn visual_tracking_starts_outside_the_view() {
 }
 
 #[test]
-fn setpoint_starts_far_from_the_robots_goal() {
+fn setpoint_starts_outside_the_circle_round_the_robots_goal() {
+    // In the robot region, but not so far that the R-H potential's f^4 growth
+    // asks for more torque than the controller allows (see the file).
     let c = SimConfig::load(&file("setpoint.toml")).unwrap();
     assert_eq!(c.person.task, PersonTask::GuideToTarget);
     let t = World::new(&c, 0).truth();
     let goal = Vec2::new(c.person.robot_goal_m[0], c.person.robot_goal_m[1]);
-    assert!((t.r - goal).norm() > 3.0 * c.person.engage_radius_m, "{:?}", t.r);
+    let dist = (t.r - goal).norm();
+    assert!(dist > 1.2 * c.person.engage_radius_m, "{:?}", t.r);
 }
 
 #[test]
