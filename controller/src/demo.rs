@@ -100,11 +100,33 @@ pub struct Summary {
     pub rms_error_last_10s: Option<f64>,
     /// Visual tracking: seconds from region entry until |x - x_d| < 0.05 V.
     pub settle_time_s: Option<f64>,
-    /// Largest |tau| commanded, over both joints [N m].
+    /// Largest |tau| applied, over both joints [N m].
     pub max_torque_nm: f64,
+    /// Largest |tau| applied, per joint [N m].
+    pub max_torque_per_joint_nm: [f64; 2],
+    /// The controller's safety limit per joint (`controller.safety.torque_max_nm`):
+    /// a larger command is a fault, never clamped [N m].
+    pub torque_limit_nm: [f64; 2],
+    /// Visual tracking: cycles in the last 10 s in which the PSD saw no spot
+    /// (they have no tracking error, so `rms_error_last_10s` leaves them out).
+    pub x_lost_last_10s: u64,
+    /// Cycles in the human region (the law's region error is zero there by
+    /// construction: R-H f <= 0, H-R f_h > 0 or no spot).
+    pub human_region_cycles: u64,
+    /// The largest |Delta eps| component in those cycles (exactly 0.0 when the
+    /// law is the paper's).
+    pub human_region_max_abs_region_error: f64,
     /// V (15), computed with the simulated plant's true theta, did not rise
     /// by more than `lyapunov_tolerance` in any cycle in which the arm was in
-    /// the robot region, enabled, and the person applied no force.
+    /// the robot region, enabled, and the measured force was below 1 N (the
+    /// person absent). What (16)-(17) promise there is Vdot = -W - s^T d, so
+    /// the plant's friction and bias d may raise V; per cycle those rises are
+    /// below the tolerance in both experiments. What does exceed it is
+    /// measurement noise: V is evaluated at the measured x, and in image space
+    /// PSD noise (0.002 V) moves P and, through qdot_r = -alpha J^+ Delta eps,
+    /// s by up to ~0.02 per cycle where x_d is near a bound (the stiff side).
+    /// So experiment 1 shows `false` with the shipped noise and `true` without
+    /// it (a test holds that); experiment 2 (Cartesian x from the encoders) `true`.
     pub lyapunov_nonincreasing_in_robot_region: bool,
     /// The largest rise of V in one such cycle.
     pub lyapunov_max_rise: f64,
@@ -112,8 +134,8 @@ pub struct Summary {
     pub lyapunov_cycles_checked: u64,
     /// Of those, cycles in which V rose by more than the tolerance.
     pub lyapunov_cycles_rising: u64,
-    /// The tolerance per cycle (the plant's unmodelled friction and the sensor
-    /// noise make V's discrete-time derivative noisy; see the README).
+    /// The tolerance per cycle: V is sampled once a period from quantised
+    /// encoders, so it wobbles by ~1e-4 even without noise or friction.
     pub lyapunov_tolerance: f64,
     /// Cycles run.
     pub cycles: u64,
@@ -223,7 +245,8 @@ pub fn run_experiment(
             sim_cfg.plant.arm.theta(),
             [1.0 / params.l_d[0], 1.0 / params.l_d[1], 1.0 / params.l_d[2]],
         ),
-        max_torque: 0.0,
+        counts: SinkCounts::default(),
+        period_ns,
         result: analysis.clone(),
     };
     let spec = RunSpec::new(&cfg, LoopClock::Lockstep, false);
@@ -242,11 +265,11 @@ pub fn run_experiment(
     let recorded = recorder.finish()?;
     sim_result.map_err(DemoError::Sim)?;
 
-    let (lyap, max_torque) = analysis
+    let (lyap, counts) = analysis
         .lock()
         .ok()
         .and_then(|g| *g)
-        .unwrap_or((LyapunovCheck::new(Theta::zeros(), [0.0; 3]), 0.0));
+        .unwrap_or((LyapunovCheck::new(Theta::zeros(), [0.0; 3]), SinkCounts::default()));
     let trace = recorded.trace.unwrap_or_else(|| RunTrace::new(setup));
     let metrics = match params.scenario {
         Scenario::HumanRobot => tracking_metrics(&trace),
@@ -291,7 +314,12 @@ pub fn run_experiment(
         error_unit: metrics.unit,
         rms_error_last_10s: metrics.rms_last_10s,
         settle_time_s: metrics.settle_time,
-        max_torque_nm: max_torque,
+        max_torque_nm: counts.max_torque[0].max(counts.max_torque[1]),
+        max_torque_per_joint_nm: counts.max_torque,
+        torque_limit_nm: cfg.controller.safety.torque_max_nm,
+        x_lost_last_10s: metrics.x_lost_last_10s,
+        human_region_cycles: counts.human_cycles,
+        human_region_max_abs_region_error: counts.human_max_eps,
         lyapunov_nonincreasing_in_robot_region: lyap.checked > 0 && lyap.rising == 0,
         lyapunov_max_rise: lyap.max_rise,
         lyapunov_cycles_checked: lyap.checked,
@@ -408,13 +436,26 @@ impl LyapunovCheck {
     }
 }
 
+/// What the demo's sink counts over every cycle.
+#[derive(Clone, Copy, Debug, Default)]
+struct SinkCounts {
+    /// Largest |tau| applied per joint [N m].
+    max_torque: [f64; 2],
+    /// Cycles in the human region.
+    human_cycles: u64,
+    /// Largest |Delta eps| component there.
+    human_max_eps: f64,
+}
+
 /// The demo's sink: the recorder, plus the checks that need every cycle.
 struct DemoSink {
     inner: RecorderSink,
     progress: Arc<Progress>,
     lyapunov: LyapunovCheck,
-    max_torque: f64,
-    result: Arc<Mutex<Option<(LyapunovCheck, f64)>>>,
+    counts: SinkCounts,
+    /// The control period [ns]: cycle k is at experiment time k T.
+    period_ns: u64,
+    result: Arc<Mutex<Option<(LyapunovCheck, SinkCounts)>>>,
 }
 
 impl RecordSink for DemoSink {
@@ -422,10 +463,21 @@ impl RecordSink for DemoSink {
         self.inner.frame(dir, t, frame);
     }
     fn state(&mut self, rec: &CycleRecord) {
-        self.inner.state(rec);
-        self.lyapunov.observe(rec);
+        // The loop reads the bus clock just before it sends Sync(k), and this
+        // demo's clock is set to k T by that Sync, so `bus_t` is (k-1) T there:
+        // record cycle k at its experiment time k T (the time of its frames).
+        let mut rec = *rec;
+        rec.bus_t = Timestamp(rec.cycle.saturating_mul(self.period_ns));
+        self.inner.state(&rec);
+        self.lyapunov.observe(&rec);
+        let c = &mut self.counts;
         if let Some(tau) = rec.tau_applied {
-            self.max_torque = self.max_torque.max(tau[0].abs()).max(tau[1].abs());
+            c.max_torque = [c.max_torque[0].max(tau[0].abs()), c.max_torque[1].max(tau[1].abs())];
+        }
+        let d = &rec.output.diag;
+        if !d.robot_region {
+            c.human_cycles += 1;
+            c.human_max_eps = c.human_max_eps.max(d.d_eps[0].abs()).max(d.d_eps[1].abs());
         }
         self.progress.cycles.store(rec.cycle, Ordering::Relaxed);
     }
@@ -435,7 +487,7 @@ impl RecordSink for DemoSink {
     fn finish(&mut self, stats: &RunStats, outcome: &Outcome) {
         self.inner.finish(stats, outcome);
         if let Ok(mut g) = self.result.lock() {
-            *g = Some((self.lyapunov, self.max_torque));
+            *g = Some((self.lyapunov, self.counts));
         }
     }
     fn dropped(&self) -> u64 {
@@ -448,6 +500,7 @@ struct Metrics {
     final_error: Option<f64>,
     rms_last_10s: Option<f64>,
     settle_time: Option<f64>,
+    x_lost_last_10s: u64,
     unit: &'static str,
 }
 
@@ -466,11 +519,16 @@ fn tracking_metrics(tr: &RunTrace) -> Metrics {
             .find(|&i| err(i).is_some_and(|v| v < 0.05))
             .map(|i| tr.t[i] - tr.t[e])
     });
+    let t_end = tr.t.last().copied().unwrap_or(0.0);
+    let x_lost_last_10s = (0..tr.len())
+        .filter(|&i| tr.t[i] >= t_end - 10.0 && !tr.x_valid[i])
+        .count() as u64;
     Metrics {
         entry_time,
         final_error: last,
         rms_last_10s: rms_last(tr, 10.0, err),
         settle_time,
+        x_lost_last_10s,
         unit: "V",
     }
 }
@@ -484,6 +542,7 @@ fn setpoint_metrics(tr: &RunTrace, target: [f64; 2]) -> Metrics {
         final_error: tr.len().checked_sub(1).and_then(err),
         rms_last_10s: rms_last(tr, 10.0, err),
         settle_time: None,
+        x_lost_last_10s: 0,
         unit: "m",
     }
 }
