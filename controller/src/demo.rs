@@ -13,7 +13,7 @@
 
 use crate::config::ControllerConfig;
 use crate::cycle::{ClockMode as LoopClock, CycleRecord, FrameDir, Outcome, RecordSink};
-use crate::law::{ActiveRegion, Bounds, Scenario};
+use crate::law::{ActiveRegion, Bounds, Scenario, TaskSpace};
 use crate::paper_law::PaperLaw;
 use crate::plot;
 use crate::record::{Recorder, RecorderConfig};
@@ -270,7 +270,13 @@ pub fn run_experiment(
         .ok()
         .and_then(|g| *g)
         .unwrap_or((LyapunovCheck::new(Theta::zeros(), [0.0; 3]), SinkCounts::default()));
-    let trace = recorded.trace.unwrap_or_else(|| RunTrace::new(setup));
+    let mut trace = recorded.trace.unwrap_or_else(|| RunTrace::new(setup));
+    if params.task_space == TaskSpace::Cartesian {
+        // The recorder's x_valid means "the PSD saw the spot"; in Cartesian
+        // space x = r(q) comes from the encoders and is measured every cycle,
+        // so the figures must not shade it as unmeasured.
+        trace.x_valid.iter_mut().for_each(|v| *v = true);
+    }
     let metrics = match params.scenario {
         Scenario::HumanRobot => tracking_metrics(&trace),
         Scenario::RobotHuman => setpoint_metrics(&trace, person_target),
