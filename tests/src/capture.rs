@@ -12,7 +12,14 @@
 //! ```
 //!
 //! with EcuStatus and ControllerCmd allowed anywhere, every E2E frame's CRC right
-//! and every frame of the protocol of its length. What it finds wrong is a list of
+//! and every frame of the protocol of its length.
+//!
+//! The order is that of the kernel's timestamps (a stable sort of the capture by
+//! time), not the order of the lines: on an SMP machine, frames sent from two
+//! CPUs can reach candump's socket in another order than they were stamped on
+//! entering the stack (seen on vcan0 in the VM: an ECU's answer written before the
+//! Sync it answers, with a later timestamp, a few times in 100 000 frames).
+//! [`CaptureReport::delivered_out_of_time_order`] counts such lines. What it finds wrong is a list of
 //! [`Anomaly`]s naming the cycle and the capture's line; what it sees is kept for
 //! the tests' own questions (the EcuStatus frames, the TorqueCmds, the joint
 //! angles). [`compare_frames`] compares the capture with a recording of the same
@@ -377,6 +384,9 @@ pub struct CaptureReport {
     pub foreign: u64,
     /// Frames the kernel dropped for candump.
     pub capture_dropped: u64,
+    /// Lines whose timestamp is earlier than the line before (delivered to candump
+    /// out of the order they were stamped in; analysed in timestamp order).
+    pub delivered_out_of_time_order: u64,
     /// What is wrong, in capture order.
     pub anomalies: Vec<Anomaly>,
     /// Every TorqueCmd.
@@ -416,7 +426,8 @@ impl CaptureReport {
             .map(|(id, n)| format!("{} {n}", id_name(*id)))
             .collect();
         format!(
-            "{} cycles ({}..{}), {} complete, {} skipped numbers, {} anomalies, {} dropped by candump; frames: {}",
+            "{} cycles ({}..{}), {} complete, {} skipped numbers, {} anomalies, {} dropped by candump, \
+             {} lines out of time order; frames: {}",
             self.cycles,
             self.first_cycle.map_or("-".into(), |c| c.to_string()),
             self.last_cycle.map_or("-".into(), |c| c.to_string()),
@@ -424,6 +435,7 @@ impl CaptureReport {
             self.skipped_cycles,
             self.anomalies.len(),
             self.capture_dropped,
+            self.delivered_out_of_time_order,
             counts.join(", ")
         )
     }
@@ -442,12 +454,15 @@ struct Open {
 pub fn analyse(cap: &Capture) -> CaptureReport {
     let mut r = CaptureReport {
         capture_dropped: cap.dropped,
+        delivered_out_of_time_order: cap.frames.windows(2).filter(|w| w[1].t < w[0].t).count() as u64,
         ..CaptureReport::default()
     };
+    let mut frames: Vec<&CapturedFrame> = cap.frames.iter().collect();
+    frames.sort_by_key(|cf| cf.t); // stable: equal times keep their lines' order
     let mut open: Option<Open> = None;
     // The last cycles before the open one, newest first.
     let mut recent: std::collections::VecDeque<u64> = std::collections::VecDeque::with_capacity(16);
-    for cf in &cap.frames {
+    for cf in frames {
         let f = &cf.frame;
         *r.counts.entry(f.id).or_insert(0) += 1;
         let Some(len) = protocol_len(f.id) else {
@@ -801,6 +816,45 @@ mod tests {
             s.push_str(&format!("(1700000000.{:06}) vcan0 {:03X}#{hex}\n", i * 1000, f.id));
         }
         s
+    }
+
+    #[test]
+    fn the_order_is_the_timestamps_not_the_lines() {
+        // A JointState written after the TorqueCmd but stamped before it is in
+        // order; one stamped after it is not, wherever it is written.
+        let v = cycle_frames(9);
+        let text = format!(
+            "(1.000000) vcan0 020#{}\n(1.000200) vcan0 080#{}\n(1.000100) vcan0 044#{}\n",
+            hex(&v[0]),
+            hex(&v[1]),
+            hex(&v[5])
+        );
+        let r = analyse(&Capture::parse(&text).unwrap());
+        assert_eq!(r.delivered_out_of_time_order, 1);
+        // JointState after TorqueCmd by time: flagged as such.
+        assert!(
+            r.anomalies.contains(&Anomaly::SensorAfterTorqueCmd {
+                cycle: 9,
+                id: 0x080,
+                line: 2
+            }),
+            "{}",
+            r.describe(10)
+        );
+        let mut text = String::new();
+        let order = [1usize, 0, 2, 3, 4, 5]; // JointState written before Sync
+        let times = [1u64, 0, 2, 3, 4, 5];
+        for (&i, &t) in order.iter().zip(&times) {
+            text.push_str(&format!("(1.{:06}) vcan0 {:03X}#{}\n", t * 100, v[i].id, hex(&v[i])));
+        }
+        let r = analyse(&Capture::parse(&text).unwrap());
+        assert_eq!(r.delivered_out_of_time_order, 1);
+        assert!(r.anomalies.is_empty(), "{}", r.describe(10));
+        assert_eq!(r.complete_cycles, 1);
+    }
+
+    fn hex(f: &Frame) -> String {
+        f.data().iter().map(|b| format!("{b:02X}")).collect()
     }
 
     fn report_of(frames: &[Frame]) -> CaptureReport {

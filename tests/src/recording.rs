@@ -99,6 +99,9 @@ pub struct Recording {
     pub topics: BTreeMap<String, u64>,
     /// `/controller/state` messages (one per cycle).
     pub states: u64,
+    /// Those messages' JSON (`srx.ControllerState`: t, cycle, q, x, x_valid, x_d,
+    /// e, f, region_error, tau, force, region, safety, ...), in file order.
+    pub state_json: Vec<serde_json::Value>,
     /// The last loop statistics in `/controller/stats`.
     pub loop_stats: Option<LoopStats>,
 }
@@ -132,7 +135,11 @@ impl Recording {
                 CAN_RAW_TOPIC => rec
                     .mcap_frames
                     .push((m.log_time, parse_frame_json(&m.data).map_err(bad)?)),
-                STATE_TOPIC => rec.states += 1,
+                STATE_TOPIC => {
+                    rec.states += 1;
+                    rec.state_json
+                        .push(serde_json::from_slice(&m.data).map_err(|e| bad(e.to_string()))?);
+                }
                 STATS_TOPIC => {
                     let v: serde_json::Value = serde_json::from_slice(&m.data).map_err(|e| bad(e.to_string()))?;
                     if let Some(l) = v.get("loop") {

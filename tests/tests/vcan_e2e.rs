@@ -41,8 +41,6 @@ static VM: Mutex<()> = Mutex::new(());
 /// The whole VM run of one scenario, boot included.
 const TIMEOUT: Duration = Duration::from_secs(280);
 
-/// The lockstep test experiment (setpoint with the goal near the start, 2 s).
-const LOCKSTEP_TEST_EXPERIMENT: &str = "tests/data/e2e-setpoint.toml";
 /// The realtime test experiment (100 Hz, 3 s, tolerances for the emulated machine).
 const REALTIME_TEST_EXPERIMENT: &str = "tests/data/e2e-realtime.toml";
 
@@ -153,8 +151,25 @@ fn rc(path: &Path) -> i32 {
     read(path).trim().parse().unwrap_or(-1)
 }
 
+/// A copy of the realtime test experiment that runs `secs` seconds (the fault
+/// scenarios need time for the controller to start and arm under emulation
+/// before the fault, and a run that is still going then).
+fn realtime_experiment_lasting(secs: u32) -> PathBuf {
+    let src = workspace_root().join(REALTIME_TEST_EXPERIMENT);
+    let text = std::fs::read_to_string(&src).unwrap_or_else(|e| panic!("{}: {e}", src.display()));
+    let line = "duration_s = 3.0 ";
+    assert_eq!(text.matches(line).count(), 1, "{} has no '{line}'", src.display());
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("vcan_e2e");
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    let path = dir.join(format!("e2e-realtime-{secs}s.toml"));
+    std::fs::write(&path, text.replace(line, &format!("duration_s = {secs}.0 ")))
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    path
+}
+
 /// Boots the VM and runs `tests/vm/scenarios/<script>` OUT EXPERIMENT ARGS...
-fn scenario(name: &str, script: &str, experiment: &str, args: &[&str]) -> Run {
+/// (EXPERIMENT relative to the workspace root, or absolute).
+fn scenario(name: &str, script: &str, experiment: impl AsRef<Path>, args: &[&str]) -> Run {
     let bin = bin_dir();
     let root = workspace_root();
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("vcan_e2e").join(name);
@@ -317,11 +332,127 @@ fn check_lockstep(run: &Run) {
     );
 }
 
+fn num(v: &serde_json::Value) -> f64 {
+    v.as_f64().unwrap_or(f64::NAN)
+}
+
+fn pair(v: &serde_json::Value) -> [f64; 2] {
+    [num(&v[0]), num(&v[1])]
+}
+
+/// No commanded torque above the controller's safety limit (the run would have
+/// faulted) and some torque at all.
+fn assert_torque_within_limits(run: &Run, states: &[serde_json::Value]) {
+    let cfg = srx_controller::config::ControllerConfig::load(&run.experiment).unwrap_or_else(|e| panic!("{e}"));
+    let limit = cfg.safety_limits().torque_max;
+    let mut max = [0.0f64; 2];
+    for st in states {
+        let tau = pair(&st["tau"]);
+        for j in 0..2 {
+            max[j] = max[j].max(tau[j].abs());
+        }
+    }
+    assert!(
+        max[0] <= limit[0] && max[1] <= limit[1],
+        "|tau| max {max:?}, limit {limit:?}"
+    );
+    assert!(max[0] + max[1] > 0.0, "no torque");
+}
+
+/// Experiment 1 (experiments/visual-tracking.toml, 30 s) in lockstep on vcan0:
+/// the protocol checks above, and the numbers the memory-bus acceptance test
+/// (tests/tests/acceptance.rs) asks of it, from the controller's run.mcap.
 #[test]
 #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
-fn lockstep_setpoint_test_experiment_on_vcan0() {
-    let run = scenario("lockstep-setpoint", "run.sh", LOCKSTEP_TEST_EXPERIMENT, &["lockstep"]);
+fn visual_tracking_lockstep_on_vcan0() {
+    let run = scenario(
+        "visual-tracking",
+        "run.sh",
+        "experiments/visual-tracking.toml",
+        &["lockstep"],
+    );
     check_lockstep(&run);
+    let st = run.recording().state_json;
+    assert_torque_within_limits(&run, &st);
+    let first_robot = st
+        .iter()
+        .position(|r| r["region"] == "robot")
+        .unwrap_or_else(|| panic!("the spot never entered the robot region"));
+    let entry = num(&st[first_robot]["t"]);
+    assert!(
+        entry > 0.5,
+        "robot region entered at {entry} s: the person needs a moment"
+    );
+    let err = |r: &serde_json::Value| {
+        let e = pair(&r["e"]);
+        (r["x_valid"] == true).then(|| e[0].hypot(e[1]))
+    };
+    let settled = st[first_robot..]
+        .iter()
+        .find(|r| err(r).is_some_and(|v| v < 0.05))
+        .map(|r| num(&r["t"]) - entry)
+        .unwrap_or_else(|| panic!("|x - x_d| never fell below 0.05 V"));
+    assert!(settled < 5.0, "|x - x_d| < 0.05 V only {settled} s after entry");
+    let t_end = num(&st[st.len() - 1]["t"]);
+    let last_10s: Vec<_> = st.iter().filter(|r| num(&r["t"]) >= t_end - 10.0).collect();
+    assert!(
+        last_10s.iter().all(|r| r["x_valid"] == true && r["region"] == "robot"),
+        "the spot left the view or the robot region in the last 10 s"
+    );
+    let rms = (last_10s.iter().filter_map(|r| err(r)).map(|v| v * v).sum::<f64>() / last_10s.len() as f64).sqrt();
+    assert!(rms < 0.02, "RMS of |x - x_d| over the last 10 s: {rms} V");
+    let human: Vec<_> = st.iter().filter(|r| r["region"] == "human").collect();
+    assert!(!human.is_empty());
+    assert!(human.iter().all(|r| pair(&r["region_error"]) == [0.0, 0.0]));
+    eprintln!(
+        "visual-tracking on vcan0: robot region at {entry:.3} s, settled {settled:.3} s later, \
+         RMS |x - x_d| over the last 10 s {rms:.4} V"
+    );
+}
+
+/// Experiment 2 (experiments/setpoint.toml, 25 s) in lockstep on vcan0: the
+/// protocol checks above, and the numbers of the memory-bus acceptance test.
+#[test]
+#[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
+fn setpoint_lockstep_on_vcan0() {
+    let run = scenario("setpoint", "run.sh", "experiments/setpoint.toml", &["lockstep"]);
+    check_lockstep(&run);
+    let st = run.recording().state_json;
+    assert_torque_within_limits(&run, &st);
+    let radius = 0.1;
+    let dist = |f: f64| radius * (f + 1.0).sqrt(); // f (26) = |r - r_d|^2 / 0.1^2 - 1
+    let f0 = num(&st[0]["f"]);
+    assert!(f0 > 0.5, "start f = {f0}");
+    let hand_on = st
+        .iter()
+        .position(|r| {
+            let f = pair(&r["force"]);
+            f[0].hypot(f[1]) > 1.0
+        })
+        .unwrap_or_else(|| panic!("the person never took over"));
+    let closest = st[..hand_on].iter().map(|r| num(&r["f"])).fold(f64::INFINITY, f64::min);
+    assert!(
+        dist(closest) < radius + 0.005,
+        "the robot alone got to {} m of r_d (circle {radius} m)",
+        dist(closest)
+    );
+    let human: Vec<_> = st.iter().filter(|r| r["region"] == "human").collect();
+    assert!(human.len() > 1000, "{} cycles in the human region", human.len());
+    assert!(
+        human
+            .iter()
+            .all(|r| num(&r["f"]) <= 0.0 && pair(&r["region_error"]) == [0.0, 0.0])
+    );
+    let target = run.sim_config().person.target_m;
+    let x = pair(&st[st.len() - 1]["x"]);
+    let err = (x[0] - target[0]).hypot(x[1] - target[1]);
+    assert!(err < 0.002, "final |r - target| = {err} m");
+    eprintln!(
+        "setpoint on vcan0: the robot alone got to {:.4} m of r_d, the person took over at cycle {hand_on}; \
+         final |r - target| {:.2} mm",
+        dist(closest),
+        err * 1e3
+    );
 }
 
 /// A short realtime run: it completes; late and missed cycles are allowed (the VM
@@ -364,10 +495,14 @@ fn realtime_run_on_vcan0_completes() {
         })
         .collect();
     missed_cycles.dedup();
-    assert_eq!(
-        missed_cycles.len() as u64,
-        run.stat("missed"),
-        "cycles whose sensor frames came after the TorqueCmd on the bus vs the controller's missed count\n{ctx}"
+    // A cycle whose sensor frames the bus shows after its TorqueCmd was missed by
+    // the controller (it sends TorqueCmd once it has all four, or at the deadline);
+    // it may also miss frames that were on the bus in time but that it read late.
+    assert!(
+        missed_cycles.len() as u64 <= run.stat("missed"),
+        "{} cycles on the bus have sensor frames after their TorqueCmd, the controller counted {} missed\n{ctx}",
+        missed_cycles.len(),
+        run.stat("missed")
     );
     assert_eq!(r.complete_cycles + missed_cycles.len() as u64, ran, "\n{ctx}");
     let last = r.statuses.last().unwrap_or_else(|| panic!("no EcuStatus\n{ctx}"));
@@ -381,8 +516,10 @@ fn realtime_run_on_vcan0_completes() {
     assert_recording_consistent(&run, &rec, ran);
     let cmp = assert_capture_matches_recording(&run, &rec);
     eprintln!(
-        "realtime: {ran} cycles run, {skipped} skipped, {} missed, {} late; capture: {}; per id: {cmp}",
+        "realtime: {ran} cycles run, {skipped} skipped, {} missed ({} of them visible on the bus), {} late; \
+         capture: {}; per id: {cmp}",
         run.stat("missed"),
+        missed_cycles.len(),
         run.stat("late"),
         r.summary()
     );
@@ -397,7 +534,7 @@ fn killed_controller_makes_the_ecu_zero_torque_and_report_command_timeout() {
     let run = scenario(
         "kill-controller",
         "kill-controller.sh",
-        REALTIME_TEST_EXPERIMENT,
+        realtime_experiment_lasting(6),
         &["1"],
     );
     let cfg = run.sim_config();
@@ -481,7 +618,7 @@ fn interface_down_faults_the_controller_and_keeps_its_recording() {
     let run = scenario(
         "iface-down",
         "iface-down.sh",
-        REALTIME_TEST_EXPERIMENT,
+        realtime_experiment_lasting(6),
         &["realtime", "1"],
     );
     let ctx = run.context();
