@@ -374,11 +374,14 @@ fn visual_tracking_lockstep_on_vcan0() {
     check_lockstep(&run);
     let st = run.recording().state_json;
     assert_torque_within_limits(&run, &st);
+    // Experiment time k T (a state's "t" is the bus clock: wall time on SocketCAN).
+    let period = run.sim_config().period_s();
+    let t = |r: &serde_json::Value| r["cycle"].as_u64().unwrap_or(u64::MAX) as f64 * period;
     let first_robot = st
         .iter()
         .position(|r| r["region"] == "robot")
         .unwrap_or_else(|| panic!("the spot never entered the robot region"));
-    let entry = num(&st[first_robot]["t"]);
+    let entry = t(&st[first_robot]);
     assert!(
         entry > 0.5,
         "robot region entered at {entry} s: the person needs a moment"
@@ -390,11 +393,11 @@ fn visual_tracking_lockstep_on_vcan0() {
     let settled = st[first_robot..]
         .iter()
         .find(|r| err(r).is_some_and(|v| v < 0.05))
-        .map(|r| num(&r["t"]) - entry)
+        .map(|r| t(r) - entry)
         .unwrap_or_else(|| panic!("|x - x_d| never fell below 0.05 V"));
     assert!(settled < 5.0, "|x - x_d| < 0.05 V only {settled} s after entry");
-    let t_end = num(&st[st.len() - 1]["t"]);
-    let last_10s: Vec<_> = st.iter().filter(|r| num(&r["t"]) >= t_end - 10.0).collect();
+    let t_end = t(&st[st.len() - 1]);
+    let last_10s: Vec<_> = st.iter().filter(|r| t(r) >= t_end - 10.0).collect();
     assert!(
         last_10s.iter().all(|r| r["x_valid"] == true && r["region"] == "robot"),
         "the spot left the view or the robot region in the last 10 s"
