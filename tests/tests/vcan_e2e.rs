@@ -167,6 +167,32 @@ fn realtime_experiment_lasting(secs: u32) -> PathBuf {
     path
 }
 
+/// A copy of a shipped experiment file for a lockstep run in the VM: the same
+/// file with `[controller.cycle] lockstep_timeout_ms = 2000` (default 200). A
+/// lockstep run's results do not depend on it unless it expires; under emulation
+/// on a loaded machine an answer took more than 200 ms once in 12 500 cycles, a
+/// missed cycle that says nothing about the protocol.
+fn lockstep_copy(experiment: &str) -> PathBuf {
+    let src = workspace_root().join(experiment);
+    let text = std::fs::read_to_string(&src).unwrap_or_else(|e| panic!("{}: {e}", src.display()));
+    assert!(
+        !text.contains("[controller.cycle]"),
+        "{} has its own [controller.cycle]: merge the timeout into it",
+        src.display()
+    );
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("vcan_e2e");
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    let name = src
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let path = dir.join(format!("vm-{name}"));
+    let extra = "\n# vcan_e2e (emulated VM): a longer wall-clock collect timeout, no change to the run\n\
+                 [controller.cycle]\nlockstep_timeout_ms = 2000.0\n";
+    std::fs::write(&path, format!("{text}{extra}")).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    path
+}
+
 /// Boots the VM and runs `tests/vm/scenarios/<script>` OUT EXPERIMENT ARGS...
 /// (EXPERIMENT relative to the workspace root, or absolute).
 fn scenario(name: &str, script: &str, experiment: impl AsRef<Path>, args: &[&str]) -> Run {
@@ -368,7 +394,7 @@ fn visual_tracking_lockstep_on_vcan0() {
     let run = scenario(
         "visual-tracking",
         "run.sh",
-        "experiments/visual-tracking.toml",
+        lockstep_copy("experiments/visual-tracking.toml"),
         &["lockstep"],
     );
     check_lockstep(&run);
@@ -418,7 +444,12 @@ fn visual_tracking_lockstep_on_vcan0() {
 #[test]
 #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
 fn setpoint_lockstep_on_vcan0() {
-    let run = scenario("setpoint", "run.sh", "experiments/setpoint.toml", &["lockstep"]);
+    let run = scenario(
+        "setpoint",
+        "run.sh",
+        lockstep_copy("experiments/setpoint.toml"),
+        &["lockstep"],
+    );
     check_lockstep(&run);
     let st = run.recording().state_json;
     assert_torque_within_limits(&run, &st);
