@@ -106,6 +106,9 @@ pub struct LawDiag {
     pub robot_region: bool,
     /// Whether x is image-space (the PSD sees the spot).
     pub image_space: bool,
+    /// Whether the law had a task-space position x this cycle (image space:
+    /// the PSD saw the spot; Cartesian: always, from the encoders).
+    pub x_measured: bool,
 }
 
 /// The law's answer for one cycle.

@@ -54,6 +54,7 @@ impl ControlLaw for PaperLaw {
                 f: out.f.unwrap_or(0.0),
                 robot_region: out.region == ActiveRegion::Robot,
                 image_space: out.x.is_some() && inp.psd.is_some(),
+                x_measured: out.x.is_some(),
             },
         }
     }

@@ -34,7 +34,7 @@ pub fn state_record(rec: &CycleRecord) -> StateRecord {
         q: i.q,
         qd: i.qd,
         x: d.x,
-        x_valid: i.psd.is_some() && i.fresh[crate::wire::SensorId::PsdCamera.index()],
+        x_valid: d.x_measured && (!d.image_space || i.fresh[crate::wire::SensorId::PsdCamera.index()]),
         x_d: d.x_d,
         f: d.f,
         region_error: d.d_eps,
