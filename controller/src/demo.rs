@@ -12,7 +12,8 @@
 //! `summary.json` holds.
 
 use crate::config::ControllerConfig;
-use crate::cycle::{ClockMode as LoopClock, CycleRecord, FrameDir, Outcome, RecordSink};
+use crate::cycle::{ClockMode as LoopClock, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
+use crate::law::config::LawParams;
 use crate::law::{ActiveRegion, Bounds, Scenario};
 use crate::paper_law::PaperLaw;
 use crate::plot;
@@ -153,7 +154,6 @@ pub fn run_experiment(
     }
     let sim_cfg = SimConfig::parse(exp.text, file)?;
     let law = cfg.law()?;
-    let params = *law.params();
     let started = Instant::now();
 
     std::fs::create_dir_all(out).map_err(|source| DemoError::Io {
@@ -195,37 +195,9 @@ pub fn run_experiment(
             source,
         })?;
 
-    // The recorder, lossless: a lockstep run may go faster than the writer.
-    let kin = cfg.controller.arm.kinematics();
-    let setup = match params.scenario {
-        Scenario::HumanRobot => TraceSetup::visual_tracking(kin, cfg.controller.camera),
-        Scenario::RobotHuman => {
-            let r_d = params.trajectory.at(0.0).x;
-            let radius = match params.region.bounds {
-                Bounds::Relative { radius } => radius[0],
-                Bounds::Absolute { .. } => 0.1,
-            };
-            TraceSetup::setpoint(kin, [r_d[0], r_d[1]], radius)
-        }
-    };
-    let mut rcfg = RecorderConfig::new(out);
-    rcfg.iface = "mem0".into();
-    rcfg.lossless = true;
-    rcfg.trace = Some((setup, 1));
-    let recorder = Recorder::start(rcfg)?;
-
-    let analysis = Arc::new(Mutex::new(None));
-    let person_target = sim_cfg.person.target_m;
-    let sink = DemoSink {
-        inner: RecorderSink::new(recorder.handle()),
-        progress,
-        lyapunov: LyapunovCheck::new(
-            sim_cfg.plant.arm.theta(),
-            [1.0 / params.l_d[0], 1.0 / params.l_d[1], 1.0 / params.l_d[2]],
-        ),
-        max_torque: 0.0,
-        result: analysis.clone(),
-    };
+    // The recorder and the summary's analysis, lossless: a lockstep run may go
+    // faster than the writer.
+    let (outputs, sink) = RunOutputs::start(&cfg, law.params(), &sim_cfg, out, "mem0", progress)?;
     let spec = RunSpec::new(&cfg, LoopClock::Lockstep, false);
     let handle = runner::spawn(
         spec,
@@ -239,78 +211,155 @@ pub fn run_experiment(
     let sim_result = sim
         .join()
         .map_err(|_| DemoError::Sim("the simulated ECU thread panicked".into()))?;
-    let recorded = recorder.finish()?;
     sim_result.map_err(DemoError::Sim)?;
+    outputs.finish(exp.name, &result, started)
+}
 
-    let (lyap, max_torque) = analysis
-        .lock()
-        .ok()
-        .and_then(|g| *g)
-        .unwrap_or((LyapunovCheck::new(Theta::zeros(), [0.0; 3]), 0.0));
-    let trace = recorded.trace.unwrap_or_else(|| RunTrace::new(setup));
-    let metrics = match params.scenario {
-        Scenario::HumanRobot => tracking_metrics(&trace),
-        Scenario::RobotHuman => setpoint_metrics(&trace, person_target),
-    };
-    match params.scenario {
-        Scenario::HumanRobot => plot::fig3(&trace, out)?,
-        Scenario::RobotHuman => plot::fig4(&trace, out)?,
+/// What the demo and the replay write beside a run: the recorder (`run.mcap`,
+/// `bus.log`, the trace for the figures), the analysis the summary needs
+/// (Lyapunov check, largest torque), then the figures and `summary.json`.
+pub(crate) struct RunOutputs {
+    out: PathBuf,
+    recorder: Recorder,
+    analysis: Arc<Mutex<Option<(LyapunovCheck, f64)>>>,
+    setup: TraceSetup,
+    scenario: Scenario,
+    person_target: [f64; 2],
+}
+
+impl RunOutputs {
+    /// Start the recorder into `out` (created), logging frames on `iface`,
+    /// and the loop's sink over it. `params`: the law's (scenario, x_d, region,
+    /// L_d); `sim_cfg` gives the plant's true theta for
+    /// the Lyapunov check and the person's target for the setpoint error.
+    pub(crate) fn start(
+        cfg: &ControllerConfig,
+        params: &LawParams,
+        sim_cfg: &SimConfig,
+        out: &Path,
+        iface: &str,
+        progress: Arc<Progress>,
+    ) -> Result<(RunOutputs, DemoSink), DemoError> {
+        let kin = cfg.controller.arm.kinematics();
+        let setup = match params.scenario {
+            Scenario::HumanRobot => TraceSetup::visual_tracking(kin, cfg.controller.camera),
+            Scenario::RobotHuman => {
+                let r_d = params.trajectory.at(0.0).x;
+                let radius = match params.region.bounds {
+                    Bounds::Relative { radius } => radius[0],
+                    Bounds::Absolute { .. } => 0.1,
+                };
+                TraceSetup::setpoint(kin, [r_d[0], r_d[1]], radius)
+            }
+        };
+        let mut rcfg = RecorderConfig::new(out);
+        rcfg.iface = iface.into();
+        rcfg.lossless = true;
+        rcfg.trace = Some((setup, 1));
+        let recorder = Recorder::start(rcfg)?;
+        let analysis = Arc::new(Mutex::new(None));
+        let sink = DemoSink {
+            inner: RecorderSink::new(recorder.handle()),
+            progress,
+            lyapunov: LyapunovCheck::new(
+                sim_cfg.plant.arm.theta(),
+                [1.0 / params.l_d[0], 1.0 / params.l_d[1], 1.0 / params.l_d[2]],
+            ),
+            max_torque: 0.0,
+            result: analysis.clone(),
+        };
+        let outputs = RunOutputs {
+            out: out.to_path_buf(),
+            recorder,
+            analysis,
+            setup,
+            scenario: params.scenario,
+            person_target: sim_cfg.person.target_m,
+        };
+        Ok((outputs, sink))
     }
 
-    let mut files: Vec<String> = recorded.files.iter().map(|p| p.display().to_string()).collect();
-    let summary_path = out.join("summary.json");
-    files.push(summary_path.display().to_string());
-    let prefix = if params.scenario == Scenario::HumanRobot {
-        "fig3"
-    } else {
-        "fig4"
-    };
-    if let Ok(dir) = std::fs::read_dir(out) {
-        let mut figs: Vec<String> = dir
-            .filter_map(|e| e.ok())
-            .map(|e| e.path())
-            .filter(|p| {
-                p.file_name()
-                    .and_then(|n| n.to_str())
-                    .is_some_and(|n| n.starts_with(prefix))
-            })
-            .map(|p| p.display().to_string())
-            .collect();
-        figs.sort();
-        files.extend(figs);
+    /// After the run: close the recorder, draw the figures, write
+    /// `summary.json` and return it. `started`: when the run began (wall time).
+    pub(crate) fn finish(self, name: &str, result: &RunResult, started: Instant) -> Result<Summary, DemoError> {
+        let out = self.out.as_path();
+        let recorded = self.recorder.finish()?;
+        let (lyap, max_torque) = self
+            .analysis
+            .lock()
+            .ok()
+            .and_then(|g| *g)
+            .unwrap_or((LyapunovCheck::new(Theta::zeros(), [0.0; 3]), 0.0));
+        let trace = recorded.trace.unwrap_or_else(|| RunTrace::new(self.setup));
+        let metrics = match self.scenario {
+            Scenario::HumanRobot => tracking_metrics(&trace),
+            Scenario::RobotHuman => setpoint_metrics(&trace, self.person_target),
+        };
+        match self.scenario {
+            Scenario::HumanRobot => plot::fig3(&trace, out)?,
+            Scenario::RobotHuman => plot::fig4(&trace, out)?,
+        }
+
+        let mut files: Vec<String> = recorded.files.iter().map(|p| p.display().to_string()).collect();
+        let summary_path = out.join("summary.json");
+        files.push(summary_path.display().to_string());
+        let prefix = if self.scenario == Scenario::HumanRobot {
+            "fig3"
+        } else {
+            "fig4"
+        };
+        if let Ok(dir) = std::fs::read_dir(out) {
+            let mut figs: Vec<String> = dir
+                .filter_map(|e| e.ok())
+                .map(|e| e.path())
+                .filter(|p| {
+                    p.file_name()
+                        .and_then(|n| n.to_str())
+                        .is_some_and(|n| n.starts_with(prefix))
+                })
+                .map(|p| p.display().to_string())
+                .collect();
+            figs.sort();
+            files.extend(figs);
+        }
+        let summary = Summary {
+            experiment: name.to_string(),
+            outcome: outcome_name(&result.outcome),
+            region_entry_time_s: metrics.entry_time,
+            final_error: metrics.final_error,
+            error_unit: metrics.unit,
+            rms_error_last_10s: metrics.rms_last_10s,
+            settle_time_s: metrics.settle_time,
+            max_torque_nm: max_torque,
+            lyapunov_nonincreasing_in_robot_region: lyap.checked > 0 && lyap.rising == 0,
+            lyapunov_max_rise: lyap.max_rise,
+            lyapunov_cycles_checked: lyap.checked,
+            lyapunov_cycles_rising: lyap.rising,
+            lyapunov_tolerance: lyap.tolerance,
+            cycles: result.stats.cycles,
+            late_cycles: result.stats.late,
+            missed_cycles: result.stats.missed,
+            e2e_errors: e2e_total(&result.stats),
+            records_dropped: recorded.dropped,
+            wall_time_s: started.elapsed().as_secs_f64(),
+            files,
+        };
+        let json = serde_json::to_string_pretty(&summary).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+        std::fs::write(&summary_path, json + "\n").map_err(|source| DemoError::Io {
+            path: summary_path,
+            source,
+        })?;
+        Ok(summary)
     }
-    let summary = Summary {
-        experiment: exp.name.to_string(),
-        outcome: match &result.outcome {
-            Outcome::Completed => "completed".into(),
-            Outcome::Stopped => "stopped".into(),
-            Outcome::Faulted(f) => format!("fault: {f}"),
-        },
-        region_entry_time_s: metrics.entry_time,
-        final_error: metrics.final_error,
-        error_unit: metrics.unit,
-        rms_error_last_10s: metrics.rms_last_10s,
-        settle_time_s: metrics.settle_time,
-        max_torque_nm: max_torque,
-        lyapunov_nonincreasing_in_robot_region: lyap.checked > 0 && lyap.rising == 0,
-        lyapunov_max_rise: lyap.max_rise,
-        lyapunov_cycles_checked: lyap.checked,
-        lyapunov_cycles_rising: lyap.rising,
-        lyapunov_tolerance: lyap.tolerance,
-        cycles: result.stats.cycles,
-        late_cycles: result.stats.late,
-        missed_cycles: result.stats.missed,
-        e2e_errors: e2e_total(&result.stats),
-        records_dropped: recorded.dropped,
-        wall_time_s: started.elapsed().as_secs_f64(),
-        files,
-    };
-    let json = serde_json::to_string_pretty(&summary).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
-    std::fs::write(&summary_path, json + "\n").map_err(|source| DemoError::Io {
-        path: summary_path,
-        source,
-    })?;
-    Ok(summary)
+}
+
+/// How a run ended, as the summary names it: "completed", "stopped" or "fault: ...".
+pub fn outcome_name(outcome: &Outcome) -> String {
+    match outcome {
+        Outcome::Completed => "completed".into(),
+        Outcome::Stopped => "stopped".into(),
+        Outcome::Faulted(f) => format!("fault: {f}"),
+    }
 }
 
 fn e2e_total(s: &RunStats) -> u64 {
@@ -351,7 +400,7 @@ impl Bus for SyncClockedBus {
 /// Checks (16) on the running system: V (15) with the true theta must not
 /// rise while the arm is in the robot region, enabled, and nobody pushes.
 #[derive(Clone, Copy, Debug)]
-struct LyapunovCheck {
+pub(crate) struct LyapunovCheck {
     theta: Theta,
     l_d_inv: [f64; 3],
     prev: Option<f64>,
@@ -409,7 +458,7 @@ impl LyapunovCheck {
 }
 
 /// The demo's sink: the recorder, plus the checks that need every cycle.
-struct DemoSink {
+pub(crate) struct DemoSink {
     inner: RecorderSink,
     progress: Arc<Progress>,
     lyapunov: LyapunovCheck,

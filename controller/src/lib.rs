@@ -19,6 +19,8 @@
 //!   queue; a writer thread writes `run.mcap` and `bus.log`.
 //! - [`trace`]: the time series of a run, collected on the recorder's thread.
 //! - [`plot`]: the paper's Fig. 3 and Fig. 4 from a trace, as PNG and SVG.
+//! - [`replay`]: a recorded run (candump or MCAP) replayed through the real loop
+//!   and law over a [`replay::ReplayBus`], its torques compared with the logged ones.
 
 pub mod config;
 pub mod cycle;
@@ -27,6 +29,7 @@ pub mod law;
 pub mod paper_law;
 pub mod plot;
 pub mod record;
+pub mod replay;
 pub mod rt;
 pub mod runner;
 pub mod safety;

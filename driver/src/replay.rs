@@ -22,6 +22,10 @@
 //! default) the truncation is reported as a [`LogError::Truncated`] after the
 //! last complete chunk's frames.
 //!
+//! The detection alone is [`detect_format`] (and [`named_mcap`] for the
+//! `*.mcap` rule), for readers that need more than frames (the controller's
+//! replay reads the MCAP direction field itself).
+//!
 //! MCAP recordings carry no interface name; their frames report
 //! [`MCAP_IFACE`].
 //!
@@ -62,6 +66,25 @@ pub enum LogFormat {
     Candump,
     /// MCAP with a `/can/raw` channel.
     Mcap,
+}
+
+/// The format of a log from its first bytes: [`LogFormat::Mcap`] when they
+/// are the MCAP magic (or, for a file shorter than the magic, a prefix of
+/// it), else [`LogFormat::Candump`]. `head` is what one `fill_buf` of the
+/// source gave (at least the 8 bytes of the magic unless the file is shorter).
+pub fn detect_format(head: &[u8]) -> LogFormat {
+    let is_mcap = if head.len() >= MCAP_MAGIC.len() {
+        head.starts_with(MCAP_MAGIC)
+    } else {
+        !head.is_empty() && MCAP_MAGIC.starts_with(head)
+    };
+    if is_mcap { LogFormat::Mcap } else { LogFormat::Candump }
+}
+
+/// Whether `path` is named `*.mcap` (any case): such a file without the MCAP
+/// magic is refused ([`LogError::NotMcap`]) rather than read as candump text.
+pub fn named_mcap(path: &std::path::Path) -> bool {
+    path.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
 }
 
 /// One frame of a log.
@@ -182,11 +205,8 @@ impl LogReader {
             source,
         })?;
         let total = file.metadata().ok().map(|m| m.len());
-        let named_mcap = std::path::Path::new(path)
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
         let r = Self::from_reader(path, Box::new(file), lenient, total)?;
-        if named_mcap && r.format() != LogFormat::Mcap {
+        if named_mcap(std::path::Path::new(path)) && r.format() != LogFormat::Mcap {
             return Err(LogError::NotMcap { name: path.to_owned() });
         }
         Ok(r)
@@ -220,12 +240,7 @@ impl LogReader {
                 }
             }
         };
-        let is_mcap = if head.len() >= MCAP_MAGIC.len() {
-            head.starts_with(MCAP_MAGIC)
-        } else {
-            !head.is_empty() && MCAP_MAGIC.starts_with(head)
-        };
-        let src = if is_mcap {
+        let src = if detect_format(head) == LogFormat::Mcap {
             Source::Mcap(Box::new(McapFrameReader::new(buf)))
         } else {
             let mut r = CandumpReader::new(buf);

@@ -7,6 +7,13 @@
 //! runs the experiment's duration, disables the arm and exits 0. A fault exits
 //! 3 with the reason; bad input (experiment file, bus) exits 1 with one line.
 //! SIGINT/SIGTERM stop the run cleanly (the arm is disabled), exit 0.
+//!
+//! `srx-controller replay LOG --experiment FILE [--tolerance NM] [--out DIR]
+//! [--lenient]`: replays a recorded run (candump log or MCAP) through the same
+//! loop and law in lockstep and compares the torques with the logged ones
+//! (see `srx_controller::replay`); exits 0 when they agree within the
+//! tolerance, 4 when not, 1 on bad input (log, experiment file).
+//!
 //! Logs go to stderr, filtered by RUST_LOG (default `info`).
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -25,6 +32,9 @@ use std::sync::atomic::AtomicBool;
 
 /// Exit code of a run that ended in a fault.
 const EXIT_FAULT: u8 = 3;
+/// Exit code of a replay whose torques deviate from the log (or that could
+/// not replay every logged cycle).
+const EXIT_DEVIATION: u8 = 4;
 
 /// The human-guided manipulation controller for the SRX-4CH arm over CAN.
 #[derive(Parser)]
@@ -54,12 +64,33 @@ enum Cmd {
         #[arg(long)]
         only: Option<String>,
     },
-    /// Re-run the controller offline over a recorded bus log. Not yet available.
-    Replay {
-        /// Arguments (not yet defined).
-        #[arg(trailing_var_arg = true)]
-        args: Vec<String>,
-    },
+    /// Re-run the controller offline over a recorded run and compare its torques.
+    ///
+    /// Reads LOG (a candump -L log or our MCAP recording), plays the ECU's side
+    /// of it to the real period loop and law (lockstep), and compares every
+    /// TorqueCmd the replay sends with the logged one. Prints the largest
+    /// deviation per joint and where; exits 0 when every logged cycle was
+    /// replayed within the tolerance, 4 when not, 1 on bad input.
+    Replay(ReplayArgs),
+}
+
+#[derive(clap::Args)]
+struct ReplayArgs {
+    /// The recorded run: candump -L log or MCAP (detected by its first bytes).
+    log: PathBuf,
+    /// The experiment file whose [experiment] and [controller] (law, limits) to replay with.
+    #[arg(long)]
+    experiment: PathBuf,
+    /// Largest allowed |tau_replayed - tau_logged| per joint and cycle [N m]
+    /// (default: one raw step of TorqueCmd.Tau).
+    #[arg(long, default_value_t = srx_controller::replay::DEFAULT_TOLERANCE_NM)]
+    tolerance: f64,
+    /// Write summary.json, the figures, replay.json and the replayed run.mcap and bus.log here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Skip and count bad lines, bad MCAP messages and undecodable frames; accept a truncated MCAP.
+    #[arg(long)]
+    lenient: bool,
 }
 
 #[derive(clap::Args)]
@@ -101,7 +132,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Cmd::Run(a) => run(a),
         Cmd::Demo { out, seed, only } => demo(&out, seed, only.as_deref()),
-        Cmd::Replay { .. } => Err("`replay` is not available yet (TODO: the integrator wires it)".to_string()),
+        Cmd::Replay(a) => replay(a),
     };
     match result {
         Ok(code) => code,
@@ -262,5 +293,27 @@ fn demo(out: &Path, seed: u64, only: Option<&str>) -> Result<ExitCode, String> {
         ExitCode::from(EXIT_FAULT)
     } else {
         ExitCode::SUCCESS
+    })
+}
+
+/// `srx-controller replay`: the comparison on stdout, exit 4 when it fails.
+fn replay(a: ReplayArgs) -> Result<ExitCode, String> {
+    use srx_controller::replay::{self, ReplayOptions};
+    let opts = ReplayOptions {
+        log: a.log,
+        experiment: a.experiment,
+        tolerance_nm: a.tolerance,
+        out: a.out,
+        lenient: a.lenient,
+    };
+    let report = replay::replay(&opts).map_err(|e| e.to_string())?;
+    println!("{report}");
+    if let Some(out) = &opts.out {
+        println!("wrote {}", out.display());
+    }
+    Ok(if report.passed() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_DEVIATION)
     })
 }
