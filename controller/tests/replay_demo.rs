@@ -1,0 +1,191 @@
+//! Replaying the demo's own recordings: the controller reproduces its torques
+//! exactly from `bus.log` and from `run.mcap` (deviation 0, and the replayed
+//! run's `bus.log` is the recorded one byte for byte), a faulted run replays
+//! up to its fault, and a changed gain is caught by `srx-controller replay`
+//! with a non-zero exit.
+
+use srx_controller::demo::{self, BuiltinExperiment, Progress, Summary};
+use srx_controller::replay::{self, ReplayOptions, ReplayReport};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Arc;
+
+/// A scratch folder removed at the end of the test.
+struct Tmp(PathBuf);
+
+impl Tmp {
+    fn new(tag: &str) -> Tmp {
+        let p = std::env::temp_dir().join(format!("srx-replay-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).unwrap();
+        Tmp(p)
+    }
+}
+
+impl Drop for Tmp {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A shipped experiment with `edit` applied to its TOML (comments are lost,
+/// values kept), run for `duration_s`.
+fn experiment(name: &str, duration_s: f64, edit: impl FnOnce(&mut toml::Table)) -> BuiltinExperiment {
+    let base = demo::EXPERIMENTS.iter().find(|e| e.name == name).unwrap();
+    let mut t: toml::Table = toml::from_str(base.text).unwrap();
+    t["experiment"]
+        .as_table_mut()
+        .unwrap()
+        .insert("duration_s".into(), toml::Value::Float(duration_s));
+    edit(&mut t);
+    let text: &'static str = Box::leak(toml::to_string(&t).unwrap().into_boxed_str());
+    BuiltinExperiment { text, ..*base }
+}
+
+/// Run the demo of `exp` into `dir/run` and write its experiment file to
+/// `dir/exp.toml`.
+fn record(exp: &BuiltinExperiment, dir: &Path) -> (Summary, PathBuf) {
+    let summary = demo::run_experiment(exp, &dir.join("run"), 1, Arc::new(Progress::default())).unwrap();
+    let file = dir.join("exp.toml");
+    std::fs::write(&file, exp.text).unwrap();
+    (summary, file)
+}
+
+fn replay_into(log: PathBuf, exp: &Path, out: Option<PathBuf>) -> ReplayReport {
+    let opts = ReplayOptions {
+        out,
+        ..ReplayOptions::new(log, exp)
+    };
+    replay::replay(&opts).unwrap()
+}
+
+/// Cycles, outcome and the analysis agree; wall time and paths differ.
+fn same_summary(a: &Summary, b: &Summary) {
+    assert_eq!(a.cycles, b.cycles);
+    assert_eq!(a.outcome, b.outcome);
+    assert_eq!(a.max_torque_nm, b.max_torque_nm);
+    assert_eq!(a.final_error, b.final_error);
+    assert_eq!(a.region_entry_time_s, b.region_entry_time_s);
+    assert_eq!(a.lyapunov_max_rise, b.lyapunov_max_rise);
+    assert_eq!(a.e2e_errors, b.e2e_errors);
+}
+
+fn exact_replay(name: &str, duration_s: f64) {
+    let tmp = Tmp::new(name);
+    let exp = experiment(name, duration_s, |_| {});
+    let (summary, file) = record(&exp, &tmp.0);
+    let recorded = std::fs::read_to_string(tmp.0.join("run/bus.log")).unwrap();
+    for (log, iface) in [("bus.log", "mem0"), ("run.mcap", "mcap")] {
+        let out = tmp.0.join(format!("replay-{log}"));
+        let r = replay_into(tmp.0.join("run").join(log), &file, Some(out.clone()));
+        assert!(r.passed(), "{log}: {r}");
+        assert_eq!(r.comparison.max_deviation_nm(), 0.0, "{log}: {r}");
+        assert_eq!(r.comparison.joints[0].cycle, None);
+        assert_eq!(r.comparison.enable_mismatches, 0);
+        // Every cycle the demo ran was compared (the TorqueCmd of each).
+        assert_eq!(r.cycles_logged, summary.cycles, "{log}: {r}");
+        assert_eq!(r.comparison.cycles_compared, summary.cycles, "{log}: {r}");
+        assert_eq!(r.cycles_not_replayed, 0);
+        // The replay saw the frames the demo saw and sent what it sent.
+        let replayed = std::fs::read_to_string(out.join("bus.log")).unwrap();
+        assert!(
+            replayed == recorded.replace(" mem0 ", &format!(" {iface} ")),
+            "{log}: the replayed bus.log differs from the recording"
+        );
+        same_summary(r.summary.as_ref().unwrap(), &summary);
+        for f in ["summary.json", "replay.json"] {
+            assert!(out.join(f).is_file(), "{f} missing");
+        }
+        assert!(
+            std::fs::read_dir(&out)
+                .unwrap()
+                .filter_map(|e| e.ok())
+                .any(|e| e.file_name().to_string_lossy().ends_with(".png")),
+            "no figure written"
+        );
+    }
+}
+
+#[test]
+fn the_visual_tracking_demo_replays_exactly_from_both_logs() {
+    exact_replay("visual-tracking", 6.0);
+}
+
+#[test]
+fn the_setpoint_demo_replays_exactly_from_both_logs() {
+    exact_replay("setpoint", 6.0);
+}
+
+#[test]
+fn a_faulted_run_replays_up_to_its_fault() {
+    let tmp = Tmp::new("fault");
+    // A torque limit the law exceeds soon after it is enabled.
+    let exp = experiment("visual-tracking", 6.0, |t| {
+        let c = t["controller"].as_table_mut().unwrap();
+        let s = c.entry("safety").or_insert(toml::Value::Table(toml::Table::new()));
+        let tm = toml::Value::Array(vec![toml::Value::Float(0.05), toml::Value::Float(0.05)]);
+        s.as_table_mut().unwrap().insert("torque_max_nm".into(), tm);
+    });
+    let (summary, file) = record(&exp, &tmp.0);
+    assert!(summary.outcome.starts_with("fault"), "{}", summary.outcome);
+    for log in ["bus.log", "run.mcap"] {
+        let r = replay_into(tmp.0.join("run").join(log), &file, None);
+        assert!(r.passed(), "{log}: {r}");
+        assert_eq!(r.outcome, summary.outcome);
+        assert_eq!(r.comparison.cycles_compared, summary.cycles);
+        assert_eq!(r.comparison.max_deviation_nm(), 0.0);
+    }
+}
+
+#[test]
+fn a_changed_gain_is_a_deviation_and_the_binary_exits_non_zero() {
+    let tmp = Tmp::new("gain");
+    let exp = experiment("visual-tracking", 4.0, |_| {});
+    let (_, file) = record(&exp, &tmp.0);
+    let log = tmp.0.join("run/bus.log");
+    let bin = env!("CARGO_BIN_EXE_srx-controller");
+
+    let same = Command::new(bin)
+        .arg("replay")
+        .arg(&log)
+        .arg("--experiment")
+        .arg(&file)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&same.stdout);
+    assert!(same.status.success(), "{stdout}{}", String::from_utf8_lossy(&same.stderr));
+    assert!(stdout.contains("joint 1: max |tau_replayed - tau_logged| = 0 N m"), "{stdout}");
+    assert!(stdout.contains("result: OK"), "{stdout}");
+
+    // K_s doubled: the law's torque changes wherever s is not zero.
+    let changed = experiment("visual-tracking", 4.0, |t| {
+        let law = t["controller"]["law"].as_table_mut().unwrap();
+        let k_s: Vec<toml::Value> = law["k_s"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| toml::Value::Float(2.0 * v.as_float().unwrap_or(v.as_integer().unwrap_or(1) as f64)))
+            .collect();
+        law.insert("k_s".into(), toml::Value::Array(k_s));
+    });
+    let changed_file = tmp.0.join("changed.toml");
+    std::fs::write(&changed_file, changed.text).unwrap();
+    let out = Command::new(bin)
+        .arg("replay")
+        .arg(&log)
+        .arg("--experiment")
+        .arg(&changed_file)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(4), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("result: FAILED"), "{stdout}");
+    assert!(stdout.contains("deviate by more than 0.001 N m"), "{stdout}");
+    // The per-joint line names the cycle of the largest deviation.
+    assert!(stdout.contains(" at cycle "), "{stdout}");
+
+    // The same through the library: the deviation is far over one raw step.
+    let r = replay_into(log, &changed_file, None);
+    assert!(!r.passed());
+    assert!(r.comparison.max_deviation_nm() > 10.0 * replay::TAU_STEP_NM, "{r}");
+}
