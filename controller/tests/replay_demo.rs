@@ -15,7 +15,7 @@ struct Tmp(PathBuf);
 
 impl Tmp {
     fn new(tag: &str) -> Tmp {
-        let p = std::env::temp_dir().join(format!("srx-replay-{tag}-{}", std::process::id()));
+        let p = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("replay-demo-{tag}"));
         let _ = std::fs::remove_dir_all(&p);
         std::fs::create_dir_all(&p).unwrap();
         Tmp(p)
@@ -153,8 +153,15 @@ fn a_changed_gain_is_a_deviation_and_the_binary_exits_non_zero() {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&same.stdout);
-    assert!(same.status.success(), "{stdout}{}", String::from_utf8_lossy(&same.stderr));
-    assert!(stdout.contains("joint 1: max |tau_replayed - tau_logged| = 0 N m"), "{stdout}");
+    assert!(
+        same.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&same.stderr)
+    );
+    assert!(
+        stdout.contains("joint 1: max |tau_replayed - tau_logged| = 0 N m"),
+        "{stdout}"
+    );
     assert!(stdout.contains("result: OK"), "{stdout}");
 
     // K_s doubled: the law's torque changes wherever s is not zero.
@@ -178,7 +185,12 @@ fn a_changed_gain_is_a_deviation_and_the_binary_exits_non_zero() {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(4), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(4),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(stdout.contains("result: FAILED"), "{stdout}");
     assert!(stdout.contains("deviate by more than 0.001 N m"), "{stdout}");
     // The per-joint line names the cycle of the largest deviation.
