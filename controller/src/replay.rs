@@ -56,6 +56,7 @@ use crate::config::ControllerConfig;
 use crate::cycle::{self, ClockMode, ControlLaw, NullSink, RecordSink, RunResult};
 use crate::demo::{self, DemoError, Progress, RunOutputs, Summary};
 use crate::paper_law::PaperLaw;
+use crate::record::{CANDUMP_FILE, MCAP_FILE};
 use crate::wire::{CONTROLLER_CMD_ID, SYNC_ID, TORQUE_CMD_ID};
 use serde::{Deserialize, Serialize};
 use srx_driver::bus::{Bus, BusError};
@@ -195,6 +196,16 @@ pub enum ReplayError {
         place: Place,
         /// The cycle.
         cycle: u64,
+    },
+    /// The output folder is where the log is: the replay's recording would overwrite it.
+    #[error("--out {}: the replay writes its own {} there, which would overwrite the log being replayed ({log}); choose another folder", out.display(), file)]
+    OutOverwritesLog {
+        /// The output folder.
+        out: PathBuf,
+        /// The file that would be overwritten.
+        file: &'static str,
+        /// The log.
+        log: String,
     },
     /// A tolerance that is not a finite non-negative number.
     #[error("--tolerance {0}: must be a finite number of N m, 0 or more")]
@@ -1181,6 +1192,9 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
     if !(opts.tolerance_nm.is_finite() && opts.tolerance_nm >= 0.0) {
         return Err(ReplayError::BadTolerance(opts.tolerance_nm));
     }
+    if let Some(out) = &opts.out {
+        check_out(out, &opts.log)?;
+    }
     let started = Instant::now();
     let cfg = ControllerConfig::load(&opts.experiment)?;
     for w in &cfg.warnings {
@@ -1250,6 +1264,24 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
         std::fs::write(&path, json + "\n").map_err(|source| ReplayError::Io { path, source })?;
     }
     Ok(report)
+}
+
+/// Refuse an output folder whose recording or report would overwrite `log`.
+fn check_out(out: &Path, log: &Path) -> Result<(), ReplayError> {
+    let Ok(log_abs) = std::fs::canonicalize(log) else {
+        // A log that does not exist is reported when it is opened.
+        return Ok(());
+    };
+    for file in [CANDUMP_FILE, MCAP_FILE, REPORT_FILE, "summary.json"] {
+        if std::fs::canonicalize(out.join(file)).is_ok_and(|p| p == log_abs) {
+            return Err(ReplayError::OutOverwritesLog {
+                out: out.to_path_buf(),
+                file,
+                log: log.display().to_string(),
+            });
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

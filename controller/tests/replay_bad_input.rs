@@ -236,6 +236,21 @@ fn the_binary_gives_one_line_and_exit_1_on_bad_input() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--tolerance"));
 }
 
+#[test]
+fn an_output_folder_that_would_overwrite_the_log_is_refused() {
+    let run_dir = recording().dir.join("run");
+    let before = std::fs::read(run_dir.join("bus.log")).unwrap();
+    for log in ["bus.log", "run.mcap"] {
+        let opts = ReplayOptions {
+            out: Some(run_dir.clone()),
+            ..ReplayOptions::new(run_dir.join(log), &recording().exp)
+        };
+        let e = replay::replay(&opts).unwrap_err().to_string();
+        assert!(e.contains("--out") && e.contains("overwrite"), "{e}");
+    }
+    assert_eq!(std::fs::read(run_dir.join("bus.log")).unwrap(), before);
+}
+
 /// The first 80 cycles of the recording as candump text, and the whole
 /// recording's MCAP (the recorder's, with every channel).
 fn short_logs() -> &'static (Vec<u8>, Vec<u8>) {
