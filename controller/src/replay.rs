@@ -18,9 +18,11 @@
 //!   else (JointState, JointVelocity, ForceSensor, PsdCamera, EcuStatus, any
 //!   foreign frame) is the bus's and is delivered to the loop.
 //! - **When a frame is delivered**: when the loop sends `Sync(k)`, the bus
-//!   reads the log ahead to the logged `Sync(k+1)` (one cycle in memory, never
-//!   the whole log) and releases cycle k's frames in logged order, stamped
-//!   with their logged timestamps. The logged `TorqueCmd(k)` is a gate: frames
+//!   releases cycle k's frames (those logged between `Sync(k)` and
+//!   `Sync(k+1)`) in logged order, stamped with their logged timestamps. The
+//!   log is streamed: cycle k+1 is read ahead when the loop sends
+//!   `TorqueCmd(k)`, so at most two cycles are in memory, and the reading
+//!   happens outside the loop's collect phase. The logged `TorqueCmd(k)` is a gate: frames
 //!   logged after it (what the live loop drained before `Sync(k+1)`: a late
 //!   frame, an EcuStatus) are delivered only once the loop has sent its own
 //!   `TorqueCmd(k)`. So the replayed loop sees every frame in the phase of the
@@ -48,9 +50,14 @@
 //! accepts an MCAP file that ends early. A log with no `Sync` is an error
 //! that says so. Nothing here panics on any input.
 //!
-//! Limits: the wall-clock parts of the loop (the lockstep collect timeout, the
-//! ECU-ready timeout in wall time) are not replayed; the read ahead allocates
-//! for MCAP messages (the reader's), never for candump lines.
+//! Limits: the loop's wall-clock limits (the lockstep collect timeout, the
+//! ECU-ready timeout in wall time) are put out of reach, since the bus never
+//! waits and the result must not depend on the machine's speed; a live run
+//! that tripped one of them does not replay (the safety machine's limits in
+//! periods do). The replay is open-loop: a changed law sees the recorded
+//! sensor frames, not an arm that answers its torque, so it shows where the
+//! law's answers differ, not the trajectory the change would give. The read
+//! ahead allocates for MCAP messages (the reader's), never for candump lines.
 
 use crate::config::ControllerConfig;
 use crate::cycle::{self, ClockMode, ControlLaw, NullSink, RecordSink, RunResult};
@@ -85,6 +92,8 @@ pub const DEFAULT_TOLERANCE_NM: f64 = TAU_STEP_NM;
 pub const MAX_CYCLE_FRAMES: usize = 65_536;
 /// Name of the comparison file in the output folder.
 pub const REPORT_FILE: &str = "replay.json";
+/// The loop's wall-clock limits during a replay (see [`replay`]).
+const WALL_LIMIT: Duration = Duration::from_secs(24 * 3600);
 /// Read buffer of the log.
 const BUF_LEN: usize = 1 << 20;
 
@@ -621,15 +630,19 @@ struct SyncEntry {
     place: Place,
 }
 
-/// A logged frame waiting in the current cycle.
+/// A logged frame waiting in the queue.
 #[derive(Clone, Copy, Debug)]
 enum Pending {
     /// Delivered to the loop.
     Rx { t: Timestamp, frame: Frame },
-    /// The controller's TorqueCmd: compared with the loop's; a gate for what follows.
+    /// The controller's TorqueCmd: compared with the loop's; nothing behind
+    /// it is delivered before the loop has sent its own.
     Torque { t: Timestamp, cmd: TorqueValue },
     /// The controller's ControllerCmd.
     Cmd { t: Timestamp },
+    /// The logged Sync that starts the next cycle: nothing behind it is
+    /// delivered before the loop sends that Sync.
+    Gate(SyncEntry),
 }
 
 /// What the bus found once the run is over.
@@ -660,13 +673,20 @@ pub struct BusReport {
 /// A [`Bus`] over a log that plays the ECU's side of a recorded run (see the
 /// [module docs](self)): the loop's `Sync(k)` releases the logged frames of
 /// cycle k, its `TorqueCmd(k)` is compared with the logged one.
+///
+/// The queue holds at most the current cycle and the next one, read ahead
+/// when the loop sends its `TorqueCmd` (after the loop's collect phase, so
+/// that reading, decompressing and parsing the log never eats into the
+/// loop's wall-clock collect window).
 pub struct ReplayBus {
     src: LogSource,
     name: String,
     tolerance: f64,
     queue: VecDeque<Pending>,
-    /// The logged Sync that starts the next cycle, read ahead.
-    next_sync: Option<SyncEntry>,
+    /// The cycle of the last gate read: the entries behind it are not read yet.
+    last_gate: u64,
+    /// The log is read to its end (or a jump, or an error).
+    reading_done: bool,
     /// The logged cycle the loop is in.
     cycle: Option<u64>,
     now: Timestamp,
@@ -674,6 +694,7 @@ pub struct ReplayBus {
     cmp: Comparison,
     end: Option<LogEnd>,
     error: Option<ReplayError>,
+    /// Gates read (logged cycles of the run).
     syncs: u64,
     bad_frames: u64,
     last_bad_frame: Option<String>,
@@ -682,8 +703,8 @@ pub struct ReplayBus {
 
 impl ReplayBus {
     /// Read the log up to its first Sync (an error if there is none, or if it
-    /// is not cycle 0). `stop` is set once the log has no further cycle, so
-    /// that the loop ends after the last logged one; pass it to [`cycle::run`].
+    /// is not cycle 0) and cycle 0 ahead. `stop` is set when the loop starts
+    /// the last logged cycle, so that it ends after it; pass it to [`cycle::run`].
     pub fn new(src: LogSource, tolerance: f64, stop: Arc<AtomicBool>) -> Result<Self, ReplayError> {
         let name = format!("replay:{}", src.name());
         let mut bus = ReplayBus {
@@ -691,7 +712,8 @@ impl ReplayBus {
             name,
             tolerance,
             queue: VecDeque::new(),
-            next_sync: None,
+            last_gate: 0,
+            reading_done: false,
             cycle: None,
             now: Timestamp(0),
             stop,
@@ -703,7 +725,7 @@ impl ReplayBus {
             last_bad_frame: None,
             pre_roll_dropped: 0,
         };
-        let Some(first) = bus.read_cycle(None)? else {
+        let Some(first) = bus.read_segment(None)? else {
             let name = bus.src.name().to_owned();
             return Err(match bus.src.frames() {
                 0 => ReplayError::Empty { name },
@@ -718,9 +740,13 @@ impl ReplayBus {
             });
         }
         bus.now = first.t;
-        bus.next_sync = Some(first);
+        bus.queue.push_back(Pending::Gate(first));
         bus.syncs = 1;
-        Ok(bus)
+        bus.read_ahead();
+        match bus.error.take() {
+            Some(e) => Err(e),
+            None => Ok(bus),
+        }
     }
 
     /// The comparison so far.
@@ -732,7 +758,7 @@ impl ReplayBus {
     /// queued), or the end of the log (`None`). `cycle`: the cycle being read
     /// (`None`: the frames before the first Sync, of which only the latest
     /// [`MAX_CYCLE_FRAMES`] are kept).
-    fn read_cycle(&mut self, cycle: Option<u64>) -> Result<Option<SyncEntry>, ReplayError> {
+    fn read_segment(&mut self, cycle: Option<u64>) -> Result<Option<SyncEntry>, ReplayError> {
         let mut n = 0usize;
         loop {
             let e = match self.src.next_entry() {
@@ -801,6 +827,40 @@ impl ReplayBus {
         }
     }
 
+    /// Read the entries of cycle `last_gate` and the gate of the cycle after
+    /// it; at the end of the log, a jump in the cycle numbers or a read
+    /// error, reading stops for good.
+    fn read_ahead(&mut self) {
+        if self.reading_done {
+            return;
+        }
+        let k = self.last_gate;
+        match self.read_segment(Some(k)) {
+            Ok(Some(next)) => {
+                if next.raw == (k.wrapping_add(1) & 0xFFFF_FFFF) as u32 {
+                    self.queue.push_back(Pending::Gate(next));
+                    self.last_gate = k + 1;
+                    self.syncs += 1;
+                } else {
+                    self.end = Some(LogEnd::Jump {
+                        after: k,
+                        next: next.raw as u64,
+                        place: next.place.to_string(),
+                    });
+                    self.reading_done = true;
+                }
+            }
+            Ok(None) => {
+                self.end = Some(LogEnd::Complete);
+                self.reading_done = true;
+            }
+            Err(e) => {
+                self.error = Some(e);
+                self.reading_done = true;
+            }
+        }
+    }
+
     /// An undecodable controller frame: skipped and counted when lenient, else an error.
     fn bad_frame(&mut self, place: Place, what: String) -> Result<(), ReplayError> {
         if self.src.lenient {
@@ -815,71 +875,80 @@ impl ReplayBus {
         })
     }
 
-    /// The end of cycle `k` (the loop is about to start the next one, or has
-    /// ended): logged TorqueCmds it did not answer count as missing; logged
-    /// ControllerCmds are dropped; received frames stay queued, in order.
-    fn close_cycle(&mut self, k: u64) {
-        let mut missing = 0;
-        self.queue.retain(|p| match p {
-            Pending::Rx { .. } => true,
-            Pending::Torque { .. } => {
-                missing += 1;
-                false
+    /// Where the first gate is (the end of the current cycle's entries).
+    fn first_gate(&self) -> Option<usize> {
+        self.queue.iter().position(|p| matches!(p, Pending::Gate(_)))
+    }
+
+    /// The end of the current cycle (the loop is about to start the next
+    /// one, or has ended): logged TorqueCmds of it the loop did not answer
+    /// count as missing; logged ControllerCmds are dropped; received frames
+    /// stay queued, in order, ahead of the next cycle's.
+    fn close_cycle(&mut self) {
+        let end = self.first_gate().unwrap_or(self.queue.len());
+        let (mut i, mut missing) = (0, 0);
+        self.queue.retain(|p| {
+            let before = i < end;
+            i += 1;
+            match p {
+                _ if !before => true,
+                Pending::Rx { .. } | Pending::Gate(_) => true,
+                Pending::Torque { .. } => {
+                    missing += 1;
+                    false
+                }
+                Pending::Cmd { .. } => false,
             }
-            Pending::Cmd { .. } => false,
         });
-        if missing > 0 {
+        if let Some(k) = self.cycle
+            && missing > 0
+        {
             self.cmp.missing_in_replay += missing;
             self.cmp.first_missing_in_replay.get_or_insert(k);
         }
     }
 
-    /// The loop sent `Sync(raw)`.
+    /// The loop sent `Sync(k)`: release cycle k.
     fn sync_sent(&mut self) {
-        if let Some(k) = self.cycle {
-            self.close_cycle(k);
-        }
-        let Some(s) = self.next_sync.take() else {
+        self.close_cycle();
+        let Some(g) = self.first_gate() else {
             // Past the end of the log (the loop was told to stop).
             self.stop.store(true, Ordering::Release);
             return;
         };
+        if let Some(Pending::Gate(s)) = self.queue.remove(g) {
+            self.now = s.t;
+        }
         let k = self.cycle.map_or(0, |c| c + 1);
         self.cycle = Some(k);
-        self.now = s.t;
-        match self.read_cycle(Some(k)) {
-            Ok(Some(next)) => {
-                self.syncs += 1;
-                if next.raw == (k.wrapping_add(1) & 0xFFFF_FFFF) as u32 {
-                    self.next_sync = Some(next);
-                } else {
-                    self.end = Some(LogEnd::Jump {
-                        after: k,
-                        next: next.raw as u64,
-                        place: next.place.to_string(),
-                    });
-                }
-            }
-            Ok(None) => self.end = Some(LogEnd::Complete),
-            Err(e) => self.error = Some(e),
+        if self.last_gate == k {
+            // Not read ahead (the loop sent no TorqueCmd last cycle): read now.
+            self.read_ahead();
         }
-        if self.next_sync.is_none() {
+        if self.first_gate().is_none() {
+            // No cycle after this one: end the run after it.
             self.stop.store(true, Ordering::Release);
         }
     }
 
-    /// The loop sent `TorqueCmd(k)`: pair it with the logged one.
+    /// The loop sent `TorqueCmd(k)`: pair it with the logged one, then read
+    /// the next cycle ahead.
     fn torque_sent(&mut self, frame: &Frame) {
         let (Some(k), Ok(replayed)) = (self.cycle, TorqueValue::of(frame)) else {
             return;
         };
-        let logged = self.queue.iter().position(|p| matches!(p, Pending::Torque { .. }));
+        let end = self.first_gate().unwrap_or(self.queue.len());
+        let logged = self
+            .queue
+            .iter()
+            .take(end)
+            .position(|p| matches!(p, Pending::Torque { .. }));
         match logged.and_then(|i| self.queue.remove(i)) {
             Some(Pending::Torque { t, cmd }) => {
                 self.now = t;
                 self.cmp.compare(k, &replayed, &cmd, self.tolerance);
             }
-            _ if self.next_sync.is_none() && self.end == Some(LogEnd::Complete) => {
+            _ if end == self.queue.len() && self.reading_done && self.end == Some(LogEnd::Complete) => {
                 // The log ends inside this cycle, before its TorqueCmd.
                 self.cmp.cut_off_cycle = Some(k);
             }
@@ -888,12 +957,20 @@ impl ReplayBus {
                 self.cmp.first_missing_in_log.get_or_insert(k);
             }
         }
+        if self.last_gate == k + 1 {
+            self.read_ahead();
+        }
     }
 
     /// The loop sent a ControllerCmd: accepted, ignored (the logged one of
     /// this cycle is passed so that `now` follows the log).
     fn command_sent(&mut self) {
-        let logged = self.queue.iter().position(|p| matches!(p, Pending::Cmd { .. }));
+        let end = self.first_gate().unwrap_or(self.queue.len());
+        let logged = self
+            .queue
+            .iter()
+            .take(end)
+            .position(|p| matches!(p, Pending::Cmd { .. }));
         if let Some(Pending::Cmd { t }) = logged.and_then(|i| self.queue.remove(i)) {
             self.now = t;
         }
@@ -906,49 +983,23 @@ impl ReplayBus {
         if let Some(e) = self.error.take() {
             return Err(e);
         }
-        if let Some(k) = self.cycle {
-            self.close_cycle(k);
+        self.close_cycle();
+        // The loop may have ended before the log did: read on to count what
+        // it left, in constant memory.
+        while !self.reading_done {
+            self.queue.clear();
+            self.read_ahead();
         }
-        let mut not_replayed = 0;
-        if let Some(s) = self.next_sync.take() {
-            // The loop ended before the log did: count what it left, in
-            // constant memory (the queue is emptied cycle by cycle).
-            not_replayed = 1;
-            let mut k = self.cycle.map_or(0, |c| c + 1);
-            let mut prev = s.raw;
-            loop {
-                self.queue.clear();
-                match self.read_cycle(Some(k))? {
-                    Some(next) if next.raw == prev.wrapping_add(1) => {
-                        self.syncs += 1;
-                        not_replayed += 1;
-                        prev = next.raw;
-                        k += 1;
-                    }
-                    Some(next) => {
-                        self.syncs += 1;
-                        self.end = Some(LogEnd::Jump {
-                            after: k,
-                            next: next.raw as u64,
-                            place: next.place.to_string(),
-                        });
-                        break;
-                    }
-                    None => {
-                        self.end = Some(LogEnd::Complete);
-                        break;
-                    }
-                }
-            }
+        if let Some(e) = self.error.take() {
+            return Err(e);
         }
+        let started = self.cycle.map_or(0, |c| c + 1);
         let skipped = self.src.skipped() + self.bad_frames;
         let last_skipped = self.last_bad_frame.clone().or_else(|| self.src.last_skipped());
-        // Cycles of this run: a Sync after a jump starts something else.
-        let jumped = matches!(self.end, Some(LogEnd::Jump { .. })) as u64;
         Ok(BusReport {
             comparison: self.cmp,
-            cycles_logged: self.syncs - jumped,
-            cycles_not_replayed: not_replayed,
+            cycles_logged: self.syncs,
+            cycles_not_replayed: self.syncs.saturating_sub(started),
             end: self.end.unwrap_or(LogEnd::Complete),
             skipped,
             last_skipped,
@@ -979,7 +1030,7 @@ impl Bus for ReplayBus {
     fn recv(&mut self, _timeout: Duration) -> Result<Option<TimedFrame>, BusError> {
         loop {
             match self.queue.front() {
-                None | Some(Pending::Torque { .. }) => return Ok(None),
+                None | Some(Pending::Torque { .. }) | Some(Pending::Gate(_)) => return Ok(None),
                 // A logged ControllerCmd the loop has not sent (yet): no gate.
                 Some(Pending::Cmd { .. }) => {
                     self.queue.pop_front();
@@ -1214,7 +1265,14 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
     };
     let params = *ctl.params();
     let mut law: Box<dyn ControlLaw> = Box::new(PaperLaw::new(ctl));
-    let loop_cfg = cfg.loop_config(ClockMode::Lockstep, false);
+    let mut loop_cfg = cfg.loop_config(ClockMode::Lockstep, false);
+    // The replay bus never waits (a frame is there or the loop must send
+    // first), so the loop's two wall-clock limits only matter if this machine
+    // stalls: put them out of reach, so that what the replay computes never
+    // depends on how fast or loaded the machine is. The safety machine's
+    // limits in periods apply as configured.
+    loop_cfg.lockstep_timeout = WALL_LIMIT;
+    loop_cfg.ready_timeout = WALL_LIMIT;
     let limits = cfg.safety_limits();
 
     let (result, summary): (RunResult, Option<Summary>) = match &opts.out {

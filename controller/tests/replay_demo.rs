@@ -201,3 +201,54 @@ fn a_changed_gain_is_a_deviation_and_the_binary_exits_non_zero() {
     assert!(!r.passed());
     assert!(r.comparison.max_deviation_nm() > 10.0 * replay::TAU_STEP_NM, "{r}");
 }
+
+/// A log source that stalls on every read, longer than the loop's lockstep
+/// collect timeout.
+struct Slow {
+    data: std::io::Cursor<Vec<u8>>,
+}
+
+impl std::io::Read for Slow {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        std::thread::sleep(std::time::Duration::from_millis(250));
+        let n = buf.len().min(16 * 1024);
+        self.data.read(&mut buf[..n])
+    }
+}
+
+#[test]
+fn a_slow_log_source_does_not_change_what_the_loop_sees() {
+    use srx_controller::config::ControllerConfig;
+    use srx_controller::cycle::{self, ClockMode, NullSink};
+    use srx_controller::paper_law::PaperLaw;
+    use srx_controller::replay::{LogSource, ReplayBus};
+    use std::sync::atomic::AtomicBool;
+
+    let tmp = Tmp::new("slow");
+    let exp = experiment("visual-tracking", 1.5, |_| {});
+    let (summary, file) = record(&exp, &tmp.0);
+    let bytes = std::fs::read(tmp.0.join("run/bus.log")).unwrap();
+    let src = LogSource::from_reader(
+        "slow.log",
+        Box::new(Slow {
+            data: std::io::Cursor::new(bytes),
+        }),
+        false,
+    )
+    .unwrap();
+    let cfg = ControllerConfig::load(&file).unwrap();
+    // The experiment's own lockstep timeout (shorter than one stalled read):
+    // the bus reads the log only between the loop's TorqueCmd and its next
+    // cycle, never while the loop collects.
+    let loop_cfg = cfg.loop_config(ClockMode::Lockstep, false);
+    assert!(loop_cfg.lockstep_timeout < std::time::Duration::from_millis(250));
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut bus = ReplayBus::new(src, replay::DEFAULT_TOLERANCE_NM, stop.clone()).unwrap();
+    let mut law = PaperLaw::new(cfg.law().unwrap());
+    let r = cycle::run(&mut bus, &mut law, &mut NullSink, cfg.safety_limits(), &loop_cfg, &stop);
+    let b = bus.finish().unwrap();
+    assert_eq!(r.stats.missed, 0, "a cycle lost sensor frames to the stalls");
+    assert_eq!(b.comparison.cycles_compared, summary.cycles);
+    assert_eq!(b.comparison.max_deviation_nm(), 0.0);
+    assert_eq!(b.comparison.enable_mismatches, 0);
+}
