@@ -9,7 +9,9 @@
 //! For each experiment, `OUT/<name>/` receives `run.mcap`, `bus.log`
 //! (candump -L), `summary.json` and the figures (`fig3_*` or `fig4_*`, PNG
 //! and SVG). [`run_experiment`] is the entry point; [`Summary`] is what
-//! `summary.json` holds.
+//! `summary.json` holds. The recorder, the per-cycle analysis and the
+//! summary and figures are one piece (`RunOutputs`) that the offline replay
+//! ([`crate::replay`]) writes with too.
 
 use crate::config::ControllerConfig;
 use crate::cycle::{ClockMode as LoopClock, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
