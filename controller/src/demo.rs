@@ -274,7 +274,10 @@ impl RunOutputs {
                     Bounds::Relative { radius } => radius[0],
                     Bounds::Absolute { .. } => 0.1,
                 };
-                TraceSetup::setpoint(kin, [r_d[0], r_d[1]], radius)
+                TraceSetup {
+                    person_target: Some(sim_cfg.person.target_m),
+                    ..TraceSetup::setpoint(kin, [r_d[0], r_d[1]], radius)
+                }
             }
         };
         let mut rcfg = RecorderConfig::new(out);

@@ -650,9 +650,19 @@ fn fig4_cartesian<DB: DrawingBackend>(trace: &RunTrace, root: &DrawingArea<DB, S
         target,
         BLACK_RGB,
         false,
-        &format!("target r_d = ({}, {}) m", setup.target[0], setup.target[1]),
+        &format!("r_d = ({}, {}) m, the robot's goal", setup.target[0], setup.target[1]),
         true,
     )?;
+    if let Some(p) = setup.person_target {
+        marker(
+            &mut c,
+            (p[0], p[1]),
+            REGION_COLOR,
+            false,
+            &format!("person's target ({}, {}) m", p[0], p[1]),
+            true,
+        )?;
+    }
     legend(&mut c, corner)
 }
 

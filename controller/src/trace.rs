@@ -30,6 +30,9 @@ pub struct TraceSetup {
     pub target: [f64; 2],
     /// Radius of the Cartesian region \[m\] (0.1 in experiment 2).
     pub radius: f64,
+    /// Where the person guides the arm in the human region \[m\] (experiment
+    /// 2: the true target, which the robot does not know), if known.
+    pub person_target: Option<[f64; 2]>,
 }
 
 /// The paper's two experiments.
@@ -53,6 +56,7 @@ impl TraceSetup {
             order_h: 20,
             target: [0.0, 0.0],
             radius: 0.0,
+            person_target: None,
         }
     }
 
@@ -67,6 +71,7 @@ impl TraceSetup {
             order_h: 2,
             target,
             radius,
+            person_target: None,
         }
     }
 }
