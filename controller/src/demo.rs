@@ -156,6 +156,9 @@ pub struct Summary {
     pub files: Vec<String>,
 }
 
+/// The demo's lockstep collect timeout (wall time per cycle) at the least.
+const DEMO_LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(10);
+
 /// Progress of a running experiment, for a progress bar.
 #[derive(Debug, Default)]
 pub struct Progress {
@@ -222,7 +225,12 @@ pub fn run_experiment(
     // The recorder and the summary's analysis, lossless: a lockstep run may go
     // faster than the writer.
     let (outputs, sink) = RunOutputs::start(&cfg, law.params(), &sim_cfg, out, "mem0", progress)?;
-    let spec = RunSpec::new(&cfg, LoopClock::Lockstep, false);
+    let mut spec = RunSpec::new(&cfg, LoopClock::Lockstep, false);
+    // In process the simulated ECU cannot vanish unnoticed (its thread's end
+    // closes the bus), so a long collect timeout costs nothing, and it keeps
+    // a heavily loaded machine (CI, parallel tests) from turning a starved
+    // ECU thread into a missed cycle: the demo stays deterministic.
+    spec.loop_cfg.lockstep_timeout = spec.loop_cfg.lockstep_timeout.max(DEMO_LOCKSTEP_TIMEOUT);
     let handle = runner::spawn(
         spec,
         Box::new(ctl_bus),
