@@ -27,7 +27,7 @@ use std::io::{self, BufReader, BufWriter, Read, Seek, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use ::mcap::records::{MessageHeader, Record};
+use ::mcap::records::{MessageHeader, op};
 use ::mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use serde::Deserialize;
 
@@ -61,8 +61,11 @@ pub const CAN_FRAME_SCHEMA: &str = r#"{
   "required": ["t", "id", "extended", "kind", "dlc", "data", "hex"]
 }"#;
 
-/// Largest record the reader loads (a chunk is one record).
-const RECORD_LENGTH_LIMIT: usize = 256 * 1024 * 1024;
+/// Largest record the reader loads (a chunk is one record), and the largest
+/// decompressed size of a chunk it accepts.
+pub const RECORD_LENGTH_LIMIT: usize = 256 * 1024 * 1024;
+/// Most bytes handed to the sans-io reader per read.
+const READ_STEP: usize = 64 * 1024;
 /// Bytes of the MCAP magic at the start and the end of a file.
 const MAGIC_LEN: u64 = 8;
 /// Opcode (1 byte) and length (8 bytes) in front of every record.
@@ -92,6 +95,13 @@ pub enum McapError {
     /// The file or a record in it is malformed (or a chunk's CRC is wrong).
     #[error("malformed MCAP record at offset {offset}: {source}")]
     Malformed { offset: u64, source: ::mcap::McapError },
+    /// A record's fields do not fit in it, or are not what MCAP allows.
+    #[error("malformed MCAP record (opcode {opcode:#04x}) at offset {offset}: {what}")]
+    BadRecord {
+        offset: u64,
+        opcode: u8,
+        what: &'static str,
+    },
     /// A message refers to a channel that was never defined.
     #[error("message in the record at offset {offset} refers to unknown channel {channel}")]
     MissingChannel { offset: u64, channel: u16 },
@@ -439,6 +449,13 @@ pub enum ReadEnd {
 /// Streams the messages of an MCAP file, one chunk in memory at a time (see
 /// the [module docs](self)). Iterate; after the iterator returns `None`,
 /// [`end`](Self::end) tells whether the file was complete.
+///
+/// Damaged input is an error, never a panic or an abort: every length a
+/// record claims is checked against the bytes that are really there before
+/// anything is sized by it, a chunk's CRC (when it has one) is checked before
+/// any of its records is decoded, and its decompressed size must be at most
+/// [`RECORD_LENGTH_LIMIT`]. Records this reader has no use for (indexes,
+/// statistics, attachments, metadata) are skipped unparsed.
 pub struct McapReader<R: Read> {
     src: R,
     reader: LinearReader,
@@ -447,11 +464,17 @@ pub struct McapReader<R: Read> {
     /// Bytes handed to the sans-io reader so far.
     fed: u64,
     pending: VecDeque<McapMessage>,
-    schemas: HashMap<u16, Arc<SchemaInfo>>,
-    channels: HashMap<u16, Arc<ChannelInfo>>,
+    catalog: Catalog,
     end: Option<ReadEnd>,
     data_end_seen: bool,
     failed: bool,
+}
+
+/// The schemas and channels seen so far.
+#[derive(Default)]
+struct Catalog {
+    schemas: HashMap<u16, Arc<SchemaInfo>>,
+    channels: HashMap<u16, Arc<ChannelInfo>>,
 }
 
 impl McapReader<BufReader<File>> {
@@ -478,8 +501,7 @@ impl<R: Read> McapReader<R> {
             offset: MAGIC_LEN,
             fed: 0,
             pending: VecDeque::new(),
-            schemas: HashMap::new(),
-            channels: HashMap::new(),
+            catalog: Catalog::default(),
             end: None,
             data_end_seen: false,
             failed: false,
@@ -493,7 +515,7 @@ impl<R: Read> McapReader<R> {
 
     /// The channels seen so far, by id.
     pub fn channels(&self) -> &HashMap<u16, Arc<ChannelInfo>> {
-        &self.channels
+        &self.catalog.channels
     }
 
     /// Reads top-level records until messages are pending or the file ends.
@@ -508,7 +530,10 @@ impl<R: Read> McapReader<R> {
             };
             match event {
                 Ok(LinearReadEvent::ReadRequest(need)) => {
-                    let buf = self.reader.insert(need);
+                    // The request is what a record's length field claims: hand
+                    // over at most READ_STEP at a time, so that the buffer grows
+                    // with the bytes that really arrive, not with a damaged length.
+                    let buf = self.reader.insert(need.clamp(1, READ_STEP));
                     let n = loop {
                         match self.src.read(buf) {
                             Ok(n) => break n,
@@ -526,12 +551,15 @@ impl<R: Read> McapReader<R> {
                 }
                 Ok(LinearReadEvent::Record { data, opcode }) => {
                     let at = self.offset;
-                    let record = ::mcap::parse_record(opcode, data)
-                        .map_err(|source| McapError::Malformed { offset: at, source })?
-                        .into_owned();
-                    let len = data.len() as u64;
-                    self.offset = at + RECORD_PREFIX + len;
-                    self.handle(record, at)?;
+                    self.offset = at + RECORD_PREFIX + data.len() as u64;
+                    // A chunk yields all of its messages or none of them.
+                    let mut out = Vec::new();
+                    match opcode {
+                        op::CHUNK => decode_chunk(data, at, &mut self.catalog, &mut out)?,
+                        op::DATA_END => self.data_end_seen = true,
+                        _ => self.catalog.record(opcode, data, at, &mut out)?,
+                    }
+                    self.pending.extend(out);
                 }
                 Err(::mcap::McapError::UnexpectedEof) => {
                     let offset = if self.fed < MAGIC_LEN { 0 } else { self.offset };
@@ -552,69 +580,190 @@ impl<R: Read> McapReader<R> {
         }
         Ok(())
     }
+}
 
-    fn handle(&mut self, record: Record<'static>, at: u64) -> Result<(), McapError> {
-        match record {
-            Record::Chunk { header, data } => {
-                // Decode the whole chunk first, so that a chunk with a bad CRC
-                // yields nothing rather than part of itself.
-                let mut out = Vec::new();
-                let chunk = ::mcap::read::ChunkReader::new(header, &data)
-                    .map_err(|source| McapError::Malformed { offset: at, source })?;
-                for r in chunk {
-                    let r = r.map_err(|source| McapError::Malformed { offset: at, source })?;
-                    self.handle_inner(r, at, &mut out)?;
-                }
-                self.pending.extend(out);
-            }
-            Record::DataEnd(_) => self.data_end_seen = true,
-            other => {
-                let mut out = Vec::new();
-                self.handle_inner(other, at, &mut out)?;
-                self.pending.extend(out);
-            }
-        }
-        Ok(())
+/// Decodes the records of the chunk whose body (everything after opcode and
+/// length) is `body`, found at file offset `at`; messages go to `out`.
+///
+/// The chunk runs through its own sans-io reader with the chunk's CRC checked
+/// before its first record, and with every length bounded by what the chunk
+/// can hold: its compressed bytes (in memory) or its decompressed size (at
+/// most [`RECORD_LENGTH_LIMIT`]). mcap's `ChunkReader` has no such bound and
+/// reserves whatever a damaged record inside the chunk claims.
+fn decode_chunk(body: &[u8], at: u64, catalog: &mut Catalog, out: &mut Vec<McapMessage>) -> Result<(), McapError> {
+    let malformed = |source| McapError::Malformed { offset: at, source };
+    let bad = |what| McapError::BadRecord {
+        offset: at,
+        opcode: op::CHUNK,
+        what,
+    };
+    let mut f = Fields(body);
+    let header = (|| {
+        f.u64()?; // message start time
+        f.u64()?; // message end time
+        let uncompressed_size = f.u64()?;
+        f.u32()?; // CRC of the decompressed records
+        let compression = f.bytes_u32()?;
+        let compressed_size = f.u64()?;
+        Some((uncompressed_size, compression, compressed_size))
+    })();
+    let (uncompressed_size, compression, compressed_size) = header.ok_or(bad("the chunk header is cut short"))?;
+    if !matches!(compression, b"" | b"zstd" | b"lz4") {
+        let name = String::from_utf8_lossy(compression).into_owned();
+        return Err(malformed(::mcap::McapError::UnsupportedCompression(name)));
     }
+    let uncompressed = usize::try_from(uncompressed_size)
+        .ok()
+        .filter(|&n| n <= RECORD_LENGTH_LIMIT)
+        .ok_or(malformed(::mcap::McapError::ChunkTooLarge(uncompressed_size)))?;
+    // The chunk header, then exactly the compressed bytes: whatever follows
+    // them in the record is not handed to the inner reader, so no record
+    // inside the chunk can reach into it.
+    let header_len = body.len() - f.0.len();
+    let records_end = usize::try_from(compressed_size)
+        .ok()
+        .filter(|&n| n <= f.0.len())
+        .map(|n| header_len + n)
+        .ok_or(malformed(::mcap::McapError::BadChunkLength {
+            header: compressed_size,
+            available: f.0.len() as u64,
+        }))?;
+    let body = &body[..records_end];
+    let options = LinearReaderOptions::default()
+        .with_skip_start_magic(true)
+        .with_skip_end_magic(true)
+        .with_prevalidate_chunk_crcs(true)
+        .with_record_length_limit(uncompressed.max(body.len()));
+    let mut reader = LinearReader::new_with_options(options);
+    let prefix_bytes = chunk_prefix(body.len());
+    let mut src = prefix_bytes.as_slice().chain(body);
+    let mut left = prefix_bytes.len() + body.len();
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let buf = reader.insert(need.max(1).min(left));
+                let n = src.read(buf).map_err(|e| malformed(e.into()))?;
+                left -= n;
+                reader.notify_read(n);
+            }
+            Ok(LinearReadEvent::Record { data, opcode }) => catalog.record(opcode, data, at, out)?,
+            // The chunk's bytes are all there: its records overrun it.
+            Err(::mcap::McapError::UnexpectedEof) => return Err(malformed(::mcap::McapError::UnexpectedEoc)),
+            Err(source) => return Err(malformed(source)),
+        }
+    }
+    Ok(())
+}
 
-    fn handle_inner(&mut self, record: Record<'_>, at: u64, out: &mut Vec<McapMessage>) -> Result<(), McapError> {
-        match record {
-            Record::Schema { header, data } => {
+/// Opcode and length of a chunk record whose body is `len` bytes.
+fn chunk_prefix(len: usize) -> [u8; RECORD_PREFIX as usize] {
+    let mut p = [0u8; RECORD_PREFIX as usize];
+    p[0] = op::CHUNK;
+    p[1..].copy_from_slice(&(len as u64).to_le_bytes());
+    p
+}
+
+/// The fields of a record body, read front to back; `None` once a field
+/// (or the length a string or byte array claims) runs past the end.
+struct Fields<'a>(&'a [u8]);
+
+impl<'a> Fields<'a> {
+    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
+        let (head, rest) = self.0.split_at_checked(n)?;
+        self.0 = rest;
+        Some(head)
+    }
+    fn u16(&mut self) -> Option<u16> {
+        self.take(2)?.try_into().ok().map(u16::from_le_bytes)
+    }
+    fn u32(&mut self) -> Option<u32> {
+        self.take(4)?.try_into().ok().map(u32::from_le_bytes)
+    }
+    fn u64(&mut self) -> Option<u64> {
+        self.take(8)?.try_into().ok().map(u64::from_le_bytes)
+    }
+    /// Bytes prefixed by their u32 length.
+    fn bytes_u32(&mut self) -> Option<&'a [u8]> {
+        let n = usize::try_from(self.u32()?).ok()?;
+        self.take(n)
+    }
+    /// A UTF-8 string prefixed by its u32 length (`Err` names the problem).
+    fn string(&mut self, field: &'static str) -> Result<String, &'static str> {
+        let b = self.bytes_u32().ok_or(field)?;
+        std::str::from_utf8(b).map(str::to_owned).map_err(|_| field)
+    }
+}
+
+impl Catalog {
+    /// Takes in one record other than a chunk, from the record at file offset
+    /// `at` (or the chunk there); messages go to `out`. Only schemas,
+    /// channels and messages are parsed (by hand: every length is checked
+    /// against the bytes of the record before anything is allocated).
+    fn record(&mut self, opcode: u8, data: &[u8], at: u64, out: &mut Vec<McapMessage>) -> Result<(), McapError> {
+        let bad = |what| McapError::BadRecord {
+            offset: at,
+            opcode,
+            what,
+        };
+        let mut f = Fields(data);
+        match opcode {
+            op::SCHEMA => {
+                let id = f.u16().ok_or(bad("the schema record is cut short"))?;
+                let name = f.string("the schema name is cut short or not UTF-8").map_err(bad)?;
+                let encoding = f.string("the schema encoding is cut short or not UTF-8").map_err(bad)?;
+                let data = f.bytes_u32().ok_or(bad("the schema data is cut short"))?;
                 self.schemas.insert(
-                    header.id,
+                    id,
                     Arc::new(SchemaInfo {
-                        id: header.id,
-                        name: header.name,
-                        encoding: header.encoding,
-                        data: data.into_owned(),
+                        id,
+                        name,
+                        encoding,
+                        data: data.to_vec(),
                     }),
                 );
             }
-            Record::Channel(c) => {
-                let schema = if c.schema_id == 0 {
+            op::CHANNEL => {
+                let id = f.u16().ok_or(bad("the channel record is cut short"))?;
+                let schema_id = f.u16().ok_or(bad("the channel record is cut short"))?;
+                let topic = f.string("the channel topic is cut short or not UTF-8").map_err(bad)?;
+                let message_encoding = f
+                    .string("the channel's message encoding is cut short or not UTF-8")
+                    .map_err(bad)?;
+                // The metadata map is not used; its length must still fit.
+                f.bytes_u32().ok_or(bad("the channel metadata is cut short"))?;
+                let schema = if schema_id == 0 {
                     None
                 } else {
-                    match self.schemas.get(&c.schema_id) {
+                    match self.schemas.get(&schema_id) {
                         Some(s) => Some(s.clone()),
                         None => {
                             return Err(McapError::Malformed {
                                 offset: at,
-                                source: ::mcap::McapError::UnknownSchema(c.topic, c.schema_id),
+                                source: ::mcap::McapError::UnknownSchema(topic, schema_id),
                             });
                         }
                     }
                 };
                 self.channels.insert(
-                    c.id,
+                    id,
                     Arc::new(ChannelInfo {
-                        id: c.id,
-                        topic: c.topic,
-                        message_encoding: c.message_encoding,
+                        id,
+                        topic,
+                        message_encoding,
                         schema,
                     }),
                 );
             }
-            Record::Message { header, data } => {
+            op::MESSAGE => {
+                let header = (|| {
+                    Some(MessageHeader {
+                        channel_id: f.u16()?,
+                        sequence: f.u32()?,
+                        log_time: f.u64()?,
+                        publish_time: f.u64()?,
+                    })
+                })()
+                .ok_or(bad("the message header is cut short"))?;
                 let channel = self
                     .channels
                     .get(&header.channel_id)
@@ -628,7 +777,7 @@ impl<R: Read> McapReader<R> {
                     sequence: header.sequence,
                     log_time: Timestamp(header.log_time),
                     publish_time: Timestamp(header.publish_time),
-                    data: data.into_owned(),
+                    data: f.0.to_vec(),
                     offset: at,
                 });
             }
