@@ -311,14 +311,8 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
 
     /// Any byte of an MCAP recording changed: an error or a report, never a
-    /// panic. Ignored: the driver's MCAP reader (srx_driver::log::mcap, via
-    /// mcap 0.26's ChunkReader, which has no record-length limit) reserves
-    /// the length a damaged record inside a chunk claims before the chunk's
-    /// CRC is checked, and the process aborts on the allocation
-    /// ("memory allocation of 7811035488535587904 bytes failed"). Run with
-    /// --ignored once the reader bounds it.
+    /// panic, and never an abort (the replay runs in this process).
     #[test]
-    #[ignore]
     fn damaged_mcap_files_never_panic(
         edit in any::<prop::sample::Index>(),
         value in any::<u8>(),
