@@ -106,6 +106,8 @@ pub enum BusFault {
     TxBufferFull,
     /// The bus is closed (memory bus without peers).
     Closed,
+    /// The interface went down (ENETDOWN) or disappeared (ENODEV) under the run.
+    InterfaceDown,
     /// An operating-system error on send or receive.
     Io,
     /// A frame we built could not be encoded (a bug or a limit above the DBC range).
@@ -123,6 +125,7 @@ impl BusFault {
             E::ErrorFrame { class, .. } => BusFault::ErrorFrame { class: *class },
             E::TxBufferFull { .. } => BusFault::TxBufferFull,
             E::Closed { .. } => BusFault::Closed,
+            E::InterfaceDown { .. } | E::NoSuchInterface { .. } => BusFault::InterfaceDown,
             _ => BusFault::Io,
         }
     }
@@ -247,7 +250,14 @@ impl fmt::Display for Fault {
                     )
                 }
                 BusFault::Closed => write!(f, "bus error: the bus is closed (no other endpoint)"),
-                BusFault::Io => write!(f, "bus error: an operating-system error on send or receive"),
+                BusFault::InterfaceDown => write!(
+                    f,
+                    "bus error: the CAN interface went down or disappeared; bring it up ('ip link set up IFACE') and start a new run"
+                ),
+                BusFault::Io => write!(
+                    f,
+                    "bus error: an operating-system error on send or receive (the log line before this one has the details)"
+                ),
                 BusFault::Encode => write!(f, "a command frame could not be encoded (value outside the DBC range)"),
             },
             Fault::ForeignMaster { id } => write!(

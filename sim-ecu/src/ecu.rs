@@ -207,7 +207,9 @@ impl SimEcu {
 
     /// Whether the experiment's duration has passed since the first Sync.
     pub fn finished(&self) -> bool {
-        self.epoch.is_some() && self.world.time() >= self.duration_s
+        // The controller's last cycle is N - 1 (t = (N - 1) T), so a lockstep
+        // world never reaches t = duration: the half period is the margin.
+        self.epoch.is_some() && self.world.time() >= self.duration_s - 0.5 * self.period_s
     }
 
     /// The true state.
