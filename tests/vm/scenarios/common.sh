@@ -191,12 +191,11 @@ finish_ecu() { # seconds
   ecu_pid=""
 }
 
-# Ends the ECU after the controller has gone. Realtime: its physics follows wall
-# time, so it ends by itself once the experiment's time has passed (plus its
-# grace). Lockstep: its time moves only with Sync, and the last Sync is cycle
-# duration/T - 1, one period short of the duration, so it waits for more: it gets
-# SIGTERM (after a second to take the controller's last frames), as it does when
-# the controller ended early.
+# Ends the ECU after the controller has gone. It ends by itself once the
+# experiment's time has passed (plus its grace): in realtime with wall time, in
+# lockstep with the last Sync (cycle duration/T - 1). After a lockstep run, or
+# when the controller ended early, it also gets SIGTERM after a second (a no-op
+# if it has already gone).
 stop_ecu() { # clock
   if [ "$1" = lockstep ] || [ "$(cat "$OUT/ctl.rc")" != 0 ]; then
     sleep 1
