@@ -470,7 +470,7 @@ fn gen_struct(o: &mut String, m: &MessageDef, sigs: &[Sig], e2e: bool) {
         .collect();
     let _ = writeln!(
         o,
-        "    pub fn new({}) -> Result<Self, EncodeError> {{",
+        "    #[inline]\n    pub fn new({}) -> Result<Self, EncodeError> {{",
         params.join(", ")
     );
     let _ = writeln!(
@@ -492,8 +492,13 @@ fn gen_struct(o: &mut String, m: &MessageDef, sigs: &[Sig], e2e: bool) {
         "    /// From a received frame: checks that it is a data frame with this 11-bit id and length.\n    #[inline]\n    pub fn from_frame(f: &Frame) -> Result<Self, DecodeError> {\n        if !f.is_data() {\n            return Err(DecodeError::NotData { id: f.id });\n        }\n        if f.id != Self::ID || f.extended {\n            return Err(DecodeError::WrongId { expected: Self::ID, got: f.id, extended: f.extended });\n        }\n        Self::from_payload(f.data())\n    }\n\n",
     );
     o.push_str("    /// The payload bytes.\n    #[inline]\n    pub fn payload(&self) -> &[u8] {\n        &self.data[..Self::DLC]\n    }\n\n");
-    o.push_str(
-        "    /// The frame to send (classic CAN, 11-bit id).\n    #[inline]\n    pub fn to_frame(&self) -> Frame {\n        // build.rs checked that the id has 11 bits and the DLC is at most 8.\n        Frame::new(Self::ID, self.payload()).unwrap_or_else(|_| unreachable!(\"id and DLC checked by build.rs\"))\n    }\n\n",
+    // Id and DLC are literals here, so `Frame::classic` checks them when the
+    // crate compiles (build.rs checked them above too) and the frame is built
+    // in place: no `Result`, no copy of a run-time length.
+    let _ = writeln!(
+        o,
+        "    /// The frame to send (classic CAN, 11-bit id).\n    #[inline]\n    pub fn to_frame(&self) -> Frame {{\n        Frame::classic::<{}, {}>(&self.data)\n    }}\n",
+        m.id, m.size
     );
     if e2e {
         o.push_str(

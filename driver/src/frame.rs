@@ -66,8 +66,46 @@ pub enum FrameError {
 
 impl Frame {
     /// A classic data frame with a standard (11-bit) id.
+    #[inline]
     pub fn new(id: u32, data: &[u8]) -> Result<Self, FrameError> {
         Self::with_kind(id, false, FrameKind::Data, data)
+    }
+
+    /// A classic data frame with an 11-bit id `ID` whose payload is the first
+    /// `LEN` bytes of `payload`: the constructor the generated `to_frame` uses.
+    ///
+    /// `ID` and `LEN` are checked when the call is compiled (`ID` at most
+    /// [`SFF_MAX_ID`], `LEN` at most [`CAN_MAX_LEN`]), so there is nothing left
+    /// to fail at run time: no `Result`, no copy of a variable length, and once
+    /// inlined the frame is written straight into its destination. The result
+    /// equals `Frame::new(ID, &payload[..LEN])`; bytes past `LEN` stay zero.
+    #[inline(always)]
+    pub(crate) fn classic<const ID: u32, const LEN: usize>(payload: &[u8; CAN_MAX_LEN]) -> Self {
+        const {
+            assert!(ID <= SFF_MAX_ID, "classic frame id has more than 11 bits");
+            assert!(LEN <= CAN_MAX_LEN, "classic frame payload longer than 8 bytes");
+        }
+        // The payload as one 64-bit word with the bytes past `LEN` masked off:
+        // a single 8-byte store. Copying `LEN` bytes (7 for TorqueCmd) becomes
+        // overlapping narrow stores that the later whole-frame copies cannot
+        // forward from, which costs more than building the frame.
+        let keep = if LEN >= CAN_MAX_LEN {
+            u64::MAX
+        } else {
+            (1u64 << (8 * LEN)) - 1
+        };
+        let word = u64::from_le_bytes(*payload) & keep;
+        let mut data = [0u8; CANFD_MAX_LEN];
+        data[..CAN_MAX_LEN].copy_from_slice(&word.to_le_bytes());
+        Frame {
+            id: ID,
+            extended: false,
+            kind: FrameKind::Data,
+            fd_flags: 0,
+            len: LEN as u8,
+            len8_dlc: 0,
+            data,
+        }
     }
 
     /// A classic data frame with an extended (29-bit) id.
@@ -110,6 +148,7 @@ impl Frame {
         Ok(f)
     }
 
+    #[inline]
     fn with_kind(id: u32, extended: bool, kind: FrameKind, data: &[u8]) -> Result<Self, FrameError> {
         if kind != FrameKind::Error {
             check_id(id, extended)?;
@@ -143,6 +182,7 @@ impl Frame {
     }
 
     /// The payload (empty for remote frames).
+    #[inline]
     pub fn data(&self) -> &[u8] {
         if self.kind == FrameKind::Remote {
             &[]
@@ -260,4 +300,48 @@ impl Timestamp {
 pub struct TimedFrame {
     pub t: Timestamp,
     pub frame: Frame,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// `Frame::classic::<ID, LEN>` for each LEN 0..=8, next to `Frame::new`.
+    fn classic_and_new<const ID: u32>(p: &[u8; CAN_MAX_LEN]) -> [(Frame, Result<Frame, FrameError>); 9] {
+        [
+            (Frame::classic::<ID, 0>(p), Frame::new(ID, &p[..0])),
+            (Frame::classic::<ID, 1>(p), Frame::new(ID, &p[..1])),
+            (Frame::classic::<ID, 2>(p), Frame::new(ID, &p[..2])),
+            (Frame::classic::<ID, 3>(p), Frame::new(ID, &p[..3])),
+            (Frame::classic::<ID, 4>(p), Frame::new(ID, &p[..4])),
+            (Frame::classic::<ID, 5>(p), Frame::new(ID, &p[..5])),
+            (Frame::classic::<ID, 6>(p), Frame::new(ID, &p[..6])),
+            (Frame::classic::<ID, 7>(p), Frame::new(ID, &p[..7])),
+            (Frame::classic::<ID, 8>(p), Frame::new(ID, &p[..8])),
+        ]
+    }
+
+    proptest! {
+        /// The fast constructor of `to_frame` builds exactly the frame `Frame::new`
+        /// does (equal as values, so also in the bytes past the payload), whatever
+        /// the bytes past `LEN` in its input.
+        #[test]
+        fn classic_is_frame_new(p in any::<[u8; 8]>()) {
+            for (fast, checked) in classic_and_new::<0x7FF>(&p).into_iter().chain(classic_and_new::<0>(&p)) {
+                prop_assert_eq!(Ok(fast), checked);
+                prop_assert_eq!(fast.kind, FrameKind::Data);
+                prop_assert!(!fast.extended);
+            }
+        }
+
+        /// Generated `to_frame` gives the frame a user would build by hand.
+        #[test]
+        fn to_frame_is_frame_new_of_payload(tau1 in -20.0f64..20.0, tau2 in -20.0f64..20.0, k in any::<u64>()) {
+            use crate::messages::{TorqueCmd, TorqueCmdEnable};
+            let m = TorqueCmd::new(TorqueCmdEnable::On, tau1, tau2).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            let m = m.sealed(k);
+            prop_assert_eq!(Ok(m.to_frame()), Frame::new(TorqueCmd::ID, m.payload()));
+        }
+    }
 }
