@@ -66,6 +66,14 @@ fn typed(c: &mut Criterion) {
             black_box(m.map(|m| m.to_frame()))
         })
     });
+    g.bench_function("to_frame alone (sealed TorqueCmd)", |b| {
+        let m = TorqueCmd::new(TorqueCmdEnable::On, 1.234, -0.5).unwrap().sealed(3);
+        b.iter(|| black_box(black_box(&m).to_frame()))
+    });
+    g.bench_function("Frame::new alone (8 bytes)", |b| {
+        let p = [1u8, 2, 3, 4, 5, 6, 7, 8];
+        b.iter(|| black_box(Frame::new(black_box(0x44), black_box(&p[..]))))
+    });
     g.bench_function("decode + encode (JointState in, TorqueCmd out)", |b| {
         let js = JointState::new(0.3, -0.2).unwrap().sealed(5).to_frame();
         b.iter(|| {
