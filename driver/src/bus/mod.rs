@@ -35,7 +35,7 @@ pub enum BusError {
     InterfaceDown { iface: String },
     /// The kernel has no CAN support (EAFNOSUPPORT / EPROTONOSUPPORT).
     #[error(
-        "this kernel has no SocketCAN support ({detail}): load the can and can-raw modules, or use a memory bus (mem:NAME)"
+        "this kernel has no SocketCAN support ({detail}): load the can, can-raw (and for a virtual bus vcan) modules; without kernel CAN, `srx-controller demo` runs on the in-process bus and tests/vm runs vcan0 inside a VM"
     )]
     NoKernelSupport { detail: String },
     /// The controller went bus-off: it stopped taking part in bus traffic.

@@ -363,7 +363,7 @@ mod tests {
             assert!(matches!(e, BusError::NoKernelSupport { .. }), "{e}");
             let msg = e.to_string();
             assert!(msg.contains("no SocketCAN support"), "{msg}");
-            assert!(msg.contains("mem:NAME"), "{msg}");
+            assert!(msg.contains("can-raw") && msg.contains("srx-controller demo"), "{msg}");
         }
         // With or without kernel CAN, a name nobody has is never "found".
         let e = SocketCanBus::open("nosuchcan7").unwrap_err();
