@@ -250,6 +250,34 @@ pub fn push_u64(b: &mut Vec<u8>, mut v: u64) {
     b.extend_from_slice(&tmp[i..]);
 }
 
+/// Appends `v / 10^d` (d <= 9) as the shortest exact decimal.
+#[inline]
+pub fn push_fixed(b: &mut Vec<u8>, v: i64, d: u8) {
+    if v < 0 {
+        b.push(b'-');
+    }
+    let a = v.unsigned_abs();
+    let p = POW10U[d as usize];
+    push_u64(b, a / p);
+    let mut frac = a % p;
+    if frac != 0 {
+        let mut digits = d as usize;
+        while frac % 10 == 0 {
+            frac /= 10;
+            digits -= 1;
+        }
+        b.push(b'.');
+        let mut tmp = [b'0'; 10];
+        let mut i = digits;
+        while i > 0 {
+            i -= 1;
+            tmp[i] = b'0' + (frac % 10) as u8;
+            frac /= 10;
+        }
+        b.extend_from_slice(&tmp[..digits]);
+    }
+}
+
 /// A JSON number: the exact short decimal when the signal's scaling has
 /// `decimals` digits, else the shortest round-trip form; `null` for NaN and
 /// infinities.
@@ -263,30 +291,7 @@ pub fn push_number(b: &mut Vec<u8>, v: f64, decimals: Option<u8>) {
         let d = (d as usize).min(9);
         let scaled = (v * POW10[d]).round();
         if scaled.abs() < 9.0e15 {
-            let r = scaled as i64;
-            if r < 0 {
-                b.push(b'-');
-            }
-            let a = r.unsigned_abs();
-            let p = POW10U[d];
-            push_u64(b, a / p);
-            let mut frac = a % p;
-            if frac != 0 {
-                let mut digits = d;
-                while frac % 10 == 0 {
-                    frac /= 10;
-                    digits -= 1;
-                }
-                b.push(b'.');
-                let mut tmp = [b'0'; 10];
-                let mut i = digits;
-                while i > 0 {
-                    i -= 1;
-                    tmp[i] = b'0' + (frac % 10) as u8;
-                    frac /= 10;
-                }
-                b.extend_from_slice(&tmp[..digits]);
-            }
+            push_fixed(b, scaled as i64, d as u8);
             return;
         }
     }

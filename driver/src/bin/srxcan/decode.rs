@@ -2,7 +2,7 @@
 //! streaming in constant memory.
 
 use crate::{Format, finish_log, load_db, log_err, open_log, out_err, progress::Progress};
-use srx_driver::convert::{push_json_str, push_number, push_u64};
+use srx_driver::convert::{push_fixed, push_json_str, push_number, push_u64};
 use srx_driver::dbc::{Database, FrameDecodeError, Lookup};
 use srx_driver::frame::{Frame, FrameKind, Timestamp};
 use srx_driver::replay::Stop;
@@ -142,46 +142,6 @@ impl Fixed {
             o: o as i64,
             d,
         })
-    }
-}
-
-/// Appends `v / 10^d` as the shortest exact decimal.
-#[inline]
-fn push_fixed(b: &mut Vec<u8>, v: i64, d: u8) {
-    const P: [u64; 10] = [
-        1,
-        10,
-        100,
-        1000,
-        10_000,
-        100_000,
-        1_000_000,
-        10_000_000,
-        100_000_000,
-        1_000_000_000,
-    ];
-    if v < 0 {
-        b.push(b'-');
-    }
-    let a = v.unsigned_abs();
-    let p = P[d as usize];
-    push_u64(b, a / p);
-    let mut frac = a % p;
-    if frac != 0 {
-        let mut digits = d as usize;
-        while frac % 10 == 0 {
-            frac /= 10;
-            digits -= 1;
-        }
-        b.push(b'.');
-        let mut tmp = [b'0'; 10];
-        let mut i = digits;
-        while i > 0 {
-            i -= 1;
-            tmp[i] = b'0' + (frac % 10) as u8;
-            frac /= 10;
-        }
-        b.extend_from_slice(&tmp[..digits]);
     }
 }
 
