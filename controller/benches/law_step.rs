@@ -5,8 +5,8 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector2;
+use srx_arm::model::{ArmParams, Camera};
 use srx_controller::law::{Controller, LawConfig, LawInput};
-use srx_driver::model::{ArmParams, Camera};
 use std::hint::black_box;
 
 const EXP1: &str = r#"

@@ -18,8 +18,8 @@ use crate::cycle::{ClockMode, LoopConfig};
 use crate::law::{Controller, LawConfig};
 use crate::safety::SafetyLimits;
 use serde::{Deserialize, Serialize};
-use srx_driver::experiment::{self, ConfigError, ExperimentSection, OtherSection};
-use srx_driver::model::{ArmParams, Camera};
+use srx_arm::experiment::{self, ConfigError, ExperimentSection, OtherSection};
+use srx_arm::model::{ArmParams, Camera};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 

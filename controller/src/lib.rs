@@ -1,4 +1,13 @@
-//! # srx-controller: the human-guided manipulation controller
+//! # srx-controller: the controller core that runs on the arm's PC
+//!
+//! The paper's law, the period loop that runs it against an ECU on a bus, the
+//! safety state machine, the mapping to and from the wire, and the recorder.
+//! It depends on the protocol ([`srx_driver`]) and the arm's math
+//! ([`srx_arm`]) only: no simulator, no plotting. The demo, the offline
+//! replay and the figures are in `srx-app`, above this crate.
+//!
+//! Start at [`runner`] (one run on its own thread) and [`cycle`] (one
+//! period: Sync, collect, law, TorqueCmd), then [`law`] for the math.
 //!
 //! - [`law`]: the paper's region-based adaptive tracking law as a pure library
 //!   (region functions (4), potentials (5)-(9), region errors (8), (10),
@@ -17,23 +26,15 @@
 //! - [`config`]: the controller's view of the experiment file.
 //! - [`record`]: the recorder: the loop hands `Copy` records to a bounded
 //!   queue; a writer thread writes `run.mcap` and `bus.log`.
-//! - [`trace`]: the time series of a run, collected on the recorder's thread.
-//! - [`plot`]: the paper's Fig. 3 and Fig. 4 from a trace, as PNG and SVG.
-//! - [`replay`]: a recorded run (candump or MCAP) replayed through the real loop
-//!   and law over a [`replay::ReplayBus`], its torques compared with the logged ones.
 
 pub mod config;
 pub mod cycle;
-pub mod demo;
 pub mod law;
 pub mod paper_law;
-pub mod plot;
 pub mod record;
-pub mod replay;
 pub mod rt;
 pub mod runner;
 pub mod safety;
 pub mod sink;
 pub mod stats;
-pub mod trace;
 pub mod wire;

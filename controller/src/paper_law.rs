@@ -65,7 +65,7 @@ mod tests {
     use super::*;
     use crate::law::LawConfig;
     use crate::safety::State;
-    use srx_driver::model::{ArmParams, Camera};
+    use srx_arm::model::{ArmParams, Camera};
 
     fn law() -> PaperLaw {
         let cfg: LawConfig = toml::from_str(

@@ -19,7 +19,8 @@
 //!   second, and every [`StatsRecord`] the loop sends);
 //! - `bus.log` ([`CANDUMP_FILE`]): every frame in `candump -L` format
 //!   ([`CandumpWriter`]);
-//! - optionally a [`RunTrace`] for the plots.
+//! - and hands every state record to an optional [`StateObserver`] (the
+//!   application's figures collect their time series this way).
 //!
 //! Both files are flushed at least every [`RecorderConfig::flush_interval`]
 //! (one second): the MCAP writer closes its chunk then, so a crash loses at
@@ -46,8 +47,6 @@ pub use srx_driver::log::mcap::FrameDir;
 
 mod decode;
 pub use decode::DbcDecoder;
-
-use crate::trace::{RunTrace, TraceSetup};
 
 /// Name of the MCAP file in the run directory.
 pub const MCAP_FILE: &str = "run.mcap";
@@ -164,6 +163,16 @@ enum Msg {
     Finish,
 }
 
+/// Sees every [`StateRecord`] on the recorder's writer thread, in order, off
+/// the hot path: how the application layer collects the time series of its
+/// figures without the recorder knowing about them. `Any` lets the owner take
+/// its own type back from [`RecordSummary::observer`] (`Box<dyn Any>` upcast,
+/// then `downcast`).
+pub trait StateObserver: std::any::Any + Send + std::fmt::Debug {
+    /// Called once per state record, in the order the loop sent them.
+    fn observe(&mut self, state: &StateRecord);
+}
+
 /// Decodes raw frames into JSON on the writer thread, for the
 /// `/can/decoded/<Message>` channels ([`DbcDecoder`] decodes with the DBC).
 pub trait FrameDecoder: Send {
@@ -192,8 +201,9 @@ pub struct RecorderConfig {
     pub flush_interval: Duration,
     /// How long the writer sleeps when the queue is empty.
     pub poll_interval: Duration,
-    /// Collect a [`RunTrace`] with this setup (and decimation).
-    pub trace: Option<(TraceSetup, u32)>,
+    /// Sees every state record on the writer thread (never in the loop);
+    /// handed back in [`RecordSummary::observer`].
+    pub observer: Option<Box<dyn StateObserver>>,
     /// Decoder for `/can/decoded/*`; `None`: raw frames only.
     pub decoder: Option<Box<dyn FrameDecoder>>,
     /// Block the loop on a full queue instead of dropping (lockstep runs only).
@@ -219,7 +229,7 @@ impl RecorderConfig {
             iface: "can0".to_owned(),
             flush_interval: Duration::from_secs(1),
             poll_interval: Duration::from_millis(2),
-            trace: None,
+            observer: None,
             decoder,
             lossless: false,
         }
@@ -254,7 +264,7 @@ pub enum RecordError {
 }
 
 /// What a finished recorder wrote.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Debug, Default)]
 pub struct RecordSummary {
     /// Frames taken off the queue.
     pub frames: u64,
@@ -275,8 +285,8 @@ pub struct RecordSummary {
     pub candump_lines: u64,
     /// The files written.
     pub files: Vec<PathBuf>,
-    /// The trace, if one was asked for.
-    pub trace: Option<RunTrace>,
+    /// The observer of [`RecorderConfig::observer`], after it saw every state.
+    pub observer: Option<Box<dyn StateObserver>>,
 }
 
 /// The loop's end of the queue. Cheap to clone; every method is wait-free
@@ -386,7 +396,7 @@ impl Recorder {
             iface: config.iface,
             flush_interval: config.flush_interval,
             poll_interval: config.poll_interval,
-            trace: config.trace.map(|(s, d)| RunTrace::with_decimation(s, d)),
+            observer: config.observer,
             decoder: config.decoder,
             decoded_channels: Vec::new(),
             summary: RecordSummary::default(),
@@ -473,7 +483,7 @@ struct Writer {
     iface: String,
     flush_interval: Duration,
     poll_interval: Duration,
-    trace: Option<RunTrace>,
+    observer: Option<Box<dyn StateObserver>>,
     decoder: Option<Box<dyn FrameDecoder>>,
     decoded_channels: Vec<(usize, ChannelId)>,
     summary: RecordSummary,
@@ -540,8 +550,8 @@ impl Writer {
             }
             Record::State(s) => {
                 self.summary.states += 1;
-                if let Some(tr) = self.trace.as_mut() {
-                    tr.push(&s);
+                if let Some(o) = self.observer.as_mut() {
+                    o.observe(&s);
                 }
                 if let Some(m) = self.mcap.as_mut() {
                     let r = m.w.write_serialize(m.state, s.t, &StateJson::from(&s));
@@ -669,7 +679,7 @@ impl Writer {
         // Drop the receiver first so late senders see a closed queue.
         drop(self.rx);
         self.summary.dropped = self.dropped.load(Ordering::Relaxed);
-        self.summary.trace = self.trace.take();
+        self.summary.observer = self.observer.take();
         match self.first_error.take() {
             None => Ok(self.summary),
             Some(first) => Err(RecordError::Incomplete {

@@ -4,8 +4,8 @@
 //! human region and with no spot.
 
 use nalgebra::Vector2;
+use srx_arm::model::{ArmParams, Camera};
 use srx_controller::law::{Controller, LawConfig, LawInput};
-use srx_driver::model::{ArmParams, Camera};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 

@@ -15,8 +15,8 @@
 //! holds for any positive L_d).
 
 use nalgebra::{SVector, Vector2, Vector3};
+use srx_arm::model::{ArmParams, Camera, forward_dynamics};
 use srx_controller::law::{Controller, LawConfig, LawInput, LawOutput, TaskSpace};
-use srx_driver::model::{ArmParams, Camera, forward_dynamics};
 
 type V2 = Vector2<f64>;
 type V3 = Vector3<f64>;

@@ -7,10 +7,10 @@
 use nalgebra::{Matrix2, Vector2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use srx_arm::model::{ArmParams, Camera};
 use srx_controller::law::reference::PinvDamping;
 use srx_controller::law::region::{RegionFn, RegionGeometry};
 use srx_controller::law::{Bounds, Controller, Desired, LawConfig, LawInput, Trajectory};
-use srx_driver::model::{ArmParams, Camera};
 
 type V2 = Vector2<f64>;
 type M2 = Matrix2<f64>;

@@ -6,10 +6,10 @@
 use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use srx_arm::model::{ArmParams, Camera};
 use srx_controller::law::config::LawParams;
 use srx_controller::law::region::RegionGeometry;
 use srx_controller::law::{ActiveRegion, Controller, Desired, LawConfig, LawConfigError, LawInput, LawWarning};
-use srx_driver::model::{ArmParams, Camera};
 
 type V2 = Vector2<f64>;
 

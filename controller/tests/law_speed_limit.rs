@@ -15,9 +15,9 @@ use nalgebra::{SVector, Vector2, Vector3};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use srx_arm::model::{ArmParams, Camera, forward_dynamics};
 use srx_controller::law::reference::SpeedLimit;
 use srx_controller::law::{Controller, LawConfig, LawConfigError, LawInput, LawOutput, TaskSpace};
-use srx_driver::model::{ArmParams, Camera, forward_dynamics};
 
 type V2 = Vector2<f64>;
 type V3 = Vector3<f64>;

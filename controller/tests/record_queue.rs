@@ -7,12 +7,20 @@ use std::time::Duration;
 
 use srx_controller::record::{
     CANDUMP_FILE, FrameDir, MCAP_FILE, Record, RecordError, Recorder, RecorderConfig, Region, STATE_TOPIC, STATS_TOPIC,
-    SafetyState, StateRecord, StatsRecord,
+    SafetyState, StateObserver, StateRecord, StatsRecord,
 };
-use srx_controller::trace::TraceSetup;
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::mcap::{CAN_RAW_TOPIC, McapFrameReader, McapReader, ReadEnd};
-use srx_driver::model::{ArmParams, Camera};
+
+/// A [`StateObserver`] that keeps the region of every state it sees.
+#[derive(Debug, Default)]
+struct Regions(Vec<Region>);
+
+impl StateObserver for Regions {
+    fn observe(&mut self, state: &StateRecord) {
+        self.0.push(state.region);
+    }
+}
 
 fn run_dir(name: &str) -> PathBuf {
     let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
@@ -58,10 +66,7 @@ fn records_in_are_messages_out() {
     let dir = run_dir("rec-in-out");
     let mut cfg = RecorderConfig::new(&dir);
     cfg.iface = "vcan0".into();
-    cfg.trace = Some((
-        TraceSetup::visual_tracking(ArmParams::default().kinematics(), Camera::default()),
-        1,
-    ));
+    cfg.observer = Some(Box::new(Regions::default()));
     let rec = Recorder::start(cfg).expect("start");
     let h = rec.handle();
     let mut sent = Vec::new();
@@ -81,16 +86,17 @@ fn records_in_are_messages_out() {
             }));
         }
     }
-    let summary = rec.finish().expect("finish");
+    let mut summary = rec.finish().expect("finish");
     assert_eq!(summary.frames, 2000);
     assert_eq!(summary.states, 1000);
     assert_eq!(summary.stats, 10);
     assert_eq!(summary.dropped, 0);
     assert_eq!(summary.candump_lines, 2000);
     assert_eq!(summary.files.len(), 2);
-    let trace = summary.trace.expect("trace");
-    assert_eq!(trace.len(), 1000);
-    assert_eq!(trace.region_entry(), Some(500));
+    let observer: Box<dyn std::any::Any> = summary.observer.take().expect("the observer comes back");
+    let seen = observer.downcast::<Regions>().expect("a Regions");
+    assert_eq!(seen.0.len(), 1000, "the observer sees every state record");
+    assert_eq!(seen.0.iter().position(|&r| r != seen.0[0]), Some(500), "in order");
 
     let (counts, end) = topic_counts(&dir.join(MCAP_FILE));
     assert_eq!(end, Some(ReadEnd::Complete));

@@ -1,7 +1,8 @@
 //! # srx-driver: the SRX-4CH arm over CAN
 //!
-//! Everything that speaks the arm's protocol, and the robot description that
-//! the controller and the simulated ECU share. Start here:
+//! Everything that speaks the arm's protocol: the frames and signals of
+//! `dbc/srx4ch.dbc`, the buses they travel on and the logs they are kept in.
+//! No robot in it (the arm's math is `srx-arm`). Start here:
 //!
 //! - [`frame`]: [`Frame`](frame::Frame) and [`TimedFrame`](frame::TimedFrame),
 //!   plain `Copy` values, no allocation.
@@ -14,8 +15,6 @@
 //! - [`bus`]: the [`Bus`](bus::Bus) trait and its transports (SocketCAN,
 //!   memory, fault injection) and the [`Clock`](bus::Clock) they stamp with.
 //! - [`log`]: candump (`candump -L`) and MCAP logs, read and written as streams.
-//! - [`model`]: kinematics, Jacobians and the two-link dynamics regressor.
-//! - [`experiment`]: loading the shared experiment file, errors naming file and key.
 //! - [`busload`]: worst-case bus load as can-utils' canbusload computes it.
 //! - [`replay`]: either log format (candump, MCAP) as one stream of frames.
 //! - [`play`]: playing a log onto buses on absolute deadlines (canplayer).
@@ -30,11 +29,9 @@ pub mod codec;
 pub mod convert;
 pub mod dbc;
 pub mod e2e;
-pub mod experiment;
 pub mod frame;
 pub mod log;
 pub mod messages;
-pub mod model;
 pub mod play;
 pub mod replay;
 pub mod stats;

@@ -5,8 +5,8 @@
 //! `cargo bench -p srx-sim-ecu --bench plant`
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use srx_driver::experiment::ExperimentSection;
-use srx_driver::model::Vec2;
+use srx_arm::experiment::ExperimentSection;
+use srx_arm::model::Vec2;
 use srx_sim_ecu::config::{PersonTask, SimConfig};
 use srx_sim_ecu::plant::Plant;
 use srx_sim_ecu::world::World;

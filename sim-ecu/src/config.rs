@@ -1,6 +1,6 @@
 //! The simulated ECU's view of the experiment file.
 //!
-//! The file is shared with the controller (see [`srx_driver::experiment`]):
+//! The file is shared with the controller (see [`srx_arm::experiment`]):
 //! `[experiment]` is common, `[controller]` belongs to the controller and is
 //! accepted here without being read ([`OtherSection`]), and the four sections
 //! below are the simulator's own:
@@ -18,8 +18,8 @@
 //! every error names the file and the dotted key.
 
 use serde::{Deserialize, Serialize};
-use srx_driver::experiment::{self, ConfigError, ExperimentSection, OtherSection};
-use srx_driver::model::{ArmParams, Camera, Vec2};
+use srx_arm::experiment::{self, ConfigError, ExperimentSection, OtherSection};
+use srx_arm::model::{ArmParams, Camera, Vec2};
 use std::path::Path;
 
 /// The whole experiment file as the simulator reads it.

@@ -47,6 +47,7 @@ use crate::config::SimConfig;
 use crate::person::PersonPhase;
 use crate::plant::v2;
 use crate::world::World;
+use srx_arm::model::Vec2;
 use srx_driver::codec::SignalSpec;
 use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
 use srx_driver::messages::{
@@ -54,7 +55,6 @@ use srx_driver::messages::{
     ForceSensor, ForceSensorStatus, JointState, JointVelocity, Message, PsdCamera, PsdCameraSpotValid, TorqueCmd,
     TorqueCmdEnable,
 };
-use srx_driver::model::Vec2;
 
 /// Period of the cyclic EcuStatus frame \[s\].
 pub const STATUS_PERIOD_S: f64 = 0.1;

@@ -38,7 +38,7 @@
 use crate::config::{CameraConfig, PersonConfig, PersonTask};
 use crate::plant::{flush_tiny, v2};
 use crate::sensors::View;
-use srx_driver::model::Vec2;
+use srx_arm::model::Vec2;
 
 /// Below this speed the person sees the arm as at rest \[m/s\].
 const REST_SPEED: f64 = 0.01;

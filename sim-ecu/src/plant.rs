@@ -4,8 +4,8 @@
 //!
 //! M(q) qdd + C(q, qd) qd + d(qd) = sat(tau) + J_r(q)^T f_e + tau_stop(q, qd)
 //!
-//! - M and C come from [`srx_driver::model`] with the plant's own
-//!   [`ArmParams`](srx_driver::model::ArmParams) (`[plant.arm]`);
+//! - M and C come from [`srx_arm::model`] with the plant's own
+//!   [`ArmParams`](srx_arm::model::ArmParams) (`[plant.arm]`);
 //! - d is the torque the controller does not model: viscous friction b qd,
 //!   Coulomb friction smoothed as c tanh(qd / v_s), and a constant bias torque;
 //! - sat clips each commanded torque to the amplifier limit;
@@ -20,7 +20,7 @@
 //! arithmetic in a fixed order: the same inputs give the same trajectory.
 
 use crate::config::PlantConfig;
-use srx_driver::model::{self, Kinematics, Mat2, Theta, Vec2};
+use srx_arm::model::{self, Kinematics, Mat2, Theta, Vec2};
 
 /// The arm's state and its true parameters.
 #[derive(Clone, Debug)]

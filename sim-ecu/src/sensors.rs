@@ -17,7 +17,7 @@ use crate::config::{CameraConfig, SensorConfig};
 use crate::plant::{flush_tiny, v2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use srx_driver::model::{Camera, Vec2};
+use srx_arm::model::{Camera, Vec2};
 
 /// Standard-normal samples from a seeded ChaCha8 stream (Box-Muller).
 #[derive(Clone, Debug)]

@@ -10,7 +10,7 @@ use crate::config::SimConfig;
 use crate::person::{Person, PersonPhase};
 use crate::plant::{Plant, v2};
 use crate::sensors::{Encoders, ForceReading, ForceSensor, Gaussian, PsdCamera, PsdReading};
-use srx_driver::model::Vec2;
+use srx_arm::model::Vec2;
 
 /// The person's step \[s\] (rounded to a whole number of internal steps).
 pub const PERSON_STEP_S: f64 = 1e-3;

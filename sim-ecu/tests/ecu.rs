@@ -1,12 +1,12 @@
 //! The ECU state machine through its pure interface: frames in, frames out.
 
-use srx_driver::experiment::ExperimentSection;
+use srx_arm::experiment::ExperimentSection;
+use srx_arm::model::Vec2;
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::messages::{
     ControllerCmd, ControllerCmdCommand, EcuStatus, EcuStatusFaultCode, EcuStatusState, EcuStatusTorqueActive,
     ForceSensor, JointState, JointVelocity, PsdCamera, PsdCameraSpotValid, Sync, TorqueCmd, TorqueCmdEnable,
 };
-use srx_driver::model::Vec2;
 use srx_sim_ecu::{ClockMode, SimConfig, SimEcu};
 
 const T_NS: u64 = 2_000_000;

@@ -1,6 +1,6 @@
 //! The shipped experiment files load and set up the paper's two experiments.
 
-use srx_driver::model::Vec2;
+use srx_arm::model::Vec2;
 use srx_sim_ecu::config::{PersonTask, SimConfig};
 use srx_sim_ecu::world::World;
 use std::path::{Path, PathBuf};

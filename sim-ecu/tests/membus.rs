@@ -1,15 +1,15 @@
 //! The ECU process loop ([`srx_sim_ecu::run`]) on an in-process memory bus,
 //! with the test as the controller. Lockstep, so every run is the same.
 
+use srx_arm::experiment::ExperimentSection;
+use srx_arm::model::Vec2;
 use srx_driver::bus::mem::{MemBus, MemEndpoint};
 use srx_driver::bus::{Bus, ManualClock};
-use srx_driver::experiment::ExperimentSection;
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::messages::{
     ControllerCmd, ControllerCmdCommand, EcuStatus, EcuStatusFaultCode, EcuStatusState, EcuStatusTorqueActive, Message,
     PsdCameraSpotValid, Sync, TorqueCmd, TorqueCmdEnable, decode,
 };
-use srx_driver::model::Vec2;
 use srx_sim_ecu::config::PersonTask;
 use srx_sim_ecu::{ClockMode, RunOptions, SimConfig, SimEcu, Truth};
 use std::sync::Arc;

@@ -1,7 +1,7 @@
 //! The plant, the sensors and the person without the bus.
 
-use srx_driver::experiment::ExperimentSection;
-use srx_driver::model::Vec2;
+use srx_arm::experiment::ExperimentSection;
+use srx_arm::model::Vec2;
 use srx_sim_ecu::config::{PersonTask, SimConfig};
 use srx_sim_ecu::person::PersonPhase;
 use srx_sim_ecu::plant::Plant;

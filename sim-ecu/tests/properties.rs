@@ -1,8 +1,8 @@
 //! Property tests for the plant's and the sensors' math.
 
 use proptest::prelude::*;
-use srx_driver::experiment::ExperimentSection;
-use srx_driver::model::Vec2;
+use srx_arm::experiment::ExperimentSection;
+use srx_arm::model::Vec2;
 use srx_sim_ecu::SimConfig;
 use srx_sim_ecu::plant::{Plant, smooth_sign};
 use srx_sim_ecu::sensors::quantise;

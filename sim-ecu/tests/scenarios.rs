@@ -2,12 +2,12 @@
 //! simple stand-in controller (not the paper's law: that is the
 //! controller's; this one only has to do the robot's part of each story).
 
+use srx_arm::model::{Kinematics, Vec2};
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::messages::{
     ControllerCmd, ControllerCmdCommand, EcuStatusState, Message, PsdCameraSpotValid, Sync, TorqueCmd, TorqueCmdEnable,
     decode,
 };
-use srx_driver::model::{Kinematics, Vec2};
 use srx_sim_ecu::person::PersonPhase;
 use srx_sim_ecu::{ClockMode, SimConfig, SimEcu, Truth};
 use std::path::Path;

@@ -2,7 +2,7 @@
 //! safety, on the in-process memory bus with the real simulated ECU.
 //!
 //! - The shipped experiment files, run whole by the embedded demo
-//!   ([`srx_controller::demo::run_experiment`], lockstep, deterministic), meet
+//!   ([`srx_app::demo::run_experiment`], lockstep, deterministic), meet
 //!   their acceptance numbers (summary.json and `/controller/state` in run.mcap).
 //! - The Lyapunov check (16) of the demo holds where the theorem's
 //!   assumptions hold on the running system.
@@ -13,9 +13,9 @@
 //!   real ECU and the paper's law.)
 
 use serde_json::Value;
+use srx_app::demo::{self, BuiltinExperiment, Progress, Summary};
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{self, ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
-use srx_controller::demo::{self, BuiltinExperiment, Progress, Summary};
 use srx_controller::paper_law::PaperLaw;
 use srx_controller::safety::Fault;
 use srx_controller::wire::{self, SensorId};

@@ -19,7 +19,7 @@
 //! slower), else from this test binary's own profile dir (`target/debug`).
 //!
 //! Run with `bash tests/vm/run-tests.sh` (or, after `tests/vm/setup.sh` and
-//! `cargo build --release -p srx-controller -p srx-sim-ecu`:
+//! `cargo build --release -p srx-app -p srx-sim-ecu`:
 //! `SRX_BIN_DIR=target/release cargo test -p srx-tests --test vcan_e2e -- --ignored --nocapture`).
 
 use std::path::{Path, PathBuf};
@@ -63,7 +63,7 @@ fn bin_dir() -> PathBuf {
     for b in ["srx-controller", "srx-sim-ecu"] {
         assert!(
             dir.join(b).is_file(),
-            "{} is missing: build it (cargo build --release -p srx-controller -p srx-sim-ecu, then \
+            "{} is missing: build it (cargo build --release -p srx-app -p srx-sim-ecu, then \
              SRX_BIN_DIR=target/release), or run bash tests/vm/run-tests.sh",
             dir.join(b).display()
         );

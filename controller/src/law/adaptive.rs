@@ -9,7 +9,7 @@
 //! is -alpha |Delta eps|^2 / rho(Delta eps) <= 0 and nothing here changes.
 
 use super::{Mat2, Vec2, Vec3};
-use srx_driver::model::{Regressor, inertia};
+use srx_arm::model::{Regressor, inertia};
 
 /// The sliding vector s = qdot - qdot_r (defined under (11)).
 #[inline]

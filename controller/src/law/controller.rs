@@ -26,7 +26,7 @@ use super::reference::{feedback, qddot_r, qdot_r};
 use super::region::RegionGeometry;
 use super::trajectory::Desired;
 use super::{Mat2, Vec2, Vec3};
-use srx_driver::model::{ArmParams, Camera, Kinematics, regressor};
+use srx_arm::model::{ArmParams, Camera, Kinematics, regressor};
 
 /// Which region the end effector is in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -29,7 +29,7 @@
 //!
 //! ```
 //! use srx_controller::law::{Controller, LawConfig, LawInput};
-//! use srx_driver::model::{ArmParams, Camera};
+//! use srx_arm::model::{ArmParams, Camera};
 //! let cfg: LawConfig = toml::from_str(r#"
 //!     scenario = "robot-human"
 //!     task_space = "cartesian"
@@ -62,9 +62,6 @@ pub use controller::{ActiveRegion, Controller, LawInput, LawOutput};
 pub use region::{Bounds, RegionFn};
 pub use trajectory::{Desired, Trajectory};
 
-/// 2-vector of f64 (task or joint space).
-pub type Vec2 = nalgebra::Vector2<f64>;
-/// 2x2 matrix of f64.
-pub type Mat2 = nalgebra::Matrix2<f64>;
+pub use srx_arm::{Mat2, Vec2};
 /// 3-vector of f64: the dynamic parameters theta_d and their estimate.
 pub type Vec3 = nalgebra::Vector3<f64>;

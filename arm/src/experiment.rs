@@ -77,16 +77,30 @@ pub enum ConfigError {
     /// The file cannot be read.
     #[error("{file}: cannot read the experiment file: {source}")]
     Read {
+        /// The file.
         file: String,
+        /// What the OS said.
         #[source]
         source: std::io::Error,
     },
     /// The TOML does not parse or does not match the expected sections and keys.
     #[error("{file}: {message}")]
-    Parse { file: String, message: String },
+    Parse {
+        /// The file.
+        file: String,
+        /// The TOML parser's message (it names the line and the key).
+        message: String,
+    },
     /// A value parses but is not allowed.
     #[error("{file}: key `{key}` {why}")]
-    Invalid { file: String, key: String, why: String },
+    Invalid {
+        /// The file.
+        file: String,
+        /// The dotted key (`controller.law.k_s`).
+        key: String,
+        /// Why the value is refused.
+        why: String,
+    },
 }
 
 impl ConfigError {

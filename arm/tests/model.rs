@@ -1,13 +1,11 @@
-//! The robot model of `srx_driver::model` against its defining identities:
+//! The robot model of `srx_arm::model` against its defining identities:
 //! the regressor reproduces M qrdd + C qrd, C is the Christoffel matrix of M
 //! (so Mdot - 2C is skew-symmetric), the Jacobians are the derivatives of the
 //! maps they belong to, and inverse kinematics inverts forward kinematics.
 
 use nalgebra::{Matrix2, Vector2, Vector3};
 use proptest::prelude::*;
-use srx_driver::model::{
-    ArmParams, Camera, coriolis, forward_dynamics, inertia, inertia_dot, kinetic_energy, regressor,
-};
+use srx_arm::model::{ArmParams, Camera, coriolis, forward_dynamics, inertia, inertia_dot, kinetic_energy, regressor};
 
 type V2 = Vector2<f64>;
 type M2 = Matrix2<f64>;

@@ -11,7 +11,7 @@
 //! `srx-controller replay LOG --experiment FILE [--tolerance NM] [--out DIR]
 //! [--lenient]`: replays a recorded run (candump log or MCAP) through the same
 //! loop and law in lockstep and compares the torques with the logged ones
-//! (see `srx_controller::replay`); exits 0 when they agree within the
+//! (see `srx_app::replay`); exits 0 when they agree within the
 //! tolerance, 4 when not, 1 on bad input (log, experiment file).
 //!
 //! Logs go to stderr, filtered by RUST_LOG (default `info`).
@@ -83,7 +83,7 @@ struct ReplayArgs {
     experiment: PathBuf,
     /// Largest allowed |tau_replayed - tau_logged| per joint and cycle [N m]
     /// (default: one raw step of TorqueCmd.Tau).
-    #[arg(long, default_value_t = srx_controller::replay::DEFAULT_TOLERANCE_NM)]
+    #[arg(long, default_value_t = srx_app::replay::DEFAULT_TOLERANCE_NM)]
     tolerance: f64,
     /// Write summary.json, the figures, replay.json and the replayed run.mcap and bus.log here.
     #[arg(long)]
@@ -246,7 +246,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
 
 /// `srx-controller demo`: both experiments, a progress bar on a terminal, a table at the end.
 fn demo(out: &Path, seed: u64, only: Option<&str>) -> Result<ExitCode, String> {
-    use srx_controller::demo::{self, Progress};
+    use srx_app::demo::{self, Progress};
     use std::io::IsTerminal;
     let chosen: Vec<_> = demo::EXPERIMENTS
         .iter()
@@ -298,7 +298,7 @@ fn demo(out: &Path, seed: u64, only: Option<&str>) -> Result<ExitCode, String> {
 
 /// `srx-controller replay`: the comparison on stdout, exit 4 when it fails.
 fn replay(a: ReplayArgs) -> Result<ExitCode, String> {
-    use srx_controller::replay::{self, ReplayOptions};
+    use srx_app::replay::{self, ReplayOptions};
     let opts = ReplayOptions {
         log: a.log,
         experiment: a.experiment,

@@ -4,8 +4,8 @@
 //! up to its fault, and a changed gain is caught by `srx-controller replay`
 //! with a non-zero exit.
 
-use srx_controller::demo::{self, BuiltinExperiment, Progress, Summary};
-use srx_controller::replay::{self, ReplayOptions, ReplayReport};
+use srx_app::demo::{self, BuiltinExperiment, Progress, Summary};
+use srx_app::replay::{self, ReplayOptions, ReplayReport};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
@@ -218,10 +218,10 @@ impl std::io::Read for Slow {
 
 #[test]
 fn a_slow_log_source_does_not_change_what_the_loop_sees() {
+    use srx_app::replay::{LogSource, ReplayBus};
     use srx_controller::config::ControllerConfig;
     use srx_controller::cycle::{self, ClockMode, NullSink};
     use srx_controller::paper_law::PaperLaw;
-    use srx_controller::replay::{LogSource, ReplayBus};
     use std::sync::atomic::AtomicBool;
 
     let tmp = Tmp::new("slow");

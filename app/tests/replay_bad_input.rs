@@ -3,8 +3,8 @@
 //! frames is refused clearly, and no input makes the replay panic.
 
 use proptest::prelude::*;
-use srx_controller::demo::{self, BuiltinExperiment, Progress};
-use srx_controller::replay::{self, ReplayError, ReplayOptions, ReplayReport};
+use srx_app::demo::{self, BuiltinExperiment, Progress};
+use srx_app::replay::{self, ReplayError, ReplayOptions, ReplayReport};
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::CandumpReader;
 use srx_driver::log::mcap::{McapWriter, McapWriterOptions};

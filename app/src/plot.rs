@@ -19,7 +19,7 @@ use std::sync::Once;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
-use srx_driver::model::Vec2;
+use srx_arm::model::Vec2;
 
 use crate::trace::RunTrace;
 

@@ -59,15 +59,15 @@
 //! law's answers differ, not the trajectory the change would give. The read
 //! ahead allocates for MCAP messages (the reader's), never for candump lines.
 
-use crate::config::ControllerConfig;
-use crate::cycle::{self, ClockMode, ControlLaw, NullSink, RecordSink, RunResult};
 use crate::demo::{self, DemoError, Progress, RunOutputs, Summary};
-use crate::paper_law::PaperLaw;
-use crate::record::{CANDUMP_FILE, MCAP_FILE};
-use crate::wire::{CONTROLLER_CMD_ID, SYNC_ID, TORQUE_CMD_ID};
 use serde::{Deserialize, Serialize};
+use srx_arm::experiment::ConfigError;
+use srx_controller::config::ControllerConfig;
+use srx_controller::cycle::{self, ClockMode, ControlLaw, NullSink, RecordSink, RunResult};
+use srx_controller::paper_law::PaperLaw;
+use srx_controller::record::{CANDUMP_FILE, MCAP_FILE};
+use srx_controller::wire::{CONTROLLER_CMD_ID, SYNC_ID, TORQUE_CMD_ID};
 use srx_driver::bus::{Bus, BusError};
-use srx_driver::experiment::ConfigError;
 use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
 use srx_driver::log::candump::CandumpReader;
 use srx_driver::log::mcap::{CAN_RAW_TOPIC, FrameDir, McapError, McapReader, ReadEnd, parse_frame_json};
@@ -1345,7 +1345,7 @@ fn check_out(out: &Path, log: &Path) -> Result<(), ReplayError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::wire;
+    use srx_controller::wire;
 
     #[test]
     fn tau_step_is_the_dbc_factor() {

@@ -6,9 +6,9 @@
 //! [`TraceSetup::kinematics`]), the region the law was in, and the geometry
 //! needed to draw the regions ([`TraceSetup`]).
 
-use srx_driver::model::{Camera, Kinematics, Vec2};
+use srx_arm::model::{Camera, Kinematics, Vec2};
 
-use crate::record::{Region, StateRecord};
+use srx_controller::record::{RecordSummary, Region, StateObserver, StateRecord};
 
 /// The geometry the figures draw. Plain values, filled from the experiment file.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -173,5 +173,21 @@ impl RunTrace {
     /// Time of [`region_entry`](Self::region_entry) \[s\].
     pub fn region_entry_time(&self) -> Option<f64> {
         self.region_entry().map(|i| self.t[i])
+    }
+}
+
+impl StateObserver for RunTrace {
+    fn observe(&mut self, state: &StateRecord) {
+        self.push(state);
+    }
+}
+
+impl RunTrace {
+    /// Takes the trace back out of a finished recording whose
+    /// [`RecorderConfig::observer`](srx_controller::record::RecorderConfig::observer)
+    /// was a `RunTrace`; `None` if it had another observer or none.
+    pub fn take_from(summary: &mut RecordSummary) -> Option<RunTrace> {
+        let any: Box<dyn std::any::Any> = summary.observer.take()?;
+        any.downcast::<RunTrace>().ok().map(|b| *b)
     }
 }

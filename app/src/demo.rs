@@ -3,7 +3,7 @@
 //! it needs no CAN hardware and no setup.
 //!
 //! This is the same code path as `srx-controller run`: the same period loop
-//! ([`crate::cycle`]), the same law, the same recorder; only the bus is
+//! ([`srx_controller::cycle`]), the same law, the same recorder; only the bus is
 //! `mem:` and the arm is [`srx_sim_ecu::SimEcu`] on a thread of its own.
 //!
 //! For each experiment, `OUT/<name>/` receives `run.mcap`, `bus.log`
@@ -13,23 +13,23 @@
 //! summary and figures are one piece (`RunOutputs`) that the offline replay
 //! ([`crate::replay`]) writes with too.
 
-use crate::config::ControllerConfig;
-use crate::cycle::{ClockMode as LoopClock, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
-use crate::law::config::LawParams;
-use crate::law::{ActiveRegion, Bounds, Scenario};
-use crate::paper_law::PaperLaw;
 use crate::plot;
-use crate::record::{Recorder, RecorderConfig};
-use crate::runner::{self, RunSpec};
-use crate::sink::RecorderSink;
-use crate::stats::RunStats;
 use crate::trace::{RunTrace, TraceSetup};
 use serde::Serialize;
+use srx_arm::model::{self, Theta, Vec2};
+use srx_controller::config::ControllerConfig;
+use srx_controller::cycle::{ClockMode as LoopClock, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
+use srx_controller::law::config::LawParams;
+use srx_controller::law::{ActiveRegion, Bounds, Scenario};
+use srx_controller::paper_law::PaperLaw;
+use srx_controller::record::{Recorder, RecorderConfig};
+use srx_controller::runner::{self, RunSpec};
+use srx_controller::sink::RecorderSink;
+use srx_controller::stats::RunStats;
 use srx_driver::bus::mem::{MemBus, MemEndpoint};
 use srx_driver::bus::{Bus, BusError, ManualClock};
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::messages::Sync;
-use srx_driver::model::{self, Theta, Vec2};
 use srx_sim_ecu::{ClockMode as SimClock, RunOptions, SimConfig, SimEcu};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -66,13 +66,13 @@ pub const EXPERIMENTS: [BuiltinExperiment; 2] = [
 pub enum DemoError {
     /// The experiment file is not usable.
     #[error(transparent)]
-    Config(#[from] srx_driver::experiment::ConfigError),
+    Config(#[from] srx_arm::experiment::ConfigError),
     /// The recorder could not start or finish.
     #[error(transparent)]
-    Record(#[from] crate::record::RecordError),
+    Record(#[from] srx_controller::record::RecordError),
     /// The loop thread could not run.
     #[error(transparent)]
-    Run(#[from] crate::runner::RunError),
+    Run(#[from] srx_controller::runner::RunError),
     /// A figure could not be drawn.
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
@@ -291,7 +291,7 @@ impl RunOutputs {
         let mut rcfg = RecorderConfig::new(out);
         rcfg.iface = iface.into();
         rcfg.lossless = true;
-        rcfg.trace = Some((setup, 1));
+        rcfg.observer = Some(Box::new(RunTrace::new(setup)));
         let recorder = Recorder::start(rcfg)?;
         let analysis = Arc::new(Mutex::new(None));
         let sink = DemoSink {
@@ -321,14 +321,14 @@ impl RunOutputs {
     /// `summary.json` and return it. `started`: when the run began (wall time).
     pub(crate) fn finish(self, name: &str, result: &RunResult, started: Instant) -> Result<Summary, DemoError> {
         let out = self.out.as_path();
-        let recorded = self.recorder.finish()?;
+        let mut recorded = self.recorder.finish()?;
         let (lyap, counts) = self
             .analysis
             .lock()
             .ok()
             .and_then(|g| *g)
             .unwrap_or((LyapunovCheck::new(Theta::zeros(), [0.0; 3]), SinkCounts::default()));
-        let trace = recorded.trace.unwrap_or_else(|| RunTrace::new(self.setup));
+        let trace = RunTrace::take_from(&mut recorded).unwrap_or_else(|| RunTrace::new(self.setup));
         let metrics = match self.scenario {
             Scenario::HumanRobot => tracking_metrics(&trace),
             Scenario::RobotHuman => setpoint_metrics(&trace, self.person_target),
@@ -599,7 +599,7 @@ fn tracking_metrics(tr: &RunTrace) -> Metrics {
 
 /// Experiment 2: Cartesian error to the person's true target.
 fn setpoint_metrics(tr: &RunTrace, target: [f64; 2]) -> Metrics {
-    let entry = (1..tr.len()).find(|&i| tr.region[i] == crate::record::Region::Human);
+    let entry = (1..tr.len()).find(|&i| tr.region[i] == srx_controller::record::Region::Human);
     let err = |i: usize| Some(norm(tr.r[i], target));
     Metrics {
         entry_time: entry.map(|i| tr.t[i]),

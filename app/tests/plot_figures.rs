@@ -3,11 +3,11 @@
 
 use std::path::{Path, PathBuf};
 
-use srx_controller::plot::{self, PlotError};
+use srx_app::plot::{self, PlotError};
+use srx_app::trace::{RunTrace, TraceSetup};
+use srx_arm::model::{ArmParams, Camera, Vec2};
 use srx_controller::record::{Region, StateRecord};
-use srx_controller::trace::{RunTrace, TraceSetup};
 use srx_driver::frame::Timestamp;
-use srx_driver::model::{ArmParams, Camera, Vec2};
 
 fn out_dir(name: &str) -> PathBuf {
     let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
@@ -182,7 +182,7 @@ fn a_recorded_run_plots_from_the_recorders_trace() {
     let source = experiment2();
     let dir = out_dir("fig4-recorded");
     let mut cfg = RecorderConfig::new(dir.join("run"));
-    cfg.trace = Some((source.setup, 1));
+    cfg.observer = Some(Box::new(RunTrace::new(source.setup)));
     let rec = Recorder::start(cfg).expect("recorder");
     let h = rec.handle();
     for k in 0..source.len() {
@@ -199,8 +199,8 @@ fn a_recorded_run_plots_from_the_recorders_trace() {
         s.cycle = k as u64;
         assert!(h.state(&s));
     }
-    let summary = rec.finish().expect("finish");
-    let trace = summary.trace.expect("trace");
+    let mut summary = rec.finish().expect("finish");
+    let trace = RunTrace::take_from(&mut summary).expect("trace");
     assert_eq!(trace.len(), source.len());
     assert_eq!(trace.region_entry(), source.region_entry());
     plot::fig4(&trace, &dir).expect("fig4");

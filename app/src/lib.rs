@@ -1,0 +1,24 @@
+//! # srx-app: the application layer
+//!
+//! Everything above the controller core ([`srx_controller`]) and the
+//! simulator ([`srx_sim_ecu`]) that a person runs from a terminal, and that
+//! must never be linked into the code on the arm's PC: the embedded demo, the
+//! offline replay, the paper's figures and the run summary. The
+//! `srx-controller` binary (`run`, `demo`, `replay`) is a thin shell over
+//! these modules.
+//!
+//! Start here:
+//!
+//! - [`demo`]: both of the paper's experiments with the simulated ECU in this
+//!   process, on the memory bus: [`demo::run_experiment`] writes `run.mcap`,
+//!   `bus.log`, `summary.json` and the figures.
+//! - [`replay`]: a recorded run (candump or MCAP) fed back through the real
+//!   period loop and law, its torques compared with the logged ones.
+//! - [`trace`]: the time series the figures draw, collected from the
+//!   recorder's state records through its [`StateObserver`](srx_controller::record::StateObserver) hook.
+//! - [`plot`]: the paper's Fig. 3 and Fig. 4, as PNG and SVG.
+
+pub mod demo;
+pub mod plot;
+pub mod replay;
+pub mod trace;
