@@ -1,6 +1,6 @@
 //! Generates `$OUT_DIR/messages.rs` (included by `src/messages.rs`) from
 //! `../dbc/srx4ch.dbc`: one struct per message, value-table enums, the
-//! `Message` enum and the `decode` dispatcher (contract A in CONTRACTS.md).
+//! `Message` enum and the `decode` dispatcher.
 //!
 //! The DBC is loaded with the crate's own run-time loader (`src/dbc.rs`, on top
 //! of can-dbc 10) and the generated code calls the crate's one codec

@@ -18,9 +18,9 @@ use crate::trace::{RunTrace, TraceSetup};
 use serde::Serialize;
 use srx_arm::model::{self, Theta, Vec2};
 use srx_controller::config::ControllerConfig;
-use srx_controller::cycle::{ClockMode as LoopClock, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
+use srx_controller::cycle::{ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
 use srx_controller::law::config::LawParams;
-use srx_controller::law::{ActiveRegion, Bounds, Scenario};
+use srx_controller::law::{Bounds, Scenario};
 use srx_controller::paper_law::PaperLaw;
 use srx_controller::record::{Recorder, RecorderConfig};
 use srx_controller::runner::{self, RunSpec};
@@ -30,7 +30,7 @@ use srx_driver::bus::mem::{MemBus, MemEndpoint};
 use srx_driver::bus::{Bus, BusError, ManualClock};
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::messages::Sync;
-use srx_sim_ecu::{ClockMode as SimClock, RunOptions, SimConfig, SimEcu};
+use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -202,7 +202,7 @@ pub fn run_experiment(
 
     // The simulated arm, on its own thread.
     let stop = Arc::new(AtomicBool::new(false));
-    let mut ecu = SimEcu::new(&sim_cfg, seed, SimClock::Lockstep);
+    let mut ecu = SimEcu::new(&sim_cfg, seed, PhysicsClock::Lockstep);
     let sim_stop = stop.clone();
     let sim = std::thread::Builder::new()
         .name("srx-sim-ecu".into())
@@ -225,7 +225,7 @@ pub fn run_experiment(
     // The recorder and the summary's analysis, lossless: a lockstep run may go
     // faster than the writer.
     let (outputs, sink) = RunOutputs::start(&cfg, law.params(), &sim_cfg, out, "mem0", progress)?;
-    let mut spec = RunSpec::new(&cfg, LoopClock::Lockstep, false);
+    let mut spec = RunSpec::new(&cfg, ClockMode::Lockstep, false);
     // In process the simulated ECU cannot vanish unnoticed (its thread's end
     // closes the bus), so a long collect timeout costs nothing, and it keeps
     // a heavily loaded machine (CI, parallel tests) from turning a starved
@@ -618,15 +618,6 @@ fn rms_last(tr: &RunTrace, window: f64, err: impl Fn(usize) -> Option<f64>) -> O
         .filter_map(&err)
         .fold((0.0, 0u64), |(s, n), e| (s + e * e, n + 1));
     (n > 0).then(|| (sum / n as f64).sqrt())
-}
-
-/// Which region a law output is in, as the summary names it.
-pub fn region_name(r: ActiveRegion) -> &'static str {
-    match r {
-        ActiveRegion::Human => "human",
-        ActiveRegion::Robot => "robot",
-        ActiveRegion::NoView => "no view",
-    }
 }
 
 /// The number of cycles an experiment runs (for the progress bar).

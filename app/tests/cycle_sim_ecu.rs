@@ -43,7 +43,7 @@ fn run_once(name: &str, file: &str, duration_s: f64, sink: &mut dyn RecordSink) 
     let quit = Arc::new(AtomicBool::new(false));
     let quit2 = quit.clone();
     let ecu = std::thread::spawn(move || {
-        let mut ecu = SimEcu::new(&sim_cfg, 7, srx_sim_ecu::ClockMode::Lockstep);
+        let mut ecu = SimEcu::new(&sim_cfg, 7, srx_sim_ecu::PhysicsClock::Lockstep);
         let opts = RunOptions {
             exit_at_end: false,
             ..RunOptions::default()

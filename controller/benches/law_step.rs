@@ -6,7 +6,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector2;
 use srx_arm::model::{ArmParams, Camera};
-use srx_controller::law::{Controller, LawConfig, LawInput};
+use srx_controller::law::{LawConfig, LawInput, TrackingLaw};
 use std::hint::black_box;
 
 const EXP1: &str = r#"
@@ -52,7 +52,7 @@ fn bench(c: &mut Criterion) {
             Ok(c) => c,
             Err(e) => panic!("bench config: {e}"),
         };
-        let mut ctl = match Controller::new(&cfg, &arm, &cam) {
+        let mut ctl = match TrackingLaw::new(&cfg, &arm, &cam) {
             Ok(c) => c,
             Err(e) => panic!("bench config: {e}"),
         };

@@ -15,7 +15,7 @@
 //! default, so a file with only `[experiment]` runs with default limits.
 
 use crate::cycle::{ClockMode, LoopConfig};
-use crate::law::{Controller, LawConfig};
+use crate::law::{LawConfig, TrackingLaw};
 use crate::safety::SafetyLimits;
 use serde::{Deserialize, Serialize};
 use srx_arm::experiment::{self, ConfigError, ExperimentSection, OtherSection};
@@ -184,7 +184,7 @@ impl ControllerConfig {
 
     /// The configured law with the controller's arm and camera estimates;
     /// an error naming the file when `[controller.law]` is missing.
-    pub fn law(&self) -> Result<Controller, ConfigError> {
+    pub fn law(&self) -> Result<TrackingLaw, ConfigError> {
         let Some(law) = &self.controller.law else {
             return Err(ConfigError::invalid(
                 &self.file,
@@ -192,7 +192,7 @@ impl ControllerConfig {
                 "is missing: add a [controller.law] section (scenario, task_space, gains, region, trajectory)",
             ));
         };
-        Controller::new(law, &self.controller.arm, &self.controller.camera).map_err(|e| law_error(&self.file, e))
+        TrackingLaw::new(law, &self.controller.arm, &self.controller.camera).map_err(|e| law_error(&self.file, e))
     }
 
     /// The period T \[s\].

@@ -113,7 +113,7 @@ pub struct LawDiag {
 
 /// The law's answer for one cycle.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct LawOutput {
+pub struct CycleOutput {
     /// Joint torques \[N m\].
     pub tau: [f64; 2],
     /// Quantities for the record.
@@ -124,7 +124,7 @@ pub struct LawOutput {
 /// lock or do I/O in `update`.
 pub trait ControlLaw: Send {
     /// Compute this cycle's torque.
-    fn update(&mut self, inp: &CycleInputs) -> LawOutput;
+    fn update(&mut self, inp: &CycleInputs) -> CycleOutput;
 }
 
 /// A law that commands zero torque (passive arm); for tests and bring-up.
@@ -132,8 +132,8 @@ pub trait ControlLaw: Send {
 pub struct ZeroLaw;
 
 impl ControlLaw for ZeroLaw {
-    fn update(&mut self, _inp: &CycleInputs) -> LawOutput {
-        LawOutput::default()
+    fn update(&mut self, _inp: &CycleInputs) -> CycleOutput {
+        CycleOutput::default()
     }
 }
 
@@ -154,7 +154,7 @@ pub struct CycleRecord {
     /// What the law saw.
     pub inputs: CycleInputs,
     /// What the law computed (also in dry run and when torque is not allowed).
-    pub output: LawOutput,
+    pub output: CycleOutput,
     /// The torque actually sent with Enable=On; `None` when zero/Off or not sent.
     pub tau_applied: Option<[f64; 2]>,
     /// Whether a TorqueCmd went out this cycle.

@@ -1,4 +1,4 @@
-//! The paper's law ([`crate::law::Controller`]) behind the loop's
+//! The paper's law ([`crate::law::TrackingLaw`]) behind the loop's
 //! [`ControlLaw`] trait: [`CycleInputs`] in, torque and diagnostics out.
 //!
 //! The estimate theta_hat adapts (the update law under (13)) only in cycles
@@ -6,30 +6,30 @@
 //! disabled, or in dry run, the law is evaluated with the held estimate, so
 //! the record shows what it would command without the estimate drifting.
 //! Where the PSD sees nothing in image space the law's x is `None` and the
-//! robot is passive (the law's own rule); the record then carries x = 0 with
-//! `x_valid = false`.
+//! robot is passive (the law's own rule); the loop then gets x = 0 with
+//! [`LawDiag::x_measured`] false (recorded as `x_valid`).
 
-use crate::cycle::{ControlLaw, CycleInputs, LawDiag, LawOutput};
-use crate::law::{ActiveRegion, Controller, LawInput, Vec2};
+use crate::cycle::{ControlLaw, CycleInputs, CycleOutput, LawDiag};
+use crate::law::{ActiveRegion, LawInput, TrackingLaw, Vec2};
 
 /// The paper's law as a [`ControlLaw`].
 pub struct PaperLaw {
-    ctl: Controller,
+    ctl: TrackingLaw,
 }
 
 impl PaperLaw {
     /// Wrap a configured law.
-    pub fn new(ctl: Controller) -> Self {
+    pub fn new(ctl: TrackingLaw) -> Self {
         PaperLaw { ctl }
     }
     /// The law inside.
-    pub fn inner(&self) -> &Controller {
+    pub fn inner(&self) -> &TrackingLaw {
         &self.ctl
     }
 }
 
 impl ControlLaw for PaperLaw {
-    fn update(&mut self, inp: &CycleInputs) -> LawOutput {
+    fn update(&mut self, inp: &CycleInputs) -> CycleOutput {
         let input = LawInput {
             t: inp.t,
             q: Vec2::new(inp.q[0], inp.q[1]),
@@ -42,7 +42,7 @@ impl ControlLaw for PaperLaw {
             self.ctl.evaluate(&self.ctl.theta_hat(), &input)
         };
         let v2 = |v: &Vec2| [v[0], v[1]];
-        LawOutput {
+        CycleOutput {
             tau: v2(&out.tau),
             diag: LawDiag {
                 x: out.x.as_ref().map(v2).unwrap_or([0.0; 2]),
@@ -82,7 +82,7 @@ mod tests {
         "#,
         )
         .unwrap();
-        PaperLaw::new(Controller::new(&cfg, &ArmParams::default(), &Camera::default()).unwrap())
+        PaperLaw::new(TrackingLaw::new(&cfg, &ArmParams::default(), &Camera::default()).unwrap())
     }
 
     fn inputs(applied: bool) -> CycleInputs {

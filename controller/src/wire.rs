@@ -387,8 +387,9 @@ pub fn torque_cmd(cycle: u64, enable: bool, tau: [f64; 2]) -> Result<Frame, Enco
     Ok(msg::TorqueCmd::new(en, tau[0], tau[1])?.sealed(cycle).to_frame())
 }
 
-/// Largest torque magnitude a `TorqueCmd` can carry \[N m\].
-pub const TORQUE_CMD_MAX: f64 = 262.143;
+/// Largest torque magnitude a `TorqueCmd` can carry \[N m\]: the DBC's
+/// maximum of `Tau1` (its minimum is one step further out).
+pub const TORQUE_CMD_MAX: f64 = msg::TorqueCmd::TAU1.max;
 
 /// `JointState` for cycle `k` (for test doubles of the ECU).
 pub fn joint_state(cycle: u64, q: [f64; 2]) -> Result<Frame, EncodeError> {

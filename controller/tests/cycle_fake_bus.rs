@@ -3,7 +3,7 @@
 //! a message naming the id).
 
 use srx_controller::cycle::{
-    self, ControlLaw, CycleInputs, CycleRecord, FrameDir, LawOutput, LoopConfig, Outcome, RecordSink, RunResult,
+    self, ControlLaw, CycleInputs, CycleOutput, CycleRecord, FrameDir, LoopConfig, Outcome, RecordSink, RunResult,
 };
 use srx_controller::safety::{Fault, SafetyLimits, State};
 use srx_controller::wire::{self, Command, EcuState, ForceStatus, SensorId};
@@ -174,7 +174,7 @@ impl ConstLaw {
 }
 
 impl ControlLaw for ConstLaw {
-    fn update(&mut self, inp: &CycleInputs) -> LawOutput {
+    fn update(&mut self, inp: &CycleInputs) -> CycleOutput {
         self.calls += 1;
         self.seen.push(*inp);
         if let Some((n, flag)) = &self.stop_after {
@@ -182,9 +182,9 @@ impl ControlLaw for ConstLaw {
                 flag.store(true, Ordering::Relaxed);
             }
         }
-        LawOutput {
+        CycleOutput {
             tau: self.tau,
-            ..LawOutput::default()
+            ..CycleOutput::default()
         }
     }
 }

@@ -2,7 +2,7 @@
 //! on its own thread (the real simulated ECU gets its own test once it lands)
 //! and a third endpoint listening like `candump` would.
 
-use srx_controller::cycle::{self, ControlLaw, CycleInputs, LawOutput, LoopConfig, NullSink, Outcome};
+use srx_controller::cycle::{self, ControlLaw, CycleInputs, CycleOutput, LoopConfig, NullSink, Outcome};
 use srx_controller::safety::{Fault, SafetyLimits};
 use srx_controller::wire::{self, EcuState, ForceStatus};
 use srx_driver::bus::mem::MemBus;
@@ -56,10 +56,10 @@ fn spawn_ecu(bus: &MemBus, answer_until: u64, quit: Arc<AtomicBool>) -> JoinHand
 
 struct Const;
 impl ControlLaw for Const {
-    fn update(&mut self, _inp: &CycleInputs) -> LawOutput {
-        LawOutput {
+    fn update(&mut self, _inp: &CycleInputs) -> CycleOutput {
+        CycleOutput {
             tau: [0.25, -0.25],
-            ..LawOutput::default()
+            ..CycleOutput::default()
         }
     }
 }

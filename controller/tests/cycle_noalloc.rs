@@ -2,7 +2,7 @@
 //! heap allocations as a run of 100 (the fixed set-up cost), counted by a
 //! global allocator on the loop's thread.
 
-use srx_controller::cycle::{self, ControlLaw, CycleInputs, LawOutput, LoopConfig, NullSink, Outcome};
+use srx_controller::cycle::{self, ControlLaw, CycleInputs, CycleOutput, LoopConfig, NullSink, Outcome};
 use srx_controller::safety::SafetyLimits;
 use srx_controller::wire::{self, EcuState, ForceStatus};
 use srx_driver::bus::{Bus, BusError};
@@ -87,10 +87,10 @@ impl Bus for RingBus {
 
 struct Law;
 impl ControlLaw for Law {
-    fn update(&mut self, inp: &CycleInputs) -> LawOutput {
-        LawOutput {
+    fn update(&mut self, inp: &CycleInputs) -> CycleOutput {
+        CycleOutput {
             tau: [inp.q[0] * 0.5, -inp.qd[1]],
-            ..LawOutput::default()
+            ..CycleOutput::default()
         }
     }
 }

@@ -1,11 +1,11 @@
 //! One control step (law + update law) allocates nothing: a counting global
-//! allocator around `Controller::step` for both experiments' configurations
+//! allocator around `TrackingLaw::step` for both experiments' configurations
 //! (and experiment 2 with the reference-speed limit), in the robot region, the
 //! human region and with no spot.
 
 use nalgebra::Vector2;
 use srx_arm::model::{ArmParams, Camera};
-use srx_controller::law::{Controller, LawConfig, LawInput};
+use srx_controller::law::{LawConfig, LawInput, TrackingLaw};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -72,7 +72,7 @@ fn one_step_allocates_nothing() {
     let exp2_limited = EXP2.replace("alpha = 10.0", "alpha = 10.0\nreference_speed_limit = 0.15");
     for text in [EXP1, EXP2, exp2_limited.as_str()] {
         let cfg: LawConfig = toml::from_str(text).expect("parses");
-        ctls.push(Controller::new(&cfg, &arm, &cam).expect("valid"));
+        ctls.push(TrackingLaw::new(&cfg, &arm, &cam).expect("valid"));
     }
     let inputs = [
         LawInput {

@@ -16,7 +16,7 @@
 
 use nalgebra::{SVector, Vector2, Vector3};
 use srx_arm::model::{ArmParams, Camera, forward_dynamics};
-use srx_controller::law::{Controller, LawConfig, LawInput, LawOutput, TaskSpace};
+use srx_controller::law::{LawConfig, LawInput, LawOutput, TaskSpace, TrackingLaw};
 
 type V2 = Vector2<f64>;
 type V3 = Vector3<f64>;
@@ -61,7 +61,7 @@ fn camera() -> Camera {
 }
 
 struct Sim {
-    ctl: Controller,
+    ctl: TrackingLaw,
     cam: Camera,
     arm: ArmParams,
     theta: V3,
@@ -73,7 +73,7 @@ impl Sim {
         let cfg: LawConfig = toml::from_str(text).expect("test config parses");
         let arm = ArmParams::default();
         let cam = camera();
-        let ctl = Controller::new(&cfg, &arm, &cam).expect("valid config");
+        let ctl = TrackingLaw::new(&cfg, &arm, &cam).expect("valid config");
         assert!(ctl.warnings().is_empty(), "{:?}", ctl.warnings());
         Sim {
             ctl,

@@ -10,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use srx_arm::model::{ArmParams, Camera};
 use srx_controller::law::reference::PinvDamping;
 use srx_controller::law::region::{RegionFn, RegionGeometry};
-use srx_controller::law::{Bounds, Controller, Desired, LawConfig, LawInput, Trajectory};
+use srx_controller::law::{Bounds, Desired, LawConfig, LawInput, TrackingLaw, Trajectory};
 
 type V2 = Vector2<f64>;
 type M2 = Matrix2<f64>;
@@ -259,7 +259,7 @@ fn pseudo_inverse_and_its_derivative() {
     }
 }
 
-/// qddot_r from Controller::evaluate is d(qdot_r)/dt along a motion of the
+/// qddot_r from TrackingLaw::evaluate is d(qdot_r)/dt along a motion of the
 /// arm (x_dot = J qdot) and of x_d, in both experiments, including near a
 /// singularity of the arm (damped band).
 #[test]
@@ -269,7 +269,7 @@ fn qddot_r_is_the_time_derivative_of_qdot_r() {
     let kin = arm.kinematics();
     let cam = camera();
     for (text, image) in [(EXP1, true), (EXP2, false)] {
-        let ctl = Controller::new(&cfg(text), &arm, &cam).expect("valid");
+        let ctl = TrackingLaw::new(&cfg(text), &arm, &cam).expect("valid");
         let th = arm.theta();
         let mut checked = 0;
         let mut damped = 0;

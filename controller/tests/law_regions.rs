@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use srx_arm::model::{ArmParams, Camera};
 use srx_controller::law::config::LawParams;
 use srx_controller::law::region::RegionGeometry;
-use srx_controller::law::{ActiveRegion, Controller, Desired, LawConfig, LawConfigError, LawInput, LawWarning};
+use srx_controller::law::{ActiveRegion, Desired, LawConfig, LawConfigError, LawInput, LawWarning, TrackingLaw};
 
 type V2 = Vector2<f64>;
 
@@ -165,7 +165,7 @@ fn input(q: V2, qdot: V2, psd: Option<V2>) -> LawInput {
 #[test]
 fn no_spot_means_a_passive_robot() {
     let arm = ArmParams::default();
-    let mut ctl = Controller::new(&cfg(EXP1), &arm, &camera()).expect("valid");
+    let mut ctl = TrackingLaw::new(&cfg(EXP1), &arm, &camera()).expect("valid");
     let th0 = ctl.theta_hat();
     let mut rng = ChaCha8Rng::seed_from_u64(12);
     for _ in 0..200 {
@@ -187,7 +187,7 @@ fn no_spot_means_a_passive_robot() {
 #[test]
 fn setpoint_human_region_only_damps() {
     let arm = ArmParams::default();
-    let ctl = Controller::new(&cfg(EXP2), &arm, &camera()).expect("valid");
+    let ctl = TrackingLaw::new(&cfg(EXP2), &arm, &camera()).expect("valid");
     let kin = arm.kinematics();
     let mut rng = ChaCha8Rng::seed_from_u64(13);
     for _ in 0..200 {
@@ -207,7 +207,7 @@ fn setpoint_human_region_only_damps() {
 fn reported_region_follows_the_scenario() {
     let arm = ArmParams::default();
     let cam = camera();
-    let ctl = Controller::new(&cfg(EXP1), &arm, &cam).expect("valid");
+    let ctl = TrackingLaw::new(&cfg(EXP1), &arm, &cam).expect("valid");
     let q = arm
         .kinematics()
         .inverse(&cam.to_plane(&V2::new(0.0, 0.0)), true)
@@ -311,7 +311,7 @@ fn config_round_trips_through_toml() {
 #[test]
 fn theorem1_condition_is_reported() {
     let paper = cfg(&EXP1.replace("k_s = [2.0, 2.0]", "k_s = [0.0001, 0.0001]"));
-    let ctl = Controller::new(&paper, &ArmParams::default(), &camera()).expect("works, with a warning");
+    let ctl = TrackingLaw::new(&paper, &ArmParams::default(), &camera()).expect("works, with a warning");
     match ctl.warnings() {
         [LawWarning::Theorem1 { key, margin }] => {
             assert_eq!(*key, "controller.law.k_s");
@@ -322,6 +322,6 @@ fn theorem1_condition_is_reported() {
     assert!(ctl.warnings()[0].to_string().contains("controller.law.k_s"));
     let edge = cfg(&EXP1.replace("k_s = [2.0, 2.0]", "k_s = [0.5, 3.0]"));
     assert_eq!(edge.warnings().len(), 1, "2 * 0.5 - 1 = 0 is not > 0");
-    let ours = Controller::new(&cfg(EXP1), &ArmParams::default(), &camera()).expect("valid");
+    let ours = TrackingLaw::new(&cfg(EXP1), &ArmParams::default(), &camera()).expect("valid");
     assert!(ours.warnings().is_empty());
 }

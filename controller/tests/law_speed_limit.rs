@@ -17,7 +17,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use srx_arm::model::{ArmParams, Camera, forward_dynamics};
 use srx_controller::law::reference::SpeedLimit;
-use srx_controller::law::{Controller, LawConfig, LawConfigError, LawInput, LawOutput, TaskSpace};
+use srx_controller::law::{LawConfig, LawConfigError, LawInput, LawOutput, TaskSpace, TrackingLaw};
 
 type V2 = Vector2<f64>;
 type V3 = Vector3<f64>;
@@ -68,7 +68,7 @@ fn cfg(text: &str) -> LawConfig {
 }
 
 struct Sim {
-    ctl: Controller,
+    ctl: TrackingLaw,
     cam: Camera,
     arm: ArmParams,
     theta: V3,
@@ -78,7 +78,7 @@ impl Sim {
     fn new(text: &str) -> Self {
         let arm = ArmParams::default();
         let cam = camera();
-        let ctl = Controller::new(&cfg(text), &arm, &cam).expect("valid config");
+        let ctl = TrackingLaw::new(&cfg(text), &arm, &cam).expect("valid config");
         Sim {
             ctl,
             cam,
@@ -295,7 +295,7 @@ fn limited_feedback_rate_matches_differences() {
     }
 }
 
-/// qddot_r from Controller::evaluate is d(qdot_r)/dt with the limit active,
+/// qddot_r from TrackingLaw::evaluate is d(qdot_r)/dt with the limit active,
 /// in both experiments (Richardson differences in time along a motion of the
 /// arm and of x_d), including the pseudo-inverse's damping band.
 #[test]
@@ -305,7 +305,7 @@ fn qddot_r_is_the_time_derivative_of_qdot_r_with_the_limit() {
     let kin = arm.kinematics();
     let cam = camera();
     for (text, image) in [(EXP1, true), (EXP2, false)] {
-        let ctl = Controller::new(&cfg(text), &arm, &cam).expect("valid");
+        let ctl = TrackingLaw::new(&cfg(text), &arm, &cam).expect("valid");
         let th = arm.theta();
         let (mut checked, mut limited) = (0, 0);
         for k in 0..3000 {
@@ -411,13 +411,13 @@ fn reference_speed_limit_is_validated() {
 #[test]
 fn a_slack_limit_is_the_papers_law() {
     let arm = ArmParams::default();
-    let paper = Controller::new(
+    let paper = TrackingLaw::new(
         &cfg(&EXP2.replace("reference_speed_limit = 0.15\n", "")),
         &arm,
         &camera(),
     )
     .unwrap();
-    let slack = Controller::new(
+    let slack = TrackingLaw::new(
         &cfg(&EXP2.replace("reference_speed_limit = 0.15", "reference_speed_limit = 1e12")),
         &arm,
         &camera(),

@@ -61,7 +61,7 @@ pub const STATUS_PERIOD_S: f64 = 0.1;
 
 /// How the ECU's physics keeps time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ClockMode {
+pub enum PhysicsClock {
     /// Physics advances to t = k T on Sync(k), with the torque held:
     /// deterministic and as fast as the bus allows.
     Lockstep,
@@ -128,7 +128,7 @@ pub struct Truth {
 #[derive(Clone, Debug)]
 pub struct SimEcu {
     world: World,
-    mode: ClockMode,
+    mode: PhysicsClock,
     period_s: f64,
     steps_per_period: u64,
     duration_s: f64,
@@ -153,7 +153,7 @@ pub struct SimEcu {
 impl SimEcu {
     /// An ECU for a validated configuration ([`SimConfig::load`] validates),
     /// with noise seeded by `seed`, keeping time by `mode`.
-    pub fn new(cfg: &SimConfig, seed: u64, mode: ClockMode) -> SimEcu {
+    pub fn new(cfg: &SimConfig, seed: u64, mode: PhysicsClock) -> SimEcu {
         let period_s = cfg.period_s();
         let dt = cfg.internal_step_s();
         let steps_per_period = ((period_s / dt).round() as u64).max(1);
@@ -191,7 +191,7 @@ impl SimEcu {
     }
 
     /// How the ECU keeps time.
-    pub fn mode(&self) -> ClockMode {
+    pub fn mode(&self) -> PhysicsClock {
         self.mode
     }
 
@@ -249,7 +249,7 @@ impl SimEcu {
     /// remote and error frames) are ignored.
     pub fn handle(&mut self, frame: &TimedFrame, out: &mut impl FnMut(Frame)) {
         self.boot(frame.t, out);
-        if self.mode == ClockMode::Realtime {
+        if self.mode == PhysicsClock::Realtime {
             self.advance_realtime(frame.t, out);
         }
         let f = &frame.frame;
@@ -271,7 +271,7 @@ impl SimEcu {
     /// physics, the watchdog and the status schedule follow; in lockstep mode
     /// time moves only with Sync and this does nothing.
     pub fn poll(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {
-        if self.mode == ClockMode::Lockstep {
+        if self.mode == PhysicsClock::Lockstep {
             return;
         }
         self.boot(now, out);
@@ -292,8 +292,8 @@ impl SimEcu {
     /// since boot in realtime.
     fn status_clock(&self, now: Timestamp) -> f64 {
         match self.mode {
-            ClockMode::Lockstep => self.world.time(),
-            ClockMode::Realtime => {
+            PhysicsClock::Lockstep => self.world.time(),
+            PhysicsClock::Realtime => {
                 let b = self.boot.unwrap_or(now);
                 now.0.saturating_sub(b.0) as f64 * 1e-9
             }
@@ -351,7 +351,7 @@ impl SimEcu {
             // A Sync from the past or a repeat: there is no going back.
             return;
         }
-        if self.mode == ClockMode::Lockstep {
+        if self.mode == PhysicsClock::Lockstep {
             self.advance_to_step((k - k0) * self.steps_per_period, out);
         }
         self.cycle = Some(k);

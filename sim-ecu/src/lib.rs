@@ -18,12 +18,12 @@
 //! - [`run`](mod@run): the I/O shell, [`run()`] on any [`Bus`](srx_driver::bus::Bus).
 //!
 //! ```no_run
-//! use srx_sim_ecu::{ClockMode, RunOptions, SimConfig, SimEcu};
+//! use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu};
 //! use srx_driver::bus::{addr::BusAddr, SystemClock};
 //! use std::sync::{Arc, atomic::AtomicBool};
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let cfg = SimConfig::load("experiments/visual-tracking.toml".as_ref())?;
-//! let mut ecu = SimEcu::new(&cfg, 42, ClockMode::Lockstep);
+//! let mut ecu = SimEcu::new(&cfg, 42, PhysicsClock::Lockstep);
 //! let mut bus = BusAddr::parse("socketcan:vcan0")?.open(Arc::new(SystemClock))?;
 //! let stop = AtomicBool::new(false);
 //! let summary = srx_sim_ecu::run(&mut *bus, &mut ecu, &RunOptions::default(), &stop)?;
@@ -39,6 +39,6 @@ pub mod sensors;
 pub mod world;
 
 pub use config::SimConfig;
-pub use ecu::{ClockMode, Counters, SimEcu, Truth};
+pub use ecu::{Counters, PhysicsClock, SimEcu, Truth};
 pub use run::{RunOptions, RunSummary, run};
 pub use world::{World, WorldTruth};

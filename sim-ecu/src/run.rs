@@ -10,7 +10,7 @@
 //! keeps answering for a grace period of wall time (so the controller's last
 //! cycles are answered) and then returns.
 
-use crate::ecu::{ClockMode, SimEcu};
+use crate::ecu::{PhysicsClock, SimEcu};
 use srx_driver::bus::{Bus, BusError};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -66,8 +66,8 @@ fn passing(e: &BusError) -> bool {
 pub fn run(bus: &mut dyn Bus, ecu: &mut SimEcu, opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, BusError> {
     let mut summary = RunSummary::default();
     let wait = match ecu.mode() {
-        ClockMode::Lockstep => Duration::from_millis(20),
-        ClockMode::Realtime => Duration::from_millis(1),
+        PhysicsClock::Lockstep => Duration::from_millis(20),
+        PhysicsClock::Realtime => Duration::from_millis(1),
     };
     let mut end_at: Option<Instant> = None;
     let mut fatal: Option<BusError> = None;
@@ -111,7 +111,7 @@ pub fn run(bus: &mut dyn Bus, ecu: &mut SimEcu, opts: &RunOptions, stop: &Atomic
                 summary.frames_in += 1;
                 ecu.handle(&tf, &mut send);
             }
-            if ecu.mode() == ClockMode::Realtime {
+            if ecu.mode() == PhysicsClock::Realtime {
                 ecu.poll(now, &mut send);
             }
         }

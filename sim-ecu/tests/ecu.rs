@@ -7,7 +7,7 @@ use srx_driver::messages::{
     ControllerCmd, ControllerCmdCommand, EcuStatus, EcuStatusFaultCode, EcuStatusState, EcuStatusTorqueActive,
     ForceSensor, JointState, JointVelocity, PsdCamera, PsdCameraSpotValid, Sync, TorqueCmd, TorqueCmdEnable,
 };
-use srx_sim_ecu::{ClockMode, SimConfig, SimEcu};
+use srx_sim_ecu::{PhysicsClock, SimConfig, SimEcu};
 
 const T_NS: u64 = 2_000_000;
 
@@ -34,7 +34,7 @@ impl Bench {
     }
     fn with(cfg: SimConfig) -> Bench {
         Bench {
-            ecu: SimEcu::new(&cfg, 5, ClockMode::Lockstep),
+            ecu: SimEcu::new(&cfg, 5, PhysicsClock::Lockstep),
             k: 0,
             seq: 0,
             out: Vec::new(),
@@ -308,7 +308,7 @@ fn lockstep_runs_are_reproduced_by_their_seed() {
         cfg.person.task = srx_sim_ecu::config::PersonTask::PullIntoView;
         cfg.plant.q0_rad = [-0.5857, 1.4706];
         let mut b = Bench::with(cfg.clone());
-        b.ecu = SimEcu::new(&cfg, seed, ClockMode::Lockstep);
+        b.ecu = SimEcu::new(&cfg, seed, PhysicsClock::Lockstep);
         let mut all = Vec::new();
         for _ in 0..1500 {
             all.extend(b.sync());
@@ -328,7 +328,7 @@ fn lockstep_runs_are_reproduced_by_their_seed() {
 
 #[test]
 fn realtime_physics_follows_the_bus_clock_and_the_watchdog_fires_in_time() {
-    let mut ecu = SimEcu::new(&config(), 5, ClockMode::Realtime);
+    let mut ecu = SimEcu::new(&config(), 5, PhysicsClock::Realtime);
     let mut out = Vec::new();
     let t0 = 1_700_000_000_000_000_000u64; // wall time in ns, as SocketCAN stamps
     let at = |ns: u64, f: Frame| TimedFrame {

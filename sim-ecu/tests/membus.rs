@@ -11,7 +11,7 @@ use srx_driver::messages::{
     PsdCameraSpotValid, Sync, TorqueCmd, TorqueCmdEnable, decode,
 };
 use srx_sim_ecu::config::PersonTask;
-use srx_sim_ecu::{ClockMode, RunOptions, SimConfig, SimEcu, Truth};
+use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu, Truth};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
@@ -56,7 +56,7 @@ impl Controller {
         let stop = Arc::new(AtomicBool::new(false));
         let stop2 = Arc::clone(&stop);
         let ecu = std::thread::spawn(move || {
-            let mut ecu = SimEcu::new(&cfg, 1, ClockMode::Lockstep);
+            let mut ecu = SimEcu::new(&cfg, 1, PhysicsClock::Lockstep);
             let opts = RunOptions {
                 exit_at_end: false,
                 ..RunOptions::default()

@@ -9,7 +9,7 @@ use srx_driver::messages::{
     decode,
 };
 use srx_sim_ecu::person::PersonPhase;
-use srx_sim_ecu::{ClockMode, SimConfig, SimEcu, Truth};
+use srx_sim_ecu::{PhysicsClock, SimConfig, SimEcu, Truth};
 use std::path::Path;
 
 #[derive(Default, Clone, Copy)]
@@ -21,7 +21,7 @@ struct Measured {
 
 /// Run `cfg` for its whole duration; `law` maps what the ECU reported to a torque.
 fn play(cfg: &SimConfig, mut law: impl FnMut(f64, &Measured) -> Vec2, mut watch: impl FnMut(&Truth)) -> Truth {
-    let mut ecu = SimEcu::new(cfg, 3, ClockMode::Lockstep);
+    let mut ecu = SimEcu::new(cfg, 3, PhysicsClock::Lockstep);
     let t_ns = (cfg.period_s() * 1e9).round() as u64;
     let cycles = (cfg.experiment.duration_s / cfg.period_s()).round() as u64;
     let mut out: Vec<Frame> = Vec::new();

@@ -270,7 +270,7 @@ fn run_faulted(
     let quit = Arc::new(AtomicBool::new(false));
     let quit2 = quit.clone();
     let ecu = std::thread::spawn(move || {
-        let mut ecu = SimEcu::new(&sim_cfg, 7, srx_sim_ecu::ClockMode::Lockstep);
+        let mut ecu = SimEcu::new(&sim_cfg, 7, srx_sim_ecu::PhysicsClock::Lockstep);
         let opts = RunOptions {
             exit_at_end: false,
             ..RunOptions::default()

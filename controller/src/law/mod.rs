@@ -1,9 +1,10 @@
 //! # The paper's region-based adaptive tracking law, as a pure library
 //!
-//! Equation numbers are those of the paper (`paper/human-guided-manipulation.md`).
+//! Equation numbers are those of the paper, *Human-Guided Robotic
+//! Manipulation: Theory and Experiments* (equations (4)-(16) and (19)).
 //! Everything here is pure arithmetic on fixed-size nalgebra types: no I/O, no
-//! allocation and no locks on the per-period path ([`Controller::step`]); only
-//! configuration ([`LawConfig::validate`], [`Controller::new`]) allocates, for
+//! allocation and no locks on the per-period path ([`TrackingLaw::step`]); only
+//! configuration ([`LawConfig::validate`], [`TrackingLaw::new`]) allocates, for
 //! error and warning messages.
 //!
 //! One module per concern:
@@ -22,13 +23,13 @@
 //! - [`trajectory`]: the desired trajectory (setpoint or circle);
 //! - [`config`]: the `[controller.law]` section (serde), validation with typed
 //!   errors naming the key, and theorem 1's condition (19) as a warning;
-//! - [`controller`]: the stateful [`Controller`] that holds theta_hat and does
+//! - [`tracking`]: the stateful [`TrackingLaw`] that holds theta_hat and does
 //!   one step per period.
 //!
 //! Typical use by the period loop:
 //!
 //! ```
-//! use srx_controller::law::{Controller, LawConfig, LawInput};
+//! use srx_controller::law::{TrackingLaw, LawConfig, LawInput};
 //! use srx_arm::model::{ArmParams, Camera};
 //! let cfg: LawConfig = toml::from_str(r#"
 //!     scenario = "robot-human"
@@ -41,7 +42,7 @@
 //!     trajectory = { kind = "setpoint", position = [-0.4, 0.2] }
 //!     region = { n_x = 2, radius = [0.1, 0.1] }
 //! "#).unwrap();
-//! let mut ctl = Controller::new(&cfg, &ArmParams::default(), &Camera::default()).unwrap();
+//! let mut ctl = TrackingLaw::new(&cfg, &ArmParams::default(), &Camera::default()).unwrap();
 //! for w in ctl.warnings() { eprintln!("{w}"); }
 //! let q = nalgebra::Vector2::new(0.5, 1.2);
 //! let input = LawInput { t: 0.0, q, qdot: nalgebra::Vector2::zeros(), psd: None };
@@ -51,15 +52,15 @@
 
 pub mod adaptive;
 pub mod config;
-pub mod controller;
 pub mod potential;
 pub mod reference;
 pub mod region;
+pub mod tracking;
 pub mod trajectory;
 
 pub use config::{LawConfig, LawConfigError, LawWarning, Scenario, TaskSpace};
-pub use controller::{ActiveRegion, Controller, LawInput, LawOutput};
 pub use region::{Bounds, RegionFn};
+pub use tracking::{ActiveRegion, LawInput, LawOutput, TrackingLaw};
 pub use trajectory::{Desired, Trajectory};
 
 pub use srx_arm::{Mat2, Vec2};

@@ -13,7 +13,7 @@ use clap::{Parser, ValueEnum};
 use srx_driver::bus::SystemClock;
 use srx_driver::bus::addr::BusAddr;
 use srx_driver::bus::mem::MemBus;
-use srx_sim_ecu::{ClockMode, RunOptions, SimConfig, SimEcu};
+use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -95,8 +95,8 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
     }
 
     let mode = match cli.clock {
-        Clock::Lockstep => ClockMode::Lockstep,
-        Clock::Realtime => ClockMode::Realtime,
+        Clock::Lockstep => PhysicsClock::Lockstep,
+        Clock::Realtime => PhysicsClock::Realtime,
     };
     let mut ecu = SimEcu::new(&cfg, cli.seed, mode);
     tracing::info!(

@@ -109,7 +109,7 @@ impl LawOutput {
 
 /// The law with its state theta_hat.
 #[derive(Clone, Debug)]
-pub struct Controller {
+pub struct TrackingLaw {
     params: LawParams,
     kin: Kinematics,
     camera: Camera,
@@ -117,7 +117,7 @@ pub struct Controller {
     warnings: Vec<LawWarning>,
 }
 
-impl Controller {
+impl TrackingLaw {
     /// A controller from the `[controller.law]` section and the controller's
     /// estimates of the arm (kinematics; theta_hat(0) unless the config gives
     /// `theta_hat0`) and of the camera (J_I in image space).
@@ -137,7 +137,7 @@ impl Controller {
                 reason: format!("the camera scale must be > 0 in image space, got {}", camera.k),
             });
         }
-        Ok(Controller {
+        Ok(TrackingLaw {
             theta_hat: params.theta_hat0.unwrap_or_else(|| arm.theta()),
             params,
             kin: arm.kinematics(),
