@@ -13,6 +13,9 @@
 //! - [`person`]: the person who pulls the arm into the camera's view
 //!   (experiment 1) or guides it to the true target (experiment 2).
 //! - [`world`]: plant, person and sensors stepped together.
+//! - [`hand`]: a real person's hand (from the browser) as a force on the end
+//!   effector, in place of the model person.
+//! - [`live`]: the HTTP/WebSocket server of the person page (`--person browser`).
 //! - [`ecu`]: the ECU on the bus as a pure state machine: [`SimEcu::handle`]
 //!   one frame, emit the answers; [`SimEcu::truth`] for tests and plots.
 //! - [`run`](mod@run): the I/O shell, [`run()`] on any [`Bus`](srx_driver::bus::Bus).
@@ -32,6 +35,8 @@
 
 pub mod config;
 pub mod ecu;
+pub mod hand;
+pub mod live;
 pub mod person;
 pub mod plant;
 pub mod run;
@@ -40,5 +45,5 @@ pub mod world;
 
 pub use config::SimConfig;
 pub use ecu::{Counters, PhysicsClock, SimEcu, Truth};
-pub use run::{RunOptions, RunSummary, run};
+pub use run::{RunOptions, RunSummary, run, run_with_live};
 pub use world::{World, WorldTruth};

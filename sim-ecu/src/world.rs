@@ -7,6 +7,7 @@
 //! camera are sampled only when asked (once per control cycle).
 
 use crate::config::SimConfig;
+use crate::hand::RemoteHand;
 use crate::person::{Person, PersonPhase};
 use crate::plant::{Plant, v2};
 use crate::sensors::{Encoders, ForceReading, ForceSensor, Gaussian, PsdCamera, PsdReading};
@@ -57,6 +58,7 @@ pub struct World {
     force: ForceSensor,
     psd: PsdCamera,
     person_every: u64,
+    hand: Option<RemoteHand>,
     f_person: Vec2,
     tau_applied: Vec2,
 }
@@ -75,6 +77,7 @@ impl World {
             psd: PsdCamera::new(&cfg.camera, Gaussian::new(seed, STREAM_PSD)),
             plant,
             person_every,
+            hand: None,
             f_person: Vec2::zeros(),
             tau_applied: Vec2::zeros(),
         }
@@ -93,6 +96,18 @@ impl World {
     /// The person.
     pub fn person(&self) -> &Person {
         &self.person
+    }
+
+    /// Replace the model person by a real one's hand ([`crate::hand`]): from
+    /// now on the force on the end effector is what `hand` makes of the
+    /// person's input, applied where the model's force was.
+    pub fn set_remote_hand(&mut self, hand: RemoteHand) {
+        self.hand = Some(hand);
+    }
+
+    /// The real person's hand, if [`set_remote_hand`](Self::set_remote_hand) put one in.
+    pub fn remote_hand(&self) -> Option<&RemoteHand> {
+        self.hand.as_ref()
     }
 
     /// The internal step \[s\].
@@ -114,7 +129,10 @@ impl World {
     pub fn step(&mut self, tau_cmd: &Vec2) {
         if self.plant.steps() % self.person_every == 0 {
             let (r, v) = (self.plant.position(), self.plant.velocity());
-            self.f_person = self.person.update(&r, &v);
+            self.f_person = match self.hand.as_mut() {
+                Some(h) => h.force(&r, &v, self.plant.dt() * self.person_every as f64),
+                None => self.person.update(&r, &v),
+            };
         }
         self.tau_applied = self.plant.saturate(tau_cmd);
         self.plant.step(&self.tau_applied, &self.f_person);

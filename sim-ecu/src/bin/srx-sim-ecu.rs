@@ -2,7 +2,11 @@
 //!
 //! ```text
 //! srx-sim-ecu --bus socketcan:vcan0 --experiment experiments/visual-tracking.toml [--clock lockstep|realtime] [--seed N]
+//!             [--person model|browser] [--http 127.0.0.1:8080]
 //! ```
+//!
+//! With `--person browser` (realtime only) a real person guides the arm from
+//! the page served at `--http` instead of the experiment's model person.
 //!
 //! Runs until SIGINT/SIGTERM or until the experiment's duration has passed
 //! since the first Sync (plus a short grace). Logs with tracing (`RUST_LOG`).
@@ -39,6 +43,21 @@ struct Cli {
     /// Seconds to keep answering after the experiment is over.
     #[arg(long, default_value_t = 0.5)]
     grace_s: f64,
+    /// Who guides the arm: the experiment's model person, or a real one in a
+    /// browser (open the --http address; needs --clock realtime).
+    #[arg(long, value_enum, default_value_t = Person::Model)]
+    person: Person,
+    /// Where the browser person's page is served (loopback unless you say otherwise).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    http: std::net::SocketAddr,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Person {
+    /// The experiment file's `[person]` model.
+    Model,
+    /// A real person, from the page at --http.
+    Browser,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -99,6 +118,22 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
         Clock::Realtime => PhysicsClock::Realtime,
     };
     let mut ecu = SimEcu::new(&cfg, cli.seed, mode);
+    let live = if cli.person == Person::Browser {
+        if mode != PhysicsClock::Realtime {
+            return Err((
+                2,
+                "--person browser needs --clock realtime: a person moves in wall time".into(),
+            ));
+        }
+        let (hub, server) = srx_sim_ecu::live::browser_person(&mut ecu, &cfg, cli.http).map_err(|e| input(&e))?;
+        eprintln!(
+            "srx-sim-ecu: the person's page is at http://{}/ (grab the end effector with the mouse)",
+            server.addr()
+        );
+        Some((hub, server))
+    } else {
+        None
+    };
     tracing::info!(
         "{} on {addr} ({:?} clock, seed {}, T = {} ms, {} s), waiting for Sync",
         cfg.experiment.name,
@@ -111,7 +146,9 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
         grace: Duration::from_secs_f64(cli.grace_s),
         exit_at_end: true,
     };
-    let summary = srx_sim_ecu::run(&mut *bus, &mut ecu, &opts, &stop).map_err(|e| (1, format!("{addr}: {e}")))?;
+    let hub = live.as_ref().map(|(h, _)| &**h);
+    let summary =
+        srx_sim_ecu::run_with_live(&mut *bus, &mut ecu, &opts, &stop, hub).map_err(|e| (1, format!("{addr}: {e}")))?;
     let t = ecu.truth();
     tracing::info!(
         "{}: t = {:.3} s, {} frames in, {} out, {} dropped; state {:?}, r = ({:.4}, {:.4}) m",
