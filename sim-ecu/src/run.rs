@@ -11,7 +11,9 @@
 //! cycles are answered) and then returns.
 
 use crate::ecu::{PhysicsClock, SimEcu};
+use crate::live::{LiveHub, PlantView};
 use srx_driver::bus::{Bus, BusError};
+use srx_driver::messages::EcuStatusState;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -64,7 +66,43 @@ fn passing(e: &BusError) -> bool {
 /// Serve `ecu` on `bus` until `stop` is set or the experiment is over.
 /// Returns the first bus error that is not passing (the bus is gone).
 pub fn run(bus: &mut dyn Bus, ecu: &mut SimEcu, opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, BusError> {
+    run_with_live(bus, ecu, opts, stop, None)
+}
+
+/// How often the plant's state is published to a [`LiveHub`] \[s of experiment time\].
+pub const LIVE_PUBLISH_S: f64 = 0.005;
+
+/// The plant's state as the live page shows it.
+pub fn plant_view(ecu: &SimEcu) -> PlantView {
+    let w = ecu.world().truth();
+    let state = ecu.state();
+    PlantView {
+        t: w.t,
+        cycle: ecu.truth().cycle.unwrap_or(0),
+        q: [w.q[0], w.q[1]],
+        qd: [w.qd[0], w.qd[1]],
+        r: [w.r[0], w.r[1]],
+        x_image: [w.x_i[0], w.x_i[1]],
+        x_valid: w.in_view,
+        f_e: [w.f_person[0], w.f_person[1]],
+        tau: [w.tau_applied[0], w.tau_applied[1]],
+        enabled: state == EcuStatusState::Enabled,
+        faulted: matches!(state, EcuStatusState::Fault | EcuStatusState::Estop),
+    }
+}
+
+/// [`run`], publishing the plant's state to `live` every
+/// [`LIVE_PUBLISH_S`] of experiment time (wait-free: the page's server can
+/// never hold the physics up).
+pub fn run_with_live(
+    bus: &mut dyn Bus,
+    ecu: &mut SimEcu,
+    opts: &RunOptions,
+    stop: &AtomicBool,
+    live: Option<&LiveHub>,
+) -> Result<RunSummary, BusError> {
     let mut summary = RunSummary::default();
+    let mut published_at = f64::NEG_INFINITY;
     let wait = match ecu.mode() {
         PhysicsClock::Lockstep => Duration::from_millis(20),
         PhysicsClock::Realtime => Duration::from_millis(1),
@@ -107,16 +145,28 @@ pub fn run(bus: &mut dyn Bus, ecu: &mut SimEcu, opts: &RunOptions, stop: &Atomic
                     Err(e) => fatal = Some(e),
                 }
             };
-            if let Some(tf) = received {
-                summary.frames_in += 1;
-                ecu.handle(&tf, &mut send);
-            }
-            if ecu.mode() == PhysicsClock::Realtime {
-                ecu.poll(now, &mut send);
+            match received {
+                Some(tf) => {
+                    summary.frames_in += 1;
+                    ecu.handle(&tf, &mut send);
+                }
+                // Only an empty queue lets the physics run on to `now`: a
+                // thread that woke late must first handle the frames that
+                // were sent in the meantime, at their own stamps, or its
+                // watchdog fires on TorqueCmds still waiting in the queue.
+                None if ecu.mode() == PhysicsClock::Realtime => ecu.poll(now, &mut send),
+                None => {}
             }
         }
         if let Some(e) = fatal.take() {
             return Err(e);
+        }
+        if let Some(hub) = live {
+            let t = ecu.world().time();
+            if t - published_at >= LIVE_PUBLISH_S || t < published_at {
+                hub.publish_plant(&plant_view(ecu));
+                published_at = t;
+            }
         }
         if opts.exit_at_end && end_at.is_none() && ecu.finished() {
             tracing::info!(
