@@ -24,13 +24,16 @@ use srx_controller::law::{Bounds, Scenario};
 use srx_controller::paper_law::PaperLaw;
 use srx_controller::record::{Recorder, RecorderConfig};
 use srx_controller::runner::{self, RunSpec};
+use srx_controller::safety::State;
 use srx_controller::sink::RecorderSink;
 use srx_controller::stats::RunStats;
 use srx_driver::bus::mem::{MemBus, MemEndpoint};
-use srx_driver::bus::{Bus, BusError, ManualClock};
+use srx_driver::bus::{Bus, BusError, ManualClock, SystemClock};
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::messages::Sync;
+use srx_sim_ecu::live::{ControlView, LiveHub, LiveRegion, LiveSafety};
 use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu};
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -82,6 +85,12 @@ pub enum DemoError {
     /// A file could not be written.
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    /// The browser person's page could not be served.
+    #[error(transparent)]
+    Live(#[from] srx_sim_ecu::live::LiveError),
+    /// Options that do not go together.
+    #[error("{0}")]
+    Options(String),
 }
 
 /// What `summary.json` holds for one experiment.
@@ -150,10 +159,40 @@ pub struct Summary {
     pub e2e_errors: u64,
     /// Records the recorder dropped (0 in lockstep: it is lossless there).
     pub records_dropped: u64,
+    /// Realtime runs only: how late the loop woke against its absolute
+    /// deadlines (1 us resolution).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub jitter_us: Option<Jitter>,
     /// Wall time of the run [s].
     pub wall_time_s: f64,
     /// Files written.
     pub files: Vec<String>,
+}
+
+/// Wake-up lateness of the realtime loop against its deadlines \[us\].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Jitter {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+    /// Wake-ups measured.
+    pub samples: u64,
+}
+
+impl Jitter {
+    /// From the loop's statistics; `None` where it measured none (lockstep).
+    pub fn of(stats: &RunStats) -> Option<Jitter> {
+        let h = &stats.jitter;
+        (h.count() > 0).then(|| Jitter {
+            p50: h.quantile_ns(0.5) as f64 * 1e-3,
+            p99: h.quantile_ns(0.99) as f64 * 1e-3,
+            max: h.max_ns() as f64 * 1e-3,
+            samples: h.count(),
+        })
+    }
 }
 
 /// The demo's lockstep collect timeout (wall time per cycle) at the least.
@@ -166,12 +205,49 @@ pub struct Progress {
     pub cycles: AtomicU64,
 }
 
+/// How the demo runs an experiment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DemoOptions {
+    /// Seed of the simulated sensors' noise.
+    pub seed: u64,
+    /// Lockstep (default: as fast as the bus allows, deterministic) or
+    /// realtime (wall-clock pace: the controller loop on absolute deadlines
+    /// on its own thread, the simulated arm's physics following wall time on
+    /// another).
+    pub clock: ClockMode,
+    /// A real person from a browser, with the page served at this address,
+    /// instead of the experiment's model person (realtime only).
+    pub browser_person: Option<SocketAddr>,
+}
+
+impl DemoOptions {
+    /// Lockstep, the model person, noise seed `seed`.
+    pub fn lockstep(seed: u64) -> Self {
+        DemoOptions {
+            seed,
+            clock: ClockMode::Lockstep,
+            browser_person: None,
+        }
+    }
+}
+
 /// Run one experiment: controller and simulated ECU on a memory bus in
 /// lockstep, recording into `out` (created). `progress` is updated every cycle.
 pub fn run_experiment(
     exp: &BuiltinExperiment,
     out: &Path,
     seed: u64,
+    progress: Arc<Progress>,
+) -> Result<Summary, DemoError> {
+    run_experiment_with(exp, out, &DemoOptions::lockstep(seed), progress)
+}
+
+/// Run one experiment as `opts` says, recording into `out` (created).
+/// `progress` is updated every cycle.
+pub fn run_experiment_with(
+    exp: &BuiltinExperiment,
+    out: &Path,
+    opts: &DemoOptions,
     progress: Arc<Progress>,
 ) -> Result<Summary, DemoError> {
     let file = Path::new(exp.file);
@@ -182,27 +258,62 @@ pub fn run_experiment(
     let sim_cfg = SimConfig::parse(exp.text, file)?;
     let law = cfg.law()?;
     let started = Instant::now();
+    let realtime = opts.clock == ClockMode::Realtime;
+    if opts.browser_person.is_some() && !realtime {
+        return Err(DemoError::Options(
+            "--person browser needs --clock realtime: a person moves in wall time".into(),
+        ));
+    }
 
     std::fs::create_dir_all(out).map_err(|source| DemoError::Io {
         path: out.to_path_buf(),
         source,
     })?;
 
-    // The bus: frames are stamped with experiment time k T, set when Sync(k) goes out.
-    let clock = ManualClock::new(Timestamp(0));
-    let bus = MemBus::new(&format!("demo-{}", exp.name), Arc::new(clock.clone()));
     let period_ns = (cfg.period_s() * 1e9).round() as u64;
-    let ctl_bus = SyncClockedBus {
-        inner: bus.endpoint(),
-        clock,
-        period_ns,
+    let name = format!("demo-{}", exp.name);
+    // Lockstep: frames are stamped with experiment time k T, set when Sync(k)
+    // goes out. Realtime: with the system clock, as on a real bus.
+    let (ctl_bus, mut sim_bus): (Box<dyn Bus>, MemEndpoint) = if realtime {
+        let bus = MemBus::new(&name, Arc::new(SystemClock));
+        let ends = (Box::new(bus.endpoint()) as Box<dyn Bus>, bus.endpoint());
+        drop(bus);
+        ends
+    } else {
+        let clock = ManualClock::new(Timestamp(0));
+        let bus = MemBus::new(&name, Arc::new(clock.clone()));
+        let ctl = SyncClockedBus {
+            inner: bus.endpoint(),
+            clock,
+            period_ns,
+        };
+        let ends = (Box::new(ctl) as Box<dyn Bus>, bus.endpoint());
+        drop(bus);
+        ends
     };
-    let mut sim_bus = bus.endpoint();
-    drop(bus);
 
-    // The simulated arm, on its own thread.
+    // The simulated arm, on its own thread; a real person's hand in place of
+    // the model where the options ask for one.
     let stop = Arc::new(AtomicBool::new(false));
-    let mut ecu = SimEcu::new(&sim_cfg, seed, PhysicsClock::Lockstep);
+    let physics = if realtime {
+        PhysicsClock::Realtime
+    } else {
+        PhysicsClock::Lockstep
+    };
+    let mut ecu = SimEcu::new(&sim_cfg, opts.seed, physics);
+    let live = match opts.browser_person {
+        Some(addr) => {
+            let (hub, server) = srx_sim_ecu::live::browser_person(&mut ecu, &sim_cfg, addr)?;
+            tracing::info!(
+                "{}: the person's page is at http://{}/ (grab the end effector with the mouse)",
+                exp.name,
+                server.addr()
+            );
+            Some((hub, server))
+        }
+        None => None,
+    };
+    let sim_hub = live.as_ref().map(|(h, _)| h.clone());
     let sim_stop = stop.clone();
     let sim = std::thread::Builder::new()
         .name("srx-sim-ecu".into())
@@ -211,7 +322,7 @@ pub fn run_experiment(
                 grace: Duration::from_millis(200),
                 exit_at_end: true,
             };
-            match srx_sim_ecu::run(&mut sim_bus, &mut ecu, &opts, &sim_stop) {
+            match srx_sim_ecu::run_with_live(&mut sim_bus, &mut ecu, &opts, &sim_stop, sim_hub.as_deref()) {
                 // The controller's endpoint goes when its run ends: that ends ours too.
                 Ok(_) | Err(BusError::Closed { .. }) => Ok(()),
                 Err(e) => Err(e.to_string()),
@@ -222,18 +333,25 @@ pub fn run_experiment(
             source,
         })?;
 
-    // The recorder and the summary's analysis, lossless: a lockstep run may go
-    // faster than the writer.
-    let (outputs, sink) = RunOutputs::start(&cfg, law.params(), &sim_cfg, out, "mem0", progress)?;
-    let mut spec = RunSpec::new(&cfg, ClockMode::Lockstep, false);
-    // In process the simulated ECU cannot vanish unnoticed (its thread's end
-    // closes the bus), so a long collect timeout costs nothing, and it keeps
-    // a heavily loaded machine (CI, parallel tests) from turning a starved
-    // ECU thread into a missed cycle: the demo stays deterministic.
-    spec.loop_cfg.lockstep_timeout = spec.loop_cfg.lockstep_timeout.max(DEMO_LOCKSTEP_TIMEOUT);
+    // The recorder and the summary's analysis. Lockstep: lossless, a run may
+    // go faster than the writer. Realtime: the loop never waits on it.
+    let (outputs, mut sink) = RunOutputs::start_with(&cfg, law.params(), &sim_cfg, out, "mem0", progress, !realtime)?;
+    sink.live = live.as_ref().map(|(h, _)| h.clone());
+    let mut spec = RunSpec::new(&cfg, opts.clock, false);
+    if realtime {
+        // SCHED_FIFO and mlockall where permitted (one warning where not).
+        spec.realtime_priority = spec.realtime_priority.or(Some(DEMO_FIFO_PRIORITY));
+        spec.lock_memory = true;
+    } else {
+        // In process the simulated ECU cannot vanish unnoticed (its thread's end
+        // closes the bus), so a long collect timeout costs nothing, and it keeps
+        // a heavily loaded machine (CI, parallel tests) from turning a starved
+        // ECU thread into a missed cycle: the demo stays deterministic.
+        spec.loop_cfg.lockstep_timeout = spec.loop_cfg.lockstep_timeout.max(DEMO_LOCKSTEP_TIMEOUT);
+    }
     let handle = runner::spawn(
         spec,
-        Box::new(ctl_bus),
+        ctl_bus,
         Box::new(PaperLaw::new(law)),
         Box::new(sink),
         stop.clone(),
@@ -243,9 +361,14 @@ pub fn run_experiment(
     let sim_result = sim
         .join()
         .map_err(|_| DemoError::Sim("the simulated ECU thread panicked".into()))?;
+    drop(live);
     sim_result.map_err(DemoError::Sim)?;
     outputs.finish(exp.name, &result, started)
 }
+
+/// SCHED_FIFO priority of the realtime demo's loop thread, unless the
+/// experiment file sets `[controller.cycle] realtime_priority`.
+const DEMO_FIFO_PRIORITY: i32 = 50;
 
 /// What the demo and the replay write beside a run: the recorder (`run.mcap`,
 /// `bus.log`, the trace for the figures), the analysis the summary needs
@@ -273,6 +396,21 @@ impl RunOutputs {
         iface: &str,
         progress: Arc<Progress>,
     ) -> Result<(RunOutputs, DemoSink), DemoError> {
+        Self::start_with(cfg, params, sim_cfg, out, iface, progress, true)
+    }
+
+    /// [`start`](Self::start), `lockstep`: a lossless recorder and states
+    /// stamped with experiment time k T; else (realtime) a recorder that
+    /// drops rather than waits, and the bus clock's own stamps.
+    pub(crate) fn start_with(
+        cfg: &ControllerConfig,
+        params: &LawParams,
+        sim_cfg: &SimConfig,
+        out: &Path,
+        iface: &str,
+        progress: Arc<Progress>,
+        lockstep: bool,
+    ) -> Result<(RunOutputs, DemoSink), DemoError> {
         let kin = cfg.controller.arm.kinematics();
         let setup = match params.scenario {
             Scenario::HumanRobot => TraceSetup::visual_tracking(kin, cfg.controller.camera),
@@ -290,7 +428,7 @@ impl RunOutputs {
         };
         let mut rcfg = RecorderConfig::new(out);
         rcfg.iface = iface.into();
-        rcfg.lossless = true;
+        rcfg.lossless = lockstep;
         rcfg.observer = Some(Box::new(RunTrace::new(setup)));
         let recorder = Recorder::start(rcfg)?;
         let analysis = Arc::new(Mutex::new(None));
@@ -303,6 +441,8 @@ impl RunOutputs {
             ),
             counts: SinkCounts::default(),
             period_ns: (cfg.period_s() * 1e9).round() as u64,
+            restamp: lockstep,
+            live: None,
             result: analysis.clone(),
         };
         let outputs = RunOutputs {
@@ -384,6 +524,7 @@ impl RunOutputs {
             missed_cycles: result.stats.missed,
             e2e_errors: e2e_total(&result.stats),
             records_dropped: recorded.dropped,
+            jitter_us: Jitter::of(&result.stats),
             wall_time_s: started.elapsed().as_secs_f64(),
             files,
         };
@@ -519,6 +660,11 @@ pub(crate) struct DemoSink {
     counts: SinkCounts,
     /// The control period [ns]: cycle k is at experiment time k T.
     period_ns: u64,
+    /// Lockstep: record cycle k at k T (see `state`).
+    restamp: bool,
+    /// The browser person's page, to which the controller's side of the
+    /// state goes (wait-free).
+    pub(crate) live: Option<Arc<LiveHub>>,
     result: Arc<Mutex<Option<(LyapunovCheck, SinkCounts)>>>,
 }
 
@@ -531,8 +677,13 @@ impl RecordSink for DemoSink {
         // demo's clock is set to k T by that Sync, so `bus_t` is (k-1) T there:
         // record cycle k at its experiment time k T (the time of its frames).
         let mut rec = *rec;
-        rec.bus_t = Timestamp(rec.cycle.saturating_mul(self.period_ns));
+        if self.restamp {
+            rec.bus_t = Timestamp(rec.cycle.saturating_mul(self.period_ns));
+        }
         self.inner.state(&rec);
+        if let Some(hub) = &self.live {
+            hub.publish_control(&control_view(&rec));
+        }
         self.lyapunov.observe(&rec);
         let c = &mut self.counts;
         if let Some(tau) = rec.tau_applied {
@@ -556,6 +707,34 @@ impl RecordSink for DemoSink {
     }
     fn dropped(&self) -> u64 {
         self.inner.dropped()
+    }
+}
+
+/// The controller's side of the live page's state, from one cycle's record.
+fn control_view(rec: &CycleRecord) -> ControlView {
+    let d = &rec.output.diag;
+    let region = if d.image_space && !d.x_measured {
+        LiveRegion::NoView
+    } else if d.robot_region {
+        LiveRegion::Robot
+    } else {
+        LiveRegion::Human
+    };
+    ControlView {
+        x_d: d.x_d,
+        region,
+        safety: match rec.state {
+            State::Disabled => LiveSafety::Disabled,
+            State::Arming => LiveSafety::Arming,
+            State::Enabled => LiveSafety::Enabled,
+            State::Faulted => LiveSafety::Faulted,
+        },
+        tau: rec.output.tau,
+        error: if d.x_measured {
+            [d.x[0] - d.x_d[0], d.x[1] - d.x_d[1]]
+        } else {
+            [0.0; 2]
+        },
     }
 }
 
@@ -680,6 +859,14 @@ pub fn table(summaries: &[Summary]) -> String {
             m.late_cycles,
             m.e2e_errors
         ));
+    }
+    for m in summaries {
+        if let Some(j) = m.jitter_us {
+            s.push_str(&format!(
+                "{}: loop wake-up lateness p50 {:.0} us, p99 {:.0} us, max {:.0} us over {} cycles; {} late, {} missed\n",
+                m.experiment, j.p50, j.p99, j.max, j.samples, m.late_cycles, m.missed_cycles
+            ));
+        }
     }
     s
 }

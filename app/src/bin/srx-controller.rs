@@ -49,21 +49,14 @@ enum Cmd {
     /// Run one experiment against the ECU on the bus.
     Run(RunArgs),
     /// Run the paper's two experiments with the simulated ECU in this process
-    /// (memory bus, lockstep clock; no CAN hardware or setup needed).
+    /// (memory bus; no CAN hardware or setup needed).
     ///
-    /// Writes OUT/visual-tracking/ and OUT/setpoint/, each with run.mcap
-    /// (Foxglove), bus.log (candump -L), summary.json and the figures (PNG, SVG).
-    Demo {
-        /// Output folder.
-        #[arg(long, default_value = "out")]
-        out: PathBuf,
-        /// Seed of the simulated sensors' noise.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Run only this experiment (visual-tracking or setpoint).
-        #[arg(long)]
-        only: Option<String>,
-    },
+    /// Writes OUT/<name>/ for each experiment (visual-tracking and setpoint, or
+    /// the --experiment files), each with run.mcap (Foxglove), bus.log
+    /// (candump -L), summary.json and the figures (PNG, SVG). Lockstep (the
+    /// default) is deterministic and as fast as the machine; --clock realtime
+    /// runs at wall-clock pace, and --person browser lets you guide the arm.
+    Demo(DemoArgs),
     /// Re-run the controller offline over a recorded run and compare its torques.
     ///
     /// Reads LOG (a candump -L log or our MCAP recording), plays the ECU's side
@@ -72,6 +65,40 @@ enum Cmd {
     /// deviation per joint and where; exits 0 when every logged cycle was
     /// replayed within the tolerance, 4 when not, 1 on bad input.
     Replay(ReplayArgs),
+}
+
+#[derive(clap::Args)]
+struct DemoArgs {
+    /// Output folder.
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// Seed of the simulated sensors' noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Run only the experiment of this name (of the shipped ones, or of the --experiment files).
+    #[arg(long)]
+    only: Option<String>,
+    /// Run this experiment file instead of the shipped ones (repeatable; no rebuild needed).
+    #[arg(long = "experiment", value_name = "FILE")]
+    experiments: Vec<PathBuf>,
+    /// How cycles are paced: lockstep (deterministic, fast) or realtime (wall-clock pace).
+    #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
+    clock: Clock,
+    /// Who guides the arm: the experiment's model person, or you, from a
+    /// browser (open the --http address; needs --clock realtime).
+    #[arg(long, value_enum, default_value_t = Person::Model)]
+    person: Person,
+    /// Where the browser person's page is served (loopback unless you say otherwise).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    http: std::net::SocketAddr,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Person {
+    /// The experiment file's `[person]` model.
+    Model,
+    /// A real person, from the page at --http.
+    Browser,
 }
 
 #[derive(clap::Args)]
@@ -131,7 +158,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Cmd::Run(a) => run(a),
-        Cmd::Demo { out, seed, only } => demo(&out, seed, only.as_deref()),
+        Cmd::Demo(a) => demo(a),
         Cmd::Replay(a) => replay(a),
     };
     match result {
@@ -245,25 +272,90 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
 }
 
 /// `srx-controller demo`: both experiments, a progress bar on a terminal, a table at the end.
-fn demo(out: &Path, seed: u64, only: Option<&str>) -> Result<ExitCode, String> {
-    use srx_app::demo::{self, Progress};
+/// The largest experiment file `--experiment` reads.
+const MAX_EXPERIMENT_BYTES: u64 = 1 << 20;
+
+/// An experiment file for the demo. Its text and name live as long as the
+/// process (read once at start-up, a few kilobytes each).
+fn experiment_file(path: &Path) -> Result<srx_app::demo::BuiltinExperiment, String> {
+    use std::io::Read;
+    let shown = path.display().to_string();
+    let file = std::fs::File::open(path).map_err(|e| format!("--experiment {shown}: {e}"))?;
+    let mut text = String::new();
+    file.take(MAX_EXPERIMENT_BYTES + 1)
+        .read_to_string(&mut text)
+        .map_err(|e| format!("--experiment {shown}: {e}"))?;
+    if text.len() as u64 > MAX_EXPERIMENT_BYTES {
+        return Err(format!(
+            "--experiment {shown}: larger than {MAX_EXPERIMENT_BYTES} bytes; is it an experiment file?"
+        ));
+    }
+    let cfg = ControllerConfig::parse(&text, path).map_err(|e| e.to_string())?;
+    let name = cfg.experiment.name.clone();
+    if name.is_empty() || name.contains(['/', '\\']) || name == "." || name == ".." {
+        return Err(format!(
+            "{shown}: [experiment] name {name:?} cannot name an output folder"
+        ));
+    }
+    Ok(srx_app::demo::BuiltinExperiment {
+        name: Box::leak(name.into_boxed_str()),
+        file: Box::leak(shown.into_boxed_str()),
+        text: Box::leak(text.into_boxed_str()),
+    })
+}
+
+fn demo(a: DemoArgs) -> Result<ExitCode, String> {
+    use srx_app::demo::{self, DemoOptions, Progress};
     use std::io::IsTerminal;
-    let chosen: Vec<_> = demo::EXPERIMENTS
-        .iter()
-        .filter(|e| only.is_none_or(|o| o == e.name))
-        .collect();
+    let available: Vec<demo::BuiltinExperiment> = if a.experiments.is_empty() {
+        demo::EXPERIMENTS.to_vec()
+    } else {
+        let mut v: Vec<demo::BuiltinExperiment> = Vec::new();
+        for p in &a.experiments {
+            let e = experiment_file(p)?;
+            if let Some(prev) = v.iter().find(|x| x.name == e.name) {
+                return Err(format!(
+                    "--experiment {} and {}: both are named {:?}, and would write the same folder",
+                    prev.file, e.file, e.name
+                ));
+            }
+            v.push(e);
+        }
+        v
+    };
+    let only = a.only.as_deref();
+    let chosen: Vec<_> = available.iter().filter(|e| only.is_none_or(|o| o == e.name)).collect();
     if chosen.is_empty() {
-        let names: Vec<_> = demo::EXPERIMENTS.iter().map(|e| e.name).collect();
+        let names: Vec<_> = available.iter().map(|e| e.name).collect();
         return Err(format!(
             "--only {}: no such experiment (choose one of: {})",
             only.unwrap_or(""),
             names.join(", ")
         ));
     }
+    let clock = match a.clock {
+        Clock::Lockstep => ClockMode::Lockstep,
+        Clock::Realtime => ClockMode::Realtime,
+    };
+    let browser = a.person == Person::Browser;
+    if browser && clock != ClockMode::Realtime {
+        return Err("--person browser needs --clock realtime: a person moves in wall time".into());
+    }
+    let opts = DemoOptions {
+        seed: a.seed,
+        clock,
+        browser_person: browser.then_some(a.http),
+    };
+    if browser {
+        eprintln!(
+            "srx-controller: open http://{}/ in a browser and grab the end effector with the mouse",
+            a.http
+        );
+    }
     let tty = std::io::stderr().is_terminal();
     let mut summaries = Vec::new();
     for exp in chosen {
-        let dir = out.join(exp.name);
+        let dir = a.out.join(exp.name);
         let progress = Arc::new(Progress::default());
         let cycles = demo::total_cycles(exp).map_err(|e| e.to_string())?;
         let done = Arc::new(AtomicBool::new(false));
@@ -271,7 +363,7 @@ fn demo(out: &Path, seed: u64, only: Option<&str>) -> Result<ExitCode, String> {
             let (p, d, name) = (progress.clone(), done.clone(), exp.name);
             std::thread::spawn(move || demo::progress_bar(name, &p, cycles, &d))
         });
-        let result = demo::run_experiment(exp, &dir, seed, progress);
+        let result = demo::run_experiment_with(exp, &dir, &opts, progress);
         done.store(true, std::sync::atomic::Ordering::Release);
         if let Some(b) = bar {
             let _ = b.join();
