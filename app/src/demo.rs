@@ -322,6 +322,13 @@ pub fn run_experiment_with(
                 grace: Duration::from_millis(200),
                 exit_at_end: true,
             };
+            if realtime {
+                // The arm's physics answers every Sync within the collect
+                // window: one step below the loop, above everything else.
+                for w in srx_controller::rt::setup_thread(Some(DEMO_FIFO_PRIORITY - 1), false).warnings {
+                    tracing::warn!("simulated ECU thread: {w}");
+                }
+            }
             match srx_sim_ecu::run_with_live(&mut sim_bus, &mut ecu, &opts, &sim_stop, sim_hub.as_deref()) {
                 // The controller's endpoint goes when its run ends: that ends ours too.
                 Ok(_) | Err(BusError::Closed { .. }) => Ok(()),
