@@ -1375,11 +1375,11 @@ mod tests {
 
     #[test]
     fn the_bus_releases_frames_by_phase_and_compares_torque() {
-        let status = wire::ecu_status(wire::EcuState::Ready, 0, 1);
+        let status = srx_testkit::frames::ecu_status(wire::EcuState::Ready, 0, 1);
         let lines = vec![
             line(0, &status),
             line(0, &wire::sync(0)),
-            line(0, &wire::joint_state(0, [0.1, 0.2]).unwrap()),
+            line(0, &srx_testkit::frames::joint_state(0, [0.1, 0.2]).unwrap()),
             line(0, &wire::torque_cmd(0, true, [1.0, -2.0]).unwrap()),
             line(0, &status),
             line(2, &wire::sync(1)),
@@ -1419,7 +1419,7 @@ mod tests {
 
     #[test]
     fn logs_without_sync_or_starting_mid_run_are_refused() {
-        let status = wire::ecu_status(wire::EcuState::Ready, 0, 1);
+        let status = srx_testkit::frames::ecu_status(wire::EcuState::Ready, 0, 1);
         let stop = Arc::new(AtomicBool::new(false));
         let e = ReplayBus::new(log(&[line(0, &status)]), 1e-3, stop.clone())
             .err()

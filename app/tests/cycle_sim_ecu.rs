@@ -10,13 +10,12 @@ use srx_driver::bus::SystemClock;
 use srx_driver::bus::mem::MemBus;
 use srx_driver::frame::{Frame, Timestamp};
 use srx_sim_ecu::{RunOptions, SimConfig, SimEcu};
-use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The experiment files the demo and the processes use, run for `duration_s`.
 fn configs(file: &str, duration_s: f64) -> (ControllerConfig, SimConfig) {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments").join(file);
+    let path = srx_testkit::experiment_path(file);
     let mut ctl = ControllerConfig::load(&path).unwrap();
     let mut sim = SimConfig::load(&path).unwrap();
     ctl.experiment.duration_s = duration_s;

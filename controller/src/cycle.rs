@@ -127,16 +127,6 @@ pub trait ControlLaw: Send {
     fn update(&mut self, inp: &CycleInputs) -> CycleOutput;
 }
 
-/// A law that commands zero torque (passive arm); for tests and bring-up.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct ZeroLaw;
-
-impl ControlLaw for ZeroLaw {
-    fn update(&mut self, _inp: &CycleInputs) -> CycleOutput {
-        CycleOutput::default()
-    }
-}
-
 /// Which way a frame crossed the bus (the recorder's type).
 pub use srx_driver::log::mcap::FrameDir;
 

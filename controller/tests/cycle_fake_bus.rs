@@ -2,131 +2,29 @@
 //! the bus each cycle, and how each fault is answered (zero torque, Disable,
 //! a message naming the id).
 
-use srx_controller::cycle::{
-    self, ControlLaw, CycleInputs, CycleOutput, CycleRecord, FrameDir, LoopConfig, Outcome, RecordSink, RunResult,
-};
+use srx_controller::cycle::{self, CycleRecord, FrameDir, LoopConfig, Outcome, RecordSink, RunResult};
 use srx_controller::safety::{Fault, SafetyLimits, State};
-use srx_controller::wire::{self, Command, EcuState, ForceStatus, SensorId};
-use srx_driver::bus::{Bus, BusError};
-use srx_driver::frame::{Frame, TimedFrame, Timestamp};
-use std::collections::VecDeque;
+use srx_controller::wire::{self, Command, SensorId};
+use srx_driver::frame::{Frame, Timestamp};
+use srx_testkit::fake::{EcuScript, FakeBus, FakeEcu, FakeLaw, Readings};
+use srx_testkit::frames;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
+use std::sync::atomic::AtomicBool;
 
-/// Which cycles a script step applies to.
-type CyclePredicate = fn(u64) -> bool;
-
-/// What the fake ECU does, cycle by cycle.
-#[derive(Default, Clone)]
-struct Script {
-    /// Stop answering Sync from this cycle on.
-    silent_from: Option<u64>,
-    /// Flip a payload bit of this id's frame in the cycles where `pred(k)` holds.
-    corrupt: Option<(SensorId, CyclePredicate)>,
-    /// Put a TorqueCmd of somebody else on the bus in this cycle.
-    spoof_at: Option<u64>,
-    /// Report Fault (code 1, command timeout) from this cycle on.
-    ecu_fault_at: Option<u64>,
-    /// recv fails with bus-off in this cycle.
-    bus_off_at: Option<u64>,
-    /// Never report Ready.
-    never_ready: bool,
-}
-
-/// A fake bus whose other side is a scripted ECU: it answers every Sync(k)
-/// with cycle k's four sensor frames (built from contract A's layout) and an
-/// EcuStatus, and follows ControllerCmd Enable/Disable.
-struct FakeBus {
-    script: Script,
-    ecu: EcuState,
-    rx: VecDeque<Frame>,
-    sent: Vec<Frame>,
-    cycle: u64,
-    status_counter: u8,
-}
-
-impl FakeBus {
-    fn new(script: Script) -> Self {
-        FakeBus {
-            script,
-            ecu: EcuState::Ready,
-            rx: VecDeque::new(),
-            sent: Vec::new(),
-            cycle: 0,
-            status_counter: 0,
-        }
-    }
-
-    fn answer(&mut self, k: u64) {
-        self.cycle = k;
-        if self.script.silent_from.is_some_and(|s| k >= s) {
-            return;
-        }
-        if self.script.ecu_fault_at.is_some_and(|s| k >= s) {
-            self.ecu = EcuState::Fault;
-        }
-        let q = [0.1 + 1e-4 * k as f64, -0.2];
-        let mut frames = [
-            wire::joint_state(k, q).unwrap(),
-            wire::joint_velocity(k, [0.05, 0.0]).unwrap(),
-            wire::force_sensor(k, ForceStatus::Ok, [1.0, -2.0]).unwrap(),
-            wire::psd_camera(k, true, [0.5, -0.25], 60.0).unwrap(),
-        ];
-        if let Some((id, pred)) = self.script.corrupt {
-            if pred(k) {
-                let f = &mut frames[id.index()];
-                let mut d = f.data().to_vec();
-                d[3] ^= 0x04;
-                *f = Frame::new(f.id, &d).unwrap();
-            }
-        }
-        self.rx.extend(frames);
-        let state = if self.script.never_ready {
-            EcuState::Init
-        } else {
-            self.ecu
-        };
-        let code = if state == EcuState::Fault { 1 } else { 0 };
-        self.rx.push_back(wire::ecu_status(state, code, self.status_counter));
-        self.status_counter = self.status_counter.wrapping_add(1);
-        if self.script.spoof_at == Some(k) {
-            self.rx.push_back(wire::torque_cmd(k, true, [5.0, 5.0]).unwrap());
-        }
+/// The fake ECU's sensors in cycle k: the arm creeping on joint 1, the spot seen.
+fn sensors(k: u64) -> Readings {
+    Readings {
+        q: [0.1 + 1e-4 * k as f64, -0.2],
+        qd: [0.05, 0.0],
+        force: [1.0, -2.0],
+        psd: Some(([0.5, -0.25], 60.0)),
     }
 }
 
-impl Bus for FakeBus {
-    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        self.sent.push(*frame);
-        if let Some(k) = wire::decode_sync(frame) {
-            self.answer(k as u64);
-        } else if let Some((cmd, _)) = wire::decode_controller_cmd(frame) {
-            if self.ecu != EcuState::Fault {
-                match cmd {
-                    1 => self.ecu = EcuState::Enabled,
-                    2 => self.ecu = EcuState::Ready,
-                    _ => {}
-                }
-            }
-        }
-        Ok(())
-    }
-    fn recv(&mut self, _timeout: Duration) -> Result<Option<TimedFrame>, BusError> {
-        if self.script.bus_off_at == Some(self.cycle) {
-            return Err(BusError::BusOff { iface: "fake".into() });
-        }
-        Ok(self.rx.pop_front().map(|frame| TimedFrame {
-            t: Timestamp(self.cycle * 2_000_000),
-            frame,
-        }))
-    }
-    fn name(&self) -> &str {
-        "fake"
-    }
-    fn now(&self) -> Timestamp {
-        Timestamp(self.cycle * 2_000_000)
-    }
+/// A fake bus to a fake ECU misbehaving as `script` says, keeping what the
+/// controller sent.
+fn fake(script: EcuScript) -> FakeBus {
+    FakeBus::new(FakeEcu::new(sensors).with_script(script)).recording()
 }
 
 /// What the controller put on the bus, decoded.
@@ -140,53 +38,18 @@ enum Tx {
 fn transcript(sent: &[Frame]) -> Vec<Tx> {
     sent.iter()
         .map(|f| {
-            if let Some(k) = wire::decode_sync(f) {
+            if let Some(k) = frames::decode_sync(f) {
                 Tx::Sync(k)
-            } else if let Some((counter, enable, tau, crc_ok)) = wire::decode_torque_cmd(f) {
+            } else if let Some((counter, enable, tau, crc_ok)) = frames::decode_torque_cmd(f) {
                 assert!(crc_ok, "TorqueCmd with a bad CRC: {f:?}");
                 Tx::Torque { counter, enable, tau }
-            } else if let Some((cmd, _)) = wire::decode_controller_cmd(f) {
+            } else if let Some((cmd, _)) = frames::decode_controller_cmd(f) {
                 Tx::Cmd(cmd)
             } else {
                 panic!("unexpected frame from the controller: {f:?}")
             }
         })
         .collect()
-}
-
-/// A law with a constant torque that counts its calls and can raise the stop flag.
-struct ConstLaw {
-    tau: [f64; 2],
-    calls: u64,
-    stop_after: Option<(u64, Arc<AtomicBool>)>,
-    seen: Vec<CycleInputs>,
-}
-
-impl ConstLaw {
-    fn new(tau: [f64; 2]) -> Self {
-        ConstLaw {
-            tau,
-            calls: 0,
-            stop_after: None,
-            seen: Vec::new(),
-        }
-    }
-}
-
-impl ControlLaw for ConstLaw {
-    fn update(&mut self, inp: &CycleInputs) -> CycleOutput {
-        self.calls += 1;
-        self.seen.push(*inp);
-        if let Some((n, flag)) = &self.stop_after {
-            if self.calls >= *n {
-                flag.store(true, Ordering::Relaxed);
-            }
-        }
-        CycleOutput {
-            tau: self.tau,
-            ..CycleOutput::default()
-        }
-    }
 }
 
 #[derive(Default)]
@@ -219,8 +82,11 @@ fn limits() -> SafetyLimits {
     }
 }
 
-fn run_with(script: Script, law: &mut ConstLaw, cfg: LoopConfig) -> (RunResult, Vec<Tx>, VecSink) {
-    let mut bus = FakeBus::new(script);
+fn run_with(script: EcuScript, law: &mut FakeLaw, cfg: LoopConfig) -> (RunResult, Vec<Tx>, VecSink) {
+    run_on(fake(script), law, cfg)
+}
+
+fn run_on(mut bus: FakeBus, law: &mut FakeLaw, cfg: LoopConfig) -> (RunResult, Vec<Tx>, VecSink) {
     let mut sink = VecSink::default();
     let stop = AtomicBool::new(false);
     let r = cycle::run(&mut bus, law, &mut sink, limits(), &cfg, &stop);
@@ -272,8 +138,8 @@ fn assert_safe_stop(tx: &[Tx], fault_cycle: u64) {
 
 #[test]
 fn each_sync_is_answered_by_a_torque_cmd_with_its_counter_and_the_run_ends_disabled() {
-    let mut law = ConstLaw::new([1.5, -0.75]);
-    let (r, tx, sink) = run_with(Script::default(), &mut law, cfg(60));
+    let mut law = FakeLaw::new([1.5, -0.75]).recording();
+    let (r, tx, sink) = run_with(EcuScript::default(), &mut law, cfg(60));
     assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
     assert!(r.reached_enabled);
     // Sync(k), TorqueCmd(k) for every k, in order.
@@ -314,10 +180,10 @@ fn each_sync_is_answered_by_a_torque_cmd_with_its_counter_and_the_run_ends_disab
 
 #[test]
 fn ecu_that_stops_answering_faults_within_five_periods_with_zero_torque() {
-    let mut law = ConstLaw::new([1.0, 1.0]);
-    let script = Script {
+    let mut law = FakeLaw::new([1.0, 1.0]).recording();
+    let script = EcuScript {
         silent_from: Some(30),
-        ..Script::default()
+        ..EcuScript::default()
     };
     let (r, tx, _) = run_with(script, &mut law, cfg(100));
     let Outcome::Faulted(f) = r.outcome else {
@@ -332,10 +198,10 @@ fn ecu_that_stops_answering_faults_within_five_periods_with_zero_torque() {
 
 #[test]
 fn corrupted_stream_of_one_id_faults_and_names_the_id() {
-    let mut law = ConstLaw::new([0.5, 0.5]);
-    let script = Script {
+    let mut law = FakeLaw::new([0.5, 0.5]).recording();
+    let script = EcuScript {
         corrupt: Some((SensorId::PsdCamera, |k| k >= 25)),
-        ..Script::default()
+        ..EcuScript::default()
     };
     let (r, tx, _) = run_with(script, &mut law, cfg(100));
     let Outcome::Faulted(f) = r.outcome else {
@@ -350,10 +216,10 @@ fn corrupted_stream_of_one_id_faults_and_names_the_id() {
 
 #[test]
 fn sporadic_e2e_errors_over_the_threshold_fault_as_e2e_errors() {
-    let mut law = ConstLaw::new([0.5, 0.5]);
-    let script = Script {
+    let mut law = FakeLaw::new([0.5, 0.5]).recording();
+    let script = EcuScript {
         corrupt: Some((SensorId::ForceSensor, |k| k >= 10 && k % 2 == 0)),
-        ..Script::default()
+        ..EcuScript::default()
     };
     let (r, tx, _) = run_with(script, &mut law, cfg(200));
     let Outcome::Faulted(f) = r.outcome else {
@@ -375,10 +241,10 @@ fn sporadic_e2e_errors_over_the_threshold_fault_as_e2e_errors() {
 
 #[test]
 fn spoofed_torque_cmd_on_the_bus_faults() {
-    let mut law = ConstLaw::new([0.5, 0.5]);
-    let script = Script {
+    let mut law = FakeLaw::new([0.5, 0.5]).recording();
+    let script = EcuScript {
         spoof_at: Some(40),
-        ..Script::default()
+        ..EcuScript::default()
     };
     let (r, tx, _) = run_with(script, &mut law, cfg(100));
     let Outcome::Faulted(f) = r.outcome else {
@@ -399,10 +265,10 @@ fn spoofed_torque_cmd_on_the_bus_faults() {
 
 #[test]
 fn ecu_fault_status_faults_and_names_the_code() {
-    let mut law = ConstLaw::new([0.5, 0.5]);
-    let script = Script {
+    let mut law = FakeLaw::new([0.5, 0.5]).recording();
+    let script = EcuScript {
         ecu_fault_at: Some(20),
-        ..Script::default()
+        ..EcuScript::default()
     };
     let (r, tx, _) = run_with(script, &mut law, cfg(100));
     let Outcome::Faulted(f) = r.outcome else {
@@ -418,20 +284,18 @@ fn ecu_fault_status_faults_and_names_the_code() {
 
 #[test]
 fn bus_error_faults() {
-    let mut law = ConstLaw::new([0.5, 0.5]);
-    let script = Script {
-        bus_off_at: Some(15),
-        ..Script::default()
-    };
-    let (r, tx, _) = run_with(script, &mut law, cfg(100));
+    let mut law = FakeLaw::new([0.5, 0.5]).recording();
+    let mut bus = fake(EcuScript::default());
+    bus.bus_off_at = Some(15);
+    let (r, tx, _) = run_on(bus, &mut law, cfg(100));
     assert!(matches!(r.outcome, Outcome::Faulted(Fault::Bus(_))), "{:?}", r.outcome);
     assert_safe_stop(&tx, r.fault_cycle.unwrap());
 }
 
 #[test]
 fn torque_over_limit_faults_and_is_never_sent() {
-    let mut law = ConstLaw::new([0.0, 50.0]);
-    let (r, tx, _) = run_with(Script::default(), &mut law, cfg(100));
+    let mut law = FakeLaw::new([0.0, 50.0]).recording();
+    let (r, tx, _) = run_with(EcuScript::default(), &mut law, cfg(100));
     let Outcome::Faulted(f) = r.outcome else {
         panic!("expected a fault, got {:?}", r.outcome)
     };
@@ -442,10 +306,10 @@ fn torque_over_limit_faults_and_is_never_sent() {
 
 #[test]
 fn ecu_that_never_gets_ready_faults_after_the_timeout() {
-    let mut law = ConstLaw::new([0.5, 0.5]);
-    let script = Script {
+    let mut law = FakeLaw::new([0.5, 0.5]).recording();
+    let script = EcuScript {
         never_ready: true,
-        ..Script::default()
+        ..EcuScript::default()
     };
     let (r, tx, _) = run_with(script, &mut law, cfg(100));
     assert!(
@@ -458,12 +322,12 @@ fn ecu_that_never_gets_ready_faults_after_the_timeout() {
 
 #[test]
 fn dry_run_sends_no_torque_cmd_but_runs_and_records_the_law() {
-    let mut law = ConstLaw::new([1.0, 1.0]);
+    let mut law = FakeLaw::new([1.0, 1.0]).recording();
     let c = LoopConfig {
         dry_run: true,
         ..cfg(50)
     };
-    let (r, tx, sink) = run_with(Script::default(), &mut law, c);
+    let (r, tx, sink) = run_with(EcuScript::default(), &mut law, c);
     assert_eq!(r.outcome, Outcome::Completed);
     assert!(tx.iter().all(|t| matches!(t, Tx::Sync(_))), "{tx:?}");
     assert_eq!(tx.len(), 50);
@@ -477,9 +341,9 @@ fn dry_run_sends_no_torque_cmd_but_runs_and_records_the_law() {
 #[test]
 fn stop_request_ends_the_run_and_disables() {
     let flag = Arc::new(AtomicBool::new(false));
-    let mut law = ConstLaw::new([0.5, 0.5]);
+    let mut law = FakeLaw::new([0.5, 0.5]).recording();
     law.stop_after = Some((20, flag.clone()));
-    let mut bus = FakeBus::new(Script::default());
+    let mut bus = fake(EcuScript::default());
     let mut sink = VecSink::default();
     let r = cycle::run(&mut bus, &mut law, &mut sink, limits(), &cfg(1000), &flag);
     assert_eq!(r.outcome, Outcome::Stopped);
@@ -490,12 +354,12 @@ fn stop_request_ends_the_run_and_disables() {
 
 #[test]
 fn realtime_clock_runs_the_same_protocol() {
-    let mut law = ConstLaw::new([0.5, 0.5]);
+    let mut law = FakeLaw::new([0.5, 0.5]).recording();
     let c = LoopConfig {
         clock: cycle::ClockMode::Realtime,
         ..cfg(25)
     };
-    let (r, tx, _) = run_with(Script::default(), &mut law, c);
+    let (r, tx, _) = run_with(EcuScript::default(), &mut law, c);
     assert_eq!(r.outcome, Outcome::Completed);
     // On a loaded machine whole periods may be skipped; every cycle run still
     // has its Sync and its TorqueCmd with the matching counter.
@@ -515,8 +379,8 @@ fn recorder_sink_gets_every_frame_and_every_cycle() {
     rc.lossless = true;
     let rec = Recorder::start(rc).unwrap();
     let mut sink = RecorderSink::new(rec.handle());
-    let mut bus = FakeBus::new(Script::default());
-    let mut law = ConstLaw::new([0.5, 0.5]);
+    let mut bus = fake(EcuScript::default());
+    let mut law = FakeLaw::new([0.5, 0.5]).recording();
     let stop = AtomicBool::new(false);
     let r = cycle::run(&mut bus, &mut law, &mut sink, limits(), &cfg(1200), &stop);
     drop(sink);

@@ -1,67 +1,53 @@
-//! The period loop over the real in-process memory bus, with a minimal ECU
-//! on its own thread (the real simulated ECU gets its own test once it lands)
-//! and a third endpoint listening like `candump` would.
+//! The period loop over the real in-process memory bus, with the fake ECU
+//! (srx_testkit::fake) on its own thread (the real simulated ECU has its own
+//! test in srx-app) and a third endpoint listening like `candump` would.
 
-use srx_controller::cycle::{self, ControlLaw, CycleInputs, CycleOutput, LoopConfig, NullSink, Outcome};
+use srx_controller::cycle::{self, LoopConfig, NullSink, Outcome};
 use srx_controller::safety::{Fault, SafetyLimits};
-use srx_controller::wire::{self, EcuState, ForceStatus};
+use srx_controller::wire;
 use srx_driver::bus::mem::MemBus;
 use srx_driver::bus::{Bus, SystemClock};
 use srx_driver::frame::Frame;
+use srx_testkit::fake::{EcuScript, FakeEcu, FakeLaw, Readings};
+use srx_testkit::frames;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-/// A minimal ECU: answers Sync(k) with cycle k's frames and a status, follows
-/// Enable/Disable, and stops answering after `answer_until` Syncs.
+/// The ECU's sensors: the arm at rest, the spot not seen.
+fn at_rest(_k: u64) -> Readings {
+    Readings {
+        q: [0.3, 0.4],
+        qd: [0.0, 0.0],
+        force: [0.0, 0.0],
+        psd: None,
+    }
+}
+
+/// A fake ECU on its own endpoint: answers Sync(k) with cycle k's frames and
+/// a status, follows Enable/Disable, and stops answering after `answer_until`
+/// Syncs. Returns how many it answered.
 fn spawn_ecu(bus: &MemBus, answer_until: u64, quit: Arc<AtomicBool>) -> JoinHandle<u64> {
     let mut ep = bus.endpoint();
+    let mut ecu = FakeEcu::new(at_rest).with_script(EcuScript {
+        silent_from: Some(answer_until),
+        ..EcuScript::default()
+    });
     std::thread::spawn(move || {
-        let mut state = EcuState::Ready;
-        let mut answered = 0u64;
-        let mut counter = 0u8;
         while !quit.load(Ordering::Relaxed) {
             let Ok(Some(tf)) = ep.recv(Duration::from_millis(20)) else {
                 continue;
             };
-            if let Some(k) = wire::decode_sync(&tf.frame) {
-                if answered >= answer_until {
-                    continue;
-                }
-                let k = k as u64;
-                let frames = [
-                    wire::joint_state(k, [0.3, 0.4]).unwrap(),
-                    wire::joint_velocity(k, [0.0, 0.0]).unwrap(),
-                    wire::force_sensor(k, ForceStatus::Ok, [0.0, 0.0]).unwrap(),
-                    wire::psd_camera(k, false, [0.0, 0.0], 0.0).unwrap(),
-                    wire::ecu_status(state, 0, counter),
-                ];
-                for f in &frames {
-                    ep.send(f).unwrap();
-                }
-                counter = counter.wrapping_add(1);
-                answered += 1;
-            } else if let Some((cmd, _)) = wire::decode_controller_cmd(&tf.frame) {
-                match cmd {
-                    1 => state = EcuState::Enabled,
-                    2 => state = EcuState::Ready,
-                    _ => {}
-                }
-            }
+            ecu.on_frame(&tf.frame, &mut |f| ep.send(&f).unwrap());
         }
-        answered
+        ecu.answered
     })
 }
 
-struct Const;
-impl ControlLaw for Const {
-    fn update(&mut self, _inp: &CycleInputs) -> CycleOutput {
-        CycleOutput {
-            tau: [0.25, -0.25],
-            ..CycleOutput::default()
-        }
-    }
+/// The law: a constant torque.
+fn law() -> FakeLaw {
+    FakeLaw::new([0.25, -0.25])
 }
 
 fn sniff(ep: &mut impl Bus) -> Vec<Frame> {
@@ -86,7 +72,7 @@ fn lockstep_run_over_the_memory_bus_pairs_every_sync_with_its_torque_cmd() {
     let stop = AtomicBool::new(false);
     let r = cycle::run(
         &mut ctl,
-        &mut Const,
+        &mut law(),
         &mut NullSink,
         SafetyLimits::default(),
         &cfg,
@@ -104,11 +90,11 @@ fn lockstep_run_over_the_memory_bus_pairs_every_sync_with_its_torque_cmd() {
     let mut expect_cycle = 0u64;
     let mut last_sync = None;
     for f in &frames {
-        if let Some(k) = wire::decode_sync(f) {
+        if let Some(k) = frames::decode_sync(f) {
             assert_eq!(k as u64, expect_cycle);
             last_sync = Some(k as u64);
             expect_cycle += 1;
-        } else if let Some((counter, enable, tau, crc_ok)) = wire::decode_torque_cmd(f) {
+        } else if let Some((counter, enable, tau, crc_ok)) = frames::decode_torque_cmd(f) {
             let k = last_sync.expect("TorqueCmd before Sync");
             assert!(crc_ok);
             assert_eq!(counter as u64, k % 16);
@@ -137,7 +123,7 @@ fn ecu_that_dies_on_the_memory_bus_faults_within_five_periods() {
     let stop = AtomicBool::new(false);
     let r = cycle::run(
         &mut ctl,
-        &mut Const,
+        &mut law(),
         &mut NullSink,
         SafetyLimits::default(),
         &cfg,
@@ -157,9 +143,9 @@ fn ecu_that_dies_on_the_memory_bus_faults_within_five_periods() {
         .filter(|f| [wire::TORQUE_CMD_ID, wire::CONTROLLER_CMD_ID, wire::SYNC_ID].contains(&f.id))
         .collect();
     let n = from_ctl.len();
-    let (_, enable, tau, _) = wire::decode_torque_cmd(&from_ctl[n - 2]).unwrap();
+    let (_, enable, tau, _) = frames::decode_torque_cmd(&from_ctl[n - 2]).unwrap();
     assert!(!enable && tau == [0.0, 0.0]);
-    assert_eq!(wire::decode_controller_cmd(&from_ctl[n - 1]).unwrap().0, 2);
+    assert_eq!(frames::decode_controller_cmd(&from_ctl[n - 1]).unwrap().0, 2);
 }
 
 #[test]
@@ -175,7 +161,7 @@ fn no_ecu_on_the_bus_faults_after_the_wall_clock_ready_timeout() {
     let stop = AtomicBool::new(false);
     let r = cycle::run(
         &mut ctl,
-        &mut Const,
+        &mut law(),
         &mut NullSink,
         SafetyLimits::default(),
         &cfg,

@@ -2,15 +2,12 @@
 //! heap allocations as a run of 100 (the fixed set-up cost), counted by a
 //! global allocator on the loop's thread.
 
-use srx_controller::cycle::{self, ControlLaw, CycleInputs, CycleOutput, LoopConfig, NullSink, Outcome};
+use srx_controller::cycle::{self, LoopConfig, NullSink, Outcome};
 use srx_controller::safety::SafetyLimits;
-use srx_controller::wire::{self, EcuState, ForceStatus};
-use srx_driver::bus::{Bus, BusError};
-use srx_driver::frame::{Frame, TimedFrame, Timestamp};
+use srx_testkit::fake::{FakeBus, FakeEcu, FakeLaw, Readings};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::AtomicBool;
-use std::time::Duration;
 
 struct Counting;
 
@@ -33,83 +30,27 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// A fake ECU with a fixed-size ring for its replies: allocates nothing per frame.
-struct RingBus {
-    ring: [Option<Frame>; 16],
-    head: usize,
-    len: usize,
-    ecu: EcuState,
-    k: u64,
-}
-
-impl RingBus {
-    fn push(&mut self, f: Frame) {
-        let i = (self.head + self.len) % self.ring.len();
-        self.ring[i] = Some(f);
-        self.len += 1;
-    }
-}
-
-impl Bus for RingBus {
-    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        if let Some(k) = wire::decode_sync(frame) {
-            let k = k as u64;
-            self.k = k;
-            self.push(wire::joint_state(k, [0.1, 0.2]).unwrap());
-            self.push(wire::joint_velocity(k, [0.0, 0.1]).unwrap());
-            self.push(wire::force_sensor(k, ForceStatus::Ok, [1.0, 0.0]).unwrap());
-            self.push(wire::psd_camera(k, true, [0.1, 0.1], 50.0).unwrap());
-            self.push(wire::ecu_status(self.ecu, 0, k as u8));
-        } else if let Some((1, _)) = wire::decode_controller_cmd(frame) {
-            self.ecu = EcuState::Enabled;
-        }
-        Ok(())
-    }
-    fn recv(&mut self, _timeout: Duration) -> Result<Option<TimedFrame>, BusError> {
-        if self.len == 0 {
-            return Ok(None);
-        }
-        let f = self.ring[self.head].take();
-        self.head = (self.head + 1) % self.ring.len();
-        self.len -= 1;
-        Ok(f.map(|frame| TimedFrame {
-            t: Timestamp(self.k),
-            frame,
-        }))
-    }
-    fn name(&self) -> &str {
-        "ring"
-    }
-    fn now(&self) -> Timestamp {
-        Timestamp(self.k)
-    }
-}
-
-struct Law;
-impl ControlLaw for Law {
-    fn update(&mut self, inp: &CycleInputs) -> CycleOutput {
-        CycleOutput {
-            tau: [inp.q[0] * 0.5, -inp.qd[1]],
-            ..CycleOutput::default()
-        }
+/// The fake ECU's sensors: constant readings, the spot seen.
+fn sensors(_k: u64) -> Readings {
+    Readings {
+        q: [0.1, 0.2],
+        qd: [0.0, 0.1],
+        force: [1.0, 0.0],
+        psd: Some(([0.1, 0.1], 50.0)),
     }
 }
 
 fn allocations_of_a_run(cycles: u64) -> u64 {
-    let mut bus = RingBus {
-        ring: [None; 16],
-        head: 0,
-        len: 0,
-        ecu: EcuState::Ready,
-        k: 0,
-    };
+    // Neither the bus (keeping nothing it is sent) nor the law (keeping no inputs) allocates per cycle.
+    let mut bus = FakeBus::new(FakeEcu::new(sensors));
+    let mut law = FakeLaw::new([0.05, -0.1]);
     let cfg = LoopConfig {
         cycles,
         ..LoopConfig::new(500.0, 1.0)
     };
     let stop = AtomicBool::new(false);
     let before = ALLOCS.with(|c| c.get());
-    let r = cycle::run(&mut bus, &mut Law, &mut NullSink, SafetyLimits::default(), &cfg, &stop);
+    let r = cycle::run(&mut bus, &mut law, &mut NullSink, SafetyLimits::default(), &cfg, &stop);
     let after = ALLOCS.with(|c| c.get());
     assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
     assert!(r.reached_enabled);

@@ -1,11 +1,11 @@
 //! One control step (law + update law) allocates nothing: a counting global
 //! allocator around `TrackingLaw::step` for both experiments' configurations
-//! (and experiment 2 with the reference-speed limit), in the robot region, the
-//! human region and with no spot.
+//! (the shipped files, with and without their reference-speed limit), in the
+//! robot region, the human region and with no spot.
 
 use nalgebra::Vector2;
-use srx_arm::model::{ArmParams, Camera};
-use srx_controller::law::{LawConfig, LawInput, TrackingLaw};
+use srx_controller::law::LawInput;
+use srx_testkit::experiments::Experiment;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -34,45 +34,14 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-const EXP1: &str = r#"
-scenario = "human-robot"
-task_space = "image"
-k_t = 3.5
-k_h = 3.5
-kappa_h = 0.7
-n_h = 20
-alpha = 50.0
-k_s = [2.0, 2.0]
-l_d = [0.1, 0.1, 0.1]
-region = { n_x = 2, lower = [-3.0, -3.0], upper = [3.0, 3.0] }
-trajectory = { kind = "circle", center = [-1.0, 1.0], amplitude = 1.0, omega = 0.4 }
-"#;
-
-const EXP2: &str = r#"
-scenario = "robot-human"
-task_space = "cartesian"
-k_x = 2.0
-alpha = 10.0
-k_s = [2.0, 2.0]
-l_d = [0.1, 0.1, 0.1]
-region = { n_x = 2, radius = [0.1, 0.1] }
-trajectory = { kind = "setpoint", position = [-0.4, 0.2] }
-"#;
-
 #[test]
 fn one_step_allocates_nothing() {
-    let cam = Camera {
-        k: 20.0,
-        phi: 0.0,
-        offset: [-7.0, -5.0],
-    };
-    let arm = ArmParams::default();
+    // Both experiments' laws as the law tests use them (the paper's law) and
+    // as shipped (with the reference-speed limit, active at these inputs).
     let mut ctls = Vec::new();
-    // experiment 2 with the reference-speed limit (active at these inputs)
-    let exp2_limited = EXP2.replace("alpha = 10.0", "alpha = 10.0\nreference_speed_limit = 0.15");
-    for text in [EXP1, EXP2, exp2_limited.as_str()] {
-        let cfg: LawConfig = toml::from_str(text).expect("parses");
-        ctls.push(TrackingLaw::new(&cfg, &arm, &cam).expect("valid"));
+    for exp in Experiment::ALL {
+        ctls.push(exp.tracking_law(&exp.law_test_config()));
+        ctls.push(exp.tracking_law(&exp.law_config()));
     }
     let inputs = [
         LawInput {

@@ -7,51 +7,21 @@
 use nalgebra::{Matrix2, Vector2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use srx_arm::model::{ArmParams, Camera};
+use srx_arm::model::ArmParams;
 use srx_controller::law::reference::PinvDamping;
 use srx_controller::law::region::{RegionFn, RegionGeometry};
-use srx_controller::law::{Bounds, Desired, LawConfig, LawInput, TrackingLaw, Trajectory};
+use srx_controller::law::{Bounds, Desired, LawConfig, LawInput, Trajectory};
+use srx_testkit::experiments::Experiment;
 
 type V2 = Vector2<f64>;
 type M2 = Matrix2<f64>;
 
-const EXP1: &str = r#"
-scenario = "human-robot"
-task_space = "image"
-n = 4
-k_t = 3.5
-k_h = 3.5
-kappa_h = 0.7
-n_h = 20
-alpha = 50.0
-k_s = [2.0, 2.0]
-l_d = [0.1, 0.1, 0.1]
-region = { n_x = 2, lower = [-3.0, -3.0], upper = [3.0, 3.0] }
-trajectory = { kind = "circle", center = [-1.0, 1.0], amplitude = 1.0, omega = 0.4 }
-"#;
+const EXP1: Experiment = Experiment::VisualTracking;
+const EXP2: Experiment = Experiment::Setpoint;
 
-const EXP2: &str = r#"
-scenario = "robot-human"
-task_space = "cartesian"
-n = 4
-k_x = 2.0
-alpha = 10.0
-k_s = [2.0, 2.0]
-l_d = [0.1, 0.1, 0.1]
-region = { n_x = 2, radius = [0.1, 0.1] }
-trajectory = { kind = "setpoint", position = [-0.4, 0.2] }
-"#;
-
-fn camera() -> Camera {
-    Camera {
-        k: 20.0,
-        phi: 0.0,
-        offset: [-7.0, -5.0],
-    }
-}
-
-fn cfg(text: &str) -> LawConfig {
-    toml::from_str(text).expect("test config parses")
+/// The law tests' law of `exp` ([`Experiment::law_test_config`]).
+fn cfg(exp: Experiment) -> LawConfig {
+    exp.law_test_config()
 }
 
 fn at_rest(x: V2) -> Desired {
@@ -124,8 +94,8 @@ fn region_gradient_matches_finite_differences() {
 #[test]
 fn region_errors_are_gradients_of_the_potentials() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
-    for (text, span, h) in [(EXP1, 3.3, 1e-6), (EXP2, 0.25, 1e-7)] {
-        let p = cfg(text).validate().expect("valid");
+    for (exp, span, h) in [(EXP1, 3.3, 1e-6), (EXP2, 0.25, 1e-7)] {
+        let p = cfg(exp).validate().expect("valid");
         let mut checked = 0;
         for _ in 0..4000 {
             let xd = p.trajectory.at(rng.random_range(0.0..20.0)).x;
@@ -154,8 +124,8 @@ fn region_errors_are_gradients_of_the_potentials() {
 #[test]
 fn region_rates_match_finite_differences() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    for (text, span) in [(EXP1, 3.3), (EXP2, 0.25)] {
-        let mut p = cfg(text).validate().expect("valid");
+    for (exp, span) in [(EXP1, 3.3), (EXP2, 0.25)] {
+        let mut p = cfg(exp).validate().expect("valid");
         // a moving x_d also for the setpoint experiment's moving bounds
         if let Trajectory::Setpoint { position } = p.trajectory {
             p.trajectory = Trajectory::Circle {
@@ -265,11 +235,10 @@ fn pseudo_inverse_and_its_derivative() {
 #[test]
 fn qddot_r_is_the_time_derivative_of_qdot_r() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let arm = ArmParams::default();
-    let kin = arm.kinematics();
-    let cam = camera();
-    for (text, image) in [(EXP1, true), (EXP2, false)] {
-        let ctl = TrackingLaw::new(&cfg(text), &arm, &cam).expect("valid");
+    for (exp, image) in [(EXP1, true), (EXP2, false)] {
+        let (arm, cam) = (exp.arm(), exp.camera());
+        let kin = arm.kinematics();
+        let ctl = exp.tracking_law(&cfg(exp));
         let th = arm.theta();
         let mut checked = 0;
         let mut damped = 0;

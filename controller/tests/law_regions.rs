@@ -6,50 +6,19 @@
 use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use srx_arm::model::{ArmParams, Camera};
 use srx_controller::law::config::LawParams;
 use srx_controller::law::region::RegionGeometry;
-use srx_controller::law::{ActiveRegion, Desired, LawConfig, LawConfigError, LawInput, LawWarning, TrackingLaw};
+use srx_controller::law::{ActiveRegion, Desired, LawConfig, LawConfigError, LawInput, LawWarning};
+use srx_testkit::experiments::{Experiment, LawToml};
 
 type V2 = Vector2<f64>;
 
-const EXP1: &str = r#"
-scenario = "human-robot"
-task_space = "image"
-n = 4
-k_t = 3.5
-k_h = 3.5
-kappa_h = 0.7
-n_h = 20
-alpha = 50.0
-k_s = [2.0, 2.0]
-l_d = [0.1, 0.1, 0.1]
-region = { n_x = 2, lower = [-3.0, -3.0], upper = [3.0, 3.0] }
-trajectory = { kind = "circle", center = [-1.0, 1.0], amplitude = 1.0, omega = 0.4 }
-"#;
+const EXP1: Experiment = Experiment::VisualTracking;
+const EXP2: Experiment = Experiment::Setpoint;
 
-const EXP2: &str = r#"
-scenario = "robot-human"
-task_space = "cartesian"
-n = 4
-k_x = 2.0
-alpha = 10.0
-k_s = [2.0, 2.0]
-l_d = [0.1, 0.1, 0.1]
-region = { n_x = 2, radius = [0.1, 0.1] }
-trajectory = { kind = "setpoint", position = [-0.4, 0.2] }
-"#;
-
-fn cfg(text: &str) -> LawConfig {
-    toml::from_str(text).expect("test config parses")
-}
-
-fn camera() -> Camera {
-    Camera {
-        k: 20.0,
-        phi: 0.0,
-        offset: [-7.0, -5.0],
-    }
+/// The law tests' law of `exp` ([`Experiment::law_test_config`]).
+fn cfg(exp: Experiment) -> LawConfig {
+    exp.law_test_config()
 }
 
 struct Eval {
@@ -83,8 +52,8 @@ fn eval(p: &LawParams, x: &V2, xd: &V2) -> Eval {
 /// region it is nonzero except at x_d (H-R) or on f = 0 (R-H).
 #[test]
 fn region_error_is_exactly_zero_in_the_human_region() {
-    for (text, span, t) in [(EXP1, 4.0, 2.0), (EXP2, 0.2, 0.0)] {
-        let p = cfg(text).validate().expect("valid");
+    for (exp, span, t) in [(EXP1, 4.0, 2.0), (EXP2, 0.2, 0.0)] {
+        let p = cfg(exp).validate().expect("valid");
         let xd = p.trajectory.at(t).x;
         let top = eval(&p, &(xd + V2::new(span * 0.999, span * 0.999)), &xd).potential;
         let (mut human, mut robot) = (0, 0);
@@ -97,11 +66,11 @@ fn region_error_is_exactly_zero_in_the_human_region() {
                         span * (2.0 * j as f64 / n as f64 - 1.0),
                     );
                 let e = eval(&p, &x, &xd);
-                let in_human = if text == EXP1 { e.f_h > 0.0 } else { e.f <= 0.0 };
+                let in_human = if exp == EXP1 { e.f_h > 0.0 } else { e.f <= 0.0 };
                 if in_human {
                     human += 1;
                     assert_eq!(e.eps, V2::zeros(), "x = {x}: f {} f_h {}", e.f, e.f_h);
-                    let want = if text == EXP1 { top } else { 0.0 };
+                    let want = if exp == EXP1 { top } else { 0.0 };
                     assert_eq!(e.potential, want, "x = {x}");
                 } else {
                     robot += 1;
@@ -118,15 +87,15 @@ fn region_error_is_exactly_zero_in_the_human_region() {
 #[test]
 fn region_error_is_continuous_across_the_boundaries() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    for text in [EXP1, EXP2] {
-        let p = cfg(text).validate().expect("valid");
+    for exp in [EXP1, EXP2] {
+        let p = cfg(exp).validate().expect("valid");
         for _ in 0..300 {
             let xd = p.trajectory.at(rng.random_range(0.0..20.0)).x;
             let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
             let dir = V2::new(a.cos(), a.sin());
             let at = |s: f64| eval(&p, &(xd + dir * s), &xd);
             for use_h in [false, true] {
-                if use_h && text == EXP2 {
+                if use_h && exp == EXP2 {
                     continue;
                 }
                 let val = |s: f64| if use_h { at(s).f_h } else { at(s).f };
@@ -164,8 +133,7 @@ fn input(q: V2, qdot: V2, psd: Option<V2>) -> LawInput {
 /// (passive), theta_hat frozen.
 #[test]
 fn no_spot_means_a_passive_robot() {
-    let arm = ArmParams::default();
-    let mut ctl = TrackingLaw::new(&cfg(EXP1), &arm, &camera()).expect("valid");
+    let mut ctl = EXP1.tracking_law(&cfg(EXP1));
     let th0 = ctl.theta_hat();
     let mut rng = ChaCha8Rng::seed_from_u64(12);
     for _ in 0..200 {
@@ -186,8 +154,8 @@ fn no_spot_means_a_passive_robot() {
 /// tau = -K_s qdot, whatever the position.
 #[test]
 fn setpoint_human_region_only_damps() {
-    let arm = ArmParams::default();
-    let ctl = TrackingLaw::new(&cfg(EXP2), &arm, &camera()).expect("valid");
+    let arm = EXP2.arm();
+    let ctl = EXP2.tracking_law(&cfg(EXP2));
     let kin = arm.kinematics();
     let mut rng = ChaCha8Rng::seed_from_u64(13);
     for _ in 0..200 {
@@ -205,9 +173,8 @@ fn setpoint_human_region_only_damps() {
 /// beyond the bounds.
 #[test]
 fn reported_region_follows_the_scenario() {
-    let arm = ArmParams::default();
-    let cam = camera();
-    let ctl = TrackingLaw::new(&cfg(EXP1), &arm, &cam).expect("valid");
+    let (arm, cam) = (EXP1.arm(), EXP1.camera());
+    let ctl = EXP1.tracking_law(&cfg(EXP1));
     let q = arm
         .kinematics()
         .inverse(&cam.to_plane(&V2::new(0.0, 0.0)), true)
@@ -221,8 +188,14 @@ fn reported_region_follows_the_scenario() {
     assert!(human.f_h.expect("f_h") > 0.0);
 }
 
-fn err_of(text: &str) -> LawConfigError {
-    cfg(text).validate().expect_err("invalid config")
+fn err_of(law: &LawToml) -> LawConfigError {
+    law.config().validate().expect_err("invalid config")
+}
+
+/// `law` with the value of an existing (dotted) key replaced by `toml_text`.
+fn replaced(law: LawToml, key: &str, toml_text: &str) -> LawToml {
+    assert!(law.has(key), "{key}");
+    law.set(toml_text)
 }
 
 fn key_of(e: &LawConfigError) -> &'static str {
@@ -236,38 +209,42 @@ fn key_of(e: &LawConfigError) -> &'static str {
 /// Each bad value is refused with the key named.
 #[test]
 fn validation_names_the_key() {
-    let cases: &[(&str, &str, &str)] = &[
-        ("n = 4", "n = 5", "controller.law.n"),
-        ("n = 4", "n = 2", "controller.law.n"),
-        ("kappa_h = 0.7", "kappa_h = 1.0", "controller.law.kappa_h"),
-        ("kappa_h = 0.7\n", "", "controller.law.kappa_h"),
-        ("n_h = 20", "n_h = 19", "controller.law.n_h"),
-        ("alpha = 50.0", "alpha = -1.0", "controller.law.alpha"),
-        ("k_s = [2.0, 2.0]", "k_s = [2.0, 0.0]", "controller.law.k_s"),
-        ("l_d = [0.1, 0.1, 0.1]", "l_d = [0.1, nan, 0.1]", "controller.law.l_d"),
-        ("k_t = 3.5", "k_t = 3.5\nk_x = 2.0", "controller.law.k_x"),
+    let exp1 = || EXP1.law_test_toml();
+    let cases: Vec<(LawToml, &str)> = vec![
+        (replaced(exp1(), "n", "n = 5"), "controller.law.n"),
+        (replaced(exp1(), "n", "n = 2"), "controller.law.n"),
+        (replaced(exp1(), "kappa_h", "kappa_h = 1.0"), "controller.law.kappa_h"),
+        (exp1().remove("kappa_h"), "controller.law.kappa_h"),
+        (replaced(exp1(), "n_h", "n_h = 19"), "controller.law.n_h"),
+        (replaced(exp1(), "alpha", "alpha = -1.0"), "controller.law.alpha"),
+        (replaced(exp1(), "k_s", "k_s = [2.0, 0.0]"), "controller.law.k_s"),
+        (replaced(exp1(), "l_d", "l_d = [0.1, nan, 0.1]"), "controller.law.l_d"),
+        (exp1().set("k_x = 2.0"), "controller.law.k_x"),
         (
-            "upper = [3.0, 3.0]",
-            "upper = [-3.5, 3.0]",
+            replaced(exp1(), "region.upper", "region.upper = [-3.5, 3.0]"),
             "controller.law.region.lower",
         ),
         (
-            "lower = [-3.0, -3.0], upper = [3.0, 3.0]",
-            "radius = [0.1, 0.1], lower = [-3.0, -3.0]",
+            exp1().remove("region.upper").set("region.radius = [0.1, 0.1]"),
             "controller.law.region",
         ),
-        ("amplitude = 1.0", "amplitude = 2.5", "controller.law.trajectory"),
-        ("n_x = 2", "n_x = 3", "controller.law.region.n_x"),
+        (
+            replaced(exp1(), "trajectory.amplitude", "trajectory.amplitude = 2.5"),
+            "controller.law.trajectory",
+        ),
+        (
+            replaced(exp1(), "region.n_x", "region.n_x = 3"),
+            "controller.law.region.n_x",
+        ),
     ];
-    for (from, to, key) in cases {
-        assert!(EXP1.contains(from), "{from}");
-        let e = err_of(&EXP1.replacen(from, to, 1));
-        assert_eq!(key_of(&e), *key, "{to}: {e}");
+    for (law, key) in &cases {
+        let e = err_of(law);
+        assert_eq!(key_of(&e), *key, "{}: {e}", law.text());
         assert!(e.to_string().contains(key), "{e}");
     }
-    let e = err_of(&EXP2.replace("k_x = 2.0", ""));
+    let e = err_of(&EXP2.law_test_toml().remove("k_x"));
     assert_eq!(key_of(&e), "controller.law.k_x");
-    let e = err_of(&EXP2.replace("k_x = 2.0", "k_x = 2.0\nk_t = 1.0"));
+    let e = err_of(&EXP2.law_test_toml().set("k_t = 1.0"));
     assert!(
         matches!(
             e,
@@ -278,30 +255,31 @@ fn validation_names_the_key() {
         ),
         "{e}"
     );
-    let e = err_of(&EXP2.replace("alpha = 10.0", "alpha = 10.0\npinv_threshold = 1.0"));
+    let e = err_of(&EXP2.law_test_toml().set("pinv_threshold = 1.0"));
     assert_eq!(key_of(&e), "controller.law.pinv_threshold");
 }
 
 /// Unknown keys are refused by serde (deny_unknown_fields), in every table.
 #[test]
 fn unknown_keys_are_refused() {
+    let exp1 = || EXP1.law_test_toml();
     for bad in [
-        EXP1.replace("alpha = 50.0", "alpha = 50.0\nalfa = 1.0"),
-        EXP1.replace("n_x = 2,", "n_x = 2, order = 2,"),
-        EXP1.replace("omega = 0.4", "omega = 0.4, phase = 1.0"),
-        EXP1.replace("\"circle\"", "\"ellipse\""),
-        EXP1.replace("\"image\"", "\"joint\""),
+        exp1().set("alfa = 1.0"),
+        exp1().set("region.order = 2"),
+        exp1().set("trajectory.phase = 1.0"),
+        replaced(exp1(), "trajectory.kind", "trajectory.kind = \"ellipse\""),
+        replaced(exp1(), "task_space", "task_space = \"joint\""),
     ] {
-        let r: Result<LawConfig, _> = toml::from_str(&bad);
-        assert!(r.is_err(), "accepted: {bad}");
+        let r = bad.parse();
+        assert!(r.is_err(), "accepted: {}", bad.text());
     }
 }
 
 /// The config survives a TOML round trip.
 #[test]
 fn config_round_trips_through_toml() {
-    for text in [EXP1, EXP2] {
-        let c = cfg(text);
+    for exp in [EXP1, EXP2] {
+        let c = cfg(exp);
         let back: LawConfig = toml::from_str(&toml::to_string(&c).expect("serialises")).expect("parses");
         assert_eq!(back, c);
     }
@@ -310,8 +288,8 @@ fn config_round_trips_through_toml() {
 /// Theorem 1's (19): the paper's K_s = 1e-4 gives a warning naming k_s; ours does not.
 #[test]
 fn theorem1_condition_is_reported() {
-    let paper = cfg(&EXP1.replace("k_s = [2.0, 2.0]", "k_s = [0.0001, 0.0001]"));
-    let ctl = TrackingLaw::new(&paper, &ArmParams::default(), &camera()).expect("works, with a warning");
+    let paper = EXP1.law_test_toml().set("k_s = [0.0001, 0.0001]").config();
+    let ctl = EXP1.tracking_law(&paper); // works, with a warning
     match ctl.warnings() {
         [LawWarning::Theorem1 { key, margin }] => {
             assert_eq!(*key, "controller.law.k_s");
@@ -320,8 +298,8 @@ fn theorem1_condition_is_reported() {
         w => panic!("expected one theorem-1 warning, got {w:?}"),
     }
     assert!(ctl.warnings()[0].to_string().contains("controller.law.k_s"));
-    let edge = cfg(&EXP1.replace("k_s = [2.0, 2.0]", "k_s = [0.5, 3.0]"));
+    let edge = EXP1.law_test_toml().set("k_s = [0.5, 3.0]").config();
     assert_eq!(edge.warnings().len(), 1, "2 * 0.5 - 1 = 0 is not > 0");
-    let ours = TrackingLaw::new(&cfg(EXP1), &ArmParams::default(), &camera()).expect("valid");
+    let ours = EXP1.tracking_law(&cfg(EXP1));
     assert!(ours.warnings().is_empty());
 }

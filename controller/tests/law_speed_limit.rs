@@ -11,157 +11,37 @@
 //!   experiment 2 started 0.25 m from r_d and experiment 1 with a limit keep
 //!   V (15) non-increasing, as the derivation in the reference module says.
 
-use nalgebra::{SVector, Vector2, Vector3};
+use nalgebra::Vector2;
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use srx_arm::model::{ArmParams, Camera, forward_dynamics};
 use srx_controller::law::reference::SpeedLimit;
-use srx_controller::law::{LawConfig, LawConfigError, LawInput, LawOutput, TaskSpace, TrackingLaw};
+use srx_controller::law::{LawConfig, LawConfigError, LawInput, LawOutput};
+use srx_testkit::closed_loop::ClosedLoop;
+use srx_testkit::experiments::{Experiment, LawToml};
 
 type V2 = Vector2<f64>;
-type V3 = Vector3<f64>;
-/// [q1, q2, qd1, qd2, th1, th2, th3]
-type State = SVector<f64, 7>;
 
-const EXP1: &str = r#"
-scenario = "human-robot"
-task_space = "image"
-n = 4
-k_t = 3.5
-k_h = 3.5
-kappa_h = 0.7
-n_h = 20
-alpha = 50.0
-k_s = [2.0, 2.0]
-l_d = [0.1, 0.1, 0.1]
-theta_hat0 = [0.8, 0.1, 0.2]
-reference_speed_limit = 2.0
-region = { n_x = 2, lower = [-3.0, -3.0], upper = [3.0, 3.0] }
-trajectory = { kind = "circle", center = [-1.0, 1.0], amplitude = 1.0, omega = 0.4 }
-"#;
+const EXP1: Experiment = Experiment::VisualTracking;
+const EXP2: Experiment = Experiment::Setpoint;
 
-const EXP2: &str = r#"
-scenario = "robot-human"
-task_space = "cartesian"
-n = 4
-k_x = 2.0
-alpha = 10.0
-k_s = [2.0, 2.0]
-l_d = [0.1, 0.1, 0.1]
-theta_hat0 = [0.8, 0.1, 0.2]
-reference_speed_limit = 0.15
-region = { n_x = 2, radius = [0.1, 0.1] }
-trajectory = { kind = "setpoint", position = [-0.4, 0.2] }
-"#;
-
-fn camera() -> Camera {
-    Camera {
-        k: 20.0,
-        phi: 0.0,
-        offset: [-7.0, -5.0],
-    }
+/// The law tests' law ([`Experiment::law_test_toml`]) with the limit this
+/// file tests: 2 V/s in experiment 1 (as shipped), 0.15 m/s in experiment 2
+/// (shipped: 0.1; 0.15 is what the far start below was worked out with).
+fn limited(exp: Experiment) -> LawToml {
+    let v_max = match exp {
+        Experiment::VisualTracking => "reference_speed_limit = 2.0",
+        Experiment::Setpoint => "reference_speed_limit = 0.15",
+    };
+    exp.law_test_toml().set(v_max)
 }
 
-fn cfg(text: &str) -> LawConfig {
-    toml::from_str(text).expect("test config parses")
+fn cfg(exp: Experiment) -> LawConfig {
+    limited(exp).config()
 }
 
-struct Sim {
-    ctl: TrackingLaw,
-    cam: Camera,
-    arm: ArmParams,
-    theta: V3,
-}
-
-impl Sim {
-    fn new(text: &str) -> Self {
-        let arm = ArmParams::default();
-        let cam = camera();
-        let ctl = TrackingLaw::new(&cfg(text), &arm, &cam).expect("valid config");
-        Sim {
-            ctl,
-            cam,
-            arm,
-            theta: arm.theta(),
-        }
-    }
-
-    fn law(&self, t: f64, y: &State) -> LawOutput {
-        let q = V2::new(y[0], y[1]);
-        let psd = match self.ctl.params().task_space {
-            TaskSpace::Image => Some(self.cam.image(&self.arm.kinematics().position(&q))),
-            TaskSpace::Cartesian => None,
-        };
-        let input = LawInput {
-            t,
-            q,
-            qdot: V2::new(y[2], y[3]),
-            psd,
-        };
-        self.ctl.evaluate(&V3::new(y[4], y[5], y[6]), &input)
-    }
-
-    fn deriv(&self, t: f64, y: &State) -> State {
-        let out = self.law(t, y);
-        let q = V2::new(y[0], y[1]);
-        let qd = V2::new(y[2], y[3]);
-        let qdd = forward_dynamics(&self.theta, &q, &qd, &out.tau).expect("M regular");
-        let th = out.theta_hat_dot;
-        State::from_column_slice(&[qd[0], qd[1], qdd[0], qdd[1], th[0], th[1], th[2]])
-    }
-
-    fn rk4(&self, t: f64, y: &State, h: f64) -> State {
-        let k1 = self.deriv(t, y);
-        let k2 = self.deriv(t + 0.5 * h, &(y + k1 * (0.5 * h)));
-        let k3 = self.deriv(t + 0.5 * h, &(y + k2 * (0.5 * h)));
-        let k4 = self.deriv(t + h, &(y + k3 * h));
-        y + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
-    }
-
-    /// The sides of x_d that x is on: with side-dependent fixed bounds
-    /// (experiment 1) qddot_r jumps where they change, so the step stops there.
-    fn sides(&self, t: f64, y: &State) -> [bool; 2] {
-        let out = self.law(t, y);
-        let e = out.x.expect("x") - out.desired.x;
-        [e[0] <= 0.0, e[1] <= 0.0]
-    }
-
-    /// One step of length h, stopping at each side switch (bisection).
-    fn step(&self, t: f64, y: &State, h: f64) -> State {
-        let (mut t, mut y, mut left) = (t, *y, h);
-        for _ in 0..8 {
-            let s0 = self.sides(t, &y);
-            let y1 = self.rk4(t, &y, left);
-            if self.sides(t + left, &y1) == s0 {
-                return y1;
-            }
-            let (mut a, mut b) = (0.0, left);
-            while b - a > 1e-13 {
-                let m = 0.5 * (a + b);
-                if self.sides(t + m, &self.rk4(t, &y, m)) == s0 {
-                    a = m
-                } else {
-                    b = m
-                }
-            }
-            let ya = self.rk4(t, &y, a);
-            y = ya + self.deriv(t + a, &ya) * (b - a);
-            t += b;
-            left -= b;
-        }
-        self.rk4(t, &y, left)
-    }
-
-    fn start(&self, x0: V2) -> State {
-        let r = match self.ctl.params().task_space {
-            TaskSpace::Image => self.cam.to_plane(&x0),
-            TaskSpace::Cartesian => x0,
-        };
-        let q = self.arm.kinematics().inverse(&r, true).expect("reachable start");
-        let th = self.ctl.theta_hat();
-        State::from_column_slice(&[q[0], q[1], 0.0, 0.0, th[0], th[1], th[2]])
-    }
+fn sim(exp: Experiment) -> ClosedLoop {
+    ClosedLoop::new(exp, &cfg(exp), V2::zeros())
 }
 
 /// What a closed-loop run saw.
@@ -185,7 +65,7 @@ struct Run {
     peak_ref_speed: f64,
 }
 
-fn run(sim: &Sim, x0: V2, t_end: f64, h: f64, radius: f64) -> Run {
+fn run(sim: &ClosedLoop, x0: V2, t_end: f64, h: f64, radius: f64) -> Run {
     let mut y = sim.start(x0);
     let mut t = 0.0;
     let steps = (t_end / h).round() as usize;
@@ -301,11 +181,10 @@ fn limited_feedback_rate_matches_differences() {
 #[test]
 fn qddot_r_is_the_time_derivative_of_qdot_r_with_the_limit() {
     let mut rng = ChaCha8Rng::seed_from_u64(22);
-    let arm = ArmParams::default();
-    let kin = arm.kinematics();
-    let cam = camera();
-    for (text, image) in [(EXP1, true), (EXP2, false)] {
-        let ctl = TrackingLaw::new(&cfg(text), &arm, &cam).expect("valid");
+    for (exp, image) in [(EXP1, true), (EXP2, false)] {
+        let (arm, cam) = (exp.arm(), exp.camera());
+        let kin = arm.kinematics();
+        let ctl = exp.tracking_law(&cfg(exp));
         let th = arm.theta();
         let (mut checked, mut limited) = (0, 0);
         for k in 0..3000 {
@@ -370,8 +249,8 @@ fn qddot_r_is_the_time_derivative_of_qdot_r_with_the_limit() {
     }
 }
 
-fn err_of(text: &str) -> LawConfigError {
-    cfg(text).validate().expect_err("invalid config")
+fn err_of(law: &LawToml) -> LawConfigError {
+    law.config().validate().expect_err("invalid config")
 }
 
 /// The key is optional, must be finite and > 0, and is named when it is not;
@@ -379,10 +258,7 @@ fn err_of(text: &str) -> LawConfigError {
 #[test]
 fn reference_speed_limit_is_validated() {
     for bad in ["0.0", "-0.15", "nan", "inf"] {
-        let e = err_of(&EXP2.replace(
-            "reference_speed_limit = 0.15",
-            &format!("reference_speed_limit = {bad}"),
-        ));
+        let e = err_of(&limited(EXP2).set(&format!("reference_speed_limit = {bad}")));
         match &e {
             LawConfigError::Invalid { key, .. } => assert_eq!(*key, "controller.law.reference_speed_limit"),
             other => panic!("{bad}: {other}"),
@@ -396,7 +272,7 @@ fn reference_speed_limit_is_validated() {
     );
     let back: LawConfig = toml::from_str(&toml::to_string(&c).expect("serialises")).expect("parses");
     assert_eq!(back, c);
-    let none = cfg(&EXP2.replace("reference_speed_limit = 0.15\n", ""));
+    let none = limited(EXP2).remove("reference_speed_limit").config();
     assert_eq!(none.reference_speed_limit, None);
     assert_eq!(none.validate().expect("valid").speed_limit, None);
     assert!(
@@ -410,19 +286,9 @@ fn reference_speed_limit_is_validated() {
 /// human region (Delta eps = 0) it is identical.
 #[test]
 fn a_slack_limit_is_the_papers_law() {
-    let arm = ArmParams::default();
-    let paper = TrackingLaw::new(
-        &cfg(&EXP2.replace("reference_speed_limit = 0.15\n", "")),
-        &arm,
-        &camera(),
-    )
-    .unwrap();
-    let slack = TrackingLaw::new(
-        &cfg(&EXP2.replace("reference_speed_limit = 0.15", "reference_speed_limit = 1e12")),
-        &arm,
-        &camera(),
-    )
-    .unwrap();
+    let arm = EXP2.arm();
+    let paper = EXP2.tracking_law(&limited(EXP2).remove("reference_speed_limit").config());
+    let slack = EXP2.tracking_law(&limited(EXP2).set("reference_speed_limit = 1e12").config());
     let kin = arm.kinematics();
     let th = arm.theta();
     for (r, qdot) in [
@@ -458,7 +324,7 @@ fn a_slack_limit_is_the_papers_law() {
 /// deep into f < 0 and needs torques of ~1e3..1e4 N m.
 #[test]
 fn experiment2_far_start_keeps_v_non_increasing() {
-    let sim = Sim::new(EXP2);
+    let sim = sim(EXP2);
     let v_max = 0.15;
     let xd = V2::new(-0.4, 0.2);
     for dir in [V2::new(1.0, 0.0), V2::new(0.0, -1.0), V2::new(1.0, 1.0).normalize()] {
@@ -492,7 +358,7 @@ fn experiment2_far_start_keeps_v_non_increasing() {
 /// and the region error converges, from the two starts of law_closed_loop.rs.
 #[test]
 fn experiment1_with_a_limit_keeps_v_non_increasing() {
-    let sim = Sim::new(EXP1);
+    let sim = sim(EXP1);
     for x0 in [V2::new(0.0, 0.5), V2::new(2.4, -2.2)] {
         let r = run(&sim, x0, 15.0, 2e-3, 0.0);
         eprintln!(

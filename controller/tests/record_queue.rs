@@ -229,7 +229,7 @@ fn an_unwritable_directory_is_an_error_naming_it() {
 
 #[test]
 fn frames_the_dbc_knows_get_decoded_channels() {
-    use srx_driver::messages::{EcuStatus, EcuStatusFaultCode, EcuStatusState, EcuStatusTorqueActive, JointState};
+    use srx_driver::messages::JointState;
     let dir = run_dir("rec-decoded");
     let rec = Recorder::start(RecorderConfig::new(&dir)).expect("start");
     let h = rec.handle();
@@ -238,19 +238,8 @@ fn frames_the_dbc_knows_get_decoded_channels() {
         js.seal(i);
         h.frame(Timestamp(i * 1_000_000), &js.to_frame(), FrameDir::Rx);
     }
-    let status = EcuStatus::new(
-        EcuStatusState::Ready,
-        EcuStatusFaultCode::None,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        EcuStatusTorqueActive::Off,
-        1.0,
-    )
-    .expect("status");
-    h.frame(Timestamp(5), &status.to_frame(), FrameDir::Rx);
+    let status = srx_testkit::frames::ecu_status(srx_controller::wire::EcuState::Ready, 0, 1);
+    h.frame(Timestamp(5), &status, FrameDir::Rx);
     // An id the DBC does not define stays raw only.
     h.frame(Timestamp(0), &frame(3), FrameDir::Rx);
     let summary = rec.finish().expect("finish");

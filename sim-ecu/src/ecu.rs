@@ -44,9 +44,8 @@
 //! 10 Hz ones.
 
 use crate::config::SimConfig;
-use crate::person::PersonPhase;
 use crate::plant::v2;
-use crate::world::World;
+use crate::world::{World, WorldTruth};
 use srx_arm::model::Vec2;
 use srx_driver::codec::SignalSpec;
 use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
@@ -90,30 +89,10 @@ pub struct Counters {
 /// The true state of the simulation and the ECU, for tests, plots and the demo.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Truth {
-    /// Experiment time, since the first Sync \[s\].
-    pub t: f64,
-    /// Joint angles \[rad\].
-    pub q: Vec2,
-    /// Joint velocities \[rad/s\].
-    pub qd: Vec2,
-    /// End-effector position \[m\].
-    pub r: Vec2,
-    /// End-effector velocity \[m/s\].
-    pub rd: Vec2,
-    /// True image position of the end effector \[V\] (also outside the view).
-    pub x_i: Vec2,
-    /// Whether the end effector is inside the camera's field of view.
-    pub in_view: bool,
-    /// Motor torque the amplifiers apply from now on (after saturation) \[N m\].
-    pub tau_applied: Vec2,
-    /// The person's force on the end effector \[N\].
-    pub f_person: Vec2,
-    /// The person's joint torque J_r^T f_e \[N m\].
-    pub tau_person: Vec2,
-    /// The unmodelled torque d at the current velocity \[N m\].
-    pub disturbance: Vec2,
-    /// What the person is doing.
-    pub phase: PersonPhase,
+    /// Plant, person and sensors; `t` is the experiment time since the first
+    /// Sync, and `tau_applied` the motor torque the amplifiers apply from now
+    /// on (the ECU's command after saturation).
+    pub world: WorldTruth,
     /// ECU state.
     pub state: EcuStatusState,
     /// ECU fault code.
@@ -214,20 +193,11 @@ impl SimEcu {
 
     /// The true state.
     pub fn truth(&self) -> Truth {
-        let w = self.world.truth();
         Truth {
-            t: w.t,
-            q: w.q,
-            qd: w.qd,
-            r: w.r,
-            rd: w.rd,
-            x_i: w.x_i,
-            in_view: w.in_view,
-            tau_applied: self.world.plant().saturate(&self.output()),
-            f_person: w.f_person,
-            tau_person: w.tau_person,
-            disturbance: w.disturbance,
-            phase: w.phase,
+            world: WorldTruth {
+                tau_applied: self.world.plant().saturate(&self.output()),
+                ..self.world.truth()
+            },
             state: self.state,
             fault: self.fault,
             cycle: self.cycle,

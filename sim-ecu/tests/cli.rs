@@ -14,7 +14,7 @@ fn run(args: &[&str]) -> (i32, String) {
 }
 
 fn experiment() -> String {
-    format!("{}/../experiments/setpoint.toml", env!("CARGO_MANIFEST_DIR"))
+    srx_testkit::experiment_path("setpoint.toml").display().to_string()
 }
 
 #[test]

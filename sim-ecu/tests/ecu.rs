@@ -119,7 +119,11 @@ fn lockstep_time_is_k_periods_after_the_first_sync() {
     for _ in 0..51 {
         b.sync();
     }
-    assert!((b.ecu.truth().t - 50.0 * 0.002).abs() < 1e-12, "{}", b.ecu.truth().t);
+    assert!(
+        (b.ecu.truth().world.t - 50.0 * 0.002).abs() < 1e-12,
+        "{}",
+        b.ecu.truth().world.t
+    );
 }
 
 #[test]
@@ -150,7 +154,7 @@ fn a_valid_command_is_applied_while_enabled() {
         b.send_torque(c);
     }
     b.sync();
-    assert_eq!(b.ecu.truth().tau_applied, Vec2::new(1.5, -0.5));
+    assert_eq!(b.ecu.truth().world.tau_applied, Vec2::new(1.5, -0.5));
     let s = b.run_cycles_until_status(|b| {
         let c = b.torque(TorqueCmdEnable::On, 1.5, -0.5);
         b.send_torque(c);
@@ -191,7 +195,7 @@ fn bad_commands_are_rejected_and_counted() {
     b.feed(Frame::new(TorqueCmd::ID, &[0, 0, 0]).unwrap());
     b.sync();
     assert_eq!(
-        b.ecu.truth().tau_applied,
+        b.ecu.truth().world.tau_applied,
         Vec2::new(2.0, 2.0),
         "only the good command was applied"
     );
@@ -217,7 +221,7 @@ fn torque_before_enabling_is_refused_and_counted() {
     }
     b.sync();
     let t = b.ecu.truth();
-    assert_eq!(t.tau_applied, Vec2::zeros());
+    assert_eq!(t.world.tau_applied, Vec2::zeros());
     assert_eq!(t.counters.rejected_state, 3);
 }
 
@@ -233,7 +237,7 @@ fn the_watchdog_drops_the_torque_after_three_silent_periods() {
     // Cycle j was the last one commanded; j+1 and j+2 pass with the torque held.
     for _ in 0..2 {
         b.sync();
-        assert_eq!(b.ecu.truth().tau_applied, Vec2::new(2.0, 1.0));
+        assert_eq!(b.ecu.truth().world.tau_applied, Vec2::new(2.0, 1.0));
         assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
     }
     // At j+3 the watchdog has fired.
@@ -241,7 +245,7 @@ fn the_watchdog_drops_the_torque_after_three_silent_periods() {
     let t = b.ecu.truth();
     assert_eq!(t.state, EcuStatusState::Fault);
     assert_eq!(t.fault, EcuStatusFaultCode::CommandTimeout);
-    assert_eq!(t.tau_applied, Vec2::zeros());
+    assert_eq!(t.world.tau_applied, Vec2::zeros());
     let s = b.status_after(&frames).expect("status on the fault");
     assert_eq!(s.state(), EcuStatusState::Fault);
     assert_eq!(s.fault_code(), EcuStatusFaultCode::CommandTimeout);
@@ -269,7 +273,7 @@ fn emergency_stop_needs_a_reset_and_repeated_commands_are_ignored() {
         (EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop)
     );
     b.sync();
-    assert_eq!(b.ecu.truth().tau_applied, Vec2::zeros());
+    assert_eq!(b.ecu.truth().world.tau_applied, Vec2::zeros());
     b.command(ControllerCmdCommand::Enable);
     assert_eq!(b.ecu.state(), EcuStatusState::Estop, "enable does not leave Estop");
     b.command(ControllerCmdCommand::ResetFaults);
@@ -336,10 +340,10 @@ fn realtime_physics_follows_the_bus_clock_and_the_watchdog_fires_in_time() {
         frame: f,
     };
     ecu.poll(Timestamp(t0), &mut |f| out.push(f));
-    assert_eq!(ecu.truth().t, 0.0, "no physics before the first Sync");
+    assert_eq!(ecu.truth().world.t, 0.0, "no physics before the first Sync");
     ecu.handle(&at(0, Sync::new(7.0).unwrap().to_frame()), &mut |f| out.push(f));
     ecu.poll(Timestamp(t0 + 500_000_000), &mut |f| out.push(f));
-    assert!((ecu.truth().t - 0.5).abs() < 1e-3, "{}", ecu.truth().t);
+    assert!((ecu.truth().world.t - 0.5).abs() < 1e-3, "{}", ecu.truth().world.t);
 
     let cmd = |k: u64| {
         TorqueCmd::new(TorqueCmdEnable::On, 1.0, 0.0)
@@ -360,13 +364,13 @@ fn realtime_physics_follows_the_bus_clock_and_the_watchdog_fires_in_time() {
         out.push(f)
     });
     ecu.handle(&at(500_300_000, cmd(8)), &mut |f| out.push(f));
-    assert_eq!(ecu.truth().tau_applied, Vec2::new(1.0, 0.0));
+    assert_eq!(ecu.truth().world.tau_applied, Vec2::new(1.0, 0.0));
     // 3 periods (6 ms) after the command, the watchdog has fired.
     ecu.poll(Timestamp(t0 + 505_000_000), &mut |f| out.push(f));
     assert_eq!(ecu.state(), EcuStatusState::Enabled);
     ecu.poll(Timestamp(t0 + 506_400_000), &mut |f| out.push(f));
     assert_eq!(ecu.truth().fault, EcuStatusFaultCode::CommandTimeout);
-    assert_eq!(ecu.truth().tau_applied, Vec2::zeros());
+    assert_eq!(ecu.truth().world.tau_applied, Vec2::zeros());
     // Status frames: at boot, one (not a burst) at the poll 500 ms later, on enable, on the fault.
     let n = out.iter().filter(|f| f.id == EcuStatus::ID).count();
     assert_eq!(n, 4, "{n}");

@@ -6,7 +6,7 @@ use srx_sim_ecu::world::World;
 use std::path::{Path, PathBuf};
 
 fn file(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments").join(name)
+    srx_testkit::experiment_path(name)
 }
 
 #[test]

@@ -166,7 +166,7 @@ fn the_watchdog_over_the_bus_zeroes_the_torque_and_reports_command_timeout_withi
     }
     assert!(fault_at.is_some(), "no CommandTimeout within 3 periods");
     let truth = c.finish();
-    assert_eq!(truth.tau_applied, Vec2::zeros());
+    assert_eq!(truth.world.tau_applied, Vec2::zeros());
     assert_eq!(truth.state, EcuStatusState::Fault);
 }
 
@@ -218,7 +218,7 @@ fn the_person_brings_the_arm_into_the_view_against_a_passive_controller() {
         assert!(cycles < 5000, "not in view after 10 s");
     }
     let truth = c.finish();
-    assert!(truth.in_view, "{truth:?}");
+    assert!(truth.world.in_view, "{truth:?}");
     assert_eq!(truth.state, EcuStatusState::Enabled);
     assert_eq!(truth.counters.command_timeouts, 0);
 }

@@ -10,7 +10,6 @@ use srx_driver::messages::{
 };
 use srx_sim_ecu::person::PersonPhase;
 use srx_sim_ecu::{PhysicsClock, SimConfig, SimEcu, Truth};
-use std::path::Path;
 
 #[derive(Default, Clone, Copy)]
 struct Measured {
@@ -65,7 +64,7 @@ fn play(cfg: &SimConfig, mut law: impl FnMut(f64, &Measured) -> Vec2, mut watch:
 }
 
 fn load(name: &str) -> SimConfig {
-    SimConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments").join(name)).unwrap()
+    SimConfig::load(&srx_testkit::experiment_path(name)).unwrap()
 }
 
 #[test]
@@ -89,8 +88,8 @@ fn setpoint_robot_drives_into_the_circle_and_the_person_guides_to_the_target() {
     };
     let mut engaged_at = None;
     let end = play(&cfg, law, |t| {
-        if engaged_at.is_none() && t.phase == PersonPhase::Guiding {
-            engaged_at = Some((t.t, (t.r - goal).norm()));
+        if engaged_at.is_none() && t.world.phase == PersonPhase::Guiding {
+            engaged_at = Some((t.world.t, (t.world.r - goal).norm()));
         }
     });
     let (t_engaged, dist) = engaged_at.expect("the person never took over");
@@ -100,9 +99,9 @@ fn setpoint_robot_drives_into_the_circle_and_the_person_guides_to_the_target() {
     );
     assert_eq!(end.state, EcuStatusState::Enabled);
     assert!(
-        (end.r - target).norm() < 0.01,
+        (end.world.r - target).norm() < 0.01,
         "ended at {:?}, target {target:?}",
-        end.r
+        end.world.r
     );
 }
 
@@ -121,8 +120,12 @@ fn visual_tracking_person_brings_the_spot_into_view_and_the_robot_takes_it_from_
         }
     };
     let mut released = false;
-    let end = play(&cfg, law, |t| released |= t.phase == PersonPhase::Released);
+    let end = play(&cfg, law, |t| released |= t.world.phase == PersonPhase::Released);
     assert!(released, "the person never let go");
     // A PD stand-in leaves a static error against friction and the bias torque.
-    assert!(end.in_view && (end.x_i - x_d).norm() < 0.1, "{:?}", end.x_i);
+    assert!(
+        end.world.in_view && (end.world.x_i - x_d).norm() < 0.1,
+        "{:?}",
+        end.world.x_i
+    );
 }

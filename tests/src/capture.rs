@@ -793,19 +793,7 @@ mod tests {
     }
 
     fn status() -> Frame {
-        EcuStatus::new(
-            EcuStatusState::Enabled,
-            EcuStatusFaultCode::None,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            EcuStatusTorqueActive::On,
-            0.0,
-        )
-        .map(|m| m.to_frame())
-        .unwrap()
+        srx_testkit::frames::ecu_status_with(srx_controller::wire::EcuState::Enabled, 0, 0, true)
     }
 
     /// A capture of these frames, 1 ms apart, as candump -L writes it.

@@ -26,6 +26,7 @@ use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::log::mcap::McapReader;
 use srx_driver::messages::{TorqueCmd, TorqueCmdEnable};
 use srx_sim_ecu::{RunOptions, SimConfig, SimEcu};
+use srx_testkit::frames;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -237,7 +238,7 @@ impl Bus for Mute {
     fn recv(&mut self, timeout: Duration) -> Result<Option<TimedFrame>, BusError> {
         let r = self.inner.recv(timeout)?;
         if let Some(tf) = &r
-            && wire::decode_sync(&tf.frame).is_some_and(|k| k >= self.mute_at)
+            && frames::decode_sync(&tf.frame).is_some_and(|k| k >= self.mute_at)
         {
             self.muted = true;
         }
@@ -311,17 +312,17 @@ fn assert_safe_after(r: &RunResult, keep: &Keep) -> u64 {
     let last_sync = keep
         .sent
         .iter()
-        .rposition(|f| f.id == wire::SYNC_ID && wire::decode_sync(f) == Some(fc as u32))
+        .rposition(|f| f.id == wire::SYNC_ID && frames::decode_sync(f) == Some(fc as u32))
         .expect("the fault cycle's Sync");
     for f in keep.sent[last_sync..].iter().filter(|f| f.id == wire::TORQUE_CMD_ID) {
-        let (_, enable, tau, _) = wire::decode_torque_cmd(f).unwrap();
+        let (_, enable, tau, _) = frames::decode_torque_cmd(f).unwrap();
         assert!(!enable && tau == [0.0, 0.0], "{tau:?} enable {enable}");
     }
     let last_cmd = keep
         .sent
         .iter()
         .rev()
-        .find_map(wire::decode_controller_cmd)
+        .find_map(frames::decode_controller_cmd)
         .expect("a ControllerCmd");
     assert_eq!(last_cmd.0, 2, "the last command is not Disable");
     fc
@@ -402,7 +403,7 @@ fn torque_cmd_from_a_third_node_faults() {
                 let give_up = std::time::Instant::now() + Duration::from_secs(60);
                 while std::time::Instant::now() < give_up {
                     match ep.recv(Duration::from_millis(50)) {
-                        Ok(Some(tf)) if wire::decode_sync(&tf.frame) == Some(spoof_at) => {
+                        Ok(Some(tf)) if frames::decode_sync(&tf.frame) == Some(spoof_at) => {
                             let cmd = TorqueCmd::new(TorqueCmdEnable::On, 5.0, 0.0)
                                 .unwrap()
                                 .sealed(u64::from(spoof_at));

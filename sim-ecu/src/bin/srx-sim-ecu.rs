@@ -121,8 +121,8 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
         summary.frames_out,
         summary.send_drops,
         t.state,
-        t.r[0],
-        t.r[1]
+        t.world.r[0],
+        t.world.r[1]
     );
     Ok(())
 }

@@ -1,0 +1,81 @@
+//! The controller's wire mapping (wire.rs) against the ECU's frames
+//! (srx_testkit::frames): sensor frames round-trip and are E2E-checked for
+//! the cycle, TorqueCmd encodes signed values and refuses out-of-range ones,
+//! status and PSD frames decode.
+
+use srx_controller::wire::*;
+use srx_driver::frame::Frame;
+use srx_testkit::frames::{decode_sync, decode_torque_cmd, ecu_status, joint_state, psd_camera};
+
+#[test]
+fn sensor_frames_round_trip_and_check_the_cycle() {
+    let f = joint_state(21, [0.5, -1.25]).unwrap();
+    let mut dec = Decoder::new();
+    match dec.classify(&f, Some(21)) {
+        Rx::Sensor {
+            id: SensorId::JointState,
+            value: SensorValue::JointState { q },
+        } => {
+            assert!((q[0] - 0.5).abs() < 1e-9 && (q[1] + 1.25).abs() < 1e-9);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(
+        dec.classify(&f, Some(22)),
+        Rx::BadSensor {
+            id: SensorId::JointState,
+            error: E2eError::Counter { got: 5, expected: 6 }
+        }
+    );
+    let mut d = [0u8; 7];
+    d.copy_from_slice(f.data());
+    d[3] ^= 0x10;
+    let bad = Frame::new(JOINT_STATE_ID, &d).unwrap();
+    assert_eq!(
+        Decoder::new().classify(&bad, Some(21)),
+        Rx::BadSensor {
+            id: SensorId::JointState,
+            error: E2eError::Crc
+        }
+    );
+}
+
+#[test]
+fn torque_cmd_encodes_signed_values_and_refuses_out_of_range() {
+    let f = torque_cmd(33, true, [-1.5, 2.25]).unwrap();
+    let (c, en, tau, ok) = decode_torque_cmd(&f).unwrap();
+    assert_eq!((c, en, ok), (1, true, true));
+    assert!((tau[0] + 1.5).abs() < 1e-9 && (tau[1] - 2.25).abs() < 1e-9);
+    assert!(torque_cmd(0, true, [300.0, 0.0]).is_err());
+    assert!(torque_cmd(0, true, [f64::NAN, 0.0]).is_err());
+    assert_eq!(
+        Decoder::new().classify(&f, Some(33)),
+        Rx::ForeignMaster { id: TORQUE_CMD_ID }
+    );
+}
+
+#[test]
+fn status_and_psd_decode() {
+    let s = ecu_status(EcuState::Fault, 1, 9);
+    match Decoder::new().classify(&s, Some(0)) {
+        Rx::Status(st) => {
+            assert_eq!(st.state, EcuState::Fault);
+            assert_eq!(st.fault_code, 1);
+            assert_eq!(st.status_counter, 9);
+        }
+        o => panic!("{o:?}"),
+    }
+    let p = psd_camera(3, true, [-2.5, 1.0], 80.0).unwrap();
+    match Decoder::new().classify(&p, Some(3)) {
+        Rx::Sensor {
+            value: SensorValue::PsdCamera { seen, x, intensity },
+            ..
+        } => {
+            assert!(seen);
+            assert!((x[0] + 2.5).abs() < 1e-9 && (x[1] - 1.0).abs() < 1e-9);
+            assert!((intensity - 80.0).abs() < 1e-9);
+        }
+        o => panic!("{o:?}"),
+    }
+    assert_eq!(decode_sync(&sync(1 << 33 | 7)), Some(7));
+}
