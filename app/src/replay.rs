@@ -72,7 +72,7 @@ use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
 use srx_driver::log::candump::CandumpReader;
 use srx_driver::log::mcap::{CAN_RAW_TOPIC, FrameDir, McapError, McapReader, ReadEnd, parse_frame_json};
 use srx_driver::messages::{Sync as SyncMsg, TorqueCmd, TorqueCmdEnable};
-use srx_driver::replay::{self as logfmt, LogError, LogFormat};
+use srx_driver::log::read::{self as logfmt, LogError, LogFormat};
 use srx_sim_ecu::SimConfig;
 use std::collections::VecDeque;
 use std::fmt;
@@ -290,7 +290,7 @@ pub struct LogSource {
 
 impl LogSource {
     /// Open `path` and detect its format by its first bytes (see
-    /// [`srx_driver::replay::detect_format`]); a `*.mcap` file without the
+    /// [`srx_driver::log::read::detect_format`]); a `*.mcap` file without the
     /// MCAP magic is refused.
     pub fn open(path: &Path, lenient: bool) -> Result<Self, LogError> {
         let name = path.display().to_string();

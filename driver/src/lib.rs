@@ -14,10 +14,11 @@
 //!   receiver-side checker.
 //! - [`bus`]: the [`Bus`](bus::Bus) trait and its transports (SocketCAN,
 //!   memory, fault injection) and the [`Clock`](bus::Clock) they stamp with.
-//! - [`log`]: candump (`candump -L`) and MCAP logs, read and written as streams.
+//! - [`log`]: candump (`candump -L`) and MCAP logs, read and written as
+//!   streams; [`log::read`], the one reader of either format every tool
+//!   goes through, and [`log::play`], playing a log onto buses on absolute
+//!   deadlines (canplayer).
 //! - [`busload`]: worst-case bus load as can-utils' canbusload computes it.
-//! - [`replay`]: either log format (candump, MCAP) as one stream of frames.
-//! - [`play`]: playing a log onto buses on absolute deadlines (canplayer).
 //! - [`stats`]: per-id count, rate, jitter, gaps, E2E errors and bus load of a log.
 //! - [`convert`]: a log to MCAP with raw and DBC-decoded channels.
 //!
@@ -32,8 +33,6 @@ pub mod e2e;
 pub mod frame;
 pub mod log;
 pub mod messages;
-pub mod play;
-pub mod replay;
 pub mod stats;
 
 /// The protocol definition this crate was generated from, for tools that need

@@ -8,7 +8,7 @@ use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::CandumpWriter;
 use srx_driver::log::mcap::{McapReader, McapWriter, McapWriterOptions};
 use srx_driver::messages::{JointState, Sync};
-use srx_driver::replay::{LogError, LogFormat, LogReader, MCAP_IFACE};
+use srx_driver::log::read::{LogError, LogFormat, LogReader, MCAP_IFACE};
 use srx_driver::stats::LogStats;
 use std::io::Cursor;
 
@@ -278,7 +278,7 @@ fn convert_writes_raw_and_decoded_channels_with_schemas() {
 
 #[test]
 fn threaded_reading_gives_the_same_frames_errors_and_early_stops() {
-    use srx_driver::replay::Stop;
+    use srx_driver::log::read::Stop;
     let frames = sample_frames(10_000);
     let mut bytes = candump(&frames);
     bytes.extend_from_slice(b"garbage\n");

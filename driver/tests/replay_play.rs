@@ -1,4 +1,4 @@
-//! `srx_driver::play`: deadlines come from the log, never from accumulated
+//! `srx_driver::log::play`: deadlines come from the log, never from accumulated
 //! sleeps; loops, id filters and interface maps apply; every frame reaches a
 //! memory bus in order. Time is a fake sleeper: no wall-clock assertions.
 
@@ -7,8 +7,8 @@ use srx_driver::bus::mem::MemBus;
 use srx_driver::bus::{Bus, BusError, Clock, ManualClock};
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::log::candump::CandumpWriter;
-use srx_driver::play::{IdFilter, Pace, PlayError, PlayOptions, Routes, Schedule, Sleeper, parse_map, play};
-use srx_driver::replay::{LogError, LogReader};
+use srx_driver::log::play::{IdFilter, Pace, PlayError, PlayOptions, Routes, Schedule, Sleeper, parse_map, play};
+use srx_driver::log::read::{LogError, LogReader};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 

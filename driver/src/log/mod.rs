@@ -1,5 +1,17 @@
-//! Bus logs: [`candump`] (the `candump -L` text format of can-utils) and
-//! [`mcap`] (Foxglove-readable recordings), each as a streaming reader and writer.
+//! Bus logs: the two formats, each as a streaming reader and writer, and the
+//! tools over them that do not care which format a log is in.
+//!
+//! - [`candump`]: the `candump -L` text format of can-utils.
+//! - [`mcap`]: our MCAP recordings (Foxglove-readable), the `/can/raw`
+//!   channel of `srx.CanFrame` messages and any JSON channel.
+//! - [`read`]: a log of either format, detected from its first bytes, as
+//!   one stream of records (frame, time, direction where the log has it,
+//!   place in the file). Every reader of a log goes through it: `srxcan
+//!   decode`, `convert`, `stats`, `play`, and the controller's offline replay.
+//! - [`play`]: playing a log onto buses on absolute deadlines, like
+//!   can-utils' `canplayer`.
 
 pub mod candump;
 pub mod mcap;
+pub mod play;
+pub mod read;

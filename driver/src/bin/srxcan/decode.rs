@@ -5,7 +5,7 @@ use crate::{Format, finish_log, load_db, log_err, open_log, out_err, progress::P
 use srx_driver::convert::{push_fixed, push_json_str, push_number, push_u64};
 use srx_driver::dbc::{Database, FrameDecodeError, Lookup};
 use srx_driver::frame::{Frame, FrameKind, Timestamp};
-use srx_driver::replay::Stop;
+use srx_driver::log::read::Stop;
 use std::io::{self, Write};
 
 pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool) -> Result<(), String> {

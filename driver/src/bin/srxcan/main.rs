@@ -35,7 +35,7 @@ mod stats;
 use clap::{Parser, Subcommand, ValueEnum};
 use srx_driver::busload::Stuffing;
 use srx_driver::dbc::Database;
-use srx_driver::replay::{LogError, LogReader};
+use srx_driver::log::read::{LogError, LogReader};
 use std::io;
 use std::process::ExitCode;
 
@@ -299,7 +299,7 @@ fn finish_log(reader: &LogReader) {
         eprintln!(
             "srxcan: {}: skipped {skipped} bad {} (last: {last})",
             reader.name(),
-            if reader.format() == srx_driver::replay::LogFormat::Mcap {
+            if reader.format() == srx_driver::log::read::LogFormat::Mcap {
                 "frame messages"
             } else {
                 "lines"

@@ -3,7 +3,7 @@
 use crate::{load_db, log_err, open_log, progress::Progress};
 use srx_driver::bus::addr::BusAddr;
 use srx_driver::bus::{Bus, BusError, Clock, SystemClock};
-use srx_driver::play::{IdFilter, MonotonicSleeper, Pace, PlayError, PlayOptions, Routes, parse_map, play};
+use srx_driver::log::play::{IdFilter, MonotonicSleeper, Pace, PlayError, PlayOptions, Routes, parse_map, play};
 use std::sync::Arc;
 
 pub struct PlayArgs {
@@ -90,9 +90,9 @@ pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
     let mut first = Some(first);
     let mut open = || match first.take() {
         Some(r) => Ok(r),
-        None => srx_driver::replay::LogReader::open(&a.log, a.lenient),
+        None => srx_driver::log::read::LogReader::open(&a.log, a.lenient),
     };
-    let mut on_progress = |r: &srx_driver::replay::LogReader| pb.update(r);
+    let mut on_progress = |r: &srx_driver::log::read::LogReader| pb.update(r);
     MonotonicSleeper::set_precise_timer_slack();
     let result = play(&mut open, &mut buses, &opts, &mut MonotonicSleeper, &mut on_progress);
     pb.finish();

@@ -1,6 +1,6 @@
 //! A progress bar on stderr for large logs, only when stderr is a terminal.
 
-use srx_driver::replay::LogReader;
+use srx_driver::log::read::LogReader;
 use std::io::{IsTerminal, Write};
 use std::time::{Duration, Instant};
 

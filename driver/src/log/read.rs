@@ -30,7 +30,7 @@
 //! [`MCAP_IFACE`].
 //!
 //! ```
-//! use srx_driver::replay::LogReader;
+//! use srx_driver::log::read::LogReader;
 //! let log = "(1.000000) vcan0 020#01000000\n(1.001000) vcan0 020#02000000\n";
 //! let mut r = LogReader::from_reader("example", Box::new(std::io::Cursor::new(log)), false, None).unwrap();
 //! let mut n = 0;
@@ -40,7 +40,7 @@
 //!     n += 1;
 //! }
 //! assert_eq!(n, 2);
-//! # Ok::<(), srx_driver::replay::LogError>(())
+//! # Ok::<(), srx_driver::log::read::LogError>(())
 //! ```
 
 use crate::frame::{Frame, Timestamp};

@@ -36,7 +36,7 @@
 
 use crate::bus::{Bus, BusError};
 use crate::frame::Timestamp;
-use crate::replay::{LogError, LogReader};
+use crate::log::read::{LogError, LogReader};
 use std::time::Duration;
 
 /// The monotonic time source and sleeper the player runs on.
