@@ -261,3 +261,16 @@ proptest! {
         prop_assert_eq!(parse_frame_json(&buf), Ok(f));
     }
 }
+
+#[test]
+fn the_direction_survives_its_json_and_only_rx_or_tx_is_one() {
+    use srx_driver::log::mcap::parse_can_frame_json;
+    let f = Frame::new(0x20, &[1, 2]).expect("valid");
+    for dir in [None, Some(FrameDir::Rx), Some(FrameDir::Tx)] {
+        let mut buf = Vec::new();
+        srx_driver::log::mcap::frame_json(&mut buf, Timestamp(5), &f, dir);
+        assert_eq!(parse_can_frame_json(&buf), Ok((f, dir)));
+    }
+    let e = parse_can_frame_json(br#"{"id":32,"dir":"sideways","data":[1,2]}"#).unwrap_err();
+    assert!(e.contains("sideways"), "{e}");
+}

@@ -7,8 +7,8 @@ use srx_driver::dbc::Database;
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::CandumpWriter;
 use srx_driver::log::mcap::{McapReader, McapWriter, McapWriterOptions};
+use srx_driver::log::read::{FrameDir, LogError, LogFormat, LogReader, MCAP_IFACE, Place};
 use srx_driver::messages::{JointState, Sync};
-use srx_driver::log::read::{LogError, LogFormat, LogReader, MCAP_IFACE};
 use srx_driver::stats::LogStats;
 use std::io::Cursor;
 
@@ -75,6 +75,52 @@ fn both_formats_give_the_same_frames() {
         assert_eq!(ia, "vcan0");
         assert_eq!(ib, MCAP_IFACE);
     }
+}
+
+#[test]
+fn records_carry_the_recorded_direction_and_their_place() {
+    // candump: no direction; the place is the line, blank and comment lines counted.
+    let text = "(1.000000) vcan0 020#01000000\n\n(1.001000) vcan0 020#02000000\n";
+    let mut c = reader(text.as_bytes().to_vec(), false);
+    let mut got = Vec::new();
+    while let Some(rec) = c.next_record() {
+        let rec = rec.unwrap();
+        got.push((rec.dir, rec.place));
+    }
+    assert_eq!(got, vec![(None, Place::Line(1)), (None, Place::Line(3))]);
+    assert_eq!(Place::Line(3).to_string(), "line 3");
+
+    // MCAP: the `dir` of each /can/raw message, and its record and sequence number.
+    let frames = sample_frames(6);
+    let path = tempdir().join("dir.mcap");
+    let mut w = McapWriter::create(&path, McapWriterOptions::default()).unwrap();
+    for (i, (t, f)) in frames.iter().enumerate() {
+        let dir = [Some(FrameDir::Tx), Some(FrameDir::Rx), None][i % 3];
+        w.write_frame(Timestamp(*t), f, dir).unwrap();
+    }
+    w.finish().unwrap();
+    let mut m = LogReader::open_file(&path, false).unwrap();
+    let mut n = 0;
+    let mut offsets = Vec::new();
+    while let Some(rec) = m.next_record() {
+        let rec = rec.unwrap();
+        assert_eq!(rec.dir, [Some(FrameDir::Tx), Some(FrameDir::Rx), None][n % 3]);
+        assert_eq!(rec.frame, frames[n].1);
+        let Place::Mcap { offset, sequence } = rec.place else {
+            panic!("{:?}", rec.place)
+        };
+        assert_eq!(sequence as usize, n);
+        offsets.push(offset);
+        n += 1;
+    }
+    assert_eq!(n, 6);
+    // One chunk, past the magic and the header.
+    assert!(offsets.iter().all(|&o| o == offsets[0] && o > 8), "{offsets:?}");
+    let p = Place::Mcap {
+        offset: 17,
+        sequence: 4,
+    };
+    assert_eq!(p.to_string(), "/can/raw message 4 in the MCAP record at offset 17");
 }
 
 fn tempdir() -> std::path::PathBuf {

@@ -268,6 +268,12 @@ impl<R: BufRead> CandumpReader<R> {
     /// In strict mode a bad line yields `Some(Err(CandumpError::Line { .. }))`
     /// and the next call goes on with the line after it.
     pub fn next_record(&mut self) -> Option<Result<Record<'_>, CandumpError>> {
+        self.next_numbered().map(|r| r.map(|(_, rec)| rec))
+    }
+
+    /// Like [`next_record`](Self::next_record), with the record's line
+    /// number (1-based), for readers that report where a frame is.
+    pub fn next_numbered(&mut self) -> Option<Result<(u64, Record<'_>), CandumpError>> {
         let fields = loop {
             let too_long = match self.read_line() {
                 Ok(None) => return None,
@@ -302,11 +308,14 @@ impl<R: BufRead> CandumpReader<R> {
         };
         // UTF-8 was checked in the loop, so the fallback is never taken.
         let iface = std::str::from_utf8(&self.line[fields.iface.0..fields.iface.1]).unwrap_or_default();
-        Some(Ok(Record {
-            t: fields.t,
-            iface,
-            frame: fields.frame,
-        }))
+        Some(Ok((
+            self.line_no,
+            Record {
+                t: fields.t,
+                iface,
+                frame: fields.frame,
+            },
+        )))
     }
 
     fn skip(&mut self, kind: LineErrorKind) {

@@ -11,7 +11,9 @@
 //!   a file that ends early (a run that crashed) it yields every complete chunk
 //!   and then reports where it stopped ([`ReadEnd::Truncated`]) instead of failing.
 //! - [`McapFrameReader`]: the CAN frames of [`CAN_RAW_TOPIC`] as
-//!   `(Timestamp, Frame)`, so our recordings are a log source for replay.
+//!   `(Timestamp, Frame)`, or with their direction and place as
+//!   [`CanRawMessage`]s, so our recordings are a log source
+//!   ([`crate::log::read`]).
 //!
 //! Every read error names the file offset of the record it happened in.
 //!
@@ -112,8 +114,10 @@ pub enum McapError {
     BadFrame { offset: u64, sequence: u32, reason: String },
 }
 
-/// Whether a frame was received or sent by the process that recorded it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+/// Whether a frame was received or sent by the process that recorded it
+/// (`"rx"` / `"tx"` in the `dir` field of an `srx.CanFrame`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum FrameDir {
     /// Received from the bus.
     Rx,
@@ -815,6 +819,8 @@ struct CanFrameJson {
     #[serde(default)]
     fd_flags: u8,
     #[serde(default)]
+    dir: Option<FrameDir>,
+    #[serde(default)]
     data: Option<Vec<u8>>,
     #[serde(default)]
     hex: Option<String>,
@@ -834,8 +840,15 @@ fn parse_hex(s: &str) -> Result<Vec<u8>, String> {
         .collect()
 }
 
-/// Decodes one `srx.CanFrame` JSON message.
+/// Decodes one `srx.CanFrame` JSON message (its `dir`, when it has one,
+/// must be `"rx"` or `"tx"`; [`parse_can_frame_json`] returns it).
 pub fn parse_frame_json(json: &[u8]) -> Result<Frame, String> {
+    parse_can_frame_json(json).map(|(frame, _)| frame)
+}
+
+/// Decodes one `srx.CanFrame` JSON message: the frame and its recorded
+/// direction (`None` where the message has no `dir`, as in a converted log).
+pub fn parse_can_frame_json(json: &[u8]) -> Result<(Frame, Option<FrameDir>), String> {
     let j: CanFrameJson = serde_json::from_slice(json).map_err(|e| e.to_string())?;
     let data = match (j.data, j.hex) {
         (Some(d), _) => d,
@@ -858,7 +871,24 @@ pub fn parse_frame_json(json: &[u8]) -> Result<Frame, String> {
     {
         return Err(format!("dlc {dlc} but {} data bytes", frame.len()));
     }
-    Ok(frame)
+    Ok((frame, j.dir))
+}
+
+/// One [`CAN_RAW_TOPIC`] message as read back: the frame, its log time and
+/// recorded direction, and where it is in the file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CanRawMessage {
+    /// The message's log time.
+    pub t: Timestamp,
+    /// The frame.
+    pub frame: Frame,
+    /// Received or sent by the recording process; `None` where the message
+    /// does not say (a converted candump log).
+    pub dir: Option<FrameDir>,
+    /// File offset of the record (the chunk, for chunked messages) it came from.
+    pub offset: u64,
+    /// The message's sequence number.
+    pub sequence: u32,
 }
 
 /// The CAN frames of an MCAP file's [`CAN_RAW_TOPIC`] channel, in file order,
@@ -889,12 +919,12 @@ impl<R: Read> McapFrameReader<R> {
     pub fn end(&self) -> Option<ReadEnd> {
         self.inner.end()
     }
-}
 
-impl<R: Read> Iterator for McapFrameReader<R> {
-    type Item = Result<(Timestamp, Frame), McapError>;
-
-    fn next(&mut self) -> Option<Self::Item> {
+    /// The next [`CAN_RAW_TOPIC`] message with its direction and place;
+    /// `None` at the end of the file and after a read error. A message that
+    /// is not a valid `srx.CanFrame` is a [`McapError::BadFrame`], after
+    /// which reading may go on.
+    pub fn next_message(&mut self) -> Option<Result<CanRawMessage, McapError>> {
         loop {
             let m = match self.inner.next()? {
                 Ok(m) => m,
@@ -904,8 +934,14 @@ impl<R: Read> Iterator for McapFrameReader<R> {
                 continue;
             }
             return Some(
-                parse_frame_json(&m.data)
-                    .map(|f| (m.log_time, f))
+                parse_can_frame_json(&m.data)
+                    .map(|(frame, dir)| CanRawMessage {
+                        t: m.log_time,
+                        frame,
+                        dir,
+                        offset: m.offset,
+                        sequence: m.sequence,
+                    })
                     .map_err(|reason| McapError::BadFrame {
                         offset: m.offset,
                         sequence: m.sequence,
@@ -913,5 +949,13 @@ impl<R: Read> Iterator for McapFrameReader<R> {
                     }),
             );
         }
+    }
+}
+
+impl<R: Read> Iterator for McapFrameReader<R> {
+    type Item = Result<(Timestamp, Frame), McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.next_message().map(|r| r.map(|m| (m.t, m.frame)))
     }
 }

@@ -1,17 +1,22 @@
-//! Bus logs of either format as one stream of frames: the source every
-//! `srxcan` command that takes a LOG reads (`decode`, `convert`, `stats`,
-//! `play`).
+//! Bus logs of either format as one stream of records: the one log reader,
+//! which every reader of a log goes through (`srxcan decode`, `convert`,
+//! `stats`, `play`, and the controller's offline replay).
 //!
-//! [`LogReader::open`] takes a path (or `-` for standard input) and detects
-//! the format from the first bytes: the MCAP magic `\x89MCAP0\r\n` means
+//! [`LogReader::open`] takes a path (or `-` for standard input;
+//! [`LogReader::open_file`] takes a path as it is) and detects the format
+//! from the first bytes: the MCAP magic `\x89MCAP0\r\n` means
 //! [MCAP](crate::log::mcap) (the `/can/raw` channel is read), anything else
 //! is a [`candump -L`](crate::log::candump) log. A file named `*.mcap` that
 //! lacks the magic is refused rather than misread as text.
 //!
 //! Reading streams in constant memory: one line buffer for candump, one
 //! chunk at a time for MCAP. [`LogReader::next_record`] yields
-//! [`LogRecord`]s that borrow the interface name from the reader; no record
-//! allocates for candump input.
+//! [`LogRecord`]s: the frame, its time, its recorded direction where the
+//! log has one (the `dir` of our MCAP's `/can/raw` messages) and its
+//! [`Place`] in the file (the candump line; the MCAP record and message
+//! sequence number). A record borrows the interface name from the reader;
+//! no record allocates for candump input. [`LogReader::for_each`] is the
+//! fast path for tools that need only time, interface and frame.
 //!
 //! Errors name the place: `run.log: candump log line 17: expected a hex
 //! digit`, `run.mcap: malformed MCAP record at offset 5012: ...`. In lenient
@@ -23,14 +28,13 @@
 //! last complete chunk's frames.
 //!
 //! The detection alone is [`detect_format`] (and [`named_mcap`] for the
-//! `*.mcap` rule), for readers that need more than frames (the controller's
-//! replay reads the MCAP direction field itself).
+//! `*.mcap` rule).
 //!
 //! MCAP recordings carry no interface name; their frames report
 //! [`MCAP_IFACE`].
 //!
 //! ```
-//! use srx_driver::log::read::LogReader;
+//! use srx_driver::log::read::{LogReader, Place};
 //! let log = "(1.000000) vcan0 020#01000000\n(1.001000) vcan0 020#02000000\n";
 //! let mut r = LogReader::from_reader("example", Box::new(std::io::Cursor::new(log)), false, None).unwrap();
 //! let mut n = 0;
@@ -38,6 +42,8 @@
 //!     let rec = rec?;
 //!     assert_eq!(rec.iface, "vcan0");
 //!     n += 1;
+//!     assert_eq!(rec.place, Place::Line(n));
+//!     assert_eq!(rec.dir, None);
 //! }
 //! assert_eq!(n, 2);
 //! # Ok::<(), srx_driver::log::read::LogError>(())
@@ -45,10 +51,14 @@
 
 use crate::frame::{Frame, Timestamp};
 use crate::log::candump::{CandumpError, CandumpReader, LineErrorKind};
-use crate::log::mcap::{McapError, McapFrameReader, ReadEnd};
+use crate::log::mcap::{CAN_RAW_TOPIC, McapError, McapFrameReader, ReadEnd};
+use std::fmt;
 use std::io::{self, BufRead, BufReader, Read};
+use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+
+pub use crate::log::mcap::FrameDir;
 
 /// The 8 bytes every MCAP file starts (and ends) with.
 pub const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -87,6 +97,35 @@ pub fn named_mcap(path: &std::path::Path) -> bool {
     path.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
 }
 
+/// Where a record is in its log.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Place {
+    /// A candump log's line (1-based).
+    Line(u64),
+    /// An MCAP file's `/can/raw` message `sequence`, in the record (the
+    /// chunk, for chunked messages) at file offset `offset`.
+    Mcap {
+        /// File offset of the record.
+        offset: u64,
+        /// The message's sequence number.
+        sequence: u32,
+    },
+}
+
+impl fmt::Display for Place {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Place::Line(l) => write!(f, "line {l}"),
+            Place::Mcap { offset, sequence } => {
+                write!(
+                    f,
+                    "{CAN_RAW_TOPIC} message {sequence} in the MCAP record at offset {offset}"
+                )
+            }
+        }
+    }
+}
+
 /// One frame of a log.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LogRecord<'a> {
@@ -96,6 +135,12 @@ pub struct LogRecord<'a> {
     pub iface: &'a str,
     /// The frame.
     pub frame: Frame,
+    /// Received (`Rx`) or sent (`Tx`) by the recording process, where the
+    /// log says (our MCAP recordings); `None` for candump logs and MCAP
+    /// files converted from them.
+    pub dir: Option<FrameDir>,
+    /// Where it is in the log.
+    pub place: Place,
 }
 
 /// Errors reading a log. Each names the log and the place in it.
@@ -200,14 +245,20 @@ impl LogReader {
         if path == "-" {
             return Self::from_reader("<stdin>", Box::new(io::stdin()), lenient, None);
         }
+        Self::open_file(Path::new(path), lenient)
+    }
+
+    /// Opens the file `path` (no name is special) and detects its format.
+    pub fn open_file(path: &Path, lenient: bool) -> Result<Self, LogError> {
+        let name = path.display().to_string();
         let file = std::fs::File::open(path).map_err(|source| LogError::Open {
-            name: path.to_owned(),
+            name: name.clone(),
             source,
         })?;
         let total = file.metadata().ok().map(|m| m.len());
-        let r = Self::from_reader(path, Box::new(file), lenient, total)?;
-        if named_mcap(std::path::Path::new(path)) && r.format() != LogFormat::Mcap {
-            return Err(LogError::NotMcap { name: path.to_owned() });
+        let r = Self::from_reader(&name, Box::new(file), lenient, total)?;
+        if named_mcap(path) && r.format() != LogFormat::Mcap {
+            return Err(LogError::NotMcap { name });
         }
         Ok(r)
     }
@@ -263,6 +314,12 @@ impl LogReader {
     /// The log's name as used in errors.
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// Whether bad lines and messages are skipped (and a truncated MCAP
+    /// file accepted) rather than reported.
+    pub fn lenient(&self) -> bool {
+        self.lenient
     }
 
     /// The detected format.
@@ -455,11 +512,13 @@ impl LogReader {
             ..
         } = self;
         match src {
-            Source::Candump(r) => match r.next_record() {
-                Some(Ok(rec)) => Some(Ok(LogRecord {
+            Source::Candump(r) => match r.next_numbered() {
+                Some(Ok((line, rec))) => Some(Ok(LogRecord {
                     t: rec.t,
                     iface: rec.iface,
                     frame: rec.frame,
+                    dir: None,
+                    place: Place::Line(line),
                 })),
                 Some(Err(source)) => {
                     *done = true;
@@ -474,12 +533,17 @@ impl LogReader {
                 }
             },
             Source::Mcap(r) => loop {
-                match r.next() {
-                    Some(Ok((t, frame))) => {
+                match r.next_message() {
+                    Some(Ok(m)) => {
                         return Some(Ok(LogRecord {
-                            t,
+                            t: m.t,
                             iface: MCAP_IFACE,
-                            frame,
+                            frame: m.frame,
+                            dir: m.dir,
+                            place: Place::Mcap {
+                                offset: m.offset,
+                                sequence: m.sequence,
+                            },
                         }));
                     }
                     Some(Err(e @ McapError::BadFrame { .. })) if *lenient => {
