@@ -60,7 +60,7 @@
 //! ahead allocates for MCAP messages (the reader's), never for candump lines.
 
 use crate::demo::{self, DemoError, Progress, RunOutputs, Summary};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use srx_arm::experiment::ConfigError;
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{self, ClockMode, ControlLaw, NullSink, RecordSink, RunResult};
@@ -69,14 +69,13 @@ use srx_controller::record::{CANDUMP_FILE, MCAP_FILE};
 use srx_controller::wire::{CONTROLLER_CMD_ID, SYNC_ID, TORQUE_CMD_ID};
 use srx_driver::bus::{Bus, BusError};
 use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
-use srx_driver::log::candump::CandumpReader;
-use srx_driver::log::mcap::{CAN_RAW_TOPIC, FrameDir, McapError, McapReader, ReadEnd, parse_frame_json};
-use srx_driver::log::read::{self as logfmt, LogError, LogFormat};
+use srx_driver::log::mcap::CAN_RAW_TOPIC;
+use srx_driver::log::read::{FrameDir, LogError, LogFormat, LogReader};
 use srx_driver::messages::{Sync as SyncMsg, TorqueCmd, TorqueCmdEnable};
 use srx_sim_ecu::SimConfig;
 use std::collections::VecDeque;
 use std::fmt;
-use std::io::{self, BufRead, BufReader, Read};
+use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -94,50 +93,9 @@ pub const MAX_CYCLE_FRAMES: usize = 65_536;
 pub const REPORT_FILE: &str = "replay.json";
 /// The loop's wall-clock limits during a replay (see [`replay`]).
 const WALL_LIMIT: Duration = Duration::from_secs(24 * 3600);
-/// Read buffer of the log.
-const BUF_LEN: usize = 1 << 20;
 
-/// Where a frame is in its log.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Place {
-    /// A candump log's line (1-based).
-    Line(u64),
-    /// An MCAP file's record (the chunk) at `offset`, message `sequence`.
-    Mcap {
-        /// File offset of the record.
-        offset: u64,
-        /// The message's sequence number.
-        sequence: u32,
-    },
-}
-
-impl fmt::Display for Place {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Place::Line(l) => write!(f, "line {l}"),
-            Place::Mcap { offset, sequence } => {
-                write!(
-                    f,
-                    "{CAN_RAW_TOPIC} message {sequence} in the MCAP record at offset {offset}"
-                )
-            }
-        }
-    }
-}
-
-/// One frame of a log, with its recorded direction (MCAP) and place.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LogEntry {
-    /// The logged time.
-    pub t: Timestamp,
-    /// The frame.
-    pub frame: Frame,
-    /// Sent (`Tx`) or received (`Rx`) by the recording controller; `None`
-    /// where the log does not say (candump, converted MCAP).
-    pub dir: Option<FrameDir>,
-    /// Where it is in the log.
-    pub place: Place,
-}
+/// Where a frame is in its log (the driver's log reader says).
+pub use srx_driver::log::read::Place;
 
 /// Why a replay could not run (or could not finish reading its log).
 #[derive(Debug, thiserror::Error)]
@@ -240,264 +198,6 @@ fn hint(e: &LogError, cycle: Option<u64>) -> String {
         _ => "",
     };
     format!("{at}{lenient}")
-}
-
-#[derive(Deserialize)]
-#[serde(rename_all = "lowercase")]
-enum DirJson {
-    Rx,
-    Tx,
-}
-
-#[derive(Deserialize)]
-struct DirField {
-    #[serde(default)]
-    dir: Option<DirJson>,
-}
-
-/// A `/can/raw` message's frame and direction.
-fn parse_can_raw(json: &[u8]) -> Result<(Frame, Option<FrameDir>), String> {
-    let frame = parse_frame_json(json)?;
-    let d: DirField = serde_json::from_slice(json).map_err(|e| format!("field dir: {e}"))?;
-    let dir = d.dir.map(|d| match d {
-        DirJson::Rx => FrameDir::Rx,
-        DirJson::Tx => FrameDir::Tx,
-    });
-    Ok((frame, dir))
-}
-
-type Input = BufReader<Box<dyn Read + Send>>;
-
-enum Src {
-    Candump(CandumpReader<Input>),
-    Mcap(Box<McapReader<Input>>),
-}
-
-/// A streaming reader of either log format that keeps what the replay needs:
-/// the MCAP direction and the place of every frame. Constant memory: one line
-/// (candump) or one chunk (MCAP) at a time.
-pub struct LogSource {
-    name: String,
-    src: Src,
-    lenient: bool,
-    mcap_skipped: u64,
-    mcap_last_skip: Option<String>,
-    truncation: Option<(u64, u64)>,
-    iface: Option<String>,
-    frames: u64,
-    done: bool,
-}
-
-impl LogSource {
-    /// Open `path` and detect its format by its first bytes (see
-    /// [`srx_driver::log::read::detect_format`]); a `*.mcap` file without the
-    /// MCAP magic is refused.
-    pub fn open(path: &Path, lenient: bool) -> Result<Self, LogError> {
-        let name = path.display().to_string();
-        let file = std::fs::File::open(path).map_err(|source| LogError::Open {
-            name: name.clone(),
-            source,
-        })?;
-        let s = Self::from_reader(&name, Box::new(file), lenient)?;
-        if logfmt::named_mcap(path) && s.format() != LogFormat::Mcap {
-            return Err(LogError::NotMcap { name });
-        }
-        Ok(s)
-    }
-
-    /// Read a log from `src`, called `name` in errors.
-    pub fn from_reader(name: &str, src: Box<dyn Read + Send>, lenient: bool) -> Result<Self, LogError> {
-        let mut buf = BufReader::with_capacity(BUF_LEN, src);
-        let format = loop {
-            match buf.fill_buf() {
-                Ok(head) => break logfmt::detect_format(head),
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
-                Err(source) => {
-                    return Err(LogError::Open {
-                        name: name.to_owned(),
-                        source,
-                    });
-                }
-            }
-        };
-        let src = match format {
-            LogFormat::Mcap => Src::Mcap(Box::new(McapReader::new(buf))),
-            LogFormat::Candump => {
-                let mut r = CandumpReader::new(buf);
-                r.set_lenient(lenient);
-                Src::Candump(r)
-            }
-        };
-        Ok(LogSource {
-            name: name.to_owned(),
-            src,
-            lenient,
-            mcap_skipped: 0,
-            mcap_last_skip: None,
-            truncation: None,
-            iface: None,
-            frames: 0,
-            done: false,
-        })
-    }
-
-    /// The log's name as used in errors.
-    pub fn name(&self) -> &str {
-        &self.name
-    }
-
-    /// The detected format.
-    pub fn format(&self) -> LogFormat {
-        match self.src {
-            Src::Candump(_) => LogFormat::Candump,
-            Src::Mcap(_) => LogFormat::Mcap,
-        }
-    }
-
-    /// The interface of the first candump line (`None` for MCAP or before the first frame).
-    pub fn iface(&self) -> Option<&str> {
-        self.iface.as_deref()
-    }
-
-    /// Frames read so far.
-    pub fn frames(&self) -> u64 {
-        self.frames
-    }
-
-    /// Bad lines or `/can/raw` messages skipped so far (lenient mode).
-    pub fn skipped(&self) -> u64 {
-        match &self.src {
-            Src::Candump(r) => r.skipped(),
-            Src::Mcap(_) => self.mcap_skipped,
-        }
-    }
-
-    /// Where and why the last skip happened (lenient mode).
-    pub fn last_skipped(&self) -> Option<String> {
-        match &self.src {
-            Src::Candump(r) => r.last_skipped().map(|(line, kind)| format!("line {line}: {kind}")),
-            Src::Mcap(_) => self.mcap_last_skip.clone(),
-        }
-    }
-
-    /// For an MCAP file that ended early (lenient mode): `(offset of the torn record, file length)`.
-    pub fn truncation(&self) -> Option<(u64, u64)> {
-        self.truncation
-    }
-
-    /// The next frame; `None` at the end, and after an error.
-    pub fn next_entry(&mut self) -> Option<Result<LogEntry, LogError>> {
-        if self.done {
-            return None;
-        }
-        let r = self.read();
-        match &r {
-            Some(Ok(_)) => self.frames += 1,
-            _ => self.done = true,
-        }
-        r
-    }
-
-    fn read(&mut self) -> Option<Result<LogEntry, LogError>> {
-        let LogSource {
-            name,
-            src,
-            lenient,
-            mcap_skipped,
-            mcap_last_skip,
-            truncation,
-            iface,
-            ..
-        } = self;
-        match src {
-            Src::Candump(r) => {
-                let (t, frame) = match r.next_record()? {
-                    Ok(rec) => {
-                        if iface.is_none() {
-                            *iface = Some(rec.iface.to_owned());
-                        }
-                        (rec.t, rec.frame)
-                    }
-                    Err(source) => {
-                        return Some(Err(LogError::Candump {
-                            name: name.clone(),
-                            source,
-                        }));
-                    }
-                };
-                Some(Ok(LogEntry {
-                    t,
-                    frame,
-                    dir: None,
-                    place: Place::Line(r.line_number()),
-                }))
-            }
-            Src::Mcap(r) => loop {
-                match r.next() {
-                    Some(Ok(m)) => {
-                        if m.channel.topic != CAN_RAW_TOPIC {
-                            continue;
-                        }
-                        let place = Place::Mcap {
-                            offset: m.offset,
-                            sequence: m.sequence,
-                        };
-                        match parse_can_raw(&m.data) {
-                            Ok((frame, dir)) => {
-                                return Some(Ok(LogEntry {
-                                    t: m.log_time,
-                                    frame,
-                                    dir,
-                                    place,
-                                }));
-                            }
-                            Err(reason) => {
-                                let e = McapError::BadFrame {
-                                    offset: m.offset,
-                                    sequence: m.sequence,
-                                    reason,
-                                };
-                                if *lenient {
-                                    *mcap_skipped += 1;
-                                    *mcap_last_skip = Some(e.to_string());
-                                    continue;
-                                }
-                                return Some(Err(LogError::Mcap {
-                                    name: name.clone(),
-                                    source: e,
-                                }));
-                            }
-                        }
-                    }
-                    Some(Err(source)) => {
-                        return Some(Err(LogError::Mcap {
-                            name: name.clone(),
-                            source,
-                        }));
-                    }
-                    None => {
-                        if let Some(ReadEnd::Truncated {
-                            offset,
-                            file_len,
-                            data_end_seen,
-                        }) = r.end()
-                        {
-                            *truncation = Some((offset, file_len));
-                            // Only the summary missing: every message was read.
-                            if !*lenient && !data_end_seen {
-                                return Some(Err(LogError::Truncated {
-                                    name: name.clone(),
-                                    offset,
-                                    file_len,
-                                }));
-                            }
-                        }
-                        return None;
-                    }
-                }
-            },
-        }
-    }
 }
 
 /// A `TorqueCmd` as compared: `Enable` and the raw torques.
@@ -622,6 +322,14 @@ pub enum LogEnd {
     },
 }
 
+/// What the bus keeps of a log record (no borrow of the reader).
+struct Entry {
+    t: Timestamp,
+    frame: Frame,
+    dir: Option<FrameDir>,
+    place: Place,
+}
+
 /// A logged Sync.
 #[derive(Clone, Copy, Debug)]
 struct SyncEntry {
@@ -664,7 +372,7 @@ pub struct BusReport {
     pub pre_roll_dropped: u64,
     /// An MCAP file that ended early: `(offset of the torn record, file length)`.
     pub truncation: Option<(u64, u64)>,
-    /// The interface of the first candump line.
+    /// The interface of the first frame ([`MCAP_IFACE`](srx_driver::log::read::MCAP_IFACE) for MCAP).
     pub iface: Option<String>,
     /// Frames read.
     pub frames: u64,
@@ -679,8 +387,12 @@ pub struct BusReport {
 /// that reading, decompressing and parsing the log never eats into the
 /// loop's wall-clock collect window).
 pub struct ReplayBus {
-    src: LogSource,
+    src: LogReader,
     name: String,
+    /// The interface of the first frame read.
+    iface: Option<String>,
+    /// Frames read.
+    frames: u64,
     tolerance: f64,
     queue: VecDeque<Pending>,
     /// The cycle of the last gate read: the entries behind it are not read yet.
@@ -705,11 +417,13 @@ impl ReplayBus {
     /// Read the log up to its first Sync (an error if there is none, or if it
     /// is not cycle 0) and cycle 0 ahead. `stop` is set when the loop starts
     /// the last logged cycle, so that it ends after it; pass it to [`cycle::run`].
-    pub fn new(src: LogSource, tolerance: f64, stop: Arc<AtomicBool>) -> Result<Self, ReplayError> {
+    pub fn new(src: LogReader, tolerance: f64, stop: Arc<AtomicBool>) -> Result<Self, ReplayError> {
         let name = format!("replay:{}", src.name());
         let mut bus = ReplayBus {
             src,
             name,
+            iface: None,
+            frames: 0,
             tolerance,
             queue: VecDeque::new(),
             last_gate: 0,
@@ -727,7 +441,7 @@ impl ReplayBus {
         };
         let Some(first) = bus.read_segment(None)? else {
             let name = bus.src.name().to_owned();
-            return Err(match bus.src.frames() {
+            return Err(match bus.frames {
                 0 => ReplayError::Empty { name },
                 frames => ReplayError::NoSync { name, frames },
             });
@@ -754,6 +468,11 @@ impl ReplayBus {
         &self.cmp
     }
 
+    /// The interface of the first frame of the log ([`MCAP_IFACE`](srx_driver::log::read::MCAP_IFACE) for MCAP).
+    pub fn iface(&self) -> Option<&str> {
+        self.iface.as_deref()
+    }
+
     /// Read entries into the queue up to the next Sync (returned, not
     /// queued), or the end of the log (`None`). `cycle`: the cycle being read
     /// (`None`: the frames before the first Sync, of which only the latest
@@ -761,9 +480,20 @@ impl ReplayBus {
     fn read_segment(&mut self, cycle: Option<u64>) -> Result<Option<SyncEntry>, ReplayError> {
         let mut n = 0usize;
         loop {
-            let e = match self.src.next_entry() {
+            let e = match self.src.next_record() {
                 None => return Ok(None),
-                Some(Ok(e)) => e,
+                Some(Ok(rec)) => {
+                    self.frames += 1;
+                    if self.iface.is_none() {
+                        self.iface = Some(rec.iface.to_owned());
+                    }
+                    Entry {
+                        t: rec.t,
+                        frame: rec.frame,
+                        dir: rec.dir,
+                        place: rec.place,
+                    }
+                }
                 Some(Err(source)) => return Err(ReplayError::Log { source, cycle }),
             };
             let f = &e.frame;
@@ -863,7 +593,7 @@ impl ReplayBus {
 
     /// An undecodable controller frame: skipped and counted when lenient, else an error.
     fn bad_frame(&mut self, place: Place, what: String) -> Result<(), ReplayError> {
-        if self.src.lenient {
+        if self.src.lenient() {
             self.bad_frames += 1;
             self.last_bad_frame = Some(format!("{place}: {what}"));
             return Ok(());
@@ -1005,8 +735,8 @@ impl ReplayBus {
             last_skipped,
             pre_roll_dropped: self.pre_roll_dropped,
             truncation: self.src.truncation(),
-            iface: self.src.iface().map(str::to_owned),
-            frames: self.src.frames(),
+            iface: self.iface.clone(),
+            frames: self.frames,
         })
     }
 }
@@ -1252,17 +982,15 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
         tracing::warn!("{w}");
     }
     let ctl = cfg.law()?;
-    let src = LogSource::open(&opts.log, opts.lenient).map_err(|source| ReplayError::Log { source, cycle: None })?;
+    let src =
+        LogReader::open_file(&opts.log, opts.lenient).map_err(|source| ReplayError::Log { source, cycle: None })?;
     let format = match src.format() {
         LogFormat::Candump => "candump",
         LogFormat::Mcap => "mcap",
     };
     let stop = Arc::new(AtomicBool::new(false));
     let mut bus = ReplayBus::new(src, opts.tolerance_nm, stop.clone())?;
-    let iface = match bus.src.format() {
-        LogFormat::Mcap => logfmt::MCAP_IFACE.to_owned(),
-        LogFormat::Candump => bus.src.iface().unwrap_or("replay").to_owned(),
-    };
+    let iface = bus.iface().unwrap_or("replay").to_owned();
     let params = *ctl.params();
     let mut law: Box<dyn ControlLaw> = Box::new(PaperLaw::new(ctl));
     let mut loop_cfg = cfg.loop_config(ClockMode::Lockstep, false);
@@ -1363,9 +1091,9 @@ mod tests {
         assert!(!exceeds(0.0, 0.0));
     }
 
-    fn log(lines: &[String]) -> LogSource {
+    fn log(lines: &[String]) -> LogReader {
         let text = lines.join("\n") + "\n";
-        LogSource::from_reader("t.log", Box::new(io::Cursor::new(text.into_bytes())), false).unwrap()
+        LogReader::from_reader("t.log", Box::new(io::Cursor::new(text.into_bytes())), false, None).unwrap()
     }
 
     fn line(t_ms: u64, f: &Frame) -> String {
@@ -1432,7 +1160,7 @@ mod tests {
             e.to_string().contains("line 1") && e.to_string().contains("cycle 7"),
             "{e}"
         );
-        let empty = LogSource::from_reader("e.log", Box::new(io::Cursor::new(Vec::new())), false).unwrap();
+        let empty = LogReader::from_reader("e.log", Box::new(io::Cursor::new(Vec::new())), false, None).unwrap();
         let e = ReplayBus::new(empty, 1e-3, stop).err().unwrap();
         assert!(matches!(e, ReplayError::Empty { .. }), "{e}");
     }

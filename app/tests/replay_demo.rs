@@ -218,22 +218,24 @@ impl std::io::Read for Slow {
 
 #[test]
 fn a_slow_log_source_does_not_change_what_the_loop_sees() {
-    use srx_app::replay::{LogSource, ReplayBus};
+    use srx_app::replay::ReplayBus;
     use srx_controller::config::ControllerConfig;
     use srx_controller::cycle::{self, ClockMode, NullSink};
     use srx_controller::paper_law::PaperLaw;
+    use srx_driver::log::read::LogReader;
     use std::sync::atomic::AtomicBool;
 
     let tmp = Tmp::new("slow");
     let exp = experiment("visual-tracking", 1.5, |_| {});
     let (summary, file) = record(&exp, &tmp.0);
     let bytes = std::fs::read(tmp.0.join("run/bus.log")).unwrap();
-    let src = LogSource::from_reader(
+    let src = LogReader::from_reader(
         "slow.log",
         Box::new(Slow {
             data: std::io::Cursor::new(bytes),
         }),
         false,
+        None,
     )
     .unwrap();
     let cfg = ControllerConfig::load(&file).unwrap();
