@@ -15,13 +15,11 @@
 
 use super::mem::MemBus;
 use super::socketcan::SocketCanBus;
+pub use super::socketcan::{MAX_IFACE_LEN, check_iface};
 use super::{Bus, BusError, Clock};
 use std::fmt;
 use std::str::FromStr;
 use std::sync::Arc;
-
-/// Longest Linux interface name (`IFNAMSIZ - 1`).
-pub const MAX_IFACE_LEN: usize = 15;
 
 /// Where a bus is.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
@@ -84,31 +82,6 @@ impl FromStr for BusAddr {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         BusAddr::parse(s)
     }
-}
-
-/// Check a Linux network interface name; the error says what is wrong.
-pub fn check_iface(name: &str) -> Result<(), String> {
-    if name.is_empty() {
-        return Err("empty interface name".into());
-    }
-    if name.len() > MAX_IFACE_LEN {
-        return Err(format!(
-            "interface name '{name}' is {} bytes, the kernel allows at most {MAX_IFACE_LEN}",
-            name.len()
-        ));
-    }
-    if name == "." || name == ".." {
-        return Err(format!("'{name}' is not a valid interface name"));
-    }
-    if let Some(c) = name
-        .chars()
-        .find(|c| *c == '/' || *c == ':' || c.is_whitespace() || c.is_control())
-    {
-        return Err(format!(
-            "interface name '{name}' contains {c:?}, which the kernel does not allow"
-        ));
-    }
-    Ok(())
 }
 
 fn check_mem_name(name: &str) -> Result<(), String> {

@@ -27,7 +27,6 @@
 //! Neither path allocates per frame: frames are converted between
 //! [`Frame`] and the kernel's `can_frame` on the stack.
 
-use super::addr::check_iface;
 use super::{Bus, BusError, can_err};
 use crate::frame::{CAN_MAX_LEN, EFF_MAX_ID, Frame, FrameError, FrameKind, SFF_MAX_ID, TimedFrame, Timestamp};
 use socketcan::{CanAddr, CanFilter, CanFrame, CanSocket, Socket, SocketOptions};
@@ -38,6 +37,34 @@ use std::time::{Duration, Instant, SystemTime};
 const CAN_EFF_FLAG: u32 = 0x8000_0000;
 const CAN_RTR_FLAG: u32 = 0x4000_0000;
 const CAN_ERR_FLAG: u32 = 0x2000_0000;
+
+/// Longest Linux interface name (`IFNAMSIZ - 1`).
+pub const MAX_IFACE_LEN: usize = 15;
+
+/// Check a Linux network interface name; the error says what is wrong.
+pub fn check_iface(name: &str) -> Result<(), String> {
+    if name.is_empty() {
+        return Err("empty interface name".into());
+    }
+    if name.len() > MAX_IFACE_LEN {
+        return Err(format!(
+            "interface name '{name}' is {} bytes, the kernel allows at most {MAX_IFACE_LEN}",
+            name.len()
+        ));
+    }
+    if name == "." || name == ".." {
+        return Err(format!("'{name}' is not a valid interface name"));
+    }
+    if let Some(c) = name
+        .chars()
+        .find(|c| *c == '/' || *c == ':' || c.is_whitespace() || c.is_control())
+    {
+        return Err(format!(
+            "interface name '{name}' contains {c:?}, which the kernel does not allow"
+        ));
+    }
+    Ok(())
+}
 
 /// A raw SocketCAN socket on one interface. See the [module docs](self).
 #[derive(Debug)]
