@@ -18,7 +18,7 @@
 //! channel the first time a message appears.
 
 use crate::dbc::{Database, Decoded, FrameDecodeError, Lookup, MessageDef, Multiplex};
-use crate::frame::{Frame, Timestamp};
+use crate::frame::{Frame, POW10, Timestamp};
 use crate::log::mcap::{ChannelId, McapError, McapStats, McapWriter};
 use serde_json::{Map, Value, json};
 use std::io::Seek;
@@ -216,19 +216,7 @@ impl<'db, W: std::io::Write + Seek> Converter<'db, W> {
     }
 }
 
-const POW10: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
-const POW10U: [u64; 10] = [
-    1,
-    10,
-    100,
-    1000,
-    10_000,
-    100_000,
-    1_000_000,
-    10_000_000,
-    100_000_000,
-    1_000_000_000,
-];
+const POW10F: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
 
 /// Appends the decimal digits of `v`.
 #[inline]
@@ -257,25 +245,31 @@ pub fn push_fixed(b: &mut Vec<u8>, v: i64, d: u8) {
         b.push(b'-');
     }
     let a = v.unsigned_abs();
-    let p = POW10U[d as usize];
+    let p = POW10[d as usize];
     push_u64(b, a / p);
-    let mut frac = a % p;
-    if frac != 0 {
-        let mut digits = d as usize;
-        while frac % 10 == 0 {
-            frac /= 10;
-            digits -= 1;
-        }
-        b.push(b'.');
-        let mut tmp = [b'0'; 10];
-        let mut i = digits;
-        while i > 0 {
-            i -= 1;
-            tmp[i] = b'0' + (frac % 10) as u8;
-            frac /= 10;
-        }
-        b.extend_from_slice(&tmp[..digits]);
+    push_fraction(b, a % p, d as usize);
+}
+
+/// Appends `.` and the `digits`-digit decimal fraction `frac` (`frac <
+/// 10^digits`, `digits <= 9`) without its trailing zeros; nothing for 0.
+#[inline]
+fn push_fraction(b: &mut Vec<u8>, mut frac: u64, mut digits: usize) {
+    if frac == 0 {
+        return;
     }
+    while frac % 10 == 0 {
+        frac /= 10;
+        digits -= 1;
+    }
+    b.push(b'.');
+    let mut tmp = [b'0'; 9];
+    let mut i = digits;
+    while i > 0 {
+        i -= 1;
+        tmp[i] = b'0' + (frac % 10) as u8;
+        frac /= 10;
+    }
+    b.extend_from_slice(&tmp[..digits]);
 }
 
 /// A JSON number: the exact short decimal when the signal's scaling has
@@ -289,7 +283,7 @@ pub fn push_number(b: &mut Vec<u8>, v: f64, decimals: Option<u8>) {
     }
     if let Some(d) = decimals {
         let d = (d as usize).min(9);
-        let scaled = (v * POW10[d]).round();
+        let scaled = (v * POW10F[d]).round();
         if scaled.abs() < 9.0e15 {
             push_fixed(b, scaled as i64, d as u8);
             return;
@@ -303,23 +297,7 @@ pub fn push_number(b: &mut Vec<u8>, v: f64, decimals: Option<u8>) {
 pub fn push_secs(b: &mut Vec<u8>, t: Timestamp) {
     let ns = t.as_nanos();
     push_u64(b, ns / 1_000_000_000);
-    let mut f = ns % 1_000_000_000;
-    if f != 0 {
-        let mut digits = 9;
-        while f % 10 == 0 {
-            f /= 10;
-            digits -= 1;
-        }
-        b.push(b'.');
-        let mut tmp = [b'0'; 9];
-        let mut i = digits;
-        while i > 0 {
-            i -= 1;
-            tmp[i] = b'0' + (f % 10) as u8;
-            f /= 10;
-        }
-        b.extend_from_slice(&tmp[..digits]);
-    }
+    push_fraction(b, ns % 1_000_000_000, 9);
 }
 
 /// A JSON string literal.
@@ -352,6 +330,29 @@ pub fn push_json_str(b: &mut Vec<u8>, s: &str) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn seconds_and_fixed_point_numbers_drop_trailing_zeros_only() {
+        let secs = |ns| {
+            let mut b = Vec::new();
+            push_secs(&mut b, Timestamp(ns));
+            String::from_utf8(b).unwrap()
+        };
+        assert_eq!(secs(12_001_000_000), "12.001");
+        assert_eq!(secs(12_000_000_000), "12");
+        assert_eq!(secs(1_700_000_000_000_000_001), "1700000000.000000001");
+        assert_eq!(secs(999_999_999), "0.999999999");
+        let fixed = |v, d| {
+            let mut b = Vec::new();
+            push_fixed(&mut b, v, d);
+            String::from_utf8(b).unwrap()
+        };
+        assert_eq!(fixed(-5, 4), "-0.0005");
+        assert_eq!(fixed(262_143, 3), "262.143");
+        assert_eq!(fixed(1_000_000_000, 9), "1");
+        assert_eq!(fixed(-1_234_567_890, 9), "-1.23456789");
+        assert_eq!(fixed(7, 0), "7");
+    }
 
     #[test]
     fn schema_lists_signals_with_units_and_labels() {

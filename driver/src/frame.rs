@@ -270,6 +270,22 @@ pub fn is_valid_fd_len(len: usize) -> bool {
     matches!(len, 0..=8 | 12 | 16 | 20 | 24 | 32 | 48 | 64)
 }
 
+/// `10^i` for `i` in 0..=9: the place values of a nanosecond fraction, for
+/// the log readers and writers that turn times and scaled values to and from
+/// decimal digits.
+pub(crate) const POW10: [u64; 10] = [
+    1,
+    10,
+    100,
+    1_000,
+    10_000,
+    100_000,
+    1_000_000,
+    10_000_000,
+    100_000_000,
+    1_000_000_000,
+];
+
 /// A point in time in nanoseconds. On SocketCAN and in logs this is time since
 /// the Unix epoch; on the memory bus it is whatever the injected clock says
 /// (simulated time in lockstep runs).

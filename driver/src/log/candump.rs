@@ -56,7 +56,7 @@
 //! `\n` after each line. `canplayer`, `log2asc` and python-can read it.
 
 use crate::frame::{
-    CAN_MAX_LEN, CANFD_MAX_LEN, EFF_MAX_ID, Frame, FrameError, FrameKind, SFF_MAX_ID, Timestamp, is_valid_fd_len,
+    CAN_MAX_LEN, CANFD_MAX_LEN, EFF_MAX_ID, Frame, FrameError, FrameKind, POW10, SFF_MAX_ID, Timestamp, is_valid_fd_len,
 };
 use std::fmt;
 use std::io::{self, BufRead, BufWriter, Write};
@@ -507,19 +507,6 @@ fn parse_fields(s: &[u8]) -> Result<Option<Fields>, LineErrorKind> {
         frame,
     }))
 }
-
-const POW10: [u64; 10] = [
-    1,
-    10,
-    100,
-    1_000,
-    10_000,
-    100_000,
-    1_000_000,
-    10_000_000,
-    100_000_000,
-    1_000_000_000,
-];
 
 /// Hex digit values; 0xFF for anything else.
 static HEX: [u8; 256] = {
