@@ -98,38 +98,7 @@ enum Cmd {
         lenient: bool,
     },
     /// Play a log onto a bus like canplayer, on absolute deadlines.
-    Play {
-        /// The log file (candump -L or MCAP), or `-` for standard input.
-        log: String,
-        /// The bus for frames of interfaces not named in --map: socketcan:IFACE or mem:NAME.
-        #[arg(long)]
-        bus: Option<String>,
-        /// Speed factor: 2 plays twice as fast, 0.5 half as fast.
-        #[arg(long, default_value_t = 1.0, conflicts_with = "max")]
-        speed: f64,
-        /// As fast as the bus takes frames (full transmit queues are retried and counted).
-        #[arg(long)]
-        max: bool,
-        /// Play the log N times; 0 plays forever.
-        #[arg(long = "loop", default_value_t = 1, value_name = "N")]
-        loops: u32,
-        /// Only these ids: 0xHEX, decimal, ranges A-B, or DBC message names, comma separated.
-        #[arg(long)]
-        ids: Option<String>,
-        /// Send frames logged on FROM to bus TO (socketcan:IFACE, mem:NAME, or a bare interface name); repeatable.
-        /// Frames of MCAP recordings are on interface `mcap`. Without --bus, unmapped interfaces are not sent.
-        #[arg(long = "map", value_name = "FROM=TO")]
-        map: Vec<String>,
-        /// DBC file for message names in --ids; default: the built-in SRX-4CH protocol.
-        #[arg(long)]
-        dbc: Option<String>,
-        /// Print the measured timing: scheduled and actual duration, drift, lateness.
-        #[arg(long)]
-        report: bool,
-        /// Skip bad lines (counted on stderr) instead of stopping; accept a truncated MCAP.
-        #[arg(long)]
-        lenient: bool,
-    },
+    Play(play::PlayArgs),
     /// Worst-case bus load of the DBC's cyclic messages (canbusload's default estimate).
     Busload {
         /// DBC file; default: the built-in SRX-4CH protocol.
@@ -214,29 +183,7 @@ fn main() -> ExitCode {
             json,
             lenient,
         } => stats::stats_cmd(dbc.as_deref(), &log, bitrate, stuffing.stuffing(), json, lenient),
-        Cmd::Play {
-            log,
-            bus,
-            speed,
-            max,
-            loops,
-            ids,
-            map,
-            dbc,
-            report,
-            lenient,
-        } => play::play_cmd(play::PlayArgs {
-            log,
-            bus,
-            speed,
-            max,
-            loops,
-            ids,
-            map,
-            dbc,
-            report,
-            lenient,
-        }),
+        Cmd::Play(args) => play::play_cmd(args),
         Cmd::Busload {
             dbc,
             bitrate,

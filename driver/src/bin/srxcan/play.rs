@@ -6,16 +6,38 @@ use srx_driver::bus::{Bus, BusError, Clock, SystemClock};
 use srx_driver::log::play::{IdFilter, MonotonicSleeper, Pace, PlayError, PlayOptions, Routes, parse_map, play};
 use std::sync::Arc;
 
+// The command line of `srxcan play` (its help text is the variant's in main.rs).
+#[derive(clap::Args)]
 pub struct PlayArgs {
+    /// The log file (candump -L or MCAP), or `-` for standard input.
     pub log: String,
+    /// The bus for frames of interfaces not named in --map: socketcan:IFACE or mem:NAME.
+    #[arg(long)]
     pub bus: Option<String>,
+    /// Speed factor: 2 plays twice as fast, 0.5 half as fast.
+    #[arg(long, default_value_t = 1.0, conflicts_with = "max")]
     pub speed: f64,
+    /// As fast as the bus takes frames (full transmit queues are retried and counted).
+    #[arg(long)]
     pub max: bool,
+    /// Play the log N times; 0 plays forever.
+    #[arg(long = "loop", default_value_t = 1, value_name = "N")]
     pub loops: u32,
+    /// Only these ids: 0xHEX, decimal, ranges A-B, or DBC message names, comma separated.
+    #[arg(long)]
     pub ids: Option<String>,
+    /// Send frames logged on FROM to bus TO (socketcan:IFACE, mem:NAME, or a bare interface name); repeatable.
+    /// Frames of MCAP recordings are on interface `mcap`. Without --bus, unmapped interfaces are not sent.
+    #[arg(long = "map", value_name = "FROM=TO")]
     pub map: Vec<String>,
+    /// DBC file for message names in --ids; default: the built-in SRX-4CH protocol.
+    #[arg(long)]
     pub dbc: Option<String>,
+    /// Print the measured timing: scheduled and actual duration, drift, lateness.
+    #[arg(long)]
     pub report: bool,
+    /// Skip bad lines (counted on stderr) instead of stopping; accept a truncated MCAP.
+    #[arg(long)]
     pub lenient: bool,
 }
 
