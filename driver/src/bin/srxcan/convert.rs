@@ -1,6 +1,6 @@
 //! `srxcan convert LOG OUT.mcap`: raw and decoded channels for Foxglove.
 
-use crate::{finish_log, load_db, log_err, open_log, progress::Progress};
+use crate::{each_record, finish_log, load_db, open_log, progress::Progress};
 use srx_driver::convert::Converter;
 use srx_driver::log::mcap::{McapWriter, McapWriterOptions};
 
@@ -18,31 +18,14 @@ pub fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Re
     let writer = McapWriter::create(out, McapWriterOptions::default()).map_err(|e| e.to_string())?;
     let mut conv = Converter::new(&db, writer);
     let mut progress = Progress::new(&reader, "convert");
-    let mut failure = None;
-    let mut n = 0u32;
-    while let Some(rec) = reader.next_record() {
-        match rec {
-            Ok(rec) => {
-                if let Err(e) = conv.add(rec.t, rec.iface, &rec.frame) {
-                    failure = Some(format!("{out}: {e}"));
-                    break;
-                }
-            }
-            Err(e) => {
-                failure = Some(log_err(e));
-                break;
-            }
-        }
-        n += 1;
-        if n == 1 << 15 {
-            n = 0;
-            progress.update(&reader);
-        }
-    }
+    let read = each_record(&mut reader, &mut progress, |rec| {
+        conv.add(rec.t, rec.iface, &rec.frame)
+            .map_err(|e| format!("{out}: {e}"))
+    });
     progress.finish();
     // Finish the file even after a bad input line: what was read stays readable.
     let (mcap, s) = conv.finish().map_err(|e| format!("{out}: {e}"))?;
-    if let Some(e) = failure {
+    if let Err(e) = read {
         return Err(format!("{e} (the {} frames before it are in {out})", s.frames));
     }
     finish_log(&reader);

@@ -33,9 +33,10 @@ mod progress;
 mod stats;
 
 use clap::{Parser, Subcommand, ValueEnum};
+use progress::Progress;
 use srx_driver::busload::Stuffing;
 use srx_driver::dbc::Database;
-use srx_driver::log::read::{LogError, LogReader};
+use srx_driver::log::read::{LogError, LogFormat, LogReader, LogRecord};
 use std::io;
 use std::process::ExitCode;
 
@@ -229,6 +230,26 @@ fn open_log(log: &str, lenient: bool) -> Result<LogReader, String> {
     LogReader::open(log, lenient).map_err(log_err)
 }
 
+/// Calls `f` with every record of `reader`, redrawing `progress` now and
+/// then; stops at the first log error (as [`log_err`] words it) or the first
+/// error of `f`.
+fn each_record(
+    reader: &mut LogReader,
+    progress: &mut Progress,
+    mut f: impl FnMut(&LogRecord<'_>) -> Result<(), String>,
+) -> Result<(), String> {
+    let mut n = 0u32;
+    while let Some(rec) = reader.next_record() {
+        f(&rec.map_err(log_err)?)?;
+        n += 1;
+        if n == 1 << 15 {
+            n = 0;
+            progress.update(reader);
+        }
+    }
+    Ok(())
+}
+
 /// One line for a log error, with the remedy.
 fn log_err(e: LogError) -> String {
     match e {
@@ -246,7 +267,7 @@ fn finish_log(reader: &LogReader) {
         eprintln!(
             "srxcan: {}: skipped {skipped} bad {} (last: {last})",
             reader.name(),
-            if reader.format() == srx_driver::log::read::LogFormat::Mcap {
+            if reader.format() == LogFormat::Mcap {
                 "frame messages"
             } else {
                 "lines"

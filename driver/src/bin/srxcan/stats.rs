@@ -1,6 +1,6 @@
 //! `srxcan stats LOG`: the per-id table and the bus load of a log.
 
-use crate::{finish_log, load_db, log_err, open_log, out_err, progress::Progress};
+use crate::{each_record, finish_log, load_db, open_log, out_err, progress::Progress};
 use srx_driver::busload::Stuffing;
 use srx_driver::dbc::{Database, Multiplex};
 use srx_driver::stats::{LogStats, StatsReport};
@@ -37,26 +37,12 @@ pub fn stats_cmd(
         st.set_e2e(m.id);
     }
     let mut progress = Progress::new(&reader, "stats");
-    let mut n = 0u32;
-    let mut failure = None;
-    while let Some(rec) = reader.next_record() {
-        match rec {
-            Ok(rec) => st.add(rec.t, &rec.frame),
-            Err(e) => {
-                failure = Some(log_err(e));
-                break;
-            }
-        }
-        n += 1;
-        if n == 1 << 16 {
-            n = 0;
-            progress.update(&reader);
-        }
-    }
+    let read = each_record(&mut reader, &mut progress, |rec| {
+        st.add(rec.t, &rec.frame);
+        Ok(())
+    });
     progress.finish();
-    if let Some(e) = failure {
-        return Err(e);
-    }
+    read?;
     finish_log(&reader);
     let rep = st.finish(|id, ext| db.message(id, ext).map(|m| m.name.clone()));
     let r = if json {
