@@ -10,7 +10,6 @@ use srx_driver::dbc::{Database, Lookup};
 use srx_driver::frame::Frame;
 use srx_driver::messages::*;
 use std::hint::black_box;
-use std::io::Write;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
@@ -110,51 +109,21 @@ fn runtime(c: &mut Criterion) {
     g.finish();
 }
 
-/// A candump -L log of `cycles` control cycles (6 frames each, EcuStatus every 50).
-fn write_log(path: &PathBuf, cycles: u64) -> u64 {
-    let mut w = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
-    let mut frames = 0;
-    let t0 = 1_765_000_000_000_000u64; // microseconds
-    for k in 0..cycles {
-        let mut fs = cycle_frames(k);
-        if k % 50 == 0 {
-            fs.push(
-                EcuStatus::new(
-                    EcuStatusState::Enabled,
-                    EcuStatusFaultCode::None,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    EcuStatusTorqueActive::On,
-                    (k / 50 % 256) as f64,
-                )
-                .unwrap()
-                .to_frame(),
-            );
-        }
-        for (j, f) in fs.iter().enumerate() {
-            let t = t0 + k * 2000 + j as u64 * 100;
-            write!(w, "({}.{:06}) vcan0 {:03X}#", t / 1_000_000, t % 1_000_000, f.id).unwrap();
-            for b in f.data() {
-                write!(w, "{b:02X}").unwrap();
-            }
-            writeln!(w).unwrap();
-            frames += 1;
-        }
-    }
-    w.flush().unwrap();
-    frames
-}
-
 fn log_file(c: &mut Criterion) {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
     let path = dir.join("bench-candump.log");
-    let frames = write_log(&path, 200_000);
+    let srxcan = env!("CARGO_BIN_EXE_srxcan");
+    // The synthetic log of scripts/bench-decode.sh: a 1 kHz cycle of the
+    // protocol, E2E sealed, EcuStatus every 100 cycles.
+    let frames = 1_200_000u64;
+    let st = Command::new(srxcan)
+        .args(["gen-log", "--frames", &frames.to_string()])
+        .arg(&path)
+        .status()
+        .unwrap();
+    assert!(st.success());
     let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
     println!("log file: {} frames, {} bytes, {}", frames, size, path.display());
-    let srxcan = env!("CARGO_BIN_EXE_srxcan");
     let mut g = c.benchmark_group("srxcan decode log file");
     g.sample_size(10);
     g.throughput(Throughput::Elements(frames));
