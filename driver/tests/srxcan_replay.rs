@@ -20,6 +20,19 @@ fn run(args: &[&str]) -> Output {
     Command::new(BIN).args(args).output().unwrap()
 }
 
+/// `srxcan ARGS` with `input` on its standard input.
+fn run_stdin(args: &[&str], input: &[u8]) -> Output {
+    let mut c = Command::new(BIN)
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    c.stdin.take().unwrap().write_all(input).unwrap();
+    c.wait_with_output().unwrap()
+}
+
 fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
@@ -224,18 +237,7 @@ fn a_truncated_mcap_is_read_up_to_its_last_complete_chunk() {
 fn decode_reads_standard_input() {
     let d = dir("stdin");
     let log = gen_log(&d, 50);
-    let mut c = Command::new(BIN)
-        .args(["decode", "-", "--format", "text"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    c.stdin
-        .take()
-        .unwrap()
-        .write_all(&std::fs::read(&log).unwrap())
-        .unwrap();
-    let o = c.wait_with_output().unwrap();
+    let o = run_stdin(&["decode", "-", "--format", "text"], &std::fs::read(&log).unwrap());
     assert!(o.status.success());
     assert_eq!(text(&o.stdout).lines().count(), 50);
     assert!(text(&o.stdout).contains("TorqueCmd(Crc: "));
@@ -266,19 +268,10 @@ fn play_on_a_memory_bus_sends_every_frame_and_reports() {
     let t = text(&o.stdout);
     assert!(t.contains("frames: 665") && t.contains("drift: "), "{t}");
     // From standard input (read once).
-    let mut c = Command::new(BIN)
-        .args(["play", "-", "--bus", "mem:t", "--max", "--report"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    c.stdin
-        .take()
-        .unwrap()
-        .write_all(&std::fs::read(&log).unwrap())
-        .unwrap();
-    let o = c.wait_with_output().unwrap();
+    let o = run_stdin(
+        &["play", "-", "--bus", "mem:t", "--max", "--report"],
+        &std::fs::read(&log).unwrap(),
+    );
     assert!(text(&o.stdout).contains("frames: 2000"), "{}", text(&o.stderr));
     // Map: only frames of the mapped interface are sent when there is no --bus.
     let o = run(&["play", &log, "--map", "vcan9=mem:u", "--max"]);
