@@ -56,7 +56,7 @@
 //! `\n` after each line. `canplayer`, `log2asc` and python-can read it.
 
 use crate::frame::{
-    CAN_MAX_LEN, CANFD_MAX_LEN, EFF_MAX_ID, Frame, FrameError, FrameKind, SFF_MAX_ID, Timestamp, is_valid_fd_len,
+    CAN_MAX_LEN, CANFD_MAX_LEN, EFF_MAX_ID, Frame, FrameError, FrameKind, POW10, SFF_MAX_ID, Timestamp, is_valid_fd_len,
 };
 use std::fmt;
 use std::io::{self, BufRead, BufWriter, Write};
@@ -268,6 +268,12 @@ impl<R: BufRead> CandumpReader<R> {
     /// In strict mode a bad line yields `Some(Err(CandumpError::Line { .. }))`
     /// and the next call goes on with the line after it.
     pub fn next_record(&mut self) -> Option<Result<Record<'_>, CandumpError>> {
+        self.next_numbered().map(|r| r.map(|(_, rec)| rec))
+    }
+
+    /// Like [`next_record`](Self::next_record), with the record's line
+    /// number (1-based), for readers that report where a frame is.
+    pub fn next_numbered(&mut self) -> Option<Result<(u64, Record<'_>), CandumpError>> {
         let fields = loop {
             let too_long = match self.read_line() {
                 Ok(None) => return None,
@@ -302,11 +308,14 @@ impl<R: BufRead> CandumpReader<R> {
         };
         // UTF-8 was checked in the loop, so the fallback is never taken.
         let iface = std::str::from_utf8(&self.line[fields.iface.0..fields.iface.1]).unwrap_or_default();
-        Some(Ok(Record {
-            t: fields.t,
-            iface,
-            frame: fields.frame,
-        }))
+        Some(Ok((
+            self.line_no,
+            Record {
+                t: fields.t,
+                iface,
+                frame: fields.frame,
+            },
+        )))
     }
 
     fn skip(&mut self, kind: LineErrorKind) {
@@ -498,19 +507,6 @@ fn parse_fields(s: &[u8]) -> Result<Option<Fields>, LineErrorKind> {
         frame,
     }))
 }
-
-const POW10: [u64; 10] = [
-    1,
-    10,
-    100,
-    1_000,
-    10_000,
-    100_000,
-    1_000_000,
-    10_000_000,
-    100_000_000,
-    1_000_000_000,
-];
 
 /// Hex digit values; 0xFF for anything else.
 static HEX: [u8; 256] = {
