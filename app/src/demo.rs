@@ -20,11 +20,10 @@ use srx_arm::model::{self, Theta, Vec2};
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
 use srx_controller::law::config::LawParams;
-use srx_controller::law::{Bounds, Scenario};
+use srx_controller::law::{ActiveRegion, Bounds, Scenario};
 use srx_controller::paper_law::PaperLaw;
-use srx_controller::record::{Recorder, RecorderConfig};
+use srx_controller::record::{Recorder, RecorderConfig, RecorderSink};
 use srx_controller::runner::{self, RunSpec};
-use srx_controller::sink::RecorderSink;
 use srx_controller::stats::RunStats;
 use srx_driver::bus::mem::{MemBus, MemEndpoint};
 use srx_driver::bus::{Bus, BusError, ManualClock};
@@ -474,7 +473,10 @@ impl LyapunovCheck {
         let d = &rec.output.diag;
         let i = &rec.inputs;
         let person = (i.force[0].powi(2) + i.force[1].powi(2)).sqrt();
-        let active = d.robot_region && rec.tau_applied.is_some() && person < PERSON_ABSENT_N && d.lyapunov.is_finite();
+        let active = d.region == ActiveRegion::Robot
+            && rec.tau_applied.is_some()
+            && person < PERSON_ABSENT_N
+            && d.lyapunov.is_finite();
         if !active {
             self.prev = None;
             return;
@@ -539,7 +541,9 @@ impl RecordSink for DemoSink {
             c.max_torque = [c.max_torque[0].max(tau[0].abs()), c.max_torque[1].max(tau[1].abs())];
         }
         let d = &rec.output.diag;
-        if !d.robot_region {
+        // Outside the robot region: the human region, and no view of the
+        // spot (the robot is passive there too).
+        if d.region != ActiveRegion::Robot {
             c.human_cycles += 1;
             c.human_max_eps = c.human_max_eps.max(d.d_eps[0].abs()).max(d.d_eps[1].abs());
         }

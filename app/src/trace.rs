@@ -162,12 +162,14 @@ impl RunTrace {
         self.t.is_empty()
     }
 
-    /// Index of the first sample in which the region changed from the one
-    /// the run started in (experiment 1: entry into the robot region;
-    /// experiment 2: entry into the human region).
+    /// Index of the first sample in which being in the robot region changed
+    /// from how the run started (experiment 1: entry into the robot region,
+    /// from the human region or no view; experiment 2: entry into the human
+    /// region).
     pub fn region_entry(&self) -> Option<usize> {
-        let first = *self.region.first()?;
-        self.region.iter().position(|&r| r != first)
+        let robot = |r: &Region| *r == Region::Robot;
+        let first = robot(self.region.first()?);
+        self.region.iter().position(|r| robot(r) != first)
     }
 
     /// Time of [`region_entry`](Self::region_entry) \[s\].

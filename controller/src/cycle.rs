@@ -24,6 +24,7 @@
 //! The loop allocates nothing, takes no lock and does no I/O but the bus;
 //! tracing happens only on state changes and at the end.
 
+use crate::law::ActiveRegion;
 use crate::rt;
 use crate::safety::{BusFault, Fault, Observation, Safety, SafetyLimits, State};
 use crate::stats::RunStats;
@@ -102,8 +103,8 @@ pub struct LawDiag {
     pub lyapunov: f64,
     /// Region function value f(x) (4).
     pub f: f64,
-    /// Whether the end effector is in the robot region (else the human region).
-    pub robot_region: bool,
+    /// The region the end effector is in (human, robot, or no view of the spot).
+    pub region: ActiveRegion,
     /// Whether x is image-space (the PSD sees the spot).
     pub image_space: bool,
     /// Whether the law had a task-space position x this cycle (image space:

@@ -19,13 +19,15 @@
 //!   and its typed faults; pure.
 //! - [`cycle`]: the period loop (Sync, collect, law, TorqueCmd) over any bus,
 //!   with a realtime or a lockstep clock, handing records to a [`cycle::RecordSink`].
-//! - [`sink`]: the loop's record sink over the recorder's queue.
 //! - [`stats`]: per-run timing and E2E statistics in fixed-size histograms.
 //! - [`rt`]: the monotonic clock, absolute-deadline sleeps, SCHED_FIFO and mlockall.
 //! - [`runner`]: a run of one experiment on a dedicated loop thread (what the binary and the demo call).
 //! - [`config`]: the controller's view of the experiment file.
-//! - [`record`]: the recorder: the loop hands `Copy` records to a bounded
-//!   queue; a writer thread writes `run.mcap` and `bus.log`.
+//! - [`record`]: the recorder, all in one place: the loop hands `Copy`
+//!   records to a bounded queue through [`record::sink`] (the loop's record
+//!   sink); a writer thread writes `run.mcap` (the JSON of [`record::layout`],
+//!   CAN frames decoded in the driver's layout, the same as `srxcan convert`'s)
+//!   and `bus.log`.
 
 pub mod config;
 pub mod cycle;
@@ -35,6 +37,8 @@ pub mod record;
 pub mod rt;
 pub mod runner;
 pub mod safety;
-pub mod sink;
 pub mod stats;
+
+/// The loop's record sink, [`record::sink`] (its old path).
+pub use record::sink;
 pub mod wire;

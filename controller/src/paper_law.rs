@@ -10,7 +10,7 @@
 //! [`LawDiag::x_measured`] false (recorded as `x_valid`).
 
 use crate::cycle::{ControlLaw, CycleInputs, CycleOutput, LawDiag};
-use crate::law::{ActiveRegion, LawInput, TrackingLaw, Vec2};
+use crate::law::{LawInput, TrackingLaw, Vec2};
 
 /// The paper's law as a [`ControlLaw`].
 pub struct PaperLaw {
@@ -52,7 +52,7 @@ impl ControlLaw for PaperLaw {
                 theta_hat: [out.theta_hat[0], out.theta_hat[1], out.theta_hat[2]],
                 lyapunov: out.v_known(),
                 f: out.f.unwrap_or(0.0),
-                robot_region: out.region == ActiveRegion::Robot,
+                region: out.region,
                 image_space: out.x.is_some() && inp.psd.is_some(),
                 x_measured: out.x.is_some(),
             },
@@ -63,7 +63,7 @@ impl ControlLaw for PaperLaw {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::law::LawConfig;
+    use crate::law::{ActiveRegion, LawConfig};
     use crate::safety::State;
     use srx_arm::model::{ArmParams, Camera};
 
@@ -107,7 +107,7 @@ mod tests {
         assert_eq!(l.inner().theta_hat(), th0);
         assert!(out.tau.iter().all(|t| t.is_finite()));
         // Far from the target, in the robot region: the law drives.
-        assert!(out.diag.robot_region);
+        assert_eq!(out.diag.region, ActiveRegion::Robot);
         assert!(out.tau != [0.0, 0.0]);
         l.update(&inputs(true));
         assert_ne!(l.inner().theta_hat(), th0);

@@ -66,10 +66,11 @@ impl Default for SafetyLimits {
     }
 }
 
-/// The controller's safety state.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// The controller's safety state (recorded as is: `record::SafetyState`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum State {
     /// Not driving the arm; waiting for an arm request and a ready ECU.
+    #[default]
     Disabled,
     /// Enable sent; waiting for the ECU to report Enabled.
     Arming,

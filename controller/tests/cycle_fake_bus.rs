@@ -508,8 +508,7 @@ fn realtime_clock_runs_the_same_protocol() {
 
 #[test]
 fn recorder_sink_gets_every_frame_and_every_cycle() {
-    use srx_controller::record::{Recorder, RecorderConfig};
-    use srx_controller::sink::RecorderSink;
+    use srx_controller::record::{Recorder, RecorderConfig, RecorderSink};
     let dir = std::env::temp_dir().join(format!("srx-ctl-rec-test-{}", std::process::id()));
     let mut rc = RecorderConfig::new(&dir);
     rc.lossless = true;

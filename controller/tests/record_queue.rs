@@ -135,8 +135,8 @@ fn a_state_is_written_as_json_foxglove_can_plot() {
     assert_eq!(v["safety"], "enabled");
     assert_eq!(v["x_d"], serde_json::json!([-1.0, 1.0]));
     assert!(v["e"][0].is_number());
-    // NaN cannot be JSON: it is written as null.
-    assert!(v["theta_hat"][2].is_null());
+    // NaN cannot be JSON: a vector with a NaN component is an absent field.
+    assert!(v.get("theta_hat").is_none(), "{v}");
     assert_eq!(m.log_time, Timestamp(3_000_000));
 }
 
@@ -278,7 +278,7 @@ fn frames_the_dbc_knows_get_decoded_channels() {
         "value-table signals carry their label: {v}"
     );
     let schema = msgs[0].channel.schema.as_ref().expect("schema");
-    assert_eq!(schema.name, "srx.JointState");
+    assert_eq!(schema.name, "srx.decoded.JointState");
     let s: serde_json::Value = serde_json::from_slice(&schema.data).expect("schema json");
     assert!(
         s["properties"]["Q1"]["description"]

@@ -28,16 +28,28 @@ use super::trajectory::Desired;
 use super::{Mat2, Vec2, Vec3};
 use srx_arm::model::{ArmParams, Camera, Kinematics, regressor};
 
-/// Which region the end effector is in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which region the end effector is in (recorded as is: `record::Region`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum ActiveRegion {
     /// The human region: region error zero by construction
     /// (H-R: f_h > 0; R-H: f <= 0).
+    #[default]
     Human,
     /// The robot region (H-R: f_h <= 0; R-H: f > 0).
     Robot,
     /// Image space and the PSD sees no spot: no x, robot passive.
     NoView,
+}
+
+impl ActiveRegion {
+    /// Short name for records (`"human"`, `"robot"`, `"no_view"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ActiveRegion::Human => "human",
+            ActiveRegion::Robot => "robot",
+            ActiveRegion::NoView => "no_view",
+        }
+    }
 }
 
 /// One period's measurements.

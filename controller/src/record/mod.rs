@@ -13,10 +13,11 @@
 //! blocking in `recv`, so that a sender never has to wake it (waking takes a
 //! lock). It writes:
 //! - `run.mcap` ([`MCAP_FILE`]): `/can/raw` (every frame, `srx.CanFrame`),
-//!   `/can/decoded/<Message>` (every frame the [`FrameDecoder`] knows, one JSON
-//!   object of physical signal values), `/controller/state` (`srx.ControllerState`)
+//!   `/can/decoded/<Message>` (every frame the [`DbcDecoder`]'s DBC knows, in
+//!   the driver's decoded layout [`srx_driver::log::decoded`], the same as
+//!   `srxcan convert` writes), `/controller/state` (`srx.ControllerState`)
 //!   and `/controller/stats` (`srx.ControllerStats`: the recorder's counts once a
-//!   second, and every [`StatsRecord`] the loop sends);
+//!   second, and every [`StatsRecord`] the loop sends), in the JSON of [`layout`];
 //! - `bus.log` ([`CANDUMP_FILE`]): every frame in `candump -L` format
 //!   ([`CandumpWriter`]);
 //! - and hands every state record to an optional [`StateObserver`] (the
@@ -28,6 +29,9 @@
 //! closes both files; it returns the counts, and write errors as a typed error
 //! (the thread never panics on them; after a write error that file is left
 //! alone and the rest goes on).
+//!
+//! The loop's side is [`sink::RecorderSink`]: the loop's
+//! [`RecordSink`](crate::cycle::RecordSink) over a [`RecordHandle`].
 
 use std::fs::File;
 use std::io::{self, BufWriter};
@@ -38,53 +42,33 @@ use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_cha
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::{CandumpError, CandumpWriter};
 use srx_driver::log::mcap::{ChannelId, McapError, McapStats, McapWriter, McapWriterOptions};
 
+pub use srx_driver::log::decoded::DECODED_TOPIC_PREFIX;
 pub use srx_driver::log::mcap::FrameDir;
 
 mod decode;
+pub mod layout;
+pub mod sink;
 pub use decode::DbcDecoder;
+pub use layout::{STATE_SCHEMA, STATE_TOPIC, STATS_SCHEMA, STATS_TOPIC};
+pub use sink::RecorderSink;
 
 /// Name of the MCAP file in the run directory.
 pub const MCAP_FILE: &str = "run.mcap";
 /// Name of the candump log in the run directory.
 pub const CANDUMP_FILE: &str = "bus.log";
-/// Topic of the controller state snapshots.
-pub const STATE_TOPIC: &str = "/controller/state";
-/// Topic of the loop's and the recorder's statistics.
-pub const STATS_TOPIC: &str = "/controller/stats";
-/// Prefix of the decoded-message topics (`/can/decoded/JointState`, ...).
-pub const DECODED_TOPIC_PREFIX: &str = "/can/decoded/";
-
-/// Which region of the paper's law the end effector is in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Region {
-    /// Human region: the law's region error is zero, the robot is passive.
-    #[default]
-    Human,
-    /// Robot region: the region error drives the arm.
-    Robot,
-}
-
-/// The controller's safety state as recorded (mirrors the loop's safety
-/// state machine: disabled, arming, enabled, faulted).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SafetyState {
-    /// Not driving the arm.
-    #[default]
-    Disabled,
-    /// Enable sent, waiting for the ECU.
-    Arming,
-    /// Torque commands are applied.
-    Enabled,
-    /// A fault: torque zero until reset.
-    Faulted,
-}
+/// Which region of the paper's law the end effector was in: the law's own
+/// [`ActiveRegion`](crate::law::ActiveRegion) (human, robot, no view),
+/// recorded as is (`"human"`, `"robot"`, `"no_view"`).
+pub use crate::law::ActiveRegion as Region;
+/// The controller's safety state: the safety state machine's own
+/// [`State`](crate::safety::State), recorded as is (`"disabled"`,
+/// `"arming"`, `"enabled"`, `"faulted"`).
+pub use crate::safety::State as SafetyState;
 
 /// One snapshot of the controller per cycle. Plain values, `Copy`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -123,10 +107,12 @@ pub struct StateRecord {
     pub safety: SafetyState,
 }
 
-/// Counters the loop sends now and then (written to `/controller/stats`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+/// Counters the loop sends now and then (written to `/controller/stats` as
+/// its `loop` object; read back with serde, a missing count is zero).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct StatsRecord {
-    /// Time of the snapshot.
+    /// Time of the snapshot (the message's log time, not in the JSON).
     #[serde(skip)]
     pub t: Timestamp,
     /// Cycles run.
@@ -173,18 +159,6 @@ pub trait StateObserver: std::any::Any + Send + std::fmt::Debug {
     fn observe(&mut self, state: &StateRecord);
 }
 
-/// Decodes raw frames into JSON on the writer thread, for the
-/// `/can/decoded/<Message>` channels ([`DbcDecoder`] decodes with the DBC).
-pub trait FrameDecoder: Send {
-    /// Writes the JSON object of `frame`'s signals into `out` (cleared by the
-    /// caller) and returns a key for its message (the same key for every
-    /// frame of one message), or `None` for a frame it does not decode.
-    fn decode(&mut self, t: Timestamp, frame: &Frame, out: &mut Vec<u8>) -> Option<usize>;
-    /// The message name (the topic is `/can/decoded/<name>`) and the JSON
-    /// Schema of message `key` (asked once, when its channel is added).
-    fn describe(&self, key: usize) -> (String, String);
-}
-
 /// Settings of a [`Recorder`].
 pub struct RecorderConfig {
     /// Directory the files go to (created if missing).
@@ -205,7 +179,7 @@ pub struct RecorderConfig {
     /// handed back in [`RecordSummary::observer`].
     pub observer: Option<Box<dyn StateObserver>>,
     /// Decoder for `/can/decoded/*`; `None`: raw frames only.
-    pub decoder: Option<Box<dyn FrameDecoder>>,
+    pub decoder: Option<DbcDecoder>,
     /// Block the loop on a full queue instead of dropping (lockstep runs only).
     pub lossless: bool,
 }
@@ -214,8 +188,8 @@ impl RecorderConfig {
     /// Both files in `dir`, a queue of 16384 records, flushed every second,
     /// frames decoded with the built-in DBC ([`DbcDecoder::srx4ch`]).
     pub fn new(dir: impl Into<PathBuf>) -> Self {
-        let decoder: Option<Box<dyn FrameDecoder>> = match DbcDecoder::srx4ch() {
-            Ok(d) => Some(Box::new(d)),
+        let decoder = match DbcDecoder::srx4ch() {
+            Ok(d) => Some(d),
             Err(e) => {
                 tracing::warn!("recorder: the built-in DBC does not load ({e}); recording raw frames only");
                 None
@@ -398,10 +372,8 @@ impl Recorder {
             poll_interval: config.poll_interval,
             observer: config.observer,
             decoder: config.decoder,
-            decoded_channels: Vec::new(),
             summary: RecordSummary::default(),
             first_error: None,
-            scratch: Vec::with_capacity(512),
         };
         let thread = std::thread::Builder::new()
             .name("srx-recorder".into())
@@ -466,10 +438,10 @@ impl McapOut {
         };
         w.can_channel().map_err(err)?;
         let state = w
-            .add_json_channel(STATE_TOPIC, "srx.ControllerState", STATE_SCHEMA)
+            .add_json_channel(STATE_TOPIC, layout::STATE_SCHEMA_NAME, STATE_SCHEMA)
             .map_err(err)?;
         let stats = w
-            .add_json_channel(STATS_TOPIC, "srx.ControllerStats", STATS_SCHEMA)
+            .add_json_channel(STATS_TOPIC, layout::STATS_SCHEMA_NAME, STATS_SCHEMA)
             .map_err(err)?;
         Ok(McapOut { w, path, state, stats })
     }
@@ -484,11 +456,9 @@ struct Writer {
     flush_interval: Duration,
     poll_interval: Duration,
     observer: Option<Box<dyn StateObserver>>,
-    decoder: Option<Box<dyn FrameDecoder>>,
-    decoded_channels: Vec<(usize, ChannelId)>,
+    decoder: Option<DbcDecoder>,
     summary: RecordSummary,
     first_error: Option<RecordError>,
-    scratch: Vec<u8>,
 }
 
 impl Writer {
@@ -554,7 +524,7 @@ impl Writer {
                     o.observe(&s);
                 }
                 if let Some(m) = self.mcap.as_mut() {
-                    let r = m.w.write_serialize(m.state, s.t, &StateJson::from(&s));
+                    let r = m.w.write_serialize(m.state, s.t, &layout::StateJson::from(&s));
                     self.mcap_result(r);
                 }
                 s.t
@@ -562,15 +532,7 @@ impl Writer {
             Record::Stats(s) => {
                 self.summary.stats += 1;
                 if let Some(m) = self.mcap.as_mut() {
-                    let r = m.w.write_serialize(
-                        m.stats,
-                        s.t,
-                        &StatsJson {
-                            source: "loop",
-                            loop_stats: Some(s),
-                            recorder: None,
-                        },
-                    );
+                    let r = m.w.write_serialize(m.stats, s.t, &layout::StatsJson::from_loop(s));
                     self.mcap_result(r);
                 }
                 s.t
@@ -591,44 +553,25 @@ impl Writer {
             self.fail(RecordError::Candump { path, source });
         }
         if let (Some(dec), Some(m)) = (self.decoder.as_mut(), self.mcap.as_mut()) {
-            self.scratch.clear();
-            if let Some(key) = dec.decode(t, frame, &mut self.scratch) {
-                let ch = match self.decoded_channels.iter().find(|(k, _)| *k == key) {
-                    Some((_, ch)) => Ok(*ch),
-                    None => {
-                        let (name, schema) = dec.describe(key);
-                        let topic = format!("{DECODED_TOPIC_PREFIX}{name}");
-                        m.w.add_json_channel(&topic, &format!("srx.{name}"), &schema)
-                            .inspect(|ch| self.decoded_channels.push((key, *ch)))
-                    }
-                };
-                let r = ch.and_then(|ch| m.w.write_json(ch, t, &self.scratch));
-                if r.is_ok() {
-                    self.summary.decoded += 1;
-                }
-                self.mcap_result(r);
+            let r = dec.write(&mut m.w, t, &self.iface, frame);
+            if r.as_ref().is_ok_and(|&decoded| decoded) {
+                self.summary.decoded += 1;
             }
+            self.mcap_result(r.map(|_| ()));
         }
     }
 
     fn write_own_stats(&mut self, t: Timestamp) {
         let dropped = self.dropped.load(Ordering::Relaxed);
         if let Some(m) = self.mcap.as_mut() {
-            let r = m.w.write_serialize(
-                m.stats,
-                t,
-                &StatsJson {
-                    source: "recorder",
-                    loop_stats: None,
-                    recorder: Some(RecorderStatsJson {
-                        frames: self.summary.frames,
-                        states: self.summary.states,
-                        decoded: self.summary.decoded,
-                        dropped,
-                        queue_high_water: self.summary.queue_high_water as u64,
-                    }),
-                },
-            );
+            let own = layout::RecorderStatsJson {
+                frames: self.summary.frames,
+                states: self.summary.states,
+                decoded: self.summary.decoded,
+                dropped,
+                queue_high_water: self.summary.queue_high_water as u64,
+            };
+            let r = m.w.write_serialize(m.stats, t, &layout::StatsJson::from_recorder(own));
             self.mcap_result(r);
         }
     }
@@ -693,125 +636,4 @@ impl Writer {
 /// Opens a finished run directory's files for checking: the MCAP path and the candump path.
 pub fn run_files(dir: &Path) -> (PathBuf, PathBuf) {
     (dir.join(MCAP_FILE), dir.join(CANDUMP_FILE))
-}
-
-/// JSON Schema of `/controller/state`.
-pub const STATE_SCHEMA: &str = r#"{
-  "title": "srx.ControllerState",
-  "type": "object",
-  "properties": {
-    "t": { "type": "number", "description": "cycle time [s]" },
-    "cycle": { "type": "integer" },
-    "q": { "type": "array", "items": { "type": "number" }, "description": "joint angles [rad]" },
-    "qd": { "type": "array", "items": { "type": "number" }, "description": "joint velocities [rad/s]" },
-    "x": { "type": "array", "items": { "type": "number" }, "description": "task-space position (image [V] or Cartesian [m])" },
-    "x_valid": { "type": "boolean", "description": "x measured this cycle" },
-    "x_d": { "type": "array", "items": { "type": "number" }, "description": "desired position" },
-    "e": { "type": "array", "items": { "type": "number" }, "description": "tracking error x - x_d" },
-    "f": { "type": "number", "description": "region function f(x) (4)" },
-    "region_error": { "type": "array", "items": { "type": "number" }, "description": "region error (8)/(10)" },
-    "s": { "type": "array", "items": { "type": "number" }, "description": "sliding vector (11)" },
-    "tau": { "type": "array", "items": { "type": "number" }, "description": "torque [N m]" },
-    "theta_hat": { "type": "array", "items": { "type": "number" }, "description": "parameter estimate" },
-    "v": { "type": "number", "description": "Lyapunov function V (15)" },
-    "force": { "type": "array", "items": { "type": "number" }, "description": "measured force [N]" },
-    "region": { "type": "string", "enum": ["human", "robot"] },
-    "safety": { "type": "string", "enum": ["disabled", "arming", "enabled", "faulted"] }
-  }
-}"#;
-
-/// JSON Schema of `/controller/stats`.
-pub const STATS_SCHEMA: &str = r#"{
-  "title": "srx.ControllerStats",
-  "type": "object",
-  "properties": {
-    "source": { "type": "string", "enum": ["loop", "recorder"] },
-    "loop": {
-      "type": "object",
-      "properties": {
-        "cycles": { "type": "integer" }, "frames_rx": { "type": "integer" }, "frames_tx": { "type": "integer" },
-        "late": { "type": "integer" }, "missed": { "type": "integer" }, "e2e_errors": { "type": "integer" },
-        "compute_max_ns": { "type": "integer" }, "jitter_max_ns": { "type": "integer" }
-      }
-    },
-    "recorder": {
-      "type": "object",
-      "properties": {
-        "frames": { "type": "integer" }, "states": { "type": "integer" }, "decoded": { "type": "integer" },
-        "dropped": { "type": "integer" }, "queue_high_water": { "type": "integer" }
-      }
-    }
-  }
-}"#;
-
-/// JSON has no NaN or infinity: those become null.
-fn finite(v: f64) -> Option<f64> {
-    v.is_finite().then_some(v)
-}
-
-fn finite_n<const N: usize>(v: [f64; N]) -> [Option<f64>; N] {
-    v.map(finite)
-}
-
-#[derive(Serialize)]
-struct StateJson {
-    t: f64,
-    cycle: u64,
-    q: [Option<f64>; 2],
-    qd: [Option<f64>; 2],
-    x: [Option<f64>; 2],
-    x_valid: bool,
-    x_d: [Option<f64>; 2],
-    e: [Option<f64>; 2],
-    f: Option<f64>,
-    region_error: [Option<f64>; 2],
-    s: [Option<f64>; 2],
-    tau: [Option<f64>; 2],
-    theta_hat: [Option<f64>; 3],
-    v: Option<f64>,
-    force: [Option<f64>; 2],
-    region: Region,
-    safety: SafetyState,
-}
-
-impl From<&StateRecord> for StateJson {
-    fn from(s: &StateRecord) -> Self {
-        StateJson {
-            t: s.t.as_secs_f64(),
-            cycle: s.cycle,
-            q: finite_n(s.q),
-            qd: finite_n(s.qd),
-            x: finite_n(s.x),
-            x_valid: s.x_valid,
-            x_d: finite_n(s.x_d),
-            e: finite_n([s.x[0] - s.x_d[0], s.x[1] - s.x_d[1]]),
-            f: finite(s.f),
-            region_error: finite_n(s.region_error),
-            s: finite_n(s.s),
-            tau: finite_n(s.tau),
-            theta_hat: finite_n(s.theta_hat),
-            v: finite(s.v),
-            force: finite_n(s.force),
-            region: s.region,
-            safety: s.safety,
-        }
-    }
-}
-
-#[derive(Serialize)]
-struct RecorderStatsJson {
-    frames: u64,
-    states: u64,
-    decoded: u64,
-    dropped: u64,
-    queue_high_water: u64,
-}
-
-#[derive(Serialize)]
-struct StatsJson {
-    source: &'static str,
-    #[serde(rename = "loop", skip_serializing_if = "Option::is_none")]
-    loop_stats: Option<StatsRecord>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    recorder: Option<RecorderStatsJson>,
 }

@@ -1,15 +1,14 @@
-//! The loop's [`RecordSink`] over the recorder's queue ([`crate::record`]):
+//! The loop's [`RecordSink`] over the recorder's queue ([`super`]):
 //! each cycle's [`CycleRecord`] becomes a [`StateRecord`], the run statistics
 //! a [`StatsRecord`]. Every call is a `try_send` of a `Copy` value: no
 //! allocation, no lock, never blocks (unless the recorder is lossless).
 
+use super::{RecordHandle, StateRecord, StatsRecord};
 use crate::cycle::{CycleRecord, FrameDir, Outcome, RecordSink};
-use crate::record::{RecordHandle, Region, SafetyState, StateRecord, StatsRecord};
-use crate::safety::State;
 use crate::stats::RunStats;
 use srx_driver::frame::{Frame, Timestamp};
 
-/// A [`RecordSink`] that feeds a [`crate::record::Recorder`].
+/// A [`RecordSink`] that feeds a [`super::Recorder`].
 #[derive(Clone)]
 pub struct RecorderSink {
     handle: RecordHandle,
@@ -43,13 +42,8 @@ pub fn state_record(rec: &CycleRecord) -> StateRecord {
         theta_hat: d.theta_hat,
         v: d.lyapunov,
         force: i.force,
-        region: if d.robot_region { Region::Robot } else { Region::Human },
-        safety: match rec.state {
-            State::Disabled => SafetyState::Disabled,
-            State::Arming => SafetyState::Arming,
-            State::Enabled => SafetyState::Enabled,
-            State::Faulted => SafetyState::Faulted,
-        },
+        region: d.region,
+        safety: rec.state,
     }
 }
 
