@@ -19,14 +19,7 @@ use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::{CandumpError, CandumpReader};
 use srx_driver::log::mcap::{CAN_RAW_TOPIC, McapError, McapReader, ReadEnd, parse_frame_json};
 
-/// The MCAP file of a recording.
-pub const MCAP_FILE: &str = "run.mcap";
-/// The candump log of a recording.
-pub const CANDUMP_FILE: &str = "bus.log";
-/// The controller's per-cycle state topic.
-pub const STATE_TOPIC: &str = "/controller/state";
-/// The controller's statistics topic.
-pub const STATS_TOPIC: &str = "/controller/stats";
+pub use srx_controller::record::{CANDUMP_FILE, MCAP_FILE, STATE_TOPIC, STATS_TOPIC};
 
 /// Why a recording could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -69,22 +62,9 @@ pub enum RecordingError {
     },
 }
 
-/// The loop's counters as the last `/controller/stats` message from the loop has them.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct LoopStats {
-    /// Cycles run.
-    pub cycles: u64,
-    /// Frames received.
-    pub frames_rx: u64,
-    /// Frames sent.
-    pub frames_tx: u64,
-    /// Cycles whose command left late.
-    pub late: u64,
-    /// Cycles with missing sensor frames.
-    pub missed: u64,
-    /// E2E errors of all sensors.
-    pub e2e_errors: u64,
-}
+/// The loop's counters as the last `/controller/stats` message from the loop
+/// has them (the recorder's own record, read back; a missing count is zero).
+pub type LoopStats = srx_controller::record::StatsRecord;
 
 /// A recording as read.
 #[derive(Clone, Debug, Default)]
@@ -143,15 +123,10 @@ impl Recording {
                 STATS_TOPIC => {
                     let v: serde_json::Value = serde_json::from_slice(&m.data).map_err(|e| bad(e.to_string()))?;
                     if let Some(l) = v.get("loop") {
-                        let n = |k: &str| l.get(k).and_then(serde_json::Value::as_u64).unwrap_or(0);
-                        rec.loop_stats = Some(LoopStats {
-                            cycles: n("cycles"),
-                            frames_rx: n("frames_rx"),
-                            frames_tx: n("frames_tx"),
-                            late: n("late"),
-                            missed: n("missed"),
-                            e2e_errors: n("e2e_errors"),
-                        });
+                        let mut stats =
+                            serde_json::from_value::<LoopStats>(l.clone()).map_err(|e| bad(e.to_string()))?;
+                        stats.t = m.log_time;
+                        rec.loop_stats = Some(stats);
                     }
                 }
                 _ => {}
