@@ -10,7 +10,7 @@
 //! [`LawDiag::x_measured`] false (recorded as `x_valid`).
 
 use crate::cycle::{ControlLaw, CycleInputs, CycleOutput, LawDiag};
-use crate::law::{ActiveRegion, LawInput, TrackingLaw, Vec2};
+use crate::law::{LawInput, TrackingLaw, Vec2};
 
 /// The paper's law as a [`ControlLaw`].
 pub struct PaperLaw {
@@ -52,7 +52,7 @@ impl ControlLaw for PaperLaw {
                 theta_hat: [out.theta_hat[0], out.theta_hat[1], out.theta_hat[2]],
                 lyapunov: out.v_known(),
                 f: out.f.unwrap_or(0.0),
-                robot_region: out.region == ActiveRegion::Robot,
+                region: out.region,
                 image_space: out.x.is_some() && inp.psd.is_some(),
                 x_measured: out.x.is_some(),
             },

@@ -34,7 +34,7 @@ fn estimate_adapts_only_when_the_torque_is_applied() {
     assert_eq!(l.inner().theta_hat(), th0);
     assert!(out.tau.iter().all(|t| t.is_finite()));
     // Far from the target, in the robot region: the law drives.
-    assert!(out.diag.robot_region);
+    assert_eq!(out.diag.region, srx_controller::law::ActiveRegion::Robot);
     assert!(out.tau != [0.0, 0.0]);
     l.update(&inputs(true));
     assert_ne!(l.inner().theta_hat(), th0);

@@ -985,6 +985,28 @@ fn person_loop(ws: &mut WebSocket<TcpStream>, hub: &LiveHub, client: u64) -> io:
     Ok(())
 }
 
+/// Puts a real person in `ecu`'s world: a [`LiveHub`] for `cfg`'s run, the
+/// hub's hand in place of the model person (with `[person]`'s stiffness,
+/// damping and force limit), and the page's server on `addr`. Publish the
+/// plant to the hub with [`crate::run_with_live`]. Keep the server for the
+/// run: dropping it stops the page.
+pub fn browser_person(
+    ecu: &mut crate::SimEcu,
+    cfg: &SimConfig,
+    addr: SocketAddr,
+) -> Result<(Arc<LiveHub>, LiveServer), LiveError> {
+    let hub = LiveHub::new(LiveSetup::from_config(cfg));
+    let p = &cfg.person;
+    ecu.world_mut().set_remote_hand(crate::hand::RemoteHand::new(
+        hub.hand().clone(),
+        p.stiffness_n_per_m,
+        p.damping_ns_per_m,
+        p.force_max_n,
+    ));
+    let server = LiveServer::start(addr, hub.clone())?;
+    Ok((hub, server))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1034,26 +1056,4 @@ mod tests {
         writer.join().expect("writer");
         assert_eq!(c.read(), ([99_999.0; 4], 100_000));
     }
-}
-
-/// Puts a real person in `ecu`'s world: a [`LiveHub`] for `cfg`'s run, the
-/// hub's hand in place of the model person (with `[person]`'s stiffness,
-/// damping and force limit), and the page's server on `addr`. Publish the
-/// plant to the hub with [`crate::run_with_live`]. Keep the server for the
-/// run: dropping it stops the page.
-pub fn browser_person(
-    ecu: &mut crate::SimEcu,
-    cfg: &SimConfig,
-    addr: SocketAddr,
-) -> Result<(Arc<LiveHub>, LiveServer), LiveError> {
-    let hub = LiveHub::new(LiveSetup::from_config(cfg));
-    let p = &cfg.person;
-    ecu.world_mut().set_remote_hand(crate::hand::RemoteHand::new(
-        hub.hand().clone(),
-        p.stiffness_n_per_m,
-        p.damping_ns_per_m,
-        p.force_max_n,
-    ));
-    let server = LiveServer::start(addr, hub.clone())?;
-    Ok((hub, server))
 }

@@ -34,7 +34,9 @@ static SERIAL: Mutex<()> = Mutex::new(());
 type Client = WebSocket<MaybeTlsStream<TcpStream>>;
 
 fn out_dir(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("browser-person").join(name);
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("browser-person")
+        .join(name);
     let _ = std::fs::remove_dir_all(&d);
     d
 }
@@ -159,7 +161,10 @@ fn experiment1_a_pushed_arm_enters_the_view_and_the_robot_takes_over() {
                 let r = pair(&st["r"]);
                 let d = [intended[0] - r[0], intended[1] - r[1]];
                 let n = norm(d).max(1e-9);
-                send(&mut ws, &format!(r#"{{"force_n": [{}, {}]}}"#, f_push * d[0] / n, f_push * d[1] / n));
+                send(
+                    &mut ws,
+                    &format!(r#"{{"force_n": [{}, {}]}}"#, f_push * d[0] / n, f_push * d[1] / n),
+                );
                 if region == "robot" && st["x_valid"] == true {
                     let since = *in_robot_since.get_or_insert_with(Instant::now);
                     if since.elapsed() > Duration::from_millis(300) {
@@ -169,7 +174,10 @@ fn experiment1_a_pushed_arm_enters_the_view_and_the_robot_takes_over() {
                 } else {
                     in_robot_since = None;
                 }
-                assert!(started.elapsed() < Duration::from_secs(9), "never reached the robot region: {regions:?}");
+                assert!(
+                    started.elapsed() < Duration::from_secs(9),
+                    "never reached the robot region: {regions:?}"
+                );
             }
             Some(at) => {
                 let f_e = norm(pair(&st["f_e"]));
@@ -219,7 +227,7 @@ fn experiment2_inside_the_circle_the_robot_yields_while_the_person_guides_to_r_d
     let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let exp = shortened("setpoint", 8.0);
     let ctl = srx_controller::config::ControllerConfig::parse(exp.text, Path::new(exp.file)).expect("ctl config");
-    let k_s = ctl.law().expect("law").params().gains.k_s;
+    let k_s = ctl.controller.law.as_ref().expect("[controller.law]").k_s;
     let dir = out_dir("exp2");
     let addr = free_addr();
     let run = start_demo(exp, &dir, addr);
@@ -249,7 +257,11 @@ fn experiment2_inside_the_circle_the_robot_yields_while_the_person_guides_to_r_d
     assert_eq!(summary.outcome, "completed", "{summary:?}");
     assert!(guiding && saw_human);
     let miss = norm([last_r[0] - r_d[0], last_r[1] - r_d[1]]);
-    assert!(miss < 0.005, "the person brought the arm to r_d: {:.1} mm off", miss * 1e3);
+    assert!(
+        miss < 0.005,
+        "the person brought the arm to r_d: {:.1} mm off",
+        miss * 1e3
+    );
     assert!(summary.human_region_cycles > 0);
     assert_eq!(summary.human_region_max_abs_region_error, 0.0, "the robot yields");
 

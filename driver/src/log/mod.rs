@@ -10,8 +10,11 @@
 //!   decode`, `convert`, `stats`, `play`, and the controller's offline replay.
 //! - [`play`]: playing a log onto buses on absolute deadlines, like
 //!   can-utils' `canplayer`.
+//! - [`decoded`]: the layout of the DBC-decoded messages in an MCAP file
+//!   (`/can/decoded/<Message>`), shared by the recorder and `srxcan convert`.
 
 pub mod candump;
+pub mod decoded;
 pub mod mcap;
 pub mod play;
 pub mod read;
