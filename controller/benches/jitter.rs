@@ -10,7 +10,9 @@
 //! b) the same with `rt::setup_thread(None, true)`, i.e. without SCHED_FIFO;
 //! c) `tokio::time::interval` with `MissedTickBehavior::Burst` and
 //! d) with `MissedTickBehavior::Delay` (current-thread runtime; lateness
-//!    against the deadline the tick reports);
+//!    against the deadline the tick reports, which Delay moves after a late
+//!    tick, so one stall is one late sample where the others count every
+//!    period it missed);
 //! e) `std::thread::sleep(T)` in a loop, against the ideal schedule `k T`;
 //! f) a bare `clock_nanosleep(TIMER_ABSTIME)` loop written with libc alone,
 //!    with SCHED_FIFO and mlockall also asked for with libc: the floor.
@@ -232,7 +234,10 @@ fn ours_setup(fifo_priority: Option<i32>) -> Setup {
 }
 
 /// The period loop's pacing (`cycle::run` with the realtime clock, without
-/// the cycle's work): sleep to `t0 + k T` unless already past it.
+/// the cycle's work): sleep to `t0 + k T` unless already past it. Every
+/// period is one sample: where `cycle::run` skips the numbers of whole
+/// overrun periods, this counts each as late, like the other fixed-schedule
+/// cases.
 fn ours(period_ns: u64, out: &mut [u64]) {
     let t0 = rt::mono_now_ns();
     for (k, slot) in (1u64..).zip(out.iter_mut()) {
@@ -365,5 +370,9 @@ fn print_table(hz: u64, period_ns: u64, rows: &[Row]) {
             );
         }
     }
+    println!(
+        "  ({}: a late tick moves all later deadlines, so a stall counts as one late wake, not as every period it missed)",
+        Case::TokioDelay.label()
+    );
     println!();
 }
