@@ -209,13 +209,14 @@ pub struct Progress {
 pub struct DemoOptions {
     /// Seed of the simulated sensors' noise.
     pub seed: u64,
-    /// Lockstep (default: as fast as the bus allows, deterministic) or
+    /// Lockstep (default: as fast as the bus allows, deterministic),
     /// realtime (wall-clock pace: the controller loop on absolute deadlines
     /// on its own thread, the simulated arm's physics following wall time on
-    /// another).
+    /// another), or paced (lockstep physics, one Sync per wall-clock period:
+    /// wall-clock pace that a stalled machine pauses instead of faulting).
     pub clock: ClockMode,
     /// A real person from a browser, with the page served at this address,
-    /// instead of the experiment's model person (realtime only).
+    /// instead of the experiment's model person (realtime or paced).
     pub browser_person: Option<SocketAddr>,
 }
 
@@ -258,9 +259,10 @@ pub fn run_experiment_with(
     let law = cfg.law()?;
     let started = Instant::now();
     let realtime = opts.clock == ClockMode::Realtime;
-    if opts.browser_person.is_some() && !realtime {
+    let wall_paced = opts.clock.paces();
+    if opts.browser_person.is_some() && !wall_paced {
         return Err(DemoError::Options(
-            "--person browser needs --clock realtime: a person moves in wall time".into(),
+            "--person browser needs --clock realtime or --clock paced: a person moves in wall time".into(),
         ));
     }
 
@@ -271,8 +273,8 @@ pub fn run_experiment_with(
 
     let period_ns = (cfg.period_s() * 1e9).round() as u64;
     let name = format!("demo-{}", exp.name);
-    // Lockstep: frames are stamped with experiment time k T, set when Sync(k)
-    // goes out. Realtime: with the system clock, as on a real bus.
+    // Lockstep and paced: frames are stamped with experiment time k T, set
+    // when Sync(k) goes out. Realtime: with the system clock, as on a real bus.
     let (ctl_bus, mut sim_bus): (Box<dyn Bus>, MemEndpoint) = if realtime {
         let bus = MemBus::new(&name, Arc::new(SystemClock));
         let ends = (Box::new(bus.endpoint()) as Box<dyn Bus>, bus.endpoint());
@@ -321,7 +323,7 @@ pub fn run_experiment_with(
                 grace: Duration::from_millis(200),
                 exit_at_end: true,
             };
-            if realtime {
+            if wall_paced {
                 // The arm's physics answers every Sync within the collect
                 // window: one step below the loop, above everything else.
                 for w in srx_controller::rt::setup_thread(Some(DEMO_FIFO_PRIORITY - 1), false).warnings {
@@ -340,15 +342,25 @@ pub fn run_experiment_with(
         })?;
 
     // The recorder and the summary's analysis. Lockstep: lossless, a run may
-    // go faster than the writer. Realtime: the loop never waits on it.
-    let (outputs, mut sink) = RunOutputs::start_with(&cfg, law.params(), &sim_cfg, out, "mem0", progress, !realtime)?;
+    // go faster than the writer. Wall-clock pace: the loop never waits on it.
+    let (outputs, mut sink) = RunOutputs::start_with(
+        &cfg,
+        law.params(),
+        &sim_cfg,
+        out,
+        "mem0",
+        progress,
+        !wall_paced,
+        !realtime,
+    )?;
     sink.live = live.as_ref().map(|(h, _)| h.clone());
     let mut spec = RunSpec::new(&cfg, opts.clock, false);
-    if realtime {
+    if wall_paced {
         // SCHED_FIFO and mlockall where permitted (one warning where not).
         spec.realtime_priority = spec.realtime_priority.or(Some(DEMO_FIFO_PRIORITY));
         spec.lock_memory = true;
-    } else {
+    }
+    if !realtime {
         // In process the simulated ECU cannot vanish unnoticed (its thread's end
         // closes the bus), so a long collect timeout costs nothing, and it keeps
         // a heavily loaded machine (CI, parallel tests) from turning a starved
@@ -402,12 +414,14 @@ impl RunOutputs {
         iface: &str,
         progress: Arc<Progress>,
     ) -> Result<(RunOutputs, DemoSink), DemoError> {
-        Self::start_with(cfg, params, sim_cfg, out, iface, progress, true)
+        Self::start_with(cfg, params, sim_cfg, out, iface, progress, true, true)
     }
 
-    /// [`start`](Self::start), `lockstep`: a lossless recorder and states
-    /// stamped with experiment time k T; else (realtime) a recorder that
-    /// drops rather than waits, and the bus clock's own stamps.
+    /// [`start`](Self::start) with a `lossless` recorder (one that blocks
+    /// the loop rather than drop: lockstep runs only) or one that drops and
+    /// counts, and states stamped with experiment time k T
+    /// (`experiment_time`) or with the bus clock's own stamps (realtime).
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn start_with(
         cfg: &ControllerConfig,
         params: &LawParams,
@@ -415,7 +429,8 @@ impl RunOutputs {
         out: &Path,
         iface: &str,
         progress: Arc<Progress>,
-        lockstep: bool,
+        lossless: bool,
+        experiment_time: bool,
     ) -> Result<(RunOutputs, DemoSink), DemoError> {
         let kin = cfg.controller.arm.kinematics();
         let setup = match params.scenario {
@@ -434,7 +449,7 @@ impl RunOutputs {
         };
         let mut rcfg = RecorderConfig::new(out);
         rcfg.iface = iface.into();
-        rcfg.lossless = lockstep;
+        rcfg.lossless = lossless;
         rcfg.observer = Some(Box::new(RunTrace::new(setup)));
         let recorder = Recorder::start(rcfg)?;
         let analysis = Arc::new(Mutex::new(None));
@@ -447,7 +462,7 @@ impl RunOutputs {
             ),
             counts: SinkCounts::default(),
             period_ns: (cfg.period_s() * 1e9).round() as u64,
-            restamp: lockstep,
+            restamp: experiment_time,
             live: None,
             result: analysis.clone(),
         };

@@ -194,6 +194,20 @@ pub enum ClockMode {
     Realtime,
     /// Next Sync as soon as the command is out.
     Lockstep,
+    /// Lockstep (the ECU's physics advances one period per Sync, and the loop
+    /// waits for every frame of the cycle), but each Sync goes out on a
+    /// wall-clock period boundary: wall-clock pace for a person in the loop
+    /// on a machine that cannot promise realtime. A stall of the machine
+    /// pauses the experiment (the boundaries move on with it) instead of
+    /// losing frames.
+    Paced,
+}
+
+impl ClockMode {
+    /// Whether cycles wait for wall-clock period boundaries.
+    pub fn paces(self) -> bool {
+        matches!(self, ClockMode::Realtime | ClockMode::Paced)
+    }
 }
 
 /// The loop's settings.
@@ -334,7 +348,7 @@ impl Loop<'_> {
             self.safety.request_arm();
         }
         let period_ns = self.cfg.period.as_nanos() as u64;
-        let t0 = rt::mono_now_ns();
+        let mut t0 = rt::mono_now_ns();
         self.t0 = t0;
         let mut k: u64 = 0;
         let mut fault: Option<Fault> = None;
@@ -344,6 +358,23 @@ impl Loop<'_> {
                 return Outcome::Stopped;
             }
             // Pace.
+            if self.cfg.clock == ClockMode::Paced && k > 0 {
+                let boundary = t0 + k * period_ns;
+                let now = rt::mono_now_ns();
+                if now < boundary {
+                    rt::sleep_until_ns(boundary);
+                    self.stats.jitter.record(rt::mono_now_ns().saturating_sub(boundary));
+                } else {
+                    // Behind: the experiment waited for the machine. Move the
+                    // boundaries on, so it goes on at wall-clock pace rather
+                    // than catching up in a burst.
+                    self.stats.jitter.record(now - boundary);
+                    if now - boundary >= period_ns {
+                        self.stats.skipped_periods += (now - boundary) / period_ns;
+                        t0 = now - k * period_ns;
+                    }
+                }
+            }
             let boundary = t0 + k * period_ns;
             if self.cfg.clock == ClockMode::Realtime && k > 0 {
                 let now = rt::mono_now_ns();
@@ -369,7 +400,7 @@ impl Loop<'_> {
                 ClockMode::Realtime => {
                     t0 + k * period_ns + (period_ns as f64 * self.cfg.deadline_fraction.clamp(0.05, 0.95)) as u64
                 }
-                ClockMode::Lockstep => cycle_start + self.cfg.lockstep_timeout.as_nanos() as u64,
+                ClockMode::Lockstep | ClockMode::Paced => cycle_start + self.cfg.lockstep_timeout.as_nanos() as u64,
             };
             let period_end = t0 + (k + 1) * period_ns;
 
@@ -510,7 +541,7 @@ impl Loop<'_> {
         let now = rt::mono_now_ns();
         let compute_ns = now.saturating_sub(cycle_start);
         self.stats.compute.record(compute_ns);
-        if self.cfg.clock == ClockMode::Realtime && now > period_end {
+        if self.cfg.clock.paces() && now > period_end {
             self.stats.late += 1;
         }
         if verdict.state == State::Enabled {

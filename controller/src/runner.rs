@@ -94,7 +94,7 @@ pub fn spawn(
     let thread = std::thread::Builder::new()
         .name("srx-ctl-loop".into())
         .spawn(move || {
-            if spec.loop_cfg.clock == ClockMode::Realtime {
+            if spec.loop_cfg.clock.paces() {
                 let setup = rt::setup_thread(spec.realtime_priority, spec.lock_memory);
                 for w in &setup.warnings {
                     tracing::warn!("{w}");

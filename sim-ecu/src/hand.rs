@@ -157,10 +157,17 @@ impl HandInput {
     }
 }
 
-/// Limits `f` to magnitude `f_max`, keeping its direction.
+/// Limits `f` to magnitude `f_max`, keeping its direction. Finite but huge
+/// components (whose norm overflows to infinity) keep their direction too.
 pub fn saturate(f: Vec2, f_max: f64) -> Vec2 {
-    let n = f.norm();
-    if n > f_max && n > 0.0 { f * (f_max / n) } else { f }
+    let big = f[0].abs().max(f[1].abs());
+    if !(big > 0.0) || !big.is_finite() {
+        return Vec2::zeros();
+    }
+    // Scale by the largest component first, so the norm cannot overflow.
+    let unit = f / big;
+    let n = unit.norm() * big;
+    if n > f_max { unit * (f_max / unit.norm()) } else { f }
 }
 
 /// The person's hand as the physics sees it: [`HandInput`] turned into a force.
@@ -254,7 +261,12 @@ mod tests {
         input.set_hand(1, [f64::INFINITY, 1.0]);
         assert_eq!(h.force(&Vec2::zeros(), &Vec2::zeros(), 0.001), Vec2::new(3.0, 4.0));
         input.set_force(1, [1e300, -1e300]);
-        assert!((h.force(&Vec2::zeros(), &Vec2::zeros(), 0.001).norm() - 20.0).abs() < 1e-9);
+        let f = h.force(&Vec2::zeros(), &Vec2::zeros(), 0.001);
+        assert!(
+            (f.norm() - 20.0).abs() < 1e-9,
+            "a norm that overflows still saturates: {f}"
+        );
+        assert!((f[0] + f[1]).abs() < 1e-9 && f[0] > 0.0, "direction kept: {f}");
     }
 
     #[test]

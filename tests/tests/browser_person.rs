@@ -1,7 +1,8 @@
-//! A real person in the loop, scripted over the page's own socket: the
-//! realtime demo in one process (`srx-controller demo --clock realtime
-//! --person browser`) with a client that plays the person exactly as the
-//! page does, over `WS /person`, and reads `GET /state`.
+//! A real person in the loop, scripted over the page's own socket: the demo
+//! in one process at wall-clock pace (`srx-controller demo --clock paced
+//! --person browser`, and once `--clock realtime`) with a client that plays
+//! the person exactly as the page does, over `WS /person`, and reads
+//! `GET /state`.
 //!
 //! - Experiment 1: push the arm up into the camera's view with a constant
 //!   force, let go; the robot takes over (region robot) and the tracking
@@ -14,8 +15,13 @@
 //! - Bad input on the socket never crashes the run nor moves the arm beyond
 //!   the saturated force.
 //!
-//! These run in wall time (about 10 s each) and one at a time: a realtime
-//! run must not share the machine's two cores with another one.
+//! These run in wall time (about 10 s each) and one at a time. They use the
+//! paced clock (lockstep physics, one Sync per wall-clock period): this
+//! machine is a small VM whose vCPUs the host deschedules for several ms at
+//! a time (up to ~100 ms under load: `cargo bench -p srx-controller --bench
+//! jitter`), which in true realtime the arm's 6 ms watchdog rightly calls a
+//! fault; paced, such a stall pauses the experiment instead. The realtime
+//! clock gets one run of its own here, with its limits widened.
 
 use srx_app::demo::{self, BuiltinExperiment, DemoOptions, Progress, Summary};
 use srx_controller::cycle::ClockMode;
@@ -49,24 +55,57 @@ fn free_addr() -> SocketAddr {
 
 /// The shipped experiment `name`, shortened to `duration_s`.
 fn shortened(name: &str, duration_s: f64) -> BuiltinExperiment {
+    edited(name, |t| {
+        t["experiment"]
+            .as_table_mut()
+            .expect("[experiment]")
+            .insert("duration_s".into(), toml::Value::Float(duration_s));
+    })
+}
+
+/// The shipped experiment `name` with `edit` applied to its TOML.
+fn edited(name: &str, edit: impl FnOnce(&mut toml::Table)) -> BuiltinExperiment {
     let base = *demo::EXPERIMENTS.iter().find(|e| e.name == name).expect("shipped");
     let mut t: toml::Table = toml::from_str(base.text).expect("toml");
-    t["experiment"]
-        .as_table_mut()
-        .expect("[experiment]")
-        .insert("duration_s".into(), toml::Value::Float(duration_s));
+    edit(&mut t);
     BuiltinExperiment {
         text: Box::leak(toml::to_string(&t).expect("toml").into_boxed_str()),
         ..base
     }
 }
 
+/// The ECU's watchdog and the controller's missing-frame and E2E limits
+/// widened to 200 ms, for a true-realtime run on this VM (see the module docs):
+/// the real arm's 6 ms limits would rightly fault on the host's stalls.
+fn widen_limits(t: &mut toml::Table) {
+    fn table<'a>(t: &'a mut toml::Table, key: &str) -> &'a mut toml::Table {
+        t.entry(key.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .expect("a table")
+    }
+    table(t, "plant").insert("watchdog_periods".into(), toml::Value::Integer(100));
+    let safety = table(table(t, "controller"), "safety");
+    safety.insert("missing_frame_periods".into(), toml::Value::Integer(100));
+    safety.insert("e2e_window_periods".into(), toml::Value::Integer(128));
+    safety.insert("e2e_max_errors".into(), toml::Value::Integer(120));
+}
+
 fn start_demo(exp: BuiltinExperiment, dir: &Path, addr: SocketAddr) -> JoinHandle<Result<Summary, String>> {
+    start_demo_clocked(exp, dir, addr, ClockMode::Paced)
+}
+
+fn start_demo_clocked(
+    exp: BuiltinExperiment,
+    dir: &Path,
+    addr: SocketAddr,
+    clock: ClockMode,
+) -> JoinHandle<Result<Summary, String>> {
     let dir = dir.to_path_buf();
     std::thread::spawn(move || {
         let opts = DemoOptions {
             seed: 1,
-            clock: ClockMode::Realtime,
+            clock,
             browser_person: Some(addr),
         };
         demo::run_experiment_with(&exp, &dir, &opts, Arc::new(Progress::default())).map_err(|e| e.to_string())
@@ -135,7 +174,13 @@ fn experiment1_a_pushed_arm_enters_the_view_and_the_robot_takes_over() {
     let exp = shortened("visual-tracking", 12.0);
     let sim = SimConfig::parse(exp.text, Path::new(exp.file)).expect("sim config");
     let intended = sim.person.intended_point_m;
-    let f_push = 0.8 * sim.person.force_max_n;
+    // A steady push, as a person would give it: a quarter of the force
+    // limit moves the arm (against the robot's damping K_s qdot and the
+    // friction) at about the model person's 0.15 m/s, so the spot crosses the
+    // steep f_h shell at the edge of the view no faster than the file's
+    // reference-speed limit is tuned for.
+    let f_push = 0.25 * sim.person.force_max_n;
+    let release_after = Duration::from_secs_f64(sim.person.release_after_s);
     let dir = out_dir("exp1");
     let addr = free_addr();
     let run = start_demo(exp, &dir, addr);
@@ -167,7 +212,7 @@ fn experiment1_a_pushed_arm_enters_the_view_and_the_robot_takes_over() {
                 );
                 if region == "robot" && st["x_valid"] == true {
                     let since = *in_robot_since.get_or_insert_with(Instant::now);
-                    if since.elapsed() > Duration::from_millis(300) {
+                    if since.elapsed() > release_after {
                         send(&mut ws, r#"{"release": true}"#);
                         released_at = Some(Instant::now());
                     }
@@ -225,7 +270,7 @@ fn experiment1_a_pushed_arm_enters_the_view_and_the_robot_takes_over() {
 #[test]
 fn experiment2_inside_the_circle_the_robot_yields_while_the_person_guides_to_r_d() {
     let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
-    let exp = shortened("setpoint", 8.0);
+    let exp = shortened("setpoint", 10.0);
     let ctl = srx_controller::config::ControllerConfig::parse(exp.text, Path::new(exp.file)).expect("ctl config");
     let k_s = ctl.controller.law.as_ref().expect("[controller.law]").k_s;
     let dir = out_dir("exp2");
@@ -236,26 +281,49 @@ fn experiment2_inside_the_circle_the_robot_yields_while_the_person_guides_to_r_d
     let r_d = pair(&setup["trajectory"]["position"]);
     let radius = setup["region"]["radius"][0].as_f64().expect("radius");
 
-    let mut guiding = false;
+    // Hands off while the robot drives; once it is at the circle (it comes
+    // to rest at its edge, where the region error vanishes), take hold and
+    // move the pointer to r_d at a hand's pace, as a person dragging the
+    // mouse would.
+    const HAND_SPEED_M_S: f64 = 0.05;
+    const HAND_CORRECTION_PER_S: f64 = 3.0;
+    let mut hand: Option<[f64; 2]> = None;
+    let mut last_t = 0.0;
     let mut last_r = [f64::NAN; 2];
     let mut saw_human = false;
     while let Some(st) = next(&mut ws, "state") {
         let r = pair(&st["r"]);
+        let t = st["t"].as_f64().unwrap_or(0.0);
+        let dt = (t - last_t).clamp(0.0, 0.1);
+        last_t = t;
         last_r = r;
         if st["region"] == "human" {
             saw_human = true;
         }
-        // Hands off while the robot drives; take over near the circle.
-        if !guiding && norm([r[0] - r_d[0], r[1] - r_d[1]]) < radius + 0.02 {
-            guiding = true;
+        let speed = norm(pair(&st["qd"]));
+        if hand.is_none() && norm([r[0] - r_d[0], r[1] - r_d[1]]) < radius + 0.005 && speed < 0.05 {
+            hand = Some(r);
         }
-        if guiding {
-            send(&mut ws, &format!(r#"{{"hand_m": [{}, {}]}}"#, r_d[0], r_d[1]));
+        if let Some(p) = hand.as_mut() {
+            // Toward r_d at a hand's pace; where friction holds the arm short
+            // of it, a person pulls a little further (an integral of the miss).
+            let d = [r_d[0] - p[0], r_d[1] - p[1]];
+            let n = norm(d);
+            let step = (HAND_SPEED_M_S * dt).min(n);
+            if n > 1e-9 {
+                p[0] += d[0] / n * step;
+                p[1] += d[1] / n * step;
+            }
+            let miss = [r_d[0] - r[0], r_d[1] - r[1]];
+            p[0] += HAND_CORRECTION_PER_S * miss[0] * dt;
+            p[1] += HAND_CORRECTION_PER_S * miss[1] * dt;
+            send(&mut ws, &format!(r#"{{"hand_m": [{}, {}]}}"#, p[0], p[1]));
         }
     }
     let summary = run.join().expect("demo thread").expect("demo run");
     assert_eq!(summary.outcome, "completed", "{summary:?}");
-    assert!(guiding && saw_human);
+    assert!(hand.is_some(), "the robot never brought the arm to the circle");
+    assert!(saw_human, "the person's pull never reached the human region");
     let miss = norm([last_r[0] - r_d[0], last_r[1] - r_d[1]]);
     assert!(
         miss < 0.005,
@@ -289,7 +357,7 @@ fn experiment2_inside_the_circle_the_robot_yields_while_the_person_guides_to_r_d
 #[test]
 fn bad_messages_get_an_error_and_never_move_the_arm_beyond_the_force_limit() {
     let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
-    let exp = shortened("setpoint", 3.0);
+    let exp = shortened("setpoint", 6.0);
     let sim = SimConfig::parse(exp.text, Path::new(exp.file)).expect("sim config");
     let f_max = sim.person.force_max_n;
     let dir = out_dir("bad-input");
@@ -321,12 +389,17 @@ fn bad_messages_get_an_error_and_never_move_the_arm_beyond_the_force_limit() {
     }
     // The other client cannot release what the first holds... and a huge message ends only its sender.
     let mut max_f: f64 = 0.0;
-    let until = Instant::now() + Duration::from_millis(500);
+    let mut seen = Vec::new();
+    let until = Instant::now() + Duration::from_millis(1000);
     while Instant::now() < until {
         let Some(st) = next(&mut ws, "state") else { break };
         max_f = max_f.max(norm(pair(&st["f_e"])));
+        seen.push((st["t"].clone(), st["holder"].clone(), st["f_e"].clone()));
     }
-    assert!(max_f > 0.9 * f_max, "the pushes arrived: {max_f} N");
+    assert!(
+        max_f > 0.9 * f_max,
+        "the pushes arrived: {max_f} N; states seen: {seen:?}"
+    );
     assert!(max_f <= f_max * (1.0 + 1e-9), "saturated at {f_max} N: {max_f} N");
     let _ = ws.send(Message::text(big));
     let state = http_get(addr, "/state");
@@ -336,4 +409,46 @@ fn bad_messages_get_an_error_and_never_move_the_arm_beyond_the_force_limit() {
     drop(other);
     let summary = run.join().expect("demo thread").expect("demo run");
     assert_eq!(summary.outcome, "completed", "{summary:?}");
+}
+
+#[test]
+fn the_realtime_demo_keeps_wall_clock_pace_and_reports_its_jitter() {
+    let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let duration = 4.0;
+    let exp = edited("setpoint", |t| {
+        t["experiment"]
+            .as_table_mut()
+            .expect("[experiment]")
+            .insert("duration_s".into(), toml::Value::Float(duration));
+        widen_limits(t);
+    });
+    let started = Instant::now();
+    let opts = DemoOptions {
+        seed: 1,
+        clock: ClockMode::Realtime,
+        browser_person: None,
+    };
+    let rt = demo::run_experiment_with(&exp, &out_dir("realtime"), &opts, Arc::new(Progress::default()))
+        .expect("realtime run");
+    let wall = started.elapsed().as_secs_f64();
+    assert_eq!(rt.outcome, "completed", "{rt:?}");
+    assert!(wall >= duration, "a realtime run takes its duration: {wall:.2} s");
+    assert!(
+        wall < duration + 3.0,
+        "plus a short start-up and the figures: {wall:.2} s"
+    );
+    let j = rt.jitter_us.expect("jitter figures");
+    assert!(j.samples + 10 >= rt.cycles && j.p50 <= j.p99 && j.p99 <= j.max, "{j:?}");
+    // The same file in lockstep: the robot reaches the circle at the same
+    // time (to 0.1 s: a realtime run samples at receive times and may lose a
+    // late frame; the lockstep one is exact).
+    let ls = demo::run_experiment(&exp, &out_dir("realtime-lockstep"), 1, Arc::new(Progress::default()))
+        .expect("lockstep run");
+    assert!(ls.jitter_us.is_none(), "lockstep measures no wake-ups");
+    let (a, b) = (rt.region_entry_time_s, ls.region_entry_time_s);
+    match (a, b) {
+        (Some(a), Some(b)) => assert!((a - b).abs() < 0.1, "realtime {a:.3} s, lockstep {b:.3} s"),
+        (None, None) => {}
+        other => panic!("region entry differs: {other:?}"),
+    }
 }

@@ -144,6 +144,10 @@ enum Clock {
     Lockstep,
     /// Absolute period boundaries on the monotonic clock (real arm, realtime sim).
     Realtime,
+    /// Lockstep physics, one Sync per wall-clock period (simulated ECU with
+    /// --clock lockstep): wall-clock pace for a person in the loop, where a
+    /// stalled machine pauses the run instead of losing frames.
+    Paced,
 }
 
 fn main() -> ExitCode {
@@ -200,6 +204,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
     let clock = match a.clock {
         Clock::Lockstep => ClockMode::Lockstep,
         Clock::Realtime => ClockMode::Realtime,
+        Clock::Paced => ClockMode::Paced,
     };
     let law: Box<dyn ControlLaw> = Box::new(PaperLaw::new(cfg.law().map_err(|e| e.to_string())?));
     let bus = open_bus(&a.bus)?;
@@ -335,10 +340,11 @@ fn demo(a: DemoArgs) -> Result<ExitCode, String> {
     let clock = match a.clock {
         Clock::Lockstep => ClockMode::Lockstep,
         Clock::Realtime => ClockMode::Realtime,
+        Clock::Paced => ClockMode::Paced,
     };
     let browser = a.person == Person::Browser;
-    if browser && clock != ClockMode::Realtime {
-        return Err("--person browser needs --clock realtime: a person moves in wall time".into());
+    if browser && !clock.paces() {
+        return Err("--person browser needs --clock realtime or --clock paced: a person moves in wall time".into());
     }
     let opts = DemoOptions {
         seed: a.seed,

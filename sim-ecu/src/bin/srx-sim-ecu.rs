@@ -5,8 +5,9 @@
 //!             [--person model|browser] [--http 127.0.0.1:8080]
 //! ```
 //!
-//! With `--person browser` (realtime only) a real person guides the arm from
-//! the page served at `--http` instead of the experiment's model person.
+//! With `--person browser` a real person guides the arm from the page served
+//! at `--http` instead of the experiment's model person (with `--clock
+//! realtime`, or `--clock lockstep` under `srx-controller run --clock paced`).
 //!
 //! Runs until SIGINT/SIGTERM or until the experiment's duration has passed
 //! since the first Sync (plus a short grace). Logs with tracing (`RUST_LOG`).
@@ -44,7 +45,8 @@ struct Cli {
     #[arg(long, default_value_t = 0.5)]
     grace_s: f64,
     /// Who guides the arm: the experiment's model person, or a real one in a
-    /// browser (open the --http address; needs --clock realtime).
+    /// browser (open the --http address; with --clock realtime, or lockstep
+    /// under a controller run with --clock paced).
     #[arg(long, value_enum, default_value_t = Person::Model)]
     person: Person,
     /// Where the browser person's page is served (loopback unless you say otherwise).
@@ -119,11 +121,10 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
     };
     let mut ecu = SimEcu::new(&cfg, cli.seed, mode);
     let live = if cli.person == Person::Browser {
-        if mode != PhysicsClock::Realtime {
-            return Err((
-                2,
-                "--person browser needs --clock realtime: a person moves in wall time".into(),
-            ));
+        if mode == PhysicsClock::Lockstep {
+            tracing::info!(
+                "browser person with lockstep physics: run the controller with --clock paced, so that the arm moves at wall-clock pace"
+            );
         }
         let (hub, server) = srx_sim_ecu::live::browser_person(&mut ecu, &cfg, cli.http).map_err(|e| input(&e))?;
         eprintln!(
