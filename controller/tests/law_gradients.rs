@@ -10,8 +10,9 @@ use rand_chacha::ChaCha8Rng;
 use srx_arm::model::ArmParams;
 use srx_controller::law::reference::PinvDamping;
 use srx_controller::law::region::{RegionFn, RegionGeometry};
-use srx_controller::law::{Bounds, Desired, LawConfig, LawInput, Trajectory};
+use srx_controller::law::{Bounds, Desired, LawConfig, Trajectory};
 use srx_testkit::experiments::Experiment;
+use srx_testkit::motion::{Richardson, check_qddot_r};
 
 type V2 = Vector2<f64>;
 type M2 = Matrix2<f64>;
@@ -236,66 +237,19 @@ fn pseudo_inverse_and_its_derivative() {
 fn qddot_r_is_the_time_derivative_of_qdot_r() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     for (exp, image) in [(EXP1, true), (EXP2, false)] {
-        let (arm, cam) = (exp.arm(), exp.camera());
-        let kin = arm.kinematics();
-        let ctl = exp.tracking_law(&cfg(exp));
-        let th = arm.theta();
-        let mut checked = 0;
         let mut damped = 0;
-        for k in 0..3000 {
-            let q0 = if image {
-                // a point in the field of view, through inverse kinematics
-                let x = V2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0));
-                match kin.inverse(&cam.to_plane(&x), k % 2 == 0) {
-                    Some(q) => q,
-                    None => continue,
-                }
-            } else if k % 4 == 0 {
-                V2::new(rng.random_range(-3.0..3.0), rng.random_range(0.01..0.12))
-            } else {
-                V2::new(rng.random_range(-3.0..3.0), rng.random_range(0.3..2.8))
-            };
-            let v = V2::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
-            let a = V2::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
-            let t0 = rng.random_range(0.0..20.0);
-            let input = |t: f64| {
-                let dt = t - t0;
-                let q = q0 + v * dt + a * (0.5 * dt * dt);
-                let x = cam.image(&kin.position(&q));
-                LawInput {
-                    t,
-                    q,
-                    qdot: v + a * dt,
-                    psd: Some(x),
-                }
-            };
-            let o0 = ctl.evaluate(&th, &input(t0));
-            let x0 = o0.x.expect("x");
-            let xd = o0.desired.x;
-            // only where the region error is active and away from the side switch
-            if o0.eps.norm() < 1e-9 || (x0 - xd).iter().any(|e| e.abs() < if image { 1e-2 } else { 1e-3 }) {
-                continue;
-            }
-            let h = 2e-6;
-            let op = ctl.evaluate(&th, &input(t0 + h));
-            let om = ctl.evaluate(&th, &input(t0 - h));
-            if (op.sigma_ratio - 0.05).abs() < 1e-3 || (om.sigma_ratio - 0.05).abs() < 1e-3 {
-                continue;
-            }
-            // Richardson-extrapolated central difference, O(h^4): near the
-            // top of P_h the high orders (n_h = 20) make the O(h^2) error visible
-            let oph = ctl.evaluate(&th, &input(t0 + 0.5 * h));
-            let omh = ctl.evaluate(&th, &input(t0 - 0.5 * h));
-            let fd = ((oph.qdot_r - omh.qdot_r) / h * 4.0 - (op.qdot_r - om.qdot_r) / (2.0 * h)) / 3.0;
-            let floor = 1e-7 * o0.qdot_r.norm().max(1.0);
-            assert_close(&o0.qddot_r, &fd, 1e-6, floor, "qddot_r");
-            let fdx = (op.x.expect("x") - om.x.expect("x")) / (2.0 * h);
-            assert_close(&o0.xdot, &fdx, 1e-6, 1e-9, "xdot = J qdot");
-            checked += 1;
-            if o0.pinv_lambda2 > 0.0 {
+        let steps = Richardson {
+            h: 2e-6,
+            tol: 1e-6,
+            floor: 1e-7,
+        };
+        let checked = check_qddot_r(exp, &cfg(exp), image, &mut rng, 3000, steps, |p| {
+            let fdx = (p.op.x.expect("x") - p.om.x.expect("x")) / (2.0 * p.h);
+            assert_close(&p.o0.xdot, &fdx, 1e-6, 1e-9, "xdot = J qdot");
+            if p.o0.pinv_lambda2 > 0.0 {
                 damped += 1;
             }
-        }
+        });
         assert!(checked > 300, "too few active points: {checked}");
         if !image {
             assert!(damped > 10, "too few points in the damping band: {damped}");

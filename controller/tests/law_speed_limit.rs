@@ -19,6 +19,7 @@ use srx_controller::law::reference::SpeedLimit;
 use srx_controller::law::{LawConfig, LawConfigError, LawInput, LawOutput};
 use srx_testkit::closed_loop::ClosedLoop;
 use srx_testkit::experiments::{Experiment, LawToml};
+use srx_testkit::motion::{Richardson, check_qddot_r};
 
 type V2 = Vector2<f64>;
 
@@ -182,69 +183,17 @@ fn limited_feedback_rate_matches_differences() {
 fn qddot_r_is_the_time_derivative_of_qdot_r_with_the_limit() {
     let mut rng = ChaCha8Rng::seed_from_u64(22);
     for (exp, image) in [(EXP1, true), (EXP2, false)] {
-        let (arm, cam) = (exp.arm(), exp.camera());
-        let kin = arm.kinematics();
-        let ctl = exp.tracking_law(&cfg(exp));
-        let th = arm.theta();
-        let (mut checked, mut limited) = (0, 0);
-        for k in 0..3000 {
-            let q0 = if image {
-                let x = V2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0));
-                match kin.inverse(&cam.to_plane(&x), k % 2 == 0) {
-                    Some(q) => q,
-                    None => continue,
-                }
-            } else if k % 4 == 0 {
-                V2::new(rng.random_range(-3.0..3.0), rng.random_range(0.01..0.12))
-            } else {
-                V2::new(rng.random_range(-3.0..3.0), rng.random_range(0.3..2.8))
-            };
-            let v = V2::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
-            let a = V2::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
-            let t0 = rng.random_range(0.0..20.0);
-            let input = |t: f64| {
-                let dt = t - t0;
-                let q = q0 + v * dt + a * (0.5 * dt * dt);
-                LawInput {
-                    t,
-                    q,
-                    qdot: v + a * dt,
-                    psd: Some(cam.image(&kin.position(&q))),
-                }
-            };
-            let o0 = ctl.evaluate(&th, &input(t0));
-            let x0 = o0.x.expect("x");
-            if o0.eps.norm() < 1e-9
-                || (x0 - o0.desired.x)
-                    .iter()
-                    .any(|e| e.abs() < if image { 1e-2 } else { 1e-3 })
-            {
-                continue;
-            }
-            let h = 2e-6;
-            let op = ctl.evaluate(&th, &input(t0 + h));
-            let om = ctl.evaluate(&th, &input(t0 - h));
-            if (op.sigma_ratio - 0.05).abs() < 1e-3 || (om.sigma_ratio - 0.05).abs() < 1e-3 {
-                continue;
-            }
-            let oph = ctl.evaluate(&th, &input(t0 + 0.5 * h));
-            let omh = ctl.evaluate(&th, &input(t0 - 0.5 * h));
-            let fd = ((oph.qdot_r - omh.qdot_r) / h * 4.0 - (op.qdot_r - om.qdot_r) / (2.0 * h)) / 3.0;
-            let floor = 1e-7 * o0.qdot_r.norm().max(1.0);
-            for i in 0..2 {
-                let scale = o0.qddot_r[i].abs().max(fd[i].abs());
-                assert!(
-                    (o0.qddot_r[i] - fd[i]).abs() <= 1e-6 * scale + floor,
-                    "scale {}: analytic {} vs differences {fd}",
-                    o0.speed_scale,
-                    o0.qddot_r
-                );
-            }
-            checked += 1;
-            if o0.speed_scale < 0.5 {
+        let mut limited = 0;
+        let steps = Richardson {
+            h: 2e-6,
+            tol: 1e-6,
+            floor: 1e-7,
+        };
+        let checked = check_qddot_r(exp, &cfg(exp), image, &mut rng, 3000, steps, |p| {
+            if p.o0.speed_scale < 0.5 {
                 limited += 1;
             }
-        }
+        });
         assert!(checked > 300 && limited > 100, "active {checked}, limited {limited}");
     }
 }

@@ -11,6 +11,8 @@
 //!   every stage (the law_* closed-loop tests).
 //! - [`fake`]: a fake law ([`FakeLaw`]), a scripted fake ECU ([`FakeEcu`]) and
 //!   the fake bus it answers on ([`FakeBus`]); neither allocates per cycle.
+//! - [`motion`]: qddot_r (11) against Richardson differences in time along
+//!   sampled motions of the arm and of x_d (the law_* derivative tests).
 //! - [`frames`]: the frames an ECU sends (sensor frames sealed for a cycle,
 //!   `EcuStatus`) and decoders of what the controller sends, for test doubles.
 //!
@@ -22,6 +24,7 @@ pub mod closed_loop;
 pub mod experiments;
 pub mod fake;
 pub mod frames;
+pub mod motion;
 
 pub use closed_loop::ClosedLoop;
 pub use experiments::{Experiment, LawToml, experiment_path};
