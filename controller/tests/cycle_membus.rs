@@ -2,7 +2,7 @@
 //! (srx_testkit::fake) on its own thread (the real simulated ECU has its own
 //! test in srx-app) and a third endpoint listening like `candump` would.
 
-use srx_controller::cycle::{self, LoopConfig, NullSink, Outcome};
+use srx_controller::cycle::{self, LoopConfig, NullSink, Outcome, RunResult};
 use srx_controller::safety::{Fault, SafetyLimits};
 use srx_controller::wire;
 use srx_driver::bus::mem::MemBus;
@@ -50,6 +50,28 @@ fn law() -> FakeLaw {
     FakeLaw::new([0.25, -0.25])
 }
 
+/// The loop with [`law`], no recording and default safety limits, to its end.
+fn run_loop(ctl: &mut dyn Bus, cfg: &LoopConfig) -> RunResult {
+    let stop = AtomicBool::new(false);
+    cycle::run(ctl, &mut law(), &mut NullSink, SafetyLimits::default(), cfg, &stop)
+}
+
+/// A bus `name` with a sniffer endpoint and a fake ECU that answers
+/// `answer_until` Syncs: runs the loop with `cfg` on its own endpoint, stops
+/// the ECU, and returns the loop's result, how many Syncs the ECU answered
+/// and every frame the sniffer saw.
+fn run_with_ecu(name: &str, answer_until: u64, cfg: &LoopConfig) -> (RunResult, u64, Vec<Frame>) {
+    let bus = MemBus::with_queue_len(name, Arc::new(SystemClock), 8192);
+    let mut sniffer = bus.endpoint();
+    let mut ctl = bus.endpoint();
+    let quit = Arc::new(AtomicBool::new(false));
+    let ecu = spawn_ecu(&bus, answer_until, quit.clone());
+    let r = run_loop(&mut ctl, cfg);
+    quit.store(true, Ordering::Relaxed);
+    let answered = ecu.join().unwrap();
+    (r, answered, sniff(&mut sniffer))
+}
+
 fn sniff(ep: &mut impl Bus) -> Vec<Frame> {
     let mut out = Vec::new();
     while let Ok(Some(tf)) = ep.recv(Duration::ZERO) {
@@ -60,33 +82,17 @@ fn sniff(ep: &mut impl Bus) -> Vec<Frame> {
 
 #[test]
 fn lockstep_run_over_the_memory_bus_pairs_every_sync_with_its_torque_cmd() {
-    let bus = MemBus::with_queue_len("ctl-test-ok", Arc::new(SystemClock), 8192);
-    let mut sniffer = bus.endpoint();
-    let mut ctl = bus.endpoint();
-    let quit = Arc::new(AtomicBool::new(false));
-    let ecu = spawn_ecu(&bus, u64::MAX, quit.clone());
     let cfg = LoopConfig {
         cycles: 300,
         ..LoopConfig::new(500.0, 1.0)
     };
-    let stop = AtomicBool::new(false);
-    let r = cycle::run(
-        &mut ctl,
-        &mut law(),
-        &mut NullSink,
-        SafetyLimits::default(),
-        &cfg,
-        &stop,
-    );
-    quit.store(true, Ordering::Relaxed);
-    let answered = ecu.join().unwrap();
+    let (r, answered, frames) = run_with_ecu("ctl-test-ok", u64::MAX, &cfg);
     assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
     assert!(r.reached_enabled);
     assert_eq!(answered, 300);
     assert_eq!(r.stats.missed, 0, "{}", r.stats);
 
     // What crossed the bus, as a third node saw it.
-    let frames = sniff(&mut sniffer);
     let mut expect_cycle = 0u64;
     let mut last_sync = None;
     for f in &frames {
@@ -110,27 +116,12 @@ fn lockstep_run_over_the_memory_bus_pairs_every_sync_with_its_torque_cmd() {
 
 #[test]
 fn ecu_that_dies_on_the_memory_bus_faults_within_five_periods() {
-    let bus = MemBus::with_queue_len("ctl-test-dies", Arc::new(SystemClock), 8192);
-    let mut sniffer = bus.endpoint();
-    let mut ctl = bus.endpoint();
-    let quit = Arc::new(AtomicBool::new(false));
-    let ecu = spawn_ecu(&bus, 50, quit.clone());
     let cfg = LoopConfig {
         cycles: 300,
         lockstep_timeout: Duration::from_millis(50),
         ..LoopConfig::new(500.0, 1.0)
     };
-    let stop = AtomicBool::new(false);
-    let r = cycle::run(
-        &mut ctl,
-        &mut law(),
-        &mut NullSink,
-        SafetyLimits::default(),
-        &cfg,
-        &stop,
-    );
-    quit.store(true, Ordering::Relaxed);
-    ecu.join().unwrap();
+    let (r, _, sniffed) = run_with_ecu("ctl-test-dies", 50, &cfg);
     let Outcome::Faulted(f) = r.outcome else {
         panic!("{:?}", r.outcome)
     };
@@ -138,7 +129,7 @@ fn ecu_that_dies_on_the_memory_bus_faults_within_five_periods() {
     let fc = r.fault_cycle.unwrap();
     assert!((50..55).contains(&fc), "fault at {fc}");
     // The last two frames from the controller: zero torque with Enable=Off, then Disable.
-    let from_ctl: Vec<Frame> = sniff(&mut sniffer)
+    let from_ctl: Vec<Frame> = sniffed
         .into_iter()
         .filter(|f| [wire::TORQUE_CMD_ID, wire::CONTROLLER_CMD_ID, wire::SYNC_ID].contains(&f.id))
         .collect();
@@ -158,15 +149,7 @@ fn no_ecu_on_the_bus_faults_after_the_wall_clock_ready_timeout() {
         ready_timeout: Duration::from_millis(100),
         ..LoopConfig::new(500.0, 1.0)
     };
-    let stop = AtomicBool::new(false);
-    let r = cycle::run(
-        &mut ctl,
-        &mut law(),
-        &mut NullSink,
-        SafetyLimits::default(),
-        &cfg,
-        &stop,
-    );
+    let r = run_loop(&mut ctl, &cfg);
     let Outcome::Faulted(f) = r.outcome else {
         panic!("{:?}", r.outcome)
     };
