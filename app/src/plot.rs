@@ -118,37 +118,43 @@ fn register_font() -> Result<(), PlotError> {
 fn render(panel: Panel, trace: &RunTrace, dir: &Path) -> Result<(), PlotError> {
     let svg_path = dir.join(format!("{}.svg", panel.stem()));
     let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
-        draw(panel, trace, &root).map_err(|reason| PlotError::Draw {
-            path: svg_path.clone(),
-            reason,
-        })?;
-        root.present().map_err(|e| PlotError::Draw {
-            path: svg_path.clone(),
-            reason: e.to_string(),
-        })?;
-    }
+    draw_into(
+        panel,
+        trace,
+        &SVGBackend::with_string(&mut svg, SIZE).into_drawing_area(),
+        &svg_path,
+    )?;
     std::fs::write(&svg_path, svg).map_err(|source| PlotError::Write { path: svg_path, source })?;
 
     let png_path = dir.join(format!("{}.png", panel.stem()));
     let mut rgb = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
-        draw(panel, trace, &root).map_err(|reason| PlotError::Draw {
-            path: png_path.clone(),
-            reason,
-        })?;
-        root.present().map_err(|e| PlotError::Draw {
-            path: png_path.clone(),
-            reason: e.to_string(),
-        })?;
-    }
+    draw_into(
+        panel,
+        trace,
+        &BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area(),
+        &png_path,
+    )?;
     let png = encode_png(&rgb, SIZE).map_err(|reason| PlotError::Png {
         path: png_path.clone(),
         reason,
     })?;
     std::fs::write(&png_path, png).map_err(|source| PlotError::Write { path: png_path, source })
+}
+
+/// Draws `panel` on `root` and presents it; an error names `path`, the file
+/// the drawing is for.
+fn draw_into<DB: DrawingBackend>(
+    panel: Panel,
+    trace: &RunTrace,
+    root: &DrawingArea<DB, Shift>,
+    path: &Path,
+) -> Result<(), PlotError> {
+    let failed = |reason: String| PlotError::Draw {
+        path: path.to_owned(),
+        reason,
+    };
+    draw(panel, trace, root).map_err(failed)?;
+    root.present().map_err(|e| failed(e.to_string()))
 }
 
 fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> Result<Vec<u8>, String> {
@@ -501,6 +507,27 @@ fn legend<'a, DB: DrawingBackend + 'a>(c: &mut Chart<'a, DB>, pos: SeriesLabelPo
         .map_err(err)
 }
 
+/// The end-effector path r(t) of a Cartesian figure with its start, its
+/// region entry (marked `entry`) and its end.
+fn end_effector_path<'a, DB: DrawingBackend + 'a>(
+    c: &mut Chart<'a, DB>,
+    trace: &RunTrace,
+    path: &[(f64, f64)],
+    entry: &str,
+) -> DrawResult {
+    line(
+        c,
+        path.to_vec(),
+        PATH_COLOR.stroke_width(3),
+        Some("end-effector path r(t)"),
+    )?;
+    marker(c, path[0], PATH_COLOR, false, "start", false)?;
+    if let Some(e) = trace.region_entry() {
+        marker(c, path[e], REGION_COLOR, true, entry, false)?;
+    }
+    marker(c, path[path.len() - 1], PATH_COLOR, true, "end", false)
+}
+
 fn xy(p: &[f64; 2]) -> (f64, f64) {
     (p[0], p[1])
 }
@@ -536,17 +563,7 @@ fn fig3_cartesian<DB: DrawingBackend>(trace: &RunTrace, root: &DrawingArea<DB, S
         Some(&format!("robot region f = 0 (x_d at t = {:.1} s)", trace.t[i])),
     )?;
     dashed(&mut c, desired, DESIRED_COLOR.stroke_width(2), Some("desired x_d(t)"))?;
-    line(
-        &mut c,
-        path.clone(),
-        PATH_COLOR.stroke_width(3),
-        Some("end-effector path r(t)"),
-    )?;
-    marker(&mut c, path[0], PATH_COLOR, false, "start", false)?;
-    if let Some(e) = trace.region_entry() {
-        marker(&mut c, path[e], REGION_COLOR, true, "robot region entry", false)?;
-    }
-    marker(&mut c, path[path.len() - 1], PATH_COLOR, true, "end", false)?;
+    end_effector_path(&mut c, trace, &path, "robot region entry")?;
     legend(&mut c, corner)
 }
 
@@ -634,17 +651,7 @@ fn fig4_cartesian<DB: DrawingBackend>(trace: &RunTrace, root: &DrawingArea<DB, S
         REGION_COLOR.stroke_width(2),
         Some(&format!("human region f = 0 ({} m around r_d)", setup.radius)),
     )?;
-    line(
-        &mut c,
-        path.clone(),
-        PATH_COLOR.stroke_width(3),
-        Some("end-effector path r(t)"),
-    )?;
-    marker(&mut c, path[0], PATH_COLOR, false, "start", false)?;
-    if let Some(e) = trace.region_entry() {
-        marker(&mut c, path[e], REGION_COLOR, true, "human region entry", false)?;
-    }
-    marker(&mut c, path[path.len() - 1], PATH_COLOR, true, "end", false)?;
+    end_effector_path(&mut c, trace, &path, "human region entry")?;
     marker(
         &mut c,
         target,
