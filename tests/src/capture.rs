@@ -849,6 +849,30 @@ mod tests {
         analyse(&Capture::parse(&capture_text(frames)).unwrap())
     }
 
+    /// Where the `n`-th (from 0) frame with `id` stands in `frames`.
+    fn nth_index(frames: &[Frame], id: u32, n: usize) -> usize {
+        frames
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| f.id == id)
+            .nth(n)
+            .map(|(i, _)| i)
+            .unwrap()
+    }
+
+    /// What the report says when cycle 0's PsdCamera comes after its
+    /// TorqueCmd, on capture line `line`: missing from the cycle, and late.
+    fn psd_of_cycle_0_after_its_torque_cmd(line: u64) -> Vec<Anomaly> {
+        vec![
+            Anomaly::MissingSensor { cycle: 0, id: 0x0A0 },
+            Anomaly::SensorAfterTorqueCmd {
+                cycle: 0,
+                id: 0x0A0,
+                line,
+            },
+        ]
+    }
+
     fn good_run(cycles: u64) -> Vec<Frame> {
         let mut v = Vec::new();
         for k in 0..cycles {
@@ -935,17 +959,7 @@ mod tests {
         let mut v = cycle_frames(0);
         v.swap(4, 5); // PsdCamera after TorqueCmd
         let r = report_of(&v);
-        assert_eq!(
-            r.anomalies,
-            vec![
-                Anomaly::MissingSensor { cycle: 0, id: 0x0A0 },
-                Anomaly::SensorAfterTorqueCmd {
-                    cycle: 0,
-                    id: 0x0A0,
-                    line: 6
-                }
-            ]
-        );
+        assert_eq!(r.anomalies, psd_of_cycle_0_after_its_torque_cmd(6));
     }
 
     #[test]
@@ -961,14 +975,7 @@ mod tests {
         let r = report_of(&v);
         assert_eq!(
             r.anomalies,
-            vec![
-                Anomaly::MissingSensor { cycle: 0, id: 0x0A0 },
-                Anomaly::SensorAfterTorqueCmd {
-                    cycle: 0,
-                    id: 0x0A0,
-                    line: 7
-                }
-            ],
+            psd_of_cycle_0_after_its_torque_cmd(7),
             "{}",
             r.describe(10)
         );
@@ -999,13 +1006,7 @@ mod tests {
     #[test]
     fn a_missing_torque_command_is_detected() {
         let mut v = good_run(6);
-        let i = v
-            .iter()
-            .enumerate()
-            .filter(|(_, f)| f.id == TORQUE_CMD_ID)
-            .nth(2)
-            .map(|(i, _)| i)
-            .unwrap();
+        let i = nth_index(&v, TORQUE_CMD_ID, 2);
         v.remove(i);
         let r = report_of(&v);
         assert_eq!(r.anomalies, vec![Anomaly::MissingTorqueCmd { cycle: 2 }]);
@@ -1024,13 +1025,7 @@ mod tests {
     fn a_bad_crc_is_detected() {
         let mut v = good_run(5);
         // The JointVelocity of cycle 1.
-        let i = v
-            .iter()
-            .enumerate()
-            .filter(|(_, f)| f.id == 0x081)
-            .nth(1)
-            .map(|(i, _)| i)
-            .unwrap();
+        let i = nth_index(&v, 0x081, 1);
         let mut f = v[i];
         f.data_mut()[0] ^= 0x01;
         v[i] = f;
