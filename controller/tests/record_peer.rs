@@ -2,29 +2,16 @@
 //! `run.mcap` (`tests/peers/mcap_check.py` in the project's `.venv`). Without
 //! a `.venv` the test says so and passes, unless `SRX_REQUIRE_PEERS` is set.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::PathBuf;
 
 use srx_controller::record::{FrameDir, MCAP_FILE, Recorder, RecorderConfig, StateRecord};
 use srx_driver::frame::Timestamp;
 use srx_driver::messages::JointState;
-
-fn python() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("SRX_PYTHON") {
-        return Some(PathBuf::from(p));
-    }
-    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python");
-    venv.exists().then_some(venv)
-}
+use srx_testkit::peers;
 
 #[test]
 fn python_mcap_reads_a_recorded_run() {
-    let Some(py) = python() else {
-        assert!(
-            std::env::var_os("SRX_REQUIRE_PEERS").is_none(),
-            "no .venv at the workspace root: python3 -m venv .venv && .venv/bin/pip install mcap"
-        );
-        eprintln!("skipped: no .venv with the mcap library at the workspace root");
+    let Some(py) = peers::python() else {
         return;
     };
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("rec-peer");
@@ -45,21 +32,10 @@ fn python_mcap_reads_a_recorded_run() {
     }
     let summary = rec.finish().expect("finish");
     assert_eq!(summary.dropped, 0);
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/peers/mcap_check.py");
-    let out = Command::new(&py)
-        .arg(&script)
-        .arg(dir.join(MCAP_FILE))
-        .args(["--expect", "/can/raw=500", "--expect", "/can/decoded/JointState=500"])
-        .args(["--expect", "/controller/state=500"])
-        .args([
-            "--schema",
-            "/can/raw=srx.CanFrame",
-            "--schema",
-            "/controller/state=srx.ControllerState",
-        ])
-        .output()
-        .expect("run the python peer");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "mcap_check.py failed:\n{stdout}\n{stderr}");
+    peers::mcap_check(
+        &py,
+        &dir.join(MCAP_FILE),
+        &["/can/raw=500", "/can/decoded/JointState=500", "/controller/state=500"],
+        &["/can/raw=srx.CanFrame", "/controller/state=srx.ControllerState"],
+    );
 }

@@ -5,29 +5,15 @@
 //! interpreter in `SRX_PYTHON`). Without one the test says so and passes,
 //! unless `SRX_REQUIRE_PEERS` is set (the test script sets it), then it fails.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::PathBuf;
 
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::mcap::{FrameDir, McapWriter, McapWriterOptions};
-
-fn python() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("SRX_PYTHON") {
-        return Some(PathBuf::from(p));
-    }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let venv = root.join(".venv/bin/python");
-    venv.exists().then_some(venv)
-}
+use srx_testkit::peers;
 
 #[test]
 fn python_mcap_reads_our_file() {
-    let Some(py) = python() else {
-        assert!(
-            std::env::var_os("SRX_REQUIRE_PEERS").is_none(),
-            "no .venv at the workspace root: python3 -m venv .venv && .venv/bin/pip install mcap"
-        );
-        eprintln!("skipped: no .venv with the mcap library at the workspace root");
+    let Some(py) = peers::python() else {
         return;
     };
     let path = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("peer.mcap");
@@ -55,16 +41,11 @@ fn python_mcap_reads_our_file() {
     let stats = w.finish().expect("finish");
     assert!(stats.chunks > 3);
 
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/peers/mcap_check.py");
-    let out = Command::new(&py)
-        .arg(&script)
-        .arg(&path)
-        .args(["--expect", "/can/raw=3000", "--expect", "/controller/state=1000"])
-        .args(["--schema", "/can/raw=srx.CanFrame"])
-        .output()
-        .expect("run the python peer");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "mcap_check.py failed:\n{stdout}\n{stderr}");
+    let stdout = peers::mcap_check(
+        &py,
+        &path,
+        &["/can/raw=3000", "/controller/state=1000"],
+        &["/can/raw=srx.CanFrame"],
+    );
     assert!(stdout.contains("\"/can/raw\": 3000"), "{stdout}");
 }

@@ -13,6 +13,8 @@
 //!   the fake bus it answers on ([`FakeBus`]); neither allocates per cycle.
 //! - [`motion`]: qddot_r (11) against Richardson differences in time along
 //!   sampled motions of the arm and of x_d (the law_* derivative tests).
+//! - [`peers`]: the Python peer checks' interpreter (skipped without a
+//!   `.venv` unless `SRX_REQUIRE_PEERS` is set) and `mcap_check.py`.
 //! - [`frames`]: the frames an ECU sends (sensor frames sealed for a cycle,
 //!   `EcuStatus`) and decoders of what the controller sends, for test doubles.
 //!
@@ -25,6 +27,7 @@ pub mod experiments;
 pub mod fake;
 pub mod frames;
 pub mod motion;
+pub mod peers;
 
 pub use closed_loop::ClosedLoop;
 pub use experiments::{Experiment, LawToml, experiment_path};
