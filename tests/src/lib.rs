@@ -6,7 +6,9 @@
 //!   order, alive counters, CRCs) and compare it with a recording of the same run.
 //! - [`recording`]: read what `srx-controller run --record DIR` wrote (`run.mcap`,
 //!   `bus.log`).
+//! - [`states`]: checks on the recorded `/controller/state` messages (JSON).
 
 pub mod capture;
 pub mod recording;
+pub mod states;
 pub mod vm;

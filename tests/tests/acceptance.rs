@@ -27,6 +27,7 @@ use srx_driver::log::mcap::McapReader;
 use srx_driver::messages::{TorqueCmd, TorqueCmdEnable};
 use srx_sim_ecu::{RunOptions, SimConfig, SimEcu};
 use srx_testkit::frames;
+use srx_tests::states::{assert_setpoint_run, num};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -59,14 +60,6 @@ fn states(dir: &Path) -> Vec<Value> {
         .filter(|m| m.channel.topic == srx_controller::record::STATE_TOPIC)
         .map(|m| serde_json::from_slice(&m.data).unwrap())
         .collect()
-}
-
-fn num(v: &Value) -> f64 {
-    v.as_f64().unwrap_or(f64::NAN)
-}
-
-fn pair(v: &Value) -> [f64; 2] {
-    [num(&v[0]), num(&v[1])]
 }
 
 /// The run ended cleanly, without lost, late or corrupted frames, and no
@@ -138,38 +131,11 @@ fn setpoint_robot_drives_to_the_circle_then_the_person_guides_it_to_the_target()
     assert_clean_run(&s, &exp);
     let st = states(&dir);
     assert_eq!(st.len() as u64, s.cycles);
-    let radius = 0.1;
-    let dist = |f: f64| radius * (f + 1.0).sqrt(); // f (26) = |r - r_d|^2 / 0.1^2 - 1
-
-    // Starts in the robot region, outside the circle.
-    let f0 = num(&st[0]["f"]);
-    assert!(f0 > 0.5, "start f = {f0}");
-    // The robot alone (before the person's hand is on: measured force < 1 N)
-    // drives to the circle: the region error vanishes at f = 0, so against
-    // the plant's friction it may stop just outside.
-    let hand_on = st
-        .iter()
-        .position(|r| {
-            let f = pair(&r["force"]);
-            f[0].hypot(f[1]) > 1.0
-        })
-        .expect("the person never took over");
-    let closest = st[..hand_on].iter().map(|r| num(&r["f"])).fold(f64::INFINITY, f64::min);
-    assert!(
-        dist(closest) < radius + 0.005,
-        "the robot alone got to {} m of r_d (circle {radius} m)",
-        dist(closest)
-    );
+    // Starts outside the circle; the robot alone drives to it; zero region
+    // error in the human region, every cycle.
+    let run = assert_setpoint_run(&st, 0.1);
     assert!(s.region_entry_time_s.is_some(), "never entered the human region");
-
-    // Inside the human region the region error is exactly zero, every cycle.
-    let human: Vec<&Value> = st.iter().filter(|r| r["region"] == "human").collect();
-    assert!(human.len() > 1000, "{} cycles in the human region", human.len());
-    for r in &human {
-        assert!(num(&r["f"]) <= 0.0, "{r}");
-        assert_eq!(pair(&r["region_error"]), [0.0, 0.0], "cycle {}", r["cycle"]);
-    }
-    assert_eq!(s.human_region_cycles, human.len() as u64);
+    assert_eq!(s.human_region_cycles, run.human_cycles as u64);
     assert_eq!(s.human_region_max_abs_region_error, 0.0);
 
     // The person brings the arm to the true target, which the robot does not know.

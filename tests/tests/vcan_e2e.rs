@@ -32,6 +32,7 @@ use srx_tests::capture::{
     Anomaly, Capture, CaptureReport, ECU_STATUS_ID, SYNC_ID, TORQUE_CMD_ID, analyse, compare_frames, id_name,
 };
 use srx_tests::recording::Recording;
+use srx_tests::states::{assert_setpoint_run, pair};
 use srx_tests::vm::{VmOptions, run_on_vcan_with, workspace_root};
 
 /// One VM at a time: the machine has 2 cores, and realtime runs are judged on
@@ -358,14 +359,6 @@ fn check_lockstep(run: &Run) {
     );
 }
 
-fn num(v: &serde_json::Value) -> f64 {
-    v.as_f64().unwrap_or(f64::NAN)
-}
-
-fn pair(v: &serde_json::Value) -> [f64; 2] {
-    [num(&v[0]), num(&v[1])]
-}
-
 /// No commanded torque above the controller's safety limit (the run would have
 /// faulted) and some torque at all.
 fn assert_torque_within_limits(run: &Run, states: &[serde_json::Value]) {
@@ -453,38 +446,16 @@ fn setpoint_lockstep_on_vcan0() {
     check_lockstep(&run);
     let st = run.recording().state_json;
     assert_torque_within_limits(&run, &st);
-    let radius = 0.1;
-    let dist = |f: f64| radius * (f + 1.0).sqrt(); // f (26) = |r - r_d|^2 / 0.1^2 - 1
-    let f0 = num(&st[0]["f"]);
-    assert!(f0 > 0.5, "start f = {f0}");
-    let hand_on = st
-        .iter()
-        .position(|r| {
-            let f = pair(&r["force"]);
-            f[0].hypot(f[1]) > 1.0
-        })
-        .unwrap_or_else(|| panic!("the person never took over"));
-    let closest = st[..hand_on].iter().map(|r| num(&r["f"])).fold(f64::INFINITY, f64::min);
-    assert!(
-        dist(closest) < radius + 0.005,
-        "the robot alone got to {} m of r_d (circle {radius} m)",
-        dist(closest)
-    );
-    let human: Vec<_> = st.iter().filter(|r| r["region"] == "human").collect();
-    assert!(human.len() > 1000, "{} cycles in the human region", human.len());
-    assert!(
-        human
-            .iter()
-            .all(|r| num(&r["f"]) <= 0.0 && pair(&r["region_error"]) == [0.0, 0.0])
-    );
+    let sp = assert_setpoint_run(&st, 0.1);
     let target = run.sim_config().person.target_m;
     let x = pair(&st[st.len() - 1]["x"]);
     let err = (x[0] - target[0]).hypot(x[1] - target[1]);
     assert!(err < 0.002, "final |r - target| = {err} m");
     eprintln!(
-        "setpoint on vcan0: the robot alone got to {:.4} m of r_d, the person took over at cycle {hand_on}; \
+        "setpoint on vcan0: the robot alone got to {:.4} m of r_d, the person took over at cycle {}; \
          final |r - target| {:.2} mm",
-        dist(closest),
+        sp.closest_m,
+        sp.hand_on,
         err * 1e3
     );
 }
