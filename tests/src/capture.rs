@@ -450,6 +450,14 @@ struct Open {
     clean: bool,
 }
 
+impl Open {
+    /// Reports `a` against this cycle, which is then not clean.
+    fn flag(&mut self, r: &mut CaptureReport, a: Anomaly) {
+        self.clean = false;
+        r.anomalies.push(a);
+    }
+}
+
 /// Walks a capture and checks the protocol's cycle (see the [module docs](self)).
 pub fn analyse(cap: &Capture) -> CaptureReport {
     let mut r = CaptureReport {
@@ -568,13 +576,15 @@ pub fn analyse(cap: &Capture) -> CaptureReport {
                     continue;
                 }
                 if u64::from(counter) != o.cycle % 16 {
-                    o.clean = false;
-                    r.anomalies.push(Anomaly::WrongCounter {
-                        cycle: o.cycle,
-                        id,
-                        line: cf.line,
-                        got: counter,
-                    });
+                    o.flag(
+                        &mut r,
+                        Anomaly::WrongCounter {
+                            cycle: o.cycle,
+                            id,
+                            line: cf.line,
+                            got: counter,
+                        },
+                    );
                 }
                 if id == TORQUE_CMD_ID {
                     torque(&mut r, o, cf);
@@ -592,21 +602,25 @@ pub fn analyse(cap: &Capture) -> CaptureReport {
 
 fn torque(r: &mut CaptureReport, o: &mut Open, cf: &CapturedFrame) {
     if o.torque {
-        o.clean = false;
-        r.anomalies.push(Anomaly::RepeatedTorqueCmd {
-            cycle: o.cycle,
-            line: cf.line,
-        });
+        o.flag(
+            r,
+            Anomaly::RepeatedTorqueCmd {
+                cycle: o.cycle,
+                line: cf.line,
+            },
+        );
         return;
     }
     o.torque = true;
     for (i, s) in SENSORS.iter().enumerate() {
         if !o.seen[i] {
-            o.clean = false;
-            r.anomalies.push(Anomaly::MissingSensor {
-                cycle: o.cycle,
-                id: s.0,
-            });
+            o.flag(
+                r,
+                Anomaly::MissingSensor {
+                    cycle: o.cycle,
+                    id: s.0,
+                },
+            );
             // Reported once: a late arrival is SensorAfterTorqueCmd.
             o.seen[i] = true;
         }
@@ -625,33 +639,39 @@ fn torque(r: &mut CaptureReport, o: &mut Open, cf: &CapturedFrame) {
 fn sensor(r: &mut CaptureReport, o: &mut Open, cf: &CapturedFrame, i: usize) {
     let id = SENSORS[i].0;
     if o.torque {
-        o.clean = false;
-        r.anomalies.push(Anomaly::SensorAfterTorqueCmd {
-            cycle: o.cycle,
-            id,
-            line: cf.line,
-        });
+        o.flag(
+            r,
+            Anomaly::SensorAfterTorqueCmd {
+                cycle: o.cycle,
+                id,
+                line: cf.line,
+            },
+        );
         return;
     }
     if o.seen[i] {
-        o.clean = false;
-        r.anomalies.push(Anomaly::Repeated {
-            cycle: o.cycle,
-            id,
-            line: cf.line,
-        });
+        o.flag(
+            r,
+            Anomaly::Repeated {
+                cycle: o.cycle,
+                id,
+                line: cf.line,
+            },
+        );
         return;
     }
     o.seen[i] = true;
     match o.last_sensor {
         Some(l) if l > i => {
-            o.clean = false;
-            r.anomalies.push(Anomaly::OutOfOrder {
-                cycle: o.cycle,
-                id,
-                line: cf.line,
-                after: SENSORS[l].0,
-            });
+            o.flag(
+                r,
+                Anomaly::OutOfOrder {
+                    cycle: o.cycle,
+                    id,
+                    line: cf.line,
+                    after: SENSORS[l].0,
+                },
+            );
         }
         _ => o.last_sensor = Some(i),
     }
