@@ -238,12 +238,7 @@ fn qddot_r_is_the_time_derivative_of_qdot_r() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     for (exp, image) in [(EXP1, true), (EXP2, false)] {
         let mut damped = 0;
-        let steps = Richardson {
-            h: 2e-6,
-            tol: 1e-6,
-            floor: 1e-7,
-        };
-        let checked = check_qddot_r(exp, &cfg(exp), image, &mut rng, 3000, steps, |p| {
+        let checked = check_qddot_r(exp, &cfg(exp), image, &mut rng, 3000, Richardson::LAW_TESTS, |p| {
             let fdx = (p.op.x.expect("x") - p.om.x.expect("x")) / (2.0 * p.h);
             assert_close(&p.o0.xdot, &fdx, 1e-6, 1e-9, "xdot = J qdot");
             if p.o0.pinv_lambda2 > 0.0 {

@@ -184,12 +184,7 @@ fn qddot_r_is_the_time_derivative_of_qdot_r_with_the_limit() {
     let mut rng = ChaCha8Rng::seed_from_u64(22);
     for (exp, image) in [(EXP1, true), (EXP2, false)] {
         let mut limited = 0;
-        let steps = Richardson {
-            h: 2e-6,
-            tol: 1e-6,
-            floor: 1e-7,
-        };
-        let checked = check_qddot_r(exp, &cfg(exp), image, &mut rng, 3000, steps, |p| {
+        let checked = check_qddot_r(exp, &cfg(exp), image, &mut rng, 3000, Richardson::LAW_TESTS, |p| {
             if p.o0.speed_scale < 0.5 {
                 limited += 1;
             }

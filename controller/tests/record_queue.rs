@@ -10,7 +10,7 @@ use srx_controller::record::{
     SafetyState, StateObserver, StateRecord, StatsRecord,
 };
 use srx_driver::frame::{Frame, Timestamp};
-use srx_driver::log::mcap::{CAN_RAW_TOPIC, McapFrameReader, McapReader, ReadEnd};
+use srx_driver::log::mcap::{CAN_RAW_TOPIC, McapFrameReader, McapMessage, McapReader, ReadEnd};
 
 /// A [`StateObserver`] that keeps the region of every state it sees.
 #[derive(Debug, Default)]
@@ -48,6 +48,15 @@ fn state(i: u64) -> StateRecord {
 
 fn frame(i: u64) -> Frame {
     Frame::new((0x100 + i % 0x80) as u32, &i.to_le_bytes()[..(i % 9) as usize]).expect("frame")
+}
+
+/// Every message on `topic` in the `run.mcap` of `dir`.
+fn messages_on(dir: &Path, topic: &str) -> Vec<McapMessage> {
+    McapReader::open(dir.join(MCAP_FILE))
+        .expect("open")
+        .map(|m| m.expect("message"))
+        .filter(|m| m.channel.topic == topic)
+        .collect()
 }
 
 fn topic_counts(path: &Path) -> (HashMap<String, usize>, Option<ReadEnd>) {
@@ -124,10 +133,9 @@ fn a_state_is_written_as_json_foxglove_can_plot() {
     let rec = Recorder::start(RecorderConfig::new(&dir)).expect("start");
     rec.handle().state(&state(3));
     rec.finish().expect("finish");
-    let m = McapReader::open(dir.join(MCAP_FILE))
-        .expect("open")
-        .map(|m| m.expect("message"))
-        .find(|m| m.channel.topic == STATE_TOPIC)
+    let m = messages_on(&dir, STATE_TOPIC)
+        .into_iter()
+        .next()
         .expect("a state message");
     let v: serde_json::Value = serde_json::from_slice(&m.data).expect("json");
     assert_eq!(v["cycle"], 3);
@@ -244,21 +252,13 @@ fn frames_the_dbc_knows_get_decoded_channels() {
     h.frame(Timestamp(0), &frame(3), FrameDir::Rx);
     let summary = rec.finish().expect("finish");
     assert_eq!(summary.decoded, 21);
-    let msgs: Vec<_> = McapReader::open(dir.join(MCAP_FILE))
-        .expect("open")
-        .map(|m| m.expect("message"))
-        .filter(|m| m.channel.topic == "/can/decoded/JointState")
-        .collect();
+    let msgs = messages_on(&dir, "/can/decoded/JointState");
     assert_eq!(msgs.len(), 20);
     let v: serde_json::Value = serde_json::from_slice(&msgs[0].data).expect("json");
     assert_eq!(v["Q1"], 0.5);
     assert_eq!(v["Q2"], -0.25);
     assert_eq!(v["AliveCounter"], 0);
-    let st: Vec<_> = McapReader::open(dir.join(MCAP_FILE))
-        .expect("open")
-        .map(|m| m.expect("message"))
-        .filter(|m| m.channel.topic == "/can/decoded/EcuStatus")
-        .collect();
+    let st = messages_on(&dir, "/can/decoded/EcuStatus");
     assert_eq!(st.len(), 1);
     let v: serde_json::Value = serde_json::from_slice(&st[0].data).expect("json");
     assert!(v["State"].is_number());

@@ -22,6 +22,16 @@ pub struct Richardson {
     pub floor: f64,
 }
 
+impl Richardson {
+    /// What the law tests check qddot_r with: h = 2e-6 s, 1e-6 relative,
+    /// floor 1e-7 |qdot_r|.
+    pub const LAW_TESTS: Richardson = Richardson {
+        h: 2e-6,
+        tol: 1e-6,
+        floor: 1e-7,
+    };
+}
+
 /// The law's outputs at one checked point: at t0 and at t0 +- h.
 pub struct Point<'a> {
     pub o0: &'a LawOutput,
