@@ -9,9 +9,10 @@ use srx_controller::paper_law::PaperLaw;
 use srx_driver::bus::SystemClock;
 use srx_driver::bus::mem::MemBus;
 use srx_driver::frame::{Frame, Timestamp};
-use srx_sim_ecu::{RunOptions, SimConfig, SimEcu};
+use srx_sim_ecu::SimConfig;
+use srx_testkit::EcuThread;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
 /// The experiment files the demo and the processes use, run for `duration_s`.
 fn configs(file: &str, duration_s: f64) -> (ControllerConfig, SimConfig) {
@@ -38,17 +39,7 @@ fn run_once(name: &str, file: &str, duration_s: f64, sink: &mut dyn RecordSink) 
     let (ctl_cfg, sim_cfg) = configs(file, duration_s);
     let bus = MemBus::new(name, Arc::new(SystemClock));
     let mut ctl = bus.endpoint();
-    let mut ecu_ep = bus.endpoint();
-    let quit = Arc::new(AtomicBool::new(false));
-    let quit2 = quit.clone();
-    let ecu = std::thread::spawn(move || {
-        let mut ecu = SimEcu::new(&sim_cfg, 7, srx_sim_ecu::PhysicsClock::Lockstep);
-        let opts = RunOptions {
-            exit_at_end: false,
-            ..RunOptions::default()
-        };
-        srx_sim_ecu::run(&mut ecu_ep, &mut ecu, &opts, &quit2).unwrap();
-    });
+    let ecu = EcuThread::spawn(bus.endpoint(), sim_cfg);
     let mut law = PaperLaw::new(ctl_cfg.law().unwrap());
     let stop = AtomicBool::new(false);
     let r = cycle::run(
@@ -59,8 +50,7 @@ fn run_once(name: &str, file: &str, duration_s: f64, sink: &mut dyn RecordSink) 
         &ctl_cfg.loop_config(ClockMode::Lockstep, false),
         &stop,
     );
-    quit.store(true, Ordering::Relaxed);
-    ecu.join().unwrap();
+    ecu.stop().unwrap();
     r
 }
 

@@ -25,12 +25,12 @@ use srx_driver::bus::{Bus, BusError, SystemClock};
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::log::mcap::McapReader;
 use srx_driver::messages::{TorqueCmd, TorqueCmdEnable};
-use srx_sim_ecu::{RunOptions, SimConfig, SimEcu};
-use srx_testkit::frames;
+use srx_sim_ecu::SimConfig;
+use srx_testkit::{EcuThread, frames};
 use srx_tests::states::{assert_setpoint_run, num};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 // ---------------------------------------------------------------------------
@@ -232,18 +232,10 @@ fn run_faulted(
     let sim_cfg = SimConfig::parse(exp.text, Path::new(exp.file)).unwrap();
     let bus = MemBus::with_queue_len(name, Arc::new(SystemClock), 1 << 16);
     let mut ctl = ctl_bus(bus.endpoint());
-    let mut ecu_ep = ecu_bus(bus.endpoint());
+    let ecu_ep = ecu_bus(bus.endpoint());
     let other = third(&bus);
-    let quit = Arc::new(AtomicBool::new(false));
-    let quit2 = quit.clone();
-    let ecu = std::thread::spawn(move || {
-        let mut ecu = SimEcu::new(&sim_cfg, 7, srx_sim_ecu::PhysicsClock::Lockstep);
-        let opts = RunOptions {
-            exit_at_end: false,
-            ..RunOptions::default()
-        };
-        let _ = srx_sim_ecu::run(ecu_ep.as_mut(), &mut ecu, &opts, &quit2);
-    });
+    // The ECU's run may end in a bus error (the fault tests break its bus).
+    let ecu = EcuThread::spawn(ecu_ep, sim_cfg);
     let mut law = PaperLaw::new(ctl_cfg.law().unwrap());
     let mut keep = Keep::default();
     let mut loop_cfg = ctl_cfg.loop_config(ClockMode::Lockstep, false);
@@ -257,9 +249,8 @@ fn run_faulted(
         &loop_cfg,
         &stop,
     );
-    quit.store(true, Ordering::Relaxed);
     drop(ctl);
-    ecu.join().unwrap();
+    let _ = ecu.stop();
     if let Some(h) = other {
         h.join().unwrap();
     }

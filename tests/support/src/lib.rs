@@ -15,6 +15,7 @@
 //!   sampled motions of the arm and of x_d (the law_* derivative tests).
 //! - [`peers`]: the Python peer checks' interpreter (skipped without a
 //!   `.venv` unless `SRX_REQUIRE_PEERS` is set) and `mcap_check.py`.
+//! - [`sim_ecu`]: the real simulated ECU on its own thread ([`EcuThread`]).
 //! - [`frames`]: the frames an ECU sends (sensor frames sealed for a cycle,
 //!   `EcuStatus`) and decoders of what the controller sends, for test doubles.
 //!
@@ -28,7 +29,9 @@ pub mod fake;
 pub mod frames;
 pub mod motion;
 pub mod peers;
+pub mod sim_ecu;
 
 pub use closed_loop::ClosedLoop;
 pub use experiments::{Experiment, LawToml, experiment_path};
 pub use fake::{EcuScript, FakeBus, FakeEcu, FakeLaw, Readings};
+pub use sim_ecu::EcuThread;

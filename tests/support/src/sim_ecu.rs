@@ -1,0 +1,38 @@
+//! The real simulated ECU (`srx_sim_ecu`) on its own thread, for the tests
+//! that run the period loop against it over the in-process memory bus.
+
+use srx_driver::bus::{Bus, BusError};
+use srx_sim_ecu::{PhysicsClock, RunOptions, RunSummary, SimConfig, SimEcu};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+
+/// A simulated ECU serving one bus endpoint until [`EcuThread::stop`].
+pub struct EcuThread {
+    quit: Arc<AtomicBool>,
+    handle: JoinHandle<Result<RunSummary, BusError>>,
+}
+
+impl EcuThread {
+    /// Starts the ECU of `cfg` (noise seed 7, lockstep physics, not ending
+    /// by itself at the experiment's end) answering on `ep`.
+    pub fn spawn<B: Bus + Send + 'static>(mut ep: B, cfg: SimConfig) -> Self {
+        let quit = Arc::new(AtomicBool::new(false));
+        let stop = quit.clone();
+        let handle = std::thread::spawn(move || {
+            let mut ecu = SimEcu::new(&cfg, 7, PhysicsClock::Lockstep);
+            let opts = RunOptions {
+                exit_at_end: false,
+                ..RunOptions::default()
+            };
+            srx_sim_ecu::run(&mut ep, &mut ecu, &opts, &stop)
+        });
+        EcuThread { quit, handle }
+    }
+
+    /// Tells the ECU to stop and waits for it: what its run returned.
+    pub fn stop(self) -> Result<RunSummary, BusError> {
+        self.quit.store(true, Ordering::Relaxed);
+        self.handle.join().expect("the ECU thread panicked")
+    }
+}
