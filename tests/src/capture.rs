@@ -450,6 +450,14 @@ struct Open {
     clean: bool,
 }
 
+impl Open {
+    /// Reports `a` against this cycle, which is then not clean.
+    fn flag(&mut self, r: &mut CaptureReport, a: Anomaly) {
+        self.clean = false;
+        r.anomalies.push(a);
+    }
+}
+
 /// Walks a capture and checks the protocol's cycle (see the [module docs](self)).
 pub fn analyse(cap: &Capture) -> CaptureReport {
     let mut r = CaptureReport {
@@ -568,13 +576,15 @@ pub fn analyse(cap: &Capture) -> CaptureReport {
                     continue;
                 }
                 if u64::from(counter) != o.cycle % 16 {
-                    o.clean = false;
-                    r.anomalies.push(Anomaly::WrongCounter {
-                        cycle: o.cycle,
-                        id,
-                        line: cf.line,
-                        got: counter,
-                    });
+                    o.flag(
+                        &mut r,
+                        Anomaly::WrongCounter {
+                            cycle: o.cycle,
+                            id,
+                            line: cf.line,
+                            got: counter,
+                        },
+                    );
                 }
                 if id == TORQUE_CMD_ID {
                     torque(&mut r, o, cf);
@@ -592,21 +602,25 @@ pub fn analyse(cap: &Capture) -> CaptureReport {
 
 fn torque(r: &mut CaptureReport, o: &mut Open, cf: &CapturedFrame) {
     if o.torque {
-        o.clean = false;
-        r.anomalies.push(Anomaly::RepeatedTorqueCmd {
-            cycle: o.cycle,
-            line: cf.line,
-        });
+        o.flag(
+            r,
+            Anomaly::RepeatedTorqueCmd {
+                cycle: o.cycle,
+                line: cf.line,
+            },
+        );
         return;
     }
     o.torque = true;
     for (i, s) in SENSORS.iter().enumerate() {
         if !o.seen[i] {
-            o.clean = false;
-            r.anomalies.push(Anomaly::MissingSensor {
-                cycle: o.cycle,
-                id: s.0,
-            });
+            o.flag(
+                r,
+                Anomaly::MissingSensor {
+                    cycle: o.cycle,
+                    id: s.0,
+                },
+            );
             // Reported once: a late arrival is SensorAfterTorqueCmd.
             o.seen[i] = true;
         }
@@ -625,33 +639,39 @@ fn torque(r: &mut CaptureReport, o: &mut Open, cf: &CapturedFrame) {
 fn sensor(r: &mut CaptureReport, o: &mut Open, cf: &CapturedFrame, i: usize) {
     let id = SENSORS[i].0;
     if o.torque {
-        o.clean = false;
-        r.anomalies.push(Anomaly::SensorAfterTorqueCmd {
-            cycle: o.cycle,
-            id,
-            line: cf.line,
-        });
+        o.flag(
+            r,
+            Anomaly::SensorAfterTorqueCmd {
+                cycle: o.cycle,
+                id,
+                line: cf.line,
+            },
+        );
         return;
     }
     if o.seen[i] {
-        o.clean = false;
-        r.anomalies.push(Anomaly::Repeated {
-            cycle: o.cycle,
-            id,
-            line: cf.line,
-        });
+        o.flag(
+            r,
+            Anomaly::Repeated {
+                cycle: o.cycle,
+                id,
+                line: cf.line,
+            },
+        );
         return;
     }
     o.seen[i] = true;
     match o.last_sensor {
         Some(l) if l > i => {
-            o.clean = false;
-            r.anomalies.push(Anomaly::OutOfOrder {
-                cycle: o.cycle,
-                id,
-                line: cf.line,
-                after: SENSORS[l].0,
-            });
+            o.flag(
+                r,
+                Anomaly::OutOfOrder {
+                    cycle: o.cycle,
+                    id,
+                    line: cf.line,
+                    after: SENSORS[l].0,
+                },
+            );
         }
         _ => o.last_sensor = Some(i),
     }
@@ -849,6 +869,30 @@ mod tests {
         analyse(&Capture::parse(&capture_text(frames)).unwrap())
     }
 
+    /// Where the `n`-th (from 0) frame with `id` stands in `frames`.
+    fn nth_index(frames: &[Frame], id: u32, n: usize) -> usize {
+        frames
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| f.id == id)
+            .nth(n)
+            .map(|(i, _)| i)
+            .unwrap()
+    }
+
+    /// What the report says when cycle 0's PsdCamera comes after its
+    /// TorqueCmd, on capture line `line`: missing from the cycle, and late.
+    fn psd_of_cycle_0_after_its_torque_cmd(line: u64) -> Vec<Anomaly> {
+        vec![
+            Anomaly::MissingSensor { cycle: 0, id: 0x0A0 },
+            Anomaly::SensorAfterTorqueCmd {
+                cycle: 0,
+                id: 0x0A0,
+                line,
+            },
+        ]
+    }
+
     fn good_run(cycles: u64) -> Vec<Frame> {
         let mut v = Vec::new();
         for k in 0..cycles {
@@ -935,17 +979,7 @@ mod tests {
         let mut v = cycle_frames(0);
         v.swap(4, 5); // PsdCamera after TorqueCmd
         let r = report_of(&v);
-        assert_eq!(
-            r.anomalies,
-            vec![
-                Anomaly::MissingSensor { cycle: 0, id: 0x0A0 },
-                Anomaly::SensorAfterTorqueCmd {
-                    cycle: 0,
-                    id: 0x0A0,
-                    line: 6
-                }
-            ]
-        );
+        assert_eq!(r.anomalies, psd_of_cycle_0_after_its_torque_cmd(6));
     }
 
     #[test]
@@ -961,14 +995,7 @@ mod tests {
         let r = report_of(&v);
         assert_eq!(
             r.anomalies,
-            vec![
-                Anomaly::MissingSensor { cycle: 0, id: 0x0A0 },
-                Anomaly::SensorAfterTorqueCmd {
-                    cycle: 0,
-                    id: 0x0A0,
-                    line: 7
-                }
-            ],
+            psd_of_cycle_0_after_its_torque_cmd(7),
             "{}",
             r.describe(10)
         );
@@ -999,13 +1026,7 @@ mod tests {
     #[test]
     fn a_missing_torque_command_is_detected() {
         let mut v = good_run(6);
-        let i = v
-            .iter()
-            .enumerate()
-            .filter(|(_, f)| f.id == TORQUE_CMD_ID)
-            .nth(2)
-            .map(|(i, _)| i)
-            .unwrap();
+        let i = nth_index(&v, TORQUE_CMD_ID, 2);
         v.remove(i);
         let r = report_of(&v);
         assert_eq!(r.anomalies, vec![Anomaly::MissingTorqueCmd { cycle: 2 }]);
@@ -1024,13 +1045,7 @@ mod tests {
     fn a_bad_crc_is_detected() {
         let mut v = good_run(5);
         // The JointVelocity of cycle 1.
-        let i = v
-            .iter()
-            .enumerate()
-            .filter(|(_, f)| f.id == 0x081)
-            .nth(1)
-            .map(|(i, _)| i)
-            .unwrap();
+        let i = nth_index(&v, 0x081, 1);
         let mut f = v[i];
         f.data_mut()[0] ^= 0x01;
         v[i] = f;
