@@ -343,7 +343,7 @@ pub fn run_experiment_with(
 
     // The recorder and the summary's analysis. Lockstep: lossless, a run may
     // go faster than the writer. Wall-clock pace: the loop never waits on it.
-    let (outputs, mut sink) = RunOutputs::start_with(
+    let (outputs, mut sink) = RunOutputs::start(
         &cfg,
         law.params(),
         &sim_cfg,
@@ -404,25 +404,13 @@ pub(crate) struct RunOutputs {
 impl RunOutputs {
     /// Start the recorder into `out` (created), logging frames on `iface`,
     /// and the loop's sink over it. `params`: the law's (scenario, x_d, region,
-    /// L_d); `sim_cfg` gives the plant's true theta for
-    /// the Lyapunov check and the person's target for the setpoint error.
-    pub(crate) fn start(
-        cfg: &ControllerConfig,
-        params: &LawParams,
-        sim_cfg: &SimConfig,
-        out: &Path,
-        iface: &str,
-        progress: Arc<Progress>,
-    ) -> Result<(RunOutputs, DemoSink), DemoError> {
-        Self::start_with(cfg, params, sim_cfg, out, iface, progress, true, true)
-    }
-
-    /// [`start`](Self::start) with a `lossless` recorder (one that blocks
-    /// the loop rather than drop: lockstep runs only) or one that drops and
-    /// counts, and states stamped with experiment time k T
-    /// (`experiment_time`) or with the bus clock's own stamps (realtime).
+    /// L_d); `sim_cfg` gives the plant's true theta for the Lyapunov check and
+    /// the person's target for the setpoint error. `lossless`: a recorder
+    /// that blocks the loop rather than drop (lockstep runs only), else one
+    /// that drops and counts; `experiment_time`: states stamped with k T,
+    /// else with the bus clock's own stamps (realtime).
     #[allow(clippy::too_many_arguments)]
-    pub(crate) fn start_with(
+    pub(crate) fn start(
         cfg: &ControllerConfig,
         params: &LawParams,
         sim_cfg: &SimConfig,

@@ -985,6 +985,36 @@ fn person_loop(ws: &mut WebSocket<TcpStream>, hub: &LiveHub, client: u64) -> io:
     Ok(())
 }
 
+/// Who guides the arm, as both processes' command lines take it
+/// (`--person model|browser --http ADDR`): flatten it into a clap parser.
+#[derive(Clone, Copy, Debug, clap::Args)]
+pub struct PersonArgs {
+    /// Who guides the arm: the experiment's model person, or a real one in a
+    /// browser (open the --http address). A person moves in wall time: use a
+    /// realtime or paced clock.
+    #[arg(long, value_enum, default_value_t = PersonChoice::Model)]
+    pub person: PersonChoice,
+    /// Where the browser person's page is served (loopback unless you say otherwise).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    pub http: SocketAddr,
+}
+
+impl PersonArgs {
+    /// The page's address when the person is in the browser.
+    pub fn browser(&self) -> Option<SocketAddr> {
+        (self.person == PersonChoice::Browser).then_some(self.http)
+    }
+}
+
+/// `--person`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PersonChoice {
+    /// The experiment file's `[person]` model.
+    Model,
+    /// A real person, from the page at --http.
+    Browser,
+}
+
 /// Puts a real person in `ecu`'s world: a [`LiveHub`] for `cfg`'s run, the
 /// hub's hand in place of the model person (with `[person]`'s stiffness,
 /// damping and force limit), and the page's server on `addr`. Publish the

@@ -80,24 +80,14 @@ struct DemoArgs {
     /// Run this experiment file instead of the shipped ones (repeatable; no rebuild needed).
     #[arg(long = "experiment", value_name = "FILE")]
     experiments: Vec<PathBuf>,
-    /// How cycles are paced: lockstep (deterministic, fast) or realtime (wall-clock pace).
+    /// How cycles are paced: lockstep (deterministic, fast), realtime
+    /// (wall-clock pace, physics on wall time) or paced (wall-clock pace,
+    /// lockstep physics: a stalled machine pauses the run).
     #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
     clock: Clock,
-    /// Who guides the arm: the experiment's model person, or you, from a
-    /// browser (open the --http address; needs --clock realtime).
-    #[arg(long, value_enum, default_value_t = Person::Model)]
-    person: Person,
-    /// Where the browser person's page is served (loopback unless you say otherwise).
-    #[arg(long, default_value = "127.0.0.1:8080")]
-    http: std::net::SocketAddr,
-}
-
-#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Person {
-    /// The experiment file's `[person]` model.
-    Model,
-    /// A real person, from the page at --http.
-    Browser,
+    /// With --person browser: --clock realtime or paced.
+    #[command(flatten)]
+    person: srx_sim_ecu::live::PersonArgs,
 }
 
 #[derive(clap::Args)]
@@ -342,19 +332,19 @@ fn demo(a: DemoArgs) -> Result<ExitCode, String> {
         Clock::Realtime => ClockMode::Realtime,
         Clock::Paced => ClockMode::Paced,
     };
-    let browser = a.person == Person::Browser;
+    let browser = a.person.browser().is_some();
     if browser && !clock.paces() {
         return Err("--person browser needs --clock realtime or --clock paced: a person moves in wall time".into());
     }
     let opts = DemoOptions {
         seed: a.seed,
         clock,
-        browser_person: browser.then_some(a.http),
+        browser_person: a.person.browser(),
     };
     if browser {
         eprintln!(
             "srx-controller: open http://{}/ in a browser and grab the end effector with the mouse",
-            a.http
+            a.person.http
         );
     }
     let tty = std::io::stderr().is_terminal();

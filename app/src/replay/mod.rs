@@ -272,8 +272,16 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
         }
         Some(out) => {
             let sim_cfg = SimConfig::load(&opts.experiment)?;
-            let (outputs, sink) =
-                RunOutputs::start(&cfg, &params, &sim_cfg, out, &iface, Arc::new(Progress::default()))?;
+            let (outputs, sink) = RunOutputs::start(
+                &cfg,
+                &params,
+                &sim_cfg,
+                out,
+                &iface,
+                Arc::new(Progress::default()),
+                true,
+                true,
+            )?;
             let mut sink: Box<dyn RecordSink> = Box::new(sink);
             let result = cycle::run(&mut bus, &mut *law, &mut *sink, limits, &loop_cfg, &stop);
             drop(sink);

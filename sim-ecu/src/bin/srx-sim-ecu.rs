@@ -44,22 +44,10 @@ struct Cli {
     /// Seconds to keep answering after the experiment is over.
     #[arg(long, default_value_t = 0.5)]
     grace_s: f64,
-    /// Who guides the arm: the experiment's model person, or a real one in a
-    /// browser (open the --http address; with --clock realtime, or lockstep
-    /// under a controller run with --clock paced).
-    #[arg(long, value_enum, default_value_t = Person::Model)]
-    person: Person,
-    /// Where the browser person's page is served (loopback unless you say otherwise).
-    #[arg(long, default_value = "127.0.0.1:8080")]
-    http: std::net::SocketAddr,
-}
-
-#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Person {
-    /// The experiment file's `[person]` model.
-    Model,
-    /// A real person, from the page at --http.
-    Browser,
+    /// With --person browser: --clock realtime, or lockstep under a controller
+    /// run with --clock paced.
+    #[command(flatten)]
+    person: srx_sim_ecu::live::PersonArgs,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -120,13 +108,13 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
         Clock::Realtime => PhysicsClock::Realtime,
     };
     let mut ecu = SimEcu::new(&cfg, cli.seed, mode);
-    let live = if cli.person == Person::Browser {
+    let live = if let Some(http) = cli.person.browser() {
         if mode == PhysicsClock::Lockstep {
             tracing::info!(
                 "browser person with lockstep physics: run the controller with --clock paced, so that the arm moves at wall-clock pace"
             );
         }
-        let (hub, server) = srx_sim_ecu::live::browser_person(&mut ecu, &cfg, cli.http).map_err(|e| input(&e))?;
+        let (hub, server) = srx_sim_ecu::live::browser_person(&mut ecu, &cfg, http).map_err(|e| input(&e))?;
         eprintln!(
             "srx-sim-ecu: the person's page is at http://{}/ (grab the end effector with the mouse)",
             server.addr()
