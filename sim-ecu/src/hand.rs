@@ -161,7 +161,7 @@ impl HandInput {
 /// components (whose norm overflows to infinity) keep their direction too.
 pub fn saturate(f: Vec2, f_max: f64) -> Vec2 {
     let big = f[0].abs().max(f[1].abs());
-    if !(big > 0.0) || !big.is_finite() {
+    if big.is_nan() || big == 0.0 || big.is_infinite() {
         return Vec2::zeros();
     }
     // Scale by the largest component first, so the norm cannot overflow.
