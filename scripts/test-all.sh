@@ -4,7 +4,9 @@
 #   1. formatting and lints (cargo fmt --check, clippy -D warnings);
 #   2. the Python peers (.venv with cantools, python-can, mcap) and the cantools
 #      / python-can cross-check (scripts/peers.sh);
-#   3. every workspace test, with the peer tests required (SRX_REQUIRE_PEERS=1);
+#   3. Debian's Chromium and the pinned npm packages for the browser test of the
+#      person page (tests/browser/setup.sh), then every workspace test, with the
+#      peer and browser tests required (SRX_REQUIRE_PEERS=1);
 #   4. the tests that need a real vcan0, inside a qemu VM with a stock Debian
 #      kernel (tests/vm/run-tests.sh installs qemu, busybox, can-utils and the
 #      kernel on first use).
@@ -23,7 +25,10 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "Python peers: cantools and python-can cross-check"
 bash scripts/peers.sh
 
-step "cargo test --workspace (peer tests required)"
+step "browser test set-up: chromium, playwright-core"
+bash tests/browser/setup.sh
+
+step "cargo test --workspace (peer and browser tests required)"
 SRX_REQUIRE_PEERS=1 cargo test --workspace
 
 step "tests on a real vcan0 (qemu VM)"

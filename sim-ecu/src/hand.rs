@@ -160,9 +160,12 @@ impl HandInput {
 /// Limits `f` to magnitude `f_max`, keeping its direction. Finite but huge
 /// components (whose norm overflows to infinity) keep their direction too.
 pub fn saturate(f: Vec2, f_max: f64) -> Vec2 {
-    let big = f[0].abs().max(f[1].abs());
-    if big.is_nan() || big == 0.0 || big.is_infinite() {
+    if !f.iter().all(|v| v.is_finite()) {
         return Vec2::zeros();
+    }
+    let big = f[0].abs().max(f[1].abs());
+    if big == 0.0 {
+        return f;
     }
     // Scale by the largest component first, so the norm cannot overflow.
     let unit = f / big;
