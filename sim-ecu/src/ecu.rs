@@ -326,6 +326,11 @@ impl SimEcu {
         }
         self.cycle = Some(k);
         self.accepted_this_cycle = false;
+        // A status that falls due with this Sync goes out before the samples:
+        // the controller waits for the samples, so the status always reaches
+        // it within cycle k (after them, it raced the controller's next Sync,
+        // and a lockstep bus.log differed from run to run in its stamps).
+        self.status_if_due(t, out);
         self.send_samples(k, out);
     }
 

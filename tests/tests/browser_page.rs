@@ -104,7 +104,9 @@ fn a_mouse_drag_in_chromium_brings_the_arm_into_view_and_the_robot_takes_over() 
     }
     let summary = run.join().expect("demo thread").expect("demo run");
     assert_eq!(summary.outcome, "completed", "{summary:?}");
-    let entry = summary.region_entry_time_s.expect("the recording has the switch to the robot region");
+    let entry = summary
+        .region_entry_time_s
+        .expect("the recording has the switch to the robot region");
     assert!(entry > 0.0, "entered the view at {entry} s");
     eprintln!("screenshots in {}", shots.display());
 }

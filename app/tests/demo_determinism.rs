@@ -1,0 +1,42 @@
+//! Regression: a lockstep demo is deterministic to the byte. The simulated
+//! ECU's EcuStatus used to go out after the cycle's samples and race the
+//! controller's next Sync for its stamp, so two runs of the same seed wrote
+//! different `bus.log`s.
+
+use srx_app::demo::{self, BuiltinExperiment, Progress};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+fn short(name: &str) -> BuiltinExperiment {
+    let base = *demo::EXPERIMENTS.iter().find(|e| e.name == name).expect("shipped");
+    let mut t: toml::Table = toml::from_str(base.text).expect("toml");
+    t["experiment"]
+        .as_table_mut()
+        .expect("[experiment]")
+        .insert("duration_s".into(), toml::Value::Float(3.0));
+    BuiltinExperiment {
+        text: Box::leak(toml::to_string(&t).expect("toml").into_boxed_str()),
+        ..base
+    }
+}
+
+#[test]
+fn lockstep_demo_writes_the_same_bus_log_on_every_run() {
+    for name in ["visual-tracking", "setpoint"] {
+        let exp = short(name);
+        let logs: Vec<Vec<u8>> = (0..2)
+            .map(|i| {
+                let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("determinism-{name}-{i}"));
+                let _ = std::fs::remove_dir_all(&dir);
+                let s = demo::run_experiment(&exp, &dir, 1, Arc::new(Progress::default())).expect("run");
+                assert_eq!(s.outcome, "completed");
+                std::fs::read(dir.join("bus.log")).expect("bus.log")
+            })
+            .collect();
+        assert!(logs[0].len() > 1000);
+        assert!(
+            logs[0] == logs[1],
+            "{name}: two lockstep runs of seed 1 wrote different bus.logs"
+        );
+    }
+}
