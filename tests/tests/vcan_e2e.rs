@@ -530,6 +530,36 @@ fn realtime_run_on_vcan0_completes() {
     );
 }
 
+/// The browser person over two processes: `srx-sim-ecu --clock lockstep
+/// --person browser` serves the page, `srx-controller run --clock paced` runs
+/// the experiment at wall-clock pace. It completes, and the page answered
+/// `GET /setup` and `GET /state` while it ran (nobody pulls: completion, not
+/// the person, is what this checks; the person is `tests/browser_person.rs`).
+#[test]
+#[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
+fn browser_person_over_two_processes_completes_and_serves_its_page() {
+    let run = scenario("browser", "browser.sh", REALTIME_TEST_EXPERIMENT, &[]);
+    let ctx = run.context();
+    assert_eq!(run.ctl_rc, 0, "controller exit status\n{ctx}");
+    assert!(run.completed_cycles().is_some(), "the run did not complete\n{ctx}");
+    let body = |f: &str| {
+        let text = read(&run.out.join(f));
+        assert!(text.starts_with("HTTP/1.1 200"), "{f}: {}\n{ctx}", tail(&text, 5));
+        let json = text.split("\r\n\r\n").nth(1).unwrap_or_default().to_string();
+        serde_json::from_str::<serde_json::Value>(&json).unwrap_or_else(|e| panic!("{f}: {e}: {json}\n{ctx}"))
+    };
+    let setup = body("setup.http");
+    assert_eq!(setup["type"], "setup");
+    assert!(setup["l1"].as_f64().is_some_and(|l| l > 0.0), "{setup}");
+    let state = body("state.http");
+    assert_eq!(state["type"], "state");
+    assert!(
+        state["cycle"].as_u64().is_some_and(|c| c > 0),
+        "the page saw the run: {state}"
+    );
+    assert_eq!(state["holder"], "none");
+}
+
 /// SIGKILL to the controller mid-run: after the last TorqueCmd on the bus the ECU
 /// reports Fault / CommandTimeout with TorqueActive Off within its watchdog (plus
 /// one status period), and stays there.
