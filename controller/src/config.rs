@@ -125,6 +125,10 @@ pub struct CycleSection {
     pub lock_memory: bool,
     /// End the run at the first fault (else keep cycling with zero torque).
     pub stop_on_fault: bool,
+    /// Realtime clock: this many cycles in a row that end after their period
+    /// are a fault (0: only counted). Paced runs only count them: there the
+    /// simulated arm's physics waits for the loop.
+    pub max_consecutive_overruns: u32,
 }
 
 impl Default for CycleSection {
@@ -135,6 +139,7 @@ impl Default for CycleSection {
             realtime_priority: None,
             lock_memory: false,
             stop_on_fault: true,
+            max_consecutive_overruns: crate::cycle::DEFAULT_MAX_CONSECUTIVE_OVERRUNS,
         }
     }
 }
@@ -230,6 +235,7 @@ impl ControllerConfig {
             dry_run,
             stop_on_fault: c.stop_on_fault,
             ready_timeout: Duration::from_secs_f64(self.controller.safety.ready_timeout_s),
+            max_consecutive_overruns: (c.max_consecutive_overruns > 0).then_some(c.max_consecutive_overruns),
             ..LoopConfig::new(self.experiment.rate_hz, self.experiment.duration_s)
         }
     }

@@ -234,6 +234,10 @@ pub struct LoopConfig {
     /// `lockstep_timeout` per cycle, so the safety machine's limit in periods
     /// alone could take minutes; this bounds it in real time.
     pub ready_timeout: Duration,
+    /// Realtime clock: this many cycles in a row that end after their period
+    /// (an overrun: compute, a stall, a slow bus) are a fault; `None`, and
+    /// the paced clock (whose simulated physics waits for the loop): counted only.
+    pub max_consecutive_overruns: Option<u32>,
 }
 
 impl LoopConfig {
@@ -250,9 +254,14 @@ impl LoopConfig {
             arm: true,
             stop_on_fault: true,
             ready_timeout: Duration::from_secs(5),
+            max_consecutive_overruns: Some(DEFAULT_MAX_CONSECUTIVE_OVERRUNS),
         }
     }
 }
+
+/// Default of [`LoopConfig::max_consecutive_overruns`]: 10 periods (20 ms at
+/// 500 Hz) of a loop that cannot keep up is not a loop that controls the arm.
+pub const DEFAULT_MAX_CONSECUTIVE_OVERRUNS: u32 = 10;
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -308,6 +317,7 @@ pub fn run(
         stats_every: (1.0 / cfg.period.as_secs_f64()).round().max(1.0) as u64,
         fault_cycle: None,
         reached_enabled: false,
+        consecutive_overruns: 0,
     };
     let outcome = lp.run(law, stop);
     lp.stats.records_dropped = lp.sink.dropped();
@@ -340,6 +350,8 @@ struct Loop<'a> {
     stats_every: u64,
     fault_cycle: Option<u64>,
     reached_enabled: bool,
+    /// Cycles in a row that ended after their period (realtime, paced).
+    consecutive_overruns: u32,
 }
 
 impl Loop<'_> {
@@ -487,6 +499,15 @@ impl Loop<'_> {
         // 3. Safety, law, torque check.
         let before = self.safety.state();
         let mut verdict = self.safety.observe(&self.obs);
+        if let Some(n) = self.cfg.max_consecutive_overruns
+            && self.cfg.clock == ClockMode::Realtime
+            && self.consecutive_overruns >= n
+            && verdict.new_fault.is_none()
+        {
+            verdict = self.safety.fault_now(Fault::Overruns {
+                cycles: self.consecutive_overruns,
+            });
+        }
         if verdict.state == State::Disabled
             && self.cfg.arm
             && !self.reached_enabled
@@ -543,6 +564,9 @@ impl Loop<'_> {
         self.stats.compute.record(compute_ns);
         if self.cfg.clock.paces() && now > period_end {
             self.stats.late += 1;
+            self.consecutive_overruns = self.consecutive_overruns.saturating_add(1);
+        } else {
+            self.consecutive_overruns = 0;
         }
         if verdict.state == State::Enabled {
             self.reached_enabled = true;

@@ -173,6 +173,9 @@ pub enum Fault {
     /// A frame only a bus master sends (TorqueCmd, Sync, ControllerCmd)
     /// arrived: a second master or a spoofer is on the bus.
     ForeignMaster { id: u32 },
+    /// The loop ended `cycles` periods in a row after their end (realtime):
+    /// it cannot keep up (`controller.cycle.max_consecutive_overruns`).
+    Overruns { cycles: u32 },
 }
 
 impl fmt::Display for Fault {
@@ -270,6 +273,11 @@ impl fmt::Display for Fault {
                     crate::wire::CONTROLLER_CMD_ID => "ControllerCmd",
                     _ => "?",
                 }
+            ),
+            Fault::Overruns { cycles } => write!(
+                f,
+                "the loop overran its period {cycles} cycles in a row (controller.cycle.max_consecutive_overruns): \
+                 it cannot keep up on this machine; look at the compute times in the statistics, the load, and SCHED_FIFO"
             ),
         }
     }

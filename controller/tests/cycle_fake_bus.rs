@@ -371,6 +371,38 @@ fn realtime_clock_runs_the_same_protocol() {
 }
 
 #[test]
+fn a_realtime_loop_that_cannot_keep_up_faults_after_its_overrun_limit() {
+    // From cycle 30 on the law takes 1.2 periods: every cycle overruns (and
+    // the next boundary is skipped), while its sensor frames, collected until
+    // 0.95 T after the boundary, still arrive in time.
+    let mut law = FakeLaw::new([0.5, 0.5]);
+    let period = cfg(1).period;
+    law.slow = Some((30, period * 6 / 5));
+    let c = LoopConfig {
+        clock: cycle::ClockMode::Realtime,
+        deadline_fraction: 0.95,
+        max_consecutive_overruns: Some(3),
+        ..cfg(200)
+    };
+    let (r, tx, _) = run_with(EcuScript::default(), &mut law, c);
+    assert!(
+        matches!(
+            r.outcome,
+            Outcome::Faulted(srx_controller::safety::Fault::Overruns { cycles: 3 })
+        ),
+        "{:?}, late {}, cycles {}, skipped {}, law calls {}",
+        r.outcome,
+        r.stats.late,
+        r.stats.cycles,
+        r.stats.skipped_periods,
+        law.calls
+    );
+    let k = r.fault_cycle.expect("fault cycle");
+    assert!((32..80).contains(&k), "faulted at cycle {k}");
+    assert_safe_stop(&tx, k);
+}
+
+#[test]
 fn recorder_sink_gets_every_frame_and_every_cycle() {
     use srx_controller::record::{Recorder, RecorderConfig, RecorderSink};
     let dir = std::env::temp_dir().join(format!("srx-ctl-rec-test-{}", std::process::id()));

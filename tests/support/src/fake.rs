@@ -30,6 +30,8 @@ pub struct FakeLaw {
     pub stop_after: Option<(u64, Arc<AtomicBool>)>,
     /// The inputs of every call, when [`Self::recording`].
     pub seen: Vec<CycleInputs>,
+    /// Take this long in every call from this cycle on (a law that cannot keep up).
+    pub slow: Option<(u64, std::time::Duration)>,
     record: bool,
 }
 
@@ -59,6 +61,11 @@ impl ControlLaw for FakeLaw {
             && self.calls >= *n
         {
             flag.store(true, Ordering::Relaxed);
+        }
+        if let Some((from, d)) = self.slow
+            && inp.cycle >= from
+        {
+            std::thread::sleep(d);
         }
         CycleOutput {
             tau: self.tau,
