@@ -127,6 +127,8 @@ pub struct SimEcu {
     status_counter: u8,
     next_status_s: f64,
     last_sequence: Option<u64>,
+    /// Lockstep: a status to send with the next Sync (a state change by a command).
+    status_pending: bool,
 }
 
 impl SimEcu {
@@ -156,6 +158,7 @@ impl SimEcu {
             status_counter: 0,
             next_status_s: 0.0,
             last_sequence: None,
+            status_pending: false,
         }
     }
 
@@ -330,6 +333,9 @@ impl SimEcu {
         // the controller waits for the samples, so the status always reaches
         // it within cycle k (after them, it raced the controller's next Sync,
         // and a lockstep bus.log differed from run to run in its stamps).
+        if std::mem::take(&mut self.status_pending) {
+            self.send_status(out);
+        }
         self.status_if_due(t, out);
         self.send_samples(k, out);
     }
@@ -437,7 +443,13 @@ impl SimEcu {
             _ => {}
         }
         if (self.state, self.fault) != before {
-            self.send_status(out);
+            if self.mode == PhysicsClock::Lockstep {
+                // Lockstep: with the next Sync, before its samples (see
+                // `on_sync`), so its stamp does not race that Sync.
+                self.status_pending = true;
+            } else {
+                self.send_status(out);
+            }
         }
     }
 

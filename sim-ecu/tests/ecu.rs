@@ -139,8 +139,12 @@ fn status_comes_at_boot_every_100_ms_and_on_every_change() {
     assert_eq!(count, 10, "1 s of cycles at 500 Hz");
     b.out.clear();
     b.command(ControllerCmdCommand::Enable);
-    let s = b.status_after(&b.out.clone()).expect("status on change");
+    // Lockstep: the status of a change goes out with the next Sync, ahead of
+    // its samples, so its stamp never races that Sync (a deterministic bus.log).
+    let next = b.sync();
+    let s = b.status_after(&next).expect("status on change");
     assert_eq!(s.state(), EcuStatusState::Enabled);
+    assert_eq!(next.first().map(|f| f.id), Some(EcuStatus::ID), "ahead of the samples");
 }
 
 #[test]
