@@ -93,6 +93,26 @@ fn run_on(mut bus: FakeBus, law: &mut FakeLaw, cfg: LoopConfig) -> (RunResult, V
     (r, transcript(&bus.sent), sink)
 }
 
+/// Runs the loop against an ECU misbehaving as `misbehave` sets in its
+/// script, the law asking for `tau`, for `cycles` periods; the run must end
+/// in a fault, which is returned with the cycle it was raised in, the run and
+/// the transcript.
+fn run_to_fault(
+    misbehave: impl FnOnce(&mut EcuScript),
+    tau: [f64; 2],
+    cycles: u64,
+) -> (Fault, u64, RunResult, Vec<Tx>) {
+    let mut script = EcuScript::default();
+    misbehave(&mut script);
+    let mut law = FakeLaw::new(tau).recording();
+    let (r, tx, _) = run_with(script, &mut law, cfg(cycles));
+    let Outcome::Faulted(f) = r.outcome.clone() else {
+        panic!("expected a fault, got {:?}", r.outcome)
+    };
+    let fc = r.fault_cycle.unwrap();
+    (f, fc, r, tx)
+}
+
 fn cfg(cycles: u64) -> LoopConfig {
     LoopConfig {
         cycles,
@@ -180,17 +200,8 @@ fn each_sync_is_answered_by_a_torque_cmd_with_its_counter_and_the_run_ends_disab
 
 #[test]
 fn ecu_that_stops_answering_faults_within_five_periods_with_zero_torque() {
-    let mut law = FakeLaw::new([1.0, 1.0]).recording();
-    let script = EcuScript {
-        silent_from: Some(30),
-        ..EcuScript::default()
-    };
-    let (r, tx, _) = run_with(script, &mut law, cfg(100));
-    let Outcome::Faulted(f) = r.outcome else {
-        panic!("expected a fault, got {:?}", r.outcome)
-    };
+    let (f, fc, _, tx) = run_to_fault(|s| s.silent_from = Some(30), [1.0, 1.0], 100);
     assert!(matches!(f, Fault::MissingFrames { .. }), "{f:?}");
-    let fc = r.fault_cycle.unwrap();
     assert!((30..30 + 5).contains(&fc), "fault at cycle {fc}");
     assert_safe_stop(&tx, fc);
     assert!(f.to_string().contains("JointState (0x080)"), "{f}");
@@ -198,16 +209,11 @@ fn ecu_that_stops_answering_faults_within_five_periods_with_zero_torque() {
 
 #[test]
 fn corrupted_stream_of_one_id_faults_and_names_the_id() {
-    let mut law = FakeLaw::new([0.5, 0.5]).recording();
-    let script = EcuScript {
-        corrupt: Some((SensorId::PsdCamera, |k| k >= 25)),
-        ..EcuScript::default()
-    };
-    let (r, tx, _) = run_with(script, &mut law, cfg(100));
-    let Outcome::Faulted(f) = r.outcome else {
-        panic!("expected a fault, got {:?}", r.outcome)
-    };
-    let fc = r.fault_cycle.unwrap();
+    let (f, fc, r, tx) = run_to_fault(
+        |s| s.corrupt = Some((SensorId::PsdCamera, |k| k >= 25)),
+        [0.5, 0.5],
+        100,
+    );
     assert!((25..30).contains(&fc), "fault at cycle {fc}");
     assert!(f.to_string().contains("PsdCamera (0x0A0)"), "{f}");
     assert_safe_stop(&tx, fc);
@@ -216,15 +222,11 @@ fn corrupted_stream_of_one_id_faults_and_names_the_id() {
 
 #[test]
 fn sporadic_e2e_errors_over_the_threshold_fault_as_e2e_errors() {
-    let mut law = FakeLaw::new([0.5, 0.5]).recording();
-    let script = EcuScript {
-        corrupt: Some((SensorId::ForceSensor, |k| k >= 10 && k % 2 == 0)),
-        ..EcuScript::default()
-    };
-    let (r, tx, _) = run_with(script, &mut law, cfg(200));
-    let Outcome::Faulted(f) = r.outcome else {
-        panic!("expected a fault, got {:?}", r.outcome)
-    };
+    let (f, fc, _, tx) = run_to_fault(
+        |s| s.corrupt = Some((SensorId::ForceSensor, |k| k >= 10 && k % 2 == 0)),
+        [0.5, 0.5],
+        200,
+    );
     assert!(
         matches!(
             f,
@@ -236,20 +238,12 @@ fn sporadic_e2e_errors_over_the_threshold_fault_as_e2e_errors() {
         "{f:?}"
     );
     assert!(f.to_string().contains("ForceSensor (0x090)"), "{f}");
-    assert_safe_stop(&tx, r.fault_cycle.unwrap());
+    assert_safe_stop(&tx, fc);
 }
 
 #[test]
 fn spoofed_torque_cmd_on_the_bus_faults() {
-    let mut law = FakeLaw::new([0.5, 0.5]).recording();
-    let script = EcuScript {
-        spoof_at: Some(40),
-        ..EcuScript::default()
-    };
-    let (r, tx, _) = run_with(script, &mut law, cfg(100));
-    let Outcome::Faulted(f) = r.outcome else {
-        panic!("expected a fault, got {:?}", r.outcome)
-    };
+    let (f, fc, _, tx) = run_to_fault(|s| s.spoof_at = Some(40), [0.5, 0.5], 100);
     assert_eq!(
         f,
         Fault::ForeignMaster {
@@ -257,7 +251,6 @@ fn spoofed_torque_cmd_on_the_bus_faults() {
         }
     );
     // The foreign frame arrives after cycle 40's frames: seen in cycle 40 or at the start of 41.
-    let fc = r.fault_cycle.unwrap();
     assert!(fc == 40 || fc == 41, "fault at {fc}");
     assert_safe_stop(&tx, fc);
     assert!(f.to_string().contains("another master"), "{f}");
@@ -265,18 +258,9 @@ fn spoofed_torque_cmd_on_the_bus_faults() {
 
 #[test]
 fn ecu_fault_status_faults_and_names_the_code() {
-    let mut law = FakeLaw::new([0.5, 0.5]).recording();
-    let script = EcuScript {
-        ecu_fault_at: Some(20),
-        ..EcuScript::default()
-    };
-    let (r, tx, _) = run_with(script, &mut law, cfg(100));
-    let Outcome::Faulted(f) = r.outcome else {
-        panic!("expected a fault, got {:?}", r.outcome)
-    };
+    let (f, fc, _, tx) = run_to_fault(|s| s.ecu_fault_at = Some(20), [0.5, 0.5], 100);
     // The status follows cycle 20's sensor frames, so it is read in cycle 20
     // or drained at the start of cycle 21.
-    let fc = r.fault_cycle.unwrap();
     assert!(fc == 20 || fc == 21, "fault at {fc}");
     assert!(f.to_string().contains("CommandTimeout"), "{f}");
     assert_safe_stop(&tx, fc);
@@ -294,14 +278,10 @@ fn bus_error_faults() {
 
 #[test]
 fn torque_over_limit_faults_and_is_never_sent() {
-    let mut law = FakeLaw::new([0.0, 50.0]).recording();
-    let (r, tx, _) = run_with(EcuScript::default(), &mut law, cfg(100));
-    let Outcome::Faulted(f) = r.outcome else {
-        panic!("expected a fault, got {:?}", r.outcome)
-    };
+    let (f, fc, _, tx) = run_to_fault(|_| {}, [0.0, 50.0], 100);
     assert!(matches!(f, Fault::TorqueOverLimit { joint: 2, .. }), "{f:?}");
     assert!(torques(&tx).iter().all(|t| !t.2), "no enabled TorqueCmd went out");
-    assert_safe_stop(&tx, r.fault_cycle.unwrap());
+    assert_safe_stop(&tx, fc);
 }
 
 #[test]
