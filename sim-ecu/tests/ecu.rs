@@ -48,9 +48,27 @@ impl Bench {
         let out = &mut self.out;
         self.ecu.handle(&tf, &mut |f| out.push(f));
     }
+    /// A bench whose ECU has seen Sync(0) and then Enable.
+    fn enabled() -> Bench {
+        let mut b = Bench::new();
+        b.sync();
+        b.command(ControllerCmdCommand::Enable);
+        b
+    }
     fn command(&mut self, c: ControllerCmdCommand) {
         self.seq += 1;
-        self.feed(ControllerCmd::new(c, self.seq as f64).unwrap().to_frame());
+        self.command_with_seq(c, self.seq as f64);
+    }
+    /// A ControllerCmd with the Sequence given (a repeat when it is the last one).
+    fn command_with_seq(&mut self, c: ControllerCmdCommand, seq: f64) {
+        self.feed(ControllerCmd::new(c, seq).unwrap().to_frame());
+    }
+    /// `cycles` cycles of Sync, each answered by a good TorqueCmd On (tau1, tau2).
+    fn drive(&mut self, cycles: usize, tau1: f64, tau2: f64) {
+        for _ in 0..cycles {
+            self.sync();
+            self.send_torque(self.torque(TorqueCmdEnable::On, tau1, tau2));
+        }
     }
     /// Sync(k) for the next cycle; returns the frames it answered.
     fn sync(&mut self) -> Vec<Frame> {
@@ -145,14 +163,8 @@ fn status_comes_at_boot_every_100_ms_and_on_every_change() {
 
 #[test]
 fn a_valid_command_is_applied_while_enabled() {
-    let mut b = Bench::new();
-    b.sync();
-    b.command(ControllerCmdCommand::Enable);
-    for _ in 0..10 {
-        b.sync();
-        let c = b.torque(TorqueCmdEnable::On, 1.5, -0.5);
-        b.send_torque(c);
-    }
+    let mut b = Bench::enabled();
+    b.drive(10, 1.5, -0.5);
     b.sync();
     assert_eq!(b.ecu.truth().world.tau_applied, Vec2::new(1.5, -0.5));
     let s = b.run_cycles_until_status(|b| {
@@ -169,11 +181,8 @@ fn a_valid_command_is_applied_while_enabled() {
 
 #[test]
 fn bad_commands_are_rejected_and_counted() {
-    let mut b = Bench::new();
-    b.sync();
-    b.command(ControllerCmdCommand::Enable);
-    b.sync();
-    b.send_torque(b.torque(TorqueCmdEnable::On, 1.0, 1.0));
+    let mut b = Bench::enabled();
+    b.drive(1, 1.0, 1.0);
 
     // Wrong CRC.
     b.sync();
@@ -215,10 +224,7 @@ fn bad_commands_are_rejected_and_counted() {
 #[test]
 fn torque_before_enabling_is_refused_and_counted() {
     let mut b = Bench::new();
-    for _ in 0..3 {
-        b.sync();
-        b.send_torque(b.torque(TorqueCmdEnable::On, 1.0, 0.0));
-    }
+    b.drive(3, 1.0, 0.0);
     b.sync();
     let t = b.ecu.truth();
     assert_eq!(t.world.tau_applied, Vec2::zeros());
@@ -227,13 +233,8 @@ fn torque_before_enabling_is_refused_and_counted() {
 
 #[test]
 fn the_watchdog_drops_the_torque_after_three_silent_periods() {
-    let mut b = Bench::new();
-    b.sync();
-    b.command(ControllerCmdCommand::Enable);
-    for _ in 0..5 {
-        b.sync();
-        b.send_torque(b.torque(TorqueCmdEnable::On, 2.0, 1.0));
-    }
+    let mut b = Bench::enabled();
+    b.drive(5, 2.0, 1.0);
     // Cycle j was the last one commanded; j+1 and j+2 pass with the torque held.
     for _ in 0..2 {
         b.sync();
@@ -261,11 +262,8 @@ fn the_watchdog_drops_the_torque_after_three_silent_periods() {
 
 #[test]
 fn emergency_stop_needs_a_reset_and_repeated_commands_are_ignored() {
-    let mut b = Bench::new();
-    b.sync();
-    b.command(ControllerCmdCommand::Enable);
-    b.sync();
-    b.send_torque(b.torque(TorqueCmdEnable::On, 2.0, 1.0));
+    let mut b = Bench::enabled();
+    b.drive(1, 2.0, 1.0);
     b.command(ControllerCmdCommand::EmergencyStop);
     let t = b.ecu.truth();
     assert_eq!(
@@ -279,29 +277,13 @@ fn emergency_stop_needs_a_reset_and_repeated_commands_are_ignored() {
     b.command(ControllerCmdCommand::ResetFaults);
     assert_eq!(b.ecu.state(), EcuStatusState::Ready);
     // The same Sequence again is a repeat, not a new request.
-    b.feed(
-        ControllerCmd::new(ControllerCmdCommand::Enable, 77.0)
-            .unwrap()
-            .to_frame(),
-    );
+    b.command_with_seq(ControllerCmdCommand::Enable, 77.0);
     b.command(ControllerCmdCommand::Disable);
     assert_eq!(b.ecu.state(), EcuStatusState::Ready);
-    b.feed(
-        ControllerCmd::new(ControllerCmdCommand::Enable, 77.0)
-            .unwrap()
-            .to_frame(),
-    );
-    b.feed(
-        ControllerCmd::new(ControllerCmdCommand::Enable, 77.0)
-            .unwrap()
-            .to_frame(),
-    );
+    b.command_with_seq(ControllerCmdCommand::Enable, 77.0);
+    b.command_with_seq(ControllerCmdCommand::Enable, 77.0);
     assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
-    b.feed(
-        ControllerCmd::new(ControllerCmdCommand::Disable, 77.0)
-            .unwrap()
-            .to_frame(),
-    );
+    b.command_with_seq(ControllerCmdCommand::Disable, 77.0);
     assert_eq!(b.ecu.state(), EcuStatusState::Enabled, "a repeat is ignored");
 }
 

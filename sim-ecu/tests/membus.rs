@@ -79,6 +79,14 @@ impl Controller {
         self.ep.send(&f).unwrap();
     }
 
+    /// A controller that has sent Sync(0) and then Enable.
+    fn enabled(cfg: SimConfig) -> Controller {
+        let mut c = Controller::start(cfg);
+        c.sync();
+        c.command(ControllerCmdCommand::Enable);
+        c
+    }
+
     fn command(&mut self, c: ControllerCmdCommand) {
         self.seq += 1;
         let f = ControllerCmd::new(c, self.seq as f64).unwrap().to_frame();
@@ -140,9 +148,7 @@ impl Controller {
 
 #[test]
 fn the_watchdog_over_the_bus_zeroes_the_torque_and_reports_command_timeout_within_three_periods() {
-    let mut c = Controller::start(config(10.0));
-    c.sync();
-    c.command(ControllerCmdCommand::Enable);
+    let mut c = Controller::enabled(config(10.0));
     for _ in 0..100 {
         c.sync();
         c.torque(Vec2::new(1.0, 0.5));
@@ -172,9 +178,7 @@ fn the_watchdog_over_the_bus_zeroes_the_torque_and_reports_command_timeout_withi
 
 #[test]
 fn bad_commands_over_the_bus_are_counted_in_ecu_status() {
-    let mut c = Controller::start(config(10.0));
-    c.sync();
-    c.command(ControllerCmdCommand::Enable);
+    let mut c = Controller::enabled(config(10.0));
     for i in 0..60 {
         c.sync();
         let mut cmd = TorqueCmd::new(TorqueCmdEnable::On, 0.5, 0.0).unwrap().sealed(c.k - 1);
