@@ -132,22 +132,44 @@ fn check_files(dir: &Path, stems: &[&str]) {
     }
 }
 
+/// Draws figure `name` of `tr`, a run that enters the `region` region, and
+/// checks each of its `panels`.
+fn check_figure(
+    tr: RunTrace,
+    region: &str,
+    name: &str,
+    draw: fn(&RunTrace, &Path) -> Result<(), PlotError>,
+    panels: &[&str],
+) {
+    assert!(
+        tr.region_entry().is_some(),
+        "the synthetic run enters the {region} region"
+    );
+    let dir = out_dir(name);
+    draw(&tr, &dir).expect(name);
+    check_files(&dir, panels);
+}
+
 #[test]
 fn fig3_writes_the_three_panels() {
-    let tr = experiment1();
-    assert!(tr.region_entry().is_some(), "the synthetic run enters the robot region");
-    let dir = out_dir("fig3");
-    plot::fig3(&tr, &dir).expect("fig3");
-    check_files(&dir, &["fig3_cartesian", "fig3_image", "fig3_errors"]);
+    check_figure(
+        experiment1(),
+        "robot",
+        "fig3",
+        plot::fig3,
+        &["fig3_cartesian", "fig3_image", "fig3_errors"],
+    );
 }
 
 #[test]
 fn fig4_writes_the_two_panels() {
-    let tr = experiment2();
-    assert!(tr.region_entry().is_some(), "the synthetic run enters the human region");
-    let dir = out_dir("fig4");
-    plot::fig4(&tr, &dir).expect("fig4");
-    check_files(&dir, &["fig4_cartesian", "fig4_errors"]);
+    check_figure(
+        experiment2(),
+        "human",
+        "fig4",
+        plot::fig4,
+        &["fig4_cartesian", "fig4_errors"],
+    );
 }
 
 #[test]

@@ -194,17 +194,23 @@ fn a_log_starting_mid_run_is_refused() {
     assert!(e.contains("not 0") && e.contains("middle of a run"), "{e}");
 }
 
-#[test]
-fn the_binary_gives_one_line_and_exit_1_on_bad_input() {
-    let bin = env!("CARGO_BIN_EXE_srx-controller");
-    let missing = recording().dir.join("does-not-exist.log");
-    let out = Command::new(bin)
+/// Runs `srx-controller replay LOG --experiment EXP EXTRA...` on the
+/// recording's experiment and returns what it did.
+fn replay_bin(log: impl AsRef<std::ffi::OsStr>, extra: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_srx-controller"))
         .arg("replay")
-        .arg(&missing)
+        .arg(log)
         .arg("--experiment")
         .arg(&recording().exp)
+        .args(extra)
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+#[test]
+fn the_binary_gives_one_line_and_exit_1_on_bad_input() {
+    let missing = recording().dir.join("does-not-exist.log");
+    let out = replay_bin(&missing, &[]);
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     let line = err.lines().last().unwrap_or("");
@@ -214,24 +220,11 @@ fn the_binary_gives_one_line_and_exit_1_on_bad_input() {
     );
 
     let nosync = write("nosync-bin.log", b"(0.000000) can0 300#0100000000000000\n");
-    let out = Command::new(bin)
-        .arg("replay")
-        .arg(&nosync)
-        .arg("--experiment")
-        .arg(&recording().exp)
-        .output()
-        .unwrap();
+    let out = replay_bin(&nosync, &[]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no Sync frame"));
 
-    let out = Command::new(bin)
-        .arg("replay")
-        .arg(recording().dir.join("run/bus.log"))
-        .arg("--experiment")
-        .arg(&recording().exp)
-        .arg("--tolerance=-1")
-        .output()
-        .unwrap();
+    let out = replay_bin(recording().dir.join("run/bus.log"), &["--tolerance=-1"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--tolerance"));
 }
