@@ -137,27 +137,32 @@ fn a_faulted_run_replays_up_to_its_fault() {
     }
 }
 
+/// Runs `srx-controller replay LOG --experiment EXP`; returns its exit code,
+/// stdout and stderr.
+fn replay_bin(log: &Path, exp: &Path) -> (Option<i32>, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_srx-controller"))
+        .arg("replay")
+        .arg(log)
+        .arg("--experiment")
+        .arg(exp)
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 #[test]
 fn a_changed_gain_is_a_deviation_and_the_binary_exits_non_zero() {
     let tmp = Tmp::new("gain");
     let exp = experiment("visual-tracking", 4.0, |_| {});
     let (_, file) = record(&exp, &tmp.0);
     let log = tmp.0.join("run/bus.log");
-    let bin = env!("CARGO_BIN_EXE_srx-controller");
 
-    let same = Command::new(bin)
-        .arg("replay")
-        .arg(&log)
-        .arg("--experiment")
-        .arg(&file)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&same.stdout);
-    assert!(
-        same.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&same.stderr)
-    );
+    let (code, stdout, stderr) = replay_bin(&log, &file);
+    assert_eq!(code, Some(0), "{stdout}{stderr}");
     assert!(
         stdout.contains("joint 1: max |tau_replayed - tau_logged| = 0 N m"),
         "{stdout}"
@@ -177,20 +182,8 @@ fn a_changed_gain_is_a_deviation_and_the_binary_exits_non_zero() {
     });
     let changed_file = tmp.0.join("changed.toml");
     std::fs::write(&changed_file, changed.text).unwrap();
-    let out = Command::new(bin)
-        .arg("replay")
-        .arg(&log)
-        .arg("--experiment")
-        .arg(&changed_file)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(
-        out.status.code(),
-        Some(4),
-        "{stdout}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (code, stdout, stderr) = replay_bin(&log, &changed_file);
+    assert_eq!(code, Some(4), "{stdout}{stderr}");
     assert!(stdout.contains("result: FAILED"), "{stdout}");
     assert!(stdout.contains("deviate by more than 0.001 N m"), "{stdout}");
     // The per-joint line names the cycle of the largest deviation.
