@@ -7,7 +7,9 @@ use srx_driver::bus::mem::MemBus;
 use srx_driver::bus::{Bus, BusError, Clock, ManualClock};
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::log::candump::CandumpWriter;
-use srx_driver::log::play::{IdFilter, Pace, PlayError, PlayOptions, Routes, Schedule, Sleeper, parse_map, play};
+use srx_driver::log::play::{
+    IdFilter, Pace, PlayError, PlayOptions, PlayReport, Routes, Schedule, Sleeper, parse_map, play,
+};
 use srx_driver::log::read::{LogError, LogReader};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -60,6 +62,18 @@ fn log_bytes(frames: &[(u64, &str, u32)]) -> Vec<u8> {
 
 fn opener(bytes: Vec<u8>) -> impl FnMut() -> Result<LogReader, LogError> {
     move || LogReader::from_reader("test.log", Box::new(std::io::Cursor::new(bytes.clone())), false, None)
+}
+
+/// Plays `frames` (as `log_bytes` writes them) onto `buses` as `opts` says,
+/// with `sl` for time.
+fn play_frames(
+    frames: &[(u64, &str, u32)],
+    mut buses: Vec<Box<dyn Bus>>,
+    opts: PlayOptions,
+    sl: &mut FakeSleeper,
+) -> Result<PlayReport, PlayError> {
+    let mut open = opener(log_bytes(frames));
+    play(&mut open, &mut buses, &opts, sl, &mut |_| {})
 }
 
 /// A bus that records what it is sent.
@@ -117,15 +131,13 @@ fn deadlines_follow_log_time_over_speed_without_drift_on_a_long_log() {
         .collect();
     let frames: Vec<(u64, &str, u32)> = times.iter().map(|&t| (t, "vcan0", 0x80)).collect();
     for speed in [1.0, 2.5, 0.5] {
-        let mut open = opener(log_bytes(&frames));
-        let mut buses: Vec<Box<dyn Bus>> = vec![Box::new(Recorder::new("rec"))];
         let base = 5_000_000_000;
         let mut sl = FakeSleeper::new(base, 137_000);
         let opts = PlayOptions {
             pace: Pace::Speed(speed),
             ..PlayOptions::default()
         };
-        let rep = play(&mut open, &mut buses, &opts, &mut sl, &mut |_| {}).unwrap();
+        let rep = play_frames(&frames, vec![Box::new(Recorder::new("rec"))], opts, &mut sl).unwrap();
         assert_eq!(rep.sent, 100_000);
         assert_eq!(sl.deadlines.len(), 100_000);
         for (d, &t) in sl.deadlines.iter().zip(&times) {
@@ -150,14 +162,12 @@ fn loop_repeats_the_log_and_each_loop_starts_at_the_last_deadline() {
         (T0 + 10_000_000, "vcan0", 2),
         (T0 + 30_000_000, "vcan0", 3),
     ];
-    let mut open = opener(log_bytes(&frames));
-    let mut buses: Vec<Box<dyn Bus>> = vec![Box::new(Recorder::new("rec"))];
     let mut sl = FakeSleeper::new(0, 0);
     let opts = PlayOptions {
         loops: 3,
         ..PlayOptions::default()
     };
-    let rep = play(&mut open, &mut buses, &opts, &mut sl, &mut |_| {}).unwrap();
+    let rep = play_frames(&frames, vec![Box::new(Recorder::new("rec"))], opts, &mut sl).unwrap();
     assert_eq!((rep.sent, rep.loops), (9, 3));
     let ms = |v: &[u64]| v.iter().map(|d| d / 1_000_000).collect::<Vec<_>>();
     assert_eq!(ms(&sl.deadlines), vec![0, 10, 30, 30, 40, 60, 60, 70, 90]);
@@ -178,21 +188,22 @@ fn id_filter_and_interface_map_choose_what_goes_where() {
     let ids = IdFilter::parse("Sync,0x44,0x80-0x8F", |n| db.message_by_name(n).map(|m| m.id)).unwrap();
     // vcan1 -> bus 1, everything else -> bus 0 ... except: no default, so vcan2 is unrouted.
     let routes = Routes::default().map("vcan1", 1).map("vcan0", 0);
-    let mut open = opener(log_bytes(&frames));
     let a = Recorder::new("a");
     let b = Recorder::new("b");
     let (sa, sb) = (a.sent.clone(), b.sent.clone());
-    {
-        let mut buses: Vec<Box<dyn Bus>> = vec![Box::new(a), Box::new(b)];
-        let opts = PlayOptions {
-            ids: Some(ids),
-            routes,
-            ..PlayOptions::default()
-        };
-        let mut sl = FakeSleeper::new(0, 0);
-        let rep = play(&mut open, &mut buses, &opts, &mut sl, &mut |_| {}).unwrap();
-        assert_eq!((rep.sent, rep.filtered, rep.unrouted), (4, 1, 1));
-    }
+    let opts = PlayOptions {
+        ids: Some(ids),
+        routes,
+        ..PlayOptions::default()
+    };
+    let rep = play_frames(
+        &frames,
+        vec![Box::new(a), Box::new(b)],
+        opts,
+        &mut FakeSleeper::new(0, 0),
+    )
+    .unwrap();
+    assert_eq!((rep.sent, rep.filtered, rep.unrouted), (4, 1, 1));
     let got = |r: &Mutex<Vec<Frame>>| r.lock().unwrap().iter().map(|f| (f.id, index(f))).collect::<Vec<_>>();
     assert_eq!(got(&sa), vec![(0x20, 0), (0x80, 2)]);
     assert_eq!(got(&sb), vec![(0x44, 1), (0x20, 5)]);
@@ -208,15 +219,13 @@ fn every_frame_reaches_a_memory_bus_in_order_at_its_deadline() {
     let shared: Arc<dyn Clock> = Arc::new(clock.clone());
     let bus = MemBus::with_queue_len("replay-order", shared, n as usize + 10);
     let mut rx = bus.endpoint();
-    let mut buses: Vec<Box<dyn Bus>> = vec![Box::new(bus.endpoint())];
     let mut sl = FakeSleeper::new(1_000_000_000, 40_000);
     sl.clock = Some(clock);
-    let mut open = opener(log_bytes(&frames));
     let opts = PlayOptions {
         pace: Pace::Speed(2.0),
         ..PlayOptions::default()
     };
-    let rep = play(&mut open, &mut buses, &opts, &mut sl, &mut |_| {}).unwrap();
+    let rep = play_frames(&frames, vec![Box::new(bus.endpoint())], opts, &mut sl).unwrap();
     assert_eq!(rep.sent, n);
     for i in 0..n {
         let tf = rx.recv(Duration::ZERO).unwrap().expect("every frame arrives");
@@ -232,16 +241,14 @@ fn every_frame_reaches_a_memory_bus_in_order_at_its_deadline() {
 #[test]
 fn max_pace_never_sleeps_except_to_back_off_from_a_full_queue() {
     let frames: Vec<(u64, &str, u32)> = (0..100).map(|i| (T0 + i * 1_000_000, "vcan0", 0x44)).collect();
-    let mut open = opener(log_bytes(&frames));
     let mut r = Recorder::new("full");
     r.refuse = 5;
-    let mut buses: Vec<Box<dyn Bus>> = vec![Box::new(r)];
     let mut sl = FakeSleeper::new(0, 0);
     let opts = PlayOptions {
         pace: Pace::Max,
         ..PlayOptions::default()
     };
-    let rep = play(&mut open, &mut buses, &opts, &mut sl, &mut |_| {}).unwrap();
+    let rep = play_frames(&frames, vec![Box::new(r)], opts, &mut sl).unwrap();
     assert_eq!((rep.sent, rep.retries), (100, 5));
     // Five backoffs, doubling from 50 us; no sleep for the frames themselves.
     assert_eq!(sl.deadlines, vec![50_000, 150_000, 350_000, 750_000, 1_550_000]);
@@ -250,17 +257,14 @@ fn max_pace_never_sleeps_except_to_back_off_from_a_full_queue() {
 #[test]
 fn a_bus_that_never_takes_a_frame_stops_the_run_with_a_clear_error() {
     let frames = [(T0, "vcan0", 0x44)];
-    let mut open = opener(log_bytes(&frames));
     let mut r = Recorder::new("stuck0");
     r.refuse = u64::MAX;
-    let mut buses: Vec<Box<dyn Bus>> = vec![Box::new(r)];
-    let mut sl = FakeSleeper::new(0, 0);
     let opts = PlayOptions {
         pace: Pace::Max,
         give_up: Duration::from_millis(100),
         ..PlayOptions::default()
     };
-    let e = play(&mut open, &mut buses, &opts, &mut sl, &mut |_| {}).unwrap_err();
+    let e = play_frames(&frames, vec![Box::new(r)], opts, &mut FakeSleeper::new(0, 0)).unwrap_err();
     assert!(matches!(e, PlayError::Stalled { .. }), "{e}");
     assert!(e.to_string().contains("stuck0"));
 }
