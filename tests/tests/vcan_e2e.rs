@@ -378,21 +378,28 @@ fn assert_torque_within_limits(run: &Run, states: &[serde_json::Value]) {
     assert!(max[0] + max[1] > 0.0, "no torque");
 }
 
+/// Runs experiments/`name`.toml in lockstep on vcan0 and makes the protocol
+/// checks above; returns the run and the controller's state records.
+fn lockstep_scenario(name: &str) -> (Run, Vec<serde_json::Value>) {
+    let run = scenario(
+        name,
+        "run.sh",
+        lockstep_copy(&format!("experiments/{name}.toml")),
+        &["lockstep"],
+    );
+    check_lockstep(&run);
+    let st = run.recording().state_json;
+    assert_torque_within_limits(&run, &st);
+    (run, st)
+}
+
 /// Experiment 1 (experiments/visual-tracking.toml, 30 s) in lockstep on vcan0:
 /// the protocol checks above, and the numbers the memory-bus acceptance test
 /// (tests/tests/acceptance.rs) asks of it, from the controller's run.mcap.
 #[test]
 #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
 fn visual_tracking_lockstep_on_vcan0() {
-    let run = scenario(
-        "visual-tracking",
-        "run.sh",
-        lockstep_copy("experiments/visual-tracking.toml"),
-        &["lockstep"],
-    );
-    check_lockstep(&run);
-    let st = run.recording().state_json;
-    assert_torque_within_limits(&run, &st);
+    let (run, st) = lockstep_scenario("visual-tracking");
     // Experiment time k T (a state's "t" is the bus clock: wall time on SocketCAN).
     let period = run.sim_config().period_s();
     let t = |r: &serde_json::Value| r["cycle"].as_u64().unwrap_or(u64::MAX) as f64 * period;
@@ -437,15 +444,7 @@ fn visual_tracking_lockstep_on_vcan0() {
 #[test]
 #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
 fn setpoint_lockstep_on_vcan0() {
-    let run = scenario(
-        "setpoint",
-        "run.sh",
-        lockstep_copy("experiments/setpoint.toml"),
-        &["lockstep"],
-    );
-    check_lockstep(&run);
-    let st = run.recording().state_json;
-    assert_torque_within_limits(&run, &st);
+    let (run, st) = lockstep_scenario("setpoint");
     let sp = assert_setpoint_run(&st, 0.1);
     let target = run.sim_config().person.target_m;
     let x = pair(&st[st.len() - 1]["x"]);
