@@ -35,15 +35,23 @@ fn cycle_frames(k: u64) -> Vec<Frame> {
     ]
 }
 
+/// The frames one after the other, round and round: the next on each call.
+fn in_turn<'a>(frames: &'a [Frame]) -> impl FnMut() -> &'a Frame {
+    let mut i = 0;
+    move || {
+        let f = &frames[i % frames.len()];
+        i += 1;
+        f
+    }
+}
+
 fn typed(c: &mut Criterion) {
     let frames: Vec<Frame> = (0..64).flat_map(cycle_frames).filter(|f| f.id != Sync::ID).collect();
-    let n = frames.len();
+    let mut next = in_turn(&frames);
     let mut g = c.benchmark_group("typed per frame");
-    let mut i = 0;
     g.bench_function("decode (from_frame + crc_ok + every signal)", |b| {
         b.iter(|| {
-            let f = &frames[i % n];
-            i += 1;
+            let f = next();
             let s = match decode_frame(black_box(f)) {
                 Ok(Message::TorqueCmd(m)) => {
                     m.crc_ok() as u64 as f64 + m.tau1() + m.tau2() + m.enable().to_raw() as f64
@@ -90,13 +98,11 @@ fn typed(c: &mut Criterion) {
 fn runtime(c: &mut Criterion) {
     let db = Database::parse(srx_driver::SRX4CH_DBC).unwrap();
     let frames: Vec<Frame> = (0..64).flat_map(cycle_frames).collect();
-    let n = frames.len();
+    let mut next = in_turn(&frames);
     let mut g = c.benchmark_group("run-time DBC per frame");
-    let mut i = 0;
     g.bench_function("decode + every signal value", |b| {
         b.iter(|| {
-            let f = &frames[i % n];
-            i += 1;
+            let f = next();
             let mut s = 0.0;
             if let Ok(Lookup::Known(d)) = db.decode(black_box(f)) {
                 for v in d.signals() {
