@@ -41,6 +41,15 @@ fn quiet(b: &mut SocketCanBus) {
     while let Ok(Some(_)) = b.recv(Duration::ZERO) {}
 }
 
+/// Two sockets on the interface, both drained of what earlier tests left.
+fn two_sockets() -> (SocketCanBus, SocketCanBus) {
+    let mut a = open();
+    let mut b = open();
+    quiet(&mut a);
+    quiet(&mut b);
+    (a, b)
+}
+
 fn recv(b: &mut SocketCanBus) -> Result<Frame, BusError> {
     match b.recv(Duration::from_secs(5))? {
         Some(tf) => Ok(tf.frame),
@@ -52,10 +61,7 @@ fn recv(b: &mut SocketCanBus) -> Result<Frame, BusError> {
 #[ignore = "needs vcan0: run through the VM harness (tests/vm)"]
 fn frames_cross_between_two_sockets_in_order_with_kernel_timestamps() {
     let _one_at_a_time = serial();
-    let mut a = open();
-    let mut b = open();
-    quiet(&mut a);
-    quiet(&mut b);
+    let (mut a, mut b) = two_sockets();
     // 100 frames stay well inside a default socket receive buffer.
     let frames: Vec<Frame> = (0..100u32)
         .map(|i| match i % 4 {
@@ -89,8 +95,7 @@ fn frames_cross_between_two_sockets_in_order_with_kernel_timestamps() {
 #[ignore = "needs vcan0: run through the VM harness (tests/vm)"]
 fn kernel_filters_pass_only_the_listed_ids() {
     let _one_at_a_time = serial();
-    let mut a = open();
-    let mut b = open();
+    let (mut a, mut b) = two_sockets();
     b.set_filters(&[0x100, 0x1234_5678]).unwrap();
     quiet(&mut b);
     let sent = [
@@ -123,9 +128,7 @@ fn error_frames_arrive_as_typed_errors_and_the_socket_stays_usable() {
     let _one_at_a_time = serial();
     // vcan passes an error frame written by one socket to the others whose
     // error mask matches; SocketCanBus enables every class.
-    let mut a = open();
-    let mut b = open();
-    quiet(&mut b);
+    let (mut a, mut b) = two_sockets();
     let ef = |class, d1| Frame::new_error(class, &[0, d1, 0, 0, 0, 0, 0, 0]).unwrap();
     a.send(&ef(can_err::BUSOFF, 0)).unwrap();
     a.send(&ef(can_err::CRTL, can_err::CRTL_TX_PASSIVE)).unwrap();
