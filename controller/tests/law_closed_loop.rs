@@ -41,6 +41,26 @@ struct Run {
     last_out: LawOutput,
 }
 
+impl Run {
+    /// How V and the region error went over the run, for the test log.
+    fn summary(&self) -> String {
+        format!(
+            "V {} -> {}, max rise {:e}, |eps| {} -> {}",
+            self.v[0],
+            self.v.last().unwrap(),
+            self.max_rise,
+            self.eps[0],
+            self.eps.last().unwrap()
+        )
+    }
+
+    /// V never rises over the run, to rounding (theorem 2).
+    fn assert_v_never_rises(&self) {
+        let v0 = self.v[0];
+        assert!(self.max_rise <= 1e-9 * v0, "V rose by {} (V0 {v0})", self.max_rise);
+    }
+}
+
 fn run(sim: &ClosedLoop, x0: V2, t_end: f64, h: f64) -> Run {
     let mut y = sim.start(x0);
     let mut t = 0.0;
@@ -84,17 +104,13 @@ fn experiment1_lyapunov_decreases_and_tracking_converges() {
     let sim = sim(VisualTracking, V2::zeros());
     for (x0, tracks) in [(V2::new(0.0, 0.5), true), (V2::new(2.4, -2.2), false)] {
         let r = run(&sim, x0, 15.0, 2e-3);
-        let v0 = r.v[0];
         eprintln!(
-            "exp1 from {x0:?}: V {v0} -> {}, max rise {:e}, |eps| {} -> {}, |x - x_d| {} -> {}",
-            r.v.last().unwrap(),
-            r.max_rise,
-            r.eps[0],
-            r.eps.last().unwrap(),
+            "exp1 from {x0:?}: {}, |x - x_d| {} -> {}",
+            r.summary(),
             r.err[0],
             r.err.last().unwrap()
         );
-        assert!(r.max_rise <= 1e-9 * v0, "V rose by {} (V0 {v0})", r.max_rise);
+        r.assert_v_never_rises();
         let n = r.eps.len();
         let top = r.eps.iter().cloned().fold(0.0, f64::max);
         assert!(
@@ -116,16 +132,8 @@ fn experiment2_lyapunov_decreases_and_region_error_vanishes() {
     let sim = sim(Setpoint, V2::zeros());
     for x0 in [V2::new(-0.4 + 0.105, 0.2), V2::new(-0.4 - 0.06, 0.2 + 0.085)] {
         let r = run(&sim, x0, 10.0, 2e-3);
-        let v0 = r.v[0];
-        eprintln!(
-            "exp2 from {x0:?}: V {v0} -> {}, max rise {:e}, |eps| {} -> {}, f -> {:?}",
-            r.v.last().unwrap(),
-            r.max_rise,
-            r.eps[0],
-            r.eps.last().unwrap(),
-            r.last_out.f
-        );
-        assert!(r.max_rise <= 1e-9 * v0, "V rose by {} (V0 {v0})", r.max_rise);
+        eprintln!("exp2 from {x0:?}: {}, f -> {:?}", r.summary(), r.last_out.f);
+        r.assert_v_never_rises();
         assert!(
             *r.eps.last().unwrap() <= 1e-2 * r.eps[0],
             "region error did not converge"
