@@ -476,6 +476,13 @@ mod tests {
         (got, rx.recv_stats())
     }
 
+    /// `run` with one fault set by `set` on an otherwise clean config.
+    fn run_with(set: impl FnOnce(&mut FaultConfig), seed: u64) -> (Vec<TimedFrame>, FaultStats) {
+        let mut cfg = FaultConfig::default();
+        set(&mut cfg);
+        run(cfg, seed)
+    }
+
     fn near(count: u64, p: f64) -> bool {
         let expected = p * N as f64;
         let sd = (N as f64 * p * (1.0 - p)).sqrt();
@@ -492,13 +499,7 @@ mod tests {
 
     #[test]
     fn drops_happen_at_about_their_rate() {
-        let (got, stats) = run(
-            FaultConfig {
-                drop: 0.1,
-                ..Default::default()
-            },
-            7,
-        );
+        let (got, stats) = run_with(|c| c.drop = 0.1, 7);
         let lost = N - got.len();
         assert_eq!(lost as u64, stats.dropped);
         assert!(near(stats.dropped, 0.1), "dropped {}", stats.dropped);
@@ -508,13 +509,7 @@ mod tests {
 
     #[test]
     fn duplicates_happen_at_about_their_rate_and_follow_the_original() {
-        let (got, stats) = run(
-            FaultConfig {
-                duplicate: 0.05,
-                ..Default::default()
-            },
-            8,
-        );
+        let (got, stats) = run_with(|c| c.duplicate = 0.05, 8);
         assert_eq!(got.len(), N + stats.duplicated as usize);
         assert!(near(stats.duplicated, 0.05), "duplicated {}", stats.duplicated);
         let pairs = got.windows(2).filter(|w| w[0] == w[1]).count();
@@ -523,13 +518,7 @@ mod tests {
 
     #[test]
     fn bit_flips_change_exactly_one_bit_at_about_their_rate() {
-        let (got, stats) = run(
-            FaultConfig {
-                flip: 0.02,
-                ..Default::default()
-            },
-            9,
-        );
+        let (got, stats) = run_with(|c| c.flip = 0.02, 9);
         assert_eq!(got.len(), N);
         let mut flipped = 0;
         for (i, tf) in got.iter().enumerate() {
@@ -545,13 +534,7 @@ mod tests {
 
     #[test]
     fn reordering_swaps_neighbours_at_about_its_rate_and_loses_nothing() {
-        let (got, stats) = run(
-            FaultConfig {
-                reorder: 0.05,
-                ..Default::default()
-            },
-            10,
-        );
+        let (got, stats) = run_with(|c| c.reorder = 0.05, 10);
         assert_eq!(got.len(), N);
         let mut seen: Vec<u64> = got.iter().map(|tf| seq(&tf.frame)).collect();
         let inversions = seen.windows(2).filter(|w| w[0] > w[1]).count();
