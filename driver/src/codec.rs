@@ -599,30 +599,18 @@ mod tests {
 
     #[test]
     fn layout_checks() {
-        assert!(
-            spec(60, 8, ByteOrder::LittleEndian, ValueType::Unsigned)
-                .check_layout(8)
-                .is_err()
-        );
-        assert!(
-            spec(56, 8, ByteOrder::LittleEndian, ValueType::Unsigned)
-                .check_layout(8)
-                .is_ok()
-        );
-        assert!(
-            spec(7, 64, ByteOrder::BigEndian, ValueType::Unsigned)
-                .check_layout(8)
-                .is_ok()
-        );
-        assert!(
-            spec(6, 64, ByteOrder::BigEndian, ValueType::Unsigned)
-                .check_layout(8)
-                .is_err()
-        );
-        assert!(
-            spec(0, 16, ByteOrder::LittleEndian, ValueType::Float32)
-                .check_layout(8)
-                .is_err()
-        );
+        use ByteOrder::{BigEndian, LittleEndian};
+        use ValueType::{Float32, Unsigned};
+        // (start, len, order, type, fits in 8 bytes)
+        for (start, len, order, vt, fits) in [
+            (60, 8, LittleEndian, Unsigned, false),
+            (56, 8, LittleEndian, Unsigned, true),
+            (7, 64, BigEndian, Unsigned, true),
+            (6, 64, BigEndian, Unsigned, false),
+            (0, 16, LittleEndian, Float32, false),
+        ] {
+            let r = spec(start, len, order, vt).check_layout(8);
+            assert_eq!(r.is_ok(), fits, "{start}|{len} {order:?} {vt:?}");
+        }
     }
 }
