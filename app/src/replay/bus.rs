@@ -376,19 +376,22 @@ impl ReplayBus {
         }
     }
 
+    /// Takes out the first logged frame that `is` picks in this cycle's part
+    /// of the queue (before the next gate); returns where that part ends too.
+    fn take_logged(&mut self, is: fn(&Pending) -> bool) -> (usize, Option<Pending>) {
+        let end = self.first_gate().unwrap_or(self.queue.len());
+        let i = self.queue.iter().take(end).position(is);
+        (end, i.and_then(|i| self.queue.remove(i)))
+    }
+
     /// The loop sent `TorqueCmd(k)`: pair it with the logged one, then read
     /// the next cycle ahead.
     fn torque_sent(&mut self, frame: &Frame) {
         let (Some(k), Ok(replayed)) = (self.cycle, TorqueValue::of(frame)) else {
             return;
         };
-        let end = self.first_gate().unwrap_or(self.queue.len());
-        let logged = self
-            .queue
-            .iter()
-            .take(end)
-            .position(|p| matches!(p, Pending::Torque { .. }));
-        match logged.and_then(|i| self.queue.remove(i)) {
+        let (end, logged) = self.take_logged(|p| matches!(p, Pending::Torque { .. }));
+        match logged {
             Some(Pending::Torque { t, cmd }) => {
                 self.now = t;
                 self.cmp.compare(k, &replayed, &cmd, self.tolerance);
@@ -410,13 +413,7 @@ impl ReplayBus {
     /// The loop sent a ControllerCmd: accepted, ignored (the logged one of
     /// this cycle is passed so that `now` follows the log).
     fn command_sent(&mut self) {
-        let end = self.first_gate().unwrap_or(self.queue.len());
-        let logged = self
-            .queue
-            .iter()
-            .take(end)
-            .position(|p| matches!(p, Pending::Cmd { .. }));
-        if let Some(Pending::Cmd { t }) = logged.and_then(|i| self.queue.remove(i)) {
+        if let (_, Some(Pending::Cmd { t })) = self.take_logged(|p| matches!(p, Pending::Cmd { .. })) {
             self.now = t;
         }
     }
