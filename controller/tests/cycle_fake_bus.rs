@@ -227,16 +227,10 @@ fn sporadic_e2e_errors_over_the_threshold_fault_as_e2e_errors() {
         [0.5, 0.5],
         200,
     );
-    assert!(
-        matches!(
-            f,
-            Fault::E2eErrors {
-                id: SensorId::ForceSensor,
-                ..
-            }
-        ),
-        "{f:?}"
-    );
+    let Fault::E2eErrors { id, .. } = f else {
+        panic!("expected E2eErrors, got {f:?}")
+    };
+    assert_eq!(id, SensorId::ForceSensor);
     assert!(f.to_string().contains("ForceSensor (0x090)"), "{f}");
     assert_safe_stop(&tx, fc);
 }

@@ -7,6 +7,7 @@ use srx_sim_ecu::person::PersonPhase;
 use srx_sim_ecu::plant::Plant;
 use srx_sim_ecu::sensors::{Encoders, Gaussian, PsdCamera, quantise};
 use srx_sim_ecu::world::World;
+use srx_testkit::sim_ecu::unforced_energies;
 
 fn config(duration_s: f64) -> SimConfig {
     SimConfig::with_experiment(ExperimentSection {
@@ -55,13 +56,9 @@ fn friction_only_takes_energy_out() {
     let mut c = frictionless();
     c.plant.viscous_nms_per_rad = [0.5, 0.3];
     c.plant.coulomb_nm = [0.4, 0.2];
-    let mut p = Plant::new(&c.plant, c.internal_step_s());
-    let mut e = p.energy();
-    for _ in 0..20_000 {
-        p.step(&Vec2::zeros(), &Vec2::zeros());
-        let e1 = p.energy();
+    for w in unforced_energies(&c, 20_000).windows(2) {
+        let (e, e1) = (w[0], w[1]);
         assert!(e1 <= e + 1e-12, "energy rose from {e} to {e1}");
-        e = e1;
     }
 }
 

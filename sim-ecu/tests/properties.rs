@@ -6,6 +6,7 @@ use srx_arm::model::Vec2;
 use srx_sim_ecu::SimConfig;
 use srx_sim_ecu::plant::{Plant, smooth_sign};
 use srx_sim_ecu::sensors::quantise;
+use srx_testkit::sim_ecu::unforced_energies;
 
 fn config() -> SimConfig {
     SimConfig::with_experiment(ExperimentSection {
@@ -52,13 +53,9 @@ proptest! {
         c.plant.q0_rad = [q1, q2];
         c.plant.qd0_rad_s = [w1, w2];
         c.plant.bias_torque_nm = [0.0, 0.0];
-        let mut p = Plant::new(&c.plant, c.internal_step_s());
-        let mut e = p.energy();
-        for _ in 0..2000 {
-            p.step(&Vec2::zeros(), &Vec2::zeros());
-            let e1 = p.energy();
+        for w in unforced_energies(&c, 2000).windows(2) {
+            let (e, e1) = (w[0], w[1]);
             prop_assert!(e1 <= e * (1.0 + 1e-9) + 1e-12, "{} -> {}", e, e1);
-            e = e1;
         }
     }
 }

@@ -15,7 +15,8 @@
 //!   sampled motions of the arm and of x_d (the law_* derivative tests).
 //! - [`peers`]: the Python peer checks' interpreter (skipped without a
 //!   `.venv` unless `SRX_REQUIRE_PEERS` is set) and `mcap_check.py`.
-//! - [`sim_ecu`]: the real simulated ECU on its own thread ([`EcuThread`]).
+//! - [`sim_ecu`]: the real simulated ECU on its own thread ([`EcuThread`]),
+//!   and the unforced plant's energy step by step.
 //! - [`frames`]: the frames an ECU sends (sensor frames sealed for a cycle,
 //!   `EcuStatus`) and decoders of what the controller sends, for test doubles.
 //!

@@ -1,7 +1,10 @@
 //! The real simulated ECU (`srx_sim_ecu`) on its own thread, for the tests
-//! that run the period loop against it over the in-process memory bus.
+//! that run the period loop against it over the in-process memory bus; and
+//! the plant's energy along an unforced motion, for the energy tests.
 
+use srx_arm::model::Vec2;
 use srx_driver::bus::{Bus, BusError};
+use srx_sim_ecu::plant::Plant;
 use srx_sim_ecu::{PhysicsClock, RunOptions, RunSummary, SimConfig, SimEcu};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -35,4 +38,17 @@ impl EcuThread {
         self.quit.store(true, Ordering::Relaxed);
         self.handle.join().expect("the ECU thread panicked")
     }
+}
+
+/// The energy of the plant of `cfg` at its start and after each of `steps`
+/// steps with no torque and no person on it.
+pub fn unforced_energies(cfg: &SimConfig, steps: usize) -> Vec<f64> {
+    let mut p = Plant::new(&cfg.plant, cfg.internal_step_s());
+    let mut e = Vec::with_capacity(steps + 1);
+    e.push(p.energy());
+    for _ in 0..steps {
+        p.step(&Vec2::zeros(), &Vec2::zeros());
+        e.push(p.energy());
+    }
+    e
 }
