@@ -157,11 +157,8 @@ fn deadlines_follow_log_time_over_speed_without_drift_on_a_long_log() {
 
 #[test]
 fn loop_repeats_the_log_and_each_loop_starts_at_the_last_deadline() {
-    let frames = [
-        (T0, "vcan0", 1),
-        (T0 + 10_000_000, "vcan0", 2),
-        (T0 + 30_000_000, "vcan0", 3),
-    ];
+    // Frames at 0, 10 and 30 ms of log time.
+    let frames = [(0, 1), (10, 2), (30, 3)].map(|(ms, id)| (T0 + ms * 1_000_000, "vcan0", id));
     let mut sl = FakeSleeper::new(0, 0);
     let opts = PlayOptions {
         loops: 3,
