@@ -64,34 +64,26 @@ impl ReplayReport {
         let c = &self.comparison;
         let mut f = Vec::new();
         let at = |k: Option<u64>| k.map_or(String::new(), |k| format!(" (first at cycle {k})"));
-        if c.cycles_over_tolerance > 0 {
-            f.push(format!(
-                "{} cycles deviate by more than {} N m{}",
-                c.cycles_over_tolerance,
-                self.tolerance_nm,
-                at(c.first_over_tolerance)
-            ));
-        }
-        if c.enable_mismatches > 0 {
-            f.push(format!(
-                "Enable differs in {} cycles{}",
-                c.enable_mismatches,
-                at(c.first_enable_mismatch)
-            ));
-        }
-        if c.missing_in_replay > 0 {
-            f.push(format!(
-                "{} logged TorqueCmds the replay did not send{}",
-                c.missing_in_replay,
-                at(c.first_missing_in_replay)
-            ));
-        }
-        if c.missing_in_log > 0 {
-            f.push(format!(
-                "{} TorqueCmds the replay sent are not in the log{}",
-                c.missing_in_log,
-                at(c.first_missing_in_log)
-            ));
+        // The counted mismatches: how many, the first cycle, what they are.
+        let tol = self.tolerance_nm;
+        let counted: [(u64, Option<u64>, &dyn Fn(u64) -> String); 4] = [
+            (c.cycles_over_tolerance, c.first_over_tolerance, &|n| {
+                format!("{n} cycles deviate by more than {tol} N m")
+            }),
+            (c.enable_mismatches, c.first_enable_mismatch, &|n| {
+                format!("Enable differs in {n} cycles")
+            }),
+            (c.missing_in_replay, c.first_missing_in_replay, &|n| {
+                format!("{n} logged TorqueCmds the replay did not send")
+            }),
+            (c.missing_in_log, c.first_missing_in_log, &|n| {
+                format!("{n} TorqueCmds the replay sent are not in the log")
+            }),
+        ];
+        for (n, first, what) in counted {
+            if n > 0 {
+                f.push(format!("{}{}", what(n), at(first)));
+            }
         }
         if self.cycles_not_replayed > 0 {
             f.push(format!(
