@@ -865,6 +865,13 @@ mod tests {
         f.data().iter().map(|b| format!("{b:02X}")).collect()
     }
 
+    /// The report of `frames`, which must find exactly the anomalies `want`.
+    fn assert_anomalies(frames: &[Frame], want: &[Anomaly]) -> CaptureReport {
+        let r = report_of(frames);
+        assert_eq!(r.anomalies, want, "{}", r.describe(10));
+        r
+    }
+
     fn report_of(frames: &[Frame]) -> CaptureReport {
         analyse(&Capture::parse(&capture_text(frames)).unwrap())
     }
@@ -959,17 +966,14 @@ mod tests {
         // Cycle 4 (frames 24.. plus the statuses before it): swap JointVelocity and ForceSensor.
         let start = v.iter().position(|f| f.id == SYNC_ID && f.data()[0] == 4).unwrap();
         v.swap(start + 2, start + 3);
-        let r = report_of(&v);
-        assert_eq!(
-            r.anomalies,
-            vec![Anomaly::OutOfOrder {
+        let r = assert_anomalies(
+            &v,
+            &[Anomaly::OutOfOrder {
                 cycle: 4,
                 id: 0x081,
                 line: start as u64 + 4,
-                after: 0x090
+                after: 0x090,
             }],
-            "{}",
-            r.describe(10)
         );
         assert_eq!(r.complete_cycles, 9);
     }
@@ -978,8 +982,7 @@ mod tests {
     fn a_sensor_frame_after_the_torque_command_is_detected() {
         let mut v = cycle_frames(0);
         v.swap(4, 5); // PsdCamera after TorqueCmd
-        let r = report_of(&v);
-        assert_eq!(r.anomalies, psd_of_cycle_0_after_its_torque_cmd(6));
+        assert_anomalies(&v, &psd_of_cycle_0_after_its_torque_cmd(6));
     }
 
     #[test]
@@ -992,13 +995,7 @@ mod tests {
         v.push(c1[0]);
         v.push(psd0);
         v.extend_from_slice(&c1[1..]);
-        let r = report_of(&v);
-        assert_eq!(
-            r.anomalies,
-            psd_of_cycle_0_after_its_torque_cmd(7),
-            "{}",
-            r.describe(10)
-        );
+        let r = assert_anomalies(&v, &psd_of_cycle_0_after_its_torque_cmd(7));
         assert_eq!(r.complete_cycles, 1);
     }
 
@@ -1028,8 +1025,7 @@ mod tests {
         let mut v = good_run(6);
         let i = nth_index(&v, TORQUE_CMD_ID, 2);
         v.remove(i);
-        let r = report_of(&v);
-        assert_eq!(r.anomalies, vec![Anomaly::MissingTorqueCmd { cycle: 2 }]);
+        let r = assert_anomalies(&v, &[Anomaly::MissingTorqueCmd { cycle: 2 }]);
         assert_eq!(r.complete_cycles, 5);
     }
 
@@ -1037,8 +1033,7 @@ mod tests {
     fn a_missing_sensor_frame_is_detected() {
         let mut v = cycle_frames(0);
         v.remove(3);
-        let r = report_of(&v);
-        assert_eq!(r.anomalies, vec![Anomaly::MissingSensor { cycle: 0, id: 0x090 }]);
+        assert_anomalies(&v, &[Anomaly::MissingSensor { cycle: 0, id: 0x090 }]);
     }
 
     #[test]
@@ -1086,15 +1081,14 @@ mod tests {
     fn a_wrong_alive_counter_is_detected() {
         let mut v = cycle_frames(5);
         v[2] = JointVelocity::new(0.0, 0.0).map(|m| m.sealed(6).to_frame()).unwrap();
-        let r = report_of(&v);
-        assert_eq!(
-            r.anomalies,
-            vec![Anomaly::WrongCounter {
+        assert_anomalies(
+            &v,
+            &[Anomaly::WrongCounter {
                 cycle: 5,
                 id: 0x081,
                 line: 3,
-                got: 6
-            }]
+                got: 6,
+            }],
         );
     }
 
@@ -1104,29 +1098,26 @@ mod tests {
         v.insert(2, v[1]); // JointState twice
         v.push(Frame::new(TORQUE_CMD_ID, &[0, 1, 2]).unwrap());
         v.extend(cycle_frames(1));
-        let r = report_of(&v);
-        assert_eq!(
-            r.anomalies,
-            vec![
+        assert_anomalies(
+            &v,
+            &[
                 Anomaly::Repeated {
                     cycle: 2,
                     id: 0x080,
-                    line: 3
+                    line: 3,
                 },
                 Anomaly::WrongLength {
                     id: TORQUE_CMD_ID,
                     line: 8,
                     expected: 7,
-                    got: 3
+                    got: 3,
                 },
                 Anomaly::CycleNotIncreasing {
                     previous: 2,
                     cycle: 1,
-                    line: 9
+                    line: 9,
                 },
             ],
-            "{}",
-            r.describe(10)
         );
     }
 
@@ -1134,8 +1125,7 @@ mod tests {
     fn frames_before_the_first_sync_and_foreign_ids_are_told_apart() {
         let mut v = vec![Frame::new(0x7FF, &[1]).unwrap(), cycle_frames(0)[5]];
         v.extend(cycle_frames(0));
-        let r = report_of(&v);
-        assert_eq!(r.anomalies, vec![Anomaly::BeforeFirstSync { id: 0x044, line: 2 }]);
+        let r = assert_anomalies(&v, &[Anomaly::BeforeFirstSync { id: 0x044, line: 2 }]);
         assert_eq!(r.foreign, 1);
     }
 
