@@ -92,6 +92,16 @@ pub enum VmError {
 }
 
 /// Where the command ran.
+impl VmError {
+    /// The error for `bash` failing to start `script`, for `map_err`.
+    fn spawn(script: &Path) -> impl FnOnce(io::Error) -> VmError + '_ {
+        move |source| VmError::Spawn {
+            script: script.to_owned(),
+            source,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RunMode {
     /// Inside the qemu guest.
@@ -227,10 +237,7 @@ pub fn check_ready() -> Result<(), VmError> {
         .arg("--check")
         .stdin(Stdio::null())
         .output()
-        .map_err(|source| VmError::Spawn {
-            script: setup.clone(),
-            source,
-        })?;
+        .map_err(VmError::spawn(&setup))?;
     if out.status.success() {
         Ok(())
     } else {
@@ -292,10 +299,7 @@ pub fn run_on_vcan_with(cmd: &[&str], opts: &VmOptions) -> Result<VcanOutput, Vm
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
-        .map_err(|source| VmError::Spawn {
-            script: script.clone(),
-            source,
-        })?;
+        .map_err(VmError::spawn(&script))?;
     // The script prints only its own messages here (--quiet); drain them on a thread
     // so a chatty failure cannot block it on a full pipe.
     let stderr_reader = child.stderr.take().map(|mut pipe| {
