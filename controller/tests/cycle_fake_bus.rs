@@ -106,7 +106,7 @@ fn run_to_fault(
     misbehave(&mut script);
     let mut law = FakeLaw::new(tau).recording();
     let (r, tx, _) = run_with(script, &mut law, cfg(cycles));
-    let Outcome::Faulted(f) = r.outcome.clone() else {
+    let Outcome::Faulted(f) = r.outcome else {
         panic!("expected a fault, got {:?}", r.outcome)
     };
     let fc = r.fault_cycle.unwrap();

@@ -65,8 +65,9 @@ impl ReplayReport {
         let mut f = Vec::new();
         let at = |k: Option<u64>| k.map_or(String::new(), |k| format!(" (first at cycle {k})"));
         // The counted mismatches: how many, the first cycle, what they are.
+        type Counted<'a> = (u64, Option<u64>, &'a dyn Fn(u64) -> String);
         let tol = self.tolerance_nm;
-        let counted: [(u64, Option<u64>, &dyn Fn(u64) -> String); 4] = [
+        let counted: [Counted; 4] = [
             (c.cycles_over_tolerance, c.first_over_tolerance, &|n| {
                 format!("{n} cycles deviate by more than {tol} N m")
             }),
