@@ -18,6 +18,8 @@
 //!   recorder's state records through its [`StateObserver`](srx_controller::record::StateObserver) hook.
 //! - [`plot`]: the paper's Fig. 3 and Fig. 4, as PNG and SVG.
 
+#![warn(missing_docs)]
+
 pub mod demo;
 pub mod plot;
 pub mod replay;

@@ -43,16 +43,36 @@ pub enum PlotError {
     Empty,
     /// The output directory could not be created.
     #[error("{}: cannot create the plot directory: {source}", path.display())]
-    Dir { path: PathBuf, source: std::io::Error },
+    Dir {
+        /// The output directory.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
     /// Writing a file failed.
     #[error("{}: {source}", path.display())]
-    Write { path: PathBuf, source: std::io::Error },
+    Write {
+        /// The file being written.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
     /// Encoding the PNG failed.
     #[error("{}: PNG encoding failed: {reason}", path.display())]
-    Png { path: PathBuf, reason: String },
+    Png {
+        /// The PNG file being written.
+        path: PathBuf,
+        /// What the PNG encoder said.
+        reason: String,
+    },
     /// Drawing failed (a plotting backend error).
     #[error("{}: drawing failed: {reason}", path.display())]
-    Draw { path: PathBuf, reason: String },
+    Draw {
+        /// The figure file being drawn.
+        path: PathBuf,
+        /// What the plotting backend said.
+        reason: String,
+    },
     /// The shipped font could not be loaded.
     #[error("the plot font (controller/assets/DejaVuSans.ttf) is not a valid font")]
     Font,

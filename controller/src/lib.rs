@@ -29,6 +29,8 @@
 //!   CAN frames decoded in the driver's layout, the same as `srxcan convert`'s)
 //!   and `bus.log`.
 
+#![warn(missing_docs)]
+
 pub mod config;
 pub mod cycle;
 pub mod law;

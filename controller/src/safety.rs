@@ -102,7 +102,10 @@ pub enum BusFault {
     /// The CAN controller restarted after bus-off.
     Restarted,
     /// An error frame with these class bits.
-    ErrorFrame { class: u32 },
+    ErrorFrame {
+        /// The error class bits (`CAN_ERR_*` in the error frame's id).
+        class: u32,
+    },
     /// Transmit buffer full: bus overloaded or nobody acknowledges.
     TxBufferFull,
     /// The bus is closed (memory bus without peers).
@@ -137,42 +140,99 @@ impl BusFault {
 pub enum Fault {
     /// No valid frame of a sensor id for `periods` consecutive periods.
     MissingFrames {
+        /// The sensor message that stayed missing.
         id: SensorId,
+        /// Consecutive periods without a valid frame of it.
         periods: u32,
+        /// The first cycle of those periods.
         since_cycle: u64,
     },
     /// Too many E2E errors of one id inside the window.
-    E2eErrors { id: SensorId, errors: u32, window: u32 },
+    E2eErrors {
+        /// The sensor message whose frames failed the E2E check.
+        id: SensorId,
+        /// Frames that failed (CRC, counter or length) inside the window.
+        errors: u32,
+        /// Length of the window \[periods\].
+        window: u32,
+    },
     /// A sensor value that is NaN, infinite or out of its limit.
     BadValue {
+        /// The sensor message the value came in.
         id: SensorId,
+        /// The DBC name of the signal, e.g. `Qd1`.
         signal: &'static str,
+        /// The decoded value, in the signal's unit.
         value: f64,
+        /// The largest allowed magnitude, in the signal's unit.
         limit: f64,
     },
     /// A joint outside its limits.
-    JointLimit { joint: u8, q: f64, min: f64, max: f64 },
+    JointLimit {
+        /// The joint, 1 or 2.
+        joint: u8,
+        /// Its measured angle \[rad\].
+        q: f64,
+        /// The lower limit \[rad\].
+        min: f64,
+        /// The upper limit \[rad\].
+        max: f64,
+    },
     /// The force sensor reports a fault.
     ForceSensorFault,
     /// The law asked for more torque than allowed.
-    TorqueOverLimit { joint: u8, tau: f64, limit: f64 },
+    TorqueOverLimit {
+        /// The joint, 1 or 2.
+        joint: u8,
+        /// The torque the law asked for \[N m\].
+        tau: f64,
+        /// The largest allowed magnitude \[N m\] (`controller.safety.torque_max`).
+        limit: f64,
+    },
     /// The law produced a NaN or infinite torque.
-    TorqueNotFinite { joint: u8 },
+    TorqueNotFinite {
+        /// The joint, 1 or 2.
+        joint: u8,
+    },
     /// The ECU reports Fault or Estop.
-    EcuFault { state: EcuState, code: u8 },
+    EcuFault {
+        /// The state the ECU reports (Fault or Estop).
+        state: EcuState,
+        /// The fault code in its EcuStatus (0x300).
+        code: u8,
+    },
     /// The ECU left Enabled without being told (now in `state`).
-    EcuLeftEnabled { state: EcuState },
+    EcuLeftEnabled {
+        /// The state the ECU reports instead of Enabled.
+        state: EcuState,
+    },
     /// No EcuStatus for `periods` periods.
-    EcuSilent { periods: u32 },
+    EcuSilent {
+        /// Periods since the last EcuStatus.
+        periods: u32,
+    },
     /// The ECU did not report Ready in time.
-    EcuNotReady { periods: u32, last: Option<EcuState> },
+    EcuNotReady {
+        /// Periods waited for Ready.
+        periods: u32,
+        /// The state of the last EcuStatus seen; `None` if none came.
+        last: Option<EcuState>,
+    },
     /// The ECU did not report Enabled in time after Enable.
-    EcuDidNotEnable { periods: u32, last: Option<EcuState> },
+    EcuDidNotEnable {
+        /// Periods waited for Enabled after Enable.
+        periods: u32,
+        /// The state of the last EcuStatus seen; `None` if none came.
+        last: Option<EcuState>,
+    },
     /// A bus error.
     Bus(BusFault),
     /// A frame only a bus master sends (TorqueCmd, Sync, ControllerCmd)
     /// arrived: a second master or a spoofer is on the bus.
-    ForeignMaster { id: u32 },
+    ForeignMaster {
+        /// The CAN id of the frame that arrived.
+        id: u32,
+    },
 }
 
 impl fmt::Display for Fault {

@@ -191,13 +191,31 @@ pub fn fault_code_name(code: u8) -> &'static str {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SensorValue {
     /// q \[rad\].
-    JointState { q: [f64; 2] },
+    JointState {
+        /// Joint angles q1, q2 \[rad\].
+        q: [f64; 2],
+    },
     /// qdot \[rad/s\].
-    JointVelocity { qd: [f64; 2] },
+    JointVelocity {
+        /// Joint velocities qdot1, qdot2 \[rad/s\].
+        qd: [f64; 2],
+    },
     /// Force at the end effector in the base frame \[N\].
-    ForceSensor { status: ForceStatus, f: [f64; 2] },
-    /// Image coordinates \[V\], valid when `seen`; intensity [%].
-    PsdCamera { seen: bool, x: [f64; 2], intensity: f64 },
+    ForceSensor {
+        /// What the sensor says about its measurement.
+        status: ForceStatus,
+        /// Force (x, y) at the end effector in the base frame \[N\].
+        f: [f64; 2],
+    },
+    /// Image coordinates \[V\], valid when `seen`; intensity \[%\].
+    PsdCamera {
+        /// The camera sees the light spot (`x` is valid).
+        seen: bool,
+        /// Image coordinates of the spot \[V\].
+        x: [f64; 2],
+        /// Intensity of the spot \[%\].
+        intensity: f64,
+    },
 }
 
 /// Why a protected frame is not usable.
@@ -206,31 +224,63 @@ pub enum E2eError {
     /// The CRC does not match.
     Crc,
     /// The alive counter is not the one of the cycle expected (late, repeated or lost frames).
-    Counter { got: u8, expected: u8 },
+    Counter {
+        /// The alive counter in the frame (0..=15).
+        got: u8,
+        /// The alive counter of the expected cycle (0..=15).
+        expected: u8,
+    },
     /// A second valid frame of the same id in one cycle.
     Repeated,
     /// The frame length is not the DBC's DLC.
-    Length { got: u8, expected: u8 },
+    Length {
+        /// The frame's data length \[bytes\].
+        got: u8,
+        /// The DBC's DLC \[bytes\].
+        expected: u8,
+    },
 }
 
 /// What one received frame means to the controller.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Rx {
     /// A sensor frame that passed E2E for the expected cycle.
-    Sensor { id: SensorId, value: SensorValue },
+    Sensor {
+        /// Which sensor message it is.
+        id: SensorId,
+        /// Its decoded content.
+        value: SensorValue,
+    },
     /// A sensor frame that failed E2E.
-    BadSensor { id: SensorId, error: E2eError },
+    BadSensor {
+        /// Which sensor message it is.
+        id: SensorId,
+        /// Why it failed.
+        error: E2eError,
+    },
     /// An ECU status frame.
     Status(EcuStatus),
     /// An `EcuStatus` of the wrong length.
-    BadStatus { len: u8 },
+    BadStatus {
+        /// The frame's data length \[bytes\].
+        len: u8,
+    },
     /// A frame only a bus master sends (Sync, ControllerCmd, TorqueCmd):
     /// since SocketCAN does not loop our own frames back, another node sent it.
-    ForeignMaster { id: u32 },
+    ForeignMaster {
+        /// The frame's CAN id.
+        id: u32,
+    },
     /// A SocketCAN error frame (class bits).
-    ErrorFrame { class: u32 },
+    ErrorFrame {
+        /// The error class bits (`CAN_ERR_*` in the error frame's id).
+        class: u32,
+    },
     /// Some other id: ignored (recorded).
-    Other { id: u32 },
+    Other {
+        /// The frame's CAN id.
+        id: u32,
+    },
 }
 
 /// Classifies received frames; holds the receiver-side E2E state (the last

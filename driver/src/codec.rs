@@ -70,11 +70,28 @@ pub struct SignalSpec {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum RangeError {
     /// The physical value is NaN or infinite.
-    NotFinite { value: f64 },
+    NotFinite {
+        /// The physical value given.
+        value: f64,
+    },
     /// The physical value is outside the DBC's `[min|max]`.
-    OutOfRange { value: f64, min: f64, max: f64 },
+    OutOfRange {
+        /// The physical value given, in the signal's unit.
+        value: f64,
+        /// The DBC's minimum, in the signal's unit.
+        min: f64,
+        /// The DBC's maximum, in the signal's unit.
+        max: f64,
+    },
     /// The raw value does not fit the signal's bits (`min`/`max` are the raw limits).
-    RawOutOfRange { raw: i128, min: i128, max: i128 },
+    RawOutOfRange {
+        /// The raw value, after factor and offset.
+        raw: i128,
+        /// The smallest raw value the signal's bits hold.
+        min: i128,
+        /// The largest raw value the signal's bits hold.
+        max: i128,
+    },
 }
 
 impl fmt::Display for RangeError {
@@ -97,11 +114,22 @@ impl std::error::Error for RangeError {}
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LayoutError {
     /// Length 0 or more than 64 bits.
-    BadLength { len: u64 },
+    BadLength {
+        /// The spec's length \[bits\].
+        len: u64,
+    },
     /// Float32 signals must be 32 bits long, float64 64.
-    BadFloatLength { len: u8, expected: u8 },
+    BadFloatLength {
+        /// The spec's length \[bits\].
+        len: u8,
+        /// The length of its float type \[bits\] (32 or 64).
+        expected: u8,
+    },
     /// Some bit lies outside the payload.
-    PastEnd { payload_len: usize },
+    PastEnd {
+        /// The payload length \[bytes\].
+        payload_len: usize,
+    },
 }
 
 impl fmt::Display for LayoutError {

@@ -104,7 +104,9 @@ pub enum DbcError {
     /// The file could not be read.
     #[error("{path}: cannot read the DBC file: {source}")]
     Io {
+        /// The DBC file.
         path: String,
+        /// What the OS said.
         #[source]
         source: std::io::Error,
     },
@@ -138,14 +140,21 @@ pub enum FrameDecodeError {
     /// The frame's length differs from the DBC's DLC for its id.
     #[error("frame 0x{id:X} ({name}) has {got} data bytes, the DBC says {expected}")]
     WrongLength {
+        /// The frame's CAN id.
         id: u32,
+        /// The DBC's name of the message with that id.
         name: String,
+        /// The DBC's DLC for this id \[bytes\].
         expected: usize,
+        /// The frame's data length \[bytes\].
         got: usize,
     },
     /// A remote or error frame carries no signals.
     #[error("frame 0x{id:X} is not a data frame")]
-    NotData { id: u32 },
+    NotData {
+        /// The frame's CAN id.
+        id: u32,
+    },
 }
 
 /// A loaded, validated DBC.

@@ -109,7 +109,10 @@ pub enum E2eStatus {
     /// The counter moved ahead by more than one: `lost` frames are missing
     /// (with [`E2eChecker::check_for_cycle`]: the frame is `lost` cycles ahead
     /// of the cycle the receiver expects).
-    CounterJump { lost: u8 },
+    CounterJump {
+        /// Frames (or cycles) missing between the last accepted frame and this one.
+        lost: u8,
+    },
     /// The frame belongs to a cycle before the one the receiver expects.
     Stale,
 }

@@ -51,17 +51,37 @@ pub struct Frame {
 pub enum FrameError {
     /// The identifier has more bits than the frame format allows.
     #[error("CAN id 0x{id:X} does not fit a {} frame (max 0x{max:X})", if *.extended { "29-bit" } else { "11-bit" })]
-    IdTooLarge { id: u32, extended: bool, max: u32 },
+    IdTooLarge {
+        /// The identifier given.
+        id: u32,
+        /// The frame format: 29-bit (`true`) or 11-bit ids.
+        extended: bool,
+        /// The largest id of that format (0x7FF or 0x1FFF_FFFF).
+        max: u32,
+    },
     /// Too many data bytes for the kind of frame.
     #[error("{len} data bytes do not fit a {kind:?} frame (max {max})")]
-    TooLong { len: usize, kind: FrameKind, max: usize },
+    TooLong {
+        /// The number of data bytes given.
+        len: usize,
+        /// The kind of frame.
+        kind: FrameKind,
+        /// The most data bytes that kind carries.
+        max: usize,
+    },
     /// A CAN FD length that no DLC encodes (valid: 0..=8, 12, 16, 20, 24, 32, 48, 64).
     #[error("{len} is not a valid CAN FD length (0-8, 12, 16, 20, 24, 32, 48, 64)")]
-    BadFdLength { len: usize },
+    BadFdLength {
+        /// The length given \[bytes\].
+        len: usize,
+    },
     /// A raw DLC (`len8_dlc`) that does not apply: it must be 9..=15 and the
     /// frame a classic data or remote frame of length 8.
     #[error("raw DLC {dlc} does not apply: it must be 9-15, on a classic data or remote frame of length 8")]
-    BadLen8Dlc { dlc: u8 },
+    BadLen8Dlc {
+        /// The raw DLC given.
+        dlc: u8,
+    },
 }
 
 impl Frame {
@@ -314,7 +334,9 @@ impl Timestamp {
 /// A frame with the time it was received (or, for our own frames, sent).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TimedFrame {
+    /// When it was received (or sent).
     pub t: Timestamp,
+    /// The frame.
     pub frame: Frame,
 }
 

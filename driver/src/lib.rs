@@ -24,6 +24,8 @@
 //!
 //! The `srxcan` binary (decode, convert, play, stats, busload) is a thin shell over these.
 
+#![warn(missing_docs)]
+
 pub mod bus;
 pub mod busload;
 pub mod codec;

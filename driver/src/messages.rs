@@ -43,16 +43,36 @@ pub struct EncodeError {
 pub enum DecodeError {
     /// The protocol defines no message with this id.
     #[error("id 0x{id:X} is not a message of the SRX-4CH protocol")]
-    UnknownId { id: u32 },
+    UnknownId {
+        /// The frame's CAN id.
+        id: u32,
+    },
     /// The payload length differs from the DBC's DLC for this id.
     #[error("frame 0x{id:X} has {got} data bytes, the protocol says {expected}")]
-    WrongLength { id: u32, expected: usize, got: usize },
+    WrongLength {
+        /// The frame's CAN id.
+        id: u32,
+        /// The DBC's DLC for this id \[bytes\].
+        expected: usize,
+        /// The payload's length \[bytes\].
+        got: usize,
+    },
     /// `from_frame` of one message type got a frame with another id.
     #[error("frame id 0x{got:X}{} is not the expected 0x{expected:X}", if *.extended { " (29-bit)" } else { "" })]
-    WrongId { expected: u32, got: u32, extended: bool },
+    WrongId {
+        /// The id of the message type.
+        expected: u32,
+        /// The frame's CAN id.
+        got: u32,
+        /// The frame has a 29-bit id.
+        extended: bool,
+    },
     /// A remote or error frame carries no payload to decode.
     #[error("frame 0x{id:X} is not a data frame")]
-    NotData { id: u32 },
+    NotData {
+        /// The frame's CAN id.
+        id: u32,
+    },
 }
 
 include!(concat!(env!("OUT_DIR"), "/messages.rs"));

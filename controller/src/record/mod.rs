@@ -137,7 +137,14 @@ pub struct StatsRecord {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Record {
     /// A frame received or sent at `t`.
-    Frame { t: Timestamp, frame: Frame, dir: FrameDir },
+    Frame {
+        /// Bus time the frame was received or sent.
+        t: Timestamp,
+        /// The frame.
+        frame: Frame,
+        /// Whether the controller received or sent it.
+        dir: FrameDir,
+    },
     /// A controller state snapshot.
     State(StateRecord),
     /// Loop statistics.
@@ -215,16 +222,36 @@ impl RecorderConfig {
 pub enum RecordError {
     /// The run directory could not be created.
     #[error("{}: cannot create the recording directory: {source}", path.display())]
-    Dir { path: PathBuf, source: io::Error },
+    Dir {
+        /// The run directory.
+        path: PathBuf,
+        /// What the OS said.
+        source: io::Error,
+    },
     /// The candump log could not be created.
     #[error("{}: cannot create the candump log: {source}", path.display())]
-    CandumpCreate { path: PathBuf, source: io::Error },
+    CandumpCreate {
+        /// The candump log (`bus.log`).
+        path: PathBuf,
+        /// What the OS said.
+        source: io::Error,
+    },
     /// The candump log could not be written (or the interface name cannot be in it).
     #[error("{}: {source}", path.display())]
-    Candump { path: PathBuf, source: CandumpError },
+    Candump {
+        /// The candump log (`bus.log`).
+        path: PathBuf,
+        /// What went wrong writing it.
+        source: CandumpError,
+    },
     /// The MCAP file could not be created or written.
     #[error("{}: {source}", path.display())]
-    Mcap { path: PathBuf, source: McapError },
+    Mcap {
+        /// The MCAP file (`run.mcap`).
+        path: PathBuf,
+        /// What went wrong creating or writing it.
+        source: McapError,
+    },
     /// The writer thread could not be started or died.
     #[error("recorder writer thread: {0}")]
     Thread(String),
@@ -232,7 +259,9 @@ pub enum RecordError {
     /// the counts of what was written.
     #[error("recording incomplete ({} frames, {} states, {} dropped): {first}", summary.frames, summary.states, summary.dropped)]
     Incomplete {
+        /// The first error the writer met.
         first: Box<RecordError>,
+        /// What was written nonetheless.
         summary: Box<RecordSummary>,
     },
 }

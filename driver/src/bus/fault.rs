@@ -111,7 +111,12 @@ impl Default for FaultConfig {
 pub enum FaultConfigError {
     /// A probability outside 0..=1 (or NaN).
     #[error("fault probability '{name}' is {value}: it must be between 0 and 1")]
-    BadProbability { name: &'static str, value: f64 },
+    BadProbability {
+        /// The [`FaultConfig`] field, e.g. `drop`.
+        name: &'static str,
+        /// The value it has.
+        value: f64,
+    },
 }
 
 impl FaultConfig {
@@ -137,10 +142,15 @@ impl FaultConfig {
 pub struct FaultStats {
     /// Frames that went through the fault stage.
     pub frames: u64,
+    /// Frames lost.
     pub dropped: u64,
+    /// Frames delivered twice.
     pub duplicated: u64,
+    /// Frames with one data bit inverted.
     pub flipped: u64,
+    /// Frames that swapped places with the next one.
     pub reordered: u64,
+    /// Frames held back for `delay_by`.
     pub delayed: u64,
 }
 

@@ -29,43 +29,82 @@ pub enum BusError {
     #[error(
         "interface {iface} not found: create it with 'ip link add dev {iface} type vcan && ip link set up {iface}'"
     )]
-    NoSuchInterface { iface: String },
+    NoSuchInterface {
+        /// The interface name, e.g. `vcan0`.
+        iface: String,
+    },
     /// The interface exists but is down (ENETDOWN, os error 100).
     #[error("interface {iface} is down: bring it up with 'ip link set up {iface}'")]
-    InterfaceDown { iface: String },
+    InterfaceDown {
+        /// The interface name.
+        iface: String,
+    },
     /// The kernel has no CAN support (EAFNOSUPPORT / EPROTONOSUPPORT).
     #[error(
         "this kernel has no SocketCAN support ({detail}): load the can, can-raw (and for a virtual bus vcan) modules; without kernel CAN, `srx-controller demo` runs on the in-process bus and tests/vm runs vcan0 inside a VM"
     )]
-    NoKernelSupport { detail: String },
+    NoKernelSupport {
+        /// What the OS said.
+        detail: String,
+    },
     /// The controller went bus-off: it stopped taking part in bus traffic.
     #[error(
         "bus-off on {iface}: the CAN controller left the bus after too many errors; check wiring, termination and bitrate"
     )]
-    BusOff { iface: String },
+    BusOff {
+        /// The interface name.
+        iface: String,
+    },
     /// The controller is error-passive (error counters over 127).
     #[error("error-passive on {iface}: many transmit or receive errors; check wiring, termination and bitrate")]
-    ErrorPassive { iface: String },
+    ErrorPassive {
+        /// The interface name.
+        iface: String,
+    },
     /// The controller restarted after bus-off.
     #[error("controller restarted on {iface} after bus-off")]
-    Restarted { iface: String },
+    Restarted {
+        /// The interface name.
+        iface: String,
+    },
     /// Any other error frame, with its class bits.
     #[error("CAN error frame on {iface}: class 0x{class:08X}")]
-    ErrorFrame { iface: String, class: u32, data: [u8; 8] },
+    ErrorFrame {
+        /// The interface name.
+        iface: String,
+        /// The error class bits (`CAN_ERR_*`, the error frame's id; see [`can_err`]).
+        class: u32,
+        /// The error frame's data bytes (details per class, `linux/can/error.h`).
+        data: [u8; 8],
+    },
     /// Transmit queue full (ENOBUFS): the bus is overloaded or nobody acknowledges.
     #[error("transmit buffer full on {iface}: the bus is overloaded or no other node acknowledges frames")]
-    TxBufferFull { iface: String },
+    TxBufferFull {
+        /// The interface name.
+        iface: String,
+    },
     /// The memory bus's other endpoints are all gone.
     #[error("memory bus {name} is closed: no other endpoint is attached")]
-    Closed { name: String },
+    Closed {
+        /// The memory bus's name (`mem:NAME`).
+        name: String,
+    },
     /// A bus address that does not parse.
     #[error("bad bus address '{addr}': {why} (expected socketcan:IFACE or mem:NAME)")]
-    BadAddress { addr: String, why: String },
+    BadAddress {
+        /// The address as given.
+        addr: String,
+        /// What is wrong with it.
+        why: String,
+    },
     /// Any other operating-system error, with the operation that failed.
     #[error("{op} on {iface}: {source}")]
     Io {
+        /// The operation that failed, e.g. `send`.
         op: &'static str,
+        /// The interface (or memory bus) name.
         iface: String,
+        /// What the OS said.
         #[source]
         source: std::io::Error,
     },

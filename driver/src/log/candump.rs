@@ -109,7 +109,10 @@ pub enum LineErrorKind {
     /// An odd number of hex digits in the data.
     OddHexDigits,
     /// More data bytes than the frame kind holds.
-    TooManyBytes { max: usize },
+    TooManyBytes {
+        /// The most data bytes the frame kind holds.
+        max: usize,
+    },
     /// A CAN FD length that no DLC encodes.
     BadFdLength(usize),
     /// `##` with no flags digit after it.
@@ -181,6 +184,7 @@ pub enum CandumpError {
     Read {
         /// The line being read (1-based).
         line: u64,
+        /// What the OS said.
         #[source]
         source: io::Error,
     },

@@ -78,40 +78,80 @@ const RECORD_PREFIX: u64 = 9;
 pub enum McapError {
     /// The output file could not be created.
     #[error("{}: cannot create the MCAP file: {source}", path.display())]
-    Create { path: PathBuf, source: io::Error },
+    Create {
+        /// The MCAP file that was to be created.
+        path: PathBuf,
+        /// What the OS said.
+        source: io::Error,
+    },
     /// The input file could not be opened.
     #[error("{}: cannot open the MCAP file: {source}", path.display())]
-    Open { path: PathBuf, source: io::Error },
+    Open {
+        /// The MCAP file that was to be read.
+        path: PathBuf,
+        /// What the OS said.
+        source: io::Error,
+    },
     /// Writing failed (disk full, closed pipe, ...).
     #[error("writing MCAP failed: {0}")]
     Write(#[source] ::mcap::McapError),
     /// The bytes handed to a JSON channel are not one JSON value.
     #[error("message for {topic} is not valid JSON: {source}")]
-    NotJson { topic: String, source: serde_json::Error },
+    NotJson {
+        /// Topic of the channel the message was for.
+        topic: String,
+        /// Where and why the JSON parser rejected it.
+        source: serde_json::Error,
+    },
     /// A channel id that this writer did not hand out.
     #[error("channel {0} was not added to this MCAP writer")]
     UnknownChannel(u16),
     /// Reading the underlying file failed.
     #[error("reading MCAP at offset {offset}: {source}")]
-    Io { offset: u64, source: io::Error },
+    Io {
+        /// File offset \[bytes\] at which the read was attempted.
+        offset: u64,
+        /// What the OS said.
+        source: io::Error,
+    },
     /// The file or a record in it is malformed (or a chunk's CRC is wrong).
     #[error("malformed MCAP record at offset {offset}: {source}")]
-    Malformed { offset: u64, source: ::mcap::McapError },
+    Malformed {
+        /// File offset \[bytes\] of the malformed record.
+        offset: u64,
+        /// What the MCAP parser found wrong.
+        source: ::mcap::McapError,
+    },
     /// A record's fields do not fit in it, or are not what MCAP allows.
     #[error("malformed MCAP record (opcode {opcode:#04x}) at offset {offset}: {what}")]
     BadRecord {
+        /// File offset \[bytes\] of the record.
         offset: u64,
+        /// The record's MCAP opcode (its type).
         opcode: u8,
+        /// Which field is wrong, and how.
         what: &'static str,
     },
     /// A message refers to a channel that was never defined.
     #[error("message in the record at offset {offset} refers to unknown channel {channel}")]
-    MissingChannel { offset: u64, channel: u16 },
+    MissingChannel {
+        /// File offset \[bytes\] of the record that holds the message.
+        offset: u64,
+        /// The channel id the message names.
+        channel: u16,
+    },
     /// A `/can/raw` message that is not a valid `srx.CanFrame`.
     #[error(
         "{CAN_RAW_TOPIC} message {sequence} in the record at offset {offset} is not a valid {CAN_FRAME_SCHEMA_NAME}: {reason}"
     )]
-    BadFrame { offset: u64, sequence: u32, reason: String },
+    BadFrame {
+        /// File offset \[bytes\] of the record that holds the message.
+        offset: u64,
+        /// The message's sequence number in its channel.
+        sequence: u32,
+        /// Why it is not a valid frame (JSON error or a field out of range).
+        reason: String,
+    },
 }
 
 /// Whether a frame was received or sent by the process that recorded it
@@ -408,28 +448,41 @@ pub fn frame_json(out: &mut Vec<u8>, t: Timestamp, frame: &Frame, dir: Option<Fr
 /// A schema as read from a file.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct SchemaInfo {
+    /// Schema id, unique in the file (never 0).
     pub id: u16,
+    /// Schema name, e.g. [`CAN_FRAME_SCHEMA_NAME`].
     pub name: String,
+    /// Schema encoding, e.g. `jsonschema`.
     pub encoding: String,
+    /// The schema itself, in its encoding.
     pub data: Vec<u8>,
 }
 
 /// A channel as read from a file.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ChannelInfo {
+    /// Channel id, unique in the file; messages refer to it.
     pub id: u16,
+    /// Topic name, e.g. [`CAN_RAW_TOPIC`].
     pub topic: String,
+    /// Encoding of the channel's messages, e.g. `json`.
     pub message_encoding: String,
+    /// The channel's schema; `None` for schema id 0 (schemaless).
     pub schema: Option<Arc<SchemaInfo>>,
 }
 
 /// One message as read from a file.
 #[derive(Clone, Debug)]
 pub struct McapMessage {
+    /// The channel the message was written on.
     pub channel: Arc<ChannelInfo>,
+    /// Sequence number in its channel, as the writer set it.
     pub sequence: u32,
+    /// Time the message was recorded (for our recordings: the bus time).
     pub log_time: Timestamp,
+    /// Time the message was published (our writer sets it to the log time).
     pub publish_time: Timestamp,
+    /// The message bytes, in the channel's message encoding.
     pub data: Vec<u8>,
     /// File offset of the record (the chunk, for chunked messages) it came from.
     pub offset: u64,
@@ -444,8 +497,11 @@ pub enum ReadEnd {
     /// before it: every record before `offset` was read. `data_end_seen`:
     /// the data section was complete (only the summary is missing).
     Truncated {
+        /// File offset \[bytes\] of the first record not read.
         offset: u64,
+        /// Length of the file \[bytes\].
         file_len: u64,
+        /// A Data End record was read before the file ended.
         data_end_seen: bool,
     },
 }

@@ -154,10 +154,16 @@ pub enum SpecError {
     #[error(
         "bad id '{entry}' in the id list: expected 0xHEX, a decimal number, a range A-B, or a message name of the DBC"
     )]
-    BadId { entry: String },
+    BadId {
+        /// The entry as given.
+        entry: String,
+    },
     /// A map entry that is not `FROM=TO`.
     #[error("bad interface mapping '{entry}': expected LOG_IFACE=BUS (e.g. vcan0=socketcan:can1)")]
-    BadMap { entry: String },
+    BadMap {
+        /// The entry as given.
+        entry: String,
+    },
 }
 
 /// The ids to keep (`--ids 0x20,0x44,0x80-0x8F,TorqueCmd`).
@@ -302,9 +308,13 @@ pub enum PlayError {
     /// A bus refused a frame with an error other than a full queue.
     #[error("sending frame {frame} (log {log}) on {bus}: {source}")]
     Bus {
+        /// The bus's name.
         bus: String,
+        /// The log's name: its path, or `<stdin>`.
         log: String,
+        /// Frames sent before this one (its 0-based number in the run).
         frame: u64,
+        /// What the bus said.
         #[source]
         source: BusError,
     },
@@ -313,8 +323,11 @@ pub enum PlayError {
         "{bus} took no frame for {waited:?} ({retries} retries): its transmit queue stays full; is another node acknowledging frames?"
     )]
     Stalled {
+        /// The bus's name.
         bus: String,
+        /// How often the frame was offered again.
         retries: u64,
+        /// How long the bus refused it (at least `give_up`).
         waited: Duration,
     },
     /// A speed that is not a positive finite number.

@@ -149,7 +149,9 @@ pub enum LogError {
     /// The file cannot be opened.
     #[error("{name}: cannot open the log: {source}")]
     Open {
+        /// The log's name: its path, or `<stdin>`.
         name: String,
+        /// What the OS said (on open, or on the first read).
         #[source]
         source: io::Error,
     },
@@ -157,18 +159,25 @@ pub enum LogError {
     #[error(
         "{name}: named .mcap but does not start with the MCAP magic (\\x89MCAP0\\r\\n): not an MCAP file, or damaged at the start"
     )]
-    NotMcap { name: String },
+    NotMcap {
+        /// The log's path.
+        name: String,
+    },
     /// A bad candump line or a read error.
     #[error("{name}: {source}")]
     Candump {
+        /// The log's name: its path, or `<stdin>`.
         name: String,
+        /// The line and what is wrong in it, or the read error.
         #[source]
         source: CandumpError,
     },
     /// A malformed MCAP record or `/can/raw` message.
     #[error("{name}: {source}")]
     Mcap {
+        /// The log's name: its path, or `<stdin>`.
         name: String,
+        /// The offset and what is wrong there.
         #[source]
         source: McapError,
     },
@@ -176,7 +185,14 @@ pub enum LogError {
     #[error(
         "{name}: the MCAP file ends early, inside the record at offset {offset} (file length {file_len}): every complete chunk before it was read; use --lenient to accept a truncated recording"
     )]
-    Truncated { name: String, offset: u64, file_len: u64 },
+    Truncated {
+        /// The log's name: its path, or `<stdin>`.
+        name: String,
+        /// File offset \[bytes\] of the record the file ends in.
+        offset: u64,
+        /// Length of the file \[bytes\].
+        file_len: u64,
+    },
 }
 
 impl LogError {
