@@ -1,5 +1,5 @@
 //! The period loop: read -> update -> write, once a period, over any
-//! [`Bus`](srx_driver::bus::Bus).
+//! [`Bus`].
 //!
 //! Cycle k (experiment time t = k T, counted from the first Sync):
 //! 1. drain what arrived since the last command (late frames of cycle k-1,

@@ -1,7 +1,7 @@
 //! The controller's view of the wire: the handful of frames the period loop
 //! sends and receives, as plain `Copy` values.
 //!
-//! The loop never touches bit layouts itself: it calls [`classify`] on every
+//! The loop never touches bit layouts itself: it calls [`Decoder::classify`] on every
 //! received frame and the builders ([`sync`], [`torque_cmd`],
 //! [`controller_cmd`]) for what it sends. The ECU's side (sensor frames,
 //! `EcuStatus`) and decoders of what the loop sends are test doubles' business:

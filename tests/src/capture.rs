@@ -360,7 +360,7 @@ pub struct StatusSample {
 pub struct JointSample {
     /// Its cycle.
     pub cycle: u64,
-    /// Q1, Q2 [rad].
+    /// Q1, Q2 \[rad\].
     pub q: [f64; 2],
 }
 
