@@ -83,7 +83,12 @@ pub enum DemoError {
     Sim(String),
     /// A file could not be written.
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        /// The file that could not be written.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
     /// The browser person's page could not be served.
     #[error(transparent)]
     Live(#[from] srx_sim_ecu::live::LiveError),
@@ -99,11 +104,11 @@ pub struct Summary {
     pub experiment: String,
     /// How the run ended ("completed", "stopped" or the fault's message).
     pub outcome: String,
-    /// Experiment time of the switch the scenario is about [s]: entering the
+    /// Experiment time of the switch the scenario is about \[s\]: entering the
     /// robot region (human-robot) or the human region (robot-human).
     pub region_entry_time_s: Option<f64>,
-    /// The error at the end of the run: |x - x_d| in image space [V]
-    /// (visual tracking) or |r - target| to the person's true target [m] (setpoint).
+    /// The error at the end of the run: |x - x_d| in image space \[V\]
+    /// (visual tracking) or |r - target| to the person's true target \[m\] (setpoint).
     pub final_error: Option<f64>,
     /// The unit of `final_error` and `rms_error_last_10s`.
     pub error_unit: &'static str,
@@ -111,12 +116,12 @@ pub struct Summary {
     pub rms_error_last_10s: Option<f64>,
     /// Visual tracking: seconds from region entry until |x - x_d| < 0.05 V.
     pub settle_time_s: Option<f64>,
-    /// Largest |tau| applied, over both joints [N m].
+    /// Largest |tau| applied, over both joints \[N m\].
     pub max_torque_nm: f64,
-    /// Largest |tau| applied, per joint [N m].
+    /// Largest |tau| applied, per joint \[N m\].
     pub max_torque_per_joint_nm: [f64; 2],
     /// The controller's safety limit per joint (`controller.safety.torque_max_nm`):
-    /// a larger command is a fault, never clamped [N m].
+    /// a larger command is a fault, never clamped \[N m\].
     pub torque_limit_nm: [f64; 2],
     /// Visual tracking: cycles in the last 10 s in which the PSD saw no spot
     /// (they have no tracking error, so `rms_error_last_10s` leaves them out).
@@ -162,7 +167,7 @@ pub struct Summary {
     /// deadlines (1 us resolution).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub jitter_us: Option<Jitter>,
-    /// Wall time of the run [s].
+    /// Wall time of the run \[s\].
     pub wall_time_s: f64,
     /// Files written.
     pub files: Vec<String>,
@@ -656,7 +661,7 @@ impl LyapunovCheck {
 /// What the demo's sink counts over every cycle.
 #[derive(Clone, Copy, Debug, Default)]
 struct SinkCounts {
-    /// Largest |tau| applied per joint [N m].
+    /// Largest |tau| applied per joint \[N m\].
     max_torque: [f64; 2],
     /// Cycles in the human region.
     human_cycles: u64,
