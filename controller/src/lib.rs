@@ -21,6 +21,8 @@
 //!   with a realtime or a lockstep clock, handing records to a [`cycle::RecordSink`].
 //! - [`stats`]: per-run timing and E2E statistics in fixed-size histograms.
 //! - [`rt`]: the monotonic clock, absolute-deadline sleeps, SCHED_FIFO and mlockall.
+//! - [`last_gasp`]: Disable and zero torque on a panic or a second signal,
+//!   on a bus endpoint of its own.
 //! - [`runner`]: a run of one experiment on a dedicated loop thread (what the binary and the demo call).
 //! - [`config`]: the controller's view of the experiment file.
 //! - [`record`]: the recorder, all in one place: the loop hands `Copy`
@@ -33,6 +35,7 @@
 
 pub mod config;
 pub mod cycle;
+pub mod last_gasp;
 pub mod law;
 pub mod paper_law;
 pub mod record;

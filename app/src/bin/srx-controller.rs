@@ -19,6 +19,7 @@
 use clap::{Parser, Subcommand, ValueEnum};
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{ClockMode, ControlLaw, NullSink, Outcome, RecordSink};
+use srx_controller::last_gasp::{self, LastGasp, LastGaspSink};
 use srx_controller::paper_law::PaperLaw;
 use srx_controller::record::{Recorder, RecorderConfig, RecorderSink};
 use srx_controller::runner::{self, RunSpec};
@@ -205,13 +206,44 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
             (Some(r), s)
         }
     };
+    // The last gasp: Disable and zero torque on a bus endpoint of its own,
+    // from a panic or a second signal (a dry run never sends).
+    let gasp = if a.dry_run {
+        None
+    } else {
+        let g = LastGasp::new(open_bus(&a.bus)?);
+        last_gasp::install_panic_hook(g.clone());
+        Some(g)
+    };
+    let sink: Box<dyn RecordSink> = match &gasp {
+        Some(g) => Box::new(LastGaspSink::new(sink, g.clone())),
+        None => sink,
+    };
     let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        // The first signal asks the loop to stop (it disables the arm); a
-        // second one, if the loop is stuck, ends the process at once (exit 1).
-        signal_hook::flag::register_conditional_shutdown(sig, 1, stop.clone())
-            .and_then(|_| signal_hook::flag::register(sig, stop.clone()))
-            .map_err(|e| format!("cannot install the signal handler: {e}"))?;
+    // The first signal asks the loop to stop (it disables the arm at the end
+    // of its cycle); a second one, if the loop is stuck, sends Disable and
+    // zero torque from here and ends the process (exit 1).
+    let mut signals = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM])
+        .map_err(|e| format!("cannot install the signal handler: {e}"))?;
+    {
+        let (stop, gasp) = (stop.clone(), gasp.clone());
+        std::thread::Builder::new()
+            .name("srx-signals".into())
+            .spawn(move || {
+                for (n, sig) in signals.forever().enumerate() {
+                    if n == 0 {
+                        stop.store(true, std::sync::atomic::Ordering::Release);
+                        eprintln!("srx-controller: signal {sig}: stopping (a second signal stops at once)");
+                        continue;
+                    }
+                    let sent = gasp.as_ref().map_or(0, |g| g.fire());
+                    eprintln!(
+                        "srx-controller: second signal {sig}: sent Disable and zero torque ({sent} frames), exiting"
+                    );
+                    std::process::exit(1);
+                }
+            })
+            .map_err(|e| format!("cannot start the signal thread: {e}"))?;
     }
     let spec = RunSpec::new(&cfg, clock, a.dry_run);
     tracing::info!(
@@ -222,9 +254,14 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
         dry_run = a.dry_run,
         "starting"
     );
-    let result = runner::spawn(spec, bus, law, sink, stop)
-        .and_then(|h| h.join())
-        .map_err(|e| e.to_string())?;
+    let result = match runner::spawn(spec, bus, law, sink, stop).and_then(|h| h.join()) {
+        Ok(r) => r,
+        Err(e) => {
+            // The panic hook has fired already if the loop panicked; firing is once.
+            let sent = gasp.as_ref().map_or(0, |g| g.fire());
+            return Err(format!("{e}; sent Disable and zero torque ({sent} frames)"));
+        }
+    };
     println!("{}", result.stats);
     if let Some(r) = recorder {
         match r.finish() {
