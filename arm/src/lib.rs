@@ -13,6 +13,9 @@
 //!   paper's form (3) with its linear parameterisation Y_d theta_d
 //!   ([`regressor`](model::regressor)), and the PSD [`Camera`](model::Camera)'s
 //!   image mapping and image Jacobian (2).
+//! - [`trajectory`]: the desired trajectory x_d(t) of `[controller.law]`
+//!   (setpoint or circle) with its derivatives; the law tracks it, the
+//!   simulator's person page draws it.
 //! - [`experiment`]: the experiment file that both processes read, each taking
 //!   its own sections; errors name the file, line and key.
 //!
@@ -23,5 +26,6 @@
 
 pub mod experiment;
 pub mod model;
+pub mod trajectory;
 
 pub use model::{Mat2, Vec2};

@@ -18,7 +18,8 @@
 
 use crate::config::SimConfig;
 use crate::hand::HandInput;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use srx_arm::trajectory::Trajectory;
 use std::io::{self, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::Arc;
@@ -287,41 +288,37 @@ pub enum RegionShape {
     },
 }
 
-/// The desired trajectory x_d(t), as the experiment file gives it.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-#[serde(tag = "kind", rename_all = "lowercase")]
-pub enum LiveTrajectory {
-    /// A fixed x_d.
-    Setpoint {
-        /// x_d.
-        position: [f64; 2],
-    },
-    /// x_d = center + amplitude (sin w t, cos w t).
-    Circle {
-        /// The centre.
-        center: [f64; 2],
-        /// The radius (the law's `amplitude`).
-        radius: f64,
-        /// The law's `omega` \[rad/s\].
-        omega: f64,
-        /// One lap \[s\].
-        period_s: f64,
-    },
-}
-
-impl LiveTrajectory {
-    /// x_d at experiment time `t`.
-    pub fn at(&self, t: f64) -> [f64; 2] {
-        match *self {
-            LiveTrajectory::Setpoint { position } => position,
-            LiveTrajectory::Circle {
-                center, radius, omega, ..
-            } => [
-                center[0] + radius * (omega * t).sin(),
-                center[1] + radius * (omega * t).cos(),
-            ],
+/// The page's view of the desired trajectory: the law's fields, plus the
+/// circle's `radius` and `period_s` that the page draws with.
+fn serialize_trajectory<S: serde::Serializer>(tr: &Option<Trajectory>, s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeMap;
+    let Some(tr) = tr else {
+        return s.serialize_none();
+    };
+    let mut m = s.serialize_map(None)?;
+    match *tr {
+        Trajectory::Setpoint { position } => {
+            m.serialize_entry("kind", "setpoint")?;
+            m.serialize_entry("position", &position)?;
+        }
+        Trajectory::Circle {
+            center,
+            amplitude,
+            omega,
+        } => {
+            m.serialize_entry("kind", "circle")?;
+            m.serialize_entry("center", &center)?;
+            m.serialize_entry("radius", &amplitude)?;
+            m.serialize_entry("omega", &omega)?;
+            let period = if omega != 0.0 {
+                std::f64::consts::TAU / omega.abs()
+            } else {
+                0.0
+            };
+            m.serialize_entry("period_s", &period)?;
         }
     }
+    m.end()
 }
 
 /// The camera as the page maps it: x_I = k R(phi) r + offset.
@@ -364,9 +361,9 @@ pub struct LiveSetup {
     /// The law's region, if the file describes one this page can draw.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub region: Option<RegionShape>,
-    /// The desired trajectory, if the file gives one.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub trajectory: Option<LiveTrajectory>,
+    /// The desired trajectory, if the file gives one the law would take.
+    #[serde(skip_serializing_if = "Option::is_none", serialize_with = "serialize_trajectory")]
+    pub trajectory: Option<Trajectory>,
     /// The person's force limit \[N\].
     pub force_max_n: f64,
     /// Where the simulated person would guide the arm \[m\] (robot-human).
@@ -428,26 +425,7 @@ impl LiveSetup {
             });
         let trajectory = law
             .and_then(|l| l.get("trajectory"))
-            .and_then(|t| t.as_table())
-            .and_then(|t| match t.get("kind").and_then(|k| k.as_str()) {
-                Some("setpoint") => Some(LiveTrajectory::Setpoint {
-                    position: table_pair(t, "position")?,
-                }),
-                Some("circle") => {
-                    let omega = table_f64(t, "omega")?;
-                    Some(LiveTrajectory::Circle {
-                        center: table_pair(t, "center")?,
-                        radius: table_f64(t, "amplitude")?,
-                        omega,
-                        period_s: if omega != 0.0 {
-                            std::f64::consts::TAU / omega.abs()
-                        } else {
-                            0.0
-                        },
-                    })
-                }
-                _ => None,
-            });
+            .and_then(|t| Trajectory::deserialize(t.clone()).ok());
         let c = &cfg.camera;
         LiveSetup {
             kind: "setup",
@@ -504,7 +482,11 @@ impl LiveSetup {
     /// decides from its own (noisy, estimated) x; near a boundary the two may
     /// differ for a moment.
     pub fn region_of(&self, p: &PlantView) -> (LiveRegion, [f64; 2], [f64; 2]) {
-        let x_d = self.trajectory.map(|tr| tr.at(p.t)).unwrap_or([0.0; 2]);
+        let x_d = self.trajectory.map(|tr| {
+            let x = tr.at(p.t).x;
+            [x[0], x[1]]
+        });
+        let x_d = x_d.unwrap_or([0.0; 2]);
         let image = self.task_space == "image";
         if image && !p.x_valid {
             return (LiveRegion::NoView, x_d, [0.0; 2]);

@@ -56,7 +56,9 @@ pub mod potential;
 pub mod reference;
 pub mod region;
 pub mod tracking;
-pub mod trajectory;
+/// The desired trajectory (setpoint or circle): in `srx-arm`, which the
+/// simulator also reads it from (for the person page).
+pub use srx_arm::trajectory;
 
 pub use config::{LawConfig, LawConfigError, LawWarning, Scenario, TaskSpace};
 pub use region::{Bounds, RegionFn};

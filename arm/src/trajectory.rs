@@ -5,7 +5,7 @@
 //! - circle: x_d = c + a [sin(w t), cos(w t)] (experiment 1: c = (-1, 1) V,
 //!   a = 1 V, w = 0.4 rad/s).
 
-use super::Vec2;
+use crate::Vec2;
 use serde::{Deserialize, Serialize};
 
 /// A desired trajectory, as written in `[controller.law.trajectory]`
