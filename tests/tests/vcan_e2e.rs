@@ -246,11 +246,22 @@ fn scenario(name: &str, script: &str, experiment: impl AsRef<Path>, args: &[&str
     }
 }
 
+/// How the end of a recording may differ from the capture.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Tail {
+    /// Lockstep: the controller waits for every frame of its last cycle.
+    Exact,
+    /// Realtime: a sample of the last cycle that arrives after the controller's
+    /// last receive is on the bus but not in the recording (there is no next
+    /// cycle to drain it); at most one frame per id.
+    LastCycleMayBeMissing,
+}
+
 /// The capture and the recording hold the same frames, id by id; the capture may
 /// have EcuStatus frames the ECU sent before the controller started (realtime: it
 /// reports at 10 Hz from its start) and after it had gone, and the scenario's end
 /// marker.
-fn assert_capture_matches_recording(run: &Run, rec: &Recording) -> String {
+fn assert_capture_matches_recording(run: &Run, rec: &Recording, tail: Tail) -> String {
     let captured: Vec<_> = run.capture.frames.iter().map(|c| &c.frame).collect();
     let cmp = compare_frames(captured.iter().copied(), rec.frames());
     let mut lines = Vec::new();
@@ -259,7 +270,12 @@ fn assert_capture_matches_recording(run: &Run, rec: &Recording) -> String {
         if c.id == ECU_STATUS_ID {
             assert!(c.recorded_within_captured(), "EcuStatus: {c}\n{}", run.context());
         } else if srx_tests::capture::protocol_len(c.id).is_some() {
-            assert!(c.same(), "{c}\n{}", run.context());
+            let whole = c.same();
+            let last_cycle_short = tail == Tail::LastCycleMayBeMissing
+                && c.recorded_within_captured()
+                && c.captured_before == 0
+                && c.captured - c.recorded <= 1;
+            assert!(whole || last_cycle_short, "{c}\n{}", run.context());
         } else {
             assert_eq!(c.recorded, 0, "the controller recorded a foreign id: {c}");
         }
@@ -350,7 +366,7 @@ fn check_lockstep(run: &Run) {
         (n, 0, 0, 0),
         "run.mcap statistics"
     );
-    let cmp = assert_capture_matches_recording(run, &rec);
+    let cmp = assert_capture_matches_recording(run, &rec, Tail::Exact);
     eprintln!(
         "{}: {n} cycles checked; capture: {}; recording: {} frames; per id: {cmp}",
         run.name,
@@ -430,9 +446,18 @@ fn visual_tracking_lockstep_on_vcan0() {
     );
     let rms = (last_10s.iter().filter_map(|r| err(r)).map(|v| v * v).sum::<f64>() / last_10s.len() as f64).sqrt();
     assert!(rms < 0.02, "RMS of |x - x_d| over the last 10 s: {rms} V");
-    let human: Vec<_> = st.iter().filter(|r| r["region"] == "human").collect();
-    assert!(!human.is_empty());
-    assert!(human.iter().all(|r| pair(&r["region_error"]) == [0.0, 0.0]));
+    // Passive wherever the robot does not drive: out of the camera's view
+    // ("no_view", where experiment 1 starts) and in the human region.
+    let passive: Vec<_> = st
+        .iter()
+        .filter(|r| r["region"] == "human" || r["region"] == "no_view")
+        .collect();
+    assert!(
+        !passive.is_empty(),
+        "no cycle outside the robot region\n{}",
+        run.context()
+    );
+    assert!(passive.iter().all(|r| pair(&r["region_error"]) == [0.0, 0.0]));
     eprintln!(
         "visual-tracking on vcan0: robot region at {entry:.3} s, settled {settled:.3} s later, \
          RMS |x - x_d| over the last 10 s {rms:.4} V"
@@ -518,7 +543,7 @@ fn realtime_run_on_vcan0_completes() {
 
     let rec = run.recording();
     assert_recording_consistent(&run, &rec, ran);
-    let cmp = assert_capture_matches_recording(&run, &rec);
+    let cmp = assert_capture_matches_recording(&run, &rec, Tail::LastCycleMayBeMissing);
     eprintln!(
         "realtime: {ran} cycles run, {skipped} skipped, {} missed ({} of them visible on the bus), {} late; \
          capture: {}; per id: {cmp}",
