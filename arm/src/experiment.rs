@@ -14,6 +14,11 @@
 //! `#[serde(deny_unknown_fields)]` in which the other process's sections are
 //! typed [`OtherSection`] (accepted, not interpreted). So a typo in a key or
 //! a section name is refused by both, with the file, line and key named.
+//!
+//! One exception: the arm's own hard limits, [`ArmLimits`] (where its end
+//! stops begin, where its amplifiers saturate, the force sensor's range), are
+//! stated once, in `[plant]` and `[sensors]`, and srx-controller reads those
+//! few keys too, to check its own limits against them when the file loads.
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -68,6 +73,83 @@ impl ExperimentSection {
             ));
         }
         Ok(())
+    }
+}
+
+/// The arm's own hard limits as the experiment file states them: where its
+/// end stops begin, where its amplifiers saturate, and the range of its force
+/// sensor. The keys are `[plant] q_min_rad`, `q_max_rad`, `torque_max_nm` and
+/// `[sensors] force_range_n`: the simulated ECU simulates them, and
+/// srx-controller checks its `[controller.safety]` limits against them (a
+/// joint limit inside the end stops, a torque limit below the saturation, a
+/// force limit below the range). A file for a real arm states the arm's data
+/// sheet values under the same keys. A key that is absent takes the value
+/// of [`ArmLimits::default`], which is also the simulated ECU's default.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmLimits {
+    /// Where the end stops begin, lower side, per joint \[rad\] (`plant.q_min_rad`).
+    pub end_stop_min_rad: [f64; 2],
+    /// Where the end stops begin, upper side, per joint \[rad\] (`plant.q_max_rad`).
+    pub end_stop_max_rad: [f64; 2],
+    /// The amplifiers' saturation per joint \[N m\] (`plant.torque_max_nm`).
+    pub torque_saturation_nm: [f64; 2],
+    /// The force sensor's range per axis \[N\] (`sensors.force_range_n`);
+    /// beyond it the sensor clips and reports Saturated.
+    pub force_range_n: f64,
+}
+
+impl Default for ArmLimits {
+    /// The SRX-4CH estimates (the joint stops and the amplifiers are not
+    /// measured on a real arm; the force sensor is a 100 N class sensor).
+    fn default() -> Self {
+        ArmLimits {
+            end_stop_min_rad: [-2.6, -2.5],
+            end_stop_max_rad: [2.6, 2.5],
+            torque_saturation_nm: [60.0, 30.0],
+            force_range_n: 100.0,
+        }
+    }
+}
+
+impl ArmLimits {
+    /// The limits stated in `plant` and `sensors` (the file's `[plant]` and
+    /// `[sensors]` tables, as the controller keeps them); absent keys take the
+    /// defaults. A key of the wrong shape or a non-finite value is an error
+    /// naming the file and the key.
+    pub fn from_sections(plant: &OtherSection, sensors: &OtherSection, file: &Path) -> Result<Self, ConfigError> {
+        let d = ArmLimits::default();
+        let pair = |key: &str, default: [f64; 2]| -> Result<[f64; 2], ConfigError> {
+            let Some(v) = plant.as_ref().and_then(|t| t.get(key)) else {
+                return Ok(default);
+            };
+            match v.clone().try_into::<[f64; 2]>() {
+                Ok(p) if p.iter().all(|x| x.is_finite()) => Ok(p),
+                _ => Err(ConfigError::invalid(
+                    file,
+                    &format!("plant.{key}"),
+                    "must be two finite numbers [joint 1, joint 2]",
+                )),
+            }
+        };
+        let force_range_n = match sensors.as_ref().and_then(|t| t.get("force_range_n")) {
+            None => d.force_range_n,
+            Some(v) => match v.clone().try_into::<f64>() {
+                Ok(x) if x.is_finite() && x > 0.0 => x,
+                _ => {
+                    return Err(ConfigError::invalid(
+                        file,
+                        "sensors.force_range_n",
+                        "must be a positive number of newtons",
+                    ));
+                }
+            },
+        };
+        Ok(ArmLimits {
+            end_stop_min_rad: pair("q_min_rad", d.end_stop_min_rad)?,
+            end_stop_max_rad: pair("q_max_rad", d.end_stop_max_rad)?,
+            torque_saturation_nm: pair("torque_max_nm", d.torque_saturation_nm)?,
+            force_range_n,
+        })
     }
 }
 
@@ -160,6 +242,43 @@ mod tests {
         let bad = "[experiment]\nname = \"x\"\nduration_s = 1.0\n[controler]\n";
         let e = parse::<View>(bad, Path::new("e.toml")).unwrap_err().to_string();
         assert!(e.contains("controler"), "{e}");
+    }
+
+    #[derive(Deserialize, Debug)]
+    #[allow(dead_code)]
+    struct Both {
+        plant: OtherSection,
+        sensors: OtherSection,
+    }
+
+    fn arm_limits(text: &str) -> Result<ArmLimits, String> {
+        let b: Both = parse(text, Path::new("e.toml")).map_err(|e| e.to_string())?;
+        ArmLimits::from_sections(&b.plant, &b.sensors, Path::new("e.toml")).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn arm_limits_come_from_plant_and_sensors_with_defaults_for_absent_keys() {
+        let l = arm_limits(
+            "[plant]\nq_max_rad = [2.0, 1.5]\ntorque_max_nm = [40, 20]\nmass = 1\n[sensors]\nforce_range_n = 50.0\n",
+        )
+        .unwrap();
+        assert_eq!(l.end_stop_max_rad, [2.0, 1.5]);
+        assert_eq!(l.end_stop_min_rad, ArmLimits::default().end_stop_min_rad);
+        assert_eq!(l.torque_saturation_nm, [40.0, 20.0]);
+        assert_eq!(l.force_range_n, 50.0);
+        assert_eq!(arm_limits("").unwrap(), ArmLimits::default());
+    }
+
+    #[test]
+    fn malformed_arm_limits_name_the_key() {
+        for (text, key) in [
+            ("[plant]\nq_min_rad = [1.0]\n", "plant.q_min_rad"),
+            ("[plant]\ntorque_max_nm = \"big\"\n", "plant.torque_max_nm"),
+            ("[sensors]\nforce_range_n = -3.0\n", "sensors.force_range_n"),
+        ] {
+            let e = arm_limits(text).unwrap_err();
+            assert!(e.contains("e.toml") && e.contains(key), "{e}");
+        }
     }
 
     #[test]
