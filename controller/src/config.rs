@@ -7,18 +7,28 @@
 //! [controller.camera]   # the controller's estimate of the camera (k, phi, offset)
 //! [controller.arm]      # the controller's estimate of the arm (ArmParams)
 //! [controller.cycle]    # collect deadline, lockstep timeout, realtime priority
-//! [plant] [camera] [sensors] [person]   # the simulated ECU's: accepted, not read
+//! [plant] [camera] [sensors] [person]   # the simulated ECU's: accepted; only the
+//!                       # arm's hard limits are read from them (ArmLimits)
 //! ```
 //!
 //! Unknown keys and sections are refused (`deny_unknown_fields`); every error
 //! names the file and the dotted key. Everything under `[controller]` has a
 //! default, so a file with only `[experiment]` runs with default limits.
+//!
+//! `[controller.safety]` is checked against the arm's own hard limits
+//! ([`ArmLimits`]: `[plant] q_min_rad`, `q_max_rad`, `torque_max_nm`,
+//! `[sensors] force_range_n`) when the file loads: joint limits at least
+//! [`JOINT_STOP_MARGIN_RAD`] inside the end stops, torque limits at most
+//! [`TORQUE_SATURATION_FRACTION`] of the amplifier saturation, the force
+//! limit at most [`FORCE_RANGE_FRACTION`] of the sensor's range; an error
+//! names the key, the arm's value it conflicts with, and the largest value
+//! allowed.
 
 use crate::cycle::{ClockMode, LoopConfig};
 use crate::law::{LawConfig, TrackingLaw};
 use crate::safety::SafetyLimits;
 use serde::{Deserialize, Serialize};
-use srx_arm::experiment::{self, ConfigError, ExperimentSection, OtherSection};
+use srx_arm::experiment::{self, ArmLimits, ConfigError, ExperimentSection, OtherSection};
 use srx_arm::model::{ArmParams, Camera};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -63,22 +73,71 @@ pub struct ControllerSection {
     pub cycle: CycleSection,
 }
 
+/// How far inside the arm's end stops the controller's joint limits must lie
+/// at least \[rad\]. WHY 0.05: a joint-limit fault asks the ECU for a quick
+/// stop; at the human region's tip speed (0.25 m/s, at most ~1 rad/s on a
+/// joint) and the ECU's 20 rad/s^2 stop deceleration the joint comes to rest
+/// within 0.025 rad, plus 0.002 rad for the cycle it takes to see it.
+pub const JOINT_STOP_MARGIN_RAD: f64 = 0.05;
+
+/// The largest fraction of the amplifier saturation a torque limit may be.
+/// WHY 0.9: a command the amplifier clips is not the command the law asked
+/// for, and the saturation of a real arm is known to ~10 %.
+pub const TORQUE_SATURATION_FRACTION: f64 = 0.9;
+
+/// The largest fraction of the force sensor's range the force limit may be.
+/// WHY 0.9: at its range the sensor clips (Status Saturated), and near it
+/// noise and calibration error grow; the limit must trip before that.
+pub const FORCE_RANGE_FRACTION: f64 = 0.9;
+
 /// `[controller.safety]`: what the safety state machine enforces.
+///
+/// The defaults are safe for a person at the SRX-4CH (see `README.md`, the
+/// table of `[controller.safety]` keys, for why each value).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SafetySection {
-    /// Largest |tau| per joint \[N m\]; a larger command is a fault (never clamped).
+    /// Largest |tau| per joint \[N m\]; a larger command is a fault (never
+    /// clamped). At most 90 % of the amplifier saturation (`plant.torque_max_nm`).
     pub torque_max_nm: [f64; 2],
-    /// Joint lower limits \[rad\].
+    /// Largest rate of change of the torque command per joint \[N m/s\]
+    /// (bounded per cycle: `/ rate_hz`; the command is slewed, not faulted).
+    pub torque_slew_max_nm_per_s: [f64; 2],
+    /// Joint lower limits \[rad\]; at least 0.05 rad inside `plant.q_min_rad`.
     pub q_min_rad: [f64; 2],
-    /// Joint upper limits \[rad\].
+    /// Joint upper limits \[rad\]; at least 0.05 rad inside `plant.q_max_rad`.
     pub q_max_rad: [f64; 2],
     /// Largest |qdot| per joint \[rad/s\].
     pub qd_max_rad_s: [f64; 2],
-    /// Largest force component from the force sensor \[N\].
+    /// Largest force |F| from the force sensor \[N\]; at most 90 % of
+    /// `sensors.force_range_n`.
     pub force_max_n: f64,
+    /// Largest tip speed in the human region \[m/s\] (the speed limiter's target).
+    pub tip_speed_max_m_s: f64,
+    /// The tip speed may exceed `tip_speed_max_m_s` by this much before the
+    /// run stops \[m/s\].
+    pub tip_speed_tolerance_m_s: f64,
+    /// The speed limiter's damping at `tip_speed_max_m_s` \[N s/m\]; 0 turns
+    /// the limiter off (the fault stays).
+    pub tip_speed_damping_ns_per_m: f64,
+    /// Largest force |F| while the law is in the robot region \[N\] (a contact).
+    pub contact_force_max_n: f64,
     /// A sensor id missing this many consecutive periods is a fault.
     pub missing_frame_periods: u32,
+    /// The window for counting missing frames per id \[periods\], 1..=128.
+    pub missing_window_periods: u32,
+    /// More missing frames than this of one id within the window is a fault.
+    pub missing_max_in_window: u32,
+    /// The value of a sensor id the law uses may be at most this old \[s\]
+    /// (at least one period).
+    pub sample_age_max_s: f64,
+    /// The window of the encoder consistency check \[s\] (2 to 127 periods).
+    pub encoder_window_s: f64,
+    /// Largest |(q_k - q_{k-W}) - integral of qdot| over the window \[rad\].
+    pub encoder_tolerance_rad: f64,
+    /// Largest motion one joint signal implies while the other stays frozen \[rad\]
+    /// (above the encoder's resolution).
+    pub encoder_frozen_rad: f64,
     /// Window for counting E2E errors per id \[periods\], 1..=128.
     pub e2e_window_periods: u32,
     /// More E2E errors than this of one id within the window is a fault.
@@ -94,13 +153,25 @@ pub struct SafetySection {
 impl Default for SafetySection {
     fn default() -> Self {
         let l = SafetyLimits::default();
+        let rate = 1.0 / l.period_s;
         SafetySection {
             torque_max_nm: l.torque_max,
+            torque_slew_max_nm_per_s: [l.torque_slew_max[0] * rate, l.torque_slew_max[1] * rate],
             q_min_rad: l.q_min,
             q_max_rad: l.q_max,
             qd_max_rad_s: l.qd_max,
             force_max_n: l.force_max,
+            tip_speed_max_m_s: l.tip_speed_max,
+            tip_speed_tolerance_m_s: l.tip_speed_tolerance,
+            tip_speed_damping_ns_per_m: l.tip_speed_damping,
+            contact_force_max_n: l.contact_force_max,
             missing_frame_periods: l.missing_frame_periods,
+            missing_window_periods: l.missing_window_periods,
+            missing_max_in_window: l.missing_max_in_window,
+            sample_age_max_s: 0.006,
+            encoder_window_s: 0.1,
+            encoder_tolerance_rad: l.encoder_tolerance,
+            encoder_frozen_rad: l.encoder_frozen,
             e2e_window_periods: l.e2e_window_periods,
             e2e_max_errors: l.e2e_max_errors,
             status_timeout_s: 0.5,
@@ -153,6 +224,9 @@ pub struct ControllerConfig {
     pub experiment: ExperimentSection,
     /// `[controller]`.
     pub controller: ControllerSection,
+    /// The arm's own hard limits (from `[plant]` and `[sensors]`), which
+    /// `[controller.safety]` was checked against.
+    pub arm_limits: ArmLimits,
     /// One line per thing that is allowed but unwise (Theorem 1 (19) not met, ...).
     pub warnings: Vec<String>,
 }
@@ -172,7 +246,9 @@ impl ControllerConfig {
 
     fn from_file(f: ExperimentFile, file: &Path) -> Result<Self, ConfigError> {
         f.experiment.validate(file)?;
+        let arm_limits = ArmLimits::from_sections(&f.plant, &f.sensors, file)?;
         validate(&f.controller, file)?;
+        validate_safety(&f.controller.safety, &arm_limits, f.experiment.rate_hz, file)?;
         let mut warnings = Vec::new();
         if let Some(law) = &f.controller.law {
             // The law checks its own section; its errors name the key, we add the file.
@@ -183,6 +259,7 @@ impl ControllerConfig {
             file: file.to_path_buf(),
             experiment: f.experiment,
             controller: f.controller,
+            arm_limits,
             warnings,
         })
     }
@@ -210,13 +287,30 @@ impl ControllerConfig {
         let s = &self.controller.safety;
         let rate = self.experiment.rate_hz;
         let periods = |t: f64| ((t * rate).ceil() as u64).clamp(1, u32::MAX as u64) as u32;
+        let arm = &self.controller.arm;
         SafetyLimits {
             torque_max: s.torque_max_nm,
+            torque_slew_max: [
+                s.torque_slew_max_nm_per_s[0] / rate,
+                s.torque_slew_max_nm_per_s[1] / rate,
+            ],
             q_min: s.q_min_rad,
             q_max: s.q_max_rad,
             qd_max: s.qd_max_rad_s,
             force_max: s.force_max_n,
+            tip_speed_max: s.tip_speed_max_m_s,
+            tip_speed_tolerance: s.tip_speed_tolerance_m_s,
+            tip_speed_damping: s.tip_speed_damping_ns_per_m,
+            link_lengths: [arm.l1, arm.l2],
+            contact_force_max: s.contact_force_max_n,
             missing_frame_periods: s.missing_frame_periods,
+            missing_window_periods: s.missing_window_periods,
+            missing_max_in_window: s.missing_max_in_window,
+            sample_age_max_periods: whole_periods(s.sample_age_max_s, rate),
+            encoder_window_periods: (s.encoder_window_s * rate).round() as u32,
+            encoder_tolerance: s.encoder_tolerance_rad,
+            encoder_frozen: s.encoder_frozen_rad,
+            period_s: 1.0 / rate,
             e2e_window_periods: s.e2e_window_periods,
             e2e_max_errors: s.e2e_max_errors,
             status_timeout_periods: periods(s.status_timeout_s),
@@ -271,6 +365,7 @@ fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
     if !(s.force_max_n.is_finite() && s.force_max_n > 0.0) {
         return bad("controller.safety.force_max_n", "must be positive");
     }
+
     if s.missing_frame_periods == 0 {
         return bad("controller.safety.missing_frame_periods", "must be at least 1");
     }
@@ -314,6 +409,142 @@ fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
     for (key, v) in [("controller.arm.l1", a.l1), ("controller.arm.l2", a.l2)] {
         if !(v.is_finite() && v > 0.0) {
             return bad(key, "must be a positive length in metres");
+        }
+    }
+    Ok(())
+}
+
+/// Whole periods in `t` seconds at `rate` Hz (rounded down; a hair below a
+/// whole number, from the decimal, counts as it).
+fn whole_periods(t: f64, rate: f64) -> u32 {
+    ((t * rate + 1e-9).floor() as u64).min(u32::MAX as u64) as u32
+}
+
+/// `[controller.safety]` against the arm's hard limits and itself.
+fn validate_safety(s: &SafetySection, arm: &ArmLimits, rate: f64, file: &Path) -> Result<(), ConfigError> {
+    let bad = |key: &str, why: String| Err(ConfigError::invalid(file, key, &why));
+    for j in 0..2 {
+        let joint = j + 1;
+        let hi = arm.end_stop_max_rad[j] - JOINT_STOP_MARGIN_RAD;
+        if s.q_max_rad[j] > hi + 1e-12 {
+            return bad(
+                "controller.safety.q_max_rad",
+                format!(
+                    "joint {joint}: {} rad is not {JOINT_STOP_MARGIN_RAD} rad inside the end stop (plant.q_max_rad = {} rad): \
+                     set it to at most {hi:.3} rad",
+                    s.q_max_rad[j], arm.end_stop_max_rad[j]
+                ),
+            );
+        }
+        let lo = arm.end_stop_min_rad[j] + JOINT_STOP_MARGIN_RAD;
+        if s.q_min_rad[j] < lo - 1e-12 {
+            return bad(
+                "controller.safety.q_min_rad",
+                format!(
+                    "joint {joint}: {} rad is not {JOINT_STOP_MARGIN_RAD} rad inside the end stop (plant.q_min_rad = {} rad): \
+                     set it to at least {lo:.3} rad",
+                    s.q_min_rad[j], arm.end_stop_min_rad[j]
+                ),
+            );
+        }
+        let t_hi = TORQUE_SATURATION_FRACTION * arm.torque_saturation_nm[j];
+        if s.torque_max_nm[j] > t_hi + 1e-12 {
+            return bad(
+                "controller.safety.torque_max_nm",
+                format!(
+                    "joint {joint}: {} N m is above {:.0} % of the amplifier saturation (plant.torque_max_nm = {} N m): \
+                     set it to at most {t_hi:.3} N m",
+                    s.torque_max_nm[j],
+                    TORQUE_SATURATION_FRACTION * 100.0,
+                    arm.torque_saturation_nm[j]
+                ),
+            );
+        }
+        let slew = s.torque_slew_max_nm_per_s[j];
+        if !(slew.is_finite() && slew > 0.0) {
+            return bad(
+                "controller.safety.torque_slew_max_nm_per_s",
+                format!("joint {joint}: must be a positive rate in N m/s (e.g. 1000: 2 N m per cycle at 500 Hz)"),
+            );
+        }
+    }
+    let f_hi = FORCE_RANGE_FRACTION * arm.force_range_n;
+    if s.force_max_n > f_hi + 1e-12 {
+        return bad(
+            "controller.safety.force_max_n",
+            format!(
+                "{} N is above {:.0} % of the force sensor's range (sensors.force_range_n = {} N): set it to at most {f_hi:.1} N",
+                s.force_max_n,
+                FORCE_RANGE_FRACTION * 100.0,
+                arm.force_range_n
+            ),
+        );
+    }
+    if !(s.tip_speed_max_m_s.is_finite() && s.tip_speed_max_m_s > 0.0) {
+        return bad(
+            "controller.safety.tip_speed_max_m_s",
+            "must be a positive speed in m/s (0.25: the reduced speed of ISO 10218-1)".into(),
+        );
+    }
+    if !(s.tip_speed_tolerance_m_s.is_finite() && s.tip_speed_tolerance_m_s >= 0.0) {
+        return bad(
+            "controller.safety.tip_speed_tolerance_m_s",
+            "must be a speed of 0 or more in m/s".into(),
+        );
+    }
+    if !(s.tip_speed_damping_ns_per_m.is_finite() && s.tip_speed_damping_ns_per_m >= 0.0) {
+        return bad(
+            "controller.safety.tip_speed_damping_ns_per_m",
+            "must be 0 (no limiter) or a positive damping in N s/m".into(),
+        );
+    }
+    if !(s.contact_force_max_n.is_finite() && s.contact_force_max_n > 0.0 && s.contact_force_max_n <= s.force_max_n) {
+        return bad(
+            "controller.safety.contact_force_max_n",
+            format!(
+                "must be positive and at most controller.safety.force_max_n = {} N",
+                s.force_max_n
+            ),
+        );
+    }
+    if !(1..=128).contains(&s.missing_window_periods) {
+        return bad(
+            "controller.safety.missing_window_periods",
+            "must be between 1 and 128".into(),
+        );
+    }
+    if s.missing_max_in_window >= s.missing_window_periods {
+        return bad(
+            "controller.safety.missing_max_in_window",
+            "must be below controller.safety.missing_window_periods (else it never trips)".into(),
+        );
+    }
+    if !(s.sample_age_max_s.is_finite() && whole_periods(s.sample_age_max_s, rate) >= 1) {
+        return bad(
+            "controller.safety.sample_age_max_s",
+            format!(
+                "must be at least one period ({:.4} s at experiment.rate_hz = {rate} Hz)",
+                1.0 / rate
+            ),
+        );
+    }
+    let w = s.encoder_window_s * rate;
+    if !(w.is_finite() && (2.0..=127.0).contains(&w.round())) {
+        return bad(
+            "controller.safety.encoder_window_s",
+            format!(
+                "must be 2 to 127 periods long ({:.4} s to {:.3} s at experiment.rate_hz = {rate} Hz)",
+                2.0 / rate,
+                127.0 / rate
+            ),
+        );
+    }
+    for (key, v) in [
+        ("controller.safety.encoder_tolerance_rad", s.encoder_tolerance_rad),
+        ("controller.safety.encoder_frozen_rad", s.encoder_frozen_rad),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return bad(key, "must be a positive angle in rad".into());
         }
     }
     Ok(())
@@ -409,6 +640,92 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("experiment.duration_s"), "{e}");
+    }
+
+    #[test]
+    fn limits_beyond_the_arms_end_stops_saturation_or_sensor_range_are_refused_with_the_remedy() {
+        // Regression: the old default joint 2 limit (2.6 rad) lay beyond the
+        // 2.5 rad end stop, and a torque limit equal to the saturation passed.
+        for (extra, key, remedy) in [
+            (
+                "[controller.safety]\nq_max_rad = [2.5, 2.6]\n",
+                "controller.safety.q_max_rad",
+                "joint 2: 2.6 rad is not 0.05 rad inside the end stop (plant.q_max_rad = 2.5 rad): set it to at most 2.450 rad",
+            ),
+            (
+                "[controller.safety]\nq_min_rad = [-2.6, -2.4]\n",
+                "controller.safety.q_min_rad",
+                "joint 1: -2.6 rad is not 0.05 rad inside the end stop (plant.q_min_rad = -2.6 rad): set it to at least -2.550 rad",
+            ),
+            (
+                "[controller.safety]\ntorque_max_nm = [60.0, 10.0]\n",
+                "controller.safety.torque_max_nm",
+                "above 90 % of the amplifier saturation (plant.torque_max_nm = 60 N m): set it to at most 54.000 N m",
+            ),
+            (
+                "[controller.safety]\nforce_max_n = 95.0\n",
+                "controller.safety.force_max_n",
+                "(sensors.force_range_n = 100 N): set it to at most 90.0 N",
+            ),
+            (
+                "[plant]\nq_max_rad = [2.0, 2.5]\n",
+                "controller.safety.q_max_rad",
+                "joint 1: 2.5 rad is not 0.05 rad inside the end stop (plant.q_max_rad = 2 rad)",
+            ),
+            (
+                "[sensors]\nforce_range_n = 50.0\n",
+                "controller.safety.force_max_n",
+                "set it to at most 45.0 N",
+            ),
+        ] {
+            let e = parse(extra).unwrap_err();
+            assert!(e.contains("exp.toml") && e.contains(key) && e.contains(remedy), "{e}");
+        }
+        // Exactly at the margins is allowed.
+        let c = parse(
+            "[controller.safety]\nq_max_rad = [2.55, 2.45]\nq_min_rad = [-2.55, -2.45]\ntorque_max_nm = [54.0, 27.0]\nforce_max_n = 90.0\n",
+        )
+        .unwrap();
+        assert_eq!(c.safety_limits().torque_max, [54.0, 27.0]);
+        assert_eq!(c.arm_limits, ArmLimits::default());
+    }
+
+    #[test]
+    fn collaborative_limits_convert_to_periods_and_bad_ones_name_the_key() {
+        let c = parse("").unwrap();
+        let l = c.safety_limits();
+        assert_eq!((l.tip_speed_max, l.force_max, l.contact_force_max), (0.25, 80.0, 10.0));
+        assert_eq!(l.torque_slew_max, [2.0, 1.0]);
+        assert_eq!(l.sample_age_max_periods, 3);
+        assert_eq!(l.encoder_window_periods, 50);
+        assert_eq!(l.link_lengths, [0.35, 0.25]);
+        for (extra, key) in [
+            ("tip_speed_max_m_s = 0.0", "controller.safety.tip_speed_max_m_s"),
+            (
+                "tip_speed_tolerance_m_s = -0.1",
+                "controller.safety.tip_speed_tolerance_m_s",
+            ),
+            (
+                "tip_speed_damping_ns_per_m = -1.0",
+                "controller.safety.tip_speed_damping_ns_per_m",
+            ),
+            ("contact_force_max_n = 90.0", "controller.safety.contact_force_max_n"),
+            (
+                "torque_slew_max_nm_per_s = [0.0, 500.0]",
+                "controller.safety.torque_slew_max_nm_per_s",
+            ),
+            (
+                "missing_window_periods = 200",
+                "controller.safety.missing_window_periods",
+            ),
+            ("missing_max_in_window = 100", "controller.safety.missing_max_in_window"),
+            ("sample_age_max_s = 0.001", "controller.safety.sample_age_max_s"),
+            ("encoder_window_s = 1.0", "controller.safety.encoder_window_s"),
+            ("encoder_frozen_rad = 0.0", "controller.safety.encoder_frozen_rad"),
+        ] {
+            let e = parse(&format!("[controller.safety]\n{extra}\n")).unwrap_err();
+            assert!(e.contains("exp.toml") && e.contains(key), "{e}");
+        }
     }
 
     #[test]

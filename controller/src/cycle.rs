@@ -9,7 +9,8 @@
 //!    four arrived or the collect deadline passed;
 //! 3. hand the observation to the [`Safety`] machine, run the [`ControlLaw`]
 //!    on the latest values (held from earlier cycles where a frame is missing:
-//!    [`CycleInputs::fresh`] says which), check its torque;
+//!    [`CycleInputs::fresh`] says which), check and limit its torque
+//!    ([`Safety::limit_torque`]: tip speed, contact, slew);
 //! 4. send `TorqueCmd(k)` sealed with k (zero and Enable=Off unless Enabled;
 //!    never in dry run), and a `ControllerCmd` when the state machine asks;
 //! 5. hand the cycle's record to the [`RecordSink`].
@@ -526,14 +527,19 @@ impl Loop<'_> {
         let law_start = rt::mono_now_ns();
         let output = law.update(&self.inputs);
         self.stats.law.record(rt::mono_now_ns().saturating_sub(law_start));
+        // The collaborative limits: torque check, tip speed and contact, the
+        // speed limiter and the slew limit (`output` keeps the law's own torque).
+        let mut tau_cmd = output.tau;
         if verdict.new_fault.is_none() {
-            if let Some(v) = self.safety.check_torque(output.tau) {
+            let (tau, v) = self.safety.limit_torque(output.tau, output.diag.region);
+            tau_cmd = tau;
+            if let Some(v) = v {
                 verdict = v;
             }
         }
         // 4. Write: the torque (zero unless allowed), then any ControllerCmd.
         let (mut tau_applied, mut sent) = (None, false);
-        match self.write(k, verdict.torque_allowed, output.tau) {
+        match self.write(k, verdict.torque_allowed, tau_cmd) {
             Ok((a, s)) => (tau_applied, sent) = (a, s),
             Err(b) => {
                 if verdict.new_fault.is_none() {

@@ -11,11 +11,36 @@
 //!
 //! The period loop calls [`Safety::observe`] once per cycle with what reached
 //! the bus in that cycle ([`Observation`]), runs the law only to get a torque,
-//! then calls [`Safety::check_torque`]. A [`Verdict`] says whether a nonzero
-//! torque may go out and which `ControllerCmd` to send. Torque goes out only
-//! in `Enabled` outside dry run; every fault is a typed [`Fault`] whose
-//! `Display` says what happened and which id, in one line.
+//! then calls [`Safety::limit_torque`] with it and the region the law found.
+//! A [`Verdict`] says whether a nonzero torque may go out and which
+//! `ControllerCmd` to send. Torque goes out only in `Enabled` outside dry run;
+//! every fault is a typed [`Fault`] whose `Display` says what happened, which
+//! id, and which `[controller.safety]` key set the limit, in one line.
+//!
+//! ## The collaborative limits (a person at the arm)
+//!
+//! - **Tip speed in the human region** ([`SafetyLimits::tip_speed_max`]): the
+//!   tip speed |J_r(q) qdot| (1) with the controller's link lengths. A
+//!   limiter adds a Cartesian damping force -c(v) v_tip at the tip (joint
+//!   torque -c(v) J_r^T J_r qdot), with c rising from 0 at 0.8 v_max to
+//!   `tip_speed_damping` at v_max (quadratically, so it starts smoothly);
+//!   it is passive (qdot^T tau_lim = -c |v_tip|^2 <= 0) and scaled down, never
+//!   turned around, where it would push a joint past `torque_max`. Above
+//!   v_max + `tip_speed_tolerance` the run stops: [`Fault::TipSpeed`].
+//! - **Joint, torque and force limits** inside the arm's end stops, below
+//!   the amplifier saturation and the force sensor's range (checked when
+//!   the file loads, `config.rs`); a torque **slew limit** bounds the change
+//!   of the command per cycle (it never faults: it shapes the command).
+//! - **Contact**: a measured force above `contact_force_max` while the law
+//!   is in the robot region (where no hand is expected): [`Fault::Contact`].
+//! - **Sensor diagnostics**: the age of every value the law uses
+//!   ([`Fault::SampleAge`]); missing frames counted in a sliding window, not
+//!   only in a row ([`Fault::MissingFrameRate`]); the encoders' positions
+//!   against their integrated velocities ([`Fault::EncoderMismatch`]) and a
+//!   value that stays frozen while the other signal says the joint moves
+//!   ([`Fault::EncoderFrozen`]).
 
+use crate::law::ActiveRegion;
 use crate::wire::{Command, EcuState, EcuStatus, ForceStatus, SensorId, fault_code_name};
 use std::fmt;
 
@@ -24,16 +49,44 @@ use std::fmt;
 pub struct SafetyLimits {
     /// Largest |tau_i| the controller will command \[N m\]; more is a fault.
     pub torque_max: [f64; 2],
+    /// Largest change of the command per cycle \[N m\] (the slew limit; the
+    /// command is bounded, not faulted).
+    pub torque_slew_max: [f64; 2],
     /// Joint lower limits \[rad\].
     pub q_min: [f64; 2],
     /// Joint upper limits \[rad\].
     pub q_max: [f64; 2],
     /// Largest |qdot_i| \[rad/s\].
     pub qd_max: [f64; 2],
-    /// Largest |F| component from the force sensor \[N\].
+    /// Largest |F| from the force sensor \[N\].
     pub force_max: f64,
+    /// Largest tip speed in the human region \[m/s\].
+    pub tip_speed_max: f64,
+    /// How far the tip speed may exceed `tip_speed_max` before the run stops \[m/s\].
+    pub tip_speed_tolerance: f64,
+    /// The speed limiter's damping at `tip_speed_max` \[N s/m\] (0: no limiter, only the fault).
+    pub tip_speed_damping: f64,
+    /// The controller's link lengths l1, l2 for the tip speed \[m\].
+    pub link_lengths: [f64; 2],
+    /// Largest |F| while the law is in the robot region \[N\].
+    pub contact_force_max: f64,
     /// A sensor id with no valid frame for this many consecutive periods is a fault.
     pub missing_frame_periods: u32,
+    /// The window for counting missing frames per id \[periods\], 1..=128.
+    pub missing_window_periods: u32,
+    /// More than this many missing frames of one id inside the window is a fault.
+    pub missing_max_in_window: u32,
+    /// The value of a sensor id that the law uses may be at most this many
+    /// periods old (counted in cycle numbers, so skipped periods count).
+    pub sample_age_max_periods: u32,
+    /// The encoder consistency window \[samples\], 2..=127.
+    pub encoder_window_periods: u32,
+    /// Largest |(q_k - q_{k-W}) - integral of qdot| over the window \[rad\].
+    pub encoder_tolerance: f64,
+    /// Largest motion one signal implies while the other stays frozen \[rad\].
+    pub encoder_frozen: f64,
+    /// The control period T \[s\] (for the integral of qdot).
+    pub period_s: f64,
     /// Window for counting E2E errors per id \[periods\], 1..=128.
     pub e2e_window_periods: u32,
     /// More than this many E2E errors of one id inside the window is a fault.
@@ -48,15 +101,31 @@ pub struct SafetyLimits {
 }
 
 impl Default for SafetyLimits {
-    /// Limits for the default 500 Hz cycle.
+    /// Limits for the default 500 Hz cycle and the SRX-4CH estimates
+    /// ([`srx_arm::experiment::ArmLimits::default`]): joint limits 0.1 rad
+    /// inside the end stops, torque limits a third of the saturation, the
+    /// force limit 80 % of the sensor's range (see `config.rs` for why).
     fn default() -> Self {
         SafetyLimits {
             torque_max: [20.0, 10.0],
-            q_min: [-2.6, -2.6],
-            q_max: [2.6, 2.6],
+            torque_slew_max: [2.0, 1.0],
+            q_min: [-2.5, -2.4],
+            q_max: [2.5, 2.4],
             qd_max: [6.0, 6.0],
-            force_max: 150.0,
+            force_max: 80.0,
+            tip_speed_max: 0.25,
+            tip_speed_tolerance: 0.02,
+            tip_speed_damping: 200.0,
+            link_lengths: [0.35, 0.25],
+            contact_force_max: 10.0,
             missing_frame_periods: 3,
+            missing_window_periods: 100,
+            missing_max_in_window: 10,
+            sample_age_max_periods: 3,
+            encoder_window_periods: 50,
+            encoder_tolerance: 0.02,
+            encoder_frozen: 0.01,
+            period_s: 0.002,
             e2e_window_periods: 100,
             e2e_max_errors: 5,
             status_timeout_periods: 250,
@@ -167,7 +236,8 @@ pub enum Fault {
         /// The largest allowed magnitude, in the signal's unit.
         limit: f64,
     },
-    /// A joint outside its limits.
+    /// A joint outside its limits (`controller.safety.q_min_rad`,
+    /// `q_max_rad`). Reaction: QuickStop.
     JointLimit {
         /// The joint, 1 or 2.
         joint: u8,
@@ -178,15 +248,104 @@ pub enum Fault {
         /// The upper limit \[rad\].
         max: f64,
     },
-    /// The force sensor reports a fault.
-    ForceSensorFault,
-    /// The law asked for more torque than allowed.
+    /// The force sensor reports a status other than Ok: Fault, Saturated
+    /// (over its range: the reading is the range, not the force) or
+    /// NotAvailable (no measurement). Reaction: QuickStop.
+    ForceSensorFault {
+        /// The status it reports.
+        status: ForceStatus,
+    },
+    /// The measured force |F| is above `controller.safety.force_max_n`.
+    /// Reaction: QuickStop.
+    ForceLimit {
+        /// |F| \[N\].
+        force: f64,
+        /// The limit \[N\].
+        limit: f64,
+    },
+    /// The tip speed in the human region exceeded
+    /// `controller.safety.tip_speed_max_m_s` by more than
+    /// `tip_speed_tolerance_m_s`, the speed limiter notwithstanding (a push
+    /// harder than it may brake). Reaction: QuickStop.
+    TipSpeed {
+        /// The tip speed |J_r(q) qdot| \[m/s\].
+        speed: f64,
+        /// The limit \[m/s\].
+        limit: f64,
+        /// The tolerance above the limit \[m/s\].
+        tolerance: f64,
+    },
+    /// A force on the tip above `controller.safety.contact_force_max_n`
+    /// while the law is in the robot region, where no hand is expected: a
+    /// collision, or a person in the robot's way. Reaction: QuickStop.
+    Contact {
+        /// |F| \[N\].
+        force: f64,
+        /// The limit \[N\].
+        limit: f64,
+    },
+    /// The value of a sensor id that the law would use is older than
+    /// `controller.safety.sample_age_max_s`. Reaction: TorqueOff when `id`
+    /// is JointState or JointVelocity (the joint frames), else QuickStop.
+    SampleAge {
+        /// The sensor message.
+        id: SensorId,
+        /// How old its latest valid value is \[periods\].
+        age_periods: u32,
+        /// The largest age allowed \[periods\].
+        limit_periods: u32,
+        /// The period \[s\] (for the message).
+        period_s: f64,
+    },
+    /// More frames of a sensor id missing inside the window than
+    /// `controller.safety.missing_max_in_window` (not necessarily in a row).
+    /// Reaction: TorqueOff when `id` is JointState or JointVelocity (the
+    /// joint frames), else QuickStop.
+    MissingFrameRate {
+        /// The sensor message.
+        id: SensorId,
+        /// Frames missing inside the window.
+        missing: u32,
+        /// The window \[periods\] (`controller.safety.missing_window_periods`).
+        window: u32,
+    },
+    /// The encoder positions disagree with the integral of the joint
+    /// velocities over `controller.safety.encoder_window_s` by more than
+    /// `encoder_tolerance_rad`: one of JointState and JointVelocity is wrong.
+    /// Reaction: TorqueOff.
+    EncoderMismatch {
+        /// The joint, 1 or 2.
+        joint: u8,
+        /// (q_k - q_{k-W}) - the integral of qdot over the window \[rad\].
+        residual: f64,
+        /// The tolerance \[rad\].
+        tolerance: f64,
+        /// The window \[periods\].
+        window: u32,
+    },
+    /// A joint signal stays frozen (the same value, frame after valid
+    /// frame) while the other one says the joint moved more than
+    /// `controller.safety.encoder_frozen_rad`: a position frozen while the
+    /// velocity says it moves, or a velocity frozen while the position
+    /// moves otherwise. Reaction: TorqueOff.
+    EncoderFrozen {
+        /// The frozen signal's DBC name: `Q1`, `Q2` (JointState) or `Qd1`, `Qd2` (JointVelocity).
+        signal: &'static str,
+        /// How long it has been frozen \[periods\].
+        periods: u32,
+        /// The motion the other signal implies meanwhile \[rad\].
+        implied: f64,
+        /// The limit \[rad\].
+        limit: f64,
+    },
+    /// The law asked for more torque than allowed (`controller.safety.torque_max_nm`).
+    /// Reaction: QuickStop.
     TorqueOverLimit {
         /// The joint, 1 or 2.
         joint: u8,
         /// The torque the law asked for \[N m\].
         tau: f64,
-        /// The largest allowed magnitude \[N m\] (`controller.safety.torque_max`).
+        /// The largest allowed magnitude \[N m\] (`controller.safety.torque_max_nm`).
         limit: f64,
     },
     /// The law produced a NaN or infinite torque.
@@ -250,7 +409,7 @@ impl fmt::Display for Fault {
                 since_cycle,
             } => write!(
                 f,
-                "sensor frames missing: no valid {id} for {periods} periods (since cycle {since_cycle}); is the ECU running and answering Sync?"
+                "sensor frames missing: no valid {id} for {periods} periods (since cycle {since_cycle}; controller.safety.missing_frame_periods); is the ECU running and answering Sync?"
             ),
             Fault::E2eErrors { id, errors, window } => write!(
                 f,
@@ -262,18 +421,98 @@ impl fmt::Display for Fault {
                 value,
                 limit,
             } => {
-                write!(f, "value out of range in {id}: {signal} = {value} (limit {limit})")
+                write!(
+                    f,
+                    "value out of range in {id}: {signal} = {value} (limit {limit}{})",
+                    if signal.starts_with("Qd") {
+                        ", controller.safety.qd_max_rad_s"
+                    } else {
+                        ""
+                    }
+                )
             }
             Fault::JointLimit { joint, q, min, max } => {
                 write!(
                     f,
-                    "joint {joint} at {q:.4} rad is outside its limits [{min}, {max}] rad"
+                    "joint {joint} at {q:.4} rad is outside its limits [{min}, {max}] rad (controller.safety.q_min_rad, q_max_rad)"
                 )
             }
-            Fault::ForceSensorFault => write!(f, "force sensor {} reports Status=Fault", SensorId::ForceSensor),
+            Fault::ForceSensorFault { status } => write!(
+                f,
+                "force sensor {} reports Status={status:?}: {}",
+                SensorId::ForceSensor,
+                match status {
+                    ForceStatus::Saturated => "the force is beyond its range, the reading is not the force",
+                    ForceStatus::NotAvailable => "no force measurement, so no force or contact limit can be kept",
+                    _ => "the sensor reports a fault",
+                }
+            ),
+            Fault::ForceLimit { force, limit } => write!(
+                f,
+                "force at the tip |F| = {force:.1} N exceeds controller.safety.force_max_n = {limit} N"
+            ),
+            Fault::TipSpeed {
+                speed,
+                limit,
+                tolerance,
+            } => write!(
+                f,
+                "tip speed {speed:.3} m/s in the human region exceeds controller.safety.tip_speed_max_m_s = {limit} m/s \
+                 by more than tip_speed_tolerance_m_s = {tolerance} m/s (pushed harder than the speed limiter brakes)"
+            ),
+            Fault::Contact { force, limit } => write!(
+                f,
+                "contact in the robot region: |F| = {force:.1} N at the tip exceeds controller.safety.contact_force_max_n = {limit} N"
+            ),
+            Fault::SampleAge {
+                id,
+                age_periods,
+                limit_periods,
+                period_s,
+            } => write!(
+                f,
+                "sample too old: the latest valid {id} is {:.1} ms old, more than controller.safety.sample_age_max_s = {:.1} ms",
+                age_periods as f64 * period_s * 1e3,
+                limit_periods as f64 * period_s * 1e3
+            ),
+            Fault::MissingFrameRate { id, missing, window } => write!(
+                f,
+                "sensor frames missing: {missing} {id} frames missing within {window} periods \
+                 (controller.safety.missing_max_in_window, missing_window_periods); check the bus and the ECU's load"
+            ),
+            Fault::EncoderMismatch {
+                joint,
+                residual,
+                tolerance,
+                window,
+            } => write!(
+                f,
+                "encoder mismatch on joint {joint}: JointState (0x080) moved {residual:+.4} rad more than the integral of \
+                 JointVelocity (0x081) over {window} periods, beyond controller.safety.encoder_tolerance_rad = {tolerance} rad"
+            ),
+            Fault::EncoderFrozen {
+                signal,
+                periods,
+                implied,
+                limit,
+            } => write!(
+                f,
+                "frozen encoder value: {signal} ({}) has not changed for {periods} periods while {} implies {implied:+.4} rad of motion, \
+                 beyond controller.safety.encoder_frozen_rad = {limit} rad",
+                if signal.starts_with("Qd") {
+                    SensorId::JointVelocity
+                } else {
+                    SensorId::JointState
+                },
+                if signal.starts_with("Qd") {
+                    "JointState"
+                } else {
+                    "the integral of JointVelocity"
+                }
+            ),
             Fault::TorqueOverLimit { joint, tau, limit } => write!(
                 f,
-                "commanded torque over limit: tau{joint} = {tau:.3} N m exceeds {limit} N m (controller.safety.torque_max)"
+                "commanded torque over limit: tau{joint} = {tau:.3} N m exceeds {limit} N m (controller.safety.torque_max_nm)"
             ),
             Fault::TorqueNotFinite { joint } => {
                 write!(f, "the control law produced a non-finite torque for joint {joint}")
@@ -391,6 +630,160 @@ pub struct Verdict {
     pub new_fault: Option<Fault>,
 }
 
+/// Samples the encoder check keeps (its window is at most one less).
+const ENCODER_RING: usize = 128;
+
+/// Where the speed limiter's damping starts, as a fraction of the limit.
+const LIMITER_ONSET: f64 = 0.8;
+
+/// One cycle with both joint frames valid, for the encoder check.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct EncoderSample {
+    cycle: u64,
+    q: [f64; 2],
+    qd: [f64; 2],
+    /// The running integral of qdot up to this sample (trapezoid rule) \[rad\].
+    integral: [f64; 2],
+}
+
+/// Where a signal last changed: its value then and the sample then.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Anchor {
+    value: f64,
+    at: EncoderSample,
+}
+
+/// The encoders' positions against their integrated velocities, over a
+/// sliding window and since a signal last changed. Fixed-size: no allocation.
+#[derive(Clone, Debug)]
+struct EncoderCheck {
+    ring: [EncoderSample; ENCODER_RING],
+    /// Valid samples in the ring.
+    len: usize,
+    /// Index of the newest.
+    head: usize,
+    /// Per joint, where q last changed.
+    q_changed: [Anchor; 2],
+    /// Per joint, where qdot last changed.
+    qd_changed: [Anchor; 2],
+}
+
+impl EncoderCheck {
+    fn new() -> Self {
+        EncoderCheck {
+            ring: [EncoderSample::default(); ENCODER_RING],
+            len: 0,
+            head: 0,
+            q_changed: [Anchor::default(); 2],
+            qd_changed: [Anchor::default(); 2],
+        }
+    }
+
+    fn reset(&mut self) {
+        self.len = 0;
+    }
+
+    /// Take cycle `cycle`'s q and qdot (both valid); a fault when they disagree.
+    ///
+    /// The integral of qdot uses the trapezoid rule between consecutive
+    /// samples, I_k = I_{k-1} + T (k - k') (qdot_k + qdot_{k'}) / 2; a gap
+    /// longer than the sample age limit starts the check afresh. Checked:
+    /// |(q_k - q_{k-W}) - (I_k - I_{k-W})| <= `encoder_tolerance` over the
+    /// last W samples; while q_j has not changed since sample a,
+    /// |I_k - I_a| <= `encoder_frozen`; while qdot_j has not changed since a,
+    /// |(q_k - q_a) - (I_k - I_a)| <= `encoder_frozen`.
+    fn update(&mut self, cycle: u64, q: [f64; 2], qd: [f64; 2], lim: &SafetyLimits) -> Option<Fault> {
+        let prev = (self.len > 0).then(|| self.ring[self.head]);
+        let max_gap = u64::from(lim.sample_age_max_periods.max(1));
+        let integral = match prev {
+            Some(p) if cycle > p.cycle && cycle - p.cycle <= max_gap => {
+                let dt = (cycle - p.cycle) as f64 * lim.period_s;
+                [
+                    p.integral[0] + dt * 0.5 * (p.qd[0] + qd[0]),
+                    p.integral[1] + dt * 0.5 * (p.qd[1] + qd[1]),
+                ]
+            }
+            _ => {
+                self.len = 0;
+                [0.0; 2]
+            }
+        };
+        let now = EncoderSample { cycle, q, qd, integral };
+        self.head = (self.head + 1) % ENCODER_RING;
+        self.ring[self.head] = now;
+        self.len = (self.len + 1).min(ENCODER_RING);
+        if self.len == 1 {
+            for j in 0..2 {
+                self.q_changed[j] = Anchor { value: q[j], at: now };
+                self.qd_changed[j] = Anchor { value: qd[j], at: now };
+            }
+            return None;
+        }
+        let periods = |a: &Anchor| (cycle - a.at.cycle).min(u64::from(u32::MAX)) as u32;
+        for j in 0..2 {
+            // Bit for bit the same value: the encoder frame did not change.
+            let a = self.q_changed[j];
+            if q[j].to_bits() != a.value.to_bits() {
+                self.q_changed[j] = Anchor { value: q[j], at: now };
+            } else {
+                let implied = integral[j] - a.at.integral[j];
+                if implied.abs() > lim.encoder_frozen {
+                    return Some(Fault::EncoderFrozen {
+                        signal: ["Q1", "Q2"][j],
+                        periods: periods(&a),
+                        implied,
+                        limit: lim.encoder_frozen,
+                    });
+                }
+            }
+            let a = self.qd_changed[j];
+            if qd[j].to_bits() != a.value.to_bits() {
+                self.qd_changed[j] = Anchor { value: qd[j], at: now };
+            } else {
+                let unexplained = (q[j] - a.at.q[j]) - (integral[j] - a.at.integral[j]);
+                if unexplained.abs() > lim.encoder_frozen {
+                    return Some(Fault::EncoderFrozen {
+                        signal: ["Qd1", "Qd2"][j],
+                        periods: periods(&a),
+                        implied: unexplained,
+                        limit: lim.encoder_frozen,
+                    });
+                }
+            }
+        }
+        let w = (lim.encoder_window_periods as usize).clamp(1, ENCODER_RING - 1);
+        if self.len > w {
+            let old = self.ring[(self.head + ENCODER_RING - w) % ENCODER_RING];
+            for j in 0..2 {
+                let residual = (q[j] - old.q[j]) - (integral[j] - old.integral[j]);
+                if residual.abs() > lim.encoder_tolerance {
+                    return Some(Fault::EncoderMismatch {
+                        joint: j as u8 + 1,
+                        residual,
+                        tolerance: lim.encoder_tolerance,
+                        window: w as u32,
+                    });
+                }
+            }
+        }
+        None
+    }
+}
+
+/// The tip velocity v = J_r(q) qdot (1) and J_r itself, for links `l` \[m\].
+fn tip_velocity(l: [f64; 2], q: [f64; 2], qd: [f64; 2]) -> ([f64; 2], [[f64; 2]; 2]) {
+    let (s1, c1) = q[0].sin_cos();
+    let (s12, c12) = (q[0] + q[1]).sin_cos();
+    let j = [
+        [-l[0] * s1 - l[1] * s12, -l[1] * s12],
+        [l[0] * c1 + l[1] * c12, l[1] * c12],
+    ];
+    (
+        [j[0][0] * qd[0] + j[0][1] * qd[1], j[1][0] * qd[0] + j[1][1] * qd[1]],
+        j,
+    )
+}
+
 /// The state machine.
 #[derive(Clone, Debug)]
 pub struct Safety {
@@ -401,6 +794,18 @@ pub struct Safety {
     arm_requested: bool,
     missing: [u32; 4],
     e2e_hist: [u128; 4],
+    /// Missing frames per id, one bit per cycle while arming or enabled.
+    missing_hist: [u128; 4],
+    /// The cycle of the latest valid frame per id.
+    last_fresh: [Option<u64>; 4],
+    /// The latest valid q, qdot and force (held across missing frames).
+    q: Option<[f64; 2]>,
+    qd: Option<[f64; 2]>,
+    force: Option<[f64; 2]>,
+    encoders: EncoderCheck,
+    /// The torque command of the last cycle (zero unless Enabled), for the slew limit.
+    last_tau: [f64; 2],
+    last_tip_speed: f64,
     last_status: Option<EcuStatus>,
     periods_since_status: u32,
     periods_in_state: u32,
@@ -419,6 +824,14 @@ impl Safety {
             arm_requested: false,
             missing: [0; 4],
             e2e_hist: [0; 4],
+            missing_hist: [0; 4],
+            last_fresh: [None; 4],
+            q: None,
+            qd: None,
+            force: None,
+            encoders: EncoderCheck::new(),
+            last_tau: [0.0; 2],
+            last_tip_speed: 0.0,
             last_status: None,
             periods_since_status: 0,
             periods_in_state: 0,
@@ -444,6 +857,10 @@ impl Safety {
     /// The last EcuStatus seen.
     pub fn last_status(&self) -> Option<EcuStatus> {
         self.last_status
+    }
+    /// The tip speed |J_r(q) qdot| of the last [`Safety::limit_torque`] \[m/s\].
+    pub fn tip_speed(&self) -> f64 {
+        self.last_tip_speed
     }
 
     /// Ask to arm: from now on, the machine goes to Arming when the ECU is ready.
@@ -475,6 +892,14 @@ impl Safety {
     }
 
     fn enter(&mut self, s: State) {
+        if s == State::Arming {
+            // The diagnostics count from here: before, the ECU may not have been running.
+            self.missing_hist = [0; 4];
+            self.encoders.reset();
+        }
+        if s != State::Enabled {
+            self.last_tau = [0.0; 2];
+        }
         self.state = s;
         self.periods_in_state = 0;
     }
@@ -513,6 +938,7 @@ impl Safety {
         } else {
             self.periods_since_status = self.periods_since_status.saturating_add(1);
         }
+        let driving = matches!(self.state, State::Arming | State::Enabled);
         for s in SensorId::ALL {
             let i = s.index();
             self.missing[i] = if obs.fresh[i] {
@@ -521,7 +947,16 @@ impl Safety {
                 self.missing[i].saturating_add(1)
             };
             self.e2e_hist[i] = (self.e2e_hist[i] << 1) | (obs.e2e_errors[i] > 0) as u128;
+            if driving {
+                self.missing_hist[i] = (self.missing_hist[i] << 1) | (!obs.fresh[i]) as u128;
+            }
+            if obs.fresh[i] {
+                self.last_fresh[i] = Some(obs.cycle);
+            }
         }
+        self.q = obs.q.or(self.q);
+        self.qd = obs.qd.or(self.qd);
+        self.force = obs.force.map(|(_, f)| f).or(self.force);
 
         // Faults that count in every state.
         if let Some(id) = obs.foreign_master {
@@ -590,6 +1025,9 @@ impl Safety {
                 if let Some(f) = self.missing_fault(obs.cycle) {
                     return self.trip(f);
                 }
+                if let Some(f) = self.diagnostics_fault(obs) {
+                    return self.trip(f);
+                }
                 if self.periods_since_status >= self.limits.status_timeout_periods {
                     return self.trip(Fault::EcuSilent {
                         periods: self.periods_since_status,
@@ -626,6 +1064,42 @@ impl Safety {
                 since_cycle: (cycle + 1).saturating_sub(m as u64),
             })
         })
+    }
+
+    /// Sample age, the missing-frame rate and the encoder check (arming or enabled).
+    fn diagnostics_fault(&mut self, obs: &Observation) -> Option<Fault> {
+        let l = self.limits;
+        for s in SensorId::ALL {
+            let i = s.index();
+            let age = match self.last_fresh[i] {
+                Some(c) => obs.cycle.saturating_sub(c).min(u64::from(u32::MAX)) as u32,
+                None => u32::MAX,
+            };
+            if age > l.sample_age_max_periods {
+                return Some(Fault::SampleAge {
+                    id: s,
+                    age_periods: age,
+                    limit_periods: l.sample_age_max_periods,
+                    period_s: l.period_s,
+                });
+            }
+        }
+        let window = l.missing_window_periods.clamp(1, 128);
+        let mask = if window >= 128 {
+            u128::MAX
+        } else {
+            (1u128 << window) - 1
+        };
+        for s in SensorId::ALL {
+            let missing = (self.missing_hist[s.index()] & mask).count_ones();
+            if missing > l.missing_max_in_window {
+                return Some(Fault::MissingFrameRate { id: s, missing, window });
+            }
+        }
+        if let (Some(q), Some(qd)) = (obs.q, obs.qd) {
+            return self.encoders.update(obs.cycle, q, qd, &l);
+        }
+        None
     }
 
     fn joint_fault(&self, q: [f64; 2]) -> Option<Fault> {
@@ -669,11 +1143,18 @@ impl Safety {
             bad(SensorId::JointVelocity, "Qd2", qd[1], self.limits.qd_max[1])?;
         }
         if let Some((status, f)) = obs.force {
-            if status == ForceStatus::Fault {
-                return Err(Fault::ForceSensorFault);
+            if status != ForceStatus::Ok {
+                return Err(Fault::ForceSensorFault { status });
             }
-            bad(SensorId::ForceSensor, "Fx", f[0], self.limits.force_max)?;
-            bad(SensorId::ForceSensor, "Fy", f[1], self.limits.force_max)?;
+            bad(SensorId::ForceSensor, "Fx", f[0], f64::MAX)?;
+            bad(SensorId::ForceSensor, "Fy", f[1], f64::MAX)?;
+            let force = f[0].hypot(f[1]);
+            if force > self.limits.force_max {
+                return Err(Fault::ForceLimit {
+                    force,
+                    limit: self.limits.force_max,
+                });
+            }
         }
         if let Some(x) = obs.psd {
             bad(SensorId::PsdCamera, "X1", x[0], f64::MAX)?;
@@ -699,6 +1180,94 @@ impl Safety {
             }
         }
         None
+    }
+
+    /// The collaborative limits on this cycle's torque `tau`, the law's, with
+    /// the region the law found the tip in (`Human` and `NoView` count as
+    /// the human region: the robot is passive there and a person guides it).
+    /// Returns the torque to send and the fault verdict when one trips.
+    ///
+    /// In `Enabled` (also in dry run, where nothing is sent):
+    /// 1. [`Safety::check_torque`] on `tau` (over `torque_max` or not finite: a fault);
+    /// 2. in the human region, the tip speed v = |J_r(q) qdot| (1) above
+    ///    `tip_speed_max + tip_speed_tolerance`: [`Fault::TipSpeed`];
+    ///    in the robot region, |F| above `contact_force_max`: [`Fault::Contact`];
+    /// 3. in the human region, the speed limiter adds
+    ///    tau_lim = -c(v) J_r^T v_tip, c(v) = `tip_speed_damping` * min(1,
+    ///    max(0, (v - 0.8 v_max) / (0.2 v_max)))^2, scaled by the largest
+    ///    lambda in [0, 1] that keeps every |tau_i + lambda tau_lim_i| within
+    ///    `torque_max` (a Cartesian damper at the tip: passive,
+    ///    qdot^T tau_lim = -c |v_tip|^2 <= 0);
+    /// 4. the slew limit: each tau_i within `torque_slew_max` of the last
+    ///    cycle's command (zero after any other state).
+    ///
+    /// Outside `Enabled`, `tau` is returned as it is (nothing is applied).
+    /// Allocates nothing.
+    pub fn limit_torque(&mut self, tau: [f64; 2], region: ActiveRegion) -> ([f64; 2], Option<Verdict>) {
+        if self.state != State::Enabled {
+            self.last_tau = [0.0; 2];
+            return (tau, None);
+        }
+        if let Some(v) = self.check_torque(tau) {
+            return (tau, Some(v));
+        }
+        let l = self.limits;
+        let human = region != ActiveRegion::Robot;
+        let mut out = tau;
+        if let (Some(q), Some(qd)) = (self.q, self.qd) {
+            let (v, j) = tip_velocity(l.link_lengths, q, qd);
+            let speed = v[0].hypot(v[1]);
+            self.last_tip_speed = speed;
+            if human && speed > l.tip_speed_max + l.tip_speed_tolerance {
+                return (
+                    tau,
+                    Some(self.trip(Fault::TipSpeed {
+                        speed,
+                        limit: l.tip_speed_max,
+                        tolerance: l.tip_speed_tolerance,
+                    })),
+                );
+            }
+            if human && l.tip_speed_damping > 0.0 {
+                let onset = LIMITER_ONSET * l.tip_speed_max;
+                let r = ((speed - onset) / (l.tip_speed_max - onset)).clamp(0.0, 1.0);
+                let c = l.tip_speed_damping * r * r;
+                if c > 0.0 {
+                    // tau_lim = -c J_r^T v.
+                    let add = [
+                        -c * (j[0][0] * v[0] + j[1][0] * v[1]),
+                        -c * (j[0][1] * v[0] + j[1][1] * v[1]),
+                    ];
+                    let mut lambda: f64 = 1.0;
+                    for i in 0..2 {
+                        let t = tau[i] + add[i];
+                        if t.abs() > l.torque_max[i] && add[i] != 0.0 {
+                            let bound = l.torque_max[i].copysign(t);
+                            lambda = lambda.min(((bound - tau[i]) / add[i]).clamp(0.0, 1.0));
+                        }
+                    }
+                    out = [tau[0] + lambda * add[0], tau[1] + lambda * add[1]];
+                }
+            }
+        }
+        if !human && let Some(f) = self.force {
+            let force = f[0].hypot(f[1]);
+            if force > l.contact_force_max {
+                return (
+                    tau,
+                    Some(self.trip(Fault::Contact {
+                        force,
+                        limit: l.contact_force_max,
+                    })),
+                );
+            }
+        }
+        for i in 0..2 {
+            let step = l.torque_slew_max[i];
+            out[i] = out[i].clamp(self.last_tau[i] - step, self.last_tau[i] + step);
+        }
+        self.last_tau = out;
+        (out, None)
     }
 
     /// Record a bus error outside `observe` (e.g. on send) and trip.
@@ -874,7 +1443,7 @@ mod tests {
         let cases: [(Mutation, &str); 5] = [
             (|o| o.qd = Some([0.0, 100.0]), "Qd2"),
             (|o| o.force = Some((ForceStatus::Ok, [f64::NAN, 0.0])), "Fx"),
-            (|o| o.force = Some((ForceStatus::Ok, [0.0, 1000.0])), "Fy"),
+            (|o| o.force = Some((ForceStatus::Ok, [0.0, 1000.0])), "force_max_n"),
             (|o| o.q = Some([f64::INFINITY, 0.0]), "Q1"),
             (|o| o.q = Some([0.0, -3.0]), "joint 2"),
         ];
@@ -888,7 +1457,316 @@ mod tests {
         let (mut s, k) = enabled(false);
         let mut o = good(k, None);
         o.force = Some((ForceStatus::Fault, [0.0, 0.0]));
-        assert_eq!(assert_trips(s.observe(&o), false), Fault::ForceSensorFault);
+        assert_eq!(
+            assert_trips(s.observe(&o), false),
+            Fault::ForceSensorFault {
+                status: ForceStatus::Fault
+            }
+        );
+    }
+
+    #[test]
+    fn force_sensor_saturated_or_not_available_is_a_fault() {
+        // Regression: both used to be accepted, the reading taken as the force.
+        for status in [ForceStatus::Saturated, ForceStatus::NotAvailable] {
+            let (mut s, k) = enabled(false);
+            let mut o = good(k, None);
+            o.force = Some((status, [100.0, 0.0]));
+            let f = assert_trips(s.observe(&o), false);
+            assert_eq!(f, Fault::ForceSensorFault { status });
+            assert!(f.to_string().contains(&format!("Status={status:?}")), "{f}");
+        }
+    }
+
+    #[test]
+    fn force_limit_is_on_the_magnitude_and_80_n_by_default() {
+        // 60 N on each axis: 85 N at the tip; the old per-axis 150 N let it through.
+        let (mut s, k) = enabled(false);
+        let mut o = good(k, None);
+        o.force = Some((ForceStatus::Ok, [60.0, 60.0]));
+        let f = assert_trips(s.observe(&o), false);
+        assert!(matches!(f, Fault::ForceLimit { limit: 80.0, .. }), "{f:?}");
+        assert!(f.to_string().contains("controller.safety.force_max_n = 80 N"), "{f}");
+        let (mut s, k) = enabled(false);
+        let mut o = good(k, None);
+        o.force = Some((ForceStatus::Ok, [55.0, -55.0]));
+        assert_eq!(s.observe(&o).state, State::Enabled);
+    }
+
+    /// An observation of an arm at q moving with qd, everything else good.
+    fn moving(cycle: u64, q: [f64; 2], qd: [f64; 2]) -> Observation {
+        Observation {
+            q: Some(q),
+            qd: Some(qd),
+            ..good(cycle, Some(EcuState::Enabled))
+        }
+    }
+
+    /// qd giving a tip speed `v` at q = [0.1, 0.2]: joint 1 alone, whose
+    /// lever there is |r(q)| (the links' lengths 0.35 and 0.25 m).
+    fn qd_for_tip_speed(v: f64) -> [f64; 2] {
+        let (l1, l2) = (0.35f64, 0.25f64);
+        let r = (l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * 0.2f64.cos()).sqrt();
+        [v / r, 0.0]
+    }
+
+    #[test]
+    fn tip_speed_over_the_limit_faults_in_the_human_region_only() {
+        let qd = qd_for_tip_speed(0.3);
+        for (region, trips) in [
+            (ActiveRegion::Human, true),
+            (ActiveRegion::NoView, true),
+            (ActiveRegion::Robot, false),
+        ] {
+            let (mut s, k) = enabled(false);
+            assert_eq!(s.observe(&moving(k, [0.1, 0.2], qd)).state, State::Enabled);
+            let (_, v) = s.limit_torque([0.0, 0.0], region);
+            assert!((s.tip_speed() - 0.3).abs() < 1e-9, "{}", s.tip_speed());
+            assert_eq!(v.is_some(), trips, "{region:?}");
+            if let Some(v) = v {
+                let f = assert_trips(v, false);
+                assert!(matches!(f, Fault::TipSpeed { .. }), "{f:?}");
+                assert!(f.to_string().contains("tip_speed_max_m_s = 0.25"), "{f}");
+            }
+        }
+        // Within the tolerance: limited, not faulted.
+        let (mut s, k) = enabled(false);
+        s.observe(&moving(k, [0.1, 0.2], qd_for_tip_speed(0.265)));
+        assert!(s.limit_torque([0.0, 0.0], ActiveRegion::Human).1.is_none());
+    }
+
+    #[test]
+    fn speed_limiter_damps_only_near_the_limit_and_never_drives() {
+        for (v, damps) in [(0.15, false), (0.199, false), (0.22, true), (0.25, true), (0.26, true)] {
+            let (mut s, k) = enabled(false);
+            let qd = qd_for_tip_speed(v);
+            s.observe(&moving(k, [0.1, 0.2], qd));
+            let tau = [0.5, -0.25];
+            let (out, fault) = s.limit_torque(tau, ActiveRegion::Human);
+            assert!(fault.is_none());
+            let added = [out[0] - tau[0], out[1] - tau[1]];
+            let power = added[0] * qd[0] + added[1] * qd[1];
+            if damps {
+                assert!(power < 0.0, "v {v}: {added:?}");
+            } else {
+                assert_eq!(out, tau, "v {v}");
+            }
+            // Robot region: no limiter.
+            let (mut s, k) = enabled(false);
+            s.observe(&moving(k, [0.1, 0.2], qd));
+            assert_eq!(s.limit_torque(tau, ActiveRegion::Robot).0, tau);
+        }
+        // At the limit its damping is 200 N s/m: 50 N at the tip against the
+        // motion, tau_lim = -J^T (50 N along v); with joint 1 alone moving,
+        // tau_lim_1 = -50 N * |r(q)| (no torque or slew limit in the way here).
+        let limits = SafetyLimits {
+            torque_max: [100.0, 100.0],
+            torque_slew_max: [100.0, 100.0],
+            ..SafetyLimits::default()
+        };
+        let mut s = Safety::new(limits, false);
+        s.request_arm();
+        s.observe(&good(0, Some(EcuState::Ready)));
+        s.observe(&good(1, Some(EcuState::Enabled)));
+        let qd = qd_for_tip_speed(0.25);
+        s.observe(&moving(2, [0.1, 0.2], qd));
+        let (out, _) = s.limit_torque([0.0, 0.0], ActiveRegion::Human);
+        let r = 0.25 / qd[0];
+        assert!((out[0] + 50.0 * r).abs() < 1e-9, "{out:?}");
+    }
+
+    #[test]
+    fn speed_limiter_is_scaled_down_to_stay_within_the_torque_limit() {
+        let limits = SafetyLimits {
+            torque_slew_max: [100.0, 100.0],
+            ..SafetyLimits::default()
+        };
+        let mut s = Safety::new(limits, false);
+        s.request_arm();
+        s.observe(&good(0, Some(EcuState::Ready)));
+        s.observe(&good(1, Some(EcuState::Enabled)));
+        s.observe(&moving(2, [0.1, 0.2], qd_for_tip_speed(0.25)));
+        // The law already asks for -15 N m on joint 1; the limiter wants about -29 more.
+        let (out, fault) = s.limit_torque([-15.0, 0.0], ActiveRegion::Human);
+        assert!(fault.is_none());
+        assert!((out[0] + 20.0).abs() < 1e-9, "{out:?}");
+        assert!(out[1].abs() <= 10.0);
+    }
+
+    #[test]
+    fn slew_limit_bounds_the_change_of_the_command_per_cycle() {
+        let (mut s, mut k) = enabled(false);
+        let mut sent = Vec::new();
+        for _ in 0..6 {
+            s.observe(&good(k, None));
+            sent.push(s.limit_torque([9.0, -3.0], ActiveRegion::Robot).0);
+            k += 1;
+        }
+        // 2 and 1 N m per cycle by default (1000 and 500 N m/s at 500 Hz).
+        assert_eq!(sent[0], [2.0, -1.0]);
+        assert_eq!(sent[1], [4.0, -2.0]);
+        assert_eq!(sent[2], [6.0, -3.0]);
+        assert_eq!(sent[5], [9.0, -3.0]);
+        s.observe(&good(k, None));
+        assert_eq!(s.limit_torque([0.0, 0.0], ActiveRegion::Robot).0, [7.0, -2.0]);
+        // Out of Enabled the history is gone: the next enable starts from zero.
+        assert_eq!(s.disable(), Some(Command::Disable));
+        assert_eq!(s.limit_torque([5.0, 5.0], ActiveRegion::Robot), ([5.0, 5.0], None));
+    }
+
+    #[test]
+    fn a_force_in_the_robot_region_is_a_contact_fault() {
+        let (mut s, k) = enabled(false);
+        let mut o = good(k, None);
+        o.force = Some((ForceStatus::Ok, [8.0, 8.0]));
+        s.observe(&o);
+        // The same force is the person's guiding in the human region.
+        assert!(s.limit_torque([0.0, 0.0], ActiveRegion::Human).1.is_none());
+        let f = assert_trips(s.limit_torque([0.0, 0.0], ActiveRegion::Robot).1.unwrap(), false);
+        assert!(matches!(f, Fault::Contact { limit: 10.0, .. }), "{f:?}");
+        assert!(f.to_string().contains("contact_force_max_n = 10 N"), "{f}");
+    }
+
+    #[test]
+    fn frames_missing_two_of_every_three_cycles_fault_by_their_rate() {
+        // Regression: never three in a row, so the consecutive count never tripped.
+        let (mut s, mut k) = enabled(false);
+        let mut fault = None;
+        for i in 0..200 {
+            let mut o = good(k, Some(EcuState::Enabled));
+            if i % 3 != 0 {
+                o.fresh[SensorId::JointState.index()] = false;
+                o.q = None;
+            }
+            let v = s.observe(&o);
+            k += 1;
+            if v.new_fault.is_some() {
+                fault = Some((i, assert_trips(v, false)));
+                break;
+            }
+        }
+        let (i, f) = fault.expect("no fault");
+        assert_eq!(
+            f,
+            Fault::MissingFrameRate {
+                id: SensorId::JointState,
+                missing: 11,
+                window: 100
+            }
+        );
+        assert!(i < 20, "after {i} cycles");
+        assert!(f.to_string().contains("JointState (0x080)") && f.to_string().contains("missing_max_in_window"));
+        // Ten in a hundred are tolerated.
+        let (mut s, mut k) = enabled(false);
+        for i in 0..300 {
+            let mut o = good(k, Some(EcuState::Enabled));
+            if i % 10 == 0 {
+                o.fresh[SensorId::JointState.index()] = false;
+                o.q = None;
+            }
+            assert_eq!(s.observe(&o).state, State::Enabled, "cycle {i}");
+            k += 1;
+        }
+    }
+
+    #[test]
+    fn a_value_older_than_the_sample_age_limit_faults_when_periods_are_skipped() {
+        // The loop skips cycle numbers after an overrun: one missing frame then
+        // means a value 5 periods old, not 1.
+        let (mut s, k) = enabled(false);
+        assert_eq!(s.observe(&good(k, None)).state, State::Enabled);
+        let mut o = good(k + 5, None);
+        o.fresh[SensorId::PsdCamera.index()] = false;
+        o.psd = None;
+        let f = assert_trips(s.observe(&o), false);
+        assert_eq!(
+            f,
+            Fault::SampleAge {
+                id: SensorId::PsdCamera,
+                age_periods: 5,
+                limit_periods: 3,
+                period_s: 0.002
+            }
+        );
+        assert!(
+            f.to_string().contains("10.0 ms old") && f.to_string().contains("sample_age_max_s = 6.0 ms"),
+            "{f}"
+        );
+    }
+
+    /// Runs `n` cycles of q(t), qd(t) from an enabled machine; the first fault.
+    fn run_motion(n: u64, q: impl Fn(f64) -> [f64; 2], qd: impl Fn(f64) -> [f64; 2]) -> Option<(u64, Fault)> {
+        let (mut s, k0) = enabled(false);
+        for i in 0..n {
+            let t = i as f64 * 0.002;
+            let v = s.observe(&moving(k0 + i, q(t), qd(t)));
+            if v.new_fault.is_some() {
+                return Some((i, assert_trips(v, false)));
+            }
+        }
+        None
+    }
+
+    /// A joint swinging by 0.5 rad at 4 rad/s (up to 2 rad/s), quantised like the encoder (1e-5 rad).
+    fn swing(t: f64) -> f64 {
+        ((0.5 * (4.0 * t).sin()) / 1e-5).round() * 1e-5
+    }
+    fn swing_rate(t: f64) -> f64 {
+        2.0 * (4.0 * t).cos()
+    }
+
+    #[test]
+    fn consistent_encoders_do_not_fault_even_with_a_lagging_velocity() {
+        // The ECU's velocity is filtered: 3 ms behind the position.
+        let r = run_motion(
+            2000,
+            |t| [0.1 + swing(t), 0.2 - swing(t)],
+            |t| [swing_rate(t - 0.003), -swing_rate(t - 0.003)],
+        );
+        assert_eq!(r, None);
+    }
+
+    #[test]
+    fn a_frozen_joint_state_faults_while_the_velocity_says_it_moves() {
+        // Regression: JointState re-sealed with a valid CRC and counter but
+        // the same angle, cycle after cycle, passed every check.
+        let (i, f) = run_motion(2000, |_| [0.1, 0.2], |_| [0.0, 0.5]).expect("no fault");
+        assert!(matches!(f, Fault::EncoderFrozen { signal: "Q2", .. }), "{f:?}");
+        // 0.01 rad at 0.5 rad/s: 20 ms.
+        assert!((9..=12).contains(&i), "after {i} cycles");
+        assert!(
+            f.to_string().contains("Q2 (JointState (0x080))") && f.to_string().contains("encoder_frozen_rad"),
+            "{f}"
+        );
+        // At rest the same frame is right.
+        assert_eq!(run_motion(2000, |_| [0.1, 0.2], |_| [0.0, 0.0]), None);
+    }
+
+    #[test]
+    fn a_frozen_joint_velocity_faults_while_the_position_moves() {
+        let (_, f) = run_motion(2000, |t| [0.1 + swing(t), 0.2], |_| [0.0, 0.0]).expect("no fault");
+        assert!(matches!(f, Fault::EncoderFrozen { signal: "Qd1", .. }), "{f:?}");
+    }
+
+    #[test]
+    fn a_velocity_off_by_a_factor_is_an_encoder_mismatch() {
+        // A wrong scale (or sign) of JointVelocity: it keeps changing, so no
+        // value is frozen, but its integral disagrees with the positions.
+        let (i, f) = run_motion(2000, |t| [0.1 + swing(t), 0.2], |t| [1.3 * swing_rate(t), 0.0]).expect("no fault");
+        assert!(
+            matches!(
+                f,
+                Fault::EncoderMismatch {
+                    joint: 1,
+                    window: 50,
+                    ..
+                }
+            ),
+            "{f:?}"
+        );
+        // It needs a window of samples (two were taken while arming).
+        assert!(i + 2 >= 50, "{i}");
+        assert!(f.to_string().contains("encoder_tolerance_rad"), "{f}");
     }
 
     #[test]

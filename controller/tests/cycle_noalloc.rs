@@ -30,10 +30,11 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// The fake ECU's sensors: constant readings, the spot seen.
-fn sensors(_k: u64) -> Readings {
+/// The fake ECU's sensors: joint 2 turning at a steady 0.1 rad/s (its angle
+/// moving with its velocity, as the encoder check wants), the spot seen.
+fn sensors(k: u64) -> Readings {
     Readings {
-        q: [0.1, 0.2],
+        q: [0.1, 0.2 + 0.1 * 0.002 * k as f64],
         qd: [0.0, 0.1],
         force: [1.0, 0.0],
         psd: Some(([0.1, 0.1], 50.0)),
