@@ -168,7 +168,7 @@ impl Default for SafetySection {
             missing_frame_periods: l.missing_frame_periods,
             missing_window_periods: l.missing_window_periods,
             missing_max_in_window: l.missing_max_in_window,
-            sample_age_max_s: 0.006,
+            sample_age_max_s: 0.02,
             encoder_window_s: 0.1,
             encoder_tolerance_rad: l.encoder_tolerance,
             encoder_frozen_rad: l.encoder_frozen,
@@ -691,12 +691,25 @@ mod tests {
     }
 
     #[test]
+    fn the_default_limits_are_valid_at_every_allowed_rate() {
+        for rate in [100.0, 250.0, 500.0, 1000.0] {
+            let text = format!("[experiment]\nname = \"t\"\nduration_s = 2.0\nrate_hz = {rate}\n");
+            let c = ControllerConfig::parse(&text, Path::new("exp.toml")).unwrap_or_else(|e| panic!("{rate} Hz: {e}"));
+            let l = c.safety_limits();
+            assert!(
+                l.sample_age_max_periods >= 1 && l.encoder_window_periods >= 2,
+                "{rate} Hz: {l:?}"
+            );
+        }
+    }
+
+    #[test]
     fn collaborative_limits_convert_to_periods_and_bad_ones_name_the_key() {
         let c = parse("").unwrap();
         let l = c.safety_limits();
         assert_eq!((l.tip_speed_max, l.force_max, l.contact_force_max), (0.25, 80.0, 10.0));
         assert_eq!(l.torque_slew_max, [2.0, 1.0]);
-        assert_eq!(l.sample_age_max_periods, 3);
+        assert_eq!(l.sample_age_max_periods, 10);
         assert_eq!(l.encoder_window_periods, 50);
         assert_eq!(l.link_lengths, [0.35, 0.25]);
         for (extra, key) in [
@@ -720,6 +733,7 @@ mod tests {
             ),
             ("missing_max_in_window = 100", "controller.safety.missing_max_in_window"),
             ("sample_age_max_s = 0.001", "controller.safety.sample_age_max_s"),
+            ("sample_age_max_s = -1.0", "controller.safety.sample_age_max_s"),
             ("encoder_window_s = 1.0", "controller.safety.encoder_window_s"),
             ("encoder_frozen_rad = 0.0", "controller.safety.encoder_frozen_rad"),
         ] {

@@ -121,7 +121,7 @@ impl Default for SafetyLimits {
             missing_frame_periods: 3,
             missing_window_periods: 100,
             missing_max_in_window: 10,
-            sample_age_max_periods: 3,
+            sample_age_max_periods: 10,
             encoder_window_periods: 50,
             encoder_tolerance: 0.02,
             encoder_frozen: 0.01,
@@ -1262,9 +1262,8 @@ impl Safety {
                 );
             }
         }
-        for i in 0..2 {
-            let step = l.torque_slew_max[i];
-            out[i] = out[i].clamp(self.last_tau[i] - step, self.last_tau[i] + step);
+        for ((t, &last), &step) in out.iter_mut().zip(&self.last_tau).zip(&l.torque_slew_max) {
+            *t = t.clamp(last - step, last + step);
         }
         self.last_tau = out;
         (out, None)
@@ -1672,10 +1671,10 @@ mod tests {
     #[test]
     fn a_value_older_than_the_sample_age_limit_faults_when_periods_are_skipped() {
         // The loop skips cycle numbers after an overrun: one missing frame then
-        // means a value 5 periods old, not 1.
+        // means a value 12 periods old, not 1.
         let (mut s, k) = enabled(false);
         assert_eq!(s.observe(&good(k, None)).state, State::Enabled);
-        let mut o = good(k + 5, None);
+        let mut o = good(k + 12, None);
         o.fresh[SensorId::PsdCamera.index()] = false;
         o.psd = None;
         let f = assert_trips(s.observe(&o), false);
@@ -1683,13 +1682,13 @@ mod tests {
             f,
             Fault::SampleAge {
                 id: SensorId::PsdCamera,
-                age_periods: 5,
-                limit_periods: 3,
+                age_periods: 12,
+                limit_periods: 10,
                 period_s: 0.002
             }
         );
         assert!(
-            f.to_string().contains("10.0 ms old") && f.to_string().contains("sample_age_max_s = 6.0 ms"),
+            f.to_string().contains("24.0 ms old") && f.to_string().contains("sample_age_max_s = 20.0 ms"),
             "{f}"
         );
     }
