@@ -13,6 +13,8 @@
 //!   (Before: 28 s without a fault.)
 //! - JointState frozen, re-sealed with a valid CRC and alive counter, while
 //!   the arm moves: `Fault::EncoderFrozen`. (Before: 24 s without a fault.)
+//! - The torque sent changes by at most the slew limit per cycle, at Enable
+//!   and where the spot enters the view too. (Before: 6.3 N m within 2 ms.)
 
 use srx_arm::model::{Kinematics, Vec2};
 use srx_controller::config::ControllerConfig;
@@ -132,11 +134,11 @@ struct Run {
     frozen: Option<[f64; 2]>,
 }
 
-/// Runs the experiment `text` (the shipped setpoint file, changed as the test
-/// says) for `seconds`, the hand pushing with `push` (from a cycle on) in
-/// place of the model person if given.
+/// Runs the experiment `text` (a shipped file, changed as the test says) for
+/// `seconds`, the hand pushing with `push` (from a cycle on) in place of the
+/// model person if given.
 fn run(name: &str, text: &str, seconds: f64, push: Option<(u64, [f64; 2])>, tamper: Tamper) -> Run {
-    let file = Path::new("setpoint.toml");
+    let file = Path::new(name);
     let mut cfg = ControllerConfig::parse(text, file).unwrap_or_else(|e| panic!("{e}"));
     let mut sim = SimConfig::parse(text, file).unwrap_or_else(|e| panic!("{e}"));
     cfg.experiment.duration_s = seconds;
@@ -356,4 +358,42 @@ fn a_frozen_joint_state_with_a_valid_crc_and_counter_faults_while_the_arm_moves(
     let (frozen, truth) = (r.frozen.unwrap(), r.true_q.unwrap());
     let drift = (truth[0] - frozen[0]).abs().max((truth[1] - frozen[1]).abs());
     assert!(drift > 0.0 && drift < 0.02, "{drift}");
+}
+
+#[test]
+fn the_torque_sent_changes_by_at_most_the_slew_limit_per_cycle() {
+    // Setpoint: the law asks for 6.4 N m at once when the arm is enabled.
+    // Visual tracking: its torque steps by 6.3 N m within 2 ms where the spot
+    // enters the view (1.45 s), and the PSD noise moves it by a few N m.
+    for (e, seconds) in [(Experiment::Setpoint, 1.0), (Experiment::VisualTracking, 2.5)] {
+        let r = run(e.file_name(), &e.text(), seconds, None, Tamper::None);
+        assert_eq!(r.result.outcome, Outcome::Completed, "{}", e.file_name());
+        let slew = r.cfg.safety_limits().torque_slew_max;
+        let mut last = [0.0; 2];
+        let mut largest = [0.0f64; 2];
+        // Cycles where the law asked for a larger step than the limit.
+        let mut limited = 0;
+        for s in &r.states {
+            let tau = s.tau_applied.unwrap_or([0.0; 2]);
+            for j in 0..2 {
+                largest[j] = largest[j].max((tau[j] - last[j]).abs());
+                if s.tau_applied.is_some() && (s.output.tau[j] - last[j]).abs() > slew[j] {
+                    limited += 1;
+                }
+            }
+            last = tau;
+        }
+        for j in 0..2 {
+            assert!(
+                largest[j] <= slew[j] + 1e-9,
+                "{}: joint {} stepped {} N m in one cycle, slew limit {} N m",
+                e.file_name(),
+                j + 1,
+                largest[j],
+                slew[j]
+            );
+        }
+        // The limit did act.
+        assert!(limited > 0, "{}", e.file_name());
+    }
 }
