@@ -74,19 +74,23 @@ fn edited(name: &str, edit: impl FnOnce(&mut toml::Table)) -> BuiltinExperiment 
     }
 }
 
-/// The ECU's watchdog and the controller's missing-frame and E2E limits
-/// widened to 200 ms, for a true-realtime run on this VM (see the module docs):
-/// the real arm's 6 ms limits would rightly fault on the host's stalls.
+fn table<'a>(t: &'a mut toml::Table, key: &str) -> &'a mut toml::Table {
+    t.entry(key.to_string())
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+        .as_table_mut()
+        .expect("a table")
+}
+
+/// The ECU's watchdog and the controller's missing-frame, sample-age and E2E
+/// limits widened to 200 ms, for a true-realtime run on this VM (see the
+/// module docs): the real arm's 6 ms limits would rightly fault on the host's stalls.
 fn widen_limits(t: &mut toml::Table) {
-    fn table<'a>(t: &'a mut toml::Table, key: &str) -> &'a mut toml::Table {
-        t.entry(key.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
-            .as_table_mut()
-            .expect("a table")
-    }
     table(t, "plant").insert("watchdog_periods".into(), toml::Value::Integer(100));
     let safety = table(table(t, "controller"), "safety");
     safety.insert("missing_frame_periods".into(), toml::Value::Integer(100));
+    safety.insert("sample_age_max_s".into(), toml::Value::Float(0.2));
+    safety.insert("missing_window_periods".into(), toml::Value::Integer(128));
+    safety.insert("missing_max_in_window".into(), toml::Value::Integer(120));
     safety.insert("e2e_window_periods".into(), toml::Value::Integer(128));
     safety.insert("e2e_max_errors".into(), toml::Value::Integer(120));
 }
@@ -357,9 +361,21 @@ fn experiment2_inside_the_circle_the_robot_yields_while_the_person_guides_to_r_d
 #[test]
 fn bad_messages_get_an_error_and_never_move_the_arm_beyond_the_force_limit() {
     let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
-    let exp = shortened("setpoint", 6.0);
+    // The flood below pushes with the saturated force from the start, while
+    // the robot drives in the robot region: the controller's contact check
+    // (rightly) stops such a run. This test is about the socket, so its
+    // contact limit is above the hand's saturation.
+    let exp = edited("setpoint", |t| {
+        t["experiment"]
+            .as_table_mut()
+            .expect("[experiment]")
+            .insert("duration_s".into(), toml::Value::Float(6.0));
+        let safety = table(table(t, "controller"), "safety");
+        safety.insert("contact_force_max_n".into(), toml::Value::Float(30.0));
+    });
     let sim = SimConfig::parse(exp.text, Path::new(exp.file)).expect("sim config");
     let f_max = sim.person.force_max_n;
+    assert!(f_max < 30.0);
     let dir = out_dir("bad-input");
     let addr = free_addr();
     let run = start_demo(exp, &dir, addr);
