@@ -447,7 +447,7 @@ impl Loop<'_> {
         if let Some(cmd) = self.safety.disable() {
             // A failed send at the very end is only logged: the ECU's watchdog
             // zeroes the torque anyway once TorqueCmds stop.
-            if let Err(e) = self.send(&wire::controller_cmd(cmd, self.seq)) {
+            if let Err(e) = self.send(&wire::controller_cmd(cmd, self.seq, 0)) {
                 tracing::warn!("could not send Disable at the end of the run: {e}");
             }
             self.seq = self.seq.wrapping_add(1);
@@ -543,7 +543,7 @@ impl Loop<'_> {
         }
         let mut command = None;
         if let Some(cmd) = verdict.command {
-            match self.send(&wire::controller_cmd(cmd, self.seq)) {
+            match self.send(&wire::controller_cmd(cmd, self.seq, 0)) {
                 Ok(()) => command = Some(cmd),
                 Err(e) => {
                     tracing::error!("sending ControllerCmd {cmd:?} on {}: {e}", self.bus.name());
@@ -551,7 +551,7 @@ impl Loop<'_> {
                         // Enable failed to go out: fault, zero torque and try Disable.
                         verdict = self.safety.bus_error(BusFault::from_error(&e));
                         let _ = self.write(k, false, [0.0; 2]);
-                        if self.send(&wire::controller_cmd(Command::Disable, self.seq)).is_ok() {
+                        if self.send(&wire::controller_cmd(Command::Disable, self.seq, 0)).is_ok() {
                             command = Some(Command::Disable);
                         }
                     }

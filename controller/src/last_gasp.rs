@@ -110,7 +110,7 @@ impl LastGasp {
         let cycle = self.cycle.load(Ordering::Relaxed);
         let mut sent = 0;
         for seq in [next, next.wrapping_add(1)] {
-            if bus.send(&wire::controller_cmd(Command::Disable, seq)).is_ok() {
+            if bus.send(&wire::controller_cmd(Command::Disable, seq, 0)).is_ok() {
                 sent += 1;
             }
         }

@@ -730,7 +730,9 @@ mod tests {
             rejected_state: 0,
             command_timeouts: 0,
             torque_active: false,
-            status_counter: 0,
+            at_rest: true,
+            alive_counter: 0,
+            lost: 0,
         }
     }
 

@@ -127,8 +127,10 @@ pub enum EcuState {
     Enabled,
     /// Faulted (see the fault code).
     Fault,
-    /// Emergency stop.
+    /// Emergency stop (latched until a reset that acknowledges its fault code).
     Estop,
+    /// Braking to rest on the ECU's own encoders (SS1), then Fault or Estop.
+    QuickStop,
     /// A value the DBC does not define.
     Other(u8),
 }
@@ -142,49 +144,70 @@ pub enum Command {
     Enable = 1,
     /// Disable the amplifiers.
     Disable = 2,
-    /// Clear the ECU's faults.
+    /// Clear the ECU's latched fault (with `AckFault` naming it).
     ResetFaults = 3,
-    /// Emergency stop.
+    /// Emergency stop: a quick stop if enabled, then Estop (latched).
     EmergencyStop = 4,
+    /// Quick stop: brake to rest on the ECU's encoders, then Fault ControllerStop.
+    QuickStop = 5,
 }
 
-/// One decoded `EcuStatus`.
+/// One decoded `EcuStatus` (E2E-checked: CRC, AliveCounter).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EcuStatus {
     /// The ECU's state.
     pub state: EcuState,
-    /// Raw `FaultCode` (0 none, 1 command timeout, 2 E2E error, 3 torque limit,
-    /// 4 joint limit, 5 sensor fault, 6 emergency stop, 7 internal).
+    /// Raw `FaultCode` ([`fault_code_name`]).
     pub fault_code: u8,
-    /// TorqueCmd frames the ECU rejected for a wrong CRC.
+    /// TorqueCmd / ControllerCmd frames the ECU rejected for a wrong CRC or length.
     pub rejected_crc: u8,
     /// ... for a repeated or out-of-cycle alive counter.
     pub rejected_counter: u8,
     /// ... for a torque over the ECU's limit.
     pub rejected_limit: u8,
-    /// ... with Enable=1 while not enabled.
+    /// ... in a state that does not allow them (TorqueCmd Enable=1 while not
+    /// enabled, Enable, ResetFaults).
     pub rejected_state: u8,
     /// Times the ECU's command watchdog fired.
     pub command_timeouts: u8,
     /// Amplifiers apply a nonzero torque.
     pub torque_active: bool,
-    /// Increments with every status frame.
-    pub status_counter: u8,
+    /// The ECU judges the arm at rest (its own encoders).
+    pub at_rest: bool,
+    /// The frame's AliveCounter (the ECU's status count mod 16).
+    pub alive_counter: u8,
+    /// EcuStatus frames lost before this one, by the alive counter (0: none).
+    pub lost: u8,
 }
+
+/// The `EcuStatus.FaultCode` values, by name.
+pub const FAULT_CODES: [(u8, &str); 10] = [
+    (0, "None"),
+    (1, "CommandTimeout"),
+    (2, "E2eError"),
+    (3, "TorqueLimit"),
+    (4, "JointLimit"),
+    (5, "SensorFault"),
+    (6, "EmergencyStop"),
+    (7, "Internal"),
+    (8, "PowerUp"),
+    (9, "ControllerStop"),
+];
 
 /// The name of an `EcuStatus.FaultCode` value.
 pub fn fault_code_name(code: u8) -> &'static str {
-    match code {
-        0 => "None",
-        1 => "CommandTimeout",
-        2 => "E2eError",
-        3 => "TorqueLimit",
-        4 => "JointLimit",
-        5 => "SensorFault",
-        6 => "EmergencyStop",
-        7 => "Internal",
-        _ => "undefined",
-    }
+    FAULT_CODES
+        .iter()
+        .find(|(c, _)| *c == code)
+        .map_or("undefined", |(_, n)| n)
+}
+
+/// The `EcuStatus.FaultCode` value of a name (case-insensitive).
+pub fn fault_code_of(name: &str) -> Option<u8> {
+    FAULT_CODES
+        .iter()
+        .find(|(_, n)| n.eq_ignore_ascii_case(name))
+        .map(|(c, _)| *c)
 }
 
 /// The physical content of one sensor frame (SI units).
@@ -391,6 +414,7 @@ fn ecu_status_of(m: &msg::EcuStatus) -> EcuStatus {
             EcuStatusState::Enabled => EcuState::Enabled,
             EcuStatusState::Fault => EcuState::Fault,
             EcuStatusState::Estop => EcuState::Estop,
+            EcuStatusState::QuickStop => EcuState::QuickStop,
             EcuStatusState::Other(v) => EcuState::Other(v as u8),
         },
         fault_code: m.fault_code().to_raw() as u8,
@@ -400,7 +424,9 @@ fn ecu_status_of(m: &msg::EcuStatus) -> EcuStatus {
         rejected_state: m.rejected_state_raw() as u8,
         command_timeouts: m.command_timeouts_raw() as u8,
         torque_active: m.torque_active_raw() == 1,
-        status_counter: m.status_counter_raw() as u8,
+        at_rest: m.at_rest_raw() == 1,
+        alive_counter: m.alive_counter_raw() as u8,
+        lost: 0,
     }
 }
 
@@ -412,19 +438,24 @@ pub fn sync(cycle: u64) -> Frame {
     m.to_frame()
 }
 
-/// `ControllerCmd` with a sequence number.
-pub fn controller_cmd(cmd: Command, sequence: u8) -> Frame {
+/// `ControllerCmd` (protocol 2.0): `cmd` with `sequence`, sealed with
+/// AliveCounter = sequence mod 16 and the CRC; `ack_fault` is the FaultCode a
+/// ResetFaults acknowledges (give 0 with every other command); Reserved 0.
+pub fn controller_cmd(cmd: Command, sequence: u8, ack_fault: u8) -> Frame {
     let c = match cmd {
         Command::None => ControllerCmdCommand::None,
         Command::Enable => ControllerCmdCommand::Enable,
         Command::Disable => ControllerCmdCommand::Disable,
         Command::ResetFaults => ControllerCmdCommand::ResetFaults,
         Command::EmergencyStop => ControllerCmdCommand::EmergencyStop,
+        Command::QuickStop => ControllerCmdCommand::QuickStop,
     };
-    // Value-table entries and a u8 sequence are always in range.
-    msg::ControllerCmd::new(c, sequence as f64)
-        .expect("value-table command and 8-bit sequence are in range")
-        .to_frame()
+    let mut m = msg::ControllerCmd::from_payload(&[0; msg::ControllerCmd::DLC]).expect("DLC-sized payload");
+    // 4- and 8-bit raw values always fit their signals.
+    let _ = m.set_command(c);
+    let _ = m.set_sequence_raw(u64::from(sequence));
+    let _ = m.set_ack_fault_raw(u64::from(ack_fault & 0x0F));
+    m.sealed(u64::from(sequence)).to_frame()
 }
 
 /// `TorqueCmd(k)`, sealed for cycle `k`. Torques outside the DBC range are an

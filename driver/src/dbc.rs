@@ -675,7 +675,7 @@ mod tests {
 
     #[test]
     fn syntax_error_has_line_and_column() {
-        let bad = crate::SRX4CH_DBC.replacen(" SG_ Sequence : 8|8@1+", " SG_ Sequence : 8|8@1x", 1);
+        let bad = crate::SRX4CH_DBC.replacen(" SG_ Sequence : 16|8@1+", " SG_ Sequence : 16|8@1x", 1);
         let e = Database::parse(&bad).unwrap_err();
         let (line, _col) = e.line_col().unwrap();
         let want = bad.lines().position(|l| l.contains("SG_ Sequence")).unwrap() + 1;
@@ -684,7 +684,7 @@ mod tests {
 
     #[test]
     fn layout_error_names_signal_line() {
-        let bad = crate::SRX4CH_DBC.replacen(" SG_ Sequence : 8|8@1+", " SG_ Sequence : 12|8@1+", 1);
+        let bad = crate::SRX4CH_DBC.replacen(" SG_ Sequence : 16|8@1+", " SG_ Sequence : 12|8@1+", 1);
         let e = Database::parse(&bad).unwrap_err();
         let want = bad.lines().position(|l| l.contains("SG_ Sequence")).unwrap() + 1;
         assert_eq!(e.line_col().unwrap(), (want, 6), "{e}");

@@ -13,8 +13,12 @@ use srx_driver::messages::*;
 /// Calls `$m!(Message, getter, setter, raw getter, raw setter, SPEC, kind)` for every signal.
 macro_rules! for_each_signal {
     ($m:ident) => {
+        $m!(ControllerCmd, crc, set_crc, crc_raw, set_crc_raw, CRC, phys);
+        $m!(ControllerCmd, alive_counter, set_alive_counter, alive_counter_raw, set_alive_counter_raw, ALIVE_COUNTER, phys);
         $m!(ControllerCmd, command, set_command, command_raw, set_command_raw, COMMAND, enum ControllerCmdCommand);
         $m!(ControllerCmd, sequence, set_sequence, sequence_raw, set_sequence_raw, SEQUENCE, phys);
+        $m!(ControllerCmd, ack_fault, set_ack_fault, ack_fault_raw, set_ack_fault_raw, ACK_FAULT, enum ControllerCmdAckFault);
+        $m!(ControllerCmd, reserved, set_reserved, reserved_raw, set_reserved_raw, RESERVED, phys);
         $m!(Sync, cycle, set_cycle, cycle_raw, set_cycle_raw, CYCLE, phys);
         $m!(TorqueCmd, crc, set_crc, crc_raw, set_crc_raw, CRC, phys);
         $m!(TorqueCmd, alive_counter, set_alive_counter, alive_counter_raw, set_alive_counter_raw, ALIVE_COUNTER, phys);
@@ -29,6 +33,10 @@ macro_rules! for_each_signal {
         $m!(JointVelocity, alive_counter, set_alive_counter, alive_counter_raw, set_alive_counter_raw, ALIVE_COUNTER, phys);
         $m!(JointVelocity, qd1, set_qd1, qd1_raw, set_qd1_raw, QD1, phys);
         $m!(JointVelocity, qd2, set_qd2, qd2_raw, set_qd2_raw, QD2, phys);
+        $m!(TorqueEcho, crc, set_crc, crc_raw, set_crc_raw, CRC, phys);
+        $m!(TorqueEcho, alive_counter, set_alive_counter, alive_counter_raw, set_alive_counter_raw, ALIVE_COUNTER, phys);
+        $m!(TorqueEcho, tau1, set_tau1, tau1_raw, set_tau1_raw, TAU1, phys);
+        $m!(TorqueEcho, tau2, set_tau2, tau2_raw, set_tau2_raw, TAU2, phys);
         $m!(ForceSensor, crc, set_crc, crc_raw, set_crc_raw, CRC, phys);
         $m!(ForceSensor, alive_counter, set_alive_counter, alive_counter_raw, set_alive_counter_raw, ALIVE_COUNTER, phys);
         $m!(ForceSensor, status, set_status, status_raw, set_status_raw, STATUS, enum ForceSensorStatus);
@@ -40,6 +48,8 @@ macro_rules! for_each_signal {
         $m!(PsdCamera, x1, set_x1, x1_raw, set_x1_raw, X1, phys);
         $m!(PsdCamera, x2, set_x2, x2_raw, set_x2_raw, X2, phys);
         $m!(PsdCamera, intensity, set_intensity, intensity_raw, set_intensity_raw, INTENSITY, phys);
+        $m!(EcuStatus, crc, set_crc, crc_raw, set_crc_raw, CRC, phys);
+        $m!(EcuStatus, alive_counter, set_alive_counter, alive_counter_raw, set_alive_counter_raw, ALIVE_COUNTER, phys);
         $m!(EcuStatus, state, set_state, state_raw, set_state_raw, STATE, enum EcuStatusState);
         $m!(EcuStatus, fault_code, set_fault_code, fault_code_raw, set_fault_code_raw, FAULT_CODE, enum EcuStatusFaultCode);
         $m!(EcuStatus, rejected_crc, set_rejected_crc, rejected_crc_raw, set_rejected_crc_raw, REJECTED_CRC, phys);
@@ -48,7 +58,7 @@ macro_rules! for_each_signal {
         $m!(EcuStatus, rejected_state, set_rejected_state, rejected_state_raw, set_rejected_state_raw, REJECTED_STATE, phys);
         $m!(EcuStatus, command_timeouts, set_command_timeouts, command_timeouts_raw, set_command_timeouts_raw, COMMAND_TIMEOUTS, phys);
         $m!(EcuStatus, torque_active, set_torque_active, torque_active_raw, set_torque_active_raw, TORQUE_ACTIVE, enum EcuStatusTorqueActive);
-        $m!(EcuStatus, status_counter, set_status_counter, status_counter_raw, set_status_counter_raw, STATUS_COUNTER, phys);
+        $m!(EcuStatus, at_rest, set_at_rest, at_rest_raw, set_at_rest_raw, AT_REST, enum EcuStatusAtRest);
     };
 }
 
@@ -165,22 +175,45 @@ fn raw_accessors_use_signedness() {
 
 #[test]
 fn constructors_take_physical_values_and_enums() {
-    let c = ControllerCmd::new(ControllerCmdCommand::EmergencyStop, 7.0).unwrap();
-    assert_eq!(c.payload(), &[4, 7]);
+    let c = ControllerCmd::new(
+        ControllerCmdCommand::EmergencyStop,
+        7.0,
+        ControllerCmdAckFault::None,
+        0.0,
+    )
+    .unwrap();
+    assert_eq!(c.payload(), &[0, 0x40, 7, 0, 0, 0, 0, 0]);
+    let c = c.sealed(7);
+    assert_eq!(c.payload()[1], 0x47, "AliveCounter = Sequence mod 16 in the low nibble");
+    assert!(c.crc_ok());
+    let r = ControllerCmd::new(
+        ControllerCmdCommand::ResetFaults,
+        18.0,
+        ControllerCmdAckFault::PowerUp,
+        0.0,
+    )
+    .unwrap();
+    assert_eq!(&r.payload()[1..4], &[0x30, 18, 8]);
+    assert_eq!(
+        ControllerCmdAckFault::ControllerStop.to_raw(),
+        EcuStatusFaultCode::ControllerStop.to_raw()
+    );
     let s = EcuStatus::new(
-        EcuStatusState::Fault,
+        EcuStatusState::QuickStop,
         EcuStatusFaultCode::E2eError,
+        EcuStatusTorqueActive::On,
+        EcuStatusAtRest::AtRest,
         1.0,
         2.0,
         3.0,
         4.0,
         5.0,
-        EcuStatusTorqueActive::On,
-        6.0,
     )
     .unwrap();
-    assert_eq!(s.payload(), &[0x23, 1, 2, 3, 4, 5, 1, 6]);
+    assert_eq!(s.payload(), &[0, 0x50, 0x32, 1, 2, 3, 4, 5]);
     assert_eq!(s.fault_code().label(), Some("E2eError"));
+    let e = TorqueEcho::new(1.5, -0.25).unwrap().sealed(33);
+    assert!(e.crc_ok() && e.alive_counter_raw() == 1 && e.tau1() == 1.5 && e.tau2() == -0.25);
     let p = PsdCamera::new(PsdCameraSpotValid::Seen, -16.384, 16.3835, 102.0).unwrap();
     assert_eq!(p.x1(), -16.384);
     assert_eq!(p.intensity(), 102.0);
@@ -191,8 +224,20 @@ fn constructors_take_physical_values_and_enums() {
     assert_eq!(TorqueCmd::CYCLE_TIME_MS, Some(2));
     assert_eq!(ControllerCmd::CYCLE_TIME_MS, None);
     assert_eq!(EcuStatus::CYCLE_TIME_MS, Some(100));
-    const { assert!(TorqueCmd::E2E && JointState::E2E && JointVelocity::E2E && ForceSensor::E2E && PsdCamera::E2E) };
-    const { assert!(!Sync::E2E && !ControllerCmd::E2E && !EcuStatus::E2E) };
+    assert_eq!(TorqueEcho::CYCLE_TIME_MS, Some(2));
+    const {
+        assert!(
+            TorqueCmd::E2E
+                && JointState::E2E
+                && JointVelocity::E2E
+                && TorqueEcho::E2E
+                && ForceSensor::E2E
+                && PsdCamera::E2E
+                && ControllerCmd::E2E
+                && EcuStatus::E2E
+        )
+    };
+    const { assert!(!Sync::E2E) };
 }
 
 #[test]

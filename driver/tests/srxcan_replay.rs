@@ -58,13 +58,14 @@ fn gen_log_writes_the_protocol_at_one_kilohertz() {
     let o = run(&["decode", &log]);
     assert!(o.status.success());
     let v = jsonl(&o.stdout);
-    let names: Vec<&str> = v[..7].iter().map(|x| x["name"].as_str().unwrap()).collect();
+    let names: Vec<&str> = v[..8].iter().map(|x| x["name"].as_str().unwrap()).collect();
     assert_eq!(
         names,
         [
             "Sync",
             "JointState",
             "JointVelocity",
+            "TorqueEcho",
             "ForceSensor",
             "PsdCamera",
             "TorqueCmd",
@@ -126,7 +127,8 @@ fn stats_prints_a_row_per_id_and_the_bus_load() {
     let n = std::fs::read_to_string(&log).unwrap().matches(" 044#").count();
     assert_eq!(cols[2], n.to_string());
     assert!((cols[3].parse::<f64>().unwrap() - 1000.0).abs() < 5.0, "{row}");
-    assert_eq!(cols[4], "1.000");
+    // The mean period of the jittered stamps (up to 0.1 ms each) [ms].
+    assert!((cols[4].parse::<f64>().unwrap() - 1.0).abs() <= 0.002, "{row}");
     assert_eq!(cols[8], "0");
     assert_eq!(cols[10], "0");
     assert!(t.lines().last().unwrap().starts_with("bus load: "), "{t}");
@@ -266,7 +268,7 @@ fn play_on_a_memory_bus_sends_every_frame_and_reports() {
     ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let t = text(&o.stdout);
-    assert!(t.contains("frames: 665") && t.contains("drift: "), "{t}");
+    assert!(t.contains("frames: 571") && t.contains("drift: "), "{t}");
     // From standard input (read once).
     let o = run_stdin(
         &["play", "-", "--bus", "mem:t", "--max", "--report"],

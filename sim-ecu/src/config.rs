@@ -73,8 +73,26 @@ pub struct PlantConfig {
     /// The ECU rejects a TorqueCmd with |tau_i| above this \[N m\] (counted as RejectedLimit).
     pub command_limit_nm: [f64; 2],
     /// Periods without a valid command, while enabled, before the watchdog
-    /// drops to zero torque with Fault CommandTimeout.
+    /// fires: a stop (`stop`), then Fault CommandTimeout.
     pub watchdog_periods: u32,
+    /// How the ECU stops on the watchdog, a QuickStop or an EmergencyStop
+    /// while Enabled: `"quick"` (default, an SS1 stop: brake on the ECU's own
+    /// encoders, then torque off) or `"coast"` (torque off at once; kept only
+    /// to measure what the quick stop buys).
+    pub stop: StopMode,
+    /// Quick stop: deceleration of the velocity reference \[rad/s^2\]: the
+    /// reference falls linearly from the joint speeds at the fault to zero in
+    /// T_stop = max_i |qd0_i| / stop_decel_rad_s2.
+    pub stop_decel_rad_s2: f64,
+    /// Quick stop: velocity gain per joint of the braking torque
+    /// tau = kv (qd_ref - qd) \[N m s/rad\] (clamped to `torque_max_nm`).
+    pub stop_kv_nms_per_rad: [f64; 2],
+    /// Quick stop: the longest it brakes before torque off, at rest or not \[s\].
+    pub stop_max_s: f64,
+    /// The ECU judges the arm at rest (EcuStatus AtRest) when every |qd_i|
+    /// from its encoders is below this \[rad/s\]. Enable and ResetFaults need it,
+    /// and a quick stop ends on it.
+    pub rest_qd_rad_s: f64,
     /// Largest internal integration step \[s\]; the step used is the control
     /// period divided into equal steps no longer than this. At most 1e-4.
     pub max_step_s: f64,
@@ -99,11 +117,27 @@ impl Default for PlantConfig {
             torque_max_nm: [60.0, 30.0],
             command_limit_nm: [100.0, 50.0],
             watchdog_periods: 3,
+            stop: StopMode::Quick,
+            stop_decel_rad_s2: 20.0,
+            stop_kv_nms_per_rad: [40.0, 8.0],
+            stop_max_s: 0.5,
+            rest_qd_rad_s: 0.05,
             max_step_s: 1e-4,
             q0_rad: [0.0, 1.0],
             qd0_rad_s: [0.0, 0.0],
         }
     }
+}
+
+/// `[plant] stop`: what the ECU does with the torque when it must stop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopMode {
+    /// SS1: brake along the path on the ECU's own encoders, then torque off.
+    Quick,
+    /// Torque off at once (STO): the arm coasts on friction. For
+    /// before/after measurements only.
+    Coast,
 }
 
 /// `[camera]`: the true PSD camera.
@@ -358,6 +392,12 @@ impl SimConfig {
         if p.watchdog_periods == 0 {
             return bad("plant.watchdog_periods", "must be at least 1");
         }
+        positive(file, "plant.stop_decel_rad_s2", p.stop_decel_rad_s2)?;
+        positive_pair(file, "plant.stop_kv_nms_per_rad", p.stop_kv_nms_per_rad)?;
+        if !(p.stop_max_s.is_finite() && p.stop_max_s > 0.0 && p.stop_max_s <= 5.0) {
+            return bad("plant.stop_max_s", "must be positive and at most 5 s");
+        }
+        positive(file, "plant.rest_qd_rad_s", p.rest_qd_rad_s)?;
         if !(p.max_step_s.is_finite() && p.max_step_s > 0.0 && p.max_step_s <= 1e-4) {
             return bad("plant.max_step_s", "must be positive and at most 1e-4 s (0.1 ms)");
         }

@@ -3,7 +3,8 @@
 //! [`SimEcu::handle`] takes one received frame and emits the frames the ECU
 //! sends in answer through a callback; [`SimEcu::poll`] lets time pass
 //! without a frame (realtime clock only). No I/O, no allocation, no locks:
-//! the I/O shell is [`crate::run()`].
+//! the I/O shell is [`crate::run()`]. `docs/ecu-contract.md` is the contract
+//! this implements, rule by rule.
 //!
 //! # The cycle
 //!
@@ -11,9 +12,13 @@
 //! 1. (lockstep) advances the physics to t = (k - k0) T with the torque it
 //!    holds, k0 being the first cycle it saw (experiment time starts at the
 //!    first Sync); (realtime) advances it to the frame's receive time;
-//! 2. sends `JointState`, `JointVelocity`, `ForceSensor`, `PsdCamera`, in
-//!    that order, each sealed with cycle k (AliveCounter = k mod 16, CRC);
-//! 3. sends `EcuStatus` when one is due (every 100 ms of ECU time).
+//! 2. sends `EcuStatus` when one is due (every 100 ms of ECU time, and after
+//!    a change made by a command);
+//! 3. sends `JointState`, `JointVelocity`, `TorqueEcho`, `ForceSensor`,
+//!    `PsdCamera`, in that order, each sealed with cycle k (AliveCounter =
+//!    k mod 16, CRC). `TorqueEcho` is the torque the amplifiers apply at the
+//!    sample instant (after saturation; the braking torque in QuickStop; zero
+//!    when not applying).
 //!
 //! Before the first Sync the physics stands still.
 //!
@@ -27,32 +32,54 @@
 //! command changes nothing: the torque held so far stays until the watchdog.
 //! A valid command with Enable = Off sets zero torque and feeds the watchdog.
 //!
-//! # Watchdog
+//! # Commands (`ControllerCmd`, E2E protected)
 //!
-//! While Enabled, `plant.watchdog_periods` (3) periods without a valid
-//! command (counted from the last one, or from enabling) drop the torque to
-//! zero and enter Fault with CommandTimeout. The deadline is checked inside
-//! the physics, so a late or missing Sync cannot stretch it.
+//! A wrong length, a wrong CRC or Reserved != 0 is rejected (RejectedCrc); an
+//! AliveCounter that is not Sequence mod 16 too (RejectedCounter). A repeat
+//! (the Command and Sequence of the last accepted command) is dropped, except
+//! EmergencyStop and QuickStop, which are always acted on. Enable needs Ready
+//! and the arm at rest; ResetFaults needs Fault or Estop, AckFault equal to
+//! the FaultCode and the arm at rest; otherwise they are refused
+//! (RejectedState).
 //!
 //! # States
 //!
-//! Init (until the ECU first runs) -> Ready. `ControllerCmd` Enable: Ready ->
-//! Enabled; Disable: Enabled -> Ready; ResetFaults: Fault or Estop -> Ready;
-//! EmergencyStop: any -> Estop (torque off; needs ResetFaults). A
-//! ControllerCmd with the same Sequence as the previous one is a repeat and
-//! is ignored. Every state change sends an EcuStatus at once, besides the
-//! 10 Hz ones.
+//! Power-up: Fault with FaultCode PowerUp, latched until a deliberate reset.
+//! Disable: Enabled -> Ready, torque off at once. QuickStop (command) and the
+//! watchdog (CommandTimeout): Enabled -> QuickStop, braking, then Fault.
+//! EmergencyStop: from Enabled -> QuickStop braking, then Estop; from any
+//! other state -> Estop at once. The FaultCode keeps the first cause. A
+//! sample that cannot be encoded (Internal) is a torque off at once.
+//!
+//! # Quick stop (SS1), on the ECU's own encoders
+//!
+//! With qd0 the encoder velocity when the stop begins, the velocity reference
+//! is qd_ref(t) = qd0 max(0, 1 - t / T_stop), T_stop = max_i |qd0_i| /
+//! `stop_decel`: the joint velocity vector shrinks uniformly, so the tip
+//! brakes along its path. The torque is tau = `stop_kv` (qd_ref - qd),
+//! clamped to the amplifier saturation, updated every internal step. It ends
+//! with torque off and the stop's final state once t >= T_stop and the arm is
+//! at rest, or at `stop_max_s` at the latest. TorqueCmds are not applied
+//! meanwhile. `plant.stop = "coast"` turns the stop into a torque off at once
+//! (the behaviour of protocol 1.0), for before/after measurements.
+//!
+//! # Watchdog
+//!
+//! While Enabled, `plant.watchdog_periods` (3) periods without a valid
+//! command (counted from the last one, or from enabling) start a quick stop
+//! that ends in Fault CommandTimeout. The deadline is checked inside the
+//! physics, so a late or missing Sync cannot stretch it.
 
-use crate::config::SimConfig;
+use crate::config::{SimConfig, StopMode};
 use crate::plant::v2;
 use crate::world::{World, WorldTruth};
 use srx_arm::model::Vec2;
 use srx_driver::codec::SignalSpec;
 use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
 use srx_driver::messages::{
-    self, ControllerCmd, ControllerCmdCommand, EcuStatus, EcuStatusFaultCode, EcuStatusState, EcuStatusTorqueActive,
-    ForceSensor, ForceSensorStatus, JointState, JointVelocity, Message, PsdCamera, PsdCameraSpotValid, TorqueCmd,
-    TorqueCmdEnable,
+    self, ControllerCmd, ControllerCmdCommand, EcuStatus, EcuStatusAtRest, EcuStatusFaultCode, EcuStatusState,
+    EcuStatusTorqueActive, ForceSensor, ForceSensorStatus, JointState, JointVelocity, Message, PsdCamera,
+    PsdCameraSpotValid, TorqueCmd, TorqueCmdEnable, TorqueEcho,
 };
 
 /// Period of the cyclic EcuStatus frame \[s\].
@@ -72,13 +99,16 @@ pub enum PhysicsClock {
 /// Rejected commands and watchdog events, as EcuStatus reports them.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Counters {
-    /// TorqueCmd with a wrong CRC (or a wrong length).
+    /// TorqueCmd or ControllerCmd with a wrong CRC or a wrong length, or a
+    /// ControllerCmd with Reserved != 0.
     pub rejected_crc: u32,
-    /// TorqueCmd with an alive counter that is not the current cycle's, or a repeat.
+    /// TorqueCmd with an alive counter that is not the current cycle's, or a
+    /// repeat; ControllerCmd whose AliveCounter is not Sequence mod 16.
     pub rejected_counter: u32,
     /// TorqueCmd with a torque beyond the command limit.
     pub rejected_limit: u32,
-    /// TorqueCmd with Enable = On while the ECU was not Enabled.
+    /// TorqueCmd with Enable = On while the ECU was not Enabled; Enable or
+    /// ResetFaults refused in the ECU's state.
     pub rejected_state: u32,
     /// Times the command watchdog fired.
     pub command_timeouts: u32,
@@ -91,16 +121,41 @@ pub struct Counters {
 pub struct Truth {
     /// Plant, person and sensors; `t` is the experiment time since the first
     /// Sync, and `tau_applied` the motor torque the amplifiers apply from now
-    /// on (the ECU's command after saturation).
+    /// on (the ECU's command after saturation, or its braking torque).
     pub world: WorldTruth,
     /// ECU state.
     pub state: EcuStatusState,
     /// ECU fault code.
     pub fault: EcuStatusFaultCode,
+    /// The ECU's own judgement that the arm is at rest (EcuStatus AtRest).
+    pub at_rest: bool,
     /// The last cycle number seen in a Sync.
     pub cycle: Option<u64>,
     /// Rejection and watchdog counters.
     pub counters: Counters,
+}
+
+/// A quick stop in progress.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Braking {
+    /// Internal step at which it began.
+    start_step: u64,
+    /// Encoder velocity when it began \[rad/s\].
+    qd0: Vec2,
+    /// T_stop = max_i |qd0_i| / stop_decel \[s\].
+    t_stop: f64,
+    /// The state it ends in: Fault or Estop.
+    then: EcuStatusState,
+}
+
+/// The quick-stop parameters of `[plant]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct StopParams {
+    mode: StopMode,
+    decel: f64,
+    kv: Vec2,
+    max_steps: u64,
+    rest_qd: f64,
 }
 
 /// The simulated arm ECU: the world plus the ECU's state machine.
@@ -113,8 +168,10 @@ pub struct SimEcu {
     duration_s: f64,
     limit: Vec2,
     watchdog_steps: u64,
+    stop: StopParams,
     state: EcuStatusState,
     fault: EcuStatusFaultCode,
+    braking: Option<Braking>,
     /// Bus time of the first call (realtime status schedule).
     boot: Option<Timestamp>,
     /// First cycle seen, and its receive time.
@@ -126,7 +183,8 @@ pub struct SimEcu {
     counters: Counters,
     status_counter: u8,
     next_status_s: f64,
-    last_sequence: Option<u64>,
+    /// Raw Command and Sequence of the last accepted ControllerCmd.
+    last_command: Option<(u64, u64)>,
     /// Lockstep: a status to send with the next Sync (a state change by a command).
     status_pending: bool,
 }
@@ -138,16 +196,25 @@ impl SimEcu {
         let period_s = cfg.period_s();
         let dt = cfg.internal_step_s();
         let steps_per_period = ((period_s / dt).round() as u64).max(1);
+        let p = &cfg.plant;
         SimEcu {
             world: World::new(cfg, seed),
             mode,
             period_s,
             steps_per_period,
             duration_s: cfg.experiment.duration_s,
-            limit: v2(cfg.plant.command_limit_nm),
-            watchdog_steps: u64::from(cfg.plant.watchdog_periods) * steps_per_period,
+            limit: v2(p.command_limit_nm),
+            watchdog_steps: u64::from(p.watchdog_periods) * steps_per_period,
+            stop: StopParams {
+                mode: p.stop,
+                decel: p.stop_decel_rad_s2,
+                kv: v2(p.stop_kv_nms_per_rad),
+                max_steps: ((p.stop_max_s / dt).round() as u64).max(1),
+                rest_qd: p.rest_qd_rad_s,
+            },
             state: EcuStatusState::Init,
             fault: EcuStatusFaultCode::None,
+            braking: None,
             boot: None,
             epoch: None,
             cycle: None,
@@ -157,7 +224,7 @@ impl SimEcu {
             counters: Counters::default(),
             status_counter: 0,
             next_status_s: 0.0,
-            last_sequence: None,
+            last_command: None,
             status_pending: false,
         }
     }
@@ -187,6 +254,11 @@ impl SimEcu {
         self.state
     }
 
+    /// The ECU's fault code.
+    pub fn fault(&self) -> EcuStatusFaultCode {
+        self.fault
+    }
+
     /// Whether the experiment's duration has passed since the first Sync.
     pub fn finished(&self) -> bool {
         // The controller's last cycle is N - 1 (t = (N - 1) T), so a lockstep
@@ -198,23 +270,46 @@ impl SimEcu {
     pub fn truth(&self) -> Truth {
         Truth {
             world: WorldTruth {
-                tau_applied: self.world.plant().saturate(&self.output()),
+                tau_applied: self.applied(),
                 ..self.world.truth()
             },
             state: self.state,
             fault: self.fault,
+            at_rest: self.at_rest(),
             cycle: self.cycle,
             counters: self.counters,
         }
     }
 
-    /// The torque the ECU commands the amplifiers now (before their saturation).
-    fn output(&self) -> Vec2 {
-        if self.state == EcuStatusState::Enabled {
-            self.tau_cmd
-        } else {
-            Vec2::zeros()
+    /// The ECU's judgement from its own encoders: every |qd_i| below `rest_qd`.
+    pub fn at_rest(&self) -> bool {
+        let qd = self.world.encoder_velocity();
+        qd.iter().all(|v| v.abs() < self.stop.rest_qd)
+    }
+
+    /// The torque the amplifiers apply from now on, after saturation: the
+    /// command in Enabled, the braking torque in QuickStop, zero otherwise.
+    fn applied(&self) -> Vec2 {
+        let plant = self.world.plant();
+        match (self.state, self.braking) {
+            (EcuStatusState::Enabled, _) => plant.saturate(&self.tau_cmd),
+            (EcuStatusState::QuickStop, Some(b)) => plant.saturate(&self.brake_torque(&b)),
+            _ => Vec2::zeros(),
         }
+    }
+
+    /// The quick stop's torque now: tau = kv (qd_ref - qd) with qd_ref(t) =
+    /// qd0 max(0, 1 - t / T_stop) (the module docs' SS1 reference), before
+    /// the amplifier saturation.
+    fn brake_torque(&self, b: &Braking) -> Vec2 {
+        let t = (self.world.steps() - b.start_step) as f64 * self.world.dt();
+        let scale = if b.t_stop > 0.0 {
+            (1.0 - t / b.t_stop).max(0.0)
+        } else {
+            0.0
+        };
+        let qd_ref = b.qd0 * scale;
+        (qd_ref - self.world.encoder_velocity()).component_mul(&self.stop.kv)
     }
 
     /// Handle one received frame; frames to send go to `out`, in order.
@@ -233,16 +328,16 @@ impl SimEcu {
             Ok(Message::Sync(s)) => self.on_sync(s.cycle_raw(), frame.t, out),
             Ok(Message::TorqueCmd(c)) => self.on_torque(&c),
             Ok(Message::ControllerCmd(c)) => self.on_command(&c, out),
-            // A TorqueCmd of the wrong length is a broken command: an E2E failure.
-            Err(_) if f.id == TorqueCmd::ID => self.counters.rejected_crc += 1,
+            // A command of the wrong length is a broken command: an E2E failure.
+            Err(_) if f.id == TorqueCmd::ID || f.id == ControllerCmd::ID => self.counters.rejected_crc += 1,
             _ => {}
         }
         self.status_if_due(frame.t, out);
     }
 
     /// Let time pass to `now` (bus time) without a frame. In realtime mode the
-    /// physics, the watchdog and the status schedule follow; in lockstep mode
-    /// time moves only with Sync and this does nothing.
+    /// physics, the watchdog, a quick stop and the status schedule follow; in
+    /// lockstep mode time moves only with Sync and this does nothing.
     pub fn poll(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {
         if self.mode == PhysicsClock::Lockstep {
             return;
@@ -255,7 +350,9 @@ impl SimEcu {
     fn boot(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {
         if self.boot.is_none() {
             self.boot = Some(now);
-            self.state = EcuStatusState::Ready;
+            // Latched until a deliberate reset: a power-up never enables by itself.
+            self.state = EcuStatusState::Fault;
+            self.fault = EcuStatusFaultCode::PowerUp;
             self.send_status(out);
             self.next_status_s = STATUS_PERIOD_S;
         }
@@ -293,29 +390,78 @@ impl SimEcu {
     }
 
     /// Step the physics to `target`, holding the torque, with the watchdog
-    /// firing exactly at its deadline.
+    /// firing exactly at its deadline and a quick stop updating its torque
+    /// every internal step.
     fn advance_to_step(&mut self, target: u64, out: &mut impl FnMut(Frame)) {
         loop {
             let now = self.world.steps();
-            if self.state == EcuStatusState::Enabled {
-                let deadline = self.last_valid_step + self.watchdog_steps;
-                if now >= deadline {
-                    self.counters.command_timeouts += 1;
-                    self.enter_fault(EcuStatusFaultCode::CommandTimeout, out);
-                    continue;
+            match (self.state, self.braking) {
+                (EcuStatusState::Enabled, _) => {
+                    let deadline = self.last_valid_step + self.watchdog_steps;
+                    if now >= deadline {
+                        self.counters.command_timeouts += 1;
+                        self.begin_stop(EcuStatusFaultCode::CommandTimeout, EcuStatusState::Fault);
+                        self.send_status(out);
+                        continue;
+                    }
+                    if now >= target {
+                        break;
+                    }
+                    let tau = self.tau_cmd;
+                    self.world.advance_to_step(target.min(deadline), &tau);
                 }
-                if now >= target {
+                (EcuStatusState::QuickStop, Some(b)) => {
+                    let elapsed = now - b.start_step;
+                    let t = elapsed as f64 * self.world.dt();
+                    if (t >= b.t_stop && self.at_rest()) || elapsed >= self.stop.max_steps {
+                        self.end_stop(b.then);
+                        self.send_status(out);
+                        continue;
+                    }
+                    if now >= target {
+                        break;
+                    }
+                    let tau = self.brake_torque(&b);
+                    self.world.step(&tau);
+                }
+                _ => {
+                    if now < target {
+                        self.world.advance_to_step(target, &Vec2::zeros());
+                    }
                     break;
                 }
-                let tau = self.tau_cmd;
-                self.world.advance_to_step(target.min(deadline), &tau);
-            } else {
-                if now < target {
-                    self.world.advance_to_step(target, &Vec2::zeros());
-                }
-                break;
             }
         }
+    }
+
+    /// Leave Enabled for a stop that ends in `then` (Fault or Estop) with
+    /// `code` (kept if a cause is already recorded). Quick: brake first
+    /// (state QuickStop); coast: torque off at once. The caller sends the status.
+    fn begin_stop(&mut self, code: EcuStatusFaultCode, then: EcuStatusState) {
+        self.tau_cmd = Vec2::zeros();
+        if self.fault == EcuStatusFaultCode::None {
+            self.fault = code;
+        }
+        match self.stop.mode {
+            StopMode::Coast => self.end_stop(then),
+            StopMode::Quick => {
+                let qd0 = self.world.encoder_velocity();
+                self.braking = Some(Braking {
+                    start_step: self.world.steps(),
+                    qd0,
+                    t_stop: qd0.amax() / self.stop.decel,
+                    then,
+                });
+                self.state = EcuStatusState::QuickStop;
+            }
+        }
+    }
+
+    /// Torque off (STO) and the final state of a stop. The caller sends the status.
+    fn end_stop(&mut self, then: EcuStatusState) {
+        self.braking = None;
+        self.tau_cmd = Vec2::zeros();
+        self.state = then;
     }
 
     fn on_sync(&mut self, k: u64, t: Timestamp, out: &mut impl FnMut(Frame)) {
@@ -343,11 +489,14 @@ impl SimEcu {
     fn send_samples(&mut self, k: u64, out: &mut impl FnMut(Frame)) {
         let q = self.world.encoder_position();
         let qd = self.world.encoder_velocity();
+        let tau = self.applied();
         let force = self.world.sample_force();
         let psd = self.world.sample_psd();
         let frames = [
             JointState::new(fit(q[0], &JointState::Q1), fit(q[1], &JointState::Q2)).map(|m| m.sealed(k).to_frame()),
             JointVelocity::new(fit(qd[0], &JointVelocity::QD1), fit(qd[1], &JointVelocity::QD2))
+                .map(|m| m.sealed(k).to_frame()),
+            TorqueEcho::new(fit(tau[0], &TorqueEcho::TAU1), fit(tau[1], &TorqueEcho::TAU2))
                 .map(|m| m.sealed(k).to_frame()),
             ForceSensor::new(
                 if force.saturated {
@@ -376,7 +525,7 @@ impl SimEcu {
                 Ok(f) => out(f),
                 Err(_) => {
                     self.counters.encode_errors += 1;
-                    self.enter_fault(EcuStatusFaultCode::Internal, out);
+                    self.enter_internal_fault(out);
                 }
             }
         }
@@ -415,31 +564,83 @@ impl SimEcu {
     }
 
     fn on_command(&mut self, c: &ControllerCmd, out: &mut impl FnMut(Frame)) {
-        let seq = c.sequence_raw();
-        if self.last_sequence == Some(seq) {
+        if !c.crc_ok() || c.reserved_raw() != 0 {
+            self.counters.rejected_crc += 1;
             return;
         }
-        self.last_sequence = Some(seq);
+        let seq = c.sequence_raw();
+        if c.alive_counter_raw() != seq % 16 {
+            self.counters.rejected_counter += 1;
+            return;
+        }
+        let cmd = c.command();
+        let key = (cmd.to_raw(), seq);
+        let always = matches!(
+            cmd,
+            ControllerCmdCommand::EmergencyStop | ControllerCmdCommand::QuickStop
+        );
+        if self.last_command == Some(key) && !always {
+            // A repeat of the last accepted command: the same request again.
+            return;
+        }
+        self.last_command = Some(key);
         let before = (self.state, self.fault);
-        match (c.command(), self.state) {
-            (ControllerCmdCommand::Enable, EcuStatusState::Ready) => {
-                self.state = EcuStatusState::Enabled;
-                self.tau_cmd = Vec2::zeros();
-                self.last_valid_step = self.world.steps();
+        let enabled = self.state == EcuStatusState::Enabled;
+        match cmd {
+            ControllerCmdCommand::Enable => {
+                if self.state == EcuStatusState::Ready && self.at_rest() {
+                    self.state = EcuStatusState::Enabled;
+                    self.tau_cmd = Vec2::zeros();
+                    self.last_valid_step = self.world.steps();
+                } else {
+                    self.counters.rejected_state += 1;
+                }
             }
-            (ControllerCmdCommand::Disable, EcuStatusState::Enabled) => {
-                self.state = EcuStatusState::Ready;
-                self.tau_cmd = Vec2::zeros();
+            ControllerCmdCommand::Disable => match self.state {
+                EcuStatusState::Enabled => {
+                    self.state = EcuStatusState::Ready;
+                    self.tau_cmd = Vec2::zeros();
+                }
+                // Disable asks for the torque off: a quick stop in progress
+                // ends now, in the state it was to end in.
+                EcuStatusState::QuickStop => {
+                    let then = self.braking.map_or(EcuStatusState::Fault, |b| b.then);
+                    self.end_stop(then);
+                }
+                _ => {}
+            },
+            ControllerCmdCommand::ResetFaults => {
+                let latched = matches!(self.state, EcuStatusState::Fault | EcuStatusState::Estop);
+                if latched && c.ack_fault().to_raw() == self.fault.to_raw() && self.at_rest() {
+                    self.state = EcuStatusState::Ready;
+                    self.fault = EcuStatusFaultCode::None;
+                } else {
+                    self.counters.rejected_state += 1;
+                }
             }
-            (ControllerCmdCommand::ResetFaults, EcuStatusState::Fault | EcuStatusState::Estop) => {
-                self.state = EcuStatusState::Ready;
-                self.fault = EcuStatusFaultCode::None;
+            ControllerCmdCommand::QuickStop => {
+                if enabled {
+                    self.begin_stop(EcuStatusFaultCode::ControllerStop, EcuStatusState::Fault);
+                }
             }
-            (ControllerCmdCommand::EmergencyStop, _) => {
-                self.state = EcuStatusState::Estop;
-                self.fault = EcuStatusFaultCode::EmergencyStop;
-                self.tau_cmd = Vec2::zeros();
-            }
+            ControllerCmdCommand::EmergencyStop => match self.state {
+                EcuStatusState::Enabled => {
+                    self.begin_stop(EcuStatusFaultCode::EmergencyStop, EcuStatusState::Estop);
+                }
+                EcuStatusState::QuickStop => {
+                    if let Some(b) = self.braking.as_mut() {
+                        b.then = EcuStatusState::Estop;
+                    }
+                }
+                EcuStatusState::Estop => {}
+                _ => {
+                    self.state = EcuStatusState::Estop;
+                    self.tau_cmd = Vec2::zeros();
+                    if self.fault == EcuStatusFaultCode::None {
+                        self.fault = EcuStatusFaultCode::EmergencyStop;
+                    }
+                }
+            },
             _ => {}
         }
         if (self.state, self.fault) != before {
@@ -453,11 +654,16 @@ impl SimEcu {
         }
     }
 
-    fn enter_fault(&mut self, code: EcuStatusFaultCode, out: &mut impl FnMut(Frame)) {
+    /// A sample that cannot be encoded: the ECU cannot trust itself. Torque
+    /// off at once (also in a quick stop), Fault Internal (the first cause kept).
+    fn enter_internal_fault(&mut self, out: &mut impl FnMut(Frame)) {
         self.tau_cmd = Vec2::zeros();
+        let then = self.braking.take().map(|b| b.then);
         if self.state != EcuStatusState::Estop {
-            self.state = EcuStatusState::Fault;
-            self.fault = code;
+            self.state = then.unwrap_or(EcuStatusState::Fault);
+            if self.fault == EcuStatusFaultCode::None {
+                self.fault = EcuStatusFaultCode::Internal;
+            }
         }
         self.send_status(out);
     }
@@ -465,26 +671,33 @@ impl SimEcu {
     fn send_status(&mut self, out: &mut impl FnMut(Frame)) {
         let sat = |n: u32| f64::from(n.min(255));
         let c = &self.counters;
-        let active = if self.output() != Vec2::zeros() {
+        let active = if self.applied() != Vec2::zeros() {
             EcuStatusTorqueActive::On
         } else {
             EcuStatusTorqueActive::Off
         };
+        let rest = if self.at_rest() {
+            EcuStatusAtRest::AtRest
+        } else {
+            EcuStatusAtRest::Moving
+        };
         match EcuStatus::new(
             self.state,
             self.fault,
+            active,
+            rest,
             sat(c.rejected_crc),
             sat(c.rejected_counter),
             sat(c.rejected_limit),
             sat(c.rejected_state),
             sat(c.command_timeouts),
-            active,
-            f64::from(self.status_counter),
         ) {
-            Ok(m) => out(m.to_frame()),
+            Ok(m) => {
+                out(m.sealed(u64::from(self.status_counter)).to_frame());
+                self.status_counter = self.status_counter.wrapping_add(1);
+            }
             Err(_) => self.counters.encode_errors += 1,
         }
-        self.status_counter = self.status_counter.wrapping_add(1);
     }
 }
 

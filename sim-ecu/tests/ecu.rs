@@ -4,9 +4,11 @@ use srx_arm::experiment::ExperimentSection;
 use srx_arm::model::Vec2;
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::messages::{
-    ControllerCmd, ControllerCmdCommand, EcuStatus, EcuStatusFaultCode, EcuStatusState, EcuStatusTorqueActive,
-    ForceSensor, JointState, JointVelocity, PsdCamera, PsdCameraSpotValid, Sync, TorqueCmd, TorqueCmdEnable,
+    ControllerCmd, ControllerCmdAckFault, ControllerCmdCommand, EcuStatus, EcuStatusAtRest, EcuStatusFaultCode,
+    EcuStatusState, EcuStatusTorqueActive, ForceSensor, JointState, JointVelocity, PsdCamera, PsdCameraSpotValid, Sync,
+    TorqueCmd, TorqueCmdEnable, TorqueEcho,
 };
+use srx_sim_ecu::config::StopMode;
 use srx_sim_ecu::{PhysicsClock, SimConfig, SimEcu};
 
 const T_NS: u64 = 2_000_000;
@@ -26,6 +28,14 @@ struct Bench {
     k: u64,
     seq: u64,
     out: Vec<Frame>,
+}
+
+/// A protected ControllerCmd (protocol 2.0).
+fn cmd_frame(c: ControllerCmdCommand, seq: u64, ack: EcuStatusFaultCode) -> Frame {
+    ControllerCmd::new(c, seq as f64, ControllerCmdAckFault::from_raw(ack.to_raw()), 0.0)
+        .unwrap()
+        .sealed(seq)
+        .to_frame()
 }
 
 impl Bench {
@@ -48,20 +58,44 @@ impl Bench {
         let out = &mut self.out;
         self.ecu.handle(&tf, &mut |f| out.push(f));
     }
-    /// A bench whose ECU has seen Sync(0) and then Enable.
-    fn enabled() -> Bench {
-        let mut b = Bench::new();
+    /// A bench whose ECU has seen Sync(0) and the operator's reset of the
+    /// power-up latch: Ready.
+    fn ready_with(cfg: SimConfig) -> Bench {
+        let mut b = Bench::with(cfg);
         b.sync();
-        b.command(ControllerCmdCommand::Enable);
+        assert_eq!(
+            (b.ecu.state(), b.ecu.fault()),
+            (EcuStatusState::Fault, EcuStatusFaultCode::PowerUp)
+        );
+        b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::PowerUp);
+        assert_eq!(b.ecu.state(), EcuStatusState::Ready);
         b
     }
+    fn ready() -> Bench {
+        Bench::ready_with(config())
+    }
+    /// A bench whose ECU is Ready and then got Enable.
+    fn enabled() -> Bench {
+        Bench::enabled_with(config())
+    }
+    fn enabled_with(cfg: SimConfig) -> Bench {
+        let mut b = Bench::ready_with(cfg);
+        b.command(ControllerCmdCommand::Enable);
+        assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
+        b
+    }
+    /// A new command (next Sequence), AckFault None.
     fn command(&mut self, c: ControllerCmdCommand) {
+        self.command_ack(c, EcuStatusFaultCode::None);
+    }
+    /// A new command (next Sequence) acknowledging `ack`.
+    fn command_ack(&mut self, c: ControllerCmdCommand, ack: EcuStatusFaultCode) {
         self.seq += 1;
-        self.command_with_seq(c, self.seq as f64);
+        self.feed(cmd_frame(c, self.seq, ack));
     }
     /// A ControllerCmd with the Sequence given (a repeat when it is the last one).
-    fn command_with_seq(&mut self, c: ControllerCmdCommand, seq: f64) {
-        self.feed(ControllerCmd::new(c, seq).unwrap().to_frame());
+    fn command_with_seq(&mut self, c: ControllerCmdCommand, seq: u64) {
+        self.feed(cmd_frame(c, seq, EcuStatusFaultCode::None));
     }
     /// `cycles` cycles of Sync, each answered by a good TorqueCmd On (tau1, tau2).
     fn drive(&mut self, cycles: usize, tau1: f64, tau2: f64) {
@@ -107,21 +141,32 @@ impl Bench {
 }
 
 #[test]
-fn sync_is_answered_with_the_four_samples_in_order_sealed_with_the_cycle() {
+fn sync_is_answered_with_the_five_samples_in_order_sealed_with_the_cycle() {
     let mut b = Bench::new();
     for k in 0..40u64 {
         let frames = b.sync();
         let samples: Vec<&Frame> = frames.iter().filter(|f| f.id != EcuStatus::ID).collect();
         let ids: Vec<u32> = samples.iter().map(|f| f.id).collect();
-        assert_eq!(ids, [JointState::ID, JointVelocity::ID, ForceSensor::ID, PsdCamera::ID]);
+        assert_eq!(
+            ids,
+            [
+                JointState::ID,
+                JointVelocity::ID,
+                TorqueEcho::ID,
+                ForceSensor::ID,
+                PsdCamera::ID
+            ]
+        );
         let js = JointState::from_frame(samples[0]).unwrap();
         let jv = JointVelocity::from_frame(samples[1]).unwrap();
-        let fs = ForceSensor::from_frame(samples[2]).unwrap();
-        let psd = PsdCamera::from_frame(samples[3]).unwrap();
-        assert!(js.crc_ok() && jv.crc_ok() && fs.crc_ok() && psd.crc_ok());
+        let te = TorqueEcho::from_frame(samples[2]).unwrap();
+        let fs = ForceSensor::from_frame(samples[3]).unwrap();
+        let psd = PsdCamera::from_frame(samples[4]).unwrap();
+        assert!(js.crc_ok() && jv.crc_ok() && te.crc_ok() && fs.crc_ok() && psd.crc_ok());
         for c in [
             js.alive_counter_raw(),
             jv.alive_counter_raw(),
+            te.alive_counter_raw(),
             fs.alive_counter_raw(),
             psd.alive_counter_raw(),
         ] {
@@ -149,28 +194,209 @@ fn status_comes_at_boot_every_100_ms_and_on_every_change() {
     let mut b = Bench::new();
     let first = b.sync();
     let s = b.status_after(&first).expect("status at boot");
-    assert_eq!(s.state(), EcuStatusState::Ready);
+    assert_eq!(s.state(), EcuStatusState::Fault);
     let mut count = 0;
     for _ in 0..500 {
         count += b.sync().iter().filter(|f| f.id == EcuStatus::ID).count();
     }
     assert_eq!(count, 10, "1 s of cycles at 500 Hz");
     b.out.clear();
-    b.command(ControllerCmdCommand::Enable);
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::PowerUp);
     // Lockstep: the status of a change goes out with the next Sync, ahead of
     // its samples, so its stamp never races that Sync (a deterministic bus.log).
     let next = b.sync();
     let s = b.status_after(&next).expect("status on change");
-    assert_eq!(s.state(), EcuStatusState::Enabled);
+    assert_eq!(s.state(), EcuStatusState::Ready);
     assert_eq!(next.first().map(|f| f.id), Some(EcuStatus::ID), "ahead of the samples");
+    b.command(ControllerCmdCommand::Enable);
+    let next = b.sync();
+    assert_eq!(b.status_after(&next).map(|s| s.state()), Some(EcuStatusState::Enabled));
 }
 
 #[test]
-fn a_valid_command_is_applied_while_enabled() {
+fn power_up_is_a_latched_fault_until_a_reset_that_acknowledges_it() {
+    let mut b = Bench::new();
+    let first = b.sync();
+    let s = b.status_after(&first).expect("status at boot");
+    assert_eq!(
+        (s.state(), s.fault_code()),
+        (EcuStatusState::Fault, EcuStatusFaultCode::PowerUp)
+    );
+    // Enable is refused: a power-up never enables by itself.
+    b.command(ControllerCmdCommand::Enable);
+    assert_eq!(b.ecu.state(), EcuStatusState::Fault);
+    // A reset that acknowledges another code (or none) is refused.
+    b.command(ControllerCmdCommand::ResetFaults);
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::CommandTimeout);
+    assert_eq!(
+        (b.ecu.state(), b.ecu.fault()),
+        (EcuStatusState::Fault, EcuStatusFaultCode::PowerUp)
+    );
+    assert_eq!(b.ecu.truth().counters.rejected_state, 3);
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::PowerUp);
+    assert_eq!(
+        (b.ecu.state(), b.ecu.fault()),
+        (EcuStatusState::Ready, EcuStatusFaultCode::None)
+    );
+    b.command(ControllerCmdCommand::Enable);
+    assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
+}
+
+#[test]
+fn ecu_status_is_sealed_with_its_own_counter_and_reports_at_rest() {
+    let mut b = Bench::new();
+    let mut statuses = Vec::new();
+    for _ in 0..300 {
+        statuses.extend(
+            b.sync()
+                .into_iter()
+                .filter(|f| f.id == EcuStatus::ID)
+                .map(|f| EcuStatus::from_frame(&f).unwrap()),
+        );
+        if b.k == 100 {
+            b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::PowerUp);
+        }
+    }
+    assert!(statuses.len() >= 6);
+    for (n, s) in statuses.iter().enumerate() {
+        assert!(s.crc_ok(), "status {n}");
+        assert_eq!(s.alive_counter_raw(), n as u64 % 16, "+1 per status sent");
+        assert_eq!(s.at_rest(), EcuStatusAtRest::AtRest);
+    }
+    // Moving: AtRest says so.
+    let mut b = Bench::ready();
+    b.ecu
+        .world_mut()
+        .plant_mut()
+        .set_state(Vec2::new(0.0, 1.0), Vec2::new(1.0, 0.0));
+    b.command(ControllerCmdCommand::Enable); // refused: moving; its change-less status is the periodic one
+    let s = b.run_cycles_until_status(|_| {});
+    assert_eq!(s.at_rest(), EcuStatusAtRest::Moving);
+    assert!(!b.ecu.truth().at_rest);
+}
+
+#[test]
+fn a_controller_cmd_with_a_bad_crc_length_or_reserved_is_rejected_and_counted() {
+    let mut b = Bench::ready();
+    let good = cmd_frame(ControllerCmdCommand::Enable, 50, EcuStatusFaultCode::None);
+    // Wrong CRC.
+    let mut d = [0u8; 8];
+    d.copy_from_slice(good.data());
+    d[0] ^= 0x21;
+    b.feed(Frame::new(ControllerCmd::ID, &d).unwrap());
+    // Reserved not 0, sealed (the CRC right).
+    let mut m = ControllerCmd::new(ControllerCmdCommand::Enable, 51.0, ControllerCmdAckFault::None, 1.0).unwrap();
+    m.seal(51);
+    b.feed(m.to_frame());
+    // The old 2-byte layout of protocol 1.0.
+    b.feed(Frame::new(ControllerCmd::ID, &[1, 52]).unwrap());
+    // AliveCounter not Sequence mod 16.
+    b.feed(
+        ControllerCmd::new(ControllerCmdCommand::Enable, 53.0, ControllerCmdAckFault::None, 0.0)
+            .unwrap()
+            .sealed(54)
+            .to_frame(),
+    );
+    assert_eq!(b.ecu.state(), EcuStatusState::Ready, "none of them enabled");
+    let c = b.ecu.truth().counters;
+    assert_eq!((c.rejected_crc, c.rejected_counter), (3, 1));
+    let s = b.run_cycles_until_status(|_| {});
+    assert_eq!((s.rejected_crc_raw(), s.rejected_counter_raw()), (3, 1));
+    // The good one still works.
+    b.feed(good);
+    assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
+}
+
+#[test]
+fn a_repeated_command_is_dropped_but_an_emergency_stop_never_is() {
+    // The dropped-E-stop probe of protocol 1.0: EmergencyStop with the same
+    // Sequence as the Enable before it must stop the arm.
+    let mut b = Bench::ready();
+    b.command_with_seq(ControllerCmdCommand::Enable, 77);
+    assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
+    b.drive(3, 2.0, 1.0);
+    b.command_with_seq(ControllerCmdCommand::EmergencyStop, 77);
+    assert_ne!(b.ecu.state(), EcuStatusState::Enabled, "the E-stop was acted on");
+    for _ in 0..300 {
+        b.sync();
+    }
+    assert_eq!(
+        (b.ecu.state(), b.ecu.fault()),
+        (EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop)
+    );
+    // And once more, with the very same frame: still Estop, no change.
+    b.command_with_seq(ControllerCmdCommand::EmergencyStop, 77);
+    assert_eq!(b.ecu.state(), EcuStatusState::Estop);
+
+    // Other commands: a repeat (same Command, same Sequence) is dropped.
+    let mut b = Bench::ready();
+    b.command_with_seq(ControllerCmdCommand::Enable, 9);
+    b.command_with_seq(ControllerCmdCommand::Disable, 10);
+    assert_eq!(b.ecu.state(), EcuStatusState::Ready);
+    b.command_with_seq(ControllerCmdCommand::Disable, 10);
+    b.command_with_seq(ControllerCmdCommand::Enable, 10);
+    assert_eq!(
+        b.ecu.state(),
+        EcuStatusState::Enabled,
+        "another command with that Sequence is new"
+    );
+    b.command_with_seq(ControllerCmdCommand::Enable, 10);
+    assert_eq!(
+        b.ecu.truth().counters.rejected_state,
+        0,
+        "the repeat was dropped, not refused"
+    );
+    // A QuickStop is never dropped either.
+    b.command_with_seq(ControllerCmdCommand::QuickStop, 10);
+    assert_eq!(b.ecu.state(), EcuStatusState::QuickStop);
+}
+
+#[test]
+fn enable_while_moving_or_outside_ready_is_refused_and_counted() {
+    let mut b = Bench::ready();
+    b.ecu
+        .world_mut()
+        .plant_mut()
+        .set_state(Vec2::new(0.0, 1.0), Vec2::new(0.5, 0.0));
+    b.sync();
+    b.sync();
+    b.command(ControllerCmdCommand::Enable);
+    assert_eq!(b.ecu.state(), EcuStatusState::Ready, "moving: no Enable");
+    assert_eq!(b.ecu.truth().counters.rejected_state, 1);
+    // Once friction has brought it to rest, Enable is accepted.
+    for _ in 0..3000 {
+        b.sync();
+        if b.ecu.at_rest() {
+            break;
+        }
+    }
+    assert!(b.ecu.at_rest());
+    b.command(ControllerCmdCommand::Enable);
+    assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
+    // Enable while Enabled (a new Sequence) is refused too.
+    b.command(ControllerCmdCommand::Enable);
+    assert_eq!(b.ecu.truth().counters.rejected_state, 2);
+}
+
+#[test]
+fn disable_turns_the_torque_off_at_once_and_returns_to_ready() {
+    let mut b = Bench::enabled();
+    b.drive(5, 3.0, 1.0);
+    assert_eq!(b.ecu.truth().world.tau_applied, Vec2::new(3.0, 1.0));
+    b.command(ControllerCmdCommand::Disable);
+    assert_eq!(b.ecu.state(), EcuStatusState::Ready);
+    assert_eq!(b.ecu.truth().world.tau_applied, Vec2::zeros());
+}
+
+#[test]
+fn a_valid_command_is_applied_while_enabled_and_echoed_after_saturation() {
     let mut b = Bench::enabled();
     b.drive(10, 1.5, -0.5);
-    b.sync();
+    let frames = b.sync();
     assert_eq!(b.ecu.truth().world.tau_applied, Vec2::new(1.5, -0.5));
+    let echo = frames.iter().find(|f| f.id == TorqueEcho::ID).unwrap();
+    let echo = TorqueEcho::from_frame(echo).unwrap();
+    assert_eq!((echo.tau1(), echo.tau2()), (1.5, -0.5), "echo(k) is the command of k-1");
     let s = b.run_cycles_until_status(|b| {
         let c = b.torque(TorqueCmdEnable::On, 1.5, -0.5);
         b.send_torque(c);
@@ -181,6 +407,19 @@ fn a_valid_command_is_applied_while_enabled() {
         s.rejected_crc_raw() + s.rejected_counter_raw() + s.rejected_limit_raw(),
         0
     );
+    // 80 N m is within the command limit (100) but over the amplifiers' 60:
+    // the echo says what is applied.
+    b.sync();
+    let c = b.torque(TorqueCmdEnable::On, 80.0, -40.0);
+    b.send_torque(c);
+    let frames = b.sync();
+    let echo = TorqueEcho::from_frame(frames.iter().find(|f| f.id == TorqueEcho::ID).unwrap()).unwrap();
+    assert_eq!((echo.tau1(), echo.tau2()), (60.0, -30.0));
+    // Not enabled: the echo is zero.
+    b.command(ControllerCmdCommand::Disable);
+    let frames = b.sync();
+    let echo = TorqueEcho::from_frame(frames.iter().find(|f| f.id == TorqueEcho::ID).unwrap()).unwrap();
+    assert_eq!((echo.tau1(), echo.tau2()), (0.0, 0.0));
 }
 
 #[test]
@@ -227,7 +466,7 @@ fn bad_commands_are_rejected_and_counted() {
 
 #[test]
 fn torque_before_enabling_is_refused_and_counted() {
-    let mut b = Bench::new();
+    let mut b = Bench::ready();
     b.drive(3, 1.0, 0.0);
     b.sync();
     let t = b.ecu.truth();
@@ -235,8 +474,19 @@ fn torque_before_enabling_is_refused_and_counted() {
     assert_eq!(t.counters.rejected_state, 3);
 }
 
+/// Drives the arm up to speed with `tau`, then stops commanding; returns the
+/// bench in the cycle the watchdog fired.
+fn moving_then_silent(cfg: SimConfig, cycles: usize, tau: [f64; 2]) -> Bench {
+    let mut b = Bench::enabled_with(cfg);
+    b.drive(cycles, tau[0], tau[1]);
+    for _ in 0..3 {
+        b.sync();
+    }
+    b
+}
+
 #[test]
-fn the_watchdog_drops_the_torque_after_three_silent_periods() {
+fn the_watchdog_quick_stops_after_three_silent_periods_then_faults() {
     let mut b = Bench::enabled();
     b.drive(5, 2.0, 1.0);
     // Cycle j was the last one commanded; j+1 and j+2 pass with the torque held.
@@ -245,50 +495,232 @@ fn the_watchdog_drops_the_torque_after_three_silent_periods() {
         assert_eq!(b.ecu.truth().world.tau_applied, Vec2::new(2.0, 1.0));
         assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
     }
-    // At j+3 the watchdog has fired.
+    // At j+3 the watchdog has fired: braking, the command no longer applied.
     let frames = b.sync();
     let t = b.ecu.truth();
-    assert_eq!(t.state, EcuStatusState::Fault);
-    assert_eq!(t.fault, EcuStatusFaultCode::CommandTimeout);
-    assert_eq!(t.world.tau_applied, Vec2::zeros());
-    let s = b.status_after(&frames).expect("status on the fault");
-    assert_eq!(s.state(), EcuStatusState::Fault);
-    assert_eq!(s.fault_code(), EcuStatusFaultCode::CommandTimeout);
+    assert_eq!(
+        (t.state, t.fault),
+        (EcuStatusState::QuickStop, EcuStatusFaultCode::CommandTimeout)
+    );
+    let s = b.status_after(&frames).expect("status on the watchdog");
+    assert_eq!(s.state(), EcuStatusState::QuickStop);
     assert_eq!(s.command_timeouts_raw(), 1);
-    // Commands are refused until the fault is reset and the ECU enabled again.
+    // The braking torque opposes the motion (from the next cycle: the
+    // reference starts at the speed the encoders read).
+    b.sync();
+    let t = b.ecu.truth();
+    let qd = t.world.qd;
+    assert!(
+        t.world.tau_applied.dot(&qd) < 0.0,
+        "{:?} against {qd:?}",
+        t.world.tau_applied
+    );
+    // TorqueCmds are not applied while braking.
     b.send_torque(b.torque(TorqueCmdEnable::On, 2.0, 1.0));
     assert_eq!(b.ecu.truth().counters.rejected_state, 1);
-    b.command(ControllerCmdCommand::ResetFaults);
+    // A reset is refused in QuickStop.
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::CommandTimeout);
+    assert_eq!(b.ecu.state(), EcuStatusState::QuickStop);
+    // It ends at rest, torque off, latched in Fault CommandTimeout.
+    let mut frames = Vec::new();
+    for _ in 0..300 {
+        frames.extend(b.sync());
+    }
+    let t = b.ecu.truth();
+    assert_eq!(
+        (t.state, t.fault),
+        (EcuStatusState::Fault, EcuStatusFaultCode::CommandTimeout)
+    );
+    assert_eq!(t.world.tau_applied, Vec2::zeros());
+    assert!(t.at_rest);
+    let last = b.status_after(&frames).unwrap();
+    assert_eq!(
+        (last.state(), last.torque_active()),
+        (EcuStatusState::Fault, EcuStatusTorqueActive::Off)
+    );
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::CommandTimeout);
     assert_eq!(b.ecu.state(), EcuStatusState::Ready);
     b.command(ControllerCmdCommand::Enable);
     assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
 }
 
 #[test]
-fn emergency_stop_needs_a_reset_and_repeated_commands_are_ignored() {
+fn a_quick_stop_command_brakes_to_rest_then_latches_controller_stop() {
     let mut b = Bench::enabled();
-    b.drive(1, 2.0, 1.0);
-    b.command(ControllerCmdCommand::EmergencyStop);
-    let t = b.ecu.truth();
+    b.drive(100, 8.0, 2.0);
+    let speed = b.ecu.truth().world.qd.amax();
+    assert!(speed > 0.5, "{speed}");
+    b.command(ControllerCmdCommand::QuickStop);
     assert_eq!(
-        (t.state, t.fault),
+        (b.ecu.state(), b.ecu.fault()),
+        (EcuStatusState::QuickStop, EcuStatusFaultCode::ControllerStop)
+    );
+    let mut cycles = 0;
+    while b.ecu.state() == EcuStatusState::QuickStop && cycles < 1000 {
+        b.sync();
+        cycles += 1;
+    }
+    assert_eq!(
+        (b.ecu.state(), b.ecu.fault()),
+        (EcuStatusState::Fault, EcuStatusFaultCode::ControllerStop)
+    );
+    assert!(b.ecu.truth().world.qd.amax() < 0.06, "{:?}", b.ecu.truth().world.qd);
+    assert_eq!(b.ecu.truth().world.tau_applied, Vec2::zeros());
+    // T_stop = speed / 20 rad/s^2, and at most stop_max_s = 0.5 s.
+    assert!(cycles as f64 * 0.002 <= 0.5 + 0.002, "{cycles} cycles");
+    // QuickStop outside Enabled does nothing.
+    let mut b = Bench::ready();
+    b.command(ControllerCmdCommand::QuickStop);
+    assert_eq!(b.ecu.state(), EcuStatusState::Ready);
+}
+
+#[test]
+fn emergency_stop_from_enabled_brakes_then_estop_and_needs_an_acknowledged_reset_at_rest() {
+    let mut b = Bench::enabled();
+    b.drive(100, 8.0, 2.0);
+    b.command(ControllerCmdCommand::EmergencyStop);
+    assert_eq!(
+        (b.ecu.state(), b.ecu.fault()),
+        (EcuStatusState::QuickStop, EcuStatusFaultCode::EmergencyStop)
+    );
+    // One ResetFaults without the ack, or while still moving, must not clear it.
+    b.command(ControllerCmdCommand::ResetFaults);
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::EmergencyStop);
+    assert_ne!(b.ecu.state(), EcuStatusState::Ready);
+    for _ in 0..300 {
+        b.sync();
+    }
+    assert_eq!(
+        (b.ecu.state(), b.ecu.fault()),
         (EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop)
     );
-    b.sync();
     assert_eq!(b.ecu.truth().world.tau_applied, Vec2::zeros());
     b.command(ControllerCmdCommand::Enable);
     assert_eq!(b.ecu.state(), EcuStatusState::Estop, "enable does not leave Estop");
     b.command(ControllerCmdCommand::ResetFaults);
-    assert_eq!(b.ecu.state(), EcuStatusState::Ready);
-    // The same Sequence again is a repeat, not a new request.
-    b.command_with_seq(ControllerCmdCommand::Enable, 77.0);
+    assert_eq!(
+        b.ecu.state(),
+        EcuStatusState::Estop,
+        "a reset without the ack does not clear Estop"
+    );
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::CommandTimeout);
+    assert_eq!(
+        b.ecu.state(),
+        EcuStatusState::Estop,
+        "nor one that acknowledges another code"
+    );
+    // At rest and acknowledged: Ready.
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::EmergencyStop);
+    assert_eq!(
+        (b.ecu.state(), b.ecu.fault()),
+        (EcuStatusState::Ready, EcuStatusFaultCode::None)
+    );
+}
+
+#[test]
+fn a_reset_of_estop_while_the_arm_moves_is_refused() {
+    let mut b = Bench::ready();
+    b.command(ControllerCmdCommand::EmergencyStop);
+    assert_eq!(
+        (b.ecu.state(), b.ecu.fault()),
+        (EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop)
+    );
+    // Someone pushes the unpowered arm.
+    b.ecu
+        .world_mut()
+        .plant_mut()
+        .set_state(Vec2::new(0.0, 1.0), Vec2::new(0.5, 0.0));
+    b.sync();
+    b.sync();
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::EmergencyStop);
+    assert_eq!(b.ecu.state(), EcuStatusState::Estop);
+    assert_eq!(b.ecu.truth().counters.rejected_state, 1);
+}
+
+#[test]
+fn emergency_stop_keeps_the_first_cause() {
+    // Estop from a latched fault keeps its code.
+    let mut b = moving_then_silent(config(), 5, [1.0, 0.5]);
+    assert_eq!(b.ecu.fault(), EcuStatusFaultCode::CommandTimeout);
+    b.command(ControllerCmdCommand::EmergencyStop);
+    for _ in 0..300 {
+        b.sync();
+    }
+    assert_eq!(
+        (b.ecu.state(), b.ecu.fault()),
+        (EcuStatusState::Estop, EcuStatusFaultCode::CommandTimeout)
+    );
+    // From the power-up latch too.
+    let mut b = Bench::new();
+    b.sync();
+    b.command(ControllerCmdCommand::EmergencyStop);
+    assert_eq!(
+        (b.ecu.state(), b.ecu.fault()),
+        (EcuStatusState::Estop, EcuStatusFaultCode::PowerUp)
+    );
+    // From Ready, the cause is the E-stop.
+    let mut b = Bench::ready();
+    b.command(ControllerCmdCommand::EmergencyStop);
+    assert_eq!(
+        (b.ecu.state(), b.ecu.fault()),
+        (EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop)
+    );
+}
+
+#[test]
+fn disable_during_a_quick_stop_turns_the_torque_off_and_keeps_the_latch() {
+    let mut b = Bench::enabled();
+    b.drive(50, 8.0, 2.0);
+    b.command(ControllerCmdCommand::QuickStop);
+    b.sync();
+    assert_ne!(b.ecu.truth().world.tau_applied, Vec2::zeros(), "braking");
     b.command(ControllerCmdCommand::Disable);
-    assert_eq!(b.ecu.state(), EcuStatusState::Ready);
-    b.command_with_seq(ControllerCmdCommand::Enable, 77.0);
-    b.command_with_seq(ControllerCmdCommand::Enable, 77.0);
-    assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
-    b.command_with_seq(ControllerCmdCommand::Disable, 77.0);
-    assert_eq!(b.ecu.state(), EcuStatusState::Enabled, "a repeat is ignored");
+    assert_eq!(
+        (b.ecu.state(), b.ecu.fault()),
+        (EcuStatusState::Fault, EcuStatusFaultCode::ControllerStop)
+    );
+    assert_eq!(b.ecu.truth().world.tau_applied, Vec2::zeros());
+}
+
+#[test]
+fn coast_turns_the_torque_off_at_once_on_the_watchdog() {
+    let mut cfg = config();
+    cfg.plant.stop = StopMode::Coast;
+    let b = moving_then_silent(cfg, 5, [2.0, 1.0]);
+    let t = b.ecu.truth();
+    assert_eq!(
+        (t.state, t.fault),
+        (EcuStatusState::Fault, EcuStatusFaultCode::CommandTimeout)
+    );
+    assert_eq!(t.world.tau_applied, Vec2::zeros());
+}
+
+#[test]
+fn an_internal_fault_turns_the_torque_off_at_once() {
+    let mut b = Bench::enabled();
+    b.drive(5, 2.0, 1.0);
+    b.command(ControllerCmdCommand::QuickStop);
+    // The physics fails: samples cannot be encoded.
+    b.ecu
+        .world_mut()
+        .plant_mut()
+        .set_state(Vec2::new(f64::NAN, 1.0), Vec2::new(f64::NAN, 0.0));
+    b.sync();
+    let t = b.ecu.truth();
+    assert_eq!(t.state, EcuStatusState::Fault);
+    assert_eq!(t.fault, EcuStatusFaultCode::ControllerStop, "the first cause is kept");
+    assert_eq!(t.world.tau_applied, Vec2::zeros());
+    assert!(t.counters.encode_errors > 0);
+    let mut b = Bench::enabled();
+    b.ecu
+        .world_mut()
+        .plant_mut()
+        .set_state(Vec2::new(f64::NAN, 1.0), Vec2::new(f64::NAN, 0.0));
+    b.sync();
+    assert_eq!(
+        (b.ecu.state(), b.ecu.fault()),
+        (EcuStatusState::Fault, EcuStatusFaultCode::Internal)
+    );
 }
 
 #[test]
@@ -340,9 +772,14 @@ fn realtime_physics_follows_the_bus_clock_and_the_watchdog_fires_in_time() {
     ecu.handle(
         &at(
             500_000_000,
-            ControllerCmd::new(ControllerCmdCommand::Enable, 1.0)
-                .unwrap()
-                .to_frame(),
+            cmd_frame(ControllerCmdCommand::ResetFaults, 1, EcuStatusFaultCode::PowerUp),
+        ),
+        &mut |f| out.push(f),
+    );
+    ecu.handle(
+        &at(
+            500_000_000,
+            cmd_frame(ControllerCmdCommand::Enable, 2, EcuStatusFaultCode::None),
         ),
         &mut |f| out.push(f),
     );
@@ -356,8 +793,13 @@ fn realtime_physics_follows_the_bus_clock_and_the_watchdog_fires_in_time() {
     assert_eq!(ecu.state(), EcuStatusState::Enabled);
     ecu.poll(Timestamp(t0 + 506_400_000), &mut |f| out.push(f));
     assert_eq!(ecu.truth().fault, EcuStatusFaultCode::CommandTimeout);
-    assert_eq!(ecu.truth().world.tau_applied, Vec2::zeros());
-    // Status frames: at boot, one (not a burst) at the poll 500 ms later, on enable, on the fault.
+    assert_eq!(ecu.state(), EcuStatusState::QuickStop);
+    // Status frames: at boot, one (not a burst) at the poll 500 ms later, on
+    // the reset, on enable, on the watchdog.
     let n = out.iter().filter(|f| f.id == EcuStatus::ID).count();
-    assert_eq!(n, 4, "{n}");
+    assert_eq!(n, 5, "{n}");
+    // The quick stop ends on the ECU's own clock, without any frame.
+    ecu.poll(Timestamp(t0 + 1_100_000_000), &mut |f| out.push(f));
+    assert_eq!(ecu.state(), EcuStatusState::Fault);
+    assert_eq!(ecu.truth().world.tau_applied, Vec2::zeros());
 }

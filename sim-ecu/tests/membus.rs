@@ -7,8 +7,8 @@ use srx_driver::bus::mem::{MemBus, MemEndpoint};
 use srx_driver::bus::{Bus, ManualClock};
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::messages::{
-    ControllerCmd, ControllerCmdCommand, EcuStatus, EcuStatusFaultCode, EcuStatusState, EcuStatusTorqueActive, Message,
-    PsdCameraSpotValid, Sync, TorqueCmd, TorqueCmdEnable, decode,
+    ControllerCmd, ControllerCmdAckFault, ControllerCmdCommand, EcuStatus, EcuStatusFaultCode, EcuStatusState,
+    EcuStatusTorqueActive, Message, PsdCameraSpotValid, Sync, TorqueCmd, TorqueCmdEnable, decode,
 };
 use srx_sim_ecu::config::PersonTask;
 use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu, Truth};
@@ -79,18 +79,32 @@ impl Controller {
         self.ep.send(&f).unwrap();
     }
 
-    /// A controller that has sent Sync(0) and then Enable.
+    /// A controller that has sent Sync(0), reset the power-up latch and Enable.
     fn enabled(cfg: SimConfig) -> Controller {
         let mut c = Controller::start(cfg);
         c.sync();
+        c.reset_power_up();
         c.command(ControllerCmdCommand::Enable);
         c
     }
 
     fn command(&mut self, c: ControllerCmdCommand) {
+        self.command_ack(c, ControllerCmdAckFault::None);
+    }
+
+    /// A protected ControllerCmd with the next Sequence, acknowledging `ack`.
+    fn command_ack(&mut self, c: ControllerCmdCommand, ack: ControllerCmdAckFault) {
         self.seq += 1;
-        let f = ControllerCmd::new(c, self.seq as f64).unwrap().to_frame();
+        let f = ControllerCmd::new(c, self.seq as f64, ack, 0.0)
+            .unwrap()
+            .sealed(self.seq)
+            .to_frame();
         self.send(f);
+    }
+
+    /// The operator's reset of the ECU's power-up latch.
+    fn reset_power_up(&mut self) {
+        self.command_ack(ControllerCmdCommand::ResetFaults, ControllerCmdAckFault::PowerUp);
     }
 
     /// Send Sync(k), wait for the four samples of cycle k.
@@ -147,7 +161,7 @@ impl Controller {
 }
 
 #[test]
-fn the_watchdog_over_the_bus_zeroes_the_torque_and_reports_command_timeout_within_three_periods() {
+fn the_watchdog_over_the_bus_quick_stops_within_three_periods_then_latches_command_timeout() {
     let mut c = Controller::enabled(config(10.0));
     for _ in 0..100 {
         c.sync();
@@ -156,21 +170,33 @@ fn the_watchdog_over_the_bus_zeroes_the_torque_and_reports_command_timeout_withi
     let active = c.last_status.expect("status seen");
     assert_eq!(active.state(), EcuStatusState::Enabled);
     assert_eq!(active.torque_active(), EcuStatusTorqueActive::On);
-    // Stop commanding: within three periods the ECU says Fault / CommandTimeout, torque off.
-    let mut fault_at = None;
+    // Stop commanding: within three periods the ECU says QuickStop / CommandTimeout ...
+    let mut stop_at = None;
     for i in 1..=3 {
         let a = c.sync();
-        if let Some(s) = a.status {
-            if s.state() == EcuStatusState::Fault {
-                assert_eq!(s.fault_code(), EcuStatusFaultCode::CommandTimeout);
-                assert_eq!(s.torque_active(), EcuStatusTorqueActive::Off);
-                assert_eq!(s.command_timeouts_raw(), 1);
-                fault_at = Some(i);
-                break;
-            }
+        if let Some(s) = a.status
+            && s.state() == EcuStatusState::QuickStop
+        {
+            assert_eq!(s.fault_code(), EcuStatusFaultCode::CommandTimeout);
+            assert_eq!(s.command_timeouts_raw(), 1);
+            stop_at = Some(i);
+            break;
         }
     }
-    assert!(fault_at.is_some(), "no CommandTimeout within 3 periods");
+    assert!(stop_at.is_some(), "no quick stop within 3 periods");
+    // ... and within its longest stop (0.5 s) Fault, torque off.
+    let mut fault = None;
+    for _ in 0..260 {
+        if let Some(s) = c.sync().status
+            && s.state() == EcuStatusState::Fault
+        {
+            fault = Some(s);
+            break;
+        }
+    }
+    let s = fault.expect("Fault after the quick stop");
+    assert_eq!(s.fault_code(), EcuStatusFaultCode::CommandTimeout);
+    assert_eq!(s.torque_active(), EcuStatusTorqueActive::Off);
     let truth = c.finish();
     assert_eq!(truth.world.tau_applied, Vec2::zeros());
     assert_eq!(truth.state, EcuStatusState::Fault);
@@ -209,6 +235,7 @@ fn the_person_brings_the_arm_into_the_view_against_a_passive_controller() {
     let mut c = Controller::start(cfg);
     let first = c.sync();
     assert!(!first.seen);
+    c.reset_power_up();
     c.command(ControllerCmdCommand::Enable);
     // Pure joint damping: the controller gives the person nothing but resistance.
     let damping = 2.0;

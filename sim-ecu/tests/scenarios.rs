@@ -5,8 +5,8 @@
 use srx_arm::model::{Kinematics, Vec2};
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::messages::{
-    ControllerCmd, ControllerCmdCommand, EcuStatusState, Message, PsdCameraSpotValid, Sync, TorqueCmd, TorqueCmdEnable,
-    decode,
+    ControllerCmd, ControllerCmdAckFault, ControllerCmdCommand, EcuStatusState, Message, PsdCameraSpotValid, Sync,
+    TorqueCmd, TorqueCmdEnable, decode,
 };
 use srx_sim_ecu::person::PersonPhase;
 use srx_sim_ecu::{PhysicsClock, SimConfig, SimEcu, Truth};
@@ -33,14 +33,17 @@ fn play(cfg: &SimConfig, mut law: impl FnMut(f64, &Measured) -> Vec2, mut watch:
             &mut |f| out.push(f),
         );
     };
-    feed(
-        &mut ecu,
-        0,
-        ControllerCmd::new(ControllerCmdCommand::Enable, 1.0)
+    // The operator's reset of the power-up latch, then Enable.
+    for (seq, c, ack) in [
+        (1u64, ControllerCmdCommand::ResetFaults, ControllerCmdAckFault::PowerUp),
+        (2, ControllerCmdCommand::Enable, ControllerCmdAckFault::None),
+    ] {
+        let f = ControllerCmd::new(c, seq as f64, ack, 0.0)
             .unwrap()
-            .to_frame(),
-        &mut out,
-    );
+            .sealed(seq)
+            .to_frame();
+        feed(&mut ecu, 0, f, &mut out);
+    }
     for k in 0..cycles {
         out.clear();
         feed(&mut ecu, k, Sync::new(k as f64).unwrap().to_frame(), &mut out);
