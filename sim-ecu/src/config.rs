@@ -82,12 +82,17 @@ pub struct PlantConfig {
     pub stop: StopMode,
     /// Quick stop: deceleration of the velocity reference \[rad/s^2\]: the
     /// reference falls linearly from the joint speeds at the fault to zero in
-    /// T_stop = max_i |qd0_i| / stop_decel_rad_s2.
+    /// T_stop = max_i |qd0_i| / stop_decel_rad_s2. Default 20: 0.3 s from the
+    /// controller's 6 rad/s limit, within the amplifiers' torque on both joints.
     pub stop_decel_rad_s2: f64,
     /// Quick stop: velocity gain per joint of the braking torque
     /// tau = kv (qd_ref - qd) \[N m s/rad\] (clamped to `torque_max_nm`).
+    /// Default [250, 40]: about 0.7 damping of the loop through the 2 ms
+    /// encoder velocity filter with the links' inertias, and a brake that
+    /// holds a person's 25 N pull to a few cm/s.
     pub stop_kv_nms_per_rad: [f64; 2],
-    /// Quick stop: the longest it brakes before torque off, at rest or not \[s\].
+    /// Quick stop: the longest it brakes before torque off, at rest or not
+    /// \[s\]. Default 0.5: T_stop from 6 rad/s plus the brake's settling.
     pub stop_max_s: f64,
     /// The ECU judges the arm at rest (EcuStatus AtRest) when every |qd_i|
     /// from its encoders is below this \[rad/s\]. Enable and ResetFaults need it,
@@ -119,7 +124,7 @@ impl Default for PlantConfig {
             watchdog_periods: 3,
             stop: StopMode::Quick,
             stop_decel_rad_s2: 20.0,
-            stop_kv_nms_per_rad: [40.0, 8.0],
+            stop_kv_nms_per_rad: [250.0, 40.0],
             stop_max_s: 0.5,
             rest_qd_rad_s: 0.05,
             max_step_s: 1e-4,
