@@ -89,6 +89,20 @@ pub struct SafetySection {
     pub ready_timeout_s: f64,
     /// Longest wait for the ECU to report Enabled after Enable \[s\].
     pub enable_timeout_s: f64,
+    /// Enable only while every joint moves slower than this \[rad/s\] (and
+    /// the ECU reports AtRest).
+    pub rest_qd_rad_s: f64,
+    /// Enable only while the force sensor says Ok and reads less than this \[N\].
+    pub enable_force_max_n: f64,
+    /// After Enabled the law's torque ramps in over this time \[s\] (0: at once).
+    pub ramp_s: f64,
+    /// Torque echo: a mismatch is |echo - commanded| above this plus
+    /// `torque_echo_tolerance_rel` |commanded| \[N m\].
+    pub torque_echo_tolerance_nm: f64,
+    /// Torque echo: the relative part of the tolerance \[1\].
+    pub torque_echo_tolerance_rel: f64,
+    /// Torque echo: this many mismatching cycles in a row are a fault.
+    pub torque_echo_cycles: u32,
 }
 
 impl Default for SafetySection {
@@ -106,6 +120,12 @@ impl Default for SafetySection {
             status_timeout_s: 0.5,
             ready_timeout_s: 5.0,
             enable_timeout_s: 1.0,
+            rest_qd_rad_s: l.rest_qd,
+            enable_force_max_n: l.enable_force_max,
+            ramp_s: 0.2,
+            torque_echo_tolerance_nm: l.echo_tolerance_nm,
+            torque_echo_tolerance_rel: l.echo_tolerance_rel,
+            torque_echo_cycles: l.echo_mismatch_cycles,
         }
     }
 }
@@ -222,6 +242,14 @@ impl ControllerConfig {
             status_timeout_periods: periods(s.status_timeout_s),
             ready_timeout_periods: periods(s.ready_timeout_s),
             enable_timeout_periods: periods(s.enable_timeout_s),
+            rest_qd: s.rest_qd_rad_s,
+            enable_force_max: s.enable_force_max_n,
+            // A status is fresh for 1.5 of its 100 ms periods.
+            status_fresh_periods: periods(0.15),
+            ramp_periods: if s.ramp_s > 0.0 { periods(s.ramp_s) } else { 0 },
+            echo_tolerance_nm: s.torque_echo_tolerance_nm,
+            echo_tolerance_rel: s.torque_echo_tolerance_rel,
+            echo_mismatch_cycles: s.torque_echo_cycles,
         }
     }
 
@@ -291,6 +319,32 @@ fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
         if !(v.is_finite() && v > 0.0) {
             return bad(key, "must be a positive number of seconds");
         }
+    }
+    for (key, v) in [
+        ("controller.safety.rest_qd_rad_s", s.rest_qd_rad_s),
+        ("controller.safety.enable_force_max_n", s.enable_force_max_n),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return bad(key, "must be a positive number");
+        }
+    }
+    if !(s.ramp_s.is_finite() && (0.0..=5.0).contains(&s.ramp_s)) {
+        return bad("controller.safety.ramp_s", "must be between 0 and 5 s");
+    }
+    if !(s.torque_echo_tolerance_nm.is_finite() && s.torque_echo_tolerance_nm > 0.0) {
+        return bad(
+            "controller.safety.torque_echo_tolerance_nm",
+            "must be a positive torque",
+        );
+    }
+    if !(s.torque_echo_tolerance_rel.is_finite() && (0.0..1.0).contains(&s.torque_echo_tolerance_rel)) {
+        return bad(
+            "controller.safety.torque_echo_tolerance_rel",
+            "must be at least 0 and below 1",
+        );
+    }
+    if s.torque_echo_cycles == 0 {
+        return bad("controller.safety.torque_echo_cycles", "must be at least 1");
     }
     let cy = &c.cycle;
     if !(0.05..=0.95).contains(&cy.deadline_fraction) {

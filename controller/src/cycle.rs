@@ -4,14 +4,17 @@
 //! Cycle k (experiment time t = k T, counted from the first Sync):
 //! 1. drain what arrived since the last command (late frames of cycle k-1,
 //!    EcuStatus), then send `Sync(k)`;
-//! 2. collect cycle k's JointState, JointVelocity, ForceSensor and PsdCamera
-//!    (E2E-checked: AliveCounter = k mod 16, CRC) and any EcuStatus, until all
-//!    four arrived or the collect deadline passed;
+//! 2. collect cycle k's JointState, JointVelocity, TorqueEcho, ForceSensor and
+//!    PsdCamera (E2E-checked: AliveCounter = k mod 16, CRC) and any EcuStatus
+//!    (E2E-checked against the previous one), until all five arrived or the
+//!    collect deadline passed;
 //! 3. hand the observation to the [`Safety`] machine, run the [`ControlLaw`]
 //!    on the latest values (held from earlier cycles where a frame is missing:
 //!    [`CycleInputs::fresh`] says which), check its torque;
-//! 4. send `TorqueCmd(k)` sealed with k (zero and Enable=Off unless Enabled;
-//!    never in dry run), and a `ControllerCmd` when the state machine asks;
+//! 4. send `TorqueCmd(k)` sealed with k (zero and Enable=Off unless Enabled,
+//!    ramped in after enabling; never in dry run), and a protected
+//!    `ControllerCmd` when the state machine asks (ResetFaults, Enable, and a
+//!    fault's reaction: QuickStop, Disable, EmergencyStop);
 //! 5. hand the cycle's record to the [`RecordSink`].
 //!
 //! Clocks ([`ClockMode`]): **Realtime** sleeps to absolute period boundaries
@@ -21,7 +24,8 @@
 //! soon as the command is out; the collect deadline is a wall-clock timeout
 //! per cycle, so a simulated run is deterministic and as fast as the bus allows.
 //!
-//! The loop allocates nothing, takes no lock and does no I/O but the bus;
+//! The loop allocates nothing, never waits for a lock (it publishes what the
+//! operator sees before confirming with a `try_lock`) and does no I/O but the bus;
 //! tracing happens only on state changes and at the end.
 
 use crate::law::ActiveRegion;
@@ -31,6 +35,7 @@ use crate::stats::RunStats;
 use crate::wire::{self, Command, EcuStatus, ForceStatus, Rx, SensorId, SensorValue};
 use srx_driver::bus::Bus;
 use srx_driver::frame::{Frame, Timestamp};
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
@@ -56,8 +61,8 @@ pub struct CycleInputs {
     pub psd: Option<[f64; 2]>,
     /// Spot intensity [%].
     pub psd_intensity: f64,
-    /// Whether each sensor id's value is from this cycle (index [`SensorId::index`]).
-    pub fresh: [bool; 4],
+    /// Whether each sample id's value is from this cycle (index [`SensorId::index`]).
+    pub fresh: [bool; SensorId::COUNT],
     /// The safety state this cycle.
     pub state: State,
     /// Whether this cycle's torque will be applied (Enabled and not dry run).
@@ -78,7 +83,7 @@ impl Default for CycleInputs {
             force_status: ForceStatus::NotAvailable,
             psd: None,
             psd_intensity: 0.0,
-            fresh: [false; 4],
+            fresh: [false; SensorId::COUNT],
             state: State::Disabled,
             torque_applied: false,
         }
@@ -225,12 +230,21 @@ pub struct LoopConfig {
     pub lockstep_timeout: Duration,
     /// Compute and record, never send TorqueCmd nor ControllerCmd.
     pub dry_run: bool,
-    /// Arm as soon as the ECU is ready (else the loop only observes).
+    /// Drive the arm (else the loop only observes).
     pub arm: bool,
+    /// The operator confirmed enabling before the run (`--confirm-enable`;
+    /// the demo and test helpers confirm for themselves). Without it the
+    /// loop observes until a [`Confirmation`] given to [`run_with`] says so.
+    /// The controller never resets or enables the ECU without one of them.
+    pub confirmed: bool,
+    /// The ECU fault code the operator acknowledged (`--ack-fault NAME`): a
+    /// latched Fault/Estop with this code is reset on confirmation (PowerUp
+    /// needs no acknowledgement).
+    pub ack_fault: Option<u8>,
     /// End the run at the first fault (else keep cycling with zero torque).
     pub stop_on_fault: bool,
-    /// Wall-clock limit for the ECU to get ready (Ready and all sensor frames)
-    /// from the start of the run. In lockstep a silent ECU costs a whole
+    /// Wall-clock limit for the enable conditions to hold (ECU Ready and at
+    /// rest, all sample frames, ...) from the operator's confirmation. In lockstep a silent ECU costs a whole
     /// `lockstep_timeout` per cycle, so the safety machine's limit in periods
     /// alone could take minutes; this bounds it in real time.
     pub ready_timeout: Duration,
@@ -241,7 +255,9 @@ pub struct LoopConfig {
 }
 
 impl LoopConfig {
-    /// A config for `duration_s` at `rate_hz`, lockstep, arming, stopping on fault.
+    /// A config for `duration_s` at `rate_hz`, lockstep, stopping on fault,
+    /// driving the arm once confirmed (not confirmed: set `confirmed` or give
+    /// a [`Confirmation`]).
     pub fn new(rate_hz: f64, duration_s: f64) -> Self {
         let period = Duration::from_secs_f64(1.0 / rate_hz);
         LoopConfig {
@@ -252,6 +268,8 @@ impl LoopConfig {
             lockstep_timeout: Duration::from_millis(200),
             dry_run: false,
             arm: true,
+            confirmed: false,
+            ack_fault: None,
             stop_on_fault: true,
             ready_timeout: Duration::from_secs(5),
             max_consecutive_overruns: Some(DEFAULT_MAX_CONSECUTIVE_OVERRUNS),
@@ -262,6 +280,61 @@ impl LoopConfig {
 /// Default of [`LoopConfig::max_consecutive_overruns`]: 10 periods (20 ms at
 /// 500 Hz) of a loop that cannot keep up is not a loop that controls the arm.
 pub const DEFAULT_MAX_CONSECUTIVE_OVERRUNS: u32 = 10;
+
+/// What the operator sees before confirming (the terminal prompt of
+/// `srx-controller run`): the ECU's last status and this cycle's samples.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PreEnableView {
+    /// The cycle.
+    pub cycle: u64,
+    /// The last E2E-valid EcuStatus.
+    pub ecu: Option<EcuStatus>,
+    /// Joint angles \[rad\] (latest received).
+    pub q: [f64; 2],
+    /// Joint speeds \[rad/s\] (latest received).
+    pub qd: [f64; 2],
+    /// Force on the end effector \[N\] and the sensor's status (latest received).
+    pub force: [f64; 2],
+    /// The force sensor's status.
+    pub force_status: ForceStatus,
+}
+
+/// The operator's confirmation during a run: the loop publishes what the
+/// operator should see ([`view`](Self::view), without ever waiting for the
+/// lock) and starts the enable sequence once [`confirm`](Self::confirm) is called.
+#[derive(Debug, Default)]
+pub struct Confirmation {
+    confirmed: AtomicBool,
+    view: Mutex<Option<PreEnableView>>,
+}
+
+impl Confirmation {
+    /// Not confirmed yet.
+    pub fn new() -> Self {
+        Confirmation::default()
+    }
+    /// The operator confirms enabling.
+    pub fn confirm(&self) {
+        self.confirmed.store(true, Ordering::Release);
+    }
+    /// Whether the operator has confirmed.
+    pub fn confirmed(&self) -> bool {
+        self.confirmed.load(Ordering::Acquire)
+    }
+    /// What the loop saw last (`None` before its first cycle).
+    pub fn view(&self) -> Option<PreEnableView> {
+        match self.view.lock() {
+            Ok(v) => *v,
+            Err(p) => *p.into_inner(),
+        }
+    }
+    /// Publish, if the lock is free (the loop never waits for it).
+    fn publish(&self, v: PreEnableView) {
+        if let Ok(mut g) = self.view.try_lock() {
+            *g = Some(v);
+        }
+    }
+}
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -291,7 +364,8 @@ pub struct RunResult {
 
 /// Run the loop until `cfg.cycles` cycles ran, `stop` is set, or a fault
 /// (with `stop_on_fault`). Run it on a dedicated thread for the realtime
-/// clock (see [`rt::setup_thread`]).
+/// clock (see [`rt::setup_thread`]). The arm is driven only if
+/// `cfg.confirmed`; [`run_with`] takes a confirmation given later.
 pub fn run(
     bus: &mut dyn Bus,
     law: &mut dyn ControlLaw,
@@ -300,7 +374,23 @@ pub fn run(
     cfg: &LoopConfig,
     stop: &AtomicBool,
 ) -> RunResult {
+    run_with(bus, law, sink, limits, cfg, stop, None)
+}
+
+/// [`run`], with the operator's confirmation possibly given while the loop
+/// runs (`confirmation`; the wait for the enable conditions starts with it).
+pub fn run_with(
+    bus: &mut dyn Bus,
+    law: &mut dyn ControlLaw,
+    sink: &mut dyn RecordSink,
+    limits: SafetyLimits,
+    cfg: &LoopConfig,
+    stop: &AtomicBool,
+    confirmation: Option<&Confirmation>,
+) -> RunResult {
     let mut lp = Loop {
+        confirmation,
+        armed_at: None,
         bus,
         sink,
         safety: Safety::new(limits, cfg.dry_run),
@@ -335,6 +425,9 @@ pub fn run(
 }
 
 struct Loop<'a> {
+    confirmation: Option<&'a Confirmation>,
+    /// CLOCK_MONOTONIC when the operator's confirmation took effect \[ns\].
+    armed_at: Option<u64>,
     bus: &'a mut dyn Bus,
     sink: &'a mut dyn RecordSink,
     safety: Safety,
@@ -356,8 +449,8 @@ struct Loop<'a> {
 
 impl Loop<'_> {
     fn run(&mut self, law: &mut dyn ControlLaw, stop: &AtomicBool) -> Outcome {
-        if self.cfg.arm {
-            self.safety.request_arm();
+        if let Some(code) = self.cfg.ack_fault {
+            self.safety.acknowledge(code);
         }
         let period_ns = self.cfg.period.as_nanos() as u64;
         let mut t0 = rt::mono_now_ns();
@@ -496,7 +589,24 @@ impl Loop<'_> {
         if !self.obs.fresh.iter().all(|&b| b) {
             self.stats.missed += 1;
         }
-        // 3. Safety, law, torque check.
+        // 3. Safety, law, torque check. The operator's confirmation starts
+        // the enable sequence (and the wait for its conditions).
+        if self.cfg.arm && self.armed_at.is_none() {
+            if self.cfg.confirmed || self.confirmation.is_some_and(|c| c.confirmed()) {
+                self.safety.request_arm();
+                self.armed_at = Some(cycle_start);
+                tracing::info!(cycle = k, "enabling confirmed by the operator");
+            } else if let Some(c) = self.confirmation {
+                c.publish(PreEnableView {
+                    cycle: k,
+                    ecu: self.safety.last_status().or(self.obs.status),
+                    q: self.inputs.q,
+                    qd: self.inputs.qd,
+                    force: self.inputs.force,
+                    force_status: self.inputs.force_status,
+                });
+            }
+        }
         let before = self.safety.state();
         let mut verdict = self.safety.observe(&self.obs);
         if let Some(n) = self.cfg.max_consecutive_overruns
@@ -509,13 +619,14 @@ impl Loop<'_> {
             });
         }
         if verdict.state == State::Disabled
-            && self.cfg.arm
             && !self.reached_enabled
-            && cycle_start.saturating_sub(self.t0) > self.cfg.ready_timeout.as_nanos() as u64
+            && let Some(armed_at) = self.armed_at
+            && cycle_start.saturating_sub(armed_at) > self.cfg.ready_timeout.as_nanos() as u64
         {
             verdict = self.safety.fault_now(Fault::EcuNotReady {
                 periods: k.min(u32::MAX as u64) as u32,
                 last: self.safety.last_status().map(|s| s.state),
+                unmet: self.safety.unmet(),
             });
         }
         self.inputs.cycle = k;
@@ -531,9 +642,11 @@ impl Loop<'_> {
                 verdict = v;
             }
         }
-        // 4. Write: the torque (zero unless allowed), then any ControllerCmd.
+        // 4. Write: the torque (zero unless allowed; ramped in after
+        // enabling), then any ControllerCmd.
         let (mut tau_applied, mut sent) = (None, false);
-        match self.write(k, verdict.torque_allowed, output.tau) {
+        let s = verdict.torque_scale;
+        match self.write(k, verdict.torque_allowed, [output.tau[0] * s, output.tau[1] * s]) {
             Ok((a, s)) => (tau_applied, sent) = (a, s),
             Err(b) => {
                 if verdict.new_fault.is_none() {
@@ -541,18 +654,22 @@ impl Loop<'_> {
                 }
             }
         }
+        self.safety.sent(sent.then(|| tau_applied.unwrap_or([0.0; 2])));
         let mut command = None;
         if let Some(cmd) = verdict.command {
-            match self.send(&wire::controller_cmd(cmd, self.seq, 0)) {
+            match self.send(&wire::controller_cmd(cmd, self.seq, verdict.ack_fault)) {
                 Ok(()) => command = Some(cmd),
                 Err(e) => {
                     tracing::error!("sending ControllerCmd {cmd:?} on {}: {e}", self.bus.name());
                     if verdict.new_fault.is_none() {
-                        // Enable failed to go out: fault, zero torque and try Disable.
+                        // A command failed to go out: fault, zero torque and try its reaction.
                         verdict = self.safety.bus_error(BusFault::from_error(&e));
                         let _ = self.write(k, false, [0.0; 2]);
-                        if self.send(&wire::controller_cmd(Command::Disable, self.seq, 0)).is_ok() {
-                            command = Some(Command::Disable);
+                        if let Some(r) = verdict.command {
+                            self.seq = self.seq.wrapping_add(1);
+                            if self.send(&wire::controller_cmd(r, self.seq, 0)).is_ok() {
+                                command = Some(r);
+                            }
                         }
                     }
                 }
@@ -693,14 +810,28 @@ impl Loop<'_> {
                         self.inputs.psd_intensity = intensity;
                         self.obs.psd = seen.then_some(x);
                     }
+                    SensorValue::TorqueEcho { tau } => self.obs.echo = Some(tau),
                 }
             }
             Rx::BadSensor { id, error } => {
                 self.obs.e2e_errors[id.index()] = self.obs.e2e_errors[id.index()].saturating_add(1);
                 self.stats.e2e_error(id, error);
             }
-            Rx::Status(s) => self.obs.status = Some(s),
-            Rx::BadStatus { .. } | Rx::Other { .. } => {}
+            Rx::Status(st) => {
+                if st.lost > 0 {
+                    self.obs.status_e2e_error = true;
+                    self.stats.status_e2e_error(wire::E2eError::Counter {
+                        got: st.alive_counter,
+                        expected: st.alive_counter.wrapping_sub(st.lost) & 0x0F,
+                    });
+                }
+                self.obs.status = Some(st);
+            }
+            Rx::BadStatus { error } => {
+                self.obs.status_e2e_error = true;
+                self.stats.status_e2e_error(error);
+            }
+            Rx::Other { .. } => {}
             Rx::ForeignMaster { id } => self.obs.foreign_master = Some(id),
             Rx::ErrorFrame { class } => self.obs.bus_error = Some(BusFault::ErrorFrame { class }),
         }

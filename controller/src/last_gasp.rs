@@ -1,5 +1,5 @@
-//! The last thing a dying controller does: Disable and zero torque, on a bus
-//! endpoint of its own, from a panic hook or a second signal.
+//! The last thing a dying controller does: EmergencyStop and zero torque, on
+//! a bus endpoint of its own, from a panic hook or a second signal.
 //!
 //! The period loop disables the arm whenever it ends normally (a fault, the
 //! end of the experiment, a first SIGINT/SIGTERM). Two ways out skip that: a
@@ -12,10 +12,11 @@
 //!   cycle of the last Sync and the last ControllerCmd sequence number the
 //!   loop sent;
 //! - [`LastGasp::fire`] (from [`install_panic_hook`], or from the binary's
-//!   signal thread on a second signal) sends, once, ControllerCmd Disable
-//!   with the next two sequence numbers (the ECU ignores a command that
-//!   repeats the previous number, so one of the two is always new), and a
-//!   TorqueCmd of zero with Enable Off sealed for the current cycle.
+//!   signal thread on a second signal) sends, once, a protected ControllerCmd
+//!   EmergencyStop (the ECU acts on every valid one, repeat or not: a quick
+//!   stop if enabled, then Estop, latched until an acknowledged reset) with
+//!   the next two sequence numbers (a second copy, in case one is lost), and
+//!   a TorqueCmd of zero with Enable Off sealed for the current cycle.
 //!
 //! It uses a bus endpoint of its own (a second SocketCAN socket on the same
 //! interface), so it never touches the loop's, and it takes its lock only
@@ -84,9 +85,9 @@ impl LastGasp {
         self.fired.load(Ordering::Acquire)
     }
 
-    /// Sends Disable (twice, with the next two sequence numbers) and a zero
-    /// TorqueCmd with Enable Off for the current cycle, once; later calls do
-    /// nothing. Returns how many of the three frames went out.
+    /// Sends EmergencyStop (twice, with the next two sequence numbers) and a
+    /// zero TorqueCmd with Enable Off for the current cycle, once; later calls
+    /// do nothing. Returns how many of the three frames went out.
     pub fn fire(&self) -> usize {
         if self.fired.swap(true, Ordering::AcqRel) {
             return 0;
@@ -110,7 +111,7 @@ impl LastGasp {
         let cycle = self.cycle.load(Ordering::Relaxed);
         let mut sent = 0;
         for seq in [next, next.wrapping_add(1)] {
-            if bus.send(&wire::controller_cmd(Command::Disable, seq, 0)).is_ok() {
+            if bus.send(&wire::controller_cmd(Command::EmergencyStop, seq, 0)).is_ok() {
                 sent += 1;
             }
         }
@@ -130,7 +131,7 @@ pub fn install_panic_hook(gasp: Arc<LastGasp>) {
     std::panic::set_hook(Box::new(move |info| {
         previous(info);
         let sent = gasp.fire();
-        eprintln!("srx-controller: panic: sent Disable and zero torque ({sent} of 3 frames)");
+        eprintln!("srx-controller: panic: sent EmergencyStop and zero torque ({sent} of 3 frames)");
     }));
 }
 

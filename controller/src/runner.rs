@@ -9,7 +9,8 @@
 //! for w in &cfg.warnings { eprintln!("{w}"); }
 //! let law = PaperLaw::new(cfg.law()?);
 //! let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-//! let spec = runner::RunSpec::new(&cfg, ClockMode::Lockstep, false);
+//! let mut spec = runner::RunSpec::new(&cfg, ClockMode::Lockstep, false);
+//! spec.loop_cfg.confirmed = true; // the operator confirmed enabling
 //! let handle = runner::spawn(spec, bus(), Box::new(law), Box::new(NullSink), stop)?;
 //! let result = handle.join()?;
 //! println!("{}", result.stats);
@@ -17,7 +18,7 @@
 //! ```
 
 use crate::config::ControllerConfig;
-use crate::cycle::{self, ClockMode, ControlLaw, LoopConfig, RecordSink, RunResult};
+use crate::cycle::{self, ClockMode, Confirmation, ControlLaw, LoopConfig, RecordSink, RunResult};
 use crate::rt;
 use crate::safety::SafetyLimits;
 use srx_driver::bus::Bus;
@@ -36,6 +37,9 @@ pub struct RunSpec {
     pub realtime_priority: Option<i32>,
     /// Realtime clock: mlockall.
     pub lock_memory: bool,
+    /// The operator's confirmation, when it is given during the run (the
+    /// terminal prompt); `None`: `loop_cfg.confirmed` decides.
+    pub confirmation: Option<Arc<Confirmation>>,
 }
 
 impl RunSpec {
@@ -46,6 +50,7 @@ impl RunSpec {
             limits: cfg.safety_limits(),
             realtime_priority: cfg.controller.cycle.realtime_priority,
             lock_memory: cfg.controller.cycle.lock_memory,
+            confirmation: None,
         }
     }
 }
@@ -103,7 +108,15 @@ pub fn spawn(
                     tracing::info!("realtime clock without SCHED_FIFO (set controller.cycle.realtime_priority)");
                 }
             }
-            cycle::run(&mut *bus, &mut *law, &mut *sink, spec.limits, &spec.loop_cfg, &stop)
+            cycle::run_with(
+                &mut *bus,
+                &mut *law,
+                &mut *sink,
+                spec.limits,
+                &spec.loop_cfg,
+                &stop,
+                spec.confirmation.as_deref(),
+            )
         })
         .map_err(RunError::Spawn)?;
     Ok(LoopHandle { thread })

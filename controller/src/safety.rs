@@ -1,22 +1,39 @@
 //! The safety state machine: pure, no I/O, no allocation, `Copy` values in and out.
 //!
 //! ```text
-//!   Disabled --(arm requested, ECU Ready, a fresh frame of every sensor id,
-//!               joints inside limits)--> Arming      [controller sends Enable]
+//!   Disabled --(operator confirmed [request_arm]; the ECU latched in Fault/Estop
+//!               with PowerUp or the acknowledged code)--> sends ResetFaults (AckFault)
+//!   Disabled --(operator confirmed, ECU Ready with a fresh EcuStatus at rest,
+//!               a fresh frame of every sample id, joints inside limits and
+//!               below rest_qd, force Ok and below enable_force_max)--> Arming
+//!                                                   [controller sends Enable]
 //!   Arming   --(ECU reports Enabled; dry run: at once)--> Enabled
-//!   any      --(fault)--> Faulted                    [zero torque, sends Disable]
+//!                                                   [torque ramps in over ramp_s]
+//!   any      --(fault)--> Faulted     [zero torque; sends the fault's Reaction:
+//!                                      QuickStop, Disable or EmergencyStop]
 //!   Faulted  --(explicit reset())--> Disabled
 //!   Arming/Enabled --(disable())--> Disabled         [end of run, sends Disable]
 //! ```
 //!
+//! The controller never resets or enables the ECU on its own: without the
+//! operator's confirmation ([`Safety::request_arm`]) it only observes, and a
+//! latched fault other than PowerUp needs the operator to name it
+//! ([`Safety::acknowledge`]).
+//!
 //! The period loop calls [`Safety::observe`] once per cycle with what reached
 //! the bus in that cycle ([`Observation`]), runs the law only to get a torque,
-//! then calls [`Safety::check_torque`]. A [`Verdict`] says whether a nonzero
-//! torque may go out and which `ControllerCmd` to send. Torque goes out only
-//! in `Enabled` outside dry run; every fault is a typed [`Fault`] whose
-//! `Display` says what happened and which id, in one line.
+//! then calls [`Safety::check_torque`], and after sending tells the machine
+//! what it commanded ([`Safety::sent`], for the torque echo check). A
+//! [`Verdict`] says whether a nonzero torque may go out, scaled by how much
+//! (the ramp), and which `ControllerCmd` to send. Torque goes out only in
+//! `Enabled` outside dry run; every fault is a typed [`Fault`] whose
+//! `Display` says what happened and which id, in one line, and whose
+//! [`Fault::reaction`] says how the arm is stopped.
 
 use crate::wire::{Command, EcuState, EcuStatus, ForceStatus, SensorId, fault_code_name};
+
+/// `EcuStatus.FaultCode` PowerUp: the latch of a freshly powered ECU.
+pub const FAULT_POWER_UP: u8 = 8;
 use std::fmt;
 
 /// The limits the state machine enforces, in periods where time matters.
@@ -45,6 +62,24 @@ pub struct SafetyLimits {
     pub ready_timeout_periods: u32,
     /// Waiting for the ECU to report Enabled after Enable longer than this is a fault.
     pub enable_timeout_periods: u32,
+    /// Enable only while every |qdot_i| is below this \[rad/s\] (the ECU's own
+    /// `rest_qd` judgement, EcuStatus AtRest, is required too).
+    pub rest_qd: f64,
+    /// Enable only while the force sensor says Ok and |F| is below this \[N\]:
+    /// nobody pushes or pulls the arm when it is enabled.
+    pub enable_force_max: f64,
+    /// Enable only on an EcuStatus at most this many periods old.
+    pub status_fresh_periods: u32,
+    /// After Enabled, the law's torque is scaled by min(1, n / ramp_periods)
+    /// in the n-th enabled period (0: no ramp).
+    pub ramp_periods: u32,
+    /// Torque echo tolerance: |echo - commanded| above `echo_tolerance_nm +
+    /// echo_tolerance_rel |commanded|` is a mismatch \[N m\], \[1\].
+    pub echo_tolerance_nm: f64,
+    /// See [`echo_tolerance_nm`](Self::echo_tolerance_nm).
+    pub echo_tolerance_rel: f64,
+    /// This many mismatching cycles in a row are `Fault::TorqueEcho`.
+    pub echo_mismatch_cycles: u32,
 }
 
 impl Default for SafetyLimits {
@@ -62,6 +97,13 @@ impl Default for SafetyLimits {
             status_timeout_periods: 250,
             ready_timeout_periods: 2500,
             enable_timeout_periods: 500,
+            rest_qd: 0.05,
+            enable_force_max: 5.0,
+            status_fresh_periods: 75,
+            ramp_periods: 100,
+            echo_tolerance_nm: 0.05,
+            echo_tolerance_rel: 0.02,
+            echo_mismatch_cycles: 3,
         }
     }
 }
@@ -131,6 +173,120 @@ impl BusFault {
             E::Closed { .. } => BusFault::Closed,
             E::InterfaceDown { .. } | E::NoSuchInterface { .. } => BusFault::InterfaceDown,
             _ => BusFault::Io,
+        }
+    }
+}
+
+/// How the controller stops the arm on a fault ([`Fault::reaction`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Reaction {
+    /// The ECU's braking can be trusted (its encoders and itself are fine):
+    /// ControllerCmd QuickStop, the ECU brakes to rest on its own encoders
+    /// (SS1), then torque off, latched in Fault ControllerStop.
+    QuickStop,
+    /// The encoders or the ECU itself are in doubt, so braking on them is
+    /// too: ControllerCmd Disable, torque off at once (STO).
+    TorqueOff,
+    /// Someone else is on the bus, or the controller is dying: ControllerCmd
+    /// EmergencyStop (a quick stop if enabled, then Estop, latched).
+    EmergencyStop,
+}
+
+impl Reaction {
+    /// The ControllerCmd that carries it out.
+    pub fn command(self) -> Command {
+        match self {
+            Reaction::QuickStop => Command::QuickStop,
+            Reaction::TorqueOff => Command::Disable,
+            Reaction::EmergencyStop => Command::EmergencyStop,
+        }
+    }
+    /// Short name for messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Reaction::QuickStop => "quick stop",
+            Reaction::TorqueOff => "torque off",
+            Reaction::EmergencyStop => "emergency stop",
+        }
+    }
+}
+
+/// Why the controller did not enable the arm (yet): the first condition of
+/// the enable sequence that is not met.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Unmet {
+    /// The operator has not confirmed.
+    NotConfirmed,
+    /// No E2E-valid EcuStatus has arrived.
+    NoStatus,
+    /// The last EcuStatus is older than `status_fresh_periods`.
+    StaleStatus {
+        /// Its age \[periods\].
+        periods: u32,
+    },
+    /// The ECU is not Ready.
+    EcuState {
+        /// The state it reports.
+        state: EcuState,
+        /// Its fault code.
+        code: u8,
+    },
+    /// The ECU says the arm moves (EcuStatus AtRest = 0).
+    EcuNotAtRest,
+    /// A sample frame missing this cycle.
+    Missing(SensorId),
+    /// A joint outside the controller's limits.
+    JointOutside {
+        /// The joint, 1 or 2.
+        joint: u8,
+        /// Its angle \[rad\].
+        q: f64,
+    },
+    /// A joint moving.
+    JointMoving {
+        /// The joint, 1 or 2.
+        joint: u8,
+        /// Its speed \[rad/s\].
+        qd: f64,
+        /// `rest_qd` \[rad/s\].
+        limit: f64,
+    },
+    /// The force sensor does not say Ok.
+    ForceStatus(ForceStatus),
+    /// A force on the end effector: somebody pushes or pulls it.
+    Force {
+        /// |F| \[N\].
+        f: f64,
+        /// `enable_force_max` \[N\].
+        limit: f64,
+    },
+}
+
+impl fmt::Display for Unmet {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Unmet::NotConfirmed => write!(f, "the operator has not confirmed enabling"),
+            Unmet::NoStatus => write!(f, "no valid EcuStatus (0x300) has arrived"),
+            Unmet::StaleStatus { periods } => write!(f, "the last valid EcuStatus is {periods} periods old"),
+            Unmet::EcuState { state, code } => write!(
+                f,
+                "the ECU reports {state:?} (fault code {code}, {}), not Ready",
+                fault_code_name(code)
+            ),
+            Unmet::EcuNotAtRest => write!(f, "the ECU reports the arm moving (EcuStatus AtRest = 0)"),
+            Unmet::Missing(id) => write!(f, "no valid {id} this cycle"),
+            Unmet::JointOutside { joint, q } => {
+                write!(f, "joint {joint} at {q:.4} rad is outside controller.safety's limits")
+            }
+            Unmet::JointMoving { joint, qd, limit } => write!(
+                f,
+                "joint {joint} moves at {qd:.3} rad/s (enabling needs below {limit} rad/s, controller.safety.rest_qd_rad_s)"
+            ),
+            Unmet::ForceStatus(st) => write!(f, "the force sensor {} reports {st:?}, not Ok", SensorId::ForceSensor),
+            Unmet::Force { f: n, limit } => write!(
+                f,
+                "a force of {n:.1} N on the end effector (enabling needs below {limit} N, controller.safety.enable_force_max_n): hands off the arm"
+            ),
         }
     }
 }
@@ -211,12 +367,51 @@ pub enum Fault {
         /// Periods since the last EcuStatus.
         periods: u32,
     },
-    /// The ECU did not report Ready in time.
+    /// The conditions for Enable were not met in time after the operator
+    /// confirmed (`ready_timeout_s`).
     EcuNotReady {
-        /// Periods waited for Ready.
+        /// Periods waited.
         periods: u32,
         /// The state of the last EcuStatus seen; `None` if none came.
         last: Option<EcuState>,
+        /// The condition that was not met.
+        unmet: Unmet,
+    },
+    /// Before enabling, the ECU is latched in Fault or Estop with a fault
+    /// code the operator has not acknowledged (`--ack-fault NAME`).
+    LatchedFault {
+        /// Fault or Estop.
+        state: EcuState,
+        /// The fault code.
+        code: u8,
+    },
+    /// A rejection counter of the ECU rose while arming or enabled: a
+    /// rejected command leaves an old torque applied.
+    EcuRejected {
+        /// The EcuStatus counter, e.g. `RejectedCrc`.
+        counter: &'static str,
+        /// Its value before.
+        from: u8,
+        /// Its value now.
+        to: u8,
+    },
+    /// The torque the ECU applies (TorqueEcho) differs from the torque the
+    /// controller commanded for `echo_mismatch_cycles` cycles in a row.
+    TorqueEcho {
+        /// The joint, 1 or 2.
+        joint: u8,
+        /// The torque commanded for the cycle before \[N m\].
+        commanded: f64,
+        /// The torque echoed \[N m\].
+        echoed: f64,
+        /// Cycles in a row that mismatched.
+        cycles: u32,
+    },
+    /// Several EcuStatus frames in a row failed their E2E check (CRC, a
+    /// repeated or skipped AliveCounter).
+    StatusE2e {
+        /// Bad statuses in a row.
+        in_row: u32,
     },
     /// The ECU did not report Enabled in time after Enable.
     EcuDidNotEnable {
@@ -295,10 +490,34 @@ impl fmt::Display for Fault {
                     "no EcuStatus (0x300) for {periods} periods: the ECU is silent or its status is lost"
                 )
             }
-            Fault::EcuNotReady { periods, last } => write!(
+            Fault::EcuNotReady { periods, last, unmet } => write!(
                 f,
-                "the ECU did not report Ready within {periods} periods (last EcuStatus: {}); is an ECU on this bus?",
+                "not enabled within {periods} periods of the confirmation: {unmet} (last EcuStatus: {}); is an ECU on this bus, the arm at rest and nobody touching it?",
                 state_name(last)
+            ),
+            Fault::LatchedFault { state, code } => write!(
+                f,
+                "the ECU is latched in {state:?} with fault code {code} ({name}) from before this run; find its cause, and when the arm is safe acknowledge it: --ack-fault {name}",
+                name = fault_code_name(code)
+            ),
+            Fault::EcuRejected { counter, from, to } => write!(
+                f,
+                "the ECU rejected commands: EcuStatus {counter} rose from {from} to {to} (a rejected command leaves an old torque applied); check the bus and the controller's timing"
+            ),
+            Fault::TorqueEcho {
+                joint,
+                commanded,
+                echoed,
+                cycles,
+            } => write!(
+                f,
+                "torque echo mismatch on joint {joint}: commanded {commanded:.3} N m, the ECU applies {echoed:.3} N m ({} (0x{:03X}), {cycles} cycles in a row); the amplifiers do not do what they are told",
+                SensorId::TorqueEcho.name(),
+                SensorId::TorqueEcho.can_id()
+            ),
+            Fault::StatusE2e { in_row } => write!(
+                f,
+                "{in_row} EcuStatus (0x300) frames in a row failed their E2E check (CRC or alive counter): the ECU's reports cannot be trusted"
             ),
             Fault::EcuDidNotEnable { periods, last } => write!(
                 f,
@@ -346,6 +565,49 @@ impl fmt::Display for Fault {
     }
 }
 
+impl Fault {
+    /// How the arm is stopped on this fault: [`Reaction::QuickStop`] where
+    /// the ECU's braking on its own encoders can be trusted,
+    /// [`Reaction::TorqueOff`] where the encoders or the ECU are in doubt
+    /// (joint frames missing, bad or out of range, the torque echo, an ECU
+    /// internal fault), [`Reaction::EmergencyStop`] for a foreign master.
+    pub fn reaction(&self) -> Reaction {
+        let joint_frames = |id: SensorId| {
+            if matches!(
+                id,
+                SensorId::JointState | SensorId::JointVelocity | SensorId::TorqueEcho
+            ) {
+                Reaction::TorqueOff
+            } else {
+                Reaction::QuickStop
+            }
+        };
+        match *self {
+            Fault::MissingFrames { id, .. } | Fault::E2eErrors { id, .. } | Fault::BadValue { id, .. } => {
+                joint_frames(id)
+            }
+            Fault::TorqueEcho { .. } => Reaction::TorqueOff,
+            // FaultCode 7: the ECU cannot trust itself (it has cut the torque already).
+            Fault::EcuFault { code: 7, .. } => Reaction::TorqueOff,
+            Fault::ForeignMaster { .. } => Reaction::EmergencyStop,
+            Fault::JointLimit { .. }
+            | Fault::ForceSensorFault
+            | Fault::TorqueOverLimit { .. }
+            | Fault::TorqueNotFinite { .. }
+            | Fault::EcuFault { .. }
+            | Fault::EcuLeftEnabled { .. }
+            | Fault::EcuSilent { .. }
+            | Fault::EcuNotReady { .. }
+            | Fault::LatchedFault { .. }
+            | Fault::EcuDidNotEnable { .. }
+            | Fault::EcuRejected { .. }
+            | Fault::StatusE2e { .. }
+            | Fault::Bus(_)
+            | Fault::Overruns { .. } => Reaction::QuickStop,
+        }
+    }
+}
+
 fn state_name(s: Option<EcuState>) -> String {
     match s {
         None => "none received".to_string(),
@@ -358,12 +620,15 @@ fn state_name(s: Option<EcuState>) -> String {
 pub struct Observation {
     /// The cycle number k.
     pub cycle: u64,
-    /// A valid frame for this cycle arrived, per sensor id (index: [`SensorId::index`]).
-    pub fresh: [bool; 4],
-    /// E2E failures this cycle, per sensor id.
-    pub e2e_errors: [u16; 4],
-    /// The last EcuStatus received in this cycle.
+    /// A valid frame for this cycle arrived, per sample id (index: [`SensorId::index`]).
+    pub fresh: [bool; SensorId::COUNT],
+    /// E2E failures this cycle, per sample id.
+    pub e2e_errors: [u16; SensorId::COUNT],
+    /// The last E2E-valid EcuStatus received in this cycle.
     pub status: Option<EcuStatus>,
+    /// An EcuStatus failed its E2E check this cycle, or a valid one said
+    /// statuses were lost before it.
+    pub status_e2e_error: bool,
     /// q of this cycle's JointState, if fresh.
     pub q: Option<[f64; 2]>,
     /// qdot of this cycle's JointVelocity, if fresh.
@@ -372,6 +637,8 @@ pub struct Observation {
     pub force: Option<(ForceStatus, [f64; 2])>,
     /// Image coordinates of this cycle's PsdCamera, if fresh and seen.
     pub psd: Option<[f64; 2]>,
+    /// The torque this cycle's TorqueEcho says is applied, if fresh.
+    pub echo: Option<[f64; 2]>,
     /// The id of a master-only frame somebody else sent.
     pub foreign_master: Option<u32>,
     /// A bus error seen this cycle.
@@ -385,11 +652,21 @@ pub struct Verdict {
     pub state: State,
     /// Whether a nonzero, enabled TorqueCmd may go out (Enabled and not dry run).
     pub torque_allowed: bool,
+    /// The factor on the law's torque: the ramp after enabling, min(1, n /
+    /// ramp_periods) in the n-th enabled period; 1 afterwards.
+    pub torque_scale: f64,
     /// A ControllerCmd to send this cycle.
     pub command: Option<Command>,
+    /// Its AckFault (the fault code a ResetFaults acknowledges; 0 otherwise).
+    pub ack_fault: u8,
     /// Set in the cycle a fault happened.
     pub new_fault: Option<Fault>,
 }
+
+/// How often a ResetFaults is repeated while the ECU stays latched \[periods\].
+const RESET_RETRY_PERIODS: u32 = 250;
+/// This many bad EcuStatus frames in a row are a fault.
+const STATUS_E2E_IN_ROW: u32 = 3;
 
 /// The state machine.
 #[derive(Clone, Debug)]
@@ -399,17 +676,29 @@ pub struct Safety {
     state: State,
     fault: Option<Fault>,
     arm_requested: bool,
-    missing: [u32; 4],
-    e2e_hist: [u128; 4],
+    ack_fault: Option<u8>,
+    missing: [u32; SensorId::COUNT],
+    e2e_hist: [u128; SensorId::COUNT],
     last_status: Option<EcuStatus>,
     periods_since_status: u32,
     periods_in_state: u32,
+    /// Periods since the last ResetFaults was sent (`None`: none sent).
+    since_reset: Option<u32>,
+    /// The first unmet enable condition of the last cycle.
+    unmet: Unmet,
+    /// The rejection counters of the previous valid EcuStatus.
+    rejected: Option<[u8; 4]>,
+    status_bad_in_row: u32,
+    /// What the loop commanded last cycle (Enable On torque, or zero).
+    commanded: Option<[f64; 2]>,
+    echo_mismatch: [u32; 2],
 }
 
 impl Safety {
     /// A machine in `Disabled`. In dry run it never allows torque and never
-    /// asks the ECU to enable: Arming goes to Enabled at once, so the law runs
-    /// and is recorded while the arm stays passive.
+    /// sends a command: it goes to Enabled (observing) as soon as every
+    /// sample is fresh and the joints are inside their limits, whatever the
+    /// ECU's state, so the law runs and is recorded while the arm stays passive.
     pub fn new(limits: SafetyLimits, dry_run: bool) -> Self {
         Safety {
             limits,
@@ -417,11 +706,18 @@ impl Safety {
             state: State::Disabled,
             fault: None,
             arm_requested: false,
-            missing: [0; 4],
-            e2e_hist: [0; 4],
+            ack_fault: None,
+            missing: [0; SensorId::COUNT],
+            e2e_hist: [0; SensorId::COUNT],
             last_status: None,
             periods_since_status: 0,
             periods_in_state: 0,
+            since_reset: None,
+            unmet: Unmet::NotConfirmed,
+            rejected: None,
+            status_bad_in_row: 0,
+            commanded: None,
+            echo_mismatch: [0; 2],
         }
     }
 
@@ -441,14 +737,37 @@ impl Safety {
     pub fn dry_run(&self) -> bool {
         self.dry_run
     }
-    /// The last EcuStatus seen.
+    /// The last E2E-valid EcuStatus seen.
     pub fn last_status(&self) -> Option<EcuStatus> {
         self.last_status
     }
+    /// The first enable condition that was not met in the last cycle.
+    pub fn unmet(&self) -> Unmet {
+        self.unmet
+    }
 
-    /// Ask to arm: from now on, the machine goes to Arming when the ECU is ready.
+    /// The operator confirmed enabling: from now on the machine resets a
+    /// PowerUp latch (and an acknowledged fault, [`acknowledge`](Self::acknowledge)),
+    /// and goes to Arming when the enable conditions hold. The wait for them
+    /// (`ready_timeout_periods`) starts now.
     pub fn request_arm(&mut self) {
+        if !self.arm_requested && self.state == State::Disabled {
+            self.periods_in_state = 0;
+        }
         self.arm_requested = true;
+    }
+
+    /// The operator acknowledged the ECU's latched fault `code` (besides
+    /// PowerUp, which the confirmation resets): a ResetFaults naming it may go out.
+    pub fn acknowledge(&mut self, code: u8) {
+        self.ack_fault = Some(code);
+    }
+
+    /// The loop sent this cycle's TorqueCmd: `Some(tau)` with Enable On
+    /// (after the ramp), `Some([0, 0])` with Enable Off, `None` when no
+    /// TorqueCmd went out. Next cycle's TorqueEcho is compared with it.
+    pub fn sent(&mut self, tau: Option<[f64; 2]>) {
+        self.commanded = tau;
     }
 
     /// Leave Arming/Enabled on purpose (end of run). Returns the command to
@@ -464,8 +783,8 @@ impl Safety {
         }
     }
 
-    /// Leave Faulted (explicitly). Clears the fault, the counters and the arm
-    /// request; returns false when not faulted.
+    /// Leave Faulted (explicitly). Clears the fault, the counters, the arm
+    /// request and the acknowledgement; returns false when not faulted.
     pub fn reset(&mut self) -> bool {
         if self.state != State::Faulted {
             return false;
@@ -486,18 +805,38 @@ impl Safety {
         Verdict {
             state: State::Faulted,
             torque_allowed: false,
-            // Disable even from Disabled: the ECU may have been enabled by someone else.
-            command: (!self.dry_run).then_some(Command::Disable),
+            torque_scale: 0.0,
+            // Even from Disabled: the ECU may have been enabled by someone else.
+            command: (!self.dry_run).then_some(f.reaction().command()),
+            ack_fault: 0,
             new_fault: Some(f),
         }
     }
 
     fn quiet(&self) -> Verdict {
+        let allowed = self.state == State::Enabled && !self.dry_run;
+        let scale = if !allowed {
+            0.0
+        } else if self.limits.ramp_periods == 0 {
+            1.0
+        } else {
+            (f64::from(self.periods_in_state) / f64::from(self.limits.ramp_periods)).min(1.0)
+        };
         Verdict {
             state: self.state,
-            torque_allowed: self.state == State::Enabled && !self.dry_run,
+            torque_allowed: allowed,
+            torque_scale: scale,
             command: None,
+            ack_fault: 0,
             new_fault: None,
+        }
+    }
+
+    fn command(&self, c: Command, ack_fault: u8) -> Verdict {
+        Verdict {
+            command: Some(c),
+            ack_fault,
+            ..self.quiet()
         }
     }
 
@@ -507,11 +846,33 @@ impl Safety {
             return self.quiet();
         }
         self.periods_in_state = self.periods_in_state.saturating_add(1);
+        let commanded = self.commanded.take();
+        let mut status_rise = None;
         if let Some(st) = obs.status {
+            let now = [
+                st.rejected_crc,
+                st.rejected_counter,
+                st.rejected_limit,
+                st.rejected_state,
+            ];
+            if let Some(before) = self.rejected {
+                const NAMES: [&str; 4] = ["RejectedCrc", "RejectedCounter", "RejectedLimit", "RejectedState"];
+                status_rise = (0..4).find(|&i| now[i] > before[i]).map(|i| Fault::EcuRejected {
+                    counter: NAMES[i],
+                    from: before[i],
+                    to: now[i],
+                });
+            }
+            self.rejected = Some(now);
             self.last_status = Some(st);
             self.periods_since_status = 0;
         } else {
             self.periods_since_status = self.periods_since_status.saturating_add(1);
+        }
+        if obs.status_e2e_error {
+            self.status_bad_in_row += 1;
+        } else if obs.status.is_some() {
+            self.status_bad_in_row = 0;
         }
         for s in SensorId::ALL {
             let i = s.index();
@@ -542,11 +903,22 @@ impl Safety {
                 return self.trip(Fault::E2eErrors { id: s, errors, window });
             }
         }
+        if self.status_bad_in_row >= STATUS_E2E_IN_ROW {
+            return self.trip(Fault::StatusE2e {
+                in_row: self.status_bad_in_row,
+            });
+        }
         if let Err(f) = self.check_values(obs) {
             return self.trip(f);
         }
         let status_state = self.last_status.map(|s| s.state);
-        if self.arm_requested || matches!(self.state, State::Arming | State::Enabled) {
+        let driving = matches!(self.state, State::Arming | State::Enabled);
+        if driving && !self.dry_run {
+            if let Some(f) = status_rise {
+                return self.trip(f);
+            }
+        }
+        if driving && !self.dry_run {
             if let Some(st) = obs.status {
                 if matches!(st.state, EcuState::Fault | EcuState::Estop) {
                     return self.trip(Fault::EcuFault {
@@ -556,36 +928,15 @@ impl Safety {
                 }
             }
         }
+        if self.state == State::Enabled && !self.dry_run {
+            if let Some(f) = self.echo_fault(commanded, obs.echo) {
+                return self.trip(f);
+            }
+        }
 
         match self.state {
             State::Faulted => self.quiet(),
-            State::Disabled => {
-                if !self.arm_requested {
-                    return self.quiet();
-                }
-                if self.periods_in_state > self.limits.ready_timeout_periods && status_state != Some(EcuState::Ready) {
-                    return self.trip(Fault::EcuNotReady {
-                        periods: self.limits.ready_timeout_periods,
-                        last: status_state,
-                    });
-                }
-                let all_fresh = obs.fresh.iter().all(|&b| b);
-                let inside = obs.q.is_some_and(|q| self.joint_fault(q).is_none());
-                if status_state == Some(EcuState::Ready) && all_fresh && inside {
-                    self.enter(State::Arming);
-                    if self.dry_run {
-                        self.enter(State::Enabled);
-                        return self.quiet();
-                    }
-                    return Verdict {
-                        state: State::Arming,
-                        torque_allowed: false,
-                        command: Some(Command::Enable),
-                        new_fault: None,
-                    };
-                }
-                self.quiet()
-            }
+            State::Disabled => self.disabled(obs),
             State::Arming | State::Enabled => {
                 if let Some(f) = self.missing_fault(obs.cycle) {
                     return self.trip(f);
@@ -598,6 +949,7 @@ impl Safety {
                 if self.state == State::Arming {
                     if status_state == Some(EcuState::Enabled) {
                         self.enter(State::Enabled);
+                        self.periods_in_state = 1;
                     } else if self.periods_in_state > self.limits.enable_timeout_periods {
                         return self.trip(Fault::EcuDidNotEnable {
                             periods: self.limits.enable_timeout_periods,
@@ -614,6 +966,151 @@ impl Safety {
                 self.quiet()
             }
         }
+    }
+
+    /// Disabled: observe; once the operator confirmed, reset a latch that
+    /// may be reset, and enable when every condition holds.
+    fn disabled(&mut self, obs: &Observation) -> Verdict {
+        if !self.arm_requested {
+            self.unmet = Unmet::NotConfirmed;
+            return self.quiet();
+        }
+        if self.dry_run {
+            // Nothing is sent: observe once every sample is there.
+            let unmet = self.sample_unmet(obs);
+            return match unmet {
+                Some(u) => self.wait(u),
+                None => {
+                    self.enter(State::Enabled);
+                    self.quiet()
+                }
+            };
+        }
+        let Some(st) = self.last_status else {
+            return self.wait(Unmet::NoStatus);
+        };
+        if matches!(st.state, EcuState::Fault | EcuState::Estop) {
+            let resettable = st.fault_code == FAULT_POWER_UP || self.ack_fault == Some(st.fault_code);
+            if !resettable {
+                return self.trip(Fault::LatchedFault {
+                    state: st.state,
+                    code: st.fault_code,
+                });
+            }
+            let unmet = Unmet::EcuState {
+                state: st.state,
+                code: st.fault_code,
+            };
+            if let Some(v) = self.timed_out(unmet) {
+                return v;
+            }
+            self.unmet = unmet;
+            let due = self.since_reset.is_none_or(|n| n >= RESET_RETRY_PERIODS);
+            // The ECU resets only at rest: wait for it to say so.
+            if due && st.at_rest && self.periods_since_status <= self.limits.status_fresh_periods {
+                self.since_reset = Some(0);
+                return self.command(Command::ResetFaults, st.fault_code);
+            }
+            if let Some(n) = self.since_reset.as_mut() {
+                *n = n.saturating_add(1);
+            }
+            return self.quiet();
+        }
+        let unmet = if st.state != EcuState::Ready {
+            Some(Unmet::EcuState {
+                state: st.state,
+                code: st.fault_code,
+            })
+        } else if self.periods_since_status > self.limits.status_fresh_periods {
+            Some(Unmet::StaleStatus {
+                periods: self.periods_since_status,
+            })
+        } else if !st.at_rest {
+            Some(Unmet::EcuNotAtRest)
+        } else {
+            self.sample_unmet(obs)
+        };
+        match unmet {
+            Some(u) => self.wait(u),
+            None => {
+                self.enter(State::Arming);
+                self.command(Command::Enable, 0)
+            }
+        }
+    }
+
+    /// Not enabling this cycle because of `u`: a fault once the wait is too long.
+    fn wait(&mut self, u: Unmet) -> Verdict {
+        self.unmet = u;
+        self.timed_out(u).unwrap_or_else(|| self.quiet())
+    }
+
+    fn timed_out(&mut self, u: Unmet) -> Option<Verdict> {
+        (self.periods_in_state > self.limits.ready_timeout_periods).then(|| {
+            self.trip(Fault::EcuNotReady {
+                periods: self.limits.ready_timeout_periods,
+                last: self.last_status.map(|s| s.state),
+                unmet: u,
+            })
+        })
+    }
+
+    /// The first enable condition on this cycle's samples that does not hold.
+    fn sample_unmet(&self, obs: &Observation) -> Option<Unmet> {
+        if let Some(id) = SensorId::ALL.into_iter().find(|s| !obs.fresh[s.index()]) {
+            return Some(Unmet::Missing(id));
+        }
+        let q = obs.q?;
+        if let Some(Fault::JointLimit { joint, q, .. }) = self.joint_fault(q) {
+            return Some(Unmet::JointOutside { joint, q });
+        }
+        if self.dry_run {
+            return None;
+        }
+        let qd = obs.qd?;
+        if let Some(j) = (0..2).find(|&j| !(qd[j].abs() < self.limits.rest_qd)) {
+            return Some(Unmet::JointMoving {
+                joint: j as u8 + 1,
+                qd: qd[j],
+                limit: self.limits.rest_qd,
+            });
+        }
+        let (status, f) = obs.force?;
+        if status != ForceStatus::Ok {
+            return Some(Unmet::ForceStatus(status));
+        }
+        let n = f[0].hypot(f[1]);
+        if !(n < self.limits.enable_force_max) {
+            return Some(Unmet::Force {
+                f: n,
+                limit: self.limits.enable_force_max,
+            });
+        }
+        None
+    }
+
+    /// The echo of cycle k against the torque commanded for cycle k-1.
+    fn echo_fault(&mut self, commanded: Option<[f64; 2]>, echo: Option<[f64; 2]>) -> Option<Fault> {
+        let (Some(cmd), Some(echo)) = (commanded, echo) else {
+            return None;
+        };
+        for j in 0..2 {
+            let tol = self.limits.echo_tolerance_nm + self.limits.echo_tolerance_rel * cmd[j].abs();
+            if (echo[j] - cmd[j]).abs() > tol || !echo[j].is_finite() {
+                self.echo_mismatch[j] += 1;
+                if self.echo_mismatch[j] >= self.limits.echo_mismatch_cycles.max(1) {
+                    return Some(Fault::TorqueEcho {
+                        joint: j as u8 + 1,
+                        commanded: cmd[j],
+                        echoed: echo[j],
+                        cycles: self.echo_mismatch[j],
+                    });
+                }
+            } else {
+                self.echo_mismatch[j] = 0;
+            }
+        }
+        None
     }
 
     fn missing_fault(&self, cycle: u64) -> Option<Fault> {
@@ -739,12 +1236,13 @@ mod tests {
     fn good(cycle: u64, st: Option<EcuState>) -> Observation {
         Observation {
             cycle,
-            fresh: [true; 4],
+            fresh: [true; SensorId::COUNT],
             status: st.map(status),
             q: Some([0.1, 0.2]),
             qd: Some([0.0, 0.0]),
             force: Some((ForceStatus::Ok, [1.0, -1.0])),
             psd: Some([0.5, 0.5]),
+            echo: Some([0.0, 0.0]),
             ..Default::default()
         }
     }
@@ -771,8 +1269,9 @@ mod tests {
     fn assert_trips(v: Verdict, dry: bool) -> Fault {
         assert_eq!(v.state, State::Faulted);
         assert!(!v.torque_allowed);
-        assert_eq!(v.command, if dry { None } else { Some(Command::Disable) });
-        v.new_fault.expect("a fault")
+        let f = v.new_fault.expect("a fault");
+        assert_eq!(v.command, if dry { None } else { Some(f.reaction().command()) });
+        f
     }
 
     #[test]
@@ -1015,5 +1514,292 @@ mod tests {
         assert!(matches!(f, Fault::TorqueOverLimit { .. }));
         let (mut s, _) = enabled(true);
         assert_eq!(s.disable(), None);
+    }
+
+    /// A machine confirmed by the operator, fed `o` until it stops waiting
+    /// or `n` cycles; returns the last verdict.
+    fn confirmed_until(n: u64, o: impl Fn(u64) -> Observation) -> (Safety, Verdict) {
+        let mut s = Safety::new(SafetyLimits::default(), false);
+        s.request_arm();
+        let mut v = s.observe(&o(0));
+        for k in 1..n {
+            if v.command.is_some() || v.state != State::Disabled {
+                break;
+            }
+            v = s.observe(&o(k));
+        }
+        (s, v)
+    }
+
+    #[test]
+    fn enabling_while_the_arm_moves_is_refused_and_the_timeout_names_it() {
+        let moving = |k| Observation {
+            qd: Some([0.0, 0.2]),
+            ..good(k, Some(EcuState::Ready))
+        };
+        let (s, v) = confirmed_until(50, moving);
+        assert_eq!((v.state, v.command), (State::Disabled, None), "no Enable while moving");
+        assert!(
+            matches!(s.unmet(), Unmet::JointMoving { joint: 2, .. }),
+            "{:?}",
+            s.unmet()
+        );
+        // The ECU's own judgement counts too.
+        let ecu_moving = |k| Observation {
+            status: Some(EcuStatus {
+                at_rest: false,
+                ..status(EcuState::Ready)
+            }),
+            ..good(k, None)
+        };
+        let (s, v) = confirmed_until(50, ecu_moving);
+        assert_eq!(v.command, None);
+        assert_eq!(s.unmet(), Unmet::EcuNotAtRest);
+        // After ready_timeout the fault names the condition.
+        let limits = SafetyLimits {
+            ready_timeout_periods: 10,
+            ..Default::default()
+        };
+        let mut s = Safety::new(limits, false);
+        s.request_arm();
+        let mut v = s.observe(&moving(0));
+        for k in 1..20 {
+            v = s.observe(&moving(k));
+            if v.state == State::Faulted {
+                break;
+            }
+        }
+        let f = assert_trips(v, false);
+        assert!(f.to_string().contains("joint 2 moves at 0.200 rad/s"), "{f}");
+        assert_eq!(f.reaction(), Reaction::QuickStop);
+    }
+
+    #[test]
+    fn enabling_with_a_saturated_missing_or_loaded_force_sensor_is_refused() {
+        for (force, want) in [
+            (
+                (ForceStatus::Saturated, [0.0, 0.0]),
+                Unmet::ForceStatus(ForceStatus::Saturated),
+            ),
+            (
+                (ForceStatus::NotAvailable, [0.0, 0.0]),
+                Unmet::ForceStatus(ForceStatus::NotAvailable),
+            ),
+            ((ForceStatus::Ok, [149.0, 0.0]), Unmet::Force { f: 149.0, limit: 5.0 }),
+            ((ForceStatus::Ok, [3.0, 4.0]), Unmet::Force { f: 5.0, limit: 5.0 }),
+        ] {
+            let (s, v) = confirmed_until(20, |k| Observation {
+                force: Some(force),
+                ..good(k, Some(EcuState::Ready))
+            });
+            assert_eq!((v.state, v.command), (State::Disabled, None), "{force:?}");
+            assert_eq!(s.unmet(), want);
+        }
+        // A light touch below 5 N does not stop it.
+        let (_, v) = confirmed_until(20, |k| Observation {
+            force: Some((ForceStatus::Ok, [2.0, -2.0])),
+            ..good(k, Some(EcuState::Ready))
+        });
+        assert_eq!(v.command, Some(Command::Enable));
+    }
+
+    #[test]
+    fn nothing_is_reset_or_enabled_without_the_operator() {
+        let mut s = Safety::new(SafetyLimits::default(), false);
+        for k in 0..600 {
+            let v = s.observe(&good(k, Some(EcuState::Ready)));
+            assert_eq!((v.state, v.command), (State::Disabled, None));
+            let v = s.observe(&Observation {
+                status: Some(EcuStatus {
+                    fault_code: FAULT_POWER_UP,
+                    ..status(EcuState::Fault)
+                }),
+                ..good(k, None)
+            });
+            assert_eq!((v.state, v.command), (State::Disabled, None));
+        }
+        assert_eq!(s.unmet(), Unmet::NotConfirmed);
+    }
+
+    #[test]
+    fn the_power_up_latch_is_reset_on_confirmation_and_other_codes_need_an_acknowledgement() {
+        let latched = |code| {
+            move |k| Observation {
+                status: Some(EcuStatus {
+                    fault_code: code,
+                    ..status(EcuState::Fault)
+                }),
+                ..good(k, None)
+            }
+        };
+        let (_, v) = confirmed_until(5, latched(FAULT_POWER_UP));
+        assert_eq!((v.command, v.ack_fault), (Some(Command::ResetFaults), FAULT_POWER_UP));
+        // CommandTimeout from an earlier run: not without --ack-fault.
+        let (_, v) = confirmed_until(5, latched(1));
+        let f = assert_trips(v, false);
+        assert_eq!(
+            f,
+            Fault::LatchedFault {
+                state: EcuState::Fault,
+                code: 1
+            }
+        );
+        assert!(f.to_string().contains("--ack-fault CommandTimeout"), "{f}");
+        let mut s = Safety::new(SafetyLimits::default(), false);
+        s.acknowledge(1);
+        s.request_arm();
+        let v = s.observe(&latched(1)(0));
+        assert_eq!((v.command, v.ack_fault), (Some(Command::ResetFaults), 1));
+        // Not resent every cycle; Ready afterwards: Enable.
+        assert_eq!(s.observe(&latched(1)(1)).command, None);
+        let v = s.observe(&good(2, Some(EcuState::Ready)));
+        assert_eq!((v.state, v.command), (State::Arming, Some(Command::Enable)));
+    }
+
+    #[test]
+    fn torque_ramps_in_after_enabling() {
+        let (mut s, k) = enabled(false);
+        let mut scales = Vec::new();
+        for i in 0..120 {
+            let v = s.observe(&good(k + i, Some(EcuState::Enabled)));
+            assert!(v.torque_allowed);
+            scales.push(v.torque_scale);
+        }
+        // The first enabled cycle (in `enabled`) was 1/100; then 2/100, ...
+        assert!((scales[0] - 0.02).abs() < 1e-12, "{scales:?}");
+        assert!(scales.windows(2).all(|w| w[1] >= w[0]));
+        assert!(scales.iter().all(|&x| x <= 1.0));
+        assert_eq!(scales[119], 1.0);
+        // From 0 to 6 N m: no step larger than 6/100 N m per cycle.
+        assert!(scales.windows(2).all(|w| (w[1] - w[0]) * 6.0 <= 0.06 + 1e-12));
+    }
+
+    #[test]
+    fn a_torque_echo_mismatch_for_three_cycles_turns_the_torque_off() {
+        let (mut s, mut k) = enabled(false);
+        s.sent(Some([2.0, 1.0]));
+        assert_eq!(
+            s.observe(&Observation {
+                echo: Some([2.0, 1.01]),
+                ..good(k, None)
+            })
+            .state,
+            State::Enabled,
+            "within 0.05 N m + 2 %"
+        );
+        k += 1;
+        let mut v = None;
+        for i in 0..3 {
+            s.sent(Some([2.0, 1.0]));
+            let x = s.observe(&Observation {
+                echo: Some([2.0, 0.5]),
+                ..good(k + i, None)
+            });
+            if i < 2 {
+                assert_eq!(x.state, State::Enabled);
+            }
+            v = Some(x);
+        }
+        let f = assert_trips(v.unwrap(), false);
+        assert!(
+            matches!(
+                f,
+                Fault::TorqueEcho {
+                    joint: 2,
+                    cycles: 3,
+                    ..
+                }
+            ),
+            "{f:?}"
+        );
+        assert_eq!(f.reaction(), Reaction::TorqueOff);
+        assert_eq!(f.reaction().command(), Command::Disable);
+    }
+
+    #[test]
+    fn a_rejected_command_while_enabled_is_a_fault_naming_the_counter() {
+        let (mut s, k) = enabled(false);
+        let v = s.observe(&Observation {
+            status: Some(EcuStatus {
+                rejected_counter: 1,
+                ..status(EcuState::Enabled)
+            }),
+            ..good(k, None)
+        });
+        let f = assert_trips(v, false);
+        assert_eq!(
+            f,
+            Fault::EcuRejected {
+                counter: "RejectedCounter",
+                from: 0,
+                to: 1
+            }
+        );
+        assert_eq!(f.reaction(), Reaction::QuickStop);
+        assert_eq!(f.reaction().command(), Command::QuickStop);
+        // Counts from before the run (the ECU's are cumulative) are no fault.
+        let mut s = Safety::new(SafetyLimits::default(), false);
+        let old = EcuStatus {
+            rejected_crc: 40,
+            ..status(EcuState::Ready)
+        };
+        s.request_arm();
+        assert_eq!(
+            s.observe(&Observation {
+                status: Some(old),
+                ..good(0, None)
+            })
+            .command,
+            Some(Command::Enable)
+        );
+        let v = s.observe(&Observation {
+            status: Some(EcuStatus {
+                state: EcuState::Enabled,
+                ..old
+            }),
+            ..good(1, None)
+        });
+        assert_eq!(v.state, State::Enabled);
+    }
+
+    #[test]
+    fn bad_ecu_status_frames_in_a_row_are_a_fault() {
+        let (mut s, k) = enabled(false);
+        let mut last = None;
+        for i in 0..3 {
+            last = Some(s.observe(&Observation {
+                status_e2e_error: true,
+                ..good(k + i, None)
+            }));
+        }
+        assert_eq!(assert_trips(last.unwrap(), false), Fault::StatusE2e { in_row: 3 });
+    }
+
+    #[test]
+    fn reactions_brake_where_the_encoders_are_trusted_and_cut_the_torque_where_not() {
+        let missing = |id| Fault::MissingFrames {
+            id,
+            periods: 3,
+            since_cycle: 0,
+        };
+        assert_eq!(missing(SensorId::ForceSensor).reaction(), Reaction::QuickStop);
+        assert_eq!(missing(SensorId::PsdCamera).reaction(), Reaction::QuickStop);
+        for id in [SensorId::JointState, SensorId::JointVelocity, SensorId::TorqueEcho] {
+            assert_eq!(missing(id).reaction(), Reaction::TorqueOff, "{id}");
+        }
+        assert_eq!(
+            Fault::EcuFault {
+                state: EcuState::Fault,
+                code: 7
+            }
+            .reaction(),
+            Reaction::TorqueOff
+        );
+        assert_eq!(Fault::ForeignMaster { id: 0x44 }.reaction(), Reaction::EmergencyStop);
+        assert_eq!(
+            Fault::ForeignMaster { id: 0x44 }.reaction().command(),
+            Command::EmergencyStop
+        );
+        assert_eq!(Fault::Bus(BusFault::BusOff).reaction(), Reaction::QuickStop);
     }
 }

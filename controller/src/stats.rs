@@ -119,14 +119,17 @@ pub struct RunStats {
     pub law: Histogram,
     /// Cycles whose TorqueCmd left after the collect deadline (realtime) .
     pub late: u64,
-    /// Cycles in which not all four sensor frames arrived before the deadline.
+    /// Cycles in which not all sample frames arrived before the deadline.
     pub missed: u64,
-    /// Sensor frames that did not arrive in their cycle, per id.
-    pub missing_frames: [u64; 4],
-    /// Valid sensor frames that arrived after their cycle's deadline (not used), per id.
-    pub late_frames: [u64; 4],
-    /// E2E errors per sensor id.
-    pub e2e: [E2eCounts; 4],
+    /// Sample frames that did not arrive in their cycle, per id.
+    pub missing_frames: [u64; SensorId::COUNT],
+    /// Valid sample frames that arrived after their cycle's deadline (not used), per id.
+    pub late_frames: [u64; SensorId::COUNT],
+    /// E2E errors per sample id.
+    pub e2e: [E2eCounts; SensorId::COUNT],
+    /// EcuStatus E2E errors: frames with a wrong CRC or length, repeated
+    /// alive counters, and statuses the alive counter says were lost.
+    pub status_e2e: E2eCounts,
     /// Frames received in total.
     pub frames_rx: u64,
     /// Frames sent in total.
@@ -138,6 +141,16 @@ pub struct RunStats {
 }
 
 impl RunStats {
+    /// Count one EcuStatus E2E error.
+    pub fn status_e2e_error(&mut self, e: E2eError) {
+        let c = &mut self.status_e2e;
+        match e {
+            E2eError::Crc => c.crc += 1,
+            E2eError::Counter { .. } | E2eError::Repeated => c.counter += 1,
+            E2eError::Length { .. } => c.length += 1,
+        }
+    }
+
     /// Count one E2E error.
     pub fn e2e_error(&mut self, id: SensorId, e: E2eError) {
         let c = &mut self.e2e[id.index()];
@@ -187,10 +200,27 @@ impl fmt::Display for RunStats {
         if let Some(e) = self.last_ecu_status {
             writeln!(
                 f,
-                "ECU last reported {:?}; it rejected TorqueCmd: crc {}, counter {}, limit {}, state {}; command timeouts {}",
-                e.state, e.rejected_crc, e.rejected_counter, e.rejected_limit, e.rejected_state, e.command_timeouts
+                "ECU last reported {:?} (fault code {}, {}); it rejected commands: crc {}, counter {}, limit {}, state {}; command timeouts {}",
+                e.state,
+                e.fault_code,
+                crate::wire::fault_code_name(e.fault_code),
+                e.rejected_crc,
+                e.rejected_counter,
+                e.rejected_limit,
+                e.rejected_state,
+                e.command_timeouts
             )?;
         }
+        let st = self.status_e2e;
+        writeln!(
+            f,
+            "{:<26} e2e errors {:>6} (crc {}, counter {}, length {})",
+            "EcuStatus (0x300)",
+            st.total(),
+            st.crc,
+            st.counter,
+            st.length
+        )?;
         for s in SensorId::ALL {
             let e = self.e2e[s.index()];
             writeln!(

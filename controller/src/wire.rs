@@ -30,6 +30,8 @@ pub const TORQUE_CMD_ID: u32 = msg::TorqueCmd::ID;
 pub const JOINT_STATE_ID: u32 = msg::JointState::ID;
 /// `JointVelocity` id.
 pub const JOINT_VELOCITY_ID: u32 = msg::JointVelocity::ID;
+/// `TorqueEcho` id.
+pub const TORQUE_ECHO_ID: u32 = msg::TorqueEcho::ID;
 /// `ForceSensor` id.
 pub const FORCE_SENSOR_ID: u32 = msg::ForceSensor::ID;
 /// `PsdCamera` id.
@@ -37,7 +39,9 @@ pub const PSD_CAMERA_ID: u32 = msg::PsdCamera::ID;
 /// `EcuStatus` id.
 pub const ECU_STATUS_ID: u32 = msg::EcuStatus::ID;
 
-/// The four per-cycle sensor messages the controller waits for each period.
+/// The five per-cycle sample messages the controller waits for each period
+/// (the ECU's torque echo counts as one: it is sampled and sealed like the
+/// others).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum SensorId {
     /// Joint positions (0x080).
@@ -48,18 +52,21 @@ pub enum SensorId {
     ForceSensor = 2,
     /// PSD camera spot (0x0A0).
     PsdCamera = 3,
+    /// The torque the amplifiers apply (0x082).
+    TorqueEcho = 4,
 }
 
 impl SensorId {
     /// All sensor ids, in index order.
-    pub const ALL: [SensorId; 4] = [
+    pub const ALL: [SensorId; SensorId::COUNT] = [
         SensorId::JointState,
         SensorId::JointVelocity,
         SensorId::ForceSensor,
         SensorId::PsdCamera,
+        SensorId::TorqueEcho,
     ];
     /// Number of sensor ids.
-    pub const COUNT: usize = 4;
+    pub const COUNT: usize = 5;
 
     /// Index 0..4 for per-id arrays.
     pub fn index(self) -> usize {
@@ -72,6 +79,7 @@ impl SensorId {
             SensorId::JointVelocity => JOINT_VELOCITY_ID,
             SensorId::ForceSensor => FORCE_SENSOR_ID,
             SensorId::PsdCamera => PSD_CAMERA_ID,
+            SensorId::TorqueEcho => TORQUE_ECHO_ID,
         }
     }
     /// The DBC message name.
@@ -81,6 +89,7 @@ impl SensorId {
             SensorId::JointVelocity => "JointVelocity",
             SensorId::ForceSensor => "ForceSensor",
             SensorId::PsdCamera => "PsdCamera",
+            SensorId::TorqueEcho => "TorqueEcho",
         }
     }
     /// The DLC the DBC gives the message.
@@ -90,6 +99,7 @@ impl SensorId {
             SensorId::JointVelocity => msg::JointVelocity::DLC,
             SensorId::ForceSensor => msg::ForceSensor::DLC,
             SensorId::PsdCamera => msg::PsdCamera::DLC,
+            SensorId::TorqueEcho => msg::TorqueEcho::DLC,
         }
     }
     fn from_can_id(id: u32) -> Option<Self> {
@@ -239,6 +249,11 @@ pub enum SensorValue {
         /// Intensity of the spot \[%\].
         intensity: f64,
     },
+    /// The torque the amplifiers apply at the sample instant \[N m\].
+    TorqueEcho {
+        /// Applied torques tau1, tau2 \[N m\] (after saturation).
+        tau: [f64; 2],
+    },
 }
 
 /// Why a protected frame is not usable.
@@ -281,12 +296,14 @@ pub enum Rx {
         /// Why it failed.
         error: E2eError,
     },
-    /// An ECU status frame.
+    /// An ECU status frame that passed its E2E check (CRC; `lost` counts the
+    /// statuses its AliveCounter says were skipped).
     Status(EcuStatus),
-    /// An `EcuStatus` of the wrong length.
+    /// An `EcuStatus` that is not usable: wrong length, CRC, or a repeat of
+    /// the previous one's AliveCounter.
     BadStatus {
-        /// The frame's data length \[bytes\].
-        len: u8,
+        /// Why.
+        error: E2eError,
     },
     /// A frame only a bus master sends (Sync, ControllerCmd, TorqueCmd):
     /// since SocketCAN does not loop our own frames back, another node sent it.
@@ -307,7 +324,8 @@ pub enum Rx {
 }
 
 /// Classifies received frames; holds the receiver-side E2E state (the last
-/// accepted cycle of every sensor id), allocated once at construction.
+/// accepted cycle of every sample id, the last EcuStatus counter), allocated
+/// once at construction.
 #[derive(Clone, Debug, Default)]
 pub struct Decoder {
     e2e: E2eChecker,
@@ -319,9 +337,10 @@ impl Decoder {
         Decoder { e2e: E2eChecker::new() }
     }
 
-    /// Classify a received frame; sensor frames are E2E-checked for `cycle`
-    /// (CRC, AliveCounter = cycle % 16, one per cycle). With `cycle = None`
-    /// (before the first Sync) sensor frames belong to nobody and are `Other`.
+    /// Classify a received frame; sample frames are E2E-checked for `cycle`
+    /// (CRC, AliveCounter = cycle % 16, one per cycle), `EcuStatus` against
+    /// the previous status (CRC, AliveCounter + 1). With `cycle = None`
+    /// (before the first Sync) sample frames belong to nobody and are `Other`.
     pub fn classify(&mut self, frame: &Frame, cycle: Option<u64>) -> Rx {
         if frame.kind == FrameKind::Error {
             return Rx::ErrorFrame { class: frame.id };
@@ -333,9 +352,25 @@ impl Decoder {
         match frame.id {
             SYNC_ID | CONTROLLER_CMD_ID | TORQUE_CMD_ID => return Rx::ForeignMaster { id: frame.id },
             ECU_STATUS_ID => {
-                return match msg::EcuStatus::from_payload(d) {
-                    Ok(m) => Rx::Status(ecu_status_of(&m)),
-                    Err(_) => Rx::BadStatus { len: d.len() as u8 },
+                let m = match msg::EcuStatus::from_payload(d) {
+                    Ok(m) => m,
+                    Err(_) => {
+                        return Rx::BadStatus {
+                            error: E2eError::Length {
+                                got: d.len() as u8,
+                                expected: msg::EcuStatus::DLC as u8,
+                            },
+                        };
+                    }
+                };
+                // The status counter advances by one per EcuStatus.
+                return match self.e2e.check(ECU_STATUS_ID, d) {
+                    E2eStatus::Ok => Rx::Status(ecu_status_of(&m, 0)),
+                    E2eStatus::CounterJump { lost } => Rx::Status(ecu_status_of(&m, lost)),
+                    E2eStatus::CrcError => Rx::BadStatus { error: E2eError::Crc },
+                    E2eStatus::Repeated | E2eStatus::Stale => Rx::BadStatus {
+                        error: E2eError::Repeated,
+                    },
                 };
             }
             _ => {}
@@ -402,11 +437,14 @@ fn sensor_value(m: &Message) -> Option<SensorValue> {
             x: [m.x1(), m.x2()],
             intensity: m.intensity(),
         },
+        Message::TorqueEcho(m) => SensorValue::TorqueEcho {
+            tau: [m.tau1(), m.tau2()],
+        },
         _ => return None,
     })
 }
 
-fn ecu_status_of(m: &msg::EcuStatus) -> EcuStatus {
+fn ecu_status_of(m: &msg::EcuStatus, lost: u8) -> EcuStatus {
     EcuStatus {
         state: match m.state() {
             EcuStatusState::Init => EcuState::Init,
@@ -426,7 +464,7 @@ fn ecu_status_of(m: &msg::EcuStatus) -> EcuStatus {
         torque_active: m.torque_active_raw() == 1,
         at_rest: m.at_rest_raw() == 1,
         alive_counter: m.alive_counter_raw() as u8,
-        lost: 0,
+        lost,
     }
 }
 

@@ -11,11 +11,12 @@ use srx_testkit::frames;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-/// The fake ECU's sensors in cycle k: the arm creeping on joint 1, the spot seen.
+/// The fake ECU's sensors in cycle k: the arm creeping on joint 1 (below
+/// the 0.05 rad/s the enable sequence allows), the spot seen.
 fn sensors(k: u64) -> Readings {
     Readings {
-        q: [0.1 + 1e-4 * k as f64, -0.2],
-        qd: [0.05, 0.0],
+        q: [0.1 + 2e-5 * k as f64, -0.2],
+        qd: [0.01, 0.0],
         force: [1.0, -2.0],
         psd: Some(([0.5, -0.25], 60.0)),
     }
@@ -113,9 +114,11 @@ fn run_to_fault(
     (f, fc, r, tx)
 }
 
+/// The test confirms enabling for the operator.
 fn cfg(cycles: u64) -> LoopConfig {
     LoopConfig {
         cycles,
+        confirmed: true,
         ..LoopConfig::new(500.0, 1.0)
     }
 }
@@ -137,8 +140,9 @@ fn torques(tx: &[Tx]) -> Vec<(u32, u8, bool, [f64; 2])> {
 }
 
 /// After a fault: the fault cycle's TorqueCmd is zero with Enable=Off, and
-/// Disable follows it; nothing but that after the fault cycle's Sync.
-fn assert_safe_stop(tx: &[Tx], fault_cycle: u64) {
+/// the fault's reaction (QuickStop, Disable or EmergencyStop) follows it;
+/// nothing but that after the fault cycle's Sync.
+fn assert_safe_stop(tx: &[Tx], fault_cycle: u64, f: &Fault) {
     let last_sync = tx.iter().rposition(|t| matches!(t, Tx::Sync(_))).unwrap();
     assert_eq!(tx[last_sync], Tx::Sync(fault_cycle as u32));
     let tail = &tx[last_sync + 1..];
@@ -150,9 +154,9 @@ fn assert_safe_stop(tx: &[Tx], fault_cycle: u64) {
                 enable: false,
                 tau: [0.0, 0.0]
             },
-            Tx::Cmd(Command::Disable as u8)
+            Tx::Cmd(f.reaction().command() as u8)
         ],
-        "after the fault"
+        "after the fault {f:?}"
     );
 }
 
@@ -177,15 +181,21 @@ fn each_sync_is_answered_by_a_torque_cmd_with_its_counter_and_the_run_ends_disab
     for &(_, _, en, tau) in &t[..first_on] {
         assert!(!en && tau == [0.0, 0.0]);
     }
-    for &(_, _, en, tau) in &t[first_on..] {
+    // The torque ramps in: the law's torque times n / 100 in the n-th
+    // enabled cycle (ramp_s 0.2 s at 500 Hz), never a step to the full value.
+    for (i, &(_, _, en, tau)) in t[first_on..].iter().enumerate() {
         assert!(en);
-        assert!((tau[0] - 1.5).abs() < 1e-9 && (tau[1] + 0.75).abs() < 1e-9);
+        let s = ((i + 1) as f64 / 100.0).min(1.0);
+        assert!(
+            (tau[0] - 1.5 * s).abs() < 1e-3 && (tau[1] + 0.75 * s).abs() < 1e-3,
+            "{i}: {tau:?}"
+        );
     }
     assert_eq!(tx.last(), Some(&Tx::Cmd(Command::Disable as u8)));
     // The law ran every cycle on this cycle's values; the record has every cycle.
     assert_eq!(law.calls, 60);
-    assert!(law.seen.iter().all(|i| i.fresh == [true; 4]));
-    assert!((law.seen[10].q[0] - (0.1 + 1e-3)).abs() < 1e-5);
+    assert!(law.seen.iter().all(|i| i.fresh == [true; SensorId::COUNT]));
+    assert!((law.seen[10].q[0] - (0.1 + 2e-4)).abs() < 1e-5);
     assert!((law.seen[10].t - 10.0 / 500.0).abs() < 1e-12);
     assert_eq!(law.seen[10].psd, Some([0.5, -0.25]));
     assert_eq!(sink.states.len(), 60);
@@ -193,7 +203,7 @@ fn each_sync_is_answered_by_a_torque_cmd_with_its_counter_and_the_run_ends_disab
     assert_eq!(sink.tx, tx.len());
     // Every frame received is recorded (the last cycle's status is left unread).
     assert_eq!(sink.rx as u64, r.stats.frames_rx);
-    assert!(sink.rx >= 60 * 4 + 59, "{}", sink.rx);
+    assert!(sink.rx >= 60 * 5 + 59, "{}", sink.rx);
     assert_eq!(r.stats.missed, 0);
     assert_eq!(r.stats.cycles, 60);
 }
@@ -203,7 +213,7 @@ fn ecu_that_stops_answering_faults_within_five_periods_with_zero_torque() {
     let (f, fc, _, tx) = run_to_fault(|s| s.silent_from = Some(30), [1.0, 1.0], 100);
     assert!(matches!(f, Fault::MissingFrames { .. }), "{f:?}");
     assert!((30..30 + 5).contains(&fc), "fault at cycle {fc}");
-    assert_safe_stop(&tx, fc);
+    assert_safe_stop(&tx, fc, &f);
     assert!(f.to_string().contains("JointState (0x080)"), "{f}");
 }
 
@@ -216,7 +226,7 @@ fn corrupted_stream_of_one_id_faults_and_names_the_id() {
     );
     assert!((25..30).contains(&fc), "fault at cycle {fc}");
     assert!(f.to_string().contains("PsdCamera (0x0A0)"), "{f}");
-    assert_safe_stop(&tx, fc);
+    assert_safe_stop(&tx, fc, &f);
     assert!(r.stats.e2e[SensorId::PsdCamera.index()].crc >= 1);
 }
 
@@ -232,7 +242,7 @@ fn sporadic_e2e_errors_over_the_threshold_fault_as_e2e_errors() {
     };
     assert_eq!(id, SensorId::ForceSensor);
     assert!(f.to_string().contains("ForceSensor (0x090)"), "{f}");
-    assert_safe_stop(&tx, fc);
+    assert_safe_stop(&tx, fc, &f);
 }
 
 #[test]
@@ -246,7 +256,7 @@ fn spoofed_torque_cmd_on_the_bus_faults() {
     );
     // The foreign frame arrives after cycle 40's frames: seen in cycle 40 or at the start of 41.
     assert!(fc == 40 || fc == 41, "fault at {fc}");
-    assert_safe_stop(&tx, fc);
+    assert_safe_stop(&tx, fc, &f);
     assert!(f.to_string().contains("another master"), "{f}");
 }
 
@@ -257,7 +267,7 @@ fn ecu_fault_status_faults_and_names_the_code() {
     // or drained at the start of cycle 21.
     assert!(fc == 20 || fc == 21, "fault at {fc}");
     assert!(f.to_string().contains("CommandTimeout"), "{f}");
-    assert_safe_stop(&tx, fc);
+    assert_safe_stop(&tx, fc, &f);
 }
 
 #[test]
@@ -266,8 +276,11 @@ fn bus_error_faults() {
     let mut bus = fake(EcuScript::default());
     bus.bus_off_at = Some(15);
     let (r, tx, _) = run_on(bus, &mut law, cfg(100));
-    assert!(matches!(r.outcome, Outcome::Faulted(Fault::Bus(_))), "{:?}", r.outcome);
-    assert_safe_stop(&tx, r.fault_cycle.unwrap());
+    let Outcome::Faulted(f) = r.outcome else {
+        panic!("{:?}", r.outcome)
+    };
+    assert!(matches!(f, Fault::Bus(_)), "{f:?}");
+    assert_safe_stop(&tx, r.fault_cycle.unwrap(), &f);
 }
 
 #[test]
@@ -275,7 +288,7 @@ fn torque_over_limit_faults_and_is_never_sent() {
     let (f, fc, _, tx) = run_to_fault(|_| {}, [0.0, 50.0], 100);
     assert!(matches!(f, Fault::TorqueOverLimit { joint: 2, .. }), "{f:?}");
     assert!(torques(&tx).iter().all(|t| !t.2), "no enabled TorqueCmd went out");
-    assert_safe_stop(&tx, fc);
+    assert_safe_stop(&tx, fc, &f);
 }
 
 #[test]
@@ -373,7 +386,7 @@ fn a_realtime_loop_that_cannot_keep_up_faults_after_its_overrun_limit() {
     );
     let k = r.fault_cycle.expect("fault cycle");
     assert!((32..80).contains(&k), "faulted at cycle {k}");
-    assert_safe_stop(&tx, k);
+    assert_safe_stop(&tx, k, &Fault::Overruns { cycles: 3 });
 }
 
 #[test]
@@ -399,4 +412,268 @@ fn recorder_sink_gets_every_frame_and_every_cycle() {
     // Once a second of experiment time (2 at 500 Hz over 1200 cycles) and at the end.
     assert_eq!(summary.stats, 3);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The controller's commands in the transcript: (command, in the order sent).
+fn commands(tx: &[Tx]) -> Vec<u8> {
+    tx.iter()
+        .filter_map(|t| match t {
+            Tx::Cmd(c) => Some(*c),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn without_the_operators_confirmation_nothing_is_reset_or_enabled() {
+    let mut law = FakeLaw::new([0.5, 0.5]);
+    let script = EcuScript {
+        latched: Some(8),
+        ..EcuScript::default()
+    };
+    let c = LoopConfig {
+        confirmed: false,
+        ..cfg(300)
+    };
+    let (r, tx, _) = run_with(script, &mut law, c);
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert!(!r.reached_enabled);
+    assert_eq!(commands(&tx), Vec::<u8>::new(), "no ResetFaults, no Enable");
+    assert!(torques(&tx).iter().all(|t| !t.2));
+}
+
+/// A law that, in cycle `wait_at`, waits for the operator: the loop cannot
+/// run past it unconfirmed, whatever the threads' timing.
+struct WaitingLaw<'a> {
+    conf: &'a cycle::Confirmation,
+    wait_at: u64,
+}
+
+impl srx_controller::cycle::ControlLaw for WaitingLaw<'_> {
+    fn update(&mut self, inp: &srx_controller::cycle::CycleInputs) -> srx_controller::cycle::CycleOutput {
+        if inp.cycle == self.wait_at {
+            while !self.conf.confirmed() {
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+        }
+        srx_controller::cycle::CycleOutput {
+            tau: [0.5, 0.5],
+            ..Default::default()
+        }
+    }
+}
+
+#[test]
+fn a_confirmation_given_during_the_run_starts_the_enable_sequence() {
+    let conf = cycle::Confirmation::new();
+    let mut bus = fake(EcuScript {
+        latched: Some(8),
+        ..EcuScript::default()
+    });
+    let stop = AtomicBool::new(false);
+    let c = LoopConfig {
+        confirmed: false,
+        ..cfg(200)
+    };
+    let mut law = WaitingLaw {
+        conf: &conf,
+        wait_at: 50,
+    };
+    // The operator confirms from another thread after seeing the ECU's state.
+    let r = std::thread::scope(|s| {
+        s.spawn(|| {
+            while conf.view().is_none_or(|v| v.ecu.is_none()) {
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            let v = conf.view().unwrap();
+            assert_eq!(v.ecu.map(|e| (e.state, e.fault_code)), Some((wire::EcuState::Fault, 8)));
+            conf.confirm();
+        });
+        cycle::run_with(
+            &mut bus,
+            &mut law,
+            &mut VecSink::default(),
+            limits(),
+            &c,
+            &stop,
+            Some(&conf),
+        )
+    });
+    assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
+    assert!(r.reached_enabled);
+    let tx = transcript(&bus.sent);
+    assert_eq!(
+        commands(&tx),
+        vec![
+            Command::ResetFaults as u8,
+            Command::Enable as u8,
+            Command::Disable as u8
+        ]
+    );
+    assert_eq!(
+        bus.ecu.commands[0],
+        (3, 0, 8),
+        "ResetFaults acknowledging PowerUp, Sequence 0"
+    );
+}
+
+#[test]
+fn the_power_up_latch_is_reset_with_the_confirmation_but_another_code_needs_ack_fault() {
+    let mut law = FakeLaw::new([0.5, 0.5]);
+    let (r, tx, _) = run_with(
+        EcuScript {
+            latched: Some(8),
+            ..EcuScript::default()
+        },
+        &mut law,
+        cfg(60),
+    );
+    assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
+    assert_eq!(commands(&tx)[..2], [Command::ResetFaults as u8, Command::Enable as u8]);
+    // A CommandTimeout latched from an earlier run: a fault naming the code and the option.
+    let latched = EcuScript {
+        latched: Some(1),
+        ..EcuScript::default()
+    };
+    let (r, tx, _) = run_with(latched, &mut law, cfg(60));
+    let Outcome::Faulted(f) = r.outcome else {
+        panic!("{:?}", r.outcome)
+    };
+    assert!(f.to_string().contains("--ack-fault CommandTimeout"), "{f}");
+    assert!(!commands(&tx).contains(&(Command::ResetFaults as u8)));
+    assert!(!commands(&tx).contains(&(Command::Enable as u8)));
+    // Acknowledged: reset and enabled.
+    let c = LoopConfig {
+        ack_fault: Some(1),
+        ..cfg(60)
+    };
+    let mut bus = fake(latched);
+    let (r, tx, _) = run_on(
+        {
+            bus.ecu.script = latched;
+            bus
+        },
+        &mut law,
+        c,
+    );
+    assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
+    assert_eq!(commands(&tx)[..2], [Command::ResetFaults as u8, Command::Enable as u8]);
+}
+
+/// Sensors of an arm that a person pushes at 0.3 rad/s on joint 2.
+fn moving(k: u64) -> Readings {
+    Readings {
+        qd: [0.0, 0.3],
+        ..sensors(k)
+    }
+}
+
+/// Sensors of an arm somebody leans on with 149 N.
+fn leaned_on(k: u64) -> Readings {
+    Readings {
+        force: [149.0, 0.0],
+        ..sensors(k)
+    }
+}
+
+#[test]
+fn enabling_while_moving_or_with_a_bad_force_reading_is_refused() {
+    let cases: [(fn(u64) -> Readings, EcuScript, &str); 5] = [
+        (moving, EcuScript::default(), "joint 2 moves at 0.300 rad/s"),
+        (
+            sensors,
+            EcuScript {
+                not_at_rest: true,
+                ..EcuScript::default()
+            },
+            "AtRest = 0",
+        ),
+        (leaned_on, EcuScript::default(), "a force of 149.0 N"),
+        (
+            sensors,
+            EcuScript {
+                force_status: Some(srx_controller::wire::ForceStatus::Saturated),
+                ..EcuScript::default()
+            },
+            "reports Saturated",
+        ),
+        (
+            sensors,
+            EcuScript {
+                force_status: Some(srx_controller::wire::ForceStatus::NotAvailable),
+                ..EcuScript::default()
+            },
+            "reports NotAvailable",
+        ),
+    ];
+    for (readings, script, why) in cases {
+        let mut bus = FakeBus::new(FakeEcu::new(readings).with_script(script)).recording();
+        let mut law = FakeLaw::new([6.0, 3.0]);
+        let stop = AtomicBool::new(false);
+        let r = cycle::run(&mut bus, &mut law, &mut VecSink::default(), limits(), &cfg(100), &stop);
+        let Outcome::Faulted(f) = r.outcome else {
+            panic!("{why}: {:?}", r.outcome)
+        };
+        assert!(matches!(f, Fault::EcuNotReady { .. }), "{why}: {f:?}");
+        assert!(f.to_string().contains(why), "{why}: {f}");
+        let tx = transcript(&bus.sent);
+        assert!(!commands(&tx).contains(&(Command::Enable as u8)), "{why}: no Enable");
+        assert!(torques(&tx).iter().all(|t| !t.2), "{why}: no torque");
+    }
+}
+
+#[test]
+fn a_command_the_ecu_rejects_while_enabled_is_a_fault_and_a_quick_stop() {
+    let (f, fc, _, tx) = run_to_fault(|s| s.reject_from = Some(30), [0.5, 0.5], 100);
+    assert!(
+        matches!(
+            f,
+            Fault::EcuRejected {
+                counter: "RejectedCrc",
+                ..
+            }
+        ),
+        "{f:?}"
+    );
+    assert!((30..32).contains(&fc), "fault at {fc}");
+    assert_safe_stop(&tx, fc, &f);
+    assert_eq!(f.reaction().command(), Command::QuickStop);
+}
+
+#[test]
+fn a_torque_the_ecu_does_not_apply_is_a_fault_and_a_torque_off() {
+    let (f, fc, _, tx) = run_to_fault(|s| s.echo_offset = Some((150, [0.0, 0.4])), [0.5, 0.5], 300);
+    assert!(
+        matches!(
+            f,
+            Fault::TorqueEcho {
+                joint: 2,
+                cycles: 3,
+                ..
+            }
+        ),
+        "{f:?}"
+    );
+    assert_eq!(fc, 152, "three mismatching cycles in a row");
+    assert_safe_stop(&tx, fc, &f);
+    assert_eq!(f.reaction().command(), Command::Disable);
+}
+
+#[test]
+fn the_torque_ramps_in_without_a_step_after_enable() {
+    let mut law = FakeLaw::new([6.0, 3.0]);
+    let (r, tx, _) = run_with(EcuScript::default(), &mut law, cfg(200));
+    assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
+    let t = torques(&tx);
+    let mut prev = [0.0f64; 2];
+    for &(k, _, _, tau) in &t {
+        for j in 0..2 {
+            assert!(
+                (tau[j] - prev[j]).abs() <= 0.061,
+                "cycle {k}: a step {prev:?} -> {tau:?}"
+            );
+        }
+        prev = tau;
+    }
+    assert!((prev[0] - 6.0).abs() < 1e-9, "full torque once ramped in: {prev:?}");
 }

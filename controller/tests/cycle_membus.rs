@@ -84,6 +84,8 @@ fn sniff(ep: &mut impl Bus) -> Vec<Frame> {
 fn lockstep_run_over_the_memory_bus_pairs_every_sync_with_its_torque_cmd() {
     let cfg = LoopConfig {
         cycles: 300,
+        // The test confirms enabling for the operator.
+        confirmed: true,
         ..LoopConfig::new(500.0, 1.0)
     };
     let (r, answered, frames) = run_with_ecu("ctl-test-ok", u64::MAX, &cfg);
@@ -95,6 +97,7 @@ fn lockstep_run_over_the_memory_bus_pairs_every_sync_with_its_torque_cmd() {
     // What crossed the bus, as a third node saw it.
     let mut expect_cycle = 0u64;
     let mut last_sync = None;
+    let mut last_tau = [0.0; 2];
     for f in &frames {
         if let Some(k) = frames::decode_sync(f) {
             assert_eq!(k as u64, expect_cycle);
@@ -105,11 +108,14 @@ fn lockstep_run_over_the_memory_bus_pairs_every_sync_with_its_torque_cmd() {
             assert!(crc_ok);
             assert_eq!(counter as u64, k % 16);
             if enable {
-                assert_eq!(tau, [0.25, -0.25]);
+                // Ramped in after Enable, then the law's torque.
+                assert!(tau[0] > 0.0 && tau[0] <= 0.25 && tau[1] == -tau[0], "{tau:?}");
+                last_tau = tau;
             }
         }
     }
     assert_eq!(expect_cycle, 300);
+    assert_eq!(last_tau, [0.25, -0.25]);
     let torques = frames.iter().filter(|f| f.id == wire::TORQUE_CMD_ID).count();
     assert_eq!(torques, 300);
 }
@@ -119,6 +125,8 @@ fn ecu_that_dies_on_the_memory_bus_faults_within_five_periods() {
     let cfg = LoopConfig {
         cycles: 300,
         lockstep_timeout: Duration::from_millis(50),
+        // The test confirms enabling for the operator.
+        confirmed: true,
         ..LoopConfig::new(500.0, 1.0)
     };
     let (r, _, sniffed) = run_with_ecu("ctl-test-dies", 50, &cfg);
@@ -128,7 +136,8 @@ fn ecu_that_dies_on_the_memory_bus_faults_within_five_periods() {
     assert!(matches!(f, Fault::MissingFrames { .. }), "{f:?}");
     let fc = r.fault_cycle.unwrap();
     assert!((50..55).contains(&fc), "fault at {fc}");
-    // The last two frames from the controller: zero torque with Enable=Off, then Disable.
+    // The last two frames from the controller: zero torque with Enable=Off,
+    // then Disable (JointState is missing: the encoders are in doubt, so no braking on them).
     let from_ctl: Vec<Frame> = sniffed
         .into_iter()
         .filter(|f| [wire::TORQUE_CMD_ID, wire::CONTROLLER_CMD_ID, wire::SYNC_ID].contains(&f.id))
@@ -147,6 +156,8 @@ fn no_ecu_on_the_bus_faults_after_the_wall_clock_ready_timeout() {
         cycles: 100_000,
         lockstep_timeout: Duration::from_millis(10),
         ready_timeout: Duration::from_millis(100),
+        // The test confirms enabling for the operator.
+        confirmed: true,
         ..LoopConfig::new(500.0, 1.0)
     };
     let r = run_loop(&mut ctl, &cfg);

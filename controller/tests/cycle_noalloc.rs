@@ -34,7 +34,7 @@ static GLOBAL: Counting = Counting;
 fn sensors(_k: u64) -> Readings {
     Readings {
         q: [0.1, 0.2],
-        qd: [0.0, 0.1],
+        qd: [0.0, 0.01],
         force: [1.0, 0.0],
         psd: Some(([0.1, 0.1], 50.0)),
     }
@@ -46,6 +46,8 @@ fn allocations_of_a_run(cycles: u64) -> u64 {
     let mut law = FakeLaw::new([0.05, -0.1]);
     let cfg = LoopConfig {
         cycles,
+        // The test confirms enabling for the operator.
+        confirmed: true,
         ..LoopConfig::new(500.0, 1.0)
     };
     let stop = AtomicBool::new(false);

@@ -1,6 +1,6 @@
 //! The last gasp: a controller that panics, or gets a second signal while
-//! stuck, still leaves the arm disabled (ControllerCmd Disable and a zero
-//! TorqueCmd on a bus endpoint of its own).
+//! stuck, still leaves the arm stopped (a protected ControllerCmd
+//! EmergencyStop and a zero TorqueCmd on a bus endpoint of its own).
 
 use srx_controller::cycle::{ControlLaw, CycleInputs, CycleOutput, LoopConfig, NullSink};
 use srx_controller::last_gasp::{self, LastGasp, LastGaspSink};
@@ -22,18 +22,20 @@ fn drain(ep: &mut MemEndpoint) -> Vec<Frame> {
     out
 }
 
-fn disables(frames: &[Frame]) -> Vec<u8> {
+/// The Sequence of every E2E-valid EmergencyStop.
+fn estops(frames: &[Frame]) -> Vec<u8> {
     frames
         .iter()
         .filter(|f| f.id == ControllerCmd::ID)
         .filter_map(|f| ControllerCmd::from_frame(f).ok())
-        .filter(|c| c.command() == ControllerCmdCommand::Disable)
+        .filter(|c| c.crc_ok() && c.alive_counter_raw() == c.sequence_raw() % 16 && c.reserved_raw() == 0)
+        .filter(|c| c.command() == ControllerCmdCommand::EmergencyStop)
         .map(|c| c.sequence_raw() as u8)
         .collect()
 }
 
 #[test]
-fn fire_sends_two_disables_and_a_zero_torque_once() {
+fn fire_sends_two_protected_emergency_stops_and_a_zero_torque_once() {
     let bus = MemBus::new("gasp-direct", Arc::new(SystemClock));
     let mut observer = bus.endpoint();
     let gasp = LastGasp::new(Box::new(bus.endpoint()));
@@ -42,8 +44,8 @@ fn fire_sends_two_disables_and_a_zero_torque_once() {
     assert_eq!(gasp.fire(), 3);
     assert_eq!(gasp.fire(), 0, "once");
     let frames = drain(&mut observer);
-    // The next two numbers after 255: one of them differs from whatever the ECU saw last.
-    assert_eq!(disables(&frames), vec![0, 1]);
+    // The next two numbers after 255 (the ECU acts on either, repeat or not).
+    assert_eq!(estops(&frames), vec![0, 1]);
     let t: Vec<_> = frames
         .iter()
         .filter(|f| f.id == TorqueCmd::ID)
@@ -69,7 +71,7 @@ impl ControlLaw for PanickingLaw {
 }
 
 #[test]
-fn a_panicking_loop_leaves_disable_and_zero_torque_on_the_bus() {
+fn a_panicking_loop_leaves_an_emergency_stop_and_zero_torque_on_the_bus() {
     let bus = MemBus::new("gasp-panic", Arc::new(SystemClock));
     let mut observer = bus.endpoint();
     let gasp = LastGasp::new(Box::new(bus.endpoint()));
@@ -82,6 +84,7 @@ fn a_panicking_loop_leaves_disable_and_zero_torque_on_the_bus() {
         limits: SafetyLimits::default(),
         realtime_priority: None,
         lock_memory: false,
+        confirmation: None,
     };
     let sink = Box::new(LastGaspSink::new(Box::new(NullSink), gasp.clone()));
     let stop = Arc::new(AtomicBool::new(false));
@@ -104,7 +107,7 @@ fn a_panicking_loop_leaves_disable_and_zero_torque_on_the_bus() {
         .map(|s| s.cycle_raw())
         .max();
     assert_eq!(last_sync, Some(7), "the loop died in cycle 7");
-    assert_eq!(disables(&frames).len(), 2, "Disable after the panic");
+    assert_eq!(estops(&frames).len(), 2, "EmergencyStop after the panic");
     let zero = frames
         .iter()
         .filter(|f| f.id == TorqueCmd::ID)

@@ -19,7 +19,7 @@ fn inputs(applied: bool) -> CycleInputs {
         dt: 0.002,
         q: [0.5, 1.2],
         qd: [0.3, -0.2],
-        fresh: [true; 4],
+        fresh: [true; srx_controller::wire::SensorId::COUNT],
         state: if applied { State::Enabled } else { State::Disabled },
         torque_applied: applied,
         ..CycleInputs::default()

@@ -5,7 +5,9 @@
 
 use srx_controller::wire::*;
 use srx_driver::frame::Frame;
-use srx_testkit::frames::{decode_sync, decode_torque_cmd, ecu_status, joint_state, psd_camera};
+use srx_testkit::frames::{
+    decode_controller_cmd_full, decode_sync, decode_torque_cmd, ecu_status, joint_state, psd_camera, torque_echo,
+};
 
 #[test]
 fn sensor_frames_round_trip_and_check_the_cycle() {
@@ -61,7 +63,8 @@ fn status_and_psd_decode() {
         Rx::Status(st) => {
             assert_eq!(st.state, EcuState::Fault);
             assert_eq!(st.fault_code, 1);
-            assert_eq!(st.status_counter, 9);
+            assert_eq!((st.alive_counter, st.lost), (9, 0));
+            assert!(st.at_rest);
         }
         o => panic!("{o:?}"),
     }
@@ -78,4 +81,83 @@ fn status_and_psd_decode() {
         o => panic!("{o:?}"),
     }
     assert_eq!(decode_sync(&sync(1 << 33 | 7)), Some(7));
+}
+
+#[test]
+fn ecu_status_is_e2e_checked_and_a_lost_status_is_counted() {
+    let mut dec = Decoder::new();
+    assert!(matches!(
+        dec.classify(&ecu_status(EcuState::Ready, 0, 14), None),
+        Rx::Status(_)
+    ));
+    assert!(matches!(
+        dec.classify(&ecu_status(EcuState::Ready, 0, 15), None),
+        Rx::Status(EcuStatus { lost: 0, .. })
+    ));
+    // The same counter again: a repeat, not used.
+    assert_eq!(
+        dec.classify(&ecu_status(EcuState::Ready, 0, 15), None),
+        Rx::BadStatus {
+            error: E2eError::Repeated
+        }
+    );
+    // Two skipped: usable, with the loss counted.
+    assert!(matches!(
+        dec.classify(&ecu_status(EcuState::Enabled, 0, 2), None),
+        Rx::Status(EcuStatus {
+            lost: 2,
+            state: EcuState::Enabled,
+            ..
+        })
+    ));
+    // A flipped bit: CRC.
+    let f = ecu_status(EcuState::Ready, 0, 3);
+    let mut d = [0u8; 8];
+    d.copy_from_slice(f.data());
+    d[1] ^= 0x20; // State Ready -> Enabled without a new CRC
+    assert_eq!(
+        dec.classify(&Frame::new(ECU_STATUS_ID, &d).unwrap(), None),
+        Rx::BadStatus { error: E2eError::Crc }
+    );
+    // Protocol 1.0's status (no CRC) is refused the same way.
+    let old = Frame::new(ECU_STATUS_ID, &[0x01, 0, 0, 0, 0, 0, 0, 7]).unwrap();
+    assert_eq!(
+        Decoder::new().classify(&old, None),
+        Rx::BadStatus { error: E2eError::Crc }
+    );
+}
+
+#[test]
+fn controller_cmd_is_sealed_with_sequence_and_ack_fault() {
+    let f = controller_cmd(Command::ResetFaults, 33, 8);
+    assert_eq!(f.data().len(), 8);
+    let c = decode_controller_cmd_full(&f).expect("E2E valid");
+    assert_eq!((c.command, c.sequence, c.ack_fault), (3, 33, 8));
+    assert_eq!(f.data()[1] & 0x0F, 33 % 16, "AliveCounter = Sequence mod 16");
+    assert_eq!(&f.data()[4..], &[0; 4], "Reserved 0");
+    let q = controller_cmd(Command::QuickStop, 255, 0);
+    assert_eq!(decode_controller_cmd_full(&q).map(|c| c.command), Some(5));
+    assert_eq!(fault_code_of("powerup"), Some(8));
+    assert_eq!(fault_code_of("CommandTimeout"), Some(1));
+    assert_eq!(fault_code_of("bogus"), None);
+    assert_eq!(fault_code_name(9), "ControllerStop");
+}
+
+#[test]
+fn torque_echo_is_a_sample_of_the_cycle() {
+    let f = torque_echo(40, [1.25, -0.5]).unwrap();
+    match Decoder::new().classify(&f, Some(40)) {
+        Rx::Sensor {
+            id: SensorId::TorqueEcho,
+            value: SensorValue::TorqueEcho { tau },
+        } => assert_eq!(tau, [1.25, -0.5]),
+        o => panic!("{o:?}"),
+    }
+    assert!(matches!(
+        Decoder::new().classify(&f, Some(41)),
+        Rx::BadSensor {
+            id: SensorId::TorqueEcho,
+            error: E2eError::Counter { .. }
+        }
+    ));
 }

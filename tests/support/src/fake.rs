@@ -1,9 +1,12 @@
 //! Test doubles of the period loop's surroundings: a law with a constant
 //! torque, a scripted ECU and a bus whose other side is that ECU.
 //!
-//! [`FakeEcu`] answers every `Sync(k)` with cycle k's four sensor frames
-//! (from [`crate::frames`], contract A's layout) and an `EcuStatus`, follows
-//! `ControllerCmd` Enable/Disable, and misbehaves as its [`EcuScript`] says.
+//! [`FakeEcu`] answers every `Sync(k)` with cycle k's five sample frames
+//! (from [`crate::frames`], contract A's layout; TorqueEcho echoes the last
+//! torque it accepted while Enabled) and a sealed `EcuStatus`, follows
+//! protected `ControllerCmd` Enable/Disable/ResetFaults/QuickStop/EmergencyStop
+//! (a simplified ECU: no braking, a stop latches at once), and misbehaves
+//! as its [`EcuScript`] says.
 //! [`FakeBus`] puts it behind [`Bus`] in the controller's own thread; on a
 //! real bus (the memory bus) call [`FakeEcu::on_frame`] from the ECU's
 //! thread. Neither allocates per cycle (the cycle_noalloc test runs on them).
@@ -90,6 +93,17 @@ pub struct EcuScript {
     pub ecu_fault_at: Option<u64>,
     /// Never report Ready.
     pub never_ready: bool,
+    /// Start latched in Fault with this fault code (a ResetFaults that
+    /// acknowledges it, at rest, makes it Ready); `None`: start Ready.
+    pub latched: Option<u8>,
+    /// The force sensor reports this status (default Ok).
+    pub force_status: Option<ForceStatus>,
+    /// Report AtRest = 0 (the arm moves, by the ECU's judgement).
+    pub not_at_rest: bool,
+    /// From this cycle on the echo is off by this torque \[N m\].
+    pub echo_offset: Option<(u64, [f64; 2])>,
+    /// From this cycle on, each EcuStatus reports one more rejected TorqueCmd (RejectedCrc).
+    pub reject_from: Option<u64>,
 }
 
 /// What the fake ECU's sensors read in one cycle.
@@ -118,7 +132,14 @@ pub struct FakeEcu {
     pub cycle: u64,
     /// How many Syncs it answered.
     pub answered: u64,
+    /// Its fault code.
+    pub fault_code: u8,
+    /// The torque it applies (echoed in TorqueEcho) \[N m\].
+    pub applied: [f64; 2],
+    /// Every ControllerCmd it accepted: (command, sequence, AckFault).
+    pub commands: Vec<(u8, u8, u8)>,
     status_counter: u8,
+    rejected_crc: u8,
 }
 
 impl FakeEcu {
@@ -130,30 +151,68 @@ impl FakeEcu {
             sensors,
             cycle: 0,
             answered: 0,
+            fault_code: 0,
+            applied: [0.0; 2],
+            commands: Vec::with_capacity(16),
             status_counter: 0,
+            rejected_crc: 0,
         }
     }
 
     /// The same ECU misbehaving as `script` says.
     pub fn with_script(mut self, script: EcuScript) -> Self {
         self.script = script;
+        if let Some(code) = script.latched {
+            self.state = EcuState::Fault;
+            self.fault_code = code;
+        }
         self
     }
 
     /// React to one frame from the controller, sending answers to `out`:
-    /// Sync(k) gets cycle k's frames, Enable/Disable change the state (not
-    /// out of Fault).
+    /// Sync(k) gets cycle k's frames; a protected ControllerCmd changes the
+    /// state (Enable from Ready, Disable from Enabled, ResetFaults with the
+    /// right AckFault, QuickStop and EmergencyStop latch at once); a
+    /// TorqueCmd for the cycle sets the echoed torque while Enabled.
     pub fn on_frame(&mut self, frame: &Frame, out: &mut impl FnMut(Frame)) {
         if let Some(k) = frames::decode_sync(frame) {
             self.answer(k as u64, out);
-        } else if let Some((cmd, _)) = frames::decode_controller_cmd(frame)
-            && self.state != EcuState::Fault
-        {
-            match cmd {
-                1 => self.state = EcuState::Enabled,
-                2 => self.state = EcuState::Ready,
+        } else if let Some(c) = frames::decode_controller_cmd_full(frame) {
+            if self.commands.len() < self.commands.capacity() {
+                self.commands.push((c.command, c.sequence, c.ack_fault));
+            }
+            match (c.command, self.state) {
+                (1, EcuState::Ready) if !self.script.not_at_rest => self.state = EcuState::Enabled,
+                (2, EcuState::Enabled) => {
+                    self.state = EcuState::Ready;
+                    self.applied = [0.0; 2];
+                }
+                (3, EcuState::Fault | EcuState::Estop)
+                    if c.ack_fault == self.fault_code && !self.script.not_at_rest =>
+                {
+                    self.state = EcuState::Ready;
+                    self.fault_code = 0;
+                }
+                (4, _) => {
+                    self.state = EcuState::Estop;
+                    self.applied = [0.0; 2];
+                    if self.fault_code == 0 {
+                        self.fault_code = 6;
+                    }
+                }
+                (5, EcuState::Enabled) => {
+                    self.state = EcuState::Fault;
+                    self.fault_code = 9;
+                    self.applied = [0.0; 2];
+                }
                 _ => {}
             }
+        } else if let Some((counter, enable, tau, crc_ok)) = frames::decode_torque_cmd(frame)
+            && crc_ok
+            && u64::from(counter) == self.cycle % 16
+            && self.state == EcuState::Enabled
+        {
+            self.applied = if enable { tau } else { [0.0; 2] };
         }
     }
 
@@ -162,19 +221,30 @@ impl FakeEcu {
         if self.script.silent_from.is_some_and(|s| k >= s) {
             return;
         }
-        if self.script.ecu_fault_at.is_some_and(|s| k >= s) {
+        if self.script.ecu_fault_at.is_some_and(|s| k >= s) && self.state != EcuState::Fault {
             self.state = EcuState::Fault;
+            self.fault_code = 1;
+            self.applied = [0.0; 2];
         }
         let r = (self.sensors)(k);
         let (seen, x, intensity) = match r.psd {
             Some((x, i)) => (true, x, i),
             None => (false, [0.0, 0.0], 0.0),
         };
+        let mut echo = self.applied;
+        if let Some((from, off)) = self.script.echo_offset
+            && k >= from
+        {
+            echo = [echo[0] + off[0], echo[1] + off[1]];
+        }
+        let force_status = self.script.force_status.unwrap_or(ForceStatus::Ok);
+        // In SensorId index order.
         let mut sensor_frames = [
             frames::joint_state(k, r.q).expect("q in range"),
             frames::joint_velocity(k, r.qd).expect("qd in range"),
-            frames::force_sensor(k, ForceStatus::Ok, r.force).expect("force in range"),
+            frames::force_sensor(k, force_status, r.force).expect("force in range"),
             frames::psd_camera(k, seen, x, intensity).expect("spot in range"),
+            frames::torque_echo(k, echo).expect("echo in range"),
         ];
         if let Some((id, pred)) = self.script.corrupt
             && pred(k)
@@ -186,16 +256,27 @@ impl FakeEcu {
             d[3] ^= 0x04;
             *f = Frame::new(f.id, &d[..n]).expect("same length");
         }
-        for f in sensor_frames {
-            out(f);
+        // In the ECU's bus order: JointState, JointVelocity, TorqueEcho, ForceSensor, PsdCamera.
+        for i in [0, 1, 4, 2, 3] {
+            out(sensor_frames[i]);
         }
         let state = if self.script.never_ready {
             EcuState::Init
         } else {
             self.state
         };
-        let code = if state == EcuState::Fault { 1 } else { 0 };
-        out(frames::ecu_status(state, code, self.status_counter));
+        if self.script.reject_from.is_some_and(|s| k >= s) {
+            self.rejected_crc = self.rejected_crc.saturating_add(1);
+        }
+        out(frames::ecu_status_full(&frames::StatusFields {
+            state,
+            fault_code: self.fault_code,
+            counter: self.status_counter,
+            torque_active: self.applied != [0.0; 2],
+            at_rest: !self.script.not_at_rest,
+            rejected: [self.rejected_crc, 0, 0, 0],
+            command_timeouts: 0,
+        }));
         self.status_counter = self.status_counter.wrapping_add(1);
         if self.script.spoof_at == Some(k) {
             out(wire::torque_cmd(k, true, [5.0, 5.0]).expect("in range"));
