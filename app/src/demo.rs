@@ -360,6 +360,10 @@ pub fn run_experiment_with(
     )?;
     sink.live = live.as_ref().map(|(h, _)| h.clone());
     let mut spec = RunSpec::new(&cfg, opts.clock, false);
+    // The demo confirms enabling for the operator: its arm is the simulated
+    // one in this process, started at rest with nobody touching it (the
+    // browser person only takes hold once it runs).
+    spec.loop_cfg.confirmed = true;
     if wall_paced {
         // SCHED_FIFO and mlockall where permitted (one warning where not).
         spec.realtime_priority = spec.realtime_priority.or(Some(DEMO_FIFO_PRIORITY));

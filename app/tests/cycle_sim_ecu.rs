@@ -42,14 +42,9 @@ fn run_once(name: &str, file: &str, duration_s: f64, sink: &mut dyn RecordSink) 
     let ecu = EcuThread::spawn(bus.endpoint(), sim_cfg);
     let mut law = PaperLaw::new(ctl_cfg.law().unwrap());
     let stop = AtomicBool::new(false);
-    let r = cycle::run(
-        &mut ctl,
-        &mut law,
-        sink,
-        ctl_cfg.safety_limits(),
-        &ctl_cfg.loop_config(ClockMode::Lockstep, false),
-        &stop,
-    );
+    let mut loop_cfg = ctl_cfg.loop_config(ClockMode::Lockstep, false);
+    loop_cfg.confirmed = true; // the test confirms enabling for the operator
+    let r = cycle::run(&mut ctl, &mut law, sink, ctl_cfg.safety_limits(), &loop_cfg, &stop);
     ecu.stop().unwrap();
     r
 }

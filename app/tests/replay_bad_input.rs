@@ -318,3 +318,28 @@ proptest! {
         check_mcap_result(run(&p, lenient))?;
     }
 }
+
+#[test]
+fn a_log_of_protocol_1_0_is_refused_as_such() {
+    // Sync(0), an old 2-byte ControllerCmd Enable, then an old EcuStatus.
+    let old_cmd = write(
+        "old-cmd.log",
+        b"(0.000000) can0 020#00000000\n(0.000100) can0 010#0100\n(0.000200) can0 300#0100000000000000\n",
+    );
+    let opts = ReplayOptions::new(&old_cmd, &recording().exp);
+    let e = replay::replay(&opts).unwrap_err();
+    assert!(matches!(e, ReplayError::OldProtocol { .. }), "{e:?}");
+    let msg = e.to_string();
+    assert!(msg.contains("predates protocol 2.0") && msg.contains("line 2"), "{msg}");
+    // A dry run's log has no ControllerCmd: its first EcuStatus gives it away.
+    let old_status = write(
+        "old-status.log",
+        b"(0.000000) can0 020#00000000\n(0.000200) can0 300#0100000000000000\n",
+    );
+    let e = replay::replay(&ReplayOptions::new(&old_status, &recording().exp)).unwrap_err();
+    assert!(e.to_string().contains("predates protocol 2.0"), "{e}");
+    // The binary: one line, exit 1.
+    let out = replay_bin(&old_cmd, &[]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("predates protocol 2.0"));
+}

@@ -235,7 +235,8 @@ fn a_slow_log_source_does_not_change_what_the_loop_sees() {
     // The experiment's own lockstep timeout (shorter than one stalled read):
     // the bus reads the log only between the loop's TorqueCmd and its next
     // cycle, never while the loop collects.
-    let loop_cfg = cfg.loop_config(ClockMode::Lockstep, false);
+    let mut loop_cfg = cfg.loop_config(ClockMode::Lockstep, false);
+    loop_cfg.confirmed = true; // as `srx-controller replay` does
     assert!(loop_cfg.lockstep_timeout < std::time::Duration::from_millis(250));
     let stop = Arc::new(AtomicBool::new(false));
     let mut bus = ReplayBus::new(src, replay::DEFAULT_TOLERANCE_NM, stop.clone()).unwrap();

@@ -7,12 +7,14 @@
 //! of the protocol:
 //!
 //! ```text
-//! Sync(k), JointState, JointVelocity, ForceSensor, PsdCamera (AliveCounter = k mod 16),
-//! TorqueCmd(k) (AliveCounter = k mod 16), Sync(k') with k' > k, ...
+//! Sync(k), JointState, JointVelocity, TorqueEcho, ForceSensor, PsdCamera
+//! (AliveCounter = k mod 16), TorqueCmd(k) (AliveCounter = k mod 16), Sync(k')
+//! with k' > k, ...
 //! ```
 //!
-//! with EcuStatus and ControllerCmd allowed anywhere, every E2E frame's CRC right
-//! and every frame of the protocol of its length.
+//! with EcuStatus and ControllerCmd allowed anywhere, every E2E frame's CRC
+//! right (protocol 2.0: EcuStatus and ControllerCmd too) and every frame of
+//! the protocol of its length.
 //!
 //! The order is that of the kernel's timestamps (a stable sort of the capture by
 //! time), not the order of the lines: on an SMP machine, frames sent from two
@@ -37,8 +39,8 @@
 //! let cap = Capture::parse("(1.000000) vcan0 020#00000000\n").unwrap();
 //! let report = analyse(&cap);
 //! assert_eq!(report.cycles, 1);
-//! // Sync(0) was never answered nor commanded:
-//! assert_eq!(report.anomalies.len(), 5);
+//! // Sync(0) was never answered (five samples) nor commanded:
+//! assert_eq!(report.anomalies.len(), 6);
 //! ```
 
 use std::collections::BTreeMap;
@@ -62,9 +64,10 @@ pub const TORQUE_CMD_ID: u32 = 0x044;
 /// Id of EcuStatus.
 pub const ECU_STATUS_ID: u32 = 0x300;
 /// The sensor frames of a cycle, in the order the ECU sends them: (id, name, length).
-pub const SENSORS: [(u32, &str, usize); 4] = [
+pub const SENSORS: [(u32, &str, usize); 5] = [
     (0x080, "JointState", 7),
     (0x081, "JointVelocity", 7),
+    (0x082, "TorqueEcho", 7),
     (0x090, "ForceSensor", 6),
     (0x0A0, "PsdCamera", 7),
 ];
@@ -73,7 +76,7 @@ pub const SENSORS: [(u32, &str, usize); 4] = [
 pub fn protocol_len(id: u32) -> Option<usize> {
     match id {
         SYNC_ID => Some(4),
-        CONTROLLER_CMD_ID => Some(2),
+        CONTROLLER_CMD_ID => Some(8),
         TORQUE_CMD_ID => Some(7),
         ECU_STATUS_ID => Some(8),
         _ => SENSORS.iter().find(|s| s.0 == id).map(|s| s.2),
@@ -444,7 +447,7 @@ impl CaptureReport {
 /// The cycle being walked.
 struct Open {
     cycle: u64,
-    seen: [bool; 4],
+    seen: [bool; SENSORS.len()],
     last_sensor: Option<usize>,
     torque: bool,
     clean: bool,
@@ -513,10 +516,21 @@ pub fn analyse(cap: &Capture) -> CaptureReport {
                 r.last_cycle = Some(k);
                 open = Some(Open {
                     cycle: k,
-                    seen: [false; 4],
+                    seen: [false; SENSORS.len()],
                     last_sensor: None,
                     torque: false,
                     clean: true,
+                });
+            }
+            ECU_STATUS_ID | CONTROLLER_CMD_ID if data[0] != e2e_crc(f.id, data) || data[0] != spec_crc(f.id, data) => {
+                // Protected since protocol 2.0; a bad one is not read.
+                r.anomalies.push(Anomaly::BadCrc {
+                    cycle: open.as_ref().map(|o| o.cycle),
+                    id: f.id,
+                    line: cf.line,
+                    got: data[0],
+                    driver: e2e_crc(f.id, data),
+                    spec: spec_crc(f.id, data),
                 });
             }
             ECU_STATUS_ID => {
@@ -543,7 +557,7 @@ pub fn analyse(cap: &Capture) -> CaptureReport {
                 }
             }
             id => {
-                // The E2E frames: TorqueCmd and the four sensors.
+                // The E2E frames of a cycle: TorqueCmd and the five samples.
                 let cycle = open.as_ref().map(|o| o.cycle);
                 let (driver, spec) = (e2e_crc(id, data), spec_crc(id, data));
                 let crc_ok = data[0] == driver && data[0] == spec;
@@ -790,8 +804,8 @@ pub fn compare_frames<'a>(
 mod tests {
     use super::*;
     use srx_driver::messages::{
-        EcuStatus, ForceSensor, ForceSensorStatus, JointState, JointVelocity, PsdCamera, PsdCameraSpotValid, Sync,
-        TorqueCmd,
+        ControllerCmd, EcuStatus, ForceSensor, ForceSensorStatus, JointState, JointVelocity, PsdCamera,
+        PsdCameraSpotValid, Sync, TorqueCmd, TorqueEcho,
     };
 
     /// Frames of one well-formed cycle k, as the processes send them.
@@ -800,6 +814,7 @@ mod tests {
             Sync::new(k as f64).map(|m| m.to_frame()).unwrap(),
             JointState::new(0.1, 0.2).map(|m| m.sealed(k).to_frame()).unwrap(),
             JointVelocity::new(0.0, 0.0).map(|m| m.sealed(k).to_frame()).unwrap(),
+            TorqueEcho::new(0.5, -0.25).map(|m| m.sealed(k).to_frame()).unwrap(),
             ForceSensor::new(ForceSensorStatus::Ok, 1.0, -1.0)
                 .map(|m| m.sealed(k).to_frame())
                 .unwrap(),
@@ -835,7 +850,7 @@ mod tests {
             "(1.000000) vcan0 020#{}\n(1.000200) vcan0 080#{}\n(1.000100) vcan0 044#{}\n",
             hex(&v[0]),
             hex(&v[1]),
-            hex(&v[5])
+            hex(&v[6])
         );
         let r = analyse(&Capture::parse(&text).unwrap());
         assert_eq!(r.delivered_out_of_time_order, 1);
@@ -850,8 +865,8 @@ mod tests {
             r.describe(10)
         );
         let mut text = String::new();
-        let order = [1usize, 0, 2, 3, 4, 5]; // JointState written before Sync
-        let times = [1u64, 0, 2, 3, 4, 5];
+        let order = [1usize, 0, 2, 3, 4, 5, 6]; // JointState written before Sync
+        let times = [1u64, 0, 2, 3, 4, 5, 6];
         for (&i, &t) in order.iter().zip(&times) {
             text.push_str(&format!("(1.{:06}) vcan0 {:03X}#{}\n", t * 100, v[i].id, hex(&v[i])));
         }
@@ -916,12 +931,25 @@ mod tests {
         assert_eq!((Sync::ID, Sync::DLC), (SYNC_ID, 4));
         assert_eq!((TorqueCmd::ID, TorqueCmd::DLC), (TORQUE_CMD_ID, 7));
         assert_eq!((EcuStatus::ID, EcuStatus::DLC), (ECU_STATUS_ID, 8));
+        assert_eq!((ControllerCmd::ID, ControllerCmd::DLC), (CONTROLLER_CMD_ID, 8));
         assert_eq!(
-            [JointState::ID, JointVelocity::ID, ForceSensor::ID, PsdCamera::ID],
+            [
+                JointState::ID,
+                JointVelocity::ID,
+                TorqueEcho::ID,
+                ForceSensor::ID,
+                PsdCamera::ID
+            ],
             SENSORS.map(|s| s.0)
         );
         assert_eq!(
-            [JointState::DLC, JointVelocity::DLC, ForceSensor::DLC, PsdCamera::DLC],
+            [
+                JointState::DLC,
+                JointVelocity::DLC,
+                TorqueEcho::DLC,
+                ForceSensor::DLC,
+                PsdCamera::DLC
+            ],
             SENSORS.map(|s| s.2)
         );
     }
@@ -963,7 +991,7 @@ mod tests {
     #[test]
     fn a_reordered_sensor_frame_is_detected() {
         let mut v = good_run(10);
-        // Cycle 4 (frames 24.. plus the statuses before it): swap JointVelocity and ForceSensor.
+        // Cycle 4: swap JointVelocity and TorqueEcho.
         let start = v.iter().position(|f| f.id == SYNC_ID && f.data()[0] == 4).unwrap();
         v.swap(start + 2, start + 3);
         let r = assert_anomalies(
@@ -972,7 +1000,7 @@ mod tests {
                 cycle: 4,
                 id: 0x081,
                 line: start as u64 + 4,
-                after: 0x090,
+                after: 0x082,
             }],
         );
         assert_eq!(r.complete_cycles, 9);
@@ -981,8 +1009,8 @@ mod tests {
     #[test]
     fn a_sensor_frame_after_the_torque_command_is_detected() {
         let mut v = cycle_frames(0);
-        v.swap(4, 5); // PsdCamera after TorqueCmd
-        assert_anomalies(&v, &psd_of_cycle_0_after_its_torque_cmd(6));
+        v.swap(5, 6); // PsdCamera after TorqueCmd
+        assert_anomalies(&v, &psd_of_cycle_0_after_its_torque_cmd(7));
     }
 
     #[test]
@@ -990,12 +1018,12 @@ mod tests {
         // Cycle 0's PsdCamera comes after Sync(1) (the ECU was slow): cycle 0 missed
         // it, cycle 1 is whole.
         let mut v = cycle_frames(0);
-        let psd0 = v.remove(4);
+        let psd0 = v.remove(5);
         let c1 = cycle_frames(1);
         v.push(c1[0]);
         v.push(psd0);
         v.extend_from_slice(&c1[1..]);
-        let r = assert_anomalies(&v, &psd_of_cycle_0_after_its_torque_cmd(7));
+        let r = assert_anomalies(&v, &psd_of_cycle_0_after_its_torque_cmd(8));
         assert_eq!(r.complete_cycles, 1);
     }
 
@@ -1005,9 +1033,9 @@ mod tests {
         // before the ECU answered Sync(5).
         let c5 = cycle_frames(5);
         let c6 = cycle_frames(6);
-        let mut v = vec![c5[0], c5[5], c6[0], c6[5]];
+        let mut v = vec![c5[0], c5[6], c6[0], c6[6]];
         v.extend_from_slice(&cycle_frames(7)[..1]);
-        v.extend_from_slice(&c5[1..5]);
+        v.extend_from_slice(&c5[1..6]);
         v.extend_from_slice(&cycle_frames(7)[1..]);
         let r = report_of(&v);
         let late: Vec<_> = r
@@ -1015,8 +1043,8 @@ mod tests {
             .iter()
             .filter(|a| matches!(a, Anomaly::SensorAfterTorqueCmd { cycle: 5, .. }))
             .collect();
-        assert_eq!(late.len(), 4, "{}", r.describe(20));
-        assert_eq!(r.anomalies.len(), 12, "{}", r.describe(20)); // 4 missing in 5 and 6, 4 late
+        assert_eq!(late.len(), 5, "{}", r.describe(20));
+        assert_eq!(r.anomalies.len(), 15, "{}", r.describe(20)); // 5 missing in 5 and 6, 5 late
         assert_eq!(r.complete_cycles, 1);
     }
 
@@ -1032,7 +1060,7 @@ mod tests {
     #[test]
     fn a_missing_sensor_frame_is_detected() {
         let mut v = cycle_frames(0);
-        v.remove(3);
+        v.remove(4);
         assert_anomalies(&v, &[Anomaly::MissingSensor { cycle: 0, id: 0x090 }]);
     }
 
@@ -1073,7 +1101,7 @@ mod tests {
             *f = Frame::new(f.id, &d).unwrap();
         }
         let r = report_of(&v);
-        assert_eq!(r.anomalies.len(), 5, "{}", r.describe(10));
+        assert_eq!(r.anomalies.len(), 6, "{}", r.describe(10));
         assert!(r.anomalies.iter().all(|a| matches!(a, Anomaly::BadCrc { .. })));
     }
 
@@ -1108,14 +1136,14 @@ mod tests {
                 },
                 Anomaly::WrongLength {
                     id: TORQUE_CMD_ID,
-                    line: 8,
+                    line: 9,
                     expected: 7,
                     got: 3,
                 },
                 Anomaly::CycleNotIncreasing {
                     previous: 2,
                     cycle: 1,
-                    line: 9,
+                    line: 10,
                 },
             ],
         );
@@ -1123,7 +1151,7 @@ mod tests {
 
     #[test]
     fn frames_before_the_first_sync_and_foreign_ids_are_told_apart() {
-        let mut v = vec![Frame::new(0x7FF, &[1]).unwrap(), cycle_frames(0)[5]];
+        let mut v = vec![Frame::new(0x7FF, &[1]).unwrap(), cycle_frames(0)[6]];
         v.extend(cycle_frames(0));
         let r = assert_anomalies(&v, &[Anomaly::BeforeFirstSync { id: 0x044, line: 2 }]);
         assert_eq!(r.foreign, 1);
@@ -1135,7 +1163,7 @@ mod tests {
         text.push_str("DROPCOUNT: dropped 3 CAN frames on 'vcan0' socket (total drops 3)\n");
         text.push_str("DROPCOUNT: dropped 1 CAN frame on 'vcan0' socket (total drops 4)\n");
         let cap = Capture::parse(&text).unwrap();
-        assert_eq!((cap.frames.len(), cap.dropped), (6, 4));
+        assert_eq!((cap.frames.len(), cap.dropped), (7, 4));
         match Capture::parse("(1.000000) vcan0 020#00000000\nhello\n") {
             Err(CaptureError::Line { line: 2, .. }) => {}
             other => panic!("{other:?}"),
@@ -1154,9 +1182,32 @@ mod tests {
         assert!(!fs.same());
         assert!(c.iter().filter(|c| c.id != 0x090).all(|c| c.same()));
         // A recording that starts after the sender: a contiguous run, not the same.
-        let late: Vec<Frame> = a.iter().skip(13).copied().collect();
+        let late: Vec<Frame> = a.iter().skip(15).copied().collect();
         let sync = compare_frames(&a, &late).into_iter().find(|c| c.id == SYNC_ID).unwrap();
         assert_eq!((sync.captured_before, sync.common_prefix, sync.recorded), (2, 2, 2));
         assert!(sync.recorded_within_captured() && !sync.same());
+    }
+
+    #[test]
+    fn an_ecu_status_or_controller_cmd_without_a_valid_crc_is_detected() {
+        let mut v = good_run(3);
+        // Protocol 1.0's EcuStatus: no CRC.
+        v.push(Frame::new(ECU_STATUS_ID, &[0x01, 0, 0, 0, 0, 0, 0, 7]).unwrap());
+        let cmd = srx_controller::wire::controller_cmd(srx_controller::wire::Command::Enable, 3, 0);
+        let mut bad = cmd;
+        bad.data_mut()[2] ^= 1; // the Sequence, under the CRC
+        v.push(cmd);
+        v.push(bad);
+        let r = report_of(&v);
+        let bad_crc: Vec<u32> = r
+            .anomalies
+            .iter()
+            .filter_map(|a| match a {
+                Anomaly::BadCrc { id, .. } => Some(*id),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(bad_crc, [ECU_STATUS_ID, CONTROLLER_CMD_ID], "{}", r.describe(10));
+        assert_eq!(r.commands.len(), 1, "only the valid command is read");
     }
 }

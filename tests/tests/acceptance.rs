@@ -240,6 +240,7 @@ fn run_faulted(
     let mut keep = Keep::default();
     let mut loop_cfg = ctl_cfg.loop_config(ClockMode::Lockstep, false);
     loop_cfg.cycles = 1000;
+    loop_cfg.confirmed = true; // the test confirms enabling for the operator
     let stop = AtomicBool::new(false);
     let r = cycle::run(
         ctl.as_mut(),

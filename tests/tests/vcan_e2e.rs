@@ -11,7 +11,7 @@
 //! - the run's outcome: exit statuses, the controller's statistics, the ECU's
 //!   EcuStatus counters as seen on the bus;
 //! - faults on the real interface: a controller killed mid-run (the ECU's
-//!   watchdog zeroes the torque and says CommandTimeout) and the interface taken
+//!   watchdog quick-stops the arm and says CommandTimeout) and the interface taken
 //!   down under the controller (a fault with a clear message, a readable recording).
 //!
 //! The processes come from `SRX_BIN_DIR` (run-tests.sh builds release binaries and
@@ -314,8 +314,12 @@ fn check_lockstep(run: &Run) {
     let commands: Vec<_> = r.commands.iter().map(|c| c.1).collect();
     assert_eq!(
         commands,
-        [ControllerCmdCommand::Enable, ControllerCmdCommand::Disable],
-        "ControllerCmd on the bus"
+        [
+            ControllerCmdCommand::ResetFaults,
+            ControllerCmdCommand::Enable,
+            ControllerCmdCommand::Disable
+        ],
+        "ControllerCmd on the bus: the power-up latch reset, Enable, Disable at the end"
     );
     let last = r
         .statuses
@@ -327,8 +331,10 @@ fn check_lockstep(run: &Run) {
         "the ECU rejected commands (crc, counter, limit, state) or timed out\n{ctx}"
     );
     assert!(
-        r.statuses.iter().all(|s| s.state != EcuStatusState::Fault),
-        "the ECU faulted\n{ctx}"
+        r.statuses
+            .iter()
+            .all(|s| s.state != EcuStatusState::Fault || s.fault == EcuStatusFaultCode::PowerUp),
+        "the ECU faulted (other than its power-up latch)\n{ctx}"
     );
     let enabled = r.torque_cmds.iter().filter(|t| t.enable).count() as u64;
     assert!(
@@ -560,8 +566,8 @@ fn browser_person_over_two_processes_completes_and_serves_its_page() {
 }
 
 /// SIGKILL to the controller mid-run: after the last TorqueCmd on the bus the ECU
-/// reports Fault / CommandTimeout with TorqueActive Off within its watchdog (plus
-/// one status period), and stays there.
+/// reports QuickStop / CommandTimeout within its watchdog (plus one status
+/// period), brakes, and then reports Fault with TorqueActive Off and stays there.
 #[test]
 #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
 fn killed_controller_makes_the_ecu_zero_torque_and_report_command_timeout() {
@@ -593,17 +599,36 @@ fn killed_controller_makes_the_ecu_zero_torque_and_report_command_timeout() {
         "the ECU applied torque before the kill\n{ctx}"
     );
     assert!(
-        before.iter().all(|s| s.state != EcuStatusState::Fault),
-        "the ECU faulted before the kill\n{ctx}"
+        before
+            .iter()
+            .all(|s| s.state != EcuStatusState::Fault || s.fault == EcuStatusFaultCode::PowerUp),
+        "the ECU faulted before the kill (other than its power-up latch)\n{ctx}"
     );
     let after: Vec<_> = r.statuses.iter().filter(|s| s.t > last_cmd.t).collect();
     let fault = after
         .iter()
         .find(|s| s.fault == EcuStatusFaultCode::CommandTimeout)
         .unwrap_or_else(|| panic!("no EcuStatus with CommandTimeout after the last TorqueCmd\n{ctx}"));
+    // The watchdog starts the quick stop: the ECU brakes on its own encoders ...
     assert_eq!(
-        (fault.state, fault.torque_active, fault.command_timeouts),
-        (EcuStatusState::Fault, false, 1)
+        (fault.state, fault.command_timeouts),
+        (EcuStatusState::QuickStop, 1),
+        "\n{ctx}"
+    );
+    // ... and ends it at rest, or after stop_max_s at the latest, latched in Fault.
+    let latched = after
+        .iter()
+        .find(|s| s.state == EcuStatusState::Fault)
+        .unwrap_or_else(|| panic!("no Fault after the quick stop\n{ctx}"));
+    assert_eq!(
+        (latched.fault, latched.torque_active),
+        (EcuStatusFaultCode::CommandTimeout, false),
+        "\n{ctx}"
+    );
+    let stop_s = (latched.t.0 - fault.t.0) as f64 * 1e-9;
+    assert!(
+        stop_s <= cfg.plant.stop_max_s + 0.01,
+        "the quick stop took {stop_s} s, longer than stop_max_s\n{ctx}"
     );
     let latency = (fault.t.0 - last_cmd.t.0) as f64 * 1e-9;
     let watchdog = f64::from(cfg.plant.watchdog_periods) * cfg.period_s();
@@ -631,9 +656,9 @@ fn killed_controller_makes_the_ecu_zero_torque_and_report_command_timeout() {
     assert!(
         after
             .iter()
-            .filter(|s| s.t >= fault.t)
+            .filter(|s| s.t >= latched.t)
             .all(|s| !s.torque_active && s.state == EcuStatusState::Fault),
-        "after the timeout every EcuStatus says Fault, TorqueActive Off\n{ctx}"
+        "after the quick stop every EcuStatus says Fault, TorqueActive Off\n{ctx}"
     );
     assert!(
         after.len() >= 5,

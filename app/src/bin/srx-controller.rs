@@ -1,28 +1,40 @@
 //! `srx-controller`: the controller process.
 //!
-//! `srx-controller run --bus socketcan:vcan0 --experiment FILE [--clock lockstep|realtime]
-//! [--record DIR] [--dry-run]`: the ECU (`srx-sim-ecu` or a real arm) is on the
-//! bus already; the controller sends Sync from the first cycle, waits for
-//! EcuStatus Ready and fresh sensor frames, sends ControllerCmd Enable, arms,
-//! runs the experiment's duration, disables the arm and exits 0. A fault exits
-//! 3 with the reason; bad input (experiment file, bus) exits 1 with one line.
-//! SIGINT/SIGTERM stop the run cleanly (the arm is disabled), exit 0.
+//! `srx-controller run --bus socketcan:vcan0 --experiment FILE [--clock lockstep|realtime|paced]
+//! [--record DIR] [--dry-run] [--confirm-enable] [--ack-fault NAME]`: the ECU
+//! (`srx-sim-ecu` or a real arm) is on the bus already; the controller sends
+//! Sync from the first cycle and observes. It resets and enables the arm only
+//! on the operator's confirmation: `--confirm-enable`, or, on a terminal, the
+//! word `enable` typed at the prompt after it shows the ECU's state, fault
+//! code, joint speeds and force reading. Without either (and without
+//! `--dry-run`) it says so in one line and exits 1 before sending anything.
+//! The confirmation resets the ECU's power-up latch (Fault PowerUp); a latch
+//! with another fault code, from an earlier run, needs `--ack-fault NAME`
+//! naming it. Then, with the ECU Ready and at rest, the joints still and
+//! nobody touching the force sensor, it sends Enable, ramps the torque in,
+//! runs the experiment's duration, disables the arm and exits 0. A fault
+//! exits 3 with the reason and the reaction (quick stop, torque off or
+//! emergency stop); bad input (experiment file, bus) exits 1 with one line;
+//! an operator who does not confirm at the prompt exits 5. SIGINT/SIGTERM
+//! stop the run cleanly (the arm is disabled), exit 0.
 //!
 //! `srx-controller replay LOG --experiment FILE [--tolerance NM] [--out DIR]
-//! [--lenient]`: replays a recorded run (candump log or MCAP) through the same
-//! loop and law in lockstep and compares the torques with the logged ones
-//! (see `srx_app::replay`); exits 0 when they agree within the
-//! tolerance, 4 when not, 1 on bad input (log, experiment file).
+//! [--lenient] [--ack-fault NAME]`: replays a recorded run (candump log or
+//! MCAP) through the same loop and law in lockstep and compares the torques
+//! with the logged ones (see `srx_app::replay`); exits 0 when they agree
+//! within the tolerance, 4 when not, 1 on bad input (log, experiment file,
+//! a log of protocol 1.0).
 //!
 //! Logs go to stderr, filtered by RUST_LOG (default `info`).
 
 use clap::{Parser, Subcommand, ValueEnum};
 use srx_controller::config::ControllerConfig;
-use srx_controller::cycle::{ClockMode, ControlLaw, NullSink, Outcome, RecordSink};
+use srx_controller::cycle::{ClockMode, Confirmation, ControlLaw, NullSink, Outcome, RecordSink};
 use srx_controller::last_gasp::{self, LastGasp, LastGaspSink};
 use srx_controller::paper_law::PaperLaw;
 use srx_controller::record::{Recorder, RecorderConfig, RecorderSink};
 use srx_controller::runner::{self, RunSpec};
+use srx_controller::wire;
 use srx_driver::bus::addr::BusAddr;
 use srx_driver::bus::{Bus, SystemClock};
 use std::path::{Path, PathBuf};
@@ -35,6 +47,8 @@ const EXIT_FAULT: u8 = 3;
 /// Exit code of a replay whose torques deviate from the log (or that could
 /// not replay every logged cycle).
 const EXIT_DEVIATION: u8 = 4;
+/// Exit code of a run whose operator did not confirm enabling at the prompt.
+const EXIT_NOT_CONFIRMED: u8 = 5;
 
 /// The human-guided manipulation controller for the SRX-4CH arm over CAN.
 #[derive(Parser)]
@@ -108,6 +122,9 @@ struct ReplayArgs {
     /// Skip and count bad lines, bad MCAP messages and undecodable frames; accept a truncated MCAP.
     #[arg(long)]
     lenient: bool,
+    /// The ECU fault code the recorded run acknowledged with its --ack-fault.
+    #[arg(long, value_name = "NAME")]
+    ack_fault: Option<String>,
 }
 
 #[derive(clap::Args)]
@@ -127,6 +144,17 @@ struct RunArgs {
     /// Compute and record everything, but never send TorqueCmd or ControllerCmd.
     #[arg(long)]
     dry_run: bool,
+    /// The operator confirms enabling the arm: reset the ECU's power-up latch
+    /// and enable once it is Ready, at rest and untouched. Without it, a
+    /// terminal prompt asks (type `enable`); without a terminal the run
+    /// refuses to start. Only with the arm's emergency stop at hand.
+    #[arg(long)]
+    confirm_enable: bool,
+    /// Acknowledge the ECU's latched fault code NAME (e.g. CommandTimeout,
+    /// EmergencyStop) from an earlier run, so that the confirmation resets it.
+    /// Find the cause first.
+    #[arg(long, value_name = "NAME")]
+    ack_fault: Option<String>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -187,7 +215,91 @@ fn open_recorder(dir: &Path, iface: &str, clock: ClockMode) -> Result<(Recorder,
     Ok((rec, sink))
 }
 
+/// `--ack-fault NAME` as an EcuStatus FaultCode.
+fn ack_fault(name: Option<&str>) -> Result<Option<u8>, String> {
+    let Some(name) = name else { return Ok(None) };
+    match wire::fault_code_of(name) {
+        Some(0) | None => Err(format!(
+            "--ack-fault {name}: not an ECU fault code to acknowledge; one of: {}",
+            wire::FAULT_CODES
+                .iter()
+                .filter(|(c, _)| *c != 0)
+                .map(|(_, n)| *n)
+                .collect::<Vec<_>>()
+                .join(", ")
+        )),
+        Some(c) => Ok(Some(c)),
+    }
+}
+
+/// The terminal prompt: shows what the loop sees, asks for `enable`.
+/// Anything else stops the run (`refused` is set).
+fn prompt(conf: Arc<Confirmation>, stop: Arc<AtomicBool>, refused: Arc<AtomicBool>, ack: Option<u8>) {
+    use std::io::BufRead;
+    let t0 = std::time::Instant::now();
+    // Wait for the ECU's status (or show what there is after 2 s).
+    let view = loop {
+        if let Some(v) = conf.view()
+            && (v.ecu.is_some() || t0.elapsed() > std::time::Duration::from_secs(2))
+        {
+            break Some(v);
+        }
+        if stop.load(std::sync::atomic::Ordering::Acquire) || t0.elapsed() > std::time::Duration::from_secs(10) {
+            break conf.view();
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut text = String::from("srx-controller: before enabling the arm:\n");
+    match view.and_then(|v| v.ecu) {
+        None => text.push_str("  ECU: no valid EcuStatus (0x300) received\n"),
+        Some(e) => {
+            text.push_str(&format!(
+                "  ECU: {:?}, fault code {} ({}), {}\n",
+                e.state,
+                e.fault_code,
+                wire::fault_code_name(e.fault_code),
+                if e.at_rest { "at rest" } else { "MOVING" }
+            ));
+            let latched = matches!(e.state, wire::EcuState::Fault | wire::EcuState::Estop);
+            if latched && e.fault_code != srx_controller::safety::FAULT_POWER_UP && ack != Some(e.fault_code) {
+                text.push_str(&format!(
+                    "  the ECU is latched with {name} from before: find its cause; rerun with --ack-fault {name} to reset it\n",
+                    name = wire::fault_code_name(e.fault_code)
+                ));
+            }
+        }
+    }
+    if let Some(v) = view {
+        text.push_str(&format!(
+            "  joint speeds: {:+.3} {:+.3} rad/s; force: {:+.1} {:+.1} N ({:?})\n",
+            v.qd[0], v.qd[1], v.force[0], v.force[1], v.force_status
+        ));
+    }
+    text.push_str(
+        "type 'enable' and Enter to reset and enable the arm (emergency stop at hand), anything else to stop: ",
+    );
+    eprint!("{text}");
+    let mut line = String::new();
+    let ok = std::io::stdin().lock().read_line(&mut line).is_ok() && line.trim() == "enable";
+    if ok {
+        conf.confirm();
+    } else {
+        eprintln!("srx-controller: not confirmed: stopping without enabling");
+        refused.store(true, std::sync::atomic::Ordering::Release);
+        stop.store(true, std::sync::atomic::Ordering::Release);
+    }
+}
+
 fn run(a: RunArgs) -> Result<ExitCode, String> {
+    use std::io::IsTerminal;
+    let ack = ack_fault(a.ack_fault.as_deref())?;
+    let interactive = !a.dry_run && !a.confirm_enable;
+    if interactive && !std::io::stdin().is_terminal() {
+        return Err(
+            "enabling the arm needs the operator's confirmation: pass --confirm-enable (with the arm's emergency stop at hand), run on a terminal to be asked, or use --dry-run; nothing was sent"
+                .into(),
+        );
+    }
     let cfg = ControllerConfig::load(&a.experiment).map_err(|e| e.to_string())?;
     for w in &cfg.warnings {
         eprintln!("srx-controller: {w}");
@@ -206,7 +318,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
             (Some(r), s)
         }
     };
-    // The last gasp: Disable and zero torque on a bus endpoint of its own,
+    // The last gasp: EmergencyStop and zero torque on a bus endpoint of its own,
     // from a panic or a second signal (a dry run never sends).
     let gasp = if a.dry_run {
         None
@@ -221,8 +333,8 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
     };
     let stop = Arc::new(AtomicBool::new(false));
     // The first signal asks the loop to stop (it disables the arm at the end
-    // of its cycle); a second one, if the loop is stuck, sends Disable and
-    // zero torque from here and ends the process (exit 1).
+    // of its cycle); a second one, if the loop is stuck, sends EmergencyStop
+    // and zero torque from here and ends the process (exit 1).
     let mut signals = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM])
         .map_err(|e| format!("cannot install the signal handler: {e}"))?;
     {
@@ -238,14 +350,26 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
                     }
                     let sent = gasp.as_ref().map_or(0, |g| g.fire());
                     eprintln!(
-                        "srx-controller: second signal {sig}: sent Disable and zero torque ({sent} frames), exiting"
+                        "srx-controller: second signal {sig}: sent EmergencyStop and zero torque ({sent} frames), exiting"
                     );
                     std::process::exit(1);
                 }
             })
             .map_err(|e| format!("cannot start the signal thread: {e}"))?;
     }
-    let spec = RunSpec::new(&cfg, clock, a.dry_run);
+    let mut spec = RunSpec::new(&cfg, clock, a.dry_run);
+    spec.loop_cfg.confirmed = a.confirm_enable;
+    spec.loop_cfg.ack_fault = ack;
+    let refused = Arc::new(AtomicBool::new(false));
+    if interactive {
+        let conf = Arc::new(Confirmation::new());
+        spec.confirmation = Some(conf.clone());
+        let (stop, refused) = (stop.clone(), refused.clone());
+        std::thread::Builder::new()
+            .name("srx-prompt".into())
+            .spawn(move || prompt(conf, stop, refused, ack))
+            .map_err(|e| format!("cannot start the prompt thread: {e}"))?;
+    }
     tracing::info!(
         experiment = %cfg.experiment.name,
         bus = %a.bus,
@@ -259,7 +383,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
         Err(e) => {
             // The panic hook has fired already if the loop panicked; firing is once.
             let sent = gasp.as_ref().map_or(0, |g| g.fire());
-            return Err(format!("{e}; sent Disable and zero torque ({sent} frames)"));
+            return Err(format!("{e}; sent EmergencyStop and zero torque ({sent} frames)"));
         }
     };
     println!("{}", result.stats);
@@ -285,6 +409,13 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
             println!("run completed: {} cycles", result.stats.cycles);
             Ok(ExitCode::SUCCESS)
         }
+        Outcome::Stopped if refused.load(std::sync::atomic::Ordering::Acquire) => {
+            println!(
+                "run stopped after {} cycles: enabling not confirmed",
+                result.stats.cycles
+            );
+            Ok(ExitCode::from(EXIT_NOT_CONFIRMED))
+        }
         Outcome::Stopped => {
             println!(
                 "run stopped by signal after {} cycles; arm disabled",
@@ -293,9 +424,12 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
             Ok(ExitCode::SUCCESS)
         }
         Outcome::Faulted(f) => {
+            let r = f.reaction();
             eprintln!(
-                "srx-controller: fault at cycle {}: {f}; torque zeroed and arm disabled",
-                result.fault_cycle.unwrap_or(result.last_cycle)
+                "srx-controller: fault at cycle {}: {f}; reaction: {} (ControllerCmd {:?}), zero torque",
+                result.fault_cycle.unwrap_or(result.last_cycle),
+                r.name(),
+                r.command()
             );
             Ok(ExitCode::from(EXIT_FAULT))
         }
@@ -429,6 +563,7 @@ fn replay(a: ReplayArgs) -> Result<ExitCode, String> {
         tolerance_nm: a.tolerance,
         out: a.out,
         lenient: a.lenient,
+        ack_fault: ack_fault(a.ack_fault.as_deref())?,
     };
     let report = replay::replay(&opts).map_err(|e| e.to_string())?;
     println!("{report}");

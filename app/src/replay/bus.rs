@@ -5,11 +5,11 @@
 use super::ReplayError;
 use super::compare::{Comparison, TorqueValue};
 use serde::Serialize;
-use srx_controller::wire::{CONTROLLER_CMD_ID, SYNC_ID, TORQUE_CMD_ID};
+use srx_controller::wire::{CONTROLLER_CMD_ID, ECU_STATUS_ID, SYNC_ID, TORQUE_CMD_ID};
 use srx_driver::bus::{Bus, BusError};
 use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
 use srx_driver::log::read::{FrameDir, LogReader, Place};
-use srx_driver::messages::Sync as SyncMsg;
+use srx_driver::messages::{ControllerCmd, EcuStatus, Sync as SyncMsg};
 use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -114,6 +114,8 @@ pub struct ReplayBus {
     last_gate: u64,
     /// The log is read to its end (or a jump, or an error).
     reading_done: bool,
+    /// Whether the first EcuStatus after the first Sync was checked for protocol 2.0.
+    status_checked: bool,
     /// The logged cycle the loop is in.
     cycle: Option<u64>,
     now: Timestamp,
@@ -143,6 +145,7 @@ impl ReplayBus {
             queue: VecDeque::new(),
             last_gate: 0,
             reading_done: false,
+            status_checked: false,
             cycle: None,
             now: Timestamp(0),
             stop,
@@ -221,6 +224,27 @@ impl ReplayBus {
                         && matches!(f.id, SYNC_ID | TORQUE_CMD_ID | CONTROLLER_CMD_ID)
                 }
             };
+            // A log of protocol 1.0 does not replay: say so, before the
+            // loop fails on it in a way that names something else.
+            let old = if f.kind != FrameKind::Data || f.extended {
+                None
+            } else if ours && f.id == CONTROLLER_CMD_ID && f.data().len() != ControllerCmd::DLC {
+                Some("its ControllerCmd has 2 data bytes, protocol 2.0's 8")
+            } else if !ours && f.id == ECU_STATUS_ID && !self.status_checked && cycle.is_some() {
+                self.status_checked = true;
+                EcuStatus::from_frame(f)
+                    .map_or(true, |m| !m.crc_ok())
+                    .then_some("its first EcuStatus has no valid CRC (protocol 1.0 had none), or it is corrupt")
+            } else {
+                None
+            };
+            if let Some(what) = old {
+                return Err(ReplayError::OldProtocol {
+                    name: self.src.name().to_owned(),
+                    place: e.place,
+                    what,
+                });
+            }
             let item = if !ours {
                 Pending::Rx { t: e.t, frame: e.frame }
             } else if f.kind != FrameKind::Data || f.extended {

@@ -119,6 +119,20 @@ pub enum ReplayError {
         /// What is wrong.
         what: String,
     },
+    /// The log was recorded with protocol 1.0 (before issue #16): its
+    /// ControllerCmd and EcuStatus carry no E2E protection, and it has no
+    /// TorqueEcho, so this controller cannot replay it.
+    #[error(
+        "{name}: {place}: this log predates protocol 2.0 ({what}); the controller of this version cannot replay it: record the run again with this version"
+    )]
+    OldProtocol {
+        /// The log.
+        name: String,
+        /// Where.
+        place: Place,
+        /// What gave it away.
+        what: &'static str,
+    },
     /// The log has no Sync frame, so no cycles.
     #[error(
         "{name}: no Sync frame (id 0x{SYNC_ID:03X}) in {frames} CAN frames: replay needs a recording of a controller's run (its Sync frames mark the cycles); was the capture filtered, or is it only the ECU's side?"
@@ -210,6 +224,8 @@ pub struct ReplayOptions {
     pub out: Option<PathBuf>,
     /// Skip and count bad lines, messages and frames; accept a truncated MCAP.
     pub lenient: bool,
+    /// The ECU fault code the live run acknowledged (its `--ack-fault`).
+    pub ack_fault: Option<u8>,
 }
 
 impl ReplayOptions {
@@ -221,6 +237,7 @@ impl ReplayOptions {
             tolerance_nm: DEFAULT_TOLERANCE_NM,
             out: None,
             lenient: false,
+            ack_fault: None,
         }
     }
 }
@@ -260,6 +277,11 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
     // limits in periods apply as configured.
     loop_cfg.lockstep_timeout = WALL_LIMIT;
     loop_cfg.ready_timeout = WALL_LIMIT;
+    // Offline, no arm: the replay confirms enabling itself, from the first
+    // cycle, and acknowledges what the live run acknowledged (`ack_fault`).
+    // The replayed loop still enables only when the logged EcuStatus says so.
+    loop_cfg.confirmed = true;
+    loop_cfg.ack_fault = opts.ack_fault;
     let limits = cfg.safety_limits();
 
     let (result, summary): (RunResult, Option<Summary>) = match &opts.out {

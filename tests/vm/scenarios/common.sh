@@ -160,7 +160,9 @@ start_ecu() { # experiment clock [extra args]
 start_controller() { # experiment clock [extra args]
   local exp="$1" clock="$2"
   shift 2
-  "$ctl_bin" run --bus "socketcan:$iface" --experiment "$exp" --clock "$clock" --record "$OUT/rec" "$@" \
+  # --confirm-enable: the scenario confirms enabling for the operator (the
+  # arm is the simulated one in this VM, at rest, nobody touching it).
+  "$ctl_bin" run --bus "socketcan:$iface" --experiment "$exp" --clock "$clock" --record "$OUT/rec" --confirm-enable "$@" \
     >"$OUT/ctl.stdout" 2>"$OUT/ctl.stderr" &
   ctl_pid=$!
   step "controller started (pid $ctl_pid)"
