@@ -65,9 +65,10 @@ pub struct CycleInputs {
     pub fresh: [bool; SensorId::COUNT],
     /// The safety state this cycle.
     pub state: State,
-    /// Whether this cycle's torque will be applied (Enabled and not dry run).
-    /// A law should adapt its estimates only then: otherwise the arm does not
-    /// answer its torque and the adaptation would drift.
+    /// Whether this cycle's torque will be applied in full (Enabled, not dry
+    /// run, and not while the torque ramps in after Enable). A law should
+    /// adapt its estimates only then: otherwise the arm does not answer its
+    /// torque and the adaptation would drift.
     pub torque_applied: bool,
 }
 
@@ -633,7 +634,9 @@ impl Loop<'_> {
         self.inputs.t = k as f64 * self.inputs.dt;
         self.inputs.fresh = self.obs.fresh;
         self.inputs.state = verdict.state;
-        self.inputs.torque_applied = verdict.torque_allowed;
+        // While the torque ramps in the arm answers only part of the law's
+        // torque: the law must not adapt on it.
+        self.inputs.torque_applied = verdict.torque_allowed && verdict.torque_scale >= 1.0;
         let law_start = rt::mono_now_ns();
         let output = law.update(&self.inputs);
         self.stats.law.record(rt::mono_now_ns().saturating_sub(law_start));

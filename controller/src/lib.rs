@@ -21,7 +21,7 @@
 //!   with a realtime or a lockstep clock, handing records to a [`cycle::RecordSink`].
 //! - [`stats`]: per-run timing and E2E statistics in fixed-size histograms.
 //! - [`rt`]: the monotonic clock, absolute-deadline sleeps, SCHED_FIFO and mlockall.
-//! - [`last_gasp`]: Disable and zero torque on a panic or a second signal,
+//! - [`last_gasp`]: EmergencyStop and zero torque on a panic or a second signal,
 //!   on a bus endpoint of its own.
 //! - [`runner`]: a run of one experiment on a dedicated loop thread (what the binary and the demo call).
 //! - [`config`]: the controller's view of the experiment file.

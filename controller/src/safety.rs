@@ -1068,7 +1068,9 @@ impl Safety {
             return None;
         }
         let qd = obs.qd?;
-        if let Some(j) = (0..2).find(|&j| !(qd[j].abs() < self.limits.rest_qd)) {
+        // (NaN counts as moving.)
+        let still = |v: f64| v.abs() < self.limits.rest_qd;
+        if let Some(j) = (0..2).find(|&j| !still(qd[j])) {
             return Some(Unmet::JointMoving {
                 joint: j as u8 + 1,
                 qd: qd[j],
@@ -1080,7 +1082,8 @@ impl Safety {
             return Some(Unmet::ForceStatus(status));
         }
         let n = f[0].hypot(f[1]);
-        if !(n < self.limits.enable_force_max) {
+        let light = n < self.limits.enable_force_max;
+        if !light {
             return Some(Unmet::Force {
                 f: n,
                 limit: self.limits.enable_force_max,

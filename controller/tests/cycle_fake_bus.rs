@@ -578,7 +578,9 @@ fn leaned_on(k: u64) -> Readings {
 
 #[test]
 fn enabling_while_moving_or_with_a_bad_force_reading_is_refused() {
-    let cases: [(fn(u64) -> Readings, EcuScript, &str); 5] = [
+    /// The readings, the ECU's script, and what the fault must say.
+    type Case = (fn(u64) -> Readings, EcuScript, &'static str);
+    let cases: [Case; 5] = [
         (moving, EcuScript::default(), "joint 2 moves at 0.300 rad/s"),
         (
             sensors,

@@ -618,10 +618,8 @@ impl SimEcu {
                     self.counters.rejected_state += 1;
                 }
             }
-            ControllerCmdCommand::QuickStop => {
-                if enabled {
-                    self.begin_stop(EcuStatusFaultCode::ControllerStop, EcuStatusState::Fault);
-                }
+            ControllerCmdCommand::QuickStop if enabled => {
+                self.begin_stop(EcuStatusFaultCode::ControllerStop, EcuStatusState::Fault);
             }
             ControllerCmdCommand::EmergencyStop => match self.state {
                 EcuStatusState::Enabled => {

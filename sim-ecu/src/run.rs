@@ -87,7 +87,10 @@ pub fn plant_view(ecu: &SimEcu) -> PlantView {
         f_e: [w.f_person[0], w.f_person[1]],
         tau: [w.tau_applied[0], w.tau_applied[1]],
         enabled: state == EcuStatusState::Enabled,
-        faulted: matches!(state, EcuStatusState::Fault | EcuStatusState::Estop),
+        faulted: matches!(
+            state,
+            EcuStatusState::Fault | EcuStatusState::Estop | EcuStatusState::QuickStop
+        ),
     }
 }
 

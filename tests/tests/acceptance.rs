@@ -260,7 +260,8 @@ fn run_faulted(
 
 /// After a fault: no torque applied from the fault's cycle on, every
 /// TorqueCmd sent from then on is zero with Enable off, and the run's last
-/// controller command is Disable.
+/// controller command is the fault's reaction (QuickStop, Disable or
+/// EmergencyStop).
 fn assert_safe_after(r: &RunResult, keep: &Keep) -> u64 {
     let fc = r.fault_cycle.expect("a fault cycle");
     assert!(r.reached_enabled, "the arm was never enabled");
@@ -282,7 +283,14 @@ fn assert_safe_after(r: &RunResult, keep: &Keep) -> u64 {
         .rev()
         .find_map(frames::decode_controller_cmd)
         .expect("a ControllerCmd");
-    assert_eq!(last_cmd.0, 2, "the last command is not Disable");
+    let srx_controller::cycle::Outcome::Faulted(f) = r.outcome else {
+        panic!("{:?}", r.outcome)
+    };
+    assert_eq!(
+        last_cmd.0,
+        f.reaction().command() as u8,
+        "the last command is not the reaction to {f:?}"
+    );
     fc
 }
 
