@@ -177,14 +177,9 @@ fn run(name: &str, text: &str, seconds: f64, push: Option<(u64, [f64; 2])>, tamp
     let mut law = PaperLaw::new(cfg.law().expect("the law"));
     let mut keep = Keep::default();
     let stop = AtomicBool::new(false);
-    let result = cycle::run(
-        &mut ctl,
-        &mut law,
-        &mut keep,
-        cfg.safety_limits(),
-        &cfg.loop_config(ClockMode::Lockstep, false),
-        &stop,
-    );
+    let mut loop_cfg = cfg.loop_config(ClockMode::Lockstep, false);
+    loop_cfg.confirmed = true; // the test confirms enabling for the operator
+    let result = cycle::run(&mut ctl, &mut law, &mut keep, cfg.safety_limits(), &loop_cfg, &stop);
     quit.store(true, Ordering::Relaxed);
     let _ = ecu_thread.join();
     Run {
@@ -297,15 +292,15 @@ fn a_push_harder_than_the_limiter_brakes_stops_the_run_with_the_tip_speed_fault(
 
 #[test]
 fn a_hand_on_the_tip_while_the_robot_drives_in_the_robot_region_is_a_contact_fault() {
-    // The shipped start, 3 cm outside the circle: the robot drives in. A 20 N
-    // hand from 0.3 s on (above the file's 15 N; the person of this file takes
+    // The shipped start, 3 cm outside the circle: the robot drives in. A 25 N
+    // hand from 0.3 s on (above the file's 20 N; the person of this file takes
     // over only at the circle).
     let text = Experiment::Setpoint.text();
-    let r = run("contact", &text, 1.0, Some((150, [20.0, 0.0])), Tamper::None);
+    let r = run("contact", &text, 1.0, Some((150, [25.0, 0.0])), Tamper::None);
     let Outcome::Faulted(fault) = r.result.outcome else {
         panic!("{:?}", r.result.outcome)
     };
-    assert!(matches!(fault, Fault::Contact { limit: 15.0, .. }), "{fault}");
+    assert!(matches!(fault, Fault::Contact { limit: 20.0, .. }), "{fault}");
     let fc = r.result.fault_cycle.unwrap();
     assert!(r.states[fc as usize].output.diag.region == ActiveRegion::Robot);
     // Within a few cycles of the hand's force rising above the limit.

@@ -30,6 +30,8 @@ pub const TORQUE_CMD_ID: u32 = msg::TorqueCmd::ID;
 pub const JOINT_STATE_ID: u32 = msg::JointState::ID;
 /// `JointVelocity` id.
 pub const JOINT_VELOCITY_ID: u32 = msg::JointVelocity::ID;
+/// `TorqueEcho` id.
+pub const TORQUE_ECHO_ID: u32 = msg::TorqueEcho::ID;
 /// `ForceSensor` id.
 pub const FORCE_SENSOR_ID: u32 = msg::ForceSensor::ID;
 /// `PsdCamera` id.
@@ -37,7 +39,9 @@ pub const PSD_CAMERA_ID: u32 = msg::PsdCamera::ID;
 /// `EcuStatus` id.
 pub const ECU_STATUS_ID: u32 = msg::EcuStatus::ID;
 
-/// The four per-cycle sensor messages the controller waits for each period.
+/// The five per-cycle sample messages the controller waits for each period
+/// (the ECU's torque echo counts as one: it is sampled and sealed like the
+/// others).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum SensorId {
     /// Joint positions (0x080).
@@ -48,18 +52,21 @@ pub enum SensorId {
     ForceSensor = 2,
     /// PSD camera spot (0x0A0).
     PsdCamera = 3,
+    /// The torque the amplifiers apply (0x082).
+    TorqueEcho = 4,
 }
 
 impl SensorId {
     /// All sensor ids, in index order.
-    pub const ALL: [SensorId; 4] = [
+    pub const ALL: [SensorId; SensorId::COUNT] = [
         SensorId::JointState,
         SensorId::JointVelocity,
         SensorId::ForceSensor,
         SensorId::PsdCamera,
+        SensorId::TorqueEcho,
     ];
     /// Number of sensor ids.
-    pub const COUNT: usize = 4;
+    pub const COUNT: usize = 5;
 
     /// Index 0..4 for per-id arrays.
     pub fn index(self) -> usize {
@@ -72,6 +79,7 @@ impl SensorId {
             SensorId::JointVelocity => JOINT_VELOCITY_ID,
             SensorId::ForceSensor => FORCE_SENSOR_ID,
             SensorId::PsdCamera => PSD_CAMERA_ID,
+            SensorId::TorqueEcho => TORQUE_ECHO_ID,
         }
     }
     /// The DBC message name.
@@ -81,6 +89,7 @@ impl SensorId {
             SensorId::JointVelocity => "JointVelocity",
             SensorId::ForceSensor => "ForceSensor",
             SensorId::PsdCamera => "PsdCamera",
+            SensorId::TorqueEcho => "TorqueEcho",
         }
     }
     /// The DLC the DBC gives the message.
@@ -90,6 +99,7 @@ impl SensorId {
             SensorId::JointVelocity => msg::JointVelocity::DLC,
             SensorId::ForceSensor => msg::ForceSensor::DLC,
             SensorId::PsdCamera => msg::PsdCamera::DLC,
+            SensorId::TorqueEcho => msg::TorqueEcho::DLC,
         }
     }
     fn from_can_id(id: u32) -> Option<Self> {
@@ -127,8 +137,10 @@ pub enum EcuState {
     Enabled,
     /// Faulted (see the fault code).
     Fault,
-    /// Emergency stop.
+    /// Emergency stop (latched until a reset that acknowledges its fault code).
     Estop,
+    /// Braking to rest on the ECU's own encoders (SS1), then Fault or Estop.
+    QuickStop,
     /// A value the DBC does not define.
     Other(u8),
 }
@@ -142,49 +154,70 @@ pub enum Command {
     Enable = 1,
     /// Disable the amplifiers.
     Disable = 2,
-    /// Clear the ECU's faults.
+    /// Clear the ECU's latched fault (with `AckFault` naming it).
     ResetFaults = 3,
-    /// Emergency stop.
+    /// Emergency stop: a quick stop if enabled, then Estop (latched).
     EmergencyStop = 4,
+    /// Quick stop: brake to rest on the ECU's encoders, then Fault ControllerStop.
+    QuickStop = 5,
 }
 
-/// One decoded `EcuStatus`.
+/// One decoded `EcuStatus` (E2E-checked: CRC, AliveCounter).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EcuStatus {
     /// The ECU's state.
     pub state: EcuState,
-    /// Raw `FaultCode` (0 none, 1 command timeout, 2 E2E error, 3 torque limit,
-    /// 4 joint limit, 5 sensor fault, 6 emergency stop, 7 internal).
+    /// Raw `FaultCode` ([`fault_code_name`]).
     pub fault_code: u8,
-    /// TorqueCmd frames the ECU rejected for a wrong CRC.
+    /// TorqueCmd / ControllerCmd frames the ECU rejected for a wrong CRC or length.
     pub rejected_crc: u8,
     /// ... for a repeated or out-of-cycle alive counter.
     pub rejected_counter: u8,
     /// ... for a torque over the ECU's limit.
     pub rejected_limit: u8,
-    /// ... with Enable=1 while not enabled.
+    /// ... in a state that does not allow them (TorqueCmd Enable=1 while not
+    /// enabled, Enable, ResetFaults).
     pub rejected_state: u8,
     /// Times the ECU's command watchdog fired.
     pub command_timeouts: u8,
     /// Amplifiers apply a nonzero torque.
     pub torque_active: bool,
-    /// Increments with every status frame.
-    pub status_counter: u8,
+    /// The ECU judges the arm at rest (its own encoders).
+    pub at_rest: bool,
+    /// The frame's AliveCounter (the ECU's status count mod 16).
+    pub alive_counter: u8,
+    /// EcuStatus frames lost before this one, by the alive counter (0: none).
+    pub lost: u8,
 }
+
+/// The `EcuStatus.FaultCode` values, by name.
+pub const FAULT_CODES: [(u8, &str); 10] = [
+    (0, "None"),
+    (1, "CommandTimeout"),
+    (2, "E2eError"),
+    (3, "TorqueLimit"),
+    (4, "JointLimit"),
+    (5, "SensorFault"),
+    (6, "EmergencyStop"),
+    (7, "Internal"),
+    (8, "PowerUp"),
+    (9, "ControllerStop"),
+];
 
 /// The name of an `EcuStatus.FaultCode` value.
 pub fn fault_code_name(code: u8) -> &'static str {
-    match code {
-        0 => "None",
-        1 => "CommandTimeout",
-        2 => "E2eError",
-        3 => "TorqueLimit",
-        4 => "JointLimit",
-        5 => "SensorFault",
-        6 => "EmergencyStop",
-        7 => "Internal",
-        _ => "undefined",
-    }
+    FAULT_CODES
+        .iter()
+        .find(|(c, _)| *c == code)
+        .map_or("undefined", |(_, n)| n)
+}
+
+/// The `EcuStatus.FaultCode` value of a name (case-insensitive).
+pub fn fault_code_of(name: &str) -> Option<u8> {
+    FAULT_CODES
+        .iter()
+        .find(|(_, n)| n.eq_ignore_ascii_case(name))
+        .map(|(c, _)| *c)
 }
 
 /// The physical content of one sensor frame (SI units).
@@ -215,6 +248,11 @@ pub enum SensorValue {
         x: [f64; 2],
         /// Intensity of the spot \[%\].
         intensity: f64,
+    },
+    /// The torque the amplifiers apply at the sample instant \[N m\].
+    TorqueEcho {
+        /// Applied torques tau1, tau2 \[N m\] (after saturation).
+        tau: [f64; 2],
     },
 }
 
@@ -258,12 +296,14 @@ pub enum Rx {
         /// Why it failed.
         error: E2eError,
     },
-    /// An ECU status frame.
+    /// An ECU status frame that passed its E2E check (CRC; `lost` counts the
+    /// statuses its AliveCounter says were skipped).
     Status(EcuStatus),
-    /// An `EcuStatus` of the wrong length.
+    /// An `EcuStatus` that is not usable: wrong length, CRC, or a repeat of
+    /// the previous one's AliveCounter.
     BadStatus {
-        /// The frame's data length \[bytes\].
-        len: u8,
+        /// Why.
+        error: E2eError,
     },
     /// A frame only a bus master sends (Sync, ControllerCmd, TorqueCmd):
     /// since SocketCAN does not loop our own frames back, another node sent it.
@@ -284,7 +324,8 @@ pub enum Rx {
 }
 
 /// Classifies received frames; holds the receiver-side E2E state (the last
-/// accepted cycle of every sensor id), allocated once at construction.
+/// accepted cycle of every sample id, the last EcuStatus counter), allocated
+/// once at construction.
 #[derive(Clone, Debug, Default)]
 pub struct Decoder {
     e2e: E2eChecker,
@@ -296,9 +337,10 @@ impl Decoder {
         Decoder { e2e: E2eChecker::new() }
     }
 
-    /// Classify a received frame; sensor frames are E2E-checked for `cycle`
-    /// (CRC, AliveCounter = cycle % 16, one per cycle). With `cycle = None`
-    /// (before the first Sync) sensor frames belong to nobody and are `Other`.
+    /// Classify a received frame; sample frames are E2E-checked for `cycle`
+    /// (CRC, AliveCounter = cycle % 16, one per cycle), `EcuStatus` against
+    /// the previous status (CRC, AliveCounter + 1). With `cycle = None`
+    /// (before the first Sync) sample frames belong to nobody and are `Other`.
     pub fn classify(&mut self, frame: &Frame, cycle: Option<u64>) -> Rx {
         if frame.kind == FrameKind::Error {
             return Rx::ErrorFrame { class: frame.id };
@@ -310,9 +352,25 @@ impl Decoder {
         match frame.id {
             SYNC_ID | CONTROLLER_CMD_ID | TORQUE_CMD_ID => return Rx::ForeignMaster { id: frame.id },
             ECU_STATUS_ID => {
-                return match msg::EcuStatus::from_payload(d) {
-                    Ok(m) => Rx::Status(ecu_status_of(&m)),
-                    Err(_) => Rx::BadStatus { len: d.len() as u8 },
+                let m = match msg::EcuStatus::from_payload(d) {
+                    Ok(m) => m,
+                    Err(_) => {
+                        return Rx::BadStatus {
+                            error: E2eError::Length {
+                                got: d.len() as u8,
+                                expected: msg::EcuStatus::DLC as u8,
+                            },
+                        };
+                    }
+                };
+                // The status counter advances by one per EcuStatus.
+                return match self.e2e.check(ECU_STATUS_ID, d) {
+                    E2eStatus::Ok => Rx::Status(ecu_status_of(&m, 0)),
+                    E2eStatus::CounterJump { lost } => Rx::Status(ecu_status_of(&m, lost)),
+                    E2eStatus::CrcError => Rx::BadStatus { error: E2eError::Crc },
+                    E2eStatus::Repeated | E2eStatus::Stale => Rx::BadStatus {
+                        error: E2eError::Repeated,
+                    },
                 };
             }
             _ => {}
@@ -379,11 +437,14 @@ fn sensor_value(m: &Message) -> Option<SensorValue> {
             x: [m.x1(), m.x2()],
             intensity: m.intensity(),
         },
+        Message::TorqueEcho(m) => SensorValue::TorqueEcho {
+            tau: [m.tau1(), m.tau2()],
+        },
         _ => return None,
     })
 }
 
-fn ecu_status_of(m: &msg::EcuStatus) -> EcuStatus {
+fn ecu_status_of(m: &msg::EcuStatus, lost: u8) -> EcuStatus {
     EcuStatus {
         state: match m.state() {
             EcuStatusState::Init => EcuState::Init,
@@ -391,6 +452,7 @@ fn ecu_status_of(m: &msg::EcuStatus) -> EcuStatus {
             EcuStatusState::Enabled => EcuState::Enabled,
             EcuStatusState::Fault => EcuState::Fault,
             EcuStatusState::Estop => EcuState::Estop,
+            EcuStatusState::QuickStop => EcuState::QuickStop,
             EcuStatusState::Other(v) => EcuState::Other(v as u8),
         },
         fault_code: m.fault_code().to_raw() as u8,
@@ -400,7 +462,9 @@ fn ecu_status_of(m: &msg::EcuStatus) -> EcuStatus {
         rejected_state: m.rejected_state_raw() as u8,
         command_timeouts: m.command_timeouts_raw() as u8,
         torque_active: m.torque_active_raw() == 1,
-        status_counter: m.status_counter_raw() as u8,
+        at_rest: m.at_rest_raw() == 1,
+        alive_counter: m.alive_counter_raw() as u8,
+        lost,
     }
 }
 
@@ -412,19 +476,24 @@ pub fn sync(cycle: u64) -> Frame {
     m.to_frame()
 }
 
-/// `ControllerCmd` with a sequence number.
-pub fn controller_cmd(cmd: Command, sequence: u8) -> Frame {
+/// `ControllerCmd` (protocol 2.0): `cmd` with `sequence`, sealed with
+/// AliveCounter = sequence mod 16 and the CRC; `ack_fault` is the FaultCode a
+/// ResetFaults acknowledges (give 0 with every other command); Reserved 0.
+pub fn controller_cmd(cmd: Command, sequence: u8, ack_fault: u8) -> Frame {
     let c = match cmd {
         Command::None => ControllerCmdCommand::None,
         Command::Enable => ControllerCmdCommand::Enable,
         Command::Disable => ControllerCmdCommand::Disable,
         Command::ResetFaults => ControllerCmdCommand::ResetFaults,
         Command::EmergencyStop => ControllerCmdCommand::EmergencyStop,
+        Command::QuickStop => ControllerCmdCommand::QuickStop,
     };
-    // Value-table entries and a u8 sequence are always in range.
-    msg::ControllerCmd::new(c, sequence as f64)
-        .expect("value-table command and 8-bit sequence are in range")
-        .to_frame()
+    let mut m = msg::ControllerCmd::from_payload(&[0; msg::ControllerCmd::DLC]).expect("DLC-sized payload");
+    // 4- and 8-bit raw values always fit their signals.
+    let _ = m.set_command(c);
+    let _ = m.set_sequence_raw(u64::from(sequence));
+    let _ = m.set_ack_fault_raw(u64::from(ack_fault & 0x0F));
+    m.sealed(u64::from(sequence)).to_frame()
 }
 
 /// `TorqueCmd(k)`, sealed for cycle `k`. Torques outside the DBC range are an

@@ -30,12 +30,13 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// The fake ECU's sensors: joint 2 turning at a steady 0.1 rad/s (its angle
-/// moving with its velocity, as the encoder check wants), the spot seen.
+/// The fake ECU's sensors: joint 2 turning at a steady 0.01 rad/s (below the
+/// rest speed, so the controller enables; its angle moving with its velocity,
+/// as the encoder check wants), the spot seen.
 fn sensors(k: u64) -> Readings {
     Readings {
-        q: [0.1, 0.2 + 0.1 * 0.002 * k as f64],
-        qd: [0.0, 0.1],
+        q: [0.1, 0.2 + 0.01 * 0.002 * k as f64],
+        qd: [0.0, 0.01],
         force: [1.0, 0.0],
         psd: Some(([0.1, 0.1], 50.0)),
     }
@@ -47,6 +48,8 @@ fn allocations_of_a_run(cycles: u64) -> u64 {
     let mut law = FakeLaw::new([0.05, -0.1]);
     let cfg = LoopConfig {
         cycles,
+        // The test confirms enabling for the operator.
+        confirmed: true,
         ..LoopConfig::new(500.0, 1.0)
     };
     let stop = AtomicBool::new(false);

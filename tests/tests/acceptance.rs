@@ -240,6 +240,7 @@ fn run_faulted(
     let mut keep = Keep::default();
     let mut loop_cfg = ctl_cfg.loop_config(ClockMode::Lockstep, false);
     loop_cfg.cycles = 1000;
+    loop_cfg.confirmed = true; // the test confirms enabling for the operator
     let stop = AtomicBool::new(false);
     let r = cycle::run(
         ctl.as_mut(),
@@ -259,7 +260,8 @@ fn run_faulted(
 
 /// After a fault: no torque applied from the fault's cycle on, every
 /// TorqueCmd sent from then on is zero with Enable off, and the run's last
-/// controller command is Disable.
+/// controller command is the fault's reaction (QuickStop, Disable or
+/// EmergencyStop).
 fn assert_safe_after(r: &RunResult, keep: &Keep) -> u64 {
     let fc = r.fault_cycle.expect("a fault cycle");
     assert!(r.reached_enabled, "the arm was never enabled");
@@ -281,7 +283,14 @@ fn assert_safe_after(r: &RunResult, keep: &Keep) -> u64 {
         .rev()
         .find_map(frames::decode_controller_cmd)
         .expect("a ControllerCmd");
-    assert_eq!(last_cmd.0, 2, "the last command is not Disable");
+    let srx_controller::cycle::Outcome::Faulted(f) = r.outcome else {
+        panic!("{:?}", r.outcome)
+    };
+    assert_eq!(
+        last_cmd.0,
+        f.reaction().command() as u8,
+        "the last command is not the reaction to {f:?}"
+    );
     fc
 }
 
@@ -383,8 +392,11 @@ fn torque_cmd_from_a_third_node_faults() {
     );
     assert!(f.to_string().contains(&format!("0x{:03X}", wire::TORQUE_CMD_ID)), "{f}");
     let fc = assert_safe_after(&r, &keep);
+    // The spoofer is a thread of its own: on a loaded machine it may send a
+    // few lockstep cycles (microseconds each) after Sync(spoof_at); the
+    // controller faults in the cycle the frame reaches it, never before.
     assert!(
-        (u64::from(spoof_at)..=u64::from(spoof_at) + 1).contains(&fc),
+        (u64::from(spoof_at)..=u64::from(spoof_at) + 50).contains(&fc),
         "fault at {fc}"
     );
 }

@@ -361,10 +361,14 @@ fn experiment2_inside_the_circle_the_robot_yields_while_the_person_guides_to_r_d
 #[test]
 fn bad_messages_get_an_error_and_never_move_the_arm_beyond_the_force_limit() {
     let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
-    // The flood below pushes with the saturated force from the start, while
-    // the robot drives in the robot region: the controller's contact check
-    // (rightly) stops such a run. This test is about the socket, so its
-    // contact limit is above the hand's saturation.
+    // The flood below pushes with the saturated force while the robot drives
+    // in the robot region. The controller may rightly stop such a run (the
+    // contact check, or the law's torque against the push over its limit,
+    // depending on when the flood lands): this test is about the socket, so
+    // it accepts a stop that names its limit, and asks its HTTP questions
+    // before the flood.
+    // Its contact limit is above the hand's saturation, so that the pushes
+    // last long enough to be seen.
     let exp = edited("setpoint", |t| {
         t["experiment"]
             .as_table_mut()
@@ -383,6 +387,9 @@ fn bad_messages_get_an_error_and_never_move_the_arm_beyond_the_force_limit() {
     let mut other = connect(addr);
     next(&mut ws, "setup").expect("setup");
     next(&mut other, "setup").expect("setup");
+    let state = http_get(addr, "/state");
+    assert!(state.starts_with("HTTP/1.1 200"), "{state}");
+    assert!(http_get(addr, "/nowhere").starts_with("HTTP/1.1 404"));
     for bad in [
         "not json",
         "[1, 2]",
@@ -399,9 +406,12 @@ fn bad_messages_get_an_error_and_never_move_the_arm_beyond_the_force_limit() {
     }
     let big = "x".repeat(10_000);
     // A flood of huge forces from two clients: last writer wins, never more than the limit.
+    // (A run that a safety limit stops closes the sockets: the flood ends there.)
     for i in 0..2000 {
         let c = if i % 2 == 0 { &mut ws } else { &mut other };
-        send(c, r#"{"force_n": [1e300, -1e300]}"#);
+        if c.send(Message::text(r#"{"force_n": [1e300, -1e300]}"#)).is_err() {
+            break;
+        }
     }
     // The other client cannot release what the first holds... and a huge message ends only its sender.
     let mut max_f: f64 = 0.0;
@@ -418,13 +428,13 @@ fn bad_messages_get_an_error_and_never_move_the_arm_beyond_the_force_limit() {
     );
     assert!(max_f <= f_max * (1.0 + 1e-9), "saturated at {f_max} N: {max_f} N");
     let _ = ws.send(Message::text(big));
-    let state = http_get(addr, "/state");
-    assert!(state.starts_with("HTTP/1.1 200"), "{state}");
-    assert!(http_get(addr, "/nowhere").starts_with("HTTP/1.1 404"));
     drop(ws);
     drop(other);
+    // The process survived it all: the run ended by itself, completed or
+    // stopped by a named safety limit (never a crash or an I/O error).
     let summary = run.join().expect("demo thread").expect("demo run");
-    assert_eq!(summary.outcome, "completed", "{summary:?}");
+    let stopped_by_a_limit = summary.outcome.starts_with("fault: ") && summary.outcome.contains("controller.safety.");
+    assert!(summary.outcome == "completed" || stopped_by_a_limit, "{summary:?}");
 }
 
 #[test]
