@@ -1,0 +1,139 @@
+//! `srx-ecu-conformance`: check the ECU on a bus against the ECU contract.
+//! See `--help` and `docs/conformance.md`.
+
+use clap::Parser;
+use srx_driver::bus::SystemClock;
+use srx_driver::bus::addr::BusAddr;
+use srx_driver::bus::mem::MemBus;
+use srx_ecu_conformance::steps::STEPS;
+use srx_ecu_conformance::{Options, run};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+const SAFETY: &str = "\
+SAFETY: the suite enables the drive and commands torque. Run it against a real
+arm only with the motors powered off or the arm clamped, nobody within reach,
+and --no-motion for a clamped arm. The torques it sends: 0.5 N m on joint 1 and
+-0.25 N m on joint 2 for a few cycles at a time (echo, disable, watchdog and
+stop steps); one command of 262.143 N m on joint 2 while enabled, which a
+conforming ECU rejects (one that applies it does so for one period, 2 ms at
+500 Hz, before the next zero command); and, unless --no-motion, 3 N m on joint
+1 towards q1 = 0 for at most 0.8 s per motion step (until 0.4 rad/s), then a
+stop. It resets faults itself, acknowledging each FaultCode the ECU reports
+(PowerUp included): you, who start it, are the operator. It must be the only
+bus master: stop the controller first (it aborts on a foreign Sync, TorqueCmd
+or ControllerCmd). Ctrl-C stops it and sends Disable.";
+
+const AFTER: &str = "\
+Exit status: 0 if no step failed (passed or skipped), 1 if a step failed,
+2 if it could not run (bad arguments, the bus) or was stopped early.
+
+Start the ECU freshly powered (the first step checks its power-up latch).
+Against the simulated ECU on vcan0:
+  srx-sim-ecu --bus socketcan:vcan0 --experiment tests/data/conformance.toml --clock lockstep &
+  srx-ecu-conformance --bus socketcan:vcan0 --report out/conformance.json";
+
+/// Checks an SRX-4CH arm ECU on a CAN bus against the ECU contract (protocol 2.0), step by step:
+/// the power-up latch, resets, the Sync cycle, rejections, enable and torque echo, the watchdog,
+/// emergency and quick stops, EcuStatus timing. Prints a table (step, result, detail).
+#[derive(Parser)]
+#[command(version, about, long_about = None, before_help = SAFETY, after_help = AFTER)]
+struct Cli {
+    /// The bus: socketcan:IFACE (e.g. socketcan:can0, socketcan:vcan0) or mem:NAME (in-process only:
+    /// useful from the library, not from this binary).
+    #[arg(long)]
+    bus: Option<String>,
+    /// The ECU's control rate [Hz] (its period T = 1/rate; 100 to 1000).
+    #[arg(long, default_value_t = 500.0)]
+    rate_hz: f64,
+    /// Also write the report as JSON to this file.
+    #[arg(long, value_name = "FILE.json")]
+    report: Option<PathBuf>,
+    /// Run only this step (repeatable); --list shows the names.
+    #[arg(long, value_name = "STEP")]
+    only: Vec<String>,
+    /// Skip the steps that need the arm to move (for a clamped arm).
+    #[arg(long)]
+    no_motion: bool,
+    /// How long to wait for a Sync's five answers before counting them missing [ms].
+    #[arg(long, default_value_t = 500)]
+    answer_timeout_ms: u64,
+    /// List the steps and exit.
+    #[arg(long)]
+    list: bool,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    if cli.list {
+        let w = STEPS.iter().map(|s| s.name.len()).max().unwrap_or(4);
+        for s in STEPS {
+            println!(
+                "{:<w$}  {}{}\n{:<w$}  contract: {}",
+                s.name,
+                s.title,
+                if s.motion { " [moves the arm]" } else { "" },
+                "",
+                s.contract
+            );
+        }
+        return ExitCode::SUCCESS;
+    }
+    match conform(&cli) {
+        Ok(code) => code,
+        Err(msg) => {
+            eprintln!("srx-ecu-conformance: {msg}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn conform(cli: &Cli) -> Result<ExitCode, String> {
+    let Some(bus) = &cli.bus else {
+        return Err("--bus is required (socketcan:IFACE or mem:NAME); --help says more".into());
+    };
+    let opts = Options {
+        rate_hz: cli.rate_hz,
+        motion: !cli.no_motion,
+        only: cli.only.clone(),
+        answer_timeout: Duration::from_millis(cli.answer_timeout_ms),
+    };
+    opts.selected().map_err(|e| e.to_string())?;
+    if let Some(path) = &cli.report {
+        // Fail before the run, not after it, on a report that cannot be written.
+        std::fs::write(path, "").map_err(|e| format!("--report {}: {e}", path.display()))?;
+    }
+    let addr = BusAddr::parse(bus).map_err(|e| e.to_string())?;
+    let clock: Arc<dyn srx_driver::bus::Clock> = Arc::new(SystemClock);
+    let _hold = match &addr {
+        BusAddr::Mem(name) => Some(MemBus::named(name, Arc::clone(&clock))),
+        BusAddr::SocketCan(_) => None,
+    };
+    let mut bus = addr.open(clock).map_err(|e| e.to_string())?;
+    let name = addr.to_string();
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .map_err(|e| format!("cannot install the signal handler: {e}"))?;
+    }
+    eprintln!(
+        "srx-ecu-conformance: checking the ECU on {name} at {} Hz{} (the drive will be enabled; Ctrl-C stops)",
+        cli.rate_hz,
+        if cli.no_motion { ", no motion" } else { "" }
+    );
+    let report = run(&mut *bus, &opts, &stop).map_err(|e| e.to_string())?;
+    print!("{}", report.table());
+    if let Some(path) = &cli.report {
+        std::fs::write(path, report.to_json() + "\n").map_err(|e| format!("--report {}: {e}", path.display()))?;
+    }
+    Ok(if report.aborted.is_some() && report.summary.failed == 0 {
+        ExitCode::from(2)
+    } else if report.passed() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
