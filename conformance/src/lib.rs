@@ -166,32 +166,66 @@ pub fn run(bus: &mut dyn Bus, opts: &Options, stop: &AtomicBool) -> Result<Repor
             continue;
         }
         let mut attempts = 0;
-        let mut disturbed_note = String::new();
+        let mut disturbed_before: Vec<String> = Vec::new();
         let rep = loop {
             attempts += 1;
             let from = m.cycles.len();
             let r = (step.run)(&mut m);
             m.set_plan(Plan::Zero);
             let d = m.disturbance_since(from);
-            let disturbed = d.sync_late_s >= 2.0 * t || d.torque_gap_s >= 2.5 * t;
+            let disturbed = (d.sync_late_s >= 2.0 * t || d.torque_gap_s >= 2.5 * t).then(|| {
+                format!(
+                    "a Sync {:.1} ms late, {:.1} ms between two TorqueCmds",
+                    d.sync_late_s * 1e3,
+                    d.torque_gap_s * 1e3
+                )
+            });
+            let note = || {
+                if disturbed_before.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        "attempt {attempts}: the earlier ones failed while the suite itself was disturbed ({})",
+                        disturbed_before.join("; ")
+                    )
+                }
+            };
             match r {
-                Ok(detail) => break step_report(step, Verdict::Pass, format!("{detail}{disturbed_note}")),
-                Err(Stop::Fail { .. }) if step.retry && attempts == 1 && disturbed => {
-                    disturbed_note = format!(
-                        "; second attempt: the first failed while the suite itself was disturbed (a Sync {:.1} ms late, {:.1} ms between two TorqueCmds)",
-                        d.sync_late_s * 1e3,
-                        d.torque_gap_s * 1e3
+                Ok(detail) => {
+                    let n = note();
+                    break step_report(
+                        step,
+                        Verdict::Pass,
+                        if n.is_empty() {
+                            detail
+                        } else {
+                            format!("{detail} ({n})")
+                        },
                     );
                 }
                 Err(Stop::Fail { expected, seen }) => {
-                    let mut r = step_report(step, Verdict::Fail, disturbed_note.trim_start_matches("; ").into());
+                    if let Some(why) = disturbed
+                        .as_ref()
+                        .filter(|_| step.retry && attempts < steps::MAX_ATTEMPTS)
+                    {
+                        disturbed_before.push(why.clone());
+                        continue;
+                    }
+                    let mut n = note();
+                    if let Some(why) = disturbed {
+                        n = format!(
+                            "{}the suite was disturbed in this attempt too ({why}): rerun on an unloaded machine",
+                            if n.is_empty() { String::new() } else { format!("{n}; ") }
+                        );
+                    }
+                    let mut r = step_report(step, Verdict::Fail, n);
                     r.expected = Some(expected);
                     r.seen = Some(seen);
                     break r;
                 }
                 Err(Stop::Skip(why)) => break step_report(step, Verdict::Skipped, why),
                 Err(Stop::Run(e)) => {
-                    let mut r = if e.is_ecu_failure() {
+                    let r = if e.is_ecu_failure() {
                         let mut r = step_report(step, Verdict::Fail, String::new());
                         r.expected = Some("an answer to every Sync".into());
                         r.seen = Some(e.to_string());
@@ -199,7 +233,6 @@ pub fn run(bus: &mut dyn Bus, opts: &Options, stop: &AtomicBool) -> Result<Repor
                     } else {
                         step_report(step, Verdict::Skipped, format!("run stopped: {e}"))
                     };
-                    r.attempts = attempts;
                     report.aborted = Some(e.to_string());
                     break r;
                 }

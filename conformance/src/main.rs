@@ -40,7 +40,7 @@ Against the simulated ECU on vcan0:
 /// the power-up latch, resets, the Sync cycle, rejections, enable and torque echo, the watchdog,
 /// emergency and quick stops, EcuStatus timing. Prints a table (step, result, detail).
 #[derive(Parser)]
-#[command(version, about, long_about = None, before_help = SAFETY, after_help = AFTER)]
+#[command(version, before_help = SAFETY, after_help = AFTER)]
 struct Cli {
     /// The bus: socketcan:IFACE (e.g. socketcan:can0, socketcan:vcan0) or mem:NAME (in-process only:
     /// useful from the library, not from this binary).
@@ -70,16 +70,18 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     if cli.list {
         let w = STEPS.iter().map(|s| s.name.len()).max().unwrap_or(4);
+        let mut text = String::new();
         for s in STEPS {
-            println!(
-                "{:<w$}  {}{}\n{:<w$}  contract: {}",
+            text.push_str(&format!(
+                "{:<w$}  {}{}\n{:<w$}  contract: {}\n",
                 s.name,
                 s.title,
                 if s.motion { " [moves the arm]" } else { "" },
                 "",
                 s.contract
-            );
+            ));
         }
+        out(&text);
         return ExitCode::SUCCESS;
     }
     match conform(&cli) {
@@ -89,6 +91,13 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+/// Write to stdout; a closed pipe (`| head`) is not an error worth a panic.
+fn out(text: &str) {
+    use std::io::Write;
+    let mut o = std::io::stdout().lock();
+    let _ = o.write_all(text.as_bytes()).and_then(|()| o.flush());
 }
 
 fn conform(cli: &Cli) -> Result<ExitCode, String> {
@@ -125,7 +134,7 @@ fn conform(cli: &Cli) -> Result<ExitCode, String> {
         if cli.no_motion { ", no motion" } else { "" }
     );
     let report = run(&mut *bus, &opts, &stop).map_err(|e| e.to_string())?;
-    print!("{}", report.table());
+    out(&report.table());
     if let Some(path) = &cli.report {
         std::fs::write(path, report.to_json() + "\n").map_err(|e| format!("--report {}: {e}", path.display()))?;
     }

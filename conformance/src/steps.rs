@@ -5,8 +5,10 @@
 //! or a ResetFaults acknowledging its FaultCode once the arm is at rest: the
 //! operator who starts the suite is the one who acknowledges), so each can
 //! run alone (`--only NAME`). A step that fails while the suite itself was
-//! disturbed (a Sync more than 2 T late, or 2.5 T between two of its
-//! TorqueCmds: a loaded machine) runs once more, and the report says so.
+//! disturbed (a Sync 2 T late or more, or 2.5 T or more between two of its
+//! TorqueCmds: a loaded machine, where a real ECU's watchdog may rightly
+//! fire) runs again, up to [`MAX_ATTEMPTS`] times in all, and the report
+//! says so.
 //!
 //! What the steps send, and the torques:
 //! - [`SMALL_TAU_NM`] (0.5 N m on joint 1, -0.25 N m on joint 2) for a few
@@ -57,6 +59,8 @@ pub const CHANGE_SLACK_S: f64 = 0.010;
 pub const WATCHDOG_PERIODS: u32 = 3;
 /// The contract's longest quick stop (`stop_max_s`) \[s\].
 pub const STOP_MAX_S: f64 = 0.5;
+/// The most times a step runs (again only after a failure while the suite was disturbed).
+pub const MAX_ATTEMPTS: u32 = 3;
 /// How long the suite waits for the arm to come to rest \[s\].
 pub const REST_WAIT_S: f64 = 5.0;
 
@@ -478,6 +482,11 @@ fn drive_to_speed(m: &mut Master<'_>) -> Result<f64, Stop> {
         let v = last_qd(m).map_or(0.0, |v| v[0].abs());
         if v >= MOTION_SPEED_RAD_S {
             return Ok(v);
+        }
+        let left = m.statuses_since(&mk).find(|s| s.state != State::Enabled).copied();
+        if let Some(s) = left {
+            m.set_plan(Plan::Zero);
+            return Err(fail("Enabled while the suite drives the arm", format!("EcuStatus {s}")));
         }
         if m.next_k() - mk.k >= max_cycles || mk.at.elapsed().as_secs_f64() >= MOTION_MAX_S {
             m.set_plan(Plan::Zero);
@@ -1485,4 +1494,35 @@ fn e2e_whole_run(m: &mut Master<'_>) -> StepResult {
         m.statuses.len(),
         m.cycles.len()
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_status_period_passes_on_either_clock_and_fails_only_on_both() {
+        // A lockstep ECU behind a suite that fell behind: the bus clock says
+        // 150..190 ms, the Syncs' clock exactly 100 ms.
+        let bus = [0.15, 0.19, 0.16, 0.17, 0.18];
+        let cycles = [0.1; 5];
+        assert!(judge_intervals(&bus).is_err());
+        assert!(judge_intervals(&cycles).is_ok());
+        // An ECU sending every 200 ms fails on both.
+        assert!(judge_intervals(&[0.2; 5]).is_err());
+        // A burst (one interval of 20 ms) fails even with a right median.
+        assert!(judge_intervals(&[0.1, 0.1, 0.02, 0.1, 0.1]).is_err());
+        // A few ms of jitter is no failure.
+        assert!(judge_intervals(&[0.097, 0.104, 0.1, 0.099, 0.102]).is_ok());
+    }
+
+    #[test]
+    fn elapsed_within_and_not_before_checks_use_the_lenient_clock() {
+        let e = Elapsed {
+            bus_s: 0.040,
+            cycle_s: 0.006,
+        };
+        assert_eq!(e.lo(), 0.006, "a 'within' check takes the shorter");
+        assert_eq!(e.hi(), 0.040, "a 'not before' check takes the longer");
+    }
 }

@@ -27,3 +27,28 @@ fn the_simulated_ecu_passes_every_step() {
     }
     assert!(report.passed());
 }
+
+/// The same ECU keeping realtime physics (wall time, as a real ECU does), at
+/// 100 Hz (a 30 ms watchdog). Ignored: it shares this machine's cores with
+/// the suite, and on a loaded machine a stall of the suite longer than the
+/// watchdog rightly stops it, whatever the suite's retries.
+#[test]
+#[ignore = "timing: a realtime ECU on the same machine as the suite; run on an unloaded machine with --ignored"]
+fn the_realtime_simulated_ecu_passes_every_step_at_100_hz() {
+    let (_bus, ecu_ep, mut ep) = bus("conformance-sim-realtime");
+    let mut cfg = config();
+    cfg.experiment.rate_hz = 100.0;
+    let ecu = EcuThread::sim_with(ecu_ep, cfg, srx_sim_ecu::PhysicsClock::Realtime);
+    let opts = Options {
+        rate_hz: 100.0,
+        ..Options::default()
+    };
+    let report = run(&mut ep, &opts, &AtomicBool::new(false));
+    ecu.stop();
+    let report = report.unwrap_or_else(|e| panic!("{e}"));
+    let table = report.table();
+    println!("{table}");
+    for s in &report.steps {
+        assert_eq!(s.result, Verdict::Pass, "step {}: {}\n{table}", s.name, s.detail_line());
+    }
+}

@@ -1,5 +1,8 @@
 //! The simulated ECU on a thread, answering on a memory bus, for the suite's tests.
 
+// Each test file uses part of it.
+#![allow(dead_code)]
+
 use srx_arm::experiment::ExperimentSection;
 use srx_driver::bus::mem::{MemBus, MemEndpoint};
 use srx_driver::bus::{Bus, SystemClock};
@@ -37,11 +40,16 @@ pub struct EcuThread {
 
 impl EcuThread {
     /// The real simulated ECU and its I/O shell ([`srx_sim_ecu::run`]), lockstep.
-    pub fn sim(mut ep: MemEndpoint, cfg: SimConfig) -> EcuThread {
+    pub fn sim(ep: MemEndpoint, cfg: SimConfig) -> EcuThread {
+        EcuThread::sim_with(ep, cfg, PhysicsClock::Lockstep)
+    }
+
+    /// The same, keeping time by `clock`.
+    pub fn sim_with(mut ep: MemEndpoint, cfg: SimConfig, clock: PhysicsClock) -> EcuThread {
         let quit = Arc::new(AtomicBool::new(false));
         let stop = quit.clone();
         let handle = std::thread::spawn(move || {
-            let mut ecu = SimEcu::new(&cfg, 7, PhysicsClock::Lockstep);
+            let mut ecu = SimEcu::new(&cfg, 7, clock);
             let opts = RunOptions {
                 exit_at_end: false,
                 ..RunOptions::default()

@@ -1,0 +1,95 @@
+//! The command line: its help says what it does to an arm, --list names
+//! every step, bad input is one clear line and exit status 2, and a run
+//! prints the table, writes the JSON report and fails when the ECU does.
+
+use srx_ecu_conformance::steps::STEPS;
+use std::process::Command;
+
+fn suite() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_srx-ecu-conformance"))
+}
+
+#[test]
+fn help_says_to_run_it_only_with_the_motors_off_or_the_arm_clamped_and_names_the_torques() {
+    let out = suite().arg("--help").output().unwrap();
+    assert!(out.status.success());
+    let help = String::from_utf8_lossy(&out.stdout);
+    for needle in [
+        "motors powered off or the arm clamped",
+        "--no-motion",
+        "0.5 N m on joint 1",
+        "262.143 N m",
+        "3 N m on",
+        "--bus",
+        "--rate-hz",
+        "--report",
+        "--only",
+        "--list",
+    ] {
+        assert!(help.contains(needle), "--help lacks {needle:?}:\n{help}");
+    }
+}
+
+#[test]
+fn list_names_every_step_and_marks_those_that_move_the_arm() {
+    let out = suite().arg("--list").output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for s in STEPS {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(&format!("{} ", s.name)))
+            .unwrap_or_else(|| panic!("--list lacks {}:\n{text}", s.name));
+        assert_eq!(line.contains("[moves the arm]"), s.motion, "{line}");
+    }
+}
+
+#[test]
+fn bad_input_is_one_line_and_exit_status_2() {
+    for (args, needle) in [
+        (vec!["--bus", "vcan0"], "no scheme"),
+        (vec!["--bus", "mem:x", "--only", "no-such-step"], "no such step"),
+        (vec!["--bus", "mem:x", "--rate-hz", "5000"], "between 100 and 1000 Hz"),
+        (vec![], "--bus is required"),
+        (
+            vec!["--bus", "mem:x", "--report", "/nonexistent-dir/r.json"],
+            "--report /nonexistent-dir/r.json",
+        ),
+    ] {
+        let out = suite().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn a_bus_without_an_ecu_fails_the_run_and_the_report_says_so() {
+    // mem: inside this process: nothing answers the Syncs.
+    let dir = std::env::temp_dir().join(format!("srx-conformance-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let json = dir.join("report.json");
+    let out = suite()
+        .args(["--bus", "mem:nobody", "--answer-timeout-ms", "5", "--report"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{stdout}");
+    let first = stdout
+        .lines()
+        .find(|l| l.starts_with("power-up-latch "))
+        .unwrap_or_else(|| panic!("no table:\n{stdout}"));
+    assert!(
+        first.contains("FAIL") && first.contains("answered none of 10 Syncs"),
+        "{first}"
+    );
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(report["summary"]["failed"], 1);
+    assert_eq!(report["steps"][0]["result"], "fail");
+    assert_eq!(report["steps"][1]["result"], "skipped");
+    assert_eq!(report["steps"].as_array().map(Vec::len), Some(STEPS.len()));
+    assert!(report["aborted"].as_str().is_some_and(|a| a.contains("Syncs")));
+    let _ = std::fs::remove_dir_all(&dir);
+}
