@@ -3,9 +3,10 @@
 # #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]):
 #   1. sets the VM harness up (setup.sh: packages, kernel, initramfs);
 #   2. builds the workspace's test binaries (cargo test --workspace --no-run) and
-#      release binaries of srx-controller and srx-sim-ecu for the end-to-end runs
-#      (vcan_e2e: the VM is software-emulated, where a debug lockstep run is about
-#      10 times slower); their dir goes to the tests as SRX_BIN_DIR;
+#      release binaries of srx-controller, srx-sim-ecu and srx-ecu-conformance for
+#      the end-to-end runs (vcan_e2e, vcan_conformance: the VM is software-emulated,
+#      where a debug lockstep run is about 10 times slower); their dir goes to the
+#      tests as SRX_BIN_DIR;
 #   3. runs the HOST_TARGETS below on this host with --ignored: tests that boot the
 #      VM themselves through srx_tests::vm (one VM per run_on_vcan call);
 #   4. runs the GUEST_TARGETS below with --ignored inside ONE VM boot, on its vcan0.
@@ -23,6 +24,7 @@ set -euo pipefail
 HOST_TARGETS=(
   "srx-tests --test vcan_smoke"
   "srx-tests --test vcan_e2e"
+  "srx-tests --test vcan_conformance"
 )
 GUEST_TARGETS=(
   "srx-driver --test socketcan_vcan"
@@ -63,9 +65,9 @@ t=$(now_ms)
 say "building the workspace's test binaries"
 $cargo test --workspace --no-run --message-format=json >"$work/build.json" ||
   die "cargo test --workspace --no-run failed (see above)"
-say "building release srx-controller and srx-sim-ecu (the end-to-end runs use them)"
-$cargo build --release -p srx-app -p srx-sim-ecu ||
-  die "cargo build --release -p srx-app -p srx-sim-ecu failed (see above)"
+say "building release srx-controller, srx-sim-ecu and srx-ecu-conformance (the end-to-end runs use them)"
+$cargo build --release -p srx-app -p srx-sim-ecu -p srx-ecu-conformance ||
+  die "cargo build --release -p srx-app -p srx-sim-ecu -p srx-ecu-conformance failed (see above)"
 export SRX_BIN_DIR
 SRX_BIN_DIR="${SRX_BIN_DIR:-$(dirname "$work")/release}"
 t_build=$(($(now_ms) - t))
