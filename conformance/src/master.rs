@@ -136,6 +136,65 @@ impl Sample {
     }
 }
 
+/// Sample frames of one cycle, kept without allocating (the cycle loop
+/// allocates nothing): the first [`SampleList::CAP`] are kept, the rest only
+/// counted.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SampleList {
+    items: [Option<Sample>; SampleList::CAP],
+    kept: usize,
+    total: usize,
+}
+
+impl Default for SampleList {
+    fn default() -> Self {
+        SampleList {
+            items: [None; SampleList::CAP],
+            kept: 0,
+            total: 0,
+        }
+    }
+}
+
+impl SampleList {
+    /// How many are kept.
+    pub const CAP: usize = 8;
+
+    /// Add one (kept if there is room).
+    pub fn push(&mut self, s: Sample) {
+        if let Some(slot) = self.items.get_mut(self.kept) {
+            *slot = Some(s);
+            self.kept += 1;
+        }
+        self.total += 1;
+    }
+
+    /// How many were added (kept or not).
+    pub fn len(&self) -> usize {
+        self.total
+    }
+
+    /// None added.
+    pub fn is_empty(&self) -> bool {
+        self.total == 0
+    }
+
+    /// The kept ones, in order.
+    pub fn iter(&self) -> impl Iterator<Item = &Sample> {
+        self.items[..self.kept].iter().flatten()
+    }
+
+    /// The first.
+    pub fn first(&self) -> Option<&Sample> {
+        self.iter().next()
+    }
+
+    /// The last kept.
+    pub fn last(&self) -> Option<&Sample> {
+        self.iter().last()
+    }
+}
+
 /// The TorqueCmd the suite sent as a cycle's regular command.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TorqueSent {
@@ -156,11 +215,12 @@ pub struct Cycle {
     pub sync_t: Timestamp,
     /// How late Sync(k) went out against the schedule \[s\].
     pub late_s: f64,
-    /// Sample frames sealed with k (AliveCounter = k mod 16), in receive order.
-    pub samples: Vec<Sample>,
+    /// Sample frames sealed with k (AliveCounter = k mod 16), the first of
+    /// each id, in receive order.
+    pub samples: SampleList,
     /// Sample frames with another AliveCounter (answers to another Sync, or
-    /// late ones), received in this cycle's window.
-    pub strays: Vec<Sample>,
+    /// late ones) or a second one of an id, received in this cycle's window.
+    pub strays: SampleList,
     /// JointState of k \[rad\], if received valid.
     pub q: Option<[f64; 2]>,
     /// JointVelocity of k \[rad/s\], if received valid.
@@ -784,8 +844,8 @@ impl<'b> Master<'b> {
             k,
             sync_t: self.bus.now(),
             late_s: late.as_secs_f64(),
-            samples: Vec::with_capacity(6),
-            strays: Vec::new(),
+            samples: SampleList::default(),
+            strays: SampleList::default(),
             q: None,
             qd: None,
             echo: None,

@@ -742,16 +742,18 @@ fn sync_backwards(m: &mut Master<'_>) -> StepResult {
     m.send_extra_sync(back)?;
     m.run_cycles(3)?;
     let window = &m.cycles[idx];
-    let answers = &window.strays[strays_before.min(window.strays.len())..];
-    if let Some(s) = answers.first() {
-        return Err(fail(
-            format!("no answer to Sync({k}) repeated nor to Sync({back}) after Sync({k})"),
+    let answers = window.strays.len().saturating_sub(strays_before);
+    if answers > 0 {
+        let first = window.strays.iter().nth(strays_before).map_or_else(String::new, |s| {
             format!(
-                "{} sample frames after them, the first {} with AliveCounter {}",
-                answers.len(),
+                ", the first {} with AliveCounter {}",
                 s.name(),
                 s.counter.map_or_else(|| "none".into(), |v| v.to_string())
-            ),
+            )
+        });
+        return Err(fail(
+            format!("no answer to Sync({k}) repeated nor to Sync({back}) after Sync({k})"),
+            format!("{answers} sample frames after them{first}"),
         ));
     }
     for c in m.cycles_since(&mk) {
@@ -772,6 +774,9 @@ fn sync_backwards(m: &mut Master<'_>) -> StepResult {
 
 /// The status intervals on one clock, judged: `Ok(summary)` or `Err(what is wrong)`.
 fn judge_intervals(iv: &[f64]) -> Result<String, String> {
+    if iv.is_empty() {
+        return Err("no interval".into());
+    }
     let mut sorted = iv.to_vec();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
