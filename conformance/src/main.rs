@@ -111,10 +111,6 @@ fn conform(cli: &Cli) -> Result<ExitCode, String> {
         answer_timeout: Duration::from_millis(cli.answer_timeout_ms),
     };
     opts.selected().map_err(|e| e.to_string())?;
-    if let Some(path) = &cli.report {
-        // Fail before the run, not after it, on a report that cannot be written.
-        std::fs::write(path, "").map_err(|e| format!("--report {}: {e}", path.display()))?;
-    }
     let addr = BusAddr::parse(bus).map_err(|e| e.to_string())?;
     let clock: Arc<dyn srx_driver::bus::Clock> = Arc::new(SystemClock);
     let _hold = match &addr {
@@ -123,6 +119,10 @@ fn conform(cli: &Cli) -> Result<ExitCode, String> {
     };
     let mut bus = addr.open(clock).map_err(|e| e.to_string())?;
     let name = addr.to_string();
+    if let Some(path) = &cli.report {
+        // Fail before the run, not after it, on a report that cannot be written.
+        std::fs::write(path, "").map_err(|e| format!("--report {}: {e}", path.display()))?;
+    }
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, Arc::clone(&stop))

@@ -149,7 +149,7 @@ pub const STEPS: &[Step] = &[
     },
     Step {
         name: "status-on-change",
-        title: "EcuStatus at once on every change of state (Enable, Disable)",
+        title: "EcuStatus at once on every change of state (Enable, Disable, EmergencyStop, ResetFaults)",
         contract: "States and transitions (every change sends an EcuStatus)",
         motion: false,
         retry: true,
@@ -830,9 +830,15 @@ fn status_on_change(m: &mut Master<'_>) -> StepResult {
     ensure_ready(m)?;
     let limit = 2.0 * m.period_s() + CHANGE_SLACK_S;
     let mut worst: Option<Elapsed> = None;
-    for _ in 0..3 {
-        for (cmd, want) in [(Cmd::Enable, State::Enabled), (Cmd::Disable, State::Ready)] {
-            let mk = m.command(cmd, Code::None)?;
+    let changes = [
+        (Cmd::Enable, Code::None, State::Enabled),
+        (Cmd::Disable, Code::None, State::Ready),
+        (Cmd::EmergencyStop, Code::None, State::Estop),
+        (Cmd::ResetFaults, Code::EmergencyStop, State::Ready),
+    ];
+    for _ in 0..2 {
+        for (cmd, ack, want) in changes {
+            let mk = m.command(cmd, ack)?;
             let s = expect_state(m, &mk, want, &command_name(cmd))?;
             let e = m.elapsed_to(&mk, &s);
             if e.lo() > limit {
@@ -853,7 +859,7 @@ fn status_on_change(m: &mut Master<'_>) -> StepResult {
         }
     }
     Ok(format!(
-        "6 changes (Enable, Disable, three times), each reported within {} (limit {})",
+        "8 changes (Enable, Disable, EmergencyStop, ResetFaults, twice), each reported within {} (limit {})",
         worst.map_or_else(|| "-".into(), |e| e.to_string()),
         ms(limit)
     ))
