@@ -16,7 +16,8 @@ use std::time::Duration;
 const SAFETY: &str = "\
 SAFETY: the suite enables the drive and commands torque. Run it against a real
 arm only with the motors powered off or the arm clamped, nobody within reach,
-and --no-motion for a clamped arm. The torques it sends: 0.5 N m on joint 1 and
+and --no-motion (the motion steps need an arm free to move: the simulated ECU,
+or a real arm in a guarded cell with nobody inside). The torques it sends: 0.5 N m on joint 1 and
 -0.25 N m on joint 2 for a few cycles at a time (echo, disable, watchdog and
 stop steps); one command of 262.143 N m on joint 2 while enabled, which a
 conforming ECU rejects (one that applies it does so for one period, 2 ms at
