@@ -246,6 +246,49 @@ fn decode_reads_standard_input() {
 }
 
 #[test]
+fn decode_of_a_pipe_prints_each_frame_while_the_pipe_is_still_open() {
+    // Regression: `candump -L can0 | srxcan decode -` printed nothing until
+    // candump ended (frames were held for a batch).
+    use std::io::{BufRead, BufReader, Write};
+    use std::process::{Command, Stdio};
+    let d = dir("live");
+    let log = gen_log(&d, 3);
+    let lines: Vec<String> = std::fs::read_to_string(&log)
+        .unwrap()
+        .lines()
+        .map(str::to_owned)
+        .collect();
+    let mut child = Command::new(BIN)
+        .args(["decode", "-", "--format", "text"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines() {
+            if tx.send(line.unwrap_or_default()).is_err() {
+                break;
+            }
+        }
+    });
+    // One line in, one decoded line out, with the pipe still open.
+    for line in &lines {
+        writeln!(stdin, "{line}").unwrap();
+        stdin.flush().unwrap();
+        let got = rx
+            .recv_timeout(std::time::Duration::from_secs(30))
+            .unwrap_or_else(|_| panic!("no output for {line:?} while the pipe is open"));
+        assert!(!got.is_empty(), "{line:?}");
+    }
+    drop(stdin);
+    assert!(child.wait().unwrap().success());
+}
+
+#[test]
 fn play_on_a_memory_bus_sends_every_frame_and_reports() {
     let d = dir("play");
     let log = gen_log(&d, 2000);

@@ -20,6 +20,22 @@ pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool) -
             out.write_all(b"t,iface,id,name,signal,value,unit,label,data\n")
                 .map_err(out_err)?;
         }
+        if is_live(log) {
+            // A pipe (`candump -L can0 | srxcan decode -`): every frame is
+            // printed and flushed as it arrives, none held for a batch.
+            let mut reader = reader;
+            let r = reader.for_each(|t, iface, frame| {
+                enc.append(t, iface, frame);
+                enc.drain_to(&mut out).map_err(out_err)?;
+                out.flush().map_err(out_err)
+            });
+            reader_back = Some(reader);
+            return match r {
+                Ok(()) => Ok(()),
+                Err(Stop::Callback(e)) => Err(e),
+                Err(Stop::Log(e)) => Err(log_err(e)),
+            };
+        }
         let mut n = 0u32;
         let bytes = reader.byte_counter();
         // Parsing on a second thread, decoding and formatting on this one.
@@ -59,6 +75,23 @@ pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool) -
         // A closed pipe (`| head`) ends the run quietly.
         Err(e) if e.is_empty() => Ok(()),
         Err(e) => Err(e),
+    }
+}
+
+/// Whether `log` is a live stream (standard input or a named pipe) rather
+/// than a file: then frames are printed as they arrive.
+fn is_live(log: &str) -> bool {
+    if log == "-" {
+        return true;
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        std::fs::metadata(log).is_ok_and(|m| m.file_type().is_fifo())
+    }
+    #[cfg(not(unix))]
+    {
+        false
     }
 }
 
