@@ -91,6 +91,54 @@ pub fn detect_format(head: &[u8]) -> LogFormat {
     if is_mcap { LogFormat::Mcap } else { LogFormat::Candump }
 }
 
+/// Another tool's log format, recognised by its first bytes so that a user
+/// is told what the file is instead of a parse error on line 1.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ForeignFormat {
+    /// Vector BLF (binary; starts with `LOGG`).
+    VectorBlf,
+    /// ASAM MDF (binary; starts with `MDF     `, MDF4 bus logging).
+    AsamMdf,
+    /// Vector ASC (text; starts with `date `).
+    VectorAsc,
+    /// PEAK PCAN TRC (text; starts with `;$FILEVERSION` or `;####`).
+    PeakTrc,
+    /// python-can's CSV (starts with its header `timestamp,arbitration_id`).
+    PythonCanCsv,
+}
+
+impl ForeignFormat {
+    /// What a user calls it.
+    pub fn name(self) -> &'static str {
+        match self {
+            ForeignFormat::VectorBlf => "Vector BLF",
+            ForeignFormat::AsamMdf => "ASAM MDF",
+            ForeignFormat::VectorAsc => "Vector ASC",
+            ForeignFormat::PeakTrc => "PEAK PCAN TRC",
+            ForeignFormat::PythonCanCsv => "python-can CSV",
+        }
+    }
+}
+
+/// The foreign format `head` (the first bytes of a log) is in, if any.
+pub fn detect_foreign_format(head: &[u8]) -> Option<ForeignFormat> {
+    let text =
+        |prefix: &str| head.len() >= prefix.len() && head[..prefix.len()].eq_ignore_ascii_case(prefix.as_bytes());
+    if head.starts_with(b"LOGG") {
+        Some(ForeignFormat::VectorBlf)
+    } else if head.starts_with(b"MDF     ") {
+        Some(ForeignFormat::AsamMdf)
+    } else if text("date ") {
+        Some(ForeignFormat::VectorAsc)
+    } else if head.starts_with(b";$FILEVERSION") || head.starts_with(b";####") {
+        Some(ForeignFormat::PeakTrc)
+    } else if text("timestamp,arbitration_id") {
+        Some(ForeignFormat::PythonCanCsv)
+    } else {
+        None
+    }
+}
+
 /// Whether `path` is named `*.mcap` (any case): such a file without the MCAP
 /// magic is refused ([`LogError::NotMcap`]) rather than read as candump text.
 pub fn named_mcap(path: &std::path::Path) -> bool {
@@ -162,6 +210,17 @@ pub enum LogError {
     NotMcap {
         /// The log's path.
         name: String,
+    },
+    /// A log in another tool's format, which this reader does not read.
+    #[error(
+        "{name}: this is a {} log; srxcan reads candump -L text and MCAP only (for now): convert it with python-can, e.g. 'python -m can.logconvert {name} out.log', and read out.log",
+        format.name()
+    )]
+    ForeignFormat {
+        /// The log's name: its path, or `<stdin>`.
+        name: String,
+        /// What it looks like.
+        format: ForeignFormat,
     },
     /// A bad candump line or a read error.
     #[error("{name}: {source}")]
@@ -307,6 +366,12 @@ impl LogReader {
                 }
             }
         };
+        if let Some(format) = detect_foreign_format(head) {
+            return Err(LogError::ForeignFormat {
+                name: name.to_owned(),
+                format,
+            });
+        }
         let src = if detect_format(head) == LogFormat::Mcap {
             Source::Mcap(Box::new(McapFrameReader::new(buf)))
         } else {
