@@ -1067,6 +1067,17 @@ const RESET_RETRY_PERIODS: u32 = 250;
 /// This many bad EcuStatus frames in a row are a fault.
 const STATUS_E2E_IN_ROW: u32 = 3;
 
+/// How many of the last `window` (1..=128) cycles are set in `hist`, a
+/// history with one bit per cycle, the newest in bit 0.
+fn count_in_window(hist: u128, window: u32) -> u32 {
+    let mask = if window >= 128 {
+        u128::MAX
+    } else {
+        (1u128 << window) - 1
+    };
+    (hist & mask).count_ones()
+}
+
 /// The state machine.
 #[derive(Clone, Debug)]
 pub struct Safety {
@@ -1334,13 +1345,8 @@ impl Safety {
             return self.trip(Fault::Bus(b));
         }
         let window = self.limits.e2e_window_periods.clamp(1, 128);
-        let mask = if window >= 128 {
-            u128::MAX
-        } else {
-            (1u128 << window) - 1
-        };
         for s in SensorId::ALL {
-            let errors = (self.e2e_hist[s.index()] & mask).count_ones();
+            let errors = count_in_window(self.e2e_hist[s.index()], window);
             if errors > self.limits.e2e_max_errors {
                 return self.trip(Fault::E2eErrors { id: s, errors, window });
             }
@@ -1592,13 +1598,8 @@ impl Safety {
             }
         }
         let window = l.missing_window_periods.clamp(1, 128);
-        let mask = if window >= 128 {
-            u128::MAX
-        } else {
-            (1u128 << window) - 1
-        };
         for s in SensorId::ALL {
-            let missing = (self.missing_hist[s.index()] & mask).count_ones();
+            let missing = count_in_window(self.missing_hist[s.index()], window);
             if missing > l.missing_max_in_window {
                 return Some(Fault::MissingFrameRate { id: s, missing, window });
             }
