@@ -31,6 +31,7 @@ use srx_driver::bus::{Bus, BusError, ManualClock, SystemClock};
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::messages::Sync;
 use srx_sim_ecu::live::{ControlView, LiveHub, LiveRegion, LiveSafety};
+use srx_sim_ecu::plant::Plant;
 use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -132,29 +133,35 @@ pub struct Summary {
     /// The largest |Delta eps| component in those cycles (exactly 0.0 when the
     /// law is the paper's).
     pub human_region_max_abs_region_error: f64,
-    /// V (15), computed with the simulated plant's true theta, did not rise
-    /// by more than `lyapunov_tolerance` in any cycle in which the arm was in
-    /// the robot region, enabled with the law's own torque (not while the
-    /// torque ramps in after Enable), and the measured force was below 1 N
-    /// (the person absent). What (16)-(17) promise there is Vdot = -W - s^T d, so
-    /// the plant's friction and bias d may raise V; per cycle those rises are
-    /// below the tolerance in both experiments. What does exceed it is
-    /// measurement noise: V is evaluated at the measured x, and in image space
-    /// PSD noise (0.002 V) moves P and, through qdot_r = -alpha J^+ Delta eps,
-    /// s by up to ~0.02 per cycle where x_d is near a bound (the stiff side).
-    /// So experiment 1 shows `false` with the shipped noise and `true` without
-    /// it (a test holds that); experiment 2 (Cartesian x from the encoders) `true`.
+    /// What (16)-(17) promise, checked: in every cycle in which the arm was
+    /// in the robot region, enabled with the law's own torque (not while the
+    /// torque ramps in after Enable) and the measured force was below 1 N
+    /// (the person absent, tau_e = 0), V (15) computed with the simulated
+    /// plant's true theta plus the integral of s^T d over the period (d: the
+    /// plant's friction and bias at the measured joint velocity) did not rise
+    /// by more than `lyapunov_tolerance`: Vdot = -W - s^T d. What does exceed
+    /// it is measurement noise: V is evaluated at the measured x, and in image
+    /// space PSD noise (0.002 V) moves P and, through qdot_r = -alpha J^+
+    /// Delta eps, s by up to ~0.02 per cycle where x_d is near a bound (the
+    /// stiff side). So experiment 1 shows `false` with the shipped noise and
+    /// `true` without it (a test holds that); experiment 2 (Cartesian x from
+    /// the encoders) `true`.
     pub lyapunov_nonincreasing_in_robot_region: bool,
-    /// The largest rise of V in one such cycle.
+    /// The largest rise of V alone in one such cycle (d left out: friction
+    /// may raise V by s^T d T).
     pub lyapunov_max_rise: f64,
+    /// The largest rise of V + integral s^T d dt in one such cycle (what (17)
+    /// says is <= 0).
+    pub lyapunov_max_rise_with_d: f64,
     /// Cycles checked for the Lyapunov property.
     pub lyapunov_cycles_checked: u64,
-    /// Of those, cycles in which V rose by more than the tolerance.
+    /// Of those, cycles in which V + integral s^T d dt rose by more than the
+    /// tolerance (the flag above is `false` when any did).
     pub lyapunov_cycles_rising: u64,
+    /// Of those, cycles in which V alone rose by more than the tolerance.
+    pub lyapunov_cycles_rising_without_d: u64,
     /// The tolerance per cycle: V is sampled once a period from quantised
-    /// encoders, so it wobbles by ~1e-4 even without noise or friction, and
-    /// the plant's friction raises it by up to ~1.1e-3 where the law catches
-    /// up after its torque ramped in.
+    /// encoders, so it wobbles by ~1e-4 even without noise or friction.
     pub lyapunov_tolerance: f64,
     /// Cycles run.
     pub cycles: u64,
@@ -459,6 +466,8 @@ impl RunOutputs {
             lyapunov: LyapunovCheck::new(
                 sim_cfg.plant.arm.theta(),
                 [1.0 / params.l_d[0], 1.0 / params.l_d[1], 1.0 / params.l_d[2]],
+                Some(Plant::new(&sim_cfg.plant, cfg.period_s())),
+                cfg.period_s(),
             ),
             counts: SinkCounts::default(),
             period_ns: (cfg.period_s() * 1e9).round() as u64,
@@ -483,12 +492,10 @@ impl RunOutputs {
     pub(crate) fn finish(self, name: &str, result: &RunResult, started: Instant) -> Result<Summary, DemoError> {
         let out = self.out.as_path();
         let mut recorded = self.recorder.finish()?;
-        let (lyap, counts) = self
-            .analysis
-            .lock()
-            .ok()
-            .and_then(|g| *g)
-            .unwrap_or((LyapunovCheck::new(Theta::zeros(), [0.0; 3]), SinkCounts::default()));
+        let (lyap, counts) = self.analysis.lock().ok().and_then(|g| g.clone()).unwrap_or((
+            LyapunovCheck::new(Theta::zeros(), [0.0; 3], None, 0.0),
+            SinkCounts::default(),
+        ));
         let trace = RunTrace::take_from(&mut recorded).unwrap_or_else(|| RunTrace::new(self.setup));
         let metrics = match self.scenario {
             Scenario::HumanRobot => tracking_metrics(&trace),
@@ -537,8 +544,10 @@ impl RunOutputs {
             human_region_max_abs_region_error: counts.human_max_eps,
             lyapunov_nonincreasing_in_robot_region: lyap.checked > 0 && lyap.rising == 0,
             lyapunov_max_rise: lyap.max_rise,
+            lyapunov_max_rise_with_d: lyap.max_rise_with_d,
             lyapunov_cycles_checked: lyap.checked,
             lyapunov_cycles_rising: lyap.rising,
+            lyapunov_cycles_rising_without_d: lyap.rising_without_d,
             lyapunov_tolerance: lyap.tolerance,
             cycles: result.stats.cycles,
             late_cycles: result.stats.late,
@@ -602,17 +611,31 @@ impl Bus for SyncClockedBus {
     }
 }
 
-/// Checks (16) on the running system: V (15) with the true theta must not
-/// rise while the arm is in the robot region, driven by the law's own torque,
-/// and nobody pushes.
-#[derive(Clone, Copy, Debug)]
+/// Checks (16)-(17) on the running system while the arm is in the robot
+/// region, driven by the law's own torque, and nobody pushes (tau_e = 0).
+///
+/// There (17) reads Vdot = -W - s^T d: V (15), computed with the true theta,
+/// may rise by what the unmodelled torque d (friction and bias) puts in, but
+/// V + integral of s^T d must not rise. The check keeps both: the rise of V
+/// alone (what a reader who leaves d out would test) and the rise of
+/// V + integral s^T d dt (the theorem's statement), with d taken from the
+/// simulated plant's own friction model at the measured joint velocity and
+/// integrated by the trapezoid rule over each period.
+#[derive(Clone, Debug)]
 pub(crate) struct LyapunovCheck {
     theta: Theta,
     l_d_inv: [f64; 3],
-    prev: Option<f64>,
+    /// The plant whose d(qd) (3) the check integrates; `None`: d = 0.
+    plant: Option<Plant>,
+    /// (V, s^T d) at the previous checked cycle.
+    prev: Option<(f64, f64)>,
+    /// The period T [s].
+    period_s: f64,
     max_rise: f64,
+    max_rise_with_d: f64,
     checked: u64,
     rising: u64,
+    rising_without_d: u64,
     tolerance: f64,
 }
 
@@ -621,17 +644,21 @@ pub(crate) struct LyapunovCheck {
 const PERSON_ABSENT_N: f64 = 1.0;
 
 impl LyapunovCheck {
-    fn new(theta: Theta, l_d_inv: [f64; 3]) -> Self {
+    fn new(theta: Theta, l_d_inv: [f64; 3], plant: Option<Plant>, period_s: f64) -> Self {
         LyapunovCheck {
             theta,
             l_d_inv,
+            plant,
             prev: None,
+            period_s,
             max_rise: 0.0,
+            max_rise_with_d: 0.0,
             checked: 0,
             rising: 0,
-            // 1.5e-3: friction's s^T d raises V by up to 1.05e-3 in a cycle of
-            // experiment 2 once the law catches up after its torque ramped in
-            // (0.63e-3 without the ramp).
+            rising_without_d: 0,
+            // V is sampled once a period from quantised encoders, so it
+            // wobbles by ~1e-4 with d accounted for; friction's s^T d alone
+            // raises V by up to ~1.1e-3 in a cycle of experiment 2.
             tolerance: 1.5e-3,
         }
     }
@@ -658,15 +685,25 @@ impl LyapunovCheck {
         let dth = self.theta - th_hat;
         let param: f64 = (0..3).map(|j| 0.5 * dth[j] * dth[j] * self.l_d_inv[j]).sum();
         let v = d.lyapunov - kin(&th_hat) + kin(&self.theta) + param;
-        if let Some(prev) = self.prev {
-            let rise = v - prev;
+        let s_d = match &self.plant {
+            Some(p) => s.dot(&p.disturbance(&Vec2::new(i.qd[0], i.qd[1]))),
+            None => 0.0,
+        };
+        if let Some((v_prev, s_d_prev)) = self.prev {
+            let rise = v - v_prev;
+            // (17) with tau_e = 0: V(k) - V(k-1) + integral of s^T d over the period <= 0.
+            let rise_with_d = rise + 0.5 * (s_d + s_d_prev) * self.period_s;
             self.checked += 1;
             self.max_rise = self.max_rise.max(rise);
-            if rise > self.tolerance {
+            self.max_rise_with_d = self.max_rise_with_d.max(rise_with_d);
+            if rise_with_d > self.tolerance {
                 self.rising += 1;
             }
+            if rise > self.tolerance {
+                self.rising_without_d += 1;
+            }
         }
-        self.prev = Some(v);
+        self.prev = Some((v, s_d));
     }
 }
 
@@ -733,7 +770,7 @@ impl RecordSink for DemoSink {
     fn finish(&mut self, stats: &RunStats, outcome: &Outcome) {
         self.inner.finish(stats, outcome);
         if let Ok(mut g) = self.result.lock() {
-            *g = Some((self.lyapunov, self.counts));
+            *g = Some((self.lyapunov.clone(), self.counts));
         }
     }
     fn dropped(&self) -> u64 {
@@ -887,6 +924,19 @@ pub fn table(summaries: &[Summary]) -> String {
             m.cycles,
             m.late_cycles,
             m.e2e_errors
+        ));
+    }
+    for m in summaries {
+        s.push_str(&format!(
+            "{}: V (15) in the robot region over {} cycles: largest rise {:.2e} with d left out ({} cycles above {:.1e}), \
+             {:.2e} with the integral of s^T d added as (17) has it ({} above)\n",
+            m.experiment,
+            m.lyapunov_cycles_checked,
+            m.lyapunov_max_rise,
+            m.lyapunov_cycles_rising_without_d,
+            m.lyapunov_tolerance,
+            m.lyapunov_max_rise_with_d,
+            m.lyapunov_cycles_rising,
         ));
     }
     for m in summaries {

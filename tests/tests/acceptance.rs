@@ -145,12 +145,21 @@ fn setpoint_robot_drives_to_the_circle_then_the_person_guides_it_to_the_target()
     // region while the person is absent (Cartesian x has no PSD noise).
     assert!(s.lyapunov_cycles_checked > 100);
     assert!(s.lyapunov_nonincreasing_in_robot_region, "{s:#?}");
+    // (17): Vdot = -W - s^T d. The largest rise of V comes where the plant's
+    // friction and bias feed energy in (s^T d < 0); adding the integral of
+    // s^T d, as the theorem has it, takes that part out.
+    assert!(
+        s.lyapunov_max_rise_with_d < s.lyapunov_max_rise,
+        "V + int s^T d rose by {} against {} for V alone",
+        s.lyapunov_max_rise_with_d,
+        s.lyapunov_max_rise
+    );
 }
 
 #[test]
 fn lyapunov_function_does_not_rise_in_the_robot_region_without_measurement_noise() {
-    // (16): without the person, Vdot = -W - s^T d. The plant's friction d
-    // stays in (the rises it causes are below the per-cycle tolerance); only
+    // (17): without the person, Vdot = -W - s^T d, so V + int s^T d must not
+    // rise. The plant's friction d stays in (the check integrates it); only
     // the PSD noise is switched off, which otherwise moves V through the
     // measured x (see Summary::lyapunov_nonincreasing_in_robot_region).
     let exp = shipped("visual-tracking");
