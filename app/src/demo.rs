@@ -16,7 +16,7 @@
 use crate::plot;
 use crate::trace::{RunTrace, TraceSetup};
 use serde::Serialize;
-use srx_arm::model::{self, Theta, Vec2};
+use srx_arm::model::{self, Kinematics, Theta, Vec2};
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
 use srx_controller::law::config::LawParams;
@@ -163,6 +163,9 @@ pub struct Summary {
     /// The tolerance per cycle: V is sampled once a period from quantised
     /// encoders, so it wobbles by ~1e-4 even without noise or friction.
     pub lyapunov_tolerance: f64,
+    /// The cycle in which the law asked for its largest torque, term by term
+    /// (in a run that faulted on the torque limit: the cycle that did).
+    pub peak_law_torque: Option<PeakTorque>,
     /// Cycles run.
     pub cycles: u64,
     /// Cycles whose sensor frames were not all there by the deadline.
@@ -470,6 +473,7 @@ impl RunOutputs {
                 cfg.period_s(),
             ),
             counts: SinkCounts::default(),
+            kin,
             period_ns: (cfg.period_s() * 1e9).round() as u64,
             restamp: experiment_time,
             live: None,
@@ -549,6 +553,7 @@ impl RunOutputs {
             lyapunov_cycles_rising: lyap.rising,
             lyapunov_cycles_rising_without_d: lyap.rising_without_d,
             lyapunov_tolerance: lyap.tolerance,
+            peak_law_torque: counts.peak,
             cycles: result.stats.cycles,
             late_cycles: result.stats.late,
             missed_cycles: result.stats.missed,
@@ -716,6 +721,29 @@ struct SinkCounts {
     human_cycles: u64,
     /// Largest |Delta eps| component there.
     human_max_eps: f64,
+    /// The cycle in which the law asked for its largest torque.
+    peak: Option<PeakTorque>,
+}
+
+/// The cycle in which the law asked for its largest torque (the law's own
+/// tau (13), before the safety's limits), term by term: which part of the law
+/// asks for it, and how fast the reference went.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct PeakTorque {
+    /// Experiment time [s].
+    pub t_s: f64,
+    /// The cycle.
+    pub cycle: u64,
+    /// tau (13) [N m].
+    pub tau_nm: [f64; 2],
+    /// Its term -J^T Delta eps [N m].
+    pub region_term_nm: [f64; 2],
+    /// Its term -K_s s [N m].
+    pub damping_term_nm: [f64; 2],
+    /// Its term Y_d theta_hat (the feed-forward through qddot_r) [N m].
+    pub feedforward_term_nm: [f64; 2],
+    /// The end effector's speed the reference asks for, |J_r(q) qdot_r| [m/s].
+    pub reference_tip_speed_m_s: f64,
 }
 
 /// The demo's sink: the recorder, plus the checks that need every cycle.
@@ -724,6 +752,8 @@ pub(crate) struct DemoSink {
     progress: Arc<Progress>,
     lyapunov: LyapunovCheck,
     counts: SinkCounts,
+    /// The controller's kinematics (for the reference's tip speed).
+    kin: Kinematics,
     /// The control period [ns]: cycle k is at experiment time k T.
     period_ns: u64,
     /// Lockstep: record cycle k at k T (see `state`).
@@ -756,6 +786,21 @@ impl RecordSink for DemoSink {
             c.max_torque = [c.max_torque[0].max(tau[0].abs()), c.max_torque[1].max(tau[1].abs())];
         }
         let d = &rec.output.diag;
+        let tau = rec.output.tau;
+        let peak = tau[0].abs().max(tau[1].abs());
+        if tau.iter().all(|v| v.is_finite()) && c.peak.is_none_or(|p| peak > p.tau_nm[0].abs().max(p.tau_nm[1].abs())) {
+            let q = Vec2::new(rec.inputs.q[0], rec.inputs.q[1]);
+            let qdot_r = Vec2::new(d.qdot_r[0], d.qdot_r[1]);
+            c.peak = Some(PeakTorque {
+                t_s: rec.t,
+                cycle: rec.cycle,
+                tau_nm: tau,
+                region_term_nm: d.tau_terms.region,
+                damping_term_nm: d.tau_terms.damping,
+                feedforward_term_nm: d.tau_terms.feedforward,
+                reference_tip_speed_m_s: (self.kin.jacobian(&q) * qdot_r).norm(),
+            });
+        }
         // Outside the robot region: the human region, and no view of the
         // spot (the robot is passive there too).
         if d.region != ActiveRegion::Robot {
@@ -938,6 +983,23 @@ pub fn table(summaries: &[Summary]) -> String {
             m.lyapunov_max_rise_with_d,
             m.lyapunov_cycles_rising,
         ));
+    }
+    for m in summaries {
+        if let Some(p) = &m.peak_law_torque {
+            let n = |v: [f64; 2]| format!("({:.1}, {:.1})", v[0], v[1]);
+            s.push_str(&format!(
+                "{}: the law's largest torque {} N m at t = {:.3} s (cycle {}): -J^T d_eps {}, -K_s s {}, \
+                 Y_d theta_hat {}; reference tip speed {:.2} m/s\n",
+                m.experiment,
+                n(p.tau_nm),
+                p.t_s,
+                p.cycle,
+                n(p.region_term_nm),
+                n(p.damping_term_nm),
+                n(p.feedforward_term_nm),
+                p.reference_tip_speed_m_s,
+            ));
+        }
     }
     for m in summaries {
         if let Some(j) = m.jitter_us {

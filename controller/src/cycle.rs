@@ -118,6 +118,22 @@ pub struct LawDiag {
     /// Whether the law had a task-space position x this cycle (image space:
     /// the PSD saw the spot; Cartesian: always, from the encoders).
     pub x_measured: bool,
+    /// The three terms of tau (13), which add up to it \[N m\].
+    pub tau_terms: TorqueTerms,
+    /// The joint reference velocity qdot_r (11) \[rad/s\].
+    pub qdot_r: [f64; 2],
+}
+
+/// tau (13) = -J^T Delta eps - K_s s + Y_d theta_hat, term by term \[N m\]:
+/// which part of the law asks for a torque.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TorqueTerms {
+    /// -J^T Delta eps: the region error's pull.
+    pub region: [f64; 2],
+    /// -K_s s: the sliding vector's damping.
+    pub damping: [f64; 2],
+    /// Y_d(q, qdot, qdot_r, qddot_r) theta_hat: the model's feed-forward.
+    pub feedforward: [f64; 2],
 }
 
 /// The law's answer for one cycle.

@@ -9,7 +9,7 @@
 //! robot is passive (the law's own rule); the loop then gets x = 0 with
 //! [`LawDiag::x_measured`] false (recorded as `x_valid`).
 
-use crate::cycle::{ControlLaw, CycleInputs, CycleOutput, LawDiag};
+use crate::cycle::{ControlLaw, CycleInputs, CycleOutput, LawDiag, TorqueTerms};
 use crate::law::{LawInput, TrackingLaw, Vec2};
 
 /// The paper's law as a [`ControlLaw`].
@@ -55,6 +55,12 @@ impl ControlLaw for PaperLaw {
                 region: out.region,
                 image_space: out.x.is_some() && inp.psd.is_some(),
                 x_measured: out.x.is_some(),
+                tau_terms: TorqueTerms {
+                    region: v2(&out.tau_terms[0]),
+                    damping: v2(&out.tau_terms[1]),
+                    feedforward: v2(&out.tau_terms[2]),
+                },
+                qdot_r: v2(&out.qdot_r),
             },
         }
     }

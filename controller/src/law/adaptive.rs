@@ -21,7 +21,15 @@ pub fn sliding(qdot: &Vec2, qdot_r: &Vec2) -> Vec2 {
 /// `k_s` is the diagonal of K_s.
 #[inline]
 pub fn torque(j: &Mat2, eps: &Vec2, k_s: &Vec2, s: &Vec2, y: &Regressor, theta_hat: &Vec3) -> Vec2 {
-    -(j.transpose() * eps) - k_s.component_mul(s) + y * theta_hat
+    let [region, damping, feedforward] = torque_terms(j, eps, k_s, s, y, theta_hat);
+    region + damping + feedforward
+}
+
+/// The three terms of (13), in the order -J^T Delta eps, -K_s s and
+/// Y_d theta_hat; [`torque`] is their sum.
+#[inline]
+pub fn torque_terms(j: &Mat2, eps: &Vec2, k_s: &Vec2, s: &Vec2, y: &Regressor, theta_hat: &Vec3) -> [Vec2; 3] {
+    [-(j.transpose() * eps), -k_s.component_mul(s), y * theta_hat]
 }
 
 /// The update law under (13): theta_hat_dot = -L_d Y_d^T s. `l_d` is the

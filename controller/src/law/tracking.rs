@@ -20,7 +20,7 @@
 //! qdot_r jumps to its value at that x (the paper's law has the same jump at
 //! the edge of the field of view in its x_dot_a term).
 
-use super::adaptive::{kinetic_term, lyapunov, parameter_term, sliding, theta_hat_dot, torque};
+use super::adaptive::{kinetic_term, lyapunov, parameter_term, sliding, theta_hat_dot, torque_terms};
 use super::config::{LawConfig, LawConfigError, LawParams, LawWarning, Scenario, TaskSpace};
 use super::reference::{feedback, qddot_r, qdot_r};
 use super::region::RegionGeometry;
@@ -99,6 +99,9 @@ pub struct LawOutput {
     pub s: Vec2,
     /// The torque tau of (13) [N m].
     pub tau: Vec2,
+    /// Its three terms: -J^T Delta eps, -K_s s, Y_d theta_hat [N m]
+    /// ([`torque_terms`]); `tau` is their sum.
+    pub tau_terms: [Vec2; 3],
     /// theta_hat used for tau (before this step's update).
     pub theta_hat: Vec3,
     /// theta_hat_dot = -L_d Y_d^T s.
@@ -280,7 +283,8 @@ impl TrackingLaw {
         };
         let s = sliding(qdot, &qdot_r_v);
         let y = regressor(q, qdot, &qdot_r_v, &qddot_r_v);
-        let tau = torque(&j, &eps, &p.k_s, &s, &y, theta_hat);
+        let tau_terms = torque_terms(&j, &eps, &p.k_s, &s, &y, theta_hat);
+        let tau = tau_terms[0] + tau_terms[1] + tau_terms[2];
         LawOutput {
             x,
             xdot,
@@ -297,6 +301,7 @@ impl TrackingLaw {
             speed_scale,
             s,
             tau,
+            tau_terms,
             theta_hat: *theta_hat,
             theta_hat_dot: theta_hat_dot(&p.l_d, &y, &s),
             pinv_lambda2: pinv.lambda2,

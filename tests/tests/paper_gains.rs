@@ -1,0 +1,239 @@
+//! The paper's own control parameters (`experiments/paper/*.toml`), and why
+//! each departure of the shipped files from them is there.
+//!
+//! - The paper files are the shipped files with exactly the printed gains and
+//!   without the reference speed limit (nothing else differs).
+//! - What the printed gains do on this plant, pinned: which term of (13)
+//!   asks for how many N m, and when, before the controller faults on its
+//!   torque limit.
+//! - Each departure of the shipped files, taken out alone: the run without it
+//!   misses its acceptance (or, where it does not, the test says so).
+
+use srx_app::demo::{self, BuiltinExperiment, Progress, Summary};
+use srx_controller::config::ControllerConfig;
+use srx_testkit::experiments::{experiment_path, experiments_dir};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use toml::Value;
+
+fn leak(s: String) -> &'static str {
+    Box::leak(s.into_boxed_str())
+}
+
+/// `experiments/<rel>` as a demo experiment named `name`.
+fn file_experiment(rel: &str, name: &'static str) -> BuiltinExperiment {
+    let path = experiments_dir().join(rel);
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    BuiltinExperiment {
+        name,
+        file: leak(path.display().to_string()),
+        text: leak(text),
+    }
+}
+
+/// The shipped `file` with one line of `[controller.law]` changed
+/// (`Some(line)`) or removed (`None`): the line starting with `key = `.
+fn shipped_with(file: &str, key: &str, line: Option<&str>, name: &'static str) -> BuiltinExperiment {
+    let exp = file_experiment(file, name);
+    let prefix = format!("{key} = ");
+    let hits = exp.text.lines().filter(|l| l.starts_with(&prefix)).count();
+    assert_eq!(hits, 1, "{file}: one `{key} = ` line expected");
+    let text: String = exp
+        .text
+        .lines()
+        .filter_map(|l| match (l.starts_with(&prefix), line) {
+            (false, _) => Some(l.to_string()),
+            (true, Some(new)) => Some(new.to_string()),
+            (true, None) => None,
+        })
+        .map(|l| l + "\n")
+        .collect();
+    BuiltinExperiment {
+        text: leak(text),
+        ..exp
+    }
+}
+
+fn run(exp: &BuiltinExperiment) -> Summary {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("paper-gains")
+        .join(exp.name);
+    let _ = std::fs::remove_dir_all(&dir);
+    demo::run_experiment(exp, &dir, 1, Arc::new(Progress::default())).unwrap_or_else(|e| panic!("{}: {e}", exp.name))
+}
+
+fn torque_limit(exp: &BuiltinExperiment) -> [f64; 2] {
+    let cfg = ControllerConfig::parse(exp.text, Path::new(exp.file)).unwrap();
+    cfg.controller.safety.torque_max_nm
+}
+
+fn law<'a>(v: &'a Value, file: &str) -> &'a toml::Table {
+    v.get("controller")
+        .and_then(|c| c.get("law"))
+        .and_then(Value::as_table)
+        .unwrap_or_else(|| panic!("{file}: no [controller.law]"))
+}
+
+/// A file and its printed gains: (key, value(s)).
+type Printed = (&'static str, &'static [(&'static str, &'static [f64])]);
+
+#[test]
+fn paper_files_are_the_shipped_ones_with_the_printed_gains_and_no_speed_limit() {
+    let printed: [Printed; 2] = [
+        (
+            "visual-tracking.toml",
+            &[
+                ("alpha", &[50.0]),
+                ("k_t", &[3.5]),
+                ("k_h", &[3.5]),
+                ("kappa_h", &[0.7]),
+                ("k_s", &[1e-4, 1e-4]),
+                ("l_d", &[1e-4, 1e-4, 1e-4]),
+            ],
+        ),
+        (
+            "setpoint.toml",
+            &[
+                ("alpha", &[10.0]),
+                ("k_x", &[2.0]),
+                ("k_s", &[0.05, 0.05]),
+                ("l_d", &[1e-4, 1e-4, 1e-4]),
+            ],
+        ),
+    ];
+    for (file, gains) in printed {
+        let read = |p: &Path| -> Value {
+            toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+        };
+        let mut shipped = read(&experiment_path(file));
+        let mut paper = read(&experiments_dir().join("paper").join(file));
+        for (key, want) in gains {
+            let got: Vec<f64> = match &law(&paper, file)[*key] {
+                Value::Array(a) => a.iter().map(|v| v.as_float().unwrap()).collect(),
+                v => vec![v.as_float().unwrap()],
+            };
+            assert_eq!(got, *want, "paper/{file}: {key}");
+        }
+        assert!(!law(&paper, file).contains_key("reference_speed_limit"), "paper/{file}");
+        // Nothing else differs: drop the gains and the names and compare.
+        for v in [&mut shipped, &mut paper] {
+            let t = v.as_table_mut().unwrap();
+            let e = t.get_mut("experiment").and_then(Value::as_table_mut).unwrap();
+            e.remove("name");
+            e.remove("description");
+            let l = t
+                .get_mut("controller")
+                .and_then(|c| c.get_mut("law"))
+                .and_then(Value::as_table_mut)
+                .unwrap();
+            for (key, _) in gains {
+                l.remove(*key);
+            }
+            l.remove("reference_speed_limit");
+        }
+        assert_eq!(
+            shipped, paper,
+            "paper/{file} differs from {file} beyond the printed gains"
+        );
+    }
+}
+
+#[test]
+fn papers_gains_in_experiment_1_fault_on_the_feedforward_across_the_field_of_view_edge() {
+    let exp = file_experiment("paper/visual-tracking.toml", "paper-visual-tracking");
+    let limit = torque_limit(&exp);
+    let s = run(&exp);
+    assert!(
+        s.outcome.starts_with("fault: commanded torque over limit"),
+        "{}",
+        s.outcome
+    );
+    // The person brings the spot into the view at ~1.0 s; within 0.05 s the
+    // law asks for more than joint 1's limit.
+    let entry = s.region_entry_time_s.expect("the spot entered the view");
+    let p = s.peak_law_torque.expect("a peak torque");
+    assert!((0.9..1.1).contains(&entry), "entry at {entry} s");
+    assert!(
+        p.t_s >= entry && p.t_s - entry < 0.05,
+        "peak at {} s, entry {entry} s",
+        p.t_s
+    );
+    assert!(p.tau_nm[0].abs() > limit[0], "{p:?}");
+    // It is the feed-forward Y_d theta_hat (through qddot_r across the steep
+    // f_h shell): > 95 % of tau1; K_s s is negligible at K_s = 1e-4.
+    assert!(p.feedforward_term_nm[0].abs() > 0.95 * p.tau_nm[0].abs(), "{p:?}");
+    assert!(p.damping_term_nm[0].abs() < 0.01, "{p:?}");
+    // The arm had barely started: the reference tip speed is modest.
+    assert!(p.reference_tip_speed_m_s < 1.0, "{p:?}");
+    assert_eq!(s.cycles, p.cycle + 1, "the run ends in the cycle that asked for it");
+}
+
+#[test]
+fn papers_gains_in_experiment_2_fault_in_the_first_cycles_on_the_damping_of_a_171_m_s_reference() {
+    let exp = file_experiment("paper/setpoint.toml", "paper-setpoint");
+    let limit = torque_limit(&exp);
+    let s = run(&exp);
+    assert!(
+        s.outcome.starts_with("fault: commanded torque over limit"),
+        "{}",
+        s.outcome
+    );
+    assert!(s.cycles <= 5, "faulted after {} cycles", s.cycles);
+    assert!(s.region_entry_time_s.is_none());
+    let p = s.peak_law_torque.expect("a peak torque");
+    assert!(p.tau_nm[0].abs() > limit[0], "{p:?}");
+    // 0.13 m from r_d, alpha J^+ Delta eps asks the tip for > 100 m/s, and
+    // -K_s s turns that into most of tau1 even at K_s = 0.05.
+    assert!(p.reference_tip_speed_m_s > 100.0, "{p:?}");
+    assert!(p.damping_term_nm[0].abs() > 0.75 * p.tau_nm[0].abs(), "{p:?}");
+}
+
+#[test]
+fn shipped_experiments_fault_without_the_reference_speed_limit() {
+    for (file, name) in [
+        ("visual-tracking.toml", "visual-tracking-no-speed-limit"),
+        ("setpoint.toml", "setpoint-no-speed-limit"),
+    ] {
+        let exp = shipped_with(file, "reference_speed_limit", None, name);
+        let s = run(&exp);
+        assert!(
+            s.outcome.starts_with("fault: commanded torque over limit"),
+            "{name}: {}",
+            s.outcome
+        );
+    }
+}
+
+#[test]
+fn visual_tracking_misses_its_acceptance_with_the_papers_k_s() {
+    // Speed limit kept, K_s the paper's 1e-4: the plant's friction is held
+    // only by the weak region-error field where x_d nears one bound, and the
+    // error swings to tenths of a volt once a lap (acceptance: RMS < 0.02 V).
+    let exp = shipped_with(
+        "visual-tracking.toml",
+        "k_s",
+        Some("k_s = [1e-4, 1e-4]"),
+        "visual-tracking-papers-k-s",
+    );
+    let s = run(&exp);
+    assert_eq!(s.outcome, "completed");
+    let rms = s.rms_error_last_10s.expect("an RMS error");
+    assert!(rms > 0.1, "RMS over the last 10 s {rms} V");
+}
+
+#[test]
+fn setpoint_meets_its_position_acceptance_with_the_papers_k_s_too() {
+    // A finding, pinned: with the speed limit kept, the paper's K_s = 0.05
+    // brings the person to within 2 mm of the target as K_s = 2 does. The
+    // shipped 2.0 is for theorem 1's (19), not for this acceptance.
+    let exp = shipped_with(
+        "setpoint.toml",
+        "k_s",
+        Some("k_s = [0.05, 0.05]"),
+        "setpoint-papers-k-s",
+    );
+    let s = run(&exp);
+    assert_eq!(s.outcome, "completed");
+    let err = s.final_error.expect("a final error");
+    assert!(err < 0.002, "final error {err} m");
+}
