@@ -122,6 +122,9 @@ pub struct LawDiag {
     pub tau_terms: TorqueTerms,
     /// The joint reference velocity qdot_r (11) \[rad/s\].
     pub qdot_r: [f64; 2],
+    /// The friction estimate (b_1, b_2, c_1, c_2) (zeros without friction
+    /// adaptation).
+    pub theta_f_hat: [f64; 4],
 }
 
 /// tau (13) = -J^T Delta eps - K_s s + Y_d theta_hat, term by term \[N m\]:

@@ -61,6 +61,12 @@ impl ControlLaw for PaperLaw {
                     feedforward: v2(&out.tau_terms[2]),
                 },
                 qdot_r: v2(&out.qdot_r),
+                theta_f_hat: [
+                    out.theta_f_hat[0],
+                    out.theta_f_hat[1],
+                    out.theta_f_hat[2],
+                    out.theta_f_hat[3],
+                ],
             },
         }
     }

@@ -20,6 +20,11 @@
 //! # reference_speed_limit = 2.0 # optional v_max > 0 of alpha g(Delta eps) in (11), task-space
 //!                               # units per second (V/s here, m/s in Cartesian); reference.rs
 //!
+//! # [controller.law.friction]   # optional: adapt joint friction too (friction.rs)
+//! # l_f = [1.0, 1.0, 5.0, 5.0]  # diag L_f for (b_1, b_2, c_1, c_2)
+//! # theta_f0 = [0.0, 0.0, 0.0, 0.0]
+//! # smoothing_rad_s = 0.01      # v_s of tanh(qdot_r / v_s)
+//!
 //! [controller.law.region]       # f of (4); f_h shares the bounds
 //! n_x = 2
 //! lower = [-3.0, -3.0]          # x_b where x <= x_d   } fixed bounds, or
@@ -34,6 +39,7 @@
 //! ```
 
 use super::adaptive::theorem1_margin;
+use super::friction::{FrictionParams, FrictionTheta};
 use super::potential::PotentialGains;
 use super::reference::{PinvDamping, SpeedLimit};
 use super::region::{Bounds, RegionFn};
@@ -149,10 +155,35 @@ pub struct LawConfig {
     /// (m/s Cartesian, V/s image); > 0. Absent: the paper's law exactly.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference_speed_limit: Option<f64>,
+    /// `friction`: adapt per-joint viscous and Coulomb friction too (the
+    /// friction module); absent: the paper's regressor alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction: Option<FrictionConfig>,
     /// `region`: f of (4).
     pub region: RegionConfig,
     /// `trajectory`: x_d(t).
     pub trajectory: Trajectory,
+}
+
+fn default_friction_smoothing() -> f64 {
+    0.01
+}
+
+/// `[controller.law.friction]`: the friction columns of the regressor
+/// (`controller/src/law/friction.rs`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrictionConfig {
+    /// `l_f`: diag L_f for (b_1, b_2, c_1, c_2), > 0.
+    pub l_f: [f64; 4],
+    /// `theta_f0`: the initial estimate of (b_1, b_2, c_1, c_2) \[N m s/rad, N m\];
+    /// default zeros (nothing known).
+    #[serde(default)]
+    pub theta_f0: [f64; 4],
+    /// `smoothing_rad_s`: v_s of the smooth sign tanh(qdot_r / v_s) \[rad/s\], > 0;
+    /// default 0.01.
+    #[serde(default = "default_friction_smoothing")]
+    pub smoothing_rad_s: f64,
 }
 
 /// A `[controller.law]` that cannot be used; `key` is the full TOML key.
@@ -236,6 +267,8 @@ pub struct LawParams {
     pub speed_limit: Option<SpeedLimit>,
     /// x_d(t).
     pub trajectory: Trajectory,
+    /// Friction adaptation (`None`: off).
+    pub friction: Option<FrictionParams>,
 }
 
 fn positive(key: &'static str, v: f64) -> Result<f64, LawConfigError> {
@@ -351,6 +384,26 @@ impl LawConfig {
             }),
             None => None,
         };
+        let friction = match &self.friction {
+            Some(f) => {
+                let mut l_f = FrictionTheta::zeros();
+                let mut theta_f0 = FrictionTheta::zeros();
+                for i in 0..4 {
+                    l_f[i] = positive("controller.law.friction.l_f", f.l_f[i])?;
+                    if !f.theta_f0[i].is_finite() {
+                        return Err(invalid("controller.law.friction.theta_f0", "must be finite numbers"));
+                    }
+                    theta_f0[i] = f.theta_f0[i];
+                }
+                let vs = positive("controller.law.friction.smoothing_rad_s", f.smoothing_rad_s)?;
+                Some(FrictionParams {
+                    l_f,
+                    theta_f0,
+                    inv_vs: 1.0 / vs,
+                })
+            }
+            None => None,
+        };
         self.check_trajectory(&bounds)?;
         Ok(LawParams {
             scenario: self.scenario,
@@ -368,6 +421,7 @@ impl LawConfig {
             },
             speed_limit,
             trajectory: self.trajectory,
+            friction,
         })
     }
 

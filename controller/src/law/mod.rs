@@ -52,6 +52,7 @@
 
 pub mod adaptive;
 pub mod config;
+pub mod friction;
 pub mod potential;
 pub mod reference;
 pub mod region;

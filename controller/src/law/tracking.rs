@@ -22,6 +22,7 @@
 
 use super::adaptive::{kinetic_term, lyapunov, parameter_term, sliding, theta_hat_dot, torque_terms};
 use super::config::{LawConfig, LawConfigError, LawParams, LawWarning, Scenario, TaskSpace};
+use super::friction::{self, FrictionTheta};
 use super::reference::{feedback, qddot_r, qdot_r};
 use super::region::RegionGeometry;
 use super::trajectory::Desired;
@@ -99,9 +100,17 @@ pub struct LawOutput {
     pub s: Vec2,
     /// The torque tau of (13) [N m].
     pub tau: Vec2,
-    /// Its three terms: -J^T Delta eps, -K_s s, Y_d theta_hat [N m]
-    /// ([`torque_terms`]); `tau` is their sum.
+    /// Its three terms: -J^T Delta eps, -K_s s, Y theta_hat [N m]
+    /// ([`torque_terms`]; with friction adaptation the third includes
+    /// `friction_tau`); `tau` is their sum.
     pub tau_terms: [Vec2; 3],
+    /// Y_f(qdot_r) theta_f_hat, the friction compensation [N m] (zero without
+    /// `[controller.law.friction]`).
+    pub friction_tau: Vec2,
+    /// theta_f_hat used for it (before this step's update).
+    pub theta_f_hat: FrictionTheta,
+    /// theta_f_hat_dot = -L_f Y_f^T s.
+    pub theta_f_hat_dot: FrictionTheta,
     /// theta_hat used for tau (before this step's update).
     pub theta_hat: Vec3,
     /// theta_hat_dot = -L_d Y_d^T s.
@@ -129,6 +138,8 @@ pub struct TrackingLaw {
     kin: Kinematics,
     camera: Camera,
     theta_hat: Vec3,
+    /// The friction estimate (zeros and unused without `[controller.law.friction]`).
+    theta_f_hat: FrictionTheta,
     warnings: Vec<LawWarning>,
 }
 
@@ -154,6 +165,7 @@ impl TrackingLaw {
         }
         Ok(TrackingLaw {
             theta_hat: params.theta_hat0.unwrap_or_else(|| arm.theta()),
+            theta_f_hat: params.friction.map(|f| f.theta_f0).unwrap_or_else(FrictionTheta::zeros),
             params,
             kin: arm.kinematics(),
             camera: *camera,
@@ -174,6 +186,12 @@ impl TrackingLaw {
     /// The current estimate theta_hat.
     pub fn theta_hat(&self) -> Vec3 {
         self.theta_hat
+    }
+
+    /// The current friction estimate theta_f_hat = (b_1, b_2, c_1, c_2)
+    /// (zeros without friction adaptation).
+    pub fn theta_f_hat(&self) -> FrictionTheta {
+        self.theta_f_hat
     }
 
     /// Replace theta_hat (e.g. to restart adaptation).
@@ -198,11 +216,15 @@ impl TrackingLaw {
         if dt.is_finite() && dt > 0.0 && out.theta_hat_dot.iter().all(|v| v.is_finite()) {
             self.theta_hat += out.theta_hat_dot * dt;
         }
+        if dt.is_finite() && dt > 0.0 && out.theta_f_hat_dot.iter().all(|v| v.is_finite()) {
+            self.theta_f_hat += out.theta_f_hat_dot * dt;
+        }
         out
     }
 
-    /// The continuous-time law for a given theta_hat: tau and theta_hat_dot
-    /// (no state change). For simulations that integrate theta_hat themselves.
+    /// The continuous-time law for a given theta_hat (and the held
+    /// theta_f_hat): tau and theta_hat_dot (no state change). For simulations
+    /// that integrate theta_hat themselves.
     pub fn evaluate(&self, theta_hat: &Vec3, input: &LawInput) -> LawOutput {
         let p = &self.params;
         let q = &input.q;
@@ -283,7 +305,17 @@ impl TrackingLaw {
         };
         let s = sliding(qdot, &qdot_r_v);
         let y = regressor(q, qdot, &qdot_r_v, &qddot_r_v);
-        let tau_terms = torque_terms(&j, &eps, &p.k_s, &s, &y, theta_hat);
+        let mut tau_terms = torque_terms(&j, &eps, &p.k_s, &s, &y, theta_hat);
+        // The friction columns of the extended regressor (friction.rs): their
+        // torque joins the feed-forward term Y theta_hat.
+        let (friction_tau, theta_f_hat_dot) = match &p.friction {
+            Some(fp) => {
+                let y_f = friction::regressor(&qdot_r_v, fp.inv_vs);
+                (y_f * self.theta_f_hat, friction::update(&fp.l_f, &y_f, &s))
+            }
+            None => (Vec2::zeros(), FrictionTheta::zeros()),
+        };
+        tau_terms[2] += friction_tau;
         let tau = tau_terms[0] + tau_terms[1] + tau_terms[2];
         LawOutput {
             x,
@@ -304,6 +336,9 @@ impl TrackingLaw {
             tau_terms,
             theta_hat: *theta_hat,
             theta_hat_dot: theta_hat_dot(&p.l_d, &y, &s),
+            friction_tau,
+            theta_f_hat: self.theta_f_hat,
+            theta_f_hat_dot,
             pinv_lambda2: pinv.lambda2,
             sigma_ratio: pinv.ratio,
             kinetic_hat: kinetic_term(theta_hat, q, &s),
