@@ -20,6 +20,7 @@ use srx_arm::model::{self, Kinematics, Theta, Vec2};
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
 use srx_controller::law::config::LawParams;
+use srx_controller::law::friction::{self, FrictionParams, FrictionTheta};
 use srx_controller::law::{ActiveRegion, Bounds, Scenario};
 use srx_controller::paper_law::PaperLaw;
 use srx_controller::record::{Recorder, RecorderConfig, RecorderSink};
@@ -166,6 +167,15 @@ pub struct Summary {
     /// The cycle in which the law asked for its largest torque, term by term
     /// (in a run that faulted on the torque limit: the cycle that did).
     pub peak_law_torque: Option<PeakTorque>,
+    /// theta_hat at the end of the run.
+    pub theta_hat_final: [f64; 3],
+    /// The simulated plant's true theta (the arm's, not the controller's
+    /// nominal estimate).
+    pub theta_true: [f64; 3],
+    /// With friction adaptation: the estimate (b_1, b_2, c_1, c_2) at the end.
+    pub theta_f_hat_final: Option<[f64; 4]>,
+    /// With friction adaptation: the plant's true (b_1, b_2, c_1, c_2).
+    pub theta_f_true: Option<[f64; 4]>,
     /// Cycles run.
     pub cycles: u64,
     /// Cycles whose sensor frames were not all there by the deadline.
@@ -470,6 +480,7 @@ impl RunOutputs {
                 sim_cfg.plant.arm.theta(),
                 [1.0 / params.l_d[0], 1.0 / params.l_d[1], 1.0 / params.l_d[2]],
                 Some(Plant::new(&sim_cfg.plant, cfg.period_s())),
+                params.friction.map(|fp| (fp, true_friction(sim_cfg))),
                 cfg.period_s(),
             ),
             counts: SinkCounts::default(),
@@ -497,7 +508,7 @@ impl RunOutputs {
         let out = self.out.as_path();
         let mut recorded = self.recorder.finish()?;
         let (lyap, counts) = self.analysis.lock().ok().and_then(|g| g.clone()).unwrap_or((
-            LyapunovCheck::new(Theta::zeros(), [0.0; 3], None, 0.0),
+            LyapunovCheck::new(Theta::zeros(), [0.0; 3], None, None, 0.0),
             SinkCounts::default(),
         ));
         let trace = RunTrace::take_from(&mut recorded).unwrap_or_else(|| RunTrace::new(self.setup));
@@ -554,6 +565,10 @@ impl RunOutputs {
             lyapunov_cycles_rising_without_d: lyap.rising_without_d,
             lyapunov_tolerance: lyap.tolerance,
             peak_law_torque: counts.peak,
+            theta_hat_final: lyap.last_theta_hat,
+            theta_true: [lyap.theta[0], lyap.theta[1], lyap.theta[2]],
+            theta_f_hat_final: lyap.friction.map(|_| lyap.last_theta_f_hat),
+            theta_f_true: lyap.friction.map(|(_, t)| [t[0], t[1], t[2], t[3]]),
             cycles: result.stats.cycles,
             late_cycles: result.stats.late,
             missed_cycles: result.stats.missed,
@@ -632,6 +647,14 @@ pub(crate) struct LyapunovCheck {
     l_d_inv: [f64; 3],
     /// The plant whose d(qd) (3) the check integrates; `None`: d = 0.
     plant: Option<Plant>,
+    /// With friction adaptation: the law's friction parameters and the
+    /// plant's true (b_1, b_2, c_1, c_2). V gets the term
+    /// 1/2 Dtheta_f^T L_f^-1 Dtheta_f and d becomes d - Y_f(qdot_r) theta_f
+    /// (controller/src/law/friction.rs).
+    friction: Option<(FrictionParams, FrictionTheta)>,
+    /// theta_hat and theta_f_hat at the last cycle seen.
+    last_theta_hat: [f64; 3],
+    last_theta_f_hat: [f64; 4],
     /// (V, s^T d) at the previous checked cycle.
     prev: Option<(f64, f64)>,
     /// The period T [s].
@@ -649,11 +672,20 @@ pub(crate) struct LyapunovCheck {
 const PERSON_ABSENT_N: f64 = 1.0;
 
 impl LyapunovCheck {
-    fn new(theta: Theta, l_d_inv: [f64; 3], plant: Option<Plant>, period_s: f64) -> Self {
+    fn new(
+        theta: Theta,
+        l_d_inv: [f64; 3],
+        plant: Option<Plant>,
+        friction: Option<(FrictionParams, FrictionTheta)>,
+        period_s: f64,
+    ) -> Self {
         LyapunovCheck {
             theta,
             l_d_inv,
             plant,
+            friction,
+            last_theta_hat: [0.0; 3],
+            last_theta_f_hat: [0.0; 4],
             prev: None,
             period_s,
             max_rise: 0.0,
@@ -671,6 +703,10 @@ impl LyapunovCheck {
     fn observe(&mut self, rec: &CycleRecord) {
         let d = &rec.output.diag;
         let i = &rec.inputs;
+        if rec.output.tau.iter().all(|v| v.is_finite()) {
+            self.last_theta_hat = d.theta_hat;
+            self.last_theta_f_hat = d.theta_f_hat;
+        }
         let person = (i.force[0].powi(2) + i.force[1].powi(2)).sqrt();
         // (16) holds for the law's own torque: not while it ramps in after Enable.
         let active = d.region == ActiveRegion::Robot
@@ -688,12 +724,18 @@ impl LyapunovCheck {
         let th_hat = Theta::new(d.theta_hat[0], d.theta_hat[1], d.theta_hat[2]);
         let kin = |th: &Theta| 0.5 * s.dot(&(model::inertia(th, &q) * s));
         let dth = self.theta - th_hat;
-        let param: f64 = (0..3).map(|j| 0.5 * dth[j] * dth[j] * self.l_d_inv[j]).sum();
-        let v = d.lyapunov - kin(&th_hat) + kin(&self.theta) + param;
-        let s_d = match &self.plant {
-            Some(p) => s.dot(&p.disturbance(&Vec2::new(i.qd[0], i.qd[1]))),
-            None => 0.0,
+        let mut param: f64 = (0..3).map(|j| 0.5 * dth[j] * dth[j] * self.l_d_inv[j]).sum();
+        let mut dist = match &self.plant {
+            Some(p) => p.disturbance(&Vec2::new(i.qd[0], i.qd[1])),
+            None => Vec2::zeros(),
         };
+        if let Some((fp, theta_f)) = &self.friction {
+            let th_f_hat = FrictionTheta::from_column_slice(&d.theta_f_hat);
+            param += friction::parameter_term(theta_f, &th_f_hat, &fp.l_f);
+            dist -= friction::regressor(&Vec2::new(d.qdot_r[0], d.qdot_r[1]), fp.inv_vs) * theta_f;
+        }
+        let v = d.lyapunov - kin(&th_hat) + kin(&self.theta) + param;
+        let s_d = s.dot(&dist);
         if let Some((v_prev, s_d_prev)) = self.prev {
             let rise = v - v_prev;
             // (17) with tau_e = 0: V(k) - V(k-1) + integral of s^T d over the period <= 0.
@@ -710,6 +752,17 @@ impl LyapunovCheck {
         }
         self.prev = Some((v, s_d));
     }
+}
+
+/// The plant's true friction (b_1, b_2, c_1, c_2) from its `[plant]` section.
+fn true_friction(sim_cfg: &SimConfig) -> FrictionTheta {
+    let p = &sim_cfg.plant;
+    FrictionTheta::new(
+        p.viscous_nms_per_rad[0],
+        p.viscous_nms_per_rad[1],
+        p.coulomb_nm[0],
+        p.coulomb_nm[1],
+    )
 }
 
 /// What the demo's sink counts over every cycle.

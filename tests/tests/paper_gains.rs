@@ -115,6 +115,7 @@ fn paper_files_are_the_shipped_ones_with_the_printed_gains_and_no_speed_limit() 
             assert_eq!(got, *want, "paper/{file}: {key}");
         }
         assert!(!law(&paper, file).contains_key("reference_speed_limit"), "paper/{file}");
+        assert!(!law(&paper, file).contains_key("friction"), "paper/{file}");
         // Nothing else differs: drop the gains and the names and compare.
         for v in [&mut shipped, &mut paper] {
             let t = v.as_table_mut().unwrap();
@@ -130,6 +131,7 @@ fn paper_files_are_the_shipped_ones_with_the_printed_gains_and_no_speed_limit() 
                 l.remove(*key);
             }
             l.remove("reference_speed_limit");
+            l.remove("friction");
         }
         assert_eq!(
             shipped, paper,
@@ -204,11 +206,48 @@ fn shipped_experiments_fault_without_the_reference_speed_limit() {
     }
 }
 
+/// `experiments/<file>` without its `[controller.law.friction]` table.
+fn shipped_without_friction_adaptation(file: &str, name: &'static str) -> BuiltinExperiment {
+    let exp = file_experiment(file, name);
+    let mut out = String::new();
+    let mut skipping = false;
+    let mut found = false;
+    for l in exp.text.lines() {
+        if l.starts_with('[') {
+            skipping = l.trim() == "[controller.law.friction]";
+            found |= skipping;
+        }
+        if !skipping {
+            out.push_str(l);
+            out.push('\n');
+        }
+    }
+    assert!(found, "{file} has no [controller.law.friction]");
+    BuiltinExperiment { text: leak(out), ..exp }
+}
+
 #[test]
-fn visual_tracking_misses_its_acceptance_with_the_papers_k_s() {
-    // Speed limit kept, K_s the paper's 1e-4: the plant's friction is held
+fn visual_tracking_misses_its_acceptance_without_friction_adaptation() {
+    // K_s = 1 as shipped, no friction columns: the plant's friction is held
     // only by the weak region-error field where x_d nears one bound, and the
     // error swings to tenths of a volt once a lap (acceptance: RMS < 0.02 V).
+    let exp = shipped_without_friction_adaptation("visual-tracking.toml", "visual-tracking-no-friction-adaptation");
+    let s = run(&exp);
+    assert_eq!(s.outcome, "completed");
+    let rms = s.rms_error_last_10s.expect("an RMS error");
+    assert!(rms > 0.1, "RMS over the last 10 s {rms} V");
+    let with = run(&file_experiment("visual-tracking.toml", "visual-tracking-as-shipped"));
+    let rms_with = with.rms_error_last_10s.expect("an RMS error");
+    assert!(rms_with < 0.02, "as shipped: RMS over the last 10 s {rms_with} V");
+    // The friction estimate moved from zero to carry the Coulomb friction.
+    let th_f = with.theta_f_hat_final.expect("friction adaptation on");
+    assert!(th_f[2] > 0.3 && th_f[3] > 0.2, "theta_f_hat {th_f:?}");
+}
+
+#[test]
+fn visual_tracking_meets_its_acceptance_with_the_papers_k_s_once_friction_is_adapted() {
+    // A finding, pinned: with friction adaptation, K_s is not needed for the
+    // tracking at all; the shipped K_s = 1 is for theorem 1's (19).
     let exp = shipped_with(
         "visual-tracking.toml",
         "k_s",
@@ -218,7 +257,23 @@ fn visual_tracking_misses_its_acceptance_with_the_papers_k_s() {
     let s = run(&exp);
     assert_eq!(s.outcome, "completed");
     let rms = s.rms_error_last_10s.expect("an RMS error");
-    assert!(rms > 0.1, "RMS over the last 10 s {rms} V");
+    assert!(rms < 0.02, "RMS over the last 10 s {rms} V");
+}
+
+#[test]
+fn shipped_gains_satisfy_theorem_1() {
+    // The reason for the shipped K_s: (19), 2 lambda_min(K_s) - 1 > 0, which
+    // the paper's gains break (the controller warns about them).
+    for file in ["visual-tracking.toml", "setpoint.toml"] {
+        let shipped = ControllerConfig::load(&experiment_path(file)).unwrap();
+        assert!(shipped.warnings.is_empty(), "{file}: {:?}", shipped.warnings);
+        let paper = ControllerConfig::load(&experiments_dir().join("paper").join(file)).unwrap();
+        assert!(
+            paper.warnings.iter().any(|w| w.to_string().contains("theorem 1 (19)")),
+            "paper/{file}: {:?}",
+            paper.warnings
+        );
+    }
 }
 
 #[test]
