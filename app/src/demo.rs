@@ -172,6 +172,8 @@ pub struct Summary {
     /// The simulated plant's true theta (the arm's, not the controller's
     /// nominal estimate).
     pub theta_true: [f64; 3],
+    /// |theta_hat_final - theta_true| (Euclidean), the estimate's error at the end.
+    pub theta_error_final: f64,
     /// With friction adaptation: the estimate (b_1, b_2, c_1, c_2) at the end.
     pub theta_f_hat_final: Option<[f64; 4]>,
     /// With friction adaptation: the plant's true (b_1, b_2, c_1, c_2).
@@ -467,6 +469,16 @@ impl RunOutputs {
                 }
             }
         };
+        let arm = &sim_cfg.plant.arm;
+        let theta0 = arm.theta();
+        let setup = TraceSetup {
+            theta_true: Some([theta0[0], theta0[1], theta0[2]]),
+            payload: sim_cfg.plant.payload.map(|p| {
+                let th = theta0 + p.theta_delta(arm.l1, arm.l2);
+                (p.at_s, [th[0], th[1], th[2]])
+            }),
+            ..setup
+        };
         let mut rcfg = RecorderConfig::new(out);
         rcfg.iface = iface.into();
         rcfg.lossless = lossless;
@@ -520,6 +532,7 @@ impl RunOutputs {
             Scenario::HumanRobot => plot::fig3(&trace, out)?,
             Scenario::RobotHuman => plot::fig4(&trace, out)?,
         }
+        plot::theta(&trace, out)?;
 
         let mut files: Vec<String> = recorded.files.iter().map(|p| p.display().to_string()).collect();
         let summary_path = out.join("summary.json");
@@ -567,6 +580,10 @@ impl RunOutputs {
             peak_law_torque: counts.peak,
             theta_hat_final: lyap.last_theta_hat,
             theta_true: [lyap.theta[0], lyap.theta[1], lyap.theta[2]],
+            theta_error_final: (0..3)
+                .map(|i| (lyap.last_theta_hat[i] - lyap.theta[i]).powi(2))
+                .sum::<f64>()
+                .sqrt(),
             theta_f_hat_final: lyap.friction.map(|_| lyap.last_theta_f_hat),
             theta_f_true: lyap.friction.map(|(_, t)| [t[0], t[1], t[2], t[3]]),
             cycles: result.stats.cycles,
@@ -706,6 +723,13 @@ impl LyapunovCheck {
         if rec.output.tau.iter().all(|v| v.is_finite()) {
             self.last_theta_hat = d.theta_hat;
             self.last_theta_f_hat = d.theta_f_hat;
+        }
+        // The true theta now (a payload picked up changes it; V jumps then,
+        // which is no rise of the closed loop's: start the comparison anew).
+        let theta = self.plant.as_ref().map_or(self.theta, |p| p.theta_at(rec.t));
+        if theta != self.theta {
+            self.theta = theta;
+            self.prev = None;
         }
         let person = (i.force[0].powi(2) + i.force[1].powi(2)).sqrt();
         // (16) holds for the law's own torque: not while it ramps in after Enable.

@@ -86,6 +86,13 @@ pub fn fig3(trace: &RunTrace, dir: &Path) -> Result<(), PlotError> {
     render(Panel::P3C, trace, dir)
 }
 
+/// Writes `theta_hat` (`.png` and `.svg`) into `dir`: theta_hat(t) against
+/// the plant's true theta (which steps where a payload is picked up).
+pub fn theta(trace: &RunTrace, dir: &Path) -> Result<(), PlotError> {
+    prepare(trace, dir)?;
+    render(Panel::Theta, trace, dir)
+}
+
 /// Writes `fig4_cartesian` and `fig4_errors` (`.png` and `.svg`) into `dir`.
 pub fn fig4(trace: &RunTrace, dir: &Path) -> Result<(), PlotError> {
     prepare(trace, dir)?;
@@ -101,6 +108,7 @@ enum Panel {
     P3C,
     P4A,
     P4B,
+    Theta,
 }
 
 impl Panel {
@@ -111,6 +119,7 @@ impl Panel {
             Panel::P3C => "fig3_errors",
             Panel::P4A => "fig4_cartesian",
             Panel::P4B => "fig4_errors",
+            Panel::Theta => "theta_hat",
         }
     }
 }
@@ -216,7 +225,73 @@ fn draw<DB: DrawingBackend>(panel: Panel, trace: &RunTrace, root: &DrawingArea<D
             "entered human region",
             ["r1 - r_d1", "r2 - r_d2"],
         ),
+        Panel::Theta => theta_over_time(trace, root),
     }
+}
+
+/// theta_hat_i(t), solid, and the true theta_i(t), dashed, in one colour each.
+fn theta_over_time<DB: DrawingBackend>(trace: &RunTrace, root: &DrawingArea<DB, Shift>) -> DrawResult {
+    let t_end = trace.t.last().copied().unwrap_or(1.0).max(1e-3);
+    let truth = |i: usize| -> Vec<(f64, f64)> {
+        let Some(th) = trace.setup.theta_true else {
+            return Vec::new();
+        };
+        match trace.setup.payload {
+            Some((at, after)) if at < t_end => {
+                vec![(0.0, th[i]), (at, th[i]), (at, after[i]), (t_end, after[i])]
+            }
+            _ => vec![(0.0, th[i]), (t_end, th[i])],
+        }
+    };
+    let hat = |i: usize| -> Vec<(f64, f64)> { trace.t.iter().zip(&trace.theta_hat).map(|(&t, h)| (t, h[i])).collect() };
+    let series: Vec<[Vec<(f64, f64)>; 2]> = (0..3).map(|i| [hat(i), truth(i)]).collect();
+    let (mut lo, mut hi) = (f64::MAX, f64::MIN);
+    for [h, tr] in &series {
+        for p in h.iter().chain(tr) {
+            if p.1.is_finite() {
+                lo = lo.min(p.1);
+                hi = hi.max(p.1);
+            }
+        }
+    }
+    if lo > hi {
+        (lo, hi) = (0.0, 1.0);
+    }
+    let pad = 0.08 * (hi - lo).max(1e-6);
+    let (y0, y1) = (lo - pad, hi + pad);
+    let (area, _) = titled(root, "Parameter estimate theta_hat(t) and the plant's true theta")?;
+    let mut c = chart(&area, (0.0, t_end), (y0, y1), "t [s]", "theta [kg m^2]")?;
+    let sets: Vec<&[(f64, f64)]> = series
+        .iter()
+        .flat_map(|[h, tr]| [h.as_slice(), tr.as_slice()])
+        .collect();
+    let corner = quiet_corner(&sets, (0.0, t_end), (y0, y1));
+    let colors = [PATH_COLOR, E2_COLOR, DESIRED_COLOR];
+    for (i, [h, tr]) in series.into_iter().enumerate() {
+        line(
+            &mut c,
+            h,
+            colors[i].stroke_width(2),
+            Some(&format!("theta_hat_{}", i + 1)),
+        )?;
+        if !tr.is_empty() {
+            dashed(
+                &mut c,
+                tr,
+                colors[i].mix(0.7).stroke_width(2),
+                Some(&format!("true theta_{}", i + 1)),
+            )?;
+        }
+    }
+    if let Some((at, _)) = trace.setup.payload.filter(|(at, _)| *at < t_end) {
+        dashed(
+            &mut c,
+            vec![(at, y0), (at, y1)],
+            REGION_COLOR.stroke_width(1),
+            Some(&format!("payload picked up (t = {at:.1} s)")),
+        )?;
+    }
+    legend(&mut c, corner)
 }
 
 // ---- geometry -------------------------------------------------------------

@@ -33,6 +33,10 @@ pub struct TraceSetup {
     /// Where the person guides the arm in the human region \[m\] (experiment
     /// 2: the true target, which the robot does not know), if known.
     pub person_target: Option<[f64; 2]>,
+    /// The simulated plant's true theta_d at the start, if known.
+    pub theta_true: Option<[f64; 3]>,
+    /// A payload picked up mid-run: (time \[s\], the true theta_d after it).
+    pub payload: Option<(f64, [f64; 3])>,
 }
 
 /// The paper's two experiments.
@@ -57,6 +61,8 @@ impl TraceSetup {
             target: [0.0, 0.0],
             radius: 0.0,
             person_target: None,
+            theta_true: None,
+            payload: None,
         }
     }
 
@@ -72,6 +78,8 @@ impl TraceSetup {
             target,
             radius,
             person_target: None,
+            theta_true: None,
+            payload: None,
         }
     }
 }
@@ -99,6 +107,8 @@ pub struct RunTrace {
     pub v: Vec<f64>,
     /// Torques \[N m\].
     pub tau: Vec<[f64; 2]>,
+    /// The estimate theta_hat.
+    pub theta_hat: Vec<[f64; 3]>,
     /// Time of the first record \[s of the record clock\].
     pub t0: Option<f64>,
     /// Keep one record in `decimate` (1: all).
@@ -125,6 +135,7 @@ impl RunTrace {
             region: Vec::new(),
             v: Vec::new(),
             tau: Vec::new(),
+            theta_hat: Vec::new(),
             t0: None,
             decimate: decimate.max(1),
             seen: 0,
@@ -150,6 +161,7 @@ impl RunTrace {
         self.region.push(s.region);
         self.v.push(s.v);
         self.tau.push(s.tau);
+        self.theta_hat.push(s.theta_hat);
     }
 
     /// Number of kept samples.

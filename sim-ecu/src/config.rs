@@ -105,6 +105,31 @@ pub struct PlantConfig {
     pub q0_rad: [f64; 2],
     /// Joint velocities at the start \[rad/s\].
     pub qd0_rad_s: [f64; 2],
+    /// `[plant.payload]`: a mass the end effector picks up mid-run (absent:
+    /// none).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub payload: Option<PayloadConfig>,
+}
+
+/// `[plant.payload]`: a point mass picked up at the end effector at a given
+/// time, which changes the true theta_d (the controller is not told).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PayloadConfig {
+    /// The mass \[kg\], > 0.
+    pub mass_kg: f64,
+    /// When it is picked up, experiment time \[s\], >= 0.
+    pub at_s: f64,
+}
+
+impl PayloadConfig {
+    /// What the mass adds to theta_d (3) as a point mass at the tip, a
+    /// distance l2 from joint 2: m (l1^2 + l2^2), m l1 l2, m l2^2 (the link-2
+    /// terms of `ArmParams::theta` with lc2 = l2 and no inertia of its own).
+    pub fn theta_delta(&self, l1: f64, l2: f64) -> srx_arm::model::Theta {
+        let m = self.mass_kg;
+        srx_arm::model::Theta::new(m * (l1 * l1 + l2 * l2), m * l1 * l2, m * l2 * l2)
+    }
 }
 
 impl Default for PlantConfig {
@@ -130,6 +155,7 @@ impl Default for PlantConfig {
             max_step_s: 1e-4,
             q0_rad: [0.0, 1.0],
             qd0_rad_s: [0.0, 0.0],
+            payload: None,
         }
     }
 }
@@ -408,6 +434,12 @@ impl SimConfig {
         }
         finite_pair(file, "plant.q0_rad", p.q0_rad)?;
         finite_pair(file, "plant.qd0_rad_s", p.qd0_rad_s)?;
+        if let Some(pl) = &p.payload {
+            positive(file, "plant.payload.mass_kg", pl.mass_kg)?;
+            if !(pl.at_s.is_finite() && pl.at_s >= 0.0) {
+                return bad("plant.payload.at_s", "must be a finite time >= 0 s");
+            }
+        }
 
         let c = &self.camera;
         positive(file, "camera.k_v_per_m", c.k_v_per_m)?;

@@ -41,6 +41,8 @@ pub struct Plant {
     qd: Vec2,
     steps: u64,
     trig: TrigCache,
+    /// A payload still to be picked up: (time \[s\], what it adds to theta).
+    payload: Option<(f64, Theta)>,
 }
 
 impl Plant {
@@ -64,6 +66,16 @@ impl Plant {
             qd: v2(cfg.qd0_rad_s),
             steps: 0,
             trig: TrigCache::default(),
+            payload: cfg.payload.map(|p| (p.at_s, p.theta_delta(cfg.arm.l1, cfg.arm.l2))),
+        }
+    }
+
+    /// The true theta_d at experiment time `t` \[s\] (the payload included
+    /// from its pick-up time), whatever the plant's own time.
+    pub fn theta_at(&self, t: f64) -> Theta {
+        match self.payload {
+            Some((at, delta)) if t >= at => self.theta + delta,
+            _ => self.theta,
         }
     }
 
@@ -213,6 +225,13 @@ impl Plant {
 
     /// One RK4 step with a total applied joint torque (motor + external) held over the step.
     pub fn step_joint_torque(&mut self, tau_in: &Vec2) {
+        if let Some((at, delta)) = self.payload
+            && self.time() >= at
+        {
+            // The end effector picks the payload up: the true theta changes.
+            self.theta += delta;
+            self.payload = None;
+        }
         let h = self.dt;
         let (q, qd) = (self.q, self.qd);
         // sin and cos of q2 once per step; the stages are a small angle away
