@@ -83,7 +83,7 @@ use srx_controller::paper_law::PaperLaw;
 use srx_controller::record::{CANDUMP_FILE, MCAP_FILE};
 use srx_controller::wire::SYNC_ID;
 use srx_driver::log::mcap::CAN_RAW_TOPIC;
-use srx_driver::log::read::{LogError, LogFormat, LogReader};
+use srx_driver::log::read::{LogError, LogReader};
 use srx_sim_ecu::SimConfig;
 use std::io;
 use std::path::{Path, PathBuf};
@@ -260,10 +260,7 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
     let ctl = cfg.law()?;
     let src =
         LogReader::open_file(&opts.log, opts.lenient).map_err(|source| ReplayError::Log { source, cycle: None })?;
-    let format = match src.format() {
-        LogFormat::Candump => "candump",
-        LogFormat::Mcap => "mcap",
-    };
+    let format = src.format().short_name();
     let stop = Arc::new(AtomicBool::new(false));
     let mut bus = ReplayBus::new(src, opts.tolerance_nm, stop.clone())?;
     let iface = bus.iface().unwrap_or("replay").to_owned();

@@ -10,11 +10,18 @@
 //!   decode`, `convert`, `stats`, `play`, and the controller's offline replay.
 //! - [`play`]: playing a log onto buses on absolute deadlines, like
 //!   can-utils' `canplayer`.
+//! - [`text`]: the text formats of other tools, read as streams: Vector ASC
+//!   ([`asc`], also written), PEAK TRC ([`trc`]) and python-can's CSV
+//!   ([`pycsv`]); [`read`] detects them by their first line.
 //! - [`decoded`]: the layout of the DBC-decoded messages in an MCAP file
 //!   (`/can/decoded/<Message>`), shared by the recorder and `srxcan convert`.
 
+pub mod asc;
 pub mod candump;
 pub mod decoded;
 pub mod mcap;
 pub mod play;
+pub mod pycsv;
 pub mod read;
+pub mod text;
+pub mod trc;

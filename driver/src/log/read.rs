@@ -6,7 +6,9 @@
 //! [`LogReader::open_file`] takes a path as it is) and detects the format
 //! from the first bytes: the MCAP magic `\x89MCAP0\r\n` means
 //! [MCAP](crate::log::mcap) (the `/can/raw` channel is read), anything else
-//! is a [`candump -L`](crate::log::candump) log. A file named `*.mcap` that
+//! is a [`candump -L`](crate::log::candump) log, unless its first line is
+//! that of a [text format of another tool](crate::log::text) (Vector ASC,
+//! PEAK TRC, python-can CSV; [`detect_text_format`]), which is read as such. A file named `*.mcap` that
 //! lacks the magic is refused rather than misread as text.
 //!
 //! Reading streams in constant memory: one line buffer for candump, one
@@ -52,6 +54,8 @@
 use crate::frame::{Frame, Timestamp};
 use crate::log::candump::{CandumpError, CandumpReader, LineErrorKind};
 use crate::log::mcap::{CAN_RAW_TOPIC, McapError, McapFrameReader, ReadEnd};
+pub use crate::log::text::{TextFormat, detect_text_format};
+use crate::log::text::{TextError, TextReader};
 use std::fmt;
 use std::io::{self, BufRead, BufReader, Read};
 use std::path::Path;
@@ -76,6 +80,25 @@ pub enum LogFormat {
     Candump,
     /// MCAP with a `/can/raw` channel.
     Mcap,
+    /// Vector ASC text.
+    Asc,
+    /// PEAK PCAN TRC text.
+    Trc,
+    /// python-can CSV.
+    Csv,
+}
+
+impl LogFormat {
+    /// Its short name (`candump`, `mcap`, `asc`, `trc`, `csv`).
+    pub fn short_name(self) -> &'static str {
+        match self {
+            LogFormat::Candump => "candump",
+            LogFormat::Mcap => "mcap",
+            LogFormat::Asc => "asc",
+            LogFormat::Trc => "trc",
+            LogFormat::Csv => "csv",
+        }
+    }
 }
 
 /// The format of a log from its first bytes: [`LogFormat::Mcap`] when they
@@ -184,8 +207,8 @@ pub struct LogRecord<'a> {
     /// The frame.
     pub frame: Frame,
     /// Received (`Rx`) or sent (`Tx`) by the recording process, where the
-    /// log says (our MCAP recordings); `None` for candump logs and MCAP
-    /// files converted from them.
+    /// log says (our MCAP recordings, ASC, TRC 1.1 and later); `None` for
+    /// candump logs, python-can CSV and MCAP files converted from them.
     pub dir: Option<FrameDir>,
     /// Where it is in the log.
     pub place: Place,
@@ -213,7 +236,7 @@ pub enum LogError {
     },
     /// A log in another tool's format, which this reader does not read.
     #[error(
-        "{name}: this is a {} log; srxcan reads candump -L text and MCAP only (for now): convert it with python-can, e.g. 'python -m can.logconvert {name} out.log', and read out.log",
+        "{name}: this is a {} log; srxcan reads candump -L, MCAP, Vector ASC, PEAK TRC and python-can CSV: convert it with python-can, e.g. 'python -m can.logconvert {name} out.log', and read out.log",
         format.name()
     )]
     ForeignFormat {
@@ -230,6 +253,15 @@ pub enum LogError {
         /// The line and what is wrong in it, or the read error.
         #[source]
         source: CandumpError,
+    },
+    /// A bad line of an ASC, TRC or python-can CSV log, or a read error.
+    #[error("{name}: {source}")]
+    Text {
+        /// The log's name: its path, or `<stdin>`.
+        name: String,
+        /// The format, the line and what is wrong in it, or the read error.
+        #[source]
+        source: TextError,
     },
     /// A malformed MCAP record or `/can/raw` message.
     #[error("{name}: {source}")]
@@ -299,6 +331,7 @@ impl Read for Counting {
 enum Source {
     Candump(CandumpReader<BufReader<Counting>>),
     Mcap(Box<McapFrameReader<BufReader<Counting>>>),
+    Text(Box<TextReader<BufReader<Counting>>>),
 }
 
 /// A streaming reader of either log format (see the [module docs](self)).
@@ -366,13 +399,18 @@ impl LogReader {
                 }
             }
         };
-        if let Some(format) = detect_foreign_format(head) {
+        let text = detect_text_format(head);
+        if let (None, Some(format)) = (text, detect_foreign_format(head)) {
             return Err(LogError::ForeignFormat {
                 name: name.to_owned(),
                 format,
             });
         }
-        let src = if detect_format(head) == LogFormat::Mcap {
+        let src = if let Some(format) = text {
+            let mut r = TextReader::new(buf, format);
+            r.set_lenient(lenient);
+            Source::Text(Box::new(r))
+        } else if detect_format(head) == LogFormat::Mcap {
             Source::Mcap(Box::new(McapFrameReader::new(buf)))
         } else {
             let mut r = CandumpReader::new(buf);
@@ -405,9 +443,14 @@ impl LogReader {
 
     /// The detected format.
     pub fn format(&self) -> LogFormat {
-        match self.src {
+        match &self.src {
             Source::Candump(_) => LogFormat::Candump,
             Source::Mcap(_) => LogFormat::Mcap,
+            Source::Text(r) => match r.format() {
+                TextFormat::Asc => LogFormat::Asc,
+                TextFormat::Trc => LogFormat::Trc,
+                TextFormat::Csv => LogFormat::Csv,
+            },
         }
     }
 
@@ -558,6 +601,7 @@ impl LogReader {
         match &self.src {
             Source::Candump(r) => r.skipped(),
             Source::Mcap(_) => self.mcap_skipped,
+            Source::Text(r) => r.skipped(),
         }
     }
 
@@ -568,6 +612,7 @@ impl LogReader {
                 .last_skipped()
                 .map(|(line, kind): (u64, LineErrorKind)| format!("line {line}: {kind}")),
             Source::Mcap(_) => self.mcap_last_skip.clone(),
+            Source::Text(r) => r.last_skipped().map(|(line, kind)| format!("line {line}: {kind}")),
         }
     }
 
@@ -604,6 +649,26 @@ impl LogReader {
                 Some(Err(source)) => {
                     *done = true;
                     Some(Err(LogError::Candump {
+                        name: name.clone(),
+                        source,
+                    }))
+                }
+                None => {
+                    *done = true;
+                    None
+                }
+            },
+            Source::Text(r) => match r.next_numbered() {
+                Some(Ok((line, rec))) => Some(Ok(LogRecord {
+                    t: rec.t,
+                    iface: rec.iface,
+                    frame: rec.frame,
+                    dir: rec.dir,
+                    place: Place::Line(line),
+                })),
+                Some(Err(source)) => {
+                    *done = true;
+                    Some(Err(LogError::Text {
                         name: name.clone(),
                         source,
                     }))

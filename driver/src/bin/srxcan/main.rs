@@ -255,6 +255,7 @@ fn log_err(e: LogError) -> String {
     match e {
         LogError::Candump { .. } => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
         LogError::Mcap { .. } => format!("{e}; pass --lenient to skip bad frame messages"),
+        LogError::Text { .. } => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
         other => other.to_string(),
     }
 }
