@@ -1,4 +1,5 @@
-//! `srxcan convert LOG OUT.mcap`: raw and decoded channels for Foxglove.
+//! `srxcan convert LOG OUT.mcap`: raw and decoded channels for Foxglove
+//! (`OUT.log` and `OUT.asc` are written by [`crate::convert_text`]).
 
 use crate::{each_record, finish_log, load_db, open_log, progress::Progress};
 use srx_driver::convert::Converter;
@@ -12,6 +13,15 @@ pub fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Re
     {
         return Err(format!(
             "{out}: the output is the input log; choose another output file"
+        ));
+    }
+    if let Some(kind) = crate::convert_text::text_output(out) {
+        return crate::convert_text::convert_text(log, out, kind, lenient);
+    }
+    if !srx_driver::log::read::named_mcap(std::path::Path::new(out)) {
+        return Err(format!(
+            "{out}: cannot tell the output format from the name; srxcan convert writes {}",
+            crate::convert_text::OUTPUTS
         ));
     }
     let mut reader = open_log(log, lenient)?;

@@ -25,6 +25,7 @@
 //! (for `scripts/bench-decode.sh`).
 
 mod convert;
+mod convert_text;
 mod decode;
 mod genlog;
 mod misc;
@@ -65,11 +66,12 @@ enum Cmd {
         #[arg(long)]
         lenient: bool,
     },
-    /// Convert a log to MCAP: raw frames on /can/raw, decoded messages on /can/decoded/<Message>.
+    /// Convert a log, by OUT's extension: .mcap (raw frames on /can/raw, decoded messages on
+    /// /can/decoded/<Message>), .log (candump -L) or .asc (Vector ASC).
     Convert {
         /// The log file (candump -L or MCAP), or `-` for standard input.
         log: String,
-        /// The MCAP file to write.
+        /// The file to write: .mcap, .log or .asc.
         out: String,
         /// DBC file; default: the built-in SRX-4CH protocol.
         #[arg(long)]
