@@ -358,29 +358,16 @@ fn threaded_reading_gives_the_same_frames_errors_and_early_stops() {
     assert!(matches!(res, Err(Stop::Callback("enough"))));
 }
 
-/// Regression: a BLF, MF4, ASC, TRC or python-can CSV log failed with
-/// "candump log line 1: expected '('" (even binary BLF), with no hint of what
-/// the file really is. Each head below is how the published format (and
-/// python-can's writer of it) starts.
+/// Regression: a BLF or MF4 log failed with "candump log line 1: expected
+/// '('" (even binary BLF), with no hint of what the file really is. Each
+/// head below is how the published format (and python-can's writer of it)
+/// starts. (ASC, TRC and python-can CSV are read: tests/text_logs.rs.)
 #[test]
 fn another_tools_log_is_named_with_the_way_to_convert_it() {
     use srx_driver::log::read::ForeignFormat;
-    let heads: [(&[u8], ForeignFormat); 6] = [
+    let heads: [(&[u8], ForeignFormat); 2] = [
         (b"LOGG\x90\x00\x00\x00\x01\x01\x00\x00", ForeignFormat::VectorBlf),
         (b"MDF     4.10    amdf", ForeignFormat::AsamMdf),
-        (
-            b"date Thu Dec 17 18:54:34.000 2026\nbase hex  timestamps absolute\n",
-            ForeignFormat::VectorAsc,
-        ),
-        (b";$FILEVERSION=2.1\n;$STARTTIME=46008.7\n", ForeignFormat::PeakTrc),
-        (
-            b";##########################################################################\n",
-            ForeignFormat::PeakTrc,
-        ),
-        (
-            b"timestamp,arbitration_id,extended,remote,error,dlc,data\n",
-            ForeignFormat::PythonCanCsv,
-        ),
     ];
     for (head, want) in heads {
         for lenient in [false, true] {

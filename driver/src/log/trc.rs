@@ -106,7 +106,11 @@ fn parse_start_time(s: &[u8]) -> Option<u64> {
 fn parse_columns(s: &[u8]) -> Option<Columns> {
     let mut c = Columns::default();
     for (i, name) in s.split(|&b| b == b',').enumerate() {
-        let i = u8::try_from(i).ok()?;
+        // N, O, T, B, I, d, R, L, l, D: a longer list is not a TRC header.
+        if i >= 16 {
+            return None;
+        }
+        let i = i as u8;
         let slot = match name {
             b"O" => &mut c.o,
             b"T" => &mut c.t,
@@ -269,6 +273,9 @@ impl TrcState {
 
     fn v2(&self, line: &[u8]) -> LineResult {
         let c = self.cols;
+        if c.count == 0 {
+            return Err(K::BadHeader);
+        }
         let mut cols: [&[u8]; 16] = [&[]; 16];
         let mut tok = Tokens::new(line);
         let data_col = c.count as usize - 1;
