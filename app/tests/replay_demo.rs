@@ -248,3 +248,30 @@ fn a_slow_log_source_does_not_change_what_the_loop_sees() {
     assert_eq!(b.comparison.max_deviation_nm(), 0.0);
     assert_eq!(b.comparison.enable_mismatches, 0);
 }
+
+/// A capture in Vector ASC (here: the recording converted by our ASC
+/// writer, as a CANoe user would bring it) replays as exactly as the
+/// candump log it came from.
+#[test]
+fn a_recording_in_vector_asc_replays_exactly() {
+    use srx_driver::log::asc::AscWriter;
+    use srx_driver::log::candump::CandumpReader;
+    let tmp = Tmp::new("asc");
+    let exp = experiment("setpoint", 1.0, |_| {});
+    let (summary, file) = record(&exp, &tmp.0);
+    let recorded = std::fs::read(tmp.0.join("run/bus.log")).unwrap();
+    let mut r = CandumpReader::new(&recorded[..]);
+    let mut w = AscWriter::new(Vec::new());
+    while let Some(rec) = r.next_record() {
+        let rec = rec.unwrap();
+        w.write(rec.t, rec.iface, &rec.frame, None).unwrap();
+    }
+    let asc = tmp.0.join("capture.asc");
+    std::fs::write(&asc, w.finish().unwrap()).unwrap();
+    let rep = replay_into(asc, &file, Some(tmp.0.join("replay-asc")));
+    assert!(rep.passed(), "{rep}");
+    assert_eq!(rep.comparison.max_deviation_nm(), 0.0, "{rep}");
+    assert_eq!(rep.comparison.cycles_compared, summary.cycles, "{rep}");
+    assert_eq!(rep.cycles_not_replayed, 0);
+    same_summary(rep.summary.as_ref().unwrap(), &summary);
+}

@@ -55,9 +55,7 @@ fn asc(frames: &[Frame]) -> Vec<u8> {
 
 /// TRC 2.1 as python-can writes it (FD frames as `FB`).
 fn trc(frames: &[Frame]) -> Vec<u8> {
-    let mut s = String::from(
-        ";$FILEVERSION=2.1\r\n;$STARTTIME=45992.253472222222\r\n;$COLUMNS=N,O,T,B,I,d,R,L,D\r\n",
-    );
+    let mut s = String::from(";$FILEVERSION=2.1\r\n;$STARTTIME=45992.253472222222\r\n;$COLUMNS=N,O,T,B,I,d,R,L,D\r\n");
     for (i, f) in frames.iter().enumerate() {
         let ms = i as f64 * 0.25;
         let (typ, dlc) = match f.kind {
@@ -65,7 +63,11 @@ fn trc(frames: &[Frame]) -> Vec<u8> {
             FrameKind::Remote => ("RR", f.len()),
             _ => ("DT", f.len()),
         };
-        let id = if f.extended { format!("{:08X}", f.id) } else { format!("{:04X}", f.id) };
+        let id = if f.extended {
+            format!("{:08X}", f.id)
+        } else {
+            format!("{:04X}", f.id)
+        };
         let _ = write!(s, "{:>7} {ms:13.3} {typ}  1 {id:>8} Rx -  {dlc:<4}", i + 1);
         for b in f.data() {
             let _ = write!(s, " {b:02X}");
@@ -134,7 +136,9 @@ fn thread_cpu_time() -> Duration {
 
 fn main() {
     let frames = frames();
-    println!("log readers (LogReader, as srxcan reads): {FRAMES} frames each; best of 5, wall clock and CPU time of this thread");
+    println!(
+        "log readers (LogReader, as srxcan reads): {FRAMES} frames each; best of 5, wall clock and CPU time of this thread"
+    );
     for (name, log) in [
         ("candump -L", candump(&frames)),
         ("Vector ASC", asc(&frames)),

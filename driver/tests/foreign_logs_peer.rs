@@ -144,7 +144,10 @@ fn python_can_text_logs_are_read_directly_with_every_frame_and_our_asc_reads_bac
             // Times since the first frame: to the microsecond (python-can
             // goes through a float, which may round the last digit).
             let rel = (gt.as_nanos() as i64 - g0) - (wt.as_nanos() as i64 - t0);
-            assert!(rel.abs() <= 1_000, "{format} frame {i}: {rel} ns off since the first frame");
+            assert!(
+                rel.abs() <= 1_000,
+                "{format} frame {i}: {rel} ns off since the first frame"
+            );
             // Wall time: ASC dates the file to the millisecond; TRC's start is
             // a float of days (well under 2 us); CSV a float of seconds.
             let abs = gt.as_nanos() as i64 - wt.as_nanos() as i64;
@@ -154,11 +157,18 @@ fn python_can_text_logs_are_read_directly_with_every_frame_and_our_asc_reads_bac
         // decode and play read it as well.
         let o = srxcan(&["decode", &path(&foreign), "--format", "text"]);
         assert!(o.status.success(), "{format}: {}", String::from_utf8_lossy(&o.stderr));
-        assert_eq!(String::from_utf8_lossy(&o.stdout).lines().count(), want.len(), "{format}: decode");
+        assert_eq!(
+            String::from_utf8_lossy(&o.stdout).lines().count(),
+            want.len(),
+            "{format}: decode"
+        );
         let o = srxcan(&["play", &path(&foreign), "--bus", "mem:peer", "--max", "--report"]);
         assert!(o.status.success(), "{format}: {}", String::from_utf8_lossy(&o.stderr));
         let out = String::from_utf8_lossy(&o.stdout);
-        assert!(out.contains(&format!("frames: {}", want.len())), "{format}: play: {out}");
+        assert!(
+            out.contains(&format!("frames: {}", want.len())),
+            "{format}: play: {out}"
+        );
     }
 
     // Our ASC, read by python-can.
@@ -178,7 +188,11 @@ for m in can.ASCReader(sys.argv[1], relative_timestamp=False):
         .arg(&ours)
         .output()
         .expect("run python-can");
-    assert!(o.status.success(), "python-can ASCReader: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "python-can ASCReader: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let lines: Vec<String> = String::from_utf8_lossy(&o.stdout).lines().map(str::to_owned).collect();
     assert_eq!(lines.len(), src.len(), "python-can read every frame of our ASC");
     for (i, ((t, iface, f), line)) in src.iter().zip(&lines).enumerate() {
@@ -221,7 +235,10 @@ fn python_can_blf_is_named_with_the_conversion_that_reads_it() {
     let o = srxcan(&["decode", blf.to_str().expect("path")]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "BLF read as a log");
-    assert!(err.contains("this is a Vector BLF log") && err.contains("can.logconvert"), "{err}");
+    assert!(
+        err.contains("this is a Vector BLF log") && err.contains("can.logconvert"),
+        "{err}"
+    );
     let back = dir.join("back-blf.log");
     logconvert(&py, &blf, &back);
     let o = srxcan(&["decode", back.to_str().expect("path"), "--format", "text"]);

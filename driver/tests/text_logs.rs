@@ -32,7 +32,12 @@ const CSV: &str = "timestamp,arbitration_id,extended,remote,error,dlc,data\n\
 1765972800.003,0x321,0,1,0,3,\n\
 1765972800.004,0x456,0,0,0,12,AAECAwQFBgcICQoL\n";
 
-fn all(r: &mut LogReader) -> (Vec<(Timestamp, String, Frame, Option<FrameDir>, Place)>, Option<LogError>) {
+fn all(
+    r: &mut LogReader,
+) -> (
+    Vec<(Timestamp, String, Frame, Option<FrameDir>, Place)>,
+    Option<LogError>,
+) {
     let mut v = Vec::new();
     while let Some(rec) = r.next_record() {
         match rec {
@@ -53,12 +58,23 @@ fn asc_trc_and_csv_are_detected_by_their_first_line_whatever_the_name() {
         assert!(err.is_none(), "{format:?}: {err:?}");
         assert_eq!(recs.len(), 4, "{format:?}");
         assert_eq!(recs[0].2, Frame::new(0x123, &[1, 2, 3]).unwrap(), "{format:?}");
-        assert_eq!(recs[1].2, Frame::new_extended(0x1ABCDEF, &[0xAA, 0xBB]).unwrap(), "{format:?}");
+        assert_eq!(
+            recs[1].2,
+            Frame::new_extended(0x1ABCDEF, &[0xAA, 0xBB]).unwrap(),
+            "{format:?}"
+        );
         assert_eq!(recs[2].2, Frame::new_remote(0x321, false, 3).unwrap(), "{format:?}");
         assert_eq!(recs[3].2.data(), &[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11], "{format:?}");
-        assert!(recs[0].0.as_nanos() >= noon && recs[0].0.as_nanos() < noon + 2_000_000, "{format:?}");
+        assert!(
+            recs[0].0.as_nanos() >= noon && recs[0].0.as_nanos() < noon + 2_000_000,
+            "{format:?}"
+        );
         if format != LogFormat::Csv {
-            assert_eq!((recs[1].1.as_str(), recs[1].3), ("can1", Some(FrameDir::Tx)), "{format:?}");
+            assert_eq!(
+                (recs[1].1.as_str(), recs[1].3),
+                ("can1", Some(FrameDir::Tx)),
+                "{format:?}"
+            );
         }
     }
 }
@@ -84,7 +100,12 @@ fn a_cut_short_file_names_the_line_and_lenient_mode_skips_it() {
         let (recs, err) = all(&mut r);
         assert!(err.is_none(), "{format}: {err:?}");
         assert_eq!((recs.len(), r.skipped()), (3, 1), "{format}");
-        assert!(r.last_skipped().unwrap_or_default().starts_with(&format!("line {line}:")), "{format}");
+        assert!(
+            r.last_skipped()
+                .unwrap_or_default()
+                .starts_with(&format!("line {line}:")),
+            "{format}"
+        );
     }
 }
 

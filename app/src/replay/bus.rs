@@ -128,6 +128,10 @@ pub struct ReplayBus {
     bad_frames: u64,
     last_bad_frame: Option<String>,
     pre_roll_dropped: u64,
+    /// Whether the log's directions are the controller's own (our MCAP
+    /// recordings). Rx/Tx in ASC and TRC captures are the capturing tool's
+    /// view, so there, as in candump logs, the frame id says whose it is.
+    own_dirs: bool,
 }
 
 impl ReplayBus {
@@ -156,7 +160,9 @@ impl ReplayBus {
             bad_frames: 0,
             last_bad_frame: None,
             pre_roll_dropped: 0,
+            own_dirs: false,
         };
+        bus.own_dirs = bus.src.format() == srx_driver::log::read::LogFormat::Mcap;
         let Some(first) = bus.read_segment(None)? else {
             let name = bus.src.name().to_owned();
             return Err(match bus.frames {
@@ -215,7 +221,8 @@ impl ReplayBus {
                 Some(Err(source)) => return Err(ReplayError::Log { source, cycle }),
             };
             let f = &e.frame;
-            let ours = match e.dir {
+            let dir = if self.own_dirs { e.dir } else { None };
+            let ours = match dir {
                 Some(FrameDir::Tx) => true,
                 Some(FrameDir::Rx) => false,
                 None => {

@@ -355,7 +355,9 @@ fn remote(id: u32, extended: bool, dlc: u32) -> Result<Frame, TextErrorKind> {
     }
 }
 
-const MONTHS: [&str; 12] = ["Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec"];
+const MONTHS: [&str; 12] = [
+    "Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec",
+];
 const WEEKDAYS: [&str; 7] = ["Sun", "Mon", "Tue", "Wed", "Thu", "Fri", "Sat"];
 
 fn month(s: &[u8]) -> Option<u32> {
@@ -528,7 +530,13 @@ impl<W: Write> AscWriter<W> {
     }
 
     /// Writes `frame`, seen at `t` on `iface` in direction `dir` (`None`: `Rx`).
-    pub fn write(&mut self, t: Timestamp, iface: &str, frame: &Frame, dir: Option<FrameDir>) -> Result<(), AscWriteError> {
+    pub fn write(
+        &mut self,
+        t: Timestamp,
+        iface: &str,
+        frame: &Frame,
+        dir: Option<FrameDir>,
+    ) -> Result<(), AscWriteError> {
         let start = match self.start {
             Some(s) => s,
             None => {
@@ -582,7 +590,11 @@ impl<W: Write> AscWriter<W> {
                     write!(o, " {b:02X}")?;
                 }
                 let flags = 0x1000u32 | (brs as u32) << 13 | (esi as u32) << 14;
-                write!(o, " {:>8} {:>4} {flags:>8X} {:>8} {:>8} {:>8} {:>8} {:>8}", 0, 0, 0, 0, 0, 0, 0)?;
+                write!(
+                    o,
+                    " {:>8} {:>4} {flags:>8X} {:>8} {:>8} {:>8} {:>8} {:>8}",
+                    0, 0, 0, 0, 0, 0, 0
+                )?;
             }
         }
         o.write_all(b"\n")?;
@@ -632,10 +644,18 @@ mod tests {
         assert_eq!(parse_date(b"Wed Dec 17 12:00:00.000 pm 2025"), Some(noon));
         assert_eq!(parse_date(b"Wed Dec 17 12:00:00 2025"), Some(noon));
         assert_eq!(parse_date(b"Dec 17 12:00:00.250 2025"), Some(noon + 250_000_000));
-        assert_eq!(parse_date(b"Wed Dec 17 12:00:00.000 am 2025"), Some(noon - 43_200_000_000_000));
+        assert_eq!(
+            parse_date(b"Wed Dec 17 12:00:00.000 am 2025"),
+            Some(noon - 43_200_000_000_000)
+        );
         assert_eq!(parse_date(b"Mi Dez 17 12:00:00,5 2025"), Some(noon + 500_000_000));
         assert_eq!(parse_date(b"Thu Jan 01 00:00:00 1970"), Some(0));
-        for bad in ["Wed Foo 17 12:00:00 2025", "Wed Dec 17 25:00:00 2025", "Wed Dec 17 12:00 2025", "Dec 17"] {
+        for bad in [
+            "Wed Foo 17 12:00:00 2025",
+            "Wed Dec 17 25:00:00 2025",
+            "Wed Dec 17 12:00 2025",
+            "Dec 17",
+        ] {
             assert_eq!(parse_date(bad.as_bytes()), None, "{bad}");
         }
         assert_eq!(format_date(noon / 1_000_000 + 123), "Wed Dec 17 12:00:00.123 2025");
@@ -658,9 +678,24 @@ End TriggerBlock\n";
         let noon = 1_765_972_800_000_000_000u64;
         let got = read(log);
         let want = vec![
-            (noon + 1_000_000, "can0", Frame::new(0x123, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap(), Some(FrameDir::Rx)),
-            (noon + 2_000_000, "can1", Frame::new_extended(0x1ABCDEF, &[0xAA, 0xBB]).unwrap(), Some(FrameDir::Tx)),
-            (noon + 3_000_000, "can0", Frame::new_remote(0x321, false, 3).unwrap(), Some(FrameDir::Rx)),
+            (
+                noon + 1_000_000,
+                "can0",
+                Frame::new(0x123, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap(),
+                Some(FrameDir::Rx),
+            ),
+            (
+                noon + 2_000_000,
+                "can1",
+                Frame::new_extended(0x1ABCDEF, &[0xAA, 0xBB]).unwrap(),
+                Some(FrameDir::Tx),
+            ),
+            (
+                noon + 3_000_000,
+                "can0",
+                Frame::new_remote(0x321, false, 3).unwrap(),
+                Some(FrameDir::Rx),
+            ),
             (noon + 4_000_000, "can0", Frame::new_error(0, &[]).unwrap(), None),
             (
                 noon + 5_000_000,
@@ -668,11 +703,19 @@ End TriggerBlock\n";
                 Frame::new_fd(0x456, false, 1, &[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]).unwrap(),
                 Some(FrameDir::Rx),
             ),
-            (noon + 8_000_000, "can0", Frame::new_extended(0x10, &[1, 2, 3, 4]).unwrap(), Some(FrameDir::Tx)),
+            (
+                noon + 8_000_000,
+                "can0",
+                Frame::new_extended(0x10, &[1, 2, 3, 4]).unwrap(),
+                Some(FrameDir::Tx),
+            ),
             (
                 noon + 9_000_000,
                 "can0",
-                Frame::new(0x100, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap().with_len8_dlc(15).unwrap(),
+                Frame::new(0x100, &[1, 2, 3, 4, 5, 6, 7, 8])
+                    .unwrap()
+                    .with_len8_dlc(15)
+                    .unwrap(),
                 Some(FrameDir::Rx),
             ),
         ];
@@ -682,7 +725,8 @@ End TriggerBlock\n";
 
     #[test]
     fn base_dec_and_relative_timestamps() {
-        let log = "base dec  timestamps relative\n   1.000000 1  291  Rx   d 2 255 16\n   0.500000 1  291x Rx   d 1 7\n";
+        let log =
+            "base dec  timestamps relative\n   1.000000 1  291  Rx   d 2 255 16\n   0.500000 1  291x Rx   d 1 7\n";
         let got = read(log);
         assert_eq!(got[0].0, 1_000_000_000);
         assert_eq!(got[0].2, Frame::new(291, &[255, 16]).unwrap());
@@ -693,7 +737,10 @@ End TriggerBlock\n";
     #[test]
     fn damaged_lines_name_what_is_wrong() {
         let cases: &[(&str, TextErrorKind)] = &[
-            ("   0.001000 1  123  Rx   d 8 01 02 03", K::MissingBytes { want: 8, got: 3 }),
+            (
+                "   0.001000 1  123  Rx   d 8 01 02 03",
+                K::MissingBytes { want: 8, got: 3 },
+            ),
             ("   0.001000 1  123", K::CutShort),
             ("   0.001000 1  800  Rx   d 1 01", K::IdTooLarge(0x800)),
             ("   0.001000 1  12G  Rx   d 1 01", K::BadId),
@@ -707,7 +754,11 @@ End TriggerBlock\n";
         ];
         for (line, want) in cases {
             let mut s = AscState::default();
-            assert_eq!(s.parse_line(crate::log::text::trim(line.as_bytes())), Err(*want), "{line}");
+            assert_eq!(
+                s.parse_line(crate::log::text::trim(line.as_bytes())),
+                Err(*want),
+                "{line}"
+            );
         }
     }
 
@@ -716,11 +767,23 @@ End TriggerBlock\n";
         let t0 = 1_765_972_800_123_456_000u64;
         let frames = [
             (Frame::new(0x123, &[1, 2, 3]).unwrap(), "can0", Some(FrameDir::Rx)),
-            (Frame::new_extended(0x1FFF_FFFF, &[9; 8]).unwrap(), "vcan1", Some(FrameDir::Tx)),
+            (
+                Frame::new_extended(0x1FFF_FFFF, &[9; 8]).unwrap(),
+                "vcan1",
+                Some(FrameDir::Tx),
+            ),
             (Frame::new_remote(0x7FF, false, 8).unwrap(), "can0", None),
-            (Frame::new_fd(0x55, true, 3, &[7; 64]).unwrap(), "can0", Some(FrameDir::Rx)),
+            (
+                Frame::new_fd(0x55, true, 3, &[7; 64]).unwrap(),
+                "can0",
+                Some(FrameDir::Rx),
+            ),
             (Frame::new_fd(0x56, false, 0, &[]).unwrap(), "can0", Some(FrameDir::Rx)),
-            (Frame::new(0x100, &[9; 8]).unwrap().with_len8_dlc(9).unwrap(), "can0", Some(FrameDir::Rx)),
+            (
+                Frame::new(0x100, &[9; 8]).unwrap().with_len8_dlc(9).unwrap(),
+                "can0",
+                Some(FrameDir::Rx),
+            ),
             (Frame::new_error(0, &[]).unwrap(), "can0", None),
         ];
         let mut w = AscWriter::new(Vec::new());

@@ -19,7 +19,7 @@
 //!   may appear only first.
 
 use crate::frame::{CAN_MAX_LEN, CANFD_MAX_LEN, EFF_MAX_ID, Frame, SFF_MAX_ID, Timestamp, is_valid_fd_len};
-use crate::log::text::{LineResult, Parsed, TextErrorKind, parse_decimal, parse_dec_u32, parse_hex_u32};
+use crate::log::text::{LineResult, Parsed, TextErrorKind, parse_dec_u32, parse_decimal, parse_hex_u32};
 
 use TextErrorKind as K;
 
@@ -105,7 +105,10 @@ impl CsvState {
             return Err(K::CsvFields);
         }
         let t = parse_decimal(f[0], 9).ok_or(K::BadTimestamp)?;
-        let hex = f[1].strip_prefix(b"0x").or_else(|| f[1].strip_prefix(b"0X")).unwrap_or(f[1]);
+        let hex = f[1]
+            .strip_prefix(b"0x")
+            .or_else(|| f[1].strip_prefix(b"0X"))
+            .unwrap_or(f[1]);
         let id = parse_hex_u32(hex).ok_or(K::BadId)?;
         let (extended, remote, error) = (flag(f[2])?, flag(f[3])?, flag(f[4])?);
         let dlc = parse_dec_u32(f[5]).ok_or(K::BadLength)?;
@@ -164,7 +167,13 @@ mod tests {
     #[test]
     fn base64_decodes_rfc4648_examples() {
         let mut out = [0u8; CANFD_MAX_LEN];
-        for (enc, dec) in [("", ""), ("Zg==", "f"), ("Zm8=", "fo"), ("Zm9v", "foo"), ("Zm9vYmFy", "foobar")] {
+        for (enc, dec) in [
+            ("", ""),
+            ("Zg==", "f"),
+            ("Zm8=", "fo"),
+            ("Zm9v", "foo"),
+            ("Zm9vYmFy", "foobar"),
+        ] {
             let n = base64(enc.as_bytes(), &mut out).unwrap();
             assert_eq!(&out[..n], dec.as_bytes(), "{enc}");
         }

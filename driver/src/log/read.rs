@@ -54,8 +54,8 @@
 use crate::frame::{Frame, Timestamp};
 use crate::log::candump::{CandumpError, CandumpReader, LineErrorKind};
 use crate::log::mcap::{CAN_RAW_TOPIC, McapError, McapFrameReader, ReadEnd};
-pub use crate::log::text::{TextFormat, detect_text_format};
 use crate::log::text::{TextError, TextReader};
+pub use crate::log::text::{TextFormat, detect_text_format};
 use std::fmt;
 use std::io::{self, BufRead, BufReader, Read};
 use std::path::Path;

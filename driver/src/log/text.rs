@@ -66,7 +66,8 @@ impl TextFormat {
 /// `timestamp,arbitration_id` header (python-can CSV).
 pub fn detect_text_format(head: &[u8]) -> Option<TextFormat> {
     let head = head.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(head);
-    let starts = |prefix: &str| head.len() >= prefix.len() && head[..prefix.len()].eq_ignore_ascii_case(prefix.as_bytes());
+    let starts =
+        |prefix: &str| head.len() >= prefix.len() && head[..prefix.len()].eq_ignore_ascii_case(prefix.as_bytes());
     if starts("date ") || (starts("base ") && (contains(head, b"timestamps") || contains(head, b"Timestamps"))) {
         Some(TextFormat::Asc)
     } else if head.starts_with(b";$FILEVERSION") || head.starts_with(b";###") {
@@ -157,10 +158,7 @@ impl fmt::Display for TextErrorKind {
             }
             TrailingText => write!(f, "unexpected text after the data"),
             BadHeader => write!(f, "header line not understood"),
-            UnsupportedVersion => write!(
-                f,
-                "TRC file version not supported (supported: 1.0, 1.1, 1.3, 2.0, 2.1)"
-            ),
+            UnsupportedVersion => write!(f, "TRC file version not supported (supported: 1.0, 1.1, 1.3, 2.0, 2.1)"),
             CsvFields => write!(
                 f,
                 "expected 7 comma-separated fields: timestamp,arbitration_id,extended,remote,error,dlc,data"
@@ -566,7 +564,9 @@ pub(crate) fn len_to_dlc(len: usize) -> u8 {
 /// `base + rel`, or [`TextErrorKind::TimeOutOfRange`].
 #[inline]
 pub(crate) fn add_time(base: u64, rel: u64) -> Result<Timestamp, TextErrorKind> {
-    base.checked_add(rel).map(Timestamp).ok_or(TextErrorKind::TimeOutOfRange)
+    base.checked_add(rel)
+        .map(Timestamp)
+        .ok_or(TextErrorKind::TimeOutOfRange)
 }
 
 #[cfg(test)]
@@ -587,8 +587,14 @@ mod tests {
 
     #[test]
     fn detects_the_text_formats_by_their_first_line() {
-        assert_eq!(detect_text_format(b"date Thu Dec 17 09:12:34.567 pm 2026\n"), Some(TextFormat::Asc));
-        assert_eq!(detect_text_format(b"base hex  timestamps absolute\n"), Some(TextFormat::Asc));
+        assert_eq!(
+            detect_text_format(b"date Thu Dec 17 09:12:34.567 pm 2026\n"),
+            Some(TextFormat::Asc)
+        );
+        assert_eq!(
+            detect_text_format(b"base hex  timestamps absolute\n"),
+            Some(TextFormat::Asc)
+        );
         assert_eq!(detect_text_format(b";$FILEVERSION=2.1\n"), Some(TextFormat::Trc));
         assert_eq!(detect_text_format(b";##########\n"), Some(TextFormat::Trc));
         assert_eq!(

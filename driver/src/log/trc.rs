@@ -340,7 +340,11 @@ impl TrcState {
                 return Err(K::BadLength);
             }
             let f = Frame::new_remote(id, extended, (d as usize).min(CAN_MAX_LEN)).map_err(|_| K::IdTooLarge(id))?;
-            if d > 8 { f.with_len8_dlc(d).map_err(|_| K::BadLength)? } else { f }
+            if d > 8 {
+                f.with_len8_dlc(d).map_err(|_| K::BadLength)?
+            } else {
+                f
+            }
         } else if fd {
             if !is_valid_fd_len(len) {
                 return Err(K::BadFdLength(len as u8));
@@ -410,9 +414,24 @@ mod tests {
         assert_eq!(
             got,
             vec![
-                (t0 + 1_234_000, "can0".into(), Frame::new(0x123, &[1, 2, 3]).unwrap(), Some(FrameDir::Rx)),
-                (t0 + 2_000_000, "can1".into(), Frame::new_extended(0x1ABCDEF, &[]).unwrap(), Some(FrameDir::Tx)),
-                (t0 + 3_000_000, "can0".into(), Frame::new_remote(0x321, false, 4).unwrap(), Some(FrameDir::Rx)),
+                (
+                    t0 + 1_234_000,
+                    "can0".into(),
+                    Frame::new(0x123, &[1, 2, 3]).unwrap(),
+                    Some(FrameDir::Rx)
+                ),
+                (
+                    t0 + 2_000_000,
+                    "can1".into(),
+                    Frame::new_extended(0x1ABCDEF, &[]).unwrap(),
+                    Some(FrameDir::Tx)
+                ),
+                (
+                    t0 + 3_000_000,
+                    "can0".into(),
+                    Frame::new_remote(0x321, false, 4).unwrap(),
+                    Some(FrameDir::Rx)
+                ),
                 (
                     t0 + 4_000_000,
                     "can0".into(),
@@ -429,7 +448,10 @@ mod tests {
         let got = read(v10).unwrap();
         assert_eq!(got.len(), 2);
         assert_eq!(got[0].0, 1_841_000_000);
-        assert_eq!(got[0].2, Frame::new(1, &[0, 0x11, 0x22, 0x33, 0x44, 0x55, 0x66, 0x77]).unwrap());
+        assert_eq!(
+            got[0].2,
+            Frame::new(1, &[0, 0x11, 0x22, 0x33, 0x44, 0x55, 0x66, 0x77]).unwrap()
+        );
         assert_eq!(got[1].2, Frame::new_extended(0x1234_5678, &[0xAA]).unwrap());
         assert_eq!(got[1].3, None);
 
@@ -455,10 +477,16 @@ mod tests {
     fn damaged_trc_lines_name_what_is_wrong() {
         let head = ";$FILEVERSION=2.1\n;$STARTTIME=46008.5\n;$COLUMNS=N,O,T,B,I,d,R,L,D\n";
         let cases: &[(&str, TextErrorKind)] = &[
-            ("      1         1.234 DT  1     0123 Rx -  3    01 02", K::MissingBytes { want: 3, got: 2 }),
+            (
+                "      1         1.234 DT  1     0123 Rx -  3    01 02",
+                K::MissingBytes { want: 3, got: 2 },
+            ),
             ("      1         1.234 DT  1     0123", K::CutShort),
             ("      1         1.2x4 DT  1     0123 Rx -  1    01", K::BadTimestamp),
-            ("      1         1.234 DT  1     0923 Rx -  1    01", K::IdTooLarge(0x923)),
+            (
+                "      1         1.234 DT  1     0923 Rx -  1    01",
+                K::IdTooLarge(0x923),
+            ),
             ("      1         1.234 XX  1     0123 Rx -  1    01", K::BadFrameType),
             ("      1         1.234 DT  1     0123 Rx -  1    01 02", K::TrailingText),
             ("      1         1.234 DT  1     0123 Up -  1    01", K::BadDirection),

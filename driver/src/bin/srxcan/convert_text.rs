@@ -32,7 +32,10 @@ pub fn convert_text(log: &str, out: &str, kind: &str, lenient: bool) -> Result<(
             w.write(rec.t, rec.iface, &rec.frame, rec.dir)
                 .map_err(|e| format!("{out}: {e} ({} of {log})", rec.place))
         });
-        let done = w.finish().map_err(|e| e.to_string()).and_then(|mut b| b.flush().map_err(|e| e.to_string()));
+        let done = w
+            .finish()
+            .map_err(|e| e.to_string())
+            .and_then(|mut b| b.flush().map_err(|e| e.to_string()));
         (read, done.map_err(|e| format!("{out}: {e}")))
     } else {
         let mut w = CandumpWriter::new(sink);

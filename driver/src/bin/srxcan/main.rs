@@ -1,11 +1,13 @@
-//! `srxcan`: tools for the SRX-4CH bus. Every LOG is a `candump -L` log or
-//! one of our MCAP recordings (detected from the magic bytes; `-` is
-//! standard input), read as a stream in constant memory.
+//! `srxcan`: tools for the SRX-4CH bus. Every LOG is a `candump -L` log,
+//! one of our MCAP recordings, a Vector ASC, PEAK TRC or python-can CSV log
+//! (detected from the first bytes; `-` is standard input), read as a stream
+//! in constant memory.
 //!
 //! - `srxcan decode [--dbc FILE] [LOG|-] [--format jsonl|csv|text]`: decode a
 //!   log with any DBC (default: the built-in protocol).
 //! - `srxcan convert LOG OUT.mcap [--dbc FILE]`: MCAP with `/can/raw` and
-//!   `/can/decoded/<Message>` channels that Foxglove plots.
+//!   `/can/decoded/<Message>` channels that Foxglove plots; `OUT.log`
+//!   (candump -L) and `OUT.asc` (Vector ASC) by the extension.
 //! - `srxcan stats LOG [--dbc FILE] [--bitrate N] [--json]`: per id count,
 //!   rate, period jitter, gaps, E2E errors; the bus load of the log.
 //! - `srxcan play LOG --bus ADDR [--speed X | --max] [--loop N] [--ids LIST]
@@ -51,7 +53,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Decode a log (candump -L or our MCAP) to JSON lines, CSV or text.
+    /// Decode a log (candump -L, our MCAP, Vector ASC, PEAK TRC, python-can CSV) to JSON lines, CSV or text.
     Decode {
         /// DBC file; default: the built-in SRX-4CH protocol.
         #[arg(long)]
@@ -69,7 +71,7 @@ enum Cmd {
     /// Convert a log, by OUT's extension: .mcap (raw frames on /can/raw, decoded messages on
     /// /can/decoded/<Message>), .log (candump -L) or .asc (Vector ASC).
     Convert {
-        /// The log file (candump -L or MCAP), or `-` for standard input.
+        /// The log file (candump -L, MCAP, ASC, TRC or python-can CSV), or `-` for standard input.
         log: String,
         /// The file to write: .mcap, .log or .asc.
         out: String,
@@ -82,7 +84,7 @@ enum Cmd {
     },
     /// Per-id statistics of a log: count, rate, period jitter, gaps, E2E errors, bus load.
     Stats {
-        /// The log file (candump -L or MCAP), or `-` for standard input.
+        /// The log file (candump -L, MCAP, ASC, TRC or python-can CSV), or `-` for standard input.
         log: String,
         /// DBC file for names and E2E ids; default: the built-in SRX-4CH protocol.
         #[arg(long)]
