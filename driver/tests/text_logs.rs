@@ -32,12 +32,10 @@ const CSV: &str = "timestamp,arbitration_id,extended,remote,error,dlc,data\n\
 1765972800.003,0x321,0,1,0,3,\n\
 1765972800.004,0x456,0,0,0,12,AAECAwQFBgcICQoL\n";
 
-fn all(
-    r: &mut LogReader,
-) -> (
-    Vec<(Timestamp, String, Frame, Option<FrameDir>, Place)>,
-    Option<LogError>,
-) {
+/// A record as the tests compare it.
+type Rec = (Timestamp, String, Frame, Option<FrameDir>, Place);
+
+fn all(r: &mut LogReader) -> (Vec<Rec>, Option<LogError>) {
     let mut v = Vec::new();
     while let Some(rec) = r.next_record() {
         match rec {

@@ -271,17 +271,16 @@ impl AscState {
                     _ => return Err(K::BadHeader),
                 }
             }
-        } else if eq(first, "begin") {
-            if let Some(w) = tok.next()
-                && eq(w, "triggerblock")
-            {
-                let rest = tok.rest();
-                // "Begin Triggerblock" alone keeps the date of the header.
-                if !rest.is_empty() {
-                    self.start = parse_date(rest).ok_or(K::BadHeader)?;
-                }
-                self.last = 0;
+        } else if eq(first, "begin")
+            && let Some(w) = tok.next()
+            && eq(w, "triggerblock")
+        {
+            let rest = tok.rest();
+            // "Begin Triggerblock" alone keeps the date of the header.
+            if !rest.is_empty() {
+                self.start = parse_date(rest).ok_or(K::BadHeader)?;
             }
+            self.last = 0;
         }
         Ok(None)
     }

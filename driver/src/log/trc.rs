@@ -381,7 +381,9 @@ mod tests {
     use super::*;
     use crate::log::text::{TextError, TextFormat, TextReader};
 
-    fn read(text: &str) -> Result<Vec<(u64, String, Frame, Option<FrameDir>)>, TextError> {
+    type Rec = (u64, String, Frame, Option<FrameDir>);
+
+    fn read(text: &str) -> Result<Vec<Rec>, TextError> {
         let mut r = TextReader::new(text.as_bytes(), TextFormat::Trc);
         let mut v = Vec::new();
         while let Some(rec) = r.next_record() {
