@@ -330,3 +330,33 @@ proptest! {
         prop_assert_eq!(s.last_deadline(), last);
     }
 }
+
+/// `--skip-gaps`: a pause in the log longer than the limit is played as
+/// the limit, and every later frame keeps its spacing; shorter gaps and the
+/// first frame are untouched.
+#[test]
+fn gaps_longer_than_the_limit_are_shortened_to_it() {
+    // Frames at 0, 1 ms, 10 s (a pause), 10.002 s, 30 s, 30.0005 s.
+    let ms = 1_000_000u64;
+    let times = [0, ms, 10_000 * ms, 10_002 * ms, 30_000 * ms, 30_000 * ms + ms / 2];
+    let frames: Vec<(u64, &str, u32)> = times.iter().map(|&t| (T0 + t, "vcan0", 0x80)).collect();
+    let opts = PlayOptions {
+        max_gap: Some(Duration::from_millis(500)),
+        ..PlayOptions::default()
+    };
+    let mut sl = FakeSleeper::new(0, 0);
+    let rep = play_frames(&frames, vec![Box::new(Recorder::new("rec"))], opts, &mut sl).unwrap();
+    assert_eq!(rep.sent, 6);
+    let want = [0, ms, 501 * ms, 503 * ms, 1003 * ms, 1003 * ms + ms / 2];
+    assert_eq!(sl.deadlines, want);
+    // Without the limit the same log takes its 30 s.
+    let mut sl = FakeSleeper::new(0, 0);
+    play_frames(
+        &frames,
+        vec![Box::new(Recorder::new("rec"))],
+        PlayOptions::default(),
+        &mut sl,
+    )
+    .unwrap();
+    assert_eq!(sl.deadlines.last(), Some(&(30_000 * ms + ms / 2)));
+}

@@ -14,7 +14,9 @@
 //! that one frame late; it does not shift any later deadline, so a 60 s log
 //! takes 60 s however long the run. A frame whose time goes backwards in the
 //! log is sent at once. With [`Pace::Max`] nothing sleeps: frames go out as
-//! fast as the bus takes them.
+//! fast as the bus takes them (canplayer's `-t`). With
+//! [`PlayOptions::max_gap`] a longer gap in the log is shortened to it
+//! (`t_i - t0` less the time cut out of earlier gaps; see [`Schedule`]).
 //!
 //! Loops: loop `k + 1` starts at the last deadline of loop `k` (its first
 //! frame goes out right after the previous loop's last one, as canplayer's
@@ -99,13 +101,18 @@ pub enum Pace {
     Max,
 }
 
-/// Deadlines of one loop: `base + round((t - t0) / speed)`.
+/// Deadlines of one loop: `base + round((t - t0 - skipped) / speed)`,
+/// where `skipped` is the log time cut out of gaps longer than the
+/// [`max_gap`](Schedule::with_max_gap) (zero without one).
 #[derive(Clone, Copy, Debug)]
 pub struct Schedule {
     base: u64,
     speed: f64,
     t0: Option<u64>,
     last: u64,
+    max_gap: Option<u64>,
+    prev: u64,
+    skipped: u64,
 }
 
 impl Schedule {
@@ -117,13 +124,35 @@ impl Schedule {
             speed,
             t0: None,
             last: base,
+            max_gap: None,
+            prev: 0,
+            skipped: 0,
         }
+    }
+
+    /// This schedule with gaps in the log longer than `gap` ns shortened to
+    /// `gap` (log time; `srxcan play --skip-gaps`): a gap `t_i - t_{i-1} > gap`
+    /// adds `t_i - t_{i-1} - gap` to the time cut out of every later deadline.
+    pub fn with_max_gap(mut self, gap: Option<u64>) -> Self {
+        self.max_gap = gap;
+        self
     }
 
     /// The deadline of the frame logged at `t`; the first call fixes `t0`.
     pub fn deadline(&mut self, t: Timestamp) -> u64 {
-        let t0 = *self.t0.get_or_insert(t.as_nanos());
-        let dt = t.as_nanos().saturating_sub(t0);
+        let t = t.as_nanos();
+        let t0 = *self.t0.get_or_insert(t);
+        if let Some(g) = self.max_gap
+            && t > self.prev
+            && self.prev >= t0
+        {
+            let gap = t - self.prev;
+            if gap > g {
+                self.skipped += gap - g;
+            }
+        }
+        self.prev = self.prev.max(t);
+        let dt = t.saturating_sub(t0).saturating_sub(self.skipped);
         // f64 holds integers exactly up to 2^53 ns (104 days); the rounding
         // error of one division is below a nanosecond and never accumulates.
         let off = if self.speed == 1.0 {
@@ -143,7 +172,7 @@ impl Schedule {
 
     /// The schedule of the next loop: it starts at this loop's last deadline.
     pub fn next_loop(&self) -> Schedule {
-        Schedule::new(self.last, self.speed)
+        Schedule::new(self.last, self.speed).with_max_gap(self.max_gap)
     }
 }
 
@@ -284,6 +313,8 @@ pub struct PlayOptions {
     pub backoff: Duration,
     /// Continuous refusals for this long stop the run.
     pub give_up: Duration,
+    /// Gaps in the log longer than this are shortened to it (`None`: played as logged).
+    pub max_gap: Option<Duration>,
 }
 
 impl Default for PlayOptions {
@@ -295,6 +326,7 @@ impl Default for PlayOptions {
             routes: Routes::all_to(0),
             backoff: Duration::from_micros(50),
             give_up: Duration::from_secs(5),
+            max_gap: None,
         }
     }
 }
@@ -464,7 +496,8 @@ pub fn play<S: Sleeper>(
     let mut rep = PlayReport::default();
     let start = sleeper.now();
     rep.started = start;
-    let mut sched = Schedule::new(start, speed.unwrap_or(1.0));
+    let max_gap = opts.max_gap.map(|g| u64::try_from(g.as_nanos()).unwrap_or(u64::MAX));
+    let mut sched = Schedule::new(start, speed.unwrap_or(1.0)).with_max_gap(max_gap);
     let mut loop_no = 0u32;
     while opts.loops == 0 || loop_no < opts.loops {
         if loop_no > 0 {

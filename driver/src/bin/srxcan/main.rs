@@ -10,7 +10,7 @@
 //!   (candump -L) and `OUT.asc` (Vector ASC) by the extension.
 //! - `srxcan stats LOG [--dbc FILE] [--bitrate N] [--json]`: per id count,
 //!   rate, period jitter, gaps, E2E errors; the bus load of the log.
-//! - `srxcan play LOG --bus ADDR [--speed X | --max] [--loop N] [--ids LIST]
+//! - `srxcan play LOG --bus ADDR [--speed X | --max/-t] [--skip-gaps S] [--loop N] [--ids LIST]
 //!   [--map FROM=TO] [--report]`: canplayer on absolute deadlines.
 //! - `srxcan busload [--dbc FILE] --bitrate 1000000 [--rate-hz N]`: worst-case
 //!   bus load as can-utils' canbusload computes it; last line `total: NN.N %`.

@@ -17,9 +17,13 @@ pub struct PlayArgs {
     /// Speed factor: 2 plays twice as fast, 0.5 half as fast.
     #[arg(long, default_value_t = 1.0, conflicts_with = "max")]
     pub speed: f64,
-    /// As fast as the bus takes frames (full transmit queues are retried and counted).
-    #[arg(long)]
+    /// As fast as the bus takes frames, ignoring the log's times (canplayer -t; full transmit
+    /// queues are retried and counted).
+    #[arg(long, short = 't')]
     pub max: bool,
+    /// Shorten gaps in the log longer than SECONDS to SECONDS (a log with pauses plays without them).
+    #[arg(long, short = 'g', value_name = "SECONDS", conflicts_with = "max")]
+    pub skip_gaps: Option<f64>,
     /// Play the log N times; 0 plays forever.
     #[arg(long = "loop", default_value_t = 1, value_name = "N")]
     pub loops: u32,
@@ -66,6 +70,11 @@ pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
     } else {
         return Err(format!("play: --speed {} must be a positive number", a.speed));
     };
+    let max_gap = match a.skip_gaps {
+        None => None,
+        Some(g) if g.is_finite() && g >= 0.0 => Some(std::time::Duration::from_secs_f64(g.min(1e9))),
+        Some(g) => return Err(format!("play: --skip-gaps {g} must be a number of seconds >= 0")),
+    };
     let ids = match &a.ids {
         None => None,
         Some(list) => {
@@ -103,6 +112,7 @@ pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
         loops: a.loops,
         ids,
         routes,
+        max_gap,
         ..PlayOptions::default()
     };
     // Open once up front so that a bad path fails before any bus traffic;
