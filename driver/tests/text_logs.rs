@@ -267,3 +267,37 @@ proptest! {
         }
     }
 }
+
+/// Regression guard for the user's first contact: a text file that is no
+/// log srxcan reads says which formats it does read, and `convert` to an
+/// extension it does not write lists the ones it writes.
+#[test]
+fn unknown_input_and_output_formats_name_the_supported_ones() {
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("text-logs-cli");
+    std::fs::create_dir_all(&dir).unwrap();
+    let notes = dir.join("notes.txt");
+    std::fs::write(&notes, "hello world\n").unwrap();
+    let bin = env!("CARGO_BIN_EXE_srxcan");
+    let o = std::process::Command::new(bin)
+        .args(["decode", notes.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    for name in ["candump -L", "MCAP", "Vector ASC", "PEAK TRC", "python-can CSV"] {
+        assert!(err.contains(name), "{name} missing: {err}");
+    }
+    let asc = dir.join("in.asc");
+    std::fs::write(&asc, ASC).unwrap();
+    let o = std::process::Command::new(bin)
+        .args(["convert", asc.to_str().unwrap(), dir.join("out.blf").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains(".mcap") && err.contains(".log") && err.contains(".asc"),
+        "{err}"
+    );
+    assert!(!dir.join("out.blf").exists(), "nothing written");
+}

@@ -21,8 +21,8 @@ pub struct PlayArgs {
     /// queues are retried and counted).
     #[arg(long, short = 't')]
     pub max: bool,
-    /// Shorten gaps in the log longer than SECONDS to SECONDS (a log with pauses plays without them).
-    #[arg(long, short = 'g', value_name = "SECONDS", conflicts_with = "max")]
+    /// Shorten gaps in the log longer than SECONDS to SECONDS (canplayer -s; a log with pauses plays without them).
+    #[arg(long, short = 's', value_name = "SECONDS", conflicts_with = "max")]
     pub skip_gaps: Option<f64>,
     /// Play the log N times; 0 plays forever.
     #[arg(long = "loop", default_value_t = 1, value_name = "N")]
