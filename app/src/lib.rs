@@ -12,7 +12,7 @@
 //! - [`demo`]: both of the paper's experiments with the simulated ECU in this
 //!   process, on the memory bus: [`demo::run_experiment`] writes `run.mcap`,
 //!   `bus.log`, `summary.json` and the figures.
-//! - [`replay`]: a recorded run (candump or MCAP) fed back through the real
+//! - [`replay`]: a recorded run (candump, MCAP, ASC, TRC, python-can CSV) fed back through the real
 //!   period loop and law, its torques compared with the logged ones.
 //! - [`trace`]: the time series the figures draw, collected from the
 //!   recorder's state records through its [`StateObserver`](srx_controller::record::StateObserver) hook.

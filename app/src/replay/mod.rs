@@ -214,7 +214,7 @@ fn hint(e: &LogError, cycle: Option<u64>) -> String {
 /// What `srx-controller replay` was asked to do.
 #[derive(Clone, Debug)]
 pub struct ReplayOptions {
-    /// The recorded run (candump log or our MCAP).
+    /// The recorded run (candump log, our MCAP, or an ASC, TRC or python-can CSV capture).
     pub log: PathBuf,
     /// The experiment file: the law and limits to replay with.
     pub experiment: PathBuf,
