@@ -83,7 +83,7 @@ use srx_controller::paper_law::PaperLaw;
 use srx_controller::record::{CANDUMP_FILE, MCAP_FILE};
 use srx_controller::wire::SYNC_ID;
 use srx_driver::log::mcap::CAN_RAW_TOPIC;
-use srx_driver::log::read::{LogError, LogFormat, LogReader};
+use srx_driver::log::read::{LogError, LogReader};
 use srx_sim_ecu::SimConfig;
 use std::io;
 use std::path::{Path, PathBuf};
@@ -214,7 +214,7 @@ fn hint(e: &LogError, cycle: Option<u64>) -> String {
 /// What `srx-controller replay` was asked to do.
 #[derive(Clone, Debug)]
 pub struct ReplayOptions {
-    /// The recorded run (candump log or our MCAP).
+    /// The recorded run (candump log, our MCAP, or an ASC, TRC or python-can CSV capture).
     pub log: PathBuf,
     /// The experiment file: the law and limits to replay with.
     pub experiment: PathBuf,
@@ -260,10 +260,7 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
     let ctl = cfg.law()?;
     let src =
         LogReader::open_file(&opts.log, opts.lenient).map_err(|source| ReplayError::Log { source, cycle: None })?;
-    let format = match src.format() {
-        LogFormat::Candump => "candump",
-        LogFormat::Mcap => "mcap",
-    };
+    let format = src.format().short_name();
     let stop = Arc::new(AtomicBool::new(false));
     let mut bus = ReplayBus::new(src, opts.tolerance_nm, stop.clone())?;
     let iface = bus.iface().unwrap_or("replay").to_owned();

@@ -1,14 +1,16 @@
-//! `srxcan`: tools for the SRX-4CH bus. Every LOG is a `candump -L` log or
-//! one of our MCAP recordings (detected from the magic bytes; `-` is
-//! standard input), read as a stream in constant memory.
+//! `srxcan`: tools for the SRX-4CH bus. Every LOG is a `candump -L` log,
+//! one of our MCAP recordings, a Vector ASC, PEAK TRC or python-can CSV log
+//! (detected from the first bytes; `-` is standard input), read as a stream
+//! in constant memory.
 //!
 //! - `srxcan decode [--dbc FILE] [LOG|-] [--format jsonl|csv|text]`: decode a
 //!   log with any DBC (default: the built-in protocol).
 //! - `srxcan convert LOG OUT.mcap [--dbc FILE]`: MCAP with `/can/raw` and
-//!   `/can/decoded/<Message>` channels that Foxglove plots.
+//!   `/can/decoded/<Message>` channels that Foxglove plots; `OUT.log`
+//!   (candump -L) and `OUT.asc` (Vector ASC) by the extension.
 //! - `srxcan stats LOG [--dbc FILE] [--bitrate N] [--json]`: per id count,
 //!   rate, period jitter, gaps, E2E errors; the bus load of the log.
-//! - `srxcan play LOG --bus ADDR [--speed X | --max] [--loop N] [--ids LIST]
+//! - `srxcan play LOG --bus ADDR [--speed X | --max/-t] [--skip-gaps S] [--loop N] [--ids LIST]
 //!   [--map FROM=TO] [--report]`: canplayer on absolute deadlines.
 //! - `srxcan busload [--dbc FILE] --bitrate 1000000 [--rate-hz N]`: worst-case
 //!   bus load as can-utils' canbusload computes it; last line `total: NN.N %`.
@@ -25,6 +27,7 @@
 //! (for `scripts/bench-decode.sh`).
 
 mod convert;
+mod convert_text;
 mod decode;
 mod genlog;
 mod misc;
@@ -50,7 +53,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Decode a log (candump -L or our MCAP) to JSON lines, CSV or text.
+    /// Decode a log (candump -L, our MCAP, Vector ASC, PEAK TRC, python-can CSV) to JSON lines, CSV or text.
     Decode {
         /// DBC file; default: the built-in SRX-4CH protocol.
         #[arg(long)]
@@ -65,11 +68,12 @@ enum Cmd {
         #[arg(long)]
         lenient: bool,
     },
-    /// Convert a log to MCAP: raw frames on /can/raw, decoded messages on /can/decoded/<Message>.
+    /// Convert a log, by OUT's extension: .mcap (raw frames on /can/raw, decoded messages on
+    /// /can/decoded/<Message>), .log (candump -L) or .asc (Vector ASC).
     Convert {
-        /// The log file (candump -L or MCAP), or `-` for standard input.
+        /// The log file (candump -L, MCAP, ASC, TRC or python-can CSV), or `-` for standard input.
         log: String,
-        /// The MCAP file to write.
+        /// The file to write: .mcap, .log or .asc.
         out: String,
         /// DBC file; default: the built-in SRX-4CH protocol.
         #[arg(long)]
@@ -80,7 +84,7 @@ enum Cmd {
     },
     /// Per-id statistics of a log: count, rate, period jitter, gaps, E2E errors, bus load.
     Stats {
-        /// The log file (candump -L or MCAP), or `-` for standard input.
+        /// The log file (candump -L, MCAP, ASC, TRC or python-can CSV), or `-` for standard input.
         log: String,
         /// DBC file for names and E2E ids; default: the built-in SRX-4CH protocol.
         #[arg(long)]
@@ -253,8 +257,12 @@ fn each_record(
 /// One line for a log error, with the remedy.
 fn log_err(e: LogError) -> String {
     match e {
+        LogError::Candump { ref source, .. } if source.line() == Some(1) => format!(
+            "{e}; the first line is not that of any log srxcan reads: candump -L '(1.000000) can0 123#11', MCAP (binary magic), Vector ASC 'date ...', PEAK TRC ';$FILEVERSION=...', python-can CSV 'timestamp,arbitration_id,...' (pass --lenient to skip bad lines)"
+        ),
         LogError::Candump { .. } => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
         LogError::Mcap { .. } => format!("{e}; pass --lenient to skip bad frame messages"),
+        LogError::Text { .. } => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
         other => other.to_string(),
     }
 }
