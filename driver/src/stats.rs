@@ -381,6 +381,7 @@ pub struct LogStats {
     bits: u64,
     window_start: u64,
     window_bits: u64,
+    last_window_bits: u64,
     peak_window_bits: u64,
 }
 
@@ -405,6 +406,7 @@ impl LogStats {
             bits: 0,
             window_start: 0,
             window_bits: 0,
+            last_window_bits: 0,
             peak_window_bits: 0,
         }
     }
@@ -413,6 +415,30 @@ impl LogStats {
     pub fn set_e2e(&mut self, id: u32) {
         if let Some(e) = self.e2e_std.get_mut(id as usize) {
             *e = true;
+        }
+    }
+
+    /// Frames added so far.
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+
+    /// The bus load of the last complete one-second window of log time before
+    /// `now` (percent of the bit rate): the bits of the window that ended
+    /// last, or of the current one when `now` is a whole window past it (no
+    /// frames since: 0 %). `None` before the first full window has passed.
+    pub fn recent_load_percent(&self, now: Timestamp) -> Option<f64> {
+        let now = now.as_nanos();
+        self.first?;
+        let pct = |bits: u64| bits as f64 / self.bitrate as f64 * 100.0;
+        if now >= self.window_start + 2 * WINDOW_NS {
+            Some(0.0)
+        } else if now >= self.window_start + WINDOW_NS {
+            Some(pct(self.window_bits))
+        } else if self.window_start >= self.first.unwrap_or(0) + WINDOW_NS {
+            Some(pct(self.last_window_bits))
+        } else {
+            None
         }
     }
 
@@ -429,6 +455,13 @@ impl LogStats {
         self.bits += bits;
         if t >= self.window_start + WINDOW_NS {
             self.peak_window_bits = self.peak_window_bits.max(self.window_bits);
+            // The window just ended was the last complete one only when the
+            // frame falls in the window right after it.
+            self.last_window_bits = if t < self.window_start + 2 * WINDOW_NS {
+                self.window_bits
+            } else {
+                0
+            };
             self.window_bits = 0;
             self.window_start += (t - self.window_start) / WINDOW_NS * WINDOW_NS;
         }
@@ -489,8 +522,15 @@ impl LogStats {
     }
 
     /// The report; `name` gives message names for ids.
-    pub fn finish(mut self, name: impl Fn(u32, bool) -> Option<String>) -> StatsReport {
-        self.peak_window_bits = self.peak_window_bits.max(self.window_bits);
+    pub fn finish(self, name: impl Fn(u32, bool) -> Option<String>) -> StatsReport {
+        self.report(name)
+    }
+
+    /// The report of the frames added so far, leaving the accumulator as it
+    /// is (for running summaries of a live stream); [`finish`](Self::finish)
+    /// gives the same report.
+    pub fn report(&self, name: impl Fn(u32, bool) -> Option<String>) -> StatsReport {
+        let peak_window_bits = self.peak_window_bits.max(self.window_bits);
         let mut ids: Vec<IdStats> = self
             .ids
             .iter()
@@ -510,7 +550,7 @@ impl LogStats {
         };
         // A log shorter than a window has no full window: use its average.
         let peak = if duration >= 1.0 {
-            self.peak_window_bits as f64 / self.bitrate as f64 * 100.0
+            peak_window_bits as f64 / self.bitrate as f64 * 100.0
         } else {
             load
         };

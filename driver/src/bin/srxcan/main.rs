@@ -6,8 +6,11 @@
 //!   log with any DBC (default: the built-in protocol).
 //! - `srxcan convert LOG OUT.mcap [--dbc FILE]`: MCAP with `/can/raw` and
 //!   `/can/decoded/<Message>` channels that Foxglove plots.
-//! - `srxcan stats LOG [--dbc FILE] [--bitrate N] [--json]`: per id count,
-//!   rate, period jitter, gaps, E2E errors; the bus load of the log.
+//! - `srxcan stats LOG [--dbc FILE] [--bitrate N] [--json] [--every S]`: per id
+//!   count, rate, period jitter, gaps, E2E errors; the bus load of the log. On
+//!   a pipe, a running report every S seconds (default 1) and the final one.
+//! - `srxcan monitor [--dbc FILE] (--bus ADDR | LOG | -) [--max | --speed X]`:
+//!   a live table in the terminal (cansniffer / cantools monitor).
 //! - `srxcan play LOG --bus ADDR [--speed X | --max] [--loop N] [--ids LIST]
 //!   [--map FROM=TO] [--report]`: canplayer on absolute deadlines.
 //! - `srxcan busload [--dbc FILE] --bitrate 1000000 [--rate-hz N]`: worst-case
@@ -26,8 +29,10 @@
 
 mod convert;
 mod decode;
+mod feed;
 mod genlog;
 mod misc;
+mod monitor;
 mod play;
 mod progress;
 mod stats;
@@ -79,6 +84,10 @@ enum Cmd {
         lenient: bool,
     },
     /// Per-id statistics of a log: count, rate, period jitter, gaps, E2E errors, bus load.
+    ///
+    /// On a pipe (`candump -L can0 | srxcan stats -`) or a named pipe, the report so far is
+    /// printed every --every seconds of wall time in which frames came, marked "(running)",
+    /// and the final one at the end of the input; with --json each report is one line.
     Stats {
         /// The log file (candump -L or MCAP), or `-` for standard input.
         log: String,
@@ -97,7 +106,18 @@ enum Cmd {
         /// Skip bad lines (counted on stderr) instead of stopping; accept a truncated MCAP.
         #[arg(long)]
         lenient: bool,
+        /// On a pipe: seconds of wall time between running reports; 0 prints only the final one.
+        #[arg(long, default_value_t = 1.0, value_name = "SECS")]
+        every: f64,
     },
+    /// A live table of a bus or log in the terminal: one row per message with its latest
+    /// signals, rate, period jitter, E2E errors and age; the bus load and the ECU's state.
+    ///
+    /// Reads a live bus (--bus socketcan:can0), a log file at its recorded pace (or as fast
+    /// as possible with --max), or a pipe (`candump -L can0 | srxcan monitor -`). Redraws four
+    /// times a second; q, Esc or Ctrl-C quits and leaves the terminal as it was. After the end
+    /// of a log the last table stays until you quit. Standard output must be a terminal.
+    Monitor(monitor::MonitorArgs),
     /// Play a log onto a bus like canplayer, on absolute deadlines.
     Play(play::PlayArgs),
     /// Worst-case bus load of the DBC's cyclic messages (canbusload's default estimate).
@@ -183,7 +203,17 @@ fn main() -> ExitCode {
             stuffing,
             json,
             lenient,
-        } => stats::stats_cmd(dbc.as_deref(), &log, bitrate, stuffing.stuffing(), json, lenient),
+            every,
+        } => stats::stats_cmd(stats::StatsOpts {
+            dbc: dbc.as_deref(),
+            log: &log,
+            bitrate,
+            stuffing: stuffing.stuffing(),
+            json,
+            lenient,
+            every,
+        }),
+        Cmd::Monitor(args) => monitor::monitor_cmd(args),
         Cmd::Play(args) => play::play_cmd(args),
         Cmd::Busload {
             dbc,

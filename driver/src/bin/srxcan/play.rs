@@ -43,7 +43,7 @@ pub struct PlayArgs {
 
 /// Opens `socketcan:IFACE` or `mem:NAME` (contract C); a bare name is a
 /// SocketCAN interface, as in canplayer's mappings.
-fn open_bus(addr: &str, clock: Arc<dyn Clock>) -> Result<Box<dyn Bus>, BusError> {
+pub fn open_bus(addr: &str, clock: Arc<dyn Clock>) -> Result<Box<dyn Bus>, BusError> {
     let addr = if addr.contains(':') {
         addr.to_owned()
     } else {

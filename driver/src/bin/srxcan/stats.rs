@@ -1,13 +1,14 @@
 //! `srxcan stats LOG`: the per-id table and the bus load of a log.
 
-use crate::{each_record, finish_log, load_db, open_log, out_err, progress::Progress};
+use crate::{each_record, feed, finish_log, load_db, open_log, out_err, progress::Progress};
 use srx_driver::busload::Stuffing;
 use srx_driver::dbc::{Database, Multiplex};
+use srx_driver::log::read::LogReader;
 use srx_driver::stats::{LogStats, StatsReport};
 use std::io::{self, BufWriter, Write};
 
 /// Whether a message carries the E2E header (Crc at 0|8, AliveCounter at 8|4).
-fn is_e2e(m: &srx_driver::dbc::MessageDef) -> bool {
+pub fn is_e2e(m: &srx_driver::dbc::MessageDef) -> bool {
     let plain = |name: &str, start: u32, len: u32| {
         m.signal(name).is_some_and(|s| {
             s.multiplex == Multiplex::Plain && s.spec.start_bit as u32 == start && s.spec.len as u32 == len
@@ -16,25 +17,46 @@ fn is_e2e(m: &srx_driver::dbc::MessageDef) -> bool {
     !m.extended && plain("Crc", 0, 8) && plain("AliveCounter", 8, 4)
 }
 
-pub fn stats_cmd(
-    dbc: Option<&str>,
-    log: &str,
-    bitrate: Option<u32>,
-    stuffing: Stuffing,
-    json: bool,
-    lenient: bool,
-) -> Result<(), String> {
-    let db = load_db(dbc)?;
+/// Options of `srxcan stats`.
+pub struct StatsOpts<'a> {
+    pub dbc: Option<&'a str>,
+    pub log: &'a str,
+    pub bitrate: Option<u32>,
+    pub stuffing: Stuffing,
+    pub json: bool,
+    pub lenient: bool,
+    /// Seconds of wall time between running summaries on a stream; 0: only the final one.
+    pub every: f64,
+}
+
+/// The accumulator for `db` at the bit rate asked for (or the DBC's).
+pub fn new_stats(db: &Database, bitrate: Option<u32>, stuffing: Stuffing) -> Result<LogStats, String> {
     let bitrate = bitrate
         .or(db.baudrate.and_then(|b| u32::try_from(b).ok()))
         .unwrap_or(1_000_000);
     if bitrate == 0 {
         return Err("--bitrate must be above 0".into());
     }
-    let mut reader = open_log(log, lenient)?;
     let mut st = LogStats::new(bitrate, stuffing);
     for m in db.messages().iter().filter(|m| is_e2e(m)) {
         st.set_e2e(m.id);
+    }
+    Ok(st)
+}
+
+pub fn stats_cmd(o: StatsOpts<'_>) -> Result<(), String> {
+    if !(o.every.is_finite() && o.every >= 0.0) {
+        return Err(format!(
+            "stats: --every {} must be 0 or a positive number of seconds",
+            o.every
+        ));
+    }
+    let db = load_db(o.dbc)?;
+    let mut st = new_stats(&db, o.bitrate, o.stuffing)?;
+    let mut reader = open_log(o.log, o.lenient)?;
+    let name = |id: u32, ext: bool| db.message(id, ext).map(|m| m.name.clone());
+    if feed::is_stream(o.log) {
+        return stats_stream(o, reader, st, &db);
     }
     let mut progress = Progress::new(&reader, "stats");
     let read = each_record(&mut reader, &mut progress, |rec| {
@@ -44,19 +66,86 @@ pub fn stats_cmd(
     progress.finish();
     read?;
     finish_log(&reader);
-    let rep = st.finish(|id, ext| db.message(id, ext).map(|m| m.name.clone()));
-    let r = if json {
-        print_json(&rep)
+    let rep = st.finish(name);
+    let r = if o.json {
+        print_json(&rep, true)
     } else {
-        print_table(&rep, reader.name(), &db)
+        print_table(&rep, reader.name(), false)
     };
+    quiet_pipe(r)
+}
+
+/// A closed output pipe (`| head`) ends the run quietly.
+fn quiet_pipe(r: io::Result<()>) -> Result<(), String> {
     r.map_err(out_err)
         .or_else(|e| if e.is_empty() { Ok(()) } else { Err(e) })
 }
 
-fn print_json(rep: &StatsReport) -> io::Result<()> {
+/// A pipe (`candump -L can0 | srxcan stats -`): the log is read on a second
+/// thread; every `every` seconds of wall time in which frames came, the
+/// report so far is printed (and flushed), and the final one at the end.
+/// JSON reports are then one line each (JSON Lines), the last the final one.
+fn stats_stream(o: StatsOpts<'_>, reader: LogReader, mut st: LogStats, db: &Database) -> Result<(), String> {
+    use feed::Item;
+    use std::sync::mpsc::RecvTimeoutError;
+    use std::time::{Duration, Instant};
+    let name = |id: u32, ext: bool| db.message(id, ext).map(|m| m.name.clone());
+    let log_name = reader.name().to_owned();
+    let (rx, handle) = feed::spawn(reader, None);
+    let every = (o.every > 0.0).then(|| Duration::from_secs_f64(o.every.min(1e6)));
+    let print = |rep: &StatsReport, running: bool| {
+        quiet_pipe(if o.json {
+            print_json(rep, false)
+        } else {
+            print_table(rep, &log_name, running)
+        })
+    };
+    let mut next = every.map(|e| Instant::now() + e);
+    let mut fresh = false;
+    let end = loop {
+        let item = match next {
+            Some(at) => match rx.recv_timeout(at.saturating_duration_since(Instant::now())) {
+                Ok(item) => Some(item),
+                Err(RecvTimeoutError::Timeout) => None,
+                Err(RecvTimeoutError::Disconnected) => break Err("stats: the log reader stopped".to_owned()),
+            },
+            None => match rx.recv() {
+                Ok(item) => Some(item),
+                Err(_) => break Err("stats: the log reader stopped".to_owned()),
+            },
+        };
+        match item {
+            Some(Item::Frame(t, frame)) => {
+                st.add(t, &frame);
+                fresh = true;
+            }
+            Some(Item::End(r)) => break r,
+            Some(Item::Note(_)) | None => {}
+        }
+        if let (Some(at), Some(e)) = (next, every)
+            && Instant::now() >= at
+        {
+            if fresh {
+                print(&st.report(name), true)?;
+                fresh = false;
+            }
+            next = Some(Instant::now() + e);
+        }
+    };
+    let reader = handle.join().map_err(|_| "stats: the log reader failed".to_owned())?;
+    end?;
+    finish_log(&reader);
+    print(&st.finish(name), false)
+}
+
+/// The report as JSON: pretty, or on one line (running reports of a stream).
+fn print_json(rep: &StatsReport, pretty: bool) -> io::Result<()> {
     let mut out = BufWriter::new(io::stdout().lock());
-    serde_json::to_writer_pretty(&mut out, rep).map_err(io::Error::other)?;
+    if pretty {
+        serde_json::to_writer_pretty(&mut out, rep).map_err(io::Error::other)?;
+    } else {
+        serde_json::to_writer(&mut out, rep).map_err(io::Error::other)?;
+    }
     writeln!(out)?;
     out.flush()
 }
@@ -68,11 +157,13 @@ fn opt(v: Option<f64>, prec: usize) -> String {
     }
 }
 
-fn print_table(rep: &StatsReport, name: &str, _db: &Database) -> io::Result<()> {
+/// The table; a running report of a stream is marked so and followed by a blank line.
+fn print_table(rep: &StatsReport, name: &str, running: bool) -> io::Result<()> {
     let mut out = BufWriter::new(io::stdout().lock());
+    let mark = if running { " (running)" } else { "" };
     writeln!(
         out,
-        "{name}: {} frames over {:.3} s (log time {:.6} to {:.6}), {} ids",
+        "{name}{mark}: {} frames over {:.3} s (log time {:.6} to {:.6}), {} ids",
         rep.frames,
         rep.duration_s,
         rep.first_t,
@@ -147,5 +238,8 @@ fn print_table(rep: &StatsReport, name: &str, _db: &Database) -> io::Result<()> 
         "bus load: {:.2} % average, {:.2} % peak (1 s windows) at {} bit/s ({} bits)",
         rep.load_percent, rep.peak_load_percent, rep.bitrate, rep.bits
     )?;
+    if running {
+        writeln!(out)?;
+    }
     out.flush()
 }
