@@ -5,8 +5,9 @@
 #   2. the Python peers (.venv with cantools, python-can, mcap) and the cantools
 #      / python-can cross-check (scripts/peers.sh);
 #   3. Debian's Chromium and the pinned npm packages for the browser test of the
-#      person page (tests/browser/setup.sh), then every workspace test, with the
-#      peer and browser tests required (SRX_REQUIRE_PEERS=1);
+#      person page (tests/browser/setup.sh), and tmux for the terminal tests of
+#      `srxcan monitor`, then every workspace test, with the peer, browser and
+#      terminal tests required (SRX_REQUIRE_PEERS=1);
 #   4. the tests that need a real vcan0, inside a qemu VM with a stock Debian
 #      kernel (tests/vm/run-tests.sh installs qemu, busybox, can-utils and the
 #      kernel on first use).
@@ -28,7 +29,18 @@ bash scripts/peers.sh
 step "browser test set-up: chromium, playwright-core"
 bash tests/browser/setup.sh
 
-step "cargo test --workspace (peer and browser tests required)"
+step "terminal test set-up: tmux"
+if ! command -v tmux >/dev/null 2>&1; then
+    if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+        apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq tmux >/dev/null
+    else
+        echo "test-all.sh: tmux is needed for the srxcan monitor tests (apt-get install tmux)" >&2
+        exit 1
+    fi
+fi
+
+step "cargo test --workspace (peer, browser and terminal tests required)"
 SRX_REQUIRE_PEERS=1 cargo test --workspace
 
 step "tests on a real vcan0 (qemu VM)"

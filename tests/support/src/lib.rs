@@ -14,7 +14,8 @@
 //! - [`motion`]: qddot_r (11) against Richardson differences in time along
 //!   sampled motions of the arm and of x_d (the law_* derivative tests).
 //! - [`peers`]: the Python peer checks' interpreter (skipped without a
-//!   `.venv` unless `SRX_REQUIRE_PEERS` is set) and `mcap_check.py`.
+//!   `.venv` unless `SRX_REQUIRE_PEERS` is set) and `mcap_check.py`; `tmux`
+//!   for the terminal tests (skipped the same way).
 //! - [`sim_ecu`]: the real simulated ECU on its own thread ([`EcuThread`]),
 //!   and the unforced plant's energy step by step.
 //! - [`frames`]: the frames an ECU sends (sensor frames sealed for a cycle,

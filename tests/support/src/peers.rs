@@ -49,3 +49,22 @@ pub fn mcap_check(py: &Path, file: &Path, expect: &[&str], schema: &[&str]) -> S
     assert!(out.status.success(), "mcap_check.py failed:\n{stdout}\n{stderr}");
     stdout.into_owned()
 }
+
+/// The `tmux` binary for the terminal tests of `srxcan monitor`, or `None`
+/// after saying the test is skipped. Panics (the test fails) when there is
+/// none and `SRX_REQUIRE_PEERS` is set (`scripts/test-all.sh` installs it).
+pub fn tmux() -> Option<PathBuf> {
+    let found = std::env::var_os("PATH").and_then(|paths| {
+        std::env::split_paths(&paths)
+            .map(|d| d.join("tmux"))
+            .find(|p| p.is_file())
+    });
+    if found.is_none() {
+        assert!(
+            std::env::var_os("SRX_REQUIRE_PEERS").is_none(),
+            "tmux is not installed: apt-get install tmux (scripts/test-all.sh does)"
+        );
+        eprintln!("skipped: tmux is not installed (apt-get install tmux)");
+    }
+    found
+}

@@ -5,7 +5,7 @@
 use crate::log_err;
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::read::LogReader;
-use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -19,9 +19,131 @@ pub enum Item {
     End(Result<(), String>),
 }
 
-/// Frames in flight between the threads (bounded, so memory stays constant
+/// Items in flight between the threads at most (so memory stays constant
 /// when the consumer is slower than the log).
 const QUEUE: usize = 8192;
+
+/// The queue between a reader thread and its consumer: a vector behind a
+/// lock, taken whole by the consumer. Per frame that costs an uncontended
+/// lock, and the consumer is woken only when the queue was empty (a channel
+/// would wake it per frame); still no frame waits for a batch to fill. On
+/// 2 M frames (debug build, loaded machine) `cat LOG | srxcan stats -` took
+/// 3.9 to 4.3 s of user and 0.7 s of system CPU against 3.25 s and 0.05 s for
+/// the file read directly.
+struct Shared {
+    state: Mutex<State>,
+    /// Signalled when the queue gets its first item or the sender goes.
+    ready: Condvar,
+    /// Signalled when the consumer empties the queue or goes.
+    space: Condvar,
+}
+
+struct State {
+    items: Vec<Item>,
+    sender_gone: bool,
+    receiver_gone: bool,
+}
+
+/// The producing end (one reader thread).
+pub struct Sender(Arc<Shared>);
+
+/// The consuming end.
+pub struct Receiver(Arc<Shared>);
+
+/// A new queue.
+pub fn queue() -> (Sender, Receiver) {
+    let shared = Arc::new(Shared {
+        state: Mutex::new(State {
+            items: Vec::new(),
+            sender_gone: false,
+            receiver_gone: false,
+        }),
+        ready: Condvar::new(),
+        space: Condvar::new(),
+    });
+    (Sender(shared.clone()), Receiver(shared))
+}
+
+fn lock(m: &Mutex<State>) -> MutexGuard<'_, State> {
+    // A panicking peer leaves the vector consistent: go on with it.
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl Sender {
+    /// Queues `item`, waiting while the queue is full; `Err` when the receiver is gone.
+    pub fn send(&self, item: Item) -> Result<(), ()> {
+        let mut st = lock(&self.0.state);
+        while st.items.len() >= QUEUE && !st.receiver_gone {
+            st = self.0.space.wait(st).unwrap_or_else(|p| p.into_inner());
+        }
+        if st.receiver_gone {
+            return Err(());
+        }
+        st.items.push(item);
+        if st.items.len() == 1 {
+            self.0.ready.notify_one();
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Sender {
+    fn drop(&mut self) {
+        lock(&self.0.state).sender_gone = true;
+        self.0.ready.notify_one();
+    }
+}
+
+/// What [`Receiver::take`] found.
+#[derive(Debug, PartialEq, Eq)]
+pub enum Took {
+    /// Items were moved out (or the wait ended without any).
+    Some,
+    /// Nothing within the wait.
+    Timeout,
+    /// Nothing, and the sender is gone.
+    Disconnected,
+}
+
+impl Receiver {
+    /// Moves every queued item to the end of `out`, first waiting up to
+    /// `wait` for one if the queue is empty (`Duration::ZERO`: no wait).
+    pub fn take(&self, out: &mut Vec<Item>, wait: Duration) -> Took {
+        let mut st = lock(&self.0.state);
+        if st.items.is_empty() && !st.sender_gone && !wait.is_zero() {
+            let deadline = Instant::now() + wait;
+            while st.items.is_empty() && !st.sender_gone {
+                let left = deadline.saturating_duration_since(Instant::now());
+                if left.is_zero() {
+                    break;
+                }
+                st = self
+                    .0
+                    .ready
+                    .wait_timeout(st, left)
+                    .map(|(g, _)| g)
+                    .unwrap_or_else(|p| p.into_inner().0);
+            }
+        }
+        if st.items.is_empty() {
+            return if st.sender_gone {
+                Took::Disconnected
+            } else {
+                Took::Timeout
+            };
+        }
+        out.append(&mut st.items);
+        self.0.space.notify_one();
+        Took::Some
+    }
+}
+
+impl Drop for Receiver {
+    fn drop(&mut self) {
+        lock(&self.0.state).receiver_gone = true;
+        self.0.space.notify_one();
+    }
+}
 
 /// Whether `log` is a stream that may go quiet and come back (standard input
 /// when it is a pipe, socket or terminal; a named pipe), rather than a file
@@ -61,13 +183,13 @@ pub fn is_stream(log: &str) -> bool {
 /// it, as fast as they are read. The thread ends at the end of the log, at
 /// its first error (strict mode), or when the receiver is dropped; it hands
 /// the reader back for its skip counts.
-pub fn spawn(reader: LogReader, pace: Option<f64>) -> (Receiver<Item>, JoinHandle<LogReader>) {
-    let (tx, rx) = sync_channel(QUEUE);
+pub fn spawn(reader: LogReader, pace: Option<f64>) -> (Receiver, JoinHandle<LogReader>) {
+    let (tx, rx) = queue();
     let h = std::thread::spawn(move || run(reader, pace, &tx));
     (rx, h)
 }
 
-fn run(mut reader: LogReader, pace: Option<f64>, tx: &SyncSender<Item>) -> LogReader {
+fn run(mut reader: LogReader, pace: Option<f64>, tx: &Sender) -> LogReader {
     let mut start: Option<(Timestamp, Instant)> = None;
     loop {
         let (t, frame) = match reader.next_record() {
@@ -93,5 +215,49 @@ fn run(mut reader: LogReader, pace: Option<f64>, tx: &SyncSender<Item>) -> LogRe
         if tx.send(Item::Frame(t, frame)).is_err() {
             return reader;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_queue_hands_over_every_item_in_order_and_ends() {
+        let (tx, rx) = queue();
+        let h = std::thread::spawn(move || {
+            for k in 0..3 * QUEUE as u64 {
+                tx.send(Item::Frame(Timestamp(k), Frame::new(1, &[]).unwrap())).unwrap();
+            }
+            tx.send(Item::End(Ok(()))).unwrap();
+        });
+        let mut got = Vec::new();
+        let mut next = 0u64;
+        loop {
+            match rx.take(&mut got, Duration::from_secs(30)) {
+                Took::Disconnected => break,
+                Took::Timeout => panic!("no item within 30 s"),
+                Took::Some => {}
+            }
+            for it in got.drain(..) {
+                match it {
+                    Item::Frame(t, _) => {
+                        assert_eq!(t.0, next);
+                        next += 1;
+                    }
+                    Item::End(r) => assert!(r.is_ok() && next == 3 * QUEUE as u64),
+                    Item::Note(_) => panic!("no notes sent"),
+                }
+            }
+        }
+        h.join().unwrap();
+        assert_eq!(next, 3 * QUEUE as u64);
+    }
+
+    #[test]
+    fn a_sender_stops_when_the_receiver_is_gone() {
+        let (tx, rx) = queue();
+        drop(rx);
+        assert!(tx.send(Item::Note(String::new())).is_err());
     }
 }

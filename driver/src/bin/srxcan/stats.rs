@@ -86,8 +86,7 @@ fn quiet_pipe(r: io::Result<()>) -> Result<(), String> {
 /// report so far is printed (and flushed), and the final one at the end.
 /// JSON reports are then one line each (JSON Lines), the last the final one.
 fn stats_stream(o: StatsOpts<'_>, reader: LogReader, mut st: LogStats, db: &Database) -> Result<(), String> {
-    use feed::Item;
-    use std::sync::mpsc::RecvTimeoutError;
+    use feed::{Item, Took};
     use std::time::{Duration, Instant};
     let name = |id: u32, ext: bool| db.message(id, ext).map(|m| m.name.clone());
     let log_name = reader.name().to_owned();
@@ -102,25 +101,24 @@ fn stats_stream(o: StatsOpts<'_>, reader: LogReader, mut st: LogStats, db: &Data
     };
     let mut next = every.map(|e| Instant::now() + e);
     let mut fresh = false;
-    let end = loop {
-        let item = match next {
-            Some(at) => match rx.recv_timeout(at.saturating_duration_since(Instant::now())) {
-                Ok(item) => Some(item),
-                Err(RecvTimeoutError::Timeout) => None,
-                Err(RecvTimeoutError::Disconnected) => break Err("stats: the log reader stopped".to_owned()),
-            },
-            None => match rx.recv() {
-                Ok(item) => Some(item),
-                Err(_) => break Err("stats: the log reader stopped".to_owned()),
-            },
+    let mut items = Vec::new();
+    let end = 'read: loop {
+        let wait = match next {
+            Some(at) => at.saturating_duration_since(Instant::now()),
+            None => Duration::from_secs(3600),
         };
-        match item {
-            Some(Item::Frame(t, frame)) => {
-                st.add(t, &frame);
-                fresh = true;
+        if rx.take(&mut items, wait.max(Duration::from_millis(1))) == Took::Disconnected {
+            break Err("stats: the log reader stopped".to_owned());
+        }
+        for item in items.drain(..) {
+            match item {
+                Item::Frame(t, frame) => {
+                    st.add(t, &frame);
+                    fresh = true;
+                }
+                Item::End(r) => break 'read r,
+                Item::Note(_) => {}
             }
-            Some(Item::End(r)) => break r,
-            Some(Item::Note(_)) | None => {}
         }
         if let (Some(at), Some(e)) = (next, every)
             && Instant::now() >= at

@@ -13,7 +13,7 @@
 pub mod model;
 pub mod view;
 
-use crate::feed::{self, Item};
+use crate::feed::{self, Item, Receiver, Took};
 use crate::{finish_log, load_db, open_log};
 use model::Model;
 use ratatui::Terminal;
@@ -25,7 +25,6 @@ use srx_driver::frame::Timestamp;
 use srx_driver::log::read::LogReader;
 use std::io::{self, IsTerminal};
 use std::sync::Arc;
-use std::sync::mpsc::{Receiver, TryRecvError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -36,6 +35,7 @@ pub struct MonitorArgs {
     #[arg(required_unless_present = "bus", conflicts_with = "bus")]
     pub log: Option<String>,
     /// Watch a live bus instead of a log: socketcan:IFACE (or a bare interface name).
+    /// (mem:NAME buses exist inside one process only, so they are refused here.)
     #[arg(long)]
     pub bus: Option<String>,
     /// DBC file; default: the built-in SRX-4CH protocol.
@@ -88,6 +88,11 @@ pub fn monitor_cmd(a: MonitorArgs) -> Result<(), String> {
     let mut model = Model::new(&db, a.bitrate).map_err(|e| format!("monitor: {e}"))?;
     let (source, rx, mut input) = match (&a.bus, &a.log) {
         (Some(addr), _) => {
+            if addr.starts_with("mem:") {
+                return Err(format!(
+                    "monitor: --bus {addr}: a mem: bus lives inside one process, so another program's frames never reach it; watch socketcan:IFACE, or pipe a log in"
+                ));
+            }
             let bus = crate::play::open_bus(addr, Arc::new(SystemClock))
                 .map_err(|e| format!("monitor: opening {addr}: {e}"))?;
             let name = bus.name().to_owned();
@@ -157,8 +162,8 @@ impl Drop for TermGuard {
 
 /// Receives from `bus` on a new thread until the receiver is dropped or the
 /// bus fails; error frames become notes.
-fn spawn_bus(mut bus: Box<dyn Bus>) -> Receiver<Item> {
-    let (tx, rx) = std::sync::mpsc::sync_channel(8192);
+fn spawn_bus(mut bus: Box<dyn Bus>) -> Receiver {
+    let (tx, rx) = feed::queue();
     std::thread::spawn(move || {
         let mut errors = 0u64;
         loop {
@@ -185,7 +190,7 @@ fn ui<B: ratatui::backend::Backend>(
     term: &mut Terminal<B>,
     model: &mut Model<'_>,
     source: &str,
-    rx: &Receiver<Item>,
+    rx: &Receiver,
     input: &Input,
     max: bool,
 ) -> Result<Option<Result<(), String>>, String>
@@ -197,6 +202,7 @@ where
     // Log time of the latest frame and when it was taken in: ages run on from there.
     let mut anchor: Option<(Timestamp, Instant)> = None;
     let mut last_draw: Option<Instant> = None;
+    let mut items = Vec::new();
     let live_state = match input {
         Input::Bus => "live".to_owned(),
         Input::Log { paced: Some(s), .. } => format!("playing at {s}x"),
@@ -208,23 +214,28 @@ where
         let t0 = Instant::now();
         let mut got = false;
         while ended.is_none() && t0.elapsed() < DRAIN {
-            match rx.try_recv() {
-                Ok(Item::Frame(t, f)) => {
-                    model.add(t, &f);
-                    got = true;
-                }
-                Ok(Item::Note(n)) => note = Some(n),
-                Ok(Item::End(r)) => {
-                    if let Err(e) = &r {
-                        note = Some(e.clone());
-                    }
-                    ended = Some(r);
-                    last_draw = None;
-                }
-                Err(TryRecvError::Empty) => break,
-                Err(TryRecvError::Disconnected) => {
+            match rx.take(&mut items, Duration::ZERO) {
+                Took::Some => {}
+                Took::Timeout => break,
+                Took::Disconnected => {
                     ended = Some(Err("monitor: the input stopped".into()));
                     last_draw = None;
+                }
+            }
+            for item in items.drain(..) {
+                match item {
+                    Item::Frame(t, f) => {
+                        model.add(t, &f);
+                        got = true;
+                    }
+                    Item::Note(n) => note = Some(n),
+                    Item::End(r) => {
+                        if let Err(e) = &r {
+                            note = Some(e.clone());
+                        }
+                        ended = Some(r);
+                        last_draw = None;
+                    }
                 }
             }
         }
@@ -301,8 +312,10 @@ mod tests {
         .sealed(1)
         .to_frame();
         tx.send(&f).unwrap();
-        match rx.recv_timeout(Duration::from_secs(30)).unwrap() {
-            Item::Frame(t, f) => m.add(t, &f),
+        let mut items = Vec::new();
+        assert_eq!(rx.take(&mut items, Duration::from_secs(30)), Took::Some);
+        match &items[0] {
+            Item::Frame(t, f) => m.add(*t, f),
             _ => panic!("expected a frame"),
         }
         let t = m.table(Timestamp(5_000_000_000));
