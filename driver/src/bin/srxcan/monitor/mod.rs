@@ -50,7 +50,8 @@ pub struct MonitorArgs {
     /// Speed factor for a log file: 2 plays it twice as fast.
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
-    /// Skip bad lines (shown at the bottom) instead of stopping; accept a truncated MCAP.
+    /// Skip bad lines instead of stopping (counted on stderr after quitting at the end of the log);
+    /// accept a truncated MCAP.
     #[arg(long)]
     pub lenient: bool,
 }
@@ -77,6 +78,11 @@ pub fn monitor_cmd(a: MonitorArgs) -> Result<(), String> {
     if !(a.speed.is_finite() && a.speed > 0.0) {
         return Err(format!("monitor: --speed {} must be a positive number", a.speed));
     }
+    if let Some(addr) = a.bus.as_deref().filter(|b| b.starts_with("mem:")) {
+        return Err(format!(
+            "monitor: --bus {addr}: a mem: bus lives inside one process, so another program's frames never reach it; watch socketcan:IFACE, or pipe a log in"
+        ));
+    }
     if !io::stdout().is_terminal() {
         return Err(
             "monitor: standard output is not a terminal; run srxcan monitor in a terminal \
@@ -88,11 +94,6 @@ pub fn monitor_cmd(a: MonitorArgs) -> Result<(), String> {
     let mut model = Model::new(&db, a.bitrate).map_err(|e| format!("monitor: {e}"))?;
     let (source, rx, mut input) = match (&a.bus, &a.log) {
         (Some(addr), _) => {
-            if addr.starts_with("mem:") {
-                return Err(format!(
-                    "monitor: --bus {addr}: a mem: bus lives inside one process, so another program's frames never reach it; watch socketcan:IFACE, or pipe a log in"
-                ));
-            }
             let bus = crate::play::open_bus(addr, Arc::new(SystemClock))
                 .map_err(|e| format!("monitor: opening {addr}: {e}"))?;
             let name = bus.name().to_owned();
@@ -143,8 +144,21 @@ pub fn monitor_cmd(a: MonitorArgs) -> Result<(), String> {
 /// after it (also when a panic unwinds through it).
 struct TermGuard;
 
+/// Leaves the alternate screen and raw mode (idempotent).
+fn restore_terminal() {
+    let _ = execute!(io::stdout(), terminal::LeaveAlternateScreen, cursor::Show);
+    let _ = terminal::disable_raw_mode();
+}
+
 impl TermGuard {
     fn enter() -> Result<TermGuard, String> {
+        // A panic's message would be printed on the alternate screen and
+        // wiped with it: restore first, then let the usual hook print.
+        let hook = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            restore_terminal();
+            hook(info);
+        }));
         terminal::enable_raw_mode().map_err(|e| format!("monitor: cannot put the terminal in raw mode: {e}"))?;
         let g = TermGuard;
         execute!(io::stdout(), terminal::EnterAlternateScreen, cursor::Hide)
@@ -155,8 +169,7 @@ impl TermGuard {
 
 impl Drop for TermGuard {
     fn drop(&mut self) {
-        let _ = execute!(io::stdout(), terminal::LeaveAlternateScreen, cursor::Show);
-        let _ = terminal::disable_raw_mode();
+        restore_terminal();
     }
 }
 
