@@ -36,7 +36,10 @@
 //! Every frame counts [`frame_bits`] bits (can-utils' canbusload worst-case
 //! stuffing by default); the load is `bits / duration / bitrate`, with the
 //! duration from the first to the last frame of the log. The peak load over
-//! one-second windows of log time is kept too.
+//! one-second windows of log time is kept too, and the load of the last
+//! complete window ([`LogStats::recent_load_percent`], for `srxcan monitor`).
+//! [`LogStats::report`] gives the report so far without ending the stream
+//! (running reports of `srxcan stats -` on a pipe).
 
 use crate::busload::{Stuffing, frame_bits};
 use crate::e2e::{E2eChecker, E2eStatus};
@@ -416,11 +419,6 @@ impl LogStats {
         if let Some(e) = self.e2e_std.get_mut(id as usize) {
             *e = true;
         }
-    }
-
-    /// Frames added so far.
-    pub fn frames(&self) -> u64 {
-        self.frames
     }
 
     /// The bus load of the last complete one-second window of log time before
