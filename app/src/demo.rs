@@ -22,7 +22,8 @@ use srx_controller::cycle::{ClockMode, CycleRecord, FrameDir, Outcome, RecordSin
 use srx_controller::law::config::LawParams;
 use srx_controller::law::{ActiveRegion, Bounds, Scenario};
 use srx_controller::paper_law::PaperLaw;
-use srx_controller::record::{Recorder, RecorderConfig, RecorderSink};
+use srx_controller::record::scene::fov_on_table;
+use srx_controller::record::{Recorder, RecorderConfig, RecorderSink, SceneConfig, epoch_now};
 use srx_controller::runner::{self, RunSpec};
 use srx_controller::safety::State;
 use srx_controller::stats::RunStats;
@@ -226,6 +227,8 @@ pub struct DemoOptions {
     /// A real person from a browser, with the page served at this address,
     /// instead of the experiment's model person (realtime or paced).
     pub browser_person: Option<SocketAddr>,
+    /// Serve the run live to Foxglove (WebSocket) on this address.
+    pub live: Option<SocketAddr>,
 }
 
 impl DemoOptions {
@@ -235,6 +238,7 @@ impl DemoOptions {
             seed,
             clock: ClockMode::Lockstep,
             browser_person: None,
+            live: None,
         }
     }
 }
@@ -351,6 +355,9 @@ pub fn run_experiment_with(
 
     // The recorder and the summary's analysis. Lockstep: lossless, a run may
     // go faster than the writer. Wall-clock pace: the loop never waits on it.
+    // Lockstep and paced runs stamp experiment time k T: their logs are
+    // stamped start + k T (wall clock); realtime ones carry the system clock.
+    let epoch = if realtime { Timestamp(0) } else { epoch_now() };
     let (outputs, mut sink) = RunOutputs::start(
         &cfg,
         law.params(),
@@ -360,7 +367,14 @@ pub fn run_experiment_with(
         progress,
         !wall_paced,
         !realtime,
+        RecordExtras { live: opts.live, epoch },
     )?;
+    if let Some(addr) = outputs.recorder.live_addr() {
+        tracing::info!(
+            "{}: live in Foxglove at ws://{addr} (Open connection > Foxglove WebSocket)",
+            exp.name
+        );
+    }
     sink.live = live.as_ref().map(|(h, _)| h.clone());
     let mut spec = RunSpec::new(&cfg, opts.clock, false);
     // The demo confirms enabling for the operator: its arm is the simulated
@@ -394,6 +408,16 @@ pub fn run_experiment_with(
     drop(live);
     sim_result.map_err(DemoError::Sim)?;
     outputs.finish(exp.name, &result, started)
+}
+
+/// What a run's recorder does besides the files: serve live, and the
+/// wall-clock time of time 0 ([`RecorderConfig::epoch`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct RecordExtras {
+    /// Serve live to Foxglove here.
+    pub(crate) live: Option<SocketAddr>,
+    /// Added to the records' times in the logs.
+    pub(crate) epoch: Timestamp,
 }
 
 /// SCHED_FIFO priority of the realtime demo's loop thread, unless the
@@ -431,6 +455,7 @@ impl RunOutputs {
         progress: Arc<Progress>,
         lossless: bool,
         experiment_time: bool,
+        extras: RecordExtras,
     ) -> Result<(RunOutputs, DemoSink), DemoError> {
         let kin = cfg.controller.arm.kinematics();
         let setup = match params.scenario {
@@ -451,6 +476,18 @@ impl RunOutputs {
         rcfg.iface = iface.into();
         rcfg.lossless = lossless;
         rcfg.observer = Some(Box::new(RunTrace::new(setup)));
+        let cam = &sim_cfg.camera;
+        let lower = [cam.centre_v[0] - cam.fov_half_v[0], cam.centre_v[1] - cam.fov_half_v[1]];
+        let upper = [cam.centre_v[0] + cam.fov_half_v[0], cam.centre_v[1] + cam.fov_half_v[1]];
+        rcfg.scene = Some(SceneConfig::new(
+            &cfg.controller.arm,
+            &cfg.controller.camera,
+            params,
+            cfg.experiment.duration_s,
+            Some(fov_on_table(&sim_cfg.camera.camera(), lower, upper)),
+        ));
+        rcfg.live = extras.live;
+        rcfg.epoch = extras.epoch;
         let recorder = Recorder::start(rcfg)?;
         let analysis = Arc::new(Mutex::new(None));
         let sink = DemoSink {
@@ -483,6 +520,9 @@ impl RunOutputs {
     pub(crate) fn finish(self, name: &str, result: &RunResult, started: Instant) -> Result<Summary, DemoError> {
         let out = self.out.as_path();
         let mut recorded = self.recorder.finish()?;
+        if let Some(l) = recorded.live {
+            tracing::info!("{name}: live: {} messages sent, live_dropped {}", l.sent, l.dropped);
+        }
         let (lyap, counts) = self
             .analysis
             .lock()

@@ -1,120 +1,33 @@
 //! The layout of what the recorder and `srxcan convert` write: every schema
-//! follows the rules of Foxglove's JSON-schema parser, no message has a
-//! `null`, and a frame decoded by the recorder is the same JSON, on the same
-//! topic with the same schema, as that frame converted from the recording's
-//! `bus.log` by the converter `srxcan convert` runs.
+//! follows the rules of Foxglove's JSON-schema parser
+//! ([`srx_testkit::foxglove`]), no message has a `null`, a frame decoded by
+//! the recorder is the same JSON, on the same topic with the same schema, as
+//! that frame converted from the recording's `bus.log` by the converter
+//! `srxcan convert` runs, and the scene channels carry Foxglove's own schemas
+//! with an arm that is where the kinematics put it.
 
-use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufReader;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde_json::Value;
+use srx_controller::record::scene::{self, SCENE_TOPICS};
 use srx_controller::record::{
-    CANDUMP_FILE, FrameDir, MCAP_FILE, Recorder, RecorderConfig, Region, SafetyState, StateRecord, StatsRecord,
+    CANDUMP_FILE, FrameDir, MCAP_FILE, Recorder, RecorderConfig, Region, SafetyState, SceneConfig, StateRecord,
+    StatsRecord,
 };
 use srx_driver::convert::Converter;
 use srx_driver::dbc::Database;
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::CandumpReader;
-use srx_driver::log::mcap::{McapReader, McapWriter, McapWriterOptions};
+use srx_driver::log::mcap::{McapWriter, McapWriterOptions};
+use srx_testkit::Experiment;
+use srx_testkit::foxglove::{Topics, nulls, read_checked, schema_problems};
 
 fn run_dir(name: &str) -> PathBuf {
     let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
     let _ = std::fs::remove_dir_all(&d);
     d
-}
-
-/// The rules of Foxglove's JSON-schema parser, restated: `parseJsonSchema`
-/// in foxglove/studio `packages/mcap-support/src/parseJsonSchema.ts`
-/// (`addFieldsRecursive`). An object schema has `"type": "object"` and
-/// `properties`; each property is either a `oneOf` whose alternatives all
-/// have a numeric `const`, or has one `type` string: `boolean`, `number`,
-/// `integer`, `string` (with no `contentEncoding` or `"base64"`), `object`
-/// (checked the same way) or `array` whose `items` has one `type` string of
-/// `boolean`, `number`, `integer`, `string` (no `contentEncoding`) or
-/// `object`. Anything else (`"null"`, a list of types such as
-/// `["number", "null"]`, no type) makes the parser throw.
-fn foxglove_problems(schema: &Value, path: &str, out: &mut Vec<String>) {
-    if schema.get("type").and_then(Value::as_str) != Some("object") {
-        out.push(format!("{path}: \"type\" is {:?}, not \"object\"", schema.get("type")));
-        return;
-    }
-    let Some(props) = schema.get("properties").and_then(Value::as_object) else {
-        out.push(format!("{path}: an object without \"properties\""));
-        return;
-    };
-    for (name, field) in props {
-        let p = format!("{path}.{name}");
-        if let Some(alts) = field.get("oneOf") {
-            let numeric = alts
-                .as_array()
-                .is_some_and(|a| a.iter().all(|alt| alt.get("const").is_some_and(Value::is_number)));
-            if !numeric {
-                out.push(format!("{p}: oneOf alternatives must all have a numeric const"));
-            }
-            continue;
-        }
-        match field.get("type").and_then(Value::as_str) {
-            Some("boolean" | "number" | "integer") => {}
-            Some("string") => match field.get("contentEncoding") {
-                None => {}
-                Some(e) if e == "base64" => {}
-                Some(e) => out.push(format!("{p}: unsupported contentEncoding {e}")),
-            },
-            Some("object") => foxglove_problems(field, &p, out),
-            Some("array") => {
-                let items = field.get("items").unwrap_or(&Value::Null);
-                match items.get("type").and_then(Value::as_str) {
-                    Some("boolean" | "number" | "integer") => {}
-                    Some("string") if items.get("contentEncoding").is_none() => {}
-                    Some("object") => foxglove_problems(items, &format!("{p}[]"), out),
-                    _ => out.push(format!("{p}: unsupported array items {items}")),
-                }
-            }
-            _ => out.push(format!("{p}: unsupported type {:?}", field.get("type"))),
-        }
-    }
-}
-
-/// Where a JSON value holds a `null` (an absent value must be an absent field).
-fn nulls(v: &Value, path: &str, out: &mut Vec<String>) {
-    match v {
-        Value::Null => out.push(path.to_owned()),
-        Value::Array(a) => a
-            .iter()
-            .enumerate()
-            .for_each(|(i, x)| nulls(x, &format!("{path}[{i}]"), out)),
-        Value::Object(o) => o.iter().for_each(|(k, x)| nulls(x, &format!("{path}.{k}"), out)),
-        _ => {}
-    }
-}
-
-/// Per topic: the schema (name, text) and every message (log time, JSON text).
-type Topics = BTreeMap<String, ((String, String), Vec<(Timestamp, String)>)>;
-
-/// Reads an MCAP file, checking every schema against Foxglove's rules and
-/// every message for nulls.
-fn read_checked(path: &Path) -> Topics {
-    let mut topics = Topics::new();
-    let mut problems = Vec::new();
-    for m in McapReader::open(path).expect("open") {
-        let m = m.expect("message");
-        let schema = m.channel.schema.as_ref().expect("every channel has a schema");
-        let text = String::from_utf8(schema.data.clone()).expect("utf-8 schema");
-        let entry = topics.entry(m.channel.topic.clone()).or_insert_with(|| {
-            let s: Value = serde_json::from_str(&text).expect("schema json");
-            foxglove_problems(&s, &format!("{} ({})", m.channel.topic, schema.name), &mut problems);
-            ((schema.name.clone(), text.clone()), Vec::new())
-        });
-        let v: Value = serde_json::from_slice(&m.data).expect("message json");
-        nulls(&v, &m.channel.topic, &mut problems);
-        entry
-            .1
-            .push((m.log_time, String::from_utf8(m.data).expect("utf-8 message")));
-    }
-    assert!(problems.is_empty(), "{}: {problems:#?}", path.display());
-    topics
 }
 
 /// One frame of every message the DBC defines, with varied payloads (random
@@ -219,10 +132,155 @@ fn the_rule_checker_rejects_what_foxglove_rejects() {
         }
     });
     let mut problems = Vec::new();
-    foxglove_problems(&bad, "bad", &mut problems);
+    schema_problems(&bad, "bad", &mut problems);
     assert_eq!(problems.len(), 7, "{problems:#?}");
     assert!(problems.iter().all(|p| !p.starts_with("bad.ok")), "{problems:#?}");
     let mut found = Vec::new();
     nulls(&serde_json::json!({"a": [1, null], "b": {"c": null}}), "m", &mut found);
     assert_eq!(found, ["m.a[1]", "m.b.c"]);
+}
+
+/// The scene of a shipped experiment, as the demo and `run` configure it.
+fn scene_of(exp: Experiment) -> SceneConfig {
+    let cfg = exp.controller_config();
+    let law = cfg.law().expect("the shipped law");
+    SceneConfig::new(
+        &cfg.controller.arm,
+        &cfg.controller.camera,
+        law.params(),
+        cfg.experiment.duration_s,
+        None,
+    )
+}
+
+#[test]
+fn the_scene_channels_have_foxglove_schemas_and_show_the_arm_where_it_is() {
+    for (exp, tag) in [
+        (Experiment::VisualTracking, "scene-vt"),
+        (Experiment::Setpoint, "scene-sp"),
+    ] {
+        let dir = run_dir(tag);
+        let scene = scene_of(exp);
+        let kin = scene.kinematics;
+        let mut cfg = RecorderConfig::new(&dir);
+        cfg.scene = Some(scene);
+        let rec = Recorder::start(cfg).expect("start");
+        let h = rec.handle();
+        // 2 s at 500 Hz: the arm turning, the safety state going through
+        // arming and enabled, a region change, and one fault at the end.
+        let n = 1000u64;
+        for k in 0..n {
+            let t = k as f64 * 0.002;
+            let safety = match k {
+                0 => SafetyState::Disabled,
+                1 => SafetyState::Arming,
+                k if k == n - 1 => SafetyState::Faulted,
+                _ => SafetyState::Enabled,
+            };
+            h.state(&StateRecord {
+                t: Timestamp(k * 2_000_000),
+                cycle: k,
+                q: [1.0 + 0.3 * t, 1.5 - 0.2 * t],
+                x: [0.1, 0.2],
+                x_valid: k % 2 == 0,
+                x_d: [-1.0 + (0.4 * t).sin(), 1.0 + (0.4 * t).cos()],
+                region: if k < 500 { Region::Human } else { Region::Robot },
+                safety,
+                fault: (k == n - 1).then_some(srx_controller::safety::Fault::JointLimit {
+                    joint: 1,
+                    q: 2.7,
+                    min: -2.6,
+                    max: 2.6,
+                }),
+                ..StateRecord::default()
+            });
+        }
+        rec.finish().expect("finish");
+        let topics = read_checked(&dir.join(MCAP_FILE));
+        for (topic, name) in SCENE_TOPICS {
+            let ((schema, _), msgs) = topics.get(topic).unwrap_or_else(|| panic!("{tag}: no {topic}"));
+            assert_eq!(schema, name, "{tag}: {topic}");
+            assert!(!msgs.is_empty(), "{tag}: {topic} has no messages");
+        }
+        // A transform per state; composed, they put the end effector at r(q) (1).
+        let tf = &topics[scene::TF_TOPIC].1;
+        assert_eq!(tf.len(), n as usize, "{tag}");
+        let (t, json) = &tf[700];
+        let v: Value = serde_json::from_str(json).expect("json");
+        let (mut x, mut y, mut a) = (0.0, 0.0, 0.0f64);
+        let mut chain = Vec::new();
+        for tr in v["transforms"].as_array().expect("transforms") {
+            chain.push(format!(
+                "{}->{}",
+                tr["parent_frame_id"].as_str().expect("parent"),
+                tr["child_frame_id"].as_str().expect("child")
+            ));
+            let d = tr["translation"]["x"].as_f64().expect("x");
+            x += d * a.cos();
+            y += d * a.sin();
+            a += 2.0
+                * tr["rotation"]["z"]
+                    .as_f64()
+                    .expect("z")
+                    .atan2(tr["rotation"]["w"].as_f64().expect("w"));
+            assert_eq!(
+                tr["timestamp"]["sec"].as_u64().expect("sec") * 1_000_000_000
+                    + tr["timestamp"]["nsec"].as_u64().expect("nsec"),
+                t.as_nanos()
+            );
+        }
+        assert_eq!(chain, ["base->link1", "link1->link2", "link2->end_effector"]);
+        let q = [1.0 + 0.3 * 1.4, 1.5 - 0.2 * 1.4];
+        let r = kin.position(&srx_arm::Vec2::new(q[0], q[1]));
+        assert!(
+            (x - r[0]).abs() < 1e-9 && (y - r[1]).abs() < 1e-9,
+            "{tag}: ({x}, {y}) vs {r:?}"
+        );
+        // The log tells the story: start, arming, enabled, region change, fault.
+        let log: Vec<String> = topics[scene::LOG_TOPIC]
+            .1
+            .iter()
+            .map(|(_, j)| {
+                serde_json::from_str::<Value>(j).expect("json")["message"]
+                    .as_str()
+                    .expect("message")
+                    .to_owned()
+            })
+            .collect();
+        let has = |w: &str| log.iter().any(|m| m.contains(w));
+        assert!(
+            has("safety disabled -> arming") && has("safety arming -> enabled"),
+            "{tag}: {log:#?}"
+        );
+        assert!(has("region human -> robot"), "{tag}: {log:#?}");
+        assert!(
+            has("safety enabled -> faulted") && has("fault: ") && has("joint 1"),
+            "{tag}: {log:#?}"
+        );
+        // The regions: f = 0 (and f_h = 0 in experiment 1) round x_d.
+        let regions: Value = serde_json::from_str(&topics[scene::REGIONS_TOPIC].1[0].1).expect("json");
+        let ids: Vec<&str> = regions["entities"]
+            .as_array()
+            .expect("entities")
+            .iter()
+            .map(|e| e["id"].as_str().expect("id"))
+            .collect();
+        match exp {
+            Experiment::VisualTracking => assert_eq!(ids, ["f_zero", "f_h_zero"]),
+            _ => assert_eq!(ids, ["f_zero"]),
+        }
+        // The field of view in experiment 1 (the law's image region), a
+        // circle's trajectory there; nothing of either for the setpoint.
+        let ws: Value = serde_json::from_str(&topics[scene::WORKSPACE_TOPIC].1[0].1).expect("json");
+        let ids: Vec<&str> = ws["entities"]
+            .as_array()
+            .expect("entities")
+            .iter()
+            .map(|e| e["id"].as_str().expect("id"))
+            .collect();
+        match exp {
+            Experiment::VisualTracking => assert_eq!(ids, ["camera_fov", "desired_trajectory"]),
+            _ => assert!(ids.is_empty(), "{ids:?}"),
+        }
+    }
 }

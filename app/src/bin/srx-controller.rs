@@ -31,12 +31,14 @@ use clap::{Parser, Subcommand, ValueEnum};
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{ClockMode, Confirmation, ControlLaw, NullSink, Outcome, RecordSink};
 use srx_controller::last_gasp::{self, LastGasp, LastGaspSink};
+use srx_controller::law::config::LawParams;
 use srx_controller::paper_law::PaperLaw;
-use srx_controller::record::{Recorder, RecorderConfig, RecorderSink};
+use srx_controller::record::{Recorder, RecorderConfig, RecorderSink, SceneConfig};
 use srx_controller::runner::{self, RunSpec};
 use srx_controller::wire;
 use srx_driver::bus::addr::BusAddr;
 use srx_driver::bus::{Bus, SystemClock};
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -100,6 +102,13 @@ struct DemoArgs {
     /// lockstep physics: a stalled machine pauses the run).
     #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
     clock: Clock,
+    /// Serve the run live to Foxglove: a Foxglove WebSocket server
+    /// (foxglove.websocket.v1) on ADDR (HOST:PORT or PORT; without a value
+    /// 127.0.0.1:8765, port 0 for any free one) that streams every channel
+    /// run.mcap gets. In Foxglove: Open connection > Foxglove WebSocket >
+    /// ws://ADDR. A slow viewer loses messages (counted), never the run.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    live: Option<String>,
     /// With --person browser: --clock realtime or paced.
     #[command(flatten)]
     person: srx_sim_ecu::live::PersonArgs,
@@ -141,6 +150,13 @@ struct RunArgs {
     /// Record every frame and every cycle into this folder (MCAP and candump).
     #[arg(long)]
     record: Option<PathBuf>,
+    /// Serve the run live to Foxglove: a Foxglove WebSocket server
+    /// (foxglove.websocket.v1) on ADDR (HOST:PORT or PORT; without a value
+    /// 127.0.0.1:8765, port 0 for any free one) that streams every channel
+    /// run.mcap gets (needs --record). In Foxglove: Open connection > Foxglove WebSocket >
+    /// ws://ADDR. A slow viewer loses messages (counted), never the run.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    live: Option<String>,
     /// Compute and record everything, but never send TorqueCmd or ControllerCmd.
     #[arg(long)]
     dry_run: bool,
@@ -204,13 +220,42 @@ fn open_bus(addr: &str) -> Result<Box<dyn Bus>, String> {
         .map_err(|e| format!("--bus {addr}: {e}"))
 }
 
-/// The recorder writing `run.mcap` and `bus.log` into `dir`, and the loop's sink over it.
-fn open_recorder(dir: &Path, iface: &str, clock: ClockMode) -> Result<(Recorder, Box<dyn RecordSink>), String> {
+/// `--live ADDR`: HOST:PORT, or a port alone (on the loopback).
+fn live_addr(s: &str) -> Result<SocketAddr, String> {
+    if let Ok(port) = s.parse::<u16>() {
+        return Ok(SocketAddr::from(([127, 0, 0, 1], port)));
+    }
+    s.parse()
+        .map_err(|_| format!("--live {s}: not an address; give HOST:PORT (127.0.0.1:8765) or a port (8765)"))
+}
+
+/// The recorder writing `run.mcap` and `bus.log` into `dir`, and the loop's
+/// sink over it; the scene of `cfg`'s arm and law; live on `live`.
+fn open_recorder(
+    dir: &Path,
+    iface: &str,
+    clock: ClockMode,
+    cfg: &ControllerConfig,
+    params: &LawParams,
+    live: Option<SocketAddr>,
+) -> Result<(Recorder, Box<dyn RecordSink>), String> {
     let mut rc = RecorderConfig::new(dir);
     rc.iface = iface.to_string();
     // Lockstep runs are simulations: completeness matters more than time.
     rc.lossless = clock == ClockMode::Lockstep;
+    rc.scene = Some(SceneConfig::new(
+        &cfg.controller.arm,
+        &cfg.controller.camera,
+        params,
+        cfg.experiment.duration_s,
+        None,
+    ));
+    rc.live = live;
+    // The bus clock of `run` is the system clock (wall time) already.
     let rec = Recorder::start(rc).map_err(|e| format!("--record {}: {e}", dir.display()))?;
+    if let Some(addr) = rec.live_addr() {
+        eprintln!("srx-controller: live in Foxglove at ws://{addr} (Open connection > Foxglove WebSocket)");
+    }
     let sink = Box::new(RecorderSink::new(rec.handle()));
     Ok((rec, sink))
 }
@@ -309,12 +354,18 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
         Clock::Realtime => ClockMode::Realtime,
         Clock::Paced => ClockMode::Paced,
     };
-    let law: Box<dyn ControlLaw> = Box::new(PaperLaw::new(cfg.law().map_err(|e| e.to_string())?));
+    let tracking = cfg.law().map_err(|e| e.to_string())?;
+    let params = *tracking.params();
+    let law: Box<dyn ControlLaw> = Box::new(PaperLaw::new(tracking));
+    let live = a.live.as_deref().map(live_addr).transpose()?;
+    if live.is_some() && a.record.is_none() {
+        return Err("--live streams what the recording gets: give --record DIR too".into());
+    }
     let bus = open_bus(&a.bus)?;
     let (recorder, sink): (Option<Recorder>, Box<dyn RecordSink>) = match &a.record {
         None => (None, Box::new(NullSink)),
         Some(dir) => {
-            let (r, s) = open_recorder(dir, bus.name(), clock)?;
+            let (r, s) = open_recorder(dir, bus.name(), clock, &cfg, &params, live)?;
             (Some(r), s)
         }
     };
@@ -390,7 +441,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
     if let Some(r) = recorder {
         match r.finish() {
             Ok(summary) => println!(
-                "recorded {} frames and {} states ({} dropped) into {}",
+                "recorded {} frames and {} states ({} dropped) into {}{}",
                 summary.frames,
                 summary.states,
                 summary.dropped,
@@ -399,7 +450,11 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
                     .iter()
                     .map(|p| p.display().to_string())
                     .collect::<Vec<_>>()
-                    .join(", ")
+                    .join(", "),
+                summary
+                    .live
+                    .map(|l| format!("; live: {} messages sent, live_dropped {}", l.sent, l.dropped))
+                    .unwrap_or_default()
             ),
             Err(e) => eprintln!("srx-controller: recording: {e}"),
         }
@@ -511,6 +566,7 @@ fn demo(a: DemoArgs) -> Result<ExitCode, String> {
         seed: a.seed,
         clock,
         browser_person: a.person.browser(),
+        live: a.live.as_deref().map(live_addr).transpose()?,
     };
     if browser {
         eprintln!(

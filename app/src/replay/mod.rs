@@ -75,7 +75,7 @@ pub use report::{REPORT_FILE, ReplayReport};
 /// Where a frame is in its log (the driver's log reader says).
 pub use srx_driver::log::read::Place;
 
-use crate::demo::{self, DemoError, Progress, RunOutputs, Summary};
+use crate::demo::{self, DemoError, Progress, RecordExtras, RunOutputs, Summary};
 use srx_arm::experiment::ConfigError;
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{self, ClockMode, ControlLaw, NullSink, RecordSink, RunResult};
@@ -303,6 +303,7 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
                 Arc::new(Progress::default()),
                 true,
                 true,
+                RecordExtras::default(),
             )?;
             let mut sink: Box<dyn RecordSink> = Box::new(sink);
             let result = cycle::run(&mut bus, &mut *law, &mut *sink, limits, &loop_cfg, &stop);

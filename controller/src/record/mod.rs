@@ -20,8 +20,20 @@
 //!   second, and every [`StatsRecord`] the loop sends), in the JSON of [`layout`];
 //! - `bus.log` ([`CANDUMP_FILE`]): every frame in `candump -L` format
 //!   ([`CandumpWriter`]);
+//! - the arm as a Foxglove scene ([`scene`]: `/tf`, `/scene/*`, `/log` in
+//!   Foxglove's own schemas), derived from the state records when
+//!   [`RecorderConfig::scene`] gives the arm and the law;
 //! - and hands every state record to an optional [`StateObserver`] (the
 //!   application's figures collect their time series this way).
+//!
+//! With [`RecorderConfig::live`], a Foxglove WebSocket server ([`live`])
+//! advertises every channel of `run.mcap` and streams its messages as they
+//! are written (a bounded queue that drops and counts, never waits).
+//!
+//! Log times (MCAP) and the candump stamps are the records' times plus
+//! [`RecorderConfig::epoch`]: wall-clock time, when the loop's clock is
+//! experiment time (lockstep runs: k T), so that viewers show real dates; the
+//! state's own `t` stays what the loop recorded.
 //!
 //! Both files are flushed at least every [`RecorderConfig::flush_interval`]
 //! (one second): the MCAP writer closes its chunk then, so a crash loses at
@@ -52,9 +64,13 @@ pub use srx_driver::log::mcap::FrameDir;
 
 mod decode;
 pub mod layout;
+pub mod live;
+pub mod scene;
 pub mod sink;
 pub use decode::DbcDecoder;
 pub use layout::{STATE_SCHEMA, STATE_TOPIC, STATS_SCHEMA, STATS_TOPIC};
+pub use live::{LiveCounts, LiveError, LiveServer};
+pub use scene::{Scene, SceneConfig};
 pub use sink::RecorderSink;
 
 /// Name of the MCAP file in the run directory.
@@ -105,6 +121,8 @@ pub struct StateRecord {
     pub region: Region,
     /// Safety state.
     pub safety: SafetyState,
+    /// The fault that happened in this cycle (logged to `/log` with its reason).
+    pub fault: Option<crate::safety::Fault>,
 }
 
 /// Counters the loop sends now and then (written to `/controller/stats` as
@@ -151,6 +169,8 @@ pub enum Record {
     Stats(StatsRecord),
 }
 
+// Boxing the record would allocate in the loop: the queue holds records by value.
+#[allow(clippy::large_enum_variant)]
 enum Msg {
     Rec(Record),
     Finish,
@@ -189,6 +209,24 @@ pub struct RecorderConfig {
     pub decoder: Option<DbcDecoder>,
     /// Block the loop on a full queue instead of dropping (lockstep runs only).
     pub lossless: bool,
+    /// The arm and the law, for the Foxglove scene ([`scene`]); `None`: no scene.
+    pub scene: Option<SceneConfig>,
+    /// Serve the run live to Foxglove on this address ([`live`]; port 0: any
+    /// free port, see [`Recorder::live_addr`]). Needs [`mcap`](Self::mcap).
+    pub live: Option<std::net::SocketAddr>,
+    /// Added to every record's time for the MCAP log times and the candump
+    /// stamps \[ns since the Unix epoch\]: the wall-clock time of time 0 when
+    /// the records carry experiment time (lockstep), 0 when they carry the
+    /// system clock already.
+    pub epoch: Timestamp,
+}
+
+/// The wall-clock time now, as the epoch of a run whose time starts at 0.
+pub fn epoch_now() -> Timestamp {
+    let d = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    Timestamp(u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
 impl RecorderConfig {
@@ -213,6 +251,9 @@ impl RecorderConfig {
             observer: None,
             decoder,
             lossless: false,
+            scene: None,
+            live: None,
+            epoch: Timestamp(0),
         }
     }
 }
@@ -255,6 +296,12 @@ pub enum RecordError {
     /// The writer thread could not be started or died.
     #[error("recorder writer thread: {0}")]
     Thread(String),
+    /// The live server did not start.
+    #[error(transparent)]
+    Live(#[from] LiveError),
+    /// Live streaming was asked for without the MCAP recording it streams.
+    #[error("--live streams what run.mcap gets: it needs the MCAP recording")]
+    LiveWithoutMcap,
     /// The run was recorded, but a file is incomplete: the first error, and
     /// the counts of what was written.
     #[error("recording incomplete ({} frames, {} states, {} dropped): {first}", summary.frames, summary.states, summary.dropped)]
@@ -290,6 +337,8 @@ pub struct RecordSummary {
     pub files: Vec<PathBuf>,
     /// The observer of [`RecorderConfig::observer`], after it saw every state.
     pub observer: Option<Box<dyn StateObserver>>,
+    /// What the live server passed on and dropped (`None`: not live).
+    pub live: Option<LiveCounts>,
 }
 
 /// The loop's end of the queue. Cheap to clone; every method is wait-free
@@ -348,6 +397,7 @@ impl RecordHandle {
 pub struct Recorder {
     handle: RecordHandle,
     thread: Option<JoinHandle<Result<RecordSummary, RecordError>>>,
+    live_addr: Option<std::net::SocketAddr>,
 }
 
 impl Recorder {
@@ -357,13 +407,22 @@ impl Recorder {
             path: config.dir.clone(),
             source,
         })?;
+        if config.live.is_some() && !config.mcap {
+            return Err(RecordError::LiveWithoutMcap);
+        }
+        let live = config.live.map(LiveServer::start).transpose()?;
+        let live_addr = live.as_ref().map(LiveServer::addr);
         let mcap = if config.mcap {
             let path = config.dir.join(MCAP_FILE);
-            let w = McapWriter::create(&path, McapWriterOptions::default()).map_err(|source| RecordError::Mcap {
-                path: path.clone(),
-                source,
-            })?;
-            Some(McapOut::new(w, path).map_err(|e| *e)?)
+            let mut w =
+                McapWriter::create(&path, McapWriterOptions::default()).map_err(|source| RecordError::Mcap {
+                    path: path.clone(),
+                    source,
+                })?;
+            if let Some(l) = &live {
+                w.set_tap(l.tap());
+            }
+            Some(McapOut::new(w, path, config.scene.is_some()).map_err(|e| *e)?)
         } else {
             None
         };
@@ -401,6 +460,9 @@ impl Recorder {
             poll_interval: config.poll_interval,
             observer: config.observer,
             decoder: config.decoder,
+            scene: config.scene.map(Scene::new),
+            live,
+            epoch: config.epoch.0,
             summary: RecordSummary::default(),
             first_error: None,
         };
@@ -411,7 +473,13 @@ impl Recorder {
         Ok(Recorder {
             handle,
             thread: Some(thread),
+            live_addr,
         })
+    }
+
+    /// Where the live server listens (with the port it got), if live.
+    pub fn live_addr(&self) -> Option<std::net::SocketAddr> {
+        self.live_addr
     }
 
     /// A handle for the loop (clone it freely).
@@ -455,10 +523,12 @@ struct McapOut {
     path: PathBuf,
     state: ChannelId,
     stats: ChannelId,
+    /// The scene's channels by topic ([`scene::SCENE_TOPICS`]).
+    scene: Vec<(&'static str, ChannelId)>,
 }
 
 impl McapOut {
-    fn new(mut w: McapWriter<BufWriter<File>>, path: PathBuf) -> Result<Self, Box<RecordError>> {
+    fn new(mut w: McapWriter<BufWriter<File>>, path: PathBuf, scene: bool) -> Result<Self, Box<RecordError>> {
         let err = |source| {
             Box::new(RecordError::Mcap {
                 path: path.clone(),
@@ -472,7 +542,20 @@ impl McapOut {
         let stats = w
             .add_json_channel(STATS_TOPIC, layout::STATS_SCHEMA_NAME, STATS_SCHEMA)
             .map_err(err)?;
-        Ok(McapOut { w, path, state, stats })
+        let mut channels = Vec::new();
+        if scene {
+            for (topic, name) in scene::SCENE_TOPICS {
+                let text = scene::schema(name).unwrap_or_default();
+                channels.push((topic, w.add_json_channel(topic, name, &text).map_err(err)?));
+            }
+        }
+        Ok(McapOut {
+            w,
+            path,
+            state,
+            stats,
+            scene: channels,
+        })
     }
 }
 
@@ -486,6 +569,10 @@ struct Writer {
     poll_interval: Duration,
     observer: Option<Box<dyn StateObserver>>,
     decoder: Option<DbcDecoder>,
+    scene: Option<Scene>,
+    live: Option<LiveServer>,
+    /// [`RecorderConfig::epoch`] \[ns\].
+    epoch: u64,
     summary: RecordSummary,
     first_error: Option<RecordError>,
 }
@@ -529,6 +616,10 @@ impl Writer {
             }
         }
         self.write_own_stats(last_t);
+        if let Some(scene) = self.scene.as_ref() {
+            let msgs = scene.last(last_t);
+            self.write_scene(last_t, msgs);
+        }
         self.close()
     }
 
@@ -539,36 +630,61 @@ impl Writer {
         }
     }
 
-    /// Writes one record; returns its time.
+    /// The log time of a record's time `t`: `t` + [`RecorderConfig::epoch`].
+    fn log_time(&self, t: Timestamp) -> Timestamp {
+        Timestamp(t.0.saturating_add(self.epoch))
+    }
+
+    /// Writes one record; returns its log time.
     fn write(&mut self, rec: Record) -> Timestamp {
         match rec {
             Record::Frame { t, frame, dir } => {
                 self.summary.frames += 1;
-                self.write_frame(t, &frame, dir);
-                t
+                let lt = self.log_time(t);
+                self.write_frame(lt, &frame, dir);
+                lt
             }
             Record::State(s) => {
                 self.summary.states += 1;
+                let lt = self.log_time(s.t);
                 if let Some(o) = self.observer.as_mut() {
                     o.observe(&s);
                 }
                 if let Some(m) = self.mcap.as_mut() {
-                    let r = m.w.write_serialize(m.state, s.t, &layout::StateJson::from(&s));
+                    let r = m.w.write_serialize(m.state, lt, &layout::StateJson::from(&s));
                     self.mcap_result(r);
                 }
-                s.t
+                if let Some(scene) = self.scene.as_mut() {
+                    let msgs = scene.state(&s, lt);
+                    self.write_scene(lt, msgs);
+                }
+                lt
             }
             Record::Stats(s) => {
                 self.summary.stats += 1;
+                let lt = self.log_time(s.t);
                 if let Some(m) = self.mcap.as_mut() {
-                    let r = m.w.write_serialize(m.stats, s.t, &layout::StatsJson::from_loop(s));
+                    let r = m.w.write_serialize(m.stats, lt, &layout::StatsJson::from_loop(s));
                     self.mcap_result(r);
                 }
-                s.t
+                lt
             }
         }
     }
 
+    /// Writes scene messages, each to its channel, at log time `lt`.
+    fn write_scene(&mut self, lt: Timestamp, msgs: scene::SceneMessages) {
+        for (topic, v) in msgs.out {
+            let Some(m) = self.mcap.as_mut() else { return };
+            let Some(&(_, ch)) = m.scene.iter().find(|(t, _)| *t == topic) else {
+                continue;
+            };
+            let r = m.w.write_serialize(ch, lt, &v);
+            self.mcap_result(r);
+        }
+    }
+
+    /// `t` is the log time (epoch added).
     fn write_frame(&mut self, t: Timestamp, frame: &Frame, dir: FrameDir) {
         if let Some(m) = self.mcap.as_mut() {
             let r = m.w.write_frame(t, frame, Some(dir));
@@ -648,6 +764,9 @@ impl Writer {
                 Err(source) => self.fail(RecordError::Candump { path, source }),
             }
         }
+        // The MCAP writer (and with it the live tap) is gone: the live
+        // server sends what is queued and stops.
+        self.summary.live = self.live.take().map(LiveServer::finish);
         // Drop the receiver first so late senders see a closed queue.
         drop(self.rx);
         self.summary.dropped = self.dropped.load(Ordering::Relaxed);

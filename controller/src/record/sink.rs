@@ -44,6 +44,7 @@ pub fn state_record(rec: &CycleRecord) -> StateRecord {
         force: i.force,
         region: d.region,
         safety: rec.state,
+        fault: rec.fault,
     }
 }
 

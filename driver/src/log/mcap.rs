@@ -232,6 +232,18 @@ pub struct McapWriter<W: Write + Seek> {
     /// Reused buffer for the JSON of one frame.
     scratch: Vec<u8>,
     frames: u64,
+    /// Sees every channel added and every message written.
+    tap: Option<Box<dyn McapTap>>,
+}
+
+/// Sees every channel an [`McapWriter`] adds and every message it writes, as
+/// it writes them: how a second sink (a live viewer) gets exactly what the
+/// file gets. Called on the writer's thread; it must not block.
+pub trait McapTap: Send {
+    /// A channel was added (once per channel).
+    fn channel(&mut self, id: ChannelId, topic: &str, schema_name: &str, schema: &str);
+    /// A message was written to channel `id` at log time `t`.
+    fn message(&mut self, id: ChannelId, t: Timestamp, json: &[u8]);
 }
 
 impl McapWriter<BufWriter<File>> {
@@ -270,7 +282,14 @@ impl<W: Write + Seek> McapWriter<W> {
             chunk_start: None,
             scratch: Vec::with_capacity(256),
             frames: 0,
+            tap: None,
         })
+    }
+
+    /// Hands every channel added from now on, and every message written, to
+    /// `tap` as well (see [`McapTap`]).
+    pub fn set_tap(&mut self, tap: Box<dyn McapTap>) {
+        self.tap = Some(tap);
     }
 
     /// Adds a JSON channel on `topic` whose messages follow the JSON Schema
@@ -284,7 +303,12 @@ impl<W: Write + Seek> McapWriter<W> {
             .inner
             .add_channel(schema_id, topic, MESSAGE_ENCODING, &BTreeMap::new())
             .map_err(McapError::Write)?;
-        self.channels.entry(id).or_insert_with(|| (topic.to_owned(), 0));
+        if let std::collections::hash_map::Entry::Vacant(e) = self.channels.entry(id) {
+            e.insert((topic.to_owned(), 0));
+            if let Some(tap) = self.tap.as_mut() {
+                tap.channel(ChannelId(id), topic, schema_name, schema);
+            }
+        }
         Ok(ChannelId(id))
     }
 
@@ -328,7 +352,11 @@ impl<W: Write + Seek> McapWriter<W> {
         };
         self.inner
             .write_to_known_channel(&header, json)
-            .map_err(McapError::Write)
+            .map_err(McapError::Write)?;
+        if let Some(tap) = self.tap.as_mut() {
+            tap.message(channel, t, json);
+        }
+        Ok(())
     }
 
     /// Like [`write_json`](Self::write_json), but refuses bytes that are not JSON.

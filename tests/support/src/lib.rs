@@ -17,6 +17,8 @@
 //!   `.venv` unless `SRX_REQUIRE_PEERS` is set) and `mcap_check.py`.
 //! - [`sim_ecu`]: the real simulated ECU on its own thread ([`EcuThread`]),
 //!   and the unforced plant's energy step by step.
+//! - [`foxglove`]: Foxglove's JSON-schema rules as checks, and an MCAP
+//!   reader that applies them to every channel and message.
 //! - [`frames`]: the frames an ECU sends (sensor frames sealed for a cycle,
 //!   `EcuStatus`) and decoders of what the controller sends, for test doubles.
 //!
@@ -27,6 +29,7 @@
 pub mod closed_loop;
 pub mod experiments;
 pub mod fake;
+pub mod foxglove;
 pub mod frames;
 pub mod motion;
 pub mod peers;

@@ -1,0 +1,154 @@
+//! A demo recording as Foxglove reads it: every channel follows the rules of
+//! Foxglove's JSON-schema parser, the scene channels are there in Foxglove's
+//! own schemas, the shipped layout (`docs/foxglove-layout.json`) names only
+//! topics and fields the recording has, and the logs carry wall-clock time
+//! (start + k T) while the state's `t` stays the experiment time k T.
+
+use serde_json::Value;
+use srx_app::demo::{self, BuiltinExperiment, Progress};
+use srx_controller::record::scene::SCENE_TOPICS;
+use srx_driver::log::candump::CandumpReader;
+use srx_testkit::foxglove::{Topics, read_checked};
+use std::io::BufReader;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+fn experiment(name: &str, duration_s: f64) -> BuiltinExperiment {
+    let base = demo::EXPERIMENTS.iter().find(|e| e.name == name).unwrap();
+    let mut t: toml::Table = toml::from_str(base.text).unwrap();
+    t["experiment"]
+        .as_table_mut()
+        .unwrap()
+        .insert("duration_s".into(), toml::Value::Float(duration_s));
+    let text: &'static str = Box::leak(toml::to_string(&t).unwrap().into_boxed_str());
+    BuiltinExperiment { text, ..*base }
+}
+
+fn now_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos() as u64
+}
+
+/// Run `name` for 2 s into a fresh folder; the wall clock before and after.
+fn record(name: &str) -> (PathBuf, u64, u64) {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("foxglove-scene-{name}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    let before = now_ns();
+    demo::run_experiment(&experiment(name, 2.0), &dir, 1, Arc::new(Progress::default())).unwrap();
+    (dir, before, now_ns())
+}
+
+/// `/topic.field[i]` of a layout's message path: the topic and the field.
+fn split_path(path: &str) -> (&str, &str) {
+    let dot = path.find('.').unwrap_or(path.len());
+    let field = path.get(dot + 1..).unwrap_or("");
+    let field = field.split('[').next().unwrap_or(field);
+    (&path[..dot], field)
+}
+
+/// Every problem of the shipped layout against a recording's topics.
+fn layout_problems(layout: &Value, topics: &Topics) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut paths = Vec::new();
+    let mut topic_refs = Vec::new();
+    let configs = layout["configById"].as_object().expect("configById");
+    for (id, c) in configs {
+        if id.starts_with("Plot!") {
+            for p in c["paths"].as_array().expect("paths") {
+                paths.push(p["value"].as_str().expect("a path").to_owned());
+            }
+            if let Some(x) = c.get("xAxisPath") {
+                paths.push(x["value"].as_str().expect("a path").to_owned());
+            }
+        } else if id.starts_with("3D!") {
+            topic_refs.extend(c["topics"].as_object().expect("topics").keys().cloned());
+        } else if id.starts_with("RosOut!") {
+            topic_refs.push(c["topicToRender"].as_str().expect("topicToRender").to_owned());
+        } else {
+            out.push(format!("{id}: a panel this test does not know"));
+        }
+    }
+    for t in &topic_refs {
+        if !topics.contains_key(t) {
+            out.push(format!("{t}: not in the recording"));
+        }
+    }
+    for p in &paths {
+        let (topic, field) = split_path(p);
+        match topics.get(topic) {
+            None => out.push(format!("{p}: topic {topic} not in the recording")),
+            Some(((_, schema), _)) => {
+                let s: Value = serde_json::from_str(schema).expect("schema json");
+                if s["properties"].get(field).is_none() {
+                    out.push(format!("{p}: {topic}'s schema has no field {field}"));
+                }
+            }
+        }
+    }
+    // Every panel the layout tree names has a config, and every config is shown.
+    fn leaves(v: &Value, out: &mut Vec<String>) {
+        match v {
+            Value::String(s) => out.push(s.clone()),
+            Value::Object(o) => {
+                if let Some(f) = o.get("first") {
+                    leaves(f, out);
+                }
+                if let Some(s) = o.get("second") {
+                    leaves(s, out);
+                }
+            }
+            _ => {}
+        }
+    }
+    let mut shown = Vec::new();
+    leaves(&layout["layout"], &mut shown);
+    shown.sort();
+    let mut ids: Vec<String> = configs.keys().cloned().collect();
+    ids.sort();
+    if shown != ids {
+        out.push(format!("panels shown {shown:?} != panels configured {ids:?}"));
+    }
+    out
+}
+
+#[test]
+fn a_demo_recording_passes_foxglove_rules_and_the_shipped_layout_shows_it() {
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/foxglove-layout.json")).unwrap(),
+    )
+    .unwrap();
+    for name in ["visual-tracking", "setpoint"] {
+        let (dir, before, after) = record(name);
+        let topics = read_checked(&dir.join("run.mcap"));
+        for (topic, schema) in SCENE_TOPICS {
+            let ((got, _), msgs) = topics.get(topic).unwrap_or_else(|| panic!("{name}: no {topic}"));
+            assert_eq!(got, schema, "{name}: {topic}");
+            assert!(!msgs.is_empty(), "{name}: {topic} is empty");
+        }
+        let problems = layout_problems(&layout, &topics);
+        assert!(problems.is_empty(), "{name}: {problems:#?}");
+
+        // Wall-clock log times: cycle k at start + k T, with the state's own
+        // t = k T (2 ms) untouched.
+        let states = &topics["/controller/state"].1;
+        let start = states[0].0.as_nanos();
+        assert!(
+            (before..=after).contains(&start),
+            "{name}: start {start} not in [{before}, {after}]"
+        );
+        for (lt, json) in states.iter().step_by(97) {
+            let v: Value = serde_json::from_str(json).unwrap();
+            let t_ns = (v["t"].as_f64().unwrap() * 1e9).round() as u64;
+            assert_eq!(t_ns, v["cycle"].as_u64().unwrap() * 2_000_000, "{name}: {v}");
+            assert_eq!(lt.as_nanos() - start, t_ns, "{name}: log time of cycle {}", v["cycle"]);
+        }
+        // bus.log: the same wall-clock stamps.
+        let mut r = CandumpReader::new(BufReader::new(std::fs::File::open(dir.join("bus.log")).unwrap()));
+        let first = r.next_record().unwrap().unwrap();
+        assert!(
+            (before..=after).contains(&first.t.as_nanos()),
+            "{name}: bus.log starts at {:?}",
+            first.t
+        );
+    }
+}

@@ -1,0 +1,104 @@
+//! Foxglove's rules for what the recorder and `srxcan convert` write, as
+//! checks: [`schema_problems`] restates the rules of Foxglove's JSON-schema
+//! parser, [`nulls`] finds `null`s (an absent value must be an absent field),
+//! and [`read_checked`] reads an MCAP file checking both on every channel
+//! and message.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde_json::Value;
+use srx_driver::frame::Timestamp;
+use srx_driver::log::mcap::McapReader;
+
+/// The rules of Foxglove's JSON-schema parser, restated: `parseJsonSchema`
+/// in foxglove/studio `packages/mcap-support/src/parseJsonSchema.ts`
+/// (`addFieldsRecursive`). An object schema has `"type": "object"` and
+/// `properties`; each property is either a `oneOf` whose alternatives all
+/// have a numeric `const`, or has one `type` string: `boolean`, `number`,
+/// `integer`, `string` (with no `contentEncoding` or `"base64"`), `object`
+/// (checked the same way) or `array` whose `items` has one `type` string of
+/// `boolean`, `number`, `integer`, `string` (no `contentEncoding`) or
+/// `object`. Anything else (`"null"`, a list of types such as
+/// `["number", "null"]`, no type) makes the parser throw.
+pub fn schema_problems(schema: &Value, path: &str, out: &mut Vec<String>) {
+    if schema.get("type").and_then(Value::as_str) != Some("object") {
+        out.push(format!("{path}: \"type\" is {:?}, not \"object\"", schema.get("type")));
+        return;
+    }
+    let Some(props) = schema.get("properties").and_then(Value::as_object) else {
+        out.push(format!("{path}: an object without \"properties\""));
+        return;
+    };
+    for (name, field) in props {
+        let p = format!("{path}.{name}");
+        if let Some(alts) = field.get("oneOf") {
+            let numeric = alts
+                .as_array()
+                .is_some_and(|a| a.iter().all(|alt| alt.get("const").is_some_and(Value::is_number)));
+            if !numeric {
+                out.push(format!("{p}: oneOf alternatives must all have a numeric const"));
+            }
+            continue;
+        }
+        match field.get("type").and_then(Value::as_str) {
+            Some("boolean" | "number" | "integer") => {}
+            Some("string") => match field.get("contentEncoding") {
+                None => {}
+                Some(e) if e == "base64" => {}
+                Some(e) => out.push(format!("{p}: unsupported contentEncoding {e}")),
+            },
+            Some("object") => schema_problems(field, &p, out),
+            Some("array") => {
+                let items = field.get("items").unwrap_or(&Value::Null);
+                match items.get("type").and_then(Value::as_str) {
+                    Some("boolean" | "number" | "integer") => {}
+                    Some("string") if items.get("contentEncoding").is_none() => {}
+                    Some("object") => schema_problems(items, &format!("{p}[]"), out),
+                    _ => out.push(format!("{p}: unsupported array items {items}")),
+                }
+            }
+            _ => out.push(format!("{p}: unsupported type {:?}", field.get("type"))),
+        }
+    }
+}
+
+/// Where a JSON value holds a `null` (an absent value must be an absent field).
+pub fn nulls(v: &Value, path: &str, out: &mut Vec<String>) {
+    match v {
+        Value::Null => out.push(path.to_owned()),
+        Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .for_each(|(i, x)| nulls(x, &format!("{path}[{i}]"), out)),
+        Value::Object(o) => o.iter().for_each(|(k, x)| nulls(x, &format!("{path}.{k}"), out)),
+        _ => {}
+    }
+}
+
+/// Per topic: the schema (name, text) and every message (log time, JSON text).
+pub type Topics = BTreeMap<String, ((String, String), Vec<(Timestamp, String)>)>;
+
+/// Reads an MCAP file, checking every schema against Foxglove's rules and
+/// every message for nulls.
+pub fn read_checked(path: &Path) -> Topics {
+    let mut topics = Topics::new();
+    let mut problems = Vec::new();
+    for m in McapReader::open(path).expect("open") {
+        let m = m.expect("message");
+        let schema = m.channel.schema.as_ref().expect("every channel has a schema");
+        let text = String::from_utf8(schema.data.clone()).expect("utf-8 schema");
+        let entry = topics.entry(m.channel.topic.clone()).or_insert_with(|| {
+            let s: Value = serde_json::from_str(&text).expect("schema json");
+            schema_problems(&s, &format!("{} ({})", m.channel.topic, schema.name), &mut problems);
+            ((schema.name.clone(), text.clone()), Vec::new())
+        });
+        let v: Value = serde_json::from_slice(&m.data).expect("message json");
+        nulls(&v, &m.channel.topic, &mut problems);
+        entry
+            .1
+            .push((m.log_time, String::from_utf8(m.data).expect("utf-8 message")));
+    }
+    assert!(problems.is_empty(), "{}: {problems:#?}", path.display());
+    topics
+}
