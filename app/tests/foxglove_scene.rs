@@ -152,3 +152,75 @@ fn a_demo_recording_passes_foxglove_rules_and_the_shipped_layout_shows_it() {
         );
     }
 }
+
+#[test]
+fn demo_live_streams_the_recorded_channels_to_a_foxglove_client_during_the_run() {
+    use std::io::BufRead;
+    use std::process::{Command, Stdio};
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("foxglove-live-demo");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    // Paced: wall-clock pace, so the run lasts its 6 s while the client
+    // connects (lockstep may be over before a client is there).
+    let exp = experiment("setpoint", 6.0);
+    let file = dir.join("setpoint.toml");
+    std::fs::write(&file, exp.text).unwrap();
+    let before = now_ns();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_srx-controller"))
+        .args(["demo", "--clock", "paced", "--live", "127.0.0.1:0", "--experiment"])
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .env("RUST_LOG", "info")
+        .env("NO_COLOR", "1")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        let mut lines = Vec::new();
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(i) = line.find("ws://") {
+                let addr: String = line[i + 5..]
+                    .chars()
+                    .take_while(|c| c.is_ascii_digit() || *c == '.' || *c == ':')
+                    .collect();
+                let _ = tx.send(addr);
+            }
+            lines.push(line);
+        }
+        lines
+    });
+    let addr: std::net::SocketAddr = rx.recv().expect("the demo says where it serves live").parse().unwrap();
+    let (mut client, protocol, info) = srx_testkit::foxglove::LiveClient::connect(addr);
+    assert_eq!(protocol, "foxglove.sdk.v1");
+    assert_eq!(info["op"], "serverInfo");
+    client.next_json("advertise");
+    for (topic, _) in SCENE_TOPICS {
+        assert!(client.channel(topic).is_some(), "{topic}: {:#?}", client.channels);
+    }
+    let state = client
+        .channel("/controller/state")
+        .expect("/controller/state advertised");
+    client.subscribe(1, state);
+    let m = client.next_message();
+    let v: Value = serde_json::from_slice(&m.payload).unwrap();
+    assert!(
+        v["t"].is_number() && v["cycle"].is_u64() && v["safety"].is_string(),
+        "{v}"
+    );
+    // Its log time is wall-clock: within the run.
+    let now = now_ns();
+    assert!(
+        (before..=now).contains(&m.log_time),
+        "log time {} not in [{before}, {now}]",
+        m.log_time
+    );
+    drop(client);
+    let out = child.wait_with_output().unwrap();
+    let lines = reader.join().unwrap();
+    assert!(out.status.success(), "{lines:#?}");
+    assert!(lines.iter().any(|l| l.contains("live_dropped")), "{lines:#?}");
+}

@@ -1,7 +1,7 @@
 //! `srx-controller`: the controller process.
 //!
 //! `srx-controller run --bus socketcan:vcan0 --experiment FILE [--clock lockstep|realtime|paced]
-//! [--record DIR] [--dry-run] [--confirm-enable] [--ack-fault NAME]`: the ECU
+//! [--record DIR [--live [ADDR]]] [--dry-run] [--confirm-enable] [--ack-fault NAME]`: the ECU
 //! (`srx-sim-ecu` or a real arm) is on the bus already; the controller sends
 //! Sync from the first cycle and observes. It resets and enables the arm only
 //! on the operator's confirmation: `--confirm-enable`, or, on a terminal, the
@@ -24,6 +24,9 @@
 //! with the logged ones (see `srx_app::replay`); exits 0 when they agree
 //! within the tolerance, 4 when not, 1 on bad input (log, experiment file,
 //! a log of protocol 1.0).
+//!
+//! `--live [ADDR]` (`run` with `--record`, and `demo`) serves the recording
+//! live to Foxglove over its WebSocket protocol (default 127.0.0.1:8765).
 //!
 //! Logs go to stderr, filtered by RUST_LOG (default `info`).
 
@@ -103,7 +106,7 @@ struct DemoArgs {
     #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
     clock: Clock,
     /// Serve the run live to Foxglove: a Foxglove WebSocket server
-    /// (foxglove.websocket.v1) on ADDR (HOST:PORT or PORT; without a value
+    /// (subprotocol foxglove.sdk.v1, the current name of foxglove.websocket.v1) on ADDR (HOST:PORT or PORT; without a value
     /// 127.0.0.1:8765, port 0 for any free one) that streams every channel
     /// run.mcap gets. In Foxglove: Open connection > Foxglove WebSocket >
     /// ws://ADDR. A slow viewer loses messages (counted), never the run.
@@ -151,7 +154,7 @@ struct RunArgs {
     #[arg(long)]
     record: Option<PathBuf>,
     /// Serve the run live to Foxglove: a Foxglove WebSocket server
-    /// (foxglove.websocket.v1) on ADDR (HOST:PORT or PORT; without a value
+    /// (subprotocol foxglove.sdk.v1, the current name of foxglove.websocket.v1) on ADDR (HOST:PORT or PORT; without a value
     /// 127.0.0.1:8765, port 0 for any free one) that streams every channel
     /// run.mcap gets (needs --record). In Foxglove: Open connection > Foxglove WebSocket >
     /// ws://ADDR. A slow viewer loses messages (counted), never the run.

@@ -1,5 +1,6 @@
-//! A live view of the run: a Foxglove WebSocket server (protocol
-//! `foxglove.websocket.v1`, the `foxglove` crate's implementation) that
+//! A live view of the run: a Foxglove WebSocket server (the `foxglove`
+//! crate's implementation; it negotiates the subprotocol `foxglove.sdk.v1`,
+//! the current name of `foxglove.websocket.v1`, whose messages it speaks) that
 //! advertises every channel `run.mcap` gets and streams its messages while
 //! the run goes.
 //!
@@ -225,7 +226,15 @@ impl McapTap for LiveTap {
             // Nobody is subscribed: nothing to queue.
             return;
         }
-        match self.tx.try_send(LiveMsg::Message(ch.clone(), t, json.to_vec())) {
+        let ch = ch.clone();
+        self.enqueue(ch, t, json);
+    }
+}
+
+impl LiveTap {
+    /// Queues a message for the server, or drops and counts it: never waits.
+    fn enqueue(&self, ch: Arc<foxglove::RawChannel>, t: Timestamp, json: &[u8]) {
+        match self.tx.try_send(LiveMsg::Message(ch, t, json.to_vec())) {
             Ok(()) => {}
             Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
                 self.counts.dropped.fetch_add(1, Ordering::Relaxed);
@@ -239,4 +248,32 @@ struct NoTap;
 impl McapTap for NoTap {
     fn channel(&mut self, _: ChannelId, _: &str, _: &str, _: &str) {}
     fn message(&mut self, _: ChannelId, _: Timestamp, _: &[u8]) {}
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_full_queue_drops_and_counts_instead_of_waiting() {
+        // A queue of one that nobody drains: the writer's second message
+        // must come back at once, dropped and counted.
+        let ctx = foxglove::Context::new();
+        let (tx, rx) = sync_channel(1);
+        let counts = Arc::new(Counts::default());
+        let mut tap = LiveTap {
+            ctx: ctx.clone(),
+            tx,
+            channels: Vec::new(),
+            counts: counts.clone(),
+        };
+        tap.channel(ChannelId(3), "/t", "s", r#"{"type":"object","properties":{}}"#);
+        let ch = tap.channels[3].clone().expect("the channel");
+        tap.enqueue(ch.clone(), Timestamp(1), b"{}");
+        tap.enqueue(ch.clone(), Timestamp(2), b"{}");
+        tap.enqueue(ch, Timestamp(3), b"{}");
+        assert_eq!(counts.dropped.load(Ordering::Relaxed), 2);
+        let LiveMsg::Message(_, t, _) = rx.try_recv().expect("the first message");
+        assert_eq!(t, Timestamp(1));
+    }
 }

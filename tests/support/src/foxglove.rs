@@ -102,3 +102,125 @@ pub fn read_checked(path: &Path) -> Topics {
     assert!(problems.is_empty(), "{}: {problems:#?}", path.display());
     topics
 }
+
+/// A minimal client of the Foxglove WebSocket protocol, as Foxglove
+/// connects: it offers the subprotocols `foxglove.sdk.v1` (the protocol's
+/// current name, the `foxglove` crate's) and `foxglove.websocket.v1` (its
+/// old name: the same messages), reads `serverInfo`
+/// and `advertise`, subscribes, and reads `messageData`. Blocking; every read
+/// gives up after [`LiveClient::READ_TIMEOUT`] so that a broken server fails
+/// the test instead of hanging it.
+pub struct LiveClient {
+    ws: tungstenite::WebSocket<std::net::TcpStream>,
+    /// The channels advertised so far: id -> the advertised channel object.
+    pub channels: BTreeMap<u64, Value>,
+}
+
+/// One `messageData` frame.
+#[derive(Debug)]
+pub struct LiveMessage {
+    /// The subscription id it came on.
+    pub subscription: u32,
+    /// Its log time \[ns since the epoch\].
+    pub log_time: u64,
+    /// The payload (JSON, for our channels).
+    pub payload: Vec<u8>,
+}
+
+impl LiveClient {
+    /// How long one read waits before the test fails.
+    pub const READ_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
+
+    /// Connects to `ws://addr` offering both subprotocol names and returns
+    /// the client, the subprotocol the server chose and its `serverInfo`.
+    pub fn connect(addr: std::net::SocketAddr) -> (LiveClient, String, Value) {
+        use tungstenite::client::IntoClientRequest;
+        let stream = std::net::TcpStream::connect(addr).expect("connect to the live server");
+        stream
+            .set_read_timeout(Some(Self::READ_TIMEOUT))
+            .expect("a read timeout");
+        let mut req = format!("ws://{addr}/").into_client_request().expect("a request");
+        req.headers_mut().insert(
+            "Sec-WebSocket-Protocol",
+            tungstenite::http::HeaderValue::from_static("foxglove.sdk.v1, foxglove.websocket.v1"),
+        );
+        let (ws, resp) = tungstenite::client(req, stream).expect("the WebSocket handshake");
+        let protocol = resp
+            .headers()
+            .get("Sec-WebSocket-Protocol")
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or_default()
+            .to_owned();
+        let mut c = LiveClient {
+            ws,
+            channels: BTreeMap::new(),
+        };
+        let info = c.next_json("serverInfo");
+        (c, protocol, info)
+    }
+
+    /// Reads until a JSON message with `op` arrives (taking note of every
+    /// `advertise` on the way; binary frames are skipped).
+    pub fn next_json(&mut self, op: &str) -> Value {
+        loop {
+            let msg = self.ws.read().expect("a message from the live server");
+            if let tungstenite::Message::Text(t) = msg {
+                let v: Value = serde_json::from_str(t.as_str()).expect("JSON from the server");
+                if v["op"] == "advertise" {
+                    for ch in v["channels"].as_array().expect("channels") {
+                        self.channels
+                            .insert(ch["id"].as_u64().expect("a channel id"), ch.clone());
+                    }
+                }
+                if v["op"] == op {
+                    return v;
+                }
+            }
+        }
+    }
+
+    /// The id of the advertised channel on `topic`.
+    pub fn channel(&self, topic: &str) -> Option<u64> {
+        self.channels
+            .iter()
+            .find(|(_, c)| c["topic"] == topic)
+            .map(|(id, _)| *id)
+    }
+
+    /// Subscribes to channel `channel` as subscription `id`.
+    pub fn subscribe(&mut self, id: u32, channel: u64) {
+        let msg = serde_json::json!({ "op": "subscribe", "subscriptions": [{ "id": id, "channelId": channel }] });
+        self.ws
+            .send(tungstenite::Message::Text(msg.to_string().into()))
+            .expect("send subscribe");
+    }
+
+    /// Reads until a `messageData` frame arrives (opcode 1: subscription id
+    /// u32 LE, log time u64 LE, payload).
+    pub fn next_message(&mut self) -> LiveMessage {
+        loop {
+            let msg = self.ws.read().expect("a message from the live server");
+            match msg {
+                tungstenite::Message::Binary(b) if b.first() == Some(&1) && b.len() >= 13 => {
+                    let sub = u32::from_le_bytes(b[1..5].try_into().expect("4 bytes"));
+                    let t = u64::from_le_bytes(b[5..13].try_into().expect("8 bytes"));
+                    return LiveMessage {
+                        subscription: sub,
+                        log_time: t,
+                        payload: b[13..].to_vec(),
+                    };
+                }
+                tungstenite::Message::Text(t) => {
+                    let v: Value = serde_json::from_str(t.as_str()).expect("JSON from the server");
+                    if v["op"] == "advertise" {
+                        for ch in v["channels"].as_array().expect("channels") {
+                            self.channels
+                                .insert(ch["id"].as_u64().expect("a channel id"), ch.clone());
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+}
