@@ -367,7 +367,11 @@ pub fn run_experiment_with(
         progress,
         !wall_paced,
         !realtime,
-        RecordExtras { live: opts.live, epoch },
+        RecordExtras {
+            live: opts.live,
+            epoch,
+            frames_absolute: false,
+        },
     )?;
     if let Some(addr) = outputs.recorder.live_addr() {
         tracing::info!(
@@ -418,6 +422,12 @@ pub(crate) struct RecordExtras {
     pub(crate) live: Option<SocketAddr>,
     /// Added to the records' times in the logs.
     pub(crate) epoch: Timestamp,
+    /// The frames (and the loop's statistics) come stamped with wall-clock
+    /// time already (the replay of a log: its own stamps), the states with
+    /// k T: those stamps are taken back by `epoch` so that the recorder's
+    /// adding it gives them back as they came, and the states are at
+    /// epoch + k T.
+    pub(crate) frames_absolute: bool,
 }
 
 /// SCHED_FIFO priority of the realtime demo's loop thread, unless the
@@ -500,6 +510,7 @@ impl RunOutputs {
             counts: SinkCounts::default(),
             period_ns: (cfg.period_s() * 1e9).round() as u64,
             restamp: experiment_time,
+            frame_base: if extras.frames_absolute { extras.epoch.0 } else { 0 },
             live: None,
             result: analysis.clone(),
         };
@@ -731,6 +742,9 @@ pub(crate) struct DemoSink {
     period_ns: u64,
     /// Lockstep: record cycle k at k T (see `state`).
     restamp: bool,
+    /// Taken off every frame's and statistics' stamp (see
+    /// [`RecordExtras::frames_absolute`]).
+    frame_base: u64,
     /// The browser person's page, to which the controller's side of the
     /// state goes (wait-free).
     pub(crate) live: Option<Arc<LiveHub>>,
@@ -739,7 +753,8 @@ pub(crate) struct DemoSink {
 
 impl RecordSink for DemoSink {
     fn frame(&mut self, dir: FrameDir, t: Timestamp, frame: &Frame) {
-        self.inner.frame(dir, t, frame);
+        self.inner
+            .frame(dir, Timestamp(t.0.saturating_sub(self.frame_base)), frame);
     }
     fn state(&mut self, rec: &CycleRecord) {
         // The loop reads the bus clock just before it sends Sync(k), and this
@@ -768,7 +783,8 @@ impl RecordSink for DemoSink {
         self.progress.cycles.store(rec.cycle, Ordering::Relaxed);
     }
     fn stats(&mut self, t: Timestamp, stats: &RunStats) {
-        self.inner.stats(t, stats);
+        // The bus clock, like the frames' stamps.
+        self.inner.stats(Timestamp(t.0.saturating_sub(self.frame_base)), stats);
     }
     fn finish(&mut self, stats: &RunStats, outcome: &Outcome) {
         self.inner.finish(stats, outcome);

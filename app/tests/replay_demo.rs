@@ -93,6 +93,19 @@ fn exact_replay(name: &str, duration_s: f64) {
             "{log}: the replayed bus.log differs from the recording"
         );
         same_summary(r.summary.as_ref().unwrap(), &summary);
+        // Its run.mcap has the run's states and scene at the run's own
+        // wall-clock times (the log's first Sync + k T), the same JSON.
+        let topics = |p: &Path| {
+            let mut t = srx_testkit::foxglove::read_checked(p);
+            t.retain(|k, _| k == "/controller/state" || k == "/tf" || k.starts_with("/scene/") || k == "/log");
+            t
+        };
+        let (a, b) = (topics(&tmp.0.join("run/run.mcap")), topics(&out.join("run.mcap")));
+        assert_eq!(a.len(), 8, "{:?}", a.keys());
+        assert!(
+            a == b,
+            "{log}: the replayed run.mcap's states and scene differ from the run's"
+        );
         for f in ["summary.json", "replay.json"] {
             assert!(out.join(f).is_file(), "{f} missing");
         }

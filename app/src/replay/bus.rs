@@ -119,6 +119,8 @@ pub struct ReplayBus {
     /// The logged cycle the loop is in.
     cycle: Option<u64>,
     now: Timestamp,
+    /// The logged time of the first Sync.
+    start: Timestamp,
     stop: Arc<AtomicBool>,
     cmp: Comparison,
     end: Option<LogEnd>,
@@ -148,6 +150,7 @@ impl ReplayBus {
             status_checked: false,
             cycle: None,
             now: Timestamp(0),
+            start: Timestamp(0),
             stop,
             cmp: Comparison::default(),
             end: None,
@@ -172,6 +175,7 @@ impl ReplayBus {
             });
         }
         bus.now = first.t;
+        bus.start = first.t;
         bus.queue.push_back(Pending::Gate(first));
         bus.syncs = 1;
         bus.read_ahead();
@@ -179,6 +183,11 @@ impl ReplayBus {
             Some(e) => Err(e),
             None => Ok(bus),
         }
+    }
+
+    /// The logged time of the log's first Sync (cycle 0).
+    pub fn start(&self) -> Timestamp {
+        self.start
     }
 
     /// The comparison so far.

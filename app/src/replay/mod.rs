@@ -303,7 +303,13 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
                 Arc::new(Progress::default()),
                 true,
                 true,
-                RecordExtras::default(),
+                // The log's own stamps: its frames are recorded as they
+                // were, the states at its first Sync + k T.
+                RecordExtras {
+                    live: None,
+                    epoch: bus.start(),
+                    frames_absolute: true,
+                },
             )?;
             let mut sink: Box<dyn RecordSink> = Box::new(sink);
             let result = cycle::run(&mut bus, &mut *law, &mut *sink, limits, &loop_cfg, &stop);

@@ -221,12 +221,15 @@ pub struct RecorderConfig {
     pub epoch: Timestamp,
 }
 
-/// The wall-clock time now, as the epoch of a run whose time starts at 0.
+/// The wall-clock time now, as the epoch of a run whose time starts at 0:
+/// in whole microseconds, the resolution of a candump log, so that the
+/// stamps of `bus.log` and `run.mcap` agree exactly (and a replay from
+/// `bus.log` stamps its recording as the run did).
 pub fn epoch_now() -> Timestamp {
     let d = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap_or_default();
-    Timestamp(u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+    Timestamp(u64::try_from(d.as_micros()).unwrap_or(u64::MAX / 1000) * 1000)
 }
 
 impl RecorderConfig {
