@@ -111,6 +111,7 @@ fn start_demo_clocked(
             seed: 1,
             clock,
             browser_person: Some(addr),
+            live: None,
         };
         demo::run_experiment_with(&exp, &dir, &opts, Arc::new(Progress::default())).map_err(|e| e.to_string())
     })
@@ -453,6 +454,7 @@ fn the_realtime_demo_keeps_wall_clock_pace_and_reports_its_jitter() {
         seed: 1,
         clock: ClockMode::Realtime,
         browser_person: None,
+        live: None,
     };
     let rt = demo::run_experiment_with(&exp, &out_dir("realtime"), &opts, Arc::new(Progress::default()))
         .expect("realtime run");
