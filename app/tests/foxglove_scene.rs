@@ -150,6 +150,7 @@ fn a_demo_recording_passes_foxglove_rules_and_the_shipped_layout_shows_it() {
             "{name}: bus.log starts at {:?}",
             first.t
         );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
 
@@ -223,4 +224,5 @@ fn demo_live_streams_the_recorded_channels_to_a_foxglove_client_during_the_run()
     let lines = reader.join().unwrap();
     assert!(out.status.success(), "{lines:#?}");
     assert!(lines.iter().any(|l| l.contains("live_dropped")), "{lines:#?}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
