@@ -23,7 +23,8 @@ use srx_controller::law::config::LawParams;
 use srx_controller::law::friction::{self, FrictionParams, FrictionTheta};
 use srx_controller::law::{ActiveRegion, Bounds, Scenario};
 use srx_controller::paper_law::PaperLaw;
-use srx_controller::record::{Recorder, RecorderConfig, RecorderSink};
+use srx_controller::record::scene::fov_on_table;
+use srx_controller::record::{Recorder, RecorderConfig, RecorderSink, SceneConfig, epoch_now};
 use srx_controller::runner::{self, RunSpec};
 use srx_controller::safety::State;
 use srx_controller::stats::RunStats;
@@ -248,6 +249,8 @@ pub struct DemoOptions {
     /// A real person from a browser, with the page served at this address,
     /// instead of the experiment's model person (realtime or paced).
     pub browser_person: Option<SocketAddr>,
+    /// Serve the run live to Foxglove (WebSocket) on this address.
+    pub live: Option<SocketAddr>,
 }
 
 impl DemoOptions {
@@ -257,6 +260,7 @@ impl DemoOptions {
             seed,
             clock: ClockMode::Lockstep,
             browser_person: None,
+            live: None,
         }
     }
 }
@@ -373,6 +377,9 @@ pub fn run_experiment_with(
 
     // The recorder and the summary's analysis. Lockstep: lossless, a run may
     // go faster than the writer. Wall-clock pace: the loop never waits on it.
+    // Lockstep and paced runs stamp experiment time k T: their logs are
+    // stamped start + k T (wall clock); realtime ones carry the system clock.
+    let epoch = if realtime { Timestamp(0) } else { epoch_now() };
     let (outputs, mut sink) = RunOutputs::start(
         &cfg,
         law.params(),
@@ -382,7 +389,18 @@ pub fn run_experiment_with(
         progress,
         !wall_paced,
         !realtime,
+        RecordExtras {
+            live: opts.live,
+            epoch,
+            frames_absolute: false,
+        },
     )?;
+    if let Some(addr) = outputs.recorder.live_addr() {
+        tracing::info!(
+            "{}: live in Foxglove at ws://{addr} (Open connection > Foxglove WebSocket)",
+            exp.name
+        );
+    }
     sink.live = live.as_ref().map(|(h, _)| h.clone());
     let mut spec = RunSpec::new(&cfg, opts.clock, false);
     // The demo confirms enabling for the operator: its arm is the simulated
@@ -416,6 +434,22 @@ pub fn run_experiment_with(
     drop(live);
     sim_result.map_err(DemoError::Sim)?;
     outputs.finish(exp.name, &result, started)
+}
+
+/// What a run's recorder does besides the files: serve live, and the
+/// wall-clock time of time 0 ([`RecorderConfig::epoch`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct RecordExtras {
+    /// Serve live to Foxglove here.
+    pub(crate) live: Option<SocketAddr>,
+    /// Added to the records' times in the logs.
+    pub(crate) epoch: Timestamp,
+    /// The frames (and the loop's statistics) come stamped with wall-clock
+    /// time already (the replay of a log: its own stamps), the states with
+    /// k T: those stamps are taken back by `epoch` so that the recorder's
+    /// adding it gives them back as they came, and the states are at
+    /// epoch + k T.
+    pub(crate) frames_absolute: bool,
 }
 
 /// SCHED_FIFO priority of the realtime demo's loop thread, unless the
@@ -453,6 +487,7 @@ impl RunOutputs {
         progress: Arc<Progress>,
         lossless: bool,
         experiment_time: bool,
+        extras: RecordExtras,
     ) -> Result<(RunOutputs, DemoSink), DemoError> {
         let kin = cfg.controller.arm.kinematics();
         let setup = match params.scenario {
@@ -483,6 +518,18 @@ impl RunOutputs {
         rcfg.iface = iface.into();
         rcfg.lossless = lossless;
         rcfg.observer = Some(Box::new(RunTrace::new(setup)));
+        let cam = &sim_cfg.camera;
+        let lower = [cam.centre_v[0] - cam.fov_half_v[0], cam.centre_v[1] - cam.fov_half_v[1]];
+        let upper = [cam.centre_v[0] + cam.fov_half_v[0], cam.centre_v[1] + cam.fov_half_v[1]];
+        rcfg.scene = Some(SceneConfig::new(
+            &cfg.controller.arm,
+            &cfg.controller.camera,
+            params,
+            cfg.experiment.duration_s,
+            Some(fov_on_table(&sim_cfg.camera.camera(), lower, upper)),
+        ));
+        rcfg.live = extras.live;
+        rcfg.epoch = extras.epoch;
         let recorder = Recorder::start(rcfg)?;
         let analysis = Arc::new(Mutex::new(None));
         let sink = DemoSink {
@@ -499,6 +546,7 @@ impl RunOutputs {
             kin,
             period_ns: (cfg.period_s() * 1e9).round() as u64,
             restamp: experiment_time,
+            frame_base: if extras.frames_absolute { extras.epoch.0 } else { 0 },
             live: None,
             result: analysis.clone(),
         };
@@ -519,6 +567,9 @@ impl RunOutputs {
     pub(crate) fn finish(self, name: &str, result: &RunResult, started: Instant) -> Result<Summary, DemoError> {
         let out = self.out.as_path();
         let mut recorded = self.recorder.finish()?;
+        if let Some(l) = recorded.live {
+            tracing::info!("{name}: live: {} messages sent, live_dropped {}", l.sent, l.dropped);
+        }
         let (lyap, counts) = self.analysis.lock().ok().and_then(|g| g.clone()).unwrap_or((
             LyapunovCheck::new(Theta::zeros(), [0.0; 3], None, None, 0.0),
             SinkCounts::default(),
@@ -835,6 +886,9 @@ pub(crate) struct DemoSink {
     period_ns: u64,
     /// Lockstep: record cycle k at k T (see `state`).
     restamp: bool,
+    /// Taken off every frame's and statistics' stamp (see
+    /// [`RecordExtras::frames_absolute`]).
+    frame_base: u64,
     /// The browser person's page, to which the controller's side of the
     /// state goes (wait-free).
     pub(crate) live: Option<Arc<LiveHub>>,
@@ -843,7 +897,8 @@ pub(crate) struct DemoSink {
 
 impl RecordSink for DemoSink {
     fn frame(&mut self, dir: FrameDir, t: Timestamp, frame: &Frame) {
-        self.inner.frame(dir, t, frame);
+        self.inner
+            .frame(dir, Timestamp(t.0.saturating_sub(self.frame_base)), frame);
     }
     fn state(&mut self, rec: &CycleRecord) {
         // The loop reads the bus clock just before it sends Sync(k), and this
@@ -887,7 +942,8 @@ impl RecordSink for DemoSink {
         self.progress.cycles.store(rec.cycle, Ordering::Relaxed);
     }
     fn stats(&mut self, t: Timestamp, stats: &RunStats) {
-        self.inner.stats(t, stats);
+        // The bus clock, like the frames' stamps.
+        self.inner.stats(Timestamp(t.0.saturating_sub(self.frame_base)), stats);
     }
     fn finish(&mut self, stats: &RunStats, outcome: &Outcome) {
         self.inner.finish(stats, outcome);

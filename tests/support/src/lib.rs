@@ -18,6 +18,8 @@
 //!   for the terminal tests (skipped the same way).
 //! - [`sim_ecu`]: the real simulated ECU on its own thread ([`EcuThread`]),
 //!   and the unforced plant's energy step by step.
+//! - [`foxglove`]: Foxglove's JSON-schema rules as checks, and an MCAP
+//!   reader that applies them to every channel and message.
 //! - [`frames`]: the frames an ECU sends (sensor frames sealed for a cycle,
 //!   `EcuStatus`) and decoders of what the controller sends, for test doubles.
 //!
@@ -28,6 +30,7 @@
 pub mod closed_loop;
 pub mod experiments;
 pub mod fake;
+pub mod foxglove;
 pub mod frames;
 pub mod motion;
 pub mod peers;
