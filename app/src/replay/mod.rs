@@ -263,6 +263,7 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
     let format = match src.format() {
         LogFormat::Candump => "candump",
         LogFormat::Mcap => "mcap",
+        LogFormat::Blf => "blf",
     };
     let stop = Arc::new(AtomicBool::new(false));
     let mut bus = ReplayBus::new(src, opts.tolerance_nm, stop.clone())?;

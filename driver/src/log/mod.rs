@@ -4,6 +4,9 @@
 //! - [`candump`]: the `candump -L` text format of can-utils.
 //! - [`mcap`]: our MCAP recordings (Foxglove-readable), the `/can/raw`
 //!   channel of `srx.CanFrame` messages and any JSON channel.
+//! - [`blf`]: Vector BLF, the binary logs of Vector's tools (CANoe,
+//!   CANalyzer) and python-can: a streaming reader and a writer of its CAN
+//!   objects.
 //! - [`read`]: a log of either format, detected from its first bytes, as
 //!   one stream of records (frame, time, direction where the log has it,
 //!   place in the file). Every reader of a log goes through it: `srxcan
@@ -13,6 +16,7 @@
 //! - [`decoded`]: the layout of the DBC-decoded messages in an MCAP file
 //!   (`/can/decoded/<Message>`), shared by the recorder and `srxcan convert`.
 
+pub mod blf;
 pub mod candump;
 pub mod decoded;
 pub mod mcap;

@@ -5,12 +5,13 @@
 //! [`LogReader::open`] takes a path (or `-` for standard input;
 //! [`LogReader::open_file`] takes a path as it is) and detects the format
 //! from the first bytes: the MCAP magic `\x89MCAP0\r\n` means
-//! [MCAP](crate::log::mcap) (the `/can/raw` channel is read), anything else
+//! [MCAP](crate::log::mcap) (the `/can/raw` channel is read), `LOGG` means
+//! [Vector BLF](crate::log::blf) (its CAN objects are read), anything else
 //! is a [`candump -L`](crate::log::candump) log. A file named `*.mcap` that
 //! lacks the magic is refused rather than misread as text.
 //!
 //! Reading streams in constant memory: one line buffer for candump, one
-//! chunk at a time for MCAP. [`LogReader::next_record`] yields
+//! chunk at a time for MCAP, one 256 KiB window of decompressed data for BLF. [`LogReader::next_record`] yields
 //! [`LogRecord`]s: the frame, its time, its recorded direction where the
 //! log has one (the `dir` of our MCAP's `/can/raw` messages) and its
 //! [`Place`] in the file (the candump line; the MCAP record and message
@@ -31,7 +32,11 @@
 //! `*.mcap` rule).
 //!
 //! MCAP recordings carry no interface name; their frames report
-//! [`MCAP_IFACE`].
+//! [`MCAP_IFACE`]. BLF files number their channels from 1: channel `c` is
+//! reported as interface `can{c-1}` ([`channel_iface`](crate::log::blf::channel_iface)),
+//! the name python-can gives it, and each frame's Tx/Rx flag as its `dir`.
+//! In lenient mode damaged BLF objects and containers are skipped and
+//! counted and a truncated BLF file is accepted like a truncated MCAP file.
 //!
 //! ```
 //! use srx_driver::log::read::{LogReader, Place};
@@ -50,6 +55,7 @@
 //! ```
 
 use crate::frame::{Frame, Timestamp};
+use crate::log::blf::{BlfError, BlfReader};
 use crate::log::candump::{CandumpError, CandumpReader, LineErrorKind};
 use crate::log::mcap::{CAN_RAW_TOPIC, McapError, McapFrameReader, ReadEnd};
 use std::fmt;
@@ -76,6 +82,8 @@ pub enum LogFormat {
     Candump,
     /// MCAP with a `/can/raw` channel.
     Mcap,
+    /// Vector BLF.
+    Blf,
 }
 
 /// The format of a log from its first bytes: [`LogFormat::Mcap`] when they
@@ -158,6 +166,14 @@ pub enum Place {
         /// The message's sequence number.
         sequence: u32,
     },
+    /// A BLF object at `offset` in the decompressed data of the log
+    /// container at file offset `container`.
+    Blf {
+        /// File offset \[bytes\] of the log container.
+        container: u64,
+        /// Offset \[bytes\] of the object in the container's data.
+        offset: u64,
+    },
 }
 
 impl fmt::Display for Place {
@@ -168,6 +184,12 @@ impl fmt::Display for Place {
                 write!(
                     f,
                     "{CAN_RAW_TOPIC} message {sequence} in the MCAP record at offset {offset}"
+                )
+            }
+            Place::Blf { container, offset } => {
+                write!(
+                    f,
+                    "BLF object at offset {offset} of the log container at file offset {container}"
                 )
             }
         }
@@ -240,6 +262,15 @@ pub enum LogError {
         #[source]
         source: McapError,
     },
+    /// A damaged or truncated BLF file.
+    #[error("{name}: {source}")]
+    Blf {
+        /// The log's name: its path, or `<stdin>`.
+        name: String,
+        /// The offset and what is wrong there.
+        #[source]
+        source: BlfError,
+    },
     /// The MCAP file ends inside a record (strict mode).
     #[error(
         "{name}: the MCAP file ends early, inside the record at offset {offset} (file length {file_len}): every complete chunk before it was read; use --lenient to accept a truncated recording"
@@ -257,7 +288,14 @@ pub enum LogError {
 impl LogError {
     /// True for an error that only says the file ended early.
     pub fn is_truncation(&self) -> bool {
-        matches!(self, LogError::Truncated { .. })
+        matches!(
+            self,
+            LogError::Truncated { .. }
+                | LogError::Blf {
+                    source: BlfError::Truncated { .. },
+                    ..
+                }
+        )
     }
 }
 
@@ -299,6 +337,7 @@ impl Read for Counting {
 enum Source {
     Candump(CandumpReader<BufReader<Counting>>),
     Mcap(Box<McapFrameReader<BufReader<Counting>>>),
+    Blf(Box<BlfReader<BufReader<Counting>>>),
 }
 
 /// A streaming reader of either log format (see the [module docs](self)).
@@ -312,6 +351,8 @@ pub struct LogReader {
     mcap_last_skip: Option<String>,
     truncation: Option<(u64, u64)>,
     done: bool,
+    /// Interface names of BLF channels, by channel number (filled as seen).
+    blf_ifaces: Vec<String>,
 }
 
 impl LogReader {
@@ -366,13 +407,20 @@ impl LogReader {
                 }
             }
         };
-        if let Some(format) = detect_foreign_format(head) {
+        let blf = detect_foreign_format(head) == Some(ForeignFormat::VectorBlf);
+        if let Some(format) = detect_foreign_format(head).filter(|_| !blf) {
             return Err(LogError::ForeignFormat {
                 name: name.to_owned(),
                 format,
             });
         }
-        let src = if detect_format(head) == LogFormat::Mcap {
+        let src = if blf {
+            let r = BlfReader::new(buf, lenient).map_err(|source| LogError::Blf {
+                name: name.to_owned(),
+                source,
+            })?;
+            Source::Blf(Box::new(r))
+        } else if detect_format(head) == LogFormat::Mcap {
             Source::Mcap(Box::new(McapFrameReader::new(buf)))
         } else {
             let mut r = CandumpReader::new(buf);
@@ -389,6 +437,7 @@ impl LogReader {
             mcap_last_skip: None,
             truncation: None,
             done: false,
+            blf_ifaces: Vec::new(),
         })
     }
 
@@ -408,6 +457,7 @@ impl LogReader {
         match self.src {
             Source::Candump(_) => LogFormat::Candump,
             Source::Mcap(_) => LogFormat::Mcap,
+            Source::Blf(_) => LogFormat::Blf,
         }
     }
 
@@ -558,6 +608,7 @@ impl LogReader {
         match &self.src {
             Source::Candump(r) => r.skipped(),
             Source::Mcap(_) => self.mcap_skipped,
+            Source::Blf(r) => r.skipped(),
         }
     }
 
@@ -568,10 +619,12 @@ impl LogReader {
                 .last_skipped()
                 .map(|(line, kind): (u64, LineErrorKind)| format!("line {line}: {kind}")),
             Source::Mcap(_) => self.mcap_last_skip.clone(),
+            Source::Blf(r) => r.last_skipped().map(str::to_owned),
         }
     }
 
-    /// For an MCAP file that ended early: `(offset of the torn record, file length)`.
+    /// For an MCAP or BLF file that ended early: `(offset of the torn record
+    /// or object, file length)`.
     pub fn truncation(&self) -> Option<(u64, u64)> {
         self.truncation
     }
@@ -590,6 +643,7 @@ impl LogReader {
             mcap_last_skip,
             truncation,
             done,
+            blf_ifaces,
             ..
         } = self;
         match src {
@@ -610,6 +664,44 @@ impl LogReader {
                 }
                 None => {
                     *done = true;
+                    None
+                }
+            },
+            Source::Blf(r) => match r.next_frame() {
+                Some(Ok(f)) => {
+                    let c = usize::from(f.channel);
+                    if blf_ifaces.len() <= c {
+                        blf_ifaces.resize(c + 1, String::new());
+                    }
+                    if blf_ifaces[c].is_empty() {
+                        blf_ifaces[c] = crate::log::blf::channel_iface(f.channel);
+                    }
+                    Some(Ok(LogRecord {
+                        t: f.t,
+                        iface: &blf_ifaces[c],
+                        frame: f.frame,
+                        dir: Some(f.dir),
+                        place: Place::Blf {
+                            container: f.container,
+                            offset: f.offset,
+                        },
+                    }))
+                }
+                Some(Err(source)) => {
+                    *done = true;
+                    if let BlfError::Truncated { offset, file_len } = source {
+                        *truncation = Some((offset, file_len));
+                    }
+                    Some(Err(LogError::Blf {
+                        name: name.clone(),
+                        source,
+                    }))
+                }
+                None => {
+                    *done = true;
+                    if let Some(crate::log::blf::ReadEnd::Truncated { offset, file_len }) = r.end() {
+                        *truncation = Some((offset, file_len));
+                    }
                     None
                 }
             },

@@ -1,4 +1,5 @@
-//! `srxcan convert LOG OUT.mcap`: raw and decoded channels for Foxglove.
+//! `srxcan convert LOG OUT.mcap`: raw and decoded channels for Foxglove;
+//! `srxcan convert LOG OUT.blf`: a Vector BLF file of the frames.
 
 use crate::{each_record, finish_log, load_db, open_log, progress::Progress};
 use srx_driver::convert::Converter;
@@ -13,6 +14,9 @@ pub fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Re
         return Err(format!(
             "{out}: the output is the input log; choose another output file"
         ));
+    }
+    if out.to_ascii_lowercase().ends_with(".blf") {
+        return convert_blf(log, out, lenient);
     }
     let mut reader = open_log(log, lenient)?;
     let writer = McapWriter::create(out, McapWriterOptions::default()).map_err(|e| e.to_string())?;
@@ -33,5 +37,40 @@ pub fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Re
         "srxcan: {out}: {} frames on /can/raw, {} decoded on /can/decoded/*, {} unknown ids, {} wrong length, {} remote/error; {} chunks",
         s.frames, s.decoded, s.unknown, s.wrong_length, s.not_data, mcap.chunks
     );
+    Ok(())
+}
+
+/// `srxcan convert LOG OUT.blf`: every frame as a CAN object of a BLF file
+/// (compressed containers, as python-can writes them); no DBC is needed.
+fn convert_blf(log: &str, out: &str, lenient: bool) -> Result<(), String> {
+    use srx_driver::log::blf::BlfWriter;
+    let mut reader = open_log(log, lenient)?;
+    let file = std::fs::File::create(out).map_err(|e| format!("{out}: cannot create the BLF file: {e}"))?;
+    let mut w = BlfWriter::new(std::io::BufWriter::with_capacity(1 << 20, file)).map_err(|e| format!("{out}: {e}"))?;
+    let mut progress = Progress::new(&reader, "convert");
+    let read = each_record(&mut reader, &mut progress, |rec| {
+        w.write(rec.t, rec.iface, &rec.frame, rec.dir)
+            .map_err(|e| format!("{out}: {e}"))
+    });
+    progress.finish();
+    // Finish the file even after a bad input line: what was read stays readable.
+    let (_, s) = w.finish().map_err(|e| format!("{out}: {e}"))?;
+    if let Err(e) = read {
+        return Err(format!("{e} (the {} frames before it are in {out})", s.frames));
+    }
+    finish_log(&reader);
+    let channels: Vec<String> = s.channels.iter().map(|(i, c)| format!("{i} -> {c}")).collect();
+    eprintln!(
+        "srxcan: {out}: {} frames in {} log containers; channels: {}",
+        s.frames,
+        s.containers,
+        channels.join(", ")
+    );
+    if s.clamped > 0 {
+        eprintln!(
+            "srxcan: {out}: {} frames were earlier than the first frame and are written at its time (BLF times start at the first frame)",
+            s.clamped
+        );
+    }
     Ok(())
 }

@@ -1,11 +1,12 @@
-//! `srxcan`: tools for the SRX-4CH bus. Every LOG is a `candump -L` log or
-//! one of our MCAP recordings (detected from the magic bytes; `-` is
-//! standard input), read as a stream in constant memory.
+//! `srxcan`: tools for the SRX-4CH bus. Every LOG is a `candump -L` log,
+//! one of our MCAP recordings or a Vector BLF file (detected from the magic
+//! bytes; `-` is standard input), read as a stream in constant memory.
 //!
 //! - `srxcan decode [--dbc FILE] [LOG|-] [--format jsonl|csv|text]`: decode a
 //!   log with any DBC (default: the built-in protocol).
 //! - `srxcan convert LOG OUT.mcap [--dbc FILE]`: MCAP with `/can/raw` and
-//!   `/can/decoded/<Message>` channels that Foxglove plots.
+//!   `/can/decoded/<Message>` channels that Foxglove plots;
+//!   `srxcan convert LOG OUT.blf`: Vector BLF (by the extension).
 //! - `srxcan stats LOG [--dbc FILE] [--bitrate N] [--json]`: per id count,
 //!   rate, period jitter, gaps, E2E errors; the bus load of the log.
 //! - `srxcan play LOG --bus ADDR [--speed X | --max] [--loop N] [--ids LIST]
@@ -65,11 +66,11 @@ enum Cmd {
         #[arg(long)]
         lenient: bool,
     },
-    /// Convert a log to MCAP: raw frames on /can/raw, decoded messages on /can/decoded/<Message>.
+    /// Convert a log to MCAP (raw frames on /can/raw, decoded messages on /can/decoded/<Message>), or to Vector BLF when OUT ends in .blf.
     Convert {
         /// The log file (candump -L or MCAP), or `-` for standard input.
         log: String,
-        /// The MCAP file to write.
+        /// The file to write: MCAP, or Vector BLF when it ends in .blf (channel N+1 for an interface named ...N).
         out: String,
         /// DBC file; default: the built-in SRX-4CH protocol.
         #[arg(long)]
@@ -255,6 +256,10 @@ fn log_err(e: LogError) -> String {
     match e {
         LogError::Candump { .. } => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
         LogError::Mcap { .. } => format!("{e}; pass --lenient to skip bad frame messages"),
+        LogError::Blf { ref source, .. } if matches!(source, srx_driver::log::blf::BlfError::Truncated { .. }) => {
+            format!("{e}; use --lenient to accept a truncated recording")
+        }
+        LogError::Blf { .. } => format!("{e}; pass --lenient to skip damaged objects and containers"),
         other => other.to_string(),
     }
 }
@@ -267,17 +272,24 @@ fn finish_log(reader: &LogReader) {
         eprintln!(
             "srxcan: {}: skipped {skipped} bad {} (last: {last})",
             reader.name(),
-            if reader.format() == LogFormat::Mcap {
-                "frame messages"
-            } else {
-                "lines"
+            match reader.format() {
+                LogFormat::Mcap => "frame messages",
+                LogFormat::Blf => "BLF objects or containers",
+                _ => "lines",
             }
         );
     }
     if let Some((offset, len)) = reader.truncation() {
-        eprintln!(
-            "srxcan: {}: the MCAP file ends early (torn record at offset {offset} of {len} bytes); every complete chunk was read",
-            reader.name()
-        );
+        if reader.format() == LogFormat::Blf {
+            eprintln!(
+                "srxcan: {}: the BLF file ends early (torn object at offset {offset} of {len} bytes); every object before it was read",
+                reader.name()
+            );
+        } else {
+            eprintln!(
+                "srxcan: {}: the MCAP file ends early (torn record at offset {offset} of {len} bytes); every complete chunk was read",
+                reader.name()
+            );
+        }
     }
 }

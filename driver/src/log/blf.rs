@@ -1,0 +1,1478 @@
+//! Vector BLF (binary logging format): a streaming reader and a writer of
+//! the CAN objects in it.
+//!
+//! A BLF file is a file header (signature `LOGG`, 144 bytes as written by
+//! Vector's tools and python-can) followed by objects, each starting with the
+//! signature `LOBJ`. Almost all are `LOG_CONTAINER` objects (type 10) whose
+//! payload, zlib-compressed or stored, is a stream of further objects; an
+//! inner object may start in one container and end in the next. No
+//! specification is published; the layout here follows python-can's
+//! `can/io/blf.py` and Toby Lorenz' `vector_blf` library, which it cites.
+//!
+//! # Reading
+//!
+//! [`BlfReader`] yields the CAN objects as [`BlfFrame`]s and skips every
+//! other object type:
+//!
+//! | object | type | becomes |
+//! |---|---|---|
+//! | `CAN_MESSAGE`, `CAN_MESSAGE2` | 1, 86 | classic data or remote frame (a DLC 9..=15 is kept as [`Frame::len8_dlc`]) |
+//! | `CAN_ERROR_EXT` | 73 | an error frame whose class bits are the object's id field, as python-can maps it |
+//! | `CAN_FD_MESSAGE`, `CAN_FD_MESSAGE_64` | 100, 101 | an FD frame (BRS, ESI kept), or a classic frame when the EDL bit is clear |
+//!
+//! The id's bit 31 marks a 29-bit id; the direction flag (Tx) becomes
+//! [`FrameDir::Tx`], its absence [`FrameDir::Rx`]. The object's channel
+//! (1-based) is [`BlfFrame::channel`]; the [one log reader](crate::log::read)
+//! names channel `c` interface `can{c-1}` ([`channel_iface`]), the name
+//! python-can gives the same frame when it converts a BLF to a candump log.
+//!
+//! Times: the file header's measurement start (a Windows `SYSTEMTIME`, read
+//! as UTC, to the millisecond) plus the object's timestamp, in units of
+//! 10 µs when the object's flags are exactly 1 and of 1 ns otherwise (as
+//! python-can reads them). A file whose start time is zero or not a valid
+//! date after 1970 gives times relative to the measurement start.
+//!
+//! Memory is constant whatever the file says: one 256 KiB buffer of
+//! decompressed data, filled from the current container as parsing needs it
+//! (a container is never held whole, so its size fields allocate nothing).
+//! Sizes are still capped, to catch damage early: a container object may be
+//! at most [`MAX_CONTAINER`] bytes, a container's data
+//! [`MAX_UNCOMPRESSED`], any inner object [`MAX_OBJECT`] and a CAN object
+//! [`MAX_CAN_OBJECT`]. Every error names the byte offset: the file offset
+//! for the file header and the top-level objects, the container's file
+//! offset and the offset in its decompressed data for an inner object.
+//!
+//! In lenient mode damage is skipped and counted ([`BlfReader::skipped`]):
+//! a CAN object whose fields make no frame is dropped; a damaged inner
+//! object ends its container's stream and reading resumes at the next `LOBJ`
+//! signature; a container whose zlib data is damaged, or a top-level object
+//! without its signature, is skipped by scanning the file for the next
+//! `LOBJ`. A file that ends inside an object (a crashed recording) is not an
+//! error in lenient mode: every object before the tear is read and
+//! [`BlfReader::end`] says where it stopped. In strict mode (the default)
+//! the first damage is an error, and a truncated file an error after the last
+//! complete object's frame.
+//!
+//! # Writing
+//!
+//! [`BlfWriter`] writes what python-can's `BLFWriter` writes: a 144-byte
+//! header (rewritten at the end with the sizes, the object count and the
+//! start and stop times), and zlib-compressed containers of 128 KiB of
+//! objects each (the last one shorter), objects spanning containers.
+//! Classic frames become `CAN_MESSAGE`, FD frames `CAN_FD_MESSAGE`, error
+//! frames `CAN_ERROR_EXT` (class bits in the id field), every object with a
+//! nanosecond timestamp relative to the first frame's time truncated to the
+//! millisecond (the header's start time). Interfaces become channels by
+//! [`iface_channel`]: a name ending in a number `N` (`can0`, `vcan1`) is
+//! channel `N + 1`, any other name the first channel no numbered name took.
+//!
+//! ```
+//! use srx_driver::frame::{Frame, Timestamp};
+//! use srx_driver::log::blf::{BlfReader, BlfWriter};
+//! use srx_driver::log::mcap::FrameDir;
+//! let t = Timestamp(1_765_000_000_123_456_000);
+//! let mut w = BlfWriter::new(std::io::Cursor::new(Vec::new()))?;
+//! w.write(t, "can1", &Frame::new(0x123, &[1, 2, 3])?, Some(FrameDir::Tx))?;
+//! let (file, _) = w.finish()?;
+//! let mut r = BlfReader::new(std::io::Cursor::new(file.into_inner()), false)?;
+//! let f = r.next_frame().expect("one frame")?;
+//! assert_eq!((f.t, f.channel, f.frame.id, f.dir), (t, 2, 0x123, FrameDir::Tx));
+//! assert!(r.next_frame().is_none());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use crate::frame::{CANFD_MAX_LEN, EFF_MAX_ID, Frame, FrameError, FrameKind, Timestamp};
+use crate::log::mcap::FrameDir;
+use flate2::{Compress, Compression, Decompress, FlushCompress, FlushDecompress, Status};
+use std::fmt;
+use std::io::{self, BufRead, Seek, SeekFrom, Write};
+
+/// The 4 bytes a BLF file starts with.
+pub const BLF_MAGIC: &[u8; 4] = b"LOGG";
+/// The 4 bytes every object starts with.
+const OBJ_MAGIC: &[u8; 4] = b"LOBJ";
+/// Size of the file header as written \[bytes\].
+const FILE_HEADER_LEN: usize = 144;
+/// The fields of the file header that are read \[bytes\].
+const FILE_HEADER_FIELDS: usize = 72;
+/// Largest file header accepted \[bytes\].
+const MAX_FILE_HEADER: u32 = 1 << 16;
+/// Object header base: signature, header size, header version, object size, type.
+const OBJ_BASE_LEN: usize = 16;
+/// Object header base plus the version 1 header (flags, client, version, time).
+const OBJ_V1_LEN: usize = 32;
+/// Object header base plus the version 2 header.
+const OBJ_V2_LEN: usize = 40;
+/// Container header after the object header base: method, sizes.
+const CONTAINER_HEADER_LEN: usize = 16;
+/// Largest container object accepted (its compressed size) \[bytes\].
+pub const MAX_CONTAINER: u64 = 64 << 20;
+/// Largest decompressed container accepted \[bytes\].
+pub const MAX_UNCOMPRESSED: u64 = 64 << 20;
+/// Largest inner object accepted (objects of other types are skipped
+/// without being held) \[bytes\].
+pub const MAX_OBJECT: u32 = 16 << 20;
+/// Largest CAN object accepted \[bytes\] (the largest real one,
+/// `CAN_FD_MESSAGE_64` with 64 data bytes, is about 150).
+pub const MAX_CAN_OBJECT: u32 = 4096;
+/// The decompressed-data buffer \[bytes\].
+const INNER_BUF: usize = 256 << 10;
+/// Decompressed data per container the writer puts in one container \[bytes\].
+pub const CONTAINER_LEN: usize = 128 << 10;
+
+const CAN_MESSAGE: u32 = 1;
+const LOG_CONTAINER: u32 = 10;
+const CAN_ERROR_EXT: u32 = 73;
+const CAN_MESSAGE2: u32 = 86;
+const CAN_FD_MESSAGE: u32 = 100;
+const CAN_FD_MESSAGE_64: u32 = 101;
+
+const NO_COMPRESSION: u16 = 0;
+const ZLIB_DEFLATE: u16 = 2;
+
+/// Bit 31 of an object's id: a 29-bit id.
+const CAN_MSG_EXT: u32 = 0x8000_0000;
+/// `CAN_MESSAGE` flags: sent (Tx).
+const DIR_TX: u8 = 0x01;
+/// `CAN_MESSAGE` flags: remote frame.
+const REMOTE_FLAG: u8 = 0x80;
+/// `CAN_FD_MESSAGE` FD flags.
+const EDL: u8 = 0x1;
+const BRS: u8 = 0x2;
+const ESI: u8 = 0x4;
+/// `CAN_FD_MESSAGE_64` flags.
+const FD64_REMOTE: u32 = 0x0010;
+const FD64_EDL: u32 = 0x1000;
+const FD64_BRS: u32 = 0x2000;
+const FD64_ESI: u32 = 0x4000;
+/// Object flags: timestamp in 10 µs units (otherwise 1 ns).
+const TIME_TEN_MICS: u32 = 1;
+const TIME_ONE_NANS: u32 = 2;
+/// Unix time of 1990-01-01: earlier first frames are written with no start
+/// time (as python-can does), their times as they are.
+const MIN_START_SECS: u64 = 631_152_000;
+
+/// The interface name the log reader gives BLF channel `channel` (1-based):
+/// `can{channel-1}`, and `can` for channel 0 (no channel).
+pub fn channel_iface(channel: u16) -> String {
+    match channel {
+        0 => "can".to_owned(),
+        c => format!("can{}", c - 1),
+    }
+}
+
+/// The BLF channel (1-based) of an interface named `iface` when its name
+/// ends in a number `N` (`can0`, `vcan1`): `N + 1`. `None` for other names
+/// (the writer gives those the first free channel).
+pub fn iface_channel(iface: &str) -> Option<u16> {
+    let digits = iface.len() - iface.trim_end_matches(|c: char| c.is_ascii_digit()).len();
+    if digits == 0 {
+        return None;
+    }
+    let n: u32 = iface[iface.len() - digits..].parse().ok()?;
+    u16::try_from(n + 1).ok()
+}
+
+/// A CAN frame read from a BLF file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BlfFrame {
+    /// Measurement start plus the object's timestamp (see the module docs).
+    pub t: Timestamp,
+    /// The object's channel (1-based; 0 when the writer gave none).
+    pub channel: u16,
+    /// The frame.
+    pub frame: Frame,
+    /// Sent (Tx) or received (Rx), from the object's direction flag.
+    pub dir: FrameDir,
+    /// File offset \[bytes\] of the log container the object starts in.
+    pub container: u64,
+    /// Offset \[bytes\] of the object in that container's decompressed data.
+    pub offset: u64,
+}
+
+/// How a read ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReadEnd {
+    /// The whole file was read.
+    Complete,
+    /// The file ends inside the object (a container, or an object inside the
+    /// last container) that starts at file offset `offset`: every object
+    /// before it was read.
+    Truncated {
+        /// File offset \[bytes\] of the torn object (for an inner object: of
+        /// the container it starts in).
+        offset: u64,
+        /// Length of the file \[bytes\] (the bytes read).
+        file_len: u64,
+    },
+}
+
+/// Errors reading a BLF file; each names the byte offset.
+#[derive(Debug, thiserror::Error)]
+pub enum BlfError {
+    /// Reading the file failed.
+    #[error("reading BLF at offset {offset}: {source}")]
+    Io {
+        /// File offset \[bytes\] of the read.
+        offset: u64,
+        /// What the OS said.
+        source: io::Error,
+    },
+    /// The file header is not a BLF header.
+    #[error("not a BLF file header: {what}")]
+    BadHeader {
+        /// What is wrong.
+        what: String,
+    },
+    /// A top-level object is malformed.
+    #[error("malformed BLF object at offset {offset}: {what}")]
+    BadObject {
+        /// File offset \[bytes\] of the object.
+        offset: u64,
+        /// What is wrong.
+        what: String,
+    },
+    /// A log container cannot be decompressed.
+    #[error("damaged BLF log container at offset {offset}: {what}")]
+    BadContainer {
+        /// File offset \[bytes\] of the container object.
+        offset: u64,
+        /// What is wrong.
+        what: String,
+    },
+    /// An object inside a container is malformed.
+    #[error("malformed BLF object at offset {offset} of the log container at file offset {container}: {what}")]
+    BadInner {
+        /// File offset \[bytes\] of the container.
+        container: u64,
+        /// Offset \[bytes\] in its decompressed data.
+        offset: u64,
+        /// What is wrong.
+        what: String,
+    },
+    /// A CAN object whose fields make no frame (skipped in lenient mode).
+    #[error(
+        "BLF CAN object (type {obj_type}) at offset {offset} of the log container at file offset {container}: {what}"
+    )]
+    BadFrame {
+        /// File offset \[bytes\] of the container.
+        container: u64,
+        /// Offset \[bytes\] in its decompressed data.
+        offset: u64,
+        /// The object type.
+        obj_type: u32,
+        /// What is wrong.
+        what: String,
+    },
+    /// The file ends inside an object (strict mode).
+    #[error(
+        "the BLF file ends early, inside the object at offset {offset} (file length {file_len}): every object before it was read"
+    )]
+    Truncated {
+        /// File offset \[bytes\] of the torn object (see [`ReadEnd::Truncated`]).
+        offset: u64,
+        /// Length of the file \[bytes\].
+        file_len: u64,
+    },
+}
+
+/// The container being read.
+#[derive(Clone, Copy)]
+enum Cur {
+    None,
+    Stored,
+    Zlib,
+}
+
+/// What [`BlfReader::fill`] found.
+enum Fill {
+    /// The bytes asked for are in the buffer.
+    Ready,
+    /// The stream of objects ended first.
+    End,
+    /// Damage was skipped (lenient): the buffer was emptied.
+    Gap,
+}
+
+/// A streaming reader of the CAN frames of a BLF file (see the
+/// [module docs](self)).
+pub struct BlfReader<R: BufRead> {
+    src: R,
+    /// Bytes consumed from `src`.
+    file_pos: u64,
+    /// Measurement start \[ns since the Unix epoch\], 0 when none.
+    start_ns: u64,
+    lenient: bool,
+    cur: Cur,
+    /// File offset of the current container object.
+    cur_offset: u64,
+    /// Compressed (or stored) bytes of the current container not yet read.
+    cur_remaining: u64,
+    /// Padding after the current container.
+    cur_padding: u64,
+    /// Decompressed bytes the current container has given.
+    cur_out: u64,
+    /// (file offset, position in the object stream) of the current and the
+    /// previous container, for places.
+    containers: [(u64, u64); 2],
+    inflate: Decompress,
+    buf: Box<[u8]>,
+    pos: usize,
+    end: usize,
+    /// Position in the object stream of `buf[0]`.
+    base: u64,
+    /// After damage: look for the next `LOBJ` before parsing.
+    resync: bool,
+    /// `src` has ended (or was torn).
+    src_done: bool,
+    skipped: u64,
+    last_skip: Option<String>,
+    end_state: Option<ReadEnd>,
+    done: bool,
+}
+
+fn u16_at(b: &[u8], i: usize) -> u16 {
+    u16::from_le_bytes([b[i], b[i + 1]])
+}
+
+fn u32_at(b: &[u8], i: usize) -> u32 {
+    u32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]])
+}
+
+fn u64_at(b: &[u8], i: usize) -> u64 {
+    let mut a = [0u8; 8];
+    a.copy_from_slice(&b[i..i + 8]);
+    u64::from_le_bytes(a)
+}
+
+/// Days since 1970-01-01 of the proleptic Gregorian date `y-m-d`: Howard
+/// Hinnant's `days_from_civil` ("chrono-Compatible Low-Level Date
+/// Algorithms", 2013).
+fn days_from_civil(y: i64, m: u32, d: u32) -> i64 {
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (m as i64 + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d as i64 - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
+/// The date `(y, m, d)` of day `z` since 1970-01-01: Hinnant's
+/// `civil_from_days` (same source).
+fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    (yoe + era * 400 + i64::from(m <= 2), m, d)
+}
+
+/// A `SYSTEMTIME` (year, month, day of week, day, hour, minute, second,
+/// millisecond) as nanoseconds since the Unix epoch, read as UTC; `None`
+/// when it is not a valid date from 1970 on (the zeros of a file without a
+/// start time).
+fn systemtime_to_ns(st: [u16; 8]) -> Option<u64> {
+    let [year, month, _, day, hour, minute, second, ms] = st;
+    let leap = (year % 4 == 0 && year % 100 != 0) || year % 400 == 0;
+    let mdays = [31, if leap { 29 } else { 28 }, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31];
+    let valid = year >= 1970
+        && (1..=12).contains(&month)
+        && day >= 1
+        && day <= mdays[usize::from(month - 1).min(11)]
+        && hour < 24
+        && minute < 60
+        && second < 60
+        && ms < 1000;
+    if !valid {
+        return None;
+    }
+    let days = days_from_civil(i64::from(year), u32::from(month), u32::from(day));
+    let secs = days as u64 * 86_400 + u64::from(hour) * 3600 + u64::from(minute) * 60 + u64::from(second);
+    Some(secs * 1_000_000_000 + u64::from(ms) * 1_000_000)
+}
+
+/// Nanoseconds since the Unix epoch as a `SYSTEMTIME` (UTC; truncated to the
+/// millisecond; day of week 0 = Sunday).
+fn ns_to_systemtime(ns: u64) -> [u16; 8] {
+    let secs = ns / 1_000_000_000;
+    let days = (secs / 86_400) as i64;
+    let rem = secs % 86_400;
+    let (y, m, d) = civil_from_days(days);
+    let dow = (days + 4).rem_euclid(7); // 1970-01-01 was a Thursday
+    [
+        y.clamp(0, i64::from(u16::MAX)) as u16,
+        m as u16,
+        dow as u16,
+        d as u16,
+        (rem / 3600) as u16,
+        (rem % 3600 / 60) as u16,
+        (rem % 60) as u16,
+        (ns / 1_000_000 % 1000) as u16,
+    ]
+}
+
+impl<R: BufRead> BlfReader<R> {
+    /// Reads the file header from `src`; `lenient` skips damage (see the
+    /// [module docs](self)).
+    pub fn new(mut src: R, lenient: bool) -> Result<Self, BlfError> {
+        let mut h = [0u8; FILE_HEADER_FIELDS];
+        let n = read_upto(&mut src, &mut h).map_err(|source| BlfError::Io { offset: 0, source })?;
+        if n < h.len() {
+            return Err(BlfError::BadHeader {
+                what: format!(
+                    "the file is {n} bytes long, shorter than a BLF file header ({FILE_HEADER_FIELDS} bytes)"
+                ),
+            });
+        }
+        if &h[..4] != BLF_MAGIC {
+            return Err(BlfError::BadHeader {
+                what: "it does not start with LOGG".to_owned(),
+            });
+        }
+        let header_size = u32_at(&h, 4);
+        if !(FILE_HEADER_FIELDS as u32..=MAX_FILE_HEADER).contains(&header_size) {
+            return Err(BlfError::BadHeader {
+                what: format!(
+                    "header size {header_size} at offset 4 is not in {FILE_HEADER_FIELDS}..={MAX_FILE_HEADER}: damaged at the start"
+                ),
+            });
+        }
+        let mut st = [0u16; 8];
+        for (i, v) in st.iter_mut().enumerate() {
+            *v = u16_at(&h, 40 + 2 * i);
+        }
+        let start_ns = systemtime_to_ns(st).unwrap_or(0);
+        let rest = u64::from(header_size) - FILE_HEADER_FIELDS as u64;
+        let skipped = skip(&mut src, rest).map_err(|source| BlfError::Io {
+            offset: FILE_HEADER_FIELDS as u64,
+            source,
+        })?;
+        if skipped < rest {
+            return Err(BlfError::BadHeader {
+                what: format!("the file ends inside its {header_size}-byte header"),
+            });
+        }
+        Ok(BlfReader {
+            src,
+            file_pos: u64::from(header_size),
+            start_ns,
+            lenient,
+            cur: Cur::None,
+            cur_offset: 0,
+            cur_remaining: 0,
+            cur_padding: 0,
+            cur_out: 0,
+            containers: [(0, 0); 2],
+            inflate: Decompress::new(true),
+            buf: vec![0u8; INNER_BUF].into_boxed_slice(),
+            pos: 0,
+            end: 0,
+            base: 0,
+            resync: false,
+            src_done: false,
+            skipped: 0,
+            last_skip: None,
+            end_state: None,
+            done: false,
+        })
+    }
+
+    /// The measurement start from the file header \[ns since the Unix
+    /// epoch\]; 0 when the file has none.
+    pub fn start(&self) -> Timestamp {
+        Timestamp(self.start_ns)
+    }
+
+    /// Damaged objects and containers skipped so far (lenient mode).
+    pub fn skipped(&self) -> u64 {
+        self.skipped
+    }
+
+    /// What the last skip was (lenient mode).
+    pub fn last_skipped(&self) -> Option<&str> {
+        self.last_skip.as_deref()
+    }
+
+    /// How the read ended, once [`next_frame`](Self::next_frame) has returned `None`.
+    pub fn end(&self) -> Option<ReadEnd> {
+        self.end_state
+    }
+
+    /// Bytes of the file read so far.
+    pub fn position(&self) -> u64 {
+        self.file_pos
+    }
+
+    /// The next frame; `None` at the end (then see [`end`](Self::end)). After
+    /// an error the reader yields `None`.
+    pub fn next_frame(&mut self) -> Option<Result<BlfFrame, BlfError>> {
+        loop {
+            if self.done {
+                return None;
+            }
+            match self.step() {
+                Ok(Some(f)) => return Some(Ok(f)),
+                Ok(None) => {}
+                Err(e @ (BlfError::BadFrame { .. } | BlfError::BadInner { .. })) if self.lenient => {
+                    if matches!(e, BlfError::BadInner { .. }) {
+                        self.resync = true;
+                        self.pos = (self.pos + 1).min(self.end);
+                    }
+                    self.note_skip(&e);
+                }
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(e));
+                }
+            }
+        }
+    }
+
+    fn note_skip(&mut self, e: &BlfError) {
+        self.skipped += 1;
+        self.last_skip = Some(e.to_string());
+    }
+
+    /// Where the object at stream position `p` is: (container file offset,
+    /// offset in its data).
+    fn place(&self, p: u64) -> (u64, u64) {
+        let [prev, cur] = self.containers;
+        if p >= cur.1 {
+            (cur.0, p - cur.1)
+        } else {
+            (prev.0, p.saturating_sub(prev.1))
+        }
+    }
+
+    fn inner_err(&self, p: u64, what: String) -> BlfError {
+        let (container, offset) = self.place(p);
+        BlfError::BadInner {
+            container,
+            offset,
+            what,
+        }
+    }
+
+    /// Ends the read at a torn object that starts at stream position `p`
+    /// (unless the file itself was found torn first).
+    fn torn(&mut self, p: u64) -> Result<Option<BlfFrame>, BlfError> {
+        self.done = true;
+        let end = match self.end_state {
+            Some(e @ ReadEnd::Truncated { .. }) => e,
+            _ => ReadEnd::Truncated {
+                offset: self.place(p).0,
+                file_len: self.file_pos,
+            },
+        };
+        self.end_state = Some(end);
+        self.truncation_result(end)
+    }
+
+    fn truncation_result(&self, end: ReadEnd) -> Result<Option<BlfFrame>, BlfError> {
+        match end {
+            ReadEnd::Truncated { offset, file_len } if !self.lenient => Err(BlfError::Truncated { offset, file_len }),
+            _ => Ok(None),
+        }
+    }
+
+    /// One object: `Ok(Some)` a frame, `Ok(None)` nothing yet (an object of
+    /// another type, a skip) or the end (then `done` is set).
+    fn step(&mut self) -> Result<Option<BlfFrame>, BlfError> {
+        if self.resync && !self.resync_scan()? {
+            return self.finish_stream();
+        }
+        match self.fill(OBJ_BASE_LEN + 4)? {
+            Fill::Ready => {}
+            Fill::Gap => return Ok(None),
+            Fill::End => {
+                // Fewer than 20 bytes are left: padding, or a torn object.
+                let rest = &self.buf[self.pos..self.end];
+                if rest.len() >= 8 || rest.windows(4).any(|w| w == OBJ_MAGIC) {
+                    let p = self.base + self.pos as u64;
+                    return self.torn(p);
+                }
+                return self.finish_stream();
+            }
+        }
+        // Objects are padded to 4 bytes; python-can looks for the signature
+        // up to 4 bytes on.
+        let b = &self.buf[self.pos..self.end];
+        let Some(k) = (0..=4).find(|&k| &b[k..k + 4] == OBJ_MAGIC) else {
+            let p = self.base + self.pos as u64;
+            return Err(self.inner_err(
+                p,
+                "no object signature (LOBJ) where the next object should start".to_owned(),
+            ));
+        };
+        self.pos += k;
+        let p = self.base + self.pos as u64;
+        let b = &self.buf[self.pos..self.end];
+        let header_size = u16_at(b, 4) as u32;
+        let header_version = u16_at(b, 6);
+        let obj_size = u32_at(b, 8);
+        let obj_type = u32_at(b, 12);
+        if header_size < OBJ_BASE_LEN as u32 || obj_size < header_size {
+            return Err(self.inner_err(
+                p,
+                format!("object size {obj_size} with header size {header_size}: damaged sizes"),
+            ));
+        }
+        if obj_size > MAX_OBJECT {
+            return Err(self.inner_err(
+                p,
+                format!("object size {obj_size} exceeds the {MAX_OBJECT}-byte cap: damaged size"),
+            ));
+        }
+        let is_can = matches!(
+            obj_type,
+            CAN_MESSAGE | CAN_MESSAGE2 | CAN_ERROR_EXT | CAN_FD_MESSAGE | CAN_FD_MESSAGE_64
+        );
+        if !is_can {
+            return match self.skip_inner(obj_size as u64)? {
+                Fill::Ready | Fill::Gap => Ok(None),
+                Fill::End => self.torn(p),
+            };
+        }
+        if obj_size > MAX_CAN_OBJECT {
+            return Err(self.inner_err(
+                p,
+                format!("CAN object (type {obj_type}) of {obj_size} bytes exceeds the {MAX_CAN_OBJECT}-byte cap: damaged size"),
+            ));
+        }
+        match self.fill(obj_size as usize)? {
+            Fill::Ready => {}
+            Fill::Gap => return Ok(None),
+            Fill::End => return self.torn(p),
+        }
+        let start = self.pos;
+        self.pos += obj_size as usize;
+        let min_header = match header_version {
+            1 => OBJ_V1_LEN as u32,
+            2 => OBJ_V2_LEN as u32,
+            v => {
+                return Err(self.frame_err(p, obj_type, format!("unknown object header version {v}")));
+            }
+        };
+        if header_size < min_header {
+            return Err(self.frame_err(
+                p,
+                obj_type,
+                format!("header size {header_size} is too small for header version {header_version}"),
+            ));
+        }
+        let o = &self.buf[start..start + obj_size as usize];
+        let flags = u32_at(o, 16);
+        let ts = u64_at(o, 24);
+        let rel = if flags == TIME_TEN_MICS {
+            ts.saturating_mul(10_000)
+        } else {
+            ts
+        };
+        let t = Timestamp(self.start_ns.saturating_add(rel));
+        match parse_can(obj_type, o, header_size as usize) {
+            Ok((channel, frame, dir)) => {
+                let (container, offset) = self.place(p);
+                Ok(Some(BlfFrame {
+                    t,
+                    channel,
+                    frame,
+                    dir,
+                    container,
+                    offset,
+                }))
+            }
+            Err(what) => Err(self.frame_err(p, obj_type, what)),
+        }
+    }
+
+    fn frame_err(&self, p: u64, obj_type: u32, what: String) -> BlfError {
+        let (container, offset) = self.place(p);
+        BlfError::BadFrame {
+            container,
+            offset,
+            obj_type,
+            what,
+        }
+    }
+
+    /// The object stream has ended cleanly (or after a torn file: see
+    /// `end_state`).
+    fn finish_stream(&mut self) -> Result<Option<BlfFrame>, BlfError> {
+        self.done = true;
+        match self.end_state {
+            Some(e @ ReadEnd::Truncated { .. }) => self.truncation_result(e),
+            _ => {
+                self.end_state = Some(ReadEnd::Complete);
+                Ok(None)
+            }
+        }
+    }
+
+    /// Skips `n` bytes of the object stream without holding them.
+    fn skip_inner(&mut self, mut n: u64) -> Result<Fill, BlfError> {
+        loop {
+            let have = (self.end - self.pos) as u64;
+            if have >= n {
+                self.pos += n as usize;
+                return Ok(Fill::Ready);
+            }
+            n -= have;
+            self.pos = self.end;
+            match self.fill(1)? {
+                Fill::Ready => {}
+                other => return Ok(other),
+            }
+        }
+    }
+
+    /// After damage: moves to the next `LOBJ` in the stream. False when the
+    /// stream ended first.
+    fn resync_scan(&mut self) -> Result<bool, BlfError> {
+        loop {
+            if let Some(i) = memchr::memmem::find(&self.buf[self.pos..self.end], OBJ_MAGIC) {
+                self.pos += i;
+                self.resync = false;
+                return Ok(true);
+            }
+            // Keep the last 3 bytes: a signature may straddle the refill.
+            self.pos = self.pos.max(self.end.saturating_sub(3));
+            let want = self.end - self.pos + 1;
+            match self.fill(want)? {
+                Fill::Ready | Fill::Gap => {}
+                Fill::End => return Ok(false),
+            }
+        }
+    }
+
+    /// Makes at least `need` bytes (at most the buffer) available at `pos`,
+    /// reading containers as needed.
+    fn fill(&mut self, need: usize) -> Result<Fill, BlfError> {
+        if self.end - self.pos >= need {
+            return Ok(Fill::Ready);
+        }
+        if self.pos + need > self.buf.len() {
+            self.buf.copy_within(self.pos..self.end, 0);
+            self.base += self.pos as u64;
+            self.end -= self.pos;
+            self.pos = 0;
+        }
+        while self.end - self.pos < need {
+            match self.cur {
+                Cur::None => {
+                    if self.src_done {
+                        return Ok(Fill::End);
+                    }
+                    match self.next_container()? {
+                        Fill::Ready => {}
+                        Fill::End => return Ok(Fill::End),
+                        Fill::Gap => return Ok(self.gap()),
+                    }
+                }
+                Cur::Stored | Cur::Zlib => match self.read_container() {
+                    Ok(()) => {}
+                    Err(e @ BlfError::BadContainer { .. }) if self.lenient => {
+                        self.note_skip(&e);
+                        let rest = self.cur_remaining + self.cur_padding;
+                        self.cur = Cur::None;
+                        self.skip_src(rest, self.cur_padding, self.cur_offset)?;
+                        return Ok(self.gap());
+                    }
+                    Err(e) => return Err(e),
+                },
+            }
+        }
+        Ok(Fill::Ready)
+    }
+
+    /// Drops what the buffer holds (it belongs to damaged data) and looks
+    /// for the next object signature.
+    fn gap(&mut self) -> Fill {
+        self.base += self.end as u64;
+        self.pos = 0;
+        self.end = 0;
+        self.resync = true;
+        Fill::Gap
+    }
+
+    /// Decompresses (or copies) more of the current container into the buffer.
+    fn read_container(&mut self) -> Result<(), BlfError> {
+        let input = match self.src.fill_buf() {
+            Ok(b) => b,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => return Ok(()),
+            Err(source) => {
+                return Err(BlfError::Io {
+                    offset: self.file_pos,
+                    source,
+                });
+            }
+        };
+        let avail = input.len().min(self.cur_remaining.min(usize::MAX as u64) as usize);
+        let input = &input[..avail];
+        let out = &mut self.buf[self.end..];
+        let (consumed, produced, stream_end) = match self.cur {
+            Cur::Stored => {
+                if avail == 0 && self.cur_remaining == 0 {
+                    (0, 0, true)
+                } else {
+                    let k = avail.min(out.len());
+                    out[..k].copy_from_slice(&input[..k]);
+                    (k, k, false)
+                }
+            }
+            _ => {
+                let (i0, o0) = (self.inflate.total_in(), self.inflate.total_out());
+                let status = self
+                    .inflate
+                    .decompress(input, out, FlushDecompress::None)
+                    .map_err(|e| BlfError::BadContainer {
+                        offset: self.cur_offset,
+                        what: format!("zlib data: {e}"),
+                    })?;
+                let consumed = (self.inflate.total_in() - i0) as usize;
+                let produced = (self.inflate.total_out() - o0) as usize;
+                if consumed == 0 && produced == 0 && status != Status::StreamEnd && avail > 0 {
+                    return Err(BlfError::BadContainer {
+                        offset: self.cur_offset,
+                        what: "the zlib stream makes no progress".to_owned(),
+                    });
+                }
+                (consumed, produced, status == Status::StreamEnd)
+            }
+        };
+        self.src.consume(consumed);
+        self.file_pos += consumed as u64;
+        self.cur_remaining -= consumed as u64;
+        self.end += produced;
+        self.cur_out += produced as u64;
+        if self.cur_out > MAX_UNCOMPRESSED {
+            return Err(BlfError::BadContainer {
+                offset: self.cur_offset,
+                what: format!("it decompresses to more than {MAX_UNCOMPRESSED} bytes"),
+            });
+        }
+        if stream_end {
+            // Done: skip any bytes after the zlib stream, and the padding.
+            let rest = self.cur_remaining + self.cur_padding;
+            self.cur = Cur::None;
+            self.skip_src(rest, self.cur_padding, self.cur_offset)?;
+            return Ok(());
+        }
+        if avail == 0 && produced == 0 {
+            if self.cur_remaining == 0 {
+                // The object's bytes are all read but zlib wants more.
+                return Err(BlfError::BadContainer {
+                    offset: self.cur_offset,
+                    what: "the compressed data ends before the zlib stream does".to_owned(),
+                });
+            }
+            // The file ends inside the container.
+            self.tear(self.cur_offset);
+        } else if matches!(self.cur, Cur::Stored) && self.cur_remaining == 0 {
+            let pad = self.cur_padding;
+            self.cur = Cur::None;
+            self.skip_src(pad, pad, self.cur_offset)?;
+        }
+        Ok(())
+    }
+
+    /// The file ends inside the top-level object at `offset`.
+    fn tear(&mut self, offset: u64) {
+        self.cur = Cur::None;
+        self.src_done = true;
+        self.end_state = Some(ReadEnd::Truncated {
+            offset,
+            file_len: self.file_pos,
+        });
+    }
+
+    /// Skips `n` bytes of the file, the last `pad` of them padding, of the
+    /// object at `offset`. A file that ends before the padding is torn there;
+    /// one that ends in the padding has simply ended.
+    fn skip_src(&mut self, n: u64, pad: u64, offset: u64) -> Result<(), BlfError> {
+        let k = skip(&mut self.src, n).map_err(|source| BlfError::Io {
+            offset: self.file_pos,
+            source,
+        })?;
+        self.file_pos += k;
+        if k < n.saturating_sub(pad) {
+            self.tear(offset);
+        } else if k < n {
+            self.src_done = true;
+        }
+        Ok(())
+    }
+
+    /// Reads top-level objects up to the next log container and starts it.
+    /// `Ready`: a container started; `End`: the file ended (cleanly or torn);
+    /// `Gap`: damage was skipped (lenient).
+    fn next_container(&mut self) -> Result<Fill, BlfError> {
+        let mut gap = false;
+        loop {
+            let offset = self.file_pos;
+            let mut h = [0u8; OBJ_BASE_LEN + CONTAINER_HEADER_LEN];
+            let n =
+                read_upto(&mut self.src, &mut h[..OBJ_BASE_LEN]).map_err(|source| BlfError::Io { offset, source })?;
+            self.file_pos += n as u64;
+            if n == 0 {
+                self.src_done = true;
+                return Ok(if gap { Fill::Gap } else { Fill::End });
+            }
+            if n < OBJ_BASE_LEN {
+                if h[..n].iter().all(|&b| b == 0) {
+                    // Zero padding at the end of the file.
+                    self.src_done = true;
+                    return Ok(if gap { Fill::Gap } else { Fill::End });
+                }
+                self.tear(offset);
+                return Ok(Fill::End);
+            }
+            let header_size = u16_at(&h, 4) as u64;
+            let obj_size = u32_at(&h, 8) as u64;
+            let obj_type = u32_at(&h, 12);
+            let bad = if &h[..4] != OBJ_MAGIC {
+                Some("no object signature (LOBJ)".to_owned())
+            } else if obj_size < OBJ_BASE_LEN as u64 || obj_size < header_size {
+                Some(format!(
+                    "object size {obj_size} with header size {header_size}: damaged sizes"
+                ))
+            } else if obj_size > MAX_CONTAINER {
+                Some(format!(
+                    "object size {obj_size} exceeds the {MAX_CONTAINER}-byte cap: damaged size"
+                ))
+            } else if obj_type == LOG_CONTAINER && obj_size < (OBJ_BASE_LEN + CONTAINER_HEADER_LEN) as u64 {
+                Some(format!("log container of {obj_size} bytes is shorter than its header"))
+            } else {
+                None
+            };
+            if let Some(what) = bad {
+                let e = BlfError::BadObject { offset, what };
+                if !self.lenient {
+                    return Err(e);
+                }
+                self.note_skip(&e);
+                gap = true;
+                if !self.scan_src()? {
+                    self.src_done = true;
+                    return Ok(Fill::Gap);
+                }
+                continue;
+            }
+            let padding = obj_size % 4;
+            if obj_type != LOG_CONTAINER {
+                // A top-level object of another kind: not read.
+                let rest = obj_size - OBJ_BASE_LEN as u64 + padding;
+                self.skip_src(rest, padding, offset)?;
+                if self.src_done {
+                    return Ok(if gap { Fill::Gap } else { Fill::End });
+                }
+                continue;
+            }
+            let k = read_upto(&mut self.src, &mut h[OBJ_BASE_LEN..]).map_err(|source| BlfError::Io {
+                offset: self.file_pos,
+                source,
+            })?;
+            self.file_pos += k as u64;
+            if k < CONTAINER_HEADER_LEN {
+                self.tear(offset);
+                return Ok(Fill::End);
+            }
+            let method = u16_at(&h, OBJ_BASE_LEN);
+            self.cur_offset = offset;
+            self.cur_remaining = obj_size - (OBJ_BASE_LEN + CONTAINER_HEADER_LEN) as u64;
+            self.cur_padding = padding;
+            self.cur_out = 0;
+            let stream_pos = self.base + self.end as u64;
+            self.containers = [self.containers[1], (offset, stream_pos)];
+            self.cur = match method {
+                NO_COMPRESSION => Cur::Stored,
+                ZLIB_DEFLATE => {
+                    self.inflate.reset(true);
+                    Cur::Zlib
+                }
+                m => {
+                    let e = BlfError::BadContainer {
+                        offset,
+                        what: format!("unknown compression method {m} (0: none and 2: zlib are known)"),
+                    };
+                    if !self.lenient {
+                        return Err(e);
+                    }
+                    self.note_skip(&e);
+                    self.skip_src(self.cur_remaining + padding, padding, offset)?;
+                    self.cur = Cur::None;
+                    gap = true;
+                    continue;
+                }
+            };
+            if matches!(self.cur, Cur::Stored) && self.cur_remaining == 0 {
+                self.cur = Cur::None;
+                self.skip_src(padding, padding, offset)?;
+                continue;
+            }
+            return Ok(if gap { Fill::Gap } else { Fill::Ready });
+        }
+    }
+
+    /// Lenient: skips file bytes up to the next `LOBJ` (left unread). False
+    /// when the file ends first. A signature that straddles two reads of the
+    /// buffered source is missed (the container after it is then skipped too).
+    fn scan_src(&mut self) -> Result<bool, BlfError> {
+        loop {
+            let buf = match self.src.fill_buf() {
+                Ok(b) => b,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(source) => {
+                    return Err(BlfError::Io {
+                        offset: self.file_pos,
+                        source,
+                    });
+                }
+            };
+            if buf.is_empty() {
+                return Ok(false);
+            }
+            let (k, found) = match memchr::memmem::find(buf, OBJ_MAGIC) {
+                Some(i) => (i, true),
+                None => (buf.len(), false),
+            };
+            self.src.consume(k);
+            self.file_pos += k as u64;
+            if found {
+                return Ok(true);
+            }
+        }
+    }
+}
+
+/// The channel, frame and direction of CAN object `o` of type `obj_type`
+/// whose header is `h` bytes (layouts: python-can's `CAN_MSG_STRUCT`,
+/// `CAN_ERROR_EXT_STRUCT`, `CAN_FD_MSG_STRUCT`, `CAN_FD_MSG_64_STRUCT`).
+fn parse_can(obj_type: u32, o: &[u8], h: usize) -> Result<(u16, Frame, FrameDir), String> {
+    let body = &o[h..];
+    let short = |need: usize| {
+        if body.len() < need {
+            Err(format!(
+                "{} bytes after the header, fewer than the {need} this object type has",
+                body.len()
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    let ferr = |e: FrameError| e.to_string();
+    let dir = |tx: bool| if tx { FrameDir::Tx } else { FrameDir::Rx };
+    match obj_type {
+        CAN_MESSAGE | CAN_MESSAGE2 => {
+            short(16)?;
+            let channel = u16_at(body, 0);
+            let flags = body[2];
+            let dlc = body[3];
+            let raw_id = u32_at(body, 4);
+            let frame = classic(raw_id, flags & REMOTE_FLAG != 0, dlc, &body[8..16])?;
+            Ok((channel, frame, dir(flags & DIR_TX != 0)))
+        }
+        CAN_ERROR_EXT => {
+            short(32)?;
+            let channel = u16_at(body, 0);
+            let dlc = usize::from(body[10]).min(8);
+            let id = u32_at(body, 16) & EFF_MAX_ID;
+            let frame = Frame::new_error(id, &body[24..24 + dlc]).map_err(ferr)?;
+            Ok((channel, frame, FrameDir::Rx))
+        }
+        CAN_FD_MESSAGE => {
+            short(84)?;
+            let channel = u16_at(body, 0);
+            let flags = body[2];
+            let dlc = body[3];
+            let raw_id = u32_at(body, 4);
+            let fd_flags = body[13];
+            let valid = usize::from(body[14]);
+            let frame = if fd_flags & EDL != 0 {
+                if valid > CANFD_MAX_LEN {
+                    return Err(format!("{valid} valid data bytes, more than an FD frame has"));
+                }
+                fd(raw_id, fd_flags & BRS != 0, fd_flags & ESI != 0, &body[20..20 + valid])?
+            } else {
+                if valid > 8 && flags & REMOTE_FLAG == 0 {
+                    return Err(format!("{valid} valid data bytes in a classic frame"));
+                }
+                let dlc = if flags & REMOTE_FLAG != 0 { dlc } else { valid as u8 };
+                classic(raw_id, flags & REMOTE_FLAG != 0, dlc, &body[20..28])?
+            };
+            Ok((channel, frame, dir(flags & DIR_TX != 0)))
+        }
+        CAN_FD_MESSAGE_64 => {
+            short(40)?;
+            let channel = u16::from(body[0]);
+            let dlc = body[1];
+            let valid = usize::from(body[2]);
+            let raw_id = u32_at(body, 4);
+            let flags = u32_at(body, 12);
+            let tx = body[34] != 0;
+            let ext_data_offset = usize::from(body[35]);
+            if valid > CANFD_MAX_LEN {
+                return Err(format!("{valid} valid data bytes, more than an FD frame has"));
+            }
+            // python-can issue 1905: valid_bytes may exceed the data
+            // present; the rest reads as zeros, as CANoe does.
+            let field_end = if ext_data_offset != 0 { ext_data_offset } else { o.len() };
+            let present = field_end.saturating_sub(h + 40).min(valid).min(body.len() - 40);
+            let mut data = [0u8; CANFD_MAX_LEN];
+            data[..present].copy_from_slice(&body[40..40 + present]);
+            let frame = if flags & FD64_EDL != 0 {
+                fd(raw_id, flags & FD64_BRS != 0, flags & FD64_ESI != 0, &data[..valid])?
+            } else {
+                let remote = flags & FD64_REMOTE != 0;
+                if valid > 8 && !remote {
+                    return Err(format!("{valid} valid data bytes in a classic frame"));
+                }
+                classic(raw_id, remote, if remote { dlc } else { valid as u8 }, &data[..8])?
+            };
+            Ok((channel, frame, dir(tx)))
+        }
+        t => Err(format!("object type {t} is not a CAN frame")),
+    }
+}
+
+/// A classic data or remote frame from an object's raw id (bit 31: 29-bit),
+/// DLC and 8 data bytes.
+fn classic(raw_id: u32, remote: bool, dlc: u8, data: &[u8]) -> Result<Frame, String> {
+    let ext = raw_id & CAN_MSG_EXT != 0;
+    let id = raw_id & EFF_MAX_ID;
+    if dlc > 15 {
+        return Err(format!("DLC {dlc} is more than 15"));
+    }
+    let len = usize::from(dlc).min(8);
+    let f = if remote {
+        Frame::new_remote(id, ext, len)
+    } else if ext {
+        Frame::new_extended(id, &data[..len])
+    } else {
+        Frame::new(id, &data[..len])
+    }
+    .map_err(|e| e.to_string())?;
+    if dlc > 8 {
+        f.with_len8_dlc(dlc).map_err(|e| e.to_string())
+    } else {
+        Ok(f)
+    }
+}
+
+fn fd(raw_id: u32, brs: bool, esi: bool, data: &[u8]) -> Result<Frame, String> {
+    let flags = u8::from(brs) | u8::from(esi) << 1;
+    Frame::new_fd(raw_id & EFF_MAX_ID, raw_id & CAN_MSG_EXT != 0, flags, data).map_err(|e| e.to_string())
+}
+
+/// Reads until `buf` is full or the source ends; the bytes read.
+fn read_upto<R: BufRead>(src: &mut R, buf: &mut [u8]) -> io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match src.read(&mut buf[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(n)
+}
+
+/// Skips up to `n` bytes; the bytes skipped (fewer when the source ends).
+fn skip<R: BufRead>(src: &mut R, n: u64) -> io::Result<u64> {
+    let mut left = n;
+    while left > 0 {
+        let buf = match src.fill_buf() {
+            Ok(b) => b,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e),
+        };
+        if buf.is_empty() {
+            break;
+        }
+        let k = buf.len().min(left.min(usize::MAX as u64) as usize);
+        src.consume(k);
+        left -= k as u64;
+    }
+    Ok(n - left)
+}
+
+/// What a [`BlfWriter`] wrote.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct BlfStats {
+    /// Frames written.
+    pub frames: u64,
+    /// Log containers written.
+    pub containers: u64,
+    /// Frames earlier than the first frame's time (truncated to the
+    /// millisecond), written at that time: BLF times cannot go before the
+    /// measurement start.
+    pub clamped: u64,
+    /// The interfaces and the channels they were given, in order of first use.
+    pub channels: Vec<(String, u16)>,
+}
+
+/// Errors writing a BLF file.
+#[derive(Debug, thiserror::Error)]
+pub enum BlfWriteError {
+    /// Writing failed (disk full, ...).
+    #[error("writing BLF failed: {0}")]
+    Io(#[from] io::Error),
+    /// Compressing a container failed.
+    #[error("compressing a BLF log container failed: {0}")]
+    Compress(String),
+    /// More interfaces than BLF channels.
+    #[error("interface {iface}: no BLF channel left (at most 65535)")]
+    NoChannel {
+        /// The interface that found none.
+        iface: String,
+    },
+}
+
+/// Writes CAN frames as a BLF file like python-can's (see the
+/// [module docs](self)). Call [`finish`](Self::finish): it writes the last
+/// container and the header's sizes and times.
+pub struct BlfWriter<W: Write + Seek> {
+    out: W,
+    /// Objects not yet in a container.
+    pending: Vec<u8>,
+    zbuf: Vec<u8>,
+    deflate: Compress,
+    /// Measurement start \[ns\], once the first frame fixed it.
+    start: Option<u64>,
+    stop: u64,
+    file_size: u64,
+    uncompressed: u64,
+    objects: u64,
+    stats: BlfStats,
+    last: usize,
+}
+
+impl<W: Write + Seek> fmt::Debug for BlfWriter<W> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("BlfWriter")
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<W: Write + Seek> BlfWriter<W> {
+    /// Starts a BLF file in `out` (its header is rewritten by
+    /// [`finish`](Self::finish), so `out` must be seekable).
+    pub fn new(mut out: W) -> Result<Self, BlfWriteError> {
+        out.write_all(&[0u8; FILE_HEADER_LEN])?;
+        Ok(BlfWriter {
+            out,
+            pending: Vec::with_capacity(CONTAINER_LEN + 256),
+            zbuf: Vec::with_capacity(CONTAINER_LEN + CONTAINER_LEN / 8 + 1024),
+            deflate: Compress::new(Compression::default(), true),
+            start: None,
+            stop: 0,
+            file_size: FILE_HEADER_LEN as u64,
+            uncompressed: FILE_HEADER_LEN as u64,
+            objects: 0,
+            stats: BlfStats::default(),
+            last: usize::MAX,
+        })
+    }
+
+    /// What was written so far.
+    pub fn stats(&self) -> &BlfStats {
+        &self.stats
+    }
+
+    fn channel(&mut self, iface: &str) -> Result<u16, BlfWriteError> {
+        if let Some((name, c)) = self.stats.channels.get(self.last)
+            && name == iface
+        {
+            return Ok(*c);
+        }
+        if let Some(i) = self.stats.channels.iter().position(|(n, _)| n == iface) {
+            self.last = i;
+            return Ok(self.stats.channels[i].1);
+        }
+        let c = match iface_channel(iface) {
+            Some(c) => c,
+            None => (1..=u16::MAX)
+                .find(|c| !self.stats.channels.iter().any(|(_, k)| k == c))
+                .ok_or_else(|| BlfWriteError::NoChannel {
+                    iface: iface.to_owned(),
+                })?,
+        };
+        self.stats.channels.push((iface.to_owned(), c));
+        self.last = self.stats.channels.len() - 1;
+        Ok(c)
+    }
+
+    /// Adds one frame seen at `t` on `iface`; `dir` `None` is written as received.
+    pub fn write(
+        &mut self,
+        t: Timestamp,
+        iface: &str,
+        frame: &Frame,
+        dir: Option<FrameDir>,
+    ) -> Result<(), BlfWriteError> {
+        let channel = self.channel(iface)?;
+        let t = t.as_nanos();
+        let start = *self.start.get_or_insert(if t / 1_000_000_000 < MIN_START_SECS {
+            0
+        } else {
+            t - t % 1_000_000
+        });
+        if t < start {
+            self.stats.clamped += 1;
+        }
+        self.stop = self.stop.max(t);
+        let rel = t.saturating_sub(start);
+        let mut raw_id = frame.id;
+        if frame.extended {
+            raw_id |= CAN_MSG_EXT;
+        }
+        let mut flags = if dir == Some(FrameDir::Tx) { DIR_TX } else { 0 };
+        let mut body = [0u8; 84];
+        let (obj_type, body_len) = match frame.kind {
+            FrameKind::Data | FrameKind::Remote => {
+                if frame.kind == FrameKind::Remote {
+                    flags |= REMOTE_FLAG;
+                }
+                body[0..2].copy_from_slice(&channel.to_le_bytes());
+                body[2] = flags;
+                body[3] = frame.len8_dlc().unwrap_or(frame.len() as u8);
+                body[4..8].copy_from_slice(&raw_id.to_le_bytes());
+                body[8..8 + frame.data().len()].copy_from_slice(frame.data());
+                (CAN_MESSAGE, 16)
+            }
+            FrameKind::Error => {
+                body[0..2].copy_from_slice(&channel.to_le_bytes());
+                body[10] = frame.len() as u8;
+                body[16..20].copy_from_slice(&frame.id.to_le_bytes());
+                body[24..24 + frame.data().len()].copy_from_slice(frame.data());
+                (CAN_ERROR_EXT, 32)
+            }
+            FrameKind::Fd => {
+                body[0..2].copy_from_slice(&channel.to_le_bytes());
+                body[2] = flags;
+                body[3] = fd_dlc(frame.len());
+                body[4..8].copy_from_slice(&raw_id.to_le_bytes());
+                let mut fdf = EDL;
+                if frame.fd_flags & 1 != 0 {
+                    fdf |= BRS;
+                }
+                if frame.fd_flags & 2 != 0 {
+                    fdf |= ESI;
+                }
+                body[13] = fdf;
+                body[14] = frame.len() as u8;
+                body[20..20 + frame.len()].copy_from_slice(frame.data());
+                (CAN_FD_MESSAGE, 84)
+            }
+        };
+        let obj_size = (OBJ_V1_LEN + body_len) as u32;
+        let p = &mut self.pending;
+        p.extend_from_slice(OBJ_MAGIC);
+        p.extend_from_slice(&(OBJ_V1_LEN as u16).to_le_bytes());
+        p.extend_from_slice(&1u16.to_le_bytes());
+        p.extend_from_slice(&obj_size.to_le_bytes());
+        p.extend_from_slice(&obj_type.to_le_bytes());
+        p.extend_from_slice(&TIME_ONE_NANS.to_le_bytes());
+        p.extend_from_slice(&[0u8; 4]); // client index, object version
+        p.extend_from_slice(&rel.to_le_bytes());
+        p.extend_from_slice(&body[..body_len]);
+        // Padding as python-can writes it (all these sizes are multiples of 4).
+        p.resize(p.len() + body_len % 4, 0);
+        self.objects += 1;
+        self.stats.frames += 1;
+        while self.pending.len() >= CONTAINER_LEN {
+            self.flush_container(CONTAINER_LEN)?;
+        }
+        Ok(())
+    }
+
+    /// Compresses the first `len` pending bytes into one container.
+    fn flush_container(&mut self, len: usize) -> Result<(), BlfWriteError> {
+        if len == 0 {
+            return Ok(());
+        }
+        self.zbuf.clear();
+        self.deflate.reset();
+        let input = &self.pending[..len];
+        let mut consumed = 0usize;
+        loop {
+            if self.zbuf.capacity() - self.zbuf.len() < 1024 {
+                self.zbuf.reserve(len / 4 + 1024);
+            }
+            let i0 = self.deflate.total_in();
+            let status = self
+                .deflate
+                .compress_vec(&input[consumed..], &mut self.zbuf, FlushCompress::Finish)
+                .map_err(|e| BlfWriteError::Compress(e.to_string()))?;
+            consumed += (self.deflate.total_in() - i0) as usize;
+            if status == Status::StreamEnd {
+                break;
+            }
+        }
+        let obj_size = (OBJ_BASE_LEN + CONTAINER_HEADER_LEN + self.zbuf.len()) as u32;
+        let mut h = [0u8; OBJ_BASE_LEN + CONTAINER_HEADER_LEN];
+        h[..4].copy_from_slice(OBJ_MAGIC);
+        h[4..6].copy_from_slice(&(OBJ_BASE_LEN as u16).to_le_bytes());
+        h[6..8].copy_from_slice(&1u16.to_le_bytes());
+        h[8..12].copy_from_slice(&obj_size.to_le_bytes());
+        h[12..16].copy_from_slice(&LOG_CONTAINER.to_le_bytes());
+        h[16..18].copy_from_slice(&ZLIB_DEFLATE.to_le_bytes());
+        h[24..28].copy_from_slice(&(len as u32).to_le_bytes());
+        self.out.write_all(&h)?;
+        self.out.write_all(&self.zbuf)?;
+        let pad = [0u8; 3];
+        self.out.write_all(&pad[..obj_size as usize % 4])?;
+        self.file_size += u64::from(obj_size) + u64::from(obj_size % 4);
+        self.uncompressed += (OBJ_BASE_LEN + CONTAINER_HEADER_LEN + len) as u64;
+        self.pending.drain(..len);
+        self.stats.containers += 1;
+        Ok(())
+    }
+
+    /// Writes the last container and the file header; returns the output
+    /// and what was written.
+    pub fn finish(mut self) -> Result<(W, BlfStats), BlfWriteError> {
+        let len = self.pending.len();
+        self.flush_container(len)?;
+        let mut h = [0u8; FILE_HEADER_LEN];
+        h[..4].copy_from_slice(BLF_MAGIC);
+        h[4..8].copy_from_slice(&(FILE_HEADER_LEN as u32).to_le_bytes());
+        // Application id 0 (unknown) 0.0.0; binary log format 2.6.8.1, as python-can writes.
+        h[12..16].copy_from_slice(&[2, 6, 8, 1]);
+        h[16..24].copy_from_slice(&self.file_size.to_le_bytes());
+        h[24..32].copy_from_slice(&self.uncompressed.to_le_bytes());
+        h[32..36].copy_from_slice(&(self.objects.min(u64::from(u32::MAX)) as u32).to_le_bytes());
+        let (start, stop) = match self.start {
+            Some(s) if s > 0 => (ns_to_systemtime(s), ns_to_systemtime(self.stop)),
+            _ => ([0; 8], [0; 8]),
+        };
+        for (i, v) in start.iter().chain(stop.iter()).enumerate() {
+            h[40 + 2 * i..42 + 2 * i].copy_from_slice(&v.to_le_bytes());
+        }
+        self.out.seek(SeekFrom::Start(0))?;
+        self.out.write_all(&h)?;
+        self.out.seek(SeekFrom::End(0))?;
+        self.out.flush()?;
+        Ok((self.out, self.stats))
+    }
+}
+
+/// The CAN FD DLC of a payload of `len` bytes (a valid FD length).
+fn fd_dlc(len: usize) -> u8 {
+    match len {
+        0..=8 => len as u8,
+        9..=12 => 9,
+        13..=16 => 10,
+        17..=20 => 11,
+        21..=24 => 12,
+        25..=32 => 13,
+        33..=48 => 14,
+        _ => 15,
+    }
+}
