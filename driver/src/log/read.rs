@@ -351,8 +351,8 @@ pub struct LogReader {
     mcap_last_skip: Option<String>,
     truncation: Option<(u64, u64)>,
     done: bool,
-    /// Interface names of BLF channels, by channel number (filled as seen).
-    blf_ifaces: Vec<String>,
+    /// Interface names of the BLF channels seen, and which was named last.
+    blf_ifaces: (Vec<(u16, String)>, usize),
 }
 
 impl LogReader {
@@ -437,7 +437,7 @@ impl LogReader {
             mcap_last_skip: None,
             truncation: None,
             done: false,
-            blf_ifaces: Vec::new(),
+            blf_ifaces: (Vec::new(), 0),
         })
     }
 
@@ -669,16 +669,19 @@ impl LogReader {
             },
             Source::Blf(r) => match r.next_frame() {
                 Some(Ok(f)) => {
-                    let c = usize::from(f.channel);
-                    if blf_ifaces.len() <= c {
-                        blf_ifaces.resize(c + 1, String::new());
-                    }
-                    if blf_ifaces[c].is_empty() {
-                        blf_ifaces[c] = crate::log::blf::channel_iface(f.channel);
+                    let (names, last) = blf_ifaces;
+                    if names.get(*last).is_none_or(|(c, _)| *c != f.channel) {
+                        *last = match names.iter().position(|(c, _)| *c == f.channel) {
+                            Some(i) => i,
+                            None => {
+                                names.push((f.channel, crate::log::blf::channel_iface(f.channel)));
+                                names.len() - 1
+                            }
+                        };
                     }
                     Some(Ok(LogRecord {
                         t: f.t,
-                        iface: &blf_ifaces[c],
+                        iface: &names[*last].1,
                         frame: f.frame,
                         dir: Some(f.dir),
                         place: Place::Blf {
