@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Throughput of `srxcan decode` (JSON lines to /dev/null) and `srxcan convert`
-# (MCAP) on a synthetic candump log of our protocol, against cantools on a
+# (MCAP, and Vector BLF with decode and stats of the BLF) on a synthetic candump log of our protocol, against cantools on a
 # slice of the same log. Prints frames/s and the ratio; asserts nothing.
 #
 #   scripts/bench-decode.sh            # 10 M frames, 200 k for cantools
@@ -46,6 +46,14 @@ echo "decode: $DEC frames/s wall ($WALL s), $(per "$FRAMES" "$CPU") frames per C
 echo "== srxcan convert (MCAP, raw + decoded channels)"
 timed "$BIN" convert "$LOG" "$DIR/bench.mcap"
 echo "convert: $(per "$FRAMES" "$WALL") frames/s wall ($WALL s), $(per "$FRAMES" "$CPU") per CPU second; $(du -h "$DIR/bench.mcap" | cut -f1)"
+
+echo "== srxcan convert (Vector BLF) and decode of the BLF"
+timed "$BIN" convert "$LOG" "$DIR/bench.blf"
+echo "convert to BLF: $(per "$FRAMES" "$WALL") frames/s wall ($WALL s), $(per "$FRAMES" "$CPU") per CPU second; $(du -h "$DIR/bench.blf" | cut -f1)"
+timed "$BIN" decode "$DIR/bench.blf"
+echo "decode BLF: $(per "$FRAMES" "$WALL") frames/s wall ($WALL s), $(per "$FRAMES" "$CPU") frames per CPU second ($CPU s user+sys)"
+timed "$BIN" stats "$DIR/bench.blf"
+echo "stats BLF: $(per "$FRAMES" "$WALL") frames/s wall ($WALL s), $(per "$FRAMES" "$CPU") frames per CPU second; the BLF reader alone: cargo bench -p srx-driver --bench blf"
 
 echo "== cantools on the first $SLICE frames"
 if [ ! -x .venv/bin/python ]; then

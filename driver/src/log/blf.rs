@@ -1266,10 +1266,12 @@ impl<W: Write + Seek> fmt::Debug for BlfWriter<W> {
 
 impl<W: Write + Seek> BlfWriter<W> {
     /// Starts a BLF file in `out` (its header is rewritten by
-    /// [`finish`](Self::finish), so `out` must be seekable), with zlib's
-    /// default compression as python-can writes it.
+    /// [`finish`](Self::finish), so `out` must be seekable), with zlib
+    /// level 1: about six times as fast as python-can's default level 6
+    /// (`cargo bench -p srx-driver --bench blf`), for somewhat larger files;
+    /// readers see no difference. [`with_level`](Self::with_level) chooses.
     pub fn new(out: W) -> Result<Self, BlfWriteError> {
-        Self::with_level(out, 6)
+        Self::with_level(out, 1)
     }
 
     /// Like [`new`](Self::new) with zlib level `level` (1 fastest ..= 9

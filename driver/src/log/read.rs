@@ -103,7 +103,8 @@ pub fn detect_format(head: &[u8]) -> LogFormat {
 /// is told what the file is instead of a parse error on line 1.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ForeignFormat {
-    /// Vector BLF (binary; starts with `LOGG`).
+    /// Vector BLF (binary; starts with `LOGG`): read by [`LogReader`]
+    /// ([`LogFormat::Blf`]), so never a [`LogError::ForeignFormat`].
     VectorBlf,
     /// ASAM MDF (binary; starts with `MDF     `, MDF4 bus logging).
     AsamMdf,
@@ -206,8 +207,8 @@ pub struct LogRecord<'a> {
     /// The frame.
     pub frame: Frame,
     /// Received (`Rx`) or sent (`Tx`) by the recording process, where the
-    /// log says (our MCAP recordings); `None` for candump logs and MCAP
-    /// files converted from them.
+    /// log says (our MCAP recordings, BLF files); `None` for candump logs and
+    /// MCAP files converted from them.
     pub dir: Option<FrameDir>,
     /// Where it is in the log.
     pub place: Place,
@@ -235,7 +236,7 @@ pub enum LogError {
     },
     /// A log in another tool's format, which this reader does not read.
     #[error(
-        "{name}: this is a {} log; srxcan reads candump -L text and MCAP only (for now): convert it with python-can, e.g. 'python -m can.logconvert {name} out.log', and read out.log",
+        "{name}: this is a {} log; srxcan reads candump -L text, MCAP and Vector BLF only (for now): convert it with python-can, e.g. 'python -m can.logconvert {name} out.log', and read out.log",
         format.name()
     )]
     ForeignFormat {
