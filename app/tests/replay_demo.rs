@@ -1,5 +1,6 @@
 //! Replaying the demo's own recordings: the controller reproduces its torques
-//! exactly from `bus.log` and from `run.mcap` (deviation 0, and the replayed
+//! exactly from `bus.log`, from `run.mcap` and from `bus.log` converted to
+//! Vector BLF (deviation 0, and the replayed
 //! run's `bus.log` is the recorded one byte for byte), a faulted run replays
 //! up to its fault, and a changed gain is caught by `srx-controller replay`
 //! with a non-zero exit.
@@ -59,6 +60,19 @@ fn replay_into(log: PathBuf, exp: &Path, out: Option<PathBuf>) -> ReplayReport {
     replay::replay(&opts).unwrap()
 }
 
+/// Writes the log `from` as the BLF file `to`, as `srxcan convert` does.
+fn to_blf(from: &Path, to: &Path) {
+    use srx_driver::log::blf::BlfWriter;
+    use srx_driver::log::read::LogReader;
+    let mut r = LogReader::open_file(from, false).unwrap();
+    let mut w = BlfWriter::new(std::io::BufWriter::new(std::fs::File::create(to).unwrap())).unwrap();
+    while let Some(rec) = r.next_record() {
+        let rec = rec.unwrap();
+        w.write(rec.t, rec.iface, &rec.frame, rec.dir).unwrap();
+    }
+    w.finish().unwrap();
+}
+
 /// Cycles, outcome and the analysis agree; wall time and paths differ.
 fn same_summary(a: &Summary, b: &Summary) {
     assert_eq!(a.cycles, b.cycles);
@@ -75,7 +89,9 @@ fn exact_replay(name: &str, duration_s: f64) {
     let exp = experiment(name, duration_s, |_| {});
     let (summary, file) = record(&exp, &tmp.0);
     let recorded = std::fs::read_to_string(tmp.0.join("run/bus.log")).unwrap();
-    for (log, iface) in [("bus.log", "mem0"), ("run.mcap", "mcap")] {
+    to_blf(&tmp.0.join("run/bus.log"), &tmp.0.join("run/bus.blf"));
+    // BLF channel 1 (mem0's) reads back as can0.
+    for (log, iface) in [("bus.log", "mem0"), ("run.mcap", "mcap"), ("bus.blf", "can0")] {
         let out = tmp.0.join(format!("replay-{log}"));
         let r = replay_into(tmp.0.join("run").join(log), &file, Some(out.clone()));
         assert!(r.passed(), "{log}: {r}");

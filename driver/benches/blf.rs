@@ -102,15 +102,21 @@ fn main() {
     let runs = [
         (
             "read  zlib   (BlfReader)",
-            best_of(5, || drop(black_box(read_blf(black_box(&zlib))))),
+            best_of(5, || {
+                black_box(read_blf(black_box(&zlib)));
+            }),
         ),
         (
             "read  zlib   (LogReader)",
-            best_of(5, || drop(black_box(read_log(black_box(&zlib))))),
+            best_of(5, || {
+                black_box(read_log(black_box(&zlib)));
+            }),
         ),
         (
             "read  stored (BlfReader)",
-            best_of(5, || drop(black_box(read_blf(black_box(&stored))))),
+            best_of(5, || {
+                black_box(read_blf(black_box(&stored)));
+            }),
         ),
         (
             "write zlib 6            ",

@@ -14,8 +14,8 @@
 //!   receiver-side checker.
 //! - [`bus`]: the [`Bus`](bus::Bus) trait and its transports (SocketCAN,
 //!   memory, fault injection) and the [`Clock`](bus::Clock) they stamp with.
-//! - [`log`]: candump (`candump -L`) and MCAP logs, read and written as
-//!   streams; [`log::read`], the one reader of either format every tool
+//! - [`log`]: candump (`candump -L`), MCAP and Vector BLF logs, read and written as
+//!   streams; [`log::read`], the one reader of any of them every tool
 //!   goes through, and [`log::play`], playing a log onto buses on absolute
 //!   deadlines (canplayer).
 //! - [`busload`]: worst-case bus load as can-utils' canbusload computes it.

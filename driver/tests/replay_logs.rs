@@ -361,12 +361,12 @@ fn threaded_reading_gives_the_same_frames_errors_and_early_stops() {
 /// Regression: a BLF, MF4, ASC, TRC or python-can CSV log failed with
 /// "candump log line 1: expected '('" (even binary BLF), with no hint of what
 /// the file really is. Each head below is how the published format (and
-/// python-can's writer of it) starts.
+/// python-can's writer of it) starts. BLF is read now: its head is refused only
+/// for being too short.
 #[test]
 fn another_tools_log_is_named_with_the_way_to_convert_it() {
     use srx_driver::log::read::ForeignFormat;
-    let heads: [(&[u8], ForeignFormat); 6] = [
-        (b"LOGG\x90\x00\x00\x00\x01\x01\x00\x00", ForeignFormat::VectorBlf),
+    let heads: [(&[u8], ForeignFormat); 5] = [
         (b"MDF     4.10    amdf", ForeignFormat::AsamMdf),
         (
             b"date Thu Dec 17 18:54:34.000 2026\nbase hex  timestamps absolute\n",
@@ -395,6 +395,15 @@ fn another_tools_log_is_named_with_the_way_to_convert_it() {
             assert!(msg.contains(want.name()) && msg.contains("can.logconvert"), "{msg}");
         }
     }
+    // A BLF file is read as BLF: this 12-byte head is too short for its header.
+    let blf = b"LOGG\x90\x00\x00\x00\x01\x01\x00\x00".to_vec();
+    let e = LogReader::from_reader("capture", Box::new(Cursor::new(blf)), false, None)
+        .err()
+        .expect("a 12-byte BLF is refused");
+    assert!(
+        matches!(e, LogError::Blf { .. }) && e.to_string().contains("shorter than a BLF file header"),
+        "{e}"
+    );
     // A candump log and an MCAP file are still what they are.
     let frames = sample_frames(3);
     let mut r = reader(candump(&frames), false);

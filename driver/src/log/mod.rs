@@ -1,4 +1,4 @@
-//! Bus logs: the two formats, each as a streaming reader and writer, and the
+//! Bus logs: the formats, each as a streaming reader and writer, and the
 //! tools over them that do not care which format a log is in.
 //!
 //! - [`candump`]: the `candump -L` text format of can-utils.
@@ -7,7 +7,7 @@
 //! - [`blf`]: Vector BLF, the binary logs of Vector's tools (CANoe,
 //!   CANalyzer) and python-can: a streaming reader and a writer of its CAN
 //!   objects.
-//! - [`read`]: a log of either format, detected from its first bytes, as
+//! - [`read`]: a log of any of these formats, detected from its first bytes, as
 //!   one stream of records (frame, time, direction where the log has it,
 //!   place in the file). Every reader of a log goes through it: `srxcan
 //!   decode`, `convert`, `stats`, `play`, and the controller's offline replay.

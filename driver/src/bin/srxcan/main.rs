@@ -15,8 +15,8 @@
 //!   bus load as can-utils' canbusload computes it; last line `total: NN.N %`.
 //!
 //! Every command that reads a LOG takes `--lenient`: bad lines (or bad MCAP
-//! frame messages) are skipped and counted, and a truncated MCAP file is
-//! accepted; without it the first problem stops the run with its line or
+//! frame messages, damaged BLF objects and containers) are skipped and
+//! counted, and a truncated MCAP or BLF file is accepted; without it the first problem stops the run with its line or
 //! offset. A progress bar goes to stderr when it is a terminal and the log
 //! is large.
 //!
