@@ -275,3 +275,17 @@ proptest! {
         }
     }
 }
+
+/// Regression guard: a file named `.blf` whose signature is damaged would
+/// be read as candump text ("line 1: expected '('"); it is refused as not
+/// (or no longer) BLF.
+#[test]
+fn a_blf_name_without_the_signature_is_refused() {
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("damaged-start.blf");
+    let mut bytes = blf(6).to_vec();
+    bytes[..4].copy_from_slice(b"LOGX");
+    std::fs::write(&path, &bytes).expect("write");
+    let e = LogReader::open_file(&path, true).err().expect("refused");
+    assert!(matches!(e, LogError::NotBlf { .. }), "{e}");
+    assert!(e.to_string().contains("does not start with the BLF signature"), "{e}");
+}

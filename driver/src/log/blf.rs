@@ -43,9 +43,9 @@
 //! offset and the offset in its decompressed data for an inner object.
 //!
 //! In lenient mode damage is skipped and counted ([`BlfReader::skipped`]):
-//! a CAN object whose fields make no frame is dropped; a damaged inner
-//! object ends its container's stream and reading resumes at the next `LOBJ`
-//! signature; a container whose zlib data is damaged, or a top-level object
+//! a CAN object whose fields make no frame is dropped; after a damaged
+//! inner object reading resumes at the next `LOBJ` signature in the
+//! decompressed stream; a container whose zlib data is damaged, or a top-level object
 //! without its signature, is skipped by scanning the file for the next
 //! `LOBJ`. A file that ends inside an object (a crashed recording) is not an
 //! error in lenient mode: every object before the tear is read and

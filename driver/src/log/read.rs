@@ -7,8 +7,8 @@
 //! from the first bytes: the MCAP magic `\x89MCAP0\r\n` means
 //! [MCAP](crate::log::mcap) (the `/can/raw` channel is read), `LOGG` means
 //! [Vector BLF](crate::log::blf) (its CAN objects are read), anything else
-//! is a [`candump -L`](crate::log::candump) log. A file named `*.mcap` that
-//! lacks the magic is refused rather than misread as text.
+//! is a [`candump -L`](crate::log::candump) log. A file named `*.mcap` (or
+//! `*.blf`) that lacks its magic is refused rather than misread as text.
 //!
 //! Reading streams in constant memory: one line buffer for candump, one
 //! chunk at a time for MCAP, one 256 KiB window of decompressed data for BLF. [`LogReader::next_record`] yields
@@ -154,6 +154,12 @@ pub fn named_mcap(path: &std::path::Path) -> bool {
     path.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
 }
 
+/// Whether `path` is named `*.blf` (any case): such a file without the BLF
+/// signature is refused ([`LogError::NotBlf`]) rather than read as candump text.
+pub fn named_blf(path: &std::path::Path) -> bool {
+    path.extension().is_some_and(|e| e.eq_ignore_ascii_case("blf"))
+}
+
 /// Where a record is in its log.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Place {
@@ -231,6 +237,14 @@ pub enum LogError {
         "{name}: named .mcap but does not start with the MCAP magic (\\x89MCAP0\\r\\n): not an MCAP file, or damaged at the start"
     )]
     NotMcap {
+        /// The log's path.
+        name: String,
+    },
+    /// A file named `.blf` without the BLF signature.
+    #[error(
+        "{name}: named .blf but does not start with the BLF signature (LOGG): not a BLF file, or damaged at the start"
+    )]
+    NotBlf {
         /// The log's path.
         name: String,
     },
@@ -376,6 +390,9 @@ impl LogReader {
         let r = Self::from_reader(&name, Box::new(file), lenient, total)?;
         if named_mcap(path) && r.format() != LogFormat::Mcap {
             return Err(LogError::NotMcap { name });
+        }
+        if named_blf(path) && r.format() != LogFormat::Blf {
+            return Err(LogError::NotBlf { name });
         }
         Ok(r)
     }
