@@ -8,7 +8,7 @@ use serde::Serialize;
 use srx_controller::wire::{CONTROLLER_CMD_ID, ECU_STATUS_ID, SYNC_ID, TORQUE_CMD_ID};
 use srx_driver::bus::{Bus, BusError};
 use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
-use srx_driver::log::read::{FrameDir, LogReader, Place};
+use srx_driver::log::read::{FrameDir, LogFormat, LogReader, Place};
 use srx_driver::messages::{ControllerCmd, EcuStatus, Sync as SyncMsg};
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -215,7 +215,10 @@ impl ReplayBus {
                 Some(Err(source)) => return Err(ReplayError::Log { source, cycle }),
             };
             let f = &e.frame;
-            let ours = match e.dir {
+            // Only our MCAP's direction is the controller's: a BLF's Tx/Rx
+            // says what the logging tool sent (a passive logger marks every
+            // frame Rx), so there the id decides.
+            let ours = match e.dir.filter(|_| self.src.format() == LogFormat::Mcap) {
                 Some(FrameDir::Tx) => true,
                 Some(FrameDir::Rx) => false,
                 None => {

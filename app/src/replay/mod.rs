@@ -13,7 +13,9 @@
 //!   overrun skipped periods, the controller restarted) the replay stops,
 //!   since a lockstep loop numbers every cycle.
 //! - **Who sent a frame**: the recorded direction where the log has one (our
-//!   MCAP's `/can/raw` `dir` field: `tx` is the controller's); else the id:
+//!   MCAP's `/can/raw` `dir` field: `tx` is the controller's; a BLF's Tx/Rx
+//!   flag is the logging tool's, not the controller's, and is not used);
+//!   else the id:
 //!   `Sync`, `TorqueCmd` and `ControllerCmd` are the controller's, everything
 //!   else (JointState, JointVelocity, ForceSensor, PsdCamera, EcuStatus, any
 //!   foreign frame) is the bus's and is delivered to the loop.
