@@ -8,7 +8,7 @@ use serde::Serialize;
 use srx_controller::wire::{CONTROLLER_CMD_ID, ECU_STATUS_ID, SYNC_ID, TORQUE_CMD_ID};
 use srx_driver::bus::{Bus, BusError};
 use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
-use srx_driver::log::read::{FrameDir, LogReader, Place};
+use srx_driver::log::read::{FrameDir, LogFormat, LogReader, Place};
 use srx_driver::messages::{ControllerCmd, EcuStatus, Sync as SyncMsg};
 use std::collections::VecDeque;
 use std::sync::Arc;

@@ -5,14 +5,16 @@
 //! [`LogReader::open`] takes a path (or `-` for standard input;
 //! [`LogReader::open_file`] takes a path as it is) and detects the format
 //! from the first bytes: the MCAP magic `\x89MCAP0\r\n` means
-//! [MCAP](crate::log::mcap) (the `/can/raw` channel is read), anything else
+//! [MCAP](crate::log::mcap) (the `/can/raw` channel is read), `LOGG` means
+//! [Vector BLF](crate::log::blf) (its CAN objects are read), anything else
 //! is a [`candump -L`](crate::log::candump) log, unless its first line is
 //! that of a [text format of another tool](crate::log::text) (Vector ASC,
-//! PEAK TRC, python-can CSV; [`detect_text_format`]), which is read as such. A file named `*.mcap` that
-//! lacks the magic is refused rather than misread as text.
+//! PEAK TRC, python-can CSV; [`detect_text_format`]), which is read as such.
+//! A file named `*.mcap` (or `*.blf`) that lacks its magic is refused rather
+//! than misread as text.
 //!
 //! Reading streams in constant memory: one line buffer for candump, one
-//! chunk at a time for MCAP. [`LogReader::next_record`] yields
+//! chunk at a time for MCAP, one 256 KiB window of decompressed data for BLF. [`LogReader::next_record`] yields
 //! [`LogRecord`]s: the frame, its time, its recorded direction where the
 //! log has one (the `dir` of our MCAP's `/can/raw` messages) and its
 //! [`Place`] in the file (the candump line; the MCAP record and message
@@ -33,7 +35,11 @@
 //! `*.mcap` rule).
 //!
 //! MCAP recordings carry no interface name; their frames report
-//! [`MCAP_IFACE`].
+//! [`MCAP_IFACE`]. BLF files number their channels from 1: channel `c` is
+//! reported as interface `can{c-1}` ([`channel_iface`](crate::log::blf::channel_iface)),
+//! the name python-can gives it, and each frame's Tx/Rx flag as its `dir`.
+//! In lenient mode damaged BLF objects and containers are skipped and
+//! counted and a truncated BLF file is accepted like a truncated MCAP file.
 //!
 //! ```
 //! use srx_driver::log::read::{LogReader, Place};
@@ -52,6 +58,7 @@
 //! ```
 
 use crate::frame::{Frame, Timestamp};
+use crate::log::blf::{BlfError, BlfReader};
 use crate::log::candump::{CandumpError, CandumpReader, LineErrorKind};
 use crate::log::mcap::{CAN_RAW_TOPIC, McapError, McapFrameReader, ReadEnd};
 use crate::log::text::{TextError, TextReader};
@@ -86,10 +93,12 @@ pub enum LogFormat {
     Trc,
     /// python-can CSV.
     Csv,
+    /// Vector BLF.
+    Blf,
 }
 
 impl LogFormat {
-    /// Its short name (`candump`, `mcap`, `asc`, `trc`, `csv`).
+    /// Its short name (`candump`, `mcap`, `asc`, `trc`, `csv`, `blf`).
     pub fn short_name(self) -> &'static str {
         match self {
             LogFormat::Candump => "candump",
@@ -97,6 +106,7 @@ impl LogFormat {
             LogFormat::Asc => "asc",
             LogFormat::Trc => "trc",
             LogFormat::Csv => "csv",
+            LogFormat::Blf => "blf",
         }
     }
 }
@@ -118,7 +128,8 @@ pub fn detect_format(head: &[u8]) -> LogFormat {
 /// is told what the file is instead of a parse error on line 1.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ForeignFormat {
-    /// Vector BLF (binary; starts with `LOGG`).
+    /// Vector BLF (binary; starts with `LOGG`): read by [`LogReader`]
+    /// ([`LogFormat::Blf`]), so never a [`LogError::ForeignFormat`].
     VectorBlf,
     /// ASAM MDF (binary; starts with `MDF     `, MDF4 bus logging).
     AsamMdf,
@@ -168,6 +179,12 @@ pub fn named_mcap(path: &std::path::Path) -> bool {
     path.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
 }
 
+/// Whether `path` is named `*.blf` (any case): such a file without the BLF
+/// signature is refused ([`LogError::NotBlf`]) rather than read as candump text.
+pub fn named_blf(path: &std::path::Path) -> bool {
+    path.extension().is_some_and(|e| e.eq_ignore_ascii_case("blf"))
+}
+
 /// Where a record is in its log.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Place {
@@ -181,6 +198,14 @@ pub enum Place {
         /// The message's sequence number.
         sequence: u32,
     },
+    /// A BLF object at `offset` in the decompressed data of the log
+    /// container at file offset `container`.
+    Blf {
+        /// File offset \[bytes\] of the log container.
+        container: u64,
+        /// Offset \[bytes\] of the object in the container's data.
+        offset: u64,
+    },
 }
 
 impl fmt::Display for Place {
@@ -191,6 +216,12 @@ impl fmt::Display for Place {
                 write!(
                     f,
                     "{CAN_RAW_TOPIC} message {sequence} in the MCAP record at offset {offset}"
+                )
+            }
+            Place::Blf { container, offset } => {
+                write!(
+                    f,
+                    "BLF object at offset {offset} of the log container at file offset {container}"
                 )
             }
         }
@@ -207,8 +238,8 @@ pub struct LogRecord<'a> {
     /// The frame.
     pub frame: Frame,
     /// Received (`Rx`) or sent (`Tx`) by the recording process, where the
-    /// log says (our MCAP recordings, ASC, TRC 1.1 and later); `None` for
-    /// candump logs, python-can CSV and MCAP files converted from them.
+    /// log says (our MCAP recordings, ASC, TRC 1.1 and later, BLF); `None`
+    /// for candump logs, python-can CSV and MCAP files converted from them.
     pub dir: Option<FrameDir>,
     /// Where it is in the log.
     pub place: Place,
@@ -234,9 +265,17 @@ pub enum LogError {
         /// The log's path.
         name: String,
     },
+    /// A file named `.blf` without the BLF signature.
+    #[error(
+        "{name}: named .blf but does not start with the BLF signature (LOGG): not a BLF file, or damaged at the start"
+    )]
+    NotBlf {
+        /// The log's path.
+        name: String,
+    },
     /// A log in another tool's format, which this reader does not read.
     #[error(
-        "{name}: this is a {} log; srxcan reads candump -L, MCAP, Vector ASC, PEAK TRC and python-can CSV: convert it with python-can, e.g. 'python -m can.logconvert {name} out.log', and read out.log",
+        "{name}: this is a {} log; srxcan reads candump -L, MCAP, Vector ASC and BLF, PEAK TRC and python-can CSV: convert it with python-can, e.g. 'python -m can.logconvert {name} out.log', and read out.log",
         format.name()
     )]
     ForeignFormat {
@@ -272,6 +311,15 @@ pub enum LogError {
         #[source]
         source: McapError,
     },
+    /// A damaged or truncated BLF file.
+    #[error("{name}: {source}")]
+    Blf {
+        /// The log's name: its path, or `<stdin>`.
+        name: String,
+        /// The offset and what is wrong there.
+        #[source]
+        source: BlfError,
+    },
     /// The MCAP file ends inside a record (strict mode).
     #[error(
         "{name}: the MCAP file ends early, inside the record at offset {offset} (file length {file_len}): every complete chunk before it was read; use --lenient to accept a truncated recording"
@@ -289,7 +337,14 @@ pub enum LogError {
 impl LogError {
     /// True for an error that only says the file ended early.
     pub fn is_truncation(&self) -> bool {
-        matches!(self, LogError::Truncated { .. })
+        matches!(
+            self,
+            LogError::Truncated { .. }
+                | LogError::Blf {
+                    source: BlfError::Truncated { .. },
+                    ..
+                }
+        )
     }
 }
 
@@ -332,6 +387,7 @@ enum Source {
     Candump(CandumpReader<BufReader<Counting>>),
     Mcap(Box<McapFrameReader<BufReader<Counting>>>),
     Text(Box<TextReader<BufReader<Counting>>>),
+    Blf(Box<BlfReader<BufReader<Counting>>>),
 }
 
 /// A streaming reader of either log format (see the [module docs](self)).
@@ -345,6 +401,8 @@ pub struct LogReader {
     mcap_last_skip: Option<String>,
     truncation: Option<(u64, u64)>,
     done: bool,
+    /// Interface names of the BLF channels seen, and which was named last.
+    blf_ifaces: (Vec<(u16, String)>, usize),
 }
 
 impl LogReader {
@@ -367,6 +425,9 @@ impl LogReader {
         let r = Self::from_reader(&name, Box::new(file), lenient, total)?;
         if named_mcap(path) && r.format() != LogFormat::Mcap {
             return Err(LogError::NotMcap { name });
+        }
+        if named_blf(path) && r.format() != LogFormat::Blf {
+            return Err(LogError::NotBlf { name });
         }
         Ok(r)
     }
@@ -400,13 +461,20 @@ impl LogReader {
             }
         };
         let text = detect_text_format(head);
-        if let (None, Some(format)) = (text, detect_foreign_format(head)) {
+        let blf = detect_foreign_format(head) == Some(ForeignFormat::VectorBlf);
+        if let (None, Some(format)) = (text, detect_foreign_format(head).filter(|_| !blf)) {
             return Err(LogError::ForeignFormat {
                 name: name.to_owned(),
                 format,
             });
         }
-        let src = if let Some(format) = text {
+        let src = if blf {
+            let r = BlfReader::new(buf, lenient).map_err(|source| LogError::Blf {
+                name: name.to_owned(),
+                source,
+            })?;
+            Source::Blf(Box::new(r))
+        } else if let Some(format) = text {
             let mut r = TextReader::new(buf, format);
             r.set_lenient(lenient);
             Source::Text(Box::new(r))
@@ -427,6 +495,7 @@ impl LogReader {
             mcap_last_skip: None,
             truncation: None,
             done: false,
+            blf_ifaces: (Vec::new(), 0),
         })
     }
 
@@ -451,6 +520,7 @@ impl LogReader {
                 TextFormat::Trc => LogFormat::Trc,
                 TextFormat::Csv => LogFormat::Csv,
             },
+            Source::Blf(_) => LogFormat::Blf,
         }
     }
 
@@ -602,6 +672,7 @@ impl LogReader {
             Source::Candump(r) => r.skipped(),
             Source::Mcap(_) => self.mcap_skipped,
             Source::Text(r) => r.skipped(),
+            Source::Blf(r) => r.skipped(),
         }
     }
 
@@ -613,10 +684,12 @@ impl LogReader {
                 .map(|(line, kind): (u64, LineErrorKind)| format!("line {line}: {kind}")),
             Source::Mcap(_) => self.mcap_last_skip.clone(),
             Source::Text(r) => r.last_skipped().map(|(line, kind)| format!("line {line}: {kind}")),
+            Source::Blf(r) => r.last_skipped().map(str::to_owned),
         }
     }
 
-    /// For an MCAP file that ended early: `(offset of the torn record, file length)`.
+    /// For an MCAP or BLF file that ended early: `(offset of the torn record
+    /// or object, file length)`.
     pub fn truncation(&self) -> Option<(u64, u64)> {
         self.truncation
     }
@@ -635,6 +708,7 @@ impl LogReader {
             mcap_last_skip,
             truncation,
             done,
+            blf_ifaces,
             ..
         } = self;
         match src {
@@ -675,6 +749,47 @@ impl LogReader {
                 }
                 None => {
                     *done = true;
+                    None
+                }
+            },
+            Source::Blf(r) => match r.next_frame() {
+                Some(Ok(f)) => {
+                    let (names, last) = blf_ifaces;
+                    if names.get(*last).is_none_or(|(c, _)| *c != f.channel) {
+                        *last = match names.iter().position(|(c, _)| *c == f.channel) {
+                            Some(i) => i,
+                            None => {
+                                names.push((f.channel, crate::log::blf::channel_iface(f.channel)));
+                                names.len() - 1
+                            }
+                        };
+                    }
+                    Some(Ok(LogRecord {
+                        t: f.t,
+                        iface: &names[*last].1,
+                        frame: f.frame,
+                        dir: Some(f.dir),
+                        place: Place::Blf {
+                            container: f.container,
+                            offset: f.offset,
+                        },
+                    }))
+                }
+                Some(Err(source)) => {
+                    *done = true;
+                    if let BlfError::Truncated { offset, file_len } = source {
+                        *truncation = Some((offset, file_len));
+                    }
+                    Some(Err(LogError::Blf {
+                        name: name.clone(),
+                        source,
+                    }))
+                }
+                None => {
+                    *done = true;
+                    if let Some(crate::log::blf::ReadEnd::Truncated { offset, file_len }) = r.end() {
+                        *truncation = Some((offset, file_len));
+                    }
                     None
                 }
             },

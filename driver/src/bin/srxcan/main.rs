@@ -1,13 +1,14 @@
 //! `srxcan`: tools for the SRX-4CH bus. Every LOG is a `candump -L` log,
-//! one of our MCAP recordings, a Vector ASC, PEAK TRC or python-can CSV log
-//! (detected from the first bytes; `-` is standard input), read as a stream
-//! in constant memory.
+//! one of our MCAP recordings, a Vector ASC or BLF, PEAK TRC or python-can
+//! CSV log (detected from the first bytes; `-` is standard input), read as a
+//! stream in constant memory.
 //!
 //! - `srxcan decode [--dbc FILE] [LOG|-] [--format jsonl|csv|text]`: decode a
 //!   log with any DBC (default: the built-in protocol).
 //! - `srxcan convert LOG OUT.mcap [--dbc FILE]`: MCAP with `/can/raw` and
 //!   `/can/decoded/<Message>` channels that Foxglove plots; `OUT.log`
-//!   (candump -L) and `OUT.asc` (Vector ASC) by the extension.
+//!   (candump -L), `OUT.asc` (Vector ASC) and `OUT.blf` (Vector BLF) by the
+//!   extension.
 //! - `srxcan stats LOG [--dbc FILE] [--bitrate N] [--json] [--every S]`: per id
 //!   count, rate, period jitter, gaps, E2E errors; the bus load of the log. On
 //!   a pipe, a running report every S seconds (default 1) and the final one.
@@ -19,8 +20,8 @@
 //!   bus load as can-utils' canbusload computes it; last line `total: NN.N %`.
 //!
 //! Every command that reads a LOG takes `--lenient`: bad lines (or bad MCAP
-//! frame messages) are skipped and counted, and a truncated MCAP file is
-//! accepted; without it the first problem stops the run with its line or
+//! frame messages, damaged BLF objects and containers) are skipped and
+//! counted, and a truncated MCAP or BLF file is accepted; without it the first problem stops the run with its line or
 //! offset. A progress bar goes to stderr when it is a terminal and the log
 //! is large.
 //!
@@ -74,11 +75,11 @@ enum Cmd {
         lenient: bool,
     },
     /// Convert a log, by OUT's extension: .mcap (raw frames on /can/raw, decoded messages on
-    /// /can/decoded/<Message>), .log (candump -L) or .asc (Vector ASC).
+    /// /can/decoded/<Message>), .log (candump -L), .asc (Vector ASC) or .blf (Vector BLF).
     Convert {
         /// The log file (candump -L, MCAP, ASC, TRC or python-can CSV), or `-` for standard input.
         log: String,
-        /// The file to write: .mcap, .log or .asc.
+        /// The file to write: .mcap, .log, .asc or .blf (BLF: channel N+1 for an interface named ...N).
         out: String,
         /// DBC file; default: the built-in SRX-4CH protocol.
         #[arg(long)]
@@ -293,6 +294,10 @@ fn log_err(e: LogError) -> String {
         LogError::Candump { .. } => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
         LogError::Mcap { .. } => format!("{e}; pass --lenient to skip bad frame messages"),
         LogError::Text { .. } => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
+        LogError::Blf { ref source, .. } if matches!(source, srx_driver::log::blf::BlfError::Truncated { .. }) => {
+            format!("{e}; use --lenient to accept a truncated recording")
+        }
+        LogError::Blf { .. } => format!("{e}; pass --lenient to skip damaged objects and containers"),
         other => other.to_string(),
     }
 }
@@ -305,17 +310,24 @@ fn finish_log(reader: &LogReader) {
         eprintln!(
             "srxcan: {}: skipped {skipped} bad {} (last: {last})",
             reader.name(),
-            if reader.format() == LogFormat::Mcap {
-                "frame messages"
-            } else {
-                "lines"
+            match reader.format() {
+                LogFormat::Mcap => "frame messages",
+                LogFormat::Blf => "BLF objects or containers",
+                _ => "lines",
             }
         );
     }
     if let Some((offset, len)) = reader.truncation() {
-        eprintln!(
-            "srxcan: {}: the MCAP file ends early (torn record at offset {offset} of {len} bytes); every complete chunk was read",
-            reader.name()
-        );
+        if reader.format() == LogFormat::Blf {
+            eprintln!(
+                "srxcan: {}: the BLF file ends early (torn object at offset {offset} of {len} bytes); every object before it was read",
+                reader.name()
+            );
+        } else {
+            eprintln!(
+                "srxcan: {}: the MCAP file ends early (torn record at offset {offset} of {len} bytes); every complete chunk was read",
+                reader.name()
+            );
+        }
     }
 }
