@@ -366,9 +366,7 @@ fn threaded_reading_gives_the_same_frames_errors_and_early_stops() {
 #[test]
 fn another_tools_log_is_named_with_the_way_to_convert_it() {
     use srx_driver::log::read::ForeignFormat;
-    let heads: [(&[u8], ForeignFormat); 1] = [
-        (b"MDF     4.10    amdf", ForeignFormat::AsamMdf),
-    ];
+    let heads: [(&[u8], ForeignFormat); 1] = [(b"MDF     4.10    amdf", ForeignFormat::AsamMdf)];
     for (head, want) in heads {
         for lenient in [false, true] {
             let e = LogReader::from_reader("capture", Box::new(Cursor::new(head.to_vec())), lenient, None)

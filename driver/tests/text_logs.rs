@@ -284,20 +284,27 @@ fn unknown_input_and_output_formats_name_the_supported_ones() {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    for name in ["candump -L", "MCAP", "Vector ASC", "PEAK TRC", "python-can CSV"] {
+    for name in [
+        "candump -L",
+        "MCAP",
+        "Vector BLF",
+        "Vector ASC",
+        "PEAK TRC",
+        "python-can CSV",
+    ] {
         assert!(err.contains(name), "{name} missing: {err}");
     }
     let asc = dir.join("in.asc");
     std::fs::write(&asc, ASC).unwrap();
     let o = std::process::Command::new(bin)
-        .args(["convert", asc.to_str().unwrap(), dir.join("out.blf").to_str().unwrap()])
+        .args(["convert", asc.to_str().unwrap(), dir.join("out.trc").to_str().unwrap()])
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert!(
-        err.contains(".mcap") && err.contains(".log") && err.contains(".asc"),
+        err.contains(".mcap") && err.contains(".log") && err.contains(".asc") && err.contains(".blf"),
         "{err}"
     );
-    assert!(!dir.join("out.blf").exists(), "nothing written");
+    assert!(!dir.join("out.trc").exists(), "nothing written");
 }

@@ -7,7 +7,8 @@ use srx_driver::log::candump::CandumpWriter;
 use std::io::{BufWriter, Write};
 
 /// The output formats `srxcan convert` writes, by extension, for errors and help.
-pub const OUTPUTS: &str = ".mcap (MCAP with raw and decoded channels), .log (candump -L), .asc (Vector ASC), .blf (Vector BLF)";
+pub const OUTPUTS: &str =
+    ".mcap (MCAP with raw and decoded channels), .log (candump -L), .asc (Vector ASC), .blf (Vector BLF)";
 
 /// The text output format named by `out`'s extension, if it is one.
 pub fn text_output(out: &str) -> Option<&'static str> {

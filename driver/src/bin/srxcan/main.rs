@@ -289,7 +289,7 @@ fn each_record(
 fn log_err(e: LogError) -> String {
     match e {
         LogError::Candump { ref source, .. } if source.line() == Some(1) => format!(
-            "{e}; the first line is not that of any log srxcan reads: candump -L '(1.000000) can0 123#11', MCAP (binary magic), Vector ASC 'date ...', PEAK TRC ';$FILEVERSION=...', python-can CSV 'timestamp,arbitration_id,...' (pass --lenient to skip bad lines)"
+            "{e}; the first line is not that of any log srxcan reads: candump -L '(1.000000) can0 123#11', MCAP (binary magic), Vector BLF (binary magic LOGG), Vector ASC 'date ...', PEAK TRC ';$FILEVERSION=...', python-can CSV 'timestamp,arbitration_id,...' (pass --lenient to skip bad lines)"
         ),
         LogError::Candump { .. } => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
         LogError::Mcap { .. } => format!("{e}; pass --lenient to skip bad frame messages"),
