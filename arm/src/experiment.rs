@@ -20,6 +20,7 @@
 //! stated once, in `[plant]` and `[sensors]`, and srx-controller reads those
 //! few keys too, to check its own limits against them when the file loads.
 
+use crate::model::{ArmParams, Camera};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -29,6 +30,15 @@ pub const SECTIONS: &[&str] = &["experiment", "controller", "plant", "camera", "
 
 /// A section that belongs to the other process: kept as a table, not checked here.
 pub type OtherSection = Option<toml::Table>;
+
+/// The longest `experiment.duration_s` \[s\]: one day. The paper's runs last
+/// seconds; a day of 1 kHz cycles still counts in a `u32`.
+pub const MAX_DURATION_S: f64 = 86_400.0;
+
+/// The largest experiment file either process reads \[bytes\]. The shipped
+/// files are a few kilobytes; a larger one is the wrong file (`/dev/zero`),
+/// refused before it is read whole.
+pub const MAX_FILE_BYTES: u64 = 1 << 20;
 
 /// `[experiment]`: what both processes must agree on.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -58,11 +68,11 @@ impl ExperimentSection {
 
     /// Check the values that the type cannot: a positive duration, a rate in range.
     pub fn validate(&self, file: &Path) -> Result<(), ConfigError> {
-        if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= MAX_DURATION_S) {
             return Err(ConfigError::invalid(
                 file,
                 "experiment.duration_s",
-                "must be a positive number of seconds",
+                &format!("must be a positive number of seconds, at most {MAX_DURATION_S} (one day)"),
             ));
         }
         if !(100.0..=1000.0).contains(&self.rate_hz) {
@@ -199,12 +209,107 @@ impl ConfigError {
 /// Read and deserialise an experiment file into `T` (the process's own view of it).
 /// Errors name the file; parse errors also give the line, column and key
 /// (toml's messages do).
+/// A file larger than [`MAX_FILE_BYTES`] is refused after reading at most one
+/// byte more than that.
 pub fn load<T: DeserializeOwned>(file: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
+    parse(&read_text(file)?, file)
+}
+
+/// The text of an experiment file, at most [`MAX_FILE_BYTES`] long (read with
+/// `take`, so an endless file such as `/dev/zero` ends at the limit).
+pub fn read_text(file: &Path) -> Result<String, ConfigError> {
+    use std::io::Read;
+    let read_err = |source| ConfigError::Read {
         file: file.display().to_string(),
         source,
-    })?;
-    parse(&text, file)
+    };
+    let f = std::fs::File::open(file).map_err(read_err)?;
+    let mut bytes = Vec::new();
+    f.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes).map_err(read_err)?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(ConfigError::Parse {
+            file: file.display().to_string(),
+            message: format!(
+                "larger than {MAX_FILE_BYTES} bytes, the most an experiment file may be: is it the right file?"
+            ),
+        });
+    }
+    String::from_utf8(bytes).map_err(|e| ConfigError::Parse {
+        file: file.display().to_string(),
+        message: format!(
+            "not UTF-8 text (byte {} is invalid): is it an experiment file?",
+            e.utf8_error().valid_up_to()
+        ),
+    })
+}
+
+/// Checks `[controller.arm]` or `[plant.arm]` (`prefix` is the section's
+/// dotted name): positive finite lengths and masses, centre-of-mass
+/// distances, inertias and rotor inertias finite and not negative, and an
+/// inertia matrix M(q) of (3) that is positive definite for every q2 (th3 > 0
+/// and th1 th3 - th3^2 - th2^2 > 0, its determinant at cos^2 q2 = 1).
+pub fn check_arm(file: &Path, prefix: &str, a: &ArmParams) -> Result<(), ConfigError> {
+    for (key, v) in [("l1", a.l1), ("l2", a.l2), ("m1", a.m1), ("m2", a.m2)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(ConfigError::invalid(
+                file,
+                &format!("{prefix}.{key}"),
+                &format!("= {v}: must be a positive finite number"),
+            ));
+        }
+    }
+    for (key, v) in [
+        ("lc1", a.lc1),
+        ("lc2", a.lc2),
+        ("i1", a.i1),
+        ("i2", a.i2),
+        ("rotor1", a.rotor1),
+        ("rotor2", a.rotor2),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(ConfigError::invalid(
+                file,
+                &format!("{prefix}.{key}"),
+                &format!("= {v}: must be a finite number, zero or positive"),
+            ));
+        }
+    }
+    let th = a.theta();
+    if !(th.iter().all(|x| x.is_finite()) && th[2] > 0.0 && th[0] * th[2] - th[2] * th[2] - th[1] * th[1] > 0.0) {
+        return Err(ConfigError::invalid(
+            file,
+            prefix,
+            "gives an inertia matrix that is not positive definite (link 2 needs mass or inertia)",
+        ));
+    }
+    Ok(())
+}
+
+/// Checks a camera mapping (`prefix`: `controller.camera`): a positive
+/// finite scale `k`, a finite angle `phi` and finite `offset`.
+pub fn check_camera(file: &Path, prefix: &str, c: &Camera) -> Result<(), ConfigError> {
+    if !(c.k.is_finite() && c.k > 0.0) {
+        return Err(ConfigError::invalid(
+            file,
+            &format!("{prefix}.k"),
+            "must be positive (V/m)",
+        ));
+    }
+    if !c.phi.is_finite() {
+        return Err(ConfigError::invalid(
+            file,
+            &format!("{prefix}.phi"),
+            "must be a finite angle in rad",
+        ));
+    }
+    if !c.offset.iter().all(|x| x.is_finite()) {
+        return Err(ConfigError::invalid(
+            file,
+            &format!("{prefix}.offset"),
+            "must be two finite numbers [V]",
+        ));
+    }
+    Ok(())
 }
 
 /// Deserialise experiment text; `file` is only used to name the source in errors.

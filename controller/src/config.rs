@@ -30,6 +30,7 @@ use crate::safety::SafetyLimits;
 use serde::{Deserialize, Serialize};
 use srx_arm::experiment::{self, ArmLimits, ConfigError, ExperimentSection, OtherSection};
 use srx_arm::model::{ArmParams, Camera};
+use srx_driver::cli::duration_from_secs;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -353,15 +354,22 @@ impl ControllerConfig {
         LoopConfig {
             clock,
             deadline_fraction: c.deadline_fraction,
-            lockstep_timeout: Duration::from_secs_f64(c.lockstep_timeout_ms / 1000.0),
+            // Both checked at load to lie within MAX_TIMEOUT_S; the fallback is never taken.
+            lockstep_timeout: duration_from_secs(c.lockstep_timeout_ms / 1000.0).unwrap_or(Duration::from_secs(3600)),
             dry_run,
             stop_on_fault: c.stop_on_fault,
-            ready_timeout: Duration::from_secs_f64(self.controller.safety.ready_timeout_s),
+            ready_timeout: duration_from_secs(self.controller.safety.ready_timeout_s)
+                .unwrap_or(Duration::from_secs(3600)),
             max_consecutive_overruns: (c.max_consecutive_overruns > 0).then_some(c.max_consecutive_overruns),
             ..LoopConfig::new(self.experiment.rate_hz, self.experiment.duration_s)
         }
     }
 }
+
+/// The longest timeout a key of `[controller.safety]` or `[controller.cycle]`
+/// may give \[s\]: an hour. Every real one is a fraction of a second to a few
+/// seconds; a larger value is a typo (and `1e20` is no `Duration`).
+pub const MAX_TIMEOUT_S: f64 = 3600.0;
 
 fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
     let bad = |key: &str, why: &str| Err(ConfigError::invalid(file, key, why));
@@ -411,8 +419,8 @@ fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
         ("controller.safety.ready_timeout_s", s.ready_timeout_s),
         ("controller.safety.enable_timeout_s", s.enable_timeout_s),
     ] {
-        if !(v.is_finite() && v > 0.0) {
-            return bad(key, "must be a positive number of seconds");
+        if !(v.is_finite() && v > 0.0 && v <= MAX_TIMEOUT_S) {
+            return bad(key, "must be a positive number of seconds, at most 3600");
         }
     }
     for (key, v) in [
@@ -445,10 +453,13 @@ fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
     if !(0.05..=0.95).contains(&cy.deadline_fraction) {
         return bad("controller.cycle.deadline_fraction", "must be between 0.05 and 0.95");
     }
-    if !(cy.lockstep_timeout_ms.is_finite() && cy.lockstep_timeout_ms > 0.0) {
+    if !(cy.lockstep_timeout_ms.is_finite()
+        && cy.lockstep_timeout_ms > 0.0
+        && cy.lockstep_timeout_ms <= 1000.0 * MAX_TIMEOUT_S)
+    {
         return bad(
             "controller.cycle.lockstep_timeout_ms",
-            "must be a positive number of milliseconds",
+            "must be a positive number of milliseconds, at most 3600000 (an hour)",
         );
     }
     if let Some(p) = cy.realtime_priority {
@@ -456,15 +467,8 @@ fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
             return bad("controller.cycle.realtime_priority", "must be between 1 and 99");
         }
     }
-    if !(c.camera.k.is_finite() && c.camera.k > 0.0) {
-        return bad("controller.camera.k", "must be positive (V/m)");
-    }
-    let a = &c.arm;
-    for (key, v) in [("controller.arm.l1", a.l1), ("controller.arm.l2", a.l2)] {
-        if !(v.is_finite() && v > 0.0) {
-            return bad(key, "must be a positive length in metres");
-        }
-    }
+    experiment::check_camera(file, "controller.camera", &c.camera)?;
+    experiment::check_arm(file, "controller.arm", &c.arm)?;
     Ok(())
 }
 

@@ -22,12 +22,16 @@
 //! - [`stats`]: per-id count, rate, jitter, gaps, E2E errors and bus load of a log.
 //! - [`convert`]: a log to MCAP with raw and DBC-decoded channels.
 //!
+//! - [`cli`]: what the binaries share at their edge: checked output and
+//!   durations, the same-file check, bounded reads, quoting file content.
+//!
 //! The `srxcan` binary (decode, convert, play, stats, busload) is a thin shell over these.
 
 #![warn(missing_docs)]
 
 pub mod bus;
 pub mod busload;
+pub mod cli;
 pub mod codec;
 pub mod convert;
 pub mod dbc;

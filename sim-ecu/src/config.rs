@@ -329,37 +329,7 @@ impl SimConfig {
         let bad = |key: &str, why: &str| Err(ConfigError::invalid(file, key, why));
         let p = &self.plant;
         let a = &p.arm;
-        for (key, v) in [
-            ("plant.arm.l1", a.l1),
-            ("plant.arm.l2", a.l2),
-            ("plant.arm.m1", a.m1),
-            ("plant.arm.m2", a.m2),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(key, "must be a positive number");
-            }
-        }
-        for (key, v) in [
-            ("plant.arm.lc1", a.lc1),
-            ("plant.arm.lc2", a.lc2),
-            ("plant.arm.i1", a.i1),
-            ("plant.arm.i2", a.i2),
-            ("plant.arm.rotor1", a.rotor1),
-            ("plant.arm.rotor2", a.rotor2),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(key, "must be zero or positive");
-            }
-        }
-        // M(q) is positive definite for every q2 iff th3 > 0 and its determinant
-        // th1 th3 - th3^2 - th2^2 cos^2 q2 is positive at its smallest (cos^2 q2 = 1).
-        let th = a.theta();
-        if !(th[2] > 0.0 && th[0] * th[2] - th[2] * th[2] - th[1] * th[1] > 0.0) {
-            return bad(
-                "plant.arm",
-                "gives an inertia matrix that is not positive definite (link 2 needs mass or inertia)",
-            );
-        }
+        experiment::check_arm(file, "plant.arm", a)?;
         non_negative_pair(file, "plant.viscous_nms_per_rad", p.viscous_nms_per_rad)?;
         non_negative_pair(file, "plant.coulomb_nm", p.coulomb_nm)?;
         positive(file, "plant.coulomb_smoothing_rad_s", p.coulomb_smoothing_rad_s)?;
@@ -403,8 +373,9 @@ impl SimConfig {
             return bad("plant.stop_max_s", "must be positive and at most 5 s");
         }
         positive(file, "plant.rest_qd_rad_s", p.rest_qd_rad_s)?;
-        if !(p.max_step_s.is_finite() && p.max_step_s > 0.0 && p.max_step_s <= 1e-4) {
-            return bad("plant.max_step_s", "must be positive and at most 1e-4 s (0.1 ms)");
+        // At least 1 us: at most 10,000 internal steps per 10 ms period.
+        if !(p.max_step_s.is_finite() && (1e-6..=1e-4).contains(&p.max_step_s)) {
+            return bad("plant.max_step_s", "must be between 1e-6 s (1 us) and 1e-4 s (0.1 ms)");
         }
         finite_pair(file, "plant.q0_rad", p.q0_rad)?;
         finite_pair(file, "plant.qd0_rad_s", p.qd0_rad_s)?;

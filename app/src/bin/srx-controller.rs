@@ -37,6 +37,7 @@ use srx_controller::runner::{self, RunSpec};
 use srx_controller::wire;
 use srx_driver::bus::addr::BusAddr;
 use srx_driver::bus::{Bus, SystemClock};
+use srx_driver::cli::{OutputError, err_write, errln, outln};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -170,8 +171,10 @@ enum Clock {
 }
 
 fn main() -> ExitCode {
+    use std::io::IsTerminal;
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
@@ -186,9 +189,19 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(msg) => {
-            eprintln!("srx-controller: error: {msg}");
+            errln(&format!("srx-controller: error: {msg}"));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// One line to stdout. A write error (a full disk: `> /dev/full`) is an
+/// error line and exit 1; a closed pipe (`| head`) ends the output quietly
+/// and the command keeps its exit status (see `srx_driver::cli`).
+fn out(text: &str) -> Result<(), String> {
+    match outln(text) {
+        Ok(()) | Err(OutputError::Closed) => Ok(()),
+        Err(e) => Err(e.to_string()),
     }
 }
 
@@ -278,13 +291,13 @@ fn prompt(conf: Arc<Confirmation>, stop: Arc<AtomicBool>, refused: Arc<AtomicBoo
     text.push_str(
         "type 'enable' and Enter to reset and enable the arm (emergency stop at hand), anything else to stop: ",
     );
-    eprint!("{text}");
+    err_write(&text);
     let mut line = String::new();
     let ok = std::io::stdin().lock().read_line(&mut line).is_ok() && line.trim() == "enable";
     if ok {
         conf.confirm();
     } else {
-        eprintln!("srx-controller: not confirmed: stopping without enabling");
+        errln("srx-controller: not confirmed: stopping without enabling");
         refused.store(true, std::sync::atomic::Ordering::Release);
         stop.store(true, std::sync::atomic::Ordering::Release);
     }
@@ -302,7 +315,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
     }
     let cfg = ControllerConfig::load(&a.experiment).map_err(|e| e.to_string())?;
     for w in &cfg.warnings {
-        eprintln!("srx-controller: {w}");
+        errln(&format!("srx-controller: {w}"));
     }
     let clock = match a.clock {
         Clock::Lockstep => ClockMode::Lockstep,
@@ -345,13 +358,13 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
                 for (n, sig) in signals.forever().enumerate() {
                     if n == 0 {
                         stop.store(true, std::sync::atomic::Ordering::Release);
-                        eprintln!("srx-controller: signal {sig}: stopping (a second signal stops at once)");
+                        errln(&format!("srx-controller: signal {sig}: stopping (a second signal stops at once)"));
                         continue;
                     }
                     let sent = gasp.as_ref().map_or(0, |g| g.fire());
-                    eprintln!(
+                    errln(&format!(
                         "srx-controller: second signal {sig}: sent EmergencyStop and zero torque ({sent} frames), exiting"
-                    );
+                    ));
                     std::process::exit(1);
                 }
             })
@@ -386,10 +399,18 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
             return Err(format!("{e}; sent EmergencyStop and zero torque ({sent} frames)"));
         }
     };
-    println!("{}", result.stats);
+    // A stdout that fails must not skip finishing the recording: the first
+    // write error is kept and returned at the end.
+    let mut out_error: Option<String> = None;
+    let mut say = |text: &str| {
+        if let Err(e) = out(text) {
+            out_error.get_or_insert(e);
+        }
+    };
+    say(&result.stats.to_string());
     if let Some(r) = recorder {
         match r.finish() {
-            Ok(summary) => println!(
+            Ok(summary) => say(&format!(
                 "recorded {} frames and {} states ({} dropped) into {}",
                 summary.frames,
                 summary.states,
@@ -400,39 +421,48 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
                     .map(|p| p.display().to_string())
                     .collect::<Vec<_>>()
                     .join(", ")
-            ),
-            Err(e) => eprintln!("srx-controller: recording: {e}"),
+            )),
+            Err(e) => errln(&format!("srx-controller: recording: {e}")),
         }
     }
-    match result.outcome {
+    let code = match result.outcome {
         Outcome::Completed => {
-            println!("run completed: {} cycles", result.stats.cycles);
+            say(&format!("run completed: {} cycles", result.stats.cycles));
             Ok(ExitCode::SUCCESS)
         }
         Outcome::Stopped if refused.load(std::sync::atomic::Ordering::Acquire) => {
-            println!(
+            say(&format!(
                 "run stopped after {} cycles: enabling not confirmed",
                 result.stats.cycles
-            );
+            ));
             Ok(ExitCode::from(EXIT_NOT_CONFIRMED))
         }
         Outcome::Stopped => {
-            println!(
+            say(&format!(
                 "run stopped by signal after {} cycles; arm disabled",
                 result.stats.cycles
-            );
+            ));
             Ok(ExitCode::SUCCESS)
         }
         Outcome::Faulted(f) => {
             let r = f.reaction();
-            eprintln!(
+            errln(&format!(
                 "srx-controller: fault at cycle {}: {f}; reaction: {} (ControllerCmd {:?}), zero torque",
                 result.fault_cycle.unwrap_or(result.last_cycle),
                 r.name(),
                 r.command()
-            );
+            ));
             Ok(ExitCode::from(EXIT_FAULT))
         }
+    };
+    match out_error {
+        // A fault or a refusal keeps its own exit status; the output error is said too.
+        Some(e) if code == Ok(ExitCode::SUCCESS) => Err(e),
+        Some(e) => {
+            errln(&format!("srx-controller: error: {e}"));
+            code
+        }
+        None => code,
     }
 }
 
@@ -513,10 +543,10 @@ fn demo(a: DemoArgs) -> Result<ExitCode, String> {
         browser_person: a.person.browser(),
     };
     if browser {
-        eprintln!(
+        errln(&format!(
             "srx-controller: open http://{}/ in a browser and grab the end effector with the mouse",
             a.person.http
-        );
+        ));
     }
     let tty = std::io::stderr().is_terminal();
     let mut summaries = Vec::new();
@@ -536,16 +566,16 @@ fn demo(a: DemoArgs) -> Result<ExitCode, String> {
         }
         let summary = result.map_err(|e| format!("demo {}: {e}", exp.name))?;
         if !tty {
-            eprintln!(
+            errln(&format!(
                 "demo {}: done in {:.1} s, {}",
                 exp.name,
                 summary.wall_time_s,
                 dir.display()
-            );
+            ));
         }
         summaries.push(summary);
     }
-    println!("{}", demo::table(&summaries));
+    out(&demo::table(&summaries))?;
     let failed = summaries.iter().any(|s| s.outcome != "completed");
     Ok(if failed {
         ExitCode::from(EXIT_FAULT)
@@ -566,9 +596,9 @@ fn replay(a: ReplayArgs) -> Result<ExitCode, String> {
         ack_fault: ack_fault(a.ack_fault.as_deref())?,
     };
     let report = replay::replay(&opts).map_err(|e| e.to_string())?;
-    println!("{report}");
-    if let Some(out) = &opts.out {
-        println!("wrote {}", out.display());
+    out(&report.to_string())?;
+    if let Some(dir) = &opts.out {
+        out(&format!("wrote {}", dir.display()))?;
     }
     Ok(if report.passed() {
         ExitCode::SUCCESS

@@ -18,12 +18,13 @@ use clap::{Parser, ValueEnum};
 use srx_driver::bus::SystemClock;
 use srx_driver::bus::addr::BusAddr;
 use srx_driver::bus::mem::MemBus;
+use srx_driver::cli::{duration_from_secs, errln};
 use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu};
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
-use std::time::Duration;
 
 /// A simulated SRX-4CH arm ECU (joints, force sensor, PSD camera and a guiding person) on a CAN bus.
 #[derive(Parser)]
@@ -63,12 +64,13 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .init();
     let cli = Cli::parse();
     match serve(&cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err((code, msg)) => {
-            eprintln!("srx-sim-ecu: {msg}");
+            errln(&format!("srx-sim-ecu: {msg}"));
             ExitCode::from(code)
         }
     }
@@ -76,17 +78,10 @@ fn main() -> ExitCode {
 
 fn serve(cli: &Cli) -> Result<(), (u8, String)> {
     let input = |e: &dyn std::fmt::Display| (2, e.to_string());
-    if !(cli.grace_s.is_finite() && cli.grace_s >= 0.0) {
-        return Err((
-            2,
-            format!(
-                "--grace-s {}: must be zero or a positive number of seconds",
-                cli.grace_s
-            ),
-        ));
-    }
+    let grace = duration_from_secs(cli.grace_s).map_err(|e| (2, format!("--grace-s: {e}")))?;
     let cfg = SimConfig::load(&cli.experiment).map_err(|e| input(&e))?;
-    let addr = BusAddr::parse(&cli.bus).map_err(|e| input(&e))?;
+    let bus_err = |e: &dyn std::fmt::Display| (2, format!("--bus {}: {e}", cli.bus));
+    let addr = BusAddr::parse(&cli.bus).map_err(|e| bus_err(&e))?;
     let clock: Arc<dyn srx_driver::bus::Clock> = Arc::new(SystemClock);
     // A mem: bus lives only inside this process; hold it open so the ECU waits
     // for peers (none can come, but the process behaves as on an idle bus:
@@ -95,7 +90,7 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
         BusAddr::Mem(name) => Some(MemBus::named(name, Arc::clone(&clock))),
         BusAddr::SocketCan(_) => None,
     };
-    let mut bus = addr.open(clock).map_err(|e| input(&e))?;
+    let mut bus = addr.open(clock).map_err(|e| bus_err(&e))?;
 
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -115,10 +110,10 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
             );
         }
         let (hub, server) = srx_sim_ecu::live::browser_person(&mut ecu, &cfg, http).map_err(|e| input(&e))?;
-        eprintln!(
+        errln(&format!(
             "srx-sim-ecu: the person's page is at http://{}/ (grab the end effector with the mouse)",
             server.addr()
-        );
+        ));
         Some((hub, server))
     } else {
         None
@@ -132,12 +127,12 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
         cfg.experiment.duration_s
     );
     let opts = RunOptions {
-        grace: Duration::from_secs_f64(cli.grace_s),
+        grace,
         exit_at_end: true,
     };
     let hub = live.as_ref().map(|(h, _)| &**h);
-    let summary =
-        srx_sim_ecu::run_with_live(&mut *bus, &mut ecu, &opts, &stop, hub).map_err(|e| (1, format!("{addr}: {e}")))?;
+    let summary = srx_sim_ecu::run_with_live(&mut *bus, &mut ecu, &opts, &stop, hub)
+        .map_err(|e| (1, format!("--bus {addr}: {e}")))?;
     let t = ecu.truth();
     tracing::info!(
         "{}: t = {:.3} s, {} frames in, {} out, {} dropped; state {:?}, r = ({:.4}, {:.4}) m",
