@@ -316,8 +316,37 @@ pub fn check_camera(file: &Path, prefix: &str, c: &Camera) -> Result<(), ConfigE
 pub fn parse<T: DeserializeOwned>(text: &str, file: &Path) -> Result<T, ConfigError> {
     toml::from_str(text).map_err(|e| ConfigError::Parse {
         file: file.display().to_string(),
-        message: e.to_string().trim_end().replace('\n', "\n  "),
+        message: e
+            .to_string()
+            .trim_end()
+            .lines()
+            .map(printable)
+            .collect::<Vec<_>>()
+            .join("\n  "),
     })
+}
+
+/// The longest line of a parse error shown \[chars\]: toml quotes the
+/// offending line of the file, which may be 100 KB long.
+const ERROR_LINE_MAX_CHARS: usize = 120;
+
+/// One line of an error that quotes the file, safe for a terminal: control
+/// characters (ANSI escapes, carriage returns) escaped, cut after
+/// [`ERROR_LINE_MAX_CHARS`] characters.
+fn printable(line: &str) -> String {
+    let mut out = String::new();
+    for (n, c) in line.chars().enumerate() {
+        if n == ERROR_LINE_MAX_CHARS {
+            out.push_str("...");
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
 }
 
 #[cfg(test)]

@@ -103,10 +103,29 @@ pub enum BusLoadError {
     /// Bit rate zero.
     #[error("bit rate must be more than 0 bit/s")]
     ZeroBitrate,
-    /// A given rate that is not a positive number.
-    #[error("rate {0} Hz is not a positive number")]
+    /// A given rate that is not a positive number up to [`MAX_RATE_HZ`].
+    #[error("rate {0:?} Hz is not a positive number up to {MAX_RATE_HZ} Hz")]
     BadRate(f64),
+    /// The DBC defines no message.
+    #[error("the DBC defines no message: there is no load to compute")]
+    NoMessages,
+    /// A CAN FD message: these formulas count classic CAN frames only.
+    #[error(
+        "message {name} (0x{id:X}) has {size} data bytes, a CAN FD frame: the load here counts classic CAN frames (at most 8 bytes) only"
+    )]
+    CanFd {
+        /// The message's name.
+        name: String,
+        /// Its id.
+        id: u32,
+        /// Its payload length \[bytes\].
+        size: usize,
+    },
 }
+
+/// The largest `rate_hz` [`bus_load`] takes \[Hz\]: no bus carries more frames
+/// than a 1 Mbit/s bus of the shortest frames (47 bits: ~21,000 frames/s).
+pub const MAX_RATE_HZ: f64 = 100_000.0;
 
 /// The worst-case load of `db`'s cyclic messages at `bitrate`.
 ///
@@ -125,9 +144,19 @@ pub fn bus_load(
         return Err(BusLoadError::ZeroBitrate);
     }
     if let Some(r) = rate_hz
-        && !(r.is_finite() && r > 0.0)
+        && !(r.is_finite() && r > 0.0 && r <= MAX_RATE_HZ)
     {
         return Err(BusLoadError::BadRate(r));
+    }
+    if db.messages().is_empty() {
+        return Err(BusLoadError::NoMessages);
+    }
+    if let Some(m) = db.messages().iter().find(|m| m.size > 8) {
+        return Err(BusLoadError::CanFd {
+            name: m.name.clone(),
+            id: m.id,
+            size: m.size,
+        });
     }
     let fastest = db.messages().iter().filter_map(|m| m.cycle_time_ms).min();
     let mut messages = Vec::with_capacity(db.messages().len());

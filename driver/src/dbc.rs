@@ -98,6 +98,12 @@ impl MessageDef {
     }
 }
 
+/// The largest DBC file [`Database::from_file`] reads \[bytes\]: 64 MiB. The
+/// largest DBCs of whole vehicles are a few megabytes; a larger file is the
+/// wrong one (`/dev/zero`), refused after reading at most one byte more.
+/// Loading is linear in the file's size (every lookup is indexed once).
+pub const MAX_DBC_BYTES: u64 = 64 << 20;
+
 /// A DBC file that does not load.
 #[derive(Debug, thiserror::Error)]
 pub enum DbcError {
@@ -109,6 +115,14 @@ pub enum DbcError {
         /// What the OS said.
         #[source]
         source: std::io::Error,
+    },
+    /// The file is larger than [`MAX_DBC_BYTES`].
+    #[error("{path}: larger than {limit} bytes, the most a DBC file may be: is it a DBC file?")]
+    TooLarge {
+        /// The DBC file.
+        path: String,
+        /// The limit \[bytes\].
+        limit: u64,
     },
     /// Syntax error, or a definition the database refuses, at a place in the text.
     #[error("{}{line}:{column}: {message}", .path.as_deref().map(|p| format!("{p}:")).unwrap_or_default())]
@@ -129,7 +143,7 @@ impl DbcError {
     pub fn line_col(&self) -> Option<(usize, usize)> {
         match self {
             DbcError::At { line, column, .. } => Some((*line, *column)),
-            DbcError::Io { .. } => None,
+            DbcError::Io { .. } | DbcError::TooLarge { .. } => None,
         }
     }
 }
@@ -161,8 +175,9 @@ pub enum FrameDecodeError {
 #[derive(Clone, Debug)]
 pub struct Database {
     messages: Vec<MessageDef>,
-    /// Index+1 into `messages` for standard ids (0: unknown).
-    standard: Vec<u16>,
+    /// Index+1 into `messages` for standard ids (0: unknown); u32, so that
+    /// any number of messages a file within [`MAX_DBC_BYTES`] holds fits.
+    standard: Vec<u32>,
     extended: HashMap<u32, usize>,
     /// `BA_ "Baudrate"` of the database, if given.
     pub baudrate: Option<u64>,
@@ -254,10 +269,22 @@ impl Database {
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self, DbcError> {
         let path = path.as_ref();
         let shown = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| DbcError::Io {
+        let io = |source| DbcError::Io {
             path: shown.clone(),
             source,
-        })?;
+        };
+        let mut bytes = Vec::new();
+        {
+            use std::io::Read;
+            let f = std::fs::File::open(path).map_err(io)?;
+            f.take(MAX_DBC_BYTES + 1).read_to_end(&mut bytes).map_err(io)?;
+        }
+        if bytes.len() as u64 > MAX_DBC_BYTES {
+            return Err(DbcError::TooLarge {
+                path: shown,
+                limit: MAX_DBC_BYTES,
+            });
+        }
         let text = match String::from_utf8(bytes) {
             Ok(t) => t,
             Err(e) => cp1252(e.as_bytes()),
@@ -278,13 +305,14 @@ impl Database {
     /// Parses and validates DBC text.
     pub fn parse(text: &str) -> Result<Self, DbcError> {
         let dbc = can_dbc::Dbc::try_from(text).map_err(|e| parse_error(text, &e))?;
+        let index = Index::new(text, &dbc);
         let mut messages = Vec::with_capacity(dbc.messages.len());
-        for m in &dbc.messages {
-            let mut def = message_def(text, &dbc, m)?;
+        for (k, m) in dbc.messages.iter().enumerate() {
+            let mut def = message_def(&index, k, m)?;
             def.index = messages.len();
             messages.push(def);
         }
-        let mut standard = vec![0u16; 0x800];
+        let mut standard = vec![0u32; 0x800];
         let mut extended = HashMap::new();
         for (i, m) in messages.iter().enumerate() {
             let dup = if m.extended {
@@ -292,7 +320,8 @@ impl Database {
             } else {
                 let slot = &mut standard[m.id as usize];
                 let dup = *slot != 0;
-                *slot = (i + 1) as u16;
+                // At most one message per 10 bytes of text: fits in u32.
+                *slot = u32::try_from(i + 1).unwrap_or(u32::MAX);
                 dup
             };
             if dup {
@@ -303,11 +332,28 @@ impl Database {
                 ));
             }
         }
-        let baudrate = dbc
-            .attribute_values_database
-            .iter()
-            .find(|a| a.name == "Baudrate")
-            .and_then(|a| attr_u64(&a.value));
+        let baudrate = match dbc.attribute_values_database.iter().find(|a| a.name == "Baudrate") {
+            None => None,
+            Some(a) => match attr_u64(&a.value) {
+                Some(b) if (1..=u32::MAX as u64).contains(&b) => Some(b),
+                _ => {
+                    let line = text
+                        .lines()
+                        .position(|l| l.trim_start().starts_with("BA_ \"Baudrate\""))
+                        .map_or(1, |i| i + 1);
+                    let column = 1;
+                    return Err(at(
+                        line,
+                        column,
+                        format!(
+                            "attribute Baudrate {}: must be a whole number of bit/s from 1 to {}",
+                            attr_shown(&a.value),
+                            u32::MAX
+                        ),
+                    ));
+                }
+            },
+        };
         Ok(Database {
             messages,
             standard,
@@ -446,48 +492,207 @@ fn parse_error(text: &str, e: &can_dbc::DbcError) -> DbcError {
     }
 }
 
+/// `s` cut after `n` characters, control characters escaped (file content in a one-line error).
 fn truncate(s: &str, n: usize) -> String {
-    if s.chars().count() > n {
-        let t: String = s.chars().take(n).collect();
-        format!("{t}...")
-    } else {
-        s.to_string()
-    }
-}
-
-/// Line/column of the `BO_ <id> ` definition.
-fn find_message(text: &str, raw_id: u32) -> (usize, usize) {
-    let key = format!("BO_ {raw_id} ");
-    let mut off = 0;
-    for line in text.split_inclusive('\n') {
-        if line.trim_start().starts_with(&key) {
-            let indent = line.len() - line.trim_start().len();
-            return line_col_of_offset(text, off + indent);
+    let mut out = String::new();
+    for (k, c) in s.chars().enumerate() {
+        if k == n {
+            out.push_str("...");
+            break;
         }
-        off += line.len();
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
     }
-    (1, 1)
+    out
 }
 
-/// Line/column of `SG_ <name>` after the `BO_` at `msg_line`.
-fn find_signal(text: &str, msg_line: usize, name: &str) -> (usize, usize) {
-    let mut off = 0;
-    for (i, line) in text.split_inclusive('\n').enumerate() {
-        if i + 1 > msg_line {
-            let t = line.trim_start();
-            if let Some(rest) = t.strip_prefix("SG_")
-                && rest.trim_start().split([' ', ':', '\t']).next() == Some(name)
-            {
-                let name_at = line.len() - rest.trim_start().len();
-                return line_col_of_offset(text, off + name_at);
+/// Whether a line of DBC text starts a `BO_` definition.
+fn is_bo_line(line: &str) -> bool {
+    line.trim_start()
+        .strip_prefix("BO_")
+        .is_some_and(|r| r.starts_with([' ', '\t']))
+}
+
+/// Everything the loader looks up, indexed once, so that loading is linear
+/// in the size of the DBC. (can-dbc's own lookups, `resolved_message_attribute`,
+/// `signal_comment` and the like, scan their whole lists on every call, and
+/// finding a `BO_` line by searching the text from its start for each
+/// message was quadratic too: 8,000 messages took seconds.)
+struct Index<'a> {
+    /// Every line of the text (with its end) and its byte offset.
+    lines: Vec<(usize, &'a str)>,
+    /// The `BO_` lines in text order: index into `lines`, and the id as written.
+    bo: Vec<(usize, Option<u64>)>,
+    /// Line index of the first `BO_` line by its id as written (a fallback
+    /// when the order of the text and of can-dbc's messages disagree).
+    bo_by_raw: HashMap<u64, usize>,
+    cycle: HashMap<can_dbc::MessageId, &'a can_dbc::AttributeValue>,
+    cycle_default: Option<&'a can_dbc::AttributeValue>,
+    msg_comment: HashMap<can_dbc::MessageId, &'a str>,
+    sig_comment: HashMap<(can_dbc::MessageId, &'a str), &'a str>,
+    values: HashMap<(can_dbc::MessageId, &'a str), &'a [can_dbc::ValDescription]>,
+    ext_types: HashMap<(can_dbc::MessageId, &'a str), &'a can_dbc::SignalExtendedValueType>,
+    same_order: bool,
+}
+
+impl<'a> Index<'a> {
+    fn new(text: &'a str, dbc: &'a can_dbc::Dbc) -> Self {
+        let mut lines = Vec::new();
+        let mut off = 0;
+        for l in text.split_inclusive('\n') {
+            lines.push((off, l));
+            off += l.len();
+        }
+        let mut bo = Vec::new();
+        let mut bo_by_raw = HashMap::new();
+        for (i, (_, l)) in lines.iter().enumerate() {
+            if is_bo_line(l) {
+                let raw = l.trim_start()[3..]
+                    .split_whitespace()
+                    .next()
+                    .and_then(|t| t.parse::<u64>().ok());
+                if let Some(r) = raw {
+                    bo_by_raw.entry(r).or_insert(i);
+                }
+                bo.push((i, raw));
             }
-            if t.starts_with("BO_ ") {
+        }
+        // can-dbc keeps the messages in text order; check it (a `BO_ ` at
+        // the start of a line inside a multi-line comment would shift it).
+        let same_order = bo.len() == dbc.messages.len()
+            && bo
+                .iter()
+                .zip(&dbc.messages)
+                .all(|((_, raw), m)| raw.is_some_and(|r| masked(r) == Some(m.id)));
+        let mut idx = Index {
+            lines,
+            bo,
+            bo_by_raw,
+            cycle: HashMap::new(),
+            cycle_default: dbc
+                .attribute_defaults
+                .iter()
+                .find(|d| d.name == "GenMsgCycleTime")
+                .map(|d| &d.value),
+            msg_comment: HashMap::new(),
+            sig_comment: HashMap::new(),
+            values: HashMap::new(),
+            ext_types: HashMap::new(),
+            same_order,
+        };
+        // The first of several wins, as in can-dbc's lookups.
+        for a in &dbc.attribute_values_message {
+            if a.name == "GenMsgCycleTime" {
+                idx.cycle.entry(a.message_id).or_insert(&a.value);
+            }
+        }
+        for c in &dbc.comments {
+            match c {
+                can_dbc::Comment::Message { id, comment } => {
+                    idx.msg_comment.entry(*id).or_insert(comment.as_str());
+                }
+                can_dbc::Comment::Signal {
+                    message_id,
+                    name,
+                    comment,
+                } => {
+                    idx.sig_comment
+                        .entry((*message_id, name.as_str()))
+                        .or_insert(comment.as_str());
+                }
+                _ => {}
+            }
+        }
+        for v in &dbc.value_descriptions {
+            if let can_dbc::ValueDescription::Signal {
+                message_id,
+                name,
+                value_descriptions,
+            } = v
+            {
+                idx.values
+                    .entry((*message_id, name.as_str()))
+                    .or_insert(value_descriptions.as_slice());
+            }
+        }
+        for t in &dbc.signal_extended_value_type_list {
+            idx.ext_types
+                .entry((t.message_id, t.signal_name.as_str()))
+                .or_insert(&t.signal_extended_value_type);
+        }
+        idx
+    }
+
+    /// The `BO_` line (index into `lines`) of the `k`-th message, and its id as written.
+    fn message_line(&self, k: usize, id: can_dbc::MessageId) -> Option<(usize, Option<u64>)> {
+        if self.same_order {
+            return self.bo.get(k).copied();
+        }
+        self.bo_by_raw
+            .get(&(id.raw() as u64))
+            .map(|&i| (i, Some(id.raw() as u64)))
+    }
+
+    /// Line and column (1-based) of byte `col_byte` of line `i`.
+    fn place(&self, i: usize, col_byte: usize) -> (usize, usize) {
+        let l = self.lines[i].1;
+        let col = l.get(..col_byte.min(l.len())).map_or(1, |p| p.chars().count() + 1);
+        (i + 1, col)
+    }
+
+    /// Line and column of each `SG_ <name>` of the message whose `BO_` is line `bo`.
+    fn signal_places(&self, bo: Option<usize>) -> HashMap<&'a str, (usize, usize)> {
+        let mut out = HashMap::new();
+        let Some(bo) = bo else { return out };
+        for i in bo + 1..self.lines.len() {
+            let line = self.lines[i].1;
+            if is_bo_line(line) {
                 break;
             }
+            let t = line.trim_start();
+            if let Some(rest) = t.strip_prefix("SG_") {
+                let r = rest.trim_start();
+                if let Some(name) = r.split([' ', ':', '\t']).next() {
+                    let name_at = line.len() - r.len();
+                    out.entry(name).or_insert(self.place(i, name_at));
+                }
+            }
         }
-        off += line.len();
+        out
     }
-    (msg_line, 1)
+}
+
+/// The `MessageId` can-dbc makes of an id as written, or `None` for one
+/// beyond 32 bits. Bit 31 marks an extended id; can-dbc masks the rest to
+/// 29 bits (and a standard one to 16), which [`message_def`] refuses.
+fn masked(raw: u64) -> Option<can_dbc::MessageId> {
+    let r = u32::try_from(raw).ok()?;
+    Some(if r & 0x8000_0000 != 0 {
+        can_dbc::MessageId::Extended(r & 0x1FFF_FFFF)
+    } else {
+        can_dbc::MessageId::Standard(r as u16)
+    })
+}
+
+/// The payload lengths a CAN (FD) frame can have \[bytes\].
+pub const FRAME_LENGTHS: [usize; 16] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64];
+
+/// An attribute value as the DBC wrote it, for messages.
+fn attr_shown(v: &can_dbc::AttributeValue) -> String {
+    match v {
+        can_dbc::AttributeValue::Uint(u) => u.to_string(),
+        can_dbc::AttributeValue::Int(i) => i.to_string(),
+        can_dbc::AttributeValue::Double(d) => d.to_string(),
+        can_dbc::AttributeValue::String(s) => format!("\"{}\"", quote(s)),
+    }
+}
+
+/// `s` for a one-line message: control characters escaped, cut after 80 characters.
+fn quote(s: &str) -> String {
+    truncate(s, 80)
 }
 
 fn numeric(v: &can_dbc::NumericValue) -> f64 {
@@ -507,40 +712,74 @@ fn attr_u64(v: &can_dbc::AttributeValue) -> Option<u64> {
     }
 }
 
-fn message_def(text: &str, dbc: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<MessageDef, DbcError> {
+fn message_def(ix: &Index<'_>, k: usize, m: &can_dbc::Message) -> Result<MessageDef, DbcError> {
     let (id, extended) = match m.id {
         can_dbc::MessageId::Standard(i) => (i as u32, false),
         can_dbc::MessageId::Extended(i) => (i, true),
     };
-    let raw_id = if extended { id | 0x8000_0000 } else { id };
-    let (line, _) = find_message(text, raw_id);
+    let found = ix.message_line(k, m.id);
+    let bo_line = found.map(|(i, _)| i);
+    let line = bo_line.map_or(1, |i| i + 1);
+    let name = quote(&m.name);
+    // The id as written: can-dbc masks an extended one to 29 bits and a
+    // standard one to 16, so `BO_ 4294967295` would silently become 0x1FFFFFFF.
+    if let Some((_, Some(raw))) = found {
+        let fits = if raw & 0x8000_0000 != 0 {
+            raw <= 0x9FFF_FFFF
+        } else {
+            raw <= 0x7FF
+        };
+        if !fits {
+            return Err(at(
+                line,
+                1,
+                format!(
+                    "message {name} has id {raw}, which is no CAN id: a standard id is 0..=2047, an extended one 0..=0x1FFFFFFF written with bit 31 set (2147483648 + id)"
+                ),
+            ));
+        }
+    }
     if !extended && id > 0x7FF {
         return Err(at(
             line,
             1,
-            format!(
-                "message {} has id {id}, more than 11 bits; extended ids are written with bit 31 set",
-                m.name
-            ),
+            format!("message {name} has id {id}, more than 11 bits; extended ids are written with bit 31 set"),
         ));
     }
-    if m.size > 64 {
+    if !FRAME_LENGTHS.contains(&(m.size as usize)) {
         return Err(at(
             line,
             1,
-            format!("message {} has DLC {}, more than 64 bytes", m.name, m.size),
+            format!(
+                "message {name} has DLC {}, not a CAN frame length (0..=8, or for CAN FD 12, 16, 20, 24, 32, 48, 64 bytes)",
+                m.size
+            ),
         ));
     }
     let size = m.size as usize;
-    let cycle_time_ms = dbc
-        .resolved_message_attribute(m.id, "GenMsgCycleTime")
-        .and_then(attr_u64)
-        .filter(|&c| c > 0)
-        .and_then(|c| u32::try_from(c).ok());
+    let cycle_time_ms = match ix.cycle.get(&m.id).copied().or(ix.cycle_default) {
+        None => None,
+        Some(v) => match attr_u64(v) {
+            // 0: not cyclic (an event message), as Vector tools write it.
+            Some(0) => None,
+            Some(c) if c <= u32::MAX as u64 => Some(c as u32),
+            _ => {
+                return Err(at(
+                    line,
+                    1,
+                    format!(
+                        "message {name}: GenMsgCycleTime {} is not a whole number of milliseconds (0 or absent: not cyclic)",
+                        attr_shown(v)
+                    ),
+                ));
+            }
+        },
+    };
+    let places = ix.signal_places(bo_line);
     let mut signals: Vec<SignalDef> = Vec::with_capacity(m.signals.len());
     let mut bits: Vec<[u64; 8]> = Vec::with_capacity(m.signals.len());
     for s in &m.signals {
-        let (sline, scol) = find_signal(text, line, &s.name);
+        let (sline, scol) = places.get(s.name.as_str()).copied().unwrap_or((line, 1));
         let err = |msg: String| at(sline, scol, format!("signal {}.{}: {msg}", m.name, s.name));
         if signals.iter().any(|o| o.name == s.name) {
             return Err(err("defined twice in the message".into()));
@@ -554,7 +793,7 @@ fn message_def(text: &str, dbc: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<M
         if s.factor == 0.0 || !s.factor.is_finite() || !s.offset.is_finite() {
             return Err(err(format!("factor {} / offset {} is not usable", s.factor, s.offset)));
         }
-        let value_type = match dbc.extended_value_type_for_signal(m.id, &s.name) {
+        let value_type = match ix.ext_types.get(&(m.id, s.name.as_str())).copied() {
             Some(can_dbc::SignalExtendedValueType::IEEEfloat32Bit) => ValueType::Float32,
             Some(can_dbc::SignalExtendedValueType::IEEEdouble64bit) => ValueType::Float64,
             _ => match s.value_type {
@@ -602,8 +841,10 @@ fn message_def(text: &str, dbc: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<M
                 return Err(err(format!("shares bits with signal {}", o.name)));
             }
         }
-        let mut values: Vec<(i64, String)> = dbc
-            .value_descriptions_for_signal(m.id, &s.name)
+        let mut values: Vec<(i64, String)> = ix
+            .values
+            .get(&(m.id, s.name.as_str()))
+            .copied()
             .unwrap_or(&[])
             .iter()
             .map(|v| (v.id, v.description.clone()))
@@ -618,7 +859,7 @@ fn message_def(text: &str, dbc: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<M
             values,
             multiplex,
             receivers: s.receivers.clone(),
-            comment: dbc.signal_comment(m.id, &s.name).map(str::to_string),
+            comment: ix.sig_comment.get(&(m.id, s.name.as_str())).map(|c| c.to_string()),
             decimals: match value_type {
                 ValueType::Float32 | ValueType::Float64 => None,
                 _ => decimals(s.factor).zip(decimals(s.offset)).map(|(a, b)| a.max(b)),
@@ -635,7 +876,7 @@ fn message_def(text: &str, dbc: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<M
         cycle_time_ms,
         multiplexor: signals.iter().position(|s| s.multiplex == Multiplex::Multiplexor),
         signals,
-        comment: dbc.message_comment(m.id).map(str::to_string),
+        comment: ix.msg_comment.get(&m.id).map(|c| c.to_string()),
         line,
         index: 0,
     })

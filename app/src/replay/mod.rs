@@ -339,14 +339,11 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
     Ok(report)
 }
 
-/// Refuse an output folder whose recording or report would overwrite `log`.
+/// Refuse an output folder whose recording or report would overwrite `log`
+/// (by device and inode: a hard link or symlink to the log counts too).
 fn check_out(out: &Path, log: &Path) -> Result<(), ReplayError> {
-    let Ok(log_abs) = std::fs::canonicalize(log) else {
-        // A log that does not exist is reported when it is opened.
-        return Ok(());
-    };
     for file in [CANDUMP_FILE, MCAP_FILE, REPORT_FILE, "summary.json"] {
-        if std::fs::canonicalize(out.join(file)).is_ok_and(|p| p == log_abs) {
+        if srx_driver::cli::same_file(&out.join(file), log) {
             return Err(ReplayError::OutOverwritesLog {
                 out: out.to_path_buf(),
                 file,

@@ -6,12 +6,25 @@ use srx_driver::log::mcap::{McapWriter, McapWriterOptions};
 
 pub fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result<(), String> {
     let db = load_db(dbc)?;
-    if log != "-"
-        && let (Ok(a), Ok(b)) = (std::fs::canonicalize(log), std::fs::canonicalize(out))
-        && a == b
+    // By device and inode: a hard link or symlink to the log, or the log
+    // fed on standard input (`- x.log < x.log`), is the log too.
+    let out_path = std::path::Path::new(out);
+    let same = if log == "-" {
+        srx_driver::cli::stdin_is(out_path)
+    } else {
+        srx_driver::cli::same_file(std::path::Path::new(log), out_path)
+    };
+    if same {
+        return Err(format!(
+            "{out}: the output is the input log{}; choose another output file (nothing was written)",
+            if log == "-" { " (on standard input)" } else { "" }
+        ));
+    }
+    if let Some(d) = dbc
+        && srx_driver::cli::same_file(std::path::Path::new(d), out_path)
     {
         return Err(format!(
-            "{out}: the output is the input log; choose another output file"
+            "{out}: the output is the --dbc file; choose another output file (nothing was written)"
         ));
     }
     let mut reader = open_log(log, lenient)?;
@@ -29,9 +42,9 @@ pub fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Re
         return Err(format!("{e} (the {} frames before it are in {out})", s.frames));
     }
     finish_log(&reader);
-    eprintln!(
+    srx_driver::cli::errln(&format!(
         "srxcan: {out}: {} frames on /can/raw, {} decoded on /can/decoded/*, {} unknown ids, {} wrong length, {} remote/error; {} chunks",
         s.frames, s.decoded, s.unknown, s.wrong_length, s.not_data, mcap.chunks
-    );
+    ));
     Ok(())
 }

@@ -201,8 +201,10 @@ fn main() -> ExitCode {
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
+        // The empty message is a closed stdout pipe: a quiet end.
+        Err(e) if e.is_empty() => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("srxcan: {e}");
+            srx_driver::cli::errln(&format!("srxcan: {e}"));
             ExitCode::FAILURE
         }
     }
@@ -216,12 +218,21 @@ fn load_db(path: Option<&str>) -> Result<Database, String> {
 }
 
 /// Maps an output error: a closed pipe (`| head`) becomes the empty string,
-/// which the commands treat as a quiet end.
+/// which the commands treat as a quiet end (exit 0); any other (a full disk)
+/// is one line and exit 1 (the convention of `srx_driver::cli`).
 fn out_err(e: io::Error) -> String {
-    if e.kind() == io::ErrorKind::BrokenPipe {
-        String::new()
-    } else {
-        format!("writing the output: {e}")
+    match srx_driver::cli::OutputError::from(e) {
+        srx_driver::cli::OutputError::Closed => String::new(),
+        e => e.to_string(),
+    }
+}
+
+/// One line to stdout through the checked path: a closed pipe is a quiet end
+/// (`Ok`), any other write error an error line.
+fn out(text: &str) -> Result<(), String> {
+    match srx_driver::cli::outln(text) {
+        Ok(()) | Err(srx_driver::cli::OutputError::Closed) => Ok(()),
+        Err(e) => Err(e.to_string()),
     }
 }
 
@@ -264,7 +275,7 @@ fn finish_log(reader: &LogReader) {
     let skipped = reader.skipped();
     if skipped > 0 {
         let last = reader.last_skipped().unwrap_or_default();
-        eprintln!(
+        srx_driver::cli::errln(&format!(
             "srxcan: {}: skipped {skipped} bad {} (last: {last})",
             reader.name(),
             if reader.format() == LogFormat::Mcap {
@@ -272,12 +283,12 @@ fn finish_log(reader: &LogReader) {
             } else {
                 "lines"
             }
-        );
+        ));
     }
     if let Some((offset, len)) = reader.truncation() {
-        eprintln!(
+        srx_driver::cli::errln(&format!(
             "srxcan: {}: the MCAP file ends early (torn record at offset {offset} of {len} bytes); every complete chunk was read",
             reader.name()
-        );
+        ));
     }
 }

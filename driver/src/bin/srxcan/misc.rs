@@ -15,6 +15,12 @@ pub fn busload_cmd(dbc: Option<&str>, bitrate: u32, rate_hz: Option<f64>, stuffi
         StuffArg::Tindell => Stuffing::Tindell,
     };
     let l = bus_load(&db, bitrate, rate_hz, stuffing).map_err(|e| format!("busload: {e}"))?;
+    let events = l.messages.iter().filter(|m| m.rate_from == RateSource::Event).count();
+    if events == l.messages.len() {
+        srx_driver::cli::errln(&format!(
+            "srxcan: busload: none of the DBC's {events} messages has a GenMsgCycleTime: the total counts none of them"
+        ));
+    }
     let mut out = BufWriter::new(io::stdout().lock());
     let r = (|| -> io::Result<()> {
         writeln!(out, "bitrate: {} bit/s, stuffing: {stuffing:?}", l.bitrate)?;

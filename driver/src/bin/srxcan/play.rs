@@ -124,18 +124,18 @@ pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
         Err(e) => return Err(format!("play: {e}")),
     };
     if rep.skipped > 0 {
-        eprintln!(
+        srx_driver::cli::errln(&format!(
             "srxcan: {}: skipped {} bad records over {} loop(s)",
             a.log, rep.skipped, rep.loops
-        );
+        ));
     }
     if let Some((offset, len)) = rep.truncation {
-        eprintln!(
+        srx_driver::cli::errln(&format!(
             "srxcan: {}: the MCAP file ends early (torn record at offset {offset} of {len} bytes); every complete chunk was played",
             a.log
-        );
+        ));
     }
-    eprintln!(
+    srx_driver::cli::errln(&format!(
         "srxcan: played {} frames in {:.3} s ({} loop(s); {} filtered by --ids, {} of unmapped interfaces, {} retries on a full transmit queue)",
         rep.sent,
         rep.actual_secs(),
@@ -143,30 +143,30 @@ pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
         rep.filtered,
         rep.unrouted,
         rep.retries
-    );
+    ));
     if a.report {
-        println!("frames: {}", rep.sent);
-        println!("actual: {:.6} s", rep.actual_secs());
+        crate::out(&format!("frames: {}", rep.sent))?;
+        crate::out(&format!("actual: {:.6} s", rep.actual_secs()))?;
         if a.max {
             let fps = rep.sent as f64 / rep.actual_secs().max(1e-9);
-            println!("rate: {fps:.0} frames/s");
+            crate::out(&format!("rate: {fps:.0} frames/s"))?;
         } else {
-            println!("scheduled: {:.6} s", rep.scheduled_secs());
-            println!(
+            crate::out(&format!("scheduled: {:.6} s", rep.scheduled_secs()))?;
+            crate::out(&format!(
                 "drift: {:+.4} % ({:+.3} ms at the last frame)",
                 rep.drift_percent(),
                 (rep.finished as f64 - rep.last_deadline as f64) * 1e-6
-            );
+            ))?;
             let l = &rep.lateness;
-            println!(
+            crate::out(&format!(
                 "lateness after send: mean {:.1} us, p50 <= {:.1} us, p99 <= {:.1} us, max {:.1} us",
                 l.mean() * 1e-3,
                 l.quantile_upper(0.5) as f64 * 1e-3,
                 l.quantile_upper(0.99) as f64 * 1e-3,
                 l.max() as f64 * 1e-3
-            );
+            ))?;
         }
-        println!("retries: {}", rep.retries);
+        crate::out(&format!("retries: {}", rep.retries))?;
     }
     Ok(())
 }
