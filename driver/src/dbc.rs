@@ -903,6 +903,28 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_dbc_of_more_than_65534_messages_decodes_each_frame_as_its_own_message() {
+        // Regression: the standard-id index was stored as u16, so a standard
+        // message after the 65,535th message pointed at another one.
+        let mut text = String::from("VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: ECU\n\n");
+        for i in 0..65_600u32 {
+            text.push_str(&format!("BO_ {} E{i}: 1 ECU\n\n", 0x8000_0000u32 | i));
+        }
+        text.push_str("BO_ 256 Late: 2 ECU\n SG_ A : 0|16@1+ (1,0) [0|65535] \"\" ECU\n");
+        let db = Database::parse(&text).unwrap();
+        assert_eq!(db.messages().len(), 65_601);
+        assert_eq!(db.message(256, false).map(|m| m.name.as_str()), Some("Late"));
+        assert_eq!(db.message(65_599, true).map(|m| m.name.as_str()), Some("E65599"));
+    }
+
+    #[test]
+    fn an_id_as_written_beyond_29_bits_is_refused_not_masked() {
+        let text = "VERSION \"\"\n\nBU_: ECU\n\nBO_ 4294967295 M: 8 ECU\n SG_ A : 0|8@1+ (1,0) [0|255] \"\" ECU\n";
+        let e = Database::parse(text).unwrap_err().to_string();
+        assert!(e.starts_with("5:1:") && e.contains("4294967295"), "{e}");
+    }
+
+    #[test]
     fn loads_the_protocol() {
         let db = Database::parse(crate::SRX4CH_DBC).unwrap();
         let m = db.message(68, false).unwrap();

@@ -212,7 +212,13 @@ impl ReplayBus {
                         place: rec.place,
                     }
                 }
-                Some(Err(source)) => return Err(ReplayError::Log { source, cycle }),
+                Some(Err(source)) => {
+                    return Err(ReplayError::Log {
+                        lenient: self.src.lenient(),
+                        source,
+                        cycle,
+                    });
+                }
             };
             let f = &e.frame;
             let ours = match e.dir {

@@ -101,13 +101,15 @@ pub enum ReplayError {
     #[error(transparent)]
     Config(#[from] ConfigError),
     /// The log cannot be opened or read: the message names the line or offset.
-    #[error("{source}{}", hint(source, *.cycle))]
+    #[error("{source}{}", hint(source, *.cycle, *.lenient))]
     Log {
         /// What the reader reported.
         #[source]
         source: LogError,
         /// The logged cycle being read when it happened (`None`: before the first Sync).
         cycle: Option<u64>,
+        /// Whether the log was read with `--lenient` (then the error gets no hint to pass it).
+        lenient: bool,
     },
     /// A controller frame (Sync, TorqueCmd) that does not decode.
     #[error("{name}: {place}: {what}; use --lenient to skip such frames")]
@@ -202,10 +204,18 @@ pub enum ReplayError {
     },
 }
 
-fn hint(e: &LogError, cycle: Option<u64>) -> String {
+fn hint(e: &LogError, cycle: Option<u64>, lenient_given: bool) -> String {
     let at = cycle.map_or(String::new(), |k| format!(" (while reading cycle {k})"));
     let lenient = match e {
-        LogError::Candump { .. } | LogError::Mcap { .. } => "; --lenient skips bad lines and messages and counts them",
+        LogError::Candump {
+            source: srx_driver::log::candump::CandumpError::Line { .. },
+            ..
+        }
+        | LogError::Mcap { .. }
+            if !lenient_given =>
+        {
+            "; --lenient skips bad lines and messages and counts them"
+        }
         _ => "",
     };
     format!("{at}{lenient}")
@@ -258,8 +268,11 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
         tracing::warn!("{w}");
     }
     let ctl = cfg.law()?;
-    let src =
-        LogReader::open_file(&opts.log, opts.lenient).map_err(|source| ReplayError::Log { source, cycle: None })?;
+    let src = LogReader::open_file(&opts.log, opts.lenient).map_err(|source| ReplayError::Log {
+        source,
+        cycle: None,
+        lenient: opts.lenient,
+    })?;
     let format = match src.format() {
         LogFormat::Candump => "candump",
         LogFormat::Mcap => "mcap",

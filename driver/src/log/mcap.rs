@@ -93,7 +93,7 @@ pub enum McapError {
         source: io::Error,
     },
     /// Writing failed (disk full, closed pipe, ...).
-    #[error("writing MCAP failed: {0}")]
+    #[error("writing MCAP failed: {}", write_cause(.0))]
     Write(#[source] ::mcap::McapError),
     /// The bytes handed to a JSON channel are not one JSON value.
     #[error("message for {topic} is not valid JSON: {source}")]
@@ -152,6 +152,15 @@ pub enum McapError {
         /// Why it is not a valid frame (JSON error or a field out of range).
         reason: String,
     },
+}
+
+/// The OS's own words for a failed MCAP write (`No space left on device`):
+/// the mcap crate's `Io` says only "I/O error from writing".
+fn write_cause(e: &::mcap::McapError) -> String {
+    match e {
+        ::mcap::McapError::Io(io) => io.to_string(),
+        other => other.to_string(),
+    }
 }
 
 /// Whether a frame was received or sent by the process that recorded it

@@ -37,10 +37,15 @@ pub fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Re
     });
     progress.finish();
     // Finish the file even after a bad input line: what was read stays readable.
-    let (mcap, s) = conv.finish().map_err(|e| format!("{out}: {e}"))?;
-    if let Err(e) = read {
-        return Err(format!("{e} (the {} frames before it are in {out})", s.frames));
-    }
+    let (mcap, s) = match (read, conv.finish()) {
+        (Ok(()), Ok(done)) => done,
+        (Ok(()), Err(e)) => return Err(format!("{out}: {e}")),
+        (Err(e), Ok((_, s))) => return Err(format!("{e} (the {} frames before it are in {out})", s.frames)),
+        // The first failure says what happened (ENOSPC); finishing after a
+        // failed write only says "attempted another write after a write
+        // method failed".
+        (Err(e), Err(_)) => return Err(e),
+    };
     finish_log(&reader);
     srx_driver::cli::errln(&format!(
         "srxcan: {out}: {} frames on /can/raw, {} decoded on /can/decoded/*, {} unknown ids, {} wrong length, {} remote/error; {} chunks",

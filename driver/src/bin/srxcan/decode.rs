@@ -33,7 +33,7 @@ pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool) -
             return match r {
                 Ok(()) => Ok(()),
                 Err(Stop::Callback(e)) => Err(e),
-                Err(Stop::Log(e)) => Err(log_err(e)),
+                Err(Stop::Log(e)) => Err(log_err(e, lenient)),
             };
         }
         let mut n = 0u32;
@@ -58,7 +58,7 @@ pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool) -
             Err(Stop::Log(e)) => {
                 enc.drain_to(&mut out).map_err(out_err)?;
                 out.flush().map_err(out_err)?;
-                return Err(log_err(e));
+                return Err(log_err(e, lenient));
             }
         }
         enc.drain_to(&mut out).map_err(out_err)?;

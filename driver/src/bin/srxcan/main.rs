@@ -238,7 +238,7 @@ fn out(text: &str) -> Result<(), String> {
 
 /// Opens a log of either format.
 fn open_log(log: &str, lenient: bool) -> Result<LogReader, String> {
-    LogReader::open(log, lenient).map_err(log_err)
+    LogReader::open(log, lenient).map_err(|e| log_err(e, lenient))
 }
 
 /// Calls `f` with every record of `reader`, redrawing `progress` now and
@@ -250,8 +250,9 @@ fn each_record(
     mut f: impl FnMut(&LogRecord<'_>) -> Result<(), String>,
 ) -> Result<(), String> {
     let mut n = 0u32;
+    let lenient = reader.lenient();
     while let Some(rec) = reader.next_record() {
-        f(&rec.map_err(log_err)?)?;
+        f(&rec.map_err(|e| log_err(e, lenient))?)?;
         n += 1;
         if n == 1 << 15 {
             n = 0;
@@ -262,10 +263,17 @@ fn each_record(
 }
 
 /// One line for a log error, with the remedy.
-fn log_err(e: LogError) -> String {
+/// The hint to pass `--lenient` only for a bad line or message, and only
+/// when it was not given (a read error, or what even `--lenient` stops at,
+/// gets none).
+fn log_err(e: LogError, lenient: bool) -> String {
+    use srx_driver::log::candump::CandumpError;
     match e {
-        LogError::Candump { .. } => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
-        LogError::Mcap { .. } => format!("{e}; pass --lenient to skip bad frame messages"),
+        LogError::Candump {
+            source: CandumpError::Line { .. },
+            ..
+        } if !lenient => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
+        LogError::Mcap { .. } if !lenient => format!("{e}; pass --lenient to skip bad frame messages"),
         other => other.to_string(),
     }
 }

@@ -120,7 +120,7 @@ pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
     pb.finish();
     let rep = match result {
         Ok(r) => r,
-        Err(PlayError::Log(e)) => return Err(log_err(e)),
+        Err(PlayError::Log(e)) => return Err(log_err(e, a.lenient)),
         Err(e) => return Err(format!("play: {e}")),
     };
     if rep.skipped > 0 {

@@ -1,0 +1,254 @@
+//! `srxcan` on bad input (issue #15, "Bad input"): every case is one clear
+//! line on stderr and exit 1, never a panic (101) or an abort (134), and
+//! never a destroyed input.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
+
+fn dir(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("srxcan-bad-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(BIN).args(args).output().unwrap()
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// Exit 1 and exactly one line on stderr, starting `srxcan: `; that line.
+fn one_error_line(o: &Output) -> String {
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.starts_with("srxcan: ") && !err.contains("panicked"), "{err}");
+    err
+}
+
+fn gen_log(d: &Path, n: u64) -> PathBuf {
+    let p = d.join("a.log");
+    let o = run(&["gen-log", "--frames", &n.to_string(), p.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    p
+}
+
+fn dbc(d: &Path, name: &str, body: &str) -> PathBuf {
+    let p = d.join(name);
+    std::fs::write(&p, format!("VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: ECU\n\n{body}\n")).unwrap();
+    p
+}
+
+const MSG: &str = "BO_ 256 M: 8 ECU\n SG_ A : 0|8@1+ (1,0) [0|255] \"\" ECU\n";
+
+fn cycle_time(v: &str) -> String {
+    format!("{MSG}\nBA_DEF_ BO_ \"GenMsgCycleTime\" INT 0 65535;\nBA_ \"GenMsgCycleTime\" BO_ 256 {v};\n")
+}
+
+#[test]
+fn convert_refuses_a_hard_link_to_its_input_and_leaves_the_input_intact() {
+    let d = dir("hardlink");
+    let log = gen_log(&d, 300);
+    let before = std::fs::read(&log).unwrap();
+    let out = d.join("b.mcap");
+    std::fs::hard_link(&log, &out).unwrap();
+    let o = run(&["convert", log.to_str().unwrap(), out.to_str().unwrap()]);
+    let err = one_error_line(&o);
+    assert!(err.contains("the output is the input log"), "{err}");
+    assert_eq!(std::fs::read(&log).unwrap(), before);
+}
+
+#[test]
+fn convert_refuses_to_write_the_file_it_reads_on_stdin() {
+    let d = dir("stdin");
+    let log = gen_log(&d, 300);
+    let before = std::fs::read(&log).unwrap();
+    let o = Command::new(BIN)
+        .args(["convert", "-", log.to_str().unwrap()])
+        .stdin(std::fs::File::open(&log).unwrap())
+        .output()
+        .unwrap();
+    let err = one_error_line(&o);
+    assert!(err.contains("standard input"), "{err}");
+    assert_eq!(std::fs::read(&log).unwrap(), before);
+}
+
+#[test]
+fn a_full_disk_on_stdout_is_one_line_naming_it_and_exit_1() {
+    let d = dir("full");
+    let log = gen_log(&d, 300);
+    for args in [
+        vec!["decode", log.to_str().unwrap()],
+        vec!["stats", log.to_str().unwrap()],
+        vec!["busload", "--bitrate", "1000000"],
+    ] {
+        let o = Command::new(BIN)
+            .args(&args)
+            .stdout(std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap())
+            .output()
+            .unwrap();
+        let err = one_error_line(&o);
+        assert!(err.contains("No space left on device"), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn a_closed_stdout_pipe_ends_quietly_with_status_0() {
+    let d = dir("pipe");
+    let log = gen_log(&d, 20_000);
+    let mut c = Command::new(BIN)
+        .args(["decode", log.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(c.stdout.take());
+    let o = c.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    assert_eq!(text(&o.stderr), "");
+}
+
+#[test]
+fn dbc_ids_beyond_29_bits_and_lengths_that_are_no_frame_are_refused_not_masked() {
+    let d = dir("ids");
+    for (body, what) in [
+        (
+            "BO_ 4294967295 M: 8 ECU\n SG_ A : 0|8@1+ (1,0) [0|255] \"\" ECU\n",
+            "id 4294967295",
+        ),
+        (
+            "BO_ 70000 M: 8 ECU\n SG_ A : 0|8@1+ (1,0) [0|255] \"\" ECU\n",
+            "id 70000",
+        ),
+        ("BO_ 256 M: 9 ECU\n SG_ A : 0|8@1+ (1,0) [0|255] \"\" ECU\n", "DLC 9"),
+    ] {
+        let f = dbc(&d, "t.dbc", body);
+        let err = one_error_line(&run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]));
+        assert!(err.contains("t.dbc:9:1") && err.contains(what), "{err}");
+    }
+    // A CAN FD message is not counted as if it were 8 bytes long.
+    let f = dbc(&d, "fd.dbc", &MSG.replace(": 8 ECU", ": 64 ECU"));
+    let err = one_error_line(&run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]));
+    assert!(err.contains("CAN FD"), "{err}");
+}
+
+#[test]
+fn cycle_times_that_are_no_whole_milliseconds_are_refused_not_dropped_from_busload() {
+    let d = dir("cycle");
+    for v in ["-2", "\"two\"", "2.5"] {
+        let f = dbc(&d, "t.dbc", &cycle_time(v));
+        let err = one_error_line(&run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]));
+        assert!(err.contains("GenMsgCycleTime") && err.contains(v), "{err}");
+    }
+    // 0 is "not cyclic": allowed, and said when nothing is counted.
+    let f = dbc(&d, "t.dbc", &cycle_time("0"));
+    let o = run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(text(&o.stderr).contains("none of the DBC's 1 messages has a GenMsgCycleTime"));
+}
+
+#[test]
+fn busload_refuses_an_empty_dbc_and_an_absurd_rate_instead_of_printing_0_or_inf() {
+    let d = dir("busload");
+    let f = dbc(&d, "empty.dbc", "");
+    let err = one_error_line(&run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]));
+    assert!(err.contains("defines no message"), "{err}");
+    let o = run(&["busload", "--bitrate", "500000", "--rate-hz", "1e308"]);
+    let err = one_error_line(&o);
+    assert!(err.contains("1e308") && !text(&o.stdout).contains("inf"), "{err}");
+}
+
+#[test]
+fn a_dbc_baudrate_of_0_is_named_as_the_dbcs_not_as_a_bitrate_flag() {
+    let d = dir("baud");
+    let log = gen_log(&d, 100);
+    let f = dbc(
+        &d,
+        "t.dbc",
+        &format!("{MSG}\nBA_DEF_ \"Baudrate\" INT 0 1000000;\nBA_ \"Baudrate\" 0;\n"),
+    );
+    let err = one_error_line(&run(&["stats", log.to_str().unwrap(), "--dbc", f.to_str().unwrap()]));
+    assert!(err.contains("t.dbc:13:1") && err.contains("Baudrate 0"), "{err}");
+    assert!(!err.contains("--bitrate"), "{err}");
+}
+
+#[test]
+fn an_endless_dbc_file_is_refused_at_the_size_limit() {
+    let err = one_error_line(&run(&["busload", "--dbc", "/dev/zero", "--bitrate", "500000"]));
+    assert!(err.contains("/dev/zero") && err.contains("larger than"), "{err}");
+}
+
+#[test]
+fn a_dbc_syntax_error_quotes_the_line_without_control_bytes_and_cut_short() {
+    let d = dir("syntax");
+    let f = dbc(
+        &d,
+        "t.dbc",
+        &format!("BO_ 256 M: 8 ECU\n SG_ \x1b[31m{}\n", "x".repeat(100_000)),
+    );
+    let err = one_error_line(&run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]));
+    assert!(!err.contains('\x1b') && err.len() < 400, "{err}");
+}
+
+#[test]
+fn the_lenient_hint_is_not_given_to_a_run_that_was_lenient() {
+    let d = dir("lenient");
+    // The MCAP magic, then a record no reader can skip.
+    let p = d.join("bad.mcap");
+    std::fs::write(&p, b"\x89MCAP0\r\nXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXX").unwrap();
+    let err = one_error_line(&run(&["decode", p.to_str().unwrap()]));
+    assert!(err.contains("pass --lenient"), "{err}");
+    let err = one_error_line(&run(&["decode", "--lenient", p.to_str().unwrap()]));
+    assert!(
+        err.contains("malformed MCAP record") && !err.contains("--lenient"),
+        "{err}"
+    );
+}
+
+#[test]
+fn convert_to_a_full_disk_names_the_disk_full_not_a_later_write() {
+    let d = dir("convert-full");
+    let log = gen_log(&d, 30_000);
+    let err = one_error_line(&run(&["convert", log.to_str().unwrap(), "/dev/full"]));
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(!err.contains("attempted another write"), "{err}");
+}
+
+/// The loop of the issue: a handful of bad inputs, each one line and exit 1.
+#[test]
+fn no_bad_input_makes_srxcan_panic_or_abort() {
+    let d = dir("loop");
+    let log = gen_log(&d, 200);
+    let log = log.to_str().unwrap();
+    let link = d.join("link.mcap");
+    std::fs::hard_link(log, &link).unwrap();
+    let zero_dbc = dbc(&d, "empty.dbc", "");
+    let fd = dbc(&d, "fd.dbc", &MSG.replace(": 8 ECU", ": 9 ECU"));
+    let neg = dbc(&d, "neg.dbc", &cycle_time("-2"));
+    let cases: Vec<Vec<&str>> = vec![
+        vec!["convert", log, link.to_str().unwrap()],
+        vec!["busload", "--bitrate", "1000000", "--rate-hz", "1e308"],
+        vec!["busload", "--bitrate", "1000000", "--rate-hz", "NaN"],
+        vec!["busload", "--bitrate", "1000000", "--dbc", zero_dbc.to_str().unwrap()],
+        vec!["busload", "--bitrate", "1000000", "--dbc", fd.to_str().unwrap()],
+        vec!["busload", "--bitrate", "1000000", "--dbc", neg.to_str().unwrap()],
+        vec!["busload", "--bitrate", "1000000", "--dbc", "/dev/zero"],
+        vec!["stats", log, "--bitrate", "0"],
+        vec!["decode", "/dev/null/nothing"],
+    ];
+    for args in cases {
+        let o = run(&args);
+        assert!(
+            !matches!(o.status.code(), Some(101) | Some(134) | None),
+            "{args:?}: {}",
+            text(&o.stderr)
+        );
+        one_error_line(&o);
+    }
+}
