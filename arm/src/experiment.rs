@@ -163,6 +163,30 @@ impl ArmLimits {
     }
 }
 
+impl ArmLimits {
+    /// The keys of the arm's hard limits that `plant` and `sensors` do not
+    /// state (dotted: `plant.q_min_rad`), which [`ArmLimits::from_sections`]
+    /// takes from [`ArmLimits::default`]: a file for a real arm should state
+    /// them all, so the controller says which it defaulted.
+    pub fn absent_keys(plant: &OtherSection, sensors: &OtherSection) -> Vec<&'static str> {
+        let has = |t: &OtherSection, k: &str| t.as_ref().is_some_and(|t| t.contains_key(k));
+        let mut out = Vec::new();
+        for (key, dotted) in [
+            ("q_min_rad", "plant.q_min_rad"),
+            ("q_max_rad", "plant.q_max_rad"),
+            ("torque_max_nm", "plant.torque_max_nm"),
+        ] {
+            if !has(plant, key) {
+                out.push(dotted);
+            }
+        }
+        if !has(sensors, "force_range_n") {
+            out.push("sensors.force_range_n");
+        }
+        out
+    }
+}
+
 /// An experiment file that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -211,7 +235,7 @@ impl ConfigError {
 /// (toml's messages do).
 /// A file larger than [`MAX_FILE_BYTES`] is refused after reading at most one
 /// byte more than that.
-pub fn load<T: DeserializeOwned>(file: &Path) -> Result<T, ConfigError> {
+pub fn load<T: DeserializeOwned + Serialize>(file: &Path) -> Result<T, ConfigError> {
     parse(&read_text(file)?, file)
 }
 
@@ -313,22 +337,101 @@ pub fn check_camera(file: &Path, prefix: &str, c: &Camera) -> Result<(), ConfigE
 }
 
 /// Deserialise experiment text; `file` is only used to name the source in errors.
-pub fn parse<T: DeserializeOwned>(text: &str, file: &Path) -> Result<T, ConfigError> {
+///
+/// An array longer than its key takes (`torque_max_nm = [5, 2, 1]`) is
+/// refused with the key: serde reads the first two of a `[f64; 2]` and drops
+/// the rest without a word, so the typed value is written back and every
+/// array compared with the file's.
+pub fn parse<T: DeserializeOwned + Serialize>(text: &str, file: &Path) -> Result<T, ConfigError> {
+    let typed: T = parse_only(text, file)?;
+    if let (Ok(raw), Ok(toml::Value::Table(back))) =
+        (toml::from_str::<toml::Table>(text), toml::Value::try_from(&typed))
+    {
+        let mut path = String::new();
+        if let Some((key, got, want)) = array_length_mismatch(&raw, &back, &mut path) {
+            return Err(ConfigError::invalid(
+                file,
+                &key,
+                &format!("has {got} elements: must have exactly {want}"),
+            ));
+        }
+    }
+    Ok(typed)
+}
+
+/// The first array of `raw` whose length differs from the same key's in
+/// `typed`: (dotted key, length in the file, length the key takes).
+fn array_length_mismatch(raw: &toml::Table, typed: &toml::Table, path: &mut String) -> Option<(String, usize, usize)> {
+    for (k, v) in raw {
+        let Some(t) = typed.get(k) else { continue };
+        let len = path.len();
+        if !path.is_empty() {
+            path.push('.');
+        }
+        path.push_str(k);
+        let found = match (v, t) {
+            (toml::Value::Array(a), toml::Value::Array(b)) if a.len() != b.len() => {
+                Some((path.clone(), a.len(), b.len()))
+            }
+            (toml::Value::Table(a), toml::Value::Table(b)) => array_length_mismatch(a, b, path),
+            _ => None,
+        };
+        path.truncate(len);
+        if found.is_some() {
+            return found;
+        }
+    }
+    None
+}
+
+fn parse_only<T: DeserializeOwned>(text: &str, file: &Path) -> Result<T, ConfigError> {
     toml::from_str(text).map_err(|e| ConfigError::Parse {
         file: file.display().to_string(),
-        message: e
-            .to_string()
-            .trim_end()
-            .lines()
-            .map(printable)
-            .collect::<Vec<_>>()
-            .join("\n  "),
+        message: one_line(&e.to_string()),
     })
 }
 
-/// The longest line of a parse error shown \[chars\]: toml quotes the
+/// toml's error, which draws the offending line of the file under a header
+/// (`TOML parse error at line 3, column 9`, the line, a caret, the message),
+/// as one line: `header: message (line: TEXT)`, the file's text made
+/// printable and cut short ([`printable`]).
+fn one_line(msg: &str) -> String {
+    let mut head: Option<&str> = None;
+    let mut source: Option<&str> = None;
+    let mut what: Vec<&str> = Vec::new();
+    for l in msg.lines() {
+        let t = l.trim();
+        if t.is_empty() {
+            continue;
+        }
+        if head.is_none() {
+            head = Some(t);
+            continue;
+        }
+        if t.starts_with('|') {
+            continue;
+        }
+        match t.split_once('|') {
+            Some((n, rest)) if !n.trim().is_empty() && n.trim().bytes().all(|b| b.is_ascii_digit()) => {
+                source.get_or_insert(rest.strip_prefix(' ').unwrap_or(rest));
+            }
+            _ => what.push(t),
+        }
+    }
+    let mut out = printable(head.unwrap_or("cannot parse the file"));
+    if !what.is_empty() {
+        out.push_str(": ");
+        out.push_str(&printable(&what.join("; ")));
+    }
+    if let Some(src) = source {
+        out.push_str(&format!(" (line: {})", printable(src.trim_end())));
+    }
+    out
+}
+
+/// The longest piece of a parse error shown \[chars\]: toml quotes the
 /// offending line of the file, which may be 100 KB long.
-const ERROR_LINE_MAX_CHARS: usize = 120;
+const ERROR_LINE_MAX_CHARS: usize = 160;
 
 /// One line of an error that quotes the file, safe for a terminal: control
 /// characters (ANSI escapes, carriage returns) escaped, cut after
@@ -353,7 +456,7 @@ fn printable(line: &str) -> String {
 mod tests {
     use super::*;
 
-    #[derive(Deserialize, Debug)]
+    #[derive(Deserialize, Serialize, Debug)]
     #[serde(deny_unknown_fields)]
     #[allow(dead_code)]
     struct View {
@@ -378,7 +481,7 @@ mod tests {
         assert!(e.contains("controler"), "{e}");
     }
 
-    #[derive(Deserialize, Debug)]
+    #[derive(Deserialize, Serialize, Debug)]
     #[allow(dead_code)]
     struct Both {
         plant: OtherSection,

@@ -35,7 +35,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// The whole experiment file as the controller reads it.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentFile {
     /// Shared with the simulated ECU.
@@ -271,6 +271,14 @@ impl ControllerConfig {
         validate(&f.controller, file)?;
         validate_safety(&f.controller.safety, &arm_limits, f.experiment.rate_hz, file)?;
         let mut warnings = Vec::new();
+        let absent = ArmLimits::absent_keys(&f.plant, &f.sensors);
+        if !absent.is_empty() {
+            warnings.push(format!(
+                "warning: {}: {} not given: [controller.safety] was checked against the SRX-4CH defaults; state the arm's own",
+                file.display(),
+                absent.join(", ")
+            ));
+        }
         if let Some(law) = &f.controller.law {
             // The law checks its own section; its errors name the key, we add the file.
             law.validate().map_err(|e| law_error(file, e))?;
@@ -633,7 +641,16 @@ mod tests {
         assert_eq!(l.cycles, 1000);
         assert_eq!(l.period, Duration::from_millis(2));
         assert_eq!(c.safety_limits().status_timeout_periods, 250);
-        assert!(c.warnings.is_empty());
+        // The arm's hard limits were not stated: said in one line, not silently defaulted.
+        assert_eq!(c.warnings.len(), 1, "{:?}", c.warnings);
+        assert!(
+            c.warnings[0]
+                .contains("plant.q_min_rad, plant.q_max_rad, plant.torque_max_nm, sensors.force_range_n not given"),
+            "{:?}",
+            c.warnings
+        );
+        let stated = parse("[plant]\nq_min_rad = [-2.6, -2.5]\nq_max_rad = [2.6, 2.5]\ntorque_max_nm = [60, 30]\n[sensors]\nforce_range_n = 100.0\n").unwrap();
+        assert!(stated.warnings.is_empty(), "{:?}", stated.warnings);
     }
 
     #[test]
@@ -801,6 +818,82 @@ mod tests {
     }
 
     #[test]
+    fn huge_timeouts_and_durations_are_refused_with_the_key_not_a_panic_at_run() {
+        // Regression: these reached Duration::from_secs_f64 and panicked.
+        for (extra, key) in [
+            (
+                "[controller.cycle]\nlockstep_timeout_ms = 1e300\n",
+                "controller.cycle.lockstep_timeout_ms",
+            ),
+            (
+                "[controller.safety]\nready_timeout_s = 1e20\n",
+                "controller.safety.ready_timeout_s",
+            ),
+            (
+                "[controller.safety]\nstatus_timeout_s = inf\n",
+                "controller.safety.status_timeout_s",
+            ),
+        ] {
+            let e = parse(extra).unwrap_err();
+            assert!(e.contains("exp.toml") && e.contains(key), "{e}");
+        }
+        let e = ControllerConfig::parse("[experiment]\nname = \"x\"\nduration_s = 1e308\n", Path::new("e.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("experiment.duration_s") && e.contains("one day"), "{e}");
+        // The largest allowed values convert.
+        let c = parse(
+            "[controller.cycle]\nlockstep_timeout_ms = 3600000.0\n[controller.safety]\nready_timeout_s = 3600.0\n",
+        )
+        .unwrap();
+        assert_eq!(
+            c.loop_config(ClockMode::Lockstep, false).ready_timeout,
+            Duration::from_secs(3600)
+        );
+    }
+
+    #[test]
+    fn arm_and_camera_estimates_that_are_nan_infinite_negative_or_zero_are_refused_with_the_key() {
+        // Regression: only controller.arm.l1 and l2 were checked.
+        for (extra, key) in [
+            ("[controller.arm]\nm1 = nan\n", "controller.arm.m1"),
+            ("[controller.arm]\nm2 = 0.0\n", "controller.arm.m2"),
+            ("[controller.arm]\ni1 = -0.1\n", "controller.arm.i1"),
+            ("[controller.arm]\nlc2 = inf\n", "controller.arm.lc2"),
+            ("[controller.arm]\nrotor2 = -1.0\n", "controller.arm.rotor2"),
+            ("[controller.arm]\nl2 = -0.25\n", "controller.arm.l2"),
+            (
+                "[controller.arm]\nlc2 = 0.0\ni2 = 0.0\nrotor2 = 0.0\n",
+                "controller.arm",
+            ),
+            ("[controller.camera]\nphi = nan\n", "controller.camera.phi"),
+            ("[controller.camera]\noffset = [nan, 0.0]\n", "controller.camera.offset"),
+            ("[controller.camera]\nk = inf\n", "controller.camera.k"),
+        ] {
+            let e = parse(extra).unwrap_err();
+            assert!(
+                e.contains("exp.toml") && e.contains(&format!("`{key}`")),
+                "{extra}: {e}"
+            );
+        }
+    }
+
+    #[test]
+    fn arrays_of_the_wrong_length_are_refused_with_the_key() {
+        for (extra, key) in [
+            ("[controller.safety]\ntorque_max_nm = [5.0]\n", "torque_max_nm"),
+            (
+                "[controller.safety]\ntorque_max_nm = [5.0, 2.0, 1.0]\n",
+                "torque_max_nm",
+            ),
+            ("[controller.camera]\noffset = [0.0, 0.0, 0.0]\n", "offset"),
+        ] {
+            let e = parse(extra).unwrap_err();
+            assert!(e.contains("exp.toml") && e.contains(key), "{extra}: {e}");
+        }
+    }
+
+    #[test]
     fn missing_file_names_the_file() {
         let e = ControllerConfig::load(Path::new("/nonexistent/exp.toml"))
             .unwrap_err()
@@ -816,8 +909,9 @@ mod tests {
     fn theorem1_warning_names_the_gain_in_one_line() {
         // The paper's own experiment 2 uses K_s = diag(0.05, 0.05).
         let c = parse(LAW).unwrap();
-        assert_eq!(c.warnings.len(), 1, "{:?}", c.warnings);
-        let w = &c.warnings[0];
+        let law: Vec<_> = c.warnings.iter().filter(|w| w.contains("controller.law")).collect();
+        assert_eq!(law.len(), 1, "{:?}", c.warnings);
+        let w = law[0];
         assert!(w.contains("controller.law.k_s") && w.contains("theorem 1"), "{w}");
         assert!(!w.contains('\n'));
         assert!(c.law().is_ok());

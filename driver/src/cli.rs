@@ -78,7 +78,7 @@ pub const MAX_DURATION_S: f64 = 365.0 * 24.0 * 3600.0;
 
 /// A number of seconds that cannot be a duration.
 #[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
-#[error("{value} s is not a duration: give a finite number of seconds from 0 to {MAX_DURATION_S} (one year)")]
+#[error("{value:?} s is not a duration: give a finite number of seconds from 0 to {MAX_DURATION_S} (one year)")]
 pub struct DurationError {
     /// The value given.
     pub value: f64,

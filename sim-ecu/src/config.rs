@@ -23,7 +23,7 @@ use srx_arm::model::{ArmParams, Camera, Vec2};
 use std::path::Path;
 
 /// The whole experiment file as the simulator reads it.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimConfig {
     /// `[experiment]`: shared with the controller.

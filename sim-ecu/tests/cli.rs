@@ -74,3 +74,103 @@ fn sigterm_ends_a_run_cleanly() {
     assert!(out.status.success(), "{:?}: {err}", out.status);
     assert!(err.contains("stopped"), "{err}");
 }
+
+/// Exit 2 and one line on stderr starting `srx-sim-ecu: `, no panic.
+fn one_error_line(code: i32, err: &str) {
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.starts_with("srx-sim-ecu: ") && !err.contains("panicked"), "{err}");
+}
+
+/// An experiment file of this test: the shipped setpoint file with `edit` applied.
+fn edited(name: &str, edit: impl Fn(&str) -> String) -> String {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("sim-cli-bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join(name);
+    std::fs::write(&file, edit(&std::fs::read_to_string(experiment()).unwrap())).unwrap();
+    file.display().to_string()
+}
+
+#[test]
+fn a_huge_grace_is_one_line_not_a_duration_panic() {
+    for g in ["1e20", "inf", "NaN", "-1"] {
+        let (code, err) = run(&[
+            "--bus",
+            "mem:x",
+            "--experiment",
+            &experiment(),
+            &format!("--grace-s={g}"),
+        ]);
+        one_error_line(code, &err);
+        assert!(err.contains("--grace-s"), "{err}");
+    }
+}
+
+#[test]
+fn bus_errors_name_the_bus_flag_and_address() {
+    let (code, err) = run(&["--bus", "socketcan:srxnone0", "--experiment", &experiment()]);
+    one_error_line(code, &err);
+    assert!(err.starts_with("srx-sim-ecu: --bus socketcan:srxnone0: "), "{err}");
+}
+
+#[test]
+fn an_endless_experiment_file_is_refused_at_the_size_limit() {
+    let (code, err) = run(&["--bus", "mem:x", "--experiment", "/dev/zero"]);
+    one_error_line(code, &err);
+    assert!(err.contains("/dev/zero") && err.contains("larger than"), "{err}");
+}
+
+/// `text` with the first line that sets `key` setting it to `value` instead.
+fn set(text: &str, key: &str, value: &str) -> String {
+    let mut done = false;
+    let mut out: Vec<String> = Vec::new();
+    for l in text.lines() {
+        if !done && l.split('=').next().is_some_and(|k| k.trim() == key) {
+            out.push(format!("{key} = {value}"));
+            done = true;
+        } else {
+            out.push(l.to_string());
+        }
+    }
+    assert!(done, "{key} is not in the file");
+    out.join("\n") + "\n"
+}
+
+#[test]
+fn a_tiny_integration_step_an_endless_duration_a_nan_mass_or_a_long_pair_is_refused_with_the_key() {
+    for (name, key, value, dotted) in [
+        ("step.toml", "max_step_s", "1e-300", "plant.max_step_s"),
+        ("long.toml", "duration_s", "1e308", "experiment.duration_s"),
+        ("mass.toml", "m1", "nan", "plant.arm.m1"),
+        ("pair.toml", "centre_v", "[0.0, 0.0, 0.0]", "camera.centre_v"),
+    ] {
+        let file = edited(name, |t| set(t, key, value));
+        let (code, err) = run(&["--bus", "mem:x", "--experiment", &file]);
+        one_error_line(code, &err);
+        assert!(err.contains(name) && err.contains(dotted), "{err}");
+    }
+}
+
+/// The loop of the issue: a handful of bad inputs, each one line and exit 2.
+#[test]
+fn no_bad_input_makes_srx_sim_ecu_panic_or_abort() {
+    let exp = experiment();
+    let control = edited("control.toml", |t| {
+        t.replace("[experiment]\n", "[experiment]\nname = \"\u{1b}[31m\"\n")
+    });
+    let cases: Vec<Vec<&str>> = vec![
+        vec!["--bus", "mem:x", "--experiment", &exp, "--grace-s", "1e20"],
+        vec!["--bus", "mem:x", "--experiment", &exp, "--grace-s", "1e300"],
+        vec!["--bus", "mem:x", "--experiment", "/dev/zero"],
+        vec!["--bus", "mem:x", "--experiment", "/dev/null/none"],
+        vec!["--bus", "mem:x", "--experiment", &control],
+        vec!["--bus", "socketcan:srxnone0", "--experiment", &exp],
+        vec!["--bus", "nonsense", "--experiment", &exp],
+    ];
+    for args in cases {
+        let (code, err) = run(&args);
+        assert!(!matches!(code, 101 | 134 | -1), "{args:?}: {err}");
+        one_error_line(code, &err);
+        assert!(!err.contains('\u{1b}'), "{args:?}: {err}");
+    }
+}
