@@ -131,7 +131,11 @@ pub fn install_panic_hook(gasp: Arc<LastGasp>) {
     std::panic::set_hook(Box::new(move |info| {
         previous(info);
         let sent = gasp.fire();
-        eprintln!("srx-controller: panic: sent EmergencyStop and zero torque ({sent} of 3 frames)");
+        // Not eprintln!: a second panic (stderr full or closed) inside the hook aborts.
+        let _ = std::io::Write::write_all(
+            &mut std::io::stderr(),
+            format!("srx-controller: panic: sent EmergencyStop and zero torque ({sent} of 3 frames)\n").as_bytes(),
+        );
     }));
 }
 

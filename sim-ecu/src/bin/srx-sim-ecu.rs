@@ -65,6 +65,9 @@ fn main() -> ExitCode {
         )
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())
+        // Its report of a failed write is an eprintln!, which panics on a
+        // full or closed stderr; a lost log line is not worth a crash.
+        .log_internal_errors(false)
         .init();
     let cli = Cli::parse();
     match serve(&cli) {
