@@ -2,7 +2,6 @@
 //! line on stderr and exit 1, never a panic (101) or an abort (134), and
 //! never a destroyed input.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 

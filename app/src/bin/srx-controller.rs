@@ -25,7 +25,10 @@
 //! within the tolerance, 4 when not, 1 on bad input (log, experiment file,
 //! a log of protocol 1.0).
 //!
-//! Logs go to stderr, filtered by RUST_LOG (default `info`).
+//! Logs go to stderr, filtered by RUST_LOG (default `info`), coloured only
+//! on a terminal. A failed write to stdout (a full disk) is one line and
+//! exit 1; a closed stdout pipe (`| head`) ends the output quietly and the
+//! command keeps its exit status.
 
 use clap::{Parser, Subcommand, ValueEnum};
 use srx_controller::config::ControllerConfig;

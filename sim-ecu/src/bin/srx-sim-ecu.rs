@@ -42,7 +42,7 @@ struct Cli {
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Seconds to keep answering after the experiment is over.
+    /// Seconds to keep answering after the experiment is over (0 to one year).
     #[arg(long, default_value_t = 0.5)]
     grace_s: f64,
     /// With --person browser: --clock realtime, or lockstep under a controller

@@ -19,6 +19,12 @@
 //! offset. A progress bar goes to stderr when it is a terminal and the log
 //! is large.
 //!
+//! Output goes through a checked path (`srx_driver::cli`): a failed write
+//! (a full disk) is one line and exit 1, a closed pipe (`| head`) a quiet
+//! exit 0. `convert` refuses an output that is its input (same device and
+//! inode: hard links, symlinks, the log on stdin). A DBC file is read up to
+//! 64 MiB (`srx_driver::dbc::MAX_DBC_BYTES`).
+//!
 //! Hidden subcommands: `peer-encode` prints frames encoded by our codec with
 //! the values put in, for the cantools cross-check (`scripts/peers.sh`);
 //! `gen-log --frames N OUT` writes a synthetic candump log of our protocol
