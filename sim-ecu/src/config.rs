@@ -310,6 +310,21 @@ impl SimConfig {
         Ok(cfg)
     }
 
+    /// The simulator's own sections (`plant`, `camera`, `sensors`, `person`)
+    /// that experiment `text` leaves out, so that they take their defaults:
+    /// allowed, but worth a word (the binary warns), since a file that forgot
+    /// `[person]` runs with a person who does nothing. Empty for text that
+    /// does not parse (its error is reported by [`SimConfig::parse`]).
+    pub fn absent_sections(text: &str) -> Vec<&'static str> {
+        let Ok(t) = toml::from_str::<toml::Table>(text) else {
+            return Vec::new();
+        };
+        ["plant", "camera", "sensors", "person"]
+            .into_iter()
+            .filter(|s| !t.contains_key(*s))
+            .collect()
+    }
+
     /// A configuration with the given `[experiment]` and every other section
     /// at its default (for tests and the demo).
     pub fn with_experiment(experiment: ExperimentSection) -> SimConfig {
@@ -529,6 +544,16 @@ mod tests {
         let text = format!("{MIN}[plant]\nq0_rad = [3.0, 0.0]\n");
         let e = SimConfig::parse(&text, Path::new("e.toml")).unwrap_err().to_string();
         assert!(e.contains("plant.q0_rad"), "{e}");
+    }
+
+    #[test]
+    fn sections_left_out_are_named_so_their_defaults_are_not_silent() {
+        assert_eq!(
+            SimConfig::absent_sections(&format!("{MIN}[plant]\n[sensors]\n")),
+            ["camera", "person"]
+        );
+        let all = format!("{MIN}[plant]\n[camera]\n[sensors]\n[person]\n");
+        assert!(SimConfig::absent_sections(&all).is_empty());
     }
 
     #[test]

@@ -82,7 +82,16 @@ fn main() -> ExitCode {
 fn serve(cli: &Cli) -> Result<(), (u8, String)> {
     let input = |e: &dyn std::fmt::Display| (2, e.to_string());
     let grace = duration_from_secs(cli.grace_s).map_err(|e| (2, format!("--grace-s: {e}")))?;
-    let cfg = SimConfig::load(&cli.experiment).map_err(|e| input(&e))?;
+    let text = srx_arm::experiment::read_text(&cli.experiment).map_err(|e| input(&e))?;
+    let cfg = SimConfig::parse(&text, &cli.experiment).map_err(|e| input(&e))?;
+    let absent = SimConfig::absent_sections(&text);
+    if !absent.is_empty() {
+        errln(&format!(
+            "srx-sim-ecu: warning: {} has no [{}]: the defaults of sim-ecu/src/config.rs are used",
+            cli.experiment.display(),
+            absent.join("], [")
+        ));
+    }
     let bus_err = |e: &dyn std::fmt::Display| (2, format!("--bus {}: {e}", cli.bus));
     let addr = BusAddr::parse(&cli.bus).map_err(|e| bus_err(&e))?;
     let clock: Arc<dyn srx_driver::bus::Clock> = Arc::new(SystemClock);
