@@ -101,16 +101,21 @@ fn a_full_disk_on_stdout_is_one_line_naming_it_and_exit_1() {
 fn a_closed_stdout_pipe_ends_quietly_with_status_0() {
     let d = dir("pipe");
     let log = gen_log(&d, 20_000);
-    let mut c = Command::new(BIN)
-        .args(["decode", log.to_str().unwrap()])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    drop(c.stdout.take());
-    let o = c.wait_with_output().unwrap();
-    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
-    assert_eq!(text(&o.stderr), "");
+    for args in [
+        vec!["decode", log.to_str().unwrap()],
+        vec!["gen-log", "--frames", "200000", "-"],
+    ] {
+        let mut c = Command::new(BIN)
+            .args(&args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(c.stdout.take());
+        let o = c.wait_with_output().unwrap();
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {}", text(&o.stderr));
+        assert_eq!(text(&o.stderr), "", "{args:?}");
+    }
 }
 
 #[test]

@@ -22,6 +22,11 @@ pub fn gen_log_cmd(frames: u64, out: &str, seed: u64, start: f64) -> Result<(), 
     let mut written = 0u64;
     let mut k = 0u64;
     let bad = |e: EncodeError| format!("gen-log: {e}");
+    // A closed pipe (`gen-log - | head`) is a quiet end (the empty message).
+    let write_err = |e: srx_driver::log::candump::CandumpError| match &e {
+        srx_driver::log::candump::CandumpError::Write(io) if io.kind() == io::ErrorKind::BrokenPipe => String::new(),
+        _ => format!("{out}: {e}"),
+    };
     while written < frames {
         let base = t0 + k * 1_000_000;
         let s = k as f64 * 1e-3;
@@ -92,10 +97,10 @@ pub fn gen_log_cmd(frames: u64, out: &str, seed: u64, start: f64) -> Result<(), 
                 rng.random_range(0..100_000)
             };
             w.write(Timestamp(base + offsets[i] + jitter), "vcan0", f)
-                .map_err(|e| format!("{out}: {e}"))?;
+                .map_err(write_err)?;
             written += 1;
         }
         k += 1;
     }
-    w.flush().map_err(|e| format!("{out}: {e}"))
+    w.flush().map_err(write_err)
 }
