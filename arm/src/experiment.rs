@@ -20,6 +20,7 @@
 //! stated once, in `[plant]` and `[sensors]`, and srx-controller reads those
 //! few keys too, to check its own limits against them when the file loads.
 
+use crate::model::{ArmParams, Camera};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -29,6 +30,15 @@ pub const SECTIONS: &[&str] = &["experiment", "controller", "plant", "camera", "
 
 /// A section that belongs to the other process: kept as a table, not checked here.
 pub type OtherSection = Option<toml::Table>;
+
+/// The longest `experiment.duration_s` \[s\]: one day. The paper's runs last
+/// seconds; a day of 1 kHz cycles still counts in a `u32`.
+pub const MAX_DURATION_S: f64 = 86_400.0;
+
+/// The largest experiment file either process reads \[bytes\]. The shipped
+/// files are a few kilobytes; a larger one is the wrong file (`/dev/zero`),
+/// refused before it is read whole.
+pub const MAX_FILE_BYTES: u64 = 1 << 20;
 
 /// `[experiment]`: what both processes must agree on.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -58,11 +68,11 @@ impl ExperimentSection {
 
     /// Check the values that the type cannot: a positive duration, a rate in range.
     pub fn validate(&self, file: &Path) -> Result<(), ConfigError> {
-        if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= MAX_DURATION_S) {
             return Err(ConfigError::invalid(
                 file,
                 "experiment.duration_s",
-                "must be a positive number of seconds",
+                &format!("must be a positive number of seconds, at most {MAX_DURATION_S} (one day)"),
             ));
         }
         if !(100.0..=1000.0).contains(&self.rate_hz) {
@@ -153,6 +163,30 @@ impl ArmLimits {
     }
 }
 
+impl ArmLimits {
+    /// The keys of the arm's hard limits that `plant` and `sensors` do not
+    /// state (dotted: `plant.q_min_rad`), which [`ArmLimits::from_sections`]
+    /// takes from [`ArmLimits::default`]: a file for a real arm should state
+    /// them all, so the controller says which it defaulted.
+    pub fn absent_keys(plant: &OtherSection, sensors: &OtherSection) -> Vec<&'static str> {
+        let has = |t: &OtherSection, k: &str| t.as_ref().is_some_and(|t| t.contains_key(k));
+        let mut out = Vec::new();
+        for (key, dotted) in [
+            ("q_min_rad", "plant.q_min_rad"),
+            ("q_max_rad", "plant.q_max_rad"),
+            ("torque_max_nm", "plant.torque_max_nm"),
+        ] {
+            if !has(plant, key) {
+                out.push(dotted);
+            }
+        }
+        if !has(sensors, "force_range_n") {
+            out.push("sensors.force_range_n");
+        }
+        out
+    }
+}
+
 /// An experiment file that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -199,27 +233,230 @@ impl ConfigError {
 /// Read and deserialise an experiment file into `T` (the process's own view of it).
 /// Errors name the file; parse errors also give the line, column and key
 /// (toml's messages do).
-pub fn load<T: DeserializeOwned>(file: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
+/// A file larger than [`MAX_FILE_BYTES`] is refused after reading at most one
+/// byte more than that.
+pub fn load<T: DeserializeOwned + Serialize>(file: &Path) -> Result<T, ConfigError> {
+    parse(&read_text(file)?, file)
+}
+
+/// The text of an experiment file, at most [`MAX_FILE_BYTES`] long (read with
+/// `take`, so an endless file such as `/dev/zero` ends at the limit).
+pub fn read_text(file: &Path) -> Result<String, ConfigError> {
+    use std::io::Read;
+    let read_err = |source| ConfigError::Read {
         file: file.display().to_string(),
         source,
-    })?;
-    parse(&text, file)
+    };
+    let f = std::fs::File::open(file).map_err(read_err)?;
+    let mut bytes = Vec::new();
+    f.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes).map_err(read_err)?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(ConfigError::Parse {
+            file: file.display().to_string(),
+            message: format!(
+                "larger than {MAX_FILE_BYTES} bytes, the most an experiment file may be: is it the right file?"
+            ),
+        });
+    }
+    String::from_utf8(bytes).map_err(|e| ConfigError::Parse {
+        file: file.display().to_string(),
+        message: format!(
+            "not UTF-8 text (byte {} is invalid): is it an experiment file?",
+            e.utf8_error().valid_up_to()
+        ),
+    })
+}
+
+/// Checks `[controller.arm]` or `[plant.arm]` (`prefix` is the section's
+/// dotted name): positive finite lengths and masses, centre-of-mass
+/// distances, inertias and rotor inertias finite and not negative, and an
+/// inertia matrix M(q) of (3) that is positive definite for every q2 (th3 > 0
+/// and th1 th3 - th3^2 - th2^2 > 0, its determinant at cos^2 q2 = 1).
+pub fn check_arm(file: &Path, prefix: &str, a: &ArmParams) -> Result<(), ConfigError> {
+    for (key, v) in [("l1", a.l1), ("l2", a.l2), ("m1", a.m1), ("m2", a.m2)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(ConfigError::invalid(
+                file,
+                &format!("{prefix}.{key}"),
+                &format!("= {v}: must be a positive finite number"),
+            ));
+        }
+    }
+    for (key, v) in [
+        ("lc1", a.lc1),
+        ("lc2", a.lc2),
+        ("i1", a.i1),
+        ("i2", a.i2),
+        ("rotor1", a.rotor1),
+        ("rotor2", a.rotor2),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(ConfigError::invalid(
+                file,
+                &format!("{prefix}.{key}"),
+                &format!("= {v}: must be a finite number, zero or positive"),
+            ));
+        }
+    }
+    let th = a.theta();
+    if !(th.iter().all(|x| x.is_finite()) && th[2] > 0.0 && th[0] * th[2] - th[2] * th[2] - th[1] * th[1] > 0.0) {
+        return Err(ConfigError::invalid(
+            file,
+            prefix,
+            "gives an inertia matrix that is not positive definite (link 2 needs mass or inertia)",
+        ));
+    }
+    Ok(())
+}
+
+/// Checks a camera mapping (`prefix`: `controller.camera`): a positive
+/// finite scale `k`, a finite angle `phi` and finite `offset`.
+pub fn check_camera(file: &Path, prefix: &str, c: &Camera) -> Result<(), ConfigError> {
+    if !(c.k.is_finite() && c.k > 0.0) {
+        return Err(ConfigError::invalid(
+            file,
+            &format!("{prefix}.k"),
+            "must be positive (V/m)",
+        ));
+    }
+    if !c.phi.is_finite() {
+        return Err(ConfigError::invalid(
+            file,
+            &format!("{prefix}.phi"),
+            "must be a finite angle in rad",
+        ));
+    }
+    if !c.offset.iter().all(|x| x.is_finite()) {
+        return Err(ConfigError::invalid(
+            file,
+            &format!("{prefix}.offset"),
+            "must be two finite numbers [V]",
+        ));
+    }
+    Ok(())
 }
 
 /// Deserialise experiment text; `file` is only used to name the source in errors.
-pub fn parse<T: DeserializeOwned>(text: &str, file: &Path) -> Result<T, ConfigError> {
+///
+/// An array longer than its key takes (`torque_max_nm = [5, 2, 1]`) is
+/// refused with the key: serde reads the first two of a `[f64; 2]` and drops
+/// the rest without a word, so the typed value is written back and every
+/// array compared with the file's.
+pub fn parse<T: DeserializeOwned + Serialize>(text: &str, file: &Path) -> Result<T, ConfigError> {
+    let typed: T = parse_only(text, file)?;
+    if let (Ok(raw), Ok(toml::Value::Table(back))) =
+        (toml::from_str::<toml::Table>(text), toml::Value::try_from(&typed))
+    {
+        let mut path = String::new();
+        if let Some((key, got, want)) = array_length_mismatch(&raw, &back, &mut path) {
+            return Err(ConfigError::invalid(
+                file,
+                &key,
+                &format!("has {got} elements: must have exactly {want}"),
+            ));
+        }
+    }
+    Ok(typed)
+}
+
+/// The first array of `raw` whose length differs from the same key's in
+/// `typed`: (dotted key, length in the file, length the key takes).
+fn array_length_mismatch(raw: &toml::Table, typed: &toml::Table, path: &mut String) -> Option<(String, usize, usize)> {
+    for (k, v) in raw {
+        let Some(t) = typed.get(k) else { continue };
+        let len = path.len();
+        if !path.is_empty() {
+            path.push('.');
+        }
+        path.push_str(k);
+        let found = match (v, t) {
+            (toml::Value::Array(a), toml::Value::Array(b)) if a.len() != b.len() => {
+                Some((path.clone(), a.len(), b.len()))
+            }
+            (toml::Value::Table(a), toml::Value::Table(b)) => array_length_mismatch(a, b, path),
+            _ => None,
+        };
+        path.truncate(len);
+        if found.is_some() {
+            return found;
+        }
+    }
+    None
+}
+
+fn parse_only<T: DeserializeOwned>(text: &str, file: &Path) -> Result<T, ConfigError> {
     toml::from_str(text).map_err(|e| ConfigError::Parse {
         file: file.display().to_string(),
-        message: e.to_string().trim_end().replace('\n', "\n  "),
+        message: one_line(&e.to_string()),
     })
+}
+
+/// toml's error, which draws the offending line of the file under a header
+/// (`TOML parse error at line 3, column 9`, the line, a caret, the message),
+/// as one line: `header: message (line: TEXT)`, the file's text made
+/// printable and cut short ([`printable`]).
+fn one_line(msg: &str) -> String {
+    let mut head: Option<&str> = None;
+    let mut source: Option<&str> = None;
+    let mut what: Vec<&str> = Vec::new();
+    for l in msg.lines() {
+        let t = l.trim();
+        if t.is_empty() {
+            continue;
+        }
+        if head.is_none() {
+            head = Some(t);
+            continue;
+        }
+        if t.starts_with('|') {
+            continue;
+        }
+        match t.split_once('|') {
+            Some((n, rest)) if !n.trim().is_empty() && n.trim().bytes().all(|b| b.is_ascii_digit()) => {
+                source.get_or_insert(rest.strip_prefix(' ').unwrap_or(rest));
+            }
+            _ => what.push(t),
+        }
+    }
+    let mut out = printable(head.unwrap_or("cannot parse the file"));
+    if !what.is_empty() {
+        out.push_str(": ");
+        out.push_str(&printable(&what.join("; ")));
+    }
+    if let Some(src) = source {
+        out.push_str(&format!(" (line: {})", printable(src.trim_end())));
+    }
+    out
+}
+
+/// The longest piece of a parse error shown \[chars\]: toml quotes the
+/// offending line of the file, which may be 100 KB long.
+const ERROR_LINE_MAX_CHARS: usize = 160;
+
+/// One line of an error that quotes the file, safe for a terminal: control
+/// characters (ANSI escapes, carriage returns) escaped, cut after
+/// [`ERROR_LINE_MAX_CHARS`] characters.
+fn printable(line: &str) -> String {
+    let mut out = String::new();
+    for (n, c) in line.chars().enumerate() {
+        if n == ERROR_LINE_MAX_CHARS {
+            out.push_str("...");
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[derive(Deserialize, Debug)]
+    #[derive(Deserialize, Serialize, Debug)]
     #[serde(deny_unknown_fields)]
     #[allow(dead_code)]
     struct View {
@@ -244,7 +481,7 @@ mod tests {
         assert!(e.contains("controler"), "{e}");
     }
 
-    #[derive(Deserialize, Debug)]
+    #[derive(Deserialize, Serialize, Debug)]
     #[allow(dead_code)]
     struct Both {
         plant: OtherSection,

@@ -30,11 +30,12 @@ use crate::safety::SafetyLimits;
 use serde::{Deserialize, Serialize};
 use srx_arm::experiment::{self, ArmLimits, ConfigError, ExperimentSection, OtherSection};
 use srx_arm::model::{ArmParams, Camera};
+use srx_driver::cli::duration_from_secs;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// The whole experiment file as the controller reads it.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentFile {
     /// Shared with the simulated ECU.
@@ -270,6 +271,14 @@ impl ControllerConfig {
         validate(&f.controller, file)?;
         validate_safety(&f.controller.safety, &arm_limits, f.experiment.rate_hz, file)?;
         let mut warnings = Vec::new();
+        let absent = ArmLimits::absent_keys(&f.plant, &f.sensors);
+        if !absent.is_empty() {
+            warnings.push(format!(
+                "warning: {}: {} not given: [controller.safety] was checked against the SRX-4CH defaults; state the arm's own",
+                file.display(),
+                absent.join(", ")
+            ));
+        }
         if let Some(law) = &f.controller.law {
             // The law checks its own section; its errors name the key, we add the file.
             law.validate().map_err(|e| law_error(file, e))?;
@@ -353,15 +362,22 @@ impl ControllerConfig {
         LoopConfig {
             clock,
             deadline_fraction: c.deadline_fraction,
-            lockstep_timeout: Duration::from_secs_f64(c.lockstep_timeout_ms / 1000.0),
+            // Both checked at load to lie within MAX_TIMEOUT_S; the fallback is never taken.
+            lockstep_timeout: duration_from_secs(c.lockstep_timeout_ms / 1000.0).unwrap_or(Duration::from_secs(3600)),
             dry_run,
             stop_on_fault: c.stop_on_fault,
-            ready_timeout: Duration::from_secs_f64(self.controller.safety.ready_timeout_s),
+            ready_timeout: duration_from_secs(self.controller.safety.ready_timeout_s)
+                .unwrap_or(Duration::from_secs(3600)),
             max_consecutive_overruns: (c.max_consecutive_overruns > 0).then_some(c.max_consecutive_overruns),
             ..LoopConfig::new(self.experiment.rate_hz, self.experiment.duration_s)
         }
     }
 }
+
+/// The longest timeout a key of `[controller.safety]` or `[controller.cycle]`
+/// may give \[s\]: an hour. Every real one is a fraction of a second to a few
+/// seconds; a larger value is a typo (and `1e20` is no `Duration`).
+pub const MAX_TIMEOUT_S: f64 = 3600.0;
 
 fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
     let bad = |key: &str, why: &str| Err(ConfigError::invalid(file, key, why));
@@ -411,8 +427,8 @@ fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
         ("controller.safety.ready_timeout_s", s.ready_timeout_s),
         ("controller.safety.enable_timeout_s", s.enable_timeout_s),
     ] {
-        if !(v.is_finite() && v > 0.0) {
-            return bad(key, "must be a positive number of seconds");
+        if !(v.is_finite() && v > 0.0 && v <= MAX_TIMEOUT_S) {
+            return bad(key, "must be a positive number of seconds, at most 3600");
         }
     }
     for (key, v) in [
@@ -445,10 +461,13 @@ fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
     if !(0.05..=0.95).contains(&cy.deadline_fraction) {
         return bad("controller.cycle.deadline_fraction", "must be between 0.05 and 0.95");
     }
-    if !(cy.lockstep_timeout_ms.is_finite() && cy.lockstep_timeout_ms > 0.0) {
+    if !(cy.lockstep_timeout_ms.is_finite()
+        && cy.lockstep_timeout_ms > 0.0
+        && cy.lockstep_timeout_ms <= 1000.0 * MAX_TIMEOUT_S)
+    {
         return bad(
             "controller.cycle.lockstep_timeout_ms",
-            "must be a positive number of milliseconds",
+            "must be a positive number of milliseconds, at most 3600000 (an hour)",
         );
     }
     if let Some(p) = cy.realtime_priority {
@@ -456,15 +475,8 @@ fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
             return bad("controller.cycle.realtime_priority", "must be between 1 and 99");
         }
     }
-    if !(c.camera.k.is_finite() && c.camera.k > 0.0) {
-        return bad("controller.camera.k", "must be positive (V/m)");
-    }
-    let a = &c.arm;
-    for (key, v) in [("controller.arm.l1", a.l1), ("controller.arm.l2", a.l2)] {
-        if !(v.is_finite() && v > 0.0) {
-            return bad(key, "must be a positive length in metres");
-        }
-    }
+    experiment::check_camera(file, "controller.camera", &c.camera)?;
+    experiment::check_arm(file, "controller.arm", &c.arm)?;
     Ok(())
 }
 
@@ -629,7 +641,16 @@ mod tests {
         assert_eq!(l.cycles, 1000);
         assert_eq!(l.period, Duration::from_millis(2));
         assert_eq!(c.safety_limits().status_timeout_periods, 250);
-        assert!(c.warnings.is_empty());
+        // The arm's hard limits were not stated: said in one line, not silently defaulted.
+        assert_eq!(c.warnings.len(), 1, "{:?}", c.warnings);
+        assert!(
+            c.warnings[0]
+                .contains("plant.q_min_rad, plant.q_max_rad, plant.torque_max_nm, sensors.force_range_n not given"),
+            "{:?}",
+            c.warnings
+        );
+        let stated = parse("[plant]\nq_min_rad = [-2.6, -2.5]\nq_max_rad = [2.6, 2.5]\ntorque_max_nm = [60, 30]\n[sensors]\nforce_range_n = 100.0\n").unwrap();
+        assert!(stated.warnings.is_empty(), "{:?}", stated.warnings);
     }
 
     #[test]
@@ -797,6 +818,82 @@ mod tests {
     }
 
     #[test]
+    fn huge_timeouts_and_durations_are_refused_with_the_key_not_a_panic_at_run() {
+        // Regression: these reached Duration::from_secs_f64 and panicked.
+        for (extra, key) in [
+            (
+                "[controller.cycle]\nlockstep_timeout_ms = 1e300\n",
+                "controller.cycle.lockstep_timeout_ms",
+            ),
+            (
+                "[controller.safety]\nready_timeout_s = 1e20\n",
+                "controller.safety.ready_timeout_s",
+            ),
+            (
+                "[controller.safety]\nstatus_timeout_s = inf\n",
+                "controller.safety.status_timeout_s",
+            ),
+        ] {
+            let e = parse(extra).unwrap_err();
+            assert!(e.contains("exp.toml") && e.contains(key), "{e}");
+        }
+        let e = ControllerConfig::parse("[experiment]\nname = \"x\"\nduration_s = 1e308\n", Path::new("e.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("experiment.duration_s") && e.contains("one day"), "{e}");
+        // The largest allowed values convert.
+        let c = parse(
+            "[controller.cycle]\nlockstep_timeout_ms = 3600000.0\n[controller.safety]\nready_timeout_s = 3600.0\n",
+        )
+        .unwrap();
+        assert_eq!(
+            c.loop_config(ClockMode::Lockstep, false).ready_timeout,
+            Duration::from_secs(3600)
+        );
+    }
+
+    #[test]
+    fn arm_and_camera_estimates_that_are_nan_infinite_negative_or_zero_are_refused_with_the_key() {
+        // Regression: only controller.arm.l1 and l2 were checked.
+        for (extra, key) in [
+            ("[controller.arm]\nm1 = nan\n", "controller.arm.m1"),
+            ("[controller.arm]\nm2 = 0.0\n", "controller.arm.m2"),
+            ("[controller.arm]\ni1 = -0.1\n", "controller.arm.i1"),
+            ("[controller.arm]\nlc2 = inf\n", "controller.arm.lc2"),
+            ("[controller.arm]\nrotor2 = -1.0\n", "controller.arm.rotor2"),
+            ("[controller.arm]\nl2 = -0.25\n", "controller.arm.l2"),
+            (
+                "[controller.arm]\nlc2 = 0.0\ni2 = 0.0\nrotor2 = 0.0\n",
+                "controller.arm",
+            ),
+            ("[controller.camera]\nphi = nan\n", "controller.camera.phi"),
+            ("[controller.camera]\noffset = [nan, 0.0]\n", "controller.camera.offset"),
+            ("[controller.camera]\nk = inf\n", "controller.camera.k"),
+        ] {
+            let e = parse(extra).unwrap_err();
+            assert!(
+                e.contains("exp.toml") && e.contains(&format!("`{key}`")),
+                "{extra}: {e}"
+            );
+        }
+    }
+
+    #[test]
+    fn arrays_of_the_wrong_length_are_refused_with_the_key() {
+        for (extra, key) in [
+            ("[controller.safety]\ntorque_max_nm = [5.0]\n", "torque_max_nm"),
+            (
+                "[controller.safety]\ntorque_max_nm = [5.0, 2.0, 1.0]\n",
+                "torque_max_nm",
+            ),
+            ("[controller.camera]\noffset = [0.0, 0.0, 0.0]\n", "offset"),
+        ] {
+            let e = parse(extra).unwrap_err();
+            assert!(e.contains("exp.toml") && e.contains(key), "{extra}: {e}");
+        }
+    }
+
+    #[test]
     fn missing_file_names_the_file() {
         let e = ControllerConfig::load(Path::new("/nonexistent/exp.toml"))
             .unwrap_err()
@@ -812,8 +909,9 @@ mod tests {
     fn theorem1_warning_names_the_gain_in_one_line() {
         // The paper's own experiment 2 uses K_s = diag(0.05, 0.05).
         let c = parse(LAW).unwrap();
-        assert_eq!(c.warnings.len(), 1, "{:?}", c.warnings);
-        let w = &c.warnings[0];
+        let law: Vec<_> = c.warnings.iter().filter(|w| w.contains("controller.law")).collect();
+        assert_eq!(law.len(), 1, "{:?}", c.warnings);
+        let w = law[0];
         assert!(w.contains("controller.law.k_s") && w.contains("theorem 1"), "{w}");
         assert!(!w.contains('\n'));
         assert!(c.law().is_ok());

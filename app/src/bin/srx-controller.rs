@@ -28,7 +28,10 @@
 //! `--live [ADDR]` (`run` with `--record`, and `demo`) serves the recording
 //! live to Foxglove over its WebSocket protocol (default 127.0.0.1:8765).
 //!
-//! Logs go to stderr, filtered by RUST_LOG (default `info`).
+//! Logs go to stderr, filtered by RUST_LOG (default `info`), coloured only
+//! on a terminal. A failed write to stdout (a full disk) is one line and
+//! exit 1; a closed stdout pipe (`| head`) ends the output quietly and the
+//! command keeps its exit status.
 
 use clap::{Parser, Subcommand, ValueEnum};
 use srx_controller::config::ControllerConfig;
@@ -41,6 +44,7 @@ use srx_controller::runner::{self, RunSpec};
 use srx_controller::wire;
 use srx_driver::bus::addr::BusAddr;
 use srx_driver::bus::{Bus, SystemClock};
+use srx_driver::cli::{OutputError, err_write, errln, outln};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -189,8 +193,13 @@ enum Clock {
 }
 
 fn main() -> ExitCode {
+    use std::io::IsTerminal;
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        // Its report of a failed write is an eprintln!, which panics on a
+        // full or closed stderr; a lost log line is not worth a crash.
+        .log_internal_errors(false)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
@@ -205,9 +214,19 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(msg) => {
-            eprintln!("srx-controller: error: {msg}");
+            errln(&format!("srx-controller: error: {msg}"));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// One line to stdout. A write error (a full disk: `> /dev/full`) is an
+/// error line and exit 1; a closed pipe (`| head`) ends the output quietly
+/// and the command keeps its exit status (see `srx_driver::cli`).
+fn out(text: &str) -> Result<(), String> {
+    match outln(text) {
+        Ok(()) | Err(OutputError::Closed) => Ok(()),
+        Err(e) => Err(e.to_string()),
     }
 }
 
@@ -326,13 +345,13 @@ fn prompt(conf: Arc<Confirmation>, stop: Arc<AtomicBool>, refused: Arc<AtomicBoo
     text.push_str(
         "type 'enable' and Enter to reset and enable the arm (emergency stop at hand), anything else to stop: ",
     );
-    eprint!("{text}");
+    err_write(&text);
     let mut line = String::new();
     let ok = std::io::stdin().lock().read_line(&mut line).is_ok() && line.trim() == "enable";
     if ok {
         conf.confirm();
     } else {
-        eprintln!("srx-controller: not confirmed: stopping without enabling");
+        errln("srx-controller: not confirmed: stopping without enabling");
         refused.store(true, std::sync::atomic::Ordering::Release);
         stop.store(true, std::sync::atomic::Ordering::Release);
     }
@@ -350,7 +369,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
     }
     let cfg = ControllerConfig::load(&a.experiment).map_err(|e| e.to_string())?;
     for w in &cfg.warnings {
-        eprintln!("srx-controller: {w}");
+        errln(&format!("srx-controller: {w}"));
     }
     let clock = match a.clock {
         Clock::Lockstep => ClockMode::Lockstep,
@@ -399,13 +418,13 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
                 for (n, sig) in signals.forever().enumerate() {
                     if n == 0 {
                         stop.store(true, std::sync::atomic::Ordering::Release);
-                        eprintln!("srx-controller: signal {sig}: stopping (a second signal stops at once)");
+                        errln(&format!("srx-controller: signal {sig}: stopping (a second signal stops at once)"));
                         continue;
                     }
                     let sent = gasp.as_ref().map_or(0, |g| g.fire());
-                    eprintln!(
+                    errln(&format!(
                         "srx-controller: second signal {sig}: sent EmergencyStop and zero torque ({sent} frames), exiting"
-                    );
+                    ));
                     std::process::exit(1);
                 }
             })
@@ -440,10 +459,18 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
             return Err(format!("{e}; sent EmergencyStop and zero torque ({sent} frames)"));
         }
     };
-    println!("{}", result.stats);
+    // A stdout that fails must not skip finishing the recording: the first
+    // write error is kept and returned at the end.
+    let mut out_error: Option<String> = None;
+    let mut say = |text: &str| {
+        if let Err(e) = out(text) {
+            out_error.get_or_insert(e);
+        }
+    };
+    say(&result.stats.to_string());
     if let Some(r) = recorder {
         match r.finish() {
-            Ok(summary) => println!(
+            Ok(summary) => say(&format!(
                 "recorded {} frames and {} states ({} dropped) into {}{}",
                 summary.frames,
                 summary.states,
@@ -458,39 +485,48 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
                     .live
                     .map(|l| format!("; live: {} messages sent, live_dropped {}", l.sent, l.dropped))
                     .unwrap_or_default()
-            ),
-            Err(e) => eprintln!("srx-controller: recording: {e}"),
+            )),
+            Err(e) => errln(&format!("srx-controller: recording: {e}")),
         }
     }
-    match result.outcome {
+    let code = match result.outcome {
         Outcome::Completed => {
-            println!("run completed: {} cycles", result.stats.cycles);
+            say(&format!("run completed: {} cycles", result.stats.cycles));
             Ok(ExitCode::SUCCESS)
         }
         Outcome::Stopped if refused.load(std::sync::atomic::Ordering::Acquire) => {
-            println!(
+            say(&format!(
                 "run stopped after {} cycles: enabling not confirmed",
                 result.stats.cycles
-            );
+            ));
             Ok(ExitCode::from(EXIT_NOT_CONFIRMED))
         }
         Outcome::Stopped => {
-            println!(
+            say(&format!(
                 "run stopped by signal after {} cycles; arm disabled",
                 result.stats.cycles
-            );
+            ));
             Ok(ExitCode::SUCCESS)
         }
         Outcome::Faulted(f) => {
             let r = f.reaction();
-            eprintln!(
+            errln(&format!(
                 "srx-controller: fault at cycle {}: {f}; reaction: {} (ControllerCmd {:?}), zero torque",
                 result.fault_cycle.unwrap_or(result.last_cycle),
                 r.name(),
                 r.command()
-            );
+            ));
             Ok(ExitCode::from(EXIT_FAULT))
         }
+    };
+    match out_error {
+        // A fault or a refusal keeps its own exit status; the output error is said too.
+        Some(e) if code == Ok(ExitCode::SUCCESS) => Err(e),
+        Some(e) => {
+            errln(&format!("srx-controller: error: {e}"));
+            code
+        }
+        None => code,
     }
 }
 
@@ -572,10 +608,10 @@ fn demo(a: DemoArgs) -> Result<ExitCode, String> {
         live: a.live.as_deref().map(live_addr).transpose()?,
     };
     if browser {
-        eprintln!(
+        errln(&format!(
             "srx-controller: open http://{}/ in a browser and grab the end effector with the mouse",
             a.person.http
-        );
+        ));
     }
     let tty = std::io::stderr().is_terminal();
     let mut summaries = Vec::new();
@@ -595,16 +631,16 @@ fn demo(a: DemoArgs) -> Result<ExitCode, String> {
         }
         let summary = result.map_err(|e| format!("demo {}: {e}", exp.name))?;
         if !tty {
-            eprintln!(
+            errln(&format!(
                 "demo {}: done in {:.1} s, {}",
                 exp.name,
                 summary.wall_time_s,
                 dir.display()
-            );
+            ));
         }
         summaries.push(summary);
     }
-    println!("{}", demo::table(&summaries));
+    out(&demo::table(&summaries))?;
     let failed = summaries.iter().any(|s| s.outcome != "completed");
     Ok(if failed {
         ExitCode::from(EXIT_FAULT)
@@ -625,9 +661,9 @@ fn replay(a: ReplayArgs) -> Result<ExitCode, String> {
         ack_fault: ack_fault(a.ack_fault.as_deref())?,
     };
     let report = replay::replay(&opts).map_err(|e| e.to_string())?;
-    println!("{report}");
-    if let Some(out) = &opts.out {
-        println!("wrote {}", out.display());
+    out(&report.to_string())?;
+    if let Some(dir) = &opts.out {
+        out(&format!("wrote {}", dir.display()))?;
     }
     Ok(if report.passed() {
         ExitCode::SUCCESS

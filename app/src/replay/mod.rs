@@ -103,13 +103,15 @@ pub enum ReplayError {
     #[error(transparent)]
     Config(#[from] ConfigError),
     /// The log cannot be opened or read: the message names the line or offset.
-    #[error("{source}{}", hint(source, *.cycle))]
+    #[error("{source}{}", hint(source, *.cycle, *.lenient))]
     Log {
         /// What the reader reported.
         #[source]
         source: LogError,
         /// The logged cycle being read when it happened (`None`: before the first Sync).
         cycle: Option<u64>,
+        /// Whether the log was read with `--lenient` (then the error gets no hint to pass it).
+        lenient: bool,
     },
     /// A controller frame (Sync, TorqueCmd) that does not decode.
     #[error("{name}: {place}: {what}; use --lenient to skip such frames")]
@@ -204,10 +206,18 @@ pub enum ReplayError {
     },
 }
 
-fn hint(e: &LogError, cycle: Option<u64>) -> String {
+fn hint(e: &LogError, cycle: Option<u64>, lenient_given: bool) -> String {
     let at = cycle.map_or(String::new(), |k| format!(" (while reading cycle {k})"));
     let lenient = match e {
-        LogError::Candump { .. } | LogError::Mcap { .. } => "; --lenient skips bad lines and messages and counts them",
+        LogError::Candump {
+            source: srx_driver::log::candump::CandumpError::Line { .. },
+            ..
+        }
+        | LogError::Mcap { .. }
+            if !lenient_given =>
+        {
+            "; --lenient skips bad lines and messages and counts them"
+        }
         _ => "",
     };
     format!("{at}{lenient}")
@@ -260,8 +270,11 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
         tracing::warn!("{w}");
     }
     let ctl = cfg.law()?;
-    let src =
-        LogReader::open_file(&opts.log, opts.lenient).map_err(|source| ReplayError::Log { source, cycle: None })?;
+    let src = LogReader::open_file(&opts.log, opts.lenient).map_err(|source| ReplayError::Log {
+        source,
+        cycle: None,
+        lenient: opts.lenient,
+    })?;
     let format = src.format().short_name();
     let stop = Arc::new(AtomicBool::new(false));
     let mut bus = ReplayBus::new(src, opts.tolerance_nm, stop.clone())?;
@@ -345,14 +358,11 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
     Ok(report)
 }
 
-/// Refuse an output folder whose recording or report would overwrite `log`.
+/// Refuse an output folder whose recording or report would overwrite `log`
+/// (by device and inode: a hard link or symlink to the log counts too).
 fn check_out(out: &Path, log: &Path) -> Result<(), ReplayError> {
-    let Ok(log_abs) = std::fs::canonicalize(log) else {
-        // A log that does not exist is reported when it is opened.
-        return Ok(());
-    };
     for file in [CANDUMP_FILE, MCAP_FILE, REPORT_FILE, "summary.json"] {
-        if std::fs::canonicalize(out.join(file)).is_ok_and(|p| p == log_abs) {
+        if srx_driver::cli::same_file(&out.join(file), log) {
             return Err(ReplayError::OutOverwritesLog {
                 out: out.to_path_buf(),
                 file,

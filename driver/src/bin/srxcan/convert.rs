@@ -8,12 +8,25 @@ use srx_driver::log::mcap::{McapWriter, McapWriterOptions};
 
 pub fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result<(), String> {
     let db = load_db(dbc)?;
-    if log != "-"
-        && let (Ok(a), Ok(b)) = (std::fs::canonicalize(log), std::fs::canonicalize(out))
-        && a == b
+    // By device and inode: a hard link or symlink to the log, or the log
+    // fed on standard input (`- x.log < x.log`), is the log too.
+    let out_path = std::path::Path::new(out);
+    let same = if log == "-" {
+        srx_driver::cli::stdin_is(out_path)
+    } else {
+        srx_driver::cli::same_file(std::path::Path::new(log), out_path)
+    };
+    if same {
+        return Err(format!(
+            "{out}: the output is the input log{}; choose another output file (nothing was written)",
+            if log == "-" { " (on standard input)" } else { "" }
+        ));
+    }
+    if let Some(d) = dbc
+        && srx_driver::cli::same_file(std::path::Path::new(d), out_path)
     {
         return Err(format!(
-            "{out}: the output is the input log; choose another output file"
+            "{out}: the output is the --dbc file; choose another output file (nothing was written)"
         ));
     }
     if out.to_ascii_lowercase().ends_with(".blf") {
@@ -38,15 +51,20 @@ pub fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Re
     });
     progress.finish();
     // Finish the file even after a bad input line: what was read stays readable.
-    let (mcap, s) = conv.finish().map_err(|e| format!("{out}: {e}"))?;
-    if let Err(e) = read {
-        return Err(format!("{e} (the {} frames before it are in {out})", s.frames));
-    }
+    let (mcap, s) = match (read, conv.finish()) {
+        (Ok(()), Ok(done)) => done,
+        (Ok(()), Err(e)) => return Err(format!("{out}: {e}")),
+        (Err(e), Ok((_, s))) => return Err(format!("{e} (the {} frames before it are in {out})", s.frames)),
+        // The first failure says what happened (ENOSPC); finishing after a
+        // failed write only says "attempted another write after a write
+        // method failed".
+        (Err(e), Err(_)) => return Err(e),
+    };
     finish_log(&reader);
-    eprintln!(
+    srx_driver::cli::errln(&format!(
         "srxcan: {out}: {} frames on /can/raw, {} decoded on /can/decoded/*, {} unknown ids, {} wrong length, {} remote/error; {} chunks",
         s.frames, s.decoded, s.unknown, s.wrong_length, s.not_data, mcap.chunks
-    );
+    ));
     Ok(())
 }
 
@@ -70,17 +88,17 @@ fn convert_blf(log: &str, out: &str, lenient: bool) -> Result<(), String> {
     }
     finish_log(&reader);
     let channels: Vec<String> = s.channels.iter().map(|(i, c)| format!("{i} -> {c}")).collect();
-    eprintln!(
+    srx_driver::cli::errln(&format!(
         "srxcan: {out}: {} frames in {} log containers; channels: {}",
         s.frames,
         s.containers,
         channels.join(", ")
-    );
+    ));
     if s.clamped > 0 {
-        eprintln!(
+        srx_driver::cli::errln(&format!(
             "srxcan: {out}: {} frames were earlier than the first frame and are written at its time (BLF times start at the first frame)",
             s.clamped
-        );
+        ));
     }
     Ok(())
 }

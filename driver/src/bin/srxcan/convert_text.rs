@@ -58,6 +58,6 @@ pub fn convert_text(log: &str, out: &str, kind: &str, lenient: bool) -> Result<(
         return Err(format!("{e} (the frames before it are in {out})"));
     }
     finish_log(&reader);
-    eprintln!("srxcan: {out}: {n} frames ({kind})");
+    srx_driver::cli::errln(&format!("srxcan: {out}: {n} frames ({kind})"));
     Ok(())
 }

@@ -195,7 +195,8 @@ fn run(mut reader: LogReader, pace: Option<f64>, tx: &Sender) -> LogReader {
         let (t, frame) = match reader.next_record() {
             Some(Ok(rec)) => (rec.t, rec.frame),
             Some(Err(e)) => {
-                let _ = tx.send(Item::End(Err(log_err(e))));
+                let lenient = reader.lenient();
+                let _ = tx.send(Item::End(Err(log_err(e, lenient))));
                 return reader;
             }
             None => {

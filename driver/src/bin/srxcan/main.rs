@@ -25,6 +25,12 @@
 //! offset. A progress bar goes to stderr when it is a terminal and the log
 //! is large.
 //!
+//! Output goes through a checked path (`srx_driver::cli`): a failed write
+//! (a full disk) is one line and exit 1, a closed pipe (`| head`) a quiet
+//! exit 0. `convert` refuses an output that is its input (same device and
+//! inode: hard links, symlinks, the log on stdin). A DBC file is read up to
+//! 64 MiB (`srx_driver::dbc::MAX_DBC_BYTES`).
+//!
 //! Hidden subcommands: `peer-encode` prints frames encoded by our codec with
 //! the values put in, for the cantools cross-check (`scripts/peers.sh`);
 //! `gen-log --frames N OUT` writes a synthetic candump log of our protocol
@@ -236,8 +242,10 @@ fn main() -> ExitCode {
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
+        // The empty message is a closed stdout pipe: a quiet end.
+        Err(e) if e.is_empty() => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("srxcan: {e}");
+            srx_driver::cli::errln(&format!("srxcan: {e}"));
             ExitCode::FAILURE
         }
     }
@@ -251,18 +259,27 @@ fn load_db(path: Option<&str>) -> Result<Database, String> {
 }
 
 /// Maps an output error: a closed pipe (`| head`) becomes the empty string,
-/// which the commands treat as a quiet end.
+/// which the commands treat as a quiet end (exit 0); any other (a full disk)
+/// is one line and exit 1 (the convention of `srx_driver::cli`).
 fn out_err(e: io::Error) -> String {
-    if e.kind() == io::ErrorKind::BrokenPipe {
-        String::new()
-    } else {
-        format!("writing the output: {e}")
+    match srx_driver::cli::OutputError::from(e) {
+        srx_driver::cli::OutputError::Closed => String::new(),
+        e => e.to_string(),
+    }
+}
+
+/// One line to stdout through the checked path: a closed pipe is a quiet end
+/// (`Ok`), any other write error an error line.
+fn out(text: &str) -> Result<(), String> {
+    match srx_driver::cli::outln(text) {
+        Ok(()) | Err(srx_driver::cli::OutputError::Closed) => Ok(()),
+        Err(e) => Err(e.to_string()),
     }
 }
 
 /// Opens a log of either format.
 fn open_log(log: &str, lenient: bool) -> Result<LogReader, String> {
-    LogReader::open(log, lenient).map_err(log_err)
+    LogReader::open(log, lenient).map_err(|e| log_err(e, lenient))
 }
 
 /// Calls `f` with every record of `reader`, redrawing `progress` now and
@@ -274,8 +291,9 @@ fn each_record(
     mut f: impl FnMut(&LogRecord<'_>) -> Result<(), String>,
 ) -> Result<(), String> {
     let mut n = 0u32;
+    let lenient = reader.lenient();
     while let Some(rec) = reader.next_record() {
-        f(&rec.map_err(log_err)?)?;
+        f(&rec.map_err(|e| log_err(e, lenient))?)?;
         n += 1;
         if n == 1 << 15 {
             n = 0;
@@ -286,18 +304,27 @@ fn each_record(
 }
 
 /// One line for a log error, with the remedy.
-fn log_err(e: LogError) -> String {
+/// The hint to pass `--lenient` only for a bad line or message, and only
+/// when it was not given (a read error, or what even `--lenient` stops at,
+/// gets none).
+fn log_err(e: LogError, lenient: bool) -> String {
+    use srx_driver::log::candump::CandumpError;
     match e {
-        LogError::Candump { ref source, .. } if source.line() == Some(1) => format!(
+        LogError::Candump { ref source, .. } if source.line() == Some(1) && !lenient => format!(
             "{e}; the first line is not that of any log srxcan reads: candump -L '(1.000000) can0 123#11', MCAP (binary magic), Vector BLF (binary magic LOGG), Vector ASC 'date ...', PEAK TRC ';$FILEVERSION=...', python-can CSV 'timestamp,arbitration_id,...' (pass --lenient to skip bad lines)"
         ),
-        LogError::Candump { .. } => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
-        LogError::Mcap { .. } => format!("{e}; pass --lenient to skip bad frame messages"),
-        LogError::Text { .. } => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
+        LogError::Candump {
+            source: CandumpError::Line { .. },
+            ..
+        } if !lenient => format!("{e}; fix or remove the line, or pass --lenient to skip bad lines"),
+        LogError::Mcap { .. } if !lenient => format!("{e}; pass --lenient to skip bad frame messages"),
+        LogError::Text { .. } if !lenient => {
+            format!("{e}; fix or remove the line, or pass --lenient to skip bad lines")
+        }
         LogError::Blf { ref source, .. } if matches!(source, srx_driver::log::blf::BlfError::Truncated { .. }) => {
             format!("{e}; use --lenient to accept a truncated recording")
         }
-        LogError::Blf { .. } => format!("{e}; pass --lenient to skip damaged objects and containers"),
+        LogError::Blf { .. } if !lenient => format!("{e}; pass --lenient to skip damaged objects and containers"),
         other => other.to_string(),
     }
 }
@@ -307,7 +334,7 @@ fn finish_log(reader: &LogReader) {
     let skipped = reader.skipped();
     if skipped > 0 {
         let last = reader.last_skipped().unwrap_or_default();
-        eprintln!(
+        srx_driver::cli::errln(&format!(
             "srxcan: {}: skipped {skipped} bad {} (last: {last})",
             reader.name(),
             match reader.format() {
@@ -315,19 +342,18 @@ fn finish_log(reader: &LogReader) {
                 LogFormat::Blf => "BLF objects or containers",
                 _ => "lines",
             }
-        );
+        ));
     }
     if let Some((offset, len)) = reader.truncation() {
-        if reader.format() == LogFormat::Blf {
-            eprintln!(
-                "srxcan: {}: the BLF file ends early (torn object at offset {offset} of {len} bytes); every object before it was read",
-                reader.name()
-            );
+        let what = if reader.format() == LogFormat::Blf {
+            format!(
+                "the BLF file ends early (torn object at offset {offset} of {len} bytes); every object before it was read"
+            )
         } else {
-            eprintln!(
-                "srxcan: {}: the MCAP file ends early (torn record at offset {offset} of {len} bytes); every complete chunk was read",
-                reader.name()
-            );
-        }
+            format!(
+                "the MCAP file ends early (torn record at offset {offset} of {len} bytes); every complete chunk was read"
+            )
+        };
+        srx_driver::cli::errln(&format!("srxcan: {}: {what}", reader.name()));
     }
 }
