@@ -219,7 +219,11 @@ fn the_lenient_hint_is_not_given_to_a_run_that_was_lenient() {
 fn convert_to_a_full_disk_names_the_disk_full_not_a_later_write() {
     let d = dir("convert-full");
     let log = gen_log(&d, 30_000);
-    let err = one_error_line(&run(&["convert", log.to_str().unwrap(), "/dev/full"]));
+    // convert picks the format by the output's name: an .mcap name for the full disk.
+    let full = d.join("full.mcap");
+    let _ = std::fs::remove_file(&full);
+    std::os::unix::fs::symlink("/dev/full", &full).unwrap();
+    let err = one_error_line(&run(&["convert", log.to_str().unwrap(), full.to_str().unwrap()]));
     assert!(err.contains("No space left on device"), "{err}");
     assert!(!err.contains("attempted another write"), "{err}");
 }
