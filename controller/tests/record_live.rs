@@ -56,6 +56,15 @@ fn a_client_connecting_during_a_recording_sees_every_channel_and_the_state_messa
         })
     };
 
+    // A client of the protocol's old name only (Lichtblick, older Foxglove
+    // Studio) is taken too, and told the name it asked for.
+    let (mut old, old_protocol, old_info) = LiveClient::connect_offering(addr, "foxglove.websocket.v1");
+    assert_eq!(old_protocol, "foxglove.websocket.v1");
+    assert_eq!(old_info["op"], "serverInfo");
+    old.next_json("advertise");
+    assert!(old.channel("/controller/state").is_some(), "{:#?}", old.channels);
+    drop(old);
+
     let (mut client, protocol, info) = LiveClient::connect(addr);
     // The Foxglove WebSocket protocol by its current name (the foxglove
     // crate's; foxglove.websocket.v1 is its old name for the same messages).

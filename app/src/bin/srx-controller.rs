@@ -110,7 +110,7 @@ struct DemoArgs {
     #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
     clock: Clock,
     /// Serve the run live to Foxglove: a Foxglove WebSocket server
-    /// (subprotocol foxglove.sdk.v1, the current name of foxglove.websocket.v1) on ADDR (HOST:PORT or PORT; without a value
+    /// (subprotocol foxglove.websocket.v1 or its current name foxglove.sdk.v1) on ADDR (HOST:PORT or PORT; without a value
     /// 127.0.0.1:8765, port 0 for any free one) that streams every channel
     /// run.mcap gets. In Foxglove: Open connection > Foxglove WebSocket >
     /// ws://ADDR. A slow viewer loses messages (counted), never the run.
@@ -158,7 +158,7 @@ struct RunArgs {
     #[arg(long)]
     record: Option<PathBuf>,
     /// Serve the run live to Foxglove: a Foxglove WebSocket server
-    /// (subprotocol foxglove.sdk.v1, the current name of foxglove.websocket.v1) on ADDR (HOST:PORT or PORT; without a value
+    /// (subprotocol foxglove.websocket.v1 or its current name foxglove.sdk.v1) on ADDR (HOST:PORT or PORT; without a value
     /// 127.0.0.1:8765, port 0 for any free one) that streams every channel
     /// run.mcap gets (needs --record). In Foxglove: Open connection > Foxglove WebSocket >
     /// ws://ADDR. A slow viewer loses messages (counted), never the run.

@@ -1,6 +1,7 @@
 //! A live view of the run: a Foxglove WebSocket server (the `foxglove`
 //! crate's implementation; it negotiates the subprotocol `foxglove.sdk.v1`,
-//! the current name of `foxglove.websocket.v1`, whose messages it speaks) that
+//! the current name of `foxglove.websocket.v1`, whose messages it speaks;
+//! [`super::live_compat`] in front of it takes clients of the old name) that
 //! advertises every channel `run.mcap` gets and streams its messages while
 //! the run goes.
 //!
@@ -17,6 +18,7 @@
 //! static scene ([`super::scene`]) is re-sent once a second, so a late client
 //! sees it within a second.
 
+use super::live_compat::CompatProxy;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -66,6 +68,9 @@ pub struct LiveServer {
     addr: SocketAddr,
     ctx: Arc<foxglove::Context>,
     server: Option<foxglove::WebSocketServerHandle>,
+    /// The listener on `addr`, in front of the server, which takes both
+    /// names of the subprotocol ([`super::live_compat`]).
+    proxy: Option<CompatProxy>,
     tx: Option<SyncSender<LiveMsg>>,
     counts: Arc<Counts>,
     thread: Option<JoinHandle<()>>,
@@ -87,10 +92,12 @@ impl LiveServer {
     /// Starts a server on `addr` (port 0: any free port; see [`addr`](Self::addr)).
     pub fn start(addr: SocketAddr) -> Result<Self, LiveError> {
         let ctx = foxglove::Context::new();
+        // The crate's server listens on a loopback port of its own; the
+        // user's address gets the proxy that also takes the old subprotocol name.
         let builder = ctx
             .websocket_server()
             .name("srx-controller")
-            .bind(addr.ip().to_string(), addr.port())
+            .bind("127.0.0.1", 0)
             .message_backlog_size(CLIENT_BACKLOG);
         // `start_blocking` makes a runtime of its own, and must not run inside
         // one (the caller may be in one): start it from a plain thread.
@@ -107,7 +114,12 @@ impl LiveServer {
                 reason: "the server's start panicked".into(),
             })?;
         let server = started.map_err(|reason| LiveError::Start { addr, reason })?;
-        let bound = SocketAddr::new(addr.ip(), server.port());
+        let inner = SocketAddr::from(([127, 0, 0, 1], server.port()));
+        let proxy = CompatProxy::start(addr, inner).map_err(|e| LiveError::Start {
+            addr,
+            reason: e.to_string(),
+        })?;
+        let bound = proxy.addr();
         let (tx, rx) = sync_channel(QUEUE_CAPACITY);
         let counts = Arc::new(Counts::default());
         let c = counts.clone();
@@ -122,6 +134,7 @@ impl LiveServer {
             addr: bound,
             ctx,
             server: Some(server),
+            proxy: Some(proxy),
             tx: Some(tx),
             counts,
             thread: Some(thread),
@@ -165,6 +178,9 @@ impl LiveServer {
         drop(self.tx.take());
         if let Some(t) = self.thread.take() {
             let _ = t.join();
+        }
+        if let Some(mut p) = self.proxy.take() {
+            p.stop();
         }
         if let Some(s) = self.server.take() {
             s.stop().wait_blocking();

@@ -65,6 +65,7 @@ pub use srx_driver::log::mcap::FrameDir;
 mod decode;
 pub mod layout;
 pub mod live;
+pub mod live_compat;
 pub mod scene;
 pub mod sink;
 pub use decode::DbcDecoder;

@@ -134,6 +134,12 @@ impl LiveClient {
     /// Connects to `ws://addr` offering both subprotocol names and returns
     /// the client, the subprotocol the server chose and its `serverInfo`.
     pub fn connect(addr: std::net::SocketAddr) -> (LiveClient, String, Value) {
+        Self::connect_offering(addr, "foxglove.sdk.v1, foxglove.websocket.v1")
+    }
+
+    /// Connects offering the subprotocols `protocols` (a header value, e.g.
+    /// `"foxglove.websocket.v1"` as older clients send it).
+    pub fn connect_offering(addr: std::net::SocketAddr, protocols: &'static str) -> (LiveClient, String, Value) {
         use tungstenite::client::IntoClientRequest;
         let stream = std::net::TcpStream::connect(addr).expect("connect to the live server");
         stream
@@ -142,7 +148,7 @@ impl LiveClient {
         let mut req = format!("ws://{addr}/").into_client_request().expect("a request");
         req.headers_mut().insert(
             "Sec-WebSocket-Protocol",
-            tungstenite::http::HeaderValue::from_static("foxglove.sdk.v1, foxglove.websocket.v1"),
+            tungstenite::http::HeaderValue::from_static(protocols),
         );
         let (ws, resp) = tungstenite::client(req, stream).expect("the WebSocket handshake");
         let protocol = resp
