@@ -10,7 +10,13 @@
 //! [`LawDiag::x_measured`] false (recorded as `x_valid`).
 
 use crate::cycle::{ControlLaw, CycleInputs, CycleOutput, LawDiag, TorqueTerms};
+use crate::law::config::AdaptIn;
 use crate::law::{LawInput, TrackingLaw, Vec2};
+
+/// With `adapt_in = "robot-region"`, the measured force [N] from which the
+/// person counts as touching the arm and theta_hat is held (the force
+/// sensor's noise is about 0.05 N rms plus a 0.1 N bias).
+pub const ADAPT_FORCE_MAX_N: f64 = 1.0;
 
 /// The paper's law as a [`ControlLaw`].
 pub struct PaperLaw {
@@ -36,7 +42,11 @@ impl ControlLaw for PaperLaw {
             qdot: Vec2::new(inp.qd[0], inp.qd[1]),
             psd: inp.psd.map(|x| Vec2::new(x[0], x[1])),
         };
-        let out = if inp.torque_applied {
+        // adapt_in = "robot-region" also holds theta_hat while the force
+        // sensor reads a push: the update law models the arm, not the person.
+        let pushed =
+            self.ctl.params().adapt_in == AdaptIn::RobotRegion && inp.force[0].hypot(inp.force[1]) >= ADAPT_FORCE_MAX_N;
+        let out = if inp.torque_applied && !pushed {
             self.ctl.step(&input, inp.dt)
         } else {
             self.ctl.evaluate(&self.ctl.theta_hat(), &input)

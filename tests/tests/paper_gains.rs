@@ -116,6 +116,7 @@ fn paper_files_are_the_shipped_ones_with_the_printed_gains_and_no_speed_limit() 
         }
         assert!(!law(&paper, file).contains_key("reference_speed_limit"), "paper/{file}");
         assert!(!law(&paper, file).contains_key("friction"), "paper/{file}");
+        assert!(!law(&paper, file).contains_key("adapt_in"), "paper/{file}");
         // Nothing else differs: drop the gains and the names and compare.
         for v in [&mut shipped, &mut paper] {
             let t = v.as_table_mut().unwrap();
@@ -132,6 +133,7 @@ fn paper_files_are_the_shipped_ones_with_the_printed_gains_and_no_speed_limit() 
             }
             l.remove("reference_speed_limit");
             l.remove("friction");
+            l.remove("adapt_in");
         }
         assert_eq!(
             shipped, paper,

@@ -20,6 +20,9 @@
 //! # reference_speed_limit = 2.0 # optional v_max > 0 of alpha g(Delta eps) in (11), task-space
 //!                               # units per second (V/s here, m/s in Cartesian); reference.rs
 //!
+//! # adapt_in = "everywhere"    # or "robot-region": hold theta_hat in the human region
+//!                               # and while the force sensor reads a push
+//!
 //! # [controller.law.friction]   # optional: adapt joint friction too (friction.rs)
 //! # l_f = [1.0, 1.0, 5.0, 5.0]  # diag L_f for (b_1, b_2, c_1, c_2)
 //! # theta_f0 = [0.0, 0.0, 0.0, 0.0]
@@ -155,6 +158,11 @@ pub struct LawConfig {
     /// (m/s Cartesian, V/s image); > 0. Absent: the paper's law exactly.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference_speed_limit: Option<f64>,
+    /// `adapt_in`: where theta_hat (and theta_f_hat) are updated:
+    /// `"everywhere"` (the paper's law, the default) or `"robot-region"`
+    /// (held while the end effector is in the human region or out of view).
+    #[serde(default)]
+    pub adapt_in: AdaptIn,
     /// `friction`: adapt per-joint viscous and Coulomb friction too (the
     /// friction module); absent: the paper's regressor alone.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -163,6 +171,26 @@ pub struct LawConfig {
     pub region: RegionConfig,
     /// `trajectory`: x_d(t).
     pub trajectory: Trajectory,
+}
+
+/// `[controller.law] adapt_in`: where the update law runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AdaptIn {
+    /// Every cycle the torque is applied (the paper's law).
+    #[default]
+    Everywhere,
+    /// Only in the robot region, and (through the loop's law,
+    /// `paper_law::PaperLaw`) only while the force sensor reads less than
+    /// 1 N. Where the person touches the arm their force
+    /// tau_e drives s, and an update then learns the person instead of the
+    /// arm: theta_hat drifts (measured with a person dragging the arm in the
+    /// browser for 8 s: theta_hat_3 from 0.2 to 1.03 against a true 0.13, and
+    /// 33 N m of feed-forward on joint 2 later). Holding theta_hat there keeps
+    /// (16) where tau_e = 0; elsewhere V has the extra term
+    /// -s^T Y Delta theta with Delta theta constant, a bounded input of the
+    /// kind theorem 1 allows.
+    RobotRegion,
 }
 
 fn default_friction_smoothing() -> f64 {
@@ -269,6 +297,8 @@ pub struct LawParams {
     pub trajectory: Trajectory,
     /// Friction adaptation (`None`: off).
     pub friction: Option<FrictionParams>,
+    /// Where the update law runs.
+    pub adapt_in: AdaptIn,
 }
 
 fn positive(key: &'static str, v: f64) -> Result<f64, LawConfigError> {
@@ -422,6 +452,7 @@ impl LawConfig {
             speed_limit,
             trajectory: self.trajectory,
             friction,
+            adapt_in: self.adapt_in,
         })
     }
 

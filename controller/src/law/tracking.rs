@@ -21,7 +21,7 @@
 //! the edge of the field of view in its x_dot_a term).
 
 use super::adaptive::{kinetic_term, lyapunov, parameter_term, sliding, theta_hat_dot, torque_terms};
-use super::config::{LawConfig, LawConfigError, LawParams, LawWarning, Scenario, TaskSpace};
+use super::config::{AdaptIn, LawConfig, LawConfigError, LawParams, LawWarning, Scenario, TaskSpace};
 use super::friction::{self, FrictionTheta};
 use super::reference::{feedback, qddot_r, qdot_r};
 use super::region::RegionGeometry;
@@ -213,11 +213,18 @@ impl TrackingLaw {
     /// theta_hat unchanged. Allocates nothing.
     pub fn step(&mut self, input: &LawInput, dt: f64) -> LawOutput {
         let out = self.evaluate(&self.theta_hat, input);
-        if dt.is_finite() && dt > 0.0 && out.theta_hat_dot.iter().all(|v| v.is_finite()) {
+        let adapt = match self.params.adapt_in {
+            AdaptIn::Everywhere => true,
+            AdaptIn::RobotRegion => out.region == ActiveRegion::Robot,
+        };
+        if adapt && dt.is_finite() && dt > 0.0 && out.theta_hat_dot.iter().all(|v| v.is_finite()) {
             self.theta_hat += out.theta_hat_dot * dt;
         }
-        if dt.is_finite() && dt > 0.0 && out.theta_f_hat_dot.iter().all(|v| v.is_finite()) {
-            self.theta_f_hat += out.theta_f_hat_dot * dt;
+        if adapt && dt.is_finite() && dt > 0.0 && out.theta_f_hat_dot.iter().all(|v| v.is_finite()) {
+            // Projection onto theta_f >= 0 (friction coefficients are not
+            // negative): clipping a coordinate at a bound the true value lies
+            // inside does not increase the parameter term of V.
+            self.theta_f_hat = (self.theta_f_hat + out.theta_f_hat_dot * dt).map(|v| v.max(0.0));
         }
         out
     }
