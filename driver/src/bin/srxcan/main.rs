@@ -65,7 +65,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Decode a log (candump -L, our MCAP, Vector ASC, PEAK TRC, python-can CSV) to JSON lines, CSV or text.
+    /// Decode a log (candump -L, our MCAP, Vector ASC or BLF, PEAK TRC, python-can CSV) to JSON lines, CSV or text.
     Decode {
         /// DBC file; default: the built-in SRX-4CH protocol.
         #[arg(long)]
@@ -83,7 +83,7 @@ enum Cmd {
     /// Convert a log, by OUT's extension: .mcap (raw frames on /can/raw, decoded messages on
     /// /can/decoded/<Message>), .log (candump -L), .asc (Vector ASC) or .blf (Vector BLF).
     Convert {
-        /// The log file (candump -L, MCAP, ASC, TRC or python-can CSV), or `-` for standard input.
+        /// The log file (candump -L, MCAP, ASC, BLF, TRC or python-can CSV), or `-` for standard input.
         log: String,
         /// The file to write: .mcap, .log, .asc or .blf (BLF: channel N+1 for an interface named ...N).
         out: String,
@@ -100,7 +100,7 @@ enum Cmd {
     /// printed every --every seconds of wall time in which frames came, marked "(running)",
     /// and the final one at the end of the input; with --json each report is one line.
     Stats {
-        /// The log file (candump -L, MCAP, ASC, TRC or python-can CSV), or `-` for standard input.
+        /// The log file (candump -L, MCAP, ASC, BLF, TRC or python-can CSV), or `-` for standard input.
         log: String,
         /// DBC file for names and E2E ids; default: the built-in SRX-4CH protocol.
         #[arg(long)]
