@@ -7,8 +7,10 @@
 //! - [`recording`]: read what `srx-controller run --record DIR` wrote (`run.mcap`,
 //!   `bus.log`).
 //! - [`states`]: checks on the recorded `/controller/state` messages (JSON).
+//! - [`files`]: experiment files as demo runs, with one line or table changed.
 
 pub mod capture;
+pub mod files;
 pub mod recording;
 pub mod states;
 pub mod vm;

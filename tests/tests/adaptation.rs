@@ -3,41 +3,25 @@
 //! adaptive law's theta_hat follows the plant's new theta and the tracking
 //! recovers; the same run with theta_hat frozen does not.
 
-use srx_app::demo::{self, BuiltinExperiment, Progress, Summary};
-use srx_testkit::experiments::experiment_path;
+use srx_app::demo::{BuiltinExperiment, Summary};
+use srx_tests::files;
 use std::path::PathBuf;
-use std::sync::Arc;
-
-fn leak(s: String) -> &'static str {
-    Box::leak(s.into_boxed_str())
-}
 
 fn payload(l_d: Option<&str>, name: &'static str) -> BuiltinExperiment {
-    let path = experiment_path("payload.toml");
-    let mut text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    if let Some(l_d) = l_d {
-        let line = text
-            .lines()
-            .find(|l| l.starts_with("l_d = "))
-            .expect("an l_d line")
-            .to_string();
-        text = text.replacen(&line, l_d, 1);
-    }
-    BuiltinExperiment {
-        name,
-        file: leak(path.display().to_string()),
-        text: leak(text),
+    let exp = files::experiment("payload.toml", name);
+    match l_d {
+        Some(line) => files::with_line(exp, "l_d = ", Some(line)),
+        None => exp,
     }
 }
 
 fn run(exp: &BuiltinExperiment) -> Summary {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join("adaptation")
-        .join(exp.name);
-    let _ = std::fs::remove_dir_all(&dir);
-    let s = demo::run_experiment(exp, &dir, 1, Arc::new(Progress::default()))
-        .unwrap_or_else(|e| panic!("{}: {e}", exp.name));
-    assert!(dir.join("theta_hat.png").is_file(), "the theta_hat figure is written");
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("adaptation");
+    let s = files::run_in(&dir, exp);
+    assert!(
+        dir.join(exp.name).join("theta_hat.png").is_file(),
+        "the theta_hat figure is written"
+    );
     s
 }
 

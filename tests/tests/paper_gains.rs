@@ -9,57 +9,20 @@
 //! - Each departure of the shipped files, taken out alone: the run without it
 //!   misses its acceptance (or, where it does not, the test says so).
 
-use srx_app::demo::{self, BuiltinExperiment, Progress, Summary};
+use srx_app::demo::{BuiltinExperiment, Summary};
 use srx_controller::config::ControllerConfig;
-use srx_testkit::experiments::{experiment_path, experiments_dir};
+use srx_tests::files::{self, experiment as file_experiment, experiments_dir, without_table};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use toml::Value;
 
-fn leak(s: String) -> &'static str {
-    Box::leak(s.into_boxed_str())
-}
-
-/// `experiments/<rel>` as a demo experiment named `name`.
-fn file_experiment(rel: &str, name: &'static str) -> BuiltinExperiment {
-    let path = experiments_dir().join(rel);
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    BuiltinExperiment {
-        name,
-        file: leak(path.display().to_string()),
-        text: leak(text),
-    }
-}
-
-/// The shipped `file` with one line of `[controller.law]` changed
-/// (`Some(line)`) or removed (`None`): the line starting with `key = `.
+/// The shipped `file` with its `key = ` line replaced (`Some(line)`) or
+/// removed (`None`).
 fn shipped_with(file: &str, key: &str, line: Option<&str>, name: &'static str) -> BuiltinExperiment {
-    let exp = file_experiment(file, name);
-    let prefix = format!("{key} = ");
-    let hits = exp.text.lines().filter(|l| l.starts_with(&prefix)).count();
-    assert_eq!(hits, 1, "{file}: one `{key} = ` line expected");
-    let text: String = exp
-        .text
-        .lines()
-        .filter_map(|l| match (l.starts_with(&prefix), line) {
-            (false, _) => Some(l.to_string()),
-            (true, Some(new)) => Some(new.to_string()),
-            (true, None) => None,
-        })
-        .map(|l| l + "\n")
-        .collect();
-    BuiltinExperiment {
-        text: leak(text),
-        ..exp
-    }
+    files::with_line(file_experiment(file, name), &format!("{key} = "), line)
 }
 
 fn run(exp: &BuiltinExperiment) -> Summary {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join("paper-gains")
-        .join(exp.name);
-    let _ = std::fs::remove_dir_all(&dir);
-    demo::run_experiment(exp, &dir, 1, Arc::new(Progress::default())).unwrap_or_else(|e| panic!("{}: {e}", exp.name))
+    files::run_in(&PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("paper-gains"), exp)
 }
 
 fn torque_limit(exp: &BuiltinExperiment) -> [f64; 2] {
@@ -105,7 +68,7 @@ fn paper_files_are_the_shipped_ones_with_the_printed_gains_and_no_speed_limit() 
         let read = |p: &Path| -> Value {
             toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
         };
-        let mut shipped = read(&experiment_path(file));
+        let mut shipped = read(&experiments_dir().join(file));
         let mut paper = read(&experiments_dir().join("paper").join(file));
         for (key, want) in gains {
             let got: Vec<f64> = match &law(&paper, file)[*key] {
@@ -208,32 +171,15 @@ fn shipped_experiments_fault_without_the_reference_speed_limit() {
     }
 }
 
-/// `experiments/<file>` without its `[controller.law.friction]` table.
-fn shipped_without_friction_adaptation(file: &str, name: &'static str) -> BuiltinExperiment {
-    let exp = file_experiment(file, name);
-    let mut out = String::new();
-    let mut skipping = false;
-    let mut found = false;
-    for l in exp.text.lines() {
-        if l.starts_with('[') {
-            skipping = l.trim() == "[controller.law.friction]";
-            found |= skipping;
-        }
-        if !skipping {
-            out.push_str(l);
-            out.push('\n');
-        }
-    }
-    assert!(found, "{file} has no [controller.law.friction]");
-    BuiltinExperiment { text: leak(out), ..exp }
-}
-
 #[test]
 fn visual_tracking_misses_its_acceptance_without_friction_adaptation() {
     // K_s = 1 as shipped, no friction columns: the plant's friction is held
     // only by the weak region-error field where x_d nears one bound, and the
     // error swings to tenths of a volt once a lap (acceptance: RMS < 0.02 V).
-    let exp = shipped_without_friction_adaptation("visual-tracking.toml", "visual-tracking-no-friction-adaptation");
+    let exp = without_table(
+        file_experiment("visual-tracking.toml", "visual-tracking-no-friction-adaptation"),
+        "[controller.law.friction]",
+    );
     let s = run(&exp);
     assert_eq!(s.outcome, "completed");
     let rms = s.rms_error_last_10s.expect("an RMS error");
@@ -267,7 +213,7 @@ fn shipped_gains_satisfy_theorem_1() {
     // The reason for the shipped K_s: (19), 2 lambda_min(K_s) - 1 > 0, which
     // the paper's gains break (the controller warns about them).
     for file in ["visual-tracking.toml", "setpoint.toml"] {
-        let shipped = ControllerConfig::load(&experiment_path(file)).unwrap();
+        let shipped = ControllerConfig::load(&experiments_dir().join(file)).unwrap();
         assert!(shipped.warnings.is_empty(), "{file}: {:?}", shipped.warnings);
         let paper = ControllerConfig::load(&experiments_dir().join("paper").join(file)).unwrap();
         assert!(
@@ -282,7 +228,8 @@ fn shipped_gains_satisfy_theorem_1() {
 fn setpoint_meets_its_position_acceptance_with_the_papers_k_s_too() {
     // A finding, pinned: with the speed limit kept, the paper's K_s = 0.05
     // brings the person to within 2 mm of the target as K_s = 2 does. The
-    // shipped 2.0 is for theorem 1's (19), not for this acceptance.
+    // shipped 2.0 is for theorem 1's (19) and the tip-speed limiter against a
+    // 25 N push (app/tests/collaborative_safety.rs), not for this acceptance.
     let exp = shipped_with(
         "setpoint.toml",
         "k_s",
