@@ -489,6 +489,9 @@ fn gen_struct(o: &mut String, m: &MessageDef, sigs: &[Sig], e2e: bool) {
         m.size
     );
     o.push_str(
+        "    /// A payload of zeros (every raw signal 0), to set signals on.\n    #[inline]\n    pub const fn zeroed() -> Self {\n        Self { data: [0u8; 8] }\n    }\n\n",
+    );
+    o.push_str(
         "    /// From a received frame: checks that it is a data frame with this 11-bit id and length.\n    #[inline]\n    pub fn from_frame(f: &Frame) -> Result<Self, DecodeError> {\n        if !f.is_data() {\n            return Err(DecodeError::NotData { id: f.id });\n        }\n        if f.id != Self::ID || f.extended {\n            return Err(DecodeError::WrongId { expected: Self::ID, got: f.id, extended: f.extended });\n        }\n        Self::from_payload(f.data())\n    }\n\n",
     );
     o.push_str("    /// The payload bytes.\n    #[inline]\n    pub fn payload(&self) -> &[u8] {\n        &self.data[..Self::DLC]\n    }\n\n");

@@ -470,7 +470,7 @@ fn ecu_status_of(m: &msg::EcuStatus, lost: u8) -> EcuStatus {
 
 /// `Sync(k)`: the cycle number is sent modulo 2^32 (the signal's width).
 pub fn sync(cycle: u64) -> Frame {
-    let mut m = msg::Sync::from_payload(&[0; msg::Sync::DLC]).expect("DLC-sized payload");
+    let mut m = msg::Sync::zeroed();
     // Any 32-bit value is in range.
     let _ = m.set_cycle_raw(cycle & 0xFFFF_FFFF);
     m.to_frame()
@@ -488,7 +488,7 @@ pub fn controller_cmd(cmd: Command, sequence: u8, ack_fault: u8) -> Frame {
         Command::EmergencyStop => ControllerCmdCommand::EmergencyStop,
         Command::QuickStop => ControllerCmdCommand::QuickStop,
     };
-    let mut m = msg::ControllerCmd::from_payload(&[0; msg::ControllerCmd::DLC]).expect("DLC-sized payload");
+    let mut m = msg::ControllerCmd::zeroed();
     // 4- and 8-bit raw values always fit their signals.
     let _ = m.set_command(c);
     let _ = m.set_sequence_raw(u64::from(sequence));

@@ -105,7 +105,7 @@ pub fn ecu_status_full(s: &StatusFields) -> Frame {
         EcuState::QuickStop => EcuStatusState::QuickStop,
         EcuState::Other(v) => EcuStatusState::Other((v & 0x0F) as u64),
     };
-    let mut m = msg::EcuStatus::from_payload(&[0; msg::EcuStatus::DLC]).expect("DLC-sized payload");
+    let mut m = msg::EcuStatus::zeroed();
     // 1-, 4- and 8-bit raw values are always in range.
     let _ = m.set_state_raw(st.to_raw());
     let _ = m.set_fault_code_raw((s.fault_code & 0x0F) as u64);
