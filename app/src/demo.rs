@@ -539,7 +539,7 @@ impl RunOutputs {
                 sim_cfg.plant.arm.theta(),
                 [1.0 / params.l_d[0], 1.0 / params.l_d[1], 1.0 / params.l_d[2]],
                 Some(Plant::new(&sim_cfg.plant, cfg.period_s())),
-                params.friction.map(|fp| (fp, true_friction(sim_cfg))),
+                params.friction,
                 cfg.period_s(),
             ),
             counts: SinkCounts::default(),
@@ -636,7 +636,10 @@ impl RunOutputs {
                 .sum::<f64>()
                 .sqrt(),
             theta_f_hat_final: lyap.friction.map(|_| lyap.last_theta_f_hat),
-            theta_f_true: lyap.friction.map(|(_, t)| [t[0], t[1], t[2], t[3]]),
+            theta_f_true: lyap
+                .friction
+                .and(lyap.true_friction())
+                .map(|t| [t[0], t[1], t[2], t[3]]),
             cycles: result.stats.cycles,
             late_cycles: result.stats.late,
             missed_cycles: result.stats.missed,
@@ -715,11 +718,10 @@ pub(crate) struct LyapunovCheck {
     l_d_inv: [f64; 3],
     /// The plant whose d(qd) (3) the check integrates; `None`: d = 0.
     plant: Option<Plant>,
-    /// With friction adaptation: the law's friction parameters and the
-    /// plant's true (b_1, b_2, c_1, c_2). V gets the term
-    /// 1/2 Dtheta_f^T L_f^-1 Dtheta_f and d becomes d - Y_f(qdot_r) theta_f
-    /// (controller/src/law/friction.rs).
-    friction: Option<(FrictionParams, FrictionTheta)>,
+    /// With friction adaptation: the law's friction parameters. V gets the
+    /// term 1/2 Dtheta_f^T L_f^-1 Dtheta_f and d becomes d - Y_f(qdot_r) theta_f,
+    /// theta_f the plant's true friction (controller/src/law/friction.rs).
+    friction: Option<FrictionParams>,
     /// theta_hat and theta_f_hat at the last cycle seen.
     last_theta_hat: [f64; 3],
     last_theta_f_hat: [f64; 4],
@@ -744,7 +746,7 @@ impl LyapunovCheck {
         theta: Theta,
         l_d_inv: [f64; 3],
         plant: Option<Plant>,
-        friction: Option<(FrictionParams, FrictionTheta)>,
+        friction: Option<FrictionParams>,
         period_s: f64,
     ) -> Self {
         LyapunovCheck {
@@ -766,6 +768,11 @@ impl LyapunovCheck {
             // raises V by up to ~1.1e-3 in a cycle of experiment 2.
             tolerance: 1.5e-3,
         }
+    }
+
+    /// The plant's true (b_1, b_2, c_1, c_2), when there is a plant.
+    fn true_friction(&self) -> Option<FrictionTheta> {
+        self.plant.as_ref().map(|p| FrictionTheta::from(p.friction()))
     }
 
     fn observe(&mut self, rec: &CycleRecord) {
@@ -804,9 +811,9 @@ impl LyapunovCheck {
             Some(p) => p.disturbance(&Vec2::new(i.qd[0], i.qd[1])),
             None => Vec2::zeros(),
         };
-        if let Some((fp, theta_f)) = &self.friction {
+        if let (Some(fp), Some(theta_f)) = (&self.friction, self.true_friction()) {
             let th_f_hat = FrictionTheta::from_column_slice(&d.theta_f_hat);
-            param += friction::parameter_term(theta_f, &th_f_hat, &fp.l_f);
+            param += friction::parameter_term(&theta_f, &th_f_hat, &fp.l_f);
             dist -= friction::regressor(&Vec2::new(d.qdot_r[0], d.qdot_r[1]), fp.inv_vs) * theta_f;
         }
         let v = d.lyapunov - kin(&th_hat) + kin(&self.theta) + param;
@@ -827,17 +834,6 @@ impl LyapunovCheck {
         }
         self.prev = Some((v, s_d));
     }
-}
-
-/// The plant's true friction (b_1, b_2, c_1, c_2) from its `[plant]` section.
-fn true_friction(sim_cfg: &SimConfig) -> FrictionTheta {
-    let p = &sim_cfg.plant;
-    FrictionTheta::new(
-        p.viscous_nms_per_rad[0],
-        p.viscous_nms_per_rad[1],
-        p.coulomb_nm[0],
-        p.coulomb_nm[1],
-    )
 }
 
 /// What the demo's sink counts over every cycle.

@@ -138,6 +138,12 @@ impl Plant {
         )
     }
 
+    /// The friction coefficients (b_1, b_2, c_1, c_2) of [`disturbance`](Self::disturbance):
+    /// viscous \[N m s/rad\] and Coulomb \[N m\] per joint.
+    pub fn friction(&self) -> [f64; 4] {
+        [self.viscous[0], self.viscous[1], self.coulomb[0], self.coulomb[1]]
+    }
+
     /// The unmodelled torque d(qd) of (3): viscous + smoothed Coulomb friction + bias.
     #[inline]
     pub fn disturbance(&self, qd: &Vec2) -> Vec2 {

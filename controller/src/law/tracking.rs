@@ -213,14 +213,16 @@ impl TrackingLaw {
     /// theta_hat unchanged. Allocates nothing.
     pub fn step(&mut self, input: &LawInput, dt: f64) -> LawOutput {
         let out = self.evaluate(&self.theta_hat, input);
-        let adapt = match self.params.adapt_in {
-            AdaptIn::Everywhere => true,
-            AdaptIn::RobotRegion => out.region == ActiveRegion::Robot,
-        };
-        if adapt && dt.is_finite() && dt > 0.0 && out.theta_hat_dot.iter().all(|v| v.is_finite()) {
+        let adapt = dt.is_finite()
+            && dt > 0.0
+            && match self.params.adapt_in {
+                AdaptIn::Everywhere => true,
+                AdaptIn::RobotRegion => out.region == ActiveRegion::Robot,
+            };
+        if adapt && out.theta_hat_dot.iter().all(|v| v.is_finite()) {
             self.theta_hat += out.theta_hat_dot * dt;
         }
-        if adapt && dt.is_finite() && dt > 0.0 && out.theta_f_hat_dot.iter().all(|v| v.is_finite()) {
+        if adapt && out.theta_f_hat_dot.iter().all(|v| v.is_finite()) {
             // Projection onto theta_f >= 0 (friction coefficients are not
             // negative): clipping a coordinate at a bound the true value lies
             // inside does not increase the parameter term of V.
