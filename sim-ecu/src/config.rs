@@ -297,6 +297,35 @@ pub struct PersonConfig {
     /// a robot whose region error vanishes at the circle may stop just short
     /// of it. 0 turns this off.
     pub engage_at_rest_within_m: f64,
+    /// `[person.adapt]`: the hand adapts its impedance (co-contraction) to
+    /// the error it feels (person.rs); absent: a fixed impedance.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adapt: Option<ImpedanceAdaptConfig>,
+}
+
+/// `[person.adapt]`: impedance adaptation of the hand (person.rs, after
+/// Franklin et al. 2008): a co-contraction stiffness K_c, acting without
+/// the reaction delay, grows with the size of the error between where the
+/// person means the arm to be and where it is, and relaxes back to 0 when
+/// that error is small; its damping is `damping_per_stiffness_s` K_c.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImpedanceAdaptConfig {
+    /// Stiffening rate: dK/dt per metre of error \[N/m per m s\] (alpha of
+    /// the V-shaped rule).
+    pub stiffening_n_per_m2_s: f64,
+    /// The error a person does not react to \[m\]: below it K_c relaxes
+    /// (gamma of the rule, as an error).
+    pub error_dead_m: f64,
+    /// Time constant of the relaxation of K_c back to 0 \[s\].
+    pub relax_time_s: f64,
+    /// The largest K_c the hand reaches (full co-contraction) \[N/m\].
+    pub stiffness_max_n_per_m: f64,
+    /// Intrinsic damping per unit of K_c: D_c = this * K_c \[s\].
+    pub damping_per_stiffness_s: f64,
+    /// Weight of the velocity error in the felt error \[s\]:
+    /// e = |p_v - r| + w |v_v - v| (p_v, v_v: the intended point and its velocity).
+    pub velocity_weight_s: f64,
 }
 
 impl Default for PersonConfig {
@@ -317,6 +346,7 @@ impl Default for PersonConfig {
             engage_radius_m: 0.1,
             target_m: [-0.43, 0.18],
             engage_at_rest_within_m: 0.15,
+            adapt: None,
         }
     }
 }
@@ -475,6 +505,14 @@ impl SimConfig {
         positive(file, "person.engage_radius_m", h.engage_radius_m)?;
         finite_pair(file, "person.target_m", h.target_m)?;
         non_negative(file, "person.engage_at_rest_within_m", h.engage_at_rest_within_m)?;
+        if let Some(a) = &h.adapt {
+            non_negative(file, "person.adapt.stiffening_n_per_m2_s", a.stiffening_n_per_m2_s)?;
+            non_negative(file, "person.adapt.error_dead_m", a.error_dead_m)?;
+            positive(file, "person.adapt.relax_time_s", a.relax_time_s)?;
+            non_negative(file, "person.adapt.velocity_weight_s", a.velocity_weight_s)?;
+            positive(file, "person.adapt.stiffness_max_n_per_m", a.stiffness_max_n_per_m)?;
+            non_negative(file, "person.adapt.damping_per_stiffness_s", a.damping_per_stiffness_s)?;
+        }
         let reach = a.l1 + a.l2;
         for (key, pt) in [
             ("person.intended_point_m", h.intended_point_m),

@@ -20,6 +20,28 @@
 //! 3. **Muscle**: the force follows f_cmd through a first-order low-pass
 //!    (`muscle_time_s`). While the hand is on, the arm's tissue adds a small
 //!    undelayed damping (`intrinsic_damping_ns_per_m`).
+//! 4. **Impedance adaptation** (optional, `[person.adapt]`): people stiffen
+//!    the arm by co-contraction when the task feels unstable and relax it
+//!    when it does not (Burdet et al., "The central nervous system
+//!    stabilizes unstable dynamics by learning optimal impedance", Nature
+//!    414, 2001). Co-contraction raises the muscles' *intrinsic* stiffness
+//!    and damping, which act without the reaction delay; the model adds
+//!    them as an undelayed spring-damper toward the intended point,
+//!    f_c = K_c (p_v - r) - D_c v, with D_c = `damping_per_stiffness_s` K_c
+//!    (intrinsic damping grows with stiffness, Perreault et al., J. Biomech.
+//!    37, 2004). K_c is learnt by the V-shaped rule of Franklin et al. ("CNS
+//!    learns stable, accurate, and efficient movements using a simple
+//!    algorithm", J. Neurosci. 28(44), 2008), reduced to one co-contraction
+//!    level for the hand: with the felt error
+//!    e = |p_v - r_seen| + w |v_v - v_seen| (v_v the intended point's
+//!    velocity, w = `velocity_weight_s`),
+//!    dK_c/dt = a (e - e_0)^+ - K_c / T_r
+//!    (a = `stiffening_n_per_m2_s`, e_0 = `error_dead_m`, T_r =
+//!    `relax_time_s`), clamped to [0, `stiffness_max_n_per_m`]. Errors above
+//!    e_0 raise the co-contraction (Franklin's alpha |e| term, one-signed
+//!    here); the decay is the rule's efficiency term (gamma), which takes it
+//!    away again once the error is small. K_c starts at 0 when the hand
+//!    takes hold.
 //!
 //! What the person intends depends on the task ([`PersonTask`]):
 //!
@@ -35,7 +57,7 @@
 //!
 //! Decisions (in view? close to the goal?) are taken on the delayed perception too.
 
-use crate::config::{CameraConfig, PersonConfig, PersonTask};
+use crate::config::{CameraConfig, ImpedanceAdaptConfig, PersonConfig, PersonTask};
 use crate::plant::{flush_tiny, v2};
 use crate::sensors::View;
 use srx_arm::model::Vec2;
@@ -65,6 +87,11 @@ pub struct Person {
     k: f64,
     d: f64,
     d_tissue: f64,
+    adapt: Option<ImpedanceAdaptConfig>,
+    /// The co-contraction stiffness K_c now (0 unless adapting) \[N/m\].
+    k_c: f64,
+    /// The intended point one step ago (for v_v).
+    last_virtual_point: Vec2,
     f_max: f64,
     k_i: f64,
     alpha: f64,
@@ -104,6 +131,9 @@ impl Person {
             k: cfg.stiffness_n_per_m,
             d: cfg.damping_ns_per_m,
             d_tissue: cfg.intrinsic_damping_ns_per_m,
+            adapt: cfg.adapt.clone(),
+            k_c: 0.0,
+            last_virtual_point: *r0,
             f_max: cfg.force_max_n,
             k_i: cfg.integral_gain_n_per_m_s,
             alpha: 1.0 - (-dt / cfg.muscle_time_s).exp(),
@@ -126,6 +156,20 @@ impl Person {
             muscle: Vec2::zeros(),
             force: Vec2::zeros(),
         }
+    }
+
+    /// The co-contraction stiffness K_c now \[N/m\] (0 unless `[person.adapt]`).
+    pub fn co_contraction_stiffness(&self) -> f64 {
+        self.k_c
+    }
+
+    /// One step of the co-contraction rule (module doc, item 4) from the
+    /// felt position and velocity errors \[m\], \[m/s\].
+    fn adapt_impedance(&mut self, pos_err: f64, vel_err: f64) {
+        let Some(a) = &self.adapt else { return };
+        let e = pos_err + a.velocity_weight_s * vel_err;
+        let k_dot = a.stiffening_n_per_m2_s * (e - a.error_dead_m).max(0.0) - self.k_c / a.relax_time_s;
+        self.k_c = (self.k_c + k_dot * self.dt).clamp(0.0, a.stiffness_max_n_per_m);
     }
 
     /// The person's step \[s\].
@@ -185,6 +229,7 @@ impl Person {
                 if dist <= self.engage_radius || self.at_rest_for >= REST_TIME {
                     self.phase = PersonPhase::Guiding;
                     self.virtual_point = r_seen;
+                    self.last_virtual_point = r_seen;
                 }
             }
             _ => {}
@@ -205,6 +250,9 @@ impl Person {
                 self.virtual_point + to_go * (stride / dist)
             };
             let e = self.virtual_point - r_seen;
+            let v_intended = (self.virtual_point - self.last_virtual_point) / self.dt;
+            self.last_virtual_point = self.virtual_point;
+            self.adapt_impedance(e.norm(), (v_intended - v_seen).norm());
             if self.virtual_point == aim {
                 // Learn the steady force only while holding at the aim (no wind-up on the way).
                 self.f_ff = limit(self.f_ff + e * (self.k_i * self.dt), self.f_max);
@@ -215,7 +263,13 @@ impl Person {
         };
         self.muscle = (self.muscle + (command - self.muscle) * self.alpha).map(flush_tiny);
         self.force = if hand_on {
-            limit(self.muscle - v * self.d_tissue, self.f_max)
+            // Intrinsic impedance, undelayed: tissue damping and co-contraction.
+            let d_c = self
+                .adapt
+                .as_ref()
+                .map_or(0.0, |a| a.damping_per_stiffness_s * self.k_c);
+            let f_c = (self.virtual_point - r) * self.k_c - v * d_c;
+            limit(self.muscle - v * self.d_tissue + f_c, self.f_max)
         } else {
             self.muscle
         };
@@ -271,5 +325,62 @@ mod tests {
         }
         assert_eq!(p.phase(), PersonPhase::Guiding);
         assert!(p.force().norm() > 1.0);
+    }
+
+    #[test]
+    fn co_contraction_rises_with_a_felt_error_and_relaxes_when_it_is_gone() {
+        let a = ImpedanceAdaptConfig {
+            stiffening_n_per_m2_s: 2e4,
+            error_dead_m: 0.002,
+            relax_time_s: 2.0,
+            stiffness_max_n_per_m: 600.0,
+            damping_per_stiffness_s: 0.05,
+            velocity_weight_s: 0.1,
+        };
+        let c = PersonConfig {
+            adapt: Some(a),
+            target_m: [-0.4, 0.2],
+            ..cfg(PersonTask::GuideToTarget)
+        };
+        let target = Vec2::new(-0.4, 0.2);
+        let mut p = Person::new(&c, &CameraConfig::default(), 1e-3, &target);
+        // Held at the target: no error, no co-contraction.
+        for _ in 0..2000 {
+            p.update(&target, &Vec2::zeros());
+        }
+        assert_eq!(p.phase(), PersonPhase::Guiding);
+        assert_eq!(p.co_contraction_stiffness(), 0.0);
+        // The arm stuck 3 cm off: K_c rises to the cap (its equilibrium
+        // a (e - e_0) T_r = 1120 N/m is beyond it), never past it.
+        let off = target + Vec2::new(0.03, 0.0);
+        let mut k_prev = 0.0;
+        for i in 0..5000 {
+            p.update(&off, &Vec2::zeros());
+            let k = p.co_contraction_stiffness();
+            assert!(k <= 600.0, "{k}");
+            if i > 200 && k < 600.0 {
+                assert!(k >= k_prev, "K_c fell while the error stayed: {k_prev} -> {k}");
+            }
+            k_prev = k;
+        }
+        assert!(k_prev > 500.0, "{k_prev}");
+        // Back at the target: it relaxes with the 2 s time constant.
+        for _ in 0..6000 {
+            p.update(&target, &Vec2::zeros());
+        }
+        let k = p.co_contraction_stiffness();
+        assert!(k < 600.0 * (-2.0f64).exp() && k > 0.0, "{k}");
+    }
+
+    #[test]
+    fn without_adapt_the_hand_never_co_contracts() {
+        let c = cfg(PersonTask::GuideToTarget);
+        let near = Vec2::new(-0.35, 0.22);
+        let mut p = Person::new(&c, &CameraConfig::default(), 1e-3, &near);
+        for _ in 0..3000 {
+            p.update(&near, &Vec2::zeros());
+        }
+        assert_eq!(p.phase(), PersonPhase::Guiding);
+        assert_eq!(p.co_contraction_stiffness(), 0.0);
     }
 }
