@@ -113,6 +113,9 @@ pub struct Summary {
     /// The error at the end of the run: |x - x_d| in image space \[V\]
     /// (visual tracking) or |r - target| to the person's true target \[m\] (setpoint).
     pub final_error: Option<f64>,
+    /// Setpoint: |r - r_d| at the end of the run, to the law's desired
+    /// position r_d (Fig. 4(b)'s errors) rather than the person's target \[m\].
+    pub final_error_to_r_d: Option<f64>,
     /// The unit of `final_error` and `rms_error_last_10s`.
     pub error_unit: &'static str,
     /// RMS of that error over the last 10 s of the run.
@@ -133,7 +136,8 @@ pub struct Summary {
     /// construction: R-H f <= 0, H-R f_h > 0 or no spot).
     pub human_region_cycles: u64,
     /// The largest |Delta eps| component in those cycles (exactly 0.0 when the
-    /// law is the paper's).
+    /// law is the paper's; with an `entry_margin` c, up to k_x c^(N-1) |grad f|
+    /// in the shell -c < f <= 0 and 0.0 beyond it).
     pub human_region_max_abs_region_error: f64,
     /// What (16)-(17) promise, checked: in every cycle in which the arm was
     /// in the robot region, enabled with the law's own torque (not while the
@@ -612,6 +616,7 @@ impl RunOutputs {
             outcome: outcome_name(&result.outcome),
             region_entry_time_s: metrics.entry_time,
             final_error: metrics.final_error,
+            final_error_to_r_d: metrics.goal_error,
             error_unit: metrics.unit,
             rms_error_last_10s: metrics.rms_last_10s,
             settle_time_s: metrics.settle_time,
@@ -981,6 +986,7 @@ fn control_view(rec: &CycleRecord) -> ControlView {
 struct Metrics {
     entry_time: Option<f64>,
     final_error: Option<f64>,
+    goal_error: Option<f64>,
     rms_last_10s: Option<f64>,
     settle_time: Option<f64>,
     x_lost_last_10s: u64,
@@ -1009,6 +1015,7 @@ fn tracking_metrics(tr: &RunTrace) -> Metrics {
     Metrics {
         entry_time,
         final_error: last,
+        goal_error: None,
         rms_last_10s: rms_last(tr, 10.0, err),
         settle_time,
         x_lost_last_10s,
@@ -1023,6 +1030,7 @@ fn setpoint_metrics(tr: &RunTrace, target: [f64; 2]) -> Metrics {
     Metrics {
         entry_time: entry.map(|i| tr.t[i]),
         final_error: tr.len().checked_sub(1).and_then(err),
+        goal_error: tr.len().checked_sub(1).map(|i| norm(tr.r[i], tr.setup.target)),
         rms_last_10s: rms_last(tr, 10.0, err),
         settle_time: None,
         x_lost_last_10s: 0,
@@ -1112,6 +1120,16 @@ pub fn table(summaries: &[Summary]) -> String {
             m.lyapunov_max_rise_with_d,
             m.lyapunov_cycles_rising,
         ));
+    }
+    for m in summaries {
+        if let (Some(to_rd), Some(to_target)) = (m.final_error_to_r_d, m.final_error) {
+            s.push_str(&format!(
+                "{}: at the end |r - r_d| = {:.1} mm, |r - the person's target| = {:.1} mm\n",
+                m.experiment,
+                to_rd * 1e3,
+                to_target * 1e3
+            ));
+        }
     }
     for m in summaries {
         if let Some(p) = &m.peak_law_torque {

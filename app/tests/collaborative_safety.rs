@@ -293,14 +293,14 @@ fn a_push_harder_than_the_limiter_brakes_stops_the_run_with_the_tip_speed_fault(
 #[test]
 fn a_hand_on_the_tip_while_the_robot_drives_in_the_robot_region_is_a_contact_fault() {
     // The shipped start, 3 cm outside the circle: the robot drives in. A 25 N
-    // hand from 0.3 s on (above the file's 20 N; the person of this file takes
+    // hand from 0.3 s on (above the 10 N contact limit; the person of this file takes
     // over only at the circle).
     let text = Experiment::Setpoint.text();
     let r = run("contact", &text, 1.0, Some((150, [25.0, 0.0])), Tamper::None);
     let Outcome::Faulted(fault) = r.result.outcome else {
         panic!("{:?}", r.result.outcome)
     };
-    assert!(matches!(fault, Fault::Contact { limit: 20.0, .. }), "{fault}");
+    assert!(matches!(fault, Fault::Contact { limit: 10.0, .. }), "{fault}");
     let fc = r.result.fault_cycle.unwrap();
     assert!(r.states[fc as usize].output.diag.region == ActiveRegion::Robot);
     // Within a few cycles of the hand's force rising above the limit.

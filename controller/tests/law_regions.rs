@@ -257,6 +257,23 @@ fn validation_names_the_key() {
     );
     let e = err_of(&EXP2.law_test_toml().set("pinv_threshold = 1.0"));
     assert_eq!(key_of(&e), "controller.law.pinv_threshold");
+    // The entry margin: 0 <= c < 1 (f >= -1, so c >= 1 would leave no human
+    // region), robot-human only.
+    for bad in ["entry_margin = 1.0", "entry_margin = -0.1", "entry_margin = nan"] {
+        let e = err_of(&EXP2.law_test_toml().set(bad));
+        assert_eq!(key_of(&e), "controller.law.entry_margin", "{bad}: {e}");
+    }
+    let e = err_of(&exp1().set("entry_margin = 0.1"));
+    assert!(
+        matches!(
+            e,
+            LawConfigError::NotUsed {
+                key: "controller.law.entry_margin",
+                ..
+            }
+        ),
+        "{e}"
+    );
 }
 
 /// Unknown keys are refused by serde (deny_unknown_fields), in every table.

@@ -323,3 +323,30 @@ fn experiment1_with_a_limit_keeps_v_non_increasing() {
         assert!(r.last_eps <= 1e-2 * r.peak_eps, "region error did not converge: {r:?}");
     }
 }
+
+/// Experiment 2's shipped law: the 0.1 m/s limit and the entry margin c =
+/// 0.1 of (9) (potential.rs). From rest 2-3 cm outside the circle, V (15)
+/// never rises, and the end effector crosses the circle's edge f = 0 by
+/// itself (with c = 0 it only approaches it, law_closed_loop.rs) and comes
+/// to rest at or beyond the margin's contour f = -c (5 mm inside; on this
+/// frictionless model, damped only by K_s s, the arm coasts on past it),
+/// where the region error is zero.
+#[test]
+fn experiment2_with_the_entry_margin_crosses_into_the_circle() {
+    let law = EXP2
+        .law_test_toml()
+        .set("reference_speed_limit = 0.1")
+        .set("entry_margin = 0.1")
+        .config();
+    let sim = ClosedLoop::new(EXP2, &law, V2::zeros());
+    let xd = V2::new(-0.4, 0.2);
+    for dir in [V2::new(1.0, 0.0), V2::new(-0.6, 0.8)] {
+        let r = run(&sim, xd + dir * 0.125, 6.0, 1e-3, 0.1);
+        eprintln!("exp2 with c = 0.1 from r_d + 0.125 {:?}: {r:?}", [dir[0], dir[1]]);
+        assert!(r.max_rise <= 1e-9 * r.v0, "V rose by {} (V0 {})", r.max_rise, r.v0);
+        assert!(r.min_f < 0.0, "never crossed into the circle: {r:?}");
+        // At rest on or beyond f = -c: |r - r_d| <= 0.1 sqrt(1 - c) = 0.0949 m.
+        assert!(r.last_f <= -0.1 + 1e-3, "f(end) {}", r.last_f);
+        assert!(r.last_eps <= 1e-6 * r.peak_eps, "region error did not vanish: {r:?}");
+    }
+}

@@ -25,15 +25,50 @@ pub struct SetpointRun {
     pub human_cycles: usize,
 }
 
-/// Experiment 2 (setpoint.toml, the human region a circle of `radius` m
-/// around r_d, f (26) = |r - r_d|^2 / radius^2 - 1), recorded as `st`:
-/// it starts in the robot region outside the circle; the robot alone
-/// (before the person's hand is on: measured force < 1 N) drives to the
-/// circle (the region error vanishes at f = 0, so against the plant's
-/// friction it may stop just outside, within 5 mm); and inside the human
-/// region (more than 1000 cycles) the region error is exactly zero, every
-/// cycle.
-pub fn assert_setpoint_run(st: &[Value], radius: f64) -> SetpointRun {
+/// The region function's shape in experiment 2 (setpoint.toml): the human
+/// region is the circle of `radius` m round r_d, f (26) = |r - r_d|^2 /
+/// radius^2 - 1, and the law's P_R-H (9) is shifted by `entry_margin` c
+/// (`[controller.law] entry_margin`, 0 for the paper's), with gain `k_x`
+/// and order `n`.
+#[derive(Clone, Copy, Debug)]
+pub struct SetpointRegion {
+    /// The circle's radius \[m\].
+    pub radius: f64,
+    /// c of k_x / N max(0, f + c)^N.
+    pub entry_margin: f64,
+    /// k_x of (9).
+    pub k_x: f64,
+    /// N of (9).
+    pub n: i32,
+}
+
+impl SetpointRegion {
+    /// The shipped setpoint files': 0.1 m, c = 0.1, k_x = 2, N = 4.
+    pub const SHIPPED: SetpointRegion = SetpointRegion {
+        radius: 0.1,
+        entry_margin: 0.1,
+        k_x: 2.0,
+        n: 4,
+    };
+
+    /// The largest |Delta eps| component (10) can have in the human region:
+    /// k_x c^(N-1) |grad f|, with |grad f| <= 2 / radius on the circle's edge
+    /// (0 for the paper's unshifted potential).
+    pub fn shell_bound(&self) -> f64 {
+        self.k_x * self.entry_margin.powi(self.n - 1) * 2.0 / self.radius
+    }
+}
+
+/// Experiment 2 recorded as `st`: it starts in the robot region outside
+/// the circle; the robot alone (before the person's hand is on: measured
+/// force > 1 N) drives the end effector *into* the circle (with the
+/// shipped entry margin; within 5 mm of its edge without one, where the
+/// region error vanishes at f = 0 and friction may stop the arm short);
+/// and inside the human region (more than 1000 cycles) the region error is
+/// exactly zero beyond the margin's shell (f <= -c) and within
+/// [`SetpointRegion::shell_bound`] in it.
+pub fn assert_setpoint_run(st: &[Value], region: SetpointRegion) -> SetpointRun {
+    let radius = region.radius;
     let dist = |f: f64| radius * (f + 1.0).sqrt();
     let f0 = num(&st[0]["f"]);
     assert!(f0 > 0.5, "start f = {f0}");
@@ -45,16 +80,35 @@ pub fn assert_setpoint_run(st: &[Value], radius: f64) -> SetpointRun {
         })
         .expect("the person never took over");
     let closest = st[..hand_on].iter().map(|r| num(&r["f"])).fold(f64::INFINITY, f64::min);
-    assert!(
-        dist(closest) < radius + 0.005,
-        "the robot alone got to {} m of r_d (circle {radius} m)",
-        dist(closest)
-    );
+    if region.entry_margin > 0.0 {
+        assert!(
+            closest < 0.0,
+            "the robot alone got to {} m of r_d: not into the circle of {radius} m",
+            dist(closest)
+        );
+    } else {
+        assert!(
+            dist(closest) < radius + 0.005,
+            "the robot alone got to {} m of r_d (circle {radius} m)",
+            dist(closest)
+        );
+    }
     let human: Vec<&Value> = st.iter().filter(|r| r["region"] == "human").collect();
     assert!(human.len() > 1000, "{} cycles in the human region", human.len());
+    let bound = region.shell_bound();
     for r in &human {
-        assert!(num(&r["f"]) <= 0.0, "{r}");
-        assert_eq!(pair(&r["region_error"]), [0.0, 0.0], "cycle {}", r["cycle"]);
+        let f = num(&r["f"]);
+        assert!(f <= 0.0, "{r}");
+        let eps = pair(&r["region_error"]);
+        if f <= -region.entry_margin {
+            assert_eq!(eps, [0.0, 0.0], "cycle {}", r["cycle"]);
+        } else {
+            assert!(
+                eps[0].abs() <= bound && eps[1].abs() <= bound,
+                "cycle {}: region error {eps:?} beyond the shell's bound {bound}",
+                r["cycle"]
+            );
+        }
     }
     SetpointRun {
         hand_on,

@@ -27,7 +27,7 @@ use srx_driver::log::mcap::McapReader;
 use srx_driver::messages::{TorqueCmd, TorqueCmdEnable};
 use srx_sim_ecu::SimConfig;
 use srx_testkit::{EcuThread, frames};
-use srx_tests::states::{assert_setpoint_run, num};
+use srx_tests::states::{SetpointRegion, assert_setpoint_run, num, pair};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -125,22 +125,30 @@ fn visual_tracking_converges_to_the_circle_after_the_person_brings_the_spot_into
 }
 
 #[test]
-fn setpoint_robot_drives_to_the_circle_then_the_person_guides_it_to_the_target() {
+fn setpoint_robot_drives_into_the_circle_then_the_person_guides_it_to_r_d() {
+    // Experiment 2 as printed: the person identifies r_d and guides the end
+    // effector to it; Fig. 4(b)'s errors to r_d converge to small bounds.
     let exp = shipped("setpoint");
     let (s, dir) = run_demo(&exp, "setpoint");
     assert_clean_run(&s, &exp);
     let st = states(&dir);
     assert_eq!(st.len() as u64, s.cycles);
-    // Starts outside the circle; the robot alone drives to it; zero region
-    // error in the human region, every cycle.
-    let run = assert_setpoint_run(&st, 0.1);
+    // Starts outside the circle; the robot alone drives into it; zero region
+    // error in the human region beyond the entry margin's shell, every cycle.
+    let run = assert_setpoint_run(&st, SetpointRegion::SHIPPED);
     assert!(s.region_entry_time_s.is_some(), "never entered the human region");
     assert_eq!(s.human_region_cycles, run.human_cycles as u64);
-    assert_eq!(s.human_region_max_abs_region_error, 0.0);
+    assert!(s.human_region_max_abs_region_error <= SetpointRegion::SHIPPED.shell_bound());
 
-    // The person brings the arm to the true target, which the robot does not know.
+    // The errors to r_d, from the joint angles that crossed the bus (the
+    // controller's recorded r), at the end of the run.
+    let last = &st[st.len() - 1];
+    let r = pair(&last["x"]);
+    let to_rd = (r[0] + 0.4).hypot(r[1] - 0.2);
+    assert!(to_rd < 0.002, "final |r - r_d| = {to_rd} m");
+    assert!((s.final_error_to_r_d.unwrap() - to_rd).abs() < 1e-12);
     let err = s.final_error.unwrap();
-    assert!(err < 0.002, "final |r - target| = {err} m");
+    assert!(err < 0.002, "final |r - the person's target| = {err} m");
     // V (15) with the true theta: no rise beyond the tolerance in the robot
     // region while the person is absent (Cartesian x has no PSD noise).
     assert!(s.lyapunov_cycles_checked > 100);
@@ -154,6 +162,22 @@ fn setpoint_robot_drives_to_the_circle_then_the_person_guides_it_to_the_target()
         s.lyapunov_max_rise_with_d,
         s.lyapunov_max_rise
     );
+}
+
+#[test]
+fn setpoint_hidden_target_the_person_guides_the_arm_to_a_target_the_robot_does_not_know() {
+    // Scenario 2's story: the robot knows its goal only approximately; the
+    // person takes over inside the circle and brings the arm 36 mm away.
+    let exp = srx_tests::files::experiment("setpoint-hidden-target.toml", "setpoint-hidden-target");
+    let (s, dir) = run_demo(&exp, "setpoint-hidden-target");
+    assert_clean_run(&s, &exp);
+    let st = states(&dir);
+    let run = assert_setpoint_run(&st, SetpointRegion::SHIPPED);
+    assert_eq!(s.human_region_cycles, run.human_cycles as u64);
+    let err = s.final_error.unwrap();
+    assert!(err < 0.002, "final |r - target| = {err} m");
+    let to_rd = s.final_error_to_r_d.unwrap();
+    assert!((0.03..0.04).contains(&to_rd), "final |r - r_d| = {to_rd} m");
 }
 
 #[test]

@@ -27,6 +27,7 @@ use srx_app::demo::{self, BuiltinExperiment, DemoOptions, Progress, Summary};
 use srx_controller::cycle::ClockMode;
 use srx_sim_ecu::SimConfig;
 use srx_tests::recording::Recording;
+use srx_tests::states::SetpointRegion;
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -287,7 +288,7 @@ fn experiment2_inside_the_circle_the_robot_yields_while_the_person_guides_to_r_d
     let radius = setup["region"]["radius"][0].as_f64().expect("radius");
 
     // Hands off while the robot drives; once it is at the circle (it comes
-    // to rest at its edge, where the region error vanishes), take hold and
+    // to rest just inside it, where the region error vanishes), take hold and
     // move the pointer to r_d at a hand's pace, as a person dragging the
     // mouse would.
     const HAND_SPEED_M_S: f64 = 0.05;
@@ -336,13 +337,20 @@ fn experiment2_inside_the_circle_the_robot_yields_while_the_person_guides_to_r_d
         miss * 1e3
     );
     assert!(summary.human_region_cycles > 0);
-    assert_eq!(summary.human_region_max_abs_region_error, 0.0, "the robot yields");
+    // The robot yields: no region error beyond the entry margin's thin shell
+    // inside the circle (the recorded cycles are checked below).
+    assert!(summary.human_region_max_abs_region_error <= SetpointRegion::SHIPPED.shell_bound());
 
     let rec = Recording::read(&dir).expect("recording");
     let human: Vec<_> = rec
         .state_json
         .iter()
         .filter(|s| s["region"] == "human" && s["safety"] == "enabled")
+        .filter(|s| {
+            s["f"]
+                .as_f64()
+                .is_some_and(|f| f <= -SetpointRegion::SHIPPED.entry_margin)
+        })
         .collect();
     assert!(human.len() > 100, "{} human-region cycles recorded", human.len());
     for s in human {

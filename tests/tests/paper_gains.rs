@@ -80,6 +80,7 @@ fn paper_files_are_the_shipped_ones_with_the_printed_gains_and_no_speed_limit() 
         assert!(!law(&paper, file).contains_key("reference_speed_limit"), "paper/{file}");
         assert!(!law(&paper, file).contains_key("friction"), "paper/{file}");
         assert!(!law(&paper, file).contains_key("adapt_in"), "paper/{file}");
+        assert!(!law(&paper, file).contains_key("entry_margin"), "paper/{file}");
         // Nothing else differs: drop the gains and the names and compare.
         for v in [&mut shipped, &mut paper] {
             let t = v.as_table_mut().unwrap();
@@ -97,6 +98,7 @@ fn paper_files_are_the_shipped_ones_with_the_printed_gains_and_no_speed_limit() 
             l.remove("reference_speed_limit");
             l.remove("friction");
             l.remove("adapt_in");
+            l.remove("entry_margin");
         }
         assert_eq!(
             shipped, paper,
@@ -169,6 +171,27 @@ fn shipped_experiments_fault_without_the_reference_speed_limit() {
             s.outcome
         );
     }
+}
+
+#[test]
+fn setpoint_robot_stops_outside_the_circle_without_the_entry_margin() {
+    // The paper's (9): Delta eps (10) vanishes at the circle's edge like f^3,
+    // so the robot only approaches it and the plant's friction holds the arm
+    // short of it. The shipped person takes over only inside the circle, so
+    // the run ends with the arm outside, never having entered.
+    let exp = shipped_with("setpoint.toml", "entry_margin", None, "setpoint-no-entry-margin");
+    let s = run(&exp);
+    assert_eq!(s.outcome, "completed");
+    assert_eq!(s.region_entry_time_s, None, "{s:#?}");
+    let to_rd = s.final_error_to_r_d.expect("an error to r_d");
+    assert!(
+        (0.1..0.105).contains(&to_rd),
+        "stopped {to_rd} m from r_d (circle 0.1 m)"
+    );
+    // As shipped, the robot enters by itself and the person brings it to r_d.
+    let with = run(&file_experiment("setpoint.toml", "setpoint-as-shipped"));
+    assert!(with.region_entry_time_s.is_some_and(|t| t < 1.0), "{with:#?}");
+    assert!(with.final_error_to_r_d.is_some_and(|e| e < 0.002), "{with:#?}");
 }
 
 #[test]

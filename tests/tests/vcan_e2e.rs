@@ -32,7 +32,7 @@ use srx_tests::capture::{
     Anomaly, Capture, CaptureReport, ECU_STATUS_ID, SYNC_ID, TORQUE_CMD_ID, analyse, compare_frames, id_name,
 };
 use srx_tests::recording::Recording;
-use srx_tests::states::{assert_setpoint_run, pair};
+use srx_tests::states::{SetpointRegion, assert_setpoint_run, pair};
 use srx_tests::vm::{VmOptions, run_on_vcan_with, workspace_root};
 
 /// One VM at a time: the machine has 2 cores, and realtime runs are judged on
@@ -476,17 +476,20 @@ fn visual_tracking_lockstep_on_vcan0() {
 #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
 fn setpoint_lockstep_on_vcan0() {
     let (run, st) = lockstep_scenario("setpoint");
-    let sp = assert_setpoint_run(&st, 0.1);
+    let sp = assert_setpoint_run(&st, SetpointRegion::SHIPPED);
     let target = run.sim_config().person.target_m;
     let x = pair(&st[st.len() - 1]["x"]);
     let err = (x[0] - target[0]).hypot(x[1] - target[1]);
     assert!(err < 0.002, "final |r - target| = {err} m");
+    let to_rd = (x[0] + 0.4).hypot(x[1] - 0.2);
+    assert!(to_rd < 0.002, "final |r - r_d| = {to_rd} m");
     eprintln!(
         "setpoint on vcan0: the robot alone got to {:.4} m of r_d, the person took over at cycle {}; \
-         final |r - target| {:.2} mm",
+         final |r - target| {:.2} mm, |r - r_d| {:.2} mm",
         sp.closest_m,
         sp.hand_on,
-        err * 1e3
+        err * 1e3,
+        to_rd * 1e3
     );
 }
 

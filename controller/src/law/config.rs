@@ -11,6 +11,8 @@
 //! kappa_h = 0.7                 # (6)      human-robot only, 0 < kappa_h < 1
 //! n_h = 20                      # order of f_h under (6), human-robot only
 //! # k_x = 2.0                   # (9)      robot-human only
+//! # entry_margin = 0.1          # robot-human only, 0 <= c < 1: (9) bottoms out at f = -c
+//!                               # (potential.rs), so the robot crosses into the circle
 //! alpha = 50.0                  # (11)
 //! k_s = [2.0, 2.0]              # diag K_s of (13)
 //! l_d = [0.5, 0.5, 0.5]         # diag L_d of the update law
@@ -135,6 +137,11 @@ pub struct LawConfig {
     /// `k_x` of (9) (robot-human).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub k_x: Option<f64>,
+    /// `entry_margin`: c of the shifted P_R-H, k_x / N max(0, f + c)^N
+    /// (robot-human; 0 <= c < 1; absent: 0, the paper's (9)). For a circle
+    /// of radius R the potential bottoms out at the distance R sqrt(1 - c).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub entry_margin: Option<f64>,
     /// `alpha` of (11), > 0.
     pub alpha: f64,
     /// `k_s`: the diagonal of K_s (13), > 0.
@@ -347,6 +354,7 @@ impl LawConfig {
         let (gains, region_h) = match self.scenario {
             Scenario::HumanRobot => {
                 unused("controller.law.k_x", self.k_x.is_some())?;
+                unused("controller.law.entry_margin", self.entry_margin.is_some())?;
                 let k_t = positive("controller.law.k_t", need("controller.law.k_t", self.k_t)?)?;
                 let k_h = positive("controller.law.k_h", need("controller.law.k_h", self.k_h)?)?;
                 let kappa_h = need("controller.law.kappa_h", self.kappa_h)?;
@@ -384,7 +392,14 @@ impl LawConfig {
                 unused("controller.law.kappa_h", self.kappa_h.is_some())?;
                 unused("controller.law.n_h", self.n_h.is_some())?;
                 let k_x = positive("controller.law.k_x", need("controller.law.k_x", self.k_x)?)?;
-                (PotentialGains::RobotHuman { k_x, n }, region)
+                let margin = self.entry_margin.unwrap_or(0.0);
+                if !(margin.is_finite() && (0.0..1.0).contains(&margin)) {
+                    return Err(invalid(
+                        "controller.law.entry_margin",
+                        format!("must be a number from 0 up to (not including) 1, got {margin}"),
+                    ));
+                }
+                (PotentialGains::RobotHuman { k_x, n, margin }, region)
             }
         };
         let alpha = positive("controller.law.alpha", self.alpha)?;

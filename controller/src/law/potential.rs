@@ -93,12 +93,26 @@ pub enum PotentialGains {
         /// N, even, >= 4.
         n: i32,
     },
-    /// P_R-H (9).
+    /// P_R-H (9), optionally shifted by an entry margin c >= 0:
+    /// k_x / N max(0, f + c)^N.
+    ///
+    /// With c = 0 (the paper) the region error (10) vanishes at the edge f = 0
+    /// like f^(N-1), so the end effector only approaches the circle (and friction
+    /// stops it short). With c > 0 the potential bottoms out on the contour
+    /// f = -c inside the human region: the robot carries the end effector across
+    /// f = 0 and the region error fades out over the thin shell -c < f <= 0.
+    /// P stays smooth (C^(N-1)), lower bounded by 0 and a function of x - x_d
+    /// alone, and Delta eps is still its gradient, so (16) and theorem 1 are
+    /// unchanged; theorem 2's limit Delta eps -> 0 then means f -> -c or below.
+    /// In the shell the robot is not fully passive: its region force is at most
+    /// k_x c^(N-1) |grad f| there.
     RobotHuman {
         /// k_x of (9).
         k_x: f64,
         /// N, even, >= 4.
         n: i32,
+        /// The entry margin c, 0 <= c < 1 (0: the paper's (9)).
+        margin: f64,
     },
 }
 
@@ -139,11 +153,11 @@ impl PotentialGains {
                         + f_h.grad_dot * b1,
                 }
             }
-            PotentialGains::RobotHuman { k_x, n } => {
-                // (10): Delta eps_R-H = k_x max(0, f)^(N-1) grad f.
-                let (a1, a2) = p_rh_derivs(f.f, k_x, n);
+            PotentialGains::RobotHuman { k_x, n, margin } => {
+                // (10): Delta eps_R-H = k_x max(0, f + c)^(N-1) grad f.
+                let (a1, a2) = p_rh_derivs(f.f + margin, k_x, n);
                 RegionError {
-                    potential: p_rh(f.f, k_x, n),
+                    potential: p_rh(f.f + margin, k_x, n),
                     eps: f.grad * a1,
                     eps_dot: f.grad * (a2 * f.f_dot) + f.grad_dot * a1,
                 }
@@ -162,7 +176,7 @@ impl PotentialGains {
                 n_h,
                 n,
             } => p_t(f, k_t, n) + p_h(f_h, k_h, kappa_h, n_h, n),
-            PotentialGains::RobotHuman { k_x, n } => p_rh(f, k_x, n),
+            PotentialGains::RobotHuman { k_x, n, margin } => p_rh(f + margin, k_x, n),
         }
     }
 }

@@ -90,9 +90,15 @@ impl Experiment {
     /// theorem 1, sliding time constants of about 0.6 s and 0.06 s on the
     /// simulated plant; the shipped experiment 1 uses 20 against the sim's
     /// friction) and without `reference_speed_limit` (the paper's law (11)
-    /// exactly; law_speed_limit.rs sets it back).
+    /// exactly; law_speed_limit.rs sets it back) or `entry_margin` (the
+    /// paper's (9) exactly; law_speed_limit.rs tests the shipped law with both).
     pub fn law_test_toml(self) -> LawToml {
-        self.law_toml().set("k_s = [2.0, 2.0]").remove("reference_speed_limit")
+        let law = self.law_toml().set("k_s = [2.0, 2.0]").remove("reference_speed_limit");
+        if law.0.contains_key("entry_margin") {
+            law.remove("entry_margin")
+        } else {
+            law
+        }
     }
 
     /// [`Self::law_test_toml`], parsed.
