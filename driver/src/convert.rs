@@ -50,7 +50,18 @@ impl<'db, W: std::io::Write + Seek> Converter<'db, W> {
 
     /// Writes one frame.
     pub fn add(&mut self, t: Timestamp, iface: &str, frame: &Frame) -> Result<(), McapError> {
-        self.writer.write_frame(t, frame, None)?;
+        self.add_with_dir(t, iface, frame, None)
+    }
+
+    /// Writes one frame with its direction on `/can/raw` (`None`: not known).
+    pub fn add_with_dir(
+        &mut self,
+        t: Timestamp,
+        iface: &str,
+        frame: &Frame,
+        dir: Option<crate::log::mcap::FrameDir>,
+    ) -> Result<(), McapError> {
+        self.writer.write_frame(t, frame, dir)?;
         self.stats.frames += 1;
         match self.db.decode(frame) {
             Ok(Lookup::Known(d)) => {

@@ -6,6 +6,10 @@
 //! - kernel receive timestamps (`SO_TIMESTAMPNS`, delivered with each frame
 //!   by `recvmsg`, so the time is when the kernel saw the frame, not when the
 //!   program got round to reading it);
+//! - the kernel's count of frames it dropped because this socket's receive
+//!   queue was full (`SO_RXQ_OVFL`, delivered with each frame):
+//!   [`SocketCanBus::kernel_drops`], so a reader that falls behind knows it
+//!   lost frames instead of losing them silently;
 //! - every error class enabled (`CAN_RAW_ERR_FILTER`), each error frame
 //!   returned from [`Bus::recv`] as a typed [`BusError`] (bus-off,
 //!   error-passive, restarted, other) for which
@@ -72,6 +76,10 @@ pub struct SocketCanBus {
     sock: CanSocket,
     iface: String,
     raw_error_frames: bool,
+    /// The last SO_RXQ_OVFL value (the kernel's u32 counter) and the total
+    /// it adds up to (wraps counted).
+    last_ovfl: u32,
+    drops: u64,
 }
 
 /// Map an OS error from `op` on `iface` to the matching [`BusError`].
@@ -147,10 +155,26 @@ impl SocketCanBus {
         setup("set O_NONBLOCK", sock.set_nonblocking(true))?;
         setup("enable SO_TIMESTAMPNS", sock.set_recv_timestamp(true))?;
         setup("enable error frames", sock.set_error_filter(can_err::MASK_ALL))?;
+        let one: libc::c_int = 1;
+        // SAFETY: setsockopt with a valid int option value of its size.
+        let rc = unsafe {
+            libc::setsockopt(
+                fd,
+                libc::SOL_SOCKET,
+                libc::SO_RXQ_OVFL,
+                (&one as *const libc::c_int).cast(),
+                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+            )
+        };
+        if rc != 0 {
+            return Err(map_os_error("enable SO_RXQ_OVFL", iface, io::Error::last_os_error()));
+        }
         Ok(SocketCanBus {
             sock,
             iface: iface.to_owned(),
             raw_error_frames: false,
+            last_ovfl: 0,
+            drops: 0,
         })
     }
 
@@ -200,25 +224,124 @@ impl SocketCanBus {
         &self.sock
     }
 
-    fn try_read(&mut self) -> Result<Option<TimedFrame>, BusError> {
-        match self.sock.read_frame_with_timestamps() {
-            Ok((cf, ts)) => {
-                let t = ts.socket.unwrap_or_else(SystemTime::now);
-                let t = Timestamp(t.duration_since(SystemTime::UNIX_EPOCH).unwrap_or_default().as_nanos() as u64);
-                let frame = from_can_frame(&cf).map_err(|e| BusError::Io {
-                    op: "recv",
-                    iface: self.iface.clone(),
-                    source: io::Error::new(io::ErrorKind::InvalidData, e),
-                })?;
-                if frame.kind == FrameKind::Error && !self.raw_error_frames {
-                    return Err(BusError::from_error_frame(&self.iface, &frame));
-                }
-                Ok(Some(TimedFrame { t, frame }))
+    /// Ask for a receive queue of `bytes` (SO_RCVBUFFORCE, which root may
+    /// set beyond `net.core.rmem_max`; else SO_RCVBUF, which the kernel caps
+    /// there). Returns the size the kernel granted (it doubles the request
+    /// for its own bookkeeping).
+    pub fn set_receive_buffer(&mut self, bytes: usize) -> Result<usize, BusError> {
+        let fd = std::os::fd::AsRawFd::as_raw_fd(&self.sock);
+        let v = bytes.min(i32::MAX as usize) as libc::c_int;
+        let set = |opt: libc::c_int| {
+            // SAFETY: setsockopt with an int of its size on our socket.
+            unsafe {
+                libc::setsockopt(
+                    fd,
+                    libc::SOL_SOCKET,
+                    opt,
+                    (&v as *const libc::c_int).cast(),
+                    std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+                )
             }
-            Err(e) if e.kind() == io::ErrorKind::WouldBlock => Ok(None),
-            Err(e) if e.kind() == io::ErrorKind::Interrupted => Ok(None),
-            Err(e) => Err(map_os_error("recv", &self.iface, e)),
+        };
+        if set(libc::SO_RCVBUFFORCE) != 0 && set(libc::SO_RCVBUF) != 0 {
+            return Err(map_os_error("set SO_RCVBUF", &self.iface, io::Error::last_os_error()));
         }
+        let mut got: libc::c_int = 0;
+        let mut len = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
+        // SAFETY: getsockopt into an int of the stated size.
+        let rc = unsafe {
+            libc::getsockopt(
+                fd,
+                libc::SOL_SOCKET,
+                libc::SO_RCVBUF,
+                (&mut got as *mut libc::c_int).cast(),
+                &mut len,
+            )
+        };
+        if rc != 0 {
+            return Err(map_os_error("get SO_RCVBUF", &self.iface, io::Error::last_os_error()));
+        }
+        Ok(got.max(0) as usize)
+    }
+
+    /// Frames the kernel dropped since the socket was opened because its
+    /// receive queue was full (SO_RXQ_OVFL, as of the last frame received).
+    pub fn kernel_drops(&self) -> u64 {
+        self.drops
+    }
+
+    /// One `recvmsg`: the frame, its kernel timestamp and the drop counter.
+    fn try_read(&mut self) -> Result<Option<TimedFrame>, BusError> {
+        // SAFETY: can_frame is plain data; all-zero is valid.
+        let mut raw: libc::can_frame = unsafe { std::mem::zeroed() };
+        let mut iov = libc::iovec {
+            iov_base: (&mut raw as *mut libc::can_frame).cast(),
+            iov_len: std::mem::size_of::<libc::can_frame>(),
+        };
+        // Room for SCM_TIMESTAMPNS and SO_RXQ_OVFL, aligned for cmsghdr.
+        let mut control = [0u64; 16];
+        // SAFETY: msghdr is plain data; all-zero is valid.
+        let mut msg: libc::msghdr = unsafe { std::mem::zeroed() };
+        msg.msg_iov = &mut iov;
+        msg.msg_iovlen = 1;
+        msg.msg_control = control.as_mut_ptr().cast();
+        msg.msg_controllen = std::mem::size_of_val(&control) as _;
+        let fd = std::os::fd::AsRawFd::as_raw_fd(&self.sock);
+        // SAFETY: `msg` points at one valid iovec over `raw` and a control
+        // buffer of the stated size, all alive for the call.
+        let n = unsafe { libc::recvmsg(fd, &mut msg, libc::MSG_DONTWAIT) };
+        if n < 0 {
+            let e = io::Error::last_os_error();
+            return match e.kind() {
+                io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted => Ok(None),
+                _ => Err(map_os_error("recv", &self.iface, e)),
+            };
+        }
+        if (n as usize) < std::mem::size_of::<libc::can_frame>() {
+            return Err(BusError::Io {
+                op: "recv",
+                iface: self.iface.clone(),
+                source: io::Error::new(
+                    io::ErrorKind::InvalidData,
+                    format!("short read of {n} bytes: not a classic CAN frame"),
+                ),
+            });
+        }
+        let mut stamp = None;
+        // SAFETY: walking the control messages the kernel filled in, within
+        // msg_controllen, with the libc macros; data read unaligned.
+        unsafe {
+            let mut c = libc::CMSG_FIRSTHDR(&msg);
+            while !c.is_null() {
+                let h = &*c;
+                if h.cmsg_level == libc::SOL_SOCKET {
+                    if h.cmsg_type == libc::SCM_TIMESTAMPNS {
+                        let ts: libc::timespec = std::ptr::read_unaligned(libc::CMSG_DATA(c).cast());
+                        stamp = Some(ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64);
+                    } else if h.cmsg_type == libc::SO_RXQ_OVFL {
+                        let v: u32 = std::ptr::read_unaligned(libc::CMSG_DATA(c).cast());
+                        self.drops += u64::from(v.wrapping_sub(self.last_ovfl));
+                        self.last_ovfl = v;
+                    }
+                }
+                c = libc::CMSG_NXTHDR(&msg, c);
+            }
+        }
+        let t = Timestamp(stamp.unwrap_or_else(|| {
+            SystemTime::now()
+                .duration_since(SystemTime::UNIX_EPOCH)
+                .unwrap_or_default()
+                .as_nanos() as u64
+        }));
+        let frame = from_can_frame(&raw).map_err(|e| BusError::Io {
+            op: "recv",
+            iface: self.iface.clone(),
+            source: io::Error::new(io::ErrorKind::InvalidData, e),
+        })?;
+        if frame.kind == FrameKind::Error && !self.raw_error_frames {
+            return Err(BusError::from_error_frame(&self.iface, &frame));
+        }
+        Ok(Some(TimedFrame { t, frame }))
     }
 }
 
@@ -245,8 +368,7 @@ fn interface_is_up(fd: libc::c_int, name: &std::ffi::CStr) -> Option<bool> {
 
 /// Convert a kernel frame to a [`Frame`]. Ids are masked and lengths
 /// clamped, so only a frame the kernel would never deliver can fail.
-fn from_can_frame(cf: &CanFrame) -> Result<Frame, FrameError> {
-    let raw: &libc::can_frame = cf.as_ref();
+fn from_can_frame(raw: &libc::can_frame) -> Result<Frame, FrameError> {
     let id = raw.can_id;
     let len = (raw.can_dlc as usize).min(CAN_MAX_LEN);
     let data = &raw.data[..len];
@@ -437,7 +559,7 @@ mod tests {
         ];
         for f in frames {
             let raw = to_can_frame(&f).unwrap();
-            assert_eq!(from_can_frame(&CanFrame::from(raw)).unwrap(), f, "{f:?}");
+            assert_eq!(from_can_frame(&raw).unwrap(), f, "{f:?}");
         }
         assert!(to_can_frame(&Frame::new_fd(1, false, 0, &[0; 12]).unwrap()).is_none());
     }
@@ -450,7 +572,7 @@ mod tests {
             raw.can_id = CAN_ERR_FLAG | class;
             raw.can_dlc = 8;
             raw.data[1] = d1;
-            BusError::from_error_frame("can0", &from_can_frame(&CanFrame::from(raw)).unwrap())
+            BusError::from_error_frame("can0", &from_can_frame(&raw).unwrap())
         };
         assert!(matches!(ef(can_err::BUSOFF, 0), BusError::BusOff { .. }));
         assert!(matches!(ef(can_err::RESTARTED, 0), BusError::Restarted { .. }));

@@ -16,6 +16,8 @@
 //! - [`text`]: the text formats of other tools, read as streams: Vector ASC
 //!   ([`asc`], also written), PEAK TRC ([`trc`]) and python-can's CSV
 //!   ([`pycsv`]); [`read`] detects them by their first line.
+//! - [`write`]: one writer for every format we write, by file name, and a
+//!   log cut into numbered files by size or time (`srxcan record`).
 //! - [`decoded`]: the layout of the DBC-decoded messages in an MCAP file
 //!   (`/can/decoded/<Message>`), shared by the recorder and `srxcan convert`.
 
@@ -29,3 +31,4 @@ pub mod pycsv;
 pub mod read;
 pub mod text;
 pub mod trc;
+pub mod write;

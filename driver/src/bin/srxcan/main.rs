@@ -16,6 +16,9 @@
 //!   a live table in the terminal (cansniffer / cantools monitor).
 //! - `srxcan play LOG --bus ADDR [--speed X | --max/-t] [--skip-gaps S] [--loop N] [--ids LIST]
 //!   [--map FROM=TO] [--report]`: canplayer on absolute deadlines.
+//! - `srxcan record --bus ADDR OUT [--rotate-mb N | --rotate-s N]`: capture a
+//!   live bus to OUT (.log, .asc, .blf or .mcap) with kernel timestamps,
+//!   reporting the kernel's dropped frames; SIGINT/SIGTERM finish the file.
 //! - `srxcan busload [--dbc FILE] --bitrate 1000000 [--rate-hz N]`: worst-case
 //!   bus load as can-utils' canbusload computes it; last line `total: NN.N %`.
 //!
@@ -45,6 +48,7 @@ mod misc;
 mod monitor;
 mod play;
 mod progress;
+mod record;
 mod stats;
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -131,6 +135,15 @@ enum Cmd {
     Monitor(monitor::MonitorArgs),
     /// Play a log onto a bus like canplayer, on absolute deadlines.
     Play(play::PlayArgs),
+    /// Capture a live bus to a log file, by OUT's extension: .log (candump -L), .asc, .blf or .mcap.
+    ///
+    /// Frames keep the kernel's receive timestamps; error frames are recorded. With
+    /// --rotate-mb or --rotate-s the capture is cut into OUT-000.ext, OUT-001.ext, ... between
+    /// two frames (none lost or repeated). Frames the kernel drops because this reader fell
+    /// behind (SO_RXQ_OVFL) are reported on stderr as they happen and in the summary.
+    /// SIGINT or SIGTERM (Ctrl-C) stops and finishes the file; so do --count and --duration.
+    /// An existing OUT is refused unless --overwrite.
+    Record(record::RecordArgs),
     /// Worst-case bus load of the DBC's cyclic messages (canbusload's default estimate).
     Busload {
         /// DBC file; default: the built-in SRX-4CH protocol.
@@ -226,6 +239,7 @@ fn main() -> ExitCode {
         }),
         Cmd::Monitor(args) => monitor::monitor_cmd(args),
         Cmd::Play(args) => play::play_cmd(args),
+        Cmd::Record(args) => record::record_cmd(args),
         Cmd::Busload {
             dbc,
             bitrate,
