@@ -24,7 +24,8 @@ use srx_controller::law::friction::{self, FrictionParams, FrictionTheta};
 use srx_controller::law::{ActiveRegion, Bounds, Scenario};
 use srx_controller::paper_law::PaperLaw;
 use srx_controller::record::scene::fov_on_table;
-use srx_controller::record::{Recorder, RecorderConfig, RecorderSink, SceneConfig, epoch_now};
+use srx_controller::record::sink::state_record;
+use srx_controller::record::{Recorder, RecorderConfig, RecorderSink, Region, SceneConfig, StateRecord, epoch_now};
 use srx_controller::runner::{self, RunSpec};
 use srx_controller::safety::State;
 use srx_controller::stats::RunStats;
@@ -126,6 +127,9 @@ pub struct Summary {
     /// The controller's safety limit per joint (`controller.safety.torque_max_nm`):
     /// a larger command is a fault, never clamped \[N m\].
     pub torque_limit_nm: [f64; 2],
+    /// Largest |f| the force sensor measured over the run: how hard the
+    /// person had to push or pull \[N\].
+    pub max_person_force_n: f64,
     /// Visual tracking: cycles in the last 10 s in which the PSD saw no spot
     /// (they have no tracking error, so `rms_error_last_10s` leaves them out).
     pub x_lost_last_10s: u64,
@@ -290,6 +294,20 @@ pub fn run_experiment_with(
         tracing::warn!("{w}");
     }
     let sim_cfg = SimConfig::parse(exp.text, file)?;
+    run_parsed(exp.name, &cfg, &sim_cfg, out, opts, progress)
+}
+
+/// [`run_experiment_with`] on an experiment already parsed (and, for the
+/// sweep, changed): `cfg` the controller's view of the file, `sim_cfg` the
+/// simulated ECU's. `name` names the run in logs and the summary.
+pub fn run_parsed(
+    name: &str,
+    cfg: &ControllerConfig,
+    sim_cfg: &SimConfig,
+    out: &Path,
+    opts: &DemoOptions,
+    progress: Arc<Progress>,
+) -> Result<Summary, DemoError> {
     let law = cfg.law()?;
     let started = Instant::now();
     let realtime = opts.clock == ClockMode::Realtime;
@@ -306,17 +324,17 @@ pub fn run_experiment_with(
     })?;
 
     let period_ns = (cfg.period_s() * 1e9).round() as u64;
-    let name = format!("demo-{}", exp.name);
+    let bus_name = format!("demo-{name}");
     // Lockstep and paced: frames are stamped with experiment time k T, set
     // when Sync(k) goes out. Realtime: with the system clock, as on a real bus.
     let (ctl_bus, mut sim_bus): (Box<dyn Bus>, MemEndpoint) = if realtime {
-        let bus = MemBus::new(&name, Arc::new(SystemClock));
+        let bus = MemBus::new(&bus_name, Arc::new(SystemClock));
         let ends = (Box::new(bus.endpoint()) as Box<dyn Bus>, bus.endpoint());
         drop(bus);
         ends
     } else {
         let clock = ManualClock::new(Timestamp(0));
-        let bus = MemBus::new(&name, Arc::new(clock.clone()));
+        let bus = MemBus::new(&bus_name, Arc::new(clock.clone()));
         let ctl = SyncClockedBus {
             inner: bus.endpoint(),
             clock,
@@ -335,13 +353,12 @@ pub fn run_experiment_with(
     } else {
         PhysicsClock::Lockstep
     };
-    let mut ecu = SimEcu::new(&sim_cfg, opts.seed, physics);
+    let mut ecu = SimEcu::new(sim_cfg, opts.seed, physics);
     let live = match opts.browser_person {
         Some(addr) => {
-            let (hub, server) = srx_sim_ecu::live::browser_person(&mut ecu, &sim_cfg, addr)?;
+            let (hub, server) = srx_sim_ecu::live::browser_person(&mut ecu, sim_cfg, addr)?;
             tracing::info!(
-                "{}: the person's page is at http://{}/ (grab the end effector with the mouse)",
-                exp.name,
+                "{name}: the person's page is at http://{}/ (grab the end effector with the mouse)",
                 server.addr()
             );
             Some((hub, server))
@@ -381,9 +398,9 @@ pub fn run_experiment_with(
     // stamped start + k T (wall clock); realtime ones carry the system clock.
     let epoch = if realtime { Timestamp(0) } else { epoch_now() };
     let (outputs, mut sink) = RunOutputs::start(
-        &cfg,
+        cfg,
         law.params(),
-        &sim_cfg,
+        sim_cfg,
         out,
         "mem0",
         progress,
@@ -396,13 +413,10 @@ pub fn run_experiment_with(
         },
     )?;
     if let Some(addr) = outputs.recorder.live_addr() {
-        tracing::info!(
-            "{}: live in Foxglove at ws://{addr} (Open connection > Foxglove WebSocket)",
-            exp.name
-        );
+        tracing::info!("{name}: live in Foxglove at ws://{addr} (Open connection > Foxglove WebSocket)");
     }
     sink.live = live.as_ref().map(|(h, _)| h.clone());
-    let mut spec = RunSpec::new(&cfg, opts.clock, false);
+    let mut spec = RunSpec::new(cfg, opts.clock, false);
     // The demo confirms enabling for the operator: its arm is the simulated
     // one in this process, started at rest with nobody touching it (the
     // browser person only takes hold once it runs).
@@ -433,7 +447,85 @@ pub fn run_experiment_with(
         .map_err(|_| DemoError::Sim("the simulated ECU thread panicked".into()))?;
     drop(live);
     sim_result.map_err(DemoError::Sim)?;
-    outputs.finish(exp.name, &result, started)
+    outputs.finish(name, &result, started)
+}
+
+/// Run one experiment headless, for the sweep ([`crate::sweep`]): lockstep,
+/// with the simulated ECU stepped on this thread inside the bus
+/// ([`InlineEcuBus`]: no bus thread, no hand-over per cycle), nothing
+/// recorded and no files written. The same loop, law and analysis as
+/// [`run_parsed`], so the [`Summary`] is the demo's for the same `cfg`,
+/// `sim_cfg` and noise `seed` (a test holds that); its `files` is empty and
+/// `wall_time_s` this run's.
+pub fn run_headless(name: &str, cfg: &ControllerConfig, sim_cfg: &SimConfig, seed: u64) -> Result<Summary, DemoError> {
+    let started = Instant::now();
+    let law = cfg.law()?;
+    let period_ns = (cfg.period_s() * 1e9).round() as u64;
+    let mut bus = InlineEcuBus::new(SimEcu::new(sim_cfg, seed, PhysicsClock::Lockstep), period_ns);
+    let (analysis, mut sink) =
+        Analysis::start(cfg, law.params(), sim_cfg, None, Arc::new(Progress::default()), true, 0);
+    let mut spec = RunSpec::new(cfg, ClockMode::Lockstep, false);
+    // As in the demo: the simulated arm starts at rest, nobody touching it.
+    spec.loop_cfg.confirmed = true;
+    spec.loop_cfg.lockstep_timeout = spec.loop_cfg.lockstep_timeout.max(DEMO_LOCKSTEP_TIMEOUT);
+    let mut law = PaperLaw::new(law);
+    let stop = AtomicBool::new(false);
+    let result = srx_controller::cycle::run(&mut bus, &mut law, &mut sink, spec.limits, &spec.loop_cfg, &stop);
+    Ok(analysis.summary(name, &result, started, 0, Vec::new()))
+}
+
+/// The simulated ECU as the bus itself, for a lockstep run on one thread:
+/// a frame sent is handled by the ECU at once ([`SimEcu::handle`], the
+/// state machine the ECU thread of the demo runs) and its answers queue up
+/// for the controller's receives, stamped like the demo's
+/// [`SyncClockedBus`]: every frame of cycle k at experiment time k T. In
+/// lockstep the ECU moves only with Sync, so this is the demo's exchange,
+/// frame for frame, without the thread hand-over.
+struct InlineEcuBus {
+    ecu: SimEcu,
+    /// The ECU's answers not yet received, oldest first (capacity for a
+    /// cycle's frames, reserved once).
+    queue: std::collections::VecDeque<TimedFrame>,
+    now: Timestamp,
+    period_ns: u64,
+}
+
+impl InlineEcuBus {
+    fn new(ecu: SimEcu, period_ns: u64) -> Self {
+        InlineEcuBus {
+            ecu,
+            queue: std::collections::VecDeque::with_capacity(64),
+            now: Timestamp(0),
+            period_ns,
+        }
+    }
+}
+
+impl Bus for InlineEcuBus {
+    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        if frame.id == Sync::ID
+            && !frame.extended
+            && let Ok(sync) = Sync::from_frame(frame)
+        {
+            self.now = Timestamp(sync.cycle_raw().saturating_mul(self.period_ns));
+        }
+        let now = self.now;
+        let queue = &mut self.queue;
+        self.ecu.handle(&TimedFrame { t: now, frame: *frame }, &mut |f| {
+            queue.push_back(TimedFrame { t: now, frame: f })
+        });
+        Ok(())
+    }
+    fn recv(&mut self, _timeout: Duration) -> Result<Option<TimedFrame>, BusError> {
+        // Everything the ECU will ever answer to what was sent is here already.
+        Ok(self.queue.pop_front())
+    }
+    fn name(&self) -> &str {
+        "inline"
+    }
+    fn now(&self) -> Timestamp {
+        self.now
+    }
 }
 
 /// What a run's recorder does besides the files: serve live, and the
@@ -458,15 +550,12 @@ const DEMO_FIFO_PRIORITY: i32 = 50;
 
 /// What the demo and the replay write beside a run: the recorder (`run.mcap`,
 /// `bus.log`, the trace for the figures), the analysis the summary needs
-/// (Lyapunov check, largest torque), then the figures and `summary.json`.
+/// ([`Analysis`]), then the figures and `summary.json`.
 pub(crate) struct RunOutputs {
     out: PathBuf,
     recorder: Recorder,
-    analysis: Arc<Mutex<Option<(LyapunovCheck, SinkCounts)>>>,
+    analysis: Analysis,
     setup: TraceSetup,
-    scenario: Scenario,
-    person_target: [f64; 2],
-    torque_limit: [f64; 2],
 }
 
 impl RunOutputs {
@@ -531,33 +620,21 @@ impl RunOutputs {
         rcfg.live = extras.live;
         rcfg.epoch = extras.epoch;
         let recorder = Recorder::start(rcfg)?;
-        let analysis = Arc::new(Mutex::new(None));
-        let sink = DemoSink {
-            inner: RecorderSink::new(recorder.handle()),
+        let frame_base = if extras.frames_absolute { extras.epoch.0 } else { 0 };
+        let (analysis, sink) = Analysis::start(
+            cfg,
+            params,
+            sim_cfg,
+            Some(RecorderSink::new(recorder.handle())),
             progress,
-            lyapunov: LyapunovCheck::new(
-                sim_cfg.plant.arm.theta(),
-                [1.0 / params.l_d[0], 1.0 / params.l_d[1], 1.0 / params.l_d[2]],
-                Some(Plant::new(&sim_cfg.plant, cfg.period_s())),
-                params.friction,
-                cfg.period_s(),
-            ),
-            counts: SinkCounts::default(),
-            kin,
-            period_ns: (cfg.period_s() * 1e9).round() as u64,
-            restamp: experiment_time,
-            frame_base: if extras.frames_absolute { extras.epoch.0 } else { 0 },
-            live: None,
-            result: analysis.clone(),
-        };
+            experiment_time,
+            frame_base,
+        );
         let outputs = RunOutputs {
             out: out.to_path_buf(),
             recorder,
             analysis,
             setup,
-            scenario: params.scenario,
-            person_target: sim_cfg.person.target_m,
-            torque_limit: cfg.controller.safety.torque_max_nm,
         };
         Ok((outputs, sink))
     }
@@ -570,16 +647,9 @@ impl RunOutputs {
         if let Some(l) = recorded.live {
             tracing::info!("{name}: live: {} messages sent, live_dropped {}", l.sent, l.dropped);
         }
-        let (lyap, counts) = self.analysis.lock().ok().and_then(|g| g.clone()).unwrap_or((
-            LyapunovCheck::new(Theta::zeros(), [0.0; 3], None, None, 0.0),
-            SinkCounts::default(),
-        ));
+        let scenario = self.analysis.scenario;
         let trace = RunTrace::take_from(&mut recorded).unwrap_or_else(|| RunTrace::new(self.setup));
-        let metrics = match self.scenario {
-            Scenario::HumanRobot => tracking_metrics(&trace),
-            Scenario::RobotHuman => setpoint_metrics(&trace, self.person_target),
-        };
-        match self.scenario {
+        match scenario {
             Scenario::HumanRobot => plot::fig3(&trace, out)?,
             Scenario::RobotHuman => plot::fig4(&trace, out)?,
         }
@@ -588,7 +658,7 @@ impl RunOutputs {
         let mut files: Vec<String> = recorded.files.iter().map(|p| p.display().to_string()).collect();
         let summary_path = out.join("summary.json");
         files.push(summary_path.display().to_string());
-        let prefix = if self.scenario == Scenario::HumanRobot {
+        let prefix = if scenario == Scenario::HumanRobot {
             "fig3"
         } else {
             "fig4"
@@ -607,7 +677,101 @@ impl RunOutputs {
             figs.sort();
             files.extend(figs);
         }
-        let summary = Summary {
+        let summary = self.analysis.summary(name, result, started, recorded.dropped, files);
+        let json = serde_json::to_string_pretty(&summary).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+        std::fs::write(&summary_path, json + "\n").map_err(|source| DemoError::Io {
+            path: summary_path,
+            source,
+        })?;
+        Ok(summary)
+    }
+}
+
+/// What the loop's sink hands over at the end of a run: the Lyapunov check,
+/// the counts, and the series the acceptance metrics are computed from.
+type Analysed = (LyapunovCheck, SinkCounts, MetricSeries);
+
+/// The analysis behind [`Summary`], apart from any recording: the sink
+/// ([`DemoSink`]) checks (16)-(17), counts torques and forces and keeps the
+/// few numbers per cycle the metrics need; [`Analysis::summary`] turns what
+/// it saw into the summary. The demo runs it under its recorder, the sweep
+/// ([`crate::sweep`]) without one.
+pub(crate) struct Analysis {
+    result: Arc<Mutex<Option<Analysed>>>,
+    scenario: Scenario,
+    person_target: [f64; 2],
+    torque_limit: [f64; 2],
+}
+
+impl Analysis {
+    /// The analysis of a run of `cfg` (its law's `params`) against the plant
+    /// of `sim_cfg`, and the loop's sink that feeds it, passing every frame
+    /// and state on to `recorder` (`None`: nothing recorded). `restamp`:
+    /// states at experiment time k T; `frame_base` is taken off every
+    /// frame's stamp (see [`RecordExtras::frames_absolute`]).
+    pub(crate) fn start(
+        cfg: &ControllerConfig,
+        params: &LawParams,
+        sim_cfg: &SimConfig,
+        recorder: Option<RecorderSink>,
+        progress: Arc<Progress>,
+        restamp: bool,
+        frame_base: u64,
+    ) -> (Analysis, DemoSink) {
+        let kin = cfg.controller.arm.kinematics();
+        let result = Arc::new(Mutex::new(None));
+        let cycles = (cfg.experiment.duration_s * cfg.experiment.rate_hz).round() as usize;
+        let sink = DemoSink {
+            inner: recorder,
+            progress,
+            lyapunov: LyapunovCheck::new(
+                sim_cfg.plant.arm.theta(),
+                [1.0 / params.l_d[0], 1.0 / params.l_d[1], 1.0 / params.l_d[2]],
+                Some(Plant::new(&sim_cfg.plant, cfg.period_s())),
+                params.friction,
+                cfg.period_s(),
+            ),
+            counts: SinkCounts::default(),
+            series: MetricSeries::with_capacity(cycles + 1),
+            kin,
+            period_ns: (cfg.period_s() * 1e9).round() as u64,
+            restamp,
+            frame_base,
+            live: None,
+            result: result.clone(),
+        };
+        let analysis = Analysis {
+            result,
+            scenario: params.scenario,
+            person_target: sim_cfg.person.target_m,
+            torque_limit: cfg.controller.safety.torque_max_nm,
+        };
+        (analysis, sink)
+    }
+
+    /// The summary of the finished run `result` (the sink has seen its
+    /// end): `started` when it began (wall time), `dropped` the records the
+    /// recorder dropped, `files` those written.
+    pub(crate) fn summary(
+        &self,
+        name: &str,
+        result: &RunResult,
+        started: Instant,
+        dropped: u64,
+        files: Vec<String>,
+    ) -> Summary {
+        let (lyap, counts, series) = self.result.lock().ok().and_then(|mut g| g.take()).unwrap_or_else(|| {
+            (
+                LyapunovCheck::new(Theta::zeros(), [0.0; 3], None, None, 0.0),
+                SinkCounts::default(),
+                MetricSeries::with_capacity(0),
+            )
+        });
+        let metrics = match self.scenario {
+            Scenario::HumanRobot => tracking_metrics(&series),
+            Scenario::RobotHuman => setpoint_metrics(&series, self.person_target),
+        };
+        Summary {
             experiment: name.to_string(),
             outcome: outcome_name(&result.outcome),
             region_entry_time_s: metrics.entry_time,
@@ -618,6 +782,7 @@ impl RunOutputs {
             max_torque_nm: counts.max_torque[0].max(counts.max_torque[1]),
             max_torque_per_joint_nm: counts.max_torque,
             torque_limit_nm: self.torque_limit,
+            max_person_force_n: counts.max_force,
             x_lost_last_10s: metrics.x_lost_last_10s,
             human_region_cycles: counts.human_cycles,
             human_region_max_abs_region_error: counts.human_max_eps,
@@ -644,17 +809,11 @@ impl RunOutputs {
             late_cycles: result.stats.late,
             missed_cycles: result.stats.missed,
             e2e_errors: e2e_total(&result.stats),
-            records_dropped: recorded.dropped,
+            records_dropped: dropped,
             jitter_us: Jitter::of(&result.stats),
             wall_time_s: started.elapsed().as_secs_f64(),
             files,
-        };
-        let json = serde_json::to_string_pretty(&summary).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
-        std::fs::write(&summary_path, json + "\n").map_err(|source| DemoError::Io {
-            path: summary_path,
-            source,
-        })?;
-        Ok(summary)
+        }
     }
 }
 
@@ -847,6 +1006,8 @@ struct SinkCounts {
     human_max_eps: f64,
     /// The cycle in which the law asked for its largest torque.
     peak: Option<PeakTorque>,
+    /// Largest |f| the force sensor measured (the person's push or pull) \[N\].
+    max_force: f64,
 }
 
 /// The cycle in which the law asked for its largest torque (the law's own
@@ -872,10 +1033,13 @@ pub struct PeakTorque {
 
 /// The demo's sink: the recorder, plus the checks that need every cycle.
 pub(crate) struct DemoSink {
-    inner: RecorderSink,
+    /// The recorder's sink; `None`: nothing recorded (the sweep).
+    inner: Option<RecorderSink>,
     progress: Arc<Progress>,
     lyapunov: LyapunovCheck,
     counts: SinkCounts,
+    /// What the acceptance metrics need of every cycle.
+    series: MetricSeries,
     /// The controller's kinematics (for the reference's tip speed).
     kin: Kinematics,
     /// The control period [ns]: cycle k is at experiment time k T.
@@ -888,13 +1052,14 @@ pub(crate) struct DemoSink {
     /// The browser person's page, to which the controller's side of the
     /// state goes (wait-free).
     pub(crate) live: Option<Arc<LiveHub>>,
-    result: Arc<Mutex<Option<(LyapunovCheck, SinkCounts)>>>,
+    result: Arc<Mutex<Option<Analysed>>>,
 }
 
 impl RecordSink for DemoSink {
     fn frame(&mut self, dir: FrameDir, t: Timestamp, frame: &Frame) {
-        self.inner
-            .frame(dir, Timestamp(t.0.saturating_sub(self.frame_base)), frame);
+        if let Some(inner) = &mut self.inner {
+            inner.frame(dir, Timestamp(t.0.saturating_sub(self.frame_base)), frame);
+        }
     }
     fn state(&mut self, rec: &CycleRecord) {
         // The loop reads the bus clock just before it sends Sync(k), and this
@@ -904,7 +1069,11 @@ impl RecordSink for DemoSink {
         if self.restamp {
             rec.bus_t = Timestamp(rec.cycle.saturating_mul(self.period_ns));
         }
-        self.inner.state(&rec);
+        if let Some(inner) = &mut self.inner {
+            inner.state(&rec);
+        }
+        let q = Vec2::new(rec.inputs.q[0], rec.inputs.q[1]);
+        self.series.push(&state_record(&rec), self.kin.position(&q));
         if let Some(hub) = &self.live {
             hub.publish_control(&control_view(&rec));
         }
@@ -912,6 +1081,10 @@ impl RecordSink for DemoSink {
         let c = &mut self.counts;
         if let Some(tau) = rec.tau_applied {
             c.max_torque = [c.max_torque[0].max(tau[0].abs()), c.max_torque[1].max(tau[1].abs())];
+        }
+        let force = rec.inputs.force[0].hypot(rec.inputs.force[1]);
+        if force.is_finite() {
+            c.max_force = c.max_force.max(force);
         }
         let d = &rec.output.diag;
         let tau = rec.output.tau;
@@ -939,16 +1112,20 @@ impl RecordSink for DemoSink {
     }
     fn stats(&mut self, t: Timestamp, stats: &RunStats) {
         // The bus clock, like the frames' stamps.
-        self.inner.stats(Timestamp(t.0.saturating_sub(self.frame_base)), stats);
+        if let Some(inner) = &mut self.inner {
+            inner.stats(Timestamp(t.0.saturating_sub(self.frame_base)), stats);
+        }
     }
     fn finish(&mut self, stats: &RunStats, outcome: &Outcome) {
-        self.inner.finish(stats, outcome);
+        if let Some(inner) = &mut self.inner {
+            inner.finish(stats, outcome);
+        }
         if let Ok(mut g) = self.result.lock() {
-            *g = Some((self.lyapunov.clone(), self.counts));
+            *g = Some((self.lyapunov.clone(), self.counts, std::mem::take(&mut self.series)));
         }
     }
     fn dropped(&self) -> u64 {
-        self.inner.dropped()
+        self.inner.as_ref().map_or(0, |i| i.dropped())
     }
 }
 
@@ -987,25 +1164,80 @@ struct Metrics {
     unit: &'static str,
 }
 
+/// One cycle as the acceptance metrics see it (from its state record, as
+/// the recorder writes it).
+#[derive(Clone, Copy, Debug)]
+struct MetricSample {
+    /// Time since the first cycle \[s\].
+    t: f64,
+    /// Task-space x (meaningless unless `x_valid`).
+    x: [f64; 2],
+    /// Whether x was measured.
+    x_valid: bool,
+    /// Desired x_d.
+    x_d: [f64; 2],
+    /// End-effector position r(q) \[m\] (the controller's kinematics).
+    r: [f64; 2],
+    /// The region the law was in.
+    region: Region,
+}
+
+/// The few numbers per cycle the metrics need, kept by the sink in the
+/// loop: allocated once for the run's cycles before it starts (a replay
+/// longer than its file's duration grows it).
+#[derive(Clone, Debug, Default)]
+struct MetricSeries {
+    t0: Option<f64>,
+    samples: Vec<MetricSample>,
+}
+
+impl MetricSeries {
+    fn with_capacity(n: usize) -> Self {
+        MetricSeries {
+            t0: None,
+            samples: Vec::with_capacity(n),
+        }
+    }
+
+    /// One cycle's state record `s`, the end effector at `r`.
+    fn push(&mut self, s: &StateRecord, r: Vec2) {
+        let ts = s.t.as_secs_f64();
+        let t0 = *self.t0.get_or_insert(ts);
+        self.samples.push(MetricSample {
+            t: ts - t0,
+            x: s.x,
+            x_valid: s.x_valid,
+            x_d: s.x_d,
+            r: [r[0], r[1]],
+            region: s.region,
+        });
+    }
+
+    fn len(&self) -> usize {
+        self.samples.len()
+    }
+}
+
 fn norm(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
 /// Experiment 1: image-space tracking error |x - x_d| where the camera sees the spot.
-fn tracking_metrics(tr: &RunTrace) -> Metrics {
-    let entry = tr.region_entry();
-    let entry_time = entry.map(|i| tr.t[i]);
-    let err = |i: usize| tr.x_valid[i].then(|| norm(tr.x[i], tr.x_d[i]));
+fn tracking_metrics(tr: &MetricSeries) -> Metrics {
+    let s = &tr.samples;
+    // The first cycle in which being in the robot region changed from how the run started.
+    let robot = |i: usize| s[i].region == Region::Robot;
+    let entry = s.first().and_then(|_| (0..s.len()).position(|i| robot(i) != robot(0)));
+    let entry_time = entry.map(|i| s[i].t);
+    let err = |i: usize| s[i].x_valid.then(|| norm(s[i].x, s[i].x_d));
     let last = (0..tr.len()).rev().find_map(err);
     let settle_time = entry.and_then(|e| {
         (e..tr.len())
             .find(|&i| err(i).is_some_and(|v| v < 0.05))
-            .map(|i| tr.t[i] - tr.t[e])
+            .map(|i| s[i].t - s[e].t)
     });
-    let t_end = tr.t.last().copied().unwrap_or(0.0);
-    let x_lost_last_10s = (0..tr.len())
-        .filter(|&i| tr.t[i] >= t_end - 10.0 && !tr.x_valid[i])
-        .count() as u64;
+    let t_end = s.last().map_or(0.0, |x| x.t);
+    let x_lost_last_10s = s.iter().filter(|x| x.t >= t_end - 10.0 && !x.x_valid).count() as u64;
     Metrics {
         entry_time,
         final_error: last,
@@ -1017,11 +1249,12 @@ fn tracking_metrics(tr: &RunTrace) -> Metrics {
 }
 
 /// Experiment 2: Cartesian error to the person's true target.
-fn setpoint_metrics(tr: &RunTrace, target: [f64; 2]) -> Metrics {
-    let entry = (1..tr.len()).find(|&i| tr.region[i] == srx_controller::record::Region::Human);
-    let err = |i: usize| Some(norm(tr.r[i], target));
+fn setpoint_metrics(tr: &MetricSeries, target: [f64; 2]) -> Metrics {
+    let s = &tr.samples;
+    let entry = (1..tr.len()).find(|&i| s[i].region == Region::Human);
+    let err = |i: usize| Some(norm(s[i].r, target));
     Metrics {
-        entry_time: entry.map(|i| tr.t[i]),
+        entry_time: entry.map(|i| s[i].t),
         final_error: tr.len().checked_sub(1).and_then(err),
         rms_last_10s: rms_last(tr, 10.0, err),
         settle_time: None,
@@ -1030,10 +1263,10 @@ fn setpoint_metrics(tr: &RunTrace, target: [f64; 2]) -> Metrics {
     }
 }
 
-fn rms_last(tr: &RunTrace, window: f64, err: impl Fn(usize) -> Option<f64>) -> Option<f64> {
-    let t_end = *tr.t.last()?;
+fn rms_last(tr: &MetricSeries, window: f64, err: impl Fn(usize) -> Option<f64>) -> Option<f64> {
+    let t_end = tr.samples.last()?.t;
     let (sum, n) = (0..tr.len())
-        .filter(|&i| tr.t[i] >= t_end - window)
+        .filter(|&i| tr.samples[i].t >= t_end - window)
         .filter_map(&err)
         .fold((0.0, 0u64), |(s, n), e| (s + e * e, n + 1));
     (n > 0).then(|| (sum / n as f64).sqrt())
@@ -1069,6 +1302,18 @@ pub fn progress_bar(name: &str, p: &Progress, total: u64, done: &AtomicBool) {
         let _ = err.flush();
         drop(err);
         std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// One progress line on stderr, drawn over the last; `""` ends it (a newline).
+pub fn progress_line(text: &str) {
+    use std::io::Write;
+    let mut err = std::io::stderr().lock();
+    if text.is_empty() {
+        let _ = writeln!(err);
+    } else {
+        let _ = write!(err, "\r{text:<72}");
+        let _ = err.flush();
     }
 }
 

@@ -16,11 +16,16 @@
 //!   period loop and law, its torques compared with the logged ones.
 //! - [`trace`]: the time series the figures draw, collected from the
 //!   recorder's state records through its [`StateObserver`](srx_controller::record::StateObserver) hook.
-//! - [`plot`]: the paper's Fig. 3 and Fig. 4, as PNG and SVG.
+//! - [`plot`]: the paper's Fig. 3 and Fig. 4, as PNG and SVG, and the sweep's heatmap.
+//! - [`sweep`]: one experiment over many perturbed runs (friction, camera
+//!   calibration, the person, seeds), in parallel: `sweep.csv` and a heatmap.
+//! - [`acceptance`]: the experiments' acceptance criteria on a [`demo::Summary`].
 
 #![warn(missing_docs)]
 
+pub mod acceptance;
 pub mod demo;
 pub mod plot;
 pub mod replay;
+pub mod sweep;
 pub mod trace;

@@ -863,3 +863,177 @@ fn errors_over_time<DB: DrawingBackend>(
     }
     legend(&mut c, corner)
 }
+
+/// A success-rate map over two perturbation axes (the sweep's figure).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Heatmap {
+    /// The figure's title.
+    pub title: String,
+    /// The x axis's label.
+    pub x_label: String,
+    /// The y axis's label.
+    pub y_label: String,
+    /// Draw the x axis on a log scale (a factor).
+    pub x_log: bool,
+    /// Draw the y axis on a log scale.
+    pub y_log: bool,
+    /// The cells' edges along x (one more than the columns), increasing.
+    pub x_edges: Vec<f64>,
+    /// The cells' edges along y (one more than the rows), increasing.
+    pub y_edges: Vec<f64>,
+    /// `cells[row][column]`: (runs that passed, runs) in the cell.
+    pub cells: Vec<Vec<(u32, u32)>>,
+}
+
+/// Writes `heatmap.png` and `heatmap.svg` into `dir`: each cell coloured by
+/// its success rate (red 0 % to green 100 %, grey where no run fell),
+/// labelled with passed/runs, and a colour bar. Returns the files.
+pub fn heatmap(map: &Heatmap, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
+    if map.x_edges.len() < 2 || map.y_edges.len() < 2 {
+        return Err(PlotError::Empty);
+    }
+    register_font()?;
+    std::fs::create_dir_all(dir).map_err(|source| PlotError::Dir {
+        path: dir.to_owned(),
+        source,
+    })?;
+    let failed = |path: &Path| {
+        let path = path.to_owned();
+        move |reason: String| PlotError::Draw { path, reason }
+    };
+    let svg_path = dir.join("heatmap.svg");
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
+        draw_heatmap(map, &root).map_err(failed(&svg_path))?;
+        root.present().map_err(|e| failed(&svg_path)(e.to_string()))?;
+    }
+    std::fs::write(&svg_path, svg).map_err(|source| PlotError::Write {
+        path: svg_path.clone(),
+        source,
+    })?;
+    let png_path = dir.join("heatmap.png");
+    let mut rgb = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
+        draw_heatmap(map, &root).map_err(failed(&png_path))?;
+        root.present().map_err(|e| failed(&png_path)(e.to_string()))?;
+    }
+    let png = encode_png(&rgb, SIZE).map_err(|reason| PlotError::Png {
+        path: png_path.clone(),
+        reason,
+    })?;
+    std::fs::write(&png_path, png).map_err(|source| PlotError::Write {
+        path: png_path.clone(),
+        source,
+    })?;
+    Ok(vec![png_path, svg_path])
+}
+
+/// The colour of success rate `f` (0..1): red through yellow to green.
+fn rate_color(f: f64) -> RGBColor {
+    let f = f.clamp(0.0, 1.0);
+    let lerp = |a: u8, b: u8, t: f64| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
+    let (red, yellow, green) = ((215, 48, 39), (254, 224, 139), (26, 152, 80));
+    let (a, b, t) = if f < 0.5 {
+        (red, yellow, f * 2.0)
+    } else {
+        (yellow, green, f * 2.0 - 1.0)
+    };
+    RGBColor(lerp(a.0, b.0, t), lerp(a.1, b.1, t), lerp(a.2, b.2, t))
+}
+
+fn draw_heatmap<DB: DrawingBackend>(map: &Heatmap, root: &DrawingArea<DB, Shift>) -> DrawResult {
+    root.fill(&WHITE).map_err(err)?;
+    let (area, _) = titled(root, &map.title)?;
+    let (plot_area, bar_area) = area.split_horizontally(area.dim_in_pixel().0.saturating_sub(150));
+    // Factors are drawn on a log scale: the cells are even there.
+    let tr = |log: bool| move |v: f64| if log { v.ln() } else { v };
+    let (tx, ty) = (tr(map.x_log), tr(map.y_log));
+    let (x0, x1) = (tx(map.x_edges[0]), tx(map.x_edges[map.x_edges.len() - 1]));
+    let (y0, y1) = (ty(map.y_edges[0]), ty(map.y_edges[map.y_edges.len() - 1]));
+    let mut c = ChartBuilder::on(&plot_area)
+        .margin(MARGIN)
+        .x_label_area_size(X_LABEL_AREA)
+        .y_label_area_size(Y_LABEL_AREA)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(err)?;
+    let untr = |log: bool| move |v: f64| if log { v.exp() } else { v };
+    let (ux, uy) = (untr(map.x_log), untr(map.y_log));
+    let (dx, dy) = (
+        decimals(map.x_edges[map.x_edges.len() - 1] - map.x_edges[0]),
+        decimals(map.y_edges[map.y_edges.len() - 1] - map.y_edges[0]),
+    );
+    let fx = move |v: &f64| tick(ux(*v), dx + usize::from(map.x_log));
+    let fy = move |v: &f64| tick(uy(*v), dy + usize::from(map.y_log));
+    c.configure_mesh()
+        .disable_mesh()
+        .x_label_formatter(&fx)
+        .y_label_formatter(&fy)
+        .x_desc(map.x_label.as_str())
+        .y_desc(map.y_label.as_str())
+        .axis_desc_style((FONT, 22))
+        .label_style((FONT, 17))
+        .x_labels(8)
+        .y_labels(8)
+        .draw()
+        .map_err(err)?;
+    for (j, row) in map.cells.iter().enumerate() {
+        for (i, &(ok, n)) in row.iter().enumerate() {
+            let (xa, xb) = (tx(map.x_edges[i]), tx(map.x_edges[i + 1]));
+            let (ya, yb) = (ty(map.y_edges[j]), ty(map.y_edges[j + 1]));
+            let fill = if n == 0 {
+                RGBColor(220, 220, 220)
+            } else {
+                rate_color(f64::from(ok) / f64::from(n))
+            };
+            c.draw_series(std::iter::once(Rectangle::new([(xa, ya), (xb, yb)], fill.filled())))
+                .map_err(err)?;
+            c.draw_series(std::iter::once(Rectangle::new(
+                [(xa, ya), (xb, yb)],
+                WHITE.stroke_width(1),
+            )))
+            .map_err(err)?;
+            if n > 0 {
+                let style = (FONT, 16)
+                    .into_font()
+                    .color(&BLACK)
+                    .pos(plotters::style::text_anchor::Pos::new(
+                        plotters::style::text_anchor::HPos::Center,
+                        plotters::style::text_anchor::VPos::Center,
+                    ));
+                c.draw_series(std::iter::once(Text::new(
+                    format!("{ok}/{n}"),
+                    (0.5 * (xa + xb), 0.5 * (ya + yb)),
+                    style,
+                )))
+                .map_err(err)?;
+            }
+        }
+    }
+    // The colour bar: success rate 0 % (bottom) to 100 % (top).
+    let mut bar = ChartBuilder::on(&bar_area)
+        .margin(MARGIN)
+        .margin_bottom(MARGIN + X_LABEL_AREA)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..1.0, 0.0..100.0)
+        .map_err(err)?;
+    let percent = |v: &f64| format!("{v:.0}");
+    bar.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_label_formatter(&percent)
+        .y_desc("success rate [%]")
+        .axis_desc_style((FONT, 20))
+        .label_style((FONT, 16))
+        .y_labels(6)
+        .draw()
+        .map_err(err)?;
+    let steps = 50;
+    bar.draw_series((0..steps).map(|k| {
+        let (a, b) = (k as f64 * 100.0 / steps as f64, (k + 1) as f64 * 100.0 / steps as f64);
+        Rectangle::new([(0.0, a), (1.0, b)], rate_color((a + b) / 200.0).filled())
+    }))
+    .map_err(err)?;
+    Ok(())
+}

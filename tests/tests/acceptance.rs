@@ -13,6 +13,7 @@
 //!   real ECU and the paper's law.)
 
 use serde_json::Value;
+use srx_app::acceptance;
 use srx_app::demo::{self, BuiltinExperiment, Progress, Summary};
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{self, ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
@@ -89,11 +90,23 @@ fn assert_clean_run(s: &Summary, exp: &BuiltinExperiment) {
     assert!(s.max_torque_nm > 0.0);
 }
 
+/// The criteria `srx-controller sweep` counts (`srx_app::acceptance`) all
+/// hold for the shipped file: the sweep's success rate measures against
+/// what this file's tests accept.
+fn assert_sweep_criteria(s: &Summary, exp: &BuiltinExperiment) {
+    let cfg = ControllerConfig::parse(exp.text, Path::new(exp.file)).unwrap();
+    let scenario = cfg.law().unwrap().params().scenario;
+    let expected = (cfg.experiment.duration_s * cfg.experiment.rate_hz).round() as u64;
+    let criteria = acceptance::evaluate(s, scenario, expected);
+    assert!(acceptance::all_pass(&criteria), "{criteria:#?}");
+}
+
 #[test]
 fn visual_tracking_converges_to_the_circle_after_the_person_brings_the_spot_into_view() {
     let exp = shipped("visual-tracking");
     let (s, dir) = run_demo(&exp, "visual-tracking");
     assert_clean_run(&s, &exp);
+    assert_sweep_criteria(&s, &exp);
     let entry = s.region_entry_time_s.expect("the spot never entered the robot region");
     // The person needs a moment to pull the arm into the view.
     assert!(entry > 0.5, "{entry}");
@@ -129,6 +142,7 @@ fn setpoint_robot_drives_to_the_circle_then_the_person_guides_it_to_the_target()
     let exp = shipped("setpoint");
     let (s, dir) = run_demo(&exp, "setpoint");
     assert_clean_run(&s, &exp);
+    assert_sweep_criteria(&s, &exp);
     let st = states(&dir);
     assert_eq!(st.len() as u64, s.cycles);
     // Starts outside the circle; the robot alone drives to it; zero region

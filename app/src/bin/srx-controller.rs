@@ -88,6 +88,91 @@ enum Cmd {
     /// deviation per joint and where; exits 0 when every logged cycle was
     /// replayed within the tolerance, 4 when not, 1 on bad input.
     Replay(ReplayArgs),
+    /// Run one experiment many times with perturbed values, on all cores,
+    /// and count its acceptance criteria: sweep.csv and heatmap.png.
+    ///
+    /// Each run is the experiment file with one set of perturbations applied
+    /// to its parsed values, run in process like `demo` (lockstep,
+    /// deterministic) but with nothing recorded and no figures, then checked
+    /// against the acceptance criteria of its scenario (experiment 1's for a
+    /// human-robot law, experiment 2's for robot-human). The axes and their
+    /// default ranges: the noise seed; the plant's true friction (viscous
+    /// and Coulomb, one factor, 0.5x..2x, log-uniform); the controller's
+    /// camera calibration estimate (k +/-10 %, phi +/-3 deg, offset +/-0.2 V
+    /// on each axis: the simulated camera stays true); the model person
+    /// (stiffness, damping, reaction delay and approach speed, each x(1 +/- 0.3),
+    /// and the point it guides or pulls to moved within 2 cm). A
+    /// Cartesian-space law (experiment 2) does not use the camera.
+    ///
+    /// Writes OUT/sweep.csv (one row per run: every perturbation value, every
+    /// metric, pass/fail per criterion and overall; the same for any --jobs)
+    /// and OUT/heatmap.png (.svg: the success rate over two axes), and prints
+    /// the success rates, the worst run and the wall time. Exits 0 when the
+    /// sweep ran (whatever its success rate), 1 on bad options or input.
+    Sweep(SweepArgs),
+}
+
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// The experiment file (TOML) to perturb and run.
+    #[arg(long, value_name = "FILE")]
+    experiment: PathBuf,
+    /// Output folder for sweep.csv and heatmap.png (created).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Random design: this many perturbation sets, every axis drawn within
+    /// its range [default: 200].
+    #[arg(long, value_name = "N")]
+    runs: Option<usize>,
+    /// Grid design instead: N x N points over the heatmap's two axes, evenly
+    /// across their ranges (geometric for factors), the other axes drawn at random.
+    #[arg(long, value_name = "N")]
+    grid: Option<usize>,
+    /// Noise seeds per perturbation set (runs = sets x seeds).
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    seeds: usize,
+    /// Base seed: run r has noise seed SEED + r, set i is drawn from stream i of SEED.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads [default: all cores].
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
+    /// Range of the factor on the plant's true viscous and Coulomb friction, LO..HI
+    /// (or one value), drawn log-uniform.
+    #[arg(long, value_name = "LO..HI", default_value = "0.5..2")]
+    friction: String,
+    /// Half-width of the error of the controller's camera scale k estimate [%].
+    #[arg(long, value_name = "PCT", default_value_t = 10.0)]
+    camera_k: f64,
+    /// Half-width of the error of the controller's camera angle phi estimate [deg].
+    #[arg(long, value_name = "DEG", default_value_t = 3.0)]
+    camera_phi: f64,
+    /// Half-width of the error of the controller's camera offset estimate, each axis [V].
+    #[arg(long, value_name = "V", default_value_t = 0.2)]
+    camera_offset: f64,
+    /// Half-width of the factors on the person's stiffness, damping, reaction
+    /// delay and approach speed [%].
+    #[arg(long, value_name = "PCT", default_value_t = 30.0)]
+    person: f64,
+    /// Radius of the disc the person's target (or intended point) is moved within [m].
+    #[arg(long, value_name = "M", default_value_t = 0.02)]
+    person_target: f64,
+    /// No perturbation: every range zero, only the noise seeds vary.
+    #[arg(long)]
+    nominal: bool,
+    /// Run this long instead of the file's experiment.duration_s [s].
+    #[arg(long, value_name = "S")]
+    duration: Option<f64>,
+    /// The heatmap's axes X,Y, of: friction, camera-k, camera-phi,
+    /// camera-offset-x, camera-offset-y, person-stiffness, person-damping,
+    /// person-delay, person-speed, person-target-x, person-target-y
+    /// [default: friction,camera-k for an image-space law, friction,person-stiffness
+    /// for a Cartesian one].
+    #[arg(long, value_name = "X,Y")]
+    heatmap: Option<String>,
+    /// Random design: cells per heatmap axis.
+    #[arg(long, value_name = "N", default_value_t = 5)]
+    bins: usize,
 }
 
 #[derive(clap::Args)]
@@ -194,6 +279,14 @@ enum Clock {
 
 fn main() -> ExitCode {
     use std::io::IsTerminal;
+    let cli = Cli::parse();
+    // A sweep's runs report their faults in sweep.csv; hundreds of runs'
+    // log lines would bury its summary.
+    let default_filter = if matches!(cli.command, Cmd::Sweep(_)) {
+        "off"
+    } else {
+        "info"
+    };
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())
@@ -202,14 +295,14 @@ fn main() -> ExitCode {
         .log_internal_errors(false)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter)),
         )
         .init();
-    let cli = Cli::parse();
     let result = match cli.command {
         Cmd::Run(a) => run(a),
         Cmd::Demo(a) => demo(a),
         Cmd::Replay(a) => replay(a),
+        Cmd::Sweep(a) => sweep(a),
     };
     match result {
         Ok(code) => code,
@@ -670,4 +763,75 @@ fn replay(a: ReplayArgs) -> Result<ExitCode, String> {
     } else {
         ExitCode::from(EXIT_DEVIATION)
     })
+}
+
+/// `--friction LO..HI` or `--friction X`.
+fn friction_range(s: &str) -> Result<(f64, f64), String> {
+    let num = |v: &str| v.trim().parse::<f64>().ok();
+    let parsed = match s.split_once("..") {
+        Some((lo, hi)) => num(lo).zip(num(hi)),
+        None => num(s).map(|x| (x, x)),
+    };
+    parsed.ok_or_else(|| format!("--friction {s}: give LO..HI (0.5..2) or one factor (1.5)"))
+}
+
+/// `--heatmap X,Y`.
+fn heatmap_axes(s: &str) -> Result<(srx_app::sweep::Axis, srx_app::sweep::Axis), String> {
+    use srx_app::sweep::Axis;
+    let names = || Axis::ALL.iter().map(|a| a.name()).collect::<Vec<_>>().join(", ");
+    let (x, y) = s
+        .split_once(',')
+        .ok_or_else(|| format!("--heatmap {s}: give two axes X,Y (friction,camera-k)"))?;
+    let axis = |n: &str| {
+        Axis::parse(n.trim()).ok_or_else(|| format!("--heatmap {s}: no axis {:?}; one of: {}", n.trim(), names()))
+    };
+    Ok((axis(x)?, axis(y)?))
+}
+
+/// `srx-controller sweep`: the summary on stdout, the files in --out.
+fn sweep(a: SweepArgs) -> Result<ExitCode, String> {
+    use srx_app::sweep::{self, Design, Ranges, SweepOptions};
+    use std::io::IsTerminal;
+    let design = match (a.runs, a.grid) {
+        (Some(_), Some(_)) => return Err("--runs and --grid: choose one design".into()),
+        (_, Some(n)) => Design::Grid { n },
+        (runs, None) => Design::Random {
+            sets: runs.unwrap_or(200),
+        },
+    };
+    let ranges = if a.nominal {
+        Ranges::nominal()
+    } else {
+        Ranges {
+            friction: friction_range(&a.friction)?,
+            camera_k_pct: a.camera_k,
+            camera_phi_deg: a.camera_phi,
+            camera_offset_v: a.camera_offset,
+            person_pct: a.person,
+            person_target_m: a.person_target,
+        }
+    };
+    let opts = SweepOptions {
+        design,
+        seeds: a.seeds,
+        seed: a.seed,
+        ranges,
+        jobs: a
+            .jobs
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        duration_s: a.duration,
+        heatmap: a.heatmap.as_deref().map(heatmap_axes).transpose()?,
+        bins: a.bins,
+        out: a.out,
+        progress: std::io::stderr().is_terminal(),
+    };
+    opts.validate().map_err(|e| e.to_string())?;
+    let text = srx_arm::experiment::read_text(&a.experiment).map_err(|e| e.to_string())?;
+    let cfg = ControllerConfig::parse(&text, &a.experiment).map_err(|e| e.to_string())?;
+    for w in &cfg.warnings {
+        errln(&format!("srx-controller: {w}"));
+    }
+    let report = sweep::sweep(&text, &a.experiment, &opts).map_err(|e| e.to_string())?;
+    out(&report.text())?;
+    Ok(ExitCode::SUCCESS)
 }
