@@ -271,6 +271,9 @@ pub enum SweepError {
     /// A worker thread panicked (a bug).
     #[error("a sweep worker panicked: {0}")]
     Worker(String),
+    /// A perturbed run could not be set up or recorded.
+    #[error(transparent)]
+    Run(#[from] DemoError),
 }
 
 impl SweepOptions {
@@ -648,6 +651,40 @@ pub fn sweep(text: &str, file: &Path, opts: &SweepOptions) -> Result<SweepReport
     report.files.extend(plot::heatmap(&map, &opts.out)?);
     report.wall = started.elapsed();
     Ok(report)
+}
+
+/// Run `index` of the sweep `opts` describes once more, recorded the way
+/// `demo` records (`run.mcap`, `bus.log`, `summary.json`, the figures) into
+/// `opts.out/run-<index>/`: to look into a run the sweep's table picked out.
+/// Returns its summary and criteria.
+pub fn record_run(
+    text: &str,
+    file: &Path,
+    opts: &SweepOptions,
+    index: usize,
+) -> Result<(Summary, Vec<Criterion>), SweepError> {
+    opts.validate()?;
+    let base = base(text, file, opts.duration_s)?;
+    let plan = plan(opts, heatmap_axes(opts, base.task_space));
+    let Some(&(_, p)) = plan.get(index) else {
+        return Err(SweepError::Options(format!(
+            "--record {index}: the sweep has runs 0 to {}",
+            plan.len().saturating_sub(1)
+        )));
+    };
+    let (mut cfg, mut sim) = (base.cfg.clone(), base.sim.clone());
+    p.apply(&mut cfg, &mut sim, &base.file)?;
+    let dir = opts.out.join(format!("run-{index}"));
+    let s = demo::run_parsed(
+        &base.name,
+        &cfg,
+        &sim,
+        &dir,
+        &demo::DemoOptions::lockstep(p.seed),
+        std::sync::Arc::new(demo::Progress::default()),
+    )?;
+    let c = acceptance::evaluate(&s, base.scenario, base.cycles);
+    Ok((s, c))
 }
 
 /// One run: the base experiment perturbed, headless, checked.

@@ -173,6 +173,11 @@ struct SweepArgs {
     /// Random design: cells per heatmap axis.
     #[arg(long, value_name = "N", default_value_t = 5)]
     bins: usize,
+    /// Instead of the sweep: run only its run RUN (same options, same
+    /// perturbation and seed) recorded like `demo` (run.mcap, bus.log,
+    /// summary.json, figures) into OUT/run-RUN/, to look into it.
+    #[arg(long, value_name = "RUN")]
+    record: Option<usize>,
 }
 
 #[derive(clap::Args)]
@@ -830,6 +835,21 @@ fn sweep(a: SweepArgs) -> Result<ExitCode, String> {
     let cfg = ControllerConfig::parse(&text, &a.experiment).map_err(|e| e.to_string())?;
     for w in &cfg.warnings {
         errln(&format!("srx-controller: {w}"));
+    }
+    if let Some(index) = a.record {
+        let (summary, criteria) = sweep::record_run(&text, &a.experiment, &opts, index).map_err(|e| e.to_string())?;
+        out(&srx_app::demo::table(std::slice::from_ref(&summary)))?;
+        let failed: Vec<&str> = criteria.iter().filter(|c| !c.pass).map(|c| c.name).collect();
+        out(&format!(
+            "run {index}: {}; wrote {}",
+            if failed.is_empty() {
+                "every criterion met".to_string()
+            } else {
+                format!("failed: {}", failed.join(", "))
+            },
+            opts.out.join(format!("run-{index}")).display()
+        ))?;
+        return Ok(ExitCode::SUCCESS);
     }
     let report = sweep::sweep(&text, &a.experiment, &opts).map_err(|e| e.to_string())?;
     out(&report.text())?;
