@@ -11,7 +11,10 @@
 //! and SVG). [`run_experiment`] is the entry point; [`Summary`] is what
 //! `summary.json` holds. The recorder, the per-cycle analysis and the
 //! summary and figures are one piece (`RunOutputs`) that the offline replay
-//! ([`crate::replay`]) writes with too.
+//! ([`crate::replay`]) writes with too; the analysis and the summary
+//! (`Analysis`) stand apart from the recorder, so that [`run_headless`] (the
+//! sweep's run: the simulated ECU inside the bus, nothing recorded) computes
+//! the same metrics the same way.
 
 use crate::plot;
 use crate::trace::{RunTrace, TraceSetup};

@@ -4,7 +4,7 @@
 //! simulator ([`srx_sim_ecu`]) that a person runs from a terminal, and that
 //! must never be linked into the code on the arm's PC: the embedded demo, the
 //! offline replay, the paper's figures and the run summary. The
-//! `srx-controller` binary (`run`, `demo`, `replay`) is a thin shell over
+//! `srx-controller` binary (`run`, `demo`, `replay`, `sweep`) is a thin shell over
 //! these modules.
 //!
 //! Start here:

@@ -947,25 +947,31 @@ fn draw_heatmap<DB: DrawingBackend>(map: &Heatmap, root: &DrawingArea<DB, Shift>
     root.fill(&WHITE).map_err(err)?;
     let (area, _) = titled(root, &map.title)?;
     let (plot_area, bar_area) = area.split_horizontally(area.dim_in_pixel().0.saturating_sub(150));
-    // Factors are drawn on a log scale: the cells are even there.
-    let tr = |log: bool| move |v: f64| if log { v.ln() } else { v };
-    let (tx, ty) = (tr(map.x_log), tr(map.y_log));
-    let (x0, x1) = (tx(map.x_edges[0]), tx(map.x_edges[map.x_edges.len() - 1]));
-    let (y0, y1) = (ty(map.y_edges[0]), ty(map.y_edges[map.y_edges.len() - 1]));
+    // The chart's coordinates are cell indices (cell i spans i..i+1), so the
+    // ticks fall on the cells' edges and are labelled with the edges'
+    // values; between edges a label is interpolated (geometrically on a
+    // factor's axis, where the cells are even on a log scale).
+    let (nx, ny) = (map.x_edges.len() - 1, map.y_edges.len() - 1);
     let mut c = ChartBuilder::on(&plot_area)
         .margin(MARGIN)
         .x_label_area_size(X_LABEL_AREA)
         .y_label_area_size(Y_LABEL_AREA)
-        .build_cartesian_2d(x0..x1, y0..y1)
+        .build_cartesian_2d(0.0..nx as f64, 0.0..ny as f64)
         .map_err(err)?;
-    let untr = |log: bool| move |v: f64| if log { v.exp() } else { v };
-    let (ux, uy) = (untr(map.x_log), untr(map.y_log));
-    let (dx, dy) = (
-        decimals(map.x_edges[map.x_edges.len() - 1] - map.x_edges[0]),
-        decimals(map.y_edges[map.y_edges.len() - 1] - map.y_edges[0]),
-    );
-    let fx = move |v: &f64| tick(ux(*v), dx + usize::from(map.x_log));
-    let fy = move |v: &f64| tick(uy(*v), dy + usize::from(map.y_log));
+    let at = |edges: &[f64], log: bool, v: f64| -> f64 {
+        let i = (v.floor().max(0.0) as usize).min(edges.len() - 2);
+        let f = v - i as f64;
+        let (a, b) = (edges[i], edges[i + 1]);
+        if log && a > 0.0 && b > 0.0 {
+            (a.ln() + f * (b.ln() - a.ln())).exp()
+        } else {
+            a + f * (b - a)
+        }
+    };
+    let span = |e: &[f64]| e[e.len() - 1] - e[0];
+    let (dx, dy) = (decimals(span(&map.x_edges)) + 1, decimals(span(&map.y_edges)) + 1);
+    let fx = |v: &f64| tick(at(&map.x_edges, map.x_log, *v), dx);
+    let fy = |v: &f64| tick(at(&map.y_edges, map.y_log, *v), dy);
     c.configure_mesh()
         .disable_mesh()
         .x_label_formatter(&fx)
@@ -974,14 +980,14 @@ fn draw_heatmap<DB: DrawingBackend>(map: &Heatmap, root: &DrawingArea<DB, Shift>
         .y_desc(map.y_label.as_str())
         .axis_desc_style((FONT, 22))
         .label_style((FONT, 17))
-        .x_labels(8)
-        .y_labels(8)
+        .x_labels(nx + 1)
+        .y_labels(ny + 1)
         .draw()
         .map_err(err)?;
     for (j, row) in map.cells.iter().enumerate() {
         for (i, &(ok, n)) in row.iter().enumerate() {
-            let (xa, xb) = (tx(map.x_edges[i]), tx(map.x_edges[i + 1]));
-            let (ya, yb) = (ty(map.y_edges[j]), ty(map.y_edges[j + 1]));
+            let (xa, xb) = (i as f64, i as f64 + 1.0);
+            let (ya, yb) = (j as f64, j as f64 + 1.0);
             let fill = if n == 0 {
                 RGBColor(220, 220, 220)
             } else {

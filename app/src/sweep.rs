@@ -324,8 +324,8 @@ impl SweepOptions {
             return bad(format!("--heatmap {0},{0}: give two different axes", x.name()));
         }
         let total = self.sets().saturating_mul(self.seeds);
-        if total > 1_000_000 {
-            return bad(format!("{total} runs: at most 1000000 in one sweep"));
+        if total > 100_000 {
+            return bad(format!("{total} runs: at most 100000 in one sweep"));
         }
         Ok(())
     }

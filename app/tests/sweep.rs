@@ -245,6 +245,10 @@ fn bad_sweep_options_are_one_line_naming_the_option_and_exit_1() {
         (vec!["--heatmap", "friction"], "--heatmap friction"),
         (vec!["--heatmap", "friction,colour"], "colour"),
         (vec!["--heatmap", "friction,friction"], "two different axes"),
+        (
+            vec!["--runs", "3", "--record", "3"],
+            "--record 3: the sweep has runs 0 to 2",
+        ),
     ] {
         let mut all = vec!["--experiment", exp.as_str(), "--out", out];
         all.extend(&args);

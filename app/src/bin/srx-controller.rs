@@ -25,6 +25,14 @@
 //! within the tolerance, 4 when not, 1 on bad input (log, experiment file,
 //! a log of protocol 1.0).
 //!
+//! `srx-controller sweep --experiment FILE --out DIR [--runs N | --grid N]
+//! [--seeds N] [--jobs N] [--friction LO..HI] [--camera-k PCT] [--camera-phi DEG]
+//! [--camera-offset V] [--person PCT] [--person-target M] [--nominal]
+//! [--duration S] [--heatmap X,Y] [--record RUN]`: runs the experiment many
+//! times with perturbed values (see `srx_app::sweep`), in process and in
+//! parallel, and writes DIR/sweep.csv and DIR/heatmap.png; exits 0 when it
+//! ran, 1 on bad options or input.
+//!
 //! `--live [ADDR]` (`run` with `--record`, and `demo`) serves the recording
 //! live to Foxglove over its WebSocket protocol (default 127.0.0.1:8765).
 //!
