@@ -455,7 +455,7 @@ pub fn run_parsed(
 
 /// Run one experiment headless, for the sweep ([`crate::sweep`]): lockstep,
 /// with the simulated ECU stepped on this thread inside the bus
-/// ([`InlineEcuBus`]: no bus thread, no hand-over per cycle), nothing
+/// (`InlineEcuBus`: no bus thread, no hand-over per cycle), nothing
 /// recorded and no files written. The same loop, law and analysis as
 /// [`run_parsed`], so the [`Summary`] is the demo's for the same `cfg`,
 /// `sim_cfg` and noise `seed` (a test holds that); its `files` is empty and
@@ -1018,7 +1018,7 @@ struct SinkCounts {
 /// asks for it, and how fast the reference went.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct PeakTorque {
-    /// Experiment time [s].
+    /// Experiment time \[s\].
     pub t_s: f64,
     /// The cycle.
     pub cycle: u64,
