@@ -1130,7 +1130,7 @@ impl RecordSink for DemoSink {
             c.human_cycles += 1;
             c.human_max_eps = c.human_max_eps.max(d.d_eps[0].abs()).max(d.d_eps[1].abs());
             // f is NaN without a spot: no x, passive by construction.
-            if !(d.f > -self.entry_margin) {
+            if d.f.is_nan() || d.f <= -self.entry_margin {
                 c.human_max_eps_beyond_margin = c
                     .human_max_eps_beyond_margin
                     .max(d.d_eps[0].abs())
