@@ -359,26 +359,21 @@ fn threaded_reading_gives_the_same_frames_errors_and_early_stops() {
 }
 
 /// Regression: an MF4 log failed with "candump log line 1: expected '('",
-/// with no hint of what the file really is. The head below is how the
-/// published format (and python-can's writer of it) starts. (ASC, TRC and
-/// python-can CSV are read: tests/text_logs.rs; BLF: src/log/blf.rs and
-/// tests/blf_damage.rs.)
+/// with no hint of what the file really is. MF4 is now read (src/log/mf4.rs,
+/// tests/mf4_logs.rs), so a head too short to be a whole MDF file is refused
+/// by the MDF reader, saying what it lacks. (ASC, TRC and python-can CSV
+/// are read: tests/text_logs.rs; BLF: src/log/blf.rs and tests/blf_damage.rs.)
 #[test]
-fn another_tools_log_is_named_with_the_way_to_convert_it() {
-    use srx_driver::log::read::ForeignFormat;
-    let heads: [(&[u8], ForeignFormat); 1] = [(b"MDF     4.10    amdf", ForeignFormat::AsamMdf)];
-    for (head, want) in heads {
-        for lenient in [false, true] {
-            let e = LogReader::from_reader("capture", Box::new(Cursor::new(head.to_vec())), lenient, None)
-                .err()
-                .unwrap_or_else(|| panic!("{want:?} was read as a log"));
-            assert!(
-                matches!(e, LogError::ForeignFormat { format, .. } if format == want),
-                "{want:?}: {e}"
-            );
-            let msg = e.to_string();
-            assert!(msg.contains(want.name()) && msg.contains("can.logconvert"), "{msg}");
-        }
+fn binary_logs_of_other_tools_are_read_by_their_own_reader_not_as_candump() {
+    let mdf = b"MDF     4.10    amdf".to_vec();
+    for lenient in [false, true] {
+        let e = LogReader::from_reader("capture", Box::new(Cursor::new(mdf.clone())), lenient, None)
+            .err()
+            .expect("a 20-byte MDF file is refused");
+        assert!(
+            matches!(e, LogError::Mdf { .. }) && e.to_string().contains("64-byte identification block"),
+            "{e}"
+        );
     }
     // A BLF file is read as BLF: this 12-byte head is too short for its header.
     let blf = b"LOGG\x90\x00\x00\x00\x01\x01\x00\x00".to_vec();

@@ -20,7 +20,7 @@
 //!
 //! `srx-controller replay LOG --experiment FILE [--tolerance NM] [--out DIR]
 //! [--lenient] [--ack-fault NAME]`: replays a recorded run (candump log,
-//! MCAP, or a Vector ASC / BLF, PEAK TRC or python-can CSV capture) through the same loop and law in lockstep and compares the torques
+//! MCAP, or a Vector ASC / BLF, ASAM MDF4, PEAK TRC or python-can CSV capture) through the same loop and law in lockstep and compares the torques
 //! with the logged ones (see `srx_app::replay`); exits 0 when they agree
 //! within the tolerance, 4 when not, 1 on bad input (log, experiment file,
 //! a log of protocol 1.0).
@@ -82,7 +82,7 @@ enum Cmd {
     Demo(DemoArgs),
     /// Re-run the controller offline over a recorded run and compare its torques.
     ///
-    /// Reads LOG (a candump -L log, our MCAP recording, or an ASC, BLF, TRC or python-can CSV capture), plays the ECU's side
+    /// Reads LOG (a candump -L log, our MCAP recording, or an ASC, BLF, TRC, python-can CSV or MF4 capture), plays the ECU's side
     /// of it to the real period loop and law (lockstep), and compares every
     /// TorqueCmd the replay sends with the logged one. Prints the largest
     /// deviation per joint and where; exits 0 when every logged cycle was
@@ -123,7 +123,7 @@ struct DemoArgs {
 
 #[derive(clap::Args)]
 struct ReplayArgs {
-    /// The recorded run: candump -L, MCAP, Vector ASC or BLF, PEAK TRC or python-can CSV (detected by its first bytes).
+    /// The recorded run: candump -L, MCAP, Vector ASC or BLF, ASAM MDF4, PEAK TRC or python-can CSV (detected by its first bytes).
     log: PathBuf,
     /// The experiment file whose [experiment] and [controller] (law, limits) to replay with.
     #[arg(long)]

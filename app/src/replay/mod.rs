@@ -226,7 +226,7 @@ fn hint(e: &LogError, cycle: Option<u64>, lenient_given: bool) -> String {
 /// What `srx-controller replay` was asked to do.
 #[derive(Clone, Debug)]
 pub struct ReplayOptions {
-    /// The recorded run (candump log, our MCAP, or an ASC, TRC or python-can CSV capture).
+    /// The recorded run (candump log, our MCAP, or an ASC, BLF, TRC, python-can CSV or MF4 capture).
     pub log: PathBuf,
     /// The experiment file: the law and limits to replay with.
     pub experiment: PathBuf,

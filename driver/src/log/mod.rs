@@ -24,6 +24,7 @@ pub mod blf;
 pub mod candump;
 pub mod decoded;
 pub mod mcap;
+pub mod mf4;
 pub mod play;
 pub mod pycsv;
 pub mod read;

@@ -6,12 +6,19 @@
 //! [`LogReader::open_file`] takes a path as it is) and detects the format
 //! from the first bytes: the MCAP magic `\x89MCAP0\r\n` means
 //! [MCAP](crate::log::mcap) (the `/can/raw` channel is read), `LOGG` means
-//! [Vector BLF](crate::log::blf) (its CAN objects are read), anything else
+//! [Vector BLF](crate::log::blf) (its CAN objects are read), `MDF     ` (or
+//! `UnFinMF `) means [ASAM MDF 4](crate::log::mf4) (its bus-logging CAN
+//! channel groups are read), anything else
 //! is a [`candump -L`](crate::log::candump) log, unless its first line is
 //! that of a [text format of another tool](crate::log::text) (Vector ASC,
 //! PEAK TRC, python-can CSV; [`detect_text_format`]), which is read as such.
-//! A file named `*.mcap` (or `*.blf`) that lacks its magic is refused rather
-//! than misread as text.
+//! A file named `*.mcap` (or `*.blf`, `*.mf4`, `*.mdf`) that lacks its magic
+//! is refused rather than misread as text.
+//!
+//! MDF links its blocks by file offset, so it is read with seeks:
+//! [`LogReader::open_file`] (and [`LogReader::from_seekable`]) read it in
+//! place; an MDF file given on a pipe ([`LogReader::from_reader`], standard
+//! input) is first copied to an unnamed temporary file (disk, not memory).
 //!
 //! Reading streams in constant memory: one line buffer for candump, one
 //! chunk at a time for MCAP, one 256 KiB window of decompressed data for BLF. [`LogReader::next_record`] yields
@@ -40,6 +47,11 @@
 //! the name python-can gives it, and each frame's Tx/Rx flag as its `dir`.
 //! In lenient mode damaged BLF objects and containers are skipped and
 //! counted and a truncated BLF file is accepted like a truncated MCAP file.
+//! MDF bus channel `n` is reported as interface `can{n}`
+//! ([`mdf_iface`](crate::log::mf4::mdf_iface), python-can's name; `can0`
+//! when the group has no `BusChannel`), its `Dir` as `dir`; damaged MDF
+//! records, blocks and groups are skipped and counted in lenient mode, and a
+//! truncated MDF file is accepted.
 //!
 //! ```
 //! use srx_driver::log::read::{LogReader, Place};
@@ -61,10 +73,11 @@ use crate::frame::{Frame, Timestamp};
 use crate::log::blf::{BlfError, BlfReader};
 use crate::log::candump::{CandumpError, CandumpReader, LineErrorKind};
 use crate::log::mcap::{CAN_RAW_TOPIC, McapError, McapFrameReader, ReadEnd};
+use crate::log::mf4::{MdfError, MdfReader};
 use crate::log::text::{TextError, TextReader};
 pub use crate::log::text::{TextFormat, detect_text_format};
 use std::fmt;
-use std::io::{self, BufRead, BufReader, Read};
+use std::io::{self, BufRead, BufReader, Read, Seek, SeekFrom, Write};
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -95,10 +108,12 @@ pub enum LogFormat {
     Csv,
     /// Vector BLF.
     Blf,
+    /// ASAM MDF 4 bus logging.
+    Mf4,
 }
 
 impl LogFormat {
-    /// Its short name (`candump`, `mcap`, `asc`, `trc`, `csv`, `blf`).
+    /// Its short name (`candump`, `mcap`, `asc`, `trc`, `csv`, `blf`, `mf4`).
     pub fn short_name(self) -> &'static str {
         match self {
             LogFormat::Candump => "candump",
@@ -107,6 +122,7 @@ impl LogFormat {
             LogFormat::Trc => "trc",
             LogFormat::Csv => "csv",
             LogFormat::Blf => "blf",
+            LogFormat::Mf4 => "mf4",
         }
     }
 }
@@ -131,7 +147,9 @@ pub enum ForeignFormat {
     /// Vector BLF (binary; starts with `LOGG`): read by [`LogReader`]
     /// ([`LogFormat::Blf`]), so never a [`LogError::ForeignFormat`].
     VectorBlf,
-    /// ASAM MDF (binary; starts with `MDF     `, MDF4 bus logging).
+    /// ASAM MDF (binary; starts with `MDF     ` or `UnFinMF `): MDF 4 bus
+    /// logging is read by [`LogReader`] ([`LogFormat::Mf4`]), so never a
+    /// [`LogError::ForeignFormat`].
     AsamMdf,
     /// Vector ASC (text; starts with `date `).
     VectorAsc,
@@ -160,7 +178,7 @@ pub fn detect_foreign_format(head: &[u8]) -> Option<ForeignFormat> {
         |prefix: &str| head.len() >= prefix.len() && head[..prefix.len()].eq_ignore_ascii_case(prefix.as_bytes());
     if head.starts_with(b"LOGG") {
         Some(ForeignFormat::VectorBlf)
-    } else if head.starts_with(b"MDF     ") {
+    } else if head.starts_with(crate::log::mf4::MDF_MAGIC) || head.starts_with(crate::log::mf4::UNFINISHED_MAGIC) {
         Some(ForeignFormat::AsamMdf)
     } else if text("date ") {
         Some(ForeignFormat::VectorAsc)
@@ -185,6 +203,20 @@ pub fn named_blf(path: &std::path::Path) -> bool {
     path.extension().is_some_and(|e| e.eq_ignore_ascii_case("blf"))
 }
 
+/// Whether `path` is named `*.mf4` or `*.mdf` (any case): such a file without
+/// the MDF identification is refused ([`LogError::NotMdf`]) rather than read
+/// as candump text.
+pub fn named_mdf(path: &std::path::Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mf4") || e.eq_ignore_ascii_case("mdf"))
+}
+
+/// A source that can also seek: what [`LogReader::from_seekable`] reads
+/// (files, in-memory buffers).
+pub trait ReadSeek: Read + Seek + Send {}
+
+impl<T: Read + Seek + Send> ReadSeek for T {}
+
 /// Where a record is in its log.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Place {
@@ -206,6 +238,14 @@ pub enum Place {
         /// Offset \[bytes\] of the object in the container's data.
         offset: u64,
     },
+    /// Record `record` (0-based) of its MDF channel group, in the data block
+    /// at file offset `block`.
+    Mdf {
+        /// File offset \[bytes\] of the data block.
+        block: u64,
+        /// Index of the record in its channel group.
+        record: u64,
+    },
 }
 
 impl fmt::Display for Place {
@@ -223,6 +263,9 @@ impl fmt::Display for Place {
                     f,
                     "BLF object at offset {offset} of the log container at file offset {container}"
                 )
+            }
+            Place::Mdf { block, record } => {
+                write!(f, "MDF record {record} in the data block at offset {block}")
             }
         }
     }
@@ -273,9 +316,19 @@ pub enum LogError {
         /// The log's path.
         name: String,
     },
+    /// A file named `.mf4` or `.mdf` without the MDF identification.
+    #[error(
+        "{name}: named .{ext} but does not start with the MDF identification (\"MDF     \"): not an MDF file, or damaged at the start"
+    )]
+    NotMdf {
+        /// The log's path.
+        name: String,
+        /// Its extension as given.
+        ext: String,
+    },
     /// A log in another tool's format, which this reader does not read.
     #[error(
-        "{name}: this is a {} log; srxcan reads candump -L, MCAP, Vector ASC and BLF, PEAK TRC and python-can CSV: convert it with python-can, e.g. 'python -m can.logconvert {name} out.log', and read out.log",
+        "{name}: this is a {} log; srxcan reads candump -L, MCAP, Vector ASC and BLF, PEAK TRC, python-can CSV and ASAM MDF 4: convert it with python-can, e.g. 'python -m can.logconvert {name} out.log', and read out.log",
         format.name()
     )]
     ForeignFormat {
@@ -320,6 +373,27 @@ pub enum LogError {
         #[source]
         source: BlfError,
     },
+    /// A damaged, truncated or unsupported MDF file.
+    #[error("{name}: {source}")]
+    Mdf {
+        /// The log's name: its path, or `<stdin>`.
+        name: String,
+        /// The offset and what is wrong there.
+        #[source]
+        source: MdfError,
+    },
+    /// The MDF data could not be copied to a temporary file (an MDF file on
+    /// a pipe is read from one).
+    #[error(
+        "{name}: an MDF file on a pipe is read from a temporary copy, which failed: {source}; give the file's path instead"
+    )]
+    Spool {
+        /// The log's name.
+        name: String,
+        /// What the OS said.
+        #[source]
+        source: io::Error,
+    },
     /// The MCAP file ends inside a record (strict mode).
     #[error(
         "{name}: the MCAP file ends early, inside the record at offset {offset} (file length {file_len}): every complete chunk before it was read; use --lenient to accept a truncated recording"
@@ -342,6 +416,10 @@ impl LogError {
             LogError::Truncated { .. }
                 | LogError::Blf {
                     source: BlfError::Truncated { .. },
+                    ..
+                }
+                | LogError::Mdf {
+                    source: MdfError::Truncated { .. },
                     ..
                 }
         )
@@ -383,11 +461,63 @@ impl Read for Counting {
     }
 }
 
+/// Counts bytes read from a seekable source.
+struct CountingSeek {
+    inner: Box<dyn ReadSeek>,
+    n: Arc<AtomicU64>,
+}
+
+impl Read for CountingSeek {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        let k = self.inner.read(buf)?;
+        self.n.fetch_add(k as u64, Ordering::Relaxed);
+        Ok(k)
+    }
+}
+
+impl Seek for CountingSeek {
+    fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+        self.inner.seek(pos)
+    }
+}
+
+/// A seekable source read as a plain one.
+struct Plain(Box<dyn ReadSeek>);
+
+impl Read for Plain {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        self.0.read(buf)
+    }
+}
+
+/// An unnamed temporary file (created in the temporary directory and
+/// unlinked at once) holding `head` and the rest of `src`.
+fn spool(head: &[u8], src: &mut impl Read) -> io::Result<std::fs::File> {
+    static N: AtomicU64 = AtomicU64::new(0);
+    let dir = std::env::temp_dir();
+    let path = dir.join(format!(
+        "srxcan-mdf-{}-{}.mf4",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ));
+    let mut f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create_new(true)
+        .open(&path)?;
+    let _ = std::fs::remove_file(&path);
+    f.write_all(head)?;
+    io::copy(src, &mut f)?;
+    f.seek(SeekFrom::Start(0))?;
+    Ok(f)
+}
+
 enum Source {
     Candump(CandumpReader<BufReader<Counting>>),
     Mcap(Box<McapFrameReader<BufReader<Counting>>>),
     Text(Box<TextReader<BufReader<Counting>>>),
     Blf(Box<BlfReader<BufReader<Counting>>>),
+    Mdf(Box<MdfReader<CountingSeek>>),
 }
 
 /// A streaming reader of either log format (see the [module docs](self)).
@@ -403,6 +533,8 @@ pub struct LogReader {
     done: bool,
     /// Interface names of the BLF channels seen, and which was named last.
     blf_ifaces: (Vec<(u16, String)>, usize),
+    /// Interface names of the MDF bus channels seen, and which was named last.
+    mdf_ifaces: (Vec<(Option<u32>, String)>, usize),
 }
 
 impl LogReader {
@@ -422,14 +554,83 @@ impl LogReader {
             source,
         })?;
         let total = file.metadata().ok().map(|m| m.len());
-        let r = Self::from_reader(&name, Box::new(file), lenient, total)?;
+        let r = Self::from_seekable(&name, Box::new(file), lenient, total)?;
         if named_mcap(path) && r.format() != LogFormat::Mcap {
             return Err(LogError::NotMcap { name });
         }
         if named_blf(path) && r.format() != LogFormat::Blf {
             return Err(LogError::NotBlf { name });
         }
+        if named_mdf(path) && r.format() != LogFormat::Mf4 {
+            let ext = path
+                .extension()
+                .map(|e| e.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            return Err(LogError::NotMdf { name, ext });
+        }
         Ok(r)
+    }
+
+    /// Reads a log from the seekable `src` (its start is the log's start),
+    /// called `name` in errors; `total` is its size in bytes when known. An
+    /// MDF file is read in place; every other format as by
+    /// [`from_reader`](Self::from_reader).
+    pub fn from_seekable(
+        name: &str,
+        mut src: Box<dyn ReadSeek>,
+        lenient: bool,
+        total: Option<u64>,
+    ) -> Result<Self, LogError> {
+        let open = |source| LogError::Open {
+            name: name.to_owned(),
+            source,
+        };
+        let mut head = [0u8; 8];
+        let mut n = 0;
+        while n < head.len() {
+            match src.read(&mut head[n..]) {
+                Ok(0) => break,
+                Ok(k) => n += k,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(open(e)),
+            }
+        }
+        src.seek(SeekFrom::Start(0)).map_err(open)?;
+        if detect_foreign_format(&head[..n]) == Some(ForeignFormat::AsamMdf) {
+            let read = Arc::new(AtomicU64::new(0));
+            let src = CountingSeek {
+                inner: src,
+                n: read.clone(),
+            };
+            return Self::mdf(name, src, read, lenient, total);
+        }
+        Self::from_reader(name, Box::new(Plain(src)), lenient, total)
+    }
+
+    fn mdf(
+        name: &str,
+        src: CountingSeek,
+        read: Arc<AtomicU64>,
+        lenient: bool,
+        total: Option<u64>,
+    ) -> Result<Self, LogError> {
+        let r = MdfReader::new(src, lenient).map_err(|source| LogError::Mdf {
+            name: name.to_owned(),
+            source,
+        })?;
+        Ok(LogReader {
+            name: name.to_owned(),
+            src: Source::Mdf(Box::new(r)),
+            lenient,
+            read,
+            total,
+            mcap_skipped: 0,
+            mcap_last_skip: None,
+            truncation: None,
+            done: false,
+            blf_ifaces: (Vec::new(), 0),
+            mdf_ifaces: (Vec::new(), 0),
+        })
     }
 
     /// Reads a log from `src`, called `name` in errors; `total` is its size
@@ -462,6 +663,22 @@ impl LogReader {
         };
         let text = detect_text_format(head);
         let blf = detect_foreign_format(head) == Some(ForeignFormat::VectorBlf);
+        if detect_foreign_format(head) == Some(ForeignFormat::AsamMdf) {
+            // MDF needs seeks: read it from a temporary copy.
+            let head = head.to_vec();
+            let len = head.len();
+            buf.consume(len);
+            let file = spool(&head, &mut buf).map_err(|source| LogError::Spool {
+                name: name.to_owned(),
+                source,
+            })?;
+            let count = Arc::new(AtomicU64::new(0));
+            let src = CountingSeek {
+                inner: Box::new(file),
+                n: count.clone(),
+            };
+            return Self::mdf(name, src, count, lenient, total);
+        }
         if let (None, Some(format)) = (text, detect_foreign_format(head).filter(|_| !blf)) {
             return Err(LogError::ForeignFormat {
                 name: name.to_owned(),
@@ -496,6 +713,7 @@ impl LogReader {
             truncation: None,
             done: false,
             blf_ifaces: (Vec::new(), 0),
+            mdf_ifaces: (Vec::new(), 0),
         })
     }
 
@@ -521,6 +739,7 @@ impl LogReader {
                 TextFormat::Csv => LogFormat::Csv,
             },
             Source::Blf(_) => LogFormat::Blf,
+            Source::Mdf(_) => LogFormat::Mf4,
         }
     }
 
@@ -673,6 +892,7 @@ impl LogReader {
             Source::Mcap(_) => self.mcap_skipped,
             Source::Text(r) => r.skipped(),
             Source::Blf(r) => r.skipped(),
+            Source::Mdf(r) => r.skipped(),
         }
     }
 
@@ -685,11 +905,12 @@ impl LogReader {
             Source::Mcap(_) => self.mcap_last_skip.clone(),
             Source::Text(r) => r.last_skipped().map(|(line, kind)| format!("line {line}: {kind}")),
             Source::Blf(r) => r.last_skipped().map(str::to_owned),
+            Source::Mdf(r) => r.last_skipped().map(str::to_owned),
         }
     }
 
-    /// For an MCAP or BLF file that ended early: `(offset of the torn record
-    /// or object, file length)`.
+    /// For an MCAP, BLF or MDF file that ended early: `(offset of the torn
+    /// record, object or block, file length)`.
     pub fn truncation(&self) -> Option<(u64, u64)> {
         self.truncation
     }
@@ -709,6 +930,7 @@ impl LogReader {
             truncation,
             done,
             blf_ifaces,
+            mdf_ifaces,
             ..
         } = self;
         match src {
@@ -788,6 +1010,47 @@ impl LogReader {
                 None => {
                     *done = true;
                     if let Some(crate::log::blf::ReadEnd::Truncated { offset, file_len }) = r.end() {
+                        *truncation = Some((offset, file_len));
+                    }
+                    None
+                }
+            },
+            Source::Mdf(r) => match r.next_frame() {
+                Some(Ok(f)) => {
+                    let (names, last) = mdf_ifaces;
+                    if names.get(*last).is_none_or(|(c, _)| *c != f.channel) {
+                        *last = match names.iter().position(|(c, _)| *c == f.channel) {
+                            Some(i) => i,
+                            None => {
+                                names.push((f.channel, crate::log::mf4::mdf_iface(f.channel)));
+                                names.len() - 1
+                            }
+                        };
+                    }
+                    Some(Ok(LogRecord {
+                        t: f.t,
+                        iface: &names[*last].1,
+                        frame: f.frame,
+                        dir: f.dir,
+                        place: Place::Mdf {
+                            block: f.block,
+                            record: f.record,
+                        },
+                    }))
+                }
+                Some(Err(source)) => {
+                    *done = true;
+                    if let MdfError::Truncated { offset, file_len } = source {
+                        *truncation = Some((offset, file_len));
+                    }
+                    Some(Err(LogError::Mdf {
+                        name: name.clone(),
+                        source,
+                    }))
+                }
+                None => {
+                    *done = true;
+                    if let Some(crate::log::mf4::ReadEnd::Truncated { offset, file_len }) = r.end() {
                         *truncation = Some((offset, file_len));
                     }
                     None

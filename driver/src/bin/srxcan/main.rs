@@ -1,5 +1,5 @@
 //! `srxcan`: tools for the SRX-4CH bus. Every LOG is a `candump -L` log,
-//! one of our MCAP recordings, a Vector ASC or BLF, PEAK TRC or python-can
+//! one of our MCAP recordings, a Vector ASC or BLF, an ASAM MDF4, PEAK TRC or python-can
 //! CSV log (detected from the first bytes; `-` is standard input), read as a
 //! stream in constant memory.
 //!
@@ -20,8 +20,8 @@
 //!   bus load as can-utils' canbusload computes it; last line `total: NN.N %`.
 //!
 //! Every command that reads a LOG takes `--lenient`: bad lines (or bad MCAP
-//! frame messages, damaged BLF objects and containers) are skipped and
-//! counted, and a truncated MCAP or BLF file is accepted; without it the first problem stops the run with its line or
+//! frame messages, damaged BLF objects and containers, damaged MDF records and blocks) are skipped and
+//! counted, and a truncated MCAP, BLF or MDF file is accepted; without it the first problem stops the run with its line or
 //! offset. A progress bar goes to stderr when it is a terminal and the log
 //! is large.
 //!
@@ -65,7 +65,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Decode a log (candump -L, our MCAP, Vector ASC or BLF, PEAK TRC, python-can CSV) to JSON lines, CSV or text.
+    /// Decode a log (candump -L, our MCAP, Vector ASC or BLF, PEAK TRC, python-can CSV, ASAM MDF4) to JSON lines, CSV or text.
     Decode {
         /// DBC file; default: the built-in SRX-4CH protocol.
         #[arg(long)]
@@ -83,7 +83,7 @@ enum Cmd {
     /// Convert a log, by OUT's extension: .mcap (raw frames on /can/raw, decoded messages on
     /// /can/decoded/<Message>), .log (candump -L), .asc (Vector ASC) or .blf (Vector BLF).
     Convert {
-        /// The log file (candump -L, MCAP, ASC, BLF, TRC or python-can CSV), or `-` for standard input.
+        /// The log file (candump -L, MCAP, ASC, BLF, TRC, python-can CSV or MF4), or `-` for standard input.
         log: String,
         /// The file to write: .mcap, .log, .asc or .blf (BLF: channel N+1 for an interface named ...N).
         out: String,
@@ -100,7 +100,7 @@ enum Cmd {
     /// printed every --every seconds of wall time in which frames came, marked "(running)",
     /// and the final one at the end of the input; with --json each report is one line.
     Stats {
-        /// The log file (candump -L, MCAP, ASC, BLF, TRC or python-can CSV), or `-` for standard input.
+        /// The log file (candump -L, MCAP, ASC, BLF, TRC, python-can CSV or MF4), or `-` for standard input.
         log: String,
         /// DBC file for names and E2E ids; default: the built-in SRX-4CH protocol.
         #[arg(long)]
@@ -311,7 +311,7 @@ fn log_err(e: LogError, lenient: bool) -> String {
     use srx_driver::log::candump::CandumpError;
     match e {
         LogError::Candump { ref source, .. } if source.line() == Some(1) && !lenient => format!(
-            "{e}; the first line is not that of any log srxcan reads: candump -L '(1.000000) can0 123#11', MCAP (binary magic), Vector BLF (binary magic LOGG), Vector ASC 'date ...', PEAK TRC ';$FILEVERSION=...', python-can CSV 'timestamp,arbitration_id,...' (pass --lenient to skip bad lines)"
+            "{e}; the first line is not that of any log srxcan reads: candump -L '(1.000000) can0 123#11', MCAP (binary magic), Vector BLF (binary magic LOGG), ASAM MDF 4 (binary 'MDF     '), Vector ASC 'date ...', PEAK TRC ';$FILEVERSION=...', python-can CSV 'timestamp,arbitration_id,...' (pass --lenient to skip bad lines)"
         ),
         LogError::Candump {
             source: CandumpError::Line { .. },
@@ -325,6 +325,14 @@ fn log_err(e: LogError, lenient: bool) -> String {
             format!("{e}; use --lenient to accept a truncated recording")
         }
         LogError::Blf { .. } if !lenient => format!("{e}; pass --lenient to skip damaged objects and containers"),
+        LogError::Mdf { ref source, .. } if matches!(source, srx_driver::log::mf4::MdfError::Truncated { .. }) => {
+            format!("{e}; use --lenient to accept a truncated recording")
+        }
+        LogError::Mdf {
+            source: srx_driver::log::mf4::MdfError::Unsupported { .. } | srx_driver::log::mf4::MdfError::Io { .. },
+            ..
+        } => e.to_string(),
+        LogError::Mdf { .. } if !lenient => format!("{e}; pass --lenient to skip damaged records, blocks and groups"),
         other => other.to_string(),
     }
 }
@@ -340,6 +348,7 @@ fn finish_log(reader: &LogReader) {
             match reader.format() {
                 LogFormat::Mcap => "frame messages",
                 LogFormat::Blf => "BLF objects or containers",
+                LogFormat::Mf4 => "MDF records, blocks or groups",
                 _ => "lines",
             }
         ));
@@ -348,6 +357,10 @@ fn finish_log(reader: &LogReader) {
         let what = if reader.format() == LogFormat::Blf {
             format!(
                 "the BLF file ends early (torn object at offset {offset} of {len} bytes); every object before it was read"
+            )
+        } else if reader.format() == LogFormat::Mf4 {
+            format!(
+                "the MDF file ends early (inside or before the block at offset {offset} of {len} bytes); what lies before it was read"
             )
         } else {
             format!(

@@ -9,7 +9,7 @@ use std::sync::Arc;
 // The command line of `srxcan play` (its help text is the variant's in main.rs).
 #[derive(clap::Args)]
 pub struct PlayArgs {
-    /// The log file (candump -L, MCAP, ASC, BLF, TRC or python-can CSV), or `-` for standard input.
+    /// The log file (candump -L, MCAP, ASC, BLF, TRC, python-can CSV or MF4), or `-` for standard input.
     pub log: String,
     /// The bus for frames of interfaces not named in --map: socketcan:IFACE or mem:NAME.
     #[arg(long)]

@@ -31,7 +31,7 @@ use std::time::{Duration, Instant};
 // The command line of `srxcan monitor` (its help text is the variant's in main.rs).
 #[derive(clap::Args)]
 pub struct MonitorArgs {
-    /// The log file (candump -L, MCAP, ASC, BLF, TRC or python-can CSV), or `-` for standard input (`candump -L can0 | srxcan monitor -`).
+    /// The log file (candump -L, MCAP, ASC, BLF, TRC, python-can CSV or MF4), or `-` for standard input (`candump -L can0 | srxcan monitor -`).
     #[arg(required_unless_present = "bus", conflicts_with = "bus")]
     pub log: Option<String>,
     /// Watch a live bus instead of a log: socketcan:IFACE (or a bare interface name).
