@@ -5,6 +5,8 @@
                                         candump log SRC.log into OUTDIR and
                                         prints one line per file:
                                         `NAME FRAMES`
+    mf4_write.py mixed OUT.log          writes the demo log of every frame
+                                        kind that `check` uses
     mf4_write.py check --srxcan BIN     the peer check: makes two demo logs
                                         (srxcan gen-log, and one of every
                                         frame kind), writes the variants of
@@ -188,34 +190,39 @@ def close(a, b):
     return abs(a[0] - b[0]) <= 1 and a[1:] == b[1:]
 
 
+def write_mixed(path, frames):
+    """A candump log of every frame kind on two interfaces, 1-3 ms apart."""
+    with open(path, "w") as f:
+        t = 1765972800.123456
+        for i in range(frames):
+            b = (i * 37) & 0xFF
+            k = i % 10
+            if k == 3:
+                line = f"18FF{i & 0xFFFF:04X}#{b:02X}0102"
+            elif k == 4:
+                line = f"321#R{i % 9}"
+            elif k == 5:
+                line = "20000080#0000000000000000"
+            elif k == 6:
+                line = f"123##{i % 2}" + f"{b:02X}" * 16
+            elif k == 7:
+                line = "00000055#"
+            elif k == 8:
+                line = "00001234##3" + f"{b:02X}" * 64
+            else:
+                n = i % 9
+                line = f"{0x100 + i % 7:03X}#" + bytes([b, b ^ 1, b ^ 2, b ^ 3, 4, 5, 6, 7][:n]).hex().upper()
+            f.write(f"({t:.6f}) vcan{1 if i % 3 == 0 else 0} {line}\n")
+            t += 0.001 + (i % 3) * 0.001 + (i * 7919 % 1000) * 1e-6
+
+
 def check(srxcan, frames):
     bad = 0
     with tempfile.TemporaryDirectory() as d:
         gen = os.path.join(d, "gen.log")
         subprocess.run([srxcan, "gen-log", "--frames", str(frames), gen], check=True, capture_output=True)
         mixed = os.path.join(d, "mixed.log")
-        with open(mixed, "w") as f:
-            t = 1765972800.123456
-            for i in range(300):
-                b = (i * 37) & 0xFF
-                k = i % 10
-                if k == 3:
-                    line = f"18FF{i & 0xFFFF:04X}#{b:02X}0102"
-                elif k == 4:
-                    line = f"321#R{i % 9}"
-                elif k == 5:
-                    line = "20000080#0000000000000000"
-                elif k == 6:
-                    line = f"123##{i % 2}" + f"{b:02X}" * 16
-                elif k == 7:
-                    line = "00000055#"
-                elif k == 8:
-                    line = "00001234##3" + f"{b:02X}" * 64
-                else:
-                    n = i % 9
-                    line = f"{0x100 + i % 7:03X}#" + bytes([b, b ^ 1, b ^ 2, b ^ 3, 4, 5, 6, 7][:n]).hex().upper()
-                f.write(f"({t:.6f}) vcan{1 if i % 3 == 0 else 0} {line}\n")
-                t += 0.001 + (i % 3) * 0.001 + (i * 7919 % 1000) * 1e-6
+        write_mixed(mixed, 300)
         for log in (gen, mixed):
             name = os.path.basename(log)
             msgs, made = write_all(log, os.path.join(d, name + ".mf4s"))
@@ -255,11 +262,16 @@ def main():
     w = sub.add_parser("write")
     w.add_argument("log")
     w.add_argument("outdir")
+    m = sub.add_parser("mixed")
+    m.add_argument("out")
+    m.add_argument("--frames", type=int, default=300)
     c = sub.add_parser("check")
     c.add_argument("--srxcan", required=True)
     c.add_argument("--frames", type=int, default=2000)
     a = ap.parse_args()
-    if a.cmd == "write":
+    if a.cmd == "mixed":
+        write_mixed(a.out, a.frames)
+    elif a.cmd == "write":
         _, made = write_all(a.log, a.outdir)
         for p, n in made:
             print(os.path.basename(p), n)

@@ -48,8 +48,9 @@
 //! # Memory and damage
 //!
 //! The file is read through [`Read`] + [`Seek`], one block at a time: per
-//! data group one 256 KiB window of a `DT` block, or one decompressed `DZ`
-//! block (at most [`MAX_DZ`] bytes; asammdf writes 4 MiB). Nothing is
+//! data group one window of a `DT` block (256 KiB, less beyond 16 groups),
+//! or one decompressed `DZ` block (at most [`MAX_DZ`] bytes; asammdf writes
+//! 4 MiB), for at most [`MAX_CAN_GROUPS`] bus-logging data groups. Nothing is
 //! allocated from a length field before the bytes it claims have been read,
 //! and lengths are capped: a record may be at most [`MAX_RECORD`] bytes, a
 //! file at most [`MAX_GROUPS`] data groups and channel groups and
@@ -94,12 +95,19 @@ pub const MAX_GROUPS: usize = 4096;
 pub const MAX_CHANNELS: usize = 4096;
 /// Largest number of data blocks in one data list.
 pub const MAX_LIST: u64 = 1 << 20;
-/// Largest decompressed `DZ` block \[bytes\].
-pub const MAX_DZ: u64 = 64 << 20;
-/// Largest record (record id, data and invalidation bytes) \[bytes\].
-pub const MAX_RECORD: u64 = 1 << 16;
-/// The window of a `DT` block read at once \[bytes\].
+/// Largest decompressed `DZ` block \[bytes\] (asammdf writes 4 MiB).
+pub const MAX_DZ: u64 = 16 << 20;
+/// Largest record (record id, data and invalidation bytes) of a
+/// bus-logging channel group \[bytes\] (python-can's is 84).
+pub const MAX_RECORD: u64 = 4096;
+/// Largest number of bus-logging data groups read at once.
+pub const MAX_CAN_GROUPS: usize = 256;
+/// The window of a `DT` block read at once, per data group \[bytes\]: 256
+/// KiB, less when there are more than 16 data groups (4 MiB in all, at
+/// least 16 KiB each).
 const WINDOW: usize = 256 << 10;
+/// The windows of all data groups together \[bytes\].
+const WINDOWS: usize = 4 << 20;
 /// Block header: id, reserved, length, link count.
 const BLOCK_HEADER: u64 = 24;
 /// Bytes of a name read (longer names are not those of bus logging).
@@ -286,6 +294,19 @@ impl<R: Read + Seek> Src<R> {
     /// and link count, checked against the file. `want` is the id expected
     /// (`None`: any).
     fn header(&mut self, offset: u64, want: &[&[u8; 2]]) -> Result<Head, MdfError> {
+        let (h, torn) = self.header_torn(offset, want)?;
+        if torn {
+            return Err(MdfError::Truncated {
+                offset,
+                file_len: self.len,
+            });
+        }
+        Ok(h)
+    }
+
+    /// Like [`header`](Self::header), for a block the file may end inside:
+    /// true when it does.
+    fn header_torn(&mut self, offset: u64, want: &[&[u8; 2]]) -> Result<(Head, bool), MdfError> {
         if offset < 64 {
             return Err(bad_block(offset, "a link points into the identification block"));
         }
@@ -323,19 +344,20 @@ impl<R: Read + Seek> Src<R> {
         }
         let len = u64_at(&h, 8);
         let links = u64_at(&h, 16);
+        if len < BLOCK_HEADER {
+            return Err(bad_block(
+                offset,
+                format!("block length {len} is shorter than a block header"),
+            ));
+        }
         if links > (len.saturating_sub(BLOCK_HEADER)) / 8 {
             return Err(bad_block(
                 offset,
                 format!("{links} links do not fit the block's length {len}: damaged length or link count"),
             ));
         }
-        if offset.saturating_add(len) > self.len {
-            return Err(MdfError::Truncated {
-                offset,
-                file_len: self.len,
-            });
-        }
-        Ok(Head { offset, id, len, links })
+        let torn = offset.saturating_add(len) > self.len;
+        Ok((Head { offset, id, len, links }, torn))
     }
 
     /// Link `i` of the block `h` (0 when it has fewer links).
@@ -475,6 +497,9 @@ impl Field {
     /// the first bytes, little-endian, of a text or byte field).
     #[inline(always)]
     fn uint(&self, rec: &[u8]) -> u64 {
+        if self.bits == 0 {
+            return 0;
+        }
         let b = self.byte as usize;
         match (self.dtype, self.bit, self.bits) {
             (DT_UINT_LE | DT_INT_LE, 0, 8) => u64::from(rec[b]),
@@ -601,10 +626,12 @@ enum List {
 #[derive(Clone, Copy, Debug)]
 enum Cur {
     None,
-    /// A `DT` block: file offset of the next byte, bytes left.
+    /// A `DT` block: file offset of the next byte, bytes left (of those in
+    /// the file), whether the file ends inside the block.
     Dt {
         at: u64,
         left: u64,
+        torn: bool,
     },
     /// A decompressed `DZ` block in `zbuf`, from `zpos`.
     Dz,
@@ -630,6 +657,10 @@ struct Stream {
     damage: Option<MdfError>,
     /// Lenient: after a gap, find the next record boundary first.
     resync: bool,
+    /// The size of `buf` once allocated.
+    window: usize,
+    /// Lenient: a damaged block was skipped (its records are missing).
+    lost: bool,
 }
 
 /// What [`Stream::fill`] found.
@@ -762,6 +793,10 @@ impl<R: Read + Seek> MdfReader<R> {
             unfinished,
         };
         me.read_groups(dg_first)?;
+        let window = (WINDOWS / me.dgs.len().max(1)).clamp(16 << 10, WINDOW);
+        for d in &mut me.dgs {
+            d.stream.window = window;
+        }
         Ok(me)
     }
 
@@ -833,6 +868,12 @@ impl<R: Read + Seek> MdfReader<R> {
             match self.read_dg(at) {
                 Ok((next, dg)) => {
                     if let Some(dg) = dg {
+                        if self.dgs.len() == MAX_CAN_GROUPS {
+                            return self.absorb(MdfError::Unsupported {
+                                offset: at,
+                                what: format!("more than {MAX_CAN_GROUPS} data groups of bus logging"),
+                            });
+                        }
                         self.dgs.push(dg);
                     }
                     at = next;
@@ -910,6 +951,8 @@ impl<R: Read + Seek> MdfReader<R> {
                     base: 0,
                     damage: None,
                     resync: false,
+                    window: WINDOW,
+                    lost: false,
                 },
                 peek: None,
                 done: false,
@@ -1198,12 +1241,11 @@ impl<R: Read + Seek> MdfReader<R> {
             match self.step(i) {
                 Ok(()) => {}
                 Err(MdfError::Truncated { offset, file_len }) => {
+                    // The other groups are read on; the truncation is
+                    // reported at the end (an error in strict mode).
                     self.dgs[i].done = true;
                     if self.end_state.is_none() {
                         self.end_state = Some(ReadEnd::Truncated { offset, file_len });
-                    }
-                    if !self.lenient {
-                        return Err(MdfError::Truncated { offset, file_len });
                     }
                 }
                 Err(e @ MdfError::BadRecord { .. }) if self.lenient => self.note_skip(&e),
@@ -1304,7 +1346,7 @@ impl<R: Read + Seek> MdfReader<R> {
         g.read += 1;
         let raw_t = g.time.field.number(rec);
         let secs = g.time.a + g.time.b * raw_t;
-        let t_ns = self.start_ns + (secs * 1e9).round() as i128;
+        let t_ns = self.start_ns.saturating_add((secs * 1e9).round() as i128);
         let t = Timestamp(t_ns.clamp(0, i128::from(u64::MAX)) as u64);
         match parse_record(g, rec) {
             Ok((frame, channel, dir)) => {
@@ -1348,7 +1390,7 @@ impl<R: Read + Seek> MdfReader<R> {
         let left = d.stream.end - d.stream.pos;
         if ids == 0 {
             let g = &d.groups[0];
-            if g.read < g.cycles {
+            if g.read < g.cycles && !d.stream.lost {
                 return Err(bad_data(
                     d.stream.block,
                     format!(
@@ -1493,7 +1535,7 @@ impl Stream {
             return Ok(Fill::Ready);
         }
         if self.buf.is_empty() {
-            self.buf = vec![0u8; WINDOW.max(need)];
+            self.buf = vec![0u8; self.window.max(need)];
         }
         if self.pos + need > self.buf.len() {
             self.buf.copy_within(self.pos..self.end, 0);
@@ -1511,6 +1553,7 @@ impl Stream {
                     {
                         // The damaged block is dropped; the caller counts it.
                         self.gap();
+                        self.lost = true;
                         self.damage = Some(match e {
                             MdfError::BadBlock { offset, what } => MdfError::BadData { offset, what },
                             e => e,
@@ -1519,7 +1562,17 @@ impl Stream {
                     }
                     Err(e) => return Err(e),
                 },
-                Cur::Dt { at, left } => {
+                Cur::Dt {
+                    left: 0, torn: true, ..
+                } => {
+                    self.cur = Cur::None;
+                    self.list = List::Done;
+                    return Err(MdfError::Truncated {
+                        offset: self.block,
+                        file_len: src.len,
+                    });
+                }
+                Cur::Dt { at, left, torn } => {
                     let room = (self.buf.len() - self.end) as u64;
                     let k = left.min(room) as usize;
                     let n = src.read_at(at, &mut self.buf[self.end..self.end + k])?;
@@ -1531,12 +1584,13 @@ impl Stream {
                         });
                     }
                     let left = left - n as u64;
-                    self.cur = if left == 0 {
+                    self.cur = if left == 0 && !torn {
                         Cur::None
                     } else {
                         Cur::Dt {
                             at: at + n as u64,
                             left,
+                            torn,
                         }
                     };
                 }
@@ -1593,7 +1647,7 @@ impl Stream {
                 List::Done => return Ok(false),
                 List::One(at) => {
                     self.list = List::Done;
-                    let h = src.header(at, &[b"DT", b"DZ", b"DL", b"HL", b"DV"])?;
+                    let (h, _) = src.header_torn(at, &[b"DT", b"DZ", b"DL", b"HL", b"DV"])?;
                     match &h.id {
                         b"HL" => {
                             let [dl] = src.links::<1>(&h)?;
@@ -1666,17 +1720,22 @@ impl Stream {
                 self.base = s - self.end as u64;
             }
             self.block_start = self.base + self.end as u64;
-            let h = src.header(at, &[b"DT", b"DZ", b"DV"])?;
+            let (h, torn) = src.header_torn(at, &[b"DT", b"DZ", b"DV"])?;
             match &h.id {
                 b"DT" | b"DV" => {
-                    let left = h.len - BLOCK_HEADER - 8 * h.links;
-                    if left > 0 {
-                        self.cur = Cur::Dt {
-                            at: at + BLOCK_HEADER + 8 * h.links,
-                            left,
-                        };
+                    let start = at + BLOCK_HEADER + 8 * h.links;
+                    let end = (at + h.len).min(src.len);
+                    let left = end.saturating_sub(start);
+                    if left > 0 || torn {
+                        self.cur = Cur::Dt { at: start, left, torn };
                         return Ok(true);
                     }
+                }
+                _ if torn => {
+                    return Err(MdfError::Truncated {
+                        offset: at,
+                        file_len: src.len,
+                    });
                 }
                 _ => {
                     self.read_dz(src, inflate, &h)?;
