@@ -356,6 +356,13 @@ impl<R: Read + Seek> Src<R> {
                 format!("{links} links do not fit the block's length {len}: damaged length or link count"),
             ));
         }
+        // The links must be in the file; the data may be torn.
+        if offset.saturating_add(BLOCK_HEADER + 8 * links) > self.len {
+            return Err(MdfError::Truncated {
+                offset,
+                file_len: self.len,
+            });
+        }
         let torn = offset.saturating_add(len) > self.len;
         Ok((Head { offset, id, len, links }, torn))
     }
@@ -467,6 +474,20 @@ impl Kind {
         }
     }
 }
+
+/// The member channels read, `<kind>.<field>`.
+const FIELDS: [&str; 10] = [
+    "ID",
+    "IDE",
+    "DLC",
+    "DataLength",
+    "DataBytes",
+    "Dir",
+    "EDL",
+    "BRS",
+    "ESI",
+    "BusChannel",
+];
 
 /// Where a channel's value lies in a record (offsets after the record id).
 #[derive(Clone, Copy, Debug)]
@@ -987,7 +1008,8 @@ impl<R: Read + Seek> MdfReader<R> {
             }
         }
         // The channels, one level of composition deep (a structure's members).
-        let mut fields: Vec<(String, Field, u8, u64)> = Vec::new();
+        // Per kind, the channel of each field name (the first of that name).
+        let mut fields: [[Option<(Field, u8, u64)>; FIELDS.len()]; 3] = [[None; FIELDS.len()]; 3];
         let mut kind = None;
         let mut master = None;
         let mut stack = vec![(cn_first, 0u8)];
@@ -1019,8 +1041,11 @@ impl<R: Read + Seek> MdfReader<R> {
                     master = Some((a, f, cn_type, cc));
                 } else if let Some(k) = Kind::from_name(&name) {
                     kind = Some(k);
-                } else if name.starts_with("CAN_") {
-                    fields.push((name, f, cn_type, a));
+                } else if let Some((k, field)) = name.split_once('.')
+                    && let Some(k) = Kind::from_name(k)
+                    && let Some(i) = FIELDS.iter().position(|x| *x == field)
+                {
+                    fields[k as usize][i].get_or_insert((f, cn_type, a));
                 }
                 if composition != 0 && depth < 2 {
                     let comp = self.src.header(composition, &[])?;
@@ -1036,10 +1061,10 @@ impl<R: Read + Seek> MdfReader<R> {
         };
         let prefix = format!("{}.", kind.name());
         let get = |field: &str| {
-            fields
+            FIELDS
                 .iter()
-                .find(|(n, ..)| n.strip_prefix(&prefix) == Some(field))
-                .map(|(_, f, t, a)| (*f, *t, *a))
+                .position(|x| *x == field)
+                .and_then(|i| fields[kind as usize][i])
         };
         let check = |(f, _, cn): (Field, u8, u64), what: &str| -> Result<Field, MdfError> {
             if u64::from(f.byte) + f.span() > data_bytes {
@@ -1724,7 +1749,7 @@ impl Stream {
             match &h.id {
                 b"DT" | b"DV" => {
                     let start = at + BLOCK_HEADER + 8 * h.links;
-                    let end = (at + h.len).min(src.len);
+                    let end = at.saturating_add(h.len).min(src.len);
                     let left = end.saturating_sub(start);
                     if left > 0 || torn {
                         self.cur = Cur::Dt { at: start, left, torn };
@@ -1796,6 +1821,15 @@ impl Stream {
             return Err(bad_data(
                 at,
                 format!("decompressed size {org_len} exceeds the {MAX_DZ}-byte cap: damaged size"),
+            ));
+        }
+        // Deflate expands at most 1032-fold (RFC 1951: 258 bytes from 2 bits).
+        if org_len > z_len.saturating_mul(1032).saturating_add(64) {
+            return Err(bad_data(
+                at,
+                format!(
+                    "decompressed size {org_len} from {z_len} compressed bytes is more than deflate makes: damaged size"
+                ),
             ));
         }
         if z_len > h.len - (data_at - at) {
