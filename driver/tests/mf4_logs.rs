@@ -356,3 +356,39 @@ fn files_that_are_not_mdf4_are_refused_saying_what_they_are() {
     let e = open(b, true).err().expect("refused");
     assert!(e.to_string().contains("offset 64"), "{e}");
 }
+
+/// The peer check of `scripts/peers.sh` (`tests/peers/mf4_write.py check`):
+/// python-can's MF4Writer (compression 0, 1, 2) and asammdf (a list of DZ
+/// blocks; its own 4.20 layout) write MF4 from two demo logs, and `srxcan
+/// convert` reads every file as python-can's MF4Reader and the source log do.
+/// Needs the project's `.venv` with python-can and asammdf; skipped without
+/// them unless `SRX_REQUIRE_PEERS` is set.
+#[test]
+fn python_can_and_asammdf_mf4_files_read_back_as_python_can_reads_them() {
+    let Some(py) = srx_testkit::peers::python() else {
+        return;
+    };
+    let has = Command::new(&py).args(["-c", "import can, asammdf"]).output();
+    if !has.is_ok_and(|o| o.status.success()) {
+        assert!(
+            std::env::var_os("SRX_REQUIRE_PEERS").is_none(),
+            "the .venv lacks python-can or asammdf: bash scripts/peers.sh installs them"
+        );
+        eprintln!("skipped: the .venv lacks python-can or asammdf (bash scripts/peers.sh installs them)");
+        return;
+    }
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/peers/mf4_write.py");
+    let o = Command::new(&py)
+        .arg(script)
+        .args(["check", "--srxcan", BIN, "--frames", "500"])
+        .output()
+        .expect("run the peer check");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    // Two logs, five files each, every one the same.
+    assert_eq!(
+        out.matches("same as python-can's MF4Reader and the source log").count(),
+        10,
+        "{out}"
+    );
+}

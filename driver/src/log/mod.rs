@@ -7,6 +7,8 @@
 //! - [`blf`]: Vector BLF, the binary logs of Vector's tools (CANoe,
 //!   CANalyzer) and python-can: a streaming reader and a writer of its CAN
 //!   objects.
+//! - [`mf4`]: ASAM MDF 4 bus logging (python-can's and asammdf's MF4): a
+//!   streaming reader of its CAN data, remote and error frame groups.
 //! - [`read`]: a log of any of these formats, detected from its first bytes, as
 //!   one stream of records (frame, time, direction where the log has it,
 //!   place in the file). Every reader of a log goes through it: `srxcan
