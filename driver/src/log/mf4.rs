@@ -670,8 +670,6 @@ struct Stream {
     zbuf: Vec<u8>,
     tbuf: Vec<u8>,
     zpos: usize,
-    /// Position in the data stream of the start of the current block.
-    block_start: u64,
     /// Bytes of the stream consumed before `buf[0]`.
     base: u64,
     /// Lenient: the damage a [`Fill::Gap`] skipped, for the caller to count.
@@ -788,16 +786,14 @@ impl<R: Read + Seek> MdfReader<R> {
         let mut d = [0u8; 16];
         src.data(&hd, &mut d, 16)?;
         let abs = u64_at(&d, 0);
-        let tz = i64::from(u16_at(&d, 8) as i16);
-        let dst = i64::from(u16_at(&d, 10) as i16);
+        // The time zone and DST offsets (bytes 8..12) only describe where the
+        // recording was made: the time itself is UTC unless flagged local.
         let flags = d[12];
         let mut start_ns = i128::from(abs);
         if flags & 1 != 0 {
             // Local time: as python-can reads it, in this machine's zone.
             let secs = (abs / 1_000_000_000) as i64;
             start_ns -= i128::from(local_offset(secs)) * 1_000_000_000;
-        } else if flags & 2 == 0 && (tz != 0 || dst != 0) {
-            // Offsets given but not flagged valid: ignored, as the standard says.
         }
         let mut me = MdfReader {
             src,
@@ -928,7 +924,7 @@ impl<R: Read + Seek> MdfReader<R> {
                     format!("more than {MAX_GROUPS} channel groups: a loop of links?"),
                 ));
             }
-            let (next_cg, g) = self.read_cg(cg_at, rec_id_size)?;
+            let (next_cg, g) = self.read_cg(cg_at)?;
             match g {
                 Cg::Can(g) => groups.push(*g),
                 Cg::Other(rid, o) => others.push((rid, o)),
@@ -968,7 +964,6 @@ impl<R: Read + Seek> MdfReader<R> {
                     zbuf: Vec::new(),
                     tbuf: Vec::new(),
                     zpos: 0,
-                    block_start: 0,
                     base: 0,
                     damage: None,
                     resync: false,
@@ -983,7 +978,7 @@ impl<R: Read + Seek> MdfReader<R> {
 
     /// The channel group at `at`: its next link and either the bus-logging
     /// group it is or the record layout of another group.
-    fn read_cg(&mut self, at: u64, rec_id_size: u8) -> Result<(u64, Cg), MdfError> {
+    fn read_cg(&mut self, at: u64) -> Result<(u64, Cg), MdfError> {
         let h = self.src.header(at, &[b"CG"])?;
         let [next, cn_first, _acq_name, acq_source] = self.src.links::<4>(&h)?;
         let mut d = [0u8; 32];
@@ -1160,9 +1155,6 @@ impl<R: Read + Seek> MdfReader<R> {
             return Err(bad_block(m_at, "the time master channel is not a number"));
         }
         let (a, b) = self.conversion(cc)?;
-        if rec_id_size == 0 && record_id != 0 {
-            // Sorted groups need no record id; writers leave it as they like.
-        }
         let g = CanGroup {
             kind,
             cg: at,
@@ -1296,7 +1288,6 @@ impl<R: Read + Seek> MdfReader<R> {
         let ids = usize::from(self.dgs[i].rec_id_size);
         let lenient = self.lenient;
         let unfinished = self.unfinished;
-        let file_len = self.src.len;
         let d = &mut self.dgs[i];
         let (src, inflate) = (&mut self.src, &mut self.inflate);
         // What a fill or skip found: go on, or return (a gap, the end).
@@ -1305,7 +1296,7 @@ impl<R: Read + Seek> MdfReader<R> {
                 match $e? {
                     Fill::Ready => {}
                     Fill::Gap => return Self::gap(d),
-                    Fill::End => return Self::stream_end(d, ids, file_len),
+                    Fill::End => return Self::stream_end(d, ids),
                 }
             };
         }
@@ -1410,7 +1401,7 @@ impl<R: Read + Seek> MdfReader<R> {
 
     /// The data stream of `d` ended: done, or an error when a sorted group
     /// has fewer records than its channel group says.
-    fn stream_end(d: &mut Dg, ids: usize, _file_len: u64) -> Result<(), MdfError> {
+    fn stream_end(d: &mut Dg, ids: usize) -> Result<(), MdfError> {
         d.done = true;
         let left = d.stream.end - d.stream.pos;
         if ids == 0 {
@@ -1549,6 +1540,7 @@ fn fd_len(dlc: u64) -> u64 {
 impl Stream {
     /// Makes at least `need` bytes available at `pos`, opening data blocks
     /// as needed.
+    #[inline(always)]
     fn fill<R: Read + Seek>(
         &mut self,
         src: &mut Src<R>,
@@ -1559,6 +1551,19 @@ impl Stream {
         if self.end - self.pos >= need {
             return Ok(Fill::Ready);
         }
+        self.refill(src, inflate, need, lenient)
+    }
+
+    /// [`fill`](Self::fill) when the buffer holds too little (kept out of
+    /// line: opening a block needs a large stack frame).
+    #[inline(never)]
+    fn refill<R: Read + Seek>(
+        &mut self,
+        src: &mut Src<R>,
+        inflate: &mut Decompress,
+        need: usize,
+        lenient: bool,
+    ) -> Result<Fill, MdfError> {
         if self.buf.is_empty() {
             self.buf = vec![0u8; self.window.max(need)];
         }
@@ -1666,6 +1671,7 @@ impl Stream {
     }
 
     /// Opens the next data block of the list; false at the end of the list.
+    #[inline(never)]
     fn open_next<R: Read + Seek>(&mut self, src: &mut Src<R>, inflate: &mut Decompress) -> Result<bool, MdfError> {
         loop {
             let (at, stream_at) = match self.list {
@@ -1744,7 +1750,6 @@ impl Stream {
             {
                 self.base = s - self.end as u64;
             }
-            self.block_start = self.base + self.end as u64;
             let (h, torn) = src.header_torn(at, &[b"DT", b"DZ", b"DV"])?;
             match &h.id {
                 b"DT" | b"DV" => {
@@ -1774,6 +1779,7 @@ impl Stream {
     }
 
     /// Decompresses the `DZ` block `h` into `zbuf` (untransposed).
+    #[inline(never)]
     fn read_dz<R: Read + Seek>(
         &mut self,
         src: &mut Src<R>,
@@ -1842,7 +1848,6 @@ impl Stream {
         self.zbuf.clear();
         self.zpos = 0;
         let mut inb = [0u8; 16 << 10];
-        let mut out = [0u8; 64 << 10];
         let (mut read, mut in_pos, mut in_end) = (0u64, 0usize, 0usize);
         loop {
             if in_pos == in_end && read < z_len {
@@ -1857,20 +1862,26 @@ impl Stream {
                 read += n as u64;
                 (in_pos, in_end) = (0, n);
             }
+            // Into the spare room of `zbuf` (grown as the data comes, never
+            // to the stated size at once); one byte more than the stated
+            // size shows a stream that makes more.
+            let room = (org_len.saturating_sub(self.zbuf.len() as u64)).min(64 << 10) as usize + 1;
+            if self.zbuf.capacity() - self.zbuf.len() < room {
+                self.zbuf.reserve(room);
+            }
             let (i0, o0) = (inflate.total_in(), inflate.total_out());
             let status = inflate
-                .decompress(&inb[in_pos..in_end], &mut out, FlushDecompress::None)
+                .decompress_vec(&inb[in_pos..in_end], &mut self.zbuf, FlushDecompress::None)
                 .map_err(|e| bad_data(at, format!("zlib data: {e}")))?;
             let consumed = (inflate.total_in() - i0) as usize;
             let produced = (inflate.total_out() - o0) as usize;
             in_pos += consumed;
-            if self.zbuf.len() as u64 + produced as u64 > org_len {
+            if self.zbuf.len() as u64 > org_len {
                 return Err(bad_data(
                     at,
                     format!("it decompresses to more than its stated {org_len} bytes"),
                 ));
             }
-            self.zbuf.extend_from_slice(&out[..produced]);
             if status == Status::StreamEnd {
                 break;
             }
@@ -1896,13 +1907,15 @@ impl Stream {
             let rows = self.zbuf.len() / cols;
             if rows > 1 {
                 let n = rows * cols;
-                self.tbuf.clear();
-                self.tbuf.resize(self.zbuf.len(), 0);
+                let total = self.zbuf.len();
+                if self.tbuf.len() < total {
+                    self.tbuf.resize(total, 0);
+                }
                 untranspose(&self.zbuf[..n], &mut self.tbuf[..n], rows, cols);
-                let tail = self.zbuf.len() - n;
                 let (zb, tb) = (&self.zbuf, &mut self.tbuf);
-                tb[n..n + tail].copy_from_slice(&zb[n..]);
+                tb[n..total].copy_from_slice(&zb[n..]);
                 std::mem::swap(&mut self.zbuf, &mut self.tbuf);
+                self.zbuf.truncate(total);
             }
         }
         Ok(())
@@ -1950,19 +1963,55 @@ fn open_dl<R: Read + Seek>(src: &mut Src<R>, h: Head, lists: usize) -> Result<Li
 
 /// Undoes the transposition of a `DZ` block (zip type 1, ASAM MDF 4.1
 /// section 6.25: the bytes of `rows` records of `cols` bytes stored column
-/// by column): `out[r * cols + c] = t[c * rows + r]`, in tiles of rows that
-/// keep the output in cache.
+/// by column): `out[r * cols + c] = t[c * rows + r]`. Blocks of 8 rows by 8
+/// columns are transposed as eight 64-bit words (the recursive block
+/// transposition of Hacker's Delight, 2nd ed., section 7-3); the rest byte
+/// by byte.
 fn untranspose(t: &[u8], out: &mut [u8], rows: usize, cols: usize) {
-    const TILE: usize = 64;
-    let mut r0 = 0;
-    while r0 < rows {
-        let r1 = (r0 + TILE).min(rows);
-        for c in 0..cols {
-            let col = &t[c * rows + r0..c * rows + r1];
-            for (k, &v) in col.iter().enumerate() {
-                out[(r0 + k) * cols + c] = v;
+    let (r8, c8) = (rows / 8 * 8, cols / 8 * 8);
+    for r in (0..r8).step_by(8) {
+        for c in (0..c8).step_by(8) {
+            let mut a = [0u64; 8];
+            for (j, v) in a.iter_mut().enumerate() {
+                *v = u64_at(t, (c + j) * rows + r);
+            }
+            transpose8(&mut a);
+            for (i, v) in a.iter().enumerate() {
+                let d = (r + i) * cols + c;
+                out[d..d + 8].copy_from_slice(&v.to_le_bytes());
             }
         }
-        r0 = r1;
+        for c in c8..cols {
+            for i in 0..8 {
+                out[(r + i) * cols + c] = t[c * rows + r + i];
+            }
+        }
+    }
+    for r in r8..rows {
+        for c in 0..cols {
+            out[r * cols + c] = t[c * rows + r];
+        }
+    }
+}
+
+/// Transposes the 8 x 8 byte matrix whose row `j` is `a[j]` (byte `i` of a
+/// word is column `i`): swaps the off-diagonal 4 x 4, then 2 x 2, then 1 x 1
+/// blocks (Hacker's Delight, 2nd ed., section 7-3).
+#[inline(always)]
+fn transpose8(a: &mut [u64; 8]) {
+    for j in 0..4 {
+        let t = ((a[j] >> 32) ^ a[j + 4]) & 0x0000_0000_FFFF_FFFF;
+        a[j] ^= t << 32;
+        a[j + 4] ^= t;
+    }
+    for j in [0, 1, 4, 5] {
+        let t = ((a[j] >> 16) ^ a[j + 2]) & 0x0000_FFFF_0000_FFFF;
+        a[j] ^= t << 16;
+        a[j + 2] ^= t;
+    }
+    for j in [0, 2, 4, 6] {
+        let t = ((a[j] >> 8) ^ a[j + 1]) & 0x00FF_00FF_00FF_00FF;
+        a[j] ^= t << 8;
+        a[j + 1] ^= t;
     }
 }
