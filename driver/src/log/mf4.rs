@@ -41,9 +41,15 @@
 //! reads it; otherwise it is UTC. Frames of all groups are given in time
 //! order (each group's records are; the groups are merged).
 //!
+//! A sorted data group (no record ids) is read for the records its channel
+//! group counts; an unsorted one (record ids) to the end of its data, the
+//! records of other channel groups (fixed-length or VLSD) skipped. An
+//! unfinished file (`UnFinMF `, a logger that stopped before finishing it)
+//! is read to the end of its data, whatever counts its writer left.
+//!
 //! Not read: variable-length data bytes (`DataBytes` stored as VLSD), MDF
 //! 4.3's zstd and LZ4 compression, MDF 3 files: each is refused with an error
-//! that says so.
+//! that says so (in lenient mode the block or group is skipped and counted).
 //!
 //! # Memory and damage
 //!
