@@ -81,6 +81,7 @@ fn paper_files_are_the_shipped_ones_with_the_printed_gains_and_no_speed_limit() 
         assert!(!law(&paper, file).contains_key("friction"), "paper/{file}");
         assert!(!law(&paper, file).contains_key("adapt_in"), "paper/{file}");
         assert!(!law(&paper, file).contains_key("entry_margin"), "paper/{file}");
+        assert!(!law(&paper, file).contains_key("theta_max"), "paper/{file}");
         // Nothing else differs: drop the gains and the names and compare.
         for v in [&mut shipped, &mut paper] {
             let t = v.as_table_mut().unwrap();
@@ -99,6 +100,8 @@ fn paper_files_are_the_shipped_ones_with_the_printed_gains_and_no_speed_limit() 
             l.remove("friction");
             l.remove("adapt_in");
             l.remove("entry_margin");
+            l.remove("theta_min");
+            l.remove("theta_max");
         }
         assert_eq!(
             shipped, paper,
@@ -192,6 +195,49 @@ fn setpoint_robot_stops_outside_the_circle_without_the_entry_margin() {
     let with = run(&file_experiment("setpoint.toml", "setpoint-as-shipped"));
     assert!(with.region_entry_time_s.is_some_and(|t| t < 1.0), "{with:#?}");
     assert!(with.final_error_to_r_d.is_some_and(|e| e < 0.002), "{with:#?}");
+}
+
+/// Experiment 1 for 60 s with the controller's camera misestimated (k 10 %
+/// low, phi 3 deg off) and the plant's friction at 0.58x: the worst corner
+/// `srx-controller sweep` found.
+fn misestimated_camera(exp: BuiltinExperiment) -> BuiltinExperiment {
+    let mut exp = exp;
+    for (prefix, line) in [
+        ("duration_s = ", "duration_s = 60.0"),
+        ("k = ", "k = 18.0"),
+        ("phi = ", "phi = 0.05236"),
+        ("viscous_nms_per_rad = ", "viscous_nms_per_rad = [0.466, 0.233]"),
+        ("coulomb_nm = ", "coulomb_nm = [0.35, 0.175]"),
+    ] {
+        exp = files::with_line(exp, prefix, Some(line));
+    }
+    exp
+}
+
+#[test]
+fn visual_tracking_with_a_misestimated_camera_faults_without_the_parameter_box() {
+    // The update law learns the camera's model error into theta_hat and
+    // theta_f_hat until the feed-forward passes the torque limit; projected
+    // onto the shipped box, the estimates stay bounded and the run completes.
+    let boxed = misestimated_camera(file_experiment(
+        "visual-tracking.toml",
+        "visual-tracking-camera-off-boxed",
+    ));
+    let s = run(&boxed);
+    assert_eq!(s.outcome, "completed", "{s:#?}");
+    let mut unboxed = file_experiment("visual-tracking.toml", "visual-tracking-camera-off-unboxed");
+    for prefix in ["theta_min = ", "theta_max = ", "theta_f_max = "] {
+        unboxed = files::with_line(unboxed, prefix, None);
+    }
+    let s = run(&misestimated_camera(unboxed));
+    assert!(
+        s.outcome.starts_with("fault: commanded torque over limit"),
+        "{}",
+        s.outcome
+    );
+    let p = s.peak_law_torque.expect("the peak torque");
+    // The feed-forward Y theta_hat (with the friction columns) is the term that grew.
+    assert!(p.feedforward_term_nm[1].abs() > 0.9 * p.tau_nm[1].abs(), "{p:?}");
 }
 
 #[test]

@@ -17,6 +17,8 @@
 //! k_s = [2.0, 2.0]              # diag K_s of (13)
 //! l_d = [0.5, 0.5, 0.5]         # diag L_d of the update law
 //! theta_hat0 = [1.2, 0.2, 0.1]  # initial theta_hat (default: the arm estimate)
+//! # theta_min = [0.5, 0.0, 0.0] # optional box theta_hat is projected onto (tracking.rs)
+//! # theta_max = [3.0, 0.5, 0.4]
 //! pinv_threshold = 0.05         # reference.rs: damping starts below this sigma ratio
 //! pinv_damping = 0.05           # reference.rs: damping at a singularity / sigma_max
 //! # reference_speed_limit = 2.0 # optional v_max > 0 of alpha g(Delta eps) in (11), task-space
@@ -29,6 +31,7 @@
 //! # l_f = [1.0, 1.0, 5.0, 5.0]  # diag L_f for (b_1, b_2, c_1, c_2)
 //! # theta_f0 = [0.0, 0.0, 0.0, 0.0]
 //! # smoothing_rad_s = 0.01      # v_s of tanh(qdot_r / v_s)
+//! # theta_f_max = [2.0, 2.0, 2.0, 2.0]  # optional upper bounds (always >= 0)
 //!
 //! [controller.law.region]       # f of (4); f_h shares the bounds
 //! n_x = 2
@@ -152,6 +155,15 @@ pub struct LawConfig {
     /// controller's arm estimate.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub theta_hat0: Option<[f64; 3]>,
+    /// `theta_min`, `theta_max`: a box theta_hat is projected onto after
+    /// each update (a robust-adaptive departure: bounded estimates even where
+    /// the model is wrong, e.g. a camera misestimated); absent: unbounded, the
+    /// paper's update law. It must contain the true theta for (16) to hold.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta_min: Option<[f64; 3]>,
+    /// See `theta_min`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta_max: Option<[f64; 3]>,
     /// `pinv_threshold`: the sigma_min/sigma_max ratio below which J^+ is damped
     /// (0 < t < 1; default 0.05).
     #[serde(default = "default_pinv_threshold")]
@@ -219,6 +231,10 @@ pub struct FrictionConfig {
     /// default 0.01.
     #[serde(default = "default_friction_smoothing")]
     pub smoothing_rad_s: f64,
+    /// `theta_f_max`: upper bounds of (b_1, b_2, c_1, c_2) theta_f_hat is
+    /// projected under (it is always kept >= 0); absent: no upper bound.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta_f_max: Option<[f64; 4]>,
 }
 
 /// A `[controller.law]` that cannot be used; `key` is the full TOML key.
@@ -296,6 +312,10 @@ pub struct LawParams {
     pub l_d: Vec3,
     /// theta_hat(0), if given.
     pub theta_hat0: Option<Vec3>,
+    /// The box theta_hat is projected onto (`None`: unbounded).
+    pub theta_min: Option<Vec3>,
+    /// See `theta_min`.
+    pub theta_max: Option<Vec3>,
     /// The pseudo-inverse's damping.
     pub pinv: PinvDamping,
     /// The optional reference-speed limit (`None`: the paper's (11)).
@@ -416,6 +436,29 @@ impl LawConfig {
             Some(_) => return Err(invalid("controller.law.theta_hat0", "must be finite numbers")),
             None => None,
         };
+        let bound = |key: &'static str, v: Option<[f64; 3]>| match v {
+            Some(t) if t.iter().all(|x| x.is_finite()) => Ok(Some(Vec3::new(t[0], t[1], t[2]))),
+            Some(_) => Err(invalid(key, "must be finite numbers")),
+            None => Ok(None),
+        };
+        let theta_min = bound("controller.law.theta_min", self.theta_min)?;
+        let theta_max = bound("controller.law.theta_max", self.theta_max)?;
+        if let (Some(lo), Some(hi)) = (theta_min, theta_max)
+            && (0..3).any(|i| lo[i] >= hi[i])
+        {
+            return Err(invalid(
+                "controller.law.theta_max",
+                "must be above controller.law.theta_min in every entry",
+            ));
+        }
+        if let Some(t0) = theta_hat0
+            && (0..3).any(|i| theta_min.is_some_and(|lo| t0[i] < lo[i]) || theta_max.is_some_and(|hi| t0[i] > hi[i]))
+        {
+            return Err(invalid(
+                "controller.law.theta_hat0",
+                "must lie within controller.law.theta_min .. theta_max",
+            ));
+        }
         if !(self.pinv_threshold > 0.0 && self.pinv_threshold < 1.0) {
             return Err(invalid(
                 "controller.law.pinv_threshold",
@@ -441,10 +484,27 @@ impl LawConfig {
                     theta_f0[i] = f.theta_f0[i];
                 }
                 let vs = positive("controller.law.friction.smoothing_rad_s", f.smoothing_rad_s)?;
+                let theta_f_max = match f.theta_f_max {
+                    Some(m) => {
+                        let mut v = FrictionTheta::zeros();
+                        for i in 0..4 {
+                            v[i] = positive("controller.law.friction.theta_f_max", m[i])?;
+                            if theta_f0[i] > v[i] {
+                                return Err(invalid(
+                                    "controller.law.friction.theta_f0",
+                                    "must not exceed controller.law.friction.theta_f_max",
+                                ));
+                            }
+                        }
+                        Some(v)
+                    }
+                    None => None,
+                };
                 Some(FrictionParams {
                     l_f,
                     theta_f0,
                     inv_vs: 1.0 / vs,
+                    theta_f_max,
                 })
             }
             None => None,
@@ -460,6 +520,8 @@ impl LawConfig {
             k_s,
             l_d,
             theta_hat0,
+            theta_min,
+            theta_max,
             pinv: PinvDamping {
                 threshold: self.pinv_threshold,
                 damping: pinv_damping,

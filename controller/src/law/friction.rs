@@ -96,6 +96,8 @@ pub struct FrictionParams {
     pub theta_f0: FrictionTheta,
     /// 1 / v_s of the smooth sign \[s/rad\].
     pub inv_vs: f64,
+    /// Upper bounds theta_f_hat is projected under (`None`: none).
+    pub theta_f_max: Option<FrictionTheta>,
 }
 
 #[cfg(test)]

@@ -221,12 +221,32 @@ impl TrackingLaw {
             };
         if adapt && out.theta_hat_dot.iter().all(|v| v.is_finite()) {
             self.theta_hat += out.theta_hat_dot * dt;
+            // Projection onto the box [theta_min, theta_max]: with a diagonal
+            // L_d, clipping a coordinate toward a box that holds the true
+            // value shrinks its term (theta_hat_i - theta_i)^2 / L_i of V, so
+            // (16) still holds; the estimate cannot drift without bound
+            // where the model is wrong.
+            for i in 0..3 {
+                if let Some(lo) = self.params.theta_min {
+                    self.theta_hat[i] = self.theta_hat[i].max(lo[i]);
+                }
+                if let Some(hi) = self.params.theta_max {
+                    self.theta_hat[i] = self.theta_hat[i].min(hi[i]);
+                }
+            }
         }
         if adapt && out.theta_f_hat_dot.iter().all(|v| v.is_finite()) {
-            // Projection onto theta_f >= 0 (friction coefficients are not
-            // negative): clipping a coordinate at a bound the true value lies
-            // inside does not increase the parameter term of V.
-            self.theta_f_hat = (self.theta_f_hat + out.theta_f_hat_dot * dt).map(|v| v.max(0.0));
+            // Projection onto 0 <= theta_f <= theta_f_max (friction
+            // coefficients are not negative): the same argument.
+            let max = self.params.friction.and_then(|f| f.theta_f_max);
+            let mut next = self.theta_f_hat + out.theta_f_hat_dot * dt;
+            for i in 0..4 {
+                next[i] = next[i].max(0.0);
+                if let Some(m) = max {
+                    next[i] = next[i].min(m[i]);
+                }
+            }
+            self.theta_f_hat = next;
         }
         out
     }
