@@ -5,10 +5,9 @@
 //! truncation). The reads run in this process, so an abort (as a failed
 //! allocation is) would kill the test binary.
 
-use std::alloc::{GlobalAlloc, Layout, System};
+use srx_testkit::alloc::{LargestAlloc, largest, reset_largest};
 use std::io::Cursor;
 use std::sync::OnceLock;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use proptest::prelude::*;
 use srx_driver::frame::{Frame, Timestamp};
@@ -16,35 +15,8 @@ use srx_driver::log::blf::{BlfWriter, CONTAINER_LEN};
 use srx_driver::log::mcap::FrameDir;
 use srx_driver::log::read::{LogError, LogReader};
 
-/// The system allocator, remembering the largest single request.
-struct Counting;
-
-static LARGEST: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        LARGEST.fetch_max(layout.size(), Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        LARGEST.fetch_max(layout.size(), Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        LARGEST.fetch_max(new_size, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static ALLOC: Counting = Counting;
+static ALLOC: LargestAlloc = LargestAlloc;
 
 /// Largest allocation a read may make: the log reader's 1 MiB read buffer
 /// (the BLF reader's own window is 256 KiB); the test's copies of the files
@@ -190,14 +162,14 @@ proptest! {
         if let Some(c) = cut {
             bytes.truncate(144 + c.index(bytes.len() - 144));
         }
-        LARGEST.store(0, Ordering::Relaxed);
+        reset_largest();
         let strict = read(bytes.clone(), false);
         if let Some(e) = &strict.err {
             prop_assert!(e.to_string().contains("offset"), "{}", e);
         }
         let lenient = read(bytes, true);
         prop_assert!(lenient.err.is_none(), "lenient: {:?}", lenient.err);
-        prop_assert!(LARGEST.load(Ordering::Relaxed) <= ALLOC_BOUND, "allocated {}", LARGEST.load(Ordering::Relaxed));
+        prop_assert!(largest() <= ALLOC_BOUND, "allocated {}", largest());
     }
 
     /// A length field (a container's or an inner object's size) set to any
@@ -227,14 +199,14 @@ proptest! {
             offs[which.index(offs.len())] + 8
         };
         bytes[field..field + 4].copy_from_slice(&size.to_le_bytes());
-        LARGEST.store(0, Ordering::Relaxed);
+        reset_largest();
         let o = read(bytes.clone(), false);
         if let Some(e) = &o.err {
             prop_assert!(e.to_string().contains("offset"), "{}", e);
         }
         let l = read(bytes, true);
         prop_assert!(l.err.is_none(), "lenient: {:?}", l.err);
-        prop_assert!(LARGEST.load(Ordering::Relaxed) <= ALLOC_BOUND, "allocated {}", LARGEST.load(Ordering::Relaxed));
+        prop_assert!(largest() <= ALLOC_BOUND, "allocated {}", largest());
     }
 
     /// A file cut anywhere after its header: the frames before the tear,

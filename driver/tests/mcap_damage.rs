@@ -3,10 +3,9 @@
 //! sizes an allocation by a damaged length. The reads run in this process, so
 //! an abort (as a failed allocation is) would kill the test binary.
 
-use std::alloc::{GlobalAlloc, Layout, System};
+use srx_testkit::alloc::{LargestAlloc, largest, reset_largest};
 use std::io::Cursor;
 use std::sync::OnceLock;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use proptest::prelude::*;
 use srx_driver::frame::{Frame, Timestamp};
@@ -14,35 +13,8 @@ use srx_driver::log::mcap::{
     FrameDir, McapError, McapFrameReader, McapReader, McapWriter, McapWriterOptions, RECORD_LENGTH_LIMIT, ReadEnd,
 };
 
-/// The system allocator, remembering the largest single request.
-struct Counting;
-
-static LARGEST: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        LARGEST.fetch_max(layout.size(), Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        LARGEST.fetch_max(layout.size(), Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        LARGEST.fetch_max(new_size, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static ALLOC: Counting = Counting;
+static ALLOC: LargestAlloc = LargestAlloc;
 
 /// Largest allocation a read may make: a chunk's decompressed size is taken
 /// from its header only up to the reader's limit; everything else is bounded
@@ -162,7 +134,7 @@ proptest! {
         cut in prop::option::weighted(0.2, any::<prop::sample::Index>()),
     ) {
         let mut bytes = recording().to_vec();
-        LARGEST.store(0, Ordering::Relaxed);
+        reset_largest();
         for e in &edits {
             apply(&mut bytes, e);
         }
@@ -178,7 +150,7 @@ proptest! {
         // The frame reader on top: the same, frame by frame.
         let frames = McapFrameReader::new(Cursor::new(&bytes)).take(10_000).count();
         prop_assert!(frames <= o.messages + 1);
-        let largest = LARGEST.load(Ordering::Relaxed);
+        let largest = largest();
         prop_assert!(largest <= ALLOC_BOUND, "an allocation of {largest} bytes");
     }
 }
@@ -255,7 +227,7 @@ fn a_record_in_a_chunk_claiming_exabytes_is_an_error_naming_the_chunk() {
             "crc {with_crc}: {e}"
         );
         assert!(e.to_string().contains(&format!("offset {chunk_at}")), "{e}");
-        assert!(LARGEST.load(Ordering::Relaxed) <= ALLOC_BOUND);
+        assert!(largest() <= ALLOC_BOUND);
     }
 }
 

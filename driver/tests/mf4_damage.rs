@@ -11,10 +11,9 @@
 #[path = "common/mf4_build.rs"]
 mod mf4_build;
 
-use std::alloc::{GlobalAlloc, Layout, System};
+use srx_testkit::alloc::{LargestAlloc, largest, reset_largest};
 use std::io::Cursor;
 use std::sync::OnceLock;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use mf4_build::{Options, Store, build};
 use proptest::prelude::*;
@@ -22,35 +21,8 @@ use srx_driver::frame::Frame;
 use srx_driver::log::mcap::FrameDir;
 use srx_driver::log::read::{LogError, LogReader};
 
-/// The system allocator, remembering the largest single request.
-struct Counting;
-
-static LARGEST: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        LARGEST.fetch_max(layout.size(), Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        LARGEST.fetch_max(layout.size(), Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        LARGEST.fetch_max(new_size, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static ALLOC: Counting = Counting;
+static ALLOC: LargestAlloc = LargestAlloc;
 
 /// Largest allocation a read may make when a length field is damaged: the
 /// MDF reader's 256 KiB window per data group, with room; the test's copies
@@ -200,14 +172,14 @@ proptest! {
         if let Some(c) = cut {
             bytes.truncate(HEADER_END + c.index(bytes.len() - HEADER_END));
         }
-        LARGEST.store(0, Ordering::Relaxed);
+        reset_largest();
         let strict = read(bytes.clone(), false);
         if let Some(e) = &strict.err {
             prop_assert!(e.to_string().contains("offset"), "{}", e);
         }
         let lenient = read(bytes, true);
         prop_assert!(lenient.err.is_none(), "lenient: {:?}", lenient.err);
-        prop_assert!(LARGEST.load(Ordering::Relaxed) <= DATA_BOUND, "allocated {}", LARGEST.load(Ordering::Relaxed));
+        prop_assert!(largest() <= DATA_BOUND, "allocated {}", largest());
     }
 
     /// A length field (a block's length or link count, a DZ block's sizes,
@@ -240,14 +212,14 @@ proptest! {
         if p + w <= bytes.len() {
             bytes[p..p + w].copy_from_slice(&size.to_le_bytes()[..w]);
         }
-        LARGEST.store(0, Ordering::Relaxed);
+        reset_largest();
         let o = read(bytes.clone(), false);
         if let Some(e) = &o.err {
             prop_assert!(e.to_string().contains("offset"), "{}", e);
         }
         let l = read(bytes, true);
         prop_assert!(l.err.is_none(), "lenient: {:?}", l.err);
-        prop_assert!(LARGEST.load(Ordering::Relaxed) <= ALLOC_BOUND, "allocated {}", LARGEST.load(Ordering::Relaxed));
+        prop_assert!(largest() <= ALLOC_BOUND, "allocated {}", largest());
     }
 
     /// Our sorted file (metadata first, then the data of the data, error and

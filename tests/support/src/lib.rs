@@ -20,6 +20,8 @@
 //!   and the unforced plant's energy step by step.
 //! - [`foxglove`]: Foxglove's JSON-schema rules as checks, and an MCAP
 //!   reader that applies them to every channel and message.
+//! - [`alloc`]: a global allocator that remembers the largest request (the
+//!   damaged-log tests: no reader allocates what a damaged length claims).
 //! - [`frames`]: the frames an ECU sends (sensor frames sealed for a cycle,
 //!   `EcuStatus`) and decoders of what the controller sends, for test doubles.
 //!
@@ -27,6 +29,7 @@
 //! may use it from its integration tests and benches only: its unit tests in
 //! `src/` would see a second copy of the crate's types.
 
+pub mod alloc;
 pub mod closed_loop;
 pub mod experiments;
 pub mod fake;
