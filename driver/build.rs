@@ -450,15 +450,17 @@ fn gen_struct(o: &mut String, m: &MessageDef, sigs: &[Sig], e2e: bool) {
     // new()
     let args: Vec<&Sig> = sigs
         .iter()
-        .filter(|s| !(e2e && (s.def.name == "Crc" || s.def.name == "AliveCounter")))
+        .filter(|s| !(e2e && (s.def.name == "Crc" || s.def.name == "AliveCounter")) && s.def.name != "Mac")
         .collect();
+    let has_mac = sigs.iter().any(|s| s.def.name == "Mac");
     let _ = writeln!(
         o,
         "    /// A message with these signal values (physical units{}).",
-        if e2e {
-            "; Crc and AliveCounter are zero until [`seal`](Self::seal)"
-        } else {
-            ""
+        match (e2e, has_mac) {
+            (true, true) =>
+                "; Crc, AliveCounter and Mac are zero until signed (`srx_driver::secoc`) and [`seal`](Self::seal)ed",
+            (true, false) => "; Crc and AliveCounter are zero until [`seal`](Self::seal)",
+            _ => "",
         }
     );
     if args.len() > 7 {

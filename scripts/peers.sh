@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Peer cross-check: our DBC codec against cantools, our candump reader against
-# python-can's writer. The venv also holds the mcap library, which the MCAP
+# python-can's writer, our AES-CMAC (SecOC-style authentication) against
+# Python cryptography's. The venv also holds the mcap library, which the MCAP
 # peer tests (SRX_REQUIRE_PEERS=1 cargo test) use (tests/peers/cantools_crosscheck.py). Creates a virtual
 # environment at .venv with cantools and python-can on first use. Works on a
 # fresh Debian machine as root (installs python3 and python3-venv with apt-get
@@ -19,12 +20,12 @@ if ! python3 -c 'import venv, ensurepip' >/dev/null 2>&1; then
     fi
 fi
 
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import cantools, can, mcap' >/dev/null 2>&1; then
-    echo "== creating .venv with cantools, python-can and mcap"
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import cantools, can, mcap, cryptography' >/dev/null 2>&1; then
+    echo "== creating .venv with cantools, python-can, mcap and cryptography"
     rm -rf .venv
     python3 -m venv .venv
     .venv/bin/python -m pip install -q --upgrade pip
-    .venv/bin/python -m pip install -q cantools python-can mcap
+    .venv/bin/python -m pip install -q cantools python-can mcap cryptography
 fi
 
 echo "== building srxcan"
@@ -37,3 +38,6 @@ echo "== cantools cross-check"
 
 echo "== python-can reads our candump logs"
 .venv/bin/python tests/peers/pycan_reads_ours.py --srxcan "$srxcan" --frames "${PEER_FRAMES:-2000}"
+
+echo "== our AES-CMAC against cryptography's"
+.venv/bin/python tests/peers/cmac_crosscheck.py --srxcan "$srxcan" --count "${PEER_FRAMES:-2000}"

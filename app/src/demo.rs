@@ -189,6 +189,10 @@ pub struct Summary {
     pub e2e_errors: u64,
     /// Records the recorder dropped (0 in lockstep: it is lossless there).
     pub records_dropped: u64,
+    /// Authenticated runs only (`--key`): command frames on the bus that the
+    /// controller did not send (security events; the ECU refused them).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub security_events: Option<u64>,
     /// Realtime runs only: how late the loop woke against its absolute
     /// deadlines (1 us resolution).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -251,6 +255,9 @@ pub struct DemoOptions {
     pub browser_person: Option<SocketAddr>,
     /// Serve the run live to Foxglove (WebSocket) on this address.
     pub live: Option<SocketAddr>,
+    /// Authenticate TorqueCmd and ControllerCmd with this key, controller
+    /// and simulated ECU alike (`demo --key FILE`).
+    pub key: Option<srx_driver::secoc::Key>,
 }
 
 impl DemoOptions {
@@ -261,6 +268,7 @@ impl DemoOptions {
             clock: ClockMode::Lockstep,
             browser_person: None,
             live: None,
+            key: None,
         }
     }
 }
@@ -336,6 +344,9 @@ pub fn run_experiment_with(
         PhysicsClock::Lockstep
     };
     let mut ecu = SimEcu::new(&sim_cfg, opts.seed, physics);
+    if let Some(k) = &opts.key {
+        ecu = ecu.with_key(k);
+    }
     let live = match opts.browser_person {
         Some(addr) => {
             let (hub, server) = srx_sim_ecu::live::browser_person(&mut ecu, &sim_cfg, addr)?;
@@ -407,6 +418,7 @@ pub fn run_experiment_with(
     // one in this process, started at rest with nobody touching it (the
     // browser person only takes hold once it runs).
     spec.loop_cfg.confirmed = true;
+    spec.loop_cfg.auth = opts.key;
     if wall_paced {
         // SCHED_FIFO and mlockall where permitted (one warning where not).
         spec.realtime_priority = spec.realtime_priority.or(Some(DEMO_FIFO_PRIORITY));
@@ -433,6 +445,8 @@ pub fn run_experiment_with(
         .map_err(|_| DemoError::Sim("the simulated ECU thread panicked".into()))?;
     drop(live);
     sim_result.map_err(DemoError::Sim)?;
+    let mut outputs = outputs;
+    outputs.authenticated = opts.key.is_some();
     outputs.finish(exp.name, &result, started)
 }
 
@@ -467,6 +481,8 @@ pub(crate) struct RunOutputs {
     scenario: Scenario,
     person_target: [f64; 2],
     torque_limit: [f64; 2],
+    /// The run authenticated its commands (the summary then counts security events).
+    pub(crate) authenticated: bool,
 }
 
 impl RunOutputs {
@@ -558,6 +574,7 @@ impl RunOutputs {
             scenario: params.scenario,
             person_target: sim_cfg.person.target_m,
             torque_limit: cfg.controller.safety.torque_max_nm,
+            authenticated: false,
         };
         Ok((outputs, sink))
     }
@@ -645,6 +662,7 @@ impl RunOutputs {
             missed_cycles: result.stats.missed,
             e2e_errors: e2e_total(&result.stats),
             records_dropped: recorded.dropped,
+            security_events: self.authenticated.then_some(result.stats.security_events),
             jitter_us: Jitter::of(&result.stats),
             wall_time_s: started.elapsed().as_secs_f64(),
             files,

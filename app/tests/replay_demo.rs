@@ -214,14 +214,15 @@ fn a_changed_gain_is_a_deviation_and_the_binary_exits_non_zero() {
     let (code, stdout, stderr) = replay_bin(&log, &changed_file);
     assert_eq!(code, Some(4), "{stdout}{stderr}");
     assert!(stdout.contains("result: FAILED"), "{stdout}");
-    assert!(stdout.contains("deviate by more than 0.001 N m"), "{stdout}");
+    assert!(stdout.contains("deviate by more than 0.02 N m"), "{stdout}");
     // The per-joint line names the cycle of the largest deviation.
     assert!(stdout.contains(" at cycle "), "{stdout}");
 
-    // The same through the library: the deviation is far over one raw step.
+    // The same through the library: the deviation is several raw steps
+    // (0.02 N m each) before the replayed run's echo check stops it.
     let r = replay_into(log, &changed_file, None);
     assert!(!r.passed());
-    assert!(r.comparison.max_deviation_nm() > 10.0 * replay::TAU_STEP_NM, "{r}");
+    assert!(r.comparison.max_deviation_nm() > 2.0 * replay::TAU_STEP_NM, "{r}");
 }
 
 /// A log source that stalls on every read, longer than the loop's lockstep

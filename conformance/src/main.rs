@@ -19,7 +19,7 @@ arm only with the motors powered off or the arm clamped, nobody within reach,
 and --no-motion (the motion steps need an arm free to move: the simulated ECU,
 or a real arm in a guarded cell with nobody inside). The torques it sends: 0.5 N m on joint 1 and
 -0.25 N m on joint 2 for a few cycles at a time (echo, disable, watchdog and
-stop steps); one command of 262.143 N m on joint 2 while enabled, which a
+stop steps); one command of 81.9 N m on joint 2 while enabled, which a
 conforming ECU rejects (one that applies it does so for one period, 2 ms at
 500 Hz, before the next zero command); and, unless --no-motion, 3 N m on joint
 1 towards q1 = 0 for at most 0.8 s per motion step (until 0.4 rad/s), then a

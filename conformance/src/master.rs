@@ -459,7 +459,7 @@ pub fn raw_frame(id: u32, data: &[u8]) -> Result<Frame, RunError> {
 /// A protected ControllerCmd (protocol 2.0): AliveCounter = Sequence mod 16, Reserved 0.
 pub fn controller_cmd(c: ControllerCmdCommand, seq: u8, ack: EcuStatusFaultCode) -> Result<Frame, RunError> {
     Ok(
-        ControllerCmd::new(c, f64::from(seq), ControllerCmdAckFault::from_raw(ack.to_raw()), 0.0)?
+        ControllerCmd::new(c, f64::from(seq), ControllerCmdAckFault::from_raw(ack.to_raw()))?
             .sealed(u64::from(seq))
             .to_frame(),
     )

@@ -13,8 +13,8 @@
 //! What the steps send, and the torques:
 //! - [`SMALL_TAU_NM`] (0.5 N m on joint 1, -0.25 N m on joint 2) for a few
 //!   cycles in the torque-echo, disable, watchdog and stop steps;
-//! - one TorqueCmd with Tau2 = [`OVER_LIMIT_NM`] (262.143 N m, the largest
-//!   the frame carries, above any command limit an ECU may have) while
+//! - one TorqueCmd with Tau2 = [`OVER_LIMIT_NM`] (81.9 N m, the largest
+//!   the frame carries, above any command limit below it) while
 //!   Enabled, which the ECU must reject; an ECU that wrongly applies it does
 //!   so until the next cycle's zero command, one period;
 //! - the motion steps (`--no-motion` skips them) [`MOTION_TAU_NM`] (3 N m) on
@@ -33,7 +33,7 @@ use srx_driver::messages::{
 /// The small torque of the echo and stop steps \[N m\].
 pub const SMALL_TAU_NM: [f64; 2] = [0.5, -0.25];
 /// The probe over the command limit: Tau2 \[N m\], the TorqueCmd maximum.
-pub const OVER_LIMIT_NM: f64 = 262.143;
+pub const OVER_LIMIT_NM: f64 = srx_driver::messages::TorqueCmd::TAU2.max;
 /// The motion steps' torque on joint 1 \[N m\].
 pub const MOTION_TAU_NM: f64 = 3.0;
 /// The joint-1 speed the motion steps drive to \[rad/s\].
@@ -873,20 +873,20 @@ fn controller_cmd_rejections(m: &mut Master<'_>) -> StepResult {
     let mut bad_crc = good;
     bad_crc.data_mut()[0] ^= 0x5A;
     let s2 = m.next_seq();
-    let reserved = ControllerCmd::new(Cmd::Enable, f64::from(s2), ControllerCmdAckFault::None, 1.0)
-        .map_err(RunError::from)?
-        .sealed(u64::from(s2))
-        .to_frame();
+    let mut with_mac =
+        ControllerCmd::new(Cmd::Enable, f64::from(s2), ControllerCmdAckFault::None).map_err(RunError::from)?;
+    with_mac.set_mac_raw(1).map_err(RunError::from)?;
+    let reserved = with_mac.sealed(u64::from(s2)).to_frame();
     let s3 = m.next_seq();
     let short = raw_frame(ControllerCmd::ID, &[Cmd::Enable.to_raw() as u8, s3])?;
     let s4 = m.next_seq();
-    let counter = ControllerCmd::new(Cmd::Enable, f64::from(s4), ControllerCmdAckFault::None, 0.0)
+    let counter = ControllerCmd::new(Cmd::Enable, f64::from(s4), ControllerCmdAckFault::None)
         .map_err(RunError::from)?
         .sealed(u64::from(s4) + 1)
         .to_frame();
     let probes = [
         ("a wrong CRC", bad_crc, CRC),
-        ("Reserved = 1 (CRC right)", reserved, CRC),
+        ("Mac = 1 at an ECU without a key (CRC right)", reserved, CRC),
         ("2 bytes (the protocol 1.0 layout)", short, CRC),
         ("AliveCounter not Sequence mod 16", counter, COUNTER),
     ];
@@ -958,7 +958,7 @@ fn torque_cmd_rejections(m: &mut Master<'_>) -> StepResult {
             COUNTER,
         ),
         (
-            "Tau2 = 262.143 N m and Enable = On while Ready (state before limit)",
+            "Tau2 = 81.9 N m and Enable = On while Ready (state before limit)",
             TorqueProbe::on([0.0, OVER_LIMIT_NM]),
             STATE,
         ),
@@ -989,7 +989,7 @@ fn torque_cmd_rejections(m: &mut Master<'_>) -> StepResult {
             COUNTER,
         ),
         (
-            "Tau2 = 262.143 N m, over any command limit",
+            "Tau2 = 81.9 N m, over any command limit",
             TorqueProbe::on([0.0, OVER_LIMIT_NM]),
             LIMIT,
         ),
@@ -997,7 +997,7 @@ fn torque_cmd_rejections(m: &mut Master<'_>) -> StepResult {
     for (what, p, want) in enabled {
         torque_probe(m, p, State::Enabled, want, what, &mut before)?;
     }
-    Ok("in Ready: Enable = On -> RejectedState; bad CRC + wrong counter -> RejectedCrc; wrong counter + Enable = On -> RejectedCounter; over the limit + Enable = On -> RejectedState; in Enabled: 6 bytes, bad CRC -> RejectedCrc; the previous cycle's counter, a second command in a cycle -> RejectedCounter; Tau2 = 262.143 N m -> RejectedLimit; +1 each, no state change, none applied".into())
+    Ok("in Ready: Enable = On -> RejectedState; bad CRC + wrong counter -> RejectedCrc; wrong counter + Enable = On -> RejectedCounter; over the limit + Enable = On -> RejectedState; in Enabled: 6 bytes, bad CRC -> RejectedCrc; the previous cycle's counter, a second command in a cycle -> RejectedCounter; Tau2 = 81.9 N m -> RejectedLimit; +1 each, no state change, none applied".into())
 }
 
 fn enable_echo(m: &mut Master<'_>) -> StepResult {

@@ -85,7 +85,7 @@ fn an_ecu_that_resets_without_the_acknowledged_fault_fails_reset_ack_and_estop_l
                 if c.crc_ok() && c.command() == ControllerCmdCommand::ResetFaults {
                     let seq = c.sequence_raw();
                     let ack = ControllerCmdAckFault::from_raw(ecu.fault().to_raw());
-                    tf.frame = ControllerCmd::new(ControllerCmdCommand::ResetFaults, seq as f64, ack, 0.0)
+                    tf.frame = ControllerCmd::new(ControllerCmdCommand::ResetFaults, seq as f64, ack)
                         .unwrap()
                         .sealed(seq)
                         .to_frame();

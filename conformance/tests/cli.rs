@@ -18,7 +18,7 @@ fn help_says_to_run_it_only_with_the_motors_off_or_the_arm_clamped_and_names_the
         "motors powered off or the arm clamped",
         "--no-motion",
         "0.5 N m on joint 1",
-        "262.143 N m",
+        "81.9 N m",
         "3 N m on",
         "--bus",
         "--rate-hz",

@@ -383,13 +383,14 @@ fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
     let bad = |key: &str, why: &str| Err(ConfigError::invalid(file, key, why));
     let s = &c.safety;
     for (j, &t) in s.torque_max_nm.iter().enumerate() {
-        if !(t.is_finite() && t > 0.0 && t <= crate::wire::TORQUE_CMD_MAX) {
+        let max = crate::wire::TORQUE_CMD_MAX_NM[j];
+        if !(t.is_finite() && t > 0.0 && t <= max) {
             return bad(
                 "controller.safety.torque_max_nm",
                 &format!(
                     "joint {}: must be > 0 and at most {} N m (the TorqueCmd range)",
                     j + 1,
-                    crate::wire::TORQUE_CMD_MAX
+                    max
                 ),
             );
         }

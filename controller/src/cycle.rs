@@ -37,6 +37,7 @@ use crate::stats::RunStats;
 use crate::wire::{self, Command, EcuStatus, ForceStatus, Rx, SensorId, SensorValue};
 use srx_driver::bus::Bus;
 use srx_driver::frame::{Frame, Timestamp};
+use srx_driver::secoc::{Authenticator, Key};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -187,6 +188,22 @@ pub struct CycleRecord {
     pub compute_ns: u64,
 }
 
+/// A command frame (TorqueCmd, ControllerCmd) on the bus that this
+/// controller did not send, seen with authentication on: another node
+/// without the key, a replay or a forgery. The ECU refuses it (EcuStatus
+/// RejectedAuth); the controller records it and keeps running.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SecurityEvent {
+    /// Bus time the frame was received.
+    pub t: Timestamp,
+    /// The cycle the loop was in.
+    pub cycle: u64,
+    /// The frame's CAN id.
+    pub id: u32,
+    /// Foreign command frames seen so far in this run, this one included.
+    pub count: u64,
+}
+
 /// Where the loop hands its records. Implementations must never block, lock
 /// for long or allocate (a bounded queue that drops and counts when full).
 pub trait RecordSink: Send {
@@ -197,6 +214,9 @@ pub trait RecordSink: Send {
     /// The run's statistics so far, about once a second of experiment time
     /// (and once at the end, before `finish`).
     fn stats(&mut self, _t: Timestamp, _stats: &RunStats) {}
+    /// A command frame on the bus that this controller did not send, seen
+    /// while authenticating (the ECU refuses it): a security event.
+    fn security(&mut self, _event: &SecurityEvent) {}
     /// The end of the run (off the hot path): statistics and how it ended.
     fn finish(&mut self, _stats: &RunStats, _outcome: &Outcome) {}
     /// Records dropped so far because the sink was full.
@@ -270,6 +290,10 @@ pub struct LoopConfig {
     /// `lockstep_timeout` per cycle, so the safety machine's limit in periods
     /// alone could take minutes; this bounds it in real time.
     pub ready_timeout: Duration,
+    /// Authenticate TorqueCmd and ControllerCmd with this key (`--key`);
+    /// `None`: unauthenticated, protocol 2.0's behaviour (Mac 0, and a
+    /// foreign command is `Fault::ForeignMaster`).
+    pub auth: Option<Key>,
     /// Realtime clock: this many cycles in a row that end after their period
     /// (an overrun: compute, a stall, a slow bus) are a fault; `None`, and
     /// the paced clock (whose simulated physics waits for the loop): counted only.
@@ -295,6 +319,7 @@ impl LoopConfig {
             stop_on_fault: true,
             ready_timeout: Duration::from_secs(5),
             max_consecutive_overruns: Some(DEFAULT_MAX_CONSECUTIVE_OVERRUNS),
+            auth: None,
         }
     }
 }
@@ -424,6 +449,7 @@ pub fn run_with(
         },
         obs: Observation::default(),
         seq: 0,
+        auth: cfg.auth.as_ref().map(Authenticator::new),
         decoder: wire::Decoder::new(),
         t0: 0,
         stats_every: (1.0 / cfg.period.as_secs_f64()).round().max(1.0) as u64,
@@ -457,7 +483,11 @@ struct Loop<'a> {
     stats: RunStats,
     inputs: CycleInputs,
     obs: Observation,
-    seq: u8,
+    /// The ControllerCmd counter: Sequence is its low 8 bits, and with
+    /// authentication it is the freshness value.
+    seq: u32,
+    /// `cfg.auth`'s CMAC state, set up once.
+    auth: Option<Authenticator>,
     decoder: wire::Decoder,
     /// CLOCK_MONOTONIC at the start of the run \[ns\].
     t0: u64,
@@ -562,12 +592,17 @@ impl Loop<'_> {
         if let Some(cmd) = self.safety.disable() {
             // A failed send at the very end is only logged: the ECU's watchdog
             // zeroes the torque anyway once TorqueCmds stop.
-            if let Err(e) = self.send(&wire::controller_cmd(cmd, self.seq, 0)) {
+            if let Err(e) = self.send(&self.command_frame(cmd, 0)) {
                 tracing::warn!("could not send Disable at the end of the run: {e}");
             }
             self.seq = self.seq.wrapping_add(1);
             tracing::info!("arm disabled");
         }
+    }
+
+    /// ControllerCmd `cmd` with the current counter, signed when authenticating.
+    fn command_frame(&self, cmd: Command, ack_fault: u8) -> Frame {
+        wire::controller_cmd_auth(cmd, self.seq, ack_fault, self.auth.as_ref())
     }
 
     fn send(&mut self, f: &Frame) -> Result<(), srx_driver::bus::BusError> {
@@ -695,7 +730,7 @@ impl Loop<'_> {
         self.safety.sent(sent.then(|| tau_applied.unwrap_or([0.0; 2])));
         let mut command = None;
         if let Some(cmd) = verdict.command {
-            match self.send(&wire::controller_cmd(cmd, self.seq, verdict.ack_fault)) {
+            match self.send(&self.command_frame(cmd, verdict.ack_fault)) {
                 Ok(()) => command = Some(cmd),
                 Err(e) => {
                     tracing::error!("sending ControllerCmd {cmd:?} on {}: {e}", self.bus.name());
@@ -705,7 +740,7 @@ impl Loop<'_> {
                         let _ = self.write(k, false, [0.0; 2]);
                         if let Some(r) = verdict.command {
                             self.seq = self.seq.wrapping_add(1);
-                            if self.send(&wire::controller_cmd(r, self.seq, 0)).is_ok() {
+                            if self.send(&self.command_frame(r, 0)).is_ok() {
                                 command = Some(r);
                             }
                         }
@@ -764,7 +799,7 @@ impl Loop<'_> {
         let (enable, tau) = if allowed { (true, tau) } else { (false, [0.0; 2]) };
         // The safety check keeps |tau| under limits inside the DBC range, so
         // encoding fails only on a misconfiguration: treat it as a fault.
-        let frame = wire::torque_cmd(k, enable, tau).map_err(|e| {
+        let frame = wire::torque_cmd_auth(k, enable, tau, self.auth.as_ref()).map_err(|e| {
             tracing::error!("TorqueCmd({k}) not encodable: {e}");
             BusFault::Encode
         })?;
@@ -870,6 +905,25 @@ impl Loop<'_> {
                 self.stats.status_e2e_error(error);
             }
             Rx::Other { .. } => {}
+            Rx::ForeignMaster { id } if self.auth.is_some() && id != wire::SYNC_ID => {
+                // Authenticated: the ECU refuses a command without our key
+                // (RejectedAuth). Record it and keep running. A Sync is not
+                // authenticated: a second one stays a ForeignMaster fault.
+                self.stats.security_events += 1;
+                let n = self.stats.security_events;
+                if n <= 10 || n % 100 == 0 {
+                    tracing::warn!(
+                        cycle = self.inputs.cycle,
+                        "security: foreign command frame 0x{id:03X} on the bus ({n} so far): not sent by this controller; the ECU refuses it without the key"
+                    );
+                }
+                self.sink.security(&SecurityEvent {
+                    t,
+                    cycle: self.inputs.cycle,
+                    id,
+                    count: n,
+                });
+            }
             Rx::ForeignMaster { id } => self.obs.foreign_master = Some(id),
             Rx::ErrorFrame { class } => self.obs.bus_error = Some(BusFault::ErrorFrame { class }),
         }

@@ -22,12 +22,13 @@
 //! interface), so it never touches the loop's, and it takes its lock only
 //! when it fires: the loop's side is two atomic stores a cycle.
 
-use crate::cycle::{CycleRecord, FrameDir, Outcome, RecordSink};
+use crate::cycle::{CycleRecord, FrameDir, Outcome, RecordSink, SecurityEvent};
 use crate::stats::RunStats;
 use crate::wire::{self, Command};
 use srx_driver::bus::Bus;
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::messages::{ControllerCmd, Sync as SyncMsg};
+use srx_driver::secoc::Authenticator;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -41,6 +42,8 @@ const NO_SEQUENCE: u64 = u64::MAX;
 
 /// See the [module docs](self).
 pub struct LastGasp {
+    /// Signs the frames when the loop authenticates.
+    auth: Option<Authenticator>,
     bus: Mutex<Box<dyn Bus>>,
     cycle: AtomicU64,
     last_sequence: AtomicU64,
@@ -60,7 +63,13 @@ impl LastGasp {
     /// A last gasp that will speak on `bus` (an endpoint of its own on the
     /// arm's bus, not the loop's).
     pub fn new(bus: Box<dyn Bus>) -> Arc<LastGasp> {
+        Self::with_auth(bus, None)
+    }
+
+    /// The same, signing what it sends with `auth` (the loop's key).
+    pub fn with_auth(bus: Box<dyn Bus>, auth: Option<Authenticator>) -> Arc<LastGasp> {
         Arc::new(LastGasp {
+            auth,
             bus: Mutex::new(bus),
             cycle: AtomicU64::new(0),
             last_sequence: AtomicU64::new(NO_SEQUENCE),
@@ -74,10 +83,18 @@ impl LastGasp {
         self.cycle.store(cycle, Ordering::Relaxed);
     }
 
-    /// The loop sent a ControllerCmd with `sequence` (wait-free).
+    /// The loop sent a ControllerCmd with `sequence` (wait-free): the
+    /// command counter is the next value with these low 8 bits (the loop
+    /// counts up by one per command).
     #[inline]
     pub fn note_sequence(&self, sequence: u8) {
-        self.last_sequence.store(u64::from(sequence), Ordering::Relaxed);
+        let last = self.last_sequence.load(Ordering::Relaxed);
+        let counter = if last == NO_SEQUENCE {
+            u64::from(sequence)
+        } else {
+            last + u64::from(sequence.wrapping_sub(last as u8))
+        };
+        self.last_sequence.store(counter, Ordering::Relaxed);
     }
 
     /// Whether it has fired.
@@ -105,17 +122,21 @@ impl LastGasp {
             }
         };
         let next = match self.last_sequence.load(Ordering::Relaxed) {
-            NO_SEQUENCE => 0u8,
-            s => (s as u8).wrapping_add(1),
+            NO_SEQUENCE => 0u32,
+            s => (s as u32).wrapping_add(1),
         };
+        let auth = self.auth.as_ref();
         let cycle = self.cycle.load(Ordering::Relaxed);
         let mut sent = 0;
         for seq in [next, next.wrapping_add(1)] {
-            if bus.send(&wire::controller_cmd(Command::EmergencyStop, seq, 0)).is_ok() {
+            if bus
+                .send(&wire::controller_cmd_auth(Command::EmergencyStop, seq, 0, auth))
+                .is_ok()
+            {
                 sent += 1;
             }
         }
-        if let Ok(f) = wire::torque_cmd(cycle, false, [0.0; 2])
+        if let Ok(f) = wire::torque_cmd_auth(cycle, false, [0.0; 2], auth)
             && bus.send(&f).is_ok()
         {
             sent += 1;
@@ -175,6 +196,9 @@ impl RecordSink for LastGaspSink {
     }
     fn stats(&mut self, t: Timestamp, stats: &RunStats) {
         self.inner.stats(t, stats);
+    }
+    fn security(&mut self, event: &SecurityEvent) {
+        self.inner.security(event);
     }
     fn finish(&mut self, stats: &RunStats, outcome: &Outcome) {
         self.inner.finish(stats, outcome);

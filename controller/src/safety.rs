@@ -1804,6 +1804,7 @@ mod tests {
             rejected_counter: 0,
             rejected_limit: 0,
             rejected_state: 0,
+            rejected_auth: 0,
             command_timeouts: 0,
             torque_active: false,
             at_rest: true,

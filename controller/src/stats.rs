@@ -130,6 +130,9 @@ pub struct RunStats {
     /// EcuStatus E2E errors: frames with a wrong CRC or length, repeated
     /// alive counters, and statuses the alive counter says were lost.
     pub status_e2e: E2eCounts,
+    /// Command frames (TorqueCmd, ControllerCmd) this controller did not
+    /// send, seen with authentication on (security events; the ECU refuses them).
+    pub security_events: u64,
     /// Frames received in total.
     pub frames_rx: u64,
     /// Frames sent in total.

@@ -17,6 +17,7 @@ use srx_driver::frame::{Frame, FrameKind};
 use srx_driver::messages::{
     self as msg, ControllerCmdCommand, EcuStatusState, ForceSensorStatus, Message, PsdCameraSpotValid, TorqueCmdEnable,
 };
+use srx_driver::secoc::{self, Authenticator};
 
 pub use srx_driver::messages::EncodeError;
 
@@ -178,6 +179,9 @@ pub struct EcuStatus {
     /// ... in a state that does not allow them (TorqueCmd Enable=1 while not
     /// enabled, Enable, ResetFaults).
     pub rejected_state: u8,
+    /// ... with authentication: for a wrong MAC or a stale freshness value
+    /// (forged, replayed, or from a node without the key).
+    pub rejected_auth: u8,
     /// Times the ECU's command watchdog fired.
     pub command_timeouts: u8,
     /// Amplifiers apply a nonzero torque.
@@ -460,6 +464,7 @@ fn ecu_status_of(m: &msg::EcuStatus, lost: u8) -> EcuStatus {
         rejected_counter: m.rejected_counter_raw() as u8,
         rejected_limit: m.rejected_limit_raw() as u8,
         rejected_state: m.rejected_state_raw() as u8,
+        rejected_auth: m.rejected_auth_raw() as u8,
         command_timeouts: m.command_timeouts_raw() as u8,
         torque_active: m.torque_active_raw() == 1,
         at_rest: m.at_rest_raw() == 1,
@@ -476,9 +481,37 @@ pub fn sync(cycle: u64) -> Frame {
     m.to_frame()
 }
 
-/// `ControllerCmd` (protocol 2.0): `cmd` with `sequence`, sealed with
+/// `ControllerCmd` with the 32-bit command `counter` (Sequence = counter mod
+/// 256), signed with `auth` (freshness = the counter) when given, else with
+/// Mac 0 ([`controller_cmd`]).
+pub fn controller_cmd_auth(cmd: Command, counter: u32, ack_fault: u8, auth: Option<&Authenticator>) -> Frame {
+    let mut f = controller_cmd(cmd, counter as u8, ack_fault);
+    if let Some(a) = auth {
+        // The frame is the message's DLC: signing cannot fail.
+        let _ = a.sign_frame(&secoc::CONTROLLER_CMD, &mut f, counter);
+    }
+    f
+}
+
+/// `TorqueCmd(k)`, signed with `auth` (freshness = k mod 2^32) when given
+/// ([`torque_cmd`] otherwise).
+pub fn torque_cmd_auth(
+    cycle: u64,
+    enable: bool,
+    tau: [f64; 2],
+    auth: Option<&Authenticator>,
+) -> Result<Frame, EncodeError> {
+    let mut f = torque_cmd(cycle, enable, tau)?;
+    if let Some(a) = auth {
+        let _ = a.sign_frame(&secoc::TORQUE_CMD, &mut f, cycle as u32);
+    }
+    Ok(f)
+}
+
+/// `ControllerCmd` (protocol 3.0): `cmd` with `sequence`, sealed with
 /// AliveCounter = sequence mod 16 and the CRC; `ack_fault` is the FaultCode a
-/// ResetFaults acknowledges (give 0 with every other command); Reserved 0.
+/// ResetFaults acknowledges (give 0 with every other command); Mac 0 (no
+/// authentication: [`controller_cmd_auth`] signs).
 pub fn controller_cmd(cmd: Command, sequence: u8, ack_fault: u8) -> Frame {
     let c = match cmd {
         Command::None => ControllerCmdCommand::None,
@@ -510,3 +543,6 @@ pub fn torque_cmd(cycle: u64, enable: bool, tau: [f64; 2]) -> Result<Frame, Enco
 /// Largest torque magnitude a `TorqueCmd` can carry \[N m\]: the DBC's
 /// maximum of `Tau1` (its minimum is one step further out).
 pub const TORQUE_CMD_MAX: f64 = msg::TorqueCmd::TAU1.max;
+
+/// Largest torque magnitude a `TorqueCmd` carries per joint \[N m\] (Tau1, Tau2).
+pub const TORQUE_CMD_MAX_NM: [f64; 2] = [msg::TorqueCmd::TAU1.max, msg::TorqueCmd::TAU2.max];

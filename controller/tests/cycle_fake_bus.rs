@@ -58,6 +58,7 @@ struct VecSink {
     rx: usize,
     tx: usize,
     states: Vec<CycleRecord>,
+    security: Vec<cycle::SecurityEvent>,
     finished: bool,
 }
 
@@ -73,6 +74,9 @@ impl RecordSink for VecSink {
     }
     fn finish(&mut self, _stats: &srx_controller::stats::RunStats, _outcome: &Outcome) {
         self.finished = true;
+    }
+    fn security(&mut self, event: &cycle::SecurityEvent) {
+        self.security.push(*event);
     }
 }
 
@@ -186,8 +190,10 @@ fn each_sync_is_answered_by_a_torque_cmd_with_its_counter_and_the_run_ends_disab
     for (i, &(_, _, en, tau)) in t[first_on..].iter().enumerate() {
         assert!(en);
         let s = ((i + 1) as f64 / 100.0).min(1.0);
+        // Within half a raw step of TorqueCmd.Tau (0.02 N m).
+        let q = 0.5 * srx_driver::messages::TorqueCmd::TAU1.factor + 1e-9;
         assert!(
-            (tau[0] - 1.5 * s).abs() < 1e-3 && (tau[1] + 0.75 * s).abs() < 1e-3,
+            (tau[0] - 1.5 * s).abs() < q && (tau[1] + 0.75 * s).abs() < q,
             "{i}: {tau:?}"
         );
     }
@@ -258,6 +264,36 @@ fn spoofed_torque_cmd_on_the_bus_faults() {
     assert!(fc == 40 || fc == 41, "fault at {fc}");
     assert_safe_stop(&tx, fc, &f);
     assert!(f.to_string().contains("another master"), "{f}");
+}
+
+#[test]
+fn with_authentication_a_foreign_torque_cmd_is_a_security_event_and_the_run_completes() {
+    // The ECU refuses a command without the key (RejectedAuth); the
+    // controller records it and keeps running, sending signed commands.
+    let key = srx_driver::secoc::Key::from_bytes([7; 16]);
+    let script = EcuScript {
+        spoof_at: Some(40),
+        ..EcuScript::default()
+    };
+    let mut law = FakeLaw::new([0.5, 0.5]).recording();
+    let (r, tx, sink) = run_with(
+        script,
+        &mut law,
+        LoopConfig {
+            auth: Some(key),
+            ..cfg(100)
+        },
+    );
+    assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
+    assert_eq!(r.stats.security_events, 1);
+    assert_eq!(sink.security.len(), 1);
+    let e = sink.security[0];
+    assert_eq!((e.id, e.count), (wire::TORQUE_CMD_ID, 1));
+    assert!(e.cycle == 40 || e.cycle == 41, "{e:?}");
+    assert!(
+        torques(&tx).len() == 100 && torques(&tx).iter().any(|t| t.2),
+        "it kept driving"
+    );
 }
 
 #[test]

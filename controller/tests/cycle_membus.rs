@@ -108,14 +108,18 @@ fn lockstep_run_over_the_memory_bus_pairs_every_sync_with_its_torque_cmd() {
             assert!(crc_ok);
             assert_eq!(counter as u64, k % 16);
             if enable {
-                // Ramped in after Enable, then the law's torque.
-                assert!(tau[0] > 0.0 && tau[0] <= 0.25 && tau[1] == -tau[0], "{tau:?}");
+                // Ramped in after Enable, then the law's torque (to a raw
+                // step of 0.02 N m: the ramp's first cycles round to 0).
+                assert!(tau[0] >= 0.0 && tau[0] <= 0.26 && tau[1] == -tau[0], "{tau:?}");
                 last_tau = tau;
             }
         }
     }
     assert_eq!(expect_cycle, 300);
-    assert_eq!(last_tau, [0.25, -0.25]);
+    assert!(
+        (last_tau[0] - 0.25).abs() <= 0.01 + 1e-9 && last_tau[1] == -last_tau[0],
+        "{last_tau:?}"
+    );
     let torques = frames.iter().filter(|f| f.id == wire::TORQUE_CMD_ID).count();
     assert_eq!(torques, 300);
 }

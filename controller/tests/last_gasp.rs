@@ -28,7 +28,7 @@ fn estops(frames: &[Frame]) -> Vec<u8> {
         .iter()
         .filter(|f| f.id == ControllerCmd::ID)
         .filter_map(|f| ControllerCmd::from_frame(f).ok())
-        .filter(|c| c.crc_ok() && c.alive_counter_raw() == c.sequence_raw() % 16 && c.reserved_raw() == 0)
+        .filter(|c| c.crc_ok() && c.alive_counter_raw() == c.sequence_raw() % 16 && c.mac_raw() == 0)
         .filter(|c| c.command() == ControllerCmdCommand::EmergencyStop)
         .map(|c| c.sequence_raw() as u8)
         .collect()

@@ -44,10 +44,10 @@ fn sensor_frames_round_trip_and_check_the_cycle() {
 
 #[test]
 fn torque_cmd_encodes_signed_values_and_refuses_out_of_range() {
-    let f = torque_cmd(33, true, [-1.5, 2.25]).unwrap();
+    let f = torque_cmd(33, true, [-1.5, 2.24]).unwrap();
     let (c, en, tau, ok) = decode_torque_cmd(&f).unwrap();
     assert_eq!((c, en, ok), (1, true, true));
-    assert!((tau[0] + 1.5).abs() < 1e-9 && (tau[1] - 2.25).abs() < 1e-9);
+    assert!((tau[0] + 1.5).abs() < 1e-9 && (tau[1] - 2.24).abs() < 1e-9);
     assert!(torque_cmd(0, true, [300.0, 0.0]).is_err());
     assert!(torque_cmd(0, true, [f64::NAN, 0.0]).is_err());
     assert_eq!(
@@ -160,4 +160,36 @@ fn torque_echo_is_a_sample_of_the_cycle() {
             error: E2eError::Counter { .. }
         }
     ));
+}
+
+#[test]
+fn signed_commands_carry_a_mac_for_their_freshness_and_keep_the_e2e_header() {
+    use srx_controller::wire::{controller_cmd_auth, torque_cmd_auth};
+    use srx_driver::secoc::{self, Authenticator, Key};
+    let a = Authenticator::new(&Key::from_bytes([9; 16]));
+    let plain = torque_cmd(70_000, true, [1.0, -0.5]).unwrap();
+    let signed = torque_cmd_auth(70_000, true, [1.0, -0.5], Some(&a)).unwrap();
+    assert_eq!(&plain.data()[1..5], &signed.data()[1..5], "the signals are the same");
+    assert_eq!(&plain.data()[5..], &[0, 0, 0], "no key: Mac 0");
+    assert!(a.verify(&secoc::TORQUE_CMD, signed.data(), 70_000).is_ok());
+    assert!(a.verify(&secoc::TORQUE_CMD, signed.data(), 70_001).is_err());
+    let (c, en, _, crc_ok) = decode_torque_cmd(&signed).unwrap();
+    assert_eq!(
+        (u64::from(c), en, crc_ok),
+        (70_000 % 16, true, true),
+        "the CRC covers the MAC"
+    );
+    let cmd = controller_cmd_auth(Command::Disable, 0x1_02_03, 0, Some(&a));
+    let m = srx_driver::messages::ControllerCmd::from_frame(&cmd).unwrap();
+    assert!(m.crc_ok());
+    assert_eq!(
+        (m.sequence_raw(), m.alive_counter_raw()),
+        (0x03, 0x03),
+        "Sequence = counter mod 256"
+    );
+    assert!(a.verify(&secoc::CONTROLLER_CMD, cmd.data(), 0x1_02_03).is_ok());
+    assert_eq!(
+        controller_cmd_auth(Command::Disable, 3, 0, None),
+        controller_cmd(Command::Disable, 3, 0)
+    );
 }

@@ -215,10 +215,10 @@ mod tests {
         );
         let l = bus_load(&db(), 1_000_000, Some(500.0), Stuffing::WorstCase).unwrap();
         assert!(l.total_percent <= 45.0, "{:.2} % at 500 Hz", l.total_percent);
-        // Sync 95 + 5 x 125 (7-byte frames: TorqueCmd and four samples with
-        // TorqueEcho) + 115 (ForceSensor) bits per cycle, plus EcuStatus 135
-        // bits x 10/s.
-        assert!((l.total_bits_per_s - (835.0 * 500.0 + 1350.0)).abs() < 1e-6);
+        // Sync 95 + TorqueCmd 135 (8 bytes with its MAC) + 4 x 125 (7-byte
+        // samples with TorqueEcho) + 115 (ForceSensor) bits per cycle, plus
+        // EcuStatus 135 bits x 10/s.
+        assert!((l.total_bits_per_s - (845.0 * 500.0 + 1350.0)).abs() < 1e-6);
     }
 
     #[test]

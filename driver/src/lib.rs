@@ -18,6 +18,8 @@
 //!   streams; [`log::read`], the one reader of any of them every tool
 //!   goes through, and [`log::play`], playing a log onto buses on absolute
 //!   deadlines (canplayer).
+//! - [`secoc`]: SecOC-style authentication of the commands: the key file,
+//!   AES-128-CMAC truncated into TorqueCmd and ControllerCmd, freshness.
 //! - [`busload`]: worst-case bus load as can-utils' canbusload computes it.
 //! - [`stats`]: per-id count, rate, jitter, gaps, E2E errors and bus load of a log.
 //! - [`convert`]: a log to MCAP with raw and DBC-decoded channels.
@@ -39,6 +41,7 @@ pub mod e2e;
 pub mod frame;
 pub mod log;
 pub mod messages;
+pub mod secoc;
 pub mod stats;
 
 /// The protocol definition this crate was generated from, for tools that need

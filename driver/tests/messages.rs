@@ -18,13 +18,14 @@ macro_rules! for_each_signal {
         $m!(ControllerCmd, command, set_command, command_raw, set_command_raw, COMMAND, enum ControllerCmdCommand);
         $m!(ControllerCmd, sequence, set_sequence, sequence_raw, set_sequence_raw, SEQUENCE, phys);
         $m!(ControllerCmd, ack_fault, set_ack_fault, ack_fault_raw, set_ack_fault_raw, ACK_FAULT, enum ControllerCmdAckFault);
-        $m!(ControllerCmd, reserved, set_reserved, reserved_raw, set_reserved_raw, RESERVED, phys);
+        $m!(ControllerCmd, mac, set_mac, mac_raw, set_mac_raw, MAC, phys);
         $m!(Sync, cycle, set_cycle, cycle_raw, set_cycle_raw, CYCLE, phys);
         $m!(TorqueCmd, crc, set_crc, crc_raw, set_crc_raw, CRC, phys);
         $m!(TorqueCmd, alive_counter, set_alive_counter, alive_counter_raw, set_alive_counter_raw, ALIVE_COUNTER, phys);
         $m!(TorqueCmd, enable, set_enable, enable_raw, set_enable_raw, ENABLE, enum TorqueCmdEnable);
         $m!(TorqueCmd, tau1, set_tau1, tau1_raw, set_tau1_raw, TAU1, phys);
         $m!(TorqueCmd, tau2, set_tau2, tau2_raw, set_tau2_raw, TAU2, phys);
+        $m!(TorqueCmd, mac, set_mac, mac_raw, set_mac_raw, MAC, phys);
         $m!(JointState, crc, set_crc, crc_raw, set_crc_raw, CRC, phys);
         $m!(JointState, alive_counter, set_alive_counter, alive_counter_raw, set_alive_counter_raw, ALIVE_COUNTER, phys);
         $m!(JointState, q1, set_q1, q1_raw, set_q1_raw, Q1, phys);
@@ -56,6 +57,7 @@ macro_rules! for_each_signal {
         $m!(EcuStatus, rejected_counter, set_rejected_counter, rejected_counter_raw, set_rejected_counter_raw, REJECTED_COUNTER, phys);
         $m!(EcuStatus, rejected_limit, set_rejected_limit, rejected_limit_raw, set_rejected_limit_raw, REJECTED_LIMIT, phys);
         $m!(EcuStatus, rejected_state, set_rejected_state, rejected_state_raw, set_rejected_state_raw, REJECTED_STATE, phys);
+        $m!(EcuStatus, rejected_auth, set_rejected_auth, rejected_auth_raw, set_rejected_auth_raw, REJECTED_AUTH, phys);
         $m!(EcuStatus, command_timeouts, set_command_timeouts, command_timeouts_raw, set_command_timeouts_raw, COMMAND_TIMEOUTS, phys);
         $m!(EcuStatus, torque_active, set_torque_active, torque_active_raw, set_torque_active_raw, TORQUE_ACTIVE, enum EcuStatusTorqueActive);
         $m!(EcuStatus, at_rest, set_at_rest, at_rest_raw, set_at_rest_raw, AT_REST, enum EcuStatusAtRest);
@@ -165,34 +167,22 @@ proptest! {
 #[test]
 fn raw_accessors_use_signedness() {
     let mut t = TorqueCmd::new(TorqueCmdEnable::Off, -1.0, 0.0).unwrap();
-    assert_eq!(t.tau1_raw(), -1000);
-    t.set_tau1_raw(-262_144).unwrap();
-    assert_eq!(t.tau1(), -262.144);
-    assert!(t.set_tau1_raw(262_144).is_err());
-    let e = t.set_tau2(300.0).unwrap_err();
+    assert_eq!(t.tau1_raw(), -50);
+    t.set_tau1_raw(-8192).unwrap();
+    assert_eq!(t.tau1(), -163.84);
+    assert!(t.set_tau1_raw(8192).is_err());
+    let e = t.set_tau2(100.0).unwrap_err();
     assert_eq!((e.message, e.signal), ("TorqueCmd", "Tau2"));
 }
 
 #[test]
 fn constructors_take_physical_values_and_enums() {
-    let c = ControllerCmd::new(
-        ControllerCmdCommand::EmergencyStop,
-        7.0,
-        ControllerCmdAckFault::None,
-        0.0,
-    )
-    .unwrap();
+    let c = ControllerCmd::new(ControllerCmdCommand::EmergencyStop, 7.0, ControllerCmdAckFault::None).unwrap();
     assert_eq!(c.payload(), &[0, 0x40, 7, 0, 0, 0, 0, 0]);
     let c = c.sealed(7);
     assert_eq!(c.payload()[1], 0x47, "AliveCounter = Sequence mod 16 in the low nibble");
     assert!(c.crc_ok());
-    let r = ControllerCmd::new(
-        ControllerCmdCommand::ResetFaults,
-        18.0,
-        ControllerCmdAckFault::PowerUp,
-        0.0,
-    )
-    .unwrap();
+    let r = ControllerCmd::new(ControllerCmdCommand::ResetFaults, 18.0, ControllerCmdAckFault::PowerUp).unwrap();
     assert_eq!(&r.payload()[1..4], &[0x30, 18, 8]);
     assert_eq!(
         ControllerCmdAckFault::ControllerStop.to_raw(),
@@ -207,10 +197,16 @@ fn constructors_take_physical_values_and_enums() {
         2.0,
         3.0,
         4.0,
+        6.0,
         5.0,
     )
     .unwrap();
-    assert_eq!(s.payload(), &[0, 0x50, 0x32, 1, 2, 3, 4, 5]);
+    // Six 7-bit counters from bit 22 (protocol 3.0), checked against cantools' encoding.
+    assert_eq!(s.payload(), &[0, 0x50, 114, 64, 48, 32, 24, 10]);
+    assert_eq!(
+        (s.rejected_state_raw(), s.rejected_auth_raw(), s.command_timeouts_raw()),
+        (4, 6, 5)
+    );
     assert_eq!(s.fault_code().label(), Some("E2eError"));
     let e = TorqueEcho::new(1.5, -0.25).unwrap().sealed(33);
     assert!(e.crc_ok() && e.alive_counter_raw() == 1 && e.tau1() == 1.5 && e.tau2() == -0.25);
@@ -275,10 +271,10 @@ fn dispatcher_decodes_every_id() {
     }
     assert_eq!(decode(0x7FF, &[]), Err(DecodeError::UnknownId { id: 0x7FF }));
     assert_eq!(decode(0x45, &[0; 7]), Err(DecodeError::UnknownId { id: 0x45 }));
-    let ext = Frame::new_extended(68, &[0; 7]).unwrap();
+    let ext = Frame::new_extended(68, &[0; 8]).unwrap();
     assert!(decode_frame(&ext).is_err());
     assert!(TorqueCmd::from_frame(&ext).is_err());
-    let remote = Frame::new_remote(68, false, 7).unwrap();
+    let remote = Frame::new_remote(68, false, 8).unwrap();
     assert_eq!(decode_frame(&remote), Err(DecodeError::NotData { id: 68 }));
     let other = JointState::new(0.0, 0.0).unwrap().to_frame();
     assert_eq!(
@@ -289,7 +285,7 @@ fn dispatcher_decodes_every_id() {
             extended: false
         })
     );
-    assert!(matches!(decode(68, &[0; 7]), Ok(Message::TorqueCmd(_))));
+    assert!(matches!(decode(68, &[0; 8]), Ok(Message::TorqueCmd(_))));
     assert!(matches!(decode(32, &[0; 4]), Ok(Message::Sync(_))));
 }
 

@@ -399,10 +399,17 @@ impl SimConfig {
         non_negative(file, "plant.stop_damping_nms_per_rad", p.stop_damping_nms_per_rad)?;
         positive_pair(file, "plant.torque_max_nm", p.torque_max_nm)?;
         positive_pair(file, "plant.command_limit_nm", p.command_limit_nm)?;
-        if p.command_limit_nm.iter().any(|&v| v > 262.0) {
+        let range = [
+            srx_driver::messages::TorqueCmd::TAU1.max,
+            srx_driver::messages::TorqueCmd::TAU2.max,
+        ];
+        if p.command_limit_nm.iter().zip(range).any(|(&v, r)| v > r) {
             return bad(
                 "plant.command_limit_nm",
-                "must be at most 262 N m (the TorqueCmd range)",
+                &format!(
+                    "must be at most [{}, {}] N m (the TorqueCmd range of Tau1, Tau2)",
+                    range[0], range[1]
+                ),
             );
         }
         if p.watchdog_periods == 0 {

@@ -28,13 +28,25 @@
 //! current cycle mod 16 and no command was accepted for this cycle yet, the
 //! ECU is Enabled, Enable = On and |tau_i| is within `plant.command_limit_nm`.
 //! Rejections are counted per reason (EcuStatus RejectedCrc, RejectedCounter,
-//! RejectedState, RejectedLimit; saturating at 255 on the wire). A rejected
+//! RejectedState, RejectedLimit, RejectedAuth; saturating at 127 on the wire). A rejected
 //! command changes nothing: the torque held so far stays until the watchdog.
 //! A valid command with Enable = Off sets zero torque and feeds the watchdog.
 //!
+//! # Authentication (`--key`, [`SimEcu::with_key`])
+//!
+//! With a key, a TorqueCmd whose `Mac` is not the CMAC for the current Sync
+//! cycle, or a second one for a cycle already answered, is rejected
+//! (RejectedAuth) right after the CRC check: a forged frame, a replayed
+//! frame from an earlier cycle, a late one, a frame from a node without the
+//! key. A ControllerCmd whose `Mac` does not match the counter its Sequence
+//! stands for, or whose counter is not above the last accepted one (at most
+//! 255 ahead), is rejected the same way (`srx_driver::secoc::CounterWindow`);
+//! the repeat rule below is then not needed. No such frame alone changes the
+//! state. Without a key, ControllerCmd's `Mac` must be 0 (RejectedCrc).
+//!
 //! # Commands (`ControllerCmd`, E2E protected)
 //!
-//! A wrong length, a wrong CRC or Reserved != 0 is rejected (RejectedCrc); an
+//! A wrong length, a wrong CRC or (without a key) Mac != 0 is rejected (RejectedCrc); an
 //! AliveCounter that is not Sequence mod 16 too (RejectedCounter). A repeat
 //! (the Command and Sequence of the last accepted command) is dropped, except
 //! EmergencyStop and QuickStop, which are always acted on. Enable needs Ready
@@ -81,6 +93,7 @@ use srx_driver::messages::{
     EcuStatusTorqueActive, ForceSensor, ForceSensorStatus, JointState, JointVelocity, Message, PsdCamera,
     PsdCameraSpotValid, TorqueCmd, TorqueCmdEnable, TorqueEcho,
 };
+use srx_driver::secoc::{self, Authenticator, CounterWindow, Key};
 
 /// Period of the cyclic EcuStatus frame \[s\].
 pub const STATUS_PERIOD_S: f64 = 0.1;
@@ -99,8 +112,8 @@ pub enum PhysicsClock {
 /// Rejected commands and watchdog events, as EcuStatus reports them.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Counters {
-    /// TorqueCmd or ControllerCmd with a wrong CRC or a wrong length, or a
-    /// ControllerCmd with Reserved != 0.
+    /// TorqueCmd or ControllerCmd with a wrong CRC or a wrong length, or (no
+    /// key) a ControllerCmd with Mac != 0.
     pub rejected_crc: u32,
     /// TorqueCmd with an alive counter that is not the current cycle's, or a
     /// repeat; ControllerCmd whose AliveCounter is not Sequence mod 16.
@@ -110,6 +123,9 @@ pub struct Counters {
     /// TorqueCmd with Enable = On while the ECU was not Enabled; Enable or
     /// ResetFaults refused in the ECU's state.
     pub rejected_state: u32,
+    /// With a key: TorqueCmd or ControllerCmd with a wrong MAC or a stale
+    /// freshness value.
+    pub rejected_auth: u32,
     /// Times the command watchdog fired.
     pub command_timeouts: u32,
     /// Frames this ECU could not encode (a non-finite value: the physics failed).
@@ -187,6 +203,8 @@ pub struct SimEcu {
     last_command: Option<(u64, u64)>,
     /// Lockstep: a status to send with the next Sync (a state change by a command).
     status_pending: bool,
+    /// With a key: the authenticator and the ControllerCmd counter window.
+    auth: Option<(Authenticator, CounterWindow)>,
 }
 
 impl SimEcu {
@@ -226,7 +244,20 @@ impl SimEcu {
             next_status_s: 0.0,
             last_command: None,
             status_pending: false,
+            auth: None,
         }
+    }
+
+    /// The same ECU, authenticating TorqueCmd and ControllerCmd with `key`
+    /// (module doc, "Authentication").
+    pub fn with_key(mut self, key: &Key) -> SimEcu {
+        self.auth = Some((Authenticator::new(key), CounterWindow::new()));
+        self
+    }
+
+    /// Whether the ECU authenticates commands.
+    pub fn authenticates(&self) -> bool {
+        self.auth.is_some()
     }
 
     /// The world (plant, person, sensors).
@@ -541,6 +572,14 @@ impl SimEcu {
             self.counters.rejected_counter += 1;
             return;
         };
+        if let Some((a, _)) = &self.auth {
+            // Freshness = the cycle of the last Sync (mod 2^32): a frame made
+            // for any other cycle fails, and a cycle is answered only once.
+            if a.verify(&secoc::TORQUE_CMD, c.payload(), k as u32).is_err() || self.accepted_this_cycle {
+                self.counters.rejected_auth += 1;
+                return;
+            }
+        }
         if c.alive_counter_raw() != k % 16 || self.accepted_this_cycle {
             self.counters.rejected_counter += 1;
             return;
@@ -564,13 +603,31 @@ impl SimEcu {
     }
 
     fn on_command(&mut self, c: &ControllerCmd, out: &mut impl FnMut(Frame)) {
-        if !c.crc_ok() || c.reserved_raw() != 0 {
+        let keyed = self.auth.is_some();
+        if !c.crc_ok() || (!keyed && c.mac_raw() != 0) {
             self.counters.rejected_crc += 1;
             return;
         }
         let seq = c.sequence_raw();
+        let mut counter = None;
+        if let Some((a, window)) = &self.auth {
+            let fresh = window.candidate(seq as u8);
+            match fresh {
+                Some(f) if a.verify(&secoc::CONTROLLER_CMD, c.payload(), f).is_ok() => counter = Some(f),
+                _ => {
+                    self.counters.rejected_auth += 1;
+                    return;
+                }
+            }
+        }
         if c.alive_counter_raw() != seq % 16 {
             self.counters.rejected_counter += 1;
+            return;
+        }
+        if let (Some((_, window)), Some(f)) = (self.auth.as_mut(), counter)
+            && window.accept(f).is_err()
+        {
+            self.counters.rejected_auth += 1;
             return;
         }
         let cmd = c.command();
@@ -579,7 +636,7 @@ impl SimEcu {
             cmd,
             ControllerCmdCommand::EmergencyStop | ControllerCmdCommand::QuickStop
         );
-        if self.last_command == Some(key) && !always {
+        if !keyed && self.last_command == Some(key) && !always {
             // A repeat of the last accepted command: the same request again.
             return;
         }
@@ -667,7 +724,8 @@ impl SimEcu {
     }
 
     fn send_status(&mut self, out: &mut impl FnMut(Frame)) {
-        let sat = |n: u32| f64::from(n.min(255));
+        let max = EcuStatus::REJECTED_CRC.max as u32;
+        let sat = |n: u32| f64::from(n.min(max));
         let c = &self.counters;
         let active = if self.applied() != Vec2::zeros() {
             EcuStatusTorqueActive::On
@@ -688,6 +746,7 @@ impl SimEcu {
             sat(c.rejected_counter),
             sat(c.rejected_limit),
             sat(c.rejected_state),
+            sat(c.rejected_auth),
             sat(c.command_timeouts),
         ) {
             Ok(m) => {

@@ -8,10 +8,14 @@ use srx_driver::messages::{
     EcuStatusState, EcuStatusTorqueActive, ForceSensor, JointState, JointVelocity, PsdCamera, PsdCameraSpotValid, Sync,
     TorqueCmd, TorqueCmdEnable, TorqueEcho,
 };
+use srx_driver::secoc::{self, Authenticator, Key};
 use srx_sim_ecu::config::StopMode;
 use srx_sim_ecu::{PhysicsClock, SimConfig, SimEcu};
 
 const T_NS: u64 = 2_000_000;
+
+/// The key of the authenticated benches.
+const KEY: Key = Key::from_bytes([0x5A; 16]);
 
 fn config() -> SimConfig {
     SimConfig::with_experiment(ExperimentSection {
@@ -28,11 +32,13 @@ struct Bench {
     k: u64,
     seq: u64,
     out: Vec<Frame>,
+    /// With a key: commands are signed (SecOC-style), the ECU authenticates.
+    auth: Option<Authenticator>,
 }
 
 /// A protected ControllerCmd (protocol 2.0).
 fn cmd_frame(c: ControllerCmdCommand, seq: u64, ack: EcuStatusFaultCode) -> Frame {
-    ControllerCmd::new(c, seq as f64, ControllerCmdAckFault::from_raw(ack.to_raw()), 0.0)
+    ControllerCmd::new(c, seq as f64, ControllerCmdAckFault::from_raw(ack.to_raw()))
         .unwrap()
         .sealed(seq)
         .to_frame()
@@ -48,7 +54,15 @@ impl Bench {
             k: 0,
             seq: 0,
             out: Vec::new(),
+            auth: None,
         }
+    }
+    /// A bench whose ECU and controller share `KEY`.
+    fn keyed() -> Bench {
+        let mut b = Bench::with(config());
+        b.ecu = b.ecu.with_key(&KEY);
+        b.auth = Some(Authenticator::new(&KEY));
+        b
     }
     fn feed(&mut self, f: Frame) {
         let tf = TimedFrame {
@@ -91,7 +105,11 @@ impl Bench {
     /// A new command (next Sequence) acknowledging `ack`.
     fn command_ack(&mut self, c: ControllerCmdCommand, ack: EcuStatusFaultCode) {
         self.seq += 1;
-        self.feed(cmd_frame(c, self.seq, ack));
+        let mut f = cmd_frame(c, self.seq, ack);
+        if let Some(a) = &self.auth {
+            a.sign_frame(&secoc::CONTROLLER_CMD, &mut f, self.seq as u32).unwrap();
+        }
+        self.feed(f);
     }
     /// A ControllerCmd with the Sequence given (a repeat when it is the last one).
     fn command_with_seq(&mut self, c: ControllerCmdCommand, seq: u64) {
@@ -117,7 +135,11 @@ impl Bench {
         TorqueCmd::new(enable, tau1, tau2).unwrap().sealed(self.k - 1)
     }
     fn send_torque(&mut self, c: TorqueCmd) {
-        self.feed(c.to_frame());
+        let mut f = c.to_frame();
+        if let Some(a) = &self.auth {
+            a.sign_frame(&secoc::TORQUE_CMD, &mut f, (self.k - 1) as u32).unwrap();
+        }
+        self.feed(f);
     }
     /// The latest EcuStatus the ECU sent (forcing one by a state change is not
     /// needed: it answers one on every Sync 100 ms apart, and on every change).
@@ -284,15 +306,16 @@ fn a_controller_cmd_with_a_bad_crc_length_or_reserved_is_rejected_and_counted() 
     d.copy_from_slice(good.data());
     d[0] ^= 0x21;
     b.feed(Frame::new(ControllerCmd::ID, &d).unwrap());
-    // Reserved not 0, sealed (the CRC right).
-    let mut m = ControllerCmd::new(ControllerCmdCommand::Enable, 51.0, ControllerCmdAckFault::None, 1.0).unwrap();
+    // Mac not 0 at an ECU without a key, sealed (the CRC right).
+    let mut m = ControllerCmd::new(ControllerCmdCommand::Enable, 51.0, ControllerCmdAckFault::None).unwrap();
+    m.set_mac_raw(1).unwrap();
     m.seal(51);
     b.feed(m.to_frame());
     // The old 2-byte layout of protocol 1.0.
     b.feed(Frame::new(ControllerCmd::ID, &[1, 52]).unwrap());
     // AliveCounter not Sequence mod 16.
     b.feed(
-        ControllerCmd::new(ControllerCmdCommand::Enable, 53.0, ControllerCmdAckFault::None, 0.0)
+        ControllerCmd::new(ControllerCmdCommand::Enable, 53.0, ControllerCmdAckFault::None)
             .unwrap()
             .sealed(54)
             .to_frame(),
@@ -802,4 +825,119 @@ fn realtime_physics_follows_the_bus_clock_and_the_watchdog_fires_in_time() {
     ecu.poll(Timestamp(t0 + 1_100_000_000), &mut |f| out.push(f));
     assert_eq!(ecu.state(), EcuStatusState::Fault);
     assert_eq!(ecu.truth().world.tau_applied, Vec2::zeros());
+}
+
+/// A keyed ECU, Ready then Enabled by signed commands, driving 20 cycles.
+fn keyed_enabled_driving() -> Bench {
+    let mut b = Bench::keyed();
+    b.sync();
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::PowerUp);
+    assert_eq!(b.ecu.state(), EcuStatusState::Ready, "a signed reset is accepted");
+    b.command(ControllerCmdCommand::Enable);
+    assert_eq!(b.ecu.state(), EcuStatusState::Enabled, "a signed Enable is accepted");
+    b.drive(20, 2.0, -1.0);
+    assert_eq!(b.ecu.truth().world.tau_applied, Vec2::new(2.0, -1.0));
+    assert_eq!(b.ecu.truth().counters.rejected_auth, 0);
+    b
+}
+
+#[test]
+fn with_a_key_forged_replayed_and_unsigned_torque_commands_are_rejected_as_auth_and_never_applied() {
+    let mut b = keyed_enabled_driving();
+    // A genuine command captured in this cycle, for replay later.
+    b.sync();
+    let k_old = b.k - 1;
+    let mut captured = b.torque(TorqueCmdEnable::On, 2.0, -1.0).to_frame();
+    b.auth
+        .as_ref()
+        .unwrap()
+        .sign_frame(&secoc::TORQUE_CMD, &mut captured, k_old as u32)
+        .unwrap();
+    b.feed(captured);
+    let other = Authenticator::new(&Key::from_bytes([0x33; 16]));
+    for i in 0..40u64 {
+        b.sync();
+        let k = b.k - 1;
+        // Forged: CRC and alive counter right, MAC wrong (another key), a
+        // dangerous torque, sent before the genuine command.
+        let mut forged = b.torque(TorqueCmdEnable::On, 50.0, 25.0).to_frame();
+        other.sign_frame(&secoc::TORQUE_CMD, &mut forged, k as u32).unwrap();
+        b.feed(forged);
+        // Unsigned (a node without the key): Mac 0, CRC right.
+        b.feed(b.torque(TorqueCmdEnable::On, -50.0, 0.0).to_frame());
+        // The genuine one.
+        b.send_torque(b.torque(TorqueCmdEnable::On, 2.0, -1.0));
+        // Replays: of this cycle's genuine frame, and of the one from k_old
+        // (every 16 cycles its alive counter is right again).
+        let mut again = b.torque(TorqueCmdEnable::On, 2.0, -1.0).to_frame();
+        b.auth
+            .as_ref()
+            .unwrap()
+            .sign_frame(&secoc::TORQUE_CMD, &mut again, k as u32)
+            .unwrap();
+        b.feed(again);
+        b.feed(captured);
+        assert_eq!(
+            b.ecu.truth().world.tau_applied,
+            Vec2::new(2.0, -1.0),
+            "cycle {k}: only the genuine torque"
+        );
+        assert_eq!(b.ecu.state(), EcuStatusState::Enabled, "no fault from refused frames");
+        assert_eq!(u64::from(b.ecu.truth().counters.rejected_auth), 4 * (i + 1));
+    }
+    let c = b.ecu.truth().counters;
+    assert_eq!(
+        (c.rejected_crc, c.rejected_counter, c.rejected_state, c.rejected_limit),
+        (0, 0, 0, 0)
+    );
+    // EcuStatus carries the count, saturated at the signal's 127.
+    let s = b.run_cycles_until_status(|b| b.send_torque(b.torque(TorqueCmdEnable::On, 2.0, -1.0)));
+    assert_eq!(s.rejected_auth_raw(), 127);
+}
+
+#[test]
+fn with_a_key_an_unsigned_or_replayed_controller_cmd_is_rejected_and_counted() {
+    let mut b = keyed_enabled_driving();
+    // Disable and EmergencyStop from a node without the key (Mac 0, CRC and
+    // alive counter right, the next Sequence).
+    for (i, c) in [ControllerCmdCommand::Disable, ControllerCmdCommand::EmergencyStop]
+        .into_iter()
+        .enumerate()
+    {
+        b.sync();
+        b.feed(cmd_frame(c, b.seq + 1, EcuStatusFaultCode::None));
+        b.send_torque(b.torque(TorqueCmdEnable::On, 2.0, -1.0));
+        assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
+        assert_eq!(b.ecu.truth().counters.rejected_auth, i as u32 + 1);
+    }
+    // A genuine signed Disable captured with counter 1 (an earlier run's, or
+    // this one's ResetFaults counter): stale, since counter 2 was accepted.
+    let a = b.auth.clone().unwrap();
+    let mut replay = cmd_frame(ControllerCmdCommand::Disable, 1, EcuStatusFaultCode::None);
+    a.sign_frame(&secoc::CONTROLLER_CMD, &mut replay, 1).unwrap();
+    b.feed(replay);
+    assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
+    assert_eq!(b.ecu.truth().counters.rejected_auth, 3);
+    // The controller's own next command still works.
+    b.command(ControllerCmdCommand::Disable);
+    assert_eq!(b.ecu.state(), EcuStatusState::Ready);
+    assert_eq!(b.ecu.truth().counters.rejected_crc, 0);
+}
+
+#[test]
+fn without_a_key_the_ecu_refuses_signed_controller_cmds_and_a_keyed_one_unsigned() {
+    // Mismatched ends never enable: a keyless ECU sees Mac != 0 (RejectedCrc),
+    // a keyed ECU an unsigned command (RejectedAuth).
+    let mut b = Bench::new();
+    b.auth = Some(Authenticator::new(&KEY));
+    b.sync();
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::PowerUp);
+    assert_eq!(b.ecu.state(), EcuStatusState::Fault);
+    assert_eq!(b.ecu.truth().counters.rejected_crc, 1);
+    let mut b = Bench::keyed();
+    b.auth = None;
+    b.sync();
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::PowerUp);
+    assert_eq!(b.ecu.state(), EcuStatusState::Fault);
+    assert_eq!(b.ecu.truth().counters.rejected_auth, 1);
 }

@@ -95,7 +95,7 @@ impl Controller {
     /// A protected ControllerCmd with the next Sequence, acknowledging `ack`.
     fn command_ack(&mut self, c: ControllerCmdCommand, ack: ControllerCmdAckFault) {
         self.seq += 1;
-        let f = ControllerCmd::new(c, self.seq as f64, ack, 0.0)
+        let f = ControllerCmd::new(c, self.seq as f64, ack)
             .unwrap()
             .sealed(self.seq)
             .to_frame();
@@ -213,7 +213,7 @@ fn bad_commands_over_the_bus_are_counted_in_ecu_status() {
             20 => {
                 c.send(cmd.to_frame()); // the good one, then its repeat below
             }
-            30 => cmd = TorqueCmd::new(TorqueCmdEnable::On, 200.0, 0.0).unwrap().sealed(c.k - 1),
+            30 => cmd = TorqueCmd::new(TorqueCmdEnable::On, 150.0, 0.0).unwrap().sealed(c.k - 1),
             _ => {}
         }
         c.send(cmd.to_frame());

@@ -38,10 +38,7 @@ fn play(cfg: &SimConfig, mut law: impl FnMut(f64, &Measured) -> Vec2, mut watch:
         (1u64, ControllerCmdCommand::ResetFaults, ControllerCmdAckFault::PowerUp),
         (2, ControllerCmdCommand::Enable, ControllerCmdAckFault::None),
     ] {
-        let f = ControllerCmd::new(c, seq as f64, ack, 0.0)
-            .unwrap()
-            .sealed(seq)
-            .to_frame();
+        let f = ControllerCmd::new(c, seq as f64, ack).unwrap().sealed(seq).to_frame();
         feed(&mut ecu, 0, f, &mut out);
     }
     for k in 0..cycles {

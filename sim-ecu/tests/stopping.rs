@@ -52,7 +52,7 @@ impl Ctl {
     }
     fn command(&mut self, c: ControllerCmdCommand, ack: ControllerCmdAckFault) {
         self.seq += 1;
-        let f = ControllerCmd::new(c, self.seq as f64, ack, 0.0)
+        let f = ControllerCmd::new(c, self.seq as f64, ack)
             .unwrap()
             .sealed(self.seq)
             .to_frame();

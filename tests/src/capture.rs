@@ -77,7 +77,7 @@ pub fn protocol_len(id: u32) -> Option<usize> {
     match id {
         SYNC_ID => Some(4),
         CONTROLLER_CMD_ID => Some(8),
-        TORQUE_CMD_ID => Some(7),
+        TORQUE_CMD_ID => Some(8),
         ECU_STATUS_ID => Some(8),
         _ => SENSORS.iter().find(|s| s.0 == id).map(|s| s.2),
     }
@@ -821,7 +821,7 @@ mod tests {
             PsdCamera::new(PsdCameraSpotValid::NotSeen, 0.0, 0.0, 0.0)
                 .map(|m| m.sealed(k).to_frame())
                 .unwrap(),
-            TorqueCmd::new(TorqueCmdEnable::On, 0.5, -0.25)
+            TorqueCmd::new(TorqueCmdEnable::On, 0.5, -0.24)
                 .map(|m| m.sealed(k).to_frame())
                 .unwrap(),
         ]
@@ -929,7 +929,7 @@ mod tests {
     #[test]
     fn the_pinned_protocol_is_the_dbc_s() {
         assert_eq!((Sync::ID, Sync::DLC), (SYNC_ID, 4));
-        assert_eq!((TorqueCmd::ID, TorqueCmd::DLC), (TORQUE_CMD_ID, 7));
+        assert_eq!((TorqueCmd::ID, TorqueCmd::DLC), (TORQUE_CMD_ID, 8));
         assert_eq!((EcuStatus::ID, EcuStatus::DLC), (ECU_STATUS_ID, 8));
         assert_eq!((ControllerCmd::ID, ControllerCmd::DLC), (CONTROLLER_CMD_ID, 8));
         assert_eq!(
@@ -975,7 +975,7 @@ mod tests {
         assert_eq!(r.count(TORQUE_CMD_ID), 40);
         assert_eq!(r.statuses.len(), 13);
         assert_eq!(r.torque_cmds.len(), 40);
-        assert!(r.torque_cmds.iter().all(|t| t.enable && t.tau == [0.5, -0.25]));
+        assert!(r.torque_cmds.iter().all(|t| t.enable && t.tau == [0.5, -0.24]));
         assert_eq!(r.joints.len(), 40);
     }
 
@@ -1137,7 +1137,7 @@ mod tests {
                 Anomaly::WrongLength {
                     id: TORQUE_CMD_ID,
                     line: 9,
-                    expected: 7,
+                    expected: 8,
                     got: 3,
                 },
                 Anomaly::CycleNotIncreasing {

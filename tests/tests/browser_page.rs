@@ -71,6 +71,7 @@ fn a_mouse_drag_in_chromium_brings_the_arm_into_view_and_the_robot_takes_over() 
             clock: ClockMode::Paced,
             browser_person: Some(addr),
             live: None,
+            key: None,
         };
         demo::run_experiment_with(&exp, &run_dir, &opts, Arc::new(Progress::default()))
     });

@@ -112,6 +112,7 @@ fn start_demo_clocked(
             clock,
             browser_person: Some(addr),
             live: None,
+            key: None,
         };
         demo::run_experiment_with(&exp, &dir, &opts, Arc::new(Progress::default())).map_err(|e| e.to_string())
     })
@@ -455,6 +456,7 @@ fn the_realtime_demo_keeps_wall_clock_pace_and_reports_its_jitter() {
         clock: ClockMode::Realtime,
         browser_person: None,
         live: None,
+        key: None,
     };
     let rt = demo::run_experiment_with(&exp, &out_dir("realtime"), &opts, Arc::new(Progress::default()))
         .expect("realtime run");

@@ -119,6 +119,11 @@ struct DemoArgs {
     /// With --person browser: --clock realtime or paced.
     #[command(flatten)]
     person: srx_sim_ecu::live::PersonArgs,
+    /// Authenticate TorqueCmd and ControllerCmd (SecOC-style, AES-128-CMAC)
+    /// with the 128-bit key in FILE: 32 hex digits, a file that group and
+    /// others cannot read (chmod 600). The ECU must hold the same key.
+    #[arg(long, value_name = "FILE")]
+    key: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -178,6 +183,17 @@ struct RunArgs {
     /// Find the cause first.
     #[arg(long, value_name = "NAME")]
     ack_fault: Option<String>,
+    /// Authenticate TorqueCmd and ControllerCmd (SecOC-style, AES-128-CMAC)
+    /// with the 128-bit key in FILE: 32 hex digits, a file that group and
+    /// others cannot read (chmod 600). The ECU must hold the same key.
+    #[arg(long, value_name = "FILE")]
+    key: Option<PathBuf>,
+}
+
+/// The key of `--key`, or none.
+fn load_key(path: Option<&std::path::Path>) -> Result<Option<srx_driver::secoc::Key>, String> {
+    path.map(|p| srx_driver::secoc::Key::load(p).map_err(|e| format!("--key: {e}")))
+        .transpose()
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -360,6 +376,7 @@ fn prompt(conf: Arc<Confirmation>, stop: Arc<AtomicBool>, refused: Arc<AtomicBoo
 fn run(a: RunArgs) -> Result<ExitCode, String> {
     use std::io::IsTerminal;
     let ack = ack_fault(a.ack_fault.as_deref())?;
+    let key = load_key(a.key.as_deref())?;
     let interactive = !a.dry_run && !a.confirm_enable;
     if interactive && !std::io::stdin().is_terminal() {
         return Err(
@@ -396,7 +413,10 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
     let gasp = if a.dry_run {
         None
     } else {
-        let g = LastGasp::new(open_bus(&a.bus)?);
+        let g = LastGasp::with_auth(
+            open_bus(&a.bus)?,
+            key.as_ref().map(srx_driver::secoc::Authenticator::new),
+        );
         last_gasp::install_panic_hook(g.clone());
         Some(g)
     };
@@ -433,6 +453,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
     let mut spec = RunSpec::new(&cfg, clock, a.dry_run);
     spec.loop_cfg.confirmed = a.confirm_enable;
     spec.loop_cfg.ack_fault = ack;
+    spec.loop_cfg.auth = key;
     let refused = Arc::new(AtomicBool::new(false));
     if interactive {
         let conf = Arc::new(Confirmation::new());
@@ -449,6 +470,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
         cycles = spec.loop_cfg.cycles,
         rate_hz = cfg.experiment.rate_hz,
         dry_run = a.dry_run,
+        authenticated = key.is_some(),
         "starting"
     );
     let result = match runner::spawn(spec, bus, law, sink, stop).and_then(|h| h.join()) {
@@ -606,6 +628,7 @@ fn demo(a: DemoArgs) -> Result<ExitCode, String> {
         clock,
         browser_person: a.person.browser(),
         live: a.live.as_deref().map(live_addr).transpose()?,
+        key: load_key(a.key.as_deref())?,
     };
     if browser {
         errln(&format!(

@@ -585,7 +585,7 @@ mod tests {
         );
         // The status after the logged TorqueCmd waits for ours.
         assert!(bus.recv(Duration::ZERO).unwrap().is_none());
-        bus.send(&wire::torque_cmd(0, true, [1.0, -2.003]).unwrap()).unwrap();
+        bus.send(&wire::torque_cmd(0, true, [1.0, -2.06]).unwrap()).unwrap();
         assert_eq!(bus.recv(Duration::ZERO).unwrap().unwrap().frame, status);
         assert!(!stop.load(Ordering::Acquire));
         bus.send(&wire::sync(1)).unwrap();

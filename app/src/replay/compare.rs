@@ -7,7 +7,7 @@ use srx_driver::frame::Frame;
 use srx_driver::messages::{TorqueCmd, TorqueCmdEnable};
 
 /// One raw step of `TorqueCmd.Tau1` / `Tau2` [N m] (the DBC's factor).
-pub const TAU_STEP_NM: f64 = 0.001;
+pub const TAU_STEP_NM: f64 = srx_driver::messages::TorqueCmd::TAU1.factor;
 /// The default tolerance of [`replay`](super::replay()): one raw step of `Tau` [N m].
 pub const DEFAULT_TOLERANCE_NM: f64 = TAU_STEP_NM;
 

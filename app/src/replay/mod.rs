@@ -32,7 +32,7 @@
 //!   as the [`BusError`](srx_driver::bus::BusError) a SocketCAN bus would return.
 //! - **What is compared**: the `TorqueCmd(k)` the loop sends is paired with
 //!   the logged `TorqueCmd(k)`; the deviation per joint is counted in raw
-//!   steps of `Tau` (0.001 N m, [`TAU_STEP_NM`]), so a deterministic replay
+//!   steps of `Tau` (0.02 N m, [`TAU_STEP_NM`]), so a deterministic replay
 //!   gives exactly 0, and `Enable` must agree. `ControllerCmd`s the loop sends
 //!   are accepted and ignored (the safety machine's commands follow from the
 //!   same frames, and a divergence shows up in the torque and `Enable`).

@@ -21,6 +21,49 @@ pub const STATS_TOPIC: &str = "/controller/stats";
 /// Schema name of [`STATS_TOPIC`].
 pub const STATS_SCHEMA_NAME: &str = "srx.ControllerStats";
 
+/// Topic of the security events (authentication on: a command frame this
+/// controller did not send, refused by the ECU).
+pub const SECURITY_TOPIC: &str = "/controller/security";
+/// Schema name of [`SECURITY_TOPIC`].
+pub const SECURITY_SCHEMA_NAME: &str = "srx.SecurityEvent";
+/// JSON Schema of `/controller/security`.
+pub const SECURITY_SCHEMA: &str = r#"{
+  "title": "srx.SecurityEvent",
+  "description": "With authentication on: a TorqueCmd or ControllerCmd on the bus that this controller did not send (forged, replayed, or from a node without the key); the ECU refuses it and counts it in EcuStatus RejectedAuth",
+  "type": "object",
+  "properties": {
+    "cycle": { "type": "integer", "description": "the controller's cycle when it arrived" },
+    "id": { "type": "integer", "description": "CAN id" },
+    "message": { "type": "string", "description": "DBC message name" },
+    "count": { "type": "integer", "description": "foreign command frames so far in the run, this one included" }
+  },
+  "required": ["cycle", "id", "message", "count"]
+}"#;
+
+/// One security event as JSON.
+#[derive(Serialize)]
+pub(super) struct SecurityJson {
+    cycle: u64,
+    id: u32,
+    message: &'static str,
+    count: u64,
+}
+
+impl From<&crate::cycle::SecurityEvent> for SecurityJson {
+    fn from(e: &crate::cycle::SecurityEvent) -> Self {
+        SecurityJson {
+            cycle: e.cycle,
+            id: e.id,
+            message: match e.id {
+                srx_driver::messages::TorqueCmd::ID => srx_driver::messages::TorqueCmd::NAME,
+                srx_driver::messages::ControllerCmd::ID => srx_driver::messages::ControllerCmd::NAME,
+                _ => "unknown",
+            },
+            count: e.count,
+        }
+    }
+}
+
 /// JSON Schema of `/controller/state`.
 pub const STATE_SCHEMA: &str = r#"{
   "title": "srx.ControllerState",

@@ -69,7 +69,7 @@ pub mod live_compat;
 pub mod scene;
 pub mod sink;
 pub use decode::DbcDecoder;
-pub use layout::{STATE_SCHEMA, STATE_TOPIC, STATS_SCHEMA, STATS_TOPIC};
+pub use layout::{SECURITY_SCHEMA, SECURITY_TOPIC, STATE_SCHEMA, STATE_TOPIC, STATS_SCHEMA, STATS_TOPIC};
 pub use live::{LiveCounts, LiveError, LiveServer};
 pub use scene::{Scene, SceneConfig};
 pub use sink::RecorderSink;
@@ -168,6 +168,8 @@ pub enum Record {
     State(StateRecord),
     /// Loop statistics.
     Stats(StatsRecord),
+    /// A foreign command frame seen with authentication on (`/controller/security`, `/log`).
+    Security(crate::cycle::SecurityEvent),
 }
 
 // Boxing the record would allocate in the loop: the queue holds records by value.
@@ -527,6 +529,7 @@ struct McapOut {
     path: PathBuf,
     state: ChannelId,
     stats: ChannelId,
+    security: ChannelId,
     /// The scene's channels by topic ([`scene::SCENE_TOPICS`]).
     scene: Vec<(&'static str, ChannelId)>,
 }
@@ -546,6 +549,13 @@ impl McapOut {
         let stats = w
             .add_json_channel(STATS_TOPIC, layout::STATS_SCHEMA_NAME, STATS_SCHEMA)
             .map_err(err)?;
+        let security = w
+            .add_json_channel(
+                layout::SECURITY_TOPIC,
+                layout::SECURITY_SCHEMA_NAME,
+                layout::SECURITY_SCHEMA,
+            )
+            .map_err(err)?;
         let mut channels = Vec::new();
         if scene {
             for (topic, name) in scene::SCENE_TOPICS {
@@ -558,6 +568,7 @@ impl McapOut {
             path,
             state,
             stats,
+            security,
             scene: channels,
         })
     }
@@ -660,6 +671,18 @@ impl Writer {
                 }
                 if let Some(scene) = self.scene.as_mut() {
                     let msgs = scene.state(&s, lt);
+                    self.write_scene(lt, msgs);
+                }
+                lt
+            }
+            Record::Security(e) => {
+                let lt = self.log_time(e.t);
+                if let Some(m) = self.mcap.as_mut() {
+                    let r = m.w.write_serialize(m.security, lt, &layout::SecurityJson::from(&e));
+                    self.mcap_result(r);
+                }
+                if let Some(scene) = self.scene.as_ref() {
+                    let msgs = scene.security(&e, lt);
                     self.write_scene(lt, msgs);
                 }
                 lt

@@ -527,6 +527,27 @@ impl Scene {
         )])
     }
 
+    /// A security event as a `/log` warning (with authentication on, a command
+    /// frame this controller did not send).
+    pub fn security(&self, e: &crate::cycle::SecurityEvent, lt: Timestamp) -> SceneMessages {
+        let mut m = SceneMessages::default();
+        m.out.push((
+            LOG_TOPIC,
+            json!({
+                "timestamp": time(lt),
+                "level": 3,
+                "message": format!(
+                    "cycle {}: security: foreign command frame 0x{:03X} on the bus ({} so far), refused by the ECU without the key",
+                    e.cycle, e.id, e.count
+                ),
+                "name": "srx-controller",
+                "file": "",
+                "line": 0,
+            }),
+        ));
+        m
+    }
+
     fn events(&mut self, s: &StateRecord, lt: Timestamp, m: &mut SceneMessages) {
         let log = |level: u8, msg: String| {
             json!({

@@ -70,6 +70,9 @@ impl RecordSink for RecorderSink {
     fn state(&mut self, rec: &CycleRecord) {
         self.handle.state(&state_record(rec));
     }
+    fn security(&mut self, event: &crate::cycle::SecurityEvent) {
+        self.handle.record(super::Record::Security(*event));
+    }
     fn stats(&mut self, t: Timestamp, stats: &RunStats) {
         self.handle.stats(&stats_record(t, stats));
     }

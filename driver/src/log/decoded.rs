@@ -241,7 +241,7 @@ mod tests {
     #[test]
     fn decoded_json_is_flat_and_parses() {
         let db = Database::parse(crate::SRX4CH_DBC).unwrap();
-        let cmd = crate::messages::TorqueCmd::new(crate::messages::TorqueCmdEnable::On, 1.5, -0.25)
+        let cmd = crate::messages::TorqueCmd::new(crate::messages::TorqueCmdEnable::On, 1.5, -0.24)
             .unwrap()
             .sealed(3);
         let f = cmd.to_frame();
@@ -254,7 +254,7 @@ mod tests {
         assert_eq!(v["t"], 12.001);
         assert_eq!(v["iface"], "vcan0");
         assert_eq!(v["Tau1"], 1.5);
-        assert_eq!(v["Tau2"], -0.25);
+        assert_eq!(v["Tau2"], -0.24);
         assert_eq!(v["AliveCounter"], 3);
         assert_eq!(v["Enable"], 1);
         assert_eq!(v["Enable_label"], "On");

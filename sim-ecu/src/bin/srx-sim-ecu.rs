@@ -2,8 +2,12 @@
 //!
 //! ```text
 //! srx-sim-ecu --bus socketcan:vcan0 --experiment experiments/visual-tracking.toml [--clock lockstep|realtime] [--seed N]
-//!             [--person model|browser] [--http 127.0.0.1:8080]
+//!             [--person model|browser] [--http 127.0.0.1:8080] [--key FILE]
 //! ```
+//!
+//! With `--key FILE` (32 hex digits, a file only its owner may read) the ECU
+//! authenticates TorqueCmd and ControllerCmd (SecOC-style, AES-128-CMAC) and
+//! counts what fails in EcuStatus RejectedAuth (docs/ecu-contract.md 2.2).
 //!
 //! With `--person browser` a real person guides the arm from the page served
 //! at `--http` instead of the experiment's model person (with `--clock
@@ -42,6 +46,10 @@ struct Cli {
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Authenticate TorqueCmd and ControllerCmd with the 128-bit key in FILE
+    /// (32 hex digits; the file must not be readable by group or others).
+    #[arg(long, value_name = "FILE")]
+    key: Option<PathBuf>,
     /// Seconds to keep answering after the experiment is over (0 to one year).
     #[arg(long, default_value_t = 0.5)]
     grace_s: f64,
@@ -82,6 +90,10 @@ fn main() -> ExitCode {
 fn serve(cli: &Cli) -> Result<(), (u8, String)> {
     let input = |e: &dyn std::fmt::Display| (2, e.to_string());
     let grace = duration_from_secs(cli.grace_s).map_err(|e| (2, format!("--grace-s: {e}")))?;
+    let key = match &cli.key {
+        Some(p) => Some(srx_driver::secoc::Key::load(p).map_err(|e| (2, format!("--key: {e}")))?),
+        None => None,
+    };
     let text = srx_arm::experiment::read_text(&cli.experiment).map_err(|e| input(&e))?;
     let cfg = SimConfig::parse(&text, &cli.experiment).map_err(|e| input(&e))?;
     let absent = SimConfig::absent_sections(&text);
@@ -115,6 +127,9 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
         Clock::Realtime => PhysicsClock::Realtime,
     };
     let mut ecu = SimEcu::new(&cfg, cli.seed, mode);
+    if let Some(k) = &key {
+        ecu = ecu.with_key(k);
+    }
     let live = if let Some(http) = cli.person.browser() {
         if mode == PhysicsClock::Lockstep {
             tracing::info!(
@@ -131,12 +146,13 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
         None
     };
     tracing::info!(
-        "{} on {addr} ({:?} clock, seed {}, T = {} ms, {} s), waiting for Sync",
+        "{} on {addr} ({:?} clock, seed {}, T = {} ms, {} s{}), waiting for Sync",
         cfg.experiment.name,
         mode,
         cli.seed,
         cfg.period_s() * 1e3,
-        cfg.experiment.duration_s
+        cfg.experiment.duration_s,
+        if key.is_some() { ", commands authenticated" } else { "" }
     );
     let opts = RunOptions {
         grace,
@@ -147,7 +163,7 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
         .map_err(|e| (1, format!("--bus {addr}: {e}")))?;
     let t = ecu.truth();
     tracing::info!(
-        "{}: t = {:.3} s, {} frames in, {} out, {} dropped; state {:?}, r = ({:.4}, {:.4}) m",
+        "{}: t = {:.3} s, {} frames in, {} out, {} dropped; state {:?}, r = ({:.4}, {:.4}) m; {} commands rejected by authentication",
         if summary.completed { "done" } else { "stopped" },
         summary.sim_time_s,
         summary.frames_in,
@@ -155,7 +171,8 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
         summary.send_drops,
         t.state,
         t.world.r[0],
-        t.world.r[1]
+        t.world.r[1],
+        t.counters.rejected_auth
     );
     Ok(())
 }

@@ -155,7 +155,7 @@ pub struct Cmd {
 /// Decoded `ControllerCmd` with its AckFault, if its E2E check passes.
 pub fn decode_controller_cmd_full(f: &Frame) -> Option<Cmd> {
     let m = msg::ControllerCmd::from_frame(f).ok()?;
-    let ok = m.crc_ok() && m.reserved_raw() == 0 && m.alive_counter_raw() == m.sequence_raw() % 16;
+    let ok = m.crc_ok() && m.alive_counter_raw() == m.sequence_raw() % 16;
     ok.then_some(Cmd {
         command: m.command_raw() as u8,
         sequence: m.sequence_raw() as u8,

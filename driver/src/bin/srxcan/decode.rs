@@ -567,7 +567,7 @@ mod tests {
         let db = Database::parse(srx_driver::SRX4CH_DBC).unwrap();
         let mut e = Encoder::new(&db, Format::Jsonl);
         let mut out = Vec::new();
-        let cmd = srx_driver::messages::TorqueCmd::new(srx_driver::messages::TorqueCmdEnable::On, 1.5, -0.25)
+        let cmd = srx_driver::messages::TorqueCmd::new(srx_driver::messages::TorqueCmdEnable::On, 1.5, -0.24)
             .unwrap()
             .sealed(3);
         let t = Timestamp(1_436_509_052_249_713_000);
@@ -581,7 +581,7 @@ mod tests {
         assert_eq!(lines[0]["t"].as_f64().unwrap(), 1436509052.249713);
         assert_eq!(lines[0]["name"], "TorqueCmd");
         assert_eq!(lines[0]["signals"]["Tau1"], 1.5);
-        assert_eq!(lines[0]["signals"]["Tau2"], -0.25);
+        assert_eq!(lines[0]["signals"]["Tau2"], -0.24);
         assert_eq!(lines[0]["signals"]["AliveCounter"], 3);
         assert_eq!(lines[0]["labels"]["Enable"], "On");
         assert!(lines[1]["name"].is_null());

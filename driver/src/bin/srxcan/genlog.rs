@@ -76,6 +76,7 @@ pub fn gen_log_cmd(frames: u64, out: &str, seed: u64, start: f64) -> Result<(), 
                     0.0,
                     0.0,
                     0.0,
+                    0.0,
                 )
                 .map_err(bad)?
                 .sealed(k / 100)

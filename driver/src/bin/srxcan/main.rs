@@ -33,6 +33,9 @@
 //!
 //! Hidden subcommands: `peer-encode` prints frames encoded by our codec with
 //! the values put in, for the cantools cross-check (`scripts/peers.sh`);
+//! `peer-mac` prints TorqueCmd and ControllerCmd frames signed by
+//! `srx_driver::secoc` with random test keys, for the check against Python
+//! `cryptography`'s AES-CMAC (`tests/peers/cmac_crosscheck.py`);
 //! `gen-log --frames N OUT` writes a synthetic candump log of our protocol
 //! (for `scripts/bench-decode.sh`).
 
@@ -156,6 +159,15 @@ enum Cmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Print signed TorqueCmd / ControllerCmd frames with random test keys
+    /// (one JSON object per line), for the AES-CMAC peer check.
+    #[command(hide = true)]
+    PeerMac {
+        #[arg(long, default_value_t = 1000)]
+        count: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Write a synthetic candump log of the protocol at 1 kHz (benchmarks).
     #[command(hide = true)]
     GenLog {
@@ -233,6 +245,7 @@ fn main() -> ExitCode {
             stuffing,
         } => misc::busload_cmd(dbc.as_deref(), bitrate, rate_hz, stuffing),
         Cmd::PeerEncode { dbc, count, seed } => misc::peer_encode_cmd(dbc.as_deref(), count, seed),
+        Cmd::PeerMac { count, seed } => misc::peer_mac_cmd(count, seed),
         Cmd::GenLog {
             frames,
             out,

@@ -53,6 +53,50 @@ pub fn busload_cmd(dbc: Option<&str>, bitrate: u32, rate_hz: Option<f64>, stuffi
 /// Random frames for every non-multiplexed message, values rounded through our
 /// codec: `{"id": .., "extended": .., "data": "HEX", "signals": {..}}` per line.
 /// E2E messages (Crc at 0|8, AliveCounter at 8|4) are sealed with the CRC.
+/// `srxcan peer-mac`: `count` frames, alternately TorqueCmd and
+/// ControllerCmd, each with a random test key, random signals and a random
+/// freshness value, signed and sealed by `srx_driver::secoc`. One JSON line
+/// each: the key, id, freshness, the frame's payload and the full 16-byte
+/// CMAC, all hex.
+pub fn peer_mac_cmd(count: usize, seed: u64) -> Result<(), String> {
+    use srx_driver::secoc::{self, Authenticator, Key};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut out = BufWriter::new(io::stdout().lock());
+    let hex = |b: &[u8]| b.iter().map(|x| format!("{x:02x}")).collect::<String>();
+    for i in 0..count {
+        let key: [u8; 16] = rng.random();
+        let a = Authenticator::new(&Key::from_bytes(key));
+        let freshness: u32 = rng.random();
+        let field = if i % 2 == 0 {
+            secoc::TORQUE_CMD
+        } else {
+            secoc::CONTROLLER_CMD
+        };
+        let mut payload = vec![0u8; field.dlc];
+        rng.fill(&mut payload[1..field.offset]);
+        let mut f = srx_driver::frame::Frame::new(field.id, &payload).map_err(|e| format!("peer-mac: {e}"))?;
+        a.sign_frame(&field, &mut f, freshness)
+            .map_err(|e| format!("peer-mac: {e}"))?;
+        let full = a
+            .frame_cmac(&field, f.data(), freshness)
+            .map_err(|e| format!("peer-mac: {e}"))?;
+        let r = writeln!(
+            out,
+            "{{\"key\": \"{}\", \"id\": {}, \"freshness\": {freshness}, \"mac_offset\": {}, \"mac_len\": {}, \"payload\": \"{}\", \"cmac\": \"{}\"}}",
+            hex(&key),
+            field.id,
+            field.offset,
+            field.len,
+            hex(f.data()),
+            hex(&full)
+        );
+        if r.is_err() {
+            return Err(String::new());
+        }
+    }
+    out.flush().map_err(|_| String::new())
+}
+
 pub fn peer_encode_cmd(dbc: Option<&str>, count: usize, seed: u64) -> Result<(), String> {
     let db = load_db(dbc)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);

@@ -320,6 +320,7 @@ mod tests {
             0.0,
             0.0,
             0.0,
+            0.0,
         )
         .unwrap()
         .sealed(1)

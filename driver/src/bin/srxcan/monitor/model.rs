@@ -243,7 +243,7 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     fn torque(k: u64) -> Frame {
-        TorqueCmd::new(TorqueCmdEnable::On, 1.5, -0.25)
+        TorqueCmd::new(TorqueCmdEnable::On, 1.5, -0.24)
             .unwrap()
             .sealed(k)
             .to_frame()
@@ -272,7 +272,7 @@ mod tests {
         assert_eq!(cmd.e2e_errors, Some(0));
         assert!((cmd.age_s - 0.05).abs() < 1e-9, "{}", cmd.age_s);
         // The E2E header is left out; labels replace numbers.
-        assert_eq!(cmd.signals, "Enable: On  Tau1: 1.5 N.m  Tau2: -0.25 N.m");
+        assert_eq!(cmd.signals, "Enable: On  Tau1: 1.5 N.m  Tau2: -0.24 N.m  Mac: 0");
         assert_eq!(t.rows[0].signals, "Cycle: 100");
         assert_eq!(t.rows[0].e2e_errors, None, "Sync carries no E2E header");
     }
@@ -305,6 +305,7 @@ mod tests {
                 fault,
                 EcuStatusTorqueActive::Off,
                 EcuStatusAtRest::AtRest,
+                0.0,
                 0.0,
                 0.0,
                 0.0,
@@ -361,7 +362,7 @@ mod tests {
     fn bus_load_is_that_of_the_last_complete_second() {
         let db = db();
         let mut m = Model::new(&db, Some(1_000_000)).unwrap();
-        // 1000 frames of 7 bytes (125 bits worst case) in each of two seconds.
+        // 1000 frames of 8 bytes (135 bits worst case) in each of two seconds.
         for k in 0..1000u64 {
             m.add(Timestamp(T0 + k * MS), &torque(k));
         }
@@ -371,9 +372,9 @@ mod tests {
         }
         // The first second is complete, the second not yet.
         let t = m.table(Timestamp(T0 + 1999 * MS));
-        assert!((t.load_percent.unwrap() - 12.5).abs() < 1e-9, "{:?}", t.load_percent);
+        assert!((t.load_percent.unwrap() - 13.5).abs() < 1e-9, "{:?}", t.load_percent);
         let t = m.table(Timestamp(T0 + 2500 * MS));
-        assert!((t.load_percent.unwrap() - 12.5).abs() < 1e-9, "{:?}", t.load_percent);
+        assert!((t.load_percent.unwrap() - 13.5).abs() < 1e-9, "{:?}", t.load_percent);
         // Two quiet seconds later the bus is idle.
         assert_eq!(m.table(Timestamp(T0 + 4000 * MS)).load_percent, Some(0.0));
         assert_eq!(t.bitrate, 1_000_000);
