@@ -104,7 +104,11 @@ impl Bus for CtlBus {
                         self.frozen = Some(q);
                     } else if let Some(frozen) = self.frozen {
                         self.true_q = Some(q);
-                        tf.frame = frames::joint_state(k, frozen).expect("an angle that came in a JointState");
+                        // The angles frozen, the torque echo (TauEcho1) live.
+                        let echo = srx_driver::messages::JointState::from_frame(&tf.frame)
+                            .expect("a JointState")
+                            .tau_echo1();
+                        tf.frame = frames::joint_state_echo(k, frozen, echo).expect("values that came in a JointState");
                     }
                 }
                 _ => {}

@@ -59,7 +59,7 @@ pub struct Options {
     pub motion: bool,
     /// Run only these steps (empty: all), in the suite's order.
     pub only: Vec<String>,
-    /// How long to wait for a Sync's five answers before counting them missing.
+    /// How long to wait for a Sync's four answers before counting them missing.
     pub answer_timeout: Duration,
 }
 

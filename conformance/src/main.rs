@@ -59,7 +59,7 @@ struct Cli {
     /// Skip the steps that need the arm to move (for a clamped arm).
     #[arg(long)]
     no_motion: bool,
-    /// How long to wait for a Sync's five answers before counting them missing [ms].
+    /// How long to wait for a Sync's four answers before counting them missing [ms].
     #[arg(long, default_value_t = 500)]
     answer_timeout_ms: u64,
     /// List the steps and exit.

@@ -28,36 +28,23 @@ use srx_driver::bus::{Bus, BusError};
 use srx_driver::frame::{Frame, FrameError, FrameKind, TimedFrame, Timestamp};
 use srx_driver::messages::{
     ControllerCmd, ControllerCmdAckFault, ControllerCmdCommand, EcuStatus, EcuStatusFaultCode, EcuStatusState,
-    EncodeError, ForceSensor, JointState, JointVelocity, PsdCamera, Sync, TorqueCmd, TorqueCmdEnable, TorqueEcho,
+    EncodeError, ForceSensor, JointState, JointVelocity, PsdCamera, Sync, TorqueCmd, TorqueCmdEnable,
 };
 use std::fmt;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// The sample frames every Sync is answered with, in the contract's order.
-pub const SAMPLE_IDS: [u32; 5] = [
-    JointState::ID,
-    JointVelocity::ID,
-    TorqueEcho::ID,
-    ForceSensor::ID,
-    PsdCamera::ID,
-];
+pub const SAMPLE_IDS: [u32; 4] = [JointState::ID, JointVelocity::ID, ForceSensor::ID, PsdCamera::ID];
 /// Their names, in the same order.
-pub const SAMPLE_NAMES: [&str; 5] = [
+pub const SAMPLE_NAMES: [&str; 4] = [
     JointState::NAME,
     JointVelocity::NAME,
-    TorqueEcho::NAME,
     ForceSensor::NAME,
     PsdCamera::NAME,
 ];
 /// Their lengths (DBC DLC), in the same order.
-pub const SAMPLE_DLC: [usize; 5] = [
-    JointState::DLC,
-    JointVelocity::DLC,
-    TorqueEcho::DLC,
-    ForceSensor::DLC,
-    PsdCamera::DLC,
-];
+pub const SAMPLE_DLC: [usize; 4] = [JointState::DLC, JointVelocity::DLC, ForceSensor::DLC, PsdCamera::DLC];
 
 /// Periods the suite may fall behind its schedule before it restarts it.
 pub const MAX_CATCH_UP: u32 = 10;
@@ -83,7 +70,7 @@ pub enum RunError {
     },
     /// The ECU answered no Sync for [`MAX_UNANSWERED`] cycles.
     #[error(
-        "the ECU answered none of {0} Syncs in a row (no JointState, JointVelocity, TorqueEcho, ForceSensor or PsdCamera): is it on this bus, powered, at the same bitrate?"
+        "the ECU answered none of {0} Syncs in a row (no JointState, JointVelocity, ForceSensor or PsdCamera): is it on this bus, powered, at the same bitrate?"
     )]
     NoAnswer(u32),
     /// SIGINT or SIGTERM.
@@ -225,21 +212,24 @@ pub struct Cycle {
     pub q: Option<[f64; 2]>,
     /// JointVelocity of k \[rad/s\], if received valid.
     pub qd: Option<[f64; 2]>,
-    /// TorqueEcho of k \[N m\], if received valid.
+    /// The torque echo of k (JointState.TauEcho1, JointVelocity.TauEcho2)
+    /// \[N m\], if both were received valid.
     pub echo: Option<[f64; 2]>,
+    /// The halves of `echo` as they come in.
+    echo_parts: (Option<f64>, Option<f64>),
     /// The regular TorqueCmd sent for k, if any.
     pub torque: Option<TorqueSent>,
 }
 
 impl Cycle {
-    /// All five samples, once each, in the contract's order, each with the
+    /// All four samples, once each, in the contract's order, each with the
     /// right length and CRC.
     pub fn whole(&self) -> bool {
         self.samples.len() == SAMPLE_IDS.len()
             && self.samples.iter().enumerate().all(|(i, s)| s.index == i && s.valid())
     }
 
-    /// The samples as received, e.g. `JointState, TorqueEcho (bad CRC), ...`.
+    /// The samples as received, e.g. `JointState, JointVelocity (bad CRC), ...`.
     pub fn describe(&self) -> String {
         if self.samples.is_empty() {
             return "no sample frame".into();
@@ -849,6 +839,7 @@ impl<'b> Master<'b> {
             q: None,
             qd: None,
             echo: None,
+            echo_parts: (None, None),
             torque: None,
         });
         self.k += 1;
@@ -976,22 +967,23 @@ impl<'b> Master<'b> {
         c.samples.push(sample);
         if sample.valid() {
             match index {
+                // The torque echo rides in the two joint frames (protocol 3.0).
                 0 => {
                     if let Ok(m) = JointState::from_frame(f) {
                         c.q = Some([m.q1(), m.q2()]);
+                        c.echo_parts.0 = Some(m.tau_echo1());
                     }
                 }
                 1 => {
                     if let Ok(m) = JointVelocity::from_frame(f) {
                         c.qd = Some([m.qd1(), m.qd2()]);
-                    }
-                }
-                2 => {
-                    if let Ok(m) = TorqueEcho::from_frame(f) {
-                        c.echo = Some([m.tau1(), m.tau2()]);
+                        c.echo_parts.1 = Some(m.tau_echo2());
                     }
                 }
                 _ => {}
+            }
+            if let (Some(a), Some(b)) = c.echo_parts {
+                c.echo = Some([a, b]);
             }
         }
         if index == 0 {

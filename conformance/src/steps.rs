@@ -43,9 +43,9 @@ pub const MOTION_MAX_S: f64 = 0.8;
 /// The contract's rest threshold `rest_qd` \[rad/s\]: a joint "moves" for the
 /// suite above twice this.
 pub const REST_QD_RAD_S: f64 = 0.05;
-/// TorqueEcho tolerance: absolute part \[N m\].
+/// Torque echo tolerance: absolute part \[N m\].
 pub const ECHO_TOL_NM: f64 = 0.05;
-/// TorqueEcho tolerance: relative part (of the commanded torque).
+/// Torque echo tolerance: relative part (of the commanded torque).
 pub const ECHO_TOL_REL: f64 = 0.02;
 /// The contract's EcuStatus period \[s\].
 pub const STATUS_PERIOD_S: f64 = 0.1;
@@ -125,7 +125,7 @@ pub const STEPS: &[Step] = &[
     },
     Step {
         name: "sync-samples",
-        title: "Sync(k) answered by JointState, JointVelocity, TorqueEcho, ForceSensor, PsdCamera in order, sealed with k",
+        title: "Sync(k) answered by JointState, JointVelocity, ForceSensor, PsdCamera in order, sealed with k",
         contract: "The cycle; E2E",
         motion: false,
         retry: true,
@@ -173,8 +173,8 @@ pub const STEPS: &[Step] = &[
     },
     Step {
         name: "enable-echo",
-        title: "Enable -> Enabled; a small torque echoed in TorqueEcho",
-        contract: "States and transitions (Enable); TorqueEcho",
+        title: "Enable -> Enabled; a small torque echoed in TauEcho1, TauEcho2",
+        contract: "States and transitions (Enable); the torque echo",
         motion: false,
         retry: true,
         run: enable_echo,
@@ -387,7 +387,7 @@ fn expect_zero_echo(m: &Master<'_>, mk: &Mark, what: &str) -> Result<(), Stop> {
     for c in m.cycles_since(mk) {
         if !c.echo.is_some_and(|e| echo_ok(e, [0.0, 0.0])) {
             return Err(fail(
-                format!("TorqueEcho zero {what} (within {ECHO_TOL_NM} N m)"),
+                format!("torque echo zero {what} (within {ECHO_TOL_NM} N m)"),
                 format!("cycle {}: TorqueEcho {}", c.k, pair(c.echo)),
             ));
         }
@@ -511,7 +511,7 @@ fn between(m: &Master<'_>, a: &Status, b: &Status) -> Elapsed {
     }
 }
 
-/// The cycles whose TorqueEcho arrived after status `a` and before `b`.
+/// The cycles whose torque echo arrived after status `a` and before `b`.
 fn cycles_between<'a>(m: &'a Master<'_>, a: &Status, b: &Status) -> Vec<&'a Cycle> {
     m.cycles
         .iter()
@@ -524,14 +524,14 @@ fn cycles_between<'a>(m: &'a Master<'_>, a: &Status, b: &Status) -> Vec<&'a Cycl
         .collect()
 }
 
-/// During a quick stop (from status `qs` to status `end`): TorqueEcho
+/// During a quick stop (from status `qs` to status `end`): the torque echo
 /// against the motion on every moving joint, at least one cycle braking,
 /// slower at the end, and over within [`STOP_MAX_S`] (+ 2 T + 50 ms).
 fn judge_braking(m: &Master<'_>, qs: &Status, end: &Status) -> StepResult {
     let cs = cycles_between(m, qs, end);
     if cs.is_empty() {
         return Err(fail(
-            "TorqueEcho samples during the quick stop",
+            "torque echo samples during the quick stop",
             format!("none between the QuickStop status and {end}"),
         ));
     }
@@ -540,7 +540,7 @@ fn judge_braking(m: &Master<'_>, qs: &Status, end: &Status) -> StepResult {
     for c in &cs {
         let (Some(e), Some(qd)) = (c.echo, c.qd) else {
             return Err(fail(
-                "TorqueEcho and JointVelocity in every cycle of the quick stop",
+                "the torque echo and JointVelocity in every cycle of the quick stop",
                 format!("cycle {}: {}", c.k, c.describe()),
             ));
         };
@@ -551,7 +551,7 @@ fn judge_braking(m: &Master<'_>, qs: &Status, end: &Status) -> StepResult {
             let along = e[i] * qd[i].signum();
             if along > ECHO_TOL_NM {
                 return Err(fail(
-                    "a braking torque during the quick stop: TorqueEcho against JointVelocity on every moving joint",
+                    "a braking torque during the quick stop: the torque echo against JointVelocity on every moving joint",
                     format!(
                         "cycle {}: joint {} echo {:.3} N m along its motion at {:.3} rad/s",
                         c.k,
@@ -569,9 +569,9 @@ fn judge_braking(m: &Master<'_>, qs: &Status, end: &Status) -> StepResult {
     }
     if braking == 0 {
         return Err(fail(
-            "a braking torque during the quick stop (TorqueEcho against the motion)",
+            "a braking torque during the quick stop (the torque echo against the motion)",
             format!(
-                "TorqueEcho within {ECHO_TOL_NM} N m of zero in all {} cycles: a coast, not a quick stop",
+                "the torque echo within {ECHO_TOL_NM} N m of zero in all {} cycles: a coast, not a quick stop",
                 cs.len()
             ),
         ));
@@ -704,7 +704,7 @@ fn sync_samples(m: &mut Master<'_>) -> StepResult {
     let mk = m.mark();
     m.run_cycles(N)?;
     let cs = m.cycles_since(&mk);
-    let expected = "Sync(k) answered by JointState, JointVelocity, TorqueEcho, ForceSensor, PsdCamera in that order, each with its length, a right CRC and AliveCounter k mod 16";
+    let expected = "Sync(k) answered by JointState, JointVelocity, ForceSensor, PsdCamera in that order, each with its length, a right CRC and AliveCounter k mod 16";
     let mut worst: f64 = 0.0;
     for c in cs {
         if !c.whole() {
@@ -1023,7 +1023,7 @@ fn enable_echo(m: &mut Master<'_>) -> StepResult {
         if !c.echo.is_some_and(|e| echo_ok(e, want)) {
             return Err(fail(
                 format!(
-                    "TorqueEcho(k) = the torque commanded for k-1 within {ECHO_TOL_NM} N m + {:.0} %",
+                    "the torque echo of k = the torque commanded for k-1 within {ECHO_TOL_NM} N m + {:.0} %",
                     ECHO_TOL_REL * 100.0
                 ),
                 format!("cycle {}: TorqueEcho {} for {}", c.k, pair(c.echo), pair(Some(want))),
@@ -1042,7 +1042,7 @@ fn enable_echo(m: &mut Master<'_>) -> StepResult {
         ));
     }
     Ok(format!(
-        "Enabled; TorqueEcho ({:.3}, {:.3}) N m for the command of the cycle before in {} cycles, zero for zero in {}; tolerance {ECHO_TOL_NM} N m + {:.0} %",
+        "Enabled; torque echo ({:.3}, {:.3}) N m for the command of the cycle before in {} cycles, zero for zero in {}; tolerance {ECHO_TOL_NM} N m + {:.0} %",
         SMALL_TAU_NM[0],
         SMALL_TAU_NM[1],
         checked.0,
@@ -1136,7 +1136,7 @@ fn watchdog(m: &mut Master<'_>) -> StepResult {
     expect_zero_echo(m, &mk2, "once in Fault")?;
     m.set_plan(Plan::Zero);
     Ok(format!(
-        "QuickStop/CommandTimeout {e} after the last TorqueCmd (3 T = {}), then Fault/CommandTimeout, CommandTimeouts +1, torque off, TorqueEcho zero",
+        "QuickStop/CommandTimeout {e} after the last TorqueCmd (3 T = {}), then Fault/CommandTimeout, CommandTimeouts +1, torque off, torque echo zero",
         ms(3.0 * t)
     ))
 }
@@ -1186,7 +1186,7 @@ fn estop_same_sequence(m: &mut Master<'_>) -> StepResult {
     )?;
     expect_delta(&before, &st, [0; 5], "the same EmergencyStop frame again")?;
     Ok(format!(
-        "EmergencyStop with the Enable's Sequence {s}: {} after {}, Estop/EmergencyStop, torque off, TorqueEcho zero; the same frame again: no change",
+        "EmergencyStop with the Enable's Sequence {s}: {} after {}, Estop/EmergencyStop, torque off, torque echo zero; the same frame again: no change",
         state_name(left.state),
         m.elapsed_to(&mk, &left)
     ))
@@ -1304,7 +1304,7 @@ fn quick_stop(m: &mut Master<'_>) -> StepResult {
         "QuickStop/ControllerStop, then Fault/ControllerStop"
     };
     Ok(format!(
-        "in Ready: no change, nothing counted; in Enabled, with the Enable's Sequence: {how}, torque off, TorqueEcho zero; ResetFaults acknowledging ControllerStop: Ready"
+        "in Ready: no change, nothing counted; in Enabled, with the Enable's Sequence: {how}, torque off, torque echo zero; ResetFaults acknowledging ControllerStop: Ready"
     ))
 }
 

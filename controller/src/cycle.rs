@@ -4,9 +4,9 @@
 //! Cycle k (experiment time t = k T, counted from the first Sync):
 //! 1. drain what arrived since the last command (late frames of cycle k-1,
 //!    EcuStatus), then send `Sync(k)`;
-//! 2. collect cycle k's JointState, JointVelocity, TorqueEcho, ForceSensor and
+//! 2. collect cycle k's JointState, JointVelocity, ForceSensor and
 //!    PsdCamera (E2E-checked: AliveCounter = k mod 16, CRC) and any EcuStatus
-//!    (E2E-checked against the previous one), until all five arrived or the
+//!    (E2E-checked against the previous one), until all four arrived or the
 //!    collect deadline passed;
 //! 3. hand the observation to the [`Safety`] machine, run the [`ControlLaw`]
 //!    on the latest values (held from earlier cycles where a frame is missing:
@@ -450,6 +450,7 @@ pub fn run_with(
         obs: Observation::default(),
         seq: 0,
         auth: cfg.auth.as_ref().map(Authenticator::new),
+        echo_parts: [0.0; 2],
         decoder: wire::Decoder::new(),
         t0: 0,
         stats_every: (1.0 / cfg.period.as_secs_f64()).round().max(1.0) as u64,
@@ -488,6 +489,9 @@ struct Loop<'a> {
     seq: u32,
     /// `cfg.auth`'s CMAC state, set up once.
     auth: Option<Authenticator>,
+    /// The torque echo of joints 1 and 2 from this cycle's JointState and
+    /// JointVelocity, as they come in.
+    echo_parts: [f64; 2],
     decoder: wire::Decoder,
     /// CLOCK_MONOTONIC at the start of the run \[ns\].
     t0: u64,
@@ -865,13 +869,15 @@ impl Loop<'_> {
                 }
                 self.obs.fresh[id.index()] = true;
                 match value {
-                    SensorValue::JointState { q } => {
+                    SensorValue::JointState { q, tau_echo } => {
                         self.inputs.q = q;
                         self.obs.q = Some(q);
+                        self.echo_parts[0] = tau_echo;
                     }
-                    SensorValue::JointVelocity { qd } => {
+                    SensorValue::JointVelocity { qd, tau_echo } => {
                         self.inputs.qd = qd;
                         self.obs.qd = Some(qd);
+                        self.echo_parts[1] = tau_echo;
                     }
                     SensorValue::ForceSensor { status, f } => {
                         self.inputs.force = f;
@@ -883,7 +889,11 @@ impl Loop<'_> {
                         self.inputs.psd_intensity = intensity;
                         self.obs.psd = seen.then_some(x);
                     }
-                    SensorValue::TorqueEcho { tau } => self.obs.echo = Some(tau),
+                }
+                // The torque echo is whole once both joint frames of this
+                // cycle are in (`fresh` is cleared every cycle).
+                if self.obs.fresh[SensorId::JointState.index()] && self.obs.fresh[SensorId::JointVelocity.index()] {
+                    self.obs.echo = Some(self.echo_parts);
                 }
             }
             Rx::BadSensor { id, error } => {

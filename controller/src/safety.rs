@@ -554,7 +554,7 @@ pub enum Fault {
         /// Its value now.
         to: u8,
     },
-    /// The torque the ECU applies (TorqueEcho) differs from the torque the
+    /// The torque the ECU applies (JointState.TauEcho1, JointVelocity.TauEcho2) differs from the torque the
     /// controller commanded for `echo_mismatch_cycles` cycles in a row.
     TorqueEcho {
         /// The joint, 1 or 2.
@@ -750,9 +750,19 @@ impl fmt::Display for Fault {
                 cycles,
             } => write!(
                 f,
-                "torque echo mismatch on joint {joint}: commanded {commanded:.3} N m, the ECU applies {echoed:.3} N m ({} (0x{:03X}), {cycles} cycles in a row); the amplifiers do not do what they are told",
-                SensorId::TorqueEcho.name(),
-                SensorId::TorqueEcho.can_id()
+                "torque echo mismatch on joint {joint}: commanded {commanded:.3} N m, the ECU applies {echoed:.3} N m ({}.TauEcho{joint} (0x{:03X}), {cycles} cycles in a row); the amplifiers do not do what they are told",
+                if joint == 1 {
+                    SensorId::JointState
+                } else {
+                    SensorId::JointVelocity
+                }
+                .name(),
+                if joint == 1 {
+                    SensorId::JointState
+                } else {
+                    SensorId::JointVelocity
+                }
+                .can_id()
             ),
             Fault::StatusE2e { in_row } => write!(
                 f,
@@ -812,10 +822,7 @@ impl Fault {
     /// internal fault), [`Reaction::EmergencyStop`] for a foreign master.
     pub fn reaction(&self) -> Reaction {
         let joint_frames = |id: SensorId| {
-            if matches!(
-                id,
-                SensorId::JointState | SensorId::JointVelocity | SensorId::TorqueEcho
-            ) {
+            if matches!(id, SensorId::JointState | SensorId::JointVelocity) {
                 Reaction::TorqueOff
             } else {
                 Reaction::QuickStop
@@ -883,7 +890,7 @@ pub struct Observation {
     pub force: Option<(ForceStatus, [f64; 2])>,
     /// Image coordinates of this cycle's PsdCamera, if fresh and seen.
     pub psd: Option<[f64; 2]>,
-    /// The torque this cycle's TorqueEcho says is applied, if fresh.
+    /// The torque this cycle's echo (JointState.TauEcho1, JointVelocity.TauEcho2) says is applied, if both are fresh.
     pub echo: Option<[f64; 2]>,
     /// The id of a master-only frame somebody else sent.
     pub foreign_master: Option<u32>,
@@ -1200,7 +1207,7 @@ impl Safety {
 
     /// The loop sent this cycle's TorqueCmd: `Some(tau)` with Enable On
     /// (after the ramp), `Some([0, 0])` with Enable Off, `None` when no
-    /// TorqueCmd went out. Next cycle's TorqueEcho is compared with it.
+    /// TorqueCmd went out. The next cycle's torque echo is compared with it.
     pub fn sent(&mut self, tau: Option<[f64; 2]>) {
         self.commanded = tau;
     }
@@ -2678,7 +2685,7 @@ mod tests {
         };
         assert_eq!(missing(SensorId::ForceSensor).reaction(), Reaction::QuickStop);
         assert_eq!(missing(SensorId::PsdCamera).reaction(), Reaction::QuickStop);
-        for id in [SensorId::JointState, SensorId::JointVelocity, SensorId::TorqueEcho] {
+        for id in [SensorId::JointState, SensorId::JointVelocity] {
             assert_eq!(missing(id).reaction(), Reaction::TorqueOff, "{id}");
         }
         assert_eq!(

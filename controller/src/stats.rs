@@ -203,7 +203,7 @@ impl fmt::Display for RunStats {
         if let Some(e) = self.last_ecu_status {
             writeln!(
                 f,
-                "ECU last reported {:?} (fault code {}, {}); it rejected commands: crc {}, counter {}, limit {}, state {}; command timeouts {}",
+                "ECU last reported {:?} (fault code {}, {}); it rejected commands: crc {}, counter {}, limit {}, state {}, auth {}; command timeouts {}",
                 e.state,
                 e.fault_code,
                 crate::wire::fault_code_name(e.fault_code),
@@ -211,7 +211,15 @@ impl fmt::Display for RunStats {
                 e.rejected_counter,
                 e.rejected_limit,
                 e.rejected_state,
+                e.rejected_auth,
                 e.command_timeouts
+            )?;
+        }
+        if self.security_events > 0 {
+            writeln!(
+                f,
+                "security events {} (command frames this controller did not send; the ECU refuses them without the key)",
+                self.security_events
             )?;
         }
         let st = self.status_e2e;

@@ -31,8 +31,6 @@ pub const TORQUE_CMD_ID: u32 = msg::TorqueCmd::ID;
 pub const JOINT_STATE_ID: u32 = msg::JointState::ID;
 /// `JointVelocity` id.
 pub const JOINT_VELOCITY_ID: u32 = msg::JointVelocity::ID;
-/// `TorqueEcho` id.
-pub const TORQUE_ECHO_ID: u32 = msg::TorqueEcho::ID;
 /// `ForceSensor` id.
 pub const FORCE_SENSOR_ID: u32 = msg::ForceSensor::ID;
 /// `PsdCamera` id.
@@ -40,9 +38,9 @@ pub const PSD_CAMERA_ID: u32 = msg::PsdCamera::ID;
 /// `EcuStatus` id.
 pub const ECU_STATUS_ID: u32 = msg::EcuStatus::ID;
 
-/// The five per-cycle sample messages the controller waits for each period
-/// (the ECU's torque echo counts as one: it is sampled and sealed like the
-/// others).
+/// The four per-cycle sample messages the controller waits for each period
+/// (the ECU's torque echo rides in JointState and JointVelocity since
+/// protocol 3.0).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum SensorId {
     /// Joint positions (0x080).
@@ -53,8 +51,6 @@ pub enum SensorId {
     ForceSensor = 2,
     /// PSD camera spot (0x0A0).
     PsdCamera = 3,
-    /// The torque the amplifiers apply (0x082).
-    TorqueEcho = 4,
 }
 
 impl SensorId {
@@ -64,12 +60,11 @@ impl SensorId {
         SensorId::JointVelocity,
         SensorId::ForceSensor,
         SensorId::PsdCamera,
-        SensorId::TorqueEcho,
     ];
     /// Number of sensor ids.
-    pub const COUNT: usize = 5;
+    pub const COUNT: usize = 4;
 
-    /// Index 0..4 for per-id arrays.
+    /// Index 0..3 for per-id arrays.
     pub fn index(self) -> usize {
         self as usize
     }
@@ -80,7 +75,6 @@ impl SensorId {
             SensorId::JointVelocity => JOINT_VELOCITY_ID,
             SensorId::ForceSensor => FORCE_SENSOR_ID,
             SensorId::PsdCamera => PSD_CAMERA_ID,
-            SensorId::TorqueEcho => TORQUE_ECHO_ID,
         }
     }
     /// The DBC message name.
@@ -90,7 +84,6 @@ impl SensorId {
             SensorId::JointVelocity => "JointVelocity",
             SensorId::ForceSensor => "ForceSensor",
             SensorId::PsdCamera => "PsdCamera",
-            SensorId::TorqueEcho => "TorqueEcho",
         }
     }
     /// The DLC the DBC gives the message.
@@ -100,7 +93,6 @@ impl SensorId {
             SensorId::JointVelocity => msg::JointVelocity::DLC,
             SensorId::ForceSensor => msg::ForceSensor::DLC,
             SensorId::PsdCamera => msg::PsdCamera::DLC,
-            SensorId::TorqueEcho => msg::TorqueEcho::DLC,
         }
     }
     fn from_can_id(id: u32) -> Option<Self> {
@@ -227,15 +219,19 @@ pub fn fault_code_of(name: &str) -> Option<u8> {
 /// The physical content of one sensor frame (SI units).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SensorValue {
-    /// q \[rad\].
+    /// q \[rad\], and the torque echo of joint 1.
     JointState {
         /// Joint angles q1, q2 \[rad\].
         q: [f64; 2],
+        /// The torque the joint-1 amplifier applies at the sample instant \[N m\] (after saturation).
+        tau_echo: f64,
     },
-    /// qdot \[rad/s\].
+    /// qdot \[rad/s\], and the torque echo of joint 2.
     JointVelocity {
         /// Joint velocities qdot1, qdot2 \[rad/s\].
         qd: [f64; 2],
+        /// The torque the joint-2 amplifier applies at the sample instant \[N m\] (after saturation).
+        tau_echo: f64,
     },
     /// Force at the end effector in the base frame \[N\].
     ForceSensor {
@@ -252,11 +248,6 @@ pub enum SensorValue {
         x: [f64; 2],
         /// Intensity of the spot \[%\].
         intensity: f64,
-    },
-    /// The torque the amplifiers apply at the sample instant \[N m\].
-    TorqueEcho {
-        /// Applied torques tau1, tau2 \[N m\] (after saturation).
-        tau: [f64; 2],
     },
 }
 
@@ -425,8 +416,14 @@ impl Decoder {
 
 fn sensor_value(m: &Message) -> Option<SensorValue> {
     Some(match m {
-        Message::JointState(m) => SensorValue::JointState { q: [m.q1(), m.q2()] },
-        Message::JointVelocity(m) => SensorValue::JointVelocity { qd: [m.qd1(), m.qd2()] },
+        Message::JointState(m) => SensorValue::JointState {
+            q: [m.q1(), m.q2()],
+            tau_echo: m.tau_echo1(),
+        },
+        Message::JointVelocity(m) => SensorValue::JointVelocity {
+            qd: [m.qd1(), m.qd2()],
+            tau_echo: m.tau_echo2(),
+        },
         Message::ForceSensor(m) => SensorValue::ForceSensor {
             status: match m.status() {
                 ForceSensorStatus::Ok => ForceStatus::Ok,
@@ -440,9 +437,6 @@ fn sensor_value(m: &Message) -> Option<SensorValue> {
             seen: m.spot_valid() == PsdCameraSpotValid::Seen,
             x: [m.x1(), m.x2()],
             intensity: m.intensity(),
-        },
-        Message::TorqueEcho(m) => SensorValue::TorqueEcho {
-            tau: [m.tau1(), m.tau2()],
         },
         _ => return None,
     })

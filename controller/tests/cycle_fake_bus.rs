@@ -209,7 +209,7 @@ fn each_sync_is_answered_by_a_torque_cmd_with_its_counter_and_the_run_ends_disab
     assert_eq!(sink.tx, tx.len());
     // Every frame received is recorded (the last cycle's status is left unread).
     assert_eq!(sink.rx as u64, r.stats.frames_rx);
-    assert!(sink.rx >= 60 * 5 + 59, "{}", sink.rx);
+    assert!(sink.rx >= 60 * 4 + 59, "{}", sink.rx);
     assert_eq!(r.stats.missed, 0);
     assert_eq!(r.stats.cycles, 60);
 }

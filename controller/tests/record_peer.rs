@@ -20,7 +20,7 @@ fn python_mcap_reads_a_recorded_run() {
     let h = rec.handle();
     for i in 0..500u64 {
         let t = Timestamp(i * 1_000_000);
-        let mut js = JointState::new(0.001 * i as f64, 0.2).expect("joint state");
+        let mut js = JointState::new(0.001 * i as f64, 0.2, 0.0).expect("joint state");
         js.seal(i);
         h.frame(t, &js.to_frame(), FrameDir::Rx);
         h.state(&StateRecord {

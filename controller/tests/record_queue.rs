@@ -242,7 +242,7 @@ fn frames_the_dbc_knows_get_decoded_channels() {
     let rec = Recorder::start(RecorderConfig::new(&dir)).expect("start");
     let h = rec.handle();
     for i in 0..20u64 {
-        let mut js = JointState::new(0.5, -0.25).expect("joint state");
+        let mut js = JointState::new(0.5, -0.25, 1.0).expect("joint state");
         js.seal(i);
         h.frame(Timestamp(i * 1_000_000), &js.to_frame(), FrameDir::Rx);
     }

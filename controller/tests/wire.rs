@@ -6,7 +6,8 @@
 use srx_controller::wire::*;
 use srx_driver::frame::Frame;
 use srx_testkit::frames::{
-    decode_controller_cmd_full, decode_sync, decode_torque_cmd, ecu_status, joint_state, psd_camera, torque_echo,
+    decode_controller_cmd_full, decode_sync, decode_torque_cmd, ecu_status, joint_state, joint_state_echo,
+    joint_velocity_echo, psd_camera,
 };
 
 #[test]
@@ -16,7 +17,7 @@ fn sensor_frames_round_trip_and_check_the_cycle() {
     match dec.classify(&f, Some(21)) {
         Rx::Sensor {
             id: SensorId::JointState,
-            value: SensorValue::JointState { q },
+            value: SensorValue::JointState { q, .. },
         } => {
             assert!((q[0] - 0.5).abs() < 1e-9 && (q[1] + 1.25).abs() < 1e-9);
         }
@@ -29,7 +30,7 @@ fn sensor_frames_round_trip_and_check_the_cycle() {
             error: E2eError::Counter { got: 5, expected: 6 }
         }
     );
-    let mut d = [0u8; 7];
+    let mut d = [0u8; 8];
     d.copy_from_slice(f.data());
     d[3] ^= 0x10;
     let bad = Frame::new(JOINT_STATE_ID, &d).unwrap();
@@ -144,19 +145,28 @@ fn controller_cmd_is_sealed_with_sequence_and_ack_fault() {
 }
 
 #[test]
-fn torque_echo_is_a_sample_of_the_cycle() {
-    let f = torque_echo(40, [1.25, -0.5]).unwrap();
-    match Decoder::new().classify(&f, Some(40)) {
+fn the_torque_echo_rides_in_the_joint_frames_of_the_cycle() {
+    let js = joint_state_echo(40, [0.1, 0.2], 1.25).unwrap();
+    let jv = joint_velocity_echo(40, [0.0, 0.0], -0.5).unwrap();
+    let mut dec = Decoder::new();
+    match dec.classify(&js, Some(40)) {
         Rx::Sensor {
-            id: SensorId::TorqueEcho,
-            value: SensorValue::TorqueEcho { tau },
-        } => assert_eq!(tau, [1.25, -0.5]),
+            id: SensorId::JointState,
+            value: SensorValue::JointState { tau_echo, .. },
+        } => assert_eq!(tau_echo, 1.25),
+        o => panic!("{o:?}"),
+    }
+    match dec.classify(&jv, Some(40)) {
+        Rx::Sensor {
+            id: SensorId::JointVelocity,
+            value: SensorValue::JointVelocity { tau_echo, .. },
+        } => assert_eq!(tau_echo, -0.5),
         o => panic!("{o:?}"),
     }
     assert!(matches!(
-        Decoder::new().classify(&f, Some(41)),
+        Decoder::new().classify(&js, Some(41)),
         Rx::BadSensor {
-            id: SensorId::TorqueEcho,
+            id: SensorId::JointState,
             error: E2eError::Counter { .. }
         }
     ));

@@ -18,8 +18,8 @@ fn cycle_frames(k: u64) -> Vec<Frame> {
     let a = (k as f64 * 0.01).sin();
     vec![
         Sync::new(k as f64).unwrap().to_frame(),
-        JointState::new(a, -a).unwrap().sealed(k).to_frame(),
-        JointVelocity::new(2.0 * a, a).unwrap().sealed(k).to_frame(),
+        JointState::new(a, -a, 0.5 * a).unwrap().sealed(k).to_frame(),
+        JointVelocity::new(2.0 * a, a, -0.5 * a).unwrap().sealed(k).to_frame(),
         ForceSensor::new(ForceSensorStatus::Ok, 10.0 * a, -5.0 * a)
             .unwrap()
             .sealed(k)
@@ -82,7 +82,7 @@ fn typed(c: &mut Criterion) {
         b.iter(|| black_box(Frame::new(black_box(0x44), black_box(&p[..]))))
     });
     g.bench_function("decode + encode (JointState in, TorqueCmd out)", |b| {
-        let js = JointState::new(0.3, -0.2).unwrap().sealed(5).to_frame();
+        let js = JointState::new(0.3, -0.2, 1.0).unwrap().sealed(5).to_frame();
         b.iter(|| {
             k += 1;
             let m = JointState::from_frame(black_box(&js)).unwrap();

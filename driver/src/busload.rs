@@ -205,26 +205,24 @@ mod tests {
         assert_eq!(frame_bits(8, false, Stuffing::Tindell), 130);
     }
 
+    /// Issue #15's budget: at most 40 % of 1 Mbit/s at 500 Hz, 75 % at 1 kHz,
+    /// worst case as canbusload counts, with TorqueCmd carrying its MAC.
     #[test]
-    fn protocol_fits_45_percent_at_500_hz_on_1_mbit() {
+    fn protocol_fits_the_budget_40_percent_at_500_hz_and_75_percent_at_1_khz() {
         let l = bus_load(&db(), 1_000_000, None, Stuffing::WorstCase).unwrap();
         assert!(
-            l.total_percent <= 45.0,
+            l.total_percent <= 40.0,
             "{:.2} % at the DBC's 2 ms cycle",
             l.total_percent
         );
         let l = bus_load(&db(), 1_000_000, Some(500.0), Stuffing::WorstCase).unwrap();
-        assert!(l.total_percent <= 45.0, "{:.2} % at 500 Hz", l.total_percent);
-        // Sync 95 + TorqueCmd 135 (8 bytes with its MAC) + 4 x 125 (7-byte
-        // samples with TorqueEcho) + 115 (ForceSensor) bits per cycle, plus
-        // EcuStatus 135 bits x 10/s.
-        assert!((l.total_bits_per_s - (845.0 * 500.0 + 1350.0)).abs() < 1e-6);
-    }
-
-    #[test]
-    fn protocol_fits_85_percent_at_1_khz_on_1_mbit() {
+        assert!(l.total_percent <= 40.0, "{:.2} % at 500 Hz", l.total_percent);
+        // Sync 95 + 3 x 135 (8-byte TorqueCmd with its MAC, JointState and
+        // JointVelocity with the torque echo) + 115 (ForceSensor) + 125
+        // (PsdCamera) bits per cycle, plus EcuStatus 135 bits x 10/s.
+        assert!((l.total_bits_per_s - (740.0 * 500.0 + 1350.0)).abs() < 1e-6);
         let l = bus_load(&db(), 1_000_000, Some(1000.0), Stuffing::WorstCase).unwrap();
-        assert!(l.total_percent <= 85.0, "{:.2} % at 1 kHz", l.total_percent);
+        assert!(l.total_percent <= 75.0, "{:.2} % at 1 kHz", l.total_percent);
         let ecu = l.messages.iter().find(|m| m.name == "EcuStatus").unwrap();
         assert_eq!(ecu.frames_per_s, 10.0);
         let cmd = l.messages.iter().find(|m| m.name == "ControllerCmd").unwrap();

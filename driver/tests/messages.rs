@@ -30,14 +30,12 @@ macro_rules! for_each_signal {
         $m!(JointState, alive_counter, set_alive_counter, alive_counter_raw, set_alive_counter_raw, ALIVE_COUNTER, phys);
         $m!(JointState, q1, set_q1, q1_raw, set_q1_raw, Q1, phys);
         $m!(JointState, q2, set_q2, q2_raw, set_q2_raw, Q2, phys);
+        $m!(JointState, tau_echo1, set_tau_echo1, tau_echo1_raw, set_tau_echo1_raw, TAU_ECHO1, phys);
         $m!(JointVelocity, crc, set_crc, crc_raw, set_crc_raw, CRC, phys);
         $m!(JointVelocity, alive_counter, set_alive_counter, alive_counter_raw, set_alive_counter_raw, ALIVE_COUNTER, phys);
         $m!(JointVelocity, qd1, set_qd1, qd1_raw, set_qd1_raw, QD1, phys);
         $m!(JointVelocity, qd2, set_qd2, qd2_raw, set_qd2_raw, QD2, phys);
-        $m!(TorqueEcho, crc, set_crc, crc_raw, set_crc_raw, CRC, phys);
-        $m!(TorqueEcho, alive_counter, set_alive_counter, alive_counter_raw, set_alive_counter_raw, ALIVE_COUNTER, phys);
-        $m!(TorqueEcho, tau1, set_tau1, tau1_raw, set_tau1_raw, TAU1, phys);
-        $m!(TorqueEcho, tau2, set_tau2, tau2_raw, set_tau2_raw, TAU2, phys);
+        $m!(JointVelocity, tau_echo2, set_tau_echo2, tau_echo2_raw, set_tau_echo2_raw, TAU_ECHO2, phys);
         $m!(ForceSensor, crc, set_crc, crc_raw, set_crc_raw, CRC, phys);
         $m!(ForceSensor, alive_counter, set_alive_counter, alive_counter_raw, set_alive_counter_raw, ALIVE_COUNTER, phys);
         $m!(ForceSensor, status, set_status, status_raw, set_status_raw, STATUS, enum ForceSensorStatus);
@@ -208,8 +206,12 @@ fn constructors_take_physical_values_and_enums() {
         (4, 6, 5)
     );
     assert_eq!(s.fault_code().label(), Some("E2eError"));
-    let e = TorqueEcho::new(1.5, -0.25).unwrap().sealed(33);
-    assert!(e.crc_ok() && e.alive_counter_raw() == 1 && e.tau1() == 1.5 && e.tau2() == -0.25);
+    let e = JointVelocity::new(0.5, -0.25, -30.0).unwrap().sealed(33);
+    assert!(e.crc_ok() && e.alive_counter_raw() == 1 && e.qd2() == -0.25 && e.tau_echo2() == -30.0);
+    assert!(
+        JointState::new(0.0, 2.7, 0.0).is_err(),
+        "q is within +/-2.62 rad since protocol 3.0"
+    );
     let p = PsdCamera::new(PsdCameraSpotValid::Seen, -16.384, 16.3835, 102.0).unwrap();
     assert_eq!(p.x1(), -16.384);
     assert_eq!(p.intensity(), 102.0);
@@ -220,13 +222,12 @@ fn constructors_take_physical_values_and_enums() {
     assert_eq!(TorqueCmd::CYCLE_TIME_MS, Some(2));
     assert_eq!(ControllerCmd::CYCLE_TIME_MS, None);
     assert_eq!(EcuStatus::CYCLE_TIME_MS, Some(100));
-    assert_eq!(TorqueEcho::CYCLE_TIME_MS, Some(2));
+    assert_eq!(JointVelocity::CYCLE_TIME_MS, Some(2));
     const {
         assert!(
             TorqueCmd::E2E
                 && JointState::E2E
                 && JointVelocity::E2E
-                && TorqueEcho::E2E
                 && ForceSensor::E2E
                 && PsdCamera::E2E
                 && ControllerCmd::E2E
@@ -276,7 +277,7 @@ fn dispatcher_decodes_every_id() {
     assert!(TorqueCmd::from_frame(&ext).is_err());
     let remote = Frame::new_remote(68, false, 8).unwrap();
     assert_eq!(decode_frame(&remote), Err(DecodeError::NotData { id: 68 }));
-    let other = JointState::new(0.0, 0.0).unwrap().to_frame();
+    let other = JointState::new(0.0, 0.0, 0.0).unwrap().to_frame();
     assert_eq!(
         TorqueCmd::from_frame(&other),
         Err(DecodeError::WrongId {
@@ -294,7 +295,7 @@ fn e2e_seal_and_check() {
     assert_eq!(crc8_j1850(b"123456789"), 0x4B);
     let mut checker = E2eChecker::new();
     for cycle in 100..140u64 {
-        let js = JointState::new(0.5, -0.25).unwrap().sealed(cycle);
+        let js = JointState::new(0.5, -0.25, 0.0).unwrap().sealed(cycle);
         assert!(js.crc_ok());
         assert_eq!(js.alive_counter_raw(), cycle % 16);
         assert_eq!(js.crc_raw() as u8, e2e_crc(JointState::ID, js.payload()));
@@ -303,7 +304,7 @@ fn e2e_seal_and_check() {
             E2eStatus::Ok
         );
     }
-    let mut js = JointState::new(0.5, -0.25).unwrap().sealed(7);
+    let mut js = JointState::new(0.5, -0.25, 0.0).unwrap().sealed(7);
     js.set_q1(0.6).unwrap();
     assert!(!js.crc_ok(), "changing a signal after sealing breaks the CRC");
     // The id is part of the CRC: the same payload under another id fails.

@@ -36,7 +36,7 @@ fn sample_frames(n: u64) -> Vec<(u64, Frame)> {
             let f = if k % 2 == 0 {
                 Sync::new((k / 2) as f64).unwrap().to_frame()
             } else {
-                JointState::new(0.001 * (k % 1000) as f64, -0.5)
+                JointState::new(0.001 * (k % 1000) as f64, -0.5, 0.0)
                     .unwrap()
                     .sealed(k / 2)
                     .to_frame()
@@ -230,7 +230,7 @@ fn stats_find_the_period_jitter_gaps_e2e_errors_and_the_load() {
     for k in 0..10_000u64 {
         // 1 ms period, every fifth frame 30 us late, one 5 ms hole at k = 5000.
         t = T0 + k * 1_000_000 + if k % 5 == 0 { 30_000 } else { 0 } + if k >= 5000 { 4_000_000 } else { 0 };
-        let mut f = JointState::new(0.1, 0.2).unwrap().sealed(k).to_frame();
+        let mut f = JointState::new(0.1, 0.2, 0.0).unwrap().sealed(k).to_frame();
         if k == 100 {
             f.data_mut()[3] ^= 1; // CRC error
         }

@@ -65,11 +65,11 @@ fn gen_log_writes_the_protocol_at_one_kilohertz() {
             "Sync",
             "JointState",
             "JointVelocity",
-            "TorqueEcho",
             "ForceSensor",
             "PsdCamera",
             "TorqueCmd",
-            "EcuStatus"
+            "EcuStatus",
+            "Sync"
         ]
     );
 }
@@ -311,7 +311,7 @@ fn play_on_a_memory_bus_sends_every_frame_and_reports() {
     ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let t = text(&o.stdout);
-    assert!(t.contains("frames: 571") && t.contains("drift: "), "{t}");
+    assert!(t.contains("frames: 665") && t.contains("drift: "), "{t}");
     // From standard input (read once).
     let o = run_stdin(
         &["play", "-", "--bus", "mem:t", "--max", "--report"],

@@ -398,6 +398,15 @@ impl SimConfig {
         positive(file, "plant.stop_stiffness_nm_per_rad", p.stop_stiffness_nm_per_rad)?;
         non_negative(file, "plant.stop_damping_nms_per_rad", p.stop_damping_nms_per_rad)?;
         positive_pair(file, "plant.torque_max_nm", p.torque_max_nm)?;
+        let echo_max = srx_driver::messages::JointState::TAU_ECHO1.max;
+        if p.torque_max_nm.iter().any(|&v| v > echo_max) {
+            return bad(
+                "plant.torque_max_nm",
+                &format!(
+                    "must be at most {echo_max} N m (the range of the torque echo, JointState.TauEcho1 and JointVelocity.TauEcho2)"
+                ),
+            );
+        }
         positive_pair(file, "plant.command_limit_nm", p.command_limit_nm)?;
         let range = [
             srx_driver::messages::TorqueCmd::TAU1.max,

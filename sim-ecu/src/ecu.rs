@@ -14,11 +14,11 @@
 //!    first Sync); (realtime) advances it to the frame's receive time;
 //! 2. sends `EcuStatus` when one is due (every 100 ms of ECU time, and after
 //!    a change made by a command);
-//! 3. sends `JointState`, `JointVelocity`, `TorqueEcho`, `ForceSensor`,
-//!    `PsdCamera`, in that order, each sealed with cycle k (AliveCounter =
-//!    k mod 16, CRC). `TorqueEcho` is the torque the amplifiers apply at the
-//!    sample instant (after saturation; the braking torque in QuickStop; zero
-//!    when not applying).
+//! 3. sends `JointState`, `JointVelocity`, `ForceSensor`, `PsdCamera`, in
+//!    that order, each sealed with cycle k (AliveCounter = k mod 16, CRC).
+//!    `JointState.TauEcho1` and `JointVelocity.TauEcho2` (the torque echo)
+//!    are the torque the amplifiers apply at the sample instant (after
+//!    saturation; the braking torque in QuickStop; zero when not applying).
 //!
 //! Before the first Sync the physics stands still.
 //!
@@ -91,7 +91,7 @@ use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
 use srx_driver::messages::{
     self, ControllerCmd, ControllerCmdCommand, EcuStatus, EcuStatusAtRest, EcuStatusFaultCode, EcuStatusState,
     EcuStatusTorqueActive, ForceSensor, ForceSensorStatus, JointState, JointVelocity, Message, PsdCamera,
-    PsdCameraSpotValid, TorqueCmd, TorqueCmdEnable, TorqueEcho,
+    PsdCameraSpotValid, TorqueCmd, TorqueCmdEnable,
 };
 use srx_driver::secoc::{self, Authenticator, CounterWindow, Key};
 
@@ -524,11 +524,18 @@ impl SimEcu {
         let force = self.world.sample_force();
         let psd = self.world.sample_psd();
         let frames = [
-            JointState::new(fit(q[0], &JointState::Q1), fit(q[1], &JointState::Q2)).map(|m| m.sealed(k).to_frame()),
-            JointVelocity::new(fit(qd[0], &JointVelocity::QD1), fit(qd[1], &JointVelocity::QD2))
-                .map(|m| m.sealed(k).to_frame()),
-            TorqueEcho::new(fit(tau[0], &TorqueEcho::TAU1), fit(tau[1], &TorqueEcho::TAU2))
-                .map(|m| m.sealed(k).to_frame()),
+            JointState::new(
+                fit(q[0], &JointState::Q1),
+                fit(q[1], &JointState::Q2),
+                fit(tau[0], &JointState::TAU_ECHO1),
+            )
+            .map(|m| m.sealed(k).to_frame()),
+            JointVelocity::new(
+                fit(qd[0], &JointVelocity::QD1),
+                fit(qd[1], &JointVelocity::QD2),
+                fit(tau[1], &JointVelocity::TAU_ECHO2),
+            )
+            .map(|m| m.sealed(k).to_frame()),
             ForceSensor::new(
                 if force.saturated {
                     ForceSensorStatus::Saturated

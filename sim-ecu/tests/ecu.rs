@@ -6,7 +6,7 @@ use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::messages::{
     ControllerCmd, ControllerCmdAckFault, ControllerCmdCommand, EcuStatus, EcuStatusAtRest, EcuStatusFaultCode,
     EcuStatusState, EcuStatusTorqueActive, ForceSensor, JointState, JointVelocity, PsdCamera, PsdCameraSpotValid, Sync,
-    TorqueCmd, TorqueCmdEnable, TorqueEcho,
+    TorqueCmd, TorqueCmdEnable,
 };
 use srx_driver::secoc::{self, Authenticator, Key};
 use srx_sim_ecu::config::StopMode;
@@ -162,33 +162,29 @@ impl Bench {
     }
 }
 
+/// The torque echo of a cycle's frames: JointState.TauEcho1, JointVelocity.TauEcho2.
+fn echo_of(frames: &[Frame]) -> (f64, f64) {
+    let js = JointState::from_frame(frames.iter().find(|f| f.id == JointState::ID).unwrap()).unwrap();
+    let jv = JointVelocity::from_frame(frames.iter().find(|f| f.id == JointVelocity::ID).unwrap()).unwrap();
+    (js.tau_echo1(), jv.tau_echo2())
+}
+
 #[test]
-fn sync_is_answered_with_the_five_samples_in_order_sealed_with_the_cycle() {
+fn sync_is_answered_with_the_four_samples_in_order_sealed_with_the_cycle() {
     let mut b = Bench::new();
     for k in 0..40u64 {
         let frames = b.sync();
         let samples: Vec<&Frame> = frames.iter().filter(|f| f.id != EcuStatus::ID).collect();
         let ids: Vec<u32> = samples.iter().map(|f| f.id).collect();
-        assert_eq!(
-            ids,
-            [
-                JointState::ID,
-                JointVelocity::ID,
-                TorqueEcho::ID,
-                ForceSensor::ID,
-                PsdCamera::ID
-            ]
-        );
+        assert_eq!(ids, [JointState::ID, JointVelocity::ID, ForceSensor::ID, PsdCamera::ID]);
         let js = JointState::from_frame(samples[0]).unwrap();
         let jv = JointVelocity::from_frame(samples[1]).unwrap();
-        let te = TorqueEcho::from_frame(samples[2]).unwrap();
-        let fs = ForceSensor::from_frame(samples[3]).unwrap();
-        let psd = PsdCamera::from_frame(samples[4]).unwrap();
-        assert!(js.crc_ok() && jv.crc_ok() && te.crc_ok() && fs.crc_ok() && psd.crc_ok());
+        let fs = ForceSensor::from_frame(samples[2]).unwrap();
+        let psd = PsdCamera::from_frame(samples[3]).unwrap();
+        assert!(js.crc_ok() && jv.crc_ok() && fs.crc_ok() && psd.crc_ok());
         for c in [
             js.alive_counter_raw(),
             jv.alive_counter_raw(),
-            te.alive_counter_raw(),
             fs.alive_counter_raw(),
             psd.alive_counter_raw(),
         ] {
@@ -417,9 +413,7 @@ fn a_valid_command_is_applied_while_enabled_and_echoed_after_saturation() {
     b.drive(10, 1.5, -0.5);
     let frames = b.sync();
     assert_eq!(b.ecu.truth().world.tau_applied, Vec2::new(1.5, -0.5));
-    let echo = frames.iter().find(|f| f.id == TorqueEcho::ID).unwrap();
-    let echo = TorqueEcho::from_frame(echo).unwrap();
-    assert_eq!((echo.tau1(), echo.tau2()), (1.5, -0.5), "echo(k) is the command of k-1");
+    assert_eq!(echo_of(&frames), (1.5, -0.5), "echo(k) is the command of k-1");
     let s = b.run_cycles_until_status(|b| {
         let c = b.torque(TorqueCmdEnable::On, 1.5, -0.5);
         b.send_torque(c);
@@ -436,13 +430,11 @@ fn a_valid_command_is_applied_while_enabled_and_echoed_after_saturation() {
     let c = b.torque(TorqueCmdEnable::On, 80.0, -40.0);
     b.send_torque(c);
     let frames = b.sync();
-    let echo = TorqueEcho::from_frame(frames.iter().find(|f| f.id == TorqueEcho::ID).unwrap()).unwrap();
-    assert_eq!((echo.tau1(), echo.tau2()), (60.0, -30.0));
+    assert_eq!(echo_of(&frames), (60.0, -30.0));
     // Not enabled: the echo is zero.
     b.command(ControllerCmdCommand::Disable);
     let frames = b.sync();
-    let echo = TorqueEcho::from_frame(frames.iter().find(|f| f.id == TorqueEcho::ID).unwrap()).unwrap();
-    assert_eq!((echo.tau1(), echo.tau2()), (0.0, 0.0));
+    assert_eq!(echo_of(&frames), (0.0, 0.0));
 }
 
 #[test]

@@ -7,7 +7,7 @@
 //! of the protocol:
 //!
 //! ```text
-//! Sync(k), JointState, JointVelocity, TorqueEcho, ForceSensor, PsdCamera
+//! Sync(k), JointState, JointVelocity, ForceSensor, PsdCamera
 //! (AliveCounter = k mod 16), TorqueCmd(k) (AliveCounter = k mod 16), Sync(k')
 //! with k' > k, ...
 //! ```
@@ -39,8 +39,8 @@
 //! let cap = Capture::parse("(1.000000) vcan0 020#00000000\n").unwrap();
 //! let report = analyse(&cap);
 //! assert_eq!(report.cycles, 1);
-//! // Sync(0) was never answered (five samples) nor commanded:
-//! assert_eq!(report.anomalies.len(), 6);
+//! // Sync(0) was never answered (four samples) nor commanded:
+//! assert_eq!(report.anomalies.len(), 5);
 //! ```
 
 use std::collections::BTreeMap;
@@ -64,10 +64,9 @@ pub const TORQUE_CMD_ID: u32 = 0x044;
 /// Id of EcuStatus.
 pub const ECU_STATUS_ID: u32 = 0x300;
 /// The sensor frames of a cycle, in the order the ECU sends them: (id, name, length).
-pub const SENSORS: [(u32, &str, usize); 5] = [
-    (0x080, "JointState", 7),
-    (0x081, "JointVelocity", 7),
-    (0x082, "TorqueEcho", 7),
+pub const SENSORS: [(u32, &str, usize); 4] = [
+    (0x080, "JointState", 8),
+    (0x081, "JointVelocity", 8),
     (0x090, "ForceSensor", 6),
     (0x0A0, "PsdCamera", 7),
 ];
@@ -557,7 +556,7 @@ pub fn analyse(cap: &Capture) -> CaptureReport {
                 }
             }
             id => {
-                // The E2E frames of a cycle: TorqueCmd and the five samples.
+                // The E2E frames of a cycle: TorqueCmd and the four samples.
                 let cycle = open.as_ref().map(|o| o.cycle);
                 let (driver, spec) = (e2e_crc(id, data), spec_crc(id, data));
                 let crc_ok = data[0] == driver && data[0] == spec;
@@ -805,16 +804,17 @@ mod tests {
     use super::*;
     use srx_driver::messages::{
         ControllerCmd, EcuStatus, ForceSensor, ForceSensorStatus, JointState, JointVelocity, PsdCamera,
-        PsdCameraSpotValid, Sync, TorqueCmd, TorqueEcho,
+        PsdCameraSpotValid, Sync, TorqueCmd,
     };
 
     /// Frames of one well-formed cycle k, as the processes send them.
     fn cycle_frames(k: u64) -> Vec<Frame> {
         vec![
             Sync::new(k as f64).map(|m| m.to_frame()).unwrap(),
-            JointState::new(0.1, 0.2).map(|m| m.sealed(k).to_frame()).unwrap(),
-            JointVelocity::new(0.0, 0.0).map(|m| m.sealed(k).to_frame()).unwrap(),
-            TorqueEcho::new(0.5, -0.25).map(|m| m.sealed(k).to_frame()).unwrap(),
+            JointState::new(0.1, 0.2, 0.5).map(|m| m.sealed(k).to_frame()).unwrap(),
+            JointVelocity::new(0.0, 0.0, -0.24)
+                .map(|m| m.sealed(k).to_frame())
+                .unwrap(),
             ForceSensor::new(ForceSensorStatus::Ok, 1.0, -1.0)
                 .map(|m| m.sealed(k).to_frame())
                 .unwrap(),
@@ -850,7 +850,7 @@ mod tests {
             "(1.000000) vcan0 020#{}\n(1.000200) vcan0 080#{}\n(1.000100) vcan0 044#{}\n",
             hex(&v[0]),
             hex(&v[1]),
-            hex(&v[6])
+            hex(&v[5])
         );
         let r = analyse(&Capture::parse(&text).unwrap());
         assert_eq!(r.delivered_out_of_time_order, 1);
@@ -865,8 +865,8 @@ mod tests {
             r.describe(10)
         );
         let mut text = String::new();
-        let order = [1usize, 0, 2, 3, 4, 5, 6]; // JointState written before Sync
-        let times = [1u64, 0, 2, 3, 4, 5, 6];
+        let order = [1usize, 0, 2, 3, 4, 5]; // JointState written before Sync
+        let times = [1u64, 0, 2, 3, 4, 5];
         for (&i, &t) in order.iter().zip(&times) {
             text.push_str(&format!("(1.{:06}) vcan0 {:03X}#{}\n", t * 100, v[i].id, hex(&v[i])));
         }
@@ -933,23 +933,11 @@ mod tests {
         assert_eq!((EcuStatus::ID, EcuStatus::DLC), (ECU_STATUS_ID, 8));
         assert_eq!((ControllerCmd::ID, ControllerCmd::DLC), (CONTROLLER_CMD_ID, 8));
         assert_eq!(
-            [
-                JointState::ID,
-                JointVelocity::ID,
-                TorqueEcho::ID,
-                ForceSensor::ID,
-                PsdCamera::ID
-            ],
+            [JointState::ID, JointVelocity::ID, ForceSensor::ID, PsdCamera::ID],
             SENSORS.map(|s| s.0)
         );
         assert_eq!(
-            [
-                JointState::DLC,
-                JointVelocity::DLC,
-                TorqueEcho::DLC,
-                ForceSensor::DLC,
-                PsdCamera::DLC
-            ],
+            [JointState::DLC, JointVelocity::DLC, ForceSensor::DLC, PsdCamera::DLC],
             SENSORS.map(|s| s.2)
         );
     }
@@ -991,7 +979,7 @@ mod tests {
     #[test]
     fn a_reordered_sensor_frame_is_detected() {
         let mut v = good_run(10);
-        // Cycle 4: swap JointVelocity and TorqueEcho.
+        // Cycle 4: swap JointVelocity and ForceSensor.
         let start = v.iter().position(|f| f.id == SYNC_ID && f.data()[0] == 4).unwrap();
         v.swap(start + 2, start + 3);
         let r = assert_anomalies(
@@ -1000,7 +988,7 @@ mod tests {
                 cycle: 4,
                 id: 0x081,
                 line: start as u64 + 4,
-                after: 0x082,
+                after: 0x090,
             }],
         );
         assert_eq!(r.complete_cycles, 9);
@@ -1009,8 +997,8 @@ mod tests {
     #[test]
     fn a_sensor_frame_after_the_torque_command_is_detected() {
         let mut v = cycle_frames(0);
-        v.swap(5, 6); // PsdCamera after TorqueCmd
-        assert_anomalies(&v, &psd_of_cycle_0_after_its_torque_cmd(7));
+        v.swap(4, 5); // PsdCamera after TorqueCmd
+        assert_anomalies(&v, &psd_of_cycle_0_after_its_torque_cmd(6));
     }
 
     #[test]
@@ -1018,12 +1006,12 @@ mod tests {
         // Cycle 0's PsdCamera comes after Sync(1) (the ECU was slow): cycle 0 missed
         // it, cycle 1 is whole.
         let mut v = cycle_frames(0);
-        let psd0 = v.remove(5);
+        let psd0 = v.remove(4);
         let c1 = cycle_frames(1);
         v.push(c1[0]);
         v.push(psd0);
         v.extend_from_slice(&c1[1..]);
-        let r = assert_anomalies(&v, &psd_of_cycle_0_after_its_torque_cmd(8));
+        let r = assert_anomalies(&v, &psd_of_cycle_0_after_its_torque_cmd(7));
         assert_eq!(r.complete_cycles, 1);
     }
 
@@ -1033,9 +1021,9 @@ mod tests {
         // before the ECU answered Sync(5).
         let c5 = cycle_frames(5);
         let c6 = cycle_frames(6);
-        let mut v = vec![c5[0], c5[6], c6[0], c6[6]];
+        let mut v = vec![c5[0], c5[5], c6[0], c6[5]];
         v.extend_from_slice(&cycle_frames(7)[..1]);
-        v.extend_from_slice(&c5[1..6]);
+        v.extend_from_slice(&c5[1..5]);
         v.extend_from_slice(&cycle_frames(7)[1..]);
         let r = report_of(&v);
         let late: Vec<_> = r
@@ -1043,8 +1031,8 @@ mod tests {
             .iter()
             .filter(|a| matches!(a, Anomaly::SensorAfterTorqueCmd { cycle: 5, .. }))
             .collect();
-        assert_eq!(late.len(), 5, "{}", r.describe(20));
-        assert_eq!(r.anomalies.len(), 15, "{}", r.describe(20)); // 5 missing in 5 and 6, 5 late
+        assert_eq!(late.len(), 4, "{}", r.describe(20));
+        assert_eq!(r.anomalies.len(), 12, "{}", r.describe(20)); // 4 missing in 5 and 6, 4 late
         assert_eq!(r.complete_cycles, 1);
     }
 
@@ -1060,7 +1048,7 @@ mod tests {
     #[test]
     fn a_missing_sensor_frame_is_detected() {
         let mut v = cycle_frames(0);
-        v.remove(4);
+        v.remove(3);
         assert_anomalies(&v, &[Anomaly::MissingSensor { cycle: 0, id: 0x090 }]);
     }
 
@@ -1101,14 +1089,16 @@ mod tests {
             *f = Frame::new(f.id, &d).unwrap();
         }
         let r = report_of(&v);
-        assert_eq!(r.anomalies.len(), 6, "{}", r.describe(10));
+        assert_eq!(r.anomalies.len(), 5, "{}", r.describe(10));
         assert!(r.anomalies.iter().all(|a| matches!(a, Anomaly::BadCrc { .. })));
     }
 
     #[test]
     fn a_wrong_alive_counter_is_detected() {
         let mut v = cycle_frames(5);
-        v[2] = JointVelocity::new(0.0, 0.0).map(|m| m.sealed(6).to_frame()).unwrap();
+        v[2] = JointVelocity::new(0.0, 0.0, -0.24)
+            .map(|m| m.sealed(6).to_frame())
+            .unwrap();
         assert_anomalies(
             &v,
             &[Anomaly::WrongCounter {
@@ -1136,14 +1126,14 @@ mod tests {
                 },
                 Anomaly::WrongLength {
                     id: TORQUE_CMD_ID,
-                    line: 9,
+                    line: 8,
                     expected: 8,
                     got: 3,
                 },
                 Anomaly::CycleNotIncreasing {
                     previous: 2,
                     cycle: 1,
-                    line: 10,
+                    line: 9,
                 },
             ],
         );
@@ -1151,7 +1141,7 @@ mod tests {
 
     #[test]
     fn frames_before_the_first_sync_and_foreign_ids_are_told_apart() {
-        let mut v = vec![Frame::new(0x7FF, &[1]).unwrap(), cycle_frames(0)[6]];
+        let mut v = vec![Frame::new(0x7FF, &[1]).unwrap(), cycle_frames(0)[5]];
         v.extend(cycle_frames(0));
         let r = assert_anomalies(&v, &[Anomaly::BeforeFirstSync { id: 0x044, line: 2 }]);
         assert_eq!(r.foreign, 1);
@@ -1163,7 +1153,7 @@ mod tests {
         text.push_str("DROPCOUNT: dropped 3 CAN frames on 'vcan0' socket (total drops 3)\n");
         text.push_str("DROPCOUNT: dropped 1 CAN frame on 'vcan0' socket (total drops 4)\n");
         let cap = Capture::parse(&text).unwrap();
-        assert_eq!((cap.frames.len(), cap.dropped), (7, 4));
+        assert_eq!((cap.frames.len(), cap.dropped), (6, 4));
         match Capture::parse("(1.000000) vcan0 020#00000000\nhello\n") {
             Err(CaptureError::Line { line: 2, .. }) => {}
             other => panic!("{other:?}"),
@@ -1182,7 +1172,7 @@ mod tests {
         assert!(!fs.same());
         assert!(c.iter().filter(|c| c.id != 0x090).all(|c| c.same()));
         // A recording that starts after the sender: a contiguous run, not the same.
-        let late: Vec<Frame> = a.iter().skip(15).copied().collect();
+        let late: Vec<Frame> = a.iter().skip(13).copied().collect();
         let sync = compare_frames(&a, &late).into_iter().find(|c| c.id == SYNC_ID).unwrap();
         assert_eq!((sync.captured_before, sync.common_prefix, sync.recorded), (2, 2, 2));
         assert!(sync.recorded_within_captured() && !sync.same());

@@ -25,6 +25,7 @@ HOST_TARGETS=(
   "srx-tests --test vcan_smoke"
   "srx-tests --test vcan_e2e"
   "srx-tests --test vcan_conformance"
+  "srx-tests --test vcan_attack"
 )
 GUEST_TARGETS=(
   "srx-driver --test socketcan_vcan"

@@ -2,7 +2,7 @@
 //! torque, a scripted ECU and a bus whose other side is that ECU.
 //!
 //! [`FakeEcu`] answers every `Sync(k)` with cycle k's five sample frames
-//! (from [`crate::frames`], contract A's layout; TorqueEcho echoes the last
+//! (from [`crate::frames`], contract A's layout; the torque echo echoes the last
 //! torque it accepted while Enabled) and a sealed `EcuStatus`, follows
 //! protected `ControllerCmd` Enable/Disable/ResetFaults/QuickStop/EmergencyStop
 //! (a simplified ECU: no braking, a stop latches at once), and misbehaves
@@ -134,7 +134,7 @@ pub struct FakeEcu {
     pub answered: u64,
     /// Its fault code.
     pub fault_code: u8,
-    /// The torque it applies (echoed in TorqueEcho) \[N m\].
+    /// The torque it applies (echoed in JointState/JointVelocity TauEcho) \[N m\].
     pub applied: [f64; 2],
     /// Every ControllerCmd it accepted: (command, sequence, AckFault).
     pub commands: Vec<(u8, u8, u8)>,
@@ -240,11 +240,10 @@ impl FakeEcu {
         let force_status = self.script.force_status.unwrap_or(ForceStatus::Ok);
         // In SensorId index order.
         let mut sensor_frames = [
-            frames::joint_state(k, r.q).expect("q in range"),
-            frames::joint_velocity(k, r.qd).expect("qd in range"),
+            frames::joint_state_echo(k, r.q, echo[0]).expect("q in range"),
+            frames::joint_velocity_echo(k, r.qd, echo[1]).expect("qd in range"),
             frames::force_sensor(k, force_status, r.force).expect("force in range"),
             frames::psd_camera(k, seen, x, intensity).expect("spot in range"),
-            frames::torque_echo(k, echo).expect("echo in range"),
         ];
         if let Some((id, pred)) = self.script.corrupt
             && pred(k)
@@ -256,9 +255,9 @@ impl FakeEcu {
             d[3] ^= 0x04;
             *f = Frame::new(f.id, &d[..n]).expect("same length");
         }
-        // In the ECU's bus order: JointState, JointVelocity, TorqueEcho, ForceSensor, PsdCamera.
-        for i in [0, 1, 4, 2, 3] {
-            out(sensor_frames[i]);
+        // In the ECU's bus order: JointState, JointVelocity, ForceSensor, PsdCamera.
+        for f in sensor_frames {
+            out(f);
         }
         let state = if self.script.never_ready {
             EcuState::Init

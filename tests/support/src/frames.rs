@@ -7,14 +7,26 @@ use srx_controller::wire::{EcuState, EncodeError, ForceStatus};
 use srx_driver::frame::Frame;
 use srx_driver::messages::{self as msg, EcuStatusState, ForceSensorStatus, PsdCameraSpotValid, TorqueCmdEnable};
 
-/// `JointState` for cycle `k`.
+/// `JointState` for cycle `k`, torque echo of joint 1 zero.
 pub fn joint_state(cycle: u64, q: [f64; 2]) -> Result<Frame, EncodeError> {
-    Ok(msg::JointState::new(q[0], q[1])?.sealed(cycle).to_frame())
+    joint_state_echo(cycle, q, 0.0)
 }
 
-/// `JointVelocity` for cycle `k`.
+/// `JointState` for cycle `k` with `tau_echo1`, the joint-1 torque applied \[N m\].
+pub fn joint_state_echo(cycle: u64, q: [f64; 2], tau_echo1: f64) -> Result<Frame, EncodeError> {
+    Ok(msg::JointState::new(q[0], q[1], tau_echo1)?.sealed(cycle).to_frame())
+}
+
+/// `JointVelocity` for cycle `k`, torque echo of joint 2 zero.
 pub fn joint_velocity(cycle: u64, qd: [f64; 2]) -> Result<Frame, EncodeError> {
-    Ok(msg::JointVelocity::new(qd[0], qd[1])?.sealed(cycle).to_frame())
+    joint_velocity_echo(cycle, qd, 0.0)
+}
+
+/// `JointVelocity` for cycle `k` with `tau_echo2`, the joint-2 torque applied \[N m\].
+pub fn joint_velocity_echo(cycle: u64, qd: [f64; 2], tau_echo2: f64) -> Result<Frame, EncodeError> {
+    Ok(msg::JointVelocity::new(qd[0], qd[1], tau_echo2)?
+        .sealed(cycle)
+        .to_frame())
 }
 
 /// `ForceSensor` for cycle `k`.
@@ -36,11 +48,6 @@ pub fn psd_camera(cycle: u64, seen: bool, x: [f64; 2], intensity: f64) -> Result
         PsdCameraSpotValid::NotSeen
     };
     Ok(msg::PsdCamera::new(sv, x[0], x[1], intensity)?.sealed(cycle).to_frame())
-}
-
-/// `TorqueEcho` for cycle `k`.
-pub fn torque_echo(cycle: u64, tau: [f64; 2]) -> Result<Frame, EncodeError> {
-    Ok(msg::TorqueEcho::new(tau[0], tau[1])?.sealed(cycle).to_frame())
 }
 
 /// `EcuStatus` with the rejection counters zero, no torque active and the

@@ -4,6 +4,7 @@
 
 use srx_arm::model::Vec2;
 use srx_driver::bus::{Bus, BusError};
+use srx_driver::secoc::Key;
 use srx_sim_ecu::plant::Plant;
 use srx_sim_ecu::{PhysicsClock, RunOptions, RunSummary, SimConfig, SimEcu};
 use std::sync::Arc;
@@ -19,11 +20,19 @@ pub struct EcuThread {
 impl EcuThread {
     /// Starts the ECU of `cfg` (noise seed 7, lockstep physics, not ending
     /// by itself at the experiment's end) answering on `ep`.
-    pub fn spawn<B: Bus + Send + 'static>(mut ep: B, cfg: SimConfig) -> Self {
+    pub fn spawn<B: Bus + Send + 'static>(ep: B, cfg: SimConfig) -> Self {
+        Self::spawn_keyed(ep, cfg, None)
+    }
+
+    /// The same, authenticating commands with `key` when given (`--key`).
+    pub fn spawn_keyed<B: Bus + Send + 'static>(mut ep: B, cfg: SimConfig, key: Option<Key>) -> Self {
         let quit = Arc::new(AtomicBool::new(false));
         let stop = quit.clone();
         let handle = std::thread::spawn(move || {
             let mut ecu = SimEcu::new(&cfg, 7, PhysicsClock::Lockstep);
+            if let Some(k) = &key {
+                ecu = ecu.with_key(k);
+            }
             let opts = RunOptions {
                 exit_at_end: false,
                 ..RunOptions::default()

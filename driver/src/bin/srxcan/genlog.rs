@@ -1,6 +1,6 @@
 //! `srxcan gen-log --frames N OUT`: a synthetic candump log of the protocol
-//! for benchmarks: a 1 kHz cycle of Sync, JointState, JointVelocity,
-//! TorqueEcho, ForceSensor, PsdCamera and TorqueCmd (E2E sealed), EcuStatus
+//! for benchmarks: a 1 kHz cycle of Sync, JointState, JointVelocity (with
+//! the torque echo), ForceSensor, PsdCamera and TorqueCmd (E2E sealed), EcuStatus
 //! (sealed with its own counter) every 100 cycles, with seeded timing jitter
 //! and smooth signals.
 
@@ -30,14 +30,13 @@ pub fn gen_log_cmd(frames: u64, out: &str, seed: u64, start: f64) -> Result<(), 
     while written < frames {
         let base = t0 + k * 1_000_000;
         let s = k as f64 * 1e-3;
-        let mut cycle: [Option<Frame>; 8] = [None; 8];
+        let mut cycle: [Option<Frame>; 7] = [None; 7];
         cycle[0] = Some(Sync::new((k % (1 << 32)) as f64).map_err(bad)?.to_frame());
         let (q1, q2) = (0.8 * (0.5 * s).sin(), 1.2 + 0.4 * (0.3 * s).cos());
-        cycle[1] = Some(JointState::new(q1, q2).map_err(bad)?.sealed(k).to_frame());
-        let (qd1, qd2) = (0.4 * (0.5 * s).cos(), -0.12 * (0.3 * s).sin());
-        cycle[2] = Some(JointVelocity::new(qd1, qd2).map_err(bad)?.sealed(k).to_frame());
         let (tau1, tau2) = (2.0 * (0.5 * (s - 1e-3)).cos(), -(0.3 * (s - 1e-3)).sin());
-        cycle[7] = Some(TorqueEcho::new(tau1, tau2).map_err(bad)?.sealed(k).to_frame());
+        cycle[1] = Some(JointState::new(q1, q2, tau1).map_err(bad)?.sealed(k).to_frame());
+        let (qd1, qd2) = (0.4 * (0.5 * s).cos(), -0.12 * (0.3 * s).sin());
+        cycle[2] = Some(JointVelocity::new(qd1, qd2, tau2).map_err(bad)?.sealed(k).to_frame());
         let fx = 5.0 * (0.2 * s).sin() + rng.random_range(-0.2..0.2);
         let fy = 3.0 * (0.25 * s).cos() + rng.random_range(-0.2..0.2);
         cycle[3] = Some(
@@ -84,9 +83,9 @@ pub fn gen_log_cmd(frames: u64, out: &str, seed: u64, start: f64) -> Result<(), 
             );
         }
         // Sync at the period boundary, sensors 100-300 us later, the command 500-700 us in.
-        let offsets = [0u64, 100_000, 150_000, 200_000, 250_000, 500_000, 800_000, 175_000];
-        // In bus order: Sync, the samples (TorqueEcho after JointVelocity), TorqueCmd, EcuStatus.
-        for i in [0usize, 1, 2, 7, 3, 4, 5, 6] {
+        let offsets = [0u64, 100_000, 150_000, 200_000, 250_000, 500_000, 800_000];
+        // In bus order: Sync, the samples, TorqueCmd, EcuStatus.
+        for i in 0..7usize {
             let f = &cycle[i];
             let Some(f) = f else { continue };
             if written == frames {
