@@ -281,3 +281,37 @@ fn no_bad_input_makes_srx_controller_panic_or_abort() {
         }
     }
 }
+
+#[cfg(unix)]
+#[test]
+fn demo_with_a_private_key_runs_authenticated_and_a_readable_key_is_refused() {
+    use std::os::unix::fs::PermissionsExt;
+    let exp = short_experiment();
+    let key = tmp().join("demo-key.hex");
+    std::fs::write(&key, "8899aabbccddeeff0011223344556677").unwrap();
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let out = tmp().join("demo-keyed");
+    let _ = std::fs::remove_dir_all(&out);
+    let args = [
+        "demo",
+        "--experiment",
+        exp.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--key",
+        key.to_str().unwrap(),
+    ];
+    let err = one_error_line(&cmd(&args).output().unwrap());
+    assert!(err.contains("demo-key.hex") && err.contains("chmod 600"), "{err}");
+    assert!(!err.contains("8899aabb"), "the key leaked: {err}");
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let o = cmd(&args).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("setpoint/summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["outcome"], "completed");
+    assert_eq!(
+        summary["security_events"], 0,
+        "authenticated, and nobody else on the bus"
+    );
+}

@@ -174,3 +174,26 @@ fn no_bad_input_makes_srx_sim_ecu_panic_or_abort() {
         assert!(!err.contains('\u{1b}'), "{args:?}: {err}");
     }
 }
+
+#[cfg(unix)]
+#[test]
+fn a_key_file_others_can_read_or_that_is_malformed_is_refused_with_the_remedy() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = std::env::temp_dir().join(format!("srx-sim-cli-key-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let key = dir.join("key.hex");
+    std::fs::write(&key, "00112233445566778899aabbccddeeff\n").unwrap();
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o640)).unwrap();
+    let exp = experiment();
+    let args = ["--bus", "mem:x", "--experiment", &exp, "--key", key.to_str().unwrap()];
+    let (code, err) = run(&args);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("key.hex") && err.contains("chmod 600"), "{err}");
+    assert!(!err.contains("00112233"), "the key leaked: {err}");
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+    std::fs::write(&key, "0011\n").unwrap();
+    let (code, err) = run(&args);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("key.hex") && err.contains("32 hex digits"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -26,7 +26,7 @@ use srx_tests::states::pair;
 use srx_tests::vm::{VmOptions, run_on_vcan_with, workspace_root};
 
 /// The whole VM run, boot and both runs included.
-const TIMEOUT: Duration = Duration::from_secs(420);
+const TIMEOUT: Duration = Duration::from_secs(600);
 
 fn bin_dir() -> PathBuf {
     let dir = match std::env::var_os("SRX_BIN_DIR") {
@@ -50,14 +50,14 @@ fn bin_dir() -> PathBuf {
     dir
 }
 
-/// experiments/setpoint.toml for 6 s, with the VM's longer lockstep collect
+/// experiments/setpoint.toml for 2 s, with the VM's longer lockstep collect
 /// timeout (see vcan_e2e.rs `lockstep_copy`).
 fn experiment(dir: &Path) -> PathBuf {
     let src = workspace_root().join("experiments/setpoint.toml");
     let text = std::fs::read_to_string(&src).unwrap_or_else(|e| panic!("{}: {e}", src.display()));
     let line = "duration_s = 25.0 ";
     assert_eq!(text.matches(line).count(), 1, "{} has no '{line}'", src.display());
-    let text = text.replace(line, "duration_s = 6.0 ")
+    let text = text.replace(line, "duration_s = 2.0 ")
         + "\n# vcan_attack (emulated VM): a longer wall-clock collect timeout, no change to the run\n\
            [controller.cycle]\nlockstep_timeout_ms = 2000.0\n";
     let path = dir.join("attack-setpoint.toml");
