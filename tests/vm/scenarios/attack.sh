@@ -3,7 +3,8 @@
 # with the same key and seed, the first unattacked (OUT/clean), the second
 # with a third process on the bus (inject.py: forged TorqueCmds, replays of
 # captured genuine ones, keyless ControllerCmd Disable and EmergencyStop)
-# started once the controller has enabled the arm (OUT/attacked). Each run
+# listening before the ECU starts and attacking from the first Sync on
+# (OUT/attacked). Each run
 # dir holds what common.sh describes, plus inject.log (the frames the
 # attacker sent) in the attacked one.
 #
@@ -23,15 +24,19 @@ chmod 600 "$key"
 one_run() { # attacked: 0 or 1
   prepare_out
   start_capture
-  start_ecu "$exp" lockstep --key "$key"
-  start_controller "$exp" lockstep --key "$key"
   local inj=""
   if [ "$1" = 1 ]; then
-    wait_enabled
-    python3 "$here/inject.py" "$iface" "$OUT/inject.log" 30 20 5 2>"$OUT/inject.stderr" &
+    # First, and waited for: python starts slowly under emulation. It
+    # attacks from the first Sync on (arming included).
+    rm -f "$OUT/inject.log.ready"
+    python3 "$here/inject.py" "$iface" "$OUT/inject.log" 20 20 5 2>"$OUT/inject.stderr" &
     inj=$!
-    step "injector started (pid $inj)"
+    wait_for 120 test -f "$OUT/inject.log.ready" ||
+      fail "inject.py did not bind to $iface within 120 s: $(tail -n 3 "$OUT/inject.stderr")"
+    step "injector listening (pid $inj)"
   fi
+  start_ecu "$exp" lockstep --key "$key"
+  start_controller "$exp" lockstep --key "$key"
   finish_ctl "$limit"
   if [ -n "$inj" ]; then
     wait "$inj"

@@ -1,15 +1,20 @@
 #!/usr/bin/env python3
 """The attacker of attack.sh: a third node on the bus without the key.
 
-Listens on IFACE (python's own AF_CAN socket) and, from the first Sync it sees
-on, every EVERY-th Sync(k) for ROUNDS rounds sends
+Listens on IFACE (python's own AF_CAN socket, filtered to Sync, TorqueCmd
+and ControllerCmd) and, from the first Sync it sees on, at a Sync(k) at
+least EVERY cycles after the last round (python under emulation may miss
+Syncs of a lockstep run), for ROUNDS rounds sends
   - a forged TorqueCmd for cycle k: a torque of its own with Enable on, the
     alive counter k mod 16 and the CRC right, the MAC bytes random (it has no key);
-  - the genuine TorqueCmd it captured LAG cycles before, unchanged (a replay);
+  - a genuine TorqueCmd it captured at least LAG cycles before, unchanged (a replay);
 and in the rounds ROUNDS/3 and 2*ROUNDS/3 a ControllerCmd Disable, then
 EmergencyStop, with the next Sequence after the controller's last one, CRC and
 alive counter right, MAC 0. Writes every frame it sent as a candump -L line
-to OUT_LOG and exits.
+to OUT_LOG and exits. Once its socket is bound it creates OUT_LOG.ready (python
+starts slowly in the emulated VM: the scenario starts it first and waits for
+that file); it waits up to 120 s for the first Sync, and ends early after 10 s
+without a frame.
 
 usage: inject.py IFACE OUT_LOG [ROUNDS] [EVERY] [LAG]
 """
@@ -63,11 +68,15 @@ def main():
     every = int(sys.argv[4]) if len(sys.argv) > 4 else 20
     lag = int(sys.argv[5]) if len(sys.argv) > 5 else 5
     s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+    filters = b"".join(struct.pack("=II", i, 0x7FF) for i in (SYNC, TORQUE_CMD, CONTROLLER_CMD))
+    s.setsockopt(socket.SOL_CAN_RAW, socket.CAN_RAW_FILTER, filters)
     s.bind((iface,))
-    s.settimeout(30.0)
+    s.settimeout(120.0)
+    open(out_log + ".ready", "w").close()
     captured = {}
     cycle = None
-    first = None
+    next_at = None
     last_seq = 0
     sent = []
     done = 0
@@ -88,13 +97,16 @@ def main():
         if ident != SYNC or dlc != 4:
             continue
         cycle = int.from_bytes(data, "little")
-        if first is None:
-            first = cycle
-        if (cycle - first) % every:
+        if next_at is None:
+            next_at = cycle
+            s.settimeout(10.0)
+        if cycle < next_at:
             continue
+        next_at = cycle + every
         frames = [(TORQUE_CMD, forged_torque(cycle))]
-        if cycle - lag in captured:
-            frames.append((TORQUE_CMD, captured[cycle - lag]))
+        old = [c for c in captured if c + lag <= cycle]
+        if old:
+            frames.append((TORQUE_CMD, captured[max(old)]))
         if done in (rounds // 3, 2 * rounds // 3):
             cmd = DISABLE if done == rounds // 3 else EMERGENCY_STOP
             frames.append((CONTROLLER_CMD, controller_cmd(cmd, last_seq + 1)))
