@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Peer cross-check: our DBC codec against cantools, our candump reader against
 # python-can's writer, our MF4 reader against what python-can and asammdf
-# write (tests/peers/mf4_write.py). The venv also holds the mcap library, which the MCAP
+# write (tests/peers/mf4_write.py), our AES-CMAC (SecOC-style authentication)
+# against Python cryptography's. The venv also holds the mcap library, which the MCAP
 # peer tests (SRX_REQUIRE_PEERS=1 cargo test) use (tests/peers/cantools_crosscheck.py). Creates a virtual
 # environment at .venv with cantools, python-can, mcap and asammdf (python-can's
 # MF4 writer and reader need it) on first use. Works on a
@@ -21,12 +22,12 @@ if ! python3 -c 'import venv, ensurepip' >/dev/null 2>&1; then
     fi
 fi
 
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import cantools, can, mcap, asammdf' >/dev/null 2>&1; then
-    echo "== creating .venv with cantools, python-can, mcap and asammdf"
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import cantools, can, mcap, asammdf, cryptography' >/dev/null 2>&1; then
+    echo "== creating .venv with cantools, python-can, mcap, asammdf and cryptography"
     rm -rf .venv
     python3 -m venv .venv
     .venv/bin/python -m pip install -q --upgrade pip
-    .venv/bin/python -m pip install -q cantools python-can mcap asammdf
+    .venv/bin/python -m pip install -q cantools python-can mcap asammdf cryptography
 fi
 
 echo "== building srxcan"
@@ -42,3 +43,6 @@ echo "== python-can reads our candump logs"
 
 echo "== srxcan reads the MF4 that python-can and asammdf write"
 .venv/bin/python tests/peers/mf4_write.py check --srxcan "$srxcan" --frames "${PEER_FRAMES:-2000}"
+
+echo "== our AES-CMAC against cryptography's"
+.venv/bin/python tests/peers/cmac_crosscheck.py --srxcan "$srxcan" --count "${PEER_FRAMES:-2000}"

@@ -4,9 +4,9 @@
 //! Cycle k (experiment time t = k T, counted from the first Sync):
 //! 1. drain what arrived since the last command (late frames of cycle k-1,
 //!    EcuStatus), then send `Sync(k)`;
-//! 2. collect cycle k's JointState, JointVelocity, TorqueEcho, ForceSensor and
+//! 2. collect cycle k's JointState, JointVelocity, ForceSensor and
 //!    PsdCamera (E2E-checked: AliveCounter = k mod 16, CRC) and any EcuStatus
-//!    (E2E-checked against the previous one), until all five arrived or the
+//!    (E2E-checked against the previous one), until all four arrived or the
 //!    collect deadline passed;
 //! 3. hand the observation to the [`Safety`] machine, run the [`ControlLaw`]
 //!    on the latest values (held from earlier cycles where a frame is missing:
@@ -37,6 +37,7 @@ use crate::stats::RunStats;
 use crate::wire::{self, Command, EcuStatus, ForceStatus, Rx, SensorId, SensorValue};
 use srx_driver::bus::Bus;
 use srx_driver::frame::{Frame, Timestamp};
+use srx_driver::secoc::{Authenticator, Key};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -187,6 +188,22 @@ pub struct CycleRecord {
     pub compute_ns: u64,
 }
 
+/// A command frame (TorqueCmd, ControllerCmd) on the bus that this
+/// controller did not send, seen with authentication on: another node
+/// without the key, a replay or a forgery. The ECU refuses it (EcuStatus
+/// RejectedAuth); the controller records it and keeps running.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SecurityEvent {
+    /// Bus time the frame was received.
+    pub t: Timestamp,
+    /// The cycle the loop was in.
+    pub cycle: u64,
+    /// The frame's CAN id.
+    pub id: u32,
+    /// Foreign command frames seen so far in this run, this one included.
+    pub count: u64,
+}
+
 /// Where the loop hands its records. Implementations must never block, lock
 /// for long or allocate (a bounded queue that drops and counts when full).
 pub trait RecordSink: Send {
@@ -197,6 +214,9 @@ pub trait RecordSink: Send {
     /// The run's statistics so far, about once a second of experiment time
     /// (and once at the end, before `finish`).
     fn stats(&mut self, _t: Timestamp, _stats: &RunStats) {}
+    /// A command frame on the bus that this controller did not send, seen
+    /// while authenticating (the ECU refuses it): a security event.
+    fn security(&mut self, _event: &SecurityEvent) {}
     /// The end of the run (off the hot path): statistics and how it ended.
     fn finish(&mut self, _stats: &RunStats, _outcome: &Outcome) {}
     /// Records dropped so far because the sink was full.
@@ -270,6 +290,10 @@ pub struct LoopConfig {
     /// `lockstep_timeout` per cycle, so the safety machine's limit in periods
     /// alone could take minutes; this bounds it in real time.
     pub ready_timeout: Duration,
+    /// Authenticate TorqueCmd and ControllerCmd with this key (`--key`);
+    /// `None`: unauthenticated, protocol 2.0's behaviour (Mac 0, and a
+    /// foreign command is `Fault::ForeignMaster`).
+    pub auth: Option<Key>,
     /// Realtime clock: this many cycles in a row that end after their period
     /// (an overrun: compute, a stall, a slow bus) are a fault; `None`, and
     /// the paced clock (whose simulated physics waits for the loop): counted only.
@@ -295,6 +319,7 @@ impl LoopConfig {
             stop_on_fault: true,
             ready_timeout: Duration::from_secs(5),
             max_consecutive_overruns: Some(DEFAULT_MAX_CONSECUTIVE_OVERRUNS),
+            auth: None,
         }
     }
 }
@@ -424,6 +449,8 @@ pub fn run_with(
         },
         obs: Observation::default(),
         seq: 0,
+        auth: cfg.auth.as_ref().map(Authenticator::new),
+        echo_parts: [0.0; 2],
         decoder: wire::Decoder::new(),
         t0: 0,
         stats_every: (1.0 / cfg.period.as_secs_f64()).round().max(1.0) as u64,
@@ -457,7 +484,14 @@ struct Loop<'a> {
     stats: RunStats,
     inputs: CycleInputs,
     obs: Observation,
-    seq: u8,
+    /// The ControllerCmd counter: Sequence is its low 8 bits, and with
+    /// authentication it is the freshness value.
+    seq: u32,
+    /// `cfg.auth`'s CMAC state, set up once.
+    auth: Option<Authenticator>,
+    /// The torque echo of joints 1 and 2 from this cycle's JointState and
+    /// JointVelocity, as they come in.
+    echo_parts: [f64; 2],
     decoder: wire::Decoder,
     /// CLOCK_MONOTONIC at the start of the run \[ns\].
     t0: u64,
@@ -562,12 +596,17 @@ impl Loop<'_> {
         if let Some(cmd) = self.safety.disable() {
             // A failed send at the very end is only logged: the ECU's watchdog
             // zeroes the torque anyway once TorqueCmds stop.
-            if let Err(e) = self.send(&wire::controller_cmd(cmd, self.seq, 0)) {
+            if let Err(e) = self.send(&self.command_frame(cmd, 0)) {
                 tracing::warn!("could not send Disable at the end of the run: {e}");
             }
             self.seq = self.seq.wrapping_add(1);
             tracing::info!("arm disabled");
         }
+    }
+
+    /// ControllerCmd `cmd` with the current counter, signed when authenticating.
+    fn command_frame(&self, cmd: Command, ack_fault: u8) -> Frame {
+        wire::controller_cmd_auth(cmd, self.seq, ack_fault, self.auth.as_ref())
     }
 
     fn send(&mut self, f: &Frame) -> Result<(), srx_driver::bus::BusError> {
@@ -695,7 +734,7 @@ impl Loop<'_> {
         self.safety.sent(sent.then(|| tau_applied.unwrap_or([0.0; 2])));
         let mut command = None;
         if let Some(cmd) = verdict.command {
-            match self.send(&wire::controller_cmd(cmd, self.seq, verdict.ack_fault)) {
+            match self.send(&self.command_frame(cmd, verdict.ack_fault)) {
                 Ok(()) => command = Some(cmd),
                 Err(e) => {
                     tracing::error!("sending ControllerCmd {cmd:?} on {}: {e}", self.bus.name());
@@ -705,7 +744,7 @@ impl Loop<'_> {
                         let _ = self.write(k, false, [0.0; 2]);
                         if let Some(r) = verdict.command {
                             self.seq = self.seq.wrapping_add(1);
-                            if self.send(&wire::controller_cmd(r, self.seq, 0)).is_ok() {
+                            if self.send(&self.command_frame(r, 0)).is_ok() {
                                 command = Some(r);
                             }
                         }
@@ -764,7 +803,7 @@ impl Loop<'_> {
         let (enable, tau) = if allowed { (true, tau) } else { (false, [0.0; 2]) };
         // The safety check keeps |tau| under limits inside the DBC range, so
         // encoding fails only on a misconfiguration: treat it as a fault.
-        let frame = wire::torque_cmd(k, enable, tau).map_err(|e| {
+        let frame = wire::torque_cmd_auth(k, enable, tau, self.auth.as_ref()).map_err(|e| {
             tracing::error!("TorqueCmd({k}) not encodable: {e}");
             BusFault::Encode
         })?;
@@ -830,13 +869,15 @@ impl Loop<'_> {
                 }
                 self.obs.fresh[id.index()] = true;
                 match value {
-                    SensorValue::JointState { q } => {
+                    SensorValue::JointState { q, tau_echo } => {
                         self.inputs.q = q;
                         self.obs.q = Some(q);
+                        self.echo_parts[0] = tau_echo;
                     }
-                    SensorValue::JointVelocity { qd } => {
+                    SensorValue::JointVelocity { qd, tau_echo } => {
                         self.inputs.qd = qd;
                         self.obs.qd = Some(qd);
+                        self.echo_parts[1] = tau_echo;
                     }
                     SensorValue::ForceSensor { status, f } => {
                         self.inputs.force = f;
@@ -848,7 +889,11 @@ impl Loop<'_> {
                         self.inputs.psd_intensity = intensity;
                         self.obs.psd = seen.then_some(x);
                     }
-                    SensorValue::TorqueEcho { tau } => self.obs.echo = Some(tau),
+                }
+                // The torque echo is whole once both joint frames of this
+                // cycle are in (`fresh` is cleared every cycle).
+                if self.obs.fresh[SensorId::JointState.index()] && self.obs.fresh[SensorId::JointVelocity.index()] {
+                    self.obs.echo = Some(self.echo_parts);
                 }
             }
             Rx::BadSensor { id, error } => {
@@ -870,6 +915,25 @@ impl Loop<'_> {
                 self.stats.status_e2e_error(error);
             }
             Rx::Other { .. } => {}
+            Rx::ForeignMaster { id } if self.auth.is_some() && id != wire::SYNC_ID => {
+                // Authenticated: the ECU refuses a command without our key
+                // (RejectedAuth). Record it and keep running. A Sync is not
+                // authenticated: a second one stays a ForeignMaster fault.
+                self.stats.security_events += 1;
+                let n = self.stats.security_events;
+                if n <= 10 || n % 100 == 0 {
+                    tracing::warn!(
+                        cycle = self.inputs.cycle,
+                        "security: foreign command frame 0x{id:03X} on the bus ({n} so far): not sent by this controller; the ECU refuses it without the key"
+                    );
+                }
+                self.sink.security(&SecurityEvent {
+                    t,
+                    cycle: self.inputs.cycle,
+                    id,
+                    count: n,
+                });
+            }
             Rx::ForeignMaster { id } => self.obs.foreign_master = Some(id),
             Rx::ErrorFrame { class } => self.obs.bus_error = Some(BusFault::ErrorFrame { class }),
         }

@@ -130,6 +130,9 @@ pub struct RunStats {
     /// EcuStatus E2E errors: frames with a wrong CRC or length, repeated
     /// alive counters, and statuses the alive counter says were lost.
     pub status_e2e: E2eCounts,
+    /// Command frames (TorqueCmd, ControllerCmd) this controller did not
+    /// send, seen with authentication on (security events; the ECU refuses them).
+    pub security_events: u64,
     /// Frames received in total.
     pub frames_rx: u64,
     /// Frames sent in total.
@@ -200,7 +203,7 @@ impl fmt::Display for RunStats {
         if let Some(e) = self.last_ecu_status {
             writeln!(
                 f,
-                "ECU last reported {:?} (fault code {}, {}); it rejected commands: crc {}, counter {}, limit {}, state {}; command timeouts {}",
+                "ECU last reported {:?} (fault code {}, {}); it rejected commands: crc {}, counter {}, limit {}, state {}, auth {}; command timeouts {}",
                 e.state,
                 e.fault_code,
                 crate::wire::fault_code_name(e.fault_code),
@@ -208,7 +211,15 @@ impl fmt::Display for RunStats {
                 e.rejected_counter,
                 e.rejected_limit,
                 e.rejected_state,
+                e.rejected_auth,
                 e.command_timeouts
+            )?;
+        }
+        if self.security_events > 0 {
+            writeln!(
+                f,
+                "security events {} (command frames this controller did not send; the ECU refuses them without the key)",
+                self.security_events
             )?;
         }
         let st = self.status_e2e;

@@ -17,6 +17,7 @@ use srx_driver::frame::{Frame, FrameKind};
 use srx_driver::messages::{
     self as msg, ControllerCmdCommand, EcuStatusState, ForceSensorStatus, Message, PsdCameraSpotValid, TorqueCmdEnable,
 };
+use srx_driver::secoc::{self, Authenticator};
 
 pub use srx_driver::messages::EncodeError;
 
@@ -30,8 +31,6 @@ pub const TORQUE_CMD_ID: u32 = msg::TorqueCmd::ID;
 pub const JOINT_STATE_ID: u32 = msg::JointState::ID;
 /// `JointVelocity` id.
 pub const JOINT_VELOCITY_ID: u32 = msg::JointVelocity::ID;
-/// `TorqueEcho` id.
-pub const TORQUE_ECHO_ID: u32 = msg::TorqueEcho::ID;
 /// `ForceSensor` id.
 pub const FORCE_SENSOR_ID: u32 = msg::ForceSensor::ID;
 /// `PsdCamera` id.
@@ -39,9 +38,9 @@ pub const PSD_CAMERA_ID: u32 = msg::PsdCamera::ID;
 /// `EcuStatus` id.
 pub const ECU_STATUS_ID: u32 = msg::EcuStatus::ID;
 
-/// The five per-cycle sample messages the controller waits for each period
-/// (the ECU's torque echo counts as one: it is sampled and sealed like the
-/// others).
+/// The four per-cycle sample messages the controller waits for each period
+/// (the ECU's torque echo rides in JointState and JointVelocity since
+/// protocol 3.0).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum SensorId {
     /// Joint positions (0x080).
@@ -52,8 +51,6 @@ pub enum SensorId {
     ForceSensor = 2,
     /// PSD camera spot (0x0A0).
     PsdCamera = 3,
-    /// The torque the amplifiers apply (0x082).
-    TorqueEcho = 4,
 }
 
 impl SensorId {
@@ -63,12 +60,11 @@ impl SensorId {
         SensorId::JointVelocity,
         SensorId::ForceSensor,
         SensorId::PsdCamera,
-        SensorId::TorqueEcho,
     ];
     /// Number of sensor ids.
-    pub const COUNT: usize = 5;
+    pub const COUNT: usize = 4;
 
-    /// Index 0..4 for per-id arrays.
+    /// Index 0..3 for per-id arrays.
     pub fn index(self) -> usize {
         self as usize
     }
@@ -79,7 +75,6 @@ impl SensorId {
             SensorId::JointVelocity => JOINT_VELOCITY_ID,
             SensorId::ForceSensor => FORCE_SENSOR_ID,
             SensorId::PsdCamera => PSD_CAMERA_ID,
-            SensorId::TorqueEcho => TORQUE_ECHO_ID,
         }
     }
     /// The DBC message name.
@@ -89,7 +84,6 @@ impl SensorId {
             SensorId::JointVelocity => "JointVelocity",
             SensorId::ForceSensor => "ForceSensor",
             SensorId::PsdCamera => "PsdCamera",
-            SensorId::TorqueEcho => "TorqueEcho",
         }
     }
     /// The DLC the DBC gives the message.
@@ -99,7 +93,6 @@ impl SensorId {
             SensorId::JointVelocity => msg::JointVelocity::DLC,
             SensorId::ForceSensor => msg::ForceSensor::DLC,
             SensorId::PsdCamera => msg::PsdCamera::DLC,
-            SensorId::TorqueEcho => msg::TorqueEcho::DLC,
         }
     }
     fn from_can_id(id: u32) -> Option<Self> {
@@ -178,6 +171,9 @@ pub struct EcuStatus {
     /// ... in a state that does not allow them (TorqueCmd Enable=1 while not
     /// enabled, Enable, ResetFaults).
     pub rejected_state: u8,
+    /// ... with authentication: for a wrong MAC or a stale freshness value
+    /// (forged, replayed, or from a node without the key).
+    pub rejected_auth: u8,
     /// Times the ECU's command watchdog fired.
     pub command_timeouts: u8,
     /// Amplifiers apply a nonzero torque.
@@ -223,15 +219,19 @@ pub fn fault_code_of(name: &str) -> Option<u8> {
 /// The physical content of one sensor frame (SI units).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SensorValue {
-    /// q \[rad\].
+    /// q \[rad\], and the torque echo of joint 1.
     JointState {
         /// Joint angles q1, q2 \[rad\].
         q: [f64; 2],
+        /// The torque the joint-1 amplifier applies at the sample instant \[N m\] (after saturation).
+        tau_echo: f64,
     },
-    /// qdot \[rad/s\].
+    /// qdot \[rad/s\], and the torque echo of joint 2.
     JointVelocity {
         /// Joint velocities qdot1, qdot2 \[rad/s\].
         qd: [f64; 2],
+        /// The torque the joint-2 amplifier applies at the sample instant \[N m\] (after saturation).
+        tau_echo: f64,
     },
     /// Force at the end effector in the base frame \[N\].
     ForceSensor {
@@ -248,11 +248,6 @@ pub enum SensorValue {
         x: [f64; 2],
         /// Intensity of the spot \[%\].
         intensity: f64,
-    },
-    /// The torque the amplifiers apply at the sample instant \[N m\].
-    TorqueEcho {
-        /// Applied torques tau1, tau2 \[N m\] (after saturation).
-        tau: [f64; 2],
     },
 }
 
@@ -421,8 +416,14 @@ impl Decoder {
 
 fn sensor_value(m: &Message) -> Option<SensorValue> {
     Some(match m {
-        Message::JointState(m) => SensorValue::JointState { q: [m.q1(), m.q2()] },
-        Message::JointVelocity(m) => SensorValue::JointVelocity { qd: [m.qd1(), m.qd2()] },
+        Message::JointState(m) => SensorValue::JointState {
+            q: [m.q1(), m.q2()],
+            tau_echo: m.tau_echo1(),
+        },
+        Message::JointVelocity(m) => SensorValue::JointVelocity {
+            qd: [m.qd1(), m.qd2()],
+            tau_echo: m.tau_echo2(),
+        },
         Message::ForceSensor(m) => SensorValue::ForceSensor {
             status: match m.status() {
                 ForceSensorStatus::Ok => ForceStatus::Ok,
@@ -436,9 +437,6 @@ fn sensor_value(m: &Message) -> Option<SensorValue> {
             seen: m.spot_valid() == PsdCameraSpotValid::Seen,
             x: [m.x1(), m.x2()],
             intensity: m.intensity(),
-        },
-        Message::TorqueEcho(m) => SensorValue::TorqueEcho {
-            tau: [m.tau1(), m.tau2()],
         },
         _ => return None,
     })
@@ -460,6 +458,7 @@ fn ecu_status_of(m: &msg::EcuStatus, lost: u8) -> EcuStatus {
         rejected_counter: m.rejected_counter_raw() as u8,
         rejected_limit: m.rejected_limit_raw() as u8,
         rejected_state: m.rejected_state_raw() as u8,
+        rejected_auth: m.rejected_auth_raw() as u8,
         command_timeouts: m.command_timeouts_raw() as u8,
         torque_active: m.torque_active_raw() == 1,
         at_rest: m.at_rest_raw() == 1,
@@ -476,9 +475,37 @@ pub fn sync(cycle: u64) -> Frame {
     m.to_frame()
 }
 
-/// `ControllerCmd` (protocol 2.0): `cmd` with `sequence`, sealed with
+/// `ControllerCmd` with the 32-bit command `counter` (Sequence = counter mod
+/// 256), signed with `auth` (freshness = the counter) when given, else with
+/// Mac 0 ([`controller_cmd`]).
+pub fn controller_cmd_auth(cmd: Command, counter: u32, ack_fault: u8, auth: Option<&Authenticator>) -> Frame {
+    let mut f = controller_cmd(cmd, counter as u8, ack_fault);
+    if let Some(a) = auth {
+        // The frame is the message's DLC: signing cannot fail.
+        let _ = a.sign_frame(&secoc::CONTROLLER_CMD, &mut f, counter);
+    }
+    f
+}
+
+/// `TorqueCmd(k)`, signed with `auth` (freshness = k mod 2^32) when given
+/// ([`torque_cmd`] otherwise).
+pub fn torque_cmd_auth(
+    cycle: u64,
+    enable: bool,
+    tau: [f64; 2],
+    auth: Option<&Authenticator>,
+) -> Result<Frame, EncodeError> {
+    let mut f = torque_cmd(cycle, enable, tau)?;
+    if let Some(a) = auth {
+        let _ = a.sign_frame(&secoc::TORQUE_CMD, &mut f, cycle as u32);
+    }
+    Ok(f)
+}
+
+/// `ControllerCmd` (protocol 3.0): `cmd` with `sequence`, sealed with
 /// AliveCounter = sequence mod 16 and the CRC; `ack_fault` is the FaultCode a
-/// ResetFaults acknowledges (give 0 with every other command); Reserved 0.
+/// ResetFaults acknowledges (give 0 with every other command); Mac 0 (no
+/// authentication: [`controller_cmd_auth`] signs).
 pub fn controller_cmd(cmd: Command, sequence: u8, ack_fault: u8) -> Frame {
     let c = match cmd {
         Command::None => ControllerCmdCommand::None,
@@ -510,3 +537,6 @@ pub fn torque_cmd(cycle: u64, enable: bool, tau: [f64; 2]) -> Result<Frame, Enco
 /// Largest torque magnitude a `TorqueCmd` can carry \[N m\]: the DBC's
 /// maximum of `Tau1` (its minimum is one step further out).
 pub const TORQUE_CMD_MAX: f64 = msg::TorqueCmd::TAU1.max;
+
+/// Largest torque magnitude a `TorqueCmd` carries per joint \[N m\] (Tau1, Tau2).
+pub const TORQUE_CMD_MAX_NM: [f64; 2] = [msg::TorqueCmd::TAU1.max, msg::TorqueCmd::TAU2.max];

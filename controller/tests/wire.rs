@@ -6,7 +6,8 @@
 use srx_controller::wire::*;
 use srx_driver::frame::Frame;
 use srx_testkit::frames::{
-    decode_controller_cmd_full, decode_sync, decode_torque_cmd, ecu_status, joint_state, psd_camera, torque_echo,
+    decode_controller_cmd_full, decode_sync, decode_torque_cmd, ecu_status, joint_state, joint_state_echo,
+    joint_velocity_echo, psd_camera,
 };
 
 #[test]
@@ -16,7 +17,7 @@ fn sensor_frames_round_trip_and_check_the_cycle() {
     match dec.classify(&f, Some(21)) {
         Rx::Sensor {
             id: SensorId::JointState,
-            value: SensorValue::JointState { q },
+            value: SensorValue::JointState { q, .. },
         } => {
             assert!((q[0] - 0.5).abs() < 1e-9 && (q[1] + 1.25).abs() < 1e-9);
         }
@@ -29,7 +30,7 @@ fn sensor_frames_round_trip_and_check_the_cycle() {
             error: E2eError::Counter { got: 5, expected: 6 }
         }
     );
-    let mut d = [0u8; 7];
+    let mut d = [0u8; 8];
     d.copy_from_slice(f.data());
     d[3] ^= 0x10;
     let bad = Frame::new(JOINT_STATE_ID, &d).unwrap();
@@ -44,10 +45,10 @@ fn sensor_frames_round_trip_and_check_the_cycle() {
 
 #[test]
 fn torque_cmd_encodes_signed_values_and_refuses_out_of_range() {
-    let f = torque_cmd(33, true, [-1.5, 2.25]).unwrap();
+    let f = torque_cmd(33, true, [-1.5, 2.24]).unwrap();
     let (c, en, tau, ok) = decode_torque_cmd(&f).unwrap();
     assert_eq!((c, en, ok), (1, true, true));
-    assert!((tau[0] + 1.5).abs() < 1e-9 && (tau[1] - 2.25).abs() < 1e-9);
+    assert!((tau[0] + 1.5).abs() < 1e-9 && (tau[1] - 2.24).abs() < 1e-9);
     assert!(torque_cmd(0, true, [300.0, 0.0]).is_err());
     assert!(torque_cmd(0, true, [f64::NAN, 0.0]).is_err());
     assert_eq!(
@@ -144,20 +145,61 @@ fn controller_cmd_is_sealed_with_sequence_and_ack_fault() {
 }
 
 #[test]
-fn torque_echo_is_a_sample_of_the_cycle() {
-    let f = torque_echo(40, [1.25, -0.5]).unwrap();
-    match Decoder::new().classify(&f, Some(40)) {
+fn the_torque_echo_rides_in_the_joint_frames_of_the_cycle() {
+    let js = joint_state_echo(40, [0.1, 0.2], 1.25).unwrap();
+    let jv = joint_velocity_echo(40, [0.0, 0.0], -0.5).unwrap();
+    let mut dec = Decoder::new();
+    match dec.classify(&js, Some(40)) {
         Rx::Sensor {
-            id: SensorId::TorqueEcho,
-            value: SensorValue::TorqueEcho { tau },
-        } => assert_eq!(tau, [1.25, -0.5]),
+            id: SensorId::JointState,
+            value: SensorValue::JointState { tau_echo, .. },
+        } => assert_eq!(tau_echo, 1.25),
+        o => panic!("{o:?}"),
+    }
+    match dec.classify(&jv, Some(40)) {
+        Rx::Sensor {
+            id: SensorId::JointVelocity,
+            value: SensorValue::JointVelocity { tau_echo, .. },
+        } => assert_eq!(tau_echo, -0.5),
         o => panic!("{o:?}"),
     }
     assert!(matches!(
-        Decoder::new().classify(&f, Some(41)),
+        Decoder::new().classify(&js, Some(41)),
         Rx::BadSensor {
-            id: SensorId::TorqueEcho,
+            id: SensorId::JointState,
             error: E2eError::Counter { .. }
         }
     ));
+}
+
+#[test]
+fn signed_commands_carry_a_mac_for_their_freshness_and_keep_the_e2e_header() {
+    use srx_controller::wire::{controller_cmd_auth, torque_cmd_auth};
+    use srx_driver::secoc::{self, Authenticator, Key};
+    let a = Authenticator::new(&Key::from_bytes([9; 16]));
+    let plain = torque_cmd(70_000, true, [1.0, -0.5]).unwrap();
+    let signed = torque_cmd_auth(70_000, true, [1.0, -0.5], Some(&a)).unwrap();
+    assert_eq!(&plain.data()[1..5], &signed.data()[1..5], "the signals are the same");
+    assert_eq!(&plain.data()[5..], &[0, 0, 0], "no key: Mac 0");
+    assert!(a.verify(&secoc::TORQUE_CMD, signed.data(), 70_000).is_ok());
+    assert!(a.verify(&secoc::TORQUE_CMD, signed.data(), 70_001).is_err());
+    let (c, en, _, crc_ok) = decode_torque_cmd(&signed).unwrap();
+    assert_eq!(
+        (u64::from(c), en, crc_ok),
+        (70_000 % 16, true, true),
+        "the CRC covers the MAC"
+    );
+    let cmd = controller_cmd_auth(Command::Disable, 0x1_02_03, 0, Some(&a));
+    let m = srx_driver::messages::ControllerCmd::from_frame(&cmd).unwrap();
+    assert!(m.crc_ok());
+    assert_eq!(
+        (m.sequence_raw(), m.alive_counter_raw()),
+        (0x03, 0x03),
+        "Sequence = counter mod 256"
+    );
+    assert!(a.verify(&secoc::CONTROLLER_CMD, cmd.data(), 0x1_02_03).is_ok());
+    assert_eq!(
+        controller_cmd_auth(Command::Disable, 3, 0, None),
+        controller_cmd(Command::Disable, 3, 0)
+    );
 }
