@@ -470,6 +470,8 @@ pub fn run_parsed(
         .map_err(|_| DemoError::Sim("the simulated ECU thread panicked".into()))?;
     drop(live);
     sim_result.map_err(DemoError::Sim)?;
+    let mut outputs = outputs;
+    outputs.analysis.authenticated = opts.key.is_some();
     outputs.finish(name, &result, started)
 }
 
