@@ -48,12 +48,16 @@ pub struct PlayArgs {
 /// Opens `socketcan:IFACE` or `mem:NAME` (contract C); a bare name is a
 /// SocketCAN interface, as in canplayer's mappings.
 pub fn open_bus(addr: &str, clock: Arc<dyn Clock>) -> Result<Box<dyn Bus>, BusError> {
-    let addr = if addr.contains(':') {
+    BusAddr::parse(&full_addr(addr))?.open(clock)
+}
+
+/// `addr` with its scheme: a bare name is a SocketCAN interface.
+pub fn full_addr(addr: &str) -> String {
+    if addr.contains(':') {
         addr.to_owned()
     } else {
         format!("socketcan:{addr}")
-    };
-    BusAddr::parse(&addr)?.open(clock)
+    }
 }
 
 pub fn play_cmd(a: PlayArgs) -> Result<(), String> {

@@ -52,46 +52,25 @@ pub struct RecordArgs {
 /// The receive queue asked for: about 10,000 classic frames.
 const RECEIVE_BUFFER: usize = 8 << 20;
 
-/// The bus, with the SocketCAN specifics the recorder needs.
-enum Source {
-    SocketCan(SocketCanBus),
-}
-
-impl Source {
-    fn open(addr: &str) -> Result<Source, BusError> {
-        let addr = if addr.contains(':') {
-            addr.to_owned()
-        } else {
-            format!("socketcan:{addr}")
-        };
-        Ok(match BusAddr::parse(&addr)? {
-            BusAddr::SocketCan(iface) => {
-                let mut b = SocketCanBus::open(&iface)?;
-                b.set_raw_error_frames(true);
-                // A deep queue rides out a slow disk or a busy machine
-                // (candump -r); what still overflows is counted.
-                b.set_receive_buffer(RECEIVE_BUFFER)?;
-                Source::SocketCan(b)
-            }
-            BusAddr::Mem(name) => {
-                return Err(BusError::BadAddress {
-                    addr: format!("mem:{name}"),
-                    why: "a memory bus lives inside one process, so srxcan cannot listen to it; \
-                          record a SocketCAN interface (socketcan:IFACE)"
-                        .into(),
-                });
-            }
-        })
-    }
-    fn bus(&mut self) -> &mut dyn Bus {
-        match self {
-            Source::SocketCan(b) => b,
+/// The SocketCAN interface `addr` names, opened for capture: error frames
+/// delivered as frames, an [`RECEIVE_BUFFER`] queue. A memory bus is refused:
+/// it lives inside one process.
+fn open_capture(addr: &str) -> Result<SocketCanBus, BusError> {
+    match BusAddr::parse(&crate::play::full_addr(addr))? {
+        BusAddr::SocketCan(iface) => {
+            let mut b = SocketCanBus::open(&iface)?;
+            b.set_raw_error_frames(true);
+            // A deep queue rides out a slow disk or a busy machine
+            // (candump -r); what still overflows is counted.
+            b.set_receive_buffer(RECEIVE_BUFFER)?;
+            Ok(b)
         }
-    }
-    fn kernel_drops(&self) -> Option<u64> {
-        match self {
-            Source::SocketCan(b) => Some(b.kernel_drops()),
-        }
+        BusAddr::Mem(name) => Err(BusError::BadAddress {
+            addr: format!("mem:{name}"),
+            why: "a memory bus lives inside one process, so srxcan cannot listen to it; \
+                  record a SocketCAN interface (socketcan:IFACE)"
+                .into(),
+        }),
     }
 }
 
@@ -137,13 +116,13 @@ pub fn record_cmd(a: RecordArgs) -> Result<(), String> {
         ));
     }
     let db = load_db(a.dbc.as_deref())?;
-    let mut src = Source::open(&a.bus).map_err(|e| format!("--bus {}: {e}", a.bus))?;
+    let mut bus = open_capture(&a.bus).map_err(|e| format!("--bus {}: {e}", a.bus))?;
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, stop.clone()).map_err(|e| format!("cannot handle signal {sig}: {e}"))?;
     }
     let mut log = RotatingLog::create(out, &db, rotation).map_err(|e| e.to_string())?;
-    let iface = src.bus().name().to_owned();
+    let iface = bus.name().to_owned();
     errln(&format!(
         "srxcan: recording {} to {}{}; Ctrl-C stops",
         a.bus,
@@ -160,7 +139,7 @@ pub fn record_cmd(a: RecordArgs) -> Result<(), String> {
         if a.count.is_some_and(|n| log.frames() >= n) || stop_after.is_some_and(|d| started.elapsed() >= d) {
             break Ok(());
         }
-        let got = match src.bus().recv(Duration::from_millis(100)) {
+        let got = match bus.recv(Duration::from_millis(100)) {
             Ok(got) => got,
             // An error frame delivered as an error (memory buses): not data.
             Err(e) if e.is_error_frame() => None,
@@ -173,9 +152,8 @@ pub fn record_cmd(a: RecordArgs) -> Result<(), String> {
         }
         if last_check.elapsed() >= Duration::from_millis(500) {
             last_check = Instant::now();
-            if let Some(d) = src.kernel_drops()
-                && d > reported_drops
-            {
+            let d = bus.kernel_drops();
+            if d > reported_drops {
                 errln(&format!(
                     "srxcan: the kernel dropped {} frames on {iface} (socket receive queue full, SO_RXQ_OVFL); {d} so far",
                     d - reported_drops
@@ -201,10 +179,9 @@ pub fn record_cmd(a: RecordArgs) -> Result<(), String> {
         [first, .., last] => format!("{} .. {}", first.path.display(), last.path.display()),
         [] => String::new(),
     };
-    let drops = match src.kernel_drops() {
-        Some(0) => "; the kernel dropped none".to_string(),
-        Some(d) => format!("; WARNING: the kernel dropped {d} frames (socket receive queue full, SO_RXQ_OVFL)"),
-        None => String::new(),
+    let drops = match bus.kernel_drops() {
+        0 => "; the kernel dropped none".to_string(),
+        d => format!("; WARNING: the kernel dropped {d} frames (socket receive queue full, SO_RXQ_OVFL)"),
     };
     errln(&format!(
         "srxcan: recorded {frames} frames from {} in {:.1} s into {} file{} ({bytes} bytes): {names}{drops}",
