@@ -43,13 +43,28 @@ pub struct SetpointRegion {
 }
 
 impl SetpointRegion {
-    /// The shipped setpoint files': 0.1 m, c = 0.1, k_x = 2, N = 4.
-    pub const SHIPPED: SetpointRegion = SetpointRegion {
-        radius: 0.1,
-        entry_margin: 0.1,
-        k_x: 2.0,
-        n: 4,
-    };
+    /// Read from the shipped `experiments/setpoint.toml` (the hidden-target
+    /// file shares its law): the radius of `[controller.law.region]`, k_x,
+    /// N and the entry margin of `[controller.law]`.
+    pub fn shipped() -> SetpointRegion {
+        use srx_controller::law::potential::PotentialGains;
+        use srx_controller::law::region::Bounds;
+        let file = crate::files::experiments_dir().join("setpoint.toml");
+        let law = srx_controller::config::ControllerConfig::load(&file)
+            .and_then(|c| c.law())
+            .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        let p = law.params();
+        let (PotentialGains::RobotHuman { k_x, n, margin }, Bounds::Relative { radius }) = (p.gains, p.region.bounds)
+        else {
+            panic!("{}: not a robot-human law with a circle", file.display());
+        };
+        SetpointRegion {
+            radius: radius[0],
+            entry_margin: margin,
+            k_x,
+            n,
+        }
+    }
 
     /// The largest |Delta eps| component (10) can have in the human region:
     /// k_x c^(N-1) |grad f|, with |grad f| <= 2 / radius on the circle's edge

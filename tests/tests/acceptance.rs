@@ -149,10 +149,10 @@ fn setpoint_robot_drives_into_the_circle_then_the_person_guides_it_to_r_d() {
     assert_eq!(st.len() as u64, s.cycles);
     // Starts outside the circle; the robot alone drives into it; zero region
     // error in the human region beyond the entry margin's shell, every cycle.
-    let run = assert_setpoint_run(&st, SetpointRegion::SHIPPED);
+    let run = assert_setpoint_run(&st, SetpointRegion::shipped());
     assert!(s.region_entry_time_s.is_some(), "never entered the human region");
     assert_eq!(s.human_region_cycles, run.human_cycles as u64);
-    assert!(s.human_region_max_abs_region_error <= SetpointRegion::SHIPPED.shell_bound());
+    assert!(s.human_region_max_abs_region_error <= SetpointRegion::shipped().shell_bound());
     assert_eq!(s.human_region_max_abs_region_error_beyond_margin, 0.0);
 
     // The errors to r_d, from the joint angles that crossed the bus (the
@@ -187,7 +187,7 @@ fn setpoint_hidden_target_the_person_guides_the_arm_to_a_target_the_robot_does_n
     let (s, dir) = run_demo(&exp, "setpoint-hidden-target");
     assert_clean_run(&s, &exp);
     let st = states(&dir);
-    let run = assert_setpoint_run(&st, SetpointRegion::SHIPPED);
+    let run = assert_setpoint_run(&st, SetpointRegion::shipped());
     assert_eq!(s.human_region_cycles, run.human_cycles as u64);
     let err = s.final_error.unwrap();
     assert!(err < 0.002, "final |r - target| = {err} m");

@@ -340,7 +340,7 @@ fn experiment2_inside_the_circle_the_robot_yields_while_the_person_guides_to_r_d
     assert!(summary.human_region_cycles > 0);
     // The robot yields: no region error beyond the entry margin's thin shell
     // inside the circle (the recorded cycles are checked below).
-    assert!(summary.human_region_max_abs_region_error <= SetpointRegion::SHIPPED.shell_bound());
+    assert!(summary.human_region_max_abs_region_error <= SetpointRegion::shipped().shell_bound());
 
     let rec = Recording::read(&dir).expect("recording");
     let human: Vec<_> = rec
@@ -350,7 +350,7 @@ fn experiment2_inside_the_circle_the_robot_yields_while_the_person_guides_to_r_d
         .filter(|s| {
             s["f"]
                 .as_f64()
-                .is_some_and(|f| f <= -SetpointRegion::SHIPPED.entry_margin)
+                .is_some_and(|f| f <= -SetpointRegion::shipped().entry_margin)
         })
         .collect();
     assert!(human.len() > 100, "{} human-region cycles recorded", human.len());

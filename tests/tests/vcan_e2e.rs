@@ -476,7 +476,7 @@ fn visual_tracking_lockstep_on_vcan0() {
 #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
 fn setpoint_lockstep_on_vcan0() {
     let (run, st) = lockstep_scenario("setpoint");
-    let sp = assert_setpoint_run(&st, SetpointRegion::SHIPPED);
+    let sp = assert_setpoint_run(&st, SetpointRegion::shipped());
     let target = run.sim_config().person.target_m;
     let x = pair(&st[st.len() - 1]["x"]);
     let err = (x[0] - target[0]).hypot(x[1] - target[1]);
