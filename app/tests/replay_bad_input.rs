@@ -330,16 +330,57 @@ fn a_log_of_protocol_1_0_is_refused_as_such() {
     let e = replay::replay(&opts).unwrap_err();
     assert!(matches!(e, ReplayError::OldProtocol { .. }), "{e:?}");
     let msg = e.to_string();
-    assert!(msg.contains("predates protocol 2.0") && msg.contains("line 2"), "{msg}");
+    assert!(
+        msg.contains("recorded with protocol 1.0") && msg.contains("line 2"),
+        "{msg}"
+    );
     // A dry run's log has no ControllerCmd: its first EcuStatus gives it away.
     let old_status = write(
         "old-status.log",
         b"(0.000000) can0 020#00000000\n(0.000200) can0 300#0100000000000000\n",
     );
     let e = replay::replay(&ReplayOptions::new(&old_status, &recording().exp)).unwrap_err();
-    assert!(e.to_string().contains("predates protocol 2.0"), "{e}");
+    assert!(e.to_string().contains("recorded with protocol 1.0"), "{e}");
     // The binary: one line, exit 1.
     let out = replay_bin(&old_cmd, &[]);
     assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("predates protocol 2.0"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("recorded with protocol 1.0"));
+}
+
+#[test]
+fn a_log_of_protocol_2_0_is_refused_as_such() {
+    // Sync(0), a 2.0 JointState (7 bytes), a 2.0 TorqueCmd (7 bytes, no MAC).
+    let old_state = write(
+        "old-2-0-state.log",
+        b"(0.000000) can0 020#00000000\n(0.000100) can0 080#00000000000000\n(0.000200) can0 044#00000000000000\n",
+    );
+    let e = replay::replay(&ReplayOptions::new(&old_state, &recording().exp)).unwrap_err();
+    assert!(matches!(e, ReplayError::OldProtocol { version: "2.0", .. }), "{e:?}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("recorded with protocol 2.0") && msg.contains("JointState") && msg.contains("line 2"),
+        "{msg}"
+    );
+    // A capture of the controller's side only: its TorqueCmd gives it away.
+    let old_cmd = write(
+        "old-2-0-cmd.log",
+        b"(0.000000) can0 020#00000000\n(0.000200) can0 044#00000000000000\n",
+    );
+    let e = replay::replay(&ReplayOptions::new(&old_cmd, &recording().exp)).unwrap_err();
+    assert!(e.to_string().contains("TorqueCmd has 7 data bytes"), "{e}");
+    // 2.0's TorqueEcho frame.
+    let echo = write(
+        "old-2-0-echo.log",
+        b"(0.000000) can0 020#00000000\n(0.000100) can0 082#00000000000000\n",
+    );
+    let e = replay::replay(&ReplayOptions::new(&echo, &recording().exp)).unwrap_err();
+    assert!(e.to_string().contains("TorqueEcho"), "{e}");
+    // The binary: one line naming the version, exit 1.
+    let out = replay_bin(&old_state, &[]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("recorded with protocol 2.0") && stderr.lines().count() == 1,
+        "{stderr}"
+    );
 }

@@ -5,7 +5,9 @@
 use super::ReplayError;
 use super::compare::{Comparison, TorqueValue};
 use serde::Serialize;
-use srx_controller::wire::{CONTROLLER_CMD_ID, ECU_STATUS_ID, SYNC_ID, TORQUE_CMD_ID};
+use srx_controller::wire::{
+    CONTROLLER_CMD_ID, ECU_STATUS_ID, JOINT_STATE_ID, JOINT_VELOCITY_ID, SYNC_ID, TORQUE_CMD_ID,
+};
 use srx_driver::bus::{Bus, BusError};
 use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
 use srx_driver::log::read::{FrameDir, LogReader, Place};
@@ -14,6 +16,31 @@ use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
+
+/// Id of protocol 2.0's TorqueEcho, which protocol 3.0 folded into JointState
+/// and JointVelocity (the id is unused since).
+const PROTOCOL_2_0_TORQUE_ECHO_ID: u32 = 0x082;
+
+/// What marks a data frame as protocol 2.0's (before the re-pack for
+/// authentication): a 7-byte TorqueCmd, JointState or JointVelocity (3.0's are
+/// 8 bytes: the MAC, the torque echo), or a TorqueEcho frame. `None` for a
+/// frame that protocol 3.0 could have sent.
+fn protocol_2_0_sign(f: &Frame, ours: bool) -> Option<&'static str> {
+    let len = f.data().len();
+    match f.id {
+        TORQUE_CMD_ID if ours && len == 7 => Some("its TorqueCmd has 7 data bytes and no MAC, protocol 3.0's 8"),
+        JOINT_STATE_ID if !ours && len == 7 => {
+            Some("its JointState has 7 data bytes, protocol 3.0's 8 with the torque echo")
+        }
+        JOINT_VELOCITY_ID if !ours && len == 7 => {
+            Some("its JointVelocity has 7 data bytes, protocol 3.0's 8 with the torque echo")
+        }
+        PROTOCOL_2_0_TORQUE_ECHO_ID if !ours => {
+            Some("it has TorqueEcho frames (id 0x082), which protocol 3.0 folded into JointState and JointVelocity")
+        }
+        _ => None,
+    }
+}
 
 /// Most frames one cycle of a log may hold (a 2 ms cycle at 1 Mbit/s holds
 /// about 20); more means the Sync frames are missing or filtered out, and
@@ -246,24 +273,26 @@ impl ReplayBus {
                         && matches!(f.id, SYNC_ID | TORQUE_CMD_ID | CONTROLLER_CMD_ID)
                 }
             };
-            // A log of protocol 1.0 does not replay: say so, before the
-            // loop fails on it in a way that names something else.
+            // A log of protocol 1.0 or 2.0 does not replay: say so, before
+            // the loop fails on it in a way that names something else.
             let old = if f.kind != FrameKind::Data || f.extended {
                 None
             } else if ours && f.id == CONTROLLER_CMD_ID && f.data().len() != ControllerCmd::DLC {
-                Some("its ControllerCmd has 2 data bytes, protocol 2.0's 8")
+                Some(("1.0", "its ControllerCmd has 2 data bytes, protocol 3.0's 8"))
             } else if !ours && f.id == ECU_STATUS_ID && !self.status_checked && cycle.is_some() {
                 self.status_checked = true;
-                EcuStatus::from_frame(f)
-                    .map_or(true, |m| !m.crc_ok())
-                    .then_some("its first EcuStatus has no valid CRC (protocol 1.0 had none), or it is corrupt")
+                EcuStatus::from_frame(f).map_or(true, |m| !m.crc_ok()).then_some((
+                    "1.0",
+                    "its first EcuStatus has no valid CRC (protocol 1.0 had none), or it is corrupt",
+                ))
             } else {
-                None
+                protocol_2_0_sign(f, ours).map(|what| ("2.0", what))
             };
-            if let Some(what) = old {
+            if let Some((version, what)) = old {
                 return Err(ReplayError::OldProtocol {
                     name: self.src.name().to_owned(),
                     place: e.place,
+                    version,
                     what,
                 });
             }

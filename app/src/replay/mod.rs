@@ -123,17 +123,20 @@ pub enum ReplayError {
         /// What is wrong.
         what: String,
     },
-    /// The log was recorded with protocol 1.0 (before issue #16): its
-    /// ControllerCmd and EcuStatus carry no E2E protection, and it has no
-    /// TorqueEcho, so this controller cannot replay it.
+    /// The log was recorded with an older protocol, which this controller
+    /// cannot replay: 1.0 (its ControllerCmd and EcuStatus carry no E2E
+    /// protection) or 2.0 (TorqueCmd without a MAC, the torque echo in a frame
+    /// of its own).
     #[error(
-        "{name}: {place}: this log predates protocol 2.0 ({what}); the controller of this version cannot replay it: record the run again with this version"
+        "{name}: {place}: this log was recorded with protocol {version} ({what}); the controller of this version speaks protocol 3.0 and cannot replay it: record the run again with this version, or replay it with the version that recorded it"
     )]
     OldProtocol {
         /// The log.
         name: String,
         /// Where.
         place: Place,
+        /// The protocol version the log was recorded with.
+        version: &'static str,
         /// What gave it away.
         what: &'static str,
     },
