@@ -3,9 +3,15 @@
 //! The suite is the bus master: it sends `Sync(k)` every period, the
 //! cycle's `TorqueCmd` and, where a step needs them, `ControllerCmd`s, and
 //! judges what the ECU answers, step by step, against the rules of
-//! `docs/ecu-contract.md` (protocol 2.0 of `dbc/srx4ch.dbc`). Any ECU on any
+//! `docs/ecu-contract.md` (protocol 3.0 of `dbc/srx4ch.dbc`). Any ECU on any
 //! [`Bus`] can be checked: the real SRX-4CH's on `can0`, the simulated one
 //! (`srx-sim-ecu`) on `vcan0` or in process on a memory bus.
+//!
+//! With the ECU's key ([`Options::key`], `--key FILE`) the suite signs every
+//! TorqueCmd and ControllerCmd it means (AES-128-CMAC, `srx_driver::secoc`:
+//! TorqueCmd with the 32-bit cycle, ControllerCmd with a 32-bit command
+//! counter whose low 8 bits are the Sequence) and runs `auth-rejections`;
+//! without one that step is skipped. [`steps`] says what else changes.
 //!
 //! **It enables the drive and commands torque.** Run it against a real arm
 //! only with the motors powered off or the arm clamped, and `--no-motion`
@@ -46,6 +52,7 @@ use master::{Master, Plan, RunError};
 use report::{Report, StepReport, SuiteStats, Verdict};
 use srx_driver::bus::Bus;
 use srx_driver::messages::{ControllerCmdCommand, EcuStatusFaultCode, EcuStatusState};
+use srx_driver::secoc::Key;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 use steps::{STEPS, Step, Stop};
@@ -61,6 +68,9 @@ pub struct Options {
     pub only: Vec<String>,
     /// How long to wait for a Sync's four answers before counting them missing.
     pub answer_timeout: Duration,
+    /// The ECU's key (`--key FILE`): sign every command the suite means, and
+    /// run the authentication step (`steps` says what changes under a key).
+    pub key: Option<Key>,
 }
 
 impl Default for Options {
@@ -70,6 +80,7 @@ impl Default for Options {
             motion: true,
             only: Vec::new(),
             answer_timeout: Duration::from_millis(500),
+            key: None,
         }
     }
 }
@@ -137,6 +148,9 @@ fn step_report(step: &Step, result: Verdict, detail: String) -> StepReport {
 pub fn run(bus: &mut dyn Bus, opts: &Options, stop: &AtomicBool) -> Result<Report, OptionsError> {
     let selected = opts.selected()?;
     let mut m = Master::new(bus, opts.rate_hz, opts.answer_timeout, stop);
+    if let Some(key) = &opts.key {
+        m.authenticate(key);
+    }
     let mut report = Report {
         tool: env!("CARGO_PKG_NAME").into(),
         version: env!("CARGO_PKG_VERSION").into(),
@@ -144,6 +158,7 @@ pub fn run(bus: &mut dyn Bus, opts: &Options, stop: &AtomicBool) -> Result<Repor
         bus: m.bus_name(),
         rate_hz: opts.rate_hz,
         motion: opts.motion,
+        authenticated: opts.key.is_some(),
         steps: Vec::new(),
         summary: Default::default(),
         aborted: None,

@@ -5,6 +5,7 @@ use clap::Parser;
 use srx_driver::bus::SystemClock;
 use srx_driver::bus::addr::BusAddr;
 use srx_driver::bus::mem::MemBus;
+use srx_driver::secoc::Key;
 use srx_ecu_conformance::steps::STEPS;
 use srx_ecu_conformance::{Options, run};
 use std::path::PathBuf;
@@ -35,11 +36,18 @@ Exit status: 0 if no step failed (passed or skipped), 1 if a step failed,
 Start the ECU freshly powered (the first step checks its power-up latch).
 Against the simulated ECU on vcan0:
   srx-sim-ecu --bus socketcan:vcan0 --experiment tests/data/conformance.toml --clock lockstep &
-  srx-ecu-conformance --bus socketcan:vcan0 --report out/conformance.json";
+  srx-ecu-conformance --bus socketcan:vcan0 --report out/conformance.json
+An ECU that authenticates commands (protocol 3.0, SecOC-style): give the suite
+its key, and start the ECU freshly powered (its command counter starts anew):
+  srx-sim-ecu --bus socketcan:vcan0 --experiment tests/data/conformance.toml --clock lockstep --key ecu.key &
+  srx-ecu-conformance --bus socketcan:vcan0 --key ecu.key
+With --key the suite signs every command it means, and runs auth-rejections
+(forged, keyless and replayed commands); without, that step is skipped.";
 
-/// Checks an SRX-4CH arm ECU on a CAN bus against the ECU contract (protocol 2.0), step by step:
+/// Checks an SRX-4CH arm ECU on a CAN bus against the ECU contract (protocol 3.0), step by step:
 /// the power-up latch, resets, the Sync cycle, rejections, enable and torque echo, the watchdog,
-/// emergency and quick stops, EcuStatus timing. Prints a table (step, result, detail).
+/// emergency and quick stops, EcuStatus timing, and with --key the authentication of commands.
+/// Prints a table (step, result, detail).
 #[derive(Parser)]
 #[command(version, before_help = SAFETY, after_help = AFTER)]
 struct Cli {
@@ -62,6 +70,10 @@ struct Cli {
     /// How long to wait for a Sync's four answers before counting them missing [ms].
     #[arg(long, default_value_t = 500)]
     answer_timeout_ms: u64,
+    /// The ECU's 128-bit key in FILE (32 hex digits; the file must not be readable by group or
+    /// others): sign every TorqueCmd and ControllerCmd the suite means, and run auth-rejections.
+    #[arg(long, value_name = "FILE")]
+    key: Option<PathBuf>,
     /// List the steps and exit.
     #[arg(long)]
     list: bool,
@@ -105,11 +117,16 @@ fn conform(cli: &Cli) -> Result<ExitCode, String> {
     let Some(bus) = &cli.bus else {
         return Err("--bus is required (socketcan:IFACE or mem:NAME); --help says more".into());
     };
+    let key = match &cli.key {
+        Some(p) => Some(Key::load(p).map_err(|e| format!("--key: {e}"))?),
+        None => None,
+    };
     let opts = Options {
         rate_hz: cli.rate_hz,
         motion: !cli.no_motion,
         only: cli.only.clone(),
         answer_timeout: Duration::from_millis(cli.answer_timeout_ms),
+        key,
     };
     opts.selected().map_err(|e| e.to_string())?;
     let addr = BusAddr::parse(bus).map_err(|e| e.to_string())?;
@@ -130,9 +147,14 @@ fn conform(cli: &Cli) -> Result<ExitCode, String> {
             .map_err(|e| format!("cannot install the signal handler: {e}"))?;
     }
     eprintln!(
-        "srx-ecu-conformance: checking the ECU on {name} at {} Hz{} (the drive will be enabled; Ctrl-C stops)",
+        "srx-ecu-conformance: checking the ECU on {name} at {} Hz{}{} (the drive will be enabled; Ctrl-C stops)",
         cli.rate_hz,
-        if cli.no_motion { ", no motion" } else { "" }
+        if cli.no_motion { ", no motion" } else { "" },
+        if opts.key.is_some() {
+            ", commands signed (--key)"
+        } else {
+            ""
+        }
     );
     let report = run(&mut *bus, &opts, &stop).map_err(|e| e.to_string())?;
     out(&report.table());

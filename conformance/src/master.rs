@@ -23,6 +23,15 @@
 //! would advance its physics over the gap and its watchdog with it). More than
 //! [`MAX_CATCH_UP`] periods behind, the schedule restarts from now: a stall of
 //! the suite, counted in [`Master::stalls`].
+//!
+//! # Authentication
+//!
+//! With a key ([`Master::authenticate`]) every command the suite means is
+//! signed (`srx_driver::secoc`): the regular TorqueCmd of cycle k with
+//! freshness k mod 2^32, each ControllerCmd with the 32-bit command counter
+//! ([`Master::next_counter`]; its low 8 bits are the Sequence). A probe's MAC
+//! is what [`ProbeMac`] says; a replay ([`TorqueProbe::replay`]) sends a frame
+//! kept from earlier as it was ([`TorqueSent::frame`]).
 
 use srx_driver::bus::{Bus, BusError};
 use srx_driver::frame::{Frame, FrameError, FrameKind, TimedFrame, Timestamp};
@@ -30,6 +39,7 @@ use srx_driver::messages::{
     ControllerCmd, ControllerCmdAckFault, ControllerCmdCommand, EcuStatus, EcuStatusFaultCode, EcuStatusState,
     EncodeError, ForceSensor, JointState, JointVelocity, PsdCamera, Sync, TorqueCmd, TorqueCmdEnable,
 };
+use srx_driver::secoc::{self, AuthError, Authenticator, Key};
 use std::fmt;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -82,6 +92,9 @@ pub enum RunError {
     /// A frame the suite builds does not fit CAN (a bug of the suite).
     #[error("the suite could not build a frame: {0}")]
     Frame(#[from] FrameError),
+    /// A frame the suite builds could not be signed (a bug of the suite).
+    #[error("the suite could not sign a frame: {0}")]
+    Sign(#[from] AuthError),
 }
 
 impl RunError {
@@ -191,6 +204,8 @@ pub struct TorqueSent {
     pub enable: bool,
     /// The torques \[N m\] (zero with Enable = Off).
     pub tau: [f64; 2],
+    /// The frame as sent (signed with a key): what a replay sends again.
+    pub frame: Frame,
 }
 
 /// One cycle as the suite saw it: from sending Sync(k) to sending Sync(k+1).
@@ -274,34 +289,40 @@ pub struct Counters {
     pub limit: u8,
     /// RejectedState.
     pub state: u8,
+    /// RejectedAuth (protocol 3.0: a wrong MAC or a stale freshness value).
+    pub auth: u8,
     /// CommandTimeouts.
     pub timeouts: u8,
 }
 
 impl Counters {
+    /// How many counters there are.
+    pub const LEN: usize = 6;
+
     /// The signal names, in the order of [`Counters::values`].
-    pub const NAMES: [&'static str; 5] = [
+    pub const NAMES: [&'static str; Counters::LEN] = [
         "RejectedCrc",
         "RejectedCounter",
         "RejectedLimit",
         "RejectedState",
+        "RejectedAuth",
         "CommandTimeouts",
     ];
 
     /// The values in the order of [`Counters::NAMES`].
-    pub fn values(&self) -> [u8; 5] {
-        [self.crc, self.counter, self.limit, self.state, self.timeouts]
+    pub fn values(&self) -> [u8; Counters::LEN] {
+        [self.crc, self.counter, self.limit, self.state, self.auth, self.timeouts]
     }
 
-    /// Rises since `before` (the counters saturate at 255, so a fall is a
+    /// Rises since `before` (the counters saturate, so a fall is a
     /// counter that went backwards: shown negative).
-    pub fn since(&self, before: &Counters) -> [i16; 5] {
+    pub fn since(&self, before: &Counters) -> [i16; Counters::LEN] {
         let (a, b) = (self.values(), before.values());
         std::array::from_fn(|i| i16::from(a[i]) - i16::from(b[i]))
     }
 
     /// A description of rises, e.g. `RejectedCrc +1, RejectedState +2`, or `no change`.
-    pub fn describe_delta(d: &[i16; 5]) -> String {
+    pub fn describe_delta(d: &[i16; Counters::LEN]) -> String {
         let parts: Vec<String> = d
             .iter()
             .zip(Counters::NAMES)
@@ -348,7 +369,7 @@ impl fmt::Display for Status {
         let c = &self.counters;
         write!(
             f,
-            "{}/{} ({}, torque {}, rejected crc {} counter {} limit {} state {}, timeouts {}{})",
+            "{}/{} ({}, torque {}, rejected crc {} counter {} limit {} state {} auth {}, timeouts {}{})",
             state_name(self.state),
             fault_name(self.fault),
             if self.at_rest { "AtRest" } else { "Moving" },
@@ -357,6 +378,7 @@ impl fmt::Display for Status {
             c.counter,
             c.limit,
             c.state,
+            c.auth,
             c.timeouts,
             if self.crc_ok { "" } else { ", bad CRC" }
         )
@@ -393,6 +415,19 @@ pub enum Plan {
     Silent,
 }
 
+/// How a probe's TorqueCmd carries its MAC when the suite has a key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ProbeMac {
+    /// Signed for the cycle its AliveCounter stands for (k + `counter_offset`):
+    /// a frame the suite means, or one made for another cycle. Mac 0 without a key.
+    Genuine,
+    /// The genuine MAC with its first byte inverted, the CRC computed over it:
+    /// a forgery with a right CRC and AliveCounter.
+    Forged,
+    /// Mac 0 and a right CRC: what a node without the key sends.
+    Unsigned,
+}
+
 /// A TorqueCmd the suite sends on purpose wrong, around a cycle's regular one.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TorqueProbe {
@@ -408,6 +443,11 @@ pub struct TorqueProbe {
     pub len: usize,
     /// Sent after the regular TorqueCmd instead of before it.
     pub after_regular: bool,
+    /// Its MAC, with a key.
+    pub mac: ProbeMac,
+    /// Send this frame as it is instead (a replay of a genuine frame sent
+    /// earlier); the fields above but `after_regular` are then unused.
+    pub replay: Option<Frame>,
 }
 
 impl TorqueProbe {
@@ -420,20 +460,39 @@ impl TorqueProbe {
             crc_xor: 0,
             len: TorqueCmd::DLC,
             after_regular: false,
+            mac: ProbeMac::Genuine,
+            replay: None,
         }
     }
 
-    /// The frame for cycle `k`.
-    pub fn frame(&self, k: u64) -> Result<Frame, RunError> {
+    /// The frame for cycle `k`, its MAC made with `auth` (the suite's key) as
+    /// [`TorqueProbe::mac`] says.
+    pub fn frame(&self, k: u64, auth: Option<&Authenticator>) -> Result<Frame, RunError> {
+        if let Some(f) = self.replay {
+            return Ok(f);
+        }
         let enable = if self.enable {
             TorqueCmdEnable::On
         } else {
             TorqueCmdEnable::Off
         };
         let counter = k.wrapping_add_signed(self.counter_offset);
-        let f = TorqueCmd::new(enable, self.tau[0], self.tau[1])?
+        let mut f = TorqueCmd::new(enable, self.tau[0], self.tau[1])?
             .sealed(counter)
             .to_frame();
+        if let Some(a) = auth {
+            match self.mac {
+                // Freshness: the 32-bit cycle the counter stands for.
+                ProbeMac::Genuine => a.sign_frame(&secoc::TORQUE_CMD, &mut f, counter as u32)?,
+                ProbeMac::Forged => {
+                    a.sign_frame(&secoc::TORQUE_CMD, &mut f, counter as u32)?;
+                    let d = f.data_mut();
+                    d[secoc::TORQUE_CMD.offset] ^= 0xFF;
+                    d[0] = srx_driver::e2e::e2e_crc(TorqueCmd::ID, d);
+                }
+                ProbeMac::Unsigned => {}
+            }
+        }
         let mut data = [0u8; 8];
         data[..TorqueCmd::DLC].copy_from_slice(f.data());
         data[0] ^= self.crc_xor;
@@ -446,7 +505,8 @@ pub fn raw_frame(id: u32, data: &[u8]) -> Result<Frame, RunError> {
     Ok(Frame::new(id, data)?)
 }
 
-/// A protected ControllerCmd (protocol 2.0): AliveCounter = Sequence mod 16, Reserved 0.
+/// A protected ControllerCmd, unsigned: AliveCounter = Sequence mod 16, Mac 0
+/// (what an ECU without a key takes; [`Master::controller_frame`] signs).
 pub fn controller_cmd(c: ControllerCmdCommand, seq: u8, ack: EcuStatusFaultCode) -> Result<Frame, RunError> {
     Ok(
         ControllerCmd::new(c, f64::from(seq), ControllerCmdAckFault::from_raw(ack.to_raw()))?
@@ -544,7 +604,10 @@ pub struct Master<'b> {
     answer_timeout: Duration,
     next_due: Option<Instant>,
     k: u64,
-    seq: u8,
+    /// The next ControllerCmd counter (its low 8 bits are the Sequence).
+    seq: u32,
+    /// With a key: signs the suite's TorqueCmds and ControllerCmds.
+    auth: Option<Authenticator>,
     plan: Plan,
     pre: Option<TorqueProbe>,
     post: Option<TorqueProbe>,
@@ -574,9 +637,11 @@ impl<'b> Master<'b> {
         let period_s = 1.0 / rate_hz;
         // The Sequence starts somewhere that an earlier run is unlikely to
         // have left as the ECU's last accepted command (a repeat is dropped).
+        // Below 256: with a key, the first command an ECU accepts after its
+        // power-up must have a counter below 256 (`secoc::CounterWindow`).
         let seq = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| (d.subsec_nanos() >> 10) as u8);
+            .map_or(0, |d| u32::from((d.subsec_nanos() >> 10) as u8));
         Master {
             bus,
             stop,
@@ -586,6 +651,7 @@ impl<'b> Master<'b> {
             next_due: None,
             k: 0,
             seq,
+            auth: None,
             plan: Plan::Zero,
             pre: None,
             post: None,
@@ -599,6 +665,18 @@ impl<'b> Master<'b> {
             bus_warnings: 0,
             send_drops: 0,
         }
+    }
+
+    /// Sign every TorqueCmd and ControllerCmd the suite means with `key`
+    /// (AES-128-CMAC, `srx_driver::secoc`): TorqueCmd with the cycle, ControllerCmd
+    /// with the 32-bit command counter.
+    pub fn authenticate(&mut self, key: &Key) {
+        self.auth = Some(Authenticator::new(key));
+    }
+
+    /// Whether the suite signs its commands.
+    pub fn authenticates(&self) -> bool {
+        self.auth.is_some()
     }
 
     /// The period T \[s\].
@@ -625,11 +703,39 @@ impl<'b> Master<'b> {
         }
     }
 
-    /// The next Sequence (each call a new one).
-    pub fn next_seq(&mut self) -> u8 {
+    /// The next ControllerCmd counter (each call a new one); its low 8 bits
+    /// are the Sequence.
+    pub fn next_counter(&mut self) -> u32 {
         let s = self.seq;
         self.seq = self.seq.wrapping_add(1);
         s
+    }
+
+    /// The counter the next command will have, without using it up.
+    pub fn peek_counter(&self) -> u32 {
+        self.seq
+    }
+
+    /// The suite's ControllerCmd with `counter` (Sequence = its low 8 bits),
+    /// signed with the key if the suite has one (freshness = the counter).
+    pub fn controller_frame(
+        &self,
+        c: ControllerCmdCommand,
+        ack: EcuStatusFaultCode,
+        counter: u32,
+    ) -> Result<Frame, RunError> {
+        let mut f = controller_cmd(c, counter as u8, ack)?;
+        self.sign_controller(&mut f, counter)?;
+        Ok(f)
+    }
+
+    /// Sign a ControllerCmd of the message's length for `counter` (and
+    /// recompute its CRC), if the suite has a key.
+    pub fn sign_controller(&self, f: &mut Frame, counter: u32) -> Result<(), RunError> {
+        if let Some(a) = &self.auth {
+            a.sign_frame(&secoc::CONTROLLER_CMD, f, counter)?;
+        }
+        Ok(())
     }
 
     /// The latest status with a right CRC.
@@ -687,20 +793,20 @@ impl<'b> Master<'b> {
         d
     }
 
-    /// Send a ControllerCmd with the next Sequence; the mark is taken as it goes out.
+    /// Send a ControllerCmd with the next counter; the mark is taken as it goes out.
     pub fn command(&mut self, c: ControllerCmdCommand, ack: EcuStatusFaultCode) -> Result<Mark, RunError> {
-        let seq = self.next_seq();
-        self.command_with_seq(c, ack, seq)
+        let counter = self.next_counter();
+        self.command_with_counter(c, ack, counter)
     }
 
-    /// Send a ControllerCmd with the Sequence given.
-    pub fn command_with_seq(
+    /// Send a ControllerCmd with the counter given (Sequence = its low 8 bits).
+    pub fn command_with_counter(
         &mut self,
         c: ControllerCmdCommand,
         ack: EcuStatusFaultCode,
-        seq: u8,
+        counter: u32,
     ) -> Result<Mark, RunError> {
-        let f = controller_cmd(c, seq, ack)?;
+        let f = self.controller_frame(c, ack, counter)?;
         self.send_frame(&f, c)
     }
 
@@ -851,7 +957,7 @@ impl<'b> Master<'b> {
             return Err(RunError::NoAnswer(self.unanswered));
         }
         if let Some(p) = self.pre.take() {
-            let f = p.frame(k)?;
+            let f = p.frame(k, self.auth.as_ref())?;
             self.send(&f)?;
         }
         let enabled = self.believed_enabled();
@@ -863,15 +969,24 @@ impl<'b> Master<'b> {
         };
         if let Some((on, tau)) = regular {
             let en = if on { TorqueCmdEnable::On } else { TorqueCmdEnable::Off };
-            let f = TorqueCmd::new(en, tau[0], tau[1])?.sealed(k).to_frame();
+            let mut f = TorqueCmd::new(en, tau[0], tau[1])?.sealed(k).to_frame();
+            if let Some(a) = &self.auth {
+                // Freshness: the 32-bit cycle of the Sync it answers.
+                a.sign_frame(&secoc::TORQUE_CMD, &mut f, k as u32)?;
+            }
             self.send(&f)?;
             let t = self.bus.now();
             if let Some(c) = self.cycles.last_mut() {
-                c.torque = Some(TorqueSent { t, enable: on, tau });
+                c.torque = Some(TorqueSent {
+                    t,
+                    enable: on,
+                    tau,
+                    frame: f,
+                });
             }
         }
         if let Some(p) = self.post.take() {
-            let f = p.frame(k)?;
+            let f = p.frame(k, self.auth.as_ref())?;
             self.send(&f)?;
         }
         if let Some(d) = self.next_due.as_mut() {
@@ -1013,6 +1128,7 @@ impl<'b> Master<'b> {
                 counter: m.rejected_counter_raw() as u8,
                 limit: m.rejected_limit_raw() as u8,
                 state: m.rejected_state_raw() as u8,
+                auth: m.rejected_auth_raw() as u8,
                 timeouts: m.command_timeouts_raw() as u8,
             },
         };

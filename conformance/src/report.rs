@@ -110,6 +110,8 @@ pub struct Report {
     pub rate_hz: f64,
     /// Whether the steps that move the arm ran.
     pub motion: bool,
+    /// Whether the suite signed its commands (`--key`).
+    pub authenticated: bool,
     /// One entry per step run, in order.
     pub steps: Vec<StepReport>,
     /// The verdicts counted.
@@ -151,13 +153,18 @@ impl Report {
         let mut out = String::new();
         let _ = writeln!(
             out,
-            "{} {} (protocol {}) on {} at {} Hz, motion steps {}",
+            "{} {} (protocol {}) on {} at {} Hz, motion steps {}, commands {}",
             self.tool,
             self.version,
             self.protocol,
             self.bus,
             self.rate_hz,
-            if self.motion { "on" } else { "off (--no-motion)" }
+            if self.motion { "on" } else { "off (--no-motion)" },
+            if self.authenticated {
+                "authenticated (--key)"
+            } else {
+                "not authenticated (no --key)"
+            }
         );
         let _ = writeln!(out);
         let _ = writeln!(out, "{:<w$}  {:<7}  detail", "step", "result");

@@ -20,10 +20,26 @@
 //! - the motion steps (`--no-motion` skips them) [`MOTION_TAU_NM`] (3 N m) on
 //!   joint 1, towards q1 = 0, until it turns at [`MOTION_SPEED_RAD_S`]
 //!   (0.4 rad/s) or for [`MOTION_MAX_S`] (0.8 s) at most, then a stop.
+//!
+//! With a key ([`Master::authenticate`]) the suite signs every command it
+//! means, and:
+//! - `auth-rejections` runs (skipped without a key: [`AUTH_NEEDS_A_KEY`]);
+//! - `estop-same-sequence` is skipped ([`SAME_SEQUENCE_UNDER_A_KEY`]): a
+//!   repeated Sequence is a replay, rejected by design;
+//! - `quick-stop` sends its QuickStop with a new counter, not the Enable's;
+//! - `torque-cmd-rejections` expects RejectedAuth, not RejectedCounter, for
+//!   a frame sealed for another cycle (signed for that cycle: its MAC fails
+//!   first) and for a second frame in a cycle (its freshness is used up);
+//! - `controller-cmd-rejections` expects RejectedAuth for Mac = 1 (not the
+//!   frame's MAC) where an ECU without a key counts RejectedCrc.
+//!
+//! A rise of RejectedAuth for commands the suite meant as genuine (or the
+//! counter at its maximum) is reported with the remedy: the ECU has a key
+//! the suite was not given.
 
 use crate::master::{
-    Budget, Counters, Cycle, Elapsed, Mark, Master, Plan, RunError, Status, TorqueProbe, command_name, controller_cmd,
-    fault_name, raw_frame, state_name,
+    Budget, Counters, Cycle, Elapsed, Mark, Master, Plan, ProbeMac, RunError, Status, TorqueProbe, command_name,
+    controller_cmd, fault_name, raw_frame, state_name,
 };
 use srx_driver::messages::{
     ControllerCmd, ControllerCmdAckFault, ControllerCmdCommand as Cmd, EcuStatusFaultCode as Code,
@@ -32,6 +48,9 @@ use srx_driver::messages::{
 
 /// The small torque of the echo and stop steps \[N m\].
 pub const SMALL_TAU_NM: [f64; 2] = [0.5, -0.25];
+/// The torque a forged or keyless TorqueCmd carries in `auth-rejections`
+/// (the small torque reversed) \[N m\]: applied, it would show in the echo.
+pub const FORGED_TAU_NM: [f64; 2] = [-SMALL_TAU_NM[0], -SMALL_TAU_NM[1]];
 /// The probe over the command limit: Tau2 \[N m\], the TorqueCmd maximum.
 pub const OVER_LIMIT_NM: f64 = srx_driver::messages::TorqueCmd::TAU2.max;
 /// The motion steps' torque on joint 1 \[N m\].
@@ -170,6 +189,14 @@ pub const STEPS: &[Step] = &[
         motion: false,
         retry: true,
         run: torque_cmd_rejections,
+    },
+    Step {
+        name: "auth-rejections",
+        title: "with --key: a forged, a keyless and a replayed TorqueCmd, keyless Disable and EmergencyStop, replayed ControllerCmds: RejectedAuth, never applied, no state change",
+        contract: "Frames: Authentication (2.2); EcuStatus RejectedAuth",
+        motion: false,
+        retry: true,
+        run: auth_rejections,
     },
     Step {
         name: "enable-echo",
@@ -352,24 +379,43 @@ fn expect_unchanged(m: &Master<'_>, mk: &Mark, state: State, code: Code, what: &
 }
 
 /// Counter rises: `d[i]` for the counter at index `i` of [`Counters::NAMES`].
-fn rise(i: usize) -> [i16; 5] {
-    let mut d = [0; 5];
+fn rise(i: usize) -> [i16; Counters::LEN] {
+    let mut d = [0; Counters::LEN];
     d[i] = 1;
     d
 }
+const NO_RISE: [i16; Counters::LEN] = [0; Counters::LEN];
 const CRC: usize = 0;
 const COUNTER: usize = 1;
 const LIMIT: usize = 2;
 const STATE: usize = 3;
-const TIMEOUTS: usize = 4;
+const AUTH: usize = 4;
+const TIMEOUTS: usize = 5;
 
-fn expect_delta(before: &Counters, after: &Status, want: [i16; 5], what: &str) -> Result<(), Stop> {
+/// What a rise of RejectedAuth for a command the suite meant means.
+const AUTH_HINT: &str = "the ECU rejected commands the suite meant as genuine for their MAC: it authenticates with a key the suite does not have (give the suite the ECU's key with --key)";
+
+/// The largest RejectedAuth on the wire (it saturates there). An ECU that
+/// refuses the suite's every TorqueCmd (another key) gets there in a few cycles.
+const AUTH_SATURATED: u8 = srx_driver::messages::EcuStatus::REJECTED_AUTH.max as u8;
+
+/// Whether a status says the ECU is refusing what the suite signs: RejectedAuth
+/// rose more than `want` or stands at its maximum.
+fn refusing_our_macs(got: &[i16; Counters::LEN], want: &[i16; Counters::LEN], after: &Status) -> bool {
+    got[AUTH] > want[AUTH] || after.counters.auth >= AUTH_SATURATED
+}
+
+fn expect_delta(before: &Counters, after: &Status, want: [i16; Counters::LEN], what: &str) -> Result<(), Stop> {
     let got = after.counters.since(before);
     if got != want {
-        return Err(fail(
-            format!("{what}: {}", Counters::describe_delta(&want)),
-            Counters::describe_delta(&got),
-        ));
+        let mut seen = Counters::describe_delta(&got);
+        if after.counters.auth >= AUTH_SATURATED && got[AUTH] <= want[AUTH] {
+            seen = format!("{seen}, RejectedAuth at its maximum {AUTH_SATURATED}");
+        }
+        if refusing_our_macs(&got, &want, after) {
+            seen = format!("{seen}: {AUTH_HINT}");
+        }
+        return Err(fail(format!("{what}: {}", Counters::describe_delta(&want)), seen));
     }
     Ok(())
 }
@@ -447,13 +493,24 @@ fn ensure_ready(m: &mut Master<'_>) -> Result<(), Stop> {
             }
         }
     }
-    Err(skip(format!("could not bring the ECU to Ready ({})", latest_desc(m))))
+    let hint = if let Some(s) = m.latest().filter(|s| s.counters.auth > 0) {
+        format!(
+            "; RejectedAuth {}: if it rose for these commands, {AUTH_HINT}",
+            s.counters.auth
+        )
+    } else {
+        String::new()
+    };
+    Err(skip(format!(
+        "could not bring the ECU to Ready ({}){hint}",
+        latest_desc(m)
+    )))
 }
 
-/// Enable (Ready, at rest) with the Sequence given or the next one.
-fn enable(m: &mut Master<'_>, seq: Option<u8>) -> Result<Status, Stop> {
-    let mk = match seq {
-        Some(s) => m.command_with_seq(Cmd::Enable, Code::None, s)?,
+/// Enable (Ready, at rest) with the command counter given or the next one.
+fn enable(m: &mut Master<'_>, counter: Option<u32>) -> Result<Status, Stop> {
+    let mk = match counter {
+        Some(c) => m.command_with_counter(Cmd::Enable, Code::None, c)?,
         None => m.command(Cmd::Enable, Code::None)?,
     };
     expect_state(m, &mk, State::Enabled, "Enable in Ready with the arm at rest")
@@ -867,26 +924,36 @@ fn status_on_change(m: &mut Master<'_>) -> StepResult {
 
 fn controller_cmd_rejections(m: &mut Master<'_>) -> StepResult {
     ensure_ready(m)?;
+    let keyed = m.authenticates();
     let mut before = baseline(m)?;
-    let s1 = m.next_seq();
-    let good = controller_cmd(Cmd::Enable, s1, Code::None)?;
+    let s1 = m.next_counter();
+    let good = m.controller_frame(Cmd::Enable, Code::None, s1)?;
     let mut bad_crc = good;
     bad_crc.data_mut()[0] ^= 0x5A;
-    let s2 = m.next_seq();
+    let s2 = m.next_counter() as u8;
     let mut with_mac =
         ControllerCmd::new(Cmd::Enable, f64::from(s2), ControllerCmdAckFault::None).map_err(RunError::from)?;
     with_mac.set_mac_raw(1).map_err(RunError::from)?;
     let reserved = with_mac.sealed(u64::from(s2)).to_frame();
-    let s3 = m.next_seq();
+    let s3 = m.next_counter() as u8;
     let short = raw_frame(ControllerCmd::ID, &[Cmd::Enable.to_raw() as u8, s3])?;
-    let s4 = m.next_seq();
-    let counter = ControllerCmd::new(Cmd::Enable, f64::from(s4), ControllerCmdAckFault::None)
+    let s4 = m.next_counter();
+    let mut counter = ControllerCmd::new(Cmd::Enable, f64::from(s4 as u8), ControllerCmdAckFault::None)
         .map_err(RunError::from)?
-        .sealed(u64::from(s4) + 1)
+        .sealed(u64::from(s4 as u8) + 1)
         .to_frame();
+    // With a key its MAC is right: only the AliveCounter is wrong.
+    m.sign_controller(&mut counter, s4)?;
+    // With a key, Mac = 1 is simply not the frame's MAC (section 2.2); without
+    // one, Mac must be 0 (protocol 2.0's Reserved).
+    let (mac_what, mac_want) = if keyed {
+        ("Mac = 1, not its MAC (CRC right)", AUTH)
+    } else {
+        ("Mac = 1 at an ECU without a key (CRC right)", CRC)
+    };
     let probes = [
         ("a wrong CRC", bad_crc, CRC),
-        ("Mac = 1 at an ECU without a key (CRC right)", reserved, CRC),
+        (mac_what, reserved, mac_want),
         ("2 bytes (the protocol 1.0 layout)", short, CRC),
         ("AliveCounter not Sequence mod 16", counter, COUNTER),
     ];
@@ -905,10 +972,12 @@ fn controller_cmd_rejections(m: &mut Master<'_>) -> StepResult {
         State::Enabled,
         "a valid Enable with the Sequence of the one rejected for its CRC (a rejected frame is no command, so this is no repeat)",
     )?;
-    Ok(
+    Ok(if keyed {
+        "Enable with a wrong CRC, 2 bytes: RejectedCrc +1 each; Mac = 1 (not its MAC): RejectedAuth +1; AliveCounter != Sequence mod 16 (MAC right): RejectedCounter +1; no state change; then a valid signed Enable with the first one's counter: Enabled"
+    } else {
         "Enable with a wrong CRC, Reserved = 1, 2 bytes: RejectedCrc +1 each; AliveCounter != Sequence mod 16: RejectedCounter +1; no state change; then a valid Enable with the first one's Sequence: Enabled"
-            .into(),
-    )
+    }
+    .into())
 }
 
 fn torque_probe(
@@ -936,6 +1005,12 @@ fn torque_probe(
 
 fn torque_cmd_rejections(m: &mut Master<'_>) -> StepResult {
     ensure_ready(m)?;
+    // With a key a frame sealed for another cycle is signed for that cycle
+    // (a coherent frame made for it, as a replay or a late frame is): its MAC
+    // fails for this cycle, a check before the counter's (ecu-contract.md
+    // 2.2); and a second frame for a cycle finds its freshness used up.
+    let keyed = m.authenticates();
+    let wrong_cycle = if keyed { AUTH } else { COUNTER };
     let mut before = baseline(m)?;
     let on0 = TorqueProbe::on([0.0, 0.0]);
     let ready = [
@@ -955,7 +1030,7 @@ fn torque_cmd_rejections(m: &mut Master<'_>) -> StepResult {
                 counter_offset: 1,
                 ..on0
             },
-            COUNTER,
+            wrong_cycle,
         ),
         (
             "Tau2 = 81.9 N m and Enable = On while Ready (state before limit)",
@@ -978,7 +1053,7 @@ fn torque_cmd_rejections(m: &mut Master<'_>) -> StepResult {
                 counter_offset: -1,
                 ..on0
             },
-            COUNTER,
+            wrong_cycle,
         ),
         (
             "a second command in the same cycle",
@@ -986,7 +1061,7 @@ fn torque_cmd_rejections(m: &mut Master<'_>) -> StepResult {
                 after_regular: true,
                 ..on0
             },
-            COUNTER,
+            wrong_cycle,
         ),
         (
             "Tau2 = 81.9 N m, over any command limit",
@@ -997,7 +1072,189 @@ fn torque_cmd_rejections(m: &mut Master<'_>) -> StepResult {
     for (what, p, want) in enabled {
         torque_probe(m, p, State::Enabled, want, what, &mut before)?;
     }
-    Ok("in Ready: Enable = On -> RejectedState; bad CRC + wrong counter -> RejectedCrc; wrong counter + Enable = On -> RejectedCounter; over the limit + Enable = On -> RejectedState; in Enabled: 6 bytes, bad CRC -> RejectedCrc; the previous cycle's counter, a second command in a cycle -> RejectedCounter; Tau2 = 81.9 N m -> RejectedLimit; +1 each, no state change, none applied".into())
+    let w = if keyed {
+        "RejectedAuth (signed for its own cycle)"
+    } else {
+        "RejectedCounter"
+    };
+    Ok(format!(
+        "in Ready: Enable = On -> RejectedState; bad CRC + wrong counter -> RejectedCrc; wrong counter + Enable = On -> {w}; over the limit + Enable = On -> RejectedState; in Enabled: 6 bytes, bad CRC -> RejectedCrc; the previous cycle's counter, a second command in a cycle -> {w}; Tau2 = 81.9 N m -> RejectedLimit; +1 each, no state change, none applied"
+    ))
+}
+
+/// Why `auth-rejections` does not run without a key.
+pub const AUTH_NEEDS_A_KEY: &str = "needs --key (the ECU's key): without it the suite cannot sign the genuine commands the step compares the forged ones with";
+
+/// Every cycle since `mk` echoes `tau` (the genuine command held).
+fn expect_echo(m: &Master<'_>, mk: &Mark, tau: [f64; 2], what: &str) -> Result<(), Stop> {
+    for c in m.cycles_since(mk) {
+        if !c.echo.is_some_and(|e| echo_ok(e, tau)) {
+            return Err(fail(
+                format!(
+                    "{what}: the torque echo stays the genuine command's {} within {ECHO_TOL_NM} N m + {:.0} % (a rejected command is not applied)",
+                    pair(Some(tau)),
+                    ECHO_TOL_REL * 100.0
+                ),
+                format!("cycle {}: TorqueEcho {}", c.k, pair(c.echo)),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// One frame the ECU must refuse for its MAC or freshness while in `state`
+/// (RejectedAuth +1, nothing else, no change), sent by `send` (a TorqueCmd
+/// probe with the next cycle, or a ControllerCmd between cycles); with
+/// `echo`, the torque echo keeps that value from the probe on.
+fn auth_probe(
+    m: &mut Master<'_>,
+    send: impl FnOnce(&mut Master<'_>) -> Result<Mark, Stop>,
+    state: State,
+    echo: Option<[f64; 2]>,
+    what: &str,
+    before: &mut Counters,
+) -> Result<(), Stop> {
+    let what = format!("{what} rejected");
+    let mk = send(m)?;
+    m.run_cycles(1)?;
+    let st = fresh(m, &mk)?;
+    // The echo of the cycle after the probe's shows what it left applied.
+    m.run_cycles(2)?;
+    expect_unchanged(m, &mk, state, Code::None, &what)?;
+    expect_delta(before, &st, rise(AUTH), &what)?;
+    if let Some(tau) = echo {
+        expect_echo(m, &mk, tau, &what)?;
+    }
+    *before = st.counters;
+    Ok(())
+}
+
+fn auth_rejections(m: &mut Master<'_>) -> StepResult {
+    if !m.authenticates() {
+        return Err(skip(AUTH_NEEDS_A_KEY));
+    }
+    let auth_before = m.latest().map_or(0, |s| s.counters.auth);
+    if let Err(e) = ensure_ready(m) {
+        // Genuine commands refused for their MAC: the keys differ.
+        return Err(match (e, m.latest()) {
+            (Stop::Skip(_), Some(s)) if s.counters.auth > auth_before || s.counters.auth >= AUTH_SATURATED => fail(
+                "the suite's signed ResetFaults and Disable accepted (to bring the ECU to Ready)",
+                format!(
+                    "{}: {AUTH_HINT}; {}",
+                    if s.counters.auth >= AUTH_SATURATED {
+                        format!("RejectedAuth at its maximum {AUTH_SATURATED}")
+                    } else {
+                        format!("RejectedAuth +{}", s.counters.auth - auth_before)
+                    },
+                    latest_desc(m)
+                ),
+            ),
+            (e, _) => e,
+        });
+    }
+    let mut before = baseline(m)?;
+    // Two genuine commands to replay later: a Disable in Ready (no change
+    // there) and the Enable.
+    let counter = m.next_counter();
+    let old_disable = m.controller_frame(Cmd::Disable, Code::None, counter)?;
+    let mk = m.send_frame(&old_disable, Cmd::Disable)?;
+    let st = fresh(m, &mk)?;
+    expect_unchanged(m, &mk, State::Ready, Code::None, "a genuine Disable in Ready")?;
+    expect_delta(&before, &st, NO_RISE, "a genuine signed Disable in Ready accepted")?;
+    let counter = m.next_counter();
+    let old_enable = m.controller_frame(Cmd::Enable, Code::None, counter)?;
+    let mk = m.send_frame(&old_enable, Cmd::Enable)?;
+    expect_state(
+        m,
+        &mk,
+        State::Enabled,
+        "a genuine signed Enable in Ready with the arm at rest",
+    )?;
+    // A genuine TorqueCmd to replay: Enable = On, zero torque.
+    m.set_plan(Plan::Zero);
+    m.run_cycles(2)?;
+    let (old_k, old_torque) = m
+        .cycles
+        .last()
+        .and_then(|c| c.torque.filter(|t| t.enable).map(|t| (c.k, t.frame)))
+        .ok_or_else(|| skip("no TorqueCmd with Enable = On was sent to replay (the ECU left Enabled?)"))?;
+    m.set_plan(Plan::Torque(SMALL_TAU_NM));
+    m.run_cycles(3)?;
+    before = baseline(m)?;
+    let held = Some(SMALL_TAU_NM);
+    let enabled = State::Enabled;
+    let forged = TorqueProbe {
+        mac: ProbeMac::Forged,
+        ..TorqueProbe::on(FORGED_TAU_NM)
+    };
+    let keyless = TorqueProbe {
+        mac: ProbeMac::Unsigned,
+        ..TorqueProbe::on(FORGED_TAU_NM)
+    };
+    for (p, what) in [
+        (forged, "a TorqueCmd with a wrong MAC (CRC and AliveCounter right)"),
+        (keyless, "a TorqueCmd with Mac = 0 (a node without the key)"),
+    ] {
+        let probe = |m: &mut Master<'_>| {
+            m.probe_next_cycle(p);
+            Ok(m.mark())
+        };
+        auth_probe(m, probe, enabled, held, what, &mut before)?;
+    }
+    // The replay goes out in a cycle with the captured one's AliveCounter
+    // (k = old_k mod 16): only its freshness tells it from a genuine frame.
+    while m.next_k() % 16 != old_k % 16 {
+        m.cycle()?;
+    }
+    let replay_k = m.next_k();
+    let replay = |m: &mut Master<'_>| {
+        m.probe_next_cycle(TorqueProbe {
+            replay: Some(old_torque),
+            ..TorqueProbe::on([0.0, 0.0])
+        });
+        Ok(m.mark())
+    };
+    let what = format!(
+        "the genuine TorqueCmd of cycle {old_k} (Enable = On, zero torque) sent again in cycle {replay_k}, same AliveCounter"
+    );
+    auth_probe(m, replay, enabled, held, &what, &mut before)?;
+    // ControllerCmds from a node without the key: right CRC, a fresh
+    // Sequence, Mac = 0; sent as no command, so the suite goes on holding
+    // its torque (if the ECU acts on one, its status shows it).
+    for cmd in [Cmd::Disable, Cmd::EmergencyStop] {
+        let f = controller_cmd(cmd, m.peek_counter() as u8, Code::None)?;
+        let what = format!("a {} with Mac = 0 (a node without the key)", command_name(cmd));
+        let send = |m: &mut Master<'_>| Ok(m.send_frame(&f, Cmd::None)?);
+        auth_probe(m, send, enabled, held, &what, &mut before)?;
+    }
+    let send = |m: &mut Master<'_>| Ok(m.send_frame(&old_disable, Cmd::None)?);
+    auth_probe(
+        m,
+        send,
+        enabled,
+        held,
+        "the genuine Disable sent before the Enable, sent again",
+        &mut before,
+    )?;
+    let mk = m.command(Cmd::Disable, Code::None)?;
+    m.set_plan(Plan::Zero);
+    let st = expect_state(m, &mk, State::Ready, "a genuine signed Disable")?;
+    expect_delta(&before, &st, NO_RISE, "a genuine signed Disable")?;
+    m.run_cycles(2)?;
+    before = baseline(m)?;
+    let send = |m: &mut Master<'_>| Ok(m.send_frame(&old_enable, Cmd::None)?);
+    auth_probe(
+        m,
+        send,
+        State::Ready,
+        None,
+        "the genuine Enable sent again in Ready, the arm at rest",
+        &mut before,
+    )?;
+    Ok(format!(
+        "in Enabled at ({:.2}, {:.2}) N m: a TorqueCmd with a wrong MAC, one with Mac = 0, the genuine one of cycle {old_k} again in cycle {replay_k}: RejectedAuth +1 each, the echo kept the genuine torque; Disable and EmergencyStop with Mac = 0, the earlier genuine Disable again: RejectedAuth +1 each, still Enabled/None; a genuine Disable: Ready; the earlier genuine Enable again: RejectedAuth +1, still Ready",
+        SMALL_TAU_NM[0], SMALL_TAU_NM[1]
+    ))
 }
 
 fn enable_echo(m: &mut Master<'_>) -> StepResult {
@@ -1141,19 +1398,26 @@ fn watchdog(m: &mut Master<'_>) -> StepResult {
     ))
 }
 
+/// Why `estop-same-sequence` does not run with a key.
+pub const SAME_SEQUENCE_UNDER_A_KEY: &str = "with --key a command with the Sequence (the counter) of one accepted before it is a replay, rejected by design (ecu-contract.md 2.2: EmergencyStop and QuickStop repeats are sent with new counters); auth-rejections checks that a replayed command is rejected";
+
 fn estop_same_sequence(m: &mut Master<'_>) -> StepResult {
+    if m.authenticates() {
+        return Err(skip(SAME_SEQUENCE_UNDER_A_KEY));
+    }
     ensure_ready(m)?;
-    let s = m.next_seq();
+    let s = m.next_counter();
     enable(m, Some(s))?;
     m.set_plan(Plan::Torque(SMALL_TAU_NM));
     m.run_cycles(4)?;
-    let mk = m.command_with_seq(Cmd::EmergencyStop, Code::None, s)?;
+    let mk = m.command_with_counter(Cmd::EmergencyStop, Code::None, s)?;
     m.set_plan(Plan::Zero);
     let b = within(m, CHANGE_WAIT_S);
     let left = m.wait_status(&mk, b, |st| st.state != State::Enabled)?.ok_or_else(|| {
         fail(
             format!(
-                "EmergencyStop acted on, though its Sequence ({s}) is the Enable's before it (an EmergencyStop is never dropped)"
+                "EmergencyStop acted on, though its Sequence ({}) is the Enable's before it (an EmergencyStop is never dropped)",
+                s as u8
             ),
             format!("still Enabled after {}; {}", ms(CHANGE_WAIT_S), latest_desc(m)),
         )
@@ -1175,7 +1439,7 @@ fn estop_same_sequence(m: &mut Master<'_>) -> StepResult {
     m.run_cycles(3)?;
     expect_zero_echo(m, &mk2, "in Estop")?;
     let before = fin.counters;
-    let mk3 = m.command_with_seq(Cmd::EmergencyStop, Code::None, s)?;
+    let mk3 = m.command_with_counter(Cmd::EmergencyStop, Code::None, s)?;
     let st = fresh(m, &mk3)?;
     expect_unchanged(
         m,
@@ -1184,9 +1448,10 @@ fn estop_same_sequence(m: &mut Master<'_>) -> StepResult {
         Code::EmergencyStop,
         "the same EmergencyStop frame again",
     )?;
-    expect_delta(&before, &st, [0; 5], "the same EmergencyStop frame again")?;
+    expect_delta(&before, &st, NO_RISE, "the same EmergencyStop frame again")?;
     Ok(format!(
-        "EmergencyStop with the Enable's Sequence {s}: {} after {}, Estop/EmergencyStop, torque off, torque echo zero; the same frame again: no change",
+        "EmergencyStop with the Enable's Sequence {}: {} after {}, Estop/EmergencyStop, torque off, torque echo zero; the same frame again: no change",
+        s as u8,
         state_name(left.state),
         m.elapsed_to(&mk, &left)
     ))
@@ -1266,17 +1531,28 @@ fn quick_stop(m: &mut Master<'_>) -> StepResult {
         Code::None,
         "QuickStop outside Enabled does nothing",
     )?;
-    expect_delta(&before, &s, [0; 5], "QuickStop in Ready")?;
-    let seq = m.next_seq();
+    expect_delta(&before, &s, NO_RISE, "QuickStop in Ready")?;
+    let seq = m.next_counter();
     enable(m, Some(seq))?;
     m.set_plan(Plan::Torque(SMALL_TAU_NM));
     m.run_cycles(4)?;
-    let mk = m.command_with_seq(Cmd::QuickStop, Code::None, seq)?;
+    // With a key the Enable's counter is used up (a repeat is a replay): the
+    // QuickStop takes a new one; without, it repeats the Enable's Sequence.
+    let keyed = m.authenticates();
+    let qs_counter = if keyed { m.next_counter() } else { seq };
+    let mk = m.command_with_counter(Cmd::QuickStop, Code::None, qs_counter)?;
     m.set_plan(Plan::Zero);
     let b = within(m, CHANGE_WAIT_S);
     let left = m.wait_status(&mk, b, |st| st.state != State::Enabled)?.ok_or_else(|| {
         fail(
-            format!("QuickStop acted on (its Sequence {seq} is the Enable's: a QuickStop is never dropped)"),
+            if keyed {
+                "QuickStop acted on".to_string()
+            } else {
+                format!(
+                    "QuickStop acted on (its Sequence {} is the Enable's: a QuickStop is never dropped)",
+                    seq as u8
+                )
+            },
             format!("still Enabled; {}", latest_desc(m)),
         )
     })?;
@@ -1303,8 +1579,13 @@ fn quick_stop(m: &mut Master<'_>) -> StepResult {
     } else {
         "QuickStop/ControllerStop, then Fault/ControllerStop"
     };
+    let with = if keyed {
+        "with a new counter (--key: the Enable's is used up)"
+    } else {
+        "with the Enable's Sequence"
+    };
     Ok(format!(
-        "in Ready: no change, nothing counted; in Enabled, with the Enable's Sequence: {how}, torque off, torque echo zero; ResetFaults acknowledging ControllerStop: Ready"
+        "in Ready: no change, nothing counted; in Enabled, {with}: {how}, torque off, torque echo zero; ResetFaults acknowledging ControllerStop: Ready"
     ))
 }
 
