@@ -6,9 +6,11 @@ mod support;
 
 use srx_driver::frame::TimedFrame;
 use srx_driver::messages::{ControllerCmd, ControllerCmdAckFault, ControllerCmdCommand, Sync, TorqueCmd};
+use srx_driver::secoc::{self, Authenticator, Key};
 use srx_ecu_conformance::report::{Report, Verdict};
 use srx_ecu_conformance::{Options, run};
 use srx_sim_ecu::SimEcu;
+use std::collections::VecDeque;
 use std::sync::atomic::AtomicBool;
 use support::{EcuThread, bus, config};
 
@@ -17,10 +19,19 @@ fn run_broken<F>(name: &str, only: &[&str], filter: F) -> Report
 where
     F: FnMut(&SimEcu, TimedFrame) -> Vec<TimedFrame> + Send + 'static,
 {
+    run_broken_keyed(name, only, None, filter)
+}
+
+/// The same, the ECU and the suite sharing `key` if given.
+fn run_broken_keyed<F>(name: &str, only: &[&str], key: Option<Key>, filter: F) -> Report
+where
+    F: FnMut(&SimEcu, TimedFrame) -> Vec<TimedFrame> + Send + 'static,
+{
     let (_bus, ecu_ep, mut ep) = bus(name);
-    let ecu = EcuThread::broken(ecu_ep, config(), filter);
+    let ecu = EcuThread::broken_keyed(ecu_ep, config(), key, filter);
     let opts = Options {
         only: only.iter().map(|s| s.to_string()).collect(),
+        key,
         ..Options::default()
     };
     let report = run(&mut ep, &opts, &AtomicBool::new(false));
@@ -135,5 +146,43 @@ fn an_ecu_whose_watchdog_never_fires_fails_the_watchdog_step() {
         seen(&r, "watchdog").contains("still Enabled"),
         "{}",
         seen(&r, "watchdog")
+    );
+}
+
+#[test]
+fn an_ecu_that_checks_the_torque_cmd_mac_but_not_its_freshness_fails_auth_rejections() {
+    // A fake in front of a keyed ECU: a TorqueCmd byte for byte one it saw
+    // before (a replay) reaches the ECU signed for the current cycle, as if
+    // the ECU checked the MAC against the frame's own cycle, not the Sync's.
+    let key = Key::from_bytes([0x3c; 16]);
+    let a = Authenticator::new(&key);
+    let mut seen_before: VecDeque<Vec<u8>> = VecDeque::new();
+    let r = run_broken_keyed(
+        "conformance-replay-blind",
+        &["enable-echo", "auth-rejections"],
+        Some(key),
+        move |ecu, mut tf| {
+            if tf.frame.id == TorqueCmd::ID && tf.frame.data().len() == TorqueCmd::DLC {
+                let data = tf.frame.data().to_vec();
+                if seen_before.contains(&data) {
+                    if let Some(k) = ecu.truth().cycle {
+                        a.sign_frame(&secoc::TORQUE_CMD, &mut tf.frame, k as u32).unwrap();
+                    }
+                } else {
+                    seen_before.push_back(data);
+                    if seen_before.len() > 4096 {
+                        seen_before.pop_front();
+                    }
+                }
+            }
+            vec![tf]
+        },
+    );
+    assert_eq!(verdict(&r, "enable-echo"), Verdict::Pass, "{}", r.table());
+    assert_eq!(verdict(&r, "auth-rejections"), Verdict::Fail, "{}", r.table());
+    let s = seen(&r, "auth-rejections");
+    assert!(
+        s.contains("sent again in cycle") && s.contains("the torque echo stays the genuine command's"),
+        "{s}"
     );
 }

@@ -25,6 +25,7 @@ fn help_says_to_run_it_only_with_the_motors_off_or_the_arm_clamped_and_names_the
         "--report",
         "--only",
         "--list",
+        "--key",
     ] {
         assert!(help.contains(needle), "--help lacks {needle:?}:\n{help}");
     }
@@ -62,6 +63,49 @@ fn bad_input_is_one_line_and_exit_status_2() {
         assert!(err.contains(needle), "{args:?}: {err}");
         assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
     }
+}
+
+#[cfg(unix)]
+#[test]
+fn a_key_file_others_can_read_or_that_is_malformed_is_one_line_with_the_remedy_and_exit_status_2() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = std::env::temp_dir().join(format!("srx-conformance-cli-key-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let key = dir.join("ecu.key");
+    std::fs::write(&key, "00112233445566778899aabbccddeeff\n").unwrap();
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let args = ["--bus", "mem:x", "--key", key.to_str().unwrap()];
+    for (content, mode, needle) in [
+        (None, 0o644, "chmod 600"),
+        (Some("0011\n"), 0o600, "32 hex digits"),
+        (Some("not hex at all, not hex at all!!\n"), 0o600, "hex digit"),
+    ] {
+        if let Some(c) = content {
+            std::fs::write(&key, c).unwrap();
+        }
+        std::fs::set_permissions(&key, std::fs::Permissions::from_mode(mode)).unwrap();
+        let out = suite().args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("--key") && err.contains("ecu.key") && err.contains(needle),
+            "{err}"
+        );
+        assert!(
+            !err.contains("00112233") && !err.contains("not hex"),
+            "the key leaked: {err}"
+        );
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    }
+    let out = suite()
+        .args(["--bus", "mem:x", "--key"])
+        .arg(dir.join("absent.key"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("absent.key") && err.contains("cannot read"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

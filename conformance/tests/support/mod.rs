@@ -7,6 +7,7 @@ use srx_arm::experiment::ExperimentSection;
 use srx_driver::bus::mem::{MemBus, MemEndpoint};
 use srx_driver::bus::{Bus, SystemClock};
 use srx_driver::frame::TimedFrame;
+use srx_driver::secoc::Key;
 use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -45,11 +46,19 @@ impl EcuThread {
     }
 
     /// The same, keeping time by `clock`.
-    pub fn sim_with(mut ep: MemEndpoint, cfg: SimConfig, clock: PhysicsClock) -> EcuThread {
+    pub fn sim_with(ep: MemEndpoint, cfg: SimConfig, clock: PhysicsClock) -> EcuThread {
+        EcuThread::sim_keyed(ep, cfg, clock, None)
+    }
+
+    /// The same, authenticating commands with `key` if given (`srx-sim-ecu --key`).
+    pub fn sim_keyed(mut ep: MemEndpoint, cfg: SimConfig, clock: PhysicsClock, key: Option<Key>) -> EcuThread {
         let quit = Arc::new(AtomicBool::new(false));
         let stop = quit.clone();
         let handle = std::thread::spawn(move || {
             let mut ecu = SimEcu::new(&cfg, 7, clock);
+            if let Some(k) = &key {
+                ecu = ecu.with_key(k);
+            }
             let opts = RunOptions {
                 exit_at_end: false,
                 ..RunOptions::default()
@@ -64,7 +73,15 @@ impl EcuThread {
     /// A broken ECU: the simulated one behind `filter`, which sees each frame
     /// the ECU would receive (and the ECU as it is) and returns the frames the
     /// ECU receives instead.
-    pub fn broken<F>(mut ep: MemEndpoint, cfg: SimConfig, mut filter: F) -> EcuThread
+    pub fn broken<F>(ep: MemEndpoint, cfg: SimConfig, filter: F) -> EcuThread
+    where
+        F: FnMut(&SimEcu, TimedFrame) -> Vec<TimedFrame> + Send + 'static,
+    {
+        EcuThread::broken_keyed(ep, cfg, None, filter)
+    }
+
+    /// The same, the ECU authenticating commands with `key` if given.
+    pub fn broken_keyed<F>(mut ep: MemEndpoint, cfg: SimConfig, key: Option<Key>, mut filter: F) -> EcuThread
     where
         F: FnMut(&SimEcu, TimedFrame) -> Vec<TimedFrame> + Send + 'static,
     {
@@ -72,6 +89,9 @@ impl EcuThread {
         let stop = quit.clone();
         let handle = std::thread::spawn(move || {
             let mut ecu = SimEcu::new(&cfg, 7, PhysicsClock::Lockstep);
+            if let Some(k) = &key {
+                ecu = ecu.with_key(k);
+            }
             let mut out = Vec::new();
             while !stop.load(Ordering::Relaxed) {
                 match ep.recv(Duration::from_millis(20)) {
