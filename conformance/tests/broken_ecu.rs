@@ -186,3 +186,40 @@ fn an_ecu_that_checks_the_torque_cmd_mac_but_not_its_freshness_fails_auth_reject
         "{s}"
     );
 }
+
+#[test]
+fn an_ecu_that_acts_on_a_controller_cmd_without_a_mac_fails_auth_rejections() {
+    // A fake in front of a keyed ECU: a ControllerCmd with Mac = 0 reaches the
+    // ECU signed for the counter its Sequence stands for, as if the ECU took
+    // commands from a node without the key.
+    let key = Key::from_bytes([0xa5; 16]);
+    let a = Authenticator::new(&key);
+    let mut window = secoc::CounterWindow::new();
+    let r = run_broken_keyed(
+        "conformance-keyless-commands",
+        &["auth-rejections"],
+        Some(key),
+        move |_, mut tf| {
+            if let Ok(c) = ControllerCmd::from_frame(&tf.frame)
+                && c.crc_ok()
+                && let Some(counter) = window.candidate(c.sequence_raw() as u8)
+            {
+                let genuine = a.verify(&secoc::CONTROLLER_CMD, c.payload(), counter).is_ok();
+                if c.mac_raw() == 0 {
+                    a.sign_frame(&secoc::CONTROLLER_CMD, &mut tf.frame, counter).unwrap();
+                }
+                if genuine || c.mac_raw() == 0 {
+                    let _ = window.accept(counter);
+                }
+            }
+            vec![tf]
+        },
+    );
+    assert_eq!(verdict(&r, "auth-rejections"), Verdict::Fail, "{}", r.table());
+    let s = seen(&r, "auth-rejections");
+    assert!(
+        s.contains("a Disable with Mac = 0 (a node without the key) rejected: the ECU stays Enabled/None")
+            && s.contains("Ready"),
+        "{s}"
+    );
+}
