@@ -22,7 +22,9 @@ or a real arm in a guarded cell with nobody inside). The torques it sends: 0.5 N
 -0.25 N m on joint 2 for a few cycles at a time (echo, disable, watchdog and
 stop steps); one command of 81.9 N m on joint 2 while enabled, which a
 conforming ECU rejects (one that applies it does so for one period, 2 ms at
-500 Hz, before the next zero command); and, unless --no-motion, 3 N m on joint
+500 Hz, before the next zero command); with --key, forged and keyless commands
+of -0.5 / 0.25 N m, which a conforming ECU rejects (one that applies one holds
+it until the next genuine command, a period); and, unless --no-motion, 3 N m on joint
 1 towards q1 = 0 for at most 0.8 s per motion step (until 0.4 rad/s), then a
 stop. It resets faults itself, acknowledging each FaultCode the ECU reports
 (PowerUp included): you, who start it, are the operator. It must be the only

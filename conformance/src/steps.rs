@@ -17,6 +17,9 @@
 //!   the frame carries, above any command limit below it) while
 //!   Enabled, which the ECU must reject; an ECU that wrongly applies it does
 //!   so until the next cycle's zero command, one period;
+//! - with a key, forged and keyless TorqueCmds of [`FORGED_TAU_NM`]
+//!   (-0.5 / 0.25 N m) while Enabled, which the ECU must reject; one that
+//!   applies one holds it until the next cycle's genuine command;
 //! - the motion steps (`--no-motion` skips them) [`MOTION_TAU_NM`] (3 N m) on
 //!   joint 1, towards q1 = 0, until it turns at [`MOTION_SPEED_RAD_S`]
 //!   (0.4 rad/s) or for [`MOTION_MAX_S`] (0.8 s) at most, then a stop.
