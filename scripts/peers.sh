@@ -8,6 +8,7 @@
 # MF4 writer and reader need it) on first use. Works on a
 # fresh Debian machine as root (installs python3 and python3-venv with apt-get
 # if they are missing).
+# Usage: bash scripts/peers.sh [--install-only]   (--install-only: make the venv, run nothing)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -28,6 +29,9 @@ if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import cantools, can, mca
     python3 -m venv .venv
     .venv/bin/python -m pip install -q --upgrade pip
     .venv/bin/python -m pip install -q cantools python-can mcap asammdf cryptography
+fi
+if [ "${1:-}" = "--install-only" ]; then
+    exit 0
 fi
 
 echo "== building srxcan"

@@ -1,21 +1,46 @@
 #!/usr/bin/env bash
 # Runs every test of the project on a fresh Debian machine (as root) and installs
 # what the tests need on the way:
+#   0. in the background from the start, scripts/provision.sh: the VM harness
+#      (qemu, busybox, can-utils, a stock Debian kernel), Debian's Chromium and
+#      the pinned npm packages, tmux, and the Python peers' venv (cantools,
+#      python-can, mcap, asammdf, cryptography) -- network-bound, so it overlaps
+#      the CPU-bound steps 1 and 2;
 #   1. formatting and lints (cargo fmt --check, clippy -D warnings);
-#   2. the Python peers (.venv with cantools, python-can, mcap) and the cantools
-#      / python-can cross-check (scripts/peers.sh);
-#   3. Debian's Chromium and the pinned npm packages for the browser test of the
-#      person page (tests/browser/setup.sh), and tmux for the terminal tests of
-#      `srxcan monitor`, then every workspace test, with the peer, browser and
-#      terminal tests required (SRX_REQUIRE_PEERS=1);
-#   4. the tests that need a real vcan0, inside a qemu VM with a stock Debian
-#      kernel (tests/vm/run-tests.sh installs qemu, busybox, can-utils and the
-#      kernel on first use).
-# Usage: bash scripts/test-all.sh        (from anywhere; about 10 minutes cold)
+#   2. building every test binary and the release binaries the VM runs use;
+#   3. the peer cross-checks (scripts/peers.sh: cantools, python-can, asammdf,
+#      cryptography);
+#   4. every workspace test, with the peer, browser and terminal tests required
+#      (SRX_REQUIRE_PEERS=1);
+#   5. the tests that need a real vcan0, inside a qemu VM with a stock Debian
+#      kernel (tests/vm/run-tests.sh).
+# Usage: bash scripts/test-all.sh        (from anywhere; about 15 minutes cold)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 t0=$(date +%s)
 step() { printf '\n== %s (%ss)\n' "$*" "$(($(date +%s) - t0))"; }
+
+mkdir -p target
+provision_log=target/provision.log
+step "provisioning in the background (scripts/provision.sh > $provision_log)"
+bash scripts/provision.sh >"$provision_log" 2>&1 &
+provision_pid=$!
+# Waits for the provisioning and shows its log; fails the run if it failed.
+provisioned=0
+wait_provision() {
+    [ "$provisioned" = 0 ] || return 0
+    provisioned=1
+    local rc=0
+    wait "$provision_pid" || rc=$?
+    sed 's/^/  | /' "$provision_log"
+    if [ "$rc" != 0 ]; then
+        echo "test-all.sh: scripts/provision.sh failed (exit $rc); its log is above" >&2
+        exit 1
+    fi
+}
+# A failure before the wait leaves the installer to finish (killing apt or pip
+# half-way would leave a broken install behind); say where its log is.
+trap '[ "$provisioned" = 1 ] || echo "test-all.sh: scripts/provision.sh goes on in the background; its log: $provision_log" >&2' EXIT
 
 step "cargo fmt --check"
 cargo fmt --all --check
@@ -23,22 +48,15 @@ cargo fmt --all --check
 step "cargo clippy -D warnings"
 cargo clippy --workspace --all-targets -- -D warnings
 
-step "Python peers: cantools and python-can cross-check"
+step "building the test binaries and the VM runs' release binaries"
+cargo test --workspace --no-run -q
+cargo build --release -q -p srx-app -p srx-sim-ecu -p srx-ecu-conformance
+
+step "waiting for the provisioning"
+wait_provision
+
+step "Python peers: cantools, python-can, asammdf and cryptography cross-checks"
 bash scripts/peers.sh
-
-step "browser test set-up: chromium, playwright-core"
-bash tests/browser/setup.sh
-
-step "terminal test set-up: tmux"
-if ! command -v tmux >/dev/null 2>&1; then
-    if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
-        apt-get update -qq
-        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq tmux >/dev/null
-    else
-        echo "test-all.sh: tmux is needed for the srxcan monitor tests (apt-get install tmux)" >&2
-        exit 1
-    fi
-fi
 
 step "cargo test --workspace (peer, browser and terminal tests required)"
 SRX_REQUIRE_PEERS=1 cargo test --workspace
