@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Throughput of `srxcan decode` (JSON lines to /dev/null) and `srxcan convert`
 # (MCAP, and Vector BLF with decode and stats of the BLF) on a synthetic candump log of our protocol, against cantools on a
-# slice of the same log. Prints frames/s and the ratio; asserts nothing.
+# slice of the same log. Prints frames/s and the ratio (wall, per CPU second, and both pinned to one core with
+# taskset), and decode --jobs N (JOBS, default: the number of cores); asserts nothing.
 #
 #   scripts/bench-decode.sh            # 10 M frames, 200 k for cantools
 #   FRAMES=1000000 SLICE=50000 BENCH_DIR=/tmp/b scripts/bench-decode.sh
@@ -41,7 +42,19 @@ echo "load average: $(cut -d' ' -f1-3 /proc/loadavg) on $(nproc) cores (wall rat
 echo "== srxcan decode (jsonl to /dev/null)"
 timed "$BIN" decode "$LOG"
 DEC=$(per "$FRAMES" "$WALL")
-echo "decode: $DEC frames/s wall ($WALL s), $(per "$FRAMES" "$CPU") frames per CPU second ($CPU s user+sys); target >= 5000000"
+DEC_CPU=$(per "$FRAMES" "$CPU")
+echo "decode: $DEC frames/s wall ($WALL s), $DEC_CPU frames per CPU second ($CPU s user+sys); target >= 5000000"
+# One core: both threads of decode (parse, format) on CPU 0, as cantools runs below.
+ONE=""
+if command -v taskset > /dev/null; then
+    ONE="taskset -c 0"
+    timed $ONE "$BIN" decode "$LOG"
+    DEC_ONE=$(per "$FRAMES" "$WALL")
+    echo "decode on one core (taskset -c 0): $DEC_ONE frames/s wall ($WALL s)"
+fi
+JOBS=${JOBS:-$(nproc)}
+timed "$BIN" decode --jobs "$JOBS" "$LOG"
+echo "decode --jobs $JOBS: $(per "$FRAMES" "$WALL") frames/s wall ($WALL s), $(per "$FRAMES" "$CPU") frames per CPU second ($CPU s user+sys)"
 
 echo "== srxcan convert (MCAP, raw + decoded channels)"
 timed "$BIN" convert "$LOG" "$DIR/bench.mcap"
@@ -63,7 +76,7 @@ fi
 head -n "$SLICE" "$LOG" > "$DIR/slice.log"
 timed "$BIN" decode "$DIR/slice.log"
 echo "srxcan decode on the slice: $(per "$SLICE" "$WALL") frames/s wall"
-CT=$(.venv/bin/python - "$DIR/slice.log" dbc/srx4ch.dbc <<'PY'
+cat > "$DIR/cantools.py" <<'PY'
 # The same work as `srxcan decode`: parse each candump -L line, decode it with
 # cantools' decoder (choices as labels) and write one JSON line.
 import json, sys, time, cantools
@@ -72,7 +85,7 @@ db = cantools.database.load_file(dbc)
 by_id = {m.frame_id: m for m in db.messages}
 n = 0
 with open(log) as f, open("/dev/null", "w") as out:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for line in f:
         ts, iface, frame = line.split()
         ident, data = frame.split("#", 1)
@@ -89,9 +102,16 @@ with open(log) as f, open("/dev/null", "w") as out:
         out.write(json.dumps(rec))
         out.write("\n")
         n += 1
-    t1 = time.perf_counter()
-print(f"{n / (t1 - t0):.0f}")
+    t1, c1 = time.perf_counter(), time.process_time()
+print(f"{n / (t1 - t0):.0f} {n / (c1 - c0):.0f}")
 PY
-)
-echo "cantools: $CT frames/s"
-echo "ratio srxcan decode / cantools: $(awk -v a="$DEC" -v b="$CT" 'BEGIN { printf "%.0f", a / b }')x"
+CT=$(.venv/bin/python - "$DIR/slice.log" dbc/srx4ch.dbc < "$DIR/cantools.py")
+read -r CT CT_CPU <<< "$CT"
+echo "cantools: $CT frames/s wall, $CT_CPU frames per CPU second"
+ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.0f", a / b }'; }
+echo "ratio srxcan decode / cantools: $(ratio "$DEC" "$CT")x wall, $(ratio "$DEC_CPU" "$CT_CPU")x per CPU second (target >= 50x)"
+if [ -n "$ONE" ]; then
+    CT_ONE=$($ONE .venv/bin/python - "$DIR/slice.log" dbc/srx4ch.dbc < "$DIR/cantools.py")
+    read -r CT_ONE _ <<< "$CT_ONE"
+    echo "on one core (taskset -c 0, wall): srxcan $DEC_ONE, cantools $CT_ONE frames/s: $(ratio "$DEC_ONE" "$CT_ONE")x"
+fi

@@ -65,6 +65,31 @@ pub struct SignalSpec {
     pub max: f64,
 }
 
+/// A signal of an 8-byte payload as shifts of the payload's word
+/// ([`SignalSpec::word_field`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WordField {
+    big_endian: bool,
+    shift: u32,
+    mask: u64,
+    sign_shift: u32,
+}
+
+impl WordField {
+    /// [`SignalSpec::extract8`] of the payload whose words are `le`
+    /// (`u64::from_le_bytes`) and `be` (`u64::from_be_bytes`).
+    #[inline(always)]
+    pub fn raw(&self, le: u64, be: u64) -> u64 {
+        ((if self.big_endian { be } else { le }) >> self.shift) & self.mask
+    }
+
+    /// [`SignalSpec::raw_to_i64`] of `raw`.
+    #[inline(always)]
+    pub fn signed(&self, raw: u64) -> i64 {
+        ((raw << self.sign_shift) as i64) >> self.sign_shift
+    }
+}
+
 /// A value that cannot be put into a signal. Nothing is clamped: the caller
 /// gets this error and the payload is left unchanged.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -359,6 +384,21 @@ impl SignalSpec {
         (self.load_word(data) >> self.word_shift()) & mask(self.len)
     }
 
+    /// [`extract8`](Self::extract8) and [`raw_to_i64`](Self::raw_to_i64)
+    /// with the shift, mask and sign extension worked out once, for a decoder
+    /// that applies the spec to many payloads.
+    pub fn word_field(&self) -> WordField {
+        WordField {
+            big_endian: self.order == ByteOrder::BigEndian,
+            shift: self.word_shift(),
+            mask: mask(self.len),
+            sign_shift: match self.value_type {
+                ValueType::Signed if self.len < 64 => 64 - self.len as u32,
+                _ => 0,
+            },
+        }
+    }
+
     /// [`insert`](Self::insert) for an 8-byte payload array.
     #[inline(always)]
     pub fn insert8(&self, data: &mut [u8; 8], raw: u64) {
@@ -615,6 +655,17 @@ mod tests {
                     }
                     let d = next().to_le_bytes();
                     assert_eq!(s.extract8(&d), s.extract(&d), "{start}|{len} {order:?}");
+                    let (le, be) = (u64::from_le_bytes(d), u64::from_be_bytes(d));
+                    for vt in [ValueType::Unsigned, ValueType::Signed] {
+                        let s = spec(start, len, order, vt);
+                        let f = s.word_field();
+                        assert_eq!(f.raw(le, be), s.extract8(&d), "{start}|{len} {order:?}");
+                        assert_eq!(
+                            f.signed(f.raw(le, be)),
+                            s.raw_to_i64(s.extract8(&d)),
+                            "{start}|{len} {vt:?}"
+                        );
+                    }
                     let raw = next();
                     let (mut a, mut b) = (d, d);
                     s.insert8(&mut a, raw);

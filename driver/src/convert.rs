@@ -89,24 +89,88 @@ impl<'db, W: std::io::Write + Seek> Converter<'db, W> {
 
 const POW10F: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
 
+/// `"00" "01" ... "99"`: two decimal digits per table entry, so a number is
+/// formatted with half the divisions of a digit-at-a-time loop.
+static DIGIT_PAIRS: [u8; 200] = {
+    let mut t = [0u8; 200];
+    let mut i = 0;
+    while i < 100 {
+        t[2 * i] = b'0' + (i / 10) as u8;
+        t[2 * i + 1] = b'0' + (i % 10) as u8;
+        i += 1;
+    }
+    t
+};
+
+/// Writes the decimal digits of `v` into `out`, ending just before `end`;
+/// the bytes to their left are left as they are (a caller that wants zero
+/// padding fills `out` with `b'0'` first).
+#[inline(always)]
+fn digits_into(out: &mut [u8], mut end: usize, mut v: u64) {
+    while v >= 100 {
+        let r = (v % 100) as usize * 2;
+        v /= 100;
+        end -= 2;
+        out[end] = DIGIT_PAIRS[r];
+        out[end + 1] = DIGIT_PAIRS[r + 1];
+    }
+    if v >= 10 {
+        let r = v as usize * 2;
+        out[end - 2] = DIGIT_PAIRS[r];
+        out[end - 1] = DIGIT_PAIRS[r + 1];
+    } else if end > 0 {
+        out[end - 1] = b'0' + v as u8;
+    }
+}
+
+/// Appends the block `tmp` cut to its first `len` bytes: a copy of constant
+/// size (inlined stores) instead of a `memcpy` call of run-time length.
+#[inline(always)]
+fn put_prefix<const N: usize>(b: &mut Vec<u8>, tmp: &[u8; N], len: usize) {
+    let at = b.len();
+    b.extend_from_slice(tmp);
+    b.truncate(at + len);
+}
+
 /// Appends the decimal digits of `v`.
 #[inline]
-pub fn push_u64(b: &mut Vec<u8>, mut v: u64) {
+pub fn push_u64(b: &mut Vec<u8>, v: u64) {
     if v < 10 {
         b.push(b'0' + v as u8);
         return;
     }
-    let mut tmp = [0u8; 20];
-    let mut i = tmp.len();
-    loop {
-        i -= 1;
-        tmp[i] = b'0' + (v % 10) as u8;
-        v /= 10;
-        if v == 0 {
-            break;
-        }
+    if v < 100 {
+        let r = v as usize * 2;
+        b.extend_from_slice(&[DIGIT_PAIRS[r], DIGIT_PAIRS[r + 1]]);
+        return;
     }
-    b.extend_from_slice(&tmp[i..]);
+    let n = v.ilog10() as usize + 1;
+    let mut tmp = [0u8; 20];
+    digits_into(&mut tmp, n, v);
+    put_prefix(b, &tmp, n);
+}
+
+/// `(a / 10^d, a % 10^d)` for `d <= 9`, each divisor a constant so that the
+/// division is a multiplication.
+#[inline(always)]
+fn split_pow10(a: u64, d: u8) -> (u64, u64) {
+    macro_rules! by {
+        ($p:expr) => {
+            (a / $p, a % $p)
+        };
+    }
+    match d {
+        0 => (a, 0),
+        1 => by!(10),
+        2 => by!(100),
+        3 => by!(1_000),
+        4 => by!(10_000),
+        5 => by!(100_000),
+        6 => by!(1_000_000),
+        7 => by!(10_000_000),
+        8 => by!(100_000_000),
+        _ => by!(POW10[9]),
+    }
 }
 
 /// Appends `v / 10^d` (d <= 9) as the shortest exact decimal.
@@ -115,10 +179,9 @@ pub fn push_fixed(b: &mut Vec<u8>, v: i64, d: u8) {
     if v < 0 {
         b.push(b'-');
     }
-    let a = v.unsigned_abs();
-    let p = POW10[d as usize];
-    push_u64(b, a / p);
-    push_fraction(b, a % p, d as usize);
+    let (int, frac) = split_pow10(v.unsigned_abs(), d.min(9));
+    push_u64(b, int);
+    push_fraction(b, frac, d.min(9) as usize);
 }
 
 /// Appends `.` and the `digits`-digit decimal fraction `frac` (`frac <
@@ -132,15 +195,26 @@ fn push_fraction(b: &mut Vec<u8>, mut frac: u64, mut digits: usize) {
         frac /= 10;
         digits -= 1;
     }
-    b.push(b'.');
-    let mut tmp = [b'0'; 9];
-    let mut i = digits;
-    while i > 0 {
-        i -= 1;
-        tmp[i] = b'0' + (frac % 10) as u8;
-        frac /= 10;
-    }
-    b.extend_from_slice(&tmp[..digits]);
+    // `.` then the digits, zero-padded on the left to `digits`.
+    let mut tmp = [b'0'; 10];
+    tmp[0] = b'.';
+    digits_into(&mut tmp, digits + 1, frac);
+    put_prefix(b, &tmp, digits + 1);
+}
+
+/// Appends `v` (`< 10^6`) as exactly six digits, zero-padded.
+#[inline]
+pub fn push_6_digits(b: &mut Vec<u8>, v: u32) {
+    let mut tmp = [b'0'; 6];
+    let v = v as usize % 1_000_000;
+    let (hi, mid, lo) = (v / 10_000 * 2, v / 100 % 100 * 2, v % 100 * 2);
+    tmp[0] = DIGIT_PAIRS[hi];
+    tmp[1] = DIGIT_PAIRS[hi + 1];
+    tmp[2] = DIGIT_PAIRS[mid];
+    tmp[3] = DIGIT_PAIRS[mid + 1];
+    tmp[4] = DIGIT_PAIRS[lo];
+    tmp[5] = DIGIT_PAIRS[lo + 1];
+    b.extend_from_slice(&tmp);
 }
 
 /// A JSON number: the exact short decimal when the signal's scaling has
@@ -223,5 +297,44 @@ mod tests {
         assert_eq!(fixed(1_000_000_000, 9), "1");
         assert_eq!(fixed(-1_234_567_890, 9), "-1.23456789");
         assert_eq!(fixed(7, 0), "7");
+    }
+
+    /// The table-driven writers against `format!` on every digit count and
+    /// around each power of ten (a wrong pair index or length shows here).
+    #[test]
+    fn integer_and_fraction_writers_agree_with_format() {
+        let mut values: Vec<u64> = vec![0, 1, 9, 10, 11, 99, 100, 101, 999, u64::MAX, u64::MAX - 1];
+        for p in 1..20 {
+            let t = 10u64.pow(p);
+            values.extend([t - 1, t, t + 1, t + t / 2 + 7]);
+        }
+        let mut b = Vec::new();
+        for &v in &values {
+            b.clear();
+            push_u64(&mut b, v);
+            assert_eq!(std::str::from_utf8(&b).unwrap(), v.to_string());
+            for d in 0..=9u8 {
+                let Ok(v) = i64::try_from(v) else { continue };
+                for v in [v, -v] {
+                    b.clear();
+                    push_fixed(&mut b, v, d);
+                    let p = 10i128.pow(d as u32);
+                    let (int, frac) = ((v as i128).abs() / p, (v as i128).abs() % p);
+                    let mut want = if v < 0 { "-".to_owned() } else { String::new() };
+                    want += &int.to_string();
+                    if frac != 0 {
+                        let f = format!("{frac:0w$}", w = d as usize);
+                        want += ".";
+                        want += f.trim_end_matches('0');
+                    }
+                    assert_eq!(std::str::from_utf8(&b).unwrap(), want, "{v} / 10^{d}");
+                }
+            }
+        }
+        for v in [0u32, 7, 10, 999, 1000, 123_456, 999_999] {
+            b.clear();
+            push_6_digits(&mut b, v);
+            assert_eq!(std::str::from_utf8(&b).unwrap(), format!("{v:06}"));
+        }
     }
 }

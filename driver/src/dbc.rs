@@ -236,18 +236,31 @@ impl<'db, 'd> Decoded<'db, 'd> {
         'db: 'd,
     {
         let data = self.data;
+        // A payload of at most 8 bytes (every classic frame) as one zero-padded
+        // word: each signal is then a load and a shift (`extract8`). The DBC's
+        // signals were checked to lie inside the message's size, which is
+        // `data.len()` here.
+        let word: Option<[u8; 8]> = (data.len() <= 8).then(|| {
+            let mut w = [0u8; 8];
+            w[..data.len()].copy_from_slice(data);
+            w
+        });
+        let extract = move |spec: &crate::codec::SignalSpec| match &word {
+            Some(w) => spec.extract8(w),
+            None => spec.extract(data),
+        };
         let switch = self
             .message
             .multiplexor
             .and_then(|i| self.message.signals.get(i))
-            .map(|s| s.spec.extract(data));
+            .map(|s| extract(&s.spec));
         self.message.signals.iter().enumerate().filter_map(move |(index, def)| {
             if let Multiplex::Multiplexed(v) = def.multiplex
                 && switch != Some(v)
             {
                 return None;
             }
-            let raw = def.spec.extract(data);
+            let raw = extract(&def.spec);
             let label = if def.values.is_empty() {
                 None
             } else {

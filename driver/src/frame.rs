@@ -168,8 +168,9 @@ impl Frame {
         Ok(f)
     }
 
+    /// The checks of [`Self::with_kind`] for a payload of `len` bytes.
     #[inline]
-    fn with_kind(id: u32, extended: bool, kind: FrameKind, data: &[u8]) -> Result<Self, FrameError> {
+    fn check_kind(id: u32, extended: bool, kind: FrameKind, len: usize) -> Result<(), FrameError> {
         if kind != FrameKind::Error {
             check_id(id, extended)?;
         }
@@ -178,16 +179,42 @@ impl Frame {
         } else {
             CAN_MAX_LEN
         };
-        if data.len() > max {
-            return Err(FrameError::TooLong {
-                len: data.len(),
-                kind,
-                max,
-            });
+        if len > max {
+            return Err(FrameError::TooLong { len, kind, max });
         }
-        if kind == FrameKind::Fd && !is_valid_fd_len(data.len()) {
-            return Err(FrameError::BadFdLength { len: data.len() });
+        if kind == FrameKind::Fd && !is_valid_fd_len(len) {
+            return Err(FrameError::BadFdLength { len });
         }
+        Ok(())
+    }
+
+    /// A data or FD frame whose payload is the first `len` bytes of `data`,
+    /// which must be zero past `len` (as a parser that fills a zeroed array
+    /// leaves it): [`Self::with_kind`] without copying the payload again.
+    #[inline]
+    pub(crate) fn from_padded(
+        id: u32,
+        extended: bool,
+        kind: FrameKind,
+        data: [u8; CANFD_MAX_LEN],
+        len: usize,
+    ) -> Result<Self, FrameError> {
+        Self::check_kind(id, extended, kind, len)?;
+        debug_assert!(data[len..].iter().all(|&b| b == 0));
+        Ok(Frame {
+            id,
+            extended,
+            kind,
+            fd_flags: 0,
+            len: len as u8,
+            len8_dlc: 0,
+            data,
+        })
+    }
+
+    #[inline]
+    fn with_kind(id: u32, extended: bool, kind: FrameKind, data: &[u8]) -> Result<Self, FrameError> {
+        Self::check_kind(id, extended, kind, data.len())?;
         let mut buf = [0u8; CANFD_MAX_LEN];
         buf[..data.len()].copy_from_slice(data);
         Ok(Frame {

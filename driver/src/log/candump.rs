@@ -21,9 +21,10 @@
 //!
 //! # Reading
 //!
-//! [`CandumpReader`] reads any [`BufRead`] with constant memory: one line
-//! buffer is reused for every line, and each [`Record`] borrows its interface
-//! name from it, so no line allocates. The usual loop:
+//! [`CandumpReader`] reads any [`BufRead`] with constant memory: a line is
+//! parsed where it lies in the source's buffer (one line buffer, reused,
+//! gathers a line split between two reads), and each [`Record`] borrows its
+//! interface name from the reader, so no line allocates. The usual loop:
 //!
 //! ```
 //! use srx_driver::log::candump::CandumpReader;
@@ -72,7 +73,7 @@ pub const MAX_LINE_LEN: usize = 1024;
 pub const MAX_IFACE_LEN: usize = 21;
 
 /// One frame from a log: when it was seen, on which interface, and the frame.
-/// The interface name borrows the reader's line buffer.
+/// The interface name borrows the reader (its copy of the last name seen).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Record<'a> {
     /// Time since the Unix epoch (microsecond resolution in candump logs).
@@ -214,7 +215,13 @@ impl CandumpError {
 /// A streaming candump log reader. See the [module docs](self).
 pub struct CandumpReader<R> {
     inner: R,
+    /// Bytes of `inner`'s buffer holding the line returned last, consumed
+    /// on the next read.
+    pending: usize,
     line: Vec<u8>,
+    /// The interface name of the last record (records borrow it): checked
+    /// for UTF-8 only when it changes.
+    iface: String,
     line_no: u64,
     lenient: bool,
     skipped: u64,
@@ -226,7 +233,9 @@ impl<R: BufRead> CandumpReader<R> {
     pub fn new(inner: R) -> Self {
         CandumpReader {
             inner,
+            pending: 0,
             line: Vec::with_capacity(MAX_LINE_LEN),
+            iface: String::new(),
             line_no: 0,
             lenient: false,
             skipped: 0,
@@ -263,7 +272,8 @@ impl<R: BufRead> CandumpReader<R> {
     }
 
     /// The underlying reader.
-    pub fn into_inner(self) -> R {
+    pub fn into_inner(mut self) -> R {
+        self.inner.consume(self.pending);
         self.inner
     }
 
@@ -277,30 +287,59 @@ impl<R: BufRead> CandumpReader<R> {
 
     /// Like [`next_record`](Self::next_record), with the record's line
     /// number (1-based), for readers that report where a frame is.
+    ///
+    /// A line that lies whole in the source's buffer is parsed where it is
+    /// (no copy); only a line split across two fills of the buffer is
+    /// gathered into the reader's own line buffer first. The record's
+    /// interface name is the reader's copy of the last one seen.
     pub fn next_numbered(&mut self) -> Option<Result<(u64, Record<'_>), CandumpError>> {
         let fields = loop {
-            let too_long = match self.read_line() {
-                Ok(None) => return None,
-                Ok(Some(too_long)) => too_long,
-                Err(source) => {
-                    return Some(Err(CandumpError::Read {
-                        line: self.line_no + 1,
-                        source,
-                    }));
-                }
+            if self.pending > 0 {
+                self.inner.consume(self.pending);
+                self.pending = 0;
+            }
+            let iface = &mut self.iface;
+            let whole = match self.inner.fill_buf() {
+                Ok(buf) => find_newline(buf).map(|i| {
+                    let line = &buf[..i];
+                    let line = line.strip_suffix(b"\r").unwrap_or(line);
+                    let result = if i > MAX_LINE_LEN {
+                        Err(LineErrorKind::LineTooLong)
+                    } else {
+                        check_fields(line, iface)
+                    };
+                    (result, i + 1)
+                }),
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(_) => None,
             };
-            let result = if too_long {
-                Err(LineErrorKind::LineTooLong)
-            } else {
-                match parse_fields(&self.line) {
-                    Ok(None) => continue,
-                    Ok(Some(f)) if std::str::from_utf8(&self.line[f.iface.0..f.iface.1]).is_ok() => Ok(f),
-                    Ok(Some(_)) => Err(LineErrorKind::InterfaceNotUtf8),
-                    Err(kind) => Err(kind),
+            let result = match whole {
+                Some((result, len)) => {
+                    self.pending = len;
+                    self.line_no += 1;
+                    result
+                }
+                None => {
+                    let too_long = match self.read_line() {
+                        Ok(None) => return None,
+                        Ok(Some(too_long)) => too_long,
+                        Err(source) => {
+                            return Some(Err(CandumpError::Read {
+                                line: self.line_no + 1,
+                                source,
+                            }));
+                        }
+                    };
+                    if too_long {
+                        Err(LineErrorKind::LineTooLong)
+                    } else {
+                        check_fields(&self.line, &mut self.iface)
+                    }
                 }
             };
             match result {
-                Ok(f) => break f,
+                Ok(None) => continue,
+                Ok(Some(f)) => break f,
                 Err(kind) if self.lenient => self.skip(kind),
                 Err(kind) => {
                     return Some(Err(CandumpError::Line {
@@ -310,13 +349,11 @@ impl<R: BufRead> CandumpReader<R> {
                 }
             }
         };
-        // UTF-8 was checked in the loop, so the fallback is never taken.
-        let iface = std::str::from_utf8(&self.line[fields.iface.0..fields.iface.1]).unwrap_or_default();
         Some(Ok((
             self.line_no,
             Record {
                 t: fields.t,
-                iface,
+                iface: &self.iface,
                 frame: fields.frame,
             },
         )))
@@ -391,6 +428,24 @@ fn find_newline(buf: &[u8]) -> Option<usize> {
     buf[i..].iter().position(|&b| b == b'\n').map(|p| p + i)
 }
 
+/// [`parse_fields`], with the interface name put in `iface` (checked for
+/// UTF-8 only when it differs from the one there).
+#[inline]
+fn check_fields(line: &[u8], iface: &mut String) -> Result<Option<Fields>, LineErrorKind> {
+    match parse_fields(line)? {
+        Some(f) => {
+            let name = &line[f.iface.0..f.iface.1];
+            if name != iface.as_bytes() {
+                let name = std::str::from_utf8(name).map_err(|_| LineErrorKind::InterfaceNotUtf8)?;
+                iface.clear();
+                iface.push_str(name);
+            }
+            Ok(Some(f))
+        }
+        None => Ok(None),
+    }
+}
+
 /// The parsed parts of a line; the interface as a byte range of the line.
 struct Fields {
     t: Timestamp,
@@ -430,8 +485,25 @@ fn skip_spaces(s: &[u8], mut i: usize) -> usize {
     i
 }
 
+/// The end of the token at `i`: the next space or tab, or the end of `s`.
+/// Eight bytes at a time (the frame token is 5 to 150 bytes).
 #[inline]
 fn token_end(s: &[u8], mut i: usize) -> usize {
+    const LO: u64 = 0x0101_0101_0101_0101;
+    const HI: u64 = 0x8080_8080_8080_8080;
+    while i + 8 <= s.len() {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(&s[i..i + 8]);
+        let x = u64::from_le_bytes(w);
+        let (sp, tab) = (x ^ (LO * b' ' as u64), x ^ (LO * b'\t' as u64));
+        // High bit of each byte equal to ' ' or '\t'; the lowest set bit is
+        // exact (false positives only lie above a true match).
+        let m = ((sp.wrapping_sub(LO) & !sp) | (tab.wrapping_sub(LO) & !tab)) & HI;
+        if m != 0 {
+            return i + (m.trailing_zeros() / 8) as usize;
+        }
+        i += 8;
+    }
     while i < s.len() && !is_space(s[i]) {
         i += 1;
     }
@@ -450,11 +522,21 @@ fn parse_fields(s: &[u8]) -> Result<Option<Fields>, LineErrorKind> {
     // Seconds.
     let start = i;
     let mut secs: u64 = 0;
+    // The first eight digits at once (candump writes ten).
+    if let Some(v) = s.get(i..i + 8).and_then(eight_digits) {
+        secs = v;
+        i += 8;
+    }
     while i < s.len() && s[i].is_ascii_digit() {
-        secs = secs
-            .checked_mul(10)
-            .and_then(|v| v.checked_add((s[i] - b'0') as u64))
-            .ok_or(LineErrorKind::BadTimestamp)?;
+        let c = s[i];
+        // 19 digits always fit a u64; only longer runs need the checks.
+        secs = if i - start < 19 {
+            secs * 10 + (c - b'0') as u64
+        } else {
+            secs.checked_mul(10)
+                .and_then(|v| v.checked_add((c - b'0') as u64))
+                .ok_or(LineErrorKind::BadTimestamp)?
+        };
         i += 1;
     }
     if i == start || i >= s.len() || s[i] != b'.' {
@@ -464,7 +546,8 @@ fn parse_fields(s: &[u8]) -> Result<Option<Fields>, LineErrorKind> {
     let start = i;
     let mut frac: u64 = 0;
     while i < s.len() && s[i].is_ascii_digit() {
-        frac = frac * 10 + (s[i] - b'0') as u64;
+        let c = s[i];
+        frac = frac * 10 + (c - b'0') as u64;
         i += 1;
         if i - start > 9 {
             return Err(LineErrorKind::BadTimestamp);
@@ -510,6 +593,23 @@ fn parse_fields(s: &[u8]) -> Result<Option<Fields>, LineErrorKind> {
         iface,
         frame,
     }))
+}
+
+/// The value of eight ASCII decimal digits, `None` if any byte is not one:
+/// the digits as one word, combined in pairs, fours and eights (SWAR).
+#[inline]
+fn eight_digits(b: &[u8]) -> Option<u64> {
+    let mut w = [0u8; 8];
+    w.copy_from_slice(b.get(..8)?);
+    // The first digit in the low byte.
+    let x = u64::from_le_bytes(w).wrapping_sub(0x3030_3030_3030_3030);
+    // A byte below '0' has its high bit set now; one above '9' gets it from + 0x76.
+    if (x | x.wrapping_add(0x7676_7676_7676_7676)) & 0x8080_8080_8080_8080 != 0 {
+        return None;
+    }
+    let x = (x.wrapping_mul(10) + (x >> 8)) & 0x00FF_00FF_00FF_00FF;
+    let x = (x.wrapping_mul(100) + (x >> 16)) & 0x0000_FFFF_0000_FFFF;
+    Some((x.wrapping_mul(10_000) + (x >> 32)) & 0xFFFF_FFFF)
 }
 
 /// Hex digit values; 0xFF for anything else.
@@ -616,10 +716,9 @@ fn parse_frame(s: &[u8]) -> Result<Frame, LineErrorKind> {
             };
             let f = if error {
                 Frame::new_error(id, &data[..n])
-            } else if extended {
-                Frame::new_extended(id, &data[..n])
             } else {
-                Frame::new(id, &data[..n])
+                // `data` is zero past the `n` bytes parse_data wrote.
+                Frame::from_padded(id, extended, FrameKind::Data, data, n)
             }
             .map_err(frame_err)?;
             match raw_dlc {
@@ -847,6 +946,39 @@ mod tests {
         let mut w = CandumpWriter::new(Vec::new());
         w.write(t, iface, f).unwrap();
         String::from_utf8(w.into_inner().unwrap()).unwrap()
+    }
+
+    #[test]
+    fn eight_digits_at_once_match_a_digit_loop() {
+        for v in [
+            0u64, 1, 9, 10, 12_345_678, 99_999_999, 17_000_000, 10_000_001, 90_909_090,
+        ] {
+            assert_eq!(eight_digits(format!("{v:08}").as_bytes()), Some(v), "{v}");
+        }
+        for bad in [
+            "1234567/",
+            "1234567:",
+            "/2345678",
+            ":2345678",
+            "1234 678",
+            "12.45678",
+            "1234567\u{7f}",
+            "1234567",
+        ] {
+            assert_eq!(eight_digits(bad.as_bytes()), None, "{bad:?}");
+        }
+        // Every byte value in every position.
+        for pos in 0..8 {
+            for c in 0..=255u8 {
+                let mut b = *b"12345678";
+                b[pos] = c;
+                let want = std::str::from_utf8(&b)
+                    .ok()
+                    .filter(|s| s.bytes().all(|c| c.is_ascii_digit()))
+                    .and_then(|s| s.parse().ok());
+                assert_eq!(eight_digits(&b), want, "{b:?}");
+            }
+        }
     }
 
     #[test]

@@ -811,14 +811,22 @@ impl LogReader {
             let mut names: Vec<String> = Vec::new();
             let mut items = back_rx.recv().unwrap_or_default();
             let mut new_ifaces = Vec::new();
+            // The interface of the frame before: most logs have one, so the
+            // search of `names` is seldom needed.
+            let mut last = usize::MAX;
             let r = reader.for_each(|t, iface, frame| {
-                let ix = match names.iter().position(|n| n == iface) {
-                    Some(i) => i,
-                    None => {
-                        names.push(iface.to_owned());
-                        new_ifaces.push(iface.to_owned());
-                        names.len() - 1
-                    }
+                let ix = if names.get(last).is_some_and(|n| n == iface) {
+                    last
+                } else {
+                    last = match names.iter().position(|n| n == iface) {
+                        Some(i) => i,
+                        None => {
+                            names.push(iface.to_owned());
+                            new_ifaces.push(iface.to_owned());
+                            names.len() - 1
+                        }
+                    };
+                    last
                 };
                 items.push((t, ix.min(u16::MAX as usize) as u16, *frame));
                 if items.len() == BATCH {

@@ -2,15 +2,24 @@
 //! streaming in constant memory.
 
 use crate::{Format, finish_log, load_db, log_err, open_log, out_err, progress::Progress};
-use srx_driver::convert::{push_fixed, push_json_str, push_number, push_u64};
+use srx_driver::convert::{push_6_digits, push_fixed, push_json_str, push_number, push_u64};
 use srx_driver::dbc::{Database, FrameDecodeError, Lookup};
 use srx_driver::frame::{Frame, FrameKind, Timestamp};
 use srx_driver::log::read::Stop;
 use std::io::{self, Write};
 
-pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool) -> Result<(), String> {
+/// Decodes `log`; on a file with `jobs` > 1, on that many worker threads
+/// ([`crate::decode_jobs`]); a pipe always frame by frame as it arrives.
+pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool, jobs: usize) -> Result<(), String> {
     let db = load_db(dbc)?;
     let reader = open_log(log, lenient)?;
+    if jobs > 1 && !is_live(log) {
+        return match crate::decode_jobs::decode_parallel(&db, log, reader, format, lenient, jobs) {
+            // A closed pipe (`| head`) ends the run quietly.
+            Err(e) if e.is_empty() => Ok(()),
+            r => r,
+        };
+    }
     let mut out = io::stdout().lock();
     let mut enc = Encoder::new(&db, format);
     let mut progress = Progress::new(&reader, "decode");
@@ -109,6 +118,41 @@ struct MsgKeys {
     /// Per signal: the value as the integer `raw * k + o` with `d` decimals,
     /// when the scaling allows it (no floating point on the hot path).
     fixed: Vec<Option<Fixed>>,
+    /// The straight-line form of a message of at most 8 bytes, not
+    /// multiplexed, whose every signal has a `Fixed` scaling: each signal is
+    /// a shift of one payload word (see [`Encoder::jsonl_plan`]).
+    plan: Option<Vec<PlanSignal>>,
+}
+
+/// One signal of a [`MsgKeys::plan`].
+#[derive(Clone, Copy)]
+struct PlanSignal {
+    spec: srx_driver::codec::SignalSpec,
+    field: srx_driver::codec::WordField,
+    fixed: Fixed,
+    decimals: Option<u8>,
+    /// Whether it has a value table (labels).
+    labelled: bool,
+}
+
+impl PlanSignal {
+    fn plan(m: &srx_driver::dbc::MessageDef) -> Option<Vec<PlanSignal>> {
+        if m.size > 8 || m.multiplexor.is_some() {
+            return None;
+        }
+        m.signals
+            .iter()
+            .map(|s| {
+                Some(PlanSignal {
+                    spec: s.spec,
+                    field: s.spec.word_field(),
+                    fixed: Fixed::of(s)?,
+                    decimals: s.decimals,
+                    labelled: !s.values.is_empty(),
+                })
+            })
+            .collect()
+    }
 }
 
 /// A short byte string appended as one fixed-size block and cut back to its
@@ -200,13 +244,7 @@ impl Cache {
             self.sec_text = Snip::new(&t);
         }
         self.sec_text.put(b);
-        let mut x = us % 1_000_000;
-        let mut tmp = [b'0'; 6];
-        for i in (0..6).rev() {
-            tmp[i] = b'0' + (x % 10) as u8;
-            x /= 10;
-        }
-        b.extend_from_slice(&tmp);
+        push_6_digits(b, (us % 1_000_000) as u32);
     }
 
     #[inline]
@@ -263,6 +301,7 @@ impl<'db> Encoder<'db> {
                     json_keys,
                     has_labels: m.signals.iter().any(|s| !s.values.is_empty()),
                     fixed: m.signals.iter().map(Fixed::of).collect(),
+                    plan: PlanSignal::plan(m),
                 }
             })
             .collect();
@@ -291,6 +330,13 @@ impl<'db> Encoder<'db> {
         }
     }
 
+    /// The output so far; the internal buffer starts again empty (with
+    /// the same capacity).
+    pub fn take_output(&mut self) -> Vec<u8> {
+        let cap = self.line.capacity();
+        std::mem::replace(&mut self.line, Vec::with_capacity(cap))
+    }
+
     /// Bytes waiting in the internal buffer.
     pub fn pending(&self) -> usize {
         self.line.len()
@@ -317,6 +363,9 @@ impl<'db> Encoder<'db> {
         b.extend_from_slice(b", \"iface\": ");
         self.cache.iface(b, iface);
         match r {
+            Ok(Lookup::Known(d)) if self.keys[d.message.index].plan.is_some() => {
+                Self::jsonl_plan(b, &self.keys[d.message.index], d.message, d.data);
+            }
             Ok(Lookup::Known(d)) => {
                 let k = &self.keys[d.message.index];
                 k.json_head.put(b);
@@ -416,6 +465,69 @@ impl<'db> Encoder<'db> {
         }
     }
 
+    /// The JSON of a known frame whose message has a plan: the output of
+    /// the general path in [`Self::jsonl`] (the same keys, numbers and labels
+    /// in the same order), with the payload loaded once as a word and no
+    /// per-signal iterator, floating point or table lookups but the labels'.
+    #[inline]
+    fn jsonl_plan(b: &mut Vec<u8>, k: &MsgKeys, m: &srx_driver::dbc::MessageDef, data: &[u8]) {
+        let plan = k.plan.as_deref().unwrap_or_default();
+        let mut word = [0u8; 8];
+        let n = data.len().min(8);
+        word[..n].copy_from_slice(&data[..n]);
+        let (le, be) = (u64::from_le_bytes(word), u64::from_be_bytes(word));
+        k.json_head.put(b);
+        let mut labels: [(usize, &str); 16] = [(0, ""); 16];
+        let mut nl = 0;
+        let mut overflow = false;
+        for (i, p) in plan.iter().enumerate() {
+            if i == 0 {
+                k.key_first[i].put(b);
+            } else {
+                k.key_next[i].put(b);
+            }
+            let raw = p.field.raw(le, be);
+            let int = p.field.signed(raw);
+            match int.checked_mul(p.fixed.k).and_then(|x| x.checked_add(p.fixed.o)) {
+                Some(v) => push_fixed(b, v, p.fixed.d),
+                None => push_number(b, p.spec.raw_to_physical(raw), p.decimals),
+            }
+            if p.labelled
+                && let Some(l) = m.signals.get(i).and_then(|s| s.label(int))
+            {
+                if nl < labels.len() {
+                    labels[nl] = (i, l);
+                    nl += 1;
+                } else {
+                    overflow = true;
+                }
+            }
+        }
+        b.push(b'}');
+        if k.has_labels {
+            b.extend_from_slice(b", \"labels\": {");
+            if overflow {
+                nl = 0;
+                for (i, (p, s)) in plan.iter().zip(&m.signals).enumerate() {
+                    if let Some(l) = s.label(p.field.signed(p.field.raw(le, be))) {
+                        let key = &k.json_keys[i];
+                        b.extend_from_slice(if nl == 0 { &key[2..] } else { key });
+                        push_json_str(b, l);
+                        nl += 1;
+                    }
+                }
+            } else {
+                for (j, &(ix, l)) in labels[..nl].iter().enumerate() {
+                    let key = &k.json_keys[ix];
+                    b.extend_from_slice(if j == 0 { &key[2..] } else { key });
+                    push_json_str(b, l);
+                }
+            }
+            b.push(b'}');
+        }
+        b.extend_from_slice(b"}\n");
+    }
+
     fn csv(&mut self, t: Timestamp, iface: &str, frame: &Frame, r: Result<Lookup, FrameDecodeError>) {
         let b = &mut self.line;
         let head = |b: &mut Vec<u8>, name: &str| {
@@ -510,14 +622,7 @@ fn push_time(b: &mut Vec<u8>, t: Timestamp) {
     let us = t.as_micros();
     push_u64(b, us / 1_000_000);
     b.push(b'.');
-    let f = us % 1_000_000;
-    let mut tmp = [b'0'; 6];
-    let mut x = f;
-    for i in (0..6).rev() {
-        tmp[i] = b'0' + (x % 10) as u8;
-        x /= 10;
-    }
-    b.extend_from_slice(&tmp);
+    push_6_digits(b, (us % 1_000_000) as u32);
 }
 
 #[inline]

@@ -3,8 +3,9 @@
 //! CSV log (detected from the first bytes; `-` is standard input), read as a
 //! stream in constant memory.
 //!
-//! - `srxcan decode [--dbc FILE] [LOG|-] [--format jsonl|csv|text]`: decode a
-//!   log with any DBC (default: the built-in protocol).
+//! - `srxcan decode [--dbc FILE] [LOG|-] [--format jsonl|csv|text] [--jobs N]`:
+//!   decode a log with any DBC (default: the built-in protocol); a file on N
+//!   worker threads with `--jobs N` (output in order), a pipe frame by frame.
 //! - `srxcan convert LOG OUT.mcap [--dbc FILE]`: MCAP with `/can/raw` and
 //!   `/can/decoded/<Message>` channels that Foxglove plots; `OUT.log`
 //!   (candump -L), `OUT.asc` (Vector ASC) and `OUT.blf` (Vector BLF) by the
@@ -45,6 +46,7 @@
 mod convert;
 mod convert_text;
 mod decode;
+mod decode_jobs;
 mod feed;
 mod genlog;
 mod misc;
@@ -86,6 +88,10 @@ enum Cmd {
         /// Skip bad lines (counted on stderr) instead of stopping; accept a truncated MCAP.
         #[arg(long)]
         lenient: bool,
+        /// Decode a file on N worker threads (0: one per core), output in the log's order.
+        /// A pipe (`-`, a FIFO) is always decoded frame by frame as it arrives.
+        #[arg(long, default_value_t = 1, value_name = "N")]
+        jobs: usize,
     },
     /// Convert a log, by OUT's extension: .mcap (raw frames on /can/raw, decoded messages on
     /// /can/decoded/<Message>), .log (candump -L), .asc (Vector ASC) or .blf (Vector BLF).
@@ -230,7 +236,8 @@ fn main() -> ExitCode {
             log,
             format,
             lenient,
-        } => decode::decode_cmd(dbc.as_deref(), &log, format, lenient),
+            jobs,
+        } => decode::decode_cmd(dbc.as_deref(), &log, format, lenient, jobs_or_cores(jobs)),
         Cmd::Convert { log, out, dbc, lenient } => convert::convert_cmd(dbc.as_deref(), &log, &out, lenient),
         Cmd::Stats {
             log,
@@ -275,6 +282,15 @@ fn main() -> ExitCode {
             srx_driver::cli::errln(&format!("srxcan: {e}"));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// `--jobs N`, with 0 meaning one per core.
+fn jobs_or_cores(jobs: usize) -> usize {
+    if jobs == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        jobs
     }
 }
 
