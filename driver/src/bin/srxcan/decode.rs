@@ -667,6 +667,42 @@ mod tests {
         }
     }
 
+    /// The straight-line form of a message gives byte for byte what the
+    /// general path gives, for every message of the protocol with a plan and
+    /// random payloads (signed, labelled, fractional signals among them).
+    #[test]
+    fn planned_messages_format_as_the_general_path_does() {
+        use rand::{Rng, SeedableRng};
+        let db = Database::parse(srx_driver::SRX4CH_DBC).unwrap();
+        let mut planned = Encoder::new(&db, Format::Jsonl);
+        let mut general = Encoder::new(&db, Format::Jsonl);
+        general.keys.iter_mut().for_each(|k| k.plan = None);
+        assert!(planned.keys.iter().filter(|k| k.plan.is_some()).count() >= 5);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let t = Timestamp(1_700_000_000_123_456_000);
+        for m in db.messages().iter().filter(|m| m.size <= 8) {
+            for _ in 0..2000 {
+                let mut data = vec![0u8; m.size];
+                rng.fill(&mut data[..]);
+                let f = if m.extended {
+                    Frame::new_extended(m.id, &data)
+                } else {
+                    Frame::new(m.id, &data)
+                }
+                .unwrap();
+                let (mut a, mut b) = (Vec::new(), Vec::new());
+                planned.record(&mut a, t, "can0", &f).unwrap();
+                general.record(&mut b, t, "can0", &f).unwrap();
+                assert_eq!(
+                    String::from_utf8(a).unwrap(),
+                    String::from_utf8(b).unwrap(),
+                    "{}",
+                    m.name
+                );
+            }
+        }
+    }
+
     #[test]
     fn jsonl_for_known_unknown_and_wrong_length() {
         let db = Database::parse(srx_driver::SRX4CH_DBC).unwrap();

@@ -1,0 +1,165 @@
+//! `srxcan decode --jobs N`: the output of N workers is byte for byte that
+//! of one thread (every format, candump blocks and batches of frames of the
+//! other readers), bad lines are named and counted as one thread names and
+//! counts them, and a pipe is still decoded frame by frame.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("srxcan-jobs-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(BIN).args(args).output().unwrap()
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// A log of `n` frames of the protocol from `srxcan gen-log`.
+fn gen_log(d: &Path, n: u64) -> String {
+    let p = d.join("gen.log");
+    let o = run(&["gen-log", "--frames", &n.to_string(), p.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    p.to_str().unwrap().to_owned()
+}
+
+/// `decode` with and without `--jobs 3` give the same output, errors and status.
+fn same_with_jobs(args: &[&str]) -> Output {
+    let one = run(args);
+    let mut more = args.to_vec();
+    more.extend(["--jobs", "3"]);
+    let three = run(&more);
+    assert_eq!(
+        one.status.code(),
+        three.status.code(),
+        "{args:?}: {}",
+        text(&three.stderr)
+    );
+    assert!(one.stdout == three.stdout, "{args:?}: the outputs differ");
+    assert_eq!(text(&one.stderr), text(&three.stderr), "{args:?}");
+    three
+}
+
+#[test]
+fn jobs_give_the_output_of_one_thread_in_every_format() {
+    let d = dir("same");
+    // 50 000 frames: about 2.2 MB of candump, three blocks.
+    let log = gen_log(&d, 50_000);
+    for format in ["jsonl", "csv", "text"] {
+        let o = same_with_jobs(&["decode", &log, "--format", format]);
+        assert!(o.status.success());
+        assert!(text(&o.stdout).lines().count() >= 50_000, "{format}");
+    }
+    // Readers that keep state (BLF containers, ASC): batches of frames.
+    for ext in ["blf", "asc", "mcap"] {
+        let out = d.join(format!("gen.{ext}"));
+        let o = run(&["convert", &log, out.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        let o = same_with_jobs(&["decode", out.to_str().unwrap()]);
+        assert!(o.status.success());
+        assert_eq!(text(&o.stdout).lines().count(), 50_000, "{ext}");
+    }
+}
+
+#[test]
+fn jobs_name_the_same_bad_line_and_count_the_same_skips() {
+    let d = dir("bad");
+    let log = gen_log(&d, 40_000);
+    let body = std::fs::read_to_string(&log).unwrap();
+    let lines: Vec<&str> = body.lines().collect();
+    // Bad lines far apart (in different blocks), a line longer than the
+    // reader takes, one longer than a whole block, a comment, a blank line,
+    // CRLF endings and no newline at the end.
+    let mut s = String::new();
+    for (i, l) in lines.iter().enumerate() {
+        match i {
+            100 => s.push_str("(1.0) vcan0 12#00\n"),
+            12_000 => s.push_str(&"x".repeat(5000)),
+            20_000 => s.push_str(&"y".repeat(3 << 20)),
+            30_000 => s.push_str("# a comment\n\n"),
+            35_000 => s.push_str("(1700000035.000000) vcan0 020#0\n"),
+            _ => {}
+        }
+        s.push_str(l);
+        s.push_str(if i % 7 == 0 { "\r\n" } else { "\n" });
+    }
+    s.pop();
+    let p = d.join("bad.log");
+    std::fs::write(&p, &s).unwrap();
+    let p = p.to_str().unwrap();
+    let o = same_with_jobs(&["decode", p]);
+    assert!(!o.status.success());
+    assert!(text(&o.stderr).contains("line 101"), "{}", text(&o.stderr));
+    assert_eq!(text(&o.stdout).lines().count(), 100);
+    let o = same_with_jobs(&["decode", p, "--lenient"]);
+    assert!(o.status.success());
+    assert!(text(&o.stderr).contains("skipped 4 bad lines"), "{}", text(&o.stderr));
+    // The two long lines took the frames they were put before with them.
+    assert_eq!(text(&o.stdout).lines().count(), 39_998);
+}
+
+#[test]
+fn jobs_on_a_closed_pipe_end_quietly() {
+    let d = dir("head");
+    let log = gen_log(&d, 100_000);
+    let mut child = Command::new(BIN)
+        .args(["decode", &log, "--jobs", "2"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = child.stdout.take().unwrap();
+    let mut first = [0u8; 4096];
+    std::io::Read::read_exact(&mut out, &mut first).unwrap();
+    drop(out);
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(o.stderr.is_empty(), "{}", text(&o.stderr));
+}
+
+#[test]
+fn jobs_on_a_pipe_still_print_each_frame_as_it_arrives() {
+    use std::io::{BufRead, BufReader};
+    let d = dir("live");
+    let log = gen_log(&d, 3);
+    let lines: Vec<String> = std::fs::read_to_string(&log)
+        .unwrap()
+        .lines()
+        .map(str::to_owned)
+        .collect();
+    let mut child = Command::new(BIN)
+        .args(["decode", "-", "--jobs", "4"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines() {
+            if tx.send(line.unwrap_or_default()).is_err() {
+                break;
+            }
+        }
+    });
+    for line in &lines {
+        writeln!(stdin, "{line}").unwrap();
+        stdin.flush().unwrap();
+        let got = rx
+            .recv_timeout(std::time::Duration::from_secs(30))
+            .unwrap_or_else(|_| panic!("no output for {line:?} while the pipe is open"));
+        assert!(got.starts_with("{\"t\": "), "{got:?}");
+    }
+    drop(stdin);
+    assert!(child.wait().unwrap().success());
+}
