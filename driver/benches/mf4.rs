@@ -14,6 +14,9 @@
 #[path = "../tests/common/mf4_build.rs"]
 mod mf4_build;
 
+mod common;
+
+use common::{best_of, frames};
 use criterion::{Criterion, Throughput};
 use mf4_build::{Options, Store, build};
 use srx_driver::frame::Frame;
@@ -21,24 +24,16 @@ use srx_driver::log::mf4::MdfReader;
 use srx_driver::log::read::LogReader;
 use std::hint::black_box;
 use std::io::Cursor;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const FRAMES: usize = 1_000_000;
 
-fn frames() -> Vec<(u64, u8, Frame, Option<srx_driver::log::mcap::FrameDir>)> {
-    (0..FRAMES)
-        .map(|i| {
-            let b = (i as u8).wrapping_mul(37);
-            let f = match i % 100 {
-                0 => Frame::new_remote(0x321, false, 8).unwrap(),
-                1 => Frame::new_error(0x4, &[0, 4, 0, 0, 0, 0, 0, 0]).unwrap(),
-                2 => Frame::new_fd(0x123, false, 1, &[b; 16]).unwrap(),
-                3..=10 => Frame::new_extended(0x18FF_0000 | i as u32 & 0xFF, &[b, 1, 2]).unwrap(),
-                11..=30 => Frame::new(0x080, &[b]).unwrap(),
-                _ => Frame::new(0x100 + (i % 7) as u32, &[b, b ^ 1, b ^ 2, b ^ 3, 4, 5, 6, 7]).unwrap(),
-            };
-            (i as u64 * 250_000, 0, f, None)
-        })
+/// The shared frames as the MF4 builder takes them: (time since the start \[ns\], bus channel, frame, direction).
+fn records() -> Vec<(u64, u8, Frame, Option<srx_driver::log::mcap::FrameDir>)> {
+    frames(FRAMES, true)
+        .into_iter()
+        .enumerate()
+        .map(|(i, f)| (common::t(i).as_nanos() - common::t(0).as_nanos(), 0, f, None))
         .collect()
 }
 
@@ -62,29 +57,8 @@ fn read_log(file: &[u8]) -> u64 {
     sum
 }
 
-/// CPU time this thread has used: on a shared machine this is what "frames/s
-/// on one core" means, whatever else competes for the cores.
-fn thread_cpu_time() -> Duration {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: valid clock id and a valid timespec to write.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
-}
-
-/// Best of `runs`: (wall time, thread CPU time).
-fn best_of<F: FnMut()>(runs: usize, mut f: F) -> (Duration, Duration) {
-    let mut best = (Duration::MAX, Duration::MAX);
-    for _ in 0..runs {
-        let (w0, c0) = (Instant::now(), thread_cpu_time());
-        f();
-        let (w, c) = (w0.elapsed(), thread_cpu_time().saturating_sub(c0));
-        best = (best.0.min(w), best.1.min(c));
-    }
-    best
-}
-
 fn main() {
-    let fs = frames();
+    let fs = records();
     let file = |store| {
         build(
             &fs,
@@ -130,7 +104,7 @@ fn main() {
             }),
         ),
     ];
-    let rate = |d: Duration| FRAMES as f64 / d.as_secs_f64() / 1e6;
+    let rate = |d: Duration| common::mega_per_s(FRAMES, d);
     for (what, (wall, cpu)) in runs {
         println!(
             "mf4 {what}: {:>6.2} M frames/s wall, {:>6.2} M frames/s per CPU-second",

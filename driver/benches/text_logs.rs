@@ -1,41 +1,33 @@
-//! Throughput of the log readers, all through the one log reader
-//! (`LogReader`, as `srxcan` reads): candump -L, Vector ASC, PEAK TRC 2.1
-//! and python-can CSV, each of the same 1 M frames (mostly classic 8-byte
-//! frames, some short, extended, remote and CAN FD ones).
+//! Throughput of every log reader through the one log reader
+//! (`LogReader`, as `srxcan` reads): candump -L, Vector ASC, PEAK TRC 2.1,
+//! python-can CSV, Vector BLF (zlib containers, python-can's level 6), ASAM
+//! MDF4 (python-can's layout, transposed `DZ` blocks), each of
+//! the same 1 M frames (mostly classic 8-byte frames, some short, extended,
+//! remote and CAN FD ones), beside two floors measured in the same run: a
+//! copy of the log's bytes (what a bare read to memory costs) and a count of
+//! its lines (the least a text reader does).
 //!
 //! `cargo bench -p srx-driver --bench text_logs` prints frames/s per format
-//! (best of 5, wall clock and CPU time of this thread). No criterion run:
-//! the numbers above are the result.
+//! (best of 5, wall clock and CPU time of this thread) and the target
+//! (text >= 1 M frames/s, BLF and MF4 >= 5 M). No criterion run: the
+//! numbers are the result.
 
-use srx_driver::frame::{Frame, FrameKind, Timestamp};
+#[path = "../tests/common/mf4_build.rs"]
+mod mf4_build;
+
+mod common;
+
+use common::{best_of, frames, mega_per_s, t};
+use srx_driver::frame::{Frame, FrameKind};
 use srx_driver::log::asc::AscWriter;
+use srx_driver::log::blf::BlfWriter;
 use srx_driver::log::candump::CandumpWriter;
 use srx_driver::log::read::LogReader;
 use std::fmt::Write as _;
 use std::hint::black_box;
-use std::time::{Duration, Instant};
+use std::io::Cursor;
 
 const FRAMES: usize = 1_000_000;
-const T0: u64 = 1_765_000_000_000_000_000;
-
-fn frames() -> Vec<Frame> {
-    (0..FRAMES)
-        .map(|i| {
-            let b = (i as u8).wrapping_mul(37);
-            match i % 100 {
-                0 => Frame::new_remote(0x321, false, 8).unwrap(),
-                2 => Frame::new_fd(0x123, false, 1, &[b; 16]).unwrap(),
-                3..=10 => Frame::new_extended(0x18FF_0000 | i as u32 & 0xFF, &[b, 1, 2]).unwrap(),
-                11..=30 => Frame::new(0x080, &[b]).unwrap(),
-                _ => Frame::new(0x100 + (i % 7) as u32, &[b, b ^ 1, b ^ 2, b ^ 3, 4, 5, 6, 7]).unwrap(),
-            }
-        })
-        .collect()
-}
-
-fn t(i: usize) -> Timestamp {
-    Timestamp(T0 + i as u64 * 250_000)
-}
 
 fn candump(frames: &[Frame]) -> Vec<u8> {
     let mut w = CandumpWriter::new(Vec::new());
@@ -113,8 +105,38 @@ fn csv(frames: &[Frame]) -> Vec<u8> {
     s.into_bytes()
 }
 
-fn read_all(log: Vec<u8>) -> (u64, u64) {
-    let mut r = LogReader::from_reader("bench", Box::new(std::io::Cursor::new(log)), false, None).unwrap();
+fn blf(frames: &[Frame]) -> Vec<u8> {
+    let mut w = BlfWriter::with_level(Cursor::new(Vec::new()), 6).unwrap();
+    for (i, f) in frames.iter().enumerate() {
+        w.write(t(i), "can0", f, None).unwrap();
+    }
+    w.finish().unwrap().0.into_inner()
+}
+
+fn mf4(frames: &[Frame]) -> Vec<u8> {
+    let records: Vec<_> = frames
+        .iter()
+        .enumerate()
+        .map(|(i, f)| (i as u64 * 250_000, 0, *f, None))
+        .collect();
+    let o = mf4_build::Options {
+        store: mf4_build::Store::Transposed,
+        fragment: 4 << 20,
+        ..mf4_build::Options::default()
+    };
+    mf4_build::build(&records, &o)
+}
+
+/// Every frame of `log` through the one log reader, from a copy of it (as
+/// from a file read to memory; MF4 needs seeks: read in place); (frames, a
+/// checksum so that nothing is optimised away).
+fn read_all(log: &[u8], seekable: bool) -> (u64, u64) {
+    let src = Cursor::new(log.to_vec());
+    let mut r = if seekable {
+        LogReader::from_seekable("bench", Box::new(src), false, None).unwrap()
+    } else {
+        LogReader::from_reader("bench", Box::new(src), false, None).unwrap()
+    };
     let mut n = 0u64;
     let mut sum = 0u64;
     while let Some(rec) = r.next_record() {
@@ -125,42 +147,39 @@ fn read_all(log: Vec<u8>) -> (u64, u64) {
     (n, sum)
 }
 
-/// CPU time this thread has used: on a shared machine this is what "frames/s
-/// on one core" means, whatever else competes for the cores.
-fn thread_cpu_time() -> Duration {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: valid clock id and a valid timespec to write.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
-}
-
 fn main() {
-    let frames = frames();
+    let with_errors = frames(FRAMES, true);
+    // python-can's TRC and CSV writers have no error frames of this shape.
+    let text_frames = frames(FRAMES, false);
     println!(
         "log readers (LogReader, as srxcan reads): {FRAMES} frames each; best of 5, wall clock and CPU time of this thread"
     );
-    for (name, log) in [
-        ("candump -L", candump(&frames)),
-        ("Vector ASC", asc(&frames)),
-        ("PEAK TRC 2.1", trc(&frames)),
-        ("python-can CSV", csv(&frames)),
-    ] {
-        let mut best = (Duration::MAX, Duration::MAX);
-        for _ in 0..5 {
-            let copy = log.clone();
-            let (w0, c0) = (Instant::now(), thread_cpu_time());
-            let (n, sum) = read_all(black_box(copy));
-            let (w, c) = (w0.elapsed(), thread_cpu_time().saturating_sub(c0));
+    let logs = [
+        ("candump -L", candump(&text_frames), 1.0, false),
+        ("Vector ASC", asc(&text_frames), 1.0, false),
+        ("PEAK TRC 2.1", trc(&text_frames), 1.0, false),
+        ("python-can CSV", csv(&text_frames), 1.0, false),
+        ("Vector BLF zlib", blf(&with_errors), 5.0, false),
+        ("MF4 trans. DZ", mf4(&with_errors), 5.0, true),
+    ];
+    for (name, log, target, seekable) in &logs {
+        // Floors: the copy read_all makes (a read to memory), and a count of lines.
+        let copy = best_of(5, || drop(black_box(black_box(&log[..]).to_vec())));
+        let lines = best_of(5, || {
+            black_box(memchr::memchr_iter(b'\n', black_box(&log[..])).count());
+        });
+        let read = best_of(5, || {
+            let (n, sum) = read_all(black_box(log), *seekable);
             assert_eq!(n as usize, FRAMES, "{name}: every frame read");
             black_box(sum);
-            best = (best.0.min(w), best.1.min(c));
-        }
-        let rate = |d: Duration| FRAMES as f64 / d.as_secs_f64() / 1e6;
+        });
         println!(
-            "{name:<15} {:>6.1} MB: {:>6.2} M frames/s wall, {:>6.2} M frames/s per CPU-second",
+            "{name:<15} {:>6.1} MB: {:>6.2} M frames/s wall, {:>6.2} M frames/s per CPU-second (target >= {target} M); floors: copy {:>7.1} M frames/s, line count {:>7.1} M frames/s",
             log.len() as f64 / 1e6,
-            rate(best.0),
-            rate(best.1)
+            mega_per_s(FRAMES, read.0),
+            mega_per_s(FRAMES, read.1),
+            mega_per_s(FRAMES, copy.1),
+            mega_per_s(FRAMES, lines.1),
         );
     }
 }

@@ -77,7 +77,7 @@ pub fn decode_parallel(
         let writer = s.spawn(move || write_in_order(name, format, lenient, &done_rx, &token_tx));
         let (read_result, reader) = if candump {
             drop(reader);
-            (send_lines(log, &name, &work_tx, &token_rx, &mut progress), None)
+            (send_lines(log, name, &work_tx, &token_rx, &mut progress), None)
         } else {
             let mut reader = reader;
             let r = send_frames(&mut reader, &work_tx, &token_rx, &mut progress);
