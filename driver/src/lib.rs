@@ -23,6 +23,8 @@
 //! - [`busload`]: worst-case bus load as can-utils' canbusload computes it.
 //! - [`stats`]: per-id count, rate, jitter, gaps, E2E errors and bus load of a log.
 //! - [`convert`]: a log to MCAP with raw and DBC-decoded channels.
+//! - [`archive`]: a log to a directory of Parquet files (raw frames, one
+//!   typed table per message) for DuckDB, Spark or DataFusion.
 //!
 //! - [`cli`]: what the binaries share at their edge: checked output and
 //!   durations, the same-file check, bounded reads, quoting file content.
@@ -31,6 +33,7 @@
 
 #![warn(missing_docs)]
 
+pub mod archive;
 pub mod bus;
 pub mod busload;
 pub mod cli;
