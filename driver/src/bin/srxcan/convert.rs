@@ -1,12 +1,39 @@
 //! `srxcan convert LOG OUT.mcap`: raw and decoded channels for Foxglove;
 //! `srxcan convert LOG OUT.blf`: a Vector BLF file of the frames
-//! (`OUT.log` and `OUT.asc` are written by [`crate::convert_text`]).
+//! (`OUT.log` and `OUT.asc` are written by [`crate::convert_text`], a
+//! Parquet archive directory with `--to parquet` by [`crate::convert_parquet`]).
 
 use crate::{each_record, finish_log, load_db, open_log, progress::Progress};
 use srx_driver::convert::Converter;
 use srx_driver::log::mcap::{McapWriter, McapWriterOptions};
 
-pub fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result<(), String> {
+/// `srxcan convert LOG OUT` without `--to`: one log to one file, by OUT's extension.
+pub fn convert_plain(
+    dbc: Option<&str>,
+    logs: &[String],
+    out: &str,
+    lenient: bool,
+    overwrite: bool,
+) -> Result<(), String> {
+    let parquet_name = out.to_ascii_lowercase().ends_with(".parquet");
+    if parquet_name {
+        return Err(format!(
+            "{out}: Parquet output is a directory (one file per message): srxcan convert LOG... DIR --to parquet"
+        ));
+    }
+    if overwrite {
+        return Err("--overwrite is for --to parquet (a log file OUT is always replaced)".into());
+    }
+    match logs {
+        [log] => convert_cmd(dbc, log, out, lenient),
+        _ => Err(format!(
+            "{} logs given: srxcan convert writes one log to {out}; several logs go into one Parquet archive with --to parquet",
+            logs.len()
+        )),
+    }
+}
+
+fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result<(), String> {
     let db = load_db(dbc)?;
     // By device and inode: a hard link or symlink to the log, or the log
     // fed on standard input (`- x.log < x.log`), is the log too.

@@ -9,6 +9,9 @@
 //!   `/can/decoded/<Message>` channels that Foxglove plots; `OUT.log`
 //!   (candump -L), `OUT.asc` (Vector ASC) and `OUT.blf` (Vector BLF) by the
 //!   extension.
+//! - `srxcan convert LOG... DIR --to parquet [--dbc FILE] [--overwrite]`: a
+//!   Parquet archive of one run, `DIR/frames.parquet` (every raw frame) and
+//!   `DIR/<Message>.parquet` (typed signal columns), for DuckDB and the like.
 //! - `srxcan stats LOG [--dbc FILE] [--bitrate N] [--json] [--every S]`: per id
 //!   count, rate, period jitter, gaps, E2E errors; the bus load of the log. On
 //!   a pipe, a running report every S seconds (default 1) and the final one.
@@ -43,6 +46,7 @@
 //! (for `scripts/bench-decode.sh`).
 
 mod convert;
+mod convert_parquet;
 mod convert_text;
 mod decode;
 mod feed;
@@ -89,10 +93,18 @@ enum Cmd {
     },
     /// Convert a log, by OUT's extension: .mcap (raw frames on /can/raw, decoded messages on
     /// /can/decoded/<Message>), .log (candump -L), .asc (Vector ASC) or .blf (Vector BLF).
+    ///
+    /// With --to parquet, OUT is a directory for one run: OUT/frames.parquet (every raw frame)
+    /// and OUT/<Message>.parquet (one typed column per signal, in physical units); several LOGs
+    /// (the pieces of one capture) go into the one file set, in order. A non-empty OUT is
+    /// refused unless --overwrite.
     Convert {
-        /// The log file (candump -L, MCAP, ASC, BLF, TRC, python-can CSV or MF4), or `-` for standard input.
-        log: String,
-        /// The file to write: .mcap, .log, .asc or .blf (BLF: channel N+1 for an interface named ...N).
+        /// The log file (candump -L, MCAP, ASC, BLF, TRC, python-can CSV or MF4), or `-` for
+        /// standard input; several only with --to parquet.
+        #[arg(required = true, num_args = 1..)]
+        log: Vec<String>,
+        /// The file to write: .mcap, .log, .asc or .blf (BLF: channel N+1 for an interface named ...N);
+        /// with --to parquet, the directory.
         out: String,
         /// DBC file; default: the built-in SRX-4CH protocol.
         #[arg(long)]
@@ -100,6 +112,12 @@ enum Cmd {
         /// Skip bad lines (counted on stderr) instead of stopping; accept a truncated MCAP.
         #[arg(long)]
         lenient: bool,
+        /// Write a Parquet archive directory instead of one log file.
+        #[arg(long, value_enum)]
+        to: Option<ConvertTo>,
+        /// With --to parquet: write into a non-empty OUT, removing the .parquet files in it first.
+        #[arg(long)]
+        overwrite: bool,
     },
     /// Per-id statistics of a log: count, rate, period jitter, gaps, E2E errors, bus load.
     ///
@@ -205,6 +223,13 @@ pub enum Format {
     Text,
 }
 
+/// Output formats of `srxcan convert` that are not told by a file extension.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ConvertTo {
+    /// A directory of Parquet files: frames.parquet and one file per message.
+    Parquet,
+}
+
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum StuffArg {
     WorstCase,
@@ -231,7 +256,19 @@ fn main() -> ExitCode {
             format,
             lenient,
         } => decode::decode_cmd(dbc.as_deref(), &log, format, lenient),
-        Cmd::Convert { log, out, dbc, lenient } => convert::convert_cmd(dbc.as_deref(), &log, &out, lenient),
+        Cmd::Convert {
+            log,
+            out,
+            dbc,
+            lenient,
+            to,
+            overwrite,
+        } => match to {
+            Some(ConvertTo::Parquet) => {
+                convert_parquet::convert_parquet(dbc.as_deref(), &log, &out, lenient, overwrite)
+            }
+            None => convert::convert_plain(dbc.as_deref(), &log, &out, lenient, overwrite),
+        },
         Cmd::Stats {
             log,
             dbc,
