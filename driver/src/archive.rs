@@ -5,8 +5,9 @@
 //!
 //! - `frames.parquet`: every frame of the log, raw ([`FRAMES_FILE`]): `t`,
 //!   `iface`, `dir`, `id`, `extended`, `remote`, `error`, `fd`, `brs`, `esi`,
-//!   `dlc`, `data`, and `message` (the DBC's name of the id, null when the
-//!   DBC does not define it);
+//!   `dlc`, `data`, and `message` (the DBC's name of the id, also for a
+//!   remote frame or one of the wrong length; null when the DBC does not
+//!   define the id, and for error frames);
 //! - `<Message>.parquet`: the frames of one DBC message decoded with
 //!   [`Database::decode`] (the decoder of `srxcan decode`): `t`, `iface`, then
 //!   one column per signal in physical units and a `<Signal>_label` column
@@ -320,12 +321,12 @@ pub fn dlc(frame: &Frame) -> u8 {
         return len as u8;
     }
     match len {
-        ..=12 => 9,
-        ..=16 => 10,
-        ..=20 => 11,
-        ..=24 => 12,
-        ..=32 => 13,
-        ..=48 => 14,
+        9..=12 => 9,
+        13..=16 => 10,
+        17..=20 => 11,
+        21..=24 => 12,
+        25..=32 => 13,
+        33..=48 => 14,
         _ => 15,
     }
 }
@@ -590,6 +591,8 @@ impl<'db> ArchiveWriter<'db> {
         let decoded = self.db.decode(frame);
         let name = match &decoded {
             Ok(Lookup::Known(d)) => Some(d.message.name.as_str()),
+            // An error frame's id is its error class, not a CAN id.
+            Err(_) if frame.kind == FrameKind::Error => None,
             Err(FrameDecodeError::WrongLength { .. }) | Err(FrameDecodeError::NotData { .. }) => {
                 self.db.message(frame.id, frame.extended).map(|m| m.name.as_str())
             }
