@@ -3,9 +3,10 @@
 # python-can's writer, our MF4 reader against what python-can and asammdf
 # write (tests/peers/mf4_write.py), our AES-CMAC (SecOC-style authentication)
 # against Python cryptography's. The venv also holds the mcap library, which the MCAP
-# peer tests (SRX_REQUIRE_PEERS=1 cargo test) use (tests/peers/cantools_crosscheck.py). Creates a virtual
-# environment at .venv with cantools, python-can, mcap and asammdf (python-can's
-# MF4 writer and reader need it) on first use. Works on a
+# peer tests (SRX_REQUIRE_PEERS=1 cargo test) use (tests/peers/cantools_crosscheck.py),
+# and DuckDB, which driver/tests/parquet_duckdb_peer.rs queries our Parquet archives with.
+# Creates a virtual environment at .venv with cantools, python-can, mcap, asammdf
+# (python-can's MF4 writer and reader need it), cryptography and duckdb on first use. Works on a
 # fresh Debian machine as root (installs python3 and python3-venv with apt-get
 # if they are missing).
 set -euo pipefail
@@ -22,12 +23,12 @@ if ! python3 -c 'import venv, ensurepip' >/dev/null 2>&1; then
     fi
 fi
 
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import cantools, can, mcap, asammdf, cryptography' >/dev/null 2>&1; then
-    echo "== creating .venv with cantools, python-can, mcap, asammdf and cryptography"
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import cantools, can, mcap, asammdf, cryptography, duckdb' >/dev/null 2>&1; then
+    echo "== creating .venv with cantools, python-can, mcap, asammdf, cryptography and duckdb"
     rm -rf .venv
     python3 -m venv .venv
     .venv/bin/python -m pip install -q --upgrade pip
-    .venv/bin/python -m pip install -q cantools python-can mcap asammdf cryptography
+    .venv/bin/python -m pip install -q cantools python-can mcap asammdf cryptography duckdb
 fi
 
 echo "== building srxcan"
