@@ -1,0 +1,161 @@
+//! Throughput of `srxcan convert LOG DIR --to parquet` beside the candump
+//! reader it starts from.
+//!
+//! `cargo bench -p srx-driver --bench parquet` prints frames/s for reading a
+//! synthetic SRX-4CH candump log (the 1 kHz cycle of `srxcan gen-log`),
+//! for writing its frames to a Parquet archive ([`srx_driver::archive`]:
+//! decode with the DBC, frames.parquet and one file per message, snappy),
+//! and for the whole conversion (read, decode, write), each best of 3, wall
+//! clock and CPU time of this thread (the Parquet writer runs on it).
+
+use srx_driver::archive::{ArchiveWriter, prepare_dir};
+use srx_driver::dbc::Database;
+use srx_driver::frame::{Frame, Timestamp};
+use srx_driver::log::candump::{CandumpReader, CandumpWriter};
+use srx_driver::messages::*;
+use std::hint::black_box;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+const FRAMES: usize = 1_000_000;
+
+/// The protocol's cycle as `srxcan gen-log` writes it (without its jitter).
+fn frames() -> Vec<(Timestamp, Frame)> {
+    let mut v = Vec::with_capacity(FRAMES);
+    let mut k = 0u64;
+    while v.len() < FRAMES {
+        let base = 1_700_000_000_000_000_000 + k * 1_000_000;
+        let s = k as f64 * 1e-3;
+        let mut cycle = vec![
+            Sync::new(k as f64).unwrap().to_frame(),
+            JointState::new(0.8 * (0.5 * s).sin(), 1.2, 2.0 * (0.5 * s).cos())
+                .unwrap()
+                .sealed(k)
+                .to_frame(),
+            JointVelocity::new(0.4 * (0.5 * s).cos(), -0.1, 0.3)
+                .unwrap()
+                .sealed(k)
+                .to_frame(),
+            ForceSensor::new(ForceSensorStatus::Ok, 5.0 * (0.2 * s).sin(), 3.0)
+                .unwrap()
+                .sealed(k)
+                .to_frame(),
+            PsdCamera::new(PsdCameraSpotValid::Seen, 2.0 * (0.5 * s).sin(), -1.5, 60.0)
+                .unwrap()
+                .sealed(k)
+                .to_frame(),
+            TorqueCmd::new(TorqueCmdEnable::On, 2.0 * (0.5 * s).cos(), -(0.3 * s).sin())
+                .unwrap()
+                .sealed(k)
+                .to_frame(),
+        ];
+        if k % 100 == 0 {
+            cycle.push(
+                EcuStatus::new(
+                    EcuStatusState::Enabled,
+                    EcuStatusFaultCode::None,
+                    EcuStatusTorqueActive::On,
+                    EcuStatusAtRest::Moving,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                )
+                .unwrap()
+                .sealed(k / 100)
+                .to_frame(),
+            );
+        }
+        for (i, f) in cycle.into_iter().enumerate() {
+            if v.len() < FRAMES {
+                v.push((Timestamp(base + i as u64 * 100_000), f));
+            }
+        }
+        k += 1;
+    }
+    v
+}
+
+fn write_log(frames: &[(Timestamp, Frame)]) -> Vec<u8> {
+    let mut w = CandumpWriter::new(Vec::with_capacity(frames.len() * 40));
+    for (t, f) in frames {
+        w.write(*t, "vcan0", f).unwrap();
+    }
+    w.into_inner().unwrap()
+}
+
+fn thread_cpu_time() -> Duration {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: valid clock id and a valid timespec to write.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
+/// Best of `runs`: (wall time, thread CPU time).
+fn best_of<F: FnMut()>(runs: usize, mut f: F) -> (Duration, Duration) {
+    let mut best = (Duration::MAX, Duration::MAX);
+    for _ in 0..runs {
+        let (w0, c0) = (Instant::now(), thread_cpu_time());
+        f();
+        let (w, c) = (w0.elapsed(), thread_cpu_time().saturating_sub(c0));
+        best = (best.0.min(w), best.1.min(c));
+    }
+    best
+}
+
+fn archive(db: &Database, dir: &Path, frames: impl Iterator<Item = (Timestamp, Frame)>) -> u64 {
+    prepare_dir(dir, true).unwrap();
+    let mut w = ArchiveWriter::create(db, dir).unwrap();
+    for (t, f) in frames {
+        w.add(t, "vcan0", &f, None).unwrap();
+    }
+    w.finish().unwrap().decoded
+}
+
+fn dir_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().metadata().unwrap().len())
+        .sum()
+}
+
+fn main() {
+    let db = Database::parse(srx_driver::SRX4CH_DBC).unwrap();
+    let frames = frames();
+    let log = write_log(&frames);
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bench-parquet");
+
+    let read = best_of(3, || {
+        let mut r = CandumpReader::new(black_box(&log[..]));
+        while let Some(rec) = r.next_record() {
+            black_box(rec.unwrap());
+        }
+    });
+    let write = best_of(3, || {
+        black_box(archive(&db, &dir, frames.iter().copied()));
+    });
+    let convert = best_of(3, || {
+        let mut r = CandumpReader::new(black_box(&log[..]));
+        let it = std::iter::from_fn(|| r.next_record().map(|rec| rec.map(|rec| (rec.t, rec.frame)).unwrap()));
+        black_box(archive(&db, &dir, it));
+    });
+    let rate = |d: Duration| FRAMES as f64 / d.as_secs_f64() / 1e6;
+    println!(
+        "{FRAMES} SRX-4CH frames: candump log {:.1} MB, Parquet archive {:.1} MB; best of 3, wall clock and CPU time of this thread",
+        log.len() as f64 / 1e6,
+        dir_bytes(&dir) as f64 / 1e6
+    );
+    for (what, (wall, cpu)) in [
+        ("candump read             ", read),
+        ("parquet write (decoded)  ", write),
+        ("convert candump->parquet ", convert),
+    ] {
+        println!(
+            "{what}: {:>6.2} M frames/s wall, {:>6.2} M frames/s per CPU-second",
+            rate(wall),
+            rate(cpu)
+        );
+    }
+}
