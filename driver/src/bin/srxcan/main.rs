@@ -10,6 +10,9 @@
 //!   `/can/decoded/<Message>` channels that Foxglove plots; `OUT.log`
 //!   (candump -L), `OUT.asc` (Vector ASC) and `OUT.blf` (Vector BLF) by the
 //!   extension.
+//! - `srxcan convert LOG... DIR --to parquet [--dbc FILE] [--overwrite]`: a
+//!   Parquet archive of one run, `DIR/frames.parquet` (every raw frame) and
+//!   `DIR/<Message>.parquet` (typed signal columns), for DuckDB and the like.
 //! - `srxcan stats LOG [--dbc FILE] [--bitrate N] [--json] [--every S]`: per id
 //!   count, rate, period jitter, gaps, E2E errors; the bus load of the log. On
 //!   a pipe, a running report every S seconds (default 1) and the final one.
@@ -44,6 +47,8 @@
 //! (for `scripts/bench-decode.sh`).
 
 mod convert;
+#[cfg(feature = "parquet")]
+mod convert_parquet;
 mod convert_text;
 mod decode;
 mod decode_jobs;
@@ -95,10 +100,18 @@ enum Cmd {
     },
     /// Convert a log, by OUT's extension: .mcap (raw frames on /can/raw, decoded messages on
     /// /can/decoded/<Message>), .log (candump -L), .asc (Vector ASC) or .blf (Vector BLF).
+    ///
+    /// With --to parquet, OUT is a directory for one run: OUT/frames.parquet (every raw frame)
+    /// and OUT/<Message>.parquet (one typed column per signal, in physical units); several LOGs
+    /// (the pieces of one capture) go into the one file set, in order. A non-empty OUT is
+    /// refused unless --overwrite.
     Convert {
-        /// The log file (candump -L, MCAP, ASC, BLF, TRC, python-can CSV or MF4), or `-` for standard input.
-        log: String,
-        /// The file to write: .mcap, .log, .asc or .blf (BLF: channel N+1 for an interface named ...N).
+        /// The log file (candump -L, MCAP, ASC, BLF, TRC, python-can CSV or MF4), or `-` for
+        /// standard input; several only with --to parquet.
+        #[arg(required = true, num_args = 1..)]
+        log: Vec<String>,
+        /// The file to write: .mcap, .log, .asc or .blf (BLF: channel N+1 for an interface named ...N);
+        /// with --to parquet, the directory.
         out: String,
         /// DBC file; default: the built-in SRX-4CH protocol.
         #[arg(long)]
@@ -106,6 +119,12 @@ enum Cmd {
         /// Skip bad lines (counted on stderr) instead of stopping; accept a truncated MCAP.
         #[arg(long)]
         lenient: bool,
+        /// Write a Parquet archive directory instead of one log file.
+        #[arg(long, value_enum)]
+        to: Option<ConvertTo>,
+        /// With --to parquet: write into a non-empty OUT, removing the .parquet files in it first.
+        #[arg(long)]
+        overwrite: bool,
     },
     /// Per-id statistics of a log: count, rate, period jitter, gaps, E2E errors, bus load.
     ///
@@ -211,6 +230,13 @@ pub enum Format {
     Text,
 }
 
+/// Output formats of `srxcan convert` that are not told by a file extension.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ConvertTo {
+    /// A directory of Parquet files: frames.parquet and one file per message.
+    Parquet,
+}
+
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum StuffArg {
     WorstCase,
@@ -238,7 +264,24 @@ fn main() -> ExitCode {
             lenient,
             jobs,
         } => decode::decode_cmd(dbc.as_deref(), &log, format, lenient, jobs_or_cores(jobs)),
-        Cmd::Convert { log, out, dbc, lenient } => convert::convert_cmd(dbc.as_deref(), &log, &out, lenient),
+        Cmd::Convert {
+            log,
+            out,
+            dbc,
+            lenient,
+            to,
+            overwrite,
+        } => match to {
+            #[cfg(feature = "parquet")]
+            Some(ConvertTo::Parquet) => {
+                convert_parquet::convert_parquet(dbc.as_deref(), &log, &out, lenient, overwrite)
+            }
+            #[cfg(not(feature = "parquet"))]
+            Some(ConvertTo::Parquet) => Err(
+                "convert --to parquet: this srxcan was built without Parquet support; build it with the default features (cargo build --release -p srx-driver) or --features parquet".into(),
+            ),
+            None => convert::convert_plain(dbc.as_deref(), &log, &out, lenient, overwrite),
+        },
         Cmd::Stats {
             log,
             dbc,
