@@ -14,7 +14,8 @@
 //! ([`crate::replay`]) writes with too; the analysis and the summary
 //! (`Analysis`) stand apart from the recorder, so that [`run_headless`] (the
 //! sweep's run: the simulated ECU inside the bus, nothing recorded) computes
-//! the same metrics the same way.
+//! the same metrics the same way; [`run_on_bus`] is that run on a bus the
+//! caller builds (the fault campaign's, with faults injected on the way).
 
 use crate::plot;
 use crate::trace::{RunTrace, TraceSetup};
@@ -497,6 +498,70 @@ pub fn run_headless(name: &str, cfg: &ControllerConfig, sim_cfg: &SimConfig, see
     let stop = AtomicBool::new(false);
     let result = srx_controller::cycle::run(&mut bus, &mut law, &mut sink, spec.limits, &spec.loop_cfg, &stop);
     Ok(analysis.summary(name, &result, started, 0, Vec::new()))
+}
+
+/// Run one experiment lockstep on a bus the caller built (the fault
+/// campaign's, `tests/tests/fault_campaign.rs`: the simulated ECU inside it
+/// and faults injected on the way), with the demo's loop, law and analysis,
+/// so that the [`Summary`] (and the criteria of [`crate::acceptance`] on it)
+/// are what the demo would report for the same frames. `tap` sees every
+/// frame, cycle record and statistics record after the analysis (a
+/// recorder, a probe); `adjust` may change the loop's settings (e.g.
+/// `stop_on_fault`). Nothing is written here; `files` of the summary is empty.
+pub fn run_on_bus(
+    name: &str,
+    cfg: &ControllerConfig,
+    sim_cfg: &SimConfig,
+    bus: &mut dyn Bus,
+    tap: &mut dyn RecordSink,
+    adjust: impl FnOnce(&mut srx_controller::cycle::LoopConfig),
+) -> Result<(RunResult, Summary), DemoError> {
+    let started = Instant::now();
+    let law = cfg.law()?;
+    let (analysis, sink) = Analysis::start(cfg, law.params(), sim_cfg, None, Arc::new(Progress::default()), true, 0);
+    let mut spec = RunSpec::new(cfg, ClockMode::Lockstep, false);
+    // As in the demo: the simulated arm starts at rest, nobody touching it.
+    spec.loop_cfg.confirmed = true;
+    spec.loop_cfg.lockstep_timeout = spec.loop_cfg.lockstep_timeout.max(DEMO_LOCKSTEP_TIMEOUT);
+    adjust(&mut spec.loop_cfg);
+    let mut law = PaperLaw::new(law);
+    let stop = AtomicBool::new(false);
+    let mut tee = Tee { first: sink, then: tap };
+    let result = srx_controller::cycle::run(bus, &mut law, &mut tee, spec.limits, &spec.loop_cfg, &stop);
+    let summary = analysis.summary(name, &result, started, tee.then.dropped(), Vec::new());
+    Ok((result, summary))
+}
+
+/// Two sinks, one after the other: the analysis, then the caller's.
+struct Tee<'a> {
+    first: DemoSink,
+    then: &'a mut dyn RecordSink,
+}
+
+impl RecordSink for Tee<'_> {
+    fn frame(&mut self, dir: FrameDir, t: Timestamp, frame: &Frame) {
+        self.first.frame(dir, t, frame);
+        self.then.frame(dir, t, frame);
+    }
+    fn state(&mut self, rec: &CycleRecord) {
+        self.first.state(rec);
+        self.then.state(rec);
+    }
+    fn stats(&mut self, t: Timestamp, stats: &RunStats) {
+        self.first.stats(t, stats);
+        self.then.stats(t, stats);
+    }
+    fn security(&mut self, event: &srx_controller::cycle::SecurityEvent) {
+        self.first.security(event);
+        self.then.security(event);
+    }
+    fn finish(&mut self, stats: &RunStats, outcome: &Outcome) {
+        self.first.finish(stats, outcome);
+        self.then.finish(stats, outcome);
+    }
+    fn dropped(&self) -> u64 {
+        self.then.dropped()
+    }
 }
 
 /// The simulated ECU as the bus itself, for a lockstep run on one thread:

@@ -353,6 +353,10 @@ pub struct RecordSummary {
 pub struct RecordHandle {
     tx: SyncSender<Msg>,
     dropped: Arc<AtomicU64>,
+    /// Records the queue accepted, over all handles.
+    accepted: Arc<AtomicU64>,
+    /// Records the writer took off the queue (stored after each batch).
+    taken: Arc<AtomicU64>,
     lossless: bool,
 }
 
@@ -371,6 +375,7 @@ impl RecordHandle {
             self.dropped.fetch_add(1, Ordering::Relaxed);
             false
         } else {
+            self.accepted.fetch_add(1, Ordering::Relaxed);
             true
         }
     }
@@ -396,6 +401,15 @@ impl RecordHandle {
     /// Records dropped so far.
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Records waiting in the queue now, about: accepted minus what the
+    /// writer has taken off (which it publishes every 256 records, so this
+    /// reads high by up to 255). For soak runs and monitors; the loop never
+    /// needs it.
+    pub fn queued(&self) -> u64 {
+        let taken = self.taken.load(Ordering::Relaxed);
+        self.accepted.load(Ordering::Relaxed).saturating_sub(taken)
     }
 }
 
@@ -451,14 +465,18 @@ impl Recorder {
         };
         let (tx, rx) = sync_channel(config.queue_capacity.max(1));
         let dropped = Arc::new(AtomicU64::new(0));
+        let taken = Arc::new(AtomicU64::new(0));
         let handle = RecordHandle {
             tx,
             dropped: dropped.clone(),
+            accepted: Arc::new(AtomicU64::new(0)),
+            taken: taken.clone(),
             lossless: config.lossless,
         };
         let writer = Writer {
             rx,
             dropped,
+            taken,
             mcap,
             candump,
             iface: config.iface,
@@ -577,6 +595,8 @@ impl McapOut {
 struct Writer {
     rx: Receiver<Msg>,
     dropped: Arc<AtomicU64>,
+    /// Records taken off the queue so far ([`RecordHandle::queued`]).
+    taken: Arc<AtomicU64>,
     mcap: Option<McapOut>,
     candump: Option<(CandumpWriter<File>, PathBuf)>,
     iface: String,
@@ -604,6 +624,10 @@ impl Writer {
                     Ok(Msg::Rec(rec)) => {
                         waiting += 1;
                         last_t = self.write(rec).max(last_t);
+                        // Publish progress now and then within a long batch.
+                        if waiting % 256 == 0 {
+                            self.taken.fetch_add(256, Ordering::Relaxed);
+                        }
                     }
                     Ok(Msg::Finish) | Err(TryRecvError::Disconnected) => break 'outer,
                     Err(TryRecvError::Empty) => break,
@@ -613,6 +637,7 @@ impl Writer {
                 }
             }
             self.summary.queue_high_water = self.summary.queue_high_water.max(waiting);
+            self.taken.fetch_add((waiting % 256) as u64, Ordering::Relaxed);
             if last_flush.elapsed() >= self.flush_interval {
                 self.write_own_stats(last_t);
                 self.flush();
