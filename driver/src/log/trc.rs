@@ -74,6 +74,9 @@ impl Default for TrcState {
     }
 }
 
+/// Fractional digits of `;$STARTTIME=` read; the rest only checked to be digits.
+const FRAC_DIGITS: usize = 20;
+
 /// Unix epoch minus the OLE automation epoch (1899-12-30) \[days\].
 const OLE_TO_UNIX_DAYS: u64 = 25_569;
 
@@ -88,14 +91,16 @@ fn parse_start_time(s: &[u8]) -> Option<u64> {
     let days = days.checked_sub(OLE_TO_UNIX_DAYS)?;
     let mut num: u128 = 0;
     let mut den: u128 = 1;
-    for &b in frac.iter().take(30) {
+    // 20 digits resolve a day far below a nanosecond, and keep
+    // `num * DAY_NS` (< 1e20 * 8.64e13) inside u128.
+    for &b in frac.iter().take(FRAC_DIGITS) {
         if !b.is_ascii_digit() {
             return None;
         }
         num = num * 10 + (b - b'0') as u128;
         den *= 10;
     }
-    if frac.len() > 30 && !frac[30..].iter().all(u8::is_ascii_digit) {
+    if frac.len() > FRAC_DIGITS && !frac[FRAC_DIGITS..].iter().all(u8::is_ascii_digit) {
         return None;
     }
     const DAY_NS: u128 = 86_400_000_000_000;
@@ -400,6 +405,19 @@ mod tests {
         assert_eq!(parse_start_time(b"25569"), Some(0));
         assert_eq!(parse_start_time(b"25568.9"), None);
         assert_eq!(parse_start_time(b"4600x.5"), None);
+    }
+
+    #[test]
+    fn start_time_with_a_long_fraction_does_not_overflow() {
+        // Found by the `trc` fuzz target: 30 fractional digits overflowed
+        // `num * DAY_NS` in u128.
+        let long = format!("46008.5{}142889", "0".repeat(60));
+        assert_eq!(parse_start_time(long.as_bytes()), Some(1_765_972_800_000_000_000));
+        let nines = format!("25569.{}", "9".repeat(40));
+        assert_eq!(parse_start_time(nines.as_bytes()), Some(86_400_000_000_000));
+        assert_eq!(parse_start_time(format!("25569.{}x", "1".repeat(40)).as_bytes()), None);
+        let log = format!(";$FILEVERSION=2.1\n;$STARTTIME={long}\n;$COLUMNS=N,O,T,B,I,d,R,L,D\n");
+        assert!(read(&log).is_ok());
     }
 
     #[test]
