@@ -255,3 +255,19 @@ fn the_undamaged_recording_reads_whole() {
         .expect("frames");
     assert_eq!(frames.len(), 600);
 }
+
+#[test]
+fn an_error_quoting_a_damaged_chunk_is_one_short_printable_line() {
+    // Found by the `mcap` fuzz target: a chunk whose compression name runs
+    // into its compressed bytes was reported with those bytes (2 KB of
+    // binary, control characters included) in the message.
+    let bytes = recording();
+    let name_at = bytes.windows(4).position(|w| w == b"zstd").expect("a zstd chunk");
+    let mut damaged = bytes.to_vec();
+    damaged[name_at - 4..name_at].copy_from_slice(&200u32.to_le_bytes());
+    let o = read_all(&damaged).expect("one error at the end");
+    let e = o.error.expect("an error").to_string();
+    assert!(e.len() < 300, "{} bytes: {e}", e.len());
+    assert!(!e.chars().any(char::is_control), "{e:?}");
+    assert!(e.starts_with("malformed MCAP record at offset"), "{e}");
+}

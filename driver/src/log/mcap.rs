@@ -115,7 +115,8 @@ pub enum McapError {
         source: io::Error,
     },
     /// The file or a record in it is malformed (or a chunk's CRC is wrong).
-    #[error("malformed MCAP record at offset {offset}: {source}")]
+    /// (The parser's words are quoted: they may carry bytes of the file.)
+    #[error("malformed MCAP record at offset {offset}: {}", crate::cli::quote(&.source.to_string()))]
     Malformed {
         /// File offset \[bytes\] of the malformed record.
         offset: u64,
@@ -142,7 +143,8 @@ pub enum McapError {
     },
     /// A `/can/raw` message that is not a valid `srx.CanFrame`.
     #[error(
-        "{CAN_RAW_TOPIC} message {sequence} in the record at offset {offset} is not a valid {CAN_FRAME_SCHEMA_NAME}: {reason}"
+        "{CAN_RAW_TOPIC} message {sequence} in the record at offset {offset} is not a valid {CAN_FRAME_SCHEMA_NAME}: {}",
+        crate::cli::quote(reason)
     )]
     BadFrame {
         /// File offset \[bytes\] of the record that holds the message.
