@@ -377,7 +377,7 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
 /// A `SYSTEMTIME` (year, month, day of week, day, hour, minute, second,
 /// millisecond) as nanoseconds since the Unix epoch, read as UTC; `None`
 /// when it is not a valid date from 1970 on (the zeros of a file without a
-/// start time).
+/// start time) or lies past 2554, beyond u64 nanoseconds.
 fn systemtime_to_ns(st: [u16; 8]) -> Option<u64> {
     let [year, month, _, day, hour, minute, second, ms] = st;
     let leap = (year % 4 == 0 && year % 100 != 0) || year % 400 == 0;
@@ -395,7 +395,7 @@ fn systemtime_to_ns(st: [u16; 8]) -> Option<u64> {
     }
     let days = days_from_civil(i64::from(year), u32::from(month), u32::from(day));
     let secs = days as u64 * 86_400 + u64::from(hour) * 3600 + u64::from(minute) * 60 + u64::from(second);
-    Some(secs * 1_000_000_000 + u64::from(ms) * 1_000_000)
+    secs.checked_mul(1_000_000_000)?.checked_add(u64::from(ms) * 1_000_000)
 }
 
 /// Nanoseconds since the Unix epoch as a `SYSTEMTIME` (UTC; truncated to the
@@ -1614,6 +1614,18 @@ mod tests {
         assert_eq!(systemtime_to_ns([0; 8]), None);
         assert_eq!(systemtime_to_ns([2023, 2, 0, 29, 0, 0, 0, 0]), None);
         assert_eq!(systemtime_to_ns([2023, 13, 0, 1, 0, 0, 0, 0]), None);
+    }
+
+    #[test]
+    fn a_start_time_past_2554_is_no_start_not_an_overflow() {
+        // Found by the `blf` fuzz target: year 65535 overflowed u64
+        // nanoseconds (a panic in debug, a wrapped start time in release).
+        assert_eq!(systemtime_to_ns([65535, 12, 0, 31, 23, 59, 59, 999]), None);
+        assert_eq!(systemtime_to_ns([2555, 1, 0, 1, 0, 0, 0, 0]), None);
+        assert!(systemtime_to_ns([2554, 1, 0, 1, 0, 0, 0, 0]).is_some());
+        let file = file_header([65535, 12, 0, 31, 23, 59, 59, 999]);
+        let r = BlfReader::new(&file[..], false).expect("a header with an impossible start still reads");
+        assert_eq!(r.start(), Timestamp(0));
     }
 
     fn every_kind() -> Vec<(Timestamp, &'static str, Frame, Option<FrameDir>)> {
