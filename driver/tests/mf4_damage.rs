@@ -273,3 +273,18 @@ fn an_mf4_name_without_the_identification_is_refused() {
         "{e}"
     );
 }
+
+#[test]
+fn a_version_of_control_bytes_is_quoted_in_one_printable_line() {
+    // Found by the `mf4` fuzz target: the identification block's version
+    // text was echoed as it was, NUL and escape bytes included.
+    let mut bytes = fixture("pycan-c2.mf4");
+    bytes[8..16].copy_from_slice(b"K.\x05\x1b[3\0m");
+    bytes[28..30].copy_from_slice(&65535u16.to_le_bytes());
+    let e = match LogReader::from_seekable("damaged.mf4", Box::new(Cursor::new(bytes)), false, None) {
+        Ok(_) => panic!("a version 65535 file was accepted"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("only MDF 4 is read"), "{e}");
+    assert!(!e.chars().any(char::is_control), "{e:?}");
+}

@@ -774,7 +774,8 @@ impl<R: Read + Seek> MdfReader<R> {
                 what: "it does not start with \"MDF     \"".to_owned(),
             });
         }
-        let version_text = String::from_utf8_lossy(&id[8..16]).trim().to_owned();
+        // Quoted: a damaged identification block holds any bytes.
+        let version_text = crate::cli::quote(String::from_utf8_lossy(&id[8..16]).trim());
         let version = u16_at(&id, 28);
         if !(400..500).contains(&version) {
             return Err(MdfError::BadHeader {
