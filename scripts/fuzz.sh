@@ -112,8 +112,8 @@ for t in "${run[@]}"; do
         -artifact_prefix="$artifacts" "$corpus" "$root/fuzz/seeds/$t" >"$log" 2>&1 || rc=$?
     execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
     rate=$(sed -n 's/^stat::average_exec_per_sec: *//p' "$log" | tail -1)
-    cov=$(grep -o 'cov: [0-9]*' "$log" | tail -1 | cut -d' ' -f2)
-    ft=$(grep -o 'ft: [0-9]*' "$log" | tail -1 | cut -d' ' -f2)
+    cov=$(grep -o ' cov: [0-9]*' "$log" | tail -1 | cut -d' ' -f3)
+    ft=$(grep -o ' ft: [0-9]*' "$log" | tail -1 | cut -d' ' -f3)
     units=$(find "$corpus" -type f | wc -l)
     line=$(printf '%-13s %12s execs %8s exec/s  cov %6s  ft %7s  corpus %6s' \
         "$t" "${execs:-?}" "${rate:-?}" "${cov:-?}" "${ft:-?}" "$units")
