@@ -8,7 +8,8 @@
 #      person page (tests/browser/setup.sh), and tmux for the terminal tests of
 #      `srxcan monitor`, then every workspace test, with the peer, browser and
 #      terminal tests required (SRX_REQUIRE_PEERS=1);
-#   4. the tests that need a real vcan0, inside a qemu VM with a stock Debian
+#   4. every fuzz target for 2 s (scripts/fuzz.sh; installs cargo-fuzz);
+#   5. the tests that need a real vcan0, inside a qemu VM with a stock Debian
 #      kernel (tests/vm/run-tests.sh installs qemu, busybox, can-utils and the
 #      kernel on first use).
 # Usage: bash scripts/test-all.sh        (from anywhere; about 10 minutes cold)
@@ -42,6 +43,9 @@ fi
 
 step "cargo test --workspace (peer, browser and terminal tests required)"
 SRX_REQUIRE_PEERS=1 cargo test --workspace
+
+step "fuzz targets, 2 s each (scripts/fuzz.sh; installs cargo-fuzz)"
+FUZZ_TARGET_DIR="${CARGO_TARGET_DIR:-$(pwd)/target}/fuzz" bash scripts/fuzz.sh all 2
 
 step "tests on a real vcan0 (qemu VM)"
 bash tests/vm/run-tests.sh
