@@ -1,52 +1,5 @@
-//! The Vector ASC reader (`TextReader` in `TextFormat::Asc`) directly, on
-//! arbitrary bytes, strict and lenient. Asserts: valid frames that survive a
-//! candump round trip; a strict error names a line of the input, is one
-//! printable line, and ends the read; the lenient reader never fails on
-//! in-memory input, skips at most one line per line, and reads at least the
-//! frames the strict one read.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use srx_driver::log::text::{TextFormat, TextReader};
-use srx_fuzz::{MAX_RECORDS, check_candump_roundtrip, check_error_text, check_frame, line_count};
 
-fuzz_target!(|data: &[u8]| {
-    let lines = line_count(data);
-    let mut r = TextReader::new(data, TextFormat::Asc);
-    let mut strict = 0usize;
-    for _ in 0..MAX_RECORDS {
-        match r.next_numbered() {
-            None => break,
-            Some(Ok((line, rec))) => {
-                assert!((1..=lines).contains(&line), "line {line} of {lines}");
-                check_frame(&rec.frame);
-                check_candump_roundtrip(rec.t, rec.iface, &rec.frame);
-                strict += 1;
-            }
-            Some(Err(e)) => {
-                check_error_text(&e);
-                assert!(
-                    (1..=lines).contains(&e.line()),
-                    "error at line {} of {lines}: {e}",
-                    e.line()
-                );
-                break;
-            }
-        }
-    }
-    let mut r = TextReader::new(data, TextFormat::Asc);
-    r.set_lenient(true);
-    let mut lenient = 0usize;
-    for _ in 0..MAX_RECORDS {
-        match r.next_record() {
-            None => break,
-            Some(Ok(rec)) => {
-                check_frame(&rec.frame);
-                lenient += 1;
-            }
-            Some(Err(e)) => panic!("lenient reader failed on in-memory input: {e}"),
-        }
-    }
-    assert!(r.skipped() <= lines);
-    assert!(lenient >= strict, "lenient {lenient} < strict {strict}");
-});
+fuzz_target!(|data: &[u8]| srx_fuzz_checks::asc(data));

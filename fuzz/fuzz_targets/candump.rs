@@ -1,54 +1,5 @@
-//! The candump (`candump -L`) reader, strict and lenient, on arbitrary bytes.
-//! Asserts: every frame is a valid frame and reads back from the candump line
-//! the writer makes of it; every error names a line of the input and is one
-//! printable line; the lenient reader never fails on a line, and it reads at
-//! least the frames the strict one read before its first error.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use srx_driver::log::candump::{CandumpReader, parse_line};
-use srx_fuzz::{MAX_RECORDS, check_candump_roundtrip, check_error_text, check_frame};
 
-fuzz_target!(|data: &[u8]| {
-    let lines = data.iter().filter(|&&b| b == b'\n').count() as u64 + 1;
-    let mut strict_frames = 0usize;
-    let mut r = CandumpReader::new(data);
-    for _ in 0..MAX_RECORDS {
-        match r.next_record() {
-            None => break,
-            Some(Ok(rec)) => {
-                check_frame(&rec.frame);
-                check_candump_roundtrip(rec.t, rec.iface, &rec.frame);
-                strict_frames += 1;
-            }
-            Some(Err(e)) => {
-                check_error_text(&e);
-                let line = e.line().expect("a read error names its line");
-                assert!((1..=lines).contains(&line), "error at line {line} of {lines}: {e}");
-                break;
-            }
-        }
-    }
-    let mut lenient = CandumpReader::lenient(data);
-    let mut lenient_frames = 0usize;
-    for _ in 0..MAX_RECORDS {
-        match lenient.next_record() {
-            None => break,
-            Some(Ok(rec)) => {
-                check_frame(&rec.frame);
-                lenient_frames += 1;
-            }
-            Some(Err(e)) => panic!("lenient reader failed on in-memory input: {e}"),
-        }
-    }
-    assert!(
-        lenient_frames >= strict_frames,
-        "lenient {lenient_frames} < strict {strict_frames}"
-    );
-    assert!(lenient.skipped() <= lines);
-    // One line on its own, as `srxcan` and the tests parse it.
-    let first = data.split(|&b| b == b'\n').next().unwrap_or_default();
-    if let Ok(Some(rec)) = parse_line(first) {
-        check_frame(&rec.frame);
-    }
-});
+fuzz_target!(|data: &[u8]| srx_fuzz_checks::candump(data));

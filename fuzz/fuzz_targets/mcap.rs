@@ -1,57 +1,5 @@
-//! The MCAP reader: every message of any channel (`McapReader`) and the
-//! `/can/raw` frames (`McapFrameReader`), on arbitrary bytes. Asserts: every
-//! frame is valid and survives a candump round trip; every record offset an
-//! error or a message names lies inside the input; errors are one printable
-//! line; a truncation names an offset inside the file and the file's length.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use srx_driver::log::mcap::{McapError, McapFrameReader, McapReader, ReadEnd};
-use srx_fuzz::{MAX_RECORDS, check_candump_roundtrip, check_error_text, check_frame};
 
-fn error_offset(e: &McapError) -> Option<u64> {
-    match e {
-        McapError::Io { offset, .. }
-        | McapError::Malformed { offset, .. }
-        | McapError::BadRecord { offset, .. }
-        | McapError::MissingChannel { offset, .. }
-        | McapError::BadFrame { offset, .. } => Some(*offset),
-        _ => None,
-    }
-}
-
-fuzz_target!(|data: &[u8]| {
-    let len = data.len() as u64;
-    let mut all = McapReader::new(data);
-    for _ in 0..MAX_RECORDS {
-        match all.next() {
-            None => break,
-            Some(Ok(m)) => assert!(m.offset < len, "message at offset {} of {len}", m.offset),
-            Some(Err(e)) => {
-                check_error_text(&e);
-                let off = error_offset(&e).expect("a read error names its offset");
-                assert!(off <= len, "error at offset {off} of {len}: {e}");
-            }
-        }
-    }
-    if let Some(ReadEnd::Truncated { offset, file_len, .. }) = all.end() {
-        assert_eq!(file_len, len);
-        assert!(offset <= len);
-    }
-    let mut frames = McapFrameReader::new(data);
-    for _ in 0..MAX_RECORDS {
-        match frames.next_message() {
-            None => break,
-            Some(Ok(m)) => {
-                check_frame(&m.frame);
-                check_candump_roundtrip(m.t, "mcap", &m.frame);
-                assert!(m.offset < len);
-            }
-            Some(Err(e)) => {
-                check_error_text(&e);
-                let off = error_offset(&e).expect("a read error names its offset");
-                assert!(off <= len, "error at offset {off} of {len}: {e}");
-            }
-        }
-    }
-});
+fuzz_target!(|data: &[u8]| srx_fuzz_checks::mcap(data));

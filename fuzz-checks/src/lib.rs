@@ -1,6 +1,60 @@
-//! What every fuzz target asserts beyond "no panic": the properties any
-//! frame read from any log must have, and the shape of every error a user
-//! sees. A violated property panics, which libFuzzer reports as a crash.
+//! The checks of every fuzz target, one `pub fn TARGET(data: &[u8])` each
+//! (fuzz/fuzz_targets/TARGET.rs is a one-line libFuzzer wrapper around it),
+//! and what they share: the properties any frame read from any log must
+//! have, and the shape of every error a user sees. A violated property
+//! panics, which libFuzzer reports as a crash and `cargo test` as a failure.
+//!
+//! A member of the main workspace, so that `cargo test` runs every check
+//! over its committed seeds (fuzz/seeds/TARGET/) and a bounded number of
+//! deterministic mutations of each (tests/seeds.rs) without building the
+//! coverage-guided engine; scripts/fuzz.sh runs that engine on the same
+//! functions.
+
+mod asc;
+mod blf;
+mod candump;
+mod dbc_decode;
+mod dbc_load;
+mod experiment;
+mod log_read;
+mod mcap;
+mod mf4;
+mod pycsv;
+mod trc;
+mod typed_decode;
+
+pub use asc::asc;
+pub use blf::blf;
+pub use candump::candump;
+pub use dbc_decode::dbc_decode;
+pub use dbc_load::dbc_load;
+pub use experiment::experiment;
+pub use log_read::log_read;
+pub use mcap::mcap;
+pub use mf4::mf4;
+pub use pycsv::pycsv;
+pub use trc::trc;
+pub use typed_decode::typed_decode;
+
+/// A target's check: panics on an input that breaks a property.
+pub type Check = fn(&[u8]);
+
+/// Every target, by the name of its fuzz/fuzz_targets/ file and seed
+/// directory, with its check.
+pub const TARGETS: &[(&str, Check)] = &[
+    ("asc", asc),
+    ("blf", blf),
+    ("candump", candump),
+    ("dbc_decode", dbc_decode),
+    ("dbc_load", dbc_load),
+    ("experiment", experiment),
+    ("log_read", log_read),
+    ("mcap", mcap),
+    ("mf4", mf4),
+    ("pycsv", pycsv),
+    ("trc", trc),
+    ("typed_decode", typed_decode),
+];
 
 use srx_driver::frame::{CAN_MAX_LEN, EFF_MAX_ID, Frame, FrameKind, SFF_MAX_ID, Timestamp, is_valid_fd_len};
 use srx_driver::log::candump::{format_line, parse_line};
