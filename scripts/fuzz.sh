@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Coverage-guided fuzzing of every reader of outside input (cargo-fuzz,
-# libFuzzer; the targets are in fuzz/fuzz_targets/, their seeds in fuzz/seeds/).
+# libFuzzer; the targets are in fuzz/fuzz_targets/, what each asserts in
+# fuzz-checks/, their seeds in fuzz/seeds/). CI does not run this (its cold
+# build is too costly): cargo test runs the same checks over the seeds.
 #
 #   bash scripts/fuzz.sh [TARGET|all] [SECONDS]   build, then run each target for SECONDS (default 60)
 #   bash scripts/fuzz.sh list                     the targets

@@ -7,9 +7,10 @@
 #   3. Debian's Chromium and the pinned npm packages for the browser test of the
 #      person page (tests/browser/setup.sh), and tmux for the terminal tests of
 #      `srxcan monitor`, then every workspace test, with the peer, browser and
-#      terminal tests required (SRX_REQUIRE_PEERS=1);
-#   4. every fuzz target for 2 s (scripts/fuzz.sh; installs cargo-fuzz);
-#   5. the tests that need a real vcan0, inside a qemu VM with a stock Debian
+#      terminal tests required (SRX_REQUIRE_PEERS=1); among them every fuzz
+#      target's checks over its seeds and their mutations (fuzz-checks/; the
+#      coverage-guided engine is scripts/fuzz.sh, not run here);
+#   4. the tests that need a real vcan0, inside a qemu VM with a stock Debian
 #      kernel (tests/vm/run-tests.sh installs qemu, busybox, can-utils and the
 #      kernel on first use).
 # Usage: bash scripts/test-all.sh        (from anywhere; about 10 minutes cold)
@@ -43,9 +44,6 @@ fi
 
 step "cargo test --workspace (peer, browser and terminal tests required)"
 SRX_REQUIRE_PEERS=1 cargo test --workspace
-
-step "fuzz targets, 2 s each (scripts/fuzz.sh; installs cargo-fuzz)"
-FUZZ_TARGET_DIR="${CARGO_TARGET_DIR:-$(pwd)/target}/fuzz" bash scripts/fuzz.sh all 2
 
 step "tests on a real vcan0 (qemu VM)"
 bash tests/vm/run-tests.sh
