@@ -11,7 +11,9 @@
 #   3. the peer cross-checks (scripts/peers.sh: cantools, python-can, asammdf,
 #      cryptography);
 #   4. every workspace test, with the peer, browser and terminal tests required
-#      (SRX_REQUIRE_PEERS=1);
+#      (SRX_REQUIRE_PEERS=1); among them every fuzz target's checks over its
+#      seeds and their mutations (fuzz-checks/; the coverage-guided engine is
+#      scripts/fuzz.sh, not run here);
 #   5. the tests that need a real vcan0, inside a qemu VM with a stock Debian
 #      kernel (tests/vm/run-tests.sh).
 # Usage: bash scripts/test-all.sh        (from anywhere; about 15 minutes cold)
