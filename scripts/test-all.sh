@@ -22,6 +22,10 @@ cd "$(dirname "$0")/.."
 t0=$(date +%s)
 step() { printf '\n== %s (%ss)\n' "$*" "$(($(date +%s) - t0))"; }
 
+# A CI machine builds once from scratch: incremental compilation's records
+# would cost time and disk for a second build that never comes.
+if [ -n "${CI:-}" ]; then export CARGO_INCREMENTAL=0; fi
+
 mkdir -p target
 provision_log=target/provision.log
 step "provisioning in the background (scripts/provision.sh > $provision_log)"
