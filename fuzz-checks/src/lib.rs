@@ -10,7 +10,6 @@
 //! coverage-guided engine; scripts/fuzz.sh runs that engine on the same
 //! functions.
 
-mod asc;
 mod blf;
 mod candump;
 mod dbc_decode;
@@ -19,11 +18,9 @@ mod experiment;
 mod log_read;
 mod mcap;
 mod mf4;
-mod pycsv;
-mod trc;
+mod text;
 mod typed_decode;
 
-pub use asc::asc;
 pub use blf::blf;
 pub use candump::candump;
 pub use dbc_decode::dbc_decode;
@@ -32,8 +29,7 @@ pub use experiment::experiment;
 pub use log_read::log_read;
 pub use mcap::mcap;
 pub use mf4::mf4;
-pub use pycsv::pycsv;
-pub use trc::trc;
+pub use text::{asc, pycsv, trc};
 pub use typed_decode::typed_decode;
 
 /// A target's check: panics on an input that breaks a property.
