@@ -96,7 +96,14 @@ fn frame(i: u32) -> Frame {
     }
 }
 
+/// Sends frames 0..n on vcan0, pausing 2 ms after every 50.
 fn send(n: u32) {
+    send_paced(n, Duration::from_millis(2));
+}
+
+/// Sends frames 0..n on vcan0, pausing `pause` after every 50 (so the frames
+/// span at least n / 50 pauses of bus time, however fast the machine is).
+fn send_paced(n: u32, pause: Duration) {
     let mut tx = SocketCanBus::open(&iface()).unwrap();
     for i in 0..n {
         loop {
@@ -106,7 +113,7 @@ fn send(n: u32) {
             }
         }
         if i % 50 == 49 {
-            std::thread::sleep(Duration::from_millis(2));
+            std::thread::sleep(pause);
         }
     }
 }
@@ -120,7 +127,10 @@ fn record_holds_what_candump_saw_across_rotated_files_after_sigint() {
     let out = d.join("cap.log");
     let (rec, dump) = start_both(&out, &["--rotate-s", "0.5"], &witness);
     let started = Instant::now();
-    send(4000);
+    // 80 pauses of 15 ms: at least 1.2 s of bus time, so --rotate-s 0.5 makes
+    // at least three files on any machine (2 ms pauses took longer than 0.5 s
+    // only on a slow, emulated one).
+    send_paced(4000, Duration::from_millis(15));
     let stderr = stop(rec, dump);
     let want = read(&witness);
     assert!(want.len() >= 4000, "candump saw {} frames", want.len());
