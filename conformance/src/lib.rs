@@ -200,7 +200,7 @@ pub fn run(bus: &mut dyn Bus, opts: &Options, stop: &AtomicBool) -> Result<Repor
                     String::new()
                 } else {
                     format!(
-                        "attempt {attempts}: the earlier ones failed while the suite itself was disturbed ({})",
+                        "attempt {attempts}: the earlier ones did not pass while the suite itself was disturbed ({})",
                         disturbed_before.join("; ")
                     )
                 }
@@ -238,7 +238,25 @@ pub fn run(bus: &mut dyn Bus, opts: &Options, stop: &AtomicBool) -> Result<Repor
                     r.seen = Some(seen);
                     break r;
                 }
-                Err(Stop::Skip(why)) => break step_report(step, Verdict::Skipped, why),
+                // A step that could not check what it checks (the motion
+                // steps' drive-up too slow) while the suite itself was
+                // disturbed runs again, as a failure does: the stall, not the
+                // ECU, may have kept the arm from speed.
+                Err(Stop::Skip(why)) => {
+                    if let Some(d) = disturbed
+                        .as_ref()
+                        .filter(|_| step.retry && attempts < steps::MAX_ATTEMPTS)
+                    {
+                        disturbed_before.push(d.clone());
+                        continue;
+                    }
+                    let n = note();
+                    break step_report(
+                        step,
+                        Verdict::Skipped,
+                        if n.is_empty() { why } else { format!("{why} ({n})") },
+                    );
+                }
                 Err(Stop::Run(e)) => {
                     let r = if e.is_ecu_failure() {
                         let mut r = step_report(step, Verdict::Fail, String::new());

@@ -4,8 +4,8 @@
 //! Every step but the first three brings the ECU to Ready first (Disable,
 //! or a ResetFaults acknowledging its FaultCode once the arm is at rest: the
 //! operator who starts the suite is the one who acknowledges), so each can
-//! run alone (`--only NAME`). A step that fails while the suite itself was
-//! disturbed (a Sync 2 T late or more, or 2.5 T or more between two of its
+//! run alone (`--only NAME`). A step that fails, or cannot check what it
+//! checks (a skip), while the suite itself was disturbed (a Sync 2 T late or more, or 2.5 T or more between two of its
 //! TorqueCmds: a loaded machine, where a real ECU's watchdog may rightly
 //! fire) runs again, up to [`MAX_ATTEMPTS`] times in all, and the report
 //! says so.
@@ -81,7 +81,7 @@ pub const CHANGE_SLACK_S: f64 = 0.010;
 pub const WATCHDOG_PERIODS: u32 = 3;
 /// The contract's longest quick stop (`stop_max_s`) \[s\].
 pub const STOP_MAX_S: f64 = 0.5;
-/// The most times a step runs (again only after a failure while the suite was disturbed).
+/// The most times a step runs (again only after a failure or a skip while the suite was disturbed).
 pub const MAX_ATTEMPTS: u32 = 3;
 /// How long the suite waits for the arm to come to rest \[s\].
 pub const REST_WAIT_S: f64 = 5.0;
