@@ -62,7 +62,9 @@ fn start_both(out: &Path, extra: &[&str], witness: &Path) -> (Child, Child) {
         .spawn()
         .expect("srxcan record");
     let dump = Command::new("candump")
-        .args(["-L", &iface])
+        // An 8 MiB receive queue, as srxcan record asks for: with the
+        // default one the witness itself dropped frames on a loaded VM.
+        .args(["-L", "-r", "8388608", &iface])
         .stdout(std::fs::File::create(witness).unwrap())
         .spawn()
         .expect("candump (can-utils)");
