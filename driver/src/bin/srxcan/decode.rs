@@ -411,17 +411,13 @@ impl<'db> Encoder<'db> {
                         nl = 0;
                         for s in d.signals() {
                             if let Some(l) = s.label {
-                                let key = &k.json_keys[s.index];
-                                b.extend_from_slice(if nl == 0 { &key[2..] } else { key });
-                                push_json_str(b, l);
+                                push_label(b, &k.json_keys[s.index], nl == 0, l);
                                 nl += 1;
                             }
                         }
                     } else {
                         for (i, &(ix, l)) in labels[..nl].iter().enumerate() {
-                            let key = &k.json_keys[ix];
-                            b.extend_from_slice(if i == 0 { &key[2..] } else { key });
-                            push_json_str(b, l);
+                            push_label(b, &k.json_keys[ix], i == 0, l);
                         }
                     }
                     b.push(b'}');
@@ -510,17 +506,13 @@ impl<'db> Encoder<'db> {
                 nl = 0;
                 for (i, (p, s)) in plan.iter().zip(&m.signals).enumerate() {
                     if let Some(l) = s.label(p.field.signed(p.field.raw(le, be))) {
-                        let key = &k.json_keys[i];
-                        b.extend_from_slice(if nl == 0 { &key[2..] } else { key });
-                        push_json_str(b, l);
+                        push_label(b, &k.json_keys[i], nl == 0, l);
                         nl += 1;
                     }
                 }
             } else {
                 for (j, &(ix, l)) in labels[..nl].iter().enumerate() {
-                    let key = &k.json_keys[ix];
-                    b.extend_from_slice(if j == 0 { &key[2..] } else { key });
-                    push_json_str(b, l);
+                    push_label(b, &k.json_keys[ix], j == 0, l);
                 }
             }
             b.push(b'}');
@@ -642,6 +634,15 @@ fn push_csv(b: &mut Vec<u8>, s: &str) {
     } else {
         b.extend_from_slice(s.as_bytes());
     }
+}
+
+/// Appends one `"Signal": "label"` member of a `labels` object: `key` is the
+/// signal's precomputed `, "Signal": `, whose leading `, ` the first member
+/// leaves out.
+#[inline]
+fn push_label(b: &mut Vec<u8>, key: &[u8], first: bool, label: &str) {
+    b.extend_from_slice(if first { &key[2..] } else { key });
+    push_json_str(b, label);
 }
 
 #[cfg(test)]
