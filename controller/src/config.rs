@@ -163,6 +163,13 @@ pub struct SafetySection {
     pub torque_echo_tolerance_rel: f64,
     /// Torque echo: this many mismatching cycles in a row are a fault.
     pub torque_echo_cycles: u32,
+    /// The window for counting commands the ECU rejected as damaged or out
+    /// of their cycle (EcuStatus RejectedCrc + RejectedCounter) \[s\], 0.1 to 60.
+    pub rejected_window_s: f64,
+    /// More such rejections than this within the window is a fault; each
+    /// one alone is a lost command (the ECU keeps the previous torque for
+    /// that cycle). 0: the first one is a fault. Below 127.
+    pub rejected_max_in_window: u32,
 }
 
 impl Default for SafetySection {
@@ -198,6 +205,8 @@ impl Default for SafetySection {
             torque_echo_tolerance_nm: l.echo_tolerance_nm,
             torque_echo_tolerance_rel: l.echo_tolerance_rel,
             torque_echo_cycles: l.echo_mismatch_cycles,
+            rejected_window_s: f64::from(l.rejected_window_periods) * l.period_s,
+            rejected_max_in_window: l.rejected_max_in_window,
         }
     }
 }
@@ -353,6 +362,8 @@ impl ControllerConfig {
             echo_tolerance_nm: s.torque_echo_tolerance_nm,
             echo_tolerance_rel: s.torque_echo_tolerance_rel,
             echo_mismatch_cycles: s.torque_echo_cycles,
+            rejected_window_periods: periods(s.rejected_window_s),
+            rejected_max_in_window: s.rejected_max_in_window,
         }
     }
 
@@ -457,6 +468,18 @@ fn validate(c: &ControllerSection, file: &Path) -> Result<(), ConfigError> {
     }
     if s.torque_echo_cycles == 0 {
         return bad("controller.safety.torque_echo_cycles", "must be at least 1");
+    }
+    if !(s.rejected_window_s.is_finite() && (0.1..=60.0).contains(&s.rejected_window_s)) {
+        return bad(
+            "controller.safety.rejected_window_s",
+            "must be between 0.1 and 60 seconds (EcuStatus comes every 0.1 s)",
+        );
+    }
+    if s.rejected_max_in_window >= u32::from(crate::safety::REJECTED_WIRE_MAX) {
+        return bad(
+            "controller.safety.rejected_max_in_window",
+            "must be below 127, the largest count EcuStatus can carry (0: the first rejected command is a fault)",
+        );
     }
     let cy = &c.cycle;
     if !(0.05..=0.95).contains(&cy.deadline_fraction) {
@@ -808,6 +831,12 @@ mod tests {
                 "controller.safety.missing_window_periods",
             ),
             ("missing_max_in_window = 100", "controller.safety.missing_max_in_window"),
+            ("rejected_window_s = 0.01", "controller.safety.rejected_window_s"),
+            ("rejected_window_s = nan", "controller.safety.rejected_window_s"),
+            (
+                "rejected_max_in_window = 127",
+                "controller.safety.rejected_max_in_window",
+            ),
             ("sample_age_max_s = 0.001", "controller.safety.sample_age_max_s"),
             ("sample_age_max_s = -1.0", "controller.safety.sample_age_max_s"),
             ("encoder_window_s = 1.0", "controller.safety.encoder_window_s"),

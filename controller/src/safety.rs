@@ -133,6 +133,12 @@ pub struct SafetyLimits {
     pub echo_tolerance_rel: f64,
     /// This many mismatching cycles in a row are `Fault::TorqueEcho`.
     pub echo_mismatch_cycles: u32,
+    /// The window for counting commands the ECU rejected as damaged or out
+    /// of their cycle (EcuStatus RejectedCrc and RejectedCounter) \[periods\].
+    pub rejected_window_periods: u32,
+    /// More such rejections than this inside the window is
+    /// [`Fault::EcuRejectedRate`]; 0 faults on the first one.
+    pub rejected_max_in_window: u32,
 }
 
 impl Default for SafetyLimits {
@@ -173,6 +179,8 @@ impl Default for SafetyLimits {
             echo_tolerance_nm: 0.05,
             echo_tolerance_rel: 0.02,
             echo_mismatch_cycles: 3,
+            rejected_window_periods: 500,
+            rejected_max_in_window: 5,
         }
     }
 }
@@ -544,8 +552,11 @@ pub enum Fault {
         /// The fault code.
         code: u8,
     },
-    /// A rejection counter of the ECU rose while arming or enabled: a
-    /// rejected command leaves an old torque applied.
+    /// RejectedLimit or RejectedState rose while arming or enabled (the
+    /// ECU refused a command on its own terms: the controller and the ECU
+    /// disagree), or RejectedCrc / RejectedCounter did with
+    /// `rejected_max_in_window` = 0. A rejected command leaves an old
+    /// torque applied.
     EcuRejected {
         /// The EcuStatus counter, e.g. `RejectedCrc`.
         counter: &'static str,
@@ -553,6 +564,25 @@ pub enum Fault {
         from: u8,
         /// Its value now.
         to: u8,
+    },
+    /// More commands rejected as damaged or out of their cycle (EcuStatus
+    /// RejectedCrc + RejectedCounter) within `rejected_window_periods` than
+    /// `rejected_max_in_window`: isolated ones are lost commands (the ECU
+    /// keeps the previous torque for that cycle, as for a command that never
+    /// arrived), more are a bus or timing problem.
+    EcuRejectedRate {
+        /// Rejections counted inside the window.
+        rejected: u32,
+        /// The window \[periods\].
+        window: u32,
+        /// The limit (`controller.safety.rejected_max_in_window`).
+        max: u32,
+    },
+    /// A rejection counter of the ECU stands at its wire maximum (127)
+    /// while arming or enabled: further rejections can no longer be seen.
+    EcuCounterSaturated {
+        /// The EcuStatus counter, e.g. `RejectedCounter`.
+        counter: &'static str,
     },
     /// The torque the ECU applies (JointState.TauEcho1, JointVelocity.TauEcho2) differs from the torque the
     /// controller commanded for `echo_mismatch_cycles` cycles in a row.
@@ -743,6 +773,14 @@ impl fmt::Display for Fault {
                 f,
                 "the ECU rejected commands: EcuStatus {counter} rose from {from} to {to} (a rejected command leaves an old torque applied); check the bus and the controller's timing"
             ),
+            Fault::EcuRejectedRate { rejected, window, max } => write!(
+                f,
+                "the ECU rejected {rejected} commands as damaged or out of their cycle (EcuStatus RejectedCrc + RejectedCounter) within {window} periods, more than controller.safety.rejected_max_in_window = {max}; check the bus (errors, load, a node sending on the controller's ids) and the controller's timing"
+            ),
+            Fault::EcuCounterSaturated { counter } => write!(
+                f,
+                "EcuStatus {counter} stands at 127, its largest value: the ECU's further rejections cannot be seen; power-cycle the ECU to reset its counters"
+            ),
             Fault::TorqueEcho {
                 joint,
                 commanded,
@@ -854,6 +892,8 @@ impl Fault {
             | Fault::LatchedFault { .. }
             | Fault::EcuDidNotEnable { .. }
             | Fault::EcuRejected { .. }
+            | Fault::EcuRejectedRate { .. }
+            | Fault::EcuCounterSaturated { .. }
             | Fault::StatusE2e { .. }
             | Fault::Bus(_)
             | Fault::Overruns { .. } => Reaction::QuickStop,
@@ -1085,6 +1125,50 @@ fn count_in_window(hist: u128, window: u32) -> u32 {
     (hist & mask).count_ones()
 }
 
+/// The largest value of an EcuStatus rejection counter (7 bits; the ECU
+/// saturates there, so a counter standing at it hides further rejections).
+pub const REJECTED_WIRE_MAX: u8 = 127;
+
+/// Buckets of [`RejectWindow`].
+const REJECT_BUCKETS: usize = 16;
+
+/// Rejections counted over a sliding window of cycles, in 16 buckets of
+/// ceil(window / 16) cycles each, so any rate of EcuStatus frames fits.
+/// The window counted is up to one bucket longer than asked (never
+/// shorter). Fixed-size: no allocation.
+#[derive(Clone, Copy, Debug, Default)]
+struct RejectWindow {
+    /// Rejections per bucket.
+    count: [u32; REJECT_BUCKETS],
+    /// The bucket number (cycle / bucket length) each slot holds.
+    bucket: [u64; REJECT_BUCKETS],
+}
+
+impl RejectWindow {
+    fn bucket_len(window: u32) -> u64 {
+        u64::from(window).div_ceil(REJECT_BUCKETS as u64).max(1)
+    }
+
+    fn add(&mut self, cycle: u64, n: u32, window: u32) {
+        let b = cycle / Self::bucket_len(window);
+        let slot = (b % REJECT_BUCKETS as u64) as usize;
+        if self.bucket[slot] != b || self.count[slot] == 0 {
+            self.bucket[slot] = b;
+            self.count[slot] = 0;
+        }
+        self.count[slot] = self.count[slot].saturating_add(n);
+    }
+
+    /// Rejections in the window that ends at `cycle`.
+    fn count(&self, cycle: u64, window: u32) -> u32 {
+        let b = cycle / Self::bucket_len(window);
+        (0..REJECT_BUCKETS)
+            .filter(|&i| self.count[i] > 0 && self.bucket[i] <= b && b - self.bucket[i] < REJECT_BUCKETS as u64)
+            .map(|i| self.count[i])
+            .fold(0u32, u32::saturating_add)
+    }
+}
+
 /// The state machine.
 #[derive(Clone, Debug)]
 pub struct Safety {
@@ -1117,6 +1201,8 @@ pub struct Safety {
     unmet: Unmet,
     /// The rejection counters of the previous valid EcuStatus.
     rejected: Option<[u8; 4]>,
+    /// RejectedCrc + RejectedCounter rises while arming or enabled.
+    rejected_window: RejectWindow,
     status_bad_in_row: u32,
     /// What the loop commanded last cycle (Enable On torque, or zero).
     commanded: Option<[f64; 2]>,
@@ -1152,6 +1238,7 @@ impl Safety {
             since_reset: None,
             unmet: Unmet::NotConfirmed,
             rejected: None,
+            rejected_window: RejectWindow::default(),
             status_bad_in_row: 0,
             commanded: None,
             echo_mismatch: [0; 2],
@@ -1239,6 +1326,7 @@ impl Safety {
         if s == State::Arming {
             // The diagnostics count from here: before, the ECU may not have been running.
             self.missing_hist = [0; SensorId::COUNT];
+            self.rejected_window = RejectWindow::default();
             self.encoders.reset();
         }
         if s != State::Enabled {
@@ -1305,13 +1393,38 @@ impl Safety {
                 st.rejected_limit,
                 st.rejected_state,
             ];
+            const NAMES: [&str; 4] = ["RejectedCrc", "RejectedCounter", "RejectedLimit", "RejectedState"];
             if let Some(before) = self.rejected {
-                const NAMES: [&str; 4] = ["RejectedCrc", "RejectedCounter", "RejectedLimit", "RejectedState"];
-                status_rise = (0..4).find(|&i| now[i] > before[i]).map(|i| Fault::EcuRejected {
-                    counter: NAMES[i],
-                    from: before[i],
-                    to: now[i],
-                });
+                // Crc and Counter: commands lost on the way (damaged, or a
+                // cycle late); counted in a window. Limit and State: the ECU
+                // refused a command on its own terms, a fault at once.
+                let tolerant = self.limits.rejected_max_in_window > 0;
+                status_rise =
+                    (0..4)
+                        .find(|&i| now[i] > before[i] && (i >= 2 || !tolerant))
+                        .map(|i| Fault::EcuRejected {
+                            counter: NAMES[i],
+                            from: before[i],
+                            to: now[i],
+                        });
+                let lost = u32::from(now[0].saturating_sub(before[0])) + u32::from(now[1].saturating_sub(before[1]));
+                let window = self.limits.rejected_window_periods.max(1);
+                if lost > 0 && matches!(self.state, State::Arming | State::Enabled) {
+                    self.rejected_window.add(obs.cycle, lost, window);
+                }
+                let rejected = self.rejected_window.count(obs.cycle, window);
+                if status_rise.is_none() && tolerant && rejected > self.limits.rejected_max_in_window {
+                    status_rise = Some(Fault::EcuRejectedRate {
+                        rejected,
+                        window,
+                        max: self.limits.rejected_max_in_window,
+                    });
+                }
+            }
+            if status_rise.is_none() {
+                status_rise = (0..4)
+                    .find(|&i| now[i] >= REJECTED_WIRE_MAX)
+                    .map(|i| Fault::EcuCounterSaturated { counter: NAMES[i] });
             }
             self.rejected = Some(now);
             self.last_status = Some(st);
@@ -2618,11 +2731,11 @@ mod tests {
     }
 
     #[test]
-    fn a_rejected_command_while_enabled_is_a_fault_naming_the_counter() {
+    fn a_command_the_ecu_refused_on_its_own_terms_is_a_fault_naming_the_counter() {
         let (mut s, k) = enabled(false);
         let v = s.observe(&Observation {
             status: Some(EcuStatus {
-                rejected_counter: 1,
+                rejected_limit: 1,
                 ..status(EcuState::Enabled)
             }),
             ..good(k, None)
@@ -2631,7 +2744,7 @@ mod tests {
         assert_eq!(
             f,
             Fault::EcuRejected {
-                counter: "RejectedCounter",
+                counter: "RejectedLimit",
                 from: 0,
                 to: 1
             }
@@ -2661,6 +2774,154 @@ mod tests {
             ..good(1, None)
         });
         assert_eq!(v.state, State::Enabled);
+    }
+
+    /// Enabled at cycle `k`, EcuStatus every 50 cycles (10 Hz at 500 Hz)
+    /// reporting `crc` and `counter` as given per status; the verdicts.
+    fn statuses(s: &mut Safety, k: u64, counts: &[(u8, u8)]) -> Vec<Verdict> {
+        counts
+            .iter()
+            .enumerate()
+            .map(|(i, &(crc, counter))| {
+                s.observe(&Observation {
+                    status: Some(EcuStatus {
+                        rejected_crc: crc,
+                        rejected_counter: counter,
+                        ..status(EcuState::Enabled)
+                    }),
+                    ..good(k + 50 * i as u64, None)
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn isolated_commands_lost_to_the_bus_are_tolerated_within_the_window() {
+        // Defaults: at most 5 rejected as damaged or late in 500 periods.
+        let (mut s, k) = enabled(false);
+        // Two rejections a second (one every fifth EcuStatus, RejectedCrc
+        // and RejectedCounter in turn), for a minute.
+        let counts: Vec<(u8, u8)> = (0..600u32).map(|i| ((i / 10) as u8, ((i + 5) / 10) as u8)).collect();
+        for v in statuses(&mut s, k, &counts) {
+            assert_eq!((v.state, v.new_fault), (State::Enabled, None));
+            assert!(v.torque_allowed);
+        }
+    }
+
+    #[test]
+    fn more_rejected_commands_than_the_window_allows_are_a_fault() {
+        let (mut s, k) = enabled(false);
+        // 2 + 3 = 5 within 100 periods: still running; the sixth trips.
+        let v = statuses(&mut s, k, &[(0, 0), (1, 1), (2, 3)]);
+        assert!(v.iter().all(|v| v.state == State::Enabled && v.new_fault.is_none()));
+        let v = s.observe(&Observation {
+            status: Some(EcuStatus {
+                rejected_crc: 2,
+                rejected_counter: 4,
+                ..status(EcuState::Enabled)
+            }),
+            ..good(k + 150, None)
+        });
+        let f = assert_trips(v, false);
+        assert_eq!(
+            f,
+            Fault::EcuRejectedRate {
+                rejected: 6,
+                window: 500,
+                max: 5
+            }
+        );
+        assert_eq!(f.reaction(), Reaction::QuickStop);
+        assert!(
+            f.to_string().contains("controller.safety.rejected_max_in_window = 5"),
+            "{f}"
+        );
+    }
+
+    #[test]
+    fn rejections_older_than_the_window_no_longer_count() {
+        let (mut s, k) = enabled(false);
+        // 5 at once, then 5 more 600 periods later (the first five out of
+        // the window by then): no fault.
+        let mut counts = vec![(0, 0), (0, 5)];
+        counts.extend(std::iter::repeat_n((0, 5), 11));
+        counts.push((0, 10));
+        let v = statuses(&mut s, k, &counts);
+        assert!(v.iter().all(|v| v.state == State::Enabled), "{:?}", v.last());
+    }
+
+    #[test]
+    fn with_no_tolerance_the_first_rejected_command_is_a_fault() {
+        let limits = SafetyLimits {
+            rejected_max_in_window: 0,
+            ..SafetyLimits::default()
+        };
+        let mut s = Safety::new(limits, false);
+        s.request_arm();
+        s.observe(&good(0, Some(EcuState::Ready)));
+        assert_eq!(s.observe(&good(1, Some(EcuState::Enabled))).state, State::Enabled);
+        let v = s.observe(&Observation {
+            status: Some(EcuStatus {
+                rejected_counter: 1,
+                ..status(EcuState::Enabled)
+            }),
+            ..good(2, None)
+        });
+        assert_eq!(
+            assert_trips(v, false),
+            Fault::EcuRejected {
+                counter: "RejectedCounter",
+                from: 0,
+                to: 1
+            }
+        );
+    }
+
+    #[test]
+    fn a_rejection_counter_at_its_wire_maximum_is_a_fault_as_it_hides_further_rejections() {
+        // Already saturated before the run (the ECU's counts are cumulative):
+        // arming faults, naming the counter and the remedy.
+        let mut s = Safety::new(SafetyLimits::default(), false);
+        s.request_arm();
+        let saturated = EcuStatus {
+            rejected_counter: REJECTED_WIRE_MAX,
+            ..status(EcuState::Ready)
+        };
+        let v = s.observe(&Observation {
+            status: Some(saturated),
+            ..good(0, None)
+        });
+        assert_eq!(v.state, State::Arming);
+        let v = s.observe(&Observation {
+            status: Some(EcuStatus {
+                state: EcuState::Enabled,
+                ..saturated
+            }),
+            ..good(1, None)
+        });
+        let f = assert_trips(v, false);
+        assert_eq!(
+            f,
+            Fault::EcuCounterSaturated {
+                counter: "RejectedCounter"
+            }
+        );
+        assert!(f.to_string().contains("power-cycle the ECU"), "{f}");
+        // Reaching it during the run, within the tolerance, faults too.
+        // One rejection every 12 EcuStatus frames (1.2 s), alone in its window.
+        let (mut s, k) = enabled(false);
+        let counts: Vec<(u8, u8)> = (0..=12 * u32::from(REJECTED_WIRE_MAX))
+            .map(|i| (0, (i / 12) as u8))
+            .collect();
+        let v = statuses(&mut s, k, &counts);
+        assert!(v[..v.len() - 1].iter().all(|v| v.new_fault.is_none()));
+        let last = v.iter().find(|v| v.new_fault.is_some()).expect("a fault");
+        assert_eq!(
+            last.new_fault,
+            Some(Fault::EcuCounterSaturated {
+                counter: "RejectedCounter"
+            })
+        );
     }
 
     #[test]

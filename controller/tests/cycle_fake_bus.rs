@@ -665,19 +665,21 @@ fn enabling_while_moving_or_with_a_bad_force_reading_is_refused() {
 }
 
 #[test]
-fn a_command_the_ecu_rejects_while_enabled_is_a_fault_and_a_quick_stop() {
+fn commands_the_ecu_keeps_rejecting_while_enabled_are_a_fault_and_a_quick_stop() {
+    // The fake ECU rejects every command from cycle 30 on and reports it in
+    // an EcuStatus each cycle: five are tolerated (a lost command each), the
+    // sixth within the window is the fault.
     let (f, fc, _, tx) = run_to_fault(|s| s.reject_from = Some(30), [0.5, 0.5], 100);
-    assert!(
-        matches!(
-            f,
-            Fault::EcuRejected {
-                counter: "RejectedCrc",
-                ..
-            }
-        ),
+    assert_eq!(
+        f,
+        Fault::EcuRejectedRate {
+            rejected: 6,
+            window: 500,
+            max: 5
+        },
         "{f:?}"
     );
-    assert!((30..32).contains(&fc), "fault at {fc}");
+    assert!((35..37).contains(&fc), "fault at {fc}");
     assert_safe_stop(&tx, fc, &f);
     assert_eq!(f.reaction().command(), Command::QuickStop);
 }

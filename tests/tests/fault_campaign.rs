@@ -45,8 +45,9 @@
 //!   demo's summary of the run; "clean" (no missed cycle, no E2E error) is
 //!   what a detected fault breaks by definition, so the table gives the
 //!   control criteria (completed, entered, final error, Lyapunov, passive)
-//!   apart from it. Every row faults (see the README's table), so no row
-//!   meets them, and the rows run 8 s rather than the whole 25 s;
+//!   apart from it. The experiment's duration is cut to the 8 s the rows
+//!   run, so "completed" means the run went to its end; the row without a
+//!   fault meets every criterion, and of the faulted rows only 0.1 % loss does;
 //! - **recording**: `run.mcap` and `bus.log` as `srx-controller run --record`
 //!   writes them, read back in full: the MCAP ends with its summary, every
 //!   cycle has its state, both files hold every frame the loop saw. The
@@ -533,12 +534,16 @@ struct Found {
     clean: bool,
 }
 
+/// Experiment 2 as shipped, its duration cut to the campaign's CYCLES, so
+/// the acceptance judges the run the campaign makes.
 fn setpoint() -> (ControllerConfig, SimConfig) {
     let exp = demo::EXPERIMENTS.iter().find(|e| e.name == "setpoint").unwrap();
-    (
-        ControllerConfig::parse(exp.text, Path::new(exp.file)).unwrap(),
-        SimConfig::parse(exp.text, Path::new(exp.file)).unwrap(),
-    )
+    let mut cfg = ControllerConfig::parse(exp.text, Path::new(exp.file)).unwrap();
+    let mut sim_cfg = SimConfig::parse(exp.text, Path::new(exp.file)).unwrap();
+    let duration_s = CYCLES as f64 / cfg.experiment.rate_hz;
+    cfg.experiment.duration_s = duration_s;
+    sim_cfg.experiment.duration_s = duration_s;
+    (cfg, sim_cfg)
 }
 
 fn run_row(name: &str, faults: FaultConfig, event: Event) -> Found {
@@ -573,6 +578,9 @@ fn run_row(name: &str, faults: FaultConfig, event: Event) -> Found {
         l.cycles = CYCLES;
     })
     .unwrap();
+    // The ECU takes what the controller sent last (the Disable ending a
+    // completed run) before its state is read.
+    rig.pump().unwrap();
     probe.recorder = None;
     recorder.finish().unwrap();
 
@@ -769,8 +777,10 @@ impl Found {
     }
 }
 
-fn is_ecu_rejected(f: &Fault) -> bool {
-    matches!(f, Fault::EcuRejected { .. })
+/// More commands rejected as damaged or out of their cycle than the
+/// controller tolerates (`controller.safety.rejected_max_in_window`).
+fn is_rejected_rate(f: &Fault) -> bool {
+    matches!(f, Fault::EcuRejectedRate { .. })
 }
 
 fn is_missing(f: &Fault) -> bool {
@@ -800,6 +810,19 @@ fn delay(periods: f64) -> FaultConfig {
 // ---------------------------------------------------------------------------
 // The rows.
 
+/// The campaign's own control: without faults the run meets every
+/// criterion, so a row that misses its acceptance misses it for its fault.
+#[test]
+fn no_fault() {
+    let r = run_row("none", FaultConfig::default(), Event::None);
+    r.print("none");
+    r.assert_probe_agrees();
+    r.assert_recording_complete();
+    assert!(r.probe.fault.is_none(), "{:?}", r.probe.fault);
+    assert!(matches!(r.result.outcome, Outcome::Completed), "{:?}", r.result.outcome);
+    assert!(r.control_ok && r.clean);
+}
+
 #[test]
 fn loss_0_1_percent() {
     let r = run_row("loss-0.1", loss(0.001), Event::None);
@@ -808,11 +831,13 @@ fn loss_0_1_percent() {
     r.assert_recording_complete();
     assert_eq!(r.latency("missing sample"), Some(0));
     // A lost Sync leaves the ECU in the cycle before, so the TorqueCmd that
-    // follows has the wrong alive counter: rejected, and the controller
-    // faults on the rejection when the next EcuStatus reports it.
+    // follows has the wrong alive counter: rejected (the ECU keeps the
+    // previous torque for that cycle). A few a second are tolerated, as
+    // missing samples are: the run completes and meets its acceptance.
     assert!(r.rig.ecu_counts.rejected_counter > 0);
-    r.assert_faulted_safely(is_ecu_rejected, 300);
-    assert!(!r.control_ok);
+    assert!(r.probe.fault.is_none(), "{:?}", r.probe.fault);
+    assert!(matches!(r.result.outcome, Outcome::Completed), "{:?}", r.result.outcome);
+    assert!(r.control_ok);
 }
 
 #[test]
@@ -822,7 +847,10 @@ fn loss_1_percent() {
     r.assert_probe_agrees();
     r.assert_recording_complete();
     assert_eq!(r.latency("missing sample"), Some(0));
-    r.assert_faulted_safely(|f| is_ecu_rejected(f) || is_missing(f), 300);
+    // Lost TorqueCmds and rejected ones in a row: the ECU's watchdog brakes
+    // (CommandTimeout), and the controller faults on the ECU leaving Enabled.
+    assert!(r.latency("ECU watchdog").is_some(), "{}", r.detections());
+    r.assert_faulted_safely(|f| matches!(f, Fault::EcuLeftEnabled { .. }), 300);
 }
 
 #[test]
@@ -832,7 +860,7 @@ fn loss_10_percent() {
     r.assert_probe_agrees();
     r.assert_recording_complete();
     assert_eq!(r.latency("missing sample"), Some(0));
-    r.assert_faulted_safely(|f| is_ecu_rejected(f) || is_missing(f), 60);
+    r.assert_faulted_safely(is_missing, 20);
 }
 
 #[test]
@@ -845,7 +873,7 @@ fn delay_half_a_period() {
     // sent late in its period and delayed half a period more reaches the
     // ECU after the next Sync: rejected.
     assert!(r.rig.ecu_counts.rejected_counter > 0);
-    r.assert_faulted_safely(is_ecu_rejected, 300);
+    r.assert_faulted_safely(is_rejected_rate, 3000);
 }
 
 #[test]
@@ -855,7 +883,7 @@ fn delay_one_period() {
     r.assert_probe_agrees();
     r.assert_recording_complete();
     assert!(r.latency("E2E counter").is_some_and(|c| c <= 5), "{}", r.detections());
-    r.assert_faulted_safely(is_ecu_rejected, 300);
+    r.assert_faulted_safely(|f| matches!(f, Fault::E2eErrors { .. }), 3000);
 }
 
 #[test]
@@ -865,7 +893,7 @@ fn delay_three_periods() {
     r.assert_probe_agrees();
     r.assert_recording_complete();
     assert!(r.latency("E2E counter").is_some_and(|c| c <= 5), "{}", r.detections());
-    r.assert_faulted_safely(is_ecu_rejected, 300);
+    r.assert_faulted_safely(is_rejected_rate, 3000);
 }
 
 #[test]
@@ -882,7 +910,7 @@ fn duplicates() {
     // TorqueCmd is a second command for the cycle to the ECU: rejected.
     assert!(r.probe.e2e_counter > 0);
     assert!(r.rig.ecu_counts.rejected_counter > 0);
-    r.assert_faulted_safely(is_ecu_rejected, 300);
+    r.assert_faulted_safely(is_rejected_rate, 3000);
 }
 
 #[test]
@@ -901,7 +929,7 @@ fn bit_flips() {
     assert_eq!(r.probe.e2e_crc + status_crc, r.rig.ctl.recv_stats().flipped);
     assert_eq!(r.latency("E2E CRC"), Some(0));
     assert!(r.rig.ecu_counts.rejected_crc > 0);
-    r.assert_faulted_safely(is_ecu_rejected, 300);
+    r.assert_faulted_safely(is_rejected_rate, 3000);
 }
 
 #[test]
@@ -918,7 +946,7 @@ fn reordering() {
     // swapped behind the next Sync reaches the ECU in the wrong cycle.
     assert_eq!(r.probe.e2e_crc + r.probe.e2e_counter, 0);
     assert!(r.rig.ecu_counts.rejected_counter > 0);
-    r.assert_faulted_safely(is_ecu_rejected, 300);
+    r.assert_faulted_safely(is_rejected_rate, 3000);
 }
 
 #[test]
