@@ -15,9 +15,11 @@
 //! 24 MAC bits, [`CONTROLLER_CMD`] 32.
 //!
 //! Freshness:
-//! - `TorqueCmd`: the 32-bit cycle number of the Sync it answers. Its low 4
-//!   bits are the frame's AliveCounter; the receiver takes the rest from the
-//!   last Sync, so a frame captured in an earlier cycle fails the MAC.
+//! - `TorqueCmd`: the 32-bit cycle number of the Sync it answers (its low 4
+//!   bits are also the frame's AliveCounter). The receiver verifies the MAC
+//!   against the cycle of the last Sync it saw, not against a value rebuilt
+//!   from the frame's AliveCounter, so a frame captured in an earlier cycle
+//!   fails the MAC whatever its counter says (`docs/ecu-contract.md` 2.2).
 //! - `ControllerCmd`: a 32-bit message counter, one up per command sent; its
 //!   low 8 bits are the frame's `Sequence`. The receiver keeps the last
 //!   accepted value ([`CounterWindow`]) and accepts only a larger one, at most

@@ -696,6 +696,111 @@ fn killed_controller_makes_the_ecu_zero_torque_and_report_command_timeout() {
     assert!(r.count(SYNC_ID) > 0);
 }
 
+/// The fault campaign's "ECU restarts" row on a real vcan0: SIGKILL to a
+/// realtime srx-sim-ecu while the controller drives the arm, a new one 50 ms
+/// later (a power cycle). The controller faults on what it sees first: the
+/// missing samples, the missing EcuStatus, or the restarted ECU's power-up
+/// latch (the test experiment tolerates 0.5 s of missing frames, for the
+/// emulated machine's stalls, so which one comes first varies). It sends its
+/// reaction with zero torque and never enables the restarted ECU, which stays
+/// latched in Fault PowerUp with no torque.
+#[test]
+#[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
+fn restarted_ecu_faults_the_controller_and_stays_latched_without_torque() {
+    let run = scenario(
+        "restart-ecu",
+        "restart-ecu.sh",
+        realtime_experiment_lasting(6),
+        &["1", "0.05"],
+    );
+    let ctx = run.context();
+    assert_eq!(run.ecu_rc, 137, "the first ECU dies of SIGKILL\n{ctx}");
+    assert_eq!(run.ctl_rc, 3, "the controller's fault exit status\n{ctx}");
+    let fault_line = run
+        .ctl_stderr
+        .lines()
+        .find(|l| l.starts_with("srx-controller: fault at cycle"))
+        .unwrap_or_else(|| panic!("no fault line\n{ctx}"));
+    assert!(
+        [
+            "sensor frames missing",
+            "no EcuStatus (0x300) for",
+            "fault code 8 (PowerUp)"
+        ]
+        .iter()
+        .any(|cause| fault_line.contains(cause)),
+        "the controller faults on the frames the dead ECU no longer sends or on the new one's latch: {fault_line}\n{ctx}"
+    );
+    let reaction = [
+        ("(ControllerCmd Disable)", ControllerCmdCommand::Disable),
+        ("(ControllerCmd QuickStop)", ControllerCmdCommand::QuickStop),
+    ]
+    .into_iter()
+    .find(|(name, _)| fault_line.contains(name))
+    .map(|(_, c)| c)
+    .unwrap_or_else(|| panic!("the fault line names no Disable or QuickStop reaction: {fault_line}\n{ctx}"));
+    let r = &run.report;
+    assert_eq!(r.capture_dropped, 0, "candump lost frames\n{ctx}");
+    let last_enabled = r
+        .torque_cmds
+        .iter()
+        .rposition(|c| c.enable)
+        .unwrap_or_else(|| panic!("the controller never drove the arm\n{ctx}"));
+    let killed_at = r.torque_cmds[last_enabled].t;
+    // From the fault on: every TorqueCmd zero with Enable off, no Enable or
+    // ResetFaults, and the reaction (torque off) sent.
+    assert!(
+        r.torque_cmds[last_enabled + 1..]
+            .iter()
+            .all(|c| !c.enable && c.tau == [0.0, 0.0]),
+        "a TorqueCmd after the fault was not zero and off\n{ctx}"
+    );
+    let after: Vec<_> = r
+        .commands
+        .iter()
+        .filter(|(t, _)| *t > killed_at)
+        .map(|(_, c)| *c)
+        .collect();
+    assert!(
+        after.contains(&reaction),
+        "the controller did not send its reaction {reaction:?} after the fault: {after:?}\n{ctx}"
+    );
+    assert!(
+        !after
+            .iter()
+            .any(|c| matches!(c, ControllerCmdCommand::Enable | ControllerCmdCommand::ResetFaults)),
+        "the controller tried to enable the restarted ECU: {after:?}\n{ctx}"
+    );
+    // The restarted ECU: latched in Fault PowerUp from its first status on,
+    // never Enabled, never a torque.
+    let restarted = r
+        .statuses
+        .iter()
+        .position(|s| s.t > killed_at && s.fault == EcuStatusFaultCode::PowerUp)
+        .unwrap_or_else(|| panic!("no EcuStatus of the restarted ECU (Fault PowerUp)\n{ctx}"));
+    let latched = &r.statuses[restarted..];
+    assert!(
+        latched
+            .iter()
+            .all(|s| s.state == EcuStatusState::Fault && s.fault == EcuStatusFaultCode::PowerUp && !s.torque_active),
+        "the restarted ECU left its power-up latch: {:?}\n{ctx}",
+        latched
+            .iter()
+            .find(|s| s.state != EcuStatusState::Fault || s.torque_active)
+    );
+    assert!(
+        latched.len() >= 5,
+        "the restarted ECU reported for a second at 10 Hz: {} statuses\n{ctx}",
+        latched.len()
+    );
+    let off_s = (r.statuses[restarted].t.0 - killed_at.0) as f64 * 1e-9;
+    eprintln!(
+        "restart-ecu: controller says: {fault_line}\n  last enabled TorqueCmd -> first status of the restarted ECU {:.0} ms; {} statuses latched; commands after: {after:?}",
+        off_s * 1e3,
+        latched.len()
+    );
+}
+
 /// `ip link set vcan0 down` under a running controller: it faults with a message
 /// naming the interface, its recording is complete and readable, and what it
 /// recorded is what the bus carried up to then.
