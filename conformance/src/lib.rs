@@ -182,6 +182,9 @@ pub fn run(bus: &mut dyn Bus, opts: &Options, stop: &AtomicBool) -> Result<Repor
         }
         let mut attempts = 0;
         let mut disturbed_before: Vec<String> = Vec::new();
+        // What earlier failed attempts saw: a retry starts from the state the
+        // failure left, so the first failure is often the telling one.
+        let mut failed_before: Vec<String> = Vec::new();
         let rep = loop {
             attempts += 1;
             let from = m.cycles.len();
@@ -224,8 +227,14 @@ pub fn run(bus: &mut dyn Bus, opts: &Options, stop: &AtomicBool) -> Result<Repor
                         .filter(|_| step.retry && attempts < steps::MAX_ATTEMPTS)
                     {
                         disturbed_before.push(why.clone());
+                        failed_before.push(format!("attempt {attempts}: expected {expected}, saw {seen}"));
                         continue;
                     }
+                    let seen = if failed_before.is_empty() {
+                        seen
+                    } else {
+                        format!("{seen} (earlier: {})", failed_before.join("; "))
+                    };
                     let mut n = note();
                     if let Some(why) = disturbed {
                         n = format!(
