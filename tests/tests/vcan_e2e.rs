@@ -110,6 +110,14 @@ impl Run {
         SimConfig::load(&self.experiment).unwrap_or_else(|e| panic!("{e}"))
     }
 
+    /// The controller's one line saying which fault stopped it.
+    fn fault_line(&self) -> &str {
+        self.ctl_stderr
+            .lines()
+            .find(|l| l.starts_with("srx-controller: fault at cycle"))
+            .unwrap_or_else(|| panic!("no fault line\n{}", self.context()))
+    }
+
     /// The number N of "run completed: N cycles", if the controller said it.
     fn completed_cycles(&self) -> Option<u64> {
         self.ctl_stdout
@@ -716,11 +724,7 @@ fn restarted_ecu_faults_the_controller_and_stays_latched_without_torque() {
     let ctx = run.context();
     assert_eq!(run.ecu_rc, 137, "the first ECU dies of SIGKILL\n{ctx}");
     assert_eq!(run.ctl_rc, 3, "the controller's fault exit status\n{ctx}");
-    let fault_line = run
-        .ctl_stderr
-        .lines()
-        .find(|l| l.starts_with("srx-controller: fault at cycle"))
-        .unwrap_or_else(|| panic!("no fault line\n{ctx}"));
+    let fault_line = run.fault_line();
     assert!(
         [
             "sensor frames missing",
@@ -815,11 +819,7 @@ fn interface_down_faults_the_controller_and_keeps_its_recording() {
     );
     let ctx = run.context();
     assert_eq!(run.ctl_rc, 3, "the controller's fault exit status\n{ctx}");
-    let fault_line = run
-        .ctl_stderr
-        .lines()
-        .find(|l| l.starts_with("srx-controller: fault at cycle"))
-        .unwrap_or_else(|| panic!("no fault line\n{ctx}"));
+    let fault_line = run.fault_line();
     assert!(
         run.ctl_stderr
             .contains("interface vcan0 is down: bring it up with 'ip link set up vcan0'"),
