@@ -17,6 +17,9 @@
 #   FUZZ_PROFILE    release (default) or dev (builds faster, runs slower)
 #   FUZZ_TARGET_DIR where to build (default fuzz/target)
 #   FUZZ_RSS_MB     libFuzzer's -rss_limit_mb (default 2048): more is a crash
+#   FUZZ_RUNS       stop each target after this many executions (libFuzzer's
+#                   -runs), or at SECONDS, whichever comes first: e.g.
+#                   FUZZ_RUNS=10000000 bash scripts/fuzz.sh all 5400
 #
 # The working corpus (fuzz/corpus/TARGET, not committed) starts from the
 # committed seeds and grows as the fuzzer finds new coverage. cargo-fuzz needs
@@ -30,6 +33,7 @@ sanitizer=${FUZZ_SANITIZER:-none}
 profile=${FUZZ_PROFILE:-release}
 target_dir=${FUZZ_TARGET_DIR:-$root/fuzz/target}
 rss_mb=${FUZZ_RSS_MB:-2048}
+runs=${FUZZ_RUNS:-}
 export RUSTC_BOOTSTRAP=1
 
 die() {
@@ -86,6 +90,7 @@ fi
 which=${1:-all}
 seconds=${2:-60}
 [[ $seconds =~ ^[1-9][0-9]*$ ]] || die "SECONDS must be a whole number above 0, not '$seconds'"
+[ -z "$runs" ] || [[ $runs =~ ^[1-9][0-9]*$ ]] || die "FUZZ_RUNS must be a whole number above 0, not '$runs'"
 if [ "$which" = all ]; then
     run=("${TARGETS[@]}")
 else
@@ -110,7 +115,7 @@ for t in "${run[@]}"; do
     # The corpus directory first: libFuzzer writes new inputs to it; the seeds
     # are read only.
     nice -n 10 "$(binary "$t")" \
-        -max_total_time="$seconds" -print_final_stats=1 -rss_limit_mb="$rss_mb" -timeout=20 \
+        -max_total_time="$seconds" ${runs:+-runs="$runs"} -print_final_stats=1 -rss_limit_mb="$rss_mb" -timeout=20 \
         -artifact_prefix="$artifacts" "$corpus" "$root/fuzz/seeds/$t" >"$log" 2>&1 || rc=$?
     execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
     rate=$(sed -n 's/^stat::average_exec_per_sec: *//p' "$log" | tail -1)
