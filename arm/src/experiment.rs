@@ -435,14 +435,18 @@ const ERROR_LINE_MAX_CHARS: usize = 160;
 
 /// One line of an error that quotes the file, safe for a terminal: control
 /// characters (ANSI escapes, carriage returns) escaped, cut after
-/// [`ERROR_LINE_MAX_CHARS`] characters.
+/// [`ERROR_LINE_MAX_CHARS`] characters of what is shown (an escaped
+/// character counts as its escape: `\u{11}` is six).
 fn printable(line: &str) -> String {
     let mut out = String::new();
-    for (n, c) in line.chars().enumerate() {
-        if n == ERROR_LINE_MAX_CHARS {
+    let mut shown = 0;
+    for c in line.chars() {
+        let width = if c.is_control() { c.escape_default().count() } else { 1 };
+        if shown + width > ERROR_LINE_MAX_CHARS {
             out.push_str("...");
             break;
         }
+        shown += width;
         if c.is_control() {
             out.extend(c.escape_default());
         } else {
@@ -462,6 +466,17 @@ mod tests {
     struct View {
         experiment: ExperimentSection,
         controller: OtherSection,
+    }
+
+    /// Found by the `experiment` fuzz target: a line of control characters
+    /// quoted by toml's error grew sixfold when escaped, past 1 KB.
+    #[test]
+    fn a_quoted_line_of_control_characters_stays_short_once_escaped() {
+        let text = format!("xp{}\n", "\u{11}".repeat(400));
+        let e = parse::<View>(&text, Path::new("exp.toml")).unwrap_err().to_string();
+        assert!(e.len() < 600, "{} bytes: {e}", e.len());
+        assert!(!e.chars().any(|c| c.is_control()), "{e:?}");
+        assert!(e.contains("\\u{11}") && e.ends_with("...)"), "{e}");
     }
 
     #[test]
