@@ -117,8 +117,12 @@ pub const MAX_OBJECT: u32 = 16 << 20;
 /// Largest CAN object accepted \[bytes\] (the largest real one,
 /// `CAN_FD_MESSAGE_64` with 64 data bytes, is about 150).
 pub const MAX_CAN_OBJECT: u32 = 4096;
-/// The decompressed-data buffer \[bytes\].
+/// The decompressed-data buffer at its largest \[bytes\].
 const INNER_BUF: usize = 256 << 10;
+/// The decompressed-data buffer at the start \[bytes\]: it doubles each
+/// time it has been used up, to [`INNER_BUF`], so a small file (or a
+/// fuzzer's input) does not pay for zeroing the whole buffer.
+const INNER_BUF_START: usize = 4 << 10;
 /// Decompressed data per container the writer puts in one container \[bytes\].
 pub const CONTAINER_LEN: usize = 128 << 10;
 
@@ -318,7 +322,7 @@ pub struct BlfReader<R: BufRead> {
     /// previous container, for places.
     containers: [(u64, u64); 2],
     inflate: Decompress,
-    buf: Box<[u8]>,
+    buf: Vec<u8>,
     pos: usize,
     end: usize,
     /// Position in the object stream of `buf[0]`.
@@ -471,7 +475,7 @@ impl<R: BufRead> BlfReader<R> {
             cur_out: 0,
             containers: [(0, 0); 2],
             inflate: Decompress::new(true),
-            buf: vec![0u8; INNER_BUF].into_boxed_slice(),
+            buf: vec![0u8; INNER_BUF_START],
             pos: 0,
             end: 0,
             base: 0,
@@ -751,7 +755,7 @@ impl<R: BufRead> BlfReader<R> {
         }
     }
 
-    /// Makes at least `need` bytes (at most the buffer) available at `pos`,
+    /// Makes at least `need` bytes (at most [`INNER_BUF`]) available at `pos`,
     /// reading containers as needed.
     fn fill(&mut self, need: usize) -> Result<Fill, BlfError> {
         if self.end - self.pos >= need {
@@ -762,6 +766,12 @@ impl<R: BufRead> BlfReader<R> {
             self.base += self.pos as u64;
             self.end -= self.pos;
             self.pos = 0;
+            // A buffer used up: the file is longer than it, so it grows
+            // (amortised, as a Vec does), up to INNER_BUF.
+            if self.buf.len() < INNER_BUF {
+                let grown = (self.buf.len() * 2).max(need).min(INNER_BUF);
+                self.buf.resize(grown, 0);
+            }
         }
         while self.end - self.pos < need {
             match self.cur {
@@ -1728,6 +1738,38 @@ mod tests {
         let k = CONTAINER_LEN / 48;
         assert_eq!((r.frames[k].container, r.frames[k].offset), (144, (k * 48) as u64));
         assert!(r.frames[k + 1].container > 144);
+    }
+
+    #[test]
+    fn the_inner_buffer_starts_small_and_grows_to_its_cap_on_a_long_file() {
+        // One frame: the reader zeroes 4 KB, not the 256 KB a long file uses.
+        let mut w = BlfWriter::new(Cursor::new(Vec::new())).unwrap();
+        w.write(Timestamp(T0_NS), "can0", &Frame::new(0x10, &[1, 2]).unwrap(), None)
+            .unwrap();
+        let (out, _) = w.finish().unwrap();
+        let mut r = BlfReader::new(out.get_ref().as_slice(), false).unwrap();
+        assert!(r.next_frame().unwrap().is_ok());
+        assert!(r.next_frame().is_none());
+        assert_eq!(r.buf.len(), INNER_BUF_START);
+        // Many containers: every frame intact across each growth, and the
+        // buffer at its cap, not past it.
+        let n = 4 * INNER_BUF / 48;
+        let mut w = BlfWriter::new(Cursor::new(Vec::new())).unwrap();
+        for i in 0..n {
+            let f = Frame::new((i % 0x800) as u32, &(i as u64).to_le_bytes()).unwrap();
+            w.write(Timestamp(T0_NS + i as u64), "can0", &f, None).unwrap();
+        }
+        let (out, _) = w.finish().unwrap();
+        let mut r = BlfReader::new(out.get_ref().as_slice(), false).unwrap();
+        let mut i = 0u64;
+        while let Some(f) = r.next_frame() {
+            let f = f.unwrap();
+            assert_eq!((f.frame.data(), f.t), (&i.to_le_bytes()[..], Timestamp(T0_NS + i)));
+            i += 1;
+        }
+        assert_eq!(i, n as u64);
+        assert_eq!(r.end(), Some(ReadEnd::Complete));
+        assert_eq!(r.buf.len(), INNER_BUF);
     }
 
     #[test]
