@@ -22,6 +22,8 @@
 //!   reader that applies them to every channel and message.
 //! - [`alloc`]: a global allocator that remembers the largest request (the
 //!   damaged-log tests: no reader allocates what a damaged length claims).
+//! - [`fed_inputs`]: the fuzz targets' seeds (damaged too) or a fuzz corpus
+//!   fed to a binary, each run ending with exit 0 or one clear line.
 //! - [`frames`]: the frames an ECU sends (sensor frames sealed for a cycle,
 //!   `EcuStatus`) and decoders of what the controller sends, for test doubles.
 //!
@@ -33,6 +35,7 @@ pub mod alloc;
 pub mod closed_loop;
 pub mod experiments;
 pub mod fake;
+pub mod fed_inputs;
 pub mod foxglove;
 pub mod frames;
 pub mod motion;
