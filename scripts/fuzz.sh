@@ -20,6 +20,20 @@
 #   FUZZ_RUNS       stop each target after this many executions (libFuzzer's
 #                   -runs), or at SECONDS, whichever comes first: e.g.
 #                   FUZZ_RUNS=10000000 bash scripts/fuzz.sh all 5400
+#   FUZZ_TRACE_COMPARES
+#                   1 (default) or 0: 0 builds without libFuzzer's comparison
+#                   tracing (cargo fuzz --no-trace-compares, into
+#                   FUZZ_TARGET_DIR-no-cmp): about twice the executions a
+#                   second for dbc_load, whose time goes mostly to tracing
+#                   the grammar's compares, but mutations no longer learn
+#                   the values an input is compared with. Use it to go on
+#                   from a corpus grown with tracing, not to start one.
+#   GLIBC_TUNABLES  default glibc.malloc.mmap_threshold=4194304:
+#                   glibc.malloc.trim_threshold=16777216 for the fuzzers, so
+#                   a block of a few hundred KB that an input allocates and
+#                   frees (the BLF writer's deflate state) is reused from the
+#                   heap instead of mapped and faulted in afresh each time:
+#                   the blf target spent almost half its time in the kernel.
 #
 # The working corpus (fuzz/corpus/TARGET, not committed) starts from the
 # committed seeds and grows as the fuzzer finds new coverage. cargo-fuzz needs
@@ -34,6 +48,16 @@ profile=${FUZZ_PROFILE:-release}
 target_dir=${FUZZ_TARGET_DIR:-$root/fuzz/target}
 rss_mb=${FUZZ_RSS_MB:-2048}
 runs=${FUZZ_RUNS:-}
+trace_compares=${FUZZ_TRACE_COMPARES:-1}
+case $trace_compares in
+1) ;;
+0) target_dir=${target_dir}-no-cmp ;;
+*)
+    echo "fuzz.sh: FUZZ_TRACE_COMPARES must be 1 or 0, not '$trace_compares'" >&2
+    exit 2
+    ;;
+esac
+export GLIBC_TUNABLES=${GLIBC_TUNABLES:-glibc.malloc.mmap_threshold=4194304:glibc.malloc.trim_threshold=16777216}
 export RUSTC_BOOTSTRAP=1
 
 die() {
@@ -55,6 +79,7 @@ ensure_cargo_fuzz() {
 
 build() {
     local flags=(-s "$sanitizer" --fuzz-dir fuzz --target-dir "$target_dir")
+    [ "$trace_compares" = 0 ] && flags+=(--no-trace-compares)
     case $profile in
     release) ;;
     dev) flags+=(--dev) ;;
