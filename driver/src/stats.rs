@@ -55,6 +55,13 @@ pub const MAX_IDS: usize = 4096;
 const COARSE: usize = 64;
 const WINDOW_NS: u64 = 1_000_000_000;
 
+/// Whether time `t` is `n` or more load windows after `start` \[ns\]. A
+/// log's times may stand anywhere in u64 nanoseconds (a BLF file's start date
+/// reaches 2554): a window whose end is past u64::MAX never ends.
+fn windows_passed(start: u64, n: u64, t: u64) -> bool {
+    start.checked_add(n * WINDOW_NS).is_some_and(|end| t >= end)
+}
+
 /// The fixed-size accumulator of one id.
 #[derive(Clone, Debug)]
 pub struct IdAccumulator {
@@ -429,11 +436,11 @@ impl LogStats {
         let now = now.as_nanos();
         self.first?;
         let pct = |bits: u64| bits as f64 / self.bitrate as f64 * 100.0;
-        if now >= self.window_start + 2 * WINDOW_NS {
+        if windows_passed(self.window_start, 2, now) {
             Some(0.0)
-        } else if now >= self.window_start + WINDOW_NS {
+        } else if windows_passed(self.window_start, 1, now) {
             Some(pct(self.window_bits))
-        } else if self.window_start >= self.first.unwrap_or(0) + WINDOW_NS {
+        } else if windows_passed(self.first.unwrap_or(0), 1, self.window_start) {
             Some(pct(self.last_window_bits))
         } else {
             None
@@ -451,11 +458,11 @@ impl LogStats {
         self.last = self.last.max(t);
         let bits = frame_bits(frame.len(), frame.extended, self.stuffing) as u64;
         self.bits += bits;
-        if t >= self.window_start + WINDOW_NS {
+        if windows_passed(self.window_start, 1, t) {
             self.peak_window_bits = self.peak_window_bits.max(self.window_bits);
             // The window just ended was the last complete one only when the
             // frame falls in the window right after it.
-            self.last_window_bits = if t < self.window_start + 2 * WINDOW_NS {
+            self.last_window_bits = if !windows_passed(self.window_start, 2, t) {
                 self.window_bits
             } else {
                 0

@@ -281,6 +281,31 @@ fn stats_memory_does_not_grow_with_the_log() {
 }
 
 #[test]
+fn stats_of_frames_at_the_end_of_u64_nanoseconds_do_not_overflow() {
+    // Found by feeding the blf fuzz corpus to `srxcan stats`: a BLF start
+    // date near 2554 puts frames within a second of u64::MAX ns, where the
+    // load window's end overflowed (a panic in a debug build, a wrapped
+    // window in release).
+    let mut st = LogStats::new(500_000, Stuffing::WorstCase);
+    let t0 = u64::MAX - 1_500_000_000;
+    for k in 0..4u64 {
+        st.add(Timestamp(t0 + k * 500_000_000), &Frame::new(0x10, &[0; 8]).unwrap());
+    }
+    // The last at u64::MAX itself. The last complete window (t0 to
+    // t0 + 1 s) held two frames; the one from t0 + 1 s would end past
+    // u64::MAX, so it never ends and holds the other two.
+    let now = Timestamp(u64::MAX);
+    let bits = frame_bits(8, false, Stuffing::WorstCase) as f64;
+    let recent = st.recent_load_percent(now).unwrap();
+    assert!((recent - 2.0 * bits / 500_000.0 * 100.0).abs() < 1e-9, "{recent}");
+    let rep = st.finish(|_, _| None);
+    assert_eq!(rep.frames, 4);
+    assert_eq!(rep.ids[0].count, 4);
+    assert!((rep.duration_s - 1.5).abs() < 1e-6, "{}", rep.duration_s);
+    assert!(rep.load_percent.is_finite() && rep.peak_load_percent.is_finite());
+}
+
+#[test]
 fn convert_writes_raw_and_decoded_channels_with_schemas() {
     let db = Database::parse(srx_driver::SRX4CH_DBC).unwrap();
     let dir = tempdir();
