@@ -3,7 +3,7 @@
 //! and lenient), `stats` and `busload`; each run ends with exit 0 or one clear
 //! line, never a panic, an abort, a signal or a run past its data limit.
 //!
-//! `SRX_FEED_CORPUS=fuzz/corpus cargo test --release -p srx-driver --test
+//! `SRX_FEED_CORPUS=fuzz/corpus cargo test -p srx-driver --test
 //! srxcan_fed_fuzz_inputs` feeds a fuzz run's whole corpus instead.
 
 use srx_testkit::fed_inputs::{Feed, inputs};

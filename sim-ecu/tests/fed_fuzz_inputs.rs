@@ -4,7 +4,7 @@
 //! there, is opened). Each run ends in one clear line, never a panic, an
 //! abort, a signal or a run past its data limit.
 //!
-//! `SRX_FEED_CORPUS=fuzz/corpus cargo test --release -p srx-sim-ecu --test
+//! `SRX_FEED_CORPUS=fuzz/corpus cargo test -p srx-sim-ecu --test
 //! fed_fuzz_inputs` feeds a fuzz run's whole corpus instead.
 
 use srx_testkit::fed_inputs::{Feed, inputs};
