@@ -114,12 +114,12 @@ impl Feed<'_> {
     /// how many runs succeeded and how many were refused with one line.
     /// Panics (the test fails) listing every run that did not end so.
     pub fn run(&self, dir: &Path, inputs: &[Input]) -> (usize, usize) {
-        std::fs::create_dir_all(dir).unwrap();
+        std::fs::create_dir_all(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
         let path = dir.join("input");
         let (mut ok, mut refused) = (0, 0);
         let mut bad = Vec::new();
         for i in inputs {
-            std::fs::write(&path, &i.bytes).unwrap();
+            std::fs::write(&path, &i.bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             match self.one(&path) {
                 Ok(true) => ok += 1,
                 Ok(false) => refused += 1,
@@ -153,7 +153,9 @@ impl Feed<'_> {
             .spawn()
             .map_err(|e| format!("cannot start: {e}"))?;
         // A reader thread, so that a long stderr cannot block the child.
-        let mut stderr = child.stderr.take().unwrap();
+        let Some(mut stderr) = child.stderr.take() else {
+            return Err("no stderr pipe".into());
+        };
         let reader = std::thread::spawn(move || {
             let mut s = Vec::new();
             let _ = stderr.read_to_end(&mut s);
