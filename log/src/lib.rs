@@ -53,6 +53,7 @@ pub mod mf4;
 pub mod play;
 pub mod pycsv;
 pub mod read;
+mod source;
 pub mod text;
 pub mod trc;
 pub mod write;

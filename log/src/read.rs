@@ -70,9 +70,10 @@
 //! ```
 
 use crate::blf::{BlfError, BlfReader};
-use crate::candump::{CandumpError, CandumpReader, LineErrorKind};
-use crate::mcap::{CAN_RAW_TOPIC, McapError, McapFrameReader, ReadEnd};
+use crate::candump::{CandumpError, CandumpReader};
+use crate::mcap::{CAN_RAW_TOPIC, McapError, McapFrameReader};
 use crate::mf4::{MdfError, MdfReader};
+use crate::source::{BlfSource, CandumpSource, FormatSource, McapSource, MdfSource, TextSource};
 use crate::text::{TextError, TextReader};
 pub use crate::text::{TextFormat, detect_text_format};
 use srx_protocol::frame::{Frame, Timestamp};
@@ -512,29 +513,21 @@ fn spool(head: &[u8], src: &mut impl Read) -> io::Result<std::fs::File> {
     Ok(f)
 }
 
+/// The format's reader: candump on its own for [`LogReader::for_each`]'s
+/// fast path, every other format behind [`FormatSource`].
 enum Source {
-    Candump(CandumpReader<BufReader<Counting>>),
-    Mcap(Box<McapFrameReader<BufReader<Counting>>>),
-    Text(Box<TextReader<BufReader<Counting>>>),
-    Blf(Box<BlfReader<BufReader<Counting>>>),
-    Mdf(Box<MdfReader<CountingSeek>>),
+    Candump(CandumpSource<BufReader<Counting>>),
+    Other(Box<dyn FormatSource + Send>),
 }
 
-/// A streaming reader of either log format (see the [module docs](self)).
+/// A streaming reader of any log format (see the [module docs](self)).
 pub struct LogReader {
     name: String,
     src: Source,
     lenient: bool,
     read: Arc<AtomicU64>,
     total: Option<u64>,
-    mcap_skipped: u64,
-    mcap_last_skip: Option<String>,
-    truncation: Option<(u64, u64)>,
     done: bool,
-    /// Interface names of the BLF channels seen, and which was named last.
-    blf_ifaces: (Vec<(u16, String)>, usize),
-    /// Interface names of the MDF bus channels seen, and which was named last.
-    mdf_ifaces: (Vec<(Option<u32>, String)>, usize),
 }
 
 impl LogReader {
@@ -620,16 +613,11 @@ impl LogReader {
         })?;
         Ok(LogReader {
             name: name.to_owned(),
-            src: Source::Mdf(Box::new(r)),
+            src: Source::Other(Box::new(MdfSource::new(r))),
             lenient,
             read,
             total,
-            mcap_skipped: 0,
-            mcap_last_skip: None,
-            truncation: None,
             done: false,
-            blf_ifaces: (Vec::new(), 0),
-            mdf_ifaces: (Vec::new(), 0),
         })
     }
 
@@ -690,17 +678,17 @@ impl LogReader {
                 name: name.to_owned(),
                 source,
             })?;
-            Source::Blf(Box::new(r))
+            Source::Other(Box::new(BlfSource::new(r)))
         } else if let Some(format) = text {
             let mut r = TextReader::new(buf, format);
             r.set_lenient(lenient);
-            Source::Text(Box::new(r))
+            Source::Other(Box::new(TextSource(r)))
         } else if detect_format(head) == LogFormat::Mcap {
-            Source::Mcap(Box::new(McapFrameReader::new(buf)))
+            Source::Other(Box::new(McapSource::new(McapFrameReader::new(buf), lenient)))
         } else {
             let mut r = CandumpReader::new(buf);
             r.set_lenient(lenient);
-            Source::Candump(r)
+            Source::Candump(CandumpSource(r))
         };
         Ok(LogReader {
             name: name.to_owned(),
@@ -708,12 +696,7 @@ impl LogReader {
             lenient,
             read,
             total,
-            mcap_skipped: 0,
-            mcap_last_skip: None,
-            truncation: None,
             done: false,
-            blf_ifaces: (Vec::new(), 0),
-            mdf_ifaces: (Vec::new(), 0),
         })
     }
 
@@ -730,16 +713,13 @@ impl LogReader {
 
     /// The detected format.
     pub fn format(&self) -> LogFormat {
+        self.source().format()
+    }
+
+    fn source(&self) -> &dyn FormatSource {
         match &self.src {
-            Source::Candump(_) => LogFormat::Candump,
-            Source::Mcap(_) => LogFormat::Mcap,
-            Source::Text(r) => match r.format() {
-                TextFormat::Asc => LogFormat::Asc,
-                TextFormat::Trc => LogFormat::Trc,
-                TextFormat::Csv => LogFormat::Csv,
-            },
-            Source::Blf(_) => LogFormat::Blf,
-            Source::Mdf(_) => LogFormat::Mf4,
+            Source::Candump(r) => r,
+            Source::Other(r) => r.as_ref(),
         }
     }
 
@@ -756,7 +736,7 @@ impl LogReader {
     /// Calls `f` with every frame, in order; the fast path for whole-log
     /// tools (no record is moved through an `Option<Result<..>>`).
     pub fn for_each<E>(&mut self, mut f: impl FnMut(Timestamp, &str, &Frame) -> Result<(), E>) -> Result<(), Stop<E>> {
-        if let Source::Candump(r) = &mut self.src {
+        if let Source::Candump(CandumpSource(r)) = &mut self.src {
             if self.done {
                 return Ok(());
             }
@@ -893,34 +873,20 @@ impl LogReader {
         self.total
     }
 
-    /// Bad candump lines or bad `/can/raw` messages skipped so far (lenient mode).
+    /// Bad lines, messages, objects or records skipped so far (lenient mode).
     pub fn skipped(&self) -> u64 {
-        match &self.src {
-            Source::Candump(r) => r.skipped(),
-            Source::Mcap(_) => self.mcap_skipped,
-            Source::Text(r) => r.skipped(),
-            Source::Blf(r) => r.skipped(),
-            Source::Mdf(r) => r.skipped(),
-        }
+        self.source().skipped()
     }
 
     /// Where and why the last skip happened (lenient mode).
     pub fn last_skipped(&self) -> Option<String> {
-        match &self.src {
-            Source::Candump(r) => r
-                .last_skipped()
-                .map(|(line, kind): (u64, LineErrorKind)| format!("line {line}: {kind}")),
-            Source::Mcap(_) => self.mcap_last_skip.clone(),
-            Source::Text(r) => r.last_skipped().map(|(line, kind)| format!("line {line}: {kind}")),
-            Source::Blf(r) => r.last_skipped().map(str::to_owned),
-            Source::Mdf(r) => r.last_skipped().map(str::to_owned),
-        }
+        self.source().last_skipped()
     }
 
     /// For an MCAP, BLF or MDF file that ended early: `(offset of the torn
     /// record, object or block, file length)`.
     pub fn truncation(&self) -> Option<(u64, u64)> {
-        self.truncation
+        self.source().truncation()
     }
 
     /// The next frame, `None` at the end. After an error (strict mode) the
@@ -929,188 +895,14 @@ impl LogReader {
         if self.done {
             return None;
         }
-        let LogReader {
-            name,
-            src,
-            lenient,
-            mcap_skipped,
-            mcap_last_skip,
-            truncation,
-            done,
-            blf_ifaces,
-            mdf_ifaces,
-            ..
-        } = self;
-        match src {
-            Source::Candump(r) => match r.next_numbered() {
-                Some(Ok((line, rec))) => Some(Ok(LogRecord {
-                    t: rec.t,
-                    iface: rec.iface,
-                    frame: rec.frame,
-                    dir: None,
-                    place: Place::Line(line),
-                })),
-                Some(Err(source)) => {
-                    *done = true;
-                    Some(Err(LogError::Candump {
-                        name: name.clone(),
-                        source,
-                    }))
-                }
-                None => {
-                    *done = true;
-                    None
-                }
-            },
-            Source::Text(r) => match r.next_numbered() {
-                Some(Ok((line, rec))) => Some(Ok(LogRecord {
-                    t: rec.t,
-                    iface: rec.iface,
-                    frame: rec.frame,
-                    dir: rec.dir,
-                    place: Place::Line(line),
-                })),
-                Some(Err(source)) => {
-                    *done = true;
-                    Some(Err(LogError::Text {
-                        name: name.clone(),
-                        source,
-                    }))
-                }
-                None => {
-                    *done = true;
-                    None
-                }
-            },
-            Source::Blf(r) => match r.next_frame() {
-                Some(Ok(f)) => {
-                    let (names, last) = blf_ifaces;
-                    if names.get(*last).is_none_or(|(c, _)| *c != f.channel) {
-                        *last = match names.iter().position(|(c, _)| *c == f.channel) {
-                            Some(i) => i,
-                            None => {
-                                names.push((f.channel, crate::blf::channel_iface(f.channel)));
-                                names.len() - 1
-                            }
-                        };
-                    }
-                    Some(Ok(LogRecord {
-                        t: f.t,
-                        iface: &names[*last].1,
-                        frame: f.frame,
-                        dir: Some(f.dir),
-                        place: Place::Blf {
-                            container: f.container,
-                            offset: f.offset,
-                        },
-                    }))
-                }
-                Some(Err(source)) => {
-                    *done = true;
-                    if let BlfError::Truncated { offset, file_len } = source {
-                        *truncation = Some((offset, file_len));
-                    }
-                    Some(Err(LogError::Blf {
-                        name: name.clone(),
-                        source,
-                    }))
-                }
-                None => {
-                    *done = true;
-                    if let Some(crate::blf::ReadEnd::Truncated { offset, file_len }) = r.end() {
-                        *truncation = Some((offset, file_len));
-                    }
-                    None
-                }
-            },
-            Source::Mdf(r) => match r.next_frame() {
-                Some(Ok(f)) => {
-                    let (names, last) = mdf_ifaces;
-                    if names.get(*last).is_none_or(|(c, _)| *c != f.channel) {
-                        *last = match names.iter().position(|(c, _)| *c == f.channel) {
-                            Some(i) => i,
-                            None => {
-                                names.push((f.channel, crate::mf4::mdf_iface(f.channel)));
-                                names.len() - 1
-                            }
-                        };
-                    }
-                    Some(Ok(LogRecord {
-                        t: f.t,
-                        iface: &names[*last].1,
-                        frame: f.frame,
-                        dir: f.dir,
-                        place: Place::Mdf {
-                            block: f.block,
-                            record: f.record,
-                        },
-                    }))
-                }
-                Some(Err(source)) => {
-                    *done = true;
-                    if let MdfError::Truncated { offset, file_len } = source {
-                        *truncation = Some((offset, file_len));
-                    }
-                    Some(Err(LogError::Mdf {
-                        name: name.clone(),
-                        source,
-                    }))
-                }
-                None => {
-                    *done = true;
-                    if let Some(crate::mf4::ReadEnd::Truncated { offset, file_len }) = r.end() {
-                        *truncation = Some((offset, file_len));
-                    }
-                    None
-                }
-            },
-            Source::Mcap(r) => loop {
-                match r.next_message() {
-                    Some(Ok(m)) => {
-                        return Some(Ok(LogRecord {
-                            t: m.t,
-                            iface: MCAP_IFACE,
-                            frame: m.frame,
-                            dir: m.dir,
-                            place: Place::Mcap {
-                                offset: m.offset,
-                                sequence: m.sequence,
-                            },
-                        }));
-                    }
-                    Some(Err(e @ McapError::BadFrame { .. })) if *lenient => {
-                        *mcap_skipped += 1;
-                        *mcap_last_skip = Some(e.to_string());
-                    }
-                    Some(Err(source)) => {
-                        *done = true;
-                        return Some(Err(LogError::Mcap {
-                            name: name.clone(),
-                            source,
-                        }));
-                    }
-                    None => {
-                        *done = true;
-                        if let Some(ReadEnd::Truncated {
-                            offset,
-                            file_len,
-                            data_end_seen,
-                        }) = r.end()
-                        {
-                            *truncation = Some((offset, file_len));
-                            // Only the summary missing: every message was read.
-                            if !*lenient && !data_end_seen {
-                                return Some(Err(LogError::Truncated {
-                                    name: name.clone(),
-                                    offset,
-                                    file_len,
-                                }));
-                            }
-                        }
-                        return None;
-                    }
-                }
-            },
+        let src: &mut dyn FormatSource = match &mut self.src {
+            Source::Candump(r) => r,
+            Source::Other(r) => r.as_mut(),
+        };
+        let next = src.next_record(&self.name);
+        if !matches!(next, Some(Ok(_))) {
+            self.done = true;
         }
+        next
     }
 }
