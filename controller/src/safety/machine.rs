@@ -10,7 +10,7 @@ mod torque;
 pub use enable::{FAULT_POWER_UP, Unmet};
 
 use super::encoder::EncoderCheck;
-use super::window::{REJECTED_WIRE_MAX, RejectWindow, count_in_window};
+use super::window::{Rejections, count_in_window};
 use super::{BusFault, Fault, SafetyLimits};
 use crate::wire::{Command, EcuState, EcuStatus, ForceStatus, SensorId};
 
@@ -121,10 +121,8 @@ pub struct Safety {
     since_reset: Option<u32>,
     /// The first unmet enable condition of the last cycle.
     unmet: Unmet,
-    /// The rejection counters of the previous valid EcuStatus.
-    rejected: Option<[u8; 4]>,
-    /// RejectedCrc + RejectedCounter rises while arming or enabled.
-    rejected_window: RejectWindow,
+    /// The ECU's rejection counters, and the commands lost while arming or enabled.
+    rejections: Rejections,
     status_bad_in_row: u32,
     /// What the loop commanded last cycle (Enable On torque, or zero).
     commanded: Option<[f64; 2]>,
@@ -159,8 +157,7 @@ impl Safety {
             periods_in_state: 0,
             since_reset: None,
             unmet: Unmet::NotConfirmed,
-            rejected: None,
-            rejected_window: RejectWindow::default(),
+            rejections: Rejections::default(),
             status_bad_in_row: 0,
             commanded: None,
             echo_mismatch: [0; 2],
@@ -248,7 +245,7 @@ impl Safety {
         if s == State::Arming {
             // The diagnostics count from here: before, the ECU may not have been running.
             self.missing_hist = [0; SensorId::COUNT];
-            self.rejected_window = RejectWindow::default();
+            self.rejections.restart_window();
             self.encoders.reset();
         }
         if s != State::Enabled {
@@ -307,54 +304,15 @@ impl Safety {
         }
         self.periods_in_state = self.periods_in_state.saturating_add(1);
         let commanded = self.commanded.take();
+        let driving = matches!(self.state, State::Arming | State::Enabled);
         let mut status_rise = None;
         if let Some(st) = obs.status {
-            let now = [
-                st.rejected_crc,
-                st.rejected_counter,
-                st.rejected_limit,
-                st.rejected_state,
-            ];
-            const NAMES: [&str; 4] = ["RejectedCrc", "RejectedCounter", "RejectedLimit", "RejectedState"];
-            if let Some(before) = self.rejected {
-                // Crc and Counter: commands lost on the way (damaged, or a
-                // cycle late); counted in a window. Limit and State: the ECU
-                // refused a command on its own terms, a fault at once.
-                let tolerant = self.limits.rejected_max_in_window > 0;
-                status_rise =
-                    (0..4)
-                        .find(|&i| now[i] > before[i] && (i >= 2 || !tolerant))
-                        .map(|i| Fault::EcuRejected {
-                            counter: NAMES[i],
-                            from: before[i],
-                            to: now[i],
-                        });
-                let lost = u32::from(now[0].saturating_sub(before[0])) + u32::from(now[1].saturating_sub(before[1]));
-                let window = self.limits.rejected_window_periods.max(1);
-                if lost > 0 && matches!(self.state, State::Arming | State::Enabled) {
-                    self.rejected_window.add(obs.cycle, lost, window);
-                }
-                let rejected = self.rejected_window.count(obs.cycle, window);
-                if status_rise.is_none() && tolerant && rejected > self.limits.rejected_max_in_window {
-                    status_rise = Some(Fault::EcuRejectedRate {
-                        rejected,
-                        window,
-                        max: self.limits.rejected_max_in_window,
-                    });
-                }
-            }
-            if status_rise.is_none() {
-                status_rise = (0..4)
-                    .find(|&i| now[i] >= REJECTED_WIRE_MAX)
-                    .map(|i| Fault::EcuCounterSaturated { counter: NAMES[i] });
-            }
-            self.rejected = Some(now);
+            status_rise = self.rejections.update(&st, obs.cycle, driving, &self.limits);
             self.last_status = Some(st);
             self.periods_since_status = 0;
         } else {
             self.periods_since_status = self.periods_since_status.saturating_add(1);
         }
-        let driving = matches!(self.state, State::Arming | State::Enabled);
         if obs.status_e2e_error {
             self.status_bad_in_row += 1;
         } else if obs.status.is_some() {

@@ -1,6 +1,10 @@
 //! Counting over sliding windows of cycles, in fixed-size state: the
 //! one-bit-per-cycle histories of missing frames and E2E errors
-//! ([`count_in_window`]) and the ECU's rejected commands ([`RejectWindow`]).
+//! ([`count_in_window`]), and the ECU's rejected commands ([`RejectWindow`])
+//! with the check on its rejection counters ([`Rejections`]).
+
+use super::{Fault, SafetyLimits};
+use crate::wire::EcuStatus;
 
 /// How many of the last `window` (1..=128) cycles are set in `hist`, a
 /// history with one bit per cycle, the newest in bit 0.
@@ -25,7 +29,7 @@ const REJECT_BUCKETS: usize = 16;
 /// The window counted is up to one bucket longer than asked (never
 /// shorter). Fixed-size: no allocation.
 #[derive(Clone, Copy, Debug, Default)]
-pub(super) struct RejectWindow {
+struct RejectWindow {
     /// Rejections per bucket.
     count: [u32; REJECT_BUCKETS],
     /// The bucket number (cycle / bucket length) each slot holds.
@@ -37,7 +41,7 @@ impl RejectWindow {
         u64::from(window).div_ceil(REJECT_BUCKETS as u64).max(1)
     }
 
-    pub(super) fn add(&mut self, cycle: u64, n: u32, window: u32) {
+    fn add(&mut self, cycle: u64, n: u32, window: u32) {
         let b = cycle / Self::bucket_len(window);
         let slot = (b % REJECT_BUCKETS as u64) as usize;
         if self.bucket[slot] != b || self.count[slot] == 0 {
@@ -48,12 +52,84 @@ impl RejectWindow {
     }
 
     /// Rejections in the window that ends at `cycle`.
-    pub(super) fn count(&self, cycle: u64, window: u32) -> u32 {
+    fn count(&self, cycle: u64, window: u32) -> u32 {
         let b = cycle / Self::bucket_len(window);
         (0..REJECT_BUCKETS)
             .filter(|&i| self.count[i] > 0 && self.bucket[i] <= b && b - self.bucket[i] < REJECT_BUCKETS as u64)
             .map(|i| self.count[i])
             .fold(0u32, u32::saturating_add)
+    }
+}
+
+/// The ECU's rejection counters (EcuStatus RejectedCrc, RejectedCounter,
+/// RejectedLimit, RejectedState) from one valid status to the next, and
+/// the commands lost on the way counted over `rejected_window_periods`.
+/// The ECU's counters are cumulative: only rises count. Fixed-size.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Rejections {
+    /// The counters of the previous valid EcuStatus.
+    previous: Option<[u8; 4]>,
+    /// RejectedCrc + RejectedCounter rises while arming or enabled.
+    window: RejectWindow,
+}
+
+impl Rejections {
+    /// Count the lost commands afresh (on arming: before, the ECU may not
+    /// have been running); the previous counters stay, so that a rise is
+    /// still one.
+    pub(super) fn restart_window(&mut self) {
+        self.window = RejectWindow::default();
+    }
+
+    /// Take cycle `cycle`'s valid EcuStatus `st`; `driving` while arming or
+    /// enabled, when lost commands count. The fault its counters show, if
+    /// any: RejectedLimit or RejectedState rose (or RejectedCrc or
+    /// RejectedCounter with `rejected_max_in_window` = 0), more commands
+    /// were lost within the window than `rejected_max_in_window`, or a
+    /// counter stands at [`REJECTED_WIRE_MAX`]. The machine trips on it only
+    /// while driving outside dry run.
+    pub(super) fn update(&mut self, st: &EcuStatus, cycle: u64, driving: bool, limits: &SafetyLimits) -> Option<Fault> {
+        let mut fault = None;
+        let now = [
+            st.rejected_crc,
+            st.rejected_counter,
+            st.rejected_limit,
+            st.rejected_state,
+        ];
+        const NAMES: [&str; 4] = ["RejectedCrc", "RejectedCounter", "RejectedLimit", "RejectedState"];
+        if let Some(before) = self.previous {
+            // Crc and Counter: commands lost on the way (damaged, or a
+            // cycle late); counted in a window. Limit and State: the ECU
+            // refused a command on its own terms, a fault at once.
+            let tolerant = limits.rejected_max_in_window > 0;
+            fault = (0..4)
+                .find(|&i| now[i] > before[i] && (i >= 2 || !tolerant))
+                .map(|i| Fault::EcuRejected {
+                    counter: NAMES[i],
+                    from: before[i],
+                    to: now[i],
+                });
+            let lost = u32::from(now[0].saturating_sub(before[0])) + u32::from(now[1].saturating_sub(before[1]));
+            let window = limits.rejected_window_periods.max(1);
+            if lost > 0 && driving {
+                self.window.add(cycle, lost, window);
+            }
+            let rejected = self.window.count(cycle, window);
+            if fault.is_none() && tolerant && rejected > limits.rejected_max_in_window {
+                fault = Some(Fault::EcuRejectedRate {
+                    rejected,
+                    window,
+                    max: limits.rejected_max_in_window,
+                });
+            }
+        }
+        if fault.is_none() {
+            fault = (0..4)
+                .find(|&i| now[i] >= REJECTED_WIRE_MAX)
+                .map(|i| Fault::EcuCounterSaturated { counter: NAMES[i] });
+        }
+        self.previous = Some(now);
+        fault
     }
 }
 
