@@ -32,7 +32,7 @@
 
 use crate::law::ActiveRegion;
 use crate::rt;
-use crate::safety::{BusFault, Fault, Observation, Safety, SafetyLimits, State};
+use crate::safety::{BusFault, Fault, Observation, Safety, SafetyLimits, State, Verdict};
 use crate::stats::RunStats;
 use crate::wire::{self, Command, EcuStatus, ForceStatus, Rx, SensorId, SensorValue};
 use srx_driver::bus::Bus;
@@ -473,6 +473,44 @@ pub fn run_with(
     }
 }
 
+/// A cycle's verdict where the first fault wins. It starts as the safety
+/// machine's verdict on the observation; each later check in the cycle (the
+/// overrun count, the ready timeout, the torque checks, a failed send) runs
+/// and replaces it only while nothing has faulted in this cycle. After a
+/// fault no check runs: its verdict (zero torque, its reaction) is what is
+/// sent and recorded. (A second `fault_now` on the faulted machine would
+/// even answer a verdict without a fault.) Copy-only: allocates nothing.
+#[derive(Clone, Copy, Debug)]
+struct FirstFault {
+    verdict: Verdict,
+}
+
+impl FirstFault {
+    fn new(verdict: Verdict) -> Self {
+        FirstFault { verdict }
+    }
+
+    /// The verdict so far.
+    fn verdict(&self) -> Verdict {
+        self.verdict
+    }
+
+    /// Runs `check` unless this cycle has faulted already; the verdict it
+    /// returns, if any, takes over. Returns whether one did.
+    fn unless_faulted(&mut self, check: impl FnOnce() -> Option<Verdict>) -> bool {
+        if self.verdict.new_fault.is_some() {
+            return false;
+        }
+        match check() {
+            Some(v) => {
+                self.verdict = v;
+                true
+            }
+            None => false,
+        }
+    }
+}
+
 struct Loop<'a> {
     confirmation: Option<&'a Confirmation>,
     /// CLOCK_MONOTONIC when the operator's confirmation took effect \[ns\].
@@ -669,34 +707,39 @@ impl Loop<'_> {
             }
         }
         let before = self.safety.state();
-        let mut verdict = self.safety.observe(&self.obs);
+        let mut first = FirstFault::new(self.safety.observe(&self.obs));
         if let Some(n) = self.cfg.max_consecutive_overruns
             && self.cfg.clock == ClockMode::Realtime
             && self.consecutive_overruns >= n
-            && verdict.new_fault.is_none()
         {
-            verdict = self.safety.fault_now(Fault::Overruns {
-                cycles: self.consecutive_overruns,
+            first.unless_faulted(|| {
+                Some(self.safety.fault_now(Fault::Overruns {
+                    cycles: self.consecutive_overruns,
+                }))
             });
         }
-        if verdict.state == State::Disabled
+        if first.verdict().state == State::Disabled
             && !self.reached_enabled
             && let Some(armed_at) = self.armed_at
             && cycle_start.saturating_sub(armed_at) > self.cfg.ready_timeout.as_nanos() as u64
         {
-            verdict = self.safety.fault_now(Fault::EcuNotReady {
-                periods: k.min(u32::MAX as u64) as u32,
-                last: self.safety.last_status().map(|s| s.state),
-                unmet: self.safety.unmet(),
+            first.unless_faulted(|| {
+                Some(self.safety.fault_now(Fault::EcuNotReady {
+                    periods: k.min(u32::MAX as u64) as u32,
+                    last: self.safety.last_status().map(|s| s.state),
+                    unmet: self.safety.unmet(),
+                }))
             });
         }
+        // The verdict on what reached the bus; the torque checks below may still fault.
+        let observed = first.verdict();
         self.inputs.cycle = k;
         self.inputs.t = k as f64 * self.inputs.dt;
         self.inputs.fresh = self.obs.fresh;
-        self.inputs.state = verdict.state;
+        self.inputs.state = observed.state;
         // While the torque ramps in the arm answers only part of the law's
         // torque: the law must not adapt on it.
-        self.inputs.torque_applied = verdict.torque_allowed && verdict.torque_scale >= 1.0;
+        self.inputs.torque_applied = observed.torque_allowed && observed.torque_scale >= 1.0;
         let law_start = rt::mono_now_ns();
         let output = law.update(&self.inputs);
         self.stats.law.record(rt::mono_now_ns().saturating_sub(law_start));
@@ -704,45 +747,36 @@ impl Loop<'_> {
         // speed limiter and the slew limit (`output` keeps the law's own torque).
         // The ramp after enabling scales the law's torque first, so that the
         // limits and the slew limit see what will be sent.
-        let s = verdict.torque_scale;
+        let s = observed.torque_scale;
         let ramped = [output.tau[0] * s, output.tau[1] * s];
         let mut tau_cmd = ramped;
         // The law's own torque over the limit is a fault at once, ramp or not.
-        if verdict.new_fault.is_none()
-            && let Some(v) = self.safety.check_torque(output.tau)
-        {
-            verdict = v;
-        }
-        if verdict.new_fault.is_none() {
+        first.unless_faulted(|| self.safety.check_torque(output.tau));
+        first.unless_faulted(|| {
             let (tau, v) = self.safety.limit_torque(ramped, output.diag.region);
             tau_cmd = tau;
-            if let Some(v) = v {
-                verdict = v;
-            }
-        }
+            v
+        });
         // 4. Write: the torque (zero unless allowed; ramped in after
         // enabling), then any ControllerCmd.
         let (mut tau_applied, mut sent) = (None, false);
-        match self.write(k, verdict.torque_allowed, tau_cmd) {
+        match self.write(k, first.verdict().torque_allowed, tau_cmd) {
             Ok((a, s)) => (tau_applied, sent) = (a, s),
             Err(b) => {
-                if verdict.new_fault.is_none() {
-                    verdict = self.safety.bus_error(b);
-                }
+                first.unless_faulted(|| Some(self.safety.bus_error(b)));
             }
         }
         self.safety.sent(sent.then(|| tau_applied.unwrap_or([0.0; 2])));
         let mut command = None;
-        if let Some(cmd) = verdict.command {
-            match self.send(&self.command_frame(cmd, verdict.ack_fault)) {
+        if let Some(cmd) = first.verdict().command {
+            match self.send(&self.command_frame(cmd, first.verdict().ack_fault)) {
                 Ok(()) => command = Some(cmd),
                 Err(e) => {
                     tracing::error!("sending ControllerCmd {cmd:?} on {}: {e}", self.bus.name());
-                    if verdict.new_fault.is_none() {
-                        // A command failed to go out: fault, zero torque and try its reaction.
-                        verdict = self.safety.bus_error(BusFault::from_error(&e));
+                    // A command failed to go out: fault, zero torque and try its reaction.
+                    if first.unless_faulted(|| Some(self.safety.bus_error(BusFault::from_error(&e)))) {
                         let _ = self.write(k, false, [0.0; 2]);
-                        if let Some(r) = verdict.command {
+                        if let Some(r) = first.verdict().command {
                             self.seq = self.seq.wrapping_add(1);
                             if self.send(&self.command_frame(r, 0)).is_ok() {
                                 command = Some(r);
@@ -753,6 +787,8 @@ impl Loop<'_> {
             }
             self.seq = self.seq.wrapping_add(1);
         }
+        // The cycle's verdict, final: what is recorded and returned.
+        let verdict = first.verdict();
         let now = rt::mono_now_ns();
         let compute_ns = now.saturating_sub(cycle_start);
         self.stats.compute.record(compute_ns);
@@ -937,5 +973,38 @@ impl Loop<'_> {
             Rx::ForeignMaster { id } => self.obs.foreign_master = Some(id),
             Rx::ErrorFrame { class } => self.obs.bus_error = Some(BusFault::ErrorFrame { class }),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_first_fault_of_a_cycle_wins_and_no_check_runs_after_it() {
+        let mut safety = Safety::new(SafetyLimits::default(), false);
+        let mut first = FirstFault::new(safety.observe(&Observation::default()));
+        // Checks that find nothing leave the verdict as it is.
+        let quiet = first.verdict();
+        assert!(!first.unless_faulted(|| None));
+        assert_eq!(first.verdict(), quiet);
+        // The first fault takes over, with its reaction.
+        let overruns = Fault::Overruns { cycles: 10 };
+        assert!(first.unless_faulted(|| Some(safety.fault_now(overruns))));
+        // A later check does not run, so neither its fault nor the quiet
+        // verdict a faulted machine would answer replaces the first.
+        let mut ran = false;
+        assert!(!first.unless_faulted(|| {
+            ran = true;
+            Some(safety.bus_error(BusFault::Io))
+        }));
+        assert!(!ran);
+        let v = first.verdict();
+        assert_eq!(
+            (v.state, v.new_fault, v.torque_allowed),
+            (State::Faulted, Some(overruns), false)
+        );
+        assert_eq!(v.command, Some(overruns.reaction().command()));
+        assert_eq!(safety.fault(), Some(overruns));
     }
 }
