@@ -16,7 +16,7 @@
 use super::mem::MemBus;
 use super::socketcan::SocketCanBus;
 pub use super::socketcan::{MAX_IFACE_LEN, check_iface};
-use super::{Bus, BusError, Clock};
+use super::{AddressError, Bus, BusError, Clock};
 use std::fmt;
 use std::str::FromStr;
 use std::sync::Arc;
@@ -37,13 +37,11 @@ impl BusAddr {
     /// whitespace, not `.` or `..`. Memory bus names are 1 to 64 printable
     /// characters without whitespace.
     pub fn parse(s: &str) -> Result<BusAddr, BusError> {
-        let bad = |why: String| BusError::BadAddress {
+        let bad = |why: AddressError| BusError::BadAddress {
             addr: s.to_owned(),
             why,
         };
-        let (scheme, rest) = s
-            .split_once(':')
-            .ok_or_else(|| bad("no scheme: it must start with 'socketcan:' or 'mem:'".into()))?;
+        let (scheme, rest) = s.split_once(':').ok_or_else(|| bad(AddressError::NoScheme))?;
         match scheme {
             "socketcan" => {
                 check_iface(rest).map_err(bad)?;
@@ -53,7 +51,7 @@ impl BusAddr {
                 check_mem_name(rest).map_err(bad)?;
                 Ok(BusAddr::Mem(rest.to_owned()))
             }
-            other => Err(bad(format!("unknown scheme '{other}'"))),
+            other => Err(bad(AddressError::UnknownScheme(other.to_owned()))),
         }
     }
 
@@ -84,15 +82,18 @@ impl FromStr for BusAddr {
     }
 }
 
-fn check_mem_name(name: &str) -> Result<(), String> {
+fn check_mem_name(name: &str) -> Result<(), AddressError> {
     if name.is_empty() {
-        return Err("empty memory bus name".into());
+        return Err(AddressError::EmptyMem);
     }
     if name.chars().count() > 64 {
-        return Err("memory bus name longer than 64 characters".into());
+        return Err(AddressError::MemTooLong);
     }
     if let Some(c) = name.chars().find(|c| c.is_whitespace() || c.is_control()) {
-        return Err(format!("memory bus name '{name}' contains {c:?}"));
+        return Err(AddressError::MemChar {
+            name: name.to_owned(),
+            c,
+        });
     }
     Ok(())
 }
@@ -108,7 +109,7 @@ mod tests {
         match BusAddr::parse(s) {
             Err(BusError::BadAddress { addr, why }) => {
                 assert_eq!(addr, s);
-                why
+                why.to_string()
             }
             other => panic!("{s:?} parsed as {other:?}"),
         }

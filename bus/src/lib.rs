@@ -95,7 +95,7 @@ pub enum BusError {
         /// The address as given.
         addr: String,
         /// What is wrong with it.
-        why: String,
+        why: AddressError,
     },
     /// Any other operating-system error, with the operation that failed.
     #[error("{op} on {iface}: {source}")]
@@ -107,6 +107,64 @@ pub enum BusError {
         /// What the OS said.
         #[source]
         source: std::io::Error,
+    },
+}
+
+/// What is wrong with a bus address or an interface name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum AddressError {
+    /// No `scheme:` before the name.
+    #[error("no scheme: it must start with 'socketcan:' or 'mem:'")]
+    NoScheme,
+    /// A scheme other than `socketcan` and `mem`.
+    #[error("unknown scheme '{0}'")]
+    UnknownScheme(String),
+    /// An empty interface name.
+    #[error("empty interface name")]
+    EmptyIface,
+    /// An interface name longer than the kernel's `IFNAMSIZ - 1`.
+    #[error("interface name '{name}' is {len} bytes, the kernel allows at most {max}", max = socketcan::MAX_IFACE_LEN)]
+    IfaceTooLong {
+        /// The name given.
+        name: String,
+        /// Its length \[bytes\].
+        len: usize,
+    },
+    /// `.` or `..`.
+    #[error("'{0}' is not a valid interface name")]
+    DotIface(String),
+    /// A character the kernel refuses in an interface name.
+    #[error("interface name '{name}' contains {c:?}, which the kernel does not allow")]
+    IfaceChar {
+        /// The name given.
+        name: String,
+        /// The first character refused.
+        c: char,
+    },
+    /// An interface name with a NUL byte.
+    #[error("interface name contains a NUL byte")]
+    IfaceNul,
+    /// An empty memory bus name.
+    #[error("empty memory bus name")]
+    EmptyMem,
+    /// A memory bus name of more than 64 characters.
+    #[error("memory bus name longer than 64 characters")]
+    MemTooLong,
+    /// Whitespace or a control character in a memory bus name.
+    #[error("memory bus name '{name}' contains {c:?}")]
+    MemChar {
+        /// The name given.
+        name: String,
+        /// The first character refused.
+        c: char,
+    },
+    /// A memory bus given to a tool in another process (it lives inside one).
+    #[error(
+        "a memory bus lives inside one process, so {tool} cannot listen to it; record a SocketCAN interface (socketcan:IFACE)"
+    )]
+    MemNotShared {
+        /// The tool that was asked to, e.g. `srxcan`.
+        tool: &'static str,
     },
 }
 

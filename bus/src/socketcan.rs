@@ -31,7 +31,7 @@
 //! Neither path allocates per frame: frames are converted between
 //! [`Frame`] and the kernel's `can_frame` on the stack.
 
-use super::{Bus, BusError, can_err};
+use super::{AddressError, Bus, BusError, can_err};
 use socketcan::{CanAddr, CanFilter, CanFrame, CanSocket, Socket, SocketOptions};
 use srx_protocol::frame::{CAN_MAX_LEN, EFF_MAX_ID, Frame, FrameError, FrameKind, SFF_MAX_ID, TimedFrame, Timestamp};
 use std::io;
@@ -46,26 +46,27 @@ const CAN_ERR_FLAG: u32 = 0x2000_0000;
 pub const MAX_IFACE_LEN: usize = 15;
 
 /// Check a Linux network interface name; the error says what is wrong.
-pub fn check_iface(name: &str) -> Result<(), String> {
+pub fn check_iface(name: &str) -> Result<(), AddressError> {
     if name.is_empty() {
-        return Err("empty interface name".into());
+        return Err(AddressError::EmptyIface);
     }
     if name.len() > MAX_IFACE_LEN {
-        return Err(format!(
-            "interface name '{name}' is {} bytes, the kernel allows at most {MAX_IFACE_LEN}",
-            name.len()
-        ));
+        return Err(AddressError::IfaceTooLong {
+            name: name.to_owned(),
+            len: name.len(),
+        });
     }
     if name == "." || name == ".." {
-        return Err(format!("'{name}' is not a valid interface name"));
+        return Err(AddressError::DotIface(name.to_owned()));
     }
     if let Some(c) = name
         .chars()
         .find(|c| *c == '/' || *c == ':' || c.is_whitespace() || c.is_control())
     {
-        return Err(format!(
-            "interface name '{name}' contains {c:?}, which the kernel does not allow"
-        ));
+        return Err(AddressError::IfaceChar {
+            name: name.to_owned(),
+            c,
+        });
     }
     Ok(())
 }
@@ -122,7 +123,7 @@ impl SocketCanBus {
         // 2. The interface.
         let cname = std::ffi::CString::new(iface).map_err(|_| BusError::BadAddress {
             addr: format!("socketcan:{iface}"),
-            why: "interface name contains a NUL byte".into(),
+            why: AddressError::IfaceNul,
         })?;
         // SAFETY: `cname` is a valid NUL-terminated string.
         let ifindex = unsafe { libc::if_nametoindex(cname.as_ptr()) };
