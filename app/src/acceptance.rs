@@ -16,7 +16,7 @@
 //!   of s^T d did not rise in the robot region (17); the law was passive in
 //!   the human region.
 
-use crate::demo::Summary;
+use crate::analysis::Summary;
 use srx_controller::law::Scenario;
 
 /// Experiment 1: the person needs a moment to pull the arm into the view \[s\].

@@ -12,6 +12,9 @@
 //! - [`demo`]: both of the paper's experiments with the simulated ECU in this
 //!   process, on the memory bus: [`demo::run_experiment`] writes `run.mcap`,
 //!   `bus.log`, `summary.json` and the figures.
+//! - [`analysis`]: what every run (the demo's, the replay's, the sweep's)
+//!   computes of its cycles: the Lyapunov check, the acceptance metrics and
+//!   the [`analysis::Summary`] that `summary.json` holds.
 //! - [`replay`]: a recorded run (candump, MCAP, ASC, TRC, python-can CSV) fed back through the real
 //!   period loop and law, its torques compared with the logged ones.
 //! - [`trace`]: the time series the figures draw, collected from the
@@ -19,11 +22,12 @@
 //! - [`plot`]: the paper's Fig. 3 and Fig. 4, as PNG and SVG, and the sweep's heatmap.
 //! - [`sweep`]: one experiment over many perturbed runs (friction, camera
 //!   calibration, the person, seeds), in parallel: `sweep.csv` and a heatmap.
-//! - [`acceptance`]: the experiments' acceptance criteria on a [`demo::Summary`].
+//! - [`acceptance`]: the experiments' acceptance criteria on a [`analysis::Summary`].
 
 #![warn(missing_docs)]
 
 pub mod acceptance;
+pub mod analysis;
 pub mod demo;
 pub mod plot;
 pub mod replay;

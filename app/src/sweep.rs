@@ -26,7 +26,8 @@
 //! which the workers take the runs.
 
 use crate::acceptance::{self, Criterion};
-use crate::demo::{self, DemoError, Summary};
+use crate::analysis::{Progress, Summary};
+use crate::demo::{self, DemoError};
 use crate::plot::{self, Heatmap, PlotError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -681,7 +682,7 @@ pub fn record_run(
         &sim,
         &dir,
         &demo::DemoOptions::lockstep(p.seed),
-        std::sync::Arc::new(demo::Progress::default()),
+        std::sync::Arc::new(Progress::default()),
     )?;
     let c = acceptance::evaluate(&s, base.scenario, base.cycles);
     Ok((s, c))

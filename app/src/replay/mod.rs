@@ -77,7 +77,8 @@ pub use report::{REPORT_FILE, ReplayReport};
 /// Where a frame is in its log (the driver's log reader says).
 pub use srx_driver::log::read::Place;
 
-use crate::demo::{self, DemoError, Progress, RecordExtras, RunOutputs, Summary};
+use crate::analysis::{self, Progress, Summary};
+use crate::demo::{DemoError, RecordExtras, RunOutputs};
 use srx_arm::experiment::ConfigError;
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{self, ClockMode, ControlLaw, NullSink, RecordSink, RunResult};
@@ -345,7 +346,7 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
         cycles_not_replayed: b.cycles_not_replayed,
         comparison: b.comparison,
         log_end: b.end,
-        outcome: demo::outcome_name(&result.outcome),
+        outcome: analysis::outcome_name(&result.outcome),
         fault_cycle: result.fault_cycle,
         skipped: b.skipped,
         last_skipped: b.last_skipped,

@@ -4,7 +4,7 @@
 use super::ReplayError;
 use super::bus::LogEnd;
 use super::compare::Comparison;
-use crate::demo::Summary;
+use crate::analysis::Summary;
 use serde::Serialize;
 use std::fmt;
 use std::path::Path;

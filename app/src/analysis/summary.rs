@@ -1,0 +1,180 @@
+//! What `summary.json` holds for one run ([`Summary`]), and the parts of it
+//! that have types of their own.
+
+use serde::Serialize;
+use srx_controller::cycle::Outcome;
+use srx_controller::stats::RunStats;
+
+/// What `summary.json` holds for one experiment.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    /// Experiment name.
+    pub experiment: String,
+    /// How the run ended ("completed", "stopped" or the fault's message).
+    pub outcome: String,
+    /// Experiment time of the switch the scenario is about \[s\]: entering the
+    /// robot region (human-robot) or the human region (robot-human).
+    pub region_entry_time_s: Option<f64>,
+    /// The error at the end of the run: |x - x_d| in image space \[V\]
+    /// (visual tracking) or |r - target| to the person's true target \[m\] (setpoint).
+    pub final_error: Option<f64>,
+    /// Setpoint: |r - r_d| at the end of the run, to the law's desired
+    /// position r_d (Fig. 4(b)'s errors) rather than the person's target \[m\].
+    pub final_error_to_r_d: Option<f64>,
+    /// The unit of `final_error` and `rms_error_last_10s`.
+    pub error_unit: &'static str,
+    /// RMS of that error over the last 10 s of the run.
+    pub rms_error_last_10s: Option<f64>,
+    /// Visual tracking: seconds from region entry until |x - x_d| < 0.05 V.
+    pub settle_time_s: Option<f64>,
+    /// Largest |tau| applied, over both joints \[N m\].
+    pub max_torque_nm: f64,
+    /// Largest |tau| applied, per joint \[N m\].
+    pub max_torque_per_joint_nm: [f64; 2],
+    /// The controller's safety limit per joint (`controller.safety.torque_max_nm`):
+    /// a larger command is a fault, never clamped \[N m\].
+    pub torque_limit_nm: [f64; 2],
+    /// Largest |f| the force sensor measured over the run: how hard the
+    /// person had to push or pull \[N\].
+    pub max_person_force_n: f64,
+    /// Visual tracking: cycles in the last 10 s in which the PSD saw no spot
+    /// (they have no tracking error, so `rms_error_last_10s` leaves them out).
+    pub x_lost_last_10s: u64,
+    /// Cycles in the human region (the law's region error is zero there by
+    /// construction: R-H f <= 0, H-R f_h > 0 or no spot).
+    pub human_region_cycles: u64,
+    /// The largest |Delta eps| component in those cycles (exactly 0.0 when the
+    /// law is the paper's; with an `entry_margin` c, up to k_x c^(N-1) |grad f|
+    /// in the shell -c < f <= 0 and 0.0 beyond it).
+    pub human_region_max_abs_region_error: f64,
+    /// The same, leaving out the entry margin's shell -c < f <= 0 (R-H with
+    /// `entry_margin`): exactly 0.0 wherever the law promises passivity.
+    pub human_region_max_abs_region_error_beyond_margin: f64,
+    /// What (16)-(17) promise, checked: in every cycle in which the arm was
+    /// in the robot region, enabled with the law's own torque (not while the
+    /// torque ramps in after Enable) and the measured force was below 1 N
+    /// (the person absent, tau_e = 0), V (15) computed with the simulated
+    /// plant's true theta plus the integral of s^T d over the period (d: the
+    /// plant's friction and bias at the measured joint velocity) did not rise
+    /// by more than `lyapunov_tolerance`: Vdot = -W - s^T d. What does exceed
+    /// it is measurement noise: V is evaluated at the measured x, and in image
+    /// space PSD noise (0.002 V) moves P and, through qdot_r = -alpha J^+
+    /// Delta eps, s by up to ~0.02 per cycle where x_d is near a bound (the
+    /// stiff side). So experiment 1 shows `false` with the shipped noise and
+    /// `true` without it (a test holds that); experiment 2 (Cartesian x from
+    /// the encoders) `true`.
+    pub lyapunov_nonincreasing_in_robot_region: bool,
+    /// The largest rise of V alone in one such cycle (d left out: friction
+    /// may raise V by s^T d T).
+    pub lyapunov_max_rise: f64,
+    /// The largest rise of V + integral s^T d dt in one such cycle (what (17)
+    /// says is <= 0).
+    pub lyapunov_max_rise_with_d: f64,
+    /// Cycles checked for the Lyapunov property.
+    pub lyapunov_cycles_checked: u64,
+    /// Of those, cycles in which V + integral s^T d dt rose by more than the
+    /// tolerance (the flag above is `false` when any did).
+    pub lyapunov_cycles_rising: u64,
+    /// Of those, cycles in which V alone rose by more than the tolerance.
+    pub lyapunov_cycles_rising_without_d: u64,
+    /// The tolerance per cycle: V is sampled once a period from quantised
+    /// encoders, so it wobbles by ~1e-4 even without noise or friction.
+    pub lyapunov_tolerance: f64,
+    /// The cycle in which the law asked for its largest torque, term by term
+    /// (in a run that faulted on the torque limit: the cycle that did).
+    pub peak_law_torque: Option<PeakTorque>,
+    /// theta_hat at the end of the run.
+    pub theta_hat_final: [f64; 3],
+    /// The simulated plant's true theta (the arm's, not the controller's
+    /// nominal estimate).
+    pub theta_true: [f64; 3],
+    /// |theta_hat_final - theta_true| (Euclidean), the estimate's error at the end.
+    pub theta_error_final: f64,
+    /// With friction adaptation: the estimate (b_1, b_2, c_1, c_2) at the end.
+    pub theta_f_hat_final: Option<[f64; 4]>,
+    /// With friction adaptation: the plant's true (b_1, b_2, c_1, c_2).
+    pub theta_f_true: Option<[f64; 4]>,
+    /// Cycles run.
+    pub cycles: u64,
+    /// Cycles whose sensor frames were not all there by the deadline.
+    pub late_cycles: u64,
+    /// Cycles with a missing sensor frame.
+    pub missed_cycles: u64,
+    /// E2E errors over all sensor ids.
+    pub e2e_errors: u64,
+    /// Records the recorder dropped (0 in lockstep: it is lossless there).
+    pub records_dropped: u64,
+    /// Authenticated runs only (`--key`): command frames on the bus that the
+    /// controller did not send (security events; the ECU refused them).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub security_events: Option<u64>,
+    /// Realtime runs only: how late the loop woke against its absolute
+    /// deadlines (1 us resolution).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub jitter_us: Option<Jitter>,
+    /// Wall time of the run \[s\].
+    pub wall_time_s: f64,
+    /// Files written.
+    pub files: Vec<String>,
+}
+
+/// Wake-up lateness of the realtime loop against its deadlines \[us\].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Jitter {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+    /// Wake-ups measured.
+    pub samples: u64,
+}
+
+impl Jitter {
+    /// From the loop's statistics; `None` where it measured none (lockstep).
+    pub fn of(stats: &RunStats) -> Option<Jitter> {
+        let h = &stats.jitter;
+        (h.count() > 0).then(|| Jitter {
+            p50: h.quantile_ns(0.5) as f64 * 1e-3,
+            p99: h.quantile_ns(0.99) as f64 * 1e-3,
+            max: h.max_ns() as f64 * 1e-3,
+            samples: h.count(),
+        })
+    }
+}
+
+/// How a run ended, as the summary names it: "completed", "stopped" or "fault: ...".
+pub fn outcome_name(outcome: &Outcome) -> String {
+    match outcome {
+        Outcome::Completed => "completed".into(),
+        Outcome::Stopped => "stopped".into(),
+        Outcome::Faulted(f) => format!("fault: {f}"),
+    }
+}
+
+/// E2E errors over all sensor ids.
+pub(super) fn e2e_total(s: &RunStats) -> u64 {
+    s.e2e.iter().map(|e| e.total()).sum()
+}
+
+/// The cycle in which the law asked for its largest torque (the law's own
+/// tau (13), before the safety's limits), term by term: which part of the law
+/// asks for it, and how fast the reference went.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct PeakTorque {
+    /// Experiment time \[s\].
+    pub t_s: f64,
+    /// The cycle.
+    pub cycle: u64,
+    /// tau (13) [N m].
+    pub tau_nm: [f64; 2],
+    /// Its term -J^T Delta eps [N m].
+    pub region_term_nm: [f64; 2],
+    /// Its term -K_s s [N m].
+    pub damping_term_nm: [f64; 2],
+    /// Its term Y_d theta_hat (the feed-forward through qddot_r) [N m].
+    pub feedforward_term_nm: [f64; 2],
+    /// The end effector's speed the reference asks for, |J_r(q) qdot_r| [m/s].
+    pub reference_tip_speed_m_s: f64,
+}

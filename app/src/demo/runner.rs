@@ -1,0 +1,338 @@
+//! The demo's runs: [`run_experiment`] and [`run_parsed`] with the
+//! simulated ECU on a thread of its own over a memory bus, recorded
+//! ([`RunOutputs`]); [`run_headless`] with the simulated ECU stepped inside
+//! the bus, nothing recorded (the sweep's); [`run_on_bus`] on a bus the
+//! caller builds. All of them run the same loop, law and analysis, so their
+//! [`Summary`] agrees for the same frames.
+
+use super::buses::{InlineEcuBus, SyncClockedBus};
+use super::outputs::{RecordExtras, RunOutputs};
+use super::{BuiltinExperiment, DemoError};
+use crate::analysis::{Analysis, AnalysisSink, Progress, Summary};
+use srx_controller::config::ControllerConfig;
+use srx_controller::cycle::{ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
+use srx_controller::paper_law::PaperLaw;
+use srx_controller::record::epoch_now;
+use srx_controller::runner::{self, RunSpec};
+use srx_controller::stats::RunStats;
+use srx_driver::bus::mem::{MemBus, MemEndpoint};
+use srx_driver::bus::{Bus, BusError, ManualClock, SystemClock};
+use srx_driver::frame::{Frame, Timestamp};
+use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu};
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// The demo's lockstep collect timeout (wall time per cycle) at the least.
+const DEMO_LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// SCHED_FIFO priority of the realtime demo's loop thread, unless the
+/// experiment file sets `[controller.cycle] realtime_priority`.
+const DEMO_FIFO_PRIORITY: i32 = 50;
+
+/// How the demo runs an experiment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DemoOptions {
+    /// Seed of the simulated sensors' noise.
+    pub seed: u64,
+    /// Lockstep (default: as fast as the bus allows, deterministic),
+    /// realtime (wall-clock pace: the controller loop on absolute deadlines
+    /// on its own thread, the simulated arm's physics following wall time on
+    /// another), or paced (lockstep physics, one Sync per wall-clock period:
+    /// wall-clock pace that a stalled machine pauses instead of faulting).
+    pub clock: ClockMode,
+    /// A real person from a browser, with the page served at this address,
+    /// instead of the experiment's model person (realtime or paced).
+    pub browser_person: Option<SocketAddr>,
+    /// Serve the run live to Foxglove (WebSocket) on this address.
+    pub live: Option<SocketAddr>,
+    /// Authenticate TorqueCmd and ControllerCmd with this key, controller
+    /// and simulated ECU alike (`demo --key FILE`).
+    pub key: Option<srx_driver::secoc::Key>,
+}
+
+impl DemoOptions {
+    /// Lockstep, the model person, noise seed `seed`.
+    pub fn lockstep(seed: u64) -> Self {
+        DemoOptions {
+            seed,
+            clock: ClockMode::Lockstep,
+            browser_person: None,
+            live: None,
+            key: None,
+        }
+    }
+}
+
+/// Run one experiment: controller and simulated ECU on a memory bus in
+/// lockstep, recording into `out` (created). `progress` is updated every cycle.
+pub fn run_experiment(
+    exp: &BuiltinExperiment,
+    out: &Path,
+    seed: u64,
+    progress: Arc<Progress>,
+) -> Result<Summary, DemoError> {
+    run_experiment_with(exp, out, &DemoOptions::lockstep(seed), progress)
+}
+
+/// Run one experiment as `opts` says, recording into `out` (created).
+/// `progress` is updated every cycle.
+pub fn run_experiment_with(
+    exp: &BuiltinExperiment,
+    out: &Path,
+    opts: &DemoOptions,
+    progress: Arc<Progress>,
+) -> Result<Summary, DemoError> {
+    let file = Path::new(exp.file);
+    let cfg = ControllerConfig::parse(exp.text, file)?;
+    for w in &cfg.warnings {
+        tracing::warn!("{w}");
+    }
+    let sim_cfg = SimConfig::parse(exp.text, file)?;
+    run_parsed(exp.name, &cfg, &sim_cfg, out, opts, progress)
+}
+
+/// [`run_experiment_with`] on an experiment already parsed (and, for the
+/// sweep, changed): `cfg` the controller's view of the file, `sim_cfg` the
+/// simulated ECU's. `name` names the run in logs and the summary.
+pub fn run_parsed(
+    name: &str,
+    cfg: &ControllerConfig,
+    sim_cfg: &SimConfig,
+    out: &Path,
+    opts: &DemoOptions,
+    progress: Arc<Progress>,
+) -> Result<Summary, DemoError> {
+    let law = cfg.law()?;
+    let started = Instant::now();
+    let realtime = opts.clock == ClockMode::Realtime;
+    let wall_paced = opts.clock.paces();
+    if opts.browser_person.is_some() && !wall_paced {
+        return Err(DemoError::Options(
+            "--person browser needs --clock realtime or --clock paced: a person moves in wall time".into(),
+        ));
+    }
+
+    std::fs::create_dir_all(out).map_err(|source| DemoError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+
+    let period_ns = (cfg.period_s() * 1e9).round() as u64;
+    let bus_name = format!("demo-{name}");
+    // Lockstep and paced: frames are stamped with experiment time k T, set
+    // when Sync(k) goes out. Realtime: with the system clock, as on a real bus.
+    let (ctl_bus, mut sim_bus): (Box<dyn Bus>, MemEndpoint) = if realtime {
+        let bus = MemBus::new(&bus_name, Arc::new(SystemClock));
+        let ends = (Box::new(bus.endpoint()) as Box<dyn Bus>, bus.endpoint());
+        drop(bus);
+        ends
+    } else {
+        let clock = ManualClock::new(Timestamp(0));
+        let bus = MemBus::new(&bus_name, Arc::new(clock.clone()));
+        let ctl = SyncClockedBus::new(bus.endpoint(), clock, period_ns);
+        let ends = (Box::new(ctl) as Box<dyn Bus>, bus.endpoint());
+        drop(bus);
+        ends
+    };
+
+    // The simulated arm, on its own thread; a real person's hand in place of
+    // the model where the options ask for one.
+    let stop = Arc::new(AtomicBool::new(false));
+    let physics = if realtime {
+        PhysicsClock::Realtime
+    } else {
+        PhysicsClock::Lockstep
+    };
+    let mut ecu = SimEcu::new(sim_cfg, opts.seed, physics);
+    if let Some(k) = &opts.key {
+        ecu = ecu.with_key(k);
+    }
+    let live = match opts.browser_person {
+        Some(addr) => {
+            let (hub, server) = srx_sim_ecu::live::browser_person(&mut ecu, sim_cfg, addr)?;
+            tracing::info!(
+                "{name}: the person's page is at http://{}/ (grab the end effector with the mouse)",
+                server.addr()
+            );
+            Some((hub, server))
+        }
+        None => None,
+    };
+    let sim_hub = live.as_ref().map(|(h, _)| h.clone());
+    let sim_stop = stop.clone();
+    let sim = std::thread::Builder::new()
+        .name("srx-sim-ecu".into())
+        .spawn(move || {
+            let opts = RunOptions {
+                grace: Duration::from_millis(200),
+                exit_at_end: true,
+            };
+            if wall_paced {
+                // The arm's physics answers every Sync within the collect
+                // window: one step below the loop, above everything else.
+                for w in srx_controller::rt::setup_thread(Some(DEMO_FIFO_PRIORITY - 1), false).warnings {
+                    tracing::warn!("simulated ECU thread: {w}");
+                }
+            }
+            match srx_sim_ecu::run_with_live(&mut sim_bus, &mut ecu, &opts, &sim_stop, sim_hub.as_deref()) {
+                // The controller's endpoint goes when its run ends: that ends ours too.
+                Ok(_) | Err(BusError::Closed { .. }) => Ok(()),
+                Err(e) => Err(e.to_string()),
+            }
+        })
+        .map_err(|source| DemoError::Io {
+            path: PathBuf::from("<thread>"),
+            source,
+        })?;
+
+    // The recorder and the summary's analysis. Lockstep: lossless, a run may
+    // go faster than the writer. Wall-clock pace: the loop never waits on it.
+    // Lockstep and paced runs stamp experiment time k T: their logs are
+    // stamped start + k T (wall clock); realtime ones carry the system clock.
+    let epoch = if realtime { Timestamp(0) } else { epoch_now() };
+    let (outputs, mut sink) = RunOutputs::start(
+        cfg,
+        law.params(),
+        sim_cfg,
+        out,
+        "mem0",
+        progress,
+        !wall_paced,
+        !realtime,
+        RecordExtras {
+            live: opts.live,
+            epoch,
+            frames_absolute: false,
+        },
+    )?;
+    if let Some(addr) = outputs.recorder.live_addr() {
+        tracing::info!("{name}: live in Foxglove at ws://{addr} (Open connection > Foxglove WebSocket)");
+    }
+    sink.live = live.as_ref().map(|(h, _)| h.clone());
+    let mut spec = RunSpec::new(cfg, opts.clock, false);
+    // The demo confirms enabling for the operator: its arm is the simulated
+    // one in this process, started at rest with nobody touching it (the
+    // browser person only takes hold once it runs).
+    spec.loop_cfg.confirmed = true;
+    spec.loop_cfg.auth = opts.key;
+    if wall_paced {
+        // SCHED_FIFO and mlockall where permitted (one warning where not).
+        spec.realtime_priority = spec.realtime_priority.or(Some(DEMO_FIFO_PRIORITY));
+        spec.lock_memory = true;
+    }
+    if !realtime {
+        // In process the simulated ECU cannot vanish unnoticed (its thread's end
+        // closes the bus), so a long collect timeout costs nothing, and it keeps
+        // a heavily loaded machine (CI, parallel tests) from turning a starved
+        // ECU thread into a missed cycle: the demo stays deterministic.
+        spec.loop_cfg.lockstep_timeout = spec.loop_cfg.lockstep_timeout.max(DEMO_LOCKSTEP_TIMEOUT);
+    }
+    let handle = runner::spawn(
+        spec,
+        ctl_bus,
+        Box::new(PaperLaw::new(law)),
+        Box::new(sink),
+        stop.clone(),
+    )?;
+    let result = handle.join()?;
+    stop.store(true, Ordering::Release);
+    let sim_result = sim
+        .join()
+        .map_err(|_| DemoError::Sim("the simulated ECU thread panicked".into()))?;
+    drop(live);
+    sim_result.map_err(DemoError::Sim)?;
+    let mut outputs = outputs;
+    outputs.analysis.authenticated = opts.key.is_some();
+    outputs.finish(name, &result, started)
+}
+
+/// Run one experiment headless, for the sweep ([`crate::sweep`]): lockstep,
+/// with the simulated ECU stepped on this thread inside the bus
+/// (`InlineEcuBus`: no bus thread, no hand-over per cycle), nothing
+/// recorded and no files written. The same loop, law and analysis as
+/// [`run_parsed`], so the [`Summary`] is the demo's for the same `cfg`,
+/// `sim_cfg` and noise `seed` (a test holds that); its `files` is empty and
+/// `wall_time_s` this run's.
+pub fn run_headless(name: &str, cfg: &ControllerConfig, sim_cfg: &SimConfig, seed: u64) -> Result<Summary, DemoError> {
+    let started = Instant::now();
+    let law = cfg.law()?;
+    let period_ns = (cfg.period_s() * 1e9).round() as u64;
+    let mut bus = InlineEcuBus::new(SimEcu::new(sim_cfg, seed, PhysicsClock::Lockstep), period_ns);
+    let (analysis, mut sink) =
+        Analysis::start(cfg, law.params(), sim_cfg, None, Arc::new(Progress::default()), true, 0);
+    let mut spec = RunSpec::new(cfg, ClockMode::Lockstep, false);
+    // As in the demo: the simulated arm starts at rest, nobody touching it.
+    spec.loop_cfg.confirmed = true;
+    spec.loop_cfg.lockstep_timeout = spec.loop_cfg.lockstep_timeout.max(DEMO_LOCKSTEP_TIMEOUT);
+    let mut law = PaperLaw::new(law);
+    let stop = AtomicBool::new(false);
+    let result = srx_controller::cycle::run(&mut bus, &mut law, &mut sink, spec.limits, &spec.loop_cfg, &stop);
+    Ok(analysis.summary(name, &result, started, 0, Vec::new()))
+}
+
+/// Run one experiment lockstep on a bus the caller built (the fault
+/// campaign's, `tests/tests/fault_campaign.rs`: the simulated ECU inside it
+/// and faults injected on the way), with the demo's loop, law and analysis,
+/// so that the [`Summary`] (and the criteria of [`crate::acceptance`] on it)
+/// are what the demo would report for the same frames. `tap` sees every
+/// frame, cycle record and statistics record after the analysis (a
+/// recorder, a probe); `adjust` may change the loop's settings (e.g.
+/// `stop_on_fault`). Nothing is written here; `files` of the summary is empty.
+pub fn run_on_bus(
+    name: &str,
+    cfg: &ControllerConfig,
+    sim_cfg: &SimConfig,
+    bus: &mut dyn Bus,
+    tap: &mut dyn RecordSink,
+    adjust: impl FnOnce(&mut srx_controller::cycle::LoopConfig),
+) -> Result<(RunResult, Summary), DemoError> {
+    let started = Instant::now();
+    let law = cfg.law()?;
+    let (analysis, sink) = Analysis::start(cfg, law.params(), sim_cfg, None, Arc::new(Progress::default()), true, 0);
+    let mut spec = RunSpec::new(cfg, ClockMode::Lockstep, false);
+    // As in the demo: the simulated arm starts at rest, nobody touching it.
+    spec.loop_cfg.confirmed = true;
+    spec.loop_cfg.lockstep_timeout = spec.loop_cfg.lockstep_timeout.max(DEMO_LOCKSTEP_TIMEOUT);
+    adjust(&mut spec.loop_cfg);
+    let mut law = PaperLaw::new(law);
+    let stop = AtomicBool::new(false);
+    let mut tee = Tee { first: sink, then: tap };
+    let result = srx_controller::cycle::run(bus, &mut law, &mut tee, spec.limits, &spec.loop_cfg, &stop);
+    let summary = analysis.summary(name, &result, started, tee.then.dropped(), Vec::new());
+    Ok((result, summary))
+}
+
+/// Two sinks, one after the other: the analysis, then the caller's.
+struct Tee<'a> {
+    first: AnalysisSink,
+    then: &'a mut dyn RecordSink,
+}
+
+impl RecordSink for Tee<'_> {
+    fn frame(&mut self, dir: FrameDir, t: Timestamp, frame: &Frame) {
+        self.first.frame(dir, t, frame);
+        self.then.frame(dir, t, frame);
+    }
+    fn state(&mut self, rec: &CycleRecord) {
+        self.first.state(rec);
+        self.then.state(rec);
+    }
+    fn stats(&mut self, t: Timestamp, stats: &RunStats) {
+        self.first.stats(t, stats);
+        self.then.stats(t, stats);
+    }
+    fn security(&mut self, event: &srx_controller::cycle::SecurityEvent) {
+        self.first.security(event);
+        self.then.security(event);
+    }
+    fn finish(&mut self, stats: &RunStats, outcome: &Outcome) {
+        self.first.finish(stats, outcome);
+        self.then.finish(stats, outcome);
+    }
+    fn dropped(&self) -> u64 {
+        self.then.dropped()
+    }
+}
