@@ -4,10 +4,11 @@
 
 use proptest::prelude::*;
 use srx_app::demo::{self, BuiltinExperiment, Progress};
-use srx_app::replay::{self, ReplayError, ReplayOptions, ReplayReport};
+use srx_app::replay::{self, BadControllerFrame, ReplayError, ReplayOptions, ReplayReport};
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::CandumpReader;
 use srx_driver::log::mcap::{McapWriter, McapWriterOptions};
+use srx_driver::messages::{DecodeError, TorqueCmd};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Arc, OnceLock};
@@ -81,6 +82,44 @@ fn a_garbled_line_is_named_and_lenient_mode_skips_it() {
     // Every cycle still replayed and compared (the skipped frame may change a torque).
     assert_eq!(r.cycles_logged, recording().cycles);
     assert_eq!(r.comparison.cycles_compared, recording().cycles);
+}
+
+#[test]
+fn a_torque_cmd_that_does_not_decode_is_named_and_lenient_mode_skips_it() {
+    let text = bus_log();
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    // A TorqueCmd in the middle of the run, cut to 4 of its 8 data bytes (7
+    // would be protocol 2.0's TorqueCmd, refused as such).
+    let id = format!(" {:03X}#", TorqueCmd::ID);
+    let i = (500..lines.len()).find(|&i| lines[i].contains(&id)).unwrap();
+    let short = lines[i].len() - 8;
+    lines[i].truncate(short);
+    let line = format!("line {}", i + 1);
+    let p = write("short-torque-cmd.log", (lines.join("\n") + "\n").as_bytes());
+    let e = run(&p, false).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            ReplayError::BadFrame {
+                what: BadControllerFrame::TorqueCmd(DecodeError::WrongLength { .. }),
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    let e = e.to_string();
+    assert!(e.contains("short-torque-cmd.log") && e.contains(&line), "{e}");
+    assert!(
+        e.contains("TorqueCmd does not decode") && e.contains("--lenient"),
+        "{e}"
+    );
+    let r = run(&p, true).unwrap();
+    assert_eq!(r.skipped, 1, "{r}");
+    let skipped = r.last_skipped.as_deref().unwrap_or("");
+    assert!(
+        skipped.contains(&line) && skipped.contains("TorqueCmd does not decode"),
+        "{r}"
+    );
 }
 
 #[test]

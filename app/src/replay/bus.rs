@@ -2,8 +2,8 @@
 //! run to the real period loop, cycle by cycle, and compares the loop's
 //! torques with the logged ones (see the [replay module docs](super)).
 
-use super::ReplayError;
 use super::compare::{Comparison, TorqueValue};
+use super::{BadControllerFrame, ReplayError};
 use serde::Serialize;
 use srx_controller::wire::{
     CONTROLLER_CMD_ID, ECU_STATUS_ID, JOINT_STATE_ID, JOINT_VELOCITY_ID, SYNC_ID, TORQUE_CMD_ID,
@@ -311,14 +311,14 @@ impl ReplayBus {
                             }));
                         }
                         Err(err) => {
-                            self.bad_frame(e.place, format!("Sync does not decode: {err}"))?;
+                            self.bad_frame(e.place, BadControllerFrame::Sync(err))?;
                             continue;
                         }
                     },
                     TORQUE_CMD_ID => match TorqueValue::of(f) {
                         Ok(cmd) => Pending::Torque { t: e.t, cmd },
-                        Err(what) => {
-                            self.bad_frame(e.place, what)?;
+                        Err(err) => {
+                            self.bad_frame(e.place, BadControllerFrame::TorqueCmd(err))?;
                             continue;
                         }
                     },
@@ -382,7 +382,7 @@ impl ReplayBus {
     }
 
     /// An undecodable controller frame: skipped and counted when lenient, else an error.
-    fn bad_frame(&mut self, place: Place, what: String) -> Result<(), ReplayError> {
+    fn bad_frame(&mut self, place: Place, what: BadControllerFrame) -> Result<(), ReplayError> {
         if self.src.lenient() {
             self.bad_frames += 1;
             self.last_bad_frame = Some(format!("{place}: {what}"));

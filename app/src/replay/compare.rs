@@ -4,7 +4,7 @@
 
 use serde::Serialize;
 use srx_driver::frame::Frame;
-use srx_driver::messages::{TorqueCmd, TorqueCmdEnable};
+use srx_driver::messages::{DecodeError, TorqueCmd, TorqueCmdEnable};
 
 /// One raw step of `TorqueCmd.Tau1` / `Tau2` [N m] (the DBC's factor).
 pub const TAU_STEP_NM: f64 = srx_driver::messages::TorqueCmd::TAU1.factor;
@@ -22,8 +22,8 @@ pub struct TorqueValue {
 
 impl TorqueValue {
     /// Decode a `TorqueCmd` frame.
-    pub fn of(frame: &Frame) -> Result<Self, String> {
-        let m = TorqueCmd::from_frame(frame).map_err(|e| format!("TorqueCmd does not decode: {e}"))?;
+    pub fn of(frame: &Frame) -> Result<Self, DecodeError> {
+        let m = TorqueCmd::from_frame(frame)?;
         Ok(TorqueValue {
             enable: m.enable() == TorqueCmdEnable::On,
             raw: [m.tau1_raw(), m.tau2_raw()],

@@ -87,6 +87,7 @@ use srx_controller::record::{CANDUMP_FILE, MCAP_FILE};
 use srx_controller::wire::SYNC_ID;
 use srx_driver::log::mcap::CAN_RAW_TOPIC;
 use srx_driver::log::read::{LogError, LogReader};
+use srx_driver::messages::DecodeError;
 use srx_sim_ecu::SimConfig;
 use std::io;
 use std::path::{Path, PathBuf};
@@ -122,7 +123,8 @@ pub enum ReplayError {
         /// Where.
         place: Place,
         /// What is wrong.
-        what: String,
+        #[source]
+        what: BadControllerFrame,
     },
     /// The log was recorded with an older protocol, which this controller
     /// cannot replay: 1.0 (its ControllerCmd and EcuStatus carry no E2E
@@ -208,6 +210,18 @@ pub enum ReplayError {
         #[source]
         source: io::Error,
     },
+}
+
+/// A frame of the controller's in the log (by its id) that does not decode
+/// as that message: the replay cannot tell its cycle or its torque.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum BadControllerFrame {
+    /// A `Sync` frame.
+    #[error("Sync does not decode: {0}")]
+    Sync(#[source] DecodeError),
+    /// A `TorqueCmd` frame.
+    #[error("TorqueCmd does not decode: {0}")]
+    TorqueCmd(#[source] DecodeError),
 }
 
 fn hint(e: &LogError, cycle: Option<u64>, lenient_given: bool) -> String {
