@@ -64,9 +64,13 @@ pub enum DemoError {
     /// A figure could not be drawn.
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
-    /// The simulated ECU failed.
+    /// The simulated ECU's bus failed (other than by the controller's end
+    /// closing it, which ends the run).
     #[error("simulated ECU: {0}")]
-    Sim(String),
+    Sim(#[source] srx_driver::bus::BusError),
+    /// The simulated ECU's thread panicked (a bug).
+    #[error("simulated ECU: the simulated ECU thread panicked")]
+    SimPanicked,
     /// A file could not be written.
     #[error("{path}: {source}")]
     Io {
@@ -78,7 +82,8 @@ pub enum DemoError {
     /// The browser person's page could not be served.
     #[error(transparent)]
     Live(#[from] srx_sim_ecu::live::LiveError),
-    /// Options that do not go together.
-    #[error("{0}")]
-    Options(String),
+    /// A browser person asked for in a run that is not paced by the wall
+    /// clock (lockstep): a person moves in wall time.
+    #[error("--person browser needs --clock realtime or --clock paced: a person moves in wall time")]
+    BrowserPersonNeedsWallClock,
 }

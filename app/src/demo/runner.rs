@@ -110,9 +110,7 @@ pub fn run_parsed(
     let realtime = opts.clock == ClockMode::Realtime;
     let wall_paced = opts.clock.paces();
     if opts.browser_person.is_some() && !wall_paced {
-        return Err(DemoError::Options(
-            "--person browser needs --clock realtime or --clock paced: a person moves in wall time".into(),
-        ));
+        return Err(DemoError::BrowserPersonNeedsWallClock);
     }
 
     std::fs::create_dir_all(out).map_err(|source| DemoError::Io {
@@ -180,7 +178,7 @@ pub fn run_parsed(
             match srx_sim_ecu::run_with_live(&mut sim_bus, &mut ecu, &opts, &sim_stop, sim_hub.as_deref()) {
                 // The controller's endpoint goes when its run ends: that ends ours too.
                 Ok(_) | Err(BusError::Closed { .. }) => Ok(()),
-                Err(e) => Err(e.to_string()),
+                Err(e) => Err(e),
             }
         })
         .map_err(|source| DemoError::Io {
@@ -239,9 +237,7 @@ pub fn run_parsed(
     )?;
     let result = handle.join()?;
     stop.store(true, Ordering::Release);
-    let sim_result = sim
-        .join()
-        .map_err(|_| DemoError::Sim("the simulated ECU thread panicked".into()))?;
+    let sim_result = sim.join().map_err(|_| DemoError::SimPanicked)?;
     drop(live);
     sim_result.map_err(DemoError::Sim)?;
     let mut outputs = outputs;
