@@ -37,8 +37,8 @@ use srx_controller::law::config::TaskSpace;
 use srx_sim_ecu::SimConfig;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// A perturbation axis (for the heatmap and the grid).
@@ -256,8 +256,8 @@ pub enum SweepError {
     #[error(transparent)]
     Config(#[from] srx_arm::experiment::ConfigError),
     /// An option is out of range.
-    #[error("{0}")]
-    Options(String),
+    #[error(transparent)]
+    Options(#[from] OptionError),
     /// A file could not be written.
     #[error("{path}: {source}")]
     Io {
@@ -277,31 +277,89 @@ pub enum SweepError {
     Run(#[from] DemoError),
 }
 
+/// A sweep option out of range: its one line names the option and the
+/// value, and says what would do.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum OptionError {
+    /// `--runs 0`.
+    #[error("--runs 0: give at least one run")]
+    NoRuns,
+    /// `--grid 0`.
+    #[error("--grid 0: give at least one point per axis")]
+    NoGridPoints,
+    /// A grid of more than 100 points per axis.
+    #[error("--grid {0}: at most 100 points per axis")]
+    TooManyGridPoints(usize),
+    /// `--seeds 0`.
+    #[error("--seeds 0: give at least one noise seed per set")]
+    NoSeeds,
+    /// `--jobs 0`.
+    #[error("--jobs 0: give at least one worker")]
+    NoJobs,
+    /// Heatmap bins out of 1 to 50.
+    #[error("--bins {0}: give 1 to 50 bins per heatmap axis")]
+    Bins(usize),
+    /// A friction range that is not 0 < LO <= HI <= 100.
+    #[error("--friction {lo}..{hi}: give LO..HI with 0 < LO <= HI <= 100 (a factor on the plant's friction)")]
+    Friction {
+        /// LO.
+        lo: f64,
+        /// HI.
+        hi: f64,
+    },
+    /// A half-width (camera, person) out of its range.
+    #[error("{option} {value}: give a half-width between 0 and {max}")]
+    HalfWidth {
+        /// The option, `--camera-k` etc.
+        option: &'static str,
+        /// Its value.
+        value: f64,
+        /// The largest it may be.
+        max: f64,
+    },
+    /// A duration that is not a positive number of seconds (up to the
+    /// experiment file's limit).
+    #[error("--duration {0}: give a positive number of seconds")]
+    Duration(f64),
+    /// The heatmap's two axes are the same.
+    #[error("--heatmap {},{}: give two different axes", .0.name(), .0.name())]
+    SameHeatmapAxes(Axis),
+    /// More runs than one sweep does.
+    #[error("{0} runs: at most 100000 in one sweep")]
+    TooManyRuns(usize),
+    /// `--record` of a run the sweep does not have.
+    #[error("--record {index}: the sweep has runs 0 to {last}")]
+    NoSuchRun {
+        /// The run asked for.
+        index: usize,
+        /// The sweep's last run.
+        last: usize,
+    },
+}
+
 impl SweepOptions {
     /// Check the values the types cannot: one line naming the option.
     pub fn validate(&self) -> Result<(), SweepError> {
-        let bad = |m: String| Err(SweepError::Options(m));
+        let bad = |e: OptionError| Err(SweepError::Options(e));
         match self.design {
-            Design::Random { sets: 0 } => return bad("--runs 0: give at least one run".into()),
-            Design::Grid { n: 0 } => return bad("--grid 0: give at least one point per axis".into()),
-            Design::Grid { n } if n > 100 => return bad(format!("--grid {n}: at most 100 points per axis")),
+            Design::Random { sets: 0 } => return bad(OptionError::NoRuns),
+            Design::Grid { n: 0 } => return bad(OptionError::NoGridPoints),
+            Design::Grid { n } if n > 100 => return bad(OptionError::TooManyGridPoints(n)),
             _ => {}
         }
         if self.seeds == 0 {
-            return bad("--seeds 0: give at least one noise seed per set".into());
+            return bad(OptionError::NoSeeds);
         }
         if self.jobs == 0 {
-            return bad("--jobs 0: give at least one worker".into());
+            return bad(OptionError::NoJobs);
         }
         if self.bins == 0 || self.bins > 50 {
-            return bad(format!("--bins {}: give 1 to 50 bins per heatmap axis", self.bins));
+            return bad(OptionError::Bins(self.bins));
         }
         let r = &self.ranges;
         let (lo, hi) = r.friction;
         if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi && hi <= 100.0) {
-            return bad(format!(
-                "--friction {lo}..{hi}: give LO..HI with 0 < LO <= HI <= 100 (a factor on the plant's friction)"
-            ));
+            return bad(OptionError::Friction { lo, hi });
         }
         for (opt, v, max) in [
             ("--camera-k", r.camera_k_pct, 50.0),
@@ -311,22 +369,26 @@ impl SweepOptions {
             ("--person-target", r.person_target_m, 0.2),
         ] {
             if !(v.is_finite() && (0.0..=max).contains(&v)) {
-                return bad(format!("{opt} {v}: give a half-width between 0 and {max}"));
+                return bad(OptionError::HalfWidth {
+                    option: opt,
+                    value: v,
+                    max,
+                });
             }
         }
         if let Some(d) = self.duration_s
             && !(d.is_finite() && d > 0.0 && d <= srx_arm::experiment::MAX_DURATION_S)
         {
-            return bad(format!("--duration {d}: give a positive number of seconds"));
+            return bad(OptionError::Duration(d));
         }
         if let Some((x, y)) = self.heatmap
             && x == y
         {
-            return bad(format!("--heatmap {0},{0}: give two different axes", x.name()));
+            return bad(OptionError::SameHeatmapAxes(x));
         }
         let total = self.sets().saturating_mul(self.seeds);
         if total > 100_000 {
-            return bad(format!("{total} runs: at most 100000 in one sweep"));
+            return bad(OptionError::TooManyRuns(total));
         }
         Ok(())
     }
@@ -487,7 +549,7 @@ impl Perturbation {
 }
 
 /// One run of a sweep.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct RunRow {
     /// Run index (0-based; the CSV's order).
     pub index: usize,
@@ -496,7 +558,7 @@ pub struct RunRow {
     /// What was changed.
     pub perturbation: Perturbation,
     /// The run's summary and criteria, or why it could not run.
-    pub result: Result<(Summary, Vec<Criterion>), String>,
+    pub result: Result<(Summary, Vec<Criterion>), DemoError>,
 }
 
 impl RunRow {
@@ -515,7 +577,7 @@ impl RunRow {
 }
 
 /// What a sweep produced.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct SweepReport {
     /// The experiment's name.
     pub experiment: String,
@@ -668,10 +730,10 @@ pub fn record_run(
     let base = base(text, file, opts.duration_s)?;
     let plan = plan(opts, heatmap_axes(opts, base.task_space));
     let Some(&(_, p)) = plan.get(index) else {
-        return Err(SweepError::Options(format!(
-            "--record {index}: the sweep has runs 0 to {}",
-            plan.len().saturating_sub(1)
-        )));
+        return Err(SweepError::Options(OptionError::NoSuchRun {
+            index,
+            last: plan.len().saturating_sub(1),
+        }));
     };
     let (mut cfg, mut sim) = (base.cfg.clone(), base.sim.clone());
     p.apply(&mut cfg, &mut sim, &base.file)?;
@@ -682,17 +744,17 @@ pub fn record_run(
         &sim,
         &dir,
         &demo::DemoOptions::lockstep(p.seed),
-        std::sync::Arc::new(Progress::default()),
+        Arc::new(Progress::default()),
     )?;
     let c = acceptance::evaluate(&s, base.scenario, base.cycles);
     Ok((s, c))
 }
 
 /// One run: the base experiment perturbed, headless, checked.
-fn run_one(base: &Base, p: &Perturbation) -> Result<(Summary, Vec<Criterion>), String> {
+fn run_one(base: &Base, p: &Perturbation) -> Result<(Summary, Vec<Criterion>), DemoError> {
     let (mut cfg, mut sim) = (base.cfg.clone(), base.sim.clone());
-    p.apply(&mut cfg, &mut sim, &base.file).map_err(|e| e.to_string())?;
-    let s = demo::run_headless(&base.name, &cfg, &sim, p.seed).map_err(|e| e.to_string())?;
+    p.apply(&mut cfg, &mut sim, &base.file)?;
+    let s = demo::run_headless(&base.name, &cfg, &sim, p.seed)?;
     let c = acceptance::evaluate(&s, base.scenario, base.cycles);
     Ok((s, c))
 }
@@ -1053,4 +1115,38 @@ impl SweepReport {
 
 fn opt_fmt(v: Option<f64>, unit: &str) -> String {
     v.map_or("-".into(), |x| format!("{x:.4} {unit}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn option_errors_are_one_line_naming_the_option_and_its_value() {
+        let line = |e: OptionError| e.to_string();
+        assert_eq!(
+            line(OptionError::Friction { lo: 2.0, hi: 0.5 }),
+            "--friction 2..0.5: give LO..HI with 0 < LO <= HI <= 100 (a factor on the plant's friction)"
+        );
+        assert_eq!(
+            line(OptionError::HalfWidth {
+                option: "--camera-k",
+                value: -1.0,
+                max: 50.0
+            }),
+            "--camera-k -1: give a half-width between 0 and 50"
+        );
+        assert_eq!(
+            line(OptionError::SameHeatmapAxes(Axis::Friction)),
+            "--heatmap friction,friction: give two different axes"
+        );
+        assert_eq!(
+            line(OptionError::NoSuchRun { index: 3, last: 2 }),
+            "--record 3: the sweep has runs 0 to 2"
+        );
+        assert_eq!(
+            line(OptionError::TooManyRuns(200_000)),
+            "200000 runs: at most 100000 in one sweep"
+        );
+    }
 }
