@@ -58,12 +58,12 @@ pub enum PlotError {
         source: std::io::Error,
     },
     /// Encoding the PNG failed.
-    #[error("{}: PNG encoding failed: {reason}", path.display())]
+    #[error("{}: PNG encoding failed: {source}", path.display())]
     Png {
         /// The PNG file being written.
         path: PathBuf,
         /// What the PNG encoder said.
-        reason: String,
+        source: png::EncodingError,
     },
     /// Drawing failed (a plotting backend error).
     #[error("{}: drawing failed: {reason}", path.display())]
@@ -163,9 +163,9 @@ fn render(panel: Panel, trace: &RunTrace, dir: &Path) -> Result<(), PlotError> {
         &BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area(),
         &png_path,
     )?;
-    let png = encode_png(&rgb, SIZE).map_err(|reason| PlotError::Png {
+    let png = encode_png(&rgb, SIZE).map_err(|source| PlotError::Png {
         path: png_path.clone(),
-        reason,
+        source,
     })?;
     std::fs::write(&png_path, png).map_err(|source| PlotError::Write { path: png_path, source })
 }
@@ -186,19 +186,23 @@ fn draw_into<DB: DrawingBackend>(
     root.present().map_err(|e| failed(e.to_string()))
 }
 
-fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> Result<Vec<u8>, String> {
+fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> Result<Vec<u8>, png::EncodingError> {
     let mut out = Vec::new();
     let mut enc = png::Encoder::new(&mut out, w, h);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
-    let mut writer = enc.write_header().map_err(|e| e.to_string())?;
-    writer.write_image_data(rgb).map_err(|e| e.to_string())?;
-    writer.finish().map_err(|e| e.to_string())?;
+    let mut writer = enc.write_header()?;
+    writer.write_image_data(rgb)?;
+    writer.finish()?;
     Ok(out)
 }
 
+/// A drawing step's result. Its error is the backend's message as text: the
+/// figures are drawn on two backends (SVG, bitmap) with error types of their
+/// own, and [`PlotError::Draw`] gives it the file it was drawing.
 type DrawResult = Result<(), String>;
 
+/// The backend's error as [`DrawResult`]'s text.
 fn err<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
@@ -919,9 +923,9 @@ pub fn heatmap(map: &Heatmap, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
         draw_heatmap(map, &root).map_err(failed(&png_path))?;
         root.present().map_err(|e| failed(&png_path)(e.to_string()))?;
     }
-    let png = encode_png(&rgb, SIZE).map_err(|reason| PlotError::Png {
+    let png = encode_png(&rgb, SIZE).map_err(|source| PlotError::Png {
         path: png_path.clone(),
-        reason,
+        source,
     })?;
     std::fs::write(&png_path, png).map_err(|source| PlotError::Write {
         path: png_path.clone(),
