@@ -33,7 +33,7 @@ pub(super) struct LyapunovCheck {
     pub(super) last_theta_f_hat: [f64; 4],
     /// (V, s^T d) at the previous checked cycle.
     pub(super) prev: Option<(f64, f64)>,
-    /// The period T [s].
+    /// The period T \[s\].
     pub(super) period_s: f64,
     pub(super) max_rise: f64,
     pub(super) max_rise_with_d: f64,
@@ -43,7 +43,7 @@ pub(super) struct LyapunovCheck {
     pub(super) tolerance: f64,
 }
 
-/// Force below which the person counts as absent [N] (sensor noise is about
+/// Force below which the person counts as absent \[N\] (sensor noise is about
 /// 0.05 N rms plus a 0.1 N bias).
 const PERSON_ABSENT_N: f64 = 1.0;
 

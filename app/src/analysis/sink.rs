@@ -57,7 +57,7 @@ pub(crate) struct AnalysisSink {
     /// The law's entry margin c (R-H; 0 otherwise): Delta eps may be nonzero
     /// in the human region's shell -c < f <= 0.
     pub(super) entry_margin: f64,
-    /// The control period [ns]: cycle k is at experiment time k T.
+    /// The control period \[ns\]: cycle k is at experiment time k T.
     pub(super) period_ns: u64,
     /// Lockstep: record cycle k at k T (see `state`).
     pub(super) restamp: bool,
