@@ -77,7 +77,8 @@ pub use report::{REPORT_FILE, ReplayReport};
 /// Where a frame is in its log (the driver's log reader says).
 pub use srx_driver::log::read::Place;
 
-use crate::demo::{self, DemoError, Progress, RecordExtras, RunOutputs, Summary};
+use crate::analysis::{self, Progress, Summary};
+use crate::demo::{DemoError, RecordExtras, RunOutputs};
 use srx_arm::experiment::ConfigError;
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{self, ClockMode, ControlLaw, NullSink, RecordSink, RunResult};
@@ -86,6 +87,7 @@ use srx_controller::record::{CANDUMP_FILE, MCAP_FILE};
 use srx_controller::wire::SYNC_ID;
 use srx_driver::log::mcap::CAN_RAW_TOPIC;
 use srx_driver::log::read::{LogError, LogReader};
+use srx_driver::messages::DecodeError;
 use srx_sim_ecu::SimConfig;
 use std::io;
 use std::path::{Path, PathBuf};
@@ -121,7 +123,8 @@ pub enum ReplayError {
         /// Where.
         place: Place,
         /// What is wrong.
-        what: String,
+        #[source]
+        what: BadControllerFrame,
     },
     /// The log was recorded with an older protocol, which this controller
     /// cannot replay: 1.0 (its ControllerCmd and EcuStatus carry no E2E
@@ -207,6 +210,18 @@ pub enum ReplayError {
         #[source]
         source: io::Error,
     },
+}
+
+/// A frame of the controller's in the log (by its id) that does not decode
+/// as that message: the replay cannot tell its cycle or its torque.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum BadControllerFrame {
+    /// A `Sync` frame.
+    #[error("Sync does not decode: {0}")]
+    Sync(#[source] DecodeError),
+    /// A `TorqueCmd` frame.
+    #[error("TorqueCmd does not decode: {0}")]
+    TorqueCmd(#[source] DecodeError),
 }
 
 fn hint(e: &LogError, cycle: Option<u64>, lenient_given: bool) -> String {
@@ -345,7 +360,7 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
         cycles_not_replayed: b.cycles_not_replayed,
         comparison: b.comparison,
         log_end: b.end,
-        outcome: demo::outcome_name(&result.outcome),
+        outcome: analysis::outcome_name(&result.outcome),
         fault_cycle: result.fault_cycle,
         skipped: b.skipped,
         last_skipped: b.last_skipped,
