@@ -272,5 +272,5 @@ fn the_direction_survives_its_json_and_only_rx_or_tx_is_one() {
         assert_eq!(parse_can_frame_json(&buf), Ok((f, dir)));
     }
     let e = parse_can_frame_json(br#"{"id":32,"dir":"sideways","data":[1,2]}"#).unwrap_err();
-    assert!(e.contains("sideways"), "{e}");
+    assert!(e.to_string().contains("sideways"), "{e}");
 }

@@ -33,7 +33,7 @@ use ::mcap::records::{MessageHeader, op};
 use ::mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use serde::Deserialize;
 
-use srx_protocol::frame::{Frame, FrameKind, Timestamp};
+use srx_protocol::frame::{Frame, FrameError, FrameKind, Timestamp};
 
 /// Topic of the raw CAN frame channel.
 pub const CAN_RAW_TOPIC: &str = "/can/raw";
@@ -144,7 +144,7 @@ pub enum McapError {
     /// A `/can/raw` message that is not a valid `srx.CanFrame`.
     #[error(
         "{CAN_RAW_TOPIC} message {sequence} in the record at offset {offset} is not a valid {CAN_FRAME_SCHEMA_NAME}: {}",
-        crate::quote::quote(reason)
+        crate::quote::quote(&reason.to_string())
     )]
     BadFrame {
         /// File offset \[bytes\] of the record that holds the message.
@@ -152,7 +152,35 @@ pub enum McapError {
         /// The message's sequence number in its channel.
         sequence: u32,
         /// Why it is not a valid frame (JSON error or a field out of range).
-        reason: String,
+        reason: FrameJsonError,
+    },
+}
+
+/// Why a `srx.CanFrame` JSON message is not a frame.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FrameJsonError {
+    /// Not JSON of the `srx.CanFrame` schema (serde's words, position included).
+    #[error("{0}")]
+    Json(String),
+    /// A `hex` field with an odd number of digits.
+    #[error("hex {0:?} has an odd number of digits")]
+    OddHex(String),
+    /// A `hex` field with a character that is not a hex digit.
+    #[error("hex {0:?} is not hex digits")]
+    NotHex(String),
+    /// A `kind` other than data, remote, error and fd.
+    #[error("unknown kind {0:?} (data, remote, error, fd)")]
+    UnknownKind(String),
+    /// The fields do not make a frame (id too large, too many bytes, ...).
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+    /// A `dlc` that is not the number of data bytes.
+    #[error("dlc {dlc} but {len} data bytes")]
+    DlcMismatch {
+        /// The `dlc` field.
+        dlc: usize,
+        /// The data bytes given.
+        len: usize,
     },
 }
 
@@ -921,30 +949,30 @@ struct CanFrameJson {
     hex: Option<String>,
 }
 
-fn parse_hex(s: &str) -> Result<Vec<u8>, String> {
+fn parse_hex(s: &str) -> Result<Vec<u8>, FrameJsonError> {
     if s.len() % 2 != 0 {
-        return Err(format!("hex {s:?} has an odd number of digits"));
+        return Err(FrameJsonError::OddHex(s.to_owned()));
     }
     (0..s.len())
         .step_by(2)
         .map(|i| {
             s.get(i..i + 2)
                 .and_then(|d| u8::from_str_radix(d, 16).ok())
-                .ok_or_else(|| format!("hex {s:?} is not hex digits"))
+                .ok_or_else(|| FrameJsonError::NotHex(s.to_owned()))
         })
         .collect()
 }
 
 /// Decodes one `srx.CanFrame` JSON message (its `dir`, when it has one,
 /// must be `"rx"` or `"tx"`; [`parse_can_frame_json`] returns it).
-pub fn parse_frame_json(json: &[u8]) -> Result<Frame, String> {
+pub fn parse_frame_json(json: &[u8]) -> Result<Frame, FrameJsonError> {
     parse_can_frame_json(json).map(|(frame, _)| frame)
 }
 
 /// Decodes one `srx.CanFrame` JSON message: the frame and its recorded
 /// direction (`None` where the message has no `dir`, as in a converted log).
-pub fn parse_can_frame_json(json: &[u8]) -> Result<(Frame, Option<FrameDir>), String> {
-    let j: CanFrameJson = serde_json::from_slice(json).map_err(|e| e.to_string())?;
+pub fn parse_can_frame_json(json: &[u8]) -> Result<(Frame, Option<FrameDir>), FrameJsonError> {
+    let j: CanFrameJson = serde_json::from_slice(json).map_err(|e| FrameJsonError::Json(e.to_string()))?;
     let data = match (j.data, j.hex) {
         (Some(d), _) => d,
         (None, Some(h)) => parse_hex(&h)?,
@@ -957,14 +985,13 @@ pub fn parse_can_frame_json(json: &[u8]) -> Result<(Frame, Option<FrameDir>), St
         "remote" => Frame::new_remote(j.id, j.extended, j.dlc.unwrap_or(0)),
         "error" => Frame::new_error(j.id, &data),
         "fd" => Frame::new_fd(j.id, j.extended, j.fd_flags, &data),
-        other => return Err(format!("unknown kind {other:?} (data, remote, error, fd)")),
-    }
-    .map_err(|e| e.to_string())?;
+        other => return Err(FrameJsonError::UnknownKind(other.to_owned())),
+    }?;
     if kind != "remote"
         && let Some(dlc) = j.dlc
         && dlc != frame.len()
     {
-        return Err(format!("dlc {dlc} but {} data bytes", frame.len()));
+        return Err(FrameJsonError::DlcMismatch { dlc, len: frame.len() });
     }
     Ok((frame, j.dir))
 }

@@ -114,7 +114,7 @@ impl Recording {
             match topic {
                 CAN_RAW_TOPIC => rec
                     .mcap_frames
-                    .push((m.log_time, parse_frame_json(&m.data).map_err(bad)?)),
+                    .push((m.log_time, parse_frame_json(&m.data).map_err(|e| bad(e.to_string()))?)),
                 STATE_TOPIC => {
                     rec.states += 1;
                     rec.state_json
