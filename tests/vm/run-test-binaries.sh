@@ -6,6 +6,8 @@
 #
 # usage: run-test-binaries.sh LIST [-- TEST-BINARY-ARGS...]
 #   LIST: one binary a line, tab-separated: label, executable, package dir, package name
+#         and, optionally, test-name filters (space-separated) that go to the binary
+#         before ARGS
 set -euo pipefail
 
 [ "$#" -ge 1 ] || {
@@ -22,16 +24,17 @@ if [ "${1:-}" = "--" ]; then shift; fi
 
 failed=()
 passed=()
-while IFS=$'\t' read -r label exe dir pkg; do
+while IFS=$'\t' read -r label exe dir pkg filter; do
   [ -n "$label" ] || continue
-  echo "== $label ($exe $*)"
+  read -ra filters <<<"${filter:-}"
+  echo "== $label ($exe ${filters[*]+${filters[*]} }$*)"
   if [ ! -x "$exe" ]; then
     echo "run-test-binaries: $label: $exe is not an executable (was it built?)" >&2
     failed+=("$label")
     continue
   fi
   set +e
-  (cd "$dir" && CARGO_MANIFEST_DIR="$dir" CARGO_PKG_NAME="$pkg" "$exe" "$@")
+  (cd "$dir" && CARGO_MANIFEST_DIR="$dir" CARGO_PKG_NAME="$pkg" "$exe" ${filters[@]+"${filters[@]}"} "$@")
   rc=$?
   set -e
   if [ "$rc" = 0 ]; then passed+=("$label"); else

@@ -12,7 +12,10 @@
 #   4. runs the GUEST_TARGETS below with --ignored inside ONE VM boot, on its vcan0.
 # A target marked with a trailing '?' may not exist yet (its branch has not landed):
 # missing, it is skipped with a warning; present, its failure fails this script.
-# A target without '?' must exist.
+# A target without '?' must exist. Words after the target are test-name filters
+# given to the binary ("srxcan --test it record_vcan::" runs that module's tests of
+# the one test binary); libtest runs a test that matches any filter, these or one
+# given after --.
 #
 # usage: run-tests.sh [-- TEST-BINARY-ARGS...]   (e.g. -- --nocapture, or a test name filter)
 # Environment: SRX_VM_TIMEOUT (seconds for the guest run, default 300),
@@ -20,7 +23,8 @@
 set -euo pipefail
 
 # ---------------------------------------------------------------- the lists
-# "package --test name" | "package --lib" | "package --bin name", '?' = may be missing
+# "package --test name [FILTER...]" | "package --lib [FILTER...]" | "package --bin name [FILTER...]",
+# '?' = may be missing
 HOST_TARGETS=(
   "srx-tests --test vcan_smoke"
   "srx-tests --test vcan_e2e"
@@ -87,7 +91,7 @@ jq -r 'select(.reason == "compiler-artifact" and .executable != null and .profil
 
 # Writes the list for run-test-binaries.sh of the given targets to the given file.
 resolve() { # file targets...
-  local file="$1" spec optional pkg flag name kind label line
+  local file="$1" spec optional pkg flag rest name filter kind label line
   shift
   : >"$file"
   for spec in "$@"; do
@@ -96,14 +100,17 @@ resolve() { # file targets...
       optional=1
       spec="${spec%\?}"
     fi
-    read -r pkg flag name <<<"$spec"
+    read -r pkg flag rest <<<"$spec"
+    name="" filter=""
     case "$flag" in
       --test) kind="test" ;;
       --bin) kind="bin" ;;
-      --lib) kind="lib" ;;
-      *) die "bad target '$spec' in run-tests.sh (want: package --test|--bin name, or package --lib)" ;;
+      --lib) kind="lib" filter="$rest" ;;
+      *) die "bad target '$spec' in run-tests.sh (want: package --test|--bin name, or package --lib; then any filters)" ;;
     esac
-    label="$pkg $flag${name:+ $name}"
+    [ "$kind" = lib ] || read -r name filter <<<"$rest"
+    [ "$kind" = lib ] || [ -n "$name" ] || die "bad target '$spec' in run-tests.sh: $flag needs a target name"
+    label="$pkg $flag${name:+ $name}${filter:+ $filter}"
     line="$(awk -F'\t' -v p="$pkg" -v k="$kind" -v n="$name" \
       '$1 == p && $2 == k && (n == "" || $3 == n) { print; exit }' "$work/executables.tsv")"
     if [ -z "$line" ]; then
@@ -114,7 +121,7 @@ resolve() { # file targets...
       die "$label: no such test target in the workspace"
     fi
     IFS=$'\t' read -r pkg kind name exe dir <<<"$line"
-    printf '%s\t%s\t%s\t%s\n' "$label" "$exe" "$dir" "$pkg" >>"$file"
+    printf '%s\t%s\t%s\t%s\t%s\n' "$label" "$exe" "$dir" "$pkg" "$filter" >>"$file"
   done
 }
 resolve "$work/host.list" "${HOST_TARGETS[@]}"
