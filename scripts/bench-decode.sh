@@ -28,7 +28,7 @@ timed() {
 per() { awk -v n="$1" -v s="$2" 'BEGIN { printf "%.0f", n / s }'; }
 
 echo "== building srxcan (release)"
-cargo build --release -q -p srx-driver --bin srxcan
+cargo build --release -q -p srxcan --bin srxcan
 
 if [ ! -f "$LOG" ] || [ "$(wc -l < "$LOG")" -ne "$FRAMES" ]; then
     echo "== generating $FRAMES frames into $LOG"

@@ -36,7 +36,7 @@ if [ "${1:-}" = "--install-only" ]; then
 fi
 
 echo "== building srxcan"
-cargo build -q -p srx-driver --bin srxcan
+cargo build -q -p srxcan --bin srxcan
 srxcan="${CARGO_TARGET_DIR:-target}/debug/srxcan"
 
 echo "== cantools cross-check"

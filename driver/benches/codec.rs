@@ -1,17 +1,15 @@
 //! Codec speed: typed decode and encode per frame (generated types), and the
-//! run-time DBC decoder on frames and on a candump log file from disk.
+//! run-time DBC decoder on frames. `srxcan decode` of a whole log file is
+//! `cargo bench -p srxcan --bench decode`.
 //!
 //! `cargo bench -p srx-driver --bench codec`. Criterion prints time per
-//! iteration; the `per frame` groups run one frame per iteration, the log
-//! groups report frames/s as `thrpt` (elements = frames).
+//! iteration, one frame per iteration.
 
-use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{Criterion, criterion_group, criterion_main};
 use srx_driver::dbc::{Database, Lookup};
 use srx_driver::frame::Frame;
 use srx_driver::messages::*;
 use std::hint::black_box;
-use std::path::PathBuf;
-use std::process::{Command, Stdio};
 
 /// One control cycle's frames, as the bus carries them.
 fn cycle_frames(k: u64) -> Vec<Frame> {
@@ -115,39 +113,5 @@ fn runtime(c: &mut Criterion) {
     g.finish();
 }
 
-fn log_file(c: &mut Criterion) {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
-    let path = dir.join("bench-candump.log");
-    let srxcan = env!("CARGO_BIN_EXE_srxcan");
-    // The synthetic log of scripts/bench-decode.sh: a 1 kHz cycle of the
-    // protocol, E2E sealed, EcuStatus every 100 cycles.
-    let frames = 1_200_000u64;
-    let st = Command::new(srxcan)
-        .args(["gen-log", "--frames", &frames.to_string()])
-        .arg(&path)
-        .status()
-        .unwrap();
-    assert!(st.success());
-    let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-    println!("log file: {} frames, {} bytes, {}", frames, size, path.display());
-    let mut g = c.benchmark_group("srxcan decode log file");
-    g.sample_size(10);
-    g.throughput(Throughput::Elements(frames));
-    for format in ["jsonl", "csv", "text"] {
-        g.bench_with_input(BenchmarkId::from_parameter(format), &format, |b, format| {
-            b.iter(|| {
-                let st = Command::new(srxcan)
-                    .args(["decode", "--format", format])
-                    .arg(&path)
-                    .stdout(Stdio::null())
-                    .status()
-                    .unwrap();
-                assert!(st.success());
-            })
-        });
-    }
-    g.finish();
-}
-
-criterion_group!(benches, typed, runtime, log_file);
+criterion_group!(benches, typed, runtime);
 criterion_main!(benches);

@@ -29,7 +29,9 @@
 //! - [`cli`]: what the binaries share at their edge: checked output and
 //!   durations, the same-file check, bounded reads, quoting file content.
 //!
-//! The `srxcan` binary (decode, convert, play, stats, busload) is a thin shell over these.
+//! The command-line tool over these, `srxcan` (decode, convert, stats, monitor,
+//! play, record, busload), is a crate of its own (`srxcan/`), so that its
+//! terminal UI, argument parser and signal handling are no dependency here.
 
 #![warn(missing_docs)]
 

@@ -14,9 +14,6 @@ use srx_driver::log::mf4::MdfError;
 use srx_driver::log::read::{LogError, LogFormat, LogReader, Place};
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
 
 fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/mf4").join(name)
@@ -176,45 +173,6 @@ fn integer_times_with_a_linear_conversion_read_to_their_resolution() {
     assert_same("integer us", &got, &w, 0);
 }
 
-#[test]
-fn srxcan_commands_take_an_mf4_file_and_standard_input() {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("mf4-cmds");
-    std::fs::create_dir_all(&dir).expect("dir");
-    let f = data("pycan-c2.mf4");
-    let p = f.to_str().expect("path");
-    let o = Command::new(BIN)
-        .args(["decode", p, "--format", "text"])
-        .output()
-        .expect("run");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(String::from_utf8_lossy(&o.stdout).lines().count(), 200);
-    let o = Command::new(BIN)
-        .args(["play", p, "--bus", "mem:mf4", "--max", "--report"])
-        .output()
-        .expect("run");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("frames: 200"));
-    let o = Command::new(BIN).args(["stats", p, "--json"]).output().expect("run");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    // Standard input is copied to a temporary file and read the same.
-    let back = dir.join("stdin.log");
-    let o = Command::new(BIN)
-        .args(["convert", "-", back.to_str().expect("path")])
-        .stdin(std::fs::File::open(&f).expect("open"))
-        .output()
-        .expect("run");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = std::fs::read(&back).expect("read");
-    let mut r = CandumpReader::new(&text[..]);
-    let mut n = 0;
-    while let Some(rec) = r.next_record() {
-        let rec = rec.expect("candump");
-        assert_eq!(rec.frame, source()[n].2, "frame {n}");
-        n += 1;
-    }
-    assert_eq!(n, 200);
-}
-
 /// The file offset of the first block `id` in `b`.
 fn find(b: &[u8], id: &[u8; 4]) -> usize {
     b.windows(4).position(|w| w == id).expect("block")
@@ -355,40 +313,4 @@ fn files_that_are_not_mdf4_are_refused_saying_what_they_are() {
     b[64..68].copy_from_slice(b"##XX");
     let e = open(b, true).err().expect("refused");
     assert!(e.to_string().contains("offset 64"), "{e}");
-}
-
-/// The peer check of `scripts/peers.sh` (`tests/peers/mf4_write.py check`):
-/// python-can's MF4Writer (compression 0, 1, 2) and asammdf (a list of DZ
-/// blocks; its own 4.20 layout) write MF4 from two demo logs, and `srxcan
-/// convert` reads every file as python-can's MF4Reader and the source log do.
-/// Needs the project's `.venv` with python-can and asammdf; skipped without
-/// them unless `SRX_REQUIRE_PEERS` is set.
-#[test]
-fn python_can_and_asammdf_mf4_files_read_back_as_python_can_reads_them() {
-    let Some(py) = srx_testkit::peers::python() else {
-        return;
-    };
-    let has = Command::new(&py).args(["-c", "import can, asammdf"]).output();
-    if !has.is_ok_and(|o| o.status.success()) {
-        assert!(
-            std::env::var_os("SRX_REQUIRE_PEERS").is_none(),
-            "the .venv lacks python-can or asammdf: bash scripts/peers.sh installs them"
-        );
-        eprintln!("skipped: the .venv lacks python-can or asammdf (bash scripts/peers.sh installs them)");
-        return;
-    }
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/peers/mf4_write.py");
-    let o = Command::new(&py)
-        .arg(script)
-        .args(["check", "--srxcan", BIN, "--frames", "500"])
-        .output()
-        .expect("run the peer check");
-    let out = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
-    // Two logs, five files each, every one the same.
-    assert_eq!(
-        out.matches("same as python-can's MF4Reader and the source log").count(),
-        10,
-        "{out}"
-    );
 }

@@ -33,7 +33,7 @@ HOST_TARGETS=(
 )
 GUEST_TARGETS=(
   "srx-driver --test socketcan_vcan"
-  "srx-driver --test srxcan_record_vcan"
+  "srxcan --test it record_vcan::"
 )
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"

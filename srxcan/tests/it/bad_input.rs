@@ -2,41 +2,9 @@
 //! line on stderr and exit 1, never a panic (101) or an abort (134), and
 //! never a destroyed input.
 
+use crate::support::{BIN, gen_log, one_error_line, run, scratch, text};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-
-const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
-
-fn dir(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("srxcan-bad-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().unwrap()
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-/// Exit 1 and exactly one line on stderr, starting `srxcan: `; that line.
-fn one_error_line(o: &Output) -> String {
-    let err = text(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{err}");
-    assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(err.starts_with("srxcan: ") && !err.contains("panicked"), "{err}");
-    err
-}
-
-fn gen_log(d: &Path, n: u64) -> PathBuf {
-    let p = d.join("a.log");
-    let o = run(&["gen-log", "--frames", &n.to_string(), p.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    p
-}
+use std::process::{Command, Stdio};
 
 fn dbc(d: &Path, name: &str, body: &str) -> PathBuf {
     let p = d.join(name);
@@ -52,12 +20,12 @@ fn cycle_time(v: &str) -> String {
 
 #[test]
 fn convert_refuses_a_hard_link_to_its_input_and_leaves_the_input_intact() {
-    let d = dir("hardlink");
+    let d = scratch("bad-hardlink");
     let log = gen_log(&d, 300);
     let before = std::fs::read(&log).unwrap();
     let out = d.join("b.mcap");
     std::fs::hard_link(&log, &out).unwrap();
-    let o = run(&["convert", log.to_str().unwrap(), out.to_str().unwrap()]);
+    let o = run(&["convert", log.as_str(), out.to_str().unwrap()]);
     let err = one_error_line(&o);
     assert!(err.contains("the output is the input log"), "{err}");
     assert_eq!(std::fs::read(&log).unwrap(), before);
@@ -65,11 +33,11 @@ fn convert_refuses_a_hard_link_to_its_input_and_leaves_the_input_intact() {
 
 #[test]
 fn convert_refuses_to_write_the_file_it_reads_on_stdin() {
-    let d = dir("stdin");
+    let d = scratch("bad-stdin");
     let log = gen_log(&d, 300);
     let before = std::fs::read(&log).unwrap();
     let o = Command::new(BIN)
-        .args(["convert", "-", log.to_str().unwrap()])
+        .args(["convert", "-", log.as_str()])
         .stdin(std::fs::File::open(&log).unwrap())
         .output()
         .unwrap();
@@ -80,11 +48,11 @@ fn convert_refuses_to_write_the_file_it_reads_on_stdin() {
 
 #[test]
 fn a_full_disk_on_stdout_is_one_line_naming_it_and_exit_1() {
-    let d = dir("full");
+    let d = scratch("bad-full");
     let log = gen_log(&d, 300);
     for args in [
-        vec!["decode", log.to_str().unwrap()],
-        vec!["stats", log.to_str().unwrap()],
+        vec!["decode", log.as_str()],
+        vec!["stats", log.as_str()],
         vec!["busload", "--bitrate", "1000000"],
     ] {
         let o = Command::new(BIN)
@@ -99,12 +67,9 @@ fn a_full_disk_on_stdout_is_one_line_naming_it_and_exit_1() {
 
 #[test]
 fn a_closed_stdout_pipe_ends_quietly_with_status_0() {
-    let d = dir("pipe");
+    let d = scratch("bad-pipe");
     let log = gen_log(&d, 20_000);
-    for args in [
-        vec!["decode", log.to_str().unwrap()],
-        vec!["gen-log", "--frames", "200000", "-"],
-    ] {
+    for args in [vec!["decode", log.as_str()], vec!["gen-log", "--frames", "200000", "-"]] {
         let mut c = Command::new(BIN)
             .args(&args)
             .stdout(Stdio::piped())
@@ -120,7 +85,7 @@ fn a_closed_stdout_pipe_ends_quietly_with_status_0() {
 
 #[test]
 fn dbc_ids_beyond_29_bits_and_lengths_that_are_no_frame_are_refused_not_masked() {
-    let d = dir("ids");
+    let d = scratch("bad-ids");
     for (body, what) in [
         (
             "BO_ 4294967295 M: 8 ECU\n SG_ A : 0|8@1+ (1,0) [0|255] \"\" ECU\n",
@@ -144,7 +109,7 @@ fn dbc_ids_beyond_29_bits_and_lengths_that_are_no_frame_are_refused_not_masked()
 
 #[test]
 fn cycle_times_that_are_no_whole_milliseconds_are_refused_not_dropped_from_busload() {
-    let d = dir("cycle");
+    let d = scratch("bad-cycle");
     for v in ["-2", "\"two\"", "2.5"] {
         let f = dbc(&d, "t.dbc", &cycle_time(v));
         let err = one_error_line(&run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]));
@@ -159,7 +124,7 @@ fn cycle_times_that_are_no_whole_milliseconds_are_refused_not_dropped_from_buslo
 
 #[test]
 fn busload_refuses_an_empty_dbc_and_an_absurd_rate_instead_of_printing_0_or_inf() {
-    let d = dir("busload");
+    let d = scratch("bad-busload");
     let f = dbc(&d, "empty.dbc", "");
     let err = one_error_line(&run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]));
     assert!(err.contains("defines no message"), "{err}");
@@ -170,14 +135,14 @@ fn busload_refuses_an_empty_dbc_and_an_absurd_rate_instead_of_printing_0_or_inf(
 
 #[test]
 fn a_dbc_baudrate_of_0_is_named_as_the_dbcs_not_as_a_bitrate_flag() {
-    let d = dir("baud");
+    let d = scratch("bad-baud");
     let log = gen_log(&d, 100);
     let f = dbc(
         &d,
         "t.dbc",
         &format!("{MSG}\nBA_DEF_ \"Baudrate\" INT 0 1000000;\nBA_ \"Baudrate\" 0;\n"),
     );
-    let err = one_error_line(&run(&["stats", log.to_str().unwrap(), "--dbc", f.to_str().unwrap()]));
+    let err = one_error_line(&run(&["stats", log.as_str(), "--dbc", f.to_str().unwrap()]));
     assert!(err.contains("t.dbc:13:1") && err.contains("Baudrate 0"), "{err}");
     assert!(!err.contains("--bitrate"), "{err}");
 }
@@ -190,7 +155,7 @@ fn an_endless_dbc_file_is_refused_at_the_size_limit() {
 
 #[test]
 fn a_dbc_syntax_error_quotes_the_line_without_control_bytes_and_cut_short() {
-    let d = dir("syntax");
+    let d = scratch("bad-syntax");
     let f = dbc(
         &d,
         "t.dbc",
@@ -202,7 +167,7 @@ fn a_dbc_syntax_error_quotes_the_line_without_control_bytes_and_cut_short() {
 
 #[test]
 fn the_lenient_hint_is_not_given_to_a_run_that_was_lenient() {
-    let d = dir("lenient");
+    let d = scratch("bad-lenient");
     // The MCAP magic, then a record no reader can skip.
     let p = d.join("bad.mcap");
     std::fs::write(&p, b"\x89MCAP0\r\nXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXX").unwrap();
@@ -217,13 +182,13 @@ fn the_lenient_hint_is_not_given_to_a_run_that_was_lenient() {
 
 #[test]
 fn convert_to_a_full_disk_names_the_disk_full_not_a_later_write() {
-    let d = dir("convert-full");
+    let d = scratch("bad-convert-full");
     let log = gen_log(&d, 30_000);
     // convert picks the format by the output's name: an .mcap name for the full disk.
     let full = d.join("full.mcap");
     let _ = std::fs::remove_file(&full);
     std::os::unix::fs::symlink("/dev/full", &full).unwrap();
-    let err = one_error_line(&run(&["convert", log.to_str().unwrap(), full.to_str().unwrap()]));
+    let err = one_error_line(&run(&["convert", log.as_str(), full.to_str().unwrap()]));
     assert!(err.contains("No space left on device"), "{err}");
     assert!(!err.contains("attempted another write"), "{err}");
 }
@@ -231,9 +196,9 @@ fn convert_to_a_full_disk_names_the_disk_full_not_a_later_write() {
 /// The loop of the issue: a handful of bad inputs, each one line and exit 1.
 #[test]
 fn no_bad_input_makes_srxcan_panic_or_abort() {
-    let d = dir("loop");
+    let d = scratch("bad-loop");
     let log = gen_log(&d, 200);
-    let log = log.to_str().unwrap();
+    let log = log.as_str();
     let link = d.join("link.mcap");
     std::fs::hard_link(log, &link).unwrap();
     let zero_dbc = dbc(&d, "empty.dbc", "");

@@ -5,13 +5,12 @@
 //! (a non-empty DIR, a missing LOG, a log of another bus without --dbc)
 //! write nothing.
 
-#![cfg(feature = "parquet")]
-
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
 
+use crate::support::{run as srxcan, scratch};
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float64Type, Int64Type, TimestampNanosecondType, UInt8Type, UInt32Type, UInt64Type};
 use arrow_array::{Array, RecordBatch};
@@ -21,12 +20,6 @@ use serde_json::Value;
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::CandumpWriter;
 
-const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
-
-fn srxcan(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().expect("run srxcan")
-}
-
 fn ok(o: Output, what: &str) -> String {
     assert!(
         o.status.success(),
@@ -34,15 +27,6 @@ fn ok(o: Output, what: &str) -> String {
         String::from_utf8_lossy(&o.stderr)
     );
     String::from_utf8(o.stdout).expect("utf-8")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join("parquet-archive")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 fn read_parquet(path: &Path) -> (arrow_schema::SchemaRef, Vec<RecordBatch>, usize) {
@@ -76,7 +60,7 @@ fn odd_frames() -> Vec<(Timestamp, &'static str, Frame)> {
 
 #[test]
 fn message_files_hold_what_decode_prints_and_frames_parquet_every_frame() {
-    let dir = scratch("two-logs");
+    let dir = scratch("parquet-two-logs");
     let a = dir.join("a.log");
     // 150,000 frames: several row groups of frames.parquet, several batches
     // of each message file, labelled signals (TorqueCmd.Enable, EcuStatus.State).
@@ -287,7 +271,7 @@ SIG_VALTYPE_ 514 Value : 2;
 
 #[test]
 fn multiplexed_float_and_wide_signals_match_decode_with_nulls_and_nan() {
-    let dir = scratch("mux");
+    let dir = scratch("parquet-mux");
     let dbc = dir.join("mux.dbc");
     std::fs::write(&dbc, MUX_DBC).unwrap();
     let log = dir.join("mux.log");
@@ -380,7 +364,7 @@ fn arrow_select_last(batches: &[RecordBatch], n: usize) -> Vec<RawRow> {
 
 #[test]
 fn refusals_name_the_problem_and_write_nothing() {
-    let dir = scratch("refusals");
+    let dir = scratch("parquet-refusals");
     let log = dir.join("a.log");
     ok(
         srxcan(&["gen-log", "--frames", "100", log.to_str().unwrap()]),

@@ -3,33 +3,9 @@
 //! other readers), bad lines are named and counted as one thread names and
 //! counts them, and a pipe is still decoded frame by frame.
 
+use crate::support::{BIN, gen_log, run, scratch, text};
 use std::io::Write;
-use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-
-const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
-
-fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("srxcan-jobs-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().unwrap()
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-/// A log of `n` frames of the protocol from `srxcan gen-log`.
-fn gen_log(d: &Path, n: u64) -> String {
-    let p = d.join("gen.log");
-    let o = run(&["gen-log", "--frames", &n.to_string(), p.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    p.to_str().unwrap().to_owned()
-}
 
 /// `decode` with and without `--jobs 3` give the same output, errors and status.
 fn same_with_jobs(args: &[&str]) -> Output {
@@ -50,7 +26,7 @@ fn same_with_jobs(args: &[&str]) -> Output {
 
 #[test]
 fn jobs_give_the_output_of_one_thread_in_every_format() {
-    let d = dir("same");
+    let d = scratch("jobs-same");
     // 50 000 frames: about 2.2 MB of candump, three blocks.
     let log = gen_log(&d, 50_000);
     for format in ["jsonl", "csv", "text"] {
@@ -71,7 +47,7 @@ fn jobs_give_the_output_of_one_thread_in_every_format() {
 
 #[test]
 fn jobs_name_the_same_bad_line_and_count_the_same_skips() {
-    let d = dir("bad");
+    let d = scratch("jobs-bad");
     let log = gen_log(&d, 40_000);
     let body = std::fs::read_to_string(&log).unwrap();
     let lines: Vec<&str> = body.lines().collect();
@@ -108,7 +84,7 @@ fn jobs_name_the_same_bad_line_and_count_the_same_skips() {
 
 #[test]
 fn jobs_on_a_closed_pipe_end_quietly() {
-    let d = dir("head");
+    let d = scratch("jobs-head");
     let log = gen_log(&d, 100_000);
     let mut child = Command::new(BIN)
         .args(["decode", &log, "--jobs", "2"])
@@ -128,7 +104,7 @@ fn jobs_on_a_closed_pipe_end_quietly() {
 #[test]
 fn jobs_on_a_pipe_still_print_each_frame_as_it_arrives() {
     use std::io::{BufRead, BufReader};
-    let d = dir("live");
+    let d = scratch("jobs-live");
     let log = gen_log(&d, 3);
     let lines: Vec<String> = std::fs::read_to_string(&log)
         .unwrap()

@@ -1,35 +1,17 @@
 //! `srxcan record` without a CAN bus: what it refuses (one clear line, exit
 //! 1, nothing written over). The captures of a real bus are in
-//! srxcan_record_vcan.rs (VM).
+//! record_vcan.rs (run in the VM).
 
-use std::path::{Path, PathBuf};
+use crate::support::{BIN, one_error_line, scratch};
 use std::process::{Command, Output};
-
-const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
-
-fn dir(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("srxcan-record-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 fn record(args: &[&str]) -> Output {
     Command::new(BIN).arg("record").args(args).output().unwrap()
 }
 
-/// Exit 1 and exactly one line on stderr, starting `srxcan: `; that line.
-fn one_error_line(o: &Output) -> String {
-    let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert_eq!(o.status.code(), Some(1), "{err}");
-    assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(err.starts_with("srxcan: ") && !err.contains("panicked"), "{err}");
-    err
-}
-
 #[test]
 fn record_refuses_bad_options_with_one_line_naming_the_remedy() {
-    let d = dir("bad");
+    let d = scratch("record-bad");
     let out = d.join("cap.log");
     let o = out.to_str().unwrap();
     let txt = d.join("cap.txt");
@@ -59,7 +41,7 @@ fn record_refuses_bad_options_with_one_line_naming_the_remedy() {
 
 #[test]
 fn record_does_not_overwrite_an_existing_capture_unless_told() {
-    let d = dir("exists");
+    let d = scratch("record-exists");
     let out = d.join("cap.log");
     let old = "(1.000000) vcan0 123#00\n";
     std::fs::write(&out, old).unwrap();

@@ -3,13 +3,12 @@
 //! and lenient), `stats` and `busload`; each run ends with exit 0 or one clear
 //! line, never a panic, an abort, a signal or a run past its data limit.
 //!
-//! `SRX_FEED_CORPUS=fuzz/corpus cargo test -p srx-driver --test
-//! srxcan_fed_fuzz_inputs` feeds a fuzz run's whole corpus instead.
+//! `SRX_FEED_CORPUS=fuzz/corpus cargo test -p srxcan --test it fed_fuzz_inputs`
+//! feeds a fuzz run's whole corpus instead.
 
+use crate::support::BIN;
 use srx_testkit::fed_inputs::{Feed, inputs};
 use std::path::{Path, PathBuf};
-
-const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
 
 fn dir(name: &str) -> PathBuf {
     Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("srxcan-fed-{name}"))

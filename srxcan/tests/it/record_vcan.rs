@@ -5,7 +5,7 @@
 //!
 //! Ignored by default; run inside the VM harness (tests/vm/run-tests.sh runs
 //! this binary in the guest), or on a machine with a vcan0 that is up:
-//! `cargo test -p srx-driver --test srxcan_record_vcan -- --ignored`.
+//! `cargo test -p srxcan --test it record_vcan -- --ignored`.
 
 use srx_driver::bus::Bus;
 use srx_driver::bus::socketcan::SocketCanBus;

@@ -6,32 +6,13 @@
 //! Nothing here waits for a fixed time: every wait polls for what the screen
 //! or the output should show, with a generous timeout that only a hang hits.
 
+use crate::support::{BIN, gen_log, scratch};
 use std::io::{BufRead, BufReader, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
 const PATIENCE: Duration = Duration::from_secs(60);
-
-fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("srxcan-monitor-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// A log of `n` frames of the protocol from `srxcan gen-log` (1 kHz cycle,
-/// EcuStatus `Enabled` every 100 cycles).
-fn gen_log(d: &Path, n: u64) -> PathBuf {
-    let p = d.join("gen.log");
-    let o = Command::new(BIN)
-        .args(["gen-log", "--frames", &n.to_string()])
-        .arg(&p)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    p
-}
 
 /// A tmux server of our own (its own socket), killed when dropped.
 struct Tmux {
@@ -139,10 +120,10 @@ fn check_restored(t: &Tmux) {
 
 #[test]
 fn monitor_of_a_log_draws_its_table_under_tmux_and_q_restores_the_terminal() {
-    let d = dir("log");
+    let d = scratch("monitor-log");
     let log = gen_log(&d, 4000);
     let Some(t) = Tmux::start("log", 132, 24) else { return };
-    t.type_line(&format!("{BIN} monitor {}; echo EXIT=$?", log.display()));
+    t.type_line(&format!("{BIN} monitor {log}; echo EXIT=$?"));
     // The whole log plays at its pace; the last table stays until q.
     let s = t.wait_for("every message, the ECU's state and the end of the log", |s| {
         s.contains("[end of input]  4000 frames")
@@ -169,7 +150,7 @@ fn monitor_of_a_log_draws_its_table_under_tmux_and_q_restores_the_terminal() {
 fn monitor_of_a_pipe_shows_rows_while_the_pipe_is_still_open_and_ctrl_c_quits() {
     // `candump -L can0 | srxcan monitor -`: rows appear for the frames that
     // came, before the producer ends.
-    let d = dir("pipe");
+    let d = scratch("monitor-pipe");
     let log = gen_log(&d, 800);
     let fifo = d.join("fifo");
     let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
@@ -195,7 +176,7 @@ fn monitor_of_a_pipe_shows_rows_while_the_pipe_is_still_open_and_ctrl_c_quits() 
 
 #[test]
 fn monitor_refuses_an_output_that_is_not_a_terminal() {
-    let d = dir("notty");
+    let d = scratch("monitor-notty");
     let log = gen_log(&d, 10);
     let o = Command::new(BIN)
         .arg("monitor")
@@ -213,7 +194,7 @@ fn monitor_refuses_an_output_that_is_not_a_terminal() {
 fn stats_of_a_pipe_prints_a_running_report_while_the_pipe_is_still_open() {
     // Regression: `candump -L can0 | srxcan stats -` printed nothing until
     // candump ended.
-    let d = dir("stats");
+    let d = scratch("monitor-stats");
     let log = gen_log(&d, 2000);
     let body = std::fs::read_to_string(&log).unwrap();
     let lines: Vec<&str> = body.lines().collect();
@@ -267,7 +248,7 @@ fn stats_of_a_pipe_prints_a_running_report_while_the_pipe_is_still_open() {
 
 #[test]
 fn stats_json_of_a_pipe_is_one_report_a_line_the_last_one_final() {
-    let d = dir("statsjson");
+    let d = scratch("monitor-statsjson");
     let log = gen_log(&d, 500);
     let mut child = Command::new(BIN)
         .args(["stats", "-", "--json"])

@@ -47,7 +47,6 @@
 //! (for `scripts/bench-decode.sh`).
 
 mod convert;
-#[cfg(feature = "parquet")]
 mod convert_parquet;
 mod convert_text;
 mod decode;
@@ -272,14 +271,9 @@ fn main() -> ExitCode {
             to,
             overwrite,
         } => match to {
-            #[cfg(feature = "parquet")]
             Some(ConvertTo::Parquet) => {
                 convert_parquet::convert_parquet(dbc.as_deref(), &log, &out, lenient, overwrite)
             }
-            #[cfg(not(feature = "parquet"))]
-            Some(ConvertTo::Parquet) => Err(
-                "convert --to parquet: this srxcan was built without Parquet support; build it with the default features (cargo build --release -p srx-driver) or --features parquet".into(),
-            ),
             None => convert::convert_plain(dbc.as_deref(), &log, &out, lenient, overwrite),
         },
         Cmd::Stats {

@@ -9,8 +9,6 @@
 //! makes it) or the interpreter in `SRX_PYTHON`; without it the test says
 //! so and passes, unless `SRX_REQUIRE_PEERS` is set, then it fails.
 
-#![cfg(feature = "parquet")]
-
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::Command;
@@ -18,10 +16,9 @@ use std::process::Command;
 use serde_json::Value;
 use srx_testkit::peers;
 
-const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
-
+/// `srxcan ARGS`, which must succeed; its output.
 fn srxcan(args: &[&str]) -> String {
-    let o = Command::new(BIN).args(args).output().expect("run srxcan");
+    let o = crate::support::run(args);
     assert!(
         o.status.success(),
         "srxcan {args:?}: {}",

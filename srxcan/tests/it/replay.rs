@@ -1,24 +1,12 @@
 //! The `srxcan` binary on logs made by our writers: decode, convert, stats
 //! and play on either format, stdin, and bad input.
 
+use crate::support::{BIN, gen_log, run, scratch, text};
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::CandumpWriter;
 use srx_driver::log::mcap::McapReader;
 use std::io::Write;
-use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-
-const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
-
-fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("srxcan-replay-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().unwrap()
-}
 
 /// `srxcan ARGS` with `input` on its standard input.
 fn run_stdin(args: &[&str], input: &[u8]) -> Output {
@@ -33,25 +21,13 @@ fn run_stdin(args: &[&str], input: &[u8]) -> Output {
     c.wait_with_output().unwrap()
 }
 
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-/// A log of `n` frames of the protocol from `srxcan gen-log`.
-fn gen_log(d: &Path, n: u64) -> String {
-    let p = d.join("gen.log");
-    let o = run(&["gen-log", "--frames", &n.to_string(), p.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    p.to_str().unwrap().to_owned()
-}
-
 fn jsonl(out: &[u8]) -> Vec<serde_json::Value> {
     text(out).lines().map(|l| serde_json::from_str(l).unwrap()).collect()
 }
 
 #[test]
 fn gen_log_writes_the_protocol_at_one_kilohertz() {
-    let d = dir("gen");
+    let d = scratch("replay-gen");
     let log = gen_log(&d, 6001);
     let body = std::fs::read_to_string(&log).unwrap();
     assert_eq!(body.lines().count(), 6001);
@@ -76,7 +52,7 @@ fn gen_log_writes_the_protocol_at_one_kilohertz() {
 
 #[test]
 fn convert_then_decode_the_mcap_gives_the_same_signals() {
-    let d = dir("conv");
+    let d = scratch("replay-conv");
     let log = gen_log(&d, 3000);
     let out = d.join("out.mcap");
     let o = run(&["convert", &log, out.to_str().unwrap()]);
@@ -115,7 +91,7 @@ fn convert_then_decode_the_mcap_gives_the_same_signals() {
 
 #[test]
 fn stats_prints_a_row_per_id_and_the_bus_load() {
-    let d = dir("stats");
+    let d = scratch("replay-stats");
     let log = gen_log(&d, 6000);
     let o = run(&["stats", &log, "--bitrate", "1000000"]);
     assert!(o.status.success(), "{}", text(&o.stderr));
@@ -144,7 +120,7 @@ fn stats_prints_a_row_per_id_and_the_bus_load() {
 
 #[test]
 fn stats_counts_e2e_errors_of_a_damaged_log() {
-    let d = dir("e2e");
+    let d = scratch("replay-e2e");
     let log = gen_log(&d, 700);
     // Flip a data bit of the third JointState frame (line 1 + 7*2 + 1).
     let body = std::fs::read_to_string(&log).unwrap();
@@ -176,7 +152,7 @@ fn stats_counts_e2e_errors_of_a_damaged_log() {
 
 #[test]
 fn bad_lines_are_named_strictly_and_counted_leniently() {
-    let d = dir("bad");
+    let d = scratch("replay-bad");
     let mut w = CandumpWriter::new(Vec::new());
     for k in 0..5u64 {
         w.write(
@@ -216,7 +192,7 @@ fn bad_lines_are_named_strictly_and_counted_leniently() {
 
 #[test]
 fn a_truncated_mcap_is_read_up_to_its_last_complete_chunk() {
-    let d = dir("trunc");
+    let d = scratch("replay-trunc");
     let log = gen_log(&d, 20_000);
     let full = d.join("full.mcap");
     assert!(run(&["convert", &log, full.to_str().unwrap()]).status.success());
@@ -237,7 +213,7 @@ fn a_truncated_mcap_is_read_up_to_its_last_complete_chunk() {
 
 #[test]
 fn decode_reads_standard_input() {
-    let d = dir("stdin");
+    let d = scratch("replay-stdin");
     let log = gen_log(&d, 50);
     let o = run_stdin(&["decode", "-", "--format", "text"], &std::fs::read(&log).unwrap());
     assert!(o.status.success());
@@ -251,7 +227,7 @@ fn decode_of_a_pipe_prints_each_frame_while_the_pipe_is_still_open() {
     // candump ended (frames were held for a batch).
     use std::io::{BufRead, BufReader, Write};
     use std::process::{Command, Stdio};
-    let d = dir("live");
+    let d = scratch("replay-live");
     let log = gen_log(&d, 3);
     let lines: Vec<String> = std::fs::read_to_string(&log)
         .unwrap()
@@ -290,7 +266,7 @@ fn decode_of_a_pipe_prints_each_frame_while_the_pipe_is_still_open() {
 
 #[test]
 fn play_on_a_memory_bus_sends_every_frame_and_reports() {
-    let d = dir("play");
+    let d = scratch("replay-play");
     let log = gen_log(&d, 2000);
     let o = run(&["play", &log, "--bus", "mem:t", "--max", "--report", "--loop", "2"]);
     assert!(o.status.success(), "{}", text(&o.stderr));
@@ -326,7 +302,7 @@ fn play_on_a_memory_bus_sends_every_frame_and_reports() {
 
 #[test]
 fn play_errors_are_one_clear_line() {
-    let d = dir("playerr");
+    let d = scratch("replay-playerr");
     let log = gen_log(&d, 10);
     for (args, want) in [
         (vec!["play", &log], "--bus"),

@@ -17,18 +17,13 @@
 //! reads and writes ASC dates in local time, so it runs with `TZ=UTC`.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
+use crate::support::run as srxcan;
 use srx_driver::frame::{Frame, FrameKind, Timestamp};
 use srx_driver::log::candump::{CandumpReader, CandumpWriter};
 use srx_driver::log::read::LogReader;
 use srx_testkit::peers;
-
-const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
-
-fn srxcan(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().expect("run srxcan")
-}
 
 fn python(py: &Path) -> Command {
     let mut c = Command::new(py);
