@@ -10,11 +10,12 @@
 //! frames are formatted by the workers. One writer thread puts the blocks'
 //! output out in order. At most `2N + 2` blocks are in flight, so memory
 //! stays bounded whatever the file's size. A pipe never comes here: it is
-//! decoded frame by frame as it arrives (`decode::decode_cmd`).
+//! decoded frame by frame as it arrives (`decode::decode_cmd`), which calls
+//! this; the two share only the formatting (`decode_format`).
 
-use crate::decode::Encoder;
+use crate::decode_format::{Encoder, Format};
 use crate::progress::Progress;
-use crate::{Format, log_err, out_err};
+use crate::{log_err, out_err};
 use srx_driver::dbc::Database;
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::{CandumpError, CandumpReader, LineErrorKind, MAX_LINE_LEN};
@@ -172,9 +173,8 @@ fn write_in_order(
     tokens: &mpsc::SyncSender<()>,
 ) -> Result<(u64, Option<(u64, LineErrorKind)>), String> {
     let mut out = io::stdout().lock();
-    if format == Format::Csv {
-        out.write_all(b"t,iface,id,name,signal,value,unit,label,data\n")
-            .map_err(out_err)?;
+    if let Some(header) = format.header() {
+        out.write_all(header).map_err(out_err)?;
     }
     let mut waiting: BTreeMap<u64, Done> = BTreeMap::new();
     let mut next = 0u64;

@@ -50,6 +50,7 @@ mod convert;
 mod convert_parquet;
 mod convert_text;
 mod decode;
+mod decode_format;
 mod decode_jobs;
 mod feed;
 mod genlog;
@@ -61,6 +62,7 @@ mod record;
 mod stats;
 
 use clap::{Parser, Subcommand, ValueEnum};
+use decode_format::Format;
 use progress::Progress;
 use srx_driver::busload::Stuffing;
 use srx_driver::dbc::Database;
@@ -220,13 +222,6 @@ enum Cmd {
         #[arg(long, default_value_t = 1_700_000_000.0)]
         start: f64,
     },
-}
-
-#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Format {
-    Jsonl,
-    Csv,
-    Text,
 }
 
 /// Output formats of `srxcan convert` that are not told by a file extension.
