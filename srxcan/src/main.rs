@@ -32,6 +32,11 @@
 //! offset. A progress bar goes to stderr when it is a terminal and the log
 //! is large.
 //!
+//! Errors: a usage error (an unknown option, a missing or bad argument) is
+//! one line, `srxcan: error: ... (see srxcan COMMAND --help)`, and exit 2;
+//! any other error one line, `srxcan: ...`, and exit 1 (`srxcan --help`
+//! states both).
+//!
 //! Output goes through a checked path (`srx_driver::cli`): a failed write
 //! (a full disk) is one line and exit 1, a closed pipe (`| head`) a quiet
 //! exit 0. `convert` refuses an output that is its input (same device and
@@ -61,7 +66,7 @@ mod progress;
 mod record;
 mod stats;
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use decode_format::Format;
 use progress::Progress;
 use srx_driver::busload::Stuffing;
@@ -72,7 +77,7 @@ use std::process::ExitCode;
 
 /// Tools for the SRX-4CH CAN protocol.
 #[derive(Parser)]
-#[command(version, about)]
+#[command(version, about, after_help = EXIT_STATUS)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -248,8 +253,23 @@ impl StuffArg {
     }
 }
 
+/// The exit statuses, as `srxcan --help` states them.
+const EXIT_STATUS: &str = "\
+Exit status:
+  0  done (also when the reader of standard output went away, as in `| head`)
+  1  an error: one line on stderr, `srxcan: ...`, naming the file or bus and the remedy
+  2  a usage error (an unknown option, a missing or bad argument): one line on stderr,
+     `srxcan: error: ... (see srxcan COMMAND --help)`; srxcan without a command
+     prints this help to stderr";
+
+/// The exit status of a usage error (clap's, and the convention of getopt tools).
+const USAGE_EXIT: u8 = 2;
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return usage_error(&e),
+    };
     let r = match cli.cmd {
         Cmd::Decode {
             dbc,
@@ -315,6 +335,63 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Ends a run whose command line clap refused: `--help` and `--version`
+/// print to stdout (exit 0), `srxcan` alone prints the help to stderr, and a
+/// usage error is one line and exit [`USAGE_EXIT`].
+fn usage_error(e: &clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    match e.kind() {
+        ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
+            // A closed stdout (`srxcan --help | head -1`) is no failure.
+            let _ = e.print();
+            ExitCode::SUCCESS
+        }
+        ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            let _ = e.print();
+            ExitCode::from(USAGE_EXIT)
+        }
+        _ => {
+            let command = std::env::args()
+                .nth(1)
+                .filter(|a| Cli::command().find_subcommand(a).is_some());
+            srx_driver::cli::errln(&usage_line(&e.render().to_string(), command.as_deref()));
+            ExitCode::from(USAGE_EXIT)
+        }
+    }
+}
+
+/// clap's rendering of a usage error as one line: its message (a list it
+/// puts on lines of their own, such as the missing arguments or the
+/// possible values, joined in) and its tips, without the usage block,
+/// then where the help is. Control characters of the command line are
+/// escaped, so the line stays one line.
+fn usage_line(rendered: &str, command: Option<&str>) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    for paragraph in rendered.split("\n\n") {
+        let paragraph = paragraph.trim();
+        if paragraph.is_empty() || paragraph.starts_with("Usage:") || paragraph.starts_with("For more information") {
+            continue;
+        }
+        let lines: Vec<&str> = paragraph.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+        parts.push(lines.join(" "));
+    }
+    let message = parts.join("; ");
+    let message = message.strip_prefix("error: ").unwrap_or(&message);
+    let mut line = String::from("srxcan: error: ");
+    for c in message.chars() {
+        if c.is_control() {
+            line.extend(c.escape_default());
+        } else {
+            line.push(c);
+        }
+    }
+    match command {
+        Some(c) => line.push_str(&format!(" (see srxcan {c} --help)")),
+        None => line.push_str(" (see srxcan --help)"),
+    }
+    line
 }
 
 /// `--jobs N`, with 0 meaning one per core.

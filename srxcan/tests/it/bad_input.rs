@@ -225,3 +225,72 @@ fn no_bad_input_makes_srxcan_panic_or_abort() {
         one_error_line(&o);
     }
 }
+
+/// A usage error (the command line, not a file) is exit 2 and one line
+/// `srxcan: error: ... (see srxcan [COMMAND] --help)` that keeps what
+/// clap knew: the bad argument, the missing ones, the possible values, a
+/// near miss.
+#[test]
+fn usage_errors_are_one_line_with_exit_2_and_a_pointer_to_help() {
+    let cases: [(&[&str], &[&str], &str); 6] = [
+        (
+            &["decode", "--x"],
+            &["unexpected argument '--x'"],
+            "(see srxcan decode --help)",
+        ),
+        (&["busload"], &["--bitrate"], "(see srxcan busload --help)"),
+        (
+            &["decode", "--format", "xml"],
+            &["'xml'", "--format", "jsonl", "csv", "text"],
+            "(see srxcan decode --help)",
+        ),
+        (&["decod", "x.log"], &["'decod'", "decode"], "(see srxcan --help)"),
+        (
+            &["stats", "a.log", "--lenent"],
+            &["'--lenent'", "--lenient"],
+            "(see srxcan stats --help)",
+        ),
+        (
+            &["busload", "--bitrate", "fast"],
+            &["'fast'", "--bitrate"],
+            "(see srxcan busload --help)",
+        ),
+    ];
+    for (args, names, pointer) in cases {
+        let o = run(args);
+        let err = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert!(err.starts_with("srxcan: error: "), "{args:?}: {err}");
+        assert!(err.trim_end().ends_with(pointer), "{args:?}: {err}");
+        for name in names {
+            assert!(err.contains(name), "{args:?}: {name} missing: {err}");
+        }
+        assert!(!err.contains("Usage:") && !err.contains('\x1b'), "{args:?}: {err}");
+        assert!(o.stdout.is_empty(), "{args:?}");
+    }
+    // A control character in the command line is escaped, not printed.
+    let o = run(&["decode", "--x\nsecond line"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(text(&o.stderr).lines().count(), 1, "{}", text(&o.stderr));
+}
+
+/// The help states the exit statuses; `--help` and `--version` are no
+/// errors, and srxcan without a command shows the help on stderr, exit 2.
+#[test]
+fn help_states_the_exit_statuses_and_a_bare_srxcan_shows_it() {
+    let o = run(&["--help"]);
+    assert_eq!(o.status.code(), Some(0));
+    let help = text(&o.stdout);
+    assert!(
+        help.contains("Exit status") && help.contains("2  a usage error"),
+        "{help}"
+    );
+    let o = run(&["--version"]);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(text(&o.stdout).starts_with("srxcan "), "{}", text(&o.stdout));
+    let o = run(&[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(o.stdout.is_empty());
+    assert!(text(&o.stderr).contains("Exit status"), "{}", text(&o.stderr));
+}
