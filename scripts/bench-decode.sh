@@ -28,7 +28,7 @@ timed() {
 per() { awk -v n="$1" -v s="$2" 'BEGIN { printf "%.0f", n / s }'; }
 
 echo "== building srxcan (release)"
-cargo build --release -q -p srx-driver --bin srxcan
+cargo build --release -q -p srxcan --bin srxcan
 
 if [ ! -f "$LOG" ] || [ "$(wc -l < "$LOG")" -ne "$FRAMES" ]; then
     echo "== generating $FRAMES frames into $LOG"
@@ -66,7 +66,7 @@ echo "convert to BLF: $(per "$FRAMES" "$WALL") frames/s wall ($WALL s), $(per "$
 timed "$BIN" decode "$DIR/bench.blf"
 echo "decode BLF: $(per "$FRAMES" "$WALL") frames/s wall ($WALL s), $(per "$FRAMES" "$CPU") frames per CPU second ($CPU s user+sys)"
 timed "$BIN" stats "$DIR/bench.blf"
-echo "stats BLF: $(per "$FRAMES" "$WALL") frames/s wall ($WALL s), $(per "$FRAMES" "$CPU") frames per CPU second; the BLF reader alone: cargo bench -p srx-driver --bench blf"
+echo "stats BLF: $(per "$FRAMES" "$WALL") frames/s wall ($WALL s), $(per "$FRAMES" "$CPU") frames per CPU second; the BLF reader alone: cargo bench -p srx-log --bench blf"
 
 echo "== cantools on the first $SLICE frames"
 if [ ! -x .venv/bin/python ]; then

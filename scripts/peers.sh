@@ -36,12 +36,12 @@ if [ "${1:-}" = "--install-only" ]; then
 fi
 
 echo "== building srxcan"
-cargo build -q -p srx-driver --bin srxcan
+cargo build -q -p srxcan --bin srxcan
 srxcan="${CARGO_TARGET_DIR:-target}/debug/srxcan"
 
 echo "== cantools cross-check"
 .venv/bin/python tests/peers/cantools_crosscheck.py --srxcan "$srxcan" --count "${PEER_FRAMES:-2000}" \
-    dbc/srx4ch.dbc driver/tests/data/motorola_float.dbc
+    dbc/srx4ch.dbc dbc-tool/tests/data/motorola_float.dbc
 
 echo "== python-can reads our candump logs"
 .venv/bin/python tests/peers/pycan_reads_ours.py --srxcan "$srxcan" --frames "${PEER_FRAMES:-2000}"

@@ -7,7 +7,7 @@ use std::sync::LazyLock;
 
 static SRX: LazyLock<Database> = LazyLock::new(|| Database::parse(srx_driver::SRX4CH_DBC).expect("shipped DBC loads"));
 static MOTOROLA: LazyLock<Database> = LazyLock::new(|| {
-    Database::parse(include_str!("../../driver/tests/data/motorola_float.dbc")).expect("test DBC loads")
+    Database::parse(include_str!("../../dbc-tool/tests/data/motorola_float.dbc")).expect("test DBC loads")
 });
 
 /// The run-time (DBC-driven) decoder on arbitrary frames, with the shipped

@@ -1278,7 +1278,7 @@ impl<W: Write + Seek> BlfWriter<W> {
     /// Starts a BLF file in `out` (its header is rewritten by
     /// [`finish`](Self::finish), so `out` must be seekable), with zlib
     /// level 1: about six times as fast as python-can's default level 6
-    /// (`cargo bench -p srx-driver --bench blf`), for somewhat larger files;
+    /// (`cargo bench -p srx-log --bench blf`), for somewhat larger files;
     /// readers see no difference. [`with_level`](Self::with_level) chooses.
     pub fn new(out: W) -> Result<Self, BlfWriteError> {
         Self::with_level(out, 1)
