@@ -19,11 +19,17 @@
 //! stops begin, where its amplifiers saturate, the force sensor's range), are
 //! stated once, in `[plant]` and `[sensors]`, and srx-controller reads those
 //! few keys too, to check its own limits against them when the file loads.
+//! The other way round, srx-sim-ecu reads the keys of `[controller.law]`
+//! that say where the law is ([`law::LawGeometry`]), to draw the run on its
+//! person page; [`law`] holds their types, which the controller's law
+//! section is made of.
 
 use crate::model::{ArmParams, Camera};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+pub mod law;
 
 /// The names of all top-level sections an experiment file may have.
 pub const SECTIONS: &[&str] = &["experiment", "controller", "plant", "camera", "sensors", "person"];

@@ -2,8 +2,9 @@
 //!
 //! The file is shared with the controller (see [`srx_arm::experiment`]):
 //! `[experiment]` is common, `[controller]` belongs to the controller and is
-//! accepted here without being read ([`OtherSection`]), and the four sections
-//! below are the simulator's own:
+//! accepted here without being read ([`OtherSection`]) but for the keys of
+//! `[controller.law]` that say where the law is ([`LawGeometry`]: the
+//! person page draws them), and the four sections below are the simulator's own:
 //!
 //! - `[plant]` ([`PlantConfig`]): the "true" arm (`[plant.arm]`), the friction
 //!   and steady disturbance the controller does not model, joint end stops,
@@ -18,6 +19,7 @@
 //! every error names the file and the dotted key.
 
 use serde::{Deserialize, Serialize};
+use srx_arm::experiment::law::LawGeometry;
 use srx_arm::experiment::{self, ConfigError, ExperimentSection, OtherSection};
 use srx_arm::model::{ArmParams, Camera, Vec2};
 use std::path::Path;
@@ -43,6 +45,11 @@ pub struct SimConfig {
     /// `[person]`.
     #[serde(default)]
     pub person: PersonConfig,
+    /// The geometry keys of `[controller.law]`, typed as the controller
+    /// types them (read from the same text by [`SimConfig::parse`]; not a
+    /// section of its own).
+    #[serde(skip)]
+    law: Option<LawGeometry>,
 }
 
 /// `[plant]`: the true arm and what the ECU does with commands.
@@ -354,16 +361,25 @@ impl Default for PersonConfig {
 impl SimConfig {
     /// Read, parse and check an experiment file.
     pub fn load(file: &Path) -> Result<SimConfig, ConfigError> {
-        let cfg: SimConfig = experiment::load(file)?;
-        cfg.validate(file)?;
-        Ok(cfg)
+        SimConfig::parse(&experiment::read_text(file)?, file)
     }
 
     /// Parse and check experiment text; `file` names the source in errors.
+    /// `[controller.law]`'s geometry keys, if the file has that section, are
+    /// read with the controller's types ([`SimConfig::law`]): one the
+    /// controller would refuse to read is refused here too.
     pub fn parse(text: &str, file: &Path) -> Result<SimConfig, ConfigError> {
-        let cfg: SimConfig = experiment::parse(text, file)?;
+        let mut cfg: SimConfig = experiment::parse(text, file)?;
         cfg.validate(file)?;
+        cfg.law = LawGeometry::parse(text, file)?;
         Ok(cfg)
+    }
+
+    /// Where the law is and what it tracks, as `[controller.law]` says
+    /// (`None`: the file has no law, or the configuration was not read from
+    /// a file).
+    pub fn law(&self) -> Option<&LawGeometry> {
+        self.law.as_ref()
     }
 
     /// The simulator's own sections (`plant`, `camera`, `sensors`, `person`)
@@ -391,6 +407,7 @@ impl SimConfig {
             camera: CameraConfig::default(),
             sensors: SensorConfig::default(),
             person: PersonConfig::default(),
+            law: None,
         }
     }
 

@@ -18,7 +18,8 @@
 
 use crate::config::SimConfig;
 use crate::hand::HandInput;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
+use srx_arm::experiment::law::{Scenario, TaskSpace};
 use srx_arm::trajectory::Trajectory;
 use std::io::{self, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
@@ -333,8 +334,8 @@ pub struct LiveCamera {
 }
 
 /// What the page needs to draw the run: static for the run. Built from the
-/// experiment file ([`LiveSetup::from_config`]); the law's sections are read
-/// for display only (the simulated ECU does not run the law).
+/// experiment file ([`LiveSetup::from_config`]); the law's keys are the
+/// controller's, read for display only (the simulated ECU does not run the law).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct LiveSetup {
     /// Always `"setup"`.
@@ -342,10 +343,12 @@ pub struct LiveSetup {
     pub kind: &'static str,
     /// The experiment's name.
     pub experiment: String,
-    /// `"human-robot"` or `"robot-human"`.
-    pub scenario: String,
-    /// `"image"` or `"cartesian"`.
-    pub task_space: String,
+    /// `"human-robot"` or `"robot-human"`; absent where the file has no law.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scenario: Option<Scenario>,
+    /// `"image"` or `"cartesian"`; absent where the file has no law.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub task_space: Option<TaskSpace>,
     /// \[s\].
     pub duration_s: f64,
     /// \[Hz\].
@@ -371,67 +374,37 @@ pub struct LiveSetup {
     pub target_m: Option<[f64; 2]>,
 }
 
-fn table_f64(t: &toml::Table, key: &str) -> Option<f64> {
-    match t.get(key)? {
-        toml::Value::Float(f) => Some(*f),
-        toml::Value::Integer(i) => Some(*i as f64),
-        _ => None,
-    }
-}
-
-fn table_pair(t: &toml::Table, key: &str) -> Option<[f64; 2]> {
-    let a = t.get(key)?.as_array()?;
-    let f = |v: &toml::Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
-    match a.as_slice() {
-        [x, y] => Some([f(x)?, f(y)?]),
-        _ => None,
-    }
-}
-
 impl LiveSetup {
-    /// The setup of `cfg`'s experiment. The `[controller.law]` keys it reads
-    /// (`scenario`, `task_space`, `n_h`, `region`, `trajectory`) are the
-    /// controller's; a file that lacks them simply draws less.
+    /// The setup of `cfg`'s experiment. The law's part (scenario, task space,
+    /// region, trajectory) is `[controller.law]` as the controller reads it
+    /// ([`SimConfig::law`]); a file without a law draws none.
     pub fn from_config(cfg: &SimConfig) -> LiveSetup {
-        let law = cfg
-            .controller
-            .as_ref()
-            .and_then(|c| c.get("law"))
-            .and_then(|l| l.as_table());
-        let text = |k: &str, default: &str| {
-            law.and_then(|l| l.get(k))
-                .and_then(|v| v.as_str())
-                .unwrap_or(default)
-                .to_owned()
-        };
-        let scenario = text("scenario", "human-robot");
-        let task_space = text("task_space", "image");
-        let n_h = law.and_then(|l| table_f64(l, "n_h")).map(|n| n as u32);
-        let region = law
-            .and_then(|l| l.get("region"))
-            .and_then(|r| r.as_table())
-            .and_then(|r| {
-                let n_x = table_f64(r, "n_x").unwrap_or(2.0) as u32;
-                if let Some(radius) = table_pair(r, "radius") {
-                    Some(RegionShape::Relative { radius, n_x })
-                } else {
-                    Some(RegionShape::Absolute {
-                        lower: table_pair(r, "lower")?,
-                        upper: table_pair(r, "upper")?,
-                        n_x,
-                        n_h: if scenario == "human-robot" { n_h } else { None },
-                    })
-                }
-            });
-        let trajectory = law
-            .and_then(|l| l.get("trajectory"))
-            .and_then(|t| Trajectory::deserialize(t.clone()).ok());
+        let law = cfg.law();
+        let scenario = law.map(|l| l.scenario);
+        let region = law.and_then(|l| {
+            let r = &l.region;
+            let n_x = r.n_x;
+            if let Some(radius) = r.radius {
+                Some(RegionShape::Relative { radius, n_x })
+            } else {
+                Some(RegionShape::Absolute {
+                    lower: r.lower?,
+                    upper: r.upper?,
+                    n_x,
+                    n_h: if l.scenario == Scenario::HumanRobot {
+                        l.n_h
+                    } else {
+                        None
+                    },
+                })
+            }
+        });
         let c = &cfg.camera;
         LiveSetup {
             kind: "setup",
             experiment: cfg.experiment.name.clone(),
-            scenario: scenario.clone(),
-            task_space,
+            scenario,
+            task_space: law.map(|l| l.task_space),
             duration_s: cfg.experiment.duration_s,
             rate_hz: cfg.experiment.rate_hz,
             l1: cfg.plant.arm.l1,
@@ -446,9 +419,9 @@ impl LiveSetup {
                 [c.centre_v[1] - c.fov_half_v[1], c.centre_v[1] + c.fov_half_v[1]],
             ],
             region,
-            trajectory,
+            trajectory: law.map(|l| l.trajectory),
             force_max_n: cfg.person.force_max_n,
-            target_m: (scenario == "robot-human").then_some(cfg.person.target_m),
+            target_m: (scenario == Some(Scenario::RobotHuman)).then_some(cfg.person.target_m),
         }
     }
 
@@ -487,7 +460,7 @@ impl LiveSetup {
             [x[0], x[1]]
         });
         let x_d = x_d.unwrap_or([0.0; 2]);
-        let image = self.task_space == "image";
+        let image = self.task_space == Some(TaskSpace::Image);
         if image && !p.x_valid {
             return (LiveRegion::NoView, x_d, [0.0; 2]);
         }
@@ -498,7 +471,7 @@ impl LiveSetup {
             Some(RegionShape::Relative { n_x, .. }) => (n_x, None),
             None => return (LiveRegion::NoView, x_d, err),
         };
-        let region = if self.scenario == "robot-human" {
+        let region = if self.scenario == Some(Scenario::RobotHuman) {
             match self.f(x, x_d, n_x) {
                 Some(f) if f > 0.0 => LiveRegion::Robot,
                 Some(_) => LiveRegion::Human,

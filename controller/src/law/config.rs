@@ -55,53 +55,10 @@ use super::trajectory::Trajectory;
 use super::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
-/// Which co-manipulation scenario (section III-A).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Scenario {
-    /// Human first, robot in the end: P_H-R (7), Delta eps_H-R (8).
-    HumanRobot,
-    /// Robot first, human in the end: P_R-H (9), Delta eps_R-H (10).
-    RobotHuman,
-}
-
-impl Scenario {
-    /// The TOML spelling.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Scenario::HumanRobot => "human-robot",
-            Scenario::RobotHuman => "robot-human",
-        }
-    }
-}
-
-/// The task space x lives in (section II).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum TaskSpace {
-    /// x = x_I from the PSD camera \[V\]; J = J_I J_r (2) with the controller's
-    /// camera estimate. No spot: no x.
-    Image,
-    /// x = r(q) \[m\]; J = J_r (1).
-    Cartesian,
-}
-
-/// `[controller.law.region]`: the region function (4).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RegionConfig {
-    /// n_x, the order of f (4): even, >= 2.
-    pub n_x: u32,
-    /// Fixed bound x_b on the side x_i <= x_di (with `upper`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub lower: Option<[f64; 2]>,
-    /// Fixed bound x_b on the side x_i > x_di (with `lower`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub upper: Option<[f64; 2]>,
-    /// Bound moving with x_d: x_b - x_d = radius (instead of lower/upper).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub radius: Option<[f64; 2]>,
-}
+/// The scenario, the task space and the region's section are the experiment
+/// file's types (srx-arm), shared with the simulated ECU, which reads them
+/// (with `n_h` and the trajectory: [`LawGeometry`]) to draw the run.
+pub use srx_arm::experiment::law::{LawGeometry, RegionConfig, Scenario, TaskSpace};
 
 fn default_n() -> u32 {
     4
@@ -547,6 +504,18 @@ impl LawConfig {
         }
     }
 
+    /// The keys of this section that the simulated ECU reads too, to draw
+    /// the run ([`LawGeometry`]): the same values, from the same file.
+    pub fn geometry(&self) -> LawGeometry {
+        LawGeometry {
+            scenario: self.scenario,
+            task_space: self.task_space,
+            n_h: self.n_h,
+            region: self.region.clone(),
+            trajectory: self.trajectory,
+        }
+    }
+
     fn bounds(&self) -> Result<Bounds, LawConfigError> {
         match (self.region.lower, self.region.upper, self.region.radius) {
             (Some(lo), Some(up), None) => {
@@ -605,5 +574,44 @@ impl LawConfig {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::config::ControllerConfig;
+    use srx_arm::experiment::law::LawGeometry;
+    use std::path::{Path, PathBuf};
+
+    fn shipped_experiments() -> Vec<PathBuf> {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments");
+        let mut files = Vec::new();
+        let mut dirs = vec![root];
+        while let Some(d) = dirs.pop() {
+            for e in std::fs::read_dir(&d).unwrap_or_else(|e| panic!("{}: {e}", d.display())) {
+                let p = e.expect("a directory entry").path();
+                if p.is_dir() {
+                    dirs.push(p);
+                } else if p.extension().is_some_and(|x| x == "toml") {
+                    files.push(p);
+                }
+            }
+        }
+        files
+    }
+
+    /// The simulated ECU's page draws the law from `LawGeometry`: for every
+    /// shipped experiment it reads what the law itself runs with.
+    #[test]
+    fn the_simulators_reading_of_the_law_is_the_laws_own() {
+        let files = shipped_experiments();
+        assert!(files.len() >= 4, "{files:?}");
+        for f in files {
+            let text = std::fs::read_to_string(&f).expect("readable");
+            let ctl = ControllerConfig::parse(&text, &f).unwrap_or_else(|e| panic!("{e}"));
+            let law = ctl.controller.law.as_ref().expect("a shipped experiment has a law");
+            let seen = LawGeometry::parse(&text, &f).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(seen.as_ref(), Some(&law.geometry()), "{}", f.display());
+        }
     }
 }
