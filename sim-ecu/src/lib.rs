@@ -15,7 +15,8 @@
 //! - [`world`]: plant, person and sensors stepped together.
 //! - [`hand`]: a real person's hand (from the browser) as a force on the end
 //!   effector, in place of the model person.
-//! - [`live`]: the HTTP/WebSocket server of the person page (`--person browser`).
+//! - [`live`]: the person page (`--person browser`): its view model, the
+//!   person protocol and the HTTP/WebSocket server (axum), apart.
 //! - [`ecu`]: the ECU on the bus as a pure state machine: [`SimEcu::handle`]
 //!   one frame, emit the answers; [`SimEcu::truth`] for tests and plots.
 //! - [`run`](mod@run): the I/O shell, [`run()`] on any [`Bus`](srx_driver::bus::Bus).
