@@ -3,12 +3,14 @@
 //! cells and atomics); the server only reads the views and writes the hand.
 
 use super::protocol::{PersonMessage, StateMessage};
-use super::server::MAX_CLIENTS;
 use super::setup::LiveSetup;
 use super::view::{ControlView, LiveSafety, PlantView, SeqCell};
 use crate::hand::HandInput;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+
+/// Most WebSocket clients connected at once; the server answers more with `503`.
+pub const MAX_CLIENTS: usize = 16;
 
 /// What the physics, the control loop and the server share. Cheap to share
 /// (`Arc`); every method the physics or the loop calls is wait-free.

@@ -35,11 +35,11 @@ pub mod server;
 pub mod setup;
 pub mod view;
 
-pub use hub::LiveHub;
+pub use hub::{LiveHub, MAX_CLIENTS};
 pub use protocol::{
     MAX_MESSAGE_BYTES, PersonMessage, PersonMessageError, STREAM_HZ, StateMessage, parse_person_message,
 };
-pub use server::{LiveError, LiveServer, MAX_CLIENTS, PAGE_HTML};
+pub use server::{LiveError, LiveServer, PAGE_HTML};
 pub use setup::{LiveCamera, LiveSetup, RegionShape};
 pub use view::{ControlView, LiveRegion, LiveSafety, PlantView, SeqCell};
 

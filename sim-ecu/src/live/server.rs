@@ -5,7 +5,7 @@
 //! - `GET /` (and `/index.html`) the page;
 //! - `GET /setup`, `GET /state` the setup and state messages as JSON;
 //! - `WS /person` the person protocol ([`super::protocol`]); a plain
-//!   `GET /person` gets `426`, a connection past [`MAX_CLIENTS`] gets `503`;
+//!   `GET /person` gets `426`, a client past [`MAX_CLIENTS`](super::MAX_CLIENTS) gets `503`;
 //! - any other path `404`, any other method `405`.
 //!
 //! Every answer says `Cache-Control: no-store`.
@@ -28,8 +28,6 @@ use std::time::Duration;
 
 /// The page, built in (no CDN, nothing fetched at run time).
 pub const PAGE_HTML: &str = include_str!("../../assets/person.html");
-/// Most WebSocket clients served at once; more get `503`.
-pub const MAX_CLIENTS: usize = 16;
 /// How long a message to a client may take to go out before the client is
 /// dropped (a client that does not read).
 const SEND_TIMEOUT: Duration = Duration::from_secs(2);
@@ -309,7 +307,7 @@ mod tests {
     use super::*;
     use crate::SimConfig;
     use crate::hand::HandCommand;
-    use crate::live::LiveSetup;
+    use crate::live::{LiveSetup, MAX_CLIENTS};
     use std::io::{Read, Write};
     use std::net::TcpStream;
     use std::path::Path;

@@ -168,7 +168,7 @@ impl LiveSafety {
 
 /// The controller's side of the state: published by the control loop's
 /// record sink where the controller runs in this process, else estimated by
-/// the simulated ECU from the experiment file ([`LiveSetup::region_of`]).
+/// the simulated ECU from the experiment file ([`LiveSetup::region_of`](super::LiveSetup::region_of)).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ControlView {
     /// Desired position x_d (task space).
