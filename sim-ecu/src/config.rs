@@ -636,7 +636,23 @@ mod tests {
     #[test]
     fn controller_section_is_accepted() {
         let text = format!("{MIN}[controller]\nalpha = 50.0\n");
-        assert!(SimConfig::parse(&text, Path::new("e.toml")).is_ok());
+        let c = SimConfig::parse(&text, Path::new("e.toml")).expect("accepted");
+        assert_eq!(c.law(), None, "no [controller.law], nothing to draw");
+    }
+
+    #[test]
+    fn the_laws_geometry_is_read_as_the_controller_reads_it_and_a_bad_one_refused() {
+        let law = "[controller.law]\nscenario = \"robot-human\"\ntask_space = \"cartesian\"\nk_x = 2.0\n\
+                   region = { n_x = 2, radius = [0.1, 0.1] }\n\
+                   trajectory = { kind = \"setpoint\", position = [-0.4, 0.2] }\n";
+        let c = SimConfig::parse(&format!("{MIN}{law}"), Path::new("e.toml")).expect("accepted");
+        let g = c.law().expect("the law's geometry");
+        assert_eq!(g.region.radius, Some([0.1, 0.1]));
+        assert_eq!(g.scenario, srx_arm::experiment::law::Scenario::RobotHuman);
+        // The region's order has no default here, as it has none in the law.
+        let text = format!("{MIN}{}", law.replace("n_x = 2, ", ""));
+        let e = SimConfig::parse(&text, Path::new("e.toml")).unwrap_err().to_string();
+        assert!(e.starts_with("e.toml:") && e.contains("n_x"), "{e}");
     }
 
     #[test]
