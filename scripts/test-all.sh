@@ -6,7 +6,8 @@
 #      the pinned npm packages, tmux, and the Python peers' venv (cantools,
 #      python-can, mcap, asammdf, cryptography) -- network-bound, so it overlaps
 #      the CPU-bound steps 1 and 2;
-#   1. formatting and lints (cargo fmt --check, clippy -D warnings);
+#   1. formatting and lints (cargo fmt --check, clippy -D warnings), and
+#      srx-protocol built alone without std;
 #   2. building every test binary and the release binaries the VM runs use;
 #   3. the peer cross-checks (scripts/peers.sh: cantools, python-can, asammdf,
 #      cryptography);
@@ -53,6 +54,12 @@ cargo fmt --all --check
 
 step "cargo clippy -D warnings"
 cargo clippy --workspace --all-targets -- -D warnings
+
+# The protocol crate is what a board's firmware links: it must build alone,
+# without its std and alloc features (the workspace build unifies features, so
+# only a build of the crate by itself shows a std dependency creeping in).
+step "srx-protocol without std (cargo build -p srx-protocol --no-default-features)"
+cargo build -q -p srx-protocol --no-default-features
 
 step "building the test binaries and the VM runs' release binaries"
 cargo test --workspace --no-run -q
