@@ -73,7 +73,7 @@ use crate::blf::{BlfError, BlfReader};
 use crate::candump::{CandumpError, CandumpReader};
 use crate::mcap::{CAN_RAW_TOPIC, McapError, McapFrameReader};
 use crate::mf4::{MdfError, MdfReader};
-use crate::source::{BlfSource, CandumpSource, FormatSource, McapSource, MdfSource, TextSource};
+use crate::source::{CandumpSource, ChannelSource, FormatSource, McapSource, TextSource};
 use crate::text::{TextError, TextReader};
 pub use crate::text::{TextFormat, detect_text_format};
 use srx_protocol::frame::{Frame, Timestamp};
@@ -613,7 +613,7 @@ impl LogReader {
         })?;
         Ok(LogReader {
             name: name.to_owned(),
-            src: Source::Other(Box::new(MdfSource::new(r))),
+            src: Source::Other(Box::new(ChannelSource::new(r))),
             lenient,
             read,
             total,
@@ -678,7 +678,7 @@ impl LogReader {
                 name: name.to_owned(),
                 source,
             })?;
-            Source::Other(Box::new(BlfSource::new(r)))
+            Source::Other(Box::new(ChannelSource::new(r)))
         } else if let Some(format) = text {
             let mut r = TextReader::new(buf, format);
             r.set_lenient(lenient);

@@ -5,10 +5,12 @@
 
 use crate::blf::{self, BlfError, BlfReader};
 use crate::candump::{CandumpReader, LineErrorKind};
+use crate::mcap::FrameDir;
 use crate::mcap::{self, McapError, McapFrameReader};
 use crate::mf4::{self, MdfError, MdfReader};
 use crate::read::{LogError, LogFormat, LogRecord, MCAP_IFACE, Place};
 use crate::text::{TextFormat, TextReader};
+use srx_protocol::frame::{Frame, Timestamp};
 use std::io::{BufRead, Read, Seek};
 
 /// One format's reader as [`LogReader`](crate::read::LogReader) drives it.
@@ -129,77 +131,144 @@ impl<R: BufRead> FormatSource for TextSource<R> {
     }
 }
 
-/// Vector BLF: channel `c` is interface `can{c-1}`.
-pub(crate) struct BlfSource<R: BufRead> {
-    reader: BlfReader<R>,
-    ifaces: IfaceNames<u16>,
-    truncation: Option<(u64, u64)>,
+/// One frame of a log that numbers its channels, as [`ChannelLog`] gives it.
+pub(crate) struct ChannelFrame<C> {
+    t: Timestamp,
+    channel: C,
+    frame: Frame,
+    dir: Option<FrameDir>,
+    place: Place,
 }
 
-impl<R: BufRead> BlfSource<R> {
-    pub(crate) fn new(reader: BlfReader<R>) -> Self {
-        BlfSource {
-            reader,
-            ifaces: IfaceNames::new(),
-            truncation: None,
+/// What the readers of BLF and MDF share: frames on numbered channels, named
+/// as python-can names them, damaged parts skipped in lenient mode, and an
+/// end that may be torn.
+pub(crate) trait ChannelLog {
+    /// How the format numbers a channel.
+    type Channel: PartialEq + Copy;
+    /// The reader's error.
+    type Error;
+    /// The format.
+    const FORMAT: LogFormat;
+    /// The next frame.
+    fn next_frame(&mut self) -> Option<Result<ChannelFrame<Self::Channel>, Self::Error>>;
+    /// The interface name of a channel.
+    fn iface(channel: Self::Channel) -> String;
+    /// Where the file was torn, when the error says it was.
+    fn torn_at(e: &Self::Error) -> Option<(u64, u64)>;
+    /// Where the file was torn, when it ended early.
+    fn torn_end(&self) -> Option<(u64, u64)>;
+    /// The error as the one reader reports it.
+    fn log_error(name: &str, e: Self::Error) -> LogError;
+    /// Damaged parts skipped (lenient mode).
+    fn skipped(&self) -> u64;
+    /// Where and why the last skip happened.
+    fn last_skipped(&self) -> Option<&str>;
+}
+
+/// Vector BLF: channel `c` is interface `can{c-1}`.
+impl<R: BufRead> ChannelLog for BlfReader<R> {
+    type Channel = u16;
+    type Error = BlfError;
+    const FORMAT: LogFormat = LogFormat::Blf;
+    fn next_frame(&mut self) -> Option<Result<ChannelFrame<u16>, BlfError>> {
+        Some(BlfReader::next_frame(self)?.map(|f| ChannelFrame {
+            t: f.t,
+            channel: f.channel,
+            frame: f.frame,
+            dir: Some(f.dir),
+            place: Place::Blf {
+                container: f.container,
+                offset: f.offset,
+            },
+        }))
+    }
+    fn iface(channel: u16) -> String {
+        blf::channel_iface(channel)
+    }
+    fn torn_at(e: &BlfError) -> Option<(u64, u64)> {
+        match *e {
+            BlfError::Truncated { offset, file_len } => Some((offset, file_len)),
+            _ => None,
         }
     }
-}
-
-impl<R: BufRead> FormatSource for BlfSource<R> {
-    fn format(&self) -> LogFormat {
-        LogFormat::Blf
+    fn torn_end(&self) -> Option<(u64, u64)> {
+        match self.end() {
+            Some(blf::ReadEnd::Truncated { offset, file_len }) => Some((offset, file_len)),
+            _ => None,
+        }
     }
-    fn next_record(&mut self, name: &str) -> Option<Result<LogRecord<'_>, LogError>> {
-        match self.reader.next_frame() {
-            Some(Ok(f)) => Some(Ok(LogRecord {
-                t: f.t,
-                iface: self.ifaces.get(f.channel, blf::channel_iface),
-                frame: f.frame,
-                dir: Some(f.dir),
-                place: Place::Blf {
-                    container: f.container,
-                    offset: f.offset,
-                },
-            })),
-            Some(Err(source)) => {
-                if let BlfError::Truncated { offset, file_len } = source {
-                    self.truncation = Some((offset, file_len));
-                }
-                Some(Err(LogError::Blf {
-                    name: name.to_owned(),
-                    source,
-                }))
-            }
-            None => {
-                if let Some(blf::ReadEnd::Truncated { offset, file_len }) = self.reader.end() {
-                    self.truncation = Some((offset, file_len));
-                }
-                None
-            }
+    fn log_error(name: &str, source: BlfError) -> LogError {
+        LogError::Blf {
+            name: name.to_owned(),
+            source,
         }
     }
     fn skipped(&self) -> u64 {
-        self.reader.skipped()
+        BlfReader::skipped(self)
     }
-    fn last_skipped(&self) -> Option<String> {
-        self.reader.last_skipped().map(str::to_owned)
-    }
-    fn truncation(&self) -> Option<(u64, u64)> {
-        self.truncation
+    fn last_skipped(&self) -> Option<&str> {
+        BlfReader::last_skipped(self)
     }
 }
 
 /// ASAM MDF 4: bus channel `n` is interface `can{n}`.
-pub(crate) struct MdfSource<R: Read + Seek> {
-    reader: MdfReader<R>,
-    ifaces: IfaceNames<Option<u32>>,
+impl<R: Read + Seek> ChannelLog for MdfReader<R> {
+    type Channel = Option<u32>;
+    type Error = MdfError;
+    const FORMAT: LogFormat = LogFormat::Mf4;
+    fn next_frame(&mut self) -> Option<Result<ChannelFrame<Option<u32>>, MdfError>> {
+        Some(MdfReader::next_frame(self)?.map(|f| ChannelFrame {
+            t: f.t,
+            channel: f.channel,
+            frame: f.frame,
+            dir: f.dir,
+            place: Place::Mdf {
+                block: f.block,
+                record: f.record,
+            },
+        }))
+    }
+    fn iface(channel: Option<u32>) -> String {
+        mf4::mdf_iface(channel)
+    }
+    fn torn_at(e: &MdfError) -> Option<(u64, u64)> {
+        match *e {
+            MdfError::Truncated { offset, file_len } => Some((offset, file_len)),
+            _ => None,
+        }
+    }
+    fn torn_end(&self) -> Option<(u64, u64)> {
+        match self.end() {
+            Some(mf4::ReadEnd::Truncated { offset, file_len }) => Some((offset, file_len)),
+            _ => None,
+        }
+    }
+    fn log_error(name: &str, source: MdfError) -> LogError {
+        LogError::Mdf {
+            name: name.to_owned(),
+            source,
+        }
+    }
+    fn skipped(&self) -> u64 {
+        MdfReader::skipped(self)
+    }
+    fn last_skipped(&self) -> Option<&str> {
+        MdfReader::last_skipped(self)
+    }
+}
+
+/// A BLF or MDF log as a [`FormatSource`]: its reader, the names of the
+/// channels seen and where the file was torn.
+pub(crate) struct ChannelSource<L: ChannelLog> {
+    reader: L,
+    ifaces: IfaceNames<L::Channel>,
     truncation: Option<(u64, u64)>,
 }
 
-impl<R: Read + Seek> MdfSource<R> {
-    pub(crate) fn new(reader: MdfReader<R>) -> Self {
-        MdfSource {
+impl<L: ChannelLog> ChannelSource<L> {
+    pub(crate) fn new(reader: L) -> Self {
+        ChannelSource {
             reader,
             ifaces: IfaceNames::new(),
             truncation: None,
@@ -207,34 +276,28 @@ impl<R: Read + Seek> MdfSource<R> {
     }
 }
 
-impl<R: Read + Seek> FormatSource for MdfSource<R> {
+impl<L: ChannelLog> FormatSource for ChannelSource<L> {
     fn format(&self) -> LogFormat {
-        LogFormat::Mf4
+        L::FORMAT
     }
     fn next_record(&mut self, name: &str) -> Option<Result<LogRecord<'_>, LogError>> {
         match self.reader.next_frame() {
             Some(Ok(f)) => Some(Ok(LogRecord {
                 t: f.t,
-                iface: self.ifaces.get(f.channel, mf4::mdf_iface),
+                iface: self.ifaces.get(f.channel, L::iface),
                 frame: f.frame,
                 dir: f.dir,
-                place: Place::Mdf {
-                    block: f.block,
-                    record: f.record,
-                },
+                place: f.place,
             })),
-            Some(Err(source)) => {
-                if let MdfError::Truncated { offset, file_len } = source {
-                    self.truncation = Some((offset, file_len));
+            Some(Err(e)) => {
+                if let Some(torn) = L::torn_at(&e) {
+                    self.truncation = Some(torn);
                 }
-                Some(Err(LogError::Mdf {
-                    name: name.to_owned(),
-                    source,
-                }))
+                Some(Err(L::log_error(name, e)))
             }
             None => {
-                if let Some(mf4::ReadEnd::Truncated { offset, file_len }) = self.reader.end() {
-                    self.truncation = Some((offset, file_len));
+                if let Some(torn) = self.reader.torn_end() {
+                    self.truncation = Some(torn);
                 }
                 None
             }
