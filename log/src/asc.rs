@@ -46,6 +46,7 @@
 //!   Without a flags word the frame is CAN FD.
 //! - Text after the data (CANoe's `Length = ... BitCount = ... ID = ...`) is ignored.
 
+use crate::civil_time::CivilTime;
 use crate::mcap::FrameDir;
 use crate::text_line::{LineResult, Parsed, TextErrorKind, Tokens, add_time, dlc_to_len, len_to_dlc, parse_decimal};
 use srx_protocol::frame::{
@@ -423,52 +424,24 @@ pub fn parse_date(s: &[u8]) -> Option<u64> {
     if mi > 59 || sec_ns >= 61_000_000_000 {
         return None;
     }
-    let days = days_from_civil(year as i64, mon, day);
-    let secs = days.checked_mul(86_400)? + (h as i64) * 3600 + (mi as i64) * 60;
+    // The year is 1970..=2500: the seconds are positive.
+    let secs = crate::civil_time::unix_secs(year as i32, mon, day, h, mi, 0);
     (secs as u64).checked_mul(1_000_000_000)?.checked_add(sec_ns)
-}
-
-/// Days since 1970-01-01 of a proleptic Gregorian date: Howard Hinnant's
-/// `days_from_civil` (chrono-Compatible Low-Level Date Algorithms, 2013).
-fn days_from_civil(y: i64, m: u32, d: u32) -> i64 {
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let mp = (m as i64 + 9) % 12;
-    let doy = (153 * mp + 2) / 5 + d as i64 - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    era * 146_097 + doe - 719_468
-}
-
-/// The date of `days` since 1970-01-01: Hinnant's `civil_from_days` (same source).
-fn civil_from_days(z: i64) -> (i64, u32, u32) {
-    let z = z + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    (if m <= 2 { yoe + era * 400 + 1 } else { yoe + era * 400 }, m, d)
 }
 
 /// `Thu Dec 17 21:56:48.123 2026` for a time in milliseconds since the epoch (UTC).
 fn format_date(ms: u64) -> String {
-    let secs = ms / 1000;
-    let days = (secs / 86_400) as i64;
-    let (y, m, d) = civil_from_days(days);
-    let rem = secs % 86_400;
+    let t = CivilTime::from_unix_secs(ms / 1000);
     format!(
         "{} {} {:02} {:02}:{:02}:{:02}.{:03} {}",
-        WEEKDAYS[((days + 4).rem_euclid(7)) as usize],
-        MONTHS[(m - 1) as usize],
-        d,
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60,
+        WEEKDAYS[t.weekday as usize],
+        MONTHS[(t.month - 1) as usize],
+        t.day,
+        t.hour,
+        t.minute,
+        t.second,
         ms % 1000,
-        y
+        t.year
     )
 }
 

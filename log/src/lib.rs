@@ -32,12 +32,14 @@
 //! - `archive` (feature `parquet`): a log to a directory of Parquet files (raw
 //!   frames, one typed table per message) for DuckDB, Spark or DataFusion.
 //! - [`text_line`]: what the text formats' line parsers share;
-//!   [`quote`]: file content made safe for a one-line error.
+//!   [`quote`]: file content made safe for a one-line error; `civil_time`:
+//!   dates and Unix time both ways (ASC's date lines, BLF's `SYSTEMTIME`).
 
 #![warn(missing_docs)]
 
 #[cfg(feature = "parquet")]
 pub mod archive;
+mod civil_time;
 pub mod convert;
 pub mod json;
 pub mod quote;
