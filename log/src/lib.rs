@@ -33,7 +33,9 @@
 //!   frames, one typed table per message) for DuckDB, Spark or DataFusion.
 //! - [`text_line`]: what the text formats' line parsers share;
 //!   [`quote`]: file content made safe for a one-line error; `civil_time`:
-//!   dates and Unix time both ways (ASC's date lines, BLF's `SYSTEMTIME`).
+//!   dates and Unix time both ways (ASC's date lines, BLF's `SYSTEMTIME`);
+//!   `le_bytes`: bounds-checked little-endian numbers out of byte slices
+//!   (BLF's objects, MF4's blocks and records).
 
 #![warn(missing_docs)]
 
@@ -42,6 +44,7 @@ pub mod archive;
 mod civil_time;
 pub mod convert;
 pub mod json;
+mod le_bytes;
 pub mod quote;
 pub mod stats;
 pub mod text_line;

@@ -1,6 +1,7 @@
 //! The layout of BLF objects (their header, the log container, the CAN
 //! object types and their flags) and the CAN objects parsed into frames.
 
+use crate::le_bytes::{u16_at, u32_at};
 use crate::mcap::FrameDir;
 use srx_protocol::frame::{CANFD_MAX_LEN, EFF_MAX_ID, Frame, FrameError};
 
@@ -63,61 +64,68 @@ pub(super) const FD64_ESI: u32 = 0x4000;
 /// Object flags: timestamp in 10 µs units (otherwise 1 ns).
 pub(super) const TIME_TEN_MICS: u32 = 1;
 pub(super) const TIME_ONE_NANS: u32 = 2;
-pub(super) fn u16_at(b: &[u8], i: usize) -> u16 {
-    u16::from_le_bytes([b[i], b[i + 1]])
+
+/// The base of an object header, after its signature: the header's size and
+/// version, the object's size and type.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct ObjBase {
+    pub(super) header_size: u16,
+    pub(super) header_version: u16,
+    pub(super) obj_size: u32,
+    pub(super) obj_type: u32,
 }
 
-pub(super) fn u32_at(b: &[u8], i: usize) -> u32 {
-    u32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]])
-}
-
-pub(super) fn u64_at(b: &[u8], i: usize) -> u64 {
-    let mut a = [0u8; 8];
-    a.copy_from_slice(&b[i..i + 8]);
-    u64::from_le_bytes(a)
+impl ObjBase {
+    /// The base of the object that `b` starts with; `None` when `b` is
+    /// shorter than [`OBJ_BASE_LEN`].
+    pub(super) fn parse(b: &[u8]) -> Option<ObjBase> {
+        Some(ObjBase {
+            header_size: u16_at(b, 4)?,
+            header_version: u16_at(b, 6)?,
+            obj_size: u32_at(b, 8)?,
+            obj_type: u32_at(b, 12)?,
+        })
+    }
 }
 
 /// The channel, frame and direction of CAN object `o` of type `obj_type`
 /// whose header is `h` bytes (layouts: python-can's `CAN_MSG_STRUCT`,
 /// `CAN_ERROR_EXT_STRUCT`, `CAN_FD_MSG_STRUCT`, `CAN_FD_MSG_64_STRUCT`).
 pub(super) fn parse_can(obj_type: u32, o: &[u8], h: usize) -> Result<(u16, Frame, FrameDir), String> {
-    let body = &o[h..];
-    let short = |need: usize| {
-        if body.len() < need {
-            Err(format!(
-                "{} bytes after the header, fewer than the {need} this object type has",
-                body.len()
-            ))
-        } else {
-            Ok(())
-        }
+    let body = o.get(h..).unwrap_or_default();
+    let cut = |need: usize| {
+        format!(
+            "{} bytes after the header, fewer than the {need} this object type has",
+            body.len()
+        )
     };
+    let short = |need: usize| if body.len() < need { Err(cut(need)) } else { Ok(()) };
     let ferr = |e: FrameError| e.to_string();
     let dir = |tx: bool| if tx { FrameDir::Tx } else { FrameDir::Rx };
     match obj_type {
         CAN_MESSAGE | CAN_MESSAGE2 => {
             short(16)?;
-            let channel = u16_at(body, 0);
+            let channel = u16_at(body, 0).ok_or_else(|| cut(16))?;
             let flags = body[2];
             let dlc = body[3];
-            let raw_id = u32_at(body, 4);
+            let raw_id = u32_at(body, 4).ok_or_else(|| cut(16))?;
             let frame = classic(raw_id, flags & REMOTE_FLAG != 0, dlc, &body[8..16])?;
             Ok((channel, frame, dir(flags & DIR_TX != 0)))
         }
         CAN_ERROR_EXT => {
             short(32)?;
-            let channel = u16_at(body, 0);
+            let channel = u16_at(body, 0).ok_or_else(|| cut(32))?;
             let dlc = usize::from(body[10]).min(8);
-            let id = u32_at(body, 16) & EFF_MAX_ID;
+            let id = u32_at(body, 16).ok_or_else(|| cut(32))? & EFF_MAX_ID;
             let frame = Frame::new_error(id, &body[24..24 + dlc]).map_err(ferr)?;
             Ok((channel, frame, FrameDir::Rx))
         }
         CAN_FD_MESSAGE => {
             short(84)?;
-            let channel = u16_at(body, 0);
+            let channel = u16_at(body, 0).ok_or_else(|| cut(84))?;
             let flags = body[2];
             let dlc = body[3];
-            let raw_id = u32_at(body, 4);
+            let raw_id = u32_at(body, 4).ok_or_else(|| cut(84))?;
             let fd_flags = body[13];
             let valid = usize::from(body[14]);
             let frame = if fd_flags & EDL != 0 {
@@ -139,8 +147,8 @@ pub(super) fn parse_can(obj_type: u32, o: &[u8], h: usize) -> Result<(u16, Frame
             let channel = u16::from(body[0]);
             let dlc = body[1];
             let valid = usize::from(body[2]);
-            let raw_id = u32_at(body, 4);
-            let flags = u32_at(body, 12);
+            let raw_id = u32_at(body, 4).ok_or_else(|| cut(40))?;
+            let flags = u32_at(body, 12).ok_or_else(|| cut(40))?;
             let tx = body[34] != 0;
             let ext_data_offset = usize::from(body[35]);
             if valid > CANFD_MAX_LEN {

@@ -3,6 +3,7 @@
 
 use super::object::*;
 use super::systemtime::systemtime_to_ns;
+use crate::le_bytes::{u16_at, u32_at, u64_at};
 use crate::mcap::FrameDir;
 use flate2::{Decompress, FlushDecompress, Status};
 use srx_protocol::frame::{Frame, Timestamp};
@@ -192,7 +193,10 @@ impl<R: BufRead> BlfReader<R> {
                 what: "it does not start with LOGG".to_owned(),
             });
         }
-        let header_size = u32_at(&h, 4);
+        let cut = || BlfError::BadHeader {
+            what: format!("the file header's fields end before {FILE_HEADER_FIELDS} bytes"),
+        };
+        let header_size = u32_at(&h, 4).ok_or_else(cut)?;
         if !(FILE_HEADER_FIELDS as u32..=MAX_FILE_HEADER).contains(&header_size) {
             return Err(BlfError::BadHeader {
                 what: format!(
@@ -202,7 +206,7 @@ impl<R: BufRead> BlfReader<R> {
         }
         let mut st = [0u16; 8];
         for (i, v) in st.iter_mut().enumerate() {
-            *v = u16_at(&h, 40 + 2 * i);
+            *v = u16_at(&h, 40 + 2 * i).ok_or_else(cut)?;
         }
         let start_ns = systemtime_to_ns(st).unwrap_or(0);
         let rest = u64::from(header_size) - FILE_HEADER_FIELDS as u64;
@@ -369,11 +373,11 @@ impl<R: BufRead> BlfReader<R> {
         };
         self.pos += k;
         let p = self.base + self.pos as u64;
-        let b = &self.buf[self.pos..self.end];
-        let header_size = u16_at(b, 4) as u32;
-        let header_version = u16_at(b, 6);
-        let obj_size = u32_at(b, 8);
-        let obj_type = u32_at(b, 12);
+        let Some(base) = ObjBase::parse(&self.buf[self.pos..self.end]) else {
+            return self.torn(p);
+        };
+        let (header_size, header_version) = (u32::from(base.header_size), base.header_version);
+        let (obj_size, obj_type) = (base.obj_size, base.obj_type);
         if header_size < OBJ_BASE_LEN as u32 || obj_size < header_size {
             return Err(self.inner_err(
                 p,
@@ -424,8 +428,9 @@ impl<R: BufRead> BlfReader<R> {
             ));
         }
         let o = &self.buf[start..start + obj_size as usize];
-        let flags = u32_at(o, 16);
-        let ts = u64_at(o, 24);
+        let (Some(flags), Some(ts)) = (u32_at(o, 16), u64_at(o, 24)) else {
+            return Err(self.frame_err(p, obj_type, format!("{obj_size} bytes are too few for its header")));
+        };
         let rel = if flags == TIME_TEN_MICS {
             ts.saturating_mul(10_000)
         } else {
@@ -695,9 +700,12 @@ impl<R: BufRead> BlfReader<R> {
                 self.tear(offset);
                 return Ok(Fill::End);
             }
-            let header_size = u16_at(&h, 4) as u64;
-            let obj_size = u32_at(&h, 8) as u64;
-            let obj_type = u32_at(&h, 12);
+            let Some(base) = ObjBase::parse(&h[..n]) else {
+                self.tear(offset);
+                return Ok(Fill::End);
+            };
+            let (header_size, obj_size) = (u64::from(base.header_size), u64::from(base.obj_size));
+            let obj_type = base.obj_type;
             let bad = if &h[..4] != OBJ_MAGIC {
                 Some("no object signature (LOBJ)".to_owned())
             } else if obj_size < OBJ_BASE_LEN as u64 || obj_size < header_size {
@@ -741,11 +749,12 @@ impl<R: BufRead> BlfReader<R> {
                 source,
             })?;
             self.file_pos += k as u64;
-            if k < CONTAINER_HEADER_LEN {
+            let method = u16_at(&h[..OBJ_BASE_LEN + k], OBJ_BASE_LEN).filter(|_| k >= CONTAINER_HEADER_LEN);
+            let Some(method) = method else {
+                // The file ends inside the container's header.
                 self.tear(offset);
                 return Ok(Fill::End);
-            }
-            let method = u16_at(&h, OBJ_BASE_LEN);
+            };
             self.cur_offset = offset;
             self.cur_remaining = obj_size - (OBJ_BASE_LEN + CONTAINER_HEADER_LEN) as u64;
             self.cur_padding = padding;

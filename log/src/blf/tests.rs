@@ -5,6 +5,7 @@ use super::object::*;
 use super::reader::{INNER_BUF, INNER_BUF_START};
 use super::systemtime::{ns_to_systemtime, systemtime_to_ns};
 use super::*;
+use crate::le_bytes::u32_at;
 use crate::mcap::FrameDir;
 use flate2::{Compress, Compression, FlushCompress};
 use srx_protocol::frame::{Frame, Timestamp};
@@ -430,7 +431,7 @@ fn a_torn_file_gives_every_object_before_the_tear() {
     for (i, f) in r.frames.iter().enumerate() {
         assert_eq!(f.frame.data(), [i as u8]);
     }
-    let second = 144 + u32_at(&file, 144 + 8) as u64;
+    let second = 144 + u64::from(u32_at(&file, 144 + 8).expect("the first container's size"));
     let second = second + second % 4;
     match r.err {
         Some(BlfError::Truncated { offset, file_len }) => {

@@ -2,30 +2,13 @@
 //! data section and text checked against the file's length.
 
 use super::error::{MdfError, bad_block};
+use crate::le_bytes::{f64_at, u16_at, u32_at, u64_at, uint_le};
 use std::io::{self, Read, Seek, SeekFrom};
 
 /// Block header: id, reserved, length, link count.
 pub(super) const BLOCK_HEADER: u64 = 24;
 /// Bytes of a name read (longer names are not those of bus logging).
 const MAX_NAME: usize = 128;
-
-pub(super) fn u16_at(b: &[u8], i: usize) -> u16 {
-    u16::from_le_bytes([b[i], b[i + 1]])
-}
-
-pub(super) fn u32_at(b: &[u8], i: usize) -> u32 {
-    u32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]])
-}
-
-pub(super) fn u64_at(b: &[u8], i: usize) -> u64 {
-    let mut a = [0u8; 8];
-    a.copy_from_slice(&b[i..i + 8]);
-    u64::from_le_bytes(a)
-}
-
-pub(super) fn f64_at(b: &[u8], i: usize) -> f64 {
-    f64::from_bits(u64_at(b, i))
-}
 
 /// The file, with its length and the position of the last read (to seek
 /// only when needed).
@@ -115,8 +98,12 @@ impl<R: Read + Seek> Src<R> {
                 ),
             ));
         }
-        let len = u64_at(&h, 8);
-        let links = u64_at(&h, 16);
+        let (Some(len), Some(links)) = (u64_at(&h, 8), u64_at(&h, 16)) else {
+            return Err(MdfError::Truncated {
+                offset,
+                file_len: self.len,
+            });
+        };
         if len < BLOCK_HEADER {
             return Err(bad_block(
                 offset,
@@ -168,8 +155,8 @@ impl<R: Read + Seek> Src<R> {
                 file_len: self.len,
             });
         }
-        for (i, v) in out.iter_mut().take(n).enumerate() {
-            *v = u64_at(b, 8 * i);
+        for (v, link) in out.iter_mut().zip(b.chunks_exact(8)) {
+            *v = uint_le(link);
         }
         Ok(out)
     }
@@ -209,6 +196,48 @@ impl<R: Read + Seek> Src<R> {
         self.data(&h, &mut b, 0)?;
         let end = b.iter().position(|&c| c == 0).unwrap_or(b.len());
         Ok(String::from_utf8_lossy(&b[..end]).trim().to_owned())
+    }
+}
+
+/// The numbers of a block's data section as [`Src::data`] read them, by
+/// byte offset; one past the bytes read is an error naming the block.
+pub(super) struct BlockData<'a> {
+    block: u64,
+    bytes: &'a [u8],
+}
+
+impl<'a> BlockData<'a> {
+    /// The data `bytes` read of block `h`.
+    pub(super) fn new(h: &Head, bytes: &'a [u8]) -> Self {
+        BlockData { block: h.offset, bytes }
+    }
+
+    pub(super) fn u16(&self, at: usize) -> Result<u16, MdfError> {
+        self.field(at, u16_at(self.bytes, at))
+    }
+
+    pub(super) fn u32(&self, at: usize) -> Result<u32, MdfError> {
+        self.field(at, u32_at(self.bytes, at))
+    }
+
+    pub(super) fn u64(&self, at: usize) -> Result<u64, MdfError> {
+        self.field(at, u64_at(self.bytes, at))
+    }
+
+    pub(super) fn f64(&self, at: usize) -> Result<f64, MdfError> {
+        self.field(at, f64_at(self.bytes, at))
+    }
+
+    fn field<T>(&self, at: usize, v: Option<T>) -> Result<T, MdfError> {
+        v.ok_or_else(|| {
+            bad_block(
+                self.block,
+                format!(
+                    "a field at byte {at} lies past the {} bytes of data read",
+                    self.bytes.len()
+                ),
+            )
+        })
     }
 }
 

@@ -5,6 +5,7 @@
 use super::block::*;
 use super::error::{MdfError, bad_data};
 use super::group::MAX_GROUPS;
+use crate::le_bytes::u64_at;
 use flate2::{Decompress, FlushDecompress, Status};
 use std::io::{Read, Seek};
 
@@ -365,9 +366,10 @@ impl Stream {
         })?;
         let org = [d[0], d[1]];
         let zip_type = d[2];
-        let param = u64::from(u32_at(&d, 4));
-        let org_len = u64_at(&d, 8);
-        let z_len = u64_at(&d, 16);
+        let fields = BlockData::new(h, &d);
+        let param = u64::from(fields.u32(4)?);
+        let org_len = fields.u64(8)?;
+        let z_len = fields.u64(16)?;
         let data_at = at + BLOCK_HEADER + 8 * h.links + 24;
         if &org != b"DT" && &org != b"DV" {
             return Err(bad_data(
@@ -501,7 +503,7 @@ fn open_dl<R: Read + Seek>(src: &mut Src<R>, h: Head, lists: usize) -> Result<Li
         }
     })?;
     let flags = d[0];
-    let count = u64::from(u32_at(&d, 4));
+    let count = u64::from(BlockData::new(&h, &d).u32(4)?);
     if count > MAX_LIST || count + 1 > h.links {
         return Err(bad_data(
             h.offset,
@@ -516,7 +518,7 @@ fn open_dl<R: Read + Seek>(src: &mut Src<R>, h: Head, lists: usize) -> Result<Li
                 e
             }
         })?;
-        u64_at(&d, 8).max(1)
+        BlockData::new(&h, &d).u64(8)?.max(1)
     } else {
         0
     };
@@ -541,7 +543,8 @@ fn untranspose(t: &[u8], out: &mut [u8], rows: usize, cols: usize) {
         for c in (0..c8).step_by(8) {
             let mut a = [0u64; 8];
             for (j, v) in a.iter_mut().enumerate() {
-                *v = u64_at(t, (c + j) * rows + r);
+                // In `t`: column c + j < cols, rows r..r + 8 <= rows.
+                *v = u64_at(t, (c + j) * rows + r).unwrap_or(0);
             }
             transpose8(&mut a);
             for (i, v) in a.iter().enumerate() {

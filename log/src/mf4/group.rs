@@ -6,6 +6,7 @@ use super::block::*;
 use super::data::{List, Stream};
 use super::error::{MdfError, bad_block};
 use super::reader::{Dg, MdfReader};
+use crate::le_bytes::{array_at, f64_at, u16_at, u32_at, uint_le};
 use crate::mcap::FrameDir;
 use srx_protocol::frame::{CAN_MAX_LEN, CANFD_MAX_LEN, EFF_MAX_ID, Frame, SFF_MAX_ID, is_valid_fd_len};
 use std::io::{Read, Seek};
@@ -88,7 +89,9 @@ impl Field {
     }
 
     /// The field as an unsigned integer (the raw bits of an integer field;
-    /// the first bytes, little-endian, of a text or byte field).
+    /// the first bytes, little-endian, of a text or byte field). Every
+    /// field lies inside the record (`read_cg` checked it against the
+    /// record's length); bytes it would find missing read as zeros.
     #[inline(always)]
     fn uint(&self, rec: &[u8]) -> u64 {
         if self.bits == 0 {
@@ -96,13 +99,13 @@ impl Field {
         }
         let b = self.byte as usize;
         match (self.dtype, self.bit, self.bits) {
-            (DT_UINT_LE | DT_INT_LE, 0, 8) => u64::from(rec[b]),
-            (DT_UINT_LE | DT_INT_LE, 0, 32) => u64::from(u32_at(rec, b)),
-            (DT_UINT_LE | DT_INT_LE, 0, 16) => u64::from(u16_at(rec, b)),
+            (DT_UINT_LE | DT_INT_LE, 0, 8) => rec.get(b).map_or(0, |&v| u64::from(v)),
+            (DT_UINT_LE | DT_INT_LE, 0, 32) => u32_at(rec, b).map_or(0, u64::from),
+            (DT_UINT_LE | DT_INT_LE, 0, 16) => u16_at(rec, b).map_or(0, u64::from),
             (DT_UINT_BE | DT_INT_BE, _, _) => {
                 let n = self.span().min(8) as usize;
                 let mut v = 0u64;
-                for &c in &rec[b..b + n] {
+                for &c in rec.get(b..b + n).unwrap_or_default() {
                     v = v << 8 | u64::from(c);
                 }
                 let shift = (8 * n as u32).saturating_sub(u32::from(self.bit) + self.bits.min(64));
@@ -110,9 +113,7 @@ impl Field {
             }
             _ => {
                 let n = self.span().min(8) as usize;
-                let mut a = [0u8; 8];
-                a[..n].copy_from_slice(&rec[b..b + n]);
-                let v = u64::from_le_bytes(a);
+                let v = uint_le(rec.get(b..b + n).unwrap_or_default());
                 if matches!(self.dtype, DT_UINT_LE | DT_INT_LE) {
                     (v >> self.bit) & mask(self.bits)
                 } else {
@@ -123,16 +124,15 @@ impl Field {
     }
 
     /// The field as a number (a float field, or an integer one, signed
-    /// where its type is).
+    /// where its type is); missing bytes read as zeros, as in
+    /// [`uint`](Self::uint).
     pub(super) fn number(&self, rec: &[u8]) -> f64 {
         let b = self.byte as usize;
         match (self.dtype, self.bits) {
-            (DT_FLOAT_LE, 64) => f64_at(rec, b),
-            (DT_FLOAT_LE, 32) => f64::from(f32::from_bits(u32_at(rec, b))),
-            (DT_FLOAT_BE, 64) => f64::from_bits(u64::from_be_bytes(rec[b..b + 8].try_into().unwrap_or([0; 8]))),
-            (DT_FLOAT_BE, 32) => f64::from(f32::from_bits(u32::from_be_bytes(
-                rec[b..b + 4].try_into().unwrap_or([0; 4]),
-            ))),
+            (DT_FLOAT_LE, 64) => f64_at(rec, b).unwrap_or(0.0),
+            (DT_FLOAT_LE, 32) => u32_at(rec, b).map_or(0.0, |v| f64::from(f32::from_bits(v))),
+            (DT_FLOAT_BE, 64) => array_at(rec, b).map_or(0.0, |a| f64::from_bits(u64::from_be_bytes(a))),
+            (DT_FLOAT_BE, 32) => array_at(rec, b).map_or(0.0, |a| f64::from(f32::from_bits(u32::from_be_bytes(a)))),
             (DT_INT_LE | DT_INT_BE, n) if n > 0 && n < 64 => {
                 let v = self.uint(rec);
                 let sign = 1u64 << (n - 1);
@@ -296,11 +296,12 @@ impl<R: Read + Seek> MdfReader<R> {
         let [next, cn_first, _acq_name, acq_source] = self.src.links::<4>(&h)?;
         let mut d = [0u8; 32];
         self.src.data(&h, &mut d, 32)?;
-        let record_id = u64_at(&d, 0);
-        let cycles = u64_at(&d, 8);
-        let flags = u16_at(&d, 16);
-        let data_bytes = u64::from(u32_at(&d, 24));
-        let inval_bytes = u64::from(u32_at(&d, 28));
+        let d = BlockData::new(&h, &d);
+        let record_id = d.u64(0)?;
+        let cycles = d.u64(8)?;
+        let flags = d.u16(16)?;
+        let data_bytes = u64::from(d.u32(24)?);
+        let inval_bytes = u64::from(d.u32(28)?);
         if flags & 1 != 0 {
             return Ok((next, Cg::Other(record_id, Other::Vlsd)));
         }
@@ -341,8 +342,8 @@ impl<R: Read + Seek> MdfReader<R> {
                 let f = Field {
                     dtype: c[2],
                     bit: c[3] & 7,
-                    byte: u32_at(&c, 4),
-                    bits: u32_at(&c, 8),
+                    byte: BlockData::new(&ch, &c).u32(4)?,
+                    bits: BlockData::new(&ch, &c).u32(8)?,
                 };
                 let name = self.src.text(tx_name)?;
                 if (cn_type == 2 || cn_type == 3) && sync == 1 && master.is_none() {
@@ -502,11 +503,12 @@ impl<R: Read + Seek> MdfReader<R> {
         match d[0] {
             0 => Ok((0.0, 1.0)),
             1 => {
-                if u16_at(&d, 6) < 2 {
+                if BlockData::new(&h, &d).u16(6)? < 2 {
                     return Err(bad_block(at, "a linear conversion with fewer than 2 values"));
                 }
                 self.src.data(&h, &mut d, 40)?;
-                Ok((f64_at(&d, 24), f64_at(&d, 32)))
+                let d = BlockData::new(&h, &d);
+                Ok((d.f64(24)?, d.f64(32)?))
             }
             t => Err(MdfError::Unsupported {
                 offset: at,

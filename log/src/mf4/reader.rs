@@ -5,6 +5,7 @@ use super::block::*;
 use super::data::{Fill, Stream, WINDOW, WINDOWS};
 use super::error::{MdfError, bad_data};
 use super::group::{CanGroup, Other, parse_record};
+use crate::le_bytes::{u16_at, u32_at, uint_le};
 use crate::mcap::FrameDir;
 use flate2::Decompress;
 use srx_protocol::frame::{Frame, Timestamp};
@@ -133,7 +134,10 @@ impl<R: Read + Seek> MdfReader<R> {
         }
         // Quoted: a damaged identification block holds any bytes.
         let version_text = crate::quote::quote(String::from_utf8_lossy(&id[8..16]).trim());
-        let version = u16_at(&id, 28);
+        let version = u16_at(&id, 28).ok_or_else(|| MdfError::BadHeader {
+            offset: 0,
+            what: "the identification block ends before its version number".to_owned(),
+        })?;
         if !(400..500).contains(&version) {
             return Err(MdfError::BadHeader {
                 offset: 0,
@@ -149,7 +153,7 @@ impl<R: Read + Seek> MdfReader<R> {
         let [dg_first] = src.links::<1>(&hd)?;
         let mut d = [0u8; 16];
         src.data(&hd, &mut d, 16)?;
-        let abs = u64_at(&d, 0);
+        let abs = BlockData::new(&hd, &d).u64(0)?;
         // The time zone and DST offsets (bytes 8..12) only describe where the
         // recording was made: the time itself is UTC unless flagged local.
         let flags = d[12];
@@ -357,10 +361,7 @@ impl<R: Read + Seek> MdfReader<R> {
         let (gi, need) = if ids == 0 {
             (0, d.groups[0].rec_len)
         } else {
-            let b = &d.stream.buf[d.stream.pos..d.stream.pos + ids];
-            let mut a = [0u8; 8];
-            a[..ids].copy_from_slice(b);
-            let rid = u64::from_le_bytes(a);
+            let rid = uint_le(&d.stream.buf[d.stream.pos..d.stream.pos + ids]);
             match d.groups.iter().position(|g| g.record_id == rid) {
                 Some(gi) => (gi, ids as u64 + d.groups[gi].rec_len),
                 None => match d.others.iter().find(|(r, _)| *r == rid).map(|(_, o)| *o) {
@@ -370,7 +371,10 @@ impl<R: Read + Seek> MdfReader<R> {
                     }
                     Some(Other::Vlsd) => {
                         got!(d.stream.fill(src, inflate, ids + 4, lenient));
-                        let n = u64::from(u32_at(&d.stream.buf, d.stream.pos + ids));
+                        let Some(n) = u32_at(&d.stream.buf[..d.stream.end], d.stream.pos + ids) else {
+                            return Err(bad_data(d.stream.block, "the data ends inside a VLSD record's length"));
+                        };
+                        let n = u64::from(n);
                         got!(d.stream.skip(src, inflate, ids as u64 + 4 + n, lenient));
                         return Ok(());
                     }
