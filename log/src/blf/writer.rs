@@ -4,6 +4,7 @@ use super::channel::iface_channel;
 use super::object::*;
 use super::systemtime::ns_to_systemtime;
 use crate::mcap::FrameDir;
+use crate::text_line::len_to_dlc;
 use flate2::{Compress, Compression, FlushCompress, Status};
 use srx_protocol::frame::{Frame, FrameKind, Timestamp};
 use std::fmt;
@@ -180,7 +181,7 @@ impl<W: Write + Seek> BlfWriter<W> {
             FrameKind::Fd => {
                 body[0..2].copy_from_slice(&channel.to_le_bytes());
                 body[2] = flags;
-                body[3] = fd_dlc(frame.len());
+                body[3] = len_to_dlc(frame.len());
                 body[4..8].copy_from_slice(&raw_id.to_le_bytes());
                 let mut fdf = EDL;
                 if frame.fd_flags & 1 != 0 {
@@ -288,19 +289,5 @@ impl<W: Write + Seek> BlfWriter<W> {
         self.out.seek(SeekFrom::End(0))?;
         self.out.flush()?;
         Ok((self.out, self.stats))
-    }
-}
-
-/// The CAN FD DLC of a payload of `len` bytes (a valid FD length).
-fn fd_dlc(len: usize) -> u8 {
-    match len {
-        0..=8 => len as u8,
-        9..=12 => 9,
-        13..=16 => 10,
-        17..=20 => 11,
-        21..=24 => 12,
-        25..=32 => 13,
-        33..=48 => 14,
-        _ => 15,
     }
 }
