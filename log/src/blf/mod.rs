@@ -55,6 +55,15 @@
 //! decompressed, so those before a damaged spot in a container (or a wrong
 //! zlib checksum at its end) have been given when the damage is found.
 //!
+//! # The modules
+//!
+//! `object` has the object layout (header, log container, CAN object types
+//! and flags) and parses a CAN object into a frame; `reader` streams the
+//! containers and their objects; `writer` writes them; `systemtime` converts
+//! the header's start and stop times (through `crate::civil_time`);
+//! `channel` maps channels to interface names. The little-endian fields are
+//! read with the crate's bounds-checked `le_bytes`.
+//!
 //! # Writing
 //!
 //! [`BlfWriter`] writes what python-can's `BLFWriter` writes: a 144-byte
@@ -82,6 +91,10 @@
 //! assert!(r.next_frame().is_none());
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
+//!
+//! [`Frame::len8_dlc`]: srx_protocol::frame::Frame::len8_dlc
+//! [`FrameDir::Tx`]: crate::mcap::FrameDir::Tx
+//! [`FrameDir::Rx`]: crate::mcap::FrameDir::Rx
 
 mod channel;
 mod object;

@@ -51,6 +51,16 @@
 //! 4.3's zstd and LZ4 compression, MDF 3 files: each is refused with an error
 //! that says so (in lenient mode the block or group is skipped and counted).
 //!
+//! # The modules
+//!
+//! `block` reads the file at offsets: a block's header, links, data section
+//! and text, each checked against the file's length. `group` resolves a
+//! bus-logging channel group's channels to fields and parses a record into a
+//! frame. `data` turns a data group's `DT`, `DZ`, `DL` and `HL` blocks into
+//! one stream of records. `reader` walks the data groups and merges their
+//! frames in time order; `error` has [`MdfError`]. Numbers are read with the
+//! crate's bounds-checked `le_bytes`.
+//!
 //! # Memory and damage
 //!
 //! The file is read through [`Read`] + [`Seek`], one block at a time: per
@@ -84,6 +94,13 @@
 //! }
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
+//!
+//! [`Frame::len8_dlc`]: srx_protocol::frame::Frame::len8_dlc
+//! [`Frame::new_error`]: srx_protocol::frame::Frame::new_error
+//! [`FrameDir::Tx`]: crate::mcap::FrameDir::Tx
+//! [`FrameDir::Rx`]: crate::mcap::FrameDir::Rx
+//! [`Read`]: std::io::Read
+//! [`Seek`]: std::io::Seek
 
 mod block;
 mod data;
