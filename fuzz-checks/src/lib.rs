@@ -6,7 +6,7 @@
 //!
 //! A member of the main workspace, so that `cargo test` runs every check
 //! over its committed seeds (fuzz/seeds/TARGET/) and a bounded number of
-//! deterministic mutations of each (tests/seeds.rs) without building the
+//! deterministic mutations of each (tests/it/seeds.rs) without building the
 //! coverage-guided engine; scripts/fuzz.sh runs that engine on the same
 //! functions.
 
