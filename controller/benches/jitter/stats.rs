@@ -1,5 +1,5 @@
 //! The statistics of the jitter benchmark: nearest-rank percentiles of a set
-//! of lateness samples. Shared with `tests/jitter_stats.rs`, which checks
+//! of lateness samples. Shared with `tests/it/jitter_stats.rs`, which checks
 //! them on known sample sets.
 
 /// What one case's lateness samples come to \[ns\].

@@ -1,7 +1,7 @@
 //! The jitter benchmark's percentile helper (`benches/jitter/stats.rs`) on
 //! sample sets whose percentiles are known.
 
-#[path = "../benches/jitter/stats.rs"]
+#[path = "../../benches/jitter/stats.rs"]
 mod stats;
 
 use stats::{Summary, percentile, summarize};
