@@ -1,0 +1,17 @@
+//! The integration tests of srx-app, one module per concern, in one test
+//! binary: the crate and its dependencies are linked once, not once per
+//! test file. All of them: `cargo test -p srx-app --test it`; one module:
+//! `cargo test -p srx-app --test it MODULE::`.
+
+mod bad_input_cli;
+mod collaborative_safety;
+mod cycle_sim_ecu;
+mod demo_determinism;
+mod fed_fuzz_inputs;
+mod foxglove_scene;
+mod plot_figures;
+mod replay_bad_input;
+mod replay_demo;
+mod replay_peer_logs;
+mod run_cli;
+mod sweep;
