@@ -1,8 +1,5 @@
 //! The simulated ECU on a thread, answering on a memory bus, for the suite's tests.
 
-// Each test file uses part of it.
-#![allow(dead_code)]
-
 use srx_arm::experiment::ExperimentSection;
 use srx_driver::bus::mem::{MemBus, MemEndpoint};
 use srx_driver::bus::{Bus, SystemClock};

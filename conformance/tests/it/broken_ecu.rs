@@ -2,8 +2,6 @@
 //! of it that rewrites or drops what it receives) fails the step that checks
 //! that rule, and still passes a step that does not depend on it.
 
-mod support;
-
 use srx_driver::frame::TimedFrame;
 use srx_driver::messages::{ControllerCmd, ControllerCmdAckFault, ControllerCmdCommand, Sync, TorqueCmd};
 use srx_driver::secoc::{self, Authenticator, Key};
@@ -12,7 +10,7 @@ use srx_ecu_conformance::{Options, run};
 use srx_sim_ecu::SimEcu;
 use std::collections::VecDeque;
 use std::sync::atomic::AtomicBool;
-use support::{EcuThread, bus, config};
+use crate::support::{EcuThread, bus, config};
 
 /// Runs the steps `only` against the simulated ECU behind `filter`.
 fn run_broken<F>(name: &str, only: &[&str], filter: F) -> Report

@@ -4,8 +4,6 @@
 //! step run); with another key than the ECU's the suite fails, saying why,
 //! and ends.
 
-mod support;
-
 use srx_driver::bus::mem::MemEndpoint;
 use srx_driver::secoc::Key;
 use srx_ecu_conformance::report::{Report, Verdict};
@@ -14,7 +12,7 @@ use srx_ecu_conformance::{Options, run};
 use srx_sim_ecu::PhysicsClock;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
-use support::{EcuThread, bus, config};
+use crate::support::{EcuThread, bus, config};
 
 const ECU_KEY: Key = Key::from_bytes([
     0x2b, 0x7e, 0x15, 0x16, 0x28, 0xae, 0xd2, 0xa6, 0xab, 0xf7, 0x15, 0x88, 0x09, 0xcf, 0x4f, 0x3c,
