@@ -1,4 +1,4 @@
-//! Helpers for the end-to-end tests in `tests/tests/`.
+//! Helpers for the end-to-end tests in `tests/tests/it/`.
 //!
 //! - [`vm`]: run a command on a real `vcan0` inside a small VM (the host kernel has
 //!   no CAN), for the tests that need SocketCAN; see `tests/vm/README.md`.

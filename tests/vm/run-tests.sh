@@ -10,6 +10,10 @@
 #   3. runs the HOST_TARGETS below on this host with --ignored: tests that boot the
 #      VM themselves through srx_tests::vm (one VM per run_on_vcan call);
 #   4. runs the GUEST_TARGETS below with --ignored inside ONE VM boot, on its vcan0.
+# A crate's integration tests are modules of one binary (tests/it/main.rs):
+# "srx-tests --test it vcan_smoke" runs that binary's vcan_smoke:: tests only (the
+# other modules left out with --skip, by run-test-binaries.sh), each module a run
+# of its own, as each was a binary of its own before.
 # A target marked with a trailing '?' may not exist yet (its branch has not landed):
 # missing, it is skipped with a warning; present, its failure fails this script.
 # A target without '?' must exist.
@@ -20,12 +24,12 @@
 set -euo pipefail
 
 # ---------------------------------------------------------------- the lists
-# "package --test name" | "package --lib" | "package --bin name", '?' = may be missing
+# "package --test name [module]" | "package --lib" | "package --bin name", '?' = may be missing
 HOST_TARGETS=(
-  "srx-tests --test vcan_smoke"
-  "srx-tests --test vcan_e2e"
-  "srx-tests --test vcan_conformance"
-  "srx-tests --test vcan_attack"
+  "srx-tests --test it vcan_smoke"
+  "srx-tests --test it vcan_e2e"
+  "srx-tests --test it vcan_conformance"
+  "srx-tests --test it vcan_attack"
 )
 GUEST_TARGETS=(
   "srx-driver --test socketcan_vcan"
@@ -87,7 +91,7 @@ jq -r 'select(.reason == "compiler-artifact" and .executable != null and .profil
 
 # Writes the list for run-test-binaries.sh of the given targets to the given file.
 resolve() { # file targets...
-  local file="$1" spec optional pkg flag name kind label line
+  local file="$1" spec optional pkg flag name module kind label line
   shift
   : >"$file"
   for spec in "$@"; do
@@ -96,14 +100,14 @@ resolve() { # file targets...
       optional=1
       spec="${spec%\?}"
     fi
-    read -r pkg flag name <<<"$spec"
+    read -r pkg flag name module <<<"$spec"
     case "$flag" in
       --test) kind="test" ;;
       --bin) kind="bin" ;;
       --lib) kind="lib" ;;
-      *) die "bad target '$spec' in run-tests.sh (want: package --test|--bin name, or package --lib)" ;;
+      *) die "bad target '$spec' in run-tests.sh (want: package --test|--bin name [module], or package --lib)" ;;
     esac
-    label="$pkg $flag${name:+ $name}"
+    label="$pkg $flag${name:+ $name}${module:+ $module}"
     line="$(awk -F'\t' -v p="$pkg" -v k="$kind" -v n="$name" \
       '$1 == p && $2 == k && (n == "" || $3 == n) { print; exit }' "$work/executables.tsv")"
     if [ -z "$line" ]; then
@@ -114,7 +118,7 @@ resolve() { # file targets...
       die "$label: no such test target in the workspace"
     fi
     IFS=$'\t' read -r pkg kind name exe dir <<<"$line"
-    printf '%s\t%s\t%s\t%s\n' "$label" "$exe" "$dir" "$pkg" >>"$file"
+    printf '%s\t%s\t%s\t%s\t%s\n' "$label" "$exe" "$dir" "$pkg" "$module" >>"$file"
   done
 }
 resolve "$work/host.list" "${HOST_TARGETS[@]}"

@@ -1,5 +1,5 @@
 # Shared steps of the vcan0 end-to-end scenarios (sourced by the scenario scripts,
-# which run inside the VM through tests/vm/run-in-vm.sh; see tests/tests/vcan_e2e.rs).
+# which run inside the VM through tests/vm/run-in-vm.sh; see tests/tests/it/vcan_e2e.rs).
 #
 # The scenario scripts take: OUT (a writable dir: the files below go there), then
 # their own arguments. They read SRX_BIN_DIR (the dir holding srx-controller and

@@ -8,7 +8,7 @@
 //!
 //! Run with `bash tests/vm/run-tests.sh` (or, after `tests/vm/setup.sh` and
 //! `cargo build --release -p srx-app -p srx-sim-ecu -p srx-ecu-conformance`:
-//! `SRX_BIN_DIR=target/release cargo test -p srx-tests --test vcan_conformance -- --ignored --nocapture`).
+//! `SRX_BIN_DIR=target/release cargo test -p srx-tests --test it vcan_conformance:: -- --ignored --nocapture`).
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;

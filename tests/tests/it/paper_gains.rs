@@ -298,7 +298,7 @@ fn setpoint_meets_its_position_acceptance_with_the_papers_k_s_too() {
     // A finding, pinned: with the speed limit kept, the paper's K_s = 0.05
     // brings the person to within 2 mm of the target as K_s = 2 does. The
     // shipped 2.0 is for theorem 1's (19) and the tip-speed limiter against a
-    // 25 N push (app/tests/collaborative_safety.rs), not for this acceptance.
+    // 25 N push (app/tests/it/collaborative_safety.rs), not for this acceptance.
     let exp = shipped_with(
         "setpoint.toml",
         "k_s",

@@ -13,7 +13,7 @@
 //!
 //! Run with `bash tests/vm/run-tests.sh` (or, after `tests/vm/setup.sh` and
 //! `cargo build --release -p srx-app -p srx-sim-ecu`:
-//! `SRX_BIN_DIR=target/release cargo test -p srx-tests --test vcan_attack -- --ignored --nocapture`).
+//! `SRX_BIN_DIR=target/release cargo test -p srx-tests --test it vcan_attack:: -- --ignored --nocapture`).
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;

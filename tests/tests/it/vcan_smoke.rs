@@ -3,7 +3,7 @@
 //! back, and a guest that never finishes is a timeout error, not a hang.
 //!
 //! Run with `bash tests/vm/run-tests.sh` (or, once `tests/vm/setup.sh` has run,
-//! `cargo test -p srx-tests --test vcan_smoke -- --ignored`).
+//! `cargo test -p srx-tests --test it vcan_smoke:: -- --ignored`).
 
 use std::fs;
 use std::path::PathBuf;

@@ -4,7 +4,7 @@
 //! tests print:
 //!
 //! ```text
-//! cargo test -p srx-tests --test fault_campaign -- --nocapture --test-threads 1 2>&1 | grep '^|'
+//! cargo test -p srx-tests --test it fault_campaign:: -- --nocapture --test-threads 1 2>&1 | grep '^|'
 //! ```
 //!
 //! # The rig: virtual time on one thread

@@ -20,7 +20,7 @@
 //!
 //! Run with `bash tests/vm/run-tests.sh` (or, after `tests/vm/setup.sh` and
 //! `cargo build --release -p srx-app -p srx-sim-ecu`:
-//! `SRX_BIN_DIR=target/release cargo test -p srx-tests --test vcan_e2e -- --ignored --nocapture`).
+//! `SRX_BIN_DIR=target/release cargo test -p srx-tests --test it vcan_e2e:: -- --ignored --nocapture`).
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -425,7 +425,7 @@ fn lockstep_scenario(name: &str) -> (Run, Vec<serde_json::Value>) {
 
 /// Experiment 1 (experiments/visual-tracking.toml, 30 s) in lockstep on vcan0:
 /// the protocol checks above, and the numbers the memory-bus acceptance test
-/// (tests/tests/acceptance.rs) asks of it, from the controller's run.mcap.
+/// (tests/tests/it/acceptance.rs) asks of it, from the controller's run.mcap.
 #[test]
 #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
 fn visual_tracking_lockstep_on_vcan0() {
@@ -575,7 +575,7 @@ fn realtime_run_on_vcan0_completes() {
 /// --person browser` serves the page, `srx-controller run --clock paced` runs
 /// the experiment at wall-clock pace. It completes, and the page answered
 /// `GET /setup` and `GET /state` while it ran (nobody pulls: completion, not
-/// the person, is what this checks; the person is `tests/browser_person.rs`).
+/// the person, is what this checks; the person is `tests/it/browser_person.rs`).
 #[test]
 #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
 fn browser_person_over_two_processes_completes_and_serves_its_page() {

@@ -1,0 +1,21 @@
+//! The integration tests of srx-tests, one module per concern, in one test
+//! binary: the crate and its dependencies are linked once, not once per
+//! test file. All of them: `cargo test -p srx-tests --test it`; one module:
+//! `cargo test -p srx-tests --test it MODULE::`.
+//!
+//! The tests of the `vcan_*` modules are `#[ignore]`d: they need a real vcan0,
+//! in the VM. `bash tests/vm/run-tests.sh` runs them, with `--ignored`, each
+//! module on its own (`srx-tests --test it vcan_smoke` and so on in its list).
+
+mod acceptance;
+mod adaptation;
+mod attack_membus;
+mod browser_page;
+mod browser_person;
+mod fault_campaign;
+mod paper_gains;
+mod person_adapts;
+mod vcan_attack;
+mod vcan_conformance;
+mod vcan_e2e;
+mod vcan_smoke;
