@@ -18,6 +18,7 @@
 //! caller builds (the fault campaign's, with faults injected on the way).
 
 use crate::plot;
+use crate::sync_clocked::SyncClockedBus;
 use crate::trace::{RunTrace, TraceSetup};
 use serde::Serialize;
 use srx_arm::model::{self, Kinematics, Theta, Vec2};
@@ -355,11 +356,7 @@ pub fn run_parsed(
     } else {
         let clock = ManualClock::new(Timestamp(0));
         let bus = MemBus::new(&bus_name, Arc::new(clock.clone()));
-        let ctl = SyncClockedBus {
-            inner: bus.endpoint(),
-            clock,
-            period_ns,
-        };
+        let ctl = SyncClockedBus::new(bus.endpoint(), clock, period_ns);
         let ends = (Box::new(ctl) as Box<dyn Bus>, bus.endpoint());
         drop(bus);
         ends
@@ -928,37 +925,6 @@ pub fn outcome_name(outcome: &Outcome) -> String {
 
 fn e2e_total(s: &RunStats) -> u64 {
     s.e2e.iter().map(|e| e.total()).sum()
-}
-
-/// A bus endpoint that sets the memory bus's clock to k T when it sends
-/// `Sync(k)`, so that every frame of cycle k is stamped with experiment time
-/// and `bus.log` has the timing of a real run.
-struct SyncClockedBus {
-    inner: MemEndpoint,
-    clock: ManualClock,
-    period_ns: u64,
-}
-
-impl Bus for SyncClockedBus {
-    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        if frame.id == Sync::ID
-            && !frame.extended
-            && let Ok(sync) = Sync::from_frame(frame)
-        {
-            self.clock
-                .set(Timestamp(sync.cycle_raw().saturating_mul(self.period_ns)));
-        }
-        self.inner.send(frame)
-    }
-    fn recv(&mut self, timeout: Duration) -> Result<Option<TimedFrame>, BusError> {
-        self.inner.recv(timeout)
-    }
-    fn name(&self) -> &str {
-        self.inner.name()
-    }
-    fn now(&self) -> Timestamp {
-        self.inner.now()
-    }
 }
 
 /// Checks (16)-(17) on the running system while the arm is in the robot

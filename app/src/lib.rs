@@ -20,6 +20,8 @@
 //! - [`sweep`]: one experiment over many perturbed runs (friction, camera
 //!   calibration, the person, seeds), in parallel: `sweep.csv` and a heatmap.
 //! - [`acceptance`]: the experiments' acceptance criteria on a [`demo::Summary`].
+//! - [`sync_clocked`]: the lockstep bus endpoint ([`sync_clocked::SyncClockedBus`]):
+//!   frames stamped with experiment time, for the demo and the soak.
 
 #![warn(missing_docs)]
 
@@ -28,4 +30,5 @@ pub mod demo;
 pub mod plot;
 pub mod replay;
 pub mod sweep;
+pub mod sync_clocked;
 pub mod trace;

@@ -34,6 +34,7 @@
 //! `scripts/soak.sh` builds it in release and calls it.
 
 use srx_app::demo::EXPERIMENTS;
+use srx_app::sync_clocked::SyncClockedBus;
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, SecurityEvent};
 use srx_controller::paper_law::PaperLaw;
@@ -42,9 +43,8 @@ use srx_controller::rt;
 use srx_controller::runner::{self, RunSpec};
 use srx_controller::stats::{Histogram, RunStats};
 use srx_driver::bus::mem::{MemBus, MemEndpoint};
-use srx_driver::bus::{Bus, BusError, ManualClock, SystemClock};
-use srx_driver::frame::{Frame, TimedFrame, Timestamp};
-use srx_driver::messages::Sync;
+use srx_driver::bus::{Bus, ManualClock, SystemClock};
+use srx_driver::frame::{Frame, Timestamp};
 use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -175,34 +175,6 @@ impl RecordSink for SoakSink {
     }
 }
 
-/// The lockstep bus of the demo: Sync(k) sets the memory bus's clock to k T.
-struct SyncClocked {
-    inner: MemEndpoint,
-    clock: ManualClock,
-    period_ns: u64,
-}
-
-impl Bus for SyncClocked {
-    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        if frame.id == Sync::ID
-            && !frame.extended
-            && let Ok(s) = Sync::from_frame(frame)
-        {
-            self.clock.set(Timestamp(s.cycle_raw().saturating_mul(self.period_ns)));
-        }
-        self.inner.send(frame)
-    }
-    fn recv(&mut self, timeout: Duration) -> Result<Option<TimedFrame>, BusError> {
-        self.inner.recv(timeout)
-    }
-    fn name(&self) -> &str {
-        self.inner.name()
-    }
-    fn now(&self) -> Timestamp {
-        self.inner.now()
-    }
-}
-
 /// One sample of the monitor.
 #[derive(Clone, Copy)]
 struct Sample {
@@ -314,11 +286,7 @@ fn run(args: &Args) -> Result<bool, String> {
     } else {
         let clock = ManualClock::new(Timestamp(0));
         let bus = MemBus::new("soak", Arc::new(clock.clone()));
-        let ctl = SyncClocked {
-            inner: bus.endpoint(),
-            clock,
-            period_ns,
-        };
+        let ctl = SyncClockedBus::new(bus.endpoint(), clock, period_ns);
         let ecu = bus.endpoint();
         (bus, Box::new(ctl), ecu)
     };
