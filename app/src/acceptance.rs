@@ -1,5 +1,5 @@
 //! The acceptance criteria of the paper's two experiments, as numbers on a
-//! run's [`Summary`]: what `tests/tests/acceptance.rs` asks of the shipped
+//! run's [`Summary`]: what `tests/tests/it/acceptance.rs` asks of the shipped
 //! files, and what `srx-controller sweep` counts over perturbed runs.
 //!
 //! Which criteria apply follows the law's scenario:

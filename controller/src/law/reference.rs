@@ -89,7 +89,7 @@
 //! of (13) that grow with qdot_r and qddot_r. It leaves the potential force
 //! -J^T Delta eps of (13) and the energy P(x) as they are: a start far from
 //! the region releases P(x0) into kinetic energy, which only K_s dissipates.
-//! Simulated (tests/law_speed_limit.rs, true model, K_s = 2): experiment 2
+//! Simulated (tests/it/law_speed_limit.rs, true model, K_s = 2): experiment 2
 //! from 0.25 m (P = 381 J) with v_max = 0.15 m/s keeps V non-increasing but
 //! the end effector still reaches 14..16 m/s, |tau| 3e3..9e3 N m, and
 //! overshoots deep into f < 0 (the paper's law there asks for ~1e5 m/s and

@@ -4,7 +4,7 @@
 //! at about 0.26 m/s (the controller stops sending, the model person keeps
 //! pulling), and a fault at a joint speed near 6 rad/s.
 //!
-//! The numbers: `cargo test -p srx-sim-ecu --release --test stopping -- --nocapture`.
+//! The numbers: `cargo test -p srx-sim-ecu --release --test it stopping:: -- --nocapture`.
 
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::messages::{
