@@ -2,15 +2,16 @@
 //! of it that rewrites or drops what it receives) fails the step that checks
 //! that rule, and still passes a step that does not depend on it.
 
+use crate::support::{bus, config};
 use srx_driver::frame::TimedFrame;
 use srx_driver::messages::{ControllerCmd, ControllerCmdAckFault, ControllerCmdCommand, Sync, TorqueCmd};
 use srx_driver::secoc::{self, Authenticator, Key};
 use srx_ecu_conformance::report::{Report, Verdict};
 use srx_ecu_conformance::{Options, run};
 use srx_sim_ecu::SimEcu;
+use srx_testkit::EcuThread;
 use std::collections::VecDeque;
 use std::sync::atomic::AtomicBool;
-use crate::support::{EcuThread, bus, config};
 
 /// Runs the steps `only` against the simulated ECU behind `filter`.
 fn run_broken<F>(name: &str, only: &[&str], filter: F) -> Report
@@ -26,14 +27,14 @@ where
     F: FnMut(&SimEcu, TimedFrame) -> Vec<TimedFrame> + Send + 'static,
 {
     let (_bus, ecu_ep, mut ep) = bus(name);
-    let ecu = EcuThread::broken_keyed(ecu_ep, config(), key, filter);
+    let ecu = EcuThread::broken(ecu_ep, config(), key, filter);
     let opts = Options {
         only: only.iter().map(|s| s.to_string()).collect(),
         key,
         ..Options::default()
     };
     let report = run(&mut ep, &opts, &AtomicBool::new(false));
-    ecu.stop();
+    let _ = ecu.stop();
     let report = report.unwrap_or_else(|e| panic!("{e}"));
     println!("{}", report.table());
     report

@@ -4,15 +4,16 @@
 //! step run); with another key than the ECU's the suite fails, saying why,
 //! and ends.
 
+use crate::support::{bus, config};
 use srx_driver::bus::mem::MemEndpoint;
 use srx_driver::secoc::Key;
 use srx_ecu_conformance::report::{Report, Verdict};
 use srx_ecu_conformance::steps::{AUTH_NEEDS_A_KEY, SAME_SEQUENCE_UNDER_A_KEY, STEPS};
 use srx_ecu_conformance::{Options, run};
 use srx_sim_ecu::PhysicsClock;
+use srx_testkit::EcuThread;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
-use crate::support::{EcuThread, bus, config};
 
 const ECU_KEY: Key = Key::from_bytes([
     0x2b, 0x7e, 0x15, 0x16, 0x28, 0xae, 0xd2, 0xa6, 0xab, 0xf7, 0x15, 0x88, 0x09, 0xcf, 0x4f, 0x3c,
@@ -42,14 +43,14 @@ fn run_bounded(mut ep: MemEndpoint, opts: Options) -> Report {
 /// Runs the whole suite against the simulated ECU, each with its key (or none).
 fn run_keyed(name: &str, ecu_key: Option<Key>, suite_key: Option<Key>, only: &[&str]) -> Report {
     let (_bus, ecu_ep, ep) = bus(name);
-    let ecu = EcuThread::sim_keyed(ecu_ep, config(), PhysicsClock::Lockstep, ecu_key);
+    let ecu = EcuThread::spawn_keyed(ecu_ep, config(), ecu_key);
     let opts = Options {
         key: suite_key,
         only: only.iter().map(|s| s.to_string()).collect(),
         ..Options::default()
     };
     let report = run_bounded(ep, opts);
-    ecu.stop();
+    let _ = ecu.stop();
     report
 }
 
@@ -150,13 +151,13 @@ fn the_realtime_simulated_ecu_passes_every_step_at_100_hz() {
     let (_bus, ecu_ep, mut ep) = bus("conformance-sim-realtime");
     let mut cfg = config();
     cfg.experiment.rate_hz = 100.0;
-    let ecu = EcuThread::sim_with(ecu_ep, cfg, PhysicsClock::Realtime);
+    let ecu = EcuThread::spawn_with(ecu_ep, cfg, PhysicsClock::Realtime, None);
     let opts = Options {
         rate_hz: 100.0,
         ..Options::default()
     };
     let report = run(&mut ep, &opts, &AtomicBool::new(false));
-    ecu.stop();
+    let _ = ecu.stop();
     let report = report.unwrap_or_else(|e| panic!("{e}"));
     let table = report.table();
     println!("{table}");
