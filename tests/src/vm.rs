@@ -31,9 +31,8 @@ use std::fs;
 use std::io::{self, Read};
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitStatus, Stdio};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::thread;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 /// Exit status of `run-in-vm.sh` when the VM did not finish in time.
 pub const EXIT_TIMEOUT: i32 = 124;
@@ -275,7 +274,7 @@ pub fn run_on_vcan_with(cmd: &[&str], opts: &VmOptions) -> Result<VcanOutput, Vm
     args.extend(["--quiet".into(), "--timeout".into(), secs.to_string().into()]);
     args.extend(["--mem".into(), opts.mem_mib.to_string().into()]);
     args.extend(["--cpus".into(), opts.cpus.to_string().into()]);
-    args.extend(["--results".into(), results.path.clone().into_os_string()]);
+    args.extend(["--results".into(), results.path().as_os_str().to_owned()]);
     for d in &opts.out_dirs {
         args.extend(["--out".into(), d.clone().into_os_string()]);
     }
@@ -335,31 +334,33 @@ pub fn run_on_vcan_with(cmd: &[&str], opts: &VmOptions) -> Result<VcanOutput, Vm
 /// A per-run dir for the script's `--results`, removed afterwards unless
 /// `SRX_VM_KEEP_RESULTS` is set.
 struct ResultsDir {
-    path: PathBuf,
+    dir: tempfile::TempDir,
 }
 
 impl ResultsDir {
     fn create() -> Result<Self, VmError> {
-        static COUNTER: AtomicU64 = AtomicU64::new(0);
-        let nanos = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map(|d| d.subsec_nanos())
-            .unwrap_or(0);
-        let name = format!(
-            "srx-vm-{}-{}-{nanos}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        );
-        let path = std::env::temp_dir().join(name);
-        fs::create_dir_all(&path).map_err(|source| VmError::Io {
-            path: path.clone(),
-            source,
-        })?;
-        Ok(ResultsDir { path })
+        use std::os::unix::fs::PermissionsExt;
+        let keep = std::env::var_os("SRX_VM_KEEP_RESULTS").is_some();
+        // 0755 as a plain create_dir would make it (tempfile's default is
+        // 0700): the guest writes into it through the VM's file share.
+        let dir = tempfile::Builder::new()
+            .prefix("srx-vm-")
+            .permissions(fs::Permissions::from_mode(0o755))
+            .disable_cleanup(keep)
+            .tempdir()
+            .map_err(|source| VmError::Io {
+                path: std::env::temp_dir(),
+                source,
+            })?;
+        Ok(ResultsDir { dir })
+    }
+
+    fn path(&self) -> &Path {
+        self.dir.path()
     }
 
     fn read(&self, name: &str) -> Result<Option<String>, VmError> {
-        let p = self.path.join(name);
+        let p = self.path().join(name);
         match fs::read(&p) {
             Ok(bytes) => Ok(Some(String::from_utf8_lossy(&bytes).into_owned())),
             Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(None),
@@ -419,14 +420,6 @@ impl ResultsDir {
                     Err(VmError::Harness { message, console_tail })
                 }
             }
-        }
-    }
-}
-
-impl Drop for ResultsDir {
-    fn drop(&mut self) {
-        if std::env::var_os("SRX_VM_KEEP_RESULTS").is_none() {
-            let _ = fs::remove_dir_all(&self.path);
         }
     }
 }

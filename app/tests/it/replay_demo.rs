@@ -10,23 +10,14 @@ use srx_app::replay::{self, ReplayOptions, ReplayReport};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
+use tempfile::TempDir;
 
-/// A scratch folder removed at the end of the test.
-struct Tmp(PathBuf);
-
-impl Tmp {
-    fn new(tag: &str) -> Tmp {
-        let p = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("replay-demo-{tag}"));
-        let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).unwrap();
-        Tmp(p)
-    }
-}
-
-impl Drop for Tmp {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
+/// A fresh scratch folder under the target's temp dir, removed when dropped.
+fn scratch(tag: &str) -> TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("replay-demo-{tag}-"))
+        .tempdir_in(env!("CARGO_TARGET_TMPDIR"))
+        .unwrap()
 }
 
 /// A shipped experiment with `edit` applied to its TOML (comments are lost,
@@ -85,15 +76,15 @@ fn same_summary(a: &Summary, b: &Summary) {
 }
 
 fn exact_replay(name: &str, duration_s: f64) {
-    let tmp = Tmp::new(name);
+    let tmp = scratch(name);
     let exp = experiment(name, duration_s, |_| {});
-    let (summary, file) = record(&exp, &tmp.0);
-    let recorded = std::fs::read_to_string(tmp.0.join("run/bus.log")).unwrap();
-    to_blf(&tmp.0.join("run/bus.log"), &tmp.0.join("run/bus.blf"));
+    let (summary, file) = record(&exp, tmp.path());
+    let recorded = std::fs::read_to_string(tmp.path().join("run/bus.log")).unwrap();
+    to_blf(&tmp.path().join("run/bus.log"), &tmp.path().join("run/bus.blf"));
     // BLF channel 1 (mem0's) reads back as can0.
     for (log, iface) in [("bus.log", "mem0"), ("run.mcap", "mcap"), ("bus.blf", "can0")] {
-        let out = tmp.0.join(format!("replay-{log}"));
-        let r = replay_into(tmp.0.join("run").join(log), &file, Some(out.clone()));
+        let out = tmp.path().join(format!("replay-{log}"));
+        let r = replay_into(tmp.path().join("run").join(log), &file, Some(out.clone()));
         assert!(r.passed(), "{log}: {r}");
         assert_eq!(r.comparison.max_deviation_nm(), 0.0, "{log}: {r}");
         assert_eq!(r.comparison.joints[0].cycle, None);
@@ -116,7 +107,7 @@ fn exact_replay(name: &str, duration_s: f64) {
             t.retain(|k, _| k == "/controller/state" || k == "/tf" || k.starts_with("/scene/") || k == "/log");
             t
         };
-        let (a, b) = (topics(&tmp.0.join("run/run.mcap")), topics(&out.join("run.mcap")));
+        let (a, b) = (topics(&tmp.path().join("run/run.mcap")), topics(&out.join("run.mcap")));
         assert_eq!(a.len(), 8, "{:?}", a.keys());
         assert!(
             a == b,
@@ -147,7 +138,7 @@ fn the_setpoint_demo_replays_exactly_from_both_logs() {
 
 #[test]
 fn a_faulted_run_replays_up_to_its_fault() {
-    let tmp = Tmp::new("fault");
+    let tmp = scratch("fault");
     // A torque limit the law exceeds soon after it is enabled.
     let exp = experiment("visual-tracking", 6.0, |t| {
         let c = t["controller"].as_table_mut().unwrap();
@@ -155,10 +146,10 @@ fn a_faulted_run_replays_up_to_its_fault() {
         let tm = toml::Value::Array(vec![toml::Value::Float(0.05), toml::Value::Float(0.05)]);
         s.as_table_mut().unwrap().insert("torque_max_nm".into(), tm);
     });
-    let (summary, file) = record(&exp, &tmp.0);
+    let (summary, file) = record(&exp, tmp.path());
     assert!(summary.outcome.starts_with("fault"), "{}", summary.outcome);
     for log in ["bus.log", "run.mcap"] {
-        let r = replay_into(tmp.0.join("run").join(log), &file, None);
+        let r = replay_into(tmp.path().join("run").join(log), &file, None);
         assert!(r.passed(), "{log}: {r}");
         assert_eq!(r.outcome, summary.outcome);
         assert_eq!(r.comparison.cycles_compared, summary.cycles);
@@ -185,10 +176,10 @@ fn replay_bin(log: &Path, exp: &Path) -> (Option<i32>, String, String) {
 
 #[test]
 fn a_changed_gain_is_a_deviation_and_the_binary_exits_non_zero() {
-    let tmp = Tmp::new("gain");
+    let tmp = scratch("gain");
     let exp = experiment("visual-tracking", 4.0, |_| {});
-    let (_, file) = record(&exp, &tmp.0);
-    let log = tmp.0.join("run/bus.log");
+    let (_, file) = record(&exp, tmp.path());
+    let log = tmp.path().join("run/bus.log");
 
     let (code, stdout, stderr) = replay_bin(&log, &file);
     assert_eq!(code, Some(0), "{stdout}{stderr}");
@@ -209,7 +200,7 @@ fn a_changed_gain_is_a_deviation_and_the_binary_exits_non_zero() {
             .collect();
         law.insert("k_s".into(), toml::Value::Array(k_s));
     });
-    let changed_file = tmp.0.join("changed.toml");
+    let changed_file = tmp.path().join("changed.toml");
     std::fs::write(&changed_file, changed.text).unwrap();
     let (code, stdout, stderr) = replay_bin(&log, &changed_file);
     assert_eq!(code, Some(4), "{stdout}{stderr}");
@@ -248,10 +239,10 @@ fn a_slow_log_source_does_not_change_what_the_loop_sees() {
     use srx_driver::log::read::LogReader;
     use std::sync::atomic::AtomicBool;
 
-    let tmp = Tmp::new("slow");
+    let tmp = scratch("slow");
     let exp = experiment("visual-tracking", 1.5, |_| {});
-    let (summary, file) = record(&exp, &tmp.0);
-    let bytes = std::fs::read(tmp.0.join("run/bus.log")).unwrap();
+    let (summary, file) = record(&exp, tmp.path());
+    let bytes = std::fs::read(tmp.path().join("run/bus.log")).unwrap();
     let src = LogReader::from_reader(
         "slow.log",
         Box::new(Slow {
@@ -286,19 +277,19 @@ fn a_slow_log_source_does_not_change_what_the_loop_sees() {
 fn a_recording_in_vector_asc_replays_exactly() {
     use srx_driver::log::asc::AscWriter;
     use srx_driver::log::candump::CandumpReader;
-    let tmp = Tmp::new("asc");
+    let tmp = scratch("asc");
     let exp = experiment("setpoint", 1.0, |_| {});
-    let (summary, file) = record(&exp, &tmp.0);
-    let recorded = std::fs::read(tmp.0.join("run/bus.log")).unwrap();
+    let (summary, file) = record(&exp, tmp.path());
+    let recorded = std::fs::read(tmp.path().join("run/bus.log")).unwrap();
     let mut r = CandumpReader::new(&recorded[..]);
     let mut w = AscWriter::new(Vec::new());
     while let Some(rec) = r.next_record() {
         let rec = rec.unwrap();
         w.write(rec.t, rec.iface, &rec.frame, None).unwrap();
     }
-    let asc = tmp.0.join("capture.asc");
+    let asc = tmp.path().join("capture.asc");
     std::fs::write(&asc, w.finish().unwrap()).unwrap();
-    let rep = replay_into(asc, &file, Some(tmp.0.join("replay-asc")));
+    let rep = replay_into(asc, &file, Some(tmp.path().join("replay-asc")));
     assert!(rep.passed(), "{rep}");
     assert_eq!(rep.comparison.max_deviation_nm(), 0.0, "{rep}");
     assert_eq!(rep.comparison.cycles_compared, summary.cycles, "{rep}");

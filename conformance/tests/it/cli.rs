@@ -69,8 +69,8 @@ fn bad_input_is_one_line_and_exit_status_2() {
 #[test]
 fn a_key_file_others_can_read_or_that_is_malformed_is_one_line_with_the_remedy_and_exit_status_2() {
     use std::os::unix::fs::PermissionsExt;
-    let dir = std::env::temp_dir().join(format!("srx-conformance-cli-key-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
     let key = dir.join("ecu.key");
     std::fs::write(&key, "00112233445566778899aabbccddeeff\n").unwrap();
     std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
@@ -105,14 +105,13 @@ fn a_key_file_others_can_read_or_that_is_malformed_is_one_line_with_the_remedy_a
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("absent.key") && err.contains("cannot read"), "{err}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn a_bus_without_an_ecu_fails_the_run_and_the_report_says_so() {
     // mem: inside this process: nothing answers the Syncs.
-    let dir = std::env::temp_dir().join(format!("srx-conformance-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
     let json = dir.join("report.json");
     let out = suite()
         .args(["--bus", "mem:nobody", "--answer-timeout-ms", "5", "--report"])
@@ -135,5 +134,4 @@ fn a_bus_without_an_ecu_fails_the_run_and_the_report_says_so() {
     assert_eq!(report["steps"][1]["result"], "skipped");
     assert_eq!(report["steps"].as_array().map(Vec::len), Some(STEPS.len()));
     assert!(report["aborted"].as_str().is_some_and(|a| a.contains("Syncs")));
-    let _ = std::fs::remove_dir_all(&dir);
 }

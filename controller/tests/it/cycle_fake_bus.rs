@@ -428,7 +428,8 @@ fn a_realtime_loop_that_cannot_keep_up_faults_after_its_overrun_limit() {
 #[test]
 fn recorder_sink_gets_every_frame_and_every_cycle() {
     use srx_controller::record::{Recorder, RecorderConfig, RecorderSink};
-    let dir = std::env::temp_dir().join(format!("srx-ctl-rec-test-{}", std::process::id()));
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
     let mut rc = RecorderConfig::new(&dir);
     rc.lossless = true;
     let rec = Recorder::start(rc).unwrap();
@@ -447,7 +448,6 @@ fn recorder_sink_gets_every_frame_and_every_cycle() {
     assert_eq!(summary.dropped, 0);
     // Once a second of experiment time (2 at 500 Hz over 1200 cycles) and at the end.
     assert_eq!(summary.stats, 3);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The controller's commands in the transcript: (command, in the order sent).

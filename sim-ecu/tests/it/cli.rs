@@ -27,8 +27,8 @@ fn a_missing_experiment_file_is_named() {
 
 #[test]
 fn a_bad_key_is_named_with_the_file() {
-    let dir = std::env::temp_dir().join(format!("srx-sim-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
     let file = dir.join("bad.toml");
     std::fs::write(
         &file,
@@ -38,7 +38,6 @@ fn a_bad_key_is_named_with_the_file() {
     let (code, err) = run(&["--bus", "mem:x", "--experiment", file.to_str().unwrap()]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("bad.toml") && err.contains("fov_v"), "{err}");
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -179,8 +178,8 @@ fn no_bad_input_makes_srx_sim_ecu_panic_or_abort() {
 #[test]
 fn a_key_file_others_can_read_or_that_is_malformed_is_refused_with_the_remedy() {
     use std::os::unix::fs::PermissionsExt;
-    let dir = std::env::temp_dir().join(format!("srx-sim-cli-key-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
     let key = dir.join("key.hex");
     std::fs::write(&key, "00112233445566778899aabbccddeeff\n").unwrap();
     std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o640)).unwrap();
@@ -195,5 +194,4 @@ fn a_key_file_others_can_read_or_that_is_malformed_is_refused_with_the_remedy() 
     let (code, err) = run(&args);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("key.hex") && err.contains("32 hex digits"), "{err}");
-    std::fs::remove_dir_all(&dir).ok();
 }

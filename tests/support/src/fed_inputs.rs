@@ -212,9 +212,8 @@ mod tests {
     use super::*;
 
     fn outcome(script: &str) -> Result<bool, String> {
-        let dir = std::env::temp_dir().join(format!("srx-fed-inputs-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let input = dir.join("input");
+        let dir = tempfile::tempdir().unwrap();
+        let input = dir.path().join("input");
         std::fs::write(&input, b"x").unwrap();
         let args = ["-c", script];
         Feed {
