@@ -575,7 +575,7 @@ fn realtime_run_on_vcan0_completes() {
 /// --person browser` serves the page, `srx-controller run --clock paced` runs
 /// the experiment at wall-clock pace. It completes, and the page answered
 /// `GET /setup` and `GET /state` while it ran (nobody pulls: completion, not
-/// the person, is what this checks; the person is `tests/it/browser_person.rs`).
+/// the person, is what this checks; the person is `tests/browser_person.rs`).
 #[test]
 #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
 fn browser_person_over_two_processes_completes_and_serves_its_page() {
