@@ -1,11 +1,12 @@
-//! The two [`Bus`] adapters the demo's runs put between the loop and the
-//! simulated ECU: [`SyncClockedBus`], a memory bus endpoint that stamps the
-//! bus with experiment time k T at each `Sync(k)` (the recorded runs), and
-//! [`InlineEcuBus`], the simulated ECU itself as the bus, stepped in line on
-//! the loop's thread (the headless runs of the sweep).
+//! The [`Bus`] adapter the sweep's headless runs put between the loop and the
+//! simulated ECU: [`InlineEcuBus`], the simulated ECU itself as the bus,
+//! stepped in line on the loop's thread. The recorded runs use
+//! [`SyncClockedBus`], a memory bus endpoint that stamps the bus with
+//! experiment time k T at each `Sync(k)`, shared with the soak.
 
-use srx_driver::bus::mem::MemEndpoint;
-use srx_driver::bus::{Bus, BusError, ManualClock};
+#[cfg(doc)]
+use crate::sync_clocked::SyncClockedBus;
+use srx_driver::bus::{Bus, BusError};
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::messages::Sync;
 use srx_sim_ecu::SimEcu;
@@ -63,48 +64,5 @@ impl Bus for InlineEcuBus {
     }
     fn now(&self) -> Timestamp {
         self.now
-    }
-}
-
-/// A bus endpoint that sets the memory bus's clock to k T when it sends
-/// `Sync(k)`, so that every frame of cycle k is stamped with experiment time
-/// and `bus.log` has the timing of a real run.
-pub(super) struct SyncClockedBus {
-    inner: MemEndpoint,
-    clock: ManualClock,
-    period_ns: u64,
-}
-
-impl SyncClockedBus {
-    /// `inner`, an endpoint of the memory bus whose clock is `clock`, with
-    /// cycles `period_ns` apart.
-    pub(super) fn new(inner: MemEndpoint, clock: ManualClock, period_ns: u64) -> Self {
-        SyncClockedBus {
-            inner,
-            clock,
-            period_ns,
-        }
-    }
-}
-
-impl Bus for SyncClockedBus {
-    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        if frame.id == Sync::ID
-            && !frame.extended
-            && let Ok(sync) = Sync::from_frame(frame)
-        {
-            self.clock
-                .set(Timestamp(sync.cycle_raw().saturating_mul(self.period_ns)));
-        }
-        self.inner.send(frame)
-    }
-    fn recv(&mut self, timeout: Duration) -> Result<Option<TimedFrame>, BusError> {
-        self.inner.recv(timeout)
-    }
-    fn name(&self) -> &str {
-        self.inner.name()
-    }
-    fn now(&self) -> Timestamp {
-        self.inner.now()
     }
 }

@@ -5,10 +5,11 @@
 //! caller builds. All of them run the same loop, law and analysis, so their
 //! [`Summary`] agrees for the same frames.
 
-use super::buses::{InlineEcuBus, SyncClockedBus};
+use super::buses::InlineEcuBus;
 use super::outputs::{RecordExtras, RunOutputs};
 use super::{BuiltinExperiment, DemoError};
 use crate::analysis::{Analysis, AnalysisSink, Progress, Summary};
+use crate::sync_clocked::SyncClockedBus;
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
 use srx_controller::paper_law::PaperLaw;

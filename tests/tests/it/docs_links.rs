@@ -19,11 +19,6 @@ use std::collections::BTreeSet;
 use std::fs;
 use std::path::{Component, Path, PathBuf};
 
-/// Crate folders that the crate split of issue 24 creates on other branches:
-/// a path under one of them is accepted although it is missing here.
-/// Created by the crate split of issue 24; remove once merged.
-const CREATED_BY_THE_CRATE_SPLIT: &[&str] = &["protocol/", "dbc-tool/", "bus/", "log/", "srxcan/"];
-
 /// Where a path is named and how.
 #[derive(Debug, Clone, PartialEq, Eq)]
 struct Named {
@@ -73,19 +68,14 @@ fn pages(root: &Path) -> Vec<String> {
     found
 }
 
-/// Top-level entries of the repository that are shipped (not ignored), and
-/// the crate folders being created beside them.
+/// Top-level entries of the repository that are shipped (not ignored).
 fn top_level_names(root: &Path) -> BTreeSet<String> {
-    let mut names: BTreeSet<String> = fs::read_dir(root)
+    fs::read_dir(root)
         .unwrap_or_else(|e| panic!("cannot list the repository root: {e}"))
         .filter_map(|entry| entry.ok())
         .map(|entry| entry.file_name().to_string_lossy().into_owned())
         .filter(|name| !name.starts_with('.') && !is_ignored(root, name))
-        .collect();
-    for folder in CREATED_BY_THE_CRATE_SPLIT {
-        names.insert(folder.trim_end_matches('/').to_string());
-    }
-    names
+        .collect()
 }
 
 /// Whether a literal entry of a `.gitignore` on the path's way from the root
@@ -258,17 +248,11 @@ fn named_in(page: &str, text: &str, top_level: &BTreeSet<String>) -> Vec<Named> 
     named
 }
 
-/// Whether a named path is missing: it does not exist, is not under a crate
-/// folder still being created, and is not a path the repository ignores.
+/// Whether a named path is missing: it does not exist and is not a path the
+/// repository ignores.
 fn missing(root: &Path, named: &Named) -> bool {
     let path = &named.resolved;
     if root.join(path).exists() {
-        return false;
-    }
-    if CREATED_BY_THE_CRATE_SPLIT
-        .iter()
-        .any(|folder| path.starts_with(folder) || path == folder.trim_end_matches('/'))
-    {
         return false;
     }
     !is_ignored(root, path)

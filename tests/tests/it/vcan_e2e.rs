@@ -20,7 +20,7 @@
 //!
 //! Run with `bash tests/vm/run-tests.sh` (or, after `tests/vm/setup.sh` and
 //! `cargo build --release -p srx-app -p srx-sim-ecu`:
-//! `SRX_BIN_DIR=target/release cargo test -p srx-tests --test vcan_e2e -- --ignored --nocapture`).
+//! `SRX_BIN_DIR=target/release cargo test -p srx-tests --test it vcan_e2e:: -- --ignored --nocapture`).
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -425,7 +425,7 @@ fn lockstep_scenario(name: &str) -> (Run, Vec<serde_json::Value>) {
 
 /// Experiment 1 (experiments/visual-tracking.toml, 30 s) in lockstep on vcan0:
 /// the protocol checks above, and the numbers the memory-bus acceptance test
-/// (tests/tests/acceptance.rs) asks of it, from the controller's run.mcap.
+/// (tests/tests/it/acceptance.rs) asks of it, from the controller's run.mcap.
 #[test]
 #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
 fn visual_tracking_lockstep_on_vcan0() {
