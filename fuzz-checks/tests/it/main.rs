@@ -3,4 +3,5 @@
 //! test file. All of them: `cargo test -p srx-fuzz-checks --test it`; one module:
 //! `cargo test -p srx-fuzz-checks --test it MODULE::`.
 
+mod seed_copies;
 mod seeds;
