@@ -2,9 +2,11 @@
 //!
 //! The paper's law, the period loop that runs it against an ECU on a bus, the
 //! safety state machine, the mapping to and from the wire, and the recorder.
-//! It depends on the protocol ([`srx_driver`]) and the arm's math
-//! ([`srx_arm`]) only: no simulator, no plotting. The demo, the offline
-//! replay and the figures are in `srx-app`, above this crate.
+//! It depends on the CAN crates through their facade ([`srx_driver`]: the
+//! protocol, the buses, the log writers), the arm's math ([`srx_arm`]) and,
+//! for the live Foxglove view, the Foxglove SDK: no simulator, no plotting,
+//! no command-line parsing. The demo, the offline replay and the figures are
+//! in `srx-app`, above this crate.
 //!
 //! Start at [`runner`] (one run on its own thread) and [`cycle`] (one
 //! period: Sync, collect, law, TorqueCmd), then [`law`] for the math.
