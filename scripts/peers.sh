@@ -4,7 +4,7 @@
 # write (tests/peers/mf4_write.py), our AES-CMAC (SecOC-style authentication)
 # against Python cryptography's. The venv also holds the mcap library, which the MCAP
 # peer tests (SRX_REQUIRE_PEERS=1 cargo test) use (tests/peers/cantools_crosscheck.py),
-# and DuckDB, which driver/tests/parquet_duckdb_peer.rs queries our Parquet archives with.
+# and DuckDB, which srxcan/tests/it/parquet_duckdb_peer.rs queries our Parquet archives with.
 # Creates a virtual environment at .venv with cantools, python-can, mcap, asammdf
 # (python-can's MF4 writer and reader need it), cryptography and duckdb on first use. Works on a
 # fresh Debian machine as root (installs python3 and python3-venv with apt-get

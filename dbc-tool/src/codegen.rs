@@ -489,7 +489,7 @@ fn gen_struct(o: &mut String, m: &MessageDef, sigs: &[Sig], e2e: bool) {
     );
     o.push_str("    /// The payload bytes.\n    #[inline]\n    pub fn payload(&self) -> &[u8] {\n        &self.data[..Self::DLC]\n    }\n\n");
     // Id and DLC are literals here, so `Frame::classic` checks them when the
-    // crate compiles (build.rs checked them above too) and the frame is built
+    // crate compiles (generate checked them above too) and the frame is built
     // in place: no `Result`, no copy of a run-time length.
     let _ = writeln!(
         o,

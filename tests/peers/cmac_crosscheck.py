@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Cross-check our SecOC-style MACs (driver/src/secoc.rs) against Python
+"""Cross-check our SecOC-style MACs (protocol/src/secoc.rs) against Python
 `cryptography`'s AES-CMAC, an implementation independent of RustCrypto's.
 
 1. cryptography's CMAC must give RFC 4493's four test vectors (the peer is sane).

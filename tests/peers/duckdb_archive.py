@@ -1,6 +1,6 @@
 """Queries Parquet archives written by `srxcan convert LOG... DIR --to parquet`
 with DuckDB (in-process) and prints what DuckDB answers, as one JSON object,
-for the caller to compare with `srxcan decode` (driver/tests/parquet_duckdb_peer.rs).
+for the caller to compare with `srxcan decode` (srxcan/tests/it/parquet_duckdb_peer.rs).
 
 ARCHIVE holds one directory per run, named run=NAME (hive partitioning: DuckDB
 gives each row a `run` column). For every message file name found in the runs,

@@ -271,7 +271,7 @@ pub fn run_headless(name: &str, cfg: &ControllerConfig, sim_cfg: &SimConfig, see
 }
 
 /// Run one experiment lockstep on a bus the caller built (the fault
-/// campaign's, `tests/tests/fault_campaign.rs`: the simulated ECU inside it
+/// campaign's, `tests/tests/it/fault_campaign.rs`: the simulated ECU inside it
 /// and faults injected on the way), with the demo's loop, law and analysis,
 /// so that the [`Summary`] (and the criteria of [`crate::acceptance`] on it)
 /// are what the demo would report for the same frames. `tap` sees every
