@@ -19,6 +19,11 @@
 //! - [`read_limited`]: a file read whole, refused when larger than a limit,
 //!   without reading more than the limit first.
 //! - [`quote`]: file content made safe to print in a one-line error.
+//! - Usage errors: [`usage_line`] turns clap's rendering of a refused command
+//!   line into the one line every binary prints, `NAME: error: ... (see NAME
+//!   --help)`, with exit [`USAGE_EXIT`]; `usage_exit` (feature `clap`) ends
+//!   a run whose command line clap refused that way, `--help` and
+//!   `--version` with exit 0.
 
 use std::io::{self, Read, Write};
 use std::os::unix::fs::MetadataExt;
@@ -146,6 +151,70 @@ pub fn read_limited(path: &Path, limit: u64) -> Result<Vec<u8>, ReadLimitedError
 
 pub use srx_log::quote::{QUOTE_MAX_CHARS, quote};
 
+/// The exit status of a usage error (clap's, and the convention of getopt
+/// tools); every binary documents it in its `--help`.
+pub const USAGE_EXIT: u8 = 2;
+
+/// clap's rendering of a usage error (`e.render().to_string()`) as one line
+/// for the binary `bin`: its message (a list it puts on lines of their own,
+/// such as the missing arguments or the possible values, joined in) and its
+/// tips, without the usage block, then where the help is (`bin --help`, or
+/// `bin COMMAND --help` when the error is about a subcommand). Control
+/// characters of the command line are escaped, so the line stays one line.
+pub fn usage_line(bin: &str, rendered: &str, command: Option<&str>) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    for paragraph in rendered.split("\n\n") {
+        let paragraph = paragraph.trim();
+        if paragraph.is_empty() || paragraph.starts_with("Usage:") || paragraph.starts_with("For more information") {
+            continue;
+        }
+        let lines: Vec<&str> = paragraph.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+        parts.push(lines.join(" "));
+    }
+    let message = parts.join("; ");
+    let message = message.strip_prefix("error: ").unwrap_or(&message);
+    let mut line = format!("{bin}: error: ");
+    for c in message.chars() {
+        if c.is_control() {
+            line.extend(c.escape_default());
+        } else {
+            line.push(c);
+        }
+    }
+    match command {
+        Some(c) => line.push_str(&format!(" (see {bin} {c} --help)")),
+        None => line.push_str(&format!(" (see {bin} --help)")),
+    }
+    line
+}
+
+/// Ends a run of the binary `bin` whose command line clap refused:
+/// `--help` and `--version` print to stdout (exit 0), a bare command that
+/// needs a subcommand prints the help to stderr (exit [`USAGE_EXIT`]), and
+/// a usage error is one line on stderr, [`usage_line`], exit [`USAGE_EXIT`].
+/// `command` is the subcommand the error is about, if any (for the pointer
+/// to its `--help`).
+#[cfg(feature = "clap")]
+pub fn usage_exit(bin: &str, e: &clap::Error, command: Option<&str>) -> std::process::ExitCode {
+    use clap::error::ErrorKind;
+    use std::process::ExitCode;
+    match e.kind() {
+        ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
+            // A closed stdout (`BIN --help | head -1`) is no failure.
+            let _ = e.print();
+            ExitCode::SUCCESS
+        }
+        ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            let _ = e.print();
+            ExitCode::from(USAGE_EXIT)
+        }
+        _ => {
+            errln(&usage_line(bin, &e.render().to_string(), command));
+            ExitCode::from(USAGE_EXIT)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -170,6 +239,24 @@ mod tests {
         assert!(same_file(&a, &dir.join("b.mcap")));
         assert!(!same_file(&a, &dir.join("c.mcap")));
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_usage_error_is_one_line_with_its_list_and_a_pointer_to_help() {
+        let rendered = "error: the following required arguments were not provided:\n  --bus <ADDR>\n  <OUT>\n\n\
+                        Usage: srxcan record --bus <ADDR> <OUT>\n\nFor more information, try '--help'.\n";
+        assert_eq!(
+            usage_line("srxcan", rendered, Some("record")),
+            "srxcan: error: the following required arguments were not provided: --bus <ADDR> <OUT> \
+             (see srxcan record --help)"
+        );
+        let rendered =
+            "error: unexpected argument '--x\u{1b}' found\n\n  tip: to pass '--x' as a value, use '-- --x'\n";
+        assert_eq!(
+            usage_line("srx-sim-ecu", rendered, None),
+            "srx-sim-ecu: error: unexpected argument '--x\\u{1b}' found; tip: to pass '--x' as a value, use '-- --x' \
+             (see srx-sim-ecu --help)"
+        );
     }
 
     #[test]
