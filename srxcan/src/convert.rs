@@ -3,37 +3,32 @@
 //! (`OUT.log` and `OUT.asc` are written by [`crate::convert_text`], a
 //! Parquet archive directory with `--to parquet` by [`crate::convert_parquet`]).
 
+use crate::error::{Error, Result};
 use crate::{each_record, finish_log, load_db, open_log, progress::Progress};
 use srx_driver::convert::Converter;
 use srx_driver::log::mcap::{McapWriter, McapWriterOptions};
 
 /// `srxcan convert LOG OUT` without `--to`: one log to one file, by OUT's extension.
-pub fn convert_plain(
-    dbc: Option<&str>,
-    logs: &[String],
-    out: &str,
-    lenient: bool,
-    overwrite: bool,
-) -> Result<(), String> {
+pub fn convert_plain(dbc: Option<&str>, logs: &[String], out: &str, lenient: bool, overwrite: bool) -> Result<()> {
     let parquet_name = out.to_ascii_lowercase().ends_with(".parquet");
     if parquet_name {
-        return Err(format!(
+        return Err(Error::Failed(format!(
             "{out}: Parquet output is a directory (one file per message): srxcan convert LOG... DIR --to parquet"
-        ));
+        )));
     }
     if overwrite {
         return Err("--overwrite is for --to parquet (a log file OUT is always replaced)".into());
     }
     match logs {
         [log] => convert_cmd(dbc, log, out, lenient),
-        _ => Err(format!(
+        _ => Err(Error::Failed(format!(
             "{} logs given: srxcan convert writes one log to {out}; several logs go into one Parquet archive with --to parquet",
             logs.len()
-        )),
+        ))),
     }
 }
 
-fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result<(), String> {
+fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result<()> {
     let db = load_db(dbc)?;
     // By device and inode: a hard link or symlink to the log, or the log
     // fed on standard input (`- x.log < x.log`), is the log too.
@@ -44,17 +39,17 @@ fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result
         srx_driver::cli::same_file(std::path::Path::new(log), out_path)
     };
     if same {
-        return Err(format!(
+        return Err(Error::Failed(format!(
             "{out}: the output is the input log{}; choose another output file (nothing was written)",
             if log == "-" { " (on standard input)" } else { "" }
-        ));
+        )));
     }
     if let Some(d) = dbc
         && srx_driver::cli::same_file(std::path::Path::new(d), out_path)
     {
-        return Err(format!(
+        return Err(Error::Failed(format!(
             "{out}: the output is the --dbc file; choose another output file (nothing was written)"
-        ));
+        )));
     }
     if out.to_ascii_lowercase().ends_with(".blf") {
         return convert_blf(log, out, lenient);
@@ -63,10 +58,10 @@ fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result
         return crate::convert_text::convert_text(log, out, kind, lenient);
     }
     if !srx_driver::log::read::named_mcap(std::path::Path::new(out)) {
-        return Err(format!(
+        return Err(Error::Failed(format!(
             "{out}: cannot tell the output format from the name; srxcan convert writes {}",
             crate::convert_text::OUTPUTS
-        ));
+        )));
     }
     let mut reader = open_log(log, lenient)?;
     let writer = McapWriter::create(out, McapWriterOptions::default()).map_err(|e| e.to_string())?;
@@ -74,14 +69,19 @@ fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result
     let mut progress = Progress::new(&reader, "convert");
     let read = each_record(&mut reader, &mut progress, |rec| {
         conv.add(rec.t, rec.iface, &rec.frame)
-            .map_err(|e| format!("{out}: {e}"))
+            .map_err(|e| Error::Failed(format!("{out}: {e}")))
     });
     progress.finish();
     // Finish the file even after a bad input line: what was read stays readable.
     let (mcap, s) = match (read, conv.finish()) {
         (Ok(()), Ok(done)) => done,
-        (Ok(()), Err(e)) => return Err(format!("{out}: {e}")),
-        (Err(e), Ok((_, s))) => return Err(format!("{e} (the {} frames before it are in {out})", s.frames)),
+        (Ok(()), Err(e)) => return Err(Error::Failed(format!("{out}: {e}"))),
+        (Err(e), Ok((_, s))) => {
+            return Err(Error::Failed(format!(
+                "{e} (the {} frames before it are in {out})",
+                s.frames
+            )));
+        }
         // The first failure says what happened (ENOSPC); finishing after a
         // failed write only says "attempted another write after a write
         // method failed".
@@ -97,21 +97,26 @@ fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result
 
 /// `srxcan convert LOG OUT.blf`: every frame as a CAN object of a BLF file
 /// (compressed containers, as python-can writes them); no DBC is needed.
-fn convert_blf(log: &str, out: &str, lenient: bool) -> Result<(), String> {
+fn convert_blf(log: &str, out: &str, lenient: bool) -> Result<()> {
     use srx_driver::log::blf::BlfWriter;
     let mut reader = open_log(log, lenient)?;
-    let file = std::fs::File::create(out).map_err(|e| format!("{out}: cannot create the BLF file: {e}"))?;
-    let mut w = BlfWriter::new(std::io::BufWriter::with_capacity(1 << 20, file)).map_err(|e| format!("{out}: {e}"))?;
+    let file =
+        std::fs::File::create(out).map_err(|e| Error::Failed(format!("{out}: cannot create the BLF file: {e}")))?;
+    let mut w = BlfWriter::new(std::io::BufWriter::with_capacity(1 << 20, file))
+        .map_err(|e| Error::Failed(format!("{out}: {e}")))?;
     let mut progress = Progress::new(&reader, "convert");
     let read = each_record(&mut reader, &mut progress, |rec| {
         w.write(rec.t, rec.iface, &rec.frame, rec.dir)
-            .map_err(|e| format!("{out}: {e}"))
+            .map_err(|e| Error::Failed(format!("{out}: {e}")))
     });
     progress.finish();
     // Finish the file even after a bad input line: what was read stays readable.
-    let (_, s) = w.finish().map_err(|e| format!("{out}: {e}"))?;
+    let (_, s) = w.finish().map_err(|e| Error::Failed(format!("{out}: {e}")))?;
     if let Err(e) = read {
-        return Err(format!("{e} (the {} frames before it are in {out})", s.frames));
+        return Err(Error::Failed(format!(
+            "{e} (the {} frames before it are in {out})",
+            s.frames
+        )));
     }
     finish_log(&reader);
     let channels: Vec<String> = s.channels.iter().map(|(i, c)| format!("{i} -> {c}")).collect();

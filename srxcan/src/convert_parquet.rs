@@ -4,17 +4,12 @@
 //! rotated pieces of one capture) go into the one file set, in the order
 //! given; several runs go into one DIR each.
 
+use crate::error::{Error, Result};
 use crate::{each_record, finish_log, load_db, open_log, progress::Progress};
 use srx_driver::archive::{ArchiveStats, ArchiveWriter, FRAMES_FILE, prepare_dir};
 use std::path::Path;
 
-pub fn convert_parquet(
-    dbc: Option<&str>,
-    logs: &[String],
-    out: &str,
-    lenient: bool,
-    overwrite: bool,
-) -> Result<(), String> {
+pub fn convert_parquet(dbc: Option<&str>, logs: &[String], out: &str, lenient: bool, overwrite: bool) -> Result<()> {
     let db = load_db(dbc)?;
     let dir = Path::new(out);
     check_logs(logs, dir, lenient, overwrite)?;
@@ -32,7 +27,7 @@ pub fn convert_parquet(
         let mut progress = Progress::new(&reader, "convert");
         let read = each_record(&mut reader, &mut progress, |rec| {
             w.add(rec.t, rec.iface, &rec.frame, rec.dir)
-                .map_err(|e| format!("{log}: {}: {e}", rec.place))
+                .map_err(|e| Error::Failed(format!("{log}: {}: {e}", rec.place)))
         });
         progress.finish();
         if let Err(e) = read {
@@ -45,17 +40,21 @@ pub fn convert_parquet(
     let frames_before = w.stats().frames;
     let s = match (failed, w.finish()) {
         (None, Ok(s)) => s,
-        (None, Err(e)) => return Err(e.to_string()),
-        (Some(e), Ok(_)) => return Err(format!("{e} (the {frames_before} frames before it are in {out})")),
+        (None, Err(e)) => return Err(Error::Failed(e.to_string())),
+        (Some(e), Ok(_)) => {
+            return Err(Error::Failed(format!(
+                "{e} (the {frames_before} frames before it are in {out})"
+            )));
+        }
         // The first failure says what happened (a full disk, a bad line).
         (Some(e), Err(_)) => return Err(e),
     };
     srx_driver::cli::errln(&summary(out, &s));
     if dbc.is_none() && s.frames > 0 && s.decoded == 0 {
-        return Err(format!(
+        return Err(Error::Failed(format!(
             "none of the {} frames is a message of the built-in SRX-4CH protocol, so {out} has only {FRAMES_FILE}; pass --dbc FILE with this bus's DBC",
             s.frames
-        ));
+        )));
     }
     Ok(())
 }
@@ -63,7 +62,7 @@ pub fn convert_parquet(
 /// Refuses, before anything is written: a LOG that cannot be opened or is
 /// not a log (its format is detected here), standard input named twice, and
 /// with --overwrite a LOG inside DIR.
-fn check_logs(logs: &[String], dir: &Path, lenient: bool, overwrite: bool) -> Result<(), String> {
+fn check_logs(logs: &[String], dir: &Path, lenient: bool, overwrite: bool) -> Result<()> {
     if logs.iter().filter(|l| *l == "-").count() > 1 {
         return Err("standard input (-) can be read only once; name it once".into());
     }
@@ -71,9 +70,9 @@ fn check_logs(logs: &[String], dir: &Path, lenient: bool, overwrite: bool) -> Re
     for log in logs.iter().filter(|l| *l != "-") {
         let path = Path::new(log);
         if path.is_dir() {
-            return Err(format!(
+            return Err(Error::Failed(format!(
                 "{log}: is a directory, not a log (the output directory goes last; nothing was written)"
-            ));
+            )));
         }
         let inside = path
             .canonicalize()
@@ -81,9 +80,9 @@ fn check_logs(logs: &[String], dir: &Path, lenient: bool, overwrite: bool) -> Re
             .and_then(|p| p.parent().map(Path::to_path_buf))
             .is_some_and(|p| Some(p) == dir_real);
         if inside && overwrite {
-            return Err(format!(
+            return Err(Error::Failed(format!(
                 "{log}: the log is inside the output directory, which --overwrite clears; move it or choose another directory (nothing was written)"
-            ));
+            )));
         }
         // Opening reads the first bytes and detects the format: a missing
         // file or an unknown format stops here, with nothing written. A
@@ -93,7 +92,7 @@ fn check_logs(logs: &[String], dir: &Path, lenient: bool, overwrite: bool) -> Re
             Ok(m) if !m.is_file() => continue,
             _ => {}
         }
-        open_log(log, lenient).map_err(|e| format!("{e} (nothing was written)"))?;
+        open_log(log, lenient).map_err(|e| Error::Failed(format!("{e} (nothing was written)")))?;
     }
     Ok(())
 }

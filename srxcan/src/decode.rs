@@ -2,19 +2,20 @@
 //! streaming in constant memory.
 
 use crate::decode_format::{Encoder, Format};
-use crate::{finish_log, load_db, log_err, open_log, out_err, progress::Progress};
+use crate::error::{Error, Result};
+use crate::{finish_log, load_db, log_err, open_log, progress::Progress};
 use srx_driver::log::read::Stop;
 use std::io::{self, Write};
 
 /// Decodes `log`; on a file with `jobs` > 1, on that many worker threads
 /// ([`crate::decode_jobs`]); a pipe always frame by frame as it arrives.
-pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool, jobs: usize) -> Result<(), String> {
+pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool, jobs: usize) -> Result<()> {
     let db = load_db(dbc)?;
     let reader = open_log(log, lenient)?;
     if jobs > 1 && !is_live(log) {
         return match crate::decode_jobs::decode_parallel(&db, log, reader, format, lenient, jobs) {
             // A closed pipe (`| head`) ends the run quietly.
-            Err(e) if e.is_empty() => Ok(()),
+            Err(Error::OutputClosed) => Ok(()),
             r => r,
         };
     }
@@ -22,9 +23,9 @@ pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool, j
     let mut enc = Encoder::new(&db, format);
     let mut progress = Progress::new(&reader, "decode");
     let mut reader_back = None;
-    let r = (|| -> Result<(), String> {
+    let r = (|| -> Result<()> {
         if let Some(header) = format.header() {
-            out.write_all(header).map_err(out_err)?;
+            out.write_all(header).map_err(Error::stdout)?;
         }
         if is_live(log) {
             // A pipe (`candump -L can0 | srxcan decode -`): every frame is
@@ -32,8 +33,8 @@ pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool, j
             let mut reader = reader;
             let r = reader.for_each(|t, iface, frame| {
                 enc.append(t, iface, frame);
-                enc.drain_to(&mut out).map_err(out_err)?;
-                out.flush().map_err(out_err)
+                enc.drain_to(&mut out).map_err(Error::stdout)?;
+                out.flush().map_err(Error::stdout)
             });
             reader_back = Some(reader);
             return match r {
@@ -48,27 +49,27 @@ pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool, j
         let (reader, r) = reader.for_each_threaded(|t, iface, frame| {
             enc.append(t, iface, frame);
             if enc.pending() >= 1 << 18 {
-                enc.drain_to(&mut out).map_err(out_err)?;
+                enc.drain_to(&mut out).map_err(Error::stdout)?;
             }
             n += 1;
             if n == 1 << 16 {
                 n = 0;
                 progress.update_bytes(bytes.get());
             }
-            Ok::<(), String>(())
+            Ok::<(), Error>(())
         });
         reader_back = Some(reader);
         match r {
             Ok(()) => {}
             Err(Stop::Callback(e)) => return Err(e),
             Err(Stop::Log(e)) => {
-                enc.drain_to(&mut out).map_err(out_err)?;
-                out.flush().map_err(out_err)?;
+                enc.drain_to(&mut out).map_err(Error::stdout)?;
+                out.flush().map_err(Error::stdout)?;
                 return Err(log_err(e, lenient));
             }
         }
-        enc.drain_to(&mut out).map_err(out_err)?;
-        out.flush().map_err(out_err)
+        enc.drain_to(&mut out).map_err(Error::stdout)?;
+        out.flush().map_err(Error::stdout)
     })();
     progress.finish();
     match r {
@@ -79,7 +80,7 @@ pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool, j
             Ok(())
         }
         // A closed pipe (`| head`) ends the run quietly.
-        Err(e) if e.is_empty() => Ok(()),
+        Err(Error::OutputClosed) => Ok(()),
         Err(e) => Err(e),
     }
 }

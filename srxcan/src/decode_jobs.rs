@@ -14,8 +14,9 @@
 //! this; the two share only the formatting (`decode_format`).
 
 use crate::decode_format::{Encoder, Format};
+use crate::error::{Error, Result};
+use crate::log_err;
 use crate::progress::Progress;
-use crate::{log_err, out_err};
 use srx_driver::dbc::Database;
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::{CandumpError, CandumpReader, LineErrorKind, MAX_LINE_LEN};
@@ -56,7 +57,7 @@ pub fn decode_parallel(
     format: Format,
     lenient: bool,
     jobs: usize,
-) -> Result<(), String> {
+) -> Result<()> {
     let mut progress = Progress::new(&reader, "decode");
     let name = reader.name().to_owned();
     let (work_tx, work_rx) = mpsc::sync_channel::<(u64, Work)>(jobs);
@@ -171,10 +172,10 @@ fn write_in_order(
     lenient: bool,
     done: &mpsc::Receiver<Done>,
     tokens: &mpsc::SyncSender<()>,
-) -> Result<(u64, Option<(u64, LineErrorKind)>), String> {
+) -> Result<(u64, Option<(u64, LineErrorKind)>)> {
     let mut out = io::stdout().lock();
     if let Some(header) = format.header() {
-        out.write_all(header).map_err(out_err)?;
+        out.write_all(header).map_err(Error::stdout)?;
     }
     let mut waiting: BTreeMap<u64, Done> = BTreeMap::new();
     let mut next = 0u64;
@@ -183,11 +184,11 @@ fn write_in_order(
     while let Ok(d) = done.recv() {
         waiting.insert(d.seq, d);
         while let Some(d) = waiting.remove(&next) {
-            out.write_all(&d.out).map_err(out_err)?;
+            out.write_all(&d.out).map_err(Error::stdout)?;
             skipped += d.skipped;
             last_skip = d.last_skip.or(last_skip);
             if let Some(source) = d.error {
-                out.flush().map_err(out_err)?;
+                out.flush().map_err(Error::stdout)?;
                 return Err(log_err(
                     LogError::Candump {
                         name: name.to_owned(),
@@ -200,7 +201,7 @@ fn write_in_order(
             let _ = tokens.send(());
         }
     }
-    out.flush().map_err(out_err)?;
+    out.flush().map_err(Error::stdout)?;
     Ok((skipped, last_skip))
 }
 

@@ -2,6 +2,7 @@
 //! on time (print a running summary, redraw a screen) while the read blocks
 //! on a quiet pipe. Used by `stats` and `monitor` on live input.
 
+use crate::error::Result;
 use crate::log_err;
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::read::LogReader;
@@ -16,7 +17,7 @@ pub enum Item {
     /// Something to show that does not end the input (an error frame on a bus).
     Note(String),
     /// The end of the log: `Ok` at its end, or the error (worded by [`log_err`]).
-    End(Result<(), String>),
+    End(Result<()>),
 }
 
 /// Items in flight between the threads at most (so memory stays constant

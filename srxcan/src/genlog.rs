@@ -4,28 +4,31 @@
 //! (sealed with its own counter) every 100 cycles, with seeded timing jitter
 //! and smooth signals.
 
+use crate::error::{Error, Result};
 use rand::{Rng, SeedableRng};
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::CandumpWriter;
 use srx_driver::messages::*;
 use std::io::{self, BufWriter, Write};
 
-pub fn gen_log_cmd(frames: u64, out: &str, seed: u64, start: f64) -> Result<(), String> {
+pub fn gen_log_cmd(frames: u64, out: &str, seed: u64, start: f64) -> Result<()> {
     let sink: Box<dyn Write> = if out == "-" {
         Box::new(io::stdout().lock())
     } else {
-        Box::new(std::fs::File::create(out).map_err(|e| format!("{out}: cannot create the log: {e}"))?)
+        Box::new(std::fs::File::create(out).map_err(|e| Error::Failed(format!("{out}: cannot create the log: {e}")))?)
     };
     let mut w = CandumpWriter::new(BufWriter::with_capacity(1 << 20, sink));
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let t0 = Timestamp::from_secs_f64(start).as_nanos();
     let mut written = 0u64;
     let mut k = 0u64;
-    let bad = |e: EncodeError| format!("gen-log: {e}");
-    // A closed pipe (`gen-log - | head`) is a quiet end (the empty message).
+    let bad = |e: EncodeError| Error::Failed(format!("gen-log: {e}"));
+    // A closed pipe (`gen-log - | head`) is a quiet end.
     let write_err = |e: srx_driver::log::candump::CandumpError| match &e {
-        srx_driver::log::candump::CandumpError::Write(io) if io.kind() == io::ErrorKind::BrokenPipe => String::new(),
-        _ => format!("{out}: {e}"),
+        srx_driver::log::candump::CandumpError::Write(io) if io.kind() == io::ErrorKind::BrokenPipe => {
+            Error::OutputClosed
+        }
+        _ => Error::Failed(format!("{out}: {e}")),
     };
     while written < frames {
         let base = t0 + k * 1_000_000;

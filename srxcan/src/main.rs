@@ -57,6 +57,7 @@ mod convert_text;
 mod decode;
 mod decode_format;
 mod decode_jobs;
+mod error;
 mod feed;
 mod genlog;
 mod misc;
@@ -68,11 +69,11 @@ mod stats;
 
 use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use decode_format::Format;
+use error::{Error, Result};
 use progress::Progress;
 use srx_driver::busload::Stuffing;
 use srx_driver::dbc::Database;
 use srx_driver::log::read::{LogError, LogFormat, LogReader, LogRecord};
-use std::io;
 use std::process::ExitCode;
 
 /// Tools for the SRX-4CH CAN protocol.
@@ -262,9 +263,6 @@ Exit status:
      `srxcan: error: ... (see srxcan COMMAND --help)`; srxcan without a command
      prints this help to stderr";
 
-/// The exit status of a usage error (clap's, and the convention of getopt tools).
-const USAGE_EXIT: u8 = 2;
-
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
@@ -328,70 +326,23 @@ fn main() -> ExitCode {
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
-        // The empty message is a closed stdout pipe: a quiet end.
-        Err(e) if e.is_empty() => ExitCode::SUCCESS,
+        // A closed stdout pipe: a quiet end.
+        Err(Error::OutputClosed) => ExitCode::SUCCESS,
         Err(e) => {
             srx_driver::cli::errln(&format!("srxcan: {e}"));
-            ExitCode::FAILURE
+            e.exit_code()
         }
     }
 }
 
-/// Ends a run whose command line clap refused: `--help` and `--version`
-/// print to stdout (exit 0), `srxcan` alone prints the help to stderr, and a
-/// usage error is one line and exit [`USAGE_EXIT`].
+/// Ends a run whose command line clap refused (see
+/// [`srx_driver::cli::usage_exit`]): the pointer to the help names the
+/// subcommand when the error is about one.
 fn usage_error(e: &clap::Error) -> ExitCode {
-    use clap::error::ErrorKind;
-    match e.kind() {
-        ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
-            // A closed stdout (`srxcan --help | head -1`) is no failure.
-            let _ = e.print();
-            ExitCode::SUCCESS
-        }
-        ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
-            let _ = e.print();
-            ExitCode::from(USAGE_EXIT)
-        }
-        _ => {
-            let command = std::env::args()
-                .nth(1)
-                .filter(|a| Cli::command().find_subcommand(a).is_some());
-            srx_driver::cli::errln(&usage_line(&e.render().to_string(), command.as_deref()));
-            ExitCode::from(USAGE_EXIT)
-        }
-    }
-}
-
-/// clap's rendering of a usage error as one line: its message (a list it
-/// puts on lines of their own, such as the missing arguments or the
-/// possible values, joined in) and its tips, without the usage block,
-/// then where the help is. Control characters of the command line are
-/// escaped, so the line stays one line.
-fn usage_line(rendered: &str, command: Option<&str>) -> String {
-    let mut parts: Vec<String> = Vec::new();
-    for paragraph in rendered.split("\n\n") {
-        let paragraph = paragraph.trim();
-        if paragraph.is_empty() || paragraph.starts_with("Usage:") || paragraph.starts_with("For more information") {
-            continue;
-        }
-        let lines: Vec<&str> = paragraph.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
-        parts.push(lines.join(" "));
-    }
-    let message = parts.join("; ");
-    let message = message.strip_prefix("error: ").unwrap_or(&message);
-    let mut line = String::from("srxcan: error: ");
-    for c in message.chars() {
-        if c.is_control() {
-            line.extend(c.escape_default());
-        } else {
-            line.push(c);
-        }
-    }
-    match command {
-        Some(c) => line.push_str(&format!(" (see srxcan {c} --help)")),
-        None => line.push_str(" (see srxcan --help)"),
-    }
-    line
+    let command = std::env::args()
+        .nth(1)
+        .filter(|a| Cli::command().find_subcommand(a).is_some());
+    srx_driver::cli::usage_exit("srxcan", e, command.as_deref())
 }
 
 /// `--jobs N`, with 0 meaning one per core.
@@ -403,34 +354,26 @@ fn jobs_or_cores(jobs: usize) -> usize {
     }
 }
 
-fn load_db(path: Option<&str>) -> Result<Database, String> {
+fn load_db(path: Option<&str>) -> Result<Database> {
     match path {
-        Some(p) => Database::from_file(p).map_err(|e| format!("{e} (fix the DBC file or leave out --dbc)")),
-        None => Database::parse(srx_driver::SRX4CH_DBC).map_err(|e| format!("built-in DBC: {e}")),
-    }
-}
-
-/// Maps an output error: a closed pipe (`| head`) becomes the empty string,
-/// which the commands treat as a quiet end (exit 0); any other (a full disk)
-/// is one line and exit 1 (the convention of `srx_driver::cli`).
-fn out_err(e: io::Error) -> String {
-    match srx_driver::cli::OutputError::from(e) {
-        srx_driver::cli::OutputError::Closed => String::new(),
-        e => e.to_string(),
+        Some(p) => {
+            Database::from_file(p).map_err(|e| Error::Failed(format!("{e} (fix the DBC file or leave out --dbc)")))
+        }
+        None => Database::parse(srx_driver::SRX4CH_DBC).map_err(|e| Error::Failed(format!("built-in DBC: {e}"))),
     }
 }
 
 /// One line to stdout through the checked path: a closed pipe is a quiet end
 /// (`Ok`), any other write error an error line.
-fn out(text: &str) -> Result<(), String> {
+fn out(text: &str) -> Result<()> {
     match srx_driver::cli::outln(text) {
         Ok(()) | Err(srx_driver::cli::OutputError::Closed) => Ok(()),
-        Err(e) => Err(e.to_string()),
+        Err(e) => Err(e.into()),
     }
 }
 
 /// Opens a log of either format.
-fn open_log(log: &str, lenient: bool) -> Result<LogReader, String> {
+fn open_log(log: &str, lenient: bool) -> Result<LogReader> {
     LogReader::open(log, lenient).map_err(|e| log_err(e, lenient))
 }
 
@@ -440,8 +383,8 @@ fn open_log(log: &str, lenient: bool) -> Result<LogReader, String> {
 fn each_record(
     reader: &mut LogReader,
     progress: &mut Progress,
-    mut f: impl FnMut(&LogRecord<'_>) -> Result<(), String>,
-) -> Result<(), String> {
+    mut f: impl FnMut(&LogRecord<'_>) -> Result<()>,
+) -> Result<()> {
     let mut n = 0u32;
     let lenient = reader.lenient();
     while let Some(rec) = reader.next_record() {
@@ -459,9 +402,9 @@ fn each_record(
 /// The hint to pass `--lenient` only for a bad line or message, and only
 /// when it was not given (a read error, or what even `--lenient` stops at,
 /// gets none).
-fn log_err(e: LogError, lenient: bool) -> String {
+fn log_err(e: LogError, lenient: bool) -> Error {
     use srx_driver::log::candump::CandumpError;
-    match e {
+    Error::Failed(match e {
         LogError::Candump { ref source, .. } if source.line() == Some(1) && !lenient => format!(
             "{e}; the first line is not that of any log srxcan reads: candump -L '(1.000000) can0 123#11', MCAP (binary magic), Vector BLF (binary magic LOGG), ASAM MDF 4 (binary 'MDF     '), Vector ASC 'date ...', PEAK TRC ';$FILEVERSION=...', python-can CSV 'timestamp,arbitration_id,...' (pass --lenient to skip bad lines)"
         ),
@@ -486,7 +429,7 @@ fn log_err(e: LogError, lenient: bool) -> String {
         } => e.to_string(),
         LogError::Mdf { .. } if !lenient => format!("{e}; pass --lenient to skip damaged records, blocks and groups"),
         other => other.to_string(),
-    }
+    })
 }
 
 /// Reports what a lenient read skipped or where a truncated MCAP ended.

@@ -1,20 +1,21 @@
 //! `srxcan busload` and the hidden `peer-encode`.
 
-use crate::{StuffArg, load_db, out_err};
+use crate::error::{Error, Result};
+use crate::{StuffArg, load_db};
 use rand::{Rng, SeedableRng};
 use srx_driver::busload::{RateSource, Stuffing, bus_load};
 use srx_driver::convert::{push_json_str, push_u64};
 use srx_driver::dbc::MessageDef;
 use std::io::{self, BufWriter, Write};
 
-pub fn busload_cmd(dbc: Option<&str>, bitrate: u32, rate_hz: Option<f64>, stuffing: StuffArg) -> Result<(), String> {
+pub fn busload_cmd(dbc: Option<&str>, bitrate: u32, rate_hz: Option<f64>, stuffing: StuffArg) -> Result<()> {
     let db = load_db(dbc)?;
     let stuffing = match stuffing {
         StuffArg::WorstCase => Stuffing::WorstCase,
         StuffArg::None => Stuffing::None,
         StuffArg::Tindell => Stuffing::Tindell,
     };
-    let l = bus_load(&db, bitrate, rate_hz, stuffing).map_err(|e| format!("busload: {e}"))?;
+    let l = bus_load(&db, bitrate, rate_hz, stuffing).map_err(|e| Error::Failed(format!("busload: {e}")))?;
     let events = l.messages.iter().filter(|m| m.rate_from == RateSource::Event).count();
     if events == l.messages.len() {
         srx_driver::cli::errln(&format!(
@@ -44,8 +45,10 @@ pub fn busload_cmd(dbc: Option<&str>, bitrate: u32, rate_hz: Option<f64>, stuffi
         writeln!(out, "total: {:.1} %", l.total_percent)?;
         out.flush()
     })();
-    r.map_err(out_err)
-        .or_else(|e| if e.is_empty() { Ok(()) } else { Err(e) })
+    match r.map_err(Error::stdout) {
+        Err(Error::OutputClosed) => Ok(()),
+        r => r,
+    }
 }
 
 // ---------------------------------------------------------------- peer-encode
@@ -58,7 +61,7 @@ pub fn busload_cmd(dbc: Option<&str>, bitrate: u32, rate_hz: Option<f64>, stuffi
 /// freshness value, signed and sealed by `srx_driver::secoc`. One JSON line
 /// each: the key, id, freshness, the frame's payload and the full 16-byte
 /// CMAC, all hex.
-pub fn peer_mac_cmd(count: usize, seed: u64) -> Result<(), String> {
+pub fn peer_mac_cmd(count: usize, seed: u64) -> Result<()> {
     use srx_driver::secoc::{self, Authenticator, Key};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut out = BufWriter::new(io::stdout().lock());
@@ -74,12 +77,13 @@ pub fn peer_mac_cmd(count: usize, seed: u64) -> Result<(), String> {
         };
         let mut payload = vec![0u8; field.dlc];
         rng.fill(&mut payload[1..field.offset]);
-        let mut f = srx_driver::frame::Frame::new(field.id, &payload).map_err(|e| format!("peer-mac: {e}"))?;
+        let mut f =
+            srx_driver::frame::Frame::new(field.id, &payload).map_err(|e| Error::Failed(format!("peer-mac: {e}")))?;
         a.sign_frame(&field, &mut f, freshness)
-            .map_err(|e| format!("peer-mac: {e}"))?;
+            .map_err(|e| Error::Failed(format!("peer-mac: {e}")))?;
         let full = a
             .frame_cmac(&field, f.data(), freshness)
-            .map_err(|e| format!("peer-mac: {e}"))?;
+            .map_err(|e| Error::Failed(format!("peer-mac: {e}")))?;
         let r = writeln!(
             out,
             "{{\"key\": \"{}\", \"id\": {}, \"freshness\": {freshness}, \"mac_offset\": {}, \"mac_len\": {}, \"payload\": \"{}\", \"cmac\": \"{}\"}}",
@@ -90,14 +94,12 @@ pub fn peer_mac_cmd(count: usize, seed: u64) -> Result<(), String> {
             hex(f.data()),
             hex(&full)
         );
-        if r.is_err() {
-            return Err(String::new());
-        }
+        r.map_err(Error::stdout)?;
     }
-    out.flush().map_err(|_| String::new())
+    out.flush().map_err(Error::stdout)
 }
 
-pub fn peer_encode_cmd(dbc: Option<&str>, count: usize, seed: u64) -> Result<(), String> {
+pub fn peer_encode_cmd(dbc: Option<&str>, count: usize, seed: u64) -> Result<()> {
     let db = load_db(dbc)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let msgs: Vec<&MessageDef> = db
@@ -155,9 +157,9 @@ pub fn peer_encode_cmd(dbc: Option<&str>, count: usize, seed: u64) -> Result<(),
             let _ = write!(line, "{v:?}");
         }
         line.extend_from_slice(b"}}\n");
-        out.write_all(&line).map_err(out_err)?;
+        out.write_all(&line).map_err(Error::stdout)?;
     }
-    out.flush().map_err(out_err)
+    out.flush().map_err(Error::stdout)
 }
 
 /// A value for one signal in peer-encode.

@@ -1,5 +1,6 @@
 //! `srxcan play LOG --bus ADDR`: canplayer on absolute deadlines.
 
+use crate::error::{Error, Result};
 use crate::{load_db, log_err, open_log, progress::Progress};
 use srx_driver::bus::addr::BusAddr;
 use srx_driver::bus::{Bus, BusError, Clock, SystemClock};
@@ -60,7 +61,7 @@ pub fn full_addr(addr: &str) -> String {
     }
 }
 
-pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
+pub fn play_cmd(a: PlayArgs) -> Result<()> {
     if a.bus.is_none() && a.map.is_empty() {
         return Err("play: say where to send: --bus socketcan:IFACE (or mem:NAME), and/or --map LOG_IFACE=BUS".into());
     }
@@ -72,12 +73,19 @@ pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
     } else if a.speed.is_finite() && a.speed > 0.0 {
         Pace::Speed(a.speed)
     } else {
-        return Err(format!("play: --speed {} must be a positive number", a.speed));
+        return Err(Error::Failed(format!(
+            "play: --speed {} must be a positive number",
+            a.speed
+        )));
     };
     let max_gap = match a.skip_gaps {
         None => None,
         Some(g) if g.is_finite() && g >= 0.0 => Some(std::time::Duration::from_secs_f64(g.min(1e9))),
-        Some(g) => return Err(format!("play: --skip-gaps {g} must be a number of seconds >= 0")),
+        Some(g) => {
+            return Err(Error::Failed(format!(
+                "play: --skip-gaps {g} must be a number of seconds >= 0"
+            )));
+        }
     };
     let ids = match &a.ids {
         None => None,
@@ -85,18 +93,18 @@ pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
             let db = load_db(a.dbc.as_deref())?;
             Some(
                 IdFilter::parse(list, |name| db.message_by_name(name).map(|m| m.id))
-                    .map_err(|e| format!("play: --ids: {e}"))?,
+                    .map_err(|e| Error::Failed(format!("play: --ids: {e}")))?,
             )
         }
     };
     let clock: Arc<dyn Clock> = Arc::new(SystemClock);
     let mut buses: Vec<Box<dyn Bus>> = Vec::new();
     let mut names: Vec<String> = Vec::new();
-    let mut bus_index = |addr: &str, buses: &mut Vec<Box<dyn Bus>>| -> Result<usize, String> {
+    let mut bus_index = |addr: &str, buses: &mut Vec<Box<dyn Bus>>| -> Result<usize> {
         if let Some(i) = names.iter().position(|n| n == addr) {
             return Ok(i);
         }
-        let b = open_bus(addr, clock.clone()).map_err(|e| format!("play: opening {addr}: {e}"))?;
+        let b = open_bus(addr, clock.clone()).map_err(|e| Error::Failed(format!("play: opening {addr}: {e}")))?;
         buses.push(b);
         names.push(addr.to_owned());
         Ok(buses.len() - 1)
@@ -107,7 +115,7 @@ pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
     };
     let mut routes = Routes::default().with_default(default);
     for m in &a.map {
-        let (from, to) = parse_map(m).map_err(|e| format!("play: --map: {e}"))?;
+        let (from, to) = parse_map(m).map_err(|e| Error::Failed(format!("play: --map: {e}")))?;
         let ix = bus_index(to, &mut buses)?;
         routes = routes.map(from, ix);
     }
@@ -135,7 +143,7 @@ pub fn play_cmd(a: PlayArgs) -> Result<(), String> {
     let rep = match result {
         Ok(r) => r,
         Err(PlayError::Log(e)) => return Err(log_err(e, a.lenient)),
-        Err(e) => return Err(format!("play: {e}")),
+        Err(e) => return Err(Error::Failed(format!("play: {e}"))),
     };
     if rep.skipped > 0 {
         srx_driver::cli::errln(&format!(

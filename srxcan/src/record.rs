@@ -10,6 +10,7 @@
 //! SIGINT and SIGTERM end the capture between two frames and
 //! the file is finished (BLF header, MCAP summary) before the exit.
 
+use crate::error::{Error, Result};
 use crate::load_db;
 use srx_driver::bus::addr::BusAddr;
 use srx_driver::bus::socketcan::SocketCanBus;
@@ -72,11 +73,13 @@ fn open_capture(addr: &str) -> Result<SocketCanBus, BusError> {
     }
 }
 
-fn rotation(a: &RecordArgs) -> Result<Rotation, String> {
+fn rotation(a: &RecordArgs) -> Result<Rotation> {
     match (a.rotate_mb, a.rotate_s) {
         (Some(mb), _) => {
             if !(mb.is_finite() && mb > 0.0 && mb <= 1e6) {
-                return Err(format!("--rotate-mb must be above 0 and at most 1000000, got {mb}"));
+                return Err(Error::Failed(format!(
+                    "--rotate-mb must be above 0 and at most 1000000, got {mb}"
+                )));
             }
             Ok(Rotation::Bytes((mb * 1e6) as u64))
         }
@@ -84,40 +87,46 @@ fn rotation(a: &RecordArgs) -> Result<Rotation, String> {
             .ok()
             .filter(|d| !d.is_zero())
             .map(Rotation::Every)
-            .ok_or_else(|| format!("--rotate-s must be above 0 and at most {MAX_DURATION_S} s, got {s}")),
+            .ok_or_else(|| {
+                Error::Failed(format!(
+                    "--rotate-s must be above 0 and at most {MAX_DURATION_S} s, got {s}"
+                ))
+            }),
         (None, None) => Ok(Rotation::Never),
     }
 }
 
-pub fn record_cmd(a: RecordArgs) -> Result<(), String> {
+pub fn record_cmd(a: RecordArgs) -> Result<()> {
     let out = Path::new(&a.out);
     if WriteFormat::from_path(out).is_none() {
-        return Err(format!(
+        return Err(Error::Failed(format!(
             "{}: cannot tell the log format from the name; srxcan record writes {}",
             a.out,
             srx_driver::log::write::WRITE_FORMATS
-        ));
+        )));
     }
     let rotation = rotation(&a)?;
     let stop_after = match a.duration {
         None => None,
-        Some(s) => Some(
-            duration_from_secs(s)
-                .map_err(|_| format!("--duration must be a number of seconds from 0 to {MAX_DURATION_S}, got {s}"))?,
-        ),
+        Some(s) => Some(duration_from_secs(s).map_err(|_| {
+            Error::Failed(format!(
+                "--duration must be a number of seconds from 0 to {MAX_DURATION_S}, got {s}"
+            ))
+        })?),
     };
     let first = rotated_path(out, rotation, 0);
     if first.exists() && !a.overwrite {
-        return Err(format!(
+        return Err(Error::Failed(format!(
             "{}: exists; choose another name or pass --overwrite (nothing was recorded)",
             first.display()
-        ));
+        )));
     }
     let db = load_db(a.dbc.as_deref())?;
-    let mut bus = open_capture(&a.bus).map_err(|e| format!("--bus {}: {e}", a.bus))?;
+    let mut bus = open_capture(&a.bus).map_err(|e| Error::Failed(format!("--bus {}: {e}", a.bus)))?;
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone()).map_err(|e| format!("cannot handle signal {sig}: {e}"))?;
+        signal_hook::flag::register(sig, stop.clone())
+            .map_err(|e| Error::Failed(format!("cannot handle signal {sig}: {e}")))?;
     }
     let mut log = RotatingLog::create(out, &db, rotation).map_err(|e| e.to_string())?;
     let iface = bus.name().to_owned();
@@ -130,7 +139,7 @@ pub fn record_cmd(a: RecordArgs) -> Result<(), String> {
     let started = Instant::now();
     let mut reported_drops = 0u64;
     let mut last_check = Instant::now();
-    let result: Result<(), String> = loop {
+    let result: Result<()> = loop {
         if stop.load(Ordering::Relaxed) {
             break Ok(());
         }
@@ -141,12 +150,12 @@ pub fn record_cmd(a: RecordArgs) -> Result<(), String> {
             Ok(got) => got,
             // An error frame delivered as an error (memory buses): not data.
             Err(e) if e.is_error_frame() => None,
-            Err(e) => break Err(format!("--bus {}: {e}", a.bus)),
+            Err(e) => break Err(Error::Failed(format!("--bus {}: {e}", a.bus))),
         };
         if let Some(tf) = got
             && let Err(e) = log.write(tf.t, &iface, &tf.frame, None)
         {
-            break Err(e.to_string());
+            break Err(Error::Failed(e.to_string()));
         }
         if last_check.elapsed() >= Duration::from_millis(500) {
             last_check = Instant::now();
@@ -161,12 +170,14 @@ pub fn record_cmd(a: RecordArgs) -> Result<(), String> {
         }
     };
     // Finish the files whatever ended the loop: what was captured stays readable.
-    let files = log.finish().map_err(|e| e.to_string());
+    let files = log.finish().map_err(|e| Error::Failed(e.to_string()));
     let files = match (result, files) {
         (Ok(()), Ok(f)) => f,
         (Err(e), Ok(f)) => {
             let n: u64 = f.iter().map(|f| f.frames).sum();
-            return Err(format!("{e} (the {n} frames before it are in the capture)"));
+            return Err(Error::Failed(format!(
+                "{e} (the {n} frames before it are in the capture)"
+            )));
         }
         (Ok(()), Err(e)) | (Err(_), Err(e)) => return Err(e),
     };

@@ -1,6 +1,7 @@
 //! `srxcan stats LOG`: the per-id table and the bus load of a log.
 
-use crate::{each_record, feed, finish_log, load_db, open_log, out_err, progress::Progress};
+use crate::error::{Error, Result};
+use crate::{each_record, feed, finish_log, load_db, open_log, progress::Progress};
 use srx_driver::busload::Stuffing;
 use srx_driver::dbc::{Database, Multiplex};
 use srx_driver::log::read::LogReader;
@@ -30,7 +31,7 @@ pub struct StatsOpts<'a> {
 }
 
 /// The accumulator for `db` at the bit rate asked for (or the DBC's).
-pub fn new_stats(db: &Database, bitrate: Option<u32>, stuffing: Stuffing) -> Result<LogStats, String> {
+pub fn new_stats(db: &Database, bitrate: Option<u32>, stuffing: Stuffing) -> Result<LogStats> {
     let bitrate = bitrate
         .or(db.baudrate.and_then(|b| u32::try_from(b).ok()))
         .unwrap_or(1_000_000);
@@ -44,12 +45,12 @@ pub fn new_stats(db: &Database, bitrate: Option<u32>, stuffing: Stuffing) -> Res
     Ok(st)
 }
 
-pub fn stats_cmd(o: StatsOpts<'_>) -> Result<(), String> {
+pub fn stats_cmd(o: StatsOpts<'_>) -> Result<()> {
     if !(o.every.is_finite() && o.every >= 0.0) {
-        return Err(format!(
+        return Err(Error::Failed(format!(
             "stats: --every {} must be 0 or a positive number of seconds",
             o.every
-        ));
+        )));
     }
     let db = load_db(o.dbc)?;
     let mut st = new_stats(&db, o.bitrate, o.stuffing)?;
@@ -76,16 +77,18 @@ pub fn stats_cmd(o: StatsOpts<'_>) -> Result<(), String> {
 }
 
 /// A closed output pipe (`| head`) ends the run quietly.
-fn quiet_pipe(r: io::Result<()>) -> Result<(), String> {
-    r.map_err(out_err)
-        .or_else(|e| if e.is_empty() { Ok(()) } else { Err(e) })
+fn quiet_pipe(r: io::Result<()>) -> Result<()> {
+    match r.map_err(Error::stdout) {
+        Err(Error::OutputClosed) => Ok(()),
+        r => r,
+    }
 }
 
 /// A pipe (`candump -L can0 | srxcan stats -`): the log is read on a second
 /// thread; every `every` seconds of wall time in which frames came, the
 /// report so far is printed (and flushed), and the final one at the end.
 /// JSON reports are then one line each (JSON Lines), the last the final one.
-fn stats_stream(o: StatsOpts<'_>, reader: LogReader, mut st: LogStats, db: &Database) -> Result<(), String> {
+fn stats_stream(o: StatsOpts<'_>, reader: LogReader, mut st: LogStats, db: &Database) -> Result<()> {
     use feed::{Item, Took};
     use std::time::{Duration, Instant};
     let name = |id: u32, ext: bool| db.message(id, ext).map(|m| m.name.clone());
@@ -108,7 +111,7 @@ fn stats_stream(o: StatsOpts<'_>, reader: LogReader, mut st: LogStats, db: &Data
             None => Duration::from_secs(3600),
         };
         if rx.take(&mut items, wait.max(Duration::from_millis(1))) == Took::Disconnected {
-            break Err("stats: the log reader stopped".to_owned());
+            break Err(Error::Failed("stats: the log reader stopped".to_owned()));
         }
         for item in items.drain(..) {
             match item {

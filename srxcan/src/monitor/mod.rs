@@ -13,6 +13,7 @@
 pub mod model;
 pub mod view;
 
+use crate::error::{Error, Result};
 use crate::feed::{self, Item, Receiver, Took};
 use crate::{finish_log, load_db, open_log};
 use model::Model;
@@ -74,14 +75,17 @@ enum Input {
     Bus,
 }
 
-pub fn monitor_cmd(a: MonitorArgs) -> Result<(), String> {
+pub fn monitor_cmd(a: MonitorArgs) -> Result<()> {
     if !(a.speed.is_finite() && a.speed > 0.0) {
-        return Err(format!("monitor: --speed {} must be a positive number", a.speed));
+        return Err(Error::Failed(format!(
+            "monitor: --speed {} must be a positive number",
+            a.speed
+        )));
     }
     if let Some(addr) = a.bus.as_deref().filter(|b| b.starts_with("mem:")) {
-        return Err(format!(
+        return Err(Error::Failed(format!(
             "monitor: --bus {addr}: a mem: bus lives inside one process, so another program's frames never reach it; watch socketcan:IFACE, or pipe a log in"
-        ));
+        )));
     }
     if !io::stdout().is_terminal() {
         return Err(
@@ -91,11 +95,11 @@ pub fn monitor_cmd(a: MonitorArgs) -> Result<(), String> {
         );
     }
     let db = load_db(a.dbc.as_deref())?;
-    let mut model = Model::new(&db, a.bitrate).map_err(|e| format!("monitor: {e}"))?;
+    let mut model = Model::new(&db, a.bitrate).map_err(|e| Error::Failed(format!("monitor: {e}")))?;
     let (source, rx, mut input) = match (&a.bus, &a.log) {
         (Some(addr), _) => {
             let bus = crate::play::open_bus(addr, Arc::new(SystemClock))
-                .map_err(|e| format!("monitor: opening {addr}: {e}"))?;
+                .map_err(|e| Error::Failed(format!("monitor: opening {addr}: {e}")))?;
             let name = bus.name().to_owned();
             (name, spawn_bus(bus), Input::Bus)
         }
@@ -123,7 +127,7 @@ pub fn monitor_cmd(a: MonitorArgs) -> Result<(), String> {
     let ended = {
         let _guard = TermGuard::enter()?;
         let backend = CrosstermBackend::new(io::stdout());
-        let mut term = Terminal::new(backend).map_err(|e| format!("monitor: the terminal: {e}"))?;
+        let mut term = Terminal::new(backend).map_err(|e| Error::Failed(format!("monitor: the terminal: {e}")))?;
         ui(&mut term, &mut model, &source, &rx, &input, a.max)?
     };
     // The terminal is back to normal: say what went wrong, if anything.
@@ -151,7 +155,7 @@ fn restore_terminal() {
 }
 
 impl TermGuard {
-    fn enter() -> Result<TermGuard, String> {
+    fn enter() -> Result<TermGuard> {
         // A panic's message would be printed on the alternate screen and
         // wiped with it: restore first, then let the usual hook print.
         let hook = std::panic::take_hook();
@@ -159,10 +163,11 @@ impl TermGuard {
             restore_terminal();
             hook(info);
         }));
-        terminal::enable_raw_mode().map_err(|e| format!("monitor: cannot put the terminal in raw mode: {e}"))?;
+        terminal::enable_raw_mode()
+            .map_err(|e| Error::Failed(format!("monitor: cannot put the terminal in raw mode: {e}")))?;
         let g = TermGuard;
         execute!(io::stdout(), terminal::EnterAlternateScreen, cursor::Hide)
-            .map_err(|e| format!("monitor: cannot switch to the alternate screen: {e}"))?;
+            .map_err(|e| Error::Failed(format!("monitor: cannot switch to the alternate screen: {e}")))?;
         Ok(g)
     }
 }
@@ -187,7 +192,7 @@ fn spawn_bus(mut bus: Box<dyn Bus>) -> Receiver {
                     errors += 1;
                     Item::Note(format!("{errors} bus errors, last: {e}"))
                 }
-                Err(e) => Item::End(Err(format!("monitor: {}: {e}", bus.name()))),
+                Err(e) => Item::End(Err(Error::Failed(format!("monitor: {}: {e}", bus.name())))),
             };
             let end = matches!(item, Item::End(_));
             if tx.send(item).is_err() || end {
@@ -206,11 +211,11 @@ fn ui<B: ratatui::backend::Backend>(
     rx: &Receiver,
     input: &Input,
     max: bool,
-) -> Result<Option<Result<(), String>>, String>
+) -> Result<Option<Result<()>>>
 where
     B::Error: std::fmt::Display,
 {
-    let mut ended: Option<Result<(), String>> = None;
+    let mut ended: Option<Result<()>> = None;
     let mut note: Option<String> = None;
     // Log time of the latest frame and when it was taken in: ages run on from there.
     let mut anchor: Option<(Timestamp, Instant)> = None;
@@ -244,7 +249,7 @@ where
                     Item::Note(n) => note = Some(n),
                     Item::End(r) => {
                         if let Err(e) = &r {
-                            note = Some(e.clone());
+                            note = Some(e.to_string());
                         }
                         ended = Some(r);
                         last_draw = None;
@@ -274,12 +279,12 @@ where
                 note: note.as_deref(),
             };
             term.draw(|f| view::draw(f, &table, &status))
-                .map_err(|e| format!("monitor: drawing: {e}"))?;
+                .map_err(|e| Error::Failed(format!("monitor: drawing: {e}")))?;
             last_draw = Some(Instant::now());
         }
         let wait = if got { Duration::ZERO } else { POLL };
-        if event::poll(wait).map_err(|e| format!("monitor: reading keys: {e}"))? {
-            match event::read().map_err(|e| format!("monitor: reading keys: {e}"))? {
+        if event::poll(wait).map_err(|e| Error::Failed(format!("monitor: reading keys: {e}")))? {
+            match event::read().map_err(|e| Error::Failed(format!("monitor: reading keys: {e}")))? {
                 Event::Key(k) if k.kind != KeyEventKind::Release => {
                     let ctrl_c = k.modifiers.contains(KeyModifiers::CONTROL) && k.code == KeyCode::Char('c');
                     if ctrl_c || matches!(k.code, KeyCode::Char('q') | KeyCode::Char('Q') | KeyCode::Esc) {

@@ -7,6 +7,7 @@
 //! it in its growing age. The bus load is that of the last complete second
 //! of log time, with the mean over the whole input beside it.
 
+use crate::error::Result;
 use crate::stats::{is_e2e, new_stats};
 use srx_driver::busload::Stuffing;
 use srx_driver::convert::push_number;
@@ -101,7 +102,7 @@ pub struct Table {
 impl<'db> Model<'db> {
     /// An empty table for `db` on a bus of `bitrate` bit/s (default: the
     /// DBC's `Baudrate`, else 1 Mbit/s).
-    pub fn new(db: &'db Database, bitrate: Option<u32>) -> Result<Self, String> {
+    pub fn new(db: &'db Database, bitrate: Option<u32>) -> Result<Self> {
         Ok(Model {
             db,
             stats: new_stats(db, bitrate, Stuffing::WorstCase)?,
