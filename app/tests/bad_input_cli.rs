@@ -315,3 +315,32 @@ fn demo_with_a_private_key_runs_authenticated_and_a_readable_key_is_refused() {
         "authenticated, and nobody else on the bus"
     );
 }
+
+#[test]
+fn a_usage_error_is_one_line_with_exit_2_and_help_states_the_exit_statuses() {
+    for (args, pointer) in [
+        (&["run", "--bogus"][..], "(see srx-controller run --help)"),
+        (
+            &["sweep", "--experiment", "x.toml"][..],
+            "(see srx-controller sweep --help)",
+        ),
+        (&["dmeo"][..], "(see srx-controller --help)"),
+    ] {
+        let o = cmd(args).output().unwrap();
+        let err = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert!(err.starts_with("srx-controller: error: "), "{args:?}: {err}");
+        assert!(err.trim_end().ends_with(pointer), "{args:?}: {err}");
+        assert!(o.stdout.is_empty(), "{args:?}");
+    }
+    for flag in ["--help", "--version"] {
+        let o = cmd(&[flag]).output().unwrap();
+        assert_eq!(o.status.code(), Some(0), "{flag}: {}", text(&o.stderr));
+    }
+    let help = text(&cmd(&["--help"]).output().unwrap().stdout);
+    assert!(
+        help.contains("Exit status:") && help.contains("  2  a usage error"),
+        "{help}"
+    );
+}

@@ -36,12 +36,17 @@
 //! `--live [ADDR]` (`run` with `--record`, and `demo`) serves the recording
 //! live to Foxglove over its WebSocket protocol (default 127.0.0.1:8765).
 //!
+//! Exit status (`srx-controller --help` states it): 0 done, 1 an error (one
+//! line, `srx-controller: error: ...`), 2 a usage error (one line, `...
+//! (see srx-controller COMMAND --help)`), 3 a fault, 4 a replay that
+//! deviates, 5 an enable not confirmed.
+//!
 //! Logs go to stderr, filtered by RUST_LOG (default `info`), coloured only
 //! on a terminal. A failed write to stdout (a full disk) is one line and
 //! exit 1; a closed stdout pipe (`| head`) ends the output quietly and the
 //! command keeps its exit status.
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{ClockMode, Confirmation, ControlLaw, NullSink, Outcome, RecordSink};
 use srx_controller::last_gasp::{self, LastGasp, LastGaspSink};
@@ -59,6 +64,61 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
+/// Why a command failed: `main` prints it as one line,
+/// `srx-controller: error: ...`, and exits 1 (the other exit statuses are
+/// outcomes of a command that ran: a fault, a deviation, a refusal).
+#[derive(Debug, thiserror::Error)]
+enum Error {
+    /// Bad input or what would not open, in words that name the option or
+    /// file and the remedy.
+    #[error("{0}")]
+    Failed(String),
+    /// The experiment file.
+    #[error(transparent)]
+    Config(#[from] srx_arm::experiment::ConfigError),
+    /// A demo run.
+    #[error(transparent)]
+    Demo(#[from] srx_app::demo::DemoError),
+    /// A replay.
+    #[error(transparent)]
+    Replay(#[from] srx_app::replay::ReplayError),
+    /// A sweep.
+    #[error(transparent)]
+    Sweep(#[from] srx_app::sweep::SweepError),
+    /// Standard output (a full disk).
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+impl From<String> for Error {
+    fn from(message: String) -> Self {
+        Error::Failed(message)
+    }
+}
+
+impl From<&str> for Error {
+    fn from(message: &str) -> Self {
+        Error::Failed(message.to_owned())
+    }
+}
+
+impl Error {
+    /// The exit status of a command that failed.
+    fn exit_code(&self) -> ExitCode {
+        ExitCode::FAILURE
+    }
+}
+
+const EXIT_STATUS: &str = "\
+Exit status:
+  0  done (run completed or stopped by a signal, the arm disabled; replay within the tolerance; sweep ran)
+  1  an error: one line on stderr, `srx-controller: error: ...` (bad input, a bus or file that would not open)
+  2  a usage error (an unknown option, a missing or bad argument): one line on stderr,
+     `srx-controller: error: ... (see srx-controller COMMAND --help)`
+  3  a run or demo experiment ended in a fault
+  4  replay: the torques deviate from the log beyond the tolerance
+  5  run: the operator did not confirm enabling at the prompt";
+
 /// Exit code of a run that ended in a fault.
 const EXIT_FAULT: u8 = 3;
 /// Exit code of a replay whose torques deviate from the log (or that could
@@ -69,7 +129,7 @@ const EXIT_NOT_CONFIRMED: u8 = 5;
 
 /// The human-guided manipulation controller for the SRX-4CH arm over CAN.
 #[derive(Parser)]
-#[command(version, about)]
+#[command(version, about, after_help = EXIT_STATUS)]
 struct Cli {
     #[command(subcommand)]
     command: Cmd,
@@ -289,8 +349,8 @@ struct RunArgs {
 }
 
 /// The key of `--key`, or none.
-fn load_key(path: Option<&std::path::Path>) -> Result<Option<srx_driver::secoc::Key>, String> {
-    path.map(|p| srx_driver::secoc::Key::load(p).map_err(|e| format!("--key: {e}")))
+fn load_key(path: Option<&std::path::Path>) -> Result<Option<srx_driver::secoc::Key>, Error> {
+    path.map(|p| srx_driver::secoc::Key::load(p).map_err(|e| Error::Failed(format!("--key: {e}"))))
         .transpose()
 }
 
@@ -308,7 +368,16 @@ enum Clock {
 
 fn main() -> ExitCode {
     use std::io::IsTerminal;
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // The pointer to the help names the subcommand the error is about.
+            let command = std::env::args()
+                .nth(1)
+                .filter(|a| Cli::command().find_subcommand(a).is_some());
+            return srx_driver::cli::usage_exit("srx-controller", &e, command.as_deref());
+        }
+    };
     // A sweep's runs report their faults in sweep.csv; hundreds of runs'
     // log lines would bury its summary.
     let default_filter = if matches!(cli.command, Cmd::Sweep(_)) {
@@ -335,9 +404,9 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(code) => code,
-        Err(msg) => {
-            errln(&format!("srx-controller: error: {msg}"));
-            ExitCode::FAILURE
+        Err(e) => {
+            errln(&format!("srx-controller: error: {e}"));
+            e.exit_code()
         }
     }
 }
@@ -345,32 +414,35 @@ fn main() -> ExitCode {
 /// One line to stdout. A write error (a full disk: `> /dev/full`) is an
 /// error line and exit 1; a closed pipe (`| head`) ends the output quietly
 /// and the command keeps its exit status (see `srx_driver::cli`).
-fn out(text: &str) -> Result<(), String> {
+fn out(text: &str) -> Result<(), Error> {
     match outln(text) {
         Ok(()) | Err(OutputError::Closed) => Ok(()),
-        Err(e) => Err(e.to_string()),
+        Err(e) => Err(e.into()),
     }
 }
 
-fn open_bus(addr: &str) -> Result<Box<dyn Bus>, String> {
-    let parsed = BusAddr::parse(addr).map_err(|e| format!("--bus: {e}"))?;
+fn open_bus(addr: &str) -> Result<Box<dyn Bus>, Error> {
+    let parsed = BusAddr::parse(addr).map_err(|e| Error::Failed(format!("--bus: {e}")))?;
     if let BusAddr::Mem(_) = parsed {
-        return Err(format!(
+        return Err(Error::Failed(format!(
             "--bus {addr}: a memory bus exists only inside one process, so no ECU can be on it; use socketcan:IFACE"
-        ));
+        )));
     }
     parsed
         .open(Arc::new(SystemClock))
-        .map_err(|e| format!("--bus {addr}: {e}"))
+        .map_err(|e| Error::Failed(format!("--bus {addr}: {e}")))
 }
 
 /// `--live ADDR`: HOST:PORT, or a port alone (on the loopback).
-fn live_addr(s: &str) -> Result<SocketAddr, String> {
+fn live_addr(s: &str) -> Result<SocketAddr, Error> {
     if let Ok(port) = s.parse::<u16>() {
         return Ok(SocketAddr::from(([127, 0, 0, 1], port)));
     }
-    s.parse()
-        .map_err(|_| format!("--live {s}: not an address; give HOST:PORT (127.0.0.1:8765) or a port (8765)"))
+    s.parse().map_err(|_| {
+        Error::Failed(format!(
+            "--live {s}: not an address; give HOST:PORT (127.0.0.1:8765) or a port (8765)"
+        ))
+    })
 }
 
 /// The recorder writing `run.mcap` and `bus.log` into `dir`, and the loop's
@@ -382,7 +454,7 @@ fn open_recorder(
     cfg: &ControllerConfig,
     params: &LawParams,
     live: Option<SocketAddr>,
-) -> Result<(Recorder, Box<dyn RecordSink>), String> {
+) -> Result<(Recorder, Box<dyn RecordSink>), Error> {
     let mut rc = RecorderConfig::new(dir);
     rc.iface = iface.to_string();
     // Lockstep runs are simulations: completeness matters more than time.
@@ -396,7 +468,7 @@ fn open_recorder(
     ));
     rc.live = live;
     // The bus clock of `run` is the system clock (wall time) already.
-    let rec = Recorder::start(rc).map_err(|e| format!("--record {}: {e}", dir.display()))?;
+    let rec = Recorder::start(rc).map_err(|e| Error::Failed(format!("--record {}: {e}", dir.display())))?;
     if let Some(addr) = rec.live_addr() {
         eprintln!("srx-controller: live in Foxglove at ws://{addr} (Open connection > Foxglove WebSocket)");
     }
@@ -405,10 +477,10 @@ fn open_recorder(
 }
 
 /// `--ack-fault NAME` as an EcuStatus FaultCode.
-fn ack_fault(name: Option<&str>) -> Result<Option<u8>, String> {
+fn ack_fault(name: Option<&str>) -> Result<Option<u8>, Error> {
     let Some(name) = name else { return Ok(None) };
     match wire::fault_code_of(name) {
-        Some(0) | None => Err(format!(
+        Some(0) | None => Err(Error::Failed(format!(
             "--ack-fault {name}: not an ECU fault code to acknowledge; one of: {}",
             wire::FAULT_CODES
                 .iter()
@@ -416,7 +488,7 @@ fn ack_fault(name: Option<&str>) -> Result<Option<u8>, String> {
                 .map(|(_, n)| *n)
                 .collect::<Vec<_>>()
                 .join(", ")
-        )),
+        ))),
         Some(c) => Ok(Some(c)),
     }
 }
@@ -479,7 +551,7 @@ fn prompt(conf: Arc<Confirmation>, stop: Arc<AtomicBool>, refused: Arc<AtomicBoo
     }
 }
 
-fn run(a: RunArgs) -> Result<ExitCode, String> {
+fn run(a: RunArgs) -> Result<ExitCode, Error> {
     use std::io::IsTerminal;
     let ack = ack_fault(a.ack_fault.as_deref())?;
     let key = load_key(a.key.as_deref())?;
@@ -490,7 +562,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
                 .into(),
         );
     }
-    let cfg = ControllerConfig::load(&a.experiment).map_err(|e| e.to_string())?;
+    let cfg = ControllerConfig::load(&a.experiment)?;
     for w in &cfg.warnings {
         errln(&format!("srx-controller: {w}"));
     }
@@ -499,7 +571,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
         Clock::Realtime => ClockMode::Realtime,
         Clock::Paced => ClockMode::Paced,
     };
-    let tracking = cfg.law().map_err(|e| e.to_string())?;
+    let tracking = cfg.law()?;
     let params = *tracking.params();
     let law: Box<dyn ControlLaw> = Box::new(PaperLaw::new(tracking));
     let live = a.live.as_deref().map(live_addr).transpose()?;
@@ -535,7 +607,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
     // of its cycle); a second one, if the loop is stuck, sends EmergencyStop
     // and zero torque from here and ends the process (exit 1).
     let mut signals = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM])
-        .map_err(|e| format!("cannot install the signal handler: {e}"))?;
+        .map_err(|e| Error::Failed(format!("cannot install the signal handler: {e}")))?;
     {
         let (stop, gasp) = (stop.clone(), gasp.clone());
         std::thread::Builder::new()
@@ -554,7 +626,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
                     std::process::exit(1);
                 }
             })
-            .map_err(|e| format!("cannot start the signal thread: {e}"))?;
+            .map_err(|e| Error::Failed(format!("cannot start the signal thread: {e}")))?;
     }
     let mut spec = RunSpec::new(&cfg, clock, a.dry_run);
     spec.loop_cfg.confirmed = a.confirm_enable;
@@ -568,7 +640,7 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
         std::thread::Builder::new()
             .name("srx-prompt".into())
             .spawn(move || prompt(conf, stop, refused, ack))
-            .map_err(|e| format!("cannot start the prompt thread: {e}"))?;
+            .map_err(|e| Error::Failed(format!("cannot start the prompt thread: {e}")))?;
     }
     tracing::info!(
         experiment = %cfg.experiment.name,
@@ -584,12 +656,14 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
         Err(e) => {
             // The panic hook has fired already if the loop panicked; firing is once.
             let sent = gasp.as_ref().map_or(0, |g| g.fire());
-            return Err(format!("{e}; sent EmergencyStop and zero torque ({sent} frames)"));
+            return Err(Error::Failed(format!(
+                "{e}; sent EmergencyStop and zero torque ({sent} frames)"
+            )));
         }
     };
     // A stdout that fails must not skip finishing the recording: the first
     // write error is kept and returned at the end.
-    let mut out_error: Option<String> = None;
+    let mut out_error: Option<Error> = None;
     let mut say = |text: &str| {
         if let Err(e) = out(text) {
             out_error.get_or_insert(e);
@@ -620,21 +694,21 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
     let code = match result.outcome {
         Outcome::Completed => {
             say(&format!("run completed: {} cycles", result.stats.cycles));
-            Ok(ExitCode::SUCCESS)
+            ExitCode::SUCCESS
         }
         Outcome::Stopped if refused.load(std::sync::atomic::Ordering::Acquire) => {
             say(&format!(
                 "run stopped after {} cycles: enabling not confirmed",
                 result.stats.cycles
             ));
-            Ok(ExitCode::from(EXIT_NOT_CONFIRMED))
+            ExitCode::from(EXIT_NOT_CONFIRMED)
         }
         Outcome::Stopped => {
             say(&format!(
                 "run stopped by signal after {} cycles; arm disabled",
                 result.stats.cycles
             ));
-            Ok(ExitCode::SUCCESS)
+            ExitCode::SUCCESS
         }
         Outcome::Faulted(f) => {
             let r = f.reaction();
@@ -644,17 +718,17 @@ fn run(a: RunArgs) -> Result<ExitCode, String> {
                 r.name(),
                 r.command()
             ));
-            Ok(ExitCode::from(EXIT_FAULT))
+            ExitCode::from(EXIT_FAULT)
         }
     };
     match out_error {
         // A fault or a refusal keeps its own exit status; the output error is said too.
-        Some(e) if code == Ok(ExitCode::SUCCESS) => Err(e),
+        Some(e) if code == ExitCode::SUCCESS => Err(e),
         Some(e) => {
             errln(&format!("srx-controller: error: {e}"));
-            code
+            Ok(code)
         }
-        None => code,
+        None => Ok(code),
     }
 }
 
@@ -664,25 +738,25 @@ const MAX_EXPERIMENT_BYTES: u64 = 1 << 20;
 
 /// An experiment file for the demo. Its text and name live as long as the
 /// process (read once at start-up, a few kilobytes each).
-fn experiment_file(path: &Path) -> Result<srx_app::demo::BuiltinExperiment, String> {
+fn experiment_file(path: &Path) -> Result<srx_app::demo::BuiltinExperiment, Error> {
     use std::io::Read;
     let shown = path.display().to_string();
-    let file = std::fs::File::open(path).map_err(|e| format!("--experiment {shown}: {e}"))?;
+    let file = std::fs::File::open(path).map_err(|e| Error::Failed(format!("--experiment {shown}: {e}")))?;
     let mut text = String::new();
     file.take(MAX_EXPERIMENT_BYTES + 1)
         .read_to_string(&mut text)
-        .map_err(|e| format!("--experiment {shown}: {e}"))?;
+        .map_err(|e| Error::Failed(format!("--experiment {shown}: {e}")))?;
     if text.len() as u64 > MAX_EXPERIMENT_BYTES {
-        return Err(format!(
+        return Err(Error::Failed(format!(
             "--experiment {shown}: larger than {MAX_EXPERIMENT_BYTES} bytes; is it an experiment file?"
-        ));
+        )));
     }
-    let cfg = ControllerConfig::parse(&text, path).map_err(|e| e.to_string())?;
+    let cfg = ControllerConfig::parse(&text, path)?;
     let name = cfg.experiment.name.clone();
     if name.is_empty() || name.contains(['/', '\\']) || name == "." || name == ".." {
-        return Err(format!(
+        return Err(Error::Failed(format!(
             "{shown}: [experiment] name {name:?} cannot name an output folder"
-        ));
+        )));
     }
     Ok(srx_app::demo::BuiltinExperiment {
         name: Box::leak(name.into_boxed_str()),
@@ -691,7 +765,7 @@ fn experiment_file(path: &Path) -> Result<srx_app::demo::BuiltinExperiment, Stri
     })
 }
 
-fn demo(a: DemoArgs) -> Result<ExitCode, String> {
+fn demo(a: DemoArgs) -> Result<ExitCode, Error> {
     use srx_app::demo::{self, DemoOptions, Progress};
     use std::io::IsTerminal;
     let available: Vec<demo::BuiltinExperiment> = if a.experiments.is_empty() {
@@ -701,10 +775,10 @@ fn demo(a: DemoArgs) -> Result<ExitCode, String> {
         for p in &a.experiments {
             let e = experiment_file(p)?;
             if let Some(prev) = v.iter().find(|x| x.name == e.name) {
-                return Err(format!(
+                return Err(Error::Failed(format!(
                     "--experiment {} and {}: both are named {:?}, and would write the same folder",
                     prev.file, e.file, e.name
-                ));
+                )));
             }
             v.push(e);
         }
@@ -714,11 +788,11 @@ fn demo(a: DemoArgs) -> Result<ExitCode, String> {
     let chosen: Vec<_> = available.iter().filter(|e| only.is_none_or(|o| o == e.name)).collect();
     if chosen.is_empty() {
         let names: Vec<_> = available.iter().map(|e| e.name).collect();
-        return Err(format!(
+        return Err(Error::Failed(format!(
             "--only {}: no such experiment (choose one of: {})",
             only.unwrap_or(""),
             names.join(", ")
-        ));
+        )));
     }
     let clock = match a.clock {
         Clock::Lockstep => ClockMode::Lockstep,
@@ -747,7 +821,7 @@ fn demo(a: DemoArgs) -> Result<ExitCode, String> {
     for exp in chosen {
         let dir = a.out.join(exp.name);
         let progress = Arc::new(Progress::default());
-        let cycles = demo::total_cycles(exp).map_err(|e| e.to_string())?;
+        let cycles = demo::total_cycles(exp)?;
         let done = Arc::new(AtomicBool::new(false));
         let bar = tty.then(|| {
             let (p, d, name) = (progress.clone(), done.clone(), exp.name);
@@ -758,7 +832,7 @@ fn demo(a: DemoArgs) -> Result<ExitCode, String> {
         if let Some(b) = bar {
             let _ = b.join();
         }
-        let summary = result.map_err(|e| format!("demo {}: {e}", exp.name))?;
+        let summary = result.map_err(|e| Error::Failed(format!("demo {}: {e}", exp.name)))?;
         if !tty {
             errln(&format!(
                 "demo {}: done in {:.1} s, {}",
@@ -779,7 +853,7 @@ fn demo(a: DemoArgs) -> Result<ExitCode, String> {
 }
 
 /// `srx-controller replay`: the comparison on stdout, exit 4 when it fails.
-fn replay(a: ReplayArgs) -> Result<ExitCode, String> {
+fn replay(a: ReplayArgs) -> Result<ExitCode, Error> {
     use srx_app::replay::{self, ReplayOptions};
     let opts = ReplayOptions {
         log: a.log,
@@ -789,7 +863,7 @@ fn replay(a: ReplayArgs) -> Result<ExitCode, String> {
         lenient: a.lenient,
         ack_fault: ack_fault(a.ack_fault.as_deref())?,
     };
-    let report = replay::replay(&opts).map_err(|e| e.to_string())?;
+    let report = replay::replay(&opts)?;
     out(&report.to_string())?;
     if let Some(dir) = &opts.out {
         out(&format!("wrote {}", dir.display()))?;
@@ -802,30 +876,31 @@ fn replay(a: ReplayArgs) -> Result<ExitCode, String> {
 }
 
 /// `--friction LO..HI` or `--friction X`.
-fn friction_range(s: &str) -> Result<(f64, f64), String> {
+fn friction_range(s: &str) -> Result<(f64, f64), Error> {
     let num = |v: &str| v.trim().parse::<f64>().ok();
     let parsed = match s.split_once("..") {
         Some((lo, hi)) => num(lo).zip(num(hi)),
         None => num(s).map(|x| (x, x)),
     };
-    parsed.ok_or_else(|| format!("--friction {s}: give LO..HI (0.5..2) or one factor (1.5)"))
+    parsed.ok_or_else(|| Error::Failed(format!("--friction {s}: give LO..HI (0.5..2) or one factor (1.5)")))
 }
 
 /// `--heatmap X,Y`.
-fn heatmap_axes(s: &str) -> Result<(srx_app::sweep::Axis, srx_app::sweep::Axis), String> {
+fn heatmap_axes(s: &str) -> Result<(srx_app::sweep::Axis, srx_app::sweep::Axis), Error> {
     use srx_app::sweep::Axis;
     let names = || Axis::ALL.iter().map(|a| a.name()).collect::<Vec<_>>().join(", ");
     let (x, y) = s
         .split_once(',')
-        .ok_or_else(|| format!("--heatmap {s}: give two axes X,Y (friction,camera-k)"))?;
+        .ok_or_else(|| Error::Failed(format!("--heatmap {s}: give two axes X,Y (friction,camera-k)")))?;
     let axis = |n: &str| {
-        Axis::parse(n.trim()).ok_or_else(|| format!("--heatmap {s}: no axis {:?}; one of: {}", n.trim(), names()))
+        Axis::parse(n.trim())
+            .ok_or_else(|| Error::Failed(format!("--heatmap {s}: no axis {:?}; one of: {}", n.trim(), names())))
     };
     Ok((axis(x)?, axis(y)?))
 }
 
 /// `srx-controller sweep`: the summary on stdout, the files in --out.
-fn sweep(a: SweepArgs) -> Result<ExitCode, String> {
+fn sweep(a: SweepArgs) -> Result<ExitCode, Error> {
     use srx_app::sweep::{self, Design, Ranges, SweepOptions};
     use std::io::IsTerminal;
     let design = match (a.runs, a.grid) {
@@ -861,14 +936,14 @@ fn sweep(a: SweepArgs) -> Result<ExitCode, String> {
         out: a.out,
         progress: std::io::stderr().is_terminal(),
     };
-    opts.validate().map_err(|e| e.to_string())?;
-    let text = srx_arm::experiment::read_text(&a.experiment).map_err(|e| e.to_string())?;
-    let cfg = ControllerConfig::parse(&text, &a.experiment).map_err(|e| e.to_string())?;
+    opts.validate()?;
+    let text = srx_arm::experiment::read_text(&a.experiment)?;
+    let cfg = ControllerConfig::parse(&text, &a.experiment)?;
     for w in &cfg.warnings {
         errln(&format!("srx-controller: {w}"));
     }
     if let Some(index) = a.record {
-        let (summary, criteria) = sweep::record_run(&text, &a.experiment, &opts, index).map_err(|e| e.to_string())?;
+        let (summary, criteria) = sweep::record_run(&text, &a.experiment, &opts, index)?;
         out(&srx_app::demo::table(std::slice::from_ref(&summary)))?;
         let failed: Vec<&str> = criteria.iter().filter(|c| !c.pass).map(|c| c.name).collect();
         out(&format!(
@@ -882,7 +957,7 @@ fn sweep(a: SweepArgs) -> Result<ExitCode, String> {
         ))?;
         return Ok(ExitCode::SUCCESS);
     }
-    let report = sweep::sweep(&text, &a.experiment, &opts).map_err(|e| e.to_string())?;
+    let report = sweep::sweep(&text, &a.experiment, &opts)?;
     out(&report.text())?;
     Ok(ExitCode::SUCCESS)
 }
