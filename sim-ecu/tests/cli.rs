@@ -197,3 +197,30 @@ fn a_key_file_others_can_read_or_that_is_malformed_is_refused_with_the_remedy() 
     assert!(err.contains("key.hex") && err.contains("32 hex digits"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_usage_error_is_one_line_with_exit_2_and_help_states_the_exit_statuses() {
+    for args in [
+        &["--bogus"][..],
+        &["--bus", "mem:x"][..],
+        &["--bus", "mem:x", "--experiment", "x.toml", "--clock", "fast"][..],
+    ] {
+        let (code, err) = run(args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert!(err.starts_with("srx-sim-ecu: error: "), "{args:?}: {err}");
+        assert!(err.trim_end().ends_with("(see srx-sim-ecu --help)"), "{args:?}: {err}");
+    }
+    for flag in ["--help", "--version"] {
+        assert_eq!(run(&[flag]).0, 0, "{flag}");
+    }
+    let help = Command::new(env!("CARGO_BIN_EXE_srx-sim-ecu"))
+        .arg("--help")
+        .output()
+        .unwrap();
+    let help = String::from_utf8_lossy(&help.stdout);
+    assert!(
+        help.contains("Exit status:") && help.contains("  2  bad input"),
+        "{help}"
+    );
+}

@@ -16,9 +16,13 @@
 //! Runs until SIGINT/SIGTERM or until the experiment's duration has passed
 //! since the first Sync (plus a short grace). Logs with tracing (`RUST_LOG`).
 //! Bad input (a missing file, a bad key, a bus that does not exist) gives one
-//! line on stderr and exit status 2; a bus that fails while running, 1.
+//! line on stderr and exit status 2; a bus that fails while running, 1. A
+//! usage error (an unknown option, a missing or bad argument) is one line
+//! too, `srx-sim-ecu: error: ... (see srx-sim-ecu --help)`, exit 2; `--help`
+//! states the exit statuses.
 
 use clap::{Parser, ValueEnum};
+use srx_arm::experiment::ConfigError;
 use srx_driver::bus::SystemClock;
 use srx_driver::bus::addr::BusAddr;
 use srx_driver::bus::mem::MemBus;
@@ -32,7 +36,7 @@ use std::sync::atomic::AtomicBool;
 
 /// A simulated SRX-4CH arm ECU (joints, force sensor, PSD camera and a guiding person) on a CAN bus.
 #[derive(Parser)]
-#[command(version, about)]
+#[command(version, about, after_help = EXIT_STATUS)]
 struct Cli {
     /// The bus: socketcan:IFACE (e.g. socketcan:vcan0) or mem:NAME.
     #[arg(long)]
@@ -59,6 +63,43 @@ struct Cli {
     person: srx_sim_ecu::live::PersonArgs,
 }
 
+const EXIT_STATUS: &str = "\
+Exit status:
+  0  the experiment's duration passed (or SIGINT/SIGTERM stopped it)
+  1  the bus failed while running: one line on stderr, `srx-sim-ecu: ...`
+  2  bad input (a missing or bad experiment file, a bad key, a bus that does not exist): one line,
+     `srx-sim-ecu: ...`; or a usage error (an unknown option, a missing or bad argument): one line,
+     `srx-sim-ecu: error: ... (see srx-sim-ecu --help)`";
+
+/// Why the ECU did not run or stopped early: `main` prints it as one line,
+/// `srx-sim-ecu: ...`, and exits with [`Error::exit_code`].
+#[derive(Debug, thiserror::Error)]
+enum Error {
+    /// The experiment file (missing, unreadable, a bad value).
+    #[error(transparent)]
+    Experiment(#[from] ConfigError),
+    /// The person's page could not be served.
+    #[error(transparent)]
+    Live(#[from] srx_sim_ecu::live::LiveError),
+    /// Other bad input, naming the option (`--key`, `--bus`, `--grace-s`).
+    #[error("{0}")]
+    Input(String),
+    /// What failed while running (the bus, the signal handler).
+    #[error("{0}")]
+    Running(String),
+}
+
+impl Error {
+    /// 2 for bad input (what the user can fix before the run), 1 for a
+    /// failure while running.
+    fn exit_code(&self) -> ExitCode {
+        match self {
+            Error::Experiment(_) | Error::Live(_) | Error::Input(_) => ExitCode::from(srx_driver::cli::USAGE_EXIT),
+            Error::Running(_) => ExitCode::FAILURE,
+        }
+    }
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 enum Clock {
     Lockstep,
@@ -77,25 +118,27 @@ fn main() -> ExitCode {
         // full or closed stderr; a lost log line is not worth a crash.
         .log_internal_errors(false)
         .init();
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return srx_driver::cli::usage_exit("srx-sim-ecu", &e, None),
+    };
     match serve(&cli) {
         Ok(()) => ExitCode::SUCCESS,
-        Err((code, msg)) => {
-            errln(&format!("srx-sim-ecu: {msg}"));
-            ExitCode::from(code)
+        Err(e) => {
+            errln(&format!("srx-sim-ecu: {e}"));
+            e.exit_code()
         }
     }
 }
 
-fn serve(cli: &Cli) -> Result<(), (u8, String)> {
-    let input = |e: &dyn std::fmt::Display| (2, e.to_string());
-    let grace = duration_from_secs(cli.grace_s).map_err(|e| (2, format!("--grace-s: {e}")))?;
+fn serve(cli: &Cli) -> Result<(), Error> {
+    let grace = duration_from_secs(cli.grace_s).map_err(|e| Error::Input(format!("--grace-s: {e}")))?;
     let key = match &cli.key {
-        Some(p) => Some(srx_driver::secoc::Key::load(p).map_err(|e| (2, format!("--key: {e}")))?),
+        Some(p) => Some(srx_driver::secoc::Key::load(p).map_err(|e| Error::Input(format!("--key: {e}")))?),
         None => None,
     };
-    let text = srx_arm::experiment::read_text(&cli.experiment).map_err(|e| input(&e))?;
-    let cfg = SimConfig::parse(&text, &cli.experiment).map_err(|e| input(&e))?;
+    let text = srx_arm::experiment::read_text(&cli.experiment)?;
+    let cfg = SimConfig::parse(&text, &cli.experiment)?;
     let absent = SimConfig::absent_sections(&text);
     if !absent.is_empty() {
         errln(&format!(
@@ -104,7 +147,7 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
             absent.join("], [")
         ));
     }
-    let bus_err = |e: &dyn std::fmt::Display| (2, format!("--bus {}: {e}", cli.bus));
+    let bus_err = |e: &dyn std::fmt::Display| Error::Input(format!("--bus {}: {e}", cli.bus));
     let addr = BusAddr::parse(&cli.bus).map_err(|e| bus_err(&e))?;
     let clock: Arc<dyn srx_driver::bus::Clock> = Arc::new(SystemClock);
     // A mem: bus lives only inside this process; hold it open so the ECU waits
@@ -119,7 +162,7 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, Arc::clone(&stop))
-            .map_err(|e| (1, format!("cannot install the signal handler: {e}")))?;
+            .map_err(|e| Error::Running(format!("cannot install the signal handler: {e}")))?;
     }
 
     let mode = match cli.clock {
@@ -136,7 +179,7 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
                 "browser person with lockstep physics: run the controller with --clock paced, so that the arm moves at wall-clock pace"
             );
         }
-        let (hub, server) = srx_sim_ecu::live::browser_person(&mut ecu, &cfg, http).map_err(|e| input(&e))?;
+        let (hub, server) = srx_sim_ecu::live::browser_person(&mut ecu, &cfg, http)?;
         errln(&format!(
             "srx-sim-ecu: the person's page is at http://{}/ (grab the end effector with the mouse)",
             server.addr()
@@ -160,7 +203,7 @@ fn serve(cli: &Cli) -> Result<(), (u8, String)> {
     };
     let hub = live.as_ref().map(|(h, _)| &**h);
     let summary = srx_sim_ecu::run_with_live(&mut *bus, &mut ecu, &opts, &stop, hub)
-        .map_err(|e| (1, format!("--bus {addr}: {e}")))?;
+        .map_err(|e| Error::Running(format!("--bus {addr}: {e}")))?;
     let t = ecu.truth();
     tracing::info!(
         "{}: t = {:.3} s, {} frames in, {} out, {} dropped; state {:?}, r = ({:.4}, {:.4}) m; {} commands rejected by authentication",
