@@ -1,13 +1,18 @@
 //! `srx-ecu-conformance`: check the ECU on a bus against the ECU contract.
 //! See `--help` and `docs/conformance.md`.
+//!
+//! Exit status: 0 no step failed, 1 a step failed, 2 the suite could not run
+//! (bad input, the bus, stopped early; one line, `srx-ecu-conformance: ...`)
+//! or a usage error (one line, `srx-ecu-conformance: error: ... (see
+//! srx-ecu-conformance --help)`).
 
 use clap::Parser;
-use srx_driver::bus::SystemClock;
 use srx_driver::bus::addr::BusAddr;
 use srx_driver::bus::mem::MemBus;
+use srx_driver::bus::{BusError, SystemClock};
 use srx_driver::secoc::Key;
 use srx_ecu_conformance::steps::STEPS;
-use srx_ecu_conformance::{Options, run};
+use srx_ecu_conformance::{Options, OptionsError, run};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -33,7 +38,9 @@ or ControllerCmd). Ctrl-C stops it and sends Disable.";
 
 const AFTER: &str = "\
 Exit status: 0 if no step failed (passed or skipped), 1 if a step failed,
-2 if it could not run (bad arguments, the bus) or was stopped early.
+2 if it could not run (bad arguments, the bus) or was stopped early; a usage
+error (an unknown option, a bad value) is one line, `srx-ecu-conformance:
+error: ... (see srx-ecu-conformance --help)`, exit 2 too.
 
 Start the ECU freshly powered (the first step checks its power-up latch).
 Against the simulated ECU on vcan0:
@@ -81,8 +88,36 @@ struct Cli {
     list: bool,
 }
 
+/// The exit status of a suite that could not run (bad input, the bus, stopped
+/// early), the same as a usage error's.
+const EXIT_NOT_RUN: u8 = srx_driver::cli::USAGE_EXIT;
+
+/// Why the suite could not run: `main` prints it as one line,
+/// `srx-ecu-conformance: ...`, and exits [`EXIT_NOT_RUN`].
+#[derive(Debug, thiserror::Error)]
+enum Error {
+    /// A bad value the options check found (rate, step names).
+    #[error(transparent)]
+    Options(#[from] OptionsError),
+    /// The bus address or the bus itself.
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    /// Anything else, naming the option or file.
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl Error {
+    fn exit_code(&self) -> ExitCode {
+        ExitCode::from(EXIT_NOT_RUN)
+    }
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return srx_driver::cli::usage_exit("srx-ecu-conformance", &e, None),
+    };
     if cli.list {
         let w = STEPS.iter().map(|s| s.name.len()).max().unwrap_or(4);
         let mut text = String::new();
@@ -101,9 +136,9 @@ fn main() -> ExitCode {
     }
     match conform(&cli) {
         Ok(code) => code,
-        Err(msg) => {
-            eprintln!("srx-ecu-conformance: {msg}");
-            ExitCode::from(2)
+        Err(e) => {
+            srx_driver::cli::errln(&format!("srx-ecu-conformance: {e}"));
+            e.exit_code()
         }
     }
 }
@@ -115,12 +150,14 @@ fn out(text: &str) {
     let _ = o.write_all(text.as_bytes()).and_then(|()| o.flush());
 }
 
-fn conform(cli: &Cli) -> Result<ExitCode, String> {
+fn conform(cli: &Cli) -> Result<ExitCode, Error> {
     let Some(bus) = &cli.bus else {
-        return Err("--bus is required (socketcan:IFACE or mem:NAME); --help says more".into());
+        return Err(Error::Failed(
+            "--bus is required (socketcan:IFACE or mem:NAME); --help says more".into(),
+        ));
     };
     let key = match &cli.key {
-        Some(p) => Some(Key::load(p).map_err(|e| format!("--key: {e}"))?),
+        Some(p) => Some(Key::load(p).map_err(|e| Error::Failed(format!("--key: {e}")))?),
         None => None,
     };
     let opts = Options {
@@ -130,23 +167,23 @@ fn conform(cli: &Cli) -> Result<ExitCode, String> {
         answer_timeout: Duration::from_millis(cli.answer_timeout_ms),
         key,
     };
-    opts.selected().map_err(|e| e.to_string())?;
-    let addr = BusAddr::parse(bus).map_err(|e| e.to_string())?;
+    opts.selected()?;
+    let addr = BusAddr::parse(bus)?;
     let clock: Arc<dyn srx_driver::bus::Clock> = Arc::new(SystemClock);
     let _hold = match &addr {
         BusAddr::Mem(name) => Some(MemBus::named(name, Arc::clone(&clock))),
         BusAddr::SocketCan(_) => None,
     };
-    let mut bus = addr.open(clock).map_err(|e| e.to_string())?;
+    let mut bus = addr.open(clock)?;
     let name = addr.to_string();
     if let Some(path) = &cli.report {
         // Fail before the run, not after it, on a report that cannot be written.
-        std::fs::write(path, "").map_err(|e| format!("--report {}: {e}", path.display()))?;
+        std::fs::write(path, "").map_err(|e| Error::Failed(format!("--report {}: {e}", path.display())))?;
     }
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, Arc::clone(&stop))
-            .map_err(|e| format!("cannot install the signal handler: {e}"))?;
+            .map_err(|e| Error::Failed(format!("cannot install the signal handler: {e}")))?;
     }
     eprintln!(
         "srx-ecu-conformance: checking the ECU on {name} at {} Hz{}{} (the drive will be enabled; Ctrl-C stops)",
@@ -158,13 +195,14 @@ fn conform(cli: &Cli) -> Result<ExitCode, String> {
             ""
         }
     );
-    let report = run(&mut *bus, &opts, &stop).map_err(|e| e.to_string())?;
+    let report = run(&mut *bus, &opts, &stop)?;
     out(&report.table());
     if let Some(path) = &cli.report {
-        std::fs::write(path, report.to_json() + "\n").map_err(|e| format!("--report {}: {e}", path.display()))?;
+        std::fs::write(path, report.to_json() + "\n")
+            .map_err(|e| Error::Failed(format!("--report {}: {e}", path.display())))?;
     }
     Ok(if report.aborted.is_some() && report.summary.failed == 0 {
-        ExitCode::from(2)
+        ExitCode::from(EXIT_NOT_RUN)
     } else if report.passed() {
         ExitCode::SUCCESS
     } else {

@@ -137,3 +137,21 @@ fn a_bus_without_an_ecu_fails_the_run_and_the_report_says_so() {
     assert!(report["aborted"].as_str().is_some_and(|a| a.contains("Syncs")));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_usage_error_is_one_line_with_exit_2_and_a_pointer_to_help() {
+    for args in [&["--bogus"][..], &["--bus", "mem:x", "--rate-hz", "fast"][..]] {
+        let out = suite().args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert!(err.starts_with("srx-ecu-conformance: error: "), "{args:?}: {err}");
+        assert!(
+            err.trim_end().ends_with("(see srx-ecu-conformance --help)"),
+            "{args:?}: {err}"
+        );
+    }
+    assert_eq!(suite().arg("--version").output().unwrap().status.code(), Some(0));
+    let help = suite().arg("--help").output().unwrap();
+    assert!(String::from_utf8_lossy(&help.stdout).contains("a usage\nerror"));
+}
