@@ -7,7 +7,7 @@
 //! - [`fig4`] (experiment 2): `fig4_cartesian` (path, the 0.1 m circle around
 //!   r_d, the target) and `fig4_errors` (position errors over time).
 //!
-//! Text in the PNGs is drawn with DejaVu Sans, shipped in `controller/assets/`
+//! Text in the PNGs is drawn with DejaVu Sans, shipped in `app/assets/`
 //! and compiled in, so the plots need no system fonts. The region contours are
 //! drawn for x_d at the time the end effector changed region (or at the end of
 //! the run when it never did): x_d moves, so f = 0 moves with it.
@@ -74,7 +74,7 @@ pub enum PlotError {
         reason: String,
     },
     /// The shipped font could not be loaded.
-    #[error("the plot font (controller/assets/DejaVuSans.ttf) is not a valid font")]
+    #[error("the plot font (app/assets/DejaVuSans.ttf) is not a valid font")]
     Font,
 }
 
@@ -1046,4 +1046,20 @@ fn draw_heatmap<DB: DrawingBackend>(map: &Heatmap, root: &DrawingArea<DB, Shift>
     }))
     .map_err(err)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::PlotError;
+
+    #[test]
+    fn the_font_error_names_the_file_that_is_shipped() {
+        let message = PlotError::Font.to_string();
+        let named = message
+            .split(['(', ')'])
+            .nth(1)
+            .expect("the message names the font's path in parentheses");
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        assert!(root.join(named).is_file(), "{message}: no such file");
+    }
 }
