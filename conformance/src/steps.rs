@@ -832,23 +832,41 @@ fn sync_backwards(m: &mut Master<'_>) -> StepResult {
     ))
 }
 
-/// The status intervals on one clock, judged: `Ok(summary)` or `Err(what is wrong)`.
-fn judge_intervals(iv: &[f64]) -> Result<String, String> {
+/// The status intervals on one clock, judged: their summary (median and
+/// range, or "no interval") and whether they meet the contract.
+struct Intervals {
+    summary: String,
+    within: bool,
+}
+
+impl Intervals {
+    /// The summary, marked "(not judged)" when the other clock's intervals
+    /// are the ones that count.
+    fn shown(&self) -> String {
+        if self.within {
+            self.summary.clone()
+        } else {
+            format!("{} (not judged)", self.summary)
+        }
+    }
+}
+
+fn judge_intervals(iv: &[f64]) -> Intervals {
     if iv.is_empty() {
-        return Err("no interval".into());
+        return Intervals {
+            summary: "no interval".into(),
+            within: false,
+        };
     }
     let mut sorted = iv.to_vec();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
     let (lo, hi) = (sorted[0], sorted[sorted.len() - 1]);
     let summary = format!("median {}, {} .. {}", ms(median), ms(lo), ms(hi));
-    if (median - STATUS_PERIOD_S).abs() > STATUS_MEDIAN_TOL_S {
-        return Err(summary);
-    }
-    if lo < STATUS_INTERVAL_S.0 || hi > STATUS_INTERVAL_S.1 {
-        return Err(summary);
-    }
-    Ok(summary)
+    let within = (median - STATUS_PERIOD_S).abs() <= STATUS_MEDIAN_TOL_S
+        && lo >= STATUS_INTERVAL_S.0
+        && hi <= STATUS_INTERVAL_S.1;
+    Intervals { summary, within }
 }
 
 fn status_period(m: &mut Master<'_>) -> StepResult {
@@ -872,18 +890,19 @@ fn status_period(m: &mut Master<'_>) -> StepResult {
     }
     let bus: Vec<f64> = st.windows(2).map(|w| between(m, &w[0], &w[1]).bus_s).collect();
     let cyc: Vec<f64> = st.windows(2).map(|w| between(m, &w[0], &w[1]).cycle_s).collect();
-    match (judge_intervals(&bus), judge_intervals(&cyc)) {
-        (Err(a), Err(b)) => Err(fail(expected, format!("bus clock: {a}; cycle clock: {b}"))),
-        (a, b) => {
-            let show = |r: Result<String, String>| r.unwrap_or_else(|e| format!("{e} (not judged)"));
-            Ok(format!(
-                "{} intervals; bus clock: {}; cycle clock: {}",
-                bus.len(),
-                show(a),
-                show(b)
-            ))
-        }
+    let (a, b) = (judge_intervals(&bus), judge_intervals(&cyc));
+    if !a.within && !b.within {
+        return Err(fail(
+            expected,
+            format!("bus clock: {}; cycle clock: {}", a.summary, b.summary),
+        ));
     }
+    Ok(format!(
+        "{} intervals; bus clock: {}; cycle clock: {}",
+        bus.len(),
+        a.shown(),
+        b.shown()
+    ))
 }
 
 fn status_on_change(m: &mut Master<'_>) -> StepResult {
@@ -1801,14 +1820,14 @@ mod tests {
         // 150..190 ms, the Syncs' clock exactly 100 ms.
         let bus = [0.15, 0.19, 0.16, 0.17, 0.18];
         let cycles = [0.1; 5];
-        assert!(judge_intervals(&bus).is_err());
-        assert!(judge_intervals(&cycles).is_ok());
+        assert!(!judge_intervals(&bus).within);
+        assert!(judge_intervals(&cycles).within);
         // An ECU sending every 200 ms fails on both.
-        assert!(judge_intervals(&[0.2; 5]).is_err());
+        assert!(!judge_intervals(&[0.2; 5]).within);
         // A burst (one interval of 20 ms) fails even with a right median.
-        assert!(judge_intervals(&[0.1, 0.1, 0.02, 0.1, 0.1]).is_err());
+        assert!(!judge_intervals(&[0.1, 0.1, 0.02, 0.1, 0.1]).within);
         // A few ms of jitter is no failure.
-        assert!(judge_intervals(&[0.097, 0.104, 0.1, 0.099, 0.102]).is_ok());
+        assert!(judge_intervals(&[0.097, 0.104, 0.1, 0.099, 0.102]).within);
     }
 
     #[test]
