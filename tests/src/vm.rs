@@ -222,6 +222,33 @@ pub fn workspace_root() -> PathBuf {
     manifest.parent().unwrap_or(manifest).to_path_buf()
 }
 
+/// The dir holding the workspace binaries a VM test runs: `SRX_BIN_DIR`
+/// (run-tests.sh sets it to the release dir; relative to the workspace root),
+/// else this test binary's profile dir. Panics, saying how to build them, when
+/// one of `bins` is missing there; `packages` are the cargo packages that build them.
+pub fn bin_dir(bins: &[&str], packages: &[&str]) -> PathBuf {
+    let dir = match std::env::var_os("SRX_BIN_DIR") {
+        Some(d) => {
+            let d = PathBuf::from(d);
+            if d.is_absolute() { d } else { workspace_root().join(d) }
+        }
+        None => std::env::current_exe()
+            .ok()
+            .and_then(|exe| exe.ancestors().nth(2).map(Path::to_path_buf))
+            .unwrap_or_else(|| workspace_root().join("target/debug")),
+    };
+    let build: String = packages.iter().map(|p| format!(" -p {p}")).collect();
+    for b in bins {
+        assert!(
+            dir.join(b).is_file(),
+            "{} is missing: build it (cargo build --release{build}, then SRX_BIN_DIR=target/release), \
+             or run bash tests/vm/run-tests.sh",
+            dir.join(b).display()
+        );
+    }
+    dir
+}
+
 /// `tests/vm/run-in-vm.sh`.
 pub fn harness_script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("vm").join("run-in-vm.sh")

@@ -23,32 +23,10 @@ use srx_sim_ecu::SimConfig;
 use srx_tests::capture::{Capture, ECU_STATUS_ID, TORQUE_CMD_ID};
 use srx_tests::recording::{Recording, read_candump};
 use srx_tests::states::pair;
-use srx_tests::vm::{VmOptions, run_on_vcan_with, workspace_root};
+use srx_tests::vm::{VmOptions, bin_dir, run_on_vcan_with, workspace_root};
 
 /// The whole VM run, boot and both runs included.
 const TIMEOUT: Duration = Duration::from_secs(600);
-
-fn bin_dir() -> PathBuf {
-    let dir = match std::env::var_os("SRX_BIN_DIR") {
-        Some(d) => {
-            let d = PathBuf::from(d);
-            if d.is_absolute() { d } else { workspace_root().join(d) }
-        }
-        None => std::env::current_exe()
-            .ok()
-            .and_then(|exe| exe.ancestors().nth(2).map(Path::to_path_buf))
-            .unwrap_or_else(|| workspace_root().join("target/debug")),
-    };
-    for b in ["srx-controller", "srx-sim-ecu"] {
-        assert!(
-            dir.join(b).is_file(),
-            "{} is missing: build it (cargo build --release -p srx-app -p srx-sim-ecu, then \
-             SRX_BIN_DIR=target/release), or run bash tests/vm/run-tests.sh",
-            dir.join(b).display()
-        );
-    }
-    dir
-}
 
 /// experiments/setpoint.toml for 2 s, with the VM's longer lockstep collect
 /// timeout (see vcan_e2e.rs `lockstep_copy`).
@@ -84,7 +62,7 @@ fn path(rec: &Recording, kin: &srx_arm::model::Kinematics) -> Vec<(u64, [f64; 2]
 #[test]
 #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
 fn forged_replayed_and_keyless_commands_on_vcan0_are_refused_and_the_path_is_the_unattacked_one() {
-    let bin = bin_dir();
+    let bin = bin_dir(&["srx-controller", "srx-sim-ecu"], &["srx-app", "srx-sim-ecu"]);
     let root = workspace_root();
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("vcan_attack");
     std::fs::create_dir_all(&out).unwrap();

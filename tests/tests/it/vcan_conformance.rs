@@ -15,36 +15,12 @@ use std::time::Duration;
 
 use srx_ecu_conformance::steps::{AUTH_NEEDS_A_KEY, SAME_SEQUENCE_UNDER_A_KEY, STEPS};
 use srx_tests::capture::{Capture, ECU_STATUS_ID};
-use srx_tests::vm::{VmOptions, run_on_vcan_with, workspace_root};
+use srx_tests::vm::{VmOptions, bin_dir, run_on_vcan_with, workspace_root};
 
 /// The whole VM run, boot included.
 const TIMEOUT: Duration = Duration::from_secs(280);
 /// The suite's own run inside it \[s\].
 const SUITE_TIMEOUT_S: &str = "200";
-
-/// The dir holding the release binaries (run-tests.sh sets `SRX_BIN_DIR`), else
-/// this test binary's profile dir.
-fn bin_dir() -> PathBuf {
-    let dir = match std::env::var_os("SRX_BIN_DIR") {
-        Some(d) => {
-            let d = PathBuf::from(d);
-            if d.is_absolute() { d } else { workspace_root().join(d) }
-        }
-        None => std::env::current_exe()
-            .ok()
-            .and_then(|exe| exe.ancestors().nth(2).map(Path::to_path_buf))
-            .unwrap_or_else(|| workspace_root().join("target/debug")),
-    };
-    for b in ["srx-ecu-conformance", "srx-sim-ecu", "srx-controller"] {
-        assert!(
-            dir.join(b).is_file(),
-            "{} is missing: build it (cargo build --release -p srx-app -p srx-sim-ecu -p srx-ecu-conformance, \
-             then SRX_BIN_DIR=target/release), or run bash tests/vm/run-tests.sh",
-            dir.join(b).display()
-        );
-    }
-    dir
-}
 
 fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_default()
@@ -64,7 +40,10 @@ fn with_the_same_key_the_simulated_ecu_passes_every_conformance_step_on_vcan0_au
 
 /// One VM run of the scenario, both given a fresh key if `keyed`.
 fn conformance_on_vcan0(keyed: bool) {
-    let bin = bin_dir();
+    let bin = bin_dir(
+        &["srx-ecu-conformance", "srx-sim-ecu", "srx-controller"],
+        &["srx-app", "srx-sim-ecu", "srx-ecu-conformance"],
+    );
     let root = workspace_root();
     let name = if keyed {
         "vcan_conformance_keyed"

@@ -33,7 +33,7 @@ use srx_tests::capture::{
 };
 use srx_tests::recording::Recording;
 use srx_tests::states::{SetpointRegion, assert_setpoint_run, pair};
-use srx_tests::vm::{VmOptions, run_on_vcan_with, workspace_root};
+use srx_tests::vm::{VmOptions, bin_dir, run_on_vcan_with, workspace_root};
 
 /// One VM at a time: the machine has 2 cores, and realtime runs are judged on
 /// their statistics.
@@ -49,28 +49,6 @@ const REALTIME_TEST_EXPERIMENT: &str = "tests/data/e2e-realtime.toml";
 /// 100 ms anyway: the fault's EcuStatus must follow the watchdog's deadline within
 /// this much on top of the ECU's wake-up latency.
 const STATUS_PERIOD_S: f64 = 0.1;
-
-fn bin_dir() -> PathBuf {
-    let dir = match std::env::var_os("SRX_BIN_DIR") {
-        Some(d) => {
-            let d = PathBuf::from(d);
-            if d.is_absolute() { d } else { workspace_root().join(d) }
-        }
-        None => std::env::current_exe()
-            .ok()
-            .and_then(|exe| exe.ancestors().nth(2).map(Path::to_path_buf))
-            .unwrap_or_else(|| workspace_root().join("target/debug")),
-    };
-    for b in ["srx-controller", "srx-sim-ecu"] {
-        assert!(
-            dir.join(b).is_file(),
-            "{} is missing: build it (cargo build --release -p srx-app -p srx-sim-ecu, then \
-             SRX_BIN_DIR=target/release), or run bash tests/vm/run-tests.sh",
-            dir.join(b).display()
-        );
-    }
-    dir
-}
 
 /// What one scenario left behind.
 struct Run {
@@ -205,7 +183,7 @@ fn lockstep_copy(experiment: &str) -> PathBuf {
 /// Boots the VM and runs `tests/vm/scenarios/<script>` OUT EXPERIMENT ARGS...
 /// (EXPERIMENT relative to the workspace root, or absolute).
 fn scenario(name: &str, script: &str, experiment: impl AsRef<Path>, args: &[&str]) -> Run {
-    let bin = bin_dir();
+    let bin = bin_dir(&["srx-controller", "srx-sim-ecu"], &["srx-app", "srx-sim-ecu"]);
     let root = workspace_root();
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("vcan_e2e").join(name);
     let script = root.join("tests/vm/scenarios").join(script);
