@@ -35,6 +35,7 @@ use srx_arm::model::{ArmParams, Camera, Kinematics};
 use srx_driver::frame::Timestamp;
 
 use super::StateRecord;
+use crate::config::ControllerConfig;
 use crate::law::config::{LawParams, TaskSpace};
 use crate::law::{Bounds, RegionFn};
 
@@ -139,6 +140,19 @@ impl SceneConfig {
                 .collect();
         }
         cfg
+    }
+
+    /// The scene of a run of the experiment `cfg` with its law's parameters
+    /// `law`: [`SceneConfig::new`] with the controller's arm and camera
+    /// estimates and the experiment's duration (`fov` as there).
+    pub fn of_run(cfg: &ControllerConfig, law: &LawParams, fov: Option<[[f64; 2]; 4]>) -> Self {
+        SceneConfig::new(
+            &cfg.controller.arm,
+            &cfg.controller.camera,
+            law,
+            cfg.experiment.duration_s,
+            fov,
+        )
     }
 
     /// A task-space point on the table \[m\].

@@ -144,13 +144,7 @@ fn the_rule_checker_rejects_what_foxglove_rejects() {
 fn scene_of(exp: Experiment) -> SceneConfig {
     let cfg = exp.controller_config();
     let law = cfg.law().expect("the shipped law");
-    SceneConfig::new(
-        &cfg.controller.arm,
-        &cfg.controller.camera,
-        law.params(),
-        cfg.experiment.duration_s,
-        None,
-    )
+    SceneConfig::of_run(&cfg, law.params(), None)
 }
 
 #[test]

@@ -19,13 +19,7 @@ fn a_client_connecting_during_a_recording_sees_every_channel_and_the_state_messa
     let cfg = Experiment::Setpoint.controller_config();
     let law = cfg.law().expect("the shipped law");
     let mut rc = RecorderConfig::new(&dir);
-    rc.scene = Some(SceneConfig::new(
-        &cfg.controller.arm,
-        &cfg.controller.camera,
-        law.params(),
-        cfg.experiment.duration_s,
-        None,
-    ));
+    rc.scene = Some(SceneConfig::of_run(&cfg, law.params(), None));
     rc.live = Some("127.0.0.1:0".parse().expect("an address"));
     rc.epoch = Timestamp(1_700_000_000_000_000_000);
     let rec = Recorder::start(rc).expect("start");

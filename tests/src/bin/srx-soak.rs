@@ -296,13 +296,7 @@ fn run(args: &Args) -> Result<bool, String> {
     rc.iface = "mem0".into();
     rc.lossless = !wall;
     rc.epoch = if realtime { Timestamp(0) } else { epoch_now() };
-    rc.scene = Some(SceneConfig::new(
-        &cfg.controller.arm,
-        &cfg.controller.camera,
-        law.params(),
-        cfg.experiment.duration_s,
-        None,
-    ));
+    rc.scene = Some(SceneConfig::of_run(&cfg, law.params(), None));
     let recorder = Recorder::start(rc).map_err(|e| format!("srx-soak: --out {}: {e}", args.out.display()))?;
     let gauges = Arc::new(Gauges::default());
     let sink = SoakSink {

@@ -557,13 +557,7 @@ fn run_row(name: &str, faults: FaultConfig, event: Event) -> Found {
     rc.lossless = true;
     rc.flush_interval = Duration::from_millis(20);
     let law = cfg.law().unwrap();
-    rc.scene = Some(SceneConfig::new(
-        &cfg.controller.arm,
-        &cfg.controller.camera,
-        law.params(),
-        cfg.experiment.duration_s,
-        None,
-    ));
+    rc.scene = Some(SceneConfig::of_run(&cfg, law.params(), None));
     let recorder = Recorder::start(rc).unwrap();
     let mut probe = Probe {
         recorder: Some(RecorderSink::new(recorder.handle())),
