@@ -1,6 +1,6 @@
 //! The `blf` fuzz target's checks (fuzz/fuzz_targets/blf.rs): see [`blf`].
 
-use crate::{MAX_RECORDS, check_candump_roundtrip, check_error_text, check_frame};
+use crate::{MAX_RECORDS, check_error_text, check_logged_frame};
 use srx_driver::log::blf::{BlfFrame, BlfReader, BlfWriter, ReadEnd, channel_iface};
 use std::io::Cursor;
 
@@ -18,8 +18,7 @@ fn read(data: &[u8], lenient: bool) -> Vec<BlfFrame> {
         match r.next_frame() {
             None => break,
             Some(Ok(f)) => {
-                check_frame(&f.frame);
-                check_candump_roundtrip(f.t, &channel_iface(f.channel), &f.frame);
+                check_logged_frame(f.t, &channel_iface(f.channel), &f.frame);
                 assert!(f.container < len, "container at {} of {len}", f.container);
                 out.push(f);
             }

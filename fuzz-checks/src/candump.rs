@@ -1,6 +1,6 @@
 //! The `candump` fuzz target's checks (fuzz/fuzz_targets/candump.rs): see [`candump`].
 
-use crate::{MAX_RECORDS, check_candump_roundtrip, check_error_text, check_frame};
+use crate::{MAX_RECORDS, check_error_text, check_frame, check_logged_frame, line_count};
 use srx_driver::log::candump::{CandumpReader, parse_line};
 
 /// The candump (`candump -L`) reader, strict and lenient, on arbitrary bytes.
@@ -9,15 +9,14 @@ use srx_driver::log::candump::{CandumpReader, parse_line};
 /// printable line; the lenient reader never fails on a line, and it reads at
 /// least the frames the strict one read before its first error.
 pub fn candump(data: &[u8]) {
-    let lines = data.iter().filter(|&&b| b == b'\n').count() as u64 + 1;
+    let lines = line_count(data);
     let mut strict_frames = 0usize;
     let mut r = CandumpReader::new(data);
     for _ in 0..MAX_RECORDS {
         match r.next_record() {
             None => break,
             Some(Ok(rec)) => {
-                check_frame(&rec.frame);
-                check_candump_roundtrip(rec.t, rec.iface, &rec.frame);
+                check_logged_frame(rec.t, rec.iface, &rec.frame);
                 strict_frames += 1;
             }
             Some(Err(e)) => {

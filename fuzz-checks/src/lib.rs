@@ -94,6 +94,13 @@ pub fn check_frame(f: &Frame) {
     }
 }
 
+/// A frame a log reader gave at `t` on `iface`: valid ([`check_frame`]) and
+/// the same after a candump round trip ([`check_candump_roundtrip`]).
+pub fn check_logged_frame(t: Timestamp, iface: &str, f: &Frame) {
+    check_frame(f);
+    check_candump_roundtrip(t, iface, f);
+}
+
 /// A frame read from any log survives being written as a candump line and
 /// read back: the same time (to the microsecond candump keeps), interface and
 /// frame. Interfaces the candump writer refuses (too long, spaces) are skipped.
@@ -151,8 +158,7 @@ pub fn check_log_reader(mut r: srx_driver::log::read::LogReader, data: &[u8]) ->
         match r.next_record() {
             None => break,
             Some(Ok(rec)) => {
-                check_frame(&rec.frame);
-                check_candump_roundtrip(rec.t, rec.iface, &rec.frame);
+                check_logged_frame(rec.t, rec.iface, &rec.frame);
                 match rec.place {
                     Place::Line(l) => assert!((1..=lines).contains(&l), "line {l} of {lines}"),
                     Place::Mcap { offset, .. } => assert!(offset < len, "MCAP offset {offset} of {len}"),

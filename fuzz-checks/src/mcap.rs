@@ -1,6 +1,6 @@
 //! The `mcap` fuzz target's checks (fuzz/fuzz_targets/mcap.rs): see [`mcap`].
 
-use crate::{MAX_RECORDS, check_candump_roundtrip, check_error_text, check_frame};
+use crate::{MAX_RECORDS, check_error_text, check_logged_frame};
 use srx_driver::log::mcap::{McapError, McapFrameReader, McapReader, ReadEnd};
 
 fn error_offset(e: &McapError) -> Option<u64> {
@@ -42,8 +42,7 @@ pub fn mcap(data: &[u8]) {
         match frames.next_message() {
             None => break,
             Some(Ok(m)) => {
-                check_frame(&m.frame);
-                check_candump_roundtrip(m.t, "mcap", &m.frame);
+                check_logged_frame(m.t, "mcap", &m.frame);
                 assert!(m.offset < len);
             }
             Some(Err(e)) => {

@@ -1,6 +1,6 @@
 //! The `mf4` fuzz target's checks (fuzz/fuzz_targets/mf4.rs): see [`mf4`].
 
-use crate::{MAX_RECORDS, check_candump_roundtrip, check_error_text, check_frame};
+use crate::{MAX_RECORDS, check_error_text, check_logged_frame};
 use srx_driver::log::mf4::{MdfReader, ReadEnd, mdf_iface};
 use std::io::Cursor;
 
@@ -19,8 +19,7 @@ fn read(data: &[u8], lenient: bool) -> usize {
         match r.next_frame() {
             None => break,
             Some(Ok(f)) => {
-                check_frame(&f.frame);
-                check_candump_roundtrip(f.t, &mdf_iface(f.channel), &f.frame);
+                check_logged_frame(f.t, &mdf_iface(f.channel), &f.frame);
                 assert!(f.block < len, "data block at {} of {len}", f.block);
                 n += 1;
             }

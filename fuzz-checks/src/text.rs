@@ -1,7 +1,7 @@
 //! The checks of the text-log fuzz targets (fuzz/fuzz_targets/asc.rs,
 //! trc.rs, pycsv.rs): each runs [`text_reader`] on its format.
 
-use crate::{MAX_RECORDS, check_candump_roundtrip, check_error_text, check_frame, line_count};
+use crate::{MAX_RECORDS, check_error_text, check_frame, check_logged_frame, line_count};
 use srx_driver::log::text::{TextFormat, TextReader};
 
 /// The Vector ASC reader (`TextReader` in `TextFormat::Asc`): see [`text_reader`].
@@ -33,8 +33,7 @@ fn text_reader(data: &[u8], format: TextFormat) {
             None => break,
             Some(Ok((line, rec))) => {
                 assert!((1..=lines).contains(&line), "line {line} of {lines}");
-                check_frame(&rec.frame);
-                check_candump_roundtrip(rec.t, rec.iface, &rec.frame);
+                check_logged_frame(rec.t, rec.iface, &rec.frame);
                 strict += 1;
             }
             Some(Err(e)) => {
