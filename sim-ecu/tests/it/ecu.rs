@@ -64,6 +64,11 @@ impl Bench {
         b.auth = Some(Authenticator::new(&KEY));
         b
     }
+    /// Asserts the ECU's state and latched fault code.
+    #[track_caller]
+    fn assert_status(&self, state: EcuStatusState, fault: EcuStatusFaultCode) {
+        assert_eq!((self.ecu.state(), self.ecu.fault()), (state, fault));
+    }
     fn feed(&mut self, f: Frame) {
         let tf = TimedFrame {
             t: Timestamp(self.k * T_NS),
@@ -77,10 +82,7 @@ impl Bench {
     fn ready_with(cfg: SimConfig) -> Bench {
         let mut b = Bench::with(cfg);
         b.sync();
-        assert_eq!(
-            (b.ecu.state(), b.ecu.fault()),
-            (EcuStatusState::Fault, EcuStatusFaultCode::PowerUp)
-        );
+        b.assert_status(EcuStatusState::Fault, EcuStatusFaultCode::PowerUp);
         b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::PowerUp);
         assert_eq!(b.ecu.state(), EcuStatusState::Ready);
         b
@@ -246,16 +248,10 @@ fn power_up_is_a_latched_fault_until_a_reset_that_acknowledges_it() {
     // A reset that acknowledges another code (or none) is refused.
     b.command(ControllerCmdCommand::ResetFaults);
     b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::CommandTimeout);
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::Fault, EcuStatusFaultCode::PowerUp)
-    );
+    b.assert_status(EcuStatusState::Fault, EcuStatusFaultCode::PowerUp);
     assert_eq!(b.ecu.truth().counters.rejected_state, 3);
     b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::PowerUp);
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::Ready, EcuStatusFaultCode::None)
-    );
+    b.assert_status(EcuStatusState::Ready, EcuStatusFaultCode::None);
     b.command(ControllerCmdCommand::Enable);
     assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
 }
@@ -339,10 +335,7 @@ fn a_repeated_command_is_dropped_but_an_emergency_stop_never_is() {
     for _ in 0..300 {
         b.sync();
     }
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop)
-    );
+    b.assert_status(EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop);
     // And once more, with the very same frame: still Estop, no change.
     b.command_with_seq(ControllerCmdCommand::EmergencyStop, 77);
     assert_eq!(b.ecu.state(), EcuStatusState::Estop);
@@ -566,19 +559,13 @@ fn a_quick_stop_command_brakes_to_rest_then_latches_controller_stop() {
     let speed = b.ecu.truth().world.qd.amax();
     assert!(speed > 0.5, "{speed}");
     b.command(ControllerCmdCommand::QuickStop);
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::QuickStop, EcuStatusFaultCode::ControllerStop)
-    );
+    b.assert_status(EcuStatusState::QuickStop, EcuStatusFaultCode::ControllerStop);
     let mut cycles = 0;
     while b.ecu.state() == EcuStatusState::QuickStop && cycles < 1000 {
         b.sync();
         cycles += 1;
     }
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::Fault, EcuStatusFaultCode::ControllerStop)
-    );
+    b.assert_status(EcuStatusState::Fault, EcuStatusFaultCode::ControllerStop);
     assert!(b.ecu.truth().world.qd.amax() < 0.06, "{:?}", b.ecu.truth().world.qd);
     assert_eq!(b.ecu.truth().world.tau_applied, Vec2::zeros());
     // T_stop = speed / 20 rad/s^2, and at most stop_max_s = 0.5 s.
@@ -594,10 +581,7 @@ fn emergency_stop_from_enabled_brakes_then_estop_and_needs_an_acknowledged_reset
     let mut b = Bench::enabled();
     b.drive(100, 8.0, 2.0);
     b.command(ControllerCmdCommand::EmergencyStop);
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::QuickStop, EcuStatusFaultCode::EmergencyStop)
-    );
+    b.assert_status(EcuStatusState::QuickStop, EcuStatusFaultCode::EmergencyStop);
     // One ResetFaults without the ack, or while still moving, must not clear it.
     b.command(ControllerCmdCommand::ResetFaults);
     b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::EmergencyStop);
@@ -605,10 +589,7 @@ fn emergency_stop_from_enabled_brakes_then_estop_and_needs_an_acknowledged_reset
     for _ in 0..300 {
         b.sync();
     }
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop)
-    );
+    b.assert_status(EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop);
     assert_eq!(b.ecu.truth().world.tau_applied, Vec2::zeros());
     b.command(ControllerCmdCommand::Enable);
     assert_eq!(b.ecu.state(), EcuStatusState::Estop, "enable does not leave Estop");
@@ -626,20 +607,14 @@ fn emergency_stop_from_enabled_brakes_then_estop_and_needs_an_acknowledged_reset
     );
     // At rest and acknowledged: Ready.
     b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::EmergencyStop);
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::Ready, EcuStatusFaultCode::None)
-    );
+    b.assert_status(EcuStatusState::Ready, EcuStatusFaultCode::None);
 }
 
 #[test]
 fn a_reset_of_estop_while_the_arm_moves_is_refused() {
     let mut b = Bench::ready();
     b.command(ControllerCmdCommand::EmergencyStop);
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop)
-    );
+    b.assert_status(EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop);
     // Someone pushes the unpowered arm.
     b.ecu
         .world_mut()
@@ -661,25 +636,16 @@ fn emergency_stop_keeps_the_first_cause() {
     for _ in 0..300 {
         b.sync();
     }
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::Estop, EcuStatusFaultCode::CommandTimeout)
-    );
+    b.assert_status(EcuStatusState::Estop, EcuStatusFaultCode::CommandTimeout);
     // From the power-up latch too.
     let mut b = Bench::new();
     b.sync();
     b.command(ControllerCmdCommand::EmergencyStop);
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::Estop, EcuStatusFaultCode::PowerUp)
-    );
+    b.assert_status(EcuStatusState::Estop, EcuStatusFaultCode::PowerUp);
     // From Ready, the cause is the E-stop.
     let mut b = Bench::ready();
     b.command(ControllerCmdCommand::EmergencyStop);
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop)
-    );
+    b.assert_status(EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop);
 }
 
 #[test]
@@ -690,10 +656,7 @@ fn disable_during_a_quick_stop_turns_the_torque_off_and_keeps_the_latch() {
     b.sync();
     assert_ne!(b.ecu.truth().world.tau_applied, Vec2::zeros(), "braking");
     b.command(ControllerCmdCommand::Disable);
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::Fault, EcuStatusFaultCode::ControllerStop)
-    );
+    b.assert_status(EcuStatusState::Fault, EcuStatusFaultCode::ControllerStop);
     assert_eq!(b.ecu.truth().world.tau_applied, Vec2::zeros());
 }
 
@@ -732,10 +695,7 @@ fn an_internal_fault_turns_the_torque_off_at_once() {
         .plant_mut()
         .set_state(Vec2::new(f64::NAN, 1.0), Vec2::new(f64::NAN, 0.0));
     b.sync();
-    assert_eq!(
-        (b.ecu.state(), b.ecu.fault()),
-        (EcuStatusState::Fault, EcuStatusFaultCode::Internal)
-    );
+    b.assert_status(EcuStatusState::Fault, EcuStatusFaultCode::Internal);
 }
 
 #[test]
