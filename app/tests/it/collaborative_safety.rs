@@ -16,9 +16,10 @@
 //! - The torque sent changes by at most the slew limit per cycle, at Enable
 //!   and where the spot enters the view too. (Before: 6.3 N m within 2 ms.)
 
+use crate::support::KeptStates;
 use srx_arm::model::{Kinematics, Vec2};
 use srx_controller::config::ControllerConfig;
-use srx_controller::cycle::{self, ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
+use srx_controller::cycle::{self, ClockMode, CycleRecord, Outcome, RunResult};
 use srx_controller::law::ActiveRegion;
 use srx_controller::paper_law::PaperLaw;
 use srx_controller::safety::{Fault, State};
@@ -33,18 +34,6 @@ use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
-
-#[derive(Default)]
-struct Keep {
-    states: Vec<CycleRecord>,
-}
-
-impl RecordSink for Keep {
-    fn frame(&mut self, _dir: FrameDir, _t: Timestamp, _frame: &Frame) {}
-    fn state(&mut self, rec: &CycleRecord) {
-        self.states.push(*rec);
-    }
-}
 
 /// What the controller's side of the bus does to the frames it receives.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -179,7 +168,7 @@ fn run(name: &str, text: &str, seconds: f64, push: Option<(u64, [f64; 2])>, tamp
         true_q: None,
     };
     let mut law = PaperLaw::new(cfg.law().expect("the law"));
-    let mut keep = Keep::default();
+    let mut keep = KeptStates::default();
     let stop = AtomicBool::new(false);
     let mut loop_cfg = cfg.loop_config(ClockMode::Lockstep, false);
     loop_cfg.confirmed = true; // the test confirms enabling for the operator

@@ -3,12 +3,12 @@
 //! ECU rejects none of our commands, we see no E2E error), the arm moves
 //! under the paper's law, and a lockstep run is reproducible.
 
+use crate::support::KeptStates;
 use srx_controller::config::ControllerConfig;
-use srx_controller::cycle::{self, ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
+use srx_controller::cycle::{self, ClockMode, Outcome, RecordSink, RunResult};
 use srx_controller::paper_law::PaperLaw;
 use srx_driver::bus::SystemClock;
 use srx_driver::bus::mem::MemBus;
-use srx_driver::frame::{Frame, Timestamp};
 use srx_sim_ecu::SimConfig;
 use srx_testkit::EcuThread;
 use std::sync::Arc;
@@ -22,17 +22,6 @@ fn configs(file: &str, duration_s: f64) -> (ControllerConfig, SimConfig) {
     ctl.experiment.duration_s = duration_s;
     sim.experiment.duration_s = duration_s;
     (ctl, sim)
-}
-
-#[derive(Default)]
-struct Keep {
-    states: Vec<CycleRecord>,
-}
-impl RecordSink for Keep {
-    fn frame(&mut self, _dir: FrameDir, _t: Timestamp, _frame: &Frame) {}
-    fn state(&mut self, rec: &CycleRecord) {
-        self.states.push(*rec);
-    }
 }
 
 fn run_once(name: &str, file: &str, duration_s: f64, sink: &mut dyn RecordSink) -> RunResult {
@@ -59,7 +48,7 @@ fn lockstep_runs_of_both_experiments_against_the_sim_ecu_complete_and_both_sides
 }
 
 fn both_sides_agree(file: &str, duration_s: f64) {
-    let mut keep = Keep::default();
+    let mut keep = KeptStates::default();
     let r = run_once(&format!("ctl-sim-{file}"), file, duration_s, &mut keep);
     assert_eq!(r.outcome, Outcome::Completed, "{file}: {:?}\n{}", r.outcome, r.stats);
     assert!(r.reached_enabled);
@@ -91,7 +80,7 @@ fn both_sides_agree(file: &str, duration_s: f64) {
 
 #[test]
 fn lockstep_runs_against_the_sim_ecu_are_reproducible() {
-    let (mut a, mut b) = (Keep::default(), Keep::default());
+    let (mut a, mut b) = (KeptStates::default(), KeptStates::default());
     let ra = run_once("ctl-sim-b1", "setpoint.toml", 1.0, &mut a);
     let rb = run_once("ctl-sim-b2", "setpoint.toml", 1.0, &mut b);
     assert_eq!(ra.outcome, Outcome::Completed);

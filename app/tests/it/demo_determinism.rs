@@ -5,7 +5,8 @@
 //! run's start + k T), so the runs are compared on their stamps relative to
 //! the start.
 
-use srx_app::demo::{self, BuiltinExperiment, Progress};
+use crate::support::{shipped, shortened};
+use srx_app::demo::{self, Progress};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -26,23 +27,10 @@ fn relative(log: &[u8]) -> Vec<String> {
         .collect()
 }
 
-fn short(name: &str) -> BuiltinExperiment {
-    let base = *demo::EXPERIMENTS.iter().find(|e| e.name == name).expect("shipped");
-    let mut t: toml::Table = toml::from_str(base.text).expect("toml");
-    t["experiment"]
-        .as_table_mut()
-        .expect("[experiment]")
-        .insert("duration_s".into(), toml::Value::Float(3.0));
-    BuiltinExperiment {
-        text: Box::leak(toml::to_string(&t).expect("toml").into_boxed_str()),
-        ..base
-    }
-}
-
 #[test]
 fn lockstep_demo_writes_the_same_bus_log_on_every_run() {
     for name in ["visual-tracking", "setpoint"] {
-        let exp = short(name);
+        let exp = shortened(shipped(name), 3.0);
         let logs: Vec<Vec<u8>> = (0..2)
             .map(|i| {
                 let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("determinism-{name}-{i}"));

@@ -4,8 +4,9 @@
 //! topics and fields the recording has, and the logs carry wall-clock time
 //! (start + k T) while the state's `t` stays the experiment time k T.
 
+use crate::support::{shipped, shortened};
 use serde_json::Value;
-use srx_app::demo::{self, BuiltinExperiment, Progress};
+use srx_app::demo::{self, Progress};
 use srx_controller::record::scene::SCENE_TOPICS;
 use srx_driver::log::candump::CandumpReader;
 use srx_testkit::foxglove::{Topics, read_checked};
@@ -13,17 +14,6 @@ use std::io::BufReader;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{SystemTime, UNIX_EPOCH};
-
-fn experiment(name: &str, duration_s: f64) -> BuiltinExperiment {
-    let base = demo::EXPERIMENTS.iter().find(|e| e.name == name).unwrap();
-    let mut t: toml::Table = toml::from_str(base.text).unwrap();
-    t["experiment"]
-        .as_table_mut()
-        .unwrap()
-        .insert("duration_s".into(), toml::Value::Float(duration_s));
-    let text: &'static str = Box::leak(toml::to_string(&t).unwrap().into_boxed_str());
-    BuiltinExperiment { text, ..*base }
-}
 
 fn now_ns() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos() as u64
@@ -34,7 +24,7 @@ fn record(name: &str) -> (PathBuf, u64, u64) {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("foxglove-scene-{name}"));
     let _ = std::fs::remove_dir_all(&dir);
     let before = now_ns();
-    demo::run_experiment(&experiment(name, 2.0), &dir, 1, Arc::new(Progress::default())).unwrap();
+    demo::run_experiment(&shortened(shipped(name), 2.0), &dir, 1, Arc::new(Progress::default())).unwrap();
     (dir, before, now_ns())
 }
 
@@ -163,7 +153,7 @@ fn demo_live_streams_the_recorded_channels_to_a_foxglove_client_during_the_run()
     std::fs::create_dir_all(&dir).unwrap();
     // Paced: wall-clock pace, so the run lasts its 6 s while the client
     // connects (lockstep may be over before a client is there).
-    let exp = experiment("setpoint", 6.0);
+    let exp = shortened(shipped("setpoint"), 6.0);
     let file = dir.join("setpoint.toml");
     std::fs::write(&file, exp.text).unwrap();
     let before = now_ns();

@@ -14,4 +14,5 @@ mod replay_bad_input;
 mod replay_demo;
 mod replay_peer_logs;
 mod run_cli;
+mod support;
 mod sweep;

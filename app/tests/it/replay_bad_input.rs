@@ -2,8 +2,9 @@
 //! offset and what was wrong, `lenient` skips and counts, a log without Sync
 //! frames is refused clearly, and no input makes the replay panic.
 
+use crate::support::{shipped, shortened};
 use proptest::prelude::*;
-use srx_app::demo::{self, BuiltinExperiment, Progress};
+use srx_app::demo::{self, Progress};
 use srx_app::replay::{self, BadControllerFrame, ReplayError, ReplayOptions, ReplayReport};
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::CandumpReader;
@@ -26,17 +27,10 @@ fn recording() -> &'static Recording {
     R.get_or_init(|| {
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("replay-bad-input");
         let _ = std::fs::remove_dir_all(&dir);
-        let base = demo::EXPERIMENTS.iter().find(|e| e.name == "visual-tracking").unwrap();
-        let mut t: toml::Table = toml::from_str(base.text).unwrap();
-        t["experiment"]
-            .as_table_mut()
-            .unwrap()
-            .insert("duration_s".into(), toml::Value::Float(3.0));
-        let text: &'static str = Box::leak(toml::to_string(&t).unwrap().into_boxed_str());
-        let exp = BuiltinExperiment { text, ..*base };
+        let exp = shortened(shipped("visual-tracking"), 3.0);
         let s = demo::run_experiment(&exp, &dir.join("run"), 1, Arc::new(Progress::default())).unwrap();
         let file = dir.join("exp.toml");
-        std::fs::write(&file, text).unwrap();
+        std::fs::write(&file, exp.text).unwrap();
         Recording {
             dir,
             exp: file,

@@ -5,6 +5,7 @@
 //! up to its fault, and a changed gain is caught by `srx-controller replay`
 //! with a non-zero exit.
 
+use crate::support::{edited, shipped, shortened};
 use srx_app::demo::{self, BuiltinExperiment, Progress, Summary};
 use srx_app::replay::{self, ReplayOptions, ReplayReport};
 use std::path::{Path, PathBuf};
@@ -18,20 +19,6 @@ fn scratch(tag: &str) -> TempDir {
         .prefix(&format!("replay-demo-{tag}-"))
         .tempdir_in(env!("CARGO_TARGET_TMPDIR"))
         .unwrap()
-}
-
-/// A shipped experiment with `edit` applied to its TOML (comments are lost,
-/// values kept), run for `duration_s`.
-fn experiment(name: &str, duration_s: f64, edit: impl FnOnce(&mut toml::Table)) -> BuiltinExperiment {
-    let base = demo::EXPERIMENTS.iter().find(|e| e.name == name).unwrap();
-    let mut t: toml::Table = toml::from_str(base.text).unwrap();
-    t["experiment"]
-        .as_table_mut()
-        .unwrap()
-        .insert("duration_s".into(), toml::Value::Float(duration_s));
-    edit(&mut t);
-    let text: &'static str = Box::leak(toml::to_string(&t).unwrap().into_boxed_str());
-    BuiltinExperiment { text, ..*base }
 }
 
 /// Run the demo of `exp` into `dir/run` and write its experiment file to
@@ -77,7 +64,7 @@ fn same_summary(a: &Summary, b: &Summary) {
 
 fn exact_replay(name: &str, duration_s: f64) {
     let tmp = scratch(name);
-    let exp = experiment(name, duration_s, |_| {});
+    let exp = shortened(shipped(name), duration_s);
     let (summary, file) = record(&exp, tmp.path());
     let recorded = std::fs::read_to_string(tmp.path().join("run/bus.log")).unwrap();
     to_blf(&tmp.path().join("run/bus.log"), &tmp.path().join("run/bus.blf"));
@@ -140,7 +127,7 @@ fn the_setpoint_demo_replays_exactly_from_both_logs() {
 fn a_faulted_run_replays_up_to_its_fault() {
     let tmp = scratch("fault");
     // A torque limit the law exceeds soon after it is enabled.
-    let exp = experiment("visual-tracking", 6.0, |t| {
+    let exp = edited(shipped("visual-tracking"), 6.0, |t| {
         let c = t["controller"].as_table_mut().unwrap();
         let s = c.entry("safety").or_insert(toml::Value::Table(toml::Table::new()));
         let tm = toml::Value::Array(vec![toml::Value::Float(0.05), toml::Value::Float(0.05)]);
@@ -177,7 +164,7 @@ fn replay_bin(log: &Path, exp: &Path) -> (Option<i32>, String, String) {
 #[test]
 fn a_changed_gain_is_a_deviation_and_the_binary_exits_non_zero() {
     let tmp = scratch("gain");
-    let exp = experiment("visual-tracking", 4.0, |_| {});
+    let exp = shortened(shipped("visual-tracking"), 4.0);
     let (_, file) = record(&exp, tmp.path());
     let log = tmp.path().join("run/bus.log");
 
@@ -190,7 +177,7 @@ fn a_changed_gain_is_a_deviation_and_the_binary_exits_non_zero() {
     assert!(stdout.contains("result: OK"), "{stdout}");
 
     // K_s doubled: the law's torque changes wherever s is not zero.
-    let changed = experiment("visual-tracking", 4.0, |t| {
+    let changed = edited(shipped("visual-tracking"), 4.0, |t| {
         let law = t["controller"]["law"].as_table_mut().unwrap();
         let k_s: Vec<toml::Value> = law["k_s"]
             .as_array()
@@ -240,7 +227,7 @@ fn a_slow_log_source_does_not_change_what_the_loop_sees() {
     use std::sync::atomic::AtomicBool;
 
     let tmp = scratch("slow");
-    let exp = experiment("visual-tracking", 1.5, |_| {});
+    let exp = shortened(shipped("visual-tracking"), 1.5);
     let (summary, file) = record(&exp, tmp.path());
     let bytes = std::fs::read(tmp.path().join("run/bus.log")).unwrap();
     let src = LogReader::from_reader(
@@ -278,7 +265,7 @@ fn a_recording_in_vector_asc_replays_exactly() {
     use srx_driver::log::asc::AscWriter;
     use srx_driver::log::candump::CandumpReader;
     let tmp = scratch("asc");
-    let exp = experiment("setpoint", 1.0, |_| {});
+    let exp = shortened(shipped("setpoint"), 1.0);
     let (summary, file) = record(&exp, tmp.path());
     let recorded = std::fs::read(tmp.path().join("run/bus.log")).unwrap();
     let mut r = CandumpReader::new(&recorded[..]);

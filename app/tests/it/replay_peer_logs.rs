@@ -10,26 +10,14 @@
 //! `SRX_REQUIRE_PEERS` is set. python-can writes ASC dates in local time, so
 //! it runs with `TZ=UTC`.
 
-use srx_app::demo::{self, BuiltinExperiment, Progress};
+use crate::support::{shipped, shortened};
+use srx_app::demo::{self, Progress};
 use srx_app::replay::{self, ReplayOptions};
 use srx_driver::log::read::LogReader;
 use srx_testkit::peers;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
-
-/// The setpoint experiment cut to `duration_s` (its Enable, the robot region
-/// and the crossing into the human region all happen in the first second).
-fn setpoint(duration_s: f64) -> BuiltinExperiment {
-    let base = demo::EXPERIMENTS.iter().find(|e| e.name == "setpoint").unwrap();
-    let mut t: toml::Table = toml::from_str(base.text).unwrap();
-    t["experiment"]
-        .as_table_mut()
-        .unwrap()
-        .insert("duration_s".into(), toml::Value::Float(duration_s));
-    let text: &'static str = Box::leak(toml::to_string(&t).unwrap().into_boxed_str());
-    BuiltinExperiment { text, ..*base }
-}
 
 /// (id, data) of every frame the reader gives, in order.
 fn frames(path: &Path) -> Vec<(u32, Vec<u8>)> {
@@ -48,7 +36,7 @@ fn logs_python_can_writes_in_every_format_replay_exactly() {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("replay-peer-logs");
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let exp = setpoint(1.5);
+    let exp = shortened(shipped("setpoint"), 1.5);
     let summary = demo::run_experiment(&exp, &dir.join("run"), 1, Arc::new(Progress::default())).unwrap();
     let file = dir.join("exp.toml");
     std::fs::write(&file, exp.text).unwrap();

@@ -3,7 +3,8 @@
 //! run without perturbation has the demo's own metrics for its seed, and
 //! bad options are one line and exit 1.
 
-use srx_app::demo::{self, BuiltinExperiment, Progress, Summary};
+use crate::support::shortened;
+use srx_app::demo::{self, Progress, Summary};
 use srx_app::sweep::{self, Design, Perturbation, Ranges, SweepOptions};
 use srx_controller::config::ControllerConfig;
 use srx_sim_ecu::SimConfig;
@@ -108,19 +109,6 @@ fn a_small_sweep_writes_one_row_per_run_with_every_column_the_same_for_one_and_t
     }
     assert_eq!(rows[0][col("friction_scale")], rows[1][col("friction_scale")]);
     assert_ne!(rows[0][col("friction_scale")], rows[2][col("friction_scale")]);
-}
-
-/// `base` with `experiment.duration_s` replaced.
-fn shortened(base: BuiltinExperiment, duration_s: f64) -> BuiltinExperiment {
-    let mut t: toml::Table = toml::from_str(base.text).expect("toml");
-    t["experiment"]
-        .as_table_mut()
-        .expect("[experiment]")
-        .insert("duration_s".into(), toml::Value::Float(duration_s));
-    BuiltinExperiment {
-        text: Box::leak(toml::to_string(&t).expect("toml").into_boxed_str()),
-        ..base
-    }
 }
 
 /// The metrics a sweep row carries, as one comparable value.
