@@ -25,6 +25,14 @@ fn run(exp: &BuiltinExperiment) -> Summary {
     files::run_in(&PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("paper-gains"), exp)
 }
 
+/// A run of the shipped `file` with the paper's K_s (`k_s_line`), asserted to
+/// complete.
+fn completed_run_with_papers_k_s(file: &str, k_s_line: &str, name: &'static str) -> Summary {
+    let s = run(&shipped_with(file, "k_s", Some(k_s_line), name));
+    assert_eq!(s.outcome, "completed", "{file} with {k_s_line}");
+    s
+}
+
 fn torque_limit(exp: &BuiltinExperiment) -> [f64; 2] {
     let cfg = ControllerConfig::parse(exp.text, Path::new(exp.file)).unwrap();
     cfg.controller.safety.torque_max_nm
@@ -265,14 +273,11 @@ fn visual_tracking_misses_its_acceptance_without_friction_adaptation() {
 fn visual_tracking_meets_its_acceptance_with_the_papers_k_s_once_friction_is_adapted() {
     // A finding, pinned: with friction adaptation, K_s is not needed for the
     // tracking at all; the shipped K_s = 1 is for theorem 1's (19).
-    let exp = shipped_with(
+    let s = completed_run_with_papers_k_s(
         "visual-tracking.toml",
-        "k_s",
-        Some("k_s = [1e-4, 1e-4]"),
+        "k_s = [1e-4, 1e-4]",
         "visual-tracking-papers-k-s",
     );
-    let s = run(&exp);
-    assert_eq!(s.outcome, "completed");
     let rms = s.rms_error_last_10s.expect("an RMS error");
     assert!(rms < 0.02, "RMS over the last 10 s {rms} V");
 }
@@ -299,14 +304,7 @@ fn setpoint_meets_its_position_acceptance_with_the_papers_k_s_too() {
     // brings the person to within 2 mm of the target as K_s = 2 does. The
     // shipped 2.0 is for theorem 1's (19) and the tip-speed limiter against a
     // 25 N push (app/tests/it/collaborative_safety.rs), not for this acceptance.
-    let exp = shipped_with(
-        "setpoint.toml",
-        "k_s",
-        Some("k_s = [0.05, 0.05]"),
-        "setpoint-papers-k-s",
-    );
-    let s = run(&exp);
-    assert_eq!(s.outcome, "completed");
+    let s = completed_run_with_papers_k_s("setpoint.toml", "k_s = [0.05, 0.05]", "setpoint-papers-k-s");
     let err = s.final_error.expect("a final error");
     assert!(err < 0.002, "final error {err} m");
 }
