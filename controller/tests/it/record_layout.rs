@@ -140,6 +140,17 @@ fn the_rule_checker_rejects_what_foxglove_rejects() {
     assert_eq!(found, ["m.a[1]", "m.b.c"]);
 }
 
+/// The ids of the entities of a scene message (JSON).
+fn entity_ids(message: &str) -> Vec<String> {
+    let v: Value = serde_json::from_str(message).expect("json");
+    v["entities"]
+        .as_array()
+        .expect("entities")
+        .iter()
+        .map(|e| e["id"].as_str().expect("id").to_string())
+        .collect()
+}
+
 /// The scene of a shipped experiment, as the demo and `run` configure it.
 fn scene_of(exp: Experiment) -> SceneConfig {
     let cfg = exp.controller_config();
@@ -252,26 +263,14 @@ fn the_scene_channels_have_foxglove_schemas_and_show_the_arm_where_it_is() {
             "{tag}: {log:#?}"
         );
         // The regions: f = 0 (and f_h = 0 in experiment 1) round x_d.
-        let regions: Value = serde_json::from_str(&topics[scene::REGIONS_TOPIC].1[0].1).expect("json");
-        let ids: Vec<&str> = regions["entities"]
-            .as_array()
-            .expect("entities")
-            .iter()
-            .map(|e| e["id"].as_str().expect("id"))
-            .collect();
+        let ids = entity_ids(&topics[scene::REGIONS_TOPIC].1[0].1);
         match exp {
             Experiment::VisualTracking => assert_eq!(ids, ["f_zero", "f_h_zero"]),
             _ => assert_eq!(ids, ["f_zero"]),
         }
         // The field of view in experiment 1 (the law's image region), a
         // circle's trajectory there; nothing of either for the setpoint.
-        let ws: Value = serde_json::from_str(&topics[scene::WORKSPACE_TOPIC].1[0].1).expect("json");
-        let ids: Vec<&str> = ws["entities"]
-            .as_array()
-            .expect("entities")
-            .iter()
-            .map(|e| e["id"].as_str().expect("id"))
-            .collect();
+        let ids = entity_ids(&topics[scene::WORKSPACE_TOPIC].1[0].1);
         match exp {
             Experiment::VisualTracking => assert_eq!(ids, ["camera_fov", "desired_trajectory"]),
             _ => assert!(ids.is_empty(), "{ids:?}"),
