@@ -131,3 +131,23 @@ pub fn assert_setpoint_run(st: &[Value], region: SetpointRegion) -> SetpointRun 
         human_cycles: human.len(),
     }
 }
+
+/// Asserts that an attacked run's end-effector path `attacked` is the clean
+/// run's `clean`, cycle by cycle (`(cycle, position [m])`), to 0.1 mm, and that
+/// the arm did move (over 1 cm), so that the comparison means something.
+/// Returns the largest deviation \[m\].
+pub fn assert_same_path(attacked: &[(u64, [f64; 2])], clean: &[(u64, [f64; 2])]) -> f64 {
+    assert_eq!(attacked.len(), clean.len(), "both runs recorded every cycle");
+    let mut worst = 0.0f64;
+    for ((ka, pa), (kb, pb)) in attacked.iter().zip(clean) {
+        assert_eq!(ka, kb);
+        worst = worst.max((pa[0] - pb[0]).hypot(pa[1] - pb[1]));
+    }
+    assert!(worst <= 1e-4, "the attacked path deviates by {worst:.6} m");
+    let moved = clean
+        .iter()
+        .map(|(_, p)| (p[0] - clean[0].1[0]).hypot(p[1] - clean[0].1[1]))
+        .fold(0.0, f64::max);
+    assert!(moved > 0.01, "the arm moved only {moved} m");
+    worst
+}

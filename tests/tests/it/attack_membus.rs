@@ -19,6 +19,7 @@ use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::secoc::{self, Authenticator, Key};
 use srx_sim_ecu::SimConfig;
 use srx_testkit::{EcuThread, frames};
+use srx_tests::states::assert_same_path;
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -219,21 +220,10 @@ fn forged_replayed_and_keyless_commands_are_refused_and_the_path_is_the_unattack
     assert_eq!(clean.stats.security_events, 0);
 
     // The arm went the same way: the attacked path equals the unattacked
-    // run's to 0.1 mm in every cycle.
+    // run's to 0.1 mm in every cycle (and the arm did move under the law, so
+    // the comparison means something).
     let (a, b) = (path(&keep, &kin), path(&clean_keep, &kin));
-    assert_eq!(a.len(), b.len());
-    let mut worst = 0.0f64;
-    for ((ka, pa), (kb, pb)) in a.iter().zip(&b) {
-        assert_eq!(ka, kb);
-        worst = worst.max((pa[0] - pb[0]).hypot(pa[1] - pb[1]));
-    }
-    assert!(worst <= 1e-4, "the attacked path deviates by {:.6} m", worst);
-    // And the arm did move under the law, so the comparison means something.
-    let moved = b
-        .iter()
-        .map(|(_, p)| (p[0] - b[0].1[0]).hypot(p[1] - b[0].1[1]))
-        .fold(0.0, f64::max);
-    assert!(moved > 0.01, "the arm moved only {moved} m");
+    let worst = assert_same_path(&a, &b);
     eprintln!(
         "attack on the memory bus: {n} frames injected ({torque_events} TorqueCmd), RejectedAuth {}, {} security events, max path deviation {worst:.2e} m over {} cycles",
         st.rejected_auth,

@@ -22,7 +22,7 @@ use srx_driver::messages::EcuStatus;
 use srx_sim_ecu::SimConfig;
 use srx_tests::capture::{Capture, ECU_STATUS_ID, TORQUE_CMD_ID};
 use srx_tests::recording::{Recording, read_candump};
-use srx_tests::states::pair;
+use srx_tests::states::{assert_same_path, pair};
 use srx_tests::vm::{VmOptions, bin_dir, run_on_vcan_with, workspace_root};
 
 /// The whole VM run, boot and both runs included.
@@ -158,18 +158,7 @@ fn forged_replayed_and_keyless_commands_on_vcan0_are_refused_and_the_path_is_the
     // The same path, cycle by cycle, to 0.1 mm.
     let kin = SimConfig::load(&exp).unwrap().plant.arm.kinematics();
     let (a, b) = (path(&rec_a, &kin), path(&rec_c, &kin));
-    assert_eq!(a.len(), b.len(), "both runs recorded every cycle");
-    let mut worst = 0.0f64;
-    for ((ka, pa), (kb, pb)) in a.iter().zip(&b) {
-        assert_eq!(ka, kb);
-        worst = worst.max((pa[0] - pb[0]).hypot(pa[1] - pb[1]));
-    }
-    assert!(worst <= 1e-4, "the attacked path deviates by {worst:.6} m");
-    let moved = b
-        .iter()
-        .map(|(_, p)| (p[0] - b[0].1[0]).hypot(p[1] - b[0].1[1]))
-        .fold(0.0, f64::max);
-    assert!(moved > 0.01, "the arm moved only {moved} m");
+    let worst = assert_same_path(&a, &b);
     eprintln!(
         "attack on vcan0: {n} frames injected ({torque} TorqueCmd), RejectedAuth {}, {} security events recorded, max path deviation {worst:.2e} m over {} cycles",
         st.rejected_auth_raw(),
