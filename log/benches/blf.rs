@@ -12,13 +12,12 @@
 mod common;
 
 use common::{best_of, frames};
-use criterion::{Criterion, Throughput};
+use criterion::Throughput;
 use srx_log::blf::{BlfReader, BlfWriter};
 use srx_log::read::LogReader;
 use srx_protocol::frame::Frame;
 use std::hint::black_box;
 use std::io::Cursor;
-use std::time::Duration;
 
 const FRAMES: usize = 1_000_000;
 
@@ -87,20 +86,9 @@ fn main() {
             best_of(3, || drop(black_box(write_blf(black_box(&frames), 1)))),
         ),
     ];
-    let rate = |d: Duration| common::mega_per_s(FRAMES, d);
-    for (what, (wall, cpu)) in runs {
-        println!(
-            "blf {what}: {:>6.2} M frames/s wall, {:>6.2} M frames/s per CPU-second",
-            rate(wall),
-            rate(cpu)
-        );
-    }
+    common::print_rates("blf ", "frames", FRAMES, runs);
 
-    let mut c = Criterion::default()
-        .sample_size(10)
-        .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(3))
-        .configure_from_args();
+    let mut c = common::criterion();
     let mut g = c.benchmark_group("blf");
     g.throughput(Throughput::Elements(FRAMES as u64));
     g.bench_function("read zlib", |b| b.iter(|| read_blf(black_box(&zlib))));

@@ -8,11 +8,10 @@
 mod common;
 
 use common::{best_of, frames};
-use criterion::{Criterion, Throughput};
+use criterion::Throughput;
 use srx_log::candump::{CandumpReader, CandumpWriter};
 use srx_protocol::frame::Frame;
 use std::hint::black_box;
-use std::time::Duration;
 
 const LINES: usize = 1_000_000;
 
@@ -52,25 +51,19 @@ fn main() {
     let write = best_of(5, || {
         black_box(write_log(black_box(&frames)));
     });
-    let rate = |d: Duration| common::mega_per_s(LINES, d);
     println!("candump log: {LINES} lines, {mb:.1} MB; best of 5, wall clock and CPU time of this thread");
-    for (what, (wall, cpu)) in [
-        ("read  (&[u8])    ", read),
-        ("read  (BufReader)", read_buffered),
-        ("write (Vec)      ", write),
-    ] {
-        println!(
-            "candump {what}: {:>6.2} M lines/s wall, {:>6.2} M lines/s per CPU-second",
-            rate(wall),
-            rate(cpu)
-        );
-    }
+    common::print_rates(
+        "candump ",
+        "lines",
+        LINES,
+        [
+            ("read  (&[u8])    ", read),
+            ("read  (BufReader)", read_buffered),
+            ("write (Vec)      ", write),
+        ],
+    );
 
-    let mut c = Criterion::default()
-        .sample_size(10)
-        .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(3))
-        .configure_from_args();
+    let mut c = common::criterion();
     let mut g = c.benchmark_group("candump");
     g.throughput(Throughput::Elements(LINES as u64));
     g.bench_function("read", |b| b.iter(|| read_all(black_box(&log))));

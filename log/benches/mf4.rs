@@ -17,14 +17,13 @@ mod mf4_build;
 mod common;
 
 use common::{best_of, frames};
-use criterion::{Criterion, Throughput};
+use criterion::Throughput;
 use mf4_build::{Options, Store, build};
 use srx_log::mf4::MdfReader;
 use srx_log::read::LogReader;
 use srx_protocol::frame::Frame;
 use std::hint::black_box;
 use std::io::Cursor;
-use std::time::Duration;
 
 const FRAMES: usize = 1_000_000;
 
@@ -104,20 +103,9 @@ fn main() {
             }),
         ),
     ];
-    let rate = |d: Duration| common::mega_per_s(FRAMES, d);
-    for (what, (wall, cpu)) in runs {
-        println!(
-            "mf4 {what}: {:>6.2} M frames/s wall, {:>6.2} M frames/s per CPU-second",
-            rate(wall),
-            rate(cpu)
-        );
-    }
+    common::print_rates("mf4 ", "frames", FRAMES, runs);
 
-    let mut c = Criterion::default()
-        .sample_size(10)
-        .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(3))
-        .configure_from_args();
+    let mut c = common::criterion();
     let mut g = c.benchmark_group("mf4");
     g.throughput(Throughput::Elements(FRAMES as u64));
     g.bench_function("read transposed DZ", |b| b.iter(|| read_mdf(black_box(&transposed))));

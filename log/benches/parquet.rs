@@ -8,6 +8,9 @@
 //! and for the whole conversion (read, decode, write), each best of 3, wall
 //! clock and CPU time of this thread (the Parquet writer runs on it).
 
+mod common;
+
+use common::best_of;
 use srx_dbc::Database;
 use srx_log::archive::{ArchiveWriter, prepare_dir};
 use srx_log::candump::{CandumpReader, CandumpWriter};
@@ -15,7 +18,6 @@ use srx_protocol::frame::{Frame, Timestamp};
 use srx_protocol::messages::*;
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
 
 const FRAMES: usize = 1_000_000;
 
@@ -86,25 +88,6 @@ fn write_log(frames: &[(Timestamp, Frame)]) -> Vec<u8> {
     w.into_inner().unwrap()
 }
 
-fn thread_cpu_time() -> Duration {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: valid clock id and a valid timespec to write.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
-}
-
-/// Best of `runs`: (wall time, thread CPU time).
-fn best_of<F: FnMut()>(runs: usize, mut f: F) -> (Duration, Duration) {
-    let mut best = (Duration::MAX, Duration::MAX);
-    for _ in 0..runs {
-        let (w0, c0) = (Instant::now(), thread_cpu_time());
-        f();
-        let (w, c) = (w0.elapsed(), thread_cpu_time().saturating_sub(c0));
-        best = (best.0.min(w), best.1.min(c));
-    }
-    best
-}
-
 fn archive(db: &Database, dir: &Path, frames: impl Iterator<Item = (Timestamp, Frame)>) -> u64 {
     prepare_dir(dir, true).unwrap();
     let mut w = ArchiveWriter::create(db, dir).unwrap();
@@ -141,21 +124,19 @@ fn main() {
         let it = std::iter::from_fn(|| r.next_record().map(|rec| rec.map(|rec| (rec.t, rec.frame)).unwrap()));
         black_box(archive(&db, &dir, it));
     });
-    let rate = |d: Duration| FRAMES as f64 / d.as_secs_f64() / 1e6;
     println!(
         "{FRAMES} SRX-4CH frames: candump log {:.1} MB, Parquet archive {:.1} MB; best of 3, wall clock and CPU time of this thread",
         log.len() as f64 / 1e6,
         dir_bytes(&dir) as f64 / 1e6
     );
-    for (what, (wall, cpu)) in [
-        ("candump read             ", read),
-        ("parquet write (decoded)  ", write),
-        ("convert candump->parquet ", convert),
-    ] {
-        println!(
-            "{what}: {:>6.2} M frames/s wall, {:>6.2} M frames/s per CPU-second",
-            rate(wall),
-            rate(cpu)
-        );
-    }
+    common::print_rates(
+        "",
+        "frames",
+        FRAMES,
+        [
+            ("candump read             ", read),
+            ("parquet write (decoded)  ", write),
+            ("convert candump->parquet ", convert),
+        ],
+    );
 }

@@ -1,6 +1,11 @@
 //! Set-up the log benches share: frames shaped like an SRX-4CH recording,
-//! the CPU time of this thread, and best-of-N timing.
+//! the CPU time of this thread, best-of-N timing, the rate lines they print
+//! and the criterion set-up they run.
 
+// Each bench is its own crate and uses a part of this module.
+#![allow(dead_code)]
+
+use criterion::Criterion;
 use srx_protocol::frame::{Frame, Timestamp};
 use std::time::{Duration, Instant};
 
@@ -55,4 +60,31 @@ pub fn best_of<F: FnMut()>(runs: usize, mut f: F) -> (Duration, Duration) {
 /// Millions of `n` per second in `d`.
 pub fn mega_per_s(n: usize, d: Duration) -> f64 {
     n as f64 / d.as_secs_f64() / 1e6
+}
+
+/// Prints one line a run: `{prefix}{what}: X M {unit}/s wall, Y M {unit}/s
+/// per CPU-second`, the rates of `n` items in each run's best times.
+pub fn print_rates<'a>(
+    prefix: &str,
+    unit: &str,
+    n: usize,
+    runs: impl IntoIterator<Item = (&'a str, (Duration, Duration))>,
+) {
+    for (what, (wall, cpu)) in runs {
+        println!(
+            "{prefix}{what}: {:>6.2} M {unit}/s wall, {:>6.2} M {unit}/s per CPU-second",
+            mega_per_s(n, wall),
+            mega_per_s(n, cpu)
+        );
+    }
+}
+
+/// The criterion set-up of the log benches: 10 samples, 1 s warm-up, 3 s of
+/// measurement (a million frames a sample), then the command line's options.
+pub fn criterion() -> Criterion {
+    Criterion::default()
+        .sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3))
+        .configure_from_args()
 }
