@@ -3,8 +3,7 @@
 //! other readers), bad lines are named and counted as one thread names and
 //! counts them, and a pipe is still decoded frame by frame.
 
-use crate::support::{BIN, gen_log, run, scratch, text};
-use std::io::Write;
+use crate::support::{BIN, feed_line_by_line, gen_log, run, scratch, spawn_fed, text};
 use std::process::{Command, Output, Stdio};
 
 /// `decode` with and without `--jobs 3` give the same output, errors and status.
@@ -103,7 +102,6 @@ fn jobs_on_a_closed_pipe_end_quietly() {
 
 #[test]
 fn jobs_on_a_pipe_still_print_each_frame_as_it_arrives() {
-    use std::io::{BufRead, BufReader};
     let d = scratch("jobs-live");
     let log = gen_log(&d, 3);
     let lines: Vec<String> = std::fs::read_to_string(&log)
@@ -111,31 +109,10 @@ fn jobs_on_a_pipe_still_print_each_frame_as_it_arrives() {
         .lines()
         .map(str::to_owned)
         .collect();
-    let mut child = Command::new(BIN)
-        .args(["decode", "-", "--jobs", "4"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut stdin = child.stdin.take().unwrap();
-    let stdout = child.stdout.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines() {
-            if tx.send(line.unwrap_or_default()).is_err() {
-                break;
-            }
-        }
-    });
-    for line in &lines {
-        writeln!(stdin, "{line}").unwrap();
-        stdin.flush().unwrap();
-        let got = rx
-            .recv_timeout(std::time::Duration::from_secs(30))
-            .unwrap_or_else(|_| panic!("no output for {line:?} while the pipe is open"));
+    let (mut child, mut stdin, rx) = spawn_fed(&["decode", "-", "--jobs", "4"]);
+    feed_line_by_line(&mut stdin, &rx, &lines, |_line, got| {
         assert!(got.starts_with("{\"t\": "), "{got:?}");
-    }
+    });
     drop(stdin);
     assert!(child.wait().unwrap().success());
 }

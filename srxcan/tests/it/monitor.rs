@@ -6,8 +6,8 @@
 //! Nothing here waits for a fixed time: every wait polls for what the screen
 //! or the output should show, with a generous timeout that only a hang hits.
 
-use crate::support::{BIN, gen_log, scratch};
-use std::io::{BufRead, BufReader, Write};
+use crate::support::{BIN, gen_log, scratch, spawn_fed};
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -198,23 +198,7 @@ fn stats_of_a_pipe_prints_a_running_report_while_the_pipe_is_still_open() {
     let log = gen_log(&d, 2000);
     let body = std::fs::read_to_string(&log).unwrap();
     let lines: Vec<&str> = body.lines().collect();
-    let mut child = Command::new(BIN)
-        .args(["stats", "-", "--every", "0.2"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut stdin = child.stdin.take().unwrap();
-    let stdout = child.stdout.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines() {
-            if tx.send(line.unwrap_or_default()).is_err() {
-                break;
-            }
-        }
-    });
+    let (mut child, mut stdin, rx) = spawn_fed(&["stats", "-", "--every", "0.2"]);
     for l in &lines[..1000] {
         writeln!(stdin, "{l}").unwrap();
     }

@@ -1,7 +1,7 @@
 //! The `srxcan` binary on logs made by our writers: decode, convert, stats
 //! and play on either format, stdin, and bad input.
 
-use crate::support::{BIN, gen_log, run, scratch, text};
+use crate::support::{BIN, feed_line_by_line, gen_log, run, scratch, spawn_fed, text};
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::CandumpWriter;
 use srx_driver::log::mcap::McapReader;
@@ -225,8 +225,6 @@ fn decode_reads_standard_input() {
 fn decode_of_a_pipe_prints_each_frame_while_the_pipe_is_still_open() {
     // Regression: `candump -L can0 | srxcan decode -` printed nothing until
     // candump ended (frames were held for a batch).
-    use std::io::{BufRead, BufReader, Write};
-    use std::process::{Command, Stdio};
     let d = scratch("replay-live");
     let log = gen_log(&d, 3);
     let lines: Vec<String> = std::fs::read_to_string(&log)
@@ -234,32 +232,11 @@ fn decode_of_a_pipe_prints_each_frame_while_the_pipe_is_still_open() {
         .lines()
         .map(str::to_owned)
         .collect();
-    let mut child = Command::new(BIN)
-        .args(["decode", "-", "--format", "text"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut stdin = child.stdin.take().unwrap();
-    let stdout = child.stdout.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines() {
-            if tx.send(line.unwrap_or_default()).is_err() {
-                break;
-            }
-        }
-    });
+    let (mut child, mut stdin, rx) = spawn_fed(&["decode", "-", "--format", "text"]);
     // One line in, one decoded line out, with the pipe still open.
-    for line in &lines {
-        writeln!(stdin, "{line}").unwrap();
-        stdin.flush().unwrap();
-        let got = rx
-            .recv_timeout(std::time::Duration::from_secs(30))
-            .unwrap_or_else(|_| panic!("no output for {line:?} while the pipe is open"));
+    feed_line_by_line(&mut stdin, &rx, &lines, |line, got| {
         assert!(!got.is_empty(), "{line:?}");
-    }
+    });
     drop(stdin);
     assert!(child.wait().unwrap().success());
 }

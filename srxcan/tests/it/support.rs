@@ -1,8 +1,12 @@
-//! What the modules share: the binary under test, running it, a scratch
-//! folder per test and a generated log.
+//! What the modules share: the binary under test, running it (to the end,
+//! or fed through a pipe while it prints), a scratch folder per test and a
+//! generated log.
 
+use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Child, ChildStdin, Command, Output, Stdio};
+use std::sync::mpsc::{Receiver, channel};
+use std::time::Duration;
 
 /// The `srxcan` binary this package builds.
 pub const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
@@ -10,6 +14,44 @@ pub const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
 /// `srxcan ARGS`, run to the end.
 pub fn run(args: &[&str]) -> Output {
     Command::new(BIN).args(args).output().expect("srxcan runs")
+}
+
+/// `srxcan ARGS` with a pipe on its standard input, kept open: the child,
+/// that pipe, and the lines of its standard output as they come (standard
+/// error is dropped).
+pub fn spawn_fed(args: &[&str]) -> (Child, ChildStdin, Receiver<String>) {
+    let mut child = Command::new(BIN)
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("srxcan runs");
+    let stdin = child.stdin.take().expect("a piped stdin");
+    let stdout = child.stdout.take().expect("a piped stdout");
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines() {
+            if tx.send(line.unwrap_or_default()).is_err() {
+                break;
+            }
+        }
+    });
+    (child, stdin, rx)
+}
+
+/// Writes `lines` one at a time to `stdin`, the pipe left open, and after
+/// each waits (30 s at most) for the line of output it makes, which
+/// `check(input line, output line)` asserts on.
+pub fn feed_line_by_line(stdin: &mut ChildStdin, out: &Receiver<String>, lines: &[String], check: impl Fn(&str, &str)) {
+    for line in lines {
+        writeln!(stdin, "{line}").unwrap();
+        stdin.flush().unwrap();
+        let got = out
+            .recv_timeout(Duration::from_secs(30))
+            .unwrap_or_else(|_| panic!("no output for {line:?} while the pipe is open"));
+        check(line, &got);
+    }
 }
 
 /// Output bytes as text (lossy).
