@@ -5,7 +5,9 @@
 //! truncation). The reads run in this process, so an abort (as a failed
 //! allocation is) would kill the test binary.
 
-use srx_testkit::alloc::{LargestAlloc, largest, reset_largest};
+mod damage;
+
+use srx_testkit::alloc::LargestAlloc;
 use std::io::Cursor;
 use std::sync::OnceLock;
 
@@ -155,21 +157,8 @@ proptest! {
         cut in prop::option::weighted(0.3, any::<prop::sample::Index>()),
     ) {
         let mut bytes = blf(if stored { 0 } else { 6 }).to_vec();
-        for (at, v) in &edits {
-            let i = 144 + at.index(bytes.len() - 144);
-            bytes[i] = *v;
-        }
-        if let Some(c) = cut {
-            bytes.truncate(144 + c.index(bytes.len() - 144));
-        }
-        reset_largest();
-        let strict = read(bytes.clone(), false);
-        if let Some(e) = &strict.err {
-            prop_assert!(e.to_string().contains("offset"), "{}", e);
-        }
-        let lenient = read(bytes, true);
-        prop_assert!(lenient.err.is_none(), "lenient: {:?}", lenient.err);
-        prop_assert!(largest() <= ALLOC_BOUND, "allocated {}", largest());
+        damage::damage(&mut bytes, 144, &edits, cut);
+        damage::strict_names_the_offset_lenient_has_no_error(bytes, ALLOC_BOUND, |b, lenient| read(b, lenient).err)?;
     }
 
     /// A length field (a container's or an inner object's size) set to any
@@ -199,14 +188,7 @@ proptest! {
             offs[which.index(offs.len())] + 8
         };
         bytes[field..field + 4].copy_from_slice(&size.to_le_bytes());
-        reset_largest();
-        let o = read(bytes.clone(), false);
-        if let Some(e) = &o.err {
-            prop_assert!(e.to_string().contains("offset"), "{}", e);
-        }
-        let l = read(bytes, true);
-        prop_assert!(l.err.is_none(), "lenient: {:?}", l.err);
-        prop_assert!(largest() <= ALLOC_BOUND, "allocated {}", largest());
+        damage::strict_names_the_offset_lenient_has_no_error(bytes, ALLOC_BOUND, |b, lenient| read(b, lenient).err)?;
     }
 
     /// A file cut anywhere after its header: the frames before the tear,

@@ -11,7 +11,9 @@
 #[path = "it/mf4_build.rs"]
 mod mf4_build;
 
-use srx_testkit::alloc::{LargestAlloc, largest, reset_largest};
+mod damage;
+
+use srx_testkit::alloc::LargestAlloc;
 use std::io::Cursor;
 use std::sync::OnceLock;
 
@@ -165,21 +167,8 @@ proptest! {
         cut in prop::option::weighted(0.3, any::<prop::sample::Index>()),
     ) {
         let mut bytes = files()[which].clone();
-        for (at, v) in &edits {
-            let i = HEADER_END + at.index(bytes.len() - HEADER_END);
-            bytes[i] = *v;
-        }
-        if let Some(c) = cut {
-            bytes.truncate(HEADER_END + c.index(bytes.len() - HEADER_END));
-        }
-        reset_largest();
-        let strict = read(bytes.clone(), false);
-        if let Some(e) = &strict.err {
-            prop_assert!(e.to_string().contains("offset"), "{}", e);
-        }
-        let lenient = read(bytes, true);
-        prop_assert!(lenient.err.is_none(), "lenient: {:?}", lenient.err);
-        prop_assert!(largest() <= DATA_BOUND, "allocated {}", largest());
+        damage::damage(&mut bytes, HEADER_END, &edits, cut);
+        damage::strict_names_the_offset_lenient_has_no_error(bytes, DATA_BOUND, |b, lenient| read(b, lenient).err)?;
     }
 
     /// A length field (a block's length or link count, a DZ block's sizes,
@@ -212,14 +201,7 @@ proptest! {
         if p + w <= bytes.len() {
             bytes[p..p + w].copy_from_slice(&size.to_le_bytes()[..w]);
         }
-        reset_largest();
-        let o = read(bytes.clone(), false);
-        if let Some(e) = &o.err {
-            prop_assert!(e.to_string().contains("offset"), "{}", e);
-        }
-        let l = read(bytes, true);
-        prop_assert!(l.err.is_none(), "lenient: {:?}", l.err);
-        prop_assert!(largest() <= ALLOC_BOUND, "allocated {}", largest());
+        damage::strict_names_the_offset_lenient_has_no_error(bytes, ALLOC_BOUND, |b, lenient| read(b, lenient).err)?;
     }
 
     /// Our sorted file (metadata first, then the data of the data, error and
