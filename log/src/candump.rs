@@ -56,6 +56,7 @@
 //! is truncated, as the kernel's `SO_TIMESTAMP` is), upper-case hex, and a
 //! `\n` after each line. `canplayer`, `log2asc` and python-can read it.
 
+use crate::text_line::read_capped_line;
 use srx_protocol::frame::{
     CAN_MAX_LEN, CANFD_MAX_LEN, EFF_MAX_ID, Frame, FrameError, FrameKind, POW10, SFF_MAX_ID, Timestamp, is_valid_fd_len,
 };
@@ -368,38 +369,9 @@ impl<R: BufRead> CandumpReader<R> {
     /// the end of input, `Ok(Some(true))` when the line was too long (its
     /// bytes are consumed but not kept).
     fn read_line(&mut self) -> io::Result<Option<bool>> {
-        self.line.clear();
-        let mut too_long = false;
-        let mut any = false;
-        loop {
-            let buf = match self.inner.fill_buf() {
-                Ok(b) => b,
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
-                Err(e) => return Err(e),
-            };
-            if buf.is_empty() {
-                if !any {
-                    return Ok(None);
-                }
-                break;
-            }
-            any = true;
-            let (chunk, used, done) = match find_newline(buf) {
-                Some(i) => (&buf[..i], i + 1, true),
-                None => (buf, buf.len(), false),
-            };
-            if !too_long {
-                if self.line.len() + chunk.len() > MAX_LINE_LEN {
-                    too_long = true;
-                } else {
-                    self.line.extend_from_slice(chunk);
-                }
-            }
-            self.inner.consume(used);
-            if done {
-                break;
-            }
-        }
+        let Some(too_long) = read_capped_line(&mut self.inner, &mut self.line, MAX_LINE_LEN, find_newline)? else {
+            return Ok(None);
+        };
         self.line_no += 1;
         if self.line.last() == Some(&b'\r') {
             self.line.pop();

@@ -28,8 +28,8 @@
 //! are ignored in both modes, as the tools that write them expect.
 
 use crate::mcap::FrameDir;
-use crate::text_line::trim;
 pub use crate::text_line::{MAX_TEXT_LINE, TextErrorKind};
+use crate::text_line::{read_capped_line, trim};
 use crate::{asc, pycsv, trc};
 use srx_protocol::frame::{Frame, Timestamp};
 use std::io::{self, BufRead};
@@ -282,38 +282,12 @@ impl<R: BufRead> TextReader<R> {
     /// One line into `self.line` (without `\n`); `Ok(Some(true))` when it
     /// was too long (consumed, not kept).
     fn read_line(&mut self) -> io::Result<Option<bool>> {
-        self.line.clear();
-        let mut too_long = false;
-        let mut any = false;
-        loop {
-            let buf = match self.inner.fill_buf() {
-                Ok(b) => b,
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
-                Err(e) => return Err(e),
-            };
-            if buf.is_empty() {
-                if !any {
-                    return Ok(None);
-                }
-                break;
-            }
-            any = true;
-            let (chunk, used, done) = match memchr::memchr(b'\n', buf) {
-                Some(i) => (&buf[..i], i + 1, true),
-                None => (buf, buf.len(), false),
-            };
-            if !too_long {
-                if self.line.len() + chunk.len() > MAX_TEXT_LINE {
-                    too_long = true;
-                } else {
-                    self.line.extend_from_slice(chunk);
-                }
-            }
-            self.inner.consume(used);
-            if done {
-                break;
-            }
-        }
+        let Some(too_long) = read_capped_line(&mut self.inner, &mut self.line, MAX_TEXT_LINE, |b| {
+            memchr::memchr(b'\n', b)
+        })?
+        else {
+            return Ok(None);
+        };
         self.line_no += 1;
         if self.line_no == 1 && self.line.starts_with(b"\xEF\xBB\xBF") {
             self.line.drain(..3);

@@ -1,18 +1,66 @@
 //! What the line parsers of the text formats share: the line a parser
 //! returns ([`Parsed`], [`LineResult`]), what can be wrong with a line
 //! ([`TextErrorKind`]), and the byte-level lexing helpers (trimming, tokens,
-//! decimal and hex numbers, DLCs, times). The formats ([`crate::asc`],
+//! decimal and hex numbers, DLCs, times), and reading one length-capped line
+//! ([`read_capped_line`], for this and the candump reader). The formats ([`crate::asc`],
 //! [`crate::trc`], [`crate::pycsv`]) build on this; [`crate::text`]'s reader
 //! drives them, so neither imports the other.
 
 use crate::mcap::FrameDir;
 use srx_protocol::frame::{Frame, Timestamp};
 use std::fmt;
+use std::io::{self, BufRead};
 
 /// Longest line the text readers take, in bytes. The longest valid line, an
 /// ASC CAN FD frame of 64 bytes with a message name and all trailing fields,
 /// is well under 1000 bytes.
 pub const MAX_TEXT_LINE: usize = 4096;
+
+/// Reads one line of `input` into `line` (emptied first; without its `\n`,
+/// found by `find_newline`). `Ok(None)` at the end of input, `Ok(Some(true))`
+/// when the line was longer than `max` bytes: it is consumed, not kept, so
+/// a damaged file without newlines never grows `line` beyond `max`.
+#[inline]
+pub(crate) fn read_capped_line<R: BufRead>(
+    input: &mut R,
+    line: &mut Vec<u8>,
+    max: usize,
+    find_newline: impl Fn(&[u8]) -> Option<usize>,
+) -> io::Result<Option<bool>> {
+    line.clear();
+    let mut too_long = false;
+    let mut any = false;
+    loop {
+        let buf = match input.fill_buf() {
+            Ok(b) => b,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e),
+        };
+        if buf.is_empty() {
+            if !any {
+                return Ok(None);
+            }
+            break;
+        }
+        any = true;
+        let (chunk, used, done) = match find_newline(buf) {
+            Some(i) => (&buf[..i], i + 1, true),
+            None => (buf, buf.len(), false),
+        };
+        if !too_long {
+            if line.len() + chunk.len() > max {
+                too_long = true;
+            } else {
+                line.extend_from_slice(chunk);
+            }
+        }
+        input.consume(used);
+        if done {
+            break;
+        }
+    }
+    Ok(Some(too_long))
+}
 
 /// What is wrong with a line of a text log.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
