@@ -427,6 +427,33 @@ impl LogError {
     }
 }
 
+/// How a read of a BLF or MDF 4 file ended ([`crate::blf::BlfReader::end`],
+/// [`crate::mf4::MdfReader::end`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReadEnd {
+    /// The whole file was read.
+    Complete,
+    /// The file ends inside (or right before) the unit at file offset
+    /// `offset`, a BLF container (also for a torn object inside the last
+    /// container) or an MDF block: everything before it was read.
+    Truncated {
+        /// File offset \[bytes\] of the torn container or block.
+        offset: u64,
+        /// Length of the file \[bytes\] (the bytes read).
+        file_len: u64,
+    },
+}
+
+impl ReadEnd {
+    /// `(offset, file_len)` of a truncated read; `None` for a complete one.
+    pub fn truncation(self) -> Option<(u64, u64)> {
+        match self {
+            ReadEnd::Truncated { offset, file_len } => Some((offset, file_len)),
+            ReadEnd::Complete => None,
+        }
+    }
+}
+
 /// Why [`LogReader::for_each`] stopped early.
 #[derive(Debug)]
 pub enum Stop<E> {

@@ -8,7 +8,7 @@ use crate::candump::{CandumpReader, LineErrorKind};
 use crate::mcap::FrameDir;
 use crate::mcap::{self, McapError, McapFrameReader};
 use crate::mf4::{self, MdfError, MdfReader};
-use crate::read::{LogError, LogFormat, LogRecord, MCAP_IFACE, Place};
+use crate::read::{LogError, LogFormat, LogRecord, MCAP_IFACE, Place, ReadEnd};
 use crate::text::{TextFormat, TextReader};
 use srx_protocol::frame::{Frame, Timestamp};
 use std::io::{BufRead, Read, Seek};
@@ -193,10 +193,7 @@ impl<R: BufRead> ChannelLog for BlfReader<R> {
         }
     }
     fn torn_end(&self) -> Option<(u64, u64)> {
-        match self.end() {
-            Some(blf::ReadEnd::Truncated { offset, file_len }) => Some((offset, file_len)),
-            _ => None,
-        }
+        self.end().and_then(ReadEnd::truncation)
     }
     fn log_error(name: &str, source: BlfError) -> LogError {
         LogError::Blf {
@@ -239,10 +236,7 @@ impl<R: Read + Seek> ChannelLog for MdfReader<R> {
         }
     }
     fn torn_end(&self) -> Option<(u64, u64)> {
-        match self.end() {
-            Some(mf4::ReadEnd::Truncated { offset, file_len }) => Some((offset, file_len)),
-            _ => None,
-        }
+        self.end().and_then(ReadEnd::truncation)
     }
     fn log_error(name: &str, source: MdfError) -> LogError {
         LogError::Mdf {

@@ -5,6 +5,7 @@ use super::object::*;
 use super::systemtime::systemtime_to_ns;
 use crate::le_bytes::{u16_at, u32_at, u64_at};
 use crate::mcap::FrameDir;
+pub use crate::read::ReadEnd;
 use flate2::{Decompress, FlushDecompress, Status};
 use srx_protocol::frame::{Frame, Timestamp};
 use std::io::{self, BufRead};
@@ -31,23 +32,6 @@ pub struct BlfFrame {
     pub container: u64,
     /// Offset \[bytes\] of the object in that container's decompressed data.
     pub offset: u64,
-}
-
-/// How a read ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ReadEnd {
-    /// The whole file was read.
-    Complete,
-    /// The file ends inside the object (a container, or an object inside the
-    /// last container) that starts at file offset `offset`: every object
-    /// before it was read.
-    Truncated {
-        /// File offset \[bytes\] of the torn object (for an inner object: of
-        /// the container it starts in).
-        offset: u64,
-        /// Length of the file \[bytes\] (the bytes read).
-        file_len: u64,
-    },
 }
 
 /// Errors reading a BLF file; each names the byte offset.

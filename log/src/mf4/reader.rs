@@ -7,6 +7,7 @@ use super::error::{MdfError, bad_data};
 use super::group::{CanGroup, Other, parse_record};
 use crate::le_bytes::{u16_at, u32_at, uint_le};
 use crate::mcap::FrameDir;
+pub use crate::read::ReadEnd;
 use flate2::Decompress;
 use srx_protocol::frame::{Frame, Timestamp};
 use std::io::{Read, Seek, SeekFrom};
@@ -38,21 +39,6 @@ pub struct MdfFrame {
     pub block: u64,
     /// Index of the record in its channel group (0-based).
     pub record: u64,
-}
-
-/// How a read ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ReadEnd {
-    /// The whole file was read.
-    Complete,
-    /// The file ends inside (or before) the block at file offset `offset`:
-    /// what lies before it was read.
-    Truncated {
-        /// File offset \[bytes\] of the block the file ends in.
-        offset: u64,
-        /// Length of the file \[bytes\].
-        file_len: u64,
-    },
 }
 
 /// One data group being read.
