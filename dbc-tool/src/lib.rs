@@ -9,11 +9,14 @@
 //!   `canbusload` computes it.
 //! - [`codegen`]: the generator of `protocol/src/messages_gen.rs`, the typed
 //!   messages of `dbc/srx4ch.dbc` (checked in; a test regenerates and diffs it).
+//! - [`quote`]: file content made safe for a one-line error (srx-log's
+//!   readers use it too).
 
 #![warn(missing_docs)]
 
 pub mod busload;
 pub mod codegen;
 pub mod load;
+pub mod quote;
 
 pub use load::*;

@@ -12,6 +12,7 @@
 //! - [`Database::decode`]: a frame to a [`Decoded`] view that yields
 //!   [`SignalValue`]s lazily: no allocation per frame.
 
+use crate::quote::{quote, quote_cut};
 use srx_protocol::codec::{ByteOrder, SignalSpec, ValueType};
 use srx_protocol::frame::Frame;
 use std::collections::HashMap;
@@ -484,7 +485,7 @@ fn parse_error(text: &str, e: &can_dbc::DbcError) -> DbcError {
             at(
                 line,
                 column,
-                format!("DBC syntax error at '{}'{expected}", truncate(got, 40)),
+                format!("DBC syntax error at '{}'{expected}", quote_cut(got, 40)),
             )
         }
         other => {
@@ -504,23 +505,6 @@ fn parse_error(text: &str, e: &can_dbc::DbcError) -> DbcError {
             at(line, column, format!("DBC not accepted: {other}"))
         }
     }
-}
-
-/// `s` cut after `n` characters, control characters escaped (file content in a one-line error).
-fn truncate(s: &str, n: usize) -> String {
-    let mut out = String::new();
-    for (k, c) in s.chars().enumerate() {
-        if k == n {
-            out.push_str("...");
-            break;
-        }
-        if c.is_control() {
-            out.extend(c.escape_default());
-        } else {
-            out.push(c);
-        }
-    }
-    out
 }
 
 /// Whether a line of DBC text starts a `BO_` definition.
@@ -702,11 +686,6 @@ fn attr_shown(v: &can_dbc::AttributeValue) -> String {
         can_dbc::AttributeValue::Double(d) => d.to_string(),
         can_dbc::AttributeValue::String(s) => format!("\"{}\"", quote(s)),
     }
-}
-
-/// `s` for a one-line message: control characters escaped, cut after 80 characters.
-fn quote(s: &str) -> String {
-    truncate(s, 80)
 }
 
 fn numeric(v: &can_dbc::NumericValue) -> f64 {

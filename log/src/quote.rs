@@ -1,36 +1,6 @@
 //! File content made safe to print in a one-line error: what every reader
-//! of outside bytes uses before it names them in a message.
+//! of outside bytes uses before it names them in a message. One definition
+//! for the whole driver, in srx-dbc (whose DBC loader quotes too; this crate
+//! depends on it, not the other way round), re-exported here.
 
-/// The longest piece of file content [`quote`] shows \[chars\].
-pub const QUOTE_MAX_CHARS: usize = 80;
-
-/// `s` made safe for a one-line message: control characters (including
-/// newlines and ANSI escapes) shown as `\u{..}` escapes, and cut after
-/// [`QUOTE_MAX_CHARS`] characters with `...`.
-pub fn quote(s: &str) -> String {
-    let mut out = String::new();
-    for (n, c) in s.chars().enumerate() {
-        if n == QUOTE_MAX_CHARS {
-            out.push_str("...");
-            break;
-        }
-        if c.is_control() {
-            out.extend(c.escape_default());
-        } else {
-            out.push(c);
-        }
-    }
-    out
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn quote_escapes_control_bytes_and_cuts_long_lines() {
-        assert_eq!(quote("a\x1b[31mb\n"), "a\\u{1b}[31mb\\n");
-        let q = quote(&"x".repeat(100_000));
-        assert_eq!(q.len(), QUOTE_MAX_CHARS + 3);
-    }
-}
+pub use srx_dbc::quote::{QUOTE_MAX_CHARS, quote};
