@@ -316,19 +316,10 @@ pub fn dlc(frame: &Frame) -> u8 {
     if let Some(d) = frame.len8_dlc() {
         return d;
     }
-    let len = frame.len();
-    if frame.kind != FrameKind::Fd || len <= 8 {
-        return len as u8;
+    if frame.kind != FrameKind::Fd {
+        return frame.len() as u8;
     }
-    match len {
-        9..=12 => 9,
-        13..=16 => 10,
-        17..=20 => 11,
-        21..=24 => 12,
-        25..=32 => 13,
-        33..=48 => 14,
-        _ => 15,
-    }
+    crate::text_line::len_to_dlc(frame.len())
 }
 
 fn timestamp(t: Timestamp) -> Result<i64, ArchiveError> {
