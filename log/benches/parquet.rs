@@ -14,65 +14,25 @@ use common::best_of;
 use srx_dbc::Database;
 use srx_log::archive::{ArchiveWriter, prepare_dir};
 use srx_log::candump::{CandumpReader, CandumpWriter};
+use srx_log::synthetic::{CYCLE_OFFSETS_NS, CYCLE_PERIOD_NS, cycle_frames};
 use srx_protocol::frame::{Frame, Timestamp};
-use srx_protocol::messages::*;
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
 
 const FRAMES: usize = 1_000_000;
 
-/// The protocol's cycle as `srxcan gen-log` writes it (without its jitter).
+/// The protocol's cycle as `srxcan gen-log` writes it (without its jitter
+/// and noise).
 fn frames() -> Vec<(Timestamp, Frame)> {
     let mut v = Vec::with_capacity(FRAMES);
     let mut k = 0u64;
     while v.len() < FRAMES {
-        let base = 1_700_000_000_000_000_000 + k * 1_000_000;
-        let s = k as f64 * 1e-3;
-        let mut cycle = vec![
-            Sync::new(k as f64).unwrap().to_frame(),
-            JointState::new(0.8 * (0.5 * s).sin(), 1.2, 2.0 * (0.5 * s).cos())
-                .unwrap()
-                .sealed(k)
-                .to_frame(),
-            JointVelocity::new(0.4 * (0.5 * s).cos(), -0.1, 0.3)
-                .unwrap()
-                .sealed(k)
-                .to_frame(),
-            ForceSensor::new(ForceSensorStatus::Ok, 5.0 * (0.2 * s).sin(), 3.0)
-                .unwrap()
-                .sealed(k)
-                .to_frame(),
-            PsdCamera::new(PsdCameraSpotValid::Seen, 2.0 * (0.5 * s).sin(), -1.5, 60.0)
-                .unwrap()
-                .sealed(k)
-                .to_frame(),
-            TorqueCmd::new(TorqueCmdEnable::On, 2.0 * (0.5 * s).cos(), -(0.3 * s).sin())
-                .unwrap()
-                .sealed(k)
-                .to_frame(),
-        ];
-        if k % 100 == 0 {
-            cycle.push(
-                EcuStatus::new(
-                    EcuStatusState::Enabled,
-                    EcuStatusFaultCode::None,
-                    EcuStatusTorqueActive::On,
-                    EcuStatusAtRest::Moving,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                )
-                .unwrap()
-                .sealed(k / 100)
-                .to_frame(),
-            );
-        }
+        let base = 1_700_000_000_000_000_000 + k * CYCLE_PERIOD_NS;
+        let cycle = cycle_frames(k, (0.0, 0.0)).unwrap();
         for (i, f) in cycle.into_iter().enumerate() {
+            let Some(f) = f else { continue };
             if v.len() < FRAMES {
-                v.push((Timestamp(base + i as u64 * 100_000), f));
+                v.push((Timestamp(base + CYCLE_OFFSETS_NS[i]), f));
             }
         }
         k += 1;

@@ -36,6 +36,8 @@
 //!   dates and Unix time both ways (ASC's date lines, BLF's `SYSTEMTIME`);
 //!   `le_bytes`: bounds-checked little-endian numbers out of byte slices
 //!   (BLF's objects, MF4's blocks and records).
+//! - [`synthetic`]: the protocol's 1 kHz cycle made up (`srxcan gen-log`, the
+//!   Parquet bench).
 
 #![warn(missing_docs)]
 
@@ -47,6 +49,7 @@ pub mod json;
 mod le_bytes;
 pub mod quote;
 pub mod stats;
+pub mod synthetic;
 pub mod text_line;
 
 pub mod asc;

@@ -5,9 +5,10 @@
 //! and smooth signals.
 
 use rand::{Rng, SeedableRng};
-use srx_driver::frame::{Frame, Timestamp};
+use srx_driver::frame::Timestamp;
 use srx_driver::log::candump::CandumpWriter;
-use srx_driver::messages::*;
+use srx_driver::log::synthetic::{CYCLE_OFFSETS_NS, CYCLE_PERIOD_NS, cycle_frames};
+use srx_driver::messages::EncodeError;
 use std::io::{self, BufWriter, Write};
 
 pub fn gen_log_cmd(frames: u64, out: &str, seed: u64, start: f64) -> Result<(), String> {
@@ -28,65 +29,11 @@ pub fn gen_log_cmd(frames: u64, out: &str, seed: u64, start: f64) -> Result<(), 
         _ => format!("{out}: {e}"),
     };
     while written < frames {
-        let base = t0 + k * 1_000_000;
-        let s = k as f64 * 1e-3;
-        let mut cycle: [Option<Frame>; 7] = [None; 7];
-        cycle[0] = Some(Sync::new((k % (1 << 32)) as f64).map_err(bad)?.to_frame());
-        let (q1, q2) = (0.8 * (0.5 * s).sin(), 1.2 + 0.4 * (0.3 * s).cos());
-        let (tau1, tau2) = (2.0 * (0.5 * (s - 1e-3)).cos(), -(0.3 * (s - 1e-3)).sin());
-        cycle[1] = Some(JointState::new(q1, q2, tau1).map_err(bad)?.sealed(k).to_frame());
-        let (qd1, qd2) = (0.4 * (0.5 * s).cos(), -0.12 * (0.3 * s).sin());
-        cycle[2] = Some(JointVelocity::new(qd1, qd2, tau2).map_err(bad)?.sealed(k).to_frame());
-        let fx = 5.0 * (0.2 * s).sin() + rng.random_range(-0.2..0.2);
-        let fy = 3.0 * (0.25 * s).cos() + rng.random_range(-0.2..0.2);
-        cycle[3] = Some(
-            ForceSensor::new(ForceSensorStatus::Ok, fx, fy)
-                .map_err(bad)?
-                .sealed(k)
-                .to_frame(),
-        );
-        let seen = (k / 5000) % 4 != 3;
-        let spot = if seen {
-            PsdCameraSpotValid::Seen
-        } else {
-            PsdCameraSpotValid::NotSeen
-        };
-        cycle[4] = Some(
-            PsdCamera::new(spot, 2.0 * (0.5 * s).sin(), -1.5 * (0.4 * s).cos(), 60.0)
-                .map_err(bad)?
-                .sealed(k)
-                .to_frame(),
-        );
-        cycle[5] = Some(
-            TorqueCmd::new(TorqueCmdEnable::On, 2.0 * (0.5 * s).cos(), -(0.3 * s).sin())
-                .map_err(bad)?
-                .sealed(k)
-                .to_frame(),
-        );
-        if k % 100 == 0 {
-            cycle[6] = Some(
-                EcuStatus::new(
-                    EcuStatusState::Enabled,
-                    EcuStatusFaultCode::None,
-                    EcuStatusTorqueActive::On,
-                    EcuStatusAtRest::Moving,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                )
-                .map_err(bad)?
-                .sealed(k / 100)
-                .to_frame(),
-            );
-        }
-        // Sync at the period boundary, sensors 100-300 us later, the command 500-700 us in.
-        let offsets = [0u64, 100_000, 150_000, 200_000, 250_000, 500_000, 800_000];
+        let base = t0 + k * CYCLE_PERIOD_NS;
+        let noise = (rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2));
+        let cycle = cycle_frames(k, noise).map_err(bad)?;
         // In bus order: Sync, the samples, TorqueCmd, EcuStatus.
-        for i in 0..7usize {
-            let f = &cycle[i];
+        for (i, f) in cycle.iter().enumerate() {
             let Some(f) = f else { continue };
             if written == frames {
                 break;
@@ -96,7 +43,7 @@ pub fn gen_log_cmd(frames: u64, out: &str, seed: u64, start: f64) -> Result<(), 
             } else {
                 rng.random_range(0..100_000)
             };
-            w.write(Timestamp(base + offsets[i] + jitter), "vcan0", f)
+            w.write(Timestamp(base + CYCLE_OFFSETS_NS[i] + jitter), "vcan0", f)
                 .map_err(write_err)?;
             written += 1;
         }

@@ -298,7 +298,6 @@ mod tests {
     use super::*;
     use srx_driver::bus::mem::MemBus;
     use srx_driver::dbc::Database;
-    use srx_driver::messages::*;
 
     #[test]
     fn frames_of_a_memory_bus_reach_the_table() {
@@ -310,21 +309,7 @@ mod tests {
         let rx = spawn_bus(Box::new(net.endpoint()));
         let db = Database::parse(srx_driver::SRX4CH_DBC).unwrap();
         let mut m = Model::new(&db, None).unwrap();
-        let f = EcuStatus::new(
-            EcuStatusState::Enabled,
-            EcuStatusFaultCode::None,
-            EcuStatusTorqueActive::On,
-            EcuStatusAtRest::Moving,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-        )
-        .unwrap()
-        .sealed(1)
-        .to_frame();
+        let f = srx_driver::log::synthetic::enabled_ecu_status(1).unwrap();
         tx.send(&f).unwrap();
         let mut items = Vec::new();
         assert_eq!(rx.take(&mut items, Duration::from_secs(30)), Took::Some);
