@@ -47,13 +47,8 @@ fn read_mdf(file: &[u8]) -> u64 {
 }
 
 fn read_log(file: &[u8]) -> u64 {
-    let mut r = LogReader::from_seekable("bench.mf4", Box::new(Cursor::new(file.to_vec())), false, None).unwrap();
-    let mut sum = 0u64;
-    while let Some(rec) = r.next_record() {
-        let rec = rec.unwrap();
-        sum = sum.wrapping_add(rec.frame.id as u64 ^ rec.t.0 ^ rec.iface.len() as u64);
-    }
-    sum
+    let r = LogReader::from_seekable("bench.mf4", Box::new(Cursor::new(file.to_vec())), false, None).unwrap();
+    common::sum_records(r)
 }
 
 fn main() {

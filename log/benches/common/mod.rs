@@ -6,6 +6,7 @@
 #![allow(dead_code)]
 
 use criterion::Criterion;
+use srx_log::read::LogReader;
 use srx_protocol::frame::{Frame, Timestamp};
 use std::time::{Duration, Instant};
 
@@ -87,4 +88,15 @@ pub fn criterion() -> Criterion {
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(3))
         .configure_from_args()
+}
+
+/// Reads every record of `r` through the one log reader, folding each into
+/// a checksum (so that the reads cannot be optimised away).
+pub fn sum_records(mut r: LogReader) -> u64 {
+    let mut sum = 0u64;
+    while let Some(rec) = r.next_record() {
+        let rec = rec.unwrap();
+        sum = sum.wrapping_add(rec.frame.id as u64 ^ rec.t.0 ^ rec.iface.len() as u64);
+    }
+    sum
 }

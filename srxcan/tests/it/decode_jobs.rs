@@ -3,7 +3,7 @@
 //! other readers), bad lines are named and counted as one thread names and
 //! counts them, and a pipe is still decoded frame by frame.
 
-use crate::support::{BIN, feed_line_by_line, gen_log, run, scratch, spawn_fed, text};
+use crate::support::{BIN, feed_line_by_line, gen_log, gen_log_lines, run, scratch, spawn_fed, text};
 use std::process::{Command, Output, Stdio};
 
 /// `decode` with and without `--jobs 3` give the same output, errors and status.
@@ -103,12 +103,7 @@ fn jobs_on_a_closed_pipe_end_quietly() {
 #[test]
 fn jobs_on_a_pipe_still_print_each_frame_as_it_arrives() {
     let d = scratch("jobs-live");
-    let log = gen_log(&d, 3);
-    let lines: Vec<String> = std::fs::read_to_string(&log)
-        .unwrap()
-        .lines()
-        .map(str::to_owned)
-        .collect();
+    let lines = gen_log_lines(&d, 3);
     let (mut child, mut stdin, rx) = spawn_fed(&["decode", "-", "--jobs", "4"]);
     feed_line_by_line(&mut stdin, &rx, &lines, |_line, got| {
         assert!(got.starts_with("{\"t\": "), "{got:?}");

@@ -1,7 +1,7 @@
 //! The `srxcan` binary on logs made by our writers: decode, convert, stats
 //! and play on either format, stdin, and bad input.
 
-use crate::support::{BIN, feed_line_by_line, gen_log, run, scratch, spawn_fed, text};
+use crate::support::{BIN, feed_line_by_line, gen_log, gen_log_lines, run, scratch, spawn_fed, text};
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::log::candump::CandumpWriter;
 use srx_driver::log::mcap::McapReader;
@@ -226,12 +226,7 @@ fn decode_of_a_pipe_prints_each_frame_while_the_pipe_is_still_open() {
     // Regression: `candump -L can0 | srxcan decode -` printed nothing until
     // candump ended (frames were held for a batch).
     let d = scratch("replay-live");
-    let log = gen_log(&d, 3);
-    let lines: Vec<String> = std::fs::read_to_string(&log)
-        .unwrap()
-        .lines()
-        .map(str::to_owned)
-        .collect();
+    let lines = gen_log_lines(&d, 3);
     let (mut child, mut stdin, rx) = spawn_fed(&["decode", "-", "--format", "text"]);
     // One line in, one decoded line out, with the pipe still open.
     feed_line_by_line(&mut stdin, &rx, &lines, |line, got| {

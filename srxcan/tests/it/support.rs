@@ -77,6 +77,14 @@ pub fn gen_log(d: &Path, n: u64) -> String {
     p
 }
 
+/// The lines of a `d/gen.log` of `n` frames ([`gen_log`]), for feeding one
+/// at a time.
+pub fn gen_log_lines(d: &Path, n: u64) -> Vec<String> {
+    let log = gen_log(d, n);
+    let body = std::fs::read_to_string(&log).unwrap_or_else(|e| panic!("{log}: {e}"));
+    body.lines().map(str::to_owned).collect()
+}
+
 /// Exit 1 and exactly one line on stderr, starting `srxcan: `; that line.
 pub fn one_error_line(o: &Output) -> String {
     let err = text(&o.stderr);
