@@ -12,13 +12,12 @@
 mod common;
 
 use common::{best_of, frames};
-use criterion::{Criterion, Throughput};
+use criterion::Throughput;
 use srx_log::blf::{BlfReader, BlfWriter};
 use srx_log::read::LogReader;
 use srx_protocol::frame::Frame;
 use std::hint::black_box;
 use std::io::Cursor;
-use std::time::Duration;
 
 const FRAMES: usize = 1_000_000;
 
@@ -41,13 +40,8 @@ fn read_blf(file: &[u8]) -> u64 {
 }
 
 fn read_log(file: &[u8]) -> u64 {
-    let mut r = LogReader::from_reader("bench.blf", Box::new(Cursor::new(file.to_vec())), false, None).unwrap();
-    let mut sum = 0u64;
-    while let Some(rec) = r.next_record() {
-        let rec = rec.unwrap();
-        sum = sum.wrapping_add(rec.frame.id as u64 ^ rec.t.0 ^ rec.iface.len() as u64);
-    }
-    sum
+    let r = LogReader::from_reader("bench.blf", Box::new(Cursor::new(file.to_vec())), false, None).unwrap();
+    common::sum_records(r)
 }
 
 fn main() {
@@ -87,20 +81,9 @@ fn main() {
             best_of(3, || drop(black_box(write_blf(black_box(&frames), 1)))),
         ),
     ];
-    let rate = |d: Duration| common::mega_per_s(FRAMES, d);
-    for (what, (wall, cpu)) in runs {
-        println!(
-            "blf {what}: {:>6.2} M frames/s wall, {:>6.2} M frames/s per CPU-second",
-            rate(wall),
-            rate(cpu)
-        );
-    }
+    common::print_rates("blf ", "frames", FRAMES, runs);
 
-    let mut c = Criterion::default()
-        .sample_size(10)
-        .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(3))
-        .configure_from_args();
+    let mut c = common::criterion();
     let mut g = c.benchmark_group("blf");
     g.throughput(Throughput::Elements(FRAMES as u64));
     g.bench_function("read zlib", |b| b.iter(|| read_blf(black_box(&zlib))));

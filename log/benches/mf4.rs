@@ -17,14 +17,13 @@ mod mf4_build;
 mod common;
 
 use common::{best_of, frames};
-use criterion::{Criterion, Throughput};
+use criterion::Throughput;
 use mf4_build::{Options, Store, build};
 use srx_log::mf4::MdfReader;
 use srx_log::read::LogReader;
 use srx_protocol::frame::Frame;
 use std::hint::black_box;
 use std::io::Cursor;
-use std::time::Duration;
 
 const FRAMES: usize = 1_000_000;
 
@@ -48,13 +47,8 @@ fn read_mdf(file: &[u8]) -> u64 {
 }
 
 fn read_log(file: &[u8]) -> u64 {
-    let mut r = LogReader::from_seekable("bench.mf4", Box::new(Cursor::new(file.to_vec())), false, None).unwrap();
-    let mut sum = 0u64;
-    while let Some(rec) = r.next_record() {
-        let rec = rec.unwrap();
-        sum = sum.wrapping_add(rec.frame.id as u64 ^ rec.t.0 ^ rec.iface.len() as u64);
-    }
-    sum
+    let r = LogReader::from_seekable("bench.mf4", Box::new(Cursor::new(file.to_vec())), false, None).unwrap();
+    common::sum_records(r)
 }
 
 fn main() {
@@ -104,20 +98,9 @@ fn main() {
             }),
         ),
     ];
-    let rate = |d: Duration| common::mega_per_s(FRAMES, d);
-    for (what, (wall, cpu)) in runs {
-        println!(
-            "mf4 {what}: {:>6.2} M frames/s wall, {:>6.2} M frames/s per CPU-second",
-            rate(wall),
-            rate(cpu)
-        );
-    }
+    common::print_rates("mf4 ", "frames", FRAMES, runs);
 
-    let mut c = Criterion::default()
-        .sample_size(10)
-        .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(3))
-        .configure_from_args();
+    let mut c = common::criterion();
     let mut g = c.benchmark_group("mf4");
     g.throughput(Throughput::Elements(FRAMES as u64));
     g.bench_function("read transposed DZ", |b| b.iter(|| read_mdf(black_box(&transposed))));
