@@ -63,7 +63,7 @@ cargo build -q -p srx-protocol --no-default-features
 
 step "building the test binaries and the VM runs' release binaries"
 cargo test --workspace --no-run -q
-cargo build --release -q -p srx-app -p srx-sim-ecu -p srx-ecu-conformance
+cargo build --release -q -p srx-app -p srx-ecu-conformance
 
 step "waiting for the provisioning"
 wait_provision

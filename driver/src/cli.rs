@@ -1,4 +1,4 @@
-//! What the three binaries (`srxcan`, `srx-controller`, `srx-sim-ecu`) share
+//! What the binaries (`srxcan`, `srx-controller`, `srx-sim-ecu`, `srx-ecu-conformance`) share
 //! at their edge with the user: checked output, checked durations, the
 //! same-file check, bounded reads and quoting file content in errors.
 //!

@@ -72,8 +72,8 @@ say "building the workspace's test binaries"
 $cargo test --workspace --no-run --message-format=json >"$work/build.json" ||
   die "cargo test --workspace --no-run failed (see above)"
 say "building release srx-controller, srx-sim-ecu and srx-ecu-conformance (the end-to-end runs use them)"
-$cargo build --release -p srx-app -p srx-sim-ecu -p srx-ecu-conformance ||
-  die "cargo build --release -p srx-app -p srx-sim-ecu -p srx-ecu-conformance failed (see above)"
+$cargo build --release -p srx-app -p srx-ecu-conformance ||
+  die "cargo build --release -p srx-app -p srx-ecu-conformance failed (see above)"
 export SRX_BIN_DIR
 SRX_BIN_DIR="${SRX_BIN_DIR:-$(dirname "$work")/release}"
 t_build=$(($(now_ms) - t))

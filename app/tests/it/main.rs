@@ -14,5 +14,7 @@ mod replay_bad_input;
 mod replay_demo;
 mod replay_peer_logs;
 mod run_cli;
+mod sim_ecu_cli;
+mod sim_ecu_fed_inputs;
 mod support;
 mod sweep;

@@ -48,16 +48,18 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 
 /// Who guides the arm, as both processes' command lines take it
-/// (`--person model|browser --http ADDR`): flatten it into a clap parser.
-#[derive(Clone, Copy, Debug, clap::Args)]
+/// (`--person model|browser --http ADDR`): flatten it into a clap parser
+/// (feature `cli`).
+#[derive(Clone, Copy, Debug)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct PersonArgs {
     /// Who guides the arm: the experiment's model person, or a real one in a
     /// browser (open the --http address). A person moves in wall time: use a
     /// realtime or paced clock.
-    #[arg(long, value_enum, default_value_t = PersonChoice::Model)]
+    #[cfg_attr(feature = "cli", arg(long, value_enum, default_value_t = PersonChoice::Model))]
     pub person: PersonChoice,
     /// Where the browser person's page is served (loopback unless you say otherwise).
-    #[arg(long, default_value = "127.0.0.1:8080")]
+    #[cfg_attr(feature = "cli", arg(long, default_value = "127.0.0.1:8080"))]
     pub http: SocketAddr,
 }
 
@@ -69,7 +71,8 @@ impl PersonArgs {
 }
 
 /// `--person`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum PersonChoice {
     /// The experiment file's `[person]` model.
     Model,

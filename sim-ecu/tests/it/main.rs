@@ -4,10 +4,8 @@
 //! `cargo test -p srx-sim-ecu --test it MODULE::`.
 
 mod arm_limits;
-mod cli;
 mod ecu;
 mod experiment_files;
-mod fed_fuzz_inputs;
 mod membus;
 mod physics;
 mod properties;

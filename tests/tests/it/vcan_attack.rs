@@ -12,7 +12,7 @@
 //! `attack_membus.rs` is the same scenario on the memory bus.
 //!
 //! Run with `bash tests/vm/run-tests.sh` (or, after `tests/vm/setup.sh` and
-//! `cargo build --release -p srx-app -p srx-sim-ecu`:
+//! `cargo build --release -p srx-app`:
 //! `SRX_BIN_DIR=target/release cargo test -p srx-tests --test it vcan_attack:: -- --ignored --nocapture`).
 
 use std::path::{Path, PathBuf};
@@ -62,7 +62,7 @@ fn path(rec: &Recording, kin: &srx_arm::model::Kinematics) -> Vec<(u64, [f64; 2]
 #[test]
 #[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
 fn forged_replayed_and_keyless_commands_on_vcan0_are_refused_and_the_path_is_the_unattacked_one() {
-    let bin = bin_dir(&["srx-controller", "srx-sim-ecu"], &["srx-app", "srx-sim-ecu"]);
+    let bin = bin_dir(&["srx-controller", "srx-sim-ecu"], &["srx-app"]);
     let root = workspace_root();
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("vcan_attack");
     std::fs::create_dir_all(&out).unwrap();

@@ -7,7 +7,7 @@
 //! EcuStatus the bus carried.
 //!
 //! Run with `bash tests/vm/run-tests.sh` (or, after `tests/vm/setup.sh` and
-//! `cargo build --release -p srx-app -p srx-sim-ecu -p srx-ecu-conformance`:
+//! `cargo build --release -p srx-app -p srx-ecu-conformance`:
 //! `SRX_BIN_DIR=target/release cargo test -p srx-tests --test it vcan_conformance:: -- --ignored --nocapture`).
 
 use std::path::{Path, PathBuf};
@@ -42,7 +42,7 @@ fn with_the_same_key_the_simulated_ecu_passes_every_conformance_step_on_vcan0_au
 fn conformance_on_vcan0(keyed: bool) {
     let bin = bin_dir(
         &["srx-ecu-conformance", "srx-sim-ecu", "srx-controller"],
-        &["srx-app", "srx-sim-ecu", "srx-ecu-conformance"],
+        &["srx-app", "srx-ecu-conformance"],
     );
     let root = workspace_root();
     let name = if keyed {

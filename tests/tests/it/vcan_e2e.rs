@@ -19,7 +19,7 @@
 //! slower), else from this test binary's own profile dir (`target/debug`).
 //!
 //! Run with `bash tests/vm/run-tests.sh` (or, after `tests/vm/setup.sh` and
-//! `cargo build --release -p srx-app -p srx-sim-ecu`:
+//! `cargo build --release -p srx-app`:
 //! `SRX_BIN_DIR=target/release cargo test -p srx-tests --test it vcan_e2e:: -- --ignored --nocapture`).
 
 use std::path::{Path, PathBuf};
@@ -183,7 +183,7 @@ fn lockstep_copy(experiment: &str) -> PathBuf {
 /// Boots the VM and runs `tests/vm/scenarios/<script>` OUT EXPERIMENT ARGS...
 /// (EXPERIMENT relative to the workspace root, or absolute).
 fn scenario(name: &str, script: &str, experiment: impl AsRef<Path>, args: &[&str]) -> Run {
-    let bin = bin_dir(&["srx-controller", "srx-sim-ecu"], &["srx-app", "srx-sim-ecu"]);
+    let bin = bin_dir(&["srx-controller", "srx-sim-ecu"], &["srx-app"]);
     let root = workspace_root();
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("vcan_e2e").join(name);
     let script = root.join("tests/vm/scenarios").join(script);

@@ -97,7 +97,7 @@ prepare_out() {
   rm -rf "$OUT/rec" "$OUT"/*.log "$OUT"/*.rc "$OUT"/*.stdout "$OUT"/*.stderr
   : >"$OUT/steps.log"
   [ -x "$ctl_bin" ] || fail "$ctl_bin is missing (build it: cargo build -p srx-app)"
-  [ -x "$ecu_bin" ] || fail "$ecu_bin is missing (build it: cargo build -p srx-sim-ecu)"
+  [ -x "$ecu_bin" ] || fail "$ecu_bin is missing (build it: cargo build -p srx-app)"
   command -v candump >/dev/null || fail "candump is missing (can-utils; run bash tests/vm/setup.sh)"
   command -v cansend >/dev/null || fail "cansend is missing (can-utils; run bash tests/vm/setup.sh)"
   [ -d "/sys/class/net/$iface" ] || fail "no interface $iface"
