@@ -7,7 +7,7 @@
 
 mod damage;
 
-use srx_testkit::alloc::LargestAlloc;
+use srx_testkit_io::alloc::LargestAlloc;
 use std::io::Cursor;
 use std::sync::OnceLock;
 

@@ -3,7 +3,7 @@
 //! sizes an allocation by a damaged length. The reads run in this process, so
 //! an abort (as a failed allocation is) would kill the test binary.
 
-use srx_testkit::alloc::{LargestAlloc, largest, reset_largest};
+use srx_testkit_io::alloc::{LargestAlloc, largest, reset_largest};
 use std::io::Cursor;
 use std::sync::OnceLock;
 

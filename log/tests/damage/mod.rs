@@ -5,7 +5,7 @@
 use proptest::prelude::*;
 use proptest::sample::Index;
 use srx_log::read::LogError;
-use srx_testkit::alloc::{largest, reset_largest};
+use srx_testkit_io::alloc::{largest, reset_largest};
 
 /// Sets each of `edits` (an index into the bytes after `header_end`, a
 /// value) and, with `cut`, truncates the file at a point after `header_end`.

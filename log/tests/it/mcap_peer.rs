@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 use srx_log::mcap::{FrameDir, McapWriter, McapWriterOptions};
 use srx_protocol::frame::{Frame, Timestamp};
-use srx_testkit::peers;
+use srx_testkit_io::peers;
 
 #[test]
 fn python_mcap_reads_our_file() {

@@ -7,7 +7,7 @@
 //! feeds a fuzz run's whole corpus instead.
 
 use crate::support::BIN;
-use srx_testkit::fed_inputs::{Feed, inputs};
+use srx_testkit_io::fed_inputs::{Feed, inputs};
 use std::path::{Path, PathBuf};
 
 fn dir(name: &str) -> PathBuf {

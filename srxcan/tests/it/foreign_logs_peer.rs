@@ -23,7 +23,7 @@ use crate::support::run as srxcan;
 use srx_driver::frame::{Frame, FrameKind, Timestamp};
 use srx_driver::log::candump::{CandumpReader, CandumpWriter};
 use srx_driver::log::read::LogReader;
-use srx_testkit::peers;
+use srx_testkit_io::peers;
 
 fn python(py: &Path) -> Command {
     let mut c = Command::new(py);

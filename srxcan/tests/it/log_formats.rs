@@ -84,7 +84,7 @@ fn srxcan_commands_take_an_mf4_file_and_standard_input() {
 /// them unless `SRX_REQUIRE_PEERS` is set.
 #[test]
 fn python_can_and_asammdf_mf4_files_read_back_as_python_can_reads_them() {
-    let Some(py) = srx_testkit::peers::python() else {
+    let Some(py) = srx_testkit_io::peers::python() else {
         return;
     };
     let has = Command::new(&py).args(["-c", "import can, asammdf"]).output();

@@ -23,7 +23,7 @@ struct Tmux {
 impl Tmux {
     /// A detached session of `w` x `h` cells running `sh`, or `None` without tmux.
     fn start(name: &str, w: u16, h: u16) -> Option<Tmux> {
-        let bin = srx_testkit::peers::tmux()?;
+        let bin = srx_testkit_io::peers::tmux()?;
         let t = Tmux {
             bin,
             socket: format!("srxcan-{}-{name}", std::process::id()),

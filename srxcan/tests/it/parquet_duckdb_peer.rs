@@ -14,7 +14,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 use serde_json::Value;
-use srx_testkit::peers;
+use srx_testkit_io::peers;
 
 /// `srxcan ARGS`, which must succeed; its output.
 fn srxcan(args: &[&str]) -> String {

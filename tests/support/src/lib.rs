@@ -13,17 +13,13 @@
 //!   the fake bus it answers on ([`FakeBus`]); neither allocates per cycle.
 //! - [`motion`]: qddot_r (11) against Richardson differences in time along
 //!   sampled motions of the arm and of x_d (the law_* derivative tests).
-//! - [`peers`]: the Python peer checks' interpreter (skipped without a
-//!   `.venv` unless `SRX_REQUIRE_PEERS` is set) and `mcap_check.py`; `tmux`
-//!   for the terminal tests (skipped the same way).
+//! - [`peers`], [`alloc`], [`fed_inputs`]: srx-testkit-io's (the Python
+//!   peers, the largest-allocation allocator, fuzz inputs fed to a binary),
+//!   re-exported here; the CAN crates' tests use srx-testkit-io directly.
 //! - [`sim_ecu`]: the real simulated ECU on its own thread ([`EcuThread`]),
 //!   and the unforced plant's energy step by step.
 //! - [`foxglove`]: Foxglove's JSON-schema rules as checks, and an MCAP
 //!   reader that applies them to every channel and message.
-//! - [`alloc`]: a global allocator that remembers the largest request (the
-//!   damaged-log tests: no reader allocates what a damaged length claims).
-//! - [`fed_inputs`]: the fuzz targets' seeds (damaged too) or a fuzz corpus
-//!   fed to a binary, each run ending with exit 0 or one clear line.
 //! - [`frames`]: the frames an ECU sends (sensor frames sealed for a cycle,
 //!   `EcuStatus`) and decoders of what the controller sends, for test doubles.
 //!
@@ -31,18 +27,16 @@
 //! may use it from its integration tests and benches only: its unit tests in
 //! `src/` would see a second copy of the crate's types.
 
-pub mod alloc;
 pub mod closed_loop;
 pub mod experiments;
 pub mod fake;
-pub mod fed_inputs;
 pub mod foxglove;
 pub mod frames;
 pub mod motion;
-pub mod peers;
 pub mod sim_ecu;
 
 pub use closed_loop::ClosedLoop;
 pub use experiments::{Experiment, LawToml, experiment_path};
 pub use fake::{EcuScript, FakeBus, FakeEcu, FakeLaw, Readings};
 pub use sim_ecu::EcuThread;
+pub use srx_testkit_io::{alloc, fed_inputs, peers};

@@ -32,6 +32,7 @@ pub const RUN_TIMEOUT: Duration = Duration::from_secs(30);
 pub struct Input {
     /// Where it came from, with the damage done to it.
     pub name: String,
+    /// Its bytes, damaged as the name says.
     pub bytes: Vec<u8>,
 }
 
