@@ -10,6 +10,13 @@
 //!   to the end effector, f = K (p_hand - r) - D r_dot, with the experiment's
 //!   `[person]` stiffness and damping;
 //! - `force_n` (a force on the end effector \[N\], base frame) as it is;
+//! - the grip stiffens while the pointer holds still ([`Grip`]): a person who
+//!   has put the pointer on a target and keeps it there is asking for the arm
+//!   to be *there*, and a relaxed 150 N/m spring stops short of it by the
+//!   friction over the stiffness (a few cm); the grip adds a stiffer spring
+//!   (up to [`GRIP_STIFFNESS_MAX_N_PER_M`], reached in [`GRIP_RAMP_S`]) whose
+//!   own force is capped at [`GRIP_FORCE_MAX_N`], and lets go of it at once
+//!   when the pointer moves again;
 //! - either saturated in magnitude (direction kept) at `[person] force_max_n`;
 //! - `release`, or no message for [`STALE_AFTER_S`], lets go: a released hand
 //!   applies zero force at once, a silent one decays to zero with the time
@@ -28,6 +35,23 @@ use srx_arm::model::Vec2;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
+
+/// The pointer counts as holding still while it stays within this distance
+/// of where it came to rest \[m\].
+pub const GRIP_STILL_M: f64 = 0.002;
+/// The grip's extra stiffness at its firmest \[N/m\]: against the plant's
+/// friction and bias (about 2.5 N at the tip in experiment 2) it leaves the
+/// arm under 1 mm from a still pointer.
+pub const GRIP_STIFFNESS_MAX_N_PER_M: f64 = 3000.0;
+/// How long a still pointer takes to bring the grip from relaxed to firmest \[s\].
+pub const GRIP_RAMP_S: f64 = 1.5;
+/// The most force the grip adds to the relaxed spring \[N\]: well under the
+/// contact limits (10 N in experiment 2), so a stiff grip never turns a held
+/// arm into a contact fault when the robot moves it.
+pub const GRIP_FORCE_MAX_N: f64 = 5.0;
+/// The grip's damping per unit of its stiffness \[s\] (as the model person's
+/// co-contraction: D = 0.05 s K), about 0.8 of critical for the arm's tip.
+pub const GRIP_DAMPING_PER_STIFFNESS_S: f64 = 0.05;
 
 /// A hand that sent nothing for this long is treated as gone \[s\].
 pub const STALE_AFTER_S: f64 = 0.5;
@@ -181,6 +205,50 @@ pub struct RemoteHand {
     damping: f64,
     f_max: f64,
     last: Vec2,
+    grip: Grip,
+}
+
+/// The grip that stiffens while the pointer holds still (see the [module docs](self)).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Grip {
+    /// Where the pointer came to rest \[m\], while it holds still.
+    rest: Option<[f64; 2]>,
+    /// The extra stiffness now \[N/m\].
+    stiffness: f64,
+}
+
+impl Grip {
+    /// The grip's force for the pointer at `p`, the tip at `r` moving at `v`,
+    /// `dt` \[s\] after the last step: a spring-damper of the grip's
+    /// stiffness, capped at [`GRIP_FORCE_MAX_N`] (direction kept).
+    pub fn force(&mut self, p: [f64; 2], r: &Vec2, v: &Vec2, dt: f64) -> Vec2 {
+        let still = self
+            .rest
+            .is_some_and(|a| (a[0] - p[0]).hypot(a[1] - p[1]) <= GRIP_STILL_M);
+        if still {
+            let rate = GRIP_STIFFNESS_MAX_N_PER_M / GRIP_RAMP_S;
+            self.stiffness = (self.stiffness + rate * dt.max(0.0)).min(GRIP_STIFFNESS_MAX_N_PER_M);
+        } else {
+            self.rest = Some(p);
+            self.stiffness = 0.0;
+        }
+        let k = self.stiffness;
+        if k <= 0.0 {
+            return Vec2::zeros();
+        }
+        let d = saturate(Vec2::new(p[0], p[1]) - r, GRIP_FORCE_MAX_N / k);
+        saturate(d * k - v * (GRIP_DAMPING_PER_STIFFNESS_S * k), GRIP_FORCE_MAX_N)
+    }
+
+    /// The extra stiffness now \[N/m\] (0: relaxed).
+    pub fn stiffness(&self) -> f64 {
+        self.stiffness
+    }
+
+    /// Lets go: the next hold starts relaxed.
+    pub fn relax(&mut self) {
+        *self = Grip::default();
+    }
 }
 
 impl RemoteHand {
@@ -192,6 +260,7 @@ impl RemoteHand {
             damping,
             f_max,
             last: Vec2::zeros(),
+            grip: Grip::default(),
         }
     }
 
@@ -200,19 +269,35 @@ impl RemoteHand {
     pub fn force(&mut self, r: &Vec2, v: &Vec2, dt: f64) -> Vec2 {
         let state = self.input.read();
         let f = if state.age_s > STALE_AFTER_S && state.command != HandCommand::Released {
+            self.grip.relax();
             self.last * (-dt / DECAY_TIME_S).exp()
         } else {
             match state.command {
-                HandCommand::Released => Vec2::zeros(),
-                HandCommand::Hand(p) => saturate(
-                    (Vec2::new(p[0], p[1]) - r) * self.stiffness - v * self.damping,
-                    self.f_max,
-                ),
-                HandCommand::Force(f) => saturate(Vec2::new(f[0], f[1]), self.f_max),
+                HandCommand::Released => {
+                    self.grip.relax();
+                    Vec2::zeros()
+                }
+                HandCommand::Hand(p) => {
+                    // The relaxed spring on a displacement saturated first, so
+                    // that a pointer however far away pulls with f_max, never
+                    // with an overflow.
+                    let d = saturate(Vec2::new(p[0], p[1]) - r, self.f_max / self.stiffness.max(1e-9));
+                    let relaxed = d * self.stiffness - v * self.damping;
+                    saturate(relaxed + self.grip.force(p, r, v, dt), self.f_max)
+                }
+                HandCommand::Force(f) => {
+                    self.grip.relax();
+                    saturate(Vec2::new(f[0], f[1]), self.f_max)
+                }
             }
         };
         self.last = if f.norm() < 1e-9 { Vec2::zeros() } else { f };
         self.last
+    }
+
+    /// The grip's extra stiffness now \[N/m\] (0: relaxed).
+    pub fn grip_stiffness(&self) -> f64 {
+        self.grip.stiffness()
     }
 
     /// The pointer, if someone is holding the arm by it.
@@ -270,6 +355,40 @@ mod tests {
             "a norm that overflows still saturates: {f}"
         );
         assert!((f[0] + f[1]).abs() < 1e-9 && f[0] > 0.0, "direction kept: {f}");
+    }
+
+    #[test]
+    fn a_pointer_however_far_pulls_with_the_limit_never_with_nothing() {
+        let (input, mut h) = hand();
+        input.set_hand(1, [1e308, 1e308]);
+        let f = h.force(&Vec2::zeros(), &Vec2::zeros(), 0.001);
+        assert!((f.norm() - 20.0).abs() < 1e-9, "{f}");
+        assert!((f[0] - f[1]).abs() < 1e-9 && f[0] > 0.0, "toward the pointer: {f}");
+    }
+
+    #[test]
+    fn a_still_pointer_stiffens_the_grip_until_friction_gives_and_a_moving_one_relaxes_it() {
+        let (input, mut h) = hand();
+        // 2.5 N of friction holds the arm 2 mm short of the pointer: the
+        // relaxed 300 N/m spring gives 0.6 N there.
+        let r = Vec2::new(0.0, 0.0);
+        input.set_hand(1, [0.002, 0.0]);
+        let f0 = h.force(&r, &Vec2::zeros(), 0.002)[0];
+        assert!((f0 - 0.6).abs() < 0.01, "{f0}");
+        let mut f = f0;
+        for _ in 0..(GRIP_RAMP_S / 0.002) as usize {
+            f = h.force(&r, &Vec2::zeros(), 0.002)[0];
+        }
+        assert!(f > 2.5 + 0.6, "held still for {GRIP_RAMP_S} s, the grip pulls {f} N");
+        assert!((h.grip_stiffness() - GRIP_STIFFNESS_MAX_N_PER_M).abs() < 1e-6);
+        // Far off, the grip's part stays under its cap.
+        input.set_hand(1, [0.0021, 0.0]);
+        let far = h.force(&Vec2::new(-0.05, 0.0), &Vec2::zeros(), 0.002)[0];
+        assert!(far <= 300.0 * 0.0521 + GRIP_FORCE_MAX_N + 1e-9, "{far}");
+        // The pointer moves on: the grip lets go at once.
+        input.set_hand(1, [0.05, 0.0]);
+        h.force(&r, &Vec2::zeros(), 0.002);
+        assert_eq!(h.grip_stiffness(), 0.0);
     }
 
     #[test]

@@ -112,6 +112,7 @@ fn start_demo_clocked(
             seed: 1,
             clock,
             browser_person: Some(addr),
+            start_now: false,
             live: None,
             key: None,
         };
@@ -138,7 +139,9 @@ fn connect(addr: SocketAddr) -> Client {
     }
 }
 
-/// The next message of `kind` ("setup", "state", "error"), or `None` when the run is over.
+/// The next message of `kind` ("setup", "state", "error"), or `None` when
+/// the run is over (the `end` message with the summary, which the script
+/// acknowledges as the page does, or the socket's end).
 fn next(ws: &mut Client, kind: &str) -> Option<serde_json::Value> {
     loop {
         match ws.read() {
@@ -147,11 +150,22 @@ fn next(ws: &mut Client, kind: &str) -> Option<serde_json::Value> {
                 if v["type"] == kind {
                     return Some(v);
                 }
+                if v["type"] == "end" && !v["summary"].is_null() {
+                    let _ = ws.send(Message::text(r#"{"seen_end": true}"#));
+                    return None;
+                }
             }
             Ok(_) => {}
             Err(_) => return None,
         }
     }
+}
+
+/// The setup, then the person's Start (the run waits for it).
+fn setup_and_start(ws: &mut Client) -> serde_json::Value {
+    let setup = next(ws, "setup").expect("setup first");
+    send(ws, r#"{"start": true}"#);
+    setup
 }
 
 fn send(ws: &mut Client, text: &str) {
@@ -192,7 +206,7 @@ fn experiment1_a_pushed_arm_enters_the_view_and_the_robot_takes_over() {
     let addr = free_addr();
     let run = start_demo(exp, &dir, addr);
     let mut ws = connect(addr);
-    let setup = next(&mut ws, "setup").expect("setup first");
+    let setup = setup_and_start(&mut ws);
     assert_eq!(setup["experiment"], "visual-tracking");
     assert_eq!(setup["task_space"], "image");
 
@@ -284,7 +298,7 @@ fn experiment2_inside_the_circle_the_robot_yields_while_the_person_guides_to_r_d
     let addr = free_addr();
     let run = start_demo(exp, &dir, addr);
     let mut ws = connect(addr);
-    let setup = next(&mut ws, "setup").expect("setup first");
+    let setup = setup_and_start(&mut ws);
     let r_d = pair(&setup["trajectory"]["position"]);
     let radius = setup["region"]["radius"][0].as_f64().expect("radius");
 
@@ -395,7 +409,7 @@ fn bad_messages_get_an_error_and_never_move_the_arm_beyond_the_force_limit() {
     let run = start_demo(exp, &dir, addr);
     let mut ws = connect(addr);
     let mut other = connect(addr);
-    next(&mut ws, "setup").expect("setup");
+    setup_and_start(&mut ws);
     next(&mut other, "setup").expect("setup");
     let state = http_get(addr, "/state");
     assert!(state.starts_with("HTTP/1.1 200"), "{state}");
@@ -463,6 +477,7 @@ fn the_realtime_demo_keeps_wall_clock_pace_and_reports_its_jitter() {
         seed: 1,
         clock: ClockMode::Realtime,
         browser_person: None,
+        start_now: false,
         live: None,
         key: None,
     };

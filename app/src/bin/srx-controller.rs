@@ -807,13 +807,19 @@ fn demo(a: DemoArgs) -> Result<ExitCode, Error> {
         seed: a.seed,
         clock,
         browser_person: a.person.browser(),
+        start_now: a.person.start_now,
         live: a.live.as_deref().map(live_addr).transpose()?,
         key: load_key(a.key.as_deref())?,
     };
     if browser {
         errln(&format!(
-            "srx-controller: open http://{}/ in a browser and grab the end effector with the mouse",
-            a.person.http
+            "srx-controller: open http://{}/ in a browser{}",
+            a.person.http,
+            if a.person.start_now {
+                " and grab the end effector with the mouse"
+            } else {
+                ", press Start, and grab the end effector with the mouse"
+            }
         ));
     }
     let tty = std::io::stderr().is_terminal();

@@ -217,5 +217,25 @@ fn serve(cli: &Cli) -> Result<(), Error> {
         t.world.r[1],
         t.counters.rejected_auth
     );
+    if let Some((hub, _)) = &live {
+        // The page shows how the arm's side ended (the controller's own
+        // outcome is in its process), and the server waits for it, bounded.
+        let faulted = matches!(
+            t.state,
+            srx_driver::messages::EcuStatusState::Fault | srx_driver::messages::EcuStatusState::Estop
+        );
+        let outcome = if faulted {
+            format!(
+                "the simulated ECU stopped in {:?} at t = {:.3} s",
+                t.state, summary.sim_time_s
+            )
+        } else if summary.completed {
+            "completed".to_string()
+        } else {
+            "stopped".to_string()
+        };
+        hub.end_run(&outcome, faulted, None);
+        hub.await_end_seen(srx_sim_ecu::live::END_SHOWN_MAX);
+    }
     Ok(())
 }

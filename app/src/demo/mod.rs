@@ -86,4 +86,7 @@ pub enum DemoError {
     /// clock (lockstep): a person moves in wall time.
     #[error("--person browser needs --clock realtime or --clock paced: a person moves in wall time")]
     BrowserPersonNeedsWallClock,
+    /// Stopped while waiting for the browser person's Start: nothing ran.
+    #[error("stopped before the person pressed Start on the page: nothing ran")]
+    NotStarted,
 }

@@ -45,8 +45,12 @@ pub struct DemoOptions {
     /// wall-clock pace that a stalled machine pauses instead of faulting).
     pub clock: ClockMode,
     /// A real person from a browser, with the page served at this address,
-    /// instead of the experiment's model person (realtime or paced).
+    /// instead of the experiment's model person (realtime or paced). The run
+    /// waits for the person's Start on the page unless `start_now`.
     pub browser_person: Option<SocketAddr>,
+    /// With a browser person: start at once instead of waiting for the
+    /// page's Start (`--start-now`, for scripts).
+    pub start_now: bool,
     /// Serve the run live to Foxglove (WebSocket) on this address.
     pub live: Option<SocketAddr>,
     /// Authenticate TorqueCmd and ControllerCmd with this key, controller
@@ -61,6 +65,7 @@ impl DemoOptions {
             seed,
             clock: ClockMode::Lockstep,
             browser_person: None,
+            start_now: false,
             live: None,
             key: None,
         }
@@ -107,7 +112,7 @@ pub fn run_parsed(
     progress: Arc<Progress>,
 ) -> Result<Summary, DemoError> {
     let law = cfg.law()?;
-    let started = Instant::now();
+    let mut started = Instant::now();
     let realtime = opts.clock == ClockMode::Realtime;
     let wall_paced = opts.clock.paces();
     if opts.browser_person.is_some() && !wall_paced {
@@ -160,6 +165,21 @@ pub fn run_parsed(
         }
         None => None,
     };
+    // A person at the page: nothing of the experiment runs until they press
+    // Start (the page shows the arm at rest and the regions meanwhile).
+    if let Some((hub, server)) = &live {
+        if !opts.start_now {
+            tracing::info!(
+                "{name}: waiting for the person: open http://{}/ and press Start",
+                server.addr()
+            );
+            if !hub.await_start(&srx_sim_ecu::run::plant_view(&ecu), &stop) {
+                return Err(DemoError::NotStarted);
+            }
+            tracing::info!("{name}: the person pressed Start");
+            started = Instant::now();
+        }
+    }
     let sim_hub = live.as_ref().map(|(h, _)| h.clone());
     let sim_stop = stop.clone();
     let sim = std::thread::Builder::new()
@@ -238,12 +258,24 @@ pub fn run_parsed(
     )?;
     let result = handle.join()?;
     stop.store(true, Ordering::Release);
+    let faulted = matches!(result.outcome, Outcome::Faulted(_));
+    // The page learns how the run ended at once, the figures once drawn.
+    if let Some((hub, _)) = &live {
+        hub.end_run(&crate::analysis::outcome_name(&result.outcome), faulted, None);
+    }
     let sim_result = sim.join().map_err(|_| DemoError::SimPanicked)?;
-    drop(live);
     sim_result.map_err(DemoError::Sim)?;
     let mut outputs = outputs;
     outputs.analysis.authenticated = opts.key.is_some();
-    outputs.finish(name, &result, started)
+    let summary = outputs.finish(name, &result, started)?;
+    if let Some((hub, _)) = &live {
+        hub.end_run(&summary.outcome, faulted, serde_json::to_value(&summary).ok().as_ref());
+        if hub.await_end_seen(srx_sim_ecu::live::END_SHOWN_MAX) {
+            tracing::info!("{name}: the page has shown the run's end");
+        }
+    }
+    drop(live);
+    Ok(summary)
 }
 
 /// Run one experiment headless, for the sweep ([`crate::sweep`]): lockstep,

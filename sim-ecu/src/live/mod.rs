@@ -8,8 +8,10 @@
 //! - `WS /person` sends the setup once, then the state at [`STREAM_HZ`], and
 //!   takes JSON text messages `{"hand_m": [x, y]}`, `{"force_n": [fx, fy]}`,
 //!   `{"release": true}` into the [`HandInput`](crate::hand::HandInput) the
-//!   physics reads. A bad message gets `{"type": "error", "message": ...}`
-//!   and changes nothing.
+//!   physics reads, and `{"start": true}`, `{"seen_end": true}` for the run's
+//!   phase ([`RunPhase`]: a run that waits for its person starts on the
+//!   page's Start; once it is over the page gets the `end` message). A bad
+//!   message gets `{"type": "error", "message": ...}` and changes nothing.
 //!
 //! One module per concern:
 //! - [`view`]: the live state, the plant's side ([`PlantView`]) and the
@@ -35,13 +37,18 @@ pub mod server;
 pub mod setup;
 pub mod view;
 
-pub use hub::{LiveHub, MAX_CLIENTS};
+pub use hub::{EVICT_NEVER_ANSWERED, EVICT_SILENT, LiveHub, MAX_CLIENTS};
 pub use protocol::{
-    MAX_MESSAGE_BYTES, PersonMessage, PersonMessageError, STREAM_HZ, StateMessage, parse_person_message,
+    MAX_HAND_M, MAX_MESSAGE_BYTES, PersonMessage, PersonMessageError, STREAM_HZ, StateMessage, end_message,
+    parse_person_message,
 };
-pub use server::{LiveError, LiveServer, PAGE_HTML};
+pub use server::{LiveError, LiveServer, PAGE_HTML, PING_EVERY, SILENT_DROP};
 pub use setup::{LiveCamera, LiveSetup, RegionShape};
-pub use view::{ControlView, LiveRegion, LiveSafety, PlantView, SeqCell};
+pub use view::{ControlView, LiveRegion, LiveSafety, PlantView, RunPhase, SeqCell};
+
+/// How long a run's page server stays up after the run, for a page to show
+/// its end ([`LiveHub::await_end_seen`]).
+pub const END_SHOWN_MAX: std::time::Duration = std::time::Duration::from_secs(10);
 
 use crate::config::SimConfig;
 use std::net::SocketAddr;
@@ -61,6 +68,10 @@ pub struct PersonArgs {
     /// Where the browser person's page is served (loopback unless you say otherwise).
     #[cfg_attr(feature = "cli", arg(long, default_value = "127.0.0.1:8080"))]
     pub http: SocketAddr,
+    /// With --person browser: start the experiment at once, without waiting
+    /// for a page's Start (for scripts that play the person).
+    #[cfg_attr(feature = "cli", arg(long))]
+    pub start_now: bool,
 }
 
 impl PersonArgs {

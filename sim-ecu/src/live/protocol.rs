@@ -4,11 +4,15 @@
 //! - server to page: the `setup` message once ([`LiveSetup`](super::LiveSetup),
 //!   as JSON), then the `state` message ([`StateMessage`]) at [`STREAM_HZ`];
 //!   an `error` message ([`error_message`]) answers a message it cannot take;
+//!   once the run is over, the `end` message ([`end_message`]): how it ended
+//!   and the summary's figures;
 //! - page to server: one JSON text message per action ([`PersonMessage`]):
-//!   `{"hand_m": [x, y]}`, `{"force_n": [fx, fy]}` or `{"release": true}`,
+//!   `{"hand_m": [x, y]}`, `{"force_n": [fx, fy]}`, `{"release": true}`,
+//!   `{"start": true}` (the person is there: the run may begin) or
+//!   `{"seen_end": true}` (the page has shown the end: the server may go),
 //!   at most [`MAX_MESSAGE_BYTES`] long.
 
-use super::view::{ControlView, PlantView};
+use super::view::{ControlView, PlantView, RunPhase};
 use crate::hand::{HandCommand, HandState};
 use serde::Serialize;
 
@@ -16,6 +20,10 @@ use serde::Serialize;
 pub const STREAM_HZ: f64 = 50.0;
 /// Largest WebSocket message (and frame) taken \[bytes\].
 pub const MAX_MESSAGE_BYTES: usize = 4096;
+/// The farthest from the base a `hand_m` may be \[m\] (per coordinate): the
+/// arm reaches well under a metre; a pointer beyond this is a mistake, and is
+/// refused in words rather than pulling with nothing.
+pub const MAX_HAND_M: f64 = 10.0;
 
 /// One message from the page, checked.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -27,6 +35,10 @@ pub enum PersonMessage {
     Force([f64; 2]),
     /// `{"release": true}`: let go.
     Release,
+    /// `{"start": true}`: the person is at the page: start the run.
+    Start,
+    /// `{"seen_end": true}`: the page has shown the run's end.
+    SeenEnd,
 }
 
 /// Why a message from the page is refused, in words the sender can act on
@@ -54,11 +66,17 @@ pub enum PersonMessageError {
         /// The key.
         key: &'static str,
     },
-    /// `release` is anything but `true`.
-    #[error("release takes true")]
-    ReleaseNotTrue,
+    /// `hand_m` is farther than [`MAX_HAND_M`] from the base.
+    #[error("hand_m [{0}] is far outside the arm's reach: each coordinate within ±{MAX_HAND_M} m")]
+    HandTooFar(String),
+    /// `release`, `start` or `seen_end` is anything but `true`.
+    #[error("{key} takes true")]
+    NotTrue {
+        /// The key.
+        key: &'static str,
+    },
     /// A key the protocol does not have.
-    #[error("unknown key {0:?}: use hand_m, force_n or release")]
+    #[error("unknown key {0:?}: use hand_m, force_n, release, start or seen_end")]
     UnknownKey(String),
 }
 
@@ -77,6 +95,13 @@ fn finite_pair(key: &'static str, v: &serde_json::Value) -> Result<[f64; 2], Per
     Ok(out)
 }
 
+fn only_true(key: &'static str, v: &serde_json::Value, m: PersonMessage) -> Result<PersonMessage, PersonMessageError> {
+    match v.as_bool() {
+        Some(true) => Ok(m),
+        _ => Err(PersonMessageError::NotTrue { key }),
+    }
+}
+
 /// Parses one text message of the `/person` socket.
 pub fn parse_person_message(text: &str) -> Result<PersonMessage, PersonMessageError> {
     let v: serde_json::Value = serde_json::from_str(text).map_err(|e| PersonMessageError::NotJson(e.to_string()))?;
@@ -86,14 +111,27 @@ pub fn parse_person_message(text: &str) -> Result<PersonMessage, PersonMessageEr
         return Err(PersonMessageError::NotOneKey);
     };
     match k.as_str() {
-        "hand_m" => finite_pair("hand_m", v).map(PersonMessage::Hand),
+        "hand_m" => {
+            let p = finite_pair("hand_m", v)?;
+            if p.iter().any(|c| c.abs() > MAX_HAND_M) {
+                return Err(PersonMessageError::HandTooFar(format!("{:e}, {:e}", p[0], p[1])));
+            }
+            Ok(PersonMessage::Hand(p))
+        }
         "force_n" => finite_pair("force_n", v).map(PersonMessage::Force),
-        "release" => match v.as_bool() {
-            Some(true) => Ok(PersonMessage::Release),
-            _ => Err(PersonMessageError::ReleaseNotTrue),
-        },
+        "release" => only_true("release", v, PersonMessage::Release),
+        "start" => only_true("start", v, PersonMessage::Start),
+        "seen_end" => only_true("seen_end", v, PersonMessage::SeenEnd),
         _ => Err(PersonMessageError::UnknownKey(k.clone())),
     }
+}
+
+/// The `end` message: `{"type": "end", "outcome": ..., "faulted": bool,
+/// "summary": {...} or null}`: how the run ended (`"completed"`, or the
+/// fault's line) and, once the figures are drawn, the run's summary (as
+/// `summary.json` has it; null until then).
+pub fn end_message(outcome: &str, faulted: bool, summary: Option<&serde_json::Value>) -> String {
+    serde_json::json!({"type": "end", "outcome": outcome, "faulted": faulted, "summary": summary}).to_string()
 }
 
 /// The `error` message: `{"type": "error", "message": ...}`.
@@ -147,11 +185,19 @@ pub struct StateMessage {
     pub hand_m: Option<[f64; 2]>,
     /// Who holds the arm, as `client` sees it: `"you"`, `"other"` or `"none"`.
     pub holder: &'static str,
+    /// Where the run is ([`RunPhase::name`]): `"waiting"` for the person's
+    /// Start, `"running"`, or `"ended"` (the `end` message says how).
+    pub phase: &'static str,
 }
 
 impl StateMessage {
     /// The state as `client` sees it (0: an HTTP request, which holds nothing).
     pub fn new(p: &PlantView, c: &ControlView, hand: &HandState, client: u64) -> StateMessage {
+        StateMessage::in_phase(p, c, hand, client, RunPhase::Running)
+    }
+
+    /// [`new`](Self::new), in the run's `phase`.
+    pub fn in_phase(p: &PlantView, c: &ControlView, hand: &HandState, client: u64, phase: RunPhase) -> StateMessage {
         let holder = if hand.holder == 0 || hand.command == HandCommand::Released {
             "none"
         } else if hand.holder == client {
@@ -180,6 +226,7 @@ impl StateMessage {
             error: finite2(c.error),
             hand_m,
             holder,
+            phase: phase.name(),
         }
     }
 
@@ -204,6 +251,13 @@ mod tests {
             Ok(PersonMessage::Force([1.0, 2.0]))
         );
         assert_eq!(parse_person_message(r#"{"release": true}"#), Ok(PersonMessage::Release));
+        assert_eq!(parse_person_message(r#"{"start": true}"#), Ok(PersonMessage::Start));
+        assert_eq!(
+            parse_person_message(r#"{"seen_end": true}"#),
+            Ok(PersonMessage::SeenEnd)
+        );
+        let far = parse_person_message(r#"{"hand_m": [1e308, 1e308]}"#).expect_err("refused");
+        assert!(far.to_string().contains("reach"), "{far}");
         for bad in [
             "",
             "nonsense",
@@ -213,6 +267,10 @@ mod tests {
             r#"{"hand_m": [NaN, 1]}"#,
             r#"{"force_n": [1e999, 1]}"#,
             r#"{"release": false}"#,
+            r#"{"start": 1}"#,
+            r#"{"seen_end": "yes"}"#,
+            r#"{"hand_m": [1e308, 1e308]}"#,
+            r#"{"hand_m": [0.1, -11]}"#,
             r#"{"grab": true}"#,
             r#"{"hand_m": [1, 2], "release": true}"#,
             "{}",

@@ -5,8 +5,17 @@
 //! - `GET /` (and `/index.html`) the page;
 //! - `GET /setup`, `GET /state` the setup and state messages as JSON;
 //! - `WS /person` the person protocol ([`super::protocol`]); a plain
-//!   `GET /person` gets `426`, a client past [`MAX_CLIENTS`](super::MAX_CLIENTS) gets `503`;
+//!   `GET /person` gets `426`, an upgrade with a missing or malformed
+//!   `Sec-WebSocket-Key` (or a version other than 13) `400`, a client past
+//!   [`MAX_CLIENTS`](super::MAX_CLIENTS) live ones `503`;
 //! - any other path `404`, any other method `405`.
+//!
+//! Every session pings its client every [`PING_EVERY`] (browsers answer by
+//! themselves); one that answers nothing for [`SILENT_DROP`] is closed, and
+//! one that never answered gives its seat up to a new client first
+//! ([`LiveHub`]'s seats), so half-open sockets never lock the person out.
+//! Once the run is over, each session sends the `end` message (again when
+//! the summary follows).
 //!
 //! Every answer says `Cache-Control: no-store`.
 
@@ -37,6 +46,10 @@ const MAX_WRITE_BUFFER_BYTES: usize = 1 << 20;
 const STOP_POLL: Duration = Duration::from_millis(20);
 /// How long a stopping server waits for its sessions to say goodbye.
 const CLOSE_GRACE: Duration = Duration::from_millis(500);
+/// How often a session pings its client.
+pub const PING_EVERY: Duration = Duration::from_secs(1);
+/// A client that answers nothing (no message, no pong) for this long is closed.
+pub const SILENT_DROP: Duration = Duration::from_secs(5);
 
 /// Errors of the live server: each names the address.
 #[derive(Debug, thiserror::Error)]
@@ -201,18 +214,50 @@ async fn only_get() -> Response {
     text(StatusCode::METHOD_NOT_ALLOWED, "only GET\n")
 }
 
+/// Whether `key` is a Sec-WebSocket-Key as RFC 6455 4.1 has it: 16 bytes
+/// in base64 (22 characters, the last of which carries 2 bits, then `==`).
+fn valid_websocket_key(key: &[u8]) -> bool {
+    const B64: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    key.len() == 24 && key.ends_with(b"==") && key[..22].iter().all(|c| B64.contains(c)) && b"AQgw".contains(&key[21])
+}
+
 async fn person(
     State(hub): State<Arc<LiveHub>>,
+    headers: axum::http::HeaderMap,
     upgrade: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Response {
-    let Ok(upgrade) = upgrade else {
-        return text(
-            StatusCode::UPGRADE_REQUIRED,
-            "/person is a WebSocket: connect with a WebSocket client\n",
-        );
+    let upgrade = match upgrade {
+        Ok(u) => u,
+        Err(
+            WebSocketUpgradeRejection::WebSocketKeyHeaderMissing(_)
+            | WebSocketUpgradeRejection::InvalidWebSocketVersionHeader(_),
+        ) => {
+            return text(
+                StatusCode::BAD_REQUEST,
+                "/person: a WebSocket upgrade needs Sec-WebSocket-Key and Sec-WebSocket-Version: 13\n",
+            );
+        }
+        Err(_) => {
+            return text(
+                StatusCode::UPGRADE_REQUIRED,
+                "/person is a WebSocket: connect with a WebSocket client\n",
+            );
+        }
     };
+    let key_ok = headers
+        .get(header::SEC_WEBSOCKET_KEY)
+        .is_some_and(|k| valid_websocket_key(k.as_bytes()));
+    if !key_ok {
+        return text(
+            StatusCode::BAD_REQUEST,
+            "/person: Sec-WebSocket-Key must be 16 bytes in base64 (RFC 6455)\n",
+        );
+    }
     let Some(seat) = Seat::take(hub) else {
-        return text(StatusCode::SERVICE_UNAVAILABLE, "too many clients\n");
+        return text(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "too many clients: every seat is taken by a live page\n",
+        );
     };
     upgrade
         .max_message_size(MAX_MESSAGE_BYTES)
@@ -226,12 +271,21 @@ async fn person(
 struct Seat {
     hub: Arc<LiveHub>,
     client: u64,
+    evicted: Arc<std::sync::atomic::AtomicBool>,
 }
 
 impl Seat {
     fn take(hub: Arc<LiveHub>) -> Option<Seat> {
-        let client = hub.join()?;
-        Some(Seat { hub, client })
+        let j = hub.join()?;
+        Some(Seat {
+            hub,
+            client: j.client,
+            evicted: j.evicted,
+        })
+    }
+
+    fn evicted(&self) -> bool {
+        self.evicted.load(std::sync::atomic::Ordering::Acquire)
     }
 }
 
@@ -248,6 +302,10 @@ enum SessionEnd {
     Socket(#[from] axum::Error),
     #[error("the client took over {SEND_TIMEOUT:?} to take a message")]
     SendTimeout,
+    #[error("the client answered nothing for {SILENT_DROP:?}")]
+    Silent,
+    #[error("the client gave its seat up to a new one (it never answered, or was silent)")]
+    Evicted,
 }
 
 async fn send(socket: &mut WebSocket, text: String) -> Result<(), SessionEnd> {
@@ -272,19 +330,55 @@ fn too_large(e: &axum::Error) -> bool {
 }
 
 /// The setup, then the state at [`STREAM_HZ`] while the client's messages
-/// move the hand, until the client goes or the hub stops.
+/// move the hand, and the `end` message once the run is over, until the
+/// client goes (or falls silent, or gives its seat up) or the hub stops.
 async fn talk(socket: &mut WebSocket, seat: &Seat) -> Result<(), SessionEnd> {
     let (hub, client) = (&seat.hub, seat.client);
     send(socket, hub.setup_json().to_owned()).await?;
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / STREAM_HZ));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut ping = tokio::time::interval(PING_EVERY);
+    ping.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut heard = tokio::time::Instant::now();
+    let mut end_sent = 0;
     while !hub.stopped() {
         tokio::select! {
-            _ = tick.tick() => send(socket, hub.state_json(client)).await?,
-            received = socket.recv() => match received {
+            _ = tick.tick() => {
+                if seat.evicted() {
+                    return Err(SessionEnd::Evicted);
+                }
+                if heard.elapsed() >= SILENT_DROP {
+                    return Err(SessionEnd::Silent);
+                }
+                send(socket, hub.state_json(client)).await?;
+                let (version, end) = hub.end_json();
+                if version != end_sent {
+                    if let Some(end) = end {
+                        send(socket, end).await?;
+                    }
+                    end_sent = version;
+                }
+            }
+            _ = ping.tick() => {
+                let sent = socket.send(Message::Ping(Vec::new().into()));
+                match tokio::time::timeout(SEND_TIMEOUT, sent).await {
+                    Ok(r) => r?,
+                    Err(_) => return Err(SessionEnd::SendTimeout),
+                }
+            }
+            received = socket.recv() => {
+                if matches!(received, Some(Ok(_))) {
+                    heard = tokio::time::Instant::now();
+                    hub.heard(client);
+                }
+                match received {
                 None | Some(Ok(Message::Close(_))) => return Ok(()),
                 Some(Ok(Message::Text(t))) => match parse_person_message(t.as_str()) {
-                    Ok(m) => hub.apply(client, m),
+                    Ok(m) => {
+                        if let Err(why) = hub.apply(client, m) {
+                            send(socket, error_message(why)).await?;
+                        }
+                    }
                     Err(e) => send(socket, error_message(&e.to_string())).await?,
                 },
                 Some(Ok(Message::Binary(_))) => {
@@ -296,7 +390,8 @@ async fn talk(socket: &mut WebSocket, seat: &Seat) -> Result<(), SessionEnd> {
                     return Ok(());
                 }
                 Some(Err(e)) => return Err(e.into()),
-            },
+                }
+            }
         }
     }
     Ok(())
@@ -431,11 +526,151 @@ mod tests {
         }
     }
 
+    const UPGRADE: &str =
+        "GET /person HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\n";
+
+    /// The status line of the answer to a WebSocket upgrade with `key` (or none).
+    fn upgrade_status(addr: SocketAddr, key: Option<&str>) -> String {
+        let mut s = TcpStream::connect(addr).expect("connect");
+        s.set_read_timeout(Some(Duration::from_secs(3))).expect("timeout");
+        let key = key.map(|k| format!("Sec-WebSocket-Key: {k}\r\n")).unwrap_or_default();
+        write!(s, "{UPGRADE}{key}\r\n").expect("write");
+        let mut buf = [0u8; 512];
+        let n = s.read(&mut buf).unwrap_or(0);
+        String::from_utf8_lossy(&buf[..n])
+            .lines()
+            .next()
+            .unwrap_or("")
+            .to_string()
+    }
+
+    #[test]
+    fn an_upgrade_with_a_missing_or_malformed_key_gets_400_and_a_good_one_101() {
+        let (_hub, server) = start();
+        let addr = server.addr();
+        for key in [
+            None,
+            Some("bad"),
+            Some("dGhlIHNhbXBsZSBub25jZQ"),
+            Some("!!!!!!!!!!!!!!!!!!!!!!=="),
+        ] {
+            let status = upgrade_status(addr, key);
+            assert!(status.starts_with("HTTP/1.1 400"), "key {key:?}: {status:?}");
+        }
+        let ok = upgrade_status(addr, Some("dGhlIHNhbXBsZSBub25jZQ=="));
+        assert!(ok.starts_with("HTTP/1.1 101"), "{ok:?}");
+    }
+
+    #[test]
+    fn idle_half_open_sockets_never_lock_the_person_out() {
+        let (hub, server) = start();
+        let addr = server.addr();
+        // 30 sockets that upgrade and then neither read nor answer a ping, and 30
+        // that connect and send nothing at all.
+        let mut idle: Vec<TcpStream> = Vec::new();
+        for _ in 0..30 {
+            let mut s = TcpStream::connect(addr).expect("connect");
+            write!(s, "{UPGRADE}Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n").expect("write");
+            idle.push(s);
+            idle.push(TcpStream::connect(addr).expect("connect"));
+        }
+        std::thread::sleep(crate::live::hub::EVICT_NEVER_ANSWERED + Duration::from_millis(200));
+        assert!(hub.clients() <= MAX_CLIENTS);
+        // The person gets in at once, and keeps the seat while more idle sockets arrive.
+        let mut person = connect(addr).expect("the person is let in past the idle sockets");
+        assert!(next(&mut person, "setup").is_some());
+        for _ in 0..30 {
+            let mut s = TcpStream::connect(addr).expect("connect");
+            write!(s, "{UPGRADE}Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n").expect("write");
+            idle.push(s);
+        }
+        let until = Instant::now() + Duration::from_secs(3);
+        while Instant::now() < until {
+            assert!(next(&mut person, "state").is_some(), "the person lost the seat");
+        }
+        for _ in 0..20 {
+            let r = request(addr, "GET", "/state");
+            assert!(r.starts_with("HTTP/1.1 200"), "{r:.80}");
+        }
+        person
+            .send(tungstenite::Message::text(r#"{"hand_m": [0.3, 0.2]}"#))
+            .expect("send");
+        let until = Instant::now() + Duration::from_secs(3);
+        loop {
+            let st = next(&mut person, "state").expect("states");
+            if st["holder"] == "you" {
+                break;
+            }
+            assert!(Instant::now() < until, "the hand never arrived");
+        }
+        drop(idle);
+    }
+
+    #[test]
+    fn the_run_waits_for_the_pages_start_and_every_page_gets_its_end() {
+        let (hub, server) = start();
+        let waiter = {
+            let hub = hub.clone();
+            std::thread::spawn(move || {
+                let stop = std::sync::atomic::AtomicBool::new(false);
+                hub.await_start(&crate::live::PlantView::default(), &stop)
+            })
+        };
+        let mut ws = connect(server.addr()).expect("connects");
+        next(&mut ws, "setup").expect("setup");
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while next(&mut ws, "state").expect("state")["phase"] != "waiting" {
+            assert!(Instant::now() < deadline, "never waiting");
+        }
+        ws.send(tungstenite::Message::text(r#"{"hand_m": [0.3, 0.2]}"#))
+            .expect("send");
+        let e = next(&mut ws, "error").expect("refused before Start");
+        assert!(e["message"].as_str().is_some_and(|m| m.contains("Start")), "{e}");
+        assert_eq!(hub.hand().read().command, HandCommand::Released);
+        ws.send(tungstenite::Message::text(r#"{"start": true}"#)).expect("send");
+        assert!(waiter.join().expect("waiter"), "Start starts the run");
+        assert_eq!(hub.phase(), crate::live::RunPhase::Running);
+        // The end, first without the summary, then with it; the page says it saw it.
+        let seen = {
+            let hub = hub.clone();
+            std::thread::spawn(move || {
+                hub.end_run("fault: contact", true, None);
+                std::thread::sleep(Duration::from_millis(100));
+                hub.end_run("fault: contact", true, Some(&serde_json::json!({"max_torque_nm": 3.0})));
+                hub.await_end_seen(Duration::from_secs(5))
+            })
+        };
+        let end = next(&mut ws, "end").expect("the end");
+        assert_eq!(
+            (end["outcome"].as_str(), end["faulted"].as_bool()),
+            (Some("fault: contact"), Some(true))
+        );
+        let end = if end["summary"].is_null() {
+            next(&mut ws, "end").expect("the end with its summary")
+        } else {
+            end
+        };
+        assert_eq!(end["summary"]["max_torque_nm"], 3.0);
+        ws.send(tungstenite::Message::text(r#"{"seen_end": true}"#))
+            .expect("send");
+        assert!(
+            seen.join().expect("thread"),
+            "the server learnt that the page saw the end"
+        );
+    }
+
     #[test]
     fn past_max_clients_a_client_gets_503_and_stop_ends_every_session_at_once() {
         let (hub, server) = start();
         let addr = server.addr();
         let mut clients: Vec<Client> = (0..MAX_CLIENTS).map(|_| connect(addr).expect("connects")).collect();
+        // Live clients: each has answered (a message), so none gives its seat up.
+        for ws in &mut clients {
+            ws.send(tungstenite::Message::text(r#"{"release": true}"#))
+                .expect("send");
+            next(ws, "state").expect("state");
+        }
+        std::thread::sleep(Duration::from_millis(100));
         match connect(addr) {
             Err(tungstenite::Error::Http(r)) => assert_eq!(r.status().as_u16(), 503),
             Err(e) => panic!("{e}"),

@@ -140,6 +140,45 @@ impl LiveRegion {
     }
 }
 
+/// Where the run is, as the page names it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum RunPhase {
+    /// Waiting for the person to press Start: nothing of the experiment runs.
+    Waiting,
+    /// The experiment runs.
+    #[default]
+    Running,
+    /// The run is over (completed, or stopped by a fault); the `end` message says how.
+    Ended,
+}
+
+impl RunPhase {
+    /// `"waiting"`, `"running"`, `"ended"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            RunPhase::Waiting => "waiting",
+            RunPhase::Running => "running",
+            RunPhase::Ended => "ended",
+        }
+    }
+
+    pub(super) fn to_u8(self) -> u8 {
+        match self {
+            RunPhase::Waiting => 0,
+            RunPhase::Running => 1,
+            RunPhase::Ended => 2,
+        }
+    }
+
+    pub(super) fn from_u8(v: u8) -> RunPhase {
+        match v {
+            0 => RunPhase::Waiting,
+            2 => RunPhase::Ended,
+            _ => RunPhase::Running,
+        }
+    }
+}
+
 /// The controller's safety state, as the page names it.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum LiveSafety {

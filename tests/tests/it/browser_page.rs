@@ -70,6 +70,7 @@ fn a_mouse_drag_in_chromium_brings_the_arm_into_view_and_the_robot_takes_over() 
             seed: 1,
             clock: ClockMode::Paced,
             browser_person: Some(addr),
+            start_now: false,
             live: None,
             key: None,
         };
