@@ -75,6 +75,11 @@ async function main() {
 
     await page.goto(o.url, { waitUntil: "load", timeout: 15000 });
     await page.waitForFunction(() => window.srxTest && window.srxTest.lastState() !== null, null, { timeout: 15000 });
+    // A run that waits for its person (the real server) starts on the page's Start button.
+    if ((await page.evaluate(() => window.srxTest.phase())) === "waiting") {
+      await page.locator("#start-btn").click();
+      await page.waitForFunction(() => window.srxTest.phase() === "running", null, { timeout: 10000 });
+    }
     await sleep(1200); // let the plots fill a little, and the rAF rate settle
     const setup = await page.evaluate(() => window.srxTest.setup());
     const s0 = await page.evaluate(() => window.srxTest.lastState());
