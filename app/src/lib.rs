@@ -22,6 +22,10 @@
 //! - [`plot`]: the paper's Fig. 3 and Fig. 4, as PNG and SVG, and the sweep's heatmap.
 //! - [`sweep`]: one experiment over many perturbed runs (friction, camera
 //!   calibration, the person, seeds), in parallel: `sweep.csv` and a heatmap.
+//! - [`stop`]: SIGINT/SIGTERM stop a run like a fault ([`stop::StopRequest`]):
+//!   the arm disabled, the files complete, the outcome "stopped by signal".
+//! - [`verdict`]: how `srx-controller run` ends; a run that never enabled
+//!   says "not enabled: ..." and is never called completed.
 //! - [`acceptance`]: the experiments' acceptance criteria on a [`analysis::Summary`].
 //! - [`sync_clocked`]: the lockstep bus endpoint ([`sync_clocked::SyncClockedBus`]):
 //!   frames stamped with experiment time, for the demo and the soak.
@@ -33,6 +37,8 @@ pub mod analysis;
 pub mod demo;
 pub mod plot;
 pub mod replay;
+pub mod stop;
 pub mod sweep;
 pub mod sync_clocked;
 pub mod trace;
+pub mod verdict;

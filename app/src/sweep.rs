@@ -29,6 +29,7 @@ use crate::acceptance::{self, Criterion};
 use crate::analysis::{Progress, Summary};
 use crate::demo::{self, DemoError};
 use crate::plot::{self, Heatmap, PlotError};
+use crate::stop::StopRequest;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use srx_controller::config::ControllerConfig;
@@ -37,7 +38,7 @@ use srx_controller::law::config::TaskSpace;
 use srx_sim_ecu::SimConfig;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -597,6 +598,12 @@ pub struct SweepReport {
     pub wall: Duration,
     /// Files written.
     pub files: Vec<PathBuf>,
+    /// Runs planned (`rows` has fewer when a signal stopped the sweep).
+    pub planned: usize,
+    /// The signal that stopped the sweep (`SIGINT`, `SIGTERM`), if one did:
+    /// `rows` (and the files) hold the runs that had finished; the runs a
+    /// signal cut short are left out.
+    pub stopped_by: Option<String>,
 }
 
 /// The experiment as the sweep runs it: parsed once, the duration overridden.
@@ -682,6 +689,19 @@ fn heatmap_axes(opts: &SweepOptions, task: TaskSpace) -> (Axis, Axis) {
 /// Run the sweep of the experiment `text` (from `file`) and write
 /// `sweep.csv` and `heatmap.png` (and `.svg`) into `opts.out`.
 pub fn sweep(text: &str, file: &Path, opts: &SweepOptions) -> Result<SweepReport, SweepError> {
+    sweep_until(text, file, opts, &StopRequest::new())
+}
+
+/// [`sweep`] that a signal may stop ([`StopRequest`]): no run starts after
+/// it, the runs under way end at their next cycle and are left out, and
+/// `sweep.csv` and the heatmap are written for the runs that finished
+/// ([`SweepReport::stopped_by`] says so).
+pub fn sweep_until(
+    text: &str,
+    file: &Path,
+    opts: &SweepOptions,
+    stop: &StopRequest,
+) -> Result<SweepReport, SweepError> {
     opts.validate()?;
     let started = Instant::now();
     let base = base(text, file, opts.duration_s)?;
@@ -691,7 +711,7 @@ pub fn sweep(text: &str, file: &Path, opts: &SweepOptions) -> Result<SweepReport
         path: opts.out.clone(),
         source,
     })?;
-    let rows = run_all(&base, &plan, opts.jobs, opts.progress)?;
+    let rows = run_all(&base, &plan, opts.jobs, opts.progress, stop.flag())?;
     let criteria = acceptance::criteria(base.scenario).to_vec();
     let mut report = SweepReport {
         experiment: base.name.clone(),
@@ -703,6 +723,8 @@ pub fn sweep(text: &str, file: &Path, opts: &SweepOptions) -> Result<SweepReport
         jobs: opts.jobs,
         wall: Duration::ZERO,
         files: Vec::new(),
+        planned: plan.len(),
+        stopped_by: stop.signal_name(),
     };
     let csv_path = opts.out.join("sweep.csv");
     std::fs::write(&csv_path, csv(&report)).map_err(|source| SweepError::Io {
@@ -726,6 +748,18 @@ pub fn record_run(
     opts: &SweepOptions,
     index: usize,
 ) -> Result<(Summary, Vec<Criterion>), SweepError> {
+    record_run_until(text, file, opts, index, &StopRequest::new())
+}
+
+/// [`record_run`] that a signal may stop, like the demo's runs
+/// ([`demo::run_parsed_until`]).
+pub fn record_run_until(
+    text: &str,
+    file: &Path,
+    opts: &SweepOptions,
+    index: usize,
+    stop: &StopRequest,
+) -> Result<(Summary, Vec<Criterion>), SweepError> {
     opts.validate()?;
     let base = base(text, file, opts.duration_s)?;
     let plan = plan(opts, heatmap_axes(opts, base.task_space));
@@ -738,23 +772,24 @@ pub fn record_run(
     let (mut cfg, mut sim) = (base.cfg.clone(), base.sim.clone());
     p.apply(&mut cfg, &mut sim, &base.file)?;
     let dir = opts.out.join(format!("run-{index}"));
-    let s = demo::run_parsed(
+    let s = demo::run_parsed_until(
         &base.name,
         &cfg,
         &sim,
         &dir,
         &demo::DemoOptions::lockstep(p.seed),
         Arc::new(Progress::default()),
+        stop,
     )?;
     let c = acceptance::evaluate(&s, base.scenario, base.cycles);
     Ok((s, c))
 }
 
 /// One run: the base experiment perturbed, headless, checked.
-fn run_one(base: &Base, p: &Perturbation) -> Result<(Summary, Vec<Criterion>), DemoError> {
+fn run_one(base: &Base, p: &Perturbation, stop: &AtomicBool) -> Result<(Summary, Vec<Criterion>), DemoError> {
     let (mut cfg, mut sim) = (base.cfg.clone(), base.sim.clone());
     p.apply(&mut cfg, &mut sim, &base.file)?;
-    let s = demo::run_headless(&base.name, &cfg, &sim, p.seed)?;
+    let s = demo::run_headless_until(&base.name, &cfg, &sim, p.seed, stop)?;
     let c = acceptance::evaluate(&s, base.scenario, base.cycles);
     Ok((s, c))
 }
@@ -766,6 +801,7 @@ fn run_all(
     plan: &[(usize, Perturbation)],
     jobs: usize,
     progress: bool,
+    stop: &AtomicBool,
 ) -> Result<Vec<RunRow>, SweepError> {
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
@@ -777,11 +813,18 @@ fn run_all(
             .map(|_| {
                 scope.spawn(|| {
                     loop {
+                        if stop.load(Ordering::Acquire) {
+                            break;
+                        }
                         let index = next.fetch_add(1, Ordering::Relaxed);
                         let Some(&(set, perturbation)) = plan.get(index) else {
                             break;
                         };
-                        let result = run_one(base, &perturbation);
+                        let result = run_one(base, &perturbation, stop);
+                        // A run the signal cut short is no sample of the experiment.
+                        if stop.load(Ordering::Acquire) && result.as_ref().is_ok_and(|(s, _)| s.outcome == "stopped") {
+                            break;
+                        }
                         if let Ok(mut r) = rows.lock() {
                             r.push(RunRow {
                                 index,
@@ -1026,6 +1069,14 @@ impl SweepReport {
             },
             self.jobs
         );
+        if let Some(sig) = &self.stopped_by {
+            let _ = writeln!(
+                s,
+                "  {}: {sig} after {n} of {} runs; the rates below are of those {n}",
+                crate::stop::STOPPED_BY_SIGNAL,
+                self.planned
+            );
+        }
         let ok = self.passed();
         let _ = writeln!(s, "  all criteria   {ok:>6}/{n}  {:>5.1} %", pct(ok));
         for (i, (name, what)) in self.criteria.iter().enumerate() {

@@ -36,7 +36,7 @@ pub use summary::{Jitter, PeakTorque, Summary, outcome_name};
 
 use srx_arm::model::Theta;
 use srx_controller::config::ControllerConfig;
-use srx_controller::cycle::RunResult;
+use srx_controller::cycle::{Outcome, RunResult};
 use srx_controller::law::Scenario;
 use srx_controller::law::config::LawParams;
 use srx_controller::law::potential::PotentialGains;
@@ -140,7 +140,17 @@ impl Analysis {
         };
         Summary {
             experiment: name.to_string(),
-            outcome: outcome_name(&result.outcome),
+            // A run that ran its cycles without the arm ever enabled ran none
+            // of the experiment: never "completed".
+            outcome: match result.outcome {
+                Outcome::Completed if !result.reached_enabled => {
+                    format!(
+                        "not enabled: the arm never reached Enabled in {} cycles",
+                        result.stats.cycles
+                    )
+                }
+                _ => outcome_name(&result.outcome),
+            },
             region_entry_time_s: metrics.entry_time,
             final_error: metrics.final_error,
             final_error_to_r_d: metrics.goal_error,
@@ -181,6 +191,7 @@ impl Analysis {
             records_dropped: dropped,
             security_events: self.authenticated.then_some(result.stats.security_events),
             jitter_us: Jitter::of(&result.stats),
+            stopped_by: None,
             wall_time_s: started.elapsed().as_secs_f64(),
             files,
         }

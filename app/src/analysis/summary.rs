@@ -10,8 +10,13 @@ use srx_controller::stats::RunStats;
 pub struct Summary {
     /// Experiment name.
     pub experiment: String,
-    /// How the run ended ("completed", "stopped" or the fault's message).
+    /// How the run ended ("completed", "stopped", "stopped by signal",
+    /// "not enabled: ..." or the fault's message).
     pub outcome: String,
+    /// The signal that stopped the run (`SIGINT`, `SIGTERM`), when one did:
+    /// the files then hold the part that ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stopped_by: Option<String>,
     /// Experiment time of the switch the scenario is about \[s\]: entering the
     /// robot region (human-robot) or the human region (robot-human).
     pub region_entry_time_s: Option<f64>,

@@ -15,8 +15,11 @@
 //! runs the experiment's duration, disables the arm and exits 0. A fault
 //! exits 3 with the reason and the reaction (quick stop, torque off or
 //! emergency stop); bad input (experiment file, bus) exits 1 with one line;
-//! an operator who does not confirm at the prompt exits 5. SIGINT/SIGTERM
-//! stop the run cleanly (the arm is disabled), exit 0.
+//! an operator who declines at the prompt, or does not answer within
+//! `--confirm-timeout` (60 s), ends the run before it drives anything:
+//! "not enabled: ...", exit 5 (so does any run whose arm never reached
+//! Enabled: it is never called completed). SIGINT/SIGTERM stop the run
+//! cleanly (the arm is disabled), exit 130/143.
 //!
 //! `srx-controller replay LOG --experiment FILE [--tolerance NM] [--out DIR]
 //! [--lenient] [--ack-fault NAME]`: replays a recorded run (candump log,
@@ -39,7 +42,9 @@
 //! Exit status (`srx-controller --help` states it): 0 done, 1 an error (one
 //! line, `srx-controller: error: ...`), 2 a usage error (one line, `...
 //! (see srx-controller COMMAND --help)`), 3 a fault, 4 a replay that
-//! deviates, 5 an enable not confirmed.
+//! deviates, 5 not enabled, 130/143 stopped by SIGINT/SIGTERM (`run`,
+//! `demo`, `replay`, `sweep`: the arm disabled and, for the last three,
+//! `summary.json` and the files of the part that ran written).
 //!
 //! Logs go to stderr, filtered by RUST_LOG (default `info`), coloured only
 //! on a terminal. A failed write to stdout (a full disk) is one line and
@@ -47,6 +52,7 @@
 //! command keeps its exit status.
 
 use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
+use srx_app::verdict::Refusal;
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{ClockMode, Confirmation, ControlLaw, NullSink, Outcome, RecordSink};
 use srx_controller::last_gasp::{self, LastGasp, LastGaspSink};
@@ -111,21 +117,22 @@ impl Error {
 
 const EXIT_STATUS: &str = "\
 Exit status:
-  0  done (run completed or stopped by a signal, the arm disabled; replay within the tolerance; sweep ran)
+  0  done (run completed, the arm disabled; replay within the tolerance; sweep ran)
   1  an error: one line on stderr, `srx-controller: error: ...` (bad input, a bus or file that would not open)
   2  a usage error (an unknown option, a missing or bad argument): one line on stderr,
      `srx-controller: error: ... (see srx-controller COMMAND --help)`
   3  a run or demo experiment ended in a fault
   4  replay: the torques deviate from the log beyond the tolerance
-  5  run: the operator did not confirm enabling at the prompt";
+  5  run: not enabled: the operator declined or did not answer at the prompt, or the arm
+     never reached Enabled (\"not enabled: ...\" on stderr; never called completed)
+  130, 143  run, demo, replay, sweep: stopped by SIGINT or SIGTERM (the arm disabled, the files and
+     summary.json of the part that ran written, outcome \"stopped by signal\")";
 
 /// Exit code of a run that ended in a fault.
-const EXIT_FAULT: u8 = 3;
+const EXIT_FAULT: u8 = srx_app::verdict::EXIT_FAULT;
 /// Exit code of a replay whose torques deviate from the log (or that could
 /// not replay every logged cycle).
 const EXIT_DEVIATION: u8 = 4;
-/// Exit code of a run whose operator did not confirm enabling at the prompt.
-const EXIT_NOT_CONFIRMED: u8 = 5;
 
 /// The human-guided manipulation controller for the SRX-4CH arm over CAN.
 #[derive(Parser)]
@@ -336,6 +343,10 @@ struct RunArgs {
     /// refuses to start. Only with the arm's emergency stop at hand.
     #[arg(long)]
     confirm_enable: bool,
+    /// How long the terminal prompt waits for `enable` [s]: no answer by
+    /// then ends the run, not enabled (exit 5).
+    #[arg(long, value_name = "S", default_value_t = 60.0)]
+    confirm_timeout: f64,
     /// Acknowledge the ECU's latched fault code NAME (e.g. CommandTimeout,
     /// EmergencyStop) from an earlier run, so that the confirmation resets it.
     /// Find the cause first.
@@ -380,10 +391,12 @@ fn main() -> ExitCode {
     };
     // A sweep's runs report their faults in sweep.csv; hundreds of runs'
     // log lines would bury its summary.
+    // The Foxglove server's own lines (the inner address behind our proxy,
+    // each client) would put a second address beside the one we print.
     let default_filter = if matches!(cli.command, Cmd::Sweep(_)) {
         "off"
     } else {
-        "info"
+        "info,foxglove=warn"
     };
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
@@ -494,8 +507,15 @@ fn ack_fault(name: Option<&str>) -> Result<Option<u8>, Error> {
 }
 
 /// The terminal prompt: shows what the loop sees, asks for `enable`.
-/// Anything else stops the run (`refused` is set).
-fn prompt(conf: Arc<Confirmation>, stop: Arc<AtomicBool>, refused: Arc<AtomicBool>, ack: Option<u8>) {
+/// Anything else, no answer within `wait`, or the end of the input stops the
+/// run before it drives anything (`refused` says why).
+fn prompt(
+    conf: Arc<Confirmation>,
+    stop: Arc<AtomicBool>,
+    refused: Arc<std::sync::Mutex<Option<Refusal>>>,
+    ack: Option<u8>,
+    wait: std::time::Duration,
+) {
     use std::io::BufRead;
     let t0 = std::time::Instant::now();
     // Wait for the ECU's status (or show what there is after 2 s).
@@ -536,19 +556,41 @@ fn prompt(conf: Arc<Confirmation>, stop: Arc<AtomicBool>, refused: Arc<AtomicBoo
             v.qd[0], v.qd[1], v.force[0], v.force[1], v.force_status
         ));
     }
-    text.push_str(
-        "type 'enable' and Enter to reset and enable the arm (emergency stop at hand), anything else to stop: ",
-    );
+    text.push_str(&format!(
+        "type 'enable' and Enter within {:.0} s to reset and enable the arm (emergency stop at hand), anything else to stop: ",
+        wait.as_secs_f64()
+    ));
     err_write(&text);
-    let mut line = String::new();
-    let ok = std::io::stdin().lock().read_line(&mut line).is_ok() && line.trim() == "enable";
-    if ok {
-        conf.confirm();
-    } else {
-        errln("srx-controller: not confirmed: stopping without enabling");
-        refused.store(true, std::sync::atomic::Ordering::Release);
-        stop.store(true, std::sync::atomic::Ordering::Release);
+    // The answer is read on a thread of its own, so that no answer ends the
+    // run too (the reader stays blocked on the terminal until the process ends).
+    let (tx, rx) = std::sync::mpsc::channel();
+    let reader = std::thread::Builder::new()
+        .name("srx-prompt-read".into())
+        .spawn(move || {
+            let mut line = String::new();
+            let answer = match std::io::stdin().lock().read_line(&mut line) {
+                Ok(0) | Err(_) => None,
+                Ok(_) => Some(line.trim().to_string()),
+            };
+            let _ = tx.send(answer);
+        });
+    let refusal = match reader.ok().and_then(|_| rx.recv_timeout(wait).ok()) {
+        Some(Some(answer)) if answer == "enable" => {
+            conf.confirm();
+            return;
+        }
+        Some(Some(answer)) => Refusal::Declined(answer),
+        Some(None) => Refusal::NoInput,
+        None => Refusal::Unanswered(wait),
+    };
+    if stop.load(std::sync::atomic::Ordering::Acquire) {
+        return;
     }
+    errln(&format!("\nsrx-controller: not enabled: {refusal}; stopping"));
+    if let Ok(mut r) = refused.lock() {
+        *r = Some(refusal);
+    }
+    stop.store(true, std::sync::atomic::Ordering::Release);
 }
 
 fn run(a: RunArgs) -> Result<ExitCode, Error> {
@@ -602,20 +644,21 @@ fn run(a: RunArgs) -> Result<ExitCode, Error> {
         Some(g) => Box::new(LastGaspSink::new(sink, g.clone())),
         None => sink,
     };
-    let stop = Arc::new(AtomicBool::new(false));
+    let stop_request = Arc::new(srx_app::stop::StopRequest::new());
+    let stop = stop_request.flag().clone();
     // The first signal asks the loop to stop (it disables the arm at the end
     // of its cycle); a second one, if the loop is stuck, sends EmergencyStop
     // and zero torque from here and ends the process (exit 1).
     let mut signals = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM])
         .map_err(|e| Error::Failed(format!("cannot install the signal handler: {e}")))?;
     {
-        let (stop, gasp) = (stop.clone(), gasp.clone());
+        let (stop, gasp) = (stop_request.clone(), gasp.clone());
         std::thread::Builder::new()
             .name("srx-signals".into())
             .spawn(move || {
                 for (n, sig) in signals.forever().enumerate() {
                     if n == 0 {
-                        stop.store(true, std::sync::atomic::Ordering::Release);
+                        stop.request(sig);
                         errln(&format!("srx-controller: signal {sig}: stopping (a second signal stops at once)"));
                         continue;
                     }
@@ -632,14 +675,15 @@ fn run(a: RunArgs) -> Result<ExitCode, Error> {
     spec.loop_cfg.confirmed = a.confirm_enable;
     spec.loop_cfg.ack_fault = ack;
     spec.loop_cfg.auth = key;
-    let refused = Arc::new(AtomicBool::new(false));
+    let refused: Arc<std::sync::Mutex<Option<Refusal>>> = Arc::default();
     if interactive {
         let conf = Arc::new(Confirmation::new());
         spec.confirmation = Some(conf.clone());
         let (stop, refused) = (stop.clone(), refused.clone());
+        let wait = std::time::Duration::from_secs_f64(a.confirm_timeout.max(0.0));
         std::thread::Builder::new()
             .name("srx-prompt".into())
-            .spawn(move || prompt(conf, stop, refused, ack))
+            .spawn(move || prompt(conf, stop, refused, ack, wait))
             .map_err(|e| Error::Failed(format!("cannot start the prompt thread: {e}")))?;
     }
     tracing::info!(
@@ -691,24 +735,23 @@ fn run(a: RunArgs) -> Result<ExitCode, Error> {
             Err(e) => errln(&format!("srx-controller: recording: {e}")),
         }
     }
+    let refusal = refused.lock().ok().and_then(|r| r.clone());
+    let verdict = srx_app::verdict::verdict(&result, refusal.as_ref(), stop_request.exit_code(), a.dry_run);
     let code = match result.outcome {
+        _ if verdict.exit == srx_app::verdict::EXIT_NOT_ENABLED => {
+            errln(&format!("srx-controller: {}", verdict.outcome));
+            ExitCode::from(verdict.exit)
+        }
         Outcome::Completed => {
             say(&format!("run completed: {} cycles", result.stats.cycles));
             ExitCode::SUCCESS
         }
-        Outcome::Stopped if refused.load(std::sync::atomic::Ordering::Acquire) => {
-            say(&format!(
-                "run stopped after {} cycles: enabling not confirmed",
-                result.stats.cycles
-            ));
-            ExitCode::from(EXIT_NOT_CONFIRMED)
-        }
         Outcome::Stopped => {
             say(&format!(
-                "run stopped by signal after {} cycles; arm disabled",
-                result.stats.cycles
+                "run {} after {} cycles; arm disabled",
+                verdict.outcome, result.stats.cycles
             ));
-            ExitCode::SUCCESS
+            ExitCode::from(verdict.exit)
         }
         Outcome::Faulted(f) => {
             let r = f.reaction();
@@ -730,6 +773,15 @@ fn run(a: RunArgs) -> Result<ExitCode, Error> {
         }
         None => Ok(code),
     }
+}
+
+/// SIGINT/SIGTERM stop the demo's, the replay's and the sweep's runs like a
+/// fault (see `srx_app::stop`); the exit status is then 128 + the signal.
+fn signal_stop() -> Result<Arc<srx_app::stop::StopRequest>, Error> {
+    let stop = Arc::new(srx_app::stop::StopRequest::new());
+    srx_app::stop::on_signals(stop.clone(), "srx-controller")
+        .map_err(|e| Error::Failed(format!("cannot install the signal handler: {e}")))?;
+    Ok(stop)
 }
 
 /// `srx-controller demo`: both experiments, a progress bar on a terminal, a table at the end.
@@ -817,8 +869,12 @@ fn demo(a: DemoArgs) -> Result<ExitCode, Error> {
         ));
     }
     let tty = std::io::stderr().is_terminal();
+    let stop = signal_stop()?;
     let mut summaries = Vec::new();
     for exp in chosen {
+        if stop.signal().is_some() {
+            break;
+        }
         let dir = a.out.join(exp.name);
         let progress = Arc::new(Progress::default());
         let cycles = demo::total_cycles(exp)?;
@@ -827,7 +883,7 @@ fn demo(a: DemoArgs) -> Result<ExitCode, Error> {
             let (p, d, name) = (progress.clone(), done.clone(), exp.name);
             std::thread::spawn(move || demo::progress_bar(name, &p, cycles, &d))
         });
-        let result = demo::run_experiment_with(exp, &dir, &opts, progress);
+        let result = demo::run_experiment_until(exp, &dir, &opts, progress, &stop);
         done.store(true, std::sync::atomic::Ordering::Release);
         if let Some(b) = bar {
             let _ = b.join();
@@ -844,6 +900,13 @@ fn demo(a: DemoArgs) -> Result<ExitCode, Error> {
         summaries.push(summary);
     }
     out(&demo::table(&summaries))?;
+    if let Some(code) = stop.exit_code() {
+        errln(&format!(
+            "srx-controller: demo stopped by {}: the arm disabled; the files hold the part that ran",
+            stop.signal_name().unwrap_or_default()
+        ));
+        return Ok(ExitCode::from(code));
+    }
     let failed = summaries.iter().any(|s| s.outcome != "completed");
     Ok(if failed {
         ExitCode::from(EXIT_FAULT)
@@ -863,10 +926,14 @@ fn replay(a: ReplayArgs) -> Result<ExitCode, Error> {
         lenient: a.lenient,
         ack_fault: ack_fault(a.ack_fault.as_deref())?,
     };
-    let report = replay::replay(&opts)?;
+    let stop = signal_stop()?;
+    let report = replay::replay_until(&opts, &stop)?;
     out(&report.to_string())?;
     if let Some(dir) = &opts.out {
         out(&format!("wrote {}", dir.display()))?;
+    }
+    if let Some(code) = stop.exit_code() {
+        return Ok(ExitCode::from(code));
     }
     Ok(if report.passed() {
         ExitCode::SUCCESS
@@ -942,8 +1009,9 @@ fn sweep(a: SweepArgs) -> Result<ExitCode, Error> {
     for w in &cfg.warnings {
         errln(&format!("srx-controller: {w}"));
     }
+    let stop = signal_stop()?;
     if let Some(index) = a.record {
-        let (summary, criteria) = sweep::record_run(&text, &a.experiment, &opts, index)?;
+        let (summary, criteria) = sweep::record_run_until(&text, &a.experiment, &opts, index, &stop)?;
         out(&srx_app::demo::table(std::slice::from_ref(&summary)))?;
         let failed: Vec<&str> = criteria.iter().filter(|c| !c.pass).map(|c| c.name).collect();
         out(&format!(
@@ -955,9 +1023,9 @@ fn sweep(a: SweepArgs) -> Result<ExitCode, Error> {
             },
             opts.out.join(format!("run-{index}")).display()
         ))?;
-        return Ok(ExitCode::SUCCESS);
+        return Ok(stop.exit_code().map_or(ExitCode::SUCCESS, ExitCode::from));
     }
-    let report = sweep::sweep(&text, &a.experiment, &opts)?;
+    let report = sweep::sweep_until(&text, &a.experiment, &opts, &stop)?;
     out(&report.text())?;
-    Ok(ExitCode::SUCCESS)
+    Ok(stop.exit_code().map_or(ExitCode::SUCCESS, ExitCode::from))
 }

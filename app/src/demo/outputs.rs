@@ -8,7 +8,7 @@ use crate::analysis::{Analysis, AnalysisSink, Progress, Summary};
 use crate::plot;
 use crate::trace::{RunTrace, TraceSetup};
 use srx_controller::config::ControllerConfig;
-use srx_controller::cycle::RunResult;
+use srx_controller::cycle::{Outcome, RunResult};
 use srx_controller::law::config::LawParams;
 use srx_controller::law::{Bounds, Scenario};
 use srx_controller::record::scene::fov_on_table;
@@ -46,6 +46,9 @@ pub(crate) struct RunOutputs {
     /// The analysis the summary needs (the runner marks an authenticated run).
     pub(super) analysis: Analysis,
     setup: TraceSetup,
+    /// The signal that stopped the run (its name), when one did: the summary
+    /// says so (set by the runner before [`finish`](Self::finish)).
+    pub(crate) stopped_by: Option<String>,
 }
 
 impl RunOutputs {
@@ -125,6 +128,7 @@ impl RunOutputs {
             recorder,
             analysis,
             setup,
+            stopped_by: None,
         };
         Ok((outputs, sink))
     }
@@ -167,7 +171,11 @@ impl RunOutputs {
             figs.sort();
             files.extend(figs);
         }
-        let summary = self.analysis.summary(name, result, started, recorded.dropped, files);
+        let mut summary = self.analysis.summary(name, result, started, recorded.dropped, files);
+        if result.outcome == Outcome::Stopped && self.stopped_by.is_some() {
+            summary.outcome = crate::stop::STOPPED_BY_SIGNAL.into();
+            summary.stopped_by = self.stopped_by;
+        }
         let json = serde_json::to_string_pretty(&summary).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
         std::fs::write(&summary_path, json + "\n").map_err(|source| DemoError::Io {
             path: summary_path,

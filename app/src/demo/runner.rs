@@ -9,6 +9,7 @@ use super::buses::InlineEcuBus;
 use super::outputs::{RecordExtras, RunOutputs};
 use super::{BuiltinExperiment, DemoError};
 use crate::analysis::{Analysis, AnalysisSink, Progress, Summary};
+use crate::stop::StopRequest;
 use crate::sync_clocked::SyncClockedBus;
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
@@ -95,6 +96,26 @@ pub fn run_experiment_with(
     run_parsed(exp.name, &cfg, &sim_cfg, out, opts, progress)
 }
 
+/// [`run_experiment_with`] that a signal may stop ([`StopRequest`]): the loop
+/// ends its cycle and disables the arm, the recording is finished, and the
+/// summary (outcome "stopped by signal", `stopped_by`) and the figures cover
+/// the part that ran.
+pub fn run_experiment_until(
+    exp: &BuiltinExperiment,
+    out: &Path,
+    opts: &DemoOptions,
+    progress: Arc<Progress>,
+    stop: &StopRequest,
+) -> Result<Summary, DemoError> {
+    let file = Path::new(exp.file);
+    let cfg = ControllerConfig::parse(exp.text, file)?;
+    for w in &cfg.warnings {
+        tracing::warn!("{w}");
+    }
+    let sim_cfg = SimConfig::parse(exp.text, file)?;
+    run_parsed_until(exp.name, &cfg, &sim_cfg, out, opts, progress, stop)
+}
+
 /// [`run_experiment_with`] on an experiment already parsed (and, for the
 /// sweep, changed): `cfg` the controller's view of the file, `sim_cfg` the
 /// simulated ECU's. `name` names the run in logs and the summary.
@@ -105,6 +126,19 @@ pub fn run_parsed(
     out: &Path,
     opts: &DemoOptions,
     progress: Arc<Progress>,
+) -> Result<Summary, DemoError> {
+    run_parsed_until(name, cfg, sim_cfg, out, opts, progress, &StopRequest::new())
+}
+
+/// [`run_parsed`] that `stop` may stop (see [`run_experiment_until`]).
+pub fn run_parsed_until(
+    name: &str,
+    cfg: &ControllerConfig,
+    sim_cfg: &SimConfig,
+    out: &Path,
+    opts: &DemoOptions,
+    progress: Arc<Progress>,
+    stop: &StopRequest,
 ) -> Result<Summary, DemoError> {
     let law = cfg.law()?;
     let started = Instant::now();
@@ -138,8 +172,9 @@ pub fn run_parsed(
     };
 
     // The simulated arm, on its own thread; a real person's hand in place of
-    // the model where the options ask for one.
-    let stop = Arc::new(AtomicBool::new(false));
+    // the model where the options ask for one. It stops once the loop has
+    // ended (and sent its Disable), never before.
+    let sim_stop = Arc::new(AtomicBool::new(false));
     let physics = if realtime {
         PhysicsClock::Realtime
     } else {
@@ -161,7 +196,7 @@ pub fn run_parsed(
         None => None,
     };
     let sim_hub = live.as_ref().map(|(h, _)| h.clone());
-    let sim_stop = stop.clone();
+    let sim_stop_thread = sim_stop.clone();
     let sim = std::thread::Builder::new()
         .name("srx-sim-ecu".into())
         .spawn(move || {
@@ -176,7 +211,7 @@ pub fn run_parsed(
                     tracing::warn!("simulated ECU thread: {w}");
                 }
             }
-            match srx_sim_ecu::run_with_live(&mut sim_bus, &mut ecu, &opts, &sim_stop, sim_hub.as_deref()) {
+            match srx_sim_ecu::run_with_live(&mut sim_bus, &mut ecu, &opts, &sim_stop_thread, sim_hub.as_deref()) {
                 // The controller's endpoint goes when its run ends: that ends ours too.
                 Ok(_) | Err(BusError::Closed { .. }) => Ok(()),
                 Err(e) => Err(e),
@@ -234,15 +269,16 @@ pub fn run_parsed(
         ctl_bus,
         Box::new(PaperLaw::new(law)),
         Box::new(sink),
-        stop.clone(),
+        stop.flag().clone(),
     )?;
     let result = handle.join()?;
-    stop.store(true, Ordering::Release);
+    sim_stop.store(true, Ordering::Release);
     let sim_result = sim.join().map_err(|_| DemoError::SimPanicked)?;
     drop(live);
     sim_result.map_err(DemoError::Sim)?;
     let mut outputs = outputs;
     outputs.analysis.authenticated = opts.key.is_some();
+    outputs.stopped_by = stop.signal_name();
     outputs.finish(name, &result, started)
 }
 
@@ -254,6 +290,18 @@ pub fn run_parsed(
 /// `sim_cfg` and noise `seed` (a test holds that); its `files` is empty and
 /// `wall_time_s` this run's.
 pub fn run_headless(name: &str, cfg: &ControllerConfig, sim_cfg: &SimConfig, seed: u64) -> Result<Summary, DemoError> {
+    run_headless_until(name, cfg, sim_cfg, seed, &AtomicBool::new(false))
+}
+
+/// [`run_headless`] that ends early when `stop` is set (the sweep's signal):
+/// its summary's outcome is then "stopped".
+pub fn run_headless_until(
+    name: &str,
+    cfg: &ControllerConfig,
+    sim_cfg: &SimConfig,
+    seed: u64,
+    stop: &AtomicBool,
+) -> Result<Summary, DemoError> {
     let started = Instant::now();
     let law = cfg.law()?;
     let period_ns = (cfg.period_s() * 1e9).round() as u64;
@@ -265,8 +313,7 @@ pub fn run_headless(name: &str, cfg: &ControllerConfig, sim_cfg: &SimConfig, see
     spec.loop_cfg.confirmed = true;
     spec.loop_cfg.lockstep_timeout = spec.loop_cfg.lockstep_timeout.max(DEMO_LOCKSTEP_TIMEOUT);
     let mut law = PaperLaw::new(law);
-    let stop = AtomicBool::new(false);
-    let result = srx_controller::cycle::run(&mut bus, &mut law, &mut sink, spec.limits, &spec.loop_cfg, &stop);
+    let result = srx_controller::cycle::run(&mut bus, &mut law, &mut sink, spec.limits, &spec.loop_cfg, stop);
     Ok(analysis.summary(name, &result, started, 0, Vec::new()))
 }
 

@@ -79,6 +79,7 @@ pub use srx_driver::log::read::Place;
 
 use crate::analysis::{self, Progress, Summary};
 use crate::demo::{DemoError, RecordExtras, RunOutputs};
+use crate::stop::StopRequest;
 use srx_arm::experiment::ConfigError;
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{self, ClockMode, ControlLaw, NullSink, RecordSink, RunResult};
@@ -276,6 +277,13 @@ impl ReplayOptions {
 /// (see the [module docs](self)). `Err` when the replay cannot run or the log
 /// cannot be read (strict mode); a deviation is a report that did not pass.
 pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
+    replay_until(opts, &StopRequest::new())
+}
+
+/// [`replay`] that a signal may stop ([`StopRequest`]): the loop ends its
+/// cycle, the replayed recording and summary are finished for the cycles
+/// replayed, and the report's outcome is "stopped by signal".
+pub fn replay_until(opts: &ReplayOptions, stop_request: &StopRequest) -> Result<ReplayReport, ReplayError> {
     if !(opts.tolerance_nm.is_finite() && opts.tolerance_nm >= 0.0) {
         return Err(ReplayError::BadTolerance(opts.tolerance_nm));
     }
@@ -294,7 +302,9 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
         lenient: opts.lenient,
     })?;
     let format = src.format().short_name();
-    let stop = Arc::new(AtomicBool::new(false));
+    // One flag for the loop: the bus sets it at the end of the log, a signal
+    // through `stop_request` (which also says which signal it was).
+    let stop: Arc<AtomicBool> = stop_request.flag().clone();
     let mut bus = ReplayBus::new(src, opts.tolerance_nm, stop.clone())?;
     let iface = bus.iface().unwrap_or("replay").to_owned();
     let params = *ctl.params();
@@ -345,6 +355,8 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
             let result = cycle::run(&mut bus, &mut *law, &mut *sink, limits, &loop_cfg, &stop);
             drop(sink);
             let name = cfg.experiment.name.clone();
+            let mut outputs = outputs;
+            outputs.stopped_by = stop_request.signal_name();
             let summary = outputs.finish(&name, &result, started)?;
             (result, Some(summary))
         }
@@ -360,7 +372,10 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
         cycles_not_replayed: b.cycles_not_replayed,
         comparison: b.comparison,
         log_end: b.end,
-        outcome: analysis::outcome_name(&result.outcome),
+        outcome: match stop_request.signal_name() {
+            Some(_) if result.outcome == cycle::Outcome::Stopped => crate::stop::STOPPED_BY_SIGNAL.into(),
+            _ => analysis::outcome_name(&result.outcome),
+        },
         fault_cycle: result.fault_cycle,
         skipped: b.skipped,
         last_skipped: b.last_skipped,
