@@ -195,6 +195,7 @@ impl IdAccumulator {
             name: None,
             dlc: self.dlc,
             count: self.count,
+            last_t: Timestamp(self.last).as_secs_f64(),
             rate_hz,
             period_ms: None,
             jitter_p50_us: None,
@@ -308,6 +309,9 @@ pub struct IdStats {
     pub dlc: usize,
     /// Frames.
     pub count: u64,
+    /// Log time of the id's latest frame \[s\] (what an event-driven
+    /// message is shown by: a rate means nothing for it).
+    pub last_t: f64,
     /// `(count - 1) / (last - first)`.
     pub rate_hz: f64,
     /// Median inter-arrival time.

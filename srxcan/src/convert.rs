@@ -16,11 +16,8 @@ pub fn convert_plain(dbc: Option<&str>, logs: &[String], out: &str, lenient: boo
             "{out}: Parquet output is a directory (one file per message): srxcan convert LOG... DIR --to parquet"
         )));
     }
-    if overwrite {
-        return Err("--overwrite is for --to parquet (a log file OUT is always replaced)".into());
-    }
     match logs {
-        [log] => convert_cmd(dbc, log, out, lenient),
+        [log] => convert_cmd(dbc, log, out, lenient, overwrite),
         _ => Err(Error::Failed(format!(
             "{} logs given: srxcan convert writes one log to {out}; several logs go into one Parquet archive with --to parquet",
             logs.len()
@@ -28,7 +25,7 @@ pub fn convert_plain(dbc: Option<&str>, logs: &[String], out: &str, lenient: boo
     }
 }
 
-fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result<()> {
+fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool, overwrite: bool) -> Result<()> {
     let db = load_db(dbc)?;
     // By device and inode: a hard link or symlink to the log, or the log
     // fed on standard input (`- x.log < x.log`), is the log too.
@@ -49,6 +46,13 @@ fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result
     {
         return Err(Error::Failed(format!(
             "{out}: the output is the --dbc file; choose another output file (nothing was written)"
+        )));
+    }
+    // A file that exists is refused, as `record` refuses it: a capture is
+    // not replaced by a typo. A device (/dev/null, /dev/full) is written to.
+    if !overwrite && std::fs::metadata(out_path).is_ok_and(|m| m.is_file()) {
+        return Err(Error::Failed(format!(
+            "{out}: exists; choose another name or pass --overwrite (or --force) to replace it (nothing was written)"
         )));
     }
     if out.to_ascii_lowercase().ends_with(".blf") {

@@ -10,6 +10,14 @@ use std::io::{self, Write};
 /// Decodes `log`; on a file with `jobs` > 1, on that many worker threads
 /// ([`crate::decode_jobs`]); a pipe always frame by frame as it arrives.
 pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool, jobs: usize) -> Result<()> {
+    use std::io::IsTerminal;
+    // `srxcan decode` alone on a terminal would wait, silently, for a log
+    // typed in: say what it wanted instead.
+    if log == "-" && io::stdin().is_terminal() {
+        return Err(Error::Failed(
+            "no log given, and standard input is a terminal: give a log file (srxcan decode run.mcap) or pipe one (candump -L can0 | srxcan decode -)".into(),
+        ));
+    }
     let db = load_db(dbc)?;
     let reader = open_log(log, lenient)?;
     if jobs > 1 && !is_live(log) {

@@ -110,8 +110,8 @@ enum Cmd {
     ///
     /// With --to parquet, OUT is a directory for one run: OUT/frames.parquet (every raw frame)
     /// and OUT/<Message>.parquet (one typed column per signal, in physical units); several LOGs
-    /// (the pieces of one capture) go into the one file set, in order. A non-empty OUT is
-    /// refused unless --overwrite.
+    /// (the pieces of one capture) go into the one file set, in order. An OUT file that
+    /// exists, or a non-empty OUT directory, is refused unless --overwrite (or --force).
     Convert {
         /// The log file (candump -L, MCAP, ASC, BLF, TRC, python-can CSV or MF4), or `-` for
         /// standard input; several only with --to parquet.
@@ -129,8 +129,10 @@ enum Cmd {
         /// Write a Parquet archive directory instead of one log file.
         #[arg(long, value_enum)]
         to: Option<ConvertTo>,
-        /// With --to parquet: write into a non-empty OUT, removing the .parquet files in it first.
-        #[arg(long)]
+        /// Replace an OUT file that exists (without it, an existing OUT is refused, as
+        /// `record` does); with --to parquet: write into a non-empty OUT, removing the
+        /// .parquet files in it first.
+        #[arg(long, alias = "force")]
         overwrite: bool,
     },
     /// Per-id statistics of a log: count, rate, period jitter, gaps, E2E errors, bus load.

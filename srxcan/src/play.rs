@@ -12,7 +12,8 @@ use std::sync::Arc;
 pub struct PlayArgs {
     /// The log file (candump -L, MCAP, ASC, BLF, TRC, python-can CSV or MF4), or `-` for standard input.
     pub log: String,
-    /// The bus for frames of interfaces not named in --map: socketcan:IFACE or mem:NAME.
+    /// The bus for frames of interfaces not named in --map: socketcan:IFACE (mem:NAME is a bus
+    /// inside this process that nothing else receives: for timing a log with --report only).
     #[arg(long)]
     pub bus: Option<String>,
     /// Speed factor: 2 plays twice as fast, 0.5 half as fast.
@@ -31,7 +32,7 @@ pub struct PlayArgs {
     /// Only these ids: 0xHEX, decimal, ranges A-B, or DBC message names, comma separated.
     #[arg(long)]
     pub ids: Option<String>,
-    /// Send frames logged on FROM to bus TO (socketcan:IFACE, mem:NAME, or a bare interface name); repeatable.
+    /// Send frames logged on FROM to bus TO (socketcan:IFACE or a bare interface name); repeatable.
     /// Frames of MCAP recordings are on interface `mcap`. Without --bus, unmapped interfaces are not sent.
     #[arg(long = "map", value_name = "FROM=TO")]
     pub map: Vec<String>,

@@ -31,6 +31,18 @@ pub struct StatsOpts<'a> {
 }
 
 /// The accumulator for `db` at the bit rate asked for (or the DBC's).
+/// Whether the DBC's message `id` is sent on events, not every cycle: it has
+/// no `GenMsgCycleTime` (or 0: `GenMsgSendType` Event in ours) in a DBC that
+/// gives other messages one. Its frames come when something happens (a
+/// ControllerCmd at Enable, a fault), so a rate, a period and a jitter of it
+/// mean nothing: the tables show its count and when it was last seen. An id
+/// the DBC does not know, or a DBC without cycle times, is measured like a
+/// cyclic one.
+pub fn is_event_driven(db: &Database, id: u32, extended: bool) -> bool {
+    db.messages().iter().any(|m| m.cycle_time_ms.is_some())
+        && db.message(id, extended).is_some_and(|m| m.cycle_time_ms.is_none())
+}
+
 pub fn new_stats(db: &Database, bitrate: Option<u32>, stuffing: Stuffing) -> Result<LogStats> {
     let bitrate = bitrate
         .or(db.baudrate.and_then(|b| u32::try_from(b).ok()))
@@ -71,7 +83,7 @@ pub fn stats_cmd(o: StatsOpts<'_>) -> Result<()> {
     let r = if o.json {
         print_json(&rep, true)
     } else {
-        print_table(&rep, reader.name(), false)
+        print_table(&rep, &db, reader.name(), false)
     };
     quiet_pipe(r)
 }
@@ -99,7 +111,7 @@ fn stats_stream(o: StatsOpts<'_>, reader: LogReader, mut st: LogStats, db: &Data
         quiet_pipe(if o.json {
             print_json(rep, false)
         } else {
-            print_table(rep, &log_name, running)
+            print_table(rep, db, &log_name, running)
         })
     };
     let mut next = every.map(|e| Instant::now() + e);
@@ -159,7 +171,7 @@ fn opt(v: Option<f64>, prec: usize) -> String {
 }
 
 /// The table; a running report of a stream is marked so and followed by a blank line.
-fn print_table(rep: &StatsReport, name: &str, running: bool) -> io::Result<()> {
+fn print_table(rep: &StatsReport, db: &Database, name: &str, running: bool) -> io::Result<()> {
     let mut out = BufWriter::new(io::stdout().lock());
     let mark = if running { " (running)" } else { "" };
     writeln!(
@@ -193,6 +205,26 @@ fn print_table(rep: &StatsReport, name: &str, running: bool) -> io::Result<()> {
             format!("0x{:03X}", s.id)
         };
         let e2e = if s.e2e { s.e2e_errors().to_string() } else { "-".into() };
+        if is_event_driven(db, s.id, s.extended) {
+            // No rate, period or jitter for a message sent on events: when it was last seen.
+            writeln!(
+                out,
+                "{:>10} {:<14} {:>10} {:>9} {:>10} {:>9} {:>9} {:>9} {:>6} {:>10} {:>8}  event-driven, last at {:.6} s",
+                id,
+                s.name.as_deref().unwrap_or("?"),
+                s.count,
+                "event",
+                "-",
+                "-",
+                "-",
+                "-",
+                "-",
+                "-",
+                e2e,
+                s.last_t,
+            )?;
+            continue;
+        }
         writeln!(
             out,
             "{:>10} {:<14} {:>10} {:>9.2} {:>10} {:>9} {:>9} {:>9} {:>6} {:>10} {:>8}",

@@ -8,7 +8,7 @@
 //! of log time, with the mean over the whole input beside it.
 
 use crate::error::Result;
-use crate::stats::{is_e2e, new_stats};
+use crate::stats::{is_e2e, is_event_driven, new_stats};
 use srx_driver::busload::Stuffing;
 use srx_driver::convert::push_number;
 use srx_driver::dbc::{Database, Lookup};
@@ -48,6 +48,10 @@ pub struct Row {
     pub name: String,
     /// Frames seen.
     pub count: u64,
+    /// Sent on events, not cyclically (the DBC gives it no cycle time:
+    /// ControllerCmd): its rate, period and jitter mean nothing and are not
+    /// shown; its count and age are.
+    pub event_driven: bool,
     /// Mean rate since the first frame of the id.
     pub rate_hz: f64,
     /// Median period.
@@ -139,6 +143,7 @@ impl<'db> Model<'db> {
                     extended: s.extended,
                     name: s.name.clone().unwrap_or_else(|| "?".into()),
                     count: s.count,
+                    event_driven: is_event_driven(db, s.id, s.extended),
                     rate_hz: s.rate_hz,
                     period_ms: s.period_ms,
                     jitter_p99_us: s.jitter_p99_us,

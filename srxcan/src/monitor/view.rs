@@ -39,12 +39,26 @@ pub fn ecu_line(t: &Table) -> String {
         EcuState::Seen { state, fault: Some(f) } => format!("ECU: {state} (fault {f})"),
         EcuState::Seen { state, fault: None } => format!("ECU: {state}"),
     };
+    // Short enough for 80 columns with a long ECU state; the bit rate is
+    // one word ("1 Mbit/s"), so a narrower terminal cuts whole words of it
+    // rather than digits of a number.
     format!(
-        "{ecu}   bus load {} % (last second), {:.1} % mean at {} bit/s",
+        "{ecu}   bus load {} % last s, {:.1} % mean, {}",
         opt(t.load_percent, 1),
         t.mean_load_percent,
-        t.bitrate
+        bit_rate(t.bitrate)
     )
+}
+
+/// `1 Mbit/s`, `500 kbit/s`, `83333 bit/s`.
+fn bit_rate(b: u32) -> String {
+    if b >= 1_000_000 && b % 1_000_000 == 0 {
+        format!("{} Mbit/s", b / 1_000_000)
+    } else if b >= 1000 && b % 1000 == 0 {
+        format!("{} kbit/s", b / 1000)
+    } else {
+        format!("{b} bit/s")
+    }
 }
 
 /// Draws the whole screen.
@@ -88,9 +102,22 @@ pub fn draw(f: &mut Frame<'_>, t: &Table, s: &Status<'_>) {
             Cell::from(id),
             Cell::from(r.name.clone()),
             Cell::from(r.count.to_string()),
-            Cell::from(format!("{:.1}", r.rate_hz)),
-            Cell::from(opt(r.period_ms, 3)),
-            Cell::from(opt(r.jitter_p99_us, 0)),
+            // A message sent on events has a count and an age, no rate.
+            Cell::from(if r.event_driven {
+                "event".to_owned()
+            } else {
+                format!("{:.1}", r.rate_hz)
+            }),
+            Cell::from(if r.event_driven {
+                "-".into()
+            } else {
+                opt(r.period_ms, 3)
+            }),
+            Cell::from(if r.event_driven {
+                "-".into()
+            } else {
+                opt(r.jitter_p99_us, 0)
+            }),
             Cell::from(e2e),
             Cell::from(format!("{:.2}", r.age_s)),
             Cell::from(r.signals.clone()),
@@ -172,6 +199,48 @@ mod tests {
         assert!(row.starts_with("044"), "{row}");
         assert!(row.contains("1000.0") && row.contains("Tau1: 1.5 N.m"), "{row}");
         assert!(s.contains("q: quit"), "{s}");
+    }
+
+    #[test]
+    fn at_80_columns_the_status_lines_end_in_whole_words() {
+        let s = screen(80, 10);
+        let ecu = s.lines().nth(1).unwrap();
+        assert!(ecu.trim_end().ends_with("1 Mbit/s"), "{ecu}");
+    }
+
+    #[test]
+    fn an_event_driven_message_shows_its_count_and_age_not_a_rate() {
+        let db = Database::parse(srx_driver::SRX4CH_DBC).unwrap();
+        let mut m = Model::new(&db, None).unwrap();
+        // An Enable, then a Disable 15 s later: two events, not a 0.1 Hz message.
+        let cmd = |c, k: u64| {
+            ControllerCmd::new(c, k as f64, ControllerCmdAckFault::None)
+                .unwrap()
+                .sealed(k)
+                .to_frame()
+        };
+        m.add(Timestamp(1_000_000_000), &cmd(ControllerCmdCommand::Enable, 0));
+        m.add(Timestamp(1_002_000_000), &cmd(ControllerCmdCommand::None, 1));
+        m.add(Timestamp(16_000_000_000), &cmd(ControllerCmdCommand::Disable, 2));
+        let t = m.table(Timestamp(17_000_000_000));
+        assert!(t.rows[0].event_driven);
+        let mut term = Terminal::new(TestBackend::new(120, 6)).unwrap();
+        let st = Status {
+            source: "x.log",
+            state: "end of log",
+            note: None,
+        };
+        term.draw(|f| draw(f, &t, &st)).unwrap();
+        let buf = term.backend().buffer().clone();
+        let row: String = (0..buf.area.width).map(|x| buf[(x, 3)].symbol().to_string()).collect();
+        assert!(row.contains("ControllerCmd") && row.contains("event"), "{row}");
+        assert!(
+            !row.contains("Hz") && !row.contains("0.1 ") && !row.contains("14997"),
+            "{row}"
+        );
+        assert!(row.contains("1.00"), "age 1 s: {row}");
+        // A cyclic one keeps its rate.
+        assert!(!table().rows[0].event_driven);
     }
 
     #[test]

@@ -102,6 +102,8 @@ fn python_can_text_logs_are_read_directly_with_every_frame_and_our_asc_reads_bac
         return;
     };
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("foreign-logs");
+    // A fresh folder: convert refuses to replace the outputs of an earlier run.
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
     let src = source_frames();
     let log = dir.join("src.log");
@@ -230,6 +232,8 @@ const MIXED: &str = "\
 
 /// The generated log (our protocol, 2000 frames) and [`MIXED`], in `dir`.
 fn peer_logs(dir: &Path) -> Vec<PathBuf> {
+    // A fresh folder: convert refuses to replace the outputs of an earlier run.
+    let _ = std::fs::remove_dir_all(dir);
     std::fs::create_dir_all(dir).expect("dir");
     let gen_log = dir.join("gen.log");
     let o = srxcan(&["gen-log", "--frames", "2000", gen_log.to_str().expect("path")]);
