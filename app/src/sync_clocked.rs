@@ -49,4 +49,7 @@ impl Bus for SyncClockedBus {
     fn now(&self) -> Timestamp {
         self.inner.now()
     }
+    fn receive_drops(&self) -> Option<u64> {
+        self.inner.receive_drops()
+    }
 }

@@ -256,6 +256,15 @@ pub trait Bus: Send {
 
     /// The time this bus stamps frames with, now.
     fn now(&self) -> Timestamp;
+
+    /// Frames meant for this endpoint that were dropped before it could
+    /// receive them because its receive queue was full, since it was opened:
+    /// the kernel's `SO_RXQ_OVFL` count on SocketCAN, the queue's on the
+    /// memory bus. `None` where the bus cannot tell (a replayed log, an
+    /// adapter). Every frame not counted here was received.
+    fn receive_drops(&self) -> Option<u64> {
+        None
+    }
 }
 
 impl<B: Bus + ?Sized> Bus for Box<B> {
@@ -270,6 +279,9 @@ impl<B: Bus + ?Sized> Bus for Box<B> {
     }
     fn now(&self) -> Timestamp {
         (**self).now()
+    }
+    fn receive_drops(&self) -> Option<u64> {
+        (**self).receive_drops()
     }
 }
 

@@ -351,6 +351,9 @@ impl Bus for MemEndpoint {
     fn now(&self) -> Timestamp {
         self.inner.clock.now()
     }
+    fn receive_drops(&self) -> Option<u64> {
+        Some(self.dropped())
+    }
 }
 
 impl Drop for MemEndpoint {

@@ -486,6 +486,9 @@ impl Bus for SocketCanBus {
     fn now(&self) -> Timestamp {
         super::Clock::now(&super::SystemClock)
     }
+    fn receive_drops(&self) -> Option<u64> {
+        Some(self.kernel_drops())
+    }
 }
 
 #[cfg(test)]

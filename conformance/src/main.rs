@@ -60,8 +60,7 @@ With --key the suite signs every command it means, and runs auth-rejections
 #[derive(Parser)]
 #[command(version, before_help = SAFETY, after_help = AFTER)]
 struct Cli {
-    /// The bus: socketcan:IFACE (e.g. socketcan:can0, socketcan:vcan0) or mem:NAME (in-process only:
-    /// useful from the library, not from this binary).
+    /// The bus: socketcan:IFACE (e.g. socketcan:can0, socketcan:vcan0), where the ECU is.
     #[arg(long)]
     bus: Option<String>,
     /// The ECU's control rate [Hz] (its period T = 1/rate; 100 to 1000).
@@ -153,7 +152,7 @@ fn out(text: &str) {
 fn conform(cli: &Cli) -> Result<ExitCode, Error> {
     let Some(bus) = &cli.bus else {
         return Err(Error::Failed(
-            "--bus is required (socketcan:IFACE or mem:NAME); --help says more".into(),
+            "--bus is required (socketcan:IFACE); --help says more".into(),
         ));
     };
     let key = match &cli.key {

@@ -460,6 +460,7 @@ pub fn run_with(
     };
     let outcome = lp.run(law, stop);
     lp.stats.records_dropped = lp.sink.dropped();
+    lp.stats.receive_drops = lp.bus.receive_drops();
     lp.stats.last_ecu_status = lp.safety.last_status();
     let t_end = lp.bus.now();
     lp.sink.stats(t_end, &lp.stats);
@@ -694,7 +695,13 @@ impl Loop<'_> {
             if self.cfg.confirmed || self.confirmation.is_some_and(|c| c.confirmed()) {
                 self.safety.request_arm();
                 self.armed_at = Some(cycle_start);
-                tracing::info!(cycle = k, "enabling confirmed by the operator");
+                if self.cfg.confirmed {
+                    // `--confirm-enable`, or a caller that confirms for itself
+                    // (the demo's simulated arm, a replay): no operator was asked.
+                    tracing::info!(cycle = k, "enabling: confirmed before the run");
+                } else {
+                    tracing::info!(cycle = k, "enabling confirmed by the operator at the prompt");
+                }
             } else if let Some(c) = self.confirmation {
                 c.publish(PreEnableView {
                     cycle: k,
@@ -822,6 +829,7 @@ impl Loop<'_> {
         self.sink.state(&rec);
         if self.stats_every > 0 && (k + 1) % self.stats_every == 0 {
             self.stats.records_dropped = self.sink.dropped();
+            self.stats.receive_drops = self.bus.receive_drops();
             self.sink.stats(bus_t, &self.stats);
         }
         match verdict.new_fault {

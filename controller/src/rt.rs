@@ -74,9 +74,60 @@ pub fn setup_thread(fifo_priority: Option<i32>, lock_memory: bool) -> RtSetup {
     out
 }
 
+/// The kernel's preemption model when it is one that a SCHED_FIFO thread
+/// cannot rely on: `none` or `voluntary` (from
+/// `/sys/kernel/debug/sched/preempt`, else the `preempt=` of the kernel's
+/// command line). Under those, a realtime thread that wakes waits until the
+/// task running on its CPU leaves the kernel by itself: on a machine busy
+/// with other work (compilers, I/O) that is milliseconds, whatever the
+/// priority, and a realtime run misses frames. `None`: full preemption, or
+/// not known.
+pub fn weak_preemption() -> Option<String> {
+    let debugfs = std::fs::read_to_string("/sys/kernel/debug/sched/preempt").ok();
+    let cmdline = std::fs::read_to_string("/proc/cmdline").ok();
+    weak_preemption_of(debugfs.as_deref(), cmdline.as_deref())
+}
+
+/// [`weak_preemption`] from the two files' texts: the debugfs file marks the
+/// model in force with parentheses (`none (voluntary) full`).
+fn weak_preemption_of(debugfs: Option<&str>, cmdline: Option<&str>) -> Option<String> {
+    let model = debugfs
+        .and_then(|s| {
+            s.split_whitespace()
+                .find(|w| w.starts_with('(') && w.ends_with(')'))
+                .map(|w| w.trim_matches(['(', ')']).to_string())
+        })
+        .or_else(|| {
+            cmdline?
+                .split_whitespace()
+                .take_while(|w| *w != "--")
+                .find_map(|w| w.strip_prefix("preempt="))
+                .map(str::to_string)
+        })?;
+    matches!(model.as_str(), "none" | "voluntary").then_some(model)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_kernel_without_full_preemption_is_named() {
+        assert_eq!(
+            weak_preemption_of(Some("none (voluntary) full lazy\n"), None).as_deref(),
+            Some("voluntary")
+        );
+        assert_eq!(
+            weak_preemption_of(Some("none voluntary (full) lazy\n"), Some("preempt=none")),
+            None
+        );
+        assert_eq!(
+            weak_preemption_of(None, Some("quiet preempt=none sched_delay_zero=0 -- preempt=full")).as_deref(),
+            Some("none")
+        );
+        assert_eq!(weak_preemption_of(None, Some("quiet -- preempt=none")), None);
+        assert_eq!(weak_preemption_of(None, None), None);
+    }
 
     #[test]
     fn sleeping_to_a_past_deadline_returns_and_time_moves_forward() {

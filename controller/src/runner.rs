@@ -107,6 +107,13 @@ pub fn spawn(
                 if spec.realtime_priority.is_none() {
                     tracing::info!("realtime clock without SCHED_FIFO (set controller.cycle.realtime_priority)");
                 }
+                if spec.loop_cfg.clock == ClockMode::Realtime
+                    && let Some(model) = rt::weak_preemption()
+                {
+                    tracing::warn!(
+                        "this kernel runs with preempt={model}: a SCHED_FIFO thread waits for the task on its CPU to leave the kernel, so on a busy machine cycles stall for milliseconds whatever the priority (a PREEMPT or PREEMPT_RT kernel, or preempt=full on the kernel's command line, holds; --clock paced pauses instead of faulting)"
+                    );
+                }
             }
             cycle::run_with(
                 &mut *bus,

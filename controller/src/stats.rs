@@ -55,6 +55,13 @@ impl Histogram {
     pub fn max_ns(&self) -> u64 {
         self.max_ns
     }
+    /// Samples of at least `ns` (to the 1 us bucket below `ns`; the
+    /// overflow bucket counts for every `ns` beyond the buckets).
+    pub fn count_at_least_ns(&self, ns: u64) -> u64 {
+        let from = (ns / 1000) as usize;
+        let above: u64 = self.buckets.iter().skip(from).map(|&b| b as u64).sum();
+        above + self.overflow as u64
+    }
     /// Smallest sample \[ns\] (0 when empty).
     pub fn min_ns(&self) -> u64 {
         if self.count == 0 { 0 } else { self.min_ns }
@@ -139,6 +146,11 @@ pub struct RunStats {
     pub frames_tx: u64,
     /// Records the sink dropped (its queue was full).
     pub records_dropped: u64,
+    /// Frames meant for the controller that its bus dropped before the loop
+    /// could receive them, its receive queue full (SocketCAN: the kernel's
+    /// `SO_RXQ_OVFL` count): every frame the bus delivered was received and
+    /// recorded, these were not. `None`: the bus cannot tell.
+    pub receive_drops: Option<u64>,
     /// The last EcuStatus of the run: the ECU's own counts of rejected commands.
     pub last_ecu_status: Option<crate::wire::EcuStatus>,
 }
@@ -182,6 +194,12 @@ impl fmt::Display for RunStats {
             self.skipped_periods,
             self.records_dropped
         )?;
+        if let Some(d) = self.receive_drops.filter(|&d| d > 0) {
+            writeln!(
+                f,
+                "receive drops {d}: frames the bus dropped before the loop read them (receive queue full, SO_RXQ_OVFL); they are in no recording"
+            )?;
+        }
         for (name, h) in [
             ("period jitter", &self.jitter),
             ("compute (Sync->TorqueCmd)", &self.compute),

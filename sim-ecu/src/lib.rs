@@ -48,5 +48,5 @@ pub mod world;
 
 pub use config::SimConfig;
 pub use ecu::{Counters, PhysicsClock, SimEcu, Truth};
-pub use run::{RunOptions, RunSummary, run, run_with_live};
+pub use run::{RunOptions, RunSummary, STALL_THRESHOLDS_NS, Stalls, run, run_with_live};
 pub use world::{World, WorldTruth};

@@ -50,6 +50,47 @@ pub struct RunSummary {
     pub sim_time_s: f64,
     /// Whether the run ended because the experiment was over (not stopped).
     pub completed: bool,
+    /// Realtime physics only: how late this thread took in what the
+    /// controller sent (a frame's bus stamp to its receipt here), the
+    /// stalls that make the controller miss sensor frames or the ECU's
+    /// watchdog fire.
+    pub handoff: Stalls,
+    /// Realtime physics only: how late this thread woke after a receive
+    /// that timed out (it was ready to run and did not).
+    pub wake: Stalls,
+    /// Realtime physics only: how long handling one frame, or moving the
+    /// physics on to the bus time, took (the thread's own work, during
+    /// which frames wait).
+    pub work: Stalls,
+}
+
+/// The thresholds [`Stalls`] counts at \[ns\]: 0.5, 1, 2 and 5 ms (a quarter
+/// of the 2 ms period, a half, one, two and a half).
+pub const STALL_THRESHOLDS_NS: [u64; 4] = [500_000, 1_000_000, 2_000_000, 5_000_000];
+
+/// Delays of one kind on one thread: how many were measured, how many
+/// reached each of [`STALL_THRESHOLDS_NS`], and the longest. Fixed-size.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Stalls {
+    /// Delays measured.
+    pub samples: u64,
+    /// Of those, how many were at least each of [`STALL_THRESHOLDS_NS`].
+    pub at_least: [u64; 4],
+    /// The longest \[ns\].
+    pub max_ns: u64,
+}
+
+impl Stalls {
+    /// Count one delay of `ns`.
+    pub fn record(&mut self, ns: u64) {
+        self.samples += 1;
+        for (n, &t) in self.at_least.iter_mut().zip(&STALL_THRESHOLDS_NS) {
+            if ns >= t {
+                *n += 1;
+            }
+        }
+        self.max_ns = self.max_ns.max(ns);
+    }
 }
 
 /// Errors that a running ECU lives through (it logs them and goes on).
@@ -121,6 +162,7 @@ pub fn run_with_live(
             summary.completed = true;
             break;
         }
+        let asked = Instant::now();
         let received = match bus.recv(wait) {
             Ok(r) => r,
             Err(e) if passing(&e) => {
@@ -131,6 +173,18 @@ pub fn run_with_live(
             Err(e) => return Err(e),
         };
         let now = bus.now();
+        if ecu.mode() == PhysicsClock::Realtime {
+            // The bus stamps with wall time here: a frame's age on receipt is
+            // the hand-off's delay (queue and wake-up); a receive that timed
+            // out and came back late is a wake-up this thread did not get.
+            match &received {
+                Some(tf) => summary.handoff.record(now.0.saturating_sub(tf.t.0)),
+                None => summary
+                    .wake
+                    .record((asked.elapsed().saturating_sub(wait)).as_nanos() as u64),
+            }
+        }
+        let work_start = Instant::now();
         {
             let mut send = |f: srx_driver::frame::Frame| {
                 if fatal.is_some() {
@@ -160,6 +214,9 @@ pub fn run_with_live(
                 None if ecu.mode() == PhysicsClock::Realtime => ecu.poll(now, &mut send),
                 None => {}
             }
+        }
+        if ecu.mode() == PhysicsClock::Realtime {
+            summary.work.record(work_start.elapsed().as_nanos() as u64);
         }
         if let Some(e) = fatal.take() {
             return Err(e);

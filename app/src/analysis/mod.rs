@@ -32,7 +32,7 @@ pub(crate) use sink::AnalysisSink;
 pub use sink::Progress;
 use sink::SinkCounts;
 use summary::e2e_total;
-pub use summary::{Jitter, PeakTorque, Summary, outcome_name};
+pub use summary::{Jitter, PeakTorque, Summary, ThreadStalls, outcome_name};
 
 use srx_arm::model::Theta;
 use srx_controller::config::ControllerConfig;
@@ -192,6 +192,8 @@ impl Analysis {
             security_events: self.authenticated.then_some(result.stats.security_events),
             jitter_us: Jitter::of(&result.stats),
             stopped_by: None,
+            receive_drops: result.stats.receive_drops,
+            stalls: summary::ThreadStalls::of_loop(&result.stats).into_iter().collect(),
             wall_time_s: started.elapsed().as_secs_f64(),
             files,
         }

@@ -117,10 +117,73 @@ pub struct Summary {
     /// deadlines (1 us resolution).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub jitter_us: Option<Jitter>,
+    /// Frames meant for the controller that its bus dropped before the loop
+    /// read them (its receive queue full: SocketCAN's `SO_RXQ_OVFL`, the
+    /// memory bus's queue): they are in no recording; every other frame the
+    /// bus delivered is. Absent where the bus cannot tell.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub receive_drops: Option<u64>,
+    /// Wall-clock runs only: the delays each thread of the run met, by
+    /// length (what makes a realtime run miss frames).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub stalls: Vec<ThreadStalls>,
     /// Wall time of the run \[s\].
     pub wall_time_s: f64,
     /// Files written.
     pub files: Vec<String>,
+}
+
+/// The delays of one kind on one thread of a wall-clock run, by length.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ThreadStalls {
+    /// The thread (`srx-ctl-loop`, `srx-sim-ecu`).
+    pub thread: &'static str,
+    /// What was measured.
+    pub what: &'static str,
+    /// Delays measured.
+    pub samples: u64,
+    /// Of those: at least 0.5 ms, 1 ms, 2 ms and 5 ms.
+    pub at_least_0_5_ms: u64,
+    /// At least 1 ms (half a period at 500 Hz).
+    pub at_least_1_ms: u64,
+    /// At least 2 ms (a period at 500 Hz).
+    pub at_least_2_ms: u64,
+    /// At least 5 ms.
+    pub at_least_5_ms: u64,
+    /// The longest \[ms\].
+    pub max_ms: f64,
+}
+
+impl ThreadStalls {
+    /// From counts at 0.5, 1, 2 and 5 ms.
+    pub fn new(thread: &'static str, what: &'static str, samples: u64, at_least: [u64; 4], max_ns: u64) -> Self {
+        ThreadStalls {
+            thread,
+            what,
+            samples,
+            at_least_0_5_ms: at_least[0],
+            at_least_1_ms: at_least[1],
+            at_least_2_ms: at_least[2],
+            at_least_5_ms: at_least[3],
+            max_ms: max_ns as f64 * 1e-6,
+        }
+    }
+
+    /// The loop's wake-up lateness against its period boundaries (its
+    /// histogram ends at 4.096 ms: "5 ms" counts from there).
+    pub fn of_loop(stats: &RunStats) -> Option<ThreadStalls> {
+        let h = &stats.jitter;
+        (h.count() > 0).then(|| {
+            let at = [500_000, 1_000_000, 2_000_000, 5_000_000].map(|ns| h.count_at_least_ns(ns));
+            ThreadStalls::new(
+                "srx-ctl-loop",
+                "wake-up lateness against the period boundary",
+                h.count(),
+                at,
+                h.max_ns(),
+            )
+        })
+    }
 }
 
 /// Wake-up lateness of the realtime loop against its deadlines \[us\].

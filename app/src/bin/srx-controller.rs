@@ -399,7 +399,8 @@ fn main() -> ExitCode {
         "info,foxglove=warn"
     };
     tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
+        // A log line never continues the progress bar's line.
+        .with_writer(srx_app::demo::LogLines)
         .with_ansi(std::io::stderr().is_terminal())
         // Its report of a failed write is an eprintln!, which panics on a
         // full or closed stderr; a lost log line is not worth a crash.
@@ -717,7 +718,7 @@ fn run(a: RunArgs) -> Result<ExitCode, Error> {
     if let Some(r) = recorder {
         match r.finish() {
             Ok(summary) => say(&format!(
-                "recorded {} frames and {} states ({} dropped) into {}{}",
+                "recorded {} frames and {} states ({} dropped) into {}{}{}",
                 summary.frames,
                 summary.states,
                 summary.dropped,
@@ -730,7 +731,16 @@ fn run(a: RunArgs) -> Result<ExitCode, Error> {
                 summary
                     .live
                     .map(|l| format!("; live: {} messages sent, live_dropped {}", l.sent, l.dropped))
-                    .unwrap_or_default()
+                    .unwrap_or_default(),
+                // The completeness claim, exact: what the bus delivered is
+                // recorded; what its full receive queue dropped is counted.
+                match result.stats.receive_drops {
+                    Some(0) => "; every frame the bus delivered is recorded, none dropped before reading".to_string(),
+                    Some(d) => format!(
+                        "; every frame the bus delivered is recorded, but it dropped {d} before the controller read them (receive queue full, SO_RXQ_OVFL)"
+                    ),
+                    None => String::new(),
+                }
             )),
             Err(e) => errln(&format!("srx-controller: recording: {e}")),
         }

@@ -38,7 +38,8 @@ use std::sync::atomic::AtomicBool;
 #[derive(Parser)]
 #[command(version, about, after_help = EXIT_STATUS)]
 struct Cli {
-    /// The bus: socketcan:IFACE (e.g. socketcan:vcan0) or mem:NAME.
+    /// The bus: socketcan:IFACE (e.g. socketcan:vcan0), where the controller is. (mem:NAME is a
+    /// bus inside this process, which no controller can join: it only tries the options.)
     #[arg(long)]
     bus: String,
     /// The experiment file (its [experiment], [plant], [camera], [sensors], [person] sections).

@@ -41,14 +41,14 @@ mod outputs;
 mod runner;
 mod ui;
 
-pub use crate::analysis::{Jitter, PeakTorque, Progress, Summary, outcome_name};
+pub use crate::analysis::{Jitter, PeakTorque, Progress, Summary, ThreadStalls, outcome_name};
 pub use experiments::{BuiltinExperiment, EXPERIMENTS, total_cycles};
 pub(crate) use outputs::{RecordExtras, RunOutputs};
 pub use runner::{
     DemoOptions, run_experiment, run_experiment_until, run_experiment_with, run_headless, run_headless_until,
     run_on_bus, run_parsed, run_parsed_until,
 };
-pub use ui::{progress_bar, progress_line, table};
+pub use ui::{LogLines, progress_bar, progress_line, table};
 
 use std::path::PathBuf;
 

@@ -49,6 +49,9 @@ pub(crate) struct RunOutputs {
     /// The signal that stopped the run (its name), when one did: the summary
     /// says so (set by the runner before [`finish`](Self::finish)).
     pub(crate) stopped_by: Option<String>,
+    /// Delays measured on the run's other threads (the simulated ECU's),
+    /// added to the summary's `stalls`.
+    pub(crate) thread_stalls: Vec<crate::analysis::ThreadStalls>,
 }
 
 impl RunOutputs {
@@ -129,6 +132,7 @@ impl RunOutputs {
             analysis,
             setup,
             stopped_by: None,
+            thread_stalls: Vec::new(),
         };
         Ok((outputs, sink))
     }
@@ -172,6 +176,7 @@ impl RunOutputs {
             files.extend(figs);
         }
         let mut summary = self.analysis.summary(name, result, started, recorded.dropped, files);
+        summary.stalls.extend(self.thread_stalls);
         if result.outcome == Outcome::Stopped && self.stopped_by.is_some() {
             summary.outcome = crate::stop::STOPPED_BY_SIGNAL.into();
             summary.stopped_by = self.stopped_by;

@@ -8,7 +8,7 @@
 use super::buses::InlineEcuBus;
 use super::outputs::{RecordExtras, RunOutputs};
 use super::{BuiltinExperiment, DemoError};
-use crate::analysis::{Analysis, AnalysisSink, Progress, Summary};
+use crate::analysis::{Analysis, AnalysisSink, Progress, Summary, ThreadStalls};
 use crate::stop::StopRequest;
 use crate::sync_clocked::SyncClockedBus;
 use srx_controller::config::ControllerConfig;
@@ -157,18 +157,17 @@ pub fn run_parsed_until(
     let bus_name = format!("demo-{name}");
     // Lockstep and paced: frames are stamped with experiment time k T, set
     // when Sync(k) goes out. Realtime: with the system clock, as on a real bus.
-    let (ctl_bus, mut sim_bus): (Box<dyn Bus>, MemEndpoint) = if realtime {
+    // The bus handle is held until the simulated ECU's thread has ended on
+    // `sim_stop`, so that it ends with its summary (the stalls it measured),
+    // not on a closed bus; returning early drops it, which ends that thread.
+    let (ctl_bus, mut sim_bus, _bus_held): (Box<dyn Bus>, MemEndpoint, MemBus) = if realtime {
         let bus = MemBus::new(&bus_name, Arc::new(SystemClock));
-        let ends = (Box::new(bus.endpoint()) as Box<dyn Bus>, bus.endpoint());
-        drop(bus);
-        ends
+        (Box::new(bus.endpoint()) as Box<dyn Bus>, bus.endpoint(), bus)
     } else {
         let clock = ManualClock::new(Timestamp(0));
         let bus = MemBus::new(&bus_name, Arc::new(clock.clone()));
         let ctl = SyncClockedBus::new(bus.endpoint(), clock, period_ns);
-        let ends = (Box::new(ctl) as Box<dyn Bus>, bus.endpoint());
-        drop(bus);
-        ends
+        (Box::new(ctl) as Box<dyn Bus>, bus.endpoint(), bus)
     };
 
     // The simulated arm, on its own thread; a real person's hand in place of
@@ -212,8 +211,9 @@ pub fn run_parsed_until(
                 }
             }
             match srx_sim_ecu::run_with_live(&mut sim_bus, &mut ecu, &opts, &sim_stop_thread, sim_hub.as_deref()) {
+                Ok(s) => Ok(s),
                 // The controller's endpoint goes when its run ends: that ends ours too.
-                Ok(_) | Err(BusError::Closed { .. }) => Ok(()),
+                Err(BusError::Closed { .. }) => Ok(srx_sim_ecu::RunSummary::default()),
                 Err(e) => Err(e),
             }
         })
@@ -275,8 +275,22 @@ pub fn run_parsed_until(
     sim_stop.store(true, Ordering::Release);
     let sim_result = sim.join().map_err(|_| DemoError::SimPanicked)?;
     drop(live);
-    sim_result.map_err(DemoError::Sim)?;
+    let sim_summary = sim_result.map_err(DemoError::Sim)?;
     let mut outputs = outputs;
+    if realtime {
+        for (what, s) in [
+            (
+                "hand-off: a controller frame's bus stamp to its receipt",
+                sim_summary.handoff,
+            ),
+            ("wake-up lateness after a receive timed out", sim_summary.wake),
+            ("work: handling one frame or moving the physics on", sim_summary.work),
+        ] {
+            outputs
+                .thread_stalls
+                .push(ThreadStalls::new("srx-sim-ecu", what, s.samples, s.at_least, s.max_ns));
+        }
+    }
     outputs.analysis.authenticated = opts.key.is_some();
     outputs.stopped_by = stop.signal_name();
     outputs.finish(name, &result, started)

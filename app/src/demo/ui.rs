@@ -6,6 +6,30 @@ use crate::analysis::{Progress, Summary};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+/// Whether a progress bar or line is drawn on stderr's last line, without a
+/// newline (changed only with stderr locked).
+static BAR_ON_LINE: AtomicBool = AtomicBool::new(false);
+
+/// The log's writer on a terminal with a progress bar: a log line first
+/// clears a bar drawn on the current line (the bar is drawn again below it
+/// at its next tick), so that a log line never continues a bar's line.
+/// Give it to `tracing_subscriber::fmt().with_writer(..)`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LogLines;
+
+impl<'a> tracing_subscriber::fmt::MakeWriter<'a> for LogLines {
+    type Writer = std::io::StderrLock<'static>;
+    fn make_writer(&'a self) -> Self::Writer {
+        use std::io::Write;
+        let mut err = std::io::stderr().lock();
+        if BAR_ON_LINE.swap(false, Ordering::AcqRel) {
+            // Back to the line's start and erase it (ANSI EL).
+            let _ = err.write_all(b"\r\x1b[K");
+        }
+        err
+    }
+}
+
 /// Draw a progress bar on stderr until `done` (about 10 times a second).
 pub fn progress_bar(name: &str, p: &Progress, total: u64, done: &AtomicBool) {
     use std::io::Write;
@@ -25,9 +49,11 @@ pub fn progress_bar(name: &str, p: &Progress, total: u64, done: &AtomicBool) {
         );
         if finished {
             let _ = writeln!(err);
+            BAR_ON_LINE.store(false, Ordering::Release);
             return;
         }
         let _ = err.flush();
+        BAR_ON_LINE.store(true, Ordering::Release);
         drop(err);
         std::thread::sleep(Duration::from_millis(100));
     }
@@ -39,9 +65,11 @@ pub fn progress_line(text: &str) {
     let mut err = std::io::stderr().lock();
     if text.is_empty() {
         let _ = writeln!(err);
+        BAR_ON_LINE.store(false, Ordering::Release);
     } else {
         let _ = write!(err, "\r{text:<72}");
         let _ = err.flush();
+        BAR_ON_LINE.store(true, Ordering::Release);
     }
 }
 
@@ -49,12 +77,14 @@ pub fn progress_line(text: &str) {
 pub fn table(summaries: &[Summary]) -> String {
     let opt = |v: Option<f64>, digits: usize| v.map_or("-".to_string(), |x| format!("{x:.digits$}"));
     let mut s = String::from(
-        "experiment        outcome     entry [s]  final error      rms last 10 s    max |tau| [N m]  V non-increasing  cycles  late  e2e\n",
+        "experiment        outcome           entry [s]  final error      rms last 10 s    max |tau| [N m]  V non-increasing  cycles  late  e2e\n",
     );
     for m in summaries {
-        let outcome: String = m.outcome.chars().take(10).collect();
+        // The kind of ending in the column ("fault", "not enabled"); the
+        // whole line of anything but a completed run follows the table.
+        let outcome = m.outcome.split(':').next().unwrap_or_default();
         s.push_str(&format!(
-            "{:<17} {:<11} {:>9}  {:>10} {:<5} {:>10} {:<5} {:>15.2}  {:>16}  {:>6}  {:>4}  {:>3}\n",
+            "{:<17} {:<17} {:>9}  {:>10} {:<5} {:>10} {:<5} {:>15.2}  {:>16}  {:>6}  {:>4}  {:>3}\n",
             m.experiment,
             outcome,
             opt(m.region_entry_time_s, 2),
@@ -71,6 +101,14 @@ pub fn table(summaries: &[Summary]) -> String {
             m.cycles,
             m.late_cycles,
             m.e2e_errors
+        ));
+    }
+    for m in summaries.iter().filter(|m| m.outcome != "completed") {
+        s.push_str(&format!(
+            "{}: {}{}\n",
+            m.experiment,
+            m.outcome,
+            m.stopped_by.as_ref().map(|sig| format!(" ({sig})")).unwrap_or_default()
         ));
     }
     for m in summaries {
@@ -114,6 +152,19 @@ pub fn table(summaries: &[Summary]) -> String {
         }
     }
     for m in summaries {
+        for st in &m.stalls {
+            s.push_str(&format!(
+                "{}: {} {}: {} of {} at least 1 ms, {} at least 2 ms, {} at least 5 ms; longest {:.2} ms\n",
+                m.experiment,
+                st.thread,
+                st.what,
+                st.at_least_1_ms,
+                st.samples,
+                st.at_least_2_ms,
+                st.at_least_5_ms,
+                st.max_ms
+            ));
+        }
         if let Some(j) = m.jitter_us {
             s.push_str(&format!(
                 "{}: loop wake-up lateness p50 {:.0} us, p99 {:.0} us, max {:.0} us over {} cycles; {} late, {} missed\n",

@@ -52,6 +52,10 @@ pub struct ReplayReport {
     pub summary: Option<Summary>,
 }
 
+/// A replayed torque beyond this is no arm's [N m]: the law of another
+/// experiment's arm or camera on this log's frames.
+const MISMATCH_TORQUE_NM: f64 = 1000.0;
+
 impl ReplayReport {
     /// Every logged cycle replayed and compared, within the tolerance, with
     /// the same `Enable` and no TorqueCmd missing on either side.
@@ -81,6 +85,27 @@ impl ReplayReport {
                 format!("{n} TorqueCmds the replay sent are not in the log")
             }),
         ];
+        // Torques that differ in most cycles from the start, or a replayed
+        // law asking for a torque no arm takes, are what an experiment file
+        // other than the recorded run's gives (another arm, camera or law):
+        // say so before the numbers.
+        let worst_replayed = c.joints.iter().map(|j| j.replayed_nm.abs()).fold(0.0, f64::max);
+        if c.cycles_over_tolerance > 0
+            && (2 * c.cycles_over_tolerance >= c.cycles_compared || worst_replayed > MISMATCH_TORQUE_NM)
+        {
+            f.push(format!(
+                "{} does not look like the experiment file this log was recorded with: the torques differ in {} of {} cycles{}{}; replay with the recorded run's own file (a changed law differs only where it changed)",
+                self.experiment,
+                c.cycles_over_tolerance,
+                c.cycles_compared,
+                at(c.first_over_tolerance),
+                if worst_replayed > MISMATCH_TORQUE_NM {
+                    format!(", the replayed law asking for up to {worst_replayed:.0} N m")
+                } else {
+                    String::new()
+                }
+            ));
+        }
         for (n, first, what) in counted {
             if n > 0 {
                 f.push(format!("{}{}", what(n), at(first)));

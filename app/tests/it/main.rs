@@ -7,6 +7,7 @@ mod bad_input_cli;
 mod collaborative_safety;
 mod cycle_sim_ecu;
 mod demo_determinism;
+mod demo_terminal;
 mod fed_fuzz_inputs;
 mod foxglove_scene;
 mod not_enabled;

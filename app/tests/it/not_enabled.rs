@@ -103,3 +103,35 @@ fn a_run_that_ran_its_cycles_without_ever_enabling_is_not_called_completed() {
     assert!(!result.reached_enabled);
     assert!(summary.outcome.starts_with("not enabled: "), "{}", summary.outcome);
 }
+
+/// Not about enabling, but about the same report: frames the controller's bus
+/// dropped before the loop read them (its receive queue full, what
+/// SO_RXQ_OVFL counts on SocketCAN) are counted in the run's statistics and
+/// its summary, so that "every frame delivered is recorded" is exact.
+#[test]
+fn frames_a_full_receive_queue_dropped_are_counted_in_the_summary() {
+    let path = srx_testkit::experiment_path("setpoint.toml");
+    let mut ctl_cfg = ControllerConfig::load(&path).unwrap();
+    ctl_cfg.experiment.duration_s = 0.1;
+    let sim_cfg = SimConfig::load(&path).unwrap();
+    // Room for two frames: the ECU answers each Sync with more.
+    let bus = MemBus::with_queue_len("receive-drops", Arc::new(SystemClock), 2);
+    let mut ctl = bus.endpoint();
+    let ecu = EcuThread::spawn(bus.endpoint(), sim_cfg.clone());
+    let (result, summary) =
+        srx_app::demo::run_on_bus("receive-drops", &ctl_cfg, &sim_cfg, &mut ctl, &mut NullSink, |l| {
+            l.stop_on_fault = false;
+            // Cycles whose frames were dropped wait this long, not the demo's 10 s.
+            l.lockstep_timeout = Duration::from_millis(20);
+        })
+        .unwrap();
+    ecu.stop().unwrap();
+    let drops = result.stats.receive_drops.expect("a memory bus counts its drops");
+    assert!(drops > 0, "{}", result.stats);
+    assert_eq!(summary.receive_drops, Some(drops));
+    assert!(
+        result.stats.to_string().contains(&format!("receive drops {drops}")),
+        "{}",
+        result.stats
+    );
+}

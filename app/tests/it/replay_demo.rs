@@ -283,3 +283,22 @@ fn a_recording_in_vector_asc_replays_exactly() {
     assert_eq!(rep.cycles_not_replayed, 0);
     same_summary(rep.summary.as_ref().unwrap(), &summary);
 }
+
+#[test]
+fn a_log_replayed_with_another_experiments_file_is_said_not_to_match_it() {
+    let dir = scratch("wrong-file");
+    let (_, _) = record(&shortened(shipped("setpoint"), 1.0), dir.path());
+    let other = dir.path().join("other.toml");
+    std::fs::write(&other, shipped("visual-tracking").text).unwrap();
+    let r = replay_into(dir.path().join("run/bus.log"), &other, None);
+    assert!(!r.passed());
+    let text = r.to_string();
+    assert!(
+        text.contains("does not look like the experiment file this log was recorded with")
+            && text.contains("replay with the recorded run's own file"),
+        "{text}"
+    );
+    // Its own file replays it exactly, with no such line.
+    let own = replay_into(dir.path().join("run/bus.log"), &dir.path().join("exp.toml"), None);
+    assert!(own.passed() && !own.to_string().contains("does not look like"), "{own}");
+}
