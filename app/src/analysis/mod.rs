@@ -32,11 +32,11 @@ pub(crate) use sink::AnalysisSink;
 pub use sink::Progress;
 use sink::SinkCounts;
 use summary::e2e_total;
-pub use summary::{Jitter, PeakTorque, Summary, outcome_name};
+pub use summary::{Jitter, PeakTorque, Summary, ThreadStalls, outcome_name};
 
 use srx_arm::model::Theta;
 use srx_controller::config::ControllerConfig;
-use srx_controller::cycle::RunResult;
+use srx_controller::cycle::{Outcome, RunResult};
 use srx_controller::law::Scenario;
 use srx_controller::law::config::LawParams;
 use srx_controller::law::potential::PotentialGains;
@@ -140,7 +140,17 @@ impl Analysis {
         };
         Summary {
             experiment: name.to_string(),
-            outcome: outcome_name(&result.outcome),
+            // A run that ran its cycles without the arm ever enabled ran none
+            // of the experiment: never "completed".
+            outcome: match result.outcome {
+                Outcome::Completed if !result.reached_enabled => {
+                    format!(
+                        "not enabled: the arm never reached Enabled in {} cycles",
+                        result.stats.cycles
+                    )
+                }
+                _ => outcome_name(&result.outcome),
+            },
             region_entry_time_s: metrics.entry_time,
             final_error: metrics.final_error,
             final_error_to_r_d: metrics.goal_error,
@@ -181,6 +191,9 @@ impl Analysis {
             records_dropped: dropped,
             security_events: self.authenticated.then_some(result.stats.security_events),
             jitter_us: Jitter::of(&result.stats),
+            stopped_by: None,
+            receive_drops: result.stats.receive_drops,
+            stalls: summary::ThreadStalls::of_loop(&result.stats).into_iter().collect(),
             wall_time_s: started.elapsed().as_secs_f64(),
             files,
         }

@@ -8,7 +8,8 @@
 use super::buses::InlineEcuBus;
 use super::outputs::{RecordExtras, RunOutputs};
 use super::{BuiltinExperiment, DemoError};
-use crate::analysis::{Analysis, AnalysisSink, Progress, Summary};
+use crate::analysis::{Analysis, AnalysisSink, Progress, Summary, ThreadStalls};
+use crate::stop::StopRequest;
 use crate::sync_clocked::SyncClockedBus;
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
@@ -100,6 +101,26 @@ pub fn run_experiment_with(
     run_parsed(exp.name, &cfg, &sim_cfg, out, opts, progress)
 }
 
+/// [`run_experiment_with`] that a signal may stop ([`StopRequest`]): the loop
+/// ends its cycle and disables the arm, the recording is finished, and the
+/// summary (outcome "stopped by signal", `stopped_by`) and the figures cover
+/// the part that ran.
+pub fn run_experiment_until(
+    exp: &BuiltinExperiment,
+    out: &Path,
+    opts: &DemoOptions,
+    progress: Arc<Progress>,
+    stop: &StopRequest,
+) -> Result<Summary, DemoError> {
+    let file = Path::new(exp.file);
+    let cfg = ControllerConfig::parse(exp.text, file)?;
+    for w in &cfg.warnings {
+        tracing::warn!("{w}");
+    }
+    let sim_cfg = SimConfig::parse(exp.text, file)?;
+    run_parsed_until(exp.name, &cfg, &sim_cfg, out, opts, progress, stop)
+}
+
 /// [`run_experiment_with`] on an experiment already parsed (and, for the
 /// sweep, changed): `cfg` the controller's view of the file, `sim_cfg` the
 /// simulated ECU's. `name` names the run in logs and the summary.
@@ -110,6 +131,19 @@ pub fn run_parsed(
     out: &Path,
     opts: &DemoOptions,
     progress: Arc<Progress>,
+) -> Result<Summary, DemoError> {
+    run_parsed_until(name, cfg, sim_cfg, out, opts, progress, &StopRequest::new())
+}
+
+/// [`run_parsed`] that `stop` may stop (see [`run_experiment_until`]).
+pub fn run_parsed_until(
+    name: &str,
+    cfg: &ControllerConfig,
+    sim_cfg: &SimConfig,
+    out: &Path,
+    opts: &DemoOptions,
+    progress: Arc<Progress>,
+    stop: &StopRequest,
 ) -> Result<Summary, DemoError> {
     let law = cfg.law()?;
     let mut started = Instant::now();
@@ -128,23 +162,23 @@ pub fn run_parsed(
     let bus_name = format!("demo-{name}");
     // Lockstep and paced: frames are stamped with experiment time k T, set
     // when Sync(k) goes out. Realtime: with the system clock, as on a real bus.
-    let (ctl_bus, mut sim_bus): (Box<dyn Bus>, MemEndpoint) = if realtime {
+    // The bus handle is held until the simulated ECU's thread has ended on
+    // `sim_stop`, so that it ends with its summary (the stalls it measured),
+    // not on a closed bus; returning early drops it, which ends that thread.
+    let (ctl_bus, mut sim_bus, _bus_held): (Box<dyn Bus>, MemEndpoint, MemBus) = if realtime {
         let bus = MemBus::new(&bus_name, Arc::new(SystemClock));
-        let ends = (Box::new(bus.endpoint()) as Box<dyn Bus>, bus.endpoint());
-        drop(bus);
-        ends
+        (Box::new(bus.endpoint()) as Box<dyn Bus>, bus.endpoint(), bus)
     } else {
         let clock = ManualClock::new(Timestamp(0));
         let bus = MemBus::new(&bus_name, Arc::new(clock.clone()));
         let ctl = SyncClockedBus::new(bus.endpoint(), clock, period_ns);
-        let ends = (Box::new(ctl) as Box<dyn Bus>, bus.endpoint());
-        drop(bus);
-        ends
+        (Box::new(ctl) as Box<dyn Bus>, bus.endpoint(), bus)
     };
 
     // The simulated arm, on its own thread; a real person's hand in place of
-    // the model where the options ask for one.
-    let stop = Arc::new(AtomicBool::new(false));
+    // the model where the options ask for one. It stops once the loop has
+    // ended (and sent its Disable), never before.
+    let sim_stop = Arc::new(AtomicBool::new(false));
     let physics = if realtime {
         PhysicsClock::Realtime
     } else {
@@ -173,7 +207,7 @@ pub fn run_parsed(
                 "{name}: waiting for the person: open http://{}/ and press Start",
                 server.addr()
             );
-            if !hub.await_start(&srx_sim_ecu::run::plant_view(&ecu), &stop) {
+            if !hub.await_start(&srx_sim_ecu::run::plant_view(&ecu), stop.flag()) {
                 return Err(DemoError::NotStarted);
             }
             tracing::info!("{name}: the person pressed Start");
@@ -181,7 +215,7 @@ pub fn run_parsed(
         }
     }
     let sim_hub = live.as_ref().map(|(h, _)| h.clone());
-    let sim_stop = stop.clone();
+    let sim_stop_thread = sim_stop.clone();
     let sim = std::thread::Builder::new()
         .name("srx-sim-ecu".into())
         .spawn(move || {
@@ -196,9 +230,10 @@ pub fn run_parsed(
                     tracing::warn!("simulated ECU thread: {w}");
                 }
             }
-            match srx_sim_ecu::run_with_live(&mut sim_bus, &mut ecu, &opts, &sim_stop, sim_hub.as_deref()) {
+            match srx_sim_ecu::run_with_live(&mut sim_bus, &mut ecu, &opts, &sim_stop_thread, sim_hub.as_deref()) {
+                Ok(s) => Ok(s),
                 // The controller's endpoint goes when its run ends: that ends ours too.
-                Ok(_) | Err(BusError::Closed { .. }) => Ok(()),
+                Err(BusError::Closed { .. }) => Ok(srx_sim_ecu::RunSummary::default()),
                 Err(e) => Err(e),
             }
         })
@@ -254,19 +289,34 @@ pub fn run_parsed(
         ctl_bus,
         Box::new(PaperLaw::new(law)),
         Box::new(sink),
-        stop.clone(),
+        stop.flag().clone(),
     )?;
     let result = handle.join()?;
-    stop.store(true, Ordering::Release);
+    sim_stop.store(true, Ordering::Release);
     let faulted = matches!(result.outcome, Outcome::Faulted(_));
     // The page learns how the run ended at once, the figures once drawn.
     if let Some((hub, _)) = &live {
         hub.end_run(&crate::analysis::outcome_name(&result.outcome), faulted, None);
     }
     let sim_result = sim.join().map_err(|_| DemoError::SimPanicked)?;
-    sim_result.map_err(DemoError::Sim)?;
+    let sim_summary = sim_result.map_err(DemoError::Sim)?;
     let mut outputs = outputs;
+    if realtime {
+        for (what, s) in [
+            (
+                "hand-off: a controller frame's bus stamp to its receipt",
+                sim_summary.handoff,
+            ),
+            ("wake-up lateness after a receive timed out", sim_summary.wake),
+            ("work: handling one frame or moving the physics on", sim_summary.work),
+        ] {
+            outputs
+                .thread_stalls
+                .push(ThreadStalls::new("srx-sim-ecu", what, s.samples, s.at_least, s.max_ns));
+        }
+    }
     outputs.analysis.authenticated = opts.key.is_some();
+    outputs.stopped_by = stop.signal_name();
     let summary = outputs.finish(name, &result, started)?;
     if let Some((hub, _)) = &live {
         hub.end_run(&summary.outcome, faulted, serde_json::to_value(&summary).ok().as_ref());
@@ -286,6 +336,18 @@ pub fn run_parsed(
 /// `sim_cfg` and noise `seed` (a test holds that); its `files` is empty and
 /// `wall_time_s` this run's.
 pub fn run_headless(name: &str, cfg: &ControllerConfig, sim_cfg: &SimConfig, seed: u64) -> Result<Summary, DemoError> {
+    run_headless_until(name, cfg, sim_cfg, seed, &AtomicBool::new(false))
+}
+
+/// [`run_headless`] that ends early when `stop` is set (the sweep's signal):
+/// its summary's outcome is then "stopped".
+pub fn run_headless_until(
+    name: &str,
+    cfg: &ControllerConfig,
+    sim_cfg: &SimConfig,
+    seed: u64,
+    stop: &AtomicBool,
+) -> Result<Summary, DemoError> {
     let started = Instant::now();
     let law = cfg.law()?;
     let period_ns = (cfg.period_s() * 1e9).round() as u64;
@@ -297,8 +359,7 @@ pub fn run_headless(name: &str, cfg: &ControllerConfig, sim_cfg: &SimConfig, see
     spec.loop_cfg.confirmed = true;
     spec.loop_cfg.lockstep_timeout = spec.loop_cfg.lockstep_timeout.max(DEMO_LOCKSTEP_TIMEOUT);
     let mut law = PaperLaw::new(law);
-    let stop = AtomicBool::new(false);
-    let result = srx_controller::cycle::run(&mut bus, &mut law, &mut sink, spec.limits, &spec.loop_cfg, &stop);
+    let result = srx_controller::cycle::run(&mut bus, &mut law, &mut sink, spec.limits, &spec.loop_cfg, stop);
     Ok(analysis.summary(name, &result, started, 0, Vec::new()))
 }
 
