@@ -41,7 +41,11 @@ srxcan="${CARGO_TARGET_DIR:-target}/debug/srxcan"
 
 echo "== cantools cross-check"
 .venv/bin/python tests/peers/cantools_crosscheck.py --srxcan "$srxcan" --count "${PEER_FRAMES:-2000}" \
-    dbc/srx4ch.dbc dbc-tool/tests/data/motorola_float.dbc
+    dbc/srx4ch.dbc dbc/cubemars-mit.dbc dbc-tool/tests/data/motorola_float.dbc
+
+echo "== cantools cross-check of a mixed bus (SRX-4CH sensor nodes beside MIT-mode drives)"
+.venv/bin/python tests/peers/cantools_crosscheck.py --srxcan "$srxcan" --count "${PEER_FRAMES:-2000}" --mixed \
+    dbc/srx4ch.dbc dbc/cubemars-mit.dbc
 
 echo "== python-can reads our candump logs"
 .venv/bin/python tests/peers/pycan_reads_ours.py --srxcan "$srxcan" --frames "${PEER_FRAMES:-2000}"

@@ -140,6 +140,31 @@ pub enum DbcError {
     },
 }
 
+/// Two databases that cannot be one ([`Database::merge`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum MergeError {
+    /// Both define a message with this id.
+    #[error("id {id} is {first} in one DBC and {second} in another: a frame of that id would be ambiguous")]
+    SameId {
+        /// The CAN id.
+        id: u32,
+        /// The message name in the first database.
+        first: String,
+        /// The message name in the second.
+        second: String,
+    },
+    /// Both define a message of this name (under different ids).
+    #[error("message {name} is id {first_id} in one DBC and id {second_id} in another: rename one")]
+    SameName {
+        /// The message name.
+        name: String,
+        /// Its id in the first database.
+        first_id: u32,
+        /// Its id in the second.
+        second_id: u32,
+    },
+}
+
 impl DbcError {
     /// Line and column (1-based) of the problem, if it has a place.
     pub fn line_col(&self) -> Option<(usize, usize)> {
@@ -375,6 +400,40 @@ impl Database {
             extended,
             baudrate,
         })
+    }
+
+    /// One database of the messages of `self` and then `other`, for a bus
+    /// that carries several protocols (`srxcan decode --dbc A --dbc B`).
+    /// An id (or name) both define is refused: the frame would be ambiguous.
+    /// The baud rate is `self`'s, else `other`'s.
+    pub fn merge(mut self, other: Database) -> Result<Self, MergeError> {
+        for m in other.messages {
+            if let Some(first) = self.message(m.id, m.extended) {
+                return Err(MergeError::SameId {
+                    id: m.id,
+                    first: first.name.clone(),
+                    second: m.name,
+                });
+            }
+            if let Some(first) = self.message_by_name(&m.name) {
+                return Err(MergeError::SameName {
+                    name: m.name,
+                    first_id: first.id,
+                    second_id: m.id,
+                });
+            }
+            let i = self.messages.len();
+            let mut m = m;
+            m.index = i;
+            if m.extended {
+                self.extended.insert(m.id, i);
+            } else if let Some(slot) = self.standard.get_mut(m.id as usize) {
+                *slot = u32::try_from(i + 1).unwrap_or(u32::MAX);
+            }
+            self.messages.push(m);
+        }
+        self.baudrate = self.baudrate.or(other.baudrate);
+        Ok(self)
     }
 
     /// All messages in DBC order.

@@ -9,7 +9,7 @@ use srx_driver::convert::Converter;
 use srx_driver::log::mcap::{McapWriter, McapWriterOptions};
 
 /// `srxcan convert LOG OUT` without `--to`: one log to one file, by OUT's extension.
-pub fn convert_plain(dbc: Option<&str>, logs: &[String], out: &str, lenient: bool, overwrite: bool) -> Result<()> {
+pub fn convert_plain(dbc: &[String], logs: &[String], out: &str, lenient: bool, overwrite: bool) -> Result<()> {
     let parquet_name = out.to_ascii_lowercase().ends_with(".parquet");
     if parquet_name {
         return Err(Error::Failed(format!(
@@ -28,7 +28,7 @@ pub fn convert_plain(dbc: Option<&str>, logs: &[String], out: &str, lenient: boo
     }
 }
 
-fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result<()> {
+fn convert_cmd(dbc: &[String], log: &str, out: &str, lenient: bool) -> Result<()> {
     let db = load_db(dbc)?;
     // By device and inode: a hard link or symlink to the log, or the log
     // fed on standard input (`- x.log < x.log`), is the log too.
@@ -44,8 +44,9 @@ fn convert_cmd(dbc: Option<&str>, log: &str, out: &str, lenient: bool) -> Result
             if log == "-" { " (on standard input)" } else { "" }
         )));
     }
-    if let Some(d) = dbc
-        && srx_driver::cli::same_file(std::path::Path::new(d), out_path)
+    if dbc
+        .iter()
+        .any(|d| srx_driver::cli::same_file(std::path::Path::new(d), out_path))
     {
         return Err(Error::Failed(format!(
             "{out}: the output is the --dbc file; choose another output file (nothing was written)"

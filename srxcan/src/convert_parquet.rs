@@ -9,7 +9,7 @@ use crate::{each_record, finish_log, load_db, open_log, progress::Progress};
 use srx_driver::archive::{ArchiveStats, ArchiveWriter, FRAMES_FILE, prepare_dir};
 use std::path::Path;
 
-pub fn convert_parquet(dbc: Option<&str>, logs: &[String], out: &str, lenient: bool, overwrite: bool) -> Result<()> {
+pub fn convert_parquet(dbc: &[String], logs: &[String], out: &str, lenient: bool, overwrite: bool) -> Result<()> {
     let db = load_db(dbc)?;
     let dir = Path::new(out);
     check_logs(logs, dir, lenient, overwrite)?;
@@ -50,7 +50,7 @@ pub fn convert_parquet(dbc: Option<&str>, logs: &[String], out: &str, lenient: b
         (Some(e), Err(_)) => return Err(e),
     };
     srx_driver::cli::errln(&summary(out, &s));
-    if dbc.is_none() && s.frames > 0 && s.decoded == 0 {
+    if dbc.is_empty() && s.frames > 0 && s.decoded == 0 {
         return Err(Error::Failed(format!(
             "none of the {} frames is a message of the built-in SRX-4CH protocol, so {out} has only {FRAMES_FILE}; pass --dbc FILE with this bus's DBC",
             s.frames

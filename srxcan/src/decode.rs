@@ -9,7 +9,7 @@ use std::io::{self, Write};
 
 /// Decodes `log`; on a file with `jobs` > 1, on that many worker threads
 /// ([`crate::decode_jobs`]); a pipe always frame by frame as it arrives.
-pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool, jobs: usize) -> Result<()> {
+pub fn decode_cmd(dbc: &[String], log: &str, format: Format, lenient: bool, jobs: usize) -> Result<()> {
     let db = load_db(dbc)?;
     let reader = open_log(log, lenient)?;
     if jobs > 1 && !is_live(log) {

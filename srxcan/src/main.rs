@@ -3,7 +3,7 @@
 //! CSV log (detected from the first bytes; `-` is standard input), read as a
 //! stream in constant memory.
 //!
-//! - `srxcan decode [--dbc FILE] [LOG|-] [--format jsonl|csv|text] [--jobs N]`:
+//! - `srxcan decode [--dbc FILE]... [LOG|-] [--format jsonl|csv|text] [--jobs N]`:
 //!   decode a log with any DBC (default: the built-in protocol); a file on N
 //!   worker threads with `--jobs N` (output in order), a pipe frame by frame.
 //! - `srxcan convert LOG OUT.mcap [--dbc FILE]`: MCAP with `/can/raw` and
@@ -88,9 +88,9 @@ struct Cli {
 enum Cmd {
     /// Decode a log (candump -L, our MCAP, Vector ASC or BLF, PEAK TRC, python-can CSV, ASAM MDF4) to JSON lines, CSV or text.
     Decode {
-        /// DBC file; default: the built-in SRX-4CH protocol.
+        /// DBC file; give it again for a bus of several protocols (an id in two is refused); default: the built-in SRX-4CH protocol.
         #[arg(long)]
-        dbc: Option<String>,
+        dbc: Vec<String>,
         /// The log file, or `-` (default) for standard input.
         #[arg(default_value = "-")]
         log: String,
@@ -120,9 +120,9 @@ enum Cmd {
         /// The file to write: .mcap, .log, .asc or .blf (BLF: channel N+1 for an interface named ...N);
         /// with --to parquet, the directory.
         out: String,
-        /// DBC file; default: the built-in SRX-4CH protocol.
+        /// DBC file; give it again for a bus of several protocols (an id in two is refused); default: the built-in SRX-4CH protocol.
         #[arg(long)]
-        dbc: Option<String>,
+        dbc: Vec<String>,
         /// Skip bad lines (counted on stderr) instead of stopping; accept a truncated MCAP.
         #[arg(long)]
         lenient: bool,
@@ -141,9 +141,9 @@ enum Cmd {
     Stats {
         /// The log file (candump -L, MCAP, ASC, BLF, TRC, python-can CSV or MF4), or `-` for standard input.
         log: String,
-        /// DBC file for names and E2E ids; default: the built-in SRX-4CH protocol.
+        /// DBC file for names and E2E ids, repeatable like decode's; default: the built-in SRX-4CH protocol.
         #[arg(long)]
-        dbc: Option<String>,
+        dbc: Vec<String>,
         /// Bus bit rate in bit/s (default: the DBC's Baudrate, else 1000000).
         #[arg(long)]
         bitrate: Option<u32>,
@@ -181,9 +181,9 @@ enum Cmd {
     Record(record::RecordArgs),
     /// Worst-case bus load of the DBC's cyclic messages (canbusload's default estimate).
     Busload {
-        /// DBC file; default: the built-in SRX-4CH protocol.
+        /// DBC file; give it again for a bus of several protocols (an id in two is refused); default: the built-in SRX-4CH protocol.
         #[arg(long)]
-        dbc: Option<String>,
+        dbc: Vec<String>,
         /// Bus bit rate in bit/s.
         #[arg(long)]
         bitrate: u32,
@@ -198,7 +198,7 @@ enum Cmd {
     #[command(hide = true)]
     PeerEncode {
         #[arg(long)]
-        dbc: Option<String>,
+        dbc: Vec<String>,
         #[arg(long, default_value_t = 1000)]
         count: usize,
         #[arg(long, default_value_t = 1)]
@@ -275,7 +275,7 @@ fn main() -> ExitCode {
             format,
             lenient,
             jobs,
-        } => decode::decode_cmd(dbc.as_deref(), &log, format, lenient, jobs_or_cores(jobs)),
+        } => decode::decode_cmd(&dbc, &log, format, lenient, jobs_or_cores(jobs)),
         Cmd::Convert {
             log,
             out,
@@ -284,10 +284,8 @@ fn main() -> ExitCode {
             to,
             overwrite,
         } => match to {
-            Some(ConvertTo::Parquet) => {
-                convert_parquet::convert_parquet(dbc.as_deref(), &log, &out, lenient, overwrite)
-            }
-            None => convert::convert_plain(dbc.as_deref(), &log, &out, lenient, overwrite),
+            Some(ConvertTo::Parquet) => convert_parquet::convert_parquet(&dbc, &log, &out, lenient, overwrite),
+            None => convert::convert_plain(&dbc, &log, &out, lenient, overwrite),
         },
         Cmd::Stats {
             log,
@@ -298,7 +296,7 @@ fn main() -> ExitCode {
             lenient,
             every,
         } => stats::stats_cmd(stats::StatsOpts {
-            dbc: dbc.as_deref(),
+            dbc: &dbc,
             log: &log,
             bitrate,
             stuffing: stuffing.stuffing(),
@@ -314,8 +312,8 @@ fn main() -> ExitCode {
             bitrate,
             rate_hz,
             stuffing,
-        } => misc::busload_cmd(dbc.as_deref(), bitrate, rate_hz, stuffing),
-        Cmd::PeerEncode { dbc, count, seed } => misc::peer_encode_cmd(dbc.as_deref(), count, seed),
+        } => misc::busload_cmd(&dbc, bitrate, rate_hz, stuffing),
+        Cmd::PeerEncode { dbc, count, seed } => misc::peer_encode_cmd(&dbc, count, seed),
         Cmd::PeerMac { count, seed } => misc::peer_mac_cmd(count, seed),
         Cmd::GenLog {
             frames,
@@ -354,13 +352,22 @@ fn jobs_or_cores(jobs: usize) -> usize {
     }
 }
 
-fn load_db(path: Option<&str>) -> Result<Database> {
-    match path {
-        Some(p) => {
-            Database::from_file(p).map_err(|e| Error::Failed(format!("{e} (fix the DBC file or leave out --dbc)")))
-        }
-        None => Database::parse(srx_driver::SRX4CH_DBC).map_err(|e| Error::Failed(format!("built-in DBC: {e}"))),
+/// The database of the `--dbc` files, merged in the order given (a bus of
+/// several protocols); none: the built-in SRX-4CH protocol.
+fn load_db(paths: &[String]) -> Result<Database> {
+    let load = |p: &String| {
+        Database::from_file(p).map_err(|e| Error::Failed(format!("{e} (fix the DBC file or leave out --dbc)")))
+    };
+    let Some((first, rest)) = paths.split_first() else {
+        return Database::parse(srx_driver::SRX4CH_DBC).map_err(|e| Error::Failed(format!("built-in DBC: {e}")));
+    };
+    let mut db = load(first)?;
+    for p in rest {
+        db = db
+            .merge(load(p)?)
+            .map_err(|e| Error::Failed(format!("--dbc {p}: {e}")))?;
     }
+    Ok(db)
 }
 
 /// One line to stdout through the checked path: a closed pipe is a quiet end

@@ -8,7 +8,7 @@ use srx_driver::convert::{push_json_str, push_u64};
 use srx_driver::dbc::MessageDef;
 use std::io::{self, BufWriter, Write};
 
-pub fn busload_cmd(dbc: Option<&str>, bitrate: u32, rate_hz: Option<f64>, stuffing: StuffArg) -> Result<()> {
+pub fn busload_cmd(dbc: &[String], bitrate: u32, rate_hz: Option<f64>, stuffing: StuffArg) -> Result<()> {
     let db = load_db(dbc)?;
     let stuffing = match stuffing {
         StuffArg::WorstCase => Stuffing::WorstCase,
@@ -99,7 +99,7 @@ pub fn peer_mac_cmd(count: usize, seed: u64) -> Result<()> {
     out.flush().map_err(Error::stdout)
 }
 
-pub fn peer_encode_cmd(dbc: Option<&str>, count: usize, seed: u64) -> Result<()> {
+pub fn peer_encode_cmd(dbc: &[String], count: usize, seed: u64) -> Result<()> {
     let db = load_db(dbc)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let msgs: Vec<&MessageDef> = db

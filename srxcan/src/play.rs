@@ -35,9 +35,9 @@ pub struct PlayArgs {
     /// Frames of MCAP recordings are on interface `mcap`. Without --bus, unmapped interfaces are not sent.
     #[arg(long = "map", value_name = "FROM=TO")]
     pub map: Vec<String>,
-    /// DBC file for message names in --ids; default: the built-in SRX-4CH protocol.
+    /// DBC file for message names in --ids, repeatable; default: the built-in SRX-4CH protocol.
     #[arg(long)]
-    pub dbc: Option<String>,
+    pub dbc: Vec<String>,
     /// Print the measured timing: scheduled and actual duration, drift, lateness.
     #[arg(long)]
     pub report: bool,
@@ -90,7 +90,7 @@ pub fn play_cmd(a: PlayArgs) -> Result<()> {
     let ids = match &a.ids {
         None => None,
         Some(list) => {
-            let db = load_db(a.dbc.as_deref())?;
+            let db = load_db(&a.dbc)?;
             Some(
                 IdFilter::parse(list, |name| db.message_by_name(name).map(|m| m.id))
                     .map_err(|e| Error::Failed(format!("play: --ids: {e}")))?,

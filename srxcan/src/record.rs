@@ -45,9 +45,9 @@ pub struct RecordArgs {
     /// Replace files that exist (without it, an existing OUT is refused).
     #[arg(long)]
     pub overwrite: bool,
-    /// DBC file for the decoded channels of an .mcap capture; default: the built-in SRX-4CH protocol.
+    /// DBC file for the decoded channels of an .mcap capture, repeatable; default: the built-in SRX-4CH protocol.
     #[arg(long)]
-    pub dbc: Option<String>,
+    pub dbc: Vec<String>,
 }
 
 /// The receive queue asked for: about 10,000 classic frames.
@@ -121,7 +121,7 @@ pub fn record_cmd(a: RecordArgs) -> Result<()> {
             first.display()
         )));
     }
-    let db = load_db(a.dbc.as_deref())?;
+    let db = load_db(&a.dbc)?;
     let mut bus = open_capture(&a.bus).map_err(|e| Error::Failed(format!("--bus {}: {e}", a.bus)))?;
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {

@@ -20,7 +20,7 @@ pub fn is_e2e(m: &srx_driver::dbc::MessageDef) -> bool {
 
 /// Options of `srxcan stats`.
 pub struct StatsOpts<'a> {
-    pub dbc: Option<&'a str>,
+    pub dbc: &'a [String],
     pub log: &'a str,
     pub bitrate: Option<u32>,
     pub stuffing: Stuffing,

@@ -15,7 +15,15 @@ For each DBC given:
 Exit status 0 when everything agrees; otherwise every mismatch is printed
 (message, signal, values) and the status is 1.
 
-usage: cantools_crosscheck.py --srxcan PATH [--count N] [--seed S] DBC...
+With --mixed, the DBCs are one bus: cantools loads them into one database,
+srxcan is given `--dbc` once per file, and the frames of every file are
+interleaved in one log (a bus of drives beside the SRX-4CH sensor nodes).
+
+Multiplexed messages are checked cantools -> ours: a random multiplexer value
+of those the DBC defines, the signals it selects; srxcan must decode exactly
+those signals.
+
+usage: cantools_crosscheck.py --srxcan PATH [--count N] [--seed S] [--mixed] DBC...
 """
 
 import argparse
@@ -64,9 +72,27 @@ def random_value(rng, sig):
     return j if lo <= j <= hi else v
 
 
-def check_ours_to_cantools(db, srxcan, dbc, count, seed, errors):
+def dbc_args(dbcs):
+    """`--dbc FILE` once per file."""
+    return [a for d in dbcs for a in ("--dbc", d)]
+
+
+def mux_choice(rng, msg):
+    """For a multiplexed message: the multiplexer signal and one value it may take."""
+    mux = next(s for s in msg.signals if s.is_multiplexer)
+    ids = sorted({i for s in msg.signals for i in (s.multiplexer_ids or [])})
+    return mux, rng.choice(ids)
+
+
+def present(msg, mux, value):
+    """The signals a frame with multiplexer `value` carries."""
+    return [s for s in msg.signals
+            if s is mux or s.multiplexer_ids is None or value in s.multiplexer_ids]
+
+
+def check_ours_to_cantools(db, srxcan, dbcs, count, seed, errors):
     run = subprocess.run(
-        [srxcan, "peer-encode", "--dbc", dbc, "--count", str(count), "--seed", str(seed)],
+        [srxcan, "peer-encode", *dbc_args(dbcs), "--count", str(count), "--seed", str(seed)],
         capture_output=True, text=True,
     )
     if run.returncode != 0:
@@ -95,16 +121,21 @@ def check_ours_to_cantools(db, srxcan, dbc, count, seed, errors):
     return n
 
 
-def check_cantools_to_ours(db, srxcan, dbc, count, seed, errors, tmpdir):
+def check_cantools_to_ours(db, srxcan, dbcs, count, seed, errors, tmpdir):
     rng = random.Random(seed)
-    msgs = [m for m in db.messages if not m.is_multiplexed()]
+    msgs = list(db.messages)
     log = os.path.join(tmpdir, "cantools.log")
     expected = []
     writer = can.CanutilsLogWriter(log, channel="vcan0")
     try:
         for i in range(count):
             msg = msgs[i % len(msgs)]
-            given = {s.name: random_value(rng, s) for s in msg.signals}
+            if msg.is_multiplexed():
+                mux, value = mux_choice(rng, msg)
+                given = {s.name: random_value(rng, s) for s in present(msg, mux, value) if s is not mux}
+                given[mux.name] = value
+            else:
+                given = {s.name: random_value(rng, s) for s in msg.signals}
             data = msg.encode(given, scaling=True, padding=False, strict=True)
             writer.on_message_received(can.Message(
                 timestamp=1_700_000_000 + i * 0.001,
@@ -118,7 +149,7 @@ def check_cantools_to_ours(db, srxcan, dbc, count, seed, errors, tmpdir):
     finally:
         writer.stop()
     run = subprocess.run(
-        [srxcan, "decode", "--dbc", dbc, "--format", "jsonl", log],
+        [srxcan, "decode", *dbc_args(dbcs), "--format", "jsonl", log],
         capture_output=True, text=True,
     )
     if run.returncode != 0:
@@ -136,7 +167,10 @@ def check_cantools_to_ours(db, srxcan, dbc, count, seed, errors, tmpdir):
         theirs = msg.decode(data, decode_choices=False, scaling=True)
         choices = msg.decode(data, decode_choices=True, scaling=True)
         labels = rec.get("labels", {})
-        for sig in msg.signals:
+        if set(rec["signals"]) != set(theirs):
+            errors.append(f"cantools->ours {msg.name}: data {data.hex()}: signals ours {sorted(rec['signals'])} cantools {sorted(theirs)}")
+            continue
+        for sig in (s for s in msg.signals if s.name in given):
             ours = rec["signals"].get(sig.name)
             if ours is None:
                 errors.append(f"cantools->ours {msg.name}.{sig.name}: missing in srxcan output")
@@ -160,15 +194,20 @@ def main():
     ap.add_argument("--srxcan", required=True, help="path of the srxcan binary")
     ap.add_argument("--count", type=int, default=2000)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--mixed", action="store_true", help="the DBCs are one bus: check them together")
     ap.add_argument("dbc", nargs="+")
     args = ap.parse_args()
     failed = False
+    runs = [args.dbc] if args.mixed else [[d] for d in args.dbc]
     with tempfile.TemporaryDirectory() as tmp:
-        for dbc in args.dbc:
+        for dbcs in runs:
             errors = []
-            db = cantools.database.load_file(dbc, strict=True)
-            a = check_ours_to_cantools(db, args.srxcan, dbc, args.count, args.seed, errors)
-            b = check_cantools_to_ours(db, args.srxcan, dbc, args.count, args.seed + 1, errors, tmp)
+            db = cantools.database.load_file(dbcs[0], strict=True)
+            for more in dbcs[1:]:
+                db.add_dbc_file(more)
+            dbc = " + ".join(dbcs)
+            a = check_ours_to_cantools(db, args.srxcan, dbcs, args.count, args.seed, errors)
+            b = check_cantools_to_ours(db, args.srxcan, dbcs, args.count, args.seed + 1, errors, tmp)
             if errors:
                 failed = True
                 print(f"FAIL {dbc}: {len(errors)} mismatches")

@@ -39,9 +39,9 @@ pub struct MonitorArgs {
     /// (mem:NAME buses exist inside one process only, so they are refused here.)
     #[arg(long)]
     pub bus: Option<String>,
-    /// DBC file; default: the built-in SRX-4CH protocol.
+    /// DBC file; give it again for a bus of several protocols (an id in two is refused); default: the built-in SRX-4CH protocol.
     #[arg(long)]
-    pub dbc: Option<String>,
+    pub dbc: Vec<String>,
     /// Bus bit rate in bit/s for the bus load (default: the DBC's Baudrate, else 1000000).
     #[arg(long)]
     pub bitrate: Option<u32>,
@@ -94,7 +94,7 @@ pub fn monitor_cmd(a: MonitorArgs) -> Result<()> {
                 .into(),
         );
     }
-    let db = load_db(a.dbc.as_deref())?;
+    let db = load_db(&a.dbc)?;
     let mut model = Model::new(&db, a.bitrate).map_err(|e| Error::Failed(format!("monitor: {e}")))?;
     let (source, rx, mut input) = match (&a.bus, &a.log) {
         (Some(addr), _) => {

@@ -17,6 +17,8 @@
 //! - [`parquet_archive`]: `convert --to parquet` read back with the parquet
 //!   crate; [`parquet_duckdb_peer`]: DuckDB's answers over the archives.
 //! - [`foreign_logs_peer`]: python-can's logs read, and ours read by python-can.
+//! - [`mixed_bus`]: `--dbc` given twice: SRX-4CH sensor nodes beside MIT-mode
+//!   drives, an id in two DBCs refused, the decoding against cantools (a peer check).
 //!
 //! The peer checks need the project's `.venv` (`scripts/peers.sh`); without
 //! it they say so and pass unless `SRX_REQUIRE_PEERS` is set.
@@ -26,6 +28,7 @@ mod decode_jobs;
 mod fed_fuzz_inputs;
 mod foreign_logs_peer;
 mod log_formats;
+mod mixed_bus;
 mod monitor;
 mod parquet_archive;
 mod parquet_duckdb_peer;
