@@ -1,0 +1,296 @@
+//! A CubeMars AK-series motor in MIT mode, emulated as its vendor documents it.
+//!
+//! One [`MitMotor`] per joint reads every frame sent to its motor id and
+//! answers each with exactly one reply; [`MitMotor::joint_torque`] is the
+//! torque it puts on the joint at the plant's present state, for the plant
+//! to integrate at every internal step (the impedance law runs in the
+//! motor at its own rate, far above the control loop's).
+//!
+//! Behaviours and the document each follows ("manual": CubeMars AK Series
+//! Actuator Driver Manual, chapter "MIT mode"; "firmware": the MIT
+//! mini-cheetah motor controller, whose CAN protocol MIT mode is):
+//!
+//! - **Special frames** (manual, "enter/exit motor mode, set zero"):
+//!   `FF..FC` enters motor mode, `FF..FD` exits it (phases open, no
+//!   torque), `FF..FE` makes the present position zero. At power-up the
+//!   motor is out of motor mode.
+//! - **One reply per frame** (manual, "MIT mode reply"; firmware,
+//!   `onMsgReceived` answers every frame): every frame to the motor's id,
+//!   special or command, in or out of motor mode, gets one reply on the
+//!   master id with the motor id in byte 0. A frame of another length gets
+//!   none (the firmware reads only 8-byte frames).
+//! - **The command** (manual, "MIT mode control command"): the motor
+//!   applies `kp (p_des - p) + kd (v_des - v) + t_ff` in motor mode only;
+//!   out of motor mode a command is answered but not applied.
+//! - **Saturation** (manual, range table; firmware `float_to_uint`): every
+//!   field arrives clamped to the model's ranges by the packing itself, and
+//!   the applied torque is clamped to `T_MIN..T_MAX`.
+//! - **No watchdog** (manual: no command timeout in MIT mode; firmware: the
+//!   last command is held): the motor applies the last command for ever.
+//!   When the controller dies, a torque-only command keeps its last torque:
+//!   only power removed from the motors (an E-stop relay or contactor in
+//!   the motor supply) or the builder's own watchdog stops the arm. See
+//!   docs/backends/mit.md.
+//! - **Faults** (manual, "error code" table): a fault (injected by tests,
+//!   [`MitMotor::inject_fault`]) stops the torque and is reported in byte 7
+//!   of every reply; the manual does not say how one clears, so the
+//!   emulation clears it on exit motor mode (the power cycle a builder
+//!   would do).
+//! - **Temperature** (manual, reply byte 6): reported; not modelled (a
+//!   constant driver temperature).
+//!
+//! The joint <-> motor mapping is the experiment file's: the motor output
+//! turns `gear_ratio` times per joint turn in the sense `direction`, and
+//! reads 0 at the joint angle `zero_offset_rad` (until a set-zero).
+
+use srx_drives::mit::{
+    Command, Limits, MitError, MotorError, MotorFrame, Reply, ReplyBytes, Special, decode_command, encode_reply,
+};
+
+/// The driver temperature every reply reports \[degC\] (not modelled).
+pub const DRIVER_TEMPERATURE_C: i8 = 30;
+
+/// How one motor sits on its joint, and its model's limits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MitJoint {
+    /// The motor's CAN id.
+    pub motor_id: u8,
+    /// Motor output turns per joint turn (1: the joint on the actuator's output).
+    pub gear_ratio: f64,
+    /// +1 or -1: the motor's positive sense on the joint.
+    pub direction: f64,
+    /// The joint angle at which the motor reads 0 \[rad\].
+    pub zero_offset_rad: f64,
+    /// The model's MIT-mode ranges.
+    pub limits: Limits,
+}
+
+/// What one frame did to the motor, beside the reply.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Received {
+    /// A special frame, acted on.
+    Special(Special),
+    /// A command, held (applied if in motor mode).
+    Command(Command),
+}
+
+/// One emulated MIT-mode motor.
+#[derive(Clone, Debug)]
+pub struct MitMotor {
+    joint: MitJoint,
+    motor_mode: bool,
+    command: Command,
+    /// Motor-side offset: motor position = direction * gear * q - zero.
+    zero: f64,
+    fault: MotorError,
+    frames: u64,
+    replies: u64,
+}
+
+impl MitMotor {
+    /// A motor at power-up: out of motor mode, no command, no fault.
+    pub fn new(joint: MitJoint) -> MitMotor {
+        MitMotor {
+            zero: joint.direction * joint.gear_ratio * joint.zero_offset_rad,
+            joint,
+            motor_mode: false,
+            command: Command::torque_only(0.0),
+            fault: MotorError::NoFault,
+            frames: 0,
+            replies: 0,
+        }
+    }
+
+    /// How the motor sits on its joint.
+    pub fn joint(&self) -> &MitJoint {
+        &self.joint
+    }
+
+    /// Whether the motor is in motor mode (applying its command).
+    pub fn in_motor_mode(&self) -> bool {
+        self.motor_mode
+    }
+
+    /// The command it holds.
+    pub fn command(&self) -> Command {
+        self.command
+    }
+
+    /// The fault it reports.
+    pub fn fault(&self) -> MotorError {
+        self.fault
+    }
+
+    /// Frames received for its id, and replies sent.
+    pub fn counts(&self) -> (u64, u64) {
+        (self.frames, self.replies)
+    }
+
+    /// Make the motor report `fault` and stop its torque (tests, conformance).
+    pub fn inject_fault(&mut self, fault: MotorError) {
+        self.fault = fault;
+    }
+
+    /// The motor's output position \[rad\] at joint angle `q`.
+    pub fn motor_position(&self, q: f64) -> f64 {
+        self.joint.direction * self.joint.gear_ratio * q - self.zero
+    }
+
+    /// The motor's output velocity \[rad/s\] at joint velocity `qd`.
+    pub fn motor_velocity(&self, qd: f64) -> f64 {
+        self.joint.direction * self.joint.gear_ratio * qd
+    }
+
+    /// The torque the motor applies at its output \[N m\] with the joint at
+    /// `q`, `qd`: its command's impedance law clamped to T_MIN..T_MAX in
+    /// motor mode without a fault, else 0.
+    pub fn motor_torque(&self, q: f64, qd: f64) -> f64 {
+        if !self.motor_mode || self.fault.is_fault() {
+            return 0.0;
+        }
+        let c = self.command;
+        let p = self.motor_position(q);
+        let v = self.motor_velocity(qd);
+        let tau = f64::from(c.kp) * (f64::from(c.position) - p) + f64::from(c.kd) * (f64::from(c.velocity) - v)
+            + f64::from(c.torque);
+        let t = self.joint.limits.torque;
+        tau.clamp(f64::from(t.min), f64::from(t.max))
+    }
+
+    /// The torque on the joint \[N m\] (the motor's through the gear).
+    pub fn joint_torque(&self, q: f64, qd: f64) -> f64 {
+        self.joint.direction * self.joint.gear_ratio * self.motor_torque(q, qd)
+    }
+
+    /// Reads one frame sent to this motor's id with the joint at `q`, `qd`
+    /// (the encoder's reading): acts on it and returns what it was and the
+    /// one reply, or the error for a frame the motor ignores (no reply).
+    pub fn receive(&mut self, data: &[u8], q: f64, qd: f64) -> Result<(Received, ReplyBytes), MitError> {
+        self.frames += 1;
+        let what = match decode_command(data, &self.joint.limits)? {
+            MotorFrame::Special(s) => {
+                match s {
+                    Special::EnterMotorMode => self.motor_mode = true,
+                    Special::ExitMotorMode => {
+                        self.motor_mode = false;
+                        self.fault = MotorError::NoFault;
+                    }
+                    Special::SetZero => {
+                        self.zero = self.joint.direction * self.joint.gear_ratio * q;
+                    }
+                }
+                Received::Special(s)
+            }
+            MotorFrame::Command(c) => {
+                self.command = c;
+                Received::Command(c)
+            }
+        };
+        self.replies += 1;
+        Ok((what, self.reply(q, qd)))
+    }
+
+    /// The reply with the joint at `q`, `qd`: position, velocity, the torque
+    /// applied now, the driver temperature and the fault code.
+    pub fn reply(&self, q: f64, qd: f64) -> ReplyBytes {
+        encode_reply(
+            &Reply {
+                motor_id: self.joint.motor_id,
+                position: self.motor_position(q) as f32,
+                velocity: self.motor_velocity(qd) as f32,
+                torque: self.motor_torque(q, qd) as f32,
+                temperature_c: Some(DRIVER_TEMPERATURE_C),
+                error: Some(self.fault),
+            },
+            &self.joint.limits,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use srx_drives::mit::{AK80_9, decode_reply, encode_command, scale::step};
+
+    fn joint(gear: f64, direction: f64) -> MitJoint {
+        MitJoint {
+            motor_id: 1,
+            gear_ratio: gear,
+            direction,
+            zero_offset_rad: 0.5,
+            limits: AK80_9.limits,
+        }
+    }
+
+    fn cmd(c: Command) -> [u8; 8] {
+        encode_command(&c, &AK80_9.limits).unwrap()
+    }
+
+    #[test]
+    fn a_command_before_enter_motor_mode_is_answered_but_not_applied() {
+        let mut m = MitMotor::new(joint(1.0, 1.0));
+        let (_, reply) = m.receive(&cmd(Command::torque_only(5.0)), 0.5, 0.0).unwrap();
+        assert_eq!(m.joint_torque(0.5, 0.0), 0.0);
+        let r = decode_reply(reply.as_slice(), &AK80_9.limits).unwrap();
+        assert_eq!(r.motor_id, 1);
+        assert!(r.torque.abs() <= step(AK80_9.limits.torque, 12));
+        m.receive(&Special::EnterMotorMode.data(), 0.5, 0.0).unwrap();
+        assert!((m.joint_torque(0.5, 0.0) - 5.0).abs() < 0.01);
+        m.receive(&Special::ExitMotorMode.data(), 0.5, 0.0).unwrap();
+        assert_eq!(m.joint_torque(0.5, 0.0), 0.0);
+    }
+
+    #[test]
+    fn every_eight_byte_frame_gets_exactly_one_reply_and_others_none() {
+        let mut m = MitMotor::new(joint(1.0, 1.0));
+        for d in [Special::EnterMotorMode.data(), cmd(Command::damping(1.0)), Special::SetZero.data()] {
+            m.receive(&d, 0.0, 0.0).unwrap();
+        }
+        assert_eq!(m.counts(), (3, 3));
+        assert_eq!(m.receive(&[0; 6], 0.0, 0.0).unwrap_err(), MitError::CommandLength { len: 6 });
+        assert_eq!(m.counts(), (4, 3));
+    }
+
+    #[test]
+    fn the_command_is_held_for_ever_there_is_no_watchdog() {
+        let mut m = MitMotor::new(joint(1.0, 1.0));
+        m.receive(&Special::EnterMotorMode.data(), 0.0, 0.0).unwrap();
+        m.receive(&cmd(Command::torque_only(-4.0)), 0.0, 0.0).unwrap();
+        // However long no frame comes, the torque stays (time is not an input).
+        assert!((m.joint_torque(1.0, 2.0) + 4.0).abs() < 0.01);
+    }
+
+    #[test]
+    fn the_torque_saturates_at_the_models_limit_and_goes_through_gear_and_direction() {
+        let mut m = MitMotor::new(joint(2.0, -1.0));
+        m.receive(&Special::EnterMotorMode.data(), 0.0, 0.0).unwrap();
+        m.receive(&cmd(Command::damping(5.0)), 0.0, 0.0).unwrap();
+        // Joint at 10 rad/s: motor at -20 rad/s, kd 5 asks +100 N m, clamped to 18;
+        // on the joint -2 * 18.
+        assert!((m.motor_torque(0.0, 10.0) - 18.0).abs() < 1e-6);
+        assert!((m.joint_torque(0.0, 10.0) + 36.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn positions_read_from_the_zero_offset_until_a_set_zero() {
+        let mut m = MitMotor::new(joint(2.0, 1.0));
+        assert!((m.motor_position(0.5)).abs() < 1e-12);
+        assert!((m.motor_position(1.0) - 1.0).abs() < 1e-12);
+        m.receive(&Special::SetZero.data(), 1.0, 0.0).unwrap();
+        assert!(m.motor_position(1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_fault_stops_the_torque_is_reported_and_clears_on_exit() {
+        let mut m = MitMotor::new(joint(1.0, 1.0));
+        m.receive(&Special::EnterMotorMode.data(), 0.0, 0.0).unwrap();
+        m.receive(&cmd(Command::torque_only(3.0)), 0.0, 0.0).unwrap();
+        m.inject_fault(MotorError::OverTemperature);
+        assert_eq!(m.joint_torque(0.0, 0.0), 0.0);
+        let (_, reply) = m.receive(&cmd(Command::torque_only(3.0)), 0.0, 0.0).unwrap();
+        let r = decode_reply(reply.as_slice(), &AK80_9.limits).unwrap();
+        assert_eq!(r.error, Some(MotorError::OverTemperature));
+        m.receive(&Special::ExitMotorMode.data(), 0.0, 0.0).unwrap();
+        assert_eq!(m.fault(), MotorError::NoFault);
+    }
+}
