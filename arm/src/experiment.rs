@@ -3,6 +3,7 @@
 //!
 //! ```toml
 //! [experiment]   # shared by both processes: see ExperimentSection
+//! [arm]          # shared: the joint drives (joints::ArmSection; default the SRX-4CH's ECU)
 //! [controller]   # srx-controller only: law, gains, estimates, safety limits
 //! [plant]        # srx-sim-ecu only: the "true" arm, friction, limits, start
 //! [camera]       # srx-sim-ecu only: the true camera mapping, field of view, noise
@@ -29,10 +30,19 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+pub mod joints;
 pub mod law;
 
 /// The names of all top-level sections an experiment file may have.
-pub const SECTIONS: &[&str] = &["experiment", "controller", "plant", "camera", "sensors", "person"];
+pub const SECTIONS: &[&str] = &[
+    "experiment",
+    "arm",
+    "controller",
+    "plant",
+    "camera",
+    "sensors",
+    "person",
+];
 
 /// A section that belongs to the other process: kept as a table, not checked here.
 pub type OtherSection = Option<toml::Table>;

@@ -2,6 +2,7 @@
 //!
 //! ```toml
 //! [experiment]          # shared: name, duration_s, rate_hz
+//! [arm]                 # shared: the joint backend and drives (crate::backend)
 //! [controller.law]      # the control law's parameters (crate::law::LawConfig)
 //! [controller.safety]   # limits the safety state machine enforces
 //! [controller.camera]   # the controller's estimate of the camera (k, phi, offset)
@@ -24,10 +25,12 @@
 //! names the key, the arm's value it conflicts with, and the largest value
 //! allowed.
 
+use crate::backend::BackendConfig;
 use crate::cycle::{ClockMode, LoopConfig};
 use crate::law::{LawConfig, TrackingLaw};
 use crate::safety::SafetyLimits;
 use serde::{Deserialize, Serialize};
+use srx_arm::experiment::joints::ArmSection;
 use srx_arm::experiment::{self, ArmLimits, ConfigError, ExperimentSection, OtherSection};
 use srx_arm::model::{ArmParams, Camera};
 use srx_driver::cli::duration_from_secs;
@@ -40,6 +43,9 @@ use std::time::Duration;
 pub struct ExperimentFile {
     /// Shared with the simulated ECU.
     pub experiment: ExperimentSection,
+    /// `[arm]`: the joint drives (shared with the simulator).
+    #[serde(default)]
+    pub arm: ArmSection,
     /// The controller's own section.
     #[serde(default)]
     pub controller: ControllerSection,
@@ -252,6 +258,8 @@ pub struct ControllerConfig {
     pub file: PathBuf,
     /// `[experiment]`.
     pub experiment: ExperimentSection,
+    /// `[arm]`: the joint backend and its drives.
+    pub arm: ArmSection,
     /// `[controller]`.
     pub controller: ControllerSection,
     /// The arm's own hard limits (from `[plant]` and `[sensors]`), which
@@ -276,6 +284,7 @@ impl ControllerConfig {
 
     fn from_file(f: ExperimentFile, file: &Path) -> Result<Self, ConfigError> {
         f.experiment.validate(file)?;
+        f.arm.validate(file, f.experiment.rate_hz)?;
         let arm_limits = ArmLimits::from_sections(&f.plant, &f.sensors, file)?;
         validate(&f.controller, file)?;
         validate_safety(&f.controller.safety, &arm_limits, f.experiment.rate_hz, file)?;
@@ -293,13 +302,16 @@ impl ControllerConfig {
             law.validate().map_err(|e| law_error(file, e))?;
             warnings.extend(law.warnings().iter().map(|w| format!("warning: {w}")));
         }
-        Ok(ControllerConfig {
+        let cfg = ControllerConfig {
             file: file.to_path_buf(),
             experiment: f.experiment,
+            arm: f.arm,
             controller: f.controller,
             arm_limits,
             warnings,
-        })
+        };
+        cfg.backend()?;
+        Ok(cfg)
     }
 
     /// The configured law with the controller's arm and camera estimates;
@@ -367,6 +379,20 @@ impl ControllerConfig {
         }
     }
 
+    /// The joint backend `[arm] joints` names, with its drives; `Err` for a
+    /// backend this build does not have (refused when the file loads).
+    pub fn backend(&self) -> Result<BackendConfig, ConfigError> {
+        BackendConfig::from_section(&self.arm, self.experiment.rate_hz, self.controller.safety.rest_qd_rad_s).map_err(
+            |name| {
+                ConfigError::invalid(
+                    &self.file,
+                    "arm.joints",
+                    &format!("= \"{name}\": this build of srx-controller has no such joint backend"),
+                )
+            },
+        )
+    }
+
     /// The loop settings for a run of the experiment's duration.
     pub fn loop_config(&self, clock: ClockMode, dry_run: bool) -> LoopConfig {
         let c = &self.controller.cycle;
@@ -380,6 +406,8 @@ impl ControllerConfig {
             ready_timeout: duration_from_secs(self.controller.safety.ready_timeout_s)
                 .unwrap_or(Duration::from_secs(3600)),
             max_consecutive_overruns: (c.max_consecutive_overruns > 0).then_some(c.max_consecutive_overruns),
+            // Checked when the file loaded: every backend named there is built in.
+            backend: self.backend().unwrap_or_default(),
             ..LoopConfig::new(self.experiment.rate_hz, self.experiment.duration_s)
         }
     }

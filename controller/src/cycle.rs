@@ -30,6 +30,7 @@
 //! operator sees before confirming with a `try_lock`) and does no I/O but the bus;
 //! tracing happens only on state changes and at the end.
 
+use crate::backend::{self, BackendConfig, JointBackend, RxList, TxList};
 use crate::law::ActiveRegion;
 use crate::rt;
 use crate::safety::{BusFault, Fault, Observation, Safety, SafetyLimits, State, Verdict};
@@ -298,6 +299,9 @@ pub struct LoopConfig {
     /// (an overrun: compute, a stall, a slow bus) are a fault; `None`, and
     /// the paced clock (whose simulated physics waits for the loop): counted only.
     pub max_consecutive_overruns: Option<u32>,
+    /// The joint backend: the SRX-4CH's ECU (default) or the drives the
+    /// experiment file's `[arm] joints` names ([`crate::backend`]).
+    pub backend: BackendConfig,
 }
 
 impl LoopConfig {
@@ -320,6 +324,7 @@ impl LoopConfig {
             ready_timeout: Duration::from_secs(5),
             max_consecutive_overruns: Some(DEFAULT_MAX_CONSECUTIVE_OVERRUNS),
             auth: None,
+            backend: BackendConfig::SrxEcu,
         }
     }
 }
@@ -451,7 +456,7 @@ pub fn run_with(
         seq: 0,
         auth: cfg.auth.as_ref().map(Authenticator::new),
         echo_parts: [0.0; 2],
-        decoder: wire::Decoder::new(),
+        backend: backend::build(&cfg.backend, cfg.dry_run),
         t0: 0,
         stats_every: (1.0 / cfg.period.as_secs_f64()).round().max(1.0) as u64,
         fault_cycle: None,
@@ -530,7 +535,8 @@ struct Loop<'a> {
     /// The torque echo of joints 1 and 2 from this cycle's JointState and
     /// JointVelocity, as they come in.
     echo_parts: [f64; 2],
-    decoder: wire::Decoder,
+    /// The joints' protocol at the wire boundary (boxed once, before the loop).
+    backend: Box<dyn JointBackend>,
     /// CLOCK_MONOTONIC at the start of the run \[ns\].
     t0: u64,
     /// Hand the statistics to the sink every this many cycles (about 1 s).
@@ -634,7 +640,7 @@ impl Loop<'_> {
         if let Some(cmd) = self.safety.disable() {
             // A failed send at the very end is only logged: the ECU's watchdog
             // zeroes the torque anyway once TorqueCmds stop.
-            if let Err(e) = self.send(&self.command_frame(cmd, 0)) {
+            if let Err(e) = self.send_command(cmd, 0) {
                 tracing::warn!("could not send Disable at the end of the run: {e}");
             }
             self.seq = self.seq.wrapping_add(1);
@@ -642,9 +648,20 @@ impl Loop<'_> {
         }
     }
 
-    /// ControllerCmd `cmd` with the current counter, signed when authenticating.
-    fn command_frame(&self, cmd: Command, ack_fault: u8) -> Frame {
-        wire::controller_cmd_auth(cmd, self.seq, ack_fault, self.auth.as_ref())
+    /// Send `cmd` as the backend carries it out (the SRX-4CH's ECU: one
+    /// ControllerCmd with the current counter, signed when authenticating).
+    fn send_command(&mut self, cmd: Command, ack_fault: u8) -> Result<(), srx_driver::bus::BusError> {
+        let mut tx = TxList::new();
+        self.backend
+            .command(cmd, self.seq, ack_fault, self.auth.as_ref(), &mut tx);
+        self.send_all(&tx)
+    }
+
+    fn send_all(&mut self, tx: &TxList) -> Result<(), srx_driver::bus::BusError> {
+        for f in tx.iter() {
+            self.send(f)?;
+        }
+        Ok(())
     }
 
     fn send(&mut self, f: &Frame) -> Result<(), srx_driver::bus::BusError> {
@@ -679,6 +696,15 @@ impl Loop<'_> {
         // 2. Collect.
         if self.obs.bus_error.is_none() {
             self.collect(k, deadline);
+        }
+        // What only the backend sees (a drive's error by name, a silent node),
+        // and a stop's next step.
+        let mut tx = TxList::new();
+        self.obs.drive_fault = self.backend.tick(k, &mut tx);
+        if !tx.is_empty() && !self.cfg.dry_run {
+            if let Err(e) = self.send_all(&tx) {
+                self.obs.bus_error = Some(BusFault::from_error(&e));
+            }
         }
         for s in SensorId::ALL {
             if !self.obs.fresh[s.index()] {
@@ -769,7 +795,7 @@ impl Loop<'_> {
         self.safety.sent(sent.then(|| tau_applied.unwrap_or([0.0; 2])));
         let mut command = None;
         if let Some(cmd) = first.verdict().command {
-            match self.send(&self.command_frame(cmd, first.verdict().ack_fault)) {
+            match self.send_command(cmd, first.verdict().ack_fault) {
                 Ok(()) => command = Some(cmd),
                 Err(e) => {
                     tracing::error!("sending ControllerCmd {cmd:?} on {}: {e}", self.bus.name());
@@ -778,7 +804,7 @@ impl Loop<'_> {
                         let _ = self.write(k, false, [0.0; 2]);
                         if let Some(r) = first.verdict().command {
                             self.seq = self.seq.wrapping_add(1);
-                            if self.send(&self.command_frame(r, 0)).is_ok() {
+                            if self.send_command(r, 0).is_ok() {
                                 command = Some(r);
                             }
                         }
@@ -839,11 +865,14 @@ impl Loop<'_> {
         let (enable, tau) = if allowed { (true, tau) } else { (false, [0.0; 2]) };
         // The safety check keeps |tau| under limits inside the DBC range, so
         // encoding fails only on a misconfiguration: treat it as a fault.
-        let frame = wire::torque_cmd_auth(k, enable, tau, self.auth.as_ref()).map_err(|e| {
-            tracing::error!("TorqueCmd({k}) not encodable: {e}");
-            BusFault::Encode
-        })?;
-        match self.send(&frame) {
+        let mut tx = TxList::new();
+        self.backend
+            .torque(k, enable, tau, self.auth.as_ref(), &mut tx)
+            .map_err(|e| {
+                tracing::error!("TorqueCmd({k}) not encodable: {e}");
+                BusFault::Encode
+            })?;
+        match self.send_all(&tx) {
             Ok(()) => Ok((enable.then_some(tau), true)),
             Err(e) => {
                 tracing::error!("sending TorqueCmd({k}) on {}: {e}", self.bus.name());
@@ -891,7 +920,16 @@ impl Loop<'_> {
     fn handle(&mut self, t: Timestamp, frame: &Frame, cycle: Option<u64>, late: bool) {
         self.stats.frames_rx += 1;
         self.sink.frame(FrameDir::Rx, t, frame);
-        match self.decoder.classify(frame, cycle) {
+        let mut rx = RxList::new();
+        self.backend.classify(frame, cycle, &mut rx);
+        for r in rx.iter() {
+            self.handle_rx(t, r, late);
+        }
+    }
+
+    /// Act on one value a received frame meant.
+    fn handle_rx(&mut self, t: Timestamp, rx: Rx, late: bool) {
+        match rx {
             Rx::Sensor { id, value } => {
                 if late {
                     self.stats.late_frames[id.index()] += 1;

@@ -35,6 +35,7 @@
 
 #![warn(missing_docs)]
 
+pub mod backend;
 pub mod config;
 pub mod cycle;
 pub mod last_gasp;

@@ -30,6 +30,10 @@ use std::path::Path;
 pub struct SimConfig {
     /// `[experiment]`: shared with the controller.
     pub experiment: ExperimentSection,
+    /// `[arm]`: the joint drives, shared with the controller (the drives
+    /// emulated: `crate::drives`).
+    #[serde(default)]
+    pub arm: srx_arm::experiment::joints::ArmSection,
     /// `[controller]`: the controller's; not interpreted here.
     #[serde(default)]
     pub controller: OtherSection,
@@ -402,6 +406,7 @@ impl SimConfig {
     pub fn with_experiment(experiment: ExperimentSection) -> SimConfig {
         SimConfig {
             experiment,
+            arm: Default::default(),
             controller: None,
             plant: PlantConfig::default(),
             camera: CameraConfig::default(),
@@ -414,6 +419,7 @@ impl SimConfig {
     /// Check the values the types cannot; errors name the file and the key.
     pub fn validate(&self, file: &Path) -> Result<(), ConfigError> {
         self.experiment.validate(file)?;
+        self.arm.validate(file, self.experiment.rate_hz)?;
         let bad = |key: &str, why: &str| Err(ConfigError::invalid(file, key, why));
         let p = &self.plant;
         let a = &p.arm;

@@ -337,6 +337,9 @@ pub enum Fault {
         /// Cycles in a row that overran.
         cycles: u32,
     },
+    /// A joint's drive reports or shows a fault ([`crate::backend`]): its
+    /// joint, node and the vendor's error name.
+    Drive(crate::backend::DriveFault),
 }
 
 impl Fault {
@@ -362,6 +365,8 @@ impl Fault {
             Fault::TorqueEcho { .. } | Fault::EncoderMismatch { .. } | Fault::EncoderFrozen { .. } => {
                 Reaction::TorqueOff
             }
+            // A drive in doubt is set idle: its own braking is not trusted.
+            Fault::Drive(_) => Reaction::TorqueOff,
             // FaultCode 7: the ECU cannot trust itself (it has cut the torque already).
             Fault::EcuFault { code: 7, .. } => Reaction::TorqueOff,
             Fault::ForeignMaster { .. } => Reaction::EmergencyStop,

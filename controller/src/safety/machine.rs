@@ -68,6 +68,9 @@ pub struct Observation {
     pub foreign_master: Option<u32>,
     /// A bus error seen this cycle.
     pub bus_error: Option<BusFault>,
+    /// A fault the joint backend sees at a drive (its error by the vendor's
+    /// name, a silent or unexpected node): trips in every state.
+    pub drive_fault: Option<crate::backend::DriveFault>,
 }
 
 /// What the loop must do this cycle.
@@ -343,6 +346,9 @@ impl Safety {
         }
         if let Some(b) = obs.bus_error {
             return self.trip(Fault::Bus(b));
+        }
+        if let Some(d) = obs.drive_fault {
+            return self.trip(Fault::Drive(d));
         }
         let window = self.limits.e2e_window_periods.clamp(1, 128);
         for s in SensorId::ALL {

@@ -187,6 +187,7 @@ impl fmt::Display for Fault {
             ),
 
             // The loop itself.
+            Fault::Drive(d) => write!(f, "{d}"),
             Fault::Overruns { cycles } => write!(
                 f,
                 "the loop overran its period {cycles} cycles in a row (controller.cycle.max_consecutive_overruns): \
