@@ -32,6 +32,7 @@ use std::path::Path;
 
 pub mod joints;
 pub mod law;
+pub mod mit;
 
 /// The names of all top-level sections an experiment file may have.
 pub const SECTIONS: &[&str] = &[

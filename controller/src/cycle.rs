@@ -693,6 +693,14 @@ impl Loop<'_> {
             tracing::error!("sending Sync({k}) on {}: {e}", self.bus.name());
             self.obs.bus_error = Some(BusFault::from_error(&e));
         }
+        // What asks the drives for this cycle's samples (MIT mode's poll).
+        if self.obs.bus_error.is_none() {
+            let mut tx = TxList::new();
+            self.backend.after_sync(k, &mut tx);
+            if let Err(e) = self.send_all(&tx) {
+                self.obs.bus_error = Some(BusFault::from_error(&e));
+            }
+        }
         // 2. Collect.
         if self.obs.bus_error.is_none() {
             self.collect(k, deadline);

@@ -12,7 +12,7 @@
 //! zero_offset_rad = 0.0      # the joint angle where the motor's position reads 0
 //! torque_constant_nm_per_a = 0.083   # only for drives that take a current
 //! [arm.odrive]               # the ODrive backend's timing (ArmOdrive)
-//! [arm.mit]                  # the MIT-mode backend's (typed by that backend)
+//! [arm.mit]                  # the MIT-mode backend's (super::mit::ArmMit)
 //! ```
 //!
 //! With `joints = "srx-ecu"` (or no `[arm]`) the arm is the SRX-4CH behind its
@@ -200,6 +200,9 @@ impl ArmSection {
                 "arm.joint[2].node_id".into(),
                 format!("= {}: the same node id as joint 1", self.joint[1].node_id),
             );
+        }
+        if self.joints == JointsKind::Mit {
+            self.mit(file)?;
         }
         if self.joints == JointsKind::Odrive {
             let o = &self.odrive;

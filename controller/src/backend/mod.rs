@@ -17,14 +17,18 @@
 //!   vendor's name, a refused state change, message rates) and answers a
 //!   [`DriveFault`], which the safety machine trips on in every state.
 //!
+//! - [`JointBackend::after_sync`], right after `Sync(k)`: frames that ask
+//!   the drives for cycle k's state (MIT mode answers only what it is sent).
+//!
 //! Backends: [`srx_ecu`] (the SRX-4CH's ECU, protocol 3.0: today's
-//! behaviour, unchanged, the default) and [`odrive`] (ODrive CANSimple,
-//! firmware 0.6). [`build`] makes the one the experiment file's
+//! behaviour, unchanged, the default), [`odrive`] (ODrive CANSimple,
+//! firmware 0.6) and [`mit`] (MIT mode, CubeMars AK series). [`build`] makes the one the experiment file's
 //! `[arm] joints` names ([`BackendConfig::from_section`]).
 //!
 //! Nothing here allocates per cycle: the lists are fixed-size, the backend is
 //! boxed once before the loop starts.
 
+pub mod mit;
 pub mod odrive;
 pub mod srx_ecu;
 
@@ -115,6 +119,10 @@ pub trait JointBackend: Send {
     /// protocol has E2E (`None` before the first Sync: samples belong to no
     /// cycle). Pushes at least one value for every frame.
     fn classify(&mut self, frame: &Frame, cycle: Option<u64>, out: &mut RxList);
+    /// Right after `Sync(k)` went out: frames that ask the drives for
+    /// cycle k's samples (MIT mode's poll). None by default (the ECU and the
+    /// ODrive send theirs by themselves).
+    fn after_sync(&mut self, _k: u64, _tx: &mut TxList) {}
     /// Once per cycle `k`, after the samples are collected and before the
     /// safety machine sees them: a fault only the backend can see, and
     /// frames to send now (a stop's next step). Nothing to send in dry run.
@@ -176,6 +184,8 @@ pub enum BackendConfig {
     SrxEcu,
     /// Two ODrive drives, CANSimple firmware 0.6.
     Odrive(OdriveConfig),
+    /// Two MIT-mode motors (CubeMars AK series).
+    Mit(mit::MitConfig),
 }
 
 impl BackendConfig {
@@ -210,7 +220,21 @@ impl BackendConfig {
                     stop_max_s: 1.0,
                 }))
             }
-            JointsKind::Mit => Err("mit"),
+            JointsKind::Mit => {
+                // Checked when the file loaded (ArmSection::validate).
+                let m = arm.mit(std::path::Path::new("[arm.mit]")).unwrap_or_default();
+                let limits = m.limits().ok_or("mit")?;
+                Ok(BackendConfig::Mit(mit::MitConfig {
+                    joints: [joint(0), joint(1)],
+                    limits,
+                    master_id: u32::from(m.master_id),
+                    quick_stop_kd: m.quick_stop_kd,
+                    quick_stop_s: m.quick_stop_s,
+                    answer_timeout_s: m.answer_timeout_s,
+                    period_s: 1.0 / rate_hz,
+                    rest_qd,
+                }))
+            }
         }
     }
 
@@ -219,6 +243,7 @@ impl BackendConfig {
         match self {
             BackendConfig::SrxEcu => JointsKind::SrxEcu,
             BackendConfig::Odrive(_) => JointsKind::Odrive,
+            BackendConfig::Mit(_) => JointsKind::Mit,
         }
     }
 }
@@ -229,6 +254,7 @@ pub fn build(cfg: &BackendConfig, dry_run: bool) -> Box<dyn JointBackend> {
     match cfg {
         BackendConfig::SrxEcu => Box::new(srx_ecu::SrxEcu::new()),
         BackendConfig::Odrive(o) => Box::new(odrive::Odrive::new(o, dry_run)),
+        BackendConfig::Mit(m) => Box::new(mit::Mit::new(m, dry_run)),
     }
 }
 
@@ -296,6 +322,26 @@ pub enum DriveIssue {
         /// Its command id.
         cmd: u8,
     },
+    /// An MIT-mode motor never answered; `instead`: a motor id that is no
+    /// joint of this arm answered (a wrong id in [[arm.joint]]?).
+    MitNoReply {
+        /// How long the controller waited \[ms\].
+        waited_ms: u32,
+        /// A motor id that replied instead.
+        instead: Option<u8>,
+    },
+    /// An MIT-mode motor reports an error code (CubeMars reply byte 7).
+    MitMotorError {
+        /// The code (`srx_drives::mit::MotorError`).
+        code: u8,
+    },
+    /// A reply from a motor id that is no joint of this arm.
+    MitUnexpectedMotor {
+        /// The motor id in the reply's byte 0.
+        motor: u8,
+        /// The CAN id it came on.
+        id: u32,
+    },
     /// A cyclic message comes slower than configured.
     SlowRate {
         /// The vendor's message name.
@@ -311,6 +357,12 @@ impl fmt::Display for DriveFault {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         use srx_drives::odrive::{AxisError, AxisState, ProcedureResult, can_id};
         let state = |s: u8| AxisState::from_raw(s).name();
+        if let DriveIssue::MitUnexpectedMotor { motor, id } = self.issue {
+            return write!(
+                f,
+                "a reply from MIT-mode motor id {motor} (on CAN id 0x{id:03X}), which is no joint of this arm: a wrong node_id in [[arm.joint]] or on a motor (CubeMars' tool sets it), or another motor on the bus"
+            );
+        }
         if let DriveIssue::UnexpectedNode { node, cmd } = self.issue {
             return write!(
                 f,
@@ -356,7 +408,26 @@ impl fmt::Display for DriveFault {
                 "the ODrive left CLOSED_LOOP_CONTROL without a command (now {})",
                 state(s)
             ),
-            DriveIssue::UnexpectedNode { .. } => Ok(()),
+            DriveIssue::UnexpectedNode { .. } | DriveIssue::MitUnexpectedMotor { .. } => Ok(()),
+            DriveIssue::MitNoReply { waited_ms, instead } => {
+                write!(f, "no MIT-mode reply in {waited_ms} ms: the motor does not answer")?;
+                match instead {
+                    Some(m) => write!(
+                        f,
+                        " (motor id {m} answers instead: is arm.joint[{}].node_id wrong?)",
+                        self.joint
+                    ),
+                    None => write!(
+                        f,
+                        " (powered? CAN wired and terminated, 1 Mbit/s? motor id and arm.mit.master_id as set in CubeMars' tool? MIT mode selected?)"
+                    ),
+                }
+            }
+            DriveIssue::MitMotorError { code } => write!(
+                f,
+                "the motor reports {} (MIT reply error code {code}); it stays out of motor mode until its cause is gone and its power is cycled",
+                srx_drives::mit::MotorError::from_code(code)
+            ),
             DriveIssue::SlowRate { message, got, expected } => write!(
                 f,
                 "{message} comes too slowly: {got} frames where the configured rate gives {expected} (set axis0.config.can.*_msg_rate_ms as [arm.odrive] says)"

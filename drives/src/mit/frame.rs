@@ -223,9 +223,10 @@ pub fn decode_command(data: &[u8], limits: &Limits) -> Result<MotorFrame, MitErr
 
 /// The error code of a CubeMars reply (byte 7), named as the AK-series
 /// manual's MIT-mode error table names them.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum MotorError {
     /// 0: no fault.
+    #[default]
     NoFault,
     /// 1: over temperature.
     OverTemperature,

@@ -39,10 +39,24 @@
 //! - **Temperature** (manual, reply byte 6): reported; not modelled (a
 //!   constant driver temperature).
 //!
+//! [`MitArm`] is the bus side: two motors on the plant (`crate::world`),
+//! and the force sensor and PSD camera, which stay SRX-4CH nodes answering
+//! each Sync (`dbc/srx4ch.dbc`). On `Sync(k)` (lockstep) the physics
+//! advances to t = (k - k0) T, every internal step with the torque the
+//! motors apply at that step's state (the damping of a quick stop follows
+//! the velocity); then `ForceSensor` and `PsdCamera` of cycle k go out. A
+//! frame to a motor's id is answered at once, on the master id.
+//!
 //! The joint <-> motor mapping is the experiment file's: the motor output
 //! turns `gear_ratio` times per joint turn in the sense `direction`, and
 //! reads 0 at the joint angle `zero_offset_rad` (until a set-zero).
 
+use crate::config::SimConfig;
+use crate::ecu::PhysicsClock;
+use crate::world::World;
+use srx_arm::model::Vec2;
+use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
+use srx_driver::messages::{self, ForceSensor, ForceSensorStatus, Message, PsdCamera, PsdCameraSpotValid};
 use srx_drives::mit::{
     Command, Limits, MitError, MotorError, MotorFrame, Reply, ReplyBytes, Special, decode_command, encode_reply,
 };
@@ -151,7 +165,8 @@ impl MitMotor {
         let c = self.command;
         let p = self.motor_position(q);
         let v = self.motor_velocity(qd);
-        let tau = f64::from(c.kp) * (f64::from(c.position) - p) + f64::from(c.kd) * (f64::from(c.velocity) - v)
+        let tau = f64::from(c.kp) * (f64::from(c.position) - p)
+            + f64::from(c.kd) * (f64::from(c.velocity) - v)
             + f64::from(c.torque);
         let t = self.joint.limits.torque;
         tau.clamp(f64::from(t.min), f64::from(t.max))
@@ -207,6 +222,210 @@ impl MitMotor {
     }
 }
 
+/// Frames the emulation did not answer, by reason (tests, the summary).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MitCounters {
+    /// Frames to a motor id that are no MIT frame (wrong length): no reply.
+    pub ignored: u64,
+    /// Sensor frames that could not be encoded (the physics failed).
+    pub encode_errors: u64,
+}
+
+/// The arm of two MIT-mode motors with its sensor nodes, on the bus.
+#[derive(Clone, Debug)]
+pub struct MitArm {
+    world: World,
+    motors: [MitMotor; 2],
+    master_id: u32,
+    mode: PhysicsClock,
+    steps_per_period: u64,
+    duration_s: f64,
+    epoch: Option<(u64, Timestamp)>,
+    cycle: Option<u64>,
+    counters: MitCounters,
+}
+
+/// A configuration that does not describe an MIT-mode arm.
+#[derive(Debug, thiserror::Error)]
+pub enum MitArmError {
+    /// `[arm] joints` is not `"mit"`, or `[arm.mit]` is not valid.
+    #[error("{0}")]
+    Config(#[from] srx_arm::experiment::ConfigError),
+    /// `[arm] joints` names another backend.
+    #[error("[arm] joints = \"{0}\": not an MIT-mode arm")]
+    NotMit(&'static str),
+}
+
+impl MitArm {
+    /// The arm of a validated configuration with `[arm] joints = "mit"`,
+    /// noise seeded with `seed`, keeping time by `mode`.
+    pub fn new(cfg: &SimConfig, file: &std::path::Path, seed: u64, mode: PhysicsClock) -> Result<MitArm, MitArmError> {
+        use srx_arm::experiment::joints::JointsKind;
+        if cfg.arm.joints != JointsKind::Mit {
+            return Err(MitArmError::NotMit(cfg.arm.joints.name()));
+        }
+        let mit = cfg.arm.mit(file)?;
+        // Validated: a known model, two joints.
+        let limits = mit.limits().unwrap_or(srx_drives::mit::AK80_9.limits);
+        let joint = |i: usize| {
+            let j = cfg.arm.joint.get(i).copied();
+            MitMotor::new(MitJoint {
+                motor_id: j.map_or(i as u8 + 1, |j| j.node_id),
+                gear_ratio: j.map_or(1.0, |j| j.gear_ratio),
+                direction: j.map_or(1.0, |j| f64::from(j.direction)),
+                zero_offset_rad: j.map_or(0.0, |j| j.zero_offset_rad),
+                limits,
+            })
+        };
+        let period_s = cfg.period_s();
+        let dt = cfg.internal_step_s();
+        Ok(MitArm {
+            world: World::new(cfg, seed),
+            motors: [joint(0), joint(1)],
+            master_id: u32::from(mit.master_id),
+            mode,
+            steps_per_period: ((period_s / dt).round() as u64).max(1),
+            duration_s: cfg.experiment.duration_s,
+            epoch: None,
+            cycle: None,
+            counters: MitCounters::default(),
+        })
+    }
+
+    /// The world.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The world, mutably (tests).
+    pub fn world_mut(&mut self) -> &mut World {
+        &mut self.world
+    }
+
+    /// Motor `j` (0: joint 1).
+    pub fn motor(&self, j: usize) -> &MitMotor {
+        &self.motors[j]
+    }
+
+    /// Motor `j`, mutably (fault injection).
+    pub fn motor_mut(&mut self, j: usize) -> &mut MitMotor {
+        &mut self.motors[j]
+    }
+
+    /// What was not answered.
+    pub fn counters(&self) -> MitCounters {
+        self.counters
+    }
+
+    /// Whether the experiment's duration has passed.
+    pub fn finished(&self) -> bool {
+        self.world.time() + 1e-9 >= self.duration_s
+    }
+
+    /// The torque the motors put on the joints now \[N m\].
+    pub fn joint_torque(&self) -> Vec2 {
+        let q = self.world.plant().q();
+        let qd = self.world.plant().qd();
+        Vec2::new(
+            self.motors[0].joint_torque(q[0], qd[0]),
+            self.motors[1].joint_torque(q[1], qd[1]),
+        )
+    }
+
+    /// Handle one received frame; the frames to send go to `out`, in order.
+    /// Frames no node of this arm listens to are ignored.
+    pub fn handle(&mut self, frame: &TimedFrame, out: &mut impl FnMut(Frame)) {
+        if self.mode == PhysicsClock::Realtime {
+            self.advance_realtime(frame.t);
+        }
+        let f = &frame.frame;
+        if f.kind != FrameKind::Data || f.extended {
+            return;
+        }
+        if let Some(j) = self.motors.iter().position(|m| u32::from(m.joint().motor_id) == f.id) {
+            let q = self.world.encoder_position();
+            let qd = self.world.encoder_velocity();
+            match self.motors[j].receive(f.data(), q[j], qd[j]) {
+                Ok((_, reply)) => match Frame::new(self.master_id, reply.as_slice()) {
+                    Ok(r) => out(r),
+                    Err(_) => self.counters.encode_errors += 1,
+                },
+                Err(_) => self.counters.ignored += 1,
+            }
+            return;
+        }
+        if let Ok(Message::Sync(s)) = messages::decode(f.id, f.data()) {
+            self.on_sync(s.cycle_raw(), frame.t, out);
+        }
+    }
+
+    /// Let time pass to `now` without a frame (realtime only).
+    pub fn poll(&mut self, now: Timestamp) {
+        if self.mode == PhysicsClock::Realtime {
+            self.advance_realtime(now);
+        }
+    }
+
+    fn advance_realtime(&mut self, now: Timestamp) {
+        if let Some((_, t0)) = self.epoch {
+            let secs = now.0.saturating_sub(t0.0) as f64 * 1e-9;
+            self.advance_to_step((secs / self.world.dt()).floor() as u64);
+        }
+    }
+
+    /// Step the physics to `target`, each internal step with the torque the
+    /// motors apply at its state (the motors' law runs far above the loop rate).
+    fn advance_to_step(&mut self, target: u64) {
+        while self.world.steps() < target {
+            let tau = self.joint_torque();
+            self.world.step(&tau);
+        }
+    }
+
+    fn on_sync(&mut self, k: u64, t: Timestamp, out: &mut impl FnMut(Frame)) {
+        let (k0, _) = *self.epoch.get_or_insert((k, t));
+        if k < k0 || self.cycle.is_some_and(|c| k <= c) {
+            return;
+        }
+        if self.mode == PhysicsClock::Lockstep {
+            self.advance_to_step((k - k0) * self.steps_per_period);
+        }
+        self.cycle = Some(k);
+        let force = self.world.sample_force();
+        let psd = self.world.sample_psd();
+        let fit = |v: f64, spec: &srx_driver::codec::SignalSpec| v.clamp(spec.min, spec.max);
+        let frames = [
+            ForceSensor::new(
+                if force.saturated {
+                    ForceSensorStatus::Saturated
+                } else {
+                    ForceSensorStatus::Ok
+                },
+                fit(force.f[0], &ForceSensor::FX),
+                fit(force.f[1], &ForceSensor::FY),
+            )
+            .map(|m| m.sealed(k).to_frame()),
+            PsdCamera::new(
+                if psd.seen {
+                    PsdCameraSpotValid::Seen
+                } else {
+                    PsdCameraSpotValid::NotSeen
+                },
+                fit(psd.x[0], &PsdCamera::X1),
+                fit(psd.x[1], &PsdCamera::X2),
+                fit(psd.intensity, &PsdCamera::INTENSITY),
+            )
+            .map(|m| m.sealed(k).to_frame()),
+        ];
+        for f in frames {
+            match f {
+                Ok(f) => out(f),
+                Err(_) => self.counters.encode_errors += 1,
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -243,11 +462,18 @@ mod tests {
     #[test]
     fn every_eight_byte_frame_gets_exactly_one_reply_and_others_none() {
         let mut m = MitMotor::new(joint(1.0, 1.0));
-        for d in [Special::EnterMotorMode.data(), cmd(Command::damping(1.0)), Special::SetZero.data()] {
+        for d in [
+            Special::EnterMotorMode.data(),
+            cmd(Command::damping(1.0)),
+            Special::SetZero.data(),
+        ] {
             m.receive(&d, 0.0, 0.0).unwrap();
         }
         assert_eq!(m.counts(), (3, 3));
-        assert_eq!(m.receive(&[0; 6], 0.0, 0.0).unwrap_err(), MitError::CommandLength { len: 6 });
+        assert_eq!(
+            m.receive(&[0; 6], 0.0, 0.0).unwrap_err(),
+            MitError::CommandLength { len: 6 }
+        );
         assert_eq!(m.counts(), (4, 3));
     }
 
