@@ -20,6 +20,8 @@
 //! - [`ecu`]: the ECU on the bus as a pure state machine: [`SimEcu::handle`]
 //!   one frame, emit the answers; [`SimEcu::truth`] for tests and plots.
 //! - [`run`](mod@run): the I/O shell, [`run()`] on any [`Bus`](srx_driver::bus::Bus).
+//! - [`drives`]: commodity joint drives emulated on the same world (ODrive
+//!   CANSimple), chosen by the experiment file's `[arm] joints`.
 //!
 //! ```no_run
 //! use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu};
@@ -37,6 +39,7 @@
 #![warn(missing_docs)]
 
 pub mod config;
+pub mod drives;
 pub mod ecu;
 pub mod hand;
 pub mod live;

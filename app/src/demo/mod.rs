@@ -86,4 +86,14 @@ pub enum DemoError {
     /// clock (lockstep): a person moves in wall time.
     #[error("--person browser needs --clock realtime or --clock paced: a person moves in wall time")]
     BrowserPersonNeedsWallClock,
+    /// The emulated drives keep lockstep time: no realtime clock, no browser person, no key.
+    #[error(
+        "[arm] joints = \"{joints}\": the emulated drives run lockstep or paced, with the model person and no key ({what} is not available)"
+    )]
+    EmulationUnsupported {
+        /// The backend.
+        joints: &'static str,
+        /// The option asked for.
+        what: &'static str,
+    },
 }

@@ -140,6 +140,24 @@ pub fn run_parsed(
     // The simulated arm, on its own thread; a real person's hand in place of
     // the model where the options ask for one.
     let stop = Arc::new(AtomicBool::new(false));
+    if let Some(arm) = srx_sim_ecu::drives::emulation(sim_cfg, opts.seed) {
+        let joints = sim_cfg.arm.joints.name();
+        let unsupported = if realtime {
+            Some("--clock realtime")
+        } else if opts.browser_person.is_some() {
+            Some("--person browser")
+        } else if opts.key.is_some() {
+            Some("--key")
+        } else {
+            None
+        };
+        if let Some(what) = unsupported {
+            return Err(DemoError::EmulationUnsupported { joints, what });
+        }
+        return run_with_emulation(
+            name, cfg, sim_cfg, out, opts, progress, arm, ctl_bus, sim_bus, stop, started,
+        );
+    }
     let physics = if realtime {
         PhysicsClock::Realtime
     } else {
@@ -243,6 +261,70 @@ pub fn run_parsed(
     sim_result.map_err(DemoError::Sim)?;
     let mut outputs = outputs;
     outputs.analysis.authenticated = opts.key.is_some();
+    outputs.finish(name, &result, started)
+}
+
+/// [`run_parsed`] with emulated drives ([`srx_sim_ecu::drives`]) in place
+/// of the simulated SRX-4CH ECU: the same loop, law, recorder and analysis.
+#[allow(clippy::too_many_arguments)]
+fn run_with_emulation(
+    name: &str,
+    cfg: &ControllerConfig,
+    sim_cfg: &SimConfig,
+    out: &Path,
+    opts: &DemoOptions,
+    progress: Arc<Progress>,
+    mut arm: Box<dyn srx_sim_ecu::drives::EmulatedArm>,
+    ctl_bus: Box<dyn Bus>,
+    mut sim_bus: MemEndpoint,
+    stop: Arc<AtomicBool>,
+    started: Instant,
+) -> Result<Summary, DemoError> {
+    let law = cfg.law()?;
+    let wall_paced = opts.clock.paces();
+    let sim_stop = stop.clone();
+    let sim = std::thread::Builder::new()
+        .name("srx-sim-drives".into())
+        .spawn(
+            move || match srx_sim_ecu::drives::run(&mut sim_bus, &mut *arm, Duration::from_millis(200), &sim_stop) {
+                Ok(_) | Err(BusError::Closed { .. }) => Ok(()),
+                Err(e) => Err(e),
+            },
+        )
+        .map_err(|source| DemoError::Io {
+            path: PathBuf::from("<thread>"),
+            source,
+        })?;
+    let (outputs, sink) = RunOutputs::start(
+        cfg,
+        law.params(),
+        sim_cfg,
+        out,
+        "mem0",
+        progress,
+        !wall_paced,
+        true,
+        RecordExtras {
+            live: opts.live,
+            epoch: epoch_now(),
+            frames_absolute: false,
+        },
+    )?;
+    let mut spec = RunSpec::new(cfg, opts.clock, false);
+    // As with the simulated ECU: the emulated arm starts at rest, nobody touching it.
+    spec.loop_cfg.confirmed = true;
+    spec.loop_cfg.lockstep_timeout = spec.loop_cfg.lockstep_timeout.max(DEMO_LOCKSTEP_TIMEOUT);
+    let handle = runner::spawn(
+        spec,
+        ctl_bus,
+        Box::new(PaperLaw::new(law)),
+        Box::new(sink),
+        stop.clone(),
+    )?;
+    let result = handle.join()?;
+    stop.store(true, Ordering::Release);
+    let sim_result = sim.join().map_err(|_| DemoError::SimPanicked)?;
+    sim_result.map_err(DemoError::Sim)?;
     outputs.finish(name, &result, started)
 }
 
