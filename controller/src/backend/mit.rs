@@ -38,6 +38,16 @@ use srx_driver::frame::{Frame, FrameKind};
 use srx_driver::secoc::Authenticator;
 use srx_drives::mit::{self as mitp, Limits, MotorError, Special, decode_reply, encode_command};
 
+/// The reply's velocity with the two counts either side of zero read as 0.
+/// A 12-bit field over a symmetric range has no count for 0 (AK80-9: the
+/// counts next to it are +-0.0122 rad/s), so a motor at rest would report a
+/// steady creep, which the rest check and the encoder checks would read as
+/// motion; both counts mean |v| below one count.
+fn at_rest_snapped(v: f32, limits: &Limits) -> f32 {
+    let half = srx_drives::mit::scale::step(limits.velocity, 12) / 2.0;
+    if v.abs() <= half * 1.001 { 0.0 } else { v }
+}
+
 /// The MIT backend's settings (`[arm.mit]` at the loop's rate).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MitConfig {
@@ -71,8 +81,47 @@ enum Mode {
     QuickStop { since: u64 },
 }
 
+/// Frames sent to a motor and not yet answered, oldest first: each reply
+/// answers the oldest (one reply per frame, in order), so the reply to
+/// cycle k's poll is told from the torque command's even when they arrive
+/// in another cycle.
+#[derive(Clone, Copy, Debug, Default)]
+struct Outstanding {
+    /// `Some(k)`: the poll of cycle k; `None`: any other frame.
+    tags: [Option<u64>; OUTSTANDING_MAX],
+    head: usize,
+    len: usize,
+}
+
+/// Unanswered frames kept per motor (a silent motor is a fault long before).
+const OUTSTANDING_MAX: usize = 16;
+
+impl Outstanding {
+    fn push(&mut self, tag: Option<u64>) {
+        if self.len == OUTSTANDING_MAX {
+            self.head = (self.head + 1) % OUTSTANDING_MAX;
+            self.len -= 1;
+        }
+        self.tags[(self.head + self.len) % OUTSTANDING_MAX] = tag;
+        self.len += 1;
+    }
+
+    /// The oldest unanswered frame's tag; `None` for an unsolicited reply.
+    fn pop(&mut self) -> Option<Option<u64>> {
+        if self.len == 0 {
+            return None;
+        }
+        let t = self.tags[self.head];
+        self.head = (self.head + 1) % OUTSTANDING_MAX;
+        self.len -= 1;
+        Some(t)
+    }
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 struct JointRx {
+    /// What the motor's next replies answer.
+    outstanding: Outstanding,
     /// Joint angle, speed, torque echo \[rad, rad/s, N m\] of this cycle's poll reply, and its cycle.
     state: Option<(f64, f64, f64, u64)>,
     /// The cycle of the last reply of any kind.
@@ -152,10 +201,17 @@ impl Mit {
         st
     }
 
-    fn both(&self, tx: &mut TxList, data: [u8; 8]) {
+    /// Send `f` to motor `j` (`poll`: the poll of that cycle), keeping
+    /// count of what its replies will answer.
+    fn send(&mut self, tx: &mut TxList, j: usize, f: Frame, poll: Option<u64>) {
+        tx.push(f);
+        self.joints[j].outstanding.push(poll);
+    }
+
+    fn both(&mut self, tx: &mut TxList, data: [u8; 8]) {
         for j in 0..2 {
             if let Ok(f) = Frame::new(self.motor_id(j), &data) {
-                tx.push(f);
+                self.send(tx, j, f, None);
             }
         }
     }
@@ -200,17 +256,13 @@ impl Mit {
         {
             self.mode = Mode::Enabled;
         }
-        let Some(k) = cycle else {
+        // Only the reply to a poll is a sample, of the poll's cycle.
+        let Some(Some(k)) = self.joints[j].outstanding.pop() else {
             out.push(Rx::Other { id: frame.id });
             return;
         };
-        // The first reply of a joint in a cycle answers the poll: the sample.
-        if self.joints[j].state.is_some_and(|(_, _, _, c)| c == k) {
-            out.push(Rx::Other { id: frame.id });
-            return;
-        }
         let q = map.zero_offset + map.direction * f64::from(r.position) / map.gear;
-        let qd = map.direction * f64::from(r.velocity) / map.gear;
+        let qd = map.direction * f64::from(at_rest_snapped(r.velocity, &self.cfg.limits)) / map.gear;
         let tau = map.joint_torque(f64::from(r.torque));
         self.joints[j].state = Some((q, qd, tau, k));
         let both = self.joints.iter().all(|x| x.state.is_some_and(|(_, _, _, c)| c == k));
@@ -275,11 +327,13 @@ impl JointBackend for Mit {
 
     fn after_sync(&mut self, k: u64, tx: &mut TxList) {
         self.start.get_or_insert(k);
-        if self.dry_run {
-            self.both(tx, Special::ExitMotorMode.data());
-            return;
-        }
         for j in 0..2 {
+            if self.dry_run {
+                if let Ok(f) = Frame::new(self.motor_id(j), &Special::ExitMotorMode.data()) {
+                    self.send(tx, j, f, Some(k));
+                }
+                continue;
+            }
             let poll = match self.mode {
                 Mode::Enabled => Some(mitp::Command::torque_only(self.joints[j].sent_nm)),
                 Mode::QuickStop { .. } => Some(mitp::Command::damping(self.cfg.quick_stop_kd as f32)),
@@ -291,7 +345,7 @@ impl JointBackend for Mit {
                 None => Frame::new(self.motor_id(j), &Special::ExitMotorMode.data()).ok(),
             };
             if let Some(f) = frame {
-                tx.push(f);
+                self.send(tx, j, f, Some(k));
             }
         }
     }
@@ -321,7 +375,11 @@ impl JointBackend for Mit {
                 return Some(self.fault(j, issue));
             }
         }
-        if let Some((motor, id)) = self.unexpected {
+        // A reply from a motor id that is no joint, once both joints answer
+        // (while one is silent, the silence names it and this id as a hint).
+        if let Some((motor, id)) = self.unexpected
+            && self.joints.iter().all(|j| j.last_reply.is_some())
+        {
             return Some(DriveFault {
                 joint: 0,
                 node: motor,
@@ -362,7 +420,7 @@ impl JointBackend for Mit {
             };
             let f = self.command_frame(j, &mitp::Command::torque_only(motor))?;
             self.joints[j].sent_nm = motor;
-            tx.push(f);
+            self.send(tx, j, f, None);
         }
         Ok(())
     }
@@ -393,12 +451,235 @@ impl JointBackend for Mit {
             Command::QuickStop => {
                 for j in 0..2 {
                     if let Ok(f) = self.command_frame(j, &mitp::Command::damping(self.cfg.quick_stop_kd as f32)) {
-                        tx.push(f);
+                        self.send(tx, j, f, None);
                     }
                     self.joints[j].sent_nm = 0.0;
                 }
                 self.mode = Mode::QuickStop { since: now };
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Bad input, one line each naming the joint and the motor id, and
+    //! nothing enabled; the poll, the torque law's command and the stops.
+    use super::*;
+    use srx_drives::JointMap;
+    use srx_drives::mit::{AK80_9, MotorFrame, Reply, decode_command, encode_reply};
+
+    fn cfg() -> MitConfig {
+        let joint = |node| JointDriveConfig {
+            node,
+            map: JointMap {
+                gear: 2.0,
+                direction: -1.0,
+                zero_offset: 0.5,
+            },
+            torque_constant: None,
+        };
+        MitConfig {
+            joints: [joint(1), joint(2)],
+            limits: AK80_9.limits,
+            master_id: 0,
+            quick_stop_kd: 2.0,
+            quick_stop_s: 1.0,
+            answer_timeout_s: 0.01,
+            period_s: 0.002,
+            rest_qd: 0.01,
+        }
+    }
+
+    fn reply(motor: u8, position: f32, velocity: f32, error: MotorError) -> Frame {
+        let r = encode_reply(
+            &Reply {
+                motor_id: motor,
+                position,
+                velocity,
+                torque: 1.0,
+                temperature_c: Some(30),
+                error: Some(error),
+            },
+            &AK80_9.limits,
+        );
+        Frame::new(0, r.as_slice()).unwrap()
+    }
+
+    /// Each motor in `answering` replies to every frame of `tx` sent to it
+    /// (at rest, no error), as in cycle `k`.
+    fn answer(b: &mut Mit, tx: &TxList, answering: &[u8], k: u64) {
+        for f in tx.iter() {
+            if let Some(&m) = answering.iter().find(|&&m| u32::from(m) == f.id) {
+                b.classify(&reply(m, 0.0, 0.0, MotorError::NoFault), Some(k), &mut RxList::new());
+            }
+        }
+    }
+
+    /// Runs `cycles`: the motors in `answering` reply to every frame, the
+    /// ids in `extra` send one reply each cycle unasked; returns the first
+    /// fault's line and every frame sent.
+    fn run(b: &mut Mit, answering: &[u8], extra: &[u8], cycles: std::ops::Range<u64>) -> (Option<String>, Vec<Frame>) {
+        let mut sent = Vec::new();
+        for k in cycles {
+            let mut tx = TxList::new();
+            b.after_sync(k, &mut tx);
+            sent.extend(tx.iter().copied());
+            answer(b, &tx, answering, k);
+            for &m in extra {
+                b.classify(&reply(m, 0.0, 0.0, MotorError::NoFault), Some(k), &mut RxList::new());
+            }
+            let mut tx = TxList::new();
+            if let Some(f) = b.tick(k, &mut tx) {
+                return (Some(f.to_string()), sent);
+            }
+            answer(b, &tx, answering, k);
+            sent.extend(tx.iter().copied());
+        }
+        (None, sent)
+    }
+
+    fn nothing_enabled(b: &Mit, sent: &[Frame]) {
+        assert_ne!(b.status().state, EcuState::Enabled);
+        assert!(
+            sent.iter().all(|f| f.data() == Special::ExitMotorMode.data()),
+            "only exit motor mode may go out: {sent:?}"
+        );
+    }
+
+    #[test]
+    fn a_motor_that_does_not_answer_is_one_line_naming_joint_and_motor_id() {
+        let mut b = Mit::new(&cfg(), false);
+        let (line, sent) = run(&mut b, &[1], &[], 0..50);
+        let line = line.expect("a fault");
+        assert!(line.starts_with("joint 2 (node 2): no MIT-mode reply in "), "{line}");
+        assert!(line.contains("does not answer"), "{line}");
+        assert_eq!(line.lines().count(), 1);
+        nothing_enabled(&b, &sent);
+    }
+
+    #[test]
+    fn a_wrong_motor_id_is_named_with_the_id_that_answers_instead() {
+        let mut b = Mit::new(&cfg(), false);
+        // Joint 2's motor was set to id 3.
+        let (line, sent) = run(&mut b, &[1], &[3], 0..50);
+        let line = line.expect("a fault");
+        assert!(line.starts_with("joint 2 (node 2): no MIT-mode reply"), "{line}");
+        assert!(
+            line.contains("motor id 3 answers instead: is arm.joint[2].node_id wrong?"),
+            "{line}"
+        );
+        nothing_enabled(&b, &sent);
+    }
+
+    #[test]
+    fn a_reply_from_an_unexpected_motor_is_one_line_naming_it() {
+        let mut b = Mit::new(&cfg(), false);
+        let (line, sent) = run(&mut b, &[1, 2], &[9], 0..5);
+        let line = line.expect("a fault");
+        assert!(
+            line.starts_with("a reply from MIT-mode motor id 9 (on CAN id 0x000)"),
+            "{line}"
+        );
+        nothing_enabled(&b, &sent);
+    }
+
+    #[test]
+    fn a_motor_error_is_named_by_the_manuals_name() {
+        let mut b = Mit::new(&cfg(), false);
+        b.classify(&reply(1, 0.0, 0.0, MotorError::NoFault), Some(0), &mut RxList::new());
+        b.classify(
+            &reply(2, 0.0, 0.0, MotorError::OverCurrent),
+            Some(0),
+            &mut RxList::new(),
+        );
+        let line = b.tick(0, &mut TxList::new()).expect("a fault").to_string();
+        assert!(
+            line.starts_with("joint 2 (node 2): the motor reports over current fault (MIT reply error code 2)"),
+            "{line}"
+        );
+        assert_eq!(b.status().state, EcuState::Fault);
+    }
+
+    #[test]
+    fn both_replies_of_a_cycle_are_its_joint_state_through_gear_direction_and_zero() {
+        let mut b = Mit::new(&cfg(), false);
+        b.after_sync(3, &mut TxList::new());
+        let mut rx = RxList::new();
+        b.classify(&reply(1, 1.0, 4.0, MotorError::NoFault), Some(3), &mut rx);
+        assert!(rx.iter().all(|r| matches!(r, Rx::Other { .. })));
+        let mut rx = RxList::new();
+        b.classify(&reply(2, 1.0, 4.0, MotorError::NoFault), Some(3), &mut rx);
+        let got: Vec<Rx> = rx.iter().collect();
+        let Rx::Sensor {
+            value: SensorValue::JointState { q, tau_echo },
+            ..
+        } = got[0]
+        else {
+            panic!("{got:?}")
+        };
+        // q = 0.5 - 1.0 / 2 (within the 16-bit step), the echo -2 x 1 N m.
+        assert!((q[0] - 0.0).abs() < 1e-3 && (q[1] - 0.0).abs() < 1e-3, "{q:?}");
+        assert!((tau_echo + 2.0).abs() < 0.02, "{tau_echo}");
+        let Rx::Sensor {
+            value: SensorValue::JointVelocity { qd, .. },
+            ..
+        } = got[1]
+        else {
+            panic!("{got:?}")
+        };
+        assert!((qd[0] + 2.0).abs() < 0.02, "{qd:?}");
+        assert!(matches!(got[2], Rx::Status(_)));
+        // A reply to no poll (unasked, or the torque command's) is no sample.
+        let mut rx = RxList::new();
+        b.classify(&reply(1, 2.0, 0.0, MotorError::NoFault), Some(3), &mut rx);
+        assert!(rx.iter().all(|r| matches!(r, Rx::Other { .. })));
+    }
+
+    #[test]
+    fn enabled_sends_the_laws_torque_with_zero_gains_and_the_quick_stop_damps_then_exits() {
+        let mut b = Mit::new(&cfg(), false);
+        run(&mut b, &[1, 2], &[], 0..2);
+        let mut tx = TxList::new();
+        b.command(Command::Enable, 0, 0, None, &mut tx);
+        assert!(tx.iter().all(|f| f.data() == Special::EnterMotorMode.data()) && tx.len() == 2);
+        answer(&mut b, &tx, &[1, 2], 1);
+        run(&mut b, &[1, 2], &[], 2..4);
+        assert_eq!(b.status().state, EcuState::Enabled);
+        let mut tx = TxList::new();
+        b.torque(5, true, [4.0, -1.0], None, &mut tx).unwrap();
+        let MotorFrame::Command(c) = decode_command(tx.iter().next().unwrap().data(), &AK80_9.limits).unwrap() else {
+            panic!("a command")
+        };
+        assert_eq!((c.kp, c.kd), (0.0, 0.0));
+        // 4 N m at the joint through -1 x 2: -2 N m at the motor.
+        assert!((c.torque + 2.0).abs() < 0.01, "{c:?}");
+        answer(&mut b, &tx, &[1, 2], 3);
+        let mut tx = TxList::new();
+        b.command(Command::QuickStop, 0, 0, None, &mut tx);
+        let MotorFrame::Command(d) = decode_command(tx.iter().next().unwrap().data(), &AK80_9.limits).unwrap() else {
+            panic!("a command")
+        };
+        assert_eq!(d.kp, 0.0);
+        assert!(d.kd > 0.0 && d.torque.abs() < 0.01, "{d:?}");
+        answer(&mut b, &tx, &[1, 2], 3);
+        // At rest (the replies say 0 rad/s): exit motor mode.
+        let (_, sent) = run(&mut b, &[1, 2], &[], 4..5);
+        assert!(
+            sent.iter().any(|f| f.data() == Special::ExitMotorMode.data()),
+            "{sent:?}"
+        );
+        assert_ne!(b.status().state, EcuState::Enabled);
+    }
+
+    #[test]
+    fn dry_run_polls_with_exit_motor_mode_only() {
+        let mut b = Mit::new(&cfg(), true);
+        let mut tx = TxList::new();
+        b.command(Command::None, 0, 0, None, &mut tx);
+        let (line, sent) = run(&mut b, &[1, 2], &[], 0..5);
+        assert_eq!(line, None);
+        assert_eq!(sent.len(), 10);
+        nothing_enabled(&b, &sent);
     }
 }

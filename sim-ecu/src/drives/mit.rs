@@ -41,7 +41,7 @@
 //!
 //! [`MitArm`] is the bus side: two motors on the plant (`crate::world`),
 //! and the force sensor and PSD camera, which stay SRX-4CH nodes answering
-//! each Sync (`dbc/srx4ch.dbc`). On `Sync(k)` (lockstep) the physics
+//! each Sync (`dbc/srx4ch.dbc`). On `Sync(k)` the physics (lockstep)
 //! advances to t = (k - k0) T, every internal step with the torque the
 //! motors apply at that step's state (the damping of a quick stop follows
 //! the velocity); then `ForceSensor` and `PsdCamera` of cycle k go out. A
@@ -51,11 +51,11 @@
 //! turns `gear_ratio` times per joint turn in the sense `direction`, and
 //! reads 0 at the joint angle `zero_offset_rad` (until a set-zero).
 
+use super::EmulatedArm;
 use crate::config::SimConfig;
-use crate::ecu::PhysicsClock;
 use crate::world::World;
 use srx_arm::model::Vec2;
-use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
+use srx_driver::frame::{Frame, FrameKind, TimedFrame};
 use srx_driver::messages::{self, ForceSensor, ForceSensorStatus, Message, PsdCamera, PsdCameraSpotValid};
 use srx_drives::mit::{
     Command, Limits, MitError, MotorError, MotorFrame, Reply, ReplyBytes, Special, decode_command, encode_reply,
@@ -237,34 +237,19 @@ pub struct MitArm {
     world: World,
     motors: [MitMotor; 2],
     master_id: u32,
-    mode: PhysicsClock,
     steps_per_period: u64,
     duration_s: f64,
-    epoch: Option<(u64, Timestamp)>,
+    period_s: f64,
+    first_cycle: Option<u64>,
     cycle: Option<u64>,
     counters: MitCounters,
 }
 
-/// A configuration that does not describe an MIT-mode arm.
-#[derive(Debug, thiserror::Error)]
-pub enum MitArmError {
-    /// `[arm] joints` is not `"mit"`, or `[arm.mit]` is not valid.
-    #[error("{0}")]
-    Config(#[from] srx_arm::experiment::ConfigError),
-    /// `[arm] joints` names another backend.
-    #[error("[arm] joints = \"{0}\": not an MIT-mode arm")]
-    NotMit(&'static str),
-}
-
 impl MitArm {
-    /// The arm of a validated configuration with `[arm] joints = "mit"`,
-    /// noise seeded with `seed`, keeping time by `mode`.
-    pub fn new(cfg: &SimConfig, file: &std::path::Path, seed: u64, mode: PhysicsClock) -> Result<MitArm, MitArmError> {
-        use srx_arm::experiment::joints::JointsKind;
-        if cfg.arm.joints != JointsKind::Mit {
-            return Err(MitArmError::NotMit(cfg.arm.joints.name()));
-        }
-        let mit = cfg.arm.mit(file)?;
+    /// The arm of a validated configuration ([`SimConfig::load`] checks
+    /// `[arm]` and `[arm.mit]`), noise seeded with `seed`, in lockstep time.
+    pub fn new(cfg: &SimConfig, seed: u64) -> MitArm {
+        let mit = cfg.arm.mit(std::path::Path::new("[arm.mit]")).unwrap_or_default();
         // Validated: a known model, two joints.
         let limits = mit.limits().unwrap_or(srx_drives::mit::AK80_9.limits);
         let joint = |i: usize| {
@@ -279,27 +264,17 @@ impl MitArm {
         };
         let period_s = cfg.period_s();
         let dt = cfg.internal_step_s();
-        Ok(MitArm {
+        MitArm {
             world: World::new(cfg, seed),
             motors: [joint(0), joint(1)],
             master_id: u32::from(mit.master_id),
-            mode,
             steps_per_period: ((period_s / dt).round() as u64).max(1),
             duration_s: cfg.experiment.duration_s,
-            epoch: None,
+            period_s,
+            first_cycle: None,
             cycle: None,
             counters: MitCounters::default(),
-        })
-    }
-
-    /// The world.
-    pub fn world(&self) -> &World {
-        &self.world
-    }
-
-    /// The world, mutably (tests).
-    pub fn world_mut(&mut self) -> &mut World {
-        &mut self.world
+        }
     }
 
     /// Motor `j` (0: joint 1).
@@ -317,13 +292,8 @@ impl MitArm {
         self.counters
     }
 
-    /// Whether the experiment's duration has passed.
-    pub fn finished(&self) -> bool {
-        self.world.time() + 1e-9 >= self.duration_s
-    }
-
     /// The torque the motors put on the joints now \[N m\].
-    pub fn joint_torque(&self) -> Vec2 {
+    fn torque_now(&self) -> Vec2 {
         let q = self.world.plant().q();
         let qd = self.world.plant().qd();
         Vec2::new(
@@ -332,44 +302,15 @@ impl MitArm {
         )
     }
 
-    /// Handle one received frame; the frames to send go to `out`, in order.
-    /// Frames no node of this arm listens to are ignored.
-    pub fn handle(&mut self, frame: &TimedFrame, out: &mut impl FnMut(Frame)) {
-        if self.mode == PhysicsClock::Realtime {
-            self.advance_realtime(frame.t);
-        }
-        let f = &frame.frame;
-        if f.kind != FrameKind::Data || f.extended {
-            return;
-        }
-        if let Some(j) = self.motors.iter().position(|m| u32::from(m.joint().motor_id) == f.id) {
-            let q = self.world.encoder_position();
-            let qd = self.world.encoder_velocity();
-            match self.motors[j].receive(f.data(), q[j], qd[j]) {
-                Ok((_, reply)) => match Frame::new(self.master_id, reply.as_slice()) {
-                    Ok(r) => out(r),
-                    Err(_) => self.counters.encode_errors += 1,
-                },
-                Err(_) => self.counters.ignored += 1,
-            }
-            return;
-        }
-        if let Ok(Message::Sync(s)) = messages::decode(f.id, f.data()) {
-            self.on_sync(s.cycle_raw(), frame.t, out);
-        }
-    }
-
-    /// Let time pass to `now` without a frame (realtime only).
-    pub fn poll(&mut self, now: Timestamp) {
-        if self.mode == PhysicsClock::Realtime {
-            self.advance_realtime(now);
-        }
-    }
-
-    fn advance_realtime(&mut self, now: Timestamp) {
-        if let Some((_, t0)) = self.epoch {
-            let secs = now.0.saturating_sub(t0.0) as f64 * 1e-9;
-            self.advance_to_step((secs / self.world.dt()).floor() as u64);
+    fn on_motor_frame(&mut self, j: usize, f: &Frame, out: &mut dyn FnMut(Frame)) {
+        let q = self.world.encoder_position();
+        let qd = self.world.encoder_velocity();
+        match self.motors[j].receive(f.data(), q[j], qd[j]) {
+            Ok((_, reply)) => match Frame::new(self.master_id, reply.as_slice()) {
+                Ok(r) => out(r),
+                Err(_) => self.counters.encode_errors += 1,
+            },
+            Err(_) => self.counters.ignored += 1,
         }
     }
 
@@ -377,19 +318,17 @@ impl MitArm {
     /// motors apply at its state (the motors' law runs far above the loop rate).
     fn advance_to_step(&mut self, target: u64) {
         while self.world.steps() < target {
-            let tau = self.joint_torque();
+            let tau = self.torque_now();
             self.world.step(&tau);
         }
     }
 
-    fn on_sync(&mut self, k: u64, t: Timestamp, out: &mut impl FnMut(Frame)) {
-        let (k0, _) = *self.epoch.get_or_insert((k, t));
+    fn on_sync(&mut self, k: u64, out: &mut dyn FnMut(Frame)) {
+        let k0 = *self.first_cycle.get_or_insert(k);
         if k < k0 || self.cycle.is_some_and(|c| k <= c) {
             return;
         }
-        if self.mode == PhysicsClock::Lockstep {
-            self.advance_to_step((k - k0) * self.steps_per_period);
-        }
+        self.advance_to_step((k - k0) * self.steps_per_period);
         self.cycle = Some(k);
         let force = self.world.sample_force();
         let psd = self.world.sample_psd();
@@ -423,6 +362,43 @@ impl MitArm {
                 Err(_) => self.counters.encode_errors += 1,
             }
         }
+    }
+}
+
+impl EmulatedArm for MitArm {
+    /// A frame to a motor's id is answered at once on the master id; a
+    /// Sync advances the physics and brings the sensor nodes' frames; other
+    /// frames are ignored.
+    fn handle(&mut self, frame: &TimedFrame, out: &mut dyn FnMut(Frame)) {
+        let f = &frame.frame;
+        if f.kind != FrameKind::Data || f.extended {
+            return;
+        }
+        if let Some(j) = (0..2).find(|&j| u32::from(self.motors[j].joint().motor_id) == f.id) {
+            self.on_motor_frame(j, f, out);
+            return;
+        }
+        if f.id == messages::Sync::ID
+            && let Ok(Message::Sync(s)) = messages::decode(f.id, f.data())
+        {
+            self.on_sync(s.cycle_raw(), out);
+        }
+    }
+
+    fn finished(&self) -> bool {
+        self.cycle.is_some() && self.world.time() >= self.duration_s - 0.5 * self.period_s
+    }
+
+    fn world(&self) -> &World {
+        &self.world
+    }
+
+    fn world_mut(&mut self) -> &mut World {
+        &mut self.world
+    }
+
+    fn joint_torque(&self) -> Vec2 {
+        self.torque_now()
     }
 }
 

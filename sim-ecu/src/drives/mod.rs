@@ -4,6 +4,7 @@
 //! conformance-checked without hardware.
 //!
 //! - [`odrive`]: two ODrive drives, CANSimple firmware 0.6.
+//! - [`mit`]: two MIT-mode motors (CubeMars AK series).
 //!
 //! [`EmulatedArm`] is what the I/O shell ([`run`]) drives: one received
 //! frame in, the answers out. [`emulation`] builds the arm the experiment
@@ -11,6 +12,7 @@
 //! [`crate::SimEcu`]). The emulations keep lockstep time: the physics
 //! advances one period per Sync.
 
+pub mod mit;
 pub mod odrive;
 
 use crate::config::SimConfig;
@@ -42,8 +44,9 @@ pub trait EmulatedArm: Send {
 /// backend this build does not emulate.
 pub fn emulation(cfg: &SimConfig, seed: u64) -> Option<Box<dyn EmulatedArm>> {
     match cfg.arm.joints {
-        JointsKind::SrxEcu | JointsKind::Mit => None,
+        JointsKind::SrxEcu => None,
         JointsKind::Odrive => Some(Box::new(odrive::OdriveArm::new(cfg, seed))),
+        JointsKind::Mit => Some(Box::new(mit::MitArm::new(cfg, seed))),
     }
 }
 
