@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// `arm.joints`: the joint backend.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum JointsKind {
     /// The SRX-4CH's ECU (protocol 3.0: Sync, TorqueCmd, JointState ...).
@@ -36,6 +36,9 @@ pub enum JointsKind {
 }
 
 impl JointsKind {
+    /// Every backend, in the order the error message lists them.
+    pub const ALL: [JointsKind; 3] = [JointsKind::SrxEcu, JointsKind::Odrive, JointsKind::Mit];
+
     /// The name in the file.
     pub fn name(self) -> &'static str {
         match self {
@@ -43,6 +46,18 @@ impl JointsKind {
             JointsKind::Odrive => "odrive",
             JointsKind::Mit => "mit",
         }
+    }
+}
+
+impl<'de> Deserialize<'de> for JointsKind {
+    /// A name of [`JointsKind::ALL`]; any other is refused naming the key.
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        JointsKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
+            serde::de::Error::custom(format!(
+                "arm.joints = \"{s}\" is no joint backend: expected \"srx-ecu\", \"odrive\" or \"mit\""
+            ))
+        })
     }
 }
 

@@ -219,10 +219,9 @@ impl Odrive {
                 let jr = &mut self.joints[j];
                 jr.torques = Some((target_nm, estimate_nm));
                 jr.torque_frames = jr.torque_frames.saturating_add(1);
-                let closed = jr
-                    .heartbeat
-                    .is_some_and(|h| h.axis_state == AxisState::ClosedLoopControl);
-                if watching && closed {
+                // Not waiting for a Heartbeat to say CLOSED_LOOP_CONTROL: an
+                // idle drive's Torque_Target is 0, what is sent until enabled.
+                if watching {
                     let tol = MODE_TOLERANCE_NM + MODE_TOLERANCE_REL * jr.sent_nm.abs();
                     if (target_nm - jr.sent_nm).abs() > tol || !target_nm.is_finite() {
                         jr.mode_mismatch += 1;
@@ -336,7 +335,15 @@ impl JointBackend for Odrive {
                 ));
             }
             let jr = &self.joints[j];
-            if jr.mode_mismatch >= MODE_MISMATCH_IN_ROW {
+            // While enabling only zero is sent: one Torque_Target that is not
+            // zero is a drive that controls something else. Once enabled the
+            // set point moves, and a frame may answer an older one.
+            let in_row = if matches!(self.mode, Mode::Enabling { .. }) {
+                1
+            } else {
+                MODE_MISMATCH_IN_ROW
+            };
+            if jr.mode_mismatch >= in_row {
                 return Some(self.fault(
                     j,
                     DriveIssue::OdriveNotTorqueMode {
@@ -367,7 +374,10 @@ impl JointBackend for Odrive {
                 }
             }
         }
-        if let Some((node, cmd)) = self.unexpected {
+        // A stray node once every joint has answered (before that, a silent
+        // joint's NoAnswer names it as the node that answers instead).
+        let all_answered = self.joints.iter().all(|j| j.heartbeat.is_some());
+        if let Some((node, cmd)) = self.unexpected.filter(|_| all_answered) {
             return Some(DriveFault {
                 joint: 0,
                 node,
