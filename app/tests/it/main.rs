@@ -10,6 +10,7 @@ mod demo_determinism;
 mod fed_fuzz_inputs;
 mod foxglove_scene;
 mod mit_experiments;
+mod odrive_backend;
 mod plot_figures;
 mod replay_bad_input;
 mod replay_demo;
