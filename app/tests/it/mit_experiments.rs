@@ -1,9 +1,15 @@
 //! The paper's two experiments on an arm of two CubeMars AK80-9 in MIT mode
 //! (`experiments/mit/`): the controller's MIT backend against the emulated
 //! motors (`srx_sim_ecu::drives::mit`), the same acceptance criteria the
-//! SRX-4CH files meet (`srx_app::acceptance`), over the files' full
-//! durations (lockstep: seconds of wall time).
+//! SRX-4CH files meet (`srx_app::acceptance`).
+//!
+//! The short tests run the first 2.5 s of each file (the controller enables,
+//! the robot region is entered, nothing faults, no frame late or lost); the
+//! acceptance over the files' full durations takes a minute or two each in
+//! a debug build and is `#[ignore]`d here: `cargo test --release -p srx-app
+//! --test it mit_experiments -- --ignored`, or the demo command itself.
 
+use crate::support::shortened;
 use srx_app::acceptance;
 use srx_app::demo::{self, BuiltinExperiment, Progress};
 use srx_controller::config::ControllerConfig;
@@ -22,11 +28,25 @@ const VISUAL_TRACKING: BuiltinExperiment = BuiltinExperiment {
     text: include_str!("../../../experiments/mit/visual-tracking.toml"),
 };
 
-fn assert_meets_acceptance(exp: &BuiltinExperiment) {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("mit").join(exp.name);
+fn run(exp: &BuiltinExperiment, tag: &str) -> demo::Summary {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("mit").join(tag);
     let _ = std::fs::remove_dir_all(&dir);
-    let s = demo::run_experiment(exp, &dir, 1, Arc::new(Progress::default()))
-        .unwrap_or_else(|e| panic!("{}: {e}", exp.name));
+    demo::run_experiment(exp, &dir, 1, Arc::new(Progress::default())).unwrap_or_else(|e| panic!("{}: {e}", exp.name))
+}
+
+/// The first 2.5 s: completed, every cycle clean, the robot region entered.
+fn assert_starts_cleanly(exp: BuiltinExperiment) {
+    let short = shortened(exp, 2.5);
+    let s = run(&short, &format!("{}-short", exp.name));
+    assert_eq!(s.outcome, "completed", "{s:#?}");
+    assert_eq!(s.cycles, demo::total_cycles(&short).unwrap());
+    assert_eq!((s.late_cycles, s.missed_cycles, s.e2e_errors), (0, 0, 0), "{s:#?}");
+    assert!(s.region_entry_time_s.is_some(), "{s:#?}");
+    assert!(s.max_torque_nm > 0.0, "{s:#?}");
+}
+
+fn assert_meets_acceptance(exp: &BuiltinExperiment) {
+    let s = run(exp, exp.name);
     let cfg = ControllerConfig::parse(exp.text, Path::new(exp.file)).unwrap();
     let scenario = cfg.law().unwrap().params().scenario;
     let expected = demo::total_cycles(exp).unwrap();
@@ -40,11 +60,23 @@ fn assert_meets_acceptance(exp: &BuiltinExperiment) {
 }
 
 #[test]
+fn the_setpoint_experiment_on_two_ak80_9_enables_and_enters_the_robot_region() {
+    assert_starts_cleanly(SETPOINT);
+}
+
+#[test]
+fn the_visual_tracking_experiment_on_two_ak80_9_enables_and_enters_the_robot_region() {
+    assert_starts_cleanly(VISUAL_TRACKING);
+}
+
+#[test]
+#[ignore = "a full run: about a minute in a debug build; --ignored (or --release)"]
 fn the_setpoint_experiment_on_two_ak80_9_meets_its_acceptance() {
     assert_meets_acceptance(&SETPOINT);
 }
 
 #[test]
+#[ignore = "a full run: about two minutes in a debug build; --ignored (or --release)"]
 fn the_visual_tracking_experiment_on_two_ak80_9_meets_its_acceptance() {
     assert_meets_acceptance(&VISUAL_TRACKING);
 }

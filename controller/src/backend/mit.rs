@@ -412,9 +412,9 @@ impl JointBackend for Mit {
         if self.mode != Mode::Enabled {
             return Ok(());
         }
-        for j in 0..2 {
+        for (j, &tau_j) in tau.iter().enumerate() {
             let motor = if enable {
-                self.cfg.joints[j].map.motor_torque(tau[j]) as f32
+                self.cfg.joints[j].map.motor_torque(tau_j) as f32
             } else {
                 0.0
             };

@@ -421,6 +421,54 @@ mod tests {
         encode_command(&c, &AK80_9.limits).unwrap()
     }
 
+    /// `dbc/cubemars-mit.dbc` reads the frames this emulation and the
+    /// controller's backend exchange (srx-drives' codec) as they mean them.
+    #[test]
+    fn the_mit_dbc_decodes_the_codecs_frames_to_the_same_values() {
+        use srx_driver::dbc::{Database, Lookup};
+        let db = Database::parse(include_str!("../../../dbc/cubemars-mit.dbc")).unwrap();
+        let value = |id: u32, data: &[u8], name: &str| -> f64 {
+            let Ok(Lookup::Known(d)) = db.decode_data(id, false, data) else {
+                panic!("id {id} unknown")
+            };
+            d.signals()
+                .find(|s| s.name() == name)
+                .unwrap_or_else(|| panic!("{name}"))
+                .value
+        };
+        let c = Command {
+            position: 1.25,
+            velocity: -3.0,
+            kp: 0.0,
+            kd: 1.5,
+            torque: 7.5,
+        };
+        let data = cmd(c);
+        let close =
+            |a: f64, b: f32, step: f32| assert!((a - f64::from(b)).abs() <= f64::from(step) / 2.0 + 1e-6, "{a} {b}");
+        let l = AK80_9.limits;
+        close(value(2, &data, "Position"), c.position, step(l.position, 16));
+        close(value(2, &data, "Velocity"), c.velocity, step(l.velocity, 12));
+        close(value(2, &data, "Kd"), c.kd, step(l.kd, 12));
+        close(value(2, &data, "TorqueFF"), c.torque, step(l.torque, 12));
+        assert_eq!(value(2, &data, "Kp"), 0.0);
+        let mut m = MitMotor::new(MitJoint {
+            motor_id: 2,
+            ..joint(1.0, 1.0)
+        });
+        m.receive(&Special::EnterMotorMode.data(), 0.5, 0.0).unwrap();
+        let (_, reply) = m.receive(&data, 1.5, 2.0).unwrap();
+        let r = decode_reply(reply.as_slice(), &l).unwrap();
+        assert_eq!(value(0, reply.as_slice(), "MotorId"), 2.0);
+        assert!((value(0, reply.as_slice(), "Position2") - f64::from(r.position)).abs() < 1e-5);
+        assert!((value(0, reply.as_slice(), "Velocity2") - f64::from(r.velocity)).abs() < 1e-5);
+        assert!((value(0, reply.as_slice(), "Torque2") - f64::from(r.torque)).abs() < 1e-5);
+        assert_eq!(
+            value(0, reply.as_slice(), "Temperature"),
+            f64::from(DRIVER_TEMPERATURE_C)
+        );
+    }
+
     #[test]
     fn a_command_before_enter_motor_mode_is_answered_but_not_applied() {
         let mut m = MitMotor::new(joint(1.0, 1.0));
