@@ -45,6 +45,7 @@
 #![warn(missing_docs)]
 
 pub mod master;
+pub mod odrive;
 pub mod report;
 pub mod steps;
 

@@ -36,6 +36,15 @@ stop. It resets faults itself, acknowledging each FaultCode the ECU reports
 bus master: stop the controller first (it aborts on a foreign Sync, TorqueCmd
 or ControllerCmd). Ctrl-C stops it and sends Disable.";
 
+const SAFETY_ODRIVE: &str = "\
+SAFETY (--backend odrive): the suite arms both drives (CLOSED_LOOP_CONTROL in
+TORQUE_CONTROL) and commands torque. The torques it sends: Set_Input_Torque of
+0 N m only, every period while a step feeds the drives; it sets no velocity or
+position. An armed drive still holds the arm (and a drive left in another
+control mode moves it): run it with the motors off their load or the arm
+clamped and nobody within reach. It sends Estop, Clear_Errors and leaves the
+drives IDLE. It must be the only bus master: stop the controller first.";
+
 const AFTER: &str = "\
 Exit status: 0 if no step failed (passed or skipped), 1 if a step failed,
 2 if it could not run (bad arguments, the bus) or was stopped early; a usage
@@ -86,6 +95,19 @@ struct Cli {
     /// List the steps and exit.
     #[arg(long)]
     list: bool,
+    /// The joints to check: the SRX-4CH's ECU (srx-ecu, the default) or two ODrive drives
+    /// (odrive: the steps that apply to them; see --nodes).
+    #[arg(long, default_value = "srx-ecu", value_parser = ["srx-ecu", "odrive"])]
+    backend: String,
+    /// --backend odrive: the two drives' node ids, joint 1 first.
+    #[arg(long, value_delimiter = ',', default_value = "8,9")]
+    nodes: Vec<u8>,
+    /// --backend odrive: the drives' Heartbeat period [ms] (heartbeat_msg_rate_ms).
+    #[arg(long, default_value_t = 100)]
+    heartbeat_ms: u32,
+    /// --backend odrive: the drives' watchdog timeout [s] (axis0.config.watchdog_timeout).
+    #[arg(long, default_value_t = 0.1)]
+    watchdog_s: f64,
 }
 
 /// The exit status of a suite that could not run (bad input, the bus, stopped
@@ -134,6 +156,16 @@ fn main() -> ExitCode {
         out(&text);
         return ExitCode::SUCCESS;
     }
+    if cli.backend == "odrive" {
+        eprintln!("{SAFETY_ODRIVE}");
+        return match conform_odrive(&cli) {
+            Ok(code) => code,
+            Err(e) => {
+                srx_driver::cli::errln(&format!("srx-ecu-conformance: {e}"));
+                e.exit_code()
+            }
+        };
+    }
     match conform(&cli) {
         Ok(code) => code,
         Err(e) => {
@@ -148,6 +180,55 @@ fn out(text: &str) {
     use std::io::Write;
     let mut o = std::io::stdout().lock();
     let _ = o.write_all(text.as_bytes()).and_then(|()| o.flush());
+}
+
+fn conform_odrive(cli: &Cli) -> Result<ExitCode, Error> {
+    let Some(bus) = &cli.bus else {
+        return Err(Error::Failed(
+            "--bus is required (socketcan:IFACE); --help says more".into(),
+        ));
+    };
+    let [n1, n2] = cli.nodes[..] else {
+        return Err(Error::Failed(format!(
+            "--nodes: {} node ids given, two needed (joint 1,joint 2)",
+            cli.nodes.len()
+        )));
+    };
+    if n1 > 63 || n2 > 63 || n1 == n2 {
+        return Err(Error::Failed(format!(
+            "--nodes {n1},{n2}: two different CANSimple node ids 0..=63 needed"
+        )));
+    }
+    if !(100.0..=1000.0).contains(&cli.rate_hz) {
+        return Err(Error::Failed(format!("--rate-hz {}: must be 100 to 1000", cli.rate_hz)));
+    }
+    let period_ms = (1000.0 / cli.rate_hz).round() as u32;
+    let opts = srx_ecu_conformance::odrive::OdriveOptions {
+        nodes: [n1, n2],
+        rate_hz: cli.rate_hz,
+        heartbeat_ms: cli.heartbeat_ms,
+        encoder_ms: period_ms,
+        torques_ms: period_ms,
+        watchdog_timeout_s: cli.watchdog_s,
+    };
+    let addr = BusAddr::parse(bus)?;
+    let mut bus = addr.open(Arc::new(SystemClock))?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .map_err(|e| Error::Failed(format!("cannot install the signal handler: {e}")))?;
+    }
+    let report = srx_ecu_conformance::odrive::run_odrive(&mut *bus, &opts, &cli.only, &stop);
+    out(&report.table());
+    if let Some(path) = &cli.report {
+        std::fs::write(path, report.to_json() + "\n")
+            .map_err(|e| Error::Failed(format!("--report {}: {e}", path.display())))?;
+    }
+    Ok(if report.passed() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 fn conform(cli: &Cli) -> Result<ExitCode, Error> {

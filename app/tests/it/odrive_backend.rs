@@ -41,14 +41,24 @@ impl RecordSink for Kept {
     }
 }
 
-fn shortened(duration_s: f64) -> String {
+fn shortened(duration_s: f64, answer_timeout_s: f64) -> String {
     TEXT.replacen("duration_s = 25.0", &format!("duration_s = {duration_s}"), 1)
+        .replacen(
+            "answer_timeout_s = 0.5 ",
+            &format!("answer_timeout_s = {answer_timeout_s} "),
+            1,
+        )
 }
 
 /// Run the controller `duration_s` against the emulation `arm` makes of the
 /// file, waiting up to `collect` per lockstep cycle.
-fn run(duration_s: f64, collect: Duration, arm: impl FnOnce(OdriveArm) -> OdriveArm) -> (RunResult, Kept) {
-    let text = shortened(duration_s);
+fn run(
+    duration_s: f64,
+    answer_timeout_s: f64,
+    collect: Duration,
+    arm: impl FnOnce(OdriveArm) -> OdriveArm,
+) -> (RunResult, Kept) {
+    let text = shortened(duration_s, answer_timeout_s);
     let cfg = ControllerConfig::parse(&text, Path::new(FILE)).expect("controller config");
     let sim_cfg = SimConfig::parse(&text, Path::new(FILE)).expect("sim config");
     let bus = MemBus::new("odrive-test", Arc::new(SystemClock));
@@ -81,7 +91,7 @@ fn messages(tx: &[Frame]) -> Vec<(u8, Message)> {
 
 #[test]
 fn a_short_setpoint_run_enables_both_drives_and_drives_them_with_set_input_torque() {
-    let (r, kept) = run(1.5, Duration::from_secs(5), |a| a);
+    let (r, kept) = run(1.5, 0.5, Duration::from_secs(5), |a| a);
     assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
     assert!(r.reached_enabled);
     assert_eq!(r.stats.missed, 0, "{}", r.stats);
@@ -158,11 +168,15 @@ fn a_short_setpoint_run_enables_both_drives_and_drives_them_with_set_input_torqu
 }
 
 /// The run faulted on a drive before anything was enabled, with one line.
-fn bad(what: &str, arm: impl FnOnce(OdriveArm) -> OdriveArm, needles: &[&str]) {
-    // A silent drive holds every lockstep cycle for the whole collect
-    // timeout, and its answer timeout counts cycles (experiment time): a
-    // short timeout (and the long wall-clock ready timeout) keeps these to seconds.
-    let (r, kept) = run(2.0, Duration::from_millis(10), arm);
+/// `silent`: a joint never answers, which holds every lockstep cycle for
+/// the whole collect timeout; its answer timeout counts cycles (experiment
+/// time), so a short one (50 ms) keeps the run to seconds.
+fn bad(what: &str, silent: bool, arm: impl FnOnce(OdriveArm) -> OdriveArm, needles: &[&str]) {
+    let (r, kept) = if silent {
+        run(2.0, 0.05, Duration::from_millis(50), arm)
+    } else {
+        run(2.0, 0.5, Duration::from_secs(5), arm)
+    };
     let Outcome::Faulted(f @ Fault::Drive(_)) = r.outcome else {
         panic!("{what}: {:?} (reached enabled: {})", r.outcome, r.reached_enabled);
     };
@@ -179,8 +193,9 @@ fn bad(what: &str, arm: impl FnOnce(OdriveArm) -> OdriveArm, needles: &[&str]) {
 fn a_node_that_does_not_answer_is_named_with_its_joint() {
     bad(
         "silent",
+        true,
         |a| a.inject(1, Injection::Silent),
-        &["joint 2 (node 9)", "no Heartbeat in 500 ms"],
+        &["joint 2 (node 9)", "no Heartbeat in 50 ms"],
     );
 }
 
@@ -188,6 +203,7 @@ fn a_node_that_does_not_answer_is_named_with_its_joint() {
 fn a_drive_in_error_at_start_is_named_by_the_vendors_error() {
     bad(
         "error at start",
+        false,
         |a| a.inject(0, Injection::ErrorAtStart(OdriveError::DRV_FAULT)),
         &["joint 1 (node 8)", "DRV_FAULT"],
     );
@@ -197,6 +213,7 @@ fn a_drive_in_error_at_start_is_named_by_the_vendors_error() {
 fn a_wrong_node_id_names_the_node_that_answers_instead() {
     bad(
         "wrong node id",
+        true,
         |a| a.inject(1, Injection::NodeId(10)),
         &["joint 2 (node 9)", "node 10 answers instead", "arm.joint[2].node_id"],
     );
@@ -206,6 +223,7 @@ fn a_wrong_node_id_names_the_node_that_answers_instead() {
 fn a_drive_in_the_wrong_control_mode_is_caught_before_enabled() {
     bad(
         "position control",
+        false,
         |a| a.inject(0, Injection::StuckInMode(ControlMode::Position)),
         &["joint 1 (node 8)", "not in TORQUE_CONTROL/PASSTHROUGH", "Torque_Target"],
     );
@@ -215,6 +233,7 @@ fn a_drive_in_the_wrong_control_mode_is_caught_before_enabled() {
 fn a_reply_from_an_unexpected_node_is_a_fault() {
     bad(
         "unexpected node",
+        false,
         |a| a.with_extra_node(12),
         &["CAN node 12", "no joint of this arm"],
     );
@@ -224,6 +243,7 @@ fn a_reply_from_an_unexpected_node_is_a_fault() {
 fn a_drive_that_refuses_closed_loop_is_named_with_its_procedure_result() {
     bad(
         "not calibrated",
+        false,
         |a| a.inject(0, Injection::NotCalibrated),
         &["joint 1 (node 8)", "refused CLOSED_LOOP_CONTROL", "NOT_CALIBRATED"],
     );

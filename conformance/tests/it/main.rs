@@ -5,5 +5,6 @@
 
 mod broken_ecu;
 mod cli;
+mod odrive;
 mod sim_ecu;
 mod support;
