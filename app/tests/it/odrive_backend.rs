@@ -268,3 +268,88 @@ fn bad_arm_sections_are_one_line_naming_the_key() {
         assert!(e.contains(key) && !e.contains('\n'), "{to}: {e}");
     }
 }
+
+/// `dbc/odrive-cansimple.dbc`, read by our loader: every frame the backend
+/// and the emulation exchange decodes to the values and names they mean.
+#[test]
+fn the_cansimple_dbc_decodes_what_backend_and_drives_exchange() {
+    use srx_driver::dbc::{Database, Lookup};
+    use srx_drives::odrive::{AxisError, Heartbeat, ProcedureResult, encode};
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../dbc/odrive-cansimple.dbc");
+    let db = Database::from_file(&path).expect("our loader reads the CANSimple DBC");
+    let hb = Message::Heartbeat(Heartbeat {
+        axis_error: AxisError(OdriveError::WATCHDOG_TIMER_EXPIRED),
+        axis_state: AxisState::Idle,
+        procedure_result: ProcedureResult::Success,
+        trajectory_done: true,
+    });
+    let cases: [(u8, Message, &str, &[(&str, f64, Option<&str>)]); 4] = [
+        (
+            9,
+            hb,
+            "J2_Heartbeat",
+            &[
+                (
+                    "Axis_Error",
+                    f64::from(OdriveError::WATCHDOG_TIMER_EXPIRED),
+                    Some("WATCHDOG_TIMER_EXPIRED"),
+                ),
+                ("Axis_State", 1.0, Some("IDLE")),
+            ],
+        ),
+        (
+            8,
+            Message::SetInputTorque(-0.75),
+            "J1_Set_Input_Torque",
+            &[("Input_Torque", -0.75, None)],
+        ),
+        (
+            8,
+            Message::SetControllerMode {
+                control: ControlMode::Torque,
+                input: InputMode::Passthrough,
+            },
+            "J1_Set_Controller_Mode",
+            &[
+                ("Control_Mode", 1.0, Some("TORQUE_CONTROL")),
+                ("Input_Mode", 1.0, Some("PASSTHROUGH")),
+            ],
+        ),
+        (
+            9,
+            Message::EncoderEstimates {
+                pos_turns: 4.5,
+                vel_turns_s: -0.125,
+            },
+            "J2_Get_Encoder_Estimates",
+            &[("Pos_Estimate", 4.5, None), ("Vel_Estimate", -0.125, None)],
+        ),
+    ];
+    for (node, m, name, want) in cases {
+        let f = encode(node, &m);
+        let Ok(Lookup::Known(d)) = db.decode(&f) else {
+            panic!("{name}: 0x{:03X} not in the DBC", f.id);
+        };
+        assert_eq!(d.name(), name);
+        for (sig, value, label) in want {
+            let s = d.signals().find(|s| s.name() == *sig).expect(sig);
+            assert_eq!((s.value, s.label), (*value, *label), "{name}.{sig}");
+        }
+    }
+    // The peer: cantools loads it strictly and decodes a Heartbeat the same way.
+    let Some(py) = srx_testkit::peers::python() else { return };
+    let script = format!(
+        "import cantools; db = cantools.database.load_file({:?}, strict=True); \
+         m = db.get_message_by_name('J2_Heartbeat'); \
+         print(len(db.messages), hex(m.frame_id), m.decode(bytes({:?}))['Axis_Error'])",
+        path.display().to_string(),
+        encode(9, &hb).data()
+    );
+    let out = std::process::Command::new(py)
+        .args(["-c", &script])
+        .output()
+        .expect("python");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(text.trim(), "24 0x121 WATCHDOG_TIMER_EXPIRED");
+}
