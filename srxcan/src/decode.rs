@@ -9,7 +9,7 @@ use std::io::{self, Write};
 
 /// Decodes `log`; on a file with `jobs` > 1, on that many worker threads
 /// ([`crate::decode_jobs`]); a pipe always frame by frame as it arrives.
-pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool, jobs: usize) -> Result<()> {
+pub fn decode_cmd(dbc: &[String], log: &str, format: Format, lenient: bool, jobs: usize) -> Result<()> {
     use std::io::IsTerminal;
     // `srxcan decode` alone on a terminal would wait, silently, for a log
     // typed in: say what it wanted instead.

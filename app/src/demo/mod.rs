@@ -92,4 +92,14 @@ pub enum DemoError {
     /// Stopped while waiting for the browser person's Start: nothing ran.
     #[error("stopped before the person pressed Start on the page: nothing ran")]
     NotStarted,
+    /// The emulated drives keep lockstep time: no realtime clock, no browser person, no key.
+    #[error(
+        "[arm] joints = \"{joints}\": the emulated drives run lockstep or paced, with the model person and no key ({what} is not available)"
+    )]
+    EmulationUnsupported {
+        /// The backend.
+        joints: &'static str,
+        /// The option asked for.
+        what: &'static str,
+    },
 }
