@@ -33,7 +33,9 @@ pub enum Multiplex {
 /// One signal of a message.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SignalDef {
-    /// Name as in the DBC.
+    /// Name: the `SystemSignalLongSymbol` attribute if the DBC gives one
+    /// (CANdb++ writes names longer than 32 characters there), else as in
+    /// the `SG_` line.
     pub name: String,
     /// Bit layout, scaling and range, for [`crate::codec`].
     pub spec: SignalSpec,
@@ -41,8 +43,19 @@ pub struct SignalDef {
     pub unit: String,
     /// Value table (`VAL_`), sorted by raw value.
     pub values: Vec<(i64, String)>,
-    /// Multiplexing role.
+    /// Multiplexing role as the `SG_` line writes it (a signal that an
+    /// `SG_MUL_VAL_` line selects is [`Multiplex::Multiplexed`] even if its
+    /// line has no `mN`).
     pub multiplex: Multiplex,
+    /// The switch that selects this signal (index into its message's
+    /// `signals`): the message's multiplexor for an `mN` signal, the one
+    /// `SG_MUL_VAL_` names under extended multiplexing (which may itself be
+    /// selected by another: cascaded multiplexors). `None`: always present.
+    pub mux_switch: Option<usize>,
+    /// The switch's raw values that select this signal, as inclusive
+    /// ranges, sorted (`mN` alone: `[(N, N)]`; `SG_MUL_VAL_ ... 0-0, 3-5`:
+    /// `[(0, 0), (3, 5)]`). Empty when `mux_switch` is `None`.
+    pub mux_ranges: Vec<(u64, u64)>,
     /// Receiving nodes.
     pub receivers: Vec<String>,
     /// `CM_ SG_` comment.
@@ -73,9 +86,11 @@ pub struct MessageDef {
     pub id: u32,
     /// 29-bit identifier.
     pub extended: bool,
-    /// Name as in the DBC.
+    /// Name: the `SystemMessageLongSymbol` attribute if the DBC gives one,
+    /// else as in the `BO_` line.
     pub name: String,
-    /// Payload length in bytes (the DBC's DLC).
+    /// Payload length in bytes (the DBC's DLC): what the signals need;
+    /// frames may be longer (the rest is ignored), not shorter.
     pub size: usize,
     /// Transmitting node.
     pub transmitter: Option<String>,
@@ -89,7 +104,9 @@ pub struct MessageDef {
     pub line: usize,
     /// Position in [`Database::messages`].
     pub index: usize,
-    /// Index of the multiplexer switch signal, if the message is multiplexed.
+    /// Index of the multiplexer switch signal, if the message is
+    /// multiplexed: the first `M` signal that no other selects (under
+    /// extended multiplexing the root of the switches).
     pub multiplexor: Option<usize>,
 }
 
@@ -100,11 +117,14 @@ impl MessageDef {
     }
 }
 
-/// The largest DBC file [`Database::from_file`] reads \[bytes\]: 64 MiB. The
-/// largest DBCs of whole vehicles are a few megabytes; a larger file is the
-/// wrong one (`/dev/zero`), refused after reading at most one byte more.
-/// Loading is linear in the file's size (every lookup is indexed once).
-pub const MAX_DBC_BYTES: u64 = 64 << 20;
+/// The largest DBC [`Database::from_file`] and [`Database::parse`] accept
+/// \[bytes\]: 16 MiB. The largest DBCs of whole vehicles are a few
+/// megabytes; a larger file is the wrong one (`/dev/zero`, a generated
+/// monster), refused from its size before it is read (or after reading one
+/// byte more, for a file whose size is not known in advance). Loading is
+/// linear in the file's size (every lookup is indexed once) and takes about
+/// 9 times the file's size in memory at its peak (a 12 MB DBC: 1 s, 110 MB).
+pub const MAX_DBC_BYTES: u64 = 16 << 20;
 
 /// A DBC file that does not load.
 #[derive(Debug, thiserror::Error)]
@@ -153,7 +173,8 @@ impl DbcError {
 /// A frame the database cannot decode.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum FrameDecodeError {
-    /// The frame's length differs from the DBC's DLC for its id.
+    /// The frame is shorter than the DBC's length for its id (a longer one
+    /// decodes from its first bytes).
     #[error("frame 0x{id:X} ({name}) has {got} data bytes, the DBC says {expected}")]
     WrongLength {
         /// The frame's CAN id.
@@ -183,6 +204,9 @@ pub struct Database {
     extended: HashMap<u32, usize>,
     /// `BA_ "Baudrate"` of the database, if given.
     pub baudrate: Option<u64>,
+    /// What the loader accepted but a user should know, one line each
+    /// (a placeholder message skipped, a length that is no frame length).
+    notes: Vec<String>,
 }
 
 /// Result of looking a frame up: a decoded view, or an id the DBC does not define.
@@ -199,7 +223,7 @@ pub enum Lookup<'db, 'd> {
 pub struct Decoded<'db, 'd> {
     /// The message definition.
     pub message: &'db MessageDef,
-    /// The payload (length already checked).
+    /// The payload, cut to the message's length (the frame may be longer).
     pub data: &'d [u8],
 }
 
@@ -251,15 +275,25 @@ impl<'db, 'd> Decoded<'db, 'd> {
             Some(w) => spec.extract8(w),
             None => spec.extract(data),
         };
-        let switch = self
-            .message
-            .multiplexor
-            .and_then(|i| self.message.signals.get(i))
-            .map(|s| extract(&s.spec));
-        self.message.signals.iter().enumerate().filter_map(move |(index, def)| {
-            if let Multiplex::Multiplexed(v) = def.multiplex
-                && switch != Some(v)
-            {
+        let signals = &self.message.signals;
+        // Present when each switch up the chain has a selecting value (the
+        // loader refused cycles, so the chain ends within `signals.len()`).
+        let present = move |def: &SignalDef| {
+            let mut cur = def;
+            for _ in 0..=signals.len() {
+                let Some(switch) = cur.mux_switch.and_then(|i| signals.get(i)) else {
+                    return true;
+                };
+                let raw = extract(&switch.spec);
+                if !cur.mux_ranges.iter().any(|&(lo, hi)| (lo..=hi).contains(&raw)) {
+                    return false;
+                }
+                cur = switch;
+            }
+            false
+        };
+        signals.iter().enumerate().filter_map(move |(index, def)| {
+            if !present(def) {
                 return None;
             }
             let raw = extract(&def.spec);
@@ -292,6 +326,12 @@ impl Database {
         {
             use std::io::Read;
             let f = std::fs::File::open(path).map_err(io)?;
+            if f.metadata().is_ok_and(|m| m.is_file() && m.len() > MAX_DBC_BYTES) {
+                return Err(DbcError::TooLarge {
+                    path: shown,
+                    limit: MAX_DBC_BYTES,
+                });
+            }
             f.take(MAX_DBC_BYTES + 1).read_to_end(&mut bytes).map_err(io)?;
         }
         if bytes.len() as u64 > MAX_DBC_BYTES {
@@ -319,14 +359,47 @@ impl Database {
 
     /// Parses and validates DBC text.
     pub fn parse(text: &str) -> Result<Self, DbcError> {
-        let dbc = can_dbc::Dbc::try_from(text).map_err(|e| parse_error(text, &e))?;
-        let index = Index::new(text, &dbc);
+        if text.len() as u64 > MAX_DBC_BYTES {
+            return Err(at(
+                1,
+                1,
+                format!("the DBC text is larger than {MAX_DBC_BYTES} bytes, the most a DBC may be"),
+            ));
+        }
+        let mut dbc = parse_in_chunks(text)?;
+        check_counts(text, &dbc)?;
+        // Each of can-dbc's messages is dropped once converted, so the two
+        // forms of the signals are not all in memory at once.
+        let raw_messages = std::mem::take(&mut dbc.messages);
+        let index = Index::new(text, &dbc, &raw_messages);
         let mut messages = Vec::with_capacity(dbc.messages.len());
-        for (k, m) in dbc.messages.iter().enumerate() {
-            let mut def = message_def(&index, k, m)?;
+        let mut notes = Vec::new();
+        let mut names: HashMap<&str, usize> = HashMap::with_capacity(dbc.messages.len());
+        for (k, m) in raw_messages.into_iter().enumerate() {
+            if m.name == INDEPENDENT_SIGNALS_MESSAGE {
+                notes.push(format!(
+                    "message {INDEPENDENT_SIGNALS_MESSAGE} (CANdb++'s placeholder for {} signals in no message) is not a frame: ignored",
+                    m.signals.len()
+                ));
+                continue;
+            }
+            let mut def = message_def(&index, k, &m, &mut notes)?;
             def.index = messages.len();
             messages.push(def);
         }
+        for m in &messages {
+            if let Some(first) = names.insert(m.name.as_str(), m.line) {
+                return Err(at(
+                    m.line,
+                    1,
+                    format!(
+                        "message name {} is defined twice (first on line {first}): frames would decode under the wrong message",
+                        quote(&m.name)
+                    ),
+                ));
+            }
+        }
+        drop(names);
         let mut standard = vec![0u32; 0x800];
         let mut extended = HashMap::new();
         for (i, m) in messages.iter().enumerate() {
@@ -374,7 +447,15 @@ impl Database {
             standard,
             extended,
             baudrate,
+            notes,
         })
+    }
+
+    /// What the loader accepted but a user should know, one line each: a
+    /// `VECTOR__INDEPENDENT_SIG_MSG` placeholder ignored, a message length
+    /// that is no CAN frame length. Tools print them to stderr.
+    pub fn notes(&self) -> &[String] {
+        &self.notes
     }
 
     /// All messages in DBC order.
@@ -421,7 +502,9 @@ impl Database {
         let Some(message) = self.message(id, extended) else {
             return Ok(Lookup::Unknown);
         };
-        if data.len() != message.size {
+        // Longer frames decode (ECUs pad to 8 bytes; the DBC's length is
+        // what the signals need); shorter ones would lose signals.
+        if data.len() < message.size {
             return Err(FrameDecodeError::WrongLength {
                 id,
                 name: message.name.clone(),
@@ -429,7 +512,10 @@ impl Database {
                 got: data.len(),
             });
         }
-        Ok(Lookup::Known(Decoded { message, data }))
+        Ok(Lookup::Known(Decoded {
+            message,
+            data: &data[..message.size],
+        }))
     }
 }
 
@@ -465,13 +551,257 @@ pub fn line_col_of_remaining(text: &str, remaining: &str) -> (usize, usize) {
     line_col_of_offset(text, text.len().saturating_sub(remaining.len()))
 }
 
-fn parse_error(text: &str, e: &can_dbc::DbcError) -> DbcError {
+/// The size of the pieces [`parse_in_chunks`] gives the parser \[bytes\]
+/// (a piece ends at the first statement boundary after this many bytes).
+const CHUNK_BYTES: usize = 256 << 10;
+
+/// Statements that start a piece when they open a line at column 1 (outside
+/// a quoted string): every top-level keyword but `SG_` (which continues its
+/// `BO_`) and the bare words `NS_` lists.
+const STATEMENT_STARTS: [&str; 14] = [
+    "BO_ ",
+    "CM_ ",
+    "BA_ ",
+    "BA_DEF_ ",
+    "BA_DEF_DEF_ ",
+    "BA_DEF_REL_ ",
+    "BA_REL_ ",
+    "VAL_ ",
+    "VAL_TABLE_ ",
+    "SG_MUL_VAL_ ",
+    "SIG_VALTYPE_ ",
+    "SIG_GROUP_ ",
+    "BO_TX_BU_ ",
+    "EV_ ",
+];
+
+/// Byte offsets where the text may be cut into pieces that parse on their
+/// own: line starts beginning a statement, outside quoted strings (which may
+/// span lines, with `\"` escaping a quote) and `//` comments.
+fn statement_cuts(text: &str) -> Vec<usize> {
+    let b = text.as_bytes();
+    let mut cuts = Vec::new();
+    let mut last = 0usize;
+    let mut in_str = false;
+    let mut line_start = true;
+    let mut i = 0;
+    while i < b.len() {
+        if line_start && !in_str && i - last >= CHUNK_BYTES {
+            let rest = &b[i..];
+            if STATEMENT_STARTS.iter().any(|k| rest.starts_with(k.as_bytes())) {
+                cuts.push(i);
+                last = i;
+            }
+        }
+        line_start = false;
+        match b[i] {
+            b'\\' if in_str => i += 1,
+            b'"' => in_str = !in_str,
+            b'/' if !in_str && b.get(i + 1) == Some(&b'/') => {
+                while i < b.len() && b[i] != b'\n' {
+                    i += 1;
+                }
+                continue;
+            }
+            b'\n' => line_start = true,
+            _ => {}
+        }
+        i += 1;
+    }
+    cuts
+}
+
+/// can-dbc's parse of the whole text, made piece by piece: the parser's
+/// token queue for a whole file takes some 35 times the file's size (a
+/// 50 MB DBC took 1.8 GB), for a piece of [`CHUNK_BYTES`] it is a few MB,
+/// so memory stays a small multiple of the file. The grammar is a list of
+/// independent statements, so the pieces' results concatenate to the
+/// whole's.
+fn parse_in_chunks(text: &str) -> Result<can_dbc::Dbc, DbcError> {
+    let mut acc: Option<can_dbc::Dbc> = None;
+    let mut start = 0;
+    let mut cuts = statement_cuts(text);
+    cuts.push(text.len());
+    for end in cuts {
+        let piece = &text[start..end];
+        let part = can_dbc::Dbc::try_from(piece).map_err(|e| parse_error(text, start, piece, &e))?;
+        match &mut acc {
+            None => acc = Some(part),
+            Some(a) => merge(a, part),
+        }
+        start = end;
+    }
+    acc.ok_or_else(|| at(1, 1, "empty DBC".into()))
+}
+
+/// Appends the statements of a later piece of the text to `acc`.
+fn merge(acc: &mut can_dbc::Dbc, part: can_dbc::Dbc) {
+    let can_dbc::Dbc {
+        version,
+        new_symbols,
+        bit_timing,
+        nodes,
+        value_tables,
+        messages,
+        message_transmitters,
+        environment_variables,
+        environment_variable_data,
+        signal_types,
+        comments,
+        attribute_definitions,
+        relation_attribute_definitions,
+        attribute_defaults,
+        relation_attribute_defaults,
+        relation_attribute_values,
+        attribute_values_database,
+        attribute_values_node,
+        attribute_values_message,
+        attribute_values_signal,
+        attribute_values_env,
+        value_descriptions,
+        signal_type_refs,
+        signal_groups,
+        signal_extended_value_type_list,
+        extended_multiplex,
+    } = part;
+    if acc.version == can_dbc::Version::default() {
+        acc.version = version;
+    }
+    acc.new_symbols.extend(new_symbols);
+    if acc.bit_timing.is_none() {
+        acc.bit_timing = bit_timing;
+    }
+    acc.nodes.extend(nodes);
+    acc.value_tables.extend(value_tables);
+    acc.messages.extend(messages);
+    acc.message_transmitters.extend(message_transmitters);
+    acc.environment_variables.extend(environment_variables);
+    acc.environment_variable_data.extend(environment_variable_data);
+    acc.signal_types.extend(signal_types);
+    acc.comments.extend(comments);
+    acc.attribute_definitions.extend(attribute_definitions);
+    acc.relation_attribute_definitions
+        .extend(relation_attribute_definitions);
+    acc.attribute_defaults.extend(attribute_defaults);
+    acc.relation_attribute_defaults.extend(relation_attribute_defaults);
+    acc.relation_attribute_values.extend(relation_attribute_values);
+    acc.attribute_values_database.extend(attribute_values_database);
+    acc.attribute_values_node.extend(attribute_values_node);
+    acc.attribute_values_message.extend(attribute_values_message);
+    acc.attribute_values_signal.extend(attribute_values_signal);
+    acc.attribute_values_env.extend(attribute_values_env);
+    acc.value_descriptions.extend(value_descriptions);
+    acc.signal_type_refs.extend(signal_type_refs);
+    acc.signal_groups.extend(signal_groups);
+    acc.signal_extended_value_type_list
+        .extend(signal_extended_value_type_list);
+    acc.extended_multiplex.extend(extended_multiplex);
+}
+
+/// The most messages a DBC may define (CANdb++'s whole-vehicle databases
+/// hold a few thousand).
+pub const MAX_MESSAGES: usize = 100_000;
+/// The most signals a DBC may define, over all its messages.
+pub const MAX_SIGNALS: usize = 1_000_000;
+/// The most signals one message may have (512 bits of payload; more only
+/// through multiplexing).
+pub const MAX_SIGNALS_PER_MESSAGE: usize = 2048;
+/// The most value-table entries (`VAL_` and `VAL_TABLE_`) a DBC may define, in all.
+pub const MAX_VALUE_LABELS: usize = 1_000_000;
+/// The most value ranges one signal's `SG_MUL_VAL_` may list.
+pub const MAX_MUX_RANGES: usize = 256;
+/// The longest comment (`CM_`) or value label a DBC may hold \[bytes\].
+pub const MAX_COMMENT_BYTES: usize = 64 << 10;
+
+/// The limits above, each refused in one line naming the limit.
+fn check_counts(text: &str, dbc: &can_dbc::Dbc) -> Result<(), DbcError> {
+    let over = |what: &str, n: usize, limit: usize, line: usize| {
+        at(
+            line,
+            1,
+            format!("the DBC defines {n} {what}, more than the {limit} a DBC may have"),
+        )
+    };
+    let line_of = |needle: &str| {
+        text.find(needle)
+            .map_or(1, |p| text.as_bytes()[..p].iter().filter(|&&b| b == b'\n').count() + 1)
+    };
+    if dbc.messages.len() > MAX_MESSAGES {
+        return Err(over("messages", dbc.messages.len(), MAX_MESSAGES, 1));
+    }
+    let signals: usize = dbc.messages.iter().map(|m| m.signals.len()).sum();
+    if signals > MAX_SIGNALS {
+        return Err(over("signals", signals, MAX_SIGNALS, 1));
+    }
+    if let Some(m) = dbc.messages.iter().find(|m| m.signals.len() > MAX_SIGNALS_PER_MESSAGE) {
+        return Err(at(
+            line_of(&format!(" {}:", m.name)),
+            1,
+            format!(
+                "message {} has {} signals, more than the {MAX_SIGNALS_PER_MESSAGE} a message may have",
+                quote(&m.name),
+                m.signals.len()
+            ),
+        ));
+    }
+    let labels: usize = dbc
+        .value_descriptions
+        .iter()
+        .map(|v| match v {
+            can_dbc::ValueDescription::Signal { value_descriptions, .. }
+            | can_dbc::ValueDescription::EnvironmentVariable { value_descriptions, .. } => value_descriptions.len(),
+        })
+        .sum::<usize>()
+        + dbc.value_tables.iter().map(|t| t.descriptions.len()).sum::<usize>();
+    if labels > MAX_VALUE_LABELS {
+        return Err(over("value labels", labels, MAX_VALUE_LABELS, 1));
+    }
+    if let Some(x) = dbc
+        .extended_multiplex
+        .iter()
+        .find(|x| x.mappings.len() > MAX_MUX_RANGES)
+    {
+        return Err(at(
+            line_of(&format!(" {} {}", x.signal_name, x.multiplexor_signal_name)),
+            1,
+            format!(
+                "SG_MUL_VAL_ of signal {} lists {} ranges, more than the {MAX_MUX_RANGES} a signal may have",
+                quote(&x.signal_name),
+                x.mappings.len()
+            ),
+        ));
+    }
+    for c in &dbc.comments {
+        let body = match c {
+            can_dbc::Comment::Node { comment, .. }
+            | can_dbc::Comment::Message { comment, .. }
+            | can_dbc::Comment::Signal { comment, .. }
+            | can_dbc::Comment::EnvVar { comment, .. }
+            | can_dbc::Comment::Plain { comment } => comment,
+        };
+        if body.len() > MAX_COMMENT_BYTES {
+            return Err(at(
+                line_of(&body[..body.len().min(60)]),
+                1,
+                format!(
+                    "a comment of {} bytes, longer than the {MAX_COMMENT_BYTES} a DBC comment may be",
+                    body.len()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `e`, an error of can-dbc in the piece of `text` that starts at byte `start`.
+fn parse_error(text: &str, start: usize, piece: &str, e: &can_dbc::DbcError) -> DbcError {
     match e {
         can_dbc::DbcError::Pest(pe) => {
-            let pos = match pe.location {
-                pest::error::InputLocation::Pos(p) => p,
-                pest::error::InputLocation::Span((p, _)) => p,
-            };
+            let pos = start
+                + match pe.location {
+                    pest::error::InputLocation::Pos(p) => p,
+                    pest::error::InputLocation::Span((p, _)) => p,
+                };
             let (line, column) = line_col_of_offset(text, pos);
             let got = text[pos.min(text.len())..].lines().next().unwrap_or("").trim();
             let expected = match &pe.variant {
@@ -500,8 +830,8 @@ fn parse_error(text: &str, e: &can_dbc::DbcError) -> DbcError {
                 _ => None,
             };
             let (line, column) = needle
-                .and_then(|n| text.find(&n))
-                .map_or((1, 1), |p| line_col_of_offset(text, p));
+                .and_then(|n| piece.find(&n))
+                .map_or((1, 1), |p| line_col_of_offset(text, start + p));
             at(line, column, format!("DBC not accepted: {other}"))
         }
     }
@@ -533,11 +863,17 @@ struct Index<'a> {
     sig_comment: HashMap<(can_dbc::MessageId, &'a str), &'a str>,
     values: HashMap<(can_dbc::MessageId, &'a str), &'a [can_dbc::ValDescription]>,
     ext_types: HashMap<(can_dbc::MessageId, &'a str), &'a can_dbc::SignalExtendedValueType>,
+    /// `SG_MUL_VAL_` lines by message.
+    ext_mux: HashMap<can_dbc::MessageId, Vec<&'a can_dbc::ExtendedMultiplex>>,
+    /// `SystemMessageLongSymbol` by message.
+    msg_long: HashMap<can_dbc::MessageId, &'a str>,
+    /// `SystemSignalLongSymbol` by message and signal name as written.
+    sig_long: HashMap<(can_dbc::MessageId, &'a str), &'a str>,
     same_order: bool,
 }
 
 impl<'a> Index<'a> {
-    fn new(text: &'a str, dbc: &'a can_dbc::Dbc) -> Self {
+    fn new(text: &'a str, dbc: &'a can_dbc::Dbc, messages: &[can_dbc::Message]) -> Self {
         let mut lines = Vec::new();
         let mut off = 0;
         for l in text.split_inclusive('\n') {
@@ -560,10 +896,10 @@ impl<'a> Index<'a> {
         }
         // can-dbc keeps the messages in text order; check it (a `BO_ ` at
         // the start of a line inside a multi-line comment would shift it).
-        let same_order = bo.len() == dbc.messages.len()
+        let same_order = bo.len() == messages.len()
             && bo
                 .iter()
-                .zip(&dbc.messages)
+                .zip(messages)
                 .all(|((_, raw), m)| raw.is_some_and(|r| masked(r) == Some(m.id)));
         let mut idx = Index {
             lines,
@@ -579,12 +915,34 @@ impl<'a> Index<'a> {
             sig_comment: HashMap::new(),
             values: HashMap::new(),
             ext_types: HashMap::new(),
+            ext_mux: HashMap::new(),
+            msg_long: HashMap::new(),
+            sig_long: HashMap::new(),
             same_order,
         };
+        for x in &dbc.extended_multiplex {
+            idx.ext_mux.entry(x.message_id).or_default().push(x);
+        }
+        for a in &dbc.attribute_values_signal {
+            if a.name == "SystemSignalLongSymbol"
+                && let can_dbc::AttributeValue::String(long) = &a.value
+                && !long.is_empty()
+            {
+                idx.sig_long
+                    .entry((a.message_id, a.signal_name.as_str()))
+                    .or_insert(long.as_str());
+            }
+        }
         // The first of several wins, as in can-dbc's lookups.
         for a in &dbc.attribute_values_message {
             if a.name == "GenMsgCycleTime" {
                 idx.cycle.entry(a.message_id).or_insert(&a.value);
+            }
+            if a.name == "SystemMessageLongSymbol"
+                && let can_dbc::AttributeValue::String(long) = &a.value
+                && !long.is_empty()
+            {
+                idx.msg_long.entry(a.message_id).or_insert(long.as_str());
             }
         }
         for c in &dbc.comments {
@@ -705,7 +1063,21 @@ fn attr_u64(v: &can_dbc::AttributeValue) -> Option<u64> {
     }
 }
 
-fn message_def(ix: &Index<'_>, k: usize, m: &can_dbc::Message) -> Result<MessageDef, DbcError> {
+/// The name CANdb++ gives the placeholder message (id 0xC0000000) that holds
+/// the signals which are in no message.
+pub const INDEPENDENT_SIGNALS_MESSAGE: &str = "VECTOR__INDEPENDENT_SIG_MSG";
+
+/// The largest physical value a signal may reach (`f32::MAX`, 3.4e38): a
+/// factor or offset that scales beyond it gives numbers no output format
+/// writes usefully (1e300 printed as 301 digits, or `null`).
+pub const MAX_PHYSICAL: f64 = f32::MAX as f64;
+
+fn message_def(
+    ix: &Index<'_>,
+    k: usize,
+    m: &can_dbc::Message,
+    notes: &mut Vec<String>,
+) -> Result<MessageDef, DbcError> {
     let (id, extended) = match m.id {
         can_dbc::MessageId::Standard(i) => (i as u32, false),
         can_dbc::MessageId::Extended(i) => (i, true),
@@ -713,7 +1085,9 @@ fn message_def(ix: &Index<'_>, k: usize, m: &can_dbc::Message) -> Result<Message
     let found = ix.message_line(k, m.id);
     let bo_line = found.map(|(i, _)| i);
     let line = bo_line.map_or(1, |i| i + 1);
-    let name = quote(&m.name);
+    let long_name = ix.msg_long.get(&m.id).copied();
+    let shown_name = long_name.unwrap_or(&m.name);
+    let name = quote(shown_name);
     // The id as written: can-dbc masks an extended one to 29 bits and a
     // standard one to 16, so `BO_ 4294967295` would silently become 0x1FFFFFFF.
     if let Some((_, Some(raw))) = found {
@@ -739,17 +1113,25 @@ fn message_def(ix: &Index<'_>, k: usize, m: &can_dbc::Message) -> Result<Message
             format!("message {name} has id {id}, more than 11 bits; extended ids are written with bit 31 set"),
         ));
     }
-    if !FRAME_LENGTHS.contains(&(m.size as usize)) {
+    let max_len = FRAME_LENGTHS[FRAME_LENGTHS.len() - 1];
+    if m.size as usize > max_len {
         return Err(at(
             line,
             1,
             format!(
-                "message {name} has DLC {}, not a CAN frame length (0..=8, or for CAN FD 12, 16, 20, 24, 32, 48, 64 bytes)",
+                "message {name} has length {} bytes, more than any CAN frame carries ({max_len} bytes)",
                 m.size
             ),
         ));
     }
     let size = m.size as usize;
+    if !FRAME_LENGTHS.contains(&size) {
+        // cantools loads these too, even strict: the signals fit in `size`
+        // bytes, and frames of the next frame length decode.
+        notes.push(format!(
+            "line {line}: message {name} has length {size} bytes, no CAN frame length (0..=8, 12, 16, 20, 24, 32, 48, 64): its frames decode from their first {size} bytes"
+        ));
+    }
     let cycle_time_ms = match ix.cycle.get(&m.id).copied().or(ix.cycle_default) {
         None => None,
         Some(v) => match attr_u64(v) {
@@ -771,10 +1153,17 @@ fn message_def(ix: &Index<'_>, k: usize, m: &can_dbc::Message) -> Result<Message
     let places = ix.signal_places(bo_line);
     let mut signals: Vec<SignalDef> = Vec::with_capacity(m.signals.len());
     let mut bits: Vec<[u64; 8]> = Vec::with_capacity(m.signals.len());
+    let mut seen: HashMap<&str, ()> = HashMap::with_capacity(m.signals.len());
     for s in &m.signals {
         let (sline, scol) = places.get(s.name.as_str()).copied().unwrap_or((line, 1));
-        let err = |msg: String| at(sline, scol, format!("signal {}.{}: {msg}", m.name, s.name));
-        if signals.iter().any(|o| o.name == s.name) {
+        let err = |msg: String| {
+            at(
+                sline,
+                scol,
+                format!("signal {}.{}: {msg}", quote(&m.name), quote(&s.name)),
+            )
+        };
+        if seen.insert(s.name.as_str(), ()).is_some() {
             return Err(err("defined twice in the message".into()));
         }
         if s.size == 0 || s.size > 64 {
@@ -794,6 +1183,21 @@ fn message_def(ix: &Index<'_>, k: usize, m: &can_dbc::Message) -> Result<Message
                 can_dbc::ValueType::Unsigned => ValueType::Unsigned,
             },
         };
+        // The physical range must be representable: |factor| × the largest
+        // raw magnitude + |offset| (for float signals, factor and offset
+        // themselves) at most MAX_PHYSICAL.
+        let largest_raw = match value_type {
+            ValueType::Float32 | ValueType::Float64 => 1.0,
+            ValueType::Unsigned => 2f64.powi(s.size as i32),
+            ValueType::Signed => 2f64.powi(s.size as i32 - 1),
+        };
+        let reach = s.factor.abs() * largest_raw + s.offset.abs();
+        if reach.is_nan() || reach > MAX_PHYSICAL {
+            return Err(err(format!(
+                "factor {:e} / offset {:e} scale its values to about {reach:.2e}, beyond the {MAX_PHYSICAL:.2e} a physical value may reach",
+                s.factor, s.offset
+            )));
+        }
         let spec = SignalSpec {
             start_bit: s.start_bit as u16,
             len: s.size as u8,
@@ -817,21 +1221,12 @@ fn message_def(ix: &Index<'_>, k: usize, m: &can_dbc::Message) -> Result<Message
             can_dbc::MultiplexIndicator::MultiplexorAndMultiplexedSignal(v) => Multiplex::Multiplexed(v),
             can_dbc::MultiplexIndicator::Plain => Multiplex::Plain,
         };
-        // Overlap: two signals may share bits only if both are multiplexed
-        // and selected by different switch values.
         let mut mine = [0u64; 8];
         {
             let mut probe = [0u8; 64];
             spec.insert(&mut probe, u64::MAX);
             for (i, b) in probe.iter().enumerate() {
                 mine[i / 8] |= (*b as u64) << (8 * (i % 8));
-            }
-        }
-        for (o, ob) in signals.iter().zip(&bits) {
-            let exclusive = matches!((o.multiplex, multiplex),
-                (Multiplex::Multiplexed(a), Multiplex::Multiplexed(b)) if a != b);
-            if !exclusive && mine.iter().zip(ob).any(|(a, b)| a & b != 0) {
-                return Err(err(format!("shares bits with signal {}", o.name)));
             }
         }
         let mut values: Vec<(i64, String)> = ix
@@ -851,6 +1246,8 @@ fn message_def(ix: &Index<'_>, k: usize, m: &can_dbc::Message) -> Result<Message
             unit: s.unit.clone(),
             values,
             multiplex,
+            mux_switch: None,
+            mux_ranges: Vec::new(),
             receivers: s.receivers.clone(),
             comment: ix.sig_comment.get(&(m.id, s.name.as_str())).map(|c| c.to_string()),
             decimals: match value_type {
@@ -860,19 +1257,228 @@ fn message_def(ix: &Index<'_>, k: usize, m: &can_dbc::Message) -> Result<Message
             line: sline,
         });
     }
+    resolve_multiplexing(ix, m, &mut signals, notes)?;
+    // Overlap: two signals may share bits only if they are never present
+    // together: some switch selects them with disjoint values.
+    let chains: Vec<MuxChain<'_>> = (0..signals.len()).map(|i| mux_chain(&signals, i)).collect();
+    for i in 0..signals.len() {
+        for j in 0..i {
+            if !bits[i].iter().zip(&bits[j]).any(|(a, b)| a & b != 0) {
+                continue;
+            }
+            let exclusive = chains[i].iter().any(|(x, ra)| {
+                chains[j]
+                    .iter()
+                    .any(|(y, rb)| x == y && ra.iter().all(|a| rb.iter().all(|b| a.1 < b.0 || b.1 < a.0)))
+            });
+            if !exclusive {
+                let (o, s) = (&signals[j], &signals[i]);
+                return Err(at(
+                    s.line,
+                    places.get(m.signals[i].name.as_str()).map_or(1, |p| p.1),
+                    format!(
+                        "signal {}.{}: shares bits with signal {}, and no multiplexor value separates them",
+                        quote(&m.name),
+                        quote(&m.signals[i].name),
+                        quote(&o.name)
+                    ),
+                ));
+            }
+        }
+    }
+    // Long names last: every table above is keyed by the names as written.
+    for (def, s) in signals.iter_mut().zip(&m.signals) {
+        if let Some(long) = ix.sig_long.get(&(m.id, s.name.as_str())) {
+            def.name = long.to_string();
+        }
+    }
+    let mut long_seen: HashMap<&str, ()> = HashMap::with_capacity(signals.len());
+    for s in &signals {
+        if long_seen.insert(s.name.as_str(), ()).is_some() {
+            return Err(at(
+                s.line,
+                1,
+                format!(
+                    "signal {name}.{}: its SystemSignalLongSymbol is the name of another signal of the message",
+                    quote(&s.name)
+                ),
+            ));
+        }
+    }
+    drop(long_seen);
     Ok(MessageDef {
         id,
         extended,
-        name: m.name.clone(),
+        name: shown_name.to_string(),
         size,
         transmitter: m.transmitter.clone(),
         cycle_time_ms,
-        multiplexor: signals.iter().position(|s| s.multiplex == Multiplex::Multiplexor),
+        multiplexor: signals
+            .iter()
+            .position(|s| s.multiplex == Multiplex::Multiplexor && s.mux_switch.is_none()),
         signals,
         comment: ix.msg_comment.get(&m.id).map(|c| c.to_string()),
         line,
         index: 0,
     })
+}
+
+/// Switches up a signal's chain, each with the ranges that select the one below.
+type MuxChain<'a> = Vec<(usize, &'a [(u64, u64)])>;
+
+/// The switches up from signal `i`: each (switch, the ranges it selects
+/// the signal below it with), nearest first.
+fn mux_chain(signals: &[SignalDef], i: usize) -> MuxChain<'_> {
+    let mut out = Vec::new();
+    let mut cur = i;
+    while let Some(x) = signals[cur].mux_switch {
+        if out.len() > signals.len() {
+            break;
+        }
+        out.push((x, signals[cur].mux_ranges.as_slice()));
+        cur = x;
+    }
+    out
+}
+
+/// Sets each signal's switch and selecting values, as the DBC format
+/// defines them: an `SG_MUL_VAL_ <id> <signal> <switch> a-b, c-d;` line
+/// (extended multiplexing) says it for its signal, whatever the `SG_` line's
+/// indicator (cantools writes nested switches as `M` signals and says their
+/// selection only there); otherwise `mN` (or `mNM`) means "when the
+/// message's multiplexor is N". Refuses a signal `mN` with no switch to
+/// select it, and switches that select each other in a cycle.
+fn resolve_multiplexing(
+    ix: &Index<'_>,
+    m: &can_dbc::Message,
+    signals: &mut [SignalDef],
+    notes: &mut Vec<String>,
+) -> Result<(), DbcError> {
+    let pos: HashMap<&str, usize> = m
+        .signals
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.name.as_str(), i))
+        .collect();
+    let mut extended = vec![false; signals.len()];
+    if let Some(lines) = ix.ext_mux.get(&m.id) {
+        for x in lines {
+            let (Some(&i), Some(&sw)) = (
+                pos.get(x.signal_name.as_str()),
+                pos.get(x.multiplexor_signal_name.as_str()),
+            ) else {
+                notes.push(format!(
+                    "SG_MUL_VAL_ {} {} {}: message {} has no such signal: ignored",
+                    m.id.raw(),
+                    quote(&x.signal_name),
+                    quote(&x.multiplexor_signal_name),
+                    quote(&m.name)
+                ));
+                continue;
+            };
+            let s = &mut signals[i];
+            if sw == i || (s.mux_switch.is_some() && s.mux_switch != Some(sw)) {
+                return Err(at(
+                    s.line,
+                    1,
+                    format!(
+                        "signal {}.{}: SG_MUL_VAL_ names {} as its multiplexor, {}",
+                        quote(&m.name),
+                        quote(&x.signal_name),
+                        quote(&x.multiplexor_signal_name),
+                        if sw == i {
+                            "itself".to_string()
+                        } else {
+                            format!(
+                                "and another line names {}",
+                                quote(&m.signals[s.mux_switch.unwrap_or(0)].name)
+                            )
+                        }
+                    ),
+                ));
+            }
+            s.mux_switch = Some(sw);
+            s.mux_ranges.extend(
+                x.mappings
+                    .iter()
+                    .map(|r| (r.min_value.min(r.max_value), r.max_value.max(r.min_value))),
+            );
+            if s.multiplex == Multiplex::Plain {
+                s.multiplex = Multiplex::Multiplexed(s.mux_ranges.first().map_or(0, |r| r.0));
+            }
+            extended[i] = true;
+        }
+    }
+    let roots: Vec<usize> = (0..signals.len())
+        .filter(|&i| signals[i].multiplex == Multiplex::Multiplexor && !extended[i])
+        .collect();
+    for i in 0..signals.len() {
+        let Multiplex::Multiplexed(v) = signals[i].multiplex else {
+            continue;
+        };
+        if extended[i] {
+            continue;
+        }
+        // `mN` without SG_MUL_VAL_: the multiplexor is the message's `M`
+        // (several `M` and no SG_MUL_VAL_ line to choose is ambiguous).
+        let root = match roots.as_slice() {
+            [r] => *r,
+            [] => {
+                return Err(at(
+                    signals[i].line,
+                    1,
+                    format!(
+                        "signal {}.{}: multiplexed (m{v}) but the message has no multiplexor (M)",
+                        quote(&m.name),
+                        quote(&m.signals[i].name)
+                    ),
+                ));
+            }
+            several => {
+                let names: Vec<String> = several.iter().map(|&r| quote(&m.signals[r].name)).collect();
+                return Err(at(
+                    signals[i].line,
+                    1,
+                    format!(
+                        "signal {}.{}: multiplexed (m{v}), the message has several multiplexors ({}) and no SG_MUL_VAL_ line says which selects it",
+                        quote(&m.name),
+                        quote(&m.signals[i].name),
+                        names.join(", ")
+                    ),
+                ));
+            }
+        };
+        if root == i {
+            continue;
+        }
+        signals[i].mux_switch = Some(root);
+        signals[i].mux_ranges = vec![(v, v)];
+    }
+    for s in signals.iter_mut() {
+        s.mux_ranges.sort_unstable();
+        s.mux_ranges.dedup();
+    }
+    // Cycles: a chain longer than the message has signals loops.
+    for i in 0..signals.len() {
+        let mut cur = i;
+        let mut steps = 0;
+        while let Some(x) = signals[cur].mux_switch {
+            steps += 1;
+            if steps > signals.len() {
+                return Err(at(
+                    signals[i].line,
+                    1,
+                    format!(
+                        "signal {}.{}: its multiplexors select each other in a cycle (SG_MUL_VAL_)",
+                        quote(&m.name),
+                        quote(&m.signals[i].name)
+                    ),
+                ));
+            }
+            cur = x;
+        }
+    }
+    Ok(())
 }
 
 /// Number of decimal places of `x` in its shortest round-trip form, if at most 9.

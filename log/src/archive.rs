@@ -275,7 +275,7 @@ pub fn message_schema(m: &MessageDef) -> Schema {
         Field::new("iface", DataType::Utf8, false),
     ];
     for s in &m.signals {
-        let always = !matches!(s.multiplex, srx_dbc::Multiplex::Multiplexed(_));
+        let always = s.mux_switch.is_none();
         let comment = s.comment.as_deref().unwrap_or("");
         fields.push(
             Field::new(&s.name, SignalColumn::of(s).data_type(), !always)

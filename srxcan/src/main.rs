@@ -41,7 +41,7 @@
 //! (a full disk) is one line and exit 1, a closed pipe (`| head`) a quiet
 //! exit 0. `convert` refuses an output that is its input (same device and
 //! inode: hard links, symlinks, the log on stdin). A DBC file is read up to
-//! 64 MiB (`srx_driver::dbc::MAX_DBC_BYTES`).
+//! 16 MiB (`srx_driver::dbc::MAX_DBC_BYTES`), with limits on what it declares.
 //!
 //! Hidden subcommands: `peer-encode` prints frames encoded by our codec with
 //! the values put in, for the cantools cross-check (`scripts/peers.sh`);

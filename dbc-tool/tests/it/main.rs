@@ -3,5 +3,6 @@
 //! checked-in generated file against the generator.
 
 mod codec_props;
+mod foreign_dbcs;
 mod generated;
 mod messages;
