@@ -87,10 +87,7 @@ fn extended_multiplexing_selects_signals_as_cantools_does_in_both_written_forms(
 #[test]
 fn signals_that_are_present_together_may_not_share_bits_even_with_extended_multiplexing() {
     // A and D both selected by Mux0 = 5 would overlap.
-    let bad = EXT_MUX
-        .replace("SG_MUL_VAL_ 100 D Mux0 5-5;", "SG_MUL_VAL_ 100 D Mux0 5-5;\n")
-        .replace(" SG_ D m5 : 24|8@1+", " SG_ D m5 : 16|8@1+")
-        .replace("SG_MUL_VAL_ 100 A Mux0 0-0, 4-6;", "SG_MUL_VAL_ 100 A Mux0 0-0, 4-6;");
+    let bad = EXT_MUX.replace(" SG_ D m5 : 24|8@1+", " SG_ D m5 : 16|8@1+");
     let e = Database::parse(&format!("{HEAD}{bad}")).unwrap_err().to_string();
     assert!(e.contains("shares bits with signal A"), "{e}");
 }
