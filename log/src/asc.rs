@@ -34,9 +34,11 @@
 //! - Channel `N` is interface `can{N-1}` (see [`text`](crate::text)).
 //! - `Rx` / `Tx` is the record's direction; `TxRq` (transmit requests) and
 //!   every other event (statistics, chip status, system variables, log
-//!   triggers, comments) are ignored.
+//!   triggers, other buses) are skipped and counted by kind ([`AscEvent`]),
+//!   never a stop; header lines and comments are ignored.
 //! - Ids with an `x` suffix are extended; `r` frames are remote with the DLC
-//!   after them (none: 0); a classic DLC of 9-15 is 8 data bytes with that
+//!   after them (none: 0, also when CANoe's `Length = ... BitCount = ...`
+//!   follows `r` directly); a classic DLC of 9-15 is 8 data bytes with that
 //!   raw DLC. `ErrorFrame` lines are error frames without class bits or data
 //!   (the format records neither in SocketCAN's terms).
 //! - `CANFD` lines: channel, direction, id, an optional symbolic name, BRS,
@@ -65,6 +67,55 @@ pub(crate) struct AscState {
     relative: bool,
     /// The last event's time (for `timestamps relative`).
     last: u64,
+    /// Event lines that are no frame, counted by kind ([`AscEvent`]).
+    events: [u64; AscEvent::ALL.len()],
+}
+
+/// The kinds of ASC event line that carry no CAN frame: skipped, counted
+/// ([`crate::text::TextReader::asc_events`]), never a stop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AscEvent {
+    /// `Start of measurement`.
+    StartOfMeasurement,
+    /// `CAN 1 Status:chip status error active` and other chip states.
+    ChipStatus,
+    /// `1 Statistic: D 10 R 0 XD 0 ...` bus statistics.
+    Statistics,
+    /// A transmit request (`TxRq`) of a frame.
+    TransmitRequest,
+    /// `SV:` system variables and `EV:` environment variables.
+    Variable,
+    /// `OverloadFrame` and other bus events on a channel.
+    BusEvent,
+    /// Other buses and protocols (LIN, FlexRay, Ethernet, J1939 transport,
+    /// ...) and everything else with a time and no CAN frame.
+    Other,
+}
+
+impl AscEvent {
+    /// Every kind, in the order of the counts.
+    pub const ALL: [AscEvent; 7] = [
+        AscEvent::StartOfMeasurement,
+        AscEvent::ChipStatus,
+        AscEvent::Statistics,
+        AscEvent::TransmitRequest,
+        AscEvent::Variable,
+        AscEvent::BusEvent,
+        AscEvent::Other,
+    ];
+
+    /// What the kind is, for a summary line.
+    pub fn name(self) -> &'static str {
+        match self {
+            AscEvent::StartOfMeasurement => "start of measurement",
+            AscEvent::ChipStatus => "chip status",
+            AscEvent::Statistics => "bus statistics",
+            AscEvent::TransmitRequest => "transmit requests",
+            AscEvent::Variable => "system/environment variables",
+            AscEvent::BusEvent => "other CAN bus events",
+            AscEvent::Other => "other events",
+        }
+    }
 }
 
 impl Default for AscState {
@@ -74,6 +125,7 @@ impl Default for AscState {
             hex: true,
             relative: false,
             last: 0,
+            events: [0; AscEvent::ALL.len()],
         }
     }
 }
@@ -83,6 +135,21 @@ fn eq(a: &[u8], b: &str) -> bool {
 }
 
 impl AscState {
+    /// The event lines skipped so far, by kind (kinds never seen left out).
+    pub(crate) fn events(&self) -> Vec<(AscEvent, u64)> {
+        AscEvent::ALL
+            .iter()
+            .zip(self.events)
+            .filter(|(_, n)| *n > 0)
+            .map(|(k, n)| (*k, n))
+            .collect()
+    }
+
+    fn skip(&mut self, kind: AscEvent) -> LineResult {
+        self.events[kind as usize] += 1;
+        Ok(None)
+    }
+
     pub(crate) fn parse_line(&mut self, line: &[u8]) -> LineResult {
         let Some(&first) = line.first() else {
             return Ok(None);
@@ -107,7 +174,16 @@ impl AscState {
         }
         if !second[0].is_ascii_digit() {
             // "Start of measurement", "SV:", "CAN 1 Status:...", "J1939TP" and the like.
-            return Ok(None);
+            let kind = if eq(second, "Start") {
+                AscEvent::StartOfMeasurement
+            } else if eq(second, "CAN") {
+                AscEvent::ChipStatus
+            } else if eq(second, "SV:") || eq(second, "EV:") {
+                AscEvent::Variable
+            } else {
+                AscEvent::Other
+            };
+            return self.skip(kind);
         }
         let channel = channel(second)?;
         let third = tok.next().ok_or(K::CutShort)?;
@@ -118,15 +194,23 @@ impl AscState {
             Some(d) if eq(d, "Rx") => FrameDir::Rx,
             Some(d) if eq(d, "Tx") => FrameDir::Tx,
             None if self.looks_like_id(third) => return Err(K::CutShort),
-            // Statistics, TxRq and other events.
-            _ => return Ok(None),
+            Some(d) if eq(d, "TxRq") => return self.skip(AscEvent::TransmitRequest),
+            _ if eq(third, "Statistic:") => return self.skip(AscEvent::Statistics),
+            // OverloadFrame, error counters and other events on the channel.
+            _ => return self.skip(AscEvent::BusEvent),
         };
         let (id, extended) = self.id(third)?;
         let kind = tok.next().ok_or(K::CutShort)?;
         let frame = if eq(kind, "r") {
+            // CANoe writes `r 8`, `r` alone, and either followed by
+            // `Length = 0 BitCount = 44 ID = 801`: no number after `r` is
+            // DLC 0 (as python-can reads it).
             let dlc = match tok.next() {
-                None => 0,
-                Some(d) => self.num(d).ok_or(K::BadLength)?,
+                Some(d) if d.first().is_some_and(|c| c.is_ascii_hexdigit()) && self.num(d).is_some() => {
+                    self.num(d).ok_or(K::BadLength)?
+                }
+                Some(d) if d.first().is_some_and(|c| c.is_ascii_digit()) => return Err(K::BadLength),
+                _ => 0,
             };
             remote(id, extended, dlc)?
         } else if eq(kind, "d") {

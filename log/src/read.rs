@@ -905,6 +905,12 @@ impl LogReader {
         self.source().skipped()
     }
 
+    /// Event lines that carry no frame (ASC's chip status, statistics,
+    /// transmit requests, ...), skipped so far by kind: (kind, count).
+    pub fn events(&self) -> Vec<(&'static str, u64)> {
+        self.source().events()
+    }
+
     /// Where and why the last skip happened (lenient mode).
     pub fn last_skipped(&self) -> Option<String> {
         self.source().last_skipped()

@@ -26,6 +26,11 @@ pub(crate) trait FormatSource {
     fn last_skipped(&self) -> Option<String>;
     /// For a file that ended early: `(offset of the torn record, file length)`.
     fn truncation(&self) -> Option<(u64, u64)>;
+    /// Event lines or records that carry no frame, skipped so far, by kind
+    /// (what the kind is, how many); only ASC counts them.
+    fn events(&self) -> Vec<(&'static str, u64)> {
+        Vec::new()
+    }
 }
 
 /// The interface names of the channels of a log that numbers them (BLF,
@@ -128,6 +133,9 @@ impl<R: BufRead> FormatSource for TextSource<R> {
     }
     fn truncation(&self) -> Option<(u64, u64)> {
         None
+    }
+    fn events(&self) -> Vec<(&'static str, u64)> {
+        self.0.asc_events().into_iter().map(|(k, n)| (k.name(), n)).collect()
     }
 }
 

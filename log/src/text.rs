@@ -191,6 +191,15 @@ impl<R: BufRead> TextReader<R> {
         self.skipped
     }
 
+    /// The ASC event lines that are no frame, skipped so far by kind
+    /// (empty for the other formats).
+    pub fn asc_events(&self) -> Vec<(asc::AscEvent, u64)> {
+        match &self.state {
+            State::Asc(s) => s.events(),
+            _ => Vec::new(),
+        }
+    }
+
     /// The line number and reason of the last skipped line (lenient mode).
     pub fn last_skipped(&self) -> Option<(u64, TextErrorKind)> {
         self.last_skip

@@ -71,7 +71,7 @@ pub fn stats_cmd(o: StatsOpts<'_>) -> Result<()> {
     let r = if o.json {
         print_json(&rep, true)
     } else {
-        print_table(&rep, reader.name(), false)
+        print_table(&rep, reader.name(), false).and_then(|()| print_events(&reader))
     };
     quiet_pipe(r)
 }
@@ -156,6 +156,18 @@ fn opt(v: Option<f64>, prec: usize) -> String {
         Some(v) => format!("{v:.prec$}"),
         None => "-".into(),
     }
+}
+
+/// The log's event lines that are no frames, by kind, on one line (none: nothing).
+fn print_events(reader: &LogReader) -> io::Result<()> {
+    let events = reader.events();
+    if events.is_empty() {
+        return Ok(());
+    }
+    let parts: Vec<String> = events.iter().map(|(k, n)| format!("{n} {k}")).collect();
+    let mut out = io::stdout().lock();
+    writeln!(out, "events without a frame (skipped): {}", parts.join(", "))?;
+    out.flush()
 }
 
 /// The table; a running report of a stream is marked so and followed by a blank line.

@@ -4,6 +4,7 @@
 //! largest allocation with a global allocator of their own are binaries of
 //! their own beside it (`tests/*_damage.rs`).
 
+mod asc_canoe;
 mod mcap_peer;
 mod mcap_roundtrip;
 mod mf4_build;
