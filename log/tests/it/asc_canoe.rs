@@ -15,6 +15,9 @@ use srx_log::read::LogReader;
 use srx_protocol::frame::FrameKind;
 use std::io::Cursor;
 
+/// (interface, id, extended, kind, DLC or length, data).
+type Row<'a> = (&'a str, u32, bool, FrameKind, usize, Vec<u8>);
+
 const CANOE: &[u8] = include_bytes!("canoe_events.asc");
 
 #[test]
@@ -40,7 +43,7 @@ fn every_canoe_line_kind_is_read_or_counted_and_remote_frames_keep_their_dlc() {
     };
     use FrameKind::*;
     // (channel, id, extended, kind, DLC or length, data) as python-can reads them.
-    let want: Vec<(&str, u32, bool, FrameKind, usize, Vec<u8>)> = vec![
+    let want: Vec<Row<'_>> = vec![
         ("can0", 0, false, Error, 0, vec![]),
         ("can0", 0, false, Error, 0, vec![]),
         ("can1", 0, false, Error, 0, vec![]),
