@@ -8,7 +8,7 @@
 //! writers it uses are [`crate::json`]'s (re-exported here).
 
 use crate::decoded::DecodedChannels;
-pub use crate::json::{push_6_digits, push_fixed, push_json_str, push_number, push_secs, push_u64};
+pub use crate::json::{push_6_digits, push_fixed, push_json_str, push_number, push_secs, push_signal, push_u64};
 use crate::mcap::{McapError, McapStats, McapWriter};
 use srx_dbc::{Database, FrameDecodeError, Lookup};
 use srx_protocol::frame::{Frame, Timestamp};

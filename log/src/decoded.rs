@@ -32,7 +32,7 @@ use std::io::{Seek, Write};
 
 use serde_json::{Map, Value, json};
 
-use crate::json::{push_json_str, push_number, push_secs};
+use crate::json::{push_json_str, push_secs, push_signal};
 use crate::mcap::{ChannelId, McapError, McapWriter};
 use srx_dbc::{Database, Decoded, MessageDef, Multiplex, SignalDef};
 use srx_protocol::codec::ValueType;
@@ -157,7 +157,7 @@ pub fn decoded_json(out: &mut Vec<u8>, t: Timestamp, iface: &str, d: &Decoded<'_
         out.extend_from_slice(b", ");
         push_json_str(out, &s.def.name);
         out.extend_from_slice(b": ");
-        push_number(out, s.value, s.def.decimals);
+        push_signal(out, &s.def.spec, s.raw, s.value, s.def.decimals);
         if let Some(l) = s.label {
             out.extend_from_slice(b", ");
             push_json_str(out, &s.def.name);

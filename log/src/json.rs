@@ -156,6 +156,40 @@ pub fn push_number(b: &mut Vec<u8>, v: f64, decimals: Option<u8>) {
     let _ = write!(b, "{v}");
 }
 
+/// A decoded signal's value: an integer signal whose factor and offset are
+/// whole numbers is written from the integer `raw × factor + offset`,
+/// exactly (64-bit values: 2^53 + 1 stays 9007199254740993, not the
+/// double's 9007199254740992); every other value as [`push_number`] writes it.
+#[inline]
+pub fn push_signal(
+    b: &mut Vec<u8>,
+    spec: &srx_protocol::codec::SignalSpec,
+    raw: u64,
+    value: f64,
+    decimals: Option<u8>,
+) {
+    use srx_protocol::codec::ValueType;
+    let whole = |x: f64| x.fract() == 0.0 && x.abs() < 9.2e18;
+    if spec.len > 52
+        && matches!(spec.value_type, ValueType::Unsigned | ValueType::Signed)
+        && whole(spec.factor)
+        && whole(spec.offset)
+    {
+        let int = match spec.value_type {
+            ValueType::Signed => spec.raw_to_i64(raw) as i128,
+            _ => raw as i128,
+        };
+        let exact = int
+            .checked_mul(spec.factor as i128)
+            .and_then(|x| x.checked_add(spec.offset as i128));
+        if let Some(v) = exact {
+            let _ = write!(b, "{v}");
+            return;
+        }
+    }
+    push_number(b, value, decimals);
+}
+
 /// `seconds.nanoseconds` with trailing zeros dropped (`12.001`).
 #[inline]
 pub fn push_secs(b: &mut Vec<u8>, t: Timestamp) {

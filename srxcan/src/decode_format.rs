@@ -4,7 +4,7 @@
 //! once. Both the frame-by-frame path (`decode`) and the worker threads
 //! (`decode_jobs`) format through it; it knows neither.
 
-use srx_driver::convert::{push_6_digits, push_fixed, push_json_str, push_number, push_u64};
+use srx_driver::convert::{push_6_digits, push_fixed, push_json_str, push_number, push_signal, push_u64};
 use srx_driver::dbc::{Database, FrameDecodeError, Lookup};
 use srx_driver::frame::{Frame, FrameKind, Timestamp};
 use std::io::{self, Write};
@@ -311,9 +311,9 @@ impl<'db> Encoder<'db> {
                             .and_then(|x| x.checked_add(f.o))
                         {
                             Some(v) => push_fixed(b, v, f.d),
-                            None => push_number(b, s.value, s.def.decimals),
+                            None => push_signal(b, &s.def.spec, s.raw, s.value, s.def.decimals),
                         },
-                        None => push_number(b, s.value, s.def.decimals),
+                        None => push_signal(b, &s.def.spec, s.raw, s.value, s.def.decimals),
                     }
                     if let Some(l) = s.label {
                         if nl < labels.len() {
@@ -406,7 +406,7 @@ impl<'db> Encoder<'db> {
             let int = p.field.signed(raw);
             match int.checked_mul(p.fixed.k).and_then(|x| x.checked_add(p.fixed.o)) {
                 Some(v) => push_fixed(b, v, p.fixed.d),
-                None => push_number(b, p.spec.raw_to_physical(raw), p.decimals),
+                None => push_signal(b, &p.spec, raw, p.spec.raw_to_physical(raw), p.decimals),
             }
             if p.labelled
                 && let Some(l) = m.signals.get(i).and_then(|s| s.label(int))
@@ -458,7 +458,7 @@ impl<'db> Encoder<'db> {
                     head(b, &d.message.name);
                     push_csv(b, &s.def.name);
                     b.push(b',');
-                    push_number(b, s.value, s.def.decimals);
+                    push_signal(b, &s.def.spec, s.raw, s.value, s.def.decimals);
                     b.push(b',');
                     push_csv(b, &s.def.unit);
                     b.push(b',');
@@ -504,7 +504,7 @@ impl<'db> Encoder<'db> {
                     match s.label {
                         Some(l) => b.extend_from_slice(l.as_bytes()),
                         None => {
-                            push_number(b, s.value, s.def.decimals);
+                            push_signal(b, &s.def.spec, s.raw, s.value, s.def.decimals);
                             if !s.def.unit.is_empty() {
                                 b.push(b' ');
                                 b.extend_from_slice(s.def.unit.as_bytes());

@@ -22,6 +22,7 @@
 //! it they say so and pass unless `SRX_REQUIRE_PEERS` is set.
 
 mod bad_input;
+mod dbc_peer;
 mod decode_jobs;
 mod fed_fuzz_inputs;
 mod foreign_logs_peer;

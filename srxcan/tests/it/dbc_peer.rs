@@ -1,0 +1,175 @@
+//! `srxcan decode` of DBCs in the forms other tools write, against cantools:
+//!
+//! - a DBC with extended multiplexing (`SG_MUL_VAL_` ranges, several ranges
+//!   per signal, a cascaded switch) as cantools 45 writes it, decoded on
+//!   random frames, equals cantools' decoding signal for signal (frames
+//!   cantools refuses for a switch value no signal has decode to the
+//!   switches alone here);
+//! - 64-bit integer signals are written exactly in JSON lines, CSV and text.
+//!
+//! The cantools half needs the peers' Python (`SRX_PYTHON`, or the
+//! project's `.venv`) with cantools; without one it says so and passes,
+//! unless `SRX_REQUIRE_PEERS` is set.
+
+use crate::support::{run as srxcan, text};
+use srx_testkit_io::peers;
+use std::path::PathBuf;
+use std::process::Command;
+
+const EXT_MUX_DBC: &str = "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: ECU\n\n\
+BO_ 100 ExtMux: 8 ECU
+ SG_ D m5 : 24|8@1+ (1,0) [0|255] \"\"  ECU
+ SG_ C m9 : 16|16@1+ (0.5,-10) [0|65535] \"\"  ECU
+ SG_ B m2 : 16|16@1- (1,0) [0|65535] \"\"  ECU
+ SG_ A m0 : 8|16@1+ (1,0) [0|65535] \"\"  ECU
+ SG_ Mux1 M : 8|8@1+ (1,0) [0|255] \"\"  ECU
+ SG_ Mux0 M : 0|8@1+ (1,0) [0|255] \"\"  ECU
+ SG_ Always : 56|8@1+ (1,0) [0|255] \"\"  ECU
+
+SG_MUL_VAL_ 100 Mux1 Mux0 1-1;
+SG_MUL_VAL_ 100 A Mux0 0-0, 4-6;
+SG_MUL_VAL_ 100 B Mux1 2-2;
+SG_MUL_VAL_ 100 C Mux1 3-4, 9-9;
+SG_MUL_VAL_ 100 D Mux0 5-5;
+";
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("srxcan-dbc-peer-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// `(signal, value)` pairs of each decoded line, sorted by name.
+fn srxcan_signals(out: &str) -> Vec<Vec<(String, f64)>> {
+    out.lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}"));
+            let mut s: Vec<(String, f64)> = v["signals"]
+                .as_object()
+                .map(|o| o.iter().map(|(k, x)| (k.clone(), x.as_f64().unwrap())).collect())
+                .unwrap_or_default();
+            s.sort_by(|a, b| a.0.cmp(&b.0));
+            s
+        })
+        .collect()
+}
+
+#[test]
+fn extended_multiplexing_decodes_as_cantools_does_on_random_frames() {
+    let dir = scratch("extmux");
+    let dbc = dir.join("ext.dbc");
+    std::fs::write(&dbc, EXT_MUX_DBC).unwrap();
+    // Random payloads; the switches mostly take values some signal has.
+    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut next = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let mut log = String::new();
+    let mut hexes = Vec::new();
+    for i in 0..400 {
+        let mut d = next().to_le_bytes();
+        let r = next();
+        d[0] = [0, 1, 4, 5, 6, 1, 1, 7][(r % 8) as usize];
+        d[1] = [2, 3, 4, 9, 2, 3, 4, 8][((r >> 8) % 8) as usize];
+        let hex: String = d.iter().map(|b| format!("{b:02X}")).collect();
+        log.push_str(&format!("({}.000000) can0 064#{hex}\n", 1000 + i));
+        hexes.push(hex);
+    }
+    let log_path = dir.join("frames.log");
+    std::fs::write(&log_path, &log).unwrap();
+    let o = srxcan(&["decode", "--dbc", dbc.to_str().unwrap(), log_path.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let ours = srxcan_signals(&text(&o.stdout));
+    assert_eq!(ours.len(), hexes.len());
+    // Every frame has Always and Mux0; Mux1 exactly when Mux0 = 1.
+    for (s, h) in ours.iter().zip(&hexes) {
+        let has = |n: &str| s.iter().any(|(k, _)| k == n);
+        assert!(has("Always") && has("Mux0"), "{h}: {s:?}");
+        assert_eq!(has("Mux1"), &h[..2] == "01", "{h}: {s:?}");
+    }
+    let Some(py) = peers::python() else { return };
+    let script = r#"
+import sys, json, cantools
+db = cantools.database.load_file(sys.argv[1], strict=True)
+m = db.get_message_by_name('ExtMux')
+for h in sys.argv[2:]:
+    try:
+        print(json.dumps(m.decode(bytes.fromhex(h), decode_choices=False)))
+    except cantools.database.errors.DecodeError:
+        print('null')
+"#;
+    let py_out = Command::new(&py)
+        .arg("-c")
+        .arg(script)
+        .arg(&dbc)
+        .args(&hexes)
+        .output()
+        .expect("run the peers' python");
+    if !py_out.status.success() && String::from_utf8_lossy(&py_out.stderr).contains("No module named 'cantools'") {
+        assert!(
+            std::env::var_os("SRX_REQUIRE_PEERS").is_none(),
+            "cantools missing: pip install cantools"
+        );
+        eprintln!("skipped: no cantools");
+        return;
+    }
+    assert!(py_out.status.success(), "{}", text(&py_out.stderr));
+    let mut compared = 0;
+    for ((line, s), h) in text(&py_out.stdout).lines().zip(&ours).zip(&hexes) {
+        if line == "null" {
+            // cantools refuses a switch value no signal has; srxcan decodes
+            // what is present (the switches and Always).
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let mut want: Vec<(String, f64)> = v
+            .as_object()
+            .unwrap()
+            .iter()
+            .map(|(k, x)| (k.clone(), x.as_f64().unwrap()))
+            .collect();
+        want.sort_by(|a, b| a.0.cmp(&b.0));
+        assert_eq!(s, &want, "frame {h}");
+        compared += 1;
+    }
+    assert!(compared > 200, "only {compared} frames compared");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn sixty_four_bit_integers_are_written_exactly_in_every_format() {
+    let dir = scratch("u64");
+    let dbc = dir.join("wide.dbc");
+    std::fs::write(
+        &dbc,
+        "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: ECU\n\nBO_ 1 Wide: 8 ECU\n SG_ U : 0|64@1+ (1,0) [0|0] \"\" ECU\n\nBO_ 2 Signed: 8 ECU\n SG_ S : 0|64@1- (1,0) [0|0] \"\" ECU\n",
+    )
+    .unwrap();
+    let log = dir.join("wide.log");
+    // 2^53 + 1, 2^64 - 1, and -2^63 + 1 in a signed signal.
+    std::fs::write(
+        &log,
+        "(1.000000) can0 001#0100000000002000\n(2.000000) can0 001#FFFFFFFFFFFFFFFF\n(3.000000) can0 002#0100000000000080\n",
+    )
+    .unwrap();
+    let want = ["9007199254740993", "18446744073709551615", "-9223372036854775807"];
+    for format in ["jsonl", "csv", "text"] {
+        let o = srxcan(&[
+            "decode",
+            "--format",
+            format,
+            "--dbc",
+            dbc.to_str().unwrap(),
+            log.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        let out = text(&o.stdout);
+        for w in want {
+            assert!(out.contains(w), "{format}: {w} missing in\n{out}");
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
