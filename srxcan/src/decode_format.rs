@@ -4,7 +4,7 @@
 //! once. Both the frame-by-frame path (`decode`) and the worker threads
 //! (`decode_jobs`) format through it; it knows neither.
 
-use srx_driver::convert::{push_6_digits, push_fixed, push_json_str, push_number, push_signal, push_u64};
+use srx_driver::convert::{push_6_digits, push_fixed, push_json_str, push_signal, push_u64};
 use srx_driver::dbc::{Database, FrameDecodeError, Lookup};
 use srx_driver::frame::{Frame, FrameKind, Timestamp};
 use std::io::{self, Write};
@@ -583,7 +583,7 @@ mod tests {
             (1.25, None, "1.25"),
         ] {
             b.clear();
-            push_number(&mut b, v, d);
+            srx_driver::convert::push_number(&mut b, v, d);
             assert_eq!(std::str::from_utf8(&b).unwrap(), s);
         }
     }
