@@ -3,14 +3,14 @@
 
 use crate::decode_format::{Encoder, Format};
 use crate::error::{Error, Result};
-use crate::{finish_log, load_db, log_err, open_log, progress::Progress};
+use crate::{finish_log, load_db_for_log, log_err, open_log, progress::Progress};
 use srx_driver::log::read::Stop;
 use std::io::{self, Write};
 
 /// Decodes `log`; on a file with `jobs` > 1, on that many worker threads
 /// ([`crate::decode_jobs`]); a pipe always frame by frame as it arrives.
 pub fn decode_cmd(dbc: Option<&str>, log: &str, format: Format, lenient: bool, jobs: usize) -> Result<()> {
-    let db = load_db(dbc)?;
+    let (db, _) = load_db_for_log(dbc, log)?;
     let reader = open_log(log, lenient)?;
     if jobs > 1 && !is_live(log) {
         return match crate::decode_jobs::decode_parallel(&db, log, reader, format, lenient, jobs) {

@@ -357,10 +357,91 @@ fn jobs_or_cores(jobs: usize) -> usize {
 fn load_db(path: Option<&str>) -> Result<Database> {
     match path {
         Some(p) => {
-            Database::from_file(p).map_err(|e| Error::Failed(format!("{e} (fix the DBC file or leave out --dbc)")))
+            let db = Database::from_file(p)
+                .map_err(|e| Error::Failed(format!("{e} (fix the DBC file or leave out --dbc)")))?;
+            // What the loader accepted but the user should know (CANdb++'s
+            // placeholder message skipped, a length no frame has).
+            for note in db.notes() {
+                srx_driver::cli::errln(&format!("srxcan: {}: {note}", quote_path(p)));
+            }
+            Ok(db)
         }
         None => Database::parse(srx_driver::SRX4CH_DBC).map_err(|e| Error::Failed(format!("built-in DBC: {e}"))),
     }
+}
+
+/// The DBC `decode` and `stats` apply to `log`, and what it is (for
+/// `stats` to print): the file `--dbc` names (`--dbc builtin`: the built-in
+/// SRX-4CH protocol); without `--dbc`, the built-in protocol only if the log
+/// is ours: its first frames of the protocol's ids have the protocol's
+/// lengths and mostly pass its E2E checks (a foreign log's frames of the
+/// same ids fail them). A stream (`-`, a FIFO) cannot be read twice: the
+/// built-in protocol applies, unchecked.
+fn load_db_for_log(dbc: Option<&str>, log: &str) -> Result<(Database, String)> {
+    match dbc {
+        Some("builtin") if !std::path::Path::new("builtin").exists() => {
+            return Ok((
+                load_db(None)?,
+                "the built-in SRX-4CH protocol (--dbc builtin)".to_owned(),
+            ));
+        }
+        Some(p) => return Ok((load_db(Some(p))?, quote_path(p))),
+        None => {}
+    }
+    let builtin = load_db(None)?;
+    let regular = log != "-" && std::fs::metadata(log).is_ok_and(|m| m.is_file());
+    if !regular {
+        return Ok((
+            builtin,
+            "the built-in SRX-4CH protocol (a stream: not checked to be ours)".to_owned(),
+        ));
+    }
+    let Ok(mut reader) = LogReader::open(log, true) else {
+        return Ok((builtin, "the built-in SRX-4CH protocol".to_owned()));
+    };
+    let mut st = stats::new_stats(&builtin, None, Stuffing::default())?;
+    let (mut known, mut short) = (0u64, 0u64);
+    let mut seen = 0;
+    while let Some(Ok(rec)) = reader.next_record() {
+        let f = &rec.frame;
+        if let Some(m) = builtin.message(f.id, f.extended)
+            && f.is_data()
+        {
+            known += 1;
+            if f.data().len() < m.size {
+                short += 1;
+            }
+            st.add(rec.t, f);
+        }
+        seen += 1;
+        if seen >= 4096 {
+            break;
+        }
+    }
+    let rep = st.finish(|_, _| None);
+    let e2e_frames: u64 = rep.ids.iter().filter(|s| s.e2e).map(|s| s.count).sum();
+    let e2e_errors: u64 = rep.ids.iter().filter(|s| s.e2e).map(|s| s.e2e_errors()).sum();
+    let ours = short * 10 <= known && e2e_errors * 2 <= e2e_frames;
+    if ours {
+        let why = if known == 0 {
+            "no frame of its ids in the log's first frames"
+        } else {
+            "detected: the log's frames have its lengths and E2E protection"
+        };
+        return Ok((builtin, format!("the built-in SRX-4CH protocol ({why})")));
+    }
+    let none = Database::parse("VERSION \"\"\n").map_err(|e| Error::Failed(format!("empty DBC: {e}")))?;
+    Ok((
+        none,
+        format!(
+            "none: the log is not SRX-4CH's ({e2e_errors} of {e2e_frames} frames of its E2E messages fail their checks, {short} of {known} are too short); name a DBC with --dbc (--dbc builtin: the built-in protocol)"
+        ),
+    ))
+}
+
+/// A path for a one-line message.
+fn quote_path(p: &str) -> String {
+    srx_driver::dbc::quote::quote(p)
 }
 
 /// One line to stdout through the checked path: a closed pipe is a quiet end

@@ -1,7 +1,7 @@
 //! `srxcan stats LOG`: the per-id table and the bus load of a log.
 
 use crate::error::{Error, Result};
-use crate::{each_record, feed, finish_log, load_db, open_log, progress::Progress};
+use crate::{each_record, feed, finish_log, load_db_for_log, open_log, progress::Progress};
 use srx_driver::busload::Stuffing;
 use srx_driver::dbc::{Database, Multiplex};
 use srx_driver::log::read::LogReader;
@@ -52,16 +52,26 @@ pub fn stats_cmd(o: StatsOpts<'_>) -> Result<()> {
             o.every
         )));
     }
-    let db = load_db(o.dbc)?;
+    let (db, dbc_shown) = load_db_for_log(o.dbc, o.log)?;
     let mut st = new_stats(&db, o.bitrate, o.stuffing)?;
     let mut reader = open_log(o.log, o.lenient)?;
     let name = |id: u32, ext: bool| db.message(id, ext).map(|m| m.name.clone());
     if feed::is_stream(o.log) {
-        return stats_stream(o, reader, st, &db);
+        return stats_stream(o, reader, st, &db, &dbc_shown);
     }
     let mut progress = Progress::new(&reader, "stats");
+    // Frames longer than their message decode (the extra bytes ignored);
+    // shorter ones do not.
+    let (mut longer, mut shorter) = (0u64, 0u64);
     let read = each_record(&mut reader, &mut progress, |rec| {
         st.add(rec.t, &rec.frame);
+        if rec.frame.is_data()
+            && let Some(m) = db.message(rec.frame.id, rec.frame.extended)
+        {
+            let n = rec.frame.data().len();
+            longer += (n > m.size) as u64;
+            shorter += (n < m.size) as u64;
+        }
         Ok(())
     });
     progress.finish();
@@ -71,7 +81,20 @@ pub fn stats_cmd(o: StatsOpts<'_>) -> Result<()> {
     let r = if o.json {
         print_json(&rep, true)
     } else {
-        print_table(&rep, reader.name(), false).and_then(|()| print_events(&reader))
+        let mut extra = Vec::new();
+        if longer > 0 {
+            extra.push(format!(
+                "frames longer than their DBC message (extra bytes ignored): {longer}"
+            ));
+        }
+        if shorter > 0 {
+            extra.push(format!(
+                "frames shorter than their DBC message (not decoded): {shorter}"
+            ));
+        }
+        extra.extend(events_line(&reader));
+        extra.push(format!("DBC: {dbc_shown}"));
+        print_table(&rep, reader.name(), false, &extra)
     };
     quiet_pipe(r)
 }
@@ -88,7 +111,7 @@ fn quiet_pipe(r: io::Result<()>) -> Result<()> {
 /// thread; every `every` seconds of wall time in which frames came, the
 /// report so far is printed (and flushed), and the final one at the end.
 /// JSON reports are then one line each (JSON Lines), the last the final one.
-fn stats_stream(o: StatsOpts<'_>, reader: LogReader, mut st: LogStats, db: &Database) -> Result<()> {
+fn stats_stream(o: StatsOpts<'_>, reader: LogReader, mut st: LogStats, db: &Database, dbc_shown: &str) -> Result<()> {
     use feed::{Item, Took};
     use std::time::{Duration, Instant};
     let name = |id: u32, ext: bool| db.message(id, ext).map(|m| m.name.clone());
@@ -99,7 +122,7 @@ fn stats_stream(o: StatsOpts<'_>, reader: LogReader, mut st: LogStats, db: &Data
         quiet_pipe(if o.json {
             print_json(rep, false)
         } else {
-            print_table(rep, &log_name, running)
+            print_table(rep, &log_name, running, &[format!("DBC: {dbc_shown}")])
         })
     };
     let mut next = every.map(|e| Instant::now() + e);
@@ -159,19 +182,18 @@ fn opt(v: Option<f64>, prec: usize) -> String {
 }
 
 /// The log's event lines that are no frames, by kind, on one line (none: nothing).
-fn print_events(reader: &LogReader) -> io::Result<()> {
+fn events_line(reader: &LogReader) -> Option<String> {
     let events = reader.events();
     if events.is_empty() {
-        return Ok(());
+        return None;
     }
     let parts: Vec<String> = events.iter().map(|(k, n)| format!("{n} {k}")).collect();
-    let mut out = io::stdout().lock();
-    writeln!(out, "events without a frame (skipped): {}", parts.join(", "))?;
-    out.flush()
+    Some(format!("events without a frame (skipped): {}", parts.join(", ")))
 }
 
-/// The table; a running report of a stream is marked so and followed by a blank line.
-fn print_table(rep: &StatsReport, name: &str, running: bool) -> io::Result<()> {
+/// The table; a running report of a stream is marked so and followed by a
+/// blank line. `extra` lines come before the bus load, the last line.
+fn print_table(rep: &StatsReport, name: &str, running: bool, extra: &[String]) -> io::Result<()> {
     let mut out = BufWriter::new(io::stdout().lock());
     let mark = if running { " (running)" } else { "" };
     writeln!(
@@ -245,6 +267,9 @@ fn print_table(rep: &StatsReport, name: &str, running: bool) -> io::Result<()> {
     }
     if rep.other_frames > 0 {
         writeln!(out, "frames of ids beyond the first 4096: {}", rep.other_frames)?;
+    }
+    for line in extra {
+        writeln!(out, "{line}")?;
     }
     writeln!(
         out,

@@ -95,12 +95,21 @@ fn dbc_ids_beyond_29_bits_and_lengths_that_are_no_frame_are_refused_not_masked()
             "BO_ 70000 M: 8 ECU\n SG_ A : 0|8@1+ (1,0) [0|255] \"\" ECU\n",
             "id 70000",
         ),
-        ("BO_ 256 M: 9 ECU\n SG_ A : 0|8@1+ (1,0) [0|255] \"\" ECU\n", "DLC 9"),
+        (
+            "BO_ 256 M: 65 ECU\n SG_ A : 0|8@1+ (1,0) [0|255] \"\" ECU\n",
+            "length 65",
+        ),
     ] {
         let f = dbc(&d, "t.dbc", body);
         let err = one_error_line(&run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]));
         assert!(err.contains("t.dbc:9:1") && err.contains(what), "{err}");
     }
+    // A length that is no frame length loads (as cantools loads it), with a
+    // note naming the message.
+    let f = dbc(&d, "nine.dbc", &MSG.replace(": 8 ECU", ": 9 ECU"));
+    let o = run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]);
+    let note = String::from_utf8_lossy(&o.stderr);
+    assert!(note.contains("has length 9 bytes, no CAN frame length"), "{note}");
     // A CAN FD message is not counted as if it were 8 bytes long.
     let f = dbc(&d, "fd.dbc", &MSG.replace(": 8 ECU", ": 64 ECU"));
     let err = one_error_line(&run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]));
@@ -202,7 +211,7 @@ fn no_bad_input_makes_srxcan_panic_or_abort() {
     let link = d.join("link.mcap");
     std::fs::hard_link(log, &link).unwrap();
     let zero_dbc = dbc(&d, "empty.dbc", "");
-    let fd = dbc(&d, "fd.dbc", &MSG.replace(": 8 ECU", ": 9 ECU"));
+    let fd = dbc(&d, "fd.dbc", &MSG.replace(": 8 ECU", ": 12 ECU"));
     let neg = dbc(&d, "neg.dbc", &cycle_time("-2"));
     let cases: Vec<Vec<&str>> = vec![
         vec!["convert", log, link.to_str().unwrap()],

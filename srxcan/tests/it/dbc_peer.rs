@@ -173,3 +173,84 @@ fn sixty_four_bit_integers_are_written_exactly_in_every_format() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_built_in_protocol_applies_to_our_logs_only_and_stats_says_which_dbc_it_used() {
+    let dir = scratch("builtin");
+    // A foreign log: ids the protocol has (0x010 ControllerCmd, 0x300
+    // EcuStatus) with other tools' payloads, which fail the E2E checks.
+    let foreign = dir.join("foreign.log");
+    let mut log = String::new();
+    for i in 0..100u32 {
+        log.push_str(&format!(
+            "({}.{:06}) can0 010#{:02X}11223344556677\n",
+            100 + i / 100,
+            (i % 100) * 10_000,
+            i
+        ));
+        log.push_str(&format!(
+            "({}.{:06}) can0 300#{:02X}AABBCCDDEEFF00\n",
+            100 + i / 100,
+            (i % 100) * 10_000 + 5,
+            i
+        ));
+    }
+    std::fs::write(&foreign, log).unwrap();
+    let f = foreign.to_str().unwrap();
+    let o = srxcan(&["stats", f]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let t = text(&o.stdout);
+    assert!(!t.contains("ControllerCmd") && !t.contains("e2e "), "{t}");
+    assert!(t.contains("DBC: none"), "{t}");
+    let o = srxcan(&["decode", f]);
+    assert!(!text(&o.stdout).contains("ControllerCmd"), "{}", text(&o.stdout));
+    // Named, it applies.
+    let t = text(&srxcan(&["stats", "--dbc", "builtin", f]).stdout);
+    assert!(
+        t.contains("ControllerCmd") && t.contains("DBC: the built-in SRX-4CH protocol (--dbc builtin)"),
+        "{t}"
+    );
+    // Our own log is detected.
+    let ours = dir.join("ours.log");
+    let o = srxcan(&["gen-log", "--frames", "2000", ours.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let t = text(&srxcan(&["stats", ours.to_str().unwrap()]).stdout);
+    assert!(
+        t.contains("TorqueCmd") && t.contains("DBC: the built-in SRX-4CH protocol (detected"),
+        "{t}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn stats_counts_frames_longer_than_their_message_which_decode() {
+    let dir = scratch("longer");
+    let dbc = dir.join("five.dbc");
+    std::fs::write(
+        &dbc,
+        "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: ECU\n\nBO_ 16 Five: 5 ECU\n SG_ V : 32|8@1+ (1,0) [0|255] \"\" ECU\n",
+    )
+    .unwrap();
+    let log = dir.join("padded.log");
+    // ECUs pad to 8 bytes; one frame is short.
+    std::fs::write(
+        &log,
+        "(1.000000) can0 010#0000000007AAAAAA\n(1.001000) can0 010#0000000009AAAAAA\n(1.002000) can0 010#00000000\n",
+    )
+    .unwrap();
+    let (d, l) = (dbc.to_str().unwrap(), log.to_str().unwrap());
+    let out = text(&srxcan(&["decode", "--dbc", d, l]).stdout);
+    let lines: Vec<&str> = out.lines().collect();
+    assert!(lines[0].contains("\"V\": 7") && lines[1].contains("\"V\": 9"), "{out}");
+    assert!(lines[2].contains("has 4 data bytes, the DBC says 5"), "{out}");
+    let t = text(&srxcan(&["stats", "--dbc", d, l]).stdout);
+    assert!(
+        t.contains("frames longer than their DBC message (extra bytes ignored): 2"),
+        "{t}"
+    );
+    assert!(
+        t.contains("frames shorter than their DBC message (not decoded): 1"),
+        "{t}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
