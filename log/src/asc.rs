@@ -20,9 +20,11 @@
 //!
 //! - Times are seconds since the start of the measurement, whose wall time
 //!   is the `date` line, or a later `Begin Triggerblock <date>` line (python-can
-//!   writes the time of the first frame there). Both are read as UTC: ASC
-//!   dates carry no time zone (python-can reads them as local time, so
-//!   compare with `TZ=UTC`). The date has milliseconds at best, so absolute
+//!   writes the time of the first frame there). ASC dates carry no time
+//!   zone; they are the recording machine's local time (as CANoe and
+//!   python-can write and python-can reads them), so they are read, and
+//!   written, in [`time_zone`]: local time by default, `srxcan --tz utc` or
+//!   `--tz +02:00` to say otherwise ([`set_time_zone`]). The date has milliseconds at best, so absolute
 //!   times are as exact as the writer's date; times between frames keep the
 //!   file's resolution (1 µs as CANoe and python-can write it, up to 1 ns).
 //!   A file without a date gives times since the start of the measurement.
@@ -341,7 +343,7 @@ impl AscState {
             return Ok(None);
         };
         if eq(first, "date") {
-            self.start = parse_date(tok.rest()).ok_or(K::BadHeader)?;
+            self.start = parse_date(tok.rest()).and_then(wall_to_utc_ns).ok_or(K::BadHeader)?;
         } else if eq(first, "base") {
             match tok.next() {
                 Some(b) if eq(b, "hex") => self.hex = true,
@@ -365,7 +367,7 @@ impl AscState {
             let rest = tok.rest();
             // "Begin Triggerblock" alone keeps the date of the header.
             if !rest.is_empty() {
-                self.start = parse_date(rest).ok_or(K::BadHeader)?;
+                self.start = parse_date(rest).and_then(wall_to_utc_ns).ok_or(K::BadHeader)?;
             }
             self.last = 0;
         }
@@ -439,6 +441,109 @@ fn remote(id: u32, extended: bool, dlc: u32) -> Result<Frame, TextErrorKind> {
     } else {
         Ok(f)
     }
+}
+
+/// The time zone of ASC dates, which carry none: what the header's
+/// wall-clock time means. Vector's tools (and python-can) write the
+/// recording machine's local time, so that is the default: [`Local`](AscTimeZone::Local)
+/// is the zone of the machine reading the file (`TZ`, else the system's),
+/// which is the recording machine's when the log was made there.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AscTimeZone {
+    /// The local time of this machine (`TZ` or the system zone), with its
+    /// daylight saving time at that date.
+    Local,
+    /// UTC.
+    Utc,
+    /// A fixed offset east of UTC \[s\].
+    Offset(i32),
+}
+
+impl AscTimeZone {
+    /// `local`, `utc` (or `UTC`, `Z`), or an offset `+02:00`, `-0530`, `+2`.
+    pub fn parse(s: &str) -> Option<AscTimeZone> {
+        match s {
+            "local" => return Some(AscTimeZone::Local),
+            "utc" | "UTC" | "Z" => return Some(AscTimeZone::Utc),
+            _ => {}
+        }
+        let (sign, rest) = match s.as_bytes().first()? {
+            b'+' => (1, &s[1..]),
+            b'-' => (-1, &s[1..]),
+            _ => return None,
+        };
+        let digits: String = rest.chars().filter(|c| *c != ':').collect();
+        if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) || digits.len() > 4 {
+            return None;
+        }
+        let (h, m) = if digits.len() <= 2 {
+            (digits.parse::<i32>().ok()?, 0)
+        } else {
+            let (h, m) = digits.split_at(digits.len() - 2);
+            (h.parse::<i32>().ok()?, m.parse::<i32>().ok()?)
+        };
+        (h <= 14 && m < 60).then_some(AscTimeZone::Offset(sign * (h * 3600 + m * 60)))
+    }
+}
+
+/// The zone set by [`set_time_zone`]: `i64::MIN` local, `i64::MIN + 1` UTC,
+/// else the offset \[s\].
+static TIME_ZONE: std::sync::atomic::AtomicI64 = std::sync::atomic::AtomicI64::new(i64::MIN);
+
+/// Sets the zone every ASC reader and writer of the process uses for dates
+/// (`srxcan --tz`); the default is [`AscTimeZone::Local`].
+pub fn set_time_zone(zone: AscTimeZone) {
+    let v = match zone {
+        AscTimeZone::Local => i64::MIN,
+        AscTimeZone::Utc => i64::MIN + 1,
+        AscTimeZone::Offset(o) => o as i64,
+    };
+    TIME_ZONE.store(v, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The zone ASC dates are read and written in.
+pub fn time_zone() -> AscTimeZone {
+    match TIME_ZONE.load(std::sync::atomic::Ordering::Relaxed) {
+        i64::MIN => AscTimeZone::Local,
+        v if v == i64::MIN + 1 => AscTimeZone::Utc,
+        v => AscTimeZone::Offset(v as i32),
+    }
+}
+
+/// The UTC offset \[s\] of local time at `utc_secs`, from the C library
+/// (which reads `TZ` and the zone database).
+fn local_offset_at_utc(utc_secs: i64) -> i64 {
+    let t: libc::time_t = utc_secs as libc::time_t;
+    // SAFETY: `localtime_r` writes only the `tm` it is given.
+    let mut tm: libc::tm = unsafe { std::mem::zeroed() };
+    let ok = unsafe { !libc::localtime_r(&t, &mut tm).is_null() };
+    if ok { tm.tm_gmtoff as i64 } else { 0 }
+}
+
+/// A wall-clock time read as if UTC (`parse_date`'s result) \[ns\] to the
+/// instant it names in [`time_zone`]; `None` before 1970.
+fn wall_to_utc_ns(wall_ns: u64) -> Option<u64> {
+    let wall_s = (wall_ns / 1_000_000_000) as i64;
+    let offset = match time_zone() {
+        AscTimeZone::Utc => 0,
+        AscTimeZone::Offset(o) => o as i64,
+        // The offset at the instant itself: the offset at wall - offset(wall)
+        // (right across a daylight saving change, as `mktime` resolves it).
+        AscTimeZone::Local => local_offset_at_utc(wall_s - local_offset_at_utc(wall_s)),
+    };
+    let ns = wall_ns as i128 - offset as i128 * 1_000_000_000;
+    u64::try_from(ns).ok()
+}
+
+/// An instant \[ms since the epoch\] to the wall-clock time of [`time_zone`]
+/// (as ms since the epoch read as UTC, for `format_date`).
+fn utc_to_wall_ms(utc_ms: u64) -> u64 {
+    let offset = match time_zone() {
+        AscTimeZone::Utc => 0,
+        AscTimeZone::Offset(o) => o as i64,
+        AscTimeZone::Local => local_offset_at_utc((utc_ms / 1000) as i64),
+    };
+    (utc_ms as i64 + offset * 1000).max(0) as u64
 }
 
 const MONTHS: [&str; 12] = [
@@ -580,7 +685,7 @@ impl<W: Write> AscWriter<W> {
     }
 
     fn header(&mut self, start_ms: u64) -> io::Result<()> {
-        let date = format_date(start_ms);
+        let date = format_date(utc_to_wall_ms(start_ms));
         write!(
             self.out,
             "date {date}\nbase hex  timestamps absolute\ninternal events logged\n// version 9.0.0\nBegin Triggerblock {date}\n   0.000000 Start of measurement\n"
@@ -687,6 +792,8 @@ mod tests {
     use crate::text::{TextFormat, TextReader};
 
     fn read(text: &str) -> Vec<(u64, String, Frame, Option<FrameDir>)> {
+        // The expected times are UTC; no test here sets another zone.
+        set_time_zone(AscTimeZone::Utc);
         let mut r = TextReader::new(text.as_bytes(), TextFormat::Asc);
         let mut v = Vec::new();
         while let Some(rec) = r.next_record() {
@@ -694,6 +801,18 @@ mod tests {
             v.push((rec.t.as_nanos(), rec.iface.to_owned(), rec.frame, rec.dir));
         }
         v
+    }
+
+    #[test]
+    fn time_zones_parse_and_shift_the_date_by_their_offset() {
+        assert_eq!(AscTimeZone::parse("+02:00"), Some(AscTimeZone::Offset(7200)));
+        assert_eq!(AscTimeZone::parse("-0530"), Some(AscTimeZone::Offset(-19800)));
+        assert_eq!(AscTimeZone::parse("+2"), Some(AscTimeZone::Offset(7200)));
+        assert_eq!(AscTimeZone::parse("utc"), Some(AscTimeZone::Utc));
+        assert_eq!(AscTimeZone::parse("local"), Some(AscTimeZone::Local));
+        for bad in ["", "+", "+25", "+02:75", "mars", "2"] {
+            assert_eq!(AscTimeZone::parse(bad), None, "{bad}");
+        }
     }
 
     #[test]

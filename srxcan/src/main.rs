@@ -82,6 +82,18 @@ use std::process::ExitCode;
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
+    /// The time zone of Vector ASC dates, read and written (they carry
+    /// none): `local` (default: the recording machine's local time, as CANoe
+    /// and python-can write it, taken to be this machine's zone, `TZ`),
+    /// `utc`, or an offset such as `+02:00`.
+    #[arg(long, global = true, default_value = "local", value_parser = parse_tz)]
+    tz: srx_driver::log::asc::AscTimeZone,
+}
+
+/// `--tz`: `local`, `utc` or an offset from UTC.
+fn parse_tz(s: &str) -> std::result::Result<srx_driver::log::asc::AscTimeZone, String> {
+    srx_driver::log::asc::AscTimeZone::parse(s)
+        .ok_or_else(|| format!("'{s}' is no time zone: give local, utc or an offset such as +02:00 or -0530"))
 }
 
 #[derive(Subcommand)]
@@ -268,6 +280,7 @@ fn main() -> ExitCode {
         Ok(cli) => cli,
         Err(e) => return usage_error(&e),
     };
+    srx_driver::log::asc::set_time_zone(cli.tz);
     let r = match cli.cmd {
         Cmd::Decode {
             dbc,

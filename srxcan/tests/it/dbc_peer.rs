@@ -254,3 +254,67 @@ fn stats_counts_frames_longer_than_their_message_which_decode() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// An ASC as CANoe writes it: the date is the recording machine's local time.
+const ASC_BERLIN: &str = "date Sat Sep 30 15:06:13.191 2017\nbase hex  timestamps absolute\ninternal events logged\n\
+Begin Triggerblock Sat Sep 30 15:06:13.191 2017\n   0.000000 Start of measurement\n\
+   0.500000 1  123             Rx   d 2 01 02\nEnd TriggerBlock\n";
+
+fn first_time(args: &[&str], tz: &str) -> f64 {
+    let o = Command::new(crate::support::BIN)
+        .env("TZ", tz)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let out = text(&o.stdout);
+    let v: serde_json::Value = serde_json::from_str(out.lines().next().unwrap()).unwrap();
+    v["t"].as_f64().unwrap()
+}
+
+#[test]
+fn asc_dates_are_local_time_by_default_and_tz_says_otherwise_as_python_can_reads_them() {
+    let dir = scratch("tz");
+    let asc = dir.join("berlin.asc");
+    std::fs::write(&asc, ASC_BERLIN).unwrap();
+    let a = asc.to_str().unwrap();
+    let dec = ["decode", "--dbc", "builtin", a];
+    // 15:06:13.191 CEST (+02:00) is 13:06:13.191 UTC.
+    let utc_instant = 1_506_776_773.191 + 0.5;
+    let local = first_time(&dec, "Europe/Berlin");
+    assert!((local - utc_instant).abs() < 1e-6, "{local}");
+    let offset = first_time(&["decode", "--tz", "+02:00", "--dbc", "builtin", a], "UTC");
+    assert!((offset - utc_instant).abs() < 1e-6, "{offset}");
+    let utc = first_time(&["decode", "--tz", "utc", "--dbc", "builtin", a], "Europe/Berlin");
+    assert!((utc - (utc_instant + 7200.0)).abs() < 1e-6, "{utc}");
+    let bad = Command::new(crate::support::BIN)
+        .args(["decode", "--tz", "mars", a])
+        .output()
+        .unwrap();
+    assert!(
+        !bad.status.success() && text(&bad.stderr).contains("no time zone"),
+        "{}",
+        text(&bad.stderr)
+    );
+    // python-can reads the date as local time too.
+    let Some(py) = peers::python() else { return };
+    let o = Command::new(&py)
+        .env("TZ", "Europe/Berlin")
+        .args([
+            "-c",
+            "import sys, can; print(next(iter(can.ASCReader(sys.argv[1], relative_timestamp=False))).timestamp)",
+            a,
+        ])
+        .output()
+        .unwrap();
+    if !o.status.success() && text(&o.stderr).contains("No module named") {
+        assert!(std::env::var_os("SRX_REQUIRE_PEERS").is_none(), "python-can missing");
+        return;
+    }
+    let theirs: f64 = text(&o.stdout)
+        .trim()
+        .parse()
+        .unwrap_or_else(|e| panic!("{e}: {}", text(&o.stderr)));
+    assert!((theirs - local).abs() < 1e-6, "python-can {theirs}, srxcan {local}");
+    std::fs::remove_dir_all(&dir).ok();
+}

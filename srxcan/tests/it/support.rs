@@ -11,9 +11,14 @@ use std::time::Duration;
 /// The `srxcan` binary this package builds.
 pub const BIN: &str = env!("CARGO_BIN_EXE_srxcan");
 
-/// `srxcan ARGS`, run to the end.
+/// `srxcan ARGS`, run to the end, in UTC (`TZ`: ASC dates are local time,
+/// so the tests do not depend on the machine's zone).
 pub fn run(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().expect("srxcan runs")
+    Command::new(BIN)
+        .env("TZ", "UTC")
+        .args(args)
+        .output()
+        .expect("srxcan runs")
 }
 
 /// `srxcan ARGS` with a pipe on its standard input, kept open: the child,
