@@ -57,17 +57,19 @@ pub fn dbc_decode(data: &[u8]) {
         }
         Err(e) => {
             let m = db.message(id, extended).expect("only a known id has a wrong length");
-            assert_ne!(m.size, frame.len(), "{e}");
+            assert!(frame.len() < m.size, "only a shorter frame is refused: {e}");
             return;
         }
     };
-    assert_eq!(d.data, frame.data());
-    let typed = if shipped {
+    // A longer frame decodes from the message's bytes.
+    assert_eq!(d.data, &frame.data()[..d.message.size]);
+    let exact = frame.len() == d.message.size;
+    let typed = if shipped && exact {
         messages::decode_frame(&frame).ok()
     } else {
         None
     };
-    if shipped {
+    if shipped && exact {
         assert!(
             typed.is_some(),
             "the run-time decoder knows {id:#x}, the typed one does not"
@@ -85,7 +87,7 @@ pub fn dbc_decode(data: &[u8]) {
         if let Some(label) = v.label {
             assert_eq!(v.def.label(s.raw_to_i64(v.raw)), Some(label));
         }
-        if shipped {
+        if shipped && exact {
             // The typed decoder reads the same raw bits with the same layout.
             let typed = typed.as_ref().expect("checked above");
             let m = typed_spec(typed, &v.def.name).expect("every DBC signal is in the typed message");
