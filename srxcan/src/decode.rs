@@ -3,7 +3,7 @@
 
 use crate::decode_format::{Encoder, Format};
 use crate::error::{Error, Result};
-use crate::{finish_log, load_db, log_err, open_log, progress::Progress};
+use crate::{finish_log, load_db_for_log, log_err, open_log, progress::Progress};
 use srx_driver::log::read::Stop;
 use std::io::{self, Write};
 
@@ -18,7 +18,7 @@ pub fn decode_cmd(dbc: &[String], log: &str, format: Format, lenient: bool, jobs
             "no log given, and standard input is a terminal: give a log file (srxcan decode run.mcap) or pipe one (candump -L can0 | srxcan decode -)".into(),
         ));
     }
-    let db = load_db(dbc)?;
+    let (db, _) = load_db_for_log(dbc, log)?;
     let reader = open_log(log, lenient)?;
     if jobs > 1 && !is_live(log) {
         return match crate::decode_jobs::decode_parallel(&db, log, reader, format, lenient, jobs) {

@@ -25,6 +25,7 @@
 
 mod bad_input;
 mod cli_defects;
+mod dbc_peer;
 mod decode_jobs;
 mod fed_fuzz_inputs;
 mod foreign_logs_peer;
