@@ -18,10 +18,15 @@ fn cycle_frames(k: u64) -> Vec<Frame> {
         Sync::new(k as f64).unwrap().to_frame(),
         JointState::new(a, -a, 0.5 * a).unwrap().sealed(k).to_frame(),
         JointVelocity::new(2.0 * a, a, -0.5 * a).unwrap().sealed(k).to_frame(),
-        ForceSensor::new(ForceSensorStatus::Ok, 10.0 * a, -5.0 * a)
-            .unwrap()
-            .sealed(k)
-            .to_frame(),
+        ForceSensor::new(
+            ForceSensorStatus::Ok,
+            ForceSensorHandleSwitch::Enabling,
+            10.0 * a,
+            -5.0 * a,
+        )
+        .unwrap()
+        .sealed(k)
+        .to_frame(),
         PsdCamera::new(PsdCameraSpotValid::Seen, a, -a, 80.0)
             .unwrap()
             .sealed(k)

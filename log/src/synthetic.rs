@@ -37,7 +37,11 @@ pub fn cycle_frames(k: u64, force_noise: (f64, f64)) -> Result<[Option<Frame>; 7
         Some(Sync::new((k % (1 << 32)) as f64)?.to_frame()),
         Some(JointState::new(q1, q2, tau1)?.sealed(k).to_frame()),
         Some(JointVelocity::new(qd1, qd2, tau2)?.sealed(k).to_frame()),
-        Some(ForceSensor::new(ForceSensorStatus::Ok, fx, fy)?.sealed(k).to_frame()),
+        Some(
+            ForceSensor::new(ForceSensorStatus::Ok, ForceSensorHandleSwitch::Released, fx, fy)?
+                .sealed(k)
+                .to_frame(),
+        ),
         Some(
             PsdCamera::new(spot, 2.0 * (0.5 * s).sin(), -1.5 * (0.4 * s).cos(), 60.0)?
                 .sealed(k)

@@ -1435,6 +1435,56 @@ impl ForceSensorStatus {
     }
 }
 
+/// Value table of [`ForceSensor::handle_switch`](struct@ForceSensor) (`VAL_ 144 HandleSwitch`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ForceSensorHandleSwitch {
+    /// 0: "Released"
+    Released,
+    /// 1: "Enabling"
+    Enabling,
+    /// 2: "PressedThrough"
+    PressedThrough,
+    /// 3: "Fault"
+    Fault,
+    /// A raw value the table does not name.
+    Other(u64),
+}
+
+impl ForceSensorHandleSwitch {
+    /// From the raw signal value.
+    #[inline]
+    pub const fn from_raw(raw: u64) -> Self {
+        match raw {
+            0 => Self::Released,
+            1 => Self::Enabling,
+            2 => Self::PressedThrough,
+            3 => Self::Fault,
+            r => Self::Other(r),
+        }
+    }
+    /// The raw signal value.
+    #[inline]
+    pub const fn to_raw(self) -> u64 {
+        match self {
+            Self::Released => 0,
+            Self::Enabling => 1,
+            Self::PressedThrough => 2,
+            Self::Fault => 3,
+            Self::Other(r) => r,
+        }
+    }
+    /// The DBC's label (`None` for `Other`).
+    pub const fn label(self) -> Option<&'static str> {
+        match self {
+            Self::Released => Some("Released"),
+            Self::Enabling => Some("Enabling"),
+            Self::PressedThrough => Some("PressedThrough"),
+            Self::Fault => Some("Fault"),
+            Self::Other(_) => None,
+        }
+    }
+}
+
 #[doc = " Force the person applies at the end effector, in the base frame."]
 #[doc = " "]
 #[doc = " `BO_ 144 ForceSensor: 6` sent by FTS, every 2 ms. E2E protected: use [`seal`](Self::seal) before sending, [`crc_ok`](Self::crc_ok) on receipt."]
@@ -1462,18 +1512,21 @@ impl ForceSensor {
     pub const ALIVE_COUNTER: SignalSpec = SignalSpec { start_bit: 8, len: 4, order: ByteOrder::LittleEndian, value_type: ValueType::Unsigned, factor: 1.0, offset: 0.0, min: 0.0, max: 15.0 };
     /// Layout of `Status`.
     pub const STATUS: SignalSpec = SignalSpec { start_bit: 12, len: 2, order: ByteOrder::LittleEndian, value_type: ValueType::Unsigned, factor: 1.0, offset: 0.0, min: 0.0, max: 3.0 };
+    /// Layout of `HandleSwitch`.
+    pub const HANDLE_SWITCH: SignalSpec = SignalSpec { start_bit: 14, len: 2, order: ByteOrder::LittleEndian, value_type: ValueType::Unsigned, factor: 1.0, offset: 0.0, min: 0.0, max: 3.0 };
     /// Layout of `Fx`.
     pub const FX: SignalSpec = SignalSpec { start_bit: 16, len: 16, order: ByteOrder::LittleEndian, value_type: ValueType::Signed, factor: 0.01, offset: 0.0, min: -327.68, max: 327.67 };
     /// Layout of `Fy`.
     pub const FY: SignalSpec = SignalSpec { start_bit: 32, len: 16, order: ByteOrder::LittleEndian, value_type: ValueType::Signed, factor: 0.01, offset: 0.0, min: -327.68, max: 327.67 };
     /// Every signal: DBC name and layout, in DBC order.
-    pub const SIGNALS: [(&'static str, SignalSpec); 5] = [("Crc", Self::CRC), ("AliveCounter", Self::ALIVE_COUNTER), ("Status", Self::STATUS), ("Fx", Self::FX), ("Fy", Self::FY)];
+    pub const SIGNALS: [(&'static str, SignalSpec); 6] = [("Crc", Self::CRC), ("AliveCounter", Self::ALIVE_COUNTER), ("Status", Self::STATUS), ("HandleSwitch", Self::HANDLE_SWITCH), ("Fx", Self::FX), ("Fy", Self::FY)];
 
     /// A message with these signal values (physical units; Crc and AliveCounter are zero until [`seal`](Self::seal)).
     #[inline]
-    pub fn new(status: ForceSensorStatus, fx: f64, fy: f64) -> Result<Self, EncodeError> {
+    pub fn new(status: ForceSensorStatus, handle_switch: ForceSensorHandleSwitch, fx: f64, fy: f64) -> Result<Self, EncodeError> {
         let mut m = Self { data: [0; 8] };
         m.set_status(status)?;
+        m.set_handle_switch(handle_switch)?;
         m.set_fx(fx)?;
         m.set_fy(fy)?;
         Ok(m)
@@ -1627,6 +1680,34 @@ impl ForceSensor {
     pub fn set_status_raw(&mut self, raw: u64) -> Result<(), EncodeError> {
         let r = Self::STATUS.int_to_raw(raw as i128).map_err(|error| EncodeError { message: Self::NAME, signal: "Status", error })?;
         Self::STATUS.insert8(&mut self.data, r);
+        Ok(())
+    }
+
+    #[doc = " The 3-position enabling switch on the guiding handle (ISO 10218 hand guiding), read by the force sensor node: Released (0, also what a node without a switch sends), Enabling (1, held in the middle: the force is a guiding hand), PressedThrough (2, squeezed past the middle: a protective stop), Fault (3, the switch's two channels disagree)."]
+    #[doc = " "]
+    #[doc = " `HandleSwitch`: 14|2@1+ (1,0) [0|3]."]
+    #[inline]
+    pub fn handle_switch(&self) -> ForceSensorHandleSwitch {
+        ForceSensorHandleSwitch::from_raw(self.handle_switch_raw())
+    }
+
+    /// Sets `HandleSwitch` from its value table (an `Other` value must fit the bits).
+    #[inline]
+    pub fn set_handle_switch(&mut self, v: ForceSensorHandleSwitch) -> Result<(), EncodeError> {
+        self.set_handle_switch_raw(v.to_raw())
+    }
+
+    /// Raw value of `HandleSwitch`.
+    #[inline]
+    pub fn handle_switch_raw(&self) -> u64 {
+        Self::HANDLE_SWITCH.extract8(&self.data)
+    }
+
+    /// Sets the raw value of `HandleSwitch`; it must fit the signal's bits (the DBC range is not checked).
+    #[inline]
+    pub fn set_handle_switch_raw(&mut self, raw: u64) -> Result<(), EncodeError> {
+        let r = Self::HANDLE_SWITCH.int_to_raw(raw as i128).map_err(|error| EncodeError { message: Self::NAME, signal: "HandleSwitch", error })?;
+        Self::HANDLE_SWITCH.insert8(&mut self.data, r);
         Ok(())
     }
 

@@ -803,8 +803,8 @@ pub fn compare_frames<'a>(
 mod tests {
     use super::*;
     use srx_driver::messages::{
-        ControllerCmd, EcuStatus, ForceSensor, ForceSensorStatus, JointState, JointVelocity, PsdCamera,
-        PsdCameraSpotValid, Sync, TorqueCmd,
+        ControllerCmd, EcuStatus, ForceSensor, ForceSensorHandleSwitch, ForceSensorStatus, JointState, JointVelocity,
+        PsdCamera, PsdCameraSpotValid, Sync, TorqueCmd,
     };
 
     /// Frames of one well-formed cycle k, as the processes send them.
@@ -815,7 +815,7 @@ mod tests {
             JointVelocity::new(0.0, 0.0, -0.24)
                 .map(|m| m.sealed(k).to_frame())
                 .unwrap(),
-            ForceSensor::new(ForceSensorStatus::Ok, 1.0, -1.0)
+            ForceSensor::new(ForceSensorStatus::Ok, ForceSensorHandleSwitch::Released, 1.0, -1.0)
                 .map(|m| m.sealed(k).to_frame())
                 .unwrap(),
             PsdCamera::new(PsdCameraSpotValid::NotSeen, 0.0, 0.0, 0.0)

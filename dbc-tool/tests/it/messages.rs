@@ -39,6 +39,7 @@ macro_rules! for_each_signal {
         $m!(ForceSensor, crc, set_crc, crc_raw, set_crc_raw, CRC, phys);
         $m!(ForceSensor, alive_counter, set_alive_counter, alive_counter_raw, set_alive_counter_raw, ALIVE_COUNTER, phys);
         $m!(ForceSensor, status, set_status, status_raw, set_status_raw, STATUS, enum ForceSensorStatus);
+        $m!(ForceSensor, handle_switch, set_handle_switch, handle_switch_raw, set_handle_switch_raw, HANDLE_SWITCH, enum ForceSensorHandleSwitch);
         $m!(ForceSensor, fx, set_fx, fx_raw, set_fx_raw, FX, phys);
         $m!(ForceSensor, fy, set_fy, fy_raw, set_fy_raw, FY, phys);
         $m!(PsdCamera, crc, set_crc, crc_raw, set_crc_raw, CRC, phys);
