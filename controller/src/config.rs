@@ -121,8 +121,19 @@ pub struct SafetySection {
     /// The speed limiter's damping at `tip_speed_max_m_s` \[N s/m\]; 0 turns
     /// the limiter off (the fault stays).
     pub tip_speed_damping_ns_per_m: f64,
-    /// Largest force |F| while the law is in the robot region \[N\] (a contact).
+    /// Largest force |F| while the law is in the robot region \[N\] (a
+    /// contact), unless a hand holds the handle's enabling switch (or let it
+    /// go less than `enabling_grace_s` ago).
     pub contact_force_max_n: f64,
+    /// The grace after the handle's enabling switch is released \[s\]: for
+    /// this long the force still counts as the guiding hand letting go, not
+    /// as contact, and the tip-speed limit stays on in the robot region
+    /// after the last sign of a person (0 to 2 s).
+    pub enabling_grace_s: f64,
+    /// A force at least this large means a person touches the arm: the
+    /// tip-speed limit then applies in the robot region too \[N\] (above the
+    /// force sensor's noise, at most `contact_force_max_n`).
+    pub touch_force_n: f64,
     /// A sensor id missing this many consecutive periods is a fault.
     pub missing_frame_periods: u32,
     /// The window for counting missing frames per id \[periods\], 1..=128.
@@ -187,6 +198,8 @@ impl Default for SafetySection {
             tip_speed_tolerance_m_s: l.tip_speed_tolerance,
             tip_speed_damping_ns_per_m: l.tip_speed_damping,
             contact_force_max_n: l.contact_force_max,
+            enabling_grace_s: f64::from(l.enabling_grace_periods) * l.period_s,
+            touch_force_n: l.touch_force,
             missing_frame_periods: l.missing_frame_periods,
             missing_window_periods: l.missing_window_periods,
             missing_max_in_window: l.missing_max_in_window,
@@ -341,6 +354,8 @@ impl ControllerConfig {
             tip_speed_damping: s.tip_speed_damping_ns_per_m,
             link_lengths: [arm.l1, arm.l2],
             contact_force_max: s.contact_force_max_n,
+            enabling_grace_periods: whole_periods(s.enabling_grace_s, rate),
+            touch_force: s.touch_force_n,
             missing_frame_periods: s.missing_frame_periods,
             missing_window_periods: s.missing_window_periods,
             missing_max_in_window: s.missing_max_in_window,
@@ -594,6 +609,21 @@ fn validate_safety(s: &SafetySection, arm: &ArmLimits, rate: f64, file: &Path) -
             format!(
                 "must be positive and at most controller.safety.force_max_n = {} N",
                 s.force_max_n
+            ),
+        );
+    }
+    if !(s.enabling_grace_s.is_finite() && (0.0..=2.0).contains(&s.enabling_grace_s)) {
+        return bad(
+            "controller.safety.enabling_grace_s",
+            "must be a time from 0 to 2 s (how long a hand takes to let go of the handle)".into(),
+        );
+    }
+    if !(s.touch_force_n.is_finite() && s.touch_force_n > 0.0 && s.touch_force_n <= s.contact_force_max_n) {
+        return bad(
+            "controller.safety.touch_force_n",
+            format!(
+                "must be positive and at most controller.safety.contact_force_max_n = {} N",
+                s.contact_force_max_n
             ),
         );
     }

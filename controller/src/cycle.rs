@@ -34,7 +34,7 @@ use crate::law::ActiveRegion;
 use crate::rt;
 use crate::safety::{BusFault, Fault, Observation, Safety, SafetyLimits, State, Verdict};
 use crate::stats::RunStats;
-use crate::wire::{self, Command, EcuStatus, ForceStatus, Rx, SensorId, SensorValue};
+use crate::wire::{self, Command, EcuStatus, ForceStatus, HandleSwitch, Rx, SensorId, SensorValue};
 use srx_driver::bus::Bus;
 use srx_driver::frame::{Frame, Timestamp};
 use srx_driver::secoc::{Authenticator, Key};
@@ -59,6 +59,9 @@ pub struct CycleInputs {
     pub force: [f64; 2],
     /// Force sensor status of the latest ForceSensor frame.
     pub force_status: ForceStatus,
+    /// The guiding handle's enabling switch in the latest ForceSensor frame
+    /// (`Enabling`: a hand is on the handle; the law yields to it).
+    pub handle: HandleSwitch,
     /// Image position of the spot \[V\]; `None` when the camera does not see it
     /// (or no PsdCamera frame has arrived yet).
     pub psd: Option<[f64; 2]>,
@@ -85,6 +88,7 @@ impl Default for CycleInputs {
             qd: [0.0; 2],
             force: [0.0; 2],
             force_status: ForceStatus::NotAvailable,
+            handle: HandleSwitch::Released,
             psd: None,
             psd_intensity: 0.0,
             fresh: [false; SensorId::COUNT],
@@ -915,10 +919,12 @@ impl Loop<'_> {
                         self.obs.qd = Some(qd);
                         self.echo_parts[1] = tau_echo;
                     }
-                    SensorValue::ForceSensor { status, f } => {
+                    SensorValue::ForceSensor { status, handle, f } => {
                         self.inputs.force = f;
                         self.inputs.force_status = status;
+                        self.inputs.handle = handle;
                         self.obs.force = Some((status, f));
+                        self.obs.handle = Some(handle);
                     }
                     SensorValue::PsdCamera { seen, x, intensity } => {
                         self.inputs.psd = seen.then_some(x);

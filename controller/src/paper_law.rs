@@ -1,6 +1,10 @@
 //! The paper's law ([`crate::law::TrackingLaw`]) behind the loop's
 //! [`ControlLaw`] trait: [`CycleInputs`] in, torque and diagnostics out.
 //!
+//! The handle's enabling switch ([`CycleInputs::handle`]) drives the
+//! hand-over ([`crate::law::handover`]): while a hand holds it the robot
+//! region's drive yields, and it blends back in after the hand lets go.
+//!
 //! The estimate theta_hat adapts (the update law under (13)) only in cycles
 //! whose torque is applied ([`CycleInputs::torque_applied`]): while the arm is
 //! disabled, or in dry run, the law is evaluated with the held estimate, so
@@ -11,7 +15,7 @@
 
 use crate::cycle::{ControlLaw, CycleInputs, CycleOutput, LawDiag, TorqueTerms};
 use crate::law::config::AdaptIn;
-use crate::law::{LawInput, TrackingLaw, Vec2};
+use crate::law::{HandOver, LawInput, TrackingLaw, Vec2};
 
 /// With `adapt_in = "robot-region"`, the measured force [N] from which the
 /// person counts as touching the arm and theta_hat is held (the force
@@ -21,12 +25,15 @@ pub const ADAPT_FORCE_MAX_N: f64 = 1.0;
 /// The paper's law as a [`ControlLaw`].
 pub struct PaperLaw {
     ctl: TrackingLaw,
+    handover: HandOver,
 }
 
 impl PaperLaw {
     /// Wrap a configured law.
     pub fn new(ctl: TrackingLaw) -> Self {
-        PaperLaw { ctl }
+        let p = ctl.params();
+        let handover = HandOver::new(p.handover_s, p.yield_s);
+        PaperLaw { ctl, handover }
     }
     /// The law inside.
     pub fn inner(&self) -> &TrackingLaw {
@@ -42,14 +49,19 @@ impl ControlLaw for PaperLaw {
             qdot: Vec2::new(inp.qd[0], inp.qd[1]),
             psd: inp.psd.map(|x| Vec2::new(x[0], x[1])),
         };
+        // The hand-over (law/handover.rs): a hand holding the handle's
+        // enabling switch scales the robot region's potential down to zero,
+        // and its release blends it back in.
+        let blend = self.handover.step(inp.handle.enabling(), inp.dt);
         // adapt_in = "robot-region" also holds theta_hat while the force
-        // sensor reads a push: the update law models the arm, not the person.
-        let pushed =
-            self.ctl.params().adapt_in == AdaptIn::RobotRegion && inp.force[0].hypot(inp.force[1]) >= ADAPT_FORCE_MAX_N;
+        // sensor reads a push or a hand is on the handle: the update law
+        // models the arm, not the person.
+        let pushed = self.ctl.params().adapt_in == AdaptIn::RobotRegion
+            && (inp.force[0].hypot(inp.force[1]) >= ADAPT_FORCE_MAX_N || !blend.is_full());
         let out = if inp.torque_applied && !pushed {
-            self.ctl.step(&input, inp.dt)
+            self.ctl.step_blended(&input, blend, inp.dt)
         } else {
-            self.ctl.evaluate(&self.ctl.theta_hat(), &input)
+            self.ctl.evaluate_blended(&self.ctl.theta_hat(), &input, blend)
         };
         let v2 = |v: &Vec2| [v[0], v[1]];
         CycleOutput {

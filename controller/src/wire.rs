@@ -15,7 +15,8 @@
 use srx_driver::e2e::{E2eChecker, E2eStatus};
 use srx_driver::frame::{Frame, FrameKind};
 use srx_driver::messages::{
-    self as msg, ControllerCmdCommand, EcuStatusState, ForceSensorStatus, Message, PsdCameraSpotValid, TorqueCmdEnable,
+    self as msg, ControllerCmdCommand, EcuStatusState, ForceSensorHandleSwitch, ForceSensorStatus, Message,
+    PsdCameraSpotValid, TorqueCmdEnable,
 };
 use srx_driver::secoc::{self, Authenticator};
 
@@ -117,6 +118,60 @@ pub enum ForceStatus {
     Fault,
     /// No sensor fitted.
     NotAvailable,
+}
+
+/// `ForceSensor.HandleSwitch`: the 3-position enabling switch on the guiding
+/// handle (ISO 10218 hand guiding), read by the force sensor node. Only the
+/// middle position means a hand is on the handle and wants to guide; a
+/// released switch (also what a node without one sends: the bits are zero)
+/// and one squeezed past the middle (a person's panic grip) do not.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum HandleSwitch {
+    /// Position 1, released: no hand on the handle (or no switch fitted).
+    #[default]
+    Released,
+    /// Position 2, held in the middle: a hand is guiding the arm.
+    Enabling,
+    /// Position 3, pressed through: the person squeezed in alarm; a
+    /// protective stop (`Fault::HandlePressedThrough`).
+    PressedThrough,
+    /// The switch's channels disagree (or a value the DBC does not name):
+    /// treated as released.
+    Fault,
+}
+
+impl HandleSwitch {
+    /// Whether the switch says a hand is on the handle, guiding.
+    pub fn enabling(self) -> bool {
+        self == HandleSwitch::Enabling
+    }
+    /// The DBC's label.
+    pub fn name(self) -> &'static str {
+        match self {
+            HandleSwitch::Released => "Released",
+            HandleSwitch::Enabling => "Enabling",
+            HandleSwitch::PressedThrough => "PressedThrough",
+            HandleSwitch::Fault => "Fault",
+        }
+    }
+    /// The value of the generated message's signal.
+    pub fn to_signal(self) -> ForceSensorHandleSwitch {
+        match self {
+            HandleSwitch::Released => ForceSensorHandleSwitch::Released,
+            HandleSwitch::Enabling => ForceSensorHandleSwitch::Enabling,
+            HandleSwitch::PressedThrough => ForceSensorHandleSwitch::PressedThrough,
+            HandleSwitch::Fault => ForceSensorHandleSwitch::Fault,
+        }
+    }
+    /// From the generated message's signal (an unnamed raw value is `Fault`).
+    pub fn from_signal(s: ForceSensorHandleSwitch) -> Self {
+        match s {
+            ForceSensorHandleSwitch::Released => HandleSwitch::Released,
+            ForceSensorHandleSwitch::Enabling => HandleSwitch::Enabling,
+            ForceSensorHandleSwitch::PressedThrough => HandleSwitch::PressedThrough,
+            ForceSensorHandleSwitch::Fault | ForceSensorHandleSwitch::Other(_) => HandleSwitch::Fault,
+        }
+    }
 }
 
 /// `EcuStatus.State`.
@@ -237,6 +292,8 @@ pub enum SensorValue {
     ForceSensor {
         /// What the sensor says about its measurement.
         status: ForceStatus,
+        /// The guiding handle's enabling switch.
+        handle: HandleSwitch,
         /// Force (x, y) at the end effector in the base frame \[N\].
         f: [f64; 2],
     },
@@ -431,6 +488,7 @@ fn sensor_value(m: &Message) -> Option<SensorValue> {
                 ForceSensorStatus::Fault => ForceStatus::Fault,
                 ForceSensorStatus::NotAvailable | ForceSensorStatus::Other(_) => ForceStatus::NotAvailable,
             },
+            handle: HandleSwitch::from_signal(m.handle_switch()),
             f: [m.fx(), m.fy()],
         },
         Message::PsdCamera(m) => SensorValue::PsdCamera {

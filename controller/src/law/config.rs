@@ -26,6 +26,9 @@
 //!
 //! # adapt_in = "everywhere"    # or "robot-region": hold theta_hat in the human region
 //!                               # and while the force sensor reads a push
+//! # handover_s = 0.3            # handover.rs: the robot's drive blends back in over this
+//!                               # time after a hand lets go of the handle's enabling switch
+//! # yield_s = 0.05              # ... and out over this time when a hand takes it
 //!
 //! # [controller.law.friction]   # optional: adapt joint friction too (friction.rs)
 //! # l_f = [1.0, 1.0, 5.0, 5.0]  # diag L_f for (b_1, b_2, c_1, c_2)
@@ -67,6 +70,14 @@ fn default_pinv_threshold() -> f64 {
     0.05
 }
 fn default_pinv_damping() -> f64 {
+    0.05
+}
+
+fn default_handover_s() -> f64 {
+    0.3
+}
+
+fn default_yield_s() -> f64 {
     0.05
 }
 
@@ -139,6 +150,15 @@ pub struct LawConfig {
     /// (held while the end effector is in the human region or out of view).
     #[serde(default)]
     pub adapt_in: AdaptIn,
+    /// `handover_s`: after a hand lets go of the handle's enabling switch,
+    /// the robot region's drive blends back in over this time \[s\]
+    /// (handover.rs; 0: at once). Default 0.3.
+    #[serde(default = "default_handover_s")]
+    pub handover_s: f64,
+    /// `yield_s`: when a hand takes the handle, the robot region's drive
+    /// blends out over this time \[s\] (0: at once). Default 0.05.
+    #[serde(default = "default_yield_s")]
+    pub yield_s: f64,
     /// `friction`: adapt per-joint viscous and Coulomb friction too (the
     /// friction module); absent: the paper's regressor alone.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -283,6 +303,10 @@ pub struct LawParams {
     pub friction: Option<FrictionParams>,
     /// Where the update law runs.
     pub adapt_in: AdaptIn,
+    /// The hand-over's blend times back in and out \[s\] (handover.rs).
+    pub handover_s: f64,
+    /// See `handover_s`.
+    pub yield_s: f64,
 }
 
 fn positive(key: &'static str, v: f64) -> Result<f64, LawConfigError> {
@@ -423,6 +447,14 @@ impl LawConfig {
             ));
         }
         let pinv_damping = positive("controller.law.pinv_damping", self.pinv_damping)?;
+        for (key, v) in [
+            ("controller.law.handover_s", self.handover_s),
+            ("controller.law.yield_s", self.yield_s),
+        ] {
+            if !(v.is_finite() && (0.0..=5.0).contains(&v)) {
+                return Err(invalid(key, format!("must be a time from 0 to 5 s, got {v}")));
+            }
+        }
         let speed_limit = match self.reference_speed_limit {
             Some(v) => Some(SpeedLimit {
                 v_max: positive("controller.law.reference_speed_limit", v)?,
@@ -487,6 +519,8 @@ impl LawConfig {
             trajectory: self.trajectory,
             friction,
             adapt_in: self.adapt_in,
+            handover_s: self.handover_s,
+            yield_s: self.yield_s,
         })
     }
 

@@ -23,6 +23,9 @@
 //! - [`trajectory`]: the desired trajectory (setpoint or circle);
 //! - [`config`]: the `[controller.law]` section (serde), validation with typed
 //!   errors naming the key, and theorem 1's condition (19) as a warning;
+//! - [`handover`]: the hand-over between a hand on the handle's enabling
+//!   switch and the robot's drive (beta P in place of P, and why (15)-(16)
+//!   still hold);
 //! - [`tracking`]: the stateful [`TrackingLaw`] that holds theta_hat and does
 //!   one step per period.
 //!
@@ -53,6 +56,7 @@
 pub mod adaptive;
 pub mod config;
 pub mod friction;
+pub mod handover;
 pub mod potential;
 pub mod reference;
 pub mod region;
@@ -62,6 +66,7 @@ pub mod tracking;
 pub use srx_arm::trajectory;
 
 pub use config::{LawConfig, LawConfigError, LawWarning, Scenario, TaskSpace};
+pub use handover::{Blend, HandOver};
 pub use region::{Bounds, RegionFn};
 pub use tracking::{ActiveRegion, LawInput, LawOutput, TrackingLaw};
 pub use trajectory::{Desired, Trajectory};

@@ -23,6 +23,7 @@
 use super::adaptive::{kinetic_term, lyapunov, parameter_term, sliding, theta_hat_dot, torque_terms};
 use super::config::{AdaptIn, LawConfig, LawConfigError, LawParams, LawWarning, Scenario, TaskSpace};
 use super::friction::{self, FrictionTheta};
+use super::handover::Blend;
 use super::reference::{feedback, qddot_r, qdot_r};
 use super::region::RegionGeometry;
 use super::trajectory::Desired;
@@ -212,7 +213,13 @@ impl TrackingLaw {
     /// non-finite dt, or a non-finite theta_hat_dot (bad input), leaves
     /// theta_hat unchanged. Allocates nothing.
     pub fn step(&mut self, input: &LawInput, dt: f64) -> LawOutput {
-        let out = self.evaluate(&self.theta_hat, input);
+        self.step_blended(input, Blend::ROBOT, dt)
+    }
+
+    /// [`step`](Self::step) with the robot region's potential scaled by the
+    /// hand-over's beta ([`super::handover`]: a hand on the handle).
+    pub fn step_blended(&mut self, input: &LawInput, blend: Blend, dt: f64) -> LawOutput {
+        let out = self.evaluate_blended(&self.theta_hat, input, blend);
         let adapt = dt.is_finite()
             && dt > 0.0
             && match self.params.adapt_in {
@@ -255,6 +262,16 @@ impl TrackingLaw {
     /// theta_f_hat): tau and theta_hat_dot (no state change). For simulations
     /// that integrate theta_hat themselves.
     pub fn evaluate(&self, theta_hat: &Vec3, input: &LawInput) -> LawOutput {
+        self.evaluate_blended(theta_hat, input, Blend::ROBOT)
+    }
+
+    /// [`evaluate`](Self::evaluate) with the potential P of (7)/(9) scaled
+    /// by beta: Delta eps of (8)/(10) becomes beta Delta eps and its rate
+    /// beta_dot Delta eps + beta d(Delta eps)/dt, in (11) and (13) alike,
+    /// so that qddot_r stays the exact derivative of qdot_r and (16) holds
+    /// with the one extra term beta_dot P ([`super::handover`]). With
+    /// [`Blend::ROBOT`] the arithmetic is the paper's law's, bit for bit.
+    pub fn evaluate_blended(&self, theta_hat: &Vec3, input: &LawInput, blend: Blend) -> LawOutput {
         let p = &self.params;
         let q = &input.q;
         let qdot = &input.qdot;
@@ -288,7 +305,13 @@ impl TrackingLaw {
                     Scenario::HumanRobot => p.region_h.eval(&geom),
                     Scenario::RobotHuman => fe,
                 };
-                let err = p.gains.region_error(&fe, &fhe);
+                let mut err = p.gains.region_error(&fe, &fhe);
+                if !blend.is_full() {
+                    // P_beta = beta P: the hand-over (handover.rs).
+                    err.eps_dot = err.eps * blend.beta_dot + err.eps_dot * blend.beta;
+                    err.eps *= blend.beta;
+                    err.potential *= blend.beta;
+                }
                 let (f_h, region) = match p.scenario {
                     Scenario::HumanRobot => (
                         Some(fhe.f),

@@ -154,7 +154,8 @@ pub enum Fault {
         tolerance: f64,
     },
     /// A force on the tip above `controller.safety.contact_force_max_n`
-    /// while the law is in the robot region, where no hand is expected: a
+    /// while the law is in the robot region and no hand holds the handle's
+    /// enabling switch (nor let go of it within `enabling_grace_s`): a
     /// collision, or a person in the robot's way. Reaction: QuickStop.
     Contact {
         /// |F| \[N\].
@@ -162,6 +163,10 @@ pub enum Fault {
         /// The limit \[N\].
         limit: f64,
     },
+    /// The handle's 3-position enabling switch was squeezed past its middle
+    /// position (ISO 10218: the panic position of an enabling device).
+    /// Reaction: QuickStop.
+    HandlePressedThrough,
     /// The value of a sensor id that the law would use is older than
     /// `controller.safety.sample_age_max_s`. Reaction: TorqueOff when `id`
     /// is JointState or JointVelocity (the joint frames), else QuickStop.
@@ -370,6 +375,7 @@ impl Fault {
             | Fault::ForceLimit { .. }
             | Fault::TipSpeed { .. }
             | Fault::Contact { .. }
+            | Fault::HandlePressedThrough
             | Fault::TorqueOverLimit { .. }
             | Fault::TorqueNotFinite { .. }
             | Fault::EcuFault { .. }

@@ -26,8 +26,17 @@ pub struct SafetyLimits {
     pub tip_speed_damping: f64,
     /// The controller's link lengths l1, l2 for the tip speed \[m\].
     pub link_lengths: [f64; 2],
-    /// Largest |F| while the law is in the robot region \[N\].
+    /// Largest |F| while the law is in the robot region and no hand is on
+    /// the handle \[N\].
     pub contact_force_max: f64,
+    /// After the handle's enabling switch leaves its middle position, the
+    /// force at the tip still counts as the guiding hand's (not as contact)
+    /// for this many periods, and the tip-speed limit stays on in the robot
+    /// region this long after the last sign of a person (the grace).
+    pub enabling_grace_periods: u32,
+    /// A force |F| at least this large means somebody touches the arm: the
+    /// tip-speed limit then applies in the robot region too \[N\].
+    pub touch_force: f64,
     /// A sensor id with no valid frame for this many consecutive periods is a fault.
     pub missing_frame_periods: u32,
     /// The window for counting missing frames per id \[periods\], 1..=128.
@@ -100,6 +109,8 @@ impl Default for SafetyLimits {
             tip_speed_damping: 200.0,
             link_lengths: [0.35, 0.25],
             contact_force_max: 10.0,
+            enabling_grace_periods: 150,
+            touch_force: 2.0,
             missing_frame_periods: 3,
             missing_window_periods: 100,
             missing_max_in_window: 10,

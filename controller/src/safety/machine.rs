@@ -12,7 +12,7 @@ pub use enable::{FAULT_POWER_UP, Unmet};
 use super::encoder::EncoderCheck;
 use super::window::{Rejections, count_in_window};
 use super::{BusFault, Fault, SafetyLimits};
-use crate::wire::{Command, EcuState, EcuStatus, ForceStatus, SensorId};
+use crate::wire::{Command, EcuState, EcuStatus, ForceStatus, HandleSwitch, SensorId};
 
 /// The controller's safety state (recorded as is: `record::SafetyState`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -60,6 +60,8 @@ pub struct Observation {
     pub qd: Option<[f64; 2]>,
     /// Force and status of this cycle's ForceSensor, if fresh.
     pub force: Option<(ForceStatus, [f64; 2])>,
+    /// The handle's enabling switch in this cycle's ForceSensor, if fresh.
+    pub handle: Option<HandleSwitch>,
     /// Image coordinates of this cycle's PsdCamera, if fresh and seen.
     pub psd: Option<[f64; 2]>,
     /// The torque this cycle's echo (JointState.TauEcho1, JointVelocity.TauEcho2) says is applied, if both are fresh.
@@ -110,6 +112,13 @@ pub struct Safety {
     q: Option<[f64; 2]>,
     qd: Option<[f64; 2]>,
     force: Option<[f64; 2]>,
+    /// The latest handle switch (held across missing frames).
+    handle: HandleSwitch,
+    /// Periods since the switch last read Enabling (`None`: never).
+    since_enabling: Option<u32>,
+    /// Periods since the last sign of a person at the arm: the switch
+    /// Enabling or |F| >= `touch_force` (`None`: never).
+    since_person: Option<u32>,
     encoders: EncoderCheck,
     /// The torque command of the last cycle (zero unless Enabled), for the slew limit.
     last_tau: [f64; 2],
@@ -149,6 +158,9 @@ impl Safety {
             q: None,
             qd: None,
             force: None,
+            handle: HandleSwitch::Released,
+            since_enabling: None,
+            since_person: None,
             encoders: EncoderCheck::new(),
             last_tau: [0.0; 2],
             last_tip_speed: 0.0,
@@ -187,6 +199,41 @@ impl Safety {
     /// The tip speed |J_r(q) qdot| of the last [`Safety::limit_torque`] \[m/s\].
     pub fn tip_speed(&self) -> f64 {
         self.last_tip_speed
+    }
+
+    /// The handle's enabling switch as last received.
+    pub fn handle(&self) -> HandleSwitch {
+        self.handle
+    }
+
+    /// Whether the force at the tip counts as a guiding hand's: the
+    /// handle's switch is in its middle position now, or left it at most
+    /// `enabling_grace_periods` ago. Then there is no contact check.
+    pub fn guided(&self) -> bool {
+        self.since_enabling
+            .is_some_and(|n| n <= self.limits.enabling_grace_periods)
+    }
+
+    /// Whether a person may be at the arm: the switch held, or a force of
+    /// at least `touch_force`, now or within `enabling_grace_periods`. Then
+    /// the tip-speed limit applies in the robot region too.
+    pub fn person_near(&self) -> bool {
+        self.since_person
+            .is_some_and(|n| n <= self.limits.enabling_grace_periods)
+    }
+
+    /// Count the periods since the switch was held and since a person was
+    /// sensed (once per observed cycle).
+    fn track_person(&mut self) {
+        let tick = |n: Option<u32>| n.map(|n| n.saturating_add(1));
+        let enabling = self.handle.enabling();
+        let touched = self.force.is_some_and(|f| f[0].hypot(f[1]) >= self.limits.touch_force);
+        self.since_enabling = if enabling { Some(0) } else { tick(self.since_enabling) };
+        self.since_person = if enabling || touched {
+            Some(0)
+        } else {
+            tick(self.since_person)
+        };
     }
 
     /// The first enable condition that was not met in the last cycle.
@@ -336,6 +383,8 @@ impl Safety {
         self.q = obs.q.or(self.q);
         self.qd = obs.qd.or(self.qd);
         self.force = obs.force.map(|(_, f)| f).or(self.force);
+        self.handle = obs.handle.unwrap_or(self.handle);
+        self.track_person();
 
         // Faults that count in every state.
         if let Some(id) = obs.foreign_master {

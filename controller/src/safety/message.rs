@@ -76,12 +76,19 @@ impl fmt::Display for Fault {
                 tolerance,
             } => write!(
                 f,
-                "tip speed {speed:.3} m/s in the human region exceeds controller.safety.tip_speed_max_m_s = {limit} m/s \
-                 by more than tip_speed_tolerance_m_s = {tolerance} m/s (pushed harder than the speed limiter brakes)"
+                "tip speed {speed:.3} m/s where a person may be (the human region, a hand on the handle or a force at the tip) \
+                 exceeds controller.safety.tip_speed_max_m_s = {limit} m/s by more than tip_speed_tolerance_m_s = {tolerance} m/s \
+                 (pushed harder than the speed limiter brakes)"
+            ),
+            Fault::HandlePressedThrough => write!(
+                f,
+                "the handle's enabling switch was pressed through (its panic position, ISO 10218): protective stop; \
+                 release it and hold it in the middle to guide"
             ),
             Fault::Contact { force, limit } => write!(
                 f,
-                "contact in the robot region: |F| = {force:.1} N at the tip exceeds controller.safety.contact_force_max_n = {limit} N"
+                "contact in the robot region: |F| = {force:.1} N at the tip exceeds controller.safety.contact_force_max_n = {limit} N \
+                 and no hand holds the handle's enabling switch"
             ),
 
             // The encoders.

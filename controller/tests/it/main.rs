@@ -13,6 +13,7 @@ mod jitter_stats;
 mod last_gasp;
 mod law_closed_loop;
 mod law_gradients;
+mod law_handover;
 mod law_regions;
 mod law_speed_limit;
 mod paper_law;

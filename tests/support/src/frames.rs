@@ -3,7 +3,7 @@
 //! `TorqueCmd` (`srx_controller::wire`) and classifies what it receives; the
 //! ECU's side lives here, built from contract A's generated messages.
 
-use srx_controller::wire::{EcuState, EncodeError, ForceStatus};
+use srx_controller::wire::{EcuState, EncodeError, ForceStatus, HandleSwitch};
 use srx_driver::frame::Frame;
 use srx_driver::messages::{self as msg, EcuStatusState, ForceSensorStatus, PsdCameraSpotValid, TorqueCmdEnable};
 
@@ -29,15 +29,27 @@ pub fn joint_velocity_echo(cycle: u64, qd: [f64; 2], tau_echo2: f64) -> Result<F
         .to_frame())
 }
 
-/// `ForceSensor` for cycle `k`.
+/// `ForceSensor` for cycle `k`, the handle's enabling switch released.
 pub fn force_sensor(cycle: u64, status: ForceStatus, f: [f64; 2]) -> Result<Frame, EncodeError> {
+    force_sensor_with_handle(cycle, status, HandleSwitch::Released, f)
+}
+
+/// `ForceSensor` for cycle `k` with the handle's enabling switch in `handle`.
+pub fn force_sensor_with_handle(
+    cycle: u64,
+    status: ForceStatus,
+    handle: HandleSwitch,
+    f: [f64; 2],
+) -> Result<Frame, EncodeError> {
     let st = match status {
         ForceStatus::Ok => ForceSensorStatus::Ok,
         ForceStatus::Saturated => ForceSensorStatus::Saturated,
         ForceStatus::Fault => ForceSensorStatus::Fault,
         ForceStatus::NotAvailable => ForceSensorStatus::NotAvailable,
     };
-    Ok(msg::ForceSensor::new(st, f[0], f[1])?.sealed(cycle).to_frame())
+    Ok(msg::ForceSensor::new(st, handle.to_signal(), f[0], f[1])?
+        .sealed(cycle)
+        .to_frame())
 }
 
 /// `PsdCamera` for cycle `k`.

@@ -1,10 +1,12 @@
 //! The collaborative limits on the law's torque, in Enabled: the torque
-//! check, the tip speed in the human region and its speed limiter, contact
-//! in the robot region, and the slew limit ([`Safety::limit_torque`]).
+//! check, the tip speed wherever a person may be and its speed limiter,
+//! contact in the robot region when no hand holds the handle's enabling
+//! switch, and the slew limit ([`Safety::limit_torque`]).
 
 use super::{Safety, State, Verdict};
 use crate::law::ActiveRegion;
 use crate::safety::Fault;
+use crate::wire::HandleSwitch;
 
 /// Where the speed limiter's damping starts, as a fraction of the limit.
 const LIMITER_ONSET: f64 = 0.8;
@@ -48,12 +50,21 @@ impl Safety {
     /// the human region: the robot is passive there and a person guides it).
     /// Returns the torque to send and the fault verdict when one trips.
     ///
+    /// A person *may be at the arm* in the human region, and in the robot
+    /// region while the handle's enabling switch is held or a force of at
+    /// least `touch_force` is sensed, and for `enabling_grace_periods` after
+    /// either ([`Safety::person_near`]). The force is a *guiding hand's*
+    /// while the switch is held and for the same grace after it is
+    /// released ([`Safety::guided`]).
+    ///
     /// In `Enabled` (also in dry run, where nothing is sent):
-    /// 1. [`Safety::check_torque`] on `tau` (over `torque_max` or not finite: a fault);
-    /// 2. in the human region, the tip speed v = |J_r(q) qdot| (1) above
+    /// 1. [`Safety::check_torque`] on `tau` (over `torque_max` or not finite:
+    ///    a fault); the switch pressed through: [`Fault::HandlePressedThrough`];
+    /// 2. where a person may be, the tip speed v = |J_r(q) qdot| (1) above
     ///    `tip_speed_max + tip_speed_tolerance`: [`Fault::TipSpeed`];
-    ///    in the robot region, |F| above `contact_force_max`: [`Fault::Contact`];
-    /// 3. in the human region, the speed limiter adds
+    ///    in the robot region and not guided, |F| above `contact_force_max`:
+    ///    [`Fault::Contact`];
+    /// 3. where a person may be, the speed limiter adds
     ///    tau_lim = -c(v) J_r^T v_tip, c(v) = `tip_speed_damping` * min(1,
     ///    max(0, (v - 0.8 v_max) / (0.2 v_max)))^2, scaled by the largest
     ///    lambda in [0, 1] that keeps every |tau_i + lambda tau_lim_i| within
@@ -72,8 +83,13 @@ impl Safety {
         if let Some(v) = self.check_torque(tau) {
             return (tau, Some(v));
         }
+        if self.handle == HandleSwitch::PressedThrough {
+            return (tau, Some(self.trip(Fault::HandlePressedThrough)));
+        }
         let l = self.limits;
-        let human = region != ActiveRegion::Robot;
+        let robot = region == ActiveRegion::Robot;
+        // Where the collaborative speed limit holds: wherever a person may be.
+        let human = !robot || self.person_near();
         let mut out = tau;
         if let (Some(q), Some(qd)) = (self.q, self.qd) {
             let (v, j) = tip_velocity(l.link_lengths, q, qd);
@@ -111,7 +127,10 @@ impl Safety {
                 }
             }
         }
-        if !human && let Some(f) = self.force {
+        if robot
+            && !self.guided()
+            && let Some(f) = self.force
+        {
             let force = f[0].hypot(f[1]);
             if force > l.contact_force_max {
                 return (
@@ -134,6 +153,7 @@ impl Safety {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::safety::Observation;
     use crate::safety::SafetyLimits;
     use crate::safety::test_support::{assert_trips, enabled, good, moving};
     use crate::wire::{Command, EcuState, ForceStatus};
@@ -261,6 +281,111 @@ mod tests {
         let f = assert_trips(s.limit_torque([0.0, 0.0], ActiveRegion::Robot).1.unwrap(), false);
         assert!(matches!(f, Fault::Contact { limit: 10.0, .. }), "{f:?}");
         assert!(f.to_string().contains("contact_force_max_n = 10 N"), "{f}");
+    }
+
+    /// An Enabled machine observing `f` at the tip and the switch in `handle`.
+    fn with_hand(s: &mut Safety, k: u64, f: [f64; 2], handle: HandleSwitch) {
+        let mut o = good(k, Some(EcuState::Enabled));
+        o.force = Some((ForceStatus::Ok, f));
+        o.handle = Some(handle);
+        s.observe(&o);
+    }
+
+    #[test]
+    fn a_held_enabling_switch_makes_the_force_guidance_until_the_grace_after_release() {
+        let (mut s, mut k) = enabled(false);
+        let grace = s.limits().enabling_grace_periods as u64;
+        // 20 N in the robot region with the switch held: guidance, no contact.
+        for _ in 0..50 {
+            with_hand(&mut s, k, [0.0, 20.0], HandleSwitch::Enabling);
+            assert!(s.limit_torque([0.0, 0.0], ActiveRegion::Robot).1.is_none());
+            k += 1;
+        }
+        // Released, the hand still on it: guidance for the grace, then contact.
+        for i in 0..grace {
+            with_hand(&mut s, k, [0.0, 20.0], HandleSwitch::Released);
+            assert!(s.guided(), "{i}");
+            assert!(s.limit_torque([0.0, 0.0], ActiveRegion::Robot).1.is_none(), "{i}");
+            k += 1;
+        }
+        with_hand(&mut s, k, [0.0, 20.0], HandleSwitch::Released);
+        let f = assert_trips(s.limit_torque([0.0, 0.0], ActiveRegion::Robot).1.unwrap(), false);
+        assert!(matches!(f, Fault::Contact { .. }), "{f:?}");
+        // Never held: the contact check applies at once, as before.
+        let (mut s, k) = enabled(false);
+        with_hand(&mut s, k, [0.0, 20.0], HandleSwitch::Released);
+        assert!(matches!(
+            assert_trips(s.limit_torque([0.0, 0.0], ActiveRegion::Robot).1.unwrap(), false),
+            Fault::Contact { .. }
+        ));
+        // A switch in Fault counts as released.
+        let (mut s, k) = enabled(false);
+        with_hand(&mut s, k, [0.0, 20.0], HandleSwitch::Fault);
+        assert!(s.limit_torque([0.0, 0.0], ActiveRegion::Robot).1.is_some());
+    }
+
+    #[test]
+    fn the_tip_speed_limit_holds_in_the_robot_region_while_a_person_may_be_there() {
+        let qd = qd_for_tip_speed(0.3);
+        let fast = |s: &mut Safety, k, f, handle| {
+            let mut o = moving(k, [0.1, 0.2], qd);
+            o.force = Some((ForceStatus::Ok, f));
+            o.handle = Some(handle);
+            s.observe(&o);
+            s.limit_torque([0.0, 0.0], ActiveRegion::Robot).1
+        };
+        // No hand, no touch: the robot region's own speed is not limited here.
+        let (mut s, k) = enabled(false);
+        assert!(fast(&mut s, k, [0.5, 0.0], HandleSwitch::Released).is_none());
+        // The switch held, or a touch of 2 N or more: the same TipSpeed fault.
+        for (f, handle) in [
+            ([0.0, 0.0], HandleSwitch::Enabling),
+            ([2.5, 0.0], HandleSwitch::Released),
+        ] {
+            let (mut s, k) = enabled(false);
+            let v = fast(&mut s, k, f, handle).expect("a fault");
+            assert!(
+                matches!(assert_trips(v, false), Fault::TipSpeed { .. }),
+                "{f:?} {handle:?}"
+            );
+        }
+        // And the limiter brakes there (near the limit, within the tolerance).
+        let (mut s, k) = enabled(false);
+        let qd = qd_for_tip_speed(0.24);
+        let mut o = moving(k, [0.1, 0.2], qd);
+        o.handle = Some(HandleSwitch::Enabling);
+        s.observe(&o);
+        let (out, fault) = s.limit_torque([0.0, 0.0], ActiveRegion::Robot);
+        assert!(fault.is_none());
+        assert!(out[0] * qd[0] + out[1] * qd[1] < 0.0, "{out:?}");
+        // The grace after the person is gone, then not limited again.
+        let (mut s, mut k) = enabled(false);
+        // At rest (a moving arm with a fixed q would be an encoder mismatch).
+        let slow = [0.0, 0.0];
+        let mut o = moving(k, [0.1, 0.2], slow);
+        o.handle = Some(HandleSwitch::Enabling);
+        s.observe(&o);
+        k += 1;
+        let released = |k| Observation {
+            handle: Some(HandleSwitch::Released),
+            ..moving(k, [0.1, 0.2], slow)
+        };
+        for _ in 0..s.limits().enabling_grace_periods {
+            s.observe(&released(k));
+            assert!(s.person_near());
+            k += 1;
+        }
+        s.observe(&released(k));
+        assert!(!s.person_near());
+    }
+
+    #[test]
+    fn the_switch_pressed_through_is_a_protective_stop() {
+        let (mut s, k) = enabled(false);
+        with_hand(&mut s, k, [0.0, 1.0], HandleSwitch::PressedThrough);
+        let f = assert_trips(s.limit_torque([0.0, 0.0], ActiveRegion::Human).1.unwrap(), false);
+        assert_eq!(f, Fault::HandlePressedThrough);
+        assert_eq!(f.reaction().command(), Command::QuickStop);
     }
 
     #[test]
