@@ -542,6 +542,7 @@ impl SimEcu {
                 } else {
                     ForceSensorStatus::Ok
                 },
+                force.handle,
                 fit(force.f[0], &ForceSensor::FX),
                 fit(force.f[1], &ForceSensor::FY),
             )

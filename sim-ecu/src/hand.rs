@@ -16,6 +16,12 @@
 //!   constant [`DECAY_TIME_S`] (a client that vanished mid-push does not
 //!   leave its force on the arm, nor yank it off in one step).
 //!
+//! - `enabling` (true while the page's hold button or space bar is held):
+//!   the guiding handle's 3-position enabling switch in its middle position,
+//!   sent to the controller in `ForceSensor.HandleSwitch`. It is independent
+//!   of the force (a hand may hold the switch without pulling); a client that
+//!   lets go or goes stale releases it too.
+//!
 //! Several clients may be connected: the last writer wins, and a release
 //! counts only from the client that holds the arm (a second page that merely
 //! watches cannot drop what the first one holds).
@@ -71,6 +77,10 @@ pub struct HandInput {
     y: AtomicU64,
     holder: AtomicU64,
     sent_ns: AtomicU64,
+    /// The client holding the enabling switch (0: released).
+    enabling: AtomicU64,
+    /// When the enabling client last said so (its own stale clock).
+    enabling_ns: AtomicU64,
 }
 
 impl Default for HandInput {
@@ -84,6 +94,8 @@ impl Default for HandInput {
             y: AtomicU64::new(0),
             holder: AtomicU64::new(0),
             sent_ns: AtomicU64::new(0),
+            enabling: AtomicU64::new(0),
+            enabling_ns: AtomicU64::new(0),
         }
     }
 }
@@ -121,11 +133,40 @@ impl HandInput {
         }
     }
 
-    /// Client `client` lets go; ignored unless it holds the arm.
+    /// Client `client` lets go; ignored unless it holds the arm. A client
+    /// that lets go of the arm lets go of the enabling switch too.
     pub fn release(&self, client: u64) {
         if self.holder.load(Ordering::Acquire) == client {
             self.write(MODE_RELEASED, [0.0; 2], 0);
         }
+        self.set_enabling(client, false);
+    }
+
+    /// Client `client` (> 0) holds the handle's enabling switch in its
+    /// middle position (`on`) or lets go of it (ignored unless it holds it).
+    /// Repeat `on` at least every [`STALE_AFTER_S`]: a silent switch is released.
+    pub fn set_enabling(&self, client: u64, on: bool) {
+        if on && client > 0 {
+            self.enabling.store(client, Ordering::Release);
+            self.enabling_ns.store(self.now_ns(), Ordering::Release);
+        } else if !on {
+            let _ = self
+                .enabling
+                .compare_exchange(client, 0, Ordering::AcqRel, Ordering::Acquire);
+        }
+    }
+
+    /// Whether someone holds the enabling switch now (and said so within
+    /// [`STALE_AFTER_S`], or is also the one holding the arm and not stale).
+    pub fn enabling(&self) -> bool {
+        let client = self.enabling.load(Ordering::Acquire);
+        if client == 0 {
+            return false;
+        }
+        let since = self.now_ns().saturating_sub(self.enabling_ns.load(Ordering::Acquire));
+        let state = self.read();
+        let fresh_hold = state.holder == client && state.age_s <= STALE_AFTER_S;
+        since as f64 * 1e-9 <= STALE_AFTER_S || fresh_hold
     }
 
     /// The latest command, never torn: retried while a writer is mid-write.
@@ -215,6 +256,12 @@ impl RemoteHand {
         self.last
     }
 
+    /// Whether the person holds the handle's enabling switch
+    /// ([`HandInput::enabling`]).
+    pub fn enabling(&self) -> bool {
+        self.input.enabling()
+    }
+
     /// The pointer, if someone is holding the arm by it.
     pub fn hand_point(&self) -> Option<[f64; 2]> {
         match self.input.read().command {
@@ -282,6 +329,35 @@ mod tests {
         assert_eq!(input.read().holder, 2, "last writer wins");
         input.release(2);
         assert_eq!(h.force(&Vec2::zeros(), &Vec2::zeros(), 0.001), Vec2::zeros());
+    }
+
+    #[test]
+    fn the_enabling_switch_is_held_by_one_client_and_released_by_it_or_by_letting_go() {
+        let (input, h) = hand();
+        assert!(!h.enabling(), "released at first");
+        input.set_enabling(1, true);
+        assert!(h.enabling());
+        input.set_enabling(2, false);
+        assert!(h.enabling(), "another client cannot release it");
+        input.set_enabling(1, false);
+        assert!(!h.enabling());
+        input.set_enabling(1, true);
+        input.set_force(1, [5.0, 0.0]);
+        input.release(1);
+        assert!(!h.enabling(), "letting go of the arm releases the switch");
+    }
+
+    #[test]
+    fn a_silent_enabling_switch_is_released() {
+        let (input, h) = hand();
+        input.set_enabling(1, true);
+        std::thread::sleep(std::time::Duration::from_secs_f64(STALE_AFTER_S + 0.05));
+        assert!(!h.enabling());
+        // Still dragging (fresh hand messages) keeps it held.
+        input.set_enabling(1, true);
+        std::thread::sleep(std::time::Duration::from_secs_f64(STALE_AFTER_S + 0.05));
+        input.set_hand(1, [0.1, 0.0]);
+        assert!(h.enabling());
     }
 
     #[test]

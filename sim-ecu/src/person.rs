@@ -56,6 +56,11 @@
 //! - `None`: hands off.
 //!
 //! Decisions (in view? close to the goal?) are taken on the delayed perception too.
+//!
+//! The person holds the guiding handle's 3-position enabling switch (ISO
+//! 10218 hand guiding) in its middle position exactly while guiding
+//! ([`Person::enabling`]); letting go releases it at once, while the force
+//! itself relaxes with the muscle's time constant.
 
 use crate::config::{CameraConfig, ImpedanceAdaptConfig, PersonConfig, PersonTask};
 use crate::plant::{flush_tiny, v2};
@@ -180,6 +185,13 @@ impl Person {
     /// What the person is doing now.
     pub fn phase(&self) -> PersonPhase {
         self.phase
+    }
+
+    /// Whether the person holds the guiding handle's enabling switch in its
+    /// middle position: exactly while guiding (hand on). Letting go releases
+    /// the switch at once, while the force relaxes with `muscle_time_s`.
+    pub fn enabling(&self) -> bool {
+        self.phase == PersonPhase::Guiding
     }
 
     /// The force the person applies to the end effector now \[N\] (base frame).

@@ -4,7 +4,9 @@
 //!   joint velocity an ECU reports: the difference of consecutive quantised
 //!   positions over one internal step, through a first-order low-pass;
 //! - [`ForceSensor`]: the person's force at the end effector with bias,
-//!   Gaussian noise and a range beyond which it clips and reports Saturated;
+//!   Gaussian noise and a range beyond which it clips and reports Saturated,
+//!   and the guiding handle's enabling switch, which the same sensor node
+//!   reads (held while the person guides);
 //! - [`PsdCamera`]: the image position x_I = k R(phi) r + o of the end
 //!   effector's light spot with Gaussian noise, or "not seen" outside the
 //!   field of view.
@@ -18,6 +20,7 @@ use crate::plant::{flush_tiny, v2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use srx_arm::model::{Camera, Vec2};
+use srx_driver::messages::ForceSensorHandleSwitch;
 
 /// Standard-normal samples from a seeded ChaCha8 stream (Box-Muller).
 #[derive(Clone, Debug)]
@@ -109,6 +112,10 @@ pub struct ForceReading {
     pub f: Vec2,
     /// True when an axis clipped.
     pub saturated: bool,
+    /// The guiding handle's 3-position enabling switch, which the force
+    /// sensor node reads and sends in the same E2E-protected frame
+    /// (`ForceSensor.HandleSwitch`).
+    pub handle: ForceSensorHandleSwitch,
 }
 
 /// The force sensor at the end effector.
@@ -131,8 +138,9 @@ impl ForceSensor {
         }
     }
 
-    /// Measure the true force `f` \[N\].
-    pub fn measure(&mut self, f: &Vec2) -> ForceReading {
+    /// Measure the true force `f` \[N\], with the handle's switch held in
+    /// its middle position (`enabling`) or released.
+    pub fn measure(&mut self, f: &Vec2, enabling: bool) -> ForceReading {
         let mut out = Vec2::zeros();
         let mut saturated = false;
         for i in 0..2 {
@@ -142,7 +150,16 @@ impl ForceSensor {
             }
             out[i] = v.clamp(-self.range, self.range);
         }
-        ForceReading { f: out, saturated }
+        let handle = if enabling {
+            ForceSensorHandleSwitch::Enabling
+        } else {
+            ForceSensorHandleSwitch::Released
+        };
+        ForceReading {
+            f: out,
+            saturated,
+            handle,
+        }
     }
 }
 
@@ -267,9 +284,11 @@ mod tests {
             ..SensorConfig::default()
         };
         let mut s = ForceSensor::new(&cfg, Gaussian::new(1, 0));
-        let r = s.measure(&Vec2::new(10.0, -5.0));
+        let r = s.measure(&Vec2::new(10.0, -5.0), false);
         assert!(!r.saturated && r.f == Vec2::new(10.0, -5.0));
-        let r = s.measure(&Vec2::new(40.0, -5.0));
+        assert_eq!(r.handle, ForceSensorHandleSwitch::Released);
+        let r = s.measure(&Vec2::new(40.0, -5.0), true);
         assert!(r.saturated && r.f == Vec2::new(30.0, -5.0));
+        assert_eq!(r.handle, ForceSensorHandleSwitch::Enabling);
     }
 }

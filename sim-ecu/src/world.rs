@@ -60,6 +60,8 @@ pub struct World {
     person_every: u64,
     hand: Option<RemoteHand>,
     f_person: Vec2,
+    /// Whether the person holds the handle's enabling switch (in the middle).
+    enabling: bool,
     tau_applied: Vec2,
 }
 
@@ -79,6 +81,7 @@ impl World {
             person_every,
             hand: None,
             f_person: Vec2::zeros(),
+            enabling: false,
             tau_applied: Vec2::zeros(),
         }
     }
@@ -133,6 +136,10 @@ impl World {
                 Some(h) => h.force(&r, &v, self.plant.dt() * self.person_every as f64),
                 None => self.person.update(&r, &v),
             };
+            self.enabling = match self.hand.as_ref() {
+                Some(h) => h.enabling(),
+                None => self.person.enabling(),
+            };
         }
         self.tau_applied = self.plant.saturate(tau_cmd);
         self.plant.step(&self.tau_applied, &self.f_person);
@@ -156,9 +163,14 @@ impl World {
         self.encoders.velocity()
     }
 
-    /// Sample the force sensor (draws noise).
+    /// Whether the person holds the handle's enabling switch now.
+    pub fn enabling(&self) -> bool {
+        self.enabling
+    }
+
+    /// Sample the force sensor (draws noise) and read the handle's switch.
     pub fn sample_force(&mut self) -> ForceReading {
-        self.force.measure(&self.f_person)
+        self.force.measure(&self.f_person, self.enabling)
     }
 
     /// Sample the PSD camera (draws noise when the spot is seen).

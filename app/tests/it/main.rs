@@ -9,6 +9,7 @@ mod cycle_sim_ecu;
 mod demo_determinism;
 mod fed_fuzz_inputs;
 mod foxglove_scene;
+mod hand_guiding;
 mod plot_figures;
 mod replay_bad_input;
 mod replay_demo;

@@ -113,6 +113,7 @@ impl LiveHub {
             PersonMessage::Hand(p) => self.hand.set_hand(client, p),
             PersonMessage::Force(f) => self.hand.set_force(client, f),
             PersonMessage::Release => self.hand.release(client),
+            PersonMessage::Enabling(on) => self.hand.set_enabling(client, on),
         }
     }
 

@@ -5,8 +5,9 @@
 //!   as JSON), then the `state` message ([`StateMessage`]) at [`STREAM_HZ`];
 //!   an `error` message ([`error_message`]) answers a message it cannot take;
 //! - page to server: one JSON text message per action ([`PersonMessage`]):
-//!   `{"hand_m": [x, y]}`, `{"force_n": [fx, fy]}` or `{"release": true}`,
-//!   at most [`MAX_MESSAGE_BYTES`] long.
+//!   `{"hand_m": [x, y]}`, `{"force_n": [fx, fy]}`, `{"release": true}` or
+//!   `{"enabling": true|false}` (the handle's enabling switch held or let go;
+//!   repeated while held), at most [`MAX_MESSAGE_BYTES`] long.
 
 use super::view::{ControlView, PlantView};
 use crate::hand::{HandCommand, HandState};
@@ -27,6 +28,9 @@ pub enum PersonMessage {
     Force([f64; 2]),
     /// `{"release": true}`: let go.
     Release,
+    /// `{"enabling": true|false}`: the guiding handle's enabling switch held
+    /// in its middle position, or let go.
+    Enabling(bool),
 }
 
 /// Why a message from the page is refused, in words the sender can act on
@@ -40,7 +44,7 @@ pub enum PersonMessageError {
     #[error("a message is a JSON object: {{\"hand_m\": [x, y]}}, {{\"force_n\": [fx, fy]}} or {{\"release\": true}}")]
     NotAnObject,
     /// An object without exactly one key.
-    #[error("a message has exactly one key: hand_m, force_n or release")]
+    #[error("a message has exactly one key: hand_m, force_n, release or enabling")]
     NotOneKey,
     /// `hand_m` or `force_n` is not an array of two numbers.
     #[error("{key} is an array of two numbers")]
@@ -57,8 +61,11 @@ pub enum PersonMessageError {
     /// `release` is anything but `true`.
     #[error("release takes true")]
     ReleaseNotTrue,
+    /// `enabling` is not a boolean.
+    #[error("enabling takes true (held) or false (let go)")]
+    EnablingNotBool,
     /// A key the protocol does not have.
-    #[error("unknown key {0:?}: use hand_m, force_n or release")]
+    #[error("unknown key {0:?}: use hand_m, force_n, release or enabling")]
     UnknownKey(String),
 }
 
@@ -92,6 +99,10 @@ pub fn parse_person_message(text: &str) -> Result<PersonMessage, PersonMessageEr
             Some(true) => Ok(PersonMessage::Release),
             _ => Err(PersonMessageError::ReleaseNotTrue),
         },
+        "enabling" => v
+            .as_bool()
+            .map(PersonMessage::Enabling)
+            .ok_or(PersonMessageError::EnablingNotBool),
         _ => Err(PersonMessageError::UnknownKey(k.clone())),
     }
 }
