@@ -351,8 +351,9 @@ fn a_frozen_joint_state_with_a_valid_crc_and_counter_faults_while_the_arm_moves(
 #[test]
 fn the_torque_sent_changes_by_at_most_the_slew_limit_per_cycle() {
     // Setpoint: the law asks for 6.4 N m at once when the arm is enabled.
-    // Visual tracking: its torque steps by 6.3 N m within 2 ms where the spot
-    // enters the view (1.45 s), and the PSD noise moves it by a few N m.
+    // Visual tracking: its torque stepped by 6.3 N m within 2 ms where the
+    // spot entered the view (1.45 s) before the hand-over; the PSD noise
+    // moves it by a few N m.
     for (e, seconds) in [(Experiment::Setpoint, 1.0), (Experiment::VisualTracking, 2.5)] {
         let r = run(e.file_name(), &e.text(), seconds, None, Tamper::None);
         assert_eq!(r.result.outcome, Outcome::Completed, "{}", e.file_name());
@@ -381,7 +382,12 @@ fn the_torque_sent_changes_by_at_most_the_slew_limit_per_cycle() {
                 slew[j]
             );
         }
-        // The limit did act.
-        assert!(limited > 0, "{}", e.file_name());
+        // The limit did act (at Enable in experiment 2; in experiment 1 the
+        // step where the spot entered the view is gone: the model person
+        // holds the handle's enabling switch there and the robot's drive
+        // blends in smoothly after it lets go, law/handover.rs).
+        if e == Experiment::Setpoint {
+            assert!(limited > 0, "{}", e.file_name());
+        }
     }
 }

@@ -40,10 +40,14 @@ use std::time::Duration;
 /// The collaborative tip-speed limit of the shipped files \[m/s\].
 const LIMIT: f64 = 0.25;
 
+/// The scripted hand takes hold from this cycle on: 0.5 s, after the arm is
+/// enabled (Enable needs a force below 5 N) and the torque has ramped in.
+const HOLD_FROM: u64 = 250;
+
 /// What the scripted hand does.
 #[derive(Clone, Copy, Debug)]
 struct Pull {
-    /// The force from the first cycle on \[N\].
+    /// The force from [`HOLD_FROM`] on \[N\].
     force: [f64; 2],
     /// Whether the hand holds the enabling switch while it pulls.
     enabling: bool,
@@ -69,7 +73,9 @@ impl Bus for HandBus {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
         if let Some(k) = frames::decode_sync(frame) {
             self.cycle = u64::from(k);
-            if let Some(p) = self.pull {
+            if let Some(p) = self.pull
+                && self.cycle >= HOLD_FROM
+            {
                 let released = self.entry.is_some_and(|e| self.cycle >= e + p.release_after_entry);
                 if released {
                     self.hand.release(1);
