@@ -10,6 +10,7 @@ mod demo_determinism;
 mod demo_terminal;
 mod fed_fuzz_inputs;
 mod foxglove_scene;
+mod hand_guiding;
 mod mit_experiments;
 mod not_enabled;
 mod odrive_backend;

@@ -340,6 +340,7 @@ impl MitArm {
                 } else {
                     ForceSensorStatus::Ok
                 },
+                force.handle,
                 fit(force.f[0], &ForceSensor::FX),
                 fit(force.f[1], &ForceSensor::FY),
             )

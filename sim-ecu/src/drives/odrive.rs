@@ -404,6 +404,7 @@ impl OdriveArm {
             } else {
                 ForceSensorStatus::Ok
             },
+            force.handle,
             fit(force.f[0], &ForceSensor::FX),
             fit(force.f[1], &ForceSensor::FY),
         );

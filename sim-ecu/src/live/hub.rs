@@ -263,6 +263,7 @@ impl LiveHub {
             PersonMessage::Start => return Err("the run has already started"),
             PersonMessage::SeenEnd if phase == RunPhase::Ended => self.end_seen.store(true, Ordering::Release),
             PersonMessage::SeenEnd => return Err("the run has not ended yet"),
+            PersonMessage::Enabling(on) => self.hand.set_enabling(client, on),
         }
         Ok(())
     }

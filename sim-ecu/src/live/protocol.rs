@@ -8,9 +8,10 @@
 //!   and the summary's figures;
 //! - page to server: one JSON text message per action ([`PersonMessage`]):
 //!   `{"hand_m": [x, y]}`, `{"force_n": [fx, fy]}`, `{"release": true}`,
-//!   `{"start": true}` (the person is there: the run may begin) or
-//!   `{"seen_end": true}` (the page has shown the end: the server may go),
-//!   at most [`MAX_MESSAGE_BYTES`] long.
+//!   `{"start": true}` (the person is there: the run may begin),
+//!   `{"seen_end": true}` (the page has shown the end: the server may go) or
+//!   `{"enabling": true|false}` (the handle's enabling switch held or let go;
+//!   repeated while held), at most [`MAX_MESSAGE_BYTES`] long.
 
 use super::view::{ControlView, PlantView, RunPhase};
 use crate::hand::{HandCommand, HandState};
@@ -39,6 +40,9 @@ pub enum PersonMessage {
     Start,
     /// `{"seen_end": true}`: the page has shown the run's end.
     SeenEnd,
+    /// `{"enabling": true|false}`: the guiding handle's enabling switch held
+    /// in its middle position, or let go.
+    Enabling(bool),
 }
 
 /// Why a message from the page is refused, in words the sender can act on
@@ -52,7 +56,7 @@ pub enum PersonMessageError {
     #[error("a message is a JSON object: {{\"hand_m\": [x, y]}}, {{\"force_n\": [fx, fy]}} or {{\"release\": true}}")]
     NotAnObject,
     /// An object without exactly one key.
-    #[error("a message has exactly one key: hand_m, force_n or release")]
+    #[error("a message has exactly one key: hand_m, force_n, release or enabling")]
     NotOneKey,
     /// `hand_m` or `force_n` is not an array of two numbers.
     #[error("{key} is an array of two numbers")]
@@ -75,8 +79,11 @@ pub enum PersonMessageError {
         /// The key.
         key: &'static str,
     },
+    /// `enabling` is not a boolean.
+    #[error("enabling takes true (held) or false (let go)")]
+    EnablingNotBool,
     /// A key the protocol does not have.
-    #[error("unknown key {0:?}: use hand_m, force_n, release, start or seen_end")]
+    #[error("unknown key {0:?}: use hand_m, force_n, release, start, seen_end or enabling")]
     UnknownKey(String),
 }
 
@@ -122,6 +129,10 @@ pub fn parse_person_message(text: &str) -> Result<PersonMessage, PersonMessageEr
         "release" => only_true("release", v, PersonMessage::Release),
         "start" => only_true("start", v, PersonMessage::Start),
         "seen_end" => only_true("seen_end", v, PersonMessage::SeenEnd),
+        "enabling" => v
+            .as_bool()
+            .map(PersonMessage::Enabling)
+            .ok_or(PersonMessageError::EnablingNotBool),
         _ => Err(PersonMessageError::UnknownKey(k.clone())),
     }
 }
