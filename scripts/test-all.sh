@@ -7,7 +7,8 @@
 #      python-can, mcap, asammdf, cryptography) -- network-bound, so it overlaps
 #      the CPU-bound steps 1 and 2;
 #   1. formatting and lints (cargo fmt --check, clippy -D warnings), and
-#      srx-protocol built alone without std;
+#      srx-protocol and srx-ecu-core built alone without std, and
+#      srx-ecu-core's object code checked for panic entry points;
 #   2. building every test binary and the release binaries the VM runs use;
 #   3. the peer cross-checks (scripts/peers.sh: cantools, python-can, asammdf,
 #      cryptography);
@@ -60,6 +61,13 @@ cargo clippy --workspace --all-targets -- -D warnings
 # only a build of the crate by itself shows a std dependency creeping in).
 step "srx-protocol without std (cargo build -p srx-protocol --no-default-features)"
 cargo build -q -p srx-protocol --no-default-features
+
+# The ECU's state machine is what a board's firmware links too: no std, and
+# no panic entry point left in its object code (release, panic = "abort").
+step "srx-ecu-core without std (cargo build -p srx-ecu-core --no-default-features)"
+cargo build -q -p srx-ecu-core --no-default-features
+step "srx-ecu-core cannot panic (scripts/check-no-panic.sh)"
+bash scripts/check-no-panic.sh
 
 step "building the test binaries and the VM runs' release binaries"
 cargo test --workspace --no-run -q

@@ -236,7 +236,10 @@ impl Frame {
         if self.kind == FrameKind::Remote {
             &[]
         } else {
-            &self.data[..self.len as usize]
+            // `len` is at most 64 by construction; `get` leaves no panic path
+            // in the code of a caller this is inlined into (srx-ecu-core's
+            // check-no-panic.sh).
+            self.data.get(..usize::from(self.len)).unwrap_or(&[])
         }
     }
 
