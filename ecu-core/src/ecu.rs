@@ -234,6 +234,13 @@ impl Ecu {
         self
     }
 
+    /// The same ECU with its counters starting at `counters` (a count kept
+    /// across a restart, or a check of the saturation near `u32::MAX`).
+    pub fn with_counters(mut self, counters: Counters) -> Ecu {
+        self.counters = counters;
+        self
+    }
+
     /// Whether the ECU authenticates commands.
     pub fn authenticates(&self) -> bool {
         self.auth.is_some()

@@ -1,0 +1,685 @@
+//! The core's state machine explored exhaustively with the `stateright` model
+//! checker, against the contract's invariants (docs/ecu-contract.md), and a
+//! deliberately broken variant per invariant that the checker must catch.
+//!
+//! A state of the model is the real [`Ecu`] (cloned, never re-implemented)
+//! plus its surroundings: the model's clock, the bus's last Sync cycle and
+//! command Sequence, the last fresh commands sent (for repeats and replays),
+//! the arm (still or moving), the encoders (valid or faulty), and ghost
+//! variables the properties read: what the ECU showed before the last action,
+//! the last action, when a TorqueCmd was last accepted and when the quick stop
+//! began. Two states are the same when their `Debug` texts are (every field
+//! of the core, with its absolute times): no abstraction can merge states
+//! whose futures differ.
+//!
+//! Actions: every ControllerCmd (fresh, a repeat of the last, a replay of an
+//! older one, forged), TorqueCmd (on time, twice, late, forged, over the
+//! limit, Enable Off), a Sync (or none: Syncs stop whenever the model chooses
+//! other actions), the arm starting or stopping, an encoder fault, and the
+//! passage of time in four steps (less than a period, a period, the watchdog
+//! timeout, the stop time), each followed by the ECU's tick.
+//!
+//! The bounded depth runs in the test command (`SRX_MODEL_DEPTH`, default
+//! below); `scripts/model-check.sh` runs it deeper and prints the numbers.
+
+use crate::bus;
+use srx_ecu_core::{Counters, Ecu, EcuConfig, Encoders, Frames, StopMode};
+use srx_protocol::frame::{Frame, Timestamp};
+use srx_protocol::messages::{
+    ControllerCmdCommand as Cmd, EcuStatusFaultCode as Code, EcuStatusState as St, TorqueCmdEnable,
+};
+use srx_protocol::secoc::Authenticator;
+use stateright::{Checker, HasDiscoveries, Model, Property};
+use std::hash::{Hash, Hasher};
+
+const MS: u64 = 1_000_000;
+/// The contract's stop time: the longest a quick stop brakes before torque off.
+const STOP_TIME_NS: u64 = 500 * MS;
+/// The depth the test command explores from each starting state.
+const DEFAULT_DEPTH: usize = 3;
+
+/// The ECU's configuration in the model: the defaults (1 ms, 3 periods, SS1).
+fn config() -> EcuConfig {
+    EcuConfig::default()
+}
+
+/// A deliberately broken ECU (or shell around it): each must break one
+/// invariant, and the checker must find the counterexample.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Mutant {
+    /// The real core, untouched.
+    None,
+    /// A shell that keeps a holding torque in Ready (torque while not Enabled).
+    HoldTorqueInReady,
+    /// A shell that resets a latched fault by itself on every Sync (the latch).
+    ResetsBySelf,
+    /// A view that reports the latest cause in Estop, not the first.
+    LatestCause,
+    /// A shell that ticks the core only on Syncs: the watchdog stands still when they stop.
+    WatchdogOnBusTime,
+    /// A shell that repairs the CRC of every frame before the core sees it (forgeries accepted).
+    RepairsCrc,
+    /// A core configured to coast (torque off at once) instead of braking.
+    Coasts,
+    /// A core whose quick stop may brake for ten times the stop time.
+    LongStop,
+    /// Counters that wrap at `u32::MAX` instead of saturating.
+    WrappingCounters,
+}
+
+/// What the ECU showed at one state: what the properties compare.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Seen {
+    state: St,
+    fault: Code,
+    torque: [f64; 2],
+    counters: Counters,
+}
+
+/// One thing that can happen to the ECU.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Act {
+    /// A fresh ControllerCmd (the next Sequence) with a right acknowledgement.
+    Command(CmdKind),
+    /// ResetFaults acknowledging a fault code other than the latched one.
+    ResetWrongAck,
+    /// The last fresh ControllerCmd sent again, unchanged.
+    RepeatLast,
+    /// The fresh ControllerCmd before the last, sent again (a replay).
+    ReplayOlder,
+    /// A forged ControllerCmd (Enable or ResetFaults; a wrong CRC, or with a key a wrong MAC).
+    ForgedCommand(CmdKind),
+    /// TorqueCmd for the current cycle, Enable On, a small torque.
+    TorqueOnTime,
+    /// TorqueCmd for the previous cycle (late).
+    TorqueLate,
+    /// A forged TorqueCmd for the current cycle.
+    TorqueForged,
+    /// TorqueCmd beyond the command limit.
+    TorqueOverLimit,
+    /// TorqueCmd with Enable Off.
+    TorqueOff,
+    /// The next Sync.
+    Sync,
+    /// The arm starts moving or comes to rest (a hand on it).
+    ToggleMotion,
+    /// The encoder velocity estimate fails (or recovers).
+    ToggleSensor,
+    /// Time passes by this many ns, then a tick.
+    Wait(u64),
+}
+
+/// The commands the model sends.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum CmdKind {
+    Enable,
+    Disable,
+    ResetFaults,
+    QuickStop,
+    EmergencyStop,
+}
+
+impl CmdKind {
+    fn cmd(self) -> Cmd {
+        match self {
+            CmdKind::Enable => Cmd::Enable,
+            CmdKind::Disable => Cmd::Disable,
+            CmdKind::ResetFaults => Cmd::ResetFaults,
+            CmdKind::QuickStop => Cmd::QuickStop,
+            CmdKind::EmergencyStop => Cmd::EmergencyStop,
+        }
+    }
+}
+
+/// A model state (module doc).
+#[derive(Clone, Debug)]
+pub struct Sys {
+    /// Actions since the start state (the depth bound; not part of the identity).
+    steps: usize,
+    ecu: Ecu,
+    now: u64,
+    /// Last Sync cycle sent (0: none yet).
+    k: u64,
+    /// Last fresh Sequence used.
+    seq: u64,
+    /// The last two fresh ControllerCmd frames sent (newest first), with their command.
+    sent: [Option<(Cmd, Frame)>; 2],
+    moving: bool,
+    sensor_ok: bool,
+    // Ghosts for the properties.
+    prev: Seen,
+    cur: Seen,
+    last: Option<Act>,
+    /// The last action was an acknowledged ResetFaults, fresh and authentic, with the arm at rest.
+    acked_reset: bool,
+    /// The last action could not change the state: forged, a replay, a repeat, a second TorqueCmd.
+    inert: bool,
+    /// When the last TorqueCmd (or the Enable) was accepted.
+    valid_at: u64,
+    /// A TorqueCmd was accepted for the current cycle.
+    answered: bool,
+    /// When the quick stop in progress began.
+    stop_at: Option<u64>,
+}
+
+impl Sys {
+    /// The state's identity: its `Debug` text without the step count.
+    fn identity(&self) -> String {
+        let mut s = self.clone();
+        s.steps = 0;
+        format!("{s:?}")
+    }
+}
+
+impl Hash for Sys {
+    fn hash<H: Hasher>(&self, h: &mut H) {
+        self.identity().hash(h);
+    }
+}
+
+impl PartialEq for Sys {
+    fn eq(&self, other: &Sys) -> bool {
+        self.identity() == other.identity()
+    }
+}
+
+/// The model: the core, keyed or not, with one mutant (or none).
+#[derive(Clone, Debug)]
+pub struct EcuModel {
+    pub keyed: bool,
+    pub mutant: Mutant,
+    /// Actions explored from each start state.
+    pub depth: usize,
+}
+
+impl EcuModel {
+    fn auth(&self) -> Option<Authenticator> {
+        self.keyed.then(|| Authenticator::new(&bus::test_key()))
+    }
+
+    fn ecu(&self, counters: Counters) -> Ecu {
+        let mut cfg = config();
+        match self.mutant {
+            Mutant::Coasts => cfg.stop = StopMode::Coast,
+            Mutant::LongStop => cfg.stop_max_ns = 10 * STOP_TIME_NS,
+            _ => {}
+        }
+        let ecu = Ecu::new(&cfg)
+            .expect("the default configuration")
+            .with_counters(counters);
+        if self.keyed {
+            ecu.with_key(&bus::test_key())
+        } else {
+            ecu
+        }
+    }
+
+    fn encoders(&self, s: &Sys) -> Encoders {
+        Encoders {
+            position: [0.1, 1.0],
+            velocity: if s.moving { [1.0, -0.5] } else { [0.0, 0.0] },
+            velocity_valid: s.sensor_ok,
+        }
+    }
+
+    /// What the ECU shows, as the mutant's view perturbs it.
+    fn seen(&self, s: &Sys) -> Seen {
+        let mut seen = Seen {
+            state: s.ecu.state(),
+            fault: s.ecu.fault(),
+            torque: s.ecu.torque(),
+            counters: s.ecu.counters(),
+        };
+        match self.mutant {
+            Mutant::HoldTorqueInReady if seen.state == St::Ready => seen.torque = [0.5, 0.0],
+            Mutant::LatestCause if seen.state == St::Estop => seen.fault = Code::EmergencyStop,
+            Mutant::WrappingCounters => {
+                for n in counter_list_mut(&mut seen.counters) {
+                    if *n == u32::MAX {
+                        *n = 0;
+                    }
+                }
+            }
+            _ => {}
+        }
+        seen
+    }
+
+    fn feed(&self, s: &mut Sys, f: &Frame) {
+        let mut f = *f;
+        if self.mutant == Mutant::RepairsCrc
+            && let Some(&first) = f.data().first()
+        {
+            let id = f.id;
+            let crc = srx_protocol::e2e::e2e_crc(id, f.data());
+            if first != crc
+                && let Some(b) = f.data_mut().first_mut()
+            {
+                *b = crc;
+            }
+        }
+        let mut out = Frames::new();
+        s.ecu.on_frame(Timestamp(s.now), &f, &mut out);
+    }
+
+    fn tick(&self, s: &mut Sys) {
+        let enc = self.encoders(s);
+        s.ecu.tick(Timestamp(s.now), &enc);
+    }
+
+    /// A state from power-up, driven by `acts` (the starting states below).
+    fn start(&self, counters: Counters, acts: &[Act]) -> Sys {
+        let mut s = Sys {
+            steps: 0,
+            ecu: self.ecu(counters),
+            now: 0,
+            k: 0,
+            seq: 0,
+            sent: [None, None],
+            moving: false,
+            sensor_ok: true,
+            prev: Seen {
+                state: St::Init,
+                fault: Code::None,
+                torque: [0.0; 2],
+                counters,
+            },
+            cur: Seen {
+                state: St::Init,
+                fault: Code::None,
+                torque: [0.0; 2],
+                counters,
+            },
+            last: None,
+            acked_reset: false,
+            inert: false,
+            valid_at: 0,
+            answered: false,
+            stop_at: None,
+        };
+        self.tick(&mut s);
+        s.cur = self.seen(&s);
+        s.prev = s.cur;
+        for a in acts {
+            if let Some(n) = self.next_state(&s, *a) {
+                s = n;
+            }
+        }
+        // The exploration starts here: no transition behind it.
+        s.prev = s.cur;
+        s.last = None;
+        s.acked_reset = false;
+        s.inert = false;
+        s.steps = 0;
+        s
+    }
+}
+
+/// The actions that bring a fresh ECU to Enabled with a torque applied.
+const TO_ENABLED: [Act; 5] = [
+    Act::Sync,
+    Act::Command(CmdKind::ResetFaults),
+    Act::Command(CmdKind::Enable),
+    Act::Wait(MS),
+    Act::TorqueOnTime,
+];
+
+impl Model for EcuModel {
+    type State = Sys;
+    type Action = Act;
+
+    fn init_states(&self) -> Vec<Sys> {
+        let near_max = Counters {
+            rejected_crc: u32::MAX - 1,
+            rejected_counter: u32::MAX - 1,
+            rejected_limit: u32::MAX - 1,
+            rejected_state: u32::MAX - 1,
+            rejected_auth: u32::MAX - 1,
+            command_timeouts: u32::MAX - 1,
+            encode_errors: 0,
+        };
+        let zero = Counters::default();
+        let mut quick_stop = TO_ENABLED.to_vec();
+        quick_stop.extend([Act::ToggleMotion, Act::Wait(3 * MS)]);
+        vec![
+            // Power-up: Fault PowerUp, no Sync yet.
+            self.start(zero, &[]),
+            // Enabled with a torque applied, a Sync answered.
+            self.start(zero, &TO_ENABLED),
+            // In the watchdog's quick stop, the arm moving.
+            self.start(zero, &quick_stop),
+            // Enabled with every counter one below saturation.
+            self.start(near_max, &TO_ENABLED),
+        ]
+    }
+
+    fn actions(&self, s: &Sys, acts: &mut Vec<Act>) {
+        use CmdKind::*;
+        if s.steps >= self.depth {
+            return;
+        }
+        for c in [Enable, Disable, ResetFaults, QuickStop, EmergencyStop] {
+            acts.push(Act::Command(c));
+        }
+        acts.extend([
+            Act::ResetWrongAck,
+            Act::RepeatLast,
+            Act::ReplayOlder,
+            Act::ForgedCommand(Enable),
+            Act::ForgedCommand(ResetFaults),
+            Act::TorqueOnTime,
+            Act::TorqueLate,
+            Act::TorqueForged,
+            Act::TorqueOverLimit,
+            Act::TorqueOff,
+            Act::Sync,
+            Act::ToggleMotion,
+            Act::ToggleSensor,
+            Act::Wait(MS * 4 / 10),
+            Act::Wait(MS),
+            Act::Wait(3 * MS),
+            Act::Wait(STOP_TIME_NS),
+        ]);
+    }
+
+    fn next_state(&self, s: &Sys, act: Act) -> Option<Sys> {
+        let auth = self.auth();
+        let a = auth.as_ref();
+        let mut n = s.clone();
+        n.steps = s.steps + 1;
+        n.prev = s.cur;
+        n.last = Some(act);
+        n.acked_reset = false;
+        n.inert = false;
+        let before = s.ecu.counters();
+        let was_enabled = s.ecu.state() == St::Enabled;
+        let at_rest = !s.moving && s.sensor_ok;
+        match act {
+            Act::Command(c) => {
+                n.seq += 1;
+                let ack = if c == CmdKind::ResetFaults {
+                    s.ecu.fault()
+                } else {
+                    Code::None
+                };
+                let f = bus::command(a, c.cmd(), n.seq, ack);
+                n.sent = [Some((c.cmd(), f)), s.sent[0]];
+                self.feed(&mut n, &f);
+                n.acked_reset = c == CmdKind::ResetFaults && at_rest;
+            }
+            Act::ResetWrongAck => {
+                n.seq += 1;
+                let wrong = if s.ecu.fault() == Code::CommandTimeout {
+                    Code::PowerUp
+                } else {
+                    Code::CommandTimeout
+                };
+                let f = bus::command(a, Cmd::ResetFaults, n.seq, wrong);
+                n.sent = [Some((Cmd::ResetFaults, f)), s.sent[0]];
+                self.feed(&mut n, &f);
+            }
+            Act::RepeatLast | Act::ReplayOlder => {
+                let (cmd, f) = match (act, s.sent) {
+                    (Act::RepeatLast, [Some(x), _]) => x,
+                    (Act::ReplayOlder, [_, Some(x)]) => x,
+                    _ => return None,
+                };
+                // With a key, any frame sent before is refused (freshness);
+                // without one, only a repeat of the last command (not the stops).
+                let stop = matches!(cmd, Cmd::QuickStop | Cmd::EmergencyStop);
+                n.inert = self.keyed || (act == Act::RepeatLast && !stop);
+                self.feed(&mut n, &f);
+                if !self.keyed && act == Act::ReplayOlder {
+                    // Without a key the replay is accepted: it is now the last command.
+                    n.sent = [s.sent[1], s.sent[0]];
+                }
+            }
+            Act::ForgedCommand(c) => {
+                let ack = if c == CmdKind::ResetFaults {
+                    s.ecu.fault()
+                } else {
+                    Code::None
+                };
+                let f = bus::forged(a, &bus::command(a, c.cmd(), s.seq + 1, ack));
+                n.inert = true;
+                self.feed(&mut n, &f);
+            }
+            Act::TorqueOnTime | Act::TorqueOff => {
+                let (en, tau) = if act == Act::TorqueOff {
+                    (TorqueCmdEnable::Off, [0.0; 2])
+                } else {
+                    (TorqueCmdEnable::On, [2.0, -1.0])
+                };
+                n.inert = s.answered;
+                self.feed(&mut n, &bus::torque(a, s.k, en, tau));
+            }
+            Act::TorqueLate => {
+                if s.k < 2 {
+                    return None;
+                }
+                n.inert = true;
+                self.feed(&mut n, &bus::torque(a, s.k - 1, TorqueCmdEnable::On, [2.0, -1.0]));
+            }
+            Act::TorqueForged => {
+                n.inert = true;
+                let f = bus::forged(a, &bus::torque(a, s.k, TorqueCmdEnable::On, [2.0, -1.0]));
+                self.feed(&mut n, &f);
+            }
+            Act::TorqueOverLimit => {
+                n.inert = true;
+                self.feed(&mut n, &bus::torque(a, s.k, TorqueCmdEnable::On, [150.0, 0.0]));
+            }
+            Act::Sync => {
+                n.k += 1;
+                n.answered = false;
+                let f = bus::sync(n.k);
+                self.feed(&mut n, &f);
+                if self.mutant == Mutant::WatchdogOnBusTime {
+                    self.tick(&mut n);
+                }
+                if self.mutant == Mutant::ResetsBySelf {
+                    n.seq += 1;
+                    let f = bus::command(a, Cmd::ResetFaults, n.seq, n.ecu.fault());
+                    self.feed(&mut n, &f);
+                }
+            }
+            Act::ToggleMotion => {
+                n.moving = !s.moving;
+                self.tick(&mut n);
+            }
+            Act::ToggleSensor => {
+                n.sensor_ok = !s.sensor_ok;
+                self.tick(&mut n);
+            }
+            Act::Wait(dt) => {
+                n.now += dt;
+                if self.mutant != Mutant::WatchdogOnBusTime {
+                    self.tick(&mut n);
+                }
+            }
+        }
+        // A TorqueCmd that no check refused answers the cycle; while
+        // Enabled it also feeds the watchdog.
+        let accepted_torque = matches!(act, Act::TorqueOnTime | Act::TorqueOff) && n.ecu.counters() == before;
+        if accepted_torque {
+            n.answered = true;
+            if was_enabled && n.ecu.state() == St::Enabled {
+                n.valid_at = n.now;
+            }
+        }
+        if !was_enabled && n.ecu.state() == St::Enabled {
+            n.valid_at = n.now;
+        }
+        match (s.ecu.state(), n.ecu.state()) {
+            (a, St::QuickStop) if a != St::QuickStop => n.stop_at = Some(n.now),
+            (_, St::QuickStop) => {}
+            _ => n.stop_at = None,
+        }
+        n.cur = self.seen(&n);
+        Some(n)
+    }
+
+    fn properties(&self) -> Vec<Property<Self>> {
+        vec![
+            Property::always("torque only while Enabled or braking, bounded", |_, s: &Sys| {
+                let max = config().torque_max_nm;
+                let bounded = s.cur.torque.iter().zip(max).all(|(t, m)| t.abs() <= m);
+                let off = s.cur.torque == [0.0; 2];
+                bounded && (off || matches!(s.cur.state, St::Enabled | St::QuickStop))
+            }),
+            Property::always(
+                "a latched stop ends only by an acknowledged reset at rest",
+                |_, s: &Sys| {
+                    let latched = |st| matches!(st, St::Fault | St::Estop);
+                    let left_latch = latched(s.prev.state) && !latched(s.cur.state);
+                    let left_stop =
+                        s.prev.state == St::QuickStop && !matches!(s.cur.state, St::QuickStop | St::Fault | St::Estop);
+                    !left_stop && (!left_latch || (s.acked_reset && s.cur.state == St::Ready))
+                },
+            ),
+            Property::always("the first cause is kept until the reset", |_, s: &Sys| {
+                s.prev.fault == Code::None
+                    || s.cur.fault == s.prev.fault
+                    || (s.acked_reset && s.cur.fault == Code::None)
+            }),
+            Property::always("no torque beyond the watchdog timeout", |_, s: &Sys| {
+                let wd = config().period_ns * u64::from(config().watchdog_periods);
+                s.cur.state != St::Enabled || s.now < s.valid_at + wd
+            }),
+            Property::always("the watchdog brakes before torque off", |_, s: &Sys| {
+                // The arm moving when the watchdog fires: braking first (at
+                // rest, T_stop = 0 and the stop ends in the same tick).
+                let timed_out = s.prev.state == St::Enabled && matches!(s.last, Some(Act::Wait(_)) | Some(Act::Sync));
+                let moving = s.moving || !s.sensor_ok;
+                !timed_out || !moving || matches!(s.cur.state, St::Enabled | St::QuickStop)
+            }),
+            Property::always("braking ends in torque off within the stop time", |_, s: &Sys| {
+                s.cur.state != St::QuickStop || s.stop_at.is_some_and(|t| s.now - t <= STOP_TIME_NS)
+            }),
+            Property::always("a forged or replayed command changes nothing", |_, s: &Sys| {
+                !s.inert || (s.cur.state, s.cur.fault, s.cur.torque) == (s.prev.state, s.prev.fault, s.prev.torque)
+            }),
+            Property::always("the counters never wrap", |_, s: &Sys| {
+                let (now, before) = (counter_list(&s.cur.counters), counter_list(&s.prev.counters));
+                now.iter().zip(before).all(|(n, b)| *n >= b)
+            }),
+            // Reachability: the exploration really gets where the invariants matter.
+            Property::sometimes("reaches Enabled from power-up", |_, s: &Sys| {
+                s.prev.state == St::Ready && s.cur.state == St::Enabled
+            }),
+            Property::sometimes("the watchdog fires", |_, s: &Sys| {
+                s.prev.state == St::Enabled && s.cur.state == St::QuickStop && s.cur.fault == Code::CommandTimeout
+            }),
+            Property::sometimes("a quick stop ends in a latch", |_, s: &Sys| {
+                s.prev.state == St::QuickStop && matches!(s.cur.state, St::Fault | St::Estop)
+            }),
+            Property::sometimes("a counter saturates", |_, s: &Sys| {
+                counter_list(&s.cur.counters).contains(&u32::MAX)
+            }),
+        ]
+    }
+}
+
+/// Every counter, in one list.
+fn counter_list(c: &Counters) -> [u32; 7] {
+    [
+        c.rejected_crc,
+        c.rejected_counter,
+        c.rejected_limit,
+        c.rejected_state,
+        c.rejected_auth,
+        c.command_timeouts,
+        c.encode_errors,
+    ]
+}
+
+/// Every counter, to change.
+fn counter_list_mut(c: &mut Counters) -> [&mut u32; 7] {
+    [
+        &mut c.rejected_crc,
+        &mut c.rejected_counter,
+        &mut c.rejected_limit,
+        &mut c.rejected_state,
+        &mut c.rejected_auth,
+        &mut c.command_timeouts,
+        &mut c.encode_errors,
+    ]
+}
+
+/// The depth to explore: `SRX_MODEL_DEPTH` or the default.
+fn depth() -> usize {
+    std::env::var("SRX_MODEL_DEPTH")
+        .ok()
+        .and_then(|d| d.parse().ok())
+        .unwrap_or(DEFAULT_DEPTH)
+}
+
+/// The invariant each mutant breaks.
+const BROKEN_BY: [(Mutant, &str); 8] = [
+    (
+        Mutant::HoldTorqueInReady,
+        "torque only while Enabled or braking, bounded",
+    ),
+    (
+        Mutant::ResetsBySelf,
+        "a latched stop ends only by an acknowledged reset at rest",
+    ),
+    (Mutant::LatestCause, "the first cause is kept until the reset"),
+    (Mutant::WatchdogOnBusTime, "no torque beyond the watchdog timeout"),
+    (Mutant::Coasts, "the watchdog brakes before torque off"),
+    (Mutant::LongStop, "braking ends in torque off within the stop time"),
+    (Mutant::RepairsCrc, "a forged or replayed command changes nothing"),
+    (Mutant::WrappingCounters, "the counters never wrap"),
+];
+
+fn run(model: EcuModel) -> impl Checker<EcuModel> {
+    model.checker().spawn_bfs().join()
+}
+
+fn check_core(keyed: bool) {
+    let depth = depth();
+    let started = std::time::Instant::now();
+    let c = run(EcuModel {
+        keyed,
+        mutant: Mutant::None,
+        depth,
+    });
+    println!(
+        "model check ({}): {} unique states ({} generated), {depth} actions from each of 4 start states (checker depth {}), {:.1} s",
+        if keyed { "keyed" } else { "no key" },
+        c.unique_state_count(),
+        c.state_count(),
+        c.max_depth(),
+        started.elapsed().as_secs_f64()
+    );
+    c.assert_properties();
+}
+
+#[test]
+fn every_invariant_holds_in_every_reachable_state_without_a_key() {
+    check_core(false);
+}
+
+#[test]
+fn every_invariant_holds_in_every_reachable_state_with_a_key() {
+    check_core(true);
+}
+
+#[test]
+fn each_broken_variant_is_caught_by_its_invariant() {
+    for (mutant, property) in BROKEN_BY {
+        let c = EcuModel {
+            keyed: false,
+            mutant,
+            depth: 3,
+        }
+        .checker()
+        .finish_when(HasDiscoveries::AnyOf([property].into_iter().collect()))
+        .spawn_bfs()
+        .join();
+        let path = c.discovery(property);
+        assert!(path.is_some(), "{mutant:?}: no counterexample to {property:?}");
+        let steps = path.map(|p| p.into_actions());
+        println!("{mutant:?} breaks {property:?}: {steps:?}");
+    }
+}
