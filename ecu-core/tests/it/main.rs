@@ -4,4 +4,5 @@
 //! controller's frames for all of them.
 
 mod bus;
+mod golden;
 mod model;
