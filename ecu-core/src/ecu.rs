@@ -165,6 +165,8 @@ pub struct Ecu {
     status_pending: bool,
     /// Frames that did not fit an output list.
     dropped: u32,
+    /// The hardware E-stop input is pressed ([`Ecu::set_estop_input`]).
+    estop_input: bool,
 }
 
 /// `a` clamped to +/- `m` (NaN stays NaN: it must fail to encode).
@@ -225,6 +227,7 @@ impl Ecu {
             last_command: None,
             status_pending: false,
             dropped: 0,
+            estop_input: false,
         })
     }
 
@@ -387,6 +390,29 @@ impl Ecu {
         self.boot(out);
         bump(&mut self.counters.encode_errors);
         self.enter_internal_fault(out);
+    }
+
+    /// The board's hardware E-stop input, read on every pass of the main
+    /// loop. Pressed: the STO line has already cut the amplifiers in
+    /// hardware, so there is no braking to do: torque off at once (also in a
+    /// quick stop), Estop, FaultCode EmergencyStop if no cause is recorded
+    /// yet (the first cause kept), EcuStatus on the change. While it is
+    /// pressed, ResetFaults is refused (RejectedState); released, the latch
+    /// stays until an acknowledged reset.
+    pub fn set_estop_input(&mut self, now: Timestamp, pressed: bool, out: &mut Frames) {
+        self.set_time(now);
+        self.boot(out);
+        self.estop_input = pressed;
+        if !pressed || self.state == EcuStatusState::Estop {
+            return;
+        }
+        self.braking = None;
+        self.zero_torque();
+        self.state = EcuStatusState::Estop;
+        if self.fault == EcuStatusFaultCode::None {
+            self.fault = EcuStatusFaultCode::EmergencyStop;
+        }
+        self.send_status(out);
     }
 
     fn set_time(&mut self, now: Timestamp) {
@@ -649,7 +675,7 @@ impl Ecu {
             },
             ControllerCmdCommand::ResetFaults => {
                 let latched = matches!(self.state, EcuStatusState::Fault | EcuStatusState::Estop);
-                if latched && c.ack_fault().to_raw() == self.fault.to_raw() && self.at_rest() {
+                if latched && c.ack_fault().to_raw() == self.fault.to_raw() && self.at_rest() && !self.estop_input {
                     self.state = EcuStatusState::Ready;
                     self.fault = EcuStatusFaultCode::None;
                 } else {

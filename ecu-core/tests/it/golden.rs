@@ -114,6 +114,18 @@ impl Script<'_> {
         self.sent(&out);
     }
 
+    fn estop(&mut self, pressed: bool) {
+        let mut out = Frames::new();
+        self.ecu.set_estop_input(Timestamp(self.now), pressed, &mut out);
+        let _ = writeln!(
+            self.text,
+            "t={} estop {}",
+            self.now,
+            if pressed { "pressed" } else { "released" }
+        );
+        self.sent(&out);
+    }
+
     fn tick(&mut self) {
         let o = self.ecu.tick(Timestamp(self.now), &self.enc);
         let e = &self.enc;
@@ -327,6 +339,27 @@ fn generate() -> String {
     {
         let mut s = Script::open(
             &mut text,
+            "hardware-estop",
+            false,
+            "the E-stop input: torque off at once, no reset while pressed",
+        );
+        s.enable();
+        s.torque([3.0, -1.0]);
+        s.tick();
+        s.note("pressed: Estop EmergencyStop, torque off at once (STO, no braking)");
+        s.estop(true);
+        s.tick();
+        s.note("a reset while still pressed: refused (RejectedState)");
+        s.command(Cmd::ResetFaults, Code::EmergencyStop);
+        s.note("released: still latched until the acknowledged reset");
+        s.estop(false);
+        s.period();
+        s.command(Cmd::ResetFaults, Code::EmergencyStop);
+        s.tick();
+    }
+    {
+        let mut s = Script::open(
+            &mut text,
             "keyed",
             true,
             "with a key: the MAC on both commands, replays refused",
@@ -384,6 +417,7 @@ fn the_golden_file_covers_every_rejection_and_stop() {
         "QuickStop CommandTimeout",
         "Fault CommandTimeout",
         "Estop ControllerStop",
+        "Estop EmergencyStop",
         "torque 60.000000 -2.000000",
         "scenario keyed key",
     ] {

@@ -15,7 +15,9 @@
 //! Actions: every ControllerCmd (fresh, a repeat of the last, a replay of an
 //! older one, forged), TorqueCmd (on time, twice, late, forged, over the
 //! limit, Enable Off), a Sync (or none: Syncs stop whenever the model chooses
-//! other actions), the arm starting or stopping, an encoder fault, and the
+//! other actions), the arm starting or stopping, an encoder fault, the
+//! hardware E-stop pressed or released (its input read into the core after
+//! every action, as the firmware's loop does), and the
 //! passage of time in four steps (less than a period, a period, the watchdog
 //! timeout, the stop time), each followed by the ECU's tick.
 //!
@@ -65,6 +67,8 @@ pub enum Mutant {
     LongStop,
     /// Counters that wrap at `u32::MAX` instead of saturating.
     WrappingCounters,
+    /// A shell that lets a quick stop finish before it reports the hardware E-stop.
+    EstopAfterBraking,
 }
 
 /// What the ECU showed at one state: what the properties compare.
@@ -105,6 +109,8 @@ pub enum Act {
     ToggleMotion,
     /// The encoder velocity estimate fails (or recovers).
     ToggleSensor,
+    /// The hardware E-stop is pressed (or released).
+    ToggleEstop,
     /// Time passes by this many ns, then a tick.
     Wait(u64),
 }
@@ -146,6 +152,8 @@ pub struct Sys {
     sent: [Option<(Cmd, Frame)>; 2],
     moving: bool,
     sensor_ok: bool,
+    /// The hardware E-stop input is pressed.
+    estop: bool,
     // Ghosts for the properties.
     prev: Seen,
     cur: Seen,
@@ -278,6 +286,7 @@ impl EcuModel {
             sent: [None, None],
             moving: false,
             sensor_ok: true,
+            estop: false,
             prev: Seen {
                 state: St::Init,
                 fault: Code::None,
@@ -375,6 +384,7 @@ impl Model for EcuModel {
             Act::Sync,
             Act::ToggleMotion,
             Act::ToggleSensor,
+            Act::ToggleEstop,
             Act::Wait(MS * 4 / 10),
             Act::Wait(MS),
             Act::Wait(3 * MS),
@@ -405,7 +415,7 @@ impl Model for EcuModel {
                 let f = bus::command(a, c.cmd(), n.seq, ack);
                 n.sent = [Some((c.cmd(), f)), s.sent[0]];
                 self.feed(&mut n, &f);
-                n.acked_reset = c == CmdKind::ResetFaults && at_rest;
+                n.acked_reset = c == CmdKind::ResetFaults && at_rest && !s.estop;
             }
             Act::ResetWrongAck => {
                 n.seq += 1;
@@ -491,12 +501,19 @@ impl Model for EcuModel {
                 n.sensor_ok = !s.sensor_ok;
                 self.tick(&mut n);
             }
+            Act::ToggleEstop => n.estop = !s.estop,
             Act::Wait(dt) => {
                 n.now += dt;
                 if self.mutant != Mutant::WatchdogOnBusTime {
                     self.tick(&mut n);
                 }
             }
+        }
+        // The shell's loop reads the E-stop input after whatever happened.
+        let skip = self.mutant == Mutant::EstopAfterBraking && n.ecu.state() == St::QuickStop;
+        if !skip {
+            let mut out = Frames::new();
+            n.ecu.set_estop_input(Timestamp(n.now), n.estop, &mut out);
         }
         // A TorqueCmd that no check refused answers the cycle; while
         // Enabled it also feeds the watchdog.
@@ -559,6 +576,9 @@ impl Model for EcuModel {
             Property::always("a forged or replayed command changes nothing", |_, s: &Sys| {
                 !s.inert || (s.cur.state, s.cur.fault, s.cur.torque) == (s.prev.state, s.prev.fault, s.prev.torque)
             }),
+            Property::always("the hardware E-stop holds Estop with torque off", |_, s: &Sys| {
+                !s.estop || (s.cur.state == St::Estop && s.cur.torque == [0.0; 2])
+            }),
             Property::always("the counters never wrap", |_, s: &Sys| {
                 let (now, before) = (counter_list(&s.cur.counters), counter_list(&s.prev.counters));
                 now.iter().zip(before).all(|(n, b)| *n >= b)
@@ -615,7 +635,7 @@ fn depth() -> usize {
 }
 
 /// The invariant each mutant breaks.
-const BROKEN_BY: [(Mutant, &str); 8] = [
+const BROKEN_BY: [(Mutant, &str); 9] = [
     (
         Mutant::HoldTorqueInReady,
         "torque only while Enabled or braking, bounded",
@@ -630,6 +650,10 @@ const BROKEN_BY: [(Mutant, &str); 8] = [
     (Mutant::LongStop, "braking ends in torque off within the stop time"),
     (Mutant::RepairsCrc, "a forged or replayed command changes nothing"),
     (Mutant::WrappingCounters, "the counters never wrap"),
+    (
+        Mutant::EstopAfterBraking,
+        "the hardware E-stop holds Estop with torque off",
+    ),
 ];
 
 fn run(model: EcuModel) -> impl Checker<EcuModel> {
@@ -671,7 +695,8 @@ fn each_broken_variant_is_caught_by_its_invariant() {
         let c = EcuModel {
             keyed: false,
             mutant,
-            depth: 3,
+            // Each known counterexample is two actions from a start state.
+            depth: 2,
         }
         .checker()
         .finish_when(HasDiscoveries::AnyOf([property].into_iter().collect()))
