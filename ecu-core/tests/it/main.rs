@@ -4,5 +4,6 @@
 //! controller's frames for all of them.
 
 mod bus;
+mod firmware;
 mod golden;
 mod model;
