@@ -28,7 +28,7 @@ use crate::bus;
 use srx_ecu_core::{Counters, Ecu, EcuConfig, Encoders, Frames, StopMode};
 use srx_protocol::frame::{Frame, Timestamp};
 use srx_protocol::messages::{
-    ControllerCmdCommand as Cmd, EcuStatusFaultCode as Code, EcuStatusState as St, TorqueCmdEnable,
+    ControllerCmd, ControllerCmdCommand as Cmd, EcuStatusFaultCode as Code, EcuStatusState as St, TorqueCmdEnable,
 };
 use srx_protocol::secoc::Authenticator;
 use stateright::{Checker, HasDiscoveries, Model, Property};
@@ -438,6 +438,11 @@ impl Model for EcuModel {
                 // without one, only a repeat of the last command (not the stops).
                 let stop = matches!(cmd, Cmd::QuickStop | Cmd::EmergencyStop);
                 n.inert = self.keyed || (act == Act::RepeatLast && !stop);
+                // Without a key an old ResetFaults is a reset like any other
+                // when it names the fault latched now (nothing tells it apart).
+                let names_fault =
+                    ControllerCmd::from_frame(&f).is_ok_and(|c| c.ack_fault().to_raw() == s.ecu.fault().to_raw());
+                n.acked_reset = !self.keyed && cmd == Cmd::ResetFaults && names_fault && at_rest && !s.estop;
                 self.feed(&mut n, &f);
                 if !self.keyed && act == Act::ReplayOlder {
                     // Without a key the replay is accepted: it is now the last command.
