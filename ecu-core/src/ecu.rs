@@ -122,6 +122,10 @@ pub struct Output {
     pub torque: [f64; 2],
     /// The frames to send, in order.
     pub frames: Frames,
+    /// Whether the drive's dynamic brake is to be on (the motor windings
+    /// shorted: a passive damping torque against any motion that needs
+    /// neither power nor encoders): whenever the torque is off.
+    pub dynamic_brake: bool,
 }
 
 /// A quick stop in progress.
@@ -165,6 +169,14 @@ pub struct Ecu {
     status_pending: bool,
     /// Frames that did not fit an output list.
     dropped: u32,
+    /// Whether the arm was moving, by the encoders, while the torque was off.
+    moving_while_stopped: bool,
+    /// Times the arm began to move while the torque was off.
+    motion_while_stopped: u32,
+    /// When the last status for a change of AtRest went out.
+    motion_status_at: Option<Timestamp>,
+    /// AtRest as the last EcuStatus sent reported it.
+    reported_rest: Option<bool>,
 }
 
 /// `a` clamped to +/- `m` (NaN stays NaN: it must fail to encode).
@@ -225,6 +237,10 @@ impl Ecu {
             last_command: None,
             status_pending: false,
             dropped: 0,
+            moving_while_stopped: false,
+            motion_while_stopped: 0,
+            motion_status_at: None,
+            reported_rest: None,
         })
     }
 
@@ -279,6 +295,25 @@ impl Ecu {
         &self.encoders
     }
 
+    /// Whether the torque is off and the drive's dynamic brake on: every
+    /// state after the power-up but Enabled and QuickStop (the hold after
+    /// any stop, until the next Enable).
+    pub fn dynamic_brake(&self) -> bool {
+        self.booted && !matches!(self.state, EcuStatusState::Enabled | EcuStatusState::QuickStop)
+    }
+
+    /// Times the arm began to move (by the encoders, AtRest = Moving) while
+    /// the torque was off: a person or gravity moving the held arm. Each is
+    /// reported at once by an EcuStatus with AtRest = Moving.
+    pub fn motion_while_stopped(&self) -> u32 {
+        self.motion_while_stopped
+    }
+
+    /// Whether the arm is moving while the torque is off, now.
+    pub fn moving_while_stopped(&self) -> bool {
+        self.moving_while_stopped
+    }
+
     /// The ECU's judgement from its own encoders: a valid velocity estimate
     /// with every |qd_i| below `rest_qd_rad_s`.
     pub fn at_rest(&self) -> bool {
@@ -311,6 +346,7 @@ impl Ecu {
         Output {
             torque: self.torque(),
             frames,
+            dynamic_brake: self.dynamic_brake(),
         }
     }
 
@@ -347,7 +383,32 @@ impl Ecu {
             }
         }
         self.slew();
+        self.watch_motion(out);
         self.torque()
+    }
+
+    /// Motion while the torque is off: counted and reported at once (an
+    /// EcuStatus with AtRest = Moving) when it begins; the arm coming to
+    /// rest, or the velocity estimate becoming valid, is reported at once
+    /// too (the controller resets and enables only on AtRest). At most one
+    /// such status a period: a later change waits for the periodic status.
+    fn watch_motion(&mut self, out: &mut Frames) {
+        let held = self.dynamic_brake();
+        let moving = held && self.encoders.velocity_valid && !self.at_rest();
+        if moving && !self.moving_while_stopped {
+            bump(&mut self.motion_while_stopped);
+        }
+        self.moving_while_stopped = moving;
+        let rest = self.at_rest();
+        if held && self.reported_rest != Some(rest) {
+            let quiet = self
+                .motion_status_at
+                .is_none_or(|t| self.now.0 >= t.0.saturating_add(self.cfg.period_ns));
+            if quiet {
+                self.motion_status_at = Some(self.now);
+                self.send_status(out);
+            }
+        }
     }
 
     /// One received frame at `now`; the frames to send in answer go to
@@ -613,8 +674,8 @@ impl Ecu {
             // A repeat of the last accepted command: the same request again.
             return;
         }
-        self.last_command = Some(key);
         let before = (self.state, self.fault);
+        let mut refused = false;
         let enabled = self.state == EcuStatusState::Enabled;
         match cmd {
             ControllerCmdCommand::Enable => {
@@ -624,7 +685,7 @@ impl Ecu {
                     self.slewed_at = self.now;
                     self.last_valid = self.now;
                 } else {
-                    bump(&mut self.counters.rejected_state);
+                    refused = true;
                 }
             }
             ControllerCmdCommand::Disable => match self.state {
@@ -646,7 +707,7 @@ impl Ecu {
                     self.state = EcuStatusState::Ready;
                     self.fault = EcuStatusFaultCode::None;
                 } else {
-                    bump(&mut self.counters.rejected_state);
+                    refused = true;
                 }
             }
             ControllerCmdCommand::QuickStop if enabled => {
@@ -671,6 +732,15 @@ impl Ecu {
                 }
             },
             _ => {}
+        }
+        // Only a command the ECU took is remembered for the repeat rule: a
+        // refused one (an Enable while moving, say) resent with the same
+        // Sequence -- or a new run's first command that happens to equal it
+        // -- is judged again, not dropped.
+        if refused {
+            bump(&mut self.counters.rejected_state);
+        } else {
+            self.last_command = Some(key);
         }
         if (self.state, self.fault) != before {
             match self.cfg.status_on_change {
@@ -703,6 +773,7 @@ impl Ecu {
         } else {
             EcuStatusTorqueActive::Off
         };
+        self.reported_rest = Some(self.at_rest());
         let rest = if self.at_rest() {
             EcuStatusAtRest::AtRest
         } else {
@@ -931,5 +1002,70 @@ mod tests {
         at_max.ecu.counters.rejected_crc = u32::MAX;
         at_max.frame(&Frame::new(TorqueCmd::ID, &[0; 3]).unwrap());
         assert_eq!(at_max.ecu.counters().rejected_crc, u32::MAX, "saturates, never wraps");
+    }
+
+    #[test]
+    fn a_refused_command_is_not_remembered_so_the_same_one_is_judged_again() {
+        let mut b = Bench::new(EcuConfig::default());
+        b.sync();
+        b.enc.velocity = [0.5, 0.0];
+        b.tick();
+        // A reset refused while the arm moves, then the same frame again
+        // (same Command and Sequence) once it rests: acted on, not dropped.
+        b.seq += 1;
+        let seq = b.seq;
+        let reset = ControllerCmd::new(
+            ControllerCmdCommand::ResetFaults,
+            seq as f64,
+            ControllerCmdAckFault::from_raw(EcuStatusFaultCode::PowerUp.to_raw()),
+        )
+        .unwrap()
+        .sealed(seq)
+        .to_frame();
+        b.frame(&reset);
+        assert_eq!(b.ecu.state(), EcuStatusState::Fault);
+        b.enc.velocity = [0.0, 0.0];
+        b.tick();
+        b.frame(&reset);
+        assert_eq!(
+            b.ecu.state(),
+            EcuStatusState::Ready,
+            "the repeat of a refused command is judged"
+        );
+        // An accepted one repeated is still dropped (not refused and counted).
+        let before = b.ecu.counters().rejected_state;
+        b.frame(&reset);
+        assert_eq!(b.ecu.counters().rejected_state, before);
+    }
+
+    #[test]
+    fn with_the_torque_off_the_dynamic_brake_is_on_and_motion_is_reported_at_once() {
+        let mut b = Bench::enabled(EcuConfig::default());
+        assert!(!b.ecu.tick(Timestamp(b.now), &b.enc).dynamic_brake, "not while Enabled");
+        b.command(ControllerCmdCommand::Disable, EcuStatusFaultCode::None);
+        let out = b.ecu.tick(Timestamp(b.now), &b.enc);
+        assert!(out.dynamic_brake && out.torque == [0.0, 0.0]);
+        let n = b.sent.len();
+        // A hand moves the held arm: reported by an EcuStatus at once.
+        b.now += MS / 10;
+        b.enc.velocity = [0.2, 0.0];
+        b.tick();
+        assert_eq!(b.ecu.motion_while_stopped(), 1);
+        let status = b.sent[n..]
+            .iter()
+            .find(|f| f.id == EcuStatus::ID)
+            .expect("a status at once");
+        let st = EcuStatus::from_frame(status).unwrap();
+        assert_eq!(
+            (st.state(), st.at_rest()),
+            (EcuStatusState::Ready, EcuStatusAtRest::Moving)
+        );
+        // Invalid velocity estimates are never at rest.
+        b.enc = Encoders {
+            velocity_valid: false,
+            ..Encoders::at_rest([0.0, 1.0])
+        };
+        b.tick();
+        assert!(!b.ecu.at_rest());
     }
 }

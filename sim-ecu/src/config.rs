@@ -105,6 +105,16 @@ pub struct PlantConfig {
     /// from its encoders is below this \[rad/s\]. Enable and ResetFaults need it,
     /// and a quick stop ends on it.
     pub rest_qd_rad_s: f64,
+    /// The drive's dynamic brake, on whenever the ECU's torque is off (every
+    /// state but Enabled and QuickStop): the shorted windings damp each joint
+    /// with tau = -d qd \[N m s/rad\], needing neither power nor encoders, so
+    /// a person can move the held arm slowly but not fling it. Default
+    /// [150, 30]: a 25 N pull at the tip moves it at most about 0.05 m/s.
+    /// [0, 0]: no dynamic brake (a free arm after a stop, protocol 2.0's).
+    pub hold_damping_nms_per_rad: [f64; 2],
+    /// The most torque the dynamic brake gives per joint \[N m\] (the
+    /// windings' current limit): the bound of the hold.
+    pub hold_torque_max_nm: [f64; 2],
     /// Largest internal integration step \[s\]; the step used is the control
     /// period divided into equal steps no longer than this. At most 1e-4.
     pub max_step_s: f64,
@@ -159,6 +169,8 @@ impl Default for PlantConfig {
             stop_kv_nms_per_rad: [250.0, 40.0],
             stop_max_s: 0.5,
             rest_qd_rad_s: 0.05,
+            hold_damping_nms_per_rad: [150.0, 30.0],
+            hold_torque_max_nm: [60.0, 30.0],
             max_step_s: 1e-4,
             q0_rad: [0.0, 1.0],
             qd0_rad_s: [0.0, 0.0],
@@ -477,6 +489,8 @@ impl SimConfig {
             return bad("plant.stop_max_s", "must be positive and at most 5 s");
         }
         positive(file, "plant.rest_qd_rad_s", p.rest_qd_rad_s)?;
+        non_negative_pair(file, "plant.hold_damping_nms_per_rad", p.hold_damping_nms_per_rad)?;
+        non_negative_pair(file, "plant.hold_torque_max_nm", p.hold_torque_max_nm)?;
         // At least 1 us: at most 10,000 internal steps per 10 ms period.
         if !(p.max_step_s.is_finite() && (1e-6..=1e-4).contains(&p.max_step_s)) {
             return bad("plant.max_step_s", "must be between 1e-6 s (1 us) and 1e-4 s (0.1 ms)");

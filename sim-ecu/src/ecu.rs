@@ -125,6 +125,9 @@ pub struct SimEcu {
     epoch: Option<(u64, Timestamp)>,
     /// The core's frames of one call, before they go to the callback.
     frames: Frames,
+    /// The dynamic brake's damping and bound per joint (`[plant] hold_*`).
+    hold_damping: Vec2,
+    hold_max: Vec2,
 }
 
 impl SimEcu {
@@ -151,6 +154,11 @@ impl SimEcu {
             duration_s: cfg.experiment.duration_s,
             epoch: None,
             frames: Frames::new(),
+            hold_damping: Vec2::new(
+                cfg.plant.hold_damping_nms_per_rad[0],
+                cfg.plant.hold_damping_nms_per_rad[1],
+            ),
+            hold_max: Vec2::new(cfg.plant.hold_torque_max_nm[0], cfg.plant.hold_torque_max_nm[1]),
         }
     }
 
@@ -236,6 +244,9 @@ impl SimEcu {
         Encoders {
             position: [q[0], q[1]],
             velocity: [qd[0], qd[1]],
+            // Valid from the start: the simulated ECU has read its encoders
+            // since before the first Sync, so its estimate starts at the
+            // arm's initial velocity (`World::new`), not at zero.
             velocity_valid: true,
         }
     }
@@ -343,8 +354,23 @@ impl SimEcu {
             if self.world.steps() >= target {
                 break;
             }
+            let tau = if self.core.dynamic_brake() {
+                tau + self.dynamic_brake_torque()
+            } else {
+                tau
+            };
             self.world.step(&tau);
         }
+    }
+
+    /// The dynamic brake's torque now: -d qd on the true joint velocity (the
+    /// windings' back-EMF, no encoder in the loop), bounded per joint.
+    pub fn dynamic_brake_torque(&self) -> Vec2 {
+        let qd = self.world.plant().qd();
+        Vec2::new(
+            (-self.hold_damping[0] * qd[0]).clamp(-self.hold_max[0], self.hold_max[0]),
+            (-self.hold_damping[1] * qd[1]).clamp(-self.hold_max[1], self.hold_max[1]),
+        )
     }
 
     /// The force sensor's and the PSD camera's samples of cycle k: other

@@ -78,6 +78,13 @@ impl Encoders {
         }
     }
 
+    /// The same encoders with the velocity estimate settled at `qd0`: an
+    /// ECU that has read them for a while with the arm moving at `qd0`.
+    pub fn settled_at(mut self, qd0: &Vec2) -> Encoders {
+        self.vel = *qd0;
+        self
+    }
+
     /// Read the encoders after one internal step: update the velocity estimate.
     pub fn update(&mut self, q: &Vec2) {
         let now = self.quantised(q);

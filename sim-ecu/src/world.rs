@@ -72,7 +72,10 @@ impl World {
         let r0 = plant.position();
         World {
             person: Person::new(&cfg.person, &cfg.camera, dt * person_every as f64, &r0),
-            encoders: Encoders::new(&cfg.sensors, dt, &v2(cfg.plant.q0_rad)),
+            // Settled at the start velocity: the ECU has read its encoders
+            // since before the first Sync (its AtRest must not claim rest
+            // for an arm that starts moving).
+            encoders: Encoders::new(&cfg.sensors, dt, &v2(cfg.plant.q0_rad)).settled_at(&v2(cfg.plant.qd0_rad_s)),
             force: ForceSensor::new(&cfg.sensors, Gaussian::new(seed, STREAM_FORCE)),
             psd: PsdCamera::new(&cfg.camera, Gaussian::new(seed, STREAM_PSD)),
             plant,

@@ -308,6 +308,19 @@ impl Safety {
         let mut status_rise = None;
         if let Some(st) = obs.status {
             status_rise = self.rejections.update(&st, obs.cycle, driving, &self.limits);
+            // Motion while the ECU holds the arm with the torque off (its
+            // dynamic brake): a hand or gravity moves it. Logged when it
+            // begins (docs/ecu-contract.md, 5.2); not a fault of this run.
+            let held = |s: &EcuStatus| matches!(s.state, EcuState::Ready | EcuState::Fault | EcuState::Estop);
+            let moving_held = |s: &EcuStatus| held(s) && !s.at_rest;
+            if moving_held(&st) && !self.last_status.as_ref().is_some_and(moving_held) {
+                tracing::warn!(
+                    cycle = obs.cycle,
+                    "the arm moves while the ECU holds it with the torque off ({:?}, fault code {})",
+                    st.state,
+                    st.fault_code
+                );
+            }
             self.last_status = Some(st);
             self.periods_since_status = 0;
         } else {

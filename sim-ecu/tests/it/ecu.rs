@@ -704,6 +704,9 @@ fn lockstep_runs_are_reproduced_by_their_seed() {
         let mut cfg = config();
         cfg.person.task = srx_sim_ecu::config::PersonTask::PullIntoView;
         cfg.plant.q0_rad = [-0.5857, 1.4706];
+        // Without the dynamic brake's hold: the person pulls the free arm
+        // of the never-enabled ECU into the view within the run.
+        cfg.plant.hold_damping_nms_per_rad = [0.0, 0.0];
         let mut b = Bench::with(cfg.clone());
         b.ecu = SimEcu::new(&cfg, seed, PhysicsClock::Lockstep);
         let mut all = Vec::new();

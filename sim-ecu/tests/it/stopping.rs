@@ -154,10 +154,19 @@ fn measure(cfg: &SimConfig, mut law: impl FnMut(&SimEcu) -> [f64; 2], go_silent:
     stop
 }
 
+/// The coast is protocol 1.0's stop, the baseline these measurements compare
+/// with: a free arm, without the dynamic brake of protocol 3.0's hold.
+fn baseline_without_hold(cfg: &mut SimConfig, mode: StopMode) {
+    if mode == StopMode::Coast {
+        cfg.plant.hold_damping_nms_per_rad = [0.0, 0.0];
+    }
+}
+
 fn guiding_config(mode: StopMode) -> SimConfig {
     let mut cfg = SimConfig::load(&srx_testkit::experiment_path("visual-tracking.toml")).unwrap();
     cfg.experiment.duration_s = 60.0;
     cfg.plant.stop = mode;
+    baseline_without_hold(&mut cfg, mode);
     // A brisk pull into the view: the person moves the arm at about 0.26 m/s.
     cfg.person.task = PersonTask::PullIntoView;
     cfg.person.approach_speed_m_s = 0.3;
@@ -180,6 +189,7 @@ fn fast(mode: StopMode) -> Stop {
     let mut cfg = SimConfig::load(&srx_testkit::experiment_path("setpoint.toml")).unwrap();
     cfg.experiment.duration_s = 60.0;
     cfg.plant.stop = mode;
+    baseline_without_hold(&mut cfg, mode);
     cfg.person.task = PersonTask::None;
     cfg.plant.q0_rad = [-2.4, 1.0];
     measure(&cfg, |_| [25.0, 0.0], |e| e.truth().world.qd.amax() >= 6.0)
@@ -221,10 +231,9 @@ fn a_watchdog_fault_while_a_person_guides_at_a_quarter_metre_per_second_stops_th
         coast.stop_distance_m > 10.0 * quick.stop_distance_m,
         "{coast:?} vs {quick:?}"
     );
-    // After the stop the arm is unpowered (Fault, torque off) and the model
-    // person, still pulling, moves it on: no stop can prevent that. The
-    // speed it reaches stays a person's (what the person would have done
-    // with a coasting arm, plus the pull built up against the brake).
+    // After the stop the torque is off (Fault) and the model person, still
+    // pulling, moves the arm on against the dynamic brake's hold: slowly
+    // (`the_hold_after_every_kind_of_stop_lets_a_pulling_person_move_the_tip_slowly`).
     assert!(quick.peak_m_s <= 1.25 * coast.peak_m_s, "{quick:?} vs {coast:?}");
 }
 
@@ -282,4 +291,134 @@ fn the_quick_stop_brakes_along_the_path() {
         along > 0.0 && off_line <= 0.25 * along,
         "{off_line} m off the line over {along} m"
     );
+}
+
+/// How a stop is brought about in [`hold_after`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum StopKind {
+    /// The controller goes silent: the watchdog's quick stop.
+    Watchdog,
+    /// The watchdog with `plant.stop = "coast"`: torque off at once.
+    WatchdogCoast,
+    /// A QuickStop command.
+    QuickStopCommand,
+    /// An EmergencyStop command.
+    EmergencyStop,
+    /// A Disable command: torque off at once, Ready.
+    Disable,
+}
+
+/// What the tip did after a stop while a person kept pulling with `pull_n`.
+#[derive(Clone, Copy, Debug)]
+struct Held {
+    /// Tip speed when the stop began \[m/s\].
+    tip_speed0: f64,
+    /// The fastest the tip moved in the first 50 ms of the hold (the torque
+    /// off at once catches the arm at its speed) \[m/s\].
+    catch_peak_m_s: f64,
+    /// The fastest the tip moved after that, while the torque was off \[m/s\].
+    hold_peak_m_s: f64,
+    /// How far it moved meanwhile \[m\].
+    hold_distance_m: f64,
+    /// Times the ECU reported motion while stopped.
+    reported: u32,
+    /// The ECU's state at the end.
+    end: EcuStatusState,
+}
+
+/// A person pulls a transparent (zero torque) arm with up to `pull_n`
+/// towards a point 0.5 m away; once the tip moves at 0.1 m/s the stop `kind`
+/// comes, and the person keeps pulling for 1 s. (The measurement
+/// without the hold: up to 0.54 / 1.06 / 1.34 m/s at 15 / 20 / 25 N.)
+fn hold_after(kind: StopKind, pull_n: f64) -> Held {
+    let mut cfg = SimConfig::load(&srx_testkit::experiment_path("visual-tracking.toml")).unwrap();
+    cfg.experiment.duration_s = 60.0;
+    if kind == StopKind::WatchdogCoast {
+        cfg.plant.stop = StopMode::Coast;
+    }
+    cfg.person.task = PersonTask::PullIntoView;
+    cfg.person.force_max_n = pull_n;
+    cfg.person.approach_speed_m_s = 0.5;
+    cfg.person.release_after_s = 1e3;
+    let r0 = SimEcu::new(&cfg, 1, PhysicsClock::Lockstep).truth().world.r;
+    let far = r0
+        + (srx_arm::model::Vec2::new(cfg.person.intended_point_m[0], cfg.person.intended_point_m[1]) - r0).normalize()
+            * 0.5;
+    let mut cfg2 = cfg.clone();
+    cfg2.person.intended_point_m = [far[0], far[1]];
+    let mut c = Ctl::new(&cfg2);
+    let mut cycles = 0;
+    while c.ecu.truth().world.rd.norm() < 0.1 {
+        c.sync();
+        c.torque([0.0, 0.0]);
+        cycles += 1;
+        assert!(cycles < 5_000, "the person never got the arm moving");
+    }
+    let tip_speed0 = c.ecu.truth().world.rd.norm();
+    match kind {
+        StopKind::QuickStopCommand => c.command(ControllerCmdCommand::QuickStop, ControllerCmdAckFault::None),
+        StopKind::EmergencyStop => c.command(ControllerCmdCommand::EmergencyStop, ControllerCmdAckFault::None),
+        StopKind::Disable => c.command(ControllerCmdCommand::Disable, ControllerCmdAckFault::None),
+        StopKind::Watchdog | StopKind::WatchdogCoast => {}
+    }
+    let period = cfg.period_s();
+    let mut held = Held {
+        tip_speed0,
+        catch_peak_m_s: 0.0,
+        hold_peak_m_s: 0.0,
+        hold_distance_m: 0.0,
+        reported: 0,
+        end: c.ecu.state(),
+    };
+    let mut last = c.ecu.truth().world.r;
+    let mut held_for_s = 0.0;
+    for _ in 0..(1.0 / period).round() as u64 {
+        c.sync();
+        let t = c.ecu.truth();
+        if c.ecu.core().dynamic_brake() {
+            let v = t.world.rd.norm();
+            if held_for_s < 0.05 {
+                held.catch_peak_m_s = held.catch_peak_m_s.max(v);
+            } else {
+                held.hold_peak_m_s = held.hold_peak_m_s.max(v);
+            }
+            held.hold_distance_m += (t.world.r - last).norm();
+            held_for_s += period;
+        }
+        last = t.world.r;
+    }
+    held.reported = c.ecu.core().motion_while_stopped();
+    held.end = c.ecu.state();
+    held
+}
+
+#[test]
+fn the_hold_after_every_kind_of_stop_lets_a_pulling_person_move_the_tip_slowly() {
+    for kind in [
+        StopKind::Watchdog,
+        StopKind::WatchdogCoast,
+        StopKind::QuickStopCommand,
+        StopKind::EmergencyStop,
+        StopKind::Disable,
+    ] {
+        for pull in [15.0, 20.0, 25.0] {
+            let h = hold_after(kind, pull);
+            eprintln!("{kind:?}, {pull} N: {h:?}");
+            assert!(h.tip_speed0 >= 0.1, "{kind:?} {pull} N: {h:?}");
+            assert!(
+                h.catch_peak_m_s <= h.tip_speed0 + 0.02,
+                "{kind:?} {pull} N: the tip is flung as the torque goes off: {h:?}"
+            );
+            assert!(
+                h.hold_peak_m_s < 0.1,
+                "{kind:?} {pull} N: the person drags the held arm fast: {h:?}"
+            );
+            assert!(
+                h.hold_distance_m > 0.01,
+                "{kind:?} {pull} N: the person can still move it: {h:?}"
+            );
+            assert!(h.reported >= 1, "{kind:?} {pull} N: the motion is reported: {h:?}");
+            assert_ne!(h.end, EcuStatusState::Enabled);
+        }
+    }
 }
