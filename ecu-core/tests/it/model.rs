@@ -69,6 +69,10 @@ pub enum Mutant {
     WrappingCounters,
     /// A shell that lets a quick stop finish before it reports the hardware E-stop.
     EstopAfterBraking,
+    /// A drive without the dynamic brake in Fault (a free arm after a stop).
+    NoHoldInFault,
+    /// A view that never reports motion while stopped.
+    MotionUnreported,
 }
 
 /// What the ECU showed at one state: what the properties compare.
@@ -78,6 +82,12 @@ pub struct Seen {
     fault: Code,
     torque: [f64; 2],
     counters: Counters,
+    /// The dynamic brake holds the arm (torque off).
+    brake: bool,
+    /// The arm is moving while the torque is off, as the ECU reports it.
+    moving_stopped: bool,
+    /// Times motion while stopped began.
+    motion_count: u32,
 }
 
 /// One thing that can happen to the ECU.
@@ -162,6 +172,8 @@ pub struct Sys {
     acked_reset: bool,
     /// The last action could not change the state: forged, a replay, a repeat, a second TorqueCmd.
     inert: bool,
+    /// The last ControllerCmd frame the ECU took (refused by no check).
+    last_taken: Option<Frame>,
     /// When the last TorqueCmd (or the Enable) was accepted.
     valid_at: u64,
     /// A TorqueCmd was accepted for the current cycle.
@@ -237,10 +249,15 @@ impl EcuModel {
             fault: s.ecu.fault(),
             torque: s.ecu.torque(),
             counters: s.ecu.counters(),
+            brake: s.ecu.dynamic_brake(),
+            moving_stopped: s.ecu.moving_while_stopped(),
+            motion_count: s.ecu.motion_while_stopped(),
         };
         match self.mutant {
             Mutant::HoldTorqueInReady if seen.state == St::Ready => seen.torque = [0.5, 0.0],
             Mutant::LatestCause if seen.state == St::Estop => seen.fault = Code::EmergencyStop,
+            Mutant::NoHoldInFault if seen.state == St::Fault => seen.brake = false,
+            Mutant::MotionUnreported => seen.moving_stopped = false,
             Mutant::WrappingCounters => {
                 for n in counter_list_mut(&mut seen.counters) {
                     if *n == u32::MAX {
@@ -292,16 +309,23 @@ impl EcuModel {
                 fault: Code::None,
                 torque: [0.0; 2],
                 counters,
+                brake: false,
+                moving_stopped: false,
+                motion_count: 0,
             },
             cur: Seen {
                 state: St::Init,
                 fault: Code::None,
                 torque: [0.0; 2],
                 counters,
+                brake: false,
+                moving_stopped: false,
+                motion_count: 0,
             },
             last: None,
             acked_reset: false,
             inert: false,
+            last_taken: None,
             valid_at: 0,
             answered: false,
             stop_at: None,
@@ -404,6 +428,7 @@ impl Model for EcuModel {
         let before = s.ecu.counters();
         let was_enabled = s.ecu.state() == St::Enabled;
         let at_rest = !s.moving && s.sensor_ok;
+        let mut sent_command = None;
         match act {
             Act::Command(c) => {
                 n.seq += 1;
@@ -415,6 +440,7 @@ impl Model for EcuModel {
                 let f = bus::command(a, c.cmd(), n.seq, ack);
                 n.sent = [Some((c.cmd(), f)), s.sent[0]];
                 self.feed(&mut n, &f);
+                sent_command = Some(f);
                 n.acked_reset = c == CmdKind::ResetFaults && at_rest && !s.estop;
             }
             Act::ResetWrongAck => {
@@ -427,6 +453,7 @@ impl Model for EcuModel {
                 let f = bus::command(a, Cmd::ResetFaults, n.seq, wrong);
                 n.sent = [Some((Cmd::ResetFaults, f)), s.sent[0]];
                 self.feed(&mut n, &f);
+                sent_command = Some(f);
             }
             Act::RepeatLast | Act::ReplayOlder => {
                 let (cmd, f) = match (act, s.sent) {
@@ -435,19 +462,17 @@ impl Model for EcuModel {
                     _ => return None,
                 };
                 // With a key, any frame sent before is refused (freshness);
-                // without one, only a repeat of the last command (not the stops).
+                // without one, only a repeat of the last command the ECU took
+                // (not the stops; a refused one is judged again).
                 let stop = matches!(cmd, Cmd::QuickStop | Cmd::EmergencyStop);
-                n.inert = self.keyed || (act == Act::RepeatLast && !stop);
+                n.inert = self.keyed || (s.last_taken == Some(f) && !stop);
                 // Without a key an old ResetFaults is a reset like any other
                 // when it names the fault latched now (nothing tells it apart).
                 let names_fault =
                     ControllerCmd::from_frame(&f).is_ok_and(|c| c.ack_fault().to_raw() == s.ecu.fault().to_raw());
                 n.acked_reset = !self.keyed && cmd == Cmd::ResetFaults && names_fault && at_rest && !s.estop;
                 self.feed(&mut n, &f);
-                if !self.keyed && act == Act::ReplayOlder {
-                    // Without a key the replay is accepted: it is now the last command.
-                    n.sent = [s.sent[1], s.sent[0]];
-                }
+                sent_command = Some(f);
             }
             Act::ForgedCommand(c) => {
                 let ack = if c == CmdKind::ResetFaults {
@@ -520,6 +545,12 @@ impl Model for EcuModel {
             let mut out = Frames::new();
             n.ecu.set_estop_input(Timestamp(n.now), n.estop, &mut out);
         }
+        // A ControllerCmd that no check refused is the one a repeat repeats.
+        if let Some(f) = sent_command
+            && n.ecu.counters() == before
+        {
+            n.last_taken = Some(f);
+        }
         // A TorqueCmd that no check refused answers the cycle; while
         // Enabled it also feeds the watchdog.
         let accepted_torque = matches!(act, Act::TorqueOnTime | Act::TorqueOff) && n.ecu.counters() == before;
@@ -584,9 +615,25 @@ impl Model for EcuModel {
             Property::always("the hardware E-stop holds Estop with torque off", |_, s: &Sys| {
                 !s.estop || (s.cur.state == St::Estop && s.cur.torque == [0.0; 2])
             }),
+            Property::always(
+                "every state but Enabled and QuickStop holds the arm with the dynamic brake",
+                |_, s: &Sys| {
+                    let driving = matches!(s.cur.state, St::Enabled | St::QuickStop);
+                    s.cur.brake != driving && (!s.cur.brake || s.cur.torque == [0.0; 2])
+                },
+            ),
+            Property::always("motion while stopped is reported", |_, s: &Sys| {
+                // After a tick (the encoders read), a valid estimate of motion with the torque off.
+                let ticked = matches!(
+                    s.last,
+                    Some(Act::Wait(_)) | Some(Act::ToggleMotion) | Some(Act::ToggleSensor)
+                );
+                let moving = s.moving && s.sensor_ok;
+                !(ticked && moving && s.cur.brake) || s.cur.moving_stopped
+            }),
             Property::always("the counters never wrap", |_, s: &Sys| {
                 let (now, before) = (counter_list(&s.cur.counters), counter_list(&s.prev.counters));
-                now.iter().zip(before).all(|(n, b)| *n >= b)
+                now.iter().zip(before).all(|(n, b)| *n >= b) && s.cur.motion_count >= s.prev.motion_count
             }),
             // Reachability: the exploration really gets where the invariants matter.
             Property::sometimes("reaches Enabled from power-up", |_, s: &Sys| {
@@ -640,7 +687,7 @@ fn depth() -> usize {
 }
 
 /// The invariant each mutant breaks.
-const BROKEN_BY: [(Mutant, &str); 9] = [
+const BROKEN_BY: [(Mutant, &str); 11] = [
     (
         Mutant::HoldTorqueInReady,
         "torque only while Enabled or braking, bounded",
@@ -659,6 +706,11 @@ const BROKEN_BY: [(Mutant, &str); 9] = [
         Mutant::EstopAfterBraking,
         "the hardware E-stop holds Estop with torque off",
     ),
+    (
+        Mutant::NoHoldInFault,
+        "every state but Enabled and QuickStop holds the arm with the dynamic brake",
+    ),
+    (Mutant::MotionUnreported, "motion while stopped is reported"),
 ];
 
 fn run(model: EcuModel) -> impl Checker<EcuModel> {
