@@ -545,17 +545,19 @@ impl Model for EcuModel {
             let mut out = Frames::new();
             n.ecu.set_estop_input(Timestamp(n.now), n.estop, &mut out);
         }
+        // Whether a check refused a frame shows in the counters, except at
+        // saturation: then the ghosts claim nothing they cannot see (a
+        // weaker check there, never a false alarm).
+        let saturated = counter_list(&before).contains(&u32::MAX);
+        let refused_none = n.ecu.counters() == before;
         // A ControllerCmd that no check refused is the one a repeat repeats.
-        if let Some(f) = sent_command
-            && n.ecu.counters() == before
-        {
-            n.last_taken = Some(f);
+        if let Some(f) = sent_command {
+            n.last_taken = (refused_none && !saturated).then_some(f);
         }
         // A TorqueCmd that no check refused answers the cycle; while
         // Enabled it also feeds the watchdog.
-        let accepted_torque = matches!(act, Act::TorqueOnTime | Act::TorqueOff) && n.ecu.counters() == before;
-        if accepted_torque {
-            n.answered = true;
+        if matches!(act, Act::TorqueOnTime | Act::TorqueOff) && refused_none {
+            n.answered |= !saturated;
             if was_enabled && n.ecu.state() == St::Enabled {
                 n.valid_at = n.now;
             }
