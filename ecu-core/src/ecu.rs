@@ -169,6 +169,8 @@ pub struct Ecu {
     status_pending: bool,
     /// Frames that did not fit an output list.
     dropped: u32,
+    /// Whether a stop has left the arm held (dynamic brake) since the last Enable.
+    held: bool,
     /// Whether the arm was moving, by the encoders, while the torque was off.
     moving_while_stopped: bool,
     /// Times the arm began to move while the torque was off.
@@ -237,6 +239,7 @@ impl Ecu {
             last_command: None,
             status_pending: false,
             dropped: 0,
+            held: false,
             moving_while_stopped: false,
             motion_while_stopped: 0,
             motion_status_at: None,
@@ -295,11 +298,12 @@ impl Ecu {
         &self.encoders
     }
 
-    /// Whether the torque is off and the drive's dynamic brake on: every
-    /// state after the power-up but Enabled and QuickStop (the hold after
-    /// any stop, until the next Enable).
+    /// Whether the torque is off and the drive's dynamic brake on: from the
+    /// moment a stop turns the torque off after Enabled (a quick stop's end,
+    /// a coast, a Disable, an internal fault) until the next Enable. Before
+    /// the first Enable of a power-up the arm is free (nothing has stopped).
     pub fn dynamic_brake(&self) -> bool {
-        self.booted && !matches!(self.state, EcuStatusState::Enabled | EcuStatusState::QuickStop)
+        self.held && !matches!(self.state, EcuStatusState::Enabled | EcuStatusState::QuickStop)
     }
 
     /// Times the arm began to move (by the encoders, AtRest = Moving) while
@@ -546,6 +550,7 @@ impl Ecu {
 
     /// Torque off (STO) and the final state of a stop. The caller sends the status.
     fn end_stop(&mut self, then: EcuStatusState) {
+        self.held = true;
         self.braking = None;
         self.zero_torque();
         self.state = then;
@@ -681,6 +686,7 @@ impl Ecu {
             ControllerCmdCommand::Enable => {
                 if self.state == EcuStatusState::Ready && self.at_rest() {
                     self.state = EcuStatusState::Enabled;
+                    self.held = false;
                     self.zero_torque();
                     self.slewed_at = self.now;
                     self.last_valid = self.now;
@@ -691,6 +697,7 @@ impl Ecu {
             ControllerCmdCommand::Disable => match self.state {
                 EcuStatusState::Enabled => {
                     self.state = EcuStatusState::Ready;
+                    self.held = true;
                     self.zero_torque();
                 }
                 // Disable asks for the torque off: a quick stop in progress
@@ -753,6 +760,9 @@ impl Ecu {
     /// A sample that cannot be encoded: the ECU cannot trust itself. Torque
     /// off at once (also in a quick stop), Fault Internal (the first cause kept).
     fn enter_internal_fault(&mut self, out: &mut Frames) {
+        if matches!(self.state, EcuStatusState::Enabled | EcuStatusState::QuickStop) {
+            self.held = true;
+        }
         self.zero_torque();
         let then = self.braking.take().map(|b| b.then);
         if self.state != EcuStatusState::Estop {
