@@ -308,6 +308,13 @@ fn generate() -> String {
         s.now += 10 * MS;
         s.tick();
         s.period();
+        s.note("a hand moves the held arm: motion while stopped, reported at once (Moving); then at rest again");
+        s.enc.velocity = [0.3, 0.0];
+        s.now += MS;
+        s.tick();
+        s.enc.velocity = [0.0, 0.0];
+        s.now += MS;
+        s.tick();
         s.note("the acknowledged reset at rest ends the latch");
         s.command(Cmd::ResetFaults, Code::CommandTimeout);
         s.command(Cmd::Enable, Code::None);

@@ -172,6 +172,8 @@ pub struct Sys {
     acked_reset: bool,
     /// The last action could not change the state: forged, a replay, a repeat, a second TorqueCmd.
     inert: bool,
+    /// A stop turned the torque off since the last Enable.
+    stopped_since_enable: bool,
     /// The last ControllerCmd frame the ECU took (refused by no check).
     last_taken: Option<Frame>,
     /// When the last TorqueCmd (or the Enable) was accepted.
@@ -326,6 +328,7 @@ impl EcuModel {
             acked_reset: false,
             inert: false,
             last_taken: None,
+            stopped_since_enable: false,
             valid_at: 0,
             answered: false,
             stop_at: None,
@@ -570,6 +573,12 @@ impl Model for EcuModel {
             (_, St::QuickStop) => {}
             _ => n.stop_at = None,
         }
+        let driving = |st: St| matches!(st, St::Enabled | St::QuickStop);
+        if n.ecu.state() == St::Enabled {
+            n.stopped_since_enable = false;
+        } else if driving(s.ecu.state()) && !driving(n.ecu.state()) {
+            n.stopped_since_enable = true;
+        }
         n.cur = self.seen(&n);
         Some(n)
     }
@@ -618,10 +627,12 @@ impl Model for EcuModel {
                 !s.estop || (s.cur.state == St::Estop && s.cur.torque == [0.0; 2])
             }),
             Property::always(
-                "every state but Enabled and QuickStop holds the arm with the dynamic brake",
+                "after a stop the dynamic brake holds the arm until the next Enable",
                 |_, s: &Sys| {
+                    // From a stop after Enabled until the next Enable; free before the first.
                     let driving = matches!(s.cur.state, St::Enabled | St::QuickStop);
-                    s.cur.brake != driving && (!s.cur.brake || s.cur.torque == [0.0; 2])
+                    let held_when_due = driving || !s.stopped_since_enable || s.cur.brake;
+                    held_when_due && (!s.cur.brake || (!driving && s.cur.torque == [0.0; 2]))
                 },
             ),
             Property::always("motion while stopped is reported", |_, s: &Sys| {
@@ -710,7 +721,7 @@ const BROKEN_BY: [(Mutant, &str); 11] = [
     ),
     (
         Mutant::NoHoldInFault,
-        "every state but Enabled and QuickStop holds the arm with the dynamic brake",
+        "after a stop the dynamic brake holds the arm until the next Enable",
     ),
     (Mutant::MotionUnreported, "motion while stopped is reported"),
 ];
