@@ -25,7 +25,8 @@
 //!   accepted value ([`CounterWindow`]) and accepts only a larger one, at most
 //!   255 ahead; it reconstructs the high bits from the last accepted value.
 //!
-//! Keys come from a file of 32 hex digits (`Key::load`, feature `std`), which must not be
+//! Keys come from a regular file of 32 hex digits (`Key::load`, feature `std`; a FIFO or
+//! device is refused before any read, a key of one repeated byte as weak), which must not be
 //! readable by group or others. A [`Key`] never prints its bytes (its `Debug`
 //! says `Key(..)`), and nothing here logs.
 
@@ -75,6 +76,23 @@ pub enum KeyError {
         path: PathBuf,
         /// Its permission bits.
         mode: u32,
+    },
+    /// Not a regular file (a FIFO, device, socket or directory), refused before any read so
+    /// that a FIFO cannot block the program.
+    #[error("key file {path}: is {kind}, not a regular file; give the path of a file holding the key")]
+    NotAFile {
+        /// The file.
+        path: PathBuf,
+        /// What it is instead ("a FIFO", "a character device", ...).
+        kind: &'static str,
+    },
+    /// All 16 bytes are the same value (all zero, for one): a placeholder, not a secret.
+    #[error(
+        "key file {path}: the key is one byte value repeated 16 times, which anyone can guess; generate a random key (e.g. `openssl rand -hex 16`)"
+    )]
+    Weak {
+        /// The file.
+        path: PathBuf,
     },
     /// The content is not 32 hex digits.
     #[error("key file {path}: {reason}; it must hold the 16-byte key as 32 hex digits (a trailing newline is allowed)")]
@@ -126,8 +144,15 @@ impl Key {
         Ok(Key(key))
     }
 
-    /// Reads a key file (feature `std`): refused if group or others have any access to it
-    /// (`st_mode & 0o077 != 0`, on unix), or if it does not hold 32 hex digits.
+    /// Whether all 16 bytes are one value (all zero, all 0xFF, ...): a guessable key.
+    pub fn is_weak(&self) -> bool {
+        self.0.iter().all(|&b| b == self.0[0])
+    }
+
+    /// Reads a key file (feature `std`): refused if it is not a regular file (checked before
+    /// it is opened, so a FIFO cannot hang the reader), if group or others have any access to
+    /// it (`st_mode & 0o077 != 0`, on unix), if it does not hold 32 hex digits, or if the key
+    /// is one byte value repeated ([`Key::is_weak`]).
     #[cfg(feature = "std")]
     pub fn load(path: &Path) -> Result<Self, KeyError> {
         use std::io::Read;
@@ -135,7 +160,20 @@ impl Key {
             path: path.to_owned(),
             source,
         };
+        let not_a_file = |meta: &std::fs::Metadata| KeyError::NotAFile {
+            path: path.to_owned(),
+            kind: file_kind(meta.file_type()),
+        };
+        let meta = std::fs::metadata(path).map_err(read_err)?;
+        if !meta.is_file() {
+            return Err(not_a_file(&meta));
+        }
         let file = std::fs::File::open(path).map_err(read_err)?;
+        // The path may have been replaced between the check and the open: check what was opened.
+        let meta = file.metadata().map_err(read_err)?;
+        if !meta.is_file() {
+            return Err(not_a_file(&meta));
+        }
         #[cfg(unix)]
         {
             use std::os::unix::fs::PermissionsExt;
@@ -154,7 +192,37 @@ impl Key {
             reason,
         };
         let text = std::str::from_utf8(&bytes).map_err(|e| malformed(KeyFormatError::NotHex(e.valid_up_to())))?;
-        Key::from_hex(text).map_err(malformed)
+        let key = Key::from_hex(text).map_err(malformed)?;
+        if key.is_weak() {
+            return Err(KeyError::Weak { path: path.to_owned() });
+        }
+        Ok(key)
+    }
+}
+
+/// What a file that is not a regular file is, in words for an error line.
+#[cfg(feature = "std")]
+fn file_kind(t: std::fs::FileType) -> &'static str {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_fifo() {
+            return "a FIFO";
+        }
+        if t.is_socket() {
+            return "a socket";
+        }
+        if t.is_char_device() {
+            return "a character device";
+        }
+        if t.is_block_device() {
+            return "a block device";
+        }
+    }
+    if t.is_dir() {
+        "a directory"
+    } else {
+        "not a regular file"
     }
 }
 
@@ -423,6 +491,54 @@ mod tests {
         std::fs::write(&p, "not a key at all, no no no no no\n").unwrap();
         let e = Key::load(&p).unwrap_err().to_string();
         assert!(e.contains("hex digit") && !e.contains("no no"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[cfg(all(unix, feature = "std"))]
+    #[test]
+    fn a_key_path_that_is_a_fifo_a_device_or_a_directory_is_refused_at_once_naming_what_it_is() {
+        let dir = std::env::temp_dir().join(format!("srx-secoc-fifo-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let fifo = dir.join("k.fifo");
+        let made = std::process::Command::new("mkfifo")
+            .args(["-m", "600"])
+            .arg(&fifo)
+            .status()
+            .unwrap();
+        assert!(made.success());
+        // Reading a FIFO nobody writes blocks forever; the check must come before the open.
+        let e = Key::load(&fifo).unwrap_err().to_string();
+        assert!(e.contains("k.fifo") && e.contains("a FIFO"), "{e}");
+        let e = Key::load(Path::new("/dev/null")).unwrap_err().to_string();
+        assert!(e.contains("/dev/null") && e.contains("a character device"), "{e}");
+        let e = Key::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("a directory"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[cfg(all(unix, feature = "std"))]
+    #[test]
+    fn a_key_of_one_repeated_byte_is_refused_as_weak_without_quoting_it() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = std::env::temp_dir().join(format!("srx-secoc-weak-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("k.hex");
+        for weak in [
+            "00000000000000000000000000000000\n",
+            "ffffffffffffffffffffffffffffffff",
+            "5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a",
+        ] {
+            std::fs::write(&p, weak).unwrap();
+            std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
+            let e = Key::load(&p).unwrap_err().to_string();
+            assert!(
+                e.contains("k.hex") && e.contains("guess") && !e.contains(&weak[..8]),
+                "{e}"
+            );
+            assert_eq!(e.lines().count(), 1, "{e}");
+        }
+        std::fs::write(&p, "5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5b").unwrap();
+        assert!(Key::load(&p).is_ok(), "one differing byte is not a repeated byte");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
