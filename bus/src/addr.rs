@@ -35,7 +35,8 @@ impl BusAddr {
     ///
     /// Interface names follow the kernel's rules: 1 to 15 bytes, no `/`, no
     /// whitespace, not `.` or `..`. Memory bus names are 1 to 64 printable
-    /// characters without whitespace.
+    /// characters without whitespace, `=` or `,` (the separators of `--map FROM=TO` and of
+    /// lists, so `mem:x=y` or `mem:a,b` is a mistyped option, not a bus).
     pub fn parse(s: &str) -> Result<BusAddr, BusError> {
         let bad = |why: AddressError| BusError::BadAddress {
             addr: s.to_owned(),
@@ -82,6 +83,9 @@ impl FromStr for BusAddr {
     }
 }
 
+/// Characters a memory bus name may not hold: the separators of `--map FROM=TO` and of lists.
+const MEM_RESERVED: [char; 2] = ['=', ','];
+
 fn check_mem_name(name: &str) -> Result<(), AddressError> {
     if name.is_empty() {
         return Err(AddressError::EmptyMem);
@@ -89,7 +93,10 @@ fn check_mem_name(name: &str) -> Result<(), AddressError> {
     if name.chars().count() > 64 {
         return Err(AddressError::MemTooLong);
     }
-    if let Some(c) = name.chars().find(|c| c.is_whitespace() || c.is_control()) {
+    if let Some(c) = name
+        .chars()
+        .find(|c| c.is_whitespace() || c.is_control() || MEM_RESERVED.contains(c))
+    {
         return Err(AddressError::MemChar {
             name: name.to_owned(),
             c,
@@ -141,6 +148,9 @@ mod tests {
         assert!(why("socketcan:..").contains("not a valid"));
         assert!(why("mem:").contains("empty memory bus name"));
         assert!(why("mem:a b").contains("' '"));
+        // Separators of --map and of lists: a mistyped option, not a bus name.
+        assert!(why("mem:x=y").contains("'='"), "{}", why("mem:x=y"));
+        assert!(why("mem:a,b").contains("','"));
         let msg = BusAddr::parse("vcan0").unwrap_err().to_string();
         assert!(msg.contains("expected socketcan:IFACE or mem:NAME"), "{msg}");
     }

@@ -150,7 +150,7 @@ pub enum AddressError {
     /// A memory bus name of more than 64 characters.
     #[error("memory bus name longer than 64 characters")]
     MemTooLong,
-    /// Whitespace or a control character in a memory bus name.
+    /// Whitespace, a control character, `=` or `,` in a memory bus name.
     #[error("memory bus name '{name}' contains {c:?}")]
     MemChar {
         /// The name given.

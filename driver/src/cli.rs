@@ -200,9 +200,15 @@ pub fn usage_exit(bin: &str, e: &clap::Error, command: Option<&str>) -> std::pro
     use std::process::ExitCode;
     match e.kind() {
         ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
-            // A closed stdout (`BIN --help | head -1`) is no failure.
-            let _ = e.print();
-            ExitCode::SUCCESS
+            // A closed stdout (`BIN --help | head -1`) is no failure; a full disk
+            // (`BIN --help > /dev/full`) is: the help never arrived.
+            match e.print().and_then(|()| io::stdout().flush()) {
+                Err(io) if io.kind() != io::ErrorKind::BrokenPipe => {
+                    errln(&format!("{bin}: cannot write to standard output: {io}"));
+                    ExitCode::FAILURE
+                }
+                _ => ExitCode::SUCCESS,
+            }
         }
         ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
             let _ = e.print();

@@ -146,6 +146,26 @@ impl Drop for Receiver {
     }
 }
 
+/// The slowest and fastest `--speed` a log is played at: below 1/1000 a second of log takes
+/// over a quarter of an hour, so a typo like `1e-320` would look like a hang; above 1000 the
+/// pace is no longer the log's and `--max` says so honestly.
+pub const SPEED_RANGE: std::ops::RangeInclusive<f64> = 1e-3..=1e3;
+
+/// `--speed` of `cmd` checked against [`SPEED_RANGE`]: the value, or one line naming the
+/// flag and its range.
+pub fn check_speed(cmd: &str, speed: f64) -> Result<f64> {
+    if SPEED_RANGE.contains(&speed) {
+        Ok(speed)
+    } else {
+        Err(format!(
+            "{cmd}: --speed {speed} is outside {}..={} (use --max for as fast as possible)",
+            SPEED_RANGE.start(),
+            SPEED_RANGE.end()
+        )
+        .into())
+    }
+}
+
 /// Whether `log` is a stream that may go quiet and come back (standard input
 /// when it is a pipe, socket or terminal; a named pipe), rather than a file
 /// that can be read to its end at once.

@@ -16,6 +16,14 @@ pub fn busload_cmd(dbc: Option<&str>, bitrate: u32, rate_hz: Option<f64>, stuffi
         StuffArg::Tindell => Stuffing::Tindell,
     };
     let l = bus_load(&db, bitrate, rate_hz, stuffing).map_err(|e| Error::Failed(format!("busload: {e}")))?;
+    if l.total_percent > 100.0 {
+        // Not a figure: no bus at this bit rate carries these messages at all.
+        return Err(Error::Failed(format!(
+            "busload: the messages need {:.0} bit/s, more than --bitrate {} bit/s carries; \
+             no bus at this bit rate can run them (give the bus's real bit rate)",
+            l.total_bits_per_s, l.bitrate
+        )));
+    }
     let events = l.messages.iter().filter(|m| m.rate_from == RateSource::Event).count();
     if events == l.messages.len() {
         srx_driver::cli::errln(&format!(

@@ -70,13 +70,8 @@ pub fn play_cmd(a: PlayArgs) -> Result<()> {
     }
     let pace = if a.max {
         Pace::Max
-    } else if a.speed.is_finite() && a.speed > 0.0 {
-        Pace::Speed(a.speed)
     } else {
-        return Err(Error::Failed(format!(
-            "play: --speed {} must be a positive number",
-            a.speed
-        )));
+        Pace::Speed(crate::feed::check_speed("play", a.speed)?)
     };
     let max_gap = match a.skip_gaps {
         None => None,

@@ -76,12 +76,7 @@ enum Input {
 }
 
 pub fn monitor_cmd(a: MonitorArgs) -> Result<()> {
-    if !(a.speed.is_finite() && a.speed > 0.0) {
-        return Err(Error::Failed(format!(
-            "monitor: --speed {} must be a positive number",
-            a.speed
-        )));
-    }
+    crate::feed::check_speed("monitor", a.speed)?;
     if let Some(addr) = a.bus.as_deref().filter(|b| b.starts_with("mem:")) {
         return Err(Error::Failed(format!(
             "monitor: --bus {addr}: a mem: bus lives inside one process, so another program's frames never reach it; watch socketcan:IFACE, or pipe a log in"

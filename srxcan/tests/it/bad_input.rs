@@ -134,6 +134,34 @@ fn busload_refuses_an_empty_dbc_and_an_absurd_rate_instead_of_printing_0_or_inf(
 }
 
 #[test]
+fn a_bus_load_above_100_percent_is_an_error_naming_the_bitrate_not_a_figure() {
+    let o = run(&["busload", "--bitrate", "1"]);
+    let err = one_error_line(&o);
+    assert!(err.contains("--bitrate 1 bit/s") && !err.contains('%'), "{err}");
+    assert!(text(&o.stdout).is_empty(), "{}", text(&o.stdout));
+    // The same DBC on a real bus is still a figure.
+    let o = run(&["busload", "--bitrate", "1000000"]);
+    assert!(
+        o.status.success() && text(&o.stdout).contains("total: "),
+        "{}",
+        text(&o.stderr)
+    );
+}
+
+#[test]
+fn help_and_version_to_a_full_disk_are_one_line_and_exit_1() {
+    for args in [&["--help"][..], &["--version"], &["decode", "--help"]] {
+        let o = Command::new(BIN)
+            .args(args)
+            .stdout(std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap())
+            .output()
+            .unwrap();
+        let err = one_error_line(&o);
+        assert!(err.contains("No space left on device"), "{args:?}: {err}");
+    }
+}
+
+#[test]
 fn a_dbc_baudrate_of_0_is_named_as_the_dbcs_not_as_a_bitrate_flag() {
     let d = scratch("bad-baud");
     let log = gen_log(&d, 100);

@@ -281,7 +281,22 @@ fn play_errors_are_one_clear_line() {
         (vec!["play", &log, "--bus", "mem:x", "--ids", "Nope"], "Nope"),
         (vec!["play", &log, "--bus", "mem:x", "--map", "vcan0"], "LOG_IFACE=BUS"),
         (vec!["play", &log, "--bus", "bogus:x"], "bogus:x"),
-        (vec!["play", &log, "--bus", "mem:x", "--speed", "0"], "positive"),
+        (vec!["play", &log, "--bus", "mem:a,b"], "mem:a,b"),
+        (vec!["play", &log, "--map", "mem0=mem:x=y"], "mem:x=y"),
+        (
+            vec!["play", &log, "--bus", "mem:x", "--speed", "0"],
+            "--speed 0 is outside 0.001..=1000",
+        ),
+        // A speed this small slept for ever without a word; this large is not the log's pace.
+        (
+            vec!["play", &log, "--bus", "mem:x", "--speed", "1e-320"],
+            "--speed 0.00000",
+        ),
+        (
+            vec!["play", &log, "--bus", "mem:x", "--speed", "1e308"],
+            "outside 0.001..=1000",
+        ),
+        (vec!["monitor", &log, "--speed", "1e-320"], "outside 0.001..=1000"),
         (vec!["play", "-", "--bus", "mem:x", "--loop", "3"], "standard input"),
         (vec!["play", "/nonexistent.log", "--bus", "mem:x"], "/nonexistent.log"),
     ] {
