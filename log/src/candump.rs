@@ -195,7 +195,8 @@ pub enum CandumpError {
     Write(#[source] io::Error),
     /// An interface name the format cannot carry.
     #[error(
-        "interface name '{name}' cannot be written to a candump log: it must be 1-{MAX_IFACE_LEN} bytes without spaces or control characters"
+        "interface name '{}' cannot be written to a candump log: it must be 1-{MAX_IFACE_LEN} bytes without spaces or control characters",
+        crate::quote::quote(name)
     )]
     BadInterface {
         /// The name.

@@ -119,7 +119,12 @@ fn convert_blf(log: &str, out: &str, lenient: bool) -> Result<()> {
         )));
     }
     finish_log(&reader);
-    let channels: Vec<String> = s.channels.iter().map(|(i, c)| format!("{i} -> {c}")).collect();
+    // Interface names come from the log: escaped, so a name cannot drive the terminal.
+    let channels: Vec<String> = s
+        .channels
+        .iter()
+        .map(|(i, c)| format!("{} -> {c}", srx_driver::cli::quote(i)))
+        .collect();
     srx_driver::cli::errln(&format!(
         "srxcan: {out}: {} frames in {} log containers; channels: {}",
         s.frames,

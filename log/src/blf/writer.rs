@@ -39,7 +39,7 @@ pub enum BlfWriteError {
     #[error("compressing a BLF log container failed: {0}")]
     Compress(String),
     /// More interfaces than BLF channels.
-    #[error("interface {iface}: no BLF channel left (at most 65535)")]
+    #[error("interface {}: no BLF channel left (at most 65535)", crate::quote::quote(iface))]
     NoChannel {
         /// The interface that found none.
         iface: String,

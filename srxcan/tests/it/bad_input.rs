@@ -162,6 +162,25 @@ fn help_and_version_to_a_full_disk_are_one_line_and_exit_1() {
 }
 
 #[test]
+fn interface_names_from_a_log_reach_the_terminal_escaped_on_one_line() {
+    let d = scratch("bad-iface-esc");
+    let log = d.join("esc.log");
+    std::fs::write(&log, "(0.000000) a\x1b[31mred 123#00\n").unwrap();
+    let o = run(&["convert", log.to_str().unwrap(), d.join("o.blf").to_str().unwrap()]);
+    let err = text(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("channels: a\\u{1b}[31mred -> 1"), "{err}");
+    assert!(!err.contains('\x1b') && err.lines().count() == 1, "{err}");
+    // The candump writer refuses the name, naming it escaped.
+    let err = one_error_line(&run(&[
+        "convert",
+        log.to_str().unwrap(),
+        d.join("o.log").to_str().unwrap(),
+    ]));
+    assert!(err.contains("'a\\u{1b}[31mred'") && !err.contains('\x1b'), "{err}");
+}
+
+#[test]
 fn a_dbc_baudrate_of_0_is_named_as_the_dbcs_not_as_a_bitrate_flag() {
     let d = scratch("bad-baud");
     let log = gen_log(&d, 100);
