@@ -29,6 +29,26 @@ pub fn quote_cut(s: &str, max_chars: usize) -> String {
     out
 }
 
+/// Appends `s` to `out` with control characters escaped as [`quote`] does, but uncut and
+/// without allocating: for a hot output path such as `srxcan decode --format text`, where a
+/// name or label from a file must not drive the terminal.
+pub fn push_escaped(out: &mut Vec<u8>, s: &str) {
+    if !s.chars().any(char::is_control) {
+        out.extend_from_slice(s.as_bytes());
+        return;
+    }
+    let mut buf = [0u8; 4];
+    for c in s.chars() {
+        if c.is_control() {
+            for e in c.escape_default() {
+                out.extend_from_slice(e.encode_utf8(&mut buf).as_bytes());
+            }
+        } else {
+            out.extend_from_slice(c.encode_utf8(&mut buf).as_bytes());
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -39,5 +59,8 @@ mod tests {
         let q = quote(&"x".repeat(100_000));
         assert_eq!(q.len(), QUOTE_MAX_CHARS + 3);
         assert_eq!(quote_cut("abcdef", 3), "abc...");
+        let mut b = b"x ".to_vec();
+        push_escaped(&mut b, "a\x1b[31m\u{85}\ré");
+        assert_eq!(b, "x a\\u{1b}[31m\\u{85}\\ré".as_bytes());
     }
 }

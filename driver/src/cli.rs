@@ -149,7 +149,7 @@ pub fn read_limited(path: &Path, limit: u64) -> Result<Vec<u8>, ReadLimitedError
     Ok(buf)
 }
 
-pub use srx_log::quote::{QUOTE_MAX_CHARS, quote};
+pub use srx_log::quote::{QUOTE_MAX_CHARS, push_escaped, quote};
 
 /// The exit status of a usage error (clap's, and the convention of getopt
 /// tools); every binary documents it in its `--help`.

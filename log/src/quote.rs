@@ -3,4 +3,4 @@
 //! for the whole driver, in srx-dbc (whose DBC loader quotes too; this crate
 //! depends on it, not the other way round), re-exported here.
 
-pub use srx_dbc::quote::{QUOTE_MAX_CHARS, quote};
+pub use srx_dbc::quote::{QUOTE_MAX_CHARS, push_escaped, quote};

@@ -4,6 +4,7 @@
 //! once. Both the frame-by-frame path (`decode`) and the worker threads
 //! (`decode_jobs`) format through it; it knows neither.
 
+use srx_driver::cli::push_escaped;
 use srx_driver::convert::{push_6_digits, push_fixed, push_json_str, push_number, push_u64};
 use srx_driver::dbc::{Database, FrameDecodeError, Lookup};
 use srx_driver::frame::{Frame, FrameKind, Timestamp};
@@ -481,12 +482,14 @@ impl<'db> Encoder<'db> {
         }
     }
 
+    /// One line per frame for a person: the log's interface name and the DBC's labels and
+    /// units are escaped ([`push_escaped`]), so a file cannot drive the terminal.
     fn text(&mut self, t: Timestamp, iface: &str, frame: &Frame, r: Result<Lookup, FrameDecodeError>) {
         let b = &mut self.line;
         b.push(b'(');
         push_time(b, t);
         b.extend_from_slice(b") ");
-        b.extend_from_slice(iface.as_bytes());
+        push_escaped(b, iface);
         b.push(b' ');
         let w = if frame.extended { 8 } else { 3 };
         let _ = write!(b, "{:0w$X}", frame.id);
@@ -502,12 +505,12 @@ impl<'db> Encoder<'db> {
                     b.extend_from_slice(s.def.name.as_bytes());
                     b.extend_from_slice(b": ");
                     match s.label {
-                        Some(l) => b.extend_from_slice(l.as_bytes()),
+                        Some(l) => push_escaped(b, l),
                         None => {
                             push_number(b, s.value, s.def.decimals);
                             if !s.def.unit.is_empty() {
                                 b.push(b' ');
-                                b.extend_from_slice(s.def.unit.as_bytes());
+                                push_escaped(b, &s.def.unit);
                             }
                         }
                     }

@@ -178,6 +178,27 @@ fn interface_names_from_a_log_reach_the_terminal_escaped_on_one_line() {
         d.join("o.log").to_str().unwrap(),
     ]));
     assert!(err.contains("'a\\u{1b}[31mred'") && !err.contains('\x1b'), "{err}");
+    // decode's text lines: the interface, a DBC label and a unit, each escaped, one line a frame.
+    let f = dbc(
+        &d,
+        "esc.dbc",
+        "BO_ 291 M: 2 ECU\n SG_ A : 0|8@1+ (1,0) [0|255] \"\" ECU\n SG_ B : 8|8@1+ (1,0) [0|255] \"u\x1b[33m\nz\" ECU\n\nVAL_ 291 A 0 \"zero\x1b[35m\" ;\n",
+    );
+    std::fs::write(&log, "(0.000000) a\x1b[31mred 123#0005\n").unwrap();
+    let o = run(&[
+        "decode",
+        "--dbc",
+        f.to_str().unwrap(),
+        log.to_str().unwrap(),
+        "--format",
+        "text",
+    ]);
+    let out = text(&o.stdout);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_eq!(
+        out,
+        "(0.000000) a\\u{1b}[31mred 123 M(A: zero\\u{1b}[35m, B: 5 u\\u{1b}[33m\\nz)\n"
+    );
 }
 
 #[test]
