@@ -196,6 +196,49 @@ fn a_key_file_others_can_read_or_that_is_malformed_is_refused_with_the_remedy() 
     assert!(err.contains("key.hex") && err.contains("32 hex digits"), "{err}");
 }
 
+#[cfg(unix)]
+#[test]
+fn a_key_path_that_is_a_fifo_or_a_weak_key_is_refused_at_once_not_a_hang() {
+    use std::os::unix::fs::PermissionsExt;
+    use std::time::{Duration, Instant};
+    let tmp = tempfile::tempdir().unwrap();
+    let fifo = tmp.path().join("key.fifo");
+    assert!(
+        Command::new("mkfifo")
+            .args(["-m", "600"])
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let exp = experiment();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_srx-sim-ecu"))
+        .args(["--bus", "mem:x", "--experiment", &exp, "--key", fifo.to_str().unwrap()])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Opening a FIFO nobody writes blocks for ever: bounded here, so a regression fails, not hangs.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while child.try_wait().unwrap().is_none() {
+        if Instant::now() > deadline {
+            child.kill().unwrap();
+            panic!("srx-sim-ecu hung on a FIFO as its key file");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("key.fifo") && err.contains("a FIFO"), "{err}");
+    one_error_line(2, &err);
+    let key = tmp.path().join("zero.hex");
+    std::fs::write(&key, "00000000000000000000000000000000\n").unwrap();
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let (code, err) = run(&["--bus", "mem:x", "--experiment", &exp, "--key", key.to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("zero.hex") && err.contains("guess"), "{err}");
+}
+
 #[test]
 fn a_usage_error_is_one_line_with_exit_2_and_help_states_the_exit_statuses() {
     for args in [
