@@ -143,6 +143,74 @@ fn busload_refuses_an_empty_dbc_and_an_absurd_rate_instead_of_printing_0_or_inf(
 }
 
 #[test]
+fn a_bus_load_above_100_percent_is_an_error_naming_the_bitrate_not_a_figure() {
+    let o = run(&["busload", "--bitrate", "1"]);
+    let err = one_error_line(&o);
+    assert!(err.contains("--bitrate 1 bit/s") && !err.contains('%'), "{err}");
+    assert!(text(&o.stdout).is_empty(), "{}", text(&o.stdout));
+    // The same DBC on a real bus is still a figure.
+    let o = run(&["busload", "--bitrate", "1000000"]);
+    assert!(
+        o.status.success() && text(&o.stdout).contains("total: "),
+        "{}",
+        text(&o.stderr)
+    );
+}
+
+#[test]
+fn help_and_version_to_a_full_disk_are_one_line_and_exit_1() {
+    for args in [&["--help"][..], &["--version"], &["decode", "--help"]] {
+        let o = Command::new(BIN)
+            .args(args)
+            .stdout(std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap())
+            .output()
+            .unwrap();
+        let err = one_error_line(&o);
+        assert!(err.contains("No space left on device"), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn interface_names_from_a_log_reach_the_terminal_escaped_on_one_line() {
+    let d = scratch("bad-iface-esc");
+    let log = d.join("esc.log");
+    std::fs::write(&log, "(0.000000) a\x1b[31mred 123#00\n").unwrap();
+    let o = run(&["convert", log.to_str().unwrap(), d.join("o.blf").to_str().unwrap()]);
+    let err = text(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("channels: a\\u{1b}[31mred -> 1"), "{err}");
+    assert!(!err.contains('\x1b') && err.lines().count() == 1, "{err}");
+    // The candump writer refuses the name, naming it escaped.
+    let err = one_error_line(&run(&[
+        "convert",
+        log.to_str().unwrap(),
+        d.join("o.log").to_str().unwrap(),
+    ]));
+    assert!(err.contains("'a\\u{1b}[31mred'") && !err.contains('\x1b'), "{err}");
+    // decode's text lines: the interface, a DBC label and a unit, each escaped, one line a frame.
+    let f = dbc(
+        &d,
+        "esc.dbc",
+        "BO_ 291 M: 2 ECU\n SG_ A : 0|8@1+ (1,0) [0|255] \"\" ECU\n SG_ B : 8|8@1+ (1,0) [0|255] \"u\x1b[33m\nz\" ECU\n\nVAL_ 291 A 0 \"zero\x1b[35m\" ;\n",
+    );
+    std::fs::write(&log, "(0.000000) a\x1b[31mred 123#0005\n").unwrap();
+    let o = run(&[
+        "decode",
+        "--dbc",
+        f.to_str().unwrap(),
+        log.to_str().unwrap(),
+        "--format",
+        "text",
+    ]);
+    let out = text(&o.stdout);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_eq!(
+        out,
+        "(0.000000) a\\u{1b}[31mred 123 M(A: zero\\u{1b}[35m, B: 5 u\\u{1b}[33m\\nz)\n"
+    );
+}
+
+#[test]
 fn a_dbc_baudrate_of_0_is_named_as_the_dbcs_not_as_a_bitrate_flag() {
     let d = scratch("bad-baud");
     let log = gen_log(&d, 100);
