@@ -206,7 +206,10 @@ proptest! {
         for r in [L.position, L.velocity, L.torque, L.kp, L.kd] {
             let v = r.min + (x + 1.0) / 2.0 * (r.max - r.min);
             let back = to_float(to_uint(v, r, bits), r, bits);
-            prop_assert!((back - v).abs() <= step(r, bits) / 2.0 + EPS, "{v} -> {back}");
+            // Half a count, plus f32's own rounding of v and back at their
+            // magnitude (kp's 0..500 in 12 bits: 0.061 +/- 3e-5).
+            let rounding = 4.0 * f32::EPSILON * v.abs().max(1.0);
+            prop_assert!((back - v).abs() <= step(r, bits) / 2.0 + EPS + rounding, "{v} -> {back}");
         }
     }
 
