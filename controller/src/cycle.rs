@@ -131,6 +131,10 @@ pub struct LawDiag {
     /// The friction estimate (b_1, b_2, c_1, c_2) (zeros without friction
     /// adaptation).
     pub theta_f_hat: [f64; 4],
+    /// Whether the robot region's drive is scaled for a hand on the handle
+    /// this cycle (beta < 1 or moving, `law/handover.rs`): (15)-(16) then
+    /// hold for V_beta with its beta_dot P term, not for the paper's V.
+    pub handing_over: bool,
 }
 
 /// tau (13) = -J^T Delta eps - K_s s + Y_d theta_hat, term by term \[N m\]:

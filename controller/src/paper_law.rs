@@ -89,6 +89,7 @@ impl ControlLaw for PaperLaw {
                     out.theta_f_hat[2],
                     out.theta_f_hat[3],
                 ],
+                handing_over: !blend.is_full(),
             },
         }
     }

@@ -320,6 +320,11 @@ pub struct PersonConfig {
     /// a robot whose region error vanishes at the circle may stop just short
     /// of it. 0 turns this off.
     pub engage_at_rest_within_m: f64,
+    /// Whether the person guides with the handle's enabling switch held (the
+    /// ForceSensor's HandleSwitch, docs/experiments.md "Hand guiding"): true
+    /// by default; false is the paper's person, who has no switch, so the
+    /// controller sees every force as it did before the switch existed.
+    pub enabling_switch: bool,
     /// `[person.adapt]`: the hand adapts its impedance (co-contraction) to
     /// the error it feels (person.rs); absent: a fixed impedance.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -368,6 +373,7 @@ impl Default for PersonConfig {
             robot_goal_m: [-0.4, 0.2],
             engage_radius_m: 0.1,
             target_m: [-0.43, 0.18],
+            enabling_switch: true,
             engage_at_rest_within_m: 0.15,
             adapt: None,
         }

@@ -107,6 +107,8 @@ pub struct Person {
     engage_radius: f64,
     target: Vec2,
     release_after: f64,
+    /// `enabling_switch`: whether the person holds the switch while guiding.
+    uses_switch: bool,
     rest_radius: f64,
     at_rest_for: f64,
     speed: f64,
@@ -149,6 +151,7 @@ impl Person {
             engage_radius: cfg.engage_radius_m,
             target: v2(cfg.target_m),
             release_after: cfg.release_after_s,
+            uses_switch: cfg.enabling_switch,
             rest_radius: cfg.engage_at_rest_within_m,
             at_rest_for: 0.0,
             speed: cfg.approach_speed_m_s,
@@ -188,10 +191,12 @@ impl Person {
     }
 
     /// Whether the person holds the guiding handle's enabling switch in its
-    /// middle position: exactly while guiding (hand on). Letting go releases
+    /// middle position: exactly while guiding (hand on), unless the
+    /// experiment's person has no switch (`enabling_switch = false`, the
+    /// paper's). Letting go releases
     /// the switch at once, while the force relaxes with `muscle_time_s`.
     pub fn enabling(&self) -> bool {
-        self.phase == PersonPhase::Guiding
+        self.uses_switch && self.phase == PersonPhase::Guiding
     }
 
     /// The force the person applies to the end effector now \[N\] (base frame).

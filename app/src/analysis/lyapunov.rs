@@ -1,6 +1,7 @@
 //! The check of (16)-(17) on the running system: V (15), computed with the
 //! simulated plant's true theta, in the cycles in which the arm is in the
-//! robot region under the law's own torque and nobody pushes.
+//! robot region under the law's own torque, nobody pushes and no hand-over
+//! blends the robot's drive back in.
 
 use srx_arm::model::{self, Theta, Vec2};
 use srx_controller::cycle::CycleRecord;
@@ -97,10 +98,14 @@ impl LyapunovCheck {
             self.prev = None;
         }
         let person = (i.force[0].powi(2) + i.force[1].powi(2)).sqrt();
-        // (16) holds for the law's own torque: not while it ramps in after Enable.
+        // (16) holds for the law's own torque: not while it ramps in after
+        // Enable, and for the paper's V only once a hand-over's blend is done
+        // (while it blends back in, V_beta gains beta_dot P >= 0 by design:
+        // controller/src/law/handover.rs).
         let active = d.region == ActiveRegion::Robot
             && rec.tau_applied == Some(rec.output.tau)
             && person < PERSON_ABSENT_N
+            && !d.handing_over
             && d.lyapunov.is_finite();
         if !active {
             self.prev = None;

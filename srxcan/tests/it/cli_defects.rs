@@ -90,7 +90,9 @@ fn stats_shows_an_event_driven_message_by_count_and_last_time_not_a_rate() {
     }
     text.push_str("(15.997000) vcan0 010#0000000000000000\n");
     std::fs::write(&log, text).unwrap();
-    let o = run(&["stats", log.to_str().unwrap()]);
+    // All-zero payloads fail the protocol's E2E checks, so the log is not
+    // detected as ours: name the built-in DBC.
+    let o = run(&["stats", "--dbc", "builtin", log.to_str().unwrap()]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
     let cmd = out

@@ -90,6 +90,12 @@ fn paper_files_are_the_shipped_ones_with_the_printed_gains_and_no_speed_limit() 
         assert!(!law(&paper, file).contains_key("adapt_in"), "paper/{file}");
         assert!(!law(&paper, file).contains_key("entry_margin"), "paper/{file}");
         assert!(!law(&paper, file).contains_key("theta_max"), "paper/{file}");
+        let person = paper.get("person").and_then(Value::as_table);
+        assert_eq!(
+            person.and_then(|p| p.get("enabling_switch")),
+            Some(&Value::Boolean(false)),
+            "paper/{file}: the paper's person has no enabling switch"
+        );
         // Nothing else differs: drop the gains and the names and compare.
         for v in [&mut shipped, &mut paper] {
             let t = v.as_table_mut().unwrap();
@@ -110,6 +116,10 @@ fn paper_files_are_the_shipped_ones_with_the_printed_gains_and_no_speed_limit() 
             l.remove("entry_margin");
             l.remove("theta_min");
             l.remove("theta_max");
+            // The paper's person has no handle switch (the shipped one does).
+            if let Some(p) = t.get_mut("person").and_then(Value::as_table_mut) {
+                p.remove("enabling_switch");
+            }
         }
         assert_eq!(
             shipped, paper,
@@ -174,7 +184,14 @@ fn shipped_experiments_fault_without_the_reference_speed_limit() {
         ("visual-tracking.toml", "visual-tracking-no-speed-limit"),
         ("setpoint.toml", "setpoint-no-speed-limit"),
     ] {
-        let exp = shipped_with(file, "reference_speed_limit", None, name);
+        // The paper's person, without the handle's enabling switch: with
+        // it the robot yields at entry and blends its drive in, which is
+        // another way the shipped files keep the torque in range.
+        let exp = files::with_line(
+            shipped_with(file, "reference_speed_limit", None, name),
+            "[person]",
+            Some("[person]\nenabling_switch = false"),
+        );
         let s = run(&exp);
         assert!(
             s.outcome.starts_with("fault: commanded torque over limit"),
