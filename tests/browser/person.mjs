@@ -102,7 +102,10 @@ async function main() {
     }
 
     // ---- the end: the page shows it, and never as a lost connection ----
-    const ended = await page.waitForFunction(() => { const e = window.srxTest.end(); return e && e.summary; }, null, { timeout: 40000 }).then(() => true, () => false);
+    // A paced run keeps wall time only on an idle machine: on a loaded one
+    // (tests in parallel) the 60 s of experiment 2 took 75 s, so the wait for
+    // its end is generous; it returns as soon as the end arrives.
+    const ended = await page.waitForFunction(() => { const e = window.srxTest.end(); return e && e.summary; }, null, { timeout: 120000 }).then(() => true, () => false);
     const end = await page.evaluate(() => window.srxTest.end());
     report.outcome = end ? end.outcome : null;
     check("end_shown", ended && (await page.locator("#end-panel").isVisible()), "no end panel with the summary");
