@@ -34,9 +34,7 @@ use crate::config::{SimConfig, StopMode};
 use crate::world::{World, WorldTruth};
 use srx_arm::model::Vec2;
 use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
-use srx_driver::messages::{
-    self, EcuStatusFaultCode, EcuStatusState, ForceSensor, ForceSensorStatus, Message, PsdCamera, PsdCameraSpotValid,
-};
+use srx_driver::messages::{self, EcuStatusFaultCode, EcuStatusState, Message};
 use srx_driver::secoc::Key;
 use srx_ecu_core::{Ecu, EcuConfig, Encoders, Frames, StatusOnChange};
 
@@ -376,32 +374,7 @@ impl SimEcu {
     /// The force sensor's and the PSD camera's samples of cycle k: other
     /// nodes on the real arm; here the shell sends them after the ECU's own.
     fn send_sensor_nodes(&mut self, k: u64, now: Timestamp, out: &mut impl FnMut(Frame)) {
-        let force = self.world.sample_force();
-        let psd = self.world.sample_psd();
-        let frames = [
-            ForceSensor::new(
-                if force.saturated {
-                    ForceSensorStatus::Saturated
-                } else {
-                    ForceSensorStatus::Ok
-                },
-                force.handle,
-                fit(force.f[0], ForceSensor::FX.min, ForceSensor::FX.max),
-                fit(force.f[1], ForceSensor::FY.min, ForceSensor::FY.max),
-            )
-            .map(|m| m.sealed(k).to_frame()),
-            PsdCamera::new(
-                if psd.seen {
-                    PsdCameraSpotValid::Seen
-                } else {
-                    PsdCameraSpotValid::NotSeen
-                },
-                fit(psd.x[0], PsdCamera::X1.min, PsdCamera::X1.max),
-                fit(psd.x[1], PsdCamera::X2.min, PsdCamera::X2.max),
-                fit(psd.intensity, PsdCamera::INTENSITY.min, PsdCamera::INTENSITY.max),
-            )
-            .map(|m| m.sealed(k).to_frame()),
-        ];
+        let frames = self.world.sensor_node_frames(k);
         for f in frames {
             match f {
                 Ok(f) => out(f),
@@ -412,10 +385,4 @@ impl SimEcu {
             }
         }
     }
-}
-
-/// Clamp a physical value into a signal's DBC range, so that a reading at
-/// the edge of a sensor's range still encodes (NaN stays NaN and fails).
-fn fit(v: f64, min: f64, max: f64) -> f64 {
-    v.clamp(min, max)
 }

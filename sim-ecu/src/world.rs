@@ -12,6 +12,8 @@ use crate::person::{Person, PersonPhase};
 use crate::plant::{Plant, v2};
 use crate::sensors::{Encoders, ForceReading, ForceSensor, Gaussian, PsdCamera, PsdReading};
 use srx_arm::model::Vec2;
+use srx_driver::frame::Frame;
+use srx_driver::messages::{self as msg, EncodeError, ForceSensorStatus, PsdCameraSpotValid};
 
 /// The person's step \[s\] (rounded to a whole number of internal steps).
 pub const PERSON_STEP_S: f64 = 1e-3;
@@ -179,6 +181,43 @@ impl World {
     /// Sample the PSD camera (draws noise when the spot is seen).
     pub fn sample_psd(&mut self) -> PsdReading {
         self.psd.measure(&self.plant.position())
+    }
+
+    /// The force sensor's and the PSD camera's frames of cycle k (sampled
+    /// now, sealed with k): the arm's other nodes, whichever ECU or drives
+    /// move the joints. Readings are clamped into their signals' DBC ranges,
+    /// so a reading at the edge of a sensor's range still encodes; NaN stays
+    /// NaN and is an error, for the caller to count or report.
+    pub fn sensor_node_frames(&mut self, k: u64) -> [Result<Frame, EncodeError>; 2] {
+        let force = self.sample_force();
+        let psd = self.sample_psd();
+        let fit = |v: f64, spec: &srx_driver::codec::SignalSpec| v.clamp(spec.min, spec.max);
+        let status = if force.saturated {
+            ForceSensorStatus::Saturated
+        } else {
+            ForceSensorStatus::Ok
+        };
+        let valid = if psd.seen {
+            PsdCameraSpotValid::Seen
+        } else {
+            PsdCameraSpotValid::NotSeen
+        };
+        [
+            msg::ForceSensor::new(
+                status,
+                force.handle,
+                fit(force.f[0], &msg::ForceSensor::FX),
+                fit(force.f[1], &msg::ForceSensor::FY),
+            )
+            .map(|m| m.sealed(k).to_frame()),
+            msg::PsdCamera::new(
+                valid,
+                fit(psd.x[0], &msg::PsdCamera::X1),
+                fit(psd.x[1], &msg::PsdCamera::X2),
+                fit(psd.intensity, &msg::PsdCamera::INTENSITY),
+            )
+            .map(|m| m.sealed(k).to_frame()),
+        ]
     }
 
     /// The true state.

@@ -56,7 +56,7 @@ use crate::config::SimConfig;
 use crate::world::World;
 use srx_arm::model::Vec2;
 use srx_driver::frame::{Frame, FrameKind, TimedFrame};
-use srx_driver::messages::{self, ForceSensor, ForceSensorStatus, Message, PsdCamera, PsdCameraSpotValid};
+use srx_driver::messages::{self, Message};
 use srx_drives::mit::{
     Command, Limits, MitError, MotorError, MotorFrame, Reply, ReplyBytes, Special, decode_command, encode_reply,
 };
@@ -330,33 +330,7 @@ impl MitArm {
         }
         self.advance_to_step((k - k0) * self.steps_per_period);
         self.cycle = Some(k);
-        let force = self.world.sample_force();
-        let psd = self.world.sample_psd();
-        let fit = |v: f64, spec: &srx_driver::codec::SignalSpec| v.clamp(spec.min, spec.max);
-        let frames = [
-            ForceSensor::new(
-                if force.saturated {
-                    ForceSensorStatus::Saturated
-                } else {
-                    ForceSensorStatus::Ok
-                },
-                force.handle,
-                fit(force.f[0], &ForceSensor::FX),
-                fit(force.f[1], &ForceSensor::FY),
-            )
-            .map(|m| m.sealed(k).to_frame()),
-            PsdCamera::new(
-                if psd.seen {
-                    PsdCameraSpotValid::Seen
-                } else {
-                    PsdCameraSpotValid::NotSeen
-                },
-                fit(psd.x[0], &PsdCamera::X1),
-                fit(psd.x[1], &PsdCamera::X2),
-                fit(psd.intensity, &PsdCamera::INTENSITY),
-            )
-            .map(|m| m.sealed(k).to_frame()),
-        ];
+        let frames = self.world.sensor_node_frames(k);
         for f in frames {
             match f {
                 Ok(f) => out(f),

@@ -45,9 +45,8 @@ use crate::plant::v2;
 use crate::world::World;
 use srx_arm::experiment::joints::ArmOdrive;
 use srx_arm::model::Vec2;
-use srx_driver::codec::SignalSpec;
 use srx_driver::frame::{Frame, FrameKind, TimedFrame};
-use srx_driver::messages::{self, ForceSensor, ForceSensorStatus, PsdCamera, PsdCameraSpotValid};
+use srx_driver::messages;
 use srx_drives::JointMap;
 use srx_drives::odrive::{
     AxisError, AxisState, ControlMode, Heartbeat, InputMode, Message, OdriveError, ProcedureResult, cmd, decode,
@@ -395,35 +394,9 @@ impl OdriveArm {
     }
 
     fn send_sensor_nodes(&mut self, k: u64, out: &mut dyn FnMut(Frame)) {
-        let force = self.world.sample_force();
-        let psd = self.world.sample_psd();
-        let fit = |v: f64, s: &SignalSpec| v.clamp(s.min, s.max);
-        let f = ForceSensor::new(
-            if force.saturated {
-                ForceSensorStatus::Saturated
-            } else {
-                ForceSensorStatus::Ok
-            },
-            force.handle,
-            fit(force.f[0], &ForceSensor::FX),
-            fit(force.f[1], &ForceSensor::FY),
-        );
-        let p = PsdCamera::new(
-            if psd.seen {
-                PsdCameraSpotValid::Seen
-            } else {
-                PsdCameraSpotValid::NotSeen
-            },
-            fit(psd.x[0], &PsdCamera::X1),
-            fit(psd.x[1], &PsdCamera::X2),
-            fit(psd.intensity, &PsdCamera::INTENSITY),
-        );
         // Values clamped into their ranges encode.
-        if let Ok(m) = f {
-            out(m.sealed(k).to_frame());
-        }
-        if let Ok(m) = p {
-            out(m.sealed(k).to_frame());
+        for f in self.world.sensor_node_frames(k).into_iter().flatten() {
+            out(f);
         }
     }
 
