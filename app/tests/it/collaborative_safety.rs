@@ -16,23 +16,18 @@
 //! - The torque sent changes by at most the slew limit per cycle, at Enable
 //!   and where the spot enters the view too. (Before: 6.3 N m within 2 ms.)
 
-use crate::support::KeptStates;
-use srx_arm::model::{Kinematics, Vec2};
+use crate::support::{HandRig, tip_speed};
 use srx_controller::config::ControllerConfig;
-use srx_controller::cycle::{self, ClockMode, CycleRecord, Outcome, RunResult};
+use srx_controller::cycle::{CycleRecord, Outcome, RunResult};
 use srx_controller::law::ActiveRegion;
-use srx_controller::paper_law::PaperLaw;
 use srx_controller::safety::{Fault, State};
 use srx_controller::wire::{self, SensorId};
-use srx_driver::bus::mem::{MemBus, MemEndpoint};
-use srx_driver::bus::{Bus, BusError, SystemClock};
+use srx_driver::bus::mem::MemEndpoint;
+use srx_driver::bus::{Bus, BusError};
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
-use srx_sim_ecu::hand::{HandInput, RemoteHand};
-use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu};
+use srx_sim_ecu::hand::HandInput;
 use srx_testkit::{Experiment, frames};
-use std::path::Path;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 /// What the controller's side of the bus does to the frames it receives.
@@ -131,53 +126,18 @@ struct Run {
 /// `seconds`, the hand pushing with `push` (from a cycle on) in place of the
 /// model person if given.
 fn run(name: &str, text: &str, seconds: f64, push: Option<(u64, [f64; 2])>, tamper: Tamper) -> Run {
-    let file = Path::new(name);
-    let mut cfg = ControllerConfig::parse(text, file).unwrap_or_else(|e| panic!("{e}"));
-    let mut sim = SimConfig::parse(text, file).unwrap_or_else(|e| panic!("{e}"));
-    cfg.experiment.duration_s = seconds;
-    sim.experiment.duration_s = seconds;
-    let bus = MemBus::with_queue_len(name, Arc::new(SystemClock), 1 << 16);
-    let hand = Arc::new(HandInput::default());
-    let mut ecu = SimEcu::new(&sim, 1, PhysicsClock::Lockstep);
-    if push.is_some() {
-        let p = &sim.person;
-        ecu.world_mut().set_remote_hand(RemoteHand::new(
-            hand.clone(),
-            p.stiffness_n_per_m,
-            p.damping_ns_per_m,
-            p.force_max_n,
-        ));
-    }
-    let mut ecu_ep = bus.endpoint();
-    let quit = Arc::new(AtomicBool::new(false));
-    let ecu_quit = quit.clone();
-    let ecu_thread = std::thread::spawn(move || {
-        let opts = RunOptions {
-            exit_at_end: false,
-            ..RunOptions::default()
-        };
-        srx_sim_ecu::run(&mut ecu_ep, &mut ecu, &opts, &ecu_quit)
-    });
-    let mut ctl = CtlBus {
-        inner: bus.endpoint(),
+    let (result, states, cfg, ctl) = HandRig::new(name, text, seconds).run(push.is_some(), |inner, hand| CtlBus {
+        inner,
         hand,
         push,
         tamper,
         cycle: 0,
         frozen: None,
         true_q: None,
-    };
-    let mut law = PaperLaw::new(cfg.law().expect("the law"));
-    let mut keep = KeptStates::default();
-    let stop = AtomicBool::new(false);
-    let mut loop_cfg = cfg.loop_config(ClockMode::Lockstep, false);
-    loop_cfg.confirmed = true; // the test confirms enabling for the operator
-    let result = cycle::run(&mut ctl, &mut law, &mut keep, cfg.safety_limits(), &loop_cfg, &stop);
-    quit.store(true, Ordering::Relaxed);
-    let _ = ecu_thread.join();
+    });
     Run {
         result,
-        states: keep.states,
+        states,
         cfg,
         true_q: ctl.true_q,
         frozen: ctl.frozen,
@@ -197,17 +157,6 @@ fn setpoint_at_rd(edit: &[(&str, &str)]) -> String {
         text = text.replace(from, to);
     }
     text
-}
-
-/// The tip speed |J_r(q) qdot| (1) the controller saw in a cycle \[m/s\].
-fn tip_speed(cfg: &ControllerConfig, s: &CycleRecord) -> f64 {
-    let kin = Kinematics {
-        l1: cfg.controller.arm.l1,
-        l2: cfg.controller.arm.l2,
-    };
-    let q = Vec2::new(s.inputs.q[0], s.inputs.q[1]);
-    let qd = Vec2::new(s.inputs.qd[0], s.inputs.qd[1]);
-    (kin.jacobian(&q) * qd).norm()
 }
 
 /// The largest tip speed in the human region while the torque was applied.

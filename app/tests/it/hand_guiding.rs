@@ -17,24 +17,20 @@
 //!   robot region: the TipSpeed fault, as in the human region.
 //! - The switch pressed through (its panic position): a protective stop.
 
-use crate::support::KeptStates;
-use srx_arm::model::{Kinematics, Vec2};
+use crate::support::{HandRig, tip_speed};
+use srx_arm::model::Vec2;
 use srx_controller::config::ControllerConfig;
-use srx_controller::cycle::{self, ClockMode, CycleRecord, Outcome, RunResult};
+use srx_controller::cycle::{CycleRecord, Outcome, RunResult};
 use srx_controller::law::ActiveRegion;
-use srx_controller::paper_law::PaperLaw;
 use srx_controller::safety::{Fault, State};
 use srx_controller::wire;
-use srx_driver::bus::mem::{MemBus, MemEndpoint};
-use srx_driver::bus::{Bus, BusError, SystemClock};
+use srx_driver::bus::mem::MemEndpoint;
+use srx_driver::bus::{Bus, BusError};
 use srx_driver::frame::{Frame, TimedFrame, Timestamp};
 use srx_driver::messages::{ForceSensor, ForceSensorHandleSwitch, PsdCamera, PsdCameraSpotValid};
-use srx_sim_ecu::hand::{HandInput, RemoteHand};
-use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu};
+use srx_sim_ecu::hand::HandInput;
 use srx_testkit::{Experiment, frames};
-use std::path::Path;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 /// The collaborative tip-speed limit of the shipped files \[m/s\].
@@ -134,65 +130,19 @@ fn run(name: &str, edit: &[(&str, &str)], seconds: f64, pull: Option<Pull>) -> R
         assert_eq!(text.matches(from).count(), 1, "{from}");
         text = text.replace(from, to);
     }
-    let file = Path::new(name);
-    let mut cfg = ControllerConfig::parse(&text, file).unwrap_or_else(|e| panic!("{e}"));
-    let mut sim = SimConfig::parse(&text, file).unwrap_or_else(|e| panic!("{e}"));
-    cfg.experiment.duration_s = seconds;
-    sim.experiment.duration_s = seconds;
-    let bus = MemBus::with_queue_len(name, Arc::new(SystemClock), 1 << 16);
-    let hand = Arc::new(HandInput::default());
-    let mut ecu = SimEcu::new(&sim, 1, PhysicsClock::Lockstep);
-    if pull.is_some() {
-        let p = &sim.person;
-        ecu.world_mut().set_remote_hand(RemoteHand::new(
-            hand.clone(),
-            p.stiffness_n_per_m,
-            p.damping_ns_per_m,
-            p.force_max_n,
-        ));
-    }
-    let mut ecu_ep = bus.endpoint();
-    let quit = Arc::new(AtomicBool::new(false));
-    let ecu_quit = quit.clone();
-    let ecu_thread = std::thread::spawn(move || {
-        let opts = RunOptions {
-            exit_at_end: false,
-            ..RunOptions::default()
-        };
-        srx_sim_ecu::run(&mut ecu_ep, &mut ecu, &opts, &ecu_quit)
-    });
-    let mut ctl = HandBus {
-        inner: bus.endpoint(),
+    let (result, states, cfg, ctl) = HandRig::new(name, &text, seconds).run(pull.is_some(), |inner, hand| HandBus {
+        inner,
         hand,
         pull,
         cycle: 0,
         entry: None,
-    };
-    let mut law = PaperLaw::new(cfg.law().expect("the law"));
-    let mut keep = KeptStates::default();
-    let stop = AtomicBool::new(false);
-    let mut loop_cfg = cfg.loop_config(ClockMode::Lockstep, false);
-    loop_cfg.confirmed = true; // the test confirms enabling for the operator
-    let result = cycle::run(&mut ctl, &mut law, &mut keep, cfg.safety_limits(), &loop_cfg, &stop);
-    quit.store(true, Ordering::Relaxed);
-    let _ = ecu_thread.join();
+    });
     Run {
         result,
-        states: keep.states,
+        states,
         cfg,
         entry: ctl.entry,
     }
-}
-
-/// The tip speed |J_r(q) qdot| (1) the controller saw in a cycle \[m/s\].
-fn tip_speed(cfg: &ControllerConfig, s: &CycleRecord) -> f64 {
-    let kin = Kinematics {
-        l1: cfg.controller.arm.l1,
-        l2: cfg.controller.arm.l2,
-    };
-    let q = Vec2::new(s.inputs.q[0], s.inputs.q[1]);
-    let qd = Vec2::new(s.inputs.qd[0], s.inputs.qd[1]);
-    (kin.jacobian(&q) * qd).norm()
 }
 
 /// Peak tip speed and cycles above the limit, while enabled, from `from` on.
