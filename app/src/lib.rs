@@ -27,6 +27,7 @@
 //! - [`verdict`]: how `srx-controller run` ends; a run that never enabled
 //!   says "not enabled: ..." and is never called completed.
 //! - [`acceptance`]: the experiments' acceptance criteria on a [`analysis::Summary`].
+//! - [`log_filter`]: `RUST_LOG` as the binaries read it.
 //! - [`sync_clocked`]: the lockstep bus endpoint ([`sync_clocked::SyncClockedBus`]):
 //!   frames stamped with experiment time, for the demo and the soak.
 
@@ -35,6 +36,7 @@
 pub mod acceptance;
 pub mod analysis;
 pub mod demo;
+pub mod log_filter;
 pub mod plot;
 pub mod replay;
 pub mod stop;

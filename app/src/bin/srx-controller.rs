@@ -69,6 +69,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
+use tracing_subscriber::layer::SubscriberExt as _;
+use tracing_subscriber::util::SubscriberInitExt as _;
 
 /// Why a command failed: `main` prints it as one line,
 /// `srx-controller: error: ...`, and exits 1 (the other exit statuses are
@@ -405,10 +407,8 @@ fn main() -> ExitCode {
         // Its report of a failed write is an eprintln!, which panics on a
         // full or closed stderr; a lost log line is not worth a crash.
         .log_internal_errors(false)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter)),
-        )
+        .finish()
+        .with(srx_app::log_filter::from_env(default_filter))
         .init();
     let result = match cli.command {
         Cmd::Run(a) => run(a),

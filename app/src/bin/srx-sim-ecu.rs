@@ -33,6 +33,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
+use tracing_subscriber::layer::SubscriberExt as _;
+use tracing_subscriber::util::SubscriberInitExt as _;
 
 /// A simulated SRX-4CH arm ECU (joints, force sensor, PSD camera and a guiding person) on a CAN bus.
 #[derive(Parser)]
@@ -109,15 +111,13 @@ enum Clock {
 
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())
         // Its report of a failed write is an eprintln!, which panics on a
         // full or closed stderr; a lost log line is not worth a crash.
         .log_internal_errors(false)
+        .finish()
+        .with(srx_app::log_filter::from_env("info"))
         .init();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
