@@ -492,6 +492,45 @@ fn parse_fields(s: &[u8]) -> Result<Option<Fields>, LineErrorKind> {
         return Err(LineErrorKind::NoTimestamp);
     }
     i += 1;
+    let (nanos, i) = match canonical_timestamp(s, i) {
+        Some(v) => v,
+        None => timestamp(s, i)?,
+    };
+    // Interface.
+    let j = skip_spaces(s, i);
+    if j == s.len() {
+        return Err(LineErrorKind::NoInterface);
+    }
+    if j == i {
+        return Err(LineErrorKind::BadTimestamp);
+    }
+    let iface_end = token_end(s, j);
+    let iface = (j, iface_end);
+    // Frame.
+    let k = skip_spaces(s, iface_end);
+    if k == s.len() {
+        return Err(LineErrorKind::NoFrame);
+    }
+    let frame_end = token_end(s, k);
+    let frame = parse_frame(&s[k..frame_end])?;
+    // Optional direction, then nothing.
+    let m = skip_spaces(s, frame_end);
+    if m < s.len() {
+        let n = token_end(s, m);
+        let dir = &s[m..n];
+        if !(dir == b"R" || dir == b"T") || skip_spaces(s, n) != s.len() {
+            return Err(LineErrorKind::TrailingText);
+        }
+    }
+    Ok(Some(Fields {
+        t: Timestamp(nanos),
+        iface,
+        frame,
+    }))
+}
+
+/// The timestamp after `(` at `i`: its nanoseconds and the index after `)`.
+fn timestamp(s: &[u8], mut i: usize) -> Result<(u64, usize), LineErrorKind> {
     // Seconds.
     let start = i;
     let mut secs: u64 = 0;
@@ -535,37 +574,24 @@ fn parse_fields(s: &[u8]) -> Result<Option<Fields>, LineErrorKind> {
         .checked_mul(1_000_000_000)
         .and_then(|v| v.checked_add(frac * POW10[9 - ndig]))
         .ok_or(LineErrorKind::BadTimestamp)?;
-    // Interface.
-    let j = skip_spaces(s, i);
-    if j == s.len() {
-        return Err(LineErrorKind::NoInterface);
+    Ok((nanos, i))
+}
+
+/// The timestamp as candump writes it, ten digits of seconds and six of
+/// microseconds (`1700000000.000011)`), read as words of digits ([`eight_digits`]);
+/// `None` for any other shape, which [`timestamp`] then reads (to the
+/// same value for this shape).
+#[inline]
+fn canonical_timestamp(s: &[u8], i: usize) -> Option<(u64, usize)> {
+    let t: &[u8; 18] = s.get(i..i + 18)?.try_into().ok()?;
+    if t[10] != b'.' || t[17] != b')' || !t[8].is_ascii_digit() || !t[9].is_ascii_digit() {
+        return None;
     }
-    if j == i {
-        return Err(LineErrorKind::BadTimestamp);
-    }
-    let iface_end = token_end(s, j);
-    let iface = (j, iface_end);
-    // Frame.
-    let k = skip_spaces(s, iface_end);
-    if k == s.len() {
-        return Err(LineErrorKind::NoFrame);
-    }
-    let frame_end = token_end(s, k);
-    let frame = parse_frame(&s[k..frame_end])?;
-    // Optional direction, then nothing.
-    let m = skip_spaces(s, frame_end);
-    if m < s.len() {
-        let n = token_end(s, m);
-        let dir = &s[m..n];
-        if !(dir == b"R" || dir == b"T") || skip_spaces(s, n) != s.len() {
-            return Err(LineErrorKind::TrailingText);
-        }
-    }
-    Ok(Some(Fields {
-        t: Timestamp(nanos),
-        iface,
-        frame,
-    }))
+    let secs = eight_digits(&t[..8])? * 100 + ((t[8] - b'0') * 10 + (t[9] - b'0')) as u64;
+    let mut frac = *b"00000000";
+    frac[2..].copy_from_slice(&t[11..17]);
+    let micros = eight_digits(&frac)?;
+    Some((secs * 1_000_000_000 + micros * 1_000, i + 18))
 }
 
 /// The value of eight ASCII decimal digits, `None` if any byte is not one:
@@ -726,6 +752,27 @@ fn frame_err(e: FrameError) -> LineErrorKind {
 fn parse_data<'a>(s: &'a [u8], out: &mut [u8; CANFD_MAX_LEN], max: usize) -> Result<(usize, &'a [u8]), LineErrorKind> {
     let mut i = 0;
     let mut n = 0;
+    // Eight bytes (sixteen hex digits, no separators) at a time while they
+    // fit; the first bad digit sends the rest to the byte loop, which
+    // reads the same bytes to the same values (or names the error).
+    while let (Some(chunk), Some(dst)) = (s.get(i..i + 16), out.get_mut(n..(n + 8).min(max))) {
+        let Ok(dst) = <&mut [u8; 8]>::try_from(dst) else {
+            break;
+        };
+        let mut bytes = [0u8; 8];
+        let mut bad = 0u8;
+        for (k, pair) in chunk.chunks_exact(2).enumerate() {
+            let (hi, lo) = (HEX[pair[0] as usize], HEX[pair[1] as usize]);
+            bad |= hi | lo;
+            bytes[k] = (hi << 4) | (lo & 0x0F);
+        }
+        if bad & 0xF0 != 0 {
+            break;
+        }
+        *dst = bytes;
+        n += 8;
+        i += 16;
+    }
     while i < s.len() {
         let b = s[i];
         if b == b'.' {
@@ -919,6 +966,78 @@ mod tests {
         let mut w = CandumpWriter::new(Vec::new());
         w.write(t, iface, f).unwrap();
         String::from_utf8(w.into_inner().unwrap()).unwrap()
+    }
+
+    /// The word-at-a-time readings (candump's own timestamp shape, eight
+    /// data bytes at once) give what the general digit loops give, for
+    /// timestamps of every width and payloads in either case, with and
+    /// without separators and bad digits at every place.
+    #[test]
+    fn fast_timestamp_and_data_paths_read_as_the_digit_loops_do() {
+        use proptest::prelude::*;
+        use proptest::test_runner::TestRunner;
+        let mut runner = TestRunner::default();
+        runner
+            .run(&(0u64..10_000_000_000, 0u32..1_000_000), |(secs, us)| {
+                let line = format!("({secs:010}.{us:06}) can0 123#");
+                let s = line.as_bytes();
+                let fast = canonical_timestamp(s, 1);
+                prop_assert!(fast.is_some());
+                prop_assert_eq!(fast, timestamp(s, 1).ok());
+                prop_assert_eq!(fast.map(|f| f.0), Some(secs * 1_000_000_000 + us as u64 * 1000));
+                Ok(())
+            })
+            .unwrap();
+        // Other shapes are the general loop's.
+        for t in [
+            "(1.5) ",
+            "(12345678901.000001) ",
+            "(1700000000.0000011) ",
+            "(170000000x.000001) ",
+            "(1700000000.00000x) ",
+        ] {
+            assert_eq!(canonical_timestamp(t.as_bytes(), 1), None, "{t}");
+        }
+        let mixed = prop::collection::vec(prop::sample::select(b"0123456789abcdefABCDEF.xg_".to_vec()), 0..40);
+        // Runs of hex digits (sixteen and more take the word path) and a tail.
+        let runs = (
+            prop::collection::vec(prop::sample::select(b"0123456789abcdefABCDEF".to_vec()), 0..24),
+            prop::sample::select(vec![&b""[..], b"_9", b".", b"x", b"0"]),
+        )
+            .prop_map(|(mut v, tail)| {
+                v.extend_from_slice(tail);
+                v
+            });
+        runner
+            .run(&prop_oneof![mixed, runs], |text| {
+                let mut fast = [0u8; CANFD_MAX_LEN];
+                let got = parse_data(&text, &mut fast, CAN_MAX_LEN).map(|(n, tail)| (n, tail.to_vec()));
+                // The byte loop alone: no chunk of sixteen digits to take.
+                let mut want = Vec::new();
+                let mut i = 0;
+                let expect = loop {
+                    match text.get(i) {
+                        Some(b'.') => i += 1,
+                        Some(&c) if HEX[c as usize] != 0xFF => match text.get(i + 1) {
+                            Some(&d) if HEX[d as usize] != 0xFF => {
+                                if want.len() == CAN_MAX_LEN {
+                                    break Err(LineErrorKind::TooManyBytes { max: CAN_MAX_LEN });
+                                }
+                                want.push((HEX[c as usize] << 4) | HEX[d as usize]);
+                                i += 2;
+                            }
+                            _ => break Err(LineErrorKind::OddHexDigits),
+                        },
+                        _ => break Ok((want.len(), text[i..].to_vec())),
+                    }
+                };
+                prop_assert_eq!(&got, &expect);
+                if let Ok((n, _)) = got {
+                    prop_assert_eq!(&fast[..n], &want[..]);
+                }
+                Ok(())
+            })
+            .unwrap();
     }
 
     #[test]
