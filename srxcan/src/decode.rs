@@ -53,8 +53,14 @@ pub fn decode_cmd(dbc: &[String], log: &str, format: Format, lenient: bool, jobs
         }
         let mut n = 0u32;
         let bytes = reader.byte_counter();
-        // Parsing on a second thread, decoding and formatting on this one.
-        let (reader, r) = reader.for_each_threaded(|t, iface, frame| {
+        // One thread: parsing, decoding and formatting one frame after the
+        // other, each record straight from the read buffer to the output
+        // buffer. (Parsing on a second thread halved the wall time on an idle
+        // machine but cost more CPU than it saved: every frame copied into a
+        // batch, and the hand-over between the threads; `--jobs N` is the
+        // way to more cores.)
+        let mut reader = reader;
+        let r = reader.for_each(|t, iface, frame| {
             enc.append(t, iface, frame);
             if enc.pending() >= 1 << 18 {
                 enc.drain_to(&mut out).map_err(Error::stdout)?;

@@ -76,6 +76,41 @@ impl PlanSignal {
     }
 }
 
+/// What a planned message wrote last, per signal and for its labels: a
+/// signal's text (its key and its number) depends on its raw value alone,
+/// and the labels on the labelled signals' raw values, so a value that has
+/// not changed since the message's last frame (status bits, modes, slowly
+/// moving or constant signals) is copied instead of formatted again.
+#[derive(Clone, Default)]
+struct PlanCache {
+    signals: Vec<SignalText>,
+    /// The labelled signals' raw values the labels text was made for.
+    label_raws: Vec<u64>,
+    /// `, "labels": {...}` for them (empty: not made yet).
+    labels: Vec<u8>,
+}
+
+/// One signal's last raw value and the text written for it (`, "Key": 1.5`).
+#[derive(Clone, Copy)]
+struct SignalText {
+    raw: u64,
+    len: u8,
+    text: [u8; SignalText::CAP],
+}
+
+impl SignalText {
+    const CAP: usize = 64;
+    /// Nothing cached yet (no text has length 0).
+    const EMPTY: SignalText = SignalText {
+        raw: 0,
+        len: 0,
+        text: [0; SignalText::CAP],
+    };
+}
+
+/// At most this many labelled signals in a message for its labels to be cached.
+const MAX_CACHED_LABELS: usize = 16;
+
 /// A short byte string appended as one fixed-size block and cut back to its
 /// length: the compiler copies a constant size inline, where a slice of
 /// run-time length costs a `memcpy` call (a fifth of the decode time).
@@ -186,6 +221,8 @@ pub struct Encoder<'db> {
     db: &'db Database,
     format: Format,
     keys: Vec<MsgKeys>,
+    /// Per message (with a plan): its last texts.
+    plan_cache: Vec<PlanCache>,
     line: Vec<u8>,
     cache: Cache,
 }
@@ -225,11 +262,20 @@ impl<'db> Encoder<'db> {
                     plan: PlanSignal::plan(m),
                 }
             })
+            .collect::<Vec<MsgKeys>>();
+        let plan_cache = keys
+            .iter()
+            .map(|k| PlanCache {
+                signals: vec![SignalText::EMPTY; k.plan.as_ref().map_or(0, Vec::len)],
+                label_raws: Vec::with_capacity(MAX_CACHED_LABELS),
+                labels: Vec::new(),
+            })
             .collect();
         Encoder {
             db,
             format,
             keys,
+            plan_cache,
             line: Vec::with_capacity(1024),
             cache: Cache {
                 sec: 0,
@@ -285,7 +331,8 @@ impl<'db> Encoder<'db> {
         self.cache.iface(b, iface);
         match r {
             Ok(Lookup::Known(d)) if self.keys[d.message.index].plan.is_some() => {
-                Self::jsonl_plan(b, &self.keys[d.message.index], d.message, d.data);
+                let ix = d.message.index;
+                Self::jsonl_plan(b, &self.keys[ix], &mut self.plan_cache[ix], d.message, d.data);
             }
             Ok(Lookup::Known(d)) => {
                 let k = &self.keys[d.message.index];
@@ -386,57 +433,85 @@ impl<'db> Encoder<'db> {
     /// the general path in [`Self::jsonl`] (the same keys, numbers and labels
     /// in the same order), with the payload loaded once as a word and no
     /// per-signal iterator, floating point or table lookups but the labels'.
+    /// A signal whose raw value is the one of the message's last frame, and
+    /// labels whose values are, are copied from `cache` ([`PlanCache`]).
     #[inline]
-    fn jsonl_plan(b: &mut Vec<u8>, k: &MsgKeys, m: &srx_driver::dbc::MessageDef, data: &[u8]) {
+    fn jsonl_plan(b: &mut Vec<u8>, k: &MsgKeys, cache: &mut PlanCache, m: &srx_driver::dbc::MessageDef, data: &[u8]) {
         let plan = k.plan.as_deref().unwrap_or_default();
         let mut word = [0u8; 8];
         let n = data.len().min(8);
         word[..n].copy_from_slice(&data[..n]);
         let (le, be) = (u64::from_le_bytes(word), u64::from_be_bytes(word));
         k.json_head.put(b);
-        let mut labels: [(usize, &str); 16] = [(0, ""); 16];
+        let mut label_raws = [0u64; MAX_CACHED_LABELS];
         let mut nl = 0;
-        let mut overflow = false;
-        for (i, p) in plan.iter().enumerate() {
+        for (i, (p, c)) in plan.iter().zip(cache.signals.iter_mut()).enumerate() {
+            let raw = p.field.raw(le, be);
+            if p.labelled {
+                if nl < MAX_CACHED_LABELS {
+                    label_raws[nl] = raw;
+                }
+                nl += 1;
+            }
+            if c.len != 0 && c.raw == raw {
+                let at = b.len();
+                b.extend_from_slice(&c.text);
+                b.truncate(at + c.len as usize);
+                continue;
+            }
+            let at = b.len();
             if i == 0 {
                 k.key_first[i].put(b);
             } else {
                 k.key_next[i].put(b);
             }
-            let raw = p.field.raw(le, be);
             let int = p.field.signed(raw);
             match int.checked_mul(p.fixed.k).and_then(|x| x.checked_add(p.fixed.o)) {
                 Some(v) => push_fixed(b, v, p.fixed.d),
                 None => push_signal(b, &p.spec, raw, p.spec.raw_to_physical(raw), p.decimals),
             }
-            if p.labelled
-                && let Some(l) = m.signals.get(i).and_then(|s| s.label(int))
-            {
-                if nl < labels.len() {
-                    labels[nl] = (i, l);
-                    nl += 1;
-                } else {
-                    overflow = true;
-                }
+            let text = &b[at..];
+            if text.len() < SignalText::CAP {
+                c.raw = raw;
+                c.len = text.len() as u8;
+                c.text[..text.len()].copy_from_slice(text);
+            } else {
+                c.len = 0;
             }
         }
         b.push(b'}');
-        if k.has_labels {
-            b.extend_from_slice(b", \"labels\": {");
-            if overflow {
-                nl = 0;
-                for (i, (p, s)) in plan.iter().zip(&m.signals).enumerate() {
-                    if let Some(l) = s.label(p.field.signed(p.field.raw(le, be))) {
-                        push_label(b, &k.json_keys[i], nl == 0, l);
-                        nl += 1;
-                    }
-                }
-            } else {
-                for (j, &(ix, l)) in labels[..nl].iter().enumerate() {
-                    push_label(b, &k.json_keys[ix], j == 0, l);
-                }
+        if !k.has_labels {
+            b.extend_from_slice(b"}\n");
+            return;
+        }
+        let cacheable = nl <= MAX_CACHED_LABELS;
+        if cacheable
+            && !cache.labels.is_empty()
+            && cache.label_raws.len() == nl
+            && cache.label_raws.iter().zip(&label_raws).all(|(a, b)| a == b)
+        {
+            b.extend_from_slice(&cache.labels);
+            b.extend_from_slice(b"}\n");
+            return;
+        }
+        let at = b.len();
+        b.extend_from_slice(b", \"labels\": {");
+        let mut first = true;
+        for (i, (p, s)) in plan.iter().zip(&m.signals).enumerate() {
+            if !p.labelled {
+                continue;
             }
-            b.push(b'}');
+            if let Some(l) = s.label(p.field.signed(p.field.raw(le, be))) {
+                push_label(b, &k.json_keys[i], first, l);
+                first = false;
+            }
+        }
+        b.push(b'}');
+        if cacheable {
+            cache.label_raws.clear();
+            cache.label_raws.extend_from_slice(&label_raws[..nl]);
+            cache.labels.clear();
+            cache.labels.extend_from_slice(&b[at..]);
         }
         b.extend_from_slice(b"}\n");
     }
@@ -625,6 +700,56 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The texts a planned message copies from its last frame
+    /// ([`PlanCache`]) are the ones the general path formats: over the
+    /// protocol's synthetic cycles (counters and CRCs change every frame,
+    /// status and mode signals seldom) and over payloads in which each byte
+    /// repeats, changes to a value seen before or to a new one, so that
+    /// signals and labels hit and miss the cache in every order.
+    #[test]
+    fn cached_signal_and_label_texts_equal_the_general_path() {
+        use rand::{Rng, SeedableRng};
+        let db = Database::parse(srx_driver::SRX4CH_DBC).unwrap();
+        let mut planned = Encoder::new(&db, Format::Jsonl);
+        let mut general = Encoder::new(&db, Format::Jsonl);
+        general.keys.iter_mut().for_each(|k| k.plan = None);
+        let t = Timestamp(1_700_000_000_000_011_000);
+        let mut frames = Vec::new();
+        for k in 0..3000 {
+            let cycle = srx_driver::log::synthetic::cycle_frames(k, (0.1, -0.1)).unwrap();
+            frames.extend(cycle.into_iter().flatten());
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for m in db.messages().iter().filter(|m| m.size <= 8) {
+            let mut data = vec![0u8; m.size];
+            for _ in 0..3000 {
+                for b in data.iter_mut() {
+                    *b = match rng.random_range(0..4) {
+                        0 | 1 => *b,
+                        2 => [0x00, 0x01, 0xFF][rng.random_range(0..3)],
+                        _ => rng.random(),
+                    };
+                }
+                frames.push(if m.extended {
+                    Frame::new_extended(m.id, &data).unwrap()
+                } else {
+                    Frame::new(m.id, &data).unwrap()
+                });
+            }
+        }
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for f in &frames {
+            a.clear();
+            b.clear();
+            planned.record(&mut a, t, "can0", f).unwrap();
+            general.record(&mut b, t, "can0", f).unwrap();
+            assert_eq!(String::from_utf8_lossy(&a), String::from_utf8_lossy(&b));
+        }
+        // The cache was used: a signal and a labels text were kept.
+        assert!(planned.plan_cache.iter().any(|c| c.signals.iter().any(|s| s.len > 0)));
+        assert!(planned.plan_cache.iter().any(|c| !c.labels.is_empty()));
     }
 
     #[test]
