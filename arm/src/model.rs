@@ -109,30 +109,68 @@ pub struct Kinematics {
     pub l2: f64,
 }
 
+/// sin and cos of q1 and of q1 + q2: everything r(q), J_r(q) and its rate
+/// need of the angles, computed once per control step ([`Kinematics::trig`])
+/// instead of once per function (four libm calls each).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointTrig {
+    /// sin q1.
+    pub s1: f64,
+    /// cos q1.
+    pub c1: f64,
+    /// sin (q1 + q2).
+    pub s12: f64,
+    /// cos (q1 + q2).
+    pub c12: f64,
+}
+
 impl Kinematics {
-    /// End-effector position r(q) = [l1 c1 + l2 c12, l1 s1 + l2 s12] \[m\].
-    pub fn position(&self, q: &Vec2) -> Vec2 {
+    /// The sines and cosines of `q` that [`position_at`](Self::position_at),
+    /// [`jacobian_at`](Self::jacobian_at) and
+    /// [`jacobian_dot_at`](Self::jacobian_dot_at) share.
+    #[inline]
+    pub fn trig(q: &Vec2) -> JointTrig {
         let (s1, c1) = q[0].sin_cos();
         let (s12, c12) = (q[0] + q[1]).sin_cos();
-        Vec2::new(self.l1 * c1 + self.l2 * c12, self.l1 * s1 + self.l2 * s12)
+        JointTrig { s1, c1, s12, c12 }
+    }
+
+    /// End-effector position r(q) = [l1 c1 + l2 c12, l1 s1 + l2 s12] \[m\].
+    pub fn position(&self, q: &Vec2) -> Vec2 {
+        self.position_at(&Self::trig(q))
+    }
+
+    /// [`position`](Self::position) from the angles' [`JointTrig`].
+    #[inline]
+    pub fn position_at(&self, t: &JointTrig) -> Vec2 {
+        Vec2::new(self.l1 * t.c1 + self.l2 * t.c12, self.l1 * t.s1 + self.l2 * t.s12)
     }
 
     /// Cartesian Jacobian J_r(q) = dr/dq of (1).
     pub fn jacobian(&self, q: &Vec2) -> Mat2 {
-        let (s1, c1) = q[0].sin_cos();
-        let (s12, c12) = (q[0] + q[1]).sin_cos();
+        self.jacobian_at(&Self::trig(q))
+    }
+
+    /// [`jacobian`](Self::jacobian) from the angles' [`JointTrig`].
+    #[inline]
+    pub fn jacobian_at(&self, t: &JointTrig) -> Mat2 {
         Mat2::new(
-            -self.l1 * s1 - self.l2 * s12,
-            -self.l2 * s12,
-            self.l1 * c1 + self.l2 * c12,
-            self.l2 * c12,
+            -self.l1 * t.s1 - self.l2 * t.s12,
+            -self.l2 * t.s12,
+            self.l1 * t.c1 + self.l2 * t.c12,
+            self.l2 * t.c12,
         )
     }
 
     /// Time derivative of J_r along qd (for reference accelerations).
     pub fn jacobian_dot(&self, q: &Vec2, qd: &Vec2) -> Mat2 {
-        let (s1, c1) = q[0].sin_cos();
-        let (s12, c12) = (q[0] + q[1]).sin_cos();
+        self.jacobian_dot_at(&Self::trig(q), qd)
+    }
+
+    /// [`jacobian_dot`](Self::jacobian_dot) from the angles' [`JointTrig`].
+    #[inline]
+    pub fn jacobian_dot_at(&self, t: &JointTrig, qd: &Vec2) -> Mat2 {
+        let (s1, c1, s12, c12) = (t.s1, t.c1, t.s12, t.c12);
         let w1 = qd[0];
         let w12 = qd[0] + qd[1];
         Mat2::new(
@@ -209,7 +247,12 @@ impl Camera {
 /// Inertia matrix M(q) of (3): M11 = th1 + 2 th2 c2, M12 = M21 = th3 + th2 c2,
 /// M22 = th3.
 pub fn inertia(theta: &Theta, q: &Vec2) -> Mat2 {
-    let c2 = q[1].cos();
+    inertia_at(theta, q[1].cos())
+}
+
+/// [`inertia`] from c2 = cos q2.
+#[inline]
+pub fn inertia_at(theta: &Theta, c2: f64) -> Mat2 {
     let m12 = theta[2] + theta[1] * c2;
     Mat2::new(theta[0] + 2.0 * theta[1] * c2, m12, m12, theta[2])
 }
@@ -234,6 +277,12 @@ pub fn inertia_dot(theta: &Theta, q: &Vec2, qd: &Vec2) -> Mat2 {
 /// row 2 = [0, qrdd1 c2 + qd1 qrd1 s2, qrdd1 + qrdd2].
 pub fn regressor(q: &Vec2, qd: &Vec2, qrd: &Vec2, qrdd: &Vec2) -> Regressor {
     let (s2, c2) = q[1].sin_cos();
+    regressor_at(s2, c2, qd, qrd, qrdd)
+}
+
+/// [`regressor`] from (s2, c2) = (sin q2, cos q2).
+#[inline]
+pub fn regressor_at(s2: f64, c2: f64, qd: &Vec2, qrd: &Vec2, qrdd: &Vec2) -> Regressor {
     Regressor::new(
         qrdd[0],
         (2.0 * qrdd[0] + qrdd[1]) * c2 - (qd[1] * qrd[0] + (qd[0] + qd[1]) * qrd[1]) * s2,

@@ -9,7 +9,7 @@
 //! is -alpha |Delta eps|^2 / rho(Delta eps) <= 0 and nothing here changes.
 
 use super::{Mat2, Vec2, Vec3};
-use srx_arm::model::{Regressor, inertia};
+use srx_arm::model::{Regressor, inertia, inertia_at};
 
 /// The sliding vector s = qdot - qdot_r (defined under (11)).
 #[inline]
@@ -48,6 +48,12 @@ pub fn kinetic_term(theta: &Vec3, q: &Vec2, s: &Vec2) -> f64 {
 
 /// The parameter term 1/2 Delta theta^T L_d^-1 Delta theta of (15),
 /// Delta theta = theta - theta_hat. Needs the true theta.
+/// [`kinetic_term`] from c2 = cos q2 (the control step has it already).
+#[inline]
+pub fn kinetic_term_at(theta: &Vec3, c2: f64, s: &Vec2) -> f64 {
+    0.5 * s.dot(&(inertia_at(theta, c2) * s))
+}
+
 #[inline]
 pub fn parameter_term(theta: &Vec3, theta_hat: &Vec3, l_d: &Vec3) -> f64 {
     let dt = theta - theta_hat;

@@ -20,7 +20,7 @@
 //! qdot_r jumps to its value at that x (the paper's law has the same jump at
 //! the edge of the field of view in its x_dot_a term).
 
-use super::adaptive::{kinetic_term, lyapunov, parameter_term, sliding, theta_hat_dot, torque_terms};
+use super::adaptive::{kinetic_term_at, lyapunov, parameter_term, sliding, theta_hat_dot, torque_terms};
 use super::config::{AdaptIn, LawConfig, LawConfigError, LawParams, LawWarning, Scenario, TaskSpace};
 use super::friction::{self, FrictionTheta};
 use super::handover::Blend;
@@ -28,7 +28,7 @@ use super::reference::{feedback, qddot_r, qdot_r};
 use super::region::RegionGeometry;
 use super::trajectory::Desired;
 use super::{Mat2, Vec2, Vec3};
-use srx_arm::model::{ArmParams, Camera, Kinematics, regressor};
+use srx_arm::model::{ArmParams, Camera, Kinematics, regressor_at};
 
 /// Which region the end effector is in (recorded as is: `record::Region`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -137,7 +137,8 @@ impl LawOutput {
 pub struct TrackingLaw {
     params: LawParams,
     kin: Kinematics,
-    camera: Camera,
+    /// J_I of the camera (image space), constant: computed once, not per step.
+    camera_jacobian: Mat2,
     theta_hat: Vec3,
     /// The friction estimate (zeros and unused without `[controller.law.friction]`).
     theta_f_hat: FrictionTheta,
@@ -169,7 +170,7 @@ impl TrackingLaw {
             theta_f_hat: params.friction.map(|f| f.theta_f0).unwrap_or_else(FrictionTheta::zeros),
             params,
             kin: arm.kinematics(),
-            camera: *camera,
+            camera_jacobian: camera.jacobian(),
             warnings: cfg.warnings(),
         })
     }
@@ -203,7 +204,7 @@ impl TrackingLaw {
     /// The task-space Jacobian J(q): J_I J_r (2) or J_r (1).
     pub fn jacobian(&self, q: &Vec2) -> Mat2 {
         match self.params.task_space {
-            TaskSpace::Image => self.camera.jacobian() * self.kin.jacobian(q),
+            TaskSpace::Image => self.camera_jacobian * self.kin.jacobian(q),
             TaskSpace::Cartesian => self.kin.jacobian(q),
         }
     }
@@ -276,11 +277,20 @@ impl TrackingLaw {
         let q = &input.q;
         let qdot = &input.qdot;
         let desired = p.trajectory.at(input.t);
-        let j = self.jacobian(q);
+        // The angles' sines and cosines once for r(q), J_r and its rate, and
+        // q2's once for Y_d and M(q): the same values as each function
+        // computing its own, without the repeated libm calls.
+        let trig = Kinematics::trig(q);
+        let (s2, c2) = q[1].sin_cos();
+        let j_r = self.kin.jacobian_at(&trig);
+        let j = match p.task_space {
+            TaskSpace::Image => self.camera_jacobian * j_r,
+            TaskSpace::Cartesian => j_r,
+        };
         let pinv = p.pinv.pinv(&j);
         let x = match p.task_space {
             TaskSpace::Image => input.psd,
-            TaskSpace::Cartesian => Some(self.kin.position(q)),
+            TaskSpace::Cartesian => Some(self.kin.position_at(&trig)),
         };
         let zero = Vec2::zeros();
         let (xdot, f, f_h, region, potential, eps, eps_dot, xdot_a, qdot_r_v, qddot_r_v, speed_scale) = match x {
@@ -333,8 +343,8 @@ impl TrackingLaw {
                 let xdot_a = geom.xdot_a(&desired);
                 let xddot_a = geom.xddot_a(&desired);
                 let j_dot = match p.task_space {
-                    TaskSpace::Image => self.camera.jacobian() * self.kin.jacobian_dot(q, qdot),
-                    TaskSpace::Cartesian => self.kin.jacobian_dot(q, qdot),
+                    TaskSpace::Image => self.camera_jacobian * self.kin.jacobian_dot_at(&trig, qdot),
+                    TaskSpace::Cartesian => self.kin.jacobian_dot_at(&trig, qdot),
                 };
                 let pinv_dot = p.pinv.pinv_dot(&j, &j_dot, &pinv);
                 let fb = feedback(p.speed_limit.as_ref(), p.alpha, &err.eps, &err.eps_dot);
@@ -356,7 +366,7 @@ impl TrackingLaw {
             }
         };
         let s = sliding(qdot, &qdot_r_v);
-        let y = regressor(q, qdot, &qdot_r_v, &qddot_r_v);
+        let y = regressor_at(s2, c2, qdot, &qdot_r_v, &qddot_r_v);
         let mut tau_terms = torque_terms(&j, &eps, &p.k_s, &s, &y, theta_hat);
         // The friction columns of the extended regressor (friction.rs): their
         // torque joins the feed-forward term Y theta_hat.
@@ -393,7 +403,7 @@ impl TrackingLaw {
             theta_f_hat_dot,
             pinv_lambda2: pinv.lambda2,
             sigma_ratio: pinv.ratio,
-            kinetic_hat: kinetic_term(theta_hat, q, &s),
+            kinetic_hat: kinetic_term_at(theta_hat, c2, &s),
         }
     }
 
