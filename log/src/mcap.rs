@@ -476,33 +476,53 @@ impl<W: Write + Seek> McapWriter<W> {
 /// The `srx.CanFrame` JSON of a frame, appended to `out` (no allocation once
 /// `out` has grown to the size of a frame).
 pub fn frame_json(out: &mut Vec<u8>, t: Timestamp, frame: &Frame, dir: Option<FrameDir>) {
+    use crate::json::{push_6_digits, push_u64};
     const HEX: &[u8; 16] = b"0123456789abcdef";
-    let kind = match frame.kind {
-        FrameKind::Data => "data",
-        FrameKind::Remote => "remote",
-        FrameKind::Error => "error",
-        FrameKind::Fd => "fd",
+    let kind: &[u8] = match frame.kind {
+        FrameKind::Data => b"data",
+        FrameKind::Remote => b"remote",
+        FrameKind::Error => b"error",
+        FrameKind::Fd => b"fd",
     };
+    // The numbers from the JSON writer's digit tables, not `write!`: a
+    // formatter call per number and byte was a third of a convert's
+    // formatting time.
     let secs = t.as_nanos() / 1_000_000_000;
-    let nanos = t.as_nanos() % 1_000_000_000;
-    // Writing into a Vec cannot fail.
-    let _ = write!(
-        out,
-        "{{\"t\":{secs}.{nanos:09},\"id\":{},\"extended\":{},\"kind\":\"{kind}\",\"dlc\":{},\"fd_flags\":{}",
-        frame.id,
-        frame.extended,
-        frame.len(),
-        frame.fd_flags
-    );
+    let nanos = (t.as_nanos() % 1_000_000_000) as u32;
+    out.extend_from_slice(b"{\"t\":");
+    push_u64(out, secs);
+    out.push(b'.');
+    // Nine digits, zero-padded: three, then six.
+    let millis = nanos / 1_000_000;
+    out.extend_from_slice(&[
+        b'0' + (millis / 100) as u8,
+        b'0' + (millis / 10 % 10) as u8,
+        b'0' + (millis % 10) as u8,
+    ]);
+    push_6_digits(out, nanos % 1_000_000);
+    out.extend_from_slice(b",\"id\":");
+    push_u64(out, frame.id as u64);
+    out.extend_from_slice(if frame.extended {
+        b",\"extended\":true,\"kind\":\""
+    } else {
+        b",\"extended\":false,\"kind\":\""
+    });
+    out.extend_from_slice(kind);
+    out.extend_from_slice(b"\",\"dlc\":");
+    push_u64(out, frame.len() as u64);
+    out.extend_from_slice(b",\"fd_flags\":");
+    push_u64(out, frame.fd_flags as u64);
     if let Some(d) = dir {
-        let _ = write!(out, ",\"dir\":\"{}\"", d.as_str());
+        out.extend_from_slice(b",\"dir\":\"");
+        out.extend_from_slice(d.as_str().as_bytes());
+        out.push(b'"');
     }
     out.extend_from_slice(b",\"data\":[");
-    for (i, b) in frame.data().iter().enumerate() {
+    for (i, &b) in frame.data().iter().enumerate() {
         if i > 0 {
             out.push(b',');
         }
-        let _ = write!(out, "{b}");
+        push_u64(out, b as u64);
     }
     out.extend_from_slice(b"],\"hex\":\"");
     for b in frame.data() {

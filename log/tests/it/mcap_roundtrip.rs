@@ -274,3 +274,63 @@ fn the_direction_survives_its_json_and_only_rx_or_tx_is_one() {
     let e = parse_can_frame_json(br#"{"id":32,"dir":"sideways","data":[1,2]}"#).unwrap_err();
     assert!(e.to_string().contains("sideways"), "{e}");
 }
+
+/// The `/can/raw` JSON as `frame_json` wrote it with `write!` before it
+/// took its numbers from the digit tables: the reference its output must
+/// equal byte for byte.
+fn frame_json_by_format(t: Timestamp, frame: &Frame, dir: Option<FrameDir>) -> String {
+    use srx_protocol::frame::FrameKind;
+    let kind = match frame.kind {
+        FrameKind::Data => "data",
+        FrameKind::Remote => "remote",
+        FrameKind::Error => "error",
+        FrameKind::Fd => "fd",
+    };
+    let (secs, nanos) = (t.as_nanos() / 1_000_000_000, t.as_nanos() % 1_000_000_000);
+    let mut s = format!(
+        "{{\"t\":{secs}.{nanos:09},\"id\":{},\"extended\":{},\"kind\":\"{kind}\",\"dlc\":{},\"fd_flags\":{}",
+        frame.id,
+        frame.extended,
+        frame.len(),
+        frame.fd_flags
+    );
+    if let Some(d) = dir {
+        s += &format!(",\"dir\":\"{}\"", d.as_str());
+    }
+    let data: Vec<String> = frame.data().iter().map(|b| b.to_string()).collect();
+    let hex: String = frame.data().iter().map(|b| format!("{b:02x}")).collect();
+    s + &format!(",\"data\":[{}],\"hex\":\"{hex}\"}}", data.join(","))
+}
+
+proptest! {
+    /// Every frame kind, id, payload, time and direction gives the JSON the
+    /// formatter-based writer gave.
+    #[test]
+    fn frame_json_is_what_the_formatter_wrote(
+        nanos in any::<u64>(),
+        id in 0u32..0x800,
+        ext_id in 0u32..0x2000_0000,
+        extended in any::<bool>(),
+        data in prop::collection::vec(any::<u8>(), 0..=8),
+        fd_data in prop::collection::vec(any::<u8>(), 0..=64),
+        kind in 0u8..4,
+        fd_flags in 0u8..4,
+        dir in prop::option::of(prop::sample::select(vec![FrameDir::Rx, FrameDir::Tx])),
+    ) {
+        let frame = match kind {
+            0 if extended => Frame::new_extended(ext_id, &data),
+            0 => Frame::new(id, &data),
+            1 => Frame::new_remote(id, false, data.len()),
+            2 => Frame::new_error(ext_id, &data),
+            _ => {
+                let n = [0, 1, 8, 12, 16, 20, 24, 32, 48, 64].into_iter().filter(|&n| n <= fd_data.len()).max().unwrap_or(0);
+                Frame::new_fd(id, false, fd_flags, &fd_data[..n])
+            }
+        };
+        let Ok(frame) = frame else { return Ok(()) };
+        let t = Timestamp(nanos);
+        let mut out = Vec::new();
+        srx_log::mcap::frame_json(&mut out, t, &frame, dir);
+        prop_assert_eq!(String::from_utf8(out).unwrap(), frame_json_by_format(t, &frame, dir));
+    }
+}
