@@ -46,14 +46,14 @@ pub fn kinetic_term(theta: &Vec3, q: &Vec2, s: &Vec2) -> f64 {
     0.5 * s.dot(&(inertia(theta, q) * s))
 }
 
-/// The parameter term 1/2 Delta theta^T L_d^-1 Delta theta of (15),
-/// Delta theta = theta - theta_hat. Needs the true theta.
 /// [`kinetic_term`] from c2 = cos q2 (the control step has it already).
 #[inline]
 pub fn kinetic_term_at(theta: &Vec3, c2: f64, s: &Vec2) -> f64 {
     0.5 * s.dot(&(inertia_at(theta, c2) * s))
 }
 
+/// The parameter term 1/2 Delta theta^T L_d^-1 Delta theta of (15),
+/// Delta theta = theta - theta_hat. Needs the true theta.
 #[inline]
 pub fn parameter_term(theta: &Vec3, theta_hat: &Vec3, l_d: &Vec3) -> f64 {
     let dt = theta - theta_hat;
