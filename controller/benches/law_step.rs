@@ -3,7 +3,8 @@
 //! the law tests' gains, and experiment 2 as shipped, with its reference-speed
 //! limit):
 //! `cargo bench -p srx-controller --bench law_step`.
-//! Target: 1 microsecond or less.
+//! Target: 100 ns or less (issue 29). Beside the steps, in the same run, the
+//! machine's scale: one `f64::sin_cos` (a step of experiment 1 makes three).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector2;
@@ -46,5 +47,16 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// One libm sin_cos, timed the same way: the floor a step's figure is read against.
+fn floor(c: &mut Criterion) {
+    let mut x = 0.3f64;
+    c.bench_function("law_step/floor_one_sin_cos", |b| {
+        b.iter(|| {
+            x += 1e-3;
+            black_box(black_box(x).sin_cos())
+        })
+    });
+}
+
+criterion_group!(benches, bench, floor);
 criterion_main!(benches);
