@@ -36,6 +36,13 @@
 //! # smoothing_rad_s = 0.01      # v_s of tanh(qdot_r / v_s)
 //! # theta_f_max = [2.0, 2.0, 2.0, 2.0]  # optional upper bounds (always >= 0)
 //!
+//! # [controller.law.camera_adapt] # optional, image space: adapt the camera's k, phi
+//!                               # and offset online (camera.rs), from [controller.camera]
+//! # l_c = [20.0, 20.0, 5.0, 5.0] # diag L_c for (k cos phi, k sin phi, o_1, o_2)
+//! # prediction_gain = 1.0       # k_w on the prediction error x - W theta_c_hat
+//! # scale_range = [5.0, 60.0]   # k_min, k_max [V/m] of the projection box
+//! # rotation_max_rad = 1.0      # |phi| bound of the box (< pi/2)
+//!
 //! [controller.law.region]       # f of (4); f_h shares the bounds
 //! n_x = 2
 //! lower = [-3.0, -3.0]          # x_b where x <= x_d   } fixed bounds, or
@@ -50,6 +57,7 @@
 //! ```
 
 use super::adaptive::theorem1_margin;
+use super::camera::{CameraAdaptParams, CameraTheta};
 use super::friction::{FrictionParams, FrictionTheta};
 use super::potential::PotentialGains;
 use super::reference::{PinvDamping, SpeedLimit};
@@ -163,6 +171,10 @@ pub struct LawConfig {
     /// friction module); absent: the paper's regressor alone.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub friction: Option<FrictionConfig>,
+    /// `camera_adapt`: estimate the camera online (image space; the camera
+    /// module); absent: the fixed `[controller.camera]` estimate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera_adapt: Option<CameraAdaptConfig>,
     /// `region`: f of (4).
     pub region: RegionConfig,
     /// `trajectory`: x_d(t).
@@ -212,6 +224,30 @@ pub struct FrictionConfig {
     /// projected under (it is always kept >= 0); absent: no upper bound.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub theta_f_max: Option<[f64; 4]>,
+}
+
+fn default_prediction_gain() -> f64 {
+    1.0
+}
+
+/// `[controller.law.camera_adapt]`: the adaptive image Jacobian
+/// (`controller/src/law/camera.rs`), starting from `[controller.camera]`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraAdaptConfig {
+    /// `l_c`: diag L_c for (k cos phi, k sin phi, o_1, o_2), > 0.
+    pub l_c: [f64; 4],
+    /// `prediction_gain`: k_w on the prediction error x - W theta_c_hat, >= 0
+    /// (0: the velocity term alone, which leaves the offset where it is).
+    /// Default 1.
+    #[serde(default = "default_prediction_gain")]
+    pub prediction_gain: f64,
+    /// `scale_range`: k_min, k_max \[V/m\] of the projection box,
+    /// 0 < k_min < k_max; it must hold the true k.
+    pub scale_range: [f64; 2],
+    /// `rotation_max_rad`: |phi| bound of the box, 0 < it < pi/2 \[rad\];
+    /// it must hold the true phi.
+    pub rotation_max_rad: f64,
 }
 
 /// A `[controller.law]` that cannot be used; `key` is the full TOML key.
@@ -301,6 +337,8 @@ pub struct LawParams {
     pub trajectory: Trajectory,
     /// Friction adaptation (`None`: off).
     pub friction: Option<FrictionParams>,
+    /// The adaptive image Jacobian (`None`: the fixed camera estimate).
+    pub camera_adapt: Option<CameraAdaptParams>,
     /// Where the update law runs.
     pub adapt_in: AdaptIn,
     /// The hand-over's blend times back in and out \[s\] (handover.rs).
@@ -498,6 +536,10 @@ impl LawConfig {
             }
             None => None,
         };
+        let camera_adapt = match &self.camera_adapt {
+            Some(c) => Some(self.camera_adapt_params(c)?),
+            None => None,
+        };
         self.check_trajectory(&bounds)?;
         Ok(LawParams {
             scenario: self.scenario,
@@ -518,6 +560,7 @@ impl LawConfig {
             speed_limit,
             trajectory: self.trajectory,
             friction,
+            camera_adapt,
             adapt_in: self.adapt_in,
             handover_s: self.handover_s,
             yield_s: self.yield_s,
@@ -548,6 +591,41 @@ impl LawConfig {
             region: self.region.clone(),
             trajectory: self.trajectory,
         }
+    }
+
+    fn camera_adapt_params(&self, c: &CameraAdaptConfig) -> Result<CameraAdaptParams, LawConfigError> {
+        if self.task_space != TaskSpace::Image {
+            return Err(invalid(
+                "controller.law.camera_adapt",
+                "adapts the image Jacobian: it needs task_space = \"image\"",
+            ));
+        }
+        let mut l_c = CameraTheta::zeros();
+        for i in 0..4 {
+            l_c[i] = positive("controller.law.camera_adapt.l_c", c.l_c[i])?;
+        }
+        let k_w = c.prediction_gain;
+        if !(k_w.is_finite() && k_w >= 0.0) {
+            return Err(invalid(
+                "controller.law.camera_adapt.prediction_gain",
+                format!("must be a finite number >= 0, got {k_w}"),
+            ));
+        }
+        let [k_min, k_max] = c.scale_range;
+        if !(k_min.is_finite() && k_max.is_finite() && k_min > 0.0 && k_min < k_max) {
+            return Err(invalid(
+                "controller.law.camera_adapt.scale_range",
+                format!("must be [k_min, k_max] with 0 < k_min < k_max, got [{k_min}, {k_max}]"),
+            ));
+        }
+        let phi_max = c.rotation_max_rad;
+        if !(phi_max.is_finite() && phi_max > 0.0 && phi_max < std::f64::consts::FRAC_PI_2) {
+            return Err(invalid(
+                "controller.law.camera_adapt.rotation_max_rad",
+                format!("must be between 0 and pi/2 (exclusive), got {phi_max}"),
+            ));
+        }
+        Ok(CameraAdaptParams::with_box(l_c, k_w, k_min, k_max, phi_max))
     }
 
     fn bounds(&self) -> Result<Bounds, LawConfigError> {

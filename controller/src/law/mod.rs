@@ -20,6 +20,8 @@
 //!   still hold with it;
 //! - [`adaptive`]: the sliding vector s, the control law (13), the update law
 //!   and the Lyapunov function (15);
+//! - [`camera`]: the adaptive image Jacobian (the camera's k, phi and offset
+//!   estimated online, an option) and how (15)-(16) extend to it;
 //! - [`trajectory`]: the desired trajectory (setpoint or circle);
 //! - [`config`]: the `[controller.law]` section (serde), validation with typed
 //!   errors naming the key, and theorem 1's condition (19) as a warning;
@@ -54,6 +56,7 @@
 //! ```
 
 pub mod adaptive;
+pub mod camera;
 pub mod config;
 pub mod friction;
 pub mod handover;

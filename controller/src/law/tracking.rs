@@ -21,6 +21,7 @@
 //! the edge of the field of view in its x_dot_a term).
 
 use super::adaptive::{kinetic_term, lyapunov, parameter_term, sliding, theta_hat_dot, torque_terms};
+use super::camera::{self, CameraTheta};
 use super::config::{AdaptIn, LawConfig, LawConfigError, LawParams, LawWarning, Scenario, TaskSpace};
 use super::friction::{self, FrictionTheta};
 use super::handover::Blend;
@@ -112,6 +113,13 @@ pub struct LawOutput {
     pub theta_f_hat: FrictionTheta,
     /// theta_f_hat_dot = -L_f Y_f^T s.
     pub theta_f_hat_dot: FrictionTheta,
+    /// theta_c_hat = (k cos phi, k sin phi, o_1, o_2), the camera estimate
+    /// J_I is formed with (before this step's update; the fixed estimate's
+    /// without `[controller.law.camera_adapt]`).
+    pub camera_hat: CameraTheta,
+    /// theta_c_hat_dot of the camera module's update law (zero without
+    /// adaptation or without a spot).
+    pub camera_hat_dot: CameraTheta,
     /// theta_hat used for tau (before this step's update).
     pub theta_hat: Vec3,
     /// theta_hat_dot = -L_d Y_d^T s.
@@ -141,6 +149,8 @@ pub struct TrackingLaw {
     theta_hat: Vec3,
     /// The friction estimate (zeros and unused without `[controller.law.friction]`).
     theta_f_hat: FrictionTheta,
+    /// The camera estimate theta_c_hat (the fixed one's without adaptation).
+    camera_hat: CameraTheta,
     warnings: Vec<LawWarning>,
 }
 
@@ -170,6 +180,7 @@ impl TrackingLaw {
             params,
             kin: arm.kinematics(),
             camera: *camera,
+            camera_hat: camera::theta_of(camera),
             warnings: cfg.warnings(),
         })
     }
@@ -195,6 +206,23 @@ impl TrackingLaw {
         self.theta_f_hat
     }
 
+    /// The camera estimate the law runs with now (the adapted one with
+    /// `[controller.law.camera_adapt]`, else the fixed `[controller.camera]`).
+    pub fn camera_estimate(&self) -> Camera {
+        match self.params.camera_adapt {
+            Some(_) => camera::camera_of(&self.camera_hat),
+            None => self.camera,
+        }
+    }
+
+    /// The image Jacobian J_I of (2) the law uses now.
+    fn image_jacobian(&self) -> Mat2 {
+        match self.params.camera_adapt {
+            Some(_) => camera::image_jacobian(&self.camera_hat),
+            None => self.camera.jacobian(),
+        }
+    }
+
     /// Replace theta_hat (e.g. to restart adaptation).
     pub fn set_theta_hat(&mut self, theta_hat: Vec3) {
         self.theta_hat = theta_hat;
@@ -203,7 +231,7 @@ impl TrackingLaw {
     /// The task-space Jacobian J(q): J_I J_r (2) or J_r (1).
     pub fn jacobian(&self, q: &Vec2) -> Mat2 {
         match self.params.task_space {
-            TaskSpace::Image => self.camera.jacobian() * self.kin.jacobian(q),
+            TaskSpace::Image => self.image_jacobian() * self.kin.jacobian(q),
             TaskSpace::Cartesian => self.kin.jacobian(q),
         }
     }
@@ -255,6 +283,17 @@ impl TrackingLaw {
             }
             self.theta_f_hat = next;
         }
+        // The camera's update law uses Delta eps and the prediction error, not
+        // s, so a hand on the arm does not drive it: it runs wherever the spot
+        // is seen (camera.rs), projected onto its box.
+        if let Some(cp) = &self.params.camera_adapt
+            && dt.is_finite()
+            && dt > 0.0
+            && out.x.is_some()
+            && out.camera_hat_dot.iter().all(|v| v.is_finite())
+        {
+            self.camera_hat = camera::project(cp, &(self.camera_hat + out.camera_hat_dot * dt));
+        }
         out
     }
 
@@ -283,6 +322,7 @@ impl TrackingLaw {
             TaskSpace::Cartesian => Some(self.kin.position(q)),
         };
         let zero = Vec2::zeros();
+        let mut camera_hat_dot = CameraTheta::zeros();
         let (xdot, f, f_h, region, potential, eps, eps_dot, xdot_a, qdot_r_v, qddot_r_v, speed_scale) = match x {
             None => (
                 zero,
@@ -332,7 +372,17 @@ impl TrackingLaw {
                 };
                 let xdot_a = geom.xdot_a(&desired);
                 let xddot_a = geom.xddot_a(&desired);
+                if let Some(cp) = &p.camera_adapt {
+                    // The camera's update law (camera.rs) and the rate it gives J_I.
+                    let y_k = camera::velocity_regressor(&(self.kin.jacobian(q) * qdot));
+                    let w = camera::position_regressor(&self.kin.position(q));
+                    camera_hat_dot = camera::update(cp, &y_k, &err.eps, &w, &x, &self.camera_hat);
+                }
                 let j_dot = match p.task_space {
+                    TaskSpace::Image if p.camera_adapt.is_some() => {
+                        self.image_jacobian() * self.kin.jacobian_dot(q, qdot)
+                            + camera::image_jacobian_dot(&camera_hat_dot) * self.kin.jacobian(q)
+                    }
                     TaskSpace::Image => self.camera.jacobian() * self.kin.jacobian_dot(q, qdot),
                     TaskSpace::Cartesian => self.kin.jacobian_dot(q, qdot),
                 };
@@ -386,6 +436,8 @@ impl TrackingLaw {
             s,
             tau,
             tau_terms,
+            camera_hat: self.camera_hat,
+            camera_hat_dot,
             theta_hat: *theta_hat,
             theta_hat_dot: theta_hat_dot(&p.l_d, &y, &s),
             friction_tau,

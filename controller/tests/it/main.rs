@@ -11,6 +11,7 @@ mod cycle_fake_bus;
 mod cycle_membus;
 mod jitter_stats;
 mod last_gasp;
+mod law_camera_adapt;
 mod law_closed_loop;
 mod law_gradients;
 mod law_handover;
