@@ -31,12 +31,14 @@
 //! the samples, so the status's stamp never races that Sync.
 
 use crate::config::{SimConfig, StopMode};
+use crate::truth_tap::{TrueSample, TruthTap};
 use crate::world::{World, WorldTruth};
 use srx_arm::model::Vec2;
 use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
 use srx_driver::messages::{self, EcuStatusFaultCode, EcuStatusState, Message};
 use srx_driver::secoc::Key;
 use srx_ecu_core::{Ecu, EcuConfig, Encoders, Frames, StatusOnChange};
+use std::sync::Arc;
 
 pub use srx_ecu_core::Counters;
 
@@ -126,6 +128,8 @@ pub struct SimEcu {
     /// The dynamic brake's damping and bound per joint (`[plant] hold_*`).
     hold_damping: Vec2,
     hold_max: Vec2,
+    /// Where each cycle's true state goes, if a run's analysis asked for it.
+    truth_tap: Option<Arc<TruthTap>>,
 }
 
 impl SimEcu {
@@ -157,7 +161,16 @@ impl SimEcu {
                 cfg.plant.hold_damping_nms_per_rad[1],
             ),
             hold_max: Vec2::new(cfg.plant.hold_torque_max_nm[0], cfg.plant.hold_torque_max_nm[1]),
+            truth_tap: None,
         }
+    }
+
+    /// The same ECU, publishing the plant's true state of every cycle to
+    /// `tap` as it samples the cycle's sensors (before it sends their
+    /// frames): the run's analysis reads it beside the bus ([`TruthTap`]).
+    pub fn with_truth_tap(mut self, tap: Arc<TruthTap>) -> SimEcu {
+        self.truth_tap = Some(tap);
+        self
     }
 
     /// The same ECU, authenticating TorqueCmd and ControllerCmd with `key`
@@ -227,6 +240,21 @@ impl SimEcu {
             at_rest: self.at_rest(),
             cycle: self.core.cycle(),
             counters: self.core.counters(),
+        }
+    }
+
+    /// The plant's true state now, as cycle `k`'s sample for a [`TruthTap`].
+    fn true_sample(&self, k: u64) -> TrueSample {
+        let w = self.world.truth();
+        TrueSample {
+            cycle: k,
+            t: w.t,
+            q: [w.q[0], w.q[1]],
+            qd: [w.qd[0], w.qd[1]],
+            x_image: [w.x_i[0], w.x_i[1]],
+            in_view: w.in_view,
+            tau_applied: [w.tau_applied[0], w.tau_applied[1]],
+            tau_person: [w.tau_person[0], w.tau_person[1]],
         }
     }
 
@@ -313,6 +341,12 @@ impl SimEcu {
         }
         let now = self.clock(frame.t);
         self.control(now, out);
+        if let (Some(k), Some(tap)) = (sync, &self.truth_tap)
+            && self.core.cycle().is_none_or(|c| k > c)
+        {
+            // Before the core answers with the encoders' frames of cycle k.
+            tap.publish(&self.true_sample(k));
+        }
         let before = self.core.cycle();
         self.core.on_frame(now, f, &mut self.frames);
         self.emit(out);

@@ -19,6 +19,8 @@
 //!   person protocol and the HTTP/WebSocket server (axum), apart.
 //! - [`ecu`]: the ECU on the bus as a pure state machine: [`SimEcu::handle`]
 //!   one frame, emit the answers; [`SimEcu::truth`] for tests and plots.
+//! - [`truth_tap`]: the plant's true state at each cycle's sampling instant,
+//!   for the run's analysis in the same process (never over the bus).
 //! - [`run`](mod@run): the I/O shell, [`run()`] on any [`Bus`](srx_driver::bus::Bus).
 //! - [`drives`]: commodity joint drives emulated on the same world (ODrive
 //!   CANSimple), chosen by the experiment file's `[arm] joints`.
@@ -47,9 +49,11 @@ pub mod person;
 pub mod plant;
 pub mod run;
 pub mod sensors;
+pub mod truth_tap;
 pub mod world;
 
 pub use config::SimConfig;
 pub use ecu::{Counters, PhysicsClock, SimEcu, Truth};
 pub use run::{RunOptions, RunSummary, STALL_THRESHOLDS_NS, Stalls, run, run_with_live};
+pub use truth_tap::{TrueSample, TruthTap};
 pub use world::{World, WorldTruth};

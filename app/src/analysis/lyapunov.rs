@@ -44,6 +44,16 @@ pub(super) struct LyapunovCheck {
     pub(super) tolerance: f64,
 }
 
+/// A cycle the measured check counted.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct MeasuredCycle {
+    /// V (15) at the measured state.
+    pub(super) v: f64,
+    /// Whether V + integral s^T d rose above the tolerance since the
+    /// previous cycle (`None`: the first cycle of a stretch).
+    pub(super) rose: Option<bool>,
+}
+
 /// Force below which the person counts as absent \[N\] (sensor noise is about
 /// 0.05 N rms plus a 0.1 N bias).
 const PERSON_ABSENT_N: f64 = 1.0;
@@ -83,7 +93,9 @@ impl LyapunovCheck {
     }
 
     /// One cycle's record: check it, if the arm is where (16) holds.
-    pub(super) fn observe(&mut self, rec: &CycleRecord) {
+    /// Returns what the check saw of it when it was such a cycle (for the
+    /// comparison with the true state's, [`super::true_state`]).
+    pub(super) fn observe(&mut self, rec: &CycleRecord) -> Option<MeasuredCycle> {
         let d = &rec.output.diag;
         let i = &rec.inputs;
         if rec.output.tau.iter().all(|v| v.is_finite()) {
@@ -109,7 +121,7 @@ impl LyapunovCheck {
             && d.lyapunov.is_finite();
         if !active {
             self.prev = None;
-            return;
+            return None;
         }
         // d.lyapunov = 1/2 s^T M(theta_hat) s + P; swap in the true M and add
         // the parameter term of (15).
@@ -130,6 +142,7 @@ impl LyapunovCheck {
         }
         let v = d.lyapunov - kin(&th_hat) + kin(&self.theta) + param;
         let s_d = s.dot(&dist);
+        let mut rose = None;
         if let Some((v_prev, s_d_prev)) = self.prev {
             let rise = v - v_prev;
             // (17) with tau_e = 0: V(k) - V(k-1) + integral of s^T d over the period <= 0.
@@ -140,10 +153,12 @@ impl LyapunovCheck {
             if rise_with_d > self.tolerance {
                 self.rising += 1;
             }
+            rose = Some(rise_with_d > self.tolerance);
             if rise > self.tolerance {
                 self.rising_without_d += 1;
             }
         }
         self.prev = Some((v, s_d));
+        Some(MeasuredCycle { v, rose })
     }
 }

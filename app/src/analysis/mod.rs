@@ -12,6 +12,9 @@
 //!   feeds the two below; [`Progress`] is the cycle count it updates.
 //! - `lyapunov`: the check of (16)-(17) on the running system, in the robot
 //!   region.
+//! - `true_state`: the same check on the simulated plant's true state, read
+//!   beside the bus from the simulated ECU's [`srx_sim_ecu::TruthTap`]
+//!   (Theorem 1's claim is judged there), and the noise the measured V has.
 //! - `metrics`: the few numbers per cycle the acceptance metrics need, and
 //!   the metrics of each experiment (tracking error, settling, the
 //!   setpoint's error to the person's target).
@@ -25,6 +28,7 @@ mod lyapunov;
 mod metrics;
 mod sink;
 mod summary;
+mod true_state;
 
 use lyapunov::LyapunovCheck;
 use metrics::{MetricSeries, setpoint_metrics, tracking_metrics};
@@ -32,7 +36,8 @@ pub(crate) use sink::AnalysisSink;
 pub use sink::Progress;
 use sink::SinkCounts;
 use summary::e2e_total;
-pub use summary::{Jitter, PeakTorque, Summary, ThreadStalls, outcome_name};
+pub use summary::{Jitter, PeakTorque, Summary, ThreadStalls, TrueStateLyapunov, TrueStateReport, outcome_name};
+use true_state::TrueStateStats;
 
 use srx_arm::model::Theta;
 use srx_controller::config::ControllerConfig;
@@ -48,7 +53,7 @@ use std::time::Instant;
 
 /// What the loop's sink hands over at the end of a run: the Lyapunov check,
 /// the counts, and the series the acceptance metrics are computed from.
-type Analysed = (LyapunovCheck, SinkCounts, MetricSeries);
+type Analysed = (LyapunovCheck, SinkCounts, MetricSeries, Option<TrueStateStats>);
 
 /// The analysis behind [`Summary`], apart from any recording: the sink
 /// ([`AnalysisSink`]) checks (16)-(17), counts torques and forces and keeps the
@@ -64,6 +69,10 @@ pub(crate) struct Analysis {
     /// The run authenticated its commands (the summary then counts security events).
     pub(crate) authenticated: bool,
 }
+
+/// What the summary says where a run has no true state to check.
+pub const NO_TRUE_STATE: &str =
+    "n/a: no true state (only a simulated run has one; a real arm, a replay and a caller's own bus do not)";
 
 impl Analysis {
     /// The analysis of a run of `cfg` (its law's `params`) against the plant
@@ -86,6 +95,7 @@ impl Analysis {
         let sink = AnalysisSink {
             inner: recorder,
             progress,
+            true_state: None,
             lyapunov: LyapunovCheck::new(
                 sim_cfg.plant.arm.theta(),
                 [1.0 / params.l_d[0], 1.0 / params.l_d[1], 1.0 / params.l_d[2]],
@@ -127,11 +137,12 @@ impl Analysis {
         dropped: u64,
         files: Vec<String>,
     ) -> Summary {
-        let (lyap, counts, series) = self.result.lock().ok().and_then(|mut g| g.take()).unwrap_or_else(|| {
+        let (lyap, counts, series, truth) = self.result.lock().ok().and_then(|mut g| g.take()).unwrap_or_else(|| {
             (
                 LyapunovCheck::new(Theta::zeros(), [0.0; 3], None, None, 0.0),
                 SinkCounts::default(),
                 MetricSeries::with_capacity(0),
+                None,
             )
         });
         let metrics = match self.scenario {
@@ -172,6 +183,10 @@ impl Analysis {
             lyapunov_cycles_rising: lyap.rising,
             lyapunov_cycles_rising_without_d: lyap.rising_without_d,
             lyapunov_tolerance: lyap.tolerance,
+            lyapunov_true_state: match truth {
+                Some(t) => TrueStateLyapunov::Checked(t.report()),
+                None => TrueStateLyapunov::NotAvailable(NO_TRUE_STATE.to_string()),
+            },
             peak_law_torque: counts.peak,
             theta_hat_final: lyap.last_theta_hat,
             theta_true: [lyap.theta[0], lyap.theta[1], lyap.theta[2]],

@@ -6,7 +6,9 @@ use super::Analysed;
 use super::PeakTorque;
 use super::lyapunov::LyapunovCheck;
 use super::metrics::MetricSeries;
+use super::true_state::TrueStateCheck;
 use srx_arm::model::{Kinematics, Vec2};
+use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{CycleRecord, FrameDir, Outcome, RecordSink};
 use srx_controller::law::ActiveRegion;
 use srx_controller::record::RecorderSink;
@@ -15,6 +17,8 @@ use srx_controller::safety::State;
 use srx_controller::stats::RunStats;
 use srx_driver::frame::{Frame, Timestamp};
 use srx_sim_ecu::live::{ControlView, LiveHub, LiveRegion, LiveSafety};
+use srx_sim_ecu::plant::Plant;
+use srx_sim_ecu::{SimConfig, TruthTap};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
@@ -49,6 +53,9 @@ pub(crate) struct AnalysisSink {
     pub(super) inner: Option<RecorderSink>,
     pub(super) progress: Arc<Progress>,
     pub(super) lyapunov: LyapunovCheck,
+    /// The same on the simulated plant's true state, when the run has one
+    /// ([`AnalysisSink::watch_truth`]).
+    pub(super) true_state: Option<TrueStateCheck>,
     pub(super) counts: SinkCounts,
     /// What the acceptance metrics need of every cycle.
     pub(super) series: MetricSeries,
@@ -68,6 +75,20 @@ pub(crate) struct AnalysisSink {
     /// state goes (wait-free).
     pub(crate) live: Option<Arc<LiveHub>>,
     pub(super) result: Arc<Mutex<Option<Analysed>>>,
+}
+
+impl AnalysisSink {
+    /// Check (17) on the true state too, read from `tap` (the simulated
+    /// ECU's, [`srx_sim_ecu::SimEcu::with_truth_tap`]): a simulated run.
+    /// `cfg` and `sim_cfg` as given to [`Analysis::start`](super::Analysis::start).
+    pub(crate) fn watch_truth(&mut self, tap: Arc<TruthTap>, cfg: &ControllerConfig, sim_cfg: &SimConfig) {
+        // The law as the controller runs it, for evaluation only; a
+        // configuration the run accepted builds it (else: no check).
+        if let Ok(law) = cfg.law() {
+            let plant = Plant::new(&sim_cfg.plant, sim_cfg.internal_step_s());
+            self.true_state = Some(TrueStateCheck::new(tap, law, plant, cfg.period_s()));
+        }
+    }
 }
 
 impl RecordSink for AnalysisSink {
@@ -92,7 +113,10 @@ impl RecordSink for AnalysisSink {
         if let Some(hub) = &self.live {
             hub.publish_control(&control_view(&rec));
         }
-        self.lyapunov.observe(&rec);
+        let measured = self.lyapunov.observe(&rec);
+        if let Some(t) = &mut self.true_state {
+            t.observe(&rec, measured);
+        }
         let c = &mut self.counts;
         if let Some(tau) = rec.tau_applied {
             c.max_torque = [c.max_torque[0].max(tau[0].abs()), c.max_torque[1].max(tau[1].abs())];
@@ -143,7 +167,12 @@ impl RecordSink for AnalysisSink {
             inner.finish(stats, outcome);
         }
         if let Ok(mut g) = self.result.lock() {
-            *g = Some((self.lyapunov.clone(), self.counts, std::mem::take(&mut self.series)));
+            *g = Some((
+                self.lyapunov.clone(),
+                self.counts,
+                std::mem::take(&mut self.series),
+                self.true_state.as_ref().map(|t| t.stats),
+            ));
         }
     }
     fn dropped(&self) -> u64 {

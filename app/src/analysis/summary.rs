@@ -85,6 +85,11 @@ pub struct Summary {
     /// The tolerance per cycle: V is sampled once a period from quantised
     /// encoders, so it wobbles by ~1e-4 even without noise or friction.
     pub lyapunov_tolerance: f64,
+    /// Theorem 1's claim judged on the simulated plant's true state (what the
+    /// theorem speaks of), beside the check above on the measured state:
+    /// an object in a simulated run, the string "n/a: ..." where the run has
+    /// no true state (a real arm; an offline replay; a caller's own bus).
+    pub lyapunov_true_state: TrueStateLyapunov,
     /// The cycle in which the law asked for its largest torque, term by term
     /// (in a run that faulted on the torque limit: the cycle that did).
     pub peak_law_torque: Option<PeakTorque>,
@@ -131,6 +136,78 @@ pub struct Summary {
     pub wall_time_s: f64,
     /// Files written.
     pub files: Vec<String>,
+}
+
+/// The true-state Lyapunov check of a run, or why there is none.
+#[derive(Clone, Debug, Serialize)]
+#[serde(untagged)]
+pub enum TrueStateLyapunov {
+    /// A simulated run: what the check found.
+    Checked(TrueStateReport),
+    /// No true state: "n/a: " and why.
+    NotAvailable(String),
+}
+
+impl TrueStateLyapunov {
+    /// The verdict: `Some(true)` when V (15) on the true state kept to its
+    /// bound in every period checked (and some were), `None` without a true state.
+    pub fn nonincreasing(&self) -> Option<bool> {
+        match self {
+            TrueStateLyapunov::Checked(r) => Some(r.nonincreasing),
+            TrueStateLyapunov::NotAvailable(_) => None,
+        }
+    }
+}
+
+/// Theorem 1's premise (17), V(k) - V(k-1) <= integral of s^T (tau_e - d +
+/// tau_hold - tau_law) dt (W >= 0 left out), checked over every period between
+/// two cycles in the robot region on the simulated plant's true q, qdot and
+/// image position (see `app/src/analysis/true_state.rs` for the terms and the
+/// tolerance's derivation).
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct TrueStateReport {
+    /// Every period checked kept to the bound within its tolerance (and at
+    /// least one period was checked).
+    pub nonincreasing: bool,
+    /// Periods checked.
+    pub periods_checked: u64,
+    /// Periods not judged: the first of each stretch in the robot region,
+    /// which has no second difference of the integrand for its tolerance.
+    pub periods_unjudged: u64,
+    /// Of those, periods in which V rose above its bound by more than the tolerance.
+    pub periods_rising: u64,
+    /// The largest rise of V in one period (with the inputs' work in it).
+    pub max_rise: f64,
+    /// The largest V(k) - V(k-1) - bound.
+    pub max_excess_over_bound: f64,
+    /// The largest tolerance of a period: T |second difference of the
+    /// integrand| / 12 (the trapezoid rule's error) + 64 eps |V| (rounding).
+    pub max_tolerance: f64,
+    /// The largest (excess - tolerance) of a period: <= 0 when the claim holds.
+    pub max_excess_over_tolerance: f64,
+    /// Periods in which V rose above the strict bound, the integral of
+    /// s^T (tau_e - d) alone, by more than the tolerance: the digital
+    /// controller's departures from the continuous law (13) and (12) at the
+    /// true state (torque held over the period and computed from noisy
+    /// measurements; the adaptation stepped once a period from measured s)
+    /// not credited. The continuous theorem says 0 for the continuous law.
+    pub periods_rising_strict: u64,
+    /// The largest V(k) - V(k-1) - that strict bound.
+    pub max_excess_over_strict_bound: f64,
+    /// The largest |work| the departures did in a period (what the strict
+    /// bound leaves out).
+    pub max_departure_work: f64,
+    /// RMS of V (15) on the measured state minus V on the true state, over
+    /// the cycles both were computed: the measurement noise in V.
+    pub measured_v_noise_rms: f64,
+    /// The largest |V measured - V true| over those cycles.
+    pub measured_v_noise_max: f64,
+    /// Periods in which the measured V + integral s^T d rose above
+    /// `lyapunov_tolerance` (and the true state was checked too).
+    pub measured_periods_rising: u64,
+    /// Of those, periods in which the true V kept to its bound: the rise is
+    /// the measurement's, not the closed loop's.
+    pub measured_rises_true_state_within: u64,
 }
 
 /// The delays of one kind on one thread of a wall-clock run, by length.

@@ -20,7 +20,7 @@ use srx_controller::stats::RunStats;
 use srx_driver::bus::mem::{MemBus, MemEndpoint};
 use srx_driver::bus::{Bus, BusError, ManualClock, SystemClock};
 use srx_driver::frame::{Frame, Timestamp};
-use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu};
+use srx_sim_ecu::{PhysicsClock, RunOptions, SimConfig, SimEcu, TruthTap};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -202,7 +202,9 @@ pub fn run_parsed_until(
     } else {
         PhysicsClock::Lockstep
     };
-    let mut ecu = SimEcu::new(sim_cfg, opts.seed, physics);
+    // The plant's true state goes to the analysis beside the bus.
+    let truth = Arc::new(TruthTap::default());
+    let mut ecu = SimEcu::new(sim_cfg, opts.seed, physics).with_truth_tap(truth.clone());
     if let Some(k) = &opts.key {
         ecu = ecu.with_key(k);
     }
@@ -284,6 +286,7 @@ pub fn run_parsed_until(
         tracing::info!("{name}: live in Foxglove at ws://{addr} (Open connection > Foxglove WebSocket)");
     }
     sink.live = live.as_ref().map(|(h, _)| h.clone());
+    sink.watch_truth(truth, cfg, sim_cfg);
     let mut spec = RunSpec::new(cfg, opts.clock, false);
     // The demo confirms enabling for the operator: its arm is the simulated
     // one in this process, started at rest with nobody touching it (the
@@ -438,9 +441,12 @@ pub fn run_headless_until(
     let started = Instant::now();
     let law = cfg.law()?;
     let period_ns = (cfg.period_s() * 1e9).round() as u64;
-    let mut bus = InlineEcuBus::new(SimEcu::new(sim_cfg, seed, PhysicsClock::Lockstep), period_ns);
+    let truth = Arc::new(TruthTap::default());
+    let ecu = SimEcu::new(sim_cfg, seed, PhysicsClock::Lockstep).with_truth_tap(truth.clone());
+    let mut bus = InlineEcuBus::new(ecu, period_ns);
     let (analysis, mut sink) =
         Analysis::start(cfg, law.params(), sim_cfg, None, Arc::new(Progress::default()), true, 0);
+    sink.watch_truth(truth, cfg, sim_cfg);
     let mut spec = RunSpec::new(cfg, ClockMode::Lockstep, false);
     // As in the demo: the simulated arm starts at rest, nobody touching it.
     spec.loop_cfg.confirmed = true;

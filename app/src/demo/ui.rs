@@ -2,7 +2,7 @@
 //! progress line redrawn in place (the sweep's), and the short table of
 //! results the demo prints at the end.
 
-use crate::analysis::{Progress, Summary};
+use crate::analysis::{Progress, Summary, TrueStateLyapunov};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
@@ -73,18 +73,24 @@ pub fn progress_line(text: &str) {
     }
 }
 
-/// The short table the demo prints at the end.
+fn yes_no(b: bool) -> &'static str {
+    if b { "yes" } else { "no" }
+}
+
+/// The short table the demo prints at the end. Its V column is Theorem 1's
+/// claim judged on the true state (`n/a` where the run has none: a real
+/// arm, a replay), then on the measured state.
 pub fn table(summaries: &[Summary]) -> String {
     let opt = |v: Option<f64>, digits: usize| v.map_or("-".to_string(), |x| format!("{x:.digits$}"));
     let mut s = String::from(
-        "experiment        outcome           entry [s]  final error      rms last 10 s    max |tau| [N m]  V non-increasing  cycles  late  e2e\n",
+        "experiment        outcome           entry [s]  final error      rms last 10 s    max |tau| [N m]  V non-incr. true/measured  cycles  late  e2e\n",
     );
     for m in summaries {
         // The kind of ending in the column ("fault", "not enabled"); the
         // whole line of anything but a completed run follows the table.
         let outcome = m.outcome.split(':').next().unwrap_or_default();
         s.push_str(&format!(
-            "{:<17} {:<17} {:>9}  {:>10} {:<5} {:>10} {:<5} {:>15.2}  {:>16}  {:>6}  {:>4}  {:>3}\n",
+            "{:<17} {:<17} {:>9}  {:>10} {:<5} {:>10} {:<5} {:>15.2}  {:>25}  {:>6}  {:>4}  {:>3}\n",
             m.experiment,
             outcome,
             opt(m.region_entry_time_s, 2),
@@ -93,11 +99,15 @@ pub fn table(summaries: &[Summary]) -> String {
             opt(m.rms_error_last_10s, 4),
             m.error_unit,
             m.max_torque_nm,
-            if m.lyapunov_nonincreasing_in_robot_region {
-                "yes"
-            } else {
-                "no"
-            },
+            format!(
+                "{} / {}",
+                match m.lyapunov_true_state.nonincreasing() {
+                    Some(true) => "yes",
+                    Some(false) => "no",
+                    None => "n/a",
+                },
+                yes_no(m.lyapunov_nonincreasing_in_robot_region)
+            ),
             m.cycles,
             m.late_cycles,
             m.e2e_errors
@@ -123,6 +133,27 @@ pub fn table(summaries: &[Summary]) -> String {
             m.lyapunov_max_rise_with_d,
             m.lyapunov_cycles_rising,
         ));
+    }
+    for m in summaries {
+        s.push_str(&match &m.lyapunov_true_state {
+            TrueStateLyapunov::Checked(t) => format!(
+                "{}: V (15) on the true state over {} periods (Theorem 1's claim): {} rose above its bound \
+                 by more than the tolerance (largest excess {:.2e}, tolerance up to {:.2e}); the measured V \
+                 is off the true one by {:.2e} rms, {:.2e} at most, and of its {} rises above {:.1e}, {} are \
+                 periods in which the true V kept to its bound (measurement noise)\n",
+                m.experiment,
+                t.periods_checked,
+                t.periods_rising,
+                t.max_excess_over_bound,
+                t.max_tolerance,
+                t.measured_v_noise_rms,
+                t.measured_v_noise_max,
+                t.measured_periods_rising,
+                m.lyapunov_tolerance,
+                t.measured_rises_true_state_within,
+            ),
+            TrueStateLyapunov::NotAvailable(why) => format!("{}: V (15) on the true state: {why}\n", m.experiment),
+        });
     }
     for m in summaries {
         if let (Some(to_rd), Some(to_target)) = (m.final_error_to_r_d, m.final_error) {

@@ -11,6 +11,7 @@ mod demo_terminal;
 mod fed_fuzz_inputs;
 mod foxglove_scene;
 mod hand_guiding;
+mod lyapunov_true_state;
 mod mit_experiments;
 mod not_enabled;
 mod odrive_backend;
