@@ -24,6 +24,19 @@
 //! generator seeded with `--seed`, and run r uses the noise seed
 //! `seed + r`, so the rows do not depend on `--jobs` or on the order in
 //! which the workers take the runs.
+//!
+//! On a cluster ([`Shard`]): `--shard I/N` (or a Slurm array's or a
+//! Kubernetes Indexed Job's index from the environment, [`Shard::from_env`])
+//! runs only the runs r with r mod N = I of the whole sweep's plan, and
+//! writes them as `sweep-shard-I-of-N.parquet` ([`table`]); `sweep merge`
+//! ([`merge_shards`]) reads any set of shard files back into the table,
+//! `sweep.csv` and the heatmap one unsharded sweep writes. Since a run's
+//! perturbation and seed depend on its index only, the rows are the same
+//! whatever the sharding (a test holds that).
+
+pub mod table;
+
+pub use table::{MetricValues, RunRecord, SweepMeta};
 
 use crate::acceptance::{self, Criterion};
 use crate::analysis::{Progress, Summary};
@@ -248,6 +261,110 @@ pub struct SweepOptions {
     pub out: PathBuf,
     /// Show progress on stderr.
     pub progress: bool,
+    /// Run only this shard of the sweep (`None`: all of it).
+    pub shard: Option<Shard>,
+}
+
+/// One of N shards of a sweep: the runs r with r mod N = `index`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// This shard, 0 to `count` - 1.
+    pub index: usize,
+    /// Shards in all.
+    pub count: usize,
+}
+
+/// Where a shard's index came from, in [`ShardError`]'s line.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum ShardError {
+    /// `--shard` that is not I/N with I < N.
+    #[error("--shard {0}: give I/N with 0 <= I < N (e.g. 3/100)")]
+    Syntax(String),
+    /// An environment variable that is not a number.
+    #[error("{name}={value}: not a whole number")]
+    Env {
+        /// The variable.
+        name: &'static str,
+        /// Its value.
+        value: String,
+    },
+    /// A Slurm array task's index without the array's count.
+    #[error("SLURM_ARRAY_TASK_ID={0} is set but not SLURM_ARRAY_TASK_COUNT: give --shard-count N")]
+    NoSlurmCount(usize),
+    /// A Kubernetes index without the count.
+    #[error(
+        "JOB_COMPLETION_INDEX={0} is set but not the number of shards: give --shard-count N (the Job's completions)"
+    )]
+    NoCount(usize),
+    /// An index from the environment not below the count.
+    #[error("shard {index} of {count}: the index must be below the count")]
+    OutOfRange {
+        /// The index.
+        index: usize,
+        /// The count.
+        count: usize,
+    },
+}
+
+impl Shard {
+    /// `I/N` as `--shard` takes it.
+    pub fn parse(s: &str) -> Result<Shard, ShardError> {
+        let bad = || ShardError::Syntax(s.to_string());
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let index: usize = i.trim().parse().map_err(|_| bad())?;
+        let count: usize = n.trim().parse().map_err(|_| bad())?;
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// The shard a cluster's scheduler gave this task, from `env` (a
+    /// lookup such as `std::env::var`): a Slurm job array's
+    /// `SLURM_ARRAY_TASK_ID` (less `SLURM_ARRAY_TASK_MIN`, when set) of
+    /// `SLURM_ARRAY_TASK_COUNT`, else a Kubernetes Indexed Job's
+    /// `JOB_COMPLETION_INDEX` of `count` (`--shard-count`, the Job's
+    /// completions; a Slurm array's count may be given that way too).
+    /// `Ok(None)`: no scheduler's index is set.
+    pub fn from_env(env: impl Fn(&str) -> Option<String>, count: Option<usize>) -> Result<Option<Shard>, ShardError> {
+        let num = |name: &'static str| -> Result<Option<usize>, ShardError> {
+            match env(name) {
+                None => Ok(None),
+                Some(v) => v
+                    .trim()
+                    .parse()
+                    .map(Some)
+                    .map_err(|_| ShardError::Env { name, value: v }),
+            }
+        };
+        let checked = |index: usize, count: usize| {
+            if index < count {
+                Ok(Some(Shard { index, count }))
+            } else {
+                Err(ShardError::OutOfRange { index, count })
+            }
+        };
+        if let Some(id) = num("SLURM_ARRAY_TASK_ID")? {
+            let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+            let index = id.saturating_sub(min);
+            return match count.or(num("SLURM_ARRAY_TASK_COUNT")?) {
+                Some(n) => checked(index, n),
+                None => Err(ShardError::NoSlurmCount(index)),
+            };
+        }
+        if let Some(index) = num("JOB_COMPLETION_INDEX")? {
+            return match count {
+                Some(n) => checked(index, n),
+                None => Err(ShardError::NoCount(index)),
+            };
+        }
+        Ok(None)
+    }
+
+    /// Whether run `run` of the whole sweep is this shard's.
+    pub fn has(&self, run: usize) -> bool {
+        run % self.count == self.index
+    }
 }
 
 /// Why a sweep could not run.
@@ -276,6 +393,17 @@ pub enum SweepError {
     /// A perturbed run could not be set up or recorded.
     #[error(transparent)]
     Run(#[from] DemoError),
+    /// A sweep's Parquet table could not be written or read.
+    #[error("{path}: {message}")]
+    Table {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// The shard is not given right.
+    #[error(transparent)]
+    Shard(#[from] ShardError),
 }
 
 /// A sweep option out of range: its one line names the option and the
@@ -604,6 +732,8 @@ pub struct SweepReport {
     /// `rows` (and the files) hold the runs that had finished; the runs a
     /// signal cut short are left out.
     pub stopped_by: Option<String>,
+    /// The shard this sweep ran (`None`: all of it).
+    pub shard: Option<Shard>,
 }
 
 /// The experiment as the sweep runs it: parsed once, the duration overridden.
@@ -638,8 +768,12 @@ fn base(text: &str, file: &Path, duration_s: Option<f64>) -> Result<Base, SweepE
     })
 }
 
-/// The perturbation of every run, in run order.
-fn plan(opts: &SweepOptions, heatmap: (Axis, Axis)) -> Vec<(usize, Perturbation)> {
+/// One planned run: its index in the whole sweep, its set, its perturbation.
+type Planned = (usize, usize, Perturbation);
+
+/// The perturbation of every run of the whole sweep, in run order (every
+/// shard plans all of them and runs its own).
+fn plan(opts: &SweepOptions, heatmap: (Axis, Axis)) -> Vec<Planned> {
     let sets = opts.sets();
     let mut out = Vec::with_capacity(sets.saturating_mul(opts.seeds));
     for set in 0..sets {
@@ -654,6 +788,7 @@ fn plan(opts: &SweepOptions, heatmap: (Axis, Axis)) -> Vec<(usize, Perturbation)
         for j in 0..opts.seeds {
             let index = set * opts.seeds + j;
             out.push((
+                index,
                 set,
                 Perturbation {
                     seed: opts.seed.wrapping_add(index as u64),
@@ -707,11 +842,16 @@ pub fn sweep_until(
     let base = base(text, file, opts.duration_s)?;
     let heatmap = heatmap_axes(opts, base.task_space);
     let plan = plan(opts, heatmap);
+    let planned = plan.len();
+    let mine: Vec<Planned> = match opts.shard {
+        Some(sh) => plan.into_iter().filter(|&(i, _, _)| sh.has(i)).collect(),
+        None => plan,
+    };
     std::fs::create_dir_all(&opts.out).map_err(|source| SweepError::Io {
         path: opts.out.clone(),
         source,
     })?;
-    let rows = run_all(&base, &plan, opts.jobs, opts.progress, stop.flag())?;
+    let rows = run_all(&base, &mine, opts.jobs, opts.progress, stop.flag())?;
     let criteria = acceptance::criteria(base.scenario).to_vec();
     let mut report = SweepReport {
         experiment: base.name.clone(),
@@ -723,19 +863,113 @@ pub fn sweep_until(
         jobs: opts.jobs,
         wall: Duration::ZERO,
         files: Vec::new(),
-        planned: plan.len(),
+        planned: mine.len(),
         stopped_by: stop.signal_name(),
+        shard: opts.shard,
     };
-    let csv_path = opts.out.join("sweep.csv");
-    std::fs::write(&csv_path, csv(&report)).map_err(|source| SweepError::Io {
+    let meta = report.meta(opts, planned);
+    let records = report.records();
+    let table_path = table::shard_file(&opts.out, opts.shard);
+    table::write_parquet(&table_path, &meta, &records)?;
+    report.files.push(table_path);
+    // A shard's table is a part: the merge writes the CSV and the heatmap.
+    if opts.shard.is_none() {
+        report.files.extend(write_table(&meta, &records, &opts.out)?);
+    }
+    report.wall = started.elapsed();
+    Ok(report)
+}
+
+/// `sweep.csv` and the heatmap of the table `records` of the sweep `meta` into `dir`.
+fn write_table(meta: &SweepMeta, records: &[RunRecord], dir: &Path) -> Result<Vec<PathBuf>, SweepError> {
+    let csv_path = dir.join("sweep.csv");
+    std::fs::write(&csv_path, csv_of(meta, records)).map_err(|source| SweepError::Io {
         path: csv_path.clone(),
         source,
     })?;
-    report.files.push(csv_path);
-    let map = heatmap_of(&report, opts);
-    report.files.extend(plot::heatmap(&map, &opts.out)?);
-    report.wall = started.elapsed();
-    Ok(report)
+    let mut files = vec![csv_path];
+    let bad = |what: &str| SweepError::Table {
+        path: dir.to_path_buf(),
+        message: format!("the sweep's {what} in its metadata is unknown to this binary"),
+    };
+    let axes = meta.heatmap_axes().ok_or_else(|| bad("heatmap axes"))?;
+    let design = meta.design().ok_or_else(|| bad("design"))?;
+    let map = heatmap_of(&meta.experiment, axes, design, &meta.ranges(), meta.bins, records);
+    files.extend(plot::heatmap(&map, dir)?);
+    Ok(files)
+}
+
+/// What `sweep merge` produced: the merged table and the files written.
+#[derive(Debug)]
+pub struct MergeReport {
+    /// The sweep.
+    pub meta: SweepMeta,
+    /// Every run found, in run order.
+    pub records: Vec<RunRecord>,
+    /// The shard files read.
+    pub inputs: Vec<PathBuf>,
+    /// Files written (`sweep.parquet`, `sweep.csv`, the heatmap).
+    pub files: Vec<PathBuf>,
+}
+
+/// `sweep merge`: the shard tables in `paths` (files, or folders of
+/// `sweep-shard-*.parquet`) merged into one table in `out`: `sweep.parquet`,
+/// `sweep.csv` and the heatmap, as one unsharded sweep writes them.
+pub fn merge_shards(paths: &[PathBuf], out: &Path) -> Result<MergeReport, SweepError> {
+    let inputs = table::shard_files(paths)?;
+    let (meta, records) = table::merge(&inputs)?;
+    std::fs::create_dir_all(out).map_err(|source| SweepError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let table_path = table::shard_file(out, None);
+    table::write_parquet(&table_path, &meta, &records)?;
+    let mut files = vec![table_path];
+    files.extend(write_table(&meta, &records, out)?);
+    Ok(MergeReport {
+        meta,
+        records,
+        inputs,
+        files,
+    })
+}
+
+impl MergeReport {
+    /// The one-screen summary: runs found of those planned, the success
+    /// rates per criterion, the files.
+    pub fn text(&self) -> String {
+        let n = self.records.len();
+        let pct = |k: usize| if n > 0 { 100.0 * k as f64 / n as f64 } else { 0.0 };
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "sweep merge of {} ({}): {n} of {} runs from {} files",
+            self.meta.file,
+            self.meta.experiment,
+            self.meta.planned,
+            self.inputs.len()
+        );
+        let ok = self.records.iter().filter(|r| r.pass).count();
+        let _ = writeln!(s, "  all criteria   {ok:>6}/{n}  {:>5.1} %", pct(ok));
+        for (i, (name, what)) in self.meta.criteria.iter().enumerate() {
+            let k = self.records.iter().filter(|r| r.criteria.get(i) == Some(&true)).count();
+            let _ = writeln!(s, "  {name:<14} {k:>6}/{n}  {:>5.1} %  {what}", pct(k));
+        }
+        let mut commits: Vec<&str> = self.records.iter().map(|r| r.commit.as_str()).collect();
+        commits.sort_unstable();
+        commits.dedup();
+        let _ = writeln!(s, "  commits: {}", commits.join(", "));
+        if n < self.meta.planned {
+            let _ = writeln!(
+                s,
+                "  missing: {} runs (a shard not given, or stopped)",
+                self.meta.planned - n
+            );
+        }
+        let files: Vec<String> = self.files.iter().map(|p| p.display().to_string()).collect();
+        let _ = write!(s, "  wrote {}", files.join(", "));
+        s
+    }
 }
 
 /// Run `index` of the sweep `opts` describes once more, recorded the way
@@ -763,7 +997,7 @@ pub fn record_run_until(
     opts.validate()?;
     let base = base(text, file, opts.duration_s)?;
     let plan = plan(opts, heatmap_axes(opts, base.task_space));
-    let Some(&(_, p)) = plan.get(index) else {
+    let Some(&(_, _, p)) = plan.get(index) else {
         return Err(SweepError::Options(OptionError::NoSuchRun {
             index,
             last: plan.len().saturating_sub(1),
@@ -798,7 +1032,7 @@ fn run_one(base: &Base, p: &Perturbation, stop: &AtomicBool) -> Result<(Summary,
 /// counter; the rows sorted by run index.
 fn run_all(
     base: &Base,
-    plan: &[(usize, Perturbation)],
+    plan: &[Planned],
     jobs: usize,
     progress: bool,
     stop: &AtomicBool,
@@ -816,8 +1050,7 @@ fn run_all(
                         if stop.load(Ordering::Acquire) {
                             break;
                         }
-                        let index = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(&(set, perturbation)) = plan.get(index) else {
+                        let Some(&(index, set, perturbation)) = plan.get(next.fetch_add(1, Ordering::Relaxed)) else {
                             break;
                         };
                         let result = run_one(base, &perturbation, stop);
@@ -882,7 +1115,7 @@ fn opt(v: Option<f64>) -> String {
 }
 
 /// The metric columns, after the perturbation's.
-const METRIC_COLUMNS: [&str; 15] = [
+const METRIC_COLUMNS: [&str; 17] = [
     "outcome",
     "region_entry_time_s",
     "final_error",
@@ -893,6 +1126,8 @@ const METRIC_COLUMNS: [&str; 15] = [
     "max_torque_nm",
     "max_person_force_n",
     "lyapunov_max_rise_with_d",
+    "lyapunov_true_nonincreasing",
+    "lyapunov_true_max_excess",
     "theta_error_final",
     "cycles",
     "late_cycles",
@@ -905,6 +1140,20 @@ const METRIC_COLUMNS: [&str; 15] = [
 /// run again exactly; no wall times, so the file does not depend on the
 /// machine or on `--jobs`.
 pub fn csv(report: &SweepReport) -> String {
+    let criteria: Vec<(String, String)> = report
+        .criteria
+        .iter()
+        .map(|(n, w)| (n.to_string(), w.to_string()))
+        .collect();
+    csv_rows(&criteria, &report.records())
+}
+
+/// `sweep.csv` of a table (a sweep's, or shards' merged).
+pub fn csv_of(meta: &SweepMeta, records: &[RunRecord]) -> String {
+    csv_rows(&meta.criteria, records)
+}
+
+fn csv_rows(criteria: &[(String, String)], records: &[RunRecord]) -> String {
     let mut s = String::from("run,set,seed");
     for a in Axis::ALL {
         s.push(',');
@@ -914,30 +1163,32 @@ pub fn csv(report: &SweepReport) -> String {
         s.push(',');
         s.push_str(c);
     }
-    for (name, _) in &report.criteria {
+    for (name, _) in criteria {
         s.push_str(",pass_");
         s.push_str(name);
     }
     s.push_str(",pass\n");
-    for r in &report.rows {
-        let p = &r.perturbation;
-        let _ = write!(s, "{},{},{}", r.index, r.set, p.seed);
-        for a in Axis::ALL {
-            let _ = write!(s, ",{}", p.get(a));
+    let flag = |b: Option<bool>| b.map_or(String::new(), |b| if b { "1".into() } else { "0".into() });
+    for r in records {
+        let _ = write!(s, "{},{},{}", r.run, r.set, r.seed);
+        for v in r.axes {
+            let _ = write!(s, ",{v}");
         }
-        match &r.result {
-            Ok((m, crit)) => {
+        match &r.metrics {
+            Ok(m) => {
                 let metrics = [
                     field(&m.outcome),
                     opt(m.region_entry_time_s),
                     opt(m.final_error),
-                    m.error_unit.to_string(),
+                    m.error_unit.clone(),
                     opt(m.rms_error_last_10s),
                     opt(m.settle_time_s),
                     m.x_lost_last_10s.to_string(),
                     m.max_torque_nm.to_string(),
                     m.max_person_force_n.to_string(),
                     m.lyapunov_max_rise_with_d.to_string(),
+                    flag(m.lyapunov_true_nonincreasing),
+                    opt(m.lyapunov_true_max_excess),
                     m.theta_error_final.to_string(),
                     m.cycles.to_string(),
                     m.late_cycles.to_string(),
@@ -948,35 +1199,40 @@ pub fn csv(report: &SweepReport) -> String {
                     s.push(',');
                     s.push_str(&v);
                 }
-                for c in crit {
-                    s.push_str(if c.pass { ",1" } else { ",0" });
-                }
             }
             Err(e) => {
                 s.push(',');
-                s.push_str(&field(&format!("not run: {e}")));
+                s.push_str(&field(e));
                 s.push_str(&",".repeat(METRIC_COLUMNS.len() - 1));
-                s.push_str(&",0".repeat(report.criteria.len()));
             }
         }
-        s.push_str(if r.passed() { ",1\n" } else { ",0\n" });
+        for &c in &r.criteria {
+            s.push_str(if c { ",1" } else { ",0" });
+        }
+        s.push_str(if r.pass { ",1\n" } else { ",0\n" });
     }
     s
 }
 
 /// Success rate over the heatmap's two axes: the grid's own points, or
 /// `bins` x `bins` cells across the ranges (geometric for factors).
-fn heatmap_of(report: &SweepReport, opts: &SweepOptions) -> Heatmap {
-    let (ax, ay) = report.heatmap;
-    let n = match opts.design {
+fn heatmap_of(
+    experiment: &str,
+    (ax, ay): (Axis, Axis),
+    design: Design,
+    ranges: &Ranges,
+    bins: usize,
+    records: &[RunRecord],
+) -> Heatmap {
+    let n = match design {
         Design::Grid { n } => n,
-        Design::Random { .. } => opts.bins,
+        Design::Random { .. } => bins,
     };
     let edges = |a: Axis| -> Vec<f64> {
-        let (lo, hi) = opts.ranges.span(a);
+        let (lo, hi) = ranges.span(a);
         let n = if hi > lo { n } else { 1 };
         let (lo, hi) = if hi > lo { (lo, hi) } else { (lo - 0.5, hi + 0.5) };
-        let grid = matches!(opts.design, Design::Grid { .. }) && n > 1;
+        let grid = matches!(design, Design::Grid { .. }) && n > 1;
         // A grid's points sit in the middle of their cells.
         let (m, a0, a1) = if grid {
             (n - 1, -0.5, n as f64 - 0.5)
@@ -1003,20 +1259,16 @@ fn heatmap_of(report: &SweepReport, opts: &SweepOptions) -> Heatmap {
         let k = e.partition_point(|&b| b <= v);
         k.saturating_sub(1).min(e.len() - 2)
     };
-    for r in &report.rows {
-        let (i, j) = (bin(&xe, r.perturbation.get(ax)), bin(&ye, r.perturbation.get(ay)));
+    for r in records {
+        let (i, j) = (bin(&xe, r.axis(ax)), bin(&ye, r.axis(ay)));
         let c = &mut cells[j][i];
         c.1 += 1;
-        if r.passed() {
+        if r.pass {
             c.0 += 1;
         }
     }
     Heatmap {
-        title: format!(
-            "{}: acceptance over {} runs (all criteria)",
-            report.experiment,
-            report.rows.len()
-        ),
+        title: format!("{experiment}: acceptance over {} runs (all criteria)", records.len()),
         x_label: ax.label().to_string(),
         y_label: ay.label().to_string(),
         x_log: ax.is_scale(),
@@ -1028,6 +1280,44 @@ fn heatmap_of(report: &SweepReport, opts: &SweepOptions) -> Heatmap {
 }
 
 impl SweepReport {
+    /// The rows as the sweep's table has them ([`table`]).
+    pub fn records(&self) -> Vec<RunRecord> {
+        self.rows
+            .iter()
+            .map(|r| RunRecord::of(r, self.criteria.len()))
+            .collect()
+    }
+
+    /// The sweep's design as the shard files carry it; `planned` the runs
+    /// of the whole sweep.
+    fn meta(&self, opts: &SweepOptions, planned: usize) -> SweepMeta {
+        SweepMeta {
+            experiment: self.experiment.clone(),
+            file: self.file.clone(),
+            scenario: match self.scenario {
+                Scenario::HumanRobot => "H-R".into(),
+                Scenario::RobotHuman => "R-H".into(),
+            },
+            criteria: self
+                .criteria
+                .iter()
+                .map(|(n, w)| (n.to_string(), w.to_string()))
+                .collect(),
+            heatmap: (self.heatmap.0.name().into(), self.heatmap.1.name().into()),
+            design: match opts.design {
+                Design::Random { sets } => ("random".into(), sets),
+                Design::Grid { n } => ("grid".into(), n),
+            },
+            seeds: opts.seeds,
+            seed: opts.seed,
+            ranges: SweepMeta::ranges_of(&opts.ranges),
+            bins: opts.bins,
+            duration_s: opts.duration_s,
+            planned,
+            commit: table::COMMIT.to_string(),
+        }
+    }
+
     /// Runs that met every criterion.
     pub fn passed(&self) -> usize {
         self.rows.iter().filter(|r| r.passed()).count()
@@ -1060,14 +1350,18 @@ impl SweepReport {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "sweep of {} ({}, {}): {n} runs on {} workers",
+            "sweep of {} ({}, {}): {n} runs on {} workers{}",
             self.file,
             self.experiment,
             match self.scenario {
                 Scenario::HumanRobot => "H-R, experiment 1's criteria",
                 Scenario::RobotHuman => "R-H, experiment 2's criteria",
             },
-            self.jobs
+            self.jobs,
+            self.shard.map_or(String::new(), |sh| format!(
+                " (shard {} of {}, runs r with r mod {} = {})",
+                sh.index, sh.count, sh.count, sh.index
+            ))
         );
         if let Some(sig) = &self.stopped_by {
             let _ = writeln!(
@@ -1171,6 +1465,44 @@ fn opt_fmt(v: Option<f64>, unit: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_shard_comes_from_the_option_or_a_schedulers_environment() {
+        assert_eq!(Shard::parse("3/10"), Ok(Shard { index: 3, count: 10 }));
+        for bad in ["10/10", "1", "a/2", "0/0", "-1/2"] {
+            assert!(Shard::parse(bad).is_err(), "{bad}");
+        }
+        fn env<'a>(vars: &'a [(&'a str, &'a str)]) -> impl Fn(&str) -> Option<String> + 'a {
+            move |k: &str| vars.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string())
+        }
+        assert_eq!(Shard::from_env(env(&[]), None), Ok(None));
+        // Slurm: the task id less the array's first index, of its count.
+        let slurm = [
+            ("SLURM_ARRAY_TASK_ID", "12"),
+            ("SLURM_ARRAY_TASK_MIN", "10"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ];
+        assert_eq!(
+            Shard::from_env(env(&slurm), None),
+            Ok(Some(Shard { index: 2, count: 4 }))
+        );
+        // Kubernetes: the completion index of the count given.
+        let k8s = [("JOB_COMPLETION_INDEX", "99")];
+        assert_eq!(
+            Shard::from_env(env(&k8s), Some(100)),
+            Ok(Some(Shard { index: 99, count: 100 }))
+        );
+        assert_eq!(Shard::from_env(env(&k8s), None), Err(ShardError::NoCount(99)));
+        assert_eq!(
+            Shard::from_env(env(&k8s), Some(50)),
+            Err(ShardError::OutOfRange { index: 99, count: 50 })
+        );
+        let junk = [("JOB_COMPLETION_INDEX", "x")];
+        assert!(Shard::from_env(env(&junk), Some(2)).is_err());
+        // Every run is in exactly one shard.
+        let shards: Vec<Shard> = (0..3).map(|index| Shard { index, count: 3 }).collect();
+        assert!((0..100).all(|r| shards.iter().filter(|s| s.has(r)).count() == 1));
+    }
 
     #[test]
     fn option_errors_are_one_line_naming_the_option_and_its_value() {

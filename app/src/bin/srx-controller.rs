@@ -33,8 +33,13 @@
 //! [--camera-offset V] [--person PCT] [--person-target M] [--nominal]
 //! [--duration S] [--heatmap X,Y] [--record RUN]`: runs the experiment many
 //! times with perturbed values (see `srx_app::sweep`), in process and in
-//! parallel, and writes DIR/sweep.csv and DIR/heatmap.png; exits 0 when it
-//! ran, 1 on bad options or input.
+//! parallel, and writes DIR/sweep.csv, DIR/sweep.parquet and DIR/heatmap.png; exits 0 when it
+//! ran, 1 on bad options or input. With `--shard I/N` (or a Slurm array's
+//! or a Kubernetes Indexed Job's index from the environment, with
+//! `--shard-count N` where the environment has no count) it runs only the
+//! runs r with r mod N = I and writes DIR/sweep-shard-I-of-N.parquet;
+//! `srx-controller sweep merge --out DIR PATH...` merges any set of shard
+//! files (or folders of them) into DIR/sweep.parquet, sweep.csv and the heatmap.
 //!
 //! `--live [ADDR]` (`run` with `--record`, and `demo`) serves the recording
 //! live to Foxglove over its WebSocket protocol (default 127.0.0.1:8765).
@@ -188,13 +193,17 @@ enum Cmd {
 }
 
 #[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 struct SweepArgs {
+    /// `merge`: the shards' tables into one.
+    #[command(subcommand)]
+    cmd: Option<SweepCmd>,
     /// The experiment file (TOML) to perturb and run.
-    #[arg(long, value_name = "FILE")]
-    experiment: PathBuf,
-    /// Output folder for sweep.csv and heatmap.png (created).
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
+    #[arg(long, value_name = "FILE", required = true)]
+    experiment: Option<PathBuf>,
+    /// Output folder for sweep.csv, sweep.parquet and heatmap.png (created).
+    #[arg(long, value_name = "DIR", required = true)]
+    out: Option<PathBuf>,
     /// Random design: this many perturbation sets, every axis drawn within
     /// its range [default: 200].
     #[arg(long, value_name = "N")]
@@ -253,6 +262,33 @@ struct SweepArgs {
     /// summary.json, figures) into OUT/run-RUN/, to look into it.
     #[arg(long, value_name = "RUN")]
     record: Option<usize>,
+    /// Run only shard I of N of the sweep: the runs r with r mod N = I (of
+    /// the whole sweep's plan, so the rows are the same whatever the
+    /// sharding), written as OUT/sweep-shard-I-of-N.parquet for `sweep
+    /// merge`. Without it, a Slurm array task's SLURM_ARRAY_TASK_ID (less
+    /// SLURM_ARRAY_TASK_MIN) of SLURM_ARRAY_TASK_COUNT, or a Kubernetes
+    /// Indexed Job's JOB_COMPLETION_INDEX of --shard-count, when set.
+    #[arg(long, value_name = "I/N")]
+    shard: Option<String>,
+    /// The number of shards where the environment gives only the index
+    /// (JOB_COMPLETION_INDEX: the Job's completions).
+    #[arg(long, value_name = "N")]
+    shard_count: Option<usize>,
+}
+
+#[derive(clap::Subcommand)]
+enum SweepCmd {
+    /// Merge shard tables (sweep-shard-I-of-N.parquet files, or folders of
+    /// them) into OUT/sweep.parquet, OUT/sweep.csv and OUT/heatmap.png, as
+    /// one unsharded sweep writes them; prints the success rates.
+    Merge {
+        /// Output folder (created).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Shard files, or folders holding them.
+        #[arg(value_name = "PATH", required = true)]
+        inputs: Vec<PathBuf>,
+    },
 }
 
 #[derive(clap::Args)]
@@ -984,8 +1020,20 @@ fn heatmap_axes(s: &str) -> Result<(srx_app::sweep::Axis, srx_app::sweep::Axis),
 
 /// `srx-controller sweep`: the summary on stdout, the files in --out.
 fn sweep(a: SweepArgs) -> Result<ExitCode, Error> {
-    use srx_app::sweep::{self, Design, Ranges, SweepOptions};
+    use srx_app::sweep::{self, Design, Ranges, Shard, SweepOptions};
     use std::io::IsTerminal;
+    if let Some(SweepCmd::Merge { out: dir, inputs }) = &a.cmd {
+        let merged = sweep::merge_shards(inputs, dir)?;
+        out(&merged.text())?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let (Some(experiment), Some(out_dir)) = (a.experiment.clone(), a.out.clone()) else {
+        return Err("sweep: give --experiment FILE and --out DIR (or `sweep merge`)".into());
+    };
+    let shard = match &a.shard {
+        Some(s) => Some(Shard::parse(s).map_err(sweep::SweepError::from)?),
+        None => Shard::from_env(|k| std::env::var(k).ok(), a.shard_count).map_err(sweep::SweepError::from)?,
+    };
     let design = match (a.runs, a.grid) {
         (Some(_), Some(_)) => return Err("--runs and --grid: choose one design".into()),
         (_, Some(n)) => Design::Grid { n },
@@ -1016,18 +1064,19 @@ fn sweep(a: SweepArgs) -> Result<ExitCode, Error> {
         duration_s: a.duration,
         heatmap: a.heatmap.as_deref().map(heatmap_axes).transpose()?,
         bins: a.bins,
-        out: a.out,
+        out: out_dir,
         progress: std::io::stderr().is_terminal(),
+        shard,
     };
     opts.validate()?;
-    let text = srx_arm::experiment::read_text(&a.experiment)?;
-    let cfg = ControllerConfig::parse(&text, &a.experiment)?;
+    let text = srx_arm::experiment::read_text(&experiment)?;
+    let cfg = ControllerConfig::parse(&text, &experiment)?;
     for w in &cfg.warnings {
         errln(&format!("srx-controller: {w}"));
     }
     let stop = signal_stop()?;
     if let Some(index) = a.record {
-        let (summary, criteria) = sweep::record_run_until(&text, &a.experiment, &opts, index, &stop)?;
+        let (summary, criteria) = sweep::record_run_until(&text, &experiment, &opts, index, &stop)?;
         out(&srx_app::demo::table(std::slice::from_ref(&summary)))?;
         let failed: Vec<&str> = criteria.iter().filter(|c| !c.pass).map(|c| c.name).collect();
         out(&format!(
@@ -1041,7 +1090,7 @@ fn sweep(a: SweepArgs) -> Result<ExitCode, Error> {
         ))?;
         return Ok(stop.exit_code().map_or(ExitCode::SUCCESS, ExitCode::from));
     }
-    let report = sweep::sweep_until(&text, &a.experiment, &opts, &stop)?;
+    let report = sweep::sweep_until(&text, &experiment, &opts, &stop)?;
     out(&report.text())?;
     Ok(stop.exit_code().map_or(ExitCode::SUCCESS, ExitCode::from))
 }

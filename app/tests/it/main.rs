@@ -25,3 +25,4 @@ mod sim_ecu_cli;
 mod sim_ecu_fed_inputs;
 mod support;
 mod sweep;
+mod sweep_shards;

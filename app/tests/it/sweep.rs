@@ -156,6 +156,7 @@ fn a_run_without_perturbation_has_the_demos_own_metrics_for_its_seed() {
             bins: 5,
             out: out.clone(),
             progress: false,
+            shard: None,
         };
         let report = sweep::sweep(base.text, Path::new(base.file), &opts).expect("sweep");
         let row = &report.rows[0];
