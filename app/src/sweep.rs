@@ -869,9 +869,13 @@ pub fn sweep_until(
     };
     let meta = report.meta(opts, planned);
     let records = report.records();
-    let table_path = table::shard_file(&opts.out, opts.shard);
-    table::write_parquet(&table_path, &meta, &records)?;
-    report.files.push(table_path);
+    // An unsharded sweep's table is an extra beside the CSV: a build without
+    // Parquet leaves it out; a shard's is its whole output.
+    if table::HAS_PARQUET || opts.shard.is_some() {
+        let table_path = table::shard_file(&opts.out, opts.shard);
+        table::write_parquet(&table_path, &meta, &records)?;
+        report.files.push(table_path);
+    }
     // A shard's table is a part: the merge writes the CSV and the heatmap.
     if opts.shard.is_none() {
         report.files.extend(write_table(&meta, &records, &opts.out)?);

@@ -11,18 +11,31 @@
 //! The sweep's design (ranges, axes, bins, criteria) rides along in the
 //! file's key-value metadata (`srx.sweep`, JSON: [`SweepMeta`]), which the
 //! merge checks is the same in every file.
+//!
+//! Parquet needs the crate's `parquet` feature (arrow and parquet cost the
+//! demo's build more than the rest of its dependencies): without it an
+//! unsharded sweep writes no `sweep.parquet`, and `--shard` and `merge` say
+//! in one line how to build with it.
 
 use super::{Axis, Design, Ranges, RunRow, Shard, SweepError};
 use crate::analysis::Summary;
+#[cfg(feature = "parquet")]
 use arrow_array::builder::{BooleanBuilder, Float64Builder, StringBuilder, UInt64Builder};
+#[cfg(feature = "parquet")]
 use arrow_array::{Array, ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt64Array};
+#[cfg(feature = "parquet")]
 use arrow_schema::{DataType, Field, Schema};
+#[cfg(feature = "parquet")]
 use parquet::arrow::ArrowWriter;
+#[cfg(feature = "parquet")]
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+#[cfg(feature = "parquet")]
 use parquet::file::metadata::KeyValue;
+#[cfg(feature = "parquet")]
 use parquet::file::properties::WriterProperties;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+#[cfg(feature = "parquet")]
 use std::sync::Arc;
 
 /// The git commit the binary was built from (`SRX_COMMIT` at build time
@@ -229,6 +242,7 @@ fn pq_err(path: &Path, e: impl std::fmt::Display) -> SweepError {
     }
 }
 
+#[cfg(feature = "parquet")]
 /// The table's Arrow schema for criteria `criteria` (names).
 fn schema(criteria: &[&str]) -> Schema {
     let f = |n: &str, t: DataType, null: bool| Field::new(n, t, null);
@@ -269,6 +283,7 @@ fn schema(criteria: &[&str]) -> Schema {
     Schema::new(fields)
 }
 
+#[cfg(feature = "parquet")]
 /// Write `records` of the sweep `meta` to `path` as Parquet (one row group).
 pub fn write_parquet(path: &Path, meta: &SweepMeta, records: &[RunRecord]) -> Result<(), SweepError> {
     let names: Vec<&str> = meta.criteria.iter().map(|c| c.0.as_str()).collect();
@@ -345,6 +360,7 @@ pub fn write_parquet(path: &Path, meta: &SweepMeta, records: &[RunRecord]) -> Re
     Ok(())
 }
 
+#[cfg(feature = "parquet")]
 /// A column of `batch` by name, of type `T`.
 fn col<'a, T: 'static>(batch: &'a RecordBatch, name: &str, path: &Path) -> Result<&'a T, SweepError> {
     batch
@@ -358,6 +374,7 @@ fn col<'a, T: 'static>(batch: &'a RecordBatch, name: &str, path: &Path) -> Resul
         })
 }
 
+#[cfg(feature = "parquet")]
 /// Read a shard's (or a whole sweep's) table: its design and its rows.
 pub fn read_parquet(path: &Path) -> Result<(SweepMeta, Vec<RunRecord>), SweepError> {
     let file = std::fs::File::open(path).map_err(|source| SweepError::Io {
@@ -454,6 +471,32 @@ pub fn read_parquet(path: &Path) -> Result<(SweepMeta, Vec<RunRecord>), SweepErr
     }
     Ok((meta, out))
 }
+
+/// Without the `parquet` feature: the one line that says how to get it.
+#[cfg(not(feature = "parquet"))]
+fn no_parquet(path: &Path) -> SweepError {
+    SweepError::Table {
+        path: path.to_path_buf(),
+        message: "this srx-controller was built without Parquet tables (sweep --shard, sweep merge): \
+                  build it with cargo build --release -p srx-app --features parquet"
+            .into(),
+    }
+}
+
+/// [`write_parquet`] of a build without the `parquet` feature: refuses.
+#[cfg(not(feature = "parquet"))]
+pub fn write_parquet(path: &Path, _meta: &SweepMeta, _records: &[RunRecord]) -> Result<(), SweepError> {
+    Err(no_parquet(path))
+}
+
+/// [`read_parquet`] of a build without the `parquet` feature: refuses.
+#[cfg(not(feature = "parquet"))]
+pub fn read_parquet(path: &Path) -> Result<(SweepMeta, Vec<RunRecord>), SweepError> {
+    Err(no_parquet(path))
+}
+
+/// Whether this build writes Parquet tables (the `parquet` feature).
+pub const HAS_PARQUET: bool = cfg!(feature = "parquet");
 
 /// The Parquet file of shard `shard` (or of the whole sweep) in `dir`.
 pub fn shard_file(dir: &Path, shard: Option<Shard>) -> PathBuf {

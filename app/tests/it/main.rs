@@ -25,4 +25,7 @@ mod sim_ecu_cli;
 mod sim_ecu_fed_inputs;
 mod support;
 mod sweep;
+// Needs the Parquet tables: on in the workspace's test build (srx-tests
+// turns the feature on), or `cargo test -p srx-app --features parquet`.
+#[cfg(feature = "parquet")]
 mod sweep_shards;
