@@ -91,7 +91,8 @@ pub fn stats_cmd(o: StatsOpts<'_>) -> Result<()> {
     finish_log(&reader);
     let rep = st.finish(name);
     let r = if o.json {
-        print_json(&rep, true)
+        let sizes = Some(SizeCounts { longer, shorter });
+        print_json(&rep, &dbc_shown, sizes, true)
     } else {
         let mut extra = Vec::new();
         if longer > 0 {
@@ -132,7 +133,7 @@ fn stats_stream(o: StatsOpts<'_>, reader: LogReader, mut st: LogStats, db: &Data
     let every = (o.every > 0.0).then(|| Duration::from_secs_f64(o.every.min(1e6)));
     let print = |rep: &StatsReport, running: bool| {
         quiet_pipe(if o.json {
-            print_json(rep, false)
+            print_json(rep, dbc_shown, None, false)
         } else {
             print_table(rep, db, &log_name, running, &[format!("DBC: {dbc_shown}")])
         })
@@ -174,13 +175,31 @@ fn stats_stream(o: StatsOpts<'_>, reader: LogReader, mut st: LogStats, db: &Data
     print(&st.finish(name), false)
 }
 
+/// Data frames of a DBC message whose length differs from the message's:
+/// longer ones decode (the extra bytes ignored), shorter ones do not.
+struct SizeCounts {
+    longer: u64,
+    shorter: u64,
+}
+
 /// The report as JSON: pretty, or on one line (running reports of a stream).
-fn print_json(rep: &StatsReport, pretty: bool) -> io::Result<()> {
+/// Beside the report: `dbc`, the DBC it was read with (the text output's
+/// `DBC:` line), and for a file `frames_longer_than_dbc` /
+/// `frames_shorter_than_dbc` (a stream does not count them).
+fn print_json(rep: &StatsReport, dbc: &str, sizes: Option<SizeCounts>, pretty: bool) -> io::Result<()> {
+    let mut j = serde_json::to_value(rep).map_err(io::Error::other)?;
+    if let Some(obj) = j.as_object_mut() {
+        obj.insert("dbc".into(), dbc.into());
+        if let Some(s) = sizes {
+            obj.insert("frames_longer_than_dbc".into(), s.longer.into());
+            obj.insert("frames_shorter_than_dbc".into(), s.shorter.into());
+        }
+    }
     let mut out = BufWriter::new(io::stdout().lock());
     if pretty {
-        serde_json::to_writer_pretty(&mut out, rep).map_err(io::Error::other)?;
+        serde_json::to_writer_pretty(&mut out, &j).map_err(io::Error::other)?;
     } else {
-        serde_json::to_writer(&mut out, rep).map_err(io::Error::other)?;
+        serde_json::to_writer(&mut out, &j).map_err(io::Error::other)?;
     }
     writeln!(out)?;
     out.flush()

@@ -202,6 +202,14 @@ fn the_built_in_protocol_applies_to_our_logs_only_and_stats_says_which_dbc_it_us
     let t = text(&o.stdout);
     assert!(!t.contains("ControllerCmd") && !t.contains("e2e "), "{t}");
     assert!(t.contains("DBC: none"), "{t}");
+    let j: serde_json::Value =
+        serde_json::from_slice(&srxcan(&["stats", "--json", f]).stdout).expect("stats --json is JSON");
+    assert!(
+        j["dbc"]
+            .as_str()
+            .is_some_and(|d| d.starts_with("none: the log is not SRX-4CH's")),
+        "{j}"
+    );
     let o = srxcan(&["decode", f]);
     assert!(!text(&o.stdout).contains("ControllerCmd"), "{}", text(&o.stdout));
     // Named, it applies.
@@ -218,6 +226,14 @@ fn the_built_in_protocol_applies_to_our_logs_only_and_stats_says_which_dbc_it_us
     assert!(
         t.contains("TorqueCmd") && t.contains("DBC: the built-in SRX-4CH protocol (detected"),
         "{t}"
+    );
+    let j: serde_json::Value =
+        serde_json::from_slice(&srxcan(&["stats", "--json", ours.to_str().unwrap()]).stdout).expect("JSON");
+    assert!(
+        j["dbc"]
+            .as_str()
+            .is_some_and(|d| d.starts_with("the built-in SRX-4CH protocol (detected")),
+        "{j}"
     );
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -252,6 +268,12 @@ fn stats_counts_frames_longer_than_their_message_which_decode() {
         t.contains("frames shorter than their DBC message (not decoded): 1"),
         "{t}"
     );
+    // --json gives the same counts and names the DBC.
+    let o = srxcan(&["stats", "--json", "--dbc", d, l]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("stats --json is JSON");
+    assert_eq!(j["frames_longer_than_dbc"], 2, "{j}");
+    assert_eq!(j["frames_shorter_than_dbc"], 1, "{j}");
+    assert_eq!(j["dbc"].as_str(), Some(d), "{j}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
