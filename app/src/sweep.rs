@@ -545,6 +545,9 @@ impl Perturbation {
         }
         sim.validate(file)?;
         srx_arm::experiment::check_camera(file, "controller.camera", &cfg.controller.camera)?;
+        // The perturbed values stay inside the experiment file's ranges.
+        srx_arm::experiment::ranges::check(sim, file)?;
+        srx_arm::experiment::ranges::check_section(&cfg.controller.camera, "controller.camera", file)?;
         Ok(())
     }
 }

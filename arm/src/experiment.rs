@@ -33,6 +33,7 @@ use std::path::Path;
 pub mod joints;
 pub mod law;
 pub mod mit;
+pub mod ranges;
 
 /// The names of all top-level sections an experiment file may have.
 pub const SECTIONS: &[&str] = &[

@@ -315,6 +315,9 @@ impl ControllerConfig {
             law.validate().map_err(|e| law_error(file, e))?;
             warnings.extend(law.warnings().iter().map(|w| format!("warning: {w}")));
         }
+        // Every number of every section (the simulator's too) within the
+        // physical ranges of a desk-sized arm, after the sections' own checks.
+        experiment::ranges::check(&f, file)?;
         let cfg = ControllerConfig {
             file: file.to_path_buf(),
             experiment: f.experiment,

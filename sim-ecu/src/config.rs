@@ -393,6 +393,9 @@ impl SimConfig {
     pub fn parse(text: &str, file: &Path) -> Result<SimConfig, ConfigError> {
         let mut cfg: SimConfig = experiment::parse(text, file)?;
         cfg.validate(file)?;
+        // Every number of every section (the controller's too) within the
+        // physical ranges of a desk-sized arm, after the sections' own checks.
+        experiment::ranges::check(&cfg, file)?;
         cfg.law = LawGeometry::parse(text, file)?;
         Ok(cfg)
     }

@@ -344,3 +344,157 @@ fn a_usage_error_is_one_line_with_exit_2_and_help_states_the_exit_statuses() {
         "{help}"
     );
 }
+
+/// The absurd finite values of issue #30 that both processes took without a
+/// word: each refused in one line naming the key, the value and the range.
+#[test]
+fn absurd_finite_values_are_refused_naming_the_key_the_value_and_the_range() {
+    let cases = [
+        ("controller.arm", "m1", "1e308", "[0.01, 100] kg"),
+        ("controller.arm", "m1", "1e-300", "[0.01, 100] kg"),
+        ("controller.arm", "l1", "1e9", "[0.01, 2] m"),
+        ("controller.camera", "k", "1e308", "V/m"),
+        ("controller.law", "k_s", "[1e308, 1e308]", "[0, 10000]"),
+        ("controller.law", "k_x", "1e308", "[0, 10000]"),
+        ("controller.law", "alpha", "1e308", "[0, 10000] 1/s"),
+        ("controller.law", "reference_speed_limit", "1e308", "[0, 10000]"),
+        ("experiment", "duration_s", "1e-300", "[0.01, 86400] s"),
+        ("plant.arm", "m1", "1e308", "[0.01, 100] kg"),
+        ("sensors", "encoder_resolution_rad", "1e9", "[0, 0.1] rad"),
+        ("sensors", "velocity_filter_s", "1e308", "[0, 1] s"),
+        ("sensors", "force_noise_n", "1e308", "[0, 100] N"),
+        ("camera", "noise_v", "1e308", "[0, 10] V"),
+        ("person", "muscle_time_s", "1e308", "[0, 10] s"),
+    ];
+    for (section, key, value, range) in cases {
+        let name = format!("absurd-{section}-{key}-{}.toml", value.len());
+        let exp = experiment_with(&name, section, key, value);
+        let e = exp.to_str().unwrap();
+        let shown = value.trim_matches(['[', ']']).split(',').next().unwrap_or(value).trim();
+        let dotted = format!("`{section}.{key}");
+        // Both processes refuse it, whichever section it is in.
+        let o = cmd(&["run", "--bus", "socketcan:srxnone0", "--dry-run", "--experiment", e])
+            .output()
+            .unwrap();
+        let err = one_error_line(&o);
+        assert!(
+            err.contains(&name)
+                && err.contains(&dotted)
+                && err.contains(&format!("= {shown}: out of range"))
+                && err.contains(range),
+            "{err}"
+        );
+        let (code, err) = sim_ecu_bounded(e);
+        assert_eq!(code, Some(2), "{err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains(&dotted) && err.contains(range), "{err}");
+    }
+}
+
+/// `srx-sim-ecu --bus mem:x --experiment FILE`, killed after 20 s (a file it
+/// accepts would run): its exit code and stderr.
+fn sim_ecu_bounded(exp: &str) -> (Option<i32>, String) {
+    use std::time::{Duration, Instant};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_srx-sim-ecu"))
+        .args(["--bus", "mem:x", "--experiment", exp])
+        .env("RUST_LOG", "off")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        if start.elapsed() > Duration::from_secs(20) {
+            let _ = child.kill();
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let o = child.wait_with_output().unwrap();
+    (o.status.code(), text(&o.stderr))
+}
+
+/// The red-team run of issue #30, bounded: every number of the experiment
+/// file (each of its 80-odd keys, arrays element for element) set to values
+/// no desk-sized arm has, in both processes: a few hundred runs, each
+/// refused in one line that names the key, with the process's exit status
+/// (srx-controller 1, srx-sim-ecu 2), never accepted, never a panic.
+#[test]
+fn red_team_every_number_of_an_experiment_file_set_absurd_is_refused_in_one_line() {
+    let file = std::fs::read_to_string(short_experiment()).unwrap();
+    // (section, key, the value's shape: how many numbers, if an array)
+    let mut keys: Vec<(String, String, Option<usize>)> = Vec::new();
+    let mut section = String::new();
+    for l in file.lines() {
+        let l = l.split('#').next().unwrap_or("").trim();
+        if l.starts_with('[') {
+            section = l.trim_matches(['[', ']']).to_string();
+            continue;
+        }
+        let Some((k, v)) = l.split_once('=') else { continue };
+        let v = v.trim();
+        let shape = if v.starts_with('[') {
+            Some(v.split(',').count())
+        } else if v.starts_with(|c: char| c.is_ascii_digit() || c == '-') {
+            None
+        } else {
+            continue;
+        };
+        keys.push((section.clone(), k.trim().to_string(), shape));
+    }
+    assert!(keys.len() >= 60, "{keys:?}");
+    let mut cases = Vec::new();
+    for (section, key, shape) in &keys {
+        for (i, absurd) in ["1e308", "-1e308", "1e30"].iter().enumerate() {
+            let value = match shape {
+                None => absurd.to_string(),
+                Some(n) => format!("[{}]", vec![*absurd; *n].join(", ")),
+            };
+            let name = format!("red-{section}-{key}-{i}.toml");
+            // srx-controller for the first two, srx-sim-ecu for the third.
+            cases.push((experiment_with(&name, section, key, &value), key.clone(), i == 2));
+        }
+    }
+    assert!(cases.len() >= 180, "{}", cases.len());
+    let failures = std::sync::Mutex::new(Vec::new());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    std::thread::scope(|s| {
+        for _ in 0..4 {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some((exp, key, sim)) = cases.get(i) else { break };
+                    let e = exp.to_str().unwrap();
+                    let (code, err, want) = if *sim {
+                        let (c, e) = sim_ecu_bounded(e);
+                        (c, e, 2)
+                    } else {
+                        let o = cmd(&["run", "--bus", "socketcan:srxnone0", "--dry-run", "--experiment", e])
+                            .output()
+                            .unwrap();
+                        (o.status.code(), text(&o.stderr), 1)
+                    };
+                    let ok = code == Some(want) && err.lines().count() == 1 && err.contains(key.as_str());
+                    if !ok {
+                        failures
+                            .lock()
+                            .unwrap()
+                            .push(format!("{}: exit {code:?}: {err}", exp.display()));
+                    }
+                }
+            });
+        }
+    });
+    let failures = failures.into_inner().unwrap();
+    assert!(
+        failures.is_empty(),
+        "{} of {} cases:\n{}",
+        failures.len(),
+        cases.len(),
+        failures.join("\n")
+    );
+}
