@@ -157,8 +157,14 @@ pub fn check_speed(cmd: &str, speed: f64) -> Result<f64> {
     if SPEED_RANGE.contains(&speed) {
         Ok(speed)
     } else {
+        // 1e-320 as written, not as its 320 digits.
+        let shown = if speed != 0.0 && !(1e-4..1e6).contains(&speed.abs()) {
+            format!("{speed:e}")
+        } else {
+            format!("{speed}")
+        };
         Err(format!(
-            "{cmd}: --speed {speed} is outside {}..={} (use --max for as fast as possible)",
+            "{cmd}: --speed {shown} is outside {}..={} (use --max for as fast as possible)",
             SPEED_RANGE.start(),
             SPEED_RANGE.end()
         )

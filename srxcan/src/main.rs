@@ -290,7 +290,7 @@ fn main() -> ExitCode {
             format,
             lenient,
             jobs,
-        } => decode::decode_cmd(&dbc, &log, format, lenient, jobs_or_cores(jobs)),
+        } => jobs_or_cores(jobs).and_then(|jobs| decode::decode_cmd(&dbc, &log, format, lenient, jobs)),
         Cmd::Convert {
             log,
             out,
@@ -358,13 +358,22 @@ fn usage_error(e: &clap::Error) -> ExitCode {
     srx_driver::cli::usage_exit("srxcan", e, command.as_deref())
 }
 
-/// `--jobs N`, with 0 meaning one per core.
-fn jobs_or_cores(jobs: usize) -> usize {
-    if jobs == 0 {
+/// The most worker threads `--jobs` starts: each holds blocks of the log, so
+/// a billion of them would be tens of gigabytes before the first line.
+const MAX_JOBS: usize = 256;
+
+/// `--jobs N`, with 0 meaning one per core; more than [`MAX_JOBS`] refused.
+fn jobs_or_cores(jobs: usize) -> Result<usize> {
+    if jobs > MAX_JOBS {
+        return Err(Error::Failed(format!(
+            "decode: --jobs {jobs} is more than {MAX_JOBS} worker threads (0: one per core)"
+        )));
+    }
+    Ok(if jobs == 0 {
         std::thread::available_parallelism().map_or(1, |n| n.get())
     } else {
         jobs
-    }
+    })
 }
 
 /// The database of the `--dbc` files, merged in the order given (a bus of

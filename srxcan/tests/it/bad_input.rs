@@ -371,3 +371,160 @@ fn help_states_the_exit_statuses_and_a_bare_srxcan_shows_it() {
     assert!(o.stdout.is_empty());
     assert!(text(&o.stderr).contains("Exit status"), "{}", text(&o.stderr));
 }
+
+/// The red-team run of issue #30, bounded: hostile DBCs (absurd scalings,
+/// duplicate names and ids, ids and lengths no frame has, control bytes)
+/// under every command that reads one, and absurd option values: each is
+/// refused with one line on stderr, the DBC's file and line named, nothing
+/// raw from the file on the terminal, exit 1 (2 for what clap refuses),
+/// never accepted, never a panic or an abort. A few hundred runs.
+#[test]
+fn red_team_hostile_dbcs_and_absurd_options_are_each_refused_in_one_line() {
+    let d = scratch("red-team");
+    let log = gen_log(&d, 200);
+    let log = log.as_str();
+    let sig = |layout: &str, scale: &str| format!("BO_ 256 M: 8 ECU\n SG_ A : {layout} ({scale}) [0|255] \"\" ECU\n");
+    let mut dbcs: Vec<(String, String)> = Vec::new();
+    for scale in ["1e300,0", "-1e300,0", "1e39,0", "1,1e300", "1,-1e39", "1e308,1e308"] {
+        dbcs.push((format!("scale {scale}"), sig("0|8@1+", scale)));
+    }
+    for layout in ["512|8@1+", "0|0@1+", "0|65@1+", "4294967296|8@1+", "0|8@2+"] {
+        dbcs.push((format!("layout {layout}"), sig(layout, "1,0")));
+    }
+    for id in ["2048", "4294967295", "99999999999", "-1"] {
+        dbcs.push((format!("id {id}"), MSG.replace("BO_ 256", &format!("BO_ {id}"))));
+    }
+    for len in ["65", "100", "4294967296", "-8"] {
+        dbcs.push((format!("length {len}"), MSG.replace(": 8 ECU", &format!(": {len} ECU"))));
+    }
+    dbcs.push((
+        "duplicate name".into(),
+        format!("{MSG}\nBO_ 257 M: 8 ECU\n SG_ B : 0|8@1+ (1,0) [0|255] \"\" ECU\n"),
+    ));
+    dbcs.push((
+        "duplicate id".into(),
+        format!("{MSG}\nBO_ 256 N: 8 ECU\n SG_ B : 0|8@1+ (1,0) [0|255] \"\" ECU\n"),
+    ));
+    for v in ["-2", "1.5", "1e20"] {
+        dbcs.push((format!("cycle time {v}"), cycle_time(v)));
+    }
+    for v in ["0", "-1", "1e20"] {
+        dbcs.push((
+            format!("baudrate {v}"),
+            format!("{MSG}\nBA_DEF_  \"Baudrate\" INT 0 1000000;\nBA_ \"Baudrate\" {v};\n"),
+        ));
+    }
+    for bad in ["\u{1b}[31m", "\u{0}", "\u{7}", "\r"] {
+        dbcs.push((
+            format!("control {bad:?} in a name"),
+            MSG.replace("M:", &format!("M{bad}:")),
+        ));
+    }
+    let mut cases: Vec<(String, Vec<String>, Option<String>, i32)> = Vec::new();
+    for (i, (what, body)) in dbcs.iter().enumerate() {
+        let name = format!("red{i}.dbc");
+        let p = dbc(&d, &name, body).display().to_string();
+        for cmd in [
+            vec!["busload", "--bitrate", "1000000"],
+            vec!["decode", log],
+            vec!["stats", log],
+            vec!["convert", log],
+            vec!["play", log, "--bus", "mem:x", "--ids", "M"],
+        ] {
+            let mut args: Vec<String> = cmd.iter().map(|s| s.to_string()).collect();
+            if args[0] == "convert" {
+                args.push(d.join(format!("red{i}.mcap")).display().to_string());
+            }
+            args.push("--dbc".into());
+            args.push(p.clone());
+            cases.push((what.clone(), args, Some(format!("{name}:")), 1));
+        }
+    }
+    let opt = |what: &str, args: &[&str], code: i32| {
+        (
+            what.to_string(),
+            args.iter().map(|s| s.to_string()).collect(),
+            None,
+            code,
+        )
+    };
+    for s in ["0", "1e-320", "1e308", "NaN", "inf", "0.0001", "1001"] {
+        cases.push(opt("--speed", &["play", log, "--bus", "mem:x", "--speed", s], 1));
+    }
+    for s in ["-1", "-1e308", "-inf"] {
+        cases.push(opt("--speed", &["play", log, "--bus", "mem:x", "--speed", s], 2));
+    }
+    for b in ["1", "10", "1000", "0"] {
+        cases.push(opt("--bitrate", &["busload", "--bitrate", b], 1));
+    }
+    for r in ["0", "1e308", "NaN", "inf", "100001"] {
+        cases.push(opt(
+            "--rate-hz",
+            &["busload", "--bitrate", "1000000", "--rate-hz", r],
+            1,
+        ));
+    }
+    for e in ["NaN", "inf"] {
+        cases.push(opt("--every", &["stats", log, "--every", e], 1));
+    }
+    for g in ["NaN", "inf"] {
+        cases.push(opt(
+            "--skip-gaps",
+            &["play", log, "--bus", "mem:x", "--skip-gaps", g],
+            1,
+        ));
+    }
+    for bus in ["mem:a,b", "mem:a=b", "mem:", "nonsense:x", "socketcan:"] {
+        cases.push(opt("--bus", &["play", log, "--bus", bus], 1));
+    }
+    for map in ["mem0=mem:x=y", "=x", "can0=", "can0", "can0=mem:a,b"] {
+        cases.push(opt("--map", &["play", log, "--map", map], 1));
+    }
+    for ids in ["0xFFFFFFFFFF", "5-2", "Nonexistent", ",", "0x"] {
+        cases.push(opt("--ids", &["play", log, "--bus", "mem:x", "--ids", ids], 1));
+    }
+    for z in ["mars", "+99:00", "+25:00", ""] {
+        cases.push(opt("--tz", &["decode", log, "--tz", z], 2));
+    }
+    for j in ["257", "1000000000", "18446744073709551615"] {
+        cases.push(opt("--jobs", &["decode", log, "--jobs", j], 1));
+    }
+    assert!(cases.len() >= 190, "{}", cases.len());
+    let failures = std::sync::Mutex::new(Vec::new());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    std::thread::scope(|s| {
+        for _ in 0..4 {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some((what, args, names, want)) = cases.get(i) else {
+                        break;
+                    };
+                    let o = Command::new(BIN).args(args).stdin(Stdio::null()).output().unwrap();
+                    let err = text(&o.stderr);
+                    let ok = o.status.code() == Some(*want)
+                        && err.lines().count() == 1
+                        && err.starts_with("srxcan: ")
+                        && !err.bytes().any(|b| b < 0x20 && b != b'\n')
+                        && names.as_ref().is_none_or(|n| err.contains(n.as_str()))
+                        && o.stdout.is_empty();
+                    if !ok {
+                        failures.lock().unwrap().push(format!(
+                            "{what}: {args:?}: exit {:?}: {err:?} (stdout {} bytes)",
+                            o.status.code(),
+                            o.stdout.len()
+                        ));
+                    }
+                }
+            });
+        }
+    });
+    let failures = failures.into_inner().unwrap();
+    assert!(
+        failures.is_empty(),
+        "{} of {} cases:\n{}",
+        failures.len(),
+        cases.len(),
+        failures.join("\n")
+    );
+}
