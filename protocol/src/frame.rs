@@ -10,6 +10,12 @@ use core::fmt;
 pub const CAN_MAX_LEN: usize = 8;
 /// Largest payload of a CAN FD frame.
 pub const CANFD_MAX_LEN: usize = 64;
+/// [`Frame::fd_flags`] bit: bit rate switch (the data phase at the data bitrate).
+pub const FD_BRS: u8 = 0x01;
+/// [`Frame::fd_flags`] bit: error state indicator (the sender is error-passive).
+pub const FD_ESI: u8 = 0x02;
+/// The payload length of each DLC 0..=15 of a CAN FD frame \[bytes\].
+pub const FD_DLC_LEN: [u8; 16] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64];
 /// Largest 11-bit (standard) identifier.
 pub const SFF_MAX_ID: u32 = 0x7FF;
 /// Largest 29-bit (extended) identifier.
@@ -38,7 +44,7 @@ pub struct Frame {
     pub extended: bool,
     /// Data, remote, error or FD frame.
     pub kind: FrameKind,
-    /// CAN FD flags (bit 0: BRS, bit 1: ESI); zero for classic frames.
+    /// CAN FD flags ([`FD_BRS`], [`FD_ESI`]); zero for classic frames.
     pub fd_flags: u8,
     len: u8,
     /// Raw DLC 9..=15 of a classic 8-byte frame (`len8_dlc`), 0 when none.
@@ -128,6 +134,40 @@ impl Frame {
         }
     }
 
+    /// A CAN FD data frame with an 11-bit id `ID`, flags `FLAGS` ([`FD_BRS`],
+    /// [`FD_ESI`]) and the first `LEN` bytes of `payload` (of `N` bytes): the
+    /// constructor the generated `to_frame` of an FD message uses.
+    ///
+    /// Like [`Self::classic`], everything is checked when the call is compiled
+    /// (`ID` at most [`SFF_MAX_ID`], `LEN` a CAN FD length no longer than `N`,
+    /// `FLAGS` only BRS and ESI), so nothing is left to fail at run time. The
+    /// result equals `Frame::new_fd(ID, false, FLAGS, &payload[..LEN])`.
+    #[inline(always)]
+    pub fn fd<const ID: u32, const LEN: usize, const FLAGS: u8, const N: usize>(payload: &[u8; N]) -> Self {
+        const {
+            assert!(ID <= SFF_MAX_ID, "FD frame id has more than 11 bits");
+            assert!(LEN <= N && LEN <= CANFD_MAX_LEN, "FD frame payload longer than its buffer or 64 bytes");
+            assert!(
+                matches!(LEN, 0..=8 | 12 | 16 | 20 | 24 | 32 | 48 | 64),
+                "no CAN FD DLC has this length"
+            );
+            assert!(FLAGS & !(FD_BRS | FD_ESI) == 0, "FD flags other than BRS and ESI");
+        }
+        let mut data = [0u8; CANFD_MAX_LEN];
+        if let (Some(to), Some(from)) = (data.get_mut(..LEN), payload.get(..LEN)) {
+            to.copy_from_slice(from);
+        }
+        Frame {
+            id: ID,
+            extended: false,
+            kind: FrameKind::Fd,
+            fd_flags: FLAGS,
+            len: LEN as u8,
+            len8_dlc: 0,
+            data,
+        }
+    }
+
     /// A classic data frame with an extended (29-bit) id.
     pub fn new_extended(id: u32, data: &[u8]) -> Result<Self, FrameError> {
         Self::with_kind(id, true, FrameKind::Data, data)
@@ -161,7 +201,10 @@ impl Frame {
         Ok(f)
     }
 
-    /// A CAN FD frame.
+    /// A CAN FD frame: `data` of a CAN FD length (0..=8, 12, 16, 20, 24, 32,
+    /// 48, 64), `fd_flags` of [`FD_BRS`] and [`FD_ESI`] (other bits, such as
+    /// the FDF bit 0x04 newer can-utils write, are kept as given, so a log
+    /// copied from candump's format to it again keeps its bytes).
     pub fn new_fd(id: u32, extended: bool, fd_flags: u8, data: &[u8]) -> Result<Self, FrameError> {
         let mut f = Self::with_kind(id, extended, FrameKind::Fd, data)?;
         f.fd_flags = fd_flags;
@@ -283,6 +326,33 @@ impl Frame {
     pub fn is_data(&self) -> bool {
         matches!(self.kind, FrameKind::Data | FrameKind::Fd)
     }
+
+    /// True for CAN FD frames.
+    #[inline]
+    pub fn is_fd(&self) -> bool {
+        self.kind == FrameKind::Fd
+    }
+
+    /// An FD frame sent with the bit rate switch (its data phase at the data bitrate).
+    #[inline]
+    pub fn brs(&self) -> bool {
+        self.is_fd() && self.fd_flags & FD_BRS != 0
+    }
+
+    /// An FD frame whose sender was error-passive (error state indicator).
+    #[inline]
+    pub fn esi(&self) -> bool {
+        self.is_fd() && self.fd_flags & FD_ESI != 0
+    }
+
+    /// The DLC on the wire: the length for 0..=8 bytes, 9..=15 for an FD
+    /// frame of 12..=64 bytes, the raw DLC of a classic 8-byte frame that has one.
+    pub fn dlc(&self) -> u8 {
+        match self.len8_dlc() {
+            Some(d) => d,
+            None => fd_len_to_dlc(self.len()).unwrap_or(0),
+        }
+    }
 }
 
 impl fmt::Debug for Frame {
@@ -320,6 +390,23 @@ fn check_id(id: u32, extended: bool) -> Result<(), FrameError> {
 /// Whether `len` is a payload length that a CAN FD DLC can encode.
 pub fn is_valid_fd_len(len: usize) -> bool {
     matches!(len, 0..=8 | 12 | 16 | 20 | 24 | 32 | 48 | 64)
+}
+
+/// The DLC of a CAN FD payload of `len` bytes; `None` for a length no DLC
+/// encodes (see [`is_valid_fd_len`]). 0..=8 map to themselves.
+pub fn fd_len_to_dlc(len: usize) -> Option<u8> {
+    FD_DLC_LEN.iter().position(|&l| usize::from(l) == len).map(|d| d as u8)
+}
+
+/// The payload length of a CAN FD frame with DLC `dlc` (only its low 4 bits count).
+pub fn fd_dlc_to_len(dlc: u8) -> usize {
+    usize::from(FD_DLC_LEN[usize::from(dlc & 0xF)])
+}
+
+/// The shortest CAN FD length that holds `len` bytes (a payload is padded up
+/// to it); `None` past 64.
+pub fn fd_padded_len(len: usize) -> Option<usize> {
+    FD_DLC_LEN.iter().map(|&l| usize::from(l)).find(|&l| l >= len)
 }
 
 /// `10^i` for `i` in 0..=9: the place values of a nanosecond fraction, for
@@ -391,6 +478,54 @@ mod tests {
             (Frame::classic::<ID, 7>(p), Frame::new(ID, &p[..7])),
             (Frame::classic::<ID, 8>(p), Frame::new(ID, &p[..8])),
         ]
+    }
+
+    /// The const FD constructor builds what `Frame::new_fd` does, for each
+    /// FD length up to its buffer, with the flags it was given.
+    #[test]
+    fn fd_const_is_new_fd() {
+        let mut p = [0u8; 24];
+        for (i, b) in p.iter_mut().enumerate() {
+            *b = i as u8 + 1;
+        }
+        let built = [
+            Frame::fd::<0x123, 0, 0, 24>(&p),
+            Frame::fd::<0x123, 8, FD_BRS, 24>(&p),
+            Frame::fd::<0x123, 12, FD_BRS, 24>(&p),
+            Frame::fd::<0x123, 20, FD_ESI, 24>(&p),
+            Frame::fd::<0x7FF, 24, { FD_BRS | FD_ESI }, 24>(&p),
+        ];
+        let expected = [(0x123, 0, 0), (0x123, 8, 1), (0x123, 12, 1), (0x123, 20, 2), (0x7FF, 24, 3)];
+        for (f, (id, len, flags)) in built.into_iter().zip(expected) {
+            assert_eq!(Ok(f), Frame::new_fd(id, false, flags, &p[..len]));
+            assert!(f.is_fd() && f.is_data());
+            assert_eq!(f.brs(), flags & FD_BRS != 0);
+            assert_eq!(f.esi(), flags & FD_ESI != 0);
+        }
+    }
+
+    /// DLC codes 9..=15 stand for 12..=64 bytes, both ways; lengths between
+    /// them have no DLC and pad up to the next length.
+    #[test]
+    fn fd_dlc_codes() {
+        let table = [(9, 12), (10, 16), (11, 20), (12, 24), (13, 32), (14, 48), (15, 64)];
+        for (dlc, len) in table {
+            assert_eq!(fd_dlc_to_len(dlc), len);
+            assert_eq!(fd_len_to_dlc(len), Some(dlc));
+            assert_eq!(Frame::new_fd(1, false, 0, &[0; 64][..len]).map(|f| f.dlc()), Ok(dlc));
+        }
+        for len in 0..=8 {
+            assert_eq!(fd_len_to_dlc(len), Some(len as u8));
+            assert_eq!(fd_padded_len(len), Some(len));
+        }
+        assert_eq!(fd_len_to_dlc(9), None);
+        assert_eq!(fd_padded_len(9), Some(12));
+        assert_eq!(fd_padded_len(33), Some(48));
+        assert_eq!(fd_padded_len(65), None);
+        assert_eq!(Frame::new_fd(1, false, 0, &[0; 9]), Err(FrameError::BadFdLength { len: 9 }));
+        // A classic frame's raw DLC, and no flags on classic frames.
+        let c = Frame::new(1, &[0; 8]).and_then(|f| f.with_len8_dlc(12));
+        assert_eq!(c.map(|f| (f.dlc(), f.is_fd(), f.brs())), Ok((12, false, false)));
     }
 
     proptest! {
