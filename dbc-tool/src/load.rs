@@ -11,6 +11,13 @@
 //! - [`Database::message`]: the [`MessageDef`] of an id (`None` if unknown).
 //! - [`Database::decode`]: a frame to a [`Decoded`] view that yields
 //!   [`SignalValue`]s lazily: no allocation per frame.
+//! - CAN FD: a message is FD ([`MessageDef::fd`]) when its `VFrameFormat`
+//!   attribute says `StandardCAN_FD` or `ExtendedCAN_FD` (the enum index 14
+//!   or 15 that Vector's tools and cantools write, or the name), or when it
+//!   is longer than 8 bytes; `CANFD_BRS` (enum `"0"`, `"1"`; Vector's default
+//!   1) gives its bit rate switch ([`MessageDef::brs`]). The `BO_` line's
+//!   length is in bytes; [`MessageDef::dlc`] is the DLC code (9..=15 for
+//!   12..=64 bytes).
 
 use crate::quote::{quote, quote_cut};
 use srx_protocol::codec::{ByteOrder, SignalSpec, ValueType};
@@ -92,6 +99,12 @@ pub struct MessageDef {
     /// Payload length in bytes (the DBC's DLC): what the signals need;
     /// frames may be longer (the rest is ignored), not shorter.
     pub size: usize,
+    /// A CAN FD message (`VFrameFormat` `StandardCAN_FD` / `ExtendedCAN_FD`,
+    /// or longer than 8 bytes).
+    pub fd: bool,
+    /// An FD message sent with the bit rate switch (`CANFD_BRS` 1, the
+    /// default); always false for classic messages.
+    pub brs: bool,
     /// Transmitting node.
     pub transmitter: Option<String>,
     /// `GenMsgCycleTime` (message attribute or its default); `None` if 0 or absent.
@@ -111,6 +124,44 @@ pub struct MessageDef {
 }
 
 impl MessageDef {
+    /// The length of the frames of this message on the wire \[bytes\]: its
+    /// size, padded up to the next CAN FD length when no DLC encodes it.
+    pub fn frame_len(&self) -> usize {
+        srx_protocol::frame::fd_padded_len(self.size).unwrap_or(self.size)
+    }
+
+    /// The DLC code of its frames: the length for 0..=8 bytes, 9..=15 for
+    /// 12..=64 bytes (of [`Self::frame_len`]).
+    pub fn dlc(&self) -> u8 {
+        srx_protocol::frame::fd_len_to_dlc(self.frame_len()).unwrap_or(15)
+    }
+
+    /// The `fd_flags` of its frames ([`FD_BRS`](srx_protocol::frame::FD_BRS) when [`Self::brs`]).
+    pub fn fd_flags(&self) -> u8 {
+        if self.brs { srx_protocol::frame::FD_BRS } else { 0 }
+    }
+
+    /// A frame of this message carrying `payload` (its id, FD or classic,
+    /// its flags; an FD payload padded with zeros to the next FD length).
+    pub fn frame(&self, payload: &[u8]) -> Result<Frame, srx_protocol::frame::FrameError> {
+        if self.fd {
+            let len = srx_protocol::frame::fd_padded_len(payload.len()).unwrap_or(payload.len());
+            let mut buf = [0u8; srx_protocol::frame::CANFD_MAX_LEN];
+            let n = payload.len().min(buf.len());
+            buf[..n].copy_from_slice(&payload[..n]);
+            Frame::new_fd(
+                self.id,
+                self.extended,
+                self.fd_flags(),
+                buf.get(..len).unwrap_or(payload),
+            )
+        } else if self.extended {
+            Frame::new_extended(self.id, payload)
+        } else {
+            Frame::new(self.id, payload)
+        }
+    }
+
     /// A signal by name.
     pub fn signal(&self, name: &str) -> Option<&SignalDef> {
         self.signals.iter().find(|s| s.name == name)
@@ -919,6 +970,14 @@ struct Index<'a> {
     bo_by_raw: HashMap<u64, usize>,
     cycle: HashMap<can_dbc::MessageId, &'a can_dbc::AttributeValue>,
     cycle_default: Option<&'a can_dbc::AttributeValue>,
+    /// `VFrameFormat` and `CANFD_BRS` by message, their defaults, and the
+    /// enum values of their definitions (an index value names one of them).
+    frame_format: HashMap<can_dbc::MessageId, &'a can_dbc::AttributeValue>,
+    frame_format_default: Option<&'a can_dbc::AttributeValue>,
+    frame_format_names: Option<&'a [String]>,
+    brs: HashMap<can_dbc::MessageId, &'a can_dbc::AttributeValue>,
+    brs_default: Option<&'a can_dbc::AttributeValue>,
+    brs_names: Option<&'a [String]>,
     msg_comment: HashMap<can_dbc::MessageId, &'a str>,
     sig_comment: HashMap<(can_dbc::MessageId, &'a str), &'a str>,
     values: HashMap<(can_dbc::MessageId, &'a str), &'a [can_dbc::ValDescription]>,
@@ -971,6 +1030,12 @@ impl<'a> Index<'a> {
                 .iter()
                 .find(|d| d.name == "GenMsgCycleTime")
                 .map(|d| &d.value),
+            frame_format: HashMap::new(),
+            frame_format_default: attr_default(dbc, "VFrameFormat"),
+            frame_format_names: enum_names(dbc, "VFrameFormat"),
+            brs: HashMap::new(),
+            brs_default: attr_default(dbc, "CANFD_BRS"),
+            brs_names: enum_names(dbc, "CANFD_BRS"),
             msg_comment: HashMap::new(),
             sig_comment: HashMap::new(),
             values: HashMap::new(),
@@ -997,6 +1062,12 @@ impl<'a> Index<'a> {
         for a in &dbc.attribute_values_message {
             if a.name == "GenMsgCycleTime" {
                 idx.cycle.entry(a.message_id).or_insert(&a.value);
+            }
+            if a.name == "VFrameFormat" {
+                idx.frame_format.entry(a.message_id).or_insert(&a.value);
+            }
+            if a.name == "CANFD_BRS" {
+                idx.brs.entry(a.message_id).or_insert(&a.value);
             }
             if a.name == "SystemMessageLongSymbol"
                 && let can_dbc::AttributeValue::String(long) = &a.value
@@ -1123,6 +1194,58 @@ fn attr_u64(v: &can_dbc::AttributeValue) -> Option<u64> {
     }
 }
 
+fn attr_default<'a>(dbc: &'a can_dbc::Dbc, name: &str) -> Option<&'a can_dbc::AttributeValue> {
+    dbc.attribute_defaults.iter().find(|d| d.name == name).map(|d| &d.value)
+}
+
+/// The values of the message attribute `name` when it is defined as an enum.
+fn enum_names<'a>(dbc: &'a can_dbc::Dbc, name: &str) -> Option<&'a [String]> {
+    dbc.attribute_definitions.iter().find_map(|d| match d {
+        can_dbc::AttributeDefinition::Message(n, can_dbc::AttributeValueType::Enum(v)) if n == name => {
+            Some(v.as_slice())
+        }
+        _ => None,
+    })
+}
+
+/// The values of `VFrameFormat` as Vector's tools and cantools define it; an
+/// index names one of these when the DBC has no definition of its own.
+pub const VFRAME_FORMATS: [&str; 16] = [
+    "StandardCAN",
+    "ExtendedCAN",
+    "reserved",
+    "J1939PG",
+    "reserved",
+    "reserved",
+    "reserved",
+    "reserved",
+    "reserved",
+    "reserved",
+    "reserved",
+    "reserved",
+    "reserved",
+    "reserved",
+    "StandardCAN_FD",
+    "ExtendedCAN_FD",
+];
+
+/// An enum attribute's value as its name: a string as written, an index
+/// into the definition's values (or into `standard` without a definition).
+fn enum_value<'a>(
+    v: &'a can_dbc::AttributeValue,
+    defined: Option<&'a [String]>,
+    standard: &[&'a str],
+) -> Option<&'a str> {
+    if let can_dbc::AttributeValue::String(s) = v {
+        return Some(s.as_str());
+    }
+    let i = usize::try_from(attr_u64(v)?).ok()?;
+    match defined {
+        Some(names) => names.get(i).map(String::as_str),
+        None => standard.get(i).copied(),
+    }
+}
+
 /// The name CANdb++ gives the placeholder message (id 0xC0000000) that holds
 /// the signals which are in no message.
 pub const INDEPENDENT_SIGNALS_MESSAGE: &str = "VECTOR__INDEPENDENT_SIG_MSG";
@@ -1192,6 +1315,43 @@ fn message_def(
             "line {line}: message {name} has length {size} bytes, no CAN frame length (0..=8, 12, 16, 20, 24, 32, 48, 64): its frames decode from their first {size} bytes"
         ));
     }
+    let format = ix.frame_format.get(&m.id).copied().or(ix.frame_format_default);
+    let format_name = format.map(|v| (v, enum_value(v, ix.frame_format_names, &VFRAME_FORMATS)));
+    let fd = match format_name {
+        None => size > 8,
+        Some((_, Some(n))) if n.ends_with("_FD") => true,
+        Some((_, Some(n))) if VFRAME_FORMATS.contains(&n) => {
+            if size > 8 {
+                notes.push(format!(
+                    "line {line}: message {name} has VFrameFormat {n} but {size} bytes, more than a classic frame carries: read as CAN FD"
+                ));
+            }
+            size > 8
+        }
+        Some((v, _)) => {
+            notes.push(format!(
+                "line {line}: message {name} has VFrameFormat {}, none of StandardCAN, ExtendedCAN, J1939PG, StandardCAN_FD, ExtendedCAN_FD: read as {}",
+                attr_shown(v),
+                if size > 8 { "CAN FD (more than 8 bytes)" } else { "classic CAN" }
+            ));
+            size > 8
+        }
+    };
+    let brs = match ix.brs.get(&m.id).copied().or(ix.brs_default) {
+        // Vector's definition: enum "0","1" with the default "1".
+        None => fd,
+        Some(v) => match enum_value(v, ix.brs_names, &["0", "1"]) {
+            Some("1") => fd,
+            Some("0") => false,
+            _ => {
+                notes.push(format!(
+                    "line {line}: message {name} has CANFD_BRS {}, neither 0 nor 1: read as 1 (Vector's default)",
+                    attr_shown(v)
+                ));
+                fd
+            }
+        },
+    };
     let cycle_time_ms = match ix.cycle.get(&m.id).copied().or(ix.cycle_default) {
         None => None,
         Some(v) => match attr_u64(v) {
@@ -1371,6 +1531,8 @@ fn message_def(
         extended,
         name: shown_name.to_string(),
         size,
+        fd,
+        brs,
         transmitter: m.transmitter.clone(),
         cycle_time_ms,
         multiplexor: signals

@@ -3,6 +3,7 @@
 //! checked-in generated file against the generator.
 
 mod codec_props;
+mod fd_dbcs;
 mod foreign_dbcs;
 mod generated;
 mod messages;
