@@ -146,7 +146,10 @@ impl Frame {
     pub fn fd<const ID: u32, const LEN: usize, const FLAGS: u8, const N: usize>(payload: &[u8; N]) -> Self {
         const {
             assert!(ID <= SFF_MAX_ID, "FD frame id has more than 11 bits");
-            assert!(LEN <= N && LEN <= CANFD_MAX_LEN, "FD frame payload longer than its buffer or 64 bytes");
+            assert!(
+                LEN <= N && LEN <= CANFD_MAX_LEN,
+                "FD frame payload longer than its buffer or 64 bytes"
+            );
             assert!(
                 matches!(LEN, 0..=8 | 12 | 16 | 20 | 24 | 32 | 48 | 64),
                 "no CAN FD DLC has this length"
@@ -495,7 +498,13 @@ mod tests {
             Frame::fd::<0x123, 20, FD_ESI, 24>(&p),
             Frame::fd::<0x7FF, 24, { FD_BRS | FD_ESI }, 24>(&p),
         ];
-        let expected = [(0x123, 0, 0), (0x123, 8, 1), (0x123, 12, 1), (0x123, 20, 2), (0x7FF, 24, 3)];
+        let expected = [
+            (0x123, 0, 0),
+            (0x123, 8, 1),
+            (0x123, 12, 1),
+            (0x123, 20, 2),
+            (0x7FF, 24, 3),
+        ];
         for (f, (id, len, flags)) in built.into_iter().zip(expected) {
             assert_eq!(Ok(f), Frame::new_fd(id, false, flags, &p[..len]));
             assert!(f.is_fd() && f.is_data());
@@ -522,7 +531,10 @@ mod tests {
         assert_eq!(fd_padded_len(9), Some(12));
         assert_eq!(fd_padded_len(33), Some(48));
         assert_eq!(fd_padded_len(65), None);
-        assert_eq!(Frame::new_fd(1, false, 0, &[0; 9]), Err(FrameError::BadFdLength { len: 9 }));
+        assert_eq!(
+            Frame::new_fd(1, false, 0, &[0; 9]),
+            Err(FrameError::BadFdLength { len: 9 })
+        );
         // A classic frame's raw DLC, and no flags on classic frames.
         let c = Frame::new(1, &[0; 8]).and_then(|f| f.with_len8_dlc(12));
         assert_eq!(c.map(|f| (f.dlc(), f.is_fd(), f.brs())), Ok((12, false, false)));
