@@ -41,7 +41,7 @@ srxcan="${CARGO_TARGET_DIR:-target}/debug/srxcan"
 
 echo "== cantools cross-check"
 .venv/bin/python tests/peers/cantools_crosscheck.py --srxcan "$srxcan" --count "${PEER_FRAMES:-2000}" \
-    dbc/srx4ch.dbc dbc/cubemars-mit.dbc dbc-tool/tests/data/motorola_float.dbc
+    dbc/srx4ch.dbc dbc/cubemars-mit.dbc dbc-tool/tests/data/motorola_float.dbc dbc-tool/tests/data/fd_cantools.dbc
 
 echo "== cantools cross-check of a mixed bus (SRX-4CH sensor nodes beside MIT-mode drives)"
 .venv/bin/python tests/peers/cantools_crosscheck.py --srxcan "$srxcan" --count "${PEER_FRAMES:-2000}" --mixed \

@@ -22,6 +22,23 @@
 //! few percent lower and is available as [`Stuffing::Tindell`].
 //! `canbusload` then prints `bits * 100 / bitrate` per second.
 //!
+//! A CAN FD frame (Linux `include/linux/can/length.h`, which can-utils'
+//! CAN FD count follows) has 22 (SFF) / 41 (EFF) header bits, `8n` data bits,
+//! stuff bits over both (worst case one per four after the first), a CRC
+//! field of 28 bits (CRC-17, up to 16 bytes) or 33 (CRC-21, 20..64 bytes)
+//! with its fixed stuff bits, 9 footer bits and 3 of intermission:
+//!
+//! ```text
+//! SFF: stuffed(22 + 8n) + 28 | 33 + 12     EFF: stuffed(41 + 8n) + 28 | 33 + 12
+//! ```
+//!
+//! With the bit rate switch, ESI, DLC, data and CRC field (and their share
+//! of the stuff bits) run at the data bitrate; SOF through BRS (17 / 36
+//! bits and their stuff bits) and ACK, EOF, intermission at the nominal one
+//! ([`fd_frame_bits`]). Without a data bitrate, or without BRS, every bit
+//! runs at the nominal bitrate. Tindell's estimate is for classic frames:
+//! FD frames are then counted worst case.
+//!
 //! Here the same per-frame bits are multiplied by each message's frame rate:
 //! `1000 / GenMsgCycleTime` frames/s, or a rate given for the control-cycle
 //! messages (see [`bus_load`]). Event messages (no cycle time) count zero.
@@ -54,6 +71,38 @@ pub fn frame_bits(len: usize, extended: bool, stuffing: Stuffing) -> u32 {
     }
 }
 
+/// Bits of one CAN FD frame: those at the nominal (arbitration) bitrate and
+/// those at the data bitrate when the bit rate switch is on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FdBits {
+    /// SOF through BRS, ACK, EOF and intermission, with their stuff bits.
+    pub nominal: u32,
+    /// ESI, DLC, data and CRC field, with their stuff bits.
+    pub data: u32,
+}
+
+/// Bits one CAN FD data frame with `len` data bytes occupies, split by
+/// bitrate phase (see the [module docs](self)); `len` counts as the FD
+/// length that holds it.
+pub fn fd_frame_bits(len: usize, extended: bool, stuffing: Stuffing) -> FdBits {
+    let n = srx_protocol::frame::fd_padded_len(len).unwrap_or(64) as u32;
+    // Header bits at the nominal rate (SOF .. BRS) and all of it (.. DLC).
+    let (nominal_head, head) = if extended { (36, 41) } else { (17, 22) };
+    let crc_field = if n <= 16 { 28 } else { 33 };
+    let stuffed = |bits: u32| match stuffing {
+        Stuffing::None => 0,
+        Stuffing::WorstCase | Stuffing::Tindell => (bits - 1) / 4,
+    };
+    let total_stuff = stuffed(head + 8 * n);
+    let nominal_stuff = stuffed(nominal_head);
+    // Footer (ACK slot, ACK delimiter, 7 EOF) and 3 bits of intermission.
+    let tail = 9 + 3;
+    FdBits {
+        nominal: nominal_head + nominal_stuff + tail,
+        data: head - nominal_head + 8 * n + (total_stuff - nominal_stuff) + crc_field,
+    }
+}
+
 /// The load one message puts on the bus.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MessageLoad {
@@ -63,13 +112,18 @@ pub struct MessageLoad {
     pub name: String,
     /// Data bytes.
     pub dlc: usize,
-    /// Bits per frame on the wire (see [`frame_bits`]).
+    /// Bits per frame on the wire (see [`frame_bits`], [`fd_frame_bits`]).
     pub bits_per_frame: u32,
+    /// Of those, the bits at the data bitrate (an FD message with BRS on a
+    /// bus with a data bitrate; 0 otherwise).
+    pub data_bits_per_frame: u32,
+    /// A CAN FD message.
+    pub fd: bool,
     /// Frames per second (0 for event messages).
     pub frames_per_s: f64,
     /// Where the rate came from.
     pub rate_from: RateSource,
-    /// Share of the bit rate, percent.
+    /// Share of the bus's time, percent (its bits at their bitrates).
     pub load_percent: f64,
 }
 
@@ -87,13 +141,15 @@ pub enum RateSource {
 /// The load of a whole database.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BusLoad {
-    /// Bit rate, bit/s.
+    /// Bit rate, bit/s (CAN FD's nominal, arbitration bitrate).
     pub bitrate: u32,
+    /// CAN FD data bitrate, bit/s, if given.
+    pub data_bitrate: Option<u32>,
     /// Per message, in DBC order.
     pub messages: Vec<MessageLoad>,
     /// Sum of all messages, bit/s.
     pub total_bits_per_s: f64,
-    /// Sum of all messages, percent of the bit rate.
+    /// Sum of all messages, percent of the bus's time.
     pub total_percent: f64,
 }
 
@@ -109,17 +165,15 @@ pub enum BusLoadError {
     /// The DBC defines no message.
     #[error("the DBC defines no message: there is no load to compute")]
     NoMessages,
-    /// A CAN FD message: these formulas count classic CAN frames only.
+    /// A data bitrate below the nominal one.
     #[error(
-        "message {name} (0x{id:X}) has {size} data bytes, a CAN FD frame: the load here counts classic CAN frames (at most 8 bytes) only"
+        "data bitrate {data} bit/s is below the nominal bitrate {nominal} bit/s: CAN FD switches to a faster rate, not a slower one"
     )]
-    CanFd {
-        /// The message's name.
-        name: String,
-        /// Its id.
-        id: u32,
-        /// Its payload length \[bytes\].
-        size: usize,
+    SlowDataBitrate {
+        /// The nominal bitrate, bit/s.
+        nominal: u32,
+        /// The data bitrate given, bit/s.
+        data: u32,
     },
 }
 
@@ -140,8 +194,28 @@ pub fn bus_load(
     rate_hz: Option<f64>,
     stuffing: Stuffing,
 ) -> Result<BusLoad, BusLoadError> {
-    if bitrate == 0 {
+    bus_load_fd(db, bitrate, None, rate_hz, stuffing)
+}
+
+/// [`bus_load`] on a CAN FD bus whose data phase runs at `data_bitrate`
+/// (`None`: every bit at `bitrate`); classic messages are unchanged by it.
+pub fn bus_load_fd(
+    db: &Database,
+    bitrate: u32,
+    data_bitrate: Option<u32>,
+    rate_hz: Option<f64>,
+    stuffing: Stuffing,
+) -> Result<BusLoad, BusLoadError> {
+    if bitrate == 0 || data_bitrate == Some(0) {
         return Err(BusLoadError::ZeroBitrate);
+    }
+    if let Some(d) = data_bitrate
+        && d < bitrate
+    {
+        return Err(BusLoadError::SlowDataBitrate {
+            nominal: bitrate,
+            data: d,
+        });
     }
     if let Some(r) = rate_hz
         && !(r.is_finite() && r > 0.0 && r <= MAX_RATE_HZ)
@@ -151,40 +225,49 @@ pub fn bus_load(
     if db.messages().is_empty() {
         return Err(BusLoadError::NoMessages);
     }
-    if let Some(m) = db.messages().iter().find(|m| m.size > 8) {
-        return Err(BusLoadError::CanFd {
-            name: m.name.clone(),
-            id: m.id,
-            size: m.size,
-        });
-    }
     let fastest = db.messages().iter().filter_map(|m| m.cycle_time_ms).min();
     let mut messages = Vec::with_capacity(db.messages().len());
     let mut total = 0.0;
+    let mut total_percent = 0.0;
     for m in db.messages() {
-        let bits = frame_bits(m.size, m.extended, stuffing);
+        let (nominal, data) = if m.fd {
+            let b = fd_frame_bits(m.size, m.extended, stuffing);
+            match data_bitrate {
+                Some(_) if m.brs => (b.nominal, b.data),
+                _ => (b.nominal + b.data, 0),
+            }
+        } else {
+            (frame_bits(m.size, m.extended, stuffing), 0)
+        };
+        let bits = nominal + data;
+        // Seconds of bus time per frame.
+        let secs = nominal as f64 / bitrate as f64 + data_bitrate.map_or(0.0, |d| data as f64 / d as f64);
         let (fps, rate_from) = match (m.cycle_time_ms, rate_hz) {
             (None, _) => (0.0, RateSource::Event),
             (Some(c), Some(r)) if Some(c) == fastest => (r, RateSource::Given),
             (Some(c), _) => (1000.0 / c as f64, RateSource::CycleTime),
         };
-        let bps = bits as f64 * fps;
-        total += bps;
+        total += bits as f64 * fps;
+        let share = secs * fps * 100.0;
+        total_percent += share;
         messages.push(MessageLoad {
             id: m.id,
             name: m.name.clone(),
             dlc: m.size,
             bits_per_frame: bits,
+            data_bits_per_frame: data,
+            fd: m.fd,
             frames_per_s: fps,
             rate_from,
-            load_percent: bps * 100.0 / bitrate as f64,
+            load_percent: share,
         });
     }
     Ok(BusLoad {
         bitrate,
+        data_bitrate,
         messages,
         total_bits_per_s: total,
-        total_percent: total * 100.0 / bitrate as f64,
+        total_percent,
     })
 }
 
@@ -227,6 +310,72 @@ mod tests {
         assert_eq!(ecu.frames_per_s, 10.0);
         let cmd = l.messages.iter().find(|m| m.name == "ControllerCmd").unwrap();
         assert_eq!(cmd.rate_from, RateSource::Event);
+    }
+
+    /// Linux's `can_frame_bits` (include/linux/can/length.h) for CAN FD, worst
+    /// case and without stuffing: 0, 8, 12 (CRC-17), 20 and 64 bytes (CRC-21).
+    #[test]
+    fn fd_frame_bits_are_linux_can_frame_bits() {
+        let total = |n, ext, st| {
+            let b = fd_frame_bits(n, ext, st);
+            b.nominal + b.data
+        };
+        // stuffed(22 + 8n) + 28 | 33 + 12.
+        assert_eq!(total(0, false, Stuffing::WorstCase), 22 + 5 + 28 + 12);
+        assert_eq!(total(8, false, Stuffing::WorstCase), 86 + 21 + 28 + 12);
+        assert_eq!(total(12, false, Stuffing::WorstCase), 118 + 29 + 28 + 12);
+        assert_eq!(total(20, false, Stuffing::WorstCase), 182 + 45 + 33 + 12);
+        assert_eq!(total(64, false, Stuffing::WorstCase), 534 + 133 + 33 + 12);
+        assert_eq!(total(64, true, Stuffing::WorstCase), 553 + 138 + 33 + 12);
+        assert_eq!(total(64, false, Stuffing::None), 534 + 33 + 12);
+        // A length between FD lengths counts as the next one.
+        assert_eq!(total(10, false, Stuffing::None), total(12, false, Stuffing::None));
+        // The nominal phase: SOF..BRS (17 bits, 4 stuff bits), ACK..intermission (12).
+        assert_eq!(fd_frame_bits(64, false, Stuffing::WorstCase).nominal, 17 + 4 + 12);
+        assert_eq!(fd_frame_bits(64, true, Stuffing::None).nominal, 36 + 12);
+    }
+
+    /// A data bitrate shortens only the data phase of FD messages with BRS;
+    /// without one (or on classic messages) nothing changes.
+    #[test]
+    fn a_data_bitrate_shortens_the_data_phase_of_brs_messages() {
+        let text = "VERSION \"\"\n\nBS_:\n\nBU_: ECU\n\n\
+                    BO_ 16 Fd: 64 ECU\n SG_ A : 0|8@1+ (1,0) [0|0] \"\" ECU\n\n\
+                    BO_ 17 Classic: 8 ECU\n SG_ A : 0|8@1+ (1,0) [0|0] \"\" ECU\n\n\
+                    BA_DEF_ BO_ \"GenMsgCycleTime\" INT 0 65535;\n\
+                    BA_ \"GenMsgCycleTime\" BO_ 16 1;\nBA_ \"GenMsgCycleTime\" BO_ 17 1;\n";
+        let db = Database::parse(text).unwrap();
+        let slow = bus_load_fd(&db, 1_000_000, None, None, Stuffing::WorstCase).unwrap();
+        let fast = bus_load_fd(&db, 1_000_000, Some(5_000_000), None, Stuffing::WorstCase).unwrap();
+        let (fd, classic) = (&fast.messages[0], &fast.messages[1]);
+        let b = fd_frame_bits(64, false, Stuffing::WorstCase);
+        // 1000 frames/s: nominal bits at 1 Mbit/s, data bits at 5 Mbit/s.
+        let expected = (b.nominal as f64 / 1e6 + b.data as f64 / 5e6) * 1000.0 * 100.0;
+        assert!(
+            (fd.load_percent - expected).abs() < 1e-9,
+            "{} vs {expected}",
+            fd.load_percent
+        );
+        assert_eq!(
+            (fd.data_bits_per_frame, fd.bits_per_frame),
+            (b.data, b.nominal + b.data)
+        );
+        assert_eq!(
+            slow.messages[0].load_percent,
+            (b.nominal + b.data) as f64 * 1000.0 * 100.0 / 1e6
+        );
+        assert_eq!(classic.load_percent, slow.messages[1].load_percent);
+        assert_eq!(classic.load_percent, 135.0 * 1000.0 * 100.0 / 1e6);
+        assert!(fast.total_percent < slow.total_percent);
+        assert!(matches!(
+            bus_load_fd(&db, 1_000_000, Some(500_000), None, Stuffing::WorstCase),
+            Err(BusLoadError::SlowDataBitrate { .. })
+        ));
+        // BRS off: the data bitrate does not apply.
+        let no_brs = format!("{text}BA_DEF_ BO_ \"CANFD_BRS\" ENUM \"0\",\"1\";\nBA_ \"CANFD_BRS\" BO_ 16 0;\n");
+        let db = Database::parse(&no_brs).unwrap();
+        let l = bus_load_fd(&db, 1_000_000, Some(5_000_000), None, Stuffing::WorstCase).unwrap();
+        assert_eq!(l.messages[0].load_percent, slow.messages[0].load_percent);
     }
 
     #[test]

@@ -23,8 +23,10 @@
 //! - `srxcan record --bus ADDR OUT [--rotate-mb N | --rotate-s N]`: capture a
 //!   live bus to OUT (.log, .asc, .blf or .mcap) with kernel timestamps,
 //!   reporting the kernel's dropped frames; SIGINT/SIGTERM finish the file.
-//! - `srxcan busload [--dbc FILE] --bitrate 1000000 [--rate-hz N]`: worst-case
-//!   bus load as can-utils' canbusload computes it; last line `total: NN.N %`.
+//! - `srxcan busload [--dbc FILE] --bitrate 1000000 [--data-bitrate 5000000] [--rate-hz N]`:
+//!   worst-case bus load as can-utils' canbusload computes it (CAN FD messages
+//!   as Linux counts their bits, the data phase of those with BRS at the data
+//!   bitrate); last line `total: NN.N %`.
 //!
 //! Every command that reads a LOG takes `--lenient`: bad lines (or bad MCAP
 //! frame messages, damaged BLF objects and containers, damaged MDF records and blocks) are skipped and
@@ -198,9 +200,12 @@ enum Cmd {
         /// DBC file; give it again for a bus of several protocols (an id in two is refused); default: the built-in SRX-4CH protocol.
         #[arg(long)]
         dbc: Vec<String>,
-        /// Bus bit rate in bit/s.
+        /// Bus bit rate in bit/s (on a CAN FD bus the nominal, arbitration bitrate).
         #[arg(long)]
         bitrate: u32,
+        /// CAN FD data bitrate in bit/s: the data phase of FD messages with the bit rate switch (default: all at --bitrate).
+        #[arg(long)]
+        data_bitrate: Option<u32>,
         /// Control-cycle rate in Hz for the fastest cyclic messages (default: GenMsgCycleTime).
         #[arg(long)]
         rate_hz: Option<f64>,
@@ -325,9 +330,10 @@ fn main() -> ExitCode {
         Cmd::Busload {
             dbc,
             bitrate,
+            data_bitrate,
             rate_hz,
             stuffing,
-        } => misc::busload_cmd(&dbc, bitrate, rate_hz, stuffing),
+        } => misc::busload_cmd(&dbc, bitrate, data_bitrate, rate_hz, stuffing),
         Cmd::PeerEncode { dbc, count, seed } => misc::peer_encode_cmd(&dbc, count, seed),
         Cmd::PeerMac { count, seed } => misc::peer_mac_cmd(count, seed),
         Cmd::GenLog {

@@ -3,25 +3,35 @@
 use crate::error::{Error, Result};
 use crate::{StuffArg, load_db};
 use rand::{Rng, SeedableRng};
-use srx_driver::busload::{RateSource, Stuffing, bus_load};
+use srx_driver::busload::{RateSource, Stuffing, bus_load_fd};
 use srx_driver::convert::{push_json_str, push_u64};
 use srx_driver::dbc::MessageDef;
 use std::io::{self, BufWriter, Write};
 
-pub fn busload_cmd(dbc: &[String], bitrate: u32, rate_hz: Option<f64>, stuffing: StuffArg) -> Result<()> {
+pub fn busload_cmd(
+    dbc: &[String],
+    bitrate: u32,
+    data_bitrate: Option<u32>,
+    rate_hz: Option<f64>,
+    stuffing: StuffArg,
+) -> Result<()> {
     let db = load_db(dbc)?;
     let stuffing = match stuffing {
         StuffArg::WorstCase => Stuffing::WorstCase,
         StuffArg::None => Stuffing::None,
         StuffArg::Tindell => Stuffing::Tindell,
     };
-    let l = bus_load(&db, bitrate, rate_hz, stuffing).map_err(|e| Error::Failed(format!("busload: {e}")))?;
+    let l = bus_load_fd(&db, bitrate, data_bitrate, rate_hz, stuffing)
+        .map_err(|e| Error::Failed(format!("busload: {e}")))?;
     if l.total_percent > 100.0 {
         // Not a figure: no bus at this bit rate carries these messages at all.
+        let rates = match l.data_bitrate {
+            None => format!("--bitrate {} bit/s", l.bitrate),
+            Some(d) => format!("--bitrate {} bit/s with --data-bitrate {d} bit/s", l.bitrate),
+        };
         return Err(Error::Failed(format!(
-            "busload: the messages need {:.0} bit/s, more than --bitrate {} bit/s carries; \
-             no bus at this bit rate can run them (give the bus's real bit rate)",
-            l.total_bits_per_s, l.bitrate
+            "busload: the messages need more bus time than {rates} carries; \
+             no bus at this bit rate can run them (give the bus's real bit rate)"
         )));
     }
     let events = l.messages.iter().filter(|m| m.rate_from == RateSource::Event).count();
@@ -32,7 +42,14 @@ pub fn busload_cmd(dbc: &[String], bitrate: u32, rate_hz: Option<f64>, stuffing:
     }
     let mut out = BufWriter::new(io::stdout().lock());
     let r = (|| -> io::Result<()> {
-        writeln!(out, "bitrate: {} bit/s, stuffing: {stuffing:?}", l.bitrate)?;
+        match l.data_bitrate {
+            None => writeln!(out, "bitrate: {} bit/s, stuffing: {stuffing:?}", l.bitrate)?,
+            Some(d) => writeln!(
+                out,
+                "bitrate: {} bit/s, data bitrate: {d} bit/s, stuffing: {stuffing:?}",
+                l.bitrate
+            )?,
+        }
         writeln!(
             out,
             "{:>5}  {:<16} {:>3} {:>9} {:>10}  {:>7}",
@@ -44,9 +61,14 @@ pub fn busload_cmd(dbc: &[String], bitrate: u32, rate_hz: Option<f64>, stuffing:
                 RateSource::Given => " (given rate)",
                 RateSource::Event => " (event, not counted)",
             };
+            let fd = match (m.fd, m.data_bits_per_frame) {
+                (false, _) => String::new(),
+                (true, 0) => " (FD)".to_string(),
+                (true, d) => format!(" (FD, {d} bits at the data bitrate)"),
+            };
             writeln!(
                 out,
-                "{:>5}  {:<16} {:>3} {:>9} {:>10.1}  {:>5.2} %{src}",
+                "{:>5}  {:<16} {:>3} {:>9} {:>10.1}  {:>5.2} %{src}{fd}",
                 m.id, m.name, m.dlc, m.bits_per_frame, m.frames_per_s, m.load_percent
             )?;
         }
@@ -62,7 +84,8 @@ pub fn busload_cmd(dbc: &[String], bitrate: u32, rate_hz: Option<f64>, stuffing:
 // ---------------------------------------------------------------- peer-encode
 
 /// Random frames for every non-multiplexed message, values rounded through our
-/// codec: `{"id": .., "extended": .., "data": "HEX", "signals": {..}}` per line.
+/// codec: `{"id": .., "extended": .., "fd": .., "brs": .., "dlc": .., "data": "HEX",
+/// "signals": {..}}` per line, the frame as [`MessageDef::frame`] builds it.
 /// E2E messages (Crc at 0|8, AliveCounter at 8|4) are sealed with the CRC.
 /// `srxcan peer-mac`: `count` frames, alternately TorqueCmd and
 /// ControllerCmd, each with a random test key, random signals and a random
@@ -144,13 +167,23 @@ pub fn peer_encode_cmd(dbc: &[String], count: usize, seed: u64) -> Result<()> {
             let crc = srx_driver::e2e::e2e_crc(m.id, &data);
             c.spec.insert(&mut data, crc as u64);
         }
+        // The frame we would send: FD or classic, its flags, an FD payload
+        // padded to its frame length.
+        let frame = m.frame(&data).map_err(|e| format!("peer-encode: {}: {e}", m.name))?;
         line.clear();
         line.extend_from_slice(b"{\"id\": ");
         push_u64(&mut line, m.id as u64);
-        let _ = write!(line, ", \"extended\": {}, \"name\": ", m.extended);
+        let _ = write!(
+            line,
+            ", \"extended\": {}, \"fd\": {}, \"brs\": {}, \"dlc\": {}, \"name\": ",
+            m.extended,
+            frame.is_fd(),
+            frame.brs(),
+            frame.dlc()
+        );
         push_json_str(&mut line, &m.name);
         line.extend_from_slice(b", \"data\": \"");
-        for b in &data {
+        for b in frame.data() {
             let _ = write!(line, "{b:02X}");
         }
         line.extend_from_slice(b"\", \"signals\": {");

@@ -19,6 +19,11 @@ With --mixed, the DBCs are one bus: cantools loads them into one database,
 srxcan is given `--dbc` once per file, and the frames of every file are
 interleaved in one log (a bus of drives beside the SRX-4CH sensor nodes).
 
+CAN FD messages (cantools' is_fd, from VFrameFormat) must be FD frames of
+cantools' length in ours -> cantools, with the DLC python-can gives that
+length; cantools -> ours writes them as python-can FD messages (some with
+the bit rate switch) in the candump log.
+
 Multiplexed messages are checked cantools -> ours: a random multiplexer value
 of those the DBC defines, the signals it selects; srxcan must decode exactly
 those signals.
@@ -108,6 +113,12 @@ def check_ours_to_cantools(db, srxcan, dbcs, count, seed, errors):
             errors.append(f"ours->cantools: id {rec['id']} extended={rec['extended']} ({rec['name']}) unknown to cantools")
             continue
         data = bytes.fromhex(rec["data"])
+        if bool(rec.get("fd")) != bool(msg.is_fd):
+            errors.append(f"ours->cantools {msg.name}: ours fd={rec.get('fd')}, cantools is_fd={msg.is_fd}")
+        if msg.is_fd and len(data) != msg.length:
+            errors.append(f"ours->cantools {msg.name}: an FD frame of {len(data)} bytes, cantools' length is {msg.length}")
+        if rec.get("fd") and can.util.len2dlc(len(data)) != rec.get("dlc"):
+            errors.append(f"ours->cantools {msg.name}: DLC {rec.get('dlc')} for {len(data)} bytes, python-can says {can.util.len2dlc(len(data))}")
         decoded = msg.decode(data, decode_choices=False, scaling=True)
         if set(decoded) != set(rec["signals"]):
             errors.append(f"{msg.name}: signals differ: cantools {sorted(decoded)} ours {sorted(rec['signals'])}")
@@ -141,7 +152,8 @@ def check_cantools_to_ours(db, srxcan, dbcs, count, seed, errors, tmpdir):
                 timestamp=1_700_000_000 + i * 0.001,
                 arbitration_id=msg.frame_id,
                 is_extended_id=msg.is_extended_frame,
-                is_fd=len(data) > 8,
+                is_fd=bool(msg.is_fd) or len(data) > 8,
+                bitrate_switch=bool(msg.is_fd) and i % 3 != 0,
                 data=data,
                 channel="vcan0",
             ))

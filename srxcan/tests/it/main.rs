@@ -17,6 +17,8 @@
 //! - [`parquet_archive`]: `convert --to parquet` read back with the parquet
 //!   crate; [`parquet_duckdb_peer`]: DuckDB's answers over the archives.
 //! - [`foreign_logs_peer`]: python-can's logs read, and ours read by python-can.
+//! - [`fd_peer`]: CAN FD messages: the bus load with a data bitrate, and a
+//!   DBC of FD messages against cantools and python-can (a peer check).
 //! - [`mixed_bus`]: `--dbc` given twice: SRX-4CH sensor nodes beside MIT-mode
 //!   drives, an id in two DBCs refused, the decoding against cantools (a peer check).
 //!
@@ -27,6 +29,7 @@ mod bad_input;
 mod cli_defects;
 mod dbc_peer;
 mod decode_jobs;
+mod fd_peer;
 mod fed_fuzz_inputs;
 mod foreign_logs_peer;
 mod log_formats;
