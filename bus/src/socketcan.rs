@@ -1,8 +1,18 @@
 //! A Linux SocketCAN interface (`vcan0`, `can0`) as a [`Bus`].
 //!
-//! [`SocketCanBus::open`] opens a raw CAN socket (classic frames) bound to
-//! one interface, with:
+//! [`SocketCanBus::open`] opens a raw CAN socket bound to one interface,
+//! with:
 //!
+//! - CAN FD frames (`CAN_RAW_FD_FRAMES`, set through the socketcan crate's
+//!   socket options): FD frames of up to 64 bytes with their BRS and ESI
+//!   flags are received and sent beside classic ones, each read being a
+//!   `canfd_frame` (72 bytes) or a `can_frame` (16), told apart by its size
+//!   (FD frames are written as one 72-byte `canfd_frame`).
+//!   A kernel that refuses the option leaves the socket classic
+//!   ([`SocketCanBus::fd_frames`] is false; sending an FD frame is then an
+//!   error that says so); an interface whose MTU is 16 (`ip link set vcan0
+//!   mtu 72` makes a vcan FD-capable) refuses FD frames with an error that
+//!   says how to fix it;
 //! - kernel receive timestamps (`SO_TIMESTAMPNS`, delivered with each frame
 //!   by `recvmsg`, so the time is when the kernel saw the frame, not when the
 //!   program got round to reading it);
@@ -29,11 +39,14 @@
 //! without CAN the error says that, not "create vcan0".
 //!
 //! Neither path allocates per frame: frames are converted between
-//! [`Frame`] and the kernel's `can_frame` on the stack.
+//! [`Frame`] and the kernel's `can_frame` / `canfd_frame` on the stack.
 
 use super::{AddressError, Bus, BusError, can_err};
 use socketcan::{CanAddr, CanFilter, CanFrame, CanSocket, Socket, SocketOptions};
-use srx_protocol::frame::{CAN_MAX_LEN, EFF_MAX_ID, Frame, FrameError, FrameKind, SFF_MAX_ID, TimedFrame, Timestamp};
+use srx_protocol::frame::{
+    CAN_MAX_LEN, CANFD_MAX_LEN, EFF_MAX_ID, FD_BRS, FD_ESI, Frame, FrameError, FrameKind, SFF_MAX_ID, TimedFrame,
+    Timestamp, is_valid_fd_len,
+};
 use std::io;
 use std::os::fd::{FromRawFd, OwnedFd};
 use std::time::{Duration, Instant, SystemTime};
@@ -41,6 +54,11 @@ use std::time::{Duration, Instant, SystemTime};
 const CAN_EFF_FLAG: u32 = 0x8000_0000;
 const CAN_RTR_FLAG: u32 = 0x4000_0000;
 const CAN_ERR_FLAG: u32 = 0x2000_0000;
+/// `canfd_frame.flags` bits (linux/can.h): bit rate switch, error state
+/// indicator, and FDF, which newer kernels set on every FD frame.
+const CANFD_BRS: u8 = 0x01;
+const CANFD_ESI: u8 = 0x02;
+const CANFD_FDF: u8 = 0x04;
 
 /// Longest Linux interface name (`IFNAMSIZ - 1`).
 pub const MAX_IFACE_LEN: usize = 15;
@@ -77,6 +95,8 @@ pub struct SocketCanBus {
     sock: CanSocket,
     iface: String,
     raw_error_frames: bool,
+    /// `CAN_RAW_FD_FRAMES` is on: FD frames are read and written.
+    fd_frames: bool,
     /// The last SO_RXQ_OVFL value (the kernel's u32 counter) and the total
     /// it adds up to (wraps counted).
     last_ovfl: u32,
@@ -170,10 +190,16 @@ impl SocketCanBus {
         if rc != 0 {
             return Err(map_os_error("enable SO_RXQ_OVFL", iface, io::Error::last_os_error()));
         }
+        // CAN FD frames; a kernel without FD support (before 3.6) refuses
+        // the option and the socket stays classic.
+        let fd_frames = sock
+            .set_socket_option_int(libc::SOL_CAN_RAW, libc::CAN_RAW_FD_FRAMES, 1)
+            .is_ok();
         Ok(SocketCanBus {
             sock,
             iface: iface.to_owned(),
             raw_error_frames: false,
+            fd_frames,
             last_ovfl: 0,
             drops: 0,
         })
@@ -213,6 +239,12 @@ impl SocketCanBus {
     /// typed errors (for a recorder that logs them).
     pub fn set_raw_error_frames(&mut self, raw: bool) {
         self.raw_error_frames = raw;
+    }
+
+    /// Whether the socket reads and writes CAN FD frames (`CAN_RAW_FD_FRAMES`
+    /// on; whether the interface carries them is its MTU's say).
+    pub fn fd_frames(&self) -> bool {
+        self.fd_frames
     }
 
     /// The interface name.
@@ -273,11 +305,13 @@ impl SocketCanBus {
 
     /// One `recvmsg`: the frame, its kernel timestamp and the drop counter.
     fn try_read(&mut self) -> Result<Option<TimedFrame>, BusError> {
-        // SAFETY: can_frame is plain data; all-zero is valid.
-        let mut raw: libc::can_frame = unsafe { std::mem::zeroed() };
+        // Room for an FD frame; a classic one fills the first 16 bytes,
+        // which have the layout of a `can_frame`.
+        // SAFETY: canfd_frame is plain data; all-zero is valid.
+        let mut raw: libc::canfd_frame = unsafe { std::mem::zeroed() };
         let mut iov = libc::iovec {
-            iov_base: (&mut raw as *mut libc::can_frame).cast(),
-            iov_len: std::mem::size_of::<libc::can_frame>(),
+            iov_base: (&mut raw as *mut libc::canfd_frame).cast(),
+            iov_len: std::mem::size_of::<libc::canfd_frame>(),
         };
         // Room for SCM_TIMESTAMPNS and SO_RXQ_OVFL, aligned for cmsghdr.
         let mut control = [0u64; 16];
@@ -298,13 +332,14 @@ impl SocketCanBus {
                 _ => Err(map_os_error("recv", &self.iface, e)),
             };
         }
-        if (n as usize) < std::mem::size_of::<libc::can_frame>() {
+        let is_fd = n as usize == libc::CANFD_MTU;
+        if !is_fd && n as usize != libc::CAN_MTU {
             return Err(BusError::Io {
                 op: "recv",
                 iface: self.iface.clone(),
                 source: io::Error::new(
                     io::ErrorKind::InvalidData,
-                    format!("short read of {n} bytes: not a classic CAN frame"),
+                    format!("read of {n} bytes: neither a classic CAN frame (16) nor a CAN FD frame (72)"),
                 ),
             });
         }
@@ -334,7 +369,12 @@ impl SocketCanBus {
                 .unwrap_or_default()
                 .as_nanos() as u64
         }));
-        let frame = from_can_frame(&raw).map_err(|e| BusError::Io {
+        let frame = if is_fd {
+            from_canfd_frame(&raw)
+        } else {
+            from_can_frame(&classic_of(&raw))
+        };
+        let frame = frame.map_err(|e| BusError::Io {
             op: "recv",
             iface: self.iface.clone(),
             source: io::Error::new(io::ErrorKind::InvalidData, e),
@@ -389,6 +429,59 @@ fn from_can_frame(raw: &libc::can_frame) -> Result<Frame, FrameError> {
     })
 }
 
+/// The `can_frame` in the first 16 bytes of a read into a `canfd_frame`
+/// (the two layouts share id, length and the first 8 data bytes; a classic
+/// frame's `len8_dlc` sits where an FD frame's `__res1` does).
+fn classic_of(raw: &libc::canfd_frame) -> libc::can_frame {
+    const _: () = assert!(
+        std::mem::size_of::<libc::can_frame>() <= std::mem::size_of::<libc::canfd_frame>()
+            && std::mem::align_of::<libc::can_frame>() <= std::mem::align_of::<libc::canfd_frame>()
+    );
+    // SAFETY: both are plain data; a can_frame is no larger and no more
+    // aligned than a canfd_frame, and its bytes are the first of it.
+    unsafe { std::ptr::read((raw as *const libc::canfd_frame).cast::<libc::can_frame>()) }
+}
+
+/// Convert a kernel FD frame to a [`Frame`]: id masked, a length no FD DLC
+/// has (the kernel never delivers one) refused, BRS and ESI kept.
+fn from_canfd_frame(raw: &libc::canfd_frame) -> Result<Frame, FrameError> {
+    let id = raw.can_id;
+    let extended = id & CAN_EFF_FLAG != 0;
+    let len = usize::from(raw.len).min(CANFD_MAX_LEN);
+    if !is_valid_fd_len(len) {
+        return Err(FrameError::BadFdLength { len });
+    }
+    let mut flags = 0;
+    if raw.flags & CANFD_BRS != 0 {
+        flags |= FD_BRS;
+    }
+    if raw.flags & CANFD_ESI != 0 {
+        flags |= FD_ESI;
+    }
+    let masked = id & if extended { EFF_MAX_ID } else { SFF_MAX_ID };
+    Frame::new_fd(masked, extended, flags, &raw.data[..len])
+}
+
+/// Convert an FD [`Frame`] to the kernel's `canfd_frame` (FDF set, as
+/// kernels since 6.2 set it themselves); `None` for other kinds.
+fn to_canfd_frame(f: &Frame) -> Option<libc::canfd_frame> {
+    if f.kind != FrameKind::Fd {
+        return None;
+    }
+    // SAFETY: canfd_frame is plain data; all-zero is valid.
+    let mut raw: libc::canfd_frame = unsafe { std::mem::zeroed() };
+    raw.can_id = if f.extended {
+        CAN_EFF_FLAG | (f.id & EFF_MAX_ID)
+    } else {
+        f.id & SFF_MAX_ID
+    };
+    let d = f.data();
+    raw.len = d.len() as u8;
+    raw.flags = CANFD_FDF | if f.brs() { CANFD_BRS } else { 0 } | if f.esi() { CANFD_ESI } else { 0 };
+    raw.data[..d.len()].copy_from_slice(d);
+    Some(raw)
+}
+
 /// Convert a [`Frame`] to the kernel's `can_frame`; `None` for FD frames.
 fn to_can_frame(f: &Frame) -> Option<libc::can_frame> {
     // SAFETY: can_frame is plain data; all-zero is valid.
@@ -419,16 +512,64 @@ fn to_can_frame(f: &Frame) -> Option<libc::can_frame> {
 
 impl Bus for SocketCanBus {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        let raw = to_can_frame(frame).ok_or_else(|| BusError::Io {
-            op: "send",
-            iface: self.iface.clone(),
-            source: io::Error::new(
-                io::ErrorKind::InvalidInput,
-                "CAN FD frames are not supported: this socket carries classic CAN only",
-            ),
-        })?;
-        let cf = CanFrame::from(raw);
-        match self.sock.write_frame(&cf) {
+        let written = if let Some(raw) = to_canfd_frame(frame) {
+            if !self.fd_frames {
+                return Err(BusError::Io {
+                    op: "send",
+                    iface: self.iface.clone(),
+                    source: io::Error::new(
+                        io::ErrorKind::InvalidInput,
+                        "this kernel refused CAN_RAW_FD_FRAMES: the socket carries classic CAN frames only",
+                    ),
+                });
+            }
+            let fd = std::os::fd::AsRawFd::as_raw_fd(&self.sock);
+            // SAFETY: one whole canfd_frame, alive for the call, to our socket.
+            let n = unsafe {
+                libc::write(
+                    fd,
+                    (&raw as *const libc::canfd_frame).cast(),
+                    std::mem::size_of::<libc::canfd_frame>(),
+                )
+            };
+            let r = if n < 0 {
+                Err(io::Error::last_os_error())
+            } else if n as usize != libc::CANFD_MTU {
+                Err(io::Error::new(
+                    io::ErrorKind::WriteZero,
+                    format!("wrote {n} of 72 bytes of a CAN FD frame"),
+                ))
+            } else {
+                Ok(())
+            };
+            match r {
+                // A classic interface (MTU 16) refuses FD frames with EINVAL.
+                Err(e) if e.raw_os_error() == Some(libc::EINVAL) => {
+                    return Err(BusError::Io {
+                        op: "send",
+                        iface: self.iface.clone(),
+                        source: io::Error::new(
+                            io::ErrorKind::InvalidInput,
+                            format!(
+                                "{} does not carry CAN FD frames (its MTU is that of classic CAN): \
+                                 'ip link set {} mtu 72' makes a vcan FD-capable, a real controller needs \
+                                 'ip link set {} type can bitrate B dbitrate D fd on'",
+                                self.iface, self.iface, self.iface
+                            ),
+                        ),
+                    });
+                }
+                r => r,
+            }
+        } else {
+            let raw = to_can_frame(frame).ok_or_else(|| BusError::Io {
+                op: "send",
+                iface: self.iface.clone(),
+                source: io::Error::new(io::ErrorKind::InvalidInput, "a frame of no kind the kernel sends"),
+            })?;
+            self.sock.write_frame(&CanFrame::from(raw))
+        };
+        match written {
             Ok(()) => Ok(()),
             // A non-blocking socket reports a full queue as EAGAIN as well.
             Err(e) if e.kind() == io::ErrorKind::WouldBlock => Err(BusError::TxBufferFull {
@@ -566,6 +707,44 @@ mod tests {
             assert_eq!(from_can_frame(&raw).unwrap(), f, "{f:?}");
         }
         assert!(to_can_frame(&Frame::new_fd(1, false, 0, &[0; 12]).unwrap()).is_none());
+    }
+
+    /// FD frames of every FD length, both id widths and each flag survive
+    /// the kernel's `canfd_frame` both ways; FDF is set on the way out and
+    /// dropped on the way in; classic frames read through the FD buffer
+    /// are unchanged.
+    #[test]
+    fn fd_frames_convert_to_and_from_the_kernel_layout_unchanged() {
+        let payload: Vec<u8> = (1..=64).collect();
+        for len in [0, 1, 8, 12, 16, 20, 24, 32, 48, 64] {
+            for (id, ext) in [(0x123, false), (0x1ABC_DEF0, true)] {
+                for flags in [0, FD_BRS, FD_ESI, FD_BRS | FD_ESI] {
+                    let f = Frame::new_fd(id, ext, flags, &payload[..len]).unwrap();
+                    let raw = to_canfd_frame(&f).unwrap();
+                    assert_eq!(raw.flags & CANFD_FDF, CANFD_FDF);
+                    assert_eq!(usize::from(raw.len), len);
+                    assert_eq!(from_canfd_frame(&raw).unwrap(), f, "{f:?}");
+                }
+            }
+        }
+        assert!(to_canfd_frame(&Frame::new(1, &[1]).unwrap()).is_none());
+        // A length no DLC has is refused, not cut.
+        let mut raw = to_canfd_frame(&Frame::new_fd(1, false, 0, &[0; 12]).unwrap()).unwrap();
+        raw.len = 10;
+        assert_eq!(from_canfd_frame(&raw), Err(FrameError::BadFdLength { len: 10 }));
+        // A classic frame as the kernel writes it into the first 16 bytes.
+        let c = Frame::new(0x10, &[7; 8]).unwrap().with_len8_dlc(13).unwrap();
+        let classic = to_can_frame(&c).unwrap();
+        // SAFETY: plain data; the classic frame's 16 bytes copied in.
+        let mut buf: libc::canfd_frame = unsafe { std::mem::zeroed() };
+        unsafe {
+            std::ptr::copy_nonoverlapping(
+                (&classic as *const libc::can_frame).cast::<u8>(),
+                (&mut buf as *mut libc::canfd_frame).cast::<u8>(),
+                libc::CAN_MTU,
+            )
+        };
+        assert_eq!(from_can_frame(&classic_of(&buf)).unwrap(), c);
     }
 
     #[test]

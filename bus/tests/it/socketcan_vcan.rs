@@ -200,3 +200,35 @@ fn an_interface_that_is_down_is_reported_as_down() {
         format!("interface {name} is down: bring it up with 'ip link set up {name}'")
     );
 }
+
+/// CAN FD on the interface: with MTU 72 (`ip link set vcan0 mtu 72`) FD
+/// frames of every FD length, with BRS and ESI, cross between two sockets
+/// unchanged beside classic ones; with MTU 16 sending one is an error that
+/// names the command that makes the interface FD-capable.
+#[test]
+#[ignore = "needs vcan0: run through the VM harness (tests/vm)"]
+fn fd_frames_cross_on_an_fd_interface_and_a_classic_one_says_how_to_enable_them() {
+    let _one_at_a_time = serial();
+    let (mut a, mut b) = two_sockets();
+    assert!(a.fd_frames(), "the kernel refused CAN_RAW_FD_FRAMES");
+    let mtu = std::fs::read_to_string(format!("/sys/class/net/{}/mtu", iface())).unwrap_or_default();
+    let fd = Frame::new_fd(0x123, false, srx_protocol::frame::FD_BRS, &[0x5A; 24]).unwrap();
+    if mtu.trim() != "72" {
+        let e = a.send(&fd).unwrap_err().to_string();
+        assert!(e.contains("mtu 72"), "{e}");
+        return;
+    }
+    let payload: Vec<u8> = (0..64).collect();
+    let mut frames = Vec::new();
+    for (i, len) in [0usize, 8, 12, 16, 20, 24, 32, 48, 64].into_iter().enumerate() {
+        let flags = (i % 4) as u8;
+        frames.push(Frame::new_fd(0x200 + i as u32, i % 2 == 1, flags, &payload[..len]).unwrap());
+        frames.push(Frame::new(0x300 + i as u32, &payload[..i % 9]).unwrap());
+    }
+    for f in &frames {
+        a.send(f).unwrap();
+    }
+    for f in &frames {
+        assert_eq!(&recv(&mut b).unwrap(), f);
+    }
+}
