@@ -32,6 +32,8 @@ extern crate std;
 
 pub mod codec;
 pub mod e2e;
+#[cfg(test)]
+mod fd_example;
 pub mod frame;
 pub mod messages;
 pub mod secoc;
