@@ -14,8 +14,8 @@
 //! - CAN FD: a message is FD ([`MessageDef::fd`]) when its `VFrameFormat`
 //!   attribute says `StandardCAN_FD` or `ExtendedCAN_FD` (the enum index 14
 //!   or 15 that Vector's tools and cantools write, or the name), or when it
-//!   is longer than 8 bytes; `CANFD_BRS` (enum `"0"`, `"1"`; Vector's default
-//!   1) gives its bit rate switch ([`MessageDef::brs`]). The `BO_` line's
+//!   is longer than 8 bytes; `CANFD_BRS` (enum `"0"`, `"1"`, by Vector's
+//!   default on) gives its bit rate switch ([`MessageDef::brs`]). The `BO_` line's
 //!   length is in bytes; [`MessageDef::dlc`] is the DLC code (9..=15 for
 //!   12..=64 bytes).
 

@@ -6,8 +6,11 @@
 //! tests here check that those types build the FD frames the DBC says and
 //! read back what they wrote.
 
-// The generator's whole output; the tests use part of it.
-#![allow(dead_code)]
+// The generator's whole output; the tests use part of it. As a private
+// module it is no exported API, so clippy also asks `to_frame` of these
+// `Copy` types to take `self` by value, which it does not for the public
+// `messages` (clippy's avoid-breaking-exported-api).
+#![allow(dead_code, clippy::wrong_self_convention)]
 
 use crate::messages::{DecodeError, EncodeError};
 
@@ -58,7 +61,7 @@ mod tests {
         }
         let n = NoBrs::new(655.35).unwrap().to_frame();
         assert_eq!((n.kind, n.len(), n.brs(), n.dlc()), (FrameKind::Fd, 12, false, 9));
-        assert!(NoBrs::FD && !NoBrs::BRS && FdSample::BRS);
+        const { assert!(NoBrs::FD && !NoBrs::BRS && FdSample::BRS) };
         // The classic message is still a classic frame.
         let c = Classic::new(7.0).unwrap().to_frame();
         assert_eq!((c.kind, c.len()), (FrameKind::Data, 4));
