@@ -75,8 +75,8 @@ fn generated_fd_example_matches_its_dbc() {
 fn the_generator_refuses_an_fd_message_of_no_fd_length() {
     let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fd_codegen.dbc"))
         .unwrap()
-        .replace("BO_ 129 NoBrs: 12 ARM", "BO_ 129 NoBrs: 11 ARM");
+        .replace("BO_ 129 NoBrs: 12 ARM", "BO_ 129 NoBrs: 14 ARM");
     let db = Database::parse(&text).unwrap_or_else(|e| panic!("{e}"));
-    let err = codegen::generate(&db).expect_err("11 bytes is no FD length");
+    let err = codegen::generate(&db).expect_err("14 bytes is no FD length");
     assert!(err.what.contains("no CAN FD length"), "{err}");
 }
