@@ -110,10 +110,15 @@ fn dbc_ids_beyond_29_bits_and_lengths_that_are_no_frame_are_refused_not_masked()
     let o = run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]);
     let note = String::from_utf8_lossy(&o.stderr);
     assert!(note.contains("has length 9 bytes, no CAN frame length"), "{note}");
-    // A CAN FD message is not counted as if it were 8 bytes long.
+    // A 64-byte message is a CAN FD one, counted as an FD frame, not as 8 bytes.
     let f = dbc(&d, "fd.dbc", &MSG.replace(": 8 ECU", ": 64 ECU"));
-    let err = one_error_line(&run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]));
-    assert!(err.contains("CAN FD"), "{err}");
+    let o = run(&["busload", "--dbc", f.to_str().unwrap(), "--bitrate", "500000"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("(FD)"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
 }
 
 #[test]
@@ -279,14 +284,13 @@ fn no_bad_input_makes_srxcan_panic_or_abort() {
     let link = d.join("link.mcap");
     std::fs::hard_link(log, &link).unwrap();
     let zero_dbc = dbc(&d, "empty.dbc", "");
-    let fd = dbc(&d, "fd.dbc", &MSG.replace(": 8 ECU", ": 12 ECU"));
     let neg = dbc(&d, "neg.dbc", &cycle_time("-2"));
     let cases: Vec<Vec<&str>> = vec![
         vec!["convert", log, link.to_str().unwrap()],
         vec!["busload", "--bitrate", "1000000", "--rate-hz", "1e308"],
         vec!["busload", "--bitrate", "1000000", "--rate-hz", "NaN"],
         vec!["busload", "--bitrate", "1000000", "--dbc", zero_dbc.to_str().unwrap()],
-        vec!["busload", "--bitrate", "1000000", "--dbc", fd.to_str().unwrap()],
+        vec!["busload", "--bitrate", "1000000", "--data-bitrate", "500000"],
         vec!["busload", "--bitrate", "1000000", "--dbc", neg.to_str().unwrap()],
         vec!["busload", "--bitrate", "1000000", "--dbc", "/dev/zero"],
         vec!["stats", log, "--bitrate", "0"],
