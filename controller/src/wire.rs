@@ -242,7 +242,7 @@ pub struct EcuStatus {
 }
 
 /// The `EcuStatus.FaultCode` values, by name.
-pub const FAULT_CODES: [(u8, &str); 10] = [
+pub const FAULT_CODES: [(u8, &str); 11] = [
     (0, "None"),
     (1, "CommandTimeout"),
     (2, "E2eError"),
@@ -253,6 +253,7 @@ pub const FAULT_CODES: [(u8, &str); 10] = [
     (7, "Internal"),
     (8, "PowerUp"),
     (9, "ControllerStop"),
+    (10, "BusOff"),
 ];
 
 /// The name of an `EcuStatus.FaultCode` value.

@@ -87,6 +87,8 @@ pub enum ControllerCmdAckFault {
     PowerUp,
     /// 9: "ControllerStop"
     ControllerStop,
+    /// 10: "BusOff"
+    BusOff,
     /// A raw value the table does not name.
     Other(u64),
 }
@@ -106,6 +108,7 @@ impl ControllerCmdAckFault {
             7 => Self::Internal,
             8 => Self::PowerUp,
             9 => Self::ControllerStop,
+            10 => Self::BusOff,
             r => Self::Other(r),
         }
     }
@@ -123,6 +126,7 @@ impl ControllerCmdAckFault {
             Self::Internal => 7,
             Self::PowerUp => 8,
             Self::ControllerStop => 9,
+            Self::BusOff => 10,
             Self::Other(r) => r,
         }
     }
@@ -139,6 +143,7 @@ impl ControllerCmdAckFault {
             Self::Internal => Some("Internal"),
             Self::PowerUp => Some("PowerUp"),
             Self::ControllerStop => Some("ControllerStop"),
+            Self::BusOff => Some("BusOff"),
             Self::Other(_) => None,
         }
     }
@@ -2186,6 +2191,8 @@ pub enum EcuStatusFaultCode {
     PowerUp,
     /// 9: "ControllerStop"
     ControllerStop,
+    /// 10: "BusOff"
+    BusOff,
     /// A raw value the table does not name.
     Other(u64),
 }
@@ -2205,6 +2212,7 @@ impl EcuStatusFaultCode {
             7 => Self::Internal,
             8 => Self::PowerUp,
             9 => Self::ControllerStop,
+            10 => Self::BusOff,
             r => Self::Other(r),
         }
     }
@@ -2222,6 +2230,7 @@ impl EcuStatusFaultCode {
             Self::Internal => 7,
             Self::PowerUp => 8,
             Self::ControllerStop => 9,
+            Self::BusOff => 10,
             Self::Other(r) => r,
         }
     }
@@ -2238,6 +2247,7 @@ impl EcuStatusFaultCode {
             Self::Internal => Some("Internal"),
             Self::PowerUp => Some("PowerUp"),
             Self::ControllerStop => Some("ControllerStop"),
+            Self::BusOff => Some("BusOff"),
             Self::Other(_) => None,
         }
     }

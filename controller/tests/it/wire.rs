@@ -203,3 +203,19 @@ fn signed_commands_carry_a_mac_for_their_freshness_and_keep_the_e2e_header() {
         controller_cmd(Command::Disable, 3, 0)
     );
 }
+
+#[test]
+fn every_fault_code_the_dbc_names_is_shown_by_its_dbc_name() {
+    use srx_driver::messages::EcuStatusFaultCode;
+    for raw in 0..16u8 {
+        let dbc = EcuStatusFaultCode::from_raw(u64::from(raw)).label();
+        match dbc {
+            Some(name) => {
+                assert_eq!(fault_code_name(raw), name, "FaultCode {raw}");
+                assert_eq!(fault_code_of(name), Some(raw), "--ack-fault {name}");
+            }
+            None => assert_eq!(fault_code_name(raw), "undefined", "FaultCode {raw}"),
+        }
+    }
+    assert_eq!(fault_code_name(10), "BusOff");
+}
