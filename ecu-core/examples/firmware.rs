@@ -15,7 +15,7 @@
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)]
 
 use embedded_can::{Frame as CanFrame, Id, StandardId};
-use srx_ecu_core::{Ecu, EcuConfig, Encoders, Frames};
+use srx_ecu_core::{BusState, Ecu, EcuConfig, Encoders, Frames};
 use srx_protocol::frame::{Frame, Timestamp};
 use srx_protocol::messages::EcuStatusState;
 
@@ -29,6 +29,9 @@ pub trait Hal {
     /// The hardware E-stop input (the STO chain has already cut the
     /// amplifiers in hardware when it reads pressed).
     fn estop_pressed(&mut self) -> bool;
+    /// The CAN controller's state (error active, passive, bus-off) from its
+    /// status register or error interrupt.
+    fn bus_state(&mut self) -> BusState;
     /// The amplifiers' enable (the software side of the STO line): off means
     /// no torque whatever `set_torque` said.
     fn set_amplifier_enable(&mut self, on: bool);
@@ -97,6 +100,9 @@ where
         // 2. The hardware E-stop input.
         let estop = self.hal.estop_pressed();
         self.ecu.set_estop_input(now, estop, &mut out);
+        //    The CAN controller's state: bus-off is a stop on the ECU's own.
+        let bus = self.hal.bus_state();
+        self.ecu.on_bus_state(now, bus, &mut out);
         // 3. Time passes on the ECU's clock with the encoders just read: the
         //    watchdog, the quick stop, the status schedule.
         let enc = self.hal.encoders();
@@ -135,7 +141,7 @@ where
 /// A mock board and bus: a scripted controller, a one-joint-pair arm, a clock.
 pub mod mock {
     use super::Hal;
-    use srx_ecu_core::Encoders;
+    use srx_ecu_core::{BusState, Encoders};
     use srx_protocol::frame::{Frame, Timestamp};
     use srx_protocol::messages::{
         ControllerCmd, ControllerCmdAckFault, ControllerCmdCommand, EcuStatus, Sync, TorqueCmd, TorqueCmdEnable,
@@ -201,6 +207,7 @@ pub mod mock {
         pub q: [f64; 2],
         pub qd: [f64; 2],
         pub estop: bool,
+        pub bus_off: bool,
         pub amplifier_on: bool,
         pub torque: [f64; 2],
         /// Joint inertias \[kg m^2\].
@@ -220,6 +227,7 @@ pub mod mock {
                 q: [0.1, 1.0],
                 qd: [0.0; 2],
                 estop: false,
+                bus_off: false,
                 amplifier_on: false,
                 torque: [0.0; 2],
                 inertia: [0.5, 0.2],
@@ -251,10 +259,14 @@ pub mod mock {
                 position: self.q,
                 velocity: self.qd,
                 velocity_valid: true,
+                position_valid: true,
             }
         }
         fn estop_pressed(&mut self) -> bool {
             self.estop
+        }
+        fn bus_state(&mut self) -> BusState {
+            if self.bus_off { BusState::Off } else { BusState::Active }
         }
         fn set_amplifier_enable(&mut self, on: bool) {
             self.amplifier_on = on;

@@ -63,7 +63,28 @@ pub struct EcuConfig {
     pub status_period_ns: u64,
     /// When a command's state change is reported.
     pub status_on_change: StatusOnChange,
+    /// The joint range per joint \[rad\]: an encoder position outside
+    /// `joint_min_rad..=joint_max_rad` while Enabled is a quick stop, Fault
+    /// JointLimit; Enable is refused outside it. Not NaN, min < max
+    /// (infinite for no limit).
+    pub joint_min_rad: [f64; 2],
+    /// The upper end of the joint range \[rad\] (`joint_min_rad`).
+    pub joint_max_rad: [f64; 2],
+    /// The fastest a joint can plausibly turn \[rad/s\]: an encoder velocity
+    /// beyond it (or a non-finite reading, or a reading the shell marks
+    /// missing) while Enabled or braking is a SensorFault. Finite, > 0.
+    pub encoder_speed_max_rad_s: f64,
+    /// E2E tolerance: while Enabled, more than this many command frames
+    /// (TorqueCmd, ControllerCmd) refused for their CRC, length or counter
+    /// within `e2e_window_ns` are a quick stop, Fault E2eError. 0..=15.
+    pub e2e_errors_max: u32,
+    /// The window of `e2e_errors_max` \[ns\]. > 0.
+    pub e2e_window_ns: u64,
 }
+
+/// The most command E2E errors [`EcuConfig::e2e_errors_max`] may tolerate
+/// (the ECU keeps the times of the last `e2e_errors_max + 1`).
+pub const E2E_ERRORS_MAX: u32 = 15;
 
 impl Default for EcuConfig {
     /// The SRX-4CH's numbers as the shipped experiments set them (1 ms
@@ -82,6 +103,11 @@ impl Default for EcuConfig {
             rest_qd_rad_s: 0.05,
             status_period_ns: 100_000_000,
             status_on_change: StatusOnChange::Immediate,
+            joint_min_rad: [-2.6, -2.5],
+            joint_max_rad: [2.6, 2.5],
+            encoder_speed_max_rad_s: 25.0,
+            e2e_errors_max: 5,
+            e2e_window_ns: 1_000_000_000,
         }
     }
 }
@@ -107,15 +133,31 @@ pub enum ConfigError {
         /// The field of [`EcuConfig`].
         field: &'static str,
     },
+    /// A value above what the ECU has room for.
+    #[error("{field} must be <= {max}")]
+    TooLarge {
+        /// The field of [`EcuConfig`].
+        field: &'static str,
+        /// The largest allowed value.
+        max: u32,
+    },
+    /// A range whose lower end is not below its upper end (or NaN).
+    #[error("{field}: the minimum must be below the maximum")]
+    EmptyRange {
+        /// The field of [`EcuConfig`].
+        field: &'static str,
+    },
 }
 
 impl ConfigError {
     /// The field of [`EcuConfig`] the error names.
     pub fn field(&self) -> &'static str {
         match self {
-            ConfigError::NotPositive { field } | ConfigError::NotFinite { field } | ConfigError::Negative { field } => {
-                field
-            }
+            ConfigError::NotPositive { field }
+            | ConfigError::NotFinite { field }
+            | ConfigError::Negative { field }
+            | ConfigError::TooLarge { field, .. }
+            | ConfigError::EmptyRange { field } => field,
         }
     }
 }
@@ -179,6 +221,20 @@ impl EcuConfig {
         nonzero("stop_max_ns", self.stop_max_ns)?;
         finite_positive("rest_qd_rad_s", self.rest_qd_rad_s)?;
         nonzero("status_period_ns", self.status_period_ns)?;
+        for (lo, hi) in self.joint_min_rad.iter().zip(self.joint_max_rad) {
+            // `!(lo < hi)` also refuses NaN at either end.
+            if !(*lo < hi) {
+                return Err(ConfigError::EmptyRange { field: "joint_min_rad" });
+            }
+        }
+        finite_positive("encoder_speed_max_rad_s", self.encoder_speed_max_rad_s)?;
+        if self.e2e_errors_max > E2E_ERRORS_MAX {
+            return Err(ConfigError::TooLarge {
+                field: "e2e_errors_max",
+                max: E2E_ERRORS_MAX,
+            });
+        }
+        nonzero("e2e_window_ns", self.e2e_window_ns)?;
         Ok(())
     }
 
@@ -200,7 +256,36 @@ mod tests {
     #[test]
     fn each_bad_value_is_refused_by_its_field_name() {
         let d = EcuConfig::default();
-        let cases: [(EcuConfig, &str); 12] = [
+        let cases: [(EcuConfig, &str); 16] = [
+            (
+                EcuConfig {
+                    joint_min_rad: [1.0, -1.0],
+                    joint_max_rad: [1.0, 1.0],
+                    ..d
+                },
+                "joint_min_rad",
+            ),
+            (
+                EcuConfig {
+                    joint_max_rad: [f64::NAN, 1.0],
+                    ..d
+                },
+                "joint_min_rad",
+            ),
+            (
+                EcuConfig {
+                    encoder_speed_max_rad_s: 0.0,
+                    ..d
+                },
+                "encoder_speed_max_rad_s",
+            ),
+            (
+                EcuConfig {
+                    e2e_errors_max: 16,
+                    ..d
+                },
+                "e2e_errors_max",
+            ),
             (EcuConfig { period_ns: 0, ..d }, "period_ns"),
             (
                 EcuConfig {

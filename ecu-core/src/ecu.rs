@@ -50,7 +50,7 @@
 //! saturation. It ends with torque off and the stop's final state once t >=
 //! T_stop and the arm is at rest, or after `stop_max_ns` at the latest.
 
-use crate::config::{ConfigError, EcuConfig, StatusOnChange, StopMode};
+use crate::config::{ConfigError, E2E_ERRORS_MAX, EcuConfig, StatusOnChange, StopMode};
 use srx_protocol::codec::SignalSpec;
 use srx_protocol::frame::{Frame, FrameKind, Timestamp};
 use srx_protocol::messages::{
@@ -100,6 +100,10 @@ pub struct Encoders {
     /// Whether `velocity` is an estimate at all (false before the estimator
     /// has two readings): the ECU judges the arm at rest only from a valid one.
     pub velocity_valid: bool,
+    /// Whether the encoders answered this read (false: no answer, a
+    /// checksum error from the encoder, a broken wire). While Enabled or
+    /// braking a missing reading is a SensorFault (torque off at once).
+    pub position_valid: bool,
 }
 
 impl Encoders {
@@ -109,8 +113,23 @@ impl Encoders {
             position,
             velocity: [0.0, 0.0],
             velocity_valid: true,
+            position_valid: true,
         }
     }
+}
+
+/// The CAN controller's state, as the shell (the board's HAL) reports it
+/// with [`Ecu::on_bus_state`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BusState {
+    /// Error active: taking part in bus traffic normally.
+    Active,
+    /// Error passive: still sending and receiving, with too many errors
+    /// counted (a warning; nothing changes).
+    Passive,
+    /// Bus-off: the controller has left the bus; no frame goes in or out
+    /// until it recovers. A stop and a latched Fault BusOff.
+    Off,
 }
 
 /// What a tick gives the shell.
@@ -181,6 +200,13 @@ pub struct Ecu {
     motion_status_at: Option<Timestamp>,
     /// AtRest as the last EcuStatus sent reported it.
     reported_rest: Option<bool>,
+    /// When the last command E2E errors while Enabled came (at most
+    /// `e2e_errors_max + 1` kept, oldest first).
+    e2e_errors: heapless::Deque<Timestamp, { E2E_ERRORS_MAX as usize + 1 }>,
+    /// The CAN controller's state as last reported.
+    bus_state: BusState,
+    /// Times the CAN controller went bus-off.
+    bus_offs: u32,
 }
 
 /// `a` clamped to +/- `m` (NaN stays NaN: it must fail to encode).
@@ -247,6 +273,9 @@ impl Ecu {
             motion_while_stopped: 0,
             motion_status_at: None,
             reported_rest: None,
+            e2e_errors: heapless::Deque::new(),
+            bus_state: BusState::Active,
+            bus_offs: 0,
         })
     }
 
@@ -328,6 +357,36 @@ impl Ecu {
         self.moving_while_stopped
     }
 
+    /// The CAN controller's state as the shell last reported it.
+    pub fn bus_state(&self) -> BusState {
+        self.bus_state
+    }
+
+    /// Times the CAN controller went bus-off (saturating).
+    pub fn bus_offs(&self) -> u32 {
+        self.bus_offs
+    }
+
+    /// Whether the encoders of the last tick can be trusted: a reading,
+    /// a valid velocity estimate, finite values, and no joint faster than
+    /// `encoder_speed_max_rad_s`.
+    pub fn encoders_plausible(&self) -> bool {
+        let e = &self.encoders;
+        e.position_valid
+            && e.velocity_valid
+            && e.position.iter().all(|v| v.is_finite())
+            && e.velocity.iter().all(|v| within(*v, self.cfg.encoder_speed_max_rad_s))
+    }
+
+    /// Whether every joint of the last tick's encoders is inside
+    /// `joint_min_rad..=joint_max_rad` (false for NaN).
+    pub fn within_joint_range(&self) -> bool {
+        let q = self.encoders.position;
+        q.iter()
+            .zip(self.cfg.joint_min_rad.iter().zip(self.cfg.joint_max_rad))
+            .all(|(q, (lo, hi))| *q >= *lo && *q <= hi)
+    }
+
     /// The ECU's judgement from its own encoders: a valid velocity estimate
     /// with every |qd_i| below `rest_qd_rad_s`.
     pub fn at_rest(&self) -> bool {
@@ -381,6 +440,7 @@ impl Ecu {
         self.set_time(now);
         self.encoders = *enc;
         self.boot(out);
+        self.check_encoders(out);
         if self.state == EcuStatusState::Enabled
             && self.now.0 >= self.last_valid.0.saturating_add(self.cfg.watchdog_ns())
         {
@@ -399,6 +459,87 @@ impl Ecu {
         self.slew();
         self.watch_motion(out);
         self.torque()
+    }
+
+    /// The encoders while the ECU drives the arm (Enabled or braking): an
+    /// implausible or missing reading is a SensorFault with the torque off
+    /// at once (braking on such encoders could accelerate the arm); a joint
+    /// outside its range while Enabled is a quick stop, Fault JointLimit.
+    fn check_encoders(&mut self, out: &mut Frames) {
+        if !matches!(self.state, EcuStatusState::Enabled | EcuStatusState::QuickStop) {
+            return;
+        }
+        if !self.encoders_plausible() {
+            self.torque_off_fault(EcuStatusFaultCode::SensorFault, out);
+        } else if self.state == EcuStatusState::Enabled && !self.within_joint_range() {
+            self.begin_stop(EcuStatusFaultCode::JointLimit, EcuStatusState::Fault);
+            self.send_status(out);
+        }
+    }
+
+    /// The CAN controller's state, as the board's HAL reports it (on a
+    /// change; repeating the same state changes nothing). Bus-off: the
+    /// commands can no longer arrive, so the ECU stops on its own: from
+    /// Enabled a quick stop ending in Fault BusOff; from Ready a latched
+    /// Fault BusOff at once; in a stop, Fault or Estop the first cause is
+    /// kept. Never an automatic return: after recovery (Active) the latch
+    /// stays until an acknowledged reset. The EcuStatus of the change goes
+    /// to `out` (the shell sends it once the controller is back on the bus).
+    /// Error-passive is a warning and changes nothing.
+    pub fn on_bus_state(&mut self, now: Timestamp, state: BusState, out: &mut Frames) {
+        self.set_time(now);
+        self.boot(out);
+        let was = self.bus_state;
+        self.bus_state = state;
+        if state != BusState::Off || was == BusState::Off {
+            return;
+        }
+        bump(&mut self.bus_offs);
+        match self.state {
+            EcuStatusState::Enabled => self.begin_stop(EcuStatusFaultCode::BusOff, EcuStatusState::Fault),
+            EcuStatusState::QuickStop | EcuStatusState::Estop => return,
+            _ => {
+                self.state = EcuStatusState::Fault;
+                if self.fault == EcuStatusFaultCode::None {
+                    self.fault = EcuStatusFaultCode::BusOff;
+                }
+                self.last_command = None;
+            }
+        }
+        self.send_status(out);
+    }
+
+    /// A command frame (TorqueCmd, ControllerCmd) refused for its length,
+    /// CRC or counter. While Enabled its time is kept; more than
+    /// `e2e_errors_max` within `e2e_window_ns` is a quick stop, Fault
+    /// E2eError. Outside Enabled nothing depends on the commands' flow.
+    fn e2e_error(&mut self, out: &mut Frames) {
+        if self.state != EcuStatusState::Enabled {
+            return;
+        }
+        let keep = self.cfg.e2e_errors_max as usize + 1;
+        while self.e2e_errors.len() >= keep || self.e2e_errors.is_full() {
+            if self.e2e_errors.pop_front().is_none() {
+                break;
+            }
+        }
+        let _ = self.e2e_errors.push_back(self.now);
+        let oldest = self.e2e_errors.front().copied();
+        if self.e2e_errors.len() >= keep
+            && oldest.is_some_and(|t| self.now.0.saturating_sub(t.0) <= self.cfg.e2e_window_ns)
+        {
+            self.begin_stop(EcuStatusFaultCode::E2eError, EcuStatusState::Fault);
+            self.report_change(out);
+        }
+    }
+
+    /// A change a received frame made: reported at once or with the next
+    /// Sync ([`StatusOnChange`]).
+    fn report_change(&mut self, out: &mut Frames) {
+        match self.cfg.status_on_change {
+            StatusOnChange::WithNextSync => self.status_pending = true,
+            StatusOnChange::Immediate => self.send_status(out),
+        }
     }
 
     /// Motion while the torque is off: counted and reported at once (an
@@ -436,11 +577,12 @@ impl Ecu {
         }
         match messages::decode(frame.id, frame.data()) {
             Ok(Message::Sync(s)) => self.on_sync(s.cycle_raw(), out),
-            Ok(Message::TorqueCmd(c)) => self.on_torque(&c),
+            Ok(Message::TorqueCmd(c)) => self.on_torque(&c, out),
             Ok(Message::ControllerCmd(c)) => self.on_command(&c, out),
             // A command of the wrong length is a broken command: an E2E failure.
             Err(_) if frame.id == TorqueCmd::ID || frame.id == ControllerCmd::ID => {
-                bump(&mut self.counters.rejected_crc)
+                bump(&mut self.counters.rejected_crc);
+                self.e2e_error(out);
             }
             _ => {}
         }
@@ -454,7 +596,7 @@ impl Ecu {
         self.set_time(now);
         self.boot(out);
         bump(&mut self.counters.encode_errors);
-        self.enter_internal_fault(out);
+        self.torque_off_fault(EcuStatusFaultCode::Internal, out);
     }
 
     /// The board's hardware E-stop input, read on every pass of the main
@@ -481,6 +623,7 @@ impl Ecu {
         if self.fault == EcuStatusFaultCode::None {
             self.fault = EcuStatusFaultCode::EmergencyStop;
         }
+        self.last_command = None;
         self.send_status(out);
     }
 
@@ -566,6 +709,8 @@ impl Ecu {
     /// (state QuickStop); coast: torque off at once. The caller sends the status.
     fn begin_stop(&mut self, code: EcuStatusFaultCode, then: EcuStatusState) {
         self.zero_torque();
+        // A new session: the command after a stop is judged, never a repeat.
+        self.last_command = None;
         if self.fault == EcuStatusFaultCode::None {
             self.fault = code;
         }
@@ -587,6 +732,7 @@ impl Ecu {
 
     /// Torque off (STO) and the final state of a stop. The caller sends the status.
     fn end_stop(&mut self, then: EcuStatusState) {
+        self.last_command = None;
         self.held = true;
         self.braking = None;
         self.zero_torque();
@@ -631,20 +777,22 @@ impl Ecu {
                 Ok(f) => self.push(out, f),
                 Err(_) => {
                     bump(&mut self.counters.encode_errors);
-                    self.enter_internal_fault(out);
+                    self.torque_off_fault(EcuStatusFaultCode::Internal, out);
                 }
             }
         }
     }
 
-    fn on_torque(&mut self, c: &TorqueCmd) {
+    fn on_torque(&mut self, c: &TorqueCmd, out: &mut Frames) {
         if !c.crc_ok() {
             bump(&mut self.counters.rejected_crc);
+            self.e2e_error(out);
             return;
         }
         let Some(k) = self.cycle else {
             // No cycle yet: nothing this command can answer.
             bump(&mut self.counters.rejected_counter);
+            self.e2e_error(out);
             return;
         };
         if let Some((a, _)) = &self.auth {
@@ -657,6 +805,7 @@ impl Ecu {
         }
         if c.alive_counter_raw() != k % 16 || self.accepted_this_cycle {
             bump(&mut self.counters.rejected_counter);
+            self.e2e_error(out);
             return;
         }
         let on = c.enable() == TorqueCmdEnable::On;
@@ -669,6 +818,11 @@ impl Ecu {
         let limit = self.cfg.command_limit_nm;
         if on && (!within(tau[0], limit[0]) || !within(tau[1], limit[1])) {
             bump(&mut self.counters.rejected_limit);
+            // Only an Enabled ECU gets here with Enable = On: a controller
+            // asking beyond the drive's limit is broken (a law gone unstable,
+            // a unit error); the ECU stops rather than drive on with it.
+            self.begin_stop(EcuStatusFaultCode::TorqueLimit, EcuStatusState::Fault);
+            self.report_change(out);
             return;
         }
         self.accepted_this_cycle = true;
@@ -683,6 +837,7 @@ impl Ecu {
         let keyed = self.auth.is_some();
         if !c.crc_ok() || (!keyed && c.mac_raw() != 0) {
             bump(&mut self.counters.rejected_crc);
+            self.e2e_error(out);
             return;
         }
         let seq = c.sequence_raw();
@@ -698,6 +853,7 @@ impl Ecu {
         }
         if c.alive_counter_raw() != seq % 16 {
             bump(&mut self.counters.rejected_counter);
+            self.e2e_error(out);
             return;
         }
         if let (Some((_, window)), Some(f)) = (self.auth.as_mut(), counter)
@@ -721,7 +877,12 @@ impl Ecu {
         let enabled = self.state == EcuStatusState::Enabled;
         match cmd {
             ControllerCmdCommand::Enable => {
-                if self.state == EcuStatusState::Ready && self.at_rest() {
+                if self.state == EcuStatusState::Ready
+                    && self.at_rest()
+                    && self.encoders_plausible()
+                    && self.within_joint_range()
+                {
+                    self.e2e_errors.clear();
                     self.state = EcuStatusState::Enabled;
                     self.held = false;
                     self.zero_torque();
@@ -787,16 +948,15 @@ impl Ecu {
             self.last_command = Some(key);
         }
         if (self.state, self.fault) != before {
-            match self.cfg.status_on_change {
-                StatusOnChange::WithNextSync => self.status_pending = true,
-                StatusOnChange::Immediate => self.send_status(out),
-            }
+            self.report_change(out);
         }
     }
 
-    /// A sample that cannot be encoded: the ECU cannot trust itself. Torque
-    /// off at once (also in a quick stop), Fault Internal (the first cause kept).
-    fn enter_internal_fault(&mut self, out: &mut Frames) {
+    /// A fault where the ECU cannot trust itself (Internal: a sample that
+    /// cannot be encoded) or its encoders (SensorFault): torque off at once,
+    /// also in a quick stop, since braking needs both. Fault `code` (the
+    /// first cause kept), or the Estop a stop was to end in.
+    fn torque_off_fault(&mut self, code: EcuStatusFaultCode, out: &mut Frames) {
         if matches!(self.state, EcuStatusState::Enabled | EcuStatusState::QuickStop) {
             self.held = true;
         }
@@ -805,9 +965,10 @@ impl Ecu {
         if self.state != EcuStatusState::Estop {
             self.state = then.unwrap_or(EcuStatusState::Fault);
             if self.fault == EcuStatusFaultCode::None {
-                self.fault = EcuStatusFaultCode::Internal;
+                self.fault = code;
             }
         }
+        self.last_command = None;
         self.send_status(out);
     }
 
@@ -971,11 +1132,179 @@ mod tests {
         b.torque([2.0, 2.0]);
         assert_eq!(b.ecu.counters().rejected_counter, 1);
         assert_eq!(b.tick(), [1.0, 1.0]);
-        // Beyond the command limit: refused, the torque held stays.
+        // Beyond the command limit: refused, counted, and a stop (TorqueLimit).
         b.sync();
         b.torque([101.0, 0.0]);
         assert_eq!(b.ecu.counters().rejected_limit, 1);
-        assert_eq!(b.tick(), [1.0, 1.0]);
+        assert_eq!(
+            (b.ecu.state(), b.ecu.fault()),
+            (EcuStatusState::QuickStop, EcuStatusFaultCode::TorqueLimit)
+        );
+        assert_eq!(b.tick(), [0.0, 0.0], "at rest the stop ends at once: torque off");
+        assert_eq!(b.ecu.state(), EcuStatusState::Fault);
+    }
+
+    #[test]
+    fn more_bad_commands_than_the_tolerance_within_the_window_stop_with_e2e_error() {
+        let mut b = Bench::enabled(EcuConfig::default());
+        let mut bad = TorqueCmd::new(TorqueCmdEnable::On, 1.0, 0.0)
+            .unwrap()
+            .sealed(b.k)
+            .to_frame();
+        bad.data_mut()[0] ^= 0x5A;
+        // Five tolerated (each counted; the watchdog bounds the torque held).
+        for _ in 0..5 {
+            b.torque([0.0, 0.0]);
+            b.frame(&bad);
+            b.sync();
+        }
+        assert_eq!(b.ecu.state(), EcuStatusState::Enabled);
+        assert_eq!(b.ecu.counters().rejected_crc, 5);
+        // A ControllerCmd with a wrong AliveCounter is an E2E error as well: the sixth.
+        let c = ControllerCmd::new(ControllerCmdCommand::None, 40.0, ControllerCmdAckFault::None)
+            .unwrap()
+            .sealed(41)
+            .to_frame();
+        b.frame(&c);
+        assert_eq!(
+            (b.ecu.state(), b.ecu.fault()),
+            (EcuStatusState::QuickStop, EcuStatusFaultCode::E2eError)
+        );
+        assert_eq!(b.last_status().fault_code(), EcuStatusFaultCode::E2eError);
+        // Spread out beyond the window, any number is tolerated.
+        let mut b = Bench::enabled(EcuConfig::default());
+        for _ in 0..12 {
+            b.frame(&bad);
+            for _ in 0..250 {
+                b.sync();
+                b.torque([0.0, 0.0]);
+            }
+        }
+        assert_eq!(b.ecu.state(), EcuStatusState::Enabled, "{:?}", b.ecu.fault());
+        assert_eq!(b.ecu.counters().rejected_crc, 12);
+    }
+
+    #[test]
+    fn a_joint_outside_its_range_while_enabled_brakes_to_joint_limit_and_is_no_place_to_enable() {
+        let mut b = Bench::enabled(EcuConfig::default());
+        b.torque([1.0, 0.0]);
+        b.enc.position = [2.61, 1.0];
+        b.enc.velocity = [0.5, 0.0];
+        b.now += MS / 10;
+        b.tick();
+        assert_eq!(
+            (b.ecu.state(), b.ecu.fault()),
+            (EcuStatusState::QuickStop, EcuStatusFaultCode::JointLimit)
+        );
+        b.now += 10 * MS;
+        let tau = b.tick();
+        assert!(tau[0] < 0.0, "braking the joint that ran out: {tau:?}");
+        b.enc.velocity = [0.0, 0.0];
+        b.now += 100 * MS;
+        b.tick();
+        assert_eq!(b.ecu.state(), EcuStatusState::Fault);
+        b.command(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::JointLimit);
+        assert_eq!(b.ecu.state(), EcuStatusState::Ready, "reset at rest, outside the range");
+        b.command(ControllerCmdCommand::Enable, EcuStatusFaultCode::None);
+        assert_eq!(b.ecu.state(), EcuStatusState::Ready, "no Enable outside the range");
+        assert_eq!(b.ecu.counters().rejected_state, 1);
+    }
+
+    #[test]
+    fn missing_or_implausible_encoders_while_driving_turn_the_torque_off_at_once_as_sensor_fault() {
+        for broken in [
+            Encoders {
+                position_valid: false,
+                ..Encoders::at_rest([0.0, 1.0])
+            },
+            Encoders {
+                velocity: [f64::NAN, 0.0],
+                ..Encoders::at_rest([0.0, 1.0])
+            },
+            Encoders {
+                velocity: [0.0, 40.0],
+                ..Encoders::at_rest([0.0, 1.0])
+            },
+        ] {
+            let mut b = Bench::enabled(EcuConfig::default());
+            b.torque([5.0, 0.0]);
+            assert_eq!(b.tick(), [5.0, 0.0]);
+            b.enc = broken;
+            b.now += MS / 10;
+            assert_eq!(b.tick(), [0.0, 0.0], "{broken:?}: torque off at once, no braking");
+            assert_eq!(
+                (b.ecu.state(), b.ecu.fault()),
+                (EcuStatusState::Fault, EcuStatusFaultCode::SensorFault),
+                "{broken:?}"
+            );
+            assert!(b.ecu.dynamic_brake(), "held by the dynamic brake");
+        }
+        // During a quick stop too, the first cause kept.
+        let mut b = Bench::enabled(EcuConfig::default());
+        b.enc.velocity = [2.0, 0.0];
+        b.command(ControllerCmdCommand::QuickStop, EcuStatusFaultCode::None);
+        b.enc.position_valid = false;
+        b.now += MS;
+        assert_eq!(b.tick(), [0.0, 0.0]);
+        assert_eq!(
+            (b.ecu.state(), b.ecu.fault()),
+            (EcuStatusState::Fault, EcuStatusFaultCode::ControllerStop)
+        );
+    }
+
+    #[test]
+    fn bus_off_stops_on_the_ecus_own_clock_and_latches_until_an_acknowledged_reset() {
+        let mut b = Bench::enabled(EcuConfig::default());
+        b.torque([1.0, 0.0]);
+        b.enc.velocity = [2.0, 0.0];
+        let mut out = Frames::new();
+        b.ecu.on_bus_state(Timestamp(b.now), BusState::Off, &mut out);
+        assert_eq!(
+            (b.ecu.state(), b.ecu.fault()),
+            (EcuStatusState::QuickStop, EcuStatusFaultCode::BusOff)
+        );
+        assert_eq!(b.ecu.bus_offs(), 1);
+        // No frame arrives; the ECU's clock alone ends the stop in torque off.
+        b.enc.velocity = [0.0, 0.0];
+        for _ in 0..101 {
+            b.now += MS;
+            b.tick();
+        }
+        assert_eq!((b.ecu.state(), b.tick()), (EcuStatusState::Fault, [0.0, 0.0]));
+        // Recovery does not re-enable; the latch needs the acknowledged reset.
+        b.ecu.on_bus_state(Timestamp(b.now), BusState::Active, &mut out);
+        assert_eq!(b.ecu.state(), EcuStatusState::Fault);
+        b.command(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::BusOff);
+        assert_eq!(b.ecu.state(), EcuStatusState::Ready);
+        // Bus-off in Ready latches at once; error-passive changes nothing.
+        b.ecu.on_bus_state(Timestamp(b.now), BusState::Passive, &mut out);
+        assert_eq!(b.ecu.state(), EcuStatusState::Ready);
+        b.ecu.on_bus_state(Timestamp(b.now), BusState::Off, &mut out);
+        assert_eq!(
+            (b.ecu.state(), b.ecu.fault()),
+            (EcuStatusState::Fault, EcuStatusFaultCode::BusOff)
+        );
+    }
+
+    #[test]
+    fn a_state_change_the_ecu_makes_itself_starts_a_new_session_for_the_repeat_rule() {
+        // A run resets the power-up latch with Sequence 1 and ends; the arm
+        // is then stopped by the E-stop; the next run's ResetFaults again
+        // has Sequence 1: not a repeat, a new request.
+        let mut b = Bench::new(EcuConfig::default());
+        b.sync();
+        b.command(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::PowerUp);
+        assert_eq!(b.ecu.state(), EcuStatusState::Ready);
+        let mut out = Frames::new();
+        b.ecu.set_estop_input(Timestamp(b.now), true, &mut out);
+        b.ecu.set_estop_input(Timestamp(b.now), false, &mut out);
+        b.seq = 0;
+        b.command(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::EmergencyStop);
+        assert_eq!(b.ecu.state(), EcuStatusState::Ready, "judged, not dropped");
+        // Within a session a duplicate is still dropped, not refused.
+        b.seq = 0;
+        b.command(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::EmergencyStop);
+        assert_eq!(b.ecu.counters().rejected_state, 0);
     }
 
     #[test]

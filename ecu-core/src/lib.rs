@@ -52,5 +52,5 @@ extern crate std;
 pub mod config;
 pub mod ecu;
 
-pub use config::{ConfigError, EcuConfig, StatusOnChange, StopMode};
-pub use ecu::{Counters, Ecu, Encoders, Frames, MAX_FRAMES, Output};
+pub use config::{ConfigError, E2E_ERRORS_MAX, EcuConfig, StatusOnChange, StopMode};
+pub use ecu::{BusState, Counters, Ecu, Encoders, Frames, MAX_FRAMES, Output};

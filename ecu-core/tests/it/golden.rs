@@ -232,10 +232,6 @@ fn generate() -> String {
         s.note("late (made for the previous cycle): refused (RejectedCounter)");
         let late = s.torque_frame(s.k - 1, TorqueCmdEnable::On, [3.0, 3.0]);
         s.rx(&late);
-        s.note("beyond the command limit: refused (RejectedLimit), the torque held stays");
-        s.torque([101.0, 0.0]);
-        s.tick();
-        s.period();
         s.note("a wrong CRC and a wrong length: refused (RejectedCrc)");
         let f = bus::bad_crc(&s.torque_frame(s.k, TorqueCmdEnable::On, [4.0, 4.0]));
         s.rx(&f);
@@ -245,7 +241,12 @@ fn generate() -> String {
         let off = s.torque_frame(s.k, TorqueCmdEnable::Off, [0.0, 0.0]);
         s.rx(&off);
         s.tick();
-        s.note("Disable: Ready, torque off; a TorqueCmd with Enable On is now refused (RejectedState)");
+        s.period();
+        s.note("beyond the command limit: refused (RejectedLimit) and a stop: QuickStop TorqueLimit, at rest Fault at once");
+        s.torque([101.0, 0.0]);
+        s.tick();
+        s.period();
+        s.note("Disable in Fault: ignored; a TorqueCmd with Enable On is refused (RejectedState)");
         s.command(Cmd::Disable, Code::None);
         s.period();
         s.torque([1.0, 0.0]);

@@ -17,7 +17,8 @@
 //! limit, Enable Off), a Sync (or none: Syncs stop whenever the model chooses
 //! other actions), the arm starting or stopping, an encoder fault, the
 //! hardware E-stop pressed or released (its input read into the core after
-//! every action, as the firmware's loop does), and the
+//! every action, as the firmware's loop does), the CAN controller going
+//! bus-off and back (no frame arrives while it is off), and the
 //! passage of time in four steps (less than a period, a period, the watchdog
 //! timeout, the stop time), each followed by the ECU's tick.
 //!
@@ -73,6 +74,11 @@ pub enum Mutant {
     NoHoldInFault,
     /// A view that never reports motion while stopped.
     MotionUnreported,
+    /// A shell that does not tell the core of a bus-off (the old simulator's).
+    IgnoresBusOff,
+    /// A shell whose ECU clock moves only with Syncs (the old lockstep
+    /// simulator's): when they stop, time stands still for the watchdog.
+    ClockFromSyncs,
 }
 
 /// What the ECU showed at one state: what the properties compare.
@@ -121,6 +127,8 @@ pub enum Act {
     ToggleSensor,
     /// The hardware E-stop is pressed (or released).
     ToggleEstop,
+    /// The CAN controller goes bus-off (or recovers): while off, no frame arrives.
+    ToggleBusOff,
     /// Time passes by this many ns, then a tick.
     Wait(u64),
 }
@@ -164,6 +172,8 @@ pub struct Sys {
     sensor_ok: bool,
     /// The hardware E-stop input is pressed.
     estop: bool,
+    /// The CAN controller is bus-off.
+    bus_off: bool,
     // Ghosts for the properties.
     prev: Seen,
     cur: Seen,
@@ -241,6 +251,7 @@ impl EcuModel {
             position: [0.1, 1.0],
             velocity: if s.moving { [1.0, -0.5] } else { [0.0, 0.0] },
             velocity_valid: s.sensor_ok,
+            position_valid: true,
         }
     }
 
@@ -291,7 +302,12 @@ impl EcuModel {
 
     fn tick(&self, s: &mut Sys) {
         let enc = self.encoders(s);
-        s.ecu.tick(Timestamp(s.now), &enc);
+        let now = if self.mutant == Mutant::ClockFromSyncs {
+            s.ecu.now()
+        } else {
+            Timestamp(s.now)
+        };
+        s.ecu.tick(now, &enc);
     }
 
     /// A state from power-up, driven by `acts` (the starting states below).
@@ -306,6 +322,7 @@ impl EcuModel {
             moving: false,
             sensor_ok: true,
             estop: false,
+            bus_off: false,
             prev: Seen {
                 state: St::Init,
                 fault: Code::None,
@@ -412,6 +429,7 @@ impl Model for EcuModel {
             Act::ToggleMotion,
             Act::ToggleSensor,
             Act::ToggleEstop,
+            Act::ToggleBusOff,
             Act::Wait(MS * 4 / 10),
             Act::Wait(MS),
             Act::Wait(3 * MS),
@@ -432,6 +450,14 @@ impl Model for EcuModel {
         let was_enabled = s.ecu.state() == St::Enabled;
         let at_rest = !s.moving && s.sensor_ok;
         let mut sent_command = None;
+        let frame_act = !matches!(
+            act,
+            Act::ToggleMotion | Act::ToggleSensor | Act::ToggleEstop | Act::ToggleBusOff | Act::Wait(_)
+        );
+        if s.bus_off && frame_act {
+            // Bus-off: no frame reaches the ECU.
+            return None;
+        }
         match act {
             Act::Command(c) => {
                 n.seq += 1;
@@ -509,7 +535,9 @@ impl Model for EcuModel {
                 self.feed(&mut n, &f);
             }
             Act::TorqueOverLimit => {
-                n.inert = true;
+                // Refused outside Enabled or after the cycle's command; in
+                // Enabled it is a stop (TorqueLimit).
+                n.inert = !was_enabled || s.answered;
                 self.feed(&mut n, &bus::torque(a, s.k, TorqueCmdEnable::On, [150.0, 0.0]));
             }
             Act::Sync => {
@@ -535,6 +563,18 @@ impl Model for EcuModel {
                 self.tick(&mut n);
             }
             Act::ToggleEstop => n.estop = !s.estop,
+            Act::ToggleBusOff => {
+                n.bus_off = !s.bus_off;
+                if self.mutant != Mutant::IgnoresBusOff {
+                    let state = if n.bus_off {
+                        srx_ecu_core::BusState::Off
+                    } else {
+                        srx_ecu_core::BusState::Active
+                    };
+                    let mut out = Frames::new();
+                    n.ecu.on_bus_state(Timestamp(n.now), state, &mut out);
+                }
+            }
             Act::Wait(dt) => {
                 n.now += dt;
                 if self.mutant != Mutant::WatchdogOnBusTime {
@@ -556,6 +596,10 @@ impl Model for EcuModel {
         // A ControllerCmd that no check refused is the one a repeat repeats.
         if let Some(f) = sent_command {
             n.last_taken = (refused_none && !saturated).then_some(f);
+        } else if (n.ecu.state(), n.ecu.fault()) != (s.ecu.state(), s.ecu.fault()) {
+            // A change the ECU made itself starts a new session: the frame
+            // taken before it is judged again, no longer a repeat.
+            n.last_taken = None;
         }
         // A TorqueCmd that no check refused answers the cycle; while
         // Enabled it also feeds the watchdog.
@@ -644,6 +688,16 @@ impl Model for EcuModel {
                 let moving = s.moving && s.sensor_ok;
                 !(ticked && moving && s.cur.brake) || s.cur.moving_stopped
             }),
+            Property::always("bus-off stops the drive and latches", |_, s: &Sys| {
+                // While the commands cannot arrive, never Enabled; a bus-off
+                // from Ready or Enabled is latched with its code.
+                let went_off = s.last == Some(Act::ToggleBusOff) && s.bus_off;
+                let from_ready_or_enabled = matches!(s.prev.state, St::Ready | St::Enabled);
+                let latched_here = !went_off
+                    || !from_ready_or_enabled
+                    || (matches!(s.cur.state, St::QuickStop | St::Fault) && s.cur.fault == Code::BusOff);
+                !(s.bus_off && s.cur.state == St::Enabled) && latched_here
+            }),
             Property::always("the counters never wrap", |_, s: &Sys| {
                 let (now, before) = (counter_list(&s.cur.counters), counter_list(&s.prev.counters));
                 now.iter().zip(before).all(|(n, b)| *n >= b) && s.cur.motion_count >= s.prev.motion_count
@@ -700,7 +754,9 @@ fn depth() -> usize {
 }
 
 /// The invariant each mutant breaks.
-const BROKEN_BY: [(Mutant, &str); 11] = [
+const BROKEN_BY: [(Mutant, &str); 13] = [
+    (Mutant::IgnoresBusOff, "bus-off stops the drive and latches"),
+    (Mutant::ClockFromSyncs, "no torque beyond the watchdog timeout"),
     (
         Mutant::HoldTorqueInReady,
         "torque only while Enabled or braking, bounded",
