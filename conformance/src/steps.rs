@@ -187,7 +187,7 @@ pub const STEPS: &[Step] = &[
     },
     Step {
         name: "torque-cmd-rejections",
-        title: "TorqueCmd checks in the contract's order: length/CRC, counter, state, limit, each counted",
+        title: "TorqueCmd checks in the contract's order: length/CRC, counter, state, limit, each counted; over the limit while Enabled -> Fault/TorqueLimit",
         contract: "TorqueCmd in each state; Limits the drive enforces",
         motion: false,
         retry: true,
@@ -1085,22 +1085,33 @@ fn torque_cmd_rejections(m: &mut Master<'_>) -> StepResult {
             },
             wrong_cycle,
         ),
-        (
-            "Tau2 = 81.9 N m, over any command limit",
-            TorqueProbe::on([0.0, OVER_LIMIT_NM]),
-            LIMIT,
-        ),
     ];
     for (what, p, want) in enabled {
         torque_probe(m, p, State::Enabled, want, what, &mut before)?;
     }
+    // Over the limit while Enabled: refused, counted, and a stop (TorqueLimit).
+    let what = "a TorqueCmd with Tau2 = 81.9 N m (over any command limit) while Enabled";
+    m.probe_next_cycle(TorqueProbe::on([0.0, OVER_LIMIT_NM]));
+    let mk = m.mark();
+    m.run_cycles(1)?;
+    let st = expect_state(m, &mk, State::Fault, what)?;
+    if st.fault != Code::TorqueLimit || st.torque_active {
+        return Err(fail(
+            format!("Fault/TorqueLimit, TorqueActive off after {what}"),
+            format!("{st}"),
+        ));
+    }
+    expect_delta(&before, &st, rise(LIMIT), what)?;
+    expect_zero_echo(m, &mk, &format!("after {what}: never applied"))?;
+    let mk = m.command(Cmd::ResetFaults, Code::TorqueLimit)?;
+    expect_state(m, &mk, State::Ready, "ResetFaults acknowledging TorqueLimit at rest")?;
     let w = if keyed {
         "RejectedAuth (signed for its own cycle)"
     } else {
         "RejectedCounter"
     };
     Ok(format!(
-        "in Ready: Enable = On -> RejectedState; bad CRC + wrong counter -> RejectedCrc; wrong counter + Enable = On -> {w}; over the limit + Enable = On -> RejectedState; in Enabled: 6 bytes, bad CRC -> RejectedCrc; the previous cycle's counter, a second command in a cycle -> {w}; Tau2 = 81.9 N m -> RejectedLimit; +1 each, no state change, none applied"
+        "in Ready: Enable = On -> RejectedState; bad CRC + wrong counter -> RejectedCrc; wrong counter + Enable = On -> {w}; over the limit + Enable = On -> RejectedState; in Enabled: 6 bytes, bad CRC -> RejectedCrc; the previous cycle's counter, a second command in a cycle -> {w}; +1 each, no state change, none applied (4 E2E errors, within the ECU's tolerance); Tau2 = 81.9 N m -> RejectedLimit +1 and a stop: Fault/TorqueLimit, reset with its ack"
     ))
 }
 

@@ -43,6 +43,13 @@ pub use srx_ecu_core::Counters;
 /// Period of the cyclic EcuStatus frame \[s\].
 pub const STATUS_PERIOD_S: f64 = 0.1;
 
+/// Lockstep: Syncs absent this long (bus time) while the ECU drives the arm
+/// (Enabled or braking) hand the physics to the bus clock, so the watchdog
+/// and the quick stop run without them \[s\]. Above the controller's 200 ms
+/// wait for a lockstep cycle's samples, so a slow but live controller never
+/// trips it.
+pub const LOCKSTEP_STALL_S: f64 = 0.5;
+
 /// How the ECU's physics keeps time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PhysicsClock {
@@ -99,8 +106,23 @@ pub fn ecu_config(cfg: &SimConfig, mode: PhysicsClock) -> EcuConfig {
             PhysicsClock::Lockstep => StatusOnChange::WithNextSync,
             PhysicsClock::Realtime => StatusOnChange::Immediate,
         },
+        // The end stops are a spring the arm presses into: the ECU's joint
+        // range (JointLimit) is 0.1 rad past them, an arm through its stop.
+        joint_min_rad: [
+            p.q_min_rad[0] - JOINT_LIMIT_MARGIN_RAD,
+            p.q_min_rad[1] - JOINT_LIMIT_MARGIN_RAD,
+        ],
+        joint_max_rad: [
+            p.q_max_rad[0] + JOINT_LIMIT_MARGIN_RAD,
+            p.q_max_rad[1] + JOINT_LIMIT_MARGIN_RAD,
+        ],
+        // Encoder plausibility and the E2E tolerance: the core's defaults.
+        ..EcuConfig::default()
     }
 }
+
+/// How far past the end stops the simulated ECU's joint range reaches \[rad\].
+pub const JOINT_LIMIT_MARGIN_RAD: f64 = 0.1;
 
 /// The internal step in whole nanoseconds, and the steps per period.
 fn step_ns(cfg: &SimConfig) -> (u64, u64) {
@@ -126,6 +148,11 @@ pub struct SimEcu {
     /// The dynamic brake's damping and bound per joint (`[plant] hold_*`).
     hold_damping: Vec2,
     hold_max: Vec2,
+    /// Lockstep: the bus time of the last Sync received.
+    last_sync_at: Option<Timestamp>,
+    /// Lockstep, Syncs stopped: since when (bus time) and from which step
+    /// the physics follows the bus clock.
+    stalled: Option<(Timestamp, u64)>,
 }
 
 impl SimEcu {
@@ -157,6 +184,8 @@ impl SimEcu {
                 cfg.plant.hold_damping_nms_per_rad[1],
             ),
             hold_max: Vec2::new(cfg.plant.hold_torque_max_nm[0], cfg.plant.hold_torque_max_nm[1]),
+            last_sync_at: None,
+            stalled: None,
         }
     }
 
@@ -246,6 +275,7 @@ impl SimEcu {
             // since before the first Sync, so its estimate starts at the
             // arm's initial velocity (`World::new`), not at zero.
             velocity_valid: true,
+            position_valid: true,
         }
     }
 
@@ -305,6 +335,8 @@ impl SimEcu {
             _ => None,
         };
         if let Some(k) = sync {
+            self.last_sync_at = Some(frame.t);
+            self.stalled = None;
             let (k0, _) = *self.epoch.get_or_insert((k, frame.t));
             let new = k >= k0 && self.core.cycle().is_none_or(|c| k > c);
             if new && self.mode == PhysicsClock::Lockstep {
@@ -325,14 +357,53 @@ impl SimEcu {
     }
 
     /// Let time pass to `now` (bus time) without a frame. In realtime mode the
-    /// physics, the watchdog, a quick stop and the status schedule follow; in
-    /// lockstep mode time moves only with Sync and this does nothing.
+    /// physics, the watchdog, a quick stop and the status schedule follow. In
+    /// lockstep mode time moves only with Sync, unless Syncs have stopped for
+    /// [`LOCKSTEP_STALL_S`] while the ECU drives the arm: then the physics
+    /// follows the bus clock from there until the next Sync, so that the
+    /// watchdog fires and the quick stop ends in torque off without any frame.
     pub fn poll(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {
         if self.mode == PhysicsClock::Lockstep {
+            self.poll_lockstep(now, out);
             return;
         }
         self.advance_realtime(now, out);
         self.tick(now, out);
+    }
+
+    fn poll_lockstep(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {
+        let Some(last) = self.last_sync_at else {
+            return;
+        };
+        if self.stalled.is_none() {
+            let driving = matches!(self.core.state(), EcuStatusState::Enabled | EcuStatusState::QuickStop);
+            let stall_ns = (LOCKSTEP_STALL_S * 1e9) as u64;
+            if !driving || now.0 < last.0.saturating_add(stall_ns) {
+                return;
+            }
+            self.stalled = Some((now, self.world.steps()));
+        }
+        if let Some((t0, s0)) = self.stalled {
+            let secs = now.0.saturating_sub(t0.0) as f64 * 1e-9;
+            let target = s0.saturating_add((secs / self.world.dt()).floor() as u64);
+            self.advance_to_step(target, out);
+            let t = self.step_time();
+            self.tick(t, out);
+        }
+    }
+
+    /// Whether the lockstep physics follows the bus clock because Syncs stopped.
+    pub fn stalled(&self) -> bool {
+        self.stalled.is_some()
+    }
+
+    /// The CAN interface's state (the shell's bus reports it): bus-off is a
+    /// stop on the ECU's own clock, latched in Fault BusOff (srx-ecu-core
+    /// `Ecu::on_bus_state`).
+    pub fn on_bus_state(&mut self, now: Timestamp, state: srx_ecu_core::BusState, out: &mut impl FnMut(Frame)) {
+        let now = self.clock(now);
+        self.core.on_bus_state(now, state, &mut self.frames);
+        self.emit(out);
     }
 
     fn advance_realtime(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {

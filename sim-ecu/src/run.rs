@@ -170,7 +170,14 @@ pub fn run_with_live(
                 tracing::warn!("{}: {e}", bus.name());
                 None
             }
-            Err(e) => return Err(e),
+            Err(e) => {
+                if matches!(e, BusError::BusOff { .. }) {
+                    // The state machine is told (a stop, Fault BusOff) before the
+                    // simulated plant ends with the error.
+                    ecu.on_bus_state(bus.now(), srx_ecu_core::BusState::Off, &mut |_| {});
+                }
+                return Err(e);
+            }
         };
         let now = bus.now();
         if ecu.mode() == PhysicsClock::Realtime {
@@ -211,8 +218,9 @@ pub fn run_with_live(
                 // thread that woke late must first handle the frames that
                 // were sent in the meantime, at their own stamps, or its
                 // watchdog fires on TorqueCmds still waiting in the queue.
-                None if ecu.mode() == PhysicsClock::Realtime => ecu.poll(now, &mut send),
-                None => {}
+                // Lockstep: nothing, unless Syncs stopped while the ECU
+                // drives the arm (`SimEcu::poll`, `LOCKSTEP_STALL_S`).
+                None => ecu.poll(now, &mut send),
             }
         }
         if ecu.mode() == PhysicsClock::Realtime {
