@@ -20,8 +20,11 @@
 //! cycle mod 16 and no command was accepted for this cycle yet, the ECU is
 //! Enabled, Enable = On and |tau_i| is within `command_limit_nm`. Rejections
 //! are counted per reason ([`Counters`], saturating). A rejected command
-//! changes nothing: the torque held so far stays until the watchdog. A valid
-//! command with Enable = Off sets zero torque and feeds the watchdog.
+//! changes nothing: the torque held so far stays until the watchdog; but
+//! while Enabled a torque beyond the limit is a stop (TorqueLimit), and more
+//! than `e2e_errors_max` command frames refused for their CRC, length or
+//! counter within `e2e_window_ns` are a stop (E2eError). A valid command
+//! with Enable = Off sets zero torque and feeds the watchdog.
 //!
 //! # Commands (`ControllerCmd`)
 //!
@@ -40,7 +43,11 @@
 //! QuickStop (command) and the watchdog: Enabled -> QuickStop, braking, then
 //! Fault. EmergencyStop: from Enabled -> QuickStop braking, then Estop; from
 //! any other state -> Estop at once. The FaultCode keeps the first cause. A
-//! sample that cannot be encoded (Internal) is a torque off at once.
+//! sample that cannot be encoded (Internal) and implausible or missing
+//! encoders while driving (SensorFault) are a torque off at once; a joint
+//! outside its range while Enabled (JointLimit) and a bus-off
+//! ([`Ecu::on_bus_state`]: BusOff; from Ready a latch at once) are stops.
+//! Every change the ECU makes itself starts a new session for the repeat rule.
 //!
 //! # Quick stop (SS1), on the ECU's own encoders
 //!
