@@ -448,10 +448,8 @@ fn bad_commands_are_rejected_and_counted() {
     let mut stale = TorqueCmd::new(TorqueCmdEnable::On, 4.0, 4.0).unwrap();
     stale.seal(b.k - 2);
     b.send_torque(stale);
-    // Over the limit.
-    b.sync();
-    b.send_torque(b.torque(TorqueCmdEnable::On, 150.0, 0.0));
     // Truncated.
+    b.sync();
     b.feed(Frame::new(TorqueCmd::ID, &[0, 0, 0]).unwrap());
     b.sync();
     assert_eq!(
@@ -461,15 +459,29 @@ fn bad_commands_are_rejected_and_counted() {
     );
 
     let c = b.ecu.truth().counters;
-    assert_eq!((c.rejected_crc, c.rejected_counter, c.rejected_limit), (2, 2, 1));
+    assert_eq!((c.rejected_crc, c.rejected_counter, c.rejected_limit), (2, 2, 0));
     let s = b.run_cycles_until_status(|b| {
         let c = b.torque(TorqueCmdEnable::On, 2.0, 2.0);
         b.send_torque(c);
     });
     assert_eq!(s.rejected_crc_raw(), 2);
     assert_eq!(s.rejected_counter_raw(), 2);
-    assert_eq!(s.rejected_limit_raw(), 1);
     assert_eq!(s.rejected_state_raw(), 0);
+    assert_ne!(
+        s.fault_code(),
+        EcuStatusFaultCode::E2eError,
+        "four E2E errors are tolerated"
+    );
+    // Over the limit: counted, and a stop (TorqueLimit), never applied.
+    let mut b = Bench::enabled();
+    b.drive(1, 1.0, 1.0);
+    b.sync();
+    b.send_torque(b.torque(TorqueCmdEnable::On, 150.0, 0.0));
+    let t = b.ecu.truth();
+    assert_eq!(t.counters.rejected_limit, 1);
+    assert_eq!(t.fault, EcuStatusFaultCode::TorqueLimit);
+    assert!(matches!(t.state, EcuStatusState::QuickStop | EcuStatusState::Fault));
+    assert!(t.world.tau_applied.x.abs() <= 60.0 && t.world.tau_applied.x != 150.0);
 }
 
 #[test]
@@ -689,13 +701,16 @@ fn an_internal_fault_turns_the_torque_off_at_once() {
     assert_eq!(t.fault, EcuStatusFaultCode::ControllerStop, "the first cause is kept");
     assert_eq!(t.world.tau_applied, Vec2::zeros());
     assert!(t.counters.encode_errors > 0);
+    // Enabled, the same readings are first the encoders' fault: the torque
+    // goes off at once as SensorFault (checked before the samples are made).
     let mut b = Bench::enabled();
     b.ecu
         .world_mut()
         .plant_mut()
         .set_state(Vec2::new(f64::NAN, 1.0), Vec2::new(f64::NAN, 0.0));
     b.sync();
-    b.assert_status(EcuStatusState::Fault, EcuStatusFaultCode::Internal);
+    b.assert_status(EcuStatusState::Fault, EcuStatusFaultCode::SensorFault);
+    assert_eq!(b.ecu.truth().world.tau_applied, Vec2::zeros());
 }
 
 #[test]
@@ -895,4 +910,80 @@ fn without_a_key_the_ecu_refuses_signed_controller_cmds_and_a_keyed_one_unsigned
     b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::PowerUp);
     assert_eq!(b.ecu.state(), EcuStatusState::Fault);
     assert_eq!(b.ecu.truth().counters.rejected_auth, 1);
+}
+
+#[test]
+fn lockstep_with_syncs_stopped_while_enabled_the_ecus_own_clock_ends_in_braking_and_torque_off() {
+    let mut ecu = SimEcu::new(&config(), 5, PhysicsClock::Lockstep);
+    let mut out = Vec::new();
+    let t0 = 1_700_000_000_000_000_000u64;
+    let at = |ns: u64, f: Frame| TimedFrame {
+        t: Timestamp(t0 + ns),
+        frame: f,
+    };
+    ecu.handle(&at(0, Sync::new(1.0).unwrap().to_frame()), &mut |f| out.push(f));
+    let reset = cmd_frame(ControllerCmdCommand::ResetFaults, 1, EcuStatusFaultCode::PowerUp);
+    ecu.handle(&at(100_000, reset), &mut |f| out.push(f));
+    let enable = cmd_frame(ControllerCmdCommand::Enable, 2, EcuStatusFaultCode::None);
+    ecu.handle(&at(200_000, enable), &mut |f| out.push(f));
+    ecu.handle(&at(2_000_000, Sync::new(2.0).unwrap().to_frame()), &mut |f| out.push(f));
+    let cmd = TorqueCmd::new(TorqueCmdEnable::On, 1.0, 0.0)
+        .unwrap()
+        .sealed(2)
+        .to_frame();
+    ecu.handle(&at(2_100_000, cmd), &mut |f| out.push(f));
+    assert_eq!(ecu.state(), EcuStatusState::Enabled);
+    // The Syncs stop. A slow controller is waited for: nothing moves.
+    let stall_ns = (srx_sim_ecu::ecu::LOCKSTEP_STALL_S * 1e9) as u64;
+    ecu.poll(Timestamp(t0 + stall_ns), &mut |f| out.push(f));
+    assert_eq!(ecu.state(), EcuStatusState::Enabled);
+    assert!(!ecu.stalled());
+    // Past the stall time, the physics follows the bus clock: the watchdog
+    // fires 3 T later and the quick stop ends in torque off within its time.
+    let mut t = 2_000_000 + stall_ns;
+    let mut timed_out_at = None;
+    while t < 2_000_000 + stall_ns + 600_000_000 {
+        t += 1_000_000;
+        ecu.poll(Timestamp(t0 + t), &mut |f| out.push(f));
+        if timed_out_at.is_none() && ecu.fault() == EcuStatusFaultCode::CommandTimeout {
+            timed_out_at = Some(t);
+        }
+    }
+    assert!(ecu.stalled());
+    let fired = timed_out_at.expect("the watchdog fired without any Sync");
+    assert!(
+        fired <= 2_000_000 + stall_ns + 8_000_000,
+        "fired {} ms after the stall",
+        (fired - 2_000_000 - stall_ns) / 1_000_000
+    );
+    assert_eq!(ecu.state(), EcuStatusState::Fault);
+    assert_eq!(ecu.truth().world.tau_applied, Vec2::zeros());
+    assert!(
+        out.iter()
+            .any(|f| f.id == EcuStatus::ID && EcuStatus::from_frame(f).unwrap().state() == EcuStatusState::Fault)
+    );
+}
+
+#[test]
+fn a_bus_off_while_enabled_stops_and_latches_bus_off() {
+    let mut ecu = SimEcu::new(&config(), 5, PhysicsClock::Realtime);
+    let t0 = 1_700_000_000_000_000_000u64;
+    let at = |ns: u64, f: Frame| TimedFrame {
+        t: Timestamp(t0 + ns),
+        frame: f,
+    };
+    let mut out = Vec::new();
+    ecu.handle(&at(0, Sync::new(1.0).unwrap().to_frame()), &mut |f| out.push(f));
+    let reset = cmd_frame(ControllerCmdCommand::ResetFaults, 1, EcuStatusFaultCode::PowerUp);
+    ecu.handle(&at(100_000, reset), &mut |f| out.push(f));
+    let enable = cmd_frame(ControllerCmdCommand::Enable, 2, EcuStatusFaultCode::None);
+    ecu.handle(&at(200_000, enable), &mut |f| out.push(f));
+    assert_eq!(ecu.state(), EcuStatusState::Enabled);
+    ecu.on_bus_state(Timestamp(t0 + 300_000), srx_ecu_core::BusState::Off, &mut |f| {
+        out.push(f)
+    });
+    assert_eq!(ecu.fault(), EcuStatusFaultCode::BusOff);
+    ecu.poll(Timestamp(t0 + 600_000_000), &mut |f| out.push(f));
+    assert_eq!(ecu.state(), EcuStatusState::Fault);
+    assert_eq!(ecu.truth().world.tau_applied, Vec2::zeros());
 }

@@ -213,17 +213,32 @@ fn bad_commands_over_the_bus_are_counted_in_ecu_status() {
             20 => {
                 c.send(cmd.to_frame()); // the good one, then its repeat below
             }
-            30 => cmd = TorqueCmd::new(TorqueCmdEnable::On, 150.0, 0.0).unwrap().sealed(c.k - 1),
             _ => {}
         }
         c.send(cmd.to_frame());
     }
     let s = c.last_status.expect("status seen");
-    assert_eq!(s.state(), EcuStatusState::Enabled);
+    assert_eq!(s.state(), EcuStatusState::Enabled, "two E2E errors are tolerated");
     assert_eq!(
         (s.rejected_crc_raw(), s.rejected_counter_raw(), s.rejected_limit_raw()),
-        (1, 1, 1)
+        (1, 1, 0)
     );
+    // Over the command limit while Enabled: counted, and a stop (TorqueLimit).
+    c.sync();
+    let over = TorqueCmd::new(TorqueCmdEnable::On, 150.0, 0.0).unwrap().sealed(c.k - 1);
+    c.send(over.to_frame());
+    let mut stopped = None;
+    for _ in 0..200 {
+        if let Some(s) = c.sync().status
+            && s.state() == EcuStatusState::Fault
+        {
+            stopped = Some(s);
+            break;
+        }
+    }
+    let s = stopped.expect("Fault after the over-limit command");
+    assert_eq!(s.fault_code(), EcuStatusFaultCode::TorqueLimit);
+    assert_eq!(s.rejected_limit_raw(), 1);
     c.finish();
 }
 
