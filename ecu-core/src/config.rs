@@ -222,8 +222,8 @@ impl EcuConfig {
         finite_positive("rest_qd_rad_s", self.rest_qd_rad_s)?;
         nonzero("status_period_ns", self.status_period_ns)?;
         for (lo, hi) in self.joint_min_rad.iter().zip(self.joint_max_rad) {
-            // `!(lo < hi)` also refuses NaN at either end.
-            if !(*lo < hi) {
+            // NaN at either end is no range either.
+            if lo.partial_cmp(&hi) != Some(core::cmp::Ordering::Less) {
                 return Err(ConfigError::EmptyRange { field: "joint_min_rad" });
             }
         }
