@@ -25,6 +25,18 @@
 //!    `JointVelocity` sealed with cycle k, with the torque echo;
 //! 3. the shell adds `ForceSensor` and `PsdCamera`, sealed with cycle k.
 //!
+//! # The emergency-stop button
+//!
+//! [`SimEcu::set_estop_button`] wires an [`EstopButton`] (the person page's
+//! E-stop) to the core's hardware E-stop input ([`Ecu::set_estop_input`]), as
+//! a board wires its mushroom button to the STO chain and to an input pin:
+//! read on every internal step, whatever the controller sends. Pressed, the
+//! core latches Estop (FaultCode EmergencyStop unless a cause came first),
+//! turns the torque off at once and the dynamic brake holds the arm; released,
+//! the latch stays until the controller's acknowledged reset (ResetFaults with
+//! AckFault EmergencyStop, the arm at rest), which the core refuses while the
+//! button is still pressed.
+//!
 //! Before the first Sync the physics stands still. A lockstep ECU sends the
 //! status that a command's state change causes with the next Sync, before
 //! its samples ([`StatusOnChange::WithNextSync`]): its controller waits for
@@ -37,6 +49,8 @@ use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
 use srx_driver::messages::{self, EcuStatusFaultCode, EcuStatusState, Message};
 use srx_driver::secoc::Key;
 use srx_ecu_core::{Ecu, EcuConfig, Encoders, Frames, StatusOnChange};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 pub use srx_ecu_core::Counters;
 
@@ -109,6 +123,40 @@ fn step_ns(cfg: &SimConfig) -> (u64, u64) {
     (((dt * 1e9).round() as u64).max(1), steps_per_period)
 }
 
+/// An emergency-stop button wired to the simulated ECU's hardware E-stop
+/// input (the person page's E-stop): latching, as a mushroom button is. Any
+/// thread may press or release it (wait-free); the ECU reads it every
+/// internal step ([`SimEcu::set_estop_button`]).
+#[derive(Debug, Default)]
+pub struct EstopButton {
+    pressed: AtomicBool,
+    presses: AtomicU64,
+}
+
+impl EstopButton {
+    /// Pushes the button in: it stays in until [`release`](Self::release).
+    pub fn press(&self) {
+        if !self.pressed.swap(true, Ordering::AcqRel) {
+            self.presses.fetch_add(1, Ordering::AcqRel);
+        }
+    }
+
+    /// Pulls the button out again (the ECU's latch stays until its reset).
+    pub fn release(&self) {
+        self.pressed.store(false, Ordering::Release);
+    }
+
+    /// Whether the button is in.
+    pub fn pressed(&self) -> bool {
+        self.pressed.load(Ordering::Acquire)
+    }
+
+    /// How many times it was pushed in.
+    pub fn presses(&self) -> u64 {
+        self.presses.load(Ordering::Acquire)
+    }
+}
+
 /// The simulated arm ECU: the world around srx-ecu-core's state machine.
 #[derive(Clone, Debug)]
 pub struct SimEcu {
@@ -126,6 +174,10 @@ pub struct SimEcu {
     /// The dynamic brake's damping and bound per joint (`[plant] hold_*`).
     hold_damping: Vec2,
     hold_max: Vec2,
+    /// The E-stop button wired to the core's E-stop input, and what the
+    /// input last read.
+    estop: Option<Arc<EstopButton>>,
+    estop_read: bool,
 }
 
 impl SimEcu {
@@ -157,7 +209,22 @@ impl SimEcu {
                 cfg.plant.hold_damping_nms_per_rad[1],
             ),
             hold_max: Vec2::new(cfg.plant.hold_torque_max_nm[0], cfg.plant.hold_torque_max_nm[1]),
+            estop: None,
+            estop_read: false,
         }
+    }
+
+    /// Wires `button` to the ECU's hardware E-stop input (see "The
+    /// emergency-stop button" above): from the next internal step on, a
+    /// pressed button latches Estop and cuts the torque, whatever the
+    /// controller sends.
+    pub fn set_estop_button(&mut self, button: Arc<EstopButton>) {
+        self.estop = Some(button);
+    }
+
+    /// Whether the wired E-stop button is pressed, as the ECU last read it.
+    pub fn estop_pressed(&self) -> bool {
+        self.estop_read
     }
 
     /// The same ECU, authenticating TorqueCmd and ControllerCmd with `key`
@@ -279,14 +346,27 @@ impl SimEcu {
     /// (no periodic status: that goes out only when a frame or a poll comes,
     /// at its time); returns the torque.
     fn control(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) -> Vec2 {
+        self.read_estop(now);
         let enc = self.encoders();
         let tau = self.core.control_into(now, &enc, &mut self.frames);
         self.emit(out);
         Vec2::new(tau[0], tau[1])
     }
 
+    /// The E-stop input, as the board's main loop reads it on every pass:
+    /// a change goes to the core (its EcuStatus into `frames`).
+    fn read_estop(&mut self, now: Timestamp) {
+        let Some(button) = &self.estop else { return };
+        let pressed = button.pressed();
+        if pressed != self.estop_read {
+            self.estop_read = pressed;
+            self.core.set_estop_input(now, pressed, &mut self.frames);
+        }
+    }
+
     /// A full tick of the core at `now`: control and the status schedule.
     fn tick(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {
+        self.read_estop(now);
         let enc = self.encoders();
         self.core.tick_into(now, &enc, &mut self.frames);
         self.emit(out);

@@ -50,6 +50,6 @@ pub mod sensors;
 pub mod world;
 
 pub use config::SimConfig;
-pub use ecu::{Counters, PhysicsClock, SimEcu, Truth};
+pub use ecu::{Counters, EstopButton, PhysicsClock, SimEcu, Truth};
 pub use run::{RunOptions, RunSummary, STALL_THRESHOLDS_NS, Stalls, run, run_with_live};
 pub use world::{World, WorldTruth};

@@ -132,6 +132,8 @@ pub fn plant_view(ecu: &SimEcu) -> PlantView {
             state,
             EcuStatusState::Fault | EcuStatusState::Estop | EcuStatusState::QuickStop
         ),
+        ecu_state: state.to_raw() as u8,
+        ecu_fault: ecu.fault().to_raw() as u8,
     }
 }
 

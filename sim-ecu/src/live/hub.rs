@@ -19,6 +19,7 @@
 use super::protocol::{PersonMessage, StateMessage, end_message};
 use super::setup::LiveSetup;
 use super::view::{ControlView, LiveSafety, PlantView, RunPhase, SeqCell};
+use crate::ecu::EstopButton;
 use crate::hand::HandInput;
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -63,10 +64,11 @@ pub(super) struct Joined {
 pub struct LiveHub {
     setup: LiveSetup,
     setup_json: String,
-    plant: SeqCell<17>,
+    plant: SeqCell<19>,
     control: SeqCell<8>,
     external_control: AtomicBool,
     hand: Arc<HandInput>,
+    estop: Arc<EstopButton>,
     next_client: AtomicU64,
     clients: AtomicUsize,
     stop: AtomicBool,
@@ -90,6 +92,7 @@ impl LiveHub {
             control: SeqCell::default(),
             external_control: AtomicBool::new(false),
             hand: Arc::new(HandInput::default()),
+            estop: Arc::new(EstopButton::default()),
             next_client: AtomicU64::new(1),
             clients: AtomicUsize::new(0),
             stop: AtomicBool::new(false),
@@ -188,6 +191,12 @@ impl LiveHub {
         &self.hand
     }
 
+    /// The page's emergency-stop button (give it to
+    /// [`crate::SimEcu::set_estop_button`]).
+    pub fn estop(&self) -> &Arc<EstopButton> {
+        &self.estop
+    }
+
     /// The simulated ECU publishes the plant's state (wait-free). Unless the
     /// controller publishes its own side ([`publish_control`](Self::publish_control)),
     /// the ECU's estimate of it is published too.
@@ -233,12 +242,16 @@ impl LiveHub {
     /// `client` (0: an HTTP request, which holds nothing).
     pub fn state_json(&self, client: u64) -> String {
         let (p, c) = self.latest();
-        StateMessage::in_phase(&p, &c, &self.hand.read(), client, self.phase()).to_json()
+        let mut m = StateMessage::in_phase(&p, &c, &self.hand.read(), client, self.phase());
+        m.estop = self.estop.pressed();
+        m.to_json()
     }
 
     /// What a message from `client` does: to the hand while the run runs,
-    /// to the run's phase (`start`, `seen_end`). A message the phase has no
-    /// use for is refused in words (the server sends them back).
+    /// to the run's phase (`start`, `seen_end`), to the E-stop button in any
+    /// phase (any page may push it in or pull it out). A message the phase
+    /// has no use for is refused in words (the server sends them back), and
+    /// so is a Start while the E-stop is pushed in.
     pub fn apply(&self, client: u64, message: PersonMessage) -> Result<(), &'static str> {
         // A Start already asked for counts as started (the runner flips the
         // phase within a poll).
@@ -256,6 +269,19 @@ impl LiveHub {
             PersonMessage::Hand(p) => self.hand.set_hand(client, p),
             PersonMessage::Force(f) => self.hand.set_force(client, f),
             PersonMessage::Release => self.hand.release(client),
+            PersonMessage::Estop(true) => {
+                self.estop.press();
+                tracing::warn!("live: client {client} pressed the E-stop");
+            }
+            PersonMessage::Estop(false) => {
+                if self.estop.pressed() {
+                    tracing::info!("live: client {client} released the E-stop (the ECU stays latched until its reset)");
+                }
+                self.estop.release();
+            }
+            PersonMessage::Start if phase == RunPhase::Waiting && self.estop.pressed() => {
+                return Err("the E-stop is pressed: release it before you start");
+            }
             PersonMessage::Start if phase == RunPhase::Waiting => {
                 self.start_asked.store(true, Ordering::Release);
                 tracing::info!("live: client {client} pressed Start");

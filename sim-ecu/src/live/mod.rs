@@ -8,7 +8,8 @@
 //! - `WS /person` sends the setup once, then the state at [`STREAM_HZ`], and
 //!   takes JSON text messages `{"hand_m": [x, y]}`, `{"force_n": [fx, fy]}`,
 //!   `{"release": true}` into the [`HandInput`](crate::hand::HandInput) the
-//!   physics reads, and `{"start": true}`, `{"seen_end": true}` for the run's
+//!   physics reads, `{"estop": true|false}` into the simulated ECU's E-stop
+//!   input ([`EstopButton`](crate::EstopButton)), and `{"start": true}`, `{"seen_end": true}` for the run's
 //!   phase ([`RunPhase`]: a run that waits for its person starts on the
 //!   page's Start; once it is over the page gets the `end` message). A bad
 //!   message gets `{"type": "error", "message": ...}` and changes nothing.
@@ -93,7 +94,8 @@ pub enum PersonChoice {
 
 /// Puts a real person in `ecu`'s world: a [`LiveHub`] for `cfg`'s run, the
 /// hub's hand in place of the model person (with `[person]`'s stiffness,
-/// damping and force limit), and the page's server on `addr`. Publish the
+/// damping and force limit), the page's E-stop wired to the ECU's hardware
+/// E-stop input, and the page's server on `addr`. Publish the
 /// plant to the hub with [`crate::run_with_live`]. Keep the server for the
 /// run: dropping it stops the page.
 pub fn browser_person(
@@ -103,6 +105,7 @@ pub fn browser_person(
 ) -> Result<(Arc<LiveHub>, LiveServer), LiveError> {
     let hub = LiveHub::new(LiveSetup::from_config(cfg));
     let p = &cfg.person;
+    ecu.set_estop_button(hub.estop().clone());
     ecu.world_mut().set_remote_hand(crate::hand::RemoteHand::new(
         hub.hand().clone(),
         p.stiffness_n_per_m,

@@ -11,11 +11,13 @@
 //!   `{"start": true}` (the person is there: the run may begin),
 //!   `{"seen_end": true}` (the page has shown the end: the server may go) or
 //!   `{"enabling": true|false}` (the handle's enabling switch held or let go;
-//!   repeated while held), at most [`MAX_MESSAGE_BYTES`] long.
+//!   repeated while held) or `{"estop": true|false}` (the emergency-stop
+//!   button pushed in, or pulled out again), at most [`MAX_MESSAGE_BYTES`] long.
 
 use super::view::{ControlView, PlantView, RunPhase};
 use crate::hand::{HandCommand, HandState};
 use serde::Serialize;
+use srx_driver::messages::{EcuStatusFaultCode, EcuStatusState};
 
 /// How often a connected client gets the state \[Hz\].
 pub const STREAM_HZ: f64 = 50.0;
@@ -43,6 +45,11 @@ pub enum PersonMessage {
     /// `{"enabling": true|false}`: the guiding handle's enabling switch held
     /// in its middle position, or let go.
     Enabling(bool),
+    /// `{"estop": true|false}`: the emergency-stop button pushed in (the
+    /// simulated ECU's hardware E-stop input: it latches Estop and cuts the
+    /// torque), or pulled out again (the latch stays until the controller's
+    /// acknowledged reset).
+    Estop(bool),
 }
 
 /// Why a message from the page is refused, in words the sender can act on
@@ -56,7 +63,7 @@ pub enum PersonMessageError {
     #[error("a message is a JSON object: {{\"hand_m\": [x, y]}}, {{\"force_n\": [fx, fy]}} or {{\"release\": true}}")]
     NotAnObject,
     /// An object without exactly one key.
-    #[error("a message has exactly one key: hand_m, force_n, release or enabling")]
+    #[error("a message has exactly one key: hand_m, force_n, release, start, seen_end, enabling or estop")]
     NotOneKey,
     /// `hand_m` or `force_n` is not an array of two numbers.
     #[error("{key} is an array of two numbers")]
@@ -82,8 +89,11 @@ pub enum PersonMessageError {
     /// `enabling` is not a boolean.
     #[error("enabling takes true (held) or false (let go)")]
     EnablingNotBool,
+    /// `estop` is not a boolean.
+    #[error("estop takes true (pressed) or false (released)")]
+    EstopNotBool,
     /// A key the protocol does not have.
-    #[error("unknown key {0:?}: use hand_m, force_n, release, start, seen_end or enabling")]
+    #[error("unknown key {0:?}: use hand_m, force_n, release, start, seen_end, enabling or estop")]
     UnknownKey(String),
 }
 
@@ -133,6 +143,10 @@ pub fn parse_person_message(text: &str) -> Result<PersonMessage, PersonMessageEr
             .as_bool()
             .map(PersonMessage::Enabling)
             .ok_or(PersonMessageError::EnablingNotBool),
+        "estop" => v
+            .as_bool()
+            .map(PersonMessage::Estop)
+            .ok_or(PersonMessageError::EstopNotBool),
         _ => Err(PersonMessageError::UnknownKey(k.clone())),
     }
 }
@@ -199,6 +213,14 @@ pub struct StateMessage {
     /// Where the run is ([`RunPhase::name`]): `"waiting"` for the person's
     /// Start, `"running"`, or `"ended"` (the `end` message says how).
     pub phase: &'static str,
+    /// Whether the emergency-stop button is pushed in.
+    pub estop: bool,
+    /// The simulated ECU's state as its EcuStatus names it (`"Ready"`,
+    /// `"Enabled"`, `"Estop"`, ...).
+    pub ecu: &'static str,
+    /// The ECU's fault code as its EcuStatus names it (`"None"`,
+    /// `"EmergencyStop"`, ...).
+    pub ecu_fault: &'static str,
 }
 
 impl StateMessage {
@@ -238,6 +260,13 @@ impl StateMessage {
             hand_m,
             holder,
             phase: phase.name(),
+            estop: false,
+            ecu: EcuStatusState::from_raw(u64::from(p.ecu_state))
+                .label()
+                .unwrap_or("unknown"),
+            ecu_fault: EcuStatusFaultCode::from_raw(u64::from(p.ecu_fault))
+                .label()
+                .unwrap_or("unknown"),
         }
     }
 
@@ -266,6 +295,18 @@ mod tests {
         assert_eq!(
             parse_person_message(r#"{"seen_end": true}"#),
             Ok(PersonMessage::SeenEnd)
+        );
+        assert_eq!(
+            parse_person_message(r#"{"estop": true}"#),
+            Ok(PersonMessage::Estop(true))
+        );
+        assert_eq!(
+            parse_person_message(r#"{"estop": false}"#),
+            Ok(PersonMessage::Estop(false))
+        );
+        assert_eq!(
+            parse_person_message(r#"{"estop": "now"}"#),
+            Err(PersonMessageError::EstopNotBool)
         );
         let far = parse_person_message(r#"{"hand_m": [1e308, 1e308]}"#).expect_err("refused");
         assert!(far.to_string().contains("reach"), "{far}");
@@ -322,6 +363,17 @@ mod tests {
         let json: serde_json::Value = serde_json::from_str(&mine.to_json()).expect("JSON");
         assert_eq!(json["type"], "state");
         assert_eq!(json["region"], "no_view");
+        assert_eq!(
+            (json["ecu"].as_str(), json["ecu_fault"].as_str()),
+            (Some("Init"), Some("None"))
+        );
+        let latched = PlantView {
+            ecu_state: 4,
+            ecu_fault: 6,
+            ..p
+        };
+        let m = StateMessage::new(&latched, &c, &hand, 7);
+        assert_eq!((m.ecu, m.ecu_fault), ("Estop", "EmergencyStop"));
         let released = HandState {
             command: HandCommand::Released,
             ..hand

@@ -76,10 +76,15 @@ pub struct PlantView {
     pub enabled: bool,
     /// Whether the ECU is in a fault or emergency-stop state.
     pub faulted: bool,
+    /// The ECU's state, EcuStatus.State's raw value (0 Init, 1 Ready, 2
+    /// Enabled, 3 Fault, 4 Estop, 5 QuickStop).
+    pub ecu_state: u8,
+    /// The ECU's fault code, EcuStatus.FaultCode's raw value (6 EmergencyStop).
+    pub ecu_fault: u8,
 }
 
 impl PlantView {
-    pub(super) fn pack(&self) -> [f64; 17] {
+    pub(super) fn pack(&self) -> [f64; 19] {
         [
             self.t,
             self.cycle as f64,
@@ -98,9 +103,11 @@ impl PlantView {
             self.tau[1],
             f64::from(u8::from(self.enabled)),
             f64::from(u8::from(self.faulted)),
+            f64::from(self.ecu_state),
+            f64::from(self.ecu_fault),
         ]
     }
-    pub(super) fn unpack(v: &[f64; 17]) -> Self {
+    pub(super) fn unpack(v: &[f64; 19]) -> Self {
         PlantView {
             t: v[0],
             cycle: v[1] as u64,
@@ -113,6 +120,8 @@ impl PlantView {
             tau: [v[13], v[14]],
             enabled: v[15] != 0.0,
             faulted: v[16] != 0.0,
+            ecu_state: v[17] as u8,
+            ecu_fault: v[18] as u8,
         }
     }
 }
@@ -303,6 +312,8 @@ mod tests {
             tau: [5.0, 6.0],
             enabled: true,
             faulted: false,
+            ecu_state: 4,
+            ecu_fault: 6,
         };
         assert_eq!(PlantView::unpack(&p.pack()), p);
         for (region, safety) in [

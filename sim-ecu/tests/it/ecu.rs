@@ -896,3 +896,59 @@ fn without_a_key_the_ecu_refuses_signed_controller_cmds_and_a_keyed_one_unsigned
     assert_eq!(b.ecu.state(), EcuStatusState::Fault);
     assert_eq!(b.ecu.truth().counters.rejected_auth, 1);
 }
+
+#[test]
+fn the_estop_button_latches_estop_cuts_the_torque_and_needs_its_release_and_an_acknowledged_reset() {
+    // The person page's E-stop, wired to the ECU's hardware E-stop input: it
+    // acts whatever the controller sends, and the reset is the acknowledged one.
+    let button = std::sync::Arc::new(srx_sim_ecu::EstopButton::default());
+    let mut b = Bench::enabled();
+    b.ecu.set_estop_button(button.clone());
+    b.drive(100, 8.0, 2.0);
+    assert_eq!(b.ecu.state(), EcuStatusState::Enabled, "a released button does nothing");
+    button.press();
+    // The controller goes on commanding torque: the next cycle is already
+    // latched, its EcuStatus sent on the change, the torque echo at zero.
+    let frames = b.sync();
+    let status = b.status_after(&frames).expect("an EcuStatus on the change");
+    assert_eq!(
+        (status.state(), status.fault_code(), status.torque_active()),
+        (
+            EcuStatusState::Estop,
+            EcuStatusFaultCode::EmergencyStop,
+            EcuStatusTorqueActive::Off
+        )
+    );
+    b.send_torque(b.torque(TorqueCmdEnable::On, 8.0, 2.0));
+    let frames = b.sync();
+    assert_eq!(echo_of(&frames), (0.0, 0.0), "torque off at once");
+    assert_eq!(
+        b.ecu.truth().world.tau_applied,
+        Vec2::zeros(),
+        "the controller's torque is refused"
+    );
+    assert!(b.ecu.core().dynamic_brake(), "the dynamic brake holds the arm");
+    assert!(b.ecu.estop_pressed());
+    // Brought to rest by the dynamic brake and friction.
+    for _ in 0..1500 {
+        b.sync();
+    }
+    assert!(b.ecu.at_rest(), "the held arm comes to rest");
+    // Pressed: even the acknowledged reset at rest is refused.
+    let refused = b.ecu.truth().counters.rejected_state;
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::EmergencyStop);
+    b.assert_status(EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop);
+    assert_eq!(b.ecu.truth().counters.rejected_state, refused + 1);
+    // Released: the latch stays ...
+    button.release();
+    b.sync();
+    b.assert_status(EcuStatusState::Estop, EcuStatusFaultCode::EmergencyStop);
+    b.command(ControllerCmdCommand::Enable);
+    assert_eq!(b.ecu.state(), EcuStatusState::Estop, "Enable does not leave Estop");
+    // ... until a reset that acknowledges EmergencyStop.
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::CommandTimeout);
+    assert_eq!(b.ecu.state(), EcuStatusState::Estop, "another code is not acknowledged");
+    b.command_ack(ControllerCmdCommand::ResetFaults, EcuStatusFaultCode::EmergencyStop);
+    b.assert_status(EcuStatusState::Ready, EcuStatusFaultCode::None);
+    assert_eq!(button.presses(), 1);
+}
