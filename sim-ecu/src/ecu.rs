@@ -222,6 +222,16 @@ impl SimEcu {
         self.estop = Some(button);
     }
 
+    /// Reads the ECU's inputs between frames (the E-stop button), as a
+    /// board's main loop does on every pass: in lockstep too, where time
+    /// moves only with Sync, so that a press latches even when the
+    /// controller has stopped sending. Frames to send go to `out`.
+    pub fn read_inputs(&mut self, out: &mut impl FnMut(Frame)) {
+        let now = self.step_time();
+        self.read_estop(now);
+        self.emit(out);
+    }
+
     /// Whether the wired E-stop button is pressed, as the ECU last read it.
     pub fn estop_pressed(&self) -> bool {
         self.estop_read

@@ -149,6 +149,7 @@ pub fn run_with_live(
 ) -> Result<RunSummary, BusError> {
     let mut summary = RunSummary::default();
     let mut published_at = f64::NEG_INFINITY;
+    let mut published_latch = (ecu.state(), ecu.fault());
     let wait = match ecu.mode() {
         PhysicsClock::Lockstep => Duration::from_millis(20),
         PhysicsClock::Realtime => Duration::from_millis(1),
@@ -216,6 +217,7 @@ pub fn run_with_live(
                 None if ecu.mode() == PhysicsClock::Realtime => ecu.poll(now, &mut send),
                 None => {}
             }
+            ecu.read_inputs(&mut send);
         }
         if ecu.mode() == PhysicsClock::Realtime {
             summary.work.record(work_start.elapsed().as_nanos() as u64);
@@ -224,10 +226,15 @@ pub fn run_with_live(
             return Err(e);
         }
         if let Some(hub) = live {
+            // Every LIVE_PUBLISH_S of experiment time, and at once when the
+            // ECU's state changes (a latch with no Sync after it: the page
+            // still shows it).
             let t = ecu.world().time();
-            if t - published_at >= LIVE_PUBLISH_S || t < published_at {
+            let latch = (ecu.state(), ecu.fault());
+            if t - published_at >= LIVE_PUBLISH_S || t < published_at || latch != published_latch {
                 hub.publish_plant(&plant_view(ecu));
                 published_at = t;
+                published_latch = latch;
             }
         }
         if opts.exit_at_end && end_at.is_none() && ecu.finished() {

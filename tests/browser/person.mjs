@@ -3,7 +3,7 @@
 // playwright-core): the page waits for Start, the person starts the run, guides the arm, and the
 // page shows how the run ended. One scenario per call:
 //
-//   node person.mjs URL OUTDIR --scenario track|place|fault [--chromium PATH]
+//   node person.mjs URL OUTDIR --scenario track|place|fault|estop|enabling [--chromium PATH]
 //
 // - track (experiment 1): the page waits (phase "waiting", the Start panel, the arm drawn, t stays
 //   0), Start, drag the end effector up into the camera's view, hold until the robot region,
@@ -13,6 +13,13 @@
 //   run ends; the labels near r_d do not overlap; the run's end shows its summary.
 // - fault (experiment 2): Start, push out of the circle with the arrow keys (15 N > the 10 N
 //   contact limit): the page shows the fault line, the safety state and torque off.
+// - estop (experiment 2): while the run waits, Esc pushes the E-stop in (Start is refused, by the
+//   page and by the server) and the Release button pulls it out; then Start, and a click on the
+//   E-stop while the robot drives to the circle: the ECU latches Estop (EmergencyStop), the page
+//   shows the latch, torque off and the reset, the arm comes to rest, the run ends on the fault.
+// - enabling (experiment 1): Start, hold the space bar (the handle's enabling switch) and drag the
+//   end effector up into the camera's view; held in the robot region the robot yields (the arm
+//   stays at the still hand); let go of both: the robot takes over and tracks within 5 s.
 //
 // Screenshots in OUTDIR (waiting.png, ...); prints one JSON line; exit 0 when every check passed.
 
@@ -29,7 +36,7 @@ function parseArgs(argv) {
     else if (a.startsWith("--")) throw new Error(`unknown option ${a}`);
     else pos.push(a);
   }
-  if (pos.length !== 2 || !["track", "place", "fault"].includes(o.scenario)) throw new Error("usage: node person.mjs URL OUTDIR --scenario track|place|fault");
+  if (pos.length !== 2 || !["track", "place", "fault", "estop", "enabling"].includes(o.scenario)) throw new Error("usage: node person.mjs URL OUTDIR --scenario track|place|fault|estop|enabling");
   [o.url, o.out] = pos;
   return o;
 }
@@ -54,6 +61,23 @@ async function main() {
     check("arm_drawn_while_waiting", (await page.evaluate(() => window.srxTest.eeScreenPos())) !== null, "no end effector on the page");
     await shot(page, "waiting.png");
     const setup = await page.evaluate(() => window.srxTest.setup());
+    if (o.scenario === "estop") {
+      // The E-stop works before the run too: pushed in (Esc), the run cannot start.
+      await page.keyboard.press("Escape");
+      const inWaiting = await waitState(page, (s) => s.estop === true, 3);
+      check("esc_presses_the_estop", !!inWaiting, "after Esc the state never said estop");
+      await sleep(200);
+      check("start_refused_while_pressed", await page.locator("#start-btn").isDisabled(), "Start is offered with the E-stop pressed");
+      await page.evaluate(() => window.srxTest.sendRaw(JSON.stringify({ start: true })));
+      await sleep(400);
+      const refused = (await page.evaluate(() => window.srxTest.errors())).some((e) => /E-stop/.test(e));
+      check("server_refuses_start_while_pressed", refused && (await state(page)).phase === "waiting", `errors: ${JSON.stringify(await page.evaluate(() => window.srxTest.errors()))}`);
+      check("estop_panel_shown_while_waiting", (await page.evaluate(() => window.srxTest.estop())).shown, "no E-stop panel");
+      await shot(page, "estop-waiting.png");
+      await page.locator("#estop-release").click();
+      const out = await waitState(page, (s) => s.estop === false, 3);
+      check("release_pulls_it_out", !!out && (await page.locator("#start-btn").isEnabled()), "the E-stop stayed in after Release");
+    }
     await pressStart(page);
     report.banner_running = await page.evaluate(() => window.srxTest.banner());
 
@@ -89,6 +113,65 @@ async function main() {
       await shot(page, "placed.png");
       // Keep holding it there until the run ends (the recording's final |r - r_d| is the
       // test's second witness); the page lets go by itself at the end.
+    } else if (o.scenario === "estop") {
+      // While the robot drives to the circle: click the E-stop, as a person would.
+      const driving = await waitState(page, (s) => s.ecu === "Enabled" && s.safety === "enabled" && s.t > 0.05, 10);
+      check("robot_drives", !!driving, "the robot never drove");
+      const box = await page.locator("#estop").boundingBox();
+      const before = await state(page);
+      const clickedAt = Date.now();
+      await page.mouse.click(box.x + box.width / 2, box.y + box.height / 2);
+      report.click_ms = Date.now() - clickedAt;
+      const clickedT = (await state(page)).t;
+      const latched = await waitState(page, (s) => s.ecu === "Estop", 2);
+      report.estop = { pressed_t: before.t, after_click_t: clickedT, click_ms: report.click_ms, latched_t: latched ? latched.t : null, ecu_fault: latched ? latched.ecu_fault : null, speed_before: Math.hypot(before.qd[0], before.qd[1]) };
+      check("ecu_latches_estop", !!latched && latched.estop && latched.ecu_fault === "EmergencyStop", `state ${JSON.stringify(latched)}`);
+      check("latched_within_a_moment", !!latched && latched.t - before.t < 1.0, `latched ${latched && latched.t - before.t} s after the press`);
+      const faultSeen = await waitState(page, (s) => s.safety === "faulted" || s.phase === "ended", 2);
+      check("controller_sees_the_stop", !!faultSeen, "the controller's safety never said faulted");
+      await sleep(300);
+      const e = await page.evaluate(() => window.srxTest.estop());
+      const info = await page.locator("#estop-info").innerText();
+      report.estop.info = info;
+      check("page_shows_the_latch", e.shown && e.pressed && e.ecuLatched && /EmergencyStop/.test(info) && /ResetFaults/.test(info) && /Release/.test(info), JSON.stringify(e));
+      check("banner_says_emergency_stop", /EMERGENCY STOP/.test(await page.evaluate(() => window.srxTest.banner())), await page.evaluate(() => window.srxTest.banner()));
+      check("estop_button_shows_pressed", (await page.locator("#estop").getAttribute("aria-pressed")) === "true", "aria-pressed not true");
+      await shot(page, "estop.png");
+      const rest = await waitState(page, (s) => Math.hypot(s.qd[0], s.qd[1]) < 0.01, 5);
+      check("arm_comes_to_rest", !!rest, "the arm still moves 5 s after the E-stop");
+      report.estop.rest_after_s = rest ? Math.round((rest.t - before.t) * 1000) / 1000 : null;
+    } else if (o.scenario === "enabling") {
+      // Hold the handle's enabling switch (the space bar) while guiding into the view.
+      await page.keyboard.down("Space");
+      const held = await page.evaluate(() => window.srxTest.enabling()) && (await page.locator("#enabling").getAttribute("aria-pressed")) === "true";
+      check("switch_held_on_the_page", held, "the page does not show the enabling switch held");
+      const target = await page.evaluate(() => window.srxTest.fovCentrePlane());
+      let peakForce = 0;
+      const d = await dragTo(page, target, {
+        timeoutS: 15,
+        holdUntil: (s) => s.region === "robot" && s.x_valid,
+        onHold: async (_p, s) => { if (s) peakForce = Math.max(peakForce, Math.hypot(s.f_e[0], s.f_e[1])); },
+      });
+      check("robot_region_reached", !!d.reached, `region robot not reached: ${d.regions.join(" > ")}`);
+      report.force_at_entry_n = d.reached ? Math.round(Math.hypot(d.reached.f_e[0], d.reached.f_e[1]) * 10) / 10 : null;
+      // Held still in the robot region with the switch held: the robot yields, the arm stays at the hand.
+      await sleep(2000);
+      const s2 = await state(page);
+      const gap = s2.hand_m ? dist(s2.r, s2.hand_m) : null;
+      report.yield = { region: s2.region, gap_m: gap, hand_m: s2.hand_m, r: s2.r, safety: s2.safety };
+      check("robot_yields_to_the_held_hand", s2.region === "robot" && s2.safety === "enabled" && s2.holder === "you" && gap !== null && gap < 0.01, JSON.stringify(report.yield));
+      await shot(page, "enabling-held.png");
+      // Let go of both: the robot takes over and tracks.
+      const released = await release(page);
+      await page.keyboard.up("Space");
+      check("released", !!released && !(await page.evaluate(() => window.srxTest.enabling())) && (await page.locator("#enabling").getAttribute("aria-pressed")) === "false", "the arm or the switch is still held");
+      const t0 = Date.now();
+      const tracked = await waitState(page, (s) => s.x_valid && Math.hypot(s.error[0], s.error[1]) < 0.05, 5);
+      report.tracked_after_s = tracked ? Math.round((Date.now() - t0) / 10) / 100 : null;
+      check("tracks_within_5s_of_the_release", !!tracked, "the error stayed above 0.05 V for 5 s after the release");
+      check("no_fault_on_release", (await state(page)).safety === "enabled", "the safety is not enabled after the release");
+      await sleep(500);
+      await shot(page, "enabling-released.png");
     } else {
       await page.locator("#arm").focus().catch(() => {});
       const rd = setup.trajectory.position;
@@ -111,7 +194,11 @@ async function main() {
     check("end_shown", ended && (await page.locator("#end-panel").isVisible()), "no end panel with the summary");
     const banner = await page.evaluate(() => window.srxTest.banner());
     report.banner_end = banner;
-    if (o.scenario === "fault") {
+    if (o.scenario === "estop") {
+      check("estop_fault_line_shown", end && end.faulted && /Estop/.test(end.outcome) && (await page.locator("#end-outcome").innerText()).includes("Estop"), `outcome ${report.outcome}`);
+      check("estop_still_shown_at_the_end", (await page.evaluate(() => window.srxTest.estop())).shown && /EMERGENCY STOP/.test(banner), banner);
+      await shot(page, "estop-end.png");
+    } else if (o.scenario === "fault") {
       check("fault_line_shown", end && end.faulted && /fault/.test(end.outcome) && (await page.locator("#end-outcome").innerText()).includes("contact"), `outcome ${report.outcome}`);
       check("torque_off_shown", /torque is off/.test(banner) && /FAULTED \(torque off\)|disabled \(torque off\)/.test(await page.locator("#st-safety").innerText()), banner);
       await shot(page, "fault.png");

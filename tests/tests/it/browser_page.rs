@@ -12,7 +12,16 @@
 //!   recording's final |r - r_d| under 2 mm); the labels near r_d stay apart;
 //! - a forced fault: a 15 N arrow-key push out of experiment 2's circle
 //!   (over its 10 N contact limit); the page shows the fault line, the
-//!   safety state and torque off.
+//!   safety state and torque off;
+//! - the page's E-stop: Esc while the run waits (Start refused, Release pulls
+//!   it out), then a click while the robot drives experiment 2 to its circle:
+//!   the simulated ECU latches Estop (EmergencyStop) and cuts the torque, as
+//!   the recording's EcuStatus and torque echoes show, and the page shows the
+//!   latch and how to reset it;
+//! - the handle's enabling switch: experiment 1 guided into the view with the
+//!   space bar held, the robot yielding to the held hand in the robot region;
+//!   released, the robot tracks; the recording's ForceSensor frames carry
+//!   HandleSwitch = Enabling exactly while it was held.
 //!
 //! Each also checks that the run's end appears on the page (the summary),
 //! that the server goes once the page has seen it, and that the page then
@@ -28,6 +37,12 @@
 
 use srx_app::demo::{self, BuiltinExperiment, DemoOptions, Progress, Summary};
 use srx_controller::cycle::ClockMode;
+use srx_driver::frame::{Frame, Timestamp};
+use srx_driver::messages::{
+    EcuStatus, EcuStatusFaultCode, EcuStatusState, EcuStatusTorqueActive, ForceSensor, ForceSensorHandleSwitch,
+    JointState, JointVelocity,
+};
+use srx_tests::recording::Recording;
 use std::net::{SocketAddr, TcpListener};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -196,4 +211,140 @@ fn a_forced_fault_shows_on_the_page_with_its_line_and_torque_off() {
     );
     assert_eq!(report["outcome"].as_str(), Some(summary.outcome.as_str()), "{report}");
     assert!(std::fs::metadata(shots.join("fault.png")).is_ok_and(|m| m.len() > 10_000));
+}
+
+/// The run's recording (`bus.log`, `run.mcap`) beside the screenshots.
+fn recording_of(shots: &Path) -> Recording {
+    let dir = shots.parent().expect("the scenario's folder").join("run");
+    let rec = Recording::read(&dir).unwrap_or_else(|e| panic!("the run's recording reads: {e}"));
+    assert!(rec.mcap_complete(), "run.mcap ends with its summary");
+    rec
+}
+
+#[test]
+fn the_pages_estop_latches_the_ecu_cuts_the_torque_and_shows_the_reset() {
+    let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    if skip() {
+        return;
+    }
+    let (report, summary, shots) = run_with_page(shortened("setpoint", 15.0), "estop");
+    eprintln!("E-stop: {}", report["estop"]);
+    // The stop's cause, as the controller saw it on the bus.
+    assert!(
+        summary.outcome.starts_with("fault: ") && summary.outcome.contains("Estop"),
+        "{summary:?}"
+    );
+    assert_eq!(report["outcome"].as_str(), Some(summary.outcome.as_str()), "{report}");
+    // What crossed the bus: the ECU's first Estop status says EmergencyStop
+    // and torque off, and from then on every torque echo is zero and the ECU
+    // never leaves Estop, whatever the controller sent.
+    let rec = recording_of(&shots);
+    let frames: Vec<&(Timestamp, Frame)> = rec.bus_log.iter().collect();
+    let statuses: Vec<(usize, EcuStatus)> = frames
+        .iter()
+        .enumerate()
+        .filter(|(_, (_, f))| f.id == EcuStatus::ID)
+        .filter_map(|(i, (_, f))| EcuStatus::from_frame(f).ok().map(|s| (i, s)))
+        .collect();
+    assert!(
+        statuses.iter().any(|(_, s)| s.state() == EcuStatusState::Enabled),
+        "the run was enabled before the E-stop"
+    );
+    let (first, latch) = statuses
+        .iter()
+        .find(|(_, s)| s.state() == EcuStatusState::Estop)
+        .expect("an EcuStatus with Estop on the bus");
+    assert_eq!(
+        latch.fault_code(),
+        EcuStatusFaultCode::EmergencyStop,
+        "the stop's cause"
+    );
+    assert_eq!(
+        latch.torque_active(),
+        EcuStatusTorqueActive::Off,
+        "torque off with the latch"
+    );
+    for (i, s) in statuses.iter().filter(|(i, _)| i > first) {
+        assert_eq!(
+            (s.state(), s.fault_code(), s.torque_active()),
+            (
+                EcuStatusState::Estop,
+                EcuStatusFaultCode::EmergencyStop,
+                EcuStatusTorqueActive::Off
+            ),
+            "EcuStatus {i} after the latch"
+        );
+    }
+    let mut echoes = 0;
+    for (_, f) in frames.iter().skip(first + 1) {
+        let echo = match f.id {
+            JointState::ID => JointState::from_frame(f).map(|m| m.tau_echo1()),
+            JointVelocity::ID => JointVelocity::from_frame(f).map(|m| m.tau_echo2()),
+            _ => continue,
+        };
+        assert_eq!(echo.ok(), Some(0.0), "a torque echo after the E-stop");
+        echoes += 1;
+    }
+    assert!(echoes > 0, "the ECU went on answering after the latch");
+    for f in ["estop-waiting.png", "estop.png", "estop-end.png"] {
+        assert!(std::fs::metadata(shots.join(f)).is_ok_and(|m| m.len() > 10_000), "{f}");
+    }
+}
+
+#[test]
+fn holding_the_enabling_switch_the_robot_yields_and_released_it_tracks() {
+    let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    if skip() {
+        return;
+    }
+    let (report, summary, shots) = run_with_page(shortened("visual-tracking", 30.0), "enabling");
+    eprintln!(
+        "enabling: {} N at entry, yield {}, tracked {} s after the release",
+        report["force_at_entry_n"], report["yield"], report["tracked_after_s"]
+    );
+    assert_eq!(summary.outcome, "completed", "{summary:?}");
+    // The switch on the bus: ForceSensor.HandleSwitch = Enabling in one
+    // stretch while the page held the space bar (the drag and 2 s still in
+    // the robot region: well over 2 s), Released before and after it.
+    let rec = recording_of(&shots);
+    let switch: Vec<(Timestamp, ForceSensorHandleSwitch)> = rec
+        .bus_log
+        .iter()
+        .filter(|(_, f)| f.id == ForceSensor::ID)
+        .filter_map(|(t, f)| ForceSensor::from_frame(f).ok().map(|m| (*t, m.handle_switch())))
+        .collect();
+    let held: Vec<usize> = (0..switch.len())
+        .filter(|&i| switch[i].1 == ForceSensorHandleSwitch::Enabling)
+        .collect();
+    let (Some(&on), Some(&off)) = (held.first(), held.last()) else {
+        panic!("no ForceSensor frame says HandleSwitch = Enabling");
+    };
+    let held_s = (switch[off].0.0 - switch[on].0.0) as f64 * 1e-9;
+    assert!(held_s > 2.0, "the switch was held {held_s:.2} s on the bus");
+    let gaps = (on..=off)
+        .filter(|&i| switch[i].1 != ForceSensorHandleSwitch::Enabling)
+        .count();
+    assert_eq!(gaps, 0, "the switch held in one stretch");
+    assert!(
+        on > 0
+            && switch[..on]
+                .iter()
+                .all(|(_, s)| *s == ForceSensorHandleSwitch::Released)
+    );
+    let after = &switch[off + 1..];
+    assert!(
+        after.len() > 2500 && after.iter().all(|(_, s)| *s == ForceSensorHandleSwitch::Released),
+        "released for the rest of the run ({} frames)",
+        after.len()
+    );
+    let entry = summary.region_entry_time_s.expect("entered the robot region");
+    let on_s = (switch[on].0.0 - switch[0].0.0) as f64 * 1e-9;
+    let off_s = (switch[off].0.0 - switch[0].0.0) as f64 * 1e-9;
+    assert!(
+        on_s < entry && entry < off_s,
+        "held from {on_s:.2} s to {off_s:.2} s, the entry at {entry:.2} s inside it"
+    );
+    for f in ["enabling-held.png", "enabling-released.png"] {
+        assert!(std::fs::metadata(shots.join(f)).is_ok_and(|m| m.len() > 10_000), "{f}");
+    }
 }
