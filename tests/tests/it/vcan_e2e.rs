@@ -26,10 +26,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Duration;
 
+use srx_driver::frame::Frame;
 use srx_driver::messages::{ControllerCmdCommand, EcuStatusFaultCode, EcuStatusState};
 use srx_sim_ecu::SimConfig;
 use srx_tests::capture::{
-    Anomaly, Capture, CaptureReport, ECU_STATUS_ID, SYNC_ID, TORQUE_CMD_ID, analyse, compare_frames, id_name,
+    Anomaly, CONTROLLER_CMD_ID, Capture, CaptureReport, ECU_STATUS_ID, SYNC_ID, TORQUE_CMD_ID, analyse, compare_frames,
+    id_name,
 };
 use srx_tests::recording::Recording;
 use srx_tests::states::{SetpointRegion, assert_setpoint_run, pair};
@@ -232,6 +234,144 @@ fn scenario(name: &str, script: &str, experiment: impl AsRef<Path>, args: &[&str
     }
 }
 
+impl Run {
+    /// What the controller reported it lost of what crossed the bus: the
+    /// frames its socket's full receive queue dropped before the loop read
+    /// them (SO_RXQ_OVFL, from its "recorded ..." line: "none dropped before
+    /// reading" or "it dropped N before the controller read them") and the
+    /// records its recorder dropped ("(N dropped)").
+    fn reported_drops(&self) -> (u64, u64) {
+        let line = self
+            .ctl_stdout
+            .lines()
+            .find(|l| l.starts_with("recorded "))
+            .unwrap_or_else(|| {
+                panic!(
+                    "no \"recorded ...\" line in the controller's stdout\n{}",
+                    self.context()
+                )
+            });
+        let receive = if line.contains("none dropped before reading") {
+            0
+        } else {
+            line.split("it dropped ")
+                .nth(1)
+                .and_then(|r| r.split(' ').next())
+                .and_then(|n| n.parse().ok())
+                .unwrap_or_else(|| panic!("the recorded line reports no receive drops: {line}"))
+        };
+        let recorder = line
+            .split(" dropped) into ")
+            .next()
+            .and_then(|head| head.rsplit('(').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("the recorded line reports no recorder drops: {line}"));
+        (receive, recorder)
+    }
+}
+
+/// How the frames the controller received (every id it does not send) were
+/// recorded, against the capture: each id's recording is a subsequence of
+/// its captured frames, found in order from the recording's first frame.
+#[derive(Debug, Default, PartialEq, Eq)]
+struct Received {
+    /// Captured frames between an id's first and last recorded ones.
+    captured_in_span: u64,
+    /// Frames recorded.
+    recorded: u64,
+    /// Recorded frames not found among the captured ones, in order.
+    unmatched: u64,
+    /// Captured frames after an id's last recorded one, per id (the ECU's
+    /// status after the controller had gone, a last cycle's late sample).
+    tail: Vec<(u32, u64)>,
+}
+
+fn received_frames(captured: &[&Frame], recorded: &[&Frame]) -> Received {
+    let sent_by_controller = [SYNC_ID, TORQUE_CMD_ID, CONTROLLER_CMD_ID];
+    let mut ids: Vec<u32> = recorded.iter().map(|f| f.id).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut r = Received::default();
+    for id in ids.into_iter().filter(|id| !sent_by_controller.contains(id)) {
+        let cap: Vec<&&Frame> = captured.iter().filter(|f| f.id == id).collect();
+        let rec: Vec<&&Frame> = recorded.iter().filter(|f| f.id == id).collect();
+        let same = |a: &Frame, b: &Frame| a.data() == b.data() && a.kind == b.kind;
+        // From the captured frame the recording starts with (the ECU's
+        // status runs before the controller starts), match in order.
+        let Some(start) = rec.first().and_then(|first| cap.iter().position(|c| same(c, first))) else {
+            r.unmatched += rec.len() as u64;
+            continue;
+        };
+        let mut at = start;
+        let mut last = start;
+        for f in &rec {
+            match cap[at..].iter().position(|c| same(c, f)) {
+                Some(i) => {
+                    last = at + i;
+                    at = last + 1;
+                }
+                None => r.unmatched += 1,
+            }
+        }
+        r.recorded += rec.len() as u64;
+        r.captured_in_span += (last + 1 - start) as u64;
+        let tail = (cap.len() - (last + 1)) as u64;
+        if tail > 0 {
+            r.tail.push((id, tail));
+        }
+    }
+    r
+}
+
+/// The recording's completeness claim, exact: of what the controller
+/// received, every frame the kernel delivered is recorded, and the frames
+/// missing from the recording inside its span are the drops it reported
+/// (its socket's SO_RXQ_OVFL and its recorder's own): captured = recorded +
+/// reported drops. Past its last recorded frame of an id the capture may go
+/// on (`tail_max` frames per sensor id, any EcuStatus: the ECU outlives the
+/// controller); a drop there is still a captured frame the recording lacks.
+fn assert_capture_is_recording_plus_drops(run: &Run, rec: &Recording, tail_max: u64) -> String {
+    let captured: Vec<&Frame> = run.capture.frames.iter().map(|c| &c.frame).collect();
+    let recorded: Vec<&Frame> = rec.frames().collect();
+    let r = received_frames(&captured, &recorded);
+    let (receive_drops, recorder_drops) = run.reported_drops();
+    let ctx = run.context();
+    assert_eq!(r.unmatched, 0, "recorded frames the bus never carried: {r:?}\n{ctx}");
+    let missing = r.captured_in_span - r.recorded;
+    let tail: u64 = r.tail.iter().map(|(_, n)| n).sum();
+    // Nothing is missing but the reported drops (a recorder's dropped record
+    // may be a frame or a state: it bounds, not counts) ...
+    assert!(
+        missing <= receive_drops + recorder_drops,
+        "{missing} received frames the kernel delivered are missing from the recording, \
+         {receive_drops} reported dropped by the socket and {recorder_drops} records by the recorder: {r:?}\n{ctx}"
+    );
+    // ... and every drop the socket reported is a captured frame the
+    // recording lacks: inside its span, or after its last frame of an id.
+    assert!(
+        receive_drops <= missing + tail,
+        "{receive_drops} frames reported dropped, but the capture shows {missing} missing and {tail} after the end: {r:?}\n{ctx}"
+    );
+    if recorder_drops == 0 && tail == 0 {
+        assert_eq!(
+            r.captured_in_span,
+            r.recorded + receive_drops,
+            "received frames: captured = recorded + reported drops: {r:?}\n{ctx}"
+        );
+    }
+    for &(id, n) in &r.tail {
+        assert!(
+            id == ECU_STATUS_ID || n <= tail_max,
+            "{}: {n} captured frames after the controller's last recorded one: {r:?}\n{ctx}",
+            id_name(id)
+        );
+    }
+    format!(
+        "received: captured {} = recorded {} + dropped {receive_drops} (socket) + {recorder_drops} (recorder); after the end {tail}",
+        r.captured_in_span, r.recorded
+    )
+}
+
 /// How the end of a recording may differ from the capture.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Tail {
@@ -251,8 +391,22 @@ fn assert_capture_matches_recording(run: &Run, rec: &Recording, tail: Tail) -> S
     let captured: Vec<_> = run.capture.frames.iter().map(|c| &c.frame).collect();
     let cmp = compare_frames(captured.iter().copied(), rec.frames());
     let mut lines = Vec::new();
+    // What the controller received: captured = recorded + reported drops. A
+    // frame its full socket queue dropped is a gap in its ids' recordings,
+    // which the per-id comparison below then leaves to this claim.
+    let tail_max = match tail {
+        Tail::Exact => 0,
+        Tail::LastCycleMayBeMissing => 1,
+    };
+    lines.push(assert_capture_is_recording_plus_drops(run, rec, tail_max));
+    let (receive_drops, recorder_drops) = run.reported_drops();
+    let dropped = receive_drops + recorder_drops > 0;
+    let received = |id: u32| ![SYNC_ID, TORQUE_CMD_ID, CONTROLLER_CMD_ID].contains(&id);
     for c in &cmp {
         lines.push(c.to_string());
+        if dropped && received(c.id) {
+            continue;
+        }
         if c.id == ECU_STATUS_ID {
             assert!(c.recorded_within_captured(), "EcuStatus: {c}\n{}", run.context());
         } else if srx_tests::capture::protocol_len(c.id).is_some() {
