@@ -18,8 +18,9 @@
 //   E-stop while the robot drives to the circle: the ECU latches Estop (EmergencyStop), the page
 //   shows the latch, torque off and the reset, the arm comes to rest, the run ends on the fault.
 // - enabling (experiment 1): Start, hold the space bar (the handle's enabling switch) and drag the
-//   end effector up into the camera's view; held in the robot region the robot yields (the arm
-//   stays at the still hand); let go of both: the robot takes over and tracks within 5 s.
+//   end effector up into the camera's view; held on for 0.5 s in the robot region, the robot
+//   yields (it does not pull the arm from the still hand); let go of both: the robot takes over
+//   and tracks within 5 s.
 //
 // Screenshots in OUTDIR (waiting.png, ...); prints one JSON line; exit 0 when every check passed.
 
@@ -154,16 +155,20 @@ async function main() {
       });
       check("robot_region_reached", !!d.reached, `region robot not reached: ${d.regions.join(" > ")}`);
       report.force_at_entry_n = d.reached ? Math.round(Math.hypot(d.reached.f_e[0], d.reached.f_e[1]) * 10) / 10 : null;
-      // Held still in the robot region with the switch held: the robot yields, the arm stays at the hand.
-      await sleep(2000);
+      // Held on for 0.5 s after entry with the switch held (the issue's hand that cannot let go at
+      // once): the robot yields, it does not pull the arm away from the still hand.
+      const atEntry = d.reached;
+      const gap0 = atEntry && atEntry.hand_m ? dist(atEntry.r, atEntry.hand_m) : null;
+      const heldFrom = Date.now();
+      await shot(page, "enabling-held.png");
+      await sleep(Math.max(0, 500 - (Date.now() - heldFrom)));
       const s2 = await state(page);
       const gap = s2.hand_m ? dist(s2.r, s2.hand_m) : null;
-      report.yield = { region: s2.region, gap_m: gap, hand_m: s2.hand_m, r: s2.r, safety: s2.safety };
-      check("robot_yields_to_the_held_hand", s2.region === "robot" && s2.safety === "enabled" && s2.holder === "you" && gap !== null && gap < 0.01, JSON.stringify(report.yield));
-      await shot(page, "enabling-held.png");
-      // Let go of both: the robot takes over and tracks.
-      const released = await release(page);
+      report.yield = { t_entry: atEntry ? atEntry.t : null, t: s2.t, region: s2.region, gap_at_entry_m: gap0, gap_m: gap, safety: s2.safety, holder: s2.holder };
+      check("robot_yields_to_the_held_hand", s2.region === "robot" && s2.safety === "enabled" && s2.holder === "you" && gap !== null && gap0 !== null && gap <= gap0 + 0.005, JSON.stringify(report.yield));
+      // Let go: the switch opens as the hand does, then the hand is off the arm.
       await page.keyboard.up("Space");
+      const released = await release(page);
       check("released", !!released && !(await page.evaluate(() => window.srxTest.enabling())) && (await page.locator("#enabling").getAttribute("aria-pressed")) === "false", "the arm or the switch is still held");
       const t0 = Date.now();
       const tracked = await waitState(page, (s) => s.x_valid && Math.hypot(s.error[0], s.error[1]) < 0.05, 5);

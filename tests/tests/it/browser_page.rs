@@ -19,9 +19,10 @@
 //!   the recording's EcuStatus and torque echoes show, and the page shows the
 //!   latch and how to reset it;
 //! - the handle's enabling switch: experiment 1 guided into the view with the
-//!   space bar held, the robot yielding to the held hand in the robot region;
-//!   released, the robot tracks; the recording's ForceSensor frames carry
-//!   HandleSwitch = Enabling exactly while it was held.
+//!   space bar held, the robot yielding to the hand held on for 0.5 s in the
+//!   robot region; released, the robot tracks within 5 s; the recording's
+//!   ForceSensor frames carry HandleSwitch = Enabling in one stretch around
+//!   the entry, Released before and after.
 //!
 //! Each also checks that the run's end appears on the page (the summary),
 //! that the server goes once the page has seen it, and that the page then
@@ -304,8 +305,8 @@ fn holding_the_enabling_switch_the_robot_yields_and_released_it_tracks() {
     );
     assert_eq!(summary.outcome, "completed", "{summary:?}");
     // The switch on the bus: ForceSensor.HandleSwitch = Enabling in one
-    // stretch while the page held the space bar (the drag and 2 s still in
-    // the robot region: well over 2 s), Released before and after it.
+    // stretch while the page held the space bar (the drag into the view and
+    // 0.5 s after the entry: over 2 s), Released before and after it.
     let rec = recording_of(&shots);
     let switch: Vec<(Timestamp, ForceSensorHandleSwitch)> = rec
         .bus_log
