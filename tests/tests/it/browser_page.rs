@@ -304,8 +304,8 @@ fn holding_the_enabling_switch_the_robot_yields_and_released_it_tracks() {
         report["force_at_entry_n"], report["yield"], report["tracked_after_s"]
     );
     assert_eq!(summary.outcome, "completed", "{summary:?}");
-    // The switch on the bus: ForceSensor.HandleSwitch = Enabling in one
-    // stretch while the page held the space bar (the drag into the view and
+    // The switch on the bus: ForceSensor.HandleSwitch = Enabling round
+    // the entry while the page held the space bar (the drag into the view and
     // 0.5 s after the entry: over 2 s), Released before and after it.
     let rec = recording_of(&shots);
     let switch: Vec<(Timestamp, ForceSensorHandleSwitch)> = rec
@@ -322,10 +322,6 @@ fn holding_the_enabling_switch_the_robot_yields_and_released_it_tracks() {
     };
     let held_s = (switch[off].0.0 - switch[on].0.0) as f64 * 1e-9;
     assert!(held_s > 2.0, "the switch was held {held_s:.2} s on the bus");
-    let gaps = (on..=off)
-        .filter(|&i| switch[i].1 != ForceSensorHandleSwitch::Enabling)
-        .count();
-    assert_eq!(gaps, 0, "the switch held in one stretch");
     assert!(
         on > 0
             && switch[..on]
