@@ -132,6 +132,8 @@ pub fn plant_view(ecu: &SimEcu) -> PlantView {
             state,
             EcuStatusState::Fault | EcuStatusState::Estop | EcuStatusState::QuickStop
         ),
+        ecu_state: state.to_raw() as u8,
+        ecu_fault: ecu.fault().to_raw() as u8,
     }
 }
 
@@ -147,6 +149,7 @@ pub fn run_with_live(
 ) -> Result<RunSummary, BusError> {
     let mut summary = RunSummary::default();
     let mut published_at = f64::NEG_INFINITY;
+    let mut published_latch = (ecu.state(), ecu.fault());
     let wait = match ecu.mode() {
         PhysicsClock::Lockstep => Duration::from_millis(20),
         PhysicsClock::Realtime => Duration::from_millis(1),
@@ -222,6 +225,7 @@ pub fn run_with_live(
                 // drives the arm (`SimEcu::poll`, `LOCKSTEP_STALL_S`).
                 None => ecu.poll(now, &mut send),
             }
+            ecu.read_inputs(&mut send);
         }
         if ecu.mode() == PhysicsClock::Realtime {
             summary.work.record(work_start.elapsed().as_nanos() as u64);
@@ -230,10 +234,15 @@ pub fn run_with_live(
             return Err(e);
         }
         if let Some(hub) = live {
+            // Every LIVE_PUBLISH_S of experiment time, and at once when the
+            // ECU's state changes (a latch with no Sync after it: the page
+            // still shows it).
             let t = ecu.world().time();
-            if t - published_at >= LIVE_PUBLISH_S || t < published_at {
+            let latch = (ecu.state(), ecu.fault());
+            if t - published_at >= LIVE_PUBLISH_S || t < published_at || latch != published_latch {
                 hub.publish_plant(&plant_view(ecu));
                 published_at = t;
+                published_latch = latch;
             }
         }
         if opts.exit_at_end && end_at.is_none() && ecu.finished() {
