@@ -25,6 +25,9 @@
 //!   brings the ECU to Ready itself, so any can run alone.
 //! - [`report`]: the verdicts, the table and the JSON report.
 //! - [`run`]: all of it.
+//! - [`odrive`] (`--backend odrive`) and [`mit`] (`--backend mit`): the
+//!   steps that apply to a pair of ODrive drives or MIT-mode motors, each
+//!   with its own master and report.
 //!
 //! ```no_run
 //! use srx_driver::bus::{addr::BusAddr, SystemClock};
@@ -45,6 +48,7 @@
 #![warn(missing_docs)]
 
 pub mod master;
+pub mod mit;
 pub mod odrive;
 pub mod report;
 pub mod steps;

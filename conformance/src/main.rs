@@ -45,6 +45,17 @@ control mode moves it): run it with the motors off their load or the arm
 clamped and nobody within reach. It sends Estop, Clear_Errors and leaves the
 drives IDLE. It must be the only bus master: stop the controller first.";
 
+const SAFETY_MIT: &str = "\
+SAFETY (--backend mit): the suite puts both motors in motor mode and commands
+torque. The torques it sends: a hold command (kp 5 N m/rad towards 0.04 rad
+beyond the present position, kd 0.1 N m s/rad: at most 0.2 N m at the motor,
+a free motor turns by 0.04 rad) for up to 0.3 s at a time, and zero. The motor
+has no watchdog: if the suite dies mid-step the last command stays applied
+until the motor's power is cut. Run it with the motors off their load or the
+arm clamped, nobody within reach, the power relay at hand. It never sends set
+zero, and leaves the motors out of motor mode. It must be the only bus master:
+stop the controller first.";
+
 const AFTER: &str = "\
 Exit status: 0 if no step failed (passed or skipped), 1 if a step failed,
 2 if it could not run (bad arguments, the bus) or was stopped early; a usage
@@ -94,13 +105,20 @@ struct Cli {
     /// List the steps and exit.
     #[arg(long)]
     list: bool,
-    /// The joints to check: the SRX-4CH's ECU (srx-ecu, the default) or two ODrive drives
-    /// (odrive: the steps that apply to them; see --nodes).
-    #[arg(long, default_value = "srx-ecu", value_parser = ["srx-ecu", "odrive"])]
+    /// The joints to check: the SRX-4CH's ECU (srx-ecu, the default), two ODrive drives
+    /// (odrive) or two MIT-mode motors (mit): the steps that apply to them; see --nodes.
+    #[arg(long, default_value = "srx-ecu", value_parser = ["srx-ecu", "odrive", "mit"])]
     backend: String,
-    /// --backend odrive: the two drives' node ids, joint 1 first.
-    #[arg(long, value_delimiter = ',', default_value = "8,9")]
+    /// --backend odrive|mit: the two drives' node ids (mit: motor CAN ids), joint 1 first
+    /// [default: odrive 8,9; mit 1,2].
+    #[arg(long, value_delimiter = ',')]
     nodes: Vec<u8>,
+    /// --backend mit: the CAN id the motors reply on (CubeMars' tool sets it).
+    #[arg(long, default_value_t = 0)]
+    master_id: u32,
+    /// --backend mit: the motor model, whose MIT-mode ranges the firmware uses.
+    #[arg(long, default_value = "AK80-9")]
+    model: String,
     /// --backend odrive: the drives' Heartbeat period [ms] (heartbeat_msg_rate_ms).
     #[arg(long, default_value_t = 100)]
     heartbeat_ms: u32,
@@ -155,6 +173,16 @@ fn main() -> ExitCode {
         out(&text);
         return ExitCode::SUCCESS;
     }
+    if cli.backend == "mit" {
+        eprintln!("{SAFETY_MIT}");
+        return match conform_mit(&cli) {
+            Ok(code) => code,
+            Err(e) => {
+                srx_driver::cli::errln(&format!("srx-ecu-conformance: {e}"));
+                e.exit_code()
+            }
+        };
+    }
     if cli.backend == "odrive" {
         eprintln!("{SAFETY_ODRIVE}");
         return match conform_odrive(&cli) {
@@ -187,12 +215,7 @@ fn conform_odrive(cli: &Cli) -> Result<ExitCode, Error> {
             "--bus is required (socketcan:IFACE); --help says more".into(),
         ));
     };
-    let [n1, n2] = cli.nodes[..] else {
-        return Err(Error::Failed(format!(
-            "--nodes: {} node ids given, two needed (joint 1,joint 2)",
-            cli.nodes.len()
-        )));
-    };
+    let [n1, n2] = two_nodes(&cli.nodes, [8, 9])?;
     if n1 > 63 || n2 > 63 || n1 == n2 {
         return Err(Error::Failed(format!(
             "--nodes {n1},{n2}: two different CANSimple node ids 0..=63 needed"
@@ -218,6 +241,74 @@ fn conform_odrive(cli: &Cli) -> Result<ExitCode, Error> {
             .map_err(|e| Error::Failed(format!("cannot install the signal handler: {e}")))?;
     }
     let report = srx_ecu_conformance::odrive::run_odrive(&mut *bus, &opts, &cli.only, &stop);
+    out(&report.table());
+    if let Some(path) = &cli.report {
+        std::fs::write(path, report.to_json() + "\n")
+            .map_err(|e| Error::Failed(format!("--report {}: {e}", path.display())))?;
+    }
+    Ok(if report.passed() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+/// The two node ids of `--nodes`, `default` if none are given.
+fn two_nodes(nodes: &[u8], default: [u8; 2]) -> Result<[u8; 2], Error> {
+    match nodes {
+        [] => Ok(default),
+        &[a, b] => Ok([a, b]),
+        _ => Err(Error::Failed(format!(
+            "--nodes: {} node ids given, two needed (joint 1,joint 2)",
+            nodes.len()
+        ))),
+    }
+}
+
+fn conform_mit(cli: &Cli) -> Result<ExitCode, Error> {
+    let Some(bus) = &cli.bus else {
+        return Err(Error::Failed(
+            "--bus is required (socketcan:IFACE); --help says more".into(),
+        ));
+    };
+    let [n1, n2] = two_nodes(&cli.nodes, [1, 2])?;
+    if n1 == n2 || u32::from(n1) == cli.master_id || u32::from(n2) == cli.master_id {
+        return Err(Error::Failed(format!(
+            "--nodes {n1},{n2} --master-id {}: two different motor ids, neither the master id, needed",
+            cli.master_id
+        )));
+    }
+    if cli.master_id > srx_drives::mit::MAX_MOTOR_ID {
+        return Err(Error::Failed(format!(
+            "--master-id {}: an 11-bit CAN id (0..=2047) needed",
+            cli.master_id
+        )));
+    }
+    let Some(model) = srx_drives::mit::model_by_name(&cli.model) else {
+        let known: Vec<&str> = srx_drives::mit::MODELS.iter().map(|m| m.name).collect();
+        return Err(Error::Failed(format!(
+            "--model {}: not a known model (known: {})",
+            cli.model,
+            known.join(", ")
+        )));
+    };
+    if !(100.0..=1000.0).contains(&cli.rate_hz) {
+        return Err(Error::Failed(format!("--rate-hz {}: must be 100 to 1000", cli.rate_hz)));
+    }
+    let opts = srx_ecu_conformance::mit::MitOptions {
+        motors: [n1, n2],
+        master_id: cli.master_id,
+        limits: model.limits,
+        rate_hz: cli.rate_hz,
+    };
+    let addr = BusAddr::parse(bus)?;
+    let mut bus = addr.open(Arc::new(SystemClock))?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .map_err(|e| Error::Failed(format!("cannot install the signal handler: {e}")))?;
+    }
+    let report = srx_ecu_conformance::mit::run_mit(&mut *bus, &opts, &cli.only, &stop);
     out(&report.table());
     if let Some(path) = &cli.report {
         std::fs::write(path, report.to_json() + "\n")

@@ -153,3 +153,32 @@ fn a_usage_error_is_one_line_with_exit_2_and_a_pointer_to_help() {
     let help = suite().arg("--help").output().unwrap();
     assert!(String::from_utf8_lossy(&help.stdout).contains("a usage\nerror"));
 }
+
+#[test]
+fn backend_mit_bad_input_ends_in_one_line_naming_the_option_after_the_safety_note() {
+    for (args, needle) in [
+        (
+            vec!["--nodes", "1,1"],
+            "--nodes 1,1 --master-id 0: two different motor ids",
+        ),
+        (vec!["--nodes", "0,2"], "neither the master id"),
+        (vec!["--nodes", "1,2,3"], "--nodes: 3 node ids given, two needed"),
+        (
+            vec!["--model", "AK10-9"],
+            "--model AK10-9: not a known model (known: AK80-9)",
+        ),
+        (vec!["--master-id", "4096"], "--master-id 4096: an 11-bit CAN id"),
+    ] {
+        let out = suite()
+            .args(["--backend", "mit", "--bus", "mem:x"])
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.starts_with("SAFETY (--backend mit)"), "{args:?}: {err}");
+        let last = err.trim().lines().last().unwrap_or("");
+        assert!(last.starts_with("srx-ecu-conformance: "), "{args:?}: {err}");
+        assert!(last.contains(needle), "{args:?}: {last}");
+    }
+}

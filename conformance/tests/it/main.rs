@@ -5,6 +5,7 @@
 
 mod broken_ecu;
 mod cli;
+mod mit;
 mod odrive;
 mod sim_ecu;
 mod support;

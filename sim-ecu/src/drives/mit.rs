@@ -88,10 +88,25 @@ pub enum Received {
     Command(Command),
 }
 
+/// What a test can break in one emulated motor (a fake motor for the
+/// conformance suite: one rule of the manual broken).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum MitInjection {
+    /// Exit motor mode is answered but ignored: the motor keeps applying
+    /// its command (the torque-off rule broken).
+    IgnoresExit,
+    /// A watchdog the manual does not have: the command is dropped (zero
+    /// torque) once this many Syncs passed without a frame to the motor.
+    DropsCommandAfterSyncs(u32),
+}
+
 /// One emulated MIT-mode motor.
 #[derive(Clone, Debug)]
 pub struct MitMotor {
     joint: MitJoint,
+    injection: Option<MitInjection>,
+    /// Syncs since the last frame to this motor (for [`MitInjection::DropsCommandAfterSyncs`]).
+    quiet_syncs: u32,
     motor_mode: bool,
     command: Command,
     /// Motor-side offset: motor position = direction * gear * q - zero.
@@ -107,6 +122,8 @@ impl MitMotor {
         MitMotor {
             zero: joint.direction * joint.gear_ratio * joint.zero_offset_rad,
             joint,
+            injection: None,
+            quiet_syncs: 0,
             motor_mode: false,
             command: Command::torque_only(0.0),
             fault: MotorError::NoFault,
@@ -138,6 +155,22 @@ impl MitMotor {
     /// Frames received for its id, and replies sent.
     pub fn counts(&self) -> (u64, u64) {
         (self.frames, self.replies)
+    }
+
+    /// Break one rule of the manual (tests, conformance).
+    pub fn inject(&mut self, injection: MitInjection) {
+        self.injection = Some(injection);
+    }
+
+    /// A Sync passed (the bus's clock): a motor with an injected watchdog
+    /// drops its command after enough of them without a frame.
+    pub fn on_sync(&mut self) {
+        self.quiet_syncs = self.quiet_syncs.saturating_add(1);
+        if let Some(MitInjection::DropsCommandAfterSyncs(n)) = self.injection
+            && self.quiet_syncs >= n
+        {
+            self.command = Command::torque_only(0.0);
+        }
     }
 
     /// Make the motor report `fault` and stop its torque (tests, conformance).
@@ -182,10 +215,12 @@ impl MitMotor {
     /// one reply, or the error for a frame the motor ignores (no reply).
     pub fn receive(&mut self, data: &[u8], q: f64, qd: f64) -> Result<(Received, ReplyBytes), MitError> {
         self.frames += 1;
+        self.quiet_syncs = 0;
         let what = match decode_command(data, &self.joint.limits)? {
             MotorFrame::Special(s) => {
                 match s {
                     Special::EnterMotorMode => self.motor_mode = true,
+                    Special::ExitMotorMode if self.injection == Some(MitInjection::IgnoresExit) => {}
                     Special::ExitMotorMode => {
                         self.motor_mode = false;
                         self.fault = MotorError::NoFault;
@@ -287,6 +322,12 @@ impl MitArm {
         &mut self.motors[j]
     }
 
+    /// This arm with motor `j` breaking one rule of the manual.
+    pub fn inject(mut self, j: usize, injection: MitInjection) -> MitArm {
+        self.motors[j].inject(injection);
+        self
+    }
+
     /// What was not answered.
     pub fn counters(&self) -> MitCounters {
         self.counters
@@ -330,6 +371,9 @@ impl MitArm {
         }
         self.advance_to_step((k - k0) * self.steps_per_period);
         self.cycle = Some(k);
+        for m in &mut self.motors {
+            m.on_sync();
+        }
         let frames = self.world.sensor_node_frames(k);
         for f in frames {
             match f {
