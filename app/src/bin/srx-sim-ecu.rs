@@ -13,6 +13,12 @@
 //! at `--http` instead of the experiment's model person (with `--clock
 //! realtime`, or `--clock lockstep` under `srx-controller run --clock paced`).
 //!
+//! With an experiment whose `[arm] joints` is `"odrive"` or `"mit"` it
+//! emulates that pair of drives instead of the SRX-4CH's ECU (beside the
+//! force sensor and PSD camera nodes; `--clock realtime` paces the physics
+//! by the Syncs' bus stamps); `--key` and `--person browser` are refused
+//! there, in one line.
+//!
 //! Runs until SIGINT/SIGTERM or until the experiment's duration has passed
 //! since the first Sync (plus a short grace). Logs with tracing (`RUST_LOG`).
 //! Bad input (a missing file, a bad key, a bus that does not exist) gives one
@@ -148,6 +154,20 @@ fn serve(cli: &Cli) -> Result<(), Error> {
             absent.join("], [")
         ));
     }
+    if cfg.arm.joints != srx_arm::experiment::joints::JointsKind::SrxEcu {
+        // Refused before the bus opens: what the drive emulations do not do.
+        let joints = cfg.arm.joints.name();
+        if key.is_some() {
+            return Err(Error::Input(format!(
+                "--key: [arm] joints = \"{joints}\" has no authenticated commands (the drives' protocols carry no MAC): leave --key out"
+            )));
+        }
+        if cli.person.browser().is_some() {
+            return Err(Error::Input(format!(
+                "--person browser: not available with [arm] joints = \"{joints}\" (the emulated drives run the experiment's model person)"
+            )));
+        }
+    }
     let bus_err = |e: &dyn std::fmt::Display| Error::Input(format!("--bus {}: {e}", cli.bus));
     let addr = BusAddr::parse(&cli.bus).map_err(|e| bus_err(&e))?;
     let clock: Arc<dyn srx_driver::bus::Clock> = Arc::new(SystemClock);
@@ -170,6 +190,9 @@ fn serve(cli: &Cli) -> Result<(), Error> {
         Clock::Lockstep => PhysicsClock::Lockstep,
         Clock::Realtime => PhysicsClock::Realtime,
     };
+    if let Some(arm) = srx_sim_ecu::drives::emulation(&cfg, cli.seed) {
+        return serve_drives(cli, &cfg, arm, &mut *bus, &addr, mode, grace, &stop);
+    }
     let mut ecu = SimEcu::new(&cfg, cli.seed, mode);
     if let Some(k) = &key {
         ecu = ecu.with_key(k);
@@ -238,5 +261,50 @@ fn serve(cli: &Cli) -> Result<(), Error> {
         hub.end_run(&outcome, faulted, None);
         hub.await_end_seen(srx_sim_ecu::live::END_SHOWN_MAX);
     }
+    Ok(())
+}
+
+/// The experiment's `[arm] joints` are commodity drives (ODrive, MIT mode):
+/// serve their emulation ([`srx_sim_ecu::drives`]) with the force sensor
+/// and PSD camera nodes, lockstep or (`--clock realtime`) paced by the
+/// Syncs' bus stamps.
+#[allow(clippy::too_many_arguments)]
+fn serve_drives(
+    cli: &Cli,
+    cfg: &SimConfig,
+    mut arm: Box<dyn srx_sim_ecu::drives::EmulatedArm>,
+    bus: &mut dyn srx_driver::bus::Bus,
+    addr: &BusAddr,
+    mode: PhysicsClock,
+    grace: std::time::Duration,
+    stop: &AtomicBool,
+) -> Result<(), Error> {
+    if mode == PhysicsClock::Realtime {
+        arm.pace_by_wall_clock();
+    }
+    let nodes: Vec<String> = cfg.arm.joint.iter().map(|j| j.node_id.to_string()).collect();
+    tracing::info!(
+        "{} on {addr}: two emulated {} drives (nodes {}) with the force sensor and PSD camera nodes ({:?} clock, seed {}, T = {} ms, {} s), waiting for Sync",
+        cfg.experiment.name,
+        cfg.arm.joints.name(),
+        nodes.join(", "),
+        mode,
+        cli.seed,
+        cfg.period_s() * 1e3,
+        cfg.experiment.duration_s,
+    );
+    let summary = srx_sim_ecu::drives::run(bus, &mut *arm, grace, stop)
+        .map_err(|e| Error::Running(format!("--bus {addr}: {e}")))?;
+    let r = arm.world().truth().r;
+    tracing::info!(
+        "{}: t = {:.3} s, {} frames in, {} out, {} dropped; r = ({:.4}, {:.4}) m",
+        if summary.completed { "done" } else { "stopped" },
+        summary.sim_time_s,
+        summary.frames_in,
+        summary.frames_out,
+        summary.send_drops,
+        r[0],
+        r[1]
+    );
     Ok(())
 }

@@ -92,9 +92,10 @@ pub enum DemoError {
     /// Stopped while waiting for the browser person's Start: nothing ran.
     #[error("stopped before the person pressed Start on the page: nothing ran")]
     NotStarted,
-    /// The emulated drives keep lockstep time: no realtime clock, no browser person, no key.
+    /// The emulated drives run the model person, and their protocols carry
+    /// no authentication: no browser person, no key.
     #[error(
-        "[arm] joints = \"{joints}\": the emulated drives run lockstep or paced, with the model person and no key ({what} is not available)"
+        "[arm] joints = \"{joints}\": the emulated drives run with the experiment's model person and no key ({what} is not available; --clock lockstep, paced and realtime are)"
     )]
     EmulationUnsupported {
         /// The backend.

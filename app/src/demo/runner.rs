@@ -181,9 +181,7 @@ pub fn run_parsed_until(
     let sim_stop = Arc::new(AtomicBool::new(false));
     if let Some(arm) = srx_sim_ecu::drives::emulation(sim_cfg, opts.seed) {
         let joints = sim_cfg.arm.joints.name();
-        let unsupported = if realtime {
-            Some("--clock realtime")
-        } else if opts.browser_person.is_some() {
+        let unsupported = if opts.browser_person.is_some() {
             Some("--person browser")
         } else if opts.key.is_some() {
             Some("--key")
@@ -364,18 +362,29 @@ fn run_with_emulation(
 ) -> Result<Summary, DemoError> {
     let law = cfg.law()?;
     let wall_paced = opts.clock.paces();
+    let realtime = opts.clock == ClockMode::Realtime;
+    if realtime {
+        // The bus is stamped with the system clock: the arm moves in wall time.
+        arm.pace_by_wall_clock();
+    }
     // The emulation's thread ends on its own flag once the loop has ended;
     // the loop on the signal's (SIGINT/SIGTERM) or its own.
     let sim_stop_flag = Arc::new(AtomicBool::new(false));
     let sim_stop = sim_stop_flag.clone();
     let sim = std::thread::Builder::new()
         .name("srx-sim-drives".into())
-        .spawn(
-            move || match srx_sim_ecu::drives::run(&mut sim_bus, &mut *arm, Duration::from_millis(200), &sim_stop) {
+        .spawn(move || {
+            if wall_paced {
+                // As the simulated ECU's thread: one step below the loop.
+                for w in srx_controller::rt::setup_thread(Some(DEMO_FIFO_PRIORITY - 1), false).warnings {
+                    tracing::warn!("emulated drives' thread: {w}");
+                }
+            }
+            match srx_sim_ecu::drives::run(&mut sim_bus, &mut *arm, Duration::from_millis(200), &sim_stop) {
                 Ok(_) | Err(BusError::Closed { .. }) => Ok(()),
                 Err(e) => Err(e),
-            },
-        )
+            }
+        })
         .map_err(|source| DemoError::Io {
             path: PathBuf::from("<thread>"),
             source,
@@ -388,17 +397,25 @@ fn run_with_emulation(
         "mem0",
         progress,
         !wall_paced,
-        true,
+        !realtime,
         RecordExtras {
             live: opts.live,
-            epoch: epoch_now(),
+            // As with the simulated ECU: realtime logs carry the system clock.
+            epoch: if realtime { Timestamp(0) } else { epoch_now() },
             frames_absolute: false,
         },
     )?;
     let mut spec = RunSpec::new(cfg, opts.clock, false);
     // As with the simulated ECU: the emulated arm starts at rest, nobody touching it.
     spec.loop_cfg.confirmed = true;
-    spec.loop_cfg.lockstep_timeout = spec.loop_cfg.lockstep_timeout.max(DEMO_LOCKSTEP_TIMEOUT);
+    if wall_paced {
+        // SCHED_FIFO and mlockall where permitted (one warning where not).
+        spec.realtime_priority = spec.realtime_priority.or(Some(DEMO_FIFO_PRIORITY));
+        spec.lock_memory = true;
+    }
+    if !realtime {
+        spec.loop_cfg.lockstep_timeout = spec.loop_cfg.lockstep_timeout.max(DEMO_LOCKSTEP_TIMEOUT);
+    }
     let handle = runner::spawn(
         spec,
         ctl_bus,

@@ -11,8 +11,9 @@
 
 use crate::support::shortened;
 use srx_app::acceptance;
-use srx_app::demo::{self, BuiltinExperiment, Progress};
+use srx_app::demo::{self, BuiltinExperiment, DemoOptions, Progress};
 use srx_controller::config::ControllerConfig;
+use srx_controller::cycle::ClockMode;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -67,6 +68,56 @@ fn the_setpoint_experiment_on_two_ak80_9_enables_and_enters_the_robot_region() {
 #[test]
 fn the_visual_tracking_experiment_on_two_ak80_9_enables_and_enters_the_robot_region() {
     assert_starts_cleanly(VISUAL_TRACKING);
+}
+
+/// `--clock realtime` with the emulated motors: the loop on wall-clock
+/// deadlines, the motors' physics paced by the Syncs' stamps; the run takes
+/// its duration in wall time and drives the arm.
+#[test]
+fn a_short_realtime_run_on_two_ak80_9_completes_at_wall_clock_pace() {
+    let short = shortened(SETPOINT, 1.5);
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("mit").join("realtime");
+    let _ = std::fs::remove_dir_all(&dir);
+    let opts = DemoOptions {
+        clock: ClockMode::Realtime,
+        ..DemoOptions::lockstep(1)
+    };
+    let s = demo::run_experiment_with(&short, &dir, &opts, Arc::new(Progress::default())).expect("realtime run");
+    assert_eq!(s.outcome, "completed", "{s:#?}");
+    assert!(s.wall_time_s >= 1.4, "faster than wall time: {s:#?}");
+    assert!(s.max_torque_nm > 0.0, "{s:#?}");
+}
+
+/// What the emulations do not do is refused before anything runs, in one line.
+#[test]
+fn a_key_or_a_browser_person_with_the_emulated_motors_is_refused_naming_the_option() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("mit").join("refused");
+    for (opts, what) in [
+        (
+            DemoOptions {
+                key: Some(srx_driver::secoc::Key::from_bytes([7; 16])),
+                ..DemoOptions::lockstep(1)
+            },
+            "--key",
+        ),
+        (
+            DemoOptions {
+                clock: ClockMode::Paced,
+                browser_person: Some("127.0.0.1:0".parse().expect("addr")),
+                ..DemoOptions::lockstep(1)
+            },
+            "--person browser",
+        ),
+    ] {
+        let e = demo::run_experiment_with(&SETPOINT, &dir, &opts, Arc::new(Progress::default()))
+            .expect_err("refused")
+            .to_string();
+        assert!(
+            e.starts_with("[arm] joints = \"mit\": ") && e.contains(&format!("({what} is not available")),
+            "{e}"
+        );
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
 }
 
 #[test]

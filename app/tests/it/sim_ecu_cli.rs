@@ -265,3 +265,66 @@ fn a_usage_error_is_one_line_with_exit_2_and_help_states_the_exit_statuses() {
         "{help}"
     );
 }
+
+/// A shipped file of `experiments/` by its path there.
+fn shipped_file(rel: &str) -> String {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../experiments")
+        .join(rel)
+        .display()
+        .to_string()
+}
+
+#[test]
+fn drive_emulations_refuse_a_key_and_the_browser_person_in_one_line() {
+    use std::os::unix::fs::PermissionsExt;
+    let tmp = tempfile::tempdir().unwrap();
+    let key = tmp.path().join("key.hex");
+    std::fs::write(&key, "0f1e2d3c4b5a69788796a5b4c3d2e1f0\n").unwrap();
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+    for (file, joints) in [("mit/setpoint.toml", "mit"), ("odrive/visual-tracking.toml", "odrive")] {
+        let exp = shipped_file(file);
+        let (code, err) = run(&["--bus", "mem:x", "--experiment", &exp, "--key", key.to_str().unwrap()]);
+        one_error_line(code, &err);
+        assert!(
+            err.contains(&format!(
+                "--key: [arm] joints = \"{joints}\" has no authenticated commands"
+            )),
+            "{err}"
+        );
+        let (code, err) = run(&["--bus", "mem:x", "--experiment", &exp, "--person", "browser"]);
+        one_error_line(code, &err);
+        assert!(
+            err.contains("--person browser: not available with [arm] joints"),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn an_odrive_or_mit_experiment_serves_the_emulated_drives_until_sigterm() {
+    for (file, joints, clock) in [
+        ("mit/setpoint.toml", "mit", "lockstep"),
+        ("odrive/setpoint.toml", "odrive", "realtime"),
+    ] {
+        let exp = shipped_file(file);
+        let child = Command::new(env!("CARGO_BIN_EXE_srx-sim-ecu"))
+            .args(["--bus", "mem:alone", "--experiment", &exp, "--clock", clock])
+            .env("NO_COLOR", "1")
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        // SAFETY: kill(2) on our own child's pid.
+        let rc = unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+        assert_eq!(rc, 0);
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{:?}: {err}", out.status);
+        assert!(
+            err.contains(&format!("two emulated {joints} drives")) && err.contains("waiting for Sync"),
+            "{err}"
+        );
+        assert!(err.contains("stopped: t = 0.000 s"), "{err}");
+    }
+}

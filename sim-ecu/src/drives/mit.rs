@@ -41,8 +41,9 @@
 //!
 //! [`MitArm`] is the bus side: two motors on the plant (`crate::world`),
 //! and the force sensor and PSD camera, which stay SRX-4CH nodes answering
-//! each Sync (`dbc/srx4ch.dbc`). On `Sync(k)` the physics (lockstep)
-//! advances to t = (k - k0) T, every internal step with the torque the
+//! each Sync (`dbc/srx4ch.dbc`). On `Sync(k)` the physics advances to
+//! t = (k - k0) T (lockstep; paced by the wall clock: to the Sync's bus
+//! stamp, [`super::SyncClock`]), every internal step with the torque the
 //! motors apply at that step's state (the damping of a quick stop follows
 //! the velocity); then `ForceSensor` and `PsdCamera` of cycle k go out. A
 //! frame to a motor's id is answered at once, on the master id.
@@ -51,11 +52,11 @@
 //! turns `gear_ratio` times per joint turn in the sense `direction`, and
 //! reads 0 at the joint angle `zero_offset_rad` (until a set-zero).
 
-use super::EmulatedArm;
+use super::{EmulatedArm, SyncClock};
 use crate::config::SimConfig;
 use crate::world::World;
 use srx_arm::model::Vec2;
-use srx_driver::frame::{Frame, FrameKind, TimedFrame};
+use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
 use srx_driver::messages::{self, Message};
 use srx_drives::mit::{
     Command, Limits, MitError, MotorError, MotorFrame, Reply, ReplyBytes, Special, decode_command, encode_reply,
@@ -272,11 +273,7 @@ pub struct MitArm {
     world: World,
     motors: [MitMotor; 2],
     master_id: u32,
-    steps_per_period: u64,
-    duration_s: f64,
-    period_s: f64,
-    first_cycle: Option<u64>,
-    cycle: Option<u64>,
+    clock: SyncClock,
     counters: MitCounters,
 }
 
@@ -297,17 +294,11 @@ impl MitArm {
                 limits,
             })
         };
-        let period_s = cfg.period_s();
-        let dt = cfg.internal_step_s();
         MitArm {
             world: World::new(cfg, seed),
             motors: [joint(0), joint(1)],
             master_id: u32::from(mit.master_id),
-            steps_per_period: ((period_s / dt).round() as u64).max(1),
-            duration_s: cfg.experiment.duration_s,
-            period_s,
-            first_cycle: None,
-            cycle: None,
+            clock: SyncClock::new(cfg),
             counters: MitCounters::default(),
         }
     }
@@ -364,13 +355,11 @@ impl MitArm {
         }
     }
 
-    fn on_sync(&mut self, k: u64, out: &mut dyn FnMut(Frame)) {
-        let k0 = *self.first_cycle.get_or_insert(k);
-        if k < k0 || self.cycle.is_some_and(|c| k <= c) {
+    fn on_sync(&mut self, k: u64, t: Timestamp, out: &mut dyn FnMut(Frame)) {
+        let Some(target) = self.clock.on_sync(k, t) else {
             return;
-        }
-        self.advance_to_step((k - k0) * self.steps_per_period);
-        self.cycle = Some(k);
+        };
+        self.advance_to_step(target);
         for m in &mut self.motors {
             m.on_sync();
         }
@@ -400,12 +389,12 @@ impl EmulatedArm for MitArm {
         if f.id == messages::Sync::ID
             && let Ok(Message::Sync(s)) = messages::decode(f.id, f.data())
         {
-            self.on_sync(s.cycle_raw(), out);
+            self.on_sync(s.cycle_raw(), frame.t, out);
         }
     }
 
     fn finished(&self) -> bool {
-        self.cycle.is_some() && self.world.time() >= self.duration_s - 0.5 * self.period_s
+        self.clock.finished(self.world.time())
     }
 
     fn world(&self) -> &World {
@@ -418,6 +407,10 @@ impl EmulatedArm for MitArm {
 
     fn joint_torque(&self) -> Vec2 {
         self.torque_now()
+    }
+
+    fn pace_by_wall_clock(&mut self) {
+        self.clock.pace_by_wall_clock();
     }
 }
 

@@ -36,16 +36,17 @@
 //! The force sensor and the PSD camera stay nodes of their own on the same
 //! bus and answer every Sync as the SRX-4CH's do (`dbc/srx4ch.dbc`, sealed
 //! with the cycle); the Sync is the plant's clock (lockstep: the physics
-//! advances one period per Sync; the drives' cyclic messages go out at the
+//! advances one period per Sync; paced by the wall clock: to the Sync's bus
+//! stamp, [`super::SyncClock`]; the drives' cyclic messages go out at the
 //! Syncs at which they fall due).
 
-use super::EmulatedArm;
+use super::{EmulatedArm, SyncClock};
 use crate::config::SimConfig;
 use crate::plant::v2;
 use crate::world::World;
 use srx_arm::experiment::joints::ArmOdrive;
 use srx_arm::model::Vec2;
-use srx_driver::frame::{Frame, FrameKind, TimedFrame};
+use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
 use srx_driver::messages;
 use srx_drives::JointMap;
 use srx_drives::odrive::{
@@ -201,12 +202,7 @@ pub struct OdriveArm {
     world: World,
     axes: [OdriveAxis; 2],
     timing: ArmOdrive,
-    period_s: f64,
-    steps_per_period: u64,
-    duration_s: f64,
-    /// The first Sync's cycle.
-    epoch: Option<u64>,
-    cycle: Option<u64>,
+    clock: SyncClock,
     /// Next due time of heartbeat, encoder, torques per axis \[s\].
     due: [[f64; 3]; 2],
     /// A node that is no joint sends a Heartbeat (a test's stray device).
@@ -216,11 +212,9 @@ pub struct OdriveArm {
 
 impl OdriveArm {
     /// The arm of a validated configuration with `[arm] joints = "odrive"`;
-    /// noise seeded with `seed`. The physics keeps lockstep time (one period per Sync).
+    /// noise seeded with `seed`. The physics keeps lockstep time (one period
+    /// per Sync) until [`EmulatedArm::pace_by_wall_clock`].
     pub fn new(cfg: &SimConfig, seed: u64) -> OdriveArm {
-        let period_s = cfg.period_s();
-        let dt = cfg.internal_step_s();
-        let steps_per_period = ((period_s / dt).round() as u64).max(1);
         let axis = |j: usize| {
             let d = cfg.arm.joint.get(j).copied();
             let map = d.map_or(JointMap::DIRECT, |d| JointMap {
@@ -255,11 +249,7 @@ impl OdriveArm {
             world: World::new(cfg, seed),
             axes: [axis(0), axis(1)],
             timing: cfg.arm.odrive,
-            period_s,
-            steps_per_period,
-            duration_s: cfg.experiment.duration_s,
-            epoch: None,
-            cycle: None,
+            clock: SyncClock::new(cfg),
             due: [[0.0; 3]; 2],
             extra_node: None,
             frames_in: 0,
@@ -333,19 +323,18 @@ impl OdriveArm {
         }
     }
 
-    fn on_sync(&mut self, k: u64, out: &mut dyn FnMut(Frame)) {
-        let k0 = *self.epoch.get_or_insert(k);
-        if k < k0 || self.cycle.is_some_and(|c| k <= c) {
+    fn on_sync(&mut self, k: u64, t: Timestamp, out: &mut dyn FnMut(Frame)) {
+        let first = self.clock.cycle().is_none();
+        let Some(target) = self.clock.on_sync(k, t) else {
             return;
-        }
-        if self.cycle.is_none() {
+        };
+        if first {
             // The drives' time starts with the first Sync: fed and due now.
             for a in &mut self.axes {
                 a.last_fed_s = 0.0;
             }
         }
-        self.advance_to_step((k - k0) * self.steps_per_period);
-        self.cycle = Some(k);
+        self.advance_to_step(target);
         self.send_sensor_nodes(k, out);
         let t = self.now();
         let every = [
@@ -387,7 +376,7 @@ impl OdriveArm {
             }
         }
         if let Some(n) = self.extra_node {
-            if (t / every[0]).fract() < self.period_s / every[0] {
+            if (t / every[0]).fract() < self.clock.period_s() / every[0] {
                 out(encode(n, &self.axes[0].heartbeat()));
             }
         }
@@ -507,7 +496,7 @@ impl EmulatedArm for OdriveArm {
         }
         if f.id == messages::Sync::ID {
             if let Ok(messages::Message::Sync(s)) = messages::decode(f.id, f.data()) {
-                self.on_sync(s.cycle_raw(), out);
+                self.on_sync(s.cycle_raw(), frame.t, out);
             }
             return;
         }
@@ -518,7 +507,7 @@ impl EmulatedArm for OdriveArm {
     }
 
     fn finished(&self) -> bool {
-        self.cycle.is_some() && self.world.time() >= self.duration_s - 0.5 * self.period_s
+        self.clock.finished(self.world.time())
     }
 
     fn world(&self) -> &World {
@@ -531,5 +520,9 @@ impl EmulatedArm for OdriveArm {
 
     fn joint_torque(&self) -> Vec2 {
         v2([0, 1].map(|j| self.axes[j].map.joint_torque(self.axes[j].applied)))
+    }
+
+    fn pace_by_wall_clock(&mut self) {
+        self.clock.pace_by_wall_clock();
     }
 }
