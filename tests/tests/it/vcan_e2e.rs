@@ -29,7 +29,8 @@ use std::time::Duration;
 use srx_driver::messages::{ControllerCmdCommand, EcuStatusFaultCode, EcuStatusState};
 use srx_sim_ecu::SimConfig;
 use srx_tests::capture::{
-    Anomaly, Capture, CaptureReport, ECU_STATUS_ID, SYNC_ID, TORQUE_CMD_ID, analyse, compare_frames, id_name,
+    Anomaly, CONTROLLER_CMD_ID, Capture, CaptureReport, ECU_STATUS_ID, SYNC_ID, TORQUE_CMD_ID, analyse, compare_frames,
+    id_name,
 };
 use srx_tests::recording::Recording;
 use srx_tests::states::{SetpointRegion, assert_setpoint_run, pair};
@@ -835,4 +836,191 @@ fn interface_down_faults_the_controller_and_keeps_its_recording() {
         cycles > 10,
         "the run was under way when the interface went down: {cycles} cycles"
     );
+}
+
+/// How long the drive pairs' runs in the VM last (experiment time): enough
+/// to enable, drive the arm and enter the human region, short enough for
+/// the emulated VM. The full-length acceptance runs in process
+/// (`app/tests/it/{odrive_backend,mit_experiments}.rs`).
+const DRIVE_RUN_S: f64 = 4.0;
+
+/// `experiments/<backend>/setpoint.toml` for the VM: [`DRIVE_RUN_S`] long,
+/// with [`lockstep_copy`]'s longer collect timeout.
+fn drive_experiment(backend: &str) -> PathBuf {
+    let path = lockstep_copy(&format!("experiments/{backend}/setpoint.toml"));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let line = "duration_s = 25.0 ";
+    assert_eq!(text.matches(line).count(), 1, "{} has no '{line}'", path.display());
+    let short = path.with_file_name(format!("vm-{backend}-setpoint-{DRIVE_RUN_S}s.toml"));
+    std::fs::write(&short, text.replace(line, &format!("duration_s = {DRIVE_RUN_S} ")))
+        .unwrap_or_else(|e| panic!("{}: {e}", short.display()));
+    short
+}
+
+/// What both drive runs share: both processes ended cleanly, every cycle's
+/// Sync and the force sensor's and PSD camera's frames are on the bus, the
+/// controller completed every cycle without a miss, and its recording shows
+/// the law driving the arm into the human region (the setpoint
+/// experiment's "entered" criterion).
+fn check_drive_run(run: &Run) -> u64 {
+    let cfg = run.sim_config();
+    let n = (cfg.experiment.duration_s * cfg.experiment.rate_hz).round() as u64;
+    let ctx = run.context();
+    assert_eq!(run.ctl_rc, 0, "controller exit status\n{ctx}");
+    assert_eq!(run.completed_cycles(), Some(n), "\n{ctx}");
+    assert_eq!(run.ecu_rc, 0, "emulation exit status\n{ctx}");
+    assert_eq!(run.stat("missed"), 0, "controller statistics\n{ctx}");
+    assert_eq!(run.capture.dropped, 0, "candump lost frames\n{ctx}");
+    let count = |id: u32| run.capture.frames.iter().filter(|f| f.frame.id == id).count() as u64;
+    // Sync, ForceSensor 0x090, PsdCamera 0x0A0 (dbc/srx4ch.dbc).
+    for (id, what) in [(SYNC_ID, "Sync"), (0x090, "ForceSensor"), (0x0A0, "PsdCamera")] {
+        assert_eq!(count(id), n, "{what} frames on the bus\n{ctx}");
+    }
+    // No SRX-4CH command on a bus of drives.
+    assert_eq!(
+        count(TORQUE_CMD_ID) + count(CONTROLLER_CMD_ID) + count(ECU_STATUS_ID),
+        0,
+        "TorqueCmd, ControllerCmd or EcuStatus on a bus of drives\n{ctx}"
+    );
+    let st = run.recording().state_json;
+    assert_eq!(st.len() as u64, n, "state records\n{ctx}");
+    assert!(
+        st.iter().any(|r| pair(&r["tau"]) != [0.0, 0.0]),
+        "the law never commanded a torque\n{ctx}"
+    );
+    assert!(
+        st.iter().any(|r| r["region"] == "human"),
+        "the arm never entered the human region within {DRIVE_RUN_S} s\n{ctx}"
+    );
+    n
+}
+
+/// Two processes on vcan0: `srx-sim-ecu` emulating two ODrive S1 drives
+/// (nodes 8 and 9, CANSimple 0.6) beside the sensor nodes, and `srx-controller
+/// run` with `experiments/odrive/setpoint.toml`, lockstep. The capture shows
+/// the enabling sequence, a Set_Input_Torque per drive per cycle (the
+/// watchdog fed), the drives' cyclic messages at their rates, and the drives
+/// left idle.
+#[test]
+#[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
+fn odrive_pair_over_two_processes_on_vcan0() {
+    use srx_drives::odrive::{AxisState, ControlMode, InputMode, Message, decode, split_id};
+    let run = scenario("odrive", "run.sh", drive_experiment("odrive"), &["lockstep"]);
+    let n = check_drive_run(&run);
+    let ctx = run.context();
+    for node in [8u8, 9] {
+        let msgs: Vec<Message> = run
+            .capture
+            .frames
+            .iter()
+            .filter(|f| split_id(f.frame.id).0 == node)
+            .filter_map(|f| decode(&f.frame).ok().map(|(_, m)| m))
+            .collect();
+        let at = |want: &dyn Fn(&Message) -> bool| msgs.iter().position(want);
+        let mode = at(&|m| {
+            *m == Message::SetControllerMode {
+                control: ControlMode::Torque,
+                input: InputMode::Passthrough,
+            }
+        });
+        let closed = at(&|m| *m == Message::SetAxisState(AxisState::ClosedLoopControl));
+        let torque = at(&|m| matches!(m, Message::SetInputTorque(t) if *t != 0.0));
+        assert!(
+            matches!((mode, closed, torque), (Some(a), Some(b), Some(c)) if a < b && b < c),
+            "node {node}: Set_Controller_Mode {mode:?}, CLOSED_LOOP {closed:?}, first torque {torque:?}\n{ctx}"
+        );
+        let of = |want: &dyn Fn(&Message) -> bool| msgs.iter().filter(|m| want(m)).count() as u64;
+        // One per cycle, and Enable's zero before CLOSED_LOOP_CONTROL.
+        assert_eq!(
+            of(&|m| matches!(m, Message::SetInputTorque(_))),
+            n + 1,
+            "node {node}\n{ctx}"
+        );
+        // The drive's cyclic messages: every 2 ms (one per Sync) and every 100 ms.
+        let encoder = of(&|m| matches!(m, Message::EncoderEstimates { .. }));
+        assert!(
+            encoder + 2 >= n,
+            "node {node}: {encoder} Get_Encoder_Estimates in {n} cycles\n{ctx}"
+        );
+        let heartbeats = of(&|m| matches!(m, Message::Heartbeat(_)));
+        let want = (DRIVE_RUN_S / 0.1) as u64;
+        assert!(
+            heartbeats + 1 >= want,
+            "node {node}: {heartbeats} Heartbeats, {want} expected\n{ctx}"
+        );
+        // Armed during the run, idle at the end.
+        assert!(
+            msgs.iter()
+                .any(|m| matches!(m, Message::Heartbeat(h) if h.axis_state == AxisState::ClosedLoopControl))
+        );
+        let last_state = msgs.iter().rev().find_map(|m| match m {
+            Message::SetAxisState(s) => Some(*s),
+            _ => None,
+        });
+        assert_eq!(last_state, Some(AxisState::Idle), "node {node}\n{ctx}");
+    }
+}
+
+/// Two processes on vcan0: `srx-sim-ecu` emulating two CubeMars AK80-9 in MIT
+/// mode (motor ids 1 and 2, replies on id 0) beside the sensor nodes, and
+/// `srx-controller run` with `experiments/mit/setpoint.toml`, lockstep. The
+/// capture shows enter motor mode, the law's torque with kp = kd = 0,
+/// exactly one reply per frame to each motor, and exit motor mode at the end.
+#[test]
+#[ignore = "needs the VM harness: bash tests/vm/run-tests.sh"]
+fn mit_pair_over_two_processes_on_vcan0() {
+    use srx_drives::mit::{AK80_9, MotorError, MotorFrame, Special, decode_command, decode_reply};
+    let run = scenario("mit", "run.sh", drive_experiment("mit"), &["lockstep"]);
+    let n = check_drive_run(&run);
+    let ctx = run.context();
+    let limits = AK80_9.limits;
+    for motor in [1u8, 2] {
+        let sent: Vec<&[u8]> = run
+            .capture
+            .frames
+            .iter()
+            .filter(|f| f.frame.id == u32::from(motor))
+            .map(|f| f.frame.data())
+            .collect();
+        let replies: Vec<_> = run
+            .capture
+            .frames
+            .iter()
+            .filter(|f| f.frame.id == 0 && f.frame.data().first() == Some(&motor))
+            .filter_map(|f| decode_reply(f.frame.data(), &limits).ok())
+            .collect();
+        assert_eq!(replies.len(), sent.len(), "motor {motor}: one reply per frame\n{ctx}");
+        // A poll after each Sync and the torque command after the law.
+        assert!(
+            sent.len() as u64 >= 2 * (n - 5),
+            "motor {motor}: {} frames in {n} cycles\n{ctx}",
+            sent.len()
+        );
+        assert!(
+            replies.iter().all(|r| r.error == Some(MotorError::NoFault)),
+            "motor {motor}\n{ctx}"
+        );
+        let enter = sent.iter().position(|d| *d == Special::EnterMotorMode.data());
+        let commands: Vec<_> = sent
+            .iter()
+            .filter_map(|d| match decode_command(d, &limits) {
+                Ok(MotorFrame::Command(c)) => Some(c),
+                _ => None,
+            })
+            .collect();
+        assert!(enter.is_some(), "motor {motor}: no enter motor mode\n{ctx}");
+        assert!(
+            commands.iter().all(|c| c.kp == 0.0 && c.kd == 0.0),
+            "motor {motor}: a command with gains while the law runs (no quick stop in this run)\n{ctx}"
+        );
+        assert!(
+            commands.iter().any(|c| c.torque.abs() > 0.1),
+            "motor {motor}: the law's torque never went out\n{ctx}"
+        );
+        assert_eq!(
+            sent.last().copied(),
+            Some(&Special::ExitMotorMode.data()[..]),
+            "motor {motor}: the run ends with exit motor mode\n{ctx}"
+        );
+    }
 }
