@@ -3,13 +3,15 @@
 //! motors (`srx_sim_ecu::drives::mit`), the same acceptance criteria the
 //! SRX-4CH files meet (`srx_app::acceptance`).
 //!
-//! The short tests run the first 2.5 s of each file (the controller enables,
-//! the robot region is entered, nothing faults, no frame late or lost); the
+//! The short tests run the first 2.5 s of each file and hold them to the
+//! acceptance criteria that apply to a run's beginning
+//! (`support::PREFIX_CRITERIA`: completed, clean, the region switch, (17),
+//! passive in the human region); the
 //! acceptance over the files' full durations takes a minute or two each in
 //! a debug build and is `#[ignore]`d here: `cargo test --release -p srx-app
 //! --test it mit_experiments -- --ignored`, or the demo command itself.
 
-use crate::support::shortened;
+use crate::support::{prefix_acceptance, shortened};
 use srx_app::acceptance;
 use srx_app::demo::{self, BuiltinExperiment, DemoOptions, Progress};
 use srx_controller::config::ControllerConfig;
@@ -35,13 +37,13 @@ fn run(exp: &BuiltinExperiment, tag: &str) -> demo::Summary {
     demo::run_experiment(exp, &dir, 1, Arc::new(Progress::default())).unwrap_or_else(|e| panic!("{}: {e}", exp.name))
 }
 
-/// The first 2.5 s: completed, every cycle clean, the robot region entered.
+/// The first 2.5 s meet the acceptance criteria that apply to a run's
+/// beginning (completed, clean, the region switch, (17) in the robot
+/// region, passive in the human region: `support::PREFIX_CRITERIA`), and
+/// the motors were driven.
 fn assert_starts_cleanly(exp: BuiltinExperiment) {
-    let short = shortened(exp, 2.5);
-    let s = run(&short, &format!("{}-short", exp.name));
-    assert_eq!(s.outcome, "completed", "{s:#?}");
-    assert_eq!(s.cycles, demo::total_cycles(&short).unwrap());
-    assert_eq!((s.late_cycles, s.missed_cycles, s.e2e_errors), (0, 0, 0), "{s:#?}");
+    let (failed, s) = prefix_acceptance(exp, 2.5, exp.name);
+    assert!(failed.is_empty(), "{}: fails {failed:?}\n{s:#?}", exp.name);
     assert!(s.region_entry_time_s.is_some(), "{s:#?}");
     assert!(s.max_torque_nm > 0.0, "{s:#?}");
 }

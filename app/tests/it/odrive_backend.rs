@@ -3,6 +3,9 @@
 //! camera nodes, on a memory bus, lockstep. Short runs of
 //! `experiments/odrive/setpoint.toml`; the bad inputs each give their one
 //! line naming the joint, the node and the vendor's name, with nothing enabled.
+//! Both experiment files' first seconds through the demo are held to the
+//! acceptance criteria that apply to a run's beginning
+//! (`support::PREFIX_CRITERIA`); the full runs are the demo command's.
 
 use srx_controller::config::ControllerConfig;
 use srx_controller::cycle::{self, ClockMode, CycleRecord, FrameDir, Outcome, RecordSink, RunResult};
@@ -354,4 +357,26 @@ fn the_cansimple_dbc_decodes_what_backend_and_drives_exchange() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(text.trim(), "24 0x121 WATCHDOG_TIMER_EXPIRED");
+}
+
+const ODRIVE_SETPOINT: srx_app::demo::BuiltinExperiment = srx_app::demo::BuiltinExperiment {
+    name: "odrive-setpoint",
+    file: FILE,
+    text: TEXT,
+};
+
+const ODRIVE_VISUAL_TRACKING: srx_app::demo::BuiltinExperiment = srx_app::demo::BuiltinExperiment {
+    name: "odrive-visual-tracking",
+    file: "experiments/odrive/visual-tracking.toml",
+    text: include_str!("../../../experiments/odrive/visual-tracking.toml"),
+};
+
+#[test]
+fn the_first_seconds_of_both_experiments_on_two_odrive_s1_meet_the_criteria_that_apply() {
+    for exp in [ODRIVE_SETPOINT, ODRIVE_VISUAL_TRACKING] {
+        let (failed, s) = crate::support::prefix_acceptance(exp, 2.5, exp.name);
+        assert!(failed.is_empty(), "{}: fails {failed:?}\n{s:#?}", exp.name);
+        assert!(s.region_entry_time_s.is_some(), "{}: {s:#?}", exp.name);
+        assert!(s.max_torque_nm > 0.0, "{s:#?}");
+    }
 }

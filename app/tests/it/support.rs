@@ -45,3 +45,32 @@ impl RecordSink for KeptStates {
         self.states.push(*rec);
     }
 }
+
+/// The acceptance criteria of `srx_app::acceptance` that a run of the first
+/// seconds of an experiment can be held to: all but those that judge a
+/// full run's end (experiment 1's settling within 5 s of the entry and its
+/// last 10 s; experiment 2's final error).
+pub const PREFIX_CRITERIA: [&str; 5] = ["completed", "clean", "entered", "lyapunov", "passive"];
+
+/// Runs `exp` cut to `duration_s` in lockstep and returns the criteria of
+/// [`PREFIX_CRITERIA`] that apply to its scenario and that it fails, with
+/// the summary (for the message).
+pub fn prefix_acceptance(exp: BuiltinExperiment, duration_s: f64, tag: &str) -> (Vec<&'static str>, demo::Summary) {
+    use srx_controller::config::ControllerConfig;
+    let short = shortened(exp, duration_s);
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("prefix")
+        .join(tag);
+    let _ = std::fs::remove_dir_all(&dir);
+    let s = demo::run_experiment(&short, &dir, 1, std::sync::Arc::new(demo::Progress::default()))
+        .unwrap_or_else(|e| panic!("{}: {e}", exp.name));
+    let cfg = ControllerConfig::parse(short.text, std::path::Path::new(short.file)).expect("config");
+    let scenario = cfg.law().expect("law").params().scenario;
+    let expected = demo::total_cycles(&short).expect("cycles");
+    let failed = srx_app::acceptance::evaluate(&s, scenario, expected)
+        .into_iter()
+        .filter(|c| PREFIX_CRITERIA.contains(&c.name) && !c.pass)
+        .map(|c| c.name)
+        .collect();
+    (failed, s)
+}
