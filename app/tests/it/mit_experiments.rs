@@ -3,16 +3,19 @@
 //! motors (`srx_sim_ecu::drives::mit`), the same acceptance criteria the
 //! SRX-4CH files meet (`srx_app::acceptance`).
 //!
-//! The short tests run the first 2.5 s of each file (the controller enables,
-//! the robot region is entered, nothing faults, no frame late or lost); the
+//! The short tests run the first 2.5 s of each file and hold them to the
+//! acceptance criteria that apply to a run's beginning
+//! (`support::PREFIX_CRITERIA`: completed, clean, the region switch, (17),
+//! passive in the human region); the
 //! acceptance over the files' full durations takes a minute or two each in
 //! a debug build and is `#[ignore]`d here: `cargo test --release -p srx-app
 //! --test it mit_experiments -- --ignored`, or the demo command itself.
 
-use crate::support::shortened;
+use crate::support::{prefix_acceptance, shortened};
 use srx_app::acceptance;
-use srx_app::demo::{self, BuiltinExperiment, Progress};
+use srx_app::demo::{self, BuiltinExperiment, DemoOptions, Progress};
 use srx_controller::config::ControllerConfig;
+use srx_controller::cycle::ClockMode;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -34,13 +37,13 @@ fn run(exp: &BuiltinExperiment, tag: &str) -> demo::Summary {
     demo::run_experiment(exp, &dir, 1, Arc::new(Progress::default())).unwrap_or_else(|e| panic!("{}: {e}", exp.name))
 }
 
-/// The first 2.5 s: completed, every cycle clean, the robot region entered.
+/// The first 2.5 s meet the acceptance criteria that apply to a run's
+/// beginning (completed, clean, the region switch, (17) in the robot
+/// region, passive in the human region: `support::PREFIX_CRITERIA`), and
+/// the motors were driven.
 fn assert_starts_cleanly(exp: BuiltinExperiment) {
-    let short = shortened(exp, 2.5);
-    let s = run(&short, &format!("{}-short", exp.name));
-    assert_eq!(s.outcome, "completed", "{s:#?}");
-    assert_eq!(s.cycles, demo::total_cycles(&short).unwrap());
-    assert_eq!((s.late_cycles, s.missed_cycles, s.e2e_errors), (0, 0, 0), "{s:#?}");
+    let (failed, s) = prefix_acceptance(exp, 2.5, exp.name);
+    assert!(failed.is_empty(), "{}: fails {failed:?}\n{s:#?}", exp.name);
     assert!(s.region_entry_time_s.is_some(), "{s:#?}");
     assert!(s.max_torque_nm > 0.0, "{s:#?}");
 }
@@ -67,6 +70,56 @@ fn the_setpoint_experiment_on_two_ak80_9_enables_and_enters_the_robot_region() {
 #[test]
 fn the_visual_tracking_experiment_on_two_ak80_9_enables_and_enters_the_robot_region() {
     assert_starts_cleanly(VISUAL_TRACKING);
+}
+
+/// `--clock realtime` with the emulated motors: the loop on wall-clock
+/// deadlines, the motors' physics paced by the Syncs' stamps; the run takes
+/// its duration in wall time and drives the arm.
+#[test]
+fn a_short_realtime_run_on_two_ak80_9_completes_at_wall_clock_pace() {
+    let short = shortened(SETPOINT, 1.5);
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("mit").join("realtime");
+    let _ = std::fs::remove_dir_all(&dir);
+    let opts = DemoOptions {
+        clock: ClockMode::Realtime,
+        ..DemoOptions::lockstep(1)
+    };
+    let s = demo::run_experiment_with(&short, &dir, &opts, Arc::new(Progress::default())).expect("realtime run");
+    assert_eq!(s.outcome, "completed", "{s:#?}");
+    assert!(s.wall_time_s >= 1.4, "faster than wall time: {s:#?}");
+    assert!(s.max_torque_nm > 0.0, "{s:#?}");
+}
+
+/// What the emulations do not do is refused before anything runs, in one line.
+#[test]
+fn a_key_or_a_browser_person_with_the_emulated_motors_is_refused_naming_the_option() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("mit").join("refused");
+    for (opts, what) in [
+        (
+            DemoOptions {
+                key: Some(srx_driver::secoc::Key::from_bytes([7; 16])),
+                ..DemoOptions::lockstep(1)
+            },
+            "--key",
+        ),
+        (
+            DemoOptions {
+                clock: ClockMode::Paced,
+                browser_person: Some("127.0.0.1:0".parse().expect("addr")),
+                ..DemoOptions::lockstep(1)
+            },
+            "--person browser",
+        ),
+    ] {
+        let e = demo::run_experiment_with(&SETPOINT, &dir, &opts, Arc::new(Progress::default()))
+            .expect_err("refused")
+            .to_string();
+        assert!(
+            e.starts_with("[arm] joints = \"mit\": ") && e.contains(&format!("({what} is not available")),
+            "{e}"
+        );
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
 }
 
 #[test]

@@ -41,8 +41,9 @@
 //!
 //! [`MitArm`] is the bus side: two motors on the plant (`crate::world`),
 //! and the force sensor and PSD camera, which stay SRX-4CH nodes answering
-//! each Sync (`dbc/srx4ch.dbc`). On `Sync(k)` the physics (lockstep)
-//! advances to t = (k - k0) T, every internal step with the torque the
+//! each Sync (`dbc/srx4ch.dbc`). On `Sync(k)` the physics advances to
+//! t = (k - k0) T (lockstep; paced by the wall clock: to the Sync's bus
+//! stamp, [`super::SyncClock`]), every internal step with the torque the
 //! motors apply at that step's state (the damping of a quick stop follows
 //! the velocity); then `ForceSensor` and `PsdCamera` of cycle k go out. A
 //! frame to a motor's id is answered at once, on the master id.
@@ -51,11 +52,11 @@
 //! turns `gear_ratio` times per joint turn in the sense `direction`, and
 //! reads 0 at the joint angle `zero_offset_rad` (until a set-zero).
 
-use super::EmulatedArm;
+use super::{EmulatedArm, SyncClock};
 use crate::config::SimConfig;
 use crate::world::World;
 use srx_arm::model::Vec2;
-use srx_driver::frame::{Frame, FrameKind, TimedFrame};
+use srx_driver::frame::{Frame, FrameKind, TimedFrame, Timestamp};
 use srx_driver::messages::{self, Message};
 use srx_drives::mit::{
     Command, Limits, MitError, MotorError, MotorFrame, Reply, ReplyBytes, Special, decode_command, encode_reply,
@@ -88,10 +89,25 @@ pub enum Received {
     Command(Command),
 }
 
+/// What a test can break in one emulated motor (a fake motor for the
+/// conformance suite: one rule of the manual broken).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum MitInjection {
+    /// Exit motor mode is answered but ignored: the motor keeps applying
+    /// its command (the torque-off rule broken).
+    IgnoresExit,
+    /// A watchdog the manual does not have: the command is dropped (zero
+    /// torque) once this many Syncs passed without a frame to the motor.
+    DropsCommandAfterSyncs(u32),
+}
+
 /// One emulated MIT-mode motor.
 #[derive(Clone, Debug)]
 pub struct MitMotor {
     joint: MitJoint,
+    injection: Option<MitInjection>,
+    /// Syncs since the last frame to this motor (for [`MitInjection::DropsCommandAfterSyncs`]).
+    quiet_syncs: u32,
     motor_mode: bool,
     command: Command,
     /// Motor-side offset: motor position = direction * gear * q - zero.
@@ -107,6 +123,8 @@ impl MitMotor {
         MitMotor {
             zero: joint.direction * joint.gear_ratio * joint.zero_offset_rad,
             joint,
+            injection: None,
+            quiet_syncs: 0,
             motor_mode: false,
             command: Command::torque_only(0.0),
             fault: MotorError::NoFault,
@@ -138,6 +156,22 @@ impl MitMotor {
     /// Frames received for its id, and replies sent.
     pub fn counts(&self) -> (u64, u64) {
         (self.frames, self.replies)
+    }
+
+    /// Break one rule of the manual (tests, conformance).
+    pub fn inject(&mut self, injection: MitInjection) {
+        self.injection = Some(injection);
+    }
+
+    /// A Sync passed (the bus's clock): a motor with an injected watchdog
+    /// drops its command after enough of them without a frame.
+    pub fn on_sync(&mut self) {
+        self.quiet_syncs = self.quiet_syncs.saturating_add(1);
+        if let Some(MitInjection::DropsCommandAfterSyncs(n)) = self.injection
+            && self.quiet_syncs >= n
+        {
+            self.command = Command::torque_only(0.0);
+        }
     }
 
     /// Make the motor report `fault` and stop its torque (tests, conformance).
@@ -182,10 +216,12 @@ impl MitMotor {
     /// one reply, or the error for a frame the motor ignores (no reply).
     pub fn receive(&mut self, data: &[u8], q: f64, qd: f64) -> Result<(Received, ReplyBytes), MitError> {
         self.frames += 1;
+        self.quiet_syncs = 0;
         let what = match decode_command(data, &self.joint.limits)? {
             MotorFrame::Special(s) => {
                 match s {
                     Special::EnterMotorMode => self.motor_mode = true,
+                    Special::ExitMotorMode if self.injection == Some(MitInjection::IgnoresExit) => {}
                     Special::ExitMotorMode => {
                         self.motor_mode = false;
                         self.fault = MotorError::NoFault;
@@ -237,11 +273,7 @@ pub struct MitArm {
     world: World,
     motors: [MitMotor; 2],
     master_id: u32,
-    steps_per_period: u64,
-    duration_s: f64,
-    period_s: f64,
-    first_cycle: Option<u64>,
-    cycle: Option<u64>,
+    clock: SyncClock,
     counters: MitCounters,
 }
 
@@ -262,17 +294,11 @@ impl MitArm {
                 limits,
             })
         };
-        let period_s = cfg.period_s();
-        let dt = cfg.internal_step_s();
         MitArm {
             world: World::new(cfg, seed),
             motors: [joint(0), joint(1)],
             master_id: u32::from(mit.master_id),
-            steps_per_period: ((period_s / dt).round() as u64).max(1),
-            duration_s: cfg.experiment.duration_s,
-            period_s,
-            first_cycle: None,
-            cycle: None,
+            clock: SyncClock::new(cfg),
             counters: MitCounters::default(),
         }
     }
@@ -285,6 +311,12 @@ impl MitArm {
     /// Motor `j`, mutably (fault injection).
     pub fn motor_mut(&mut self, j: usize) -> &mut MitMotor {
         &mut self.motors[j]
+    }
+
+    /// This arm with motor `j` breaking one rule of the manual.
+    pub fn inject(mut self, j: usize, injection: MitInjection) -> MitArm {
+        self.motors[j].inject(injection);
+        self
     }
 
     /// What was not answered.
@@ -323,13 +355,14 @@ impl MitArm {
         }
     }
 
-    fn on_sync(&mut self, k: u64, out: &mut dyn FnMut(Frame)) {
-        let k0 = *self.first_cycle.get_or_insert(k);
-        if k < k0 || self.cycle.is_some_and(|c| k <= c) {
+    fn on_sync(&mut self, k: u64, t: Timestamp, out: &mut dyn FnMut(Frame)) {
+        let Some(target) = self.clock.on_sync(k, t) else {
             return;
+        };
+        self.advance_to_step(target);
+        for m in &mut self.motors {
+            m.on_sync();
         }
-        self.advance_to_step((k - k0) * self.steps_per_period);
-        self.cycle = Some(k);
         let frames = self.world.sensor_node_frames(k);
         for f in frames {
             match f {
@@ -356,12 +389,12 @@ impl EmulatedArm for MitArm {
         if f.id == messages::Sync::ID
             && let Ok(Message::Sync(s)) = messages::decode(f.id, f.data())
         {
-            self.on_sync(s.cycle_raw(), out);
+            self.on_sync(s.cycle_raw(), frame.t, out);
         }
     }
 
     fn finished(&self) -> bool {
-        self.cycle.is_some() && self.world.time() >= self.duration_s - 0.5 * self.period_s
+        self.clock.finished(self.world.time())
     }
 
     fn world(&self) -> &World {
@@ -374,6 +407,10 @@ impl EmulatedArm for MitArm {
 
     fn joint_torque(&self) -> Vec2 {
         self.torque_now()
+    }
+
+    fn pace_by_wall_clock(&mut self) {
+        self.clock.pace_by_wall_clock();
     }
 }
 
