@@ -60,10 +60,11 @@ pub const STATUS_PERIOD_S: f64 = 0.1;
 
 /// Lockstep: Syncs absent this long (bus time) while the ECU drives the arm
 /// (Enabled or braking) hand the physics to the bus clock, so the watchdog
-/// and the quick stop run without them \[s\]. Above the controller's 200 ms
-/// wait for a lockstep cycle's samples, so a slow but live controller never
-/// trips it.
-pub const LOCKSTEP_STALL_S: f64 = 0.5;
+/// and the quick stop run without them \[s\]. Well above the controller's
+/// 200 ms wait for a lockstep cycle's samples, and above the pauses of a
+/// debug build descheduled on a loaded machine, so a slow but live
+/// controller never trips it.
+pub const LOCKSTEP_STALL_S: f64 = 2.0;
 
 /// How the ECU's physics keeps time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
