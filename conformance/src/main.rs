@@ -233,6 +233,18 @@ fn conform_odrive(cli: &Cli) -> Result<ExitCode, Error> {
         torques_ms: period_ms,
         watchdog_timeout_s: cli.watchdog_s,
     };
+    drive_suite(cli, bus, |bus, stop| {
+        srx_ecu_conformance::odrive::run_odrive(bus, &opts, &cli.only, stop)
+    })
+}
+
+/// A drive backend's suite on `bus` (opened here, Ctrl-C stopping it):
+/// the table on stdout, `--report`'s JSON, exit 0 when every step passed.
+fn drive_suite(
+    cli: &Cli,
+    bus: &str,
+    suite: impl FnOnce(&mut dyn srx_driver::bus::Bus, &AtomicBool) -> srx_ecu_conformance::report::Report,
+) -> Result<ExitCode, Error> {
     let addr = BusAddr::parse(bus)?;
     let mut bus = addr.open(Arc::new(SystemClock))?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -240,7 +252,7 @@ fn conform_odrive(cli: &Cli) -> Result<ExitCode, Error> {
         signal_hook::flag::register(sig, Arc::clone(&stop))
             .map_err(|e| Error::Failed(format!("cannot install the signal handler: {e}")))?;
     }
-    let report = srx_ecu_conformance::odrive::run_odrive(&mut *bus, &opts, &cli.only, &stop);
+    let report = suite(&mut *bus, &stop);
     out(&report.table());
     if let Some(path) = &cli.report {
         std::fs::write(path, report.to_json() + "\n")
@@ -301,23 +313,8 @@ fn conform_mit(cli: &Cli) -> Result<ExitCode, Error> {
         limits: model.limits,
         rate_hz: cli.rate_hz,
     };
-    let addr = BusAddr::parse(bus)?;
-    let mut bus = addr.open(Arc::new(SystemClock))?;
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop))
-            .map_err(|e| Error::Failed(format!("cannot install the signal handler: {e}")))?;
-    }
-    let report = srx_ecu_conformance::mit::run_mit(&mut *bus, &opts, &cli.only, &stop);
-    out(&report.table());
-    if let Some(path) = &cli.report {
-        std::fs::write(path, report.to_json() + "\n")
-            .map_err(|e| Error::Failed(format!("--report {}: {e}", path.display())))?;
-    }
-    Ok(if report.passed() {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
+    drive_suite(cli, bus, |bus, stop| {
+        srx_ecu_conformance::mit::run_mit(bus, &opts, &cli.only, stop)
     })
 }
 
