@@ -19,8 +19,9 @@ With --mixed, the DBCs are one bus: cantools loads them into one database,
 srxcan is given `--dbc` once per file, and the frames of every file are
 interleaved in one log (a bus of drives beside the SRX-4CH sensor nodes).
 
-CAN FD messages (cantools' is_fd, from VFrameFormat) must be FD frames of
-cantools' length in ours -> cantools, with the DLC python-can gives that
+CAN FD messages (cantools' is_fd, from VFrameFormat, or longer than 8
+bytes: no classic frame holds them) must be FD frames of cantools' length
+in ours -> cantools, with the DLC python-can gives that
 length; cantools -> ours writes them as python-can FD messages (some with
 the bit rate switch) in the candump log.
 
@@ -113,8 +114,12 @@ def check_ours_to_cantools(db, srxcan, dbcs, count, seed, errors):
             errors.append(f"ours->cantools: id {rec['id']} extended={rec['extended']} ({rec['name']}) unknown to cantools")
             continue
         data = bytes.fromhex(rec["data"])
-        if bool(rec.get("fd")) != bool(msg.is_fd):
-            errors.append(f"ours->cantools {msg.name}: ours fd={rec.get('fd')}, cantools is_fd={msg.is_fd}")
+        # cantools' is_fd is the VFrameFormat attribute alone; a message longer
+        # than 8 bytes without it (an old DBC's) can only go on the bus as an
+        # FD frame, which is what ours sends (and cantools -> ours below).
+        want_fd = bool(msg.is_fd) or msg.length > 8
+        if bool(rec.get("fd")) != want_fd:
+            errors.append(f"ours->cantools {msg.name}: ours fd={rec.get('fd')}, cantools is_fd={msg.is_fd}, length {msg.length}")
         if msg.is_fd and len(data) != msg.length:
             errors.append(f"ours->cantools {msg.name}: an FD frame of {len(data)} bytes, cantools' length is {msg.length}")
         if rec.get("fd") and can.util.len2dlc(len(data)) != rec.get("dlc"):
