@@ -11,7 +11,7 @@
 //! a debug build and is `#[ignore]`d here: `cargo test --release -p srx-app
 //! --test it mit_experiments -- --ignored`, or the demo command itself.
 
-use crate::support::{prefix_acceptance, shortened};
+use crate::support::{edited, prefix_acceptance};
 use srx_app::acceptance;
 use srx_app::demo::{self, BuiltinExperiment, DemoOptions, Progress};
 use srx_controller::config::ControllerConfig;
@@ -77,7 +77,16 @@ fn the_visual_tracking_experiment_on_two_ak80_9_enables_and_enters_the_robot_reg
 /// its duration in wall time and drives the arm.
 #[test]
 fn a_short_realtime_run_on_two_ak80_9_completes_at_wall_clock_pace() {
-    let short = shortened(SETPOINT, 1.5);
+    // What is tested is the pace, not the missing-frame latency: on a test
+    // machine running the other tests beside it, a 2 ms loop in a debug build
+    // can miss 3 periods (the shipped tolerance) without anything being
+    // wrong with the emulation, so this run tolerates 50 (0.1 s).
+    let short = edited(SETPOINT, 1.5, |t| {
+        t["controller"]["safety"]
+            .as_table_mut()
+            .expect("[controller.safety]")
+            .insert("missing_frame_periods".into(), toml::Value::Integer(50));
+    });
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("mit").join("realtime");
     let _ = std::fs::remove_dir_all(&dir);
     let opts = DemoOptions {

@@ -777,6 +777,23 @@ fn is_rejected_rate(f: &Fault) -> bool {
     matches!(f, Fault::EcuRejectedRate { .. })
 }
 
+/// Commands refused as out of their cycle: the controller's rejection-rate
+/// fault, or the ECU's own E2eError stop (FaultCode 2: more than five
+/// refused within 1 s, the same tolerance, ecu-contract.md 3) when the ECU
+/// counts the sixth first; the controller then sees the ECU leave Enabled
+/// or refuse the next command in its stop (RejectedState).
+fn is_rejected_rate_or_the_ecus_e2e_stop(f: &Fault) -> bool {
+    is_rejected_rate(f)
+        || matches!(f, Fault::EcuFault { code: 2, .. } | Fault::EcuLeftEnabled { .. })
+        || matches!(
+            f,
+            Fault::EcuRejected {
+                counter: "RejectedState",
+                ..
+            }
+        )
+}
+
 fn is_missing(f: &Fault) -> bool {
     matches!(f, Fault::MissingFrames { .. } | Fault::MissingFrameRate { .. })
 }
@@ -867,7 +884,7 @@ fn delay_half_a_period() {
     // sent late in its period and delayed half a period more reaches the
     // ECU after the next Sync: rejected.
     assert!(r.rig.ecu_counts.rejected_counter > 0);
-    r.assert_faulted_safely(is_rejected_rate, 3000);
+    r.assert_faulted_safely(is_rejected_rate_or_the_ecus_e2e_stop, 3000);
 }
 
 #[test]
@@ -887,7 +904,7 @@ fn delay_three_periods() {
     r.assert_probe_agrees();
     r.assert_recording_complete();
     assert!(r.latency("E2E counter").is_some_and(|c| c <= 5), "{}", r.detections());
-    r.assert_faulted_safely(is_rejected_rate, 3000);
+    r.assert_faulted_safely(is_rejected_rate_or_the_ecus_e2e_stop, 3000);
 }
 
 #[test]
@@ -940,7 +957,7 @@ fn reordering() {
     // swapped behind the next Sync reaches the ECU in the wrong cycle.
     assert_eq!(r.probe.e2e_crc + r.probe.e2e_counter, 0);
     assert!(r.rig.ecu_counts.rejected_counter > 0);
-    r.assert_faulted_safely(is_rejected_rate, 3000);
+    r.assert_faulted_safely(is_rejected_rate_or_the_ecus_e2e_stop, 3000);
 }
 
 #[test]

@@ -42,7 +42,13 @@ fn a_relaxed_hand_of_fixed_impedance_hunts_round_the_target() {
     // The same hand without co-contraction (150 N/m, delayed 0.15 s) against
     // the plant's Coulomb friction: the arm sticks and slips, and the error
     // keeps swinging by millimetres to the end of the run.
-    let exp = without_table(setpoint("k_s = [1.0, 1.0]", "setpoint-fixed-hand"), "[person.adapt]");
+    // Without the robot's friction adaptation either (setpoint.toml turns it
+    // on for the sweep's doubled friction): the stick-slip shown is the
+    // fixed hand's against the plant's friction, not the adaptation's.
+    let exp = without_table(
+        without_table(setpoint("k_s = [1.0, 1.0]", "setpoint-fixed-hand"), "[person.adapt]"),
+        "[controller.law.friction]",
+    );
     let (rms, _) = errors(&run(&exp));
     assert!(rms > 0.002, "RMS over the last 10 s {rms} m");
 }
