@@ -290,7 +290,7 @@ fn play_errors_are_one_clear_line() {
         // A speed this small slept for ever without a word; this large is not the log's pace.
         (
             vec!["play", &log, "--bus", "mem:x", "--speed", "1e-320"],
-            "--speed 0.00000",
+            "--speed 1e-320 is outside 0.001..=1000",
         ),
         (
             vec!["play", &log, "--bus", "mem:x", "--speed", "1e308"],
